@@ -1,0 +1,1 @@
+"""Experiments, figures and the gradedge command line."""

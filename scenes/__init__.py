@@ -1,0 +1,1 @@
+"""Scenes: trimesh-built worlds described in TOML scene files."""

@@ -1,0 +1,1 @@
+"""A rotating ladar emulated by PyBullet ray casting."""
