@@ -39,6 +39,7 @@ __all__ = [
     "counts_by_radius",
     "check_point_sets",
     "check_radius",
+    "check_radii",
 ]
 
 #: Radii (m) at which issue 4 asks for the counts: footnote 5's 1 m and tighter ones,
@@ -63,6 +64,19 @@ def check_radius(radius, name: str = "radius") -> float:
     if not math.isfinite(value) or value <= 0.0:
         raise ValueError(f"{name} must be a finite number > 0 (m), got {radius!r}")
     return value
+
+
+def check_radii(radii, name: str = "radii") -> tuple[float, ...]:
+    """A radius or sequence of radii (m) as a tuple of floats; ``ValueError`` if empty or bad."""
+    if isinstance(radii, (int, float, np.floating, np.integer)):
+        radii = (radii,)
+    try:
+        radii = tuple(radii)
+    except TypeError:
+        raise ValueError(f"{name} must be a sequence of numbers > 0 (m), got {radii!r}") from None
+    if not radii:
+        raise ValueError(f"{name} must hold at least one radius (m)")
+    return tuple(check_radius(r, f"{name}[{i}]") for i, r in enumerate(radii))
 
 
 def check_point_sets(points, name: str = "points") -> list[np.ndarray]:
@@ -202,7 +216,7 @@ def associate(points, radius: float = 1.0) -> Association:
     n = int(counts.sum())
     labels = [np.full(c, -1, dtype=np.int64) for c in counts]
     if n == 0:
-        return _result(r, n_poses, [], labels, np.zeros((0, 2)))
+        return _result(r, n_poses, [], labels)
 
     xy = np.concatenate(pts, axis=0)
     pose = np.repeat(np.arange(n_poses), counts)
@@ -222,24 +236,23 @@ def associate(points, radius: float = 1.0) -> Association:
         pairs = np.sort(pairs, axis=1)
         d = _dist(xy[pairs[:, 0]], xy[pairs[:, 1]])
         keep = (d <= r) & (pose[pairs[:, 0]] != pose[pairs[:, 1]])
-        pairs = pairs[keep]
+        pairs, d = pairs[keep], d[keep]
     if pairs.size == 0:
-        return _result(r, n_poses, [], labels, xy)
+        return _result(r, n_poses, [], labels)
 
     # Clusters never share a candidate, so each connected component is solved alone;
     # the global greedy order restricted to one component is the same order.
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, comp = connected_components(graph, directed=False)
-    sizes_of_comp = np.bincount(comp)
-    by_comp: dict[int, list] = {}
-    for a, b in pairs:
-        by_comp.setdefault(int(comp[a]), []).append((int(a), int(b)))
+    by_comp: dict[int, tuple[list, list]] = {}
+    for (a, b), dd in zip(pairs.tolist(), d.tolist()):
+        edges, dists = by_comp.setdefault(int(comp[a]), ([], []))
+        edges.append((a, b))
+        dists.append(dd)
 
     chosen = []  # (members as sorted canonical indices, diameter)
-    for c, edges in by_comp.items():
-        if sizes_of_comp[c] < 2:
-            continue
-        chosen.extend(_solve_component(edges, xy, pose, n_poses))
+    for edges, dists in by_comp.values():
+        chosen.extend(_solve_component(edges, dists, pose, n_poses))
 
     # Final order: size desc, diameter asc, sorted coordinates (= canonical ranks).
     chosen.sort(key=lambda g: (-len(g[0]), g[1], g[0]))
@@ -252,7 +265,7 @@ def associate(points, radius: float = 1.0) -> Association:
         # Summed in canonical order, so the centre is bit-identical under permutation.
         centres.append(xy[list(members)].sum(axis=0) / len(members))
         diams.append(diam)
-    return _result(r, n_poses, groups, labels, xy, centres, diams)
+    return _result(r, n_poses, groups, labels, centres, diams)
 
 
 def counts_by_radius(points, radii: Sequence[float] = DEFAULT_RADII) -> list[dict]:
@@ -261,24 +274,12 @@ def counts_by_radius(points, radii: Sequence[float] = DEFAULT_RADII) -> list[dic
     Returns a list of ``{"radius_m", "repeated_all", "repeated_at_least_two"}`` dicts
     (plain Python values).  Each radius is an independent :func:`associate` run.
     """
-    radii = _check_radii(radii)
+    radii = check_radii(radii)
     pts = check_point_sets(points)
     return [associate(pts, r).counts() for r in radii]
 
 
 # --------------------------------------------------------------------------- helpers
-
-
-def _check_radii(radii, name: str = "radii") -> tuple[float, ...]:
-    if isinstance(radii, (int, float, np.floating, np.integer)):
-        radii = (radii,)
-    try:
-        radii = tuple(radii)
-    except TypeError:
-        raise ValueError(f"{name} must be a sequence of numbers > 0 (m), got {radii!r}") from None
-    if not radii:
-        raise ValueError(f"{name} must hold at least one radius (m)")
-    return tuple(check_radius(r, f"{name}[{i}]") for i, r in enumerate(radii))
 
 
 def _dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -288,11 +289,12 @@ def _dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sqrt(dx * dx + dy * dy)
 
 
-def _solve_component(edges, xy, pose, n_poses):
+def _solve_component(edges, edge_dist, pose, n_poses):
     """The greedy of :func:`associate` on one connected component.
 
-    Vertices are the component's canonical indices (already sorted by coordinate);
-    adjacency is kept as Python-int bitsets over the component's local order.
+    ``edges`` are pairs of canonical indices (sorted by coordinate) within the radius,
+    ``edge_dist`` their distances (m).  Adjacency is kept as Python-int bitsets over
+    the component's local order, which is the canonical order.
     """
     verts = sorted({v for e in edges for v in e})
     pos = {v: i for i, v in enumerate(verts)}
@@ -306,23 +308,20 @@ def _solve_component(edges, xy, pose, n_poses):
     pose_mask: dict[int, int] = {}
     for i, p in enumerate(vpose):
         pose_mask[p] = pose_mask.get(p, 0) | (1 << i)
-    sub = xy[verts]
-    dmat = _dist(sub[:, None, :], sub[None, :, :])
+    # Distances of the adjacent pairs only (memory grows with the edges, not m²), as
+    # plain floats: the enumeration touches them one at a time.
+    dist: list[dict[int, float]] = [{} for _ in range(m)]
+    for (a, b), d in zip(edges, edge_dist):
+        dist[pos[a]][pos[b]] = d
+        dist[pos[b]][pos[a]] = d
 
     avail = (1 << m) - 1
     chosen = []
     for k in range(min(n_poses, len(pose_mask)), 1, -1):
-        cands = _cliques(k, avail, adj, pose_mask)
-        if not cands:
-            continue
-        keyed = []
-        for members in cands:
-            idx = np.fromiter(members, dtype=np.int64)
-            diam = float(dmat[np.ix_(idx, idx)].max())
-            keyed.append((diam, members))
-        # Tightest first; ties by the sorted coordinates, i.e. the canonical indices.
-        keyed.sort()
-        for diam, members in keyed:
+        # Tightest first; ties by the sorted coordinates, i.e. the canonical indices
+        # (members are listed in increasing canonical order).
+        cands = sorted(_cliques(k, avail, adj, list(pose_mask.values()), dist))
+        for diam, members in cands:
             bits = 0
             for i in members:
                 bits |= 1 << i
@@ -332,22 +331,20 @@ def _solve_component(edges, xy, pose, n_poses):
     return chosen
 
 
-def _cliques(k, avail, adj, pose_mask):
-    """Every k-clique (tuple of increasing local indices) among the ``avail`` bits.
+def _cliques(k, avail, adj, pose_masks, dist):
+    """Every k-clique among the ``avail`` bits, as ``(diameter, members)``.
 
-    Adjacency already excludes pairs from the same pose, so a clique has at most one
-    feature per pose.  Branches that cannot reach k distinct poses are cut.
+    ``members`` is a tuple of increasing local indices.  Adjacency already excludes
+    pairs from the same pose, so a clique has at most one feature per pose.
+    Branches that cannot reach k distinct poses are cut.  The diameter is carried
+    along the recursion: adding ``v`` can only raise it to ``max(dist[v][u])``.
     """
     out = []
-    masks = list(pose_mask.values())
 
-    def poses_in(cand):
-        return sum(1 for pm in masks if cand & pm)
-
-    def extend(clique, cand):
+    def extend(clique, diam, cand):
         need = k - len(clique)
         if need == 0:
-            out.append(tuple(clique))
+            out.append((diam, tuple(clique)))
             if len(out) > MAX_CANDIDATES:
                 raise ValueError(
                     f"radius is too large for the feature density: more than "
@@ -355,21 +352,26 @@ def _cliques(k, avail, adj, pose_mask):
                 )
             return
         while cand:
-            if poses_in(cand) < need:
+            if need > 1 and sum(1 for pm in pose_masks if cand & pm) < need:
                 return
             low = cand & -cand
             v = low.bit_length() - 1
             cand ^= low
             # Later vertices only, so each clique is listed once, in increasing order.
+            row = dist[v]
+            d = diam
+            for u in clique:
+                if row[u] > d:
+                    d = row[u]
             clique.append(v)
-            extend(clique, cand & adj[v])
+            extend(clique, d, cand & adj[v])
             clique.pop()
 
-    extend([], avail)
+    extend([], 0.0, avail)
     return out
 
 
-def _result(r, n_poses, groups, labels, xy, centres=(), diams=()):
+def _result(r, n_poses, groups, labels, centres=(), diams=()):
     return Association(
         radius=r,
         n_poses=n_poses,
