@@ -198,6 +198,11 @@ def associate(points, radius: float = 1.0) -> Association:
     assignment problem); it takes the tightest first, which is what a person marking
     Fig. 12 by eye would do.
 
+    Counts: :attr:`Association.repeated_all` is the number of groups with a feature
+    from every pose (Fig. 12's stars); :attr:`Association.repeated_at_least_two` the
+    number of all groups, i.e. of size >= 2, the all-pose ones included (stars and
+    circles).
+
     Order independence: candidates, diameters and the tie-break use coordinates only,
     never the position of a pose or feature in the input.  The one exception is
     points that coincide exactly: candidates with identical sorted coordinates are
