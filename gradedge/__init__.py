@@ -5,8 +5,16 @@ Outdoor Scanning Range Sensors".  The core is numpy only: no simulator, no files
 no printing.
 """
 
+from gradedge.api import DETECTORS, detect, detect_scan, make_detector
+from gradedge.detector import GradientEdgeDetector
 from gradedge.events import EVENT_KINDS, DetectionResult, Event
+from gradedge.planar import PlanarEdgeDetector
 from gradedge.scan import Scan
+from gradedge.unscented import UnscentedGradientDetector
 
-__all__ = ["Scan", "Event", "DetectionResult", "EVENT_KINDS"]
+__all__ = [
+    "Scan", "Event", "DetectionResult", "EVENT_KINDS",
+    "GradientEdgeDetector", "UnscentedGradientDetector", "PlanarEdgeDetector",
+    "DETECTORS", "make_detector", "detect", "detect_scan",
+]
 __version__ = "0.1.0"

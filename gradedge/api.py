@@ -1,0 +1,60 @@
+"""Whole-scan entry points and the registry of detectors by name."""
+
+from __future__ import annotations
+
+from gradedge.detector import GradientEdgeDetector, StreamDetector
+from gradedge.events import DetectionResult
+from gradedge.planar import PlanarEdgeDetector
+from gradedge.scan import Scan
+from gradedge.unscented import UnscentedGradientDetector
+
+__all__ = ["DETECTORS", "make_detector", "detect", "detect_scan"]
+
+#: Detector classes by the name used in configs and on the command line.
+DETECTORS: dict[str, type[StreamDetector]] = {
+    "gradient": GradientEdgeDetector,
+    "unscented": UnscentedGradientDetector,
+    "planar": PlanarEdgeDetector,
+}
+
+
+def make_detector(name: str, angle_increment: float, **config) -> StreamDetector:
+    """A fresh detector of the named kind; unknown names list the known ones."""
+    try:
+        cls = DETECTORS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown detector {name!r}; known detectors: {', '.join(sorted(DETECTORS))}") from None
+    try:
+        return cls(angle_increment, **config)
+    except TypeError as exc:
+        raise ValueError(f"bad parameters for detector {name!r}: {exc}") from None
+
+
+def detect(ranges, variances, angle_increment, detector: str = "gradient", **config) -> DetectionResult:
+    """Run a detector over one whole scan.
+
+    Parameters
+    ----------
+    ranges, variances : (n,) float
+        Ranges (m, REP 117 values allowed) and their variances σ_r² (m²).
+    angle_increment : float
+        γ (rad).
+    detector : str
+        A name in :data:`DETECTORS`.
+    **config
+        ``gate``, ``range_min``, ``range_max``.
+
+    Returns
+    -------
+    DetectionResult
+        The same events an on-line run over the samples returns, plus per-sample
+        traces of the gate.
+    """
+    return make_detector(detector, angle_increment, **config).run(ranges, variances)
+
+
+def detect_scan(scan: Scan, detector: str = "gradient", **config) -> DetectionResult:
+    """:func:`detect` on a :class:`~gradedge.Scan`, with its increment and limits."""
+    config.setdefault("range_min", scan.range_min)
+    config.setdefault("range_max", scan.range_max)
+    return detect(scan.ranges, scan.variances, scan.angle_increment, detector=detector, **config)

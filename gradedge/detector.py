@@ -1,0 +1,327 @@
+"""The on-line gradient-bound detector of Section 4.3, in EKF form.
+
+Each valid sample ``z(k+1)`` with its variance ``σ_r²(k+1)`` goes through:
+
+1. Prediction (Eqs. 6–7), once per bound: ``x̂±(k+1|k) = F±(x̂(k|k))``,
+   ``P±(k+1|k) = ∇F± P(k|k) ∇F±ᵀ`` — no process noise (footnote 3).
+2. Footnote 4: a singular bound (its line parallel to the next ray, or meeting it
+   behind the sensor) puts the gate's far side at ``range_max``; both singular opens
+   the gate to ``[range_min, range_max]``.
+3. Innovation (Eqs. 8–9): ``v = 0`` inside ``[lower, upper]`` of the two predicted
+   ranges, else the distance from z to the nearer bound.  (Eq. 9 as printed takes the
+   min of two signed differences; the distance outside the interval is what is meant.)
+4. Eq. 10: ``s = σ_r² + C P Cᵀ`` with the P of the nearer bound; Eq. 11: ``D = v²/s``.
+   ``D > gate`` notes a ``gradient`` feature at this sample, the moment it arrives.
+5. Otherwise the EKF cycle continues (step 4 of Section 4.3, not spelled out in the
+   paper): a standard update of the nearer-bound hypothesis with the measurement
+   residual ``z − C x̂(k+1|k)``, ``K = P Cᵀ s⁻¹``, ``P ← (I − K C) P``.  Neither the
+   raw z (the bounds would follow the noise) nor skipping the update when v = 0 (the
+   state would drift onto its own bounds).
+
+Start-up (footnote 2 and the restart rule): a track starts from three samples, the
+first being the one that broke the previous gate.  The state is initialised to those
+ranges with ``P = diag(σ_r²)``; a first gate at up to ±90° is accepted, as the paper
+says, and tightens on the following samples.  So that an edge inside those three
+samples is not swallowed (the far side of a trunk a few samples wide), the third
+sample is checked against the Eq. 1 plane through the first two, propagated with the
+same variances, and the gate; breaking it notes a ``gradient`` feature and restarts
+the track there.  This check is our addition, not the paper's.
+
+Invalid samples (REP 117 values, outside ``[range_min, range_max]``, variance not
+finite or ≤ 0) never raise: the first one after a valid sample gives a ``gap`` event
+and ends the track; the first valid sample after them gives a ``resume`` event and
+starts a new one.
+
+The class keeps Python floats and writes the 3×3 algebra out, using the shift
+structure of ∇F, because the per-sample step is the hot path; the vectorised
+functions of :mod:`gradedge.model` are the reference it is tested against.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gradedge.events import DetectionResult, Event
+from gradedge.model import bound_parts
+
+__all__ = ["StreamDetector", "GradientEdgeDetector", "validate_config"]
+
+_NAN = math.nan
+#: Per-sample trace where no gate existed: (D, lower, upper, d_minus, d_plus, s_minus, s_plus).
+NO_GATE = (_NAN,) * 7
+
+
+def validate_config(angle_increment, gate, range_min, range_max) -> tuple[float, float, float, float]:
+    """Check the common detector parameters; return them as floats.
+
+    Raises ``ValueError`` naming the parameter and what was expected.
+    """
+    values = {}
+    for name, value in (("angle_increment", angle_increment), ("gate", gate),
+                        ("range_min", range_min), ("range_max", range_max)):
+        try:
+            values[name] = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a number, got {value!r}") from None
+    gamma = values["angle_increment"]
+    if not (0.0 < gamma < math.pi / 6):
+        raise ValueError(f"angle_increment must be in (0, π/6) rad, got {angle_increment!r}")
+    if not (math.isfinite(values["gate"]) and values["gate"] > 0.0):
+        raise ValueError(f"gate must be a finite number > 0, got {gate!r}")
+    if math.isnan(values["range_min"]) or values["range_min"] < 0.0 or math.isinf(values["range_min"]):
+        raise ValueError(f"range_min must be a finite number >= 0, got {range_min!r}")
+    if math.isnan(values["range_max"]) or not values["range_min"] < values["range_max"]:
+        raise ValueError(f"range_max must be > range_min ({range_min!r}), got {range_max!r}")
+    return gamma, values["gate"], values["range_min"], values["range_max"]
+
+
+def _vector(name, value):
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be a 1-D array, got shape {arr.shape}")
+    return arr
+
+
+class StreamDetector:
+    """Stream plumbing shared by the detectors: sample index, validity, gaps, chunks.
+
+    Subclasses implement ``_reset_track()`` and ``_track(k, z, var) -> (event, trace)``
+    for valid samples only.
+    """
+
+    name = "stream"
+
+    def __init__(self, angle_increment, gate=9.0, range_min=0.0, range_max=math.inf):
+        self.angle_increment, self.gate, self.range_min, self.range_max = validate_config(
+            angle_increment, gate, range_min, range_max
+        )
+        self._sqrt_gate = math.sqrt(self.gate)
+        self.reset()
+
+    def config(self) -> dict:
+        """The parameters that define this detector, for saving with results."""
+        return {"detector": self.name, "angle_increment": self.angle_increment, "gate": self.gate,
+                "range_min": self.range_min, "range_max": self.range_max}
+
+    def reset(self) -> None:
+        """Forget the stream: the next sample is index 0."""
+        self._k = 0
+        self._prev_valid = False
+        self._last = (None, None)
+        self._reset_track()
+
+    @property
+    def samples_seen(self) -> int:
+        return self._k
+
+    def update(self, range, variance) -> Event | None:
+        """Take one sample (m, m²); return the event it caused, or None."""
+        return self._step(range, variance)[0]
+
+    def feed(self, ranges, variances) -> list[Event]:
+        """Take a chunk of samples, (n,) each; return the events they caused, in order."""
+        ranges, variances = _vector("ranges", ranges), _vector("variances", variances)
+        if ranges.shape != variances.shape:
+            raise ValueError(f"ranges and variances must have the same length, got {ranges.size} and {variances.size}")
+        events = []
+        step = self._step
+        for z, var in zip(ranges.tolist(), variances.tolist()):
+            event = step(z, var)[0]
+            if event is not None:
+                events.append(event)
+        return events
+
+    def _step(self, z, var):
+        try:
+            z, var = float(z), float(var)
+        except (TypeError, ValueError):
+            raise ValueError(f"range and variance must be numbers, got {z!r} and {var!r}") from None
+        k = self._k
+        self._k += 1
+        if not (self.range_min <= z <= self.range_max and 0.0 < var < math.inf):
+            # NaN fails every comparison, so this rejects it as well as ±inf.
+            event = None
+            if self._prev_valid:
+                last_k, last_z = self._last
+                event = Event(k, "gap", None, self.gate, z, last_k, last_z, None, None)
+            self._prev_valid = False
+            self._reset_track()
+            return event, NO_GATE
+        resume = None
+        if not self._prev_valid and k > 0:
+            resume = Event(k, "resume", None, self.gate, z, None, None, k, z)
+        event, trace = self._track(k, z, var)
+        self._prev_valid = True
+        self._last = (k, z)
+        return (event if event is not None else resume), trace
+
+    def _feature(self, k, z, D):
+        last_k, last_z = self._last
+        return Event(k, "gradient", D, self.gate, z, last_k, last_z, k, z)
+
+    def _reset_track(self) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _track(self, k, z, var):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def run(self, ranges, variances) -> DetectionResult:
+        """Feed a whole scan from a fresh stream and keep the per-sample traces."""
+        ranges, variances = _vector("ranges", ranges), _vector("variances", variances)
+        if ranges.shape != variances.shape:
+            raise ValueError(f"ranges and variances must have the same length, got {ranges.size} and {variances.size}")
+        self.reset()
+        n = ranges.size
+        trace = np.full((n, 7), np.nan)
+        events = []
+        step = self._step
+        for i, (z, var) in enumerate(zip(ranges.tolist(), variances.tolist())):
+            event, row = step(z, var)
+            if event is not None:
+                events.append(event)
+            if row is not NO_GATE:
+                trace[i] = row
+        indices = np.array([e.index for e in events if e.kind == "gradient"], dtype=np.int64)
+        return DetectionResult(indices, events, *(trace[:, j].copy() for j in range(7)))
+
+
+class GradientEdgeDetector(StreamDetector):
+    """On-line surface discontinuity detector of Adams (Sections 2–4), EKF form.
+
+    Parameters
+    ----------
+    angle_increment : float
+        γ, the bearing step between samples (rad), in (0, π/6).
+    gate : float
+        Threshold on D = v²/s (Eq. 11); 9.0 is the paper's 3σ.
+    range_min, range_max : float
+        Sensor limits (m).  Samples outside are invalid; singular bounds lie on them.
+
+    Use :meth:`update` per sample or :meth:`feed` per chunk; any chunking of a stream
+    gives the same events.  See the module docstring for the cycle.
+    """
+
+    name = "gradient"
+
+    def __init__(self, angle_increment, gate=9.0, range_min=0.0, range_max=math.inf):
+        super().__init__(angle_increment, gate, range_min, range_max)
+        self._c1 = math.cos(self.angle_increment)
+        self._c2 = math.cos(2.0 * self.angle_increment)
+
+    def _reset_track(self):
+        self._x = None  # x̂(k|k), a 3-tuple (m)
+        self._P = None  # P(k|k), 3×3 tuple of tuples (m²)
+        self._start = []  # (z, var) of the samples that start the next track
+
+    # -- prediction (Eqs. 6–7), one hypothesis ------------------------------------
+    def _predict(self, which, x, P):
+        """x̂±(k+1|k), P±(k+1|k), or None where the bound is singular (footnote 4)."""
+        num, den, dn, dd = bound_parts(which, x[0], x[1], x[2], self._c1, self._c2)
+        if den == 0.0:
+            return None
+        f = num / den  # Eqs. 2–3
+        if not (0.0 < f < math.inf):
+            return None
+        den2 = den * den
+        g0 = (dn[0] * den - num * dd[0]) / den2
+        g1 = (dn[1] * den - num * dd[1]) / den2
+        g2 = (dn[2] * den - num * dd[2]) / den2
+        # Eq. 7 with ∇F = [[0,1,0],[0,0,1],[g0,g1,g2]]: the old (x2, x3) block shifts
+        # up and h = P g fills the new last row and column.
+        h1 = P[1][0] * g0 + P[1][1] * g1 + P[1][2] * g2
+        h2 = P[2][0] * g0 + P[2][1] * g1 + P[2][2] * g2
+        h0 = P[0][0] * g0 + P[0][1] * g1 + P[0][2] * g2
+        q = g0 * h0 + g1 * h1 + g2 * h2
+        Pp = ((P[1][1], P[1][2], h1), (P[2][1], P[2][2], h2), (h1, h2, q))
+        return (x[1], x[2], f), Pp
+
+    def _track(self, k, z, var):
+        if self._x is None:
+            return self._start_track(k, z, var)
+        x, P = self._x, self._P
+        minus = self._predict("minus", x, P)
+        plus = self._predict("plus", x, P)
+        if minus is None and plus is None:
+            # Both singular: the gate is the sensor's whole range; carry z in.
+            self._x = (x[1], x[2], z)
+            self._P = ((P[1][1], P[1][2], 0.0), (P[2][1], P[2][2], 0.0), (0.0, 0.0, var))
+            return None, (0.0, self.range_min, self.range_max, self.range_max, self.range_max, _NAN, _NAN)
+        # The innovation variance of each bound, Eq. 10 (C P Cᵀ is the last diagonal entry).
+        s_m = var + max(minus[1][2][2], 0.0) if minus is not None else _NAN
+        s_p = var + max(plus[1][2][2], 0.0) if plus is not None else _NAN
+        d_m = minus[0][2] if minus is not None else self.range_max
+        d_p = plus[0][2] if plus is not None else self.range_max
+        if minus is None or plus is None:
+            # One singular: the gate runs from the finite bound out to range_max.
+            finite, s_f = (plus, s_p) if minus is None else (minus, s_m)
+            low_d, low_s, low_h = finite[0][2], s_f, finite
+            high_d, high_s, high_h = self.range_max, _NAN, None
+        elif d_m <= d_p:
+            low_d, low_s, low_h, high_d, high_s, high_h = d_m, s_m, minus, d_p, s_p, plus
+        else:
+            low_d, low_s, low_h, high_d, high_s, high_h = d_p, s_p, plus, d_m, s_m, minus
+        lower = low_d - self._sqrt_gate * math.sqrt(low_s)
+        upper = high_d + self._sqrt_gate * math.sqrt(high_s) if high_h is not None else self.range_max
+        # Eqs. 8–9: zero inside the interval, else the distance to the nearer bound.
+        if z < low_d:
+            v, s, nearer = low_d - z, low_s, low_h
+        elif z > high_d:
+            v, s, nearer = z - high_d, high_s, high_h
+        else:
+            v = 0.0
+            if high_h is None or z - low_d <= high_d - z:
+                s, nearer = low_s, low_h
+            else:
+                s, nearer = high_s, high_h
+        D = v * v / s  # Eq. 11
+        trace = (D, lower, upper, d_m, d_p, s_m, s_p)
+        if not math.isfinite(D) or not math.isfinite(lower):
+            # Overflow in the closed forms (absurd ranges): start afresh from z.
+            self._reset_track()
+            self._start = [(z, var)]
+            return None, NO_GATE
+        if D > self.gate:
+            self._reset_track()
+            self._start = [(z, var)]
+            return self._feature(k, z, D), trace
+        self._update(nearer, z, var)
+        return None, trace
+
+    # -- the EKF update of the nearer-bound hypothesis ---------------------------------
+    def _update(self, hypothesis, z, var):
+        (x0, x1, x2), Pp = hypothesis
+        s = var + max(Pp[2][2], 0.0)
+        k0, k1, k2 = Pp[0][2] / s, Pp[1][2] / s, Pp[2][2] / s  # K = P Cᵀ s⁻¹
+        r = z - x2  # residual z − C x̂(k+1|k)
+        self._x = (x0 + k0 * r, x1 + k1 * r, x2 + k2 * r)
+        # P ← (I − K C) P = P − K Kᵀ s, symmetric by construction.
+        K = (k0, k1, k2)
+        self._P = tuple(tuple(Pp[i][j] - K[i] * K[j] * s for j in range(3)) for i in range(3))
+
+    def _start_track(self, k, z, var):
+        start = self._start
+        if len(start) < 2:
+            start.append((z, var))
+            return None, NO_GATE
+        (z0, v0), (z1, v1) = start
+        trace = NO_GATE
+        den = 2.0 * z0 * self._c1 - z1
+        p = z0 * z1 / den if den != 0.0 else math.inf
+        if 0.0 < p < math.inf:
+            # Eq. 1 through the first two samples, its variance propagated to first order.
+            dp0 = -z1 * z1 / (den * den)
+            dp1 = 2.0 * self._c1 * z0 * z0 / (den * den)
+            s = var + dp0 * dp0 * v0 + dp1 * dp1 * v1
+            D = (z - p) ** 2 / s
+            if math.isfinite(D):
+                half = self._sqrt_gate * math.sqrt(s)
+                trace = (D, p - half, p + half, p, p, s, s)
+                if D > self.gate:
+                    self._start = [(z, var)]
+                    return self._feature(k, z, D), trace
+        self._x = (z0, z1, z)
+        self._P = ((v0, 0.0, 0.0), (0.0, v1, 0.0), (0.0, 0.0, var))
+        self._start = []
+        return None, trace

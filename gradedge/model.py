@@ -1,0 +1,138 @@
+"""The discrete-time system model of Section 4.1 and its Jacobians.
+
+State ``x(k) = (x1, x2, x3) = (d_i, d_{i+1}, d_{i+2})`` (m).  Eqs. 4–5:
+
+    x±(k+1) = F±(x(k)) = (x2, x3, f±(x1, x2, x3, γ))
+
+with f⁻ the corrected Eq. 2 and f⁺ the closed form of Eq. 3 (see
+:mod:`gradedge.geometry` for the derivation).  The observation is the newest range,
+``z(k) = C x(k) + w(k)`` with ``C = [0 0 1]`` (the printed ``[0 1 0]`` is applied to
+the shifted vector of Eq. 4, i.e. it picks the same component).
+
+The Jacobian of F± has the shift structure
+
+    ∇F = [[0, 1, 0],
+          [0, 0, 1],
+          [∂f/∂x1, ∂f/∂x2, ∂f/∂x3]].
+
+The functions here are the smooth rational maps, without the footnote-4 handling of
+singular bounds (that belongs to :func:`gradedge.geometry.range_bounds` and the
+detector): at a zero denominator they return ±inf or NaN.
+
+``bound_parts`` is the one place the derivatives are written; it is plain arithmetic
+so that the per-sample filter can call it on Python floats and the vectorised
+functions on arrays.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["C", "F_minus", "F_plus", "jacobian_minus", "jacobian_plus", "f_and_gradient", "bound_parts"]
+
+#: Observation matrix: the newest range is the third state.
+C = np.array([0.0, 0.0, 1.0])
+
+
+def bound_parts(which: str, d0, d1, d2, c1, c2):
+    """Numerator, denominator and their partial derivatives for f⁻ or f⁺.
+
+    Parameters
+    ----------
+    which : {"minus", "plus"}
+    d0, d1, d2 : float or array
+        The state (m).
+    c1, c2 : float or array
+        cos γ and cos 2γ.
+
+    Returns
+    -------
+    (num, den, (num_0, num_1, num_2), (den_0, den_1, den_2)) where ``num_j`` is
+    ∂num/∂d_j.  Then f = num/den and ∂f/∂d_j = (num_j den − num den_j) / den².
+    """
+    # N⁻' = 2 d0 c1 − d1 and D⁻ = d0 (1 + 2 c2) − 2 d1 c1 appear in both bounds.
+    n_m = 2.0 * d0 * c1 - d1
+    k = 1.0 + 2.0 * c2
+    D_m = d0 * k - 2.0 * d1 * c1
+    if which == "minus":
+        # Eq. 2 (corrected): f⁻ = d2 N⁻' / D⁻.
+        num = d2 * n_m
+        return num, D_m, (2.0 * c1 * d2, -d2, n_m), (k, -2.0 * c1, 0.0 * d2)
+    if which != "plus":
+        raise ValueError(f"which must be 'minus' or 'plus', got {which!r}")
+    # Eq. 3 closed form: f⁺ = d2 M / G, M = 2 L d1 − Q N⁻', G = 2 L (2 d1 c1 − d2) − Q D⁻.
+    L = d0 * d0 + d1 * d1 - 2.0 * d0 * d1 * c1
+    L0, L1 = 2.0 * d0 - 2.0 * d1 * c1, 2.0 * d1 - 2.0 * d0 * c1
+    Q = c1 * d0 * d1 + c1 * d1 * d2 - d1 * d1 - c2 * d0 * d2
+    Q0, Q1, Q2 = c1 * d1 - c2 * d2, c1 * d0 + c1 * d2 - 2.0 * d1, c1 * d1 - c2 * d0
+    M = 2.0 * L * d1 - Q * n_m
+    M0 = 2.0 * L0 * d1 - Q0 * n_m - Q * 2.0 * c1
+    M1 = 2.0 * L1 * d1 + 2.0 * L - Q1 * n_m + Q
+    M2 = -Q2 * n_m
+    e = 2.0 * d1 * c1 - d2
+    G = 2.0 * L * e - Q * D_m
+    G0 = 2.0 * L0 * e - Q0 * D_m - Q * k
+    G1 = 2.0 * L1 * e + 4.0 * L * c1 - Q1 * D_m + 2.0 * Q * c1
+    G2 = -2.0 * L - Q2 * D_m
+    return d2 * M, G, (d2 * M0, d2 * M1, M + d2 * M2), (G0, G1, G2)
+
+
+def f_and_gradient(which: str, x, gamma):
+    """f± and its gradient (∂f/∂x1, ∂f/∂x2, ∂f/∂x3), vectorised.
+
+    Parameters
+    ----------
+    which : {"minus", "plus"}
+    x : (..., 3) float
+        States (m).
+    gamma : float
+        Angular increment (rad).
+
+    Returns
+    -------
+    f : (...,) float, grad : (..., 3) float
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if x.shape[-1:] != (3,):
+        raise ValueError(f"x must have a last axis of length 3, got shape {x.shape}")
+    c1, c2 = np.cos(gamma), np.cos(2.0 * gamma)
+    num, den, dn, dd = bound_parts(which, x[..., 0], x[..., 1], x[..., 2], c1, c2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = num / den
+        grad = np.stack([(dn[j] * den - num * dd[j]) / (den * den) for j in range(3)], axis=-1)
+    return f, grad
+
+
+def _F(which, x, gamma):
+    x = np.asarray(x, dtype=np.float64)
+    f, _ = f_and_gradient(which, x, gamma)
+    return np.concatenate([x[..., 1:], f[..., None]], axis=-1)
+
+
+def _jacobian(which, x, gamma):
+    _, grad = f_and_gradient(which, x, gamma)
+    J = np.zeros(grad.shape[:-1] + (3, 3))
+    J[..., 0, 1] = 1.0
+    J[..., 1, 2] = 1.0
+    J[..., 2, :] = grad
+    return J
+
+
+def F_minus(x, gamma):
+    """Eqs. 4–5 with f⁻: (..., 3) states → (..., 3) predicted states."""
+    return _F("minus", x, gamma)
+
+
+def F_plus(x, gamma):
+    """Eqs. 4–5 with f⁺: (..., 3) states → (..., 3) predicted states."""
+    return _F("plus", x, gamma)
+
+
+def jacobian_minus(x, gamma):
+    """∇F⁻ (Eq. 7): (..., 3) states → (..., 3, 3) Jacobians."""
+    return _jacobian("minus", x, gamma)
+
+
+def jacobian_plus(x, gamma):
+    """∇F⁺ (Eq. 7): (..., 3) states → (..., 3, 3) Jacobians."""
+    return _jacobian("plus", x, gamma)

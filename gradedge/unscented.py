@@ -1,0 +1,51 @@
+"""The distribution approximation filter (DAF) of ref. [11] for the same bounds.
+
+Julier, Uhlmann and Durrant-Whyte's unscented transform replaces the Jacobians of
+Eq. 7: the 2n + 1 = 7 sigma points ``x̂ ± columns of sqrt((n + κ) P)`` (and x̂
+itself) go through F± and the predicted mean and covariance are their weighted
+moments, with n + κ = 3 as the paper recommends for Gaussians (so κ = 0 here and
+the centre point has weight 0).  Everything else — the gate, footnote 4, the EKF-form
+update of the nearer bound — is that of :class:`~gradedge.detector.GradientEdgeDetector`.
+
+If any sigma point meets a singular bound the whole bound is singular: the spread of
+the state straddles the pole, so no finite bound is supported.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gradedge.detector import GradientEdgeDetector
+from gradedge.model import bound_parts
+
+__all__ = ["UnscentedGradientDetector"]
+
+
+class UnscentedGradientDetector(GradientEdgeDetector):
+    """Gradient-bound detector with unscented (sigma-point) prediction."""
+
+    name = "unscented"
+    kappa = 0.0
+
+    def _predict(self, which, x, P):
+        n = 3
+        P = np.array(P)
+        # A symmetric square root that tolerates the rank-deficient P of long tracks.
+        w, V = np.linalg.eigh(0.5 * (P + P.T))
+        root = V * np.sqrt(np.clip(w, 0.0, None) * (n + self.kappa))
+        chi = np.vstack([x, x + root.T, x - root.T])  # (7, 3)
+        num, den, _, _ = bound_parts(which, chi[:, 0], chi[:, 1], chi[:, 2], self._c1, self._c2)
+        if np.any(den == 0.0):
+            return None
+        f = num / den
+        if not np.all((f > 0.0) & np.isfinite(f)):
+            return None
+        weights = np.full(2 * n + 1, 0.5 / (n + self.kappa))
+        weights[0] = self.kappa / (n + self.kappa)
+        Y = np.column_stack([chi[:, 1], chi[:, 2], f])
+        mean = weights @ Y
+        dev = Y - mean
+        Pp = (dev * weights[:, None]).T @ dev
+        return tuple(mean.tolist()), tuple(tuple(row) for row in Pp.tolist())
