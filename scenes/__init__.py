@@ -1,1 +1,30 @@
-"""Scenes: trimesh-built worlds described in TOML scene files."""
+"""Scenes: trimesh-built worlds described in TOML scene files.
+
+>>> import scenes
+>>> scenes.available()                      # doctest: +SKIP
+['built_up', 'cliff', 'paper_outdoor', 'small', 'trees', 'wall']
+>>> scene = scenes.load("paper_outdoor")    # or a path to a .toml file
+>>> scene.objects[0].mesh, scene.poses, scene.truth.points   # doctest: +SKIP
+
+Layering: ``scenes`` depends on numpy and trimesh only; ``sim`` builds on it and
+``gradedge`` never imports it.  The file format is documented in
+:mod:`scenes.loader`, the object kinds and their parameters in
+:mod:`scenes.builders`.
+"""
+
+from scenes.builders import KINDS
+from scenes.loader import available, from_dict, load, loads, scene_path
+from scenes.model import Scene, SceneError, SceneObject, SceneTruth
+
+__all__ = [
+    "KINDS",
+    "Scene",
+    "SceneError",
+    "SceneObject",
+    "SceneTruth",
+    "available",
+    "from_dict",
+    "load",
+    "loads",
+    "scene_path",
+]

@@ -1,0 +1,444 @@
+"""Object kinds: their parameters (typed, with defaults and bounds) and mesh builders.
+
+Every builder works in the object's local frame (x along the object, y to its
+front, z up, metres) and returns the mesh, the object's view-independent
+discontinuities in the scan plane (local x, y), and free-form ``info`` (exact
+polygons, trunk centres, ...) that tests and the per-scan truth can use.
+
+Kinds and their class labels
+----------------------------
+``brick_wall`` ("wall")
+    A wall along a polyline ``path`` (or a straight ``length`` along +x), with
+    optional V-shaped mortar grooves (``relief`` deep, ``joint`` wide) on its front
+    (left-of-path) face, in staggered ``courses`` or as continuous vertical grooves
+    (``courses = false``).  A groove turns the surface normal by
+    ``atan(2 relief / joint)`` (26.6° by default when ``relief`` > 0).  Truth: its
+    end corners ("end") and the plan corners at path vertices ("corner").
+``rock_face`` ("rock")
+    A strip ``length`` × ``height`` whose front (+y) is displaced by seeded fractal
+    value noise of ``amplitude`` (m); back flat at y = -``thickness``.  Truth: the
+    four plan corners of its ends at the scan height ("end").
+``tree_cluster`` ("tree")
+    ``count`` seeded trunks in a disc of radius ``spread``, each a vertical prism
+    over an irregular polygon: mean radius uniform in [radius_min, radius_max],
+    radius varying around it by ±``irregularity`` (a fraction) with harmonics 2–5.
+    No view-independent truth: a trunk's silhouette moves with the sensor.
+``trunk`` ("tree")
+    One such trunk centred at the origin (``irregularity`` 0 gives a regular
+    polygon inscribed in a circle of ``radius``).
+``enclosure`` ("enclosure")
+    A ring wall of centre-line ``radius``, with an ``opening`` (m of arc, 0 =
+    closed) centred on bearing ``opening_deg`` of the local frame.  Truth: the four
+    plan corners of the opening ("opening").
+``block`` ("building")
+    A box ``length`` (x) × ``width`` (y) × ``height`` centred on the origin.  Truth:
+    its four plan corners ("corner").
+``car`` ("car")
+    A box with chamfered plan corners (``chamfer`` m).  Truth: its plan vertices
+    ("corner").
+``post`` ("post")
+    A thin faceted pole.  Truth: its centre ("post", with its radius as extra
+    matching tolerance).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from scenes import geometry as g
+
+__all__ = ["Param", "Kind", "KINDS", "Built", "BuildContext", "BuildError"]
+
+REQUIRED = object()
+
+
+class BuildError(ValueError):
+    """A parameter combination a builder cannot honour; ``key`` names the parameter."""
+
+    def __init__(self, key: str, message: str):
+        super().__init__(message)
+        self.key = key
+
+
+@dataclass(frozen=True)
+class Param:
+    """One builder parameter.
+
+    ``type`` is one of "float", "int", "bool", "points" (a list of [x, y] pairs);
+    ``lo`` is a lower bound (inclusive unless ``lo_open``); ``hi`` an upper bound.
+    """
+
+    type: str
+    default: Any = REQUIRED
+    lo: float | None = None
+    lo_open: bool = False
+    hi: float | None = None
+    hi_open: bool = False
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class BuildContext:
+    """Scene-wide settings a builder needs: ``max_edge`` (m), ``scan_height`` (m)."""
+
+    max_edge: float
+    scan_height: float
+
+
+@dataclass
+class Built:
+    """A builder's output in the local frame.
+
+    vertices (n, 3) float, faces (m, 3) int, truth: list of (x, y, kind, radius),
+    info: free-form dict.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    truth: list = field(default_factory=list)
+    info: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Kind:
+    name: str
+    label: str
+    params: dict
+    build: Callable[[dict, np.random.Generator, BuildContext], Built]
+    doc: str = ""
+
+
+def _pos(default, doc=""):
+    return Param("float", default, lo=0.0, lo_open=True, doc=doc)
+
+
+def _nonneg(default, doc=""):
+    return Param("float", default, lo=0.0, doc=doc)
+
+
+# --------------------------------------------------------------------------- walls
+
+
+def _groove_samples(length: float, period: float, joint: float, offsets: list[float]) -> np.ndarray:
+    """Groove vertices (centre and both shoulders) along [0, length] for each row offset."""
+    out = []
+    for off in offsets:
+        c = np.arange(off, length + period, period)
+        out.extend([c - joint / 2, c, c + joint / 2])
+    return np.concatenate(out) if out else np.empty(0)
+
+
+def _relief(u: np.ndarray, z: np.ndarray, length: float, height: float, p: dict) -> np.ndarray:
+    """(len(u), len(z)) float: inward displacement (m) of a brick face's grid points.
+
+    Vertical joints (centres every brick_length + joint, staggered by half a brick
+    on odd rows) and horizontal joints (every brick_height + joint) are V grooves of
+    depth ``relief`` and width ``joint``.  Zero on the face's border so that the caps
+    meet the face exactly.
+    """
+    relief, joint = p["relief"], p["joint"]
+    period = p["brick_length"] + joint
+    pitch = p["brick_height"] + joint
+    half = joint / 2.0
+    U, Z = np.meshgrid(u, z, indexing="ij")
+    if not p["courses"]:  # continuous vertical grooves only: no rows to resolve in z
+        du = np.abs((U + period / 2.0) % period - period / 2.0)
+        d = relief * np.clip(1.0 - du / half, 0.0, 1.0)
+        d[0, :] = d[-1, :] = 0.0
+        d[:, 0] = d[:, -1] = 0.0
+        return d
+    # a point exactly on a horizontal joint centre belongs to the joint itself;
+    # otherwise its row is the one whose brick band contains it
+    row = np.floor(Z / pitch + 0.5 - 1e-12).astype(int)  # nearest horizontal joint index
+    dz = np.abs(Z - row * pitch)
+    brick_row = np.floor(Z / pitch).astype(int)
+    off = np.where(brick_row % 2 == 0, 0.0, period / 2.0)
+    du = np.abs((U - off + period / 2.0) % period - period / 2.0)
+    tri = lambda d: np.clip(1.0 - d / half, 0.0, 1.0)  # noqa: E731 - V profile
+    d = relief * np.maximum(tri(du), tri(dz))
+    d[0, :] = d[-1, :] = 0.0
+    d[:, 0] = d[:, -1] = 0.0
+    return d
+
+
+def _build_wall(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
+    if (p["path"] is None) == (p["length"] is None):
+        raise BuildError("path", "give exactly one of 'path' and 'length'")
+    if p["path"] is not None:
+        path = np.asarray(p["path"], dtype=np.float64)
+    else:
+        path = np.array([[0.0, 0.0], [p["length"], 0.0]])
+    closed = p["closed"]
+    if closed and len(path) < 3:
+        raise BuildError("path", "a closed wall needs at least 3 points")
+    seg = np.diff(np.vstack((path, path[:1])) if closed else path, axis=0)
+    seglen = np.linalg.norm(seg, axis=1)
+    if np.any(seglen <= p["thickness"]):
+        raise BuildError("path", f"every segment must be longer than the thickness {p['thickness']} m")
+    tdir = seg / seglen[:, None]
+    nxt = np.roll(tdir, -1, axis=0)
+    turn = np.einsum("ij,ij->i", tdir, nxt)[: len(tdir) if closed else len(tdir) - 1]
+    if len(turn):
+        if np.any(turn < -0.9):  # a mitre this sharp would reach far beyond the wall
+            raise BuildError("path", "path turns back on itself (turn > ~155°)")
+    left, right = g.mitre_offsets(path, p["thickness"] / 2.0, closed)
+    H, e = p["height"], ctx.max_edge
+    nseg = len(seg)
+    parts = []
+    for s in range(nseg):
+        a, b = s, (s + 1) % len(path)
+        La, Lb, Ra, Rb = left[a], left[b], right[a], right[b]
+        len_L = float(np.linalg.norm(Lb - La))
+        extra_u = extra_z = None
+        if p["relief"] > 0.0:
+            period = p["brick_length"] + p["joint"]
+            extra_u = _groove_samples(len_L, period, p["joint"], [0.0, period / 2.0] if p["courses"] else [0.0])
+            if p["courses"]:
+                pitch = p["brick_height"] + p["joint"]
+                rows = np.arange(0.0, H + pitch, pitch)
+                extra_z = np.concatenate((rows - p["joint"] / 2, rows, rows + p["joint"] / 2))
+        len_R = float(np.linalg.norm(Rb - Ra))
+        # u is measured along the front; a mitred back face is longer, so step finer
+        u = g.even_samples(0.0, len_L, e * min(1.0, len_L / len_R), extra_u)
+        z = g.even_samples(0.0, H, e, extra_z)
+        frac = u / len_L
+        Lxy = La + (Lb - La) * frac[:, None]
+        Rxy = Ra + (Rb - Ra) * frac[:, None]
+        Lg = np.empty((len(u), len(z), 3))
+        Rg = np.empty_like(Lg)
+        Lg[..., :2], Rg[..., :2] = Lxy[:, None, :], Rxy[:, None, :]
+        Lg[..., 2] = Rg[..., 2] = z[None, :]
+        if p["relief"] > 0.0:
+            inward = -np.array([-tdir[s, 1], tdir[s, 0]])  # towards the back face
+            Lg[..., :2] += _relief(u, z, len_L, H, p)[..., None] * inward
+        # no caps inside a corner: the next segment continues from the mitre
+        caps = (not closed and s == 0, not closed and s == nseg - 1)
+        parts.append(g.ribbon_mesh(Lg, Rg, e, closed=False, caps=caps))
+    V, F = g.concat(parts)
+    truth = []
+    if not closed:
+        for i in (0, len(path) - 1):
+            truth.append((*left[i], "end", 0.0))
+            truth.append((*right[i], "end", 0.0))
+    inner = range(len(path)) if closed else range(1, len(path) - 1)
+    for i in inner:
+        truth.append((*left[i], "corner", 0.0))
+        truth.append((*right[i], "corner", 0.0))
+    return Built(V, F, truth, {"left": left, "right": right, "path": path, "closed": closed})
+
+
+# --------------------------------------------------------------------------- rock
+
+
+def _build_rock(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
+    Lx, H, T, e = p["length"], p["height"], p["thickness"], ctx.max_edge
+    res = min(p["resolution"], e)
+    u = g.even_samples(0.0, Lx, res)
+    z = g.even_samples(0.0, H, res)
+    d = p["amplitude"] * g.fractal_field(rng, u, z, p["wavelength"], p["roughness"], p["octaves"])
+    Lg = np.empty((len(u), len(z), 3))
+    Lg[..., 0] = u[:, None]
+    Lg[..., 1] = d
+    Lg[..., 2] = z[None, :]
+    Rg = Lg.copy()
+    Rg[..., 1] = -T
+    V, F = g.ribbon_mesh(Lg, Rg, e, closed=False)
+    h = ctx.scan_height
+    truth = []
+    if 0.0 <= h <= H:
+        for col, x in ((0, 0.0), (-1, Lx)):
+            yf = float(np.interp(h, z, d[col]))  # the end cap's front edge is linear in z
+            truth.append((x, yf, "end", 0.0))
+            truth.append((x, -T, "end", 0.0))
+    return Built(V, F, truth, {"u": u, "z": z, "displacement": d})
+
+
+# --------------------------------------------------------------------------- trees
+
+
+def _trunk_polygon(rng: np.random.Generator, r0: float, irregularity: float, facets: int) -> np.ndarray:
+    """(facets, 2) float: CCW polygon of a trunk centred on the origin."""
+    theta = np.arange(facets) * (2.0 * math.pi / facets)
+    if irregularity > 0.0:
+        f = np.zeros(facets)
+        for h in range(2, 6):
+            a, ph = rng.normal() / h, rng.uniform(0.0, 2.0 * math.pi)
+            f += a * np.cos(h * theta + ph)
+        f /= max(np.max(np.abs(f)), 1e-12)
+        r = r0 * (1.0 + irregularity * f)
+    else:
+        r = np.full(facets, r0)
+    return np.column_stack((r * np.cos(theta), r * np.sin(theta)))
+
+
+def _trunk_mesh(poly: np.ndarray, centre, height: float, e: float):
+    V, F = g.prism_mesh(poly, height, e, subdivide=False)
+    V = V.copy()
+    V[:, 0] += centre[0]
+    V[:, 1] += centre[1]
+    return V, F
+
+
+def _build_trunk(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
+    poly = _trunk_polygon(rng, p["radius"], p["irregularity"], p["facets"])
+    V, F = _trunk_mesh(poly, (0.0, 0.0), p["height"], ctx.max_edge)
+    return Built(V, F, [], {"centres": np.zeros((1, 2)), "radii": np.array([p["radius"]]), "polygons": [poly]})
+
+
+def _build_trees(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
+    if p["radius_max"] < p["radius_min"]:
+        raise BuildError("radius_max", f"must be >= radius_min ({p['radius_min']})")
+    centres, radii, polys, parts = [], [], [], []
+    attempts = 0
+    while len(centres) < p["count"]:
+        attempts += 1
+        if attempts > 2000 * p["count"]:
+            raise BuildError("count", f"cannot place {p['count']} trunks {p['min_gap']} m apart within spread {p['spread']} m")
+        r0 = rng.uniform(p["radius_min"], p["radius_max"])
+        rho, phi = p["spread"] * math.sqrt(rng.random()), rng.uniform(0.0, 2.0 * math.pi)
+        c = np.array([rho * math.cos(phi), rho * math.sin(phi)])
+        rmax = r0 * (1.0 + p["irregularity"])
+        if all(np.linalg.norm(c - c2) > rmax + r2 * (1.0 + p["irregularity"]) + p["min_gap"] for c2, r2 in zip(centres, radii)):
+            centres.append(c)
+            radii.append(r0)
+    for c, r0 in zip(centres, radii):
+        poly = _trunk_polygon(rng, r0, p["irregularity"], p["facets"])
+        polys.append(poly + c)  # in the object frame, like the centres
+        parts.append(_trunk_mesh(poly, c, p["height"], ctx.max_edge))
+    V, F = g.concat(parts)
+    return Built(V, F, [], {"centres": np.array(centres), "radii": np.array(radii), "polygons": polys})
+
+
+# --------------------------------------------------------------------------- enclosure
+
+
+def _build_enclosure(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
+    R, T, H, e = p["radius"], p["thickness"], p["height"], ctx.max_edge
+    if T >= R:
+        raise BuildError("thickness", f"must be smaller than the radius {R} m")
+    gap = p["opening"] / R  # opening as an angle on the centre line
+    if gap >= 2.0 * math.pi - 0.1:
+        raise BuildError("opening", f"must be shorter than the circumference {2 * math.pi * R:.3f} m")
+    closed = gap == 0.0
+    c0 = math.radians(p["opening_deg"])
+    start, span = c0 + gap / 2.0, 2.0 * math.pi - gap
+    Ro, Ri = R + T / 2.0, R - T / 2.0
+    n = max(8, int(math.ceil(Ro * span / e - 1e-9)))
+    ang = start + span * np.arange(n + 1) / n
+    if closed:
+        ang[-1] = ang[0] + 2.0 * math.pi
+    z = g.even_samples(0.0, H, e)
+    # front = the inner face (the side the ring's centre is on): left of a CCW path
+    Lg = np.empty((n + 1, len(z), 3))
+    Rg = np.empty_like(Lg)
+    for G, rad in ((Lg, Ri), (Rg, Ro)):
+        G[..., 0] = (rad * np.cos(ang))[:, None]
+        G[..., 1] = (rad * np.sin(ang))[:, None]
+        G[..., 2] = z[None, :]
+    if closed:  # identical seam coordinates so the ring is watertight
+        Lg[-1], Rg[-1] = Lg[0], Rg[0]
+    V, F = g.ribbon_mesh(Lg, Rg, e, closed=closed)
+    truth = []
+    if not closed:
+        for a in (ang[0], ang[-1]):
+            truth.append((Ri * math.cos(a), Ri * math.sin(a), "opening", 0.0))
+            truth.append((Ro * math.cos(a), Ro * math.sin(a), "opening", 0.0))
+    return Built(V, F, truth, {"inner_radius": Ri, "outer_radius": Ro, "facets": n})
+
+
+# --------------------------------------------------------------------------- built-up pieces
+
+
+def _build_block(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
+    a, b = p["length"] / 2.0, p["width"] / 2.0
+    poly = np.array([[-a, -b], [a, -b], [a, b], [-a, b]])
+    V, F = g.prism_mesh(poly, p["height"], ctx.max_edge)
+    return Built(V, F, [(x, y, "corner", 0.0) for x, y in poly], {"polygon": poly})
+
+
+def _build_car(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
+    a, b, c = p["length"] / 2.0, p["width"] / 2.0, p["chamfer"]
+    if c >= min(a, b):
+        raise BuildError("chamfer", f"must be smaller than half the width and length ({min(a, b)} m)")
+    if c > 0.0:
+        poly = np.array([[-a + c, -b], [a - c, -b], [a, -b + c], [a, b - c], [a - c, b], [-a + c, b], [-a, b - c], [-a, -b + c]])
+    else:
+        poly = np.array([[-a, -b], [a, -b], [a, b], [-a, b]])
+    V, F = g.prism_mesh(poly, p["height"], ctx.max_edge)
+    return Built(V, F, [(x, y, "corner", 0.0) for x, y in poly], {"polygon": poly})
+
+
+def _build_post(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
+    poly = _trunk_polygon(rng, p["radius"], 0.0, p["facets"])
+    V, F = g.prism_mesh(poly, p["height"], ctx.max_edge, subdivide=False)
+    return Built(V, F, [(0.0, 0.0, "post", p["radius"])], {"polygon": poly})
+
+
+KINDS: dict[str, Kind] = {
+    "brick_wall": Kind("brick_wall", "wall", {
+        "path": Param("points", None, doc="centre line [[x, y], ...] (m), local frame"),
+        "length": Param("float", None, lo=0.0, lo_open=True, doc="straight wall along +x (m), instead of path"),
+        "closed": Param("bool", False, doc="join the path's last point to its first"),
+        "thickness": _pos(0.3, "m"),
+        "height": _pos(2.5, "m"),
+        "relief": _nonneg(0.0, "depth of the mortar grooves on the front face (m)"),
+        "joint": _pos(0.02, "width of a mortar groove (m)"),
+        "brick_length": _pos(0.215, "m"),
+        "brick_height": _pos(0.065, "m"),
+        "courses": Param("bool", True, doc="staggered courses with horizontal joints; false: continuous vertical "
+                         "grooves (the same profile in a horizontal scan, ~10x fewer triangles)"),
+    }, _build_wall),
+    "rock_face": Kind("rock_face", "rock", {
+        "length": _pos(20.0, "m"),
+        "height": _pos(4.0, "m"),
+        "thickness": _pos(1.0, "base thickness behind the front (m)"),
+        "amplitude": _nonneg(0.6, "peak-to-peak front displacement (m)"),
+        "wavelength": _pos(4.0, "largest bump size (m)"),
+        "roughness": Param("float", 0.55, lo=0.0, lo_open=True, hi=1.0, doc="weight ratio between octaves"),
+        "octaves": Param("int", 5, lo=1, hi=12),
+        "resolution": _pos(0.1, "grid spacing of the front (m)"),
+    }, _build_rock),
+    "tree_cluster": Kind("tree_cluster", "tree", {
+        "count": Param("int", 10, lo=1),
+        "spread": _nonneg(4.0, "radius of the disc the trunk centres lie in (m)"),
+        "radius_min": _pos(0.1, "m"),
+        "radius_max": _pos(0.5, "m"),
+        "irregularity": Param("float", 0.15, lo=0.0, hi=0.5, hi_open=True, doc="fraction of the mean radius"),
+        "facets": Param("int", 64, lo=8),
+        "height": _pos(5.0, "m"),
+        "min_gap": _nonneg(0.4, "clear space between trunks (m)"),
+    }, _build_trees),
+    "trunk": Kind("trunk", "tree", {
+        "radius": _pos(0.3, "m"),
+        "irregularity": Param("float", 0.0, lo=0.0, hi=0.5, hi_open=True),
+        "facets": Param("int", 64, lo=8),
+        "height": _pos(5.0, "m"),
+    }, _build_trunk),
+    "enclosure": Kind("enclosure", "enclosure", {
+        "radius": _pos(10.0, "centre-line radius (m)"),
+        "thickness": _pos(0.3, "m"),
+        "height": _pos(3.0, "m"),
+        "opening": _nonneg(3.0, "arc length of the opening on the centre line (m); 0 closed"),
+        "opening_deg": Param("float", 0.0, doc="bearing of the opening's middle, local frame (deg)"),
+    }, _build_enclosure),
+    "block": Kind("block", "building", {
+        "length": _pos(10.0, "m, along local x"),
+        "width": _pos(6.0, "m, along local y"),
+        "height": _pos(6.0, "m"),
+    }, _build_block),
+    "car": Kind("car", "car", {
+        "length": _pos(4.3, "m"),
+        "width": _pos(1.8, "m"),
+        "height": _pos(1.5, "m"),
+        "chamfer": _nonneg(0.3, "corner cut (m)"),
+    }, _build_car),
+    "post": Kind("post", "post", {
+        "radius": _pos(0.08, "m"),
+        "height": _pos(2.5, "m"),
+        "facets": Param("int", 16, lo=6),
+    }, _build_post),
+}

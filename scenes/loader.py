@@ -1,0 +1,281 @@
+"""Scene files: TOML → validated spec → built :class:`Scene`.
+
+File format
+-----------
+::
+
+    [scene]
+    name = "paper_outdoor"          # required, str
+    description = "..."             # optional, str
+    scan_height = 0.5               # optional, m (> 0): height of the truth plane
+    max_edge = 0.25                 # optional, m (> 0): tessellation size
+    poses = [[23.0, 15.0, 0.0], ...]   # required: [x (m), y (m), heading (deg)]
+
+    [[objects]]
+    name = "D"                      # required, unique
+    kind = "brick_wall"             # required, one of scenes.builders.KINDS
+    pose = { x = 0.0, y = 0.0, yaw_deg = 0.0 }   # required x, y; yaw_deg optional (0)
+    seed = 4                        # optional int >= 0 (0)
+    reflectance = 0.5               # optional, in (0, 1] (0.5)
+    [objects.params]                # optional; per-kind keys, see scenes.builders
+    path = [[0, 14], [0, 0], [22, 0]]
+
+Angles are degrees in files and radians in :class:`Scene`.  All validation is
+done here, before any mesh is built; a bad file raises :class:`SceneError` naming
+the file, the table and the key, and nothing is returned half-built.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from scenes.builders import KINDS, REQUIRED, BuildContext, BuildError, Param
+from scenes.model import Scene, SceneError, SceneObject, SceneTruth
+
+__all__ = ["load", "loads", "from_dict", "available", "scene_path"]
+
+_SCENE_KEYS = ("name", "description", "scan_height", "max_edge", "poses")
+_OBJECT_KEYS = {"name", "kind", "pose", "params", "seed", "reflectance"}
+_POINT_INFO = ("centres", "polygons", "polygon", "left", "right", "path")
+
+
+def _package_dir() -> Path:
+    return Path(str(resources.files("scenes")))
+
+
+def available() -> list[str]:
+    """Names of the scenes shipped in the package, sorted."""
+    return sorted(p.stem for p in _package_dir().glob("*.toml"))
+
+
+def scene_path(name_or_path: str | Path) -> Path:
+    """The file a name or path refers to; :class:`SceneError` for an unknown name."""
+    s = str(name_or_path)
+    if isinstance(name_or_path, Path) or s.endswith(".toml") or "/" in s or "\\" in s:
+        p = Path(s)
+        if not p.is_file():
+            raise SceneError("no such scene file", file=s)
+        return p
+    p = _package_dir() / f"{s}.toml"
+    if not p.is_file():
+        raise SceneError(f"unknown scene {s!r}; available: {', '.join(available())}")
+    return p
+
+
+def load(name_or_path: str | Path) -> Scene:
+    """Load a shipped scene by name (``scenes.available()``) or a TOML file by path."""
+    p = scene_path(name_or_path)
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"invalid TOML: {exc}", file=str(p)) from None
+    return from_dict(data, source=str(p))
+
+
+def loads(text: str, source: str = "<string>") -> Scene:
+    """Load a scene from TOML text."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"invalid TOML: {exc}", file=source) from None
+    return from_dict(data, source=source)
+
+
+# --------------------------------------------------------------------------- checking
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check_float(v: Any, err) -> float:
+    if not _is_number(v):
+        raise err(f"must be a number, got {type(v).__name__} {v!r}")
+    f = float(v)
+    if not math.isfinite(f):
+        raise err(f"must be finite, got {v!r}")
+    return f
+
+
+def _check_param(spec: Param, v: Any, err) -> Any:
+    if spec.type == "float":
+        v = _check_float(v, err)
+    elif spec.type == "int":
+        if not isinstance(v, int) or isinstance(v, bool):
+            raise err(f"must be an integer, got {type(v).__name__} {v!r}")
+    elif spec.type == "bool":
+        if not isinstance(v, bool):
+            raise err(f"must be true or false, got {type(v).__name__} {v!r}")
+        return v
+    elif spec.type == "points":
+        if not isinstance(v, list) or len(v) < 2:
+            raise err("must be a list of at least two [x, y] points")
+        pts = []
+        for i, q in enumerate(v):
+            if not (isinstance(q, list) and len(q) == 2 and all(_is_number(c) for c in q)):
+                raise err(f"point {i} must be [x, y] numbers, got {q!r}")
+            pts.append([float(q[0]), float(q[1])])
+        return pts
+    if spec.lo is not None and (v <= spec.lo if spec.lo_open else v < spec.lo):
+        raise err(f"must be {'>' if spec.lo_open else '>='} {spec.lo}, got {v!r}")
+    if spec.hi is not None and (v >= spec.hi if spec.hi_open else v > spec.hi):
+        raise err(f"must be {'<' if spec.hi_open else '<='} {spec.hi}, got {v!r}")
+    return v
+
+
+def _errfn(file: str, table: str, key: str | None = None):
+    return lambda msg: SceneError(msg, file=file, table=table, key=key)
+
+
+def _validate(data: dict, file: str) -> dict:
+    """Check every key and type; return a plain, fully-resolved spec."""
+    for k in data:
+        if k not in ("scene", "objects"):
+            raise _errfn(file, "(top level)", k)("unknown key; expected [scene] and [[objects]]")
+    sc = data.get("scene")
+    if not isinstance(sc, dict):
+        raise _errfn(file, "[scene]")("missing table")
+    for k in sc:
+        if k not in _SCENE_KEYS:
+            raise _errfn(file, "[scene]", k)(f"unknown key; expected one of {', '.join(_SCENE_KEYS)}")
+    if "name" not in sc:
+        raise _errfn(file, "[scene]", "name")("missing key")
+    for k in ("name", "description"):
+        if k in sc and not isinstance(sc[k], str):
+            raise _errfn(file, "[scene]", k)(f"must be a string, got {sc[k]!r}")
+    settings = {}
+    for k, default in (("scan_height", 0.5), ("max_edge", 0.25)):
+        v = _check_float(sc.get(k, default), _errfn(file, "[scene]", k))
+        if v <= 0.0:
+            raise _errfn(file, "[scene]", k)(f"must be > 0, got {v!r}")
+        settings[k] = v
+
+    poses_raw = sc.get("poses")
+    if poses_raw is None:
+        raise _errfn(file, "[scene]", "poses")("missing key: a list of [x, y, heading_deg]")
+    if not isinstance(poses_raw, list) or not poses_raw:
+        raise _errfn(file, "[scene]", "poses")("must be a non-empty list of [x, y, heading_deg]")
+    poses = []
+    for i, q in enumerate(poses_raw):
+        err = _errfn(file, "[scene]", f"poses[{i}]")
+        if not (isinstance(q, list) and len(q) == 3):
+            raise err(f"must be [x, y, heading_deg], got {q!r}")
+        x, y, h = (_check_float(c, err) for c in q)
+        poses.append((x, y, math.radians(h)))
+
+    objs_raw = data.get("objects")
+    if not isinstance(objs_raw, list) or not objs_raw:
+        raise _errfn(file, "[[objects]]")("missing: at least one [[objects]] table")
+    objects, names = [], set()
+    for i, o in enumerate(objs_raw):
+        table = f"objects[{i}]"
+        if not isinstance(o, dict):
+            raise _errfn(file, table)("must be a table")
+        if isinstance(o.get("name"), str):
+            table = f"objects[{i}] ({o['name']!r})"
+        for k in o:
+            if k not in _OBJECT_KEYS:
+                raise _errfn(file, table, k)(f"unknown key; expected one of {', '.join(sorted(_OBJECT_KEYS))}")
+        for k in ("name", "kind", "pose"):
+            if k not in o:
+                raise _errfn(file, table, k)("missing key")
+        if not isinstance(o["name"], str) or not o["name"]:
+            raise _errfn(file, table, "name")(f"must be a non-empty string, got {o['name']!r}")
+        if o["name"] in names:
+            raise _errfn(file, table, "name")("duplicate object name")
+        names.add(o["name"])
+        kind = o["kind"]
+        if kind not in KINDS:
+            raise _errfn(file, table, "kind")(f"unknown kind {kind!r}; expected one of {', '.join(KINDS)}")
+        pose = o["pose"]
+        if not isinstance(pose, dict):
+            raise _errfn(file, table, "pose")("must be a table {x, y, yaw_deg}")
+        for k in pose:
+            if k not in ("x", "y", "yaw_deg"):
+                raise _errfn(file, table, f"pose.{k}")("unknown key; expected x, y, yaw_deg")
+        for k in ("x", "y"):
+            if k not in pose:
+                raise _errfn(file, table, f"pose.{k}")("missing key")
+        px, py, yaw = (_check_float(pose.get(k, 0.0), _errfn(file, table, f"pose.{k}")) for k in ("x", "y", "yaw_deg"))
+        seed = o.get("seed", 0)
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise _errfn(file, table, "seed")(f"must be an integer >= 0, got {seed!r}")
+        rho = _check_float(o.get("reflectance", 0.5), _errfn(file, table, "reflectance"))
+        if not 0.0 < rho <= 1.0:
+            raise _errfn(file, table, "reflectance")(f"must be in (0, 1], got {rho!r}")
+        raw = o.get("params", {})
+        if not isinstance(raw, dict):
+            raise _errfn(file, table, "params")("must be a table")
+        spec = KINDS[kind].params
+        params = {}
+        for k in raw:
+            if k not in spec:
+                raise _errfn(file, table, f"params.{k}")(f"unknown parameter of {kind}; expected one of {', '.join(spec)}")
+        for k, ps in spec.items():
+            if k in raw:
+                params[k] = _check_param(ps, raw[k], _errfn(file, table, f"params.{k}"))
+            elif ps.default is REQUIRED:
+                raise _errfn(file, table, f"params.{k}")("missing parameter")
+            else:
+                params[k] = ps.default
+        objects.append({"name": o["name"], "kind": kind, "pose": (px, py, math.radians(yaw)), "seed": seed,
+                        "reflectance": rho, "params": params, "table": table})
+    return {"name": sc["name"], "description": sc.get("description", ""), **settings, "poses": poses, "objects": objects}
+
+
+# --------------------------------------------------------------------------- building
+
+
+def _to_world(xy: np.ndarray, pose) -> np.ndarray:
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    xy = np.asarray(xy, dtype=np.float64)
+    return np.column_stack((pose[0] + c * xy[:, 0] - s * xy[:, 1], pose[1] + s * xy[:, 0] + c * xy[:, 1]))
+
+
+def from_dict(data: dict, source: str = "<dict>") -> Scene:
+    """Build a scene from a dict with the structure of a scene file."""
+    spec = _validate(data, source)
+    ctx = BuildContext(max_edge=spec["max_edge"], scan_height=spec["scan_height"])
+    objects, truth_rows = [], []
+    for idx, o in enumerate(spec["objects"]):
+        kind = KINDS[o["kind"]]
+        rng = np.random.default_rng(o["seed"])
+        try:
+            built = kind.build(o["params"], rng, ctx)
+        except BuildError as exc:
+            raise SceneError(str(exc), file=source, table=o["table"], key=f"params.{exc.key}") from None
+        V = built.vertices.copy()
+        V[:, :2] = _to_world(V[:, :2], o["pose"])
+        mesh = trimesh.Trimesh(vertices=V, faces=built.faces, process=True)
+        info = dict(built.info)
+        for k in _POINT_INFO:
+            if k in info:
+                v = info[k]
+                info[k] = [_to_world(q, o["pose"]) for q in v] if isinstance(v, list) else _to_world(v, o["pose"])
+        objects.append(SceneObject(name=o["name"], kind=o["kind"], label=kind.label, mesh=mesh,
+                                   reflectance=o["reflectance"], pose=o["pose"], seed=o["seed"],
+                                   params=dict(o["params"]), info=info))
+        for x, y, what, radius in built.truth:
+            truth_rows.append((_to_world(np.array([[x, y]]), o["pose"])[0], idx, o["name"], kind.label, what, radius))
+    if truth_rows:
+        truth = SceneTruth(
+            points=np.array([r[0] for r in truth_rows]),
+            object_index=np.array([r[1] for r in truth_rows], dtype=np.int64),
+            object_name=np.array([r[2] for r in truth_rows]),
+            label=np.array([r[3] for r in truth_rows]),
+            kind=np.array([r[4] for r in truth_rows]),
+            radius=np.array([r[5] for r in truth_rows], dtype=np.float64),
+        )
+    else:
+        e = np.empty(0, dtype=str)
+        truth = SceneTruth(np.empty((0, 2)), np.empty(0, dtype=np.int64), e, e, e, np.empty(0))
+    return Scene(name=spec["name"], description=spec["description"], source=source,
+                 scan_height=spec["scan_height"], max_edge=spec["max_edge"], objects=tuple(objects),
+                 poses=tuple(spec["poses"]), truth=truth)
