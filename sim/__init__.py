@@ -1,1 +1,38 @@
-"""A rotating ladar emulated by PyBullet ray casting."""
+"""A rotating ladar emulated by PyBullet ray casting over :mod:`scenes` worlds.
+
+>>> import numpy as np, scenes, sim
+>>> scene = scenes.load("paper_outdoor")
+>>> ladar = sim.Ladar(noise="amcw")                     # or sim.Ladar(sim.LadarConfig(...))
+>>> with sim.World(scene) as world:                     # doctest: +SKIP
+...     scan = ladar.scan(world, scene.poses[0], np.random.default_rng(0))
+...     truth = sim.scan_truth(scan, scene)
+
+Layering: ``sim`` imports ``gradedge`` (for :class:`gradedge.Scan`) and
+``scenes``; neither imports ``sim``.
+"""
+
+from sim.ladar import SPEED_OF_LIGHT, Ladar, LadarConfig, PoseError
+from sim.noise import NOISE_PRESETS, AmcwNoise, GaussianNoise, IdealNoise, NoiseModel, make_noise
+from sim.truth import ScanTruth, scan_truth
+from sim.world import MAX_BATCH, MAX_MESH_INDICES, MAX_MESH_VERTICES, RayHits, World, cast_raw
+
+__all__ = [
+    "AmcwNoise",
+    "GaussianNoise",
+    "IdealNoise",
+    "Ladar",
+    "LadarConfig",
+    "MAX_BATCH",
+    "MAX_MESH_INDICES",
+    "MAX_MESH_VERTICES",
+    "NOISE_PRESETS",
+    "NoiseModel",
+    "PoseError",
+    "RayHits",
+    "SPEED_OF_LIGHT",
+    "ScanTruth",
+    "World",
+    "cast_raw",
+    "make_noise",
+    "scan_truth",
+]

@@ -1,0 +1,299 @@
+"""A rotating 2-D ladar emulated by ray casting: geometry, AMCW noise, mixed pixels.
+
+One sweep (:meth:`Ladar.scan`)
+------------------------------
+1. Sample ``i`` looks along bearing ``β_i = angle_min + i γ`` relative to the
+   vehicle heading (counter-clockwise, 0 = heading), tilted up by the elevation
+   α: direction ``(cos α cos(h + β), cos α sin(h + β), sin α)``, from the sensor at
+   ``(x, y, sensor_height)``.
+2. The beam's footprint is sampled by ``sub_rays`` rays spread evenly across the
+   full divergence angle *in the scan plane* (offsets ``δ_j`` in
+   ``[-div/2, div/2]``, the middle one on the beam axis; a top-hat beam).
+3. Each sub-ray that hits returns amplitude ``a_j = ρ cos ψ_j (1 m / r_j)² / m``
+   (:mod:`sim.noise`).
+4. An AMCW ladar measures the phase of the *sum* of what it receives.  Each
+   sub-return is a phasor ``a_j exp(i 4π r_j / λ)`` (λ = modulation wavelength,
+   default c / 5 MHz ≈ 59.96 m, unambiguous range λ/2 ≈ 30 m); the sample's range
+   is the phase of the sum::
+
+       r = r_ref + λ/(4π) · arg Σ_j a_j exp(i 4π (r_j - r_ref) / λ)
+
+   with r_ref the strongest sub-return's range, and its amplitude ``A = |Σ|``.
+   Phase wrap-around (range ambiguity) is *not* modelled: the sensor is assumed
+   to resolve it.  On one surface all r_j are close and r is their
+   amplitude-weighted mean; when the footprint straddles a jump edge r lies in
+   between (a *mixed pixel*), or outside when the phases nearly cancel.
+5. The noise model turns (r, A) into a measured range and its variance
+   (:mod:`sim.noise`); too weak a return is a dropout.
+6. REP 117: +inf no return (miss, dropout, beyond ``range_max``), -inf closer
+   than ``range_min``.  Variances are NaN where the range is not finite.
+
+Truth per sample comes from the beam-axis sub-ray: ``true_range`` (+inf for a
+miss), ``object_id`` (-1), ``hit_normal`` (facing the sensor; NaN for a miss),
+``incidence`` (rad, NaN for a miss).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gradedge import Scan
+from sim.noise import IdealNoise, NoiseModel, make_noise
+from sim.world import World
+
+__all__ = ["LadarConfig", "Ladar", "PoseError", "SPEED_OF_LIGHT"]
+
+SPEED_OF_LIGHT = 299_792_458.0
+_DEG_KEYS = ("angle_increment", "fov", "angle_min", "elevation", "beam_divergence")
+
+
+class PoseError(ValueError):
+    """The sensor is inside an object: no sensible scan can be taken there."""
+
+
+def _num(name, v, lo=None, lo_open=False, hi=None, hi_open=False):
+    if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+        raise ValueError(f"{name} must be a finite number, got {v!r}")
+    v = float(v)
+    if lo is not None and (v <= lo if lo_open else v < lo):
+        raise ValueError(f"{name} must be {'>' if lo_open else '>='} {lo}, got {v!r}")
+    if hi is not None and (v >= hi if hi_open else v > hi):
+        raise ValueError(f"{name} must be {'<' if hi_open else '<='} {hi}, got {v!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class LadarConfig:
+    """Typed, validated ladar configuration.  Angles in radians, lengths in metres.
+
+    Attributes
+    ----------
+    angle_increment : float
+        γ, angle between samples; default 0.25° (1440 samples a full sweep).
+    fov : float
+        Field of view, in (0, 2π]; default 2π.  A full sweep has
+        ``floor(2π/γ)`` samples with no duplicate at the seam; a partial one
+        ``floor(fov/γ) + 1`` samples covering both ends.
+    angle_min : float or None
+        Bearing of sample 0 relative to the heading; None → -fov/2.
+    elevation : float
+        α, tilt of the scan plane, in (-π/2, π/2); default 0 (horizontal).
+    sensor_height : float
+        Height of the sensor above z = 0 (m); default 0.5, the shipped scenes'
+        ``scan_height``.
+    range_min, range_max : float
+        Limits (m), default 0.5 and 60.
+    noise : NoiseModel or str or dict
+        Preset name ("amcw" default, "ideal", "gaussian"), a dict
+        ``{"model": ..., **params}`` or a model; stored as a model.
+    beam_divergence : float or None
+        Full beam divergence (rad).  None → 0 for "ideal" noise (line of sight,
+        Fig. 3), else 3 mrad (a footprint of 3 cm at 10 m, mixed pixels at edges).
+    sub_rays : int or None
+        Odd number of rays across the footprint; None → 1 if the divergence is 0,
+        else 5.
+    modulation_wavelength : float
+        λ of the AMCW modulation (m); default c / 5 MHz.
+    """
+
+    angle_increment: float = math.radians(0.25)
+    fov: float = 2.0 * math.pi
+    angle_min: float | None = None
+    elevation: float = 0.0
+    sensor_height: float = 0.5
+    range_min: float = 0.5
+    range_max: float = 60.0
+    noise: NoiseModel | str | dict = "amcw"
+    beam_divergence: float | None = None
+    sub_rays: int | None = None
+    modulation_wavelength: float = SPEED_OF_LIGHT / 5e6
+
+    def __post_init__(self):
+        s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen: resolve in place
+        s("angle_increment", _num("angle_increment", self.angle_increment, lo=0.0, lo_open=True, hi=math.pi))
+        s("fov", _num("fov", self.fov, lo=0.0, lo_open=True, hi=2.0 * math.pi + 1e-12))
+        if self.fov < self.angle_increment and self.fov < 2.0 * math.pi - 1e-12:
+            raise ValueError(f"fov must be at least angle_increment ({self.angle_increment}), got {self.fov!r}")
+        s("angle_min", -self.fov / 2.0 if self.angle_min is None else _num("angle_min", self.angle_min))
+        s("elevation", _num("elevation", self.elevation, lo=-math.pi / 2, lo_open=True, hi=math.pi / 2, hi_open=True))
+        s("sensor_height", _num("sensor_height", self.sensor_height))
+        s("range_min", _num("range_min", self.range_min, lo=0.0))
+        s("range_max", _num("range_max", self.range_max, lo=self.range_min, lo_open=True))
+        try:
+            s("noise", make_noise(self.noise))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"noise: {exc}") from None
+        if self.beam_divergence is None:
+            s("beam_divergence", 0.0 if isinstance(self.noise, IdealNoise) else 0.003)
+        s("beam_divergence", _num("beam_divergence", self.beam_divergence, lo=0.0, hi=0.1))
+        if self.sub_rays is None:
+            s("sub_rays", 1 if self.beam_divergence == 0.0 else 5)
+        if not isinstance(self.sub_rays, int) or isinstance(self.sub_rays, bool) or self.sub_rays < 1 or self.sub_rays % 2 == 0:
+            raise ValueError(f"sub_rays must be an odd integer >= 1 (one ray on the beam axis), got {self.sub_rays!r}")
+        if self.sub_rays > 1 and self.beam_divergence == 0.0:
+            raise ValueError("sub_rays > 1 needs beam_divergence > 0")
+        s("modulation_wavelength", _num("modulation_wavelength", self.modulation_wavelength, lo=0.0, lo_open=True))
+
+    # ----------------------------------------------------------------- derived
+    @property
+    def full_sweep(self) -> bool:
+        return self.fov >= 2.0 * math.pi - 1e-12
+
+    @property
+    def n_samples(self) -> int:
+        """Samples per sweep."""
+        if self.full_sweep:
+            return int(math.floor(2.0 * math.pi / self.angle_increment + 1e-9))
+        return int(math.floor(self.fov / self.angle_increment + 1e-9)) + 1
+
+    def sub_ray_offsets(self) -> np.ndarray:
+        """(sub_rays,) float: bearing offsets (rad) of the sub-rays; the middle one is 0."""
+        m = self.sub_rays
+        if m == 1:
+            return np.zeros(1)
+        return self.beam_divergence * (np.arange(m) / (m - 1) - 0.5)
+
+    # ----------------------------------------------------------------- (de)serialise
+    @classmethod
+    def from_dict(cls, d: dict) -> "LadarConfig":
+        """From a dict (e.g. a TOML table).  Angles may be given in degrees under
+        ``<name>_deg`` (``angle_increment_deg = 0.25``) instead of radians."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        kw = {}
+        for k, v in d.items():
+            if k.endswith("_deg") and k[:-4] in _DEG_KEYS:
+                base = k[:-4]
+                if base in d:
+                    raise ValueError(f"give {base} or {k}, not both")
+                kw[base] = math.radians(_num(k, v))
+            elif k in known:
+                kw[k] = v
+            else:
+                raise ValueError(f"unknown ladar parameter {k!r}; expected one of {', '.join(sorted(known))}"
+                                 f" (angles also as <name>_deg)")
+        return cls(**kw)
+
+    def to_dict(self) -> dict:
+        """Resolved configuration (radians; noise as a dict) that ``from_dict`` reads back."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["noise"] = self.noise.to_dict()
+        return d
+
+
+class Ladar:
+    """A simulated rotating ladar.
+
+    ``Ladar(config)``, ``Ladar(**kwargs)`` (fields of :class:`LadarConfig`), or
+    ``Ladar(config, **overrides)``; e.g. ``Ladar(angle_increment=..., noise="ideal")``.
+    """
+
+    def __init__(self, config: LadarConfig | dict | None = None, **kwargs):
+        if config is None:
+            config = LadarConfig(**kwargs)
+        else:
+            if isinstance(config, dict):
+                config = LadarConfig.from_dict(config)
+            if kwargs:
+                config = dataclasses.replace(config, **kwargs)
+        self.config: LadarConfig = config
+        c = config
+        n, m = c.n_samples, c.sub_rays
+        self._bearings = c.angle_min + c.angle_increment * np.arange(n, dtype=np.float64)
+        self._offsets = c.sub_ray_offsets()
+        self._axis = m // 2
+        self._k = 4.0 * math.pi / c.modulation_wavelength
+
+    @property
+    def bearings(self) -> np.ndarray:
+        """(n,) float: sample bearings relative to the heading (rad)."""
+        return self._bearings.copy()
+
+    def directions(self, heading: float) -> np.ndarray:
+        """(n, m, 3) float: unit direction of every sub-ray for a vehicle heading (rad)."""
+        c = self.config
+        az = heading + self._bearings[:, None] + self._offsets[None, :]
+        ce, se = math.cos(c.elevation), math.sin(c.elevation)
+        return np.stack((ce * np.cos(az), ce * np.sin(az), np.full(az.shape, se)), axis=-1)
+
+    def scan(self, world: World, pose, rng: np.random.Generator | None = None) -> Scan:
+        """One sweep from vehicle pose ``(x, y, heading)`` (m, m, rad).
+
+        ``rng`` is the only source of randomness (may be None for the ideal noise
+        model).  Raises :class:`PoseError` if the sensor is inside an object.
+        """
+        c = self.config
+        if len(pose) != 3 or not all(math.isfinite(float(v)) for v in pose):
+            raise ValueError(f"pose must be 3 finite numbers (x, y, heading), got {pose!r}")
+        x, y, heading = (float(v) for v in pose)
+        origin = np.array([x, y, c.sensor_height])
+        inside = world.inside(origin)
+        if inside >= 0:
+            o = world.scene.objects[inside]
+            raise PoseError(f"pose ({x:g}, {y:g}) at sensor height {c.sensor_height:g} m is inside object "
+                            f"{o.name!r} ({o.kind}) of scene {world.scene.name!r}")
+        n, m = c.n_samples, c.sub_rays
+        dirs = self.directions(heading).reshape(n * m, 3)
+        hits = world.cast(np.broadcast_to(origin, dirs.shape), dirs, c.range_max)
+        r = hits.distance.reshape(n, m)
+        obj = hits.object_id.reshape(n, m)
+        nrm = hits.normal.reshape(n, m, 3)
+        hit = obj >= 0
+        # incidence ψ: angle between the surface normal (facing the sensor) and the reversed ray
+        cos_inc = np.clip(-np.einsum("ijk,ijk->ij", np.where(hit[..., None], nrm, 0.0), dirs.reshape(n, m, 3)), 0.0, 1.0)
+        rho = world.scene.reflectances
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # Amplitude per sub-ray: A = ρ cos ψ (1 m / r)² / m (sim.noise); 0 for a miss.
+            a = np.where(hit, rho[np.where(hit, obj, 0)] * cos_inc / np.where(hit, r, 1.0) ** 2 / m, 0.0)
+        if m == 1:
+            rng_c, amp = r[:, 0].copy(), a[:, 0]
+        else:
+            # Sum of phasors relative to the strongest sub-return (no wrap-around).
+            ref = np.take_along_axis(r, np.argmax(a, axis=1)[:, None], axis=1)
+            dr = np.where(hit, r, 0.0) - np.where(hit, ref, 0.0)  # misses are inf: keep them out of the sum
+            phasor = (a * np.exp(1j * self._k * dr)).sum(axis=1)
+            amp = np.abs(phasor)
+            with np.errstate(invalid="ignore"):
+                rng_c = ref[:, 0] + np.angle(phasor) / self._k
+            rng_c[amp <= 0.0] = math.inf
+        returned = amp > 0.0
+        rng_c[~returned] = math.inf
+        measured, var, drop = c.noise.apply(rng_c, amp, rng)
+        measured = np.where(returned & ~drop, measured, math.inf)
+        measured[measured > c.range_max] = math.inf
+        measured[np.isfinite(measured) & (measured < c.range_min)] = -math.inf
+        var = np.where(np.isfinite(measured), var, np.nan)
+        ax = self._axis
+        true_range = r[:, ax].copy()
+        axis_hit = hit[:, ax]
+        incidence = np.where(axis_hit, np.arccos(cos_inc[:, ax]), np.nan)
+        meta = {
+            "simulator": "sim.Ladar",
+            "scene": world.scene.name,
+            "noise": c.noise.to_dict(),
+            "ladar": c.to_dict(),
+            "amplitude_model": "A = rho cos(incidence) (1 m / r)^2, split over sub-rays; phasor sum",
+            "object_names": [o.name for o in world.scene.objects],
+            "object_labels": world.scene.labels,
+            "full_sweep": c.full_sweep,
+        }
+        return Scan(
+            ranges=measured,
+            variances=var,
+            angle_min=c.angle_min,
+            angle_increment=c.angle_increment,
+            range_min=c.range_min,
+            range_max=c.range_max,
+            intensities=amp,
+            pose=(x, y, heading),
+            origin=tuple(origin),
+            elevation=c.elevation,
+            true_range=true_range,
+            object_id=obj[:, ax],
+            hit_normal=nrm[:, ax],
+            incidence=incidence,
+            meta=meta,
+        )

@@ -1,0 +1,241 @@
+"""A scene loaded into its own PyBullet physics client, for ray casting.
+
+PyBullet traps handled here (measured, ``shared/notes/engine-facts.md``):
+
+* every call passes ``physicsClientId``: several worlds live in one process;
+* meshes are given as ``vertices=``/``indices=``, which always builds a static
+  concave triangle mesh (BVH); loading from a file would give a convex hull;
+* one ``createCollisionShape`` takes fewer than 131,072 vertices and 524,288
+  indices: larger meshes are split into several bodies;
+* ``rayTestBatch`` takes at most 16,383 rays: a batch of exactly 16,384
+  (``MAX_RAY_INTERSECTION_BATCH_SIZE``) silently returns an empty tuple and more
+  raise, so rays are cast in chunks of at most :data:`MAX_BATCH` rays.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import operator
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+
+from scenes import Scene
+
+__all__ = ["World", "RayHits", "MAX_BATCH", "MAX_MESH_VERTICES", "MAX_MESH_INDICES", "cast_raw"]
+
+#: Largest ray batch that works: 16,384 returns nothing, 16,385 raises.
+MAX_BATCH = 16_383
+#: Per-call mesh limits of ``createCollisionShape`` (exclusive).
+MAX_MESH_VERTICES = 131_072
+MAX_MESH_INDICES = 524_288
+
+_uid_of, _frac_of, _normal_of = operator.itemgetter(0), operator.itemgetter(2), operator.itemgetter(4)
+_chain = itertools.chain.from_iterable
+
+
+@dataclass(frozen=True, eq=False)
+class RayHits:
+    """Results of casting n rays.
+
+    Attributes
+    ----------
+    distance : (n,) float
+        Distance (m) from the ray's start to the hit; ``+inf`` for no hit.
+    object_id : (n,) int
+        Index into ``scene.objects``; -1 for no hit.
+    normal : (n, 3) float
+        Surface normal at the hit, unit, facing the ray's start (PyBullet flips it
+        towards the ray); NaN for no hit.
+    """
+
+    distance: np.ndarray
+    object_id: np.ndarray
+    normal: np.ndarray
+
+
+def _split_faces(V: np.ndarray, F: np.ndarray, max_vertices: int, max_indices: int):
+    """Yield (V_k, F_k) pieces each with < max_vertices vertices and < max_indices indices."""
+    max_faces = (max_indices - 1) // 3
+    start, n = 0, F.shape[0]
+    step = max(1, min(max_faces, n))
+    while start < n:
+        stop = min(n, start + step)
+        used, inverse = np.unique(F[start:stop], return_inverse=True)
+        if used.shape[0] >= max_vertices and stop - start > 1:
+            step = max(1, (stop - start) // 2)  # faces are spatially local: halve and retry
+            continue
+        yield V[used], inverse.reshape(-1, 3).astype(np.int32)
+        start = stop
+
+
+def cast_raw(client: int, origins: np.ndarray, ends: np.ndarray) -> list:
+    """Bare ``rayTestBatch`` over (n, 3) float64 origins/ends, chunked to :data:`MAX_BATCH`.
+
+    Returns PyBullet's list of ``(uid, link, fraction, position, normal)`` tuples.
+    """
+    out: list = []
+    for s in range(0, origins.shape[0], MAX_BATCH):
+        chunk = p.rayTestBatch(origins[s:s + MAX_BATCH], ends[s:s + MAX_BATCH], numThreads=0, physicsClientId=client)
+        if len(chunk) != min(MAX_BATCH, origins.shape[0] - s):  # the silent-empty trap; must never happen here
+            raise RuntimeError(f"rayTestBatch returned {len(chunk)} results for {min(MAX_BATCH, origins.shape[0] - s)} rays")
+        out.extend(chunk)
+    return out
+
+
+class World:
+    """A :class:`scenes.Scene` in its own PyBullet DIRECT client.
+
+    Use as a context manager (or call :meth:`close`)::
+
+        with sim.World(scene) as world:
+            scan = ladar.scan(world, scene.poses[0], rng)
+
+    Attributes
+    ----------
+    scene : Scene
+    client : int
+        PyBullet physics client id.
+    body_object : dict[int, int]
+        Body uid -> object index (a large object may span several bodies).
+    """
+
+    def __init__(self, scene: Scene, *, max_vertices: int = MAX_MESH_VERTICES, max_indices: int = MAX_MESH_INDICES):
+        self.scene = scene
+        self.client = p.connect(p.DIRECT)
+        if self.client < 0:
+            raise RuntimeError("pybullet could not open a DIRECT client")
+        self.body_object: dict[int, int] = {}
+        try:
+            for i, obj in enumerate(scene.objects):
+                V = np.ascontiguousarray(obj.mesh.vertices, dtype=np.float64)
+                F = np.asarray(obj.mesh.faces, dtype=np.int64)
+                for Vk, Fk in _split_faces(V, F, max_vertices, max_indices):
+                    cs = p.createCollisionShape(p.GEOM_MESH, vertices=Vk, indices=Fk.ravel(), physicsClientId=self.client)
+                    uid = p.createMultiBody(baseMass=0, baseCollisionShapeIndex=cs, physicsClientId=self.client)
+                    self.body_object[uid] = i
+        except BaseException:
+            self.close()
+            raise
+        # uid -> object lookup table; index -1 (a miss) hits the last slot, which is -1
+        lut = np.full(max(self.body_object, default=-1) + 2, -1, dtype=np.int64)
+        for uid, i in self.body_object.items():
+            lut[uid] = i
+        self._lut = lut
+        self._triangles = [np.asarray(o.mesh.triangles) for o in scene.objects]
+        self._bounds = [np.asarray(o.mesh.bounds) for o in scene.objects]
+        self._inside_cache: dict[tuple[float, float, float], int] = {}
+
+    # ----------------------------------------------------------------- lifetime
+    def close(self) -> None:
+        """Disconnect the client (idempotent)."""
+        if getattr(self, "client", -1) >= 0:
+            try:
+                p.disconnect(physicsClientId=self.client)
+            finally:
+                self.client = -1
+
+    def __enter__(self) -> "World":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # a forgotten world should not leak a client
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    @property
+    def n_bodies(self) -> int:
+        return len(self.body_object)
+
+    # ----------------------------------------------------------------- rays
+    def cast(self, origins: np.ndarray, directions: np.ndarray, max_distance: float) -> RayHits:
+        """Cast rays and return the first hit of each.
+
+        Parameters
+        ----------
+        origins : (n, 3) float
+            Ray starts (m), world frame.
+        directions : (n, 3) float
+            Unit directions.
+        max_distance : float
+            Rays end there (m); hits beyond are misses.
+        """
+        if self.client < 0:
+            raise RuntimeError("world is closed")
+        origins = np.ascontiguousarray(origins, dtype=np.float64)
+        directions = np.asarray(directions, dtype=np.float64)
+        if origins.ndim != 2 or origins.shape[1] != 3 or directions.shape != origins.shape:
+            raise ValueError(f"origins and directions must both be (n, 3), got {origins.shape}, {directions.shape}")
+        n = origins.shape[0]
+        ends = np.ascontiguousarray(origins + directions * max_distance)
+        res = cast_raw(self.client, origins, ends)
+        uid = np.fromiter(map(_uid_of, res), np.int64, n)
+        frac = np.fromiter(map(_frac_of, res), np.float64, n)
+        normal = np.fromiter(_chain(map(_normal_of, res)), np.float64, 3 * n).reshape(n, 3)
+        miss = uid < 0
+        dist = frac * max_distance
+        dist[miss] = math.inf
+        normal[miss] = np.nan
+        return RayHits(distance=dist, object_id=self._lut[uid], normal=normal)
+
+    # ----------------------------------------------------------------- containment
+    def inside(self, point) -> int:
+        """Index of the object whose solid contains ``point`` (x, y, z), else -1.
+
+        Parity of ray crossings with each closed mesh, voted over three generic ray
+        directions, only for objects whose bounding box contains the point.  Cached
+        per point.  PyBullet cannot tell this: it hits back faces and reports the
+        normal flipped towards the ray.
+        """
+        key = tuple(float(v) for v in point)
+        if key in self._inside_cache:
+            return self._inside_cache[key]
+        q = np.array(key)
+        found = -1
+        for i, (b, T) in enumerate(zip(self._bounds, self._triangles)):
+            if np.all(q >= b[0]) and np.all(q <= b[1]) and _parity_inside(q, T):
+                found = i
+                break
+        self._inside_cache[key] = found
+        return found
+
+
+# Generic directions: an axis-aligned ray from a "round" point runs along the
+# grid lines of a tessellated wall, hits shared edges twice and breaks parity.
+_PARITY_DIRECTIONS = np.array([[0.8374, 0.5237, 0.1563], [-0.3917, 0.9121, -0.1211], [-0.6733, -0.7289, 0.1237]])
+_PARITY_DIRECTIONS /= np.linalg.norm(_PARITY_DIRECTIONS, axis=1)[:, None]
+
+
+def _parity_inside(q: np.ndarray, T: np.ndarray) -> bool:
+    """Majority vote of crossing parity along three generic rays from q.
+
+    Triangles are pre-filtered by a slab test of their bounding boxes, then
+    intersected with Möller–Trumbore.
+    """
+    lo, hi = T.min(axis=1), T.max(axis=1)
+    votes = 0
+    for d in _PARITY_DIRECTIONS:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t0, t1 = (lo - q) / d, (hi - q) / d
+        t_in = np.minimum(t0, t1).max(axis=1)
+        t_out = np.maximum(t0, t1).min(axis=1)
+        tri = T[(t_out >= np.maximum(t_in, 0.0))]
+        e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+        pv = np.cross(d, e2)
+        det = np.einsum("ij,ij->i", e1, pv)
+        ok = np.abs(det) > 1e-15
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        tv = q - tri[:, 0]
+        u = np.einsum("ij,ij->i", tv, pv) * inv
+        qv = np.cross(tv, e1)
+        v = (qv @ d) * inv
+        t = np.einsum("ij,ij->i", e2, qv) * inv
+        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+        votes += int(np.count_nonzero(hit)) % 2
+    return votes >= 2

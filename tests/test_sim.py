@@ -1,0 +1,394 @@
+"""The simulated ladar: closed-form ranges, PyBullet batch limits, noise, mixed pixels, truth."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as p
+import pytest
+
+import scenes
+import sim
+from gradedge import Scan
+from sim.world import _split_faces
+
+
+def _scene(objects, poses=((0.0, 0.0, 0.0),), **settings):
+    data = {"scene": {"name": "test", "poses": [list(q) for q in poses], **settings}, "objects": objects}
+    return scenes.from_dict(data)
+
+
+ROOM = _scene([{"name": "room", "kind": "brick_wall", "pose": {"x": 0.0, "y": 0.0},
+                "params": {"path": [[-5, -3], [5, -3], [5, 3], [-5, 3]], "closed": True, "thickness": 0.2}}])
+
+
+@pytest.fixture(scope="module")
+def room_world():
+    with sim.World(ROOM) as w:
+        yield w
+
+
+@pytest.fixture(scope="module")
+def paper():
+    scene = scenes.load("paper_outdoor")
+    with sim.World(scene) as w:
+        yield scene, w
+
+
+def _room_closed_form(x0, y0, az):
+    """Range from (x0, y0) along world azimuth az to the inside of the box |x| = 4.9, |y| = 2.9."""
+    c, s = np.cos(az), np.sin(az)
+    with np.errstate(divide="ignore"):
+        tx = np.where(c > 0, (4.9 - x0) / c, (-4.9 - x0) / c)
+        ty = np.where(s > 0, (2.9 - y0) / s, (-2.9 - y0) / s)
+    return np.minimum(np.where(np.isfinite(tx), tx, np.inf), np.where(np.isfinite(ty), ty, np.inf))
+
+
+def test_box_room_matches_closed_form(room_world):
+    ladar = sim.Ladar(noise="ideal")
+    pose = (0.3, -0.2, 0.4)
+    scan = ladar.scan(room_world, pose)
+    assert isinstance(scan, Scan) and len(scan) == 1440
+    expect = _room_closed_form(0.3, -0.2, pose[2] + scan.bearings)
+    assert np.max(np.abs(scan.ranges - expect)) < 1e-9
+    assert np.array_equal(scan.ranges, scan.true_range)
+    assert np.all(scan.object_id == 0) and np.all(scan.valid)
+    assert np.allclose(scan.variances, 1e-6)
+    assert scan.origin == (0.3, -0.2, 0.5) and scan.pose == pose
+
+
+def test_bearing_zero_is_the_heading():
+    scene = scenes.load("wall")  # wall face at y = 7.85, x in [-6, 6]
+    with sim.World(scene) as w:
+        scan = sim.Ladar(noise="ideal").scan(w, (0.0, 0.0, math.pi / 2))
+    i0 = int(np.argmin(np.abs(scan.bearings)))
+    assert abs(scan.bearings[i0]) < 1e-12
+    assert abs(scan.ranges[i0] - 7.85) < 1e-9
+    assert np.isposinf(scan.ranges[0])  # bearing -π looks away from the wall: no return
+
+
+def test_wall_at_an_angle_matches_closed_form():
+    yaw = math.radians(30.0)
+    scene = _scene([{"name": "w", "kind": "brick_wall", "pose": {"x": 2.0, "y": 5.0, "yaw_deg": 30.0},
+                     "params": {"length": 10.0, "thickness": 0.3}}])
+    ladar = sim.Ladar(noise="ideal", fov=math.radians(120), angle_min=math.radians(20), angle_increment=math.radians(0.1))
+    with sim.World(scene) as w:
+        scan = ladar.scan(w, (-1.0, 0.5, 0.0))
+    # the face the sensor sees: the right face (y_local = -0.15) of the wall
+    t = np.array([math.cos(yaw), math.sin(yaw)])
+    nrm = np.array([-t[1], t[0]])
+    a = np.array([2.0, 5.0]) - 0.15 * nrm
+    o = np.array([-1.0, 0.5])
+    d = np.column_stack((np.cos(scan.bearings), np.sin(scan.bearings)))
+    rng = ((a - o) @ nrm) / (d @ nrm)  # ray-plane distance
+    along = (o + rng[:, None] * d - a) @ t
+    inside = (along > 0.01) & (along < 9.99)
+    assert inside.sum() > 100
+    assert np.max(np.abs(scan.ranges[inside] - rng[inside])) < 1e-9
+    # beyond the far end (and not on the end cap): nothing
+    beyond = (along > 10.05) | (rng < 0)
+    assert np.all(np.isposinf(scan.ranges[beyond]))
+
+
+def _ray_polygon(o, d, poly):
+    """Smallest positive distance from o along unit d to the closed polygon (k, 2)."""
+    best = np.full(d.shape[0], np.inf)
+    for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+        e = b - a
+        den = d[:, 0] * (-e[1]) - d[:, 1] * (-e[0])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = ((a[0] - o[0]) * (-e[1]) - (a[1] - o[1]) * (-e[0])) / den
+            s = (d[:, 0] * (a[1] - o[1]) - d[:, 1] * (a[0] - o[0])) / den
+        ok = (den != 0) & (t > 0) & (s >= 0) & (s <= 1)
+        best = np.where(ok & (t < best), t, best)
+    return best
+
+
+def test_trunk_matches_its_polygon_and_the_circle():
+    objs = [{"name": "t1", "kind": "trunk", "pose": {"x": 6.0, "y": 1.0}, "seed": 3,
+             "params": {"radius": 0.35, "irregularity": 0.25, "facets": 40}},
+            {"name": "t2", "kind": "trunk", "pose": {"x": -5.0, "y": -2.0},
+             "params": {"radius": 0.3, "irregularity": 0.0, "facets": 64}}]
+    scene = _scene(objs)
+    ladar = sim.Ladar(noise="ideal", angle_increment=math.radians(0.05))
+    with sim.World(scene) as w:
+        scan = ladar.scan(w, (0.0, 0.0, 0.0))
+    d = np.column_stack((np.cos(scan.bearings), np.sin(scan.bearings)))
+    o = np.zeros(2)
+    for k, obj in enumerate(scene.objects):
+        exact = _ray_polygon(o, d, obj.info["polygons"][0])
+        on = scan.object_id == k
+        assert on.sum() > 20
+        assert np.array_equal(on, np.isfinite(exact) & (np.abs(np.arange(len(d)) - np.flatnonzero(on).mean()) < 200))
+        assert np.max(np.abs(scan.ranges[on] - exact[on])) < 1e-9
+    # the regular trunk lies between its inscribed and circumscribed circles
+    c, R, n = np.array([-5.0, -2.0]), 0.3, 64
+    on = scan.object_id == 1
+    b = d[on] @ c
+    def circle(radius):
+        disc = b**2 - (c @ c - radius**2)
+        return b - np.sqrt(np.where(disc >= 0, disc, np.nan))
+    r = scan.ranges[on]
+    assert np.all(r >= circle(R) - 1e-9)
+    inner = circle(R * math.cos(math.pi / n))
+    assert np.all(np.isnan(inner) | (r <= inner + 1e-9))
+    # away from grazing the error is the sag R (1 - cos(π/n)) over cos(incidence)
+    sag = R * (1 - math.cos(math.pi / n))
+    facing = scan.incidence[on] < math.radians(60.0)
+    assert facing.sum() > 10 and np.max((r - circle(R))[facing]) <= sag / math.cos(math.radians(60.0))
+
+
+@pytest.mark.parametrize("n", [16_383, 16_384, 16_385])
+def test_batch_sizes_across_the_limit(room_world, n):
+    az = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    origins = np.tile([0.1, 0.2, 0.5], (n, 1))
+    dirs = np.column_stack((np.cos(az), np.sin(az), np.zeros(n)))
+    hits = room_world.cast(origins, dirs, 60.0)
+    assert hits.distance.shape == (n,)
+    assert np.max(np.abs(hits.distance - _room_closed_form(0.1, 0.2, az))) < 1e-9
+    raw = p.rayTestBatch(origins, origins + 60.0 * dirs, numThreads=0, physicsClientId=room_world.client) \
+        if n <= 16_384 else None
+    if n == 16_384:
+        # The PyBullet trap our chunking avoids: exactly MAX_RAY_INTERSECTION_BATCH_SIZE rays return nothing.
+        assert len(raw) == 0
+    elif n == 16_383:
+        assert len(raw) == n
+
+
+def test_tessellation_stops_hits_beyond_a_face_end():
+    """Bullet accepts hits ~1e-4 × triangle size outside an edge; tessellation bounds the overshoot."""
+    def beyond_hits(max_edge):
+        scene = _scene([{"name": "w", "kind": "brick_wall", "pose": {"x": 0.0, "y": 0.0},
+                         "params": {"length": 20.0, "height": 3.0, "thickness": 0.2}}], max_edge=max_edge)
+        rng = np.random.default_rng(0)
+        n = 8000
+        off = rng.uniform(0.0, 2e-3, n)
+        z = rng.uniform(0.1, 2.9, n)
+        src = np.column_stack((np.full(n, 10.0), np.full(n, -10.0), z))
+        tgt = np.column_stack((20.0 + off, np.full(n, -0.1), z))  # just past the end of the front face
+        d = tgt - src
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        with sim.World(scene) as w:
+            hits = w.cast(src, d, 50.0)
+        hit = np.isfinite(hits.distance)
+        return off[hit].max() if hit.any() else 0.0
+    assert beyond_hits(100.0) > 5e-4  # a 20 m face in two triangles: hits up to ~1 mm past the end
+    assert beyond_hits(0.25) < 4e-5  # the default tessellation: < 40 µm
+
+
+def test_large_meshes_are_split_and_give_the_same_ranges():
+    scene = scenes.load("small")
+    V = scene.objects[0].mesh.vertices
+    F = scene.objects[0].mesh.faces
+    pieces = list(_split_faces(V, F, 200, 900))
+    assert len(pieces) > 1 and sum(len(f) for _, f in pieces) == len(F)
+    assert all(len(v) < 200 and f.size < 900 for v, f in pieces)
+    ladar = sim.Ladar(noise="ideal")
+    with sim.World(scene) as a, sim.World(scene, max_vertices=200, max_indices=900) as b:
+        assert b.n_bodies > a.n_bodies
+        sa, sb = ladar.scan(a, scene.poses[0]), ladar.scan(b, scene.poses[0])
+    assert np.array_equal(sa.ranges, sb.ranges) and np.array_equal(sa.object_id, sb.object_id)
+
+
+def test_paper_outdoor_is_split_below_the_per_call_limits(paper):
+    scene, world = paper
+    assert world.n_bodies >= len(scene.objects)
+    assert set(world.body_object.values()) == set(range(len(scene.objects)))
+
+
+def test_several_worlds_and_closing():
+    ladar = sim.Ladar(noise="ideal")
+    s1, s2 = scenes.load("small"), scenes.load("wall")
+    w1, w2 = sim.World(s1), sim.World(s2)
+    assert w1.client != w2.client
+    a1 = ladar.scan(w1, s1.poses[0])
+    a2 = ladar.scan(w2, s2.poses[0])
+    w2.close()
+    assert not p.isConnected(physicsClientId=w2.client if w2.client >= 0 else 99)
+    b1 = ladar.scan(w1, s1.poses[0])
+    assert np.array_equal(a1.ranges, b1.ranges) and not np.array_equal(a1.ranges, a2.ranges)
+    with w1:
+        cid = w1.client
+    assert w1.client == -1 and not p.isConnected(physicsClientId=cid)
+    with pytest.raises(RuntimeError, match="closed"):
+        ladar.scan(w1, s1.poses[0])
+
+
+def test_pose_inside_an_object_is_an_error():
+    scene = scenes.load("small")
+    ladar = sim.Ladar(noise="ideal")
+    with sim.World(scene) as w:
+        with pytest.raises(sim.PoseError, match="inside object 'block'"):
+            ladar.scan(w, (6.0, -2.0, 0.0))
+        with pytest.raises(sim.PoseError, match="inside object 'wall'"):
+            ladar.scan(w, (0.0, 6.05, 0.0))  # within the 0.3 m wall's thickness
+        ladar.scan(w, (0.0, 5.5, 0.0))  # just in front: fine
+    outdoor = scenes.load("paper_outdoor")
+    with sim.World(outdoor) as w:
+        ladar.scan(w, (46.0, 8.0, 0.0))  # inside the ring of the enclosure is open ground
+
+
+# --------------------------------------------------------------------------- noise
+
+
+def _far_wall(distance, rho=0.5):
+    return _scene([{"name": "w", "kind": "brick_wall", "pose": {"x": -10.0, "y": distance + 0.15},
+                    "reflectance": rho, "params": {"length": 20.0}}])
+
+
+def test_empirical_variance_matches_reported():
+    scene = _far_wall(15.0)
+    ladar = sim.Ladar(noise="amcw", beam_divergence=0.0, fov=math.radians(40), angle_min=math.radians(70))
+    rng = np.random.default_rng(42)
+    with sim.World(scene) as w:
+        scans = [ladar.scan(w, (0.0, 0.0, 0.0), rng) for _ in range(150)]
+    err = np.array([s.ranges - s.true_range for s in scans])
+    var = np.array([s.variances for s in scans])
+    assert np.all(np.isfinite(err))
+    assert np.all(var == var[0])  # the variance depends on geometry only
+    ratio = np.mean(err**2, axis=0) / var[0]
+    assert abs(np.mean(err**2 / var) - 1.0) < 0.05  # pooled, ~2 % standard error
+    assert np.all(np.abs(ratio - 1.0) < 0.5)  # per sample, 150 draws
+    # it is the documented formula: σ² = σ0² + (k/A)², A = ρ cos ψ / r²
+    s = scans[0]
+    A = 0.5 * np.cos(s.incidence) / s.true_range**2
+    assert np.allclose(s.intensities, A, rtol=1e-12)
+    assert np.allclose(s.variances, 0.003**2 + (1.7e-5 / A) ** 2, rtol=1e-12)
+    sigma = np.sqrt(s.variances)
+    assert 0.003 < sigma.min() < 0.01  # a few mm at 15 m, normal incidence
+
+
+def test_sigma_a_few_mm_near_and_a_few_cm_at_30_m():
+    noise = sim.AmcwNoise()
+    r = np.array([5.0, 30.0])
+    sig = np.sqrt(noise.variance(r, 0.5 / r**2))
+    assert 0.002 < sig[0] < 0.005 and 0.02 < sig[1] < 0.05
+
+
+def test_dropouts_and_rep117():
+    ladar = sim.Ladar(noise="amcw", beam_divergence=0.0, range_max=100.0, fov=math.radians(20), angle_min=math.radians(80))
+    with sim.World(_far_wall(75.0)) as w:
+        s = ladar.scan(w, (0.0, 0.0, 0.0), np.random.default_rng(0))
+    on = np.isfinite(s.true_range)
+    assert on.sum() > 20 and np.all(np.isposinf(s.ranges))  # A < min_amplitude: dropouts
+    assert np.all(np.isnan(s.variances))
+    close = sim.Ladar(noise="ideal", range_min=0.5, fov=math.radians(10), angle_min=math.radians(85))
+    with sim.World(_far_wall(0.3)) as w:
+        s = close.scan(w, (0.0, 0.0, 0.0))
+    assert np.all(np.isneginf(s.ranges)) and not np.any(s.valid)
+
+
+def test_same_seed_same_scan_bytes(paper):
+    scene, world = paper
+    ladar = sim.Ladar()
+    a = ladar.scan(world, scene.poses[1], np.random.default_rng(7))
+    b = ladar.scan(world, scene.poses[1], np.random.default_rng(7))
+    c = ladar.scan(world, scene.poses[1], np.random.default_rng(8))
+    for f in ("ranges", "variances", "intensities", "true_range", "object_id", "hit_normal", "incidence"):
+        assert getattr(a, f).tobytes() == getattr(b, f).tobytes(), f
+    assert a.ranges.tobytes() != c.ranges.tobytes()
+    with pytest.raises(ValueError, match="rng"):
+        ladar.scan(world, scene.poses[1])
+
+
+# --------------------------------------------------------------------------- mixed pixels
+
+
+def test_mixed_pixels_only_at_jump_edges():
+    """A footprint straddling a jump gives intermediate ranges; elsewhere the range is the
+    beam axis's, up to the footprint averaging a crease (a few cm) or a curved face (mm)."""
+    scene = scenes.load("built_up")
+    div = 0.006
+    ladar = sim.Ladar(noise="ideal", beam_divergence=div, sub_rays=7)
+    reach = int(math.ceil(div / 2 / ladar.config.angle_increment)) + 1
+    n_mixed = n_between = 0
+    with sim.World(scene) as w:
+        for pose in scene.poses:
+            s = ladar.scan(w, pose)
+            truth = sim.scan_truth(s, scene)
+            jumps = truth.index[np.isin(truth.kind, ("jump", "sky"))]
+            edges = truth.index
+            both = np.isfinite(s.ranges) & np.isfinite(s.true_range)
+            dev = np.full(len(s), np.inf)
+            dev[both] = np.abs(s.ranges[both] - s.true_range[both])
+            dev[~np.isfinite(s.ranges) & ~np.isfinite(s.true_range)] = 0.0
+            for k in np.flatnonzero(dev > 0.005):  # at an edge of some kind
+                assert np.min(np.abs(edges - k)) <= reach, (pose, k)
+            mixed = np.flatnonzero(dev > 0.05)  # a true mixed pixel: only at jumps
+            for k in mixed:
+                assert np.min(np.abs(jumps - k)) <= reach, (pose, k, dev[k])
+            n_mixed += len(mixed)
+            for k in mixed:  # some lie strictly between the two surfaces
+                lo, hi = s.true_range[max(k - reach, 0)], s.true_range[min(k + reach, len(s) - 1)]
+                if np.isfinite(lo) and np.isfinite(hi) and min(lo, hi) + 0.05 < s.ranges[k] < max(lo, hi) - 0.05:
+                    n_between += 1
+    assert n_mixed > 10 and n_between > 3
+
+
+# --------------------------------------------------------------------------- config
+
+
+def test_config_defaults_validation_and_round_trip():
+    c = sim.LadarConfig()
+    assert c.n_samples == 1440 and math.isclose(c.angle_min, -math.pi)
+    assert isinstance(c.noise, sim.AmcwNoise) and c.beam_divergence == 0.003 and c.sub_rays == 5
+    ideal = sim.LadarConfig(noise="ideal")
+    assert ideal.beam_divergence == 0.0 and ideal.sub_rays == 1
+    for bad, name in [({"angle_increment": -0.1}, "angle_increment"), ({"fov": 7.0}, "fov"),
+                      ({"range_max": 0.1}, "range_max"), ({"noise": "laser"}, "noise"),
+                      ({"sub_rays": 4}, "sub_rays"), ({"elevation": 2.0}, "elevation"),
+                      ({"noise": {"model": "amcw", "sigma0": -1.0}}, "sigma0")]:
+        with pytest.raises(ValueError, match=name):
+            sim.LadarConfig(**bad)
+    d = sim.LadarConfig(angle_increment=math.radians(0.5), noise={"model": "amcw", "k": 2e-5}).to_dict()
+    assert sim.LadarConfig.from_dict(d) == sim.LadarConfig(**{**d, "noise": sim.AmcwNoise(k=2e-5)})
+    assert sim.LadarConfig.from_dict({"angle_increment_deg": 0.5}).n_samples == 720
+    with pytest.raises(ValueError, match="unknown ladar parameter 'gamma'"):
+        sim.LadarConfig.from_dict({"gamma": 0.1})
+    assert sim.Ladar(angle_increment=math.radians(1.0)).config.n_samples == 360
+    partial = sim.LadarConfig(fov=math.radians(90), angle_increment=math.radians(1.0))
+    assert partial.n_samples == 91 and math.isclose(partial.angle_min, -math.pi / 4)
+
+
+def test_elevation_tilts_the_scan_plane():
+    scene = scenes.load("wall")  # 2.5 m high, front at 7.85 m
+    with sim.World(scene) as w:
+        s = sim.Ladar(noise="ideal", elevation=math.radians(5.0)).scan(w, (0.0, 0.0, math.pi / 2))
+        up = sim.Ladar(noise="ideal", elevation=math.radians(30.0)).scan(w, (0.0, 0.0, math.pi / 2))
+    i0 = int(np.argmin(np.abs(s.bearings)))
+    assert abs(s.ranges[i0] - 7.85 / math.cos(math.radians(5.0))) < 1e-9
+    assert abs(s.points()[i0, 1] - 7.85) < 1e-9 and s.elevation == math.radians(5.0)
+    assert np.all(np.isposinf(up.ranges))  # passes over the wall
+
+
+# --------------------------------------------------------------------------- per-scan truth
+
+
+def test_scan_truth_on_a_wall():
+    scene = scenes.load("wall")
+    with sim.World(scene) as w:
+        s = sim.Ladar(noise="ideal").scan(w, scene.poses[0])
+    t = sim.scan_truth(s, scene)
+    sky = t.select(t.kind == "sky")
+    assert len(sky) == 2 and not sky.view_dependent.any()
+    assert set(scene.truth.kind[sky.truth_index]) == {"end"}
+    assert np.all(np.linalg.norm(sky.point - scene.truth.points[sky.truth_index], axis=1) < 0.1)
+    assert not np.any((t.kind == "crease") & (t.truth_index < 0))  # a smooth face has no other crease
+
+
+def test_scan_truth_view_dependence(paper):
+    scene, world = paper
+    ladar = sim.Ladar(noise="ideal")
+    seen = {o: 0 for o in ("B", "C", "D")}
+    for pose in scene.poses:
+        t = sim.scan_truth(ladar.scan(world, pose), scene)
+        trees = t.label == "tree"
+        assert trees.any() and t.view_dependent[trees & (t.kind != "crease")].all()  # silhouettes
+        assert t.view_dependent[t.side == "far"].all()  # shadow starts
+        vi = t.select(~t.view_dependent & (t.kind != "crease"))
+        for name in seen:
+            k = scene.index(name)
+            seen[name] += int(np.any(vi.object_id == k))
+        assert np.all(vi.range > 10.0)  # the paper's features lie beyond 10 m
+    assert all(v == 5 for v in seen.values()), seen  # every object's edges are seen from all five poses
