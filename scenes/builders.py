@@ -238,7 +238,13 @@ def _build_rock(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
     Lx, H, T, e = p["length"], p["height"], p["thickness"], ctx.max_edge
     res = min(p["resolution"], e)
     u = g.even_samples(0.0, Lx, res)
-    z = g.even_samples(0.0, H, res)
+    # Rows straddle the scan height instead of passing through it: a horizontal ray
+    # along a row would run on the edge between two non-coplanar triangles, where
+    # the hit normal is ambiguous (PyBullet returns either).
+    h = ctx.scan_height
+    rows = h + res * (np.arange(-math.ceil(h / res) - 1, math.ceil((H - h) / res) + 2) + 0.5)
+    rows = rows[(rows > 1e-6) & (rows < H - 1e-6)]
+    z = np.concatenate(([0.0], rows, [H]))
     d = p["amplitude"] * g.fractal_field(rng, u, z, p["wavelength"], p["roughness"], p["octaves"])
     Lg = np.empty((len(u), len(z), 3))
     Lg[..., 0] = u[:, None]

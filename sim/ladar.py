@@ -206,6 +206,12 @@ class Ladar:
         self._offsets = c.sub_ray_offsets()
         self._axis = m // 2
         self._k = 4.0 * math.pi / c.modulation_wavelength
+        # directions at heading 0; a scan rotates them (cheaper than 2 n m cos/sin)
+        az = self._bearings[:, None] + self._offsets[None, :]
+        self._cos0, self._sin0 = np.cos(az), np.sin(az)
+        self._meta_config = c.to_dict()
+        self._meta_noise = c.noise.to_dict()
+        self._all_normals = False  # tests: parse every sub-ray's normal instead of reusing the axis's
 
     @property
     def bearings(self) -> np.ndarray:
@@ -215,9 +221,45 @@ class Ladar:
     def directions(self, heading: float) -> np.ndarray:
         """(n, m, 3) float: unit direction of every sub-ray for a vehicle heading (rad)."""
         c = self.config
-        az = heading + self._bearings[:, None] + self._offsets[None, :]
+        ch, sh = math.cos(heading), math.sin(heading)
         ce, se = math.cos(c.elevation), math.sin(c.elevation)
-        return np.stack((ce * np.cos(az), ce * np.sin(az), np.full(az.shape, se)), axis=-1)
+        out = np.empty(self._cos0.shape + (3,))
+        out[..., 0] = ce * (ch * self._cos0 - sh * self._sin0)  # cos(h + az)
+        out[..., 1] = ce * (sh * self._cos0 + ch * self._sin0)  # sin(h + az)
+        out[..., 2] = se
+        return out
+
+    def _normals(self, hits, r, obj, dirs3, origin) -> np.ndarray:
+        """(n, m, 3) float: hit normal of every sub-ray (NaN for misses).
+
+        Parsing PyBullet's result tuples is the harness's main cost, so an off-axis
+        sub-ray reuses the beam axis's normal when it hit the same object *on the
+        axis hit's plane* (its range equals the range predicted on that plane to
+        1e-9 relative): then it lies on the same planar facet or a coplanar one and
+        the normal is the same.  Others (an edge, a crease, a curved trunk's next
+        facet, a rough rock) are parsed exactly.
+        """
+        n, m = r.shape
+        if hits.normal is not None:
+            return hits.normal.reshape(n, m, 3)
+        ax = self._axis
+        n_ax = hits.normals_at(slice(ax, n * m, m))
+        nrm = np.repeat(n_ax[:, None, :], m, axis=1)
+        if m == 1:
+            return nrm
+        hit = obj >= 0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            # plane through the axis hit: n·(x - o) = r_ax (n·d_ax); sub-ray j meets it at r_pred
+            num = r[:, ax] * np.einsum("ij,ij->i", n_ax, dirs3[:, ax])
+            r_pred = num[:, None] / np.einsum("ik,ijk->ij", n_ax, dirs3)
+            same = hit & (obj == obj[:, ax:ax + 1]) & (np.abs(r - r_pred) <= 1e-9 * r)
+        need = hit & ~same
+        need[:, ax] = False
+        idx = np.flatnonzero(need)
+        if idx.size:
+            nrm.reshape(-1, 3)[idx] = hits.normals_at(idx)
+        nrm[~hit] = np.nan
+        return nrm
 
     def scan(self, world: World, pose, rng: np.random.Generator | None = None) -> Scan:
         """One sweep from vehicle pose ``(x, y, heading)`` (m, m, rad).
@@ -236,12 +278,14 @@ class Ladar:
             raise PoseError(f"pose ({x:g}, {y:g}) at sensor height {c.sensor_height:g} m is inside object "
                             f"{o.name!r} ({o.kind}) of scene {world.scene.name!r}")
         n, m = c.n_samples, c.sub_rays
-        dirs = self.directions(heading).reshape(n * m, 3)
-        hits = world.cast(np.broadcast_to(origin, dirs.shape), dirs, c.range_max)
+        dirs3 = self.directions(heading)
+        dirs = dirs3.reshape(n * m, 3)
+        hits = world.cast(np.broadcast_to(origin, dirs.shape), dirs, c.range_max, normals=self._all_normals)
         r = hits.distance.reshape(n, m)
         obj = hits.object_id.reshape(n, m)
-        nrm = hits.normal.reshape(n, m, 3)
         hit = obj >= 0
+        ax = self._axis
+        nrm = self._normals(hits, r, obj, dirs3, origin)
         # incidence ψ: angle between the surface normal (facing the sensor) and the reversed ray
         cos_inc = np.clip(-np.einsum("ijk,ijk->ij", np.where(hit[..., None], nrm, 0.0), dirs.reshape(n, m, 3)), 0.0, 1.0)
         rho = world.scene.reflectances
@@ -249,7 +293,7 @@ class Ladar:
             # Amplitude per sub-ray: A = ρ cos ψ (1 m / r)² / m (sim.noise); 0 for a miss.
             a = np.where(hit, rho[np.where(hit, obj, 0)] * cos_inc / np.where(hit, r, 1.0) ** 2 / m, 0.0)
         if m == 1:
-            rng_c, amp = r[:, 0].copy(), a[:, 0]
+            r_comb, amp = r[:, 0].copy(), a[:, 0]
         else:
             # Sum of phasors relative to the strongest sub-return (no wrap-around).
             ref = np.take_along_axis(r, np.argmax(a, axis=1)[:, None], axis=1)
@@ -257,24 +301,22 @@ class Ladar:
             phasor = (a * np.exp(1j * self._k * dr)).sum(axis=1)
             amp = np.abs(phasor)
             with np.errstate(invalid="ignore"):
-                rng_c = ref[:, 0] + np.angle(phasor) / self._k
-            rng_c[amp <= 0.0] = math.inf
+                r_comb = ref[:, 0] + np.angle(phasor) / self._k
         returned = amp > 0.0
-        rng_c[~returned] = math.inf
-        measured, var, drop = c.noise.apply(rng_c, amp, rng)
+        r_comb[~returned] = math.inf
+        measured, var, drop = c.noise.apply(r_comb, amp, rng)
         measured = np.where(returned & ~drop, measured, math.inf)
         measured[measured > c.range_max] = math.inf
         measured[np.isfinite(measured) & (measured < c.range_min)] = -math.inf
         var = np.where(np.isfinite(measured), var, np.nan)
-        ax = self._axis
         true_range = r[:, ax].copy()
         axis_hit = hit[:, ax]
         incidence = np.where(axis_hit, np.arccos(cos_inc[:, ax]), np.nan)
         meta = {
             "simulator": "sim.Ladar",
             "scene": world.scene.name,
-            "noise": c.noise.to_dict(),
-            "ladar": c.to_dict(),
+            "noise": dict(self._meta_noise),
+            "ladar": dict(self._meta_config, noise=dict(self._meta_noise)),
             "amplitude_model": "A = rho cos(incidence) (1 m / r)^2, split over sub-rays; phasor sum",
             "object_names": [o.name for o in world.scene.objects],
             "object_labels": world.scene.labels,

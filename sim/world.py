@@ -17,7 +17,7 @@ from __future__ import annotations
 import itertools
 import math
 import operator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pybullet as p
@@ -46,14 +46,34 @@ class RayHits:
         Distance (m) from the ray's start to the hit; ``+inf`` for no hit.
     object_id : (n,) int
         Index into ``scene.objects``; -1 for no hit.
-    normal : (n, 3) float
+    normal : (n, 3) float or None
         Surface normal at the hit, unit, facing the ray's start (PyBullet flips it
-        towards the ray); NaN for no hit.
+        towards the ray); NaN for no hit.  None when cast with ``normals=False``:
+        then :meth:`normals_at` parses only the rays asked for (parsing every
+        normal costs ~15 % of the cast itself).
     """
 
     distance: np.ndarray
     object_id: np.ndarray
-    normal: np.ndarray
+    normal: np.ndarray | None
+    raw: list | None = field(default=None, repr=False)
+
+    def normals_at(self, idx: np.ndarray | slice) -> np.ndarray:
+        """(k, 3) float: normals of rays ``idx`` ((k,) int or a slice); NaN for misses."""
+        if self.normal is not None:
+            return self.normal[idx]
+        raw = self.raw
+        if isinstance(idx, slice):
+            rows = raw[idx]  # list slicing + map: the fast path for regular strides
+            out = np.fromiter(_chain(map(_normal_of, rows)), np.float64, 3 * len(rows)).reshape(-1, 3)
+        else:
+            idx = np.asarray(idx, dtype=np.int64)
+            if idx.shape[0] == 0:
+                return np.empty((0, 3))
+            rows = operator.itemgetter(*idx.tolist())(raw) if idx.shape[0] > 1 else (raw[int(idx[0])],)
+            out = np.fromiter(_chain(map(_normal_of, rows)), np.float64, 3 * idx.shape[0]).reshape(-1, 3)
+        out[self.object_id[idx] < 0] = np.nan
+        return out
 
 
 def _split_faces(V: np.ndarray, F: np.ndarray, max_vertices: int, max_indices: int):
@@ -154,7 +174,7 @@ class World:
         return len(self.body_object)
 
     # ----------------------------------------------------------------- rays
-    def cast(self, origins: np.ndarray, directions: np.ndarray, max_distance: float) -> RayHits:
+    def cast(self, origins: np.ndarray, directions: np.ndarray, max_distance: float, normals: bool = True) -> RayHits:
         """Cast rays and return the first hit of each.
 
         Parameters
@@ -165,6 +185,8 @@ class World:
             Unit directions.
         max_distance : float
             Rays end there (m); hits beyond are misses.
+        normals : bool
+            Parse every hit normal now (else on demand, :meth:`RayHits.normals_at`).
         """
         if self.client < 0:
             raise RuntimeError("world is closed")
@@ -177,10 +199,12 @@ class World:
         res = cast_raw(self.client, origins, ends)
         uid = np.fromiter(map(_uid_of, res), np.int64, n)
         frac = np.fromiter(map(_frac_of, res), np.float64, n)
-        normal = np.fromiter(_chain(map(_normal_of, res)), np.float64, 3 * n).reshape(n, 3)
         miss = uid < 0
         dist = frac * max_distance
         dist[miss] = math.inf
+        if not normals:
+            return RayHits(distance=dist, object_id=self._lut[uid], normal=None, raw=res)
+        normal = np.fromiter(_chain(map(_normal_of, res)), np.float64, 3 * n).reshape(n, 3)
         normal[miss] = np.nan
         return RayHits(distance=dist, object_id=self._lut[uid], normal=normal)
 

@@ -292,6 +292,19 @@ def test_same_seed_same_scan_bytes(paper):
         ladar.scan(world, scene.poses[1])
 
 
+def test_reused_axis_normals_equal_parsed_normals(paper):
+    scene, world = paper
+    fast = sim.Ladar(noise="ideal", beam_divergence=0.003, sub_rays=5)
+    exact = sim.Ladar(noise="ideal", beam_divergence=0.003, sub_rays=5)
+    exact._all_normals = True
+    for pose in scene.poses[:2]:
+        a, b = fast.scan(world, pose), exact.scan(world, pose)
+        assert np.array_equal(np.isfinite(a.ranges), np.isfinite(b.ranges))
+        fin = np.isfinite(a.ranges)
+        assert np.max(np.abs(a.ranges[fin] - b.ranges[fin])) < 1e-9
+        assert np.allclose(a.intensities, b.intensities, rtol=1e-9, atol=0.0)
+
+
 # --------------------------------------------------------------------------- mixed pixels
 
 
