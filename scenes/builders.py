@@ -20,8 +20,9 @@ Kinds and their class labels
     four plan corners of its ends at the scan height ("end").
 ``tree_cluster`` ("tree")
     ``count`` seeded trunks in a disc of radius ``spread``, each a vertical prism
-    over an irregular polygon: mean radius uniform in [radius_min, radius_max],
-    radius varying around it by ±``irregularity`` (a fraction) with harmonics 2–5.
+    over an irregular polygon whose radius varies by ±``irregularity`` (a fraction,
+    harmonics 2–5) around a seeded mean radius, all of it within
+    [radius_min, radius_max] (default 0.1–0.5 m).
     No view-independent truth: a trunk's silhouette moves with the sensor.
 ``trunk`` ("tree")
     One such trunk centred at the origin (``irregularity`` 0 gives a regular
@@ -298,13 +299,17 @@ def _build_trunk(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
 def _build_trees(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
     if p["radius_max"] < p["radius_min"]:
         raise BuildError("radius_max", f"must be >= radius_min ({p['radius_min']})")
+    # mean radii such that the irregular outline stays within [radius_min, radius_max]
+    lo_r, hi_r = p["radius_min"] / (1.0 - p["irregularity"]), p["radius_max"] / (1.0 + p["irregularity"])
+    if lo_r > hi_r:
+        raise BuildError("irregularity", f"too large for radii in [{p['radius_min']}, {p['radius_max']}] m")
     centres, radii, polys, parts = [], [], [], []
     attempts = 0
     while len(centres) < p["count"]:
         attempts += 1
         if attempts > 2000 * p["count"]:
             raise BuildError("count", f"cannot place {p['count']} trunks {p['min_gap']} m apart within spread {p['spread']} m")
-        r0 = rng.uniform(p["radius_min"], p["radius_max"])
+        r0 = rng.uniform(lo_r, hi_r)
         rho, phi = p["spread"] * math.sqrt(rng.random()), rng.uniform(0.0, 2.0 * math.pi)
         c = np.array([rho * math.cos(phi), rho * math.sin(phi)])
         rmax = r0 * (1.0 + p["irregularity"])

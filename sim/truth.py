@@ -66,6 +66,8 @@ class ScanTruth:
         Object class of ``index``'s hit ("wall", "tree", ...).
     truth_index : (m,) int
         Index into ``scene.truth`` of the matching view-independent point, -1 if none.
+    truth_kind : (m,) str
+        ``scene.truth.kind`` of that point ("end", "corner", "opening", "post"), "" if none.
     turn : (m,) float
         Crease: angle between the normals (rad); NaN otherwise.
     """
@@ -80,6 +82,7 @@ class ScanTruth:
     object_id: np.ndarray
     label: np.ndarray
     truth_index: np.ndarray
+    truth_kind: np.ndarray
     turn: np.ndarray
 
     def __len__(self) -> int:
@@ -178,5 +181,6 @@ def scan_truth(scan: Scan, scene: Scene, crease_deg: float = 30.0, jump_ratio: f
         object_id=obj[index] if m else np.empty(0, dtype=np.int64),
         label=np.array([labels[o] for o in obj[index]], dtype="<U10") if m else np.empty(0, dtype="<U10"),
         truth_index=truth_index,
+        truth_kind=np.array([T.kind[t] if t >= 0 else "" for t in truth_index], dtype="<U8"),
         turn=turn_out,
     )

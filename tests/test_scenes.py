@@ -82,6 +82,7 @@ def test_tree_radii_and_determinism():
             rr = np.linalg.norm(poly - c, axis=1)
             assert np.all(rr <= r0 * (1 + irr) + 1e-9) and np.all(rr >= r0 * (1 - irr) - 1e-9)
             assert rr.std() > 0.0  # irregular, not a cylinder
+            assert rr.min() >= 0.1 - 1e-12 and rr.max() <= 0.5 + 1e-12
 
 
 def _rock(seed):

@@ -356,6 +356,8 @@ def test_config_defaults_validation_and_round_trip():
             sim.LadarConfig(**bad)
     d = sim.LadarConfig(angle_increment=math.radians(0.5), noise={"model": "amcw", "k": 2e-5}).to_dict()
     assert sim.LadarConfig.from_dict(d) == sim.LadarConfig(**{**d, "noise": sim.AmcwNoise(k=2e-5)})
+    for cfg in (sim.LadarConfig(), sim.LadarConfig(noise="ideal", elevation=0.1), sim.LadarConfig(noise="gaussian")):
+        assert sim.LadarConfig.from_dict(cfg.to_dict()) == cfg  # saved resolved, read back identical
     assert sim.LadarConfig.from_dict({"angle_increment_deg": 0.5}).n_samples == 720
     with pytest.raises(ValueError, match="unknown ladar parameter 'gamma'"):
         sim.LadarConfig.from_dict({"gamma": 0.1})
@@ -385,7 +387,7 @@ def test_scan_truth_on_a_wall():
     t = sim.scan_truth(s, scene)
     sky = t.select(t.kind == "sky")
     assert len(sky) == 2 and not sky.view_dependent.any()
-    assert set(scene.truth.kind[sky.truth_index]) == {"end"}
+    assert set(scene.truth.kind[sky.truth_index]) == {"end"} and set(sky.truth_kind) == {"end"}
     assert np.all(np.linalg.norm(sky.point - scene.truth.points[sky.truth_index], axis=1) < 0.1)
     assert not np.any((t.kind == "crease") & (t.truth_index < 0))  # a smooth face has no other crease
 
