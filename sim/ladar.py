@@ -189,6 +189,10 @@ class Ladar:
 
     ``Ladar(config)``, ``Ladar(**kwargs)`` (fields of :class:`LadarConfig`), or
     ``Ladar(config, **overrides)``; e.g. ``Ladar(angle_increment=..., noise="ideal")``.
+    ``config`` may also be a dict for :meth:`LadarConfig.from_dict`.  Overrides
+    replace fields of the *resolved* config: ``Ladar(LadarConfig(), noise="ideal")``
+    keeps the 3 mrad beam of the AMCW default; pass ``beam_divergence=0`` as well
+    for line of sight.
     """
 
     def __init__(self, config: LadarConfig | dict | None = None, **kwargs):
@@ -229,8 +233,8 @@ class Ladar:
         out[..., 2] = se
         return out
 
-    def _normals(self, hits, r, obj, dirs3, origin) -> np.ndarray:
-        """(n, m, 3) float: hit normal of every sub-ray (NaN for misses).
+    def _incidence(self, hits, r, obj, dirs3) -> tuple[np.ndarray, np.ndarray]:
+        """cos ψ of every sub-ray ((n, m), 0 for a miss) and the beam-axis normals ((n, 3), NaN for a miss).
 
         Parsing PyBullet's result tuples is the harness's main cost, so an off-axis
         sub-ray reuses the beam axis's normal when it hit the same object *on the
@@ -240,26 +244,28 @@ class Ladar:
         facet, a rough rock) are parsed exactly.
         """
         n, m = r.shape
-        if hits.normal is not None:
-            return hits.normal.reshape(n, m, 3)
         ax = self._axis
-        n_ax = hits.normals_at(slice(ax, n * m, m))
-        nrm = np.repeat(n_ax[:, None, :], m, axis=1)
-        if m == 1:
-            return nrm
         hit = obj >= 0
-        with np.errstate(invalid="ignore", divide="ignore"):
-            # plane through the axis hit: n·(x - o) = r_ax (n·d_ax); sub-ray j meets it at r_pred
-            num = r[:, ax] * np.einsum("ij,ij->i", n_ax, dirs3[:, ax])
-            r_pred = num[:, None] / np.einsum("ik,ijk->ij", n_ax, dirs3)
-            same = hit & (obj == obj[:, ax:ax + 1]) & (np.abs(r - r_pred) <= 1e-9 * r)
-        need = hit & ~same
-        need[:, ax] = False
-        idx = np.flatnonzero(need)
-        if idx.size:
-            nrm.reshape(-1, 3)[idx] = hits.normals_at(idx)
-        nrm[~hit] = np.nan
-        return nrm
+        if hits.normal is not None:
+            nrm = hits.normal.reshape(n, m, 3)
+            cos = -np.einsum("ijk,ijk->ij", nrm, dirs3)
+            n_ax = nrm[:, ax]
+        else:
+            n_ax = hits.normals_at(slice(ax, n * m, m))
+            den = np.einsum("ik,ijk->ij", n_ax, dirs3)  # n_ax · d_j (< 0: the normal faces the sensor)
+            cos = -den
+            if m > 1:
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    # plane through the axis hit: n·(x - o) = r_ax (n·d_ax); sub-ray j meets it at r_pred
+                    r_pred = (r[:, ax] * den[:, ax])[:, None] / den
+                    same = hit & (obj == obj[:, ax:ax + 1]) & (np.abs(r - r_pred) <= 1e-9 * r)
+                need = hit & ~same
+                need[:, ax] = False
+                idx = np.flatnonzero(need)
+                if idx.size:
+                    cos.reshape(-1)[idx] = -np.einsum("ij,ij->i", hits.normals_at(idx), dirs3.reshape(-1, 3)[idx])
+        cos = np.where(hit, np.clip(cos, 0.0, 1.0), 0.0)
+        return cos, n_ax
 
     def scan(self, world: World, pose, rng: np.random.Generator | None = None) -> Scan:
         """One sweep from vehicle pose ``(x, y, heading)`` (m, m, rad).
@@ -285,9 +291,8 @@ class Ladar:
         obj = hits.object_id.reshape(n, m)
         hit = obj >= 0
         ax = self._axis
-        nrm = self._normals(hits, r, obj, dirs3, origin)
         # incidence ψ: angle between the surface normal (facing the sensor) and the reversed ray
-        cos_inc = np.clip(-np.einsum("ijk,ijk->ij", np.where(hit[..., None], nrm, 0.0), dirs.reshape(n, m, 3)), 0.0, 1.0)
+        cos_inc, n_ax = self._incidence(hits, r, obj, dirs3)
         rho = world.scene.reflectances
         with np.errstate(divide="ignore", invalid="ignore"):
             # Amplitude per sub-ray: A = ρ cos ψ (1 m / r)² / m (sim.noise); 0 for a miss.
@@ -335,7 +340,7 @@ class Ladar:
             elevation=c.elevation,
             true_range=true_range,
             object_id=obj[:, ax],
-            hit_normal=nrm[:, ax],
+            hit_normal=n_ax,
             incidence=incidence,
             meta=meta,
         )

@@ -26,6 +26,11 @@ opening, building and car corners, posts) of the same object, within
 (a trunk, a bump of the rock) and view-dependent.  A crease is a property of the
 surface and view-independent, except on trees and posts, whose facets only
 approximate a smooth surface.
+
+``scene.truth`` is given in the plane z = ``scene.scan_height``; the ladar's
+default ``sensor_height`` matches it.  For a tilted scan (elevation ≠ 0) the
+matching is only as good as the objects are vertical (walls, enclosure, blocks,
+trunks are; the rock face is not).
 """
 
 from __future__ import annotations
