@@ -49,8 +49,10 @@ from gradedge.model import bound_parts
 __all__ = ["StreamDetector", "GradientEdgeDetector", "validate_config"]
 
 _NAN = math.nan
-#: Per-sample trace where no gate existed: (D, lower, upper, d_minus, d_plus, s_minus, s_plus).
-NO_GATE = (_NAN,) * 7
+#: Per-sample trace: (D, lower, upper, d_minus, d_plus, s_minus, s_plus, phase), with
+#: phase 1 for the Eq. 1 check of a track's third sample and 2 for the gradient gate.
+NO_GATE = (_NAN,) * 7 + (0.0,)
+START, TRACK = 1.0, 2.0
 
 
 def validate_config(angle_increment, gate, range_min, range_max) -> tuple[float, float, float, float]:
@@ -140,7 +142,7 @@ class StreamDetector:
             raise ValueError(f"range and variance must be numbers, got {z!r} and {var!r}") from None
         k = self._k
         self._k += 1
-        if not (self.range_min <= z <= self.range_max and 0.0 < var < math.inf):
+        if not (self.range_min <= z <= self.range_max and z < math.inf and 0.0 < var < math.inf):
             # NaN fails every comparison, so this rejects it as well as ±inf.
             event = None
             if self._prev_valid:
@@ -174,7 +176,8 @@ class StreamDetector:
             raise ValueError(f"ranges and variances must have the same length, got {ranges.size} and {variances.size}")
         self.reset()
         n = ranges.size
-        trace = np.full((n, 7), np.nan)
+        trace = np.full((n, 8), np.nan)
+        trace[:, 7] = 0.0
         events = []
         step = self._step
         for i, (z, var) in enumerate(zip(ranges.tolist(), variances.tolist())):
@@ -184,7 +187,8 @@ class StreamDetector:
             if row is not NO_GATE:
                 trace[i] = row
         indices = np.array([e.index for e in events if e.kind == "gradient"], dtype=np.int64)
-        return DetectionResult(indices, events, *(trace[:, j].copy() for j in range(7)))
+        return DetectionResult(indices, events, *(trace[:, j].copy() for j in range(7)),
+                               phase=trace[:, 7].astype(np.int8))
 
 
 class GradientEdgeDetector(StreamDetector):
@@ -198,21 +202,44 @@ class GradientEdgeDetector(StreamDetector):
         Threshold on D = v²/s (Eq. 11); 9.0 is the paper's 3σ.
     range_min, range_max : float
         Sensor limits (m).  Samples outside are invalid; singular bounds lie on them.
+    update : {"nearer", "both"}
+        How the EKF cycle continues after an accepted sample.
+
+        * ``"nearer"`` (default; the reading of ``notes/reading-the-paper.md``): one
+          state; the hypothesis whose bound is nearer to z is updated and becomes
+          x̂(k+1|k+1) for both bounds.
+        * ``"both"``: Eq. 5 written literally, ``x±(k+1) = F±(x±(k))``: two states,
+          each propagated by its own model and updated with every accepted z, as
+          Fig. 7's "updated state estimates of the range bounds" x₃±(k+1|k+1)
+          suggests.  Choosing the nearer hypothesis with z itself biases the update
+          (the residual is systematically the smaller one) while P shrinks as if it
+          were not; the measured cost is an innovation squared that grows with track
+          length and a false-alarm rate of 0.4–1.1 % instead of the 0.27 % tail.  Two
+          states remove the selection: see ``benchmarks/detector.py`` for figures.
 
     Use :meth:`update` per sample or :meth:`feed` per chunk; any chunking of a stream
     gives the same events.  See the module docstring for the cycle.
     """
 
     name = "gradient"
+    UPDATES = ("nearer", "both")
 
-    def __init__(self, angle_increment, gate=9.0, range_min=0.0, range_max=math.inf):
+    def __init__(self, angle_increment, gate=9.0, range_min=0.0, range_max=math.inf, update="nearer"):
+        if update not in self.UPDATES:
+            raise ValueError(f"update must be one of {self.UPDATES}, got {update!r}")
+        self.update_rule = update
         super().__init__(angle_increment, gate, range_min, range_max)
         self._c1 = math.cos(self.angle_increment)
         self._c2 = math.cos(2.0 * self.angle_increment)
 
+    def config(self) -> dict:
+        return {**super().config(), "update": self.update_rule}
+
     def _reset_track(self):
-        self._x = None  # x̂(k|k), a 3-tuple (m)
-        self._P = None  # P(k|k), 3×3 tuple of tuples (m²)
+        # x̂±(k|k) as 3-tuples (m) and P±(k|k) as 3×3 tuples of tuples (m²), one pair
+        # per bound; under the "nearer" rule both names hold the same pair.
+        self._minus = None
+        self._plus = None
         self._start = []  # (z, var) of the samples that start the next track
 
     # -- prediction (Eqs. 6–7), one hypothesis ------------------------------------
@@ -225,6 +252,8 @@ class GradientEdgeDetector(StreamDetector):
         if not (0.0 < f < math.inf):
             return None
         den2 = den * den
+        if not 0.0 < den2 < math.inf:
+            return None  # so close to a pole that the Jacobian under- or overflows
         g0 = (dn[0] * den - num * dd[0]) / den2
         g1 = (dn[1] * den - num * dd[1]) / den2
         g2 = (dn[2] * den - num * dd[2]) / den2
@@ -238,16 +267,15 @@ class GradientEdgeDetector(StreamDetector):
         return (x[1], x[2], f), Pp
 
     def _track(self, k, z, var):
-        if self._x is None:
+        if self._minus is None:
             return self._start_track(k, z, var)
-        x, P = self._x, self._P
-        minus = self._predict("minus", x, P)
-        plus = self._predict("plus", x, P)
+        minus = self._predict("minus", *self._minus)
+        plus = self._predict("plus", *self._plus)
         if minus is None and plus is None:
             # Both singular: the gate is the sensor's whole range; carry z in.
-            self._x = (x[1], x[2], z)
-            self._P = ((P[1][1], P[1][2], 0.0), (P[2][1], P[2][2], 0.0), (0.0, 0.0, var))
-            return None, (0.0, self.range_min, self.range_max, self.range_max, self.range_max, _NAN, _NAN)
+            self._minus = self._carry(self._minus, z, var)
+            self._plus = self._minus if self.update_rule == "nearer" else self._carry(self._plus, z, var)
+            return None, (0.0, self.range_min, self.range_max, self.range_max, self.range_max, _NAN, _NAN, TRACK)
         # The innovation variance of each bound, Eq. 10 (C P Cᵀ is the last diagonal entry).
         s_m = var + max(minus[1][2][2], 0.0) if minus is not None else _NAN
         s_p = var + max(plus[1][2][2], 0.0) if plus is not None else _NAN
@@ -276,7 +304,7 @@ class GradientEdgeDetector(StreamDetector):
             else:
                 s, nearer = high_s, high_h
         D = v * v / s  # Eq. 11
-        trace = (D, lower, upper, d_m, d_p, s_m, s_p)
+        trace = (D, lower, upper, d_m, d_p, s_m, s_p, TRACK)
         if not math.isfinite(D) or not math.isfinite(lower):
             # Overflow in the closed forms (absurd ranges): start afresh from z.
             self._reset_track()
@@ -286,19 +314,32 @@ class GradientEdgeDetector(StreamDetector):
             self._reset_track()
             self._start = [(z, var)]
             return self._feature(k, z, D), trace
-        self._update(nearer, z, var)
+        if self.update_rule == "nearer":
+            self._minus = self._plus = self._update(nearer, z, var)
+        else:
+            self._minus = self._update(minus, z, var) if minus is not None else self._carry(self._minus, z, var)
+            self._plus = self._update(plus, z, var) if plus is not None else self._carry(self._plus, z, var)
         return None, trace
 
+    @staticmethod
+    def _carry(estimate, z, var):
+        """Shift z into a state that has no finite prediction: the new range is known
+        only through its own variance."""
+        x, P = estimate
+        return (x[1], x[2], z), ((P[1][1], P[1][2], 0.0), (P[2][1], P[2][2], 0.0), (0.0, 0.0, var))
+
     # -- the EKF update of the nearer-bound hypothesis ---------------------------------
-    def _update(self, hypothesis, z, var):
+    @staticmethod
+    def _update(hypothesis, z, var):
+        """x̂(k+1|k+1), P(k+1|k+1) from a predicted hypothesis and the sample."""
         (x0, x1, x2), Pp = hypothesis
         s = var + max(Pp[2][2], 0.0)
         k0, k1, k2 = Pp[0][2] / s, Pp[1][2] / s, Pp[2][2] / s  # K = P Cᵀ s⁻¹
         r = z - x2  # residual z − C x̂(k+1|k)
-        self._x = (x0 + k0 * r, x1 + k1 * r, x2 + k2 * r)
+        x = (x0 + k0 * r, x1 + k1 * r, x2 + k2 * r)
         # P ← (I − K C) P = P − K Kᵀ s, symmetric by construction.
         K = (k0, k1, k2)
-        self._P = tuple(tuple(Pp[i][j] - K[i] * K[j] * s for j in range(3)) for i in range(3))
+        return x, tuple(tuple(Pp[i][j] - K[i] * K[j] * s for j in range(3)) for i in range(3))
 
     def _start_track(self, k, z, var):
         start = self._start
@@ -309,19 +350,18 @@ class GradientEdgeDetector(StreamDetector):
         trace = NO_GATE
         den = 2.0 * z0 * self._c1 - z1
         p = z0 * z1 / den if den != 0.0 else math.inf
-        if 0.0 < p < math.inf:
+        if 0.0 < p < math.inf and 0.0 < den * den < math.inf:
             # Eq. 1 through the first two samples, its variance propagated to first order.
             dp0 = -z1 * z1 / (den * den)
             dp1 = 2.0 * self._c1 * z0 * z0 / (den * den)
             s = var + dp0 * dp0 * v0 + dp1 * dp1 * v1
-            D = (z - p) ** 2 / s
+            D = (z - p) * (z - p) / s
             if math.isfinite(D):
                 half = self._sqrt_gate * math.sqrt(s)
-                trace = (D, p - half, p + half, p, p, s, s)
+                trace = (D, p - half, p + half, p, p, s, s, START)
                 if D > self.gate:
                     self._start = [(z, var)]
                     return self._feature(k, z, D), trace
-        self._x = (z0, z1, z)
-        self._P = ((v0, 0.0, 0.0), (0.0, v1, 0.0), (0.0, 0.0, var))
+        self._minus = self._plus = ((z0, z1, z), ((v0, 0.0, 0.0), (0.0, v1, 0.0), (0.0, 0.0, var)))
         self._start = []
         return None, trace

@@ -85,6 +85,10 @@ class DetectionResult:
         Predicted bounds C x̂⁻(k+1|k), C x̂⁺(k+1|k) (Eqs. 2, 3), after footnote 4.
     s_minus, s_plus : (n,) float
         Eq. 10 innovation variance of each bound (m²).
+    phase : (n,) int8
+        0 where no gate existed, 1 where a new track's third sample was checked
+        against the Eq. 1 plane through the first two, 2 where the gradient gate of a
+        running track was applied.
     """
 
     indices: np.ndarray
@@ -96,6 +100,7 @@ class DetectionResult:
     d_plus: np.ndarray
     s_minus: np.ndarray
     s_plus: np.ndarray
+    phase: np.ndarray
 
     def of_kind(self, *kinds: str) -> list:
         """The events whose kind is one of ``kinds``."""

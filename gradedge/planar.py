@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from gradedge.detector import NO_GATE, StreamDetector
+from gradedge.detector import NO_GATE, TRACK, StreamDetector
 
 __all__ = ["PlanarEdgeDetector"]
 
@@ -44,9 +44,9 @@ class PlanarEdgeDetector(StreamDetector):
         (x1, x2), P = self._x, self._P
         den = 2.0 * x1 * self._c1 - x2
         f = x1 * x2 / den if den != 0.0 else math.inf  # Eq. 1
-        if not 0.0 < f < math.inf:
+        if not (0.0 < f < math.inf and 0.0 < den * den < math.inf):
             self._x, self._P = (x2, z), ((P[1][1], 0.0), (0.0, var))
-            return None, (0.0, self.range_min, self.range_max, self.range_max, self.range_max, math.nan, math.nan)
+            return None, (0.0, self.range_min, self.range_max, self.range_max, self.range_max, math.nan, math.nan, TRACK)
         g0 = -x2 * x2 / (den * den)
         g1 = 2.0 * self._c1 * x1 * x1 / (den * den)
         # Eq. 7 with ∇F = [[0, 1], [g0, g1]].
@@ -57,7 +57,7 @@ class PlanarEdgeDetector(StreamDetector):
         v = z - f
         D = v * v / s  # Eq. 11
         half = self._sqrt_gate * math.sqrt(s)
-        trace = (D, f - half, f + half, f, f, s, s)
+        trace = (D, f - half, f + half, f, f, s, s, TRACK)
         if not math.isfinite(D):
             self._reset_track()
             self._start = (z, var)

@@ -30,8 +30,15 @@ class UnscentedGradientDetector(GradientEdgeDetector):
     kappa = 0.0
 
     def _predict(self, which, x, P):
+        # Absurd ranges (1e300 m) overflow here; the checks below catch the result.
+        with np.errstate(all="ignore"):
+            return self._sigma_point_prediction(which, x, P)
+
+    def _sigma_point_prediction(self, which, x, P):
         n = 3
         P = np.array(P)
+        if not np.all(np.isfinite(P)):
+            return None
         # A symmetric square root that tolerates the rank-deficient P of long tracks.
         w, V = np.linalg.eigh(0.5 * (P + P.T))
         root = V * np.sqrt(np.clip(w, 0.0, None) * (n + self.kappa))
@@ -48,4 +55,6 @@ class UnscentedGradientDetector(GradientEdgeDetector):
         mean = weights @ Y
         dev = Y - mean
         Pp = (dev * weights[:, None]).T @ dev
+        if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(Pp))):
+            return None
         return tuple(mean.tolist()), tuple(tuple(row) for row in Pp.tolist())
