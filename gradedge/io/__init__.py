@@ -1,0 +1,73 @@
+"""Readers for real scans: CARMEN laser logs and ROS bags, producing :class:`gradedge.Scan`.
+
+The only part of :mod:`gradedge` that reads files.  Entry points:
+
+* :func:`open_scans` ``(path, **options) -> CarmenReader | RosbagReader`` — an iterable
+  that streams the scans of a log (one at a time) and fills ``reader.stats``
+  (:class:`ReadStats`) as it goes; :func:`read_scans` reads them all into a
+  :class:`ScanLog` ``(scans, stats)``.
+* :class:`CarmenReader` / :func:`read_carmen` / :func:`write_carmen` (``carmen.py``).
+* :class:`RosbagReader` / :func:`read_rosbag` / :func:`write_rosbag` /
+  :func:`laser_topics` (``rosbag.py``; needs the optional ``rosbags`` package).
+* :class:`VarianceModel` (σ = a + b·r; default :data:`DEFAULT_VARIANCE`, σ = 1 cm),
+  stated in every scan's ``meta["variance_model"]`` and in ``stats.variance_model``.
+* :class:`LogError` (a ValueError): file, line, record and field of what is wrong.
+
+Every scan's ``meta`` holds at least ``source``, ``format``, ``index`` (position of
+the record in the log, or of the message on the topic), ``pose_source``,
+``no_return`` (readings turned into +inf), ``erroneous`` and ``variance_model``.
+"""
+
+from __future__ import annotations
+
+import os
+
+from gradedge.io.base import MAX_SKIPPED_KEPT, LogError, ReadStats, ScanLog
+from gradedge.io.carmen import IGNORED_RECORDS, LASER_RECORDS, POSE_MODES, CarmenReader, read_carmen, write_carmen
+from gradedge.io.rosbag import LASERSCAN, RosbagReader, is_rosbag, laser_topics, read_rosbag, write_rosbag
+from gradedge.io.variance import DEFAULT_VARIANCE, VarianceModel
+
+__all__ = [
+    "open_scans", "read_scans",
+    "CarmenReader", "read_carmen", "write_carmen", "LASER_RECORDS", "IGNORED_RECORDS", "POSE_MODES",
+    "RosbagReader", "read_rosbag", "write_rosbag", "laser_topics", "is_rosbag", "LASERSCAN",
+    "VarianceModel", "DEFAULT_VARIANCE",
+    "LogError", "ReadStats", "ScanLog", "MAX_SKIPPED_KEPT",
+]
+
+_BAG_ONLY = ("topic",)
+_CARMEN_ONLY = ("poses", "laser", "range_max")
+
+
+def open_scans(path, *, variance: VarianceModel | None = None, lenient: bool = False, **options):
+    """A streaming reader for ``path``, chosen by what it is.
+
+    A ``*.bag`` file or a ROS 2 bag directory gives a :class:`RosbagReader` (option
+    ``topic``); anything else is read as a CARMEN log by a :class:`CarmenReader`
+    (options ``poses``, ``laser``, ``range_max``).  An option of the other kind is an
+    error, except ``topic=None`` and the CARMEN options set to ``None``, so a CLI can
+    pass all of them.  Iterate the reader for the scans; ``reader.stats`` is the
+    :class:`ReadStats` once the iteration ends.
+    """
+    if is_rosbag(path):
+        wrong = [key for key in _CARMEN_ONLY if options.get(key) is not None]
+        unknown = [key for key in options if key not in _BAG_ONLY + _CARMEN_ONLY]
+        if wrong or unknown:
+            raise ValueError(f"options not for ROS bags: {', '.join(wrong + unknown)}")
+        return RosbagReader(path, topic=options.get("topic"), variance=variance, lenient=lenient)
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"path must be a file path, got {type(path).__name__}")
+    if options.get("topic") is not None:
+        raise ValueError(f"topic= is for ROS bags; {os.fspath(path)!r} is read as a CARMEN log")
+    unknown = [key for key in options if key not in _BAG_ONLY + _CARMEN_ONLY]
+    if unknown:
+        raise ValueError(f"unknown options: {', '.join(unknown)}")
+    carmen = {key: options[key] for key in _CARMEN_ONLY if options.get(key) is not None}
+    return CarmenReader(path, variance=variance, lenient=lenient, **carmen)
+
+
+def read_scans(path, **options) -> ScanLog:
+    """All scans of a log or bag in memory, with the reader's statistics (see :func:`open_scans`)."""
+    reader = open_scans(path, **options)
+    scans = list(reader)
+    return ScanLog(scans=scans, stats=reader.stats)

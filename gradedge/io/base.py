@@ -1,0 +1,169 @@
+"""What every reader shares: the error type, the read statistics, REP 117 conversion."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Iterator
+
+import numpy as np
+
+from gradedge.scan import Scan
+
+__all__ = ["LogError", "ReadStats", "ScanLog", "MAX_SKIPPED_KEPT"]
+
+#: How many skipped-line messages :class:`ReadStats` keeps (the count is always exact).
+MAX_SKIPPED_KEPT = 100
+
+
+class LogError(ValueError):
+    """A log or bag that cannot be read as asked.
+
+    Attributes
+    ----------
+    path : str
+        The file (or bag) read.
+    line : int or None
+        1-based line number (CARMEN) or 1-based message number on the topic (bags);
+        ``None`` for problems of the whole file (empty, no scans, missing topic).
+    record : str or None
+        Record type (``ROBOTLASER1``, ``VERTEX2``, a topic name, ...).
+    field : str or None
+        The offending field (``num_readings``, ``range[17]``, ``laser_x``, ...).
+    reason : str
+        What is wrong with it.
+
+    ``str(err)`` reads ``PATH:LINE: RECORD field 'FIELD': REASON``.
+    """
+
+    def __init__(self, path, line: int | None, reason: str, *, record: str | None = None, field: str | None = None):
+        self.path = str(path)
+        self.line = line
+        self.record = record
+        self.field = field
+        self.reason = reason
+        where = self.path if line is None else f"{self.path}:{line}"
+        what = " ".join(
+            part for part in (record, None if field is None else f"field {field!r}") if part
+        )
+        super().__init__(f"{where}: {what + ': ' if what else ''}{reason}")
+
+    def __reduce__(self):  # picklable despite the keyword-only arguments
+        return (_rebuild_log_error, (self.path, self.line, self.reason, self.record, self.field))
+
+
+def _rebuild_log_error(path, line, reason, record, field):
+    return LogError(path, line, reason, record=record, field=field)
+
+
+@dataclass
+class ReadStats:
+    """What a reader did, filled in as it goes (final once iteration ends).
+
+    Attributes
+    ----------
+    source : str
+        Path read (or ``<stream>`` for a file object).
+    format : str
+        ``carmen``, ``rosbag1`` or ``rosbag2``.
+    lines : int
+        Lines read (CARMEN) or messages read on the topic (bags).
+    scans : int
+        Scans returned.
+    readings : int
+        Range readings in the returned scans.
+    no_return : int
+        Readings at or above the record's ``range_max`` (CARMEN's max-range code such
+        as fr079's 81.91, or a bag's ``range_max``), converted to ``+inf`` (REP 117).
+    erroneous : int
+        Readings converted to ``NaN`` (REP 117 "erroneous"): finite readings ≤ 0 in
+        CARMEN logs, which record no minimum range.
+    skipped : int
+        Bad lines or messages skipped because ``lenient=True``.
+    skipped_lines : list of str
+        The error message of each skipped line (the first :data:`MAX_SKIPPED_KEPT`).
+    ignored : dict of str to int
+        Lines of known record types that are not the selected laser (``EDGE2``,
+        ``ODOM``, ``PARAM``, ``#`` comments, other lasers, ...), by type.
+    poses : dict of str to int
+        Scans by where their pose came from: ``VERTEX2`` (corrected), ``logged`` (the
+        pose fields of the laser record) or ``none``.
+    laser : str or None
+        Record type (CARMEN) or topic (bags) the scans came from.
+    variance_model : dict
+        :meth:`~gradedge.io.VarianceModel.to_dict` of the model the variances came from.
+    """
+
+    source: str
+    format: str
+    lines: int = 0
+    scans: int = 0
+    readings: int = 0
+    no_return: int = 0
+    erroneous: int = 0
+    skipped: int = 0
+    skipped_lines: list[str] = field(default_factory=list)
+    ignored: dict[str, int] = field(default_factory=dict)
+    poses: dict[str, int] = field(default_factory=dict)
+    laser: str | None = None
+    variance_model: dict[str, Any] = field(default_factory=dict)
+
+    def skip(self, error: LogError) -> None:
+        """Count a bad line skipped in lenient mode."""
+        self.skipped += 1
+        if len(self.skipped_lines) < MAX_SKIPPED_KEPT:
+            self.skipped_lines.append(str(error))
+
+    def ignore(self, record: str) -> None:
+        self.ignored[record] = self.ignored.get(record, 0) + 1
+
+    def count_scan(self, scan: Scan, pose_source: str) -> None:
+        self.scans += 1
+        self.readings += len(scan)
+        self.no_return += int(scan.meta.get("no_return", 0))
+        self.erroneous += int(scan.meta.get("erroneous", 0))
+        self.poses[pose_source] = self.poses.get(pose_source, 0) + 1
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready copy."""
+        return {
+            "source": self.source,
+            "format": self.format,
+            "lines": self.lines,
+            "scans": self.scans,
+            "readings": self.readings,
+            "no_return": self.no_return,
+            "erroneous": self.erroneous,
+            "skipped": self.skipped,
+            "skipped_lines": list(self.skipped_lines),
+            "ignored": dict(self.ignored),
+            "poses": dict(self.poses),
+            "laser": self.laser,
+            "variance_model": dict(self.variance_model),
+        }
+
+
+@dataclass
+class ScanLog:
+    """A whole log in memory: its scans and the reader's statistics."""
+
+    scans: list[Scan]
+    stats: ReadStats
+
+    def __len__(self) -> int:
+        return len(self.scans)
+
+    def __iter__(self) -> Iterator[Scan]:
+        return iter(self.scans)
+
+    def __getitem__(self, index):
+        return self.scans[index]
+
+
+def mark_no_return(ranges: np.ndarray, range_max: float) -> int:
+    """Set readings ``>= range_max`` to ``+inf`` in place (REP 117); return how many."""
+    with np.errstate(invalid="ignore"):
+        hit = ranges >= range_max
+    count = int(np.count_nonzero(hit))
+    if count:
+        ranges[hit] = np.inf
+    return count
