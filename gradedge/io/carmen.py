@@ -122,6 +122,7 @@ _STAMP_TAIL = ("ipc_timestamp", "hostname", "logger_timestamp")
 _HEADER = ("laser_type", "start_angle", "field_of_view", "angular_resolution", "max_range",
            "accuracy", "remission_mode", "num_readings")
 _FLASER_POSE = ("x", "y", "theta", "odom_x", "odom_y", "odom_theta")
+_FLASER_TAIL = _FLASER_POSE + _STAMP_TAIL
 
 
 def _guess_increment(n: int) -> float:
@@ -146,18 +147,17 @@ class _Line:
     def error(self, field: str | None, reason: str) -> LogError:
         return LogError(self.path, self.lineno, reason, record=self.record, field=field)
 
-    def need(self, count: int, names: list[str]) -> None:
-        """At least ``count`` tokens; else name the first missing field."""
+    def need(self, count: int, names) -> None:
+        """At least ``count`` tokens; else name the first missing field, ``names(i)``."""
         have = len(self.tokens)
         if have < count:
-            missing = names[have] if have < len(names) else f"field {have}"
-            raise self.error(missing, f"missing: the line ends after {have} fields, the record needs {count} (truncated?)")
+            raise self.error(names(have), f"missing: the line ends after {have} fields, "
+                                          f"the record needs at least {count} (truncated?)")
 
-    def exact(self, count: int, hint: str) -> None:
+    def exact(self, count: int, field: str, hint: str) -> None:
         have = len(self.tokens)
         if have != count:
-            raise self.error("num_readings" if "num_readings" in hint else "field count",
-                             f"the line has {have} fields, {hint} make {count}")
+            raise self.error(field, f"the line has {have} fields, but {hint} make {count}")
 
     def float(self, i: int, name: str, *, finite: bool = True) -> float:
         try:
@@ -205,16 +205,35 @@ class _Record:
             setattr(self, key, value)
 
 
+def _field_names(*segments):
+    """``name(i)``: the name of field ``i`` of a layout of single fields (str) and
+    ``(prefix, count)`` runs, e.g. ``("range", 360)`` for ``range[0]`` … ``range[359]``."""
+
+    def name(i: int) -> str:
+        j = i
+        for segment in segments:
+            if isinstance(segment, str):
+                if j == 0:
+                    return segment
+                j -= 1
+            else:
+                prefix, count = segment
+                if j < count:
+                    return f"{prefix}[{j}]"
+                j -= count
+        return f"field {i}"
+
+    return name
+
+
 def _parse_laser(line: _Line, layout: str) -> _Record:
     t = line.tokens
     meta: dict[str, Any] = {}
     if layout == "flaser":
-        names = ["type", "num_readings"]
-        line.need(2, names)
+        line.need(2, _field_names("type", "num_readings"))
         n = line.int(1, "num_readings", minimum=1)
-        names += [f"range[{j}]" for j in range(n)] + list(_FLASER_POSE) + list(_STAMP_TAIL)
-        line.need(2 + n + 9, names)
-        line.exact(2 + n + 9, f"num_readings={n} and the FLASER layout")
+        line.need(2 + n + 9, _field_names("type", "num_readings", ("range", n), *_FLASER_TAIL))
+        line.exact(2 + n + 9, "num_readings", f"num_readings={n} and the FLASER layout")
         ranges = line.floats(2, n, "range")
         laser_pose = line.pose(2 + n, _FLASER_POSE[:3])
         robot_pose = line.pose(5 + n, _FLASER_POSE[3:])
@@ -222,8 +241,8 @@ def _parse_laser(line: _Line, layout: str) -> _Record:
         start_angle, increment, max_range, remissions = -math.pi / 2.0, _guess_increment(n), 80.0, None
         meta["config"] = "guessed (FLASER logs none)"
     else:
-        names = ["type", *_HEADER]
-        line.need(9, names)
+        head = ("type", *_HEADER)
+        line.need(9, _field_names(*head))
         meta["laser_type"] = line.int(1, "laser_type", minimum=-(2**31))
         start_angle = line.float(2, "start_angle")
         meta["field_of_view"] = line.float(3, "field_of_view")
@@ -232,16 +251,14 @@ def _parse_laser(line: _Line, layout: str) -> _Record:
         meta["accuracy"] = line.float(6, "accuracy", finite=False)
         meta["remission_mode"] = line.int(7, "remission_mode", minimum=-(2**31))
         n = line.int(8, "num_readings", minimum=1)
-        names += [f"range[{j}]" for j in range(n)] + ["num_remissions"]
-        line.need(10 + n, names)
+        line.need(10 + n, _field_names(*head, ("range", n), "num_remissions"))
         m = line.int(9 + n, "num_remissions", hint=f" (does num_readings={n} match the readings?)")
         if m not in (0, n):
             raise line.error("num_remissions", f"must be 0 or num_readings={n}, got {m}")
         tail = (_ROBOT_TAIL if layout == "robotlaser" else ()) + _STAMP_TAIL
-        names += [f"remission[{j}]" for j in range(m)] + list(tail)
         total = 10 + n + m + len(tail)
-        line.need(total, names)
-        line.exact(total, f"num_readings={n} and num_remissions={m}")
+        line.need(total, _field_names(*head, ("range", n), "num_remissions", ("remission", m), *tail))
+        line.exact(total, "num_readings", f"num_readings={n} and num_remissions={m}")
         ranges = line.floats(9, n, "range")
         remissions = line.floats(10 + n, m, "remission") if m else None
         base = 10 + n + m
@@ -264,9 +281,8 @@ def _parse_laser(line: _Line, layout: str) -> _Record:
 
 
 def _parse_vertex(line: _Line) -> tuple[int, tuple[float, float, float]]:
-    names = ["type", "id", "x", "y", "theta"]
-    line.need(5, names)
-    line.exact(5, "'VERTEX2 id x y theta'")
+    line.need(5, _field_names("type", "id", "x", "y", "theta"))
+    line.exact(5, "theta", "'VERTEX2 id x y theta'")
     return line.int(1, "id", minimum=-(2**63)), line.pose(2, ("x", "y", "theta"))
 
 
