@@ -73,12 +73,14 @@ class ReadStats:
         Range readings in the returned scans.
     no_return : int
         Readings at or above the record's ``range_max`` (CARMEN's max-range code such
-        as fr079's 81.91, or a bag's ``range_max``), converted to ``+inf`` (REP 117).
+        as fr079's 81.91, or a bag's ``range_max``), set to ``+inf`` (REP 117); a
+        reading that already was ``+inf`` counts too.
     erroneous : int
         Readings converted to ``NaN`` (REP 117 "erroneous"): finite readings ≤ 0 in
         CARMEN logs, which record no minimum range.
     skipped : int
-        Bad lines or messages skipped because ``lenient=True``.
+        Bad lines or messages skipped because ``lenient=True`` (plus one for a VERTEX2
+        count that does not match the scans, which lenient mode tolerates).
     skipped_lines : list of str
         The error message of each skipped line (the first :data:`MAX_SKIPPED_KEPT`).
     ignored : dict of str to int
