@@ -2,24 +2,31 @@
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
 
-.PHONY: test demo bench clean install
+.PHONY: test demo bench install clean
 
-$(BIN)/python:
-	$(PYTHON) -m venv $(VENV)
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-
-install: $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
 
-test: install
+install: $(STAMP)
+
+# The whole test suite.
+test: $(STAMP)
 	$(BIN)/python -m pytest
 
-demo: install
-	$(BIN)/gradedge demo
+# The main job: the repeatability experiment on its default scene (paper_outdoor).
+demo: $(STAMP)
+	$(BIN)/gradedge repeatability
 
-bench: install
+# Speed and false-alarm figures (print only).
+bench: $(STAMP)
 	$(BIN)/python benchmarks/detector.py
+	$(BIN)/python benchmarks/sim.py
+	$(BIN)/python benchmarks/io.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -1,0 +1,211 @@
+"""The ``gradedge`` command line: one entry point, thin subcommands.
+
+Each subcommand parses its arguments, calls a public function that returns a result
+object, and writes files.  Heavy imports happen inside the subcommands.  The
+project's own errors (bad config, unknown scene or detector, a pose inside an
+object, an unwritable folder) become one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+def _progress(total, desc, quiet):
+    if quiet:
+        return None, None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=desc, unit="step", file=sys.stderr, leave=False)
+    return bar, bar.update
+
+
+def _fmt(v, digits=2):
+    if v is None:
+        return "—"
+    if isinstance(v, float):
+        return f"{v:.{digits}f}"
+    return str(v)
+
+
+def _summary(metrics) -> str:
+    n = len(metrics["poses"])
+    lines = [
+        f"scene {metrics['scene']}, detector {metrics['detector']} {metrics['detector_config']}, "
+        f"features on the {metrics['features_config']['side']} side, gaps {'counted' if metrics['features_config']['gaps'] else 'ignored'}",
+        f"features per pose: {metrics['features_per_pose']} "
+        f"(gradient events {metrics['gradient_features_per_pose']})",
+        "",
+        f"{'radius':>7}  {'all ' + str(n) + ' poses':>11}  {'chance':>7}  {'ratio':>6}   {'≥ 2 poses':>9}  {'chance':>7}  {'ratio':>6}",
+    ]
+    for row in metrics["by_radius"]:
+        lines.append(f"{row['radius_m']:>6g}m  {row['repeated_all']:>11d}  {row['chance_repeated_all']:>7.2f}  "
+                     f"{_fmt(row['ratio_all'], 1):>6}   {row['repeated_at_least_two']:>9d}  "
+                     f"{row['chance_repeated_at_least_two']:>7.2f}  {_fmt(row['ratio_at_least_two'], 2):>6}")
+    lines.append("")
+    for name, v in metrics["variants"].items():
+        top = [r for r in v["by_radius"] if r["radius_m"] == metrics["radius_m"]][0]
+        lines.append(f"variant {name:14s}: all poses {top['repeated_all']:3d} (chance {top['chance_repeated_all']:.2f}), "
+                     f"≥ 2 poses {top['repeated_at_least_two']:3d} (chance {top['chance_repeated_at_least_two']:.2f})")
+    t = metrics["truth"]
+    lines.append(f"truth (within {t['tolerance_m']} m): precision {_fmt(t['precision'])}, recall {_fmt(t['recall'])}, "
+                 f"f1 {_fmt(t['f1'])}")
+    for key, sub in t["by_label"].items():
+        lines.append(f"  {key:17s} precision {_fmt(sub['precision'])} recall {_fmt(sub['recall'])}")
+    g = metrics["repeated_groups_at_true_discontinuities"]["all_poses"]
+    lines.append(f"all-pose groups at a true view-independent edge: {g['real']} of {g['groups']}")
+    lines.append(f"(the paper reports 18 features found from all five positions within 1 m)")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- commands
+def cmd_repeatability(args) -> int:
+    from experiments.config import load_config
+    from experiments.repeatability import run_repeatability
+    from experiments.results import make_run_dir, write_repeatability
+
+    overrides = {"scene": args.scene, "seed": args.seed, "radius": args.radius}
+    if args.detector is not None:
+        overrides["detector"] = {"name": args.detector}
+    config = load_config(args.config, **overrides)
+    import scenes
+
+    scene = scenes.load(config.scene)
+    bar, step = _progress(len(scene.poses) + 3, "repeatability", args.quiet)
+    try:
+        result = run_repeatability(config, scene=scene, progress=step)
+    finally:
+        if bar is not None:
+            bar.close()
+    run_dir = make_run_dir(args.out, f"{scene.name}_{config.detector.name}")
+    metrics = write_repeatability(result, run_dir, figures=not args.no_figures)
+    print(_summary(metrics))
+    print(f"\nresults: {run_dir}")
+    return 0
+
+
+def cmd_config_dump(args) -> int:
+    from experiments.config import ExperimentConfig, dump_toml
+
+    sys.stdout.write(dump_toml(ExperimentConfig().to_dict()))
+    return 0
+
+
+def _parse_pose(text, scene):
+    if text is None:
+        return scene.poses[0]
+    parts = text.split(",")
+    if len(parts) == 1:
+        try:
+            i = int(parts[0])
+        except ValueError:
+            raise ValueError(f"--pose must be a pose index or x,y,heading_deg, got {text!r}") from None
+        if not 0 <= i < len(scene.poses):
+            raise ValueError(f"--pose index {i} out of range: scene {scene.name!r} has {len(scene.poses)} poses")
+        return scene.poses[i]
+    try:
+        x, y, h = (float(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"--pose must be a pose index or x,y,heading_deg, got {text!r}") from None
+    import math
+
+    return (x, y, math.radians(h))
+
+
+def cmd_scan(args) -> int:
+    import numpy as np
+
+    import scenes
+    import sim
+    from experiments.config import load_config
+    from experiments.scanfile import save_scan
+
+    config = load_config(args.config, scene=args.scene, seed=args.seed)
+    scene = scenes.load(config.scene)
+    pose = _parse_pose(args.pose, scene)
+    with sim.World(scene) as world:
+        scan = sim.Ladar(config.ladar_config()).scan(world, pose, np.random.default_rng(config.seed))
+    path = save_scan(scan, args.out)
+    print(f"{len(scan)} samples from pose {tuple(round(float(v), 3) for v in pose)} of {scene.name} -> {path}")
+    return 0
+
+
+def cmd_detect(args) -> int:
+    import gradedge as ge
+    from experiments.results import make_run_dir
+    from experiments.scanfile import load_scan, write_events
+
+    scan = load_scan(args.file)
+    kwargs = {"gate": args.gate}
+    if args.update is not None:
+        kwargs["update"] = args.update
+    result = ge.detect_scan(scan, detector=args.detector, **kwargs)
+    run_dir = make_run_dir(args.out, f"detect_{Path(args.file).stem}_{args.detector}")
+    path = write_events(scan, result, run_dir / "events.csv")
+    kinds = {k: len(result.of_kind(k)) for k in ge.EVENT_KINDS}
+    print(f"{len(scan)} samples, {result.indices.size} gradient features, events {kinds} -> {path}")
+    return 0
+
+
+# --------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="gradedge", description="On-line gradient-based surface discontinuity "
+                                 "detection (Adams) and its simulated evaluation harness.")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser("repeatability", help="the multi-position repeatability experiment (Section 5)")
+    p.add_argument("--scene", help="scene name or file (default from config: paper_outdoor)")
+    p.add_argument("--config", help="experiment config TOML (see `gradedge config dump`)")
+    p.add_argument("--detector", help="detector name: gradient, unscented, planar, ...")
+    p.add_argument("--radius", type=float, help="association radius in m (default 1.0, footnote 5)")
+    p.add_argument("--seed", type=int, help="random seed (default 0)")
+    p.add_argument("--out", default="results", help="results folder (default results/)")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_repeatability)
+
+    p = sub.add_parser("scan", help="simulate one scan to an .npz file")
+    p.add_argument("--scene", help="scene name or file")
+    p.add_argument("--config", help="experiment config TOML (its [ladar] table is used)")
+    p.add_argument("--pose", help="pose index of the scene, or x,y,heading_deg (default: the first pose)")
+    p.add_argument("--seed", type=int, help="random seed")
+    p.add_argument("--out", default="scan.npz", help="output file (default scan.npz)")
+    p.set_defaults(func=cmd_scan)
+
+    p = sub.add_parser("detect", help="run a detector on a saved scan and write its events")
+    p.add_argument("file", help="a scan saved by `gradedge scan` (.npz)")
+    p.add_argument("--detector", default="gradient", help="detector name (default gradient)")
+    p.add_argument("--gate", type=float, default=9.0, help="gate on D = v²/s (default 9)")
+    p.add_argument("--update", choices=["nearer", "both"], help="update rule of the gradient detectors")
+    p.add_argument("--out", default="results", help="results folder (default results/)")
+    p.set_defaults(func=cmd_detect)
+
+    p = sub.add_parser("config", help="configuration utilities")
+    csub = p.add_subparsers(dest="config_command", metavar="ACTION")
+    csub.required = True
+    d = csub.add_parser("dump", help="print the full default config as TOML")
+    d.set_defaults(func=cmd_config_dump)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, OSError) as exc:
+        # Our error types (ConfigError, SceneError, PoseError, ResultsError, ...) are
+        # ValueErrors with a message naming the file, table, key or parameter.
+        print(f"gradedge: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("gradedge: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,246 @@
+"""Typed, validated experiment configuration, read from and written to TOML.
+
+A config file has up to four tables, every key optional (defaults below)::
+
+    [experiment]
+    scene = "paper_outdoor"    # a shipped scene name or a path to a scene file
+    seed = 0                   # seeds the scans (one stream per pose) and the chance draws
+    radius = 1.0               # association radius of footnote 5 (m)
+    radii = [0.1, 0.2, 0.5, 1.0]
+    chance_draws = 20
+    truth_tolerance = 0.3      # a feature within this of a true discontinuity matches it (m)
+
+    [detector]
+    name = "gradient"          # gradient | unscented | planar (see gradedge.DETECTORS)
+    gate = 9.0
+    update = "nearer"          # gradient and unscented only: nearer | both
+
+    [features]
+    side = "near"              # near | far: which side of a jump a feature is placed on
+    gaps = true                # count edges against open sky (gap/resume events)
+
+    [ladar]                    # any field of sim.LadarConfig; angles also as <name>_deg
+    angle_increment_deg = 0.25
+
+Validation lives here, in one place: an unknown table or key, a wrong type or an
+out-of-range value raises :class:`ConfigError` naming the file, the table and the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = ["ConfigError", "ExperimentConfig", "DetectorConfig", "FeatureConfig", "load_config", "dump_toml"]
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot be used; the message names file, table and key."""
+
+    def __init__(self, message: str, file: str | None = None, table: str | None = None, key: str | None = None):
+        where = ": ".join(str(p) for p in (file, f"[{table}]" if table else None, key) if p)
+        super().__init__(f"{where}: {message}" if where else message)
+        self.file, self.table, self.key = file, table, key
+
+
+def _number(value, table, key, lo=None, lo_open=False, integer=False):
+    ok_type = isinstance(value, int) if integer else isinstance(value, (int, float))
+    if isinstance(value, bool) or not ok_type:
+        raise ConfigError(f"expected {'an integer' if integer else 'a number'}, got {value!r}", table=table, key=key)
+    if not math.isfinite(value):
+        raise ConfigError(f"expected a finite number, got {value!r}", table=table, key=key)
+    if lo is not None and (value <= lo if lo_open else value < lo):
+        raise ConfigError(f"expected a value {'>' if lo_open else '>='} {lo}, got {value!r}", table=table, key=key)
+    return value if integer else float(value)
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Which detector runs, and its parameters."""
+
+    name: str = "gradient"
+    gate: float = 9.0
+    update: str = "nearer"
+
+    def __post_init__(self):
+        from gradedge import DETECTORS
+
+        if self.name not in DETECTORS:
+            raise ConfigError(f"unknown detector {self.name!r}; known detectors: {', '.join(sorted(DETECTORS))}",
+                              table="detector", key="name")
+        object.__setattr__(self, "gate", _number(self.gate, "detector", "gate", lo=0.0, lo_open=True))
+        if self.update not in ("nearer", "both"):
+            raise ConfigError(f"expected 'nearer' or 'both', got {self.update!r}", table="detector", key="update")
+
+    def kwargs(self) -> dict:
+        """Keyword arguments for :func:`gradedge.make_detector`."""
+        kw = {"gate": self.gate}
+        if self.name in ("gradient", "unscented"):
+            kw["update"] = self.update
+        return kw
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """Where a detected break is placed in the world, and which breaks count."""
+
+    side: str = "near"
+    gaps: bool = True
+
+    def __post_init__(self):
+        if self.side not in ("near", "far"):
+            raise ConfigError(f"expected 'near' or 'far', got {self.side!r}", table="features", key="side")
+        if not isinstance(self.gaps, bool):
+            raise ConfigError(f"expected true or false, got {self.gaps!r}", table="features", key="gaps")
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """Everything that determines a repeatability run; saved resolved with its results."""
+
+    scene: str = "paper_outdoor"
+    seed: int = 0
+    radius: float = 1.0
+    radii: tuple = (0.1, 0.2, 0.5, 1.0)
+    chance_draws: int = 20
+    truth_tolerance: float = 0.3
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    features: FeatureConfig = field(default_factory=FeatureConfig)
+    ladar: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not isinstance(self.scene, str) or not self.scene:
+            raise ConfigError(f"expected a scene name or path, got {self.scene!r}", table="experiment", key="scene")
+        object.__setattr__(self, "seed", _number(self.seed, "experiment", "seed", lo=0, integer=True))
+        object.__setattr__(self, "radius", _number(self.radius, "experiment", "radius", lo=0.0, lo_open=True))
+        if not isinstance(self.radii, (list, tuple)) or not self.radii:
+            raise ConfigError(f"expected a non-empty list of radii (m), got {self.radii!r}", table="experiment",
+                              key="radii")
+        radii = sorted({_number(r, "experiment", "radii", lo=0.0, lo_open=True) for r in self.radii} | {self.radius})
+        object.__setattr__(self, "radii", tuple(radii))
+        object.__setattr__(self, "chance_draws", _number(self.chance_draws, "experiment", "chance_draws", lo=2,
+                                                         integer=True))
+        object.__setattr__(self, "truth_tolerance", _number(self.truth_tolerance, "experiment", "truth_tolerance",
+                                                            lo=0.0, lo_open=True))
+        if not isinstance(self.ladar, dict):
+            raise ConfigError(f"expected a table, got {self.ladar!r}", table="ladar")
+        from sim import LadarConfig
+
+        try:
+            LadarConfig.from_dict(self.ladar)
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(str(exc), table="ladar") from None
+
+    def ladar_config(self):
+        from sim import LadarConfig
+
+        return LadarConfig.from_dict(self.ladar)
+
+    def replace(self, **changes) -> "ExperimentConfig":
+        """A copy with top-level fields changed (``detector=``/``features=`` take dicts too)."""
+        for key in ("detector", "features"):
+            if isinstance(changes.get(key), dict):
+                cls = DetectorConfig if key == "detector" else FeatureConfig
+                changes[key] = cls(**{**dataclasses.asdict(getattr(self, key)), **changes[key]})
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        """The resolved config as TOML tables (the ladar table fully resolved)."""
+        ladar = self.ladar_config().to_dict()
+        return {
+            "experiment": {"scene": self.scene, "seed": self.seed, "radius": self.radius, "radii": list(self.radii),
+                           "chance_draws": self.chance_draws, "truth_tolerance": self.truth_tolerance},
+            "detector": dataclasses.asdict(self.detector),
+            "features": dataclasses.asdict(self.features),
+            "ladar": ladar,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str | None = None) -> "ExperimentConfig":
+        tables = {"experiment", "detector", "features", "ladar"}
+        for table, body in data.items():
+            if table not in tables:
+                raise ConfigError(f"unknown table; expected one of {', '.join(sorted(tables))}", file=source,
+                                  table=table)
+            if not isinstance(body, dict):
+                raise ConfigError("expected a table", file=source, table=table)
+        kwargs: dict[str, Any] = {}
+        try:
+            for table, target in (("detector", DetectorConfig), ("features", FeatureConfig)):
+                body = data.get(table, {})
+                known = {f.name for f in dataclasses.fields(target)}
+                for key in body:
+                    if key not in known:
+                        raise ConfigError(f"unknown key; expected one of {', '.join(sorted(known))}", table=table,
+                                          key=key)
+                kwargs[table] = target(**body)
+            body = data.get("experiment", {})
+            known = {"scene", "seed", "radius", "radii", "chance_draws", "truth_tolerance"}
+            for key in body:
+                if key not in known:
+                    raise ConfigError(f"unknown key; expected one of {', '.join(sorted(known))}", table="experiment",
+                                      key=key)
+            return cls(**body, **kwargs, ladar=dict(data.get("ladar", {})))
+        except ConfigError as exc:
+            if source is not None and exc.file is None:
+                raise ConfigError(str(exc), file=source) from None
+            raise
+
+
+def load_config(path: str | Path | None = None, **overrides) -> ExperimentConfig:
+    """Read a TOML config (or the defaults when ``path`` is None) and apply overrides."""
+    if path is None:
+        config = ExperimentConfig()
+    else:
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as exc:
+            raise ConfigError(f"cannot read config: {exc.strerror}", file=str(path)) from None
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"not valid TOML: {exc}", file=str(path)) from None
+        config = ExperimentConfig.from_dict(data, source=str(path))
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    return config.replace(**overrides) if overrides else config
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        if math.isnan(value):
+            return "nan"
+        return repr(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} to TOML")
+
+
+def dump_toml(data: dict) -> str:
+    """TOML text of a dict of tables (nested tables become ``[a.b]``); stable key order."""
+    lines: list[str] = []
+
+    def table(name, body):
+        scalars = {k: v for k, v in body.items() if not isinstance(v, dict)}
+        lines.append(f"[{name}]")
+        lines.extend(f"{k} = {_toml_value(v)}" for k, v in scalars.items())
+        lines.append("")
+        for k, v in body.items():
+            if isinstance(v, dict):
+                table(f"{name}.{k}", v)
+
+    for name, body in data.items():
+        table(name, body)
+    return "\n".join(lines)

@@ -1,0 +1,95 @@
+"""Self-describing results folders: ``<out>/<timestamp>_<name>/`` plus ``<out>/latest``.
+
+Each folder holds the resolved ``config.toml``, ``metrics.json`` (deterministic: the
+same config gives the same bytes), ``run.json`` (timings and versions, which vary),
+``features.csv`` and the figures.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+from experiments.config import dump_toml
+
+__all__ = ["make_run_dir", "write_json", "write_repeatability", "ResultsError"]
+
+
+class ResultsError(ValueError):
+    """The output folder cannot be created or written."""
+
+
+def _clean(value):
+    """JSON cannot hold NaN or inf: they become null; numpy scalars become Python."""
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_json(path: Path, data) -> None:
+    path.write_text(json.dumps(_clean(data), indent=2) + "\n", encoding="utf-8")
+
+
+def make_run_dir(out: str | Path, name: str) -> Path:
+    """Create ``out/<UTC timestamp>_<name>/`` and point ``out/latest`` at it."""
+    out = Path(out)
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        run = out / f"{stamp}_{name}"
+        suffix = 1
+        while run.exists():
+            suffix += 1
+            run = out / f"{stamp}_{name}-{suffix}"
+        run.mkdir()
+        probe = run / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ResultsError(f"cannot write results to {out}: {exc.strerror or exc}") from None
+    latest = out / "latest"
+    try:
+        if latest.is_symlink() or latest.exists():
+            latest.unlink()
+        os.symlink(run.name, latest)
+    except OSError:
+        pass  # a filesystem without symlinks still gets the results
+    return run
+
+
+def write_repeatability(result, run_dir: Path, figures: bool = True) -> dict:
+    """Write a :class:`~experiments.repeatability.RepeatabilityResult` into ``run_dir``."""
+    import gradedge
+
+    (run_dir / "config.toml").write_text(dump_toml(result.config.to_dict()), encoding="utf-8")
+    metrics = result.metrics()
+    write_json(run_dir / "metrics.json", metrics)
+    write_json(run_dir / "run.json", {"timings_s": result.timings, "gradedge_version": gradedge.__version__})
+    assoc = result.association()
+    with open(run_dir / "features.csv", "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["pose", "sample_index", "event_index", "kind", "bearing_rad", "range_m", "x_m", "y_m", "D",
+                    "group", "group_size", "truth"])
+        for p, run in enumerate(result.runs):
+            f = run.features
+            for j in range(len(f)):
+                g = int(assoc.labels[p][j])
+                w.writerow([p, int(f.index[j]), int(f.event_index[j]), f.kind[j], f"{f.bearing[j]:.6f}",
+                            f"{f.range[j]:.4f}", f"{f.xy[j, 0]:.4f}", f"{f.xy[j, 1]:.4f}",
+                            "" if math.isnan(f.D[j]) else f"{f.D[j]:.3f}", g,
+                            int(assoc.sizes[g]) if g >= 0 else 0, run.truth_labels[j]])
+    if figures:
+        from experiments import plots
+
+        plots.save_repeatability_figures(result, run_dir)
+    return metrics

@@ -1,0 +1,166 @@
+"""The repeatability pipeline and the CLI, on small scenes."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import gradedge as ge
+from experiments import cli
+from experiments.config import ConfigError, ExperimentConfig, dump_toml, load_config
+from experiments.repeatability import features_from_events, run_repeatability
+
+METRIC_KEYS = {"scene", "detector", "poses", "radius_m", "features_per_pose", "repeated_all",
+               "repeated_at_least_two", "chance_repeated_all", "chance_repeated_at_least_two", "by_radius",
+               "truth", "variants"}
+
+
+def _run_cli(argv, capsys):
+    code = cli.main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def small_result():
+    return run_repeatability(ExperimentConfig(scene="small", chance_draws=5))
+
+
+def test_small_run_metrics_have_the_issue_keys(small_result):
+    m = small_result.metrics()
+    assert METRIC_KEYS <= set(m)
+    assert m["scene"] == "small" and m["detector"] == "gradient"
+    assert len(m["features_per_pose"]) == 2 and all(k > 0 for k in m["features_per_pose"])
+    assert [r["radius_m"] for r in m["by_radius"]] == [0.1, 0.2, 0.5, 1.0]
+    assert set(m["variants"]) == {"far_side", "gradient_only"}
+    assert {"precision", "recall", "f1", "by_label", "by_class"} <= set(m["truth"])
+    # counts are consistent with the association they come from
+    a = small_result.association()
+    assert m["repeated_all"] == int(np.sum(a.sizes == 2)) == a.repeated_all
+    json.dumps(m, allow_nan=False)  # no NaN/inf leaks into metrics.json
+
+
+def test_features_placement_sides_and_gaps():
+    b = np.arange(40)
+    r = np.where(b < 20, 10.0, 20.0)
+    r[30:33] = np.inf
+    scan = ge.Scan(r, np.full(40, 1e-6), 0.0, 0.01, pose=(0.0, 0.0, 0.0))
+    res = ge.detect_scan(scan)
+    near = features_from_events(scan, res, "near", gaps=True)
+    far = features_from_events(scan, res, "far", gaps=True)
+    none = features_from_events(scan, res, "near", gaps=False)
+    assert near.index.tolist() == [19, 29, 33] and near.kind.tolist() == ["gradient", "gap", "resume"]
+    assert far.index.tolist() == [20, 29, 33]
+    assert none.index.tolist() == [19]
+    np.testing.assert_allclose(near.xy[0], [10 * math.cos(0.19), 10 * math.sin(0.19)])
+
+
+def test_nan_gaps_are_not_sky_edges():
+    r = np.full(30, 10.0)
+    r[10:12] = np.nan
+    scan = ge.Scan(r, np.full(30, 1e-6), 0.0, 0.01, pose=(0.0, 0.0, 0.0))
+    feats = features_from_events(scan, ge.detect_scan(scan), "near", gaps=True)
+    assert len(feats) == 0
+
+
+def test_cli_repeatability_writes_results_and_is_deterministic(tmp_path, capsys):
+    argv = ["repeatability", "--scene", "small", "--quiet", "--no-figures"]
+    code, out, err = _run_cli(argv + ["--out", str(tmp_path / "a")], capsys)
+    assert code == 0, err
+    assert "all 2 poses" in out and "chance" in out
+    code, _, err = _run_cli(argv + ["--out", str(tmp_path / "b")], capsys)
+    assert code == 0, err
+    run_a, run_b = (tmp_path / "a" / "latest"), (tmp_path / "b" / "latest")
+    for name in ("config.toml", "metrics.json", "features.csv", "run.json"):
+        assert (run_a / name).is_file()
+    assert (run_a / "metrics.json").read_bytes() == (run_b / "metrics.json").read_bytes()
+    assert (run_a / "features.csv").read_bytes() == (run_b / "features.csv").read_bytes()
+    # the saved config reproduces the run
+    again = load_config(run_a / "config.toml")
+    assert again.to_dict() == load_config(None, scene="small").to_dict()
+    header = (run_a / "features.csv").read_text().splitlines()[0].split(",")
+    assert {"pose", "sample_index", "bearing_rad", "range_m", "x_m", "y_m", "D", "group", "truth"} <= set(header)
+
+
+def test_cli_repeatability_figures(tmp_path, capsys):
+    code, _, err = _run_cli(["repeatability", "--scene", "small", "--quiet", "--out", str(tmp_path)], capsys)
+    assert code == 0, err
+    for name in ("fig11_plan_view.png", "fig12_repeatability.png", "fig7_range_bearing.png"):
+        assert (tmp_path / "latest" / name).stat().st_size > 10_000
+
+
+def test_different_seed_changes_the_numbers(tmp_path):
+    a = run_repeatability(ExperimentConfig(scene="small", chance_draws=5, seed=0)).metrics()
+    b = run_repeatability(ExperimentConfig(scene="small", chance_draws=5, seed=1)).metrics()
+    assert a["by_radius"] != b["by_radius"] or a["features_per_pose"] != b["features_per_pose"] \
+        or a["truth"] != b["truth"]
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["repeatability", "--scene", "atlantis"], "available"),
+    (["repeatability", "--scene", "small", "--detector", "canny"], "known detectors"),
+    (["repeatability", "--scene", "small", "--radius", "-1"], "radius"),
+    (["scan", "--scene", "small", "--pose", "6,-2,0"], "inside"),
+    (["scan", "--scene", "small", "--pose", "7"], "out of range"),
+    (["detect", "no-such-file.npz"], "no such scan file"),
+])
+def test_cli_errors_are_one_line(argv, needle, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = _run_cli(argv + (["--quiet"] if argv[0] == "repeatability" else []), capsys)
+    assert code == 2
+    lines = [l for l in err.strip().splitlines() if l.startswith("gradedge")]
+    assert len(lines) == 1 and needle in lines[0], err
+    assert "Traceback" not in err
+
+
+def test_cli_unwritable_output_folder(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    code, _, err = _run_cli(["repeatability", "--scene", "small", "--quiet", "--out", str(blocker / "sub")], capsys)
+    assert code == 2 and "cannot write results" in err
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("[experiment]\nradius = 'far'\n", "[experiment]: radius"),
+    ("[experiment]\nspeed = 3\n", "[experiment]: speed"),
+    ("[detector]\nname = 'x'\n", "[detector]: name"),
+    ("[features]\nside = 'left'\n", "[features]: side"),
+    ("[ladar]\nwarp = 1\n", "[ladar]"),
+    ("[bogus]\n", "[bogus]"),
+    ("this is not toml = = \n", "not valid TOML"),
+])
+def test_malformed_config_names_file_table_and_key(tmp_path, text, needle, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    assert str(path) in str(info.value) and needle in str(info.value)
+    code, _, err = _run_cli(["repeatability", "--config", str(path), "--quiet"], capsys)
+    assert code == 2 and needle in err
+
+
+def test_config_dump_round_trips(capsys):
+    code, out, _ = _run_cli(["config", "dump"], capsys)
+    assert code == 0
+    import tomllib
+
+    data = tomllib.loads(out)
+    assert ExperimentConfig.from_dict(data).to_dict() == ExperimentConfig().to_dict()
+    assert out == dump_toml(ExperimentConfig().to_dict())
+
+
+def test_scan_and_detect_round_trip(tmp_path, capsys):
+    path = tmp_path / "s.npz"
+    code, _, err = _run_cli(["scan", "--scene", "small", "--out", str(path), "--seed", "3"], capsys)
+    assert code == 0, err
+    from experiments.scanfile import load_scan
+
+    scan = load_scan(path)
+    assert len(scan) == 1440 and scan.pose == (0.0, 0.0, 0.0) and scan.true_range is not None
+    code, out, err = _run_cli(["detect", str(path), "--out", str(tmp_path / "res")], capsys)
+    assert code == 0, err
+    rows = (tmp_path / "res" / "latest" / "events.csv").read_text().splitlines()
+    res = ge.detect_scan(scan)
+    assert len(rows) == 1 + len(res.events)
+    assert f"{res.indices.size} gradient features" in out
