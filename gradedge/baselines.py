@@ -536,18 +536,31 @@ def _project(p, rho, alpha):
     return p - (p @ n - rho) * n
 
 
-def fit_line(r, phi, var_r, var_phi, angle_tol=1e-4, radius_tol=1e-4, max_iter=100):
+def fit_line(r, phi, var_r, var_phi, angle_tol=1e-4, radius_tol=1e-4, max_iter=100, covariance="fisher"):
     """Weighted line fit of Pfister et al. (2003), as laser_line_extraction uses it.
 
     Each point's distance to the line ``ρ − r cos(α − φ)`` has variance
     ``P_i = σ_r² cos²(α − φ_i) + σ_φ² r_i² sin²(α − φ_i)``; for fixed α the best
     ``ρ = Σ (r_i cos(α − φ_i) / P_i) / Σ 1/P_i``, and α takes Newton steps on
     ``J(α) = Σ (r_i cos(α − φ_i) − ρ)² / P_i`` until both change by less than the
-    tolerances (the package's ``least_sq_*_thresh``).  Covariance:
-    ``P_ρρ = 1 / Σ 1/P_i``, ``P_ρα = P_ρρ A / G``, ``P_αα = B / G²`` with
-    ``A = Σ 2 r_i sin(α − φ_i) / P_i``, ``B = Σ 4 r_i² sin²(α − φ_i) / P_i`` and
-    ``G = J''(α)``.  We start from the total-least-squares line (the package starts
-    from the endpoint chord: the same minimum) and stop after ``max_iter`` steps.
+    tolerances (the package's ``least_sq_*_thresh``).  We start from the
+    total-least-squares line (the package starts from the endpoint chord: the same
+    minimum) and stop after ``max_iter`` steps.
+
+    Covariance of (ρ, α):
+
+    * ``"fisher"`` (default): the inverse Fisher information of this weighted least
+      squares, ``(Jᵀ W J)⁻¹`` with ``J_i = ∂d_i/∂(ρ, α) = (−1, −r_i sin(α − φ_i))``
+      and ``W = diag(1/P_i)``.
+    * ``"package"``: the package's formulas, ``P_ρρ = 1 / Σ 1/P_i``,
+      ``P_ρα = P_ρρ A / G``, ``P_αα = B / G²`` with ``A = Σ 2 r_i sin(α − φ_i) / P_i``,
+      ``B = Σ 4 r_i² sin²(α − φ_i) / P_i``, ``G = J''(α)``.  Its ``P_ρρ`` and ``P_αα``
+      are those of each parameter with the other known: for a segment whose foot of
+      perpendicular lies outside it (the usual case) they are several times too
+      small, and the merge χ² keeps pieces of one noisy wall apart (a 1 cm-noise
+      wall cut by noise into five pieces gave χ² of 19 to 2460; with "fisher", 0.8
+      to 1.5).  ``tests/test_baselines.py`` checks "fisher" against the spread of
+      repeated fits.
 
     r, phi, var_r : (m,) float (m, rad, m²); var_phi : float (rad²).
     Returns ``(radius, angle, covariance (2, 2))``; covariance entries are ``inf``
@@ -586,14 +599,23 @@ def fit_line(r, phi, var_r, var_phi, angle_tol=1e-4, radius_tol=1e-4, max_iter=1
     c, s = np.cos(alpha - phi), np.sin(alpha - phi)
     P = var_r * c * c + var_phi * r * r * s * s
     w = 1.0 / P
-    p_rr = 1.0 / w.sum()
-    d = r * c - p_rr * np.sum(r * c * w)
-    a, ap, app = d * d, -2.0 * r * s * d, 2.0 * r * r * s * s - 2.0 * r * c * d
-    b, bp, bpp = P, 2.0 * k2 * c * s, 2.0 * k2 * (c * c - s * s)
-    G = np.sum(((app * b - a * bpp) * b - 2.0 * (ap * b - a * bp) * bp) / b ** 3)
-    A, B = np.sum(2.0 * r * s * w), np.sum(4.0 * r * r * s * s * w)
-    cov = np.array([[p_rr, p_rr * A / G], [p_rr * A / G, B / G ** 2]])
-    if not (np.all(np.isfinite(cov)) and math.isfinite(rho) and G > 0.0):
+    if covariance == "fisher":
+        # (Jᵀ W J)⁻¹, J_i = (−1, −r_i s_i)
+        t = r * s
+        f_rr, f_ra, f_aa = w.sum(), np.sum(w * t), np.sum(w * t * t)
+        det = f_rr * f_aa - f_ra * f_ra
+        cov = np.array([[f_aa, -f_ra], [-f_ra, f_rr]]) / det
+        ok = det > 0.0
+    else:
+        p_rr = 1.0 / w.sum()
+        d = r * c - p_rr * np.sum(r * c * w)
+        a, ap, app = d * d, -2.0 * r * s * d, 2.0 * r * r * s * s - 2.0 * r * c * d
+        b, bp, bpp = P, 2.0 * k2 * c * s, 2.0 * k2 * (c * c - s * s)
+        G = np.sum(((app * b - a * bpp) * b - 2.0 * (ap * b - a * bp) * bp) / b ** 3)
+        A, B = np.sum(2.0 * r * s * w), np.sum(4.0 * r * r * s * s * w)
+        cov = np.array([[p_rr, p_rr * A / G], [p_rr * A / G, B / G ** 2]])
+        ok = G > 0.0
+    if not (ok and np.all(np.isfinite(cov)) and math.isfinite(rho)):
         return float(rho), alpha, np.full((2, 2), np.inf)
     return float(rho), alpha, cov
 
@@ -623,7 +645,7 @@ def _distance_to_chord(P, a, b):
 def split_and_merge(ranges, variances, angle_increment, valid, *, min_line_points=9, min_line_length=0.5,
                     min_split_dist=0.05, outlier_dist=0.05, max_line_gap=0.4, merge_chi2=3.0,
                     bearing_std_dev=1e-3, range_std_dev=None, least_sq_angle_thresh=1e-4,
-                    least_sq_radius_thresh=1e-4) -> list[Line]:
+                    least_sq_radius_thresh=1e-4, covariance="fisher") -> list[Line]:
     """Line segments of one scan by laser_line_extraction's algorithm.
 
     1. Candidates: the valid samples (the package's ``min_range``/``max_range``
@@ -638,7 +660,9 @@ def split_and_merge(ranges, variances, angle_increment, valid, *, min_line_point
     4. Lines with fewer than ``min_line_points`` samples or shorter than
        ``min_line_length`` (chord) are dropped.
     5. Each line gets the weighted fit of :func:`fit_line`, with each sample's own
-       variance (or ``range_std_dev²`` if given, as the package does).
+       variance (or ``range_std_dev²`` if given, as the package does), and the
+       ``covariance`` of :func:`fit_line` (default "fisher"; "package" for the
+       package's formulas).
     6. Merge, in one pass over consecutive lines: if ``χ² = dLᵀ (P₁ + P₂)⁻¹ dL <
        merge_chi2`` for L = (ρ, α), the two become one line with
        ``P = (P₁⁻¹ + P₂⁻¹)⁻¹``, ``L = P (P₁⁻¹ L₁ + P₂⁻¹ L₂)``, which is then compared
@@ -707,7 +731,7 @@ def split_and_merge(ranges, variances, angle_increment, valid, *, min_line_point
                  else np.full(idx.size, float(range_std_dev) ** 2))
         # 5. weighted fit
         rho, alpha, cov = fit_line(r_all[idx], phi_all[idx], var_r, var_phi,
-                                   least_sq_angle_thresh, least_sq_radius_thresh)
+                                   least_sq_angle_thresh, least_sq_radius_thresh, covariance=covariance)
         lines.append(_make_line(idx, rho, alpha, cov, pts_all))
     # 6. merge consecutive lines
     merged = []
@@ -759,7 +783,9 @@ class SplitMergeDetector(ScanDetector):
     ``least_sq_angle_thresh`` 1e-4 rad, ``least_sq_radius_thresh`` 1e-4 m;
     ``range_std_dev`` (package: 0.02 m) is None by default, meaning each sample's
     own variance; ``min_range`` 0.4 m and ``max_range`` 10 000 m are this detector's
-    ``range_min``/``range_max``, left at the sensor's limits.
+    ``range_min``/``range_max``, left at the sensor's limits.  ``covariance``
+    "fisher" (default) or "package" chooses the line covariance that the merge χ²
+    uses (see :func:`fit_line`: the package's understates it).
 
     The lines of the last scan are kept in :attr:`lines`.
     """
@@ -769,8 +795,10 @@ class SplitMergeDetector(ScanDetector):
     def __init__(self, angle_increment, gate=3.0, range_min=0.0, range_max=math.inf, min_line_points=9,
                  min_line_length=0.5, min_split_dist=0.05, outlier_dist=0.05, max_line_gap=0.4,
                  bearing_std_dev=1e-3, range_std_dev=None, least_sq_angle_thresh=1e-4,
-                 least_sq_radius_thresh=1e-4):
+                 least_sq_radius_thresh=1e-4, covariance="fisher"):
         super().__init__(angle_increment, gate, range_min, range_max)
+        if covariance not in ("fisher", "package"):
+            raise ValueError(f"covariance must be 'fisher' or 'package', got {covariance!r}")
         self.params = {
             "min_line_points": _integer("min_line_points", min_line_points, 2),
             "min_line_length": _number("min_line_length", min_line_length, low=0.0, low_open=False),
@@ -781,6 +809,7 @@ class SplitMergeDetector(ScanDetector):
             "range_std_dev": None if range_std_dev is None else _number("range_std_dev", range_std_dev, low=0.0),
             "least_sq_angle_thresh": _number("least_sq_angle_thresh", least_sq_angle_thresh, low=0.0),
             "least_sq_radius_thresh": _number("least_sq_radius_thresh", least_sq_radius_thresh, low=0.0),
+            "covariance": covariance,
         }
         self.lines: list[Line] = []
 
@@ -801,8 +830,10 @@ class SplitMergeDetector(ScanDetector):
             if p is None or not (np.hypot(*(a.end - b.start)) <= gap and np.hypot(*(p - a.end)) <= gap
                                  and np.hypot(*(p - b.start)) <= gap):
                 continue
+            # the valid sample between the two ends whose bearing is nearest the corner
             bearing = a.last * gamma + _wrap(math.atan2(p[1], p[0]) - a.last * gamma)
-            k = int(np.clip(round(bearing / gamma), a.last, b.first))
+            between = np.flatnonzero(valid[a.last:b.first + 1]) + a.last
+            k = int(between[np.argmin(np.abs(between * gamma - bearing))])
             chi2 = _chi2(a, b)
             ends.pop(a.last, None)
             ends.pop(b.first, None)
