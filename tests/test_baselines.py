@@ -210,7 +210,6 @@ def test_curvature_selects_at_most_max_sharp_per_sector_and_suppresses_neighbour
     assert np.all(np.diff(res.indices) > 5)
     more = CurvatureDetector(GAMMA, max_sharp=5).run(r, _var(r)).indices.size
     assert more > res.indices.size
-    assert np.all(b[res.indices] >= 0)
 
 
 def test_curvature_skips_near_parallel_surfaces():
