@@ -13,7 +13,7 @@ A config file has up to four tables, every key optional (defaults below)::
     [detector]
     name = "gradient"          # gradient | unscented | planar (see gradedge.DETECTORS)
     gate = 9.0
-    update = "nearer"          # gradient and unscented only: nearer | both
+    update = "both"            # gradient and unscented only: both | nearer
 
     [features]
     side = "near"              # near | far: which side of a jump a feature is placed on
@@ -64,7 +64,7 @@ class DetectorConfig:
 
     name: str = "gradient"
     gate: float = 9.0
-    update: str = "nearer"
+    update: str = "both"
 
     def __post_init__(self):
         from gradedge import DETECTORS

@@ -13,10 +13,12 @@ Each valid sample ``z(k+1)`` with its variance ``σ_r²(k+1)`` goes through:
 4. Eq. 10: ``s = σ_r² + C P Cᵀ`` with the P of the nearer bound; Eq. 11: ``D = v²/s``.
    ``D > gate`` notes a ``gradient`` feature at this sample, the moment it arrives.
 5. Otherwise the EKF cycle continues (step 4 of Section 4.3, not spelled out in the
-   paper): a standard update of the nearer-bound hypothesis with the measurement
-   residual ``z − C x̂(k+1|k)``, ``K = P Cᵀ s⁻¹``, ``P ← (I − K C) P``.  Neither the
-   raw z (the bounds would follow the noise) nor skipping the update when v = 0 (the
-   state would drift onto its own bounds).
+   paper): a standard update with the measurement residual ``z − C x̂(k+1|k)``,
+   ``K = P Cᵀ s⁻¹``, ``P ← (I − K C) P`` — of each bound's own state (the default,
+   Eq. 5 read literally) or of the nearer-bound hypothesis only (the notes' reading);
+   see :class:`GradientEdgeDetector` for the measured difference.  Never the raw z
+   (the bounds would follow the noise), never skipped when v = 0 (the state would
+   drift onto its own bounds).
 
 Start-up (footnote 2 and the restart rule): a track starts from three samples, the
 first being the one that broke the previous gate.  The state is initialised to those
@@ -202,20 +204,31 @@ class GradientEdgeDetector(StreamDetector):
         Threshold on D = v²/s (Eq. 11); 9.0 is the paper's 3σ.
     range_min, range_max : float
         Sensor limits (m).  Samples outside are invalid; singular bounds lie on them.
-    update : {"nearer", "both"}
+    update : {"both", "nearer"}
         How the EKF cycle continues after an accepted sample.
 
-        * ``"nearer"`` (default; the reading of ``notes/reading-the-paper.md``): one
-          state; the hypothesis whose bound is nearer to z is updated and becomes
-          x̂(k+1|k+1) for both bounds.
-        * ``"both"``: Eq. 5 written literally, ``x±(k+1) = F±(x±(k))``: two states,
-          each propagated by its own model and updated with every accepted z, as
-          Fig. 7's "updated state estimates of the range bounds" x₃±(k+1|k+1)
-          suggests.  Choosing the nearer hypothesis with z itself biases the update
-          (the residual is systematically the smaller one) while P shrinks as if it
-          were not; the measured cost is an innovation squared that grows with track
-          length and a false-alarm rate of 0.4–1.1 % instead of the 0.27 % tail.  Two
-          states remove the selection: see ``benchmarks/detector.py`` for figures.
+        * ``"both"`` (default): Eq. 5 read literally, ``x±(k+1) = F±(x±(k))``: two
+          states, each propagated by its own model (Eq. 7 with its own Jacobian) and
+          updated with every accepted z, as Fig. 7's "updated state estimates of the
+          range bounds" x₃±(k+1|k+1) also suggests.
+        * ``"nearer"``: the reading of ``notes/reading-the-paper.md``: one state; the
+          hypothesis whose bound is nearer to z is updated and becomes x̂(k+1|k+1) for
+          both bounds.
+
+        Why the default differs from the notes: choosing the hypothesis with z itself
+        biases the update (its residual is the smaller of two by construction) while
+        P shrinks as if no choice had been made, so the filter grows overconfident
+        along a track.  Measured on 10⁵ samples of a plane at 10 m (0.25°,
+        ``benchmarks/detector.py``): with ``"nearer"`` the false-alarm rate at gate 9
+        is 0.45 / 0.89 / 1.05 % for 2 mm / 1 cm / 3 cm noise and the mean NIS of the
+        nearer bound 1.02 / 1.11 / 1.19, rising with track length; with ``"both"``
+        the rate is 0.21 / 0.19 / 0.15 % and the d⁻ filter's NIS 1.01 at every noise
+        level, while the corners of a noisy room are found as often (160, 158, 144
+        of 160 against 160, 159, 146) and, on ``paper_outdoor`` over five seeds,
+        the groups found from all five poses within 1 m are 17.8 against 17.2 at a
+        chance level of 1.3 against 2.1 and a precision of 0.62 against 0.57.  The
+        d⁺ filter (constant change of gradient) is the less linear model: its own
+        NIS reaches 3 at 1 cm noise, which widens its side of the gate.
 
     Use :meth:`update` per sample or :meth:`feed` per chunk; any chunking of a stream
     gives the same events.  See the module docstring for the cycle.
@@ -224,7 +237,7 @@ class GradientEdgeDetector(StreamDetector):
     name = "gradient"
     UPDATES = ("nearer", "both")
 
-    def __init__(self, angle_increment, gate=9.0, range_min=0.0, range_max=math.inf, update="nearer"):
+    def __init__(self, angle_increment, gate=9.0, range_min=0.0, range_max=math.inf, update="both"):
         if update not in self.UPDATES:
             raise ValueError(f"update must be one of {self.UPDATES}, got {update!r}")
         self.update_rule = update

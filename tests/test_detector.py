@@ -139,13 +139,13 @@ def _nis(z, d, s, mask):
 def test_filter_is_consistent_on_a_long_noisy_plane():
     """(z − nearer predicted bound)² / s averages 1 within 5 % while tracks run.
 
-    This holds for the default "nearer" rule at 2 mm; at 1 cm it measures 1.11 and
+    This holds for the notes' "nearer" rule at 2 mm; at 1 cm it measures 1.11 and
     at 3 cm 1.18 (the selection bias explained in GradientEdgeDetector), which the
-    benchmark reports and the next test shows the "both" rule removes.
+    benchmark reports and the next test shows the default "both" rule removes.
     """
     sigma = 0.002
     z = _long_noisy_plane(sigma)
-    res = ge.detect(z, _var(z, sigma), GAMMA)
+    res = ge.detect(z, _var(z, sigma), GAMMA, update="nearer")
     running = res.phase == 2
     nearer_minus = np.abs(z - res.d_minus) <= np.abs(z - res.d_plus)
     d = np.where(nearer_minus, res.d_minus, res.d_plus)
@@ -162,7 +162,7 @@ def test_filter_is_consistent_on_a_long_noisy_plane():
 @pytest.mark.parametrize("sigma", [0.002, 0.01, 0.03])
 def test_two_state_reading_keeps_the_minus_filter_consistent(sigma):
     z = _long_noisy_plane(sigma, seed=25)
-    res = ge.detect(z, _var(z, sigma), GAMMA, update="both")
+    res = ge.detect(z, _var(z, sigma), GAMMA)  # the default rule is "both"
     running = (res.phase == 2) & np.isfinite(res.s_minus)
     assert abs(_nis(z, res.d_minus, res.s_minus, running) - 1.0) < 0.05
     rate = res.indices.size / running.sum()
