@@ -11,9 +11,10 @@ A config file has up to four tables, every key optional (defaults below)::
     truth_tolerance = 0.3      # a feature within this of a true discontinuity matches it (m)
 
     [detector]
-    name = "gradient"          # gradient | unscented | planar (see gradedge.DETECTORS)
-    gate = 9.0
+    name = "gradient"          # gradient | unscented | planar | range_jump | breakpoint | curvature | split_merge
+    gate = 9.0                 # the detector's own threshold; omitted: its default (9 for the filters)
     update = "both"            # gradient and unscented only: both | nearer
+    [detector.params]          # any other keyword of the detector's class
 
     [features]
     side = "near"              # near | far: which side of a jump a feature is placed on
@@ -63,22 +64,43 @@ class DetectorConfig:
     """Which detector runs, and its parameters."""
 
     name: str = "gradient"
-    gate: float = 9.0
+    gate: float | None = None
     update: str = "both"
+    params: dict = field(default_factory=dict)
 
     def __post_init__(self):
+        import inspect
+
         from gradedge import DETECTORS
 
         if self.name not in DETECTORS:
             raise ConfigError(f"unknown detector {self.name!r}; known detectors: {', '.join(sorted(DETECTORS))}",
                               table="detector", key="name")
-        object.__setattr__(self, "gate", _number(self.gate, "detector", "gate", lo=0.0, lo_open=True))
+        cls = DETECTORS[self.name]
+        if self.gate is None:
+            object.__setattr__(self, "gate", inspect.signature(cls).parameters["gate"].default)
+        if self.gate is not None:
+            object.__setattr__(self, "gate", _number(self.gate, "detector", "gate", lo=0.0, lo_open=True))
         if self.update not in ("nearer", "both"):
             raise ConfigError(f"expected 'nearer' or 'both', got {self.update!r}", table="detector", key="update")
+        if not isinstance(self.params, dict):
+            raise ConfigError(f"expected a table, got {self.params!r}", table="detector", key="params")
+        accepted = set(inspect.signature(cls).parameters) - {"angle_increment", "gate", "range_min", "range_max"}
+        for key in self.params:
+            if key not in accepted or key == "update":
+                raise ConfigError(f"not a parameter of detector {self.name!r}; expected one of "
+                                  f"{', '.join(sorted(accepted - {'update'})) or '(none)'}",
+                                  table="detector.params", key=key)
+        try:
+            DETECTORS[self.name](0.01, **self.kwargs())
+        except ValueError as exc:
+            raise ConfigError(str(exc), table="detector") from None
 
     def kwargs(self) -> dict:
         """Keyword arguments for :func:`gradedge.make_detector`."""
-        kw = {"gate": self.gate}
+        kw = dict(self.params)
+        if self.gate is not None:
+            kw["gate"] = self.gate
         if self.name in ("gradient", "unscented"):
             kw["update"] = self.update
         return kw
@@ -154,7 +176,7 @@ class ExperimentConfig:
         return {
             "experiment": {"scene": self.scene, "seed": self.seed, "radius": self.radius, "radii": list(self.radii),
                            "chance_draws": self.chance_draws, "truth_tolerance": self.truth_tolerance},
-            "detector": dataclasses.asdict(self.detector),
+            "detector": {k: v for k, v in dataclasses.asdict(self.detector).items() if v is not None},
             "features": dataclasses.asdict(self.features),
             "ladar": ladar,
         }

@@ -10,7 +10,7 @@ from gradedge import geometry
 from tests.helpers import plane_ranges, ray_polygon
 
 GAMMA = np.radians(0.25)
-NAMES = sorted(ge.DETECTORS)
+NAMES = ["gradient", "planar", "unscented"]  # the filters of the paper; baselines: test_baselines.py
 
 
 def _var(r, sigma=1e-4):
