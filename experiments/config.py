@@ -167,7 +167,11 @@ class ExperimentConfig:
         for key in ("detector", "features"):
             if isinstance(changes.get(key), dict):
                 cls = DetectorConfig if key == "detector" else FeatureConfig
-                changes[key] = cls(**{**dataclasses.asdict(getattr(self, key)), **changes[key]})
+                base = dataclasses.asdict(getattr(self, key))
+                if key == "detector" and changes[key].get("name", self.detector.name) != self.detector.name:
+                    # another detector: its own gate and parameters, not the old one's
+                    base = {"update": base["update"]}
+                changes[key] = cls(**{**base, **changes[key]})
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:

@@ -164,3 +164,18 @@ def test_scan_and_detect_round_trip(tmp_path, capsys):
     res = ge.detect_scan(scan)
     assert len(rows) == 1 + len(res.events)
     assert f"{res.indices.size} gradient features" in out
+
+
+def test_switching_detector_takes_its_own_gate():
+    base = ExperimentConfig()
+    assert base.replace(detector={"name": "breakpoint"}).detector.kwargs() == {"gate": 1.0}
+    assert base.replace(detector={"name": "split_merge"}).detector.kwargs() == {"gate": 3.0}
+    assert base.replace(detector={"name": "planar", "gate": 16.0}).detector.kwargs() == {"gate": 16.0}
+    with pytest.raises(ConfigError, match="zap"):
+        base.replace(detector={"name": "planar", "params": {"zap": 1}})
+
+
+@pytest.mark.parametrize("name", ["range_jump", "breakpoint", "curvature", "split_merge", "planar"])
+def test_every_registered_detector_runs_the_experiment(name):
+    m = run_repeatability(ExperimentConfig(scene="small", chance_draws=3).replace(detector={"name": name})).metrics()
+    assert m["detector"] == name and sum(m["features_per_pose"]) > 0
