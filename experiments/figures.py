@@ -22,8 +22,8 @@ Fig.   scene      what it shows
 Every figure uses the scene's first pose.  Randomness: the noisy scan of Fig. N's
 scene draws from ``numpy.random.default_rng([seed, stream])`` with the stream listed
 in :data:`SCANS`; the noise-free scans draw nothing.  The detector is the
-experiment's default (:class:`experiments.config.DetectorConfig`: ``gradient``, gate
-9, update ``nearer``) with the scan's range limits.
+experiment's default (:class:`experiments.config.DetectorConfig()`, e.g. ``gradient``,
+gate 9) with the scan's range limits; the captions record its resolved settings.
 
 Each figure is written as ``figNN_<name>.png`` with its caption drawn under it, its
 data as ``figNN_<name>.npz``, and all captions with the resolved ladar
@@ -93,8 +93,8 @@ class FigureSpec:
 FIGURES: tuple[FigureSpec, ...] = (
     FigureSpec(3, "wall_line_of_sight", "Simulated line-of-sight data and Δ dy_s/dx_s versus scanning angle as "
                "the sensor scans a wall.", "gradient", "wall_los",
-               note="Noise-free: Δ is zero along the plane up to the ray caster's float32 rounding; the wall is "
-                    "seen against open sky, so its ends are where the returns stop (dotted lines), not peaks of Δ."),
+               note="Noise-free: Δ is zero along the plane to rounding (Eq. 1 holds exactly); the wall is seen "
+                    "against open sky, so its ends are where the returns stop (dotted lines), not peaks of Δ."),
     FigureSpec(4, "wall_noisy", "Recorded line-of-sight data and Δ dy_s/dx_s versus scanning angle as the "
                "sensor scans a wall.", "gradient", "wall", reference="wall_los",
                note="'Recorded' = the AMCW noise model: the numerically differentiated Δ is dominated by range "
@@ -109,7 +109,9 @@ FIGURES: tuple[FigureSpec, ...] = (
     FigureSpec(7, "built_up_sweep", "3 sigma bounds and range readings when scanning a built-up area.", "bounds",
                "built_up", full=True,
                note="Scan angle 0..2π (angle_min = 0). Dashed: the gate actually applied (DetectionResult.lower, "
-                    ".upper: bound ∓ 3√s), clipped to the plot; stars: gradient features."),
+                    ".upper: bound ∓ 3√s), clipped to the plot; stars: gradient features. At this scale the "
+                    "gate hugs the range; the lower panel shows it about the range (symmetric log scale): a "
+                    "feature is where a dashed curve crosses zero."),
     FigureSpec(8, "built_up_zoom", "Zoomed view of a section of figure 7. The stars represent detected "
                "features.", "bounds", "built_up", window=(4.1, 6.1), letters="H",
                note="Scan angles 4.1-6.1 rad as in the paper: the two walls of the built_up scene meeting at "
@@ -342,30 +344,37 @@ def _render(fd: FigureData, path: Path):
         marks = [(float(scan.bearings[v[0]]), "first / last return"), (float(scan.bearings[v[-1]]),
                                                                      "first / last return")] if v.size else []
         lim = None
-        if spec.reference is None:
-            lim = max(pp.clip_limit(fd.delta, quantile=1.0, factor=1.3), 1e-4)
+        if spec.reference is None:  # noise-free: a fixed scale, the rounding-level values named in the legend
+            lim = max(pp.clip_limit(fd.delta, quantile=1.0, factor=1.3), 0.1)
         label = "range (line of sight, noise-free)" if spec.reference is None else "range (AMCW noise)"
         pp.range_and_gradient(ax_r, ax_d, b, r, np.where(sel, fd.delta, np.nan), reference=ref, marks=marks,
                               label=label, ylim_delta=lim)
         ax_d.set_xlim(*fd.window)
         ax_r.set_title(f"Fig. {spec.number}: {fd.caption['scene']}", fontsize=10)
     elif spec.kind == "construction":
-        fig, ax = new_figure(figsize=(8, 7))
+        fig, ax = new_figure(figsize=(8, 6.5))
         pp.bounds_construction(ax, fd.construction)
         ax.set_title("Fig. 6: predicted bounds d⁻ (F) and d⁺ (G) for the next range", fontsize=10)
     else:
-        fig, ax = new_figure(figsize=(11, 4.8) if spec.full else (9, 5))
+        fig, (ax, ax_g) = new_figure(2, 1, figsize=(11, 6.4) if spec.full else (9, 6.4), sharex=True,
+                                     gridspec_kw={"height_ratios": [2.0, 1.0]})
         scan, det = fd.scan, fd.detection
+        sel = _in_window(scan.bearings, fd.window)
         range_bearing(ax, scan, det, window=fd.window)
+        ax.set_xlabel("")
         if fd.window is not None:
             ax.set_xlim(*fd.window)
+            r = scan.ranges[sel & scan.valid]
+            if r.size:
+                pad = 0.15 * (r.max() - r.min()) + 0.5
+                ax.set_ylim(max(0.0, r.min() - pad), r.max() + pad)
         else:
             ax.set_xlim(scan.bearings[0], scan.bearings[-1])
-        ax.set_xlabel("scan angle (rad)")
         ax.grid(alpha=0.25)
         if spec.letters:
-            pp.letter_features(ax, scan.bearings, scan.ranges, det.indices, _in_window(scan.bearings, fd.window),
-                               start=spec.letters)
+            pp.letter_features(ax, scan.bearings, scan.ranges, det.indices, sel, start=spec.letters)
+        pp.gate_margins(ax_g, scan.bearings, np.where(scan.valid, scan.ranges, np.nan), det.lower, det.upper,
+                        det.indices, sel)
         ax.set_title(f"Fig. {spec.number}: {fd.caption['scene']}", fontsize=10)
     pp.caption_below(fig, _caption_text(fd), width=140 if (spec.kind == "bounds" and spec.full) else 115)
     fig.savefig(path, dpi=120, bbox_inches="tight")

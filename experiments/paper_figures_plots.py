@@ -19,7 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["range_and_gradient", "Construction", "construction", "bounds_construction", "letter_features",
+__all__ = ["range_and_gradient", "gate_margins", "Construction", "construction", "bounds_construction",
+           "letter_features",
            "caption_below", "clip_limit"]
 
 
@@ -61,12 +62,13 @@ def range_and_gradient(ax_range, ax_grad, bearings, ranges, delta, *, reference=
     b = np.asarray(bearings, dtype=float)
     if reference is not None:
         ax_range.plot(b, reference[0], "-", lw=1.6, color="tab:orange", alpha=0.8, label=ref_label)
-        ax_grad.plot(b, reference[1], "-", lw=1.6, color="tab:orange", alpha=0.8, label=ref_label)
+        ax_grad.plot(b, reference[1], "-", lw=1.2, color="tab:orange", zorder=3, label=ref_label)  # on top
     ax_range.plot(b, ranges, "-", lw=0.8, color="k", label=label)
     lim = clip_limit(delta) if ylim_delta is None else float(ylim_delta)
     d = np.asarray(delta, dtype=float)
     beyond = int(np.sum(np.abs(d[np.isfinite(d) | np.isinf(d)]) > lim))
-    dlab = "Δ dy_s/dx_s" + (f" ({beyond} values beyond the axis)" if beyond else "")
+    top = np.nanmax(np.abs(np.where(np.isfinite(d), d, np.nan))) if np.isfinite(d).any() else float("nan")
+    dlab = f"Δ dy_s/dx_s (max |Δ| = {top:.2g}" + (f", {beyond} values beyond the axis)" if beyond else ")")
     ax_grad.plot(b, np.clip(d, -lim, lim), "-", lw=0.7, color="k", label=dlab)
     ax_grad.axhline(0.0, color="0.6", lw=0.5)
     seen = set()
@@ -81,6 +83,31 @@ def range_and_gradient(ax_range, ax_grad, bearings, ranges, delta, *, reference=
     for ax in (ax_range, ax_grad):
         ax.legend(loc="upper right", fontsize=7)
         ax.grid(alpha=0.25)
+
+
+def gate_margins(ax, bearings, ranges, lower, upper, indices, selected, linthresh=0.01):
+    """Under Figs. 7–10: the applied gate about the measured range, ``lower − z`` and ``upper − z``.
+
+    A sample is inside the gate when ``lower − z ≤ 0 ≤ upper − z``; a feature is where
+    a curve crosses zero.  Symmetric-log y axis (linear within ±``linthresh`` m).
+
+    bearings, ranges, lower, upper : (n,) float (rad, m); indices : (m,) int features;
+    selected : (n,) bool samples to draw.
+    """
+    b = np.where(selected, bearings, np.nan)
+    with np.errstate(invalid="ignore"):
+        lo = np.where(np.isfinite(lower) & np.isfinite(ranges), lower - ranges, np.nan)
+        hi = np.where(np.isfinite(upper) & np.isfinite(ranges), upper - ranges, np.nan)
+    ax.plot(b, hi, "--", lw=0.7, color="tab:blue", label="upper + 3√s − range")
+    ax.plot(b, lo, "--", lw=0.7, color="tab:cyan", label="lower − 3√s − range")
+    ax.axhline(0.0, color="k", lw=0.8, label="range (0)")
+    idx = np.asarray([int(i) for i in indices if selected[int(i)]], dtype=int)
+    ax.plot(bearings[idx], np.zeros(idx.size), "*", color="tab:red", ms=7, label="features")
+    ax.set_yscale("symlog", linthresh=linthresh)
+    ax.set_ylabel("gate − range (m)")
+    ax.set_xlabel("scan angle (rad)")
+    ax.grid(alpha=0.25)
+    ax.legend(loc="upper right", fontsize=7, ncol=4)
 
 
 @dataclass(frozen=True)
@@ -150,16 +177,17 @@ def bounds_construction(ax, c: Construction):
         mid = 0.55 * p
         ax.annotate(f"${name}$", mid, textcoords="offset points", xytext=(6, -10), fontsize=9, color="0.3")
     ax.plot([0, far * c.ray[0]], [0, far * c.ray[1]], "-", lw=0.8, color="0.45")
-    ax.annotate("next ray ($d_{i+3}$, bearing 3γ)", far * c.ray, textcoords="offset points", xytext=(-30, 6),
+    ax.annotate("next ray ($d_{i+3}$, bearing 3γ)", far * c.ray, textcoords="offset points", xytext=(-150, 4),
                 fontsize=8, color="0.3")
     # the sampled surface and its frame along AB
     ax.plot(*np.array([c.A, c.B, c.E]).T, "-", lw=2.0, color="k", label="sampled surface A–B–E")
     u = (c.B - c.A) / np.linalg.norm(c.B - c.A)
     n = np.array([u[1], -u[0]])
     L = 0.35 * np.linalg.norm(c.B - c.A)
-    for vec, lab in ((u, "$x_s$"), (n, "$y_s$")):
-        ax.annotate("", c.A + 1.6 * L * vec, c.A, arrowprops=dict(arrowstyle="->", color="tab:purple", lw=1.0))
-        ax.annotate(lab, c.A + 1.7 * L * vec, fontsize=9, color="tab:purple")
+    o = c.A + 0.6 * L * n  # the frame's origin drawn beside A so that x_s does not hide AB
+    for vec, lab in ((u, "$x_s$ (along AB)"), (n, "$y_s$")):
+        ax.annotate("", o + 1.6 * L * vec, o, arrowprops=dict(arrowstyle="->", color="tab:purple", lw=1.0))
+        ax.annotate(lab, o + 1.7 * L * vec, fontsize=9, color="tab:purple")
     # the two predicted lines from E, drawn a little past the next ray
     for end, style, col, lab in ((c.F, "--", "tab:blue", "gradient 0 (change −Δ) → F, $d^-$ (Eq. 2)"),
                                  (c.G, "--", "tab:red", "gradient 2Δ (change +Δ) → G, $d^+$ (Eq. 3)")):
@@ -175,6 +203,7 @@ def bounds_construction(ax, c: Construction):
         ax.annotate(name, p, textcoords="offset points", xytext=off, fontsize=11, weight="bold")
     ax.plot(*O, "^", color="k", ms=9)
     ax.annotate("sensor", O, textcoords="offset points", xytext=(6, -4), fontsize=8)
+    ax.margins(x=0.1, y=0.06)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -182,8 +211,9 @@ def bounds_construction(ax, c: Construction):
     ax.legend(loc="upper left", fontsize=7)
 
 
-def letter_features(ax, bearings, ranges, indices, selected, start="H", max_letters=26):
-    """Letter the features inside ``selected`` from ``start`` on, as the paper does (H–N, P–R, S–X).
+def letter_features(ax, bearings, ranges, indices, selected, start="H", max_letters=24):
+    """Letter the features inside ``selected`` from ``start`` on, as the paper does (H–N, P–R, S–X),
+    skipping I and O as it does.
 
     bearings, ranges : (n,) float; indices : (m,) int feature samples; selected : (n,) bool.
     Nothing is lettered if more than ``max_letters`` features are selected (too crowded).
@@ -191,14 +221,20 @@ def letter_features(ax, bearings, ranges, indices, selected, start="H", max_lett
     idx = [int(i) for i in indices if selected[int(i)]]
     if not idx or len(idx) > max_letters:
         return
-    first = ord(start.upper())
+    alphabet = [c for c in "ABCDEFGHJKLMNPQRSTUVWXYZ"]
+    k0 = alphabet.index(start.upper()) if start.upper() in alphabet else 0
     for k, i in enumerate(idx):
-        ch = chr((first - ord("A") + k) % 26 + ord("A"))
+        ch = alphabet[(k0 + k) % len(alphabet)] + "′" * ((k0 + k) // len(alphabet))  # after Z: A′, B′, ...
         ax.annotate(ch, (bearings[i], ranges[i]), textcoords="offset points", xytext=(0, 8), ha="center",
                     fontsize=8, color="tab:red", weight="bold")
 
 
 def caption_below(fig, text: str, width: int = 120, fontsize: float = 7.5):
-    """Write ``text`` (wrapped at ``width`` characters per paragraph) under the figure."""
+    """Write ``text`` (wrapped at ``width`` characters per paragraph) just under the lowest axes."""
     paras = [textwrap.fill(p, width) for p in text.split("\n")]
-    fig.text(0.01, -0.01, "\n".join(paras), ha="left", va="top", fontsize=fontsize, family="sans-serif")
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    inv = fig.transFigure.inverted()
+    bottom = min(inv.transform(ax.get_tightbbox(renderer))[0, 1] for ax in fig.axes) if fig.axes else 0.0
+    fig.text(0.01, bottom - 0.01, "\n".join(paras), ha="left", va="top", fontsize=fontsize,
+             family="sans-serif")
