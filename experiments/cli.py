@@ -63,7 +63,70 @@ def _summary(metrics) -> str:
 
 
 # --------------------------------------------------------------------------- commands
+def _log_progress(desc, quiet):
+    """A tqdm bar over scans read (total unknown while streaming), windows as postfix."""
+    if quiet:
+        return None, None
+    from tqdm import tqdm
+
+    bar = tqdm(desc=desc, unit="scan", file=sys.stderr, leave=False)
+    done = [0]
+
+    def step(scans=0, windows=0):
+        if windows:
+            done[0] += windows
+            bar.set_postfix_str(f"{done[0]} windows", refresh=False)
+        bar.update(scans)
+
+    return bar, step
+
+
+def _read_options(args, base=None):
+    from experiments.real import ReadOptions
+
+    base = base if base is not None else ReadOptions()
+    changes = {"variance": args.variance, "topic": args.topic, "lenient": True if args.lenient else None}
+    import dataclasses
+
+    return dataclasses.replace(base, **{k: v for k, v in changes.items() if v is not None})
+
+
+def cmd_repeatability_log(args) -> int:
+    from experiments.real import load_log_config, run_log_repeatability, summary, write_log_repeatability
+    from experiments.results import make_run_dir
+
+    if args.scene is not None:
+        raise ValueError("--scene and --log exclude each other: a log brings its own scans")
+    base = load_log_config(args.config)
+    overrides = {"seed": args.seed, "radius": args.radius}
+    if args.detector is not None:
+        overrides["detector"] = {"name": args.detector}
+    run = base.replace(log=args.log, experiment=overrides,
+                       windows={"spacing": args.spacing, "window": args.window, "stride": args.stride,
+                                "max_windows": args.max_windows})
+    import dataclasses
+
+    run = dataclasses.replace(run, read=_read_options(args, run.read))
+    bar, step = _log_progress("repeatability", args.quiet)
+    try:
+        result = run_log_repeatability(args.log, run, variants=not args.no_variants, progress=step)
+    finally:
+        if bar is not None:
+            bar.close()
+    run_dir = make_run_dir(args.out, f"{Path(args.log).stem}_{run.experiment.detector.name}")
+    metrics = write_log_repeatability(result, run_dir, figures=not args.no_figures)
+    print(summary(metrics))
+    print(f"\nresults: {run_dir}")
+    return 0
+
+
 def cmd_repeatability(args) -> int:
+    if args.log is not None:
+        return cmd_repeatability_log(args)
+    used = [f"--{k.replace('_', '-')}" for k in ("spacing", "window", "stride", "max_windows", "variance", "topic")
+            if getattr(args, k) is not None] + (["--lenient"] if args.lenient else [])
+    if used:
+        raise ValueError(f"{', '.join(used)} only apply to real logs (--log LOG)")
     from experiments.config import load_config
     from experiments.repeatability import run_repeatability
     from experiments.results import make_run_dir, write_repeatability
@@ -134,13 +197,47 @@ def cmd_scan(args) -> int:
     return 0
 
 
+def cmd_detect_log(args) -> int:
+    from experiments.config import DetectorConfig
+    from experiments.real import detect_log, write_log_detection
+    from experiments.results import make_run_dir
+
+    kwargs = {"name": args.detector, "gate": args.gate}  # gate None: the detector's own default
+    if args.update is not None:
+        kwargs["update"] = args.update
+    detector = DetectorConfig(**kwargs)
+    bar, step = _log_progress("detect", args.quiet)
+    try:
+        det = detect_log(args.file, detector, _read_options(args), max_scans=args.max_scans, progress=step)
+    finally:
+        if bar is not None:
+            bar.close()
+    run_dir = make_run_dir(args.out, f"detect_{Path(args.file).stem}_{args.detector}")
+    m = write_log_detection(det, run_dir)
+    rd = m["read"]
+    print(f"{m['scans']} scans ({m['posed_scans']} with poses) from {m['source']} ({rd['format']}), "
+          f"{rd['no_return']} no-returns -> +inf, {rd['skipped']} bad lines skipped"
+          + (" (lenient)" if rd["skipped"] else ""))
+    print(f"variance model: {m['variance_model']['description']}")
+    print(f"{m['events']} events {m['events_by_kind']}, per scan mean {m['events_per_scan']['mean']:.1f} "
+          f"-> {run_dir / 'events.csv'}")
+    return 0
+
+
 def cmd_detect(args) -> int:
+    # A .npz is a scan saved by `gradedge scan`; anything else is a log or bag for gradedge.io.
+    if Path(args.file).suffix != ".npz":
+        return cmd_detect_log(args)
+    used = [f"--{k.replace('_', '-')}" for k in ("variance", "topic", "max_scans") if getattr(args, k) is not None]
+    if used or args.lenient:
+        raise ValueError(f"{', '.join(used + (['--lenient'] if args.lenient else []))} only apply to logs and bags, "
+                         f"not to a .npz scan")
     import gradedge as ge
     from experiments.results import make_run_dir
     from experiments.scanfile import load_scan, write_events
 
     scan = load_scan(args.file)
-    kwargs = {"gate": args.gate}
+    kwargs = {} if args.gate is None else {"gate": args.gate}
     if args.update is not None:
         kwargs["update"] = args.update
     result = ge.detect_scan(scan, detector=args.detector, **kwargs)
@@ -152,6 +249,13 @@ def cmd_detect(args) -> int:
 
 
 # --------------------------------------------------------------------------- parser
+def _log_arguments(group):
+    group.add_argument("--variance", help="range noise model of the sensor: SIGMA or SIGMA0+SLOPEr in m "
+                       "(default 0.01, i.e. sigma = 1 cm)")
+    group.add_argument("--lenient", action="store_true", help="skip bad lines (counted in the results)")
+    group.add_argument("--topic", help="LaserScan topic of a ROS bag")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="gradedge", description="On-line gradient-based surface discontinuity "
                                  "detection (Adams) and its simulated evaluation harness.")
@@ -167,6 +271,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results", help="results folder (default results/)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    g = p.add_argument_group("real logs", "run on a CARMEN log or ROS bag instead of a scene")
+    g.add_argument("--log", help="CARMEN log or ROS bag with poses")
+    g.add_argument("--spacing", type=float, help="least travel between the scans of a window in m (default 1.0)")
+    g.add_argument("--window", type=int, help="scans per window (default 5)")
+    g.add_argument("--stride", type=int, help="chain scans between window starts (default = window: no overlap)")
+    g.add_argument("--max-windows", type=int, help="stop after this many windows")
+    g.add_argument("--no-variants", action="store_true", help="skip the far-side and gradient-only variants")
+    _log_arguments(g)
     p.set_defaults(func=cmd_repeatability)
 
     p = sub.add_parser("scan", help="simulate one scan to an .npz file")
@@ -177,12 +289,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="scan.npz", help="output file (default scan.npz)")
     p.set_defaults(func=cmd_scan)
 
-    p = sub.add_parser("detect", help="run a detector on a saved scan and write its events")
-    p.add_argument("file", help="a scan saved by `gradedge scan` (.npz)")
+    p = sub.add_parser("detect", help="run a detector on a saved scan, a CARMEN log or a ROS bag; write its events")
+    p.add_argument("file", help="a scan saved by `gradedge scan` (.npz), or a CARMEN log or ROS bag")
     p.add_argument("--detector", default="gradient", help="detector name (default gradient)")
-    p.add_argument("--gate", type=float, default=9.0, help="gate on D = v²/s (default 9)")
+    p.add_argument("--gate", type=float, help="gate on D = v²/s (default the detector's own, 9 for gradient)")
     p.add_argument("--update", choices=["nearer", "both"], help="update rule of the gradient detectors")
     p.add_argument("--out", default="results", help="results folder (default results/)")
+    g = p.add_argument_group("logs and bags")
+    g.add_argument("--max-scans", type=int, help="stop after this many scans")
+    g.add_argument("--quiet", action="store_true", help="no progress bar")
+    _log_arguments(g)
     p.set_defaults(func=cmd_detect)
 
     p = sub.add_parser("config", help="configuration utilities")
@@ -200,6 +316,10 @@ def main(argv=None) -> int:
     except (ValueError, OSError) as exc:
         # Our error types (ConfigError, SceneError, PoseError, ResultsError, ...) are
         # ValueErrors with a message naming the file, table, key or parameter.
+        print(f"gradedge: error: {exc}", file=sys.stderr)
+        return 2
+    except ImportError as exc:
+        # an optional dependency that is missing (rosbags for ROS bags): one line, how to get it
         print(f"gradedge: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
