@@ -236,10 +236,13 @@ def _truth_metrics(runs, cfg) -> dict:
     return out
 
 
-def run_repeatability(config: ExperimentConfig | None = None, scene=None, progress=None) -> RepeatabilityResult:
+def run_repeatability(config: ExperimentConfig | None = None, scene=None, progress=None,
+                      scans=None) -> RepeatabilityResult:
     """Run the experiment; ``progress`` (optional) is called with a step count.
 
-    ``scene`` may be passed already loaded (it must be the one ``config.scene`` names).
+    ``scene`` may be passed already loaded (it must be the one ``config.scene`` names),
+    and ``scans`` already simulated by :func:`simulate_scans` with the config's ladar
+    and seed (as ``gradedge compare`` does, to give every detector the same scans).
     """
     import time
 
@@ -252,17 +255,21 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
     scene = scene if scene is not None else scenes.load(cfg.scene)
     if len(scene.poses) < 2:
         raise ValueError(f"scene {scene.name!r} has {len(scene.poses)} vehicle pose(s); the experiment needs at least 2")
-    scans = simulate_scans(scene, cfg.ladar_config(), cfg.seed, progress)
+    if scans is None:
+        scans = simulate_scans(scene, cfg.ladar_config(), cfg.seed, progress)
+    elif len(scans) != len(scene.poses):
+        raise ValueError(f"scans: expected one per pose of {scene.name!r} ({len(scene.poses)}), got {len(scans)}")
     timings["simulate_s"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
     runs = []
     det_kwargs = cfg.detector.kwargs()
+    timings["detect_s"] = 0.0
     for pose, scan in zip(scene.poses, scans):
+        t0 = time.perf_counter()
         result = ge.detect_scan(scan, detector=cfg.detector.name, **det_kwargs)
+        timings["detect_s"] += time.perf_counter() - t0
         feats = features_from_events(scan, result, cfg.features.side, cfg.features.gaps)
         runs.append(PoseRun(tuple(pose), scan, result, feats, sim.scan_truth(scan, scene)))
-    timings["detect_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     other_side = "far" if cfg.features.side == "near" else "near"
