@@ -6,8 +6,8 @@ Fig.   scene      what it shows
 3      wall       range and Δ dy_s/dx_s (Section 2) vs scan angle, noise-free line of
                   sight (``noise="ideal"``, ``beam_divergence=0``)
 4      wall       the same with the AMCW default noise and beam (the "recorded" wall),
-                  the Fig. 3 curves behind it
-5      cliff      range and Δ on the rock face, AMCW, noise-free curves behind
+                  the Fig. 3 curves beside it
+5      cliff      range and Δ on the rock face, AMCW, noise-free curves beside it
 6      —          the construction of d⁻ and d⁺ (Eqs. 2–3) from A, B, E, checked against
                   :func:`gradedge.geometry.range_bounds`
 7      built_up   a full 2π sweep (scan angle 0..2π: ``angle_min = 0``) with the applied
@@ -98,11 +98,11 @@ FIGURES: tuple[FigureSpec, ...] = (
     FigureSpec(4, "wall_noisy", "Recorded line-of-sight data and Δ dy_s/dx_s versus scanning angle as the "
                "sensor scans a wall.", "gradient", "wall", reference="wall_los",
                note="'Recorded' = the AMCW noise model: the numerically differentiated Δ is dominated by range "
-                    "noise; the noise-free curves of Fig. 3 are drawn behind."),
+                    "noise; the noise-free curves of Fig. 3 are drawn in orange."),
     FigureSpec(5, "cliff_gradient", "Recorded line-of-sight data and Δ dy_s/dx_s versus scanning angle as the "
                "sensor scans a rocky cliff face.", "gradient", "cliff", reference="cliff_los",
-               note="AMCW noise; the noise-free line-of-sight curves of the same pose are drawn behind: the "
-                    "peaks of the noise-free Δ are the rock's creases."),
+               note="AMCW noise; the noise-free line-of-sight curves of the same pose are drawn in orange: the "
+                    "noise-free Δ shows the rock's own changes of gradient, the noisy one buries them."),
     FigureSpec(6, "bounds_construction", "Predicted bounds for range reading d_{i+3} (FG), based on a negative "
                "or positive change in gradient equal in magnitude to the previous change (gradient BE).",
                "construction"),
@@ -383,20 +383,18 @@ def _render(fd: FigureData, path: Path):
     plt.close(fig)
 
 
-def _captions_md(data: list[FigureData], seed: int) -> str:
+def _captions_md(data: list[FigureData], records: list[dict], seed: int) -> str:
+    """captions.md from the figures and their JSON-clean caption records (as in captions.json)."""
     import json
-
-    from experiments.results import _clean
 
     lines = ["# Figures 3–10 of Adams, reproduced in simulation", "",
              f"Made by `gradedge figures --seed {seed}` (`experiments.figures.make_figures`). Each entry gives "
              "the scene, pose, resolved ladar settings (`sim.LadarConfig.to_dict()`), detector settings and "
              "random stream that made the figure; the data drawn is in the `.npz` beside each PNG.", ""]
-    for fd in data:
-        cap = fd.caption
+    for fd, cap in zip(data, records):
         lines += [f"## Fig. {fd.spec.number} — `{cap['file']}`", "", _caption_text(fd).replace("\n", "\n\n"), ""]
         rest = {k: v for k, v in cap.items() if k not in ("figure", "file", "paper_caption", "note")}
-        lines += ["```json", json.dumps(_clean(rest), indent=2, ensure_ascii=False), "```", ""]
+        lines += ["```json", json.dumps(rest, indent=2, ensure_ascii=False), "```", ""]
     return "\n".join(lines)
 
 
@@ -418,6 +416,8 @@ def make_figures(out_dir: Path, seed: int = 0, progress=None) -> list[Path]:
     list of Path
         The files written, figures in order, then the captions.
     """
+    import json
+
     import numpy as np
 
     from experiments.results import write_json
@@ -434,10 +434,11 @@ def make_figures(out_dir: Path, seed: int = 0, progress=None) -> list[Path]:
         paths += [png, npz]
         if progress is not None:
             progress(1)
-    md = out_dir / "captions.md"
-    md.write_text(_captions_md(data, seed), encoding="utf-8")
     js = out_dir / "captions.json"
-    write_json(js, {"seed": seed, "figures": [fd.caption for fd in data]})
+    write_json(js, {"seed": seed, "figures": [fd.caption for fd in data]})  # NaN/inf -> null, numpy -> Python
+    records = json.loads(js.read_text(encoding="utf-8"))["figures"]
+    md = out_dir / "captions.md"
+    md.write_text(_captions_md(data, records, seed), encoding="utf-8")
     return paths + [md, js]
 
 

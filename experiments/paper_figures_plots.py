@@ -52,7 +52,7 @@ def range_and_gradient(ax_range, ax_grad, bearings, ranges, delta, *, reference=
         Δ dy_s/dx_s at each sample as the middle point B of a triple, NaN where the
         triple is incomplete.
     reference : tuple of two (n,) float or None
-        ``(ranges, delta)`` of the noise-free line-of-sight scan, drawn thin behind.
+        ``(ranges, delta)`` of the noise-free line-of-sight scan, in orange (behind the range, over Δ).
     marks : sequence of (float, str)
         Scan angles to mark with a dotted vertical line, and their legend label.
     ylim_delta : float or None
@@ -70,7 +70,7 @@ def range_and_gradient(ax_range, ax_grad, bearings, ranges, delta, *, reference=
     top = np.nanmax(np.abs(np.where(np.isfinite(d), d, np.nan))) if np.isfinite(d).any() else float("nan")
     dlab = f"Δ dy_s/dx_s (max |Δ| = {top:.2g}" + (f", {beyond} values beyond the axis)" if beyond else ")")
     ax_grad.plot(b, np.clip(d, -lim, lim), "-", lw=0.7, color="k", label=dlab)
-    ax_grad.axhline(0.0, color="0.6", lw=0.5)
+    ax_grad.axhline(0.0, color="0.6", lw=0.5, zorder=1)
     seen = set()
     for angle, lab in marks:
         for ax in (ax_range, ax_grad):
