@@ -3,7 +3,12 @@
 Each subcommand parses its arguments, calls a public function that returns a result
 object, and writes files.  Heavy imports happen inside the subcommands.  The
 project's own errors (bad config, unknown scene or detector, a pose inside an
-object, an unwritable folder) become one line on stderr and exit status 2.
+object, an unwritable folder, a bad log line) become one line on stderr and exit
+status 2, as does a missing optional dependency (``rosbags`` for ROS bags).
+
+``detect`` and ``repeatability --log`` run on real scans (:mod:`experiments.real`):
+a ``.npz`` file is a scan saved by ``gradedge scan``, anything else a CARMEN log or
+ROS bag read by :mod:`gradedge.io`.
 """
 
 from __future__ import annotations

@@ -261,3 +261,18 @@ def test_cli_repeatability_on_fr079(tmp_path, capsys):
     assert m["windows"][0][0] == 0 and all(len(w) == 5 for w in m["windows"])
     assert m["variants"] == {} and m["read"]["poses"] == {"VERTEX2": m["read"]["scans"]}
     assert "3 windows of 5 scans" in out
+
+
+def test_cli_detect_bag_and_repeatability_needs_poses(tmp_path, capsys):
+    pytest.importorskip("rosbags")
+    bag = tmp_path / "room.bag"
+    gio.write_rosbag(bag, make_scans(3), topic="/scan")
+    code, out, err = _run_cli(["detect", str(bag), "--topic", "/scan", "--quiet", "--out", str(tmp_path / "r")],
+                              capsys)
+    assert code == 0, err
+    m = json.loads((tmp_path / "r" / "latest" / "metrics.json").read_text())
+    assert m["scans"] == 3 and m["posed_scans"] == 0 and m["read"]["format"] == "rosbag1"
+    rows = (tmp_path / "r" / "latest" / "events.csv").read_text().splitlines()[1:]
+    assert rows and all(r.endswith(",,") for r in rows)  # no pose: no world x, y
+    code, _, err = _run_cli(["repeatability", "--log", str(bag), "--quiet", "--out", str(tmp_path / "r")], capsys)
+    assert code == 2 and "no pose" in err
