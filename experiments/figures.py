@@ -189,7 +189,7 @@ def _ladar_text(cfg) -> str:
             f"{sweep} from {cfg.angle_min:g} rad, range {cfg.range_min:g}–{cfg.range_max:g} m")
 
 
-def _simulate(keys, seed, progress=None):
+def _simulate(keys, seed):
     """Simulate the scans named by ``keys``; returns {key: (scan, LadarConfig, pose)}."""
     import numpy as np
 
@@ -309,7 +309,6 @@ def _caption_text(fd: FigureData) -> str:
                 f"d⁺ = {con.d_plus:.4f} m (G); by line intersection {con.t_minus:.4f} m and {con.t_plus:.4f} m. "
                 "y_s points away from the sensor (the sign convention of gradient_change).")
         return head + "\n" + body
-    scan = fd.scan
     from sim import LadarConfig
 
     lcfg = LadarConfig.from_dict(cap["ladar"])
