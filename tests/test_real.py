@@ -101,6 +101,11 @@ def test_run_uses_the_windows_of_the_trajectory(small_run):
                                         variants=False)
     assert overlapping.metrics()["windows"] == [[0, 4, 8, 12, 16], [8, 12, 16, 20, 24], [16, 20, 24, 28, 32],
                                                 [24, 28, 32, 36, 40]]
+    # the streaming run and choose_windows agree when the stride skips chain scans too
+    sparse = run_log_repeatability(small_run.config.log, ExperimentConfig(chance_draws=2), window=3, stride=4,
+                                   variants=False)
+    positions = np.column_stack([STEP * np.arange(44), np.zeros(44)])
+    assert sparse.metrics()["windows"] == [list(w) for w in choose_windows(positions, 1.0, window=3, stride=4)]
 
 
 # -- metrics ----------------------------------------------------------------------------
