@@ -253,6 +253,45 @@ def cmd_detect(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    import gradedge as ge
+    from experiments.compare import compare_log, compare_scene, write_compare
+    from experiments.results import make_run_dir
+
+    names = sorted(ge.DETECTORS) if args.detectors == "all" else [d.strip() for d in args.detectors.split(",") if d.strip()]
+    bar, step = _progress(len(names), "compare", args.quiet)
+    try:
+        if args.log is not None:
+            if args.scene is not None:
+                raise ValueError("--scene and --log exclude each other: a log brings its own scans")
+            import dataclasses
+
+            from experiments.real import load_log_config
+
+            run = load_log_config(args.config).replace(
+                log=args.log, experiment={"seed": args.seed},
+                windows={"spacing": args.spacing, "max_windows": args.max_windows})
+            run = dataclasses.replace(run, read=_read_options(args, run.read))
+            result = compare_log(args.log, run, names, progress=step)
+            name = Path(args.log).stem
+        else:
+            if args.spacing is not None or args.max_windows is not None:
+                raise ValueError("--spacing and --max-windows only apply to real logs (--log LOG)")
+            from experiments.config import load_config
+
+            config = load_config(args.config, scene=args.scene, seed=args.seed)
+            result = compare_scene(config, names, progress=step)
+            name = result.source
+    finally:
+        if bar is not None:
+            bar.close()
+    run_dir = make_run_dir(args.out, f"compare_{name}")
+    write_compare(result, run_dir)
+    print(result.markdown())
+    print(f"\nresults: {run_dir}")
+    return 0
+
+
 # --------------------------------------------------------------------------- parser
 def _log_arguments(group):
     group.add_argument("--variance", help="range noise model of the sensor: SIGMA or SIGMA0+SLOPEr in m "
@@ -305,6 +344,24 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     _log_arguments(g)
     p.set_defaults(func=cmd_detect)
+
+    p = sub.add_parser("compare", help="every detector on the same scans, one table")
+    p.add_argument("--scene", help="scene name or file (default from config: paper_outdoor)")
+    p.add_argument("--config", help="experiment config TOML")
+    p.add_argument("--detectors", default="all", help="comma-separated detector names, or all (default)")
+    p.add_argument("--seed", type=int, help="random seed (default 0)")
+    p.add_argument("--out", default="results", help="results folder (default results/)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    g = p.add_argument_group("real logs")
+    g.add_argument("--log", help="CARMEN log or ROS bag with poses")
+    g.add_argument("--spacing", type=float, help="least travel between the scans of a window in m (default 1.0)")
+    g.add_argument("--max-windows", type=int, help="stop after this many windows")
+    _log_arguments(g)
+    p.set_defaults(func=cmd_compare)
+
+    from experiments import figures
+
+    figures.add_parser(sub)
 
     p = sub.add_parser("config", help="configuration utilities")
     csub = p.add_subparsers(dest="config_command", metavar="ACTION")

@@ -13,7 +13,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["CompareResult", "compare_scene", "write_compare"]
+__all__ = ["CompareResult", "compare_scene", "compare_log", "write_compare"]
 
 COLUMNS = ("detector", "features_per_scan", "repeated_all", "chance_all", "ratio_all", "repeated_at_least_two",
            "chance_at_least_two", "ratio_at_least_two", "precision", "recall", "ms_per_scan")
@@ -34,9 +34,12 @@ class CompareResult:
         def f(v, d=2):
             return "—" if v is None else f"{v:.{d}f}"
 
+        def count(v):  # an int for one run, a mean over windows for a log
+            return str(v) if isinstance(v, int) else f"{v:.2f}"
+
         for r in self.rows:
-            lines.append(f"| {r['detector']} | {r['features_per_scan']:.1f} | {r['repeated_all']} "
-                         f"({f(r['chance_all'])}, {f(r['ratio_all'], 1)}) | {r['repeated_at_least_two']} "
+            lines.append(f"| {r['detector']} | {r['features_per_scan']:.1f} | {count(r['repeated_all'])} "
+                         f"({f(r['chance_all'])}, {f(r['ratio_all'], 1)}) | {count(r['repeated_at_least_two'])} "
                          f"({f(r['chance_at_least_two'], 1)}, {f(r['ratio_at_least_two'])}) | {f(r['precision'])} "
                          f"| {f(r['recall'])} | {f(r['ms_per_scan'], 1)} |")
         return "\n".join(lines)
@@ -76,6 +79,39 @@ def compare_scene(config, detectors, progress=None) -> CompareResult:
         if progress is not None:
             progress(1)
     return CompareResult(scene.name, config.radius, len(scene.poses), rows)
+
+
+def compare_log(path, run_config, detectors, progress=None) -> CompareResult:
+    """The same table on a real log: the windows of :func:`experiments.real.run_log_repeatability`
+    per detector (counts are means over windows); no truth, so precision and recall are None.
+
+    ``run_config`` is an :class:`experiments.real.LogRunConfig` (read options, windows).
+    """
+    from gradedge import DETECTORS
+    from experiments.real import run_log_repeatability
+
+    unknown = [d for d in detectors if d not in DETECTORS]
+    if unknown:
+        raise ValueError(f"unknown detector(s) {', '.join(unknown)}; known detectors: {', '.join(sorted(DETECTORS))}")
+    rows = []
+    n_poses = run_config.windows.window
+    for name in detectors:
+        run = run_config.replace(experiment={"detector": {"name": name}})
+        result = run_log_repeatability(path, run, variants=False)
+        m = result.metrics()
+        n_scans = sum(len(w.scans) for w in result.windows) or 1
+        rows.append({
+            "detector": name,
+            "features_per_scan": m["features_per_scan"]["mean"],
+            "repeated_all": m["repeated_all"], "chance_all": m["chance_repeated_all"], "ratio_all": m["ratio_all"],
+            "repeated_at_least_two": m["repeated_at_least_two"], "chance_at_least_two": m["chance_repeated_at_least_two"],
+            "ratio_at_least_two": m["ratio_at_least_two"],
+            "precision": None, "recall": None,
+            "ms_per_scan": 1000.0 * result.timings.get("detect_s", float("nan")) / n_scans,
+        })
+        if progress is not None:
+            progress(1)
+    return CompareResult(Path(path).name, run_config.experiment.radius, n_poses, rows)
 
 
 def _timed(fn) -> float:
