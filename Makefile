@@ -27,6 +27,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/detector.py
 	$(BIN)/python benchmarks/sim.py
 	$(BIN)/python benchmarks/io.py
+	$(BIN)/python benchmarks/repeatability.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info
