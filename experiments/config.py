@@ -36,7 +36,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ConfigError", "ExperimentConfig", "DetectorConfig", "FeatureConfig", "load_config", "dump_toml"]
+__all__ = ["ConfigError", "ExperimentConfig", "DetectorConfig", "FeatureConfig", "load_config", "read_toml",
+           "dump_toml"]
 
 
 class ConfigError(ValueError):
@@ -217,21 +218,25 @@ class ExperimentConfig:
             raise
 
 
+def read_toml(path: str | Path) -> dict:
+    """The tables of a TOML file; :class:`ConfigError` naming the file if unreadable."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read config: {exc.strerror}", file=str(path)) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"not valid TOML: {exc}", file=str(path)) from None
+
+
 def load_config(path: str | Path | None = None, **overrides) -> ExperimentConfig:
     """Read a TOML config (or the defaults when ``path`` is None) and apply overrides."""
     if path is None:
         config = ExperimentConfig()
     else:
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ConfigError(f"cannot read config: {exc.strerror}", file=str(path)) from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"not valid TOML: {exc}", file=str(path)) from None
-        config = ExperimentConfig.from_dict(data, source=str(path))
+        config = ExperimentConfig.from_dict(read_toml(path), source=str(path))
     overrides = {k: v for k, v in overrides.items() if v is not None}
     return config.replace(**overrides) if overrides else config
 

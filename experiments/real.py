@@ -60,7 +60,6 @@ import csv
 import dataclasses
 import math
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -70,7 +69,7 @@ import gradedge as ge
 import gradedge.io as gio
 from experiments.association import associate
 from experiments.chance import chance_baseline, ratio_to_chance
-from experiments.config import ConfigError, DetectorConfig, ExperimentConfig, _number, dump_toml
+from experiments.config import ConfigError, DetectorConfig, ExperimentConfig, _number, dump_toml, read_toml
 from experiments.repeatability import CHANCE_STREAM, Features, Variant, features_from_events
 
 __all__ = [
@@ -247,16 +246,7 @@ def load_log_config(path=None) -> LogRunConfig:
     its scene and ladar tables are validated and unused); defaults when ``path`` is None."""
     if path is None:
         return LogRunConfig()
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read config: {exc.strerror}", file=str(path)) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"not valid TOML: {exc}", file=str(path)) from None
-    return LogRunConfig.from_dict(data, source=str(path))
+    return LogRunConfig.from_dict(read_toml(path), source=str(path))
 
 
 # --------------------------------------------------------------------------- windows
