@@ -202,15 +202,23 @@ def cmd_scan(args) -> int:
     return 0
 
 
-def cmd_detect_log(args) -> int:
+def _detector_config(args):
+    """The detector of ``detect``: name, gate (None: the detector's own) and update rule."""
     from experiments.config import DetectorConfig
+
+    detector = DetectorConfig(name=args.detector, gate=args.gate)
+    if args.update is not None:
+        if not detector.takes_update:
+            raise ValueError(f"--update applies to the gradient detectors, not to {args.detector!r}")
+        detector = DetectorConfig(name=args.detector, gate=args.gate, update=args.update)
+    return detector
+
+
+def cmd_detect_log(args) -> int:
     from experiments.real import detect_log, write_log_detection
     from experiments.results import make_run_dir
 
-    kwargs = {"name": args.detector, "gate": args.gate}  # gate None: the detector's own default
-    if args.update is not None:
-        kwargs["update"] = args.update
-    detector = DetectorConfig(**kwargs)
+    detector = _detector_config(args)
     bar, step = _log_progress("detect", args.quiet)
     try:
         det = detect_log(args.file, detector, _read_options(args), max_scans=args.max_scans, progress=step)
@@ -242,10 +250,7 @@ def cmd_detect(args) -> int:
     from experiments.scanfile import load_scan, write_events
 
     scan = load_scan(args.file)
-    kwargs = {} if args.gate is None else {"gate": args.gate}
-    if args.update is not None:
-        kwargs["update"] = args.update
-    result = ge.detect_scan(scan, detector=args.detector, **kwargs)
+    result = ge.detect_scan(scan, detector=args.detector, **_detector_config(args).kwargs())
     run_dir = make_run_dir(args.out, f"detect_{Path(args.file).stem}_{args.detector}")
     path = write_events(scan, result, run_dir / "events.csv")
     kinds = {k: len(result.of_kind(k)) for k in ge.EVENT_KINDS}

@@ -3,13 +3,12 @@
 One row per detector: features per scan, groups found from all poses and from at
 least two (at the config's radius) with their ratio to the chance level of the same
 density, precision and recall against the simulator's true discontinuities, and the
-detection time per scan.  Written as Markdown, CSV and a bar chart.
+detection time per scan (``detect_scan`` alone, in the run that produced the row).  Written as Markdown, CSV and a bar chart.
 """
 
 from __future__ import annotations
 
 import csv
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,11 +60,6 @@ def compare_scene(config, detectors, progress=None) -> CompareResult:
     for name in detectors:
         cfg = config.replace(detector={"name": name})
         result = run_repeatability(cfg, scene=scene, scans=scans)
-        # time detection alone, best of three, so the column is not the first run's import cost
-        import gradedge as ge
-
-        best = min(_timed(lambda: [ge.detect_scan(s, detector=name, **cfg.detector.kwargs()) for s in scans])
-                   for _ in range(3))
         m = result.metrics()
         rows.append({
             "detector": name,
@@ -74,7 +68,7 @@ def compare_scene(config, detectors, progress=None) -> CompareResult:
             "repeated_at_least_two": m["repeated_at_least_two"], "chance_at_least_two": m["chance_repeated_at_least_two"],
             "ratio_at_least_two": m["ratio_at_least_two"],
             "precision": m["truth"]["precision"], "recall": m["truth"]["recall"],
-            "ms_per_scan": 1000.0 * best / len(scans),
+            "ms_per_scan": 1000.0 * result.timings["detect_s"] / len(scans),
         })
         if progress is not None:
             progress(1)
@@ -112,12 +106,6 @@ def compare_log(path, run_config, detectors, progress=None) -> CompareResult:
         if progress is not None:
             progress(1)
     return CompareResult(Path(path).name, run_config.experiment.radius, n_poses, rows)
-
-
-def _timed(fn) -> float:
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
 
 
 def write_compare(result: CompareResult, run_dir: Path) -> list[Path]:

@@ -102,9 +102,18 @@ class DetectorConfig:
         kw = dict(self.params)
         if self.gate is not None:
             kw["gate"] = self.gate
-        if self.name in ("gradient", "unscented"):
+        if self.takes_update:
             kw["update"] = self.update
         return kw
+
+    @property
+    def takes_update(self) -> bool:
+        """Whether the detector has the EKF update rule parameter (the gradient family)."""
+        import inspect
+
+        from gradedge import DETECTORS
+
+        return "update" in inspect.signature(DETECTORS[self.name]).parameters
 
 
 @dataclass(frozen=True)
@@ -151,17 +160,20 @@ class ExperimentConfig:
                                                             lo=0.0, lo_open=True))
         if not isinstance(self.ladar, dict):
             raise ConfigError(f"expected a table, got {self.ladar!r}", table="ladar")
+
+    def ladar_config(self):
+        """The ``[ladar]`` table as a validated :class:`sim.LadarConfig`.
+
+        Checked here rather than at construction so that runs on real logs, which
+        carry an ExperimentConfig but simulate nothing, never import the simulator;
+        :func:`load_config` calls it, so a simulated run's file is still checked whole.
+        """
         from sim import LadarConfig
 
         try:
-            LadarConfig.from_dict(self.ladar)
+            return LadarConfig.from_dict(self.ladar)
         except (ValueError, TypeError) as exc:
             raise ConfigError(str(exc), table="ladar") from None
-
-    def ladar_config(self):
-        from sim import LadarConfig
-
-        return LadarConfig.from_dict(self.ladar)
 
     def replace(self, **changes) -> "ExperimentConfig":
         """A copy with top-level fields changed (``detector=``/``features=`` take dicts too)."""
@@ -237,6 +249,10 @@ def load_config(path: str | Path | None = None, **overrides) -> ExperimentConfig
         config = ExperimentConfig()
     else:
         config = ExperimentConfig.from_dict(read_toml(path), source=str(path))
+        try:
+            config.ladar_config()
+        except ConfigError as exc:
+            raise ConfigError(str(exc), file=str(path)) from None
     overrides = {k: v for k, v in overrides.items() if v is not None}
     return config.replace(**overrides) if overrides else config
 

@@ -706,10 +706,10 @@ def run_log_repeatability(path, config: ExperimentConfig | LogRunConfig | None =
             continue
         t1 = time.perf_counter()
         detection = ge.detect_scan(scan, detector=cfg.detector.name, **det_kwargs)
+        timings["detect_s"] += time.perf_counter() - t1
         feats = features_from_events(scan, detection, cfg.features.side, cfg.features.gaps)
         pending.append(LogScan(s_index, scan.pose, chain_rule.travel, feats,
                                _placements(scan, detection, feats, cfg, variants), scan.points()[scan.valid]))
-        timings["detect_s"] += time.perf_counter() - t1
         if len(pending) < wcfg.window:
             continue
         # a full window: score it, then drop the chain scans no later window uses

@@ -33,7 +33,7 @@ import gradedge as ge
 from experiments.association import Association, associate
 from experiments.chance import ChanceBaseline, chance_baseline, ratio_to_chance
 from experiments.config import ExperimentConfig
-from experiments.truth import match_to_truth, real_groups
+from experiments.truth import match_to_truth, prf, real_groups
 
 __all__ = ["Features", "PoseRun", "RepeatabilityResult", "features_from_events", "run_repeatability",
            "simulate_scans"]
@@ -224,15 +224,13 @@ def _truth_metrics(runs, cfg) -> dict:
             for key, sub in m.get(split, {}).items():
                 add(totals.setdefault(split, {}).setdefault(key, {}), sub)
 
-    def prf(c):
-        p = c["matched"] / c["n_features"] if c.get("n_features") else None
-        r = c["matched"] / c["n_truth"] if c.get("n_truth") else None
-        f1 = 2 * c["matched"] / (c["n_features"] + c["n_truth"]) if (c.get("n_features", 0) + c.get("n_truth", 0)) else None
-        return {**c, "precision": p, "recall": r, "f1": f1}
+    def with_ratios(c):
+        return {**c, **prf(c["matched"], c["n_features"], c["n_truth"])}
 
-    out = {"tolerance_m": cfg.truth_tolerance, **prf(totals.get("all", {"n_features": 0, "n_truth": 0, "matched": 0}))}
+    out = {"tolerance_m": cfg.truth_tolerance,
+           **with_ratios(totals.get("all", {"n_features": 0, "n_truth": 0, "matched": 0}))}
     for split in ("by_label", "by_class"):
-        out[split] = {k: prf(v) for k, v in sorted(totals.get(split, {}).items())}
+        out[split] = {k: with_ratios(v) for k, v in sorted(totals.get(split, {}).items())}
     return out
 
 

@@ -26,7 +26,7 @@ from scipy.spatial import cKDTree
 
 from experiments.association import check_radius
 
-__all__ = ["DEFAULT_TOLERANCE", "TruthMatch", "GroupTruth", "match_to_truth", "real_groups"]
+__all__ = ["DEFAULT_TOLERANCE", "TruthMatch", "GroupTruth", "match_to_truth", "real_groups", "prf"]
 
 #: Matching tolerance (m).  Well under footnote 5's 1 m: a true point and a feature
 #: 1 m apart are not the same corner, and at the paper's ranges (> 10 m) and 0.25°
@@ -147,7 +147,7 @@ def match_to_truth(
 
     matched = int(np.count_nonzero(feature_truth >= 0))
     metrics: dict = {"tolerance_m": tol, "n_features": n, "n_truth": m, "matched": matched}
-    metrics.update(_prf(matched, n, m))
+    metrics.update(prf(matched, n, m))
     if labels is not None or classes is not None:
         # The true point each feature is charged to: its match, else its nearest.
         charged = _charge(f, t, feature_truth)
@@ -305,7 +305,8 @@ def _ratio(a, b):
     return (a / b) if b else None
 
 
-def _prf(matched, n_features, n_truth) -> dict:
+def prf(matched, n_features, n_truth) -> dict:
+    """Precision, recall and F1 from counts; None where a ratio is 0/0."""
     # F1 = 2pr/(p + r) = 2·matched/(n + t): also defined when one ratio is 0/0.
     return {
         "precision": _ratio(matched, n_features),
@@ -325,5 +326,5 @@ def _splits(values, charged, truth_feature) -> dict:
         matched = int(np.count_nonzero(truth_feature[in_truth] >= 0))
         n_features = int(np.count_nonzero(feat_value == v))
         out[v] = {"n_truth": n_truth, "n_features": n_features, "matched": matched}
-        out[v].update(_prf(matched, n_features, n_truth))
+        out[v].update(prf(matched, n_features, n_truth))
     return out

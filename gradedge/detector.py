@@ -350,9 +350,13 @@ class GradientEdgeDetector(StreamDetector):
         k0, k1, k2 = Pp[0][2] / s, Pp[1][2] / s, Pp[2][2] / s  # K = P Cᵀ s⁻¹
         r = z - x2  # residual z − C x̂(k+1|k)
         x = (x0 + k0 * r, x1 + k1 * r, x2 + k2 * r)
-        # P ← (I − K C) P = P − K Kᵀ s, symmetric by construction.
-        K = (k0, k1, k2)
-        return x, tuple(tuple(Pp[i][j] - K[i] * K[j] * s for j in range(3)) for i in range(3))
+        # P ← (I − K C) P = P − K Kᵀ s, written out: symmetric, six distinct entries.
+        p01 = Pp[0][1] - k0 * k1 * s
+        p02 = Pp[0][2] - k0 * k2 * s
+        p12 = Pp[1][2] - k1 * k2 * s
+        return x, ((Pp[0][0] - k0 * k0 * s, p01, p02),
+                   (p01, Pp[1][1] - k1 * k1 * s, p12),
+                   (p02, p12, Pp[2][2] - k2 * k2 * s))
 
     def _start_track(self, k, z, var):
         start = self._start

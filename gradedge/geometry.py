@@ -54,6 +54,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from gradedge.model import bound_parts
+
 __all__ = [
     "plane_prediction",
     "gradient_change",
@@ -122,19 +124,16 @@ def gradient_change(d0, d1, d2, gamma):
 def minus_terms(d0, d1, d2, c1, c2):
     """Numerator and denominator of Eq. 2 (corrected): d⁻ = num / den.
 
-    Plain arithmetic on floats or arrays, shared by the vectorised functions and the
-    per-sample filter.  ``c1 = cos γ``, ``c2 = cos 2γ``.
+    Plain arithmetic on floats, arrays or sympy symbols; ``c1 = cos γ``,
+    ``c2 = cos 2γ``.  The algebra is written once, in
+    :func:`gradedge.model.bound_parts`, which the per-sample filter also calls.
     """
-    return d2 * (2.0 * d0 * c1 - d1), d0 * (1.0 + 2.0 * c2) - 2.0 * d1 * c1
+    return bound_parts("minus", d0, d1, d2, c1, c2)[:2]
 
 
 def plus_terms(d0, d1, d2, c1, c2):
     """Numerator and denominator G of the closed form of Eq. 3: d⁺ = num / G."""
-    L = d0 * d0 + d1 * d1 - 2.0 * d0 * d1 * c1
-    Q = c1 * d0 * d1 + c1 * d1 * d2 - d1 * d1 - c2 * d0 * d2
-    num = d2 * (2.0 * L * d1 - Q * (2.0 * d0 * c1 - d1))
-    den = 2.0 * L * (2.0 * d1 * c1 - d2) - Q * (d0 * (1.0 + 2.0 * c2) - 2.0 * d1 * c1)
-    return num, den
+    return bound_parts("plus", d0, d1, d2, c1, c2)[:2]
 
 
 def eq3_terms(d0, d1, d2, gamma):

@@ -179,3 +179,20 @@ def test_switching_detector_takes_its_own_gate():
 def test_every_registered_detector_runs_the_experiment(name):
     m = run_repeatability(ExperimentConfig(scene="small", chance_draws=3).replace(detector={"name": name})).metrics()
     assert m["detector"] == name and sum(m["features_per_pose"]) > 0
+
+
+def test_update_option_only_for_the_gradient_family(tmp_path, capsys):
+    path = tmp_path / "s.npz"
+    assert cli.main(["scan", "--scene", "small", "--out", str(path)]) == 0
+    capsys.readouterr()
+    code = cli.main(["detect", str(path), "--detector", "planar", "--update", "both", "--out", str(tmp_path)])
+    assert code == 2 and "--update applies to the gradient detectors" in capsys.readouterr().err
+    assert cli.main(["detect", str(path), "--detector", "unscented", "--update", "nearer",
+                     "--out", str(tmp_path)]) == 0
+
+
+def test_results_json_cleans_arrays_and_nan(tmp_path):
+    from experiments.results import write_json
+
+    write_json(tmp_path / "m.json", {"a": np.array([1.0, np.nan]), "b": np.float64(np.inf), "c": np.int64(3)})
+    assert json.loads((tmp_path / "m.json").read_text()) == {"a": [1.0, None], "b": None, "c": 3}
