@@ -46,7 +46,7 @@ import math
 import numpy as np
 
 from gradedge.events import DetectionResult, Event
-from gradedge.model import bound_parts
+from gradedge.model import bound_parts, plane_and_gradient
 
 __all__ = ["StreamDetector", "GradientEdgeDetector", "validate_config"]
 
@@ -365,12 +365,10 @@ class GradientEdgeDetector(StreamDetector):
             return None, NO_GATE
         (z0, v0), (z1, v1) = start
         trace = NO_GATE
-        den = 2.0 * z0 * self._c1 - z1
-        p = z0 * z1 / den if den != 0.0 else math.inf
-        if 0.0 < p < math.inf and 0.0 < den * den < math.inf:
+        plane = plane_and_gradient(z0, z1, self._c1)
+        if plane is not None:
             # Eq. 1 through the first two samples, its variance propagated to first order.
-            dp0 = -z1 * z1 / (den * den)
-            dp1 = 2.0 * self._c1 * z0 * z0 / (den * den)
+            p, dp0, dp1 = plane
             s = var + dp0 * dp0 * v0 + dp1 * dp1 * v1
             D = (z - p) * (z - p) / s
             if math.isfinite(D):

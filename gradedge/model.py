@@ -28,10 +28,29 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["C", "F_minus", "F_plus", "jacobian_minus", "jacobian_plus", "f_and_gradient", "bound_parts"]
+__all__ = ["C", "F_minus", "F_plus", "jacobian_minus", "jacobian_plus", "f_and_gradient", "bound_parts",
+           "plane_and_gradient"]
 
 #: Observation matrix: the newest range is the third state.
 C = np.array([0.0, 0.0, 1.0])
+
+
+def plane_and_gradient(d0: float, d1: float, c1: float):
+    """Eq. 1 on floats: the next range on the plane through two samples, and its gradient.
+
+    Returns ``(f, ∂f/∂d0, ∂f/∂d1)`` with ``f = d0 d1 / (2 d0 c1 − d1)``, or None where
+    the plane is parallel to the next ray, meets it behind the sensor, or is so close
+    to that pole that the gradient under- or overflows.  Used by the planar filter
+    (its model) and by the gradient filter (the check of a new track's third sample).
+    """
+    den = 2.0 * d0 * c1 - d1
+    den2 = den * den
+    if not 0.0 < den2 < float("inf"):
+        return None
+    f = d0 * d1 / den
+    if not 0.0 < f < float("inf"):
+        return None
+    return f, -d1 * d1 / den2, 2.0 * c1 * d0 * d0 / den2
 
 
 def bound_parts(which: str, d0, d1, d2, c1, c2):

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 
 from gradedge.detector import NO_GATE, TRACK, StreamDetector
+from gradedge.model import plane_and_gradient
 
 __all__ = ["PlanarEdgeDetector"]
 
@@ -42,13 +43,11 @@ class PlanarEdgeDetector(StreamDetector):
             self._x, self._P, self._start = (z0, z), ((v0, 0.0), (0.0, var)), None
             return None, NO_GATE
         (x1, x2), P = self._x, self._P
-        den = 2.0 * x1 * self._c1 - x2
-        f = x1 * x2 / den if den != 0.0 else math.inf  # Eq. 1
-        if not (0.0 < f < math.inf and 0.0 < den * den < math.inf):
+        plane = plane_and_gradient(x1, x2, self._c1)  # Eq. 1
+        if plane is None:
             self._x, self._P = (x2, z), ((P[1][1], 0.0), (0.0, var))
             return None, (0.0, self.range_min, self.range_max, self.range_max, self.range_max, math.nan, math.nan, TRACK)
-        g0 = -x2 * x2 / (den * den)
-        g1 = 2.0 * self._c1 * x1 * x1 / (den * den)
+        f, g0, g1 = plane
         # Eq. 7 with ∇F = [[0, 1], [g0, g1]].
         h0 = P[0][0] * g0 + P[0][1] * g1
         h1 = P[1][0] * g0 + P[1][1] * g1

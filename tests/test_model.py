@@ -58,3 +58,18 @@ def test_jacobian_shift_structure_and_shapes():
         model.F_minus(np.ones(4), gamma)
     with pytest.raises(ValueError, match="which"):
         model.bound_parts("middle", 1.0, 1.0, 1.0, 1.0, 1.0)
+
+
+def test_plane_and_gradient_matches_eq1_and_differences():
+    rng = np.random.default_rng(12)
+    gamma = np.radians(0.25)
+    c1 = np.cos(gamma)
+    for d0, d1 in 10 + rng.normal(0, 0.05, (100, 2)):
+        f, g0, g1 = model.plane_and_gradient(float(d0), float(d1), float(c1))
+        assert f == pytest.approx(float(geometry.plane_prediction(d0, d1, gamma)), rel=1e-14)
+        h = 1e-5
+        num0 = (geometry.plane_prediction(d0 + h, d1, gamma) - geometry.plane_prediction(d0 - h, d1, gamma)) / (2 * h)
+        num1 = (geometry.plane_prediction(d0, d1 + h, gamma) - geometry.plane_prediction(d0, d1 - h, gamma)) / (2 * h)
+        assert g0 == pytest.approx(float(num0), rel=1e-5) and g1 == pytest.approx(float(num1), rel=1e-5)
+    assert model.plane_and_gradient(10.0, 2 * 10.0 * float(c1), float(c1)) is None  # parallel to the next ray
+    assert model.plane_and_gradient(10.0, 25.0, float(c1)) is None  # behind the sensor
