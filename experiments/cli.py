@@ -15,18 +15,22 @@ from __future__ import annotations
 
 import argparse
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 __all__ = ["main"]
 
 
+@contextmanager
 def _progress(total, desc, quiet):
+    """A tqdm bar on stderr for the duration of a run; yields its step callable (None if quiet)."""
     if quiet:
-        return None, None
+        yield None
+        return
     from tqdm import tqdm
 
-    bar = tqdm(total=total, desc=desc, unit="step", file=sys.stderr, leave=False)
-    return bar, bar.update
+    with tqdm(total=total, desc=desc, unit="step", file=sys.stderr, leave=False) as bar:
+        yield bar.update
 
 
 def _fmt(v, digits=2):
@@ -68,22 +72,24 @@ def _summary(metrics) -> str:
 
 
 # --------------------------------------------------------------------------- commands
+@contextmanager
 def _log_progress(desc, quiet):
     """A tqdm bar over scans read (total unknown while streaming), windows as postfix."""
     if quiet:
-        return None, None
+        yield None
+        return
     from tqdm import tqdm
 
-    bar = tqdm(desc=desc, unit="scan", file=sys.stderr, leave=False)
-    done = [0]
+    with tqdm(desc=desc, unit="scan", file=sys.stderr, leave=False) as bar:
+        done = [0]
 
-    def step(scans=0, windows=0):
-        if windows:
-            done[0] += windows
-            bar.set_postfix_str(f"{done[0]} windows", refresh=False)
-        bar.update(scans)
+        def step(scans=0, windows=0):
+            if windows:
+                done[0] += windows
+                bar.set_postfix_str(f"{done[0]} windows", refresh=False)
+            bar.update(scans)
 
-    return bar, step
+        yield step
 
 
 def _read_options(args, base=None):
@@ -112,12 +118,8 @@ def cmd_repeatability_log(args) -> int:
     import dataclasses
 
     run = dataclasses.replace(run, read=_read_options(args, run.read))
-    bar, step = _log_progress("repeatability", args.quiet)
-    try:
+    with _log_progress("repeatability", args.quiet) as step:
         result = run_log_repeatability(args.log, run, variants=not args.no_variants, progress=step)
-    finally:
-        if bar is not None:
-            bar.close()
     run_dir = make_run_dir(args.out, f"{Path(args.log).stem}_{run.experiment.detector.name}")
     metrics = write_log_repeatability(result, run_dir, figures=not args.no_figures)
     print(summary(metrics))
@@ -143,12 +145,8 @@ def cmd_repeatability(args) -> int:
     import scenes
 
     scene = scenes.load(config.scene)
-    bar, step = _progress(len(scene.poses) + 3, "repeatability", args.quiet)
-    try:
+    with _progress(len(scene.poses) + 3, "repeatability", args.quiet) as step:
         result = run_repeatability(config, scene=scene, progress=step)
-    finally:
-        if bar is not None:
-            bar.close()
     run_dir = make_run_dir(args.out, f"{scene.name}_{config.detector.name}")
     metrics = write_repeatability(result, run_dir, figures=not args.no_figures)
     print(_summary(metrics))
@@ -219,12 +217,8 @@ def cmd_detect_log(args) -> int:
     from experiments.results import make_run_dir
 
     detector = _detector_config(args)
-    bar, step = _log_progress("detect", args.quiet)
-    try:
+    with _log_progress("detect", args.quiet) as step:
         det = detect_log(args.file, detector, _read_options(args), max_scans=args.max_scans, progress=step)
-    finally:
-        if bar is not None:
-            bar.close()
     run_dir = make_run_dir(args.out, f"detect_{Path(args.file).stem}_{args.detector}")
     m = write_log_detection(det, run_dir)
     rd = m["read"]
@@ -264,8 +258,7 @@ def cmd_compare(args) -> int:
     from experiments.results import make_run_dir
 
     names = sorted(ge.DETECTORS) if args.detectors == "all" else [d.strip() for d in args.detectors.split(",") if d.strip()]
-    bar, step = _progress(len(names), "compare", args.quiet)
-    try:
+    with _progress(len(names), "compare", args.quiet) as step:
         if args.log is not None:
             if args.scene is not None:
                 raise ValueError("--scene and --log exclude each other: a log brings its own scans")
@@ -287,9 +280,6 @@ def cmd_compare(args) -> int:
             config = load_config(args.config, scene=args.scene, seed=args.seed)
             result = compare_scene(config, names, progress=step)
             name = result.source
-    finally:
-        if bar is not None:
-            bar.close()
     run_dir = make_run_dir(args.out, f"compare_{name}")
     write_compare(result, run_dir)
     print(result.markdown())
