@@ -70,7 +70,7 @@ import gradedge.io as gio
 from experiments.association import associate
 from experiments.chance import chance_baseline, ratio_to_chance
 from experiments.config import ConfigError, DetectorConfig, ExperimentConfig, _number, dump_toml, read_toml
-from experiments.repeatability import CHANCE_STREAM, Features, Variant, features_from_events
+from experiments.repeatability import CHANCE_STREAM, COUNT_KEYS, Features, Variant, features_from_events
 
 __all__ = [
     "ReadOptions", "WindowConfig", "LogRunConfig", "load_log_config", "choose_windows",
@@ -78,10 +78,6 @@ __all__ = [
     "LogScan", "WindowRun", "LogRepeatabilityResult", "run_log_repeatability", "write_log_repeatability",
     "COUNT_KEYS", "summary",
 ]
-
-#: The per-window quantities whose spread over windows is reported.
-COUNT_KEYS = ("repeated_all", "repeated_at_least_two", "chance_repeated_all", "chance_repeated_at_least_two",
-              "ratio_all", "ratio_at_least_two")
 
 #: Travel shortfall tolerated when comparing with ``spacing`` (m): sums of steps round.
 TRAVEL_TOLERANCE = 1e-9
@@ -588,12 +584,7 @@ class LogRepeatabilityResult:
             "features_per_pose": n_feat.mean(axis=0).tolist(),
             "gradient_features_per_pose": n_grad.mean(axis=0).tolist(),
             "features_per_scan": _spread(n_feat.ravel().tolist()),
-            "repeated_all": top["repeated_all"],
-            "repeated_at_least_two": top["repeated_at_least_two"],
-            "chance_repeated_all": top["chance_repeated_all"],
-            "chance_repeated_at_least_two": top["chance_repeated_at_least_two"],
-            "ratio_all": top["ratio_all"],
-            "ratio_at_least_two": top["ratio_at_least_two"],
+            **{k: top[k] for k in COUNT_KEYS},
             "spread": top["spread"],
             "chance_draws": cfg.chance_draws,
             "by_radius": rows,

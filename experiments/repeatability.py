@@ -40,6 +40,11 @@ __all__ = ["Features", "PoseRun", "RepeatabilityResult", "features_from_events",
 
 CHANCE_STREAM = 1000
 
+#: The headline counts of a run, in the order metrics.json lists them (also the
+#: per-window quantities whose spread a real-log run reports).
+COUNT_KEYS = ("repeated_all", "repeated_at_least_two", "chance_repeated_all", "chance_repeated_at_least_two",
+              "ratio_all", "ratio_at_least_two")
+
 
 @dataclass(frozen=True, eq=False)
 class Features:
@@ -167,12 +172,7 @@ class RepeatabilityResult:
             "radius_m": cfg.radius,
             "features_per_pose": [len(r.features) for r in self.runs],
             "gradient_features_per_pose": [int((r.features.kind == "gradient").sum()) for r in self.runs],
-            "repeated_all": top["repeated_all"],
-            "repeated_at_least_two": top["repeated_at_least_two"],
-            "chance_repeated_all": top["chance_repeated_all"],
-            "chance_repeated_at_least_two": top["chance_repeated_at_least_two"],
-            "ratio_all": top["ratio_all"],
-            "ratio_at_least_two": top["ratio_at_least_two"],
+            **{k: top[k] for k in COUNT_KEYS},
             "chance_draws": cfg.chance_draws,
             "by_radius": by_radius(self.default),
             "variants": {name: {"features_per_pose": [len(p) for p in v.points], "by_radius": by_radius(v)}
