@@ -61,7 +61,8 @@ def main() -> None:
         c = ladar.config
         n_rays = c.n_samples * c.sub_rays
         origin = np.array([pose[0], pose[1], c.sensor_height])
-        dirs = ladar.directions(pose[2]).reshape(-1, 3)
+        # the very rays ladar.scan casts, in its (sub-ray-major) order
+        dirs = np.ascontiguousarray(ladar.directions(pose[2]).transpose(1, 0, 2).reshape(-1, 3))
         frm = np.ascontiguousarray(np.broadcast_to(origin, dirs.shape))
         to = np.ascontiguousarray(frm + dirs * c.range_max)
         rng = np.random.default_rng(0)

@@ -210,8 +210,11 @@ class Ladar:
         self._offsets = c.sub_ray_offsets()
         self._axis = m // 2
         self._k = 4.0 * math.pi / c.modulation_wavelength
-        # directions at heading 0; a scan rotates them (cheaper than 2 n m cos/sin)
-        az = self._bearings[:, None] + self._offsets[None, :]
+        # Directions at heading 0, sub-ray-major ((m, n): row j is sub-ray j of every
+        # sample), so that per-sample quantities broadcast along the fast axis and the
+        # beam-axis rays are one contiguous block; a scan rotates them (cheaper than
+        # 2 n m cos/sin).
+        az = self._offsets[:, None] + self._bearings[None, :]
         self._cos0, self._sin0 = np.cos(az), np.sin(az)
         self._meta_config = c.to_dict()
         self._meta_noise = c.noise.to_dict()
@@ -222,48 +225,65 @@ class Ladar:
         """(n,) float: sample bearings relative to the heading (rad)."""
         return self._bearings.copy()
 
-    def directions(self, heading: float) -> np.ndarray:
-        """(n, m, 3) float: unit direction of every sub-ray for a vehicle heading (rad)."""
+    def _rotated(self, heading: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """x and y ((m, n) float) and the constant z of every sub-ray's unit direction."""
         c = self.config
         ch, sh = math.cos(heading), math.sin(heading)
         ce, se = math.cos(c.elevation), math.sin(c.elevation)
-        out = np.empty(self._cos0.shape + (3,))
-        out[..., 0] = ce * (ch * self._cos0 - sh * self._sin0)  # cos(h + az)
-        out[..., 1] = ce * (sh * self._cos0 + ch * self._sin0)  # sin(h + az)
-        out[..., 2] = se
+        dx = ch * self._cos0 - sh * self._sin0  # cos(h + az)
+        dy = sh * self._cos0 + ch * self._sin0  # sin(h + az)
+        if ce != 1.0:
+            dx *= ce
+            dy *= ce
+        return dx, dy, se
+
+    def directions(self, heading: float) -> np.ndarray:
+        """(n, m, 3) float: unit direction of every sub-ray for a vehicle heading (rad)."""
+        dx, dy, dz = self._rotated(heading)
+        out = np.empty(dx.shape[::-1] + (3,))
+        out[..., 0], out[..., 1], out[..., 2] = dx.T, dy.T, dz
         return out
 
-    def _incidence(self, hits, r, obj, dirs3) -> tuple[np.ndarray, np.ndarray]:
-        """cos ψ of every sub-ray ((n, m), 0 for a miss) and the beam-axis normals ((n, 3), NaN for a miss).
+    def _incidence(self, hits, r, obj, hit, dx, dy, dz) -> tuple[np.ndarray, np.ndarray]:
+        """cos ψ of every sub-ray ((m, n), 0 for a miss) and the beam-axis normals ((n, 3), NaN for a miss).
 
-        Parsing PyBullet's result tuples is the harness's main cost, so an off-axis
-        sub-ray reuses the beam axis's normal when it hit the same object *on the
-        axis hit's plane* (its range equals the range predicted on that plane to
-        1e-9 relative): then it lies on the same planar facet or a coplanar one and
-        the normal is the same.  Others (an edge, a crease, a curved trunk's next
-        facet, a rough rock) are parsed exactly.
+        ``r``, ``obj``, ``hit``, ``dx``, ``dy`` are (m, n), sub-ray-major like the
+        rays in ``hits`` (ray ``j n + i`` is sub-ray j of sample i); ``dz`` is the
+        directions' common z.
+
+        Parsing PyBullet's result tuples is the harness's main cost, so only hits
+        are parsed, and an off-axis sub-ray reuses the beam axis's normal when it
+        hit the same object *on the axis hit's plane* (its range equals the range
+        predicted on that plane to 1e-9 relative): then it lies on the same planar
+        facet or a coplanar one and the normal is the same.  Others (an edge, a
+        crease, a curved trunk's next facet, a rough rock) are parsed exactly.
         """
-        n, m = r.shape
+        m, n = r.shape
         ax = self._axis
-        hit = obj >= 0
         if hits.normal is not None:
-            nrm = hits.normal.reshape(n, m, 3)
-            cos = -np.einsum("ijk,ijk->ij", nrm, dirs3)
-            n_ax = nrm[:, ax]
+            nrm = hits.normal.reshape(m, n, 3)
+            cos = -(nrm[..., 0] * dx + nrm[..., 1] * dy + nrm[..., 2] * dz)
+            n_ax = nrm[ax]
         else:
-            n_ax = hits.normals_at(slice(ax, n * m, m))
-            den = np.einsum("ik,ijk->ij", n_ax, dirs3)  # n_ax · d_j (< 0: the normal faces the sensor)
+            axis_hit = np.flatnonzero(hit[ax])
+            n_ax_t = np.full((3, n), np.nan)  # components as rows: they broadcast over (m, n) cheaply
+            n_ax_t[:, axis_hit] = hits.normals_at(axis_hit + ax * n).T
+            nx, ny, nz = n_ax_t
+            den = nx * dx + ny * dy + nz * dz  # n_ax · d_j (< 0: the normal faces the sensor)
             cos = -den
             if m > 1:
                 with np.errstate(invalid="ignore", divide="ignore"):
                     # plane through the axis hit: n·(x - o) = r_ax (n·d_ax); sub-ray j meets it at r_pred
-                    r_pred = (r[:, ax] * den[:, ax])[:, None] / den
-                    same = hit & (obj == obj[:, ax:ax + 1]) & (np.abs(r - r_pred) <= 1e-9 * r)
+                    r_pred = (r[ax] * den[ax]) / den
+                    same = hit & (obj == obj[ax]) & (np.abs(r - r_pred) <= 1e-9 * r)
                 need = hit & ~same
-                need[:, ax] = False
+                need[ax] = False
                 idx = np.flatnonzero(need)
                 if idx.size:
-                    cos.reshape(-1)[idx] = -np.einsum("ij,ij->i", hits.normals_at(idx), dirs3.reshape(-1, 3)[idx])
+                    nn = hits.normals_at(idx)
+                    cos.reshape(-1)[idx] = -(nn[:, 0] * dx.reshape(-1)[idx] + nn[:, 1] * dy.reshape(-1)[idx]
+                                             + nn[:, 2] * dz)
+            n_ax = np.ascontiguousarray(n_ax_t.T)
         cos = np.where(hit, np.clip(cos, 0.0, 1.0), 0.0)
         return cos, n_ax
 
@@ -284,29 +304,39 @@ class Ladar:
             raise PoseError(f"pose ({x:g}, {y:g}) at sensor height {c.sensor_height:g} m is inside object "
                             f"{o.name!r} ({o.kind}) of scene {world.scene.name!r}")
         n, m = c.n_samples, c.sub_rays
-        dirs3 = self.directions(heading)
-        dirs = dirs3.reshape(n * m, 3)
-        hits = world.cast(np.broadcast_to(origin, dirs.shape), dirs, c.range_max, normals=self._all_normals)
-        r = hits.distance.reshape(n, m)
-        obj = hits.object_id.reshape(n, m)
+        dx, dy, dz = self._rotated(heading)
+        dirs = np.empty((m * n, 3))
+        dirs[:, 0], dirs[:, 1], dirs[:, 2] = dx.reshape(-1), dy.reshape(-1), dz
+        hits = world.cast(origin, dirs, c.range_max, normals=self._all_normals)
+        r = hits.distance.reshape(m, n)
+        obj = hits.object_id.reshape(m, n)
         hit = obj >= 0
         ax = self._axis
         # incidence ψ: angle between the surface normal (facing the sensor) and the reversed ray
-        cos_inc, n_ax = self._incidence(hits, r, obj, dirs3)
-        rho = world.scene.reflectances
-        with np.errstate(divide="ignore", invalid="ignore"):
-            # Amplitude per sub-ray: A = ρ cos ψ (1 m / r)² / m (sim.noise); 0 for a miss.
-            a = np.where(hit, rho[np.where(hit, obj, 0)] * cos_inc / np.where(hit, r, 1.0) ** 2 / m, 0.0)
+        cos_inc, n_ax = self._incidence(hits, r, obj, hit, dx, dy, dz)
+        del hits  # free PyBullet's per-ray tuples while they are still in cache
+        # Amplitude per sub-ray: A = ρ cos ψ (1 m / r)² / m (sim.noise); 0 for a miss
+        # (cos ψ is 0 there, r is inf; object -1 picks a finite ρ).
+        a = (world.scene.reflectances / m)[obj] * cos_inc / (r * r)
         if m == 1:
-            r_comb, amp = r[:, 0].copy(), a[:, 0]
+            r_comb, amp = r[0].copy(), a[0]
         else:
-            # Sum of phasors relative to the strongest sub-return (no wrap-around).
-            ref = np.take_along_axis(r, np.argmax(a, axis=1)[:, None], axis=1)
-            dr = np.where(hit, r, 0.0) - np.where(hit, ref, 0.0)  # misses are inf: keep them out of the sum
-            phasor = (a * np.exp(1j * self._k * dr)).sum(axis=1)
-            amp = np.abs(phasor)
+            # Sum of phasors a_j exp(i k dr_j) relative to the strongest sub-return (the
+            # first if tied; no wrap-around), as its real and imaginary parts.
+            ref, best = r[0], a[0]
+            for j in range(1, m):
+                better = a[j] > best
+                ref, best = np.where(better, r[j], ref), np.where(better, a[j], best)
             with np.errstate(invalid="ignore"):
-                r_comb = ref[:, 0] + np.angle(phasor) / self._k
+                phase = np.where(hit, r - ref, 0.0)  # misses are inf: keep them out of the sum
+            phase *= self._k
+            ac, as_ = a * np.cos(phase), a * np.sin(phase)
+            re, im = ac[0].copy(), as_[0].copy()
+            for j in range(1, m):
+                re += ac[j]
+                im += as_[j]
+            amp = np.hypot(re, im)
+            r_comb = ref + np.arctan2(im, re) / self._k
         returned = amp > 0.0
         r_comb[~returned] = math.inf
         measured, var, drop = c.noise.apply(r_comb, amp, rng)
@@ -314,9 +344,10 @@ class Ladar:
         measured[measured > c.range_max] = math.inf
         measured[np.isfinite(measured) & (measured < c.range_min)] = -math.inf
         var = np.where(np.isfinite(measured), var, np.nan)
-        true_range = r[:, ax].copy()
-        axis_hit = hit[:, ax]
-        incidence = np.where(axis_hit, np.arccos(cos_inc[:, ax]), np.nan)
+        true_range = r[ax].copy()
+        axis_hit = hit[ax]
+        with np.errstate(invalid="ignore"):
+            incidence = np.where(axis_hit, np.arccos(cos_inc[ax]), np.nan)
         meta = {
             "simulator": "sim.Ladar",
             "scene": world.scene.name,
@@ -339,7 +370,7 @@ class Ladar:
             origin=tuple(origin),
             elevation=c.elevation,
             true_range=true_range,
-            object_id=obj[:, ax],
+            object_id=obj[ax],
             hit_normal=n_ax,
             incidence=incidence,
             meta=meta,

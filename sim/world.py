@@ -58,20 +58,16 @@ class RayHits:
     normal: np.ndarray | None
     raw: list | None = field(default=None, repr=False)
 
-    def normals_at(self, idx: np.ndarray | slice) -> np.ndarray:
-        """(k, 3) float: normals of rays ``idx`` ((k,) int or a slice); NaN for misses."""
+    def normals_at(self, idx: np.ndarray) -> np.ndarray:
+        """(k, 3) float: normals of rays ``idx`` ((k,) int); NaN for misses."""
+        idx = np.asarray(idx, dtype=np.int64)
         if self.normal is not None:
             return self.normal[idx]
+        if idx.shape[0] == 0:
+            return np.empty((0, 3))
         raw = self.raw
-        if isinstance(idx, slice):
-            rows = raw[idx]  # list slicing + map: the fast path for regular strides
-            out = np.fromiter(_chain(map(_normal_of, rows)), np.float64, 3 * len(rows)).reshape(-1, 3)
-        else:
-            idx = np.asarray(idx, dtype=np.int64)
-            if idx.shape[0] == 0:
-                return np.empty((0, 3))
-            rows = operator.itemgetter(*idx.tolist())(raw) if idx.shape[0] > 1 else (raw[int(idx[0])],)
-            out = np.fromiter(_chain(map(_normal_of, rows)), np.float64, 3 * idx.shape[0]).reshape(-1, 3)
+        rows = operator.itemgetter(*idx.tolist())(raw) if idx.shape[0] > 1 else (raw[int(idx[0])],)
+        out = np.fromiter(_chain(map(_normal_of, rows)), np.float64, 3 * idx.shape[0]).reshape(-1, 3)
         out[self.object_id[idx] < 0] = np.nan
         return out
 
@@ -179,8 +175,8 @@ class World:
 
         Parameters
         ----------
-        origins : (n, 3) float
-            Ray starts (m), world frame.
+        origins : (n, 3) or (3,) float
+            Ray starts (m), world frame; one point for rays that all start there.
         directions : (n, 3) float
             Unit directions.
         max_distance : float
@@ -190,12 +186,19 @@ class World:
         """
         if self.client < 0:
             raise RuntimeError("world is closed")
-        origins = np.ascontiguousarray(origins, dtype=np.float64)
         directions = np.asarray(directions, dtype=np.float64)
-        if origins.ndim != 2 or origins.shape[1] != 3 or directions.shape != origins.shape:
-            raise ValueError(f"origins and directions must both be (n, 3), got {origins.shape}, {directions.shape}")
-        n = origins.shape[0]
-        ends = np.ascontiguousarray(origins + directions * max_distance)
+        origins = np.asarray(origins, dtype=np.float64)
+        if directions.ndim != 2 or directions.shape[1] != 3 or origins.shape not in ((3,), directions.shape):
+            raise ValueError(f"directions must be (n, 3) and origins (n, 3) or (3,), got {directions.shape}, "
+                             f"{origins.shape}")
+        n = directions.shape[0]
+        if origins.ndim == 1:
+            # column by column: numpy broadcasts a 3-vector over rows ~5x slower
+            point, origins = origins, np.empty((n, 3))
+            origins[:, 0], origins[:, 1], origins[:, 2] = point
+        else:
+            origins = np.ascontiguousarray(origins)
+        ends = origins + directions * max_distance
         res = cast_raw(self.client, origins, ends)
         uid = np.fromiter(map(_uid_of, res), np.int64, n)
         frac = np.fromiter(map(_frac_of, res), np.float64, n)
