@@ -3,11 +3,20 @@
 Usage: ``.venv/bin/python benchmarks/sim.py [--repeat N] [--scene NAME]``
 
 Prints the scene's load time (TOML → trimesh meshes) and world build time (meshes →
-PyBullet BVH), then rays per second of ``Ladar.scan`` (the whole harness: inside
-check, ray directions, chunked casting, result parsing, phasor sum, noise, Scan)
-and of bare ``p.rayTestBatch`` on the very same rays, for the default AMCW config
-(1440 samples × 5 sub-rays) and the ideal line-of-sight config (1440 rays).  The
-harness should add under 20 %.  Timings on a shared 2-core machine vary ±30 %.
+PyBullet BVH), then, for the default AMCW config (1440 samples × 5 sub-rays) and the
+ideal line-of-sight config (1440 rays), the time of one sweep by
+
+* bare ``p.rayTestBatch`` over all the sweep's rays (what one would cast without
+  the harness),
+* bare ``p.rayTestBatch`` over the rays ``Ladar.scan`` actually casts (it skips the
+  samples whose bearing meets no object's bounding patch: misses by construction,
+  byte-identical scans; ``Ladar.rays``),
+* ``Ladar.scan``: the whole harness (culling, ray directions, chunked casting,
+  result parsing, incidence, phasor sum, noise, Scan), with the inside check of
+  the pose cached as it is after a world's first scan there; the first scan from
+  a new pose is timed once, apart.
+
+The harness should add under 20 %.  Timings on a shared 2-core machine vary ±30 %.
 """
 
 from __future__ import annotations
@@ -60,33 +69,50 @@ def main() -> None:
     for label, ladar in (("amcw (default)", sim.Ladar()), ("ideal", sim.Ladar(noise="ideal"))):
         c = ladar.config
         n_rays = c.n_samples * c.sub_rays
+        # the whole sweep, as one would cast it without the harness ...
         origin = np.array([pose[0], pose[1], c.sensor_height])
-        # the very rays ladar.scan casts, in its (sub-ray-major) order
-        dirs = np.ascontiguousarray(ladar.directions(pose[2]).transpose(1, 0, 2).reshape(-1, 3))
-        frm = np.ascontiguousarray(np.broadcast_to(origin, dirs.shape))
-        to = np.ascontiguousarray(frm + dirs * c.range_max)
+        dirs = ladar.directions(pose[2]).reshape(-1, 3)
+        sweep_from = np.ascontiguousarray(np.broadcast_to(origin, dirs.shape))
+        sweep_to = np.ascontiguousarray(sweep_from + dirs * c.range_max)
+        # ... and the rays ladar.scan casts: those that may meet the scene
+        origin, dirs, kept = ladar.rays(world, pose)
+        cast_from = np.ascontiguousarray(np.broadcast_to(origin, dirs.shape))
+        cast_to = np.ascontiguousarray(cast_from + dirs * c.range_max)
         rng = np.random.default_rng(0)
+        fresh = sim.World(scene)  # a world that has not seen this pose: the inside check is not cached
+        t = time.perf_counter()
+        ladar.scan(fresh, pose, rng)
+        t_first = time.perf_counter() - t
+        fresh.close()
         ladar.scan(world, pose, rng)  # warm up (and cache the inside check)
 
-        def bare():
-            for s in range(0, n_rays, sim.MAX_BATCH):
+        def bare(frm, to):
+            for s in range(0, frm.shape[0], sim.MAX_BATCH):
                 p.rayTestBatch(frm[s:s + sim.MAX_BATCH], to[s:s + sim.MAX_BATCH], numThreads=0,
                                physicsClientId=world.client)
 
-        def harness():
-            ladar.scan(world, pose, rng)
-
-        # interleave so that load from other users hits both alike
-        b_best, s_best, b_med, s_med = [], [], [], []
+        jobs = {"sweep": lambda: bare(sweep_from, sweep_to), "cast": lambda: bare(cast_from, cast_to),
+                "scan": lambda: ladar.scan(world, pose, rng)}
+        # interleave so that load from other users hits all alike
+        best = {k: [] for k in jobs}
+        med = {k: [] for k in jobs}
         for _ in range(3):
-            bb, bm = _best(bare, max(1, args.repeat // 3))
-            sb, sm = _best(harness, max(1, args.repeat // 3))
-            b_best.append(bb), s_best.append(sb), b_med.append(bm), s_med.append(sm)
-        tb, ts = min(b_best), min(s_best)
-        print(f"{label}: {c.n_samples} samples × {c.sub_rays} sub-rays = {n_rays} rays a scan")
-        print(f"  bare rayTestBatch {tb * 1e3:7.2f} ms  {n_rays / tb:12,.0f} rays/s   (median {statistics.median(b_med) * 1e3:.2f} ms)")
-        print(f"  ladar.scan        {ts * 1e3:7.2f} ms  {n_rays / ts:12,.0f} rays/s   (median {statistics.median(s_med) * 1e3:.2f} ms)")
-        print(f"  harness overhead  {100.0 * (ts - tb) / tb:6.1f} %")
+            for k, fn in jobs.items():
+                b_, m_ = _best(fn, max(1, args.repeat // 3))
+                best[k].append(b_)
+                med[k].append(m_)
+        tw, tc, ts = (min(best[k]) for k in ("sweep", "cast", "scan"))
+        mw, mc, ms = (statistics.median(med[k]) for k in ("sweep", "cast", "scan"))
+        n_cast = cast_from.shape[0]
+        print(f"{label}: {c.n_samples} samples × {c.sub_rays} sub-rays = {n_rays} rays a sweep; ladar.scan casts "
+              f"{n_cast} of them ({len(kept) if kept is not None else c.n_samples} samples), the rest miss every patch")
+        print(f"  bare rayTestBatch, whole sweep  {tw * 1e3:7.2f} ms  {n_rays / tw:12,.0f} rays/s  (median {mw * 1e3:.2f} ms)")
+        print(f"  bare rayTestBatch, cast rays    {tc * 1e3:7.2f} ms  {n_cast / tc:12,.0f} rays/s  (median {mc * 1e3:.2f} ms)")
+        print(f"  ladar.scan                      {ts * 1e3:7.2f} ms  {n_rays / ts:12,.0f} sweep rays/s  (median {ms * 1e3:.2f} ms)")
+        print(f"  ladar.scan against bare rayTestBatch of the whole sweep  {100.0 * (ts - tw) / tw:+6.1f} %")
+        print(f"  harness work on top of casting its own rays             {100.0 * (ts - tc) / tc:+6.1f} %"
+              f"  ({(ts - tc) * 1e3:.2f} ms)")
+        print(f"  first scan from a pose new to the world (uncached inside check)  {t_first * 1e3:.2f} ms")
     t = time.perf_counter()
     truth = sim.scan_truth(sim.Ladar().scan(world, pose, np.random.default_rng(0)), scene)
     print(f"scan_truth: {len(truth)} records in {(time.perf_counter() - t) * 1e3:.1f} ms (scan included)")

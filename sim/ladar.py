@@ -51,6 +51,10 @@ SPEED_OF_LIGHT = 299_792_458.0
 _DEG_KEYS = ("angle_increment", "fov", "angle_min", "elevation", "beam_divergence")
 
 
+# A sample that is not cast: no return, no truth (rows of Ladar.scan's per-sample table).
+_MISS = np.array([math.inf, 0.0, math.inf, np.nan, np.nan, np.nan, np.nan])[:, None]
+
+
 class PoseError(ValueError):
     """The sensor is inside an object: no sensible scan can be taken there."""
 
@@ -219,19 +223,23 @@ class Ladar:
         self._meta_config = c.to_dict()
         self._meta_noise = c.noise.to_dict()
         self._all_normals = False  # tests: parse every sub-ray's normal instead of reusing the axis's
+        self._cull = True  # tests: cast every sample's rays, not only those that may meet the scene
 
     @property
     def bearings(self) -> np.ndarray:
         """(n,) float: sample bearings relative to the heading (rad)."""
         return self._bearings.copy()
 
-    def _rotated(self, heading: float) -> tuple[np.ndarray, np.ndarray, float]:
-        """x and y ((m, n) float) and the constant z of every sub-ray's unit direction."""
+    def _rotated(self, heading: float, samples: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+        """x and y ((m, k) float) and the constant z of the unit directions of the
+        sub-rays of ``samples`` ((k,) int; None: all n)."""
         c = self.config
         ch, sh = math.cos(heading), math.sin(heading)
         ce, se = math.cos(c.elevation), math.sin(c.elevation)
-        dx = ch * self._cos0 - sh * self._sin0  # cos(h + az)
-        dy = sh * self._cos0 + ch * self._sin0  # sin(h + az)
+        cos0, sin0 = (self._cos0, self._sin0) if samples is None else (
+            self._cos0.take(samples, axis=1), self._sin0.take(samples, axis=1))  # take: C order, as [:, samples] is not
+        dx = ch * cos0 - sh * sin0  # cos(h + az)
+        dy = sh * cos0 + ch * sin0  # sin(h + az)
         if ce != 1.0:
             dx *= ce
             dy *= ce
@@ -245,7 +253,7 @@ class Ladar:
         return out
 
     def _incidence(self, hits, r, obj, hit, dx, dy, dz) -> tuple[np.ndarray, np.ndarray]:
-        """cos ψ of every sub-ray ((m, n), 0 for a miss) and the beam-axis normals ((n, 3), NaN for a miss).
+        """cos ψ of every sub-ray ((m, n), 0 for a miss) and the beam-axis normals ((3, n), NaN for a miss).
 
         ``r``, ``obj``, ``hit``, ``dx``, ``dy`` are (m, n), sub-ray-major like the
         rays in ``hits`` (ray ``j n + i`` is sub-ray j of sample i); ``dz`` is the
@@ -263,7 +271,7 @@ class Ladar:
         if hits.normal is not None:
             nrm = hits.normal.reshape(m, n, 3)
             cos = -(nrm[..., 0] * dx + nrm[..., 1] * dy + nrm[..., 2] * dz)
-            n_ax = nrm[ax]
+            n_ax = nrm[ax].T
         else:
             axis_hit = np.flatnonzero(hit[ax])
             n_ax_t = np.full((3, n), np.nan)  # components as rows: they broadcast over (m, n) cheaply
@@ -278,14 +286,59 @@ class Ladar:
                     same = hit & (obj == obj[ax]) & (np.abs(r - r_pred) <= 1e-9 * r)
                 need = hit & ~same
                 need[ax] = False
-                idx = np.flatnonzero(need)
+                idx = np.flatnonzero(need)  # ray indices, in the C order of need's True entries
                 if idx.size:
                     nn = hits.normals_at(idx)
-                    cos.reshape(-1)[idx] = -(nn[:, 0] * dx.reshape(-1)[idx] + nn[:, 1] * dy.reshape(-1)[idx]
-                                             + nn[:, 2] * dz)
-            n_ax = np.ascontiguousarray(n_ax_t.T)
+                    cos[need] = -(nn[:, 0] * dx[need] + nn[:, 1] * dy[need] + nn[:, 2] * dz)
+            n_ax = n_ax_t
         cos = np.where(hit, np.clip(cos, 0.0, 1.0), 0.0)
         return cos, n_ax
+
+    def _samples(self, world: World, x: float, y: float, heading: float) -> np.ndarray | None:
+        """Sorted indices ((k,) int) of the samples whose footprint may meet the scene; None: all.
+
+        A sample's sub-rays span its bearing ± half the divergence; the sample is
+        kept if that span meets one of :meth:`World.bearing_intervals` (1e-9 rad
+        of slack for rounding).  The others are misses by construction and are not
+        cast: open sky is often half an outdoor sweep, and a ray that hits nothing
+        still costs Bullet about 40 % of one that hits.
+        """
+        if not self._cull:
+            return None
+        c = self.config
+        iv = world.bearing_intervals((x, y))
+        if iv is None:
+            return None
+        lo, hi = iv
+        n, g, two_pi = c.n_samples, c.angle_increment, 2.0 * math.pi
+        margin = c.beam_divergence / 2.0 + 1e-9
+        a = lo - margin - (heading + c.angle_min)  # interval start relative to sample 0's bearing
+        a -= np.floor(a / two_pi) * two_pi  # into [0, 2π), where the bearings i γ lie
+        b = a + (hi - lo) + 2.0 * margin
+        a, b = np.concatenate([a, a - two_pi]), np.concatenate([b, b - two_pi])  # and the part past 2π
+        i0 = np.maximum(np.ceil(a / g), 0).astype(np.int64)
+        i1 = np.minimum(np.floor(b / g), n - 1).astype(np.int64)
+        keep = i0 <= i1
+        cover = np.bincount(i0[keep], minlength=n + 1) - np.bincount(i1[keep] + 1, minlength=n + 1)
+        return np.flatnonzero(np.cumsum(cover[:n]) > 0)
+
+    def rays(self, world: World, pose) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """The rays :meth:`scan` casts from ``pose``: origin (3,), unit directions
+        ((m k, 3), sub-ray-major: ray ``j k + i`` is sub-ray j of the i-th kept
+        sample) and the kept samples ((k,) int, sorted; None: all n)."""
+        x, y, heading = self._pose(pose)
+        samples = self._samples(world, x, y, heading)
+        dx, dy, dz = self._rotated(heading, samples)
+        dirs = np.empty((dx.size, 3))
+        dirs[:, 0], dirs[:, 1], dirs[:, 2] = dx.reshape(-1), dy.reshape(-1), dz
+        return np.array([x, y, self.config.sensor_height]), dirs, samples
+
+    @staticmethod
+    def _pose(pose) -> tuple[float, float, float]:
+        if len(pose) != 3 or not all(math.isfinite(float(v)) for v in pose):
+            raise ValueError(f"pose must be 3 finite numbers (x, y, heading), got {pose!r}")
+        x, y, heading = (float(v) for v in pose)
+        return x, y, heading
 
     def scan(self, world: World, pose, rng: np.random.Generator | None = None) -> Scan:
         """One sweep from vehicle pose ``(x, y, heading)`` (m, m, rad).
@@ -294,9 +347,7 @@ class Ladar:
         model).  Raises :class:`PoseError` if the sensor is inside an object.
         """
         c = self.config
-        if len(pose) != 3 or not all(math.isfinite(float(v)) for v in pose):
-            raise ValueError(f"pose must be 3 finite numbers (x, y, heading), got {pose!r}")
-        x, y, heading = (float(v) for v in pose)
+        x, y, heading = self._pose(pose)
         origin = np.array([x, y, c.sensor_height])
         inside = world.inside(origin)
         if inside >= 0:
@@ -304,12 +355,15 @@ class Ladar:
             raise PoseError(f"pose ({x:g}, {y:g}) at sensor height {c.sensor_height:g} m is inside object "
                             f"{o.name!r} ({o.kind}) of scene {world.scene.name!r}")
         n, m = c.n_samples, c.sub_rays
-        dx, dy, dz = self._rotated(heading)
-        dirs = np.empty((m * n, 3))
+        # Only samples that may meet the scene are cast and modelled; the rest are misses.
+        samples = self._samples(world, x, y, heading)
+        dx, dy, dz = self._rotated(heading, samples)
+        kept = dx.shape[1]
+        dirs = np.empty((m * kept, 3))
         dirs[:, 0], dirs[:, 1], dirs[:, 2] = dx.reshape(-1), dy.reshape(-1), dz
         hits = world.cast(origin, dirs, c.range_max, normals=self._all_normals)
-        r = hits.distance.reshape(m, n)
-        obj = hits.object_id.reshape(m, n)
+        r = hits.distance.reshape(m, kept)
+        obj = hits.object_id.reshape(m, kept)
         hit = obj >= 0
         ax = self._axis
         # incidence ψ: angle between the surface normal (facing the sensor) and the reversed ray
@@ -318,8 +372,10 @@ class Ladar:
         # Amplitude per sub-ray: A = ρ cos ψ (1 m / r)² / m (sim.noise); 0 for a miss
         # (cos ψ is 0 there, r is inf; object -1 picks a finite ρ).
         a = (world.scene.reflectances / m)[obj] * cos_inc / (r * r)
+        # per kept sample: combined range, amplitude, true range, incidence, axis normal (3)
+        per = np.empty((7, kept))
         if m == 1:
-            r_comb, amp = r[0].copy(), a[0]
+            per[0], per[1] = r[0], a[0]
         else:
             # Sum of phasors a_j exp(i k dr_j) relative to the strongest sub-return (the
             # first if tied; no wrap-around), as its real and imaginary parts.
@@ -335,8 +391,21 @@ class Ladar:
             for j in range(1, m):
                 re += ac[j]
                 im += as_[j]
-            amp = np.hypot(re, im)
-            r_comb = ref + np.arctan2(im, re) / self._k
+            np.hypot(re, im, out=per[1])
+            per[0] = ref + np.arctan2(im, re) / self._k
+        per[2] = r[ax]
+        with np.errstate(invalid="ignore"):
+            per[3] = np.where(hit[ax], np.arccos(cos_inc[ax]), np.nan)
+        per[4:] = n_ax
+        if samples is None:
+            full, object_id = per, obj[ax]
+        else:  # back to all n samples; the others are misses
+            full = np.empty((7, n))
+            full[:] = _MISS
+            full[:, samples] = per
+            object_id = np.full(n, -1, dtype=np.int64)
+            object_id[samples] = obj[ax]
+        r_comb, amp, true_range, incidence = full[0], full[1], full[2], full[3]
         returned = amp > 0.0
         r_comb[~returned] = math.inf
         measured, var, drop = c.noise.apply(r_comb, amp, rng)
@@ -344,10 +413,7 @@ class Ladar:
         measured[measured > c.range_max] = math.inf
         measured[np.isfinite(measured) & (measured < c.range_min)] = -math.inf
         var = np.where(np.isfinite(measured), var, np.nan)
-        true_range = r[ax].copy()
-        axis_hit = hit[ax]
-        with np.errstate(invalid="ignore"):
-            incidence = np.where(axis_hit, np.arccos(cos_inc[ax]), np.nan)
+        n_ax = full[4:].T
         meta = {
             "simulator": "sim.Ladar",
             "scene": world.scene.name,
@@ -370,7 +436,7 @@ class Ladar:
             origin=tuple(origin),
             elevation=c.elevation,
             true_range=true_range,
-            object_id=obj[ax],
+            object_id=object_id,
             hit_normal=n_ax,
             incidence=incidence,
             meta=meta,

@@ -24,7 +24,7 @@ import pybullet as p
 
 from scenes import Scene
 
-__all__ = ["World", "RayHits", "MAX_BATCH", "MAX_MESH_VERTICES", "MAX_MESH_INDICES", "cast_raw"]
+__all__ = ["World", "RayHits", "MAX_BATCH", "MAX_MESH_VERTICES", "MAX_MESH_INDICES", "PATCH_SIZE", "PATCH_PAD", "cast_raw"]
 
 #: Largest ray batch that works: 16,384 returns nothing, 16,385 raises.
 MAX_BATCH = 16_383
@@ -59,7 +59,8 @@ class RayHits:
     raw: list | None = field(default=None, repr=False)
 
     def normals_at(self, idx: np.ndarray) -> np.ndarray:
-        """(k, 3) float: normals of rays ``idx`` ((k,) int); NaN for misses."""
+        """(k, 3) float: normals of rays ``idx`` ((k,) int), which should be hits
+        (a miss gives PyBullet's (0, 0, 0), not NaN)."""
         idx = np.asarray(idx, dtype=np.int64)
         if self.normal is not None:
             return self.normal[idx]
@@ -67,9 +68,7 @@ class RayHits:
             return np.empty((0, 3))
         raw = self.raw
         rows = operator.itemgetter(*idx.tolist())(raw) if idx.shape[0] > 1 else (raw[int(idx[0])],)
-        out = np.fromiter(_chain(map(_normal_of, rows)), np.float64, 3 * idx.shape[0]).reshape(-1, 3)
-        out[self.object_id[idx] < 0] = np.nan
-        return out
+        return np.fromiter(_chain(map(_normal_of, rows)), np.float64, 3 * idx.shape[0]).reshape(-1, 3)
 
 
 def _split_faces(V: np.ndarray, F: np.ndarray, max_vertices: int, max_indices: int):
@@ -143,6 +142,46 @@ class World:
         self._triangles = [np.asarray(o.mesh.triangles) for o in scene.objects]
         self._bounds = [np.asarray(o.mesh.bounds) for o in scene.objects]
         self._inside_cache: dict[tuple[float, float, float], int] = {}
+        self._patch_boxes = _patch_boxes(self._triangles)  # x0, x1, y0, y1: (k,) each
+
+    # ----------------------------------------------------------------- culling
+    def bearing_intervals(self, point) -> tuple[np.ndarray, np.ndarray] | None:
+        """Azimuth intervals outside which a ray from ``point`` cannot hit the scene.
+
+        Every object's triangles are grouped at load time into patches by a
+        :data:`PATCH_SIZE` grid in the x-y plane, each bounded by its box there,
+        padded by :data:`PATCH_PAD` (Bullet accepts hits a little beyond a face).
+        A hit point lies on the ray, so its x-y projection lies at the ray's
+        azimuth from ``point``'s: a ray whose azimuth is outside every patch's
+        interval misses, whatever its elevation and length.
+
+        Parameters
+        ----------
+        point : (2,) or (3,) float
+            Ray start (m); only x and y are used.
+
+        Returns
+        -------
+        (lo, hi) : two (k,) float arrays, or None
+            Absolute azimuths (rad, counter-clockwise from +x), one interval per
+            patch, ``lo <= hi < lo + π``; None when ``point`` lies inside a patch's
+            box, where every azimuth may hit.
+        """
+        qx, qy = float(point[0]), float(point[1])
+        x0, x1, y0, y1 = self._patch_boxes
+        # which side of q each box lies on, per axis: -1 below, 0 across (a box edge
+        # through q counts as across), 1 above
+        sx = (x0 > qx).astype(np.int64) - (x1 < qx)
+        sy = (y0 > qy).astype(np.int64) - (y1 < qy)
+        region = 3 * sx + sy + 4
+        if np.any(region == 4):
+            return None
+        # The clockwise- and counter-clockwise-most corners of a box follow from q's region.
+        pick = _SILHOUETTE[region]
+        a = np.arctan2(np.where(pick[:, 1], y1, y0) - qy, np.where(pick[:, 0], x1, x0) - qx)
+        b = np.arctan2(np.where(pick[:, 3], y1, y0) - qy, np.where(pick[:, 2], x1, x0) - qx)
+        b[b < a] += 2.0 * math.pi  # the box straddles the -x axis
+        return a, b
 
     # ----------------------------------------------------------------- lifetime
     def close(self) -> None:
@@ -231,6 +270,54 @@ class World:
                 break
         self._inside_cache[key] = found
         return found
+
+
+# Silhouette corners of a box seen from q, by q's region: index 3 sx + sy + 4 with
+# sx = -1 if the box lies at x < 0 of q, 0 across, 1 at x > 0 (sy alike); entries
+# (x, y of the clockwise-most corner, x, y of the counter-clockwise-most), 0 = lo, 1 = hi.
+_SILHOUETTE = np.array([
+    [0, 1, 1, 0],  # sx -1, sy -1: box to the SW of q
+    [1, 1, 1, 0],  # -1, 0: W
+    [1, 1, 0, 0],  # -1, 1: NW
+    [0, 1, 1, 1],  # 0, -1: S
+    [0, 0, 0, 0],  # 0, 0: q inside (not used)
+    [1, 0, 0, 0],  # 0, 1: N
+    [0, 0, 1, 1],  # 1, -1: SE
+    [0, 0, 0, 1],  # 1, 0: E
+    [1, 0, 0, 1],  # 1, 1: NE
+], dtype=bool)
+
+#: Side (m) of the x-y grid cells that group an object's faces into culling patches
+#: (:meth:`World.bearing_intervals`).  Culling costs a few numpy calls per sweep
+#: whatever the patch count; on paper_outdoor 0.5 m, 1 m and 2 m cells keep 739,
+#: 745 and 754 of 1440 samples from the first pose (720 of them hit).
+PATCH_SIZE = 1.0
+#: Padding (m) of the patches' boxes: Bullet accepts hits up to ~1e-4 of a
+#: triangle's height beyond its edges (engine-facts); this is far more.
+PATCH_PAD = 0.01
+
+
+def _patch_boxes(triangles: list[np.ndarray]) -> tuple[np.ndarray, ...]:
+    """x-y boxes of patches, padded by PATCH_PAD: x0, x1, y0, y1, (k,) float each.
+
+    A patch is the faces of one object whose centroids fall in one PATCH_SIZE grid
+    cell; its box bounds those faces whole, so it may reach past the cell.
+    """
+    los, his = [], []
+    for T in triangles:
+        if T.shape[0] == 0:
+            continue
+        xy = T[:, :, :2]
+        cell = np.floor(xy.mean(axis=1) / PATCH_SIZE).astype(np.int64)
+        _, patch = np.unique(cell, axis=0, return_inverse=True)
+        patch = patch.reshape(-1)
+        order = np.argsort(patch, kind="stable")
+        starts = np.flatnonzero(np.r_[True, np.diff(patch[order]) != 0])
+        los.append(np.minimum.reduceat(xy.min(axis=1)[order], starts, axis=0))
+        his.append(np.maximum.reduceat(xy.max(axis=1)[order], starts, axis=0))
+    lo = np.concatenate(los) - PATCH_PAD if los else np.empty((0, 2))
+    hi = np.concatenate(his) + PATCH_PAD if his else np.empty((0, 2))
+    return tuple(np.ascontiguousarray(v) for v in (lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]))
 
 
 # Generic directions: an axis-aligned ray from a "round" point runs along the

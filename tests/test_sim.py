@@ -305,6 +305,108 @@ def test_reused_axis_normals_equal_parsed_normals(paper):
         assert np.allclose(a.intensities, b.intensities, rtol=1e-9, atol=0.0)
 
 
+# --------------------------------------------------------------------------- culling
+
+
+def _fields(scan):
+    return [getattr(scan, f).tobytes() for f in
+            ("ranges", "variances", "intensities", "true_range", "object_id", "hit_normal", "incidence")]
+
+
+@pytest.mark.parametrize("name", ["paper_outdoor", "built_up", "trees", "cliff", "wall", "small"])
+def test_culled_scans_equal_full_casts_byte_for_byte(name):
+    """Skipping the samples that meet no patch changes nothing: every hit of a full cast
+    lies in a kept sample, at the shipped poses and at random ones, headings, elevations
+    and fields of view."""
+    scene = scenes.load(name)
+    rng = np.random.default_rng(11)
+    (x0, y0, _), (x1, y1, _) = scene.bounds()
+    poses = [tuple(q) for q in scene.poses]
+    poses += [(rng.uniform(x0 - 5, x1 + 5), rng.uniform(y0 - 5, y1 + 5), rng.uniform(-4, 4)) for _ in range(4)]
+    configs = [{}, {"noise": "ideal"}, {"elevation": math.radians(4.0), "beam_divergence": 0.006, "sub_rays": 7},
+               {"fov": math.radians(190.0), "angle_increment": math.radians(0.5)}]
+    culled_some = False
+    with sim.World(scene) as w:
+        for kw in configs:
+            fast, full = sim.Ladar(**kw), sim.Ladar(**kw)
+            full._cull = False
+            for i, pose in enumerate(poses):
+                try:
+                    a = fast.scan(w, pose, np.random.default_rng(i))
+                except sim.PoseError:
+                    continue
+                b = full.scan(w, pose, np.random.default_rng(i))
+                assert _fields(a) == _fields(b), (name, kw, pose)
+                kept = fast.rays(w, pose)[2]
+                culled_some |= kept is not None and len(kept) < fast.config.n_samples
+    assert culled_some
+
+
+def _corner_interval(lo, hi, q):
+    """Brute force: the angular span of a box's four corners about the direction of its centre."""
+    corners = np.array([[x, y] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])]) - q
+    centre = math.atan2(*(0.5 * (lo + hi) - q)[::-1])
+    rel = (np.arctan2(corners[:, 1], corners[:, 0]) - centre + math.pi) % (2 * math.pi) - math.pi
+    return centre + rel.min(), centre + rel.max()
+
+
+def test_bearing_intervals_match_the_corners_of_each_box(room_world):
+    rng = np.random.default_rng(5)
+    saved = room_world._patch_boxes
+    try:
+        for _ in range(2000):
+            c, s = rng.uniform(-5, 5, 2), rng.uniform(0.01, 3.0, 2)
+            if rng.random() < 0.4:  # a box edge through q, on either axis and side
+                k = rng.integers(0, 2)
+                c[k] = rng.choice([-1.0, 1.0]) * s[k] / 2
+            lo, hi = c - s / 2, c + s / 2
+            room_world._patch_boxes = tuple(np.array([v]) for v in (lo[0], hi[0], lo[1], hi[1]))
+            got = room_world.bearing_intervals((0.0, 0.0))
+            if np.all(lo <= 0.0) and np.all(hi >= 0.0):
+                assert got is None
+                continue
+            (a,), (b,) = got
+            ea, eb = _corner_interval(lo, hi, np.zeros(2))
+            assert 0.0 <= b - a < math.pi
+            assert abs((a - ea + math.pi) % (2 * math.pi) - math.pi) < 1e-12
+            assert abs((b - eb + math.pi) % (2 * math.pi) - math.pi) < 1e-12
+    finally:
+        room_world._patch_boxes = saved
+
+
+def test_bearing_intervals_contain_every_hit(paper):
+    """Independent of the ladar's sample mapping: the azimuth of every hit of a dense fan
+    of rays lies inside some patch's interval."""
+    scene, world = paper
+    rng = np.random.default_rng(2)
+    for pose in scene.poses:
+        q = np.array([pose[0], pose[1], 0.5])
+        az = rng.uniform(-math.pi, math.pi, 20_000)
+        el = rng.uniform(-0.2, 0.2, az.shape[0])
+        d = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
+        hits = world.cast(q, d, 60.0, normals=False)
+        lo, hi = world.bearing_intervals(q)
+        got = az[hits.object_id >= 0]
+        rel = (got[:, None] - lo[None, :]) % (2 * math.pi)
+        assert np.all(np.any(rel <= (hi - lo)[None, :], axis=1))
+        assert 0 < got.shape[0] < az.shape[0]
+
+
+def test_rays_are_the_ones_scan_casts(paper):
+    scene, world = paper
+    ladar = sim.Ladar()
+    origin, dirs, kept = ladar.rays(world, scene.poses[0])
+    m = ladar.config.sub_rays
+    assert kept is not None and 0 < len(kept) < ladar.config.n_samples and np.all(np.diff(kept) > 0)
+    assert dirs.shape == (m * len(kept), 3) and np.allclose(np.linalg.norm(dirs, axis=1), 1.0)
+    assert np.array_equal(origin, [scene.poses[0][0], scene.poses[0][1], ladar.config.sensor_height])
+    full = ladar.directions(scene.poses[0][2])  # (n, m, 3)
+    assert np.allclose(dirs.reshape(m, len(kept), 3), full[kept].transpose(1, 0, 2), atol=1e-15)
+    scan = ladar.scan(world, scene.poses[0], np.random.default_rng(0))
+    outside = np.setdiff1d(np.arange(ladar.config.n_samples), kept)
+    assert np.all(scan.ranges[outside] == np.inf) and np.all(scan.object_id[outside] == -1)
+
+
 # --------------------------------------------------------------------------- mixed pixels
 
 
