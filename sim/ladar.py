@@ -28,6 +28,11 @@ One sweep (:meth:`Ladar.scan`)
 6. REP 117: +inf no return (miss, dropout, beyond ``range_max``), -inf closer
    than ``range_min``.  Variances are NaN where the range is not finite.
 
+Samples whose footprint's bearings meet none of the scene's bounding patches
+(:meth:`World.bearing_intervals`) are misses by construction and are not cast:
+the scan is byte-identical to casting every ray, and open sky, half of an outdoor
+sweep, costs nothing.
+
 Truth per sample comes from the beam-axis sub-ray: ``true_range`` (+inf for a
 miss), ``object_id`` (-1), ``hit_normal`` (facing the sensor; NaN for a miss),
 ``incidence`` (rad, NaN for a miss).
@@ -310,16 +315,21 @@ class Ladar:
         if iv is None:
             return None
         lo, hi = iv
-        n, g, two_pi = c.n_samples, c.angle_increment, 2.0 * math.pi
-        margin = c.beam_divergence / 2.0 + 1e-9
-        a = lo - margin - (heading + c.angle_min)  # interval start relative to sample 0's bearing
-        a -= np.floor(a / two_pi) * two_pi  # into [0, 2π), where the bearings i γ lie
-        b = a + (hi - lo) + 2.0 * margin
-        a, b = np.concatenate([a, a - two_pi]), np.concatenate([b, b - two_pi])  # and the part past 2π
-        i0 = np.maximum(np.ceil(a / g), 0).astype(np.int64)
-        i1 = np.minimum(np.floor(b / g), n - 1).astype(np.int64)
-        keep = i0 <= i1
-        cover = np.bincount(i0[keep], minlength=n + 1) - np.bincount(i1[keep] + 1, minlength=n + 1)
+        n, g = c.n_samples, c.angle_increment
+        turn = 2.0 * math.pi / g  # a full turn, in samples
+        slack = (c.beam_divergence / 2.0 + 1e-9) / g
+        # each interval in samples from sample 0's bearing, its start brought into [0, turn)
+        u = np.remainder((lo - heading - c.angle_min) / g - slack, turn)
+        v = u + (hi - lo) / g + 2.0 * slack
+        # Kept: i in [ceil u, floor v] and, past a full turn, i in [0, floor(v - turn)].  A
+        # difference array counts the intervals over each sample; an empty interval adds
+        # and removes at the same index.
+        first = np.minimum(np.ceil(u), n).astype(np.int64)
+        last = np.clip(np.floor(v), -1, n - 1).astype(np.int64) + 1
+        wrap = np.clip(np.floor(v - turn), -1, n - 1).astype(np.int64) + 1
+        cover = np.bincount(first, minlength=n + 1) - np.bincount(last, minlength=n + 1) \
+            - np.bincount(wrap, minlength=n + 1)
+        cover[0] += lo.shape[0]
         return np.flatnonzero(np.cumsum(cover[:n]) > 0)
 
     def rays(self, world: World, pose) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:

@@ -177,9 +177,8 @@ class World:
         if np.any(region == 4):
             return None
         # The clockwise- and counter-clockwise-most corners of a box follow from q's region.
-        pick = _SILHOUETTE[region]
-        a = np.arctan2(np.where(pick[:, 1], y1, y0) - qy, np.where(pick[:, 0], x1, x0) - qx)
-        b = np.arctan2(np.where(pick[:, 3], y1, y0) - qy, np.where(pick[:, 2], x1, x0) - qx)
+        pick = _SILHOUETTE[:, region]  # (4, k)
+        a, b = np.arctan2(np.where(pick[1::2], y1, y0) - qy, np.where(pick[0::2], x1, x0) - qx)
         b[b < a] += 2.0 * math.pi  # the box straddles the -x axis
         return a, b
 
@@ -285,7 +284,7 @@ _SILHOUETTE = np.array([
     [0, 0, 1, 1],  # 1, -1: SE
     [0, 0, 0, 1],  # 1, 0: E
     [1, 0, 0, 1],  # 1, 1: NE
-], dtype=bool)
+], dtype=bool).T.copy()  # (4, 9): rows x cw, y cw, x ccw, y ccw
 
 #: Side (m) of the x-y grid cells that group an object's faces into culling patches
 #: (:meth:`World.bearing_intervals`).  Culling costs a few numpy calls per sweep

@@ -342,6 +342,22 @@ def test_culled_scans_equal_full_casts_byte_for_byte(name):
     assert culled_some
 
 
+def test_a_sweep_that_meets_nothing_casts_nothing():
+    scene = scenes.load("wall")
+    with sim.World(scene) as w:
+        x, y, h = scene.poses[0]
+        ladar = sim.Ladar(fov=math.radians(10.0))
+        looks = [h + k * math.pi / 8 for k in range(16)]
+        empty = [hd for hd in looks if len(ladar.rays(w, (x, y, hd))[2]) == 0]
+        assert empty, "some heading should look at open sky only"
+        scan = ladar.scan(w, (x, y, empty[0]), np.random.default_rng(0))
+        assert np.all(scan.ranges == np.inf) and np.all(np.isnan(scan.variances))
+        assert np.all(scan.object_id == -1) and np.all(np.isnan(scan.hit_normal))
+        full = sim.Ladar(fov=math.radians(10.0))
+        full._cull = False
+        assert _fields(full.scan(w, (x, y, empty[0]), np.random.default_rng(0))) == _fields(scan)
+
+
 def _corner_interval(lo, hi, q):
     """Brute force: the angular span of a box's four corners about the direction of its centre."""
     corners = np.array([[x, y] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])]) - q
