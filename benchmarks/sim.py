@@ -13,8 +13,8 @@ ideal line-of-sight config (1440 rays), the time of one sweep by
   byte-identical scans; ``Ladar.rays``),
 * ``Ladar.scan``: the whole harness (culling, ray directions, chunked casting,
   result parsing, incidence, phasor sum, noise, Scan), with the inside check of
-  the pose cached as it is after a world's first scan there; the first scan from
-  a new pose is timed once, apart.
+  the pose cached as it is after a world's first scan there; the first scan in a
+  fresh world and the uncached inside check are timed once, apart.
 
 The harness should add under 20 %.  Timings on a shared 2-core machine vary ±30 %.
 """
@@ -79,11 +79,10 @@ def main() -> None:
         cast_from = np.ascontiguousarray(np.broadcast_to(origin, dirs.shape))
         cast_to = np.ascontiguousarray(cast_from + dirs * c.range_max)
         rng = np.random.default_rng(0)
-        fresh = sim.World(scene)  # a world that has not seen this pose: the inside check is not cached
-        t = time.perf_counter()
-        ladar.scan(fresh, pose, rng)
-        t_first = time.perf_counter() - t
-        fresh.close()
+        with sim.World(scene) as fresh:  # the first scan of a world pays one-time set-up
+            t = time.perf_counter()
+            ladar.scan(fresh, pose, rng)
+            t_first = time.perf_counter() - t
         ladar.scan(world, pose, rng)  # warm up (and cache the inside check)
 
         def bare(frm, to):
@@ -112,7 +111,15 @@ def main() -> None:
         print(f"  ladar.scan against bare rayTestBatch of the whole sweep  {100.0 * (ts - tw) / tw:+6.1f} %")
         print(f"  harness work on top of casting its own rays             {100.0 * (ts - tc) / tc:+6.1f} %"
               f"  ({(ts - tc) * 1e3:.2f} ms)")
-        print(f"  first scan from a pose new to the world (uncached inside check)  {t_first * 1e3:.2f} ms")
+        print(f"  first scan in a fresh world (one-time set-up, uncached inside check)  {t_first * 1e3:.2f} ms")
+    inside = []
+    with sim.World(scene) as fresh:
+        for q in scene.poses:
+            t = time.perf_counter()
+            fresh.inside((q[0], q[1], sim.LadarConfig().sensor_height))
+            inside.append(time.perf_counter() - t)
+    print("world.inside, once per pose (then cached): "
+          + ", ".join(f"{v * 1e3:.2f}" for v in inside) + " ms at the scene's poses")
     t = time.perf_counter()
     truth = sim.scan_truth(sim.Ladar().scan(world, pose, np.random.default_rng(0)), scene)
     print(f"scan_truth: {len(truth)} records in {(time.perf_counter() - t) * 1e3:.1f} ms (scan included)")
