@@ -16,7 +16,10 @@ ideal line-of-sight config (1440 rays), the time of one sweep by
   the pose cached as it is after a world's first scan there; the first scan in a
   fresh world and the uncached inside check are timed once, apart.
 
-The harness should add under 20 %.  Timings on a shared 2-core machine vary ±30 %.
+Issue 3 asks that the harness add under 20 % over bare rayTestBatch: the line
+"against bare rayTestBatch of the whole sweep" is that comparison; the line after
+it is the harness's own work on top of the rays it does cast.  Both baselines cast
+sample-major, as ``Ladar.scan`` does.  Timings on a shared 2-core machine vary ±30 %.
 """
 
 from __future__ import annotations
@@ -69,7 +72,7 @@ def main() -> None:
     for label, ladar in (("amcw (default)", sim.Ladar()), ("ideal", sim.Ladar(noise="ideal"))):
         c = ladar.config
         n_rays = c.n_samples * c.sub_rays
-        # the whole sweep, as one would cast it without the harness ...
+        # the whole sweep, as one would cast it without the harness (sample-major) ...
         origin = np.array([pose[0], pose[1], c.sensor_height])
         dirs = ladar.directions(pose[2]).reshape(-1, 3)
         sweep_from = np.ascontiguousarray(np.broadcast_to(origin, dirs.shape))

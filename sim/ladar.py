@@ -88,7 +88,7 @@ class LadarConfig:
         ``floor(2π/γ)`` samples with no duplicate at the seam; a partial one
         ``floor(fov/γ) + 1`` samples covering both ends.
     angle_min : float or None
-        Bearing of sample 0 relative to the heading; None → -fov/2.
+        Bearing of sample 0 relative to the heading, in [-2π, 2π]; None → -fov/2.
     elevation : float
         α, tilt of the scan plane, in (-π/2, π/2); default 0 (horizontal).
     sensor_height : float
@@ -127,7 +127,8 @@ class LadarConfig:
         s("fov", _num("fov", self.fov, lo=0.0, lo_open=True, hi=2.0 * math.pi + 1e-12))
         if self.fov < self.angle_increment and self.fov < 2.0 * math.pi - 1e-12:
             raise ValueError(f"fov must be at least angle_increment ({self.angle_increment}), got {self.fov!r}")
-        s("angle_min", -self.fov / 2.0 if self.angle_min is None else _num("angle_min", self.angle_min))
+        s("angle_min", -self.fov / 2.0 if self.angle_min is None
+          else _num("angle_min", self.angle_min, lo=-2.0 * math.pi, hi=2.0 * math.pi))
         s("elevation", _num("elevation", self.elevation, lo=-math.pi / 2, lo_open=True, hi=math.pi / 2, hi_open=True))
         s("sensor_height", _num("sensor_height", self.sensor_height))
         s("range_min", _num("range_min", self.range_min, lo=0.0))
@@ -242,7 +243,7 @@ class Ladar:
         ch, sh = math.cos(heading), math.sin(heading)
         ce, se = math.cos(c.elevation), math.sin(c.elevation)
         cos0, sin0 = (self._cos0, self._sin0) if samples is None else (
-            self._cos0.take(samples, axis=1), self._sin0.take(samples, axis=1))  # take: C order, as [:, samples] is not
+            self._cos0.take(samples, axis=1), self._sin0.take(samples, axis=1))  # take gives C order: faster below
         dx = ch * cos0 - sh * sin0  # cos(h + az)
         dy = sh * cos0 + ch * sin0  # sin(h + az)
         if ce != 1.0:
@@ -260,9 +261,9 @@ class Ladar:
     def _incidence(self, hits, r, obj, hit, dx, dy, dz) -> tuple[np.ndarray, np.ndarray]:
         """cos ψ of every sub-ray ((m, n), 0 for a miss) and the beam-axis normals ((3, n), NaN for a miss).
 
-        ``r``, ``obj``, ``hit``, ``dx``, ``dy`` are (m, n), sub-ray-major like the
-        rays in ``hits`` (ray ``j n + i`` is sub-ray j of sample i); ``dz`` is the
-        directions' common z.
+        ``r``, ``obj``, ``hit``, ``dx``, ``dy`` are (m, n), sub-ray-major; the rays in
+        ``hits`` are sample-major (ray ``i m + j`` is sub-ray j of sample i); ``dz`` is
+        the directions' common z.
 
         Parsing PyBullet's result tuples is the harness's main cost, so only hits
         are parsed, and an off-axis sub-ray reuses the beam axis's normal when it
@@ -274,13 +275,13 @@ class Ladar:
         m, n = r.shape
         ax = self._axis
         if hits.normal is not None:
-            nrm = hits.normal.reshape(m, n, 3)
+            nrm = hits.normal.reshape(n, m, 3).transpose(1, 0, 2)
             cos = -(nrm[..., 0] * dx + nrm[..., 1] * dy + nrm[..., 2] * dz)
             n_ax = nrm[ax].T
         else:
             axis_hit = np.flatnonzero(hit[ax])
             n_ax_t = np.full((3, n), np.nan)  # components as rows: they broadcast over (m, n) cheaply
-            n_ax_t[:, axis_hit] = hits.normals_at(axis_hit + ax * n).T
+            n_ax_t[:, axis_hit] = hits.normals_at(axis_hit * m + ax).T
             nx, ny, nz = n_ax_t
             den = nx * dx + ny * dy + nz * dz  # n_ax · d_j (< 0: the normal faces the sensor)
             cos = -den
@@ -291,9 +292,9 @@ class Ladar:
                     same = hit & (obj == obj[ax]) & (np.abs(r - r_pred) <= 1e-9 * r)
                 need = hit & ~same
                 need[ax] = False
-                idx = np.flatnonzero(need)  # ray indices, in the C order of need's True entries
+                idx = np.flatnonzero(need)  # j n + i, in the order cos[need] takes them
                 if idx.size:
-                    nn = hits.normals_at(idx)
+                    nn = hits.normals_at(idx % n * m + idx // n)
                     cos[need] = -(nn[:, 0] * dx[need] + nn[:, 1] * dy[need] + nn[:, 2] * dz)
             n_ax = n_ax_t
         cos = np.where(hit, np.clip(cos, 0.0, 1.0), 0.0)
@@ -319,28 +320,38 @@ class Ladar:
         turn = 2.0 * math.pi / g  # a full turn, in samples
         slack = (c.beam_divergence / 2.0 + 1e-9) / g
         # each interval in samples from sample 0's bearing, its start brought into [0, turn)
+        heading = math.atan2(math.sin(heading), math.cos(heading))  # as the rays' rotation sees it
         u = np.remainder((lo - heading - c.angle_min) / g - slack, turn)
         v = u + (hi - lo) / g + 2.0 * slack
         # Kept: i in [ceil u, floor v] and, past a full turn, i in [0, floor(v - turn)].  A
         # difference array counts the intervals over each sample; an empty interval adds
         # and removes at the same index.
         first = np.minimum(np.ceil(u), n).astype(np.int64)
-        last = np.clip(np.floor(v), -1, n - 1).astype(np.int64) + 1
+        last = np.minimum(np.floor(v), n - 1).astype(np.int64) + 1
         wrap = np.clip(np.floor(v - turn), -1, n - 1).astype(np.int64) + 1
         cover = np.bincount(first, minlength=n + 1) - np.bincount(last, minlength=n + 1) \
             - np.bincount(wrap, minlength=n + 1)
         cover[0] += lo.shape[0]
-        return np.flatnonzero(np.cumsum(cover[:n]) > 0)
+        samples = np.flatnonzero(np.cumsum(cover[:n]) > 0)
+        return None if samples.shape[0] == n else samples
 
-    def rays(self, world: World, pose) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """The rays :meth:`scan` casts from ``pose``: origin (3,), unit directions
-        ((m k, 3), sub-ray-major: ray ``j k + i`` is sub-ray j of the i-th kept
-        sample) and the kept samples ((k,) int, sorted; None: all n)."""
-        x, y, heading = self._pose(pose)
+    def _plan(self, world: World, x: float, y: float, heading: float):
+        """What a sweep casts: the kept samples ((k,) int or None: all), the x and y
+        ((m, k)) and z of their sub-rays' directions, and those directions packed
+        sample-major ((k m, 3): ray ``i m + j`` is sub-ray j of the i-th kept sample;
+        Bullet casts neighbouring rays in a row about 6 % faster than sub-ray-major)."""
         samples = self._samples(world, x, y, heading)
         dx, dy, dz = self._rotated(heading, samples)
-        dirs = np.empty((dx.size, 3))
-        dirs[:, 0], dirs[:, 1], dirs[:, 2] = dx.reshape(-1), dy.reshape(-1), dz
+        dirs = np.empty((dx.shape[1], dx.shape[0], 3))
+        dirs[..., 0], dirs[..., 1], dirs[..., 2] = dx.T, dy.T, dz
+        return samples, dx, dy, dz, dirs.reshape(-1, 3)
+
+    def rays(self, world: World, pose) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """The rays :meth:`scan` casts from ``pose``, in its order: origin (3,), unit
+        directions ((k m, 3), ray ``i m + j`` is sub-ray j of the i-th kept sample)
+        and the kept samples ((k,) int, sorted; None: all n)."""
+        x, y, heading = self._pose(pose)
+        samples, _, _, _, dirs = self._plan(world, x, y, heading)
         return np.array([x, y, self.config.sensor_height]), dirs, samples
 
     @staticmethod
@@ -366,14 +377,12 @@ class Ladar:
                             f"{o.name!r} ({o.kind}) of scene {world.scene.name!r}")
         n, m = c.n_samples, c.sub_rays
         # Only samples that may meet the scene are cast and modelled; the rest are misses.
-        samples = self._samples(world, x, y, heading)
-        dx, dy, dz = self._rotated(heading, samples)
+        samples, dx, dy, dz, dirs = self._plan(world, x, y, heading)
         kept = dx.shape[1]
-        dirs = np.empty((m * kept, 3))
-        dirs[:, 0], dirs[:, 1], dirs[:, 2] = dx.reshape(-1), dy.reshape(-1), dz
         hits = world.cast(origin, dirs, c.range_max, normals=self._all_normals)
-        r = hits.distance.reshape(m, kept)
-        obj = hits.object_id.reshape(m, kept)
+        # the model works sub-ray-major, (m, k): per-sample values broadcast along rows
+        r = np.ascontiguousarray(hits.distance.reshape(kept, m).T)
+        obj = np.ascontiguousarray(hits.object_id.reshape(kept, m).T)
         hit = obj >= 0
         ax = self._axis
         # incidence ψ: angle between the surface normal (facing the sensor) and the reversed ray
@@ -423,7 +432,7 @@ class Ladar:
         measured[measured > c.range_max] = math.inf
         measured[np.isfinite(measured) & (measured < c.range_min)] = -math.inf
         var = np.where(np.isfinite(measured), var, np.nan)
-        n_ax = full[4:].T
+        n_ax = np.ascontiguousarray(full[4:].T)
         meta = {
             "simulator": "sim.Ladar",
             "scene": world.scene.name,

@@ -24,7 +24,7 @@ import pybullet as p
 
 from scenes import Scene
 
-__all__ = ["World", "RayHits", "MAX_BATCH", "MAX_MESH_VERTICES", "MAX_MESH_INDICES", "PATCH_SIZE", "PATCH_PAD", "cast_raw"]
+__all__ = ["World", "RayHits", "MAX_BATCH", "MAX_MESH_VERTICES", "MAX_MESH_INDICES", "PATCH_SIZE", "PATCH_PAD", "PATCH_PAD_RATIO", "cast_raw"]
 
 #: Largest ray batch that works: 16,384 returns nothing, 16,385 raises.
 MAX_BATCH = 16_383
@@ -60,7 +60,8 @@ class RayHits:
 
     def normals_at(self, idx: np.ndarray) -> np.ndarray:
         """(k, 3) float: normals of rays ``idx`` ((k,) int), which should be hits
-        (a miss gives PyBullet's (0, 0, 0), not NaN)."""
+        (a miss gives NaN if the normals were parsed at the cast, else PyBullet's
+        (0, 0, 0))."""
         idx = np.asarray(idx, dtype=np.int64)
         if self.normal is not None:
             return self.normal[idx]
@@ -150,7 +151,8 @@ class World:
 
         Every object's triangles are grouped at load time into patches by a
         :data:`PATCH_SIZE` grid in the x-y plane, each bounded by its box there,
-        padded by :data:`PATCH_PAD` (Bullet accepts hits a little beyond a face).
+        padded (:data:`PATCH_PAD`, :data:`PATCH_PAD_RATIO`: Bullet accepts hits a
+        little beyond a face).
         A hit point lies on the ray, so its x-y projection lies at the ray's
         azimuth from ``point``'s: a ray whose azimuth is outside every patch's
         interval misses, whatever its elevation and length.
@@ -272,8 +274,9 @@ class World:
 
 
 # Silhouette corners of a box seen from q, by q's region: index 3 sx + sy + 4 with
-# sx = -1 if the box lies at x < 0 of q, 0 across, 1 at x > 0 (sy alike); entries
-# (x, y of the clockwise-most corner, x, y of the counter-clockwise-most), 0 = lo, 1 = hi.
+# sx = -1 if the box lies west of q (x < q.x), 0 across, 1 east (sy alike, south and
+# north); entries (x, y of the clockwise-most corner, x, y of the counter-clockwise-
+# most), 0 = lo, 1 = hi; stored transposed.
 _SILHOUETTE = np.array([
     [0, 1, 1, 0],  # sx -1, sy -1: box to the SW of q
     [1, 1, 1, 0],  # -1, 0: W
@@ -289,34 +292,40 @@ _SILHOUETTE = np.array([
 #: Side (m) of the x-y grid cells that group an object's faces into culling patches
 #: (:meth:`World.bearing_intervals`).  Culling costs a few numpy calls per sweep
 #: whatever the patch count; on paper_outdoor 0.5 m, 1 m and 2 m cells keep 739,
-#: 745 and 754 of 1440 samples from the first pose (720 of them hit).
+#: 745 and 754 of the default ladar's 1440 samples from the first pose, of which
+#: 724 return something.
 PATCH_SIZE = 1.0
-#: Padding (m) of the patches' boxes: Bullet accepts hits up to ~1e-4 of a
-#: triangle's height beyond its edges (engine-facts); this is far more.
+#: Least padding (m) of the patches' boxes.  Bullet accepts hits up to ~1e-4 of a
+#: triangle's height beyond its edges (shared/notes/engine-facts.md), so a patch
+#: is padded by the larger of this and PATCH_PAD_RATIO times its largest face's
+#: extent.
 PATCH_PAD = 0.01
+PATCH_PAD_RATIO = 1e-3
 
 
 def _patch_boxes(triangles: list[np.ndarray]) -> tuple[np.ndarray, ...]:
-    """x-y boxes of patches, padded by PATCH_PAD: x0, x1, y0, y1, (k,) float each.
+    """x-y boxes of patches, padded: x0, x1, y0, y1, (k,) float each.
 
     A patch is the faces of one object whose centroids fall in one PATCH_SIZE grid
     cell; its box bounds those faces whole, so it may reach past the cell.
     """
-    los, his = [], []
+    boxes, pads = [], []
     for T in triangles:
         if T.shape[0] == 0:
             continue
-        xy = T[:, :, :2]
-        cell = np.floor(xy.mean(axis=1) / PATCH_SIZE).astype(np.int64)
+        cell = np.floor(T[:, :, :2].mean(axis=1) / PATCH_SIZE).astype(np.int64)
         _, patch = np.unique(cell, axis=0, return_inverse=True)
         patch = patch.reshape(-1)
         order = np.argsort(patch, kind="stable")
         starts = np.flatnonzero(np.r_[True, np.diff(patch[order]) != 0])
-        los.append(np.minimum.reduceat(xy.min(axis=1)[order], starts, axis=0))
-        his.append(np.maximum.reduceat(xy.max(axis=1)[order], starts, axis=0))
-    lo = np.concatenate(los) - PATCH_PAD if los else np.empty((0, 2))
-    hi = np.concatenate(his) + PATCH_PAD if his else np.empty((0, 2))
-    return tuple(np.ascontiguousarray(v) for v in (lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]))
+        lo, hi = T.min(axis=1)[order], T.max(axis=1)[order]  # (f, 3) each face's box
+        boxes.append(np.concatenate([np.minimum.reduceat(lo[:, :2], starts, axis=0),
+                                     np.maximum.reduceat(hi[:, :2], starts, axis=0)], axis=1))
+        pads.append(np.maximum.reduceat((hi - lo).max(axis=1), starts))
+    if not boxes:
+        return tuple(np.empty(0) for _ in range(4))
+    box, pad = np.concatenate(boxes), np.maximum(PATCH_PAD, PATCH_PAD_RATIO * np.concatenate(pads))
+    return box[:, 0] - pad, box[:, 2] + pad, box[:, 1] - pad, box[:, 3] + pad
 
 
 # Generic directions: an axis-aligned ray from a "round" point runs along the

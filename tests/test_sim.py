@@ -323,8 +323,10 @@ def test_culled_scans_equal_full_casts_byte_for_byte(name):
     (x0, y0, _), (x1, y1, _) = scene.bounds()
     poses = [tuple(q) for q in scene.poses]
     poses += [(rng.uniform(x0 - 5, x1 + 5), rng.uniform(y0 - 5, y1 + 5), rng.uniform(-4, 4)) for _ in range(4)]
+    poses += [(poses[0][0], poses[0][1], 1e4 + 0.3), (poses[0][0], poses[0][1], -3e14)]  # headings of many turns
     configs = [{}, {"noise": "ideal"}, {"elevation": math.radians(4.0), "beam_divergence": 0.006, "sub_rays": 7},
-               {"fov": math.radians(190.0), "angle_increment": math.radians(0.5)}]
+               {"fov": math.radians(190.0), "angle_increment": math.radians(0.5), "angle_min": 1.0},
+               {"angle_increment": math.radians(0.7)}]  # a full turn that is not a whole number of samples
     culled_some = False
     with sim.World(scene) as w:
         for kw in configs:
@@ -348,7 +350,7 @@ def test_a_sweep_that_meets_nothing_casts_nothing():
         x, y, h = scene.poses[0]
         ladar = sim.Ladar(fov=math.radians(10.0))
         looks = [h + k * math.pi / 8 for k in range(16)]
-        empty = [hd for hd in looks if len(ladar.rays(w, (x, y, hd))[2]) == 0]
+        empty = [hd for hd in looks if (lambda k: k is not None and len(k) == 0)(ladar.rays(w, (x, y, hd))[2])]
         assert empty, "some heading should look at open sky only"
         scan = ladar.scan(w, (x, y, empty[0]), np.random.default_rng(0))
         assert np.all(scan.ranges == np.inf) and np.all(np.isnan(scan.variances))
@@ -408,19 +410,26 @@ def test_bearing_intervals_contain_every_hit(paper):
         assert 0 < got.shape[0] < az.shape[0]
 
 
-def test_rays_are_the_ones_scan_casts(paper):
+def test_rays_are_the_ones_scan_casts(paper, monkeypatch):
     scene, world = paper
     ladar = sim.Ladar()
-    origin, dirs, kept = ladar.rays(world, scene.poses[0])
+    pose = scene.poses[0]
+    origin, dirs, kept = ladar.rays(world, pose)
+    cast = []
+    real = world.cast
+    monkeypatch.setattr(world, "cast", lambda o, d, *a, **k: cast.append((o, d)) or real(o, d, *a, **k))
+    scan = ladar.scan(world, pose, np.random.default_rng(0))
+    monkeypatch.undo()
+    (o, d), = cast
+    assert np.array_equal(o, origin) and np.array_equal(d, dirs)
     m = ladar.config.sub_rays
     assert kept is not None and 0 < len(kept) < ladar.config.n_samples and np.all(np.diff(kept) > 0)
-    assert dirs.shape == (m * len(kept), 3) and np.allclose(np.linalg.norm(dirs, axis=1), 1.0)
-    assert np.array_equal(origin, [scene.poses[0][0], scene.poses[0][1], ladar.config.sensor_height])
-    full = ladar.directions(scene.poses[0][2])  # (n, m, 3)
-    assert np.allclose(dirs.reshape(m, len(kept), 3), full[kept].transpose(1, 0, 2), atol=1e-15)
-    scan = ladar.scan(world, scene.poses[0], np.random.default_rng(0))
+    assert np.array_equal(origin, [pose[0], pose[1], ladar.config.sensor_height])
+    full = ladar.directions(pose[2])  # (n, m, 3): sample-major, as cast
+    assert np.allclose(dirs, full[kept].reshape(-1, 3), rtol=0.0, atol=1e-15)
     outside = np.setdiff1d(np.arange(ladar.config.n_samples), kept)
     assert np.all(scan.ranges[outside] == np.inf) and np.all(scan.object_id[outside] == -1)
+    assert dirs.shape == (m * len(kept), 3)
 
 
 # --------------------------------------------------------------------------- mixed pixels
@@ -469,7 +478,7 @@ def test_config_defaults_validation_and_round_trip():
     for bad, name in [({"angle_increment": -0.1}, "angle_increment"), ({"fov": 7.0}, "fov"),
                       ({"range_max": 0.1}, "range_max"), ({"noise": "laser"}, "noise"),
                       ({"sub_rays": 4}, "sub_rays"), ({"elevation": 2.0}, "elevation"),
-                      ({"noise": {"model": "amcw", "sigma0": -1.0}}, "sigma0")]:
+                      ({"noise": {"model": "amcw", "sigma0": -1.0}}, "sigma0"), ({"angle_min": 7.0}, "angle_min")]:
         with pytest.raises(ValueError, match=name):
             sim.LadarConfig(**bad)
     d = sim.LadarConfig(angle_increment=math.radians(0.5), noise={"model": "amcw", "k": 2e-5}).to_dict()
