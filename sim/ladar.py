@@ -387,7 +387,7 @@ class Ladar:
         ax = self._axis
         # incidence ψ: angle between the surface normal (facing the sensor) and the reversed ray
         cos_inc, n_ax = self._incidence(hits, r, obj, hit, dx, dy, dz)
-        del hits  # free PyBullet's per-ray tuples while they are still in cache
+        del hits  # everything is parsed: free PyBullet's per-ray tuples now
         # Amplitude per sub-ray: A = ρ cos ψ (1 m / r)² / m (sim.noise); 0 for a miss
         # (cos ψ is 0 there, r is inf; object -1 picks a finite ρ).
         a = (world.scene.reflectances / m)[obj] * cos_inc / (r * r)

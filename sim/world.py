@@ -24,7 +24,8 @@ import pybullet as p
 
 from scenes import Scene
 
-__all__ = ["World", "RayHits", "MAX_BATCH", "MAX_MESH_VERTICES", "MAX_MESH_INDICES", "PATCH_SIZE", "PATCH_PAD", "PATCH_PAD_RATIO", "cast_raw"]
+__all__ = ["World", "RayHits", "MAX_BATCH", "MAX_MESH_VERTICES", "MAX_MESH_INDICES", "PATCH_SIZE", "PATCH_PAD",
+           "PATCH_PAD_RATIO", "cast_raw"]
 
 #: Largest ray batch that works: 16,384 returns nothing, 16,385 raises.
 MAX_BATCH = 16_383
