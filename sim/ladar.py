@@ -297,7 +297,7 @@ class Ladar:
                     nn = hits.normals_at(idx % n * m + idx // n)
                     cos[need] = -(nn[:, 0] * dx[need] + nn[:, 1] * dy[need] + nn[:, 2] * dz)
             n_ax = n_ax_t
-        cos = np.where(hit, np.clip(cos, 0.0, 1.0), 0.0)
+        cos = np.where(hit, np.minimum(np.maximum(cos, 0.0), 1.0), 0.0)  # np.clip's wrapper costs more
         return cos, n_ax
 
     def _samples(self, world: World, x: float, y: float, heading: float) -> np.ndarray | None:
@@ -328,7 +328,7 @@ class Ladar:
         # and removes at the same index.
         first = np.minimum(np.ceil(u), n).astype(np.int64)
         last = np.minimum(np.floor(v), n - 1).astype(np.int64) + 1
-        wrap = np.clip(np.floor(v - turn), -1, n - 1).astype(np.int64) + 1
+        wrap = np.maximum(np.minimum(np.floor(v - turn), n - 1), -1).astype(np.int64) + 1
         cover = np.bincount(first, minlength=n + 1) - np.bincount(last, minlength=n + 1) \
             - np.bincount(wrap, minlength=n + 1)
         cover[0] += lo.shape[0]

@@ -177,7 +177,7 @@ class World:
         sx = (x0 > qx).astype(np.int64) - (x1 < qx)
         sy = (y0 > qy).astype(np.int64) - (y1 < qy)
         region = 3 * sx + sy + 4
-        if np.any(region == 4):
+        if (region == 4).any():
             return None
         # The clockwise- and counter-clockwise-most corners of a box follow from q's region.
         pick = _SILHOUETTE[:, region]  # (4, k)
