@@ -8,6 +8,7 @@ no printing.
 from gradedge.api import DETECTORS, detect, detect_scan, make_detector
 from gradedge.detector import GradientEdgeDetector
 from gradedge.events import EVENT_KINDS, DetectionResult, Event
+from gradedge.noise import NoiseEstimate, estimate_range_sigma
 from gradedge.planar import PlanarEdgeDetector
 from gradedge.scan import Scan
 from gradedge.unscented import UnscentedGradientDetector
@@ -16,5 +17,6 @@ __all__ = [
     "Scan", "Event", "DetectionResult", "EVENT_KINDS",
     "GradientEdgeDetector", "UnscentedGradientDetector", "PlanarEdgeDetector",
     "DETECTORS", "make_detector", "detect", "detect_scan",
+    "NoiseEstimate", "estimate_range_sigma",
 ]
 __version__ = "0.1.0"
