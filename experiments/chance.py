@@ -6,6 +6,15 @@ something only beside the count that random points of the same density score.
 The baseline here places, for every pose, as many points as that pose has features
 on randomly chosen *valid* samples of the same scan, associates them with the same
 rule (:func:`experiments.association.associate`), and averages over seeded draws.
+With ``fixed`` points (the free edges of :mod:`experiments.features`) each draw adds
+the random points to them: the chance level of a detector's *gain* over the free
+features (:mod:`experiments.scoring`).
+
+Every chance count comes with its 95 % interval: the 2.5 and 97.5 percentiles of
+the per-draw counts (``numpy.percentile``, linear interpolation), i.e. the band a
+detector that fires at random lands in 95 % of the time.  With the default 200
+draws an interval end is an interpolation between the 5th and 6th most extreme
+draws.
 
 Randomness is explicit: a ``numpy.random.Generator`` is passed in.
 """
@@ -19,10 +28,11 @@ import numpy as np
 
 from experiments.association import DEFAULT_RADII, check_radii, associate, check_point_sets
 
-__all__ = ["ChanceBaseline", "chance_baseline", "ratio_to_chance", "DEFAULT_DRAWS"]
+__all__ = ["ChanceBaseline", "chance_baseline", "ratio_to_chance", "repeat_counts", "DEFAULT_DRAWS"]
 
-#: Issue 4 asks for at least 20 draws.
-DEFAULT_DRAWS = 20
+#: At least 200 draws (issue 10): blocks of 20 draws put the 0.5 m chance level of
+#: ``paper_outdoor`` anywhere from 0.00 to 0.50, which no ratio can rest on.
+DEFAULT_DRAWS = 200
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,6 +77,16 @@ class ChanceBaseline:
         """(r,) sample standard deviation (ddof=1) of the at-least-two count per radius."""
         return self.two_counts.std(axis=0, ddof=1)
 
+    @property
+    def all_ci95(self) -> np.ndarray:
+        """(2, r) 2.5 and 97.5 percentiles of the all-poses count per radius."""
+        return np.percentile(self.all_counts, [2.5, 97.5], axis=0)
+
+    @property
+    def two_ci95(self) -> np.ndarray:
+        """(2, r) 2.5 and 97.5 percentiles of the at-least-two count per radius."""
+        return np.percentile(self.two_counts, [2.5, 97.5], axis=0)
+
     def by_radius(self) -> list[dict]:
         """One plain dict per radius, ready for ``metrics.json``."""
         return [
@@ -74,8 +94,10 @@ class ChanceBaseline:
                 "radius_m": float(r),
                 "chance_repeated_all": float(self.all_mean[i]),
                 "chance_repeated_all_std": float(self.all_std[i]),
+                "chance_repeated_all_ci95": [float(v) for v in self.all_ci95[:, i]],
                 "chance_repeated_at_least_two": float(self.two_mean[i]),
                 "chance_repeated_at_least_two_std": float(self.two_std[i]),
+                "chance_repeated_at_least_two_ci95": [float(v) for v in self.two_ci95[:, i]],
             }
             for i, r in enumerate(self.radii)
         ]
@@ -96,6 +118,7 @@ def chance_baseline(
     *,
     rng: np.random.Generator,
     draws: int = DEFAULT_DRAWS,
+    fixed=None,
 ) -> ChanceBaseline:
     """Repeatability of random valid samples at the detector's density.
 
@@ -112,8 +135,12 @@ def chance_baseline(
     rng : numpy.random.Generator
         The only source of randomness; the same seed gives identical results.
     draws : int
-        Number of draws, >= 2 (the standard deviation needs two); issue 4 asks for
-        at least 20, the default.
+        Number of draws, >= 2 (the standard deviation needs two); default
+        :data:`DEFAULT_DRAWS`.
+    fixed : sequence of (f_i, 2) float arrays, optional
+        Points present in every draw, one array per pose (the free features): each
+        draw associates ``fixed[i]`` plus the ``k_i`` random points of pose ``i``.
+        The candidates should then exclude the samples the fixed points lie on.
 
     Returns
     -------
@@ -132,6 +159,12 @@ def chance_baseline(
     cand = check_point_sets(candidates, "candidates")
     radii_t = check_radii(radii)
     ks = _check_counts(features_per_pose, cand)
+    if fixed is None:
+        fixed = [c[:0] for c in cand]
+    else:
+        fixed = check_point_sets(fixed, "fixed")
+        if len(fixed) != len(cand):
+            raise ValueError(f"fixed must have one array per pose: got {len(fixed)} for {len(cand)} poses")
     if isinstance(draws, bool) or not isinstance(draws, (int, np.integer)) or draws < 2:
         raise ValueError(f"draws must be an integer >= 2, got {draws!r}")
     draws = int(draws)
@@ -139,11 +172,8 @@ def chance_baseline(
     all_counts = np.zeros((draws, len(radii_t)), dtype=np.int64)
     two_counts = np.zeros((draws, len(radii_t)), dtype=np.int64)
     for d in range(draws):
-        pts = [c[rng.choice(len(c), size=k, replace=False)] for c, k in zip(cand, ks)]
-        for j, r in enumerate(radii_t):
-            a = associate(pts, r)
-            all_counts[d, j] = a.repeated_all
-            two_counts[d, j] = a.repeated_at_least_two
+        pts = [np.concatenate([f, c[rng.choice(len(c), size=k, replace=False)]]) for f, c, k in zip(fixed, cand, ks)]
+        all_counts[d], two_counts[d] = repeat_counts(pts, radii_t)
     return ChanceBaseline(
         radii=np.array(radii_t),
         draws=draws,
@@ -151,6 +181,13 @@ def chance_baseline(
         all_counts=all_counts,
         two_counts=two_counts,
     )
+
+
+def repeat_counts(points, radii) -> tuple[np.ndarray, np.ndarray]:
+    """(r,) int arrays: :func:`associate`'s all-poses and at-least-two counts at each radius."""
+    out = [associate(points, r) for r in radii]
+    return (np.array([a.repeated_all for a in out], dtype=np.int64),
+            np.array([a.repeated_at_least_two for a in out], dtype=np.int64))
 
 
 def ratio_to_chance(count: float, chance: float) -> float | None:

@@ -42,24 +42,17 @@ def _fmt(v, digits=2):
 
 
 def _summary(metrics) -> str:
-    n = len(metrics["poses"])
+    from experiments.scoring import summary_table
+
     lines = [
         f"scene {metrics['scene']}, detector {metrics['detector']} {metrics['detector_config']}, "
         f"features on the {metrics['features_config']['side']} side, gaps {'counted' if metrics['features_config']['gaps'] else 'ignored'}",
         f"features per pose: {metrics['features_per_pose']} "
-        f"(gradient events {metrics['gradient_features_per_pose']})",
+        f"(free edges {metrics['free_features_per_pose']}, gradient events {metrics['gradient_features_per_pose']})",
         "",
-        f"{'radius':>7}  {'all ' + str(n) + ' poses':>11}  {'chance':>7}  {'ratio':>6}   {'≥ 2 poses':>9}  {'chance':>7}  {'ratio':>6}",
+        summary_table(metrics),
+        "",
     ]
-    for row in metrics["by_radius"]:
-        lines.append(f"{row['radius_m']:>6g}m  {row['repeated_all']:>11d}  {row['chance_repeated_all']:>7.2f}  "
-                     f"{_fmt(row['ratio_all'], 1):>6}   {row['repeated_at_least_two']:>9d}  "
-                     f"{row['chance_repeated_at_least_two']:>7.2f}  {_fmt(row['ratio_at_least_two'], 2):>6}")
-    lines.append("")
-    for name, v in metrics["variants"].items():
-        top = [r for r in v["by_radius"] if r["radius_m"] == metrics["radius_m"]][0]
-        lines.append(f"variant {name:14s}: all poses {top['repeated_all']:3d} (chance {top['chance_repeated_all']:.2f}), "
-                     f"≥ 2 poses {top['repeated_at_least_two']:3d} (chance {top['chance_repeated_at_least_two']:.2f})")
     t = metrics["truth"]
     lines.append(f"truth (within {t['tolerance_m']} m): precision {_fmt(t['precision'])}, recall {_fmt(t['recall'])}, "
                  f"f1 {_fmt(t['f1'])}")
@@ -96,7 +89,7 @@ def _read_options(args, base=None):
     from experiments.real import ReadOptions
 
     base = base if base is not None else ReadOptions()
-    changes = {"variance": args.variance, "topic": args.topic, "lenient": True if args.lenient else None}
+    changes = {"range_sigma": args.range_sigma, "topic": args.topic, "lenient": True if args.lenient else None}
     import dataclasses
 
     return dataclasses.replace(base, **{k: v for k, v in changes.items() if v is not None})
@@ -130,7 +123,7 @@ def cmd_repeatability_log(args) -> int:
 def cmd_repeatability(args) -> int:
     if args.log is not None:
         return cmd_repeatability_log(args)
-    used = [f"--{k.replace('_', '-')}" for k in ("spacing", "window", "stride", "max_windows", "variance", "topic")
+    used = [f"--{k.replace('_', '-')}" for k in ("spacing", "window", "stride", "max_windows", "range_sigma", "topic")
             if getattr(args, k) is not None] + (["--lenient"] if args.lenient else [])
     if used:
         raise ValueError(f"{', '.join(used)} only apply to real logs (--log LOG)")
@@ -225,7 +218,7 @@ def cmd_detect_log(args) -> int:
     print(f"{m['scans']} scans ({m['posed_scans']} with poses) from {m['source']} ({rd['format']}), "
           f"{rd['no_return']} no-returns -> +inf, {rd['skipped']} bad lines skipped"
           + (" (lenient)" if rd["skipped"] else ""))
-    print(f"variance model: {m['variance_model']['description']}")
+    print(f"range noise: {m['noise']['model']['description']} ({m['noise']['source']})")
     print(f"{m['events']} events {m['events_by_kind']}, per scan mean {m['events_per_scan']['mean']:.1f} "
           f"-> {run_dir / 'events.csv'}")
     return 0
@@ -235,7 +228,7 @@ def cmd_detect(args) -> int:
     # A .npz is a scan saved by `gradedge scan`; anything else is a log or bag for gradedge.io.
     if Path(args.file).suffix != ".npz":
         return cmd_detect_log(args)
-    used = [f"--{k.replace('_', '-')}" for k in ("variance", "topic", "max_scans") if getattr(args, k) is not None]
+    used = [f"--{k.replace('_', '-')}" for k in ("range_sigma", "topic", "max_scans") if getattr(args, k) is not None]
     if used or args.lenient:
         raise ValueError(f"{', '.join(used + (['--lenient'] if args.lenient else []))} only apply to logs and bags, "
                          f"not to a .npz scan")
@@ -289,8 +282,8 @@ def cmd_compare(args) -> int:
 
 # --------------------------------------------------------------------------- parser
 def _log_arguments(group):
-    group.add_argument("--variance", help="range noise model of the sensor: SIGMA or SIGMA0+SLOPEr in m "
-                       "(default 0.01, i.e. sigma = 1 cm)")
+    group.add_argument("--range-sigma", help="range noise of the sensor: auto (default: estimated from the log), "
+                       "SIGMA or SIGMA0+SLOPEr in m (e.g. 0.01: sigma = 1 cm)")
     group.add_argument("--lenient", action="store_true", help="skip bad lines (counted in the results)")
     group.add_argument("--topic", help="LaserScan topic of a ROS bag")
 

@@ -1,9 +1,12 @@
 """``gradedge compare``: every detector on the same scans, scored the same way.
 
-One row per detector: features per scan, groups found from all poses and from at
-least two (at the config's radius) with their ratio to the chance level of the same
-density, precision and recall against the simulator's true discontinuities, and the
-detection time per scan (``detect_scan`` alone, in the run that produced the row).  Written as Markdown, CSV and a bar chart.
+One row per detector, the ``null`` control first: features per scan; the gain over
+the free edges (groups found from all poses and from at least two, at the config's
+radius, beyond those of the ``null`` detector) with its chance level, interval and
+ratio (:mod:`experiments.scoring`); the plain counts beside; precision and recall
+against the simulator's true discontinuities; and the detection time per scan
+(``detect_scan`` alone, in the run that produced the row).  Written as Markdown,
+CSV and a bar chart.
 """
 
 from __future__ import annotations
@@ -12,10 +15,50 @@ import csv
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 __all__ = ["CompareResult", "compare_scene", "compare_log", "write_compare"]
 
-COLUMNS = ("detector", "features_per_scan", "repeated_all", "chance_all", "ratio_all", "repeated_at_least_two",
-           "chance_at_least_two", "ratio_at_least_two", "precision", "recall", "ms_per_scan")
+COLUMNS = ("detector", "features_per_scan", "gain_all", "chance_gain_all", "chance_gain_all_lo", "chance_gain_all_hi",
+           "ratio_gain_all", "ratio_gain_all_gt", "gain_at_least_two", "chance_gain_at_least_two",
+           "ratio_gain_at_least_two", "repeated_all", "null_repeated_all", "chance_all", "ratio_all",
+           "repeated_at_least_two", "chance_at_least_two", "ratio_at_least_two", "precision", "recall",
+           "ms_per_scan")
+
+#: The control every comparison shows (:class:`gradedge.NullDetector`): what the scans give away.
+CONTROL = "null"
+
+
+def _row(name: str, m: dict, ms_per_scan: float) -> dict:
+    """One table row from a run's ``metrics.json`` (simulated or real: the same keys)."""
+    truth = m.get("truth") or {}
+    lo, hi = m["chance_gain_all_ci95"]
+    return {
+        "detector": name,
+        "features_per_scan": float(np.mean(m["features_per_pose"])),
+        "gain_all": m["gain_all"], "chance_gain_all": m["chance_gain_all"], "chance_gain_all_lo": lo,
+        "chance_gain_all_hi": hi, "ratio_gain_all": m["ratio_gain_all"], "ratio_gain_all_gt": m["ratio_gain_all_gt"],
+        "gain_at_least_two": m["gain_at_least_two"], "chance_gain_at_least_two": m["chance_gain_at_least_two"],
+        "ratio_gain_at_least_two": m["ratio_gain_at_least_two"],
+        "repeated_all": m["repeated_all"], "null_repeated_all": m["null_repeated_all"],
+        "chance_all": m["chance_repeated_all"], "ratio_all": m["ratio_all"],
+        "repeated_at_least_two": m["repeated_at_least_two"], "chance_at_least_two": m["chance_repeated_at_least_two"],
+        "ratio_at_least_two": m["ratio_at_least_two"],
+        "precision": truth.get("precision"), "recall": truth.get("recall"),
+        "ms_per_scan": ms_per_scan,
+    }
+
+
+def _with_control(detectors) -> list[str]:
+    from gradedge import DETECTORS
+
+    detectors = list(detectors)
+    if not detectors:
+        raise ValueError(f"no detectors to compare; known detectors: {', '.join(sorted(DETECTORS))}")
+    unknown = [d for d in detectors if d not in DETECTORS]
+    if unknown:
+        raise ValueError(f"unknown detector(s) {', '.join(unknown)}; known detectors: {', '.join(sorted(DETECTORS))}")
+    return detectors if CONTROL in detectors else [CONTROL] + detectors
 
 
 @dataclass
@@ -26,9 +69,12 @@ class CompareResult:
     rows: list  # dicts keyed by COLUMNS
 
     def markdown(self) -> str:
-        head = (f"| detector | features/scan | all {self.n_poses} poses (chance, ratio) | ≥ 2 poses (chance, ratio) "
+        from experiments.scoring import format_ratio
+
+        head = (f"| detector | features/scan | gain, all {self.n_poses} (chance [95 %], ratio) "
+                f"| ≥ 2: gain (chance, ratio) | all {self.n_poses}: count (null, chance, ratio) "
                 f"| precision | recall | ms/scan |")
-        lines = [head, "|---|---:|---:|---:|---:|---:|---:|"]
+        lines = [head, "|---|---:|---:|---:|---:|---:|---:|---:|"]
 
         def f(v, d=2):
             return "—" if v is None else f"{v:.{d}f}"
@@ -37,39 +83,30 @@ class CompareResult:
             return str(v) if isinstance(v, int) else f"{v:.2f}"
 
         for r in self.rows:
-            lines.append(f"| {r['detector']} | {r['features_per_scan']:.1f} | {count(r['repeated_all'])} "
-                         f"({f(r['chance_all'])}, {f(r['ratio_all'], 1)}) | {count(r['repeated_at_least_two'])} "
-                         f"({f(r['chance_at_least_two'], 1)}, {f(r['ratio_at_least_two'])}) | {f(r['precision'])} "
-                         f"| {f(r['recall'])} | {f(r['ms_per_scan'], 1)} |")
+            lines.append(
+                f"| {r['detector']} | {r['features_per_scan']:.1f} | {count(r['gain_all'])} "
+                f"({f(r['chance_gain_all'])} [{r['chance_gain_all_lo']:g}, {r['chance_gain_all_hi']:g}], "
+                f"{format_ratio(r, 'ratio_gain_all')}) | {count(r['gain_at_least_two'])} "
+                f"({f(r['chance_gain_at_least_two'], 1)}, {f(r['ratio_gain_at_least_two'])}) "
+                f"| {count(r['repeated_all'])} ({count(r['null_repeated_all'])}, {f(r['chance_all'])}, "
+                f"{f(r['ratio_all'], 1)}) | {f(r['precision'])} | {f(r['recall'])} | {f(r['ms_per_scan'], 1)} |")
         return "\n".join(lines)
 
 
 def compare_scene(config, detectors, progress=None) -> CompareResult:
     """Run the repeatability experiment of ``config`` once per detector name, on one
-    set of simulated scans."""
+    set of simulated scans; the ``null`` control is always the first row."""
     import scenes
-    from gradedge import DETECTORS
     from experiments.repeatability import run_repeatability, simulate_scans
 
-    unknown = [d for d in detectors if d not in DETECTORS]
-    if unknown:
-        raise ValueError(f"unknown detector(s) {', '.join(unknown)}; known detectors: {', '.join(sorted(DETECTORS))}")
+    detectors = _with_control(detectors)
     scene = scenes.load(config.scene)
     scans = simulate_scans(scene, config.ladar_config(), config.seed)
     rows = []
     for name in detectors:
         cfg = config.replace(detector={"name": name})
         result = run_repeatability(cfg, scene=scene, scans=scans)
-        m = result.metrics()
-        rows.append({
-            "detector": name,
-            "features_per_scan": sum(m["features_per_pose"]) / len(scans),
-            "repeated_all": m["repeated_all"], "chance_all": m["chance_repeated_all"], "ratio_all": m["ratio_all"],
-            "repeated_at_least_two": m["repeated_at_least_two"], "chance_at_least_two": m["chance_repeated_at_least_two"],
-            "ratio_at_least_two": m["ratio_at_least_two"],
-            "precision": m["truth"]["precision"], "recall": m["truth"]["recall"],
-            "ms_per_scan": 1000.0 * result.timings["detect_s"] / len(scans),
-        })
+        rows.append(_row(name, result.metrics(), 1000.0 * result.timings["detect_s"] / len(scans)))
         if progress is not None:
             progress(1)
     return CompareResult(scene.name, config.radius, len(scene.poses), rows)
@@ -79,30 +116,23 @@ def compare_log(path, run_config, detectors, progress=None) -> CompareResult:
     """The same table on a real log: the windows of :func:`experiments.real.run_log_repeatability`
     per detector (counts are means over windows); no truth, so precision and recall are None.
 
-    ``run_config`` is an :class:`experiments.real.LogRunConfig` (read options, windows).
+    ``run_config`` is an :class:`experiments.real.LogRunConfig` (read options, windows);
+    an ``auto`` range noise is estimated once for all detectors.
     """
-    from gradedge import DETECTORS
+    import dataclasses
+
     from experiments.real import run_log_repeatability
 
-    unknown = [d for d in detectors if d not in DETECTORS]
-    if unknown:
-        raise ValueError(f"unknown detector(s) {', '.join(unknown)}; known detectors: {', '.join(sorted(DETECTORS))}")
+    detectors = _with_control(detectors)
+    read, _ = run_config.read.resolve(path)
+    run_config = dataclasses.replace(run_config, read=read)
     rows = []
     n_poses = run_config.windows.window
     for name in detectors:
         run = run_config.replace(experiment={"detector": {"name": name}})
         result = run_log_repeatability(path, run, variants=False)
-        m = result.metrics()
         n_scans = sum(len(w.scans) for w in result.windows) or 1
-        rows.append({
-            "detector": name,
-            "features_per_scan": m["features_per_scan"]["mean"],
-            "repeated_all": m["repeated_all"], "chance_all": m["chance_repeated_all"], "ratio_all": m["ratio_all"],
-            "repeated_at_least_two": m["repeated_at_least_two"], "chance_at_least_two": m["chance_repeated_at_least_two"],
-            "ratio_at_least_two": m["ratio_at_least_two"],
-            "precision": None, "recall": None,
-            "ms_per_scan": 1000.0 * result.timings.get("detect_s", float("nan")) / n_scans,
-        })
+        rows.append(_row(name, result.metrics(), 1000.0 * result.timings.get("detect_s", float("nan")) / n_scans))
         if progress is not None:
             progress(1)
     return CompareResult(Path(path).name, run_config.experiment.radius, n_poses, rows)
@@ -123,14 +153,16 @@ def write_compare(result: CompareResult, run_dir: Path) -> list[Path]:
         for r in result.rows:
             w.writerow({k: ("" if r[k] is None else r[k]) for k in COLUMNS})
     fig, ax = new_figure(figsize=(9, 4))
-    import numpy as np
-
     x = np.arange(len(result.rows))
-    ax.bar(x - 0.2, [r["repeated_all"] for r in result.rows], 0.4, label=f"found from all {result.n_poses} poses")
-    ax.bar(x + 0.2, [r["chance_all"] for r in result.rows], 0.4, label="chance, same density")
+    ax.bar(x - 0.2, [r["gain_all"] for r in result.rows], 0.4,
+           label=f"gain: groups from all {result.n_poses} poses beyond the free edges")
+    chance = np.array([r["chance_gain_all"] for r in result.rows])
+    err = np.array([[c - r["chance_gain_all_lo"], r["chance_gain_all_hi"] - c] for c, r in zip(chance, result.rows)]).T
+    ax.bar(x + 0.2, chance, 0.4, yerr=err, capsize=3, label="chance gain, same density (95 % interval)")
+    ax.axhline(0.0, color="0.3", lw=0.6)
     ax.set_xticks(x, [r["detector"] for r in result.rows], rotation=20)
     ax.set_ylabel(f"groups within {result.radius:g} m")
-    ax.set_title(f"{result.source}: repeatability against chance")
+    ax.set_title(f"{result.source}: what each detector adds to the free edges, against chance")
     ax.legend(fontsize=8)
     png = run_dir / "compare.png"
     fig.savefig(png, dpi=130, bbox_inches="tight")

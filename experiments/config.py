@@ -7,7 +7,7 @@ A config file has up to four tables, every key optional (defaults below)::
     seed = 0                   # seeds the scans (one stream per pose) and the chance draws
     radius = 1.0               # association radius of footnote 5 (m)
     radii = [0.1, 0.2, 0.5, 1.0]
-    chance_draws = 20
+    chance_draws = 200         # random draws of each chance level (>= 2)
     truth_tolerance = 0.3      # a feature within this of a true discontinuity matches it (m)
 
     [detector]
@@ -109,11 +109,15 @@ class DetectorConfig:
     @property
     def takes_update(self) -> bool:
         """Whether the detector has the EKF update rule parameter (the gradient family)."""
+        return self.takes("update")
+
+    def takes(self, parameter: str) -> bool:
+        """Whether the detector's class has a keyword ``parameter``."""
         import inspect
 
         from gradedge import DETECTORS
 
-        return "update" in inspect.signature(DETECTORS[self.name]).parameters
+        return parameter in inspect.signature(DETECTORS[self.name]).parameters
 
 
 @dataclass(frozen=True)
@@ -138,7 +142,7 @@ class ExperimentConfig:
     seed: int = 0
     radius: float = 1.0
     radii: tuple = (0.1, 0.2, 0.5, 1.0)
-    chance_draws: int = 20
+    chance_draws: int = 200
     truth_tolerance: float = 0.3
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     features: FeatureConfig = field(default_factory=FeatureConfig)

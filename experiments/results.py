@@ -7,7 +7,6 @@ same config gives the same bytes), ``run.json`` (timings and versions, which var
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -72,24 +71,13 @@ def make_run_dir(out: str | Path, name: str) -> Path:
 def write_repeatability(result, run_dir: Path, figures: bool = True) -> dict:
     """Write a :class:`~experiments.repeatability.RepeatabilityResult` into ``run_dir``."""
     import gradedge
+    from experiments.scoring import write_features_csv
 
     (run_dir / "config.toml").write_text(dump_toml(result.config.to_dict()), encoding="utf-8")
     metrics = result.metrics()
     write_json(run_dir / "metrics.json", metrics)
     write_json(run_dir / "run.json", {"timings_s": result.timings, "gradedge_version": gradedge.__version__})
-    assoc = result.association()
-    with open(run_dir / "features.csv", "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["pose", "sample_index", "event_index", "kind", "bearing_rad", "range_m", "x_m", "y_m", "D",
-                    "group", "group_size", "truth"])
-        for p, run in enumerate(result.runs):
-            f = run.features
-            for j in range(len(f)):
-                g = int(assoc.labels[p][j])
-                w.writerow([p, int(f.index[j]), int(f.event_index[j]), f.kind[j], f"{f.bearing[j]:.6f}",
-                            f"{f.range[j]:.4f}", f"{f.xy[j, 0]:.4f}", f"{f.xy[j, 1]:.4f}",
-                            "" if math.isnan(f.D[j]) else f"{f.D[j]:.3f}", g,
-                            int(assoc.sizes[g]) if g >= 0 else 0, run.truth_labels[j]])
+    write_features_csv(run_dir / "features.csv", [result.window], result.config.radius)
     if figures:
         from experiments import plots
 

@@ -6,6 +6,7 @@ no printing.
 """
 
 from gradedge.api import DETECTORS, detect, detect_scan, make_detector
+from gradedge.controls import NullDetector, RandomDetector
 from gradedge.detector import GradientEdgeDetector
 from gradedge.events import EVENT_KINDS, DetectionResult, Event
 from gradedge.noise import NoiseEstimate, estimate_range_sigma
@@ -15,7 +16,7 @@ from gradedge.unscented import UnscentedGradientDetector
 
 __all__ = [
     "Scan", "Event", "DetectionResult", "EVENT_KINDS",
-    "GradientEdgeDetector", "UnscentedGradientDetector", "PlanarEdgeDetector",
+    "GradientEdgeDetector", "UnscentedGradientDetector", "PlanarEdgeDetector", "NullDetector", "RandomDetector",
     "DETECTORS", "make_detector", "detect", "detect_scan",
     "NoiseEstimate", "estimate_range_sigma",
 ]

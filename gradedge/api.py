@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from gradedge.baselines import BASELINES
+from gradedge.controls import NullDetector, RandomDetector
 from gradedge.detector import GradientEdgeDetector, StreamDetector
 from gradedge.events import DetectionResult
 from gradedge.planar import PlanarEdgeDetector
@@ -13,13 +14,17 @@ __all__ = ["DETECTORS", "make_detector", "detect", "detect_scan"]
 
 #: Detector classes by the name used in configs and on the command line: the
 #: paper's filter and its variant, the planar filter it grew from, and the
-#: detectors users would pick instead (:mod:`gradedge.baselines`).  Each has its own
-#: meaning and default for ``gate``.
+#: detectors users would pick instead (:mod:`gradedge.baselines`), and the two
+#: controls every score is checked with (:mod:`gradedge.controls`: ``null`` never
+#: fires, ``random`` fires at random valid samples).  Each has its own meaning and
+#: default for ``gate``.
 DETECTORS: dict[str, type[StreamDetector]] = {
     "gradient": GradientEdgeDetector,
     "unscented": UnscentedGradientDetector,
     "planar": PlanarEdgeDetector,
     **BASELINES,
+    "null": NullDetector,
+    "random": RandomDetector,
 }
 
 

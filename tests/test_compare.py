@@ -11,7 +11,9 @@ from experiments.config import ExperimentConfig
 def test_compare_table_columns_and_files(tmp_path):
     cfg = ExperimentConfig(scene="small", chance_draws=3)
     result = compare_scene(cfg, ["gradient", "range_jump"])
-    assert [r["detector"] for r in result.rows] == ["gradient", "range_jump"]
+    # the null control always comes first: what the scans give away without detection
+    assert [r["detector"] for r in result.rows] == ["null", "gradient", "range_jump"]
+    assert result.rows[0]["gain_all"] == 0 and result.rows[0]["gain_at_least_two"] == 0
     for row in result.rows:
         assert set(row) == set(COLUMNS)
         assert row["features_per_scan"] > 0 and row["ms_per_scan"] > 0
@@ -20,7 +22,7 @@ def test_compare_table_columns_and_files(tmp_path):
     text = md.read_text()
     assert "| gradient |" in text and "| range_jump |" in text
     rows = list(csv.DictReader(path_csv.open()))
-    assert [r["detector"] for r in rows] == ["gradient", "range_jump"]
+    assert [r["detector"] for r in rows] == ["null", "gradient", "range_jump"]
     assert png.stat().st_size > 5000
 
 
@@ -34,7 +36,7 @@ def test_compare_rows_equal_the_single_runs():
     from experiments.repeatability import run_repeatability
 
     cfg = ExperimentConfig(scene="small", chance_draws=3)
-    row = compare_scene(cfg, ["planar"]).rows[0]
+    row = compare_scene(cfg, ["planar"]).rows[1]
     m = run_repeatability(cfg.replace(detector={"name": "planar"})).metrics()
     assert row["repeated_all"] == m["repeated_all"]
     assert row["chance_all"] == m["chance_repeated_all"]
@@ -65,7 +67,7 @@ def test_cli_compare_on_a_scene_and_a_log(tmp_path, capsys):
     out, err = capsys.readouterr()
     assert code == 0, err
     rows = list(csv.DictReader((tmp_path / "b" / "latest" / "compare.csv").open()))
-    assert [r["detector"] for r in rows] == ["gradient", "planar"]
+    assert [r["detector"] for r in rows] == ["null", "gradient", "planar"]
     assert rows[0]["precision"] == ""  # no truth on real data
     code = cli.main(["compare", "--scene", "small", "--detectors", "gradient,nope", "--quiet",
                      "--out", str(tmp_path / "c")])

@@ -18,6 +18,7 @@ from experiments import cli
 from experiments.config import DetectorConfig, ExperimentConfig
 from experiments.real import (COUNT_KEYS, EVENT_COLUMNS, LogRunConfig, ReadOptions, choose_windows, detect_log,
                               load_log_config, run_log_repeatability, summary, write_log_repeatability)
+from experiments.scoring import score_metrics
 from tests.helpers import ray_polygon
 
 FR079 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "fr079" / "fr079.log"
@@ -96,7 +97,7 @@ def test_run_uses_the_windows_of_the_trajectory(small_run):
     m = small_run.metrics()
     assert m["windows"] == [[0, 4, 8, 12, 16], [20, 24, 28, 32, 36]] and m["n_windows"] == 2
     assert m["chain_scans"] == 11 and not m["stopped_early"]
-    assert [s.travel for s in small_run.windows[1].scans] == pytest.approx([5.0, 6.0, 7.0, 8.0, 9.0])
+    assert [small_run.travel[s.scan_id] for s in small_run.windows[1].scans] == pytest.approx([5.0, 6.0, 7.0, 8.0, 9.0])
     overlapping = run_log_repeatability(small_run.config.log, ExperimentConfig(chance_draws=2), stride=2,
                                         variants=False)
     assert overlapping.metrics()["windows"] == [[0, 4, 8, 12, 16], [8, 12, 16, 20, 24], [16, 20, 24, 28, 32],
@@ -115,13 +116,15 @@ def test_metrics_keys_are_the_simulated_ones_plus_spread(small_run):
 
     sim = run_repeatability(ExperimentConfig(scene="small", chance_draws=2)).metrics()
     real = small_run.metrics()
-    sim_only = {"scene", "poses", "truth", "repeated_groups_at_true_discontinuities", "noise"}
-    extra = {"source", "format", "windows_config", "n_windows", "windows", "chain_scans", "stopped_early",
-             "features_per_scan", "spread", "variance_model", "read"}
+    sim_only = {"scene", "poses", "truth", "repeated_groups_at_true_discontinuities"}
+    extra = {"source", "format", "windows_config", "windows", "chain_scans", "stopped_early",
+             "features_per_scan", "spread", "read"}
     assert set(real) == (set(sim) - sim_only) | extra
     assert [set(r) for r in real["by_radius"]] == [set(sim["by_radius"][0]) | {"spread"}] * 4
     assert set(real["variants"]) == set(sim["variants"])
-    assert set(real["variants"]["far_side"]["by_radius"][0]) == set(real["by_radius"][0])
+    # variants carry the plain counts and chance; the gain over free edges is the default's
+    variant_row = set(real["variants"]["far_side"]["by_radius"][0])
+    assert variant_row < set(real["by_radius"][0]) and not any("gain" in k for k in variant_row)
     assert set(real["spread"]) == set(COUNT_KEYS)
     assert set(real["spread"]["repeated_all"]) == {"mean", "std", "min", "max", "n"}
     json.dumps(real, allow_nan=False)
@@ -129,14 +132,14 @@ def test_metrics_keys_are_the_simulated_ones_plus_spread(small_run):
 
 def test_metrics_are_means_over_windows(small_run):
     m = small_run.metrics()
-    per = [w.variants["default"].counts(1.0) for w in small_run.windows]
+    per = [score_metrics([w], 1.0) for w in small_run.windows]
     assert m["repeated_all"] == pytest.approx(np.mean([c["repeated_all"] for c in per]))
     assert m["chance_repeated_all"] == pytest.approx(np.mean([c["chance_repeated_all"] for c in per]))
     for row, radius in zip(m["by_radius"], small_run.experiment.radii):
         # the ratio of the means; per-window ratios only where that window's chance level is > 0
         chance = row["chance_repeated_all"]
         assert row["ratio_all"] == (None if chance == 0 else pytest.approx(row["repeated_all"] / chance))
-        defined = [c for c in (w.variants["default"].counts(radius) for w in small_run.windows)
+        defined = [c for c in (score_metrics([w], radius) for w in small_run.windows)
                    if c["chance_repeated_all"] > 0]
         assert row["spread"]["ratio_all"]["n"] == len(defined)
     s = m["spread"]["repeated_all"]
@@ -146,7 +149,8 @@ def test_metrics_are_means_over_windows(small_run):
     # the room's corners and the pillar are seen again from every scan of a window
     assert m["repeated_all"] > m["chance_repeated_all"]
     assert m["read"]["scans"] == 44 and m["read"]["no_return"] > 0
-    assert m["variance_model"] == gio.DEFAULT_VARIANCE.to_dict()
+    assert m["noise"]["source"] == "estimated from the log"
+    assert m["noise"]["model"] == gio.VarianceModel.constant(m["noise"]["sigma_estimated"]).to_dict()
     assert sum(m["features_per_pose"]) > 0
     assert "all 5 scans" in summary(m)
 
@@ -180,7 +184,7 @@ def test_lenient_counting_is_surfaced(tmp_path, log_path, capsys):
 # -- detect_log ----------------------------------------------------------------------
 
 def test_detect_log_events_table(log_path):
-    det = detect_log(log_path, DetectorConfig(), ReadOptions(variance="0.02"), max_scans=3)
+    det = detect_log(log_path, DetectorConfig(), ReadOptions(range_sigma="0.02"), max_scans=3)
     assert det.scans == det.posed_scans == 3 and set(det.events) == set(EVENT_COLUMNS)
     scans = gio.read_scans(log_path, variance=gio.VarianceModel.constant(0.02)).scans[:3]
     for k, scan in enumerate(scans):
@@ -193,20 +197,20 @@ def test_detect_log_events_table(log_path):
                                    scan.points()[near])
     assert {"gap", "gradient"} <= set(det.events["kind"].tolist())  # the open side: sky to the left
     m = det.metrics()
-    assert m["variance_model"]["sigma0_m"] == 0.02 and m["events"] == len(det) and m["read"]["scans"] == 3
+    assert m["noise"]["model"]["sigma0_m"] == 0.02 and m["noise"]["source"] == "given" and m["events"] == len(det) and m["read"]["scans"] == 3
 
 
 # -- CLI ----------------------------------------------------------------------------
 
 def test_cli_detect_log(log_path, tmp_path, capsys):
     code, out, err = _run_cli(["detect", str(log_path), "--out", str(tmp_path), "--quiet",
-                               "--variance", "0.01+0.001r"], capsys)
+                               "--range-sigma", "0.01+0.001r"], capsys)
     assert code == 0, err
     run = tmp_path / "latest"
     header = (run / "events.csv").read_text().splitlines()[0]
     assert header == ",".join(EVENT_COLUMNS)
     m = json.loads((run / "metrics.json").read_text())
-    assert m["scans"] == 44 and m["variance_model"]["kind"] == "linear" and m["read"]["skipped"] == 0
+    assert m["scans"] == 44 and m["noise"]["model"]["kind"] == "linear" and m["read"]["skipped"] == 0
     assert "44 scans (44 with poses)" in out and "sigma = 0.01 m + 0.001 * r" in out
     # log-only options on a .npz scan are refused in one line
     code, _, err = _run_cli(["detect", str(tmp_path / "scan.npz"), "--lenient"], capsys)
@@ -243,7 +247,7 @@ def test_cli_log_option_errors(log_path, tmp_path, capsys, monkeypatch):
     code, _, err = _run_cli(["repeatability", "--log", str(log_path), "--spacing", "9", "--quiet",
                              "--out", str(tmp_path)], capsys)
     assert code == 2 and "no window" in err and err.count("\n") == 1
-    code, _, err = _run_cli(["detect", str(log_path), "--variance", "abc", "--out", str(tmp_path)], capsys)
+    code, _, err = _run_cli(["detect", str(log_path), "--range-sigma", "abc", "--out", str(tmp_path)], capsys)
     assert code == 2 and "bad variance model" in err
 
     import gradedge.io.rosbag as rb

@@ -1,0 +1,102 @@
+"""Windows of scans along a real trajectory: the poses of one repeatability window.
+
+How windows are chosen
+----------------------
+Greedy along the path, then cut into consecutive blocks (:func:`choose_windows`):
+
+1. *Travel* is the path length of the robot poses (``Scan.pose`` x, y: VERTEX2 when
+   the log has them), summed over consecutive scans of the log — all of them, not
+   only the chosen ones.
+2. The *chain*: the first scan with a pose is chosen; after it, each scan whose travel
+   since the last chosen scan is at least ``spacing`` (default 1 m; 1e-9 m
+   tolerance for rounding) is chosen too.  Consecutive chain scans are therefore at
+   least ``spacing`` of travel apart (and usually less than ``spacing`` plus one
+   scan-to-scan step: fr079's median step is 0.31 m).
+3. Window ``w`` is the chain scans ``w·stride … w·stride + window − 1``.  The default
+   ``stride = window`` gives non-overlapping windows, each starting ``spacing`` of
+   travel after the previous one ended; ``stride < window`` gives overlapping ones
+   (``stride = 1``: a sliding window).  A trailing part shorter than ``window`` is
+   dropped.  ``max_windows`` stops reading once that many windows are full.
+
+Travel, not straight-line distance: a robot that turns on the spot travels nothing
+and contributes no new window scan; one that drives back and forth does.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+import gradedge as ge
+from experiments.real.config import WindowConfig
+
+__all__ = ["TRAVEL_TOLERANCE", "Chain", "choose_windows", "scan_index"]
+
+#: Travel shortfall tolerated when comparing with ``spacing`` (m): sums of steps round.
+TRAVEL_TOLERANCE = 1e-9
+
+
+class Chain:
+    """Streaming form of steps 1–2 of the window rule: offer scans in log order."""
+
+    def __init__(self, spacing: float):
+        self.spacing = spacing
+        self.travel = 0.0  # path length from the first posed scan (m)
+        self._last_xy = None
+        self._chosen_at = None  # travel of the last chosen scan
+
+    def offer(self, xy) -> bool:
+        """Add the next scan's robot position (m); True when it joins the chain."""
+        x, y = float(xy[0]), float(xy[1])
+        if self._last_xy is not None:
+            self.travel += math.hypot(x - self._last_xy[0], y - self._last_xy[1])
+        self._last_xy = (x, y)
+        if self._chosen_at is None or self.travel - self._chosen_at >= self.spacing - TRAVEL_TOLERANCE:
+            self._chosen_at = self.travel
+            return True
+        return False
+
+
+def choose_windows(positions, spacing: float = 1.0, window: int = 5, stride: int | None = None,
+                   max_windows: int | None = None) -> list[tuple[int, ...]]:
+    """Windows of scans along a trajectory (the rule of the module docstring).
+
+    Parameters
+    ----------
+    positions : (n, 2) float
+        Robot positions (m) of the log's scans in order.
+    spacing : float
+        Least travel between consecutive scans of a window (m), >= 0.
+    window : int
+        Scans per window, >= 2.
+    stride : int, optional
+        Chain scans between the starts of consecutive windows; default ``window``
+        (non-overlapping).
+    max_windows : int, optional
+
+    Returns
+    -------
+    list of tuple of int
+        Each window as indices into ``positions``, increasing.
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 2:
+        raise ValueError(f"positions must have shape (n, 2), got {pos.shape}")
+    if not np.all(np.isfinite(pos)):
+        raise ValueError("positions must be finite (m)")
+    cfg = WindowConfig(spacing, window, stride, max_windows)
+    chain_rule = Chain(cfg.spacing)
+    chain = [i for i, p in enumerate(pos) if chain_rule.offer(p)]
+    out = []
+    start = 0
+    while start + cfg.window <= len(chain) and (cfg.max_windows is None or len(out) < cfg.max_windows):
+        out.append(tuple(chain[start:start + cfg.window]))
+        start += cfg.stride
+    return out
+
+
+def scan_index(scan: ge.Scan, fallback: int) -> int:
+    return int(scan.meta.get("index", fallback))
+
+

@@ -1,0 +1,120 @@
+"""Control detectors: the harness's own sanity checks for any score.
+
+A score measures a detector only if a detector that detects nothing gets no credit
+from it and one that fires at random gets what chance gives.  Two detectors behind
+the common interface of :class:`~gradedge.detector.StreamDetector` make those
+controls runnable wherever a detector is (``gradedge.DETECTORS``, configs, the CLI):
+
+``null`` (:class:`NullDetector`)
+    Never fires.  It reports only what the stream itself says: the ``gap`` and
+    ``resume`` events at invalid samples (REP 117), which every stream detector
+    reports the same way.  The features an evaluation places from these events
+    (edges against open sky) are *free*: they come without any detection.
+``random`` (:class:`RandomDetector`)
+    Fires at each valid sample with probability ``rate``, independently, from a
+    seeded generator; plus the same ``gap``/``resume`` events.
+
+Both are on-line, chunk-invariant and never raise on bad samples, like every
+detector here.  Their traces are empty (``phase`` 0, NaN elsewhere).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gradedge.detector import NO_GATE, StreamDetector
+
+__all__ = ["NullDetector", "RandomDetector"]
+
+
+class NullDetector(StreamDetector):
+    """A detector that never fires: only the stream's own ``gap``/``resume`` events.
+
+    Parameters
+    ----------
+    angle_increment : float
+        γ (rad), in (0, π/6), checked as for every detector.
+    gate : None
+        Unused (accepted so that configs and the CLI treat it like any detector).
+    range_min, range_max : float
+        Sensor limits (m): samples outside are invalid and give ``gap``/``resume``.
+    """
+
+    name = "null"
+
+    def __init__(self, angle_increment, gate=None, range_min=0.0, range_max=math.inf):
+        super().__init__(angle_increment, 1.0 if gate is None else gate, range_min, range_max)
+        self.gate = gate
+
+    def _reset_track(self):
+        pass
+
+    def _track(self, k, z, var):
+        return None, NO_GATE
+
+
+class RandomDetector(StreamDetector):
+    """Fires at uniformly random valid samples, at ``rate`` per valid sample.
+
+    Parameters
+    ----------
+    angle_increment : float
+        γ (rad), in (0, π/6).
+    gate : None
+        Unused.
+    range_min, range_max : float
+        Sensor limits (m).
+    rate : float
+        Probability in [0, 1] that a valid sample is a feature.  Default 0.02
+        (about the gradient detector's density on the shipped scenes: 30 features
+        in ~1440 samples).
+    seed : int or sequence of int
+        Seeds ``numpy.random.default_rng``; :meth:`reset` restarts the same
+        sequence, so a scan run twice gives the same features.  The evaluation
+        harness seeds it from the run's seed and the scan's index.
+
+    One uniform draw is taken per *valid* sample, in stream order, so any chunking
+    of a stream gives the same events.  A feature is an event of kind
+    ``"gradient"`` with ``D = None`` (it has no test statistic); both of its sides
+    are the sample itself.
+    """
+
+    name = "random"
+
+    def __init__(self, angle_increment, gate=None, range_min=0.0, range_max=math.inf, rate=0.02, seed=0):
+        try:
+            rate_f = float(rate)
+        except (TypeError, ValueError):
+            raise ValueError(f"rate must be a number in [0, 1], got {rate!r}") from None
+        if isinstance(rate, bool) or not 0.0 <= rate_f <= 1.0:
+            raise ValueError(f"rate must be a number in [0, 1], got {rate!r}")
+        try:
+            np.random.SeedSequence(seed)
+        except (TypeError, ValueError):
+            raise ValueError(f"seed must be a non-negative integer or a sequence of them, got {seed!r}") from None
+        self.rate = rate_f
+        self.seed = seed
+        super().__init__(angle_increment, 1.0 if gate is None else gate, range_min, range_max)
+        self.gate = gate
+
+    def config(self) -> dict:
+        return {**super().config(), "rate": self.rate, "seed": self.seed}
+
+    def reset(self) -> None:
+        self._rng = np.random.default_rng(self.seed)
+        super().reset()
+
+    def _reset_track(self):
+        pass
+
+    def _track(self, k, z, var):
+        if self._rng.random() < self.rate:
+            return self._feature(k, z, None), NO_GATE
+        return None, NO_GATE
+
+    def _feature(self, k, z, D):
+        from gradedge.events import Event
+
+        return Event(k, "gradient", D, self.gate, z, k, z, k, z)
