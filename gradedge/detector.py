@@ -215,20 +215,19 @@ class GradientEdgeDetector(StreamDetector):
           hypothesis whose bound is nearer to z is updated and becomes x̂(k+1|k+1) for
           both bounds.
 
-        Why the default differs from the notes: choosing the hypothesis with z itself
-        biases the update (its residual is the smaller of two by construction) while
-        P shrinks as if no choice had been made, so the filter grows overconfident
-        along a track.  Measured on 10⁵ samples of a plane at 10 m (0.25°,
-        ``benchmarks/detector.py``): with ``"nearer"`` the false-alarm rate at gate 9
-        is 0.45 / 0.89 / 1.05 % for 2 mm / 1 cm / 3 cm noise and the mean NIS of the
-        nearer bound 1.02 / 1.11 / 1.19, rising with track length; with ``"both"``
-        the rate is 0.21 / 0.19 / 0.15 % and the d⁻ filter's NIS 1.01 at every noise
-        level, while the corners of a noisy room are found as often (160, 158, 144
-        of 160 against 160, 159, 146) and, on ``paper_outdoor`` over five seeds,
-        the groups found from all five poses within 1 m are 17.8 against 17.2 at a
-        chance level of 1.3 against 2.1 and a precision of 0.62 against 0.57.  The
-        d⁺ filter (constant change of gradient) is the less linear model: its own
-        NIS reaches 3 at 1 cm noise, which widens its side of the gate.
+        Why the default differs from the notes (measured on a noisy plane by
+        ``benchmarks/detector.py``, which prints the figures): with ``"nearer"`` the
+        false-alarm rate at gate 9 is well above the Gaussian tail, the excess lying
+        in the first hundred or few hundred samples of a track, while the state is
+        still settling, and fading to near the Gaussian rate later, so it is not an
+        overconfidence that grows along a track; the NIS of both bounds is above 1.  With ``"both"`` the d⁻ filter is consistent (NIS distributed as
+        χ²₁) at every noise level and the false-alarm rate stays at or below the
+        Gaussian tail at every track position.  Its gate is not wider: median widths
+        are about the same for both rules, also at the samples where only
+        ``"nearer"`` raises an alarm.  The d⁺ filter (constant change of gradient) is
+        the less linear model; its NIS has a heavy tail (mean above 1 from 1 cm noise,
+        median near χ²₁'s), which widens its side of the gate.  Corners of a noisy
+        room are found about equally often by both rules.
 
     Use :meth:`update` per sample or :meth:`feed` per chunk; any chunking of a stream
     gives the same events.  See the module docstring for the cycle.
