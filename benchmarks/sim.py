@@ -73,7 +73,7 @@ def main() -> None:
         c = ladar.config
         n_rays = c.n_samples * c.sub_rays
         # the whole sweep, as one would cast it without the harness (sample-major) ...
-        origin = np.array([pose[0], pose[1], c.sensor_height])
+        origin = np.array([pose[0], pose[1], c.height_for(scene)])
         dirs = ladar.directions(pose[2]).reshape(-1, 3)
         sweep_from = np.ascontiguousarray(np.broadcast_to(origin, dirs.shape))
         sweep_to = np.ascontiguousarray(sweep_from + dirs * c.range_max)
@@ -119,7 +119,7 @@ def main() -> None:
     with sim.World(scene) as fresh:
         for q in scene.poses:
             t = time.perf_counter()
-            fresh.inside((q[0], q[1], sim.LadarConfig().sensor_height))
+            fresh.inside((q[0], q[1], sim.LadarConfig().height_for(scene)))
             inside.append(time.perf_counter() - t)
     print("world.inside, once per pose (then cached): "
           + ", ".join(f"{v * 1e3:.2f}" for v in inside) + " ms at the scene's poses")

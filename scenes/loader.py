@@ -69,23 +69,27 @@ def scene_path(name_or_path: str | Path) -> Path:
     return p
 
 
-def load(name_or_path: str | Path) -> Scene:
-    """Load a shipped scene by name (``scenes.available()``) or a TOML file by path."""
+def load(name_or_path: str | Path, scan_height: float | None = None) -> Scene:
+    """Load a shipped scene by name (``scenes.available()``) or a TOML file by path.
+
+    ``scan_height`` (m, > 0) replaces the file's ``[scene] scan_height`` (see
+    :func:`from_dict`).
+    """
     p = scene_path(name_or_path)
     try:
         data = tomllib.loads(p.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"invalid TOML: {exc}", file=str(p)) from None
-    return from_dict(data, source=str(p))
+    return from_dict(data, source=str(p), scan_height=scan_height)
 
 
-def loads(text: str, source: str = "<string>") -> Scene:
-    """Load a scene from TOML text."""
+def loads(text: str, source: str = "<string>", scan_height: float | None = None) -> Scene:
+    """Load a scene from TOML text (``scan_height`` as in :func:`from_dict`)."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"invalid TOML: {exc}", file=source) from None
-    return from_dict(data, source=source)
+    return from_dict(data, source=source, scan_height=scan_height)
 
 
 # --------------------------------------------------------------------------- checking
@@ -239,8 +243,20 @@ def _to_world(xy: np.ndarray, pose) -> np.ndarray:
     return np.column_stack((pose[0] + c * xy[:, 0] - s * xy[:, 1], pose[1] + s * xy[:, 0] + c * xy[:, 1]))
 
 
-def from_dict(data: dict, source: str = "<dict>") -> Scene:
-    """Build a scene from a dict with the structure of a scene file."""
+def from_dict(data: dict, source: str = "<dict>", scan_height: float | None = None) -> Scene:
+    """Build a scene from a dict with the structure of a scene file.
+
+    ``scan_height`` (m, > 0), if given, replaces ``[scene] scan_height``: the truth
+    (``scene.truth``) and the meshes that depend on it (a rock face's rows straddle
+    that height) are built for it, and a ladar with ``sensor_height=None`` scans
+    there.  Use it to get the truth of a sensor at another height.
+    """
+    if scan_height is not None:
+        if not isinstance(data, dict) or not isinstance(data.get("scene"), dict):
+            raise SceneError("missing table", file=source, table="[scene]")
+        if not _is_number(scan_height) or not math.isfinite(scan_height) or scan_height <= 0.0:
+            raise ValueError(f"scan_height must be a finite number > 0 (m) or None, got {scan_height!r}")
+        data = {**data, "scene": {**data["scene"], "scan_height": float(scan_height)}}
     spec = _validate(data, source)
     ctx = BuildContext(max_edge=spec["max_edge"], scan_height=spec["scan_height"])
     objects, truth_rows = [], []

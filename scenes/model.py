@@ -100,8 +100,10 @@ class Scene:
     source : str
         File it was loaded from ("<dict>" if built from a dict).
     scan_height : float
-        Height (m) of the horizontal plane ``truth`` is given in; the ladar's
-        default ``sensor_height`` (0.5 m) equals the shipped scenes' value.
+        Height (m) of the horizontal plane ``truth`` is given in.  It is also the
+        height a simulated ladar scans at unless its ``sensor_height`` is set
+        (``sim.LadarConfig.sensor_height=None``, the default): the scan, its
+        truth and truth visibility then all use this one value.
     max_edge : float
         Tessellation size (m): no triangle edge is longer.
     objects : tuple of SceneObject

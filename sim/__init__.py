@@ -13,7 +13,7 @@ Layering: ``sim`` imports ``gradedge`` (for :class:`gradedge.Scan`) and
 
 from sim.ladar import SPEED_OF_LIGHT, Ladar, LadarConfig, PoseError
 from sim.noise import NOISE_PRESETS, AmcwNoise, GaussianNoise, IdealNoise, NoiseModel, make_noise
-from sim.truth import ScanTruth, scan_truth
+from sim.truth import ScanTruth, scan_sensor_height, scan_truth
 from sim.world import MAX_BATCH, MAX_MESH_INDICES, MAX_MESH_VERTICES, RayHits, World, cast_raw
 
 __all__ = [
@@ -34,5 +34,6 @@ __all__ = [
     "World",
     "cast_raw",
     "make_noise",
+    "scan_sensor_height",
     "scan_truth",
 ]

@@ -5,7 +5,9 @@ One sweep (:meth:`Ladar.scan`)
 1. Sample ``i`` looks along bearing ``β_i = angle_min + i γ`` relative to the
    vehicle heading (counter-clockwise, 0 = heading), tilted up by the elevation
    α: direction ``(cos α cos(h + β), cos α sin(h + β), sin α)``, from the sensor at
-   ``(x, y, sensor_height)``.
+   ``(x, y, h)``, h the resolved sensor height (:meth:`LadarConfig.height_for`:
+   ``sensor_height``, or the scene's ``scan_height`` when that is None, the
+   default).
 2. The beam's footprint is sampled by ``sub_rays`` rays spread evenly across the
    full divergence angle *in the scan plane* (offsets ``δ_j`` in
    ``[-div/2, div/2]``, the middle one on the beam axis; a top-hat beam).
@@ -91,9 +93,14 @@ class LadarConfig:
         Bearing of sample 0 relative to the heading, in [-2π, 2π]; None → -fov/2.
     elevation : float
         α, tilt of the scan plane, in (-π/2, π/2); default 0 (horizontal).
-    sensor_height : float
-        Height of the sensor above z = 0 (m); default 0.5, the shipped scenes'
-        ``scan_height``.
+    sensor_height : float or None
+        Height of the sensor above z = 0 (m).  None (default): the scanned
+        scene's ``scan_height``, the height its truth (``scene.truth``) is given
+        at, resolved per scan by :meth:`height_for` and recorded in
+        ``scan.meta["sensor_height"]``.  Kept None rather than resolved so that one
+        config serves scenes of different heights; a number fixes the height (a
+        raised sensor), and then truth at that height needs the scene loaded with
+        ``scan_height`` equal to it (``scenes.load(name, scan_height=h)``).
     range_min, range_max : float
         Limits (m), default 0.5 and 60.
     noise : NoiseModel or str or dict
@@ -113,7 +120,7 @@ class LadarConfig:
     fov: float = 2.0 * math.pi
     angle_min: float | None = None
     elevation: float = 0.0
-    sensor_height: float = 0.5
+    sensor_height: float | None = None
     range_min: float = 0.5
     range_max: float = 60.0
     noise: NoiseModel | str | dict = "amcw"
@@ -130,7 +137,12 @@ class LadarConfig:
         s("angle_min", -self.fov / 2.0 if self.angle_min is None
           else _num("angle_min", self.angle_min, lo=-2.0 * math.pi, hi=2.0 * math.pi))
         s("elevation", _num("elevation", self.elevation, lo=-math.pi / 2, lo_open=True, hi=math.pi / 2, hi_open=True))
-        s("sensor_height", _num("sensor_height", self.sensor_height))
+        if self.sensor_height is not None:
+            try:
+                s("sensor_height", _num("sensor_height", self.sensor_height))
+            except ValueError:
+                raise ValueError(f"sensor_height must be a finite number (m) or None (the scene's scan_height), "
+                                 f"got {self.sensor_height!r}") from None
         s("range_min", _num("range_min", self.range_min, lo=0.0))
         s("range_max", _num("range_max", self.range_max, lo=self.range_min, lo_open=True))
         try:
@@ -160,6 +172,13 @@ class LadarConfig:
             return int(math.floor(2.0 * math.pi / self.angle_increment + 1e-9))
         return int(math.floor(self.fov / self.angle_increment + 1e-9)) + 1
 
+    def height_for(self, scene) -> float:
+        """The sensor height (m) a scan of ``scene`` is taken at: ``sensor_height``,
+        or ``scene.scan_height`` when that is None."""
+        if self.sensor_height is not None:
+            return self.sensor_height
+        return float(scene.scan_height)
+
     def sub_ray_offsets(self) -> np.ndarray:
         """(sub_rays,) float: bearing offsets (rad) of the sub-rays; the middle one is 0."""
         m = self.sub_rays
@@ -188,9 +207,15 @@ class LadarConfig:
         return cls(**kw)
 
     def to_dict(self) -> dict:
-        """Resolved configuration (radians; noise as a dict) that ``from_dict`` reads back."""
+        """Resolved configuration (radians; noise as a dict) that ``from_dict`` reads back.
+
+        ``sensor_height`` is left out when None ("the scene's scan_height"): TOML has
+        no null, and ``from_dict`` restores the None from its absence.
+        """
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         d["noise"] = self.noise.to_dict()
+        if d["sensor_height"] is None:
+            del d["sensor_height"]
         return d
 
 
@@ -352,7 +377,7 @@ class Ladar:
         and the kept samples ((k,) int, sorted; None: all n)."""
         x, y, heading = self._pose(pose)
         samples, _, _, _, dirs = self._plan(world, x, y, heading)
-        return np.array([x, y, self.config.sensor_height]), dirs, samples
+        return np.array([x, y, self.config.height_for(world.scene)]), dirs, samples
 
     @staticmethod
     def _pose(pose) -> tuple[float, float, float]:
@@ -366,14 +391,17 @@ class Ladar:
 
         ``rng`` is the only source of randomness (may be None for the ideal noise
         model).  Raises :class:`PoseError` if the sensor is inside an object.
+        The sensor height is :meth:`LadarConfig.height_for` the world's scene; it is
+        the scan's ``origin[2]`` and ``meta["sensor_height"]``.
         """
         c = self.config
         x, y, heading = self._pose(pose)
-        origin = np.array([x, y, c.sensor_height])
+        height = c.height_for(world.scene)
+        origin = np.array([x, y, height])
         inside = world.inside(origin)
         if inside >= 0:
             o = world.scene.objects[inside]
-            raise PoseError(f"pose ({x:g}, {y:g}) at sensor height {c.sensor_height:g} m is inside object "
+            raise PoseError(f"pose ({x:g}, {y:g}) at sensor height {height:g} m is inside object "
                             f"{o.name!r} ({o.kind}) of scene {world.scene.name!r}")
         n, m = c.n_samples, c.sub_rays
         # Only samples that may meet the scene are cast and modelled; the rest are misses.
@@ -442,6 +470,7 @@ class Ladar:
             "object_names": [o.name for o in world.scene.objects],
             "object_labels": world.scene.labels,
             "full_sweep": c.full_sweep,
+            "sensor_height": height,  # resolved: the height truth and visibility must use
         }
         return Scan(
             ranges=measured,

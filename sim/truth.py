@@ -27,10 +27,14 @@ opening, building and car corners, posts) of the same object, within
 surface and view-independent, except on trees and posts, whose facets only
 approximate a smooth surface.
 
-``scene.truth`` is given in the plane z = ``scene.scan_height``; the ladar's
-default ``sensor_height`` matches it.  For a tilted scan (elevation ≠ 0) the
-matching is only as good as the objects are vertical (walls, enclosure, blocks,
-trunks are; the rock face is not).
+``scene.truth`` is given in the plane z = ``scene.scan_height``, the height the
+ladar scans at by default (``LadarConfig.sensor_height=None``).  A scan taken at
+another height (``scan.meta["sensor_height"]``, else ``scan.origin[2]``) is
+refused: its truth needs the scene built at that height
+(``scenes.load(name, scan_height=h)``), so that the scan, its truth and
+:func:`sim.truth_visibility` use one height.  For a tilted scan (elevation ≠ 0)
+the matching is only as good as the objects are vertical (walls, enclosure,
+blocks, trunks are; the rock face is not).
 """
 
 from __future__ import annotations
@@ -43,7 +47,19 @@ import numpy as np
 from gradedge import Scan
 from scenes import Scene
 
-__all__ = ["ScanTruth", "scan_truth"]
+__all__ = ["ScanTruth", "scan_truth", "scan_sensor_height"]
+
+# Sensor and truth heights agree when closer than this (m): rounding only.
+_HEIGHT_TOL = 1e-9
+
+
+def scan_sensor_height(scan: Scan) -> float | None:
+    """The sensor height (m) a scan was taken at: ``meta["sensor_height"]`` (recorded
+    by :meth:`sim.Ladar.scan`), else ``origin[2]``; None if neither is known."""
+    h = scan.meta.get("sensor_height") if scan.meta else None
+    if h is None and scan.origin is not None and len(scan.origin) == 3:
+        h = scan.origin[2]
+    return None if h is None else float(h)
 
 
 @dataclass(frozen=True, eq=False)
@@ -106,10 +122,15 @@ def scan_truth(scan: Scan, scene: Scene, crease_deg: float = 30.0, jump_ratio: f
     """Classify the true discontinuities of ``scan`` (see module docstring).
 
     ``scan`` must carry simulator truth (``true_range``, ``object_id``,
-    ``hit_normal``) and come from ``scene``.
+    ``hit_normal``) and come from ``scene``, at its ``scan_height``.
     """
     if scan.true_range is None or scan.object_id is None or scan.hit_normal is None:
         raise ValueError("scan_truth needs a simulated scan with true_range, object_id and hit_normal")
+    height = scan_sensor_height(scan)
+    if height is not None and abs(height - scene.scan_height) > _HEIGHT_TOL:
+        raise ValueError(f"scan: taken at sensor height {height:g} m, but scene {scene.name!r} has its truth at "
+                         f"scan_height {scene.scan_height:g} m; load the scene with scan_height={height:g} "
+                         f"(scenes.load(..., scan_height=...)) or scan with sensor_height=None")
     if not (crease_deg > 0.0 and jump_ratio > 0.0):
         raise ValueError(f"crease_deg and jump_ratio must be > 0, got {crease_deg!r}, {jump_ratio!r}")
     n = len(scan)

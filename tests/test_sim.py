@@ -424,7 +424,7 @@ def test_rays_are_the_ones_scan_casts(paper, monkeypatch):
     assert np.array_equal(o, origin) and np.array_equal(d, dirs)
     m = ladar.config.sub_rays
     assert kept is not None and 0 < len(kept) < ladar.config.n_samples and np.all(np.diff(kept) > 0)
-    assert np.array_equal(origin, [pose[0], pose[1], ladar.config.sensor_height])
+    assert np.array_equal(origin, [pose[0], pose[1], scene.scan_height])  # sensor_height None: the scene's
     full = ladar.directions(pose[2])  # (n, m, 3): sample-major, as cast
     assert np.allclose(dirs, full[kept].reshape(-1, 3), rtol=0.0, atol=1e-15)
     outside = np.setdiff1d(np.arange(ladar.config.n_samples), kept)
