@@ -6,6 +6,7 @@
 >>> with sim.World(scene) as world:                     # doctest: +SKIP
 ...     scan = ladar.scan(world, scene.poses[0], np.random.default_rng(0))
 ...     truth = sim.scan_truth(scan, scene)
+...     seen = sim.scene_truth_visibility(scene, world)   # (truth points, poses) bool
 
 Layering: ``sim`` imports ``gradedge`` (for :class:`gradedge.Scan`) and
 ``scenes``; neither imports ``sim``.
@@ -14,6 +15,7 @@ Layering: ``sim`` imports ``gradedge`` (for :class:`gradedge.Scan`) and
 from sim.ladar import SPEED_OF_LIGHT, Ladar, LadarConfig, PoseError
 from sim.noise import NOISE_PRESETS, AmcwNoise, GaussianNoise, IdealNoise, NoiseModel, make_noise
 from sim.truth import ScanTruth, scan_sensor_height, scan_truth
+from sim.visibility import scene_truth_visibility, truth_visibility
 from sim.world import MAX_BATCH, MAX_MESH_INDICES, MAX_MESH_VERTICES, RayHits, World, cast_raw
 
 __all__ = [
@@ -36,4 +38,6 @@ __all__ = [
     "make_noise",
     "scan_sensor_height",
     "scan_truth",
+    "scene_truth_visibility",
+    "truth_visibility",
 ]

@@ -252,6 +252,35 @@ class World:
         normal[miss] = np.nan
         return RayHits(distance=dist, object_id=self._lut[uid], normal=normal)
 
+    def cast_segments(self, starts: np.ndarray, ends: np.ndarray) -> RayHits:
+        """First hit of each segment ``starts[i] -> ends[i]`` (one ``rayTestBatch``, chunked).
+
+        Parameters
+        ----------
+        starts, ends : (n, 3) float
+            Segment ends (m), world frame.  A hit beyond ``ends[i]`` is a miss.
+
+        Returns
+        -------
+        RayHits
+            ``distance`` from ``starts[i]`` (m, ``+inf`` for a miss), ``object_id``;
+            ``normal`` is None (:meth:`RayHits.normals_at` parses on demand).
+        """
+        if self.client < 0:
+            raise RuntimeError("world is closed")
+        starts = np.ascontiguousarray(starts, dtype=np.float64)
+        ends = np.ascontiguousarray(ends, dtype=np.float64)
+        if starts.ndim != 2 or starts.shape[1] != 3 or ends.shape != starts.shape:
+            raise ValueError(f"starts and ends must both be (n, 3), got {starts.shape}, {ends.shape}")
+        n = starts.shape[0]
+        if n == 0:
+            return RayHits(distance=np.empty(0), object_id=np.empty(0, dtype=np.int64), normal=None, raw=[])
+        res = cast_raw(self.client, starts, ends)
+        uid = np.fromiter(map(_uid_of, res), np.int64, n)
+        dist = np.fromiter(map(_frac_of, res), np.float64, n) * np.linalg.norm(ends - starts, axis=1)
+        dist[uid < 0] = math.inf
+        return RayHits(distance=dist, object_id=self._lut[uid], normal=None, raw=res)
+
     # ----------------------------------------------------------------- containment
     def inside(self, point) -> int:
         """Index of the object whose solid contains ``point`` (x, y, z), else -1.
