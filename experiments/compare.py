@@ -101,11 +101,11 @@ def compare_scene(config, detectors, progress=None) -> CompareResult:
 
     detectors = _with_control(detectors)
     scene = scenes.load(config.scene)
-    scans = simulate_scans(scene, config.ladar_config(), config.seed)
+    scans, visible = simulate_scans(scene, config.ladar_config(), config.seed, visibility=True)
     rows = []
     for name in detectors:
         cfg = config.replace(detector={"name": name})
-        result = run_repeatability(cfg, scene=scene, scans=scans)
+        result = run_repeatability(cfg, scene=scene, scans=scans, visible=visible)
         rows.append(_row(name, result.metrics(), 1000.0 * result.timings["detect_s"] / len(scans)))
         if progress is not None:
             progress(1)

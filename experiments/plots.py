@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plan_view", "repeat_view", "range_bearing", "save_repeatability_figures", "new_figure"]
+__all__ = ["plan_view", "repeat_view", "range_bearing", "truth_curve_view", "save_repeatability_figures",
+           "new_figure"]
 
 
 def new_figure(*args, **kwargs):
@@ -67,13 +68,18 @@ def repeat_view(ax, result, radius=None):
     if len(assoc.sizes):
         all_ = assoc.sizes == n
         two = (assoc.sizes >= 2) & ~all_
+        # Circles are the groups of 2 … n−1 poses only; "≥ 2 poses" in the tables
+        # counts the stars too, so the legend says both.
         ax.plot(*assoc.centres[two].T, "o", mfc="none", mec="tab:blue", ms=7,
-                label=f"found from ≥ 2 poses ({int(two.sum())})")
+                label=f"found from 2–{n - 1} poses ({int(two.sum())}; ≥ 2 in all: {assoc.sizes.size})")
         ax.plot(*assoc.centres[all_].T, "*", color="tab:red", ms=11,
                 label=f"found from all {n} poses ({int(all_.sum())})")
-    truth = result.scene.truth.points
+    truth = np.asarray(result.scene.truth.points)
+    visible = getattr(result, "visible", None)
     if len(truth):
-        ax.plot(*np.asarray(truth).T, "x", color="k", ms=5, label="true view-independent edges")
+        seen = visible.any(axis=1) if visible is not None else np.ones(len(truth), bool)
+        ax.plot(*truth[seen].T, "x", color="k", ms=5,
+                label=f"true view-independent edges seen from a pose ({int(seen.sum())} of {len(truth)})")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -100,6 +106,26 @@ def range_bearing(ax, scan, detection, features_index=None, window=None, limit=N
     ax.legend(loc="upper right", fontsize=7)
 
 
+def truth_curve_view(axes, truth: dict):
+    """Precision (left) and recall (right) against the crease angle of the truth, one
+    line per match tolerance, from ``metrics["truth"]["curve"]``; the headline crease
+    angle as a dotted line."""
+    curve = truth["curve"]
+    tols = sorted({c["tolerance_m"] for c in curve})
+    for ax, key in zip(axes, ("precision", "recall")):
+        for tol in tols:
+            pts = [(c["crease_deg"], c[key]) for c in curve if c["tolerance_m"] == tol and c[key] is not None]
+            if pts:
+                ax.plot(*np.array(pts).T, "o-", ms=3, lw=1, label=f"within {tol:g} m")
+        ax.axvline(truth["crease_deg"], ls=":", color="0.3", lw=1)
+        ax.set_xlabel("crease angle of the truth (deg)")
+        ax.set_ylabel(key)
+        ax.set_ylim(0, 1.02)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, loc="lower right")
+    axes[1].set_title(f"dotted: the headline crease angle, {truth['crease_deg']:g}°", fontsize=8)
+
+
 def save_repeatability_figures(result, run_dir: Path) -> list[Path]:
     run_dir = Path(run_dir)
     paths = []
@@ -118,6 +144,12 @@ def save_repeatability_figures(result, run_dir: Path) -> list[Path]:
     ax.set_title("Figs. 7–8 style: range vs bearing, pose 0")
     paths.append(run_dir / "fig7_range_bearing.png")
     fig.savefig(paths[-1], dpi=130, bbox_inches="tight")
+    if "curve" in result.truth:
+        fig, axes = new_figure(1, 2, figsize=(10, 4))
+        truth_curve_view(axes, result.truth)
+        fig.suptitle(f"{result.scene.name}: precision and recall against the truth's crease angle", fontsize=9)
+        paths.append(run_dir / "truth_curve.png")
+        fig.savefig(paths[-1], dpi=130, bbox_inches="tight")
     import matplotlib.pyplot as plt
 
     plt.close("all")

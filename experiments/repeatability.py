@@ -68,6 +68,8 @@ class RepeatabilityResult:
     truth: dict
     groups_real: dict
     timings: dict = field(default_factory=dict)
+    #: (t, P) bool: which of the scene's view-independent edges each pose sees
+    visible: np.ndarray | None = None
 
     def association(self, radius=None) -> Association:
         return self.window.associations[self.config.radius if radius is None else radius]
@@ -94,8 +96,13 @@ class RepeatabilityResult:
         }
 
 
-def simulate_scans(scene, ladar_config, seed: int, progress=None) -> list:
-    """One sweep per pose of ``scene``; pose ``i`` draws from ``default_rng([seed, i])``."""
+def simulate_scans(scene, ladar_config, seed: int, progress=None, visibility: bool = False):
+    """One sweep per pose of ``scene``; pose ``i`` draws from ``default_rng([seed, i])``.
+
+    With ``visibility`` also returns which of ``scene.truth``'s points each pose sees
+    (``(t, P)`` bool, :func:`sim.scene_truth_visibility`, in the same world), as
+    ``(scans, visible)``.
+    """
     import sim
 
     ladar = sim.Ladar(ladar_config)
@@ -105,32 +112,65 @@ def simulate_scans(scene, ladar_config, seed: int, progress=None) -> list:
             scans.append(ladar.scan(world, pose, np.random.default_rng([seed, i])))
             if progress is not None:
                 progress(1)
-    return scans
+        visible = sim.scene_truth_visibility(scene, world, ladar=ladar) if visibility else None
+    return (scans, visible) if visibility else scans
 
 
-def _truth_metrics(runs, cfg) -> dict:
-    """Precision/recall per pose summed over poses, with view and class splits.
+#: The grid of :func:`truth_curve`: crease angles (deg) and match tolerances (m).
+CREASE_GRID_DEG = (10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
+TOLERANCE_GRID_M = (0.1, 0.2, 0.3, 0.4, 0.5)
+
+
+def resolvable_crease_deg(scans, lo: float = CREASE_GRID_DEG[0], hi: float = 89.0) -> float:
+    """The smallest crease (deg) the scans resolve in one step of a 3σ gate.
+
+    A surface seen at range r with bearing step γ has samples Δs ≈ r γ apart (normal
+    incidence).  One sample past a crease that turns the surface by θ, the range
+    leaves the continued plane by about Δs tan θ.  Eq. 1 predicts a sample from the
+    two before it, r̂ = r₁ r₂ / (2 r₁ cos γ − r₂); to first order ∂r̂/∂r₂ = 2 and
+    ∂r̂/∂r₁ = −1 on a plane at normal incidence, so the prediction error of
+    independent samples of std σ has variance σ²(1 + 4 + 1) = 6σ².  A 3σ gate (the
+    paper's D > 9) sees the crease in one step when Δs tan θ > 3 √6 σ:
+
+        θ_min = arctan(3 √6 σ / (r γ))
+
+    evaluated at the median range and median σ of the valid samples of all scans,
+    rounded to the nearest degree and clipped to ``[lo, hi]``.  A smaller crease
+    can still be found after several samples, but no longer at its place: it is
+    not a discontinuity the sensor resolves at these ranges and noise.  It depends
+    on the scans only, never on the detector, so every detector of a comparison is
+    scored against the same truth.
+    """
+    r = np.concatenate([s.ranges[s.valid] for s in scans])
+    sigma = np.sqrt(np.concatenate([s.variances[s.valid] for s in scans]))
+    gamma = float(np.median([s.angle_increment for s in scans]))
+    if r.size == 0:
+        return hi
+    theta = np.degrees(np.arctan(3.0 * np.sqrt(6.0) * np.median(sigma) / (np.median(r) * gamma)))
+    return float(min(hi, max(lo, round(float(theta)))))
+
+
+def _truth_prf(runs, truths, tolerance, side) -> tuple[dict, list]:
+    """Precision/recall per pose summed over poses, with view and class splits; and
+    per run the (m,) labels of the true discontinuity each feature matched.
 
     A jump appears in the per-scan truth on both sides; only the side features are
     placed on is kept, so that one jump is one true discontinuity.
     """
     totals: dict = {}
+    labels_per_run = []
 
     def add(into, metrics):
         for key in ("n_features", "n_truth", "matched"):
             into[key] = into.get(key, 0) + int(metrics[key])
 
-    for run in runs:
-        t = run.truth
-        keep = (t.side != ("far" if cfg.features.side == "near" else "near"))
-        t = t.select(keep)
+    for run, t in zip(runs, truths):
+        t = t.select(t.side != ("far" if side == "near" else "near"))
         labels = np.where(t.view_dependent, "view_dependent", "view_independent")
-        match = match_to_truth(run.features.xy, t.point, cfg.truth_tolerance, truth_labels=labels,
-                               truth_classes=t.label)
+        match = match_to_truth(run.features.xy, t.point, tolerance, truth_labels=labels, truth_classes=t.label)
         m = match.metrics
         names = np.array([f"{v}:{c}:{k}" for v, c, k in zip(labels, t.label, t.kind)] + ["none"])
-        labels_f = names[np.where(match.feature_truth >= 0, match.feature_truth, len(t))]
-        run.scored.truth_labels = labels_f
+        labels_per_run.append(names[np.where(match.feature_truth >= 0, match.feature_truth, len(t))])
         add(totals.setdefault("all", {}), m)
         for split in ("by_label", "by_class"):
             for key, sub in m.get(split, {}).items():
@@ -139,20 +179,64 @@ def _truth_metrics(runs, cfg) -> dict:
     def with_ratios(c):
         return {**c, **prf(c["matched"], c["n_features"], c["n_truth"])}
 
-    out = {"tolerance_m": cfg.truth_tolerance,
-           **with_ratios(totals.get("all", {"n_features": 0, "n_truth": 0, "matched": 0}))}
+    out = {"tolerance_m": tolerance, **with_ratios(totals.get("all", {"n_features": 0, "n_truth": 0, "matched": 0}))}
     for split in ("by_label", "by_class"):
         out[split] = {k: with_ratios(v) for k, v in sorted(totals.get(split, {}).items())}
+    return out, labels_per_run
+
+
+def truth_curve(runs, scene, side: str) -> list[dict]:
+    """Precision and recall over :data:`CREASE_GRID_DEG` × :data:`TOLERANCE_GRID_M`:
+    one ``{"crease_deg", "tolerance_m", "n_features", "n_truth", "matched",
+    "precision", "recall", "f1"}`` per point of the grid."""
+    import sim
+
+    out = []
+    for crease in CREASE_GRID_DEG:
+        truths = [sim.scan_truth(r.scan, scene, crease_deg=crease) for r in runs]
+        for tol in TOLERANCE_GRID_M:
+            m, _ = _truth_prf(runs, truths, tol, side)
+            out.append({"crease_deg": crease, **{k: m[k] for k in ("tolerance_m", "n_features", "n_truth", "matched",
+                                                                   "precision", "recall", "f1")}})
     return out
 
 
+def _scene_truth(scene, runs, visible, tolerance) -> dict:
+    """The scene's view-independent edges: the poses each is visible from, and how
+    many of those visible from every pose a feature of every pose lies at."""
+    from scipy.spatial import cKDTree
+
+    T = scene.truth
+    n_poses = len(runs)
+    found = np.zeros((len(T), n_poses), dtype=bool)
+    for p, run in enumerate(runs):
+        if len(T) and len(run.features):
+            d, _ = cKDTree(run.features.xy).query(T.points, k=1)
+            found[:, p] = d <= tolerance + T.radius
+    repeatable = visible.all(axis=1) if len(T) else np.zeros(0, dtype=bool)
+    n_rep = int(repeatable.sum())
+    hit = int((repeatable & found.all(axis=1)).sum())
+    return {
+        "points": [{"x_m": float(T.points[i, 0]), "y_m": float(T.points[i, 1]), "kind": str(T.kind[i]),
+                    "object": str(T.object_name[i]), "class": str(T.label[i]),
+                    "visible_from": [int(p) for p in np.flatnonzero(visible[i])],
+                    "found_from": [int(p) for p in np.flatnonzero(found[i] & visible[i])]} for i in range(len(T))],
+        "visible_from_any": int(visible.any(axis=1).sum()) if len(T) else 0,
+        "repeatable": n_rep,
+        "repeatable_found": hit,
+        "repeatable_recall": (hit / n_rep) if n_rep else None,
+    }
+
+
 def run_repeatability(config: ExperimentConfig | None = None, scene=None, progress=None,
-                      scans=None) -> RepeatabilityResult:
+                      scans=None, visible=None) -> RepeatabilityResult:
     """Run the experiment; ``progress`` (optional) is called with a step count.
 
     ``scene`` may be passed already loaded (it must be the one ``config.scene`` names),
     and ``scans`` already simulated by :func:`simulate_scans` with the config's ladar
-    and seed (as ``gradedge compare`` does, to give every detector the same scans).
+    and seed (as ``gradedge compare`` does, to give every detector the same scans),
+    with ``visible`` the visibility of the scene's truth it returned (computed in a
+    world of its own when not given).
     """
     import time
 
@@ -166,11 +250,14 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
     if len(scene.poses) < 2:
         raise ValueError(f"scene {scene.name!r} has {len(scene.poses)} vehicle pose(s); the experiment needs at least 2")
     if scans is None:
-        scans = simulate_scans(scene, cfg.ladar_config(), cfg.seed, progress)
+        scans, visible = simulate_scans(scene, cfg.ladar_config(), cfg.seed, progress, visibility=True)
     elif len(scans) != len(scene.poses):
         raise ValueError(f"scans: expected one per pose of {scene.name!r} ({len(scene.poses)}), got {len(scans)}")
+    if visible is None:
+        visible = sim.scene_truth_visibility(scene, ladar=cfg.ladar_config())
     timings["simulate_s"] = time.perf_counter() - t0
 
+    crease = resolvable_crease_deg(scans)
     runs = []
     timings["detect_s"] = 0.0
     for i, (pose, scan) in enumerate(zip(scene.poses, scans)):
@@ -178,7 +265,7 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
         result = ge.detect_scan(scan, detector=cfg.detector.name, **detector_kwargs(cfg.detector, cfg.seed, i))
         timings["detect_s"] += time.perf_counter() - t0
         scored = scan_features(scan, result, cfg.features.side, cfg.features.gaps, scan_id=i)
-        runs.append(PoseRun(tuple(pose), scan, result, scored, sim.scan_truth(scan, scene)))
+        runs.append(PoseRun(tuple(pose), scan, result, scored, sim.scan_truth(scan, scene, crease_deg=crease)))
 
     t0 = time.perf_counter()
     window = score_window([r.scored for r in runs], cfg.radii, [cfg.seed, CHANCE_STREAM], cfg.chance_draws)
@@ -186,16 +273,26 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
         progress(3)
     timings["associate_s"] = time.perf_counter() - t0
 
-    truth = _truth_metrics(runs, cfg)
+    t0 = time.perf_counter()
+    truth, labels = _truth_prf(runs, [r.truth for r in runs], cfg.truth_tolerance, cfg.features.side)
+    for run, lab in zip(runs, labels):
+        run.scored.truth_labels = lab
+    truth = {"crease_deg": crease, "crease_rule": "arctan(3 sqrt(6) sigma / (r gamma)) at the median range and "
+             "sigma of the valid samples (experiments.repeatability.resolvable_crease_deg)", **truth,
+             **_scene_truth(scene, runs, visible, cfg.truth_tolerance), "curve": truth_curve(runs, scene,
+                                                                                              cfg.features.side)}
+    timings["truth_s"] = time.perf_counter() - t0
     assoc = window.associations[cfg.radius]
     # A group is "real" when its centre lies at one of the scene's view-independent
-    # discontinuities (wall ends and corners, the enclosure's opening, ...).
-    groups = real_groups(assoc.centres, scene.truth.points, np.ones(len(scene.truth.points), bool),
-                         cfg.truth_tolerance)
+    # discontinuities (wall ends and corners, the enclosure's opening, ...) seen from
+    # the poses it would need: every pose for an all-pose group, two for the others.
     n_poses = len(scene.poses)
+    n_seen = visible.sum(axis=1) if len(scene.truth) else np.zeros(0, dtype=int)
+    all_groups = real_groups(assoc.centres, scene.truth.points, n_seen == n_poses, cfg.truth_tolerance)
+    two_groups = real_groups(assoc.centres, scene.truth.points, n_seen >= 2, cfg.truth_tolerance)
     groups_real = {
         "tolerance_m": cfg.truth_tolerance,
-        "all_poses": groups.summary(assoc.sizes == n_poses),
-        "at_least_two": groups.summary(assoc.sizes >= 2),
+        "all_poses": all_groups.summary(assoc.sizes == n_poses),
+        "at_least_two": two_groups.summary(assoc.sizes >= 2),
     }
-    return RepeatabilityResult(cfg, scene, runs, window, truth, groups_real, timings)
+    return RepeatabilityResult(cfg, scene, runs, window, truth, groups_real, timings, visible)

@@ -76,7 +76,8 @@ class RandomDetector(StreamDetector):
         harness seeds it from the run's seed and the scan's index.
 
     One uniform draw is taken per *valid* sample, in stream order, so any chunking
-    of a stream gives the same events.  A feature is an event of kind
+    of a stream gives the same events.  The first sample after an invalid one (or
+    of the stream) never fires: it carries the ``resume`` event.  A feature is an event of kind
     ``"gradient"`` with ``D = None`` (it has no test statistic); both of its sides
     are the sample itself.
     """
@@ -110,7 +111,11 @@ class RandomDetector(StreamDetector):
         pass
 
     def _track(self, k, z, var):
-        if self._rng.random() < self.rate:
+        # One draw per valid sample, fired or not, so chunking never shifts the sequence.
+        # The first sample of a track (a resume) cannot fire: it has its own event, and
+        # no detector here can judge a sample without the one before it.
+        fire = self._rng.random() < self.rate
+        if fire and self._prev_valid:
             return self._feature(k, z, None), NO_GATE
         return None, NO_GATE
 

@@ -105,7 +105,7 @@ def test_bad_arrays_raise_value_error(name):
 
 
 def test_unknown_detector_lists_the_known_ones():
-    with pytest.raises(ValueError, match="known detectors: breakpoint, curvature, gradient, planar, range_jump"):
+    with pytest.raises(ValueError, match="known detectors: breakpoint, curvature, gradient, null, planar, random, range_jump"):
         ge.make_detector("canny", GAMMA)
     with pytest.raises(ValueError, match="bad parameters"):
         ge.make_detector("planar", GAMMA, update="both")
