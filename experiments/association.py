@@ -36,6 +36,8 @@ __all__ = [
     "MAX_CANDIDATES",
     "Association",
     "associate",
+    "associate_radii",
+    "repeat_counts",
     "counts_by_radius",
     "check_point_sets",
     "check_radius",
@@ -46,10 +48,10 @@ __all__ = [
 #: because at 1 m random points already "repeat" often (reading-the-paper.md).
 DEFAULT_RADII = (0.1, 0.2, 0.5, 1.0)
 
-#: Upper bound on the candidate groups enumerated in one cluster.  The rule is exact
-#: (it enumerates every candidate), so a radius far larger than the feature spacing
-#: would make the enumeration explode; past this bound :func:`associate` refuses
-#: rather than running for hours.
+#: Upper bound on the partial groups the search examines for one group size in one
+#: cluster (:func:`_solve`).  The search is exact and usually cheap, but its worst
+#: case is exponential (a radius far larger than the feature spacing, many poses);
+#: past this bound :func:`associate` refuses rather than running for hours.
 MAX_CANDIDATES = 2_000_000
 
 
@@ -210,78 +212,98 @@ def associate(points, radius: float = 1.0) -> Association:
     which of two coincident points is used.  Distances are computed as
     ``sqrt(dx² + dy²)`` from the coordinates, which is symmetric bit for bit.
 
+    How it is computed: steps 1–2 are not carried out literally (listing every
+    candidate is exponential in the number of poses).  An equivalent search finds,
+    for each ``k``, the candidates in the order step 2 would accept them; see
+    :func:`_solve` for the method and why it gives the same groups.
+
     ``ValueError`` for a bad radius or bad shapes (see :func:`check_point_sets`), and
-    when one cluster would need more than :data:`MAX_CANDIDATES` candidates (a radius
-    far beyond the feature spacing).
+    when the search for groups of one size in one cluster would examine more than
+    :data:`MAX_CANDIDATES` partial groups (a radius far beyond the feature spacing).
     """
     r = check_radius(radius)
-    pts = check_point_sets(points)
-    n_poses = len(pts)
-    counts = np.array([len(p) for p in pts], dtype=np.int64)
-    n = int(counts.sum())
-    labels = [np.full(c, -1, dtype=np.int64) for c in counts]
-    if n == 0:
-        return _result(r, n_poses, [], labels)
+    prep = _prepare(check_point_sets(points), r)
+    return _associate_at(prep, r)
 
-    xy = np.concatenate(pts, axis=0)
-    pose = np.repeat(np.arange(n_poses), counts)
-    local = np.concatenate([np.arange(c) for c in counts])
 
-    # Canonical order of the features: by (x, y); input order only between exact
-    # duplicates.  From here on a feature is its index in this order, and every
-    # ordering below compares these indices, never input positions.
-    order = np.lexsort((local, pose, xy[:, 1], xy[:, 0]))
-    xy, pose, local = xy[order], pose[order], local[order]
+def associate_radii(points, radii: Sequence[float] = DEFAULT_RADII) -> dict[float, Association]:
+    """:func:`associate` at several radii, sharing the pair search.
 
-    # Cross-pose pairs within the radius.  The tree finds them with a little slack;
-    # the exact test uses the same distance formula as the diameters.
-    tree = cKDTree(xy)
-    pairs = tree.query_pairs(r * (1.0 + 1e-9) + 1e-12, output_type="ndarray")
-    if pairs.size:
-        pairs = np.sort(pairs, axis=1)
-        d = _dist(xy[pairs[:, 0]], xy[pairs[:, 1]])
-        keep = (d <= r) & (pose[pairs[:, 0]] != pose[pairs[:, 1]])
-        pairs, d = pairs[keep], d[keep]
-    if pairs.size == 0:
-        return _result(r, n_poses, [], labels)
+    Parameters
+    ----------
+    points : sequence of (n_i, 2) float arrays
+        As for :func:`associate` (m).
+    radii : float or sequence of float
+        Radii (m), each finite and > 0.
 
-    # Clusters never share a candidate, so each connected component is solved alone;
-    # the global greedy order restricted to one component is the same order.
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, comp = connected_components(graph, directed=False)
-    by_comp: dict[int, tuple[list, list]] = {}
-    for (a, b), dd in zip(pairs.tolist(), d.tolist()):
-        edges, dists = by_comp.setdefault(int(comp[a]), ([], []))
-        edges.append((a, b))
-        dists.append(dd)
+    Returns
+    -------
+    dict of float to Association
+        Keyed by radius (as ``float``) in the order given (a repeated radius appears
+        once); each value equal, group for group, to ``associate(points, radius)``.
 
-    chosen = []  # (members as sorted canonical indices, diameter)
-    for edges, dists in by_comp.values():
-        chosen.extend(_solve_component(edges, dists, pose, n_poses))
+    The cross-pose pairs are found once, with one KD-tree query at the largest radius,
+    and sorted by distance; the pairs within a smaller radius are a prefix of that
+    list, so each radius costs only its own grouping.
+    """
+    radii_t = check_radii(radii)
+    prep = _prepare(check_point_sets(points), max(radii_t))
+    out: dict[float, Association] = {}
+    for r in radii_t:
+        if r not in out:
+            out[r] = _associate_at(prep, r)
+    return out
 
-    # Final order: size desc, diameter asc, sorted coordinates (= canonical ranks).
-    chosen.sort(key=lambda g: (-len(g[0]), g[1], g[0]))
-    groups, centres, diams = [], [], []
-    for gi, (members, diam) in enumerate(chosen):
-        by_pose = sorted((int(pose[m]), int(local[m])) for m in members)
-        groups.append(tuple(by_pose))
-        for p, f in by_pose:
-            labels[p][f] = gi
-        # Summed in canonical order, so the centre is bit-identical under permutation.
-        centres.append(xy[list(members)].sum(axis=0) / len(members))
-        diams.append(diam)
-    return _result(r, n_poses, groups, labels, centres, diams)
+
+def repeat_counts(points, radii: Sequence[float] = DEFAULT_RADII) -> tuple[np.ndarray, np.ndarray]:
+    """The two counts of :func:`associate` at each radius, without building the groups.
+
+    Parameters
+    ----------
+    points : sequence of (n_i, 2) float arrays
+        As for :func:`associate` (m).
+    radii : float or sequence of float
+        Radii (m), each finite and > 0; repeats allowed.
+
+    Returns
+    -------
+    repeated_all : (r,) int64
+        ``associate(points, radii[j]).repeated_all`` for each ``j``.
+    repeated_at_least_two : (r,) int64
+        ``associate(points, radii[j]).repeated_at_least_two`` for each ``j``.
+
+    This is the chance baseline's inner loop (many random draws × radii), so it skips
+    labels, centres and group tuples, shares the pair search between radii like
+    :func:`associate_radii`, and settles the common small clusters with array
+    operations (:func:`_cluster_sizes`); only the remaining clusters go through the
+    search.  Same ``ValueError`` cases as :func:`associate`.
+    """
+    radii_t = check_radii(radii)
+    prep = _prepare(check_point_sets(points), max(radii_t))
+    n_all = np.zeros(len(radii_t), dtype=np.int64)
+    n_two = np.zeros(len(radii_t), dtype=np.int64)
+    done: dict[float, tuple[int, int]] = {}
+    for j, r in enumerate(radii_t):
+        if r not in done:
+            sizes = _group_sizes(prep, r)
+            done[r] = (int(np.count_nonzero(sizes == prep.n_poses)), int(sizes.size))
+        n_all[j], n_two[j] = done[r]
+    return n_all, n_two
 
 
 def counts_by_radius(points, radii: Sequence[float] = DEFAULT_RADII) -> list[dict]:
     """:meth:`Association.counts` at each radius, in the order given.
 
     Returns a list of ``{"radius_m", "repeated_all", "repeated_at_least_two"}`` dicts
-    (plain Python values).  Each radius is an independent :func:`associate` run.
+    (plain Python values), the numbers :func:`associate` gives at each radius
+    (computed by :func:`repeat_counts`).
     """
-    radii = check_radii(radii)
-    pts = check_point_sets(points)
-    return [associate(pts, r).counts() for r in radii]
+    radii_t = check_radii(radii)
+    n_all, n_two = repeat_counts(points, radii_t)
+    return [
+        {"radius_m": r, "repeated_all": int(a), "repeated_at_least_two": int(t)}
+        for r, a, t in zip(radii_t, n_all, n_two)
+    ]
 
 
 # --------------------------------------------------------------------------- helpers
@@ -294,86 +316,414 @@ def _dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sqrt(dx * dx + dy * dy)
 
 
-def _solve_component(edges, edge_dist, pose, n_poses):
-    """The greedy of :func:`associate` on one connected component.
+class _Prepared:
+    """Validated points in canonical order and their cross-pose pairs up to a radius.
 
-    ``edges`` are pairs of canonical indices (sorted by coordinate) within the radius,
-    ``edge_dist`` their distances (m).  Adjacency is kept as Python-int bitsets over
-    the component's local order, which is the canonical order.
+    Attributes: ``n_poses``; ``counts`` (n_poses,) features per pose; ``xy`` (n, 2)
+    positions (m), ``pose`` (n,) and ``local`` (n,) input indices, all in canonical
+    order; ``a``, ``b`` (E,) canonical indices of each pair (``a < b``) and ``d`` (E,)
+    its distance (m), sorted by ``(d, a, b)``, every cross-pose pair with
+    ``d <= r_max``.
     """
-    verts = sorted({v for e in edges for v in e})
-    pos = {v: i for i, v in enumerate(verts)}
-    m = len(verts)
+
+    __slots__ = ("n_poses", "counts", "xy", "pose", "local", "a", "b", "d")
+
+    def n_pairs(self, r: float) -> int:
+        # Pairs are sorted by distance: those within r are a prefix.
+        return int(np.searchsorted(self.d, r, side="right"))
+
+
+def _prepare(pts: list[np.ndarray], r_max: float) -> _Prepared:
+    """Canonical order and the sorted cross-pose pairs within ``r_max`` (m)."""
+    prep = _Prepared()
+    n_poses = len(pts)
+    counts = np.array([len(p) for p in pts], dtype=np.int64)
+    prep.n_poses, prep.counts = n_poses, counts
+    n = int(counts.sum())
+    empty_i = np.zeros(0, dtype=np.int64)
+    if n == 0:
+        prep.xy, prep.pose, prep.local = np.zeros((0, 2)), empty_i, empty_i
+        prep.a, prep.b, prep.d = empty_i, empty_i, np.zeros(0)
+        return prep
+    xy = np.concatenate(pts, axis=0)
+    pose = np.repeat(np.arange(n_poses), counts)
+    local = np.concatenate([np.arange(c) for c in counts])
+
+    # Canonical order of the features: by (x, y); input order only between exact
+    # duplicates.  From here on a feature is its index in this order, and every
+    # ordering below compares these indices, never input positions.
+    order = np.lexsort((local, pose, xy[:, 1], xy[:, 0]))
+    xy, pose, local = xy[order], pose[order], local[order]
+    prep.xy, prep.pose, prep.local = xy, pose, local
+
+    # Cross-pose pairs within the radius.  The tree finds them with a little slack;
+    # the exact test uses the same distance formula as the diameters.
+    pairs = cKDTree(xy).query_pairs(r_max * (1.0 + 1e-9) + 1e-12, output_type="ndarray")
+    if pairs.size:
+        pairs = np.sort(pairs, axis=1)
+        d = _dist(xy[pairs[:, 0]], xy[pairs[:, 1]])
+        keep = (d <= r_max) & (pose[pairs[:, 0]] != pose[pairs[:, 1]])
+        a, b, d = pairs[keep, 0], pairs[keep, 1], d[keep]
+        # Sorted by (distance, a, b): the greedy's order for pairs, and the order in
+        # which the search of :func:`_solve` adds edges.
+        s = np.lexsort((b, a, d))
+        prep.a, prep.b, prep.d = a[s].astype(np.int64), b[s].astype(np.int64), d[s]
+    else:
+        prep.a, prep.b, prep.d = empty_i, empty_i, np.zeros(0)
+    return prep
+
+
+def _associate_at(prep: _Prepared, r: float) -> Association:
+    """:func:`associate` at radius ``r`` (m) <= the radius ``prep`` was built for."""
+    n_poses = prep.n_poses
+    labels = [np.full(c, -1, dtype=np.int64) for c in prep.counts]
+    chosen = _groups(prep, r)  # (members as sorted canonical indices, diameter)
+    # Final order: size desc, diameter asc, sorted coordinates (= canonical ranks).
+    chosen.sort(key=lambda g: (-len(g[0]), g[1], g[0]))
+    pose, local, xy = prep.pose, prep.local, prep.xy
+    groups, centres, diams = [], [], []
+    for gi, (members, diam) in enumerate(chosen):
+        by_pose = sorted((int(pose[m]), int(local[m])) for m in members)
+        groups.append(tuple(by_pose))
+        for p, f in by_pose:
+            labels[p][f] = gi
+        # Summed in canonical order, so the centre is bit-identical under permutation.
+        centres.append(xy[list(members)].sum(axis=0) / len(members))
+        diams.append(diam)
+    return _result(r, n_poses, groups, labels, centres, diams)
+
+
+def _split(prep: _Prepared, r: float):
+    """Cluster structure of the graph at radius ``r`` (m), cheapest cases first.
+
+    Returns ``(iso, comps)``.  ``iso`` (p,) int: indices, into the sorted pairs, of
+    the pairs whose two features have no other pair (a cluster of two).  ``comps``:
+    the other clusters as ``(verts, e_idx)`` — ``verts`` (m,) canonical indices,
+    increasing; ``e_idx`` (e,) indices of their pairs in the sorted order — with
+    ``m >= 3``, largest work last is not promised; order is by smallest vertex.
+    """
+    e = prep.n_pairs(r)
+    a, b = prep.a[:e], prep.b[:e]
+    n = len(prep.pose)
+    deg = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
+    lone = (deg[a] == 1) & (deg[b] == 1)
+    iso = np.flatnonzero(lone)
+    rest = np.flatnonzero(~lone)
+    if rest.size == 0:
+        return iso, []
+    ra, rb = a[rest], b[rest]
+    verts = np.unique(np.concatenate((ra, rb)))
+    ia = np.searchsorted(verts, ra)
+    ib = np.searchsorted(verts, rb)
+    lab = _components(len(verts), ia, ib)
+    # Group vertices and pairs by cluster; stable sorts keep the canonical order of
+    # the vertices and the (d, a, b) order of the pairs within each cluster.
+    v_order = np.argsort(lab, kind="stable")
+    v_lab = lab[v_order]
+    v_cut = np.flatnonzero(np.diff(v_lab)) + 1
+    e_lab = lab[ia]
+    e_order = np.argsort(e_lab, kind="stable")
+    e_cut = np.flatnonzero(np.diff(e_lab[e_order])) + 1
+    comps = list(zip(np.split(verts[v_order], v_cut), np.split(rest[e_order], e_cut)))
+    return iso, comps
+
+
+def _components(n: int, ia: np.ndarray, ib: np.ndarray) -> np.ndarray:
+    """(n,) cluster label of each vertex of the graph with edges ``ia``–``ib``.
+
+    The label is the smallest vertex index of the cluster.  Min-label propagation
+    with pointer jumping, in array operations: a handful of passes for the short,
+    chain-like clusters of a scan, and no per-call overhead of a sparse matrix.
+    """
+    lab = np.arange(n)
+    while True:
+        lo = np.minimum(lab[ia], lab[ib])
+        new = lab.copy()
+        np.minimum.at(new, ia, lo)
+        np.minimum.at(new, ib, lo)
+        # Pointer jumping: a label is a vertex of the same cluster with a smaller
+        # index, so following it can only help.
+        while True:
+            nxt = new[new]
+            if np.array_equal(nxt, new):
+                break
+            new = nxt
+        if np.array_equal(new, lab):
+            return lab
+        lab = new
+
+
+def _groups(prep: _Prepared, r: float) -> list[tuple[tuple[int, ...], float]]:
+    """Every group at radius ``r`` as (sorted canonical members, diameter (m))."""
+    iso, comps = _split(prep, r)
+    a, b, d = prep.a, prep.b, prep.d
+    out = [((x, y), dd) for x, y, dd in zip(a[iso].tolist(), b[iso].tolist(), d[iso].tolist())]
+    for verts, e_idx in comps:
+        m, e = len(verts), len(e_idx)
+        if e == m * (m - 1) // 2:
+            # Every two features paired: one group of all (the largest edge comes last).
+            out.append((tuple(verts.tolist()), float(d[e_idx[-1]])))
+        elif m == 3:
+            # A chain of three: the tighter pair wins (first in (d, a, b) order).
+            t = e_idx[0]
+            out.append(((int(a[t]), int(b[t])), float(d[t])))
+        else:
+            ea = np.searchsorted(verts, a[e_idx])
+            eb = np.searchsorted(verts, b[e_idx])
+            for members, diam in _solve(m, prep.pose[verts].tolist(), ea, eb, d[e_idx], prep.n_poses):
+                out.append((tuple(verts[list(members)].tolist()), diam))
+    return out
+
+
+def _group_sizes(prep: _Prepared, r: float) -> np.ndarray:
+    """(g,) int sizes of the groups at radius ``r`` (m), in no particular order."""
+    iso, comps = _split(prep, r)
+    sizes = [np.full(len(iso), 2, dtype=np.int64)]
+    other = []
+    for verts, e_idx in comps:
+        m, e = len(verts), len(e_idx)
+        if e == m * (m - 1) // 2:
+            other.append(m)
+        elif m == 3:
+            other.append(2)
+        else:
+            ea = np.searchsorted(verts, prep.a[e_idx])
+            eb = np.searchsorted(verts, prep.b[e_idx])
+            other.extend(len(g) for g, _ in _solve(m, prep.pose[verts].tolist(), ea, eb,
+                                                    prep.d[e_idx], prep.n_poses))
+    sizes.append(np.array(other, dtype=np.int64))
+    return np.concatenate(sizes)
+
+
+# --------------------------------------------------------------------------- the search
+
+
+def _solve(m, vpose, ea, eb, ed, n_poses):
+    """The greedy of :func:`associate` on one cluster, without listing candidates.
+
+    Parameters
+    ----------
+    m : int
+        Vertices (features) of the cluster, numbered ``0 … m-1`` in canonical order.
+    vpose : list of int
+        Pose of each vertex.
+    ea, eb : (e,) int arrays
+        The cluster's pairs within the radius (``ea < eb``), sorted by ``(ed, ea, eb)``.
+    ed : (e,) float array
+        Their distances (m).
+    n_poses : int
+        Number of poses of the whole input.
+
+    Returns
+    -------
+    list of (tuple of int, float)
+        Each accepted group as increasing vertex numbers and its diameter (m).
+
+    Why this equals the rule
+    ------------------------
+    For one ``k``, "sort every candidate by (diameter, members) and accept each that
+    is disjoint from those accepted" accepts exactly the smallest remaining candidate,
+    again and again: each accepted candidate is the smallest one disjoint from all
+    accepted before it.  So it is enough to find the smallest k-clique among the
+    unused vertices, repeatedly — never to list all of them.
+
+    The diameter of a clique is its longest pair, so the tightest k-clique appears
+    first when pairs are added in increasing distance: processing the pairs in sorted
+    order, with the graph ``G_d`` of the pairs up to distance ``d``, a k-clique with
+    diameter ``d`` contains a pair ``(u, v)`` of length ``d`` and ``k - 2`` common
+    neighbours of ``u`` and ``v`` in ``G_d`` forming a clique.  For each pair of the
+    current distance, :func:`_round` finds the lexicographically first such clique
+    (depth-first in increasing vertex order, so the first found is the smallest); the
+    smallest over the pairs of equal distance is accepted, and the same distance is
+    searched again until nothing is left at it.  Accepting only removes vertices, so
+    a later candidate never has a smaller diameter, and one pass over the pairs in
+    increasing distance does a whole round ``k``.  Cliques keep members in
+    increasing vertex number = canonical index, so the tie-break is the reference's.
+
+    Before a round, vertices that cannot be in any k-clique are set aside: fewer than
+    ``k - 1`` unused neighbours (peeling to the ``(k-1)``-core), and a round is skipped
+    when those left span fewer than ``k`` poses or can be coloured with fewer than
+    ``k`` colours (a greedy colouring bounds the clique size).  Within the search the
+    same two bounds prune branches.  Exact for every cluster size; the search is still
+    exponential in the worst case, so each round counts the partial groups it examines
+    and raises ``ValueError`` past :data:`MAX_CANDIDATES`.
+
+    ``k = 2`` is the pairs in ``(d, a, b)`` order, each accepted if both are unused.
+    """
+    ea_l, eb_l, ed_l = ea.tolist(), eb.tolist(), ed.tolist()
     adj = [0] * m
-    for a, b in edges:
-        ia, ib = pos[a], pos[b]
-        adj[ia] |= 1 << ib
-        adj[ib] |= 1 << ia
-    vpose = [int(pose[v]) for v in verts]
-    pose_mask: dict[int, int] = {}
+    for a, b in zip(ea_l, eb_l):
+        adj[a] |= 1 << b
+        adj[b] |= 1 << a
+    by_pose: dict[int, int] = {}
     for i, p in enumerate(vpose):
-        pose_mask[p] = pose_mask.get(p, 0) | (1 << i)
-    # Distances of the adjacent pairs only (memory grows with the edges, not m²), as
-    # plain floats: the enumeration touches them one at a time.
-    dist: list[dict[int, float]] = [{} for _ in range(m)]
-    for (a, b), d in zip(edges, edge_dist):
-        dist[pos[a]][pos[b]] = d
-        dist[pos[b]][pos[a]] = d
+        by_pose[p] = by_pose.get(p, 0) | (1 << i)
+    pose_masks = list(by_pose.values())
 
     avail = (1 << m) - 1
-    chosen = []
-    for k in range(min(n_poses, len(pose_mask)), 1, -1):
-        # Tightest first; ties by the sorted coordinates, i.e. the canonical indices
-        # (members are listed in increasing canonical order).
-        cands = sorted(_cliques(k, avail, adj, list(pose_mask.values()), dist))
-        for diam, members in cands:
-            bits = 0
-            for i in members:
-                bits |= 1 << i
-            if bits & avail == bits:
-                avail &= ~bits
-                chosen.append((tuple(verts[i] for i in members), diam))
+    chosen: list = []
+    for k in range(min(n_poses, len(pose_masks)), 2, -1):
+        core = _peel(avail, adj, k - 1)
+        if (not core or _n_poses_in(core, pose_masks) < k
+                or _colour_bound(core, adj, k) < k):
+            continue
+        avail = _round(k, core, avail, ea, eb, ed, pose_masks, chosen)
+    # k = 2: the pairs in (d, a, b) order, each accepted if both features are unused.
+    for a, b, d in zip(ea_l, eb_l, ed_l):
+        if avail >> a & 1 and avail >> b & 1:
+            avail &= ~((1 << a) | (1 << b))
+            chosen.append(((a, b), d))
     return chosen
 
 
-def _cliques(k, avail, adj, pose_masks, dist):
-    """Every k-clique among the ``avail`` bits, as ``(diameter, members)``.
-
-    ``members`` is a tuple of increasing local indices.  Adjacency already excludes
-    pairs from the same pose, so a clique has at most one feature per pose.
-    Branches that cannot reach k distinct poses are cut.  The diameter is carried
-    along the recursion: adding ``v`` can only raise it to ``max(dist[v][u])``.
-    """
+def _bits(s: int) -> list[int]:
+    """The set bits of ``s``, increasing."""
     out = []
-
-    def extend(clique, diam, cand):
-        need = k - len(clique)
-        if need == 0:
-            out.append((diam, tuple(clique)))
-            if len(out) > MAX_CANDIDATES:
-                raise ValueError(
-                    f"radius is too large for the feature density: more than "
-                    f"{MAX_CANDIDATES} candidate groups of {k} in one cluster"
-                )
-            return
-        while cand:
-            if need > 1 and sum(1 for pm in pose_masks if cand & pm) < need:
-                return
-            low = cand & -cand
-            v = low.bit_length() - 1
-            cand ^= low
-            # Later vertices only, so each clique is listed once, in increasing order.
-            row = dist[v]
-            d = diam
-            for u in clique:
-                if row[u] > d:
-                    d = row[u]
-            clique.append(v)
-            extend(clique, d, cand & adj[v])
-            clique.pop()
-
-    extend([], 0.0, avail)
+    while s:
+        low = s & -s
+        out.append(low.bit_length() - 1)
+        s ^= low
     return out
+
+
+def _peel(s: int, adj: list, need: int) -> int:
+    """The largest subset of ``s`` in which every vertex has ``>= need`` neighbours."""
+    changed = True
+    while changed:
+        changed = False
+        rest = s
+        while rest:
+            low = rest & -rest
+            rest ^= low
+            if (adj[low.bit_length() - 1] & s).bit_count() < need:
+                s ^= low
+                changed = True
+    return s
+
+
+def _n_poses_in(s: int, pose_masks: list) -> int:
+    """Number of poses with a vertex in ``s`` (an upper bound on a clique in ``s``)."""
+    return sum(1 for pm in pose_masks if s & pm)
+
+
+def _colour_bound(s: int, adj: list, k: int) -> int:
+    """Colours of a greedy colouring of ``s``, counted up to ``k`` (then it stops).
+
+    A clique needs a colour per member, so a result ``< k`` proves there is no
+    k-clique in ``s``.  Each colour class takes the lowest uncoloured vertex and then
+    the lowest one not adjacent to any already in the class.
+    """
+    colours = 0
+    while s:
+        colours += 1
+        if colours >= k:
+            return colours
+        q = s
+        while q:
+            low = q & -q
+            s ^= low
+            q ^= low
+            q &= ~adj[low.bit_length() - 1]
+    return colours
+
+
+def _round(k, core, avail, ea, eb, ed, pose_masks, chosen):
+    """One round ``k`` of :func:`_solve`: accept k-cliques, tightest first.
+
+    ``core`` holds the vertices that may be in a k-clique; ``avail`` the unused ones.
+    Appends ``(members, diameter)`` to ``chosen``; returns the new ``avail``.
+    """
+    in_core = np.zeros(int(core.bit_length()), dtype=bool)
+    in_core[_bits(core)] = True
+    inside = np.zeros(len(ea), dtype=bool)
+    ok = (ea < in_core.size) & (eb < in_core.size)
+    inside[ok] = in_core[ea[ok]] & in_core[eb[ok]]
+    sel = np.flatnonzero(inside)
+    A, B, D = ea[sel].tolist(), eb[sel].tolist(), ed[sel].tolist()
+
+    adj_t: dict[int, int] = {}  # adjacency of G_d: the pairs added so far
+    need = k - 2
+    few_poses = len(pose_masks) <= 16
+    limit = MAX_CANDIDATES
+    nodes = 0
+
+    def first(p, need):
+        """Lexicographically first ``need``-clique of ``G_d`` inside ``p``, or None."""
+        nonlocal nodes
+        nodes += 1
+        if nodes > limit:
+            raise ValueError(
+                f"radius is too large for the feature density: the search for groups "
+                f"of {k} in one cluster examined more than {limit} partial groups"
+            )
+        if need == 1:
+            return [(p & -p).bit_length() - 1]
+        if few_poses and sum(1 for pm in pose_masks if p & pm) < need:
+            return None
+        if need >= 3 and _colour_bound(p, adj_t, need) < need:
+            return None
+        while p:
+            if p.bit_count() < need:
+                return None
+            low = p & -p
+            p ^= low
+            v = low.bit_length() - 1
+            q = p & adj_t[v]
+            if q.bit_count() >= need - 1:
+                sub = first(q, need - 1)
+                if sub is not None:
+                    sub.append(v)
+                    return sub
+        return None
+
+    def seed(a, b):
+        """Smallest k-clique of ``G_d`` among unused vertices containing pair a–b."""
+        nonlocal nodes
+        if not (avail >> a & 1 and avail >> b & 1):
+            return None
+        p = adj_t[a] & adj_t[b] & avail
+        if p.bit_count() < need:
+            return None
+        nodes += 1
+        sub = first(p, need)
+        if sub is None:
+            return None
+        sub.extend((a, b))
+        return tuple(sorted(sub))
+
+    n_sel, i = len(D), 0
+    while i < n_sel:
+        d, j = D[i], i
+        # All pairs of this distance join G_d before any is searched: a clique of
+        # diameter d may need several of them.
+        while j < n_sel and D[j] == d:
+            a, b = A[j], B[j]
+            adj_t[a] = adj_t.get(a, 0) | (1 << b)
+            adj_t[b] = adj_t.get(b, 0) | (1 << a)
+            j += 1
+        found = {}
+        for t in range(i, j):
+            c = seed(A[t], B[t])
+            if c is not None:
+                found[t] = c
+        while found:
+            t = min(found, key=found.__getitem__)
+            members = found.pop(t)
+            bits = 0
+            for v in members:
+                bits |= 1 << v
+            avail &= ~bits
+            chosen.append((members, d))
+            # Candidates that shared a vertex are gone; their pairs may still have
+            # another clique at this distance.  Disjoint ones are still the smallest
+            # for their pair (removing vertices creates no clique).
+            for t2 in [t2 for t2, c in found.items() if any(bits >> v & 1 for v in c)]:
+                del found[t2]
+                c = seed(A[t2], B[t2])
+                if c is not None:
+                    found[t2] = c
+        i = j
+    return avail
 
 
 def _result(r, n_poses, groups, labels, centres=(), diams=()):
