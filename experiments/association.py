@@ -323,10 +323,17 @@ class _Prepared:
     positions (m), ``pose`` (n,) and ``local`` (n,) input indices, all in canonical
     order; ``a``, ``b`` (E,) canonical indices of each pair (``a < b``) and ``d`` (E,)
     its distance (m), sorted by ``(d, a, b)``, every cross-pose pair with
-    ``d <= r_max``.
+    ``d <= r_max``; ``lex`` the same pairs as ``(a, b, d, by_d)`` in ``(a, b)`` order,
+    with ``by_d`` the permutation from that order to ``(d, a, b)``.
     """
 
-    __slots__ = ("n_poses", "counts", "xy", "pose", "local", "a", "b", "d")
+    __slots__ = ("n_poses", "counts", "xy", "pose", "local", "a", "b", "d", "lex", "r_max", "_levels")
+
+    def levels(self):
+        """The listed candidates (:func:`_enumerate`), or ``None`` if too many; cached."""
+        if self._levels is None:
+            self._levels = _enumerate(self, min(ENUMERATION_LIMIT, MAX_CANDIDATES)) or False
+        return self._levels or None
 
     def n_pairs(self, r: float) -> int:
         # Pairs are sorted by distance: those within r are a prefix.
@@ -339,11 +346,13 @@ def _prepare(pts: list[np.ndarray], r_max: float) -> _Prepared:
     n_poses = len(pts)
     counts = np.array([len(p) for p in pts], dtype=np.int64)
     prep.n_poses, prep.counts = n_poses, counts
+    prep.r_max, prep._levels = r_max, None
     n = int(counts.sum())
     empty_i = np.zeros(0, dtype=np.int64)
     if n == 0:
         prep.xy, prep.pose, prep.local = np.zeros((0, 2)), empty_i, empty_i
         prep.a, prep.b, prep.d = empty_i, empty_i, np.zeros(0)
+        prep.lex = (empty_i, empty_i, np.zeros(0), empty_i)
         return prep
     xy = np.concatenate(pts, axis=0)
     pose = np.repeat(np.arange(n_poses), counts)
@@ -363,13 +372,19 @@ def _prepare(pts: list[np.ndarray], r_max: float) -> _Prepared:
         pairs = np.sort(pairs, axis=1)
         d = _dist(xy[pairs[:, 0]], xy[pairs[:, 1]])
         keep = (d <= r_max) & (pose[pairs[:, 0]] != pose[pairs[:, 1]])
-        a, b, d = pairs[keep, 0], pairs[keep, 1], d[keep]
-        # Sorted by (distance, a, b): the greedy's order for pairs, and the order in
-        # which the search of :func:`_solve` adds edges.
-        s = np.lexsort((b, a, d))
-        prep.a, prep.b, prep.d = a[s].astype(np.int64), b[s].astype(np.int64), d[s]
+        a, b, d = pairs[keep, 0].astype(np.int64), pairs[keep, 1].astype(np.int64), d[keep]
+        # Two orders of the pairs: lexicographic (a, b), which :func:`_enumerate`
+        # extends from, and (d, a, b), the greedy's order for pairs and the order in
+        # which the search of :func:`_solve` adds edges.  Integer sorts, then a
+        # stable one by distance: much cheaper than a lexsort with a float key.
+        lex = np.argsort(a * n + b)
+        a, b, d = a[lex], b[lex], d[lex]
+        by_d = np.argsort(d, kind="stable")
+        prep.lex = (a, b, d, by_d)
+        prep.a, prep.b, prep.d = a[by_d], b[by_d], d[by_d]
     else:
         prep.a, prep.b, prep.d = empty_i, empty_i, np.zeros(0)
+        prep.lex = (empty_i, empty_i, np.zeros(0), empty_i)
     return prep
 
 
@@ -391,6 +406,132 @@ def _associate_at(prep: _Prepared, r: float) -> Association:
         centres.append(xy[list(members)].sum(axis=0) / len(members))
         diams.append(diam)
     return _result(r, n_poses, groups, labels, centres, diams)
+
+
+#: Most candidate groups (joins tried included) :func:`_enumerate` lists before it
+#: gives up and leaves the radius to the search of :func:`_solve`.  Listing is the
+#: fastest way when there are few candidates (a handful of poses, as in the
+#: chance baseline); past this it is the search that scales.
+ENUMERATION_LIMIT = 50_000
+
+
+#: Below this many live candidates :func:`_greedy_listed` walks them one by one.
+_SEQUENTIAL_BELOW = 48
+
+
+class _Levels:
+    """Every candidate of every size within ``r_max``, for reuse at smaller radii.
+
+    ``by_size[k]`` is ``(members, diam)``: ``members`` (q, k) int canonical indices,
+    increasing along each row; ``diam`` (q,) float diameters (m); rows sorted by
+    ``(diam, members)`` — the order of step 2 of the rule.  The candidates at a
+    radius ``r <= r_max`` are those with ``diam <= r``: a prefix of each size.
+    """
+
+    __slots__ = ("by_size",)
+
+
+def _enumerate(prep: _Prepared, limit: int) -> _Levels | None:
+    """List the candidates of ``prep`` size by size; ``None`` past ``limit`` rows.
+
+    Apriori-style join, in array operations: two k-candidates that differ only in
+    their last member, ``(P, u)`` and ``(P, w)`` with ``u < w``, make the
+    (k+1)-candidate ``(P, u, w)`` exactly when ``u``–``w`` is a pair; every
+    (k+1)-candidate arises once this way.  Its diameter is the largest of the two
+    diameters and ``d(u, w)`` — the pair's own distance, so candidates and diameters
+    are exactly the reference's.  Rows are kept in lexicographic order (siblings
+    are then contiguous, and joining them in order keeps the next size
+    lexicographic), so a stable sort by diameter gives step 2's order.
+    """
+    la, lb, ld, _ = prep.lex
+    n = len(prep.pose)
+    levels = _Levels()
+    levels.by_size = {}
+    if la.size == 0:
+        return levels
+    levels.by_size[2] = (np.stack([prep.a, prep.b], axis=1), prep.d)
+    keys = la * n + lb  # increasing: the pairs are in (a, b) order
+    members, diam = np.stack([la, lb], axis=1), ld
+    total, k = members.shape[0], 2
+    while k < prep.n_poses and members.shape[0] > 1:
+        # Sibling groups: runs of rows with the same first k-1 members.
+        q = members.shape[0]
+        new_group = np.ones(q, dtype=bool)
+        new_group[1:] = (members[1:, :-1] != members[:-1, :-1]).any(axis=1)
+        starts = np.flatnonzero(new_group)
+        ends = np.append(starts[1:], q)
+        end_of_row = np.repeat(ends, ends - starts)
+        cnt = end_of_row - np.arange(q) - 1  # later siblings of each row
+        n_join = int(cnt.sum())
+        if n_join == 0:
+            break
+        if total + n_join > limit:
+            return None
+        i = np.repeat(np.arange(q), cnt)
+        j = np.arange(n_join) + np.repeat(np.arange(q) + 1 - (np.cumsum(cnt) - cnt), cnt)
+        u, w = members[i, -1], members[j, -1]
+        pos = np.searchsorted(keys, u * n + w)
+        pos[pos == keys.size] = 0
+        ok = keys[pos] == u * n + w
+        i, j, pos = i[ok], j[ok], pos[ok]
+        if i.size == 0:
+            break
+        members = np.concatenate([members[i], members[j, -1:]], axis=1)
+        diam = np.maximum(np.maximum(diam[i], diam[j]), ld[pos])
+        total += i.size
+        k += 1
+        s = np.argsort(diam, kind="stable")
+        levels.by_size[k] = (members[s], diam[s])
+    return levels
+
+
+def _greedy_listed(levels: _Levels, r: float, n: int, want_members: bool):
+    """The rule at radius ``r`` (m) on listed candidates of ``n`` features.
+
+    Returns the accepted groups as ``(members, diameter)`` (sorted canonical indices)
+    if ``want_members``, else ``(k, number of groups of size k)`` pairs.  Sizes from
+    the largest down; within a size the candidates in step 2's order, each accepted
+    if it shares no feature with one accepted before — the rule, literally.
+    """
+    used_b = bytearray(n)
+    used = np.frombuffer(used_b, dtype=np.uint8)  # a view: both see every write
+    counts, chosen = [], []
+    for k in sorted(levels.by_size, reverse=True):
+        members, diam = levels.by_size[k]
+        q = int(np.searchsorted(diam, r, side="right"))
+        if not q:
+            continue
+        # Candidates that meet a larger group can never be accepted: drop them in
+        # one array operation.
+        live = np.flatnonzero(~used[members[:q]].any(axis=1))
+        acc = []
+        # While many are left, rounds of the parallel form of the same greedy: a
+        # live candidate that comes first (in step 2's order) among the live ones
+        # at each of its features is accepted by the sequential rule too — all that
+        # precede it and overlap it are already rejected — and accepting it rejects
+        # those that overlap it.  Each round settles most of the candidates at once.
+        while live.size > _SEQUENTIAL_BELOW:
+            rows = members[live]
+            first = np.full(n, q, dtype=np.int64)
+            np.minimum.at(first, rows.ravel(), np.repeat(live, k))
+            win = (first[rows] == live[:, None]).all(axis=1)
+            used[rows[win].ravel()] = 1
+            acc.extend(live[win].tolist())
+            live = live[~used[rows].any(axis=1)]
+        # The few left: the rule literally, in order.
+        for t, row in zip(live.tolist(), members[live].tolist()):
+            for v in row:
+                if used_b[v]:
+                    break
+            else:
+                for v in row:
+                    used_b[v] = 1
+                acc.append(t)
+        if want_members:
+            chosen.extend(zip(map(tuple, members[acc].tolist()), diam[acc].tolist()))
+        else:
+            counts.append((k, len(acc)))
+    return chosen if want_members else counts
 
 
 def _split(prep: _Prepared, r: float):
@@ -455,6 +596,9 @@ def _components(n: int, ia: np.ndarray, ib: np.ndarray) -> np.ndarray:
 
 def _groups(prep: _Prepared, r: float) -> list[tuple[tuple[int, ...], float]]:
     """Every group at radius ``r`` as (sorted canonical members, diameter (m))."""
+    levels = prep.levels()
+    if levels is not None:
+        return _greedy_listed(levels, r, len(prep.pose), True)
     iso, comps = _split(prep, r)
     a, b, d = prep.a, prep.b, prep.d
     out = [((x, y), dd) for x, y, dd in zip(a[iso].tolist(), b[iso].tolist(), d[iso].tolist())]
@@ -477,6 +621,11 @@ def _groups(prep: _Prepared, r: float) -> list[tuple[tuple[int, ...], float]]:
 
 def _group_sizes(prep: _Prepared, r: float) -> np.ndarray:
     """(g,) int sizes of the groups at radius ``r`` (m), in no particular order."""
+    levels = prep.levels()
+    if levels is not None:
+        per_size = _greedy_listed(levels, r, len(prep.pose), False)
+        ks = np.array([k for k, _ in per_size], dtype=np.int64)
+        return np.repeat(ks, np.array([c for _, c in per_size], dtype=np.int64))
     iso, comps = _split(prep, r)
     sizes = [np.full(len(iso), 2, dtype=np.int64)]
     other = []

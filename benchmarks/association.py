@@ -1,0 +1,115 @@
+"""Association speed: the exhaustive reference vs the search of experiments.association.
+
+Prints milliseconds per call and the speed-up; no asserts.  The old code is the
+test-only copy in ``tests/association_reference.py``.  Cases:
+
+* the chance-draw case: 5 poses × 50 random features at the 4 default radii, both
+  uniform in a 20 m square and along the walls of a 20 m × 20 m room (random valid
+  beams of a scan lie on walls, so clusters are chains);
+* n poses (12, 16, 20, 50) each seeing ~40 of the same 40 world points with 0.05 m
+  noise, plus 10 random clutter points, at 0.1, 0.2, 0.5 and 1.0 m.
+
+The old code is skipped where it would take too long (it refuses at 20 poses and
+more); those rows print "—".
+
+Run: ``.venv/bin/python benchmarks/association.py``
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import association_reference as reference  # noqa: E402
+
+from experiments.association import DEFAULT_RADII, associate, associate_radii, repeat_counts  # noqa: E402
+
+
+def uniform_case(rng, n_poses=5, n=50, side=20.0):
+    return [rng.uniform(0, side, size=(n, 2)) for _ in range(n_poses)]
+
+
+def wall_case(rng, n_poses=5, n=50, side=20.0):
+    """Points on the four walls of a square room (perimeter 4·side)."""
+    out = []
+    for _ in range(n_poses):
+        t = rng.uniform(0, 4 * side, n)
+        w, s = (t // side).astype(int), t % side
+        w = w[:, None]
+        xy = np.select([w == 0, w == 1, w == 2], [np.c_[s, 0 * s], np.c_[side + 0 * s, s],
+                                                  np.c_[side - s, side + 0 * s]], np.c_[0 * s, side - s])
+        out.append(xy)
+    return out
+
+
+def scene_case(rng, n_poses, n_world=40, noise=0.05, clutter=10, side=20.0, p_seen=1.0):
+    world = rng.uniform(0, side, size=(n_world, 2))
+    out = []
+    for _ in range(n_poses):
+        seen = world[rng.random(n_world) < p_seen]
+        out.append(np.concatenate([seen + rng.normal(0, noise, seen.shape),
+                                   rng.uniform(0, side, size=(clutter, 2))]))
+    return out
+
+
+def per_call(fn, budget=1.0, min_calls=3):
+    """Mean seconds per call of ``fn`` over at least ``min_calls`` calls and ~budget s."""
+    calls, t0 = 0, time.perf_counter()
+    while True:
+        fn()
+        calls += 1
+        el = time.perf_counter() - t0
+        if calls >= min_calls and el >= budget:
+            return el / calls
+        if el > 30 * budget:  # a very slow call: stop after it
+            return el / calls
+
+
+def old_all_radii(pts, radii):
+    return [reference.associate(pts, r) for r in radii]
+
+
+def row(name, old, new):
+    if old is None:
+        print(f"{name:58s} {'—':>10s} {new * 1e3:10.3f}     —")
+    else:
+        print(f"{name:58s} {old * 1e3:10.3f} {new * 1e3:10.3f} {old / new:8.1f}×")
+
+
+def main():
+    radii = DEFAULT_RADII
+    print(f"{'case':58s} {'old ms':>10s} {'new ms':>10s}  speed-up")
+    for label, make in (("uniform 20 m", uniform_case), ("walls 20 m room", wall_case)):
+        rng = np.random.default_rng(1)
+        cases = [make(rng) for _ in range(20)]
+        it = iter(range(10**9))
+
+        def pick():
+            return cases[next(it) % len(cases)]
+        old = per_call(lambda: old_all_radii(pick(), radii))
+        row(f"5×50 {label}, 4 radii: associate ×4 vs repeat_counts", old,
+            per_call(lambda: repeat_counts(pick(), radii)))
+        row(f"5×50 {label}, 4 radii: associate ×4 vs associate_radii", old,
+            per_call(lambda: associate_radii(pick(), radii)))
+    for n_poses in (12, 16, 20, 50):
+        rng = np.random.default_rng(n_poses)
+        pts = scene_case(rng, n_poses)
+        old = None
+        if n_poses <= 16:
+            old = per_call(lambda: old_all_radii(pts, radii), budget=0.5, min_calls=1)
+        row(f"{n_poses} poses × ~48 (40 world + 10 clutter), 4 radii: associate",
+            old, per_call(lambda: associate_radii(pts, radii), budget=0.5, min_calls=1))
+        row(f"{n_poses} poses, 4 radii: repeat_counts",
+            old, per_call(lambda: repeat_counts(pts, radii), budget=0.5, min_calls=1))
+    pts = scene_case(np.random.default_rng(50), 50)
+    for r in radii:
+        print(f"  50 poses at {r:g} m: associate {per_call(lambda: associate(pts, r), 0.3, 1) * 1e3:9.1f} ms, "
+              f"all-pose groups {associate(pts, r).repeated_all}")
+
+
+if __name__ == "__main__":
+    main()
