@@ -345,3 +345,199 @@ def test_candidate_explosion_is_refused(monkeypatch):
     pts = [np.zeros((4, 2)) + 0.01 * np.arange(4)[:, None] for _ in range(4)]  # 4^4 cliques
     with pytest.raises(ValueError, match="radius is too large"):
         associate(pts, 1.0)
+
+
+# ------------------------------------------- the fast paths against the old enumeration
+#
+# tests/association_reference.py is the exhaustive implementation this module had
+# before the search (it lists every candidate).  The new code must give the same
+# groups, labels, sizes, diameters and centres, bit for bit, on both of its paths:
+# the array listing (few candidates) and the search (forced by ENUMERATION_LIMIT=0).
+
+from tests import association_reference as reference  # noqa: E402
+from experiments.association import associate_radii, repeat_counts  # noqa: E402
+
+PATHS = ["listing", "search"]
+
+
+@pytest.fixture(params=PATHS)
+def path(request, monkeypatch):
+    if request.param == "search":
+        monkeypatch.setattr(association, "ENUMERATION_LIMIT", 0)
+    return request.param
+
+
+def assert_same(new, old):
+    assert new.radius == old.radius and new.n_poses == old.n_poses
+    assert new.groups == old.groups
+    assert len(new.labels) == len(old.labels)
+    for p, q in zip(new.labels, old.labels):
+        np.testing.assert_array_equal(p, q)
+    np.testing.assert_array_equal(new.sizes, old.sizes)
+    np.testing.assert_array_equal(new.diameters, old.diameters)
+    np.testing.assert_array_equal(new.centres, old.centres)
+
+
+def random_case(rng, kind, n_poses):
+    """Point sets of several shapes: uniform, clustered, grid (ties, duplicates), walls."""
+    if kind == "uniform":
+        side = rng.uniform(0.5, 10)
+        return [rng.uniform(0, side, size=(int(rng.integers(0, 12)), 2)) for _ in range(n_poses)]
+    if kind == "clustered":
+        centres = rng.uniform(0, 6, size=(int(rng.integers(1, 8)), 2))
+        spread = rng.uniform(0.01, 0.4)
+        out = []
+        for _ in range(n_poses):
+            seen = centres[rng.random(len(centres)) < 0.8]
+            out.append(np.concatenate([seen + rng.normal(0, spread, seen.shape),
+                                       rng.uniform(0, 6, size=(int(rng.integers(0, 4)), 2))]))
+        return out
+    if kind == "grid":
+        # Quarter-metre grid: exact ties in diameter and coincident points.
+        return [rng.integers(0, 5, size=(int(rng.integers(0, 6)), 2)) / 4.0 for _ in range(n_poses)]
+    if kind == "duplicates":
+        # The same few points seen exactly from several poses, plus some others.
+        base = rng.uniform(0, 2, size=(4, 2))
+        return [np.concatenate([base[rng.random(4) < 0.7], rng.uniform(0, 2, (int(rng.integers(0, 3)), 2))])
+                for _ in range(n_poses)]
+    # "walls": points on two walls, like random valid beams (chains of clusters).
+    out = []
+    for _ in range(n_poses):
+        t = rng.uniform(0, 8, int(rng.integers(0, 10)))
+        out.append(np.where(t[:, None] < 4, np.c_[t, 0 * t], np.c_[4 + 0 * t, t - 4]))
+    return out
+
+
+KINDS = ["uniform", "clustered", "grid", "duplicates", "walls"]
+RADII_SWEEP = (1e-3, 0.05, 0.25, 0.5, 1.0, 2.5)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_same_as_reference_on_random_cases(kind, path):
+    rng = np.random.default_rng(sum(map(ord, kind)))
+    for _ in range(40):
+        pts = random_case(rng, kind, int(rng.integers(2, 9)))
+        for r in RADII_SWEEP:
+            try:
+                old = reference.associate(pts, r)
+            except ValueError:  # the reference's own candidate limit
+                continue
+            assert_same(associate(pts, r), old)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_radii_and_counts_same_as_reference(kind, path):
+    rng = np.random.default_rng(7 + sum(map(ord, kind)))
+    radii = (0.5, 0.05, 1.0, 0.25, 0.5)  # unsorted, with a repeat
+    for _ in range(25):
+        pts = random_case(rng, kind, int(rng.integers(2, 8)))
+        old = {r: reference.associate(pts, r) for r in radii}
+        by_r = associate_radii(pts, radii)
+        assert list(by_r) == [0.5, 0.05, 1.0, 0.25]
+        for r in by_r:
+            assert_same(by_r[r], old[r])
+        n_all, n_two = repeat_counts(pts, radii)
+        assert n_all.dtype == np.int64 and n_two.dtype == np.int64
+        assert n_all.shape == n_two.shape == (len(radii),)
+        assert n_all.tolist() == [old[r].repeated_all for r in radii]
+        assert n_two.tolist() == [old[r].repeated_at_least_two for r in radii]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.lists(
+            st.tuples(st.integers(0, 6), st.integers(0, 6)).map(lambda t: (t[0] / 4, t[1] / 4)),
+            max_size=5,
+        ),
+        min_size=2,
+        max_size=6,
+    ),
+    st.sampled_from([0.1, 0.25, 0.3, 0.5, 0.75, 1.0, 2.0]),
+    st.booleans(),
+)
+def test_same_as_reference_on_grid_points(raw, radius, search):
+    # Grid points: ties in diameter everywhere and coincident points.
+    pts = [np.array(p, dtype=float).reshape(-1, 2) for p in raw]
+    old = reference.associate(pts, radius)
+    limit = association.ENUMERATION_LIMIT
+    try:
+        if search:
+            association.ENUMERATION_LIMIT = 0
+        assert_same(associate(pts, radius), old)
+        n_all, n_two = repeat_counts(pts, [radius])
+    finally:
+        association.ENUMERATION_LIMIT = limit
+    assert (n_all[0], n_two[0]) == (old.repeated_all, old.repeated_at_least_two)
+
+
+def noisy_scene(rng, n_poses, n_world=12, noise=0.05, clutter=3, side=6.0):
+    """The same world points from every pose with noise, plus clutter."""
+    world = rng.uniform(0, side, size=(n_world, 2))
+    out = []
+    for _ in range(n_poses):
+        seen = world[rng.random(n_world) < 0.9]
+        out.append(np.concatenate([seen + rng.normal(0, noise, seen.shape),
+                                   rng.uniform(0, side, size=(clutter, 2))]))
+    return out
+
+
+@pytest.mark.parametrize("n_poses", [6, 9])
+def test_same_as_reference_with_more_poses(n_poses, path):
+    rng = np.random.default_rng(n_poses)
+    for _ in range(2):
+        pts = noisy_scene(rng, n_poses)
+        for r in (0.05, 0.1, 0.2, 0.5):
+            assert_same(associate(pts, r), reference.associate(pts, r))
+
+
+def test_fr079_like_windows_same_as_reference(path):
+    # Five poses, ~50 features each along walls, at the default radii.
+    rng = np.random.default_rng(79)
+    for _ in range(3):
+        pts = []
+        for _ in range(5):
+            t = rng.uniform(0, 40, int(rng.integers(30, 60)))
+            pts.append(np.where(t[:, None] < 20, np.c_[t, 0 * t], np.c_[20 + 0 * t, t - 20])
+                       + rng.normal(0, 0.02, (len(t), 2)))
+        by_r = associate_radii(pts, DEFAULT_RADII)
+        for r in DEFAULT_RADII:
+            assert_same(by_r[r], reference.associate(pts, r))
+
+
+def test_many_poses_are_associated():
+    # 30 poses see the same 15 points (0.05 m noise) plus clutter: the reference
+    # refuses this; every world point must come out as one all-pose group at 0.5 m.
+    rng = np.random.default_rng(30)
+    world = rng.uniform(0, 30, size=(15, 2))
+    pts = [np.concatenate([world + rng.normal(0, 0.05, world.shape), rng.uniform(0, 30, (5, 2))])
+           for _ in range(30)]
+    a = associate(pts, 0.5)
+    check_invariants(a, pts)
+    assert a.repeated_all == 15
+    # Each all-pose group sits on its own world point.
+    near = np.linalg.norm(a.centres[:15, None, :] - world[None], axis=-1).argmin(axis=1)
+    assert sorted(near.tolist()) == list(range(15))
+    n_all, n_two = repeat_counts(pts, [0.5])
+    assert (n_all[0], n_two[0]) == (a.repeated_all, a.repeated_at_least_two)
+
+
+def test_repeat_counts_bad_input():
+    pts = [P((0.0, 0.0)), P((0.1, 0.0))]
+    with pytest.raises(ValueError, match=r"radii\[1\]"):
+        repeat_counts(pts, [0.5, 0.0])
+    with pytest.raises(ValueError, match="radii"):
+        associate_radii(pts, [])
+    with pytest.raises(ValueError, match="at least 2 poses"):
+        repeat_counts([P((0.0, 0.0))], [0.5])
+    n_all, n_two = repeat_counts([np.zeros((0, 2)), np.zeros((0, 2))], 1.0)
+    assert n_all.tolist() == [0] and n_two.tolist() == [0]
+
+
+def test_search_refuses_past_its_budget(monkeypatch):
+    # The search path keeps the explosion guard: a tiny budget on a dense cluster.
+    monkeypatch.setattr(association, "ENUMERATION_LIMIT", 0)
+    monkeypatch.setattr(association, "MAX_CANDIDATES", 5)
+    pts = [np.zeros((3, 2)) + 0.01 * np.arange(3)[:, None] for _ in range(4)]
+    with pytest.raises(ValueError, match="radius is too large"):
+        repeat_counts(pts, [1.0])
