@@ -13,6 +13,10 @@ there, with the properties the experiment needs (issue 4):
 
 Pure numpy/scipy: no simulator, no files, no printing.
 
+Entry points: :func:`associate` (one radius, the full result),
+:func:`associate_radii` (several radii sharing one pair search) and
+:func:`repeat_counts` (only the two counts, for the chance baseline's many draws).
+
 Conventions
 -----------
 * ``points`` is a sequence with one ``(n_i, 2)`` float array per pose: the world-plane
@@ -53,6 +57,12 @@ DEFAULT_RADII = (0.1, 0.2, 0.5, 1.0)
 #: case is exponential (a radius far larger than the feature spacing, many poses);
 #: past this bound :func:`associate` refuses rather than running for hours.
 MAX_CANDIDATES = 2_000_000
+
+#: Most candidate groups (joins tried included) :func:`_enumerate` lists before it
+#: gives up and leaves the radius to the search of :func:`_solve`.  Listing is the
+#: fastest way when there are few candidates (a handful of poses, as in the
+#: chance baseline); past this it is the search that scales.
+ENUMERATION_LIMIT = 50_000
 
 
 def check_radius(radius, name: str = "radius") -> float:
@@ -212,10 +222,15 @@ def associate(points, radius: float = 1.0) -> Association:
     which of two coincident points is used.  Distances are computed as
     ``sqrt(dx² + dy²)`` from the coordinates, which is symmetric bit for bit.
 
-    How it is computed: steps 1–2 are not carried out literally (listing every
-    candidate is exponential in the number of poses).  An equivalent search finds,
-    for each ``k``, the candidates in the order step 2 would accept them; see
-    :func:`_solve` for the method and why it gives the same groups.
+    How it is computed: the same groups by one of two exact paths.  When the inputs
+    have few candidates in all (at most :data:`ENUMERATION_LIMIT`, typical of a
+    handful of poses), they are listed with array operations (:func:`_enumerate`)
+    and the rule is applied to the list (:func:`_greedy_listed`).  Otherwise steps
+    1–2 are not carried out literally (listing is exponential in the number of
+    poses): a search finds, for each ``k``, the candidates in the order step 2 would
+    accept them, tightest first, without listing the others (:func:`_solve`, which
+    also says why it gives the same groups).  Both are tested against the original
+    exhaustive code (``tests/association_reference.py``).
 
     ``ValueError`` for a bad radius or bad shapes (see :func:`check_point_sets`), and
     when the search for groups of one size in one cluster would examine more than
@@ -408,13 +423,6 @@ def _associate_at(prep: _Prepared, r: float) -> Association:
     return _result(r, n_poses, groups, labels, centres, diams)
 
 
-#: Most candidate groups (joins tried included) :func:`_enumerate` lists before it
-#: gives up and leaves the radius to the search of :func:`_solve`.  Listing is the
-#: fastest way when there are few candidates (a handful of poses, as in the
-#: chance baseline); past this it is the search that scales.
-ENUMERATION_LIMIT = 50_000
-
-
 #: Below this many live candidates :func:`_greedy_listed` walks them one by one.
 _SEQUENTIAL_BELOW = 48
 
@@ -541,7 +549,7 @@ def _split(prep: _Prepared, r: float):
     the pairs whose two features have no other pair (a cluster of two).  ``comps``:
     the other clusters as ``(verts, e_idx)`` — ``verts`` (m,) canonical indices,
     increasing; ``e_idx`` (e,) indices of their pairs in the sorted order — with
-    ``m >= 3``, largest work last is not promised; order is by smallest vertex.
+    ``m >= 3``, in increasing order of their smallest vertex.
     """
     e = prep.n_pairs(r)
     a, b = prep.a[:e], prep.b[:e]
