@@ -26,9 +26,9 @@ from typing import Sequence
 
 import numpy as np
 
-from experiments.association import DEFAULT_RADII, check_radii, associate, check_point_sets
+from experiments.association import DEFAULT_RADII, check_point_sets, check_radii, repeat_counts
 
-__all__ = ["ChanceBaseline", "chance_baseline", "ratio_to_chance", "repeat_counts", "DEFAULT_DRAWS"]
+__all__ = ["ChanceBaseline", "chance_baseline", "ratio_to_chance", "DEFAULT_DRAWS"]
 
 #: At least 200 draws (issue 10): blocks of 20 draws put the 0.5 m chance level of
 #: ``paper_outdoor`` anywhere from 0.00 to 0.50, which no ratio can rest on.
@@ -181,13 +181,6 @@ def chance_baseline(
         all_counts=all_counts,
         two_counts=two_counts,
     )
-
-
-def repeat_counts(points, radii) -> tuple[np.ndarray, np.ndarray]:
-    """(r,) int arrays: :func:`associate`'s all-poses and at-least-two counts at each radius."""
-    out = [associate(points, r) for r in radii]
-    return (np.array([a.repeated_all for a in out], dtype=np.int64),
-            np.array([a.repeated_at_least_two for a in out], dtype=np.int64))
 
 
 def ratio_to_chance(count: float, chance: float) -> float | None:

@@ -61,8 +61,8 @@ from pathlib import Path
 import numpy as np
 
 import gradedge as ge
-from experiments.association import associate
-from experiments.chance import ChanceBaseline, chance_baseline, repeat_counts
+from experiments.association import associate_radii, repeat_counts
+from experiments.chance import ChanceBaseline, chance_baseline
 from experiments.features import Features, features_from_events, free_features, free_mask
 
 __all__ = ["ScanFeatures", "WindowScore", "scan_features", "score_window", "score_metrics", "summary_table",
@@ -191,7 +191,7 @@ def score_window(scans, radii, seed: list, draws: int, index: int = 0) -> Window
     """Score one window of :class:`ScanFeatures` (module docstring); ``seed`` a list of ints."""
     radii = tuple(radii)
     points = [s.points for s in scans]
-    assocs = {r: associate(points, r) for r in radii}
+    assocs = associate_radii(points, radii)
     null = np.array(repeat_counts([s.free_points for s in scans], radii))
     chance = chance_baseline([s.candidates for s in scans], [len(p) for p in points], radii,
                              rng=np.random.default_rng(list(seed) + [0]), draws=draws)
@@ -201,7 +201,7 @@ def score_window(scans, radii, seed: list, draws: int, index: int = 0) -> Window
     variants = {}
     for k, name in enumerate(scans[0].variants):
         vp = [s.variants[name] for s in scans]
-        variants[name] = ({r: associate(vp, r) for r in radii},
+        variants[name] = (associate_radii(vp, radii),
                           chance_baseline([s.candidates for s in scans], [len(p) for p in vp], radii,
                                           rng=np.random.default_rng(list(seed) + [2 + k]), draws=draws))
     return WindowScore(index, radii, list(scans), assocs, null, chance, chance_gain, variants)
