@@ -19,8 +19,9 @@ Entry points: :func:`associate` (one radius, the full result),
 
 Conventions
 -----------
-* ``points`` is a sequence with one ``(n_i, 2)`` float array per pose: the world-plane
-  ``(x, y)`` position of each feature detected from pose ``i`` (m).  ``n_i`` may be 0.
+* ``points`` is a sequence with one ``(n_i, d)`` float array per pose (``d`` = 2 or 3): the world
+  ``(x, y)`` or ``(x, y, z)`` position of each feature detected from pose ``i`` (m).
+  ``n_i`` may be 0.
 * A *group* is a tuple of ``(pose_index, feature_index)`` pairs, sorted by pose.
 """
 
@@ -92,23 +93,27 @@ def check_radii(radii, name: str = "radii") -> tuple[float, ...]:
 
 
 def check_point_sets(points, name: str = "points") -> list[np.ndarray]:
-    """Validate one ``(n_i, 2)`` array of finite world points per pose.
+    """Validate one ``(n_i, d)`` array of finite world points per pose.
 
-    Returns float64 copies.  No reshaping: an array that is not 2-D with two
-    columns is a ``ValueError`` naming ``name`` and the pose, as is a non-finite
-    coordinate.  Fewer than two poses is an error too: nothing can repeat.
+    ``d`` is 2 (world plane, x y) or 3 (x y z), the same for every pose.  Returns
+    float64 copies.  No reshaping: an array that is not 2-D with ``d`` columns is a
+    ``ValueError`` naming ``name`` and the pose, as is a non-finite coordinate.
+    Fewer than two poses is an error too: nothing can repeat.
     """
     if isinstance(points, np.ndarray) or not isinstance(points, Sequence):
         raise ValueError(
-            f"{name} must be a list with one (n_i, 2) array per pose, got {type(points).__name__}"
+            f"{name} must be a list with one (n_i, d) array per pose, got {type(points).__name__}"
         )
     if len(points) < 2:
         raise ValueError(f"{name} must hold at least 2 poses, got {len(points)}")
     out = []
+    dim = None
     for i, p in enumerate(points):
         arr = np.array(p, dtype=np.float64)
-        if arr.ndim != 2 or arr.shape[1] != 2:
-            raise ValueError(f"{name}[{i}] must have shape (n, 2), got shape {arr.shape}")
+        if arr.ndim != 2 or arr.shape[1] not in (2, 3) or (dim is not None and arr.shape[1] != dim):
+            want = f"(n, {dim})" if dim is not None else "(n, 2) or (n, 3)"
+            raise ValueError(f"{name}[{i}] must have shape {want}, got shape {arr.shape}")
+        dim = arr.shape[1]
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{name}[{i}] must hold finite coordinates (m)")
         out.append(arr)
@@ -325,10 +330,14 @@ def counts_by_radius(points, radii: Sequence[float] = DEFAULT_RADII) -> list[dic
 
 
 def _dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    # sqrt(dx² + dy²), written out so that d(a, b) == d(b, a) exactly.
+    # sqrt(dx² + dy² [+ dz²]), summed coordinate by coordinate in a fixed order, so
+    # that d(a, b) == d(b, a) exactly ((−x)² == x² in floating point).
     dx = a[..., 0] - b[..., 0]
-    dy = a[..., 1] - b[..., 1]
-    return np.sqrt(dx * dx + dy * dy)
+    total = dx * dx
+    for c in range(1, a.shape[-1]):
+        dc = a[..., c] - b[..., c]
+        total = total + dc * dc
+    return np.sqrt(total)
 
 
 class _Prepared:
@@ -365,7 +374,7 @@ def _prepare(pts: list[np.ndarray], r_max: float) -> _Prepared:
     n = int(counts.sum())
     empty_i = np.zeros(0, dtype=np.int64)
     if n == 0:
-        prep.xy, prep.pose, prep.local = np.zeros((0, 2)), empty_i, empty_i
+        prep.xy, prep.pose, prep.local = np.zeros((0, pts[0].shape[1])), empty_i, empty_i
         prep.a, prep.b, prep.d = empty_i, empty_i, np.zeros(0)
         prep.lex = (empty_i, empty_i, np.zeros(0), empty_i)
         return prep
@@ -376,7 +385,7 @@ def _prepare(pts: list[np.ndarray], r_max: float) -> _Prepared:
     # Canonical order of the features: by (x, y); input order only between exact
     # duplicates.  From here on a feature is its index in this order, and every
     # ordering below compares these indices, never input positions.
-    order = np.lexsort((local, pose, xy[:, 1], xy[:, 0]))
+    order = np.lexsort((local, pose) + tuple(xy[:, c] for c in range(xy.shape[1] - 1, -1, -1)))
     xy, pose, local = xy[order], pose[order], local[order]
     prep.xy, prep.pose, prep.local = xy, pose, local
 
@@ -420,7 +429,7 @@ def _associate_at(prep: _Prepared, r: float) -> Association:
         # Summed in canonical order, so the centre is bit-identical under permutation.
         centres.append(xy[list(members)].sum(axis=0) / len(members))
         diams.append(diam)
-    return _result(r, n_poses, groups, labels, centres, diams)
+    return _result(r, n_poses, groups, labels, centres, diams, dim=xy.shape[1])
 
 
 #: Below this many live candidates :func:`_greedy_listed` walks them one by one.
@@ -883,7 +892,7 @@ def _round(k, core, avail, ea, eb, ed, pose_masks, chosen):
     return avail
 
 
-def _result(r, n_poses, groups, labels, centres=(), diams=()):
+def _result(r, n_poses, groups, labels, centres=(), diams=(), dim=2):
     return Association(
         radius=r,
         n_poses=n_poses,
@@ -891,5 +900,5 @@ def _result(r, n_poses, groups, labels, centres=(), diams=()):
         labels=tuple(labels),
         sizes=np.array([len(g) for g in groups], dtype=np.int64),
         diameters=np.array(diams, dtype=np.float64).reshape(len(groups)),
-        centres=np.array(centres, dtype=np.float64).reshape(len(groups), 2),
+        centres=np.array(centres, dtype=np.float64).reshape(len(groups), dim),
     )

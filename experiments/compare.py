@@ -21,7 +21,7 @@ __all__ = ["CompareResult", "compare_scene", "compare_log", "write_compare"]
 
 COLUMNS = ("detector", "features_per_scan", "gain_all", "chance_gain_all", "chance_gain_all_lo", "chance_gain_all_hi",
            "ratio_gain_all", "ratio_gain_all_gt", "gain_at_least_two", "chance_gain_at_least_two",
-           "ratio_gain_at_least_two", "repeated_all", "null_repeated_all", "chance_all", "ratio_all",
+           "ratio_gain_at_least_two", "ratio_gain_at_least_two_gt", "repeated_all", "null_repeated_all", "chance_all", "ratio_all",
            "repeated_at_least_two", "chance_at_least_two", "ratio_at_least_two", "precision", "recall",
            "ms_per_scan")
 
@@ -40,6 +40,7 @@ def _row(name: str, m: dict, ms_per_scan: float) -> dict:
         "chance_gain_all_hi": hi, "ratio_gain_all": m["ratio_gain_all"], "ratio_gain_all_gt": m["ratio_gain_all_gt"],
         "gain_at_least_two": m["gain_at_least_two"], "chance_gain_at_least_two": m["chance_gain_at_least_two"],
         "ratio_gain_at_least_two": m["ratio_gain_at_least_two"],
+        "ratio_gain_at_least_two_gt": m["ratio_gain_at_least_two_gt"],
         "repeated_all": m["repeated_all"], "null_repeated_all": m["null_repeated_all"],
         "chance_all": m["chance_repeated_all"], "ratio_all": m["ratio_all"],
         "repeated_at_least_two": m["repeated_at_least_two"], "chance_at_least_two": m["chance_repeated_at_least_two"],
@@ -58,7 +59,7 @@ def _with_control(detectors) -> list[str]:
     unknown = [d for d in detectors if d not in DETECTORS]
     if unknown:
         raise ValueError(f"unknown detector(s) {', '.join(unknown)}; known detectors: {', '.join(sorted(DETECTORS))}")
-    return detectors if CONTROL in detectors else [CONTROL] + detectors
+    return [CONTROL] + [d for d in detectors if d != CONTROL]
 
 
 @dataclass
@@ -85,9 +86,9 @@ class CompareResult:
         for r in self.rows:
             lines.append(
                 f"| {r['detector']} | {r['features_per_scan']:.1f} | {count(r['gain_all'])} "
-                f"({f(r['chance_gain_all'])} [{r['chance_gain_all_lo']:g}, {r['chance_gain_all_hi']:g}], "
+                f"({f(r['chance_gain_all'])} [{r['chance_gain_all_lo']:.3g}, {r['chance_gain_all_hi']:.3g}], "
                 f"{format_ratio(r, 'ratio_gain_all')}) | {count(r['gain_at_least_two'])} "
-                f"({f(r['chance_gain_at_least_two'], 1)}, {f(r['ratio_gain_at_least_two'])}) "
+                f"({f(r['chance_gain_at_least_two'], 1)}, {format_ratio(r, 'ratio_gain_at_least_two', 2)}) "
                 f"| {count(r['repeated_all'])} ({count(r['null_repeated_all'])}, {f(r['chance_all'])}, "
                 f"{f(r['ratio_all'], 1)}) | {f(r['precision'])} | {f(r['recall'])} | {f(r['ms_per_scan'], 1)} |")
         return "\n".join(lines)

@@ -124,6 +124,7 @@ def match_to_truth(
     tol = check_radius(tolerance, "tolerance")
     f = _points("features", features)
     t = _points("truth", truth)
+    _same_dim("features", f, t)
     labels = _labels("truth_labels", truth_labels, len(t))
     classes = _labels("truth_classes", truth_classes, len(t))
     n, m = len(f), len(t)
@@ -139,7 +140,8 @@ def match_to_truth(
         keep = d <= tol
         fi, ti, d = fi[keep], ti[keep], d[keep]
         # Nearest first; ties by feature (x, y), truth (x, y), then input order.
-        order = np.lexsort((ti, fi, t[ti, 1], t[ti, 0], f[fi, 1], f[fi, 0], d))
+        dims = range(f.shape[1] - 1, -1, -1)
+        order = np.lexsort((ti, fi) + tuple(t[ti, c] for c in dims) + tuple(f[fi, c] for c in dims) + (d,))
         for k in order:
             a, b = fi[k], ti[k]
             if feature_truth[a] < 0 and truth_feature[b] < 0:
@@ -234,6 +236,7 @@ def real_groups(centres, truth, view_independent, tolerance: float = DEFAULT_TOL
     tol = check_radius(tolerance, "tolerance")
     c = _points("centres", centres)
     t = _points("truth", truth)
+    _same_dim("centres", c, t)
     vi = np.asarray(view_independent)
     if vi.dtype != bool or vi.shape != (len(t),):
         raise ValueError(
@@ -254,11 +257,16 @@ def real_groups(centres, truth, view_independent, tolerance: float = DEFAULT_TOL
 
 def _points(name, value) -> np.ndarray:
     arr = np.array(value, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != 2:
-        raise ValueError(f"{name} must have shape (n, 2) (world x, y in m), got shape {arr.shape}")
+    if arr.ndim != 2 or arr.shape[1] not in (2, 3):
+        raise ValueError(f"{name} must have shape (n, 2) or (n, 3) (world x, y[, z] in m), got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must hold finite coordinates (m)")
     return arr
+
+
+def _same_dim(name, a, truth):
+    if len(a) and len(truth) and a.shape[1] != truth.shape[1]:
+        raise ValueError(f"{name} have {a.shape[1]} coordinates and truth {truth.shape[1]}: both must be x, y or x, y, z")
 
 
 def _labels(name, value, t):
@@ -271,9 +279,7 @@ def _labels(name, value, t):
 
 
 def _dist(a, b):
-    dx = a[:, 0] - b[:, 0]
-    dy = a[:, 1] - b[:, 1]
-    return np.sqrt(dx * dx + dy * dy)
+    return np.sqrt(((a - b) ** 2).sum(axis=1))
 
 
 def _nearest(q, pts):
@@ -284,9 +290,7 @@ def _nearest(q, pts):
     dmin = np.empty(len(q))
     block = max(1, 2_000_000 // max(1, len(pts)))
     for s in range(0, len(q), block):
-        dx = q[s : s + block, None, 0] - pts[None, :, 0]
-        dy = q[s : s + block, None, 1] - pts[None, :, 1]
-        d = np.sqrt(dx * dx + dy * dy)
+        d = np.sqrt(((q[s : s + block, None, :] - pts[None, :, :]) ** 2).sum(axis=2))
         j[s : s + block] = np.argmin(d, axis=1)
         dmin[s : s + block] = d[np.arange(len(d)), j[s : s + block]]
     return j, dmin

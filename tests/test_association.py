@@ -541,3 +541,20 @@ def test_search_refuses_past_its_budget(monkeypatch):
     pts = [np.zeros((3, 2)) + 0.01 * np.arange(3)[:, None] for _ in range(4)]
     with pytest.raises(ValueError, match="radius is too large"):
         repeat_counts(pts, [1.0])
+
+
+def test_points_in_three_dimensions():
+    """(n, 3) points associate by their 3-D distance: the same x, y at another height is
+    another feature (a roof edge above a wall's foot), and 2-D results are unchanged."""
+    from experiments.association import associate, repeat_counts
+
+    rng = np.random.default_rng(4)
+    base = rng.uniform(0, 30, (25, 3))
+    pts = [base + rng.normal(0, 0.03, base.shape) for _ in range(4)]
+    a = associate(pts, 0.5)
+    assert a.repeated_all == 25 and a.centres.shape == (25, 3)
+    assert repeat_counts(pts, (0.5,))[0].tolist() == [25]
+    lifted = [p + [0.0, 0.0, 2.0 * (i % 2)] for i, p in enumerate(pts)]  # alternate poses 2 m higher
+    assert associate(lifted, 1.0).repeated_all == 0 and associate([p[:, :2] for p in lifted], 1.0).repeated_all == 25
+    with pytest.raises(ValueError, match=r"shape \(n, 3\)"):
+        associate([pts[0], pts[1][:, :2]], 1.0)

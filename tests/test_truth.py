@@ -209,6 +209,8 @@ def test_real_groups_bad_input():
     with pytest.raises(ValueError, match="view_independent"):
         real_groups(A((0, 0)), A((0, 0)), np.array([1]))
     with pytest.raises(ValueError, match="centres"):
+        real_groups(np.zeros((2, 4)), A((0, 0)), np.array([True]))
+    with pytest.raises(ValueError, match="centres have 3 coordinates and truth 2"):
         real_groups(np.zeros((2, 3)), A((0, 0)), np.array([True]))
     g = real_groups(A((0, 0)), A((0, 0)), np.array([True]))
     with pytest.raises(ValueError, match="select"):
