@@ -2,11 +2,12 @@
 
 Implements M. D. Adams, "On-Line Gradient Based Surface Discontinuity Detection for
 Outdoor Scanning Range Sensors".  The core is numpy only: no simulator, no files,
-no printing.
+no printing.  :data:`KERNEL` is ``"c"`` when the optional compiled kernel
+(:mod:`gradedge._kernel`) runs the gradient and planar detectors, else ``"python"``.
 """
 
 from gradedge.api import DETECTORS, detect, detect_scan, make_detector
-from gradedge.detector import GradientEdgeDetector
+from gradedge.detector import KERNEL, KERNELS, GradientEdgeDetector
 from gradedge.events import EVENT_KINDS, DetectionResult, Event
 from gradedge.planar import PlanarEdgeDetector
 from gradedge.scan import Scan
@@ -15,6 +16,6 @@ from gradedge.unscented import UnscentedGradientDetector
 __all__ = [
     "Scan", "Event", "DetectionResult", "EVENT_KINDS",
     "GradientEdgeDetector", "UnscentedGradientDetector", "PlanarEdgeDetector",
-    "DETECTORS", "make_detector", "detect", "detect_scan",
+    "DETECTORS", "make_detector", "detect", "detect_scan", "KERNEL", "KERNELS",
 ]
 __version__ = "0.1.0"

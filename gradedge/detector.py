@@ -37,18 +37,38 @@ starts a new one.
 The class keeps Python floats and writes the 3×3 algebra out, using the shift
 structure of ∇F, because the per-sample step is the hot path; the vectorised
 functions of :mod:`gradedge.model` are the reference it is tested against.
+
+Compiled kernel: when the optional C extension :mod:`gradedge._kernel` is built, the
+public detector classes run their ``update``/``feed``/``run`` in it (``kernel="auto"``,
+the default); it is an exact port of the Python methods here, with bit-identical
+events and traces, which stay the reference (``kernel="python"``) and the fallback.
+:data:`KERNEL` says which one ``"auto"`` picks: ``"c"`` or ``"python"`` (also
+``"python"`` when the environment sets ``GRADEDGE_KERNEL=python``).  A subclass that
+overrides a step method (e.g. the unscented detector's ``_predict``) runs in Python.
 """
 
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 
 from gradedge.events import DetectionResult, Event
 from gradedge.model import bound_parts, plane_and_gradient
 
-__all__ = ["StreamDetector", "GradientEdgeDetector", "validate_config"]
+__all__ = ["StreamDetector", "GradientEdgeDetector", "validate_config", "KERNEL", "KERNELS"]
+
+try:
+    from gradedge import _kernel
+except ImportError:  # built without a C compiler: the Python path is used
+    _kernel = None
+
+#: The kernels a detector can be asked for: ``kernel="auto"`` picks :data:`KERNEL`.
+KERNELS = ("auto", "python", "c")
+#: The kernel ``kernel="auto"`` uses: ``"c"`` when :mod:`gradedge._kernel` is built
+#: (and ``GRADEDGE_KERNEL=python`` is not set), else ``"python"``.
+KERNEL = "c" if _kernel is not None and os.environ.get("GRADEDGE_KERNEL", "auto") != "python" else "python"
 
 _NAN = math.nan
 #: Per-sample trace: (D, lower, upper, d_minus, d_plus, s_minus, s_plus, phase), with
@@ -96,6 +116,12 @@ class StreamDetector:
     """
 
     name = "stream"
+    #: The compiled state when this detector runs on :mod:`gradedge._kernel`, else None.
+    _c = None
+    #: The kernel this detector runs on: ``"python"`` or ``"c"``.
+    kernel = "python"
+    #: Methods a subclass must not override for the compiled kernel to stand in for it.
+    _KERNEL_METHODS = ("reset", "update", "feed", "run", "_step", "_feature", "_reset_track", "_track")
 
     def __init__(self, angle_increment, gate=9.0, range_min=0.0, range_max=math.inf):
         self.angle_increment, self.gate, self.range_min, self.range_max = validate_config(
@@ -109,16 +135,41 @@ class StreamDetector:
         return {"detector": self.name, "angle_increment": self.angle_increment, "gate": self.gate,
                 "range_min": self.range_min, "range_max": self.range_max}
 
+    def _select_kernel(self, kernel, base) -> bool:
+        """Whether to run on the compiled kernel: ``kernel`` is one of :data:`KERNELS`;
+        ``base`` is the class whose methods the kernel ports."""
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {KERNELS}, got {kernel!r}")
+        if kernel == "python" or (kernel == "auto" and KERNEL == "python"):
+            return False
+        overridden = [m for m in base._KERNEL_METHODS if getattr(type(self), m) is not getattr(base, m)]
+        if kernel == "auto":
+            return not overridden
+        if _kernel is None:
+            raise ValueError("kernel='c' needs the compiled gradedge._kernel, which is not built")
+        if overridden:
+            raise ValueError(f"kernel='c' cannot run {type(self).__name__}: it overrides {', '.join(overridden)}")
+        return True
+
+    def _attach_kernel(self, state) -> None:
+        """Run this detector's stream on a compiled ``_kernel.Kernel``."""
+        self._c = state
+        self.kernel = "c"
+        self.update = state.update  # the C method itself: no Python frame per sample
+        self.reset()
+
     def reset(self) -> None:
         """Forget the stream: the next sample is index 0."""
         self._k = 0
         self._prev_valid = False
         self._last = (None, None)
         self._reset_track()
+        if self._c is not None:
+            self._c.reset()
 
     @property
     def samples_seen(self) -> int:
-        return self._k
+        return self._k if self._c is None else self._c.samples_seen
 
     def update(self, range, variance) -> Event | None:
         """Take one sample (m, m²); return the event it caused, or None."""
@@ -129,6 +180,8 @@ class StreamDetector:
         ranges, variances = _vector("ranges", ranges), _vector("variances", variances)
         if ranges.shape != variances.shape:
             raise ValueError(f"ranges and variances must have the same length, got {ranges.size} and {variances.size}")
+        if self._c is not None:
+            return self._c.feed(np.ascontiguousarray(ranges), np.ascontiguousarray(variances))
         events = []
         step = self._step
         for z, var in zip(ranges.tolist(), variances.tolist()):
@@ -178,6 +231,12 @@ class StreamDetector:
             raise ValueError(f"ranges and variances must have the same length, got {ranges.size} and {variances.size}")
         self.reset()
         n = ranges.size
+        if self._c is not None:
+            cols = [np.empty(n) for _ in range(7)]
+            phase = np.empty(n, dtype=np.int8)
+            events = self._c.run(np.ascontiguousarray(ranges), np.ascontiguousarray(variances), *cols, phase)
+            indices = np.array([e.index for e in events if e.kind == "gradient"], dtype=np.int64)
+            return DetectionResult(indices, events, *cols, phase=phase)
         trace = np.full((n, 8), np.nan)
         trace[:, 7] = 0.0
         events = []
@@ -232,18 +291,27 @@ class GradientEdgeDetector(StreamDetector):
 
     Use :meth:`update` per sample or :meth:`feed` per chunk; any chunking of a stream
     gives the same events.  See the module docstring for the cycle.
+
+    ``kernel`` ({"auto", "python", "c"}) picks the compiled kernel or this Python
+    reference (same events and traces, bit for bit); see the module docstring.
     """
 
     name = "gradient"
     UPDATES = ("nearer", "both")
+    _KERNEL_METHODS = StreamDetector._KERNEL_METHODS + ("_predict", "_update", "_carry", "_start_track")
 
-    def __init__(self, angle_increment, gate=9.0, range_min=0.0, range_max=math.inf, update="both"):
+    def __init__(self, angle_increment, gate=9.0, range_min=0.0, range_max=math.inf, update="both",
+                 kernel="auto"):
         if update not in self.UPDATES:
             raise ValueError(f"update must be one of {self.UPDATES}, got {update!r}")
         self.update_rule = update
+        use_c = self._select_kernel(kernel, GradientEdgeDetector)
         super().__init__(angle_increment, gate, range_min, range_max)
         self._c1 = math.cos(self.angle_increment)
         self._c2 = math.cos(2.0 * self.angle_increment)
+        if use_c:
+            self._attach_kernel(_kernel.Kernel("gradient", self._c1, self._c2, self.gate, self._sqrt_gate,
+                                               self.range_min, self.range_max, update))
 
     def config(self) -> dict:
         return {**super().config(), "update": self.update_rule}

@@ -7,12 +7,16 @@ same Eqs. 10–11 and EKF update as the gradient detector.  A track starts from 
 samples (the first is the one that broke the gate).  A singular prediction (the
 plane parallel to the next ray or behind the sensor) opens the gate to the sensor's
 range, as footnote 4 says.
+
+Like the gradient detector it runs on the compiled kernel when that is built
+(``kernel="auto"``, see :mod:`gradedge.detector`); this class is the reference.
 """
 
 from __future__ import annotations
 
 import math
 
+from gradedge import detector as _detector
 from gradedge.detector import NO_GATE, TRACK, StreamDetector
 from gradedge.model import plane_and_gradient
 
@@ -25,9 +29,13 @@ class PlanarEdgeDetector(StreamDetector):
 
     name = "planar"
 
-    def __init__(self, angle_increment, gate=9.0, range_min=0.0, range_max=math.inf):
+    def __init__(self, angle_increment, gate=9.0, range_min=0.0, range_max=math.inf, kernel="auto"):
+        use_c = self._select_kernel(kernel, PlanarEdgeDetector)
         super().__init__(angle_increment, gate, range_min, range_max)
         self._c1 = math.cos(self.angle_increment)
+        if use_c:
+            self._attach_kernel(_detector._kernel.Kernel("planar", self._c1, self._c1, self.gate, self._sqrt_gate,
+                                                         self.range_min, self.range_max))
 
     def _reset_track(self):
         self._x = None  # (d_i, d_{i+1}) (m)
