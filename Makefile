@@ -25,6 +25,7 @@ demo: $(STAMP)
 # Speed and false-alarm figures (print only).
 bench: $(STAMP)
 	$(BIN)/python benchmarks/detector.py
+	$(BIN)/python benchmarks/kernel.py
 	$(BIN)/python benchmarks/sim.py
 	$(BIN)/python benchmarks/io.py
 	$(BIN)/python benchmarks/repeatability.py

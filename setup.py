@@ -14,6 +14,6 @@ from setuptools import Extension, setup
 if sys.platform == "win32":
     flags = ["/O2", "/fp:precise"]
 else:
-    flags = ["-O2", "-ffp-contract=off", "-fno-math-errno", "-std=c99"]
+    flags = ["-O3", "-ffp-contract=off", "-fno-math-errno", "-std=c99"]
 
 setup(ext_modules=[Extension("gradedge._kernel", ["gradedge/_kernel.c"], extra_compile_args=flags, optional=True)])
