@@ -28,6 +28,15 @@
 /* ---- module state: the Event class and the kind strings ------------------------ */
 static PyObject *EventType = NULL;   /* gradedge.events.Event */
 static PyObject *KIND_GRADIENT = NULL, *KIND_GAP = NULL, *KIND_RESUME = NULL;
+/* Event's fields in order; event_direct: build an Event as its dataclass __init__
+ * does (object.__new__, then object.__setattr__ per field) without the Python frame.
+ * Only while Event is the plain frozen dataclass with these fields and no
+ * __post_init__ (checked at import); else the class is called. */
+static const char *FIELD_NAMES[9] = {"index", "kind", "D", "gate", "range", "last_index", "last_range",
+                                     "next_index", "next_range"};
+static PyObject *FIELDS[9];
+static PyObject *EMPTY_TUPLE = NULL;
+static int event_direct = 0;
 
 enum { EV_NONE = 0, EV_GRADIENT = 1, EV_GAP = 2, EV_RESUME = 3 };
 enum { PHASE_NONE = 0, PHASE_START = 1, PHASE_TRACK = 2 };
@@ -495,7 +504,19 @@ static PyObject *make_event(Kernel *s, int kind, const Ev *ev)
     args[8] = ev->has_next ? PyFloat_FromDouble(ev->next_range) : Py_NewRef(Py_None);
     for (int j = 0; j < 9; j++)
         if (args[j] == NULL) goto done;
-    result = PyObject_Vectorcall(EventType, args, 9, NULL);
+    if (!event_direct) {
+        result = PyObject_Vectorcall(EventType, args, 9, NULL);
+        goto done;
+    }
+    result = PyBaseObject_Type.tp_new((PyTypeObject *)EventType, EMPTY_TUPLE, NULL);
+    if (result == NULL)
+        goto done;
+    for (int j = 0; j < 9; j++) {
+        if (PyObject_GenericSetAttr(result, FIELDS[j], args[j]) < 0) {
+            Py_CLEAR(result);
+            goto done;
+        }
+    }
 done:
     for (int j = 0; j < 9; j++)
         Py_XDECREF(args[j]);
@@ -751,6 +772,32 @@ PyMODINIT_FUNC PyInit__kernel(void)
     KIND_RESUME = PyUnicode_InternFromString("resume");
     if (!KIND_GRADIENT || !KIND_GAP || !KIND_RESUME)
         return NULL;
+    EMPTY_TUPLE = PyTuple_New(0);
+    if (EMPTY_TUPLE == NULL)
+        return NULL;
+    for (int j = 0; j < 9; j++)
+        if ((FIELDS[j] = PyUnicode_InternFromString(FIELD_NAMES[j])) == NULL)
+            return NULL;
+    /* The direct construction holds while Event is a frozen dataclass whose fields are
+     * exactly FIELDS, in order, with a __dict__ and no __post_init__. */
+    event_direct = 0;
+    PyObject *fields = PyObject_GetAttrString(EventType, "__dataclass_fields__");
+    PyObject *params = PyObject_GetAttrString(EventType, "__dataclass_params__");
+    PyObject *frozen = params ? PyObject_GetAttrString(params, "frozen") : NULL;
+    PyErr_Clear();
+    if (fields && PyDict_Check(fields) && PyDict_GET_SIZE(fields) == 9 && frozen == Py_True
+        && ((PyTypeObject *)EventType)->tp_dictoffset != 0 && !PyObject_HasAttrString(EventType, "__post_init__")) {
+        Py_ssize_t pos = 0, j = 0;
+        PyObject *key, *value;
+        event_direct = 1;
+        while (PyDict_Next(fields, &pos, &key, &value)) {
+            if (PyUnicode_Compare(key, FIELDS[j++]) != 0) event_direct = 0;
+        }
+        PyErr_Clear();
+    }
+    Py_XDECREF(fields);
+    Py_XDECREF(params);
+    Py_XDECREF(frozen);
     if (PyType_Ready(&KernelType) < 0)
         return NULL;
     PyObject *m = PyModule_Create(&kernel_module);
@@ -759,6 +806,10 @@ PyMODINIT_FUNC PyInit__kernel(void)
     Py_INCREF(&KernelType);
     if (PyModule_AddObject(m, "Kernel", (PyObject *)&KernelType) < 0) {
         Py_DECREF(&KernelType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    if (PyModule_AddIntConstant(m, "EVENT_DIRECT", event_direct) < 0) {
         Py_DECREF(m);
         return NULL;
     }

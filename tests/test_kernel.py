@@ -324,3 +324,20 @@ def test_inputs_are_taken_like_the_python_path(cls, kw):
         c.feed(z.reshape(2, -1), v.reshape(2, -1))
     with pytest.raises(ValueError, match="same length"):
         c.run(z, v[:-1])
+
+
+@needs_c
+def test_events_built_in_c_are_ordinary_events():
+    import dataclasses
+
+    py, c = pair(ge.GradientEdgeDetector, {})
+    z, v = noisy_wall(2000, 0.01, 6)
+    a, b = py.feed(z, v), c.feed(z, v)
+    assert b and all(type(e) is ge.Event for e in b)
+    for x, y in zip(a, b):
+        assert list(vars(y)) == list(FIELDS) and list(vars(x)) == list(FIELDS)
+        if math.isfinite(x.range):
+            assert x == y and hash(x) == hash(y) and repr(x) == repr(y)
+            assert dataclasses.asdict(x) == dataclasses.asdict(y)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            y.index = 0
