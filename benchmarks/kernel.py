@@ -18,7 +18,8 @@ loop.
 For each of gradient ``both``/``nearer`` and planar, with the Python and the C
 kernel: ``ge.detect`` (a fresh detector, ``run``, traces and events), ``run`` alone,
 and ``update()`` called per sample from a Python ``for`` loop; samples/s and the
-ratio to the plain C loop.  Best of ``--repeat`` runs.
+ratio to the plain C loop.  Best of ``--repeat`` runs.  Last, ``detect`` of the
+unscented detector (Python only: it overrides the prediction).
 """
 
 from __future__ import annotations
@@ -277,6 +278,10 @@ def main():
             if m != args.samples:
                 line += f"   (on {m})"
             print(line)
+    m = min(args.samples, args.python_samples // 4)
+    for rule in ("both", "nearer"):
+        t = best_time(lambda: ge.detect(z[:m], v[:m], GAMMA, detector="unscented", update=rule), args.repeat)
+        print(f"  unscented {rule:6s}   python {m / t / 1e6:10.3f} M/s  (detect, on {m}; always on the Python path)")
 
 
 if __name__ == "__main__":
