@@ -560,6 +560,16 @@ static void Kernel_dealloc(Kernel *self)
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
+/* A Kernel made by __new__ without __init__ has no configuration. */
+static inline int check_ready(Kernel *self)
+{
+    if (self->gate_obj == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "Kernel.__init__ was not called");
+        return -1;
+    }
+    return 0;
+}
+
 /* float(obj) as StreamDetector._step does it: 0 on success, -1 with the exception set. */
 static inline int as_double(PyObject *o, double *out)
 {
@@ -582,6 +592,8 @@ static PyObject *Kernel_update(Kernel *self, PyObject *const *args, Py_ssize_t n
         return NULL;
     }
     double z, var;
+    if (check_ready(self) < 0)
+        return NULL;
     if (as_double(args[0], &z) < 0 || as_double(args[1], &var) < 0) {
         if (PyErr_ExceptionMatches(PyExc_TypeError) || PyErr_ExceptionMatches(PyExc_ValueError)) {
             PyErr_Clear();
@@ -616,7 +628,7 @@ static int get_vector(PyObject *o, Py_buffer *view, char fmt, Py_ssize_t itemsiz
 static PyObject *Kernel_feed(Kernel *self, PyObject *args)
 {
     PyObject *ro, *vo;
-    if (!PyArg_ParseTuple(args, "OO:feed", &ro, &vo))
+    if (check_ready(self) < 0 || !PyArg_ParseTuple(args, "OO:feed", &ro, &vo))
         return NULL;
     Py_buffer rb, vb;
     if (get_vector(ro, &rb, 'd', 8, 0, "ranges") < 0)
@@ -660,6 +672,8 @@ done:
 static PyObject *Kernel_run(Kernel *self, PyObject *args)
 {
     PyObject *objs[10];
+    if (check_ready(self) < 0)
+        return NULL;
     if (!PyArg_ParseTuple(args, "OOOOOOOOOO:run", &objs[0], &objs[1], &objs[2], &objs[3], &objs[4], &objs[5],
                           &objs[6], &objs[7], &objs[8], &objs[9]))
         return NULL;

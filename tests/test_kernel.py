@@ -341,3 +341,12 @@ def test_events_built_in_c_are_ordinary_events():
             assert dataclasses.asdict(x) == dataclasses.asdict(y)
         with pytest.raises(dataclasses.FrozenInstanceError):
             y.index = 0
+
+
+@needs_c
+def test_an_uninitialised_kernel_refuses_samples():
+    state = gdet._kernel.Kernel.__new__(gdet._kernel.Kernel)
+    with pytest.raises(RuntimeError, match="__init__"):
+        state.update(10.0, 1e-4)
+    with pytest.raises(ValueError, match="kind"):
+        gdet._kernel.Kernel("sonar", 1.0, 1.0, 9.0, 3.0, 0.0, math.inf)
