@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 
 .PHONY: test demo bench install clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py gradedge/_kernel.c
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
@@ -25,6 +25,7 @@ demo: $(STAMP)
 # Speed and false-alarm figures (print only).
 bench: $(STAMP)
 	$(BIN)/python benchmarks/detector.py
+	$(BIN)/python benchmarks/kernel.py
 	$(BIN)/python benchmarks/sim.py
 	$(BIN)/python benchmarks/io.py
 	$(BIN)/python benchmarks/repeatability.py
