@@ -22,12 +22,13 @@ test: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/gradedge repeatability
 
-# Speed and false-alarm figures (print only).
+# Speed and false-alarm figures, and the gate sweep (print only; gate.py ~100 s).
 bench: $(STAMP)
 	$(BIN)/python benchmarks/detector.py
 	$(BIN)/python benchmarks/sim.py
 	$(BIN)/python benchmarks/io.py
 	$(BIN)/python benchmarks/repeatability.py
+	$(BIN)/python benchmarks/gate.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -118,18 +118,28 @@ def track_positions(n, events):
     return pos
 
 
-def corners_found(rule, sigma, seeds=40):
-    """Corners of the noisy room found within 3 samples, of 4 × seeds."""
+def corners_found(rule, sigma, seeds=40, gate=None, false_alarms=False):
+    """Corners of the noisy room found within 3 samples, of 4 × seeds.
+
+    ``gate`` is the detector's gate (None: its default).  With ``false_alarms`` also
+    returns the features more than 3 samples from every corner, per scan, as a third
+    value ``(hit, 4 * seeds, false_per_scan)``.
+    """
     b = np.arange(1440) * GAMMA
     verts = np.array([[-8, -6], [12, -5], [10, 9], [-7, 7]], float)
     o = np.array([1.0, 0.5])
     r = ray_polygon(verts, o, b)
     cb = np.mod(np.arctan2(verts[:, 1] - o[1], verts[:, 0] - o[0]), 2 * np.pi) / GAMMA
-    hit = 0
+    kw = {} if gate is None else {"gate": gate}
+    hit = false = 0
     for seed in range(seeds):
         z = r + np.random.default_rng(seed).normal(0, sigma, r.size)
-        idx = ge.detect(z, np.full(z.size, sigma**2), GAMMA, detector="gradient", update=rule).indices
-        hit += (np.abs(idx[:, None] - cb[None, :]) <= 3).any(0).sum()
+        idx = ge.detect(z, np.full(z.size, sigma**2), GAMMA, detector="gradient", update=rule, **kw).indices
+        near = np.abs(idx[:, None] - cb[None, :]) <= 3
+        hit += near.any(0).sum()
+        false += (~near.any(1)).sum()
+    if false_alarms:
+        return hit, 4 * seeds, false / seeds
     return hit, 4 * seeds
 
 
