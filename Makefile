@@ -22,13 +22,14 @@ test: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/gradedge repeatability
 
-# Speed and false-alarm figures (print only).
+# Speed and false-alarm figures, and the gate sweep (print only; gate.py ~100 s).
 bench: $(STAMP)
 	$(BIN)/python benchmarks/detector.py
 	$(BIN)/python benchmarks/kernel.py
 	$(BIN)/python benchmarks/sim.py
 	$(BIN)/python benchmarks/io.py
 	$(BIN)/python benchmarks/repeatability.py
+	$(BIN)/python benchmarks/gate.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info
