@@ -288,9 +288,17 @@ def _log_arguments(group):
     group.add_argument("--topic", help="LaserScan topic of a ROS bag")
 
 
+def _version() -> str:
+    import gradedge as ge
+
+    kernel = "compiled C kernel" if ge.KERNEL == "c" else "pure-Python kernel (the C extension is not built)"
+    return f"gradedge {ge.__version__} ({kernel})"
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="gradedge", description="On-line gradient-based surface discontinuity "
                                  "detection (Adams) and its simulated evaluation harness.")
+    ap.add_argument("--version", action="version", version=_version())
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -324,7 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("detect", help="run a detector on a saved scan, a CARMEN log or a ROS bag; write its events")
     p.add_argument("file", help="a scan saved by `gradedge scan` (.npz), or a CARMEN log or ROS bag")
     p.add_argument("--detector", default="gradient", help="detector name (default gradient)")
-    p.add_argument("--gate", type=float, help="gate on D = v²/s (default the detector's own, 9 for gradient)")
+    p.add_argument("--gate", type=float, help="gate on D = v²/s (default the detector's own: 16 for gradient and unscented, 9 for planar)")
     p.add_argument("--update", choices=["nearer", "both"], help="update rule of the gradient detectors")
     p.add_argument("--out", default="results", help="results folder (default results/)")
     g = p.add_argument_group("logs and bags")

@@ -12,7 +12,7 @@ A config file has up to four tables, every key optional (defaults below)::
 
     [detector]
     name = "gradient"          # gradient | unscented | planar | range_jump | breakpoint | curvature | split_merge
-    gate = 9.0                 # the detector's own threshold; omitted: its default (9 for the filters)
+    gate = 16.0                # the detector's own threshold; omitted: its default (16 gradient, 9 planar)
     update = "both"            # gradient and unscented only: both | nearer
     [detector.params]          # any other keyword of the detector's class
 

@@ -22,8 +22,9 @@ Fig.   scene      what it shows
 Every figure uses the scene's first pose.  Randomness: the noisy scan of Fig. N's
 scene draws from ``numpy.random.default_rng([seed, stream])`` with the stream listed
 in :data:`SCANS`; the noise-free scans draw nothing.  The detector is the
-experiment's default (:class:`experiments.config.DetectorConfig()`, e.g. ``gradient``,
-gate 9) with the scan's range limits; the captions record its resolved settings.
+experiment's default (:class:`experiments.config.DetectorConfig()`, ``gradient``) at
+the paper's 3σ gate, :data:`PAPER_GATE` (the bounds the paper draws), with the
+scan's range limits; the captions record its resolved settings.
 
 Each figure is written as ``figNN_<name>.png`` with its caption drawn under it, its
 data as ``figNN_<name>.npz``, and all captions with the resolved ladar
@@ -43,6 +44,9 @@ from pathlib import Path
 
 __all__ = ["SCANS", "FIGURES", "ScanSpec", "FigureSpec", "FigureData", "gradient_trace", "figure_data",
            "make_figures", "add_parser", "cmd_figures"]
+
+#: The gate of the paper's figures: D > 9, its 3σ bounds (the detector's default is 16).
+PAPER_GATE = 9.0
 
 
 @dataclass(frozen=True)
@@ -216,8 +220,9 @@ def _detect(scan):
     import gradedge as ge
     from experiments.config import DetectorConfig
 
-    det = ge.make_detector(DetectorConfig().name, scan.angle_increment, range_min=scan.range_min,
-                           range_max=scan.range_max, **DetectorConfig().kwargs())
+    cfg = DetectorConfig(gate=PAPER_GATE)
+    det = ge.make_detector(cfg.name, scan.angle_increment, range_min=scan.range_min,
+                           range_max=scan.range_max, **cfg.kwargs())
     return det.run(scan.ranges, scan.variances), det.config()
 
 

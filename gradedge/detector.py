@@ -260,7 +260,13 @@ class GradientEdgeDetector(StreamDetector):
     angle_increment : float
         γ, the bearing step between samples (rad), in (0, π/6).
     gate : float
-        Threshold on D = v²/s (Eq. 11); 9.0 is the paper's 3σ.
+        Threshold on D = v²/s (Eq. 11).  Default 16 (a 4σ gate), not the paper's 9
+        (3σ): chosen on ``benchmarks/gate.py``'s sweep of 4–25 (two scenes, three
+        seeds, noisy rooms).  Against 9 it keeps the features found again from every
+        pose beyond the free sky edges (the gain; one chance group fewer at most)
+        and the recall within 0.01, raises precision by 0.06–0.07, finds more
+        corners of a room at 3 cm noise and gives about 20× fewer false features on
+        its flat walls.  Pass ``gate=9.0`` for the paper's setting.
     range_min, range_max : float
         Sensor limits (m).  Samples outside are invalid; singular bounds lie on them.
     update : {"both", "nearer"}
@@ -299,7 +305,7 @@ class GradientEdgeDetector(StreamDetector):
     UPDATES = ("nearer", "both")
     _KERNEL_METHODS = StreamDetector._KERNEL_METHODS + ("_predict", "_update", "_carry", "_start_track")
 
-    def __init__(self, angle_increment, gate=9.0, range_min=0.0, range_max=math.inf, update="both",
+    def __init__(self, angle_increment, gate=16.0, range_min=0.0, range_max=math.inf, update="both",
                  kernel="auto"):
         if update not in self.UPDATES:
             raise ValueError(f"update must be one of {self.UPDATES}, got {update!r}")

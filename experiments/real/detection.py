@@ -111,7 +111,7 @@ def detect_log(path, detector: DetectorConfig | None = None, read: ReadOptions |
     path : path
         Log or bag (see :func:`gradedge.io.open_scans`).
     detector : DetectorConfig, optional
-        Default the gradient detector with gate 9.
+        Default the gradient detector with its default gate.
     read : ReadOptions, optional
         Variance model, leniency, topic, ...
     max_scans : int, optional
