@@ -101,7 +101,7 @@ def cmd_repeatability_log(args) -> int:
 
     if args.scene is not None:
         raise ValueError("--scene and --log exclude each other: a log brings its own scans")
-    base = load_log_config(args.config)
+    base = load_log_config(args.config, args.set)
     overrides = {"seed": args.seed, "radius": args.radius}
     if args.detector is not None:
         overrides["detector"] = {"name": args.detector}
@@ -134,7 +134,7 @@ def cmd_repeatability(args) -> int:
     overrides = {"scene": args.scene, "seed": args.seed, "radius": args.radius}
     if args.detector is not None:
         overrides["detector"] = {"name": args.detector}
-    config = load_config(args.config, **overrides)
+    config = load_config(args.config, args.set, **overrides)
     import scenes
 
     scene = scenes.load(config.scene)
@@ -183,7 +183,7 @@ def cmd_scan(args) -> int:
     from experiments.config import load_config
     from experiments.scanfile import save_scan
 
-    config = load_config(args.config, scene=args.scene, seed=args.seed)
+    config = load_config(args.config, args.set, scene=args.scene, seed=args.seed)
     scene = scenes.load(config.scene)
     pose = _parse_pose(args.pose, scene)
     with sim.World(scene) as world:
@@ -259,7 +259,7 @@ def cmd_compare(args) -> int:
 
             from experiments.real import load_log_config
 
-            run = load_log_config(args.config).replace(
+            run = load_log_config(args.config, args.set).replace(
                 log=args.log, experiment={"seed": args.seed},
                 windows={"spacing": args.spacing, "max_windows": args.max_windows})
             run = dataclasses.replace(run, read=_read_options(args, run.read))
@@ -270,7 +270,7 @@ def cmd_compare(args) -> int:
                 raise ValueError("--spacing and --max-windows only apply to real logs (--log LOG)")
             from experiments.config import load_config
 
-            config = load_config(args.config, scene=args.scene, seed=args.seed)
+            config = load_config(args.config, args.set, scene=args.scene, seed=args.seed)
             result = compare_scene(config, names, progress=step)
             name = result.source
     run_dir = make_run_dir(args.out, f"compare_{name}")
@@ -281,6 +281,13 @@ def cmd_compare(args) -> int:
 
 
 # --------------------------------------------------------------------------- parser
+def _set_argument(parser):
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="set one config key, a dotted path of the TOML tables (repeatable): "
+                             "--set detector.gate=16 --set ladar.noise.sigma0=0.01; applied after --config, "
+                             "before the other flags")
+
+
 def _log_arguments(group):
     group.add_argument("--range-sigma", help="range noise of the sensor: auto (default: estimated from the log), "
                        "SIGMA or SIGMA0+SLOPEr in m (e.g. 0.01: sigma = 1 cm)")
@@ -305,6 +312,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("repeatability", help="the multi-position repeatability experiment (Section 5)")
     p.add_argument("--scene", help="scene name or file (default from config: paper_outdoor)")
     p.add_argument("--config", help="experiment config TOML (see `gradedge config dump`)")
+    _set_argument(p)
     p.add_argument("--detector", help="detector name: gradient, unscented, planar, ...")
     p.add_argument("--radius", type=float, help="association radius in m (default 1.0, footnote 5)")
     p.add_argument("--seed", type=int, help="random seed (default 0)")
@@ -324,6 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("scan", help="simulate one scan to an .npz file")
     p.add_argument("--scene", help="scene name or file")
     p.add_argument("--config", help="experiment config TOML (its [ladar] table is used)")
+    _set_argument(p)
     p.add_argument("--pose", help="pose index of the scene, or x,y,heading_deg (default: the first pose)")
     p.add_argument("--seed", type=int, help="random seed")
     p.add_argument("--out", default="scan.npz", help="output file (default scan.npz)")
@@ -344,6 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("compare", help="every detector on the same scans, one table")
     p.add_argument("--scene", help="scene name or file (default from config: paper_outdoor)")
     p.add_argument("--config", help="experiment config TOML")
+    _set_argument(p)
     p.add_argument("--detectors", default="all", help="comma-separated detector names, or all (default)")
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--out", default="results", help="results folder (default results/)")

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["ConfigError", "ExperimentConfig", "DetectorConfig", "FeatureConfig", "load_config", "read_toml",
-           "dump_toml"]
+           "dump_toml", "apply_sets", "parse_set"]
 
 
 class ConfigError(ValueError):
@@ -247,16 +247,74 @@ def read_toml(path: str | Path) -> dict:
         raise ConfigError(f"not valid TOML: {exc}", file=str(path)) from None
 
 
-def load_config(path: str | Path | None = None, **overrides) -> ExperimentConfig:
-    """Read a TOML config (or the defaults when ``path`` is None) and apply overrides."""
+def parse_set(text: str) -> tuple[list[str], Any]:
+    """``KEY=VALUE`` of ``--set`` as (dotted key split, value).
+
+    The value is read as a TOML value (``16``, ``1e-2``, ``true``, ``[0.1, 0.5]``,
+    ``"text"``); anything that is not one is taken as a bare string, so
+    ``detector.name=planar`` needs no quotes.
+    """
+    key, sep, raw = str(text).partition("=")
+    key = key.strip()
+    parts = key.split(".")
+    if not sep or not key or any(not p for p in parts):
+        raise ConfigError(f"--set {text!r}: expected KEY=VALUE with a dotted key such as detector.gate=16")
+    raw = raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return parts, value
+
+
+def apply_sets(data: dict, sets) -> dict:
+    """The config tables ``data`` with each ``--set KEY=VALUE`` of ``sets`` applied.
+
+    Keys are dotted paths of the TOML tables (``detector.gate``,
+    ``ladar.noise.sigma0``, ``experiment.seed``); the result is validated by the
+    config class like a file, which names an unknown table or key.  Setting
+    ``detector.name`` without ``detector.gate`` drops the old detector's gate and
+    parameters, as choosing another detector anywhere does.
+    """
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    parsed = [parse_set(t) for t in (sets or ())]
+    keys = {".".join(p) for p, _ in parsed}
+    if "detector.name" in keys and isinstance(out.get("detector"), dict):
+        for drop in ("gate", "params"):
+            if f"detector.{drop}" not in keys:
+                out["detector"].pop(drop, None)
+    for parts, value in parsed:
+        node = out
+        for i, part in enumerate(parts[:-1]):
+            child = node.get(part)
+            if child is None:
+                child = node[part] = {}
+            elif not isinstance(child, dict):
+                raise ConfigError(f"--set {'.'.join(parts)}: {'.'.join(parts[:i + 1])} is a value, not a table")
+            else:
+                child = node[part] = dict(child)
+            node = child
+        if isinstance(node.get(parts[-1]), dict) and not isinstance(value, dict):
+            raise ConfigError(f"--set {'.'.join(parts)}: that is a table; set one of its keys "
+                              f"({', '.join(sorted(node[parts[-1]])) or 'none'})")
+        node[parts[-1]] = value
+    return out
+
+
+def load_config(path: str | Path | None = None, sets=(), **overrides) -> ExperimentConfig:
+    """Read a TOML config (or the defaults when ``path`` is None), apply ``--set``
+    strings (:func:`apply_sets`) and then the keyword overrides."""
     if path is None:
         config = ExperimentConfig()
     else:
         config = ExperimentConfig.from_dict(read_toml(path), source=str(path))
-        try:
-            config.ladar_config()
-        except ConfigError as exc:
-            raise ConfigError(str(exc), file=str(path)) from None
+    if sets:
+        config = ExperimentConfig.from_dict(apply_sets(config.to_dict(), sets), source="--set")
+    try:
+        config.ladar_config()
+    except ConfigError as exc:
+        raise ConfigError(str(exc), file=str(path) if path is not None and not sets else
+                          ("--set" if sets else None)) from None
     overrides = {k: v for k, v in overrides.items() if v is not None}
     return config.replace(**overrides) if overrides else config
 

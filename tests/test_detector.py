@@ -58,7 +58,7 @@ def test_jump_between_surfaces_is_noted_at_the_first_sample_after_it(name, near,
     assert event.last_index == jump - 1 and event.next_index == jump
     assert event.last_range == r[jump - 1] and event.next_range == r[jump]
     assert event.near_index() == (jump - 1 if near < far else jump)
-    assert event.D > event.gate == 9.0
+    assert event.D > event.gate == ge.make_detector(name, GAMMA).gate
 
 
 @pytest.mark.parametrize("name", ["gradient", "unscented"])
@@ -145,7 +145,7 @@ def test_filter_is_consistent_on_a_long_noisy_plane():
     """
     sigma = 0.002
     z = _long_noisy_plane(sigma)
-    res = ge.detect(z, _var(z, sigma), GAMMA, update="nearer")
+    res = ge.detect(z, _var(z, sigma), GAMMA, update="nearer", gate=9.0)  # the paper's 3σ gate
     running = res.phase == 2
     nearer_minus = np.abs(z - res.d_minus) <= np.abs(z - res.d_plus)
     d = np.where(nearer_minus, res.d_minus, res.d_plus)

@@ -196,3 +196,39 @@ def test_results_json_cleans_arrays_and_nan(tmp_path):
 
     write_json(tmp_path / "m.json", {"a": np.array([1.0, np.nan]), "b": np.float64(np.inf), "c": np.int64(3)})
     assert json.loads((tmp_path / "m.json").read_text()) == {"a": [1.0, None], "b": None, "c": 3}
+
+
+def test_set_overrides_dotted_keys_typed_and_checked_like_the_toml():
+    from experiments.config import apply_sets, parse_set
+    from experiments.real import load_log_config
+
+    cfg = load_config(None, ["detector.gate=12", "ladar.noise.sigma0=0.01", "experiment.radii=[0.5, 1.0]",
+                             "features.gaps=false"])
+    assert cfg.detector.gate == 12.0 and cfg.ladar_config().noise.sigma0 == 0.01
+    assert cfg.radii == (0.5, 1.0) and cfg.features.gaps is False
+    # a TOML file first, then --set, then the flags
+    assert load_config(None, ["experiment.seed=3"], seed=5).seed == 5
+    # another detector: its own gate and parameters, unless set too
+    assert load_config(None, ["detector.name=planar"]).detector.gate == 9.0
+    assert load_config(None, ["detector.name=planar", "detector.gate=4"]).detector.gate == 4.0
+    assert parse_set("detector.name=planar") == (["detector", "name"], "planar")
+    assert parse_set("a.b=[1, 2]") == (["a", "b"], [1, 2])
+    for bad, match in (("detector.gaet=1", "gaet: unknown key"), ("detector.gate=abc", "expected a number"),
+                       ("nonsense=1", "unknown table"), ("detector.gate", "expected KEY=VALUE"),
+                       ("ladar.noise=1", "that is a table"), ("detector.gate.x=1", "is a value, not a table")):
+        with pytest.raises(ConfigError, match=match):
+            load_config(None, [bad])
+    assert apply_sets({"a": {"b": 1}}, []) == {"a": {"b": 1}}
+    log = load_log_config(None, ["windows.spacing=2.5", "log.range_sigma=0.02", "detector.gate=20"])
+    assert log.windows.spacing == 2.5 and log.read.range_sigma.sigma0 == 0.02 and log.experiment.detector.gate == 20
+
+
+def test_cli_set_is_saved_in_the_resolved_config(tmp_path, capsys):
+    code = cli.main(["repeatability", "--scene", "small", "--set", "detector.gate=12", "--set",
+                     "experiment.chance_draws=3", "--quiet", "--no-figures", "--out", str(tmp_path)])
+    assert code == 0, capsys.readouterr().err
+    saved = load_config(tmp_path / "latest" / "config.toml")
+    assert saved.detector.gate == 12.0 and saved.chance_draws == 3
+    code = cli.main(["repeatability", "--scene", "small", "--set", "detector.gaet=12", "--quiet", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 2 and "gaet: unknown key" in err and err.count("\n") == 1

@@ -103,7 +103,7 @@ def test_without_the_extension_auto_is_python_and_c_is_refused(monkeypatch):
     for cls, kw in KINDS:
         det = cls(GAMMA, **kw)
         assert det.kernel == "python" and det._c is None
-        assert det.run(z, v).indices.size > 0
+        assert cls(GAMMA, gate=9.0, **kw).run(z, v).indices.size > 0  # the noisy wall breaks a 3σ gate
         with pytest.raises(ValueError, match="not built"):
             cls(GAMMA, kernel="c", **kw)
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import gradedge as ge
 import gradedge.io as gio
-from experiments.config import ConfigError, ExperimentConfig, _number, read_toml
+from experiments.config import ConfigError, ExperimentConfig, _number, apply_sets, read_toml
 
 __all__ = ["AUTO", "ReadOptions", "WindowConfig", "LogRunConfig", "load_log_config"]
 
@@ -208,11 +208,13 @@ class LogRunConfig:
         return LogRunConfig(log=self.log if log is None else str(log), experiment=exp, read=rd, windows=win)
 
 
-def load_log_config(path=None) -> LogRunConfig:
+def load_log_config(path=None, sets=()) -> LogRunConfig:
     """Read a :class:`LogRunConfig` from TOML (a simulated run's config is accepted too:
-    its scene and ladar tables are validated and unused); defaults when ``path`` is None."""
-    if path is None:
-        return LogRunConfig()
-    return LogRunConfig.from_dict(read_toml(path), source=str(path))
+    its scene and ladar tables are validated and unused); defaults when ``path`` is None;
+    then ``--set`` strings (:func:`experiments.config.apply_sets`)."""
+    config = LogRunConfig() if path is None else LogRunConfig.from_dict(read_toml(path), source=str(path))
+    if sets:
+        config = LogRunConfig.from_dict(apply_sets(config.to_dict(), sets), source="--set")
+    return config
 
 
