@@ -18,7 +18,9 @@ loop.
 For each of gradient ``both``/``nearer`` and planar, with the Python and the C
 kernel: ``ge.detect`` (a fresh detector, ``run``, traces and events), ``run`` alone,
 and ``update()`` called per sample from a Python ``for`` loop; samples/s and the
-ratio to the plain C loop.  Best of ``--repeat`` runs.  Last, ``detect`` of the
+ratio to the plain C loop.  Times are CPU time of the process (``time.process_time``,
+``CLOCK_PROCESS_CPUTIME_ID`` in the C loop; page faults of the trace arrays count),
+best of ``--repeat`` runs: on a shared machine wall-clock rates swing by 2x.  Last, ``detect`` of the
 unscented detector (Python only: it overrides the prediction).
 """
 
@@ -186,9 +188,9 @@ int main(int argc, char **argv)
     long features = 0;
     for (int k = 0; k < repeat; k++) {
         struct timespec t0, t1;
-        clock_gettime(CLOCK_MONOTONIC, &t0);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t0);
         features = loop(buf, buf + n, n, nearer, 0.25 * M_PI / 180.0, 9.0);
-        clock_gettime(CLOCK_MONOTONIC, &t1);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t1);
         double t = (t1.tv_sec - t0.tv_sec) + 1e-9 * (t1.tv_nsec - t0.tv_nsec);
         if (t < best) best = t;
     }
@@ -231,9 +233,9 @@ def plain_c_loop(z, v, repeat):
 def best_time(fn, repeat):
     best = float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
     return best
 
 
@@ -247,12 +249,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1_000_000)
     ap.add_argument("--python-samples", type=int, default=200_000, help="samples for the (slow) Python kernel")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
     z, v = stream(args.samples)
     print(f"kernel: {args.samples} samples, plane at 10 m swept over ±50°, 0.25°, 1 cm noise; "
           f"gradedge.KERNEL = {ge.KERNEL!r}")
-    plain = plain_c_loop(z, v, args.repeat)
+    plain = plain_c_loop(z, v, 2 * args.repeat)
     if plain is None:
         print("  plain C loop: no C compiler (cc); ratios not shown")
     else:
