@@ -536,7 +536,7 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds)
     if (strcmp(kind, "gradient") == 0) self->planar = 0;
     else if (strcmp(kind, "planar") == 0) self->planar = 1;
     else {
-        PyErr_Format(PyExc_ValueError, "kind must be 'gradient' or 'planar', got %R", PyTuple_GET_ITEM(args, 0));
+        PyErr_Format(PyExc_ValueError, "kind must be 'gradient' or 'planar', got '%s'", kind);
         return -1;
     }
     if (strcmp(update, "both") == 0) self->nearer = 0;

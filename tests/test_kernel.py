@@ -349,4 +349,4 @@ def test_an_uninitialised_kernel_refuses_samples():
     with pytest.raises(RuntimeError, match="__init__"):
         state.update(10.0, 1e-4)
     with pytest.raises(ValueError, match="kind"):
-        gdet._kernel.Kernel("sonar", 1.0, 1.0, 9.0, 3.0, 0.0, math.inf)
+        gdet._kernel.Kernel(kind="sonar", c1=1.0, c2=1.0, gate=9.0, sqrt_gate=3.0, range_min=0.0, range_max=math.inf)
