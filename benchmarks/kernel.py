@@ -259,9 +259,11 @@ def main():
         print("  plain C loop: no C compiler (cc); ratios not shown")
     else:
         for rule, (rate, features) in plain.items():
-            print(f"  plain C loop ({rule:6s})                      {rate / 1e6:7.2f} M samples/s   ({features} features)")
+            print(f"  plain C loop ({rule:6s})                      {rate / 1e6:7.2f} M samples/s   "
+                  f"({features} features)")
     kernels = ["python"] + (["c"] if ge.detector._kernel is not None else [])
-    print(f"  {'detector':18s} {'kernel':6s} {'detect':>16s} {'run':>16s} {'update()':>16s}   ratio to plain C: detect, run, update")
+    print(f"  {'detector':18s} {'kernel':6s} {'detect':>16s} {'run':>16s} {'update()':>16s}   "
+          "ratio to plain C: detect, run, update")
     for name, kw, rule in (("gradient", {"update": "both"}, "both"), ("gradient", {"update": "nearer"}, "nearer"),
                            ("planar", {}, "both")):
         for kernel in kernels:

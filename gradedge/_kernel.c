@@ -640,7 +640,8 @@ static PyObject *Kernel_feed(Kernel *self, PyObject *args)
     PyObject *events = NULL;
     Py_ssize_t n = rb.shape[0];
     if (vb.shape[0] != n) {
-        PyErr_Format(PyExc_ValueError, "ranges and variances must have the same length, got %zd and %zd", n, vb.shape[0]);
+        PyErr_Format(PyExc_ValueError, "ranges and variances must have the same length, got %zd and %zd",
+                     n, vb.shape[0]);
         goto done;
     }
     events = PyList_New(0);

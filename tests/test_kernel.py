@@ -110,8 +110,8 @@ def test_without_the_extension_auto_is_python_and_c_is_refused(monkeypatch):
 
 def test_environment_switch_forces_python():
     env = {**os.environ, "GRADEDGE_KERNEL": "python"}
-    out = subprocess.run([sys.executable, "-c", "import gradedge as ge; print(ge.KERNEL, ge.GradientEdgeDetector(0.01).kernel)"],
-                         capture_output=True, text=True, env=env, cwd=ROOT, check=True)
+    code = "import gradedge as ge; print(ge.KERNEL, ge.GradientEdgeDetector(0.01).kernel)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT, check=True)
     assert out.stdout.split() == ["python", "python"]
 
 
