@@ -210,8 +210,11 @@ def test_simulated_scans(simulated_scans, cls, kw):
 def test_detect_and_registry_use_the_kernel():
     z, v = noisy_wall(5000, 0.01, 2)
     for name, kw in (("gradient", {}), ("gradient", {"update": "nearer"}), ("planar", {})):
-        assert ge.make_detector(name, GAMMA, **kw).kernel == "c"
+        assert ge.make_detector(name, GAMMA, **kw).kernel == ge.KERNEL  # "c" unless GRADEDGE_KERNEL=python
+        assert ge.make_detector(name, GAMMA, kernel="c", **kw).kernel == "c"
         assert_same_result(ge.detect(z, v, GAMMA, detector=name, **kw),
+                           ge.detect(z, v, GAMMA, detector=name, kernel="python", **kw))
+        assert_same_result(ge.detect(z, v, GAMMA, detector=name, kernel="c", **kw),
                            ge.detect(z, v, GAMMA, detector=name, kernel="python", **kw))
 
 
