@@ -585,11 +585,34 @@ static inline int as_double(PyObject *o, double *out)
     return 0;
 }
 
-static PyObject *Kernel_update(Kernel *self, PyObject *const *args, Py_ssize_t nargs)
+static PyObject *Kernel_update(Kernel *self, PyObject *const *stack, Py_ssize_t nargs, PyObject *kwnames)
 {
-    if (nargs != 2) {
-        PyErr_Format(PyExc_TypeError, "update() takes 2 arguments (range, variance), got %zd", nargs);
-        return NULL;
+    PyObject *args[2] = {NULL, NULL};
+    if (kwnames == NULL && nargs == 2) {
+        args[0] = stack[0];
+        args[1] = stack[1];
+    } else {
+        /* keywords as the Python method takes them: update(range, variance) */
+        Py_ssize_t nkw = kwnames ? PyTuple_GET_SIZE(kwnames) : 0;
+        if (nargs > 2) {
+            PyErr_Format(PyExc_TypeError, "update() takes 2 arguments (range, variance), got %zd", nargs);
+            return NULL;
+        }
+        for (Py_ssize_t j = 0; j < nargs; j++) args[j] = stack[j];
+        for (Py_ssize_t j = 0; j < nkw; j++) {
+            PyObject *key = PyTuple_GET_ITEM(kwnames, j);
+            int slot = PyUnicode_CompareWithASCIIString(key, "range") == 0 ? 0
+                     : PyUnicode_CompareWithASCIIString(key, "variance") == 0 ? 1 : -1;
+            if (slot < 0 || args[slot] != NULL) {
+                PyErr_Format(PyExc_TypeError, "update() got an unexpected or repeated keyword argument %R", key);
+                return NULL;
+            }
+            args[slot] = stack[nargs + j];
+        }
+        if (args[0] == NULL || args[1] == NULL) {
+            PyErr_SetString(PyExc_TypeError, "update() missing argument: takes (range, variance)");
+            return NULL;
+        }
     }
     double z, var;
     if (check_ready(self) < 0)
@@ -736,7 +759,7 @@ static PyObject *Kernel_samples_seen(Kernel *self, void *Py_UNUSED(closure))
 }
 
 static PyMethodDef Kernel_methods[] = {
-    {"update", (PyCFunction)(void (*)(void))Kernel_update, METH_FASTCALL,
+    {"update", (PyCFunction)(void (*)(void))Kernel_update, METH_FASTCALL | METH_KEYWORDS,
      "update(range, variance) -> Event or None: take one sample."},
     {"feed", (PyCFunction)Kernel_feed, METH_VARARGS,
      "feed(ranges, variances) -> list of Event: take a chunk of float64 samples."},

@@ -353,3 +353,18 @@ def test_an_uninitialised_kernel_refuses_samples():
         state.update(10.0, 1e-4)
     with pytest.raises(ValueError, match="kind"):
         gdet._kernel.Kernel(kind="sonar", c1=1.0, c2=1.0, gate=9.0, sqrt_gate=3.0, range_min=0.0, range_max=math.inf)
+
+
+@needs_c
+def test_update_takes_the_python_signature():
+    py, c = pair(ge.GradientEdgeDetector, {})
+    for det in (py, c):
+        assert det.update(10.0, variance=1e-4) is None
+        assert det.update(range=10.0, variance=1e-4) is None
+        assert det.update(variance=1e-4, range=10.0) is None
+        for bad in ((10.0,), (10.0, 1e-4, 1.0)):
+            with pytest.raises(TypeError):
+                det.update(*bad)
+        with pytest.raises(TypeError):
+            det.update(10.0, var=1e-4)
+    assert py.samples_seen == c.samples_seen == 3
