@@ -3,8 +3,10 @@
 The extension is optional: without a working C compiler the install still succeeds
 and gradedge runs its pure-Python detectors (``gradedge.KERNEL == "python"``).
 The flags keep the C arithmetic that of Python floats: no fused multiply-add
-(``-ffp-contract=off``) and no ``-ffast-math``, so the kernel's events and traces are
-bit-identical to the Python reference.
+(``-ffp-contract=off``), none of ``-ffast-math``'s reassociation, reciprocals or
+finite-only assumptions (also if the environment's CFLAGS ask for them; the source
+refuses to compile under them), so the kernel's events and traces are bit-identical
+to the Python reference.  ``-fno-math-errno`` changes no value.
 """
 
 import sys
@@ -12,8 +14,14 @@ import sys
 from setuptools import Extension, setup
 
 if sys.platform == "win32":
-    flags = ["/O2", "/fp:precise"]
+    flags, link = ["/O2", "/fp:precise"], []
 else:
-    flags = ["-O3", "-ffp-contract=off", "-fno-math-errno", "-std=c99"]
+    # After any CFLAGS of the environment: undo value-changing float optimisations.
+    flags = ["-O3", "-std=c99", "-fno-fast-math", "-fno-unsafe-math-optimizations", "-fno-finite-math-only",
+             "-ffp-contract=off", "-fno-math-errno"]
+    # and at link time: -ffast-math there links crtfastmath, which flushes subnormals
+    # to zero in the whole process
+    link = ["-fno-fast-math", "-fno-unsafe-math-optimizations"]
 
-setup(ext_modules=[Extension("gradedge._kernel", ["gradedge/_kernel.c"], extra_compile_args=flags, optional=True)])
+setup(ext_modules=[Extension("gradedge._kernel", ["gradedge/_kernel.c"], extra_compile_args=flags, extra_link_args=link,
+                           optional=True)])

@@ -18,11 +18,17 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
-#if defined(__FAST_MATH__)
-#error "gradedge._kernel must not be compiled with -ffast-math: it mirrors Python's float arithmetic"
+/* Refuse the compiler settings that change float results (setup.py turns them off). */
+#if defined(__FAST_MATH__) || defined(__ASSOCIATIVE_MATH__) || defined(__RECIPROCAL_MATH__) \
+    || defined(__NO_SIGNED_ZEROS__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
+#error "gradedge._kernel must not be compiled with -ffast-math or its parts: it mirrors Python's float arithmetic"
+#endif
+#if FLT_EVAL_METHOD != 0
+#error "gradedge._kernel needs double arithmetic evaluated in double (FLT_EVAL_METHOD 0, e.g. SSE2, not x87)"
 #endif
 
 /* ---- module state: the Event class and the kind strings ------------------------ */
