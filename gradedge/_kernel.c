@@ -18,11 +18,17 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
-#if defined(__FAST_MATH__)
-#error "gradedge._kernel must not be compiled with -ffast-math: it mirrors Python's float arithmetic"
+/* Refuse the compiler settings that change float results (setup.py turns them off). */
+#if defined(__FAST_MATH__) || defined(__ASSOCIATIVE_MATH__) || defined(__RECIPROCAL_MATH__) \
+    || defined(__NO_SIGNED_ZEROS__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
+#error "gradedge._kernel must not be compiled with -ffast-math or its parts: it mirrors Python's float arithmetic"
+#endif
+#if FLT_EVAL_METHOD != 0
+#error "gradedge._kernel needs double arithmetic evaluated in double (FLT_EVAL_METHOD 0, e.g. SSE2, not x87)"
 #endif
 
 /* ---- module state: the Event class and the kind strings ------------------------ */
@@ -536,7 +542,7 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds)
     if (strcmp(kind, "gradient") == 0) self->planar = 0;
     else if (strcmp(kind, "planar") == 0) self->planar = 1;
     else {
-        PyErr_Format(PyExc_ValueError, "kind must be 'gradient' or 'planar', got %R", PyTuple_GET_ITEM(args, 0));
+        PyErr_Format(PyExc_ValueError, "kind must be 'gradient' or 'planar', got '%s'", kind);
         return -1;
     }
     if (strcmp(update, "both") == 0) self->nearer = 0;
@@ -585,11 +591,34 @@ static inline int as_double(PyObject *o, double *out)
     return 0;
 }
 
-static PyObject *Kernel_update(Kernel *self, PyObject *const *args, Py_ssize_t nargs)
+static PyObject *Kernel_update(Kernel *self, PyObject *const *stack, Py_ssize_t nargs, PyObject *kwnames)
 {
-    if (nargs != 2) {
-        PyErr_Format(PyExc_TypeError, "update() takes 2 arguments (range, variance), got %zd", nargs);
-        return NULL;
+    PyObject *args[2] = {NULL, NULL};
+    if (kwnames == NULL && nargs == 2) {
+        args[0] = stack[0];
+        args[1] = stack[1];
+    } else {
+        /* keywords as the Python method takes them: update(range, variance) */
+        Py_ssize_t nkw = kwnames ? PyTuple_GET_SIZE(kwnames) : 0;
+        if (nargs > 2) {
+            PyErr_Format(PyExc_TypeError, "update() takes 2 arguments (range, variance), got %zd", nargs);
+            return NULL;
+        }
+        for (Py_ssize_t j = 0; j < nargs; j++) args[j] = stack[j];
+        for (Py_ssize_t j = 0; j < nkw; j++) {
+            PyObject *key = PyTuple_GET_ITEM(kwnames, j);
+            int slot = PyUnicode_CompareWithASCIIString(key, "range") == 0 ? 0
+                     : PyUnicode_CompareWithASCIIString(key, "variance") == 0 ? 1 : -1;
+            if (slot < 0 || args[slot] != NULL) {
+                PyErr_Format(PyExc_TypeError, "update() got an unexpected or repeated keyword argument %R", key);
+                return NULL;
+            }
+            args[slot] = stack[nargs + j];
+        }
+        if (args[0] == NULL || args[1] == NULL) {
+            PyErr_SetString(PyExc_TypeError, "update() missing argument: takes (range, variance)");
+            return NULL;
+        }
     }
     double z, var;
     if (check_ready(self) < 0)
@@ -640,7 +669,8 @@ static PyObject *Kernel_feed(Kernel *self, PyObject *args)
     PyObject *events = NULL;
     Py_ssize_t n = rb.shape[0];
     if (vb.shape[0] != n) {
-        PyErr_Format(PyExc_ValueError, "ranges and variances must have the same length, got %zd and %zd", n, vb.shape[0]);
+        PyErr_Format(PyExc_ValueError, "ranges and variances must have the same length, got %zd and %zd",
+                     n, vb.shape[0]);
         goto done;
     }
     events = PyList_New(0);
@@ -735,7 +765,7 @@ static PyObject *Kernel_samples_seen(Kernel *self, void *Py_UNUSED(closure))
 }
 
 static PyMethodDef Kernel_methods[] = {
-    {"update", (PyCFunction)(void (*)(void))Kernel_update, METH_FASTCALL,
+    {"update", (PyCFunction)(void (*)(void))Kernel_update, METH_FASTCALL | METH_KEYWORDS,
      "update(range, variance) -> Event or None: take one sample."},
     {"feed", (PyCFunction)Kernel_feed, METH_VARARGS,
      "feed(ranges, variances) -> list of Event: take a chunk of float64 samples."},

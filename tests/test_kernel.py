@@ -110,8 +110,8 @@ def test_without_the_extension_auto_is_python_and_c_is_refused(monkeypatch):
 
 def test_environment_switch_forces_python():
     env = {**os.environ, "GRADEDGE_KERNEL": "python"}
-    out = subprocess.run([sys.executable, "-c", "import gradedge as ge; print(ge.KERNEL, ge.GradientEdgeDetector(0.01).kernel)"],
-                         capture_output=True, text=True, env=env, cwd=ROOT, check=True)
+    code = "import gradedge as ge; print(ge.KERNEL, ge.GradientEdgeDetector(0.01).kernel)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT, check=True)
     assert out.stdout.split() == ["python", "python"]
 
 
@@ -210,8 +210,11 @@ def test_simulated_scans(simulated_scans, cls, kw):
 def test_detect_and_registry_use_the_kernel():
     z, v = noisy_wall(5000, 0.01, 2)
     for name, kw in (("gradient", {}), ("gradient", {"update": "nearer"}), ("planar", {})):
-        assert ge.make_detector(name, GAMMA, **kw).kernel == "c"
+        assert ge.make_detector(name, GAMMA, **kw).kernel == ge.KERNEL  # "c" unless GRADEDGE_KERNEL=python
+        assert ge.make_detector(name, GAMMA, kernel="c", **kw).kernel == "c"
         assert_same_result(ge.detect(z, v, GAMMA, detector=name, **kw),
+                           ge.detect(z, v, GAMMA, detector=name, kernel="python", **kw))
+        assert_same_result(ge.detect(z, v, GAMMA, detector=name, kernel="c", **kw),
                            ge.detect(z, v, GAMMA, detector=name, kernel="python", **kw))
 
 
@@ -349,4 +352,19 @@ def test_an_uninitialised_kernel_refuses_samples():
     with pytest.raises(RuntimeError, match="__init__"):
         state.update(10.0, 1e-4)
     with pytest.raises(ValueError, match="kind"):
-        gdet._kernel.Kernel("sonar", 1.0, 1.0, 9.0, 3.0, 0.0, math.inf)
+        gdet._kernel.Kernel(kind="sonar", c1=1.0, c2=1.0, gate=9.0, sqrt_gate=3.0, range_min=0.0, range_max=math.inf)
+
+
+@needs_c
+def test_update_takes_the_python_signature():
+    py, c = pair(ge.GradientEdgeDetector, {})
+    for det in (py, c):
+        assert det.update(10.0, variance=1e-4) is None
+        assert det.update(range=10.0, variance=1e-4) is None
+        assert det.update(variance=1e-4, range=10.0) is None
+        for bad in ((10.0,), (10.0, 1e-4, 1.0)):
+            with pytest.raises(TypeError):
+                det.update(*bad)
+        with pytest.raises(TypeError):
+            det.update(10.0, var=1e-4)
+    assert py.samples_seen == c.samples_seen == 3
