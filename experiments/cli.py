@@ -147,6 +147,27 @@ def cmd_repeatability(args) -> int:
     return 0
 
 
+def cmd_check(args) -> int:
+    from experiments.check import check, format_table, load_metrics, update_golden
+
+    metrics = load_metrics(args.run_dir)
+    if args.update:
+        path, left_out = update_golden(metrics, args.golden)
+        print(f"golden {path} blessed from {args.run_dir}"
+              + (f" (left out, no number in this run: {', '.join(left_out)})" if left_out else ""))
+        return 0
+    rows = check(metrics, args.golden)
+    print(format_table(rows))
+    bad = [r.metric for r in rows if not r.holds]
+    better = [r.metric for r in rows if r.verdict == "improved"]
+    if bad:
+        print(f"\n{len(bad)} regression(s): {', '.join(bad)}")
+        return 1
+    print(f"\nall {len(rows)} metrics hold" + (f"; improved: {', '.join(better)} (bless with --update)"
+                                              if better else ""))
+    return 0
+
+
 def cmd_config_dump(args) -> int:
     from experiments.config import ExperimentConfig, dump_toml
 
@@ -214,6 +235,7 @@ def cmd_detect_log(args) -> int:
         det = detect_log(args.file, detector, _read_options(args), max_scans=args.max_scans, progress=step)
     run_dir = make_run_dir(args.out, f"detect_{Path(args.file).stem}_{args.detector}")
     m = write_log_detection(det, run_dir)
+    _write_detect_config(run_dir, detector, {"log": {"path": str(args.file), **det.read.to_dict()}})
     rd = m["read"]
     print(f"{m['scans']} scans ({m['posed_scans']} with poses) from {m['source']} ({rd['format']}), "
           f"{rd['no_return']} no-returns -> +inf, {rd['skipped']} bad lines skipped"
@@ -222,6 +244,20 @@ def cmd_detect_log(args) -> int:
     print(f"{m['events']} events {m['events_by_kind']}, per scan mean {m['events_per_scan']['mean']:.1f} "
           f"-> {run_dir / 'events.csv'}")
     return 0
+
+
+def _write_detect_config(run_dir, detector, source: dict) -> None:
+    """``config.toml`` of a detect run: the detector table and what it ran on."""
+    import dataclasses
+
+    from experiments.config import dump_toml
+    from experiments.results import write_run_json
+
+    tables = {**{k: (v if isinstance(v, dict) else {"path": v}) for k, v in source.items()},
+              "detector": {k: v for k, v in dataclasses.asdict(detector).items() if v is not None}}
+    (run_dir / "config.toml").write_text(dump_toml(tables), encoding="utf-8")
+    if not (run_dir / "run.json").exists():
+        write_run_json(run_dir, {})
 
 
 def cmd_detect(args) -> int:
@@ -240,6 +276,7 @@ def cmd_detect(args) -> int:
     result = ge.detect_scan(scan, detector=args.detector, **_detector_config(args).kwargs())
     run_dir = make_run_dir(args.out, f"detect_{Path(args.file).stem}_{args.detector}")
     path = write_events(scan, result, run_dir / "events.csv")
+    _write_detect_config(run_dir, _detector_config(args), {"scan": str(args.file)})
     kinds = {k: len(result.of_kind(k)) for k in ge.EVENT_KINDS}
     print(f"{len(scan)} samples, {result.indices.size} gradient features, events {kinds} -> {path}")
     return 0
@@ -274,7 +311,7 @@ def cmd_compare(args) -> int:
             result = compare_scene(config, names, progress=step)
             name = result.source
     run_dir = make_run_dir(args.out, f"compare_{name}")
-    write_compare(result, run_dir)
+    write_compare(result, run_dir, config=run.to_dict() if args.log is not None else config.to_dict())
     print(result.markdown())
     print(f"\nresults: {run_dir}")
     return 0
@@ -368,6 +405,12 @@ def build_parser() -> argparse.ArgumentParser:
     from experiments import figures
 
     figures.add_parser(sub)
+
+    p = sub.add_parser("check", help="compare a run's metrics.json with a golden file; exit 1 on a regression")
+    p.add_argument("run_dir", help="a results folder (or its metrics.json)")
+    p.add_argument("--golden", required=True, help="golden TOML file (see experiments/golden/)")
+    p.add_argument("--update", action="store_true", help="write or refresh the golden file from this run")
+    p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("config", help="configuration utilities")
     csub = p.add_subparsers(dest="config_command", metavar="ACTION")

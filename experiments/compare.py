@@ -139,20 +139,32 @@ def compare_log(path, run_config, detectors, progress=None) -> CompareResult:
     return CompareResult(Path(path).name, run_config.experiment.radius, n_poses, rows)
 
 
-def write_compare(result: CompareResult, run_dir: Path) -> list[Path]:
-    """``compare.md``, ``compare.csv`` and ``compare.png`` in ``run_dir``."""
+#: Columns of ``compare.csv``: the metrics only, so that two runs can be diffed; the
+#: detection times go to ``run.json`` (they vary from run to run).
+CSV_COLUMNS = tuple(c for c in COLUMNS if c != "ms_per_scan")
+
+
+def write_compare(result: CompareResult, run_dir: Path, config: dict | None = None) -> list[Path]:
+    """``compare.md`` (with ms/scan), ``compare.csv`` (:data:`CSV_COLUMNS`),
+    ``compare.png``, ``run.json`` (provenance and ms/scan per detector) and, given the
+    resolved ``config`` tables, ``config.toml`` in ``run_dir``."""
+    from experiments.config import dump_toml
     from experiments.plots import new_figure
+    from experiments.results import write_run_json
 
     run_dir = Path(run_dir)
+    if config is not None:
+        (run_dir / "config.toml").write_text(dump_toml(config), encoding="utf-8")
+    write_run_json(run_dir, {}, ms_per_scan={r["detector"]: r["ms_per_scan"] for r in result.rows})
     md = run_dir / "compare.md"
     md.write_text(f"# {result.source}: detectors compared (radius {result.radius:g} m)\n\n{result.markdown()}\n",
                   encoding="utf-8")
     path_csv = run_dir / "compare.csv"
     with open(path_csv, "w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLUMNS)
+        w = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
         w.writeheader()
         for r in result.rows:
-            w.writerow({k: ("" if r[k] is None else r[k]) for k in COLUMNS})
+            w.writerow({k: ("" if r[k] is None else r[k]) for k in CSV_COLUMNS})
     fig, ax = new_figure(figsize=(9, 4))
     x = np.arange(len(result.rows))
     ax.bar(x - 0.2, [r["gain_all"] for r in result.rows], 0.4,

@@ -459,11 +459,17 @@ def cmd_figures(args) -> int:
 
         bar = tqdm(total=2 * len(FIGURES), desc="figures", unit="step", file=sys.stderr, leave=False)
         step = bar.update
+    import time
+
+    from experiments.results import write_run_json
+
+    t0 = time.perf_counter()
     try:
         paths = make_figures(run_dir, seed=args.seed, progress=step)
     finally:
         if bar is not None:
             bar.close()
+    write_run_json(run_dir, {"total_s": time.perf_counter() - t0}, seed=args.seed)
     n = sum(p.suffix == ".png" for p in paths)
     print(f"{n} figures (Figs. 3-10) with captions.md -> {run_dir}")
     return 0

@@ -15,7 +15,10 @@ from pathlib import Path
 
 from experiments.config import dump_toml
 
-__all__ = ["make_run_dir", "write_json", "write_repeatability", "ResultsError"]
+__all__ = ["make_run_dir", "write_json", "write_run_json", "provenance", "write_repeatability", "ResultsError"]
+
+#: The packages whose versions every run.json records.
+DEPENDENCIES = ("numpy", "scipy", "pybullet", "trimesh", "matplotlib", "tqdm", "rosbags")
 
 
 class ResultsError(ValueError):
@@ -39,6 +42,55 @@ def _clean(value):
 
 def write_json(path: Path, data) -> None:
     path.write_text(json.dumps(_clean(data), indent=2) + "\n", encoding="utf-8")
+
+
+def _git_commit() -> dict | None:
+    """The checkout's commit and whether it has local changes, when run from one."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    if not (root / ".git").exists():
+        return None
+    try:
+        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                timeout=5).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {"commit": commit, "dirty": bool(dirty)} if commit else None
+
+
+def provenance() -> dict:
+    """What produced a result: command line, gradedge version and kernel, git commit
+    (from a checkout), Python, platform and the dependencies' versions."""
+    import platform
+    import sys
+    from importlib import metadata
+
+    import gradedge
+
+    versions = {}
+    for name in DEPENDENCIES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return {
+        "command": list(sys.argv),
+        "gradedge_version": gradedge.__version__,
+        "kernel": gradedge.KERNEL,
+        "git": _git_commit(),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "dependencies": versions,
+    }
+
+
+def write_run_json(run_dir: Path, timings: dict, **extra) -> None:
+    """``run.json``: :func:`provenance` and the run's timings (s); varies run to run,
+    unlike ``metrics.json``."""
+    write_json(Path(run_dir) / "run.json", {**provenance(), "timings_s": timings, **extra})
 
 
 def make_run_dir(out: str | Path, name: str) -> Path:
@@ -70,13 +122,12 @@ def make_run_dir(out: str | Path, name: str) -> Path:
 
 def write_repeatability(result, run_dir: Path, figures: bool = True) -> dict:
     """Write a :class:`~experiments.repeatability.RepeatabilityResult` into ``run_dir``."""
-    import gradedge
     from experiments.scoring import write_features_csv
 
     (run_dir / "config.toml").write_text(dump_toml(result.config.to_dict()), encoding="utf-8")
     metrics = result.metrics()
     write_json(run_dir / "metrics.json", metrics)
-    write_json(run_dir / "run.json", {"timings_s": result.timings, "gradedge_version": gradedge.__version__})
+    write_run_json(run_dir, result.timings)
     write_features_csv(run_dir / "features.csv", [result.window], result.config.radius)
     if figures:
         from experiments import plots

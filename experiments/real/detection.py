@@ -172,7 +172,7 @@ def _f(value, digits):
 
 def write_log_detection(det: LogDetection, run_dir) -> dict:
     """``events.csv``, ``metrics.json`` (read stats and counts) and ``run.json`` into ``run_dir``."""
-    from experiments.results import write_json
+    from experiments.results import write_json, write_run_json
 
     run_dir = Path(run_dir)
     ev = det.events
@@ -186,7 +186,7 @@ def write_log_detection(det: LogDetection, run_dir) -> dict:
                         *("" if math.isnan(ev[k][j]) else f"{ev[k][j]:.4f}" for k in ("x_m", "y_m"))])
     metrics = det.metrics()
     write_json(run_dir / "metrics.json", metrics)
-    write_json(run_dir / "run.json", {"timings_s": det.timings, "gradedge_version": ge.__version__})
+    write_run_json(run_dir, det.timings)
     return metrics
 
 

@@ -34,13 +34,13 @@ def window_rows(result: LogRepeatabilityResult) -> list[dict]:
 def write_log_repeatability(result: LogRepeatabilityResult, run_dir, figures: bool = True) -> dict:
     """``config.toml``, ``metrics.json``, ``run.json``, ``features.csv``, ``windows.csv``
     and (``figures``) ``windows.png`` into ``run_dir``; returns the metrics."""
-    from experiments.results import write_json
+    from experiments.results import write_json, write_run_json
 
     run_dir = Path(run_dir)
     (run_dir / "config.toml").write_text(dump_toml(result.config.to_dict()), encoding="utf-8")
     metrics = result.metrics()
     write_json(run_dir / "metrics.json", metrics)
-    write_json(run_dir / "run.json", {"timings_s": result.timings, "gradedge_version": ge.__version__})
+    write_run_json(run_dir, result.timings)
     write_features_csv(run_dir / "features.csv", result.windows, result.experiment.radius)
     rows = window_rows(result)
     with open(run_dir / "windows.csv", "w", newline="", encoding="utf-8") as fh:

@@ -1,0 +1,207 @@
+"""``gradedge check``: a run's metrics against a golden file, for regression tests.
+
+A golden file is TOML, one table per metric, keyed by its dotted path in
+``metrics.json`` (list items by index: ``by_radius.3.gain_all``)::
+
+    [golden]
+    about = "paper_outdoor, default config, seed 0"
+
+    [metrics."gain_all"]
+    value = 8            # the blessed value
+    better = "higher"    # higher | lower | equal
+    tolerance = 1        # absolute; or rel_tolerance = 0.1 (a fraction of value)
+
+A metric *holds* when it is within the tolerance of the golden value, or beyond it
+on the better side (reported as ``improved``, with a hint to bless it); it is a
+*regression* beyond it on the worse side (for ``equal``, on either side), or when
+it is missing or not a number (``null``).  :func:`check` returns the rows;
+:func:`update_golden` writes or refreshes a golden file from a run, keeping each
+metric's tolerance and direction (new files get :data:`DEFAULT_METRICS`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from experiments.config import ConfigError, dump_toml, read_toml
+
+__all__ = ["DEFAULT_METRICS", "CheckRow", "check", "load_metrics", "update_golden", "format_table"]
+
+#: Metrics a new golden file holds: (path, better, tolerance, rel_tolerance).
+DEFAULT_METRICS = (
+    ("gain_all", "higher", 1.0, None),
+    ("ratio_gain_all", "higher", None, 0.5),
+    ("gain_at_least_two", "higher", 2.0, None),
+    ("repeated_all", "higher", 1.0, None),
+    ("null_repeated_all", "equal", 0.0, None),
+    ("truth.precision", "higher", 0.03, None),
+    ("truth.recall", "higher", 0.03, None),
+    ("truth.repeatable_recall", "higher", 0.15, None),
+)
+BETTER = ("higher", "lower", "equal")
+
+
+@dataclass(frozen=True)
+class CheckRow:
+    """One metric's verdict: ``ok``, ``improved`` or ``REGRESSION``."""
+
+    metric: str
+    golden: float
+    now: float | None
+    change: float | None
+    tolerance: float
+    better: str
+    verdict: str
+
+    @property
+    def holds(self) -> bool:
+        return self.verdict != "REGRESSION"
+
+
+def load_metrics(run_dir) -> dict:
+    """``metrics.json`` of a results folder (or the file itself); errors name the path."""
+    path = Path(run_dir)
+    path = path / "metrics.json" if path.is_dir() else path
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"cannot read metrics: {exc.strerror or exc}", file=str(path)) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"not a metrics.json (invalid JSON: {exc})", file=str(path)) from None
+
+
+def _lookup(metrics: dict, path: str):
+    node = metrics
+    for part in path.split("."):
+        if isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+        elif isinstance(node, dict) and part in node:
+            node = node[part]
+        else:
+            return None
+    return node
+
+
+def _number(value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return None
+    return float(value)
+
+
+def _spec(path: str, body, source: str) -> tuple[float, str, float]:
+    if not isinstance(body, dict):
+        raise ConfigError("expected a table with value, better and tolerance", file=source, table=f"metrics.{path}")
+    unknown = set(body) - {"value", "better", "tolerance", "rel_tolerance"}
+    if unknown:
+        raise ConfigError(f"unknown key(s) {', '.join(sorted(unknown))}; expected value, better, tolerance or "
+                          f"rel_tolerance", file=source, table=f"metrics.{path}")
+    value = _number(body.get("value"))
+    if value is None:
+        raise ConfigError(f"value must be a finite number, got {body.get('value')!r}", file=source,
+                          table=f"metrics.{path}")
+    better = body.get("better", "higher")
+    if better not in BETTER:
+        raise ConfigError(f"better must be one of {', '.join(BETTER)}, got {better!r}", file=source,
+                          table=f"metrics.{path}")
+    tol, rel = body.get("tolerance"), body.get("rel_tolerance")
+    if tol is not None and rel is not None:
+        raise ConfigError("give tolerance or rel_tolerance, not both", file=source, table=f"metrics.{path}")
+    t = _number(tol if tol is not None else (rel if rel is not None else 0.0))
+    if t is None or t < 0:
+        raise ConfigError(f"tolerances must be numbers >= 0, got {tol if tol is not None else rel!r}", file=source,
+                          table=f"metrics.{path}")
+    return value, better, (t * abs(value) if rel is not None else t)
+
+
+def _golden(path) -> dict:
+    data = read_toml(path)
+    metrics = data.get("metrics")
+    if not isinstance(metrics, dict) or not metrics:
+        raise ConfigError("a golden file needs a [metrics.<name>] table per metric", file=str(path))
+    unknown = set(data) - {"golden", "metrics"}
+    if unknown:
+        raise ConfigError(f"unknown table(s) {', '.join(sorted(unknown))}; expected golden and metrics", file=str(path))
+    return data
+
+
+def check(metrics: dict, golden_path) -> list[CheckRow]:
+    """Each metric of the golden file against ``metrics`` (module docstring)."""
+    rows = []
+    for name, body in _golden(golden_path)["metrics"].items():
+        value, better, tol = _spec(name, body, str(golden_path))
+        now = _number(_lookup(metrics, name))
+        if now is None:
+            rows.append(CheckRow(name, value, None, None, tol, better, "REGRESSION"))
+            continue
+        change = now - value
+        worse = {"higher": -change, "lower": change, "equal": abs(change)}[better]
+        if worse > tol * (1 + 1e-12):
+            verdict = "REGRESSION"
+        elif better != "equal" and -worse > tol * (1 + 1e-12):
+            verdict = "improved"
+        else:
+            verdict = "ok"
+        rows.append(CheckRow(name, value, now, change, tol, better, verdict))
+    return rows
+
+
+def update_golden(metrics: dict, golden_path, about: str | None = None) -> tuple[Path, list[str]]:
+    """Write ``golden_path`` with the values of ``metrics``: the metrics, tolerances and
+    directions of the existing file, or :data:`DEFAULT_METRICS` for a new one.
+
+    Returns the path and the metrics left out because this run has no number for
+    them (a ratio whose chance level no draw reached is ``null``); none may be left
+    out of an existing golden file, whose metrics are a promise."""
+    path = Path(golden_path)
+    specs = {}
+    if path.exists():
+        data = _golden(path)
+        about = about or data.get("golden", {}).get("about")
+        for name, body in data["metrics"].items():
+            _spec(name, body, str(path))
+            specs[name] = {k: v for k, v in body.items() if k != "value"}
+    else:
+        for name, better, tol, rel in DEFAULT_METRICS:
+            specs[name] = {"better": better, **({"tolerance": tol} if tol is not None else {"rel_tolerance": rel})}
+    out = {"golden": {"about": about or "blessed with gradedge check --update"}, "metrics": {}}
+    missing = []
+    for name, spec in specs.items():
+        now = _number(_lookup(metrics, name))
+        if now is None:
+            missing.append(name)
+            continue
+        out["metrics"][name] = {"value": now, **spec}
+    if missing and path.exists():
+        raise ConfigError(f"cannot bless: metric(s) {', '.join(missing)} missing or not a number in this run "
+                          f"(remove them from the golden file to drop them)", file=str(path))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(_dump_golden(out), encoding="utf-8")
+    return path, missing
+
+
+def _dump_golden(data: dict) -> str:
+    # Metric names hold dots, so each is a quoted key of [metrics."<name>"].
+    lines = ["[golden]", f"about = {json.dumps(data['golden']['about'])}", ""]
+    for name, body in data["metrics"].items():
+        lines.append(f"[metrics.{json.dumps(name)}]")
+        lines.extend(dump_toml({"x": body}).splitlines()[1:])
+        lines.append("")
+    return "\n".join(lines)
+
+
+def format_table(rows: list[CheckRow]) -> str:
+    """metric, golden, now, change, verdict — one line each."""
+    def f(v):
+        return "missing" if v is None else f"{v:.4g}"
+
+    width = max([len(r.metric) for r in rows] + [6])
+    lines = [f"{'metric':<{width}}  {'golden':>9}  {'now':>9}  {'change':>9}  {'tol':>7}  verdict"]
+    for r in rows:
+        change = "" if r.change is None else f"{r.change:+.4g}"
+        lines.append(f"{r.metric:<{width}}  {f(r.golden):>9}  {f(r.now):>9}  {change:>9}  "
+                     f"{('±' if r.better == 'equal' else '') + f'{r.tolerance:.3g}':>7}  {r.verdict}"
+                     + (f" ({r.better} is better)" if r.verdict != "ok" else ""))
+    return "\n".join(lines)

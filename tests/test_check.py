@@ -1,0 +1,123 @@
+"""gradedge check: golden metrics with tolerances; the shipped scenes' goldens hold."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from experiments import cli
+from experiments.check import check, format_table, update_golden
+from experiments.config import ConfigError, ExperimentConfig
+
+GOLDEN = Path(__file__).resolve().parents[1] / "experiments" / "golden"
+
+
+def _run(capsys, argv):
+    code = cli.main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize("golden", sorted(GOLDEN.glob("*.toml")), ids=lambda p: p.stem)
+def test_shipped_scenes_hold_their_golden_metrics(golden):
+    """A change that worsens a shipped scene's default run beyond its tolerance fails here;
+    bless an intended change with ``gradedge check RUN --golden FILE --update``."""
+    from experiments.repeatability import run_repeatability
+
+    metrics = json.loads(json.dumps(run_repeatability(ExperimentConfig(scene=golden.stem)).metrics()))
+    rows = check(metrics, golden)
+    assert rows and all(r.holds for r in rows), "\n" + format_table(rows)
+
+
+def test_goldens_exist_for_every_scene_with_poses():
+    import scenes
+
+    with_poses = {name for name in scenes.available() if len(scenes.load(name).poses) >= 2}
+    assert {p.stem for p in GOLDEN.glob("*.toml")} == with_poses
+
+
+def _metrics(**over):
+    m = {"gain_all": 8, "ratio_gain_all": 40.0, "null_repeated_all": 9, "truth": {"precision": 0.67},
+         "by_radius": [{"gain_all": 2}, {"gain_all": 8}]}
+    m.update(over)
+    return m
+
+
+def _golden(tmp_path, text):
+    path = tmp_path / "g.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_verdicts(tmp_path):
+    g = _golden(tmp_path, """
+[metrics."gain_all"]
+value = 8
+better = "higher"
+tolerance = 1
+[metrics."ratio_gain_all"]
+value = 40
+rel_tolerance = 0.25
+[metrics."null_repeated_all"]
+value = 9
+better = "equal"
+[metrics."truth.precision"]
+value = 0.70
+better = "higher"
+tolerance = 0.02
+[metrics."by_radius.1.gain_all"]
+value = 8
+better = "lower"
+tolerance = 0
+""")
+    rows = {r.metric: r for r in check(_metrics(), g)}
+    assert rows["gain_all"].verdict == "ok" and rows["null_repeated_all"].verdict == "ok"
+    assert rows["truth.precision"].verdict == "REGRESSION"  # 0.67 < 0.70 − 0.02
+    assert rows["by_radius.1.gain_all"].verdict == "ok"
+    rows = {r.metric: r for r in check(_metrics(gain_all=7, ratio_gain_all=60.0, null_repeated_all=10), g)}
+    assert rows["gain_all"].verdict == "ok"  # within its tolerance of 1
+    assert rows["ratio_gain_all"].verdict == "improved"  # 60 > 40 + 0.25·40
+    assert rows["null_repeated_all"].verdict == "REGRESSION"  # "equal": any change
+    rows = {r.metric: r for r in check(_metrics(gain_all=6, ratio_gain_all=None), g)}
+    assert rows["gain_all"].verdict == "REGRESSION" and rows["ratio_gain_all"].verdict == "REGRESSION"
+    assert rows["ratio_gain_all"].now is None and "missing" in format_table(list(rows.values()))
+
+
+def test_cli_exit_codes_and_update(tmp_path, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "metrics.json").write_text(json.dumps(_metrics()), encoding="utf-8")
+    golden = tmp_path / "new.toml"
+    code, out, _ = _run(capsys, ["check", str(run), "--golden", str(golden), "--update"])
+    assert code == 0 and golden.is_file() and "blessed" in out
+    code, out, _ = _run(capsys, ["check", str(run), "--golden", str(golden)])
+    assert code == 0 and "all" in out and "metrics hold" in out
+    # a worse run fails with exit 1 and names the metric
+    (run / "metrics.json").write_text(json.dumps(_metrics(gain_all=5)), encoding="utf-8")
+    code, out, _ = _run(capsys, ["check", str(run), "--golden", str(golden)])
+    assert code == 1 and "REGRESSION" in out and "gain_all" in out.splitlines()[-1]
+    # --update refreshes the values, keeping each metric's direction and tolerance
+    text = golden.read_text().replace("tolerance = 1.0", "tolerance = 3.0", 1)
+    golden.write_text(text)
+    update_golden(_metrics(gain_all=5), golden)
+    again = golden.read_text()
+    assert 'value = 5.0' in again and "tolerance = 3.0" in again
+
+
+def test_bad_golden_and_metrics_are_one_line_errors(tmp_path, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "metrics.json").write_text("{not json", encoding="utf-8")
+    good = _golden(tmp_path, '[metrics."gain_all"]\nvalue = 1\n')
+    code, _, err = _run(capsys, ["check", str(run), "--golden", str(good)])
+    assert code == 2 and "metrics.json" in err and err.count("\n") == 1
+    (run / "metrics.json").write_text(json.dumps(_metrics()), encoding="utf-8")
+    for text, match in (('[metrics."gain_all"]\nvalue = "x"\n', "finite number"),
+                        ('[metrics."gain_all"]\nvalue = 1\nbetter = "more"\n', "better must be"),
+                        ('[metrics."gain_all"]\nvalue = 1\ntolerance = 1\nrel_tolerance = 0.1\n', "not both"),
+                        ('[metrics."gain_all"]\nvalue = 1\ntol = 1\n', "unknown key"),
+                        ("[golden]\n", "needs a")):
+        with pytest.raises(ConfigError, match=match):
+            check(_metrics(), _golden(tmp_path, text))
