@@ -11,7 +11,10 @@ there, with the properties the experiment needs (issue 4):
 * the result does not depend on the order of the poses or of the features within a
   pose, and is deterministic.
 
-Pure numpy/scipy: no simulator, no files, no printing.
+Pure numpy/scipy: no simulator, no files, no printing.  :func:`repeat_counts` runs
+on the optional compiled greedy :mod:`experiments._assoc` when it is built
+(:data:`KERNEL` ``== "c"``), with the same counts; this module stays the reference
+and the fallback.
 
 Entry points: :func:`associate` (one radius, the full result),
 :func:`associate_radii` (several radii sharing one pair search) and
@@ -28,6 +31,7 @@ Conventions
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -36,9 +40,15 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+try:  # the optional compiled counts of repeat_counts (setup.py; exact port, see _assoc.c)
+    from experiments import _assoc
+except ImportError:  # not built (no C compiler at install): the Python path
+    _assoc = None
+
 __all__ = [
     "DEFAULT_RADII",
     "MAX_CANDIDATES",
+    "KERNEL",
     "Association",
     "associate",
     "associate_radii",
@@ -64,6 +74,14 @@ MAX_CANDIDATES = 2_000_000
 #: fastest way when there are few candidates (a handful of poses, as in the
 #: chance baseline); past this it is the search that scales.
 ENUMERATION_LIMIT = 50_000
+
+#: What :func:`repeat_counts` runs on: ``"c"`` when the compiled greedy
+#: :mod:`experiments._assoc` is built (and ``GRADEDGE_KERNEL=python`` is not set), else
+#: ``"python"``.  Read at each call, so it can be switched (the tests force each path).
+#: The compiled path gives the same counts; past its search budget (never below this
+#: module's, see ``_assoc.c``) it hands the problem back to the Python path, which
+#: then answers or raises as it always did.
+KERNEL = "c" if _assoc is not None and os.environ.get("GRADEDGE_KERNEL", "auto") != "python" else "python"
 
 
 def check_radius(radius, name: str = "radius") -> float:
@@ -299,7 +317,12 @@ def repeat_counts(points, radii: Sequence[float] = DEFAULT_RADII) -> tuple[np.nd
     search.  Same ``ValueError`` cases as :func:`associate`.
     """
     radii_t = check_radii(radii)
-    prep = _prepare(check_point_sets(points), max(radii_t))
+    pts = check_point_sets(points)
+    if KERNEL == "c" and _assoc is not None:
+        got = _c_counts(pts, radii_t)
+        if got is not None:
+            return got
+    prep = _prepare(pts, max(radii_t))
     n_all = np.zeros(len(radii_t), dtype=np.int64)
     n_two = np.zeros(len(radii_t), dtype=np.int64)
     done: dict[float, tuple[int, int]] = {}
@@ -308,6 +331,24 @@ def repeat_counts(points, radii: Sequence[float] = DEFAULT_RADII) -> tuple[np.nd
             sizes = _group_sizes(prep, r)
             done[r] = (int(np.count_nonzero(sizes == prep.n_poses)), int(sizes.size))
         n_all[j], n_two[j] = done[r]
+    return n_all, n_two
+
+
+def _c_counts(pts: list[np.ndarray], radii_t: tuple[float, ...]):
+    """:func:`repeat_counts` on :mod:`experiments._assoc`, or ``None`` to run the Python path.
+
+    ``None`` when the compiled search passes :data:`MAX_CANDIDATES` (or the input is too
+    large for it): the Python path then answers or raises exactly as without the
+    extension.
+    """
+    uniq = list(dict.fromkeys(radii_t))
+    xy = np.concatenate(pts, axis=0)
+    rows = _assoc.repeat_counts(xy.reshape(-1), xy.shape[1], [len(p) for p in pts], uniq, int(MAX_CANDIDATES))
+    if rows is None:
+        return None
+    by_r = {r: (row[-1] if row else 0, sum(row)) for r, row in zip(uniq, rows)}
+    n_all = np.array([by_r[r][0] for r in radii_t], dtype=np.int64)
+    n_two = np.array([by_r[r][1] for r in radii_t], dtype=np.int64)
     return n_all, n_two
 
 

@@ -1,0 +1,674 @@
+/* The counts of experiments.association.repeat_counts, compiled (optional).
+ *
+ * One call does what repeat_counts does after check_point_sets: the canonical order
+ * of the features, the cross-pose pairs within the largest radius with their
+ * distances, and at each radius the greedy of associate() (complete-linkage groups,
+ * at most one feature per pose; for k = n_poses down to 2 the tightest k-cliques
+ * first, by (diameter, sorted canonical members), each accepted unless it overlaps
+ * one accepted before), returning only the number of groups of every size.
+ *
+ * Exactness.  The greedy is computed as in association._solve/_round: pairs are
+ * added in (d, a, b) order; for each pair of the current distance the
+ * lexicographically first (k-2)-clique of common unused neighbours is searched
+ * depth first in increasing vertex order; the smallest candidate (as a sorted member
+ * tuple) is accepted, the overlapping ones searched again, until none is left at that
+ * distance.  Vertices are the canonical indices (order by x, y[, z], then pose, then
+ * index in the pose: the Python lexsort), so ties break exactly as in Python.
+ *
+ * Floating point: a distance is sqrt(dx*dx + dy*dy [+ dz*dz]) with dx = x[a] - x[b]
+ * (a < b canonical), summed in coordinate order — association._dist operation for
+ * operation — and diameters are compared as doubles.  Build with -ffp-contract=off
+ * and never -ffast-math (setup.py does).  The pair test is "computed distance <=
+ * r_max"; the sweep over x only skips pairs whose x difference alone exceeds
+ * r_max * (1 + 1e-9) + 1e-12, which no pair within r_max can have.
+ *
+ * The search budget.  Python's search raises ValueError past MAX_CANDIDATES partial
+ * groups in one round of one cluster.  Here the count is per round over the whole
+ * graph, at the same places (one per seeded search, one per call of the recursive
+ * search), with fewer prunings (no colour or pose bounds, no core peeling), and the
+ * largest round shared by all radii is counted at the largest radius: so the count
+ * here is never below Python's.  Past the budget this returns None and the caller
+ * runs the Python path, which raises or answers as before; when this answers, the
+ * Python search could not have raised either.
+ *
+ * Plain CPython C API, no numpy headers: the points come through the buffer protocol.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#if defined(__FAST_MATH__)
+#error "experiments._assoc must not be compiled with -ffast-math: it mirrors numpy's float arithmetic"
+#endif
+
+typedef uint64_t word;
+
+#if defined(_MSC_VER)
+#include <intrin.h>
+static inline int popc64(word x) { return (int)__popcnt64(x); }
+static inline int ctz64(word x)
+{
+    unsigned long i;
+    _BitScanForward64(&i, x);
+    return (int)i;
+}
+#else
+/* Without -mpopcnt, __builtin_popcountll is a library call; the portable SWAR count is
+ * inline and faster. */
+static inline int popc64(word x)
+{
+    x = x - ((x >> 1) & 0x5555555555555555ULL);
+    x = (x & 0x3333333333333333ULL) + ((x >> 2) & 0x3333333333333333ULL);
+    x = (x + (x >> 4)) & 0x0f0f0f0f0f0f0f0fULL;
+    return (int)((x * 0x0101010101010101ULL) >> 56);
+}
+#define ctz64(x) __builtin_ctzll(x)
+#endif
+
+/* ---------------------------------------------------------------- canonical order */
+
+typedef struct {
+    double c[3];
+    Py_ssize_t idx; /* input index: pose-major, so (pose, local) order */
+} Pt;
+
+static int g_dim;
+
+static int cmp_pt(const void *pa, const void *pb)
+{
+    const Pt *a = pa, *b = pb;
+    for (int c = 0; c < g_dim; c++) {
+        if (a->c[c] < b->c[c]) return -1;
+        if (a->c[c] > b->c[c]) return 1;
+    }
+    return (a->idx > b->idx) - (a->idx < b->idx);
+}
+
+/* A pair a < b (canonical) and its distance; arrays of pairs are in (d, a, b) order. */
+typedef struct {
+    double d;
+    int a, b;
+} Pair;
+
+/* Records sorted by an unsigned 64-bit key: LSD radix sort, 8 bits a pass, stable;
+ * passes in which every key has the same digit are skipped.  -1 if out of memory. */
+typedef struct {
+    uint64_t key;
+    int a, b;
+} Rec;
+
+static int radix_sort(Rec *r, Py_ssize_t e)
+{
+    if (e < 2) return 0;
+    Py_ssize_t (*hist)[256] = PyMem_Calloc(8, sizeof(*hist));
+    Rec *tmp = PyMem_Malloc(sizeof(Rec) * (size_t)e);
+    if (!hist || !tmp) {
+        PyMem_Free(hist);
+        PyMem_Free(tmp);
+        return -1;
+    }
+    for (Py_ssize_t i = 0; i < e; i++)
+        for (int p = 0; p < 8; p++) hist[p][(r[i].key >> (8 * p)) & 255]++;
+    Rec *src = r, *dst = tmp;
+    for (int p = 0; p < 8; p++) {
+        Py_ssize_t *h = hist[p], sum = 0;
+        if (h[(src[0].key >> (8 * p)) & 255] == e) continue; /* one digit for all */
+        for (int v = 0; v < 256; v++) {
+            Py_ssize_t c = h[v];
+            h[v] = sum;
+            sum += c;
+        }
+        for (Py_ssize_t i = 0; i < e; i++) dst[h[(src[i].key >> (8 * p)) & 255]++] = src[i];
+        Rec *t = src;
+        src = dst;
+        dst = t;
+    }
+    if (src != r) memcpy(r, src, sizeof(Rec) * (size_t)e);
+    PyMem_Free(hist);
+    PyMem_Free(tmp);
+    return 0;
+}
+
+/* A key whose unsigned order is the order of the double (-0.0 just below +0.0). */
+static inline uint64_t order_key(double x)
+{
+    uint64_t u;
+    memcpy(&u, &x, sizeof u);
+    return (u >> 63) ? ~u : (u | ((uint64_t)1 << 63));
+}
+
+/* ---------------------------------------------------------------- the search */
+
+typedef struct {
+    int n, W, n_poses;
+    word *adj;     /* n * W: adjacency of the pairs added so far */
+    word *avail;   /* W: unused vertices */
+    word *scratch; /* (n_poses + 1) * W: one p per recursion level */
+    long long nodes, limit;
+    int overflow;
+} Search;
+
+static inline int popcount_w(const word *p, int W)
+{
+    int c = 0;
+    for (int i = 0; i < W; i++) c += popc64(p[i]);
+    return c;
+}
+
+static inline int lowest(const word *p, int W)
+{
+    for (int i = 0; i < W; i++)
+        if (p[i]) return i * 64 + ctz64(p[i]);
+    return -1;
+}
+
+static inline int test_bit(const word *p, int v) { return (int)((p[v >> 6] >> (v & 63)) & 1u); }
+
+/* Lexicographically first need-clique inside p (destroyed), appended to out[*len];
+ * 1 if found.  p lives in scratch level `level`; q goes to level + 1. */
+static int first(Search *s, word *p, int need, int level, int *out, int *len)
+{
+    int W = s->W;
+    s->nodes++;
+    if (s->nodes > s->limit) {
+        s->overflow = 1;
+        return 0;
+    }
+    if (need == 1) {
+        out[(*len)++] = lowest(p, W);
+        return 1;
+    }
+    word *q = s->scratch + (size_t)(level + 1) * W;
+    int left = popcount_w(p, W); /* bits of p, kept up to date below */
+    int wi = 0;                  /* words of p below wi are empty */
+    for (;;) {
+        if (left < need) return 0;
+        while (!p[wi]) wi++;
+        int v = wi * 64 + ctz64(p[wi]);
+        p[wi] &= p[wi] - 1;
+        left--;
+        const word *av = s->adj + (size_t)v * W;
+        word any = 0;
+        for (int i = 0; i < wi; i++) q[i] = 0;
+        for (int i = wi; i < W; i++) {
+            q[i] = p[i] & av[i];
+            any |= q[i];
+        }
+        /* q must hold need - 1 >= 1 vertices: a popcount only when more than one. */
+        if (any && (need == 2 || popcount_w(q, W) >= need - 1)) {
+            if (first(s, q, need - 1, level + 1, out, len)) {
+                out[(*len)++] = v;
+                return 1;
+            }
+            if (s->overflow) return 0;
+        }
+    }
+}
+
+/* Smallest k-clique among unused vertices containing the pair a-b, sorted into out
+ * (k ints); 1 if found. */
+static int seed(Search *s, int a, int b, int k, int *out)
+{
+    int W = s->W, need = k - 2;
+    if (!(test_bit(s->avail, a) && test_bit(s->avail, b))) return 0;
+    word *p = s->scratch;
+    const word *aa = s->adj + (size_t)a * W, *ab = s->adj + (size_t)b * W;
+    word any = 0;
+    for (int i = 0; i < W; i++) {
+        p[i] = aa[i] & ab[i] & s->avail[i];
+        any |= p[i];
+    }
+    if (!any || (need > 1 && popcount_w(p, W) < need)) return 0; /* need >= 1 */
+    s->nodes++;
+    int len = 0;
+    if (!first(s, p, need, 0, out, &len)) return 0;
+    out[len++] = a;
+    out[len++] = b;
+    /* k is small: insertion sort */
+    for (int i = 1; i < k; i++) {
+        int x = out[i], j = i - 1;
+        while (j >= 0 && out[j] > x) {
+            out[j + 1] = out[j];
+            j--;
+        }
+        out[j + 1] = x;
+    }
+    return 1;
+}
+
+static int cmp_members(const int *x, const int *y, int k)
+{
+    for (int i = 0; i < k; i++)
+        if (x[i] != y[i]) return x[i] < y[i] ? -1 : 1;
+    return 0;
+}
+
+/* One round k over the pairs [0, e): accept k-cliques tightest first.  Appends each
+ * accepted clique's diameter to diam_out (if not NULL) and its members to mem_out (if
+ * not NULL); returns the number accepted, or -1 on budget overflow. */
+static long long round_k(Search *s, const Pair *pr, Py_ssize_t e, int k, int *fmem, char *fvalid,
+                         double *diam_out, int *mem_out)
+{
+    int W = s->W;
+    memset(s->adj, 0, sizeof(word) * (size_t)s->n * W);
+    s->nodes = 0;
+    long long acc = 0;
+    Py_ssize_t i = 0;
+    while (i < e) {
+        double d = pr[i].d;
+        Py_ssize_t j = i;
+        while (j < e && pr[j].d == d) {
+            int a = pr[j].a, b = pr[j].b;
+            s->adj[(size_t)a * W + (b >> 6)] |= (word)1 << (b & 63);
+            s->adj[(size_t)b * W + (a >> 6)] |= (word)1 << (a & 63);
+            j++;
+        }
+        Py_ssize_t g = j - i, n_found = 0;
+        for (Py_ssize_t t = 0; t < g; t++) {
+            fvalid[t] = (char)seed(s, pr[i + t].a, pr[i + t].b, k, fmem + t * k);
+            if (s->overflow) return -1;
+            n_found += fvalid[t];
+        }
+        while (n_found) {
+            Py_ssize_t best = -1;
+            for (Py_ssize_t t = 0; t < g; t++)
+                if (fvalid[t] && (best < 0 || cmp_members(fmem + t * k, fmem + best * k, k) < 0)) best = t;
+            fvalid[best] = 0;
+            n_found--;
+            const int *m = fmem + best * k;
+            for (int x = 0; x < k; x++) s->avail[m[x] >> 6] &= ~((word)1 << (m[x] & 63));
+            if (diam_out) diam_out[acc] = d;
+            if (mem_out) memcpy(mem_out + acc * k, m, sizeof(int) * k);
+            acc++;
+            /* Candidates sharing a vertex are gone; search their pairs again. */
+            for (Py_ssize_t t = 0; t < g; t++) {
+                if (!fvalid[t]) continue;
+                const int *c = fmem + t * k;
+                int hit = 0;
+                for (int x = 0; x < k && !hit; x++) hit = !test_bit(s->avail, c[x]);
+                if (!hit) continue;
+                fvalid[t] = (char)seed(s, pr[i + t].a, pr[i + t].b, k, fmem + t * k);
+                if (s->overflow) return -1;
+                if (!fvalid[t]) n_found--;
+            }
+        }
+        i = j;
+    }
+    return acc;
+}
+
+/* ---------------------------------------------------------------- entry point */
+
+static Py_ssize_t upper_bound(const Pair *pr, Py_ssize_t e, double r)
+{
+    Py_ssize_t lo = 0, hi = e; /* first index with d > r */
+    while (lo < hi) {
+        Py_ssize_t mid = lo + (hi - lo) / 2;
+        if (pr[mid].d <= r) lo = mid + 1;
+        else hi = mid;
+    }
+    return lo;
+}
+
+#define MAX_POINTS 8192
+
+static PyObject *assoc_repeat_counts(PyObject *self, PyObject *args)
+{
+    PyObject *xy_o, *counts_o, *radii_o;
+    int dim;
+    long long limit;
+    if (!PyArg_ParseTuple(args, "OiOOL:repeat_counts", &xy_o, &dim, &counts_o, &radii_o, &limit))
+        return NULL;
+    if (dim < 1 || dim > 3) {
+        PyErr_SetString(PyExc_ValueError, "dim must be 1, 2 or 3");
+        return NULL;
+    }
+    PyObject *counts_f = PySequence_Fast(counts_o, "counts must be a sequence of int");
+    if (!counts_f) return NULL;
+    PyObject *radii_f = PySequence_Fast(radii_o, "radii must be a sequence of float");
+    if (!radii_f) {
+        Py_DECREF(counts_f);
+        return NULL;
+    }
+    Py_buffer xb;
+    if (PyObject_GetBuffer(xy_o, &xb, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) {
+        Py_DECREF(counts_f);
+        Py_DECREF(radii_f);
+        return NULL;
+    }
+    PyObject *result = NULL;
+    Pt *pts = NULL;
+    double *X = NULL, *radii = NULL, *top_diam = NULL;
+    int *P = NULL, *fmem = NULL, *top_mem = NULL;
+    Pair *pr = NULL;
+    Rec *recs = NULL, *sweep = NULL;
+    char *fvalid = NULL;
+    long long *cnt = NULL;
+    Search s = {0};
+
+    int n_poses = (int)PySequence_Fast_GET_SIZE(counts_f);
+    Py_ssize_t n_r = PySequence_Fast_GET_SIZE(radii_f);
+    const char *f = xb.format ? xb.format : "B";
+    if (f[0] == '<' || f[0] == '=' || f[0] == '@') f++;
+    if (xb.itemsize != 8 || f[0] != 'd' || f[1] != '\0') {
+        PyErr_SetString(PyExc_ValueError, "xy must be a contiguous float64 buffer");
+        goto done;
+    }
+    Py_ssize_t n = 0;
+    P = PyMem_Malloc(sizeof(int) * (size_t)(xb.len / 8 / dim + 1));
+    Py_ssize_t n_total = xb.len / 8 / dim;
+    if (!P) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (int p = 0; p < n_poses; p++) {
+        Py_ssize_t c = PyLong_AsSsize_t(PySequence_Fast_GET_ITEM(counts_f, p));
+        if (c < 0 && PyErr_Occurred()) goto done;
+        if (c < 0 || n + c > n_total) {
+            PyErr_SetString(PyExc_ValueError, "counts do not match xy");
+            goto done;
+        }
+        for (Py_ssize_t t = 0; t < c; t++) P[n + t] = p;
+        n += c;
+    }
+    if (n != n_total || n_total * dim * 8 != xb.len) {
+        PyErr_SetString(PyExc_ValueError, "counts do not match xy");
+        goto done;
+    }
+    radii = PyMem_Malloc(sizeof(double) * (size_t)(n_r + 1));
+    cnt = PyMem_Calloc((size_t)(n_r * (n_poses + 1) + 1), sizeof(long long));
+    if (!radii || !cnt) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    double r_max = 0.0;
+    for (Py_ssize_t j = 0; j < n_r; j++) {
+        radii[j] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(radii_f, j));
+        if (radii[j] == -1.0 && PyErr_Occurred()) goto done;
+        if (!(radii[j] > 0.0)) {
+            PyErr_SetString(PyExc_ValueError, "radii must be > 0");
+            goto done;
+        }
+        if (radii[j] > r_max) r_max = radii[j];
+    }
+    if (n > MAX_POINTS) {
+        result = Py_NewRef(Py_None); /* too large for dense bitsets: the Python path */
+        goto done;
+    }
+
+    /* Canonical order. */
+    const double *xin = xb.buf;
+    pts = PyMem_Malloc(sizeof(Pt) * (size_t)(n + 1));
+    X = PyMem_Malloc(sizeof(double) * (size_t)(n * dim + 1));
+    int *P2 = PyMem_Malloc(sizeof(int) * (size_t)(n + 1));
+    if (!pts || !X || !P2) {
+        PyMem_Free(P2);
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        for (int c = 0; c < dim; c++) pts[i].c[c] = xin[i * dim + c];
+        pts[i].idx = i;
+    }
+    g_dim = dim;
+    qsort(pts, (size_t)n, sizeof(Pt), cmp_pt);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        for (int c = 0; c < dim; c++) X[i * dim + c] = pts[i].c[c];
+        P2[i] = P[pts[i].idx];
+    }
+    PyMem_Free(P);
+    P = P2;
+
+    /* Cross-pose pairs within r_max, (d, a, b) order.  A sweep along the coordinate of
+     * widest spread: a pair whose difference in one coordinate alone exceeds `bound`
+     * is farther than r_max, whatever the rounding, so the sweep stops there. */
+    int axis = 0;
+    {
+        double best = -1.0;
+        for (int c = 0; c < dim; c++) {
+            double lo = n ? X[c] : 0.0, hi = lo;
+            for (Py_ssize_t i = 1; i < n; i++) {
+                double v = X[i * dim + c];
+                if (v < lo) lo = v;
+                if (v > hi) hi = v;
+            }
+            if (hi - lo > best) {
+                best = hi - lo;
+                axis = c;
+            }
+        }
+    }
+    sweep = PyMem_Malloc(sizeof(Rec) * (size_t)(n + 1));
+    if (!sweep) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        sweep[i].key = order_key(X[i * dim + axis]);
+        sweep[i].a = (int)i;
+    }
+    if (axis != 0 && radix_sort(sweep, n) < 0) { /* canonical order is by x already */
+        PyErr_NoMemory();
+        goto done;
+    }
+    Py_ssize_t cap = 1024, e_max = 0;
+    recs = PyMem_Malloc(sizeof(Rec) * (size_t)cap);
+    if (!recs) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    double bound = r_max * (1.0 + 1e-9) + 1e-12;
+    /* sqrt is correctly rounded and monotone: sqrt(total) <= r_max needs total <= r_max²
+     * within a few ulps, so a larger total is skipped without the square root. */
+    double total_max = (r_max * r_max) * (1.0 + 1e-9);
+    for (Py_ssize_t ii = 0; ii < n; ii++) {
+        int i0 = sweep[ii].a;
+        double v0 = X[(Py_ssize_t)i0 * dim + axis];
+        for (Py_ssize_t jj = ii + 1; jj < n; jj++) {
+            int j0 = sweep[jj].a;
+            if (X[(Py_ssize_t)j0 * dim + axis] - v0 > bound) break;
+            if (P[i0] == P[j0]) continue;
+            int a = i0 < j0 ? i0 : j0, b = i0 < j0 ? j0 : i0;
+            /* association._dist: dx = x[a] - x[b], squares summed in coordinate order. */
+            const double *xa = X + (Py_ssize_t)a * dim, *xb2 = X + (Py_ssize_t)b * dim;
+            double dx = xa[0] - xb2[0];
+            double total = dx * dx;
+            for (int c = 1; c < dim; c++) {
+                double dc = xa[c] - xb2[c];
+                total = total + dc * dc;
+            }
+            if (total > total_max) continue;
+            double d = sqrt(total);
+            if (!(d <= r_max)) continue;
+            if (e_max == cap) {
+                cap *= 2;
+                Rec *nr = PyMem_Realloc(recs, sizeof(Rec) * (size_t)cap);
+                if (!nr) {
+                    PyErr_NoMemory();
+                    goto done;
+                }
+                recs = nr;
+            }
+            memcpy(&recs[e_max].key, &d, sizeof d); /* d >= +0.0: its bits sort as it does */
+            recs[e_max].a = a;
+            recs[e_max].b = b;
+            e_max++;
+        }
+    }
+    if (radix_sort(recs, e_max) < 0) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    pr = PyMem_Malloc(sizeof(Pair) * (size_t)(e_max + 1));
+    if (!pr) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t i = 0; i < e_max; i++) {
+        memcpy(&pr[i].d, &recs[i].key, sizeof(double));
+        pr[i].a = recs[i].a;
+        pr[i].b = recs[i].b;
+    }
+    /* Equal distances in (a, b) order (insertion sort within each run; runs are short). */
+    for (Py_ssize_t i = 0; i < e_max;) {
+        Py_ssize_t j = i + 1;
+        while (j < e_max && pr[j].d == pr[i].d) j++;
+        for (Py_ssize_t t = i + 1; t < j; t++) {
+            Pair x = pr[t];
+            Py_ssize_t u = t - 1;
+            while (u >= i && (pr[u].a > x.a || (pr[u].a == x.a && pr[u].b > x.b))) {
+                pr[u + 1] = pr[u];
+                u--;
+            }
+            pr[u + 1] = x;
+        }
+        i = j;
+    }
+
+    /* Search state. */
+    int W = (int)((n + 63) / 64);
+    if (W < 1) W = 1;
+    Py_ssize_t gmax = 1;
+    for (Py_ssize_t i = 0; i < e_max;) {
+        Py_ssize_t j = i;
+        while (j < e_max && pr[j].d == pr[i].d) j++;
+        if (j - i > gmax) gmax = j - i;
+        i = j;
+    }
+    s.n = (int)n;
+    s.W = W;
+    s.n_poses = n_poses;
+    s.limit = limit;
+    s.adj = PyMem_Calloc((size_t)(n + 1) * W, sizeof(word));
+    s.avail = PyMem_Calloc((size_t)W, sizeof(word));
+    s.scratch = PyMem_Calloc((size_t)(n_poses + 2) * W, sizeof(word));
+    fmem = PyMem_Malloc(sizeof(int) * (size_t)gmax * (n_poses + 1));
+    fvalid = PyMem_Malloc((size_t)gmax);
+    if (!s.adj || !s.avail || !s.scratch || !fmem || !fvalid) {
+        PyErr_NoMemory();
+        goto done;
+    }
+#define SET_ALL_AVAIL()                                                        \
+    do {                                                                       \
+        memset(s.avail, 0, sizeof(word) * (size_t)W);                          \
+        for (Py_ssize_t v = 0; v < n; v++) s.avail[v >> 6] |= (word)1 << (v & 63); \
+    } while (0)
+
+    /* The largest round (k = n_poses >= 3) once, at r_max: its groups at a radius r are
+     * those of diameter <= r (a prefix of the same greedy). */
+    long long n_top = 0;
+    if (n_poses >= 3 && e_max > 0) {
+        Py_ssize_t most = n / n_poses + 1;
+        top_diam = PyMem_Malloc(sizeof(double) * (size_t)most);
+        top_mem = PyMem_Malloc(sizeof(int) * (size_t)most * n_poses);
+        if (!top_diam || !top_mem) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        SET_ALL_AVAIL();
+        n_top = round_k(&s, pr, e_max, n_poses, fmem, fvalid, top_diam, top_mem);
+        if (n_top < 0) {
+            result = Py_NewRef(Py_None);
+            goto done;
+        }
+    }
+    for (Py_ssize_t j = 0; j < n_r; j++) {
+        long long *cj = cnt + j * (n_poses + 1);
+        Py_ssize_t e = upper_bound(pr, e_max, radii[j]);
+        SET_ALL_AVAIL();
+        int k_from = n_poses;
+        if (n_poses >= 3) {
+            long long t = 0;
+            for (; t < n_top && top_diam[t] <= radii[j]; t++) {
+                const int *m = top_mem + t * n_poses;
+                for (int x = 0; x < n_poses; x++) s.avail[m[x] >> 6] &= ~((word)1 << (m[x] & 63));
+            }
+            cj[n_poses] = t;
+            k_from = n_poses - 1;
+        }
+        for (int k = k_from; k >= 3; k--) {
+            long long got = round_k(&s, pr, e, k, fmem, fvalid, NULL, NULL);
+            if (got < 0) {
+                result = Py_NewRef(Py_None);
+                goto done;
+            }
+            cj[k] = got;
+        }
+        if (n_poses >= 2) {
+            long long got = 0;
+            for (Py_ssize_t t = 0; t < e; t++) {
+                int a = pr[t].a, b = pr[t].b;
+                if (test_bit(s.avail, a) && test_bit(s.avail, b)) {
+                    s.avail[a >> 6] &= ~((word)1 << (a & 63));
+                    s.avail[b >> 6] &= ~((word)1 << (b & 63));
+                    got++;
+                }
+            }
+            cj[2] = got;
+        }
+    }
+#undef SET_ALL_AVAIL
+    /* Result: one tuple per radius of the group counts by size 2 .. n_poses. */
+    result = PyTuple_New(n_r);
+    if (!result) goto done;
+    for (Py_ssize_t j = 0; j < n_r; j++) {
+        PyObject *row = PyTuple_New(n_poses >= 2 ? n_poses - 1 : 0);
+        if (!row) {
+            Py_CLEAR(result);
+            goto done;
+        }
+        for (int k = 2; k <= n_poses; k++) {
+            PyObject *v = PyLong_FromLongLong(cnt[j * (n_poses + 1) + k]);
+            if (!v) {
+                Py_DECREF(row);
+                Py_CLEAR(result);
+                goto done;
+            }
+            PyTuple_SET_ITEM(row, k - 2, v);
+        }
+        PyTuple_SET_ITEM(result, j, row);
+    }
+
+done:
+    PyBuffer_Release(&xb);
+    Py_DECREF(counts_f);
+    Py_DECREF(radii_f);
+    PyMem_Free(pts);
+    PyMem_Free(X);
+    PyMem_Free(P);
+    PyMem_Free(radii);
+    PyMem_Free(cnt);
+    PyMem_Free(pr);
+    PyMem_Free(recs);
+    PyMem_Free(sweep);
+    PyMem_Free(fmem);
+    PyMem_Free(fvalid);
+    PyMem_Free(top_diam);
+    PyMem_Free(top_mem);
+    PyMem_Free(s.adj);
+    PyMem_Free(s.avail);
+    PyMem_Free(s.scratch);
+    return result;
+}
+
+static PyMethodDef assoc_methods[] = {
+    {"repeat_counts", assoc_repeat_counts, METH_VARARGS,
+     "repeat_counts(xy, dim, counts, radii, max_nodes) -> tuple per radius of the group counts "
+     "of sizes 2 .. n_poses, or None past the search budget (run the Python path).\n\n"
+     "xy: contiguous float64 buffer of the concatenated (n_i, dim) points, pose by pose; "
+     "counts: points per pose; radii: floats > 0."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef assoc_module = {
+    PyModuleDef_HEAD_INIT,
+    .m_name = "experiments._assoc",
+    .m_doc = "Compiled counts-only greedy of experiments.association.repeat_counts (exact port).",
+    .m_size = -1,
+    .m_methods = assoc_methods,
+};
+
+PyMODINIT_FUNC PyInit__assoc(void) { return PyModule_Create(&assoc_module); }
