@@ -166,7 +166,7 @@ def test_groups_are_ordered_by_size_then_diameter():
     np.testing.assert_allclose(a.centres, [[10.1, 0.0], [60.7 / 3, 0.0], [0.15, 0.0]])
 
 
-def test_counts_by_radius():
+def test_counts_by_radius(kernel):
     # Pose offsets of 0.125 m (exact in binary, so the pair distances tie exactly):
     # within 0.2 m only neighbours pair up, within 0.5 m all four form one group.
     pts = [P((0.125 * i, 0.0)) for i in range(4)]
@@ -367,6 +367,20 @@ def path(request, monkeypatch):
     return request.param
 
 
+KERNELS = ["python", "c"]
+needs_c = pytest.mark.skipif(association._assoc is None,
+                             reason="experiments._assoc is not built (no C compiler at install)")
+
+
+@pytest.fixture(params=KERNELS)
+def kernel(request, monkeypatch):
+    """Run repeat_counts on the Python path or on the compiled one (experiments._assoc)."""
+    if request.param == "c" and association._assoc is None:
+        pytest.skip("experiments._assoc is not built (no C compiler at install)")
+    monkeypatch.setattr(association, "KERNEL", request.param)
+    return request.param
+
+
 def assert_same(new, old):
     assert new.radius == old.radius and new.n_poses == old.n_poses
     assert new.groups == old.groups
@@ -426,7 +440,7 @@ def test_same_as_reference_on_random_cases(kind, path):
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_radii_and_counts_same_as_reference(kind, path):
+def test_radii_and_counts_same_as_reference(kind, path, kernel):
     rng = np.random.default_rng(7 + sum(map(ord, kind)))
     radii = (0.5, 0.05, 1.0, 0.25, 0.5)  # unsorted, with a repeat
     for _ in range(25):
@@ -455,19 +469,23 @@ def test_radii_and_counts_same_as_reference(kind, path):
     ),
     st.sampled_from([0.1, 0.25, 0.3, 0.5, 0.75, 1.0, 2.0]),
     st.booleans(),
+    st.sampled_from(KERNELS),
 )
-def test_same_as_reference_on_grid_points(raw, radius, search):
+def test_same_as_reference_on_grid_points(raw, radius, search, kern):
     # Grid points: ties in diameter everywhere and coincident points.
     pts = [np.array(p, dtype=float).reshape(-1, 2) for p in raw]
     old = reference.associate(pts, radius)
-    limit = association.ENUMERATION_LIMIT
+    limit, before = association.ENUMERATION_LIMIT, association.KERNEL
+    if kern == "c" and association._assoc is None:
+        kern = "python"
     try:
         if search:
             association.ENUMERATION_LIMIT = 0
+        association.KERNEL = kern
         assert_same(associate(pts, radius), old)
         n_all, n_two = repeat_counts(pts, [radius])
     finally:
-        association.ENUMERATION_LIMIT = limit
+        association.ENUMERATION_LIMIT, association.KERNEL = limit, before
     assert (n_all[0], n_two[0]) == (old.repeated_all, old.repeated_at_least_two)
 
 
@@ -491,7 +509,7 @@ def test_same_as_reference_with_more_poses(n_poses, path):
             assert_same(associate(pts, r), reference.associate(pts, r))
 
 
-def test_fr079_like_windows_same_as_reference(path):
+def test_fr079_like_windows_same_as_reference(path, kernel):
     # Five poses, ~50 features each along walls, at the default radii.
     rng = np.random.default_rng(79)
     for _ in range(3):
@@ -501,11 +519,15 @@ def test_fr079_like_windows_same_as_reference(path):
             pts.append(np.where(t[:, None] < 20, np.c_[t, 0 * t], np.c_[20 + 0 * t, t - 20])
                        + rng.normal(0, 0.02, (len(t), 2)))
         by_r = associate_radii(pts, DEFAULT_RADII)
+        old = {r: reference.associate(pts, r) for r in DEFAULT_RADII}
         for r in DEFAULT_RADII:
-            assert_same(by_r[r], reference.associate(pts, r))
+            assert_same(by_r[r], old[r])
+        n_all, n_two = repeat_counts(pts, DEFAULT_RADII)
+        assert n_all.tolist() == [old[r].repeated_all for r in DEFAULT_RADII]
+        assert n_two.tolist() == [old[r].repeated_at_least_two for r in DEFAULT_RADII]
 
 
-def test_many_poses_are_associated():
+def test_many_poses_are_associated(kernel):
     # 30 poses see the same 15 points (0.05 m noise) plus clutter: the reference
     # refuses this; every world point must come out as one all-pose group at 0.5 m.
     rng = np.random.default_rng(30)
@@ -522,7 +544,7 @@ def test_many_poses_are_associated():
     assert (n_all[0], n_two[0]) == (a.repeated_all, a.repeated_at_least_two)
 
 
-def test_repeat_counts_bad_input():
+def test_repeat_counts_bad_input(kernel):
     pts = [P((0.0, 0.0)), P((0.1, 0.0))]
     with pytest.raises(ValueError, match=r"radii\[1\]"):
         repeat_counts(pts, [0.5, 0.0])
@@ -534,7 +556,7 @@ def test_repeat_counts_bad_input():
     assert n_all.tolist() == [0] and n_two.tolist() == [0]
 
 
-def test_search_refuses_past_its_budget(monkeypatch):
+def test_search_refuses_past_its_budget(monkeypatch, kernel):
     # The search path keeps the explosion guard: a tiny budget on a dense cluster.
     monkeypatch.setattr(association, "ENUMERATION_LIMIT", 0)
     monkeypatch.setattr(association, "MAX_CANDIDATES", 5)
@@ -543,7 +565,7 @@ def test_search_refuses_past_its_budget(monkeypatch):
         repeat_counts(pts, [1.0])
 
 
-def test_points_in_three_dimensions():
+def test_points_in_three_dimensions(kernel):
     """(n, 3) points associate by their 3-D distance: the same x, y at another height is
     another feature (a roof edge above a wall's foot), and 2-D results are unchanged."""
     from experiments.association import associate, repeat_counts

@@ -1,0 +1,162 @@
+"""The compiled counts of repeat_counts (experiments._assoc) against the Python path.
+
+The Python path is itself tested against the exhaustive reference
+(tests/test_association.py, which also runs its count tests on both paths); here the
+two paths are compared directly on many more and larger inputs — 2-D and 3-D, ties,
+coincident points, fr079-like chance draws — and on the search budget: with a small
+MAX_CANDIDATES the compiled path must answer exactly when the Python path answers
+and raise exactly when it raises.  Skipped when the extension is not built.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from experiments import association
+from experiments.association import DEFAULT_RADII, repeat_counts
+from tests import association_reference as reference
+from tests.test_association import KINDS, random_case
+
+pytestmark = pytest.mark.skipif(association._assoc is None,
+                                reason="experiments._assoc is not built (no C compiler at install)")
+
+FR079 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "fr079" / "fr079.log"
+if not FR079.exists():  # the checkout may live elsewhere than beside ../shared
+    FR079 = Path("/work/shared/data/fr079/fr079.log")
+
+RADII = (1e-3, 0.05, 0.25, 0.5, 1.0, 2.5, 0.5)  # unsorted, with a repeat
+
+
+def outcome(pts, radii, kernel):
+    """(n_all, n_two) as lists on one path, or the ValueError message."""
+    before = association.KERNEL
+    association.KERNEL = kernel
+    try:
+        n_all, n_two = repeat_counts(pts, radii)
+        assert n_all.dtype == np.int64 and n_two.dtype == np.int64
+        return n_all.tolist(), n_two.tolist()
+    except ValueError as exc:
+        return str(exc)
+    finally:
+        association.KERNEL = before
+
+
+def walls(rng, n_poses, n_lo=30, n_hi=60, noise=0.02):
+    """fr079-like: ~50 features per pose along two corridor walls."""
+    out = []
+    for _ in range(n_poses):
+        t = rng.uniform(0, 40, int(rng.integers(n_lo, n_hi + 1)))
+        out.append(np.where(t[:, None] < 20, np.c_[t, 0 * t], np.c_[20 + 0 * t, t - 20])
+                   + rng.normal(0, noise, (len(t), 2)))
+    return out
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_same_counts_as_python_on_random_cases(kind):
+    rng = np.random.default_rng(1000 + sum(map(ord, kind)))
+    for _ in range(150):
+        pts = random_case(rng, kind, int(rng.integers(2, 10)))
+        assert outcome(pts, RADII, "c") == outcome(pts, RADII, "python")
+
+
+def test_same_counts_in_three_dimensions():
+    rng = np.random.default_rng(3)
+    for _ in range(60):
+        n_poses = int(rng.integers(2, 8))
+        side = rng.uniform(0.5, 4)
+        pts = [rng.uniform(0, side, (int(rng.integers(0, 15)), 3)) for _ in range(n_poses)]
+        if rng.random() < 0.3:  # grid: exact ties and coincident points in 3-D
+            pts = [np.round(p * 4) / 4 for p in pts]
+        assert outcome(pts, RADII, "c") == outcome(pts, RADII, "python")
+
+
+def test_same_counts_on_dense_walls():
+    # The chance baseline's case: 5 poses × 30–60 points, 4 radii, many candidates
+    # (the Python path takes its search here, not the listing).
+    rng = np.random.default_rng(79)
+    for _ in range(25):
+        pts = walls(rng, 5, noise=rng.uniform(0.01, 0.5))
+        assert outcome(pts, DEFAULT_RADII, "c") == outcome(pts, DEFAULT_RADII, "python")
+
+
+def test_same_counts_with_many_poses_and_large_inputs():
+    rng = np.random.default_rng(12)
+    for n_poses, n in ((12, 40), (20, 30), (3, 400)):  # 400 × 3 points: bitsets of 19 words
+        pts = walls(rng, n_poses, n, n, noise=0.05)
+        assert outcome(pts, (0.1, 0.3, 0.6), "c") == outcome(pts, (0.1, 0.3, 0.6), "python")
+
+
+def test_points_exactly_at_the_radius_and_beyond_the_sweep():
+    # Distances equal to the radius count; pairs just beyond it do not; the sweep
+    # along the widest axis (here y) must not lose pairs at its window's edge.
+    pts = [np.array([[0.0, 0.0], [0.0, 3.0]]), np.array([[0.0, 0.5], [0.0, 3.5 + 1e-15]]),
+           np.array([[0.3, 0.4], [0.0, 10.0]])]
+    for radii in ((0.5,), (0.5, 0.25), (np.nextafter(0.5, 0),)):
+        assert outcome(pts, radii, "c") == outcome(pts, radii, "python")
+    old = reference.associate(pts, 0.5)
+    assert outcome(pts, (0.5,), "c") == ([old.repeated_all], [old.repeated_at_least_two])
+
+
+def test_budget_refuses_exactly_when_python_does(monkeypatch):
+    # Python's search raises past MAX_CANDIDATES partial groups in one round of one
+    # cluster.  The compiled search counts at least as many (fewer prunings, whole
+    # graph) and hands back to the Python path past the budget, so with any budget
+    # the two paths answer alike or both raise.
+    monkeypatch.setattr(association, "ENUMERATION_LIMIT", 0)
+    rng = np.random.default_rng(5)
+    raised = answered = 0
+    for _ in range(40):
+        pts = walls(rng, int(rng.integers(3, 7)), 5, 25, noise=0.3)
+        for budget in (1, 3, 10, 30, 100, 1000):
+            monkeypatch.setattr(association, "MAX_CANDIDATES", budget)
+            got = outcome(pts, DEFAULT_RADII, "c")
+            assert got == outcome(pts, DEFAULT_RADII, "python")
+            raised += isinstance(got, str)
+            answered += not isinstance(got, str)
+    assert raised and answered  # both outcomes were exercised
+
+
+def test_extension_hands_back_past_its_budget():
+    pts = [np.zeros((3, 2)) + 0.01 * np.arange(3)[:, None] for _ in range(4)]
+    xy = np.concatenate(pts)
+    assert association._assoc.repeat_counts(xy.reshape(-1), 2, [3] * 4, [1.0], 0) is None
+    rows = association._assoc.repeat_counts(xy.reshape(-1), 2, [3] * 4, [1.0], 10**6)
+    assert rows == ((0, 0, 3),)  # three all-pose groups (sizes 2, 3, 4)
+    assert outcome(pts, (1.0,), "c") == outcome(pts, (1.0,), "python") == ([3], [3])
+
+
+def test_kernel_switch():
+    assert association.KERNEL in ("c", "python")
+    env = {**os.environ, "GRADEDGE_KERNEL": "python"}
+    out = subprocess.run([sys.executable, "-c", "from experiments import association as a; print(a.KERNEL)"],
+                         env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "python"
+
+
+@pytest.mark.skipif(not FR079.exists(), reason=f"fr079 log not present at {FR079}")
+def test_same_counts_on_fr079_chance_draws():
+    # Random valid samples of five real scans ~1 m of travel apart, as the chance
+    # baseline draws them.
+    from gradedge.io import read_scans
+
+    scans = read_scans(FR079).scans
+    rng = np.random.default_rng(79)
+    chosen, travel, last, at = [], 0.0, None, None
+    for i, s in enumerate(scans):
+        if last is not None:
+            travel += float(np.hypot(s.pose[0] - last[0], s.pose[1] - last[1]))
+        last = s.pose
+        if at is None or travel - at >= 1.0:
+            chosen.append(i)
+            at = travel
+    for w in range(0, len(chosen) - 5, 37):
+        cand = [scans[i].points()[scans[i].valid] for i in chosen[w:w + 5]]
+        for _ in range(3):
+            pts = [c[rng.choice(len(c), min(len(c), int(rng.integers(30, 61))), replace=False)] for c in cand]
+            assert outcome(pts, DEFAULT_RADII, "c") == outcome(pts, DEFAULT_RADII, "python")
