@@ -7,7 +7,11 @@ test-only copy in ``tests/association_reference.py``.  Cases:
   uniform in a 20 m square and along the walls of a 20 m × 20 m room (random valid
   beams of a scan lie on walls, so clusters are chains);
 * n poses (12, 16, 20, 50) each seeing ~40 of the same 40 world points with 0.05 m
-  noise, plus 10 random clutter points, at 0.1, 0.2, 0.5 and 1.0 m.
+  noise, plus 10 random clutter points, at 0.1, 0.2, 0.5 and 1.0 m;
+* fr079-like chance draws (the chance baseline's inner loop on the real log): five
+  scans ~1 m of travel apart, 30–60 random valid samples of each as world points, the
+  4 default radii; ``repeat_counts`` old (reference ×4), Python new and compiled
+  (``experiments._assoc``).  Skipped with a message when the log is absent.
 
 The old code is skipped where it would take too long (it refuses at 20 poses and
 more); those rows print "—".
@@ -26,7 +30,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import association_reference as reference  # noqa: E402
 
+from experiments import association  # noqa: E402
 from experiments.association import DEFAULT_RADII, associate, associate_radii, repeat_counts  # noqa: E402
+
+FR079 = Path(__file__).resolve().parents[2] / "shared" / "data" / "fr079" / "fr079.log"
 
 
 def uniform_case(rng, n_poses=5, n=50, side=20.0):
@@ -80,8 +87,66 @@ def row(name, old, new):
         print(f"{name:58s} {old * 1e3:10.3f} {new * 1e3:10.3f} {old / new:8.1f}×")
 
 
+def fr079_draws(path=FR079, n_windows=13, draws=8, seed=79):
+    """Chance-like draws on the real log, or None if it is absent.
+
+    Windows of five scans ~1 m of travel apart, spread over the log; per window
+    ``draws`` draws of 30–60 random valid samples per scan (``scan.points()[scan.valid]``).
+    """
+    if not Path(path).is_file():
+        return None
+    from gradedge.io import read_scans
+
+    scans = read_scans(path).scans
+    chain, travel, last, at = [], 0.0, None, None
+    for i, s in enumerate(scans):
+        if last is not None:
+            travel += float(np.hypot(s.pose[0] - last[0], s.pose[1] - last[1]))
+        last = s.pose
+        if at is None or travel - at >= 1.0:
+            chain.append(i)
+            at = travel
+    rng = np.random.default_rng(seed)
+    starts = np.linspace(0, len(chain) - 5, n_windows).astype(int)
+    out = []
+    for w in starts:
+        cand = [scans[i].points()[scans[i].valid] for i in chain[w:w + 5]]
+        for _ in range(draws):
+            out.append([c[rng.choice(len(c), min(len(c), int(rng.integers(30, 61))), replace=False)]
+                        for c in cand])
+    return out
+
+
+def fr079_rows(radii):
+    cases = fr079_draws()
+    if cases is None:
+        print(f"fr079-like chance draws: skipped, {FR079} not found")
+        return
+    it = iter(range(10**9))
+
+    def pick():
+        return cases[next(it) % len(cases)]
+
+    def on(kernel):
+        before = association.KERNEL
+        association.KERNEL = kernel
+        try:
+            return per_call(lambda: repeat_counts(pick(), radii), budget=2.0)
+        finally:
+            association.KERNEL = before
+
+    old = per_call(lambda: old_all_radii(pick(), radii), budget=2.0)
+    name = f"fr079 chance draws (5×30–60, {len(cases)} draws), 4 radii"
+    row(f"{name}: Python repeat_counts", old, on("python"))
+    if association._assoc is None:
+        print(f"{name}: compiled: skipped, experiments._assoc is not built")
+    else:
+        row(f"{name}: C repeat_counts", old, on("c"))
+
+
 def main():
     radii = DEFAULT_RADII
+    print(f"repeat_counts runs on: {association.KERNEL} (rows below force each path where named)")
     print(f"{'case':58s} {'old ms':>10s} {'new ms':>10s}  speed-up")
     for label, make in (("uniform 20 m", uniform_case), ("walls 20 m room", wall_case)):
         rng = np.random.default_rng(1)
@@ -105,6 +170,7 @@ def main():
             old, per_call(lambda: associate_radii(pts, radii), budget=0.5, min_calls=1))
         row(f"{n_poses} poses, 4 radii: repeat_counts",
             old, per_call(lambda: repeat_counts(pts, radii), budget=0.5, min_calls=1))
+    fr079_rows(radii)
     pts = scene_case(np.random.default_rng(50), 50)
     for r in radii:
         print(f"  50 poses at {r:g} m: associate {per_call(lambda: associate(pts, r), 0.3, 1) * 1e3:9.1f} ms, "

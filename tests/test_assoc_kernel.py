@@ -103,6 +103,17 @@ def test_points_exactly_at_the_radius_and_beyond_the_sweep():
     assert outcome(pts, (0.5,), "c") == ([old.repeated_all], [old.repeated_at_least_two])
 
 
+def test_signed_zeros_and_coincident_points():
+    # -0.0 == 0.0: the canonical order falls through to pose, then index, as numpy's
+    # lexsort does; coincident points across poses at distance 0.
+    z = np.array([[0.0, -0.0], [-0.0, 0.0], [0.0, 0.0]])
+    for radii in ((0.1,), (1e-300, 1.0)):
+        pts = [z, z[::-1].copy(), z[:2].copy(), np.array([[-0.0, -0.0], [0.0, 1e-300]])]
+        assert outcome(pts, radii, "c") == outcome(pts, radii, "python")
+        old = reference.associate(pts, radii[0])
+        assert outcome(pts, radii[:1], "c") == ([old.repeated_all], [old.repeated_at_least_two])
+
+
 def test_budget_refuses_exactly_when_python_does(monkeypatch):
     # Python's search raises past MAX_CANDIDATES partial groups in one round of one
     # cluster.  The compiled search counts at least as many (fewer prunings, whole
