@@ -1,12 +1,18 @@
-"""Build of the optional compiled kernel (gradedge._kernel); everything else is in pyproject.toml.
+"""Build of the optional compiled extensions; everything else is in pyproject.toml.
 
-The extension is optional: without a working C compiler the install still succeeds
-and gradedge runs its pure-Python detectors (``gradedge.KERNEL == "python"``).
+* ``gradedge._kernel``: the on-line kernel of the gradient and planar detectors;
+* ``experiments._assoc``: the counts-only association greedy of
+  ``experiments.association.repeat_counts`` (the chance baseline's inner loop).
+
+Both are optional: without a working C compiler the install still succeeds and the
+pure-Python code runs (``gradedge.KERNEL == "python"``,
+``experiments.association.KERNEL == "python"``).
 The flags keep the C arithmetic that of Python floats: no fused multiply-add
 (``-ffp-contract=off``), none of ``-ffast-math``'s reassociation, reciprocals or
 finite-only assumptions (also if the environment's CFLAGS ask for them; the source
-refuses to compile under them), so the kernel's events and traces are bit-identical
-to the Python reference.  ``-fno-math-errno`` changes no value.
+refuses to compile under them), so the kernel's events and traces (and the
+association's distances) are bit-identical to the Python reference.
+``-fno-math-errno`` changes no value.
 """
 
 import sys
@@ -23,5 +29,9 @@ else:
     # to zero in the whole process
     link = ["-fno-fast-math", "-fno-unsafe-math-optimizations"]
 
-setup(ext_modules=[Extension("gradedge._kernel", ["gradedge/_kernel.c"], extra_compile_args=flags, extra_link_args=link,
-                           optional=True)])
+setup(ext_modules=[
+    Extension("gradedge._kernel", ["gradedge/_kernel.c"], extra_compile_args=flags, extra_link_args=link,
+              optional=True),
+    Extension("experiments._assoc", ["experiments/_assoc.c"], extra_compile_args=flags, extra_link_args=link,
+              optional=True),
+])
