@@ -112,7 +112,7 @@ def cmd_repeatability_log(args) -> int:
 
     run = dataclasses.replace(run, read=_read_options(args, run.read))
     with _log_progress("repeatability", args.quiet) as step:
-        result = run_log_repeatability(args.log, run, variants=not args.no_variants, progress=step)
+        result = run_log_repeatability(args.log, run, variants=args.variants, progress=step)
     run_dir = make_run_dir(args.out, f"{Path(args.log).stem}_{run.experiment.detector.name}")
     metrics = write_log_repeatability(result, run_dir, figures=not args.no_figures)
     print(summary(metrics))
@@ -362,7 +362,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--window", type=int, help="scans per window (default 5)")
     g.add_argument("--stride", type=int, help="chain scans between window starts (default = window: no overlap)")
     g.add_argument("--max-windows", type=int, help="stop after this many windows")
-    g.add_argument("--no-variants", action="store_true", help="skip the far-side and gradient-only variants")
+    g.add_argument("--variants", action="store_true", help="also score the far-side and gradient-only placements "
+                   "(as simulated runs always do; doubles the run time)")
     _log_arguments(g)
     p.set_defaults(func=cmd_repeatability)
 

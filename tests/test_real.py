@@ -56,7 +56,7 @@ def log_path(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def small_run(log_path):
-    return run_log_repeatability(log_path, ExperimentConfig(chance_draws=5))
+    return run_log_repeatability(log_path, ExperimentConfig(chance_draws=5), variants=True)
 
 
 def _run_cli(argv, capsys):
@@ -262,7 +262,7 @@ def test_cli_log_option_errors(log_path, tmp_path, capsys, monkeypatch):
 
 @pytest.mark.skipif(not FR079.exists(), reason="fr079 log not present")
 def test_cli_repeatability_on_fr079(tmp_path, capsys):
-    code, out, err = _run_cli(["repeatability", "--log", str(FR079), "--max-windows", "3", "--no-variants",
+    code, out, err = _run_cli(["repeatability", "--log", str(FR079), "--max-windows", "3",
                                "--no-figures", "--quiet", "--out", str(tmp_path)], capsys)
     assert code == 0, err
     m = json.loads((tmp_path / "latest" / "metrics.json").read_text())

@@ -109,7 +109,7 @@ class LogRepeatabilityResult:
 def run_log_repeatability(path, config: ExperimentConfig | LogRunConfig | None = None,
                           read: ReadOptions | None = None, *, spacing: float | None = None,
                           window: int | None = None, stride: int | None = None, max_windows: int | None = None,
-                          variants: bool = True, progress=None) -> LogRepeatabilityResult:
+                          variants: bool = False, progress=None) -> LogRepeatabilityResult:
     """Section 5's repeatability experiment over windows of a real log (module docstring).
 
     Parameters
@@ -126,7 +126,7 @@ def run_log_repeatability(path, config: ExperimentConfig | LogRunConfig | None =
         non-overlapping, all).
     variants : bool
         Also score the other side and gradient events only (as the simulated run
-        does); False is faster.
+        always does); off by default: their chance draws double the run time.
     progress : callable, optional
         Called as ``progress(scans=1)`` for each scan read and ``progress(windows=1)``
         for each window scored.
