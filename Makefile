@@ -28,6 +28,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/kernel.py
 	$(BIN)/python benchmarks/sim.py
 	$(BIN)/python benchmarks/io.py
+	$(BIN)/python benchmarks/association.py
 	$(BIN)/python benchmarks/repeatability.py
 	$(BIN)/python benchmarks/gate.py
 

@@ -1,32 +1,64 @@
-"""Time of the default repeatability run (paper_outdoor, gradient detector).  Prints.
+"""End-to-end times of the harness's jobs.  Prints; asserts nothing.
 
-    python benchmarks/repeatability.py [--repeats 3]
+    python benchmarks/repeatability.py [--repeats 3] [--log ../shared/data/fr079/fr079.log] [--no-log]
 
-The issue's budget is 60 s for the whole default run on a 2-core machine; this
-prints each stage (simulation, detection, association + chance baseline, writing
-results and figures) and the total, best of ``--repeats``.
+1. The default run as a user starts it (``gradedge repeatability``, paper_outdoor,
+   200 chance draws, figures), in a fresh process: wall time including the imports,
+   best of ``--repeats``; and in process, per stage.
+2. ms per scan of every detector on the default run's five scans (``detect_scan``
+   alone, best of ``--repeats``).
+3. The real log (fr079, skipped if absent): ``gradedge repeatability --log`` and
+   ``gradedge compare --log`` (every detector), wall and CPU time of the process.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import resource
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 # benchmarks/sim.py would shadow the sim package: drop this folder from the path.
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]
 
+import gradedge as ge  # noqa: E402
 from experiments.config import ExperimentConfig  # noqa: E402
-from experiments.repeatability import run_repeatability  # noqa: E402
+from experiments.repeatability import run_repeatability, simulate_scans  # noqa: E402
 from experiments.results import make_run_dir, write_repeatability  # noqa: E402
+
+GRADEDGE = Path(sys.executable).with_name("gradedge")
+FR079 = HERE.parents[1] / "shared" / "data" / "fr079" / "fr079.log"
+
+
+def _process(argv) -> tuple[float, float]:
+    """(wall s, CPU s of the child) of one ``gradedge`` command."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run([str(GRADEDGE), *argv], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--log", type=Path, default=FR079)
+    ap.add_argument("--no-log", action="store_true", help="skip the real-log timings")
     args = ap.parse_args()
+    print(f"kernel: {ge.KERNEL}; 2-core machine timings vary ±30 % with load (load average "
+          f"{os.getloadavg()[0]:.1f})")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = [_process(["repeatability", "--quiet", "--out", tmp]) for _ in range(args.repeats)]
+    wall, cpu = min(runs)
+    print(f"1. gradedge repeatability (default run, figures, fresh process): {wall:.2f} s wall, {cpu:.2f} s CPU "
+          f"(best of {args.repeats})")
     best = None
     for _ in range(args.repeats):
         t0 = time.perf_counter()
@@ -36,15 +68,38 @@ def main():
             t1 = time.perf_counter()
             write_repeatability(result, make_run_dir(tmp, "bench"), figures=True)
             t_write = time.perf_counter() - t1
-        total = time.perf_counter() - t0
-        row = dict(result.timings, write_and_figures_s=t_write, run_s=t_run, total_s=total)
-        if best is None or total < best["total_s"]:
+        row = dict(result.timings, write_and_figures_s=t_write, total_in_process_s=time.perf_counter() - t0)
+        if best is None or row["total_in_process_s"] < best["total_in_process_s"]:
             best = row
-    print(f"default repeatability run (paper_outdoor, {ExperimentConfig().detector.name}), best of {args.repeats}:")
     for k, v in best.items():
-        print(f"  {k:22s} {v:7.2f} s")
+        print(f"   {k:22s} {v:7.3f} s")
     m = result.metrics()
-    print(f"  repeated from all poses within 1 m: {m['repeated_all']} (chance {m['chance_repeated_all']:.2f})")
+    print(f"   gain at 1 m {m['gain_all']} (chance {m['chance_gain_all']:.2f}), all-pose groups {m['repeated_all']}")
+
+    cfg = ExperimentConfig()
+    import scenes
+
+    scans = simulate_scans(scenes.load(cfg.scene), cfg.ladar_config(), cfg.seed)
+    n = sum(len(s) for s in scans)
+    print(f"2. ms per scan ({len(scans)} scans of {n // len(scans)} samples, detect_scan, best of {args.repeats}):")
+    for name in sorted(ge.DETECTORS):
+        times = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            for s in scans:
+                ge.detect_scan(s, detector=name)
+            times.append(time.perf_counter() - t0)
+        t = min(times)
+        print(f"   {name:12s} {1000 * t / len(scans):8.2f} ms/scan  {n / t / 1e6:7.3f} M samples/s")
+
+    if args.no_log or not args.log.is_file():
+        print("3. real log: skipped" + ("" if args.no_log else f" ({args.log} not found)"))
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        wall, cpu = _process(["repeatability", "--log", str(args.log), "--quiet", "--out", tmp])
+        print(f"3. gradedge repeatability --log {args.log.name}: {wall:.1f} s wall, {cpu:.1f} s CPU")
+        wall, cpu = _process(["compare", "--log", str(args.log), "--quiet", "--out", tmp])
+        print(f"   gradedge compare --log {args.log.name} (every detector): {wall:.1f} s wall, {cpu:.1f} s CPU")
 
 
 if __name__ == "__main__":
