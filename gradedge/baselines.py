@@ -642,6 +642,123 @@ def _distance_to_chord(P, a, b):
     return np.where(np.isfinite(d), d, np.inf)
 
 
+class _RangeArgmax:
+    """First index of the largest value in ``values[lo:hi + 1]`` in O(1) per query
+    (a sparse table of block argmaxes; built in O(n log n)); as ``np.argmax`` on the
+    slice, for values without NaN."""
+
+    def __init__(self, values):
+        self.values = v = values
+        idx = np.arange(v.size)
+        self.levels = [idx]
+        width = 1
+        while 2 * width <= v.size:
+            left, right = idx[:-width], idx[width:]
+            idx = np.where(v[right] > v[left], right, left)  # ties: the left block's, the first
+            self.levels.append(idx)
+            width *= 2
+
+    def __call__(self, lo, hi):
+        k = (hi - lo + 1).bit_length() - 1
+        level = self.levels[k]
+        i, j = int(level[lo]), int(level[hi - (1 << k) + 1])
+        return j if self.values[j] > self.values[i] else i
+
+
+#: Margin (relative, and absolute per metre of coordinates) by which a bound on the
+#: distance to a chord must clear min_split_dist before the exact distances are
+#: skipped: far above the rounding of the float distances (~1e-15 relative).
+_BOUND_MARGIN = 1e-9
+
+
+#: Runs of fewer points than this have their distances computed rather than bounded.
+_HULL_MIN = 64
+
+
+def _hull(x, y):
+    """The vertices (vx, vy) of the convex hull of the points, or None (degenerate or
+    not finite: no bound)."""
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        return None
+    try:
+        from scipy.spatial import ConvexHull, QhullError
+    except ImportError:  # pragma: no cover - scipy is a dependency
+        return None
+    try:
+        v = ConvexHull(np.column_stack([x, y])).vertices
+    except (QhullError, ValueError):
+        return None
+    return x[v], y[v]
+
+
+def _split_runs(pts, min_split_dist, max_line_gap):
+    """Step 3 of :func:`split_and_merge`: the (lo, hi) runs of the recursive split of
+    the points ``pts`` (m, 2), in scan order.
+
+    The decisions are those of splitting each run with its interior distances to its
+    endpoint chord and its gaps computed afresh (tests/baselines_reference.py); the
+    search is faster in two exact ways:
+
+    * the gaps between consecutive points are computed once, and the widest gap of a
+      run comes from a range-argmax table (O(1) per run, the first of equal maxima
+      as ``np.argmax``);
+    * a run split across a gap (its interior within ``min_split_dist`` of its chord)
+      gives two parts whose interior points are among its own.  The largest distance
+      of those points to a part's chord is at most the largest over the convex hull
+      of the run's interior (scipy's Qhull, computed once per run): where that bound,
+      with a margin far above rounding, is below ``min_split_dist``, the part cannot
+      be split by distance and its distances are not computed (only the gap then
+      decides); the bound is handed down to the parts of the parts.  This removes the
+      quadratic cost of runs peeled one sparse point at a time (a wall at grazing
+      incidence, whose gaps widen towards its far end).  Every other run has its
+      distances computed exactly as before (``_distance_to_chord``).
+    """
+    m = pts.shape[0]
+    x, y = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+    gaps = np.hypot(np.diff(x), np.diff(y))
+    gaps = np.where(np.isfinite(gaps), gaps, np.inf)
+    widest = _RangeArgmax(gaps)
+    runs = []
+    # (lo, hi, hull): hull = None or (vx, vy), points whose convex hull holds every
+    # interior point of this run
+    stack = [(0, m - 1, None)]
+    while stack:
+        lo, hi, hull = stack.pop()
+        if hi - lo < 1:
+            continue
+        exact = True
+        if hi - lo >= 2 and hull is not None:
+            ex, ey = x[hi] - x[lo], y[hi] - y[lo]
+            length = math.hypot(ex, ey)
+            if length > 0.0 and math.isfinite(length):
+                vx, vy = hull
+                bound = float(np.max(np.abs(ex * (vy - y[lo]) - ey * (vx - x[lo])))) / length
+                scale = abs(x[lo]) + abs(y[lo]) + length
+                if bound + _BOUND_MARGIN * (bound + scale) < min_split_dist:
+                    exact = False  # cannot split by distance
+        if exact:
+            if hi - lo >= 2:
+                seg = pts[lo:hi + 1]
+                dist = _distance_to_chord(seg[1:-1], seg[0], seg[-1])
+                i_max = int(np.argmax(dist)) + 1
+                dist_max = dist[i_max - 1]
+            else:
+                i_max, dist_max = 0, 0.0
+            if dist_max >= min_split_dist:
+                stack.append((lo + i_max, hi, None))
+                stack.append((lo, lo + i_max - 1, None))
+                continue
+        i_gap = widest(lo, hi - 1) - lo
+        if not gaps[lo + i_gap] >= max_line_gap:
+            runs.append((lo, hi))
+            continue
+        if exact:
+            hull = _hull(x[lo + 1:hi], y[lo + 1:hi]) if hi - lo > _HULL_MIN else None
+        stack.append((lo + i_gap + 1, hi, hull))
+        stack.append((lo, lo + i_gap, hull))
+    return runs
+
+
 def split_and_merge(ranges, variances, angle_increment, valid, *, min_line_points=9, min_line_length=0.5,
                     min_split_dist=0.05, outlier_dist=0.05, max_line_gap=0.4, merge_chi2=3.0,
                     bearing_std_dev=1e-3, range_std_dev=None, least_sq_angle_thresh=1e-4,
@@ -698,27 +815,7 @@ def split_and_merge(ranges, variances, angle_increment, valid, *, min_line_point
         return []
     pts = pts_all[cand]
     # 3. split, depth-first so that lines come out in scan order
-    runs, stack = [], [(0, cand.size - 1)]
-    while stack:
-        lo, hi = stack.pop()
-        if hi - lo < 1:
-            continue
-        seg = pts[lo:hi + 1]
-        dist = _distance_to_chord(seg[1:-1], seg[0], seg[-1])
-        gaps = np.hypot(np.diff(seg[:, 0]), np.diff(seg[:, 1]))
-        gaps = np.where(np.isfinite(gaps), gaps, np.inf)
-        i_max = int(np.argmax(dist)) + 1 if dist.size else 0
-        dist_max = dist[i_max - 1] if dist.size else 0.0
-        i_gap = int(np.argmax(gaps))
-        if dist_max >= min_split_dist:
-            first, second = (lo, lo + i_max - 1), (lo + i_max, hi)
-        elif gaps[i_gap] >= max_line_gap:
-            first, second = (lo, lo + i_gap), (lo + i_gap + 1, hi)
-        else:
-            runs.append((lo, hi))
-            continue
-        stack.append(second)
-        stack.append(first)
+    runs = _split_runs(pts, min_split_dist, max_line_gap)
     # 4. short and sparse lines
     var_phi = float(bearing_std_dev) ** 2
     lines = []
@@ -733,9 +830,12 @@ def split_and_merge(ranges, variances, angle_increment, valid, *, min_line_point
         rho, alpha, cov = fit_line(r_all[idx], phi_all[idx], var_r, var_phi,
                                    least_sq_angle_thresh, least_sq_radius_thresh, covariance=covariance)
         lines.append(_make_line(idx, rho, alpha, cov, pts_all))
-    # 6. merge consecutive lines
-    merged = []
+    # 6. merge consecutive lines.  A merged line's indices are joined once, when it is
+    # final (joining at every merge is quadratic in a chain of merges); only its first
+    # and last index are used before that.
+    merged, parts = [], []
     for line in lines:
+        own = line.indices
         if merged and _chi2(merged[-1], line) < merge_chi2:
             prev = merged.pop()
             try:
@@ -750,12 +850,18 @@ def split_and_merge(ranges, variances, angle_increment, valid, *, min_line_point
                 rho, alpha = float(Lm[0]), float(Lm[1])
                 if rho < 0.0:
                     rho, alpha = -rho, alpha + math.pi
-                line = _make_line(np.concatenate([prev.indices, line.indices]), rho, float(_wrap(alpha)), Pm,
-                                  pts_all)
+                ends = np.array([prev.indices[0], line.indices[-1]])
+                line = _make_line(ends, rho, float(_wrap(alpha)), Pm, pts_all)
+                parts[-1].append(own)
             else:  # numerically hopeless: keep both
                 merged.append(prev)
+                parts.append([own])
+        else:
+            parts.append([own])
         merged.append(line)
-    return merged
+    return [line if len(p) == 1 else Line(np.concatenate(p), line.radius, line.angle, line.covariance, line.start,
+                                          line.end)
+            for line, p in zip(merged, parts)]
 
 
 def _make_line(idx, rho, alpha, cov, pts_all):
