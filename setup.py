@@ -1,6 +1,6 @@
 """Build of the optional compiled extensions; everything else is in pyproject.toml.
 
-* ``gradedge._kernel``: the on-line kernel of the gradient and planar detectors;
+* ``gradedge._kernel``: the on-line kernel of the gradient, unscented and planar detectors;
 * ``experiments._assoc``: the counts-only association greedy of
   ``experiments.association.repeat_counts`` (the chance baseline's inner loop).
 

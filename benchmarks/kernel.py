@@ -21,7 +21,8 @@ and ``update()`` called per sample from a Python ``for`` loop; samples/s and the
 ratio to the plain C loop.  Times are CPU time of the process (``time.process_time``,
 ``CLOCK_PROCESS_CPUTIME_ID`` in the C loop; page faults of the trace arrays count),
 best of ``--repeat`` runs: on a shared machine wall-clock rates swing by 2x.  Last, ``detect`` of the
-unscented detector (Python only: it overrides the prediction).
+unscented detector on the Python and the C kernel (kind "unscented", which hands the
+bounds whose P has (nearly) repeated eigenvalues back to the Python step).
 """
 
 from __future__ import annotations
@@ -284,8 +285,12 @@ def main():
             print(line)
     m = min(args.samples, args.python_samples // 4)
     for rule in ("both", "nearer"):
-        t = best_time(lambda: ge.detect(z[:m], v[:m], GAMMA, detector="unscented", update=rule), args.repeat)
-        print(f"  unscented {rule:6s}   python {m / t / 1e6:10.3f} M/s  (detect, on {m}; always on the Python path)")
+        rates = []
+        for kernel, size in (("python", m), ("c", args.samples)):
+            t = best_time(lambda: ge.detect(z[:size], v[:size], GAMMA, detector="unscented", update=rule,
+                                            kernel=kernel), args.repeat)
+            rates.append(f"{kernel} {size / t / 1e6:8.3f} M/s (on {size})")
+        print(f"  unscented {rule:6s}   detect: " + ", ".join(rates))
 
 
 if __name__ == "__main__":

@@ -44,7 +44,8 @@ the default); it is an exact port of the Python methods here, with bit-identical
 events and traces, which stay the reference (``kernel="python"``) and the fallback.
 :data:`KERNEL` says which one ``"auto"`` picks: ``"c"`` or ``"python"`` (also
 ``"python"`` when the environment sets ``GRADEDGE_KERNEL=python``).  A subclass that
-overrides a step method (e.g. the unscented detector's ``_predict``) runs in Python.
+overrides a step method runs in Python; the unscented detector, which overrides
+``_predict``, has its own kind in the kernel (see :mod:`gradedge.unscented`).
 """
 
 from __future__ import annotations

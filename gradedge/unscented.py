@@ -22,6 +22,13 @@ overflowing P and for κ ≠ 0 the step uses the array version with
 ``numpy.linalg.eigh``.  Each prediction agrees with the array version
 (tests/unscented_reference.py) to rounding: mostly 1e-16–1e-13 relative, at worst
 ~1e-10 of P's largest entry, where both are ~3e-11 from a 50-digit evaluation.
+
+Compiled kernel: when :mod:`gradedge._kernel` is built, ``kernel="auto"`` runs this
+detector on its kind "unscented", a port of ``_predict`` operation for operation
+(bit-identical events and traces, tests/test_unscented_kernel.py).  The cases this
+class hands to ``numpy.linalg.eigh``, and the repeated-eigenvalue test when it is
+within 1e-12 of its threshold (Python's ``math.hypot`` is not libm's), call back into
+this ``_predict`` for that bound.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ import math
 
 import numpy as np
 
+from gradedge import detector as _detector
 from gradedge.detector import GradientEdgeDetector
 from gradedge.model import bound_parts
 
@@ -158,10 +166,37 @@ def _f_plus(d0, d1, d2, c1, c2):
 
 
 class UnscentedGradientDetector(GradientEdgeDetector):
-    """Gradient-bound detector with unscented (sigma-point) prediction."""
+    """Gradient-bound detector with unscented (sigma-point) prediction.
+
+    Parameters as :class:`~gradedge.detector.GradientEdgeDetector`.  With
+    ``kernel="auto"`` (default) or ``"c"`` it runs on the compiled kernel (kind
+    "unscented": this ``_predict`` ported operation for operation, bit-identical
+    events and traces; the cases this class hands to ``numpy.linalg.eigh`` call back
+    into this ``_predict`` for that bound).  A subclass that overrides a step method or
+    sets ``kappa`` ≠ 0 runs in Python.
+    """
 
     name = "unscented"
     kappa = 0.0
+    _KERNEL_METHODS = GradientEdgeDetector._KERNEL_METHODS + (
+        "_principal_axes", "_predict_numpy", "_sigma_point_prediction")
+
+    def __init__(self, angle_increment, gate=16.0, range_min=0.0, range_max=math.inf, update="both",
+                 kernel="auto"):
+        use_c = self._select_kernel(kernel, UnscentedGradientDetector)
+        if use_c and type(self).kappa != 0.0:
+            if kernel == "c":
+                raise ValueError(f"kernel='c' cannot run {type(self).__name__}: kappa = {self.kappa!r} ≠ 0")
+            use_c = False
+        super().__init__(angle_increment, gate, range_min, range_max, update, kernel="python")
+        if use_c:
+            # The Python step the kernel calls back: a bare instance holding c1, c2 only,
+            # so that the kernel does not hold (a cycle through) this detector.
+            helper = object.__new__(UnscentedGradientDetector)
+            helper._c1, helper._c2 = self._c1, self._c2
+            self._attach_kernel(_detector._kernel.Kernel("unscented", self._c1, self._c2, self.gate,
+                                                         self._sqrt_gate, self.range_min, self.range_max,
+                                                         update, helper._predict))
 
     def _predict(self, which, x, P):
         if P is self._axes_of:  # the "nearer" rule predicts both bounds from one P

@@ -116,11 +116,15 @@ def test_environment_switch_forces_python():
 
 
 def test_subclasses_that_override_a_step_stay_on_python():
-    det = ge.UnscentedGradientDetector(GAMMA)
+    class Predicted(ge.GradientEdgeDetector):
+        def _predict(self, which, x, P):
+            return super()._predict(which, x, P)
+
+    det = Predicted(GAMMA)
     assert det.kernel == "python" and det._c is None
     if gdet._kernel is not None:
         with pytest.raises(ValueError, match="_predict"):
-            ge.UnscentedGradientDetector(GAMMA, kernel="c")
+            Predicted(GAMMA, kernel="c")
 
     class Tweaked(ge.PlanarEdgeDetector):
         def _track(self, k, z, var):
