@@ -25,7 +25,8 @@
  * The search budget.  Python's search raises ValueError past MAX_CANDIDATES partial
  * groups in one round of one cluster.  Here the count is per round over the whole
  * graph, at the same places (one per seeded search, one per call of the recursive
- * search), with fewer prunings (no colour or pose bounds, no core peeling), and the
+ * search), with fewer prunings (no colour bound, no core peeling; the pose bound only
+ * where Python applies it), and the
  * largest round shared by all radii is counted at the largest radius: so the count
  * here is never below Python's.  Past the budget this returns None and the caller
  * runs the Python path, which raises or answers as before; when this answers, the
@@ -147,6 +148,7 @@ typedef struct {
     word *adj;     /* n * W: adjacency of the pairs added so far */
     word *avail;   /* W: unused vertices */
     word *scratch; /* (n_poses + 1) * W: one p per recursion level */
+    word *pose_mask; /* n_poses * W: the vertices of each pose, or NULL (no pose bound) */
     long long nodes, limit;
     int overflow;
 } Search;
@@ -180,6 +182,18 @@ static int first(Search *s, word *p, int need, int level, int *out, int *len)
     if (need == 1) {
         out[(*len)++] = lowest(p, W);
         return 1;
+    }
+    /* A clique has one vertex per pose: fewer than `need` poses in p, none in it.
+     * (Python's bound, applied where Python applies it: see pose_mask.) */
+    if (s->pose_mask) {
+        int poses = 0;
+        for (int t = 0; t < s->n_poses && poses < need; t++) {
+            const word *m = s->pose_mask + (size_t)t * W;
+            word hit = 0;
+            for (int i = 0; i < W; i++) hit |= p[i] & m[i];
+            poses += hit != 0;
+        }
+        if (poses < need) return 0;
     }
     word *q = s->scratch + (size_t)(level + 1) * W;
     int left = popcount_w(p, W); /* bits of p, kept up to date below */
@@ -545,6 +559,17 @@ static PyObject *assoc_repeat_counts(PyObject *self, PyObject *args)
     s.adj = PyMem_Calloc((size_t)(n + 1) * W, sizeof(word));
     s.avail = PyMem_Calloc((size_t)W, sizeof(word));
     s.scratch = PyMem_Calloc((size_t)(n_poses + 2) * W, sizeof(word));
+    /* The pose bound of Python's search, which it applies in clusters of at most 16
+     * poses: here only when the whole input has at most 16 poses, so that it never
+     * prunes where Python does not (the budget argument above). */
+    if (n_poses <= 16) {
+        s.pose_mask = PyMem_Calloc((size_t)n_poses * W + 1, sizeof(word));
+        if (!s.pose_mask) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        for (Py_ssize_t v = 0; v < n; v++) s.pose_mask[(size_t)P[v] * W + (v >> 6)] |= (word)1 << (v & 63);
+    }
     fmem = PyMem_Malloc(sizeof(int) * (size_t)gmax * (n_poses + 1));
     fvalid = PyMem_Malloc((size_t)gmax);
     if (!s.adj || !s.avail || !s.scratch || !fmem || !fvalid) {
@@ -651,6 +676,7 @@ done:
     PyMem_Free(s.adj);
     PyMem_Free(s.avail);
     PyMem_Free(s.scratch);
+    PyMem_Free(s.pose_mask);
     return result;
 }
 
