@@ -71,22 +71,7 @@ static inline int popc64(word x)
 
 /* ---------------------------------------------------------------- canonical order */
 
-typedef struct {
-    double c[3];
-    Py_ssize_t idx; /* input index: pose-major, so (pose, local) order */
-} Pt;
-
 static int g_dim;
-
-static int cmp_pt(const void *pa, const void *pb)
-{
-    const Pt *a = pa, *b = pb;
-    for (int c = 0; c < g_dim; c++) {
-        if (a->c[c] < b->c[c]) return -1;
-        if (a->c[c] > b->c[c]) return 1;
-    }
-    return (a->idx > b->idx) - (a->idx < b->idx);
-}
 
 /* A pair a < b (canonical) and its distance; arrays of pairs are in (d, a, b) order. */
 typedef struct {
@@ -94,14 +79,16 @@ typedef struct {
     int a, b;
 } Pair;
 
-/* Records sorted by an unsigned 64-bit key: LSD radix sort, 8 bits a pass, stable;
- * passes in which every key has the same digit are skipped.  -1 if out of memory. */
+/* Records sorted by the bytes lo_byte .. 7 of an unsigned 64-bit key: LSD radix
+ * sort, 8 bits a pass, stable; passes in which every key has the same digit are
+ * skipped.  -1 if out of memory.  With lo_byte = 4 the order is by the high 32 bits
+ * only; the callers then order each run of equal high bits by the full key. */
 typedef struct {
     uint64_t key;
     int a, b;
 } Rec;
 
-static int radix_sort(Rec *r, Py_ssize_t e)
+static int radix_sort(Rec *r, Py_ssize_t e, int lo_byte)
 {
     if (e < 2) return 0;
     Py_ssize_t (*hist)[256] = PyMem_Calloc(8, sizeof(*hist));
@@ -112,9 +99,9 @@ static int radix_sort(Rec *r, Py_ssize_t e)
         return -1;
     }
     for (Py_ssize_t i = 0; i < e; i++)
-        for (int p = 0; p < 8; p++) hist[p][(r[i].key >> (8 * p)) & 255]++;
+        for (int p = lo_byte; p < 8; p++) hist[p][(r[i].key >> (8 * p)) & 255]++;
     Rec *src = r, *dst = tmp;
-    for (int p = 0; p < 8; p++) {
+    for (int p = lo_byte; p < 8; p++) {
         Py_ssize_t *h = hist[p], sum = 0;
         if (h[(src[0].key >> (8 * p)) & 255] == e) continue; /* one digit for all */
         for (int v = 0; v < 256; v++) {
@@ -133,10 +120,59 @@ static int radix_sort(Rec *r, Py_ssize_t e)
     return 0;
 }
 
-/* A key whose unsigned order is the order of the double (-0.0 just below +0.0). */
+/* Order each run of records with equal high 32 key bits by cmp (insertion sort for
+ * short runs, qsort for long ones: exact ties can make long runs). */
+static void sort_runs(Rec *r, Py_ssize_t e, int (*cmp)(const void *, const void *))
+{
+    for (Py_ssize_t i = 0; i < e;) {
+        Py_ssize_t j = i + 1;
+        while (j < e && (r[j].key >> 32) == (r[i].key >> 32)) j++;
+        if (j - i > 32) {
+            qsort(r + i, (size_t)(j - i), sizeof(Rec), cmp);
+        } else {
+            for (Py_ssize_t t = i + 1; t < j; t++) {
+                Rec x = r[t];
+                Py_ssize_t u = t - 1;
+                while (u >= i && cmp(&r[u], &x) > 0) {
+                    r[u + 1] = r[u];
+                    u--;
+                }
+                r[u + 1] = x;
+            }
+        }
+        i = j;
+    }
+}
+
+/* (d, a, b) order of pair records (key = the bits of d >= +0.0, which order as d). */
+static int cmp_pair_rec(const void *pa, const void *pb)
+{
+    const Rec *x = pa, *y = pb;
+    if (x->key != y->key) return x->key < y->key ? -1 : 1;
+    if (x->a != y->a) return x->a < y->a ? -1 : 1;
+    return (x->b > y->b) - (x->b < y->b);
+}
+
+/* Canonical order of point records (a = input index): coordinates, then index. */
+static const double *g_xin;
+
+static int cmp_pt_rec(const void *pa, const void *pb)
+{
+    const Rec *x = pa, *y = pb;
+    const double *u = g_xin + (Py_ssize_t)x->a * g_dim, *v = g_xin + (Py_ssize_t)y->a * g_dim;
+    for (int c = 0; c < g_dim; c++) {
+        if (u[c] < v[c]) return -1;
+        if (u[c] > v[c]) return 1;
+    }
+    return (x->a > y->a) - (x->a < y->a);
+}
+
+/* A key whose unsigned order is the order of the double, -0.0 equal to +0.0 (as
+ * numpy compares them). */
 static inline uint64_t order_key(double x)
 {
     uint64_t u;
+    if (x == 0.0) x = 0.0;
     memcpy(&u, &x, sizeof u);
     return (u >> 63) ? ~u : (u | ((uint64_t)1 << 63));
 }
@@ -354,7 +390,7 @@ static PyObject *assoc_repeat_counts(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
-    Pt *pts = NULL;
+    Rec *pts = NULL;
     double *X = NULL, *radii = NULL, *top_diam = NULL;
     int *P = NULL, *fmem = NULL, *top_mem = NULL;
     Pair *pr = NULL;
@@ -415,7 +451,7 @@ static PyObject *assoc_repeat_counts(PyObject *self, PyObject *args)
 
     /* Canonical order. */
     const double *xin = xb.buf;
-    pts = PyMem_Malloc(sizeof(Pt) * (size_t)(n + 1));
+    pts = PyMem_Malloc(sizeof(Rec) * (size_t)(n + 1));
     X = PyMem_Malloc(sizeof(double) * (size_t)(n * dim + 1));
     int *P2 = PyMem_Malloc(sizeof(int) * (size_t)(n + 1));
     if (!pts || !X || !P2) {
@@ -423,15 +459,23 @@ static PyObject *assoc_repeat_counts(PyObject *self, PyObject *args)
         PyErr_NoMemory();
         goto done;
     }
+    /* By x (radix on the high 32 bits of an order-preserving key), then each run of
+     * equal high bits by (x, y[, z], input index): numpy's lexsort in _prepare. */
     for (Py_ssize_t i = 0; i < n; i++) {
-        for (int c = 0; c < dim; c++) pts[i].c[c] = xin[i * dim + c];
-        pts[i].idx = i;
+        pts[i].key = order_key(xin[i * dim]);
+        pts[i].a = (int)i;
     }
     g_dim = dim;
-    qsort(pts, (size_t)n, sizeof(Pt), cmp_pt);
+    g_xin = xin;
+    if (radix_sort(pts, n, 4) < 0) {
+        PyMem_Free(P2);
+        PyErr_NoMemory();
+        goto done;
+    }
+    sort_runs(pts, n, cmp_pt_rec);
     for (Py_ssize_t i = 0; i < n; i++) {
-        for (int c = 0; c < dim; c++) X[i * dim + c] = pts[i].c[c];
-        P2[i] = P[pts[i].idx];
+        for (int c = 0; c < dim; c++) X[i * dim + c] = xin[(Py_ssize_t)pts[i].a * dim + c];
+        P2[i] = P[pts[i].a];
     }
     PyMem_Free(P);
     P = P2;
@@ -464,7 +508,7 @@ static PyObject *assoc_repeat_counts(PyObject *self, PyObject *args)
         sweep[i].key = order_key(X[i * dim + axis]);
         sweep[i].a = (int)i;
     }
-    if (axis != 0 && radix_sort(sweep, n) < 0) { /* canonical order is by x already */
+    if (axis != 0 && radix_sort(sweep, n, 0) < 0) { /* canonical order is by x already */
         PyErr_NoMemory();
         goto done;
     }
@@ -512,10 +556,11 @@ static PyObject *assoc_repeat_counts(PyObject *self, PyObject *args)
             e_max++;
         }
     }
-    if (radix_sort(recs, e_max) < 0) {
+    if (radix_sort(recs, e_max, 4) < 0) {
         PyErr_NoMemory();
         goto done;
     }
+    sort_runs(recs, e_max, cmp_pair_rec); /* full (d, a, b) order */
     pr = PyMem_Malloc(sizeof(Pair) * (size_t)(e_max + 1));
     if (!pr) {
         PyErr_NoMemory();
@@ -525,21 +570,6 @@ static PyObject *assoc_repeat_counts(PyObject *self, PyObject *args)
         memcpy(&pr[i].d, &recs[i].key, sizeof(double));
         pr[i].a = recs[i].a;
         pr[i].b = recs[i].b;
-    }
-    /* Equal distances in (a, b) order (insertion sort within each run; runs are short). */
-    for (Py_ssize_t i = 0; i < e_max;) {
-        Py_ssize_t j = i + 1;
-        while (j < e_max && pr[j].d == pr[i].d) j++;
-        for (Py_ssize_t t = i + 1; t < j; t++) {
-            Pair x = pr[t];
-            Py_ssize_t u = t - 1;
-            while (u >= i && (pr[u].a > x.a || (pr[u].a == x.a && pr[u].b > x.b))) {
-                pr[u + 1] = pr[u];
-                u--;
-            }
-            pr[u + 1] = x;
-        }
-        i = j;
     }
 
     /* Search state. */
