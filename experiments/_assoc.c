@@ -19,16 +19,19 @@
  * (a < b canonical), summed in coordinate order — association._dist operation for
  * operation — and diameters are compared as doubles.  Build with -ffp-contract=off
  * and never -ffast-math (setup.py does).  The pair test is "computed distance <=
- * r_max"; the sweep over x only skips pairs whose x difference alone exceeds
- * r_max * (1 + 1e-9) + 1e-12, which no pair within r_max can have.
+ * r_max"; the sweep along the coordinate of widest spread only skips pairs whose
+ * difference in that coordinate alone exceeds r_max * (1 + 1e-9) + 1e-12, which no
+ * pair within r_max can have, and the square root only where the sum of squares
+ * exceeds r_max² * (1 + 1e-9), where it could not come out <= r_max.
  *
  * The search budget.  Python's search raises ValueError past MAX_CANDIDATES partial
  * groups in one round of one cluster.  Here the count is per round over the whole
  * graph, at the same places (one per seeded search, one per call of the recursive
  * search), with fewer prunings (no colour bound, no core peeling; the pose bound only
- * where Python applies it), and the
- * largest round shared by all radii is counted at the largest radius: so the count
- * here is never below Python's.  Past the budget this returns None and the caller
+ * where Python applies it), and the largest round, shared by all radii, is counted at
+ * the largest radius: the search tree here contains Python's (same order, same first
+ * clique, a superset of candidates at each node), so the count is never below
+ * Python's.  Past the budget this returns None and the caller
  * runs the Python path, which raises or answers as before; when this answers, the
  * Python search could not have raised either.
  *
@@ -311,9 +314,14 @@ static long long round_k(Search *s, const Pair *pr, Py_ssize_t e, int k, int *fm
         double d = pr[i].d;
         Py_ssize_t j = i;
         while (j < e && pr[j].d == d) {
+            /* A pair with a used vertex can be left out: the search never reads a used
+             * vertex's adjacency nor keeps one in a candidate set, and vertices only
+             * get used within a round. */
             int a = pr[j].a, b = pr[j].b;
-            s->adj[(size_t)a * W + (b >> 6)] |= (word)1 << (b & 63);
-            s->adj[(size_t)b * W + (a >> 6)] |= (word)1 << (a & 63);
+            if (test_bit(s->avail, a) && test_bit(s->avail, b)) {
+                s->adj[(size_t)a * W + (b >> 6)] |= (word)1 << (b & 63);
+                s->adj[(size_t)b * W + (a >> 6)] |= (word)1 << (a & 63);
+            }
             j++;
         }
         Py_ssize_t g = j - i, n_found = 0;

@@ -103,6 +103,17 @@ def test_points_exactly_at_the_radius_and_beyond_the_sweep():
     assert outcome(pts, (0.5,), "c") == ([old.repeated_all], [old.repeated_at_least_two])
 
 
+def test_long_runs_of_ties():
+    # Many equal distances and many equal x (runs longer than the insertion sort's):
+    # the order of the pairs and of the points must still be Python's.
+    rng = np.random.default_rng(8)
+    g = np.array([(i / 4, j / 4) for i in range(6) for j in range(6)])
+    for _ in range(6):
+        pts = [g[rng.random(len(g)) < 0.6] for _ in range(int(rng.integers(3, 7)))]
+        pts[0] = np.concatenate([pts[0], np.c_[np.zeros(40), np.arange(40) / 8]])  # 40 points at x = 0
+        assert outcome(pts, (0.25, 0.3, 0.5, 1.0), "c") == outcome(pts, (0.25, 0.3, 0.5, 1.0), "python")
+
+
 def test_signed_zeros_and_coincident_points():
     # -0.0 == 0.0: the canonical order falls through to pose, then index, as numpy's
     # lexsort does; coincident points across poses at distance 0.
