@@ -221,7 +221,7 @@ def test_cli_repeatability_log_is_deterministic(log_path, tmp_path, capsys):
     argv = ["repeatability", "--log", str(log_path), "--quiet", "--seed", "3"]
     code, out, err = _run_cli(argv + ["--out", str(tmp_path / "a")], capsys)
     assert code == 0, err
-    assert out.index("all 5 scans") < out.index("≥ 2 scans") and "2 windows of 5 scans" in out
+    assert out.index("all 5 scans: gain") < out.index("≥ 2: gain") and "2 windows of 5 scans" in out
     code, _, err = _run_cli(argv + ["--out", str(tmp_path / "b"), "--no-figures"], capsys)
     assert code == 0, err
     a, b = tmp_path / "a" / "latest", tmp_path / "b" / "latest"
