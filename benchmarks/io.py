@@ -28,8 +28,6 @@ import gradedge  # noqa: E402
 import gradedge.io as gio  # noqa: E402
 
 _DEFAULT_LOG = _here.parent.parent / "shared" / "data" / "fr079" / "fr079.log"
-if not _DEFAULT_LOG.exists():
-    _DEFAULT_LOG = Path("/work/shared/data/fr079/fr079.log")
 
 
 def _timed(fn, repeat):

@@ -26,9 +26,6 @@ from tests.test_association import KINDS, random_case
 pytestmark = pytest.mark.skipif(association._assoc is None,
                                 reason="experiments._assoc is not built (no C compiler at install)")
 
-FR079 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "fr079" / "fr079.log"
-if not FR079.exists():  # the checkout may live elsewhere than beside ../shared
-    FR079 = Path("/work/shared/data/fr079/fr079.log")
 
 RADII = (1e-3, 0.05, 0.25, 0.5, 1.0, 2.5, 0.5)  # unsorted, with a repeat
 
@@ -161,13 +158,12 @@ def test_kernel_switch():
     assert out.stdout.strip() == "python"
 
 
-@pytest.mark.skipif(not FR079.exists(), reason=f"fr079 log not present at {FR079}")
-def test_same_counts_on_fr079_chance_draws():
+def test_same_counts_on_fr079_chance_draws(fr079):
     # Random valid samples of five real scans ~1 m of travel apart, as the chance
     # baseline draws them.
     from gradedge.io import read_scans
 
-    scans = read_scans(FR079).scans
+    scans = read_scans(fr079).scans
     rng = np.random.default_rng(79)
     chosen, travel, last, at = [], 0.0, None, None
     for i, s in enumerate(scans):

@@ -43,9 +43,8 @@ def test_compare_rows_equal_the_single_runs():
     assert row["precision"] == m["truth"]["precision"]
 
 
-def test_cli_compare_on_a_scene_and_a_log(tmp_path, capsys):
+def test_cli_compare_on_a_scene(tmp_path, capsys):
     from experiments import cli
-    from gradedge.io import read_scans, write_carmen
 
     code = cli.main(["compare", "--scene", "small", "--detectors", "gradient,breakpoint", "--quiet",
                      "--out", str(tmp_path / "a")])
@@ -53,12 +52,18 @@ def test_cli_compare_on_a_scene_and_a_log(tmp_path, capsys):
     assert code == 0, err
     assert "| gradient |" in out and "| breakpoint |" in out
     assert (tmp_path / "a" / "latest" / "compare.md").is_file()
-    # a small real log: the first 60 scans of fr079, written back as CARMEN
-    from pathlib import Path
+    code = cli.main(["compare", "--scene", "small", "--detectors", "gradient,nope", "--quiet",
+                     "--out", str(tmp_path / "c")])
+    assert code == 2 and "known detectors" in capsys.readouterr().err
+    code = cli.main(["compare", "--scene", "small", "--detectors", "", "--quiet", "--out", str(tmp_path / "d")])
+    assert code == 2 and "no detectors" in capsys.readouterr().err
 
-    fr079 = Path(__file__).resolve().parents[2] / "shared" / "data" / "fr079" / "fr079.log"
-    if not fr079.is_file():
-        pytest.skip("../shared/data/fr079 not present")
+
+def test_cli_compare_on_a_log(fr079, tmp_path, capsys):
+    from experiments import cli
+    from gradedge.io import read_scans, write_carmen
+
+    # a small real log: the first 60 scans of fr079, written back as CARMEN
     scans = read_scans(fr079).scans[:60]
     log = tmp_path / "short.log"
     write_carmen(log, scans)
@@ -69,6 +74,3 @@ def test_cli_compare_on_a_scene_and_a_log(tmp_path, capsys):
     rows = list(csv.DictReader((tmp_path / "b" / "latest" / "compare.csv").open()))
     assert [r["detector"] for r in rows] == ["null", "gradient", "planar"]
     assert rows[0]["precision"] == ""  # no truth on real data
-    code = cli.main(["compare", "--scene", "small", "--detectors", "gradient,nope", "--quiet",
-                     "--out", str(tmp_path / "c")])
-    assert code == 2 and "known detectors" in capsys.readouterr().err

@@ -11,10 +11,6 @@ import pytest
 import gradedge as ge
 import gradedge.io as gio
 
-FR079 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "fr079" / "fr079.log"
-if not FR079.exists():  # the checkout may live elsewhere than beside ../shared
-    FR079 = Path("/work/shared/data/fr079/fr079.log")
-needs_fr079 = pytest.mark.skipif(not FR079.exists(), reason="fr079 log not present")
 
 GAMMA = math.pi / 360.0
 
@@ -336,9 +332,8 @@ def test_iterating_a_path_twice_restarts(tmp_path):
 
 # -- fr079 -----------------------------------------------------------------------------
 
-@needs_fr079
-def test_fr079_end_to_end():
-    reader = gio.open_scans(FR079)
+def test_fr079_end_to_end(fr079):
+    reader = gio.open_scans(fr079)
     assert isinstance(reader, gio.CarmenReader)
     count = 0
     previous = None
@@ -361,9 +356,8 @@ def test_fr079_end_to_end():
     assert 350.0 < travelled < 450.0  # ≈ 0.31 m between scans
 
 
-@needs_fr079
-def test_fr079_detects_with_both_detectors():
-    scans = [s for _, s in zip(range(5), gio.CarmenReader(FR079))]
+def test_fr079_detects_with_both_detectors(fr079):
+    scans = [s for _, s in zip(range(5), gio.CarmenReader(fr079))]
     for name in ("gradient", "planar"):
         for scan in scans:
             result = ge.detect_scan(scan, detector=name)

@@ -24,7 +24,6 @@ import gradedge.io as gio
 from tests.helpers import plane_ranges, ray_polygon
 
 ROOT = Path(__file__).resolve().parents[1]
-FR079 = ROOT.parent / "shared" / "data" / "fr079" / "fr079.log"
 GAMMA = np.radians(0.25)
 TRACES = ("D", "lower", "upper", "d_minus", "d_plus", "s_minus", "s_plus")
 FIELDS = ("index", "kind", "D", "gate", "range", "last_index", "last_range", "next_index", "next_range")
@@ -163,10 +162,8 @@ def test_noisy_rooms_with_limits(cls, kw):
 
 
 @pytest.fixture(scope="module")
-def fr079_scans():
-    if not FR079.exists():
-        pytest.skip(f"real log not found at {FR079}")
-    return list(gio.open_scans(FR079))
+def fr079_scans(fr079):
+    return list(gio.open_scans(fr079))
 
 
 @needs_c

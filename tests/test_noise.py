@@ -19,7 +19,6 @@ import gradedge.io as gio
 from gradedge.noise import MAD_TO_SIGMA, _chi2_quantile
 from tests.helpers import ray_polygon
 
-FR079 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "fr079" / "fr079.log"
 
 ROOM = np.array([[-8, -6], [12, -5], [10, 9], [2, 10], [-7, 7]], float)
 PILLAR = np.array([[3, 1], [4, 1], [4, 2], [3, 2]], float)
@@ -259,9 +258,8 @@ def test_a_carmen_log_written_and_read_back(sim_scans, tmp_path):
     assert abs(est.sigma / 0.01 - 1.0) < 0.20
 
 
-@pytest.mark.skipif(not FR079.exists(), reason="../shared/data/fr079 not present")
-def test_fr079():
-    log = gio.read_scans(FR079)
+def test_fr079(fr079):
+    log = gio.read_scans(fr079)
     t0 = time.perf_counter()
     est = ge.estimate_range_sigma(log, quantum=0.01)
     elapsed = time.perf_counter() - t0

@@ -21,9 +21,6 @@ from experiments.real import (COUNT_KEYS, EVENT_COLUMNS, LogRunConfig, ReadOptio
 from experiments.scoring import score_metrics
 from tests.helpers import ray_polygon
 
-FR079 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "fr079" / "fr079.log"
-if not FR079.exists():
-    FR079 = Path("/work/shared/data/fr079/fr079.log")
 
 STEP = 0.25  # m of travel between consecutive scans of the test logs
 ROOM = np.array([[-3.0, 8.0], [-3.0, -4.0], [14.0, -4.0], [14.0, 8.0]])  # open along the top edge: sky
@@ -260,9 +257,8 @@ def test_cli_log_option_errors(log_path, tmp_path, capsys, monkeypatch):
     assert code == 2 and err.count("\n") == 1 and "rosbags" in err
 
 
-@pytest.mark.skipif(not FR079.exists(), reason="fr079 log not present")
-def test_cli_repeatability_on_fr079(tmp_path, capsys):
-    code, out, err = _run_cli(["repeatability", "--log", str(FR079), "--max-windows", "3",
+def test_cli_repeatability_on_fr079(fr079, tmp_path, capsys):
+    code, out, err = _run_cli(["repeatability", "--log", str(fr079), "--max-windows", "3",
                                "--no-figures", "--quiet", "--out", str(tmp_path)], capsys)
     assert code == 0, err
     m = json.loads((tmp_path / "latest" / "metrics.json").read_text())

@@ -17,7 +17,6 @@ from tests.helpers import plane_ranges, ray_polygon
 from tests.unscented_reference import ReferenceUnscentedDetector
 
 GAMMA = np.radians(0.25)
-FR079 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "fr079" / "fr079.log"
 #: Per prediction, new against old, relative to the largest |entry| of the predicted P.
 #: Both are that far from a 50-digit evaluation of the same transform (measured up to
 #: 2.7e-11 for the array version): the moments of f over sigma points a few mm apart
@@ -84,10 +83,8 @@ def test_noisy_room_with_limits():
     compare(r, np.full(r.size, 1e-4), range_min=0.5, range_max=10.0)
 
 
-def test_fr079_scans():
-    if not FR079.exists():
-        pytest.skip(f"real log not found at {FR079}")
-    scans = list(gio.open_scans(FR079))[::500]
+def test_fr079_scans(fr079):
+    scans = list(gio.open_scans(fr079))[::500]
     for scan in scans:
         compare(scan.ranges, scan.variances, scan.angle_increment, range_min=scan.range_min,
                 range_max=scan.range_max)

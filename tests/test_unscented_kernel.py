@@ -14,7 +14,7 @@ import gradedge as ge
 import gradedge.detector as gdet
 import gradedge.unscented as gun
 from tests.helpers import ray_polygon
-from tests.test_kernel import (FR079, GAMMA, _spliced, assert_same_events, assert_same_result, limits,
+from tests.test_kernel import (GAMMA, _spliced, assert_same_events, assert_same_result, limits,
                                noisy_wall, ranges, variances)
 
 U = ge.UnscentedGradientDetector
@@ -84,12 +84,10 @@ def test_noisy_rooms_with_limits(rule):
 
 @needs_c
 @pytest.mark.parametrize("rule", RULES)
-def test_fr079(rule):
-    if not FR079.exists():
-        pytest.skip(f"real log not found at {FR079}")
+def test_fr079(rule, fr079):
     import gradedge.io as gio
 
-    scans = list(gio.open_scans(FR079))[::40]
+    scans = list(gio.open_scans(fr079))[::40]
     s0 = scans[0]
     py = U(s0.angle_increment, update=rule, kernel="python", range_min=s0.range_min, range_max=s0.range_max)
     c = U(s0.angle_increment, update=rule, kernel="c", range_min=s0.range_min, range_max=s0.range_max)
