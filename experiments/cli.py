@@ -405,6 +405,7 @@ def build_parser() -> argparse.ArgumentParser:
     from experiments import figures
 
     figures.add_parser(sub)
+    from experiments import sweep; sweep.add_parser(sub)  # noqa: E702
 
     p = sub.add_parser("check", help="compare a run's metrics.json with a golden file; exit 1 on a regression")
     p.add_argument("run_dir", help="a results folder (or its metrics.json)")
