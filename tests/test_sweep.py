@@ -1,0 +1,283 @@
+"""gradedge sweep: spec validation, trial expansion, in-process and Dask runs, resume."""
+
+import csv
+import hashlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from experiments import cli
+from experiments.config import dump_toml, load_config
+from experiments.sweep import SweepError, expand_trials, load_spec, open_client, run_sweep
+
+GRID = """
+[sweep]
+scene = "small"
+seeds = [0, 1]
+set = ["experiment.chance_draws=4"]
+[sweep.grid]
+"detector.gate" = [6.0, 16.0]
+"""
+
+
+def _spec(tmp_path, text, name="spec.toml"):
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _rows(path):
+    with open(path, newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+def _metrics_only(rows):
+    """trial_id -> the row without its timing."""
+    return {r["trial_id"]: {k: v for k, v in r.items() if k != "seconds"} for r in rows}
+
+
+# --------------------------------------------------------------------------- spec validation
+@pytest.mark.parametrize("text, words", [
+    ("[sweeps]\nseeds = [0]\n", ["sweeps", "unknown table"]),
+    ("[sweep]\nscene = 'small'\nseed = 1\n[sweep.grid]\n'detector.gate' = [6.0]\n", ["[sweep]", "seed", "unknown key"]),
+    ("[sweep]\nscene = 'small'\n[sweep.grid]\n", ["empty grid"]),
+    ("[sweep]\nscene = 'small'\n", ["exactly one of"]),
+    ("[sweep]\nscene = 'small'\n[sweep.grid]\ngate = [6.0]\n", ["gate", "dotted config key"]),
+    ("[sweep]\nscene = 'small'\n[sweep.grid]\n'detector.gatee' = [6.0]\n", ["detector.gatee", "gatee", "unknown key"]),
+    ("[sweep]\nscene = 'small'\n[sweep.grid]\n'detector.gate' = [-1.0]\n", ["detector.gate", "gate", "> 0"]),
+    ("[sweep]\nscene = 'small'\n[sweep.grid]\n'detector.gate' = []\n", ["detector.gate", "empty"]),
+    ("[sweep]\nscene = 'small'\n[sweep.grid]\n'experiment.seed' = [1, 2]\n", ["experiment.seed", "seeds"]),
+    ("[sweep]\nscene = 'small'\nlog = 'x.log'\n[sweep.grid]\n'detector.gate' = [6.0]\n", ["exclude"]),
+    ("[sweep]\nscene = 'small'\n[sweep.random]\nn = 3\n'detector.gate' = {low = 9.0, high = 4.0}\n",
+     ["detector.gate", "low < high"]),
+    ("[sweep]\nscene = 'small'\n[sweep.random]\nnn = 3\n'detector.gate' = {low = 4.0, high = 9.0}\n", ["nn"]),
+    ("[sweep]\nscene = 'small'\n[sweep.optuna]\ndirection = 'up'\n'detector.gate' = {low = 4.0, high = 9.0}\n",
+     ["direction"]),
+])
+def test_bad_specs_name_the_table_and_key(tmp_path, text, words):
+    with pytest.raises(SweepError) as exc:
+        load_spec(_spec(tmp_path, text))
+    for w in words:
+        assert w in str(exc.value), str(exc.value)
+    assert "spec.toml" in str(exc.value)
+
+
+def test_bad_spec_is_one_line_from_the_cli(tmp_path, capsys):
+    path = _spec(tmp_path, "[sweep]\nscene = 'small'\n[sweep.grid]\n'detector.gatee' = [6.0]\n")
+    assert cli.main(["sweep", str(path), "--workers", "0", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "detector.gatee" in err
+    assert not (tmp_path / "o").exists()  # failed before any work
+
+
+# --------------------------------------------------------------------------- expansion
+def test_grid_expansion_and_ids_are_stable(tmp_path):
+    spec = load_spec(_spec(tmp_path, GRID))
+    trials = expand_trials(spec)
+    assert [(dict(t.point)["detector.gate"], t.seed) for t in trials] == [(6.0, 0), (6.0, 1), (16.0, 0), (16.0, 1)]
+    assert [t.trial_id for t in trials] == [t.trial_id for t in expand_trials(load_spec(_spec(tmp_path, GRID, "b.toml")))]
+    assert len({t.trial_id for t in trials}) == 4
+    for t in trials:
+        assert t.trial_id == hashlib.sha1(dump_toml(t.config).encode()).hexdigest()[:12]
+        assert t.config["experiment"]["seed"] == t.seed and t.config["experiment"]["chance_draws"] == 4
+        assert t.config["detector"]["gate"] == dict(t.point)["detector.gate"]
+    # the simulation is shared by the trials of one seed
+    assert len({t.group for t in trials}) == 2
+    # nested-table keys are the same keys as quoted dotted ones
+    nested = GRID.replace('"detector.gate" = [6.0, 16.0]', "detector.gate = [6.0, 16.0]")
+    assert [t.trial_id for t in expand_trials(load_spec(_spec(tmp_path, nested, "c.toml")))] == \
+        [t.trial_id for t in trials]
+
+
+RANDOM = """
+[sweep]
+scene = "small"
+set = ["experiment.chance_draws=4"]
+[sweep.random]
+n = 6
+seed = {seed}
+"detector.gate" = {{low = 4.0, high = 25.0, log = true}}
+"experiment.chance_draws" = {{low = 3, high = 6}}
+"features.side" = ["near", "far"]
+"""
+
+
+def test_random_search_is_reproducible_for_a_seed(tmp_path):
+    a = expand_trials(load_spec(_spec(tmp_path, RANDOM.format(seed=7), "a.toml")))
+    b = expand_trials(load_spec(_spec(tmp_path, RANDOM.format(seed=7), "b.toml")))
+    c = expand_trials(load_spec(_spec(tmp_path, RANDOM.format(seed=8), "c.toml")))
+    assert [t.trial_id for t in a] == [t.trial_id for t in b]
+    assert [t.trial_id for t in a] != [t.trial_id for t in c]
+    for t in a:
+        p = dict(t.point)
+        assert 4.0 <= p["detector.gate"] <= 25.0 and isinstance(p["detector.gate"], float)
+        assert p["experiment.chance_draws"] in range(3, 7) and isinstance(p["experiment.chance_draws"], int)
+        assert p["features.side"] in ("near", "far") and t.config["features"]["side"] == p["features.side"]
+
+
+# --------------------------------------------------------------------------- in-process runs
+@pytest.fixture(scope="module")
+def grid_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("grid")
+    spec_path = _spec(tmp, GRID)
+    out = tmp / "out"
+    assert cli.main(["sweep", str(spec_path), "--workers", "0", "--out", str(out), "--quiet"]) == 0
+    return spec_path, out
+
+
+def test_in_process_sweep_writes_trials_summary_plots_and_best(grid_run):
+    spec_path, out = grid_run
+    rows = _rows(out / "trials.csv")
+    assert len(rows) == 4 and all(r["status"] == "ok" and r["error"] == "" for r in rows)
+    assert list(rows[0]) == ["trial_id", "detector.gate", "seed", "gain_all", "ratio_gain_all", "chance_gain_all",
+                             "gain_at_least_two", "repeated_all", "null_repeated_all", "truth.precision",
+                             "truth.recall", "objective", "status", "error", "seconds"]
+    assert {(r["detector.gate"], r["seed"]) for r in rows} == {("6.0", "0"), ("6.0", "1"), ("16.0", "0"), ("16.0", "1")}
+    summary = _rows(out / "summary.csv")
+    assert [s["detector.gate"] for s in summary] == ["6.0", "16.0"]
+    for s in summary:
+        assert s["n_seeds"] == "2" and s["n_ok"] == "2" and s["gain_all_count"] == "2"
+        mine = [float(r["gain_all"]) for r in rows if r["detector.gate"] == s["detector.gate"]]
+        assert float(s["gain_all_mean"]) == pytest.approx(sum(mine) / 2)
+    for metric in ("gain_all", "ratio_gain_all", "truth.precision", "truth.recall"):
+        assert (out / f"{metric}.png").stat().st_size > 0
+    assert (out / "spec.toml").read_text() == spec_path.read_text()
+    assert "timings_s" in (out / "run.json").read_text()
+    best = load_config(out / "best.toml")
+    assert best.scene == "small" and best.chance_draws == 4 and best.seed == 0
+    means = {s["detector.gate"]: float(s["objective_mean"]) for s in summary}
+    assert best.detector.gate == float(max(means, key=means.get))
+
+
+def test_best_toml_runs_with_repeatability(grid_run, tmp_path, capsys):
+    _, out = grid_run
+    argv = ["repeatability", "--config", str(out / "best.toml"), "--quiet", "--no-figures", "--out", str(tmp_path)]
+    assert cli.main(argv) == 0
+    assert "scene small" in capsys.readouterr().out
+
+
+def test_rerun_resumes_from_trials_csv(grid_run, tmp_path, capsys):
+    spec_path, first = grid_run
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "trials.csv").write_bytes((first / "trials.csv").read_bytes())
+    argv = ["sweep", str(spec_path), "--workers", "0", "--out", str(out), "--quiet"]
+    assert cli.main(argv) == 0
+    assert "4 done, 0 to run" in capsys.readouterr().out
+    assert (out / "trials.csv").read_bytes() == (first / "trials.csv").read_bytes()  # nothing recomputed
+    lines = (out / "trials.csv").read_text().splitlines()
+    (out / "trials.csv").write_text("\n".join(lines[:2] + lines[3:]) + "\n")
+    assert cli.main(argv) == 0
+    assert "3 done, 1 to run" in capsys.readouterr().out
+    assert _metrics_only(_rows(out / "trials.csv")) == _metrics_only(_rows(first / "trials.csv"))
+
+
+def test_failing_trials_are_recorded_and_the_others_complete(tmp_path, monkeypatch):
+    import experiments.sweep as sweep
+
+    # a scene that cannot be loaded fails its simulation, so both its trials
+    text = GRID.replace('"detector.gate" = [6.0, 16.0]', '"detector.gate" = [6.0, 16.0]\n'
+                        '"experiment.scene" = ["small", "no_such_scene"]')
+    text = text.replace("seeds = [0, 1]", "seeds = [0]")
+    real = sweep.evaluate_trial
+
+    def flaky(config, log=False, shared=None):  # and one trial's evaluation raises
+        if config["detector"]["gate"] == 6.0 and config["experiment"]["scene"] == "small":
+            raise RuntimeError("injected\nfailure")
+        return real(config, log, shared)
+
+    monkeypatch.setattr(sweep, "evaluate_trial", flaky)
+    result = run_sweep(load_spec(_spec(tmp_path, text)), tmp_path / "out")
+    rows = {(r["detector.gate"], r["experiment.scene"]): r for r in _rows(tmp_path / "out" / "trials.csv")}
+    assert len(rows) == 4 and result.n_errors == 3
+    assert rows[("16.0", "small")]["status"] == "ok"
+    assert rows[("6.0", "small")]["error"] == "RuntimeError: injected failure"
+    for gate in ("6.0", "16.0"):
+        assert rows[(gate, "no_such_scene")]["status"] == "error"
+        assert "no_such_scene" in rows[(gate, "no_such_scene")]["error"]
+    assert load_config(tmp_path / "out" / "best.toml").detector.gate == 16.0
+
+
+OPTUNA = """
+[sweep]
+scene = "small"
+seeds = [0]
+set = ["experiment.chance_draws=4"]
+[sweep.optuna]
+n_trials = 3
+batch = 2
+seed = 5
+objective = "truth.precision"
+"detector.gate" = {low = 4.0, high = 25.0}
+"""
+
+
+def test_optuna_in_process_is_reproducible_and_resumes(tmp_path):
+    spec = load_spec(_spec(tmp_path, OPTUNA))
+    a = run_sweep(spec, tmp_path / "a")
+    b = run_sweep(spec, tmp_path / "b")
+    assert len(a.trials) == 3 and a.n_run == 3 and a.n_errors == 0
+    assert [t.trial_id for t in a.trials] == [t.trial_id for t in b.trials]
+    rows = _rows(tmp_path / "a" / "trials.csv")
+    assert all(r["objective"] == r["truth.precision"] for r in rows)
+    again = run_sweep(spec, tmp_path / "a")
+    assert again.n_done == 3 and again.n_run == 0
+    assert [t.trial_id for t in again.trials] == [t.trial_id for t in a.trials]
+    assert load_config(tmp_path / "a" / "best.toml").detector.gate == dict(a.best["point"])["detector.gate"]
+
+
+# --------------------------------------------------------------------------- Dask
+def _python_m(module, *args):
+    return subprocess.Popen([sys.executable, "-m", module, *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+
+
+def _stop(proc):
+    if proc.poll() is None:
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)  # the worker's nanny and its child too
+            proc.wait(timeout=10)
+        except (ProcessLookupError, subprocess.TimeoutExpired):
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.wait(timeout=5)
+
+
+def test_sweep_on_a_dask_cluster_in_other_processes_matches_in_process(grid_run, tmp_path, capsys):
+    pytest.importorskip("distributed")
+    spec_path, first = grid_run
+    sched_file = tmp_path / "scheduler.json"
+    procs = []
+    try:
+        procs.append(_python_m("distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+                               "--no-dashboard", "--scheduler-file", str(sched_file)))
+        deadline = time.monotonic() + 30
+        while not sched_file.exists() or not sched_file.read_text().strip():
+            assert time.monotonic() < deadline, "dask scheduler did not start"
+            assert procs[0].poll() is None, "dask scheduler exited"
+            time.sleep(0.2)
+        import json
+
+        address = json.loads(sched_file.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        procs.append(_python_m("distributed.cli.dask_worker", address, "--nthreads", "1", "--nworkers", "2",
+                               "--host", "127.0.0.1", "--no-dashboard"))
+        with open_client(scheduler=address) as client:
+            client.wait_for_workers(2, timeout=60)
+        out = tmp_path / "dask"
+        assert cli.main(["sweep", str(spec_path), "--scheduler", address, "--out", str(out), "--quiet"]) == 0
+        assert "0 done, 4 to run" in capsys.readouterr().out
+    finally:
+        for p in reversed(procs):
+            _stop(p)
+    # deterministic: the same trial ids give the same metrics whatever ran them
+    assert _metrics_only(_rows(out / "trials.csv")) == _metrics_only(_rows(first / "trials.csv"))
+    assert (out / "summary.csv").read_text() == (first / "summary.csv").read_text()
+    assert (out / "best.toml").read_text() == (first / "best.toml").read_text()
