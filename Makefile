@@ -22,7 +22,8 @@ test: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/gradedge repeatability
 
-# Speed and false-alarm figures, and the gate sweep (print only; gate.py ~100 s).
+# Speed and false-alarm figures, the gate sweep and the Dask sweep's throughput (print only; gate.py ~100 s,
+# sweep.py ~25 s).
 bench: $(STAMP)
 	$(BIN)/python benchmarks/detector.py
 	$(BIN)/python benchmarks/kernel.py
@@ -30,6 +31,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/io.py
 	$(BIN)/python benchmarks/repeatability.py
 	$(BIN)/python benchmarks/gate.py
+	$(BIN)/python benchmarks/sweep.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

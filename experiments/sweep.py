@@ -41,7 +41,8 @@ Execution (:func:`run_sweep`)
 Scans are simulated once per (scene, seed, ladar config): one *simulate* task per
 such group, and one *trial* task per trial that takes the group's scans as a Dask
 future.  Dask then runs the trial tasks of one group on every worker (the scans,
-~100 kB per group, move to a worker that needs them once), instead of one task per
+0.2–0.5 MB pickled per group for the shipped scenes, move once to each worker
+that needs them), instead of one task per
 group that would leave workers idle whenever there are fewer groups than workers
 (the common case: a handful of seeds, many detector values).  A log sweep reads
 the log in each trial (nothing is simulated).  With no client (``--workers 0``)
@@ -80,7 +81,8 @@ from experiments.config import ConfigError, ExperimentConfig, _toml_value, apply
     read_toml
 
 __all__ = ["SweepError", "Param", "SweepSpec", "Trial", "SweepResult", "HEADLINE_METRICS", "load_spec",
-           "spec_from_dict", "expand_trials", "resolve_trial", "run_sweep", "open_client", "add_parser", "cmd_sweep"]
+           "spec_from_dict", "expand_trials", "resolve_trial", "trial_id", "run_sweep", "open_client", "simulate_group",
+           "simulate_task", "evaluate_trial", "trial_task", "add_parser", "cmd_sweep"]
 
 #: The metrics of trials.csv and summary.csv (dotted keys of metrics.json).
 HEADLINE_METRICS = ("gain_all", "ratio_gain_all", "chance_gain_all", "gain_at_least_two", "repeated_all",
@@ -468,13 +470,23 @@ def _scene(name: str):
 
 
 def simulate_group(config: dict):
-    """Task: the scans (and truth visibility) of a trial's group, ``(scans, visible, seconds)``."""
+    """The scans (and truth visibility) of a trial's group, ``(scans, visible, seconds)``."""
     from experiments.repeatability import simulate_scans
 
     t0 = time.perf_counter()
     cfg = ExperimentConfig.from_dict(config)
     scans, visible = simulate_scans(_scene(cfg.scene), cfg.ladar_config(), cfg.seed, visibility=True)
     return scans, visible, time.perf_counter() - t0
+
+
+def simulate_task(config: dict):
+    """Task: :func:`simulate_group`, or ``{"error": line}``: never raises, so that the
+    trials of a group that cannot be simulated become error rows (and a worker logs
+    no traceback)."""
+    try:
+        return simulate_group(config)
+    except Exception as exc:  # noqa: BLE001 - recorded by each trial of the group
+        return {"error": _one_line(exc)}
 
 
 def evaluate_trial(config: dict, log: bool = False, shared=None) -> dict:
@@ -498,6 +510,8 @@ def trial_task(config: dict, log: bool, objective: str, shared=None) -> dict:
     """Task: a trial's outcome, ``{"values", "objective", "seconds"}`` or ``{"error", "seconds"}``;
     never raises (a trial's error is a row of the results, not the end of the sweep)."""
     t0 = time.perf_counter()
+    if isinstance(shared, dict):  # the group's simulation failed
+        return {"error": shared["error"], "seconds": 0.0}
     try:
         metrics = evaluate_trial(config, log, shared)
     except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
@@ -526,15 +540,10 @@ class _LocalRunner:
             shared = None
             if t.group is not None:
                 if t.group not in self._shared:
-                    try:
-                        self._shared[t.group] = (True, simulate_group(t.config))
-                        self.simulate_s += self._shared[t.group][1][2]
-                    except Exception as exc:  # noqa: BLE001
-                        self._shared[t.group] = (False, _one_line(exc))
-                ok, shared = self._shared[t.group]
-                if not ok:
-                    yield t, {"error": shared, "seconds": 0.0}
-                    continue
+                    self._shared[t.group] = simulate_task(t.config)
+                    if not isinstance(self._shared[t.group], dict):
+                        self.simulate_s += self._shared[t.group][2]
+                shared = self._shared[t.group]
             yield t, trial_task(t.config, t.log, self.objective, shared)
 
 
@@ -561,7 +570,7 @@ class _DaskRunner:
             if t.group is not None:
                 dep = self._sim.get(t.group)
                 if dep is None:
-                    dep = self._sim[t.group] = self.client.submit(simulate_group, t.config, pure=False)
+                    dep = self._sim[t.group] = self.client.submit(simulate_task, t.config, pure=False)
             futures[self.client.submit(trial_task, t.config, t.log, self.objective, dep, pure=False)] = t
         for fut in as_completed(list(futures)):
             t = futures.pop(fut)
@@ -904,7 +913,8 @@ def _run_optuna(spec: SweepSpec, execute, rows: dict, done: set):
         else:
             dists[p.key] = optuna.distributions.FloatDistribution(p.low, p.high, log=p.log)
     study = optuna.create_study(direction=spec.direction, sampler=optuna.samplers.TPESampler(seed=spec.sampler_seed))
-    all_trials, n_done, asked_total = [], 0, 0
+    all_trials, listed, n_done, asked_total = [], set(), 0, 0
+    done_before = set(done)
     while asked_total < spec.n:
         k = min(spec.batch, spec.n - asked_total)
         asked = [study.ask(dists) for _ in range(k)]
@@ -913,14 +923,16 @@ def _run_optuna(spec: SweepSpec, execute, rows: dict, done: set):
         for ot in asked:
             point = tuple((p.key, _python(ot.params[p.key])) for p in spec.params)
             batch.append([resolve_trial(spec, point, s) for s in spec.seeds])
-        todo, seen = [], set()
+        todo = []
         for ts in batch:
             for t in ts:
+                if t.trial_id in listed:  # a point asked again: its trials ran already
+                    continue
+                listed.add(t.trial_id)
                 all_trials.append(t)
-                if t.trial_id in done:
+                if t.trial_id in done_before:
                     n_done += 1
-                elif t.trial_id not in seen:
-                    seen.add(t.trial_id)
+                elif t.trial_id not in done:
                     todo.append(t)
         execute(todo)
         for ot, ts in zip(asked, batch):
