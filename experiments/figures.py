@@ -470,6 +470,13 @@ def cmd_figures(args) -> int:
         if bar is not None:
             bar.close()
     write_run_json(run_dir, {"total_s": time.perf_counter() - t0}, seed=args.seed)
+    from experiments.config import DetectorConfig, dump_toml
+
+    detector = DetectorConfig(gate=PAPER_GATE)
+    (run_dir / "config.toml").write_text(dump_toml({
+        "figures": {"seed": args.seed},
+        "detector": {"name": detector.name, "gate": detector.gate, "update": detector.update},
+    }), encoding="utf-8")
     n = sum(p.suffix == ".png" for p in paths)
     print(f"{n} figures (Figs. 3-10) with captions.md -> {run_dir}")
     return 0
