@@ -318,11 +318,11 @@ def cmd_compare(args) -> int:
                 log=args.log, experiment={"seed": args.seed},
                 windows={"spacing": args.spacing, "max_windows": args.max_windows})
             run = dataclasses.replace(run, read=_read_options(args, run.read))
-            result = compare_log(args.log, run, names, progress=step)
+            result = compare_log(args.log, run, names, progress=step, workers=args.workers)
             name = Path(args.log).stem
         else:
-            if args.spacing is not None or args.max_windows is not None:
-                raise ValueError("--spacing and --max-windows only apply to real logs (--log LOG)")
+            if args.spacing is not None or args.max_windows is not None or args.workers is not None:
+                raise ValueError("--spacing, --max-windows and --workers only apply to real logs (--log LOG)")
             from experiments.config import load_config
 
             config = load_config(args.config, args.set, scene=args.scene, seed=args.seed)
@@ -419,6 +419,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--log", help="CARMEN log or ROS bag with poses")
     g.add_argument("--spacing", type=float, help="least travel between the scans of a window in m (default 1.0)")
     g.add_argument("--max-windows", type=int, help="stop after this many windows")
+    g.add_argument("--workers", type=int, help="processes running the detectors (default: one per core)")
     _log_arguments(g)
     p.set_defaults(func=cmd_compare)
 

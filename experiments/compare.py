@@ -113,30 +113,52 @@ def compare_scene(config, detectors, progress=None) -> CompareResult:
     return CompareResult(scene.name, config.radius, len(scene.poses), rows)
 
 
-def compare_log(path, run_config, detectors, progress=None) -> CompareResult:
+def _log_row(path, run_config, name):
+    """One detector's row on a log (a top-level function: it runs in a worker process)."""
+    from experiments.real import run_log_repeatability
+
+    run = run_config.replace(experiment={"detector": {"name": name}})
+    result = run_log_repeatability(path, run, variants=False)
+    n_scans = sum(len(w.scans) for w in result.windows) or 1
+    return _row(name, result.metrics(), 1000.0 * result.timings.get("detect_s", float("nan")) / n_scans)
+
+
+def compare_log(path, run_config, detectors, progress=None, workers: int | None = None) -> CompareResult:
     """The same table on a real log: the windows of :func:`experiments.real.run_log_repeatability`
     per detector (counts are means over windows); no truth, so precision and recall are None.
 
     ``run_config`` is an :class:`experiments.real.LogRunConfig` (read options, windows);
-    an ``auto`` range noise is estimated once for all detectors.
+    an ``auto`` range noise is estimated once for all detectors.  The detectors run in
+    ``workers`` processes (default: one per core, at most one per detector; 1 runs
+    them here, one after another); each run is deterministic, so the table does not
+    depend on how many.
     """
     import dataclasses
-
-    from experiments.real import run_log_repeatability
+    import os
 
     detectors = _with_control(detectors)
     read, _ = run_config.read.resolve(path)
     run_config = dataclasses.replace(run_config, read=read)
-    rows = []
     n_poses = run_config.windows.window
-    for name in detectors:
-        run = run_config.replace(experiment={"detector": {"name": name}})
-        result = run_log_repeatability(path, run, variants=False)
-        n_scans = sum(len(w.scans) for w in result.windows) or 1
-        rows.append(_row(name, result.metrics(), 1000.0 * result.timings.get("detect_s", float("nan")) / n_scans))
-        if progress is not None:
-            progress(1)
-    return CompareResult(Path(path).name, run_config.experiment.radius, n_poses, rows)
+    workers = min(len(detectors), os.cpu_count() or 1) if workers is None else int(workers)
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    rows = {}
+    if workers == 1:
+        for name in detectors:
+            rows[name] = _log_row(path, run_config, name)
+            if progress is not None:
+                progress(1)
+    else:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(_log_row, path, run_config, name): name for name in detectors}
+            for fut in as_completed(futures):
+                rows[futures[fut]] = fut.result()
+                if progress is not None:
+                    progress(1)
+    return CompareResult(Path(path).name, run_config.experiment.radius, n_poses, [rows[d] for d in detectors])
 
 
 #: Columns of ``compare.csv``: the metrics only, so that two runs can be diffed; the

@@ -74,3 +74,25 @@ def test_cli_compare_on_a_log(fr079, tmp_path, capsys):
     rows = list(csv.DictReader((tmp_path / "b" / "latest" / "compare.csv").open()))
     assert [r["detector"] for r in rows] == ["null", "gradient", "planar"]
     assert rows[0]["precision"] == ""  # no truth on real data
+
+
+def test_compare_log_same_table_in_parallel(tmp_path):
+    """The detectors of a log comparison run in worker processes; the table is the same."""
+    import math
+
+    import gradedge.io as gio
+    from experiments.compare import compare_log
+    from experiments.real import LogRunConfig
+    from tests.test_real import make_scans
+
+    log = tmp_path / "room.log"
+    gio.write_carmen(log, make_scans(), no_return_code=81.91)
+    run = LogRunConfig(experiment=ExperimentConfig(chance_draws=5))
+    serial = compare_log(log, run, ["gradient", "range_jump"], workers=1)
+    parallel = compare_log(log, run, ["gradient", "range_jump"], workers=2)
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "ms_per_scan"} for r in rows]
+    assert strip(serial.rows) == strip(parallel.rows)
+    assert [r["detector"] for r in parallel.rows] == ["null", "gradient", "range_jump"]
+    assert all(math.isfinite(r["ms_per_scan"]) for r in parallel.rows)
+    with pytest.raises(ValueError, match="workers"):
+        compare_log(log, run, ["gradient"], workers=0)
