@@ -201,7 +201,4 @@ def write_compare(result: CompareResult, run_dir: Path, config: dict | None = No
     ax.legend(fontsize=8)
     png = run_dir / "compare.png"
     fig.savefig(png, dpi=130, bbox_inches="tight")
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
     return [md, path_csv, png]

@@ -364,7 +364,7 @@ def _render(fd: FigureData, path: Path):
                                      gridspec_kw={"height_ratios": [2.0, 1.0]})
         scan, det = fd.scan, fd.detection
         sel = _in_window(scan.bearings, fd.window)
-        range_bearing(ax, scan, det, window=fd.window)
+        range_bearing(ax, scan, det, window=fd.window, gate=PAPER_GATE)
         ax.set_xlabel("")
         if fd.window is not None:
             ax.set_xlim(*fd.window)
@@ -382,9 +382,6 @@ def _render(fd: FigureData, path: Path):
         ax.set_title(f"Fig. {spec.number}: {fd.caption['scene']}", fontsize=10)
     pp.caption_below(fig, _caption_text(fd), width=140 if (spec.kind == "bounds" and spec.full) else 115)
     fig.savefig(path, dpi=120, bbox_inches="tight")
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
 
 
 def _captions_md(data: list[FigureData], records: list[dict], seed: int) -> str:

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -18,13 +19,21 @@ __all__ = ["plan_view", "repeat_view", "range_bearing", "truth_curve_view", "sav
            "new_figure"]
 
 
-def new_figure(*args, **kwargs):
-    import matplotlib
+#: Keywords of ``new_figure`` that belong to the figure, not to its subplots.
+_FIGURE_KEYS = ("figsize", "dpi", "layout", "constrained_layout", "tight_layout")
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    return plt.subplots(*args, **kwargs)
+def new_figure(nrows=1, ncols=1, **kwargs):
+    """``(figure, axes)`` like ``pyplot.subplots``, without pyplot: a
+    :class:`matplotlib.figure.Figure` on its own Agg canvas, so no GUI backend is
+    touched and the import costs about half of pyplot's.  Nothing needs closing: the
+    figure goes with its last reference."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(**{k: kwargs.pop(k) for k in _FIGURE_KEYS if k in kwargs})
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
 def _vehicle(ax, pose, color="k", size=0.8):
@@ -39,13 +48,18 @@ def _envelope_points(scan, ranges, limit):
     return scan.points(r)
 
 
-def plan_view(ax, run, limit=None):
-    """Fig. 11 for one :class:`~experiments.repeatability.PoseRun`."""
+def _gate_label(gate) -> str:
+    return "gate bounds" if gate is None else f"{math.sqrt(gate):.3g}σ bounds (gate {gate:g})"
+
+
+def plan_view(ax, run, limit=None, gate=None):
+    """Fig. 11 for one :class:`~experiments.repeatability.PoseRun`; ``gate`` (the
+    detector's D threshold) names the bounds in the legend."""
     scan, det = run.scan, run.detection
     limit = limit or scan.range_max
     pts = scan.points(np.where(scan.valid, scan.ranges, np.nan))
     ax.plot(*pts.T, ".", ms=1.5, color="0.2", label="range data")
-    for arr, lab in ((det.lower, "3σ bounds"), (det.upper, None)):
+    for arr, lab in ((det.lower, _gate_label(gate)), (det.upper, None)):
         e = _envelope_points(scan, arr, limit)
         ax.plot(*e.T, "--", lw=0.5, color="tab:blue", label=lab)
     f = run.features
@@ -87,14 +101,15 @@ def repeat_view(ax, result, radius=None):
     ax.legend(loc="upper right", fontsize=7)
 
 
-def range_bearing(ax, scan, detection, features_index=None, window=None, limit=None):
+def range_bearing(ax, scan, detection, features_index=None, window=None, limit=None, gate=None):
     """Figs. 7–10: range vs bearing, the applied gate (dashed) and the features."""
     b = scan.bearings
     sel = np.ones(b.size, bool) if window is None else (b >= window[0]) & (b <= window[1])
     limit = limit or min(scan.range_max, np.nanmax(np.where(scan.valid, scan.ranges, np.nan)) * 1.5)
     r = np.where(scan.valid, scan.ranges, np.nan)
     ax.plot(b[sel], r[sel], "-", lw=0.8, color="k", label="range")
-    for arr, lab in ((detection.lower, "gate (lower − 3√s, upper + 3√s)"), (detection.upper, None)):
+    k = "√gate" if gate is None else f"{math.sqrt(gate):.3g}"
+    for arr, lab in ((detection.lower, f"gate (lower − {k}√s, upper + {k}√s)"), (detection.upper, None)):
         v = np.where(np.isfinite(arr) & (arr > 0) & (arr < limit), arr, np.nan)
         ax.plot(b[sel], v[sel], "--", lw=0.6, color="tab:blue", label=lab)
     idx = detection.indices if features_index is None else np.asarray(features_index)
@@ -130,7 +145,8 @@ def save_repeatability_figures(result, run_dir: Path) -> list[Path]:
     run_dir = Path(run_dir)
     paths = []
     fig, ax = new_figure(figsize=(8, 7))
-    plan_view(ax, result.runs[0])
+    gate = result.config.detector.gate
+    plan_view(ax, result.runs[0], gate=gate)
     ax.set_title(f"Fig. 11 style: {result.scene.name}, pose {tuple(round(v, 2) for v in result.runs[0].pose)}")
     paths.append(run_dir / "fig11_plan_view.png")
     fig.savefig(paths[-1], dpi=130, bbox_inches="tight")
@@ -140,7 +156,7 @@ def save_repeatability_figures(result, run_dir: Path) -> list[Path]:
     fig.savefig(paths[-1], dpi=130, bbox_inches="tight")
     fig, ax = new_figure(figsize=(11, 4))
     run = result.runs[0]
-    range_bearing(ax, run.scan, run.detection, run.features.event_index)
+    range_bearing(ax, run.scan, run.detection, run.features.event_index, gate=gate)
     ax.set_title("Figs. 7–8 style: range vs bearing, pose 0")
     paths.append(run_dir / "fig7_range_bearing.png")
     fig.savefig(paths[-1], dpi=130, bbox_inches="tight")
@@ -150,7 +166,4 @@ def save_repeatability_figures(result, run_dir: Path) -> list[Path]:
         fig.suptitle(f"{result.scene.name}: precision and recall against the truth's crease angle", fontsize=9)
         paths.append(run_dir / "truth_curve.png")
         fig.savefig(paths[-1], dpi=130, bbox_inches="tight")
-    import matplotlib.pyplot as plt
-
-    plt.close("all")
     return paths

@@ -769,9 +769,6 @@ def _plot(out_dir: Path, spec: SweepSpec, summary: list) -> list:
         fig.tight_layout()
         path = out_dir / f"{metric}.png"
         fig.savefig(path, dpi=90)
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
         paths.append(path)
     return paths
 

@@ -100,9 +100,6 @@ def save_log_figures(result: LogRepeatabilityResult, run_dir) -> list[Path]:
     plot_window_groups(b, result.best_window(), result.experiment.radius)
     path = Path(run_dir) / "windows.png"
     fig.savefig(path, dpi=130, bbox_inches="tight")
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
     return [path]
 
 
