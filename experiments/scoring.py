@@ -61,12 +61,12 @@ from pathlib import Path
 import numpy as np
 
 import gradedge as ge
-from experiments.association import associate_radii, repeat_counts
+from experiments.association import Association, associate_radii, repeat_counts
 from experiments.chance import ChanceBaseline, chance_baseline
 from experiments.features import Features, features_from_events, free_features, free_mask
 
 __all__ = ["ScanFeatures", "WindowScore", "scan_features", "score_window", "score_metrics", "summary_table",
-           "write_features_csv", "HEADLINE_KEYS", "COUNT_KEYS", "format_ratio", "detector_kwargs"]
+           "write_features_csv", "HEADLINE_KEYS", "COUNT_KEYS", "format_ratio", "detector_kwargs", "spread_stats"]
 
 #: The per-window counts whose means, spread and rows every run reports, gain first.
 COUNT_KEYS = ("gain_all", "chance_gain_all", "ratio_gain_all",
@@ -183,7 +183,7 @@ class WindowScore:
     def n_poses(self) -> int:
         return len(self.scans)
 
-    def association(self, radius) -> "object":
+    def association(self, radius) -> Association:
         return self.associations[radius]
 
 
@@ -274,11 +274,11 @@ def _row(windows: list, j: int, variant: str | None) -> dict:
         per_window[f"ratio_gain_{which}"] = [_ratio(float(g), gain_chance(w)[:, j], w.chance.draws)[0]
                                              for g, w in zip(gain, windows)]
     if many:
-        out["spread"] = {k: _spread(v) for k, v in per_window.items()}
+        out["spread"] = {k: spread_stats(v) for k, v in per_window.items()}
     return out
 
 
-def _spread(values) -> dict:
+def spread_stats(values) -> dict:
     """Mean, std (ddof 1), min, max and n of the defined (non-None) values."""
     v = np.array([x for x in values if x is not None], dtype=np.float64)
     if v.size == 0:

@@ -19,7 +19,7 @@ import gradedge as ge
 from experiments.config import DetectorConfig, _number
 from experiments.real.config import ReadOptions
 from experiments.real.windows import scan_index
-from experiments.scoring import _spread, detector_kwargs
+from experiments.scoring import spread_stats, detector_kwargs
 
 __all__ = ["EVENT_COLUMNS", "LogDetection", "detect_log", "write_log_detection", "noise_metrics"]
 
@@ -97,7 +97,7 @@ class LogDetection:
             "posed_scans": self.posed_scans,
             "events": len(self),
             "events_by_kind": {k: int(np.count_nonzero(kinds == k)) for k in ge.EVENT_KINDS},
-            "events_per_scan": _spread(per.tolist()),
+            "events_per_scan": spread_stats(per.tolist()),
             "read": self.stats.to_dict(),
         }
 

@@ -34,7 +34,7 @@ from experiments.config import ExperimentConfig
 from experiments.real.config import LogRunConfig, ReadOptions
 from experiments.real.detection import noise_metrics
 from experiments.real.windows import Chain, scan_index
-from experiments.scoring import WindowScore, detector_kwargs, scan_features, score_metrics, score_window
+from experiments.scoring import WindowScore, detector_kwargs, scan_features, score_metrics, score_window, spread_stats
 
 __all__ = ["LogRepeatabilityResult", "run_log_repeatability", "CHANCE_STREAM"]
 
@@ -81,8 +81,6 @@ class LogRepeatabilityResult:
         n_free = np.array([[int(s.free.sum()) for s in w.scans] for w in self.windows], dtype=np.float64)
         n_grad = np.array([[int((s.features.kind == "gradient").sum()) for s in w.scans] for w in self.windows],
                           dtype=np.float64)
-        from experiments.scoring import _spread
-
         return {
             "source": self.config.log,
             "format": self.stats.format,
@@ -99,7 +97,7 @@ class LogRepeatabilityResult:
             "features_per_pose": n_feat.mean(axis=0).tolist(),
             "free_features_per_pose": n_free.mean(axis=0).tolist(),
             "gradient_features_per_pose": n_grad.mean(axis=0).tolist(),
-            "features_per_scan": _spread(n_feat.ravel().tolist()),
+            "features_per_scan": spread_stats(n_feat.ravel().tolist()),
             **score_metrics(self.windows, cfg.radius),
             "noise": noise_metrics(self.read_used, self.noise_estimate),
             "read": self.stats.to_dict(),
