@@ -217,31 +217,14 @@ def cmd_scan(args) -> int:
 def _detector_config(args):
     """The detector of ``detect``: name, gate (None: the detector's own) and update rule,
     then ``--set detector.KEY=VALUE`` (only the ``[detector]`` table applies here)."""
-    from experiments.config import ConfigError, DetectorConfig, apply_sets, parse_set
+    from experiments.config import DetectorConfig, detector_with_sets
 
     detector = DetectorConfig(name=args.detector, gate=args.gate)
     if args.update is not None:
         if not detector.takes_update:
             raise ValueError(f"--update applies to the gradient detectors, not to {args.detector!r}")
         detector = DetectorConfig(name=args.detector, gate=args.gate, update=args.update)
-    if args.set:
-        for text in args.set:
-            if parse_set(text)[0][0] != "detector":
-                raise ConfigError(f"--set {text}: detect takes only [detector] keys (detector.gate, "
-                                  f"detector.params.<name>, ...)")
-        import dataclasses
-
-        base = {"detector": {k: v for k, v in dataclasses.asdict(detector).items() if v is not None}}
-        body = apply_sets(base, args.set)["detector"]
-        unknown = set(body) - {f.name for f in dataclasses.fields(DetectorConfig)}
-        if unknown:
-            raise ConfigError(f"--set: [detector]: unknown key(s) {', '.join(sorted(unknown))}; expected one of "
-                              f"gate, name, params, update")
-        try:
-            detector = DetectorConfig(**body)
-        except ConfigError as exc:
-            raise ConfigError(f"--set: {exc}") from None
-    return detector
+    return detector_with_sets(detector, args.set, "detect")
 
 
 def cmd_detect_log(args) -> int:

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["ConfigError", "ExperimentConfig", "DetectorConfig", "FeatureConfig", "load_config", "read_toml",
-           "dump_toml", "apply_sets", "parse_set"]
+           "dump_toml", "apply_sets", "parse_set", "detector_with_sets"]
 
 
 class ConfigError(ValueError):
@@ -299,6 +299,28 @@ def apply_sets(data: dict, sets) -> dict:
                               f"({', '.join(sorted(node[parts[-1]])) or 'none'})")
         node[parts[-1]] = value
     return out
+
+
+def detector_with_sets(detector: DetectorConfig, sets, command: str) -> DetectorConfig:
+    """``detector`` with ``--set detector.KEY=VALUE`` strings applied, for commands that
+    take only a detector (``detect``, ``figures``); other tables are refused."""
+    if not sets:
+        return detector
+    for text in sets:
+        if parse_set(text)[0][0] != "detector":
+            raise ConfigError(f"--set {text}: {command} takes only [detector] keys (detector.gate, "
+                              f"detector.params.<name>, ...)")
+    base = {"detector": {k: v for k, v in dataclasses.asdict(detector).items() if v is not None}}
+    body = apply_sets(base, sets)["detector"]
+    known = {f.name for f in dataclasses.fields(DetectorConfig)}
+    unknown = set(body) - known
+    if unknown:
+        raise ConfigError(f"unknown key(s) {', '.join(sorted(unknown))}; expected one of {', '.join(sorted(known))}",
+                          file="--set", table="detector")
+    try:
+        return DetectorConfig(**body)
+    except ConfigError as exc:
+        raise ConfigError(str(exc), file="--set") from None
 
 
 def load_config(path: str | Path | None = None, sets=(), **overrides) -> ExperimentConfig:

@@ -216,17 +216,23 @@ def _simulate(keys, seed):
     return out
 
 
-def _detect(scan):
-    import gradedge as ge
+def paper_detector():
+    """The detector the figures use by default: the gradient filter at :data:`PAPER_GATE`."""
     from experiments.config import DetectorConfig
 
-    cfg = DetectorConfig(gate=PAPER_GATE)
+    return DetectorConfig(gate=PAPER_GATE)
+
+
+def _detect(scan, cfg=None):
+    import gradedge as ge
+
+    cfg = cfg or paper_detector()
     det = ge.make_detector(cfg.name, scan.angle_increment, range_min=scan.range_min,
                            range_max=scan.range_max, **cfg.kwargs())
     return det.run(scan.ranges, scan.variances), det.config()
 
 
-def figure_data(seed: int = 0, progress=None) -> list[FigureData]:
+def figure_data(seed: int = 0, progress=None, detector=None) -> list[FigureData]:
     """Simulate and detect everything Figs. 3–10 draw; deterministic for a seed.
 
     ``progress`` (optional) is called with a step count once per figure.
@@ -277,7 +283,7 @@ def figure_data(seed: int = 0, progress=None) -> list[FigureData]:
                 fd.window = spec.window or _valid_window(scans[spec.reference or spec.scan][0])
             else:
                 if spec.scan not in detections:
-                    detections[spec.scan] = _detect(scan)
+                    detections[spec.scan] = _detect(scan, detector)
                 fd.detection, cap["detector"] = detections[spec.scan]
                 arrays.update(lower=fd.detection.lower, upper=fd.detection.upper, D=fd.detection.D,
                               features=fd.detection.indices)
@@ -399,7 +405,7 @@ def _captions_md(data: list[FigureData], records: list[dict], seed: int) -> str:
     return "\n".join(lines)
 
 
-def make_figures(out_dir: Path, seed: int = 0, progress=None) -> list[Path]:
+def make_figures(out_dir: Path, seed: int = 0, progress=None, detector=None) -> list[Path]:
     """Write Figs. 3–10 (PNG + npz), ``captions.md`` and ``captions.json`` into ``out_dir``.
 
     Parameters
@@ -425,7 +431,7 @@ def make_figures(out_dir: Path, seed: int = 0, progress=None) -> list[Path]:
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    data = figure_data(seed, progress)
+    data = figure_data(seed, progress, detector)
     paths = []
     for fd in data:
         png = out_dir / f"{fd.stem}.png"
@@ -446,8 +452,12 @@ def make_figures(out_dir: Path, seed: int = 0, progress=None) -> list[Path]:
 # --------------------------------------------------------------------------- CLI
 def cmd_figures(args) -> int:
     """``gradedge figures``: make a run folder and write the figures into it."""
+    import dataclasses
+
+    from experiments.config import detector_with_sets, dump_toml
     from experiments.results import make_run_dir
 
+    detector = detector_with_sets(paper_detector(), args.set, "figures")
     run_dir = make_run_dir(args.out, "figures")
     bar = None
     step = None
@@ -462,17 +472,14 @@ def cmd_figures(args) -> int:
 
     t0 = time.perf_counter()
     try:
-        paths = make_figures(run_dir, seed=args.seed, progress=step)
+        paths = make_figures(run_dir, seed=args.seed, progress=step, detector=detector)
     finally:
         if bar is not None:
             bar.close()
     write_run_json(run_dir, {"total_s": time.perf_counter() - t0}, seed=args.seed)
-    from experiments.config import DetectorConfig, dump_toml
-
-    detector = DetectorConfig(gate=PAPER_GATE)
     (run_dir / "config.toml").write_text(dump_toml({
         "figures": {"seed": args.seed},
-        "detector": {"name": detector.name, "gate": detector.gate, "update": detector.update},
+        "detector": {k: v for k, v in dataclasses.asdict(detector).items() if v is not None},
     }), encoding="utf-8")
     n = sum(p.suffix == ".png" for p in paths)
     print(f"{n} figures (Figs. 3-10) with captions.md -> {run_dir}")
@@ -484,6 +491,9 @@ def add_parser(subparsers):
     p = subparsers.add_parser("figures", help="reproduce the paper's Figs. 3-10 from the simulator")
     p.add_argument("--out", default="results", help="results folder (default results/)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the noisy scans (default 0)")
+    p.add_argument("--set", action="append", default=[], metavar="detector.KEY=VALUE",
+                   help="set a key of the figures' detector (repeatable; default the gradient filter at the "
+                        "paper's gate 9): --set detector.gate=16")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_figures)
     return p

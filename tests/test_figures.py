@@ -135,3 +135,17 @@ def test_cli(tmp_path, capsys):
     assert json.loads((runs[0] / "captions.json").read_text())["seed"] == 1
     assert (tmp_path / "latest").resolve() == runs[0].resolve()
     assert str(runs[0]) in capsys.readouterr().out
+
+
+def test_cli_figures_set_reaches_the_detector(tmp_path, capsys):
+    import tomllib
+
+    from experiments import cli
+
+    code = cli.main(["figures", "--set", "detector.gate=16", "--quiet", "--out", str(tmp_path)])
+    assert code == 0, capsys.readouterr().err
+    run = tmp_path / "latest"
+    assert tomllib.loads((run / "config.toml").read_text())["detector"]["gate"] == 16.0
+    assert "gate D > 16" in (run / "captions.md").read_text()
+    code = cli.main(["figures", "--set", "ladar.sub_rays=2", "--quiet", "--out", str(tmp_path)])
+    assert code == 2 and "only [detector] keys" in capsys.readouterr().err
