@@ -373,12 +373,33 @@ static Py_ssize_t upper_bound(const Pair *pr, Py_ssize_t e, double r)
 
 #define MAX_POINTS 8192
 
-static PyObject *assoc_repeat_counts(PyObject *self, PyObject *args)
+/* Append (members as a tuple of canonical indices, diameter) to list. */
+static int append_group(PyObject *list, const int *m, int k, double d)
+{
+    PyObject *mem = PyTuple_New(k);
+    if (!mem) return -1;
+    for (int x = 0; x < k; x++) {
+        PyObject *v = PyLong_FromLong(m[x]);
+        if (!v) {
+            Py_DECREF(mem);
+            return -1;
+        }
+        PyTuple_SET_ITEM(mem, x, v);
+    }
+    PyObject *g = Py_BuildValue("(Nd)", mem, d);
+    if (!g) return -1;
+    int rc = PyList_Append(list, g);
+    Py_DECREF(g);
+    return rc;
+}
+
+static PyObject *run(PyObject *args, int want_groups)
 {
     PyObject *xy_o, *counts_o, *radii_o;
     int dim;
     long long limit;
-    if (!PyArg_ParseTuple(args, "OiOOL:repeat_counts", &xy_o, &dim, &counts_o, &radii_o, &limit))
+    if (!PyArg_ParseTuple(args, want_groups ? "OiOOL:groups" : "OiOOL:repeat_counts", &xy_o, &dim, &counts_o,
+                          &radii_o, &limit))
         return NULL;
     if (dim < 1 || dim > 3) {
         PyErr_SetString(PyExc_ValueError, "dim must be 1, 2 or 3");
@@ -406,6 +427,9 @@ static PyObject *assoc_repeat_counts(PyObject *self, PyObject *args)
     char *fvalid = NULL;
     long long *cnt = NULL;
     Search s = {0};
+    PyObject *glists = NULL; /* want_groups: one list of groups per radius */
+    int *gmem = NULL;
+    double *gdiam = NULL;
 
     int n_poses = (int)PySequence_Fast_GET_SIZE(counts_f);
     Py_ssize_t n_r = PySequence_Fast_GET_SIZE(radii_f);
@@ -638,8 +662,23 @@ static PyObject *assoc_repeat_counts(PyObject *self, PyObject *args)
             goto done;
         }
     }
+    if (want_groups) {
+        glists = PyTuple_New(n_r);
+        gmem = PyMem_Malloc(sizeof(int) * (size_t)(n + 1));
+        gdiam = PyMem_Malloc(sizeof(double) * (size_t)(n / 2 + 1));
+        if (!glists || !gmem || !gdiam) {
+            if (!PyErr_Occurred()) PyErr_NoMemory();
+            goto done;
+        }
+        for (Py_ssize_t j = 0; j < n_r; j++) {
+            PyObject *l = PyList_New(0);
+            if (!l) goto done;
+            PyTuple_SET_ITEM(glists, j, l);
+        }
+    }
     for (Py_ssize_t j = 0; j < n_r; j++) {
         long long *cj = cnt + j * (n_poses + 1);
+        PyObject *gl = want_groups ? PyTuple_GET_ITEM(glists, j) : NULL;
         Py_ssize_t e = upper_bound(pr, e_max, radii[j]);
         SET_ALL_AVAIL();
         int k_from = n_poses;
@@ -648,17 +687,20 @@ static PyObject *assoc_repeat_counts(PyObject *self, PyObject *args)
             for (; t < n_top && top_diam[t] <= radii[j]; t++) {
                 const int *m = top_mem + t * n_poses;
                 for (int x = 0; x < n_poses; x++) s.avail[m[x] >> 6] &= ~((word)1 << (m[x] & 63));
+                if (gl && append_group(gl, m, n_poses, top_diam[t]) < 0) goto done;
             }
             cj[n_poses] = t;
             k_from = n_poses - 1;
         }
         for (int k = k_from; k >= 3; k--) {
-            long long got = round_k(&s, pr, e, k, fmem, fvalid, NULL, NULL);
+            long long got = round_k(&s, pr, e, k, fmem, fvalid, gdiam, gmem);
             if (got < 0) {
                 result = Py_NewRef(Py_None);
                 goto done;
             }
             cj[k] = got;
+            for (long long t = 0; gl && t < got; t++)
+                if (append_group(gl, gmem + t * k, k, gdiam[t]) < 0) goto done;
         }
         if (n_poses >= 2) {
             long long got = 0;
@@ -668,12 +710,29 @@ static PyObject *assoc_repeat_counts(PyObject *self, PyObject *args)
                     s.avail[a >> 6] &= ~((word)1 << (a & 63));
                     s.avail[b >> 6] &= ~((word)1 << (b & 63));
                     got++;
+                    int m[2] = {a, b};
+                    if (gl && append_group(gl, m, 2, pr[t].d) < 0) goto done;
                 }
             }
             cj[2] = got;
         }
     }
 #undef SET_ALL_AVAIL
+    if (want_groups) {
+        /* (canonical order as input indices, groups per radius) */
+        PyObject *order = PyTuple_New(n);
+        if (!order) goto done;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            PyObject *v = PyLong_FromLong(pts[i].a);
+            if (!v) {
+                Py_DECREF(order);
+                goto done;
+            }
+            PyTuple_SET_ITEM(order, i, v);
+        }
+        result = Py_BuildValue("(NO)", order, glists);
+        goto done;
+    }
     /* Result: one tuple per radius of the group counts by size 2 .. n_poses. */
     result = PyTuple_New(n_r);
     if (!result) goto done;
@@ -715,8 +774,15 @@ done:
     PyMem_Free(s.avail);
     PyMem_Free(s.scratch);
     PyMem_Free(s.pose_mask);
+    PyMem_Free(gmem);
+    PyMem_Free(gdiam);
+    Py_XDECREF(glists);
     return result;
 }
+
+static PyObject *assoc_repeat_counts(PyObject *self, PyObject *args) { return run(args, 0); }
+
+static PyObject *assoc_groups(PyObject *self, PyObject *args) { return run(args, 1); }
 
 static PyMethodDef assoc_methods[] = {
     {"repeat_counts", assoc_repeat_counts, METH_VARARGS,
@@ -724,6 +790,11 @@ static PyMethodDef assoc_methods[] = {
      "of sizes 2 .. n_poses, or None past the search budget (run the Python path).\n\n"
      "xy: contiguous float64 buffer of the concatenated (n_i, dim) points, pose by pose; "
      "counts: points per pose; radii: floats > 0."},
+    {"groups", assoc_groups, METH_VARARGS,
+     "groups(xy, dim, counts, radii, max_nodes) -> (order, groups), or None past the search "
+     "budget.\n\norder: the canonical order as input indices; groups: per radius, a list of "
+     "(members, diameter), members the sorted canonical indices of an accepted group (in no "
+     "particular order of groups)."},
     {NULL, NULL, 0, NULL},
 };
 

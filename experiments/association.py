@@ -75,7 +75,7 @@ MAX_CANDIDATES = 2_000_000
 #: chance baseline); past this it is the search that scales.
 ENUMERATION_LIMIT = 50_000
 
-#: What :func:`repeat_counts` runs on: ``"c"`` when the compiled greedy
+#: What :func:`repeat_counts`, :func:`associate_radii` and :func:`associate` run on: ``"c"`` when the compiled greedy
 #: :mod:`experiments._assoc` is built (and ``GRADEDGE_KERNEL=python`` is not set), else
 #: ``"python"``.  Read at each call, so it can be switched (the tests force each path).
 #: The compiled path gives the same counts; past its search budget (never below this
@@ -260,8 +260,12 @@ def associate(points, radius: float = 1.0) -> Association:
     :data:`MAX_CANDIDATES` partial groups (a radius far beyond the feature spacing).
     """
     r = check_radius(radius)
-    prep = _prepare(check_point_sets(points), r)
-    return _associate_at(prep, r)
+    pts = check_point_sets(points)
+    if KERNEL == "c" and _assoc is not None:
+        got = _c_associate(pts, (r,))
+        if got is not None:
+            return got[r]
+    return _associate_at(_prepare(pts, r), r)
 
 
 def associate_radii(points, radii: Sequence[float] = DEFAULT_RADII) -> dict[float, Association]:
@@ -285,7 +289,12 @@ def associate_radii(points, radii: Sequence[float] = DEFAULT_RADII) -> dict[floa
     list, so each radius costs only its own grouping.
     """
     radii_t = check_radii(radii)
-    prep = _prepare(check_point_sets(points), max(radii_t))
+    pts = check_point_sets(points)
+    if KERNEL == "c" and _assoc is not None:
+        got = _c_associate(pts, radii_t)
+        if got is not None:
+            return got
+    prep = _prepare(pts, max(radii_t))
     out: dict[float, Association] = {}
     for r in radii_t:
         if r not in out:
@@ -354,6 +363,30 @@ def _c_counts(pts: list[np.ndarray], radii_t: tuple[float, ...]):
     n_all = np.array([by_r[r][0] for r in radii_t], dtype=np.int64)
     n_two = np.array([by_r[r][1] for r in radii_t], dtype=np.int64)
     return n_all, n_two
+
+
+def _c_associate(pts: list[np.ndarray], radii_t: tuple[float, ...]):
+    """:func:`associate_radii` with the groups from :mod:`experiments._assoc`, or ``None``.
+
+    The compiled greedy returns the canonical order and, per radius, the accepted
+    groups as (sorted canonical members, diameter) — what :func:`_groups` returns —
+    and :func:`_assemble` builds the result from them exactly as from Python's.
+    ``None`` past the compiled search budget, as for :func:`_c_counts`.
+    """
+    uniq = list(dict.fromkeys(radii_t))
+    xy = np.concatenate(pts, axis=0)
+    got = _assoc.groups(xy.reshape(-1), xy.shape[1], [len(p) for p in pts], uniq, int(MAX_CANDIDATES))
+    if got is None:
+        return None
+    order, per_r = got
+    order = np.array(order, dtype=np.int64)
+    prep = _Prepared()
+    counts = np.array([len(p) for p in pts], dtype=np.int64)
+    prep.n_poses, prep.counts = len(pts), counts
+    pose = np.repeat(np.arange(len(pts)), counts)
+    local = np.arange(len(pose)) - np.repeat(np.cumsum(counts) - counts, counts)
+    prep.xy, prep.pose, prep.local = xy[order], pose[order], local[order]
+    return {r: _assemble(prep, r, chosen) for r, chosen in zip(uniq, per_r)}
 
 
 def counts_by_radius(points, radii: Sequence[float] = DEFAULT_RADII) -> list[dict]:
@@ -459,9 +492,18 @@ def _prepare(pts: list[np.ndarray], r_max: float) -> _Prepared:
 
 def _associate_at(prep: _Prepared, r: float) -> Association:
     """:func:`associate` at radius ``r`` (m) <= the radius ``prep`` was built for."""
+    return _assemble(prep, r, _groups(prep, r))
+
+
+def _assemble(prep: _Prepared, r: float, chosen: list) -> Association:
+    """The :class:`Association` of the groups ``chosen`` at radius ``r`` (m).
+
+    ``chosen``: (members as sorted canonical indices, diameter) per group, in any
+    order; ``prep`` needs ``n_poses``, ``counts`` and the canonical ``xy``, ``pose``,
+    ``local``.
+    """
     n_poses = prep.n_poses
     labels = [np.full(c, -1, dtype=np.int64) for c in prep.counts]
-    chosen = _groups(prep, r)  # (members as sorted canonical indices, diameter)
     # Final order: size desc, diameter asc, sorted coordinates (= canonical ranks).
     chosen.sort(key=lambda g: (-len(g[0]), g[1], g[0]))
     pose, local, xy = prep.pose, prep.local, prep.xy

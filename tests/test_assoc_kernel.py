@@ -1,4 +1,9 @@
-"""The compiled counts of repeat_counts (experiments._assoc) against the Python path.
+"""The compiled greedy (experiments._assoc) against the Python path.
+
+repeat_counts takes only the counts from it; associate_radii and associate take the
+groups (canonical order and accepted members with their diameters) and build the
+result as from Python's groups, so they must agree bit for bit (groups, labels,
+sizes, diameters, centres).
 
 The Python path is itself tested against the exhaustive reference
 (tests/test_association.py, which also runs its count tests on both paths); here the
@@ -21,7 +26,7 @@ import pytest
 from experiments import association
 from experiments.association import DEFAULT_RADII, repeat_counts
 from tests import association_reference as reference
-from tests.test_association import KINDS, random_case
+from tests.test_association import KINDS, assert_same, random_case
 
 pytestmark = pytest.mark.skipif(association._assoc is None,
                                 reason="experiments._assoc is not built (no C compiler at install)")
@@ -63,6 +68,37 @@ def test_same_counts_as_python_on_random_cases(kind):
     for _ in range(150):
         pts = random_case(rng, kind, int(rng.integers(2, 10)))
         assert outcome(pts, RADII, "c") == outcome(pts, RADII, "python")
+
+
+def groups_on(pts, radii, kernel):
+    before = association.KERNEL
+    association.KERNEL = kernel
+    try:
+        return association.associate_radii(pts, radii)
+    finally:
+        association.KERNEL = before
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_same_groups_as_python_on_random_cases(kind):
+    rng = np.random.default_rng(2000 + sum(map(ord, kind)))
+    for _ in range(60):
+        pts = random_case(rng, kind, int(rng.integers(2, 10)))
+        if rng.random() < 0.3:
+            pts = [np.c_[p, rng.uniform(0, 0.5, len(p))] for p in pts]  # 3-D
+        c, p = groups_on(pts, RADII, "c"), groups_on(pts, RADII, "python")
+        assert list(c) == list(p)
+        for r in c:
+            assert_same(c[r], p[r])
+
+
+def test_same_groups_on_dense_walls():
+    rng = np.random.default_rng(80)
+    for _ in range(10):
+        pts = walls(rng, 5, noise=rng.uniform(0.01, 0.5))
+        c, p = groups_on(pts, DEFAULT_RADII, "c"), groups_on(pts, DEFAULT_RADII, "python")
+        for r in DEFAULT_RADII:
+            assert_same(c[r], p[r])
 
 
 def test_same_counts_in_three_dimensions():

@@ -374,7 +374,8 @@ needs_c = pytest.mark.skipif(association._assoc is None,
 
 @pytest.fixture(params=KERNELS)
 def kernel(request, monkeypatch):
-    """Run repeat_counts on the Python path or on the compiled one (experiments._assoc)."""
+    """Run repeat_counts, associate_radii and associate on the Python path or on the
+    compiled one (experiments._assoc)."""
     if request.param == "c" and association._assoc is None:
         pytest.skip("experiments._assoc is not built (no C compiler at install)")
     monkeypatch.setattr(association, "KERNEL", request.param)
@@ -427,7 +428,7 @@ RADII_SWEEP = (1e-3, 0.05, 0.25, 0.5, 1.0, 2.5)
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_same_as_reference_on_random_cases(kind, path):
+def test_same_as_reference_on_random_cases(kind, path, kernel):
     rng = np.random.default_rng(sum(map(ord, kind)))
     for _ in range(40):
         pts = random_case(rng, kind, int(rng.integers(2, 9)))
@@ -501,7 +502,7 @@ def noisy_scene(rng, n_poses, n_world=12, noise=0.05, clutter=3, side=6.0):
 
 
 @pytest.mark.parametrize("n_poses", [6, 9])
-def test_same_as_reference_with_more_poses(n_poses, path):
+def test_same_as_reference_with_more_poses(n_poses, path, kernel):
     rng = np.random.default_rng(n_poses)
     for _ in range(2):
         pts = noisy_scene(rng, n_poses)
