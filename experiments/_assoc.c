@@ -263,7 +263,7 @@ static int first(Search *s, word *p, int need, int level, int *out, int *len)
 
 /* Smallest k-clique among unused vertices containing the pair a-b, sorted into out
  * (k ints); 1 if found. */
-static int seed(Search *s, int a, int b, int k, int *out)
+static inline int seed(Search *s, int a, int b, int k, int *out)
 {
     int W = s->W, need = k - 2;
     if (!(test_bit(s->avail, a) && test_bit(s->avail, b))) return 0;
@@ -312,6 +312,24 @@ static long long round_k(Search *s, const Pair *pr, Py_ssize_t e, int k, int *fm
     Py_ssize_t i = 0;
     while (i < e) {
         double d = pr[i].d;
+        if (i + 1 == e || pr[i + 1].d != d) {
+            /* The common case, a distance of one pair: its candidate, if any, is the
+             * only one at this distance and is accepted (the loop below, unrolled). */
+            int a = pr[i].a, b = pr[i].b;
+            i++;
+            if (!(test_bit(s->avail, a) && test_bit(s->avail, b))) continue;
+            s->adj[(size_t)a * W + (b >> 6)] |= (word)1 << (b & 63);
+            s->adj[(size_t)b * W + (a >> 6)] |= (word)1 << (a & 63);
+            if (!seed(s, a, b, k, fmem)) {
+                if (s->overflow) return -1;
+                continue;
+            }
+            for (int x = 0; x < k; x++) s->avail[fmem[x] >> 6] &= ~((word)1 << (fmem[x] & 63));
+            if (diam_out) diam_out[acc] = d;
+            if (mem_out) memcpy(mem_out + acc * k, fmem, sizeof(int) * k);
+            acc++;
+            continue;
+        }
         Py_ssize_t j = i;
         while (j < e && pr[j].d == d) {
             /* A pair with a used vertex can be left out: the search never reads a used
