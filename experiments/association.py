@@ -36,8 +36,6 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 try:  # the optional compiled counts of repeat_counts (setup.py; exact port, see _assoc.c)
