@@ -20,9 +20,36 @@ import operator
 from dataclasses import dataclass, field
 
 import numpy as np
-import pybullet as p
 
 from scenes import Scene
+
+
+def _quiet_import_pybullet():
+    """``import pybullet`` without its "pybullet build time" banner, which its C module
+    prints to the process's standard error (file descriptor 2) on every import and
+    which would otherwise open every command's output, ``config dump`` included."""
+    import os
+    import sys
+
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable fd 2 (an embedding host): import as is
+        import pybullet
+
+        return pybullet
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        import pybullet
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+    return pybullet
+
+
+p = _quiet_import_pybullet()
 
 __all__ = ["World", "RayHits", "MAX_BATCH", "MAX_MESH_VERTICES", "MAX_MESH_INDICES", "PATCH_SIZE", "PATCH_PAD",
            "PATCH_PAD_RATIO", "cast_raw"]

@@ -534,3 +534,13 @@ def test_scan_truth_view_dependence(paper):
             seen[name] += int(np.any(vi.object_id == k))
         assert np.all(vi.range > 10.0)  # the paper's features lie beyond 10 m
     assert all(v == 5 for v in seen.values()), seen  # every object's edges are seen from all five poses
+
+
+def test_pybullet_banner_is_not_printed():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", "import sim; print('ready')"], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0 and out.stdout == "ready\n"
+    assert "pybullet build time" not in out.stderr + out.stdout
