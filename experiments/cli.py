@@ -168,6 +168,24 @@ def cmd_check(args) -> int:
     return 0
 
 
+def cmd_list(args) -> int:
+    """``gradedge list detectors|scenes``: the names a config or flag takes, one a line,
+    with the first line of each one's description."""
+    if args.what == "detectors":
+        import gradedge as ge
+
+        for name in sorted(ge.DETECTORS):
+            doc = (ge.DETECTORS[name].__doc__ or "").strip().splitlines()
+            print(f"{name:12s} {doc[0] if doc else ''}")
+    else:
+        import scenes
+
+        for name in scenes.available():
+            scene = scenes.load(name)
+            print(f"{name:14s} {len(scene.poses)} poses, {len(scene.objects)} objects  {scene.description}")
+    return 0
+
+
 def cmd_config_dump(args) -> int:
     from experiments.config import ExperimentConfig, dump_toml
 
@@ -416,6 +434,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--golden", required=True, help="golden TOML file (see experiments/golden/)")
     p.add_argument("--update", action="store_true", help="write or refresh the golden file from this run")
     p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("list", help="list the detectors or the shipped scenes")
+    p.add_argument("what", choices=["detectors", "scenes"])
+    p.set_defaults(func=cmd_list)
 
     p = sub.add_parser("config", help="configuration utilities")
     csub = p.add_subparsers(dest="config_command", metavar="ACTION")

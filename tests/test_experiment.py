@@ -247,3 +247,12 @@ def test_cli_set_is_saved_in_the_resolved_config(tmp_path, capsys):
     code = cli.main(["repeatability", "--scene", "small", "--set", "detector.gaet=12", "--quiet", "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert code == 2 and "gaet: unknown key" in err and err.count("\n") == 1
+
+
+def test_cli_list(capsys):
+    assert cli.main(["list", "detectors"]) == 0
+    names = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
+    assert names == sorted(ge.DETECTORS)
+    assert cli.main(["list", "scenes"]) == 0
+    out = capsys.readouterr().out
+    assert "paper_outdoor" in out and "5 poses" in out
