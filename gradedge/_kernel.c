@@ -192,6 +192,9 @@ static inline int predict(const Kernel *s, int plus, const Est *e, Est *out)
     double h2 = P[2][0] * g0 + P[2][1] * g1 + P[2][2] * g2;
     double h0 = P[0][0] * g0 + P[0][1] * g1 + P[0][2] * g2;
     double q = g0 * h0 + g1 * h1 + g2 * h2;
+    /* An overflowed covariance (a huge variance carried in) is a singular bound too. */
+    if (!(isfinite(h0) && isfinite(h1) && isfinite(h2) && isfinite(q)))
+        return 0;
     out->x[0] = e->x[1]; out->x[1] = e->x[2]; out->x[2] = f;
     out->P[0][0] = P[1][1]; out->P[0][1] = P[1][2]; out->P[0][2] = h1;
     out->P[1][0] = P[2][1]; out->P[1][1] = P[2][2]; out->P[1][2] = h2;

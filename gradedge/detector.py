@@ -350,6 +350,8 @@ class GradientEdgeDetector(StreamDetector):
         h2 = P[2][0] * g0 + P[2][1] * g1 + P[2][2] * g2
         h0 = P[0][0] * g0 + P[0][1] * g1 + P[0][2] * g2
         q = g0 * h0 + g1 * h1 + g2 * h2
+        if not (math.isfinite(h0) and math.isfinite(h1) and math.isfinite(h2) and math.isfinite(q)):
+            return None  # an overflowed covariance (a huge variance carried in): singular too
         Pp = ((P[1][1], P[1][2], h1), (P[2][1], P[2][2], h2), (h1, h2, q))
         return (x[1], x[2], f), Pp
 

@@ -120,3 +120,19 @@ def test_scan_validation():
         ge.Scan(np.ones((2, 2)), np.ones(4), 0.0, GAMMA)
     scan = ge.Scan([1.0, np.inf, np.nan, -np.inf, 2.0], [1e-4, 1e-4, 1e-4, 1e-4, 0.0], 0.0, GAMMA, range_max=30.0)
     assert scan.valid.tolist() == [True, False, False, False, False]
+
+
+def test_a_huge_variance_never_leaks_nan_into_the_gate():
+    """Found by hypothesis: a valid sample (range 0 at range_min 0) with variance 2.9e151
+    overflowed the predicted covariance and left NaN in the gate a few samples on."""
+    b = np.arange(300) * GAMMA
+    r = 10.0 / np.cos(b - 0.3)
+    v = np.full(r.size, 1e-4)
+    r[0], v[0] = 1.0, 0.0078125
+    r[112:115] = [1.0, 0.0, 1.0]
+    v[112:115] = [0.0078125, 2.8738422666299077e151, 0.0078125]
+    for kernel in ("python", "auto"):
+        res = ge.detect(r, v, GAMMA, detector="gradient", kernel=kernel)
+        gated = res.phase > 0
+        for arr in (res.D, res.lower, res.upper, res.d_minus, res.d_plus):
+            assert not np.any(np.isnan(arr[gated]))
