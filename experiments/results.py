@@ -3,6 +3,11 @@
 Each folder holds the resolved ``config.toml``, ``metrics.json`` (deterministic: the
 same config gives the same bytes), ``run.json`` (timings and versions, which vary),
 ``features.csv`` and the figures.
+
+A folder is complete or absent (:class:`RunDir`): it is written under a hidden
+temporary name, marked ``"complete": true`` in ``run.json``, renamed into place and
+only then is ``latest`` re-pointed; a failed or interrupted run leaves neither a
+folder nor a changed ``latest``.
 """
 
 from __future__ import annotations
@@ -10,12 +15,16 @@ from __future__ import annotations
 import json
 import math
 import os
+import secrets
+import shutil
+import tempfile
 import time
+import warnings
 from pathlib import Path
 
 from experiments.config import dump_toml
 
-__all__ = ["make_run_dir", "write_json", "write_run_json", "provenance", "write_repeatability", "ResultsError"]
+__all__ = ["RunDir", "make_run_dir", "ResultsWarning", "write_json", "write_run_json", "provenance", "write_repeatability", "ResultsError"]
 
 #: The packages whose versions every run.json records.
 DEPENDENCIES = ("numpy", "scipy", "pybullet", "trimesh", "matplotlib", "tqdm", "rosbags")
@@ -23,6 +32,10 @@ DEPENDENCIES = ("numpy", "scipy", "pybullet", "trimesh", "matplotlib", "tqdm", "
 
 class ResultsError(ValueError):
     """The output folder cannot be created or written."""
+
+
+class ResultsWarning(UserWarning):
+    """The results were written, but ``latest`` could not be pointed at them."""
 
 
 def _clean(value):
@@ -93,30 +106,233 @@ def write_run_json(run_dir: Path, timings: dict, **extra) -> None:
     write_json(Path(run_dir) / "run.json", {**provenance(), "timings_s": timings, **extra})
 
 
-def make_run_dir(out: str | Path, name: str) -> Path:
-    """Create ``out/<UTC timestamp>_<name>/`` and point ``out/latest`` at it."""
-    out = Path(out)
-    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+def _stamp() -> str:
+    """The UTC timestamp that starts a results folder's name."""
+    return time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+
+
+def _safe_name(name: str) -> str:
+    name = str(name).replace(os.sep, "_").replace("/", "_")
+    if not name or name.startswith("."):
+        name = "run" + name
+    return name
+
+
+def _fsync_dir(path: Path) -> None:
+    """Flush a directory's entries (renames into it) to disk; best effort."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _fsync_tree(path: Path) -> None:
+    """fsync every file under ``path``: a write error that the file system reports
+    only on flush (a full disk, NFS) then fails the run instead of leaving a short file."""
+    for root, _dirs, files in os.walk(path):
+        for f in files:
+            fd = os.open(os.path.join(root, f), os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        _fsync_dir(Path(root))
+
+
+def _check_writable(out: Path) -> None:
+    """Create ``out`` and write, flush and delete a probe file in it; a :class:`ResultsError` if that fails."""
     try:
         out.mkdir(parents=True, exist_ok=True)
-        run = out / f"{stamp}_{name}"
-        suffix = 1
-        while run.exists():
-            suffix += 1
-            run = out / f"{stamp}_{name}-{suffix}"
-        run.mkdir()
-        probe = run / ".write-test"
-        probe.write_text("")
-        probe.unlink()
+        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=out)
+        try:
+            os.write(fd, b"probe\n")
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+            os.unlink(probe)
     except OSError as exc:
         raise ResultsError(f"cannot write results to {out}: {exc.strerror or exc}") from None
+
+
+def _claim(out: Path, name: str) -> Path:
+    """Create and return ``out/<stamp>_<name>`` (``-2``, ``-3``, ... if taken).
+
+    ``os.mkdir`` is the lock: it fails on a name that exists, so two processes never get the same folder.
+    """
+    base = f"{_stamp()}_{name}"
+    for suffix in range(1, 10_000):
+        run = out / (base if suffix == 1 else f"{base}-{suffix}")
+        try:
+            run.mkdir()
+            return run
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise ResultsError(f"cannot create a results folder in {out}: {exc.strerror or exc}") from None
+    raise ResultsError(f"cannot create a results folder in {out}: {base}-2 ... {base}-9999 all exist")
+
+
+def _point_latest(out: Path, run: Path) -> str | None:
+    """Point ``out/latest`` at ``run`` atomically (a new symlink renamed over the old one).
+
+    Returns None, or why ``latest`` was left as it is: a file or folder named ``latest`` that is not a
+    symlink is never replaced; a file system without symlinks gets the results without it.
+    """
     latest = out / "latest"
+    if os.path.lexists(latest) and not latest.is_symlink():
+        return (f"{latest} is not a symlink; left it as it is (the results are in {run}; "
+                f"move it away to have latest updated)")
+    tmp = out / f".latest-{os.getpid()}-{secrets.token_hex(4)}"
     try:
-        if latest.is_symlink() or latest.exists():
-            latest.unlink()
-        os.symlink(run.name, latest)
+        os.symlink(run.name, tmp)
     except OSError:
-        pass  # a filesystem without symlinks still gets the results
+        return None  # no symlinks here: nothing to point
+    try:
+        if os.path.lexists(latest) and not latest.is_symlink():  # appeared meanwhile
+            raise IsADirectoryError
+        os.replace(tmp, latest)
+    except OSError as exc:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        return f"could not point {latest} at {run.name}: {exc.strerror or 'not a symlink'}"
+    return None
+
+
+class RunDir:
+    """A results folder that is complete or absent: ``out/<UTC timestamp>_<name>/`` and ``out/latest``.
+
+    >>> with RunDir("results", "small_gradient") as run:   # out checked: ResultsError if unwritable
+    ...     result = compute()                             # nothing visible in out yet
+    ...     write_everything(result, run.path)             # into out/.tmp-small_gradient-<pid>-<random>/
+    >>> run.final                                          # out/20250101-120000_small_gradient
+
+    Opening (the constructor) creates ``out`` and probes it with a temporary file, so an unwritable folder
+    fails before any computation.  ``__enter__`` makes the hidden temporary folder :attr:`path`, a sibling
+    of the final one (same file system).  A clean exit calls :meth:`commit`: ``run.json`` gets
+    ``"complete": true`` (written last, atomically), every file is flushed, the folder is renamed to a
+    unique name (``os.mkdir`` claims it; ``-2``, ``-3`` … if taken) and only then ``latest`` is re-pointed
+    (a new symlink ``os.replace``-d over it; a ``latest`` that is not a symlink is left alone, with a
+    :class:`ResultsWarning`).  An exception or KeyboardInterrupt removes the temporary folder and leaves
+    ``latest`` untouched.
+
+    :attr:`name` may be changed before the commit (when the name is known only from the result).
+    """
+
+    def __init__(self, out: str | os.PathLike, name: str):
+        self.out = Path(out)
+        self.name = name
+        self.final: Path | None = None
+        self._tmp: Path | None = None
+        _check_writable(self.out)
+
+    @property
+    def path(self) -> Path:
+        """Where to write: the temporary folder while open, the final one after :meth:`commit`."""
+        if self.final is not None:
+            return self.final
+        if self._tmp is None:
+            raise ResultsError("the results folder is not open (use it in a with statement)")
+        return self._tmp
+
+    def __fspath__(self) -> str:
+        return str(self.path)
+
+    def __enter__(self) -> "RunDir":
+        prefix = f".tmp-{_safe_name(self.name)}-{os.getpid()}-"
+        for _ in range(100):
+            tmp = self.out / (prefix + secrets.token_hex(4))
+            try:
+                tmp.mkdir()
+                break
+            except FileExistsError:
+                continue
+            except OSError as exc:
+                raise ResultsError(f"cannot write results to {self.out}: {exc.strerror or exc}") from None
+        else:
+            raise ResultsError(f"cannot create a temporary folder in {self.out}")
+        self._tmp = tmp
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None and self.final is None:
+            try:
+                self.commit()
+            except BaseException:
+                self.discard()
+                raise
+        elif exc_type is not None:
+            self.discard()
+        return False
+
+    def discard(self) -> None:
+        """Remove the temporary folder (a run that failed or was interrupted leaves nothing)."""
+        if self._tmp is not None and self.final is None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+        self._tmp = None
+
+    def _mark_complete(self) -> None:
+        run_json = self._tmp / "run.json"
+        data = {}
+        if run_json.exists():
+            try:
+                data = json.loads(run_json.read_text(encoding="utf-8"))
+            except ValueError as exc:
+                raise ResultsError(f"{run_json}: not valid JSON ({exc})") from None
+        else:
+            data = provenance()
+        data["complete"] = True
+        tmp = run_json.with_name(".run.json.tmp")
+        write_json(tmp, data)
+        os.replace(tmp, run_json)
+
+    def commit(self) -> Path:
+        """Mark complete, flush, rename into place and point ``latest`` at it; returns the final folder."""
+        if self.final is not None:
+            return self.final
+        if self._tmp is None:
+            raise ResultsError("the results folder is not open (use it in a with statement)")
+        try:
+            self._mark_complete()
+            _fsync_tree(self._tmp)
+        except OSError as exc:
+            raise ResultsError(f"cannot write results to {self._tmp}: {exc.strerror or exc}") from None
+        run = _claim(self.out, _safe_name(self.name))
+        try:
+            os.rename(self._tmp, run)  # onto the empty folder just claimed: atomic on POSIX
+        except OSError as exc:
+            try:
+                run.rmdir()
+            except OSError:
+                pass
+            raise ResultsError(f"cannot move the results into {run}: {exc.strerror or exc}") from None
+        self.final, self._tmp = run, None
+        _fsync_dir(self.out)
+        problem = _point_latest(self.out, run)
+        if problem:
+            warnings.warn(problem, ResultsWarning, stacklevel=2)
+        return run
+
+
+def make_run_dir(out: str | Path, name: str) -> Path:
+    """Create ``out/<UTC timestamp>_<name>/`` (unique) and point ``out/latest`` at it.
+
+    Not atomic: the folder is visible (and ``latest`` on it) before anything is written.  Prefer
+    :class:`RunDir`; kept for callers that write into a folder they are given.
+    """
+    out = Path(out)
+    _check_writable(out)
+    run = _claim(out, _safe_name(name))
+    problem = _point_latest(out, run)
+    if problem:
+        warnings.warn(problem, ResultsWarning, stacklevel=2)
     return run
 
 
