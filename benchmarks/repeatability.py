@@ -29,7 +29,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]
 import gradedge as ge  # noqa: E402
 from experiments.config import ExperimentConfig  # noqa: E402
 from experiments.repeatability import run_repeatability, simulate_scans  # noqa: E402
-from experiments.results import make_run_dir, write_repeatability  # noqa: E402
+from experiments.results import RunDir, write_repeatability  # noqa: E402
 
 GRADEDGE = Path(sys.executable).with_name("gradedge")
 FR079 = HERE.parents[1] / "shared" / "data" / "fr079" / "fr079.log"
@@ -66,7 +66,8 @@ def main():
         t_run = time.perf_counter() - t0
         with tempfile.TemporaryDirectory() as tmp:
             t1 = time.perf_counter()
-            write_repeatability(result, make_run_dir(tmp, "bench"), figures=True)
+            with RunDir(tmp, "bench") as run:  # as the CLI writes: temp folder, fsync, rename
+                write_repeatability(result, run.path, figures=True)
             t_write = time.perf_counter() - t1
         row = dict(result.timings, write_and_figures_s=t_write, total_in_process_s=time.perf_counter() - t0)
         if best is None or row["total_in_process_s"] < best["total_in_process_s"]:

@@ -97,7 +97,7 @@ def _read_options(args, base=None):
 
 def cmd_repeatability_log(args) -> int:
     from experiments.real import load_log_config, run_log_repeatability, summary, write_log_repeatability
-    from experiments.results import make_run_dir
+    from experiments.results import RunDir
 
     if args.scene is not None:
         raise ValueError("--scene and --log exclude each other: a log brings its own scans")
@@ -111,12 +111,12 @@ def cmd_repeatability_log(args) -> int:
     import dataclasses
 
     run = dataclasses.replace(run, read=_read_options(args, run.read))
-    with _log_progress("repeatability", args.quiet) as step:
-        result = run_log_repeatability(args.log, run, variants=args.variants, progress=step)
-    run_dir = make_run_dir(args.out, f"{Path(args.log).stem}_{run.experiment.detector.name}")
-    metrics = write_log_repeatability(result, run_dir, figures=not args.no_figures)
+    with RunDir(args.out, f"{Path(args.log).stem}_{run.experiment.detector.name}") as run_dir:
+        with _log_progress("repeatability", args.quiet) as step:
+            result = run_log_repeatability(args.log, run, variants=args.variants, progress=step)
+        metrics = write_log_repeatability(result, run_dir.path, figures=not args.no_figures)
     print(summary(metrics))
-    print(f"\nresults: {run_dir}")
+    print(f"\nresults: {run_dir.final}")
     return 0
 
 
@@ -129,7 +129,7 @@ def cmd_repeatability(args) -> int:
         raise ValueError(f"{', '.join(used)} only apply to real logs (--log LOG)")
     from experiments.config import load_config
     from experiments.repeatability import run_repeatability
-    from experiments.results import make_run_dir, write_repeatability
+    from experiments.results import RunDir, write_repeatability
 
     overrides = {"scene": args.scene, "seed": args.seed, "radius": args.radius}
     if args.detector is not None:
@@ -138,12 +138,12 @@ def cmd_repeatability(args) -> int:
     import scenes
 
     scene = scenes.load(config.scene)
-    with _progress(len(scene.poses) + 3, "repeatability", args.quiet) as step:
-        result = run_repeatability(config, scene=scene, progress=step)
-    run_dir = make_run_dir(args.out, f"{scene.name}_{config.detector.name}")
-    metrics = write_repeatability(result, run_dir, figures=not args.no_figures)
+    with RunDir(args.out, f"{scene.name}_{config.detector.name}") as run_dir:
+        with _progress(len(scene.poses) + 3, "repeatability", args.quiet) as step:
+            result = run_repeatability(config, scene=scene, progress=step)
+        metrics = write_repeatability(result, run_dir.path, figures=not args.no_figures)
     print(_summary(metrics))
-    print(f"\nresults: {run_dir}")
+    print(f"\nresults: {run_dir.final}")
     return 0
 
 
@@ -202,14 +202,15 @@ def cmd_scan(args) -> int:
     import scenes
     import sim
     from experiments.config import load_config
-    from experiments.scanfile import save_scan
+    from experiments.scanfile import check_scan_path, save_scan
 
     config = load_config(args.config, args.set, scene=args.scene, seed=args.seed)
     scene = scenes.load(config.scene)
     pose = _parse_pose(args.pose, scene)
+    check_scan_path(args.out, force=args.force)  # before simulating
     with sim.World(scene) as world:
         scan = sim.Ladar(config.ladar_config()).scan(world, pose, np.random.default_rng(config.seed))
-    path = save_scan(scan, args.out)
+    path = save_scan(scan, args.out, force=args.force)
     print(f"{len(scan)} samples from pose {tuple(round(float(v), 3) for v in pose)} of {scene.name} -> {path}")
     return 0
 
@@ -246,14 +247,16 @@ def _detector_config(args):
 
 def cmd_detect_log(args) -> int:
     from experiments.real import detect_log, write_log_detection
-    from experiments.results import make_run_dir
+    from experiments.results import RunDir
 
     detector = _detector_config(args)
-    with _log_progress("detect", args.quiet) as step:
-        det = detect_log(args.file, detector, _read_options(args), max_scans=args.max_scans, progress=step)
-    run_dir = make_run_dir(args.out, f"detect_{Path(args.file).stem}_{args.detector}")
-    m = write_log_detection(det, run_dir)
-    _write_detect_config(run_dir, detector, {"log": {"path": str(args.file), **det.read.to_dict()}})
+    read = _read_options(args)
+    with RunDir(args.out, f"detect_{Path(args.file).stem}_{args.detector}") as run:
+        with _log_progress("detect", args.quiet) as step:
+            det = detect_log(args.file, detector, read, max_scans=args.max_scans, progress=step)
+        m = write_log_detection(det, run.path)
+        _write_detect_config(run.path, detector, {"log": {"path": str(args.file), **det.read.to_dict()}})
+    run_dir = run.final
     rd = m["read"]
     print(f"{m['scans']} scans ({m['posed_scans']} with poses) from {m['source']} ({rd['format']}), "
           f"{rd['no_return']} no-returns -> +inf, {rd['skipped']} bad lines skipped"
@@ -287,14 +290,16 @@ def cmd_detect(args) -> int:
         raise ValueError(f"{', '.join(used + (['--lenient'] if args.lenient else []))} only apply to logs and bags, "
                          f"not to a .npz scan")
     import gradedge as ge
-    from experiments.results import make_run_dir
+    from experiments.results import RunDir
     from experiments.scanfile import load_scan, write_events
 
     scan = load_scan(args.file)
-    result = ge.detect_scan(scan, detector=args.detector, **_detector_config(args).kwargs())
-    run_dir = make_run_dir(args.out, f"detect_{Path(args.file).stem}_{args.detector}")
-    path = write_events(scan, result, run_dir / "events.csv")
-    _write_detect_config(run_dir, _detector_config(args), {"scan": str(args.file)})
+    detector = _detector_config(args)
+    with RunDir(args.out, f"detect_{Path(args.file).stem}_{args.detector}") as run:
+        result = ge.detect_scan(scan, detector=args.detector, **detector.kwargs())
+        write_events(scan, result, run.path / "events.csv")
+        _write_detect_config(run.path, detector, {"scan": str(args.file)})
+    path = run.final / "events.csv"
     kinds = {k: len(result.of_kind(k)) for k in ge.EVENT_KINDS}
     print(f"{len(scan)} samples, {result.indices.size} gradient features, events {kinds} -> {path}")
     return 0
@@ -303,35 +308,38 @@ def cmd_detect(args) -> int:
 def cmd_compare(args) -> int:
     import gradedge as ge
     from experiments.compare import compare_log, compare_scene, write_compare
-    from experiments.results import make_run_dir
+    from experiments.results import RunDir
 
     names = sorted(ge.DETECTORS) if args.detectors == "all" else [d.strip() for d in args.detectors.split(",") if d.strip()]
-    with _progress(len(names), "compare", args.quiet) as step:
-        if args.log is not None:
-            if args.scene is not None:
-                raise ValueError("--scene and --log exclude each other: a log brings its own scans")
-            import dataclasses
+    if args.log is not None:
+        if args.scene is not None:
+            raise ValueError("--scene and --log exclude each other: a log brings its own scans")
+        import dataclasses
 
-            from experiments.real import load_log_config
+        from experiments.real import load_log_config
 
-            run = load_log_config(args.config, args.set).replace(
-                log=args.log, experiment={"seed": args.seed},
-                windows={"spacing": args.spacing, "max_windows": args.max_windows})
-            run = dataclasses.replace(run, read=_read_options(args, run.read))
-            result = compare_log(args.log, run, names, progress=step, workers=args.workers)
-            name = Path(args.log).stem
-        else:
-            if args.spacing is not None or args.max_windows is not None or args.workers is not None:
-                raise ValueError("--spacing, --max-windows and --workers only apply to real logs (--log LOG)")
-            from experiments.config import load_config
+        run = load_log_config(args.config, args.set).replace(
+            log=args.log, experiment={"seed": args.seed},
+            windows={"spacing": args.spacing, "max_windows": args.max_windows})
+        run = dataclasses.replace(run, read=_read_options(args, run.read))
+        tables, name = run.to_dict(), Path(args.log).stem
+    else:
+        if args.spacing is not None or args.max_windows is not None or args.workers is not None:
+            raise ValueError("--spacing, --max-windows and --workers only apply to real logs (--log LOG)")
+        from experiments.config import load_config
 
-            config = load_config(args.config, args.set, scene=args.scene, seed=args.seed)
-            result = compare_scene(config, names, progress=step)
-            name = result.source
-    run_dir = make_run_dir(args.out, f"compare_{name}")
-    write_compare(result, run_dir, config=run.to_dict() if args.log is not None else config.to_dict())
+        config = load_config(args.config, args.set, scene=args.scene, seed=args.seed)
+        tables, name = config.to_dict(), None  # the scene's name, known once it is loaded
+    with RunDir(args.out, f"compare_{name or 'scene'}") as run_dir:
+        with _progress(len(names), "compare", args.quiet) as step:
+            if args.log is not None:
+                result = compare_log(args.log, run, names, progress=step, workers=args.workers)
+            else:
+                result = compare_scene(config, names, progress=step)
+                run_dir.name = f"compare_{result.source}"
+        write_compare(result, run_dir.path, config=tables)
     print(result.markdown())
-    print(f"\nresults: {run_dir}")
+    print(f"\nresults: {run_dir.final}")
     return 0
 
 
@@ -391,7 +399,9 @@ def build_parser() -> argparse.ArgumentParser:
     _set_argument(p)
     p.add_argument("--pose", help="pose index of the scene, or x,y,heading_deg (default: the first pose)")
     p.add_argument("--seed", type=int, help="random seed")
-    p.add_argument("--out", default="scan.npz", help="output file (default scan.npz)")
+    p.add_argument("--out", default="scan.npz", help="output file (default scan.npz); an existing file is "
+                   "refused unless --force")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     p.set_defaults(func=cmd_scan)
 
     p = sub.add_parser("detect", help="run a detector on a saved scan, a CARMEN log or a ROS bag; write its events")
@@ -442,8 +452,29 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _one_line_results_warnings() -> None:
+    """Show a :class:`~experiments.results.ResultsWarning` (``latest`` left alone) as one line on stderr."""
+    import warnings
+
+    from experiments.results import ResultsWarning
+
+    if getattr(warnings.showwarning, "_gradedge", False):
+        return
+    shown = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, ResultsWarning):
+            print(f"gradedge: warning: {message}", file=sys.stderr)
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    show._gradedge = True
+    warnings.showwarning = show
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    _one_line_results_warnings()
     try:
         return args.func(args)
     except (ValueError, OSError) as exc:

@@ -445,37 +445,34 @@ def make_figures(out_dir: Path, seed: int = 0, progress=None) -> list[Path]:
 
 # --------------------------------------------------------------------------- CLI
 def cmd_figures(args) -> int:
-    """``gradedge figures``: make a run folder and write the figures into it."""
-    from experiments.results import make_run_dir
-
-    run_dir = make_run_dir(args.out, "figures")
-    bar = None
-    step = None
-    if not args.quiet:
-        from tqdm import tqdm
-
-        bar = tqdm(total=2 * len(FIGURES), desc="figures", unit="step", file=sys.stderr, leave=False)
-        step = bar.update
+    """``gradedge figures``: write the figures into a results folder, complete or absent."""
     import time
 
-    from experiments.results import write_run_json
-
-    t0 = time.perf_counter()
-    try:
-        paths = make_figures(run_dir, seed=args.seed, progress=step)
-    finally:
-        if bar is not None:
-            bar.close()
-    write_run_json(run_dir, {"total_s": time.perf_counter() - t0}, seed=args.seed)
     from experiments.config import DetectorConfig, dump_toml
+    from experiments.results import RunDir, write_run_json
 
-    detector = DetectorConfig(gate=PAPER_GATE)
-    (run_dir / "config.toml").write_text(dump_toml({
-        "figures": {"seed": args.seed},
-        "detector": {"name": detector.name, "gate": detector.gate, "update": detector.update},
-    }), encoding="utf-8")
+    with RunDir(args.out, "figures") as run:
+        bar = None
+        step = None
+        if not args.quiet:
+            from tqdm import tqdm
+
+            bar = tqdm(total=2 * len(FIGURES), desc="figures", unit="step", file=sys.stderr, leave=False)
+            step = bar.update
+        t0 = time.perf_counter()
+        try:
+            paths = make_figures(run.path, seed=args.seed, progress=step)
+        finally:
+            if bar is not None:
+                bar.close()
+        write_run_json(run.path, {"total_s": time.perf_counter() - t0}, seed=args.seed)
+        detector = DetectorConfig(gate=PAPER_GATE)
+        (run.path / "config.toml").write_text(dump_toml({
+            "figures": {"seed": args.seed},
+            "detector": {"name": detector.name, "gate": detector.gate, "update": detector.update},
+        }), encoding="utf-8")
     n = sum(p.suffix == ".png" for p in paths)
-    print(f"{n} figures (Figs. 3-10) with captions.md -> {run_dir}")
+    print(f"{n} figures (Figs. 3-10) with captions.md -> {run.final}")
     return 0
 
 
