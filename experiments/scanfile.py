@@ -5,35 +5,94 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
 import gradedge as ge
 
-__all__ = ["save_scan", "load_scan", "write_events"]
+__all__ = ["check_scan_path", "save_scan", "load_scan", "write_events"]
 
 _ARRAYS = ("ranges", "variances", "intensities", "true_range", "object_id", "hit_normal", "incidence")
 _SCALARS = ("angle_min", "angle_increment", "range_min", "range_max", "elevation", "time_increment", "scan_time")
 
 
-def save_scan(scan: ge.Scan, path) -> Path:
-    """Write ``scan`` to ``path`` (``.npz`` appended if missing); returns the path."""
+def _scan_path(path) -> Path:
     path = Path(path)
-    if path.suffix != ".npz":
-        path = path.with_suffix(path.suffix + ".npz")
+    return path if path.suffix == ".npz" else path.with_suffix(path.suffix + ".npz")
+
+
+def check_scan_path(path, force: bool = False) -> Path:
+    """The file :func:`save_scan` would write; a :class:`~experiments.results.ResultsError` if it
+    exists and not ``force`` (call it before simulating)."""
+    from experiments.results import ResultsError
+
+    path = _scan_path(path)
+    if not force and os.path.lexists(path):
+        raise ResultsError(f"{path} exists; use --force to overwrite it")
+    if force and path.is_dir():
+        raise ResultsError(f"{path} is a folder, not a scan file")
+    return path
+
+
+def save_scan(scan: ge.Scan, path, force: bool = False) -> Path:
+    """Write ``scan`` to ``path`` (``.npz`` appended if missing); returns the path.
+
+    Atomic: written to a temporary file beside it, then moved into place, so ``path`` is
+    the whole scan or untouched.  An existing ``path`` is a
+    :class:`~experiments.results.ResultsError` unless ``force``.
+    """
+    path = check_scan_path(path, force)
     data = {k: getattr(scan, k) for k in _ARRAYS if getattr(scan, k) is not None}
     data.update({k: np.float64(getattr(scan, k)) for k in _SCALARS})
     for k in ("pose", "origin"):
         if getattr(scan, k) is not None:
             data[k] = np.asarray(getattr(scan, k), dtype=np.float64)
     data["meta_json"] = np.array(json.dumps(scan.meta, default=str))
+    tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, **data)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        with os.fdopen(fd, "wb") as fh:
+            np.savez_compressed(fh, **data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
+        if force:
+            os.replace(tmp, path)
+        else:
+            try:
+                os.link(tmp, path)  # fails if path exists (appeared meanwhile): never overwrites
+            except FileExistsError:
+                raise
+            except OSError:  # no hard links on this file system: check, then rename
+                if os.path.lexists(path):
+                    raise FileExistsError from None
+                os.replace(tmp, path)
+            else:
+                os.unlink(tmp)
+        tmp = None
+    except FileExistsError:
+        from experiments.results import ResultsError
+
+        raise ResultsError(f"{path} exists; use --force to overwrite it") from None
     except OSError as exc:
         raise OSError(f"cannot write scan to {path}: {exc.strerror or exc}") from None
+    finally:
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def load_scan(path) -> ge.Scan:
