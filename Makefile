@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test demo bench install clean
+.PHONY: test demo bench install clean mutate
 
 $(STAMP): pyproject.toml setup.py gradedge/_kernel.c experiments/_assoc.c
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -35,5 +35,20 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/gate.py
 	$(BIN)/python benchmarks/sweep.py
 
+# Mutation testing of the filter (gradedge/detector.py, model.py, geometry.py, planar.py; see
+# [tool.mutmut] in pyproject.toml) on the Python kernel, with a fast test selection.  Not part
+# of `make test` or CI.  MUTANTS narrows the run, e.g. MUTANTS='gradedge.model.*'; the scores
+# (killed / survived / timeout) are printed at the end and kept in mutants/.
+MUTANTS ?=
+$(VENV)/.mutate: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[dev,mutate]'
+	touch $@
+
+mutate: $(VENV)/.mutate
+	GRADEDGE_KERNEL=python $(BIN)/mutmut run --max-children 2 $(MUTANTS)
+	$(BIN)/mutmut export-cicd-stats
+	cat mutants/mutmut-cicd-stats.json; echo
+	$(BIN)/mutmut results
+
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info mutants
