@@ -18,6 +18,7 @@ draws from ``default_rng([seed, i])``, the chance draws from
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -185,15 +186,23 @@ def _truth_prf(runs, truths, tolerance, side) -> tuple[dict, list]:
     return out, labels_per_run
 
 
-def truth_curve(runs, scene, side: str) -> list[dict]:
+def coarser_truth(truth, crease_deg: float):
+    """``sim.scan_truth(scan, scene, crease_deg)`` from the same scan's truth at a smaller
+    crease angle, without recomputing it: jump and sky records do not depend on the
+    angle, and a crease record (its view dependence and scene point included) depends
+    on it only through ``turn > crease_deg``, so dropping the crease records with
+    ``turn <= crease_deg`` gives the same records in the same order."""
+    return truth.select((truth.kind != "crease") | (truth.turn > math.radians(crease_deg)))
+
+
+def truth_curve(runs, finest: list, side: str) -> list[dict]:
     """Precision and recall over :data:`CREASE_GRID_DEG` × :data:`TOLERANCE_GRID_M`:
     one ``{"crease_deg", "tolerance_m", "n_features", "n_truth", "matched",
-    "precision", "recall", "f1"}`` per point of the grid."""
-    import sim
-
+    "precision", "recall", "f1"}`` per point of the grid.  ``finest`` holds each run's
+    scan truth at ``CREASE_GRID_DEG[0]``."""
     out = []
     for crease in CREASE_GRID_DEG:
-        truths = [sim.scan_truth(r.scan, scene, crease_deg=crease) for r in runs]
+        truths = [coarser_truth(t, crease) for t in finest]
         for tol in TOLERANCE_GRID_M:
             m, _ = _truth_prf(runs, truths, tol, side)
             out.append({"crease_deg": crease, **{k: m[k] for k in ("tolerance_m", "n_features", "n_truth", "matched",
@@ -257,7 +266,8 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
         visible = sim.scene_truth_visibility(scene, ladar=cfg.ladar_config())
     timings["simulate_s"] = time.perf_counter() - t0
 
-    crease = resolvable_crease_deg(scans)
+    crease = resolvable_crease_deg(scans)  # >= CREASE_GRID_DEG[0]: every truth is a coarser one
+    finest = [sim.scan_truth(scan, scene, crease_deg=CREASE_GRID_DEG[0]) for scan in scans]
     runs = []
     timings["detect_s"] = 0.0
     for i, (pose, scan) in enumerate(zip(scene.poses, scans)):
@@ -265,7 +275,7 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
         result = ge.detect_scan(scan, detector=cfg.detector.name, **detector_kwargs(cfg.detector, cfg.seed, i))
         timings["detect_s"] += time.perf_counter() - t0
         scored = scan_features(scan, result, cfg.features.side, cfg.features.gaps, scan_id=i)
-        runs.append(PoseRun(tuple(pose), scan, result, scored, sim.scan_truth(scan, scene, crease_deg=crease)))
+        runs.append(PoseRun(tuple(pose), scan, result, scored, coarser_truth(finest[i], crease)))
 
     t0 = time.perf_counter()
     window = score_window([r.scored for r in runs], cfg.radii, [cfg.seed, CHANCE_STREAM], cfg.chance_draws)
@@ -279,7 +289,7 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
         run.scored.truth_labels = lab
     truth = {"crease_deg": crease, "crease_rule": "arctan(3 sqrt(6) sigma / (r gamma)) at the median range and "
              "sigma of the valid samples (experiments.repeatability.resolvable_crease_deg)", **truth,
-             **_scene_truth(scene, runs, visible, cfg.truth_tolerance), "curve": truth_curve(runs, scene,
+             **_scene_truth(scene, runs, visible, cfg.truth_tolerance), "curve": truth_curve(runs, finest,
                                                                                               cfg.features.side)}
     timings["truth_s"] = time.perf_counter() - t0
     assoc = window.associations[cfg.radius]

@@ -215,3 +215,23 @@ def test_real_groups_bad_input():
     g = real_groups(A((0, 0)), A((0, 0)), np.array([True]))
     with pytest.raises(ValueError, match="select"):
         g.summary(np.array([1]))
+
+
+def test_coarser_truth_equals_recomputing_at_that_crease():
+    """The truth curve takes each crease angle's truth from the finest one; it must be
+    scan_truth at that angle, record for record."""
+    import scenes
+    import sim
+    from experiments.config import ExperimentConfig
+    from experiments.repeatability import CREASE_GRID_DEG, coarser_truth, simulate_scans
+
+    cfg = ExperimentConfig()
+    scene = scenes.load("built_up")
+    for scan in simulate_scans(scene, cfg.ladar_config(), 2):
+        finest = sim.scan_truth(scan, scene, crease_deg=CREASE_GRID_DEG[0])
+        for crease in CREASE_GRID_DEG + (43.0, 61.0, 89.0):
+            want = sim.scan_truth(scan, scene, crease_deg=crease)
+            got = coarser_truth(finest, crease)
+            for name in want.__dataclass_fields__:
+                np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+        assert (finest.kind == "crease").any()
