@@ -370,6 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="gradedge", description="On-line gradient-based surface discontinuity "
                                  "detection (Adams) and its simulated evaluation harness.")
     ap.add_argument("--version", action="version", version=_version())
+    ap.add_argument("-v", "--verbose", action="store_true", help="print the traceback of an internal error")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -483,8 +484,9 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except (ValueError, OSError) as exc:
-        # Our error types (ConfigError, SceneError, PoseError, ResultsError, ...) are
-        # ValueErrors with a message naming the file, table, key or parameter.
+        # Our error types (gradedge.GradedgeError: ConfigError, SceneError, PoseError,
+        # ResultsError, LogError, ...) are ValueErrors with a message naming the file,
+        # table, key or parameter; so are the argument checks raised here as ValueError.
         print(f"gradedge: error: {exc}", file=sys.stderr)
         return 2
     except ImportError as exc:
@@ -494,6 +496,16 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("gradedge: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # noqa: BLE001 - the one place a bug is reported, not hidden
+        # Anything else is a bug of ours, not a user error: one line by default, the
+        # traceback under -v.
+        if getattr(args, "verbose", False):
+            import traceback
+
+            traceback.print_exc()
+        print(f"gradedge: internal error (a bug, please report it): {type(exc).__name__}: {exc}"
+              + ("" if getattr(args, "verbose", False) else "; run with -v for the traceback"), file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

@@ -36,11 +36,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gradedge.errors import GradedgeError
+
 __all__ = ["ConfigError", "ExperimentConfig", "DetectorConfig", "FeatureConfig", "load_config", "read_toml",
            "dump_toml", "apply_sets", "parse_set", "detector_with_sets"]
 
 
-class ConfigError(ValueError):
+class ConfigError(GradedgeError):
     """A configuration that cannot be used; the message names file, table and key."""
 
     def __init__(self, message: str, file: str | None = None, table: str | None = None, key: str | None = None):

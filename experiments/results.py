@@ -22,6 +22,7 @@ import time
 import warnings
 from pathlib import Path
 
+from gradedge.errors import GradedgeError
 from experiments.config import dump_toml
 
 __all__ = ["RunDir", "make_run_dir", "ResultsWarning", "write_json", "write_run_json", "provenance", "write_repeatability", "ResultsError"]
@@ -30,7 +31,7 @@ __all__ = ["RunDir", "make_run_dir", "ResultsWarning", "write_json", "write_run_
 DEPENDENCIES = ("numpy", "scipy", "pybullet", "trimesh", "matplotlib", "tqdm", "rosbags")
 
 
-class ResultsError(ValueError):
+class ResultsError(GradedgeError):
     """The output folder cannot be created or written."""
 
 

@@ -9,6 +9,7 @@ no printing.  :data:`KERNEL` is ``"c"`` when the optional compiled kernel
 from gradedge.api import DETECTORS, detect, detect_scan, make_detector
 from gradedge.controls import NullDetector, RandomDetector
 from gradedge.detector import KERNEL, KERNELS, GradientEdgeDetector
+from gradedge.errors import GradedgeError
 from gradedge.events import EVENT_KINDS, DetectionResult, Event
 from gradedge.noise import NoiseEstimate, estimate_range_sigma
 from gradedge.planar import PlanarEdgeDetector
@@ -19,6 +20,6 @@ __all__ = [
     "Scan", "Event", "DetectionResult", "EVENT_KINDS",
     "GradientEdgeDetector", "UnscentedGradientDetector", "PlanarEdgeDetector", "NullDetector", "RandomDetector",
     "DETECTORS", "make_detector", "detect", "detect_scan", "KERNEL", "KERNELS",
-    "NoiseEstimate", "estimate_range_sigma",
+    "NoiseEstimate", "estimate_range_sigma", "GradedgeError",
 ]
 __version__ = "0.1.0"

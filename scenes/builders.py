@@ -50,6 +50,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from gradedge.errors import GradedgeError
 from scenes import geometry as g
 
 __all__ = ["Param", "Kind", "KINDS", "Built", "BuildContext", "BuildError"]
@@ -57,7 +58,7 @@ __all__ = ["Param", "Kind", "KINDS", "Built", "BuildContext", "BuildError"]
 REQUIRED = object()
 
 
-class BuildError(ValueError):
+class BuildError(GradedgeError):
     """A parameter combination a builder cannot honour; ``key`` names the parameter."""
 
     def __init__(self, key: str, message: str):

@@ -7,10 +7,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 
+from gradedge.errors import GradedgeError
+
 __all__ = ["SceneError", "SceneObject", "SceneTruth", "Scene"]
 
 
-class SceneError(ValueError):
+class SceneError(GradedgeError):
     """A scene file (or dict) that cannot be loaded.
 
     The message names the file, the table and the key; the same are available as

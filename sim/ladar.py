@@ -50,6 +50,7 @@ import numpy as np
 
 from gradedge import Scan
 from sim.noise import IdealNoise, NoiseModel, make_noise
+from gradedge.errors import GradedgeError
 from sim.world import World
 
 __all__ = ["LadarConfig", "Ladar", "PoseError", "SPEED_OF_LIGHT"]
@@ -62,7 +63,7 @@ _DEG_KEYS = ("angle_increment", "fov", "angle_min", "elevation", "beam_divergenc
 _MISS = np.array([math.inf, 0.0, math.inf, np.nan, np.nan, np.nan, np.nan])[:, None]
 
 
-class PoseError(ValueError):
+class PoseError(GradedgeError):
     """The sensor is inside an object: no sensible scan can be taken there."""
 
 

@@ -256,3 +256,24 @@ def test_cli_list(capsys):
     assert cli.main(["list", "scenes"]) == 0
     out = capsys.readouterr().out
     assert "paper_outdoor" in out and "5 poses" in out
+
+
+def test_cli_reports_a_bug_in_one_line_and_the_traceback_under_v(monkeypatch, capsys):
+    import gradedge
+
+    def broken(args):
+        raise ZeroDivisionError("boom")
+
+    monkeypatch.setattr(cli, "cmd_list", broken)
+    assert cli.main(["list", "scenes"]) == 3
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "internal error" in err and "ZeroDivisionError: boom" in err and "-v" in err
+    assert cli.main(["-v", "list", "scenes"]) == 3
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "ZeroDivisionError: boom" in err
+    # the user errors share one base class
+    from experiments.config import ConfigError
+    from experiments.results import ResultsError
+    from gradedge.io import LogError
+
+    assert all(issubclass(e, gradedge.GradedgeError) for e in (ConfigError, ResultsError, LogError))

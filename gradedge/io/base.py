@@ -7,6 +7,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from gradedge.errors import GradedgeError
 from gradedge.scan import Scan
 
 __all__ = ["LogError", "ReadStats", "ScanLog", "MAX_SKIPPED_KEPT"]
@@ -15,7 +16,7 @@ __all__ = ["LogError", "ReadStats", "ScanLog", "MAX_SKIPPED_KEPT"]
 MAX_SKIPPED_KEPT = 100
 
 
-class LogError(ValueError):
+class LogError(GradedgeError):
     """A log or bag that cannot be read as asked.
 
     Attributes

@@ -1,0 +1,15 @@
+"""The one base class of the errors a user can cause and fix.
+
+:class:`GradedgeError` is a ``ValueError``, so code that catches ``ValueError`` still
+catches it.  Every error the package raises for bad input — a config key, a scene
+file, a pose inside an object, a log line, an unwritable results folder — derives
+from it and carries a message that names the thing and what was expected.  The CLI
+prints such an error as one line and exits 2; any other exception is a bug, printed
+as one line too (with the traceback under ``gradedge -v``).
+"""
+
+__all__ = ["GradedgeError"]
+
+
+class GradedgeError(ValueError):
+    """An input the user can fix; the message names it and what was expected."""
