@@ -1,0 +1,106 @@
+"""docs/results.md stays true: a fresh run's metrics.json keys and features.csv columns
+are the documented ones."""
+
+from __future__ import annotations
+
+import csv
+import re
+from pathlib import Path
+
+import pytest
+
+from experiments.config import ExperimentConfig
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "results.md"
+
+
+def _section(title: str) -> str:
+    text = DOC.read_text(encoding="utf-8")
+    start = text.index(f"## {title}")
+    end = text.find("\n## ", start + 1)
+    return text[start:end if end > 0 else None]
+
+
+def _table(title: str) -> list[tuple[list[str], list[str]]]:
+    """(keys of the first column, the other cells) of each row of a section's table."""
+    rows = []
+    for line in _section(title).splitlines():
+        if not line.startswith("| `"):
+            continue
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        rows.append((re.findall(r"`([^`]+)`", cells[0]), cells[1:]))
+    return rows
+
+
+def _documented(title: str, run: str) -> set[str]:
+    return {k for keys, cells in _table(title) for k in keys if cells[0] in (run, "both")}
+
+
+@pytest.fixture(scope="module")
+def sim_metrics(tmp_path_factory):
+    from experiments.repeatability import run_repeatability
+    from experiments.results import write_repeatability
+
+    out = tmp_path_factory.mktemp("run")
+    result = run_repeatability(ExperimentConfig(scene="small", chance_draws=3))
+    write_repeatability(result, out, figures=False)
+    return result.metrics(), out
+
+
+def test_top_level_keys_of_a_simulated_run(sim_metrics):
+    metrics, _ = sim_metrics
+    assert set(metrics) == _documented("`metrics.json`, top level", "simulated")
+
+
+def test_top_level_keys_of_a_log_run(tmp_path):
+    import gradedge.io as gio
+    from experiments.real import run_log_repeatability
+    from tests.test_real import make_scans
+
+    log = tmp_path / "room.log"
+    gio.write_carmen(log, make_scans(), no_return_code=81.91)
+    metrics = run_log_repeatability(log, ExperimentConfig(chance_draws=3)).metrics()
+    assert set(metrics) == _documented("`metrics.json`, top level", "log")
+    row = set(metrics["by_radius"][0])
+    assert row == _row_keys() | {"spread"}
+
+
+def _row_keys(plain_only=False) -> set[str]:
+    text = _section("`by_radius` rows")
+    keys = set()
+    for pattern in re.findall(r"`([^`]+)`", text):
+        if pattern == "radius_m":
+            keys.add(pattern)
+        elif "*" in pattern:
+            if plain_only and ("gain" in pattern or pattern.startswith("null")):
+                continue
+            keys |= {pattern.replace("*", w) for w in ("all", "at_least_two")}
+    return keys
+
+
+def test_by_radius_and_variant_rows(sim_metrics):
+    metrics, _ = sim_metrics
+    assert [set(r) for r in metrics["by_radius"]] == [_row_keys()] * len(metrics["by_radius"])
+    for v in metrics["variants"].values():
+        assert set(v["by_radius"][0]) == _row_keys(plain_only=True)
+
+
+def test_truth_keys(sim_metrics):
+    metrics, _ = sim_metrics
+    truth = metrics["truth"]
+    documented = {k for keys, _ in _table("`truth` (simulated runs)") for k in keys}
+    assert set(truth) == documented
+    point_keys = set(re.findall(r"`([^`]+)`", _section("`truth` (simulated runs)").split("`points`")[1]
+                                .split("\n")[0]))
+    assert all(set(p) == point_keys for p in truth["points"])
+    curve_line = [line for line in _section("`truth` (simulated runs)").splitlines() if line.startswith("| `curve`")]
+    curve_keys = set(re.findall(r"`([^`]+)`", curve_line[0].split("|")[2]))
+    assert all(set(c) == curve_keys for c in truth["curve"])
+
+
+def test_features_csv_columns(sim_metrics):
+    _, out = sim_metrics
+    with open(out / "features.csv", newline="", encoding="utf-8") as fh:
+        header = next(csv.reader(fh))
+    documented = [k for keys, _ in _table("`features.csv`") for k in keys]
+    assert header == documented
