@@ -136,6 +136,11 @@ class FeatureConfig:
             raise ConfigError(f"expected true or false, got {self.gaps!r}", table="features", key="gaps")
 
 
+#: Most chance draws a config may ask for: 1e5 draws of the default run already take
+#: minutes; 1e8 would take days.
+MAX_CHANCE_DRAWS = 100_000
+
+
 @dataclass(frozen=True)
 class ExperimentConfig:
     """Everything that determines a repeatability run; saved resolved with its results."""
@@ -162,6 +167,9 @@ class ExperimentConfig:
         object.__setattr__(self, "radii", tuple(radii))
         object.__setattr__(self, "chance_draws", _number(self.chance_draws, "experiment", "chance_draws", lo=2,
                                                          integer=True))
+        if self.chance_draws > MAX_CHANCE_DRAWS:
+            raise ConfigError(f"expected at most {MAX_CHANCE_DRAWS} draws (each is an association of every "
+                              f"window), got {self.chance_draws}", table="experiment", key="chance_draws")
         object.__setattr__(self, "truth_tolerance", _number(self.truth_tolerance, "experiment", "truth_tolerance",
                                                             lo=0.0, lo_open=True))
         if not isinstance(self.ladar, dict):

@@ -78,6 +78,17 @@ def _num(name, v, lo=None, lo_open=False, hi=None, hi_open=False):
     return v
 
 
+#: Limits checked when a config is made, so that an absurd setting fails at once with
+#: the key named rather than after minutes, in a MemoryError or in a segfault of
+#: Bullet's ray batch (100,001 sub-rays did that).
+MAX_SUB_RAYS = 101
+MAX_RAYS_PER_SWEEP = 1_000_000
+#: Longest ray (m): Bullet returns hit fractions in single precision (about 1e-7 of the
+#: ray), so past 10 km a hit is placed no better than a millimetre, and at 1e300 m
+#: the scene vanishes.
+MAX_RANGE = 10_000.0
+
+
 @dataclass(frozen=True)
 class LadarConfig:
     """Typed, validated ladar configuration.  Angles in radians, lengths in metres.
@@ -131,6 +142,8 @@ class LadarConfig:
 
     def __post_init__(self):
         s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen: resolve in place
+        if isinstance(self.sub_rays, int) and not isinstance(self.sub_rays, bool) and self.sub_rays > MAX_SUB_RAYS:
+            raise ValueError(f"sub_rays must be at most {MAX_SUB_RAYS} (rays per beam), got {self.sub_rays!r}")
         s("angle_increment", _num("angle_increment", self.angle_increment, lo=0.0, lo_open=True, hi=math.pi))
         s("fov", _num("fov", self.fov, lo=0.0, lo_open=True, hi=2.0 * math.pi + 1e-12))
         if self.fov < self.angle_increment and self.fov < 2.0 * math.pi - 1e-12:
@@ -146,6 +159,9 @@ class LadarConfig:
                                  f"got {self.sensor_height!r}") from None
         s("range_min", _num("range_min", self.range_min, lo=0.0))
         s("range_max", _num("range_max", self.range_max, lo=self.range_min, lo_open=True))
+        if self.range_max > MAX_RANGE:
+            raise ValueError(f"range_max must be at most {MAX_RANGE:g} m: Bullet's ray fractions are single "
+                             f"precision, so longer rays lose the scene (got {self.range_max!r})")
         try:
             s("noise", make_noise(self.noise))
         except (TypeError, ValueError) as exc:
@@ -160,6 +176,11 @@ class LadarConfig:
         if self.sub_rays > 1 and self.beam_divergence == 0.0:
             raise ValueError("sub_rays > 1 needs beam_divergence > 0")
         s("modulation_wavelength", _num("modulation_wavelength", self.modulation_wavelength, lo=0.0, lo_open=True))
+        rays = self.n_samples * self.sub_rays
+        if rays > MAX_RAYS_PER_SWEEP:
+            raise ValueError(f"a sweep of {self.n_samples} samples x {self.sub_rays} sub-rays = {rays} rays exceeds "
+                             f"the limit of {MAX_RAYS_PER_SWEEP} rays per sweep: raise angle_increment or lower "
+                             f"sub_rays")
 
     # ----------------------------------------------------------------- derived
     @property

@@ -544,3 +544,20 @@ def test_pybullet_banner_is_not_printed():
                          timeout=60)
     assert out.returncode == 0 and out.stdout == "ready\n"
     assert "pybullet build time" not in out.stderr + out.stdout
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(sub_rays=100001), "sub_rays must be at most 101"),
+    (dict(angle_increment=1e-6), "rays per sweep"),
+    (dict(range_max=1e300), "range_max must be at most 10000 m"),
+])
+def test_absurd_ladar_settings_fail_at_once_naming_the_key(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        sim.LadarConfig(**kwargs)
+
+
+def test_absurd_chance_draws_fail_naming_the_key():
+    from experiments.config import ConfigError, ExperimentConfig
+
+    with pytest.raises(ConfigError, match=r"\[experiment\]: chance_draws: expected at most 100000"):
+        ExperimentConfig(chance_draws=10**8)
