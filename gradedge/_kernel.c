@@ -866,8 +866,22 @@ static inline int as_double(PyObject *o, double *out)
         return 0;
     }
     PyObject *f = PyNumber_Float(o);
-    if (f == NULL)
-        return -1;
+    if (f == NULL) {
+        /* An integer beyond the float range is an out-of-range sample (invalid, as the
+           Python path reads it): ±inf by its sign, never an exception. */
+        if (!PyErr_ExceptionMatches(PyExc_OverflowError))
+            return -1;
+        PyErr_Clear();
+        PyObject *zero = PyLong_FromLong(0);
+        if (zero == NULL)
+            return -1;
+        int positive = PyObject_RichCompareBool(o, zero, Py_GT);
+        Py_DECREF(zero);
+        if (positive < 0)
+            return -1;
+        *out = positive ? INFINITY : -INFINITY;
+        return 0;
+    }
     *out = PyFloat_AS_DOUBLE(f);
     Py_DECREF(f);
     return 0;

@@ -102,6 +102,15 @@ def validate_config(angle_increment, gate, range_min, range_max) -> tuple[float,
     return gamma, values["gate"], values["range_min"], values["range_max"]
 
 
+def _as_float(x) -> float:
+    """``float(x)``; an integer beyond the float range (``10**400``) is ±inf by its sign
+    — an out-of-range, invalid sample — rather than an ``OverflowError``."""
+    try:
+        return float(x)
+    except OverflowError:
+        return math.inf if x > 0 else -math.inf
+
+
 def _vector(name, value):
     arr = np.asarray(value, dtype=np.float64)
     if arr.ndim != 1:
@@ -193,7 +202,7 @@ class StreamDetector:
 
     def _step(self, z, var):
         try:
-            z, var = float(z), float(var)
+            z, var = _as_float(z), _as_float(var)
         except (TypeError, ValueError):
             raise ValueError(f"range and variance must be numbers, got {z!r} and {var!r}") from None
         k = self._k

@@ -136,3 +136,15 @@ def test_a_huge_variance_never_leaks_nan_into_the_gate():
         gated = res.phase > 0
         for arr in (res.D, res.lower, res.upper, res.d_minus, res.d_plus):
             assert not np.any(np.isnan(arr[gated]))
+
+
+@pytest.mark.parametrize("kernel", ["python", "auto"])
+def test_integers_beyond_the_float_range_are_invalid_samples_not_errors(kernel):
+    det = ge.GradientEdgeDetector(0.01, kernel=kernel)
+    assert det.update(5.0, 1e-4) is None
+    gap = det.update(10**400, 1e-4)
+    assert gap.kind == "gap" and gap.range == math.inf
+    assert det.update(-10**400, 1e-4) is None and det.update(5.0, 10**400) is None
+    assert det.update(5.0, 1e-4).kind == "resume"
+    with pytest.raises(ValueError, match="must be numbers"):
+        det.update("far", 1e-4)

@@ -313,14 +313,16 @@ def test_inputs_are_taken_like_the_python_path(cls, kw):
     for z, var in [(np.float32(10.0), 1e-4), (10, np.float64(1e-4)), ("10.01", "1e-4"), (True, 1e-4),
                    (np.int64(10), 1)]:
         assert (py.update(z, var) is None) == (c.update(z, var) is None)
-    for z, var in [("ten", 1e-4), (None, 1e-4), (10.0, [1e-4]), (10**400, 1e-4)]:
+    for z, var in [("ten", 1e-4), (None, 1e-4), (10.0, [1e-4])]:
         errors = []
         for det in (py, c):
-            with pytest.raises((ValueError, OverflowError)) as info:
+            with pytest.raises(ValueError) as info:
                 det.update(z, var)
             errors.append((type(info.value), str(info.value)))
         assert errors[0] == errors[1]
-    assert py.samples_seen == c.samples_seen == 5
+    # an integer beyond the float range is an invalid sample (+inf) on both paths
+    assert repr(py.update(10**400, 1e-4)) == repr(c.update(10**400, 1e-4))
+    assert py.samples_seen == c.samples_seen == 6
     # strided and non-float64 arrays are taken as float64 copies
     z, v = noisy_wall(4000, 0.01, 4)
     assert_same_events(py.feed(z[::2], v[::2].astype(np.float32)), c.feed(z[::2], v[::2].astype(np.float32)))
