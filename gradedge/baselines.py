@@ -194,8 +194,9 @@ class BreakpointDetector(StreamDetector):
         Threshold on D (dimensionless), default 1.
     range_min, range_max : float
         Sensor limits (m).
-    incidence_limit : float
-        λ (rad), in (γ, π/2]; default 10° (Borges & Aldon).
+    incidence_limit : float or None
+        λ (rad), in (γ, π/2].  Default (None) 10° (Borges & Aldon), or, for a bearing
+        step of 10° or more where 10° is no limit, midway between γ and 90°.
     sigma_factor : float
         The 3 of 3σ_r, ≥ 0.
 
@@ -207,9 +208,12 @@ class BreakpointDetector(StreamDetector):
     name = "breakpoint"
 
     def __init__(self, angle_increment, gate=1.0, range_min=0.0, range_max=math.inf,
-                 incidence_limit=math.radians(10.0), sigma_factor=3.0):
+                 incidence_limit=None, sigma_factor=3.0):
         super().__init__(angle_increment, gate, range_min, range_max)
         gamma = self.angle_increment
+        if incidence_limit is None:
+            # a default the caller never set must not fail on a coarse scanner
+            incidence_limit = math.radians(10.0) if gamma < math.radians(10.0) else (gamma + math.pi / 2) / 2
         self.incidence_limit = _number("incidence_limit", incidence_limit, low=gamma, high=math.pi / 2,
                                        high_open=False)
         self.sigma_factor = _number("sigma_factor", sigma_factor, low=0.0, low_open=False)

@@ -445,3 +445,16 @@ def test_bad_arrays_raise_value_error(name):
     assert det.samples_seen == 0
     empty = det.run(np.array([]), np.array([]))
     assert empty.indices.size == 0 and empty.events == [] and empty.D.shape == (0,)
+
+
+def test_breakpoint_default_incidence_limit_fits_a_coarse_scanner():
+    """A default the caller never set must not make a valid increment fail (issue 14)."""
+    import math
+
+    r = np.full(50, 5.0)
+    res = ge.detect(r, np.full(50, 1e-4), 0.5, detector="breakpoint")
+    assert res.indices.size == 0
+    assert ge.make_detector("breakpoint", 0.5).incidence_limit == pytest.approx((0.5 + math.pi / 2) / 2)
+    assert ge.make_detector("breakpoint", 0.004).incidence_limit == math.radians(10.0)
+    with pytest.raises(ValueError, match="incidence_limit"):
+        ge.make_detector("breakpoint", 0.5, incidence_limit=math.radians(10.0))
