@@ -887,6 +887,17 @@ static inline int as_double(PyObject *o, double *out)
     return 0;
 }
 
+/* Build the event of a step and append it to ``events``; -1 with an exception set. */
+static int append_event(Kernel *self, int kind, Ev *ev, PyObject *events)
+{
+    PyObject *e = make_event(self, kind, ev);
+    if (e == NULL)
+        return -1;
+    int rc = PyList_Append(events, e);
+    Py_DECREF(e);
+    return rc;
+}
+
 static PyObject *Kernel_update(Kernel *self, PyObject *const *stack, Py_ssize_t nargs, PyObject *kwnames)
 {
     PyObject *args[2] = {NULL, NULL};
@@ -983,14 +994,9 @@ static PyObject *Kernel_feed(Kernel *self, PyObject *args)
             Py_CLEAR(events);
             goto done;
         }
-        if (kind != EV_NONE) {
-            PyObject *e = make_event(self, kind, &ev);
-            if (e == NULL || PyList_Append(events, e) < 0) {
-                Py_XDECREF(e);
-                Py_CLEAR(events);
-                goto done;
-            }
-            Py_DECREF(e);
+        if (kind != EV_NONE && append_event(self, kind, &ev, events) < 0) {
+            Py_CLEAR(events);
+            goto done;
         }
     }
 done:
@@ -1043,14 +1049,9 @@ static PyObject *Kernel_run(Kernel *self, PyObject *args)
         }
         for (int j = 0; j < 7; j++) out[j][i] = row.v[j];
         phase[i] = (signed char)row.phase;
-        if (kind != EV_NONE) {
-            PyObject *e = make_event(self, kind, &ev);
-            if (e == NULL || PyList_Append(events, e) < 0) {
-                Py_XDECREF(e);
-                Py_CLEAR(events);
-                goto done;
-            }
-            Py_DECREF(e);
+        if (kind != EV_NONE && append_event(self, kind, &ev, events) < 0) {
+            Py_CLEAR(events);
+            goto done;
         }
     }
 done:
