@@ -8,6 +8,9 @@ test-only copy in ``tests/association_reference.py``.  Cases:
   beams of a scan lie on walls, so clusters are chains);
 * n poses (12, 16, 20, 50) each seeing ~40 of the same 40 world points with 0.05 m
   noise, plus 10 random clutter points, at 0.1, 0.2, 0.5 and 1.0 m;
+* one chance baseline (200 draws, 5 scans of 700 wall samples, 9–21 features each):
+  the old loop, one ``rng.choice`` per pose and one ``repeat_counts`` call per draw,
+  against :func:`experiments.chance.chance_baseline`'s batched draws;
 * fr079-like chance draws (the chance baseline's inner loop on the real log): five
   scans ~1 m of travel apart, 30–60 random valid samples of each as world points, the
   4 default radii; ``repeat_counts`` old (reference ×4), Python new and compiled
@@ -144,6 +147,26 @@ def fr079_rows(radii):
         row(f"{name}: C repeat_counts", old, on("c"))
 
 
+def chance_rows(radii, draws=200):
+    """One chance baseline: the old per-draw loop against the batched draws."""
+    from experiments.chance import chance_baseline
+
+    rng = np.random.default_rng(7)
+    cand = wall_case(rng, n=700)
+    ks = [13, 15, 9, 16, 21]
+
+    def loop():
+        g = np.random.default_rng(0)
+        for _ in range(draws):
+            repeat_counts([c[g.choice(len(c), k, replace=False)] for c, k in zip(cand, ks)], radii)
+
+    def batched():
+        chance_baseline(cand, ks, radii, rng=np.random.default_rng(0), draws=draws)
+
+    row(f"chance baseline, {draws} draws of 5×(9–21 of 700): per-draw loop vs batched", per_call(loop),
+        per_call(batched))
+
+
 def main():
     radii = DEFAULT_RADII
     print(f"repeat_counts runs on: {association.KERNEL} (rows below force each path where named)")
@@ -170,6 +193,7 @@ def main():
             old, per_call(lambda: associate_radii(pts, radii), budget=0.5, min_calls=1))
         row(f"{n_poses} poses, 4 radii: repeat_counts",
             old, per_call(lambda: repeat_counts(pts, radii), budget=0.5, min_calls=1))
+    chance_rows(radii)
     fr079_rows(radii)
     pts = scene_case(np.random.default_rng(50), 50)
     for r in radii:

@@ -411,31 +411,13 @@ static int append_group(PyObject *list, const int *m, int k, double d)
     return rc;
 }
 
-static PyObject *run(PyObject *args, int want_groups)
+/* The whole computation for one point set: xin holds the n_total = sum(counts)
+ * points of dim coordinates, pose by pose; radii (n_r of them) are > 0.  Returns the
+ * counts (or, want_groups, the order and groups), Py_None past the search budget or
+ * the size limit, NULL with an exception set. */
+static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const Py_ssize_t *counts, int n_poses,
+                          const double *radii_in, Py_ssize_t n_r, long long limit, int want_groups)
 {
-    PyObject *xy_o, *counts_o, *radii_o;
-    int dim;
-    long long limit;
-    if (!PyArg_ParseTuple(args, want_groups ? "OiOOL:groups" : "OiOOL:repeat_counts", &xy_o, &dim, &counts_o,
-                          &radii_o, &limit))
-        return NULL;
-    if (dim < 1 || dim > 3) {
-        PyErr_SetString(PyExc_ValueError, "dim must be 1, 2 or 3");
-        return NULL;
-    }
-    PyObject *counts_f = PySequence_Fast(counts_o, "counts must be a sequence of int");
-    if (!counts_f) return NULL;
-    PyObject *radii_f = PySequence_Fast(radii_o, "radii must be a sequence of float");
-    if (!radii_f) {
-        Py_DECREF(counts_f);
-        return NULL;
-    }
-    Py_buffer xb;
-    if (PyObject_GetBuffer(xy_o, &xb, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) {
-        Py_DECREF(counts_f);
-        Py_DECREF(radii_f);
-        return NULL;
-    }
     PyObject *result = NULL;
     Rec *pts = NULL;
     double *X = NULL, *radii = NULL, *top_diam = NULL;
@@ -449,49 +431,19 @@ static PyObject *run(PyObject *args, int want_groups)
     int *gmem = NULL;
     double *gdiam = NULL;
 
-    int n_poses = (int)PySequence_Fast_GET_SIZE(counts_f);
-    Py_ssize_t n_r = PySequence_Fast_GET_SIZE(radii_f);
-    const char *f = xb.format ? xb.format : "B";
-    if (f[0] == '<' || f[0] == '=' || f[0] == '@') f++;
-    if (xb.itemsize != 8 || f[0] != 'd' || f[1] != '\0') {
-        PyErr_SetString(PyExc_ValueError, "xy must be a contiguous float64 buffer");
-        goto done;
-    }
-    Py_ssize_t n = 0;
-    P = PyMem_Malloc(sizeof(int) * (size_t)(xb.len / 8 / dim + 1));
-    Py_ssize_t n_total = xb.len / 8 / dim;
-    if (!P) {
-        PyErr_NoMemory();
-        goto done;
-    }
-    for (int p = 0; p < n_poses; p++) {
-        Py_ssize_t c = PyLong_AsSsize_t(PySequence_Fast_GET_ITEM(counts_f, p));
-        if (c < 0 && PyErr_Occurred()) goto done;
-        if (c < 0 || n + c > n_total) {
-            PyErr_SetString(PyExc_ValueError, "counts do not match xy");
-            goto done;
-        }
-        for (Py_ssize_t t = 0; t < c; t++) P[n + t] = p;
-        n += c;
-    }
-    if (n != n_total || n_total * dim * 8 != xb.len) {
-        PyErr_SetString(PyExc_ValueError, "counts do not match xy");
-        goto done;
-    }
+    Py_ssize_t n = n_total;
+    P = PyMem_Malloc(sizeof(int) * (size_t)(n_total + 1));
     radii = PyMem_Malloc(sizeof(double) * (size_t)(n_r + 1));
     cnt = PyMem_Calloc((size_t)(n_r * (n_poses + 1) + 1), sizeof(long long));
-    if (!radii || !cnt) {
+    if (!P || !radii || !cnt) {
         PyErr_NoMemory();
         goto done;
     }
+    for (int p = 0, i = 0; p < n_poses; p++)
+        for (Py_ssize_t t = 0; t < counts[p]; t++) P[i++] = p;
     double r_max = 0.0;
     for (Py_ssize_t j = 0; j < n_r; j++) {
-        radii[j] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(radii_f, j));
-        if (radii[j] == -1.0 && PyErr_Occurred()) goto done;
-        if (!(radii[j] > 0.0)) {
-            PyErr_SetString(PyExc_ValueError, "radii must be > 0");
-            goto done;
-        }
+        radii[j] = radii_in[j];
         if (radii[j] > r_max) r_max = radii[j];
     }
     if (n > MAX_POINTS) {
@@ -500,7 +452,6 @@ static PyObject *run(PyObject *args, int want_groups)
     }
 
     /* Canonical order. */
-    const double *xin = xb.buf;
     pts = PyMem_Malloc(sizeof(Rec) * (size_t)(n + 1));
     X = PyMem_Malloc(sizeof(double) * (size_t)(n * dim + 1));
     int *P2 = PyMem_Malloc(sizeof(int) * (size_t)(n + 1));
@@ -773,9 +724,6 @@ static PyObject *run(PyObject *args, int want_groups)
     }
 
 done:
-    PyBuffer_Release(&xb);
-    Py_DECREF(counts_f);
-    Py_DECREF(radii_f);
     PyMem_Free(pts);
     PyMem_Free(X);
     PyMem_Free(P);
@@ -798,9 +746,125 @@ done:
     return result;
 }
 
+/* The arguments shared by the entry points: (xy, dim, counts, radii, max_nodes[, draws]).
+ * Fills the C arrays (freed by the caller with PyMem_Free, the buffer released with
+ * PyBuffer_Release) and checks that xy holds draws point sets of sum(counts) points. */
+typedef struct {
+    Py_buffer xb;
+    int dim, n_poses;
+    Py_ssize_t n, n_r, draws;
+    Py_ssize_t *counts;
+    double *radii;
+    long long limit;
+} Args;
+
+static void free_args(Args *a)
+{
+    if (a->xb.obj) PyBuffer_Release(&a->xb);
+    PyMem_Free(a->counts);
+    PyMem_Free(a->radii);
+}
+
+static int parse_args(PyObject *args, const char *fmt, int batched, Args *a)
+{
+    PyObject *xy_o, *counts_o, *radii_o, *counts_f = NULL, *radii_f = NULL;
+    memset(a, 0, sizeof *a);
+    a->draws = 1;
+    int ok = batched ? PyArg_ParseTuple(args, fmt, &xy_o, &a->dim, &counts_o, &radii_o, &a->limit, &a->draws)
+                     : PyArg_ParseTuple(args, fmt, &xy_o, &a->dim, &counts_o, &radii_o, &a->limit);
+    if (!ok) return -1;
+    if (a->dim < 1 || a->dim > 3) {
+        PyErr_SetString(PyExc_ValueError, "dim must be 1, 2 or 3");
+        return -1;
+    }
+    if (a->draws < 0) {
+        PyErr_SetString(PyExc_ValueError, "draws must be >= 0");
+        return -1;
+    }
+    if (PyObject_GetBuffer(xy_o, &a->xb, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) {
+        a->xb.obj = NULL;
+        return -1;
+    }
+    const char *f = a->xb.format ? a->xb.format : "B";
+    if (f[0] == '<' || f[0] == '=' || f[0] == '@') f++;
+    if (a->xb.itemsize != 8 || f[0] != 'd' || f[1] != '\0') {
+        PyErr_SetString(PyExc_ValueError, "xy must be a contiguous float64 buffer");
+        goto fail;
+    }
+    counts_f = PySequence_Fast(counts_o, "counts must be a sequence of int");
+    if (!counts_f) goto fail;
+    radii_f = PySequence_Fast(radii_o, "radii must be a sequence of float");
+    if (!radii_f) goto fail;
+    a->n_poses = (int)PySequence_Fast_GET_SIZE(counts_f);
+    a->n_r = PySequence_Fast_GET_SIZE(radii_f);
+    a->counts = PyMem_Malloc(sizeof(Py_ssize_t) * (size_t)(a->n_poses + 1));
+    a->radii = PyMem_Malloc(sizeof(double) * (size_t)(a->n_r + 1));
+    if (!a->counts || !a->radii) {
+        PyErr_NoMemory();
+        goto fail;
+    }
+    Py_ssize_t per_draw = a->xb.len / 8 / a->dim / (a->draws ? a->draws : 1);
+    for (int p = 0; p < a->n_poses; p++) {
+        Py_ssize_t c = PyLong_AsSsize_t(PySequence_Fast_GET_ITEM(counts_f, p));
+        if (c < 0 && PyErr_Occurred()) goto fail;
+        if (c < 0 || a->n + c > per_draw) {
+            PyErr_SetString(PyExc_ValueError, "counts do not match xy");
+            goto fail;
+        }
+        a->counts[p] = c;
+        a->n += c;
+    }
+    if ((Py_ssize_t)(a->n * a->dim * 8) * a->draws != a->xb.len) {
+        PyErr_SetString(PyExc_ValueError, "counts do not match xy");
+        goto fail;
+    }
+    for (Py_ssize_t j = 0; j < a->n_r; j++) {
+        a->radii[j] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(radii_f, j));
+        if (a->radii[j] == -1.0 && PyErr_Occurred()) goto fail;
+        if (!(a->radii[j] > 0.0)) {
+            PyErr_SetString(PyExc_ValueError, "radii must be > 0");
+            goto fail;
+        }
+    }
+    Py_DECREF(counts_f);
+    Py_DECREF(radii_f);
+    return 0;
+fail:
+    Py_XDECREF(counts_f);
+    Py_XDECREF(radii_f);
+    free_args(a);
+    return -1;
+}
+
+static PyObject *run(PyObject *args, int want_groups)
+{
+    Args a;
+    if (parse_args(args, want_groups ? "OiOOL:groups" : "OiOOL:repeat_counts", 0, &a) < 0) return NULL;
+    PyObject *r = run_core(a.xb.buf, a.n, a.dim, a.counts, a.n_poses, a.radii, a.n_r, a.limit, want_groups);
+    free_args(&a);
+    return r;
+}
+
 static PyObject *assoc_repeat_counts(PyObject *self, PyObject *args) { return run(args, 0); }
 
 static PyObject *assoc_groups(PyObject *self, PyObject *args) { return run(args, 1); }
+
+/* repeat_counts over `draws` point sets of the same counts, stored one after the
+ * other in xy: one call for all the chance draws of a baseline. */
+static PyObject *assoc_repeat_counts_batch(PyObject *self, PyObject *args)
+{
+    Args a;
+    if (parse_args(args, "OiOOLn:repeat_counts_batch", 1, &a) < 0) return NULL;
+    PyObject *out = PyList_New(a.draws);
+    for (Py_ssize_t d = 0; out && d < a.draws; d++) {
+        const double *xin = (const double *)a.xb.buf + d * a.n * a.dim;
+        PyObject *r = run_core(xin, a.n, a.dim, a.counts, a.n_poses, a.radii, a.n_r, a.limit, 0);
+        if (!r) Py_CLEAR(out);
+        else PyList_SET_ITEM(out, d, r);
+    }
+    free_args(&a);
+    return out;
+}
 
 static PyMethodDef assoc_methods[] = {
     {"repeat_counts", assoc_repeat_counts, METH_VARARGS,
@@ -808,6 +872,10 @@ static PyMethodDef assoc_methods[] = {
      "of sizes 2 .. n_poses, or None past the search budget (run the Python path).\n\n"
      "xy: contiguous float64 buffer of the concatenated (n_i, dim) points, pose by pose; "
      "counts: points per pose; radii: floats > 0."},
+    {"repeat_counts_batch", assoc_repeat_counts_batch, METH_VARARGS,
+     "repeat_counts_batch(xy, dim, counts, radii, max_nodes, draws) -> list of draws results of "
+     "repeat_counts (a tuple per radius, or None past the search budget for that draw).\n\n"
+     "xy: the draws point sets of the same counts, one after the other."},
     {"groups", assoc_groups, METH_VARARGS,
      "groups(xy, dim, counts, radii, max_nodes) -> (order, groups), or None past the search "
      "budget.\n\norder: the canonical order as input indices; groups: per radius, a list of "

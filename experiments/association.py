@@ -46,6 +46,7 @@ except ImportError:  # not built (no C compiler at install): the Python path
 __all__ = [
     "DEFAULT_RADII",
     "MAX_CANDIDATES",
+    "repeat_counts_batch",
     "KERNEL",
     "Association",
     "associate",
@@ -342,6 +343,65 @@ def repeat_counts(points, radii: Sequence[float] = DEFAULT_RADII) -> tuple[np.nd
             sizes = _group_sizes(prep, r)
             done[r] = (int(np.count_nonzero(sizes == prep.n_poses)), int(sizes.size))
         n_all[j], n_two[j] = done[r]
+    return n_all, n_two
+
+
+def repeat_counts_batch(xy, counts: Sequence[int], radii: Sequence[float] = DEFAULT_RADII
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`repeat_counts` of many point sets of the same sizes, in one call.
+
+    Parameters
+    ----------
+    xy : (draws, n, d) float array
+        ``draws`` point sets (m), each the ``n = sum(counts)`` points of every pose
+        one after the other (pose 0's ``counts[0]`` points first); ``d`` is 2 or 3.
+    counts : sequence of int
+        Points per pose, at least 2 poses.
+    radii : float or sequence of float
+        Radii (m), each finite and > 0.
+
+    Returns
+    -------
+    repeated_all, repeated_at_least_two : (draws, r) int64
+        Row ``t`` is ``repeat_counts`` of point set ``t``.
+
+    The chance baseline's draws: with :mod:`experiments._assoc` built, one compiled
+    call runs all of them (a draw past the compiled search budget is answered by the
+    Python path, as in :func:`repeat_counts`); otherwise a loop over
+    :func:`repeat_counts`.
+    """
+    radii_t = check_radii(radii)
+    arr = np.asarray(xy, dtype=np.float64)
+    if arr.ndim != 3 or arr.shape[2] not in (2, 3):
+        raise ValueError(f"xy must have shape (draws, n, 2) or (draws, n, 3), got shape {arr.shape}")
+    ks = [int(k) for k in counts]
+    if len(ks) < 2 or min(ks) < 0 or sum(ks) != arr.shape[1]:
+        raise ValueError(f"counts must give at least 2 poses of >= 0 points summing to xy's n = {arr.shape[1]}, "
+                         f"got {list(counts)!r}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("xy must hold finite coordinates (m)")
+    draws = arr.shape[0]
+    n_all = np.zeros((draws, len(radii_t)), dtype=np.int64)
+    n_two = np.zeros((draws, len(radii_t)), dtype=np.int64)
+    starts = np.cumsum([0] + ks)
+
+    def split(t):
+        return [arr[t, starts[i]:starts[i + 1]] for i in range(len(ks))]
+
+    if KERNEL == "c" and _assoc is not None and draws:
+        uniq = list(dict.fromkeys(radii_t))
+        flat = np.ascontiguousarray(arr).reshape(-1)
+        for t, rows in enumerate(_assoc.repeat_counts_batch(flat, arr.shape[2], ks, uniq, int(MAX_CANDIDATES),
+                                                             draws)):
+            if rows is None:
+                n_all[t], n_two[t] = repeat_counts(split(t), radii_t)
+                continue
+            by_r = {r: (row[-1] if row else 0, sum(row)) for r, row in zip(uniq, rows)}
+            n_all[t] = [by_r[r][0] for r in radii_t]
+            n_two[t] = [by_r[r][1] for r in radii_t]
+        return n_all, n_two
+    for t in range(draws):
+        n_all[t], n_two[t] = repeat_counts(split(t), radii_t)
     return n_all, n_two
 
 

@@ -26,7 +26,7 @@ from typing import Sequence
 
 import numpy as np
 
-from experiments.association import DEFAULT_RADII, check_point_sets, check_radii, repeat_counts
+from experiments.association import DEFAULT_RADII, check_point_sets, check_radii, repeat_counts_batch
 
 __all__ = ["ChanceBaseline", "chance_baseline", "ratio_to_chance", "DEFAULT_DRAWS"]
 
@@ -146,10 +146,15 @@ def chance_baseline(
     -------
     ChanceBaseline
 
-    Each draw picks, for pose 0, 1, … in turn, ``k_i`` distinct samples uniformly
-    without replacement (``rng.choice(m_i, k_i, replace=False)``), then associates
-    the same points at every radius — common random numbers, so the counts at
-    different radii are compared on the same draw.
+    Each draw picks, for every pose ``i``, ``k_i`` distinct samples uniformly without
+    replacement — the ``k_i`` smallest of ``m_i`` uniform keys, so a whole block of
+    draws is one ``rng.random((b, m_i))`` and one ``argpartition`` per pose
+    (:func:`_subsets`) — then associates the same points at every radius (common
+    random numbers: the counts at different radii are compared on the same draw).
+    The draws of a block go to the association in one call
+    (:func:`experiments.association.repeat_counts_batch`).  The block size depends
+    only on the largest ``m_i`` (:func:`_block_draws`), so the same seed gives the
+    same counts.
     """
     if not isinstance(rng, np.random.Generator):
         raise TypeError(
@@ -171,9 +176,16 @@ def chance_baseline(
 
     all_counts = np.zeros((draws, len(radii_t)), dtype=np.int64)
     two_counts = np.zeros((draws, len(radii_t)), dtype=np.int64)
-    for d in range(draws):
-        pts = [np.concatenate([f, c[rng.choice(len(c), size=k, replace=False)]]) for f, c, k in zip(fixed, cand, ks)]
-        all_counts[d], two_counts[d] = repeat_counts(pts, radii_t)
+    sizes = [len(f) + k for f, k in zip(fixed, ks)]
+    dim = cand[0].shape[1]
+    block = _block_draws(max(len(c) for c in cand))
+    for d0 in range(0, draws, block):
+        b = min(block, draws - d0)
+        # (b, n, d): every draw's points, pose by pose, fixed points first
+        xy = np.concatenate([np.concatenate([np.broadcast_to(f, (b,) + f.shape), c[_subsets(rng, b, len(c), k)]],
+                                            axis=1) for f, c, k in zip(fixed, cand, ks)], axis=1)
+        all_counts[d0:d0 + b], two_counts[d0:d0 + b] = repeat_counts_batch(xy.reshape(b, sum(sizes), dim), sizes,
+                                                                          radii_t)
     return ChanceBaseline(
         radii=np.array(radii_t),
         draws=draws,
@@ -197,6 +209,33 @@ def ratio_to_chance(count: float, chance: float) -> float | None:
     if chance == 0.0:
         return None
     return count / chance
+
+
+#: Uniform keys drawn per block of draws, at most: bounds the block's memory
+#: (32 MiB of keys) however large the scans.
+_BLOCK_KEYS = 1 << 22
+
+
+def _block_draws(m_max: int) -> int:
+    """Draws per block: up to 256, fewer when the scans are so long that the keys
+    would pass :data:`_BLOCK_KEYS`."""
+    return max(1, min(256, _BLOCK_KEYS // max(m_max, 1)))
+
+
+def _subsets(rng: np.random.Generator, b: int, m: int, k: int) -> np.ndarray:
+    """(b, k) int: in each row, ``k`` distinct indices of ``range(m)``, uniformly.
+
+    The indices of the ``k`` smallest of ``m`` iid uniform keys form a uniformly
+    random ``k``-subset (every subset is equally likely to hold the ``k`` smallest;
+    ties among doubles have probability ~m²/2⁵³).  The order within a row is that of
+    ``argpartition``; the association does not depend on input order.
+    """
+    if k == 0:
+        return np.zeros((b, 0), dtype=np.intp)
+    keys = rng.random((b, m))
+    if k == m:
+        return np.broadcast_to(np.arange(m), (b, m))
+    return np.argpartition(keys, k - 1, axis=1)[:, :k]
 
 
 def _check_counts(features_per_pose, cand) -> list[int]:

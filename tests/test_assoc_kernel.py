@@ -214,3 +214,54 @@ def test_same_counts_on_fr079_chance_draws(fr079):
         for _ in range(3):
             pts = [c[rng.choice(len(c), min(len(c), int(rng.integers(30, 61))), replace=False)] for c in cand]
             assert outcome(pts, DEFAULT_RADII, "c") == outcome(pts, DEFAULT_RADII, "python")
+
+
+@pytest.mark.skipif(association._assoc is None, reason="experiments._assoc not built")
+def test_batch_equals_one_call_per_draw_on_both_paths(monkeypatch):
+    # repeat_counts_batch == repeat_counts of each draw, compiled and Python; and a
+    # draw past the compiled budget falls back to the Python path for that draw only.
+    rng = np.random.default_rng(3)
+    counts = [12, 9, 14, 11]
+    xy = rng.uniform(0, 8, size=(25, sum(counts), 2))
+    starts = np.cumsum([0] + counts)
+    want = [repeat_counts([x[starts[i]:starts[i + 1]] for i in range(4)], DEFAULT_RADII) for x in xy]
+    got_c = association.repeat_counts_batch(xy, counts, DEFAULT_RADII)
+    monkeypatch.setattr(association, "KERNEL", "python")
+    got_py = association.repeat_counts_batch(xy, counts, DEFAULT_RADII)
+    for got in (got_c, got_py):
+        assert np.array_equal(got[0], np.array([w[0] for w in want]))
+        assert np.array_equal(got[1], np.array([w[1] for w in want]))
+    # A draw the compiled search gives up on (None) is answered by the Python path.
+    monkeypatch.setattr(association, "KERNEL", "c")
+    real = association._assoc
+
+    class GivesUpOnDraw3:
+        def repeat_counts_batch(self, *args):
+            rows = real.repeat_counts_batch(*args)
+            rows[3] = None
+            return rows
+
+        def repeat_counts(self, *args):  # past the budget again: the Python search answers
+            return None
+
+    monkeypatch.setattr(association, "_assoc", GivesUpOnDraw3())
+    calls = []
+    monkeypatch.setattr(association, "repeat_counts", lambda p, r: calls.append(len(p)) or repeat_counts(p, r))
+    got = association.repeat_counts_batch(xy, counts, DEFAULT_RADII)
+    assert calls == [4]
+    assert np.array_equal(got[0], got_c[0]) and np.array_equal(got[1], got_c[1])
+
+
+@pytest.mark.parametrize("bad, match", [
+    (np.zeros((2, 5)), "shape"),
+    (np.zeros((2, 5, 4)), "shape"),
+    (np.full((1, 4, 2), np.nan), "finite"),
+])
+def test_batch_rejects_bad_input(bad, match):
+    with pytest.raises(ValueError, match=match):
+        association.repeat_counts_batch(bad, [2, 2], DEFAULT_RADII)
+
+
+def test_batch_rejects_counts_that_do_not_sum_to_n():
+    with pytest.raises(ValueError, match="counts"):
+        association.repeat_counts_batch(np.zeros((1, 5, 2)), [2, 2], DEFAULT_RADII)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from experiments.association import associate
+import experiments.chance as chance_mod
 from experiments.chance import DEFAULT_DRAWS, chance_baseline, ratio_to_chance
 
 
@@ -58,18 +59,69 @@ def test_shapes_defaults_and_summary():
 
 
 def test_counts_match_association_of_the_drawn_points():
-    # Replay the documented draw order (pose by pose, choice without replacement)
-    # and check each draw's counts against associate() directly.
+    # Replay the documented draw order -- per block of draws, for pose 0, 1, ... one
+    # (b, m_i) array of uniform keys, the k_i smallest chosen -- with argsort (not the
+    # code's argpartition) and check each draw's counts against associate() directly.
     cand = wall_scans(n_poses=3, n=200)
     ks = [15, 10, 12]
     c = chance_baseline(cand, ks, [0.5, 1.0], rng=np.random.default_rng(5), draws=4)
     rng = np.random.default_rng(5)
+    keys = [rng.random((4, len(x))) for x in cand]
     for d in range(4):
-        pts = [x[rng.choice(len(x), size=k, replace=False)] for x, k in zip(cand, ks)]
+        pts = [x[np.argsort(key[d], kind="stable")[:k]] for x, key, k in zip(cand, keys, ks)]
         for j, r in enumerate([0.5, 1.0]):
             a = associate(pts, r)
             assert c.all_counts[d, j] == a.repeated_all
             assert c.two_counts[d, j] == a.repeated_at_least_two
+
+
+def test_draws_past_one_block_replay_block_by_block(monkeypatch):
+    # Blocks of 3 draws (forced small): 7 draws are blocks of 3, 3, 1, each drawing
+    # its keys pose by pose; the counts match a replay in that order, with fixed
+    # points placed first in every pose.
+    monkeypatch.setattr(chance_mod, "_BLOCK_KEYS", 3 * 120)
+    cand = wall_scans(n_poses=3, n=120)
+    fixed = [np.array([[1.0, 0.0]]), np.array([[1.05, 0.0]]), np.zeros((0, 2))]
+    ks = [8, 6, 7]
+    assert chance_mod._block_draws(120) == 3
+    c = chance_baseline(cand, ks, [1.0], rng=np.random.default_rng(9), draws=7, fixed=fixed)
+    rng = np.random.default_rng(9)
+    for d0, b in [(0, 3), (3, 3), (6, 1)]:
+        keys = [rng.random((b, len(x))) for x in cand]
+        for t in range(b):
+            pts = [np.concatenate([f, x[np.argsort(key[t], kind="stable")[:k]]])
+                   for f, x, key, k in zip(fixed, cand, keys, ks)]
+            a = associate(pts, 1.0)
+            assert c.all_counts[d0 + t, 0] == a.repeated_all
+            assert c.two_counts[d0 + t, 0] == a.repeated_at_least_two
+
+
+def test_subsets_are_distinct_and_uniform():
+    rng = np.random.default_rng(1)
+    m, k, b = 20, 5, 4000
+    idx = chance_mod._subsets(rng, b, m, k)
+    assert idx.shape == (b, k)
+    assert all(len(set(row)) == k for row in idx.tolist())
+    assert idx.min() >= 0 and idx.max() < m
+    # each index is in a row with probability k/m = 1/4: b*k/m = 1000 expected hits,
+    # binomial sd sqrt(b * 1/4 * 3/4) ~ 27; 5 sd bounds every one of the 20 counts
+    hits = np.bincount(idx.ravel(), minlength=m)
+    assert np.all(np.abs(hits - b * k / m) < 5 * np.sqrt(b * (k / m) * (1 - k / m)))
+    # pairs too: P(i and j both in) = k(k-1)/(m(m-1)) -- not just marginals
+    both = np.zeros((m, m))
+    for row in idx:
+        both[np.ix_(row, row)] += 1
+    p2 = k * (k - 1) / (m * (m - 1))
+    off = both[~np.eye(m, dtype=bool)]
+    assert np.all(np.abs(off - b * p2) < 5 * np.sqrt(b * p2 * (1 - p2)))
+    assert chance_mod._subsets(rng, 3, 6, 0).shape == (3, 0)
+    assert sorted(chance_mod._subsets(rng, 2, 6, 6)[1].tolist()) == list(range(6))
+
+
+def test_block_keys_are_bounded_for_long_scans():
+    assert chance_mod._block_draws(1440) == 256
+    assert chance_mod._block_draws(10**6) == 4  # 4 M keys: 32 MiB
+    assert chance_mod._block_draws(10**8) == 1
 
 
 def test_all_samples_drawn_gives_the_association_of_the_whole_scan():
