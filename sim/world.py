@@ -371,10 +371,12 @@ def _patch_boxes(triangles: list[np.ndarray]) -> tuple[np.ndarray, ...]:
         if T.shape[0] == 0:
             continue
         cell = np.floor(T[:, :, :2].mean(axis=1) / PATCH_SIZE).astype(np.int64)
-        _, patch = np.unique(cell, axis=0, return_inverse=True)
-        patch = patch.reshape(-1)
-        order = np.argsort(patch, kind="stable")
-        starts = np.flatnonzero(np.r_[True, np.diff(patch[order]) != 0])
+        # One int64 key per cell, ordered as the (cx, cy) rows lexicographically:
+        # a 1-D stable sort instead of np.unique(axis=0)'s row sort (10x slower).
+        cell -= cell.min(axis=0)
+        key = cell[:, 0] * (int(cell[:, 1].max()) + 1) + cell[:, 1]
+        order = np.argsort(key, kind="stable")
+        starts = np.flatnonzero(np.r_[True, np.diff(key[order]) != 0])
         lo, hi = T.min(axis=1)[order], T.max(axis=1)[order]  # (f, 3) each face's box
         boxes.append(np.concatenate([np.minimum.reduceat(lo[:, :2], starts, axis=0),
                                      np.maximum.reduceat(hi[:, :2], starts, axis=0)], axis=1))

@@ -561,3 +561,29 @@ def test_absurd_chance_draws_fail_naming_the_key():
 
     with pytest.raises(ConfigError, match=r"\[experiment\]: chance_draws: expected at most 100000"):
         ExperimentConfig(chance_draws=10**8)
+
+
+def test_patch_boxes_equal_a_per_cell_construction():
+    # Brute force: group faces by the grid cell of their centroid in a dict, box each
+    # group whole and pad it; the vectorised keys must give the same boxes in the
+    # same (cx, cy) lexicographic order, negative cells included.
+    from sim import world as W
+
+    rng = np.random.default_rng(4)
+    tris = [rng.uniform(-30, 30, size=(400, 3, 3)), np.zeros((0, 3, 3)),
+            rng.uniform(5, 9, size=(50, 3, 3)) * [1, -1, 1]]
+    got = W._patch_boxes(tris)
+    want = []
+    for T in tris:
+        cells = {}
+        for f, tri in enumerate(T):
+            c = tuple(np.floor(tri[:, :2].mean(axis=0) / W.PATCH_SIZE).astype(int))
+            cells.setdefault(c, []).append(f)
+        for c in sorted(cells):
+            F = T[cells[c]]
+            lo, hi = F.min(axis=(0, 1)), F.max(axis=(0, 1))
+            pad = max(W.PATCH_PAD, W.PATCH_PAD_RATIO * (F.max(axis=1) - F.min(axis=1)).max())
+            want.append((lo[0] - pad, hi[0] + pad, lo[1] - pad, hi[1] + pad))
+    want = np.array(want).T
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g, w, rtol=0, atol=1e-12)
