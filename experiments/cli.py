@@ -370,7 +370,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="gradedge", description="On-line gradient-based surface discontinuity "
                                  "detection (Adams) and its simulated evaluation harness.")
     ap.add_argument("--version", action="version", version=_version())
-    ap.add_argument("-v", "--verbose", action="store_true", help="print the traceback of an internal error")
+    talk = ap.add_mutually_exclusive_group()
+    talk.add_argument("-v", "--verbose", action="store_true",
+                      help="debug messages (timings of each stage) and the traceback of an internal error")
+    talk.add_argument("-q", "--quiet", dest="global_quiet", action="store_true",
+                      help="errors only: no progress bars, no warnings")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -470,7 +474,9 @@ def _one_line_results_warnings() -> None:
 
     def show(message, category, filename, lineno, file=None, line=None):
         if issubclass(category, ResultsWarning):
-            print(f"gradedge: warning: {message}", file=sys.stderr)
+            import logging
+
+            logging.getLogger("gradedge").warning(str(message))
         else:
             shown(message, category, filename, lineno, file, line)
 
@@ -478,8 +484,35 @@ def _one_line_results_warnings() -> None:
     warnings.showwarning = show
 
 
+def _configure_logging(verbose: bool, quiet: bool) -> None:
+    """The ``gradedge`` logger to stderr, one line per message: WARNING by default,
+    DEBUG under ``-v``, ERROR under ``-q``.  Library modules log to children of it
+    (``logging.getLogger(__name__)`` in ``experiments``, ``sim``, ``scenes``) and
+    never configure handlers themselves."""
+    import logging
+
+    log = logging.getLogger("gradedge")
+    for h in list(log.handlers):
+        if getattr(h, "_gradedge", False):
+            log.removeHandler(h)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("gradedge: %(levelname)s: %(message)s"))
+    handler._gradedge = True
+    log.addHandler(handler)
+    log.setLevel(logging.DEBUG if verbose else logging.ERROR if quiet else logging.WARNING)
+    log.propagate = False
+    for name in ("experiments", "sim", "scenes", "gradedge.io"):
+        sub = logging.getLogger(name)
+        sub.handlers = [handler]
+        sub.setLevel(log.level)
+        sub.propagate = False
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if getattr(args, "global_quiet", False) and hasattr(args, "quiet"):
+        args.quiet = True  # -q before the command silences its progress bar too
+    _configure_logging(getattr(args, "verbose", False), getattr(args, "global_quiet", False))
     _one_line_results_warnings()
     try:
         return args.func(args)

@@ -13,6 +13,7 @@ folder nor a changed ``latest``.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 import secrets
@@ -105,6 +106,9 @@ def write_run_json(run_dir: Path, timings: dict, **extra) -> None:
     """``run.json``: :func:`provenance` and the run's timings (s); varies run to run,
     unlike ``metrics.json``."""
     write_json(Path(run_dir) / "run.json", {**provenance(), "timings_s": timings, **extra})
+    if timings:
+        logging.getLogger(__name__).debug(
+            "timings: " + ", ".join(f"{k.removesuffix('_s')} {float(v):.3f} s" for k, v in timings.items()))
 
 
 def _stamp() -> str:

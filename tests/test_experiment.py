@@ -277,3 +277,32 @@ def test_cli_reports_a_bug_in_one_line_and_the_traceback_under_v(monkeypatch, ca
     from gradedge.io import LogError
 
     assert all(issubclass(e, gradedge.GradedgeError) for e in (ConfigError, ResultsError, LogError))
+
+
+def test_verbosity_flags_go_through_logging(tmp_path, capsys):
+    # -v: the stage timings as a DEBUG line of the "gradedge" logger; default: none;
+    # -q: nothing at all on stderr (no progress bar either); both: a usage error.
+    args = ["repeatability", "--scene", "small", "--no-figures", "--out", str(tmp_path)]
+    assert cli.main(["-v", *args]) == 0
+    err = capsys.readouterr().err
+    assert "gradedge: DEBUG: timings: simulate" in err
+    assert cli.main(args) == 0
+    assert "DEBUG" not in capsys.readouterr().err
+    assert cli.main(["-q", *args]) == 0
+    out = capsys.readouterr()
+    assert out.err == "" and "results:" in out.out
+    with pytest.raises(SystemExit):
+        cli.main(["-q", "-v", *args])
+
+
+def test_results_warning_is_one_logged_line(tmp_path, capsys):
+    # `latest` a regular file: left alone, with one warning line through the logger,
+    # silenced by -q.
+    (tmp_path / "latest").write_text("mine")
+    args = ["repeatability", "--scene", "small", "--no-figures", "--quiet", "--out", str(tmp_path)]
+    assert cli.main(["-q", *args]) == 0
+    assert capsys.readouterr().err == ""
+    assert cli.main(args) == 0
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln]
+    assert len(lines) == 1 and lines[0].startswith("gradedge: WARNING: ") and "latest" in lines[0]
+    assert (tmp_path / "latest").read_text() == "mine"
