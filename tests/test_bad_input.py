@@ -148,3 +148,22 @@ def test_integers_beyond_the_float_range_are_invalid_samples_not_errors(kernel):
     assert det.update(5.0, 1e-4).kind == "resume"
     with pytest.raises(ValueError, match="must be numbers"):
         det.update("far", 1e-4)
+
+
+@pytest.mark.parametrize("detector", ["gradient", "unscented", "planar"])
+@pytest.mark.parametrize("var", [1e300, 1e308, 1e-300])
+@pytest.mark.parametrize("kernel", ["c", "python"])
+def test_extreme_valid_variance_leaves_no_nan_in_the_trace(detector, var, kernel):
+    # A straight wall with one sample of huge (or tiny) but valid variance: no event,
+    # and the trace is NaN only at the two samples before a first prediction -- no NaN
+    # from inf - inf or 0 * inf after the extreme sample.
+    if kernel == "c" and ge.KERNEL != "c":
+        pytest.skip("compiled kernel not built")
+    theta = np.arange(-0.3, 0.3, 0.01)
+    r = 10.0 / np.cos(theta)
+    v = np.full(r.size, 1e-4)
+    v[30] = var
+    got = ge.detect(r, v, 0.01, detector=detector, kernel=kernel)
+    assert [e.kind for e in got.events if e.kind != "resume"] == []
+    for name in ("upper", "lower", "s_minus", "s_plus", "d_minus", "d_plus", "D"):
+        assert np.flatnonzero(np.isnan(getattr(got, name))).tolist() == [0, 1], name
