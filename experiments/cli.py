@@ -14,6 +14,7 @@ ROS bag read by :mod:`gradedge.io`.
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -474,14 +475,19 @@ def _one_line_results_warnings() -> None:
 
     def show(message, category, filename, lineno, file=None, line=None):
         if issubclass(category, ResultsWarning):
-            import logging
-
             logging.getLogger("gradedge").warning(str(message))
         else:
             shown(message, category, filename, lineno, file, line)
 
     show._gradedge = True
     warnings.showwarning = show
+
+
+class _OneLine(logging.Formatter):
+    """``gradedge: warning: message`` -- the style of the error lines."""
+
+    def format(self, record):
+        return f"gradedge: {record.levelname.lower()}: {record.getMessage()}"
 
 
 def _configure_logging(verbose: bool, quiet: bool) -> None:
@@ -496,7 +502,7 @@ def _configure_logging(verbose: bool, quiet: bool) -> None:
         if getattr(h, "_gradedge", False):
             log.removeHandler(h)
     handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter("gradedge: %(levelname)s: %(message)s"))
+    handler.setFormatter(_OneLine())
     handler._gradedge = True
     log.addHandler(handler)
     log.setLevel(logging.DEBUG if verbose else logging.ERROR if quiet else logging.WARNING)

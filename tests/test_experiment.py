@@ -285,9 +285,9 @@ def test_verbosity_flags_go_through_logging(tmp_path, capsys):
     args = ["repeatability", "--scene", "small", "--no-figures", "--out", str(tmp_path)]
     assert cli.main(["-v", *args]) == 0
     err = capsys.readouterr().err
-    assert "gradedge: DEBUG: timings: simulate" in err
+    assert "gradedge: debug: timings: simulate" in err
     assert cli.main(args) == 0
-    assert "DEBUG" not in capsys.readouterr().err
+    assert "debug" not in capsys.readouterr().err
     assert cli.main(["-q", *args]) == 0
     out = capsys.readouterr()
     assert out.err == "" and "results:" in out.out
@@ -304,5 +304,5 @@ def test_results_warning_is_one_logged_line(tmp_path, capsys):
     assert capsys.readouterr().err == ""
     assert cli.main(args) == 0
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln]
-    assert len(lines) == 1 and lines[0].startswith("gradedge: WARNING: ") and "latest" in lines[0]
+    assert len(lines) == 1 and lines[0].startswith("gradedge: warning: ") and "latest" in lines[0]
     assert (tmp_path / "latest").read_text() == "mine"
