@@ -495,8 +495,6 @@ def _configure_logging(verbose: bool, quiet: bool) -> None:
     DEBUG under ``-v``, ERROR under ``-q``.  Library modules log to children of it
     (``logging.getLogger(__name__)`` in ``experiments``, ``sim``, ``scenes``) and
     never configure handlers themselves."""
-    import logging
-
     log = logging.getLogger("gradedge")
     for h in list(log.handlers):
         if getattr(h, "_gradedge", False):
