@@ -512,6 +512,20 @@ def _configure_logging(verbose: bool, quiet: bool) -> None:
         sub.propagate = False
 
 
+#: The extra of pyproject.toml that installs each optional dependency.
+_EXTRA_OF = {"pybullet": "sim", "trimesh": "sim", "scipy": "sim", "matplotlib": "experiments", "tqdm": "experiments",
+             "rosbags": "ros", "dask": "sweep", "distributed": "sweep", "optuna": "sweep"}
+
+
+def _missing_dependency(args, exc: ImportError) -> str:
+    name = (getattr(exc, "name", None) or "").split(".")[0]
+    extra = _EXTRA_OF.get(name)
+    if extra is None:
+        return str(exc)
+    return (f"`gradedge {getattr(args, 'command', '')}` needs {name}, which is not installed: "
+            f"pip install 'gradedge[{extra}]' (or 'gradedge[all]')")
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     if getattr(args, "global_quiet", False) and hasattr(args, "quiet"):
@@ -527,8 +541,8 @@ def main(argv=None) -> int:
         print(f"gradedge: error: {exc}", file=sys.stderr)
         return 2
     except ImportError as exc:
-        # an optional dependency that is missing (rosbags for ROS bags): one line, how to get it
-        print(f"gradedge: error: {exc}", file=sys.stderr)
+        # an optional dependency that is missing: one line, and the extra that brings it
+        print(f"gradedge: error: {_missing_dependency(args, exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("gradedge: interrupted", file=sys.stderr)

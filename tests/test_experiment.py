@@ -306,3 +306,24 @@ def test_results_warning_is_one_logged_line(tmp_path, capsys):
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln]
     assert len(lines) == 1 and lines[0].startswith("gradedge: warning: ") and "latest" in lines[0]
     assert (tmp_path / "latest").read_text() == "mine"
+
+
+def test_missing_optional_dependency_names_its_extra(monkeypatch, capsys):
+    # A harness dependency that is not installed: one line naming it and the extra.
+    def needs_pybullet(args):
+        raise ModuleNotFoundError("No module named 'pybullet'", name="pybullet")
+
+    monkeypatch.setattr(cli, "cmd_repeatability", needs_pybullet)
+    parser = cli.build_parser
+    monkeypatch.setattr(cli, "build_parser", lambda: _with_func(parser(), needs_pybullet))
+    assert cli.main(["repeatability"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert err == ("gradedge: error: `gradedge repeatability` needs pybullet, which is not installed: "
+                   "pip install 'gradedge[sim]' (or 'gradedge[all]')")
+
+
+def _with_func(parser, func):
+    for action in parser._subparsers._group_actions:
+        action.choices["repeatability"].set_defaults(func=func)
+    return parser
