@@ -9,7 +9,7 @@ File format
     description = "..."             # optional, str
     scan_height = 0.5               # optional, m (> 0): height of the truth plane
     max_edge = 0.25                 # optional, m (> 0): tessellation size
-    poses = [[23.0, 15.0, 0.0], ...]   # required: [x (m), y (m), heading (deg)]
+    poses_deg = [[23.0, 15.0, 0.0], ...]   # required: [x (m), y (m), heading (deg)]
 
     [[objects]]
     name = "D"                      # required, unique
@@ -20,7 +20,8 @@ File format
     [objects.params]                # optional; per-kind keys, see scenes.builders
     path = [[0, 14], [0, 0], [22, 0]]
 
-Angles are degrees in files and radians in :class:`Scene`.  All validation is
+Angles in files carry a ``_deg`` suffix (``poses_deg``, ``yaw_deg``, ``opening_deg``)
+and are radians in :class:`Scene`.  All validation is
 done here, before any mesh is built; a bad file raises :class:`SceneError` naming
 the file, the table and the key, and nothing is returned half-built.
 """
@@ -41,7 +42,7 @@ from scenes.model import Scene, SceneError, SceneObject, SceneTruth
 
 __all__ = ["load", "loads", "from_dict", "available", "scene_path"]
 
-_SCENE_KEYS = ("name", "description", "scan_height", "max_edge", "poses")
+_SCENE_KEYS = ("name", "description", "scan_height", "max_edge", "poses_deg")
 _OBJECT_KEYS = {"name", "kind", "pose", "params", "seed", "reflectance"}
 _POINT_INFO = ("centres", "polygons", "polygon", "left", "right", "path")
 
@@ -147,6 +148,9 @@ def _validate(data: dict, file: str) -> dict:
     if not isinstance(sc, dict):
         raise _errfn(file, "[scene]")("missing table")
     for k in sc:
+        if k == "poses":  # the key's name before angles in files took a _deg suffix
+            raise _errfn(file, "[scene]", k)("renamed: write poses_deg = [[x, y, heading_deg], ...] "
+                                              "(the same values: m, m, degrees)")
         if k not in _SCENE_KEYS:
             raise _errfn(file, "[scene]", k)(f"unknown key; expected one of {', '.join(_SCENE_KEYS)}")
     if "name" not in sc:
@@ -161,14 +165,14 @@ def _validate(data: dict, file: str) -> dict:
             raise _errfn(file, "[scene]", k)(f"must be > 0, got {v!r}")
         settings[k] = v
 
-    poses_raw = sc.get("poses")
+    poses_raw = sc.get("poses_deg")
     if poses_raw is None:
-        raise _errfn(file, "[scene]", "poses")("missing key: a list of [x, y, heading_deg]")
+        raise _errfn(file, "[scene]", "poses_deg")("missing key: a list of [x, y, heading_deg]")
     if not isinstance(poses_raw, list) or not poses_raw:
-        raise _errfn(file, "[scene]", "poses")("must be a non-empty list of [x, y, heading_deg]")
+        raise _errfn(file, "[scene]", "poses_deg")("must be a non-empty list of [x, y, heading_deg]")
     poses = []
     for i, q in enumerate(poses_raw):
-        err = _errfn(file, "[scene]", f"poses[{i}]")
+        err = _errfn(file, "[scene]", f"poses_deg[{i}]")
         if not (isinstance(q, list) and len(q) == 3):
             raise err(f"must be [x, y, heading_deg], got {q!r}")
         x, y, h = (_check_float(c, err) for c in q)

@@ -101,7 +101,10 @@ def test_different_seed_changes_the_numbers(tmp_path):
     (["repeatability", "--scene", "atlantis"], "available"),
     (["repeatability", "--scene", "small", "--detector", "canny"], "known detectors"),
     (["repeatability", "--scene", "small", "--radius", "-1"], "radius"),
-    (["scan", "--scene", "small", "--pose", "6,-2,0"], "inside"),
+    (["scan", "--scene", "small", "--pose-deg", "6,-2,0"], "inside"),
+    (["scan", "--scene", "small", "--pose", "6,-2,0"], "use --pose-deg 6,-2,0"),
+    (["scan", "--scene", "small", "--pose-deg", "6,-2"], "x,y,heading_deg"),
+    (["scan", "--scene", "small", "--pose-deg", "6,nan,0"], "finite"),
     (["scan", "--scene", "small", "--pose", "7"], "out of range"),
     (["detect", "no-such-file.npz"], "no such scan file"),
 ])
@@ -327,3 +330,16 @@ def _with_func(parser, func):
     for action in parser._subparsers._group_actions:
         action.choices["repeatability"].set_defaults(func=func)
     return parser
+
+
+def test_scan_pose_deg_is_the_scene_pose_in_degrees(tmp_path, capsys):
+    # small's pose 1 is [1.0, -0.5, 20.0] in its file (heading in degrees): the same
+    # pose given as --pose-deg gives the same scan, sample for sample.
+    from experiments.scanfile import load_scan
+
+    a, b = tmp_path / "a.npz", tmp_path / "b.npz"
+    assert cli.main(["scan", "--scene", "small", "--pose", "1", "--out", str(a)]) == 0
+    assert cli.main(["scan", "--scene", "small", "--pose-deg", "1,-0.5,20", "--out", str(b)]) == 0
+    sa, sb = load_scan(a), load_scan(b)
+    assert sa.pose == sb.pose and math.isclose(sa.pose[2], math.radians(20.0))
+    assert np.array_equal(sa.ranges, sb.ranges, equal_nan=True)

@@ -222,7 +222,7 @@ def sim_scans():
     sim = pytest.importorskip("sim")
     import scenes
 
-    data = {"scene": {"name": "noise", "poses": [[0.0, 0.0, 0.0]]},
+    data = {"scene": {"name": "noise", "poses_deg": [[0.0, 0.0, 0.0]]},
             "objects": [{"name": "room", "kind": "brick_wall", "pose": {"x": 0.0, "y": 0.0},
                          "params": {"path": [[-5, -3], [5, -3], [5, 3], [-5, 3]], "closed": True, "thickness": 0.2}},
                         {"name": "wall", "kind": "brick_wall", "pose": {"x": 1.0, "y": 1.0},

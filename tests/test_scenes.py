@@ -87,7 +87,7 @@ def test_tree_radii_and_determinism():
 
 def _rock(seed):
     return scenes.from_dict({
-        "scene": {"name": "r", "poses": [[0, 0, 0]]},
+        "scene": {"name": "r", "poses_deg": [[0, 0, 0]]},
         "objects": [{"name": "rock", "kind": "rock_face", "pose": {"x": 0, "y": 5}, "seed": seed,
                      "params": {"length": 6.0, "height": 2.0}}],
     })
@@ -111,7 +111,7 @@ def test_rock_is_seeded_and_its_end_truth_lies_on_the_mesh():
 GOOD = """
 [scene]
 name = "t"
-poses = [[0.0, 0.0, 0.0]]
+poses_deg = [[0.0, 0.0, 0.0]]
 
 [[objects]]
 name = "w"
@@ -146,8 +146,9 @@ def test_good_file_loads(tmp_path):
         ('name = "w"', 'name = "w"\ncolour = "red"', "objects[0] ('w')", "colour"),
         ('name = "w"', 'name = "w"\nreflectance = 1.5', "objects[0] ('w')", "reflectance"),
         ('name = "w"', 'name = "w"\nseed = -1', "objects[0] ('w')", "seed"),
-        ("poses = [[0.0, 0.0, 0.0]]", "poses = [[0.0, 0.0]]", "[scene]", "poses[0]"),
-        ("poses = [[0.0, 0.0, 0.0]]", "", "[scene]", "poses"),
+        ("poses_deg = [[0.0, 0.0, 0.0]]", "poses_deg = [[0.0, 0.0]]", "[scene]", "poses_deg[0]"),
+        ("poses_deg = [[0.0, 0.0, 0.0]]", "", "[scene]", "poses_deg"),
+        ("poses_deg = [[0.0, 0.0, 0.0]]", "poses = [[0.0, 0.0, 0.0]]", "[scene]", "poses"),
         ('name = "t"', 'name = "t"\nscan_height = -0.5', "[scene]", "scan_height"),
         ('name = "t"', 'name = "t"\nunits = "feet"', "[scene]", "units"),
         ("length = 4.0", "length = 4.0\npath = [[0, 0], [1, 0]]", "objects[0] ('w')", "params.path"),
@@ -198,7 +199,7 @@ _SIZES = [(k, name) for k, kind in scenes.KINDS.items() for name, p in kind.para
 @given(which=st.sampled_from(_SIZES), value=st.floats(max_value=0.0, allow_nan=False))
 def test_any_non_positive_size_is_rejected(which, value):
     kind, param = which
-    data = {"scene": {"name": "h", "poses": [[0, 0, 0]]},
+    data = {"scene": {"name": "h", "poses_deg": [[0, 0, 0]]},
             "objects": [{"name": "o", "kind": kind, "pose": {"x": 0, "y": 0}, "params": {param: value}}]}
     with pytest.raises(SceneError) as info:
         scenes.from_dict(data)

@@ -15,7 +15,7 @@ from sim.world import _split_faces
 
 
 def _scene(objects, poses=((0.0, 0.0, 0.0),), **settings):
-    data = {"scene": {"name": "test", "poses": [list(q) for q in poses], **settings}, "objects": objects}
+    data = {"scene": {"name": "test", "poses_deg": [list(q) for q in poses], **settings}, "objects": objects}
     return scenes.from_dict(data)
 
 

@@ -14,7 +14,7 @@ import sim
 WALL_POST = """
 [scene]
 name = "wall_post"
-poses = [[5.0, -5.0, 90.0], [5.0, 10.0, -90.0], [-5.0, -3.0, 0.0]]
+poses_deg = [[5.0, -5.0, 90.0], [5.0, 10.0, -90.0], [-5.0, -3.0, 0.0]]
 
 [[objects]]
 name = "wall"
@@ -163,7 +163,7 @@ def _blocks_scene(boxes):
     for k, (x0, y0, x1, y1, h) in enumerate(boxes):
         objects.append({"name": f"b{k}", "kind": "block", "pose": {"x": (x0 + x1) / 2, "y": (y0 + y1) / 2},
                         "params": {"length": x1 - x0, "width": y1 - y0, "height": h}})
-    return scenes.from_dict({"scene": {"name": "blocks", "poses": [[0.0, 0.0, 0.0]]}, "objects": objects})
+    return scenes.from_dict({"scene": {"name": "blocks", "poses_deg": [[0.0, 0.0, 0.0]]}, "objects": objects})
 
 
 def _segment_hits_box(p0, p1, box):
