@@ -48,7 +48,7 @@ def _summary(metrics) -> str:
         f"scene {metrics['scene']}, detector {metrics['detector']} {metrics['detector_config']}, "
         f"features on the {metrics['features_config']['side']} side, gaps {'counted' if metrics['features_config']['gaps'] else 'ignored'}",
         f"features per pose: {metrics['features_per_pose']} "
-        f"(free edges {metrics['free_features_per_pose']}, gradient events {metrics['gradient_features_per_pose']})",
+        f"(free edges {metrics['free_features_per_pose']}, detected {metrics['gradient_features_per_pose']})",
         "",
         summary_table(metrics),
         "",
@@ -174,9 +174,14 @@ def cmd_list(args) -> int:
     if args.what == "detectors":
         import gradedge as ge
 
-        for name in sorted(ge.DETECTORS):
-            doc = (ge.DETECTORS[name].__doc__ or "").strip().splitlines()
-            print(f"{name:12s} {doc[0] if doc else ''}")
+        # plugins are listed from their entry points, not imported: a broken one still shows
+        for name, origin in ge.available_detectors():
+            if origin == "built-in":
+                spec = ge.resolve_detector(name)
+                kinds = ",".join(spec.kinds) or "-"
+                print(f"{name:12s} {kinds:18s} built-in  {spec.summary()}")
+            else:
+                print(f"{name:12s} {'?':18s} {origin}")
     else:
         import scenes
 
@@ -301,8 +306,8 @@ def cmd_detect(args) -> int:
         write_events(scan, result, run.path / "events.csv")
         _write_detect_config(run.path, detector, {"scan": str(args.file)})
     path = run.final / "events.csv"
-    kinds = {k: len(result.of_kind(k)) for k in ge.EVENT_KINDS}
-    print(f"{len(scan)} samples, {result.indices.size} gradient features, events {kinds} -> {path}")
+    kinds = {k: len(result.of_kind(k)) for k in ge.EVENT_KINDS if result.of_kind(k) or k in ge.STREAM_KINDS}
+    print(f"{len(scan)} samples, {result.indices.size} features, events {kinds} -> {path}")
     return 0
 
 
@@ -311,7 +316,8 @@ def cmd_compare(args) -> int:
     from experiments.compare import compare_log, compare_scene, write_compare
     from experiments.results import RunDir
 
-    names = sorted(ge.DETECTORS) if args.detectors == "all" else [d.strip() for d in args.detectors.split(",") if d.strip()]
+    names = (sorted({name for name, _ in ge.available_detectors()}) if args.detectors == "all"
+             else [d.strip() for d in args.detectors.split(",") if d.strip()])
     if args.log is not None:
         if args.scene is not None:
             raise ValueError("--scene and --log exclude each other: a log brings its own scans")

@@ -51,15 +51,23 @@ def _row(name: str, m: dict, ms_per_scan: float) -> dict:
 
 
 def _with_control(detectors) -> list[str]:
-    from gradedge import DETECTORS
+    from gradedge import GradedgeError, UnknownDetectorError, available_detectors, resolve_detector
 
     detectors = list(detectors)
+    known = ", ".join(sorted({name for name, _ in available_detectors()}))
     if not detectors:
-        raise ValueError(f"no detectors to compare; known detectors: {', '.join(sorted(DETECTORS))}")
-    unknown = [d for d in detectors if d not in DETECTORS]
+        raise GradedgeError(f"no detectors to compare; known detectors: {known}")
+    unknown = []
+    for d in detectors:
+        try:
+            resolve_detector(d)  # a plugin that fails to load fails here, before any scan is simulated
+        except UnknownDetectorError:
+            unknown.append(d)
     if unknown:
-        raise ValueError(f"unknown detector(s) {', '.join(unknown)}; known detectors: {', '.join(sorted(DETECTORS))}")
+        raise GradedgeError(f"unknown detector(s) {', '.join(unknown)}; known detectors: {known} "
+                            f"(or module:Class for a detector of one's own)")
     return [CONTROL] + [d for d in detectors if d != CONTROL]
+
 
 
 @dataclass

@@ -12,6 +12,7 @@ A config file has up to four tables, every key optional (defaults below)::
 
     [detector]
     name = "gradient"          # gradient | unscented | planar | range_jump | breakpoint | curvature | split_merge
+                               # | null | random | module:Class | an installed plugin (docs/plugins.md)
     gate = 16.0                # the detector's own threshold; omitted: its default (16 gradient, 9 planar)
     update = "both"            # gradient and unscented only: both | nearer
     [detector.params]          # any other keyword of the detector's class
@@ -74,28 +75,37 @@ class DetectorConfig:
     def __post_init__(self):
         import inspect
 
-        from gradedge import DETECTORS
+        from gradedge import resolve_detector
 
-        if self.name not in DETECTORS:
-            raise ConfigError(f"unknown detector {self.name!r}; known detectors: {', '.join(sorted(DETECTORS))}",
-                              table="detector", key="name")
-        cls = DETECTORS[self.name]
+        try:
+            spec = resolve_detector(self.name)
+        except GradedgeError as exc:
+            raise ConfigError(str(exc), table="detector", key="name") from None
+        cls = spec.factory
+        try:
+            signature = inspect.signature(cls)
+        except (TypeError, ValueError):
+            raise ConfigError(f"detector {self.name!r} ({spec.origin}) has no inspectable signature; expected "
+                              f"(angle_increment, gate=..., range_min=..., range_max=..., **params)",
+                              table="detector", key="name") from None
         if self.gate is None:
-            object.__setattr__(self, "gate", inspect.signature(cls).parameters["gate"].default)
+            gate = signature.parameters.get("gate")
+            object.__setattr__(self, "gate", None if gate is None or gate.default is inspect.Parameter.empty
+                               else gate.default)
         if self.gate is not None:
             object.__setattr__(self, "gate", _number(self.gate, "detector", "gate", lo=0.0, lo_open=True))
         if self.update not in ("nearer", "both"):
             raise ConfigError(f"expected 'nearer' or 'both', got {self.update!r}", table="detector", key="update")
         if not isinstance(self.params, dict):
             raise ConfigError(f"expected a table, got {self.params!r}", table="detector", key="params")
-        accepted = set(inspect.signature(cls).parameters) - {"angle_increment", "gate", "range_min", "range_max"}
+        accepted = set(signature.parameters) - {"angle_increment", "gate", "range_min", "range_max"}
         for key in self.params:
             if key not in accepted or key == "update":
                 raise ConfigError(f"not a parameter of detector {self.name!r}; expected one of "
                                   f"{', '.join(sorted(accepted - {'update'})) or '(none)'}",
                                   table="detector.params", key=key)
         try:
-            DETECTORS[self.name](0.01, **self.kwargs())
+            spec.make(0.01, **self.kwargs())
         except ValueError as exc:
             raise ConfigError(str(exc), table="detector") from None
 
@@ -117,9 +127,9 @@ class DetectorConfig:
         """Whether the detector's class has a keyword ``parameter``."""
         import inspect
 
-        from gradedge import DETECTORS
+        from gradedge import resolve_detector
 
-        return parameter in inspect.signature(DETECTORS[self.name]).parameters
+        return parameter in inspect.signature(resolve_detector(self.name).factory).parameters
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ class Features:
     """The features of one scan, one row each, at most one per sample.
 
     Attributes (m rows): ``index`` (sample the feature is placed at), ``event_index``
-    (sample where the event was noted), ``kind`` ("gradient" | "gap" | "resume"),
+    (sample where the event was noted), ``kind`` (a feature kind of :data:`gradedge.FEATURE_KINDS`, or "gap" | "resume"),
     ``bearing`` (rad, vehicle frame), ``range`` (m), ``xy`` (m, (m, 2)) world,
     ``D`` (Eq. 11, NaN for gaps and for detectors without a statistic).
     """
@@ -75,7 +75,7 @@ def features_from_events(scan: ge.Scan, result: ge.DetectionResult, side: str = 
             rows.append((i, e.index, e.kind, D))
 
     for e in result.events:
-        if e.kind == "gradient":
+        if e.kind in ge.FEATURE_KINDS:
             add(e.near_index() if side == "near" else e.next_index, e, math.nan if e.D is None else e.D)
         elif gaps and e.kind == "gap" and e.last_index is not None and e.range == math.inf:
             add(e.last_index, e, math.nan)

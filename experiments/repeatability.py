@@ -10,7 +10,7 @@ scan sees (:func:`experiments.truth.match_to_truth`), and the repeated groups
 against the scene's view-independent edges.
 
 Three placements are always scored: the configured one, the other side, and
-gradient events only.  The experiment is deterministic: the scan of pose ``i``
+the detector's own features only (no gap/resume).  The experiment is deterministic: the scan of pose ``i``
 draws from ``default_rng([seed, i])``, the chance draws from
 ``default_rng([seed, 1000, k])`` (:func:`experiments.scoring.score_window`) and the
 ``random`` control of pose ``i`` from ``[seed, 2000, i]``.
@@ -89,7 +89,7 @@ class RepeatabilityResult:
             "radius_m": cfg.radius,
             "features_per_pose": [len(r.features) for r in self.runs],
             "free_features_per_pose": [int(r.scored.free.sum()) for r in self.runs],
-            "gradient_features_per_pose": [int((r.features.kind == "gradient").sum()) for r in self.runs],
+            "gradient_features_per_pose": [int((~np.isin(r.features.kind, ge.STREAM_KINDS)).sum()) for r in self.runs],
             **score_metrics([self.window], cfg.radius),
             "truth": self.truth,
             "repeated_groups_at_true_discontinuities": self.groups_real,

@@ -154,7 +154,7 @@ def scan_features(scan: ge.Scan, detection: ge.DetectionResult, side: str = "nea
     if variants:
         other_side = "far" if side == "near" else "near"
         other[f"{other_side}_side"] = features_from_events(scan, detection, other_side, gaps).xy
-        other["gradient_only"] = feats.select(feats.kind == "gradient").xy
+        other["gradient_only"] = feats.select(~np.isin(feats.kind, ge.STREAM_KINDS)).xy
     return ScanFeatures(scan_id, tuple(float(v) for v in scan.pose) if scan.pose is not None else None, feats,
                         free_mask(feats, free), free.xy, pts[valid], pts[own_valid], other)
 

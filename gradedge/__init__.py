@@ -10,14 +10,16 @@ from gradedge.api import DETECTORS, detect, detect_scan, make_detector
 from gradedge.controls import NullDetector, RandomDetector
 from gradedge.detector import KERNEL, KERNELS, GradientEdgeDetector
 from gradedge.errors import GradedgeError
-from gradedge.events import EVENT_KINDS, DetectionResult, Event
+from gradedge.events import EVENT_KINDS, FEATURE_KINDS, STREAM_KINDS, DetectionResult, Event, Trace
 from gradedge.noise import NoiseEstimate, estimate_range_sigma
 from gradedge.planar import PlanarEdgeDetector
+from gradedge.plugin import Detector, PluginError, UnknownDetectorError, available_detectors, resolve_detector
 from gradedge.scan import Scan
 from gradedge.unscented import UnscentedGradientDetector
 
 __all__ = [
-    "Scan", "Event", "DetectionResult", "EVENT_KINDS",
+    "Scan", "Event", "DetectionResult", "Trace", "EVENT_KINDS", "FEATURE_KINDS", "STREAM_KINDS",
+    "Detector", "resolve_detector", "available_detectors", "PluginError", "UnknownDetectorError",
     "GradientEdgeDetector", "UnscentedGradientDetector", "PlanarEdgeDetector", "NullDetector", "RandomDetector",
     "DETECTORS", "make_detector", "detect", "detect_scan", "KERNEL", "KERNELS",
     "NoiseEstimate", "estimate_range_sigma", "GradedgeError",

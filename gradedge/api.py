@@ -29,15 +29,12 @@ DETECTORS: dict[str, type[StreamDetector]] = {
 
 
 def make_detector(name: str, angle_increment: float, **config) -> StreamDetector:
-    """A fresh detector of the named kind; unknown names list the known ones."""
-    try:
-        cls = DETECTORS[name]
-    except (KeyError, TypeError):
-        raise ValueError(f"unknown detector {name!r}; known detectors: {', '.join(sorted(DETECTORS))}") from None
-    try:
-        return cls(angle_increment, **config)
-    except TypeError as exc:
-        raise ValueError(f"bad parameters for detector {name!r}: {exc}") from None
+    """A fresh detector of the named kind: a built-in name, ``module:Class`` or an
+    installed plugin's name (:func:`gradedge.plugin.resolve_detector`); unknown names
+    list the known ones."""
+    from gradedge.plugin import resolve_detector
+
+    return resolve_detector(name).make(angle_increment, **config)
 
 
 def detect(ranges, variances, angle_increment, detector: str = "gradient", **config) -> DetectionResult:
@@ -50,7 +47,8 @@ def detect(ranges, variances, angle_increment, detector: str = "gradient", **con
     angle_increment : float
         γ (rad).
     detector : str
-        A name in :data:`DETECTORS`.
+        A name in :data:`DETECTORS`, ``module:Class`` or a plugin's name
+        (:func:`gradedge.plugin.resolve_detector`).
     **config
         ``gate``, ``range_min``, ``range_max``.
 

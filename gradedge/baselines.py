@@ -24,8 +24,12 @@ Common conventions
   sample except where a baseline's reference says so (split-and-merge, whose
   reference implementation drops invalid points and lets ``max_line_gap`` decide).
 * ``gate`` is the threshold on each detector's own statistic ``D`` (documented per
-  class; it is *not* the χ² gate of the gradient detector), and a feature is an event
-  of kind ``"gradient"``, the core's name for "a feature at this sample".
+  class; it is *not* the χ² gate of the gradient detector).  A feature's kind says
+  what the test found (:data:`~gradedge.events.FEATURE_KINDS`): ``jump`` for
+  ``range_jump`` and ``breakpoint`` (a break between two consecutive samples),
+  ``corner`` for ``curvature`` (a sharp point: the near side of a jump is one too) and
+  for the meeting point of two ``split_merge`` lines, ``line_end`` for its other line
+  ends.
 * Traces of :class:`~gradedge.events.DetectionResult`: the on-line baselines fill
   ``D``, ``lower``/``upper`` (the range interval on ray k+1 that would not be a
   feature), ``d_minus = d_plus`` (the range the test is centred on) and ``phase`` = 2
@@ -64,7 +68,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gradedge.detector import NO_GATE, TRACK, StreamDetector, validate_config
-from gradedge.events import DetectionResult, Event
+from gradedge.events import FEATURE_KINDS, DetectionResult, Event, Trace
 
 __all__ = [
     "RangeJumpDetector", "BreakpointDetector", "CurvatureDetector", "SplitMergeDetector",
@@ -134,6 +138,7 @@ class RangeJumpDetector(StreamDetector):
     """
 
     name = "range_jump"
+    kinds = ("jump",)
 
     def __init__(self, angle_increment, gate=None, range_min=0.0, range_max=math.inf, relative=False):
         if not isinstance(relative, (bool, np.bool_)):
@@ -162,9 +167,9 @@ class RangeJumpDetector(StreamDetector):
         else:
             D = abs(z - prev)  # both in [0, max float]: no overflow
             lower, upper = prev - self.gate, prev + self.gate
-        trace = (D, lower, upper, prev, prev, _NAN, _NAN, TRACK)
+        trace = Trace(D, lower, upper, prev, prev, _NAN, _NAN, TRACK)
         if D > self.gate:
-            return self._feature(k, z, D), trace
+            return self._feature(k, z, D, "jump"), trace
         return None, trace
 
 
@@ -206,6 +211,7 @@ class BreakpointDetector(StreamDetector):
     """
 
     name = "breakpoint"
+    kinds = ("jump",)
 
     def __init__(self, angle_increment, gate=1.0, range_min=0.0, range_max=math.inf,
                  incidence_limit=None, sigma_factor=3.0):
@@ -247,9 +253,9 @@ class BreakpointDetector(StreamDetector):
             lower, upper = centre - half, centre + half
         else:
             lower = upper = centre
-        trace = (D, lower, upper, rk, rk, _NAN, _NAN, TRACK)
+        trace = Trace(D, lower, upper, rk, rk, _NAN, _NAN, TRACK)
         if D > self.gate:
-            return self._feature(k, z, D), trace
+            return self._feature(k, z, D, "jump"), trace
         return None, trace
 
 
@@ -264,7 +270,8 @@ class ScanDetector(StreamDetector):
     at once (validity is known on-line); the features need the whole scan and come
     from :meth:`end_scan`, which also starts the next scan.  Subclasses implement
     ``_detect(ranges, variances, valid) -> (features, D_trace)`` where ``features``
-    is a list of ``(index, D or None)``.
+    is a list of ``(index, D or None)`` (of the kind ``kinds[0]``) or ``(index, D or
+    None, kind)``, at most one per index.
     """
 
     name = "scan"
@@ -304,14 +311,14 @@ class ScanDetector(StreamDetector):
             ranges[k], variances[k], valid[k] = z, var, True
         with np.errstate(all="ignore"):
             features, D_trace = self._detect(ranges, variances, valid)
-        features = sorted(features)
-        feature_events = [Event(int(i), "gradient", None if D is None else float(_finite_or_big(D)), self.gate,
+        features = sorted((f if len(f) == 3 else (*f, self.kinds[0]) for f in features), key=lambda f: f[0])
+        feature_events = [Event(int(i), kind, None if D is None else float(_finite_or_big(D)), self.gate,
                                 float(ranges[i]), int(i), float(ranges[i]), int(i), float(ranges[i]))
-                          for i, D in features]
+                          for i, D, kind in features]
         # stream order; at one index a resume comes before the feature it starts
-        events = sorted(self._events + feature_events, key=lambda e: (e.index, e.kind == "gradient"))
+        events = sorted(self._events + feature_events, key=lambda e: (e.index, e.kind in FEATURE_KINDS))
         nan = np.full(n, np.nan)
-        result = DetectionResult(np.array([i for i, _ in features], dtype=np.int64), events,
+        result = DetectionResult(np.array([f[0] for f in features], dtype=np.int64), events,
                                  np.asarray(D_trace, dtype=np.float64), nan.copy(), nan.copy(), nan.copy(),
                                  nan.copy(), nan.copy(), nan.copy(), phase=np.zeros(n, dtype=np.int8))
         self.reset()
@@ -423,6 +430,7 @@ class CurvatureDetector(ScanDetector):
     """
 
     name = "curvature"
+    kinds = ("corner",)
 
     def __init__(self, angle_increment, gate=None, range_min=0.0, range_max=math.inf, neighbours=5,
                  sectors_per_turn=6, max_sharp=2, occlusion_gap=0.3, max_incidence=math.radians(75.0),
@@ -877,13 +885,13 @@ class SplitMergeDetector(ScanDetector):
 
     Lines come from :func:`split_and_merge`.  The features are:
 
-    * a *corner* where two consecutive lines meet: their facing ends are within
+    * a ``corner`` where two consecutive lines meet: their facing ends are within
       ``max_line_gap`` of each other and the intersection of the two fitted lines is
       within ``max_line_gap`` of both.  The feature is the sample between the two
       ends whose bearing is nearest the intersection; its ``D`` is the two lines'
       χ² (≥ ``gate`` since they were not merged).
-    * every other line end (first or last sample of a line), ``D`` None: jump edges,
-      ends at gaps, ends at unmodelled clutter.
+    * a ``line_end`` at every other line end (first or last sample of a line), ``D``
+      None: jump edges, ends at gaps, ends at unmodelled clutter.
 
     ``gate`` is the merge threshold on χ², default 3 (the package's hard-coded 3).
     The other defaults are the package's ROS parameter defaults
@@ -901,6 +909,7 @@ class SplitMergeDetector(ScanDetector):
     """
 
     name = "split_merge"
+    kinds = ("corner", "line_end")
 
     def __init__(self, angle_increment, gate=3.0, range_min=0.0, range_max=math.inf, min_line_points=9,
                  min_line_length=0.5, min_split_dist=0.05, outlier_dist=0.05, max_line_gap=0.4,
@@ -935,6 +944,7 @@ class SplitMergeDetector(ScanDetector):
             ends[line.first] = None
             ends[line.last] = None
         gap = self.params["max_line_gap"]
+        corners = set()
         for a, b in zip(lines[:-1], lines[1:]):
             p = _corner(a, b)
             if p is None or not (np.hypot(*(a.end - b.start)) <= gap and np.hypot(*(p - a.end)) <= gap
@@ -948,9 +958,10 @@ class SplitMergeDetector(ScanDetector):
             ends.pop(a.last, None)
             ends.pop(b.first, None)
             ends[k] = chi2 if math.isfinite(chi2) else None
+            corners.add(k)
             if ends[k] is not None:
                 D[k] = ends[k]
-        return sorted(ends.items()), D
+        return [(k, d, "corner" if k in corners else "line_end") for k, d in sorted(ends.items())], D
 
 
 def _corner(a: Line, b: Line):

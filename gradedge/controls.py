@@ -43,6 +43,7 @@ class NullDetector(StreamDetector):
     """
 
     name = "null"
+    kinds = ()
 
     def __init__(self, angle_increment, gate=None, range_min=0.0, range_max=math.inf):
         super().__init__(angle_increment, 1.0 if gate is None else gate, range_min, range_max)
@@ -78,11 +79,12 @@ class RandomDetector(StreamDetector):
     One uniform draw is taken per *valid* sample, in stream order, so any chunking
     of a stream gives the same events.  The first sample after an invalid one (or
     of the stream) never fires: it carries the ``resume`` event.  A feature is an event of kind
-    ``"gradient"`` with ``D = None`` (it has no test statistic); both of its sides
+    ``"random"`` with ``D = None`` (it has no test statistic); both of its sides
     are the sample itself.
     """
 
     name = "random"
+    kinds = ("random",)
 
     def __init__(self, angle_increment, gate=None, range_min=0.0, range_max=math.inf, rate=0.02, seed=0):
         try:
@@ -119,7 +121,7 @@ class RandomDetector(StreamDetector):
             return self._feature(k, z, None), NO_GATE
         return None, NO_GATE
 
-    def _feature(self, k, z, D):
+    def _feature(self, k, z, D, kind="random"):
         from gradedge.events import Event
 
-        return Event(k, "gradient", D, self.gate, z, k, z, k, z)
+        return Event(k, kind, D, self.gate, z, k, z, k, z)

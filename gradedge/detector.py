@@ -55,7 +55,7 @@ import os
 
 import numpy as np
 
-from gradedge.events import DetectionResult, Event
+from gradedge.events import STREAM_KINDS, DetectionResult, Event, Trace
 from gradedge.model import bound_parts, plane_and_gradient
 
 __all__ = ["StreamDetector", "GradientEdgeDetector", "validate_config", "KERNEL", "KERNELS"]
@@ -72,9 +72,9 @@ KERNELS = ("auto", "python", "c")
 KERNEL = "c" if _kernel is not None and os.environ.get("GRADEDGE_KERNEL", "auto") != "python" else "python"
 
 _NAN = math.nan
-#: Per-sample trace: (D, lower, upper, d_minus, d_plus, s_minus, s_plus, phase), with
-#: phase 1 for the Eq. 1 check of a track's third sample and 2 for the gradient gate.
-NO_GATE = (_NAN,) * 7 + (0.0,)
+#: The trace of a sample that met no test (:class:`~gradedge.events.Trace`: phase 1 is
+#: the Eq. 1 check of a track's third sample, 2 the gradient gate).
+NO_GATE = Trace()
 START, TRACK = 1.0, 2.0
 
 
@@ -121,11 +121,16 @@ def _vector(name, value):
 class StreamDetector:
     """Stream plumbing shared by the detectors: sample index, validity, gaps, chunks.
 
-    Subclasses implement ``_reset_track()`` and ``_track(k, z, var) -> (event, trace)``
-    for valid samples only.
+    The built-in detectors implement ``_reset_track()`` and ``_track(k, z, var) ->
+    (event, trace)`` (trace a :class:`~gradedge.events.Trace`, event made by
+    :meth:`_feature`) for valid samples only; a detector of one's own subclasses the
+    public :class:`gradedge.Detector` instead, whose ``reset_track``/``step`` say the
+    same with checked return values.
     """
 
     name = "stream"
+    #: The feature kinds (:data:`~gradedge.events.FEATURE_KINDS`) this detector reports.
+    kinds: tuple = ("gradient",)
     #: The compiled state when this detector runs on :mod:`gradedge._kernel`, else None.
     _c = None
     #: The kernel this detector runs on: ``"python"`` or ``"c"``.
@@ -224,9 +229,10 @@ class StreamDetector:
         self._last = (k, z)
         return (event if event is not None else resume), trace
 
-    def _feature(self, k, z, D):
+    def _feature(self, k, z, D, kind="gradient"):
+        """The event of a feature at sample k: a break from the last valid sample to k."""
         last_k, last_z = self._last
-        return Event(k, "gradient", D, self.gate, z, last_k, last_z, k, z)
+        return Event(k, kind, D, self.gate, z, last_k, last_z, k, z)
 
     def _reset_track(self) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -245,7 +251,7 @@ class StreamDetector:
             cols = [np.empty(n) for _ in range(7)]
             phase = np.empty(n, dtype=np.int8)
             events = self._c.run(np.ascontiguousarray(ranges), np.ascontiguousarray(variances), *cols, phase)
-            indices = np.array([e.index for e in events if e.kind == "gradient"], dtype=np.int64)
+            indices = np.array([e.index for e in events if e.kind not in STREAM_KINDS], dtype=np.int64)
             return DetectionResult(indices, events, *cols, phase=phase)
         trace = np.full((n, 8), np.nan)
         trace[:, 7] = 0.0
@@ -257,7 +263,7 @@ class StreamDetector:
                 events.append(event)
             if row is not NO_GATE:
                 trace[i] = row
-        indices = np.array([e.index for e in events if e.kind == "gradient"], dtype=np.int64)
+        indices = np.array([e.index for e in events if e.kind not in STREAM_KINDS], dtype=np.int64)
         return DetectionResult(indices, events, *(trace[:, j].copy() for j in range(7)),
                                phase=trace[:, 7].astype(np.int8))
 
@@ -373,7 +379,7 @@ class GradientEdgeDetector(StreamDetector):
             # Both singular: the gate is the sensor's whole range; carry z in.
             self._minus = self._carry(self._minus, z, var)
             self._plus = self._minus if self.update_rule == "nearer" else self._carry(self._plus, z, var)
-            return None, (0.0, self.range_min, self.range_max, self.range_max, self.range_max, _NAN, _NAN, TRACK)
+            return None, Trace(0.0, self.range_min, self.range_max, self.range_max, self.range_max, _NAN, _NAN, TRACK)
         # The innovation variance of each bound, Eq. 10 (C P Cᵀ is the last diagonal entry).
         s_m = var + max(minus[1][2][2], 0.0) if minus is not None else _NAN
         s_p = var + max(plus[1][2][2], 0.0) if plus is not None else _NAN
@@ -402,7 +408,7 @@ class GradientEdgeDetector(StreamDetector):
             else:
                 s, nearer = high_s, high_h
         D = v * v / s  # Eq. 11
-        trace = (D, lower, upper, d_m, d_p, s_m, s_p, TRACK)
+        trace = Trace(D, lower, upper, d_m, d_p, s_m, s_p, TRACK)
         if not math.isfinite(D) or not math.isfinite(lower):
             # Overflow in the closed forms (absurd ranges): start afresh from z.
             self._reset_track()
@@ -458,7 +464,7 @@ class GradientEdgeDetector(StreamDetector):
             D = (z - p) * (z - p) / s
             if math.isfinite(D):
                 half = self._sqrt_gate * math.sqrt(s)
-                trace = (D, p - half, p + half, p, p, s, s, START)
+                trace = Trace(D, p - half, p + half, p, p, s, s, START)
                 if D > self.gate:
                     self._start = [(z, var)]
                     return self._feature(k, z, D), trace

@@ -2,16 +2,77 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["Event", "DetectionResult", "EVENT_KINDS"]
+__all__ = ["Event", "DetectionResult", "Trace", "EVENT_KINDS", "FEATURE_KINDS", "BREAK_KINDS", "POINT_KINDS",
+           "STREAM_KINDS"]
 
-#: ``gradient``: a valid sample fell outside the gate (D > gate) and started a new track.
-#: ``gap``: an invalid sample (REP 117 value, out of limits, bad variance) ended the
-#: samples before it.  ``resume``: the first valid sample after a run of invalid ones.
-EVENT_KINDS = ("gradient", "gap", "resume")
+#: What a detector found at a sample, by what its test measures:
+#:
+#: ``gradient``
+#:     a change of spatial gradient broke a predicted gate (the paper's filter, its
+#:     unscented variant, the planar filter): a corner or a jump, not told apart.
+#: ``jump``
+#:     the range jumped between consecutive valid samples (``range_jump``, ``breakpoint``).
+#: ``corner``
+#:     the surface bends at this sample (``curvature``'s sharp points, the meeting
+#:     point of two ``split_merge`` lines).
+#: ``line_end``
+#:     an extracted line ends here without meeting the next (``split_merge``).
+#: ``random``
+#:     no test at all: the ``random`` control's draws.
+FEATURE_KINDS = ("gradient", "jump", "corner", "line_end", "random")
+#: Feature kinds that mark a break between two samples: the event's sides are the
+#: last valid sample before it and the sample itself.
+BREAK_KINDS = ("gradient", "jump")
+#: Feature kinds that mark one sample: both of the event's sides are that sample.
+POINT_KINDS = ("corner", "line_end", "random")
+#: What the stream itself says, the same for every detector: ``gap``, an invalid
+#: sample (REP 117 value, out of limits, bad variance) ended the samples before it;
+#: ``resume``, the first valid sample after a run of invalid ones.
+STREAM_KINDS = ("gap", "resume")
+#: Every kind an :class:`Event` can have.
+EVENT_KINDS = FEATURE_KINDS + STREAM_KINDS
+
+
+_NAN = math.nan
+
+
+class Trace(NamedTuple):
+    """What a detector's test was at one sample: one row of a :class:`DetectionResult`.
+
+    Every field is NaN (``phase`` 0) where the quantity does not exist for the
+    detector or the sample; ``Trace()`` is "no test at this sample".
+
+    Attributes
+    ----------
+    D : float
+        The detector's statistic; a feature where it exceeds the gate (for the
+        gradient detectors Eq. 11's v²/s, dimensionless; other detectors document
+        their own, e.g. a range difference in m).
+    lower, upper : float
+        The interval of ranges of this sample that would not have been a feature (m).
+    d_minus, d_plus : float
+        The range(s) the test was centred on: the two predicted bounds of the
+        gradient detectors (m); one range twice for detectors with one prediction.
+    s_minus, s_plus : float
+        Innovation variance of each bound (m²), NaN for detectors without one.
+    phase : int
+        0 no test, 1 a track's start-up test, 2 the detector's running test.
+    """
+
+    D: float = _NAN
+    lower: float = _NAN
+    upper: float = _NAN
+    d_minus: float = _NAN
+    d_plus: float = _NAN
+    s_minus: float = _NAN
+    s_plus: float = _NAN
+    phase: float = 0
 
 
 @dataclass(frozen=True)
@@ -23,9 +84,11 @@ class Event:
     index : int
         Sample index (from the start of the stream) where the event was noted.
     kind : str
-        One of :data:`EVENT_KINDS`.
+        One of :data:`EVENT_KINDS`: a feature kind (:data:`FEATURE_KINDS`) or a
+        stream event (``gap``, ``resume``).
     D : float or None
-        Eq. 11 value v²/s of the sample (``gradient`` only, else None).
+        The detector's statistic at the sample (Eq. 11's v²/s for ``gradient``);
+        None for stream events and for features without a statistic.
     gate : float
         The threshold D was compared with.
     range : float
@@ -72,7 +135,7 @@ class DetectionResult:
     Attributes
     ----------
     indices : (m,) int
-        Samples where a ``gradient`` feature was noted, increasing.
+        Samples where a feature (any of :data:`FEATURE_KINDS`) was noted, increasing.
     events : list of Event
         Every event, in stream order.
     D : (n,) float
@@ -105,3 +168,7 @@ class DetectionResult:
     def of_kind(self, *kinds: str) -> list:
         """The events whose kind is one of ``kinds``."""
         return [e for e in self.events if e.kind in kinds]
+
+    def features(self) -> list:
+        """The feature events (every kind but ``gap`` and ``resume``), in stream order."""
+        return [e for e in self.events if e.kind not in STREAM_KINDS]

@@ -163,12 +163,12 @@ def test_scan_and_detect_round_trip(tmp_path, capsys):
     rows = (tmp_path / "res" / "latest" / "events.csv").read_text().splitlines()
     res = ge.detect_scan(scan)
     assert len(rows) == 1 + len(res.events)
-    assert f"{res.indices.size} gradient features" in out
+    assert f"{res.indices.size} features" in out
     # --set on detect reaches the [detector] table and is saved in the folder's config.toml
     code, out, err = _run_cli(["detect", str(path), "--set", "detector.gate=4", "--out", str(tmp_path / "low")], capsys)
     assert code == 0, err
     low = ge.detect_scan(scan, gate=4.0)
-    assert f"{low.indices.size} gradient features" in out and low.indices.size > res.indices.size
+    assert f"{low.indices.size} features" in out and low.indices.size > res.indices.size
     assert load_config_text(tmp_path / "low" / "latest" / "config.toml")["detector"]["gate"] == 4.0
     assert (tmp_path / "low" / "latest" / "run.json").is_file()
     code, _, err = _run_cli(["detect", str(path), "--set", "ladar.sub_rays=3", "--out", str(tmp_path)], capsys)

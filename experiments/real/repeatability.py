@@ -79,7 +79,7 @@ class LogRepeatabilityResult:
         cfg = self.experiment
         n_feat = np.array([[len(s.features) for s in w.scans] for w in self.windows], dtype=np.float64)
         n_free = np.array([[int(s.free.sum()) for s in w.scans] for w in self.windows], dtype=np.float64)
-        n_grad = np.array([[int((s.features.kind == "gradient").sum()) for s in w.scans] for w in self.windows],
+        n_grad = np.array([[int((~np.isin(s.features.kind, ge.STREAM_KINDS)).sum()) for s in w.scans] for w in self.windows],
                           dtype=np.float64)
         return {
             "source": self.config.log,
@@ -123,7 +123,7 @@ def run_log_repeatability(path, config: ExperimentConfig | LogRunConfig | None =
         :class:`~experiments.real.config.WindowConfig` fields (defaults 1 m, 5 scans,
         non-overlapping, all).
     variants : bool
-        Also score the other side and gradient events only (as the simulated run
+        Also score the other side and the detector's own features only (as the simulated run
         always does); off by default: their chance draws double the run time.
     progress : callable, optional
         Called as ``progress(scans=1)`` for each scan read and ``progress(windows=1)``

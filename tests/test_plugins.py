@@ -1,0 +1,290 @@
+"""Detector plugins: the public base class, ``module:Class`` names, entry points, errors.
+
+The example of docs/plugins.md is run as printed; plugins defined here are found
+through a module in tmp_path on sys.path and through a tiny installed distribution
+(a ``.dist-info`` folder in tmp_path on sys.path, which importlib.metadata reads).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import gradedge as ge
+from experiments.cli import main
+from experiments.compare import COLUMNS, compare_scene
+from experiments.config import ConfigError, DetectorConfig, ExperimentConfig
+from tests.helpers import plane_ranges
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "plugins.md"
+GAMMA = 0.01
+
+PLUGINS = '''
+import math
+
+import gradedge as ge
+
+
+class Never(ge.Detector):
+    """Never fires (a plugin twin of the null control)."""
+
+    name = "never"
+    kinds = ()
+
+    def __init__(self, angle_increment, gate=1.0, range_min=0.0, range_max=math.inf):
+        super().__init__(angle_increment, gate, range_min, range_max)
+
+    def reset_track(self):
+        pass
+
+    def step(self, k, r, variance):
+        return None
+
+
+class Raises(Never):
+    name = "raises"
+
+    def step(self, k, r, variance):
+        if k >= 7:
+            raise ZeroDivisionError("boom")
+
+
+class BadReturn(Never):
+    name = "bad_return"
+
+    def step(self, k, r, variance):
+        return 3.0
+
+
+class UndeclaredKind(Never):
+    name = "undeclared"
+    kinds = ("jump",)
+
+    def step(self, k, r, variance):
+        return "corner", None
+
+
+class Corners(Never):
+    """A corner at every 10th sample."""
+
+    name = "corners"
+    kinds = ("corner",)
+
+    def step(self, k, r, variance):
+        return ("corner" if k % 10 == 0 else None), ge.Trace(D=float(k % 10 == 0), phase=2)
+
+
+def make_never(angle_increment, gate=1.0, range_min=0.0, range_max=math.inf):
+    return Never(angle_increment, gate, range_min, range_max)
+
+
+def make_list(angle_increment, gate=1.0):
+    return []
+
+
+NOT_A_DETECTOR = 42
+
+
+class NotADetector:
+    pass
+'''
+
+
+def _doc_code() -> str:
+    blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(encoding="utf-8"), re.S)
+    assert len(blocks) == 1, "docs/plugins.md has one Python example"
+    return blocks[0]
+
+
+@pytest.fixture
+def plugin_path(tmp_path, monkeypatch):
+    """tmp_path on sys.path with the docs' example (range_step.py) and this file's plugins (myplugins.py)."""
+    (tmp_path / "range_step.py").write_text(_doc_code(), encoding="utf-8")
+    (tmp_path / "myplugins.py").write_text(PLUGINS, encoding="utf-8")
+    (tmp_path / "broken_plugin.py").write_text("import a_module_that_is_not_there\n", encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return tmp_path
+
+
+@pytest.fixture
+def installed(plugin_path):
+    """A distribution 'gradedge-testplugins' installed in plugin_path with entry points."""
+    info = plugin_path / "gradedge_testplugins-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: gradedge-testplugins\nVersion: 0.1\n",
+                                   encoding="utf-8")
+    (info / "entry_points.txt").write_text(textwrap.dedent("""\
+        [gradedge.detectors]
+        stepper = range_step:RangeStep
+        never = myplugins:Never
+        broken = broken_plugin:Thing
+        gradient = myplugins:Never
+        """), encoding="utf-8")
+    return info
+
+
+def _room():
+    # a wall with a corner and a jump (as in tests/test_baselines.py), and three invalid samples
+    b = np.arange(290) * GAMMA
+    r = np.where(b < 0.4, plane_ranges(10.0, 0.3, b), plane_ranges(6.0, 1.4, b))
+    r[200:] += 3.0
+    r[[100, 101, 250]] = [math.inf, math.nan, -1.0]
+    rng = np.random.default_rng(1)
+    return r + rng.normal(0.0, 0.01, r.size), np.full(r.size, 1e-4)
+
+
+def test_docs_example_runs_as_printed_and_matches_range_jump(plugin_path):
+    spec = ge.resolve_detector("range_step:RangeStep")
+    assert spec.origin == "range_step:RangeStep" and spec.kinds == ("jump",)
+    r, v = _room()
+    mine = ge.detect(r, v, GAMMA, detector="range_step:RangeStep", gate=0.3)
+    ref = ge.DETECTORS["range_jump"](GAMMA, gate=0.3).run(r, v)
+    assert mine.indices.size >= 2 and [e.kind for e in mine.features()] == ["jump"] * mine.indices.size
+    assert repr(mine.events) == repr(ref.events)
+    for field in ("D", "lower", "upper", "d_minus", "d_plus", "s_minus", "s_plus", "phase"):
+        assert np.array_equal(getattr(mine, field), getattr(ref, field), equal_nan=True), field
+    # on-line, in chunks, the same events
+    det = spec.make(GAMMA, gate=0.3)
+    chunked = det.feed(r[:333], v[:333]) + det.feed(r[333:], v[333:])
+    assert repr(chunked) == repr(ref.events)
+
+
+def test_compare_runs_module_plugins_never_firing_one_scores_like_null(plugin_path, tmp_path, capsys):
+    out = tmp_path / "out"
+    code = main(["compare", "--scene", "built_up", "--detectors", "range_step:RangeStep,myplugins:Never,range_jump",
+                 "--set", "experiment.chance_draws=5", "--out", str(out), "--quiet"])
+    assert code == 0, capsys.readouterr().err
+    import csv
+
+    rows = {r["detector"]: r for r in csv.DictReader((out / "latest" / "compare.csv").open())}
+    assert list(rows) == ["null", "range_step:RangeStep", "myplugins:Never", "range_jump"]
+    metrics = [c for c in COLUMNS if c not in ("detector", "ms_per_scan")]
+    assert {c: rows["myplugins:Never"][c] for c in metrics} == {c: rows["null"][c] for c in metrics}
+    assert {c: rows["range_step:RangeStep"][c] for c in metrics} == {c: rows["range_jump"][c] for c in metrics}
+    assert int(rows["range_jump"]["gain_all"]) > 0  # so that equal rows say something
+
+
+def test_entry_point_plugins_run_in_compare_and_are_listed(installed, capsys):
+    spec = ge.resolve_detector("stepper")
+    assert "gradedge-testplugins" in spec.origin and spec.factory.__name__ == "RangeStep"
+    result = compare_scene(ExperimentConfig(scene="built_up", chance_draws=5), ["never", "stepper", "range_jump"])
+    rows = {r["detector"]: r for r in result.rows}
+    assert list(rows) == ["null", "never", "stepper", "range_jump"]
+    metrics = [c for c in COLUMNS if c not in ("detector", "ms_per_scan")]
+    assert {c: rows["never"][c] for c in metrics} == {c: rows["null"][c] for c in metrics}
+    assert {c: rows["stepper"][c] for c in metrics} == {c: rows["range_jump"][c] for c in metrics}
+    # a built-in name wins over a plugin's
+    assert ge.resolve_detector("gradient").factory is ge.GradientEdgeDetector
+    assert main(["list", "detectors"]) == 0
+    out = capsys.readouterr().out
+    lines = {line.split()[0]: line for line in out.splitlines()}
+    assert "built-in" in lines["range_jump"] and "jump" in lines["range_jump"]
+    assert "corner,line_end" in lines["split_merge"]
+    assert "gradedge-testplugins" in lines["stepper"] and "range_step:RangeStep" in lines["stepper"]
+    assert "broken_plugin:Thing" in lines["broken"]  # listed, not loaded
+    assert "shadowed" in [line for line in out.splitlines() if "myplugins:Never" in line and
+                          line.startswith("gradient")][0]
+
+
+def test_broken_entry_point_names_plugin_and_distribution(installed, capsys):
+    with pytest.raises(ge.PluginError, match=r"plugin 'broken' from distribution 'gradedge-testplugins' failed to "
+                                             r"load: ModuleNotFoundError: .*a_module_that_is_not_there"):
+        ge.resolve_detector("broken")
+    assert main(["repeatability", "--scene", "small", "--detector", "broken", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("gradedge: error:") and "failed to load" in err and len(err.splitlines()) == 1
+
+
+def test_unknown_names_list_builtins_and_plugins(installed):
+    with pytest.raises(ge.UnknownDetectorError, match=r"known detectors: .*range_jump.*stepper"):
+        ge.resolve_detector("sobel")
+    with pytest.raises(ConfigError, match=r"\[detector\]: name: unknown detector 'sobel'"):
+        DetectorConfig(name="sobel")
+    with pytest.raises(ValueError, match="unknown detector.*sobel.*known detectors"):
+        compare_scene(ExperimentConfig(scene="small"), ["gradient", "sobel"])
+
+
+def test_two_plugins_of_one_name_are_an_error(installed):
+    other = installed.parent / "other_plugins-1.0.dist-info"
+    other.mkdir()
+    (other / "METADATA").write_text("Metadata-Version: 2.1\nName: other-plugins\nVersion: 1.0\n", encoding="utf-8")
+    (other / "entry_points.txt").write_text("[gradedge.detectors]\nstepper = myplugins:Never\n", encoding="utf-8")
+    with pytest.raises(ge.PluginError, match="more than one plugin.*gradedge-testplugins.*other-plugins|"
+                                             "more than one plugin.*other-plugins.*gradedge-testplugins"):
+        ge.resolve_detector("stepper")
+
+
+@pytest.mark.parametrize("name, message", [
+    ("broken_plugin:Thing", r"module 'broken_plugin' failed to import: ModuleNotFoundError"),
+    ("myplugins:Missing", r"module 'myplugins' has no attribute 'Missing'"),
+    ("myplugins:NotADetector", r"not a subclass of gradedge.Detector"),
+    ("myplugins:NOT_A_DETECTOR", r"is a int; expected a subclass of gradedge.Detector or a factory"),
+    (":Never", r"expected module:Class"),
+])
+def test_bad_module_names(plugin_path, name, message):
+    with pytest.raises(ge.GradedgeError, match=message):
+        ge.resolve_detector(name)
+
+
+def test_factories_and_wrong_factory_results(plugin_path):
+    r, v = _room()
+    assert ge.detect(r, v, GAMMA, detector="myplugins:make_never").indices.size == 0
+    with pytest.raises(ge.PluginError, match=r"'myplugins:make_list' \(myplugins:make_list\) made a list"):
+        ge.make_detector("myplugins:make_list", GAMMA)
+    with pytest.raises(ConfigError, match="made a list"):
+        DetectorConfig(name="myplugins:make_list")
+
+
+def test_step_errors_are_named(plugin_path, tmp_path, capsys):
+    r, v = _room()
+    with pytest.raises(ge.PluginError, match=r"detector 'raises' \(myplugins.Raises\) failed in step\(\) at sample 7: "
+                                             r"ZeroDivisionError: boom"):
+        ge.detect(r, v, GAMMA, detector="myplugins:Raises")
+    with pytest.raises(ge.PluginError, match=r"returned 3.0; expected \(kind or None, Trace or None\)"):
+        ge.detect(r, v, GAMMA, detector="myplugins:BadReturn")
+    with pytest.raises(ge.PluginError, match=r"returned the kind 'corner'; expected None or one of its kinds"):
+        ge.detect(r, v, GAMMA, detector="myplugins:UndeclaredKind")
+    # the CLI: one line, exit 2, before any result folder appears
+    out = tmp_path / "res"
+    assert main(["repeatability", "--scene", "small", "--detector", "myplugins:Raises", "--no-figures", "--quiet",
+                 "--set", "experiment.chance_draws=3", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(r"failed in step\(\) at sample \d+: ZeroDivisionError: boom", err)
+    assert not (out / "latest").exists()
+
+
+def test_point_kinds_are_the_sample_itself_and_traces_are_kept(plugin_path):
+    r, v = _room()
+    res = ge.detect(r, v, GAMMA, detector="myplugins:Corners")
+    feats = res.features()
+    assert feats and all(e.kind == "corner" and e.last_index == e.next_index == e.index and e.D == 1.0
+                         for e in feats)
+    assert all(e.index % 10 == 0 for e in feats) and res.indices.tolist() == [e.index for e in feats]
+    valid = np.isfinite(r) & (r >= 0)
+    assert np.all(res.phase[valid] == 2) and np.all(res.phase[~valid] == 0)
+    # the first sample after a gap carries its resume; features never land on invalid samples
+    assert all(valid[i] for i in res.indices)
+
+
+def test_kinds_must_be_feature_kinds():
+    with pytest.raises(ge.PluginError, match="kinds must be a tuple of feature kinds"):
+        type("Bad", (ge.Detector,), {"kinds": ("edge",)})
+    with pytest.raises(ge.PluginError, match="kinds must be a tuple"):
+        type("Bad", (ge.Detector,), {"kinds": "jump"})
+
+
+@pytest.mark.parametrize("name", sorted(ge.DETECTORS))
+def test_builtins_report_only_their_declared_kinds(name):
+    r, v = _room()
+    cls = ge.DETECTORS[name]
+    assert set(cls.kinds) <= set(ge.FEATURE_KINDS)
+    res = ge.detect(r, v, GAMMA, detector=name, **({"rate": 0.05} if name == "random" else {}))
+    kinds = {e.kind for e in res.features()}
+    assert kinds <= set(cls.kinds)
+    assert bool(kinds) == (name != "null")
+    assert res.indices.tolist() == [e.index for e in res.features()]
