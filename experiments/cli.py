@@ -384,7 +384,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", help="scene name or file (default from config: paper_outdoor)")
     p.add_argument("--config", help="experiment config TOML (see `gradedge config dump`)")
     _set_argument(p)
-    p.add_argument("--detector", help="detector name: gradient, unscented, planar, ...")
+    p.add_argument("--detector", help="detector name: gradient, unscented, planar, ... (gradedge list detectors), "
+                   "or module:Class for one's own (docs/plugins.md)")
     p.add_argument("--radius", type=float, help="association radius in m (default 1.0, footnote 5)")
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--out", default="results", help="results folder (default results/)")
@@ -414,7 +415,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("detect", help="run a detector on a saved scan, a CARMEN log or a ROS bag; write its events")
     p.add_argument("file", help="a scan saved by `gradedge scan` (.npz), or a CARMEN log or ROS bag")
-    p.add_argument("--detector", default="gradient", help="detector name (default gradient)")
+    p.add_argument("--detector", default="gradient", help="detector name (default gradient), or module:Class "
+                   "(docs/plugins.md)")
     p.add_argument("--gate", type=float, help="gate on D = v²/s (default the detector's own: 16 for gradient and unscented, 9 for planar)")
     p.add_argument("--update", choices=["nearer", "both"], help="update rule of the gradient detectors")
     _set_argument(p)
@@ -429,7 +431,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", help="scene name or file (default from config: paper_outdoor)")
     p.add_argument("--config", help="experiment config TOML")
     _set_argument(p)
-    p.add_argument("--detectors", default="all", help="comma-separated detector names, or all (default)")
+    p.add_argument("--detectors", default="all", help="comma-separated detector names or module:Class, or all "
+                   "(default: the built-ins and installed plugins)")
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--out", default="results", help="results folder (default results/)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -278,13 +278,19 @@ def test_kinds_must_be_feature_kinds():
         type("Bad", (ge.Detector,), {"kinds": "jump"})
 
 
+#: What each built-in finds, by what its test measures.
+BUILTIN_KINDS = {"gradient": {"gradient"}, "unscented": {"gradient"}, "planar": {"gradient"},
+                 "range_jump": {"jump"}, "breakpoint": {"jump"}, "curvature": {"corner"},
+                 "split_merge": {"corner", "line_end"}, "null": set(), "random": {"random"}}
+
+
 @pytest.mark.parametrize("name", sorted(ge.DETECTORS))
-def test_builtins_report_only_their_declared_kinds(name):
+def test_builtins_report_their_own_kinds(name):
     r, v = _room()
     cls = ge.DETECTORS[name]
-    assert set(cls.kinds) <= set(ge.FEATURE_KINDS)
+    assert set(cls.kinds) == BUILTIN_KINDS[name]
     res = ge.detect(r, v, GAMMA, detector=name, **({"rate": 0.05} if name == "random" else {}))
-    kinds = {e.kind for e in res.features()}
-    assert kinds <= set(cls.kinds)
-    assert bool(kinds) == (name != "null")
+    assert {e.kind for e in res.features()} == BUILTIN_KINDS[name]  # the room has a corner and a jump
     assert res.indices.tolist() == [e.index for e in res.features()]
+    for e in res.features():  # the sides of a break span two samples, a point kind is one
+        assert (e.last_index == e.next_index == e.index) == (e.kind in ge.events.POINT_KINDS)

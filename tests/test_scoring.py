@@ -70,7 +70,7 @@ def test_random_detector_rate_seed_and_chunks():
     events = []
     for lo in range(0, r.size, 777):
         events += d.feed(r[lo:lo + 777], v[lo:lo + 777])
-    assert [e.index for e in events if e.kind == "gradient"] == a.indices.tolist()
+    assert [e.index for e in events if e.kind == "random"] == a.indices.tolist()
     assert ge.RandomDetector(0.01, rate=0.05, seed=4).run(r, v).indices.tolist() != a.indices.tolist()
     for bad in (-0.1, 1.5, "x", True):
         with pytest.raises(ValueError, match="rate"):
