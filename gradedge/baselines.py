@@ -68,7 +68,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gradedge.detector import NO_GATE, TRACK, StreamDetector, validate_config
-from gradedge.events import FEATURE_KINDS, DetectionResult, Event, Trace
+from gradedge.events import FEATURE_KINDS, DetectionResult, Event
 
 __all__ = [
     "RangeJumpDetector", "BreakpointDetector", "CurvatureDetector", "SplitMergeDetector",
@@ -167,7 +167,7 @@ class RangeJumpDetector(StreamDetector):
         else:
             D = abs(z - prev)  # both in [0, max float]: no overflow
             lower, upper = prev - self.gate, prev + self.gate
-        trace = Trace(D, lower, upper, prev, prev, _NAN, _NAN, TRACK)
+        trace = (D, lower, upper, prev, prev, _NAN, _NAN, TRACK)
         if D > self.gate:
             return self._feature(k, z, D, "jump"), trace
         return None, trace
@@ -253,7 +253,7 @@ class BreakpointDetector(StreamDetector):
             lower, upper = centre - half, centre + half
         else:
             lower = upper = centre
-        trace = Trace(D, lower, upper, rk, rk, _NAN, _NAN, TRACK)
+        trace = (D, lower, upper, rk, rk, _NAN, _NAN, TRACK)
         if D > self.gate:
             return self._feature(k, z, D, "jump"), trace
         return None, trace

@@ -122,10 +122,13 @@ class StreamDetector:
     """Stream plumbing shared by the detectors: sample index, validity, gaps, chunks.
 
     The built-in detectors implement ``_reset_track()`` and ``_track(k, z, var) ->
-    (event, trace)`` (trace a :class:`~gradedge.events.Trace`, event made by
-    :meth:`_feature`) for valid samples only; a detector of one's own subclasses the
-    public :class:`gradedge.Detector` instead, whose ``reset_track``/``step`` say the
-    same with checked return values.
+    (event, trace)`` for valid samples only: event made by :meth:`_feature`, trace
+    :data:`NO_GATE` or a plain tuple of the eight fields of
+    :class:`~gradedge.events.Trace` in its order (building the named tuple and
+    storing it as a row took a third to a half of the Python speed of ``range_jump``
+    and ``breakpoint``, a tenth of the gradient reference's).  A detector of one's own subclasses the public
+    :class:`gradedge.Detector` instead, whose ``reset_track``/``step`` say the same
+    with checked return values.
     """
 
     name = "stream"
@@ -379,7 +382,7 @@ class GradientEdgeDetector(StreamDetector):
             # Both singular: the gate is the sensor's whole range; carry z in.
             self._minus = self._carry(self._minus, z, var)
             self._plus = self._minus if self.update_rule == "nearer" else self._carry(self._plus, z, var)
-            return None, Trace(0.0, self.range_min, self.range_max, self.range_max, self.range_max, _NAN, _NAN, TRACK)
+            return None, (0.0, self.range_min, self.range_max, self.range_max, self.range_max, _NAN, _NAN, TRACK)
         # The innovation variance of each bound, Eq. 10 (C P Cᵀ is the last diagonal entry).
         s_m = var + max(minus[1][2][2], 0.0) if minus is not None else _NAN
         s_p = var + max(plus[1][2][2], 0.0) if plus is not None else _NAN
@@ -408,7 +411,7 @@ class GradientEdgeDetector(StreamDetector):
             else:
                 s, nearer = high_s, high_h
         D = v * v / s  # Eq. 11
-        trace = Trace(D, lower, upper, d_m, d_p, s_m, s_p, TRACK)
+        trace = (D, lower, upper, d_m, d_p, s_m, s_p, TRACK)
         if not math.isfinite(D) or not math.isfinite(lower):
             # Overflow in the closed forms (absurd ranges): start afresh from z.
             self._reset_track()
@@ -464,7 +467,7 @@ class GradientEdgeDetector(StreamDetector):
             D = (z - p) * (z - p) / s
             if math.isfinite(D):
                 half = self._sqrt_gate * math.sqrt(s)
-                trace = Trace(D, p - half, p + half, p, p, s, s, START)
+                trace = (D, p - half, p + half, p, p, s, s, START)
                 if D > self.gate:
                     self._start = [(z, var)]
                     return self._feature(k, z, D), trace

@@ -72,7 +72,7 @@ class Trace(NamedTuple):
     d_plus: float = _NAN
     s_minus: float = _NAN
     s_plus: float = _NAN
-    phase: float = 0
+    phase: int = 0
 
 
 @dataclass(frozen=True)

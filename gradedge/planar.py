@@ -18,7 +18,6 @@ import math
 
 from gradedge import detector as _detector
 from gradedge.detector import NO_GATE, TRACK, StreamDetector
-from gradedge.events import Trace
 from gradedge.model import plane_and_gradient
 
 __all__ = ["PlanarEdgeDetector"]
@@ -55,7 +54,7 @@ class PlanarEdgeDetector(StreamDetector):
         plane = plane_and_gradient(x1, x2, self._c1)  # Eq. 1
         if plane is None:
             self._x, self._P = (x2, z), ((P[1][1], 0.0), (0.0, var))
-            return None, Trace(0.0, self.range_min, self.range_max, self.range_max, self.range_max, math.nan, math.nan, TRACK)
+            return None, (0.0, self.range_min, self.range_max, self.range_max, self.range_max, math.nan, math.nan, TRACK)
         f, g0, g1 = plane
         # Eq. 7 with ∇F = [[0, 1], [g0, g1]].
         h0 = P[0][0] * g0 + P[0][1] * g1
@@ -65,7 +64,7 @@ class PlanarEdgeDetector(StreamDetector):
         v = z - f
         D = v * v / s  # Eq. 11
         half = self._sqrt_gate * math.sqrt(s)
-        trace = Trace(D, f - half, f + half, f, f, s, s, TRACK)
+        trace = (D, f - half, f + half, f, f, s, s, TRACK)
         if not math.isfinite(D):
             self._reset_track()
             self._start = (z, var)

@@ -294,3 +294,24 @@ def test_builtins_report_their_own_kinds(name):
     assert res.indices.tolist() == [e.index for e in res.features()]
     for e in res.features():  # the sides of a break span two samples, a point kind is one
         assert (e.last_index == e.next_index == e.index) == (e.kind in ge.events.POINT_KINDS)
+
+
+def test_detect_and_sweep_take_module_plugins(plugin_path, tmp_path, capsys):
+    scan = tmp_path / "scan.npz"
+    assert main(["scan", "--scene", "built_up", "--out", str(scan)]) == 0
+    assert main(["detect", str(scan), "--detector", "range_step:RangeStep", "--out", str(tmp_path / "d1")]) == 0
+    assert main(["detect", str(scan), "--detector", "range_jump", "--out", str(tmp_path / "d2")]) == 0
+    capsys.readouterr()
+    mine = (tmp_path / "d1" / "latest" / "events.csv").read_text()
+    assert mine == (tmp_path / "d2" / "latest" / "events.csv").read_text() and ",jump," in mine
+    spec = tmp_path / "spec.toml"
+    spec.write_text('[sweep]\nscene = "built_up"\nseeds = [0]\n'
+                    'set = ["experiment.chance_draws=3", "detector.name=range_step:RangeStep"]\n'
+                    '[sweep.grid]\n"detector.gate" = [0.3, 1.0]\n', encoding="utf-8")
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(spec), "--workers", "0", "--out", str(out), "--quiet"]) == 0
+    import csv
+
+    rows = list(csv.DictReader((out / "trials.csv").open()))
+    assert len(rows) == 2 and all(r["status"] == "ok" for r in rows)
+    assert 'name = "range_step:RangeStep"' in (out / "best.toml").read_text()
