@@ -34,6 +34,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/repeatability.py
 	$(BIN)/python benchmarks/gate.py
 	$(BIN)/python benchmarks/sweep.py
+	$(BIN)/python benchmarks/plugins.py
 
 # Mutation testing of the filter (gradedge/detector.py, model.py, geometry.py, planar.py; see
 # [tool.mutmut] in pyproject.toml) on the Python kernel, with a fast test selection.  Not part

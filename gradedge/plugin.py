@@ -52,6 +52,7 @@ import importlib
 import importlib.metadata
 import inspect
 import math
+import sys
 from dataclasses import dataclass
 from typing import Callable
 
@@ -196,9 +197,21 @@ class DetectorSpec:
         return det
 
 
+_ENTRY_POINTS: dict = {}
+
+
 def _entry_points():
-    """The entry points of :data:`ENTRY_POINT_GROUP`, not loaded."""
-    return list(importlib.metadata.entry_points(group=ENTRY_POINT_GROUP))
+    """The entry points of :data:`ENTRY_POINT_GROUP`, not loaded.
+
+    Read once per ``sys.path``: scanning every installed distribution takes tens of
+    milliseconds, and the harness resolves a name once per scan.  A distribution
+    installed while the process runs is seen once ``sys.path`` changes.
+    """
+    key = tuple(sys.path)
+    eps = _ENTRY_POINTS.get(key)
+    if eps is None:
+        eps = _ENTRY_POINTS[key] = list(importlib.metadata.entry_points(group=ENTRY_POINT_GROUP))
+    return eps
 
 
 def _dist_name(ep) -> str:
