@@ -455,10 +455,17 @@ def cmd_figures(args) -> int:
     import dataclasses
     import time
 
-    from experiments.config import detector_with_sets, dump_toml
+    from experiments.config import DetectorConfig, detector_with_sets, dump_toml
     from experiments.results import RunDir, write_run_json
 
-    detector = detector_with_sets(paper_detector(), args.set, "figures")
+    detector = paper_detector()
+    if args.detector is not None:
+        # the paper's gate 9 is a χ² gate: it stays for the gradient family, any other
+        # detector brings its own default
+        detector = DetectorConfig(name=args.detector)
+        if detector.takes_update:
+            detector = DetectorConfig(name=args.detector, gate=PAPER_GATE)
+    detector = detector_with_sets(detector, args.set, "figures")
     with RunDir(args.out, "figures") as run:
         bar = None
         step = None
@@ -484,10 +491,12 @@ def cmd_figures(args) -> int:
 
 
 def add_parser(subparsers):
-    """Register ``gradedge figures [--out results/] [--seed 0] [--quiet]``."""
+    """Register ``gradedge figures [--out results/] [--seed 0] [--detector NAME] [--quiet]``."""
     p = subparsers.add_parser("figures", help="reproduce the paper's Figs. 3-10 from the simulator")
     p.add_argument("--out", default="results", help="results folder (default results/)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the noisy scans (default 0)")
+    p.add_argument("--detector", help="the detector whose features and traces are drawn (default gradient at the "
+                   "paper's gate 9; another detector at its own default gate), or module:Class (docs/plugins.md)")
     p.add_argument("--set", action="append", default=[], metavar="detector.KEY=VALUE",
                    help="set a key of the figures' detector (repeatable; default the gradient filter at the "
                         "paper's gate 9): --set detector.gate=16")

@@ -315,3 +315,21 @@ def test_detect_and_sweep_take_module_plugins(plugin_path, tmp_path, capsys):
     rows = list(csv.DictReader((out / "trials.csv").open()))
     assert len(rows) == 2 and all(r["status"] == "ok" for r in rows)
     assert 'name = "range_step:RangeStep"' in (out / "best.toml").read_text()
+
+
+def test_figures_take_a_plugin_detector(plugin_path, tmp_path, monkeypatch, capsys):
+    """The flag reaches the figures' detector (the drawing itself, 30 s, is tests/test_figures.py's)."""
+    from experiments import figures
+
+    seen = []
+
+    def fake_make_figures(out_dir, seed=0, progress=None, detector=None):
+        seen.append(detector)
+        return []
+
+    monkeypatch.setattr(figures, "make_figures", fake_make_figures)
+    for argv in (["--detector", "range_step:RangeStep"], ["--detector", "unscented"], []):
+        assert main(["figures", *argv, "--quiet", "--out", str(tmp_path / "f")]) == 0, capsys.readouterr().err
+    assert [(d.name, d.gate) for d in seen] == [("range_step:RangeStep", 0.5), ("unscented", 9.0), ("gradient", 9.0)]
+    assert main(["figures", "--detector", "myplugins:Missing", "--quiet", "--out", str(tmp_path / "f")]) == 2
+    assert "has no attribute 'Missing'" in capsys.readouterr().err
