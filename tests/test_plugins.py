@@ -87,6 +87,10 @@ def make_list(angle_increment, gate=1.0):
     return []
 
 
+def make_raises(angle_increment, gate=1.0):
+    raise RuntimeError("no licence")
+
+
 NOT_A_DETECTOR = 42
 
 
@@ -238,6 +242,12 @@ def test_factories_and_wrong_factory_results(plugin_path):
         ge.make_detector("myplugins:make_list", GAMMA)
     with pytest.raises(ConfigError, match="made a list"):
         DetectorConfig(name="myplugins:make_list")
+    with pytest.raises(ge.PluginError, match="failed to construct: RuntimeError: no licence"):
+        ge.make_detector("myplugins:make_raises", GAMMA)
+    with pytest.raises(ge.GradedgeError, match="bad parameters for detector 'myplugins:Never'.*width"):
+        ge.make_detector("myplugins:Never", GAMMA, width=3)
+    with pytest.raises(ConfigError, match=r"\[detector.params\]: width: not a parameter of detector"):
+        DetectorConfig(name="myplugins:Never", params={"width": 3})
 
 
 def test_step_errors_are_named(plugin_path, tmp_path, capsys):
