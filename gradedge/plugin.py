@@ -13,7 +13,8 @@ detectors:
 ``step(self, k, r, variance) -> (kind, trace)``
     One valid sample: index ``k`` (int, from the start of the stream), range ``r``
     (m, finite, within ``[range_min, range_max]``) and its variance (m², finite,
-    > 0).  Returns a pair: ``kind`` is None (no feature at this sample) or one of the
+    > 0).  The first sample of each run only starts a track: it carries the run's
+    ``resume`` event, and a feature reported there is an error.  Returns a pair: ``kind`` is None (no feature at this sample) or one of the
     class's :attr:`Detector.kinds`; ``trace`` is a :class:`~gradedge.events.Trace` of
     the test at this sample, or None where no test was made.  A bare ``None`` means
     ``(None, None)``.  The feature's ``Event.D`` is ``trace.D`` (None where there is
@@ -143,7 +144,17 @@ class Detector(StreamDetector):
         if kind not in self.kinds:
             raise PluginError(f"{self._where()}: step() at sample {k} returned the kind {kind!r}; expected None or "
                               f"one of its kinds {self.kinds!r}")
-        D = None if math.isnan(trace.D) else float(trace.D)
+        if not self._prev_valid:
+            # as for every built-in: the first sample of a run carries its resume event,
+            # and there is no earlier sample of the run to tell a break from
+            raise PluginError(f"{self._where()}: step() reported a {kind!r} feature at sample {k}, the first "
+                              f"sample of a run; a feature needs an earlier valid sample of the same run")
+        try:
+            D = float(trace.D)
+        except (TypeError, ValueError):
+            raise PluginError(f"{self._where()}: step() at sample {k} returned trace.D = {trace.D!r}; expected a "
+                              f"number") from None
+        D = None if math.isnan(D) else D
         if kind in BREAK_KINDS:
             return self._feature(k, z, D, kind), trace
         return Event(k, kind, D, self.gate, z, k, z, k, z), trace

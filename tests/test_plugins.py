@@ -69,14 +69,30 @@ class UndeclaredKind(Never):
         return "corner", None
 
 
+class EarlyBird(Never):
+    name = "early_bird"
+    kinds = ("corner",)
+
+    def step(self, k, r, variance):
+        return "corner", None
+
+
+class BadD(Never):
+    name = "bad_d"
+    kinds = ("jump",)
+
+    def step(self, k, r, variance):
+        return ("jump", ge.Trace(D="large")) if k > 3 else None
+
+
 class Corners(Never):
-    """A corner at every 10th sample."""
+    """A corner at samples 5, 15, 25, ..."""
 
     name = "corners"
     kinds = ("corner",)
 
     def step(self, k, r, variance):
-        return ("corner" if k % 10 == 0 else None), ge.Trace(D=float(k % 10 == 0), phase=2)
+        return ("corner" if k % 10 == 5 else None), ge.Trace(D=float(k % 10 == 5), phase=2)
 
 
 def make_never(angle_increment, gate=1.0, range_min=0.0, range_max=math.inf):
@@ -259,6 +275,10 @@ def test_step_errors_are_named(plugin_path, tmp_path, capsys):
         ge.detect(r, v, GAMMA, detector="myplugins:BadReturn")
     with pytest.raises(ge.PluginError, match=r"returned the kind 'corner'; expected None or one of its kinds"):
         ge.detect(r, v, GAMMA, detector="myplugins:UndeclaredKind")
+    with pytest.raises(ge.PluginError, match=r"'corner' feature at sample 0, the first sample of a run"):
+        ge.detect(r, v, GAMMA, detector="myplugins:EarlyBird")
+    with pytest.raises(ge.PluginError, match=r"returned trace.D = 'large'; expected a number"):
+        ge.detect(r, v, GAMMA, detector="myplugins:BadD")
     # the CLI: one line, exit 2, before any result folder appears
     out = tmp_path / "res"
     assert main(["repeatability", "--scene", "small", "--detector", "myplugins:Raises", "--no-figures", "--quiet",
@@ -274,7 +294,7 @@ def test_point_kinds_are_the_sample_itself_and_traces_are_kept(plugin_path):
     feats = res.features()
     assert feats and all(e.kind == "corner" and e.last_index == e.next_index == e.index and e.D == 1.0
                          for e in feats)
-    assert all(e.index % 10 == 0 for e in feats) and res.indices.tolist() == [e.index for e in feats]
+    assert all(e.index % 10 == 5 for e in feats) and res.indices.tolist() == [e.index for e in feats]
     valid = np.isfinite(r) & (r >= 0)
     assert np.all(res.phase[valid] == 2) and np.all(res.phase[~valid] == 0)
     # the first sample after a gap carries its resume; features never land on invalid samples
