@@ -14,9 +14,10 @@ detectors:
     One valid sample: index ``k`` (int, from the start of the stream), range ``r``
     (m, finite, within ``[range_min, range_max]``) and its variance (m², finite,
     > 0).  The first sample of each run only starts a track: it carries the run's
-    ``resume`` event, and a feature reported there is an error.  Returns a pair: ``kind`` is None (no feature at this sample) or one of the
-    class's :attr:`Detector.kinds`; ``trace`` is a :class:`~gradedge.events.Trace` of
-    the test at this sample, or None where no test was made.  A bare ``None`` means
+    ``resume`` event, and a feature reported there is an error.  Returns a pair:
+    ``kind`` is None (no feature at this sample) or one of the class's
+    :attr:`Detector.kinds`; ``trace`` is a :class:`~gradedge.events.Trace` of the
+    test at this sample, or None where no test was made.  A bare ``None`` means
     ``(None, None)``.  The feature's ``Event.D`` is ``trace.D`` (None where there is
     no trace or it is NaN); a break kind (``gradient``, ``jump``) spans from the last
     valid sample to ``k``, a point kind (``corner``, ``line_end``, ``random``) is
@@ -42,8 +43,9 @@ Registration, by name (:func:`resolve_detector`, used by every command and confi
    table, loaded only when that name is asked for.
 
 A name that is none of these raises :class:`UnknownDetectorError` listing the known
-names; a plugin that cannot be loaded, is of the wrong type or fails in ``step``
-raises :class:`PluginError` naming it and its origin.  Both are
+names; a plugin that cannot be loaded, is of the wrong type, fails in ``step`` or
+returns what the protocol does not allow raises :class:`PluginError` naming it and
+its origin (the class, and the sample index for ``step``).  Both are
 :class:`~gradedge.errors.GradedgeError`.
 """
 
