@@ -17,7 +17,9 @@ __all__ = ["DETECTORS", "make_detector", "detect", "detect_scan"]
 #: detectors users would pick instead (:mod:`gradedge.baselines`), and the two
 #: controls every score is checked with (:mod:`gradedge.controls`: ``null`` never
 #: fires, ``random`` fires at random valid samples).  Each has its own meaning and
-#: default for ``gate``.
+#: default for ``gate``.  Detectors of one's own are not added here: they are found by
+#: ``module:Class`` or entry point (:func:`gradedge.plugin.resolve_detector`, which
+#: every name goes through; docs/plugins.md).
 DETECTORS: dict[str, type[StreamDetector]] = {
     "gradient": GradientEdgeDetector,
     "unscented": UnscentedGradientDetector,
