@@ -49,7 +49,7 @@ def _summary(metrics) -> str:
         f"scene {metrics['scene']}, detector {metrics['detector']} {metrics['detector_config']}, "
         f"features on the {metrics['features_config']['side']} side, gaps {'counted' if metrics['features_config']['gaps'] else 'ignored'}",
         f"features per pose: {metrics['features_per_pose']} "
-        f"(free edges {metrics['free_features_per_pose']}, gradient events {metrics['gradient_features_per_pose']})",
+        f"(free edges {metrics['free_features_per_pose']}, detected {metrics['gradient_features_per_pose']})",
         "",
         summary_table(metrics),
         "",
@@ -175,9 +175,14 @@ def cmd_list(args) -> int:
     if args.what == "detectors":
         import gradedge as ge
 
-        for name in sorted(ge.DETECTORS):
-            doc = (ge.DETECTORS[name].__doc__ or "").strip().splitlines()
-            print(f"{name:12s} {doc[0] if doc else ''}")
+        # plugins are listed from their entry points, not imported: a broken one still shows
+        for name, origin in ge.available_detectors():
+            if origin == "built-in":
+                spec = ge.resolve_detector(name)
+                kinds = ",".join(spec.kinds) or "-"
+                print(f"{name:12s} {kinds:18s} built-in  {spec.summary()}")
+            else:
+                print(f"{name:12s} {'?':18s} {origin}")
     else:
         import scenes
 
@@ -308,8 +313,8 @@ def cmd_detect(args) -> int:
         write_events(scan, result, run.path / "events.csv")
         _write_detect_config(run.path, detector, {"scan": str(args.file)})
     path = run.final / "events.csv"
-    kinds = {k: len(result.of_kind(k)) for k in ge.EVENT_KINDS}
-    print(f"{len(scan)} samples, {result.indices.size} gradient features, events {kinds} -> {path}")
+    kinds = {k: len(result.of_kind(k)) for k in ge.EVENT_KINDS if result.of_kind(k) or k in ge.STREAM_KINDS}
+    print(f"{len(scan)} samples, {result.indices.size} features, events {kinds} -> {path}")
     return 0
 
 
@@ -318,7 +323,8 @@ def cmd_compare(args) -> int:
     from experiments.compare import compare_log, compare_scene, write_compare
     from experiments.results import RunDir
 
-    names = sorted(ge.DETECTORS) if args.detectors == "all" else [d.strip() for d in args.detectors.split(",") if d.strip()]
+    names = (sorted({name for name, _ in ge.available_detectors()}) if args.detectors == "all"
+             else [d.strip() for d in args.detectors.split(",") if d.strip()])
     if args.log is not None:
         if args.scene is not None:
             raise ValueError("--scene and --log exclude each other: a log brings its own scans")
@@ -389,7 +395,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", help="scene name or file (default from config: paper_outdoor)")
     p.add_argument("--config", help="experiment config TOML (see `gradedge config dump`)")
     _set_argument(p)
-    p.add_argument("--detector", help="detector name: gradient, unscented, planar, ...")
+    p.add_argument("--detector", help="detector name: gradient, unscented, planar, ... (gradedge list detectors), "
+                   "or module:Class for one's own (docs/plugins.md)")
     p.add_argument("--radius", type=float, help="association radius in m (default 1.0, footnote 5)")
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--out", default="results", help="results folder (default results/)")
@@ -421,7 +428,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("detect", help="run a detector on a saved scan, a CARMEN log or a ROS bag; write its events")
     p.add_argument("file", help="a scan saved by `gradedge scan` (.npz), or a CARMEN log or ROS bag")
-    p.add_argument("--detector", default="gradient", help="detector name (default gradient)")
+    p.add_argument("--detector", default="gradient", help="detector name (default gradient), or module:Class "
+                   "(docs/plugins.md)")
     p.add_argument("--gate", type=float, help="gate on D = v²/s (default the detector's own: 16 for gradient and unscented, 9 for planar)")
     p.add_argument("--update", choices=["nearer", "both"], help="update rule of the gradient detectors")
     _set_argument(p)
@@ -436,7 +444,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", help="scene name or file (default from config: paper_outdoor)")
     p.add_argument("--config", help="experiment config TOML")
     _set_argument(p)
-    p.add_argument("--detectors", default="all", help="comma-separated detector names, or all (default)")
+    p.add_argument("--detectors", default="all", help="comma-separated detector names or module:Class, or all "
+                   "(default: the built-ins and installed plugins)")
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--out", default="results", help="results folder (default results/)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -55,7 +55,7 @@ import os
 
 import numpy as np
 
-from gradedge.events import DetectionResult, Event
+from gradedge.events import STREAM_KINDS, DetectionResult, Event, Trace
 from gradedge.model import bound_parts, plane_and_gradient
 
 __all__ = ["StreamDetector", "GradientEdgeDetector", "validate_config", "KERNEL", "KERNELS"]
@@ -72,9 +72,9 @@ KERNELS = ("auto", "python", "c")
 KERNEL = "c" if _kernel is not None and os.environ.get("GRADEDGE_KERNEL", "auto") != "python" else "python"
 
 _NAN = math.nan
-#: Per-sample trace: (D, lower, upper, d_minus, d_plus, s_minus, s_plus, phase), with
-#: phase 1 for the Eq. 1 check of a track's third sample and 2 for the gradient gate.
-NO_GATE = (_NAN,) * 7 + (0.0,)
+#: The trace of a sample that met no test (:class:`~gradedge.events.Trace`: phase 1 is
+#: the Eq. 1 check of a track's third sample, 2 the gradient gate).
+NO_GATE = Trace()
 START, TRACK = 1.0, 2.0
 
 
@@ -121,11 +121,19 @@ def _vector(name, value):
 class StreamDetector:
     """Stream plumbing shared by the detectors: sample index, validity, gaps, chunks.
 
-    Subclasses implement ``_reset_track()`` and ``_track(k, z, var) -> (event, trace)``
-    for valid samples only.
+    The built-in detectors implement ``_reset_track()`` and ``_track(k, z, var) ->
+    (event, trace)`` for valid samples only: event made by :meth:`_feature`, trace
+    :data:`NO_GATE` or a plain tuple of the eight fields of
+    :class:`~gradedge.events.Trace` in its order (building the named tuple and
+    storing it as a row took a third to a half of the Python speed of ``range_jump``
+    and ``breakpoint``, a tenth of the gradient reference's).  A detector of one's own subclasses the public
+    :class:`gradedge.Detector` instead, whose ``reset_track``/``step`` say the same
+    with checked return values.
     """
 
     name = "stream"
+    #: The feature kinds (:data:`~gradedge.events.FEATURE_KINDS`) this detector reports.
+    kinds: tuple = ("gradient",)
     #: The compiled state when this detector runs on :mod:`gradedge._kernel`, else None.
     _c = None
     #: The kernel this detector runs on: ``"python"`` or ``"c"``.
@@ -224,9 +232,10 @@ class StreamDetector:
         self._last = (k, z)
         return (event if event is not None else resume), trace
 
-    def _feature(self, k, z, D):
+    def _feature(self, k, z, D, kind="gradient"):
+        """The event of a feature at sample k: a break from the last valid sample to k."""
         last_k, last_z = self._last
-        return Event(k, "gradient", D, self.gate, z, last_k, last_z, k, z)
+        return Event(k, kind, D, self.gate, z, last_k, last_z, k, z)
 
     def _reset_track(self) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -245,7 +254,7 @@ class StreamDetector:
             cols = [np.empty(n) for _ in range(7)]
             phase = np.empty(n, dtype=np.int8)
             events = self._c.run(np.ascontiguousarray(ranges), np.ascontiguousarray(variances), *cols, phase)
-            indices = np.array([e.index for e in events if e.kind == "gradient"], dtype=np.int64)
+            indices = np.array([e.index for e in events if e.kind not in STREAM_KINDS], dtype=np.int64)
             return DetectionResult(indices, events, *cols, phase=phase)
         trace = np.full((n, 8), np.nan)
         trace[:, 7] = 0.0
@@ -257,7 +266,7 @@ class StreamDetector:
                 events.append(event)
             if row is not NO_GATE:
                 trace[i] = row
-        indices = np.array([e.index for e in events if e.kind == "gradient"], dtype=np.int64)
+        indices = np.array([e.index for e in events if e.kind not in STREAM_KINDS], dtype=np.int64)
         return DetectionResult(indices, events, *(trace[:, j].copy() for j in range(7)),
                                phase=trace[:, 7].astype(np.int8))
 
