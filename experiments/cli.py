@@ -89,7 +89,8 @@ def _read_options(args, base=None):
     from experiments.real import ReadOptions
 
     base = base if base is not None else ReadOptions()
-    changes = {"range_sigma": args.range_sigma, "topic": args.topic, "lenient": True if args.lenient else None}
+    changes = {"range_sigma": args.range_sigma, "topic": args.topic, "pose_topic": args.pose_topic,
+               "lenient": True if args.lenient else None}
     import dataclasses
 
     return dataclasses.replace(base, **{k: v for k, v in changes.items() if v is not None})
@@ -123,7 +124,8 @@ def cmd_repeatability_log(args) -> int:
 def cmd_repeatability(args) -> int:
     if args.log is not None:
         return cmd_repeatability_log(args)
-    used = [f"--{k.replace('_', '-')}" for k in ("spacing", "window", "stride", "max_windows", "range_sigma", "topic")
+    used = [f"--{k.replace('_', '-')}" for k in ("spacing", "window", "stride", "max_windows", "range_sigma", "topic",
+                                                   "pose_topic")
             if getattr(args, k) is not None] + (["--lenient"] if args.lenient else [])
     if used:
         raise ValueError(f"{', '.join(used)} only apply to real logs (--log LOG)")
@@ -261,7 +263,9 @@ def cmd_detect_log(args) -> int:
     rd = m["read"]
     print(f"{m['scans']} scans ({m['posed_scans']} with poses) from {m['source']} ({rd['format']}), "
           f"{rd['no_return']} no-returns -> +inf, {rd['skipped']} bad lines skipped"
-          + (" (lenient)" if rd["skipped"] else ""))
+          + (" (lenient)" if rd["skipped"] else "")
+          + (f", poses from {rd['pose_topic']}" if rd.get("pose_topic") else "")
+          + (f", {rd['dropped']} scans dropped (stamped outside the poses' time range)" if rd.get("dropped") else ""))
     print(f"range noise: {m['noise']['model']['description']} ({m['noise']['source']})")
     print(f"{m['events']} events {m['events_by_kind']}, per scan mean {m['events_per_scan']['mean']:.1f} "
           f"-> {run_dir / 'events.csv'}")
@@ -286,7 +290,8 @@ def cmd_detect(args) -> int:
     # A .npz is a scan saved by `gradedge scan`; anything else is a log or bag for gradedge.io.
     if Path(args.file).suffix != ".npz":
         return cmd_detect_log(args)
-    used = [f"--{k.replace('_', '-')}" for k in ("range_sigma", "topic", "max_scans") if getattr(args, k) is not None]
+    used = [f"--{k.replace('_', '-')}" for k in ("range_sigma", "topic", "pose_topic", "max_scans")
+            if getattr(args, k) is not None]
     if used or args.lenient:
         raise ValueError(f"{', '.join(used + (['--lenient'] if args.lenient else []))} only apply to logs and bags, "
                          f"not to a .npz scan")
@@ -357,6 +362,8 @@ def _log_arguments(group):
                        "SIGMA or SIGMA0+SLOPEr in m (e.g. 0.01: sigma = 1 cm)")
     group.add_argument("--lenient", action="store_true", help="skip bad lines (counted in the results)")
     group.add_argument("--topic", help="LaserScan topic of a ROS bag")
+    group.add_argument("--pose-topic", help="pose topic of a ROS bag: nav_msgs/Odometry (e.g. /odom) or "
+                       "tf2_msgs/TFMessage (/tf); default the only one; none: no poses")
 
 
 def _version() -> str:

@@ -34,12 +34,15 @@ class ReadOptions:
     ``"auto"`` (the default) estimates it from the log (:meth:`resolve`,
     :func:`gradedge.estimate_range_sigma`); otherwise a
     :class:`~gradedge.io.VarianceModel` or its text form, σ in m (``"0.01"``,
-    ``"0.01+0.002r"``).  ``None`` options are left to the reader.
+    ``"0.01+0.002r"``).  ``topic`` and ``pose_topic`` are for bags (the LaserScan and
+    the odometry or ``/tf`` topic; ``pose_topic = "none"`` reads no poses).  ``None``
+    options are left to the reader.
     """
 
     range_sigma: gio.VarianceModel | str = AUTO
     lenient: bool = False
     topic: str | None = None
+    pose_topic: str | None = None
     poses: str | None = None
     laser: str | None = None
     range_max: float | None = None
@@ -66,7 +69,7 @@ class ReadOptions:
         object.__setattr__(self, "range_sigma", v)
         if not isinstance(self.lenient, bool):
             raise ConfigError(f"expected true or false, got {self.lenient!r}", table="log", key="lenient")
-        for key in ("topic", "poses", "laser"):
+        for key in ("topic", "pose_topic", "poses", "laser"):
             value = getattr(self, key)
             if value is not None and not isinstance(value, str):
                 raise ConfigError(f"expected a string, got {value!r}", table="log", key=key)
@@ -96,12 +99,12 @@ class ReadOptions:
 
     def _open(self, path, variance):
         return gio.open_scans(path, variance=variance, lenient=self.lenient, topic=self.topic,
-                              poses=self.poses, laser=self.laser, range_max=self.range_max)
+                              pose_topic=self.pose_topic, poses=self.poses, laser=self.laser, range_max=self.range_max)
 
     def to_dict(self) -> dict:
         """TOML-ready: σ in its text form (or "auto"), unset options left out."""
         out = {"range_sigma": AUTO if self.auto else _sigma_text(self.range_sigma), "lenient": self.lenient}
-        out.update({k: getattr(self, k) for k in ("topic", "poses", "laser", "range_max")
+        out.update({k: getattr(self, k) for k in ("topic", "pose_topic", "poses", "laser", "range_max")
                     if getattr(self, k) is not None})
         return out
 

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import gradedge as ge
+import gradedge.io as gio
 from experiments.config import ExperimentConfig
 from experiments.real.config import LogRunConfig, ReadOptions
 from experiments.real.detection import noise_metrics
@@ -160,8 +161,10 @@ def run_log_repeatability(path, config: ExperimentConfig | LogRunConfig | None =
         if progress is not None:
             progress(scans=1)
         if scan.pose is None:
-            raise ValueError(f"{path}: scan {s_index} has no pose; the repeatability experiment needs poses "
-                             f"(VERTEX2 or logged ones): {scan.meta.get('pose_source', 'none')}")
+            note = scan.meta.get("pose_note")
+            raise gio.LogError(path, None, (
+                f"scan {s_index} has no pose; the repeatability experiment needs poses (CARMEN: VERTEX2 or logged "
+                f"ones; bags: nav_msgs/Odometry or /tf, --pose-topic)" + (f": {note}" if note else "")))
         traj.append(scan.pose)
         traj_index.append(s_index)
         if not chain_rule.offer(scan.pose[:2]):

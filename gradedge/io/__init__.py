@@ -8,7 +8,9 @@ The only part of :mod:`gradedge` that reads files.  Entry points:
   :class:`ScanLog` ``(scans, stats)``.
 * :class:`CarmenReader` / :func:`read_carmen` / :func:`write_carmen` (``carmen.py``).
 * :class:`RosbagReader` / :func:`read_rosbag` / :func:`write_rosbag` /
-  :func:`laser_topics` (``rosbag.py``; needs the optional ``rosbags`` package).
+  :func:`laser_topics` / :func:`pose_topics` (``rosbag.py``; needs the optional
+  ``rosbags`` package); poses from odometry or ``/tf`` through :class:`PoseTrack`
+  (``poses.py``).
 * :class:`VarianceModel` (σ = a + b·r; default :data:`DEFAULT_VARIANCE`, σ = 1 cm),
   stated in every scan's ``meta["variance_model"]`` and in ``stats.variance_model``.
 * :class:`LogError` (a ValueError): file, line, record and field of what is wrong.
@@ -24,28 +26,31 @@ import os
 
 from gradedge.io.base import MAX_SKIPPED_KEPT, LogError, ReadStats, ScanLog
 from gradedge.io.carmen import IGNORED_RECORDS, LASER_RECORDS, POSE_MODES, CarmenReader, read_carmen, write_carmen
-from gradedge.io.rosbag import LASERSCAN, RosbagReader, is_rosbag, laser_topics, read_rosbag, write_rosbag
+from gradedge.io.poses import PoseTrack
+from gradedge.io.rosbag import (LASERSCAN, NO_POSES, ODOMETRY, TFMESSAGE, RosbagReader, is_rosbag, laser_topics,
+                                pose_topics, read_rosbag, write_rosbag)
 from gradedge.io.variance import DEFAULT_VARIANCE, VarianceModel
 
 __all__ = [
     "open_scans", "read_scans",
     "CarmenReader", "read_carmen", "write_carmen", "LASER_RECORDS", "IGNORED_RECORDS", "POSE_MODES",
-    "RosbagReader", "read_rosbag", "write_rosbag", "laser_topics", "is_rosbag", "LASERSCAN",
+    "RosbagReader", "read_rosbag", "write_rosbag", "laser_topics", "pose_topics", "is_rosbag", "LASERSCAN",
+    "ODOMETRY", "TFMESSAGE", "NO_POSES", "PoseTrack",
     "VarianceModel", "DEFAULT_VARIANCE",
     "LogError", "ReadStats", "ScanLog", "MAX_SKIPPED_KEPT",
 ]
 
-_BAG_ONLY = ("topic",)
+_BAG_ONLY = ("topic", "pose_topic")
 _CARMEN_ONLY = ("poses", "laser", "range_max")
 
 
 def open_scans(path, *, variance: VarianceModel | None = None, lenient: bool = False, **options):
     """A streaming reader for ``path``, chosen by what it is.
 
-    A ``*.bag`` file or a ROS 2 bag directory gives a :class:`RosbagReader` (option
-    ``topic``); anything else is read as a CARMEN log by a :class:`CarmenReader`
+    A ``*.bag`` file or a ROS 2 bag directory gives a :class:`RosbagReader` (options
+    ``topic``, ``pose_topic``); anything else is read as a CARMEN log by a :class:`CarmenReader`
     (options ``poses``, ``laser``, ``range_max``).  An option of the other kind is an
-    error, except ``topic=None`` and the CARMEN options set to ``None``, so a CLI can
+    error, except ``topic=None``, ``pose_topic=None`` and the CARMEN options set to ``None``, so a CLI can
     pass all of them.  Iterate the reader for the scans; ``reader.stats`` is the
     :class:`ReadStats` once the iteration ends.
     """
@@ -54,11 +59,13 @@ def open_scans(path, *, variance: VarianceModel | None = None, lenient: bool = F
         unknown = [key for key in options if key not in _BAG_ONLY + _CARMEN_ONLY]
         if wrong or unknown:
             raise ValueError(f"options not for ROS bags: {', '.join(wrong + unknown)}")
-        return RosbagReader(path, topic=options.get("topic"), variance=variance, lenient=lenient)
+        return RosbagReader(path, topic=options.get("topic"), pose_topic=options.get("pose_topic"),
+                            variance=variance, lenient=lenient)
     if not isinstance(path, (str, os.PathLike)):
         raise TypeError(f"path must be a file path, got {type(path).__name__}")
-    if options.get("topic") is not None:
-        raise ValueError(f"topic= is for ROS bags; {os.fspath(path)!r} is read as a CARMEN log")
+    for key in _BAG_ONLY:
+        if options.get(key) is not None:
+            raise ValueError(f"{key}= is for ROS bags; {os.fspath(path)!r} is read as a CARMEN log")
     unknown = [key for key in options if key not in _BAG_ONLY + _CARMEN_ONLY]
     if unknown:
         raise ValueError(f"unknown options: {', '.join(unknown)}")

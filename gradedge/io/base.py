@@ -92,6 +92,11 @@ class ReadStats:
         pose fields of the laser record) or ``none``.
     laser : str or None
         Record type (CARMEN) or topic (bags) the scans came from.
+    pose_topic : str or None
+        Bags: the topic the poses came from (``None``: no poses read; CARMEN logs).
+    dropped : int
+        Bags: scans left out because their stamp lies outside the time range of the
+        poses (no extrapolation); always 0 for CARMEN logs.
     variance_model : dict
         :meth:`~gradedge.io.VarianceModel.to_dict` of the model the variances came from.
     """
@@ -108,6 +113,8 @@ class ReadStats:
     ignored: dict[str, int] = field(default_factory=dict)
     poses: dict[str, int] = field(default_factory=dict)
     laser: str | None = None
+    pose_topic: str | None = None
+    dropped: int = 0
     variance_model: dict[str, Any] = field(default_factory=dict)
 
     def skip(self, error: LogError) -> None:
@@ -141,6 +148,8 @@ class ReadStats:
             "ignored": dict(self.ignored),
             "poses": dict(self.poses),
             "laser": self.laser,
+            "pose_topic": self.pose_topic,
+            "dropped": self.dropped,
             "variance_model": dict(self.variance_model),
         }
 
