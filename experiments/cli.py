@@ -88,11 +88,19 @@ def _log_progress(desc, quiet):
 def _read_options(args, base=None):
     from experiments.real import ReadOptions
 
+    from experiments.config import ConfigError
+
     base = base if base is not None else ReadOptions()
     changes = {"range_sigma": args.range_sigma, "topic": args.topic, "pose_topic": args.pose_topic,
                "lenient": True if args.lenient else None}
     import dataclasses
 
+    if args.range_sigma is not None:
+        try:
+            ReadOptions(range_sigma=args.range_sigma)
+        except ConfigError as exc:
+            reason = str(exc).split("range_sigma: ", 1)[-1]
+            raise ConfigError(f"--range-sigma {args.range_sigma[:80]!r}: {reason}") from None
     return dataclasses.replace(base, **{k: v for k, v in changes.items() if v is not None})
 
 
@@ -265,7 +273,8 @@ def cmd_detect_log(args) -> int:
           f"{rd['no_return']} no-returns -> +inf, {rd['skipped']} bad lines skipped"
           + (" (lenient)" if rd["skipped"] else "")
           + (f", poses from {rd['pose_topic']}" if rd.get("pose_topic") else "")
-          + (f", {rd['dropped']} scans dropped (stamped outside the poses' time range)" if rd.get("dropped") else ""))
+          + (f", {rd['dropped']} scans dropped (stamped outside the poses' time range)" if rd.get("dropped") else "")
+          + (", file truncated: only the scans before the break are kept (lenient)" if rd.get("truncated") else ""))
     print(f"range noise: {m['noise']['model']['description']} ({m['noise']['source']})")
     print(f"{m['events']} events {m['events_by_kind']}, per scan mean {m['events_per_scan']['mean']:.1f} "
           f"-> {run_dir / 'events.csv'}")
@@ -317,6 +326,11 @@ def cmd_compare(args) -> int:
     from experiments.results import RunDir
 
     names = sorted(ge.DETECTORS) if args.detectors == "all" else [d.strip() for d in args.detectors.split(",") if d.strip()]
+    if not names:
+        from experiments.config import ConfigError
+
+        raise ConfigError(f"--detectors {args.detectors[:80]!r} names no detector: expected all or comma-separated "
+                          f"names of {', '.join(sorted(ge.DETECTORS))}")
     if args.log is not None:
         if args.scene is not None:
             raise ValueError("--scene and --log exclude each other: a log brings its own scans")

@@ -51,14 +51,15 @@ def _row(name: str, m: dict, ms_per_scan: float) -> dict:
 
 
 def _with_control(detectors) -> list[str]:
+    from experiments.config import ConfigError
     from gradedge import DETECTORS
 
     detectors = list(detectors)
     if not detectors:
-        raise ValueError(f"no detectors to compare; known detectors: {', '.join(sorted(DETECTORS))}")
+        raise ConfigError(f"no detectors to compare; known detectors: {', '.join(sorted(DETECTORS))}")
     unknown = [d for d in detectors if d not in DETECTORS]
     if unknown:
-        raise ValueError(f"unknown detector(s) {', '.join(unknown)}; known detectors: {', '.join(sorted(DETECTORS))}")
+        raise ConfigError(f"unknown detector(s) {', '.join(unknown)}; known detectors: {', '.join(sorted(DETECTORS))}")
     return [CONTROL] + [d for d in detectors if d != CONTROL]
 
 

@@ -7,13 +7,20 @@ import json
 import math
 import os
 import tempfile
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
 
 import gradedge as ge
+from gradedge.errors import GradedgeError
 
-__all__ = ["check_scan_path", "save_scan", "load_scan", "write_events"]
+__all__ = ["ScanFileError", "check_scan_path", "save_scan", "load_scan", "write_events"]
+
+
+class ScanFileError(GradedgeError):
+    """A scan file that cannot be read: missing, truncated, corrupt or not a gradedge scan."""
 
 _ARRAYS = ("ranges", "variances", "intensities", "true_range", "object_id", "hit_normal", "incidence")
 _SCALARS = ("angle_min", "angle_increment", "range_min", "range_max", "elevation", "time_increment", "scan_time")
@@ -96,28 +103,36 @@ def _umask() -> int:
 
 
 def load_scan(path) -> ge.Scan:
-    """Read a scan written by :func:`save_scan`; a clear ValueError if it is not one."""
+    """Read a scan written by :func:`save_scan`; a :class:`ScanFileError` naming the
+    file if it is not one (missing, truncated, corrupt, other arrays)."""
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as npz:
             files = set(npz.files)
             missing = [k for k in ("ranges", "variances", "angle_min", "angle_increment") if k not in files]
             if missing:
-                raise ValueError(f"{path}: not a gradedge scan file, missing {', '.join(missing)}")
+                raise ScanFileError(f"{path}: not a gradedge scan file, missing {', '.join(missing)}")
             kw = {k: npz[k] for k in _ARRAYS if k in files}
             kw.update({k: float(npz[k]) for k in _SCALARS if k in files})
             for k in ("pose", "origin"):
                 if k in files:
                     kw[k] = tuple(float(v) for v in npz[k])
             meta = json.loads(str(npz["meta_json"])) if "meta_json" in files else {}
+    except ScanFileError:
+        raise
     except FileNotFoundError:
-        raise ValueError(f"{path}: no such scan file") from None
-    except (OSError, EOFError) as exc:
-        raise ValueError(f"{path}: cannot read as a .npz scan file ({exc})") from None
+        raise ScanFileError(f"{path}: no such scan file") from None
+    except (zipfile.BadZipFile, zlib.error, EOFError) as exc:
+        raise ScanFileError(f"{path}: truncated or corrupt .npz scan file ({type(exc).__name__}: {exc})") from None
+    except (OSError, ValueError, TypeError, KeyError) as exc:
+        raise ScanFileError(f"{path}: cannot read as a .npz scan file ({type(exc).__name__}: "
+                            f"{str(exc)[:200]})") from None
+    if not isinstance(meta, dict):
+        raise ScanFileError(f"{path}: meta_json must be a JSON object, got {type(meta).__name__}")
     try:
         return ge.Scan(**kw, meta=meta)
     except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
+        raise ScanFileError(f"{path}: {exc}") from None
 
 
 def write_events(scan: ge.Scan, result: ge.DetectionResult, path) -> Path:

@@ -279,9 +279,11 @@ def test_empty_and_scanless_logs(tmp_path):
 
 
 def test_known_records_ignored_and_laser_selection(tmp_path):
+    # 181 readings: CARMEN guesses 1° (3 readings would be 90°, which no detector takes)
+    r181 = "181 " + " ".join(["2"] * 181)
     text = "\n".join([
         "PARAM robot_front_laser_max 81.9 nohost 0", "SYNC tag 0 h 0", "ODOM 0 0 0 0 0 0 1 h 1",
-        "FLASER 3 1 2 3 0 0 0 0 0 0 1 h 1", "RLASER 3 4 5 6 0 0 3.14 0 0 0 1 h 1", "FLASER 3 1 2 3 0 0 0 0 0 0 2 h 2",
+        f"FLASER {r181} 0 0 0 0 0 0 1 h 1", f"RLASER {r181} 0 0 3.14 0 0 0 1 h 1", f"FLASER {r181} 0 0 0 0 0 0 2 h 2",
     ]) + "\n"
     path = write(tmp_path, text)
     log = gio.read_carmen(path)

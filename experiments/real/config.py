@@ -55,7 +55,7 @@ class ReadOptions:
             v = AUTO
         elif isinstance(v, (int, float)) and not isinstance(v, bool):
             try:
-                v = gio.VarianceModel.constant(float(v))
+                v = gio.VarianceModel.constant(float(v)).check_sensible()
             except ValueError as exc:
                 raise ConfigError(str(exc), table="log", key="range_sigma") from None
         elif isinstance(v, str):

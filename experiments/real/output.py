@@ -116,7 +116,8 @@ def summary(metrics: dict) -> str:
         f"{metrics['source']} ({rd['format']}): {rd['scans']} scans read, {rd['no_return']} no-returns -> +inf, "
         f"{rd['skipped']} bad lines skipped" + (" (lenient)" if rd["skipped"] else "")
         + (f", poses from {rd['pose_topic']}" if rd.get("pose_topic") else "")
-        + (f", {rd['dropped']} scans dropped (stamped outside the poses' time range)" if rd.get("dropped") else ""),
+        + (f", {rd['dropped']} scans dropped (stamped outside the poses' time range)" if rd.get("dropped") else "")
+        + (", file truncated: only the scans before the break are kept (lenient)" if rd.get("truncated") else ""),
         f"range noise: {noise['model']['description']} ({noise['source']})",
         f"detector {metrics['detector']} {metrics['detector_config']}, features on the "
         f"{metrics['features_config']['side']} side, gaps {'counted' if metrics['features_config']['gaps'] else 'ignored'}",

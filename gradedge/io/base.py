@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Iterator
 
@@ -10,10 +11,27 @@ import numpy as np
 from gradedge.errors import GradedgeError
 from gradedge.scan import Scan
 
-__all__ = ["LogError", "ReadStats", "ScanLog", "MAX_SKIPPED_KEPT"]
+__all__ = ["LogError", "ReadStats", "ScanLog", "MAX_SKIPPED_KEPT", "MAX_SKIPPED_CHARS", "MAX_ANGLE_INCREMENT",
+           "shorten"]
 
 #: How many skipped-line messages :class:`ReadStats` keeps (the count is always exact).
 MAX_SKIPPED_KEPT = 100
+#: Longest skipped-line message kept (characters): a line of junk must not make its
+#: message, or ``metrics.json``, as long as itself.
+MAX_SKIPPED_CHARS = 300
+#: Readers reject scans whose angle increment is not below this (rad, in magnitude):
+#: every detector needs γ in (0, π/6) (Eq. 1's geometry), so such a scan is that
+#: record's fault, which lenient mode skips, not a failure of the whole run.
+MAX_ANGLE_INCREMENT = math.pi / 6
+
+
+def shorten(text, limit: int = 60) -> str:
+    """``text`` as a str of at most about ``limit`` characters (the middle cut out and counted)."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    keep = max(limit // 2 - 10, 4)
+    return f"{text[:keep]}…[{len(text) - 2 * keep} chars]…{text[-keep:]}"
 
 
 class LogError(GradedgeError):
@@ -37,11 +55,13 @@ class LogError(GradedgeError):
     """
 
     def __init__(self, path, line: int | None, reason: str, *, record: str | None = None, field: str | None = None):
+        # a junk token can be megabytes long: every part of the message is cut short
         self.path = str(path)
         self.line = line
-        self.record = record
-        self.field = field
-        self.reason = reason
+        self.record = None if record is None else shorten(record, 60)
+        self.field = None if field is None else shorten(field, 60)
+        self.reason = shorten(reason, 1000)
+        record, field, reason = self.record, self.field, self.reason
         where = self.path if line is None else f"{self.path}:{line}"
         what = " ".join(
             part for part in (record, None if field is None else f"field {field!r}") if part
@@ -83,7 +103,8 @@ class ReadStats:
         Bad lines or messages skipped because ``lenient=True`` (plus one for a VERTEX2
         count that does not match the scans, which lenient mode tolerates).
     skipped_lines : list of str
-        The error message of each skipped line (the first :data:`MAX_SKIPPED_KEPT`).
+        The error message of each skipped line (the first :data:`MAX_SKIPPED_KEPT`,
+        each cut to :data:`MAX_SKIPPED_CHARS` characters).
     ignored : dict of str to int
         Lines of known record types that are not the selected laser (``EDGE2``,
         ``ODOM``, ``PARAM``, ``#`` comments, other lasers, ...), by type.
@@ -97,6 +118,9 @@ class ReadStats:
     dropped : int
         Bags: scans left out because their stamp lies outside the time range of the
         poses (no extrapolation); always 0 for CARMEN logs.
+    truncated : bool
+        The file ended early (a ``.gz`` cut short or corrupt); in lenient mode the
+        scans read before that are kept, and the error is the last skipped line.
     variance_model : dict
         :meth:`~gradedge.io.VarianceModel.to_dict` of the model the variances came from.
     """
@@ -115,13 +139,14 @@ class ReadStats:
     laser: str | None = None
     pose_topic: str | None = None
     dropped: int = 0
+    truncated: bool = False
     variance_model: dict[str, Any] = field(default_factory=dict)
 
     def skip(self, error: LogError) -> None:
         """Count a bad line skipped in lenient mode."""
         self.skipped += 1
         if len(self.skipped_lines) < MAX_SKIPPED_KEPT:
-            self.skipped_lines.append(str(error))
+            self.skipped_lines.append(shorten(error, MAX_SKIPPED_CHARS))
 
     def ignore(self, record: str) -> None:
         self.ignored[record] = self.ignored.get(record, 0) + 1
@@ -150,6 +175,7 @@ class ReadStats:
             "laser": self.laser,
             "pose_topic": self.pose_topic,
             "dropped": self.dropped,
+            "truncated": self.truncated,
             "variance_model": dict(self.variance_model),
         }
 

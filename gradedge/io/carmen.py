@@ -82,13 +82,14 @@ from __future__ import annotations
 import gzip
 import math
 import os
+import zlib
 from collections import deque
 from contextlib import contextmanager, nullcontext
 from typing import IO, Any, Iterable, Iterator
 
 import numpy as np
 
-from gradedge.io.base import LogError, ReadStats, ScanLog, mark_no_return
+from gradedge.io.base import MAX_ANGLE_INCREMENT, LogError, ReadStats, ScanLog, mark_no_return, shorten
 from gradedge.io.variance import DEFAULT_VARIANCE, VarianceModel
 from gradedge.scan import Scan
 
@@ -163,9 +164,9 @@ class _Line:
         try:
             value = float(self.tokens[i])
         except ValueError:
-            raise self.error(name, f"not a number: {self.tokens[i]!r}") from None
+            raise self.error(name, f"not a number: {shorten(self.tokens[i], 40)!r}") from None
         if finite and not math.isfinite(value):
-            raise self.error(name, f"must be finite, got {self.tokens[i]!r}")
+            raise self.error(name, f"must be finite, got {shorten(self.tokens[i], 40)!r}")
         return value
 
     def int(self, i: int, name: str, *, minimum: int = 0, hint: str = "") -> int:
@@ -173,7 +174,7 @@ class _Line:
         try:
             value = int(token)
         except ValueError:
-            raise self.error(name, f"not an integer: {token!r}{hint}") from None
+            raise self.error(name, f"not an integer: {shorten(token, 40)!r}{hint}") from None
         if value < minimum:
             raise self.error(name, f"must be >= {minimum}, got {value}")
         return value
@@ -187,7 +188,7 @@ class _Line:
                 try:
                     float(token)
                 except ValueError:
-                    raise self.error(f"{name}[{j}]", f"not a number: {token!r}") from None
+                    raise self.error(f"{name}[{j}]", f"not a number: {shorten(token, 40)!r}") from None
             raise  # pragma: no cover - numpy refused what float() accepts
 
     def pose(self, start: int, names: tuple[str, str, str]) -> tuple[float, float, float]:
@@ -271,7 +272,12 @@ def _parse_laser(line: _Line, layout: str) -> _Record:
         if increment == 0.0:
             raise line.error("angular_resolution", "must not be 0")
         if not max_range > 0.0:
-            raise line.error("max_range", f"must be > 0, got {t[5]!r}")
+            raise line.error("max_range", f"must be > 0, got {shorten(t[5], 40)!r}")
+    if not abs(increment) < MAX_ANGLE_INCREMENT:
+        field = "num_readings" if layout == "flaser" else "angular_resolution"
+        how = f"CARMEN's guess for {n} readings is" if layout == "flaser" else "got"
+        raise line.error(field, f"the angle increment must be below π/6 = {MAX_ANGLE_INCREMENT:.6f} rad in magnitude "
+                                f"(the detectors' geometry, Eq. 1), {how} {increment!r}")
     meta["timestamp"] = line.float(stamp, "ipc_timestamp", finite=False)
     meta["hostname"] = t[stamp + 1]
     meta["logger_timestamp"] = line.float(stamp + 2, "logger_timestamp", finite=False)
@@ -356,19 +362,30 @@ class CarmenReader:
     def _lines(self) -> Iterator[Iterable[str]]:
         if isinstance(self.source, (str, os.PathLike)):
             try:
+                # utf-8-sig: a byte order mark before the first record is not part of its type
                 if self.path.endswith(".gz"):
-                    handle: IO[str] = gzip.open(self.path, "rt", encoding="utf-8", errors="replace")
+                    handle: IO[str] = gzip.open(self.path, "rt", encoding="utf-8-sig", errors="replace")
                 else:
-                    handle = open(self.path, encoding="utf-8", errors="replace")
+                    handle = open(self.path, encoding="utf-8-sig", errors="replace")
             except OSError as exc:
                 raise LogError(self.path, None, f"cannot open: {exc.strerror or exc}") from None
             with handle:
-                yield handle
+                yield self._guarded(handle)
         else:
             with nullcontext(self.source) as lines:
-                yield lines
+                yield self._guarded(lines)
+
+    def _guarded(self, handle) -> Iterator[str]:
+        """The lines of ``handle``; a read that fails part-way (a ``.gz`` cut short or
+        corrupt, an I/O error) ends them and leaves the reason in ``self._broken``."""
+        try:
+            yield from handle
+        except (EOFError, OSError, zlib.error) as exc:
+            what = "truncated or corrupt compressed file" if self.path.endswith(".gz") else "read error"
+            self._broken = f"{what}: {type(exc).__name__}: {exc}"
 
     def __iter__(self) -> Iterator[Scan]:
+        self._broken = None
         self.stats = self._fresh_stats()
         with self._lines() as lines:
             yield from self._scans(lines)
@@ -389,8 +406,19 @@ class CarmenReader:
                 raise error
             stats.skip(error)
 
+        def make(record: _Record, k: int, vertex) -> Scan | None:
+            try:
+                return self._scan(record, k, vertex)
+            except ValueError as exc:  # what Scan refuses (an origin overflowing to inf, ...)
+                fail(exc if isinstance(exc, LogError) else
+                     LogError(path, record.lineno, str(exc), record=record.record))
+                return None
+
+        lineno = 0
         for lineno, text in enumerate(lines, 1):
             stats.lines += 1
+            if lineno == 1 and text.startswith("\ufeff"):  # a BOM read through a file object
+                text = text[1:]
             tokens = text.split()
             if not tokens:
                 continue
@@ -416,11 +444,14 @@ class CarmenReader:
                     vertices.pop(k, None)
                     continue
                 if decided == "logged":
-                    yield self._scan(record, k, None)
+                    scan = make(record, k, None)
                 elif k < n_vertex and not pending:
-                    yield self._scan(record, k, vertices.pop(k, None))
+                    scan = make(record, k, vertices.pop(k, None))
                 else:
+                    scan = None
                     pending.append((k, record))
+                if scan is not None:
+                    yield scan
             elif name == "VERTEX2":
                 if decided == "logged":
                     if self.poses == "logged":
@@ -438,7 +469,9 @@ class CarmenReader:
                     fail(error)
                 while pending and pending[0][0] < n_vertex:
                     k, record = pending.popleft()
-                    yield self._scan(record, k, vertices.pop(k, None))
+                    scan = make(record, k, vertices.pop(k, None))
+                    if scan is not None:
+                        yield scan
             elif name in IGNORED_RECORDS:
                 stats.ignore(name)
             else:
@@ -447,6 +480,11 @@ class CarmenReader:
                     + "; other CARMEN records are ignored (gradedge.io.IGNORED_RECORDS)"
                 ), record=name, field="type"))
 
+        if self._broken is not None:
+            # the line reached is the one the file breaks off in
+            stats.truncated = True
+            fail(LogError(path, lineno + 1, f"{self._broken}; the file ends here, after {lineno} complete lines"
+                                            + (" (the scans before are kept: lenient)" if lenient else "")))
         if pending:
             fail(LogError(path, None, (
                 f"{len(pending)} of {n_laser} {laser} records have no VERTEX2 ({n_vertex} VERTEX2 records; "
@@ -454,7 +492,9 @@ class CarmenReader:
             ), record="VERTEX2"))
             while pending:
                 k, record = pending.popleft()
-                yield self._scan(record, k, None)
+                scan = make(record, k, None)
+                if scan is not None:
+                    yield scan
         if decided == "corrected" and n_vertex > n_laser:
             fail(LogError(path, None, (
                 f"{n_vertex} VERTEX2 records for {n_laser} {laser} records (the k-th VERTEX2 belongs to the k-th scan)"

@@ -69,7 +69,7 @@ from typing import Any, Iterable, Iterator
 
 import numpy as np
 
-from gradedge.io.base import LogError, ReadStats, ScanLog, mark_no_return
+from gradedge.io.base import MAX_ANGLE_INCREMENT, LogError, ReadStats, ScanLog, mark_no_return
 from gradedge.io.poses import PoseTrack, compose, yaw_of_quaternion
 from gradedge.io.variance import DEFAULT_VARIANCE, VarianceModel
 from gradedge.scan import Scan
@@ -420,7 +420,15 @@ class RosbagReader:
                     except (AnyReaderError, ValueError, TypeError, IndexError, KeyError, AssertionError) as exc:
                         raise LogError(self.path, number, f"cannot deserialise: {type(exc).__name__}: "
                                                           f"{str(exc)[:200]}", record=topic) from None
-                    scan = self._scan(msg, topic, number, timestamp)
+                    try:
+                        scan = self._scan(msg, topic, number, timestamp)
+                    except LogError:
+                        raise
+                    except (ValueError, TypeError, AttributeError, OverflowError) as exc:
+                        # what Scan or numpy refuse in a message that deserialised (ranges of
+                        # another type, an angle_min + n·increment overflowing, ...)
+                        raise LogError(self.path, number, f"{type(exc).__name__}: {str(exc)[:200]}",
+                                       record=topic) from None
                     if placer is not None:
                         scan = self._place(scan, placer, source, pose_topic, number)
                         if scan is None:
@@ -478,6 +486,9 @@ class RosbagReader:
         increment = values["angle_increment"]
         if increment == 0.0:
             raise bad("angle_increment", "must not be 0")
+        if not abs(increment) < MAX_ANGLE_INCREMENT:
+            raise bad("angle_increment", f"must be below π/6 = {MAX_ANGLE_INCREMENT:.6f} rad in magnitude (the "
+                                         f"detectors' geometry, Eq. 1), got {increment!r}")
         if not (0.0 <= values["range_min"] < values["range_max"]):
             raise bad("range_min", f"need 0 <= range_min < range_max, got {values['range_min']}, {values['range_max']}")
         intensities = np.array(msg.intensities, dtype=np.float64)

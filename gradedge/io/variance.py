@@ -18,6 +18,17 @@ a median of 2 cm, which σ ≈ 1 cm per reading does not contradict.  Change it 
 states the model it used in ``scan.meta["variance_model"]`` (:meth:`VarianceModel.to_dict`).
 
 Invalid readings (REP 117 ``±inf``, ``NaN``) get a ``NaN`` variance.
+
+A model a user states (:meth:`VarianceModel.parse`, ``--range-sigma``, a config's
+``range_sigma``) must also be *sensible* (:meth:`VarianceModel.check_sensible`):
+``sigma0`` 0 or in :data:`SIGMA0_RANGE` = [1 µm, 10 m], ``sigma_slope`` 0 or in
+:data:`SLOPE_RANGE` = [1e-6, 1] m per m.  Outside them the run is meaningless or
+silently empty: σ below 1e-154 m squares to a variance of 0 and σ above 1e154 m to
+``inf``, and either makes every sample invalid (the detector then runs, finds
+nothing and exits 0); below 1 µm — a thousandth of the finest ladar resolution,
+fr079 records whole centimetres — every reading's rounding breaks the gate; above
+10 m the gate (4σ = 40 m) swallows every jump a scanner of at most 80 m meets; a
+slope above 1 makes σ larger than the range it belongs to.
 """
 
 from __future__ import annotations
@@ -29,7 +40,12 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["VarianceModel", "DEFAULT_VARIANCE"]
+__all__ = ["VarianceModel", "DEFAULT_VARIANCE", "SIGMA0_RANGE", "SLOPE_RANGE"]
+
+#: Sensible ``sigma0`` when not 0 (m), see the module docstring.
+SIGMA0_RANGE = (1e-6, 10.0)
+#: Sensible ``sigma_slope`` when not 0 (m per m of range).
+SLOPE_RANGE = (1e-6, 1.0)
 
 _NUMBER = r"[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?"
 _PARSE = re.compile(rf"^\s*({_NUMBER})\s*(?:\+\s*({_NUMBER})\s*\*?\s*r\s*)?$")
@@ -77,12 +93,27 @@ class VarianceModel:
     def parse(cls, text: str) -> VarianceModel:
         """Read ``"0.01"`` (constant σ in m) or ``"0.01+0.002r"`` (σ = a + b·r).
 
-        Meant for command-line options; raises ValueError naming the expected form.
+        Meant for command-line options; raises ValueError naming the expected form,
+        or the bound broken (:meth:`check_sensible`).
         """
         match = _PARSE.match(str(text))
         if match is None:
-            raise ValueError(f"bad variance model {text!r}: expected 'SIGMA' or 'SIGMA0+SLOPE*r' (metres)")
-        return cls(float(match.group(1)), float(match.group(2) or 0.0))
+            raise ValueError(f"bad variance model {str(text)[:80]!r}: expected 'SIGMA' or 'SIGMA0+SLOPE*r' (metres)")
+        return cls(float(match.group(1)), float(match.group(2) or 0.0)).check_sensible()
+
+    def check_sensible(self) -> "VarianceModel":
+        """This model, if a user may state it (module docstring); else ValueError
+        naming the parameter, the bounds and why."""
+        for name, value, (lo, hi), unit in (("sigma0", self.sigma0, SIGMA0_RANGE, "m"),
+                                            ("sigma_slope", self.sigma_slope, SLOPE_RANGE, "m per m")):
+            if value != 0.0 and not (lo <= value <= hi):
+                why = ("finer than any range sensor resolves (and squares to a variance of 0 below 1e-154 m: "
+                       "every sample invalid)" if value < lo else
+                       "so wide that every gate accepts every jump (and squares to inf above 1e154 m: every sample "
+                       "invalid)" if name == "sigma0" else "sigma would exceed the range itself")
+                raise ValueError(f"{name} = {value!r} {unit} is outside the sensible range 0 or [{lo:g}, {hi:g}] "
+                                 f"{unit}: {why}")
+        return self
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> VarianceModel:
