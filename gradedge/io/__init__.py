@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import os
 
-from gradedge.io.base import MAX_SKIPPED_KEPT, LogError, ReadStats, ScanLog
+from gradedge.io.base import MAX_ANGLE_INCREMENT, MAX_SKIPPED_CHARS, MAX_SKIPPED_KEPT, LogError, ReadStats, ScanLog
 from gradedge.io.carmen import IGNORED_RECORDS, LASER_RECORDS, POSE_MODES, CarmenReader, read_carmen, write_carmen
 from gradedge.io.poses import PoseTrack
 from gradedge.io.rosbag import (LASERSCAN, NO_POSES, ODOMETRY, TFMESSAGE, RosbagReader, is_rosbag, laser_topics,
@@ -37,7 +37,7 @@ __all__ = [
     "RosbagReader", "read_rosbag", "write_rosbag", "laser_topics", "pose_topics", "is_rosbag", "LASERSCAN",
     "ODOMETRY", "TFMESSAGE", "NO_POSES", "PoseTrack",
     "VarianceModel", "DEFAULT_VARIANCE",
-    "LogError", "ReadStats", "ScanLog", "MAX_SKIPPED_KEPT",
+    "LogError", "ReadStats", "ScanLog", "MAX_SKIPPED_KEPT", "MAX_SKIPPED_CHARS", "MAX_ANGLE_INCREMENT",
 ]
 
 _BAG_ONLY = ("topic", "pose_topic")
