@@ -242,3 +242,36 @@ def test_cli_compare_and_detect_on_a_bag_choose_the_pose_topic(tmp_path, capsys)
     assert code == 0 and "24 scans (24 with poses)" in stdout and "poses from /odom" in stdout
     code = cli.main(["repeatability", "--pose-topic", "/odom", "--out", str(out)])
     assert code == 2 and "--pose-topic only apply to real logs" in capsys.readouterr().err
+
+
+def test_a_bag_that_breaks_off_while_reading(tmp_path):
+    """rosbags raising part-way through the messages (a damaged chunk): strict, one
+    LogError at the message reached; lenient, the scans before it, ``stats.truncated``."""
+    from gradedge.io import rosbag
+
+    path = _bag(tmp_path, 1, poses="none", static=False)
+    real = rosbag._open
+
+    def breaking_open(p):
+        reader, error = real(p)
+        messages = reader.messages
+
+        def broken(connections=()):
+            for k, item in enumerate(messages(connections=connections)):
+                if k == 5:
+                    raise AssertionError("chunk header damaged")
+                yield item
+
+        reader.messages = broken
+        return reader, error
+
+    rosbag._open = breaking_open
+    try:
+        with pytest.raises(gio.LogError) as err:
+            gio.read_scans(path)
+        assert err.value.line == 6 and err.value.record == "/scan"
+        assert "breaks off (damaged or truncated): AssertionError: chunk header damaged; 5 messages" in str(err.value)
+        log = gio.read_scans(path, lenient=True)
+        assert len(log) == 5 and log.stats.truncated and "breaks off" in log.stats.skipped_lines[0]
+    finally:
+        rosbag._open = real

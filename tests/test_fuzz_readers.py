@@ -236,3 +236,25 @@ def test_bag_messages_give_scans_or_one_error(tmp_path_factory, plan):
         if scans is not None and plan["poses"]:
             for scan in scans:  # every scan read was placed with a finite pose
                 assert scan.pose is not None and all(map(math.isfinite, scan.pose))
+
+
+def test_bags_with_bytes_changed_give_scans_or_one_error(tmp_path):
+    """A few bytes of a ROS 1 bag changed at random: rosbags then raises its own errors,
+    AssertionError, KeyError, UnicodeDecodeError, ... — each must become one LogError."""
+    pytest.importorskip("rosbags")
+    import random
+
+    from tests.bags import BagPlan, write_bag
+
+    src = tmp_path / "src.bag"
+    write_bag(src, 1, BagPlan(scan_times=[0.05 + 0.1 * k for k in range(8)], pose_times=[0.0, 0.5, 1.0]))
+    data = src.read_bytes()
+    rnd = random.Random(4)
+    for k in range(8 * SCALE):
+        x = bytearray(data)
+        for _ in range(rnd.randint(1, 6)):
+            x[rnd.randrange(len(x))] = rnd.randrange(256)
+        path = tmp_path / f"changed{k}.bag"
+        path.write_bytes(bytes(x))
+        for lenient in (False, True):
+            _check_outcome(lambda: gio.RosbagReader(path, lenient=lenient))

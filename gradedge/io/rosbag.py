@@ -56,6 +56,11 @@ increment, ``range_min >= range_max``, intensities of another length, a non-fini
 pose or stamp, a scan frame the transforms do not reach) raise
 :class:`~gradedge.io.LogError` naming the bag, the topic, the message number on that
 topic (1-based, in ``line``) and the field; ``lenient=True`` skips and counts them.
+A bag that breaks off while it is read (a damaged chunk: rosbags raises part-way)
+is one LogError at the message reached; lenient mode keeps the scans before it and
+sets ``stats.truncated``.  Any exception rosbags raises on a bag's bytes is taken as
+the file's fault (it raises AssertionError, KeyError, UnicodeDecodeError, ... on
+damaged bags, besides its own errors).
 A bag with no messages on the topic is an error.
 """
 
@@ -118,9 +123,39 @@ def _open(path: Path):
     try:
         reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
         reader.open()
-    except (AnyReaderError, OSError, ValueError) as exc:
-        raise LogError(path, None, f"not a readable ROS bag: {exc}") from None
+    except Exception as exc:  # noqa: BLE001 - see _failure
+        raise LogError(path, None, f"not a readable ROS bag: {_failure(exc)}") from None
     return reader, AnyReaderError
+
+
+# rosbags raises what its decoders meet in a damaged file — its own errors, but also
+# AssertionError, KeyError, UnicodeDecodeError, struct.error, sqlite3 errors (all seen
+# on bags with a few bytes changed) — so every Exception raised while rosbags opens,
+# reads or decodes the bag's bytes is taken as the file's fault, never ours.
+def _failure(exc: Exception) -> str:
+    return f"{type(exc).__name__}: {str(exc)[:200]}"
+
+
+def _messages(path: Path, reader, connections, stats: ReadStats, lenient: bool, record: str, count):
+    """``reader.messages(connections)``, ended by a break in the bag: a LogError at the
+    message ``count() + 1`` on ``record`` (strict), or, lenient, ``stats.truncated``
+    and the error among the skipped lines (the messages before it are kept)."""
+    it = iter(reader.messages(connections=connections))
+    while True:
+        try:
+            item = next(it)
+        except StopIteration:
+            return
+        except Exception as exc:  # noqa: BLE001 - see _failure
+            error = LogError(path, count() + 1, f"the bag breaks off (damaged or truncated): {_failure(exc)}; "
+                                                f"{count()} messages read on {record} before"
+                                                + (" (kept: lenient)" if lenient else ""), record=record)
+            if not lenient:
+                raise error from None
+            stats.truncated = True
+            stats.skip(error)
+            return
+        yield item
 
 
 def _laser_topics(reader) -> dict[str, int]:
@@ -293,7 +328,7 @@ def _load_placer(path: Path, reader, topic: str, stats: ReadStats, lenient: bool
     static: dict[str, tuple[str, tuple, float]] = {}
     numbers = dict.fromkeys(wanted, 0)
     frames: dict[str, str] = {}  # odometry: frame_id and child_frame_id of the first message
-    for connection, _, raw in reader.messages(connections=connections):
+    for connection, _, raw in _messages(path, reader, connections, stats, lenient, topic, lambda: numbers[topic]):
         name = connection.topic
         numbers[name] += 1
         number = numbers[name]
@@ -304,8 +339,8 @@ def _load_placer(path: Path, reader, topic: str, stats: ReadStats, lenient: bool
         try:
             try:
                 msg = reader.deserialize(raw, connection.msgtype)
-            except (AnyReaderError, ValueError, TypeError, IndexError, KeyError, AssertionError) as exc:
-                raise bad("message", f"cannot deserialise: {type(exc).__name__}: {str(exc)[:200]}") from None
+            except Exception as exc:  # noqa: BLE001 - see _failure
+                raise bad("message", f"cannot deserialise: {_failure(exc)}") from None
             if name == topic and msgtype == ODOMETRY:
                 parent, child = str(msg.header.frame_id), str(msg.child_frame_id)
                 if not frames:
@@ -412,14 +447,15 @@ class RosbagReader:
                 placer = _load_placer(self.path, reader, pose_topic, stats, self.lenient, AnyReaderError)
                 source = "odometry" if reader.topics[pose_topic].msgtype == ODOMETRY else "tf"
             connections = [c for c in reader.connections if c.topic == topic]
-            for number, (connection, timestamp, raw) in enumerate(reader.messages(connections=connections), 1):
+            messages = _messages(self.path, reader, connections, stats, self.lenient, topic, lambda: stats.lines)
+            for number, (connection, timestamp, raw) in enumerate(messages, 1):
                 stats.lines += 1
                 try:
                     try:
                         msg = reader.deserialize(raw, connection.msgtype)
-                    except (AnyReaderError, ValueError, TypeError, IndexError, KeyError, AssertionError) as exc:
-                        raise LogError(self.path, number, f"cannot deserialise: {type(exc).__name__}: "
-                                                          f"{str(exc)[:200]}", record=topic) from None
+                    except Exception as exc:  # noqa: BLE001 - see _failure
+                        raise LogError(self.path, number, f"cannot deserialise: {_failure(exc)}",
+                                       record=topic) from None
                     try:
                         scan = self._scan(msg, topic, number, timestamp)
                     except LogError:
@@ -479,7 +515,8 @@ class RosbagReader:
             if math.isnan(value) or (math.isinf(value) and name != "range_max"):
                 raise bad(name, f"must be finite, got {value}")
             values[name] = value
-        ranges = np.array(msg.ranges, dtype=np.float64)
+        with np.errstate(invalid="ignore", over="ignore"):
+            ranges = np.array(msg.ranges, dtype=np.float64)
         n = ranges.shape[0]
         if n == 0:
             raise bad("ranges", "no readings")
@@ -491,7 +528,8 @@ class RosbagReader:
                                          f"detectors' geometry, Eq. 1), got {increment!r}")
         if not (0.0 <= values["range_min"] < values["range_max"]):
             raise bad("range_min", f"need 0 <= range_min < range_max, got {values['range_min']}, {values['range_max']}")
-        intensities = np.array(msg.intensities, dtype=np.float64)
+        with np.errstate(invalid="ignore", over="ignore"):
+            intensities = np.array(msg.intensities, dtype=np.float64)
         if intensities.shape[0] == 0:
             intensities = None
         elif intensities.shape[0] != n:
