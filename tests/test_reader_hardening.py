@@ -213,3 +213,15 @@ def test_compare_with_no_detector_named_is_an_error(tmp_path, capsys, value):
     code, out, err = _cli(["compare", "--scene", "small", "--detectors", value, "--quiet", "--out",
                            str(tmp_path / "r")], capsys)
     assert code == 2 and "--detectors" in err and "names no detector" in err and not out
+
+
+def test_auto_noise_on_a_tiny_log_names_the_file_and_the_way_out(tmp_path, capsys):
+    path = tmp_path / "tiny.log"
+    gio.write_carmen(path, make_scans(1), no_return_code=81.91)
+    with pytest.raises(gio.LogError, match=r"tiny\.log: cannot estimate the range noise .*too little data.*"
+                                           r"--range-sigma SIGMA"):
+        ReadOptions().resolve(path)
+    code, _, err = _cli(["detect", str(path), "--quiet", "--out", str(tmp_path / "r")], capsys)
+    assert code == 2 and "tiny.log: cannot estimate" in err
+    code, _, _ = _cli(["detect", str(path), "--quiet", "--range-sigma", "0.01", "--out", str(tmp_path / "r")], capsys)
+    assert code == 0

@@ -87,7 +87,13 @@ class ReadOptions:
         ``to_dict()`` or None when σ was given."""
         if not self.auto:
             return self, None
-        estimate = ge.estimate_range_sigma(self._open(path, gio.DEFAULT_VARIANCE), max_scans=ESTIMATE_SCANS)
+        try:
+            estimate = ge.estimate_range_sigma(self._open(path, gio.DEFAULT_VARIANCE), max_scans=ESTIMATE_SCANS)
+        except gio.LogError:
+            raise
+        except ValueError as exc:  # too little data: say which file, and what to do instead
+            raise gio.LogError(path, None, f"cannot estimate the range noise (range_sigma 'auto'): {exc}; "
+                                           f"give it (--range-sigma SIGMA)") from None
         return dataclasses.replace(self, range_sigma=gio.VarianceModel.constant(estimate.sigma)), estimate.to_dict()
 
     def open(self, path):
