@@ -342,7 +342,7 @@ def _load_placer(path: Path, reader, topic: str, stats: ReadStats, lenient: bool
             except Exception as exc:  # noqa: BLE001 - see _failure
                 raise bad("message", f"cannot deserialise: {_failure(exc)}") from None
             if name == topic and msgtype == ODOMETRY:
-                parent, child = str(msg.header.frame_id), str(msg.child_frame_id)
+                parent, child = str(msg.header.frame_id).lstrip("/"), str(msg.child_frame_id).lstrip("/")
                 if not frames:
                     frames.update(parent=parent, child=child)
                 elif (parent, child) != (frames["parent"], frames["child"]):
@@ -561,9 +561,8 @@ class RosbagReader:
 def _time_range(placer: _Placer | None) -> str:
     if placer is None:
         return "no poses"
-    tracks = [edge[1] for edge in placer.edges.values() if isinstance(edge[1], PoseTrack)]
     return "; ".join(f"{child}: {edge[1].start:.9f} to {edge[1].end:.9f} s" for child, edge in placer.edges.items()
-                     if isinstance(edge[1], PoseTrack)) if tracks else "none"
+                     if isinstance(edge[1], PoseTrack)) or "none"
 
 
 def read_rosbag(path, **options) -> ScanLog:
