@@ -63,9 +63,16 @@ Bad input
 A truncated line, a reading count that does not match the line, a field that is not
 a number (or not an integer where one is needed), an impossible value (increment 0,
 non-finite pose, ...) or an unknown record type raises :class:`~gradedge.io.LogError`
-naming the file, the line number and the field.  With ``lenient=True`` such lines
-are skipped and counted (``stats.skipped``, ``stats.skipped_lines``).  An empty file
-or one without laser scans is an error either way.
+naming the file, the line number and the field.  A laser record whose angle increment is π/6 or more in
+magnitude (:data:`~gradedge.io.MAX_ANGLE_INCREMENT`: no detector takes it; for
+FLASER, CARMEN's guess from too few readings) and one whose pose makes no finite
+origin are that line's fault too.  With ``lenient=True`` such lines are skipped and
+counted (``stats.skipped``, ``stats.skipped_lines``, each message cut to
+:data:`~gradedge.io.MAX_SKIPPED_CHARS` characters).  An empty file or one without
+laser scans is an error either way.  A UTF-8 byte order mark before the first record
+is dropped.  A ``.gz`` log that is cut short or corrupt ends with a LogError at the
+line it breaks off in; with ``lenient=True`` the scans before are kept,
+``stats.truncated`` is set and the error is the last skipped line.
 
 What fr079 contains (../shared/data/fr079/fr079.log)
 ---------------------------------------------------
