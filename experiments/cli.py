@@ -329,7 +329,7 @@ def cmd_compare(args) -> int:
     if not names:
         from experiments.config import ConfigError
 
-        raise ConfigError(f"--detectors {args.detectors[:80]!r} names no detector: expected all or comma-separated "
+        raise ConfigError(f"--detectors {args.detectors[:80]!r} names no detectors: expected all or comma-separated "
                           f"names of {', '.join(sorted(ge.DETECTORS))}")
     if args.log is not None:
         if args.scene is not None:
