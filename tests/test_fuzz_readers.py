@@ -4,7 +4,9 @@ fields.  Every input must end in scans that every detector takes, or in one
 exception.
 
 Inputs are written only below pytest's temporary folders, and hypothesis keeps no
-example database (``database=None``), so no existing file is touched.
+example database (``database=None``), so no existing file is touched (hypothesis's
+own caches in the git-ignored ``.hypothesis/`` aside, which every hypothesis test of
+the suite writes).
 
 The suite's run is derandomized: the same examples every time, ~10 s (the bag cases
 cost ~0.6 s each, mostly rosbags compiling its (de)serialisers for each bag written
