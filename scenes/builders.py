@@ -390,6 +390,16 @@ def _build_post(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
     return Built(V, F, [(0.0, 0.0, "post", p["radius"])], {"polygon": poly})
 
 
+def _build_terrain(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
+    from scenes.terrain import terrain_heights, terrain_mesh
+
+    x = g.even_samples(-p["length"] / 2.0, p["length"] / 2.0, p["resolution"])
+    y = g.even_samples(-p["width"] / 2.0, p["width"] / 2.0, p["resolution"])
+    z = terrain_heights(rng, x, y, p["amplitude"], p["offset"], p["wavelength"], p["roughness"], p["octaves"])
+    V, F = terrain_mesh(x, y, z, p["depth"])
+    return Built(V, F, [], {"heights": z, "grid_x": x, "grid_y": y})
+
+
 KINDS: dict[str, Kind] = {
     "brick_wall": Kind("brick_wall", "wall", {
         "path": Param("points", None, doc="centre line [[x, y], ...] (m), local frame"),
@@ -448,6 +458,17 @@ KINDS: dict[str, Kind] = {
         "height": _pos(1.5, "m"),
         "chamfer": _nonneg(0.3, "corner cut (m)"),
     }, _build_car),
+    "terrain": Kind("terrain", "ground", {
+        "length": _pos(60.0, "extent along local x (m), centred on the pose"),
+        "width": _pos(40.0, "extent along local y (m)"),
+        "amplitude": _nonneg(0.3, "peak-to-peak height of the relief (m); 0 flat"),
+        "offset": Param("float", 0.0, doc="lowest height of the top surface (m)"),
+        "wavelength": _pos(16.0, "largest bump size (m)"),
+        "roughness": Param("float", 0.5, lo=0.0, lo_open=True, hi=1.0, doc="weight ratio between octaves"),
+        "octaves": Param("int", 4, lo=1, hi=12),
+        "resolution": _pos(1.0, "grid spacing (m)"),
+        "depth": _pos(1.0, "thickness of the solid below its lowest point (m)"),
+    }, _build_terrain),
     "post": Kind("post", "post", {
         "radius": _pos(0.08, "m"),
         "height": _pos(2.5, "m"),

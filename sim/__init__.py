@@ -13,7 +13,9 @@ Layering: ``sim`` imports ``gradedge`` (for :class:`gradedge.Scan`) and
 """
 
 from sim.ladar import SPEED_OF_LIGHT, Ladar, LadarConfig, PoseError
+from sim.multibeam import MultiBeamLadar, Sweep, read_pointcloud_bag, write_pointcloud_bag
 from sim.noise import NOISE_PRESETS, AmcwNoise, GaussianNoise, IdealNoise, NoiseModel, make_noise
+from sim.sensors import SENSOR_PRESETS, SensorConfig, SensorError, sensor_preset
 from sim.truth import ScanTruth, scan_sensor_height, scan_truth
 from sim.visibility import scene_truth_visibility, truth_visibility
 from sim.world import MAX_BATCH, MAX_MESH_INDICES, MAX_MESH_VERTICES, RayHits, World, cast_raw
@@ -27,17 +29,25 @@ __all__ = [
     "MAX_BATCH",
     "MAX_MESH_INDICES",
     "MAX_MESH_VERTICES",
+    "MultiBeamLadar",
     "NOISE_PRESETS",
     "NoiseModel",
     "PoseError",
     "RayHits",
+    "SENSOR_PRESETS",
     "SPEED_OF_LIGHT",
+    "SensorConfig",
+    "SensorError",
+    "Sweep",
     "ScanTruth",
     "World",
     "cast_raw",
     "make_noise",
+    "read_pointcloud_bag",
     "scan_sensor_height",
     "scan_truth",
     "scene_truth_visibility",
+    "sensor_preset",
     "truth_visibility",
+    "write_pointcloud_bag",
 ]
