@@ -175,6 +175,22 @@ class MultiBeamLadar:
         return np.array([x + ch * c.mount_x - sh * c.mount_y, y + sh * c.mount_x + ch * c.mount_y,
                          c.height_for(world.scene)])
 
+    def _plan(self, heading: float):
+        planned, blocks = [], []
+        for k in range(self.config.n_rings):
+            dx, dy, dz = self._ring_directions(k, heading)
+            m, n = dx.shape
+            dirs = np.empty((n, m, 3))
+            dirs[..., 0], dirs[..., 1], dirs[..., 2] = dx.T, dy.T, dz.T
+            planned.append((dx, dy, dz))
+            blocks.append(dirs.reshape(-1, 3))
+        return planned, np.concatenate(blocks)
+
+    def rays(self, world, pose) -> tuple[np.ndarray, np.ndarray]:
+        """The rays :meth:`sweep` casts from ``pose``: origin (3,) and unit directions
+        ((N, 3), ring-major; within a ring ray ``i m + j`` is sub-ray j of sample i)."""
+        return self.origin(world, pose), self._plan(Ladar._pose(pose)[2])[1]
+
     def sweep(self, world, pose, rng: np.random.Generator | None = None) -> Sweep:
         """One turn from vehicle pose ``(x, y, heading)`` (m, m, rad); ``rng`` the only
         randomness (None for ideal noise).  :class:`sim.PoseError` if the sensor is
@@ -187,15 +203,8 @@ class MultiBeamLadar:
             o = world.scene.objects[inside]
             raise PoseError(f"sensor {c.name!r} at ({origin[0]:g}, {origin[1]:g}, {origin[2]:g}) m is inside object "
                             f"{o.name!r} ({o.kind}) of scene {world.scene.name!r}")
-        planned, blocks = [], []
-        for k in range(c.n_rings):
-            dx, dy, dz = self._ring_directions(k, heading)
-            m, n = dx.shape
-            dirs = np.empty((n, m, 3))
-            dirs[..., 0], dirs[..., 1], dirs[..., 2] = dx.T, dy.T, dz.T
-            planned.append((dx, dy, dz))
-            blocks.append(dirs.reshape(-1, 3))
-        hits = world.cast(origin, np.concatenate(blocks), c.range_max, normals=True)
+        planned, dirs = self._plan(heading)
+        hits = world.cast(origin, dirs, c.range_max, normals=True)
         rings, axes = [], []
         start = 0
         rotation = _rz(heading) @ c.mount_rotation()

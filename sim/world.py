@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gradedge.errors import GradedgeError
 from scenes import Scene
 
 
@@ -51,7 +52,7 @@ def _quiet_import_pybullet():
 
 p = _quiet_import_pybullet()
 
-__all__ = ["World", "RayHits", "MAX_BATCH", "MAX_MESH_VERTICES", "MAX_MESH_INDICES", "PATCH_SIZE", "PATCH_PAD",
+__all__ = ["World", "RayHits", "BACKENDS", "BackendError", "embree_available", "MAX_BATCH", "MAX_MESH_VERTICES", "MAX_MESH_INDICES", "PATCH_SIZE", "PATCH_PAD",
            "PATCH_PAD_RATIO", "cast_raw"]
 
 #: Largest ray batch that works: 16,384 returns nothing, 16,385 raises.
@@ -59,6 +60,23 @@ MAX_BATCH = 16_383
 #: Per-call mesh limits of ``createCollisionShape`` (exclusive).
 MAX_MESH_VERTICES = 131_072
 MAX_MESH_INDICES = 524_288
+
+#: Ray casting engines of :class:`World`: PyBullet (the default) and Embree through embreex.
+BACKENDS = ("pybullet", "embree")
+
+
+class BackendError(GradedgeError):
+    """A ray casting backend that is unknown or not installed."""
+
+
+def embree_available() -> bool:
+    """Whether the optional ``embreex`` package (the ``embree`` extra) imports."""
+    try:
+        import embreex.rtcore_scene  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
 
 _uid_of, _frac_of, _normal_of = operator.itemgetter(0), operator.itemgetter(2), operator.itemgetter(4)
 _chain = itertools.chain.from_iterable
@@ -137,23 +155,46 @@ class World:
         with sim.World(scene) as world:
             scan = ladar.scan(world, scene.poses[0], rng)
 
+    ``backend="embree"`` casts through Embree (the optional ``embreex`` package,
+    the ``embree`` extra) instead of PyBullet: the same hits (``tests/test_embree.py``),
+    several times faster per ray (``benchmarks/raycast.py``).
+
     Attributes
     ----------
     scene : Scene
+    backend : str
+        "pybullet" (default) or "embree".
     client : int
-        PyBullet physics client id.
+        PyBullet physics client id (-1 for the embree backend).
     body_object : dict[int, int]
         Body uid -> object index (a large object may span several bodies).
     """
 
-    def __init__(self, scene: Scene, *, max_vertices: int = MAX_MESH_VERTICES, max_indices: int = MAX_MESH_INDICES):
+    def __init__(self, scene: Scene, *, backend: str = "pybullet", max_vertices: int = MAX_MESH_VERTICES,
+                 max_indices: int = MAX_MESH_INDICES):
+        if backend not in BACKENDS:
+            raise BackendError(f"unknown ray casting backend {backend!r}; expected one of {', '.join(BACKENDS)}")
         self.scene = scene
+        self.backend = backend
+        self.client = -1
+        self._open = False
+        self.body_object: dict[int, int] = {}
+        self._triangles = [np.asarray(o.mesh.triangles) for o in scene.objects]
+        if backend == "embree":
+            self._init_embree()
+        else:
+            self._init_pybullet(max_vertices, max_indices)
+        self._open = True
+        self._bounds = [np.asarray(o.mesh.bounds) for o in scene.objects]
+        self._inside_cache: dict[tuple[float, float, float], int] = {}
+        self._patch_boxes = _patch_boxes(self._triangles)  # x0, x1, y0, y1: (k,) each
+
+    def _init_pybullet(self, max_vertices: int, max_indices: int) -> None:
         self.client = p.connect(p.DIRECT)
         if self.client < 0:
             raise RuntimeError("pybullet could not open a DIRECT client")
-        self.body_object: dict[int, int] = {}
         try:
-            for i, obj in enumerate(scene.objects):
+            for i, obj in enumerate(self.scene.objects):
                 V = np.ascontiguousarray(obj.mesh.vertices, dtype=np.float64)
                 F = np.asarray(obj.mesh.faces, dtype=np.int64)
                 for Vk, Fk in _split_faces(V, F, max_vertices, max_indices):
@@ -168,10 +209,38 @@ class World:
         for uid, i in self.body_object.items():
             lut[uid] = i
         self._lut = lut
-        self._triangles = [np.asarray(o.mesh.triangles) for o in scene.objects]
-        self._bounds = [np.asarray(o.mesh.bounds) for o in scene.objects]
-        self._inside_cache: dict[tuple[float, float, float], int] = {}
-        self._patch_boxes = _patch_boxes(self._triangles)  # x0, x1, y0, y1: (k,) each
+
+    def _init_embree(self) -> None:
+        """One embreex triangle mesh per object, in float32 about the scene's centre
+        (Embree works in single precision: centring keeps its rounding ~1e-6 of the
+        scene's half-size).  Embree only picks the triangle; the distance is then
+        recomputed in float64 on that triangle's plane (:meth:`_cast_embree`)."""
+        try:
+            from embreex import rtcore_scene
+            from embreex.mesh_construction import TriangleMesh
+        except ImportError:
+            raise BackendError("the 'embree' ray casting backend needs the optional embreex package: "
+                               "pip install 'gradedge[embree]'") from None
+        tris = [T for T in self._triangles]
+        allv = np.concatenate([T.reshape(-1, 3) for T in tris if T.shape[0]]) if tris else np.zeros((1, 3))
+        self._centre = 0.5 * (allv.min(axis=0) + allv.max(axis=0))
+        self._escene = rtcore_scene.EmbreeScene()
+        geom_obj, offsets = [], [0]
+        for i, obj in enumerate(self.scene.objects):
+            if len(obj.mesh.faces) == 0:
+                continue
+            V = (np.asarray(obj.mesh.vertices, dtype=np.float64) - self._centre).astype(np.float32)
+            TriangleMesh(scene=self._escene, vertices=V, indices=np.asarray(obj.mesh.faces, dtype=np.int32))
+            geom_obj.append(i)
+            offsets.append(offsets[-1] + len(obj.mesh.faces))
+        self._geom_obj = np.array(geom_obj + [-1], dtype=np.int64)  # geomID -1 (a miss) -> -1
+        self._geom_offset = np.array(offsets[:-1] + [0], dtype=np.int64)
+        T = np.concatenate([self._triangles[i] for i in geom_obj]) if geom_obj else np.zeros((0, 3, 3))
+        self._tri_v0 = np.ascontiguousarray(T[:, 0]) if len(T) else np.zeros((0, 3))
+        n = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]) if len(T) else np.zeros((0, 3))
+        self._tri_n = n
+        with np.errstate(invalid="ignore", divide="ignore"):
+            self._tri_unit = n / np.linalg.norm(n, axis=1)[:, None]
 
     # ----------------------------------------------------------------- culling
     def bearing_intervals(self, point) -> tuple[np.ndarray, np.ndarray] | None:
@@ -214,7 +283,9 @@ class World:
 
     # ----------------------------------------------------------------- lifetime
     def close(self) -> None:
-        """Disconnect the client (idempotent)."""
+        """Disconnect the client, or free the Embree scene (idempotent)."""
+        self._open = False
+        self._escene = None
         if getattr(self, "client", -1) >= 0:
             try:
                 p.disconnect(physicsClientId=self.client)
@@ -237,6 +308,45 @@ class World:
     def n_bodies(self) -> int:
         return len(self.body_object)
 
+    def _cast_embree(self, origins: np.ndarray, directions: np.ndarray, lengths: np.ndarray):
+        """Object index ((n,) int, -1 miss), distance ((n,) float, inf miss) and unit normal
+        facing the ray's start ((n, 3), NaN miss) of rays ``origins + t directions``,
+        0 < t <= ``lengths``, through Embree.
+
+        Embree (float32) picks the triangle; ``t`` is then ``n·(v0 - o) / n·d`` on that
+        triangle's plane in float64, which is what an exact intersection gives, so
+        a hit agrees with PyBullet's to ~1e-12 m wherever both pick the same
+        triangle.  A hit whose exact ``t`` lies beyond ``lengths`` is a miss.
+        """
+        n = directions.shape[0]
+        o32 = np.empty((n, 3), dtype=np.float32)
+        o32[:] = origins - self._centre  # one origin for all rays, or one each
+        d32 = directions.astype(np.float32)
+        # a little beyond the end: float32 rounding must not lose a hit that lies within it
+        far = (lengths * (1.0 + 1e-5) + 1e-3).astype(np.float32)
+        res = self._escene.run(o32, d32, dists=far, output=1)
+        geom = res["geomID"].astype(np.int64)
+        geom[geom < 0] = -1
+        hit = geom >= 0
+        idx = np.flatnonzero(hit)
+        tri = self._geom_offset[geom[idx]] + res["primID"][idx].astype(np.int64)
+        nv = self._tri_n[tri]
+        o_h = origins[idx] if origins.shape[0] == n else np.broadcast_to(origins, (idx.shape[0], 3))
+        d_h = directions[idx]
+        den = np.einsum("ij,ij->i", nv, d_h)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t = np.einsum("ij,ij->i", nv, self._tri_v0[tri] - o_h) / den
+        ok = np.isfinite(t) & (t > 0.0) & (t <= lengths[idx])
+        dist = np.full(n, math.inf)
+        dist[idx[ok]] = t[ok]
+        obj = np.full(n, -1, dtype=np.int64)
+        obj[idx[ok]] = self._geom_obj[geom[idx[ok]]]
+        normal = np.full((n, 3), np.nan)
+        un = self._tri_unit[tri[ok]]
+        flip = np.where(den[ok] > 0.0, -1.0, 1.0)  # face the ray's start, as PyBullet does
+        normal[idx[ok]] = un * flip[:, None]
+        return obj, dist, normal
+
     # ----------------------------------------------------------------- rays
     def cast(self, origins: np.ndarray, directions: np.ndarray, max_distance: float, normals: bool = True) -> RayHits:
         """Cast rays and return the first hit of each.
@@ -252,7 +362,7 @@ class World:
         normals : bool
             Parse every hit normal now (else on demand, :meth:`RayHits.normals_at`).
         """
-        if self.client < 0:
+        if not self._open:
             raise RuntimeError("world is closed")
         directions = np.asarray(directions, dtype=np.float64)
         origins = np.asarray(origins, dtype=np.float64)
@@ -260,6 +370,9 @@ class World:
             raise ValueError(f"directions must be (n, 3) and origins (n, 3) or (3,), got {directions.shape}, "
                              f"{origins.shape}")
         n = directions.shape[0]
+        if self.backend == "embree":
+            obj, dist, normal = self._cast_embree(origins.reshape(-1, 3), directions, np.full(n, float(max_distance)))
+            return RayHits(distance=dist, object_id=obj, normal=normal)
         if origins.ndim == 1:
             # column by column: numpy broadcasts a 3-vector over rows ~5x slower
             point, origins = origins, np.empty((n, 3))
@@ -293,7 +406,7 @@ class World:
             ``distance`` from ``starts[i]`` (m, ``+inf`` for a miss), ``object_id``;
             ``normal`` is None (:meth:`RayHits.normals_at` parses on demand).
         """
-        if self.client < 0:
+        if not self._open:
             raise RuntimeError("world is closed")
         starts = np.ascontiguousarray(starts, dtype=np.float64)
         ends = np.ascontiguousarray(ends, dtype=np.float64)
@@ -302,6 +415,13 @@ class World:
         n = starts.shape[0]
         if n == 0:
             return RayHits(distance=np.empty(0), object_id=np.empty(0, dtype=np.int64), normal=None, raw=[])
+        if self.backend == "embree":
+            seg = ends - starts
+            length = np.linalg.norm(seg, axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                unit = np.where(length[:, None] > 0.0, seg / length[:, None], 0.0)  # length 0: a miss
+            obj, dist, normal = self._cast_embree(starts, unit, length)
+            return RayHits(distance=dist, object_id=obj, normal=normal)
         res = cast_raw(self.client, starts, ends)
         uid = np.fromiter(map(_uid_of, res), np.int64, n)
         dist = np.fromiter(map(_frac_of, res), np.float64, n) * np.linalg.norm(ends - starts, axis=1)

@@ -1,0 +1,118 @@
+"""The embree backend (sim.World(..., backend="embree")) against PyBullet, hit for hit.
+
+Every shipped scene, every pose, the default ladar's rays (every sub-ray, unculled)
+and a VLP-16's: the same hit or miss and the same object on every ray, ranges
+within 1e-6 m.  Where the two differ by more, the test asks which one is right: the
+exact float64 Möller–Trumbore intersection with the object's triangles must agree
+with Embree to 1e-9 m (Bullet accepts hits a little beyond a triangle's edge,
+shared/notes/engine-facts.md), and such rays must be rarer than 1 in 10,000.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import scenes
+import sim
+from sim.world import BackendError, embree_available
+
+needs_embree = pytest.mark.skipif(not embree_available(), reason="embreex is not installed (pip install "
+                                  "'gradedge[embree]')")
+
+
+def _exact_first_hit(T: np.ndarray, o: np.ndarray, d: np.ndarray) -> float:
+    """Nearest t > 0 of the ray o + t d over triangles T ((f, 3, 3)), float64, edges included."""
+    e1, e2 = T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]
+    pv = np.cross(d, e2)
+    det = np.einsum("ij,ij->i", e1, pv)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / det
+        tv = o - T[:, 0]
+        u = np.einsum("ij,ij->i", tv, pv) * inv
+        q = np.cross(tv, e1)
+        v = (q @ d) * inv
+        t = np.einsum("ij,ij->i", e2, q) * inv
+        ok = (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+    return float(t[ok].min()) if ok.any() else math.inf
+
+
+@needs_embree
+@pytest.mark.parametrize("name", scenes.available())
+def test_embree_hits_equal_pybullet_on_every_shipped_scene(name):
+    scene = scenes.load(name)
+    lad = sim.Ladar()
+    lad._cull = False
+    vlp = sim.MultiBeamLadar(sim.sensor_preset("vlp16", azimuth_increments=(math.radians(0.5),) * 16))
+    with sim.World(scene) as wb, sim.World(scene, backend="embree") as we:
+        assert we.client == -1 and we.backend == "embree"
+        n_rays = n_off = n_hits = n_other_face = 0
+        for pose in scene.poses:
+            o, d, _ = lad.rays(wb, pose)
+            rays = [(o, d), vlp.rays(wb, pose)]
+            for origin, dirs in rays:
+                a, b = wb.cast(origin, dirs, 60.0), we.cast(origin, dirs, 60.0)
+                hit_a, hit_b = np.isfinite(a.distance), np.isfinite(b.distance)
+                assert np.array_equal(hit_a, hit_b), (name, pose)
+                assert np.array_equal(a.object_id, b.object_id), (name, pose)
+                assert np.allclose(a.normal[hit_a], b.normal[hit_a], atol=1.0) and np.isnan(b.normal[~hit_b]).all()
+                diff = np.abs(a.distance[hit_a] - b.distance[hit_a])
+                n_rays += dirs.shape[0]
+                for i in np.flatnonzero(hit_a)[diff > 1e-6]:
+                    n_off += 1
+                    T = np.asarray(scene.objects[int(a.object_id[i])].mesh.triangles)
+                    exact = _exact_first_hit(T, origin, dirs[i])
+                    assert abs(exact - b.distance[i]) < 1e-9, (name, pose, i, a.distance[i], b.distance[i], exact)
+                # normals (facing the ray's start) agree where the ranges do, but on a ray
+                # through a shared edge, where each engine may take either triangle
+                same = np.flatnonzero(hit_a)[diff <= 1e-9]
+                n_hits += same.size
+                n_other_face += int(np.count_nonzero(np.abs(a.normal[same] - b.normal[same]).max(axis=1) > 1e-9))
+        assert n_off < 1e-4 * n_rays, (name, n_off, n_rays)
+        assert n_other_face < 2e-3 * n_hits, (name, n_other_face, n_hits)
+
+
+@needs_embree
+def test_embree_scans_and_segments_equal_pybullet():
+    scene = scenes.load("small")
+    with sim.World(scene) as wb, sim.World(scene, backend="embree") as we:
+        lad = sim.Ladar()
+        for pose in scene.poses:
+            a, b = lad.scan(wb, pose, np.random.default_rng(1)), lad.scan(we, pose, np.random.default_rng(1))
+            fin = np.isfinite(a.ranges)
+            assert np.array_equal(fin, np.isfinite(b.ranges)) and np.array_equal(a.object_id, b.object_id)
+            assert np.max(np.abs(a.ranges[fin] - b.ranges[fin])) < 1e-6
+        seen_b = sim.scene_truth_visibility(scene, wb)
+        seen_e = sim.scene_truth_visibility(scene, we)
+        assert np.array_equal(seen_b, seen_e) and seen_b.any()
+        rng = np.random.default_rng(0)
+        s = rng.uniform(-20, 20, (5000, 3)) * [1, 1, 0.05] + [0, 0, 1]
+        e = rng.uniform(-20, 20, (5000, 3)) * [1, 1, 0.05] + [0, 0, 1]
+        e[0] = s[0]  # a zero-length segment: a miss on both
+        ha, hb = wb.cast_segments(s, e), we.cast_segments(s, e)
+        assert np.array_equal(np.isfinite(ha.distance), np.isfinite(hb.distance))
+        fin = np.isfinite(ha.distance)
+        assert fin.sum() > 20 and np.max(np.abs(ha.distance[fin] - hb.distance[fin])) < 1e-6
+    with pytest.raises(RuntimeError, match="closed"):
+        we.cast(np.zeros(3), np.array([[1.0, 0, 0]]), 10.0)
+
+
+def test_unknown_or_missing_backend_is_a_clear_error(monkeypatch):
+    scene = scenes.load("small")
+    with pytest.raises(BackendError, match="unknown ray casting backend 'optix'; expected one of pybullet, embree"):
+        sim.World(scene, backend="optix")
+    import builtins
+
+    real = builtins.__import__
+
+    def no_embreex(name, *args, **kwargs):
+        if name.startswith("embreex"):
+            raise ImportError("no embreex")
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_embreex)
+    with pytest.raises(BackendError, match=r"needs the optional embreex package: pip install 'gradedge\[embree\]'"):
+        sim.World(scene, backend="embree")
+    assert not embree_available()
