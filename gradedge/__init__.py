@@ -11,6 +11,7 @@ from gradedge.controls import NullDetector, RandomDetector
 from gradedge.detector import KERNEL, KERNELS, GradientEdgeDetector
 from gradedge.errors import GradedgeError
 from gradedge.events import EVENT_KINDS, DetectionResult, Event
+from gradedge.multiring import ParallelRingStreams, RingStreams
 from gradedge.noise import NoiseEstimate, estimate_range_sigma
 from gradedge.planar import PlanarEdgeDetector
 from gradedge.scan import Scan
@@ -20,6 +21,7 @@ __all__ = [
     "Scan", "Event", "DetectionResult", "EVENT_KINDS",
     "GradientEdgeDetector", "UnscentedGradientDetector", "PlanarEdgeDetector", "NullDetector", "RandomDetector",
     "DETECTORS", "make_detector", "detect", "detect_scan", "KERNEL", "KERNELS",
+    "RingStreams", "ParallelRingStreams",
     "NoiseEstimate", "estimate_range_sigma", "GradedgeError",
 ]
 __version__ = "0.1.0"

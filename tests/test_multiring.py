@@ -1,0 +1,70 @@
+"""Per-ring detection (gradedge.multiring): each ring's stream gives exactly the events
+of the 2-D detector run on that ring alone, whatever the blocks, serial or parallel."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import gradedge as ge
+from gradedge.multiring import ParallelRingStreams, RingStreams
+
+
+def _key(events):
+    return sorted((repr(e) for e in events))
+
+
+def _alone(sweep, name):
+    return [_key(ge.detect_scan(s, detector=name).events) for s in sweep.rings]
+
+
+def _stream(streams, sweep, cuts):
+    r = np.array([s.ranges for s in sweep.rings])
+    v = np.array([s.variances for s in sweep.rings])
+    got = [[] for _ in sweep.rings]
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        for k, ev in enumerate(streams.feed(r[:, a:b], v[:, a:b])):
+            got[k].extend(ev)
+    for k, ev in enumerate(streams.end_sweep()):
+        got[k].extend(ev)
+    return [_key(g) for g in got]
+
+
+@pytest.mark.parametrize("name", sorted(ge.DETECTORS))
+def test_ring_streams_equal_each_ring_alone(outdoor_sweeps, name):
+    _, sweeps = outdoor_sweeps
+    sweep = sweeps[0]
+    n = len(sweep.rings[0])
+    rng = np.random.default_rng(4)
+    cuts = [0] + sorted(rng.choice(np.arange(1, n), 12, replace=False).tolist()) + [n]
+    kw = dict(range_min=sweep.rings[0].range_min, range_max=sweep.rings[0].range_max)
+    streams = RingStreams(name, [s.angle_increment for s in sweep.rings], **kw)
+    want = _alone(sweep, name)
+    assert _stream(streams, sweep, cuts) == want
+    assert _stream(streams, sweeps[1], [0, n]) == _alone(sweeps[1], name)  # the next sweep starts afresh
+    if name != "null":
+        assert sum(len(w) for w in want) > 20
+
+
+@pytest.mark.parametrize("mode", ["process", "thread"])
+@pytest.mark.parametrize("name", ["gradient", "curvature"])
+def test_parallel_ring_streams_equal_serial(outdoor_sweeps, mode, name):
+    _, sweeps = outdoor_sweeps
+    sweep = sweeps[2]
+    n = len(sweep.rings[0])
+    kw = dict(range_min=sweep.rings[0].range_min, range_max=sweep.rings[0].range_max)
+    with ParallelRingStreams(name, [s.angle_increment for s in sweep.rings], workers=2, mode=mode, **kw) as par:
+        assert _stream(par, sweep, [0, 100, 450, n]) == _alone(sweep, name)
+
+
+def test_bad_ring_stream_input():
+    with pytest.raises(ge.GradedgeError, match=r"ranges must be a \(rings, k\) block with 2 rows"):
+        RingStreams("gradient", [0.01, 0.01]).feed(np.zeros(5), np.ones(5))
+    with pytest.raises(ValueError, match="unknown detector 'nope'"):
+        RingStreams("nope", [0.01])
+    with pytest.raises(ValueError, match="unknown detector 'nope'"):
+        ParallelRingStreams("nope", [0.01, 0.01], workers=2)
+    with pytest.raises(ge.GradedgeError, match="workers must be an integer from 1 to the number of rings"):
+        ParallelRingStreams("gradient", [0.01, 0.01], workers=3)
+    with pytest.raises(ge.GradedgeError, match="mode must be one of process, thread"):
+        ParallelRingStreams("gradient", [0.01], workers=1, mode="gpu")
