@@ -439,6 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     figures.add_parser(sub)
     from experiments import sweep; sweep.add_parser(sub)  # noqa: E702
+    from experiments import three_d; three_d.add_parser(sub)  # noqa: E702
 
     p = sub.add_parser("check", help="compare a run's metrics.json with a golden file; exit 1 on a regression")
     p.add_argument("run_dir", help="a results folder (or its metrics.json)")
