@@ -323,6 +323,7 @@ def ring_crossings(edges: Edges, origin, elevations) -> tuple[np.ndarray, np.nda
             sq = np.sqrt(np.maximum(disc, 0.0))
             r1 = np.where(quad, (-c1 - sq) / (2.0 * c2), -c0 / c1)
             r2 = np.where(quad, (-c1 + sq) / (2.0 * c2), np.nan)
+            r2 = np.where(r2 == r1, np.nan, r2)  # a double root (the horizontal ring, a tangent) counts once
         ok_disc = ~quad | (disc >= 0.0)
         for r in (r1, r2):
             good = ok_disc & np.isfinite(r) & (r >= 0.0) & (r <= 1.0)
@@ -687,8 +688,10 @@ def add_parser(subparsers):
     p = subparsers.add_parser("repeatability3d", help="the repeatability experiment with a multi-beam 3-D ladar")
     d = ThreeDConfig()
     p.add_argument("--scene", default=d.scene, help=f"scene name or file (default {d.scene})")
-    p.add_argument("--sensor", default=d.sensor, help=f"sensor preset (default {d.sensor}; "
-                   "gradedge list sensors)")
+    from sim.sensors import SENSOR_PRESETS
+
+    p.add_argument("--sensor", default=d.sensor, help=f"sensor preset, one of {', '.join(SENSOR_PRESETS)} "
+                   f"(default {d.sensor}; the level ones: the 3-D truth needs ring cones about the vertical)")
     p.add_argument("--sensor-height", type=float, default=d.sensor_height, help="m above z = 0 (default 1.8)")
     p.add_argument("--detector", default=d.detector, help="a name in gradedge list detectors (default gradient)")
     p.add_argument("--gate", type=float, help="the detector's gate (default: its own)")
