@@ -57,6 +57,11 @@ __all__ = ["ThreeDConfig", "Edges", "scene_edges", "silhouette_edges", "ring_cro
            "PoseFeatures", "pose_features", "chance_per_ring", "run_repeatability3d", "ThreeDResult",
            "add_parser", "EDGE_KINDS"]
 
+#: The presets of :data:`sim.sensors.SENSOR_PRESETS` the experiment takes: the level ones
+#: (the truth needs every ring to be a cone about the vertical; ``nodding`` is not).
+#: Named here so that building the CLI's parser does not import the simulator.
+LEVEL_SENSORS = ("vlp16", "hdl32e", "os1_64", "os1_128", "paper", "sick")
+
 #: Kinds of true 3-D edges.
 EDGE_KINDS = ("vertical", "top", "crease", "foot", "silhouette")
 
@@ -688,10 +693,8 @@ def add_parser(subparsers):
     p = subparsers.add_parser("repeatability3d", help="the repeatability experiment with a multi-beam 3-D ladar")
     d = ThreeDConfig()
     p.add_argument("--scene", default=d.scene, help=f"scene name or file (default {d.scene})")
-    from sim.sensors import SENSOR_PRESETS
-
-    p.add_argument("--sensor", default=d.sensor, help=f"sensor preset, one of {', '.join(SENSOR_PRESETS)} "
-                   f"(default {d.sensor}; the level ones: the 3-D truth needs ring cones about the vertical)")
+    p.add_argument("--sensor", default=d.sensor, help=f"sensor preset, one of {', '.join(LEVEL_SENSORS)} "
+                   f"(default {d.sensor})")
     p.add_argument("--sensor-height", type=float, default=d.sensor_height, help="m above z = 0 (default 1.8)")
     p.add_argument("--detector", default=d.detector, help="a name in gradedge list detectors (default gradient)")
     p.add_argument("--gate", type=float, help="the detector's gate (default: its own)")

@@ -122,6 +122,13 @@ def test_chance_per_ring_keeps_each_rings_density():
                         (1.0,), np.random.default_rng(0), 2, gain=False)
 
 
+def test_level_sensors_are_the_level_presets():
+    from experiments.three_d import LEVEL_SENSORS
+    from sim.sensors import SENSOR_PRESETS, sensor_preset
+
+    assert set(LEVEL_SENSORS) == {n for n in SENSOR_PRESETS if sensor_preset(n).level}
+
+
 def test_bad_3d_configs_name_the_key():
     with pytest.raises(ThreeDError, match="sensor: unknown sensor preset 'lidar'"):
         ThreeDConfig(sensor="lidar")
