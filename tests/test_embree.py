@@ -1,11 +1,13 @@
 """The embree backend (sim.World(..., backend="embree")) against PyBullet, hit for hit.
 
 Every shipped scene, every pose, the default ladar's rays (every sub-ray, unculled)
-and a VLP-16's: the same hit or miss and the same object on every ray, ranges
-within 1e-6 m.  Where the two differ by more, the test asks which one is right: the
-exact float64 Möller–Trumbore intersection with the object's triangles must agree
-with Embree to 1e-9 m (Bullet accepts hits a little beyond a triangle's edge,
-shared/notes/engine-facts.md), and such rays must be rarer than 1 in 10,000.
+and a VLP-16's (28,800 rays a pose): the same hit or miss, the same object and ranges
+within 1e-6 m on all but a few rays in 100,000.  Those few are settled by the exact
+float64 Möller–Trumbore intersection with the object's triangles: Bullet accepts hits
+a little beyond a triangle's edge (shared/notes/engine-facts.md; a few µm off on the
+ground, 0.13 mm at a groove of paper_outdoor's wall), where Embree is exact; on a ray
+through an edge exactly, Embree's float32 may pass on the other side (a miss or the
+surface behind), where Bullet is exact.
 """
 
 from __future__ import annotations
@@ -23,8 +25,9 @@ needs_embree = pytest.mark.skipif(not embree_available(), reason="embreex is not
                                   "'gradedge[embree]')")
 
 
-def _exact_first_hit(T: np.ndarray, o: np.ndarray, d: np.ndarray) -> float:
-    """Nearest t > 0 of the ray o + t d over triangles T ((f, 3, 3)), float64, edges included."""
+def _exact_first_hit(T: np.ndarray, o: np.ndarray, d: np.ndarray) -> tuple[float, float]:
+    """Nearest t > 0 of the ray o + t d over triangles T ((f, 3, 3)), float64, edges
+    included, and how far inside its triangle the hit lies (m; 0 on an edge)."""
     e1, e2 = T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]
     pv = np.cross(d, e2)
     det = np.einsum("ij,ij->i", e1, pv)
@@ -35,42 +38,56 @@ def _exact_first_hit(T: np.ndarray, o: np.ndarray, d: np.ndarray) -> float:
         q = np.cross(tv, e1)
         v = (q @ d) * inv
         t = np.einsum("ij,ij->i", e2, q) * inv
-        ok = (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
-    return float(t[ok].min()) if ok.any() else math.inf
+        margin = np.minimum(np.minimum(u, v), 1.0 - u - v)
+        ok = (margin >= -1e-12) & (t > 0)
+    if not ok.any():
+        return math.inf, math.inf
+    j = np.flatnonzero(ok)
+    k = j[np.argmin(t[j])]
+    return float(t[k]), float(max(margin[k], 0.0) * min(np.linalg.norm(e1[k]), np.linalg.norm(e2[k])))
 
 
 @needs_embree
 @pytest.mark.parametrize("name", scenes.available())
 def test_embree_hits_equal_pybullet_on_every_shipped_scene(name):
+    """Where the engines differ (hit/miss, object, or range by more than 1e-6 m), the exact
+    intersection settles it: Embree is exact, or the ray passes exactly through an edge
+    (hit 1e-9 m or less inside its triangle), where Bullet's answer is exact and Embree's
+    float32 may take the other side; such rays are rarer than 1 in 10,000."""
     scene = scenes.load(name)
     lad = sim.Ladar()
     lad._cull = False
-    vlp = sim.MultiBeamLadar(sim.sensor_preset("vlp16", azimuth_increments=(math.radians(0.5),) * 16))
+    vlp = sim.MultiBeamLadar(sim.sensor_preset("vlp16", sensor_height=1.8))
     with sim.World(scene) as wb, sim.World(scene, backend="embree") as we:
         assert we.client == -1 and we.backend == "embree"
-        n_rays = n_off = n_hits = n_other_face = 0
+        n_rays = n_off = n_edge = n_hits = n_other_face = 0
+        T_all = np.concatenate([np.asarray(o.mesh.triangles) for o in scene.objects])
         for pose in scene.poses:
             o, d, _ = lad.rays(wb, pose)
-            rays = [(o, d), vlp.rays(wb, pose)]
-            for origin, dirs in rays:
-                a, b = wb.cast(origin, dirs, 60.0), we.cast(origin, dirs, 60.0)
+            for origin, dirs in [(o, d), vlp.rays(wb, pose)]:
+                a, b = wb.cast(origin, dirs, 100.0), we.cast(origin, dirs, 100.0)
                 hit_a, hit_b = np.isfinite(a.distance), np.isfinite(b.distance)
-                assert np.array_equal(hit_a, hit_b), (name, pose)
-                assert np.array_equal(a.object_id, b.object_id), (name, pose)
-                assert np.allclose(a.normal[hit_a], b.normal[hit_a], atol=1.0) and np.isnan(b.normal[~hit_b]).all()
-                diff = np.abs(a.distance[hit_a] - b.distance[hit_a])
+                assert np.isnan(b.normal[~hit_b]).all()
                 n_rays += dirs.shape[0]
-                for i in np.flatnonzero(hit_a)[diff > 1e-6]:
+                with np.errstate(invalid="ignore"):
+                    diff = np.where(hit_a & hit_b, np.abs(a.distance - b.distance), 0.0)
+                off = (hit_a != hit_b) | (a.object_id != b.object_id) | (diff > 1e-6)
+                for i in np.flatnonzero(off):
                     n_off += 1
-                    T = np.asarray(scene.objects[int(a.object_id[i])].mesh.triangles)
-                    exact = _exact_first_hit(T, origin, dirs[i])
-                    assert abs(exact - b.distance[i]) < 1e-9, (name, pose, i, a.distance[i], b.distance[i], exact)
+                    exact, margin = _exact_first_hit(T_all, origin, dirs[i])
+                    exact = exact if exact <= 100.0 else math.inf
+                    if exact == b.distance[i] or abs(exact - b.distance[i]) < 1e-9:
+                        continue  # Embree exact
+                    assert abs(exact - a.distance[i]) < 1e-9 and margin <= 1e-9, \
+                        (name, pose, i, a.distance[i], b.distance[i], exact, margin)
+                    n_edge += 1
                 # normals (facing the ray's start) agree where the ranges do, but on a ray
                 # through a shared edge, where each engine may take either triangle
-                same = np.flatnonzero(hit_a)[diff <= 1e-9]
+                same = np.flatnonzero(hit_a & ~off & (diff <= 1e-9))
                 n_hits += same.size
                 n_other_face += int(np.count_nonzero(np.abs(a.normal[same] - b.normal[same]).max(axis=1) > 1e-9))
         assert n_off < 1e-4 * n_rays, (name, n_off, n_rays)
+        assert n_edge <= 2e-5 * n_rays, (name, n_edge, n_rays)
         assert n_other_face < 2e-3 * n_hits, (name, n_other_face, n_hits)
 
 
