@@ -15,9 +15,11 @@ of the same elevation and step gives from the same pose and generator state
 (``tests/test_multibeam.py``).  All rings are cast in one batch; the noise is drawn
 ring by ring, ring 0 first, one standard normal per sample.
 
-The ring scans carry their elevation (``Scan.elevation``), so ``Scan.points()`` is
-the horizontal projection, which is exact for a level sensor; :meth:`Sweep.points`
-gives the 3-D points for any mounting and for a nodding head.
+The ring scans carry their elevation (``Scan.elevation``) and bearings relative to
+the vehicle's heading (the mounting yaw added to ``angle_min``), so ``Scan.points()``
+is the horizontal projection of the 3-D points for a level sensor; for a pitched or
+rolled mount and a nodding head it is not, and :meth:`Sweep.points` gives the 3-D
+points in every case.
 """
 
 from __future__ import annotations
@@ -224,7 +226,8 @@ class MultiBeamLadar:
                 "sensor_height": float(origin[2]), "full_sweep": c.ring(k).full_sweep,
                 "object_names": [o.name for o in world.scene.objects], "object_labels": world.scene.labels,
             }
-            rings.append(Scan(ranges=scan[0], variances=scan[1], angle_min=c.angle_min,
+            # bearings relative to the vehicle's heading: the mounting yaw turns them
+            rings.append(Scan(ranges=scan[0], variances=scan[1], angle_min=c.angle_min + c.mount_yaw,
                               angle_increment=c.azimuth_increments[k], range_min=c.range_min, range_max=c.range_max,
                               intensities=scan[2], pose=(x, y, heading), origin=tuple(origin),
                               elevation=c.elevations[k], true_range=scan[3], object_id=scan[4], hit_normal=scan[5],

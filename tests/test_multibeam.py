@@ -197,6 +197,16 @@ def test_point_cloud_fields_frames_and_bag_round_trip(wall_world, tmp_path):
         read_pointcloud_bag(tmp_path / "bag2", topic="/x")
 
 
+def test_scan_points_of_a_level_ring_are_the_plan_of_its_3d_points(wall_world):
+    cfg = sensor_preset("hdl32e", mount_yaw=0.7, mount_x=0.4, mount_y=-0.2, sensor_height=H)
+    sw = MultiBeamLadar(cfg).sweep(wall_world, (1.0, -1.0, 0.3), np.random.default_rng(0))
+    for k, scan in enumerate(sw.rings):
+        ok = scan.valid
+        assert np.allclose(scan.points()[ok], sw.points(k)[ok, :2], atol=1e-9)
+    assert sw.origin[:2] == pytest.approx([1.0 + 0.4 * math.cos(0.3) + 0.2 * math.sin(0.3),
+                                           -1.0 + 0.4 * math.sin(0.3) - 0.2 * math.cos(0.3)])
+
+
 def test_same_seed_same_sweep_bytes(wall_world):
     m = MultiBeamLadar(sensor_preset("vlp16", sensor_height=H))
     a = m.sweep(wall_world, (0.0, 1.0, 0.2), np.random.default_rng(3))
