@@ -51,15 +51,20 @@ class RingStreams:
         γ of each ring (rad), > 0; one detector per entry.
     **config
         Detector parameters (``gate``, ``range_min``, ``range_max``, ...), the same
-        for every ring.
+        for every ring but ``seed`` (the ``random`` control's): ring ``k`` is given
+        ``[*seed, first_ring + k]``, so that the rings draw independent numbers rather
+        than fire at the same samples.
+    first_ring : int
+        The sensor's ring number of the first entry (a worker's slice of the rings).
     """
 
-    def __init__(self, detector: str, angle_increments: Sequence[float], **config):
+    def __init__(self, detector: str, angle_increments: Sequence[float], *, first_ring: int = 0, **config):
         incs = [float(g) for g in angle_increments]
         if not incs:
             raise GradedgeError("angle_increments must list at least one ring")
         self.detector = detector
-        self.detectors = [make_detector(detector, g, **config) for g in incs]
+        self.detectors = [make_detector(detector, g, **_ring_config(config, first_ring + k))
+                          for k, g in enumerate(incs)]
         self._whole_scan = hasattr(self.detectors[0], "end_scan")
 
     @property
@@ -93,8 +98,16 @@ class RingStreams:
         return out
 
 
-def _worker(conn, detector, incs, config):  # a worker process: its rings' streams
-    streams = RingStreams(detector, incs, **config)
+def _ring_config(config: dict, k: int) -> dict:
+    if "seed" not in config:
+        return config
+    seed = config["seed"]
+    seed = list(seed) if isinstance(seed, (list, tuple)) else [seed]
+    return {**config, "seed": seed + [k]}
+
+
+def _worker(conn, detector, incs, first, config):  # a worker process: its rings' streams
+    streams = RingStreams(detector, incs, first_ring=first, **config)
     while True:
         msg = conn.recv()
         if msg is None:
@@ -136,12 +149,12 @@ class ParallelRingStreams:
             ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
             for s in self._slices:
                 a, b = ctx.Pipe()
-                proc = ctx.Process(target=_worker, args=(b, detector, incs[s], config), daemon=True)
+                proc = ctx.Process(target=_worker, args=(b, detector, incs[s], s.start, config), daemon=True)
                 proc.start()
                 self._procs.append(proc)
                 self._conns.append(a)
         else:
-            self._local = [RingStreams(detector, incs[s], **config) for s in self._slices]
+            self._local = [RingStreams(detector, incs[s], first_ring=s.start, **config) for s in self._slices]
 
     def _run(self, op: str, r=None, v=None) -> list[list[Event]]:
         if self.mode == "process":

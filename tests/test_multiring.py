@@ -57,6 +57,26 @@ def test_parallel_ring_streams_equal_serial(outdoor_sweeps, mode, name):
         assert _stream(par, sweep, [0, 100, 450, n]) == _alone(sweep, name)
 
 
+@pytest.mark.parametrize("mode", [None, "process", "thread"])
+def test_random_control_draws_per_ring(outdoor_sweeps, mode):
+    """A seed is extended by the ring's index: the rings do not fire at the same samples,
+    and each ring's events are the random detector's on that ring alone with that seed."""
+    _, sweeps = outdoor_sweeps
+    sweep = sweeps[0]
+    n = len(sweep.rings[0])
+    incs = [s.angle_increment for s in sweep.rings]
+    if mode is None:
+        got = _stream(RingStreams("random", incs, seed=[7, 3]), sweep, [0, 300, n])
+    else:
+        with ParallelRingStreams("random", incs, workers=2, mode=mode, seed=[7, 3]) as par:
+            got = _stream(par, sweep, [0, 300, n])
+    want = [_key(ge.detect_scan(s, detector="random", seed=[7, 3, k]).events) for k, s in enumerate(sweep.rings)]
+    assert got == want
+    idx = [{e.index for e in ge.detect_scan(s, detector="random", seed=[7, 3, k]).events if e.kind == "gradient"}
+           for k, s in enumerate(sweep.rings[8:10], start=8)]
+    assert idx[0] and idx[0] != idx[1]
+
+
 def test_bad_ring_stream_input():
     with pytest.raises(ge.GradedgeError, match=r"ranges must be a \(rings, k\) block with 2 rows"):
         RingStreams("gradient", [0.01, 0.01]).feed(np.zeros(5), np.ones(5))
