@@ -161,6 +161,11 @@ def test_the_3d_run_controls_and_truth(gradient_run):
     null = run_repeatability3d(ThreeDConfig(draws=20, backend=BACKEND, detector="null")).metrics()
     assert null["repeated_all"] == null["null_repeated_all"] and null["gain_all"] == 0
     assert all(row["gain_all"] == 0 and row["chance_gain_all"] == 0 for row in null["by_radius"])
+    # the random control (fires at random valid samples) gains what chance per ring gives
+    rnd = run_repeatability3d(ThreeDConfig(draws=50, backend=BACKEND, detector="random")).metrics()
+    for row in rnd["by_radius"]:
+        lo, hi = row["chance_gain_all_ci95"]
+        assert lo <= row["gain_all"] <= hi, row["radius_m"]
 
 
 def test_the_3d_cli_writes_a_complete_deterministic_run(gradient_run, tmp_path, capsys):
