@@ -182,3 +182,16 @@ def test_the_3d_cli_writes_a_complete_deterministic_run(gradient_run, tmp_path, 
     assert "vlp16 (16 rings) on outdoor_3d" in capsys.readouterr().out
     assert main(["repeatability3d", "--sensor", "nope", "--out", str(tmp_path)]) == 2
     assert "unknown sensor preset 'nope'" in capsys.readouterr().err
+
+
+def test_docs_list_every_key_of_a_3d_run(gradient_run):
+    from tests.test_docs import _table
+
+    rows = _table("`gradedge repeatability3d`: `metrics.json`")
+    documented = {k for keys, cells in rows for k in keys if cells[0] == "3-D"}
+    m = gradient_run.metrics()
+    assert set(m) == documented
+    truth_row = next(cells for keys, cells in rows if keys[:1] == ["truth"])
+    for key in list(m["truth"]) + list(m["sensor"]):
+        assert f"`{key}`" in (truth_row[1] if key in m["truth"] else next(
+            c for k, c in rows if k[:1] == ["sensor"])[1]), key
