@@ -33,6 +33,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/association.py
 	$(BIN)/python benchmarks/repeatability.py
 	$(BIN)/python benchmarks/gate.py
+	$(BIN)/python benchmarks/raycast.py
+	$(BIN)/python benchmarks/multibeam.py
 	$(BIN)/python benchmarks/sweep.py
 
 # Mutation testing of the filter (gradedge/detector.py, model.py, geometry.py, planar.py; see
