@@ -16,7 +16,6 @@ crease is no discontinuity); where it meets an object it hides that object's foo
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from scenes import geometry as g
