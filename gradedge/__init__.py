@@ -11,6 +11,7 @@ from gradedge.controls import NullDetector, RandomDetector
 from gradedge.detector import KERNEL, KERNELS, GradientEdgeDetector
 from gradedge.errors import GradedgeError
 from gradedge.events import EVENT_KINDS, FEATURE_KINDS, STREAM_KINDS, DetectionResult, Event, Trace
+from gradedge.multiring import ParallelRingStreams, RingStreams
 from gradedge.noise import NoiseEstimate, estimate_range_sigma
 from gradedge.planar import PlanarEdgeDetector
 from gradedge.plugin import Detector, PluginError, UnknownDetectorError, available_detectors, resolve_detector
@@ -22,6 +23,7 @@ __all__ = [
     "Detector", "resolve_detector", "available_detectors", "PluginError", "UnknownDetectorError",
     "GradientEdgeDetector", "UnscentedGradientDetector", "PlanarEdgeDetector", "NullDetector", "RandomDetector",
     "DETECTORS", "make_detector", "detect", "detect_scan", "KERNEL", "KERNELS",
+    "RingStreams", "ParallelRingStreams",
     "NoiseEstimate", "estimate_range_sigma", "GradedgeError",
 ]
 __version__ = "0.1.0"
