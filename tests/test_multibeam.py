@@ -17,7 +17,7 @@ H = 1.5  # sensor height above a flat ground at z = 0 (m)
 
 
 def _scene(objects, poses=((0.0, 0.0, 0.0),), **settings):
-    data = {"scene": {"name": "test", "poses": [list(q) for q in poses], **settings}, "objects": objects}
+    data = {"scene": {"name": "test", "poses_deg": [list(q) for q in poses], **settings}, "objects": objects}
     return scenes.from_dict(data)
 
 

@@ -10,7 +10,7 @@ from scenes.loader import SceneError
 
 
 def _ground(**params):
-    data = {"scene": {"name": "g", "poses": [[0.0, 0.0, 0.0]]},
+    data = {"scene": {"name": "g", "poses_deg": [[0.0, 0.0, 0.0]]},
             "objects": [{"name": "G", "kind": "terrain", "pose": {"x": 1.0, "y": 2.0}, "seed": 7, "params": params}]}
     return scenes.from_dict(data).objects[0]
 
@@ -26,7 +26,7 @@ def test_terrain_is_a_closed_seeded_height_field():
     assert np.allclose(m.bounds[:, :2], [[-9.0, -3.0], [11.0, 7.0]])  # centred on the pose
     again = _ground(length=20.0, width=10.0, amplitude=0.4, offset=0.1, resolution=0.5)
     assert np.array_equal(again.mesh.vertices, m.vertices)  # same seed, same ground
-    other = scenes.from_dict({"scene": {"name": "g", "poses": [[0.0, 0.0, 0.0]]}, "objects": [
+    other = scenes.from_dict({"scene": {"name": "g", "poses_deg": [[0.0, 0.0, 0.0]]}, "objects": [
         {"name": "G", "kind": "terrain", "pose": {"x": 1.0, "y": 2.0}, "seed": 8,
          "params": {"length": 20.0, "width": 10.0, "amplitude": 0.4, "offset": 0.1, "resolution": 0.5}}]})
     assert not np.array_equal(other.objects[0].info["heights"], z)

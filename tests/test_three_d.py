@@ -20,7 +20,7 @@ BACKEND = "embree" if embree_available() else "pybullet"
 
 
 def _scene(objects):
-    return scenes.from_dict({"scene": {"name": "t", "poses": [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]}, "objects": objects})
+    return scenes.from_dict({"scene": {"name": "t", "poses_deg": [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]}, "objects": objects})
 
 
 BLOCK = _scene([{"name": "H", "kind": "block", "pose": {"x": 10.0, "y": 0.0},
