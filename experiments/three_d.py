@@ -441,7 +441,7 @@ def detect_sweep(sweep, detector: str, block: int, **config) -> list[list]:
     if not hasattr(streams.detectors[0], "end_scan"):
         return events  # on-line: already in stream order
     # whole-scan detectors add their features at the end: back into stream order
-    return [sorted(ev, key=lambda e: (e.index, e.kind == "gradient")) for ev in events]
+    return [sorted(ev, key=lambda e: (e.index, e.kind not in ge.STREAM_KINDS)) for ev in events]
 
 
 # --------------------------------------------------------------------------- chance

@@ -25,7 +25,7 @@ import numpy as np
 
 from gradedge.api import make_detector
 from gradedge.errors import GradedgeError
-from gradedge.events import Event
+from gradedge.events import STREAM_KINDS, Event
 
 __all__ = ["RingStreams", "ParallelRingStreams", "MODES"]
 
@@ -91,7 +91,7 @@ class RingStreams:
         for d in self.detectors:
             if self._whole_scan:
                 res = d.end_scan()
-                out.append([e for e in res.events if e.kind == "gradient"])
+                out.append([e for e in res.events if e.kind not in STREAM_KINDS])
             else:
                 d.reset()
                 out.append([])

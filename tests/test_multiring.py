@@ -72,7 +72,7 @@ def test_random_control_draws_per_ring(outdoor_sweeps, mode):
             got = _stream(par, sweep, [0, 300, n])
     want = [_key(ge.detect_scan(s, detector="random", seed=[7, 3, k]).events) for k, s in enumerate(sweep.rings)]
     assert got == want
-    idx = [{e.index for e in ge.detect_scan(s, detector="random", seed=[7, 3, k]).events if e.kind == "gradient"}
+    idx = [{e.index for e in ge.detect_scan(s, detector="random", seed=[7, 3, k]).events if e.kind == "random"}
            for k, s in enumerate(sweep.rings[8:10], start=8)]
     assert idx[0] and idx[0] != idx[1]
 
