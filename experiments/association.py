@@ -36,7 +36,6 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 try:  # the optional compiled counts of repeat_counts (setup.py; exact port, see _assoc.c)
     from experiments import _assoc
@@ -527,6 +526,8 @@ def _prepare(pts: list[np.ndarray], r_max: float) -> _Prepared:
 
     # Cross-pose pairs within the radius.  The tree finds them with a little slack;
     # the exact test uses the same distance formula as the diameters.
+    from scipy.spatial import cKDTree  # here, not at import: the compiled path and the CLI's start-up need no scipy
+
     pairs = cKDTree(xy).query_pairs(r_max * (1.0 + 1e-9) + 1e-12, output_type="ndarray")
     if pairs.size:
         pairs = np.sort(pairs, axis=1)

@@ -37,6 +37,7 @@ a nodding head is refused for it with an error.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 import time
@@ -693,7 +694,8 @@ def write_result(result: ThreeDResult, run_dir: Path, figures: bool = True) -> d
 def add_parser(subparsers):
     """Register ``gradedge repeatability3d``."""
     p = subparsers.add_parser("repeatability3d", help="the repeatability experiment with a multi-beam 3-D ladar")
-    d = ThreeDConfig()
+    # the fields' defaults, without ThreeDConfig()'s check (it imports the simulator)
+    d = argparse.Namespace(**{f.name: f.default for f in dataclasses.fields(ThreeDConfig)})
     p.add_argument("--scene", default=d.scene, help=f"scene name or file (default {d.scene})")
     p.add_argument("--sensor", default=d.sensor, help=f"sensor preset, one of {', '.join(LEVEL_SENSORS)} "
                    f"(default {d.sensor})")

@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from experiments.association import check_radius
 
@@ -133,6 +132,8 @@ def match_to_truth(
     truth_feature = np.full(m, -1, dtype=np.int64)
     distances = np.full(n, np.nan)
     if n and m:
+        from scipy.spatial import cKDTree
+
         pairs = cKDTree(f).query_ball_tree(cKDTree(t), tol * (1.0 + 1e-9) + 1e-12)
         fi = np.fromiter((i for i, js in enumerate(pairs) for _ in js), dtype=np.int64)
         ti = np.fromiter((j for js in pairs for j in js), dtype=np.int64)
