@@ -40,18 +40,31 @@ Kinds and their class labels
 ``post`` ("post")
     A thin faceted pole.  Truth: its centre ("post", with its radius as extra
     matching tolerance).
+``mesh`` ("mesh")
+    A triangle mesh read from ``file`` (OBJ, STL, PLY, OFF, glTF/GLB; a path
+    relative to the scene file), multiplied by ``scale`` (a number or [sx, sy, sz])
+    in its own frame, z up, then placed by the object's pose like every kind.  It is
+    tessellated to ``max_edge`` like the built-in kinds.  Truth: derived from its
+    triangles (:func:`scenes.meshes.mesh_truth`): "corner" where a crease crosses
+    the scan plane, "end" where the cross-section of an open surface ends.
+
+Every kind also has an ``estimate(params, ctx)``: an upper bound (within about 2x)
+of the triangles its builder makes, checked against the scene's limits before
+anything is built (``scenes.loader``).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
 from gradedge.errors import GradedgeError
 from scenes import geometry as g
+from scenes import limits, meshes
 
 __all__ = ["Param", "Kind", "KINDS", "Built", "BuildContext", "BuildError"]
 
@@ -70,8 +83,9 @@ class BuildError(GradedgeError):
 class Param:
     """One builder parameter.
 
-    ``type`` is one of "float", "int", "bool", "points" (a list of [x, y] pairs);
-    ``lo`` is a lower bound (inclusive unless ``lo_open``); ``hi`` an upper bound.
+    ``type`` is one of "float", "int", "bool", "points" (a list of [x, y] pairs),
+    "file" (a path, relative to the scene file), "scale" (a number or three, each
+    > 0); ``lo`` is a lower bound (inclusive unless ``lo_open``); ``hi`` an upper bound.
     """
 
     type: str
@@ -85,10 +99,15 @@ class Param:
 
 @dataclass(frozen=True)
 class BuildContext:
-    """Scene-wide settings a builder needs: ``max_edge`` (m), ``scan_height`` (m)."""
+    """Scene-wide settings a builder needs: ``max_edge`` (m), ``scan_height`` (m).
+
+    ``cache`` holds what an ``estimate`` read so that ``build`` need not read it
+    again (a mesh file: ``{path: (V, F)}``); one context serves one scene load.
+    """
 
     max_edge: float
     scan_height: float
+    cache: dict = field(default_factory=dict, compare=False, repr=False)
 
 
 @dataclass
@@ -111,6 +130,7 @@ class Kind:
     label: str
     params: dict
     build: Callable[[dict, np.random.Generator, BuildContext], Built]
+    estimate: Callable[[dict, BuildContext], int]
     doc: str = ""
 
 
@@ -390,6 +410,107 @@ def _build_post(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
     return Built(V, F, [(0.0, 0.0, "post", p["radius"])], {"polygon": poly})
 
 
+# --------------------------------------------------------------------------- meshes from files
+
+
+def _mesh_data(p: dict, ctx: BuildContext) -> tuple[np.ndarray, np.ndarray]:
+    """The file's (V, F) with ``scale`` applied, read once per scene load."""
+    scale = tuple(np.broadcast_to(np.asarray(p["scale"], dtype=np.float64), (3,)).tolist())
+    key = ("mesh", p["file"], scale)
+    if key not in ctx.cache:
+        try:
+            V, F = meshes.read_mesh(p["file"])
+        except meshes.MeshError as exc:
+            raise BuildError("file", str(exc)) from None
+        V = V * np.asarray(scale)
+        reach = float(np.max(np.abs(V)))
+        if reach > limits.MAX_EXTENT:
+            raise BuildError("scale", f"{p['file']}: scaled vertices reach {reach:g} m from the object's origin, "
+                                      f"beyond the limit {limits.MAX_EXTENT:g} m")
+        ctx.cache[key] = (V, F)
+    return ctx.cache[key]
+
+
+def _build_mesh(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
+    V, F = _mesh_data(p, ctx)
+    # truth from the file's own faces: tessellation adds only coplanar edges
+    truth = meshes.mesh_truth(V, F, ctx.scan_height)
+    Vt, Ft = meshes.tessellate(V, F, ctx.max_edge)
+    return Built(Vt, Ft, truth, {"file": p["file"], "file_triangles": int(F.shape[0])})
+
+
+# --------------------------------------------------------------------------- triangle estimates
+# Upper bounds of what each builder makes, from the same sample counts
+# (``even_samples`` gives ceil(length / step) intervals), so that a scene asking for
+# billions of triangles is refused before any is built.
+
+
+def _n(length: float, step: float) -> int:
+    return max(1, math.ceil(length / step - 1e-9))
+
+
+def _ribbon(nu: int, nz: int, nw: int, caps: bool = True) -> int:
+    """Triangles of ``geometry.ribbon_mesh`` with nu, nz, nw intervals along, up, across."""
+    return 4 * nu * nz + 4 * nu * nw + (4 * nz * nw if caps else 0)
+
+
+def _prism(plan_intervals: int, height: float, e: float) -> int:
+    return 2 * plan_intervals * _n(height, e) + 2 * plan_intervals
+
+
+def _estimate_wall(p: dict, ctx: BuildContext) -> int:
+    e, T, H = ctx.max_edge, p["thickness"], p["height"]
+    path = np.asarray(p["path"] if p["path"] is not None else [[0.0, 0.0], [p["length"], 0.0]], dtype=np.float64)
+    seg = np.diff(np.vstack((path, path[:1])) if p["closed"] else path, axis=0)
+    nz, grooves_u = _n(H, e), 0.0
+    period, pitch = p["brick_length"] + p["joint"], p["brick_height"] + p["joint"]
+    if p["relief"] > 0.0 and p["courses"]:
+        nz += 3 * (math.ceil(H / pitch) + 2)
+    total = 0
+    for length in np.linalg.norm(seg, axis=1):
+        # a mitred face is at most ~5 half-thicknesses longer (turns up to ~155°)
+        long = float(length) + 5.0 * T
+        if p["relief"] > 0.0:
+            grooves_u = 3 * (math.ceil(long / period) + 2) * (2 if p["courses"] else 1)
+        total += _ribbon(_n(long, e) + int(grooves_u), nz, _n(T, e))
+    return total
+
+
+def _estimate_rock(p: dict, ctx: BuildContext) -> int:
+    res = min(p["resolution"], ctx.max_edge)
+    nz = math.ceil(p["height"] / res) + 4
+    return _ribbon(_n(p["length"], res), nz, _n(p["thickness"] + p["amplitude"], ctx.max_edge))
+
+
+def _estimate_trunk(p: dict, ctx: BuildContext) -> int:
+    return _prism(p["facets"], p["height"], ctx.max_edge)
+
+
+def _estimate_trees(p: dict, ctx: BuildContext) -> int:
+    return p["count"] * _prism(p["facets"], p["height"], ctx.max_edge)
+
+
+def _estimate_enclosure(p: dict, ctx: BuildContext) -> int:
+    e, R, T = ctx.max_edge, p["radius"], p["thickness"]
+    n = max(8, _n((R + T / 2.0) * 2.0 * math.pi, e))
+    return _ribbon(n, _n(p["height"], e), _n(T, e))
+
+
+def _estimate_block(p: dict, ctx: BuildContext) -> int:
+    e = ctx.max_edge
+    # a car's chamfers only shorten the sides but may add one interval each
+    return _prism(2 * _n(p["length"], e) + 2 * _n(p["width"], e) + 4, p["height"], e)
+
+
+def _estimate_post(p: dict, ctx: BuildContext) -> int:
+    return _prism(p["facets"], p["height"], ctx.max_edge)
+
+
+def _estimate_mesh(p: dict, ctx: BuildContext) -> int:
+    V, F = _mesh_data(p, ctx)
+    return meshes.tessellated_count(V, F, ctx.max_edge)
+
+
 KINDS: dict[str, Kind] = {
     "brick_wall": Kind("brick_wall", "wall", {
         "path": Param("points", None, doc="centre line [[x, y], ...] (m), local frame"),
@@ -403,7 +524,7 @@ KINDS: dict[str, Kind] = {
         "brick_height": _pos(0.065, "m"),
         "courses": Param("bool", True, doc="staggered courses with horizontal joints; false: continuous vertical "
                          "grooves (the same profile in a horizontal scan, ~10x fewer triangles)"),
-    }, _build_wall),
+    }, _build_wall, _estimate_wall),
     "rock_face": Kind("rock_face", "rock", {
         "length": _pos(20.0, "m"),
         "height": _pos(4.0, "m"),
@@ -413,44 +534,48 @@ KINDS: dict[str, Kind] = {
         "roughness": Param("float", 0.55, lo=0.0, lo_open=True, hi=1.0, doc="weight ratio between octaves"),
         "octaves": Param("int", 5, lo=1, hi=12),
         "resolution": _pos(0.1, "grid spacing of the front (m)"),
-    }, _build_rock),
+    }, _build_rock, _estimate_rock),
     "tree_cluster": Kind("tree_cluster", "tree", {
-        "count": Param("int", 10, lo=1),
+        "count": Param("int", 10, lo=1, hi=limits.MAX_TREES),
         "spread": _nonneg(4.0, "radius of the disc the trunk centres lie in (m)"),
         "radius_min": _pos(0.1, "m"),
         "radius_max": _pos(0.5, "m"),
         "irregularity": Param("float", 0.15, lo=0.0, hi=0.5, hi_open=True, doc="fraction of the mean radius"),
-        "facets": Param("int", 64, lo=8),
+        "facets": Param("int", 64, lo=8, hi=limits.MAX_FACETS),
         "height": _pos(5.0, "m"),
         "min_gap": _nonneg(0.4, "clear space between trunks (m)"),
-    }, _build_trees),
+    }, _build_trees, _estimate_trees),
     "trunk": Kind("trunk", "tree", {
         "radius": _pos(0.3, "m"),
         "irregularity": Param("float", 0.0, lo=0.0, hi=0.5, hi_open=True),
-        "facets": Param("int", 64, lo=8),
+        "facets": Param("int", 64, lo=8, hi=limits.MAX_FACETS),
         "height": _pos(5.0, "m"),
-    }, _build_trunk),
+    }, _build_trunk, _estimate_trunk),
     "enclosure": Kind("enclosure", "enclosure", {
         "radius": _pos(10.0, "centre-line radius (m)"),
         "thickness": _pos(0.3, "m"),
         "height": _pos(3.0, "m"),
         "opening": _nonneg(3.0, "arc length of the opening on the centre line (m); 0 closed"),
         "opening_deg": Param("float", 0.0, doc="bearing of the opening's middle, local frame (deg)"),
-    }, _build_enclosure),
+    }, _build_enclosure, _estimate_enclosure),
     "block": Kind("block", "building", {
         "length": _pos(10.0, "m, along local x"),
         "width": _pos(6.0, "m, along local y"),
         "height": _pos(6.0, "m"),
-    }, _build_block),
+    }, _build_block, _estimate_block),
     "car": Kind("car", "car", {
         "length": _pos(4.3, "m"),
         "width": _pos(1.8, "m"),
         "height": _pos(1.5, "m"),
         "chamfer": _nonneg(0.3, "corner cut (m)"),
-    }, _build_car),
+    }, _build_car, _estimate_block),
     "post": Kind("post", "post", {
         "radius": _pos(0.08, "m"),
         "height": _pos(2.5, "m"),
-        "facets": Param("int", 16, lo=6),
-    }, _build_post),
+        "facets": Param("int", 16, lo=6, hi=limits.MAX_FACETS),
+    }, _build_post, _estimate_post),
+    "mesh": Kind("mesh", "mesh", {
+        "file": Param("file", REQUIRED, doc="mesh file (OBJ, STL, PLY, OFF, glTF/GLB), relative to the scene file"),
+        "scale": Param("scale", 1.0, doc="a factor, or [sx, sy, sz], applied in the object's frame before the pose"),
+    }, _build_mesh, _estimate_mesh),
 }

@@ -20,9 +20,21 @@ File format
     [objects.params]                # optional; per-kind keys, see scenes.builders
     path = [[0, 14], [0, 0], [22, 0]]
 
-Angles are degrees in files and radians in :class:`Scene`.  All validation is
-done here, before any mesh is built; a bad file raises :class:`SceneError` naming
-the file, the table and the key, and nothing is returned half-built.
+    [[objects]]                     # a triangle mesh from a file
+    name = "house"
+    kind = "mesh"
+    pose = { x = 5.0, y = -3.0, yaw_deg = 30.0 }
+    [objects.params]
+    file = "meshes/house.obj"       # OBJ, STL, PLY, OFF, glTF/GLB; relative to this file
+    scale = 1.0                     # optional: a factor or [sx, sy, sz] (1)
+
+Angles are degrees in files and radians in :class:`Scene`.  A mesh file's path is
+relative to the scene file (to the current directory for a scene given as text or a
+dict).  All validation is done here, before any mesh is built: every key and type,
+the limits of :mod:`scenes.limits` (coordinates and sizes, poses, objects, facets,
+trunks, and the triangles each object and the scene would have, estimated from the
+parameters and the mesh files); a bad file raises :class:`SceneError` naming the
+file, the table and the key, and nothing is returned half-built.
 """
 
 from __future__ import annotations
@@ -36,6 +48,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from scenes import limits
 from scenes.builders import KINDS, REQUIRED, BuildContext, BuildError, Param
 from scenes.model import Scene, SceneError, SceneObject, SceneTruth
 
@@ -77,10 +90,14 @@ def load(name_or_path: str | Path, scan_height: float | None = None) -> Scene:
     """
     p = scene_path(name_or_path)
     try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(f"invalid TOML: {exc}", file=str(p)) from None
-    return from_dict(data, source=str(p), scan_height=scan_height)
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise SceneError(f"cannot read scene file: {exc.strerror}", file=str(p)) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"not a UTF-8 text (TOML) file: undecodable byte at offset {exc.start}", file=str(p)) from None
+    return loads(text, source=str(p), scan_height=scan_height)
 
 
 def loads(text: str, source: str = "<string>", scan_height: float | None = None) -> Scene:
@@ -108,9 +125,29 @@ def _check_float(v: Any, err) -> float:
     return f
 
 
-def _check_param(spec: Param, v: Any, err) -> Any:
+def _check_extent(v: float, err) -> float:
+    if abs(v) > limits.MAX_EXTENT:
+        raise err(f"must be within ±{limits.MAX_EXTENT:g} (scenes.limits.MAX_EXTENT, m), got {v!r}")
+    return v
+
+
+def _check_param(spec: Param, v: Any, err, base: Path) -> Any:
     if spec.type == "float":
-        v = _check_float(v, err)
+        v = _check_extent(_check_float(v, err), err)
+    elif spec.type == "file":
+        if not isinstance(v, str) or not v.strip():
+            raise err(f"must be a file path (a non-empty string), got {v!r}")
+        if "\0" in v:
+            raise err(f"must be a file path, got {v!r}")
+        return str(base / v)  # an absolute v replaces base
+    elif spec.type == "scale":
+        vals = v if isinstance(v, list) else [v]
+        if len(vals) not in (1, 3) or (isinstance(v, list) and len(vals) != 3):
+            raise err(f"must be a number or [sx, sy, sz], got {v!r}")
+        out = [_check_extent(_check_float(c, err), err) for c in vals]
+        if any(c <= 0.0 for c in out):
+            raise err(f"must be > 0 (a negative factor would mirror the mesh), got {v!r}")
+        return out if isinstance(v, list) else out[0]
     elif spec.type == "int":
         if not isinstance(v, int) or isinstance(v, bool):
             raise err(f"must be an integer, got {type(v).__name__} {v!r}")
@@ -121,11 +158,17 @@ def _check_param(spec: Param, v: Any, err) -> Any:
     elif spec.type == "points":
         if not isinstance(v, list) or len(v) < 2:
             raise err("must be a list of at least two [x, y] points")
+        if len(v) > limits.MAX_PATH_POINTS:
+            raise err(f"{len(v)} points, more than the limit {limits.MAX_PATH_POINTS} (scenes.limits.MAX_PATH_POINTS)")
         pts = []
         for i, q in enumerate(v):
             if not (isinstance(q, list) and len(q) == 2 and all(_is_number(c) for c in q)):
                 raise err(f"point {i} must be [x, y] numbers, got {q!r}")
-            pts.append([float(q[0]), float(q[1])])
+            pt = [float(q[0]), float(q[1])]
+            if not all(math.isfinite(c) and abs(c) <= limits.MAX_EXTENT for c in pt):
+                raise err(f"point {i} must be finite and within ±{limits.MAX_EXTENT:g} m "
+                          f"(scenes.limits.MAX_EXTENT), got {q!r}")
+            pts.append(pt)
         return pts
     if spec.lo is not None and (v <= spec.lo if spec.lo_open else v < spec.lo):
         raise err(f"must be {'>' if spec.lo_open else '>='} {spec.lo}, got {v!r}")
@@ -138,7 +181,7 @@ def _errfn(file: str, table: str, key: str | None = None):
     return lambda msg: SceneError(msg, file=file, table=table, key=key)
 
 
-def _validate(data: dict, file: str) -> dict:
+def _validate(data: dict, file: str, base: Path) -> dict:
     """Check every key and type; return a plain, fully-resolved spec."""
     for k in data:
         if k not in ("scene", "objects"):
@@ -156,27 +199,37 @@ def _validate(data: dict, file: str) -> dict:
             raise _errfn(file, "[scene]", k)(f"must be a string, got {sc[k]!r}")
     settings = {}
     for k, default in (("scan_height", 0.5), ("max_edge", 0.25)):
-        v = _check_float(sc.get(k, default), _errfn(file, "[scene]", k))
+        err = _errfn(file, "[scene]", k)
+        v = _check_extent(_check_float(sc.get(k, default), err), err)
         if v <= 0.0:
-            raise _errfn(file, "[scene]", k)(f"must be > 0, got {v!r}")
+            raise err(f"must be > 0, got {v!r}")
         settings[k] = v
+    if settings["max_edge"] < limits.MIN_MAX_EDGE:
+        raise _errfn(file, "[scene]", "max_edge")(f"must be >= {limits.MIN_MAX_EDGE:g} m (scenes.limits.MIN_MAX_EDGE), "
+                                                  f"got {settings['max_edge']!r}")
 
     poses_raw = sc.get("poses")
     if poses_raw is None:
         raise _errfn(file, "[scene]", "poses")("missing key: a list of [x, y, heading_deg]")
     if not isinstance(poses_raw, list) or not poses_raw:
         raise _errfn(file, "[scene]", "poses")("must be a non-empty list of [x, y, heading_deg]")
+    if len(poses_raw) > limits.MAX_POSES:
+        raise _errfn(file, "[scene]", "poses")(f"{len(poses_raw)} poses, more than the limit {limits.MAX_POSES} "
+                                               f"(scenes.limits.MAX_POSES)")
     poses = []
     for i, q in enumerate(poses_raw):
         err = _errfn(file, "[scene]", f"poses[{i}]")
         if not (isinstance(q, list) and len(q) == 3):
             raise err(f"must be [x, y, heading_deg], got {q!r}")
-        x, y, h = (_check_float(c, err) for c in q)
+        x, y, h = (_check_extent(_check_float(c, err), err) for c in q)
         poses.append((x, y, math.radians(h)))
 
     objs_raw = data.get("objects")
     if not isinstance(objs_raw, list) or not objs_raw:
         raise _errfn(file, "[[objects]]")("missing: at least one [[objects]] table")
+    if len(objs_raw) > limits.MAX_OBJECTS:
+        raise _errfn(file, "[[objects]]")(f"{len(objs_raw)} objects, more than the limit {limits.MAX_OBJECTS} "
+                                          f"(scenes.limits.MAX_OBJECTS)")
     objects, names = [], set()
     for i, o in enumerate(objs_raw):
         table = f"objects[{i}]"
@@ -196,7 +249,7 @@ def _validate(data: dict, file: str) -> dict:
             raise _errfn(file, table, "name")("duplicate object name")
         names.add(o["name"])
         kind = o["kind"]
-        if kind not in KINDS:
+        if not isinstance(kind, str) or kind not in KINDS:
             raise _errfn(file, table, "kind")(f"unknown kind {kind!r}; expected one of {', '.join(KINDS)}")
         pose = o["pose"]
         if not isinstance(pose, dict):
@@ -207,7 +260,8 @@ def _validate(data: dict, file: str) -> dict:
         for k in ("x", "y"):
             if k not in pose:
                 raise _errfn(file, table, f"pose.{k}")("missing key")
-        px, py, yaw = (_check_float(pose.get(k, 0.0), _errfn(file, table, f"pose.{k}")) for k in ("x", "y", "yaw_deg"))
+        px, py, yaw = (_check_extent(_check_float(pose.get(k, 0.0), _errfn(file, table, f"pose.{k}")),
+                                     _errfn(file, table, f"pose.{k}")) for k in ("x", "y", "yaw_deg"))
         seed = o.get("seed", 0)
         if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
             raise _errfn(file, table, "seed")(f"must be an integer >= 0, got {seed!r}")
@@ -224,7 +278,7 @@ def _validate(data: dict, file: str) -> dict:
                 raise _errfn(file, table, f"params.{k}")(f"unknown parameter of {kind}; expected one of {', '.join(spec)}")
         for k, ps in spec.items():
             if k in raw:
-                params[k] = _check_param(ps, raw[k], _errfn(file, table, f"params.{k}"))
+                params[k] = _check_param(ps, raw[k], _errfn(file, table, f"params.{k}"), base)
             elif ps.default is REQUIRED:
                 raise _errfn(file, table, f"params.{k}")("missing parameter")
             else:
@@ -257,8 +311,28 @@ def from_dict(data: dict, source: str = "<dict>", scan_height: float | None = No
         if not _is_number(scan_height) or not math.isfinite(scan_height) or scan_height <= 0.0:
             raise ValueError(f"scan_height must be a finite number > 0 (m) or None, got {scan_height!r}")
         data = {**data, "scene": {**data["scene"], "scan_height": float(scan_height)}}
-    spec = _validate(data, source)
+    src = Path(source)
+    base = src.parent if source not in ("<dict>", "<string>") and src.is_file() else Path.cwd()
+    spec = _validate(data, source, base)
     ctx = BuildContext(max_edge=spec["max_edge"], scan_height=spec["scan_height"])
+    # Triangle limits before any mesh is built: the estimates are upper bounds
+    # from the parameters (and, for a mesh, from the file, read once here).
+    total = 0
+    for o in spec["objects"]:
+        try:
+            n = KINDS[o["kind"]].estimate(o["params"], ctx)
+        except BuildError as exc:
+            raise SceneError(str(exc), file=source, table=o["table"], key=f"params.{exc.key}") from None
+        if n > limits.MAX_OBJECT_TRIANGLES:
+            raise SceneError(f"would have about {n:,} triangles, more than the limit {limits.MAX_OBJECT_TRIANGLES:,} "
+                             f"per object (scenes.limits.MAX_OBJECT_TRIANGLES); make it smaller or [scene] max_edge "
+                             f"({spec['max_edge']:g} m) larger", file=source, table=o["table"])
+        total += n
+    if total > limits.MAX_SCENE_TRIANGLES:
+        raise SceneError(f"the objects would have about {total:,} triangles, more than the limit "
+                         f"{limits.MAX_SCENE_TRIANGLES:,} per scene (scenes.limits.MAX_SCENE_TRIANGLES); use fewer or "
+                         f"smaller objects or a larger max_edge ({spec['max_edge']:g} m)", file=source,
+                         table="[scene]", key="max_edge")
     objects, truth_rows = [], []
     for idx, o in enumerate(spec["objects"]):
         kind = KINDS[o["kind"]]

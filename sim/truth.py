@@ -15,8 +15,9 @@ sky
     One returned, the other had no true return (miss or beyond ``range_max``):
     one record ``side="sky"`` at the sample that returned.
 crease
-    Same object, no jump, surface normals turning by more than ``crease_deg``:
-    one record ``side="crease"`` at sample i (``other`` = i+1).
+    Same object, no jump, surface normals turning by more than ``crease_deg``
+    (default ``scenes.meshes.CREASE_DEG``, 30°, the angle a mesh object's truth
+    creases are taken at): one record ``side="crease"`` at sample i (``other`` = i+1).
 
 View dependence: the far side of a jump (shadow start) always moves with the
 sensor.  A near or sky edge is *view-independent* when it lies at one of the
@@ -46,6 +47,7 @@ import numpy as np
 
 from gradedge import Scan
 from scenes import Scene
+from scenes.meshes import CREASE_DEG
 
 __all__ = ["ScanTruth", "scan_truth", "scan_sensor_height"]
 
@@ -118,7 +120,7 @@ class ScanTruth:
         return self.select(~self.view_dependent)
 
 
-def scan_truth(scan: Scan, scene: Scene, crease_deg: float = 30.0, jump_ratio: float = 10.0) -> ScanTruth:
+def scan_truth(scan: Scan, scene: Scene, crease_deg: float = CREASE_DEG, jump_ratio: float = 10.0) -> ScanTruth:
     """Classify the true discontinuities of ``scan`` (see module docstring).
 
     ``scan`` must carry simulator truth (``true_range``, ``object_id``,

@@ -1,0 +1,53 @@
+"""What a scene may ask for, checked by :mod:`scenes.loader` before anything is built.
+
+Each limit is far beyond any scene the harness is meant for and well short of
+what makes a load run for minutes, exhaust memory, or hand geometry numbers it
+cannot represent; the loader names the key and the limit when one is passed.
+"""
+
+from __future__ import annotations
+
+__all__ = ["MAX_EXTENT", "MIN_MAX_EDGE", "MAX_POSES", "MAX_OBJECTS", "MAX_OBJECT_TRIANGLES",
+           "MAX_SCENE_TRIANGLES", "MAX_FACETS", "MAX_TREES", "MAX_PATH_POINTS"]
+
+#: Largest coordinate or size (m): poses, object positions, path points, every
+#: length parameter, the scan height, a scaled mesh's vertices.  The ladar's
+#: ``range_max`` is at most 10 km (``sim.ladar``), so nothing farther is ever seen;
+#: at 10 km float64 still resolves 2e-12 m, while 1e300 m overflows the first
+#: squared distance (``inf - inf`` = NaN in the ray casts and the truth).
+MAX_EXTENT = 10_000.0
+
+#: Smallest ``[scene] max_edge`` (m).  At 1 mm the edge overshoot Bullet allows
+#: (~1e-4 of a triangle's size, ``scenes.geometry``) is 0.1 µm, far below any range
+#: noise; smaller steps only multiply triangles (``max_edge = 1e-9`` asked for
+#: ~1e19 of them).  The triangle limits below still apply.
+MIN_MAX_EDGE = 1e-3
+
+#: Most vehicle poses.  Every pose is a full sweep, an inside check of the world
+#: and one more scan in the association across poses; the association benchmark
+#: covers 50 poses (0.4 s), and a 100-pose run takes about a minute.
+MAX_POSES = 100
+
+#: Most objects.  Each is a PyBullet body and a row of every per-object table.
+MAX_OBJECTS = 1_000
+
+#: Most triangles of one object after tessellation.  A PyBullet shape takes fewer
+#: than 174,762 (the world splits larger meshes into bodies); building the world
+#: takes about 0.4 s per 200,000 triangles and trimesh keeps ~1 kB of caches per
+#: triangle, so 500,000 is ~2 s and ~0.5 GB.
+MAX_OBJECT_TRIANGLES = 500_000
+
+#: Most triangles of a whole scene: 9x ``paper_outdoor`` (116,000), ~4 s to build.
+MAX_SCENE_TRIANGLES = 1_000_000
+
+#: Most facets of a trunk or post.  A 1 m trunk with 4096 facets has 1.5 mm facets,
+#: finer than any beam spacing at its range; ``facets = 1e7`` allocated gigabytes.
+MAX_FACETS = 4_096
+
+#: Most trunks of a tree cluster.  Placement checks every candidate against every
+#: placed trunk (quadratic), and 1000 default trunks are already 2.7 million
+#: triangles, beyond the scene limit.
+MAX_TREES = 1_000
+
+#: Most points of a wall's path; each segment is a ribbon of its own.
+MAX_PATH_POINTS = 10_000
