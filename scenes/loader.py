@@ -341,6 +341,10 @@ def from_dict(data: dict, source: str = "<dict>", scan_height: float | None = No
             built = kind.build(o["params"], rng, ctx)
         except BuildError as exc:
             raise SceneError(str(exc), file=source, table=o["table"], key=f"params.{exc.key}") from None
+        if built.faces.shape[0] > limits.MAX_OBJECT_TRIANGLES:  # the estimate is a bound; this cannot pass it
+            raise SceneError(f"has {built.faces.shape[0]:,} triangles, more than the limit "
+                             f"{limits.MAX_OBJECT_TRIANGLES:,} per object (scenes.limits.MAX_OBJECT_TRIANGLES)",
+                             file=source, table=o["table"])
         V = built.vertices.copy()
         V[:, :2] = _to_world(V[:, :2], o["pose"])
         mesh = trimesh.Trimesh(vertices=V, faces=built.faces, process=True)

@@ -32,8 +32,9 @@ __all__ = ["CREASE_DEG", "MESH_FORMATS", "MAX_FILE_BYTES", "MAX_FILE_TRIANGLES",
 
 #: Crease threshold (deg) between two faces' normals: the default of
 #: :func:`sim.scan_truth` too.  It separates the built-in kinds' listed corners
-#: (90° blocks and wall ends, 45° car chamfers) from surface texture that is not
-#: truth: a mortar groove turns the normal by 26.6°, a 16-facet post by 22.5°.
+#: (90° blocks and wall ends, 45° car chamfers) from facets approximating a smooth
+#: surface, which are not truth: a 16-facet post turns by 22.5°, a 64-facet trunk
+#: by 5.6°, a mortar groove's shoulder by 26.6° (its V bottom, 53°, is a crease).
 CREASE_DEG = 30.0
 
 #: File endings read as meshes (trimesh's mesh loaders; ``xyz`` point clouds have no faces).
@@ -77,7 +78,8 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     if size > MAX_FILE_BYTES:
         raise MeshError(f"{name}: mesh file of {size} bytes is larger than the limit {MAX_FILE_BYTES}")
     try:
-        loaded = trimesh.load(str(path), force="mesh", process=True)
+        # process=False: trimesh's processing would silently drop faces with NaN vertices
+        loaded = trimesh.load(str(path), force="mesh", process=False)
     except Exception as exc:  # noqa: BLE001 - a third-party parser: any failure means an unreadable file
         raise MeshError(f"{name}: cannot read as a .{ext} mesh: {type(exc).__name__}: {exc}") from None
     if not isinstance(loaded, trimesh.Trimesh):
@@ -88,9 +90,14 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise MeshError(f"{name}: empty mesh: no triangles")
     if F.shape[0] > MAX_FILE_TRIANGLES:
         raise MeshError(f"{name}: {F.shape[0]} triangles, more than the limit {MAX_FILE_TRIANGLES}")
-    if not np.all(np.isfinite(V)):
+    if V.ndim != 2 or V.shape[1] != 3 or not np.all(np.isfinite(V)):
         raise MeshError(f"{name}: non-finite vertex coordinates (NaN or inf)")
-    return V.copy(), F.copy()
+    if F.min() < 0 or F.max() >= V.shape[0]:
+        raise MeshError(f"{name}: a face refers to a vertex the file does not have")
+    merged = trimesh.Trimesh(vertices=V, faces=F, process=True)
+    if len(merged.faces) == 0:
+        raise MeshError(f"{name}: empty mesh: no triangles")
+    return np.array(merged.vertices, dtype=np.float64), np.array(merged.faces, dtype=np.int64)
 
 
 def _turns(V: np.ndarray, F: np.ndarray, pairs: np.ndarray, edges: np.ndarray) -> np.ndarray:
@@ -184,11 +191,9 @@ def _levels(V: np.ndarray, F: np.ndarray, max_edge: float) -> np.ndarray:
 
 
 def tessellated_count(V: np.ndarray, F: np.ndarray, max_edge: float) -> int:
-    """Triangles :func:`tessellate` will give: each face splits into 4 per halving.
-
-    A float (possibly beyond int range for absurd inputs) is avoided: the count is
-    capped at 2**62.
-    """
+    """Upper bound of the triangles :func:`tessellate` gives: 4 per face per halving
+    its longest edge needs (trimesh splits only the long edges, so it makes fewer,
+    half as many on a box's faces).  Capped at 2**62 for absurd inputs."""
     k = _levels(V, F, max_edge)
     return int(min(np.sum(np.power(4.0, k)), 2.0**62))
 
@@ -200,10 +205,10 @@ def tessellate(V: np.ndarray, F: np.ndarray, max_edge: float) -> tuple[np.ndarra
     (``scenes.geometry``), so a file's two-triangle 10 m wall face would return hits
     1 mm past the wall's end.  Subdivision adds only coplanar edges: creases and
     boundaries, hence :func:`mesh_truth`, are unchanged.  Check
-    :func:`tessellated_count` against a limit first.
+    :func:`tessellated_count` against a limit first.  Returns (V (n, 3), F (m, 3)).
     """
     k = _levels(V, F, max_edge)
     if not np.any(k > 0):
         return V, F
-    V2, F2 = trimesh.remesh.subdivide_to_size(V, F, max_edge=max_edge, max_iter=int(k.max()) + 2)
+    V2, F2 = trimesh.remesh.subdivide_to_size(V, F, max_edge=max_edge, max_iter=2 * int(k.max()) + 8)
     return np.asarray(V2, dtype=np.float64), np.asarray(F2, dtype=np.int64)
