@@ -248,9 +248,14 @@ def read_toml(path: str | Path) -> dict:
     """The tables of a TOML file; :class:`ConfigError` naming the file if unreadable."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except OSError as exc:
         raise ConfigError(f"cannot read config: {exc.strerror}", file=str(path)) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"not a UTF-8 text (TOML) file: undecodable byte at offset {exc.start}",
+                          file=str(path)) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

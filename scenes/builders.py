@@ -324,6 +324,14 @@ def _build_trees(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
     lo_r, hi_r = p["radius_min"] / (1.0 - p["irregularity"]), p["radius_max"] / (1.0 + p["irregularity"])
     if lo_r > hi_r:
         raise BuildError("irregularity", f"too large for radii in [{p['radius_min']}, {p['radius_max']}] m")
+    # Placed centres are more than 2 radius_min + min_gap apart, all within the
+    # spread: discs of half that around them are disjoint inside a disc of radius
+    # spread + half.  Where their area cannot fit, refuse at once instead of
+    # running 2000 x count placement attempts.
+    half = p["radius_min"] + p["min_gap"] / 2.0
+    if p["count"] * half**2 > (p["spread"] + half) ** 2:
+        raise BuildError("count", f"cannot place {p['count']} trunks {p['min_gap']} m apart within spread "
+                                  f"{p['spread']} m: their discs alone need more area")
     centres, radii, polys, parts = [], [], [], []
     attempts = 0
     while len(centres) < p["count"]:
@@ -464,15 +472,27 @@ def _estimate_wall(p: dict, ctx: BuildContext) -> int:
     seg = np.diff(np.vstack((path, path[:1])) if p["closed"] else path, axis=0)
     nz, grooves_u = _n(H, e), 0.0
     period, pitch = p["brick_length"] + p["joint"], p["brick_height"] + p["joint"]
-    if p["relief"] > 0.0 and p["courses"]:
-        nz += 3 * (math.ceil(H / pitch) + 2)
+    if p["relief"] > 0.0 and p["courses"]:  # the candidates _build_wall merges in: np.arange(0, H + pitch, pitch)
+        nz += 3 * math.ceil((H + pitch) / pitch)
+    seglen = np.linalg.norm(seg, axis=1)
+    with np.errstate(all="ignore"):
+        left, right = g.mitre_offsets(path, T / 2.0, p["closed"])
+    idx = np.arange(len(seg))
+    nxt = (idx + 1) % len(path)
+    # the builder steps along the longer of a segment's mitred faces
+    faces = np.maximum(np.linalg.norm(left[nxt] - left[idx], axis=1), np.linalg.norm(right[nxt] - right[idx], axis=1))
+    # ... and across the widest point of its ends (a mitre is wider than the wall)
+    width = np.linalg.norm(left - right, axis=1)
+    across = np.maximum(width[idx], width[nxt])
+    if not (np.all(np.isfinite(faces)) and np.all(np.isfinite(across))):  # a path the builder refuses
+        faces, across = seglen + 5.0 * T, np.full(len(seg), 5.0 * T)
     total = 0
-    for length in np.linalg.norm(seg, axis=1):
-        # a mitred face is at most ~5 half-thicknesses longer (turns up to ~155°)
-        long = float(length) + 5.0 * T
-        if p["relief"] > 0.0:
-            grooves_u = 3 * (math.ceil(long / period) + 2) * (2 if p["courses"] else 1)
-        total += _ribbon(_n(long, e) + int(grooves_u), nz, _n(T, e))
+    for long, wide in zip(faces, across):
+        long = float(long)
+        if p["relief"] > 0.0:  # as _groove_samples: np.arange(off, length + period, period) per row offset
+            grooves_u = sum(3 * math.ceil((long + period - off) / period)
+                            for off in ((0.0, period / 2.0) if p["courses"] else (0.0,)))
+        total += _ribbon(_n(long, e) + int(grooves_u), nz, _n(float(wide), e))
     return total
 
 
