@@ -76,7 +76,7 @@ class DetectorConfig:
 
         from gradedge import DETECTORS
 
-        if self.name not in DETECTORS:
+        if not isinstance(self.name, str) or self.name not in DETECTORS:
             raise ConfigError(f"unknown detector {self.name!r}; known detectors: {', '.join(sorted(DETECTORS))}",
                               table="detector", key="name")
         cls = DETECTORS[self.name]

@@ -468,6 +468,8 @@ def _prism(plan_intervals: int, height: float, e: float) -> int:
 
 def _estimate_wall(p: dict, ctx: BuildContext) -> int:
     e, T, H = ctx.max_edge, p["thickness"], p["height"]
+    if (p["path"] is None) == (p["length"] is None):
+        raise BuildError("path", "give exactly one of 'path' and 'length'")
     path = np.asarray(p["path"] if p["path"] is not None else [[0.0, 0.0], [p["length"], 0.0]], dtype=np.float64)
     seg = np.diff(np.vstack((path, path[:1])) if p["closed"] else path, axis=0)
     nz, grooves_u = _n(H, e), 0.0
