@@ -24,20 +24,23 @@ MAX_EXTENT = 10_000.0
 MIN_MAX_EDGE = 1e-3
 
 #: Most vehicle poses.  Every pose is a full sweep, an inside check of the world
-#: and one more scan in the association across poses; the association benchmark
-#: covers 50 poses (0.4 s), and a 100-pose run takes about a minute.
-MAX_POSES = 100
+#: and one more scan in the association across poses, which the chance baseline
+#: repeats 200 times: with all poses within 3 m of each other (every feature in
+#: reach of every pose, the worst case), the ``small`` scene's run took 10 s for 10
+#: poses, 27-46 s for 25 and over 5 minutes for 50 (2 shared cores).  20 keeps
+#: the worst case near half a minute; the paper's experiment has 5.
+MAX_POSES = 20
 
 #: Most objects.  Each is a PyBullet body and a row of every per-object table.
 MAX_OBJECTS = 1_000
 
-#: Most triangles of one object after tessellation.  A PyBullet shape takes fewer
-#: than 174,762 (the world splits larger meshes into bodies); building the world
-#: takes about 0.4 s per 200,000 triangles and trimesh keeps ~1 kB of caches per
-#: triangle, so 500,000 is ~2 s and ~0.5 GB.
+#: Most triangles of one object after tessellation.  Measured on the 2 shared
+#: cores (load 5): a 121,000-triangle block loads in 0.06 s and builds its PyBullet
+#: world in 1.2 s (223 MB resident); 482,000 triangles take 0.7 s and 11 s (553 MB).
 MAX_OBJECT_TRIANGLES = 500_000
 
-#: Most triangles of a whole scene: 9x ``paper_outdoor`` (116,000), ~4 s to build.
+#: Most triangles of a whole scene: 9x ``paper_outdoor`` (116,000); by the
+#: figures above ~25 s and ~1 GB to build its world, the most a run should ask.
 MAX_SCENE_TRIANGLES = 1_000_000
 
 #: Most facets of a trunk or post.  A 1 m trunk with 4096 facets has 1.5 mm facets,

@@ -104,3 +104,31 @@ def test_features_csv_columns(sim_metrics):
         header = next(csv.reader(fh))
     documented = [k for keys, _ in _table("`features.csv`") for k in keys]
     assert header == documented
+
+
+SCENES_DOC = Path(__file__).resolve().parents[1] / "docs" / "scenes.md"
+
+
+def _scenes_section(title: str) -> list[list[str]]:
+    text = SCENES_DOC.read_text(encoding="utf-8")
+    start = text.index(f"## {title}")
+    end = text.find("\n## ", start + 1)
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in text[start:end if end > 0 else None].splitlines()
+            if line.startswith("| `")]
+    return rows
+
+
+def test_scene_doc_lists_every_kind_with_its_label():
+    from scenes import KINDS
+
+    rows = _scenes_section("Kinds")
+    assert {r[0].strip("`"): r[1] for r in rows} == {k: kind.label for k, kind in KINDS.items()}
+
+
+def test_scene_doc_limits_are_the_code_limits():
+    from scenes import limits, meshes
+
+    rows = {r[0].strip("`"): float(r[1]) for r in _scenes_section("Limits")}
+    code = {name: float(getattr(limits, name)) for name in limits.__all__}
+    code.update({name: float(getattr(meshes, name)) for name in ("MAX_FILE_BYTES", "MAX_FILE_TRIANGLES")})
+    assert rows == code

@@ -220,6 +220,8 @@ def test_missing_unreadable_broken_empty_and_non_finite_files(tmp_path):
     _expect_file_error(tmp_path, "nan.obj", "non-finite")
     (tmp_path / "inf.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 inf 0\nf 1 2 3\n")
     _expect_file_error(tmp_path, "inf.obj", "non-finite")
+    (tmp_path / "index.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n")  # no vertex 9
+    _expect_file_error(tmp_path, "index.obj", "cannot read as a .obj mesh")
     (tmp_path / "box.xyz").write_text("0 0 0\n1 0 0\n")
     _expect_file_error(tmp_path, "box.xyz", "not a mesh file format")
 
