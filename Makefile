@@ -29,6 +29,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/kernel.py
 	$(BIN)/python benchmarks/baselines.py
 	$(BIN)/python benchmarks/sim.py
+	$(BIN)/python benchmarks/scenes.py
 	$(BIN)/python benchmarks/io.py
 	$(BIN)/python benchmarks/association.py
 	$(BIN)/python benchmarks/repeatability.py

@@ -26,17 +26,19 @@ MIN_MAX_EDGE = 1e-3
 #: Most vehicle poses.  Every pose is a full sweep, an inside check of the world
 #: and one more scan in the association across poses, which the chance baseline
 #: repeats 200 times: with all poses within 3 m of each other (every feature in
-#: reach of every pose, the worst case), the ``small`` scene's run took 10 s for 10
-#: poses, 27-46 s for 25 and over 5 minutes for 50 (2 shared cores).  20 keeps
-#: the worst case near half a minute; the paper's experiment has 5.
+#: reach of every pose, the worst case), the ``small`` scene's run took 5-10 s for
+#: 10 poses, 10 s for 20, 27-46 s for 25 and over 5 minutes for 50 (2 shared
+#: cores, ``benchmarks/scenes.py --poses``).  20 keeps the worst case within
+#: seconds; the paper's experiment has 5.
 MAX_POSES = 20
 
 #: Most objects.  Each is a PyBullet body and a row of every per-object table.
 MAX_OBJECTS = 1_000
 
 #: Most triangles of one object after tessellation.  Measured on the 2 shared
-#: cores (load 5): a 121,000-triangle block loads in 0.06 s and builds its PyBullet
-#: world in 1.2 s (223 MB resident); 482,000 triangles take 0.7 s and 11 s (553 MB).
+#: cores (load 5-6, ``benchmarks/scenes.py``): a 121,000-triangle block loads in
+#: 0.06-0.14 s and builds its PyBullet world in 1.2-2.2 s (223 MB resident);
+#: 482,000 triangles take 0.7 s and 11-13 s (553 MB).
 MAX_OBJECT_TRIANGLES = 500_000
 
 #: Most triangles of a whole scene: 9x ``paper_outdoor`` (116,000); by the

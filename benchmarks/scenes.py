@@ -1,0 +1,88 @@
+"""Scene loading at the sizes the limits of ``scenes/limits.py`` are set by.
+
+Usage: ``.venv/bin/python benchmarks/scenes.py [--poses N ...]``
+
+Prints, each in a fresh process (so the resident memory is that one scene's):
+
+* ``mesh_example``: load (TOML, mesh files, tessellation, truth) and PyBullet world
+  build;
+* one block tessellated to about 120,000 and 480,000 triangles (the latter near
+  ``MAX_OBJECT_TRIANGLES``): load, world build, one default sweep, peak resident
+  memory;
+* with ``--poses N``: a default ``gradedge repeatability`` on the ``small`` scene
+  with N poses all within 3 m of each other (every feature in reach of every pose,
+  the association's worst case), the figure ``MAX_POSES`` is set by.  Slow: 25
+  poses take about half a minute, 50 several minutes.
+
+Timings on a shared 2-core machine vary ±30 %.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_PROBE = r"""
+import resource, sys, time
+import numpy as np
+import scenes, sim
+what = sys.argv[1]
+t0 = time.perf_counter()
+if what == "mesh_example":
+    s = scenes.load("mesh_example")
+else:
+    e = float(what)
+    s = scenes.from_dict({"scene": {"name": "big", "poses": [[0, 0, 0]], "max_edge": e},
+                          "objects": [{"name": "b", "kind": "block", "pose": {"x": 20.0, "y": 0.0},
+                                       "params": {"length": 15.0, "width": 15.0, "height": 10.0}}]})
+t1 = time.perf_counter()
+with sim.World(s) as w:
+    t2 = time.perf_counter()
+    sim.Ladar().scan(w, s.poses[0], np.random.default_rng(0))
+    t3 = time.perf_counter()
+rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(f"{s.name:>12} {s.triangle_count():>9,} triangles: load {t1 - t0:6.2f} s, world {t2 - t1:6.2f} s, "
+      f"first sweep {t3 - t2:6.3f} s, peak memory {rss:5.0f} MB")
+"""
+
+
+def _probe(what: str) -> None:
+    out = subprocess.run([sys.executable, "-c", _PROBE, what], cwd=ROOT, capture_output=True, text=True,
+                         env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    print(out.stdout.strip() or out.stderr.strip().splitlines()[-1])
+
+
+def _poses_run(n: int) -> None:
+    text = (ROOT / "scenes" / "small.toml").read_text(encoding="utf-8")
+    poses = ", ".join(f"[{(i % 10) * 0.3 - 1.5:.2f}, {(i // 10) * 0.3 - 1.5:.2f}, {i * 3.6:.1f}]" for i in range(n))
+    text = re.sub(r"poses = \[\[.*\]\]", f"poses = [{poses}]", text)
+    with tempfile.TemporaryDirectory() as d:
+        scene = Path(d) / f"poses{n}.toml"
+        scene.write_text(text, encoding="utf-8")
+        t0 = time.perf_counter()
+        code = subprocess.run([sys.executable, "-m", "experiments.cli", "repeatability", "--scene", str(scene),
+                               "--no-figures", "--quiet", "--out", str(Path(d) / "out")], cwd=ROOT,
+                              env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}, capture_output=True).returncode
+        print(f"small with {n} clustered poses: gradedge repeatability {time.perf_counter() - t0:.1f} s (exit {code})")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--poses", type=int, nargs="*", default=[], help="also time runs with these pose counts")
+    args = ap.parse_args()
+    _probe("mesh_example")
+    for e in ("0.1", "0.05"):
+        _probe(e)
+    for n in args.poses:
+        _poses_run(n)
+
+
+if __name__ == "__main__":
+    main()
