@@ -443,7 +443,10 @@ def _build_mesh(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
     V, F = _mesh_data(p, ctx)
     # truth from the file's own faces: tessellation adds only coplanar edges
     truth = meshes.mesh_truth(V, F, ctx.scan_height)
-    Vt, Ft = meshes.tessellate(V, F, ctx.max_edge)
+    try:
+        Vt, Ft = meshes.tessellate(V, F, ctx.max_edge)
+    except ValueError as exc:  # trimesh gave up splitting (max_iter): a degenerate sliver
+        raise BuildError("file", f"{p['file']}: cannot tessellate to max_edge {ctx.max_edge:g} m: {exc}") from None
     return Built(Vt, Ft, truth, {"file": p["file"], "file_triangles": int(F.shape[0])})
 
 

@@ -163,6 +163,16 @@ def test_open_surface_ends_and_a_mixed_winding():
     assert meshes.mesh_truth(V, F, -0.1) == [] and meshes.mesh_truth(V, F, 2.5) == []
 
 
+def test_truth_follows_the_scan_height(tmp_path):
+    _box_file(tmp_path, "ply")
+    path = _scene_file(tmp_path, _mesh_object("box.ply"))
+    block = _block_truth(6.0, 1.0, 30.0)
+    for h in (0.01, 2.0, 2.99):
+        assert _same_points(scenes.load(path, scan_height=h).truth.points, block.truth.points)
+    # above the 3 m box the plane meets no edge: no truth, where the built-in block lists its corners anyway
+    assert len(scenes.load(path, scan_height=3.5).truth) == 0 and len(block.truth) == 4
+
+
 def test_a_scene_mixes_mesh_and_built_in_objects(tmp_path):
     _box_file(tmp_path, "stl")
     text = _mesh_object("box.stl") + ('[[objects]]\nname = "p"\nkind = "post"\npose = { x = -3.0, y = 2.0 }\n')
