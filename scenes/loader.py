@@ -127,7 +127,8 @@ def _check_float(v: Any, err) -> float:
 
 def _check_extent(v: float, err) -> float:
     if abs(v) > limits.MAX_EXTENT:
-        raise err(f"must be within ±{limits.MAX_EXTENT:g} (scenes.limits.MAX_EXTENT, m), got {v!r}")
+        raise err(f"must be within ±{limits.MAX_EXTENT:g} (scenes.limits.MAX_EXTENT; m, or deg for an angle), "
+                  f"got {v!r}")
     return v
 
 
@@ -341,10 +342,13 @@ def from_dict(data: dict, source: str = "<dict>", scan_height: float | None = No
             built = kind.build(o["params"], rng, ctx)
         except BuildError as exc:
             raise SceneError(str(exc), file=source, table=o["table"], key=f"params.{exc.key}") from None
-        if built.faces.shape[0] > limits.MAX_OBJECT_TRIANGLES:  # the estimate is a bound; this cannot pass it
-            raise SceneError(f"has {built.faces.shape[0]:,} triangles, more than the limit "
-                             f"{limits.MAX_OBJECT_TRIANGLES:,} per object (scenes.limits.MAX_OBJECT_TRIANGLES)",
-                             file=source, table=o["table"])
+        # A safety net: the built-in estimates are tested bounds, a mesh's (4 triangles
+        # per halving) is not proven for trimesh's splitting of long edges only.
+        built_total = sum(ob.mesh.faces.shape[0] for ob in objects) + built.faces.shape[0]
+        if built.faces.shape[0] > limits.MAX_OBJECT_TRIANGLES or built_total > limits.MAX_SCENE_TRIANGLES:
+            raise SceneError(f"has {built.faces.shape[0]:,} triangles ({built_total:,} with the objects before it), "
+                             f"more than the limit {limits.MAX_OBJECT_TRIANGLES:,} per object or "
+                             f"{limits.MAX_SCENE_TRIANGLES:,} per scene (scenes.limits)", file=source, table=o["table"])
         V = built.vertices.copy()
         V[:, :2] = _to_world(V[:, :2], o["pose"])
         mesh = trimesh.Trimesh(vertices=V, faces=built.faces, process=True)
