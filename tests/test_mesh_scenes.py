@@ -21,7 +21,7 @@ from scenes.builders import KINDS, BuildContext
 from tests.helpers import ray_polygon
 
 ROOT = Path(__file__).resolve().parents[1]
-FORMATS = ("obj", "stl", "ply", "off", "glb")
+FORMATS = ("obj", "stl", "ply", "off", "glb", "gltf")  # gltf: JSON beside its .bin buffers
 BOX = (4.0, 2.0, 3.0)  # length (x), width (y), height (m)
 
 
