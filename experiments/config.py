@@ -77,6 +77,8 @@ class DetectorConfig:
 
         from gradedge import resolve_detector
 
+        if not isinstance(self.name, str):
+            raise ConfigError(f"must be a detector name (a string), got {self.name!r}", table="detector", key="name")
         try:
             spec = resolve_detector(self.name)
         except GradedgeError as exc:
@@ -258,9 +260,14 @@ def read_toml(path: str | Path) -> dict:
     """The tables of a TOML file; :class:`ConfigError` naming the file if unreadable."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except OSError as exc:
         raise ConfigError(f"cannot read config: {exc.strerror}", file=str(path)) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"not a UTF-8 text (TOML) file: undecodable byte at offset {exc.start}",
+                          file=str(path)) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -40,18 +40,31 @@ Kinds and their class labels
 ``post`` ("post")
     A thin faceted pole.  Truth: its centre ("post", with its radius as extra
     matching tolerance).
+``mesh`` ("mesh")
+    A triangle mesh read from ``file`` (OBJ, STL, PLY, OFF, glTF/GLB; a path
+    relative to the scene file), multiplied by ``scale`` (a number or [sx, sy, sz])
+    in its own frame, z up, then placed by the object's pose like every kind.  It is
+    tessellated to ``max_edge`` like the built-in kinds.  Truth: derived from its
+    triangles (:func:`scenes.meshes.mesh_truth`): "corner" where a crease crosses
+    the scan plane, "end" where the cross-section of an open surface ends.
+
+Every kind also has an ``estimate(params, ctx)``: an upper bound (within about 2x)
+of the triangles its builder makes, checked against the scene's limits before
+anything is built (``scenes.loader``).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
 from gradedge.errors import GradedgeError
 from scenes import geometry as g
+from scenes import limits, meshes
 
 __all__ = ["Param", "Kind", "KINDS", "Built", "BuildContext", "BuildError"]
 
@@ -70,8 +83,9 @@ class BuildError(GradedgeError):
 class Param:
     """One builder parameter.
 
-    ``type`` is one of "float", "int", "bool", "points" (a list of [x, y] pairs);
-    ``lo`` is a lower bound (inclusive unless ``lo_open``); ``hi`` an upper bound.
+    ``type`` is one of "float", "int", "bool", "points" (a list of [x, y] pairs),
+    "file" (a path, relative to the scene file), "scale" (a number or three, each
+    > 0); ``lo`` is a lower bound (inclusive unless ``lo_open``); ``hi`` an upper bound.
     """
 
     type: str
@@ -85,10 +99,15 @@ class Param:
 
 @dataclass(frozen=True)
 class BuildContext:
-    """Scene-wide settings a builder needs: ``max_edge`` (m), ``scan_height`` (m)."""
+    """Scene-wide settings a builder needs: ``max_edge`` (m), ``scan_height`` (m).
+
+    ``cache`` holds what an ``estimate`` read so that ``build`` need not read it
+    again (a mesh file: ``{path: (V, F)}``); one context serves one scene load.
+    """
 
     max_edge: float
     scan_height: float
+    cache: dict = field(default_factory=dict, compare=False, repr=False)
 
 
 @dataclass
@@ -111,6 +130,7 @@ class Kind:
     label: str
     params: dict
     build: Callable[[dict, np.random.Generator, BuildContext], Built]
+    estimate: Callable[[dict, BuildContext], int]
     doc: str = ""
 
 
@@ -304,6 +324,14 @@ def _build_trees(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
     lo_r, hi_r = p["radius_min"] / (1.0 - p["irregularity"]), p["radius_max"] / (1.0 + p["irregularity"])
     if lo_r > hi_r:
         raise BuildError("irregularity", f"too large for radii in [{p['radius_min']}, {p['radius_max']}] m")
+    # Placed centres are more than 2 radius_min + min_gap apart, all within the
+    # spread: discs of half that around them are disjoint inside a disc of radius
+    # spread + half.  Where their area cannot fit, refuse at once instead of
+    # running 2000 x count placement attempts.
+    half = p["radius_min"] + p["min_gap"] / 2.0
+    if p["count"] * half**2 > (p["spread"] + half) ** 2:
+        raise BuildError("count", f"cannot place {p['count']} trunks {p['min_gap']} m apart within spread "
+                                  f"{p['spread']} m: their discs alone need more area")
     centres, radii, polys, parts = [], [], [], []
     attempts = 0
     while len(centres) < p["count"]:
@@ -400,6 +428,131 @@ def _build_terrain(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Buil
     return Built(V, F, [], {"heights": z, "grid_x": x, "grid_y": y})
 
 
+# --------------------------------------------------------------------------- meshes from files
+
+
+def _mesh_data(p: dict, ctx: BuildContext) -> tuple[np.ndarray, np.ndarray]:
+    """The file's (V, F) with ``scale`` applied, read once per scene load."""
+    scale = tuple(np.broadcast_to(np.asarray(p["scale"], dtype=np.float64), (3,)).tolist())
+    key = ("mesh", p["file"], scale)
+    if key not in ctx.cache:
+        try:
+            V, F = meshes.read_mesh(p["file"])
+        except meshes.MeshError as exc:
+            raise BuildError("file", str(exc)) from None
+        V = V * np.asarray(scale)
+        reach = float(np.max(np.abs(V)))
+        if reach > limits.MAX_EXTENT:
+            raise BuildError("scale", f"{p['file']}: scaled vertices reach {reach:g} m from the object's origin, "
+                                      f"beyond the limit {limits.MAX_EXTENT:g} m")
+        ctx.cache[key] = (V, F)
+    return ctx.cache[key]
+
+
+def _build_mesh(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
+    V, F = _mesh_data(p, ctx)
+    # truth from the file's own faces: tessellation adds only coplanar edges
+    truth = meshes.mesh_truth(V, F, ctx.scan_height)
+    try:
+        Vt, Ft = meshes.tessellate(V, F, ctx.max_edge)
+    except ValueError as exc:  # trimesh gave up splitting (max_iter): a degenerate sliver
+        raise BuildError("file", f"{p['file']}: cannot tessellate to max_edge {ctx.max_edge:g} m: {exc}") from None
+    return Built(Vt, Ft, truth, {"file": p["file"], "file_triangles": int(F.shape[0])})
+
+
+# --------------------------------------------------------------------------- triangle estimates
+# Upper bounds of what each builder makes, from the same sample counts
+# (``even_samples`` gives ceil(length / step) intervals), so that a scene asking for
+# billions of triangles is refused before any is built.
+
+
+def _n(length: float, step: float) -> int:
+    return max(1, math.ceil(length / step - 1e-9))
+
+
+def _ribbon(nu: int, nz: int, nw: int, caps: bool = True) -> int:
+    """Triangles of ``geometry.ribbon_mesh`` with nu, nz, nw intervals along, up, across."""
+    return 4 * nu * nz + 4 * nu * nw + (4 * nz * nw if caps else 0)
+
+
+def _prism(plan_intervals: int, height: float, e: float) -> int:
+    return 2 * plan_intervals * _n(height, e) + 2 * plan_intervals
+
+
+def _estimate_wall(p: dict, ctx: BuildContext) -> int:
+    e, T, H = ctx.max_edge, p["thickness"], p["height"]
+    if (p["path"] is None) == (p["length"] is None):
+        raise BuildError("path", "give exactly one of 'path' and 'length'")
+    path = np.asarray(p["path"] if p["path"] is not None else [[0.0, 0.0], [p["length"], 0.0]], dtype=np.float64)
+    seg = np.diff(np.vstack((path, path[:1])) if p["closed"] else path, axis=0)
+    nz, grooves_u = _n(H, e), 0.0
+    period, pitch = p["brick_length"] + p["joint"], p["brick_height"] + p["joint"]
+    if p["relief"] > 0.0 and p["courses"]:  # the candidates _build_wall merges in: np.arange(0, H + pitch, pitch)
+        nz += 3 * math.ceil((H + pitch) / pitch)
+    seglen = np.linalg.norm(seg, axis=1)
+    with np.errstate(all="ignore"):
+        left, right = g.mitre_offsets(path, T / 2.0, p["closed"])
+    idx = np.arange(len(seg))
+    nxt = (idx + 1) % len(path)
+    # the builder steps along the longer of a segment's mitred faces
+    faces = np.maximum(np.linalg.norm(left[nxt] - left[idx], axis=1), np.linalg.norm(right[nxt] - right[idx], axis=1))
+    # ... and across the widest point of its ends (a mitre is wider than the wall)
+    width = np.linalg.norm(left - right, axis=1)
+    across = np.maximum(width[idx], width[nxt])
+    if not (np.all(np.isfinite(faces)) and np.all(np.isfinite(across))):  # a path the builder refuses
+        faces, across = seglen + 5.0 * T, np.full(len(seg), 5.0 * T)
+    total = 0
+    for long, wide in zip(faces, across):
+        long = float(long)
+        if p["relief"] > 0.0:  # as _groove_samples: np.arange(off, length + period, period) per row offset
+            grooves_u = sum(3 * math.ceil((long + period - off) / period)
+                            for off in ((0.0, period / 2.0) if p["courses"] else (0.0,)))
+        total += _ribbon(_n(long, e) + int(grooves_u), nz, _n(float(wide), e))
+    return total
+
+
+def _estimate_rock(p: dict, ctx: BuildContext) -> int:
+    res = min(p["resolution"], ctx.max_edge)
+    nz = math.ceil(p["height"] / res) + 4
+    return _ribbon(_n(p["length"], res), nz, _n(p["thickness"] + p["amplitude"], ctx.max_edge))
+
+
+def _estimate_trunk(p: dict, ctx: BuildContext) -> int:
+    return _prism(p["facets"], p["height"], ctx.max_edge)
+
+
+def _estimate_trees(p: dict, ctx: BuildContext) -> int:
+    return p["count"] * _prism(p["facets"], p["height"], ctx.max_edge)
+
+
+def _estimate_enclosure(p: dict, ctx: BuildContext) -> int:
+    e, R, T = ctx.max_edge, p["radius"], p["thickness"]
+    n = max(8, _n((R + T / 2.0) * 2.0 * math.pi, e))
+    return _ribbon(n, _n(p["height"], e), _n(T, e))
+
+
+def _estimate_block(p: dict, ctx: BuildContext) -> int:
+    e = ctx.max_edge
+    # a car's chamfers only shorten the sides but may add one interval each
+    return _prism(2 * _n(p["length"], e) + 2 * _n(p["width"], e) + 4, p["height"], e)
+
+
+def _estimate_post(p: dict, ctx: BuildContext) -> int:
+    return _prism(p["facets"], p["height"], ctx.max_edge)
+
+
+def _estimate_terrain(p: dict, ctx: BuildContext) -> int:
+    # the height grid's own resolution, not max_edge: top and bottom grids and the
+    # four sides (terrain.terrain_mesh); no tessellation after
+    ux, uy = _n(p["length"], p["resolution"]), _n(p["width"], p["resolution"])
+    return 4 * ux * uy + 4 * (ux + uy)
+
+
+def _estimate_mesh(p: dict, ctx: BuildContext) -> int:
+    V, F = _mesh_data(p, ctx)
+    return meshes.tessellated_count(V, F, ctx.max_edge)
+
+
 KINDS: dict[str, Kind] = {
     "brick_wall": Kind("brick_wall", "wall", {
         "path": Param("points", None, doc="centre line [[x, y], ...] (m), local frame"),
@@ -413,7 +566,7 @@ KINDS: dict[str, Kind] = {
         "brick_height": _pos(0.065, "m"),
         "courses": Param("bool", True, doc="staggered courses with horizontal joints; false: continuous vertical "
                          "grooves (the same profile in a horizontal scan, ~10x fewer triangles)"),
-    }, _build_wall),
+    }, _build_wall, _estimate_wall),
     "rock_face": Kind("rock_face", "rock", {
         "length": _pos(20.0, "m"),
         "height": _pos(4.0, "m"),
@@ -423,41 +576,41 @@ KINDS: dict[str, Kind] = {
         "roughness": Param("float", 0.55, lo=0.0, lo_open=True, hi=1.0, doc="weight ratio between octaves"),
         "octaves": Param("int", 5, lo=1, hi=12),
         "resolution": _pos(0.1, "grid spacing of the front (m)"),
-    }, _build_rock),
+    }, _build_rock, _estimate_rock),
     "tree_cluster": Kind("tree_cluster", "tree", {
-        "count": Param("int", 10, lo=1),
+        "count": Param("int", 10, lo=1, hi=limits.MAX_TREES),
         "spread": _nonneg(4.0, "radius of the disc the trunk centres lie in (m)"),
         "radius_min": _pos(0.1, "m"),
         "radius_max": _pos(0.5, "m"),
         "irregularity": Param("float", 0.15, lo=0.0, hi=0.5, hi_open=True, doc="fraction of the mean radius"),
-        "facets": Param("int", 64, lo=8),
+        "facets": Param("int", 64, lo=8, hi=limits.MAX_FACETS),
         "height": _pos(5.0, "m"),
         "min_gap": _nonneg(0.4, "clear space between trunks (m)"),
-    }, _build_trees),
+    }, _build_trees, _estimate_trees),
     "trunk": Kind("trunk", "tree", {
         "radius": _pos(0.3, "m"),
         "irregularity": Param("float", 0.0, lo=0.0, hi=0.5, hi_open=True),
-        "facets": Param("int", 64, lo=8),
+        "facets": Param("int", 64, lo=8, hi=limits.MAX_FACETS),
         "height": _pos(5.0, "m"),
-    }, _build_trunk),
+    }, _build_trunk, _estimate_trunk),
     "enclosure": Kind("enclosure", "enclosure", {
         "radius": _pos(10.0, "centre-line radius (m)"),
         "thickness": _pos(0.3, "m"),
         "height": _pos(3.0, "m"),
         "opening": _nonneg(3.0, "arc length of the opening on the centre line (m); 0 closed"),
         "opening_deg": Param("float", 0.0, doc="bearing of the opening's middle, local frame (deg)"),
-    }, _build_enclosure),
+    }, _build_enclosure, _estimate_enclosure),
     "block": Kind("block", "building", {
         "length": _pos(10.0, "m, along local x"),
         "width": _pos(6.0, "m, along local y"),
         "height": _pos(6.0, "m"),
-    }, _build_block),
+    }, _build_block, _estimate_block),
     "car": Kind("car", "car", {
         "length": _pos(4.3, "m"),
         "width": _pos(1.8, "m"),
         "height": _pos(1.5, "m"),
         "chamfer": _nonneg(0.3, "corner cut (m)"),
-    }, _build_car),
+    }, _build_car, _estimate_block),
     "terrain": Kind("terrain", "ground", {
         "length": _pos(60.0, "extent along local x (m), centred on the pose"),
         "width": _pos(40.0, "extent along local y (m)"),
@@ -468,10 +621,14 @@ KINDS: dict[str, Kind] = {
         "octaves": Param("int", 4, lo=1, hi=12),
         "resolution": _pos(1.0, "grid spacing (m)"),
         "depth": _pos(1.0, "thickness of the solid below its lowest point (m)"),
-    }, _build_terrain),
+    }, _build_terrain, _estimate_terrain),
     "post": Kind("post", "post", {
         "radius": _pos(0.08, "m"),
         "height": _pos(2.5, "m"),
-        "facets": Param("int", 16, lo=6),
-    }, _build_post),
+        "facets": Param("int", 16, lo=6, hi=limits.MAX_FACETS),
+    }, _build_post, _estimate_post),
+    "mesh": Kind("mesh", "mesh", {
+        "file": Param("file", REQUIRED, doc="mesh file (OBJ, STL, PLY, OFF, glTF/GLB), relative to the scene file"),
+        "scale": Param("scale", 1.0, doc="a factor, or [sx, sy, sz], applied in the object's frame before the pose"),
+    }, _build_mesh, _estimate_mesh),
 }
