@@ -96,6 +96,7 @@ def _read_options(args, base=None):
 
 
 def cmd_repeatability_log(args) -> int:
+    from experiments.figure_output import figure_options
     from experiments.real import load_log_config, run_log_repeatability, summary, write_log_repeatability
     from experiments.results import RunDir
 
@@ -111,10 +112,11 @@ def cmd_repeatability_log(args) -> int:
     import dataclasses
 
     run = dataclasses.replace(run, read=_read_options(args, run.read))
+    options = figure_options(args)  # checked before any computation
     with RunDir(args.out, f"{Path(args.log).stem}_{run.experiment.detector.name}") as run_dir:
         with _log_progress("repeatability", args.quiet) as step:
             result = run_log_repeatability(args.log, run, variants=args.variants, progress=step)
-        metrics = write_log_repeatability(result, run_dir.path, figures=not args.no_figures)
+        metrics = write_log_repeatability(result, run_dir.path, figures=not args.no_figures, figure_options=options)
     print(summary(metrics))
     print(f"\nresults: {run_dir.final}")
     return 0
@@ -135,13 +137,16 @@ def cmd_repeatability(args) -> int:
     if args.detector is not None:
         overrides["detector"] = {"name": args.detector}
     config = load_config(args.config, args.set, **overrides)
+    from experiments.figure_output import figure_options
+
+    options = figure_options(args)  # checked before any computation
     import scenes
 
     scene = scenes.load(config.scene)
     with RunDir(args.out, f"{scene.name}_{config.detector.name}") as run_dir:
         with _progress(len(scene.poses) + 3, "repeatability", args.quiet) as step:
             result = run_repeatability(config, scene=scene, progress=step)
-        metrics = write_repeatability(result, run_dir.path, figures=not args.no_figures)
+        metrics = write_repeatability(result, run_dir.path, figures=not args.no_figures, figure_options=options)
     print(_summary(metrics))
     print(f"\nresults: {run_dir.final}")
     return 0
@@ -383,6 +388,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--out", default="results", help="results folder (default results/)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    from experiments.figure_output import add_figure_arguments
+
+    add_figure_arguments(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     g = p.add_argument_group("real logs", "run on a CARMEN log or ROS bag instead of a scene")
     g.add_argument("--log", help="CARMEN log or ROS bag with poses")

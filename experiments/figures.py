@@ -17,19 +17,35 @@ Fig.   scene      what it shows
 9      cliff      3σ gate and range data on the rock face (the scan of Fig. 5), features
                   lettered from P
 10     trees      3σ gate and range data on the tree clusters, features lettered from S
+11     paper_     plan view of pose 0's sweep (the vehicle at (23, 15) m) with its 3σ
+       outdoor    bounds and features (circles), the objects lettered A–D as the paper
+12     paper_     every pose's features; stars: groups found from all five poses,
+       outdoor    circles: from at least two (1 m, footnote 5); objects lettered A–D
 =====  =========  ===================================================================
 
-Every figure uses the scene's first pose.  Randomness: the noisy scan of Fig. N's
+Figs. 3–11 use the scene's first pose; Figs. 11–12 come from the repeatability
+experiment (:func:`experiments.repeatability.run_repeatability`) on ``paper_outdoor``
+with the figures' detector and seed (scan of pose ``i``: ``default_rng([seed, i])``).
+Randomness: the noisy scan of Fig. N's
 scene draws from ``numpy.random.default_rng([seed, stream])`` with the stream listed
 in :data:`SCANS`; the noise-free scans draw nothing.  The detector is the
 experiment's default (:class:`experiments.config.DetectorConfig()`, ``gradient``) at
 the paper's 3σ gate, :data:`PAPER_GATE` (the bounds the paper draws), with the
 scan's range limits; the captions record its resolved settings.
 
-Each figure is written as ``figNN_<name>.png`` with its caption drawn under it, its
-data as ``figNN_<name>.npz``, and all captions with the resolved ladar
-(:meth:`sim.LadarConfig.to_dict`) and detector settings in ``captions.md`` and
-``captions.json``.
+Each figure is written as ``figNN_<name>.png`` (or ``.pdf``/``.svg``: :mod:`experiments.figure_output`),
+its data as ``figNN_<name>.npz``, and the captions — number, caption text, the resolved
+ladar (:meth:`sim.LadarConfig.to_dict`) and detector settings, seed, config and git
+commit — in ``captions.md`` and ``captions.json``, not in the image (unless
+``caption_in_figure``).
+
+Letters: every lettered point is placed by :func:`experiments.labels.place_labels`,
+clear of the other labels and markers.  One letter names one thing across Figs. 6–10:
+:data:`POINT_LETTERS` gives each figure a block of its own (the paper's: Fig. 6 A, B,
+E, F, G; Fig. 8 H–N; Fig. 9 P–R; Fig. 10 S–Y), primed past the block's end (H′ … N′,
+H″ …).  Figs. 11–12 letter the scene's objects A–D as the paper does
+(:data:`PAPER_OBJECTS`); the paper's own lettering reuses A and B there for objects,
+not points, and so does this.
 
 Importing this module is cheap: numpy, matplotlib, the simulator and PyBullet are
 imported inside the functions that need them.
@@ -42,7 +58,8 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["SCANS", "FIGURES", "ScanSpec", "FigureSpec", "FigureData", "gradient_trace", "figure_data",
+__all__ = ["SCANS", "FIGURES", "ScanSpec", "FigureSpec", "FigureData", "FiguresConfig", "gradient_trace",
+           "figure_data", "render", "caption_text", "load_figures_config", "point_letters", "object_letters",
            "make_figures", "add_parser", "cmd_figures"]
 
 #: The gate of the paper's figures: D > 9, its 3σ bounds (the detector's default is 16).
@@ -77,7 +94,9 @@ SCANS: dict[str, ScanSpec] = {
 class FigureSpec:
     """One figure: its number, file stem, the paper's caption and how it is made.
 
-    ``kind``: "gradient" (Figs. 3–5), "construction" (Fig. 6) or "bounds" (Figs. 7–10).
+    ``kind``: "gradient" (Figs. 3–5), "construction" (Fig. 6), "bounds" (Figs. 7–10),
+    "plan" (Fig. 11) or "repeat" (Fig. 12).  ``lettered``: its features get the letters of
+    :func:`point_letters`.
     ``window``: scan-angle range (rad) shown, or None for the valid samples plus a margin
     (or the whole sweep if ``full`` is set).
     """
@@ -90,7 +109,7 @@ class FigureSpec:
     reference: str | None = None
     window: tuple | None = None
     full: bool = False
-    letters: str | None = None
+    lettered: bool = False
     note: str = ""
 
 
@@ -117,14 +136,56 @@ FIGURES: tuple[FigureSpec, ...] = (
                     "gate hugs the range; the lower panel shows it about the range (symmetric log scale): a "
                     "feature is where a dashed curve crosses zero."),
     FigureSpec(8, "built_up_zoom", "Zoomed view of a section of figure 7. The stars represent detected "
-               "features.", "bounds", "built_up", window=(4.1, 6.1), letters="H",
+               "features.", "bounds", "built_up", window=(4.1, 6.1), lettered=True,
                note="Scan angles 4.1-6.1 rad as in the paper: the two walls of the built_up scene meeting at "
                     "their corner (about 5.09 rad)."),
     FigureSpec(9, "cliff_bounds", "3 sigma bounds and range data when scanning a cliff face.", "bounds", "cliff",
-               letters="P", note="The scan of Fig. 5."),
+               lettered=True, note="The scan of Fig. 5."),
     FigureSpec(10, "trees_bounds", "3 sigma bounds and range data when scanning a cluster of trees.", "bounds",
-               "trees", letters="S"),
+               "trees", lettered=True),
+    FigureSpec(11, "outdoor_plan", "3σ bounds and range readings when scanning a cluster of trees (at A), a jagged "
+               "cliff face (at B), a large circular enclosure (at C) and a wall (at D). The circles represent "
+               "detected features.", "plan",
+               note="Plan view of one full sweep from the first pose, the vehicle (triangle) at (23, 15) m as in "
+                    "the paper; dashed: the 3σ bounds (lower and upper) as points along each bearing."),
+    FigureSpec(12, "outdoor_repeatability", "Detected features from several positions within the environment "
+               "recorded in figure 11. The features marked as stars were successfully detected from all five "
+               "positions, those marked as circles were detected from at least 2 positions.", "repeat",
+               note="Five poses (triangles); features within 1 m of each other (footnote 5) form one group, drawn "
+                    "at its centre; circles are the groups of 2-4 poses (the stars are not drawn twice); small "
+                    "grey dots: every pose's features; crosses: the scene's view-independent edges seen from "
+                    "some pose. The paper's figure title says 'figure 12'; it means Fig. 11."),
 )
+
+#: The scene of Figs. 11-12.
+REPEAT_SCENE = "paper_outdoor"
+
+#: The paper's objects of Figs. 11-12 (Section 5): letter, the scene object kind it is, the paper's words.
+#: An object of the scene gets the letter of its kind; the kinds are unique in paper_outdoor.
+PAPER_OBJECTS = (("A", "tree_cluster", "tree cluster"), ("B", "rock_face", "jagged rock face"),
+                 ("C", "enclosure", "large circular enclosure"), ("D", "brick_wall", "brick wall"))
+
+#: Each figure's own block of point letters: Fig. 6's construction points and the features of Figs. 8-10,
+#: the paper's (it skips I and O).  The blocks are disjoint, so no letter names two things.
+POINT_LETTERS = {6: "ABEFG", 8: "HJKLMN", 9: "PQR", 10: "STUVWXY"}
+
+
+def point_letters(number: int, count: int) -> list[str]:
+    """The first ``count`` letters of Fig. ``number``'s block: the block, then primed (H′ … N′, H″ …)."""
+    block = POINT_LETTERS[number]
+    return [block[k % len(block)] + "\u2032" * (k // len(block)) for k in range(count)]
+
+
+def object_letters(scene) -> dict:
+    """``{object index: (letter, paper's words)}`` for the objects of ``scene`` whose kind
+    is one of :data:`PAPER_OBJECTS` and unique in the scene; others get no letter."""
+    out = {}
+    for letter, kind, words in PAPER_OBJECTS:
+        hits = [i for i, o in enumerate(scene.objects) if o.kind == kind]
+        if len(hits) == 1:
+            out[hits[0]] = (letter, words)
+    return out
+
 
 #: Fig. 6's three ranges (m) and increment (rad): large enough γ to see the construction.
 CONSTRUCTION = {"d_i": 5.0, "d_i1": 5.3, "d_i2": 5.5, "gamma_deg": 12.0}
@@ -144,6 +205,7 @@ class FigureData:
     reference: tuple | None = None
     window: tuple | None = None
     construction: object = None
+    repeat: object = None  # the RepeatabilityResult of Figs. 11-12
     arrays: dict = field(default_factory=dict)
 
     @property
@@ -232,8 +294,72 @@ def _detect(scan, cfg=None):
     return det.run(scan.ranges, scan.variances), det.config()
 
 
+def _object_anchor(obj):
+    """A point on the object (m): the vertex of its mesh nearest the centre of its plan
+    footprint, so that a letter beside it sits at the object (the centre of an L-shaped
+    wall or a ring is not on it)."""
+    import numpy as np
+
+    v = np.asarray(obj.mesh.vertices)[:, :2]
+    centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    return v[int(np.argmin(np.sum((v - centre) ** 2, axis=1)))]
+
+
+def _repeat_data(seed, detector):
+    """The repeatability experiment behind Figs. 11-12, on :data:`REPEAT_SCENE`."""
+    from experiments.config import ExperimentConfig
+    from experiments.repeatability import run_repeatability
+
+    return run_repeatability(ExperimentConfig(scene=REPEAT_SCENE, seed=seed, detector=detector or paper_detector()))
+
+
+def _repeat_figure(spec, result, seed, cap):
+    import numpy as np
+
+    import gradedge as ge
+
+    scene, cfg = result.scene, result.config
+    run0 = result.runs[0]
+    det = ge.make_detector(cfg.detector.name, run0.scan.angle_increment, range_min=run0.scan.range_min,
+                           range_max=run0.scan.range_max, **cfg.detector.kwargs())
+    letters = object_letters(scene)
+    objects = {}
+    for i, (letter, words) in sorted(letters.items(), key=lambda kv: kv[1][0]):
+        o = scene.objects[i]
+        objects[letter] = {"object": o.name, "kind": o.kind, "paper": words,
+                           "label_at_m": [round(float(c), 3) for c in _object_anchor(o)]}
+    cap.update(scene=scene.name, ladar=cfg.ladar_config().to_dict(), detector=det.config(),
+               rng=f"numpy.random.default_rng([{seed}, i]) for the scan of pose i", objects=objects,
+               object_mapping=("Section 5 names the objects 'A: Tree cluster, B: Jagged rock face, C: Large "
+                               "circular enclosure and D: Brick wall'; each letter goes to the one object of "
+                               f"{scene.name} of that kind (tree_cluster, rock_face, enclosure, brick_wall). "
+                               "The scene file names its objects A-D the same way."))
+    fd = FigureData(spec, cap, repeat=result)
+    if spec.kind == "plan":
+        scan = run0.scan
+        cap.update(pose_index=0, pose=[float(v) for v in scene.poses[0]],
+                   features_shown=len(run0.features), features_in_scan=len(run0.features))
+        fd.scan, fd.detection = scan, run0.detection
+        fd.arrays = {"bearing": scan.bearings, "range": np.where(scan.valid, scan.ranges, np.nan),
+                     "lower": run0.detection.lower, "upper": run0.detection.upper,
+                     "features_xy": run0.features.xy, "pose": np.asarray(scene.poses[0], float)}
+    else:
+        assoc = result.association()
+        n = len(result.runs)
+        cap.update(pose_index=None, poses=[[float(v) for v in p] for p in scene.poses], radius_m=assoc.radius,
+                   groups_all_poses=int(np.sum(assoc.sizes == n)),
+                   groups_two_to_n_minus_one=int(np.sum((assoc.sizes >= 2) & (assoc.sizes < n))),
+                   paper_all_poses=18, features_per_pose=[len(r.features) for r in result.runs],
+                   free_features_per_pose=[int(r.scored.free.sum()) for r in result.runs])
+        fd.arrays = {"features_xy": np.concatenate([r.features.xy for r in result.runs]),
+                     "features_pose": np.concatenate([np.full(len(r.features), p) for p, r in enumerate(result.runs)]),
+                     "group_centres": assoc.centres, "group_sizes": assoc.sizes,
+                     "poses": np.asarray(scene.poses, float)}
+    return fd
+
+
 def figure_data(seed: int = 0, progress=None, detector=None) -> list[FigureData]:
-    """Simulate and detect everything Figs. 3–10 draw; deterministic for a seed.
+    """Simulate and detect everything Figs. 3–12 draw; deterministic for a seed.
 
     ``progress`` (optional) is called with a step count once per figure.
     """
@@ -244,9 +370,10 @@ def figure_data(seed: int = 0, progress=None, detector=None) -> list[FigureData]
     needed = sorted({k for f in FIGURES for k in (f.scan, f.reference) if k})
     scans = _simulate(needed, seed)
     detections = {}
+    repeat = None
     out = []
     for spec in FIGURES:
-        cap = {"figure": spec.number, "file": f"fig{spec.number:02d}_{spec.name}.png",
+        cap = {"figure": spec.number, "file": f"fig{spec.number:02d}_{spec.name}",
                "paper_caption": spec.paper_caption, "note": spec.note, "seed": seed}
         if spec.kind == "construction":
             c = CONSTRUCTION
@@ -261,6 +388,10 @@ def figure_data(seed: int = 0, progress=None, detector=None) -> list[FigureData]
                       "bounds_eq": np.array([con.d_minus, con.d_plus]),
                       "bounds_intersection": np.array([con.t_minus, con.t_plus])}
             out.append(FigureData(spec, cap, construction=con, arrays=arrays))
+        elif spec.kind in ("plan", "repeat"):
+            if repeat is None:
+                repeat = _repeat_data(seed, detector)
+            out.append(_repeat_figure(spec, repeat, seed, cap))
         else:
             scan, lcfg, pose = scans[spec.scan]
             sspec = SCANS[spec.scan]
@@ -292,9 +423,13 @@ def figure_data(seed: int = 0, progress=None, detector=None) -> list[FigureData]
                 idx = fd.detection.indices
                 cap["features_shown"] = int(np.sum(sel[idx])) if idx.size else 0
                 cap["features_in_scan"] = int(idx.size)
+                if spec.lettered:
+                    cap["letters"] = point_letters(spec.number, cap["features_shown"])
             cap["window_rad"] = None if fd.window is None else [round(fd.window[0], 4), round(fd.window[1], 4)]
             fd.arrays = arrays
             out.append(fd)
+        if spec.kind == "construction":
+            cap["letters"] = list(POINT_LETTERS[6])
         if progress is not None:
             progress(1)
     return out
@@ -308,8 +443,8 @@ def _in_window(b, window):
     return (b >= window[0]) & (b <= window[1])
 
 
-def _caption_text(fd: FigureData) -> str:
-    """The short caption drawn under a figure."""
+def caption_text(fd: FigureData) -> str:
+    """The caption of a figure: the paper's, then how this one was made (two paragraphs)."""
     cap, spec = fd.caption, fd.spec
     head = f"Fig. {spec.number} (paper): {spec.paper_caption}"
     if spec.kind == "construction":
@@ -323,28 +458,57 @@ def _caption_text(fd: FigureData) -> str:
     from sim import LadarConfig
 
     lcfg = LadarConfig.from_dict(cap["ladar"])
-    body = (f"Simulated: scene '{cap['scene']}', pose {cap['pose_index']} {_pose_text(cap['pose'])}; "
-            f"ladar {_ladar_text(lcfg)}; "
+    if spec.kind == "repeat":
+        where = f"scene '{cap['scene']}', {len(cap['poses'])} poses " + ", ".join(_pose_text(p) for p in cap["poses"])
+    else:
+        where = f"scene '{cap['scene']}', pose {cap['pose_index']} {_pose_text(cap['pose'])}"
+    body = (f"Simulated: {where}; ladar {_ladar_text(lcfg)}; "
             + (f"random stream {cap['rng']}" if cap["rng"] else "no randomness") + ".")
     if cap.get("detector"):
         d = cap["detector"]
-        body += (f" Detector {d['detector']} (gate D > {d['gate']:g}, update {d.get('update', '-')}), "
-                 f"{cap['features_shown']} of {cap['features_in_scan']} gradient features shown.")
+        body += f" Detector {d['detector']} (gate D > {d['gate']:g}, update {d.get('update', '-')})"
+        if spec.kind == "repeat":
+            body += (f"; {cap['groups_all_poses']} groups found from all {len(cap['poses'])} poses within "
+                     f"{cap['radius_m']:g} m (the paper: {cap['paper_all_poses']}), {cap['groups_two_to_n_minus_one']} "
+                     f"from 2-{len(cap['poses']) - 1}.")
+        else:
+            body += f", {cap['features_shown']} of {cap['features_in_scan']} features shown."
+    if cap.get("letters") and spec.kind == "bounds":
+        body += f" Features lettered {cap['letters'][0]}-{cap['letters'][-1]} in order of scan angle."
+    if cap.get("objects"):
+        body += (" Objects: " + ", ".join(f"{k} {v['paper']} (object '{v['object']}', {v['kind']})"
+                                          for k, v in cap["objects"].items()) + ".")
     if spec.note:
         body += " " + spec.note
     return head + "\n" + body
 
 
-def _render(fd: FigureData, path: Path):
+def _label_objects(ax, fd):
+    from experiments.labels import place_labels
+
+    objs = fd.caption.get("objects") or {}
+    if not objs:
+        return []
+    return place_labels(ax, [v["label_at_m"] for v in objs.values()], list(objs), marker_size=0.0, fontsize=10,
+                        directions=(135, 45, -135, -45, 90, -90, 180, 0))
+
+
+def render(fd: FigureData, options=None):
+    """Draw one figure (a matplotlib Figure on an Agg canvas), letters placed, caption
+    under it only if ``options.caption_in_figure``.  Call inside
+    :func:`experiments.figure_output.paper_style` to draw and save in the paper style."""
     import numpy as np
 
     from experiments import paper_figures_plots as pp
-    from experiments.plots import new_figure, range_bearing
+    from experiments.figure_output import TEXT_WIDTH_IN, FigureOptions
+    from experiments.plots import new_figure, plan_view, range_bearing, repeat_view
 
+    options = options or FigureOptions()
     spec = fd.spec
+    w = TEXT_WIDTH_IN
     if spec.kind == "gradient":
-        fig, (ax_r, ax_d) = new_figure(2, 1, figsize=(9, 6.2), sharex=True,
-                                       gridspec_kw={"height_ratios": [1.2, 1.0]})
+        fig, (ax_r, ax_d) = new_figure(2, 1, figsize=(w, 0.62 * w), sharex=True,
+                                       gridspec_kw={"height_ratios": [1.2, 1.0], "hspace": 0.08})
         scan = fd.scan
         sel = _in_window(scan.bearings, fd.window)
         b = np.where(sel, scan.bearings, np.nan)
@@ -360,17 +524,26 @@ def _render(fd: FigureData, path: Path):
         pp.range_and_gradient(ax_r, ax_d, b, r, np.where(sel, fd.delta, np.nan), reference=ref, marks=marks,
                               label=label, ylim_delta=lim)
         ax_d.set_xlim(*fd.window)
-        ax_r.set_title(f"Fig. {spec.number}: {fd.caption['scene']}", fontsize=10)
     elif spec.kind == "construction":
-        fig, ax = new_figure(figsize=(8, 6.5))
-        pp.bounds_construction(ax, fd.construction)
-        ax.set_title("Fig. 6: predicted bounds d⁻ (F) and d⁺ (G) for the next range", fontsize=10)
+        fig, ax = new_figure(figsize=(w, 0.55 * w))
+        fig.subplots_adjust(left=0.08, right=0.62)  # the legend right of the axes
+        pp.bounds_construction(ax, fd.construction, letters=POINT_LETTERS[6])
+    elif spec.kind == "plan":
+        fig, ax = new_figure(figsize=(w, 0.72 * w))
+        plan_view(ax, fd.repeat.runs[0], gate=fd.caption["detector"]["gate"], limits=True)
+        _label_objects(ax, fd)
+    elif spec.kind == "repeat":
+        fig, ax = new_figure(figsize=(w, 0.72 * w))
+        repeat_view(ax, fd.repeat, title=False)
+        # below the axes: inside, any corner hides groups of this scene
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=6.5, frameon=False)
+        _label_objects(ax, fd)
     else:
-        fig, (ax, ax_g) = new_figure(2, 1, figsize=(11, 6.4) if spec.full else (9, 6.4), sharex=True,
-                                     gridspec_kw={"height_ratios": [2.0, 1.0]})
+        fig, (ax, ax_g) = new_figure(2, 1, figsize=(w, 0.66 * w), sharex=True,
+                                     gridspec_kw={"height_ratios": [2.0, 1.0], "hspace": 0.08})
         scan, det = fd.scan, fd.detection
         sel = _in_window(scan.bearings, fd.window)
-        range_bearing(ax, scan, det, window=fd.window, gate=PAPER_GATE)
+        range_bearing(ax, scan, det, window=fd.window, gate=fd.caption["detector"]["gate"])
         ax.set_xlabel("")
         if fd.window is not None:
             ax.set_xlim(*fd.window)
@@ -381,72 +554,201 @@ def _render(fd: FigureData, path: Path):
         else:
             ax.set_xlim(scan.bearings[0], scan.bearings[-1])
         ax.grid(alpha=0.25)
-        if spec.letters:
-            pp.letter_features(ax, scan.bearings, scan.ranges, det.indices, sel, start=spec.letters)
         pp.gate_margins(ax_g, scan.bearings, np.where(scan.valid, scan.ranges, np.nan), det.lower, det.upper,
                         det.indices, sel)
-        ax.set_title(f"Fig. {spec.number}: {fd.caption['scene']}", fontsize=10)
-    pp.caption_below(fig, _caption_text(fd), width=140 if (spec.kind == "bounds" and spec.full) else 115)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
+        if spec.lettered:
+            pp.letter_features(ax, scan.bearings, scan.ranges, det.indices, sel, fd.caption["letters"])
+    if options.caption_in_figure:
+        pp.caption_below(fig, caption_text(fd), width=125, fontsize=6.5)
+    return fig
 
 
-def _captions_md(data: list[FigureData], records: list[dict], seed: int) -> str:
+def _file_name(fd, options) -> str:
+    return f"{fd.stem}{options.suffix}"
+
+
+def _captions_md(data: list[FigureData], records: list[dict], config, prov: dict) -> str:
     """captions.md from the figures and their JSON-clean caption records (as in captions.json)."""
     import json
 
-    lines = ["# Figures 3–10 of Adams, reproduced in simulation", "",
-             f"Made by `gradedge figures --seed {seed}` (`experiments.figures.make_figures`). Each entry gives "
-             "the scene, pose, resolved ladar settings (`sim.LadarConfig.to_dict()`), detector settings and "
-             "random stream that made the figure; the data drawn is in the `.npz` beside each PNG.", ""]
+    from experiments.config import dump_toml
+
+    git = prov.get("git") or {}
+    commit = (git.get("commit") or "unknown") + (" (with local changes)" if git.get("dirty") else "")
+    lines = ["# Figures of Adams, reproduced in simulation", "",
+             f"Made by `gradedge figures` (`experiments.figures.make_figures`), seed {config.seed}, "
+             f"gradedge {prov.get('gradedge_version')} ({prov.get('kernel')} kernel), git commit {commit}. "
+             "Each entry gives the figure's caption — the paper's, then how this one was made — and the scene, "
+             "pose, resolved ladar settings (`sim.LadarConfig.to_dict()`), detector settings and random stream "
+             "that made it; the data drawn is in the `.npz` beside each figure. The images carry no caption "
+             + ("(here they do: `--caption-in-figure`)." if config.output.caption_in_figure else
+                "(`--caption-in-figure` draws it under each)."), "",
+             "The config of this run (`config.toml`; `gradedge figures --config` takes it back):", "",
+             "```toml", dump_toml(config.to_dict()).rstrip(), "```", ""]
     for fd, cap in zip(data, records):
-        lines += [f"## Fig. {fd.spec.number} — `{cap['file']}`", "", _caption_text(fd).replace("\n", "\n\n"), ""]
-        rest = {k: v for k, v in cap.items() if k not in ("figure", "file", "paper_caption", "note")}
+        head, body = caption_text(fd).split("\n", 1)
+        lines += [f"## Fig. {fd.spec.number} — `{cap['file']}`", "", head, "", body, ""]
+        if cap.get("object_mapping"):
+            lines += ["Object letters: " + cap["object_mapping"], ""]
+        rest = {k: v for k, v in cap.items() if k not in ("figure", "file", "paper_caption", "note",
+                                                           "object_mapping")}
         lines += ["```json", json.dumps(rest, indent=2, ensure_ascii=False), "```", ""]
     return "\n".join(lines)
 
 
-def make_figures(out_dir: Path, seed: int = 0, progress=None, detector=None) -> list[Path]:
-    """Write Figs. 3–10 (PNG + npz), ``captions.md`` and ``captions.json`` into ``out_dir``.
+def make_figures(out_dir: Path, seed: int | None = None, progress=None, detector=None, options=None,
+                 config: "FiguresConfig | None" = None, data: list | None = None) -> list[Path]:
+    """Write Figs. 3–12 (image + npz), ``captions.md`` and ``captions.json`` into ``out_dir``.
 
     Parameters
     ----------
     out_dir : Path
         Existing or new folder.
-    seed : int
-        Seed of the noisy scans (see the module docstring).
+    seed, detector, options
+        Seed of the noisy scans (see the module docstring), detector
+        (:class:`experiments.config.DetectorConfig`, default :func:`paper_detector`) and
+        :class:`experiments.figure_output.FigureOptions`; each overrides ``config``'s.
+    config : FiguresConfig or None
+        All three at once (default :class:`FiguresConfig()`).
     progress : callable or None
         Called with a step count: once per figure simulated and once per figure drawn
         (``2 * len(FIGURES)`` in all).
+    data : list of FigureData or None
+        Already made by :func:`figure_data` with the same seed and detector (then
+        ``progress`` sees only the drawing); a subset writes only those figures.
 
     Returns
     -------
     list of Path
-        The files written, figures in order, then the captions.
+        The files written, figures in order (image then npz), then the captions.
     """
+    import dataclasses
     import json
 
     import numpy as np
 
-    from experiments.results import write_json
+    from experiments.figure_output import paper_style, save_figure
+    from experiments.results import provenance, write_json
 
+    config = config or FiguresConfig()
+    changes = {k: v for k, v in (("seed", seed), ("detector", detector), ("output", options)) if v is not None}
+    config = dataclasses.replace(config, **changes) if changes else config
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    data = figure_data(seed, progress, detector)
+    if data is None:
+        data = figure_data(config.seed, progress, config.detector)
     paths = []
     for fd in data:
-        png = out_dir / f"{fd.stem}.png"
-        _render(fd, png)
+        fd.caption["file"] = _file_name(fd, config.output)
+        with paper_style():
+            fig = render(fd, config.output)
+            image = save_figure(fig, out_dir / fd.stem, config.output)
         npz = out_dir / f"{fd.stem}.npz"
         np.savez_compressed(npz, **{k: np.asarray(v) for k, v in fd.arrays.items()})
-        paths += [png, npz]
+        paths += [image, npz]
         if progress is not None:
             progress(1)
     js = out_dir / "captions.json"
-    write_json(js, {"seed": seed, "figures": [fd.caption for fd in data]})  # NaN/inf -> null, numpy -> Python
+    prov = provenance()
+    write_json(js, {"seed": config.seed, "config": config.to_dict(),
+                    "provenance": {k: prov[k] for k in ("gradedge_version", "kernel", "git")},
+                    "figures": [fd.caption for fd in data]})  # NaN/inf -> null, numpy -> Python
     records = json.loads(js.read_text(encoding="utf-8"))["figures"]
     md = out_dir / "captions.md"
-    md.write_text(_captions_md(data, records, seed), encoding="utf-8")
+    md.write_text(_captions_md(data, records, config, prov), encoding="utf-8")
     return paths + [md, js]
+
+
+# --------------------------------------------------------------------------- config
+def _figure_options_default():
+    from experiments.figure_output import FigureOptions
+
+    return FigureOptions()
+
+
+@dataclass(frozen=True)
+class FiguresConfig:
+    """What ``gradedge figures`` makes: seed, detector and how the figures are written.
+
+    As TOML (every key optional; ``config.toml`` of a figures run is one)::
+
+        [figures]
+        seed = 0                   # the noisy scans' seed (module docstring)
+        format = "png"             # png | pdf | svg
+        dpi = 300                  # PNG resolution, 50-1200
+        caption_in_figure = false  # captions in captions.md only
+        [detector]                 # as in the experiment config; default the gradient filter at gate 9
+        gate = 9.0
+
+    A ``[detector]`` table that names a detector without a gate takes that detector's own
+    default gate, as ``--set detector.name=...`` does.
+    """
+
+    seed: int = 0
+    detector: object = field(default_factory=paper_detector)
+    output: object = field(default_factory=_figure_options_default)
+
+    def __post_init__(self):
+        from experiments.config import ConfigError
+
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"expected an integer >= 0, got {self.seed!r}", table="figures", key="seed")
+
+    def to_dict(self) -> dict:
+        import dataclasses
+
+        return {"figures": {"seed": self.seed, **self.output.to_dict()},
+                "detector": {k: v for k, v in dataclasses.asdict(self.detector).items() if v is not None}}
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str | None = None) -> "FiguresConfig":
+        import dataclasses
+
+        from experiments.config import ConfigError, DetectorConfig
+        from experiments.figure_output import FigureError, FigureOptions
+
+        tables = {"figures", "detector"}
+        for table, body in data.items():
+            if table not in tables:
+                raise ConfigError(f"unknown table; expected one of {', '.join(sorted(tables))}", file=source,
+                                  table=table)
+            if not isinstance(body, dict):
+                raise ConfigError("expected a table", file=source, table=table)
+        fig = dict(data.get("figures", {}))
+        known = {"seed", "format", "dpi", "caption_in_figure"}
+        for key in fig:
+            if key not in known:
+                raise ConfigError(f"unknown key; expected one of {', '.join(sorted(known))}", file=source,
+                                  table="figures", key=key)
+        det = dict(data.get("detector", {}))
+        dknown = {f.name for f in dataclasses.fields(DetectorConfig)}
+        for key in det:
+            if key not in dknown:
+                raise ConfigError(f"unknown key; expected one of {', '.join(sorted(dknown))}", file=source,
+                                  table="detector", key=key)
+        base = {} if "name" in det else {k: v for k, v in dataclasses.asdict(paper_detector()).items()
+                                         if v is not None}
+        try:
+            detector = DetectorConfig(**{**base, **det})
+            output = FigureOptions(**{k: fig[k] for k in ("format", "dpi", "caption_in_figure") if k in fig})
+            return cls(seed=fig.get("seed", 0), detector=detector, output=output)
+        except FigureError as exc:
+            raise ConfigError(str(exc), file=source, table="figures") from None
+        except ConfigError as exc:
+            if source is not None and exc.file is None:
+                raise ConfigError(str(exc), file=source) from None
+            raise
+
+
+def load_figures_config(path=None, sets=()) -> FiguresConfig:
+    """Read a figures config TOML (defaults when ``path`` is None), then apply ``--set``
+    strings (:func:`experiments.config.apply_sets`: ``figures.dpi=600``, ``detector.gate=16``)."""
+    from experiments.config import apply_sets, read_toml
+
+    config = FiguresConfig() if path is None else FiguresConfig.from_dict(read_toml(path), source=str(path))
+    if sets:
+        config = FiguresConfig.from_dict(apply_sets(config.to_dict(), sets), source="--set")
+    return config
 
 
 # --------------------------------------------------------------------------- CLI
@@ -455,10 +757,14 @@ def cmd_figures(args) -> int:
     import dataclasses
     import time
 
-    from experiments.config import detector_with_sets, dump_toml
+    from experiments.config import dump_toml
+    from experiments.figure_output import figure_options
     from experiments.results import RunDir, write_run_json
 
-    detector = detector_with_sets(paper_detector(), args.set, "figures")
+    config = load_figures_config(args.config, args.set)
+    config = dataclasses.replace(config, seed=config.seed if args.seed is None else args.seed,
+                                 output=figure_options(args, config.output))
+    config = FiguresConfig(seed=config.seed, detector=config.detector, output=config.output)  # checks --seed
     with RunDir(args.out, "figures") as run:
         bar = None
         step = None
@@ -469,28 +775,33 @@ def cmd_figures(args) -> int:
             step = bar.update
         t0 = time.perf_counter()
         try:
-            paths = make_figures(run.path, seed=args.seed, progress=step, detector=detector)
+            paths = make_figures(run.path, config=config, progress=step)
         finally:
             if bar is not None:
                 bar.close()
-        write_run_json(run.path, {"total_s": time.perf_counter() - t0}, seed=args.seed)
-        (run.path / "config.toml").write_text(dump_toml({
-            "figures": {"seed": args.seed},
-            "detector": {k: v for k, v in dataclasses.asdict(detector).items() if v is not None},
-        }), encoding="utf-8")
-    n = sum(p.suffix == ".png" for p in paths)
-    print(f"{n} figures (Figs. 3-10) with captions.md -> {run.final}")
+        write_run_json(run.path, {"total_s": time.perf_counter() - t0}, seed=config.seed)
+        (run.path / "config.toml").write_text(dump_toml(config.to_dict()), encoding="utf-8")
+    n = sum(p.suffix == config.output.suffix for p in paths)
+    print(f"{n} figures (Figs. {FIGURES[0].number}-{FIGURES[-1].number}, {config.output.format}) with captions.md "
+          f"-> {run.final}")
     return 0
 
 
 def add_parser(subparsers):
-    """Register ``gradedge figures [--out results/] [--seed 0] [--quiet]``."""
-    p = subparsers.add_parser("figures", help="reproduce the paper's Figs. 3-10 from the simulator")
+    """Register ``gradedge figures [--config FILE] [--set KEY=VALUE] [--out results/] [--seed N]
+    [--format png|pdf|svg] [--dpi N] [--caption-in-figure] [--quiet]``."""
+    from experiments.figure_output import add_figure_arguments
+
+    p = subparsers.add_parser("figures", help="reproduce the paper's Figs. 3-12 from the simulator")
+    p.add_argument("--config", help="figures config TOML: [figures] seed, format, dpi, caption_in_figure and "
+                   "[detector] (a figures run's config.toml is one)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="set one key of the figures config (repeatable), after --config, before the other flags: "
+                        "--set detector.gate=16 --set figures.dpi=600 (default detector: the gradient filter at "
+                        "the paper's gate 9)")
     p.add_argument("--out", default="results", help="results folder (default results/)")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the noisy scans (default 0)")
-    p.add_argument("--set", action="append", default=[], metavar="detector.KEY=VALUE",
-                   help="set a key of the figures' detector (repeatable; default the gradient filter at the "
-                        "paper's gate 9): --set detector.gate=16")
+    p.add_argument("--seed", type=int, default=None, help="random seed of the noisy scans (default 0)")
+    add_figure_arguments(p, caption=True)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_figures)
     return p

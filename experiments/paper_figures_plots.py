@@ -80,8 +80,9 @@ def range_and_gradient(ax_range, ax_grad, bearings, ranges, delta, *, reference=
     ax_range.set_ylabel("range (m)")
     ax_grad.set_ylabel("Δ dy_s/dx_s")
     ax_grad.set_xlabel("scan angle (rad)")
+    ax_range.legend(loc="upper center", fontsize=7)  # a wall or cliff seen face-on dips in the middle
+    ax_grad.legend(loc="upper right", fontsize=7)
     for ax in (ax_range, ax_grad):
-        ax.legend(loc="upper right", fontsize=7)
         ax.grid(alpha=0.25)
 
 
@@ -167,18 +168,22 @@ def construction(d0, d1, d2, gamma) -> Construction:
                         float(t_plus), float(gradient_change(d0, d1, d2, gamma)), bn / bu)
 
 
-def bounds_construction(ax, c: Construction):
-    """Fig. 6: rays, A, B, E, the frame along AB, the two predicted lines, F (d⁻) and G (d⁺)."""
+def bounds_construction(ax, c: Construction, letters="ABEFG"):
+    """Fig. 6: rays, A, B, E, the frame along AB, the two predicted lines, F (d⁻) and G (d⁺).
+
+    ``letters`` names the points A, B, E, F, G (the paper's names).  Returns the placed labels."""
     O = np.zeros(2)
     pts = np.array([c.A, c.B, c.E, c.F, c.G])
     far = 1.08 * max(np.linalg.norm(p) for p in pts)
     for k, (p, name) in enumerate(((c.A, "d_i"), (c.B, "d_{i+1}"), (c.E, "d_{i+2}"))):
         ax.plot([0, p[0]], [0, p[1]], "-", lw=0.8, color="0.45")
         mid = 0.55 * p
-        ax.annotate(f"${name}$", mid, textcoords="offset points", xytext=(6, -10), fontsize=9, color="0.3")
+        ax.annotate(f"${name}$", mid, textcoords="offset points", xytext=(0, 3), ha="center", va="bottom",
+                    fontsize=8, color="0.3")
     ax.plot([0, far * c.ray[0]], [0, far * c.ray[1]], "-", lw=0.8, color="0.45")
-    ax.annotate("next ray ($d_{i+3}$, bearing 3γ)", far * c.ray, textcoords="offset points", xytext=(-150, 4),
-                fontsize=8, color="0.3")
+    ax.annotate("next ray ($d_{i+3}$, bearing 3γ)", 0.55 * far * c.ray, textcoords="offset points", xytext=(0, 3),
+                ha="center", va="bottom", rotation=np.degrees(3 * c.gamma), rotation_mode="anchor", fontsize=7,
+                color="0.3")
     # the sampled surface and its frame along AB
     ax.plot(*np.array([c.A, c.B, c.E]).T, "-", lw=2.0, color="k", label="sampled surface A–B–E")
     u = (c.B - c.A) / np.linalg.norm(c.B - c.A)
@@ -187,7 +192,7 @@ def bounds_construction(ax, c: Construction):
     o = c.A + 0.6 * L * n  # the frame's origin drawn beside A so that x_s does not hide AB
     for vec, lab in ((u, "$x_s$ (along AB)"), (n, "$y_s$")):
         ax.annotate("", o + 1.6 * L * vec, o, arrowprops=dict(arrowstyle="->", color="tab:purple", lw=1.0))
-        ax.annotate(lab, o + 1.7 * L * vec, fontsize=9, color="tab:purple")
+        ax.annotate(lab, o + 1.7 * L * vec, fontsize=8, color="tab:purple")
     # the two predicted lines from E, drawn a little past the next ray
     for end, style, col, lab in ((c.F, "--", "tab:blue", "gradient 0 (change −Δ) → F, $d^-$ (Eq. 2)"),
                                  (c.G, "--", "tab:red", "gradient 2Δ (change +Δ) → G, $d^+$ (Eq. 3)")):
@@ -197,36 +202,39 @@ def bounds_construction(ax, c: Construction):
     be = c.E - c.B
     ax.plot(*np.array([c.E, c.E + be]).T, ":", lw=1.0, color="0.4", label="BE continued (gradient Δ)")
     ax.plot(*np.array([c.F, c.G]).T, "-", lw=3.0, color="tab:green", alpha=0.6, label="FG: bounds on $d_{i+3}$")
-    for p, name, off in ((c.A, "A", (6, -12)), (c.B, "B", (6, -12)), (c.E, "E", (-14, 4)), (c.F, "F", (6, -4)),
-                         (c.G, "G", (6, -4))):
-        ax.plot(*p, "o", color="k", ms=4)
-        ax.annotate(name, p, textcoords="offset points", xytext=off, fontsize=11, weight="bold")
+    pts = np.array([c.A, c.B, c.E, c.F, c.G])
+    ax.plot(*pts.T, "o", ls="none", color="k", ms=4, gid="markers:points")
     ax.plot(*O, "^", color="k", ms=9)
-    ax.annotate("sensor", O, textcoords="offset points", xytext=(6, -4), fontsize=8)
-    ax.margins(x=0.1, y=0.06)
+    ax.annotate("sensor", O, textcoords="offset points", xytext=(0, -7), ha="center", va="top", fontsize=7)
+    ax.margins(x=0.16, y=0.1)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.grid(alpha=0.25)
-    ax.legend(loc="upper left", fontsize=7)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=6.5, frameon=False)
+    from experiments.labels import place_labels
+
+    # right of the surface first: the rays and the predicted lines run to its left
+    return place_labels(ax, pts, list(letters), marker_size=4.0, fontsize=9,
+                        directions=(0, -45, 45, -90, 90, 180, -135, 135))
 
 
-def letter_features(ax, bearings, ranges, indices, selected, start="H", max_letters=24):
-    """Letter the features inside ``selected`` from ``start`` on, as the paper does (H–N, P–R, S–X),
-    skipping I and O as it does.
+def letter_features(ax, bearings, ranges, indices, selected, letters):
+    """Letter the features inside ``selected`` with ``letters`` in order of scan angle,
+    each placed clear of the others and of every marker (:func:`experiments.labels.place_labels`).
 
-    bearings, ranges : (n,) float; indices : (m,) int feature samples; selected : (n,) bool.
-    Nothing is lettered if more than ``max_letters`` features are selected (too crowded).
+    bearings, ranges : (n,) float; indices : (m,) int feature samples; selected : (n,) bool;
+    letters : sequence of str, one per selected feature.  Returns the placed labels.
     """
+    from experiments.labels import place_labels
+
     idx = [int(i) for i in indices if selected[int(i)]]
-    if not idx or len(idx) > max_letters:
-        return
-    alphabet = [c for c in "ABCDEFGHJKLMNPQRSTUVWXYZ"]
-    k0 = alphabet.index(start.upper()) if start.upper() in alphabet else 0
-    for k, i in enumerate(idx):
-        ch = alphabet[(k0 + k) % len(alphabet)] + "′" * ((k0 + k) // len(alphabet))  # after Z: A′, B′, ...
-        ax.annotate(ch, (bearings[i], ranges[i]), textcoords="offset points", xytext=(0, 8), ha="center",
-                    fontsize=8, color="tab:red", weight="bold")
+    if len(letters) != len(idx):
+        raise ValueError(f"letter_features: {len(letters)} letters for {len(idx)} features")
+    if not idx:
+        return []
+    xy = np.column_stack([np.asarray(bearings)[idx], np.asarray(ranges)[idx]])
+    return place_labels(ax, xy, list(letters), marker_size=8.0, fontsize=7.5, color="k")
 
 
 def caption_below(fig, text: str, width: int = 120, fontsize: float = 7.5):

@@ -52,9 +52,11 @@ def _gate_label(gate) -> str:
     return "gate bounds" if gate is None else f"{math.sqrt(gate):.3g}σ bounds (gate {gate:g})"
 
 
-def plan_view(ax, run, limit=None, gate=None):
+def plan_view(ax, run, limit=None, gate=None, limits=False):
     """Fig. 11 for one :class:`~experiments.repeatability.PoseRun`; ``gate`` (the
-    detector's D threshold) names the bounds in the legend."""
+    detector's D threshold) names the bounds in the legend.  With ``limits`` the axes
+    hold the range data and the vehicle with a 3 m margin, so that a bound far off
+    (a singular one, footnote 4) does not shrink the scene."""
     scan, det = run.scan, run.detection
     limit = limit or scan.range_max
     pts = scan.points(np.where(scan.valid, scan.ranges, np.nan))
@@ -63,16 +65,23 @@ def plan_view(ax, run, limit=None, gate=None):
         e = _envelope_points(scan, arr, limit)
         ax.plot(*e.T, "--", lw=0.5, color="tab:blue", label=lab)
     f = run.features
-    ax.plot(*f.xy.T, "o", mfc="none", mec="tab:red", ms=6, label="features")
+    ax.plot(*f.xy.T, "o", ls="none", mfc="none", mec="tab:red", ms=6, label="features", gid="markers:features")
     _vehicle(ax, scan.pose)
+    if limits:
+        ok = np.all(np.isfinite(pts), axis=1)
+        box = np.vstack([pts[ok], np.asarray(scan.pose[:2], float)[None, :]])
+        lo, hi = box.min(axis=0) - 3.0, box.max(axis=0) + 3.0
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.legend(loc="upper right", fontsize=7)
 
 
-def repeat_view(ax, result, radius=None):
-    """Fig. 12: all poses' features, stars (all poses) and circles (at least two)."""
+def repeat_view(ax, result, radius=None, title=True):
+    """Fig. 12: all poses' features, stars (all poses) and circles (at least two);
+    ``title``: name the scene and radius above the axes."""
     assoc = result.association(radius)
     n = len(result.runs)
     for p, run in enumerate(result.runs):
@@ -84,20 +93,22 @@ def repeat_view(ax, result, radius=None):
         two = (assoc.sizes >= 2) & ~all_
         # Circles are the groups of 2 … n−1 poses only; "≥ 2 poses" in the tables
         # counts the stars too, so the legend says both.
-        ax.plot(*assoc.centres[two].T, "o", mfc="none", mec="tab:blue", ms=7,
-                label=f"found from 2–{n - 1} poses ({int(two.sum())}; ≥ 2 in all: {assoc.sizes.size})")
-        ax.plot(*assoc.centres[all_].T, "*", color="tab:red", ms=11,
-                label=f"found from all {n} poses ({int(all_.sum())})")
+        ax.plot(*assoc.centres[two].T, "o", ls="none", mfc="none", mec="tab:blue", ms=7,
+                label=f"found from 2–{n - 1} poses ({int(two.sum())}; ≥ 2 in all: {assoc.sizes.size})",
+                gid="markers:two")
+        ax.plot(*assoc.centres[all_].T, "*", ls="none", color="tab:red", ms=11,
+                label=f"found from all {n} poses ({int(all_.sum())})", gid="markers:all")
     truth = np.asarray(result.scene.truth.points)
     visible = getattr(result, "visible", None)
     if len(truth):
         seen = visible.any(axis=1) if visible is not None else np.ones(len(truth), bool)
-        ax.plot(*truth[seen].T, "x", color="k", ms=5,
+        ax.plot(*truth[seen].T, "x", ls="none", color="k", ms=5, gid="markers:truth",
                 label=f"true view-independent edges seen from a pose ({int(seen.sum())} of {len(truth)})")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"{result.scene.name}: radius {assoc.radius:g} m")
+    if title:
+        ax.set_title(f"{result.scene.name}: radius {assoc.radius:g} m")
     ax.legend(loc="upper right", fontsize=7)
 
 
@@ -114,7 +125,7 @@ def range_bearing(ax, scan, detection, features_index=None, window=None, limit=N
         ax.plot(b[sel], v[sel], "--", lw=0.6, color="tab:blue", label=lab)
     idx = detection.indices if features_index is None else np.asarray(features_index)
     idx = idx[sel[idx]] if idx.size else idx
-    ax.plot(b[idx], scan.ranges[idx], "*", color="tab:red", ms=8, label="features")
+    ax.plot(b[idx], scan.ranges[idx], "*", ls="none", color="tab:red", ms=8, label="features", gid="markers:features")
     ax.set_xlabel("bearing (rad)")
     ax.set_ylabel("range (m)")
     ax.set_ylim(0, limit)
@@ -141,29 +152,32 @@ def truth_curve_view(axes, truth: dict):
     axes[1].set_title(f"dotted: the headline crease angle, {truth['crease_deg']:g}°", fontsize=8)
 
 
-def save_repeatability_figures(result, run_dir: Path) -> list[Path]:
+def save_repeatability_figures(result, run_dir: Path, options=None) -> list[Path]:
+    """The repeatability run's own figures (Fig. 11 and 12 style, range against bearing,
+    the truth curve) in ``run_dir``, written with ``options``
+    (:class:`experiments.figure_output.FigureOptions`: format and dpi)."""
+    from experiments.figure_output import TEXT_WIDTH_IN, paper_style, save_figure
+
     run_dir = Path(run_dir)
+    w = TEXT_WIDTH_IN
     paths = []
-    fig, ax = new_figure(figsize=(8, 7))
     gate = result.config.detector.gate
-    plan_view(ax, result.runs[0], gate=gate)
-    ax.set_title(f"Fig. 11 style: {result.scene.name}, pose {tuple(round(v, 2) for v in result.runs[0].pose)}")
-    paths.append(run_dir / "fig11_plan_view.png")
-    fig.savefig(paths[-1], dpi=130, bbox_inches="tight")
-    fig, ax = new_figure(figsize=(8, 7))
-    repeat_view(ax, result)
-    paths.append(run_dir / "fig12_repeatability.png")
-    fig.savefig(paths[-1], dpi=130, bbox_inches="tight")
-    fig, ax = new_figure(figsize=(11, 4))
-    run = result.runs[0]
-    range_bearing(ax, run.scan, run.detection, run.features.event_index, gate=gate)
-    ax.set_title("Figs. 7–8 style: range vs bearing, pose 0")
-    paths.append(run_dir / "fig7_range_bearing.png")
-    fig.savefig(paths[-1], dpi=130, bbox_inches="tight")
-    if "curve" in result.truth:
-        fig, axes = new_figure(1, 2, figsize=(10, 4))
-        truth_curve_view(axes, result.truth)
-        fig.suptitle(f"{result.scene.name}: precision and recall against the truth's crease angle", fontsize=9)
-        paths.append(run_dir / "truth_curve.png")
-        fig.savefig(paths[-1], dpi=130, bbox_inches="tight")
+    with paper_style():
+        fig, ax = new_figure(figsize=(w, 0.72 * w))
+        plan_view(ax, result.runs[0], gate=gate, limits=True)
+        ax.set_title(f"Fig. 11 style: {result.scene.name}, pose {tuple(round(v, 2) for v in result.runs[0].pose)}")
+        paths.append(save_figure(fig, run_dir / "fig11_plan_view", options))
+        fig, ax = new_figure(figsize=(w, 0.72 * w))
+        repeat_view(ax, result)
+        paths.append(save_figure(fig, run_dir / "fig12_repeatability", options))
+        fig, ax = new_figure(figsize=(w, 0.4 * w))
+        run = result.runs[0]
+        range_bearing(ax, run.scan, run.detection, run.features.event_index, gate=gate)
+        ax.set_title("Figs. 7–8 style: range vs bearing, pose 0")
+        paths.append(save_figure(fig, run_dir / "fig7_range_bearing", options))
+        if "curve" in result.truth:
+            fig, axes = new_figure(1, 2, figsize=(w, 0.4 * w))
+            truth_curve_view(axes, result.truth)
+            fig.suptitle(f"{result.scene.name}: precision and recall against the truth's crease angle")
+            paths.append(save_figure(fig, run_dir / "truth_curve", options))
     return paths

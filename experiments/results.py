@@ -337,8 +337,10 @@ def make_run_dir(out: str | Path, name: str) -> Path:
     return run
 
 
-def write_repeatability(result, run_dir: Path, figures: bool = True) -> dict:
-    """Write a :class:`~experiments.repeatability.RepeatabilityResult` into ``run_dir``."""
+def write_repeatability(result, run_dir: Path, figures: bool = True, figure_options=None) -> dict:
+    """Write a :class:`~experiments.repeatability.RepeatabilityResult` into ``run_dir``;
+    ``figure_options`` (:class:`experiments.figure_output.FigureOptions`) sets the
+    figures' format and dpi."""
     from experiments.scoring import write_features_csv
 
     (run_dir / "config.toml").write_text(dump_toml(result.config.to_dict()), encoding="utf-8")
@@ -349,5 +351,5 @@ def write_repeatability(result, run_dir: Path, figures: bool = True) -> dict:
     if figures:
         from experiments import plots
 
-        plots.save_repeatability_figures(result, run_dir)
+        plots.save_repeatability_figures(result, run_dir, figure_options)
     return metrics

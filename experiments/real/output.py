@@ -31,7 +31,7 @@ def window_rows(result: LogRepeatabilityResult) -> list[dict]:
     return out
 
 
-def write_log_repeatability(result: LogRepeatabilityResult, run_dir, figures: bool = True) -> dict:
+def write_log_repeatability(result: LogRepeatabilityResult, run_dir, figures: bool = True, figure_options=None) -> dict:
     """``config.toml``, ``metrics.json``, ``run.json``, ``features.csv``, ``windows.csv``
     and (``figures``) ``windows.png`` into ``run_dir``; returns the metrics."""
     from experiments.results import write_json, write_run_json
@@ -49,7 +49,7 @@ def write_log_repeatability(result: LogRepeatabilityResult, run_dir, figures: bo
         for row in rows:
             w.writerow({k: ("" if v is None else f"{v:.4f}" if isinstance(v, float) else v) for k, v in row.items()})
     if figures:
-        save_log_figures(result, run_dir)
+        save_log_figures(result, run_dir, figure_options)
     return metrics
 
 
@@ -92,15 +92,17 @@ def plot_window_groups(ax, window: WindowScore, radius: float):
     ax.legend(loc="upper right", fontsize=7)
 
 
-def save_log_figures(result: LogRepeatabilityResult, run_dir) -> list[Path]:
+def save_log_figures(result: LogRepeatabilityResult, run_dir, options=None) -> list[Path]:
+    """``windows.png`` (or .pdf/.svg: ``options``, :class:`experiments.figure_output.FigureOptions`):
+    the trajectory with its windows, and the best window's groups."""
+    from experiments.figure_output import TEXT_WIDTH_IN, paper_style, save_figure
     from experiments.plots import new_figure
 
-    fig, (a, b) = new_figure(1, 2, figsize=(13, 6))
-    plot_trajectory(a, result)
-    plot_window_groups(b, result.best_window(), result.experiment.radius)
-    path = Path(run_dir) / "windows.png"
-    fig.savefig(path, dpi=130, bbox_inches="tight")
-    return [path]
+    with paper_style():
+        fig, (a, b) = new_figure(1, 2, figsize=(TEXT_WIDTH_IN, 0.5 * TEXT_WIDTH_IN))
+        plot_trajectory(a, result)
+        plot_window_groups(b, result.best_window(), result.experiment.radius)
+        return [save_figure(fig, Path(run_dir) / "windows", options)]
 
 
 def _fmt(v, digits=2):
