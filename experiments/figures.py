@@ -173,7 +173,12 @@ POINT_LETTERS = {6: "ABEFG", 8: "HJKLMN", 9: "PQR", 10: "STUVWXY"}
 def point_letters(number: int, count: int) -> list[str]:
     """The first ``count`` letters of Fig. ``number``'s block: the block, then primed (H′ … N′, H″ …)."""
     block = POINT_LETTERS[number]
-    return [block[k % len(block)] + "\u2032" * (k // len(block)) for k in range(count)]
+    primes = ("", "\u2032", "\u2033", "\u2034")  # ′ ″ ‴, then ′ repeated
+
+    def mark(n):
+        return primes[n] if n < len(primes) else "\u2032" * n
+
+    return [block[k % len(block)] + mark(k // len(block)) for k in range(count)]
 
 
 def object_letters(scene) -> dict:
@@ -639,7 +644,6 @@ def make_figures(out_dir: Path, seed: int | None = None, progress=None, detector
         data = figure_data(config.seed, progress, config.detector)
     paths = []
     for fd in data:
-        fd.caption["file"] = _file_name(fd, config.output)
         with paper_style():
             fig = render(fd, config.output)
             image = save_figure(fig, out_dir / fd.stem, config.output)
@@ -652,7 +656,8 @@ def make_figures(out_dir: Path, seed: int | None = None, progress=None, detector
     prov = provenance()
     write_json(js, {"seed": config.seed, "config": config.to_dict(),
                     "provenance": {k: prov[k] for k in ("gradedge_version", "kernel", "git")},
-                    "figures": [fd.caption for fd in data]})  # NaN/inf -> null, numpy -> Python
+                    "figures": [{**fd.caption, "file": _file_name(fd, config.output)} for fd in data]})
+    # (write_json: NaN/inf -> null, numpy -> Python)
     records = json.loads(js.read_text(encoding="utf-8"))["figures"]
     md = out_dir / "captions.md"
     md.write_text(_captions_md(data, records, config, prov), encoding="utf-8")

@@ -1,8 +1,11 @@
-"""``gradedge figures``: every figure written, captions naming scene and settings, determinism."""
+"""``gradedge figures``: every figure written, captions naming scene and settings, determinism;
+formats and dpi, captions out of the image, letters placed without collisions and unique
+across figures, Figs. 11-12, ``--config``/``--set``/flags."""
 
 import argparse
 import json
 import math
+import re
 import struct
 import subprocess
 import sys
@@ -21,12 +24,49 @@ def _png_size(path):
     return struct.unpack(">II", head[16:24])
 
 
+def _png_phys(path):
+    """(x, y) pixels per metre of a PNG's pHYs chunk, or None."""
+    data = path.read_bytes()
+    pos = 8
+    while pos < len(data):
+        n, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        if kind == b"pHYs":
+            x, y, unit = struct.unpack(">IIB", data[pos + 8:pos + 17])
+            assert unit == 1  # metres
+            return x, y
+        pos += 12 + n
+    return None
+
+
 @pytest.fixture(scope="module")
-def made(tmp_path_factory):
-    out = tmp_path_factory.mktemp("figs")
+def data():
     steps = []
-    paths = figures.make_figures(out, seed=0, progress=steps.append)
+    return figures.figure_data(seed=0, progress=steps.append), steps
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory, data):
+    out = tmp_path_factory.mktemp("figs")
+    fds, steps = data
+    steps = list(steps)
+    paths = figures.make_figures(out, progress=steps.append, data=fds)
     return out, paths, steps
+
+
+@pytest.fixture
+def few(monkeypatch):
+    """Only Fig. 6 (no simulation) for the CLI tests."""
+    keep = tuple(f for f in figures.FIGURES if f.number == 6)
+    monkeypatch.setattr(figures, "FIGURES", keep)
+    return [f"fig{f.number:02d}_{f.name}" for f in keep]
+
+
+@pytest.fixture
+def few9(monkeypatch):
+    """Only Fig. 9 (one cliff scan, the detector's) for the CLI tests."""
+    keep = tuple(f for f in figures.FIGURES if f.number == 9)
+    monkeypatch.setattr(figures, "FIGURES", keep)
+    return [f"fig{f.number:02d}_{f.name}" for f in keep]
 
 
 def test_import_is_cheap():
@@ -38,7 +78,7 @@ def test_import_is_cheap():
 
 def test_every_figure_written(made):
     out, paths, steps = made
-    assert [f.number for f in figures.FIGURES] == list(range(3, 11))
+    assert [f.number for f in figures.FIGURES] == list(range(3, 13))
     assert sum(steps) == 2 * len(figures.FIGURES)
     for stem in EXPECTED:
         png = out / f"{stem}.png"
@@ -55,7 +95,7 @@ def test_captions_name_scene_and_settings(made):
     caps = json.loads((out / "captions.json").read_text(encoding="utf-8"))
     assert caps["seed"] == 0
     by_num = {c["figure"]: c for c in caps["figures"]}
-    assert sorted(by_num) == list(range(3, 11))
+    assert sorted(by_num) == list(range(3, 13))
     scenes_ = {3: "wall", 4: "wall", 5: "cliff", 7: "built_up", 8: "built_up", 9: "cliff", 10: "trees"}
     md = (out / "captions.md").read_text(encoding="utf-8")
     for num, scene in scenes_.items():
@@ -109,9 +149,9 @@ def test_gradient_trace_matches_geometry():
     assert d[5] == pytest.approx(float(gradient_change(5.3, 5.0, 4.9, 0.01)))
 
 
-def test_data_deterministic():
-    a = figures.figure_data(seed=3)
-    b = figures.figure_data(seed=3)
+def test_data_deterministic(data):
+    a, _ = data
+    b = figures.figure_data(seed=0)
     for fa, fb in zip(a, b):
         assert fa.caption == fb.caption
         assert fa.arrays.keys() == fb.arrays.keys()
@@ -119,10 +159,12 @@ def test_data_deterministic():
             np.testing.assert_array_equal(fa.arrays[k], fb.arrays[k])
     c = figures.figure_data(seed=4)
     noisy = [i for i, f in enumerate(a) if f.caption.get("rng")]
-    assert any(not np.array_equal(a[i].arrays["range"], c[i].arrays["range"], equal_nan=True) for i in noisy)
+    assert any(not np.array_equal(a[i].arrays["range"], c[i].arrays["range"], equal_nan=True) for i in noisy
+               if "range" in a[i].arrays)
+    assert not np.array_equal(a[-1].arrays["features_xy"], c[-1].arrays["features_xy"])  # Figs. 11-12 too
 
 
-def test_cli(tmp_path, capsys):
+def test_cli(tmp_path, capsys, few):
     ap = argparse.ArgumentParser()
     sub = ap.add_subparsers()
     figures.add_parser(sub)
@@ -131,13 +173,13 @@ def test_cli(tmp_path, capsys):
     assert args.func(args) == 0
     runs = [p for p in tmp_path.iterdir() if p.name.endswith("_figures")]
     assert len(runs) == 1
-    assert all((runs[0] / f"{s}.png").exists() for s in EXPECTED)
+    assert all((runs[0] / f"{s}.png").exists() for s in few)
     assert json.loads((runs[0] / "captions.json").read_text())["seed"] == 1
     assert (tmp_path / "latest").resolve() == runs[0].resolve()
     assert str(runs[0]) in capsys.readouterr().out
 
 
-def test_cli_figures_set_reaches_the_detector(tmp_path, capsys):
+def test_cli_figures_set_reaches_the_detector(tmp_path, capsys, few9):
     import tomllib
 
     from experiments import cli
@@ -148,4 +190,343 @@ def test_cli_figures_set_reaches_the_detector(tmp_path, capsys):
     assert tomllib.loads((run / "config.toml").read_text())["detector"]["gate"] == 16.0
     assert "gate D > 16" in (run / "captions.md").read_text()
     code = cli.main(["figures", "--set", "ladar.sub_rays=2", "--quiet", "--out", str(tmp_path)])
-    assert code == 2 and "only [detector] keys" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert code == 2 and "[ladar]: unknown table; expected one of detector, figures" in err and err.count("\n") == 1
+
+
+# --------------------------------------------------------------------------- formats and dpi
+def _by_number(fds, *numbers):
+    return [fd for fd in fds if fd.spec.number in numbers]
+
+
+def test_formats_magic_and_dpi(tmp_path, data):
+    from experiments.figure_output import FigureOptions
+
+    fds, _ = data
+    one = _by_number(fds, 6)
+    sizes = {}
+    for fmt, dpi in (("png", 300), ("png", 150), ("pdf", 300), ("svg", 300)):
+        out = tmp_path / f"{fmt}{dpi}"
+        paths = figures.make_figures(out, data=one, options=FigureOptions(format=fmt, dpi=dpi))
+        assert paths[0].name == f"{one[0].stem}.{fmt}"
+        head = paths[0].read_bytes()[:200]
+        if fmt == "png":
+            assert head[:8] == b"\x89PNG\r\n\x1a\n"
+            ppm = round(dpi / 0.0254)
+            assert _png_phys(paths[0]) == (ppm, ppm)
+            sizes[dpi] = _png_size(paths[0])
+        elif fmt == "pdf":
+            assert head.startswith(b"%PDF-")
+        else:
+            assert head.startswith(b"<?xml") and b"<svg" in head
+        caps = json.loads((out / "captions.json").read_text())
+        assert caps["figures"][0]["file"] == paths[0].name
+        assert f"`{paths[0].name}`" in (out / "captions.md").read_text(encoding="utf-8")
+    # the same figure at half the dpi: half the pixels each way (to the crop's rounding)
+    (w3, h3), (w1, h1) = sizes[300], sizes[150]
+    assert abs(w3 - 2 * w1) <= 4 and abs(h3 - 2 * h1) <= 4
+
+
+@pytest.mark.parametrize("fmt", ["png", "pdf", "svg"])
+def test_figure_bytes_deterministic(tmp_path, data, fmt):
+    from experiments.figure_output import FigureOptions
+
+    fd = _by_number(data[0], 9)  # lettered, leader lines, a legend
+    a = figures.make_figures(tmp_path / "a", data=fd, options=FigureOptions(format=fmt, dpi=100))[0]
+    b = figures.make_figures(tmp_path / "b", data=fd, options=FigureOptions(format=fmt, dpi=100))[0]
+    assert a.read_bytes() == b.read_bytes()
+
+
+@pytest.mark.parametrize("kwargs, needle", [
+    ({"format": "gif"}, "expected one of png, pdf, svg, got 'gif'"),
+    ({"dpi": 10}, "expected 50 to 1200, got 10"),
+    ({"dpi": 5000}, "expected 50 to 1200, got 5000"),
+    ({"dpi": "high"}, "whole number of dots per inch, got 'high'"),
+    ({"dpi": 72.5}, "whole number of dots per inch, got 72.5"),
+    ({"dpi": True}, "whole number of dots per inch"),
+    ({"caption_in_figure": "yes"}, "expected true or false"),
+])
+def test_bad_figure_options(kwargs, needle):
+    from experiments.figure_output import FigureError, FigureOptions
+    from gradedge.errors import GradedgeError
+
+    with pytest.raises(FigureError, match=re.escape(needle)) as info:
+        FigureOptions(**kwargs)
+    assert isinstance(info.value, GradedgeError)
+
+
+# --------------------------------------------------------------------------- captions out of the image
+def _all_texts(fig):
+    texts = list(fig.texts)
+    if getattr(fig, "_suptitle", None) is not None:
+        texts.append(fig._suptitle)
+    for ax in fig.axes:
+        texts += list(ax.texts) + [ax.title, ax._left_title, ax._right_title, ax.xaxis.label, ax.yaxis.label]
+        if ax.get_legend() is not None:
+            texts += ax.get_legend().get_texts()
+    return [t.get_text() for t in texts if t.get_text()]
+
+
+def test_no_caption_in_the_image_by_default(letters_drawn, data):
+    from experiments.figure_output import FigureOptions, paper_style
+
+    fds = {fd.spec.number: fd for fd in data[0]}
+    for n, fd in fds.items():  # every figure as `gradedge figures` draws it
+        plain = letters_drawn[n]["texts"]
+        cap = fd.spec.paper_caption
+        assert plain, n  # the axes labels are there
+        assert not any(cap[:40] in t or "Fig." in t or "Simulated:" in t for t in plain), (n, plain)
+    for n in (6, 9, 12):  # the positive control: the option does put it there
+        with paper_style():
+            captioned = _all_texts(figures.render(fds[n], FigureOptions(caption_in_figure=True)))
+        cap = fds[n].spec.paper_caption
+        assert any(f"Fig. {n} (paper)" in t and cap[:40] in t.replace("\n", " ") for t in captioned)
+
+
+def test_captions_md(made):
+    import subprocess as sp
+
+    from experiments.results import provenance
+
+    out, _, _ = made
+    md = (out / "captions.md").read_text(encoding="utf-8")
+    for f in figures.FIGURES:
+        stem = f"fig{f.number:02d}_{f.name}"
+        i = md.index(f"## Fig. {f.number} — `{stem}.png`")
+        section = md[i:md.find("\n## ", i + 1)]
+        assert f"Fig. {f.number} (paper): {f.paper_caption}" in section
+        assert '"seed": 0' in section
+    assert "seed 0" in md and "[figures]" in md and "[detector]" in md and 'format = "png"' in md
+    git = provenance()["git"]
+    if git is not None:  # run from a checkout: the commit the figures were made at
+        head = sp.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=out.parents[0]).stdout
+        assert f"git commit {git['commit']}" in md and len(git["commit"]) == 40
+    else:
+        assert "git commit unknown" in md
+    caps = json.loads((out / "captions.json").read_text(encoding="utf-8"))
+    assert caps["config"]["figures"] == {"seed": 0, "format": "png", "dpi": 300, "caption_in_figure": False}
+    assert set(caps["provenance"]) == {"gradedge_version", "kernel", "git"}
+
+
+# --------------------------------------------------------------------------- letters
+def _labels_and_markers(fig):
+    """Per axes: [(letter, text box, anchor display xy)], [(marker box, display xy)], axes box."""
+    from matplotlib.text import Text
+
+    from experiments.labels import LETTER_GID
+
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    out = []
+    for ax in fig.axes:
+        labels = []
+        for t in ax.texts:
+            gid = str(t.get_gid() or "")
+            if gid.startswith(LETTER_GID):
+                box = Text.get_window_extent(t, renderer)
+                labels.append((gid[len(LETTER_GID):], box, ax.transData.transform(t.xy)))
+        markers = []
+        half = fig.dpi / 72.0 / 2
+        for line in ax.get_lines():
+            if str(line.get_gid() or "").startswith("markers:"):
+                xy = line.get_xydata()
+                xy = xy[np.all(np.isfinite(xy), axis=1)]
+                for p in ax.transData.transform(xy) if len(xy) else []:
+                    h = half * line.get_markersize()
+                    markers.append(((p[0] - h, p[1] - h, p[0] + h, p[1] + h), p))
+        out.append((labels, markers, ax.get_window_extent(renderer)))
+    return out
+
+
+def _overlap(a, b):
+    ax0, ay0, ax1, ay1 = a
+    bx0, by0, bx1, by1 = b
+    return min(ax1, bx1) - max(ax0, bx0) > 0 and min(ay1, by1) - max(ay0, by0) > 0
+
+
+@pytest.fixture(scope="module")
+def letters_drawn(data):
+    """{figure number: {"letters": [...], "texts": every text drawn}}, after checking every figure's
+    labels for collisions (one drawing of each figure serves all the tests that read it)."""
+    from experiments.figure_output import paper_style
+
+    drawn = {}
+    for fd in data[0]:
+        with paper_style():
+            fig = figures.render(fd)
+            per_axes = _labels_and_markers(fig)
+            texts = _all_texts(fig)
+        got = []
+        for labels, markers, frame in per_axes:
+            boxes = [(s, tuple(b.extents), a) for s, b, a in labels]
+            for i, (s, b, a) in enumerate(boxes):
+                assert frame.x0 <= b[0] and b[2] <= frame.x1 and frame.y0 <= b[1] and b[3] <= frame.y1, \
+                    (fd.spec.number, s, "outside the axes")
+                for s2, b2, _ in boxes[i + 1:]:
+                    assert not _overlap(b, b2), (fd.spec.number, s, s2)
+                for mbox, mxy in markers:
+                    if np.hypot(*(mxy - a)) < 1e-6:
+                        continue  # its own marker
+                    assert not _overlap(b, mbox), (fd.spec.number, s, "covers a marker at", mxy)
+            got += [(s, a) for s, _, a in boxes]
+        drawn[fd.spec.number] = {"letters": [s for s, _ in got], "texts": texts}
+    return drawn
+
+
+def test_labels_do_not_collide(letters_drawn, data):
+    # the collision checks run in the fixture; here: every lettered figure has its letters
+    letters_drawn = {n: v["letters"] for n, v in letters_drawn.items()}
+    fds = {fd.spec.number: fd for fd in data[0]}
+    assert sorted(n for n, v in letters_drawn.items() if v) == [6, 8, 9, 10, 11, 12]
+    for n in (8, 9, 10):
+        assert letters_drawn[n] == fds[n].caption["letters"]
+        assert len(letters_drawn[n]) == fds[n].caption["features_shown"] > 0
+    assert letters_drawn[6] == list("ABEFG")
+
+
+def test_letters_unique_across_figures(letters_drawn, data):
+    letters_drawn = {n: v["letters"] for n, v in letters_drawn.items()}
+    points = {n: set(letters_drawn[n]) for n in (6, 8, 9, 10)}
+    for a in points:
+        assert len(points[a]) == len(letters_drawn[a])  # none twice in a figure
+        for b in points:
+            if a < b:
+                assert not points[a] & points[b], (a, b, points[a] & points[b])
+    # Figs. 11 and 12 letter the same objects with the same letters, the paper's A-D
+    fds = {fd.spec.number: fd for fd in data[0]}
+    assert letters_drawn[11] == letters_drawn[12] == ["A", "B", "C", "D"]
+    assert fds[11].caption["objects"] == fds[12].caption["objects"]
+    # feature letters are never an object's letter either
+    assert not (points[8] | points[9] | points[10]) & set(letters_drawn[11])
+
+
+def test_point_letters_blocks():
+    assert figures.point_letters(9, 4) == ["P", "Q", "R", "P\u2032"]
+    assert figures.point_letters(8, 13) == list("HJKLMN") + [c + "\u2032" for c in "HJKLMN"] + ["H\u2033"]
+    blocks = list(figures.POINT_LETTERS.values())
+    assert len(set("".join(blocks))) == sum(map(len, blocks))  # disjoint
+    assert not set("".join(blocks)) & set("IO")  # the paper skips I and O
+
+
+def test_label_placer_separates_crowded_points():
+    from experiments.labels import marker_boxes, overlap, place_labels, text_box
+    from experiments.plots import new_figure
+
+    fig, ax = new_figure(figsize=(3, 3))
+    xy = np.array([[0.5, 0.5], [0.505, 0.5], [0.5, 0.505], [0.51, 0.51], [0.2, 0.8]])
+    ax.plot(*xy.T, "*", ls="none", ms=8, gid="markers:test")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    placed = place_labels(ax, xy, list("PQRST"))
+    renderer = fig.canvas.get_renderer()
+    boxes = [text_box(p.text, renderer) for p in placed]
+    marks = marker_boxes(ax, xy, 8.0)
+    for i, b in enumerate(boxes):
+        assert all(not overlap(b, c) for c in boxes[i + 1:])
+        assert all(not overlap(b, m) for m in marks)
+    assert all(p.overlaps == 0 for p in placed)
+    # the four stacked points get leader lines; the lone one is beside its marker without one
+    assert [p.leader for p in placed] == [True, True, True, True, False]
+    # deterministic
+    fig2, ax2 = new_figure(figsize=(3, 3))
+    ax2.plot(*xy.T, "*", ls="none", ms=8, gid="markers:test")
+    ax2.set_xlim(0, 1)
+    ax2.set_ylim(0, 1)
+    assert [p.offset for p in place_labels(ax2, xy, list("PQRST"))] == [p.offset for p in placed]
+
+
+# --------------------------------------------------------------------------- Figs. 11-12
+def test_figs_11_12(made):
+    out, _, _ = made
+    caps = {c["figure"]: c for c in json.loads((out / "captions.json").read_text())["figures"]}
+    for n in (11, 12):
+        c = caps[n]
+        assert c["scene"] == "paper_outdoor"
+        assert {k: (v["object"], v["kind"]) for k, v in c["objects"].items()} == {
+            "A": ("A", "tree_cluster"), "B": ("B", "rock_face"), "C": ("C", "enclosure"), "D": ("D", "brick_wall")}
+    assert caps[11]["pose"] == [23.0, 15.0, 0.0]  # the paper's (23, 15)
+    d11 = np.load(out / "fig11_outdoor_plan.npz")
+    assert len(d11["features_xy"]) == caps[11]["features_shown"] > 10
+    d12 = np.load(out / "fig12_outdoor_repeatability.npz")
+    assert caps[12]["groups_all_poses"] == int(np.sum(d12["group_sizes"] == 5)) > 0
+    assert caps[12]["groups_two_to_n_minus_one"] == int(np.sum((d12["group_sizes"] >= 2) & (d12["group_sizes"] < 5)))
+    assert sorted(set(d12["features_pose"].tolist())) == [0, 1, 2, 3, 4]
+    md = (out / "captions.md").read_text(encoding="utf-8")
+    assert md.count("Object letters: Section 5 names the objects") == 2
+
+
+# --------------------------------------------------------------------------- --config, --set, flags
+def test_cli_config_round_trip_and_flags(tmp_path, capsys, few):
+    import tomllib
+
+    from experiments import cli
+
+    a = tmp_path / "a"
+    code = cli.main(["figures", "--set", "figures.dpi=120", "--set", "detector.gate=12", "--format", "svg",
+                     "--seed", "2", "--quiet", "--out", str(a)])
+    assert code == 0, capsys.readouterr().err
+    first = (a / "latest" / "config.toml").read_text()
+    cfg = tomllib.loads(first)
+    assert cfg["figures"] == {"seed": 2, "format": "svg", "dpi": 120, "caption_in_figure": False}
+    assert cfg["detector"]["gate"] == 12.0
+    assert all((a / "latest" / f"{s}.svg").exists() for s in few)
+    # the run's config.toml repeats it
+    b = tmp_path / "b"
+    assert cli.main(["figures", "--config", str(a / "latest" / "config.toml"), "--quiet", "--out", str(b)]) == 0
+    assert (b / "latest" / "config.toml").read_text() == first
+    for s in few:
+        assert (b / "latest" / f"{s}.svg").read_bytes() == (a / "latest" / f"{s}.svg").read_bytes()
+    # flags over --set over the file
+    c = tmp_path / "c"
+    assert cli.main(["figures", "--config", str(a / "latest" / "config.toml"), "--set", "figures.dpi=200",
+                     "--dpi", "100", "--format", "png", "--caption-in-figure", "--quiet", "--out", str(c)]) == 0
+    cfg = tomllib.loads((c / "latest" / "config.toml").read_text())
+    assert cfg["figures"] == {"seed": 2, "format": "png", "dpi": 100, "caption_in_figure": True}
+    png = c / "latest" / f"{few[0]}.png"
+    assert _png_phys(png) == (round(100 / 0.0254),) * 2
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--dpi", "20"], "figure dpi: expected 50 to 1200, got 20"),
+    (["--dpi", "300dpi"], "figure dpi: expected a whole number of dots per inch, got '300dpi'"),
+    (["--format", "jpg"], "figure format: expected one of png, pdf, svg, got 'jpg'"),
+    (["--set", "figures.dpi=0"], "--set: [figures]: figure dpi: expected 50 to 1200, got 0"),
+    (["--set", "figures.colour=1"], "--set: [figures]: colour: unknown key"),
+    (["--seed", "-1"], "[figures]: seed: expected an integer >= 0, got -1"),
+])
+def test_cli_bad_figure_input(tmp_path, capsys, argv, needle):
+    from experiments import cli
+
+    code = cli.main(["figures", *argv, "--quiet", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("gradedge: error: ") and err.count("\n") == 1, err
+    assert needle in err
+    assert not any(tmp_path.iterdir())  # refused before any folder was made
+
+
+def test_cli_bad_config_file(tmp_path, capsys):
+    from experiments import cli
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[figures]\ndpi = "high"\n')
+    code = cli.main(["figures", "--config", str(bad), "--quiet", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and f"{bad}: [figures]: figure dpi: expected a whole number" in err
+    bad.write_text('[ladar]\nsub_rays = 2\n')
+    assert cli.main(["figures", "--config", str(bad), "--quiet", "--out", str(tmp_path / "o")]) == 2
+    assert f"{bad}: [ladar]: unknown table" in capsys.readouterr().err
+
+
+def test_cli_repeatability_figure_format(tmp_path, capsys):
+    from experiments import cli
+
+    code = cli.main(["repeatability", "--scene", "small", "--set", "experiment.chance_draws=3", "--format", "pdf",
+                     "--dpi", "100", "--quiet", "--out", str(tmp_path)])
+    assert code == 0, capsys.readouterr().err
+    run = tmp_path / "latest"
+    for stem in ("fig11_plan_view", "fig12_repeatability", "fig7_range_bearing"):
+        assert (run / f"{stem}.pdf").read_bytes().startswith(b"%PDF-")
+        assert not (run / f"{stem}.png").exists()
+    code = cli.main(["repeatability", "--scene", "small", "--dpi", "9", "--quiet", "--out", str(tmp_path / "x")])
+    assert code == 2 and "figure dpi: expected 50 to 1200, got 9" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists() or not any((tmp_path / "x").iterdir())
