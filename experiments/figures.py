@@ -498,6 +498,20 @@ def _label_objects(ax, fd):
                         directions=(135, 45, -135, -45, 90, -90, 180, 0))
 
 
+def _legend_above(top, *others):
+    """One legend above the ``top`` axes for the lines of all the panels (a label once),
+    instead of one inside each panel, where it hides data."""
+    handles, labels = [], []
+    for ax in (top, *others):
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+        if ax.get_legend() is not None:
+            ax.get_legend().remove()
+    top.legend(handles, labels, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=3, frameon=False, fontsize=6.5)
+
+
 def render(fd: FigureData, options=None):
     """Draw one figure (a matplotlib Figure on an Agg canvas), letters placed, caption
     under it only if ``options.caption_in_figure``.  Call inside
@@ -529,6 +543,7 @@ def render(fd: FigureData, options=None):
         pp.range_and_gradient(ax_r, ax_d, b, r, np.where(sel, fd.delta, np.nan), reference=ref, marks=marks,
                               label=label, ylim_delta=lim)
         ax_d.set_xlim(*fd.window)
+        _legend_above(ax_r, ax_d)
     elif spec.kind == "construction":
         fig, ax = new_figure(figsize=(w, 0.55 * w))
         fig.subplots_adjust(left=0.08, right=0.62)  # the legend right of the axes
@@ -561,6 +576,7 @@ def render(fd: FigureData, options=None):
         ax.grid(alpha=0.25)
         pp.gate_margins(ax_g, scan.bearings, np.where(scan.valid, scan.ranges, np.nan), det.lower, det.upper,
                         det.indices, sel)
+        _legend_above(ax, ax_g)
         if spec.lettered:
             pp.letter_features(ax, scan.bearings, scan.ranges, det.indices, sel, fd.caption["letters"])
     if options.caption_in_figure:
