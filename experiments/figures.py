@@ -338,10 +338,13 @@ def _repeat_figure(spec, result, seed, cap):
                object_mapping=("Section 5 names the objects 'A: Tree cluster, B: Jagged rock face, C: Large "
                                "circular enclosure and D: Brick wall'; each letter goes to the one object of "
                                f"{scene.name} of that kind (tree_cluster, rock_face, enclosure, brick_wall). "
-                               "The scene file names its objects A-D the same way."))
+                               "The scene file names its objects A-D the same way. Each letter is placed "
+                               "beside the point of its object's mesh nearest the centre of the object's plan "
+                               "footprint (label_at_m), with a leader line where that point is crowded."))
     fd = FigureData(spec, cap, repeat=result)
     if spec.kind == "plan":
         scan = run0.scan
+        cap["rng"] = f"numpy.random.default_rng([{seed}, 0])"
         cap.update(pose_index=0, pose=[float(v) for v in scene.poses[0]],
                    features_shown=len(run0.features), features_in_scan=len(run0.features))
         fd.scan, fd.detection = scan, run0.detection
@@ -580,7 +583,7 @@ def render(fd: FigureData, options=None):
         if spec.lettered:
             pp.letter_features(ax, scan.bearings, scan.ranges, det.indices, sel, fd.caption["letters"])
     if options.caption_in_figure:
-        pp.caption_below(fig, caption_text(fd), width=125, fontsize=6.5)
+        pp.caption_below(fig, caption_text(fd), width=115, fontsize=6.5)
     return fig
 
 
