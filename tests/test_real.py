@@ -236,6 +236,17 @@ def test_cli_repeatability_log_is_deterministic(log_path, tmp_path, capsys):
     assert (tmp_path / "c" / "latest" / "metrics.json").read_bytes() == (a / "metrics.json").read_bytes()
 
 
+def test_cli_repeatability_log_figure_format(log_path, tmp_path, capsys):
+    code, _, err = _run_cli(["repeatability", "--log", str(log_path), "--quiet", "--format", "svg", "--out",
+                             str(tmp_path)], capsys)
+    assert code == 0, err
+    run = tmp_path / "latest"
+    assert (run / "windows.svg").read_bytes().startswith(b"<?xml") and not (run / "windows.png").exists()
+    code, _, err = _run_cli(["repeatability", "--log", str(log_path), "--quiet", "--dpi", "2000", "--out",
+                             str(tmp_path / "x")], capsys)
+    assert code == 2 and "figure dpi: expected 50 to 1200, got 2000" in err
+
+
 def test_cli_log_option_errors(log_path, tmp_path, capsys, monkeypatch):
     code, _, err = _run_cli(["repeatability", "--log", str(log_path), "--scene", "small"], capsys)
     assert code == 2 and "exclude each other" in err
