@@ -9,6 +9,7 @@ import re
 import struct
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -299,8 +300,9 @@ def test_captions_md(made):
     assert "seed 0" in md and "[figures]" in md and "[detector]" in md and 'format = "png"' in md
     git = provenance()["git"]
     if git is not None:  # run from a checkout: the commit the figures were made at
-        head = sp.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=out.parents[0]).stdout
-        assert f"git commit {git['commit']}" in md and len(git["commit"]) == 40
+        root = Path(figures.__file__).resolve().parents[1]
+        head = sp.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+        assert git["commit"] == head and f"git commit {head}" in md
     else:
         assert "git commit unknown" in md
     caps = json.loads((out / "captions.json").read_text(encoding="utf-8"))
@@ -344,6 +346,25 @@ def _overlap(a, b):
     return min(ax1, bx1) - max(ax0, bx0) > 0 and min(ay1, by1) - max(ay0, by0) > 0
 
 
+def _check_labels(fig, number):
+    """Assert no label leaves its axes, overlaps another or covers a marker other than its own;
+    returns [(letter, anchor display xy)]."""
+    got = []
+    for labels, markers, frame in _labels_and_markers(fig):
+        boxes = [(s, tuple(b.extents), a) for s, b, a in labels]
+        for i, (s, b, a) in enumerate(boxes):
+            assert frame.x0 <= b[0] and b[2] <= frame.x1 and frame.y0 <= b[1] and b[3] <= frame.y1, \
+                (number, s, "outside the axes")
+            for s2, b2, _ in boxes[i + 1:]:
+                assert not _overlap(b, b2), (number, s, s2)
+            for mbox, mxy in markers:
+                if np.hypot(*(mxy - a)) < 1e-6:
+                    continue  # its own marker
+                assert not _overlap(b, mbox), (number, s, "covers a marker at", mxy)
+        got += [(s, a) for s, _, a in boxes]
+    return got
+
+
 @pytest.fixture(scope="module")
 def letters_drawn(data):
     """{figure number: {"letters": [...], "texts": every text drawn}}, after checking every figure's
@@ -354,21 +375,8 @@ def letters_drawn(data):
     for fd in data[0]:
         with paper_style():
             fig = figures.render(fd)
-            per_axes = _labels_and_markers(fig)
             texts = _all_texts(fig)
-        got = []
-        for labels, markers, frame in per_axes:
-            boxes = [(s, tuple(b.extents), a) for s, b, a in labels]
-            for i, (s, b, a) in enumerate(boxes):
-                assert frame.x0 <= b[0] and b[2] <= frame.x1 and frame.y0 <= b[1] and b[3] <= frame.y1, \
-                    (fd.spec.number, s, "outside the axes")
-                for s2, b2, _ in boxes[i + 1:]:
-                    assert not _overlap(b, b2), (fd.spec.number, s, s2)
-                for mbox, mxy in markers:
-                    if np.hypot(*(mxy - a)) < 1e-6:
-                        continue  # its own marker
-                    assert not _overlap(b, mbox), (fd.spec.number, s, "covers a marker at", mxy)
-            got += [(s, a) for s, _, a in boxes]
+        got = _check_labels(fig, fd.spec.number)
         drawn[fd.spec.number] = {"letters": [s for s, _ in got], "texts": texts}
     return drawn
 
@@ -382,6 +390,17 @@ def test_labels_do_not_collide(letters_drawn, data):
         assert letters_drawn[n] == fds[n].caption["letters"]
         assert len(letters_drawn[n]) == fds[n].caption["features_shown"] > 0
     assert letters_drawn[6] == list("ABEFG")
+
+
+def test_labels_do_not_collide_at_the_saved_dpi(data):
+    # placed at the canvas's 100 dpi, saved at 300: offsets are in points, so the placement holds
+    from experiments.figure_output import paper_style
+
+    for fd in _by_number(data[0], 8, 10):
+        with paper_style():
+            fig = figures.render(fd)
+            fig.set_dpi(300)
+            assert len(_check_labels(fig, fd.spec.number)) == fd.caption["features_shown"]
 
 
 def test_letters_unique_across_figures(letters_drawn, data):
