@@ -376,7 +376,7 @@ def letters_drawn(data):
         with paper_style():
             fig = figures.render(fd)
             texts = _all_texts(fig)
-        got = _check_labels(fig, fd.spec.number)
+            got = _check_labels(fig, fd.spec.number)
         drawn[fd.spec.number] = {"letters": [s for s, _ in got], "texts": texts}
     return drawn
 
