@@ -353,8 +353,8 @@ def test_figures_take_a_plugin_detector(plugin_path, tmp_path, monkeypatch, caps
 
     seen = []
 
-    def fake_make_figures(out_dir, seed=0, progress=None, detector=None):
-        seen.append(detector)
+    def fake_make_figures(out_dir, config=None, progress=None):
+        seen.append(config.detector)
         return []
 
     monkeypatch.setattr(figures, "make_figures", fake_make_figures)
