@@ -32,6 +32,6 @@ else:
 setup(ext_modules=[
     Extension("gradedge._kernel", ["gradedge/_kernel.c"], extra_compile_args=flags, extra_link_args=link,
               optional=True),
-    Extension("experiments._assoc", ["experiments/_assoc.c"], extra_compile_args=flags, extra_link_args=link,
+    Extension("gradedge.experiments._assoc", ["experiments/_assoc.c"], extra_compile_args=flags, extra_link_args=link,
               optional=True),
 ])

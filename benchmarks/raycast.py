@@ -31,9 +31,9 @@ sys.path[:] = [q for q in sys.path if Path(q or ".").resolve() != _here]  # "imp
 
 import numpy as np  # noqa: E402
 
-import scenes  # noqa: E402
-import sim  # noqa: E402
-from sim.world import embree_available  # noqa: E402
+import gradedge.scenes as scenes  # noqa: E402
+import gradedge.sim as sim  # noqa: E402
+from gradedge.sim.world import embree_available  # noqa: E402
 
 
 def _times(fn, repeat):

@@ -27,9 +27,9 @@ HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]
 
 import gradedge as ge  # noqa: E402
-from experiments.config import ExperimentConfig  # noqa: E402
-from experiments.repeatability import run_repeatability, simulate_scans  # noqa: E402
-from experiments.results import RunDir, write_repeatability  # noqa: E402
+from gradedge.experiments.config import ExperimentConfig  # noqa: E402
+from gradedge.experiments.repeatability import run_repeatability, simulate_scans  # noqa: E402
+from gradedge.experiments.results import RunDir, write_repeatability  # noqa: E402
 
 GRADEDGE = Path(sys.executable).with_name("gradedge")
 FR079 = HERE.parents[1] / "shared" / "data" / "fr079" / "fr079.log"
@@ -78,7 +78,7 @@ def main():
     print(f"   gain at 1 m {m['gain_all']} (chance {m['chance_gain_all']:.2f}), all-pose groups {m['repeated_all']}")
 
     cfg = ExperimentConfig()
-    import scenes
+    import gradedge.scenes as scenes
 
     scans = simulate_scans(scenes.load(cfg.scene), cfg.ladar_config(), cfg.seed)
     n = sum(len(s) for s in scans)

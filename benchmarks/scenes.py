@@ -67,7 +67,7 @@ def _poses_run(n: int) -> None:
         scene = Path(d) / f"poses{n}.toml"
         scene.write_text(text, encoding="utf-8")
         t0 = time.perf_counter()
-        code = subprocess.run([sys.executable, "-m", "experiments.cli", "repeatability", "--scene", str(scene),
+        code = subprocess.run([sys.executable, "-m", "gradedge.experiments.cli", "repeatability", "--scene", str(scene),
                                "--no-figures", "--quiet", "--out", str(Path(d) / "out")], cwd=ROOT,
                               env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}, capture_output=True).returncode
         print(f"small with {n} clustered poses: gradedge repeatability {time.perf_counter() - t0:.1f} s (exit {code})")

@@ -38,8 +38,8 @@ sys.path[:] = [q for q in sys.path if Path(q or ".").resolve() != _here]
 import numpy as np  # noqa: E402
 import pybullet as p  # noqa: E402
 
-import scenes  # noqa: E402
-import sim  # noqa: E402
+import gradedge.scenes as scenes  # noqa: E402
+import gradedge.sim as sim  # noqa: E402
 
 
 def _best(fn, repeat):

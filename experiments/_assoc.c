@@ -45,7 +45,7 @@
 #include <string.h>
 
 #if defined(__FAST_MATH__)
-#error "experiments._assoc must not be compiled with -ffast-math: it mirrors numpy's float arithmetic"
+#error "gradedge.experiments._assoc must not be compiled with -ffast-math: it mirrors numpy's float arithmetic"
 #endif
 
 typedef uint64_t word;
@@ -886,7 +886,7 @@ static PyMethodDef assoc_methods[] = {
 
 static struct PyModuleDef assoc_module = {
     PyModuleDef_HEAD_INIT,
-    .m_name = "experiments._assoc",
+    .m_name = "gradedge.experiments._assoc",
     .m_doc = "Compiled counts-only greedy of experiments.association.repeat_counts (exact port).",
     .m_size = -1,
     .m_methods = assoc_methods,

@@ -38,7 +38,7 @@ from typing import Sequence
 import numpy as np
 
 try:  # the optional compiled counts of repeat_counts (setup.py; exact port, see _assoc.c)
-    from experiments import _assoc
+    from gradedge.experiments import _assoc
 except ImportError:  # not built (no C compiler at install): the Python path
     _assoc = None
 

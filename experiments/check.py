@@ -26,7 +26,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from experiments.config import ConfigError, dump_toml, read_toml
+from gradedge.experiments.config import ConfigError, dump_toml, read_toml
 
 __all__ = ["DEFAULT_METRICS", "CheckRow", "check", "load_metrics", "update_golden", "format_table"]
 

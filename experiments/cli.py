@@ -43,7 +43,7 @@ def _fmt(v, digits=2):
 
 
 def _summary(metrics) -> str:
-    from experiments.scoring import summary_table
+    from gradedge.experiments.scoring import summary_table
 
     lines = [
         f"scene {metrics['scene']}, detector {metrics['detector']} {metrics['detector_config']}, "
@@ -87,9 +87,9 @@ def _log_progress(desc, quiet):
 
 
 def _read_options(args, base=None):
-    from experiments.real import ReadOptions
+    from gradedge.experiments.real import ReadOptions
 
-    from experiments.config import ConfigError
+    from gradedge.experiments.config import ConfigError
 
     base = base if base is not None else ReadOptions()
     changes = {"range_sigma": args.range_sigma, "topic": args.topic, "pose_topic": args.pose_topic,
@@ -106,9 +106,9 @@ def _read_options(args, base=None):
 
 
 def cmd_repeatability_log(args) -> int:
-    from experiments.figure_output import figure_options
-    from experiments.real import load_log_config, run_log_repeatability, summary, write_log_repeatability
-    from experiments.results import RunDir
+    from gradedge.experiments.figure_output import figure_options
+    from gradedge.experiments.real import load_log_config, run_log_repeatability, summary, write_log_repeatability
+    from gradedge.experiments.results import RunDir
 
     if args.scene is not None:
         raise ValueError("--scene and --log exclude each other: a log brings its own scans")
@@ -140,18 +140,18 @@ def cmd_repeatability(args) -> int:
             if getattr(args, k) is not None] + (["--lenient"] if args.lenient else [])
     if used:
         raise ValueError(f"{', '.join(used)} only apply to real logs (--log LOG)")
-    from experiments.config import load_config
-    from experiments.repeatability import run_repeatability
-    from experiments.results import RunDir, write_repeatability
+    from gradedge.experiments.config import load_config
+    from gradedge.experiments.repeatability import run_repeatability
+    from gradedge.experiments.results import RunDir, write_repeatability
 
     overrides = {"scene": args.scene, "seed": args.seed, "radius": args.radius}
     if args.detector is not None:
         overrides["detector"] = {"name": args.detector}
     config = load_config(args.config, args.set, **overrides)
-    from experiments.figure_output import figure_options
+    from gradedge.experiments.figure_output import figure_options
 
     options = figure_options(args)  # checked before any computation
-    import scenes
+    import gradedge.scenes as scenes
 
     scene = scenes.load(config.scene)
     with RunDir(args.out, f"{scene.name}_{config.detector.name}") as run_dir:
@@ -164,7 +164,7 @@ def cmd_repeatability(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from experiments.check import check, format_table, load_metrics, update_golden
+    from gradedge.experiments.check import check, format_table, load_metrics, update_golden
 
     metrics = load_metrics(args.run_dir)
     if args.update:
@@ -199,7 +199,7 @@ def cmd_list(args) -> int:
             else:
                 print(f"{name:12s} {'?':18s} {origin}")
     else:
-        import scenes
+        import gradedge.scenes as scenes
 
         for name in scenes.available():
             scene = scenes.load(name)
@@ -208,7 +208,7 @@ def cmd_list(args) -> int:
 
 
 def cmd_config_dump(args) -> int:
-    from experiments.config import ExperimentConfig, dump_toml
+    from gradedge.experiments.config import ExperimentConfig, dump_toml
 
     sys.stdout.write(dump_toml(ExperimentConfig().to_dict()))
     return 0
@@ -244,10 +244,10 @@ def _parse_pose(index, pose_deg, scene):
 def cmd_scan(args) -> int:
     import numpy as np
 
-    import scenes
-    import sim
-    from experiments.config import load_config
-    from experiments.scanfile import check_scan_path, save_scan
+    import gradedge.scenes as scenes
+    import gradedge.sim as sim
+    from gradedge.experiments.config import load_config
+    from gradedge.experiments.scanfile import check_scan_path, save_scan
 
     config = load_config(args.config, args.set, scene=args.scene, seed=args.seed)
     scene = scenes.load(config.scene)
@@ -263,7 +263,7 @@ def cmd_scan(args) -> int:
 def _detector_config(args):
     """The detector of ``detect``: name, gate (None: the detector's own) and update rule,
     then ``--set detector.KEY=VALUE`` (only the ``[detector]`` table applies here)."""
-    from experiments.config import DetectorConfig, detector_with_sets
+    from gradedge.experiments.config import DetectorConfig, detector_with_sets
 
     detector = DetectorConfig(name=args.detector, gate=args.gate)
     if args.update is not None:
@@ -274,8 +274,8 @@ def _detector_config(args):
 
 
 def cmd_detect_log(args) -> int:
-    from experiments.real import detect_log, write_log_detection
-    from experiments.results import RunDir
+    from gradedge.experiments.real import detect_log, write_log_detection
+    from gradedge.experiments.results import RunDir
 
     detector = _detector_config(args)
     read = _read_options(args)
@@ -302,8 +302,8 @@ def _write_detect_config(run_dir, detector, source: dict) -> None:
     """``config.toml`` of a detect run: the detector table and what it ran on."""
     import dataclasses
 
-    from experiments.config import dump_toml
-    from experiments.results import write_run_json
+    from gradedge.experiments.config import dump_toml
+    from gradedge.experiments.results import write_run_json
 
     tables = {**{k: (v if isinstance(v, dict) else {"path": v}) for k, v in source.items()},
               "detector": {k: v for k, v in dataclasses.asdict(detector).items() if v is not None}}
@@ -322,8 +322,8 @@ def cmd_detect(args) -> int:
         raise ValueError(f"{', '.join(used + (['--lenient'] if args.lenient else []))} only apply to logs and bags, "
                          f"not to a .npz scan")
     import gradedge as ge
-    from experiments.results import RunDir
-    from experiments.scanfile import load_scan, write_events
+    from gradedge.experiments.results import RunDir
+    from gradedge.experiments.scanfile import load_scan, write_events
 
     scan = load_scan(args.file)
     detector = _detector_config(args)
@@ -339,13 +339,13 @@ def cmd_detect(args) -> int:
 
 def cmd_compare(args) -> int:
     import gradedge as ge
-    from experiments.compare import compare_log, compare_scene, write_compare
-    from experiments.results import RunDir
+    from gradedge.experiments.compare import compare_log, compare_scene, write_compare
+    from gradedge.experiments.results import RunDir
 
     names = (sorted({name for name, _ in ge.available_detectors()}) if args.detectors == "all"
              else [d.strip() for d in args.detectors.split(",") if d.strip()])
     if not names:
-        from experiments.config import ConfigError
+        from gradedge.experiments.config import ConfigError
 
         known = ", ".join(sorted({name for name, _ in ge.available_detectors()}))
         raise ConfigError(f"--detectors {args.detectors[:80]!r} names no detectors: expected all or comma-separated "
@@ -355,7 +355,7 @@ def cmd_compare(args) -> int:
             raise ValueError("--scene and --log exclude each other: a log brings its own scans")
         import dataclasses
 
-        from experiments.real import load_log_config
+        from gradedge.experiments.real import load_log_config
 
         run = load_log_config(args.config, args.set).replace(
             log=args.log, experiment={"seed": args.seed},
@@ -365,7 +365,7 @@ def cmd_compare(args) -> int:
     else:
         if args.spacing is not None or args.max_windows is not None or args.workers is not None:
             raise ValueError("--spacing, --max-windows and --workers only apply to real logs (--log LOG)")
-        from experiments.config import load_config
+        from gradedge.experiments.config import load_config
 
         config = load_config(args.config, args.set, scene=args.scene, seed=args.seed)
         tables, name = config.to_dict(), None  # the scene's name, known once it is loaded
@@ -428,7 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--out", default="results", help="results folder (default results/)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
-    from experiments.figure_output import add_figure_arguments
+    from gradedge.experiments.figure_output import add_figure_arguments
 
     add_figure_arguments(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -487,11 +487,11 @@ def build_parser() -> argparse.ArgumentParser:
     _log_arguments(g)
     p.set_defaults(func=cmd_compare)
 
-    from experiments import figures
+    from gradedge.experiments import figures
 
     figures.add_parser(sub)
-    from experiments import sweep; sweep.add_parser(sub)  # noqa: E702
-    from experiments import three_d; three_d.add_parser(sub)  # noqa: E702
+    from gradedge.experiments import sweep; sweep.add_parser(sub)  # noqa: E702
+    from gradedge.experiments import three_d; three_d.add_parser(sub)  # noqa: E702
 
     p = sub.add_parser("check", help="compare a run's metrics.json with a golden file; exit 1 on a regression")
     p.add_argument("run_dir", help="a results folder (or its metrics.json)")
@@ -515,7 +515,7 @@ def _one_line_results_warnings() -> None:
     """Show a :class:`~experiments.results.ResultsWarning` (``latest`` left alone) as one line on stderr."""
     import warnings
 
-    from experiments.results import ResultsWarning
+    from gradedge.experiments.results import ResultsWarning
 
     if getattr(warnings.showwarning, "_gradedge", False):
         return
@@ -541,8 +541,8 @@ class _OneLine(logging.Formatter):
 def _configure_logging(verbose: bool, quiet: bool) -> None:
     """The ``gradedge`` logger to stderr, one line per message: WARNING by default,
     DEBUG under ``-v``, ERROR under ``-q``.  Library modules log to children of it
-    (``logging.getLogger(__name__)`` in ``experiments``, ``sim``, ``scenes``) and
-    never configure handlers themselves."""
+    (``logging.getLogger(__name__)`` in ``gradedge.experiments``, ``gradedge.sim``, ...)
+    and never configure handlers themselves."""
     log = logging.getLogger("gradedge")
     for h in list(log.handlers):
         if getattr(h, "_gradedge", False):
@@ -553,11 +553,6 @@ def _configure_logging(verbose: bool, quiet: bool) -> None:
     log.addHandler(handler)
     log.setLevel(logging.DEBUG if verbose else logging.ERROR if quiet else logging.WARNING)
     log.propagate = False
-    for name in ("experiments", "sim", "scenes", "gradedge.io"):
-        sub = logging.getLogger(name)
-        sub.handlers = [handler]
-        sub.setLevel(log.level)
-        sub.propagate = False
 
 
 #: The extra of pyproject.toml that installs each optional dependency.

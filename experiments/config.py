@@ -194,7 +194,7 @@ class ExperimentConfig:
         carry an ExperimentConfig but simulate nothing, never import the simulator;
         :func:`load_config` calls it, so a simulated run's file is still checked whole.
         """
-        from sim import LadarConfig
+        from gradedge.sim import LadarConfig
 
         try:
             return LadarConfig.from_dict(self.ladar)

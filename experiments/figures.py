@@ -264,8 +264,8 @@ def _simulate(keys, seed):
     """Simulate the scans named by ``keys``; returns {key: (scan, LadarConfig, pose)}."""
     import numpy as np
 
-    import scenes
-    import sim
+    import gradedge.scenes as scenes
+    import gradedge.sim as sim
 
     out = {}
     by_scene: dict[str, list[str]] = {}
@@ -285,7 +285,7 @@ def _simulate(keys, seed):
 
 def paper_detector():
     """The detector the figures use by default: the gradient filter at :data:`PAPER_GATE`."""
-    from experiments.config import DetectorConfig
+    from gradedge.experiments.config import DetectorConfig
 
     return DetectorConfig(gate=PAPER_GATE)
 
@@ -312,8 +312,8 @@ def _object_anchor(obj):
 
 def _repeat_data(seed, detector):
     """The repeatability experiment behind Figs. 11-12, on :data:`REPEAT_SCENE`."""
-    from experiments.config import ExperimentConfig
-    from experiments.repeatability import run_repeatability
+    from gradedge.experiments.config import ExperimentConfig
+    from gradedge.experiments.repeatability import run_repeatability
 
     return run_repeatability(ExperimentConfig(scene=REPEAT_SCENE, seed=seed, detector=detector or paper_detector()))
 
@@ -373,7 +373,7 @@ def figure_data(seed: int = 0, progress=None, detector=None) -> list[FigureData]
     """
     import numpy as np
 
-    from experiments.paper_figures_plots import construction
+    from gradedge.experiments.paper_figures_plots import construction
 
     needed = sorted({k for f in FIGURES for k in (f.scan, f.reference) if k})
     scans = _simulate(needed, seed)
@@ -463,7 +463,7 @@ def caption_text(fd: FigureData) -> str:
                 f"d⁺ = {con.d_plus:.4f} m (G); by line intersection {con.t_minus:.4f} m and {con.t_plus:.4f} m. "
                 "y_s points away from the sensor (the sign convention of gradient_change).")
         return head + "\n" + body
-    from sim import LadarConfig
+    from gradedge.sim import LadarConfig
 
     lcfg = LadarConfig.from_dict(cap["ladar"])
     if spec.kind == "repeat":
@@ -492,7 +492,7 @@ def caption_text(fd: FigureData) -> str:
 
 
 def _label_objects(ax, fd):
-    from experiments.labels import place_labels
+    from gradedge.experiments.labels import place_labels
 
     objs = fd.caption.get("objects") or {}
     if not objs:
@@ -521,9 +521,9 @@ def render(fd: FigureData, options=None):
     :func:`experiments.figure_output.paper_style` to draw and save in the paper style."""
     import numpy as np
 
-    from experiments import paper_figures_plots as pp
-    from experiments.figure_output import TEXT_WIDTH_IN, FigureOptions
-    from experiments.plots import new_figure, plan_view, range_bearing, repeat_view
+    from gradedge.experiments import paper_figures_plots as pp
+    from gradedge.experiments.figure_output import TEXT_WIDTH_IN, FigureOptions
+    from gradedge.experiments.plots import new_figure, plan_view, range_bearing, repeat_view
 
     options = options or FigureOptions()
     spec = fd.spec
@@ -595,7 +595,7 @@ def _captions_md(data: list[FigureData], records: list[dict], config, prov: dict
     """captions.md from the figures and their JSON-clean caption records (as in captions.json)."""
     import json
 
-    from experiments.config import dump_toml
+    from gradedge.experiments.config import dump_toml
 
     git = prov.get("git") or {}
     commit = (git.get("commit") or "unknown") + (" (with local changes)" if git.get("dirty") else "")
@@ -651,8 +651,8 @@ def make_figures(out_dir: Path, seed: int | None = None, progress=None, detector
 
     import numpy as np
 
-    from experiments.figure_output import paper_style, save_figure
-    from experiments.results import provenance, write_json
+    from gradedge.experiments.figure_output import paper_style, save_figure
+    from gradedge.experiments.results import provenance, write_json
 
     config = config or FiguresConfig()
     changes = {k: v for k, v in (("seed", seed), ("detector", detector), ("output", options)) if v is not None}
@@ -685,7 +685,7 @@ def make_figures(out_dir: Path, seed: int | None = None, progress=None, detector
 
 # --------------------------------------------------------------------------- config
 def _figure_options_default():
-    from experiments.figure_output import FigureOptions
+    from gradedge.experiments.figure_output import FigureOptions
 
     return FigureOptions()
 
@@ -713,7 +713,7 @@ class FiguresConfig:
     output: object = field(default_factory=_figure_options_default)
 
     def __post_init__(self):
-        from experiments.config import ConfigError
+        from gradedge.experiments.config import ConfigError
 
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"expected an integer >= 0, got {self.seed!r}", table="figures", key="seed")
@@ -728,8 +728,8 @@ class FiguresConfig:
     def from_dict(cls, data: dict, source: str | None = None) -> "FiguresConfig":
         import dataclasses
 
-        from experiments.config import ConfigError, DetectorConfig
-        from experiments.figure_output import FigureError, FigureOptions
+        from gradedge.experiments.config import ConfigError, DetectorConfig
+        from gradedge.experiments.figure_output import FigureError, FigureOptions
 
         tables = {"figures", "detector"}
         for table, body in data.items():
@@ -767,7 +767,7 @@ class FiguresConfig:
 def load_figures_config(path=None, sets=()) -> FiguresConfig:
     """Read a figures config TOML (defaults when ``path`` is None), then apply ``--set``
     strings (:func:`experiments.config.apply_sets`: ``figures.dpi=600``, ``detector.gate=16``)."""
-    from experiments.config import apply_sets, read_toml
+    from gradedge.experiments.config import apply_sets, read_toml
 
     config = FiguresConfig() if path is None else FiguresConfig.from_dict(read_toml(path), source=str(path))
     if sets:
@@ -781,9 +781,9 @@ def cmd_figures(args) -> int:
     import dataclasses
     import time
 
-    from experiments.config import DetectorConfig, detector_with_sets, dump_toml
-    from experiments.figure_output import figure_options
-    from experiments.results import RunDir, write_run_json
+    from gradedge.experiments.config import DetectorConfig, detector_with_sets, dump_toml
+    from gradedge.experiments.figure_output import figure_options
+    from gradedge.experiments.results import RunDir, write_run_json
 
     config = load_figures_config(args.config, args.set)
     if args.detector is not None:
@@ -823,7 +823,7 @@ def cmd_figures(args) -> int:
 def add_parser(subparsers):
     """Register ``gradedge figures [--config FILE] [--set KEY=VALUE] [--out results/] [--seed N]
     [--format png|pdf|svg] [--dpi N] [--caption-in-figure] [--quiet]``."""
-    from experiments.figure_output import add_figure_arguments
+    from gradedge.experiments.figure_output import add_figure_arguments
 
     p = subparsers.add_parser("figures", help="reproduce the paper's Figs. 3-12 from the simulator")
     p.add_argument("--config", help="figures config TOML: [figures] seed, format, dpi, caption_in_figure and "

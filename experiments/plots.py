@@ -156,7 +156,7 @@ def save_repeatability_figures(result, run_dir: Path, options=None) -> list[Path
     """The repeatability run's own figures (Fig. 11 and 12 style, range against bearing,
     the truth curve) in ``run_dir``, written with ``options``
     (:class:`experiments.figure_output.FigureOptions`: format and dpi)."""
-    from experiments.figure_output import TEXT_WIDTH_IN, paper_style, save_figure
+    from gradedge.experiments.figure_output import TEXT_WIDTH_IN, paper_style, save_figure
 
     run_dir = Path(run_dir)
     w = TEXT_WIDTH_IN

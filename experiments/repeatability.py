@@ -24,12 +24,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import gradedge as ge
-from experiments.association import Association
-from experiments.config import ExperimentConfig
-from experiments.features import Features, features_from_events
-from experiments.scoring import COUNT_KEYS, ScanFeatures, WindowScore, detector_kwargs, scan_features, \
+from gradedge.experiments.association import Association
+from gradedge.experiments.config import ExperimentConfig
+from gradedge.experiments.features import Features, features_from_events
+from gradedge.experiments.scoring import COUNT_KEYS, ScanFeatures, WindowScore, detector_kwargs, scan_features, \
     score_metrics, score_window
-from experiments.truth import match_to_truth, prf, real_groups
+from gradedge.experiments.truth import match_to_truth, prf, real_groups
 
 __all__ = ["Features", "PoseRun", "RepeatabilityResult", "features_from_events", "run_repeatability",
            "simulate_scans", "COUNT_KEYS"]
@@ -104,7 +104,7 @@ def simulate_scans(scene, ladar_config, seed: int, progress=None, visibility: bo
     (``(t, P)`` bool, :func:`sim.scene_truth_visibility`, in the same world), as
     ``(scans, visible)``.
     """
-    import sim
+    import gradedge.sim as sim
 
     ladar = sim.Ladar(ladar_config)
     scans = []
@@ -249,8 +249,8 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
     """
     import time
 
-    import scenes
-    import sim
+    import gradedge.scenes as scenes
+    import gradedge.sim as sim
 
     cfg = config or ExperimentConfig()
     timings = {}

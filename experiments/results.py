@@ -24,7 +24,7 @@ import warnings
 from pathlib import Path
 
 from gradedge.errors import GradedgeError
-from experiments.config import dump_toml
+from gradedge.experiments.config import dump_toml
 
 __all__ = ["RunDir", "make_run_dir", "ResultsWarning", "write_json", "write_run_json", "provenance", "write_repeatability", "ResultsError"]
 
@@ -345,7 +345,7 @@ def write_repeatability(result, run_dir: Path, figures: bool = True, figure_opti
     """Write a :class:`~experiments.repeatability.RepeatabilityResult` into ``run_dir``;
     ``figure_options`` (:class:`experiments.figure_output.FigureOptions`) sets the
     figures' format and dpi."""
-    from experiments.scoring import write_features_csv
+    from gradedge.experiments.scoring import write_features_csv
 
     (run_dir / "config.toml").write_text(dump_toml(result.config.to_dict()), encoding="utf-8")
     metrics = result.metrics()
@@ -353,7 +353,7 @@ def write_repeatability(result, run_dir: Path, figures: bool = True, figure_opti
     write_run_json(run_dir, result.timings)
     write_features_csv(run_dir / "features.csv", [result.window], result.config.radius)
     if figures:
-        from experiments import plots
+        from gradedge.experiments import plots
 
         plots.save_repeatability_figures(result, run_dir, figure_options)
     return metrics

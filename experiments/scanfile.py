@@ -34,7 +34,7 @@ def _scan_path(path) -> Path:
 def check_scan_path(path, force: bool = False) -> Path:
     """The file :func:`save_scan` would write; a :class:`~experiments.results.ResultsError` if it
     exists and not ``force`` (call it before simulating)."""
-    from experiments.results import ResultsError
+    from gradedge.experiments.results import ResultsError
 
     path = _scan_path(path)
     if not force and os.path.lexists(path):
@@ -82,7 +82,7 @@ def save_scan(scan: ge.Scan, path, force: bool = False) -> Path:
                 os.unlink(tmp)
         tmp = None
     except FileExistsError:
-        from experiments.results import ResultsError
+        from gradedge.experiments.results import ResultsError
 
         raise ResultsError(f"{path} exists; use --force to overwrite it") from None
     except OSError as exc:

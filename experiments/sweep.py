@@ -77,7 +77,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
-from experiments.config import ConfigError, ExperimentConfig, _toml_value, apply_sets, dump_toml, load_config, \
+from gradedge.experiments.config import ConfigError, ExperimentConfig, _toml_value, apply_sets, dump_toml, load_config, \
     read_toml
 
 __all__ = ["SweepError", "Param", "SweepSpec", "Trial", "SweepResult", "HEADLINE_METRICS", "load_spec",
@@ -217,7 +217,7 @@ def _base(sweep: dict, sets: tuple, source) -> tuple[dict, bool]:
         raise SweepError("scene and log exclude each other: a log brings its own scans", file=source, table="sweep")
     data = read_toml(config) if config is not None else {}
     if log is not None or "log" in data or "windows" in data:
-        from experiments.real import load_log_config
+        from gradedge.experiments.real import load_log_config
 
         run = load_log_config(config, sets)
         if log is not None:
@@ -233,7 +233,7 @@ def _base(sweep: dict, sets: tuple, source) -> tuple[dict, bool]:
 def _resolve(base: dict, log: bool, sets) -> dict:
     """The resolved config tables of ``base`` with ``sets`` applied (validated)."""
     if log:
-        from experiments.real.config import LogRunConfig
+        from gradedge.experiments.real.config import LogRunConfig
 
         return LogRunConfig.from_dict(apply_sets(base, sets), source="--set").to_dict()
     cfg = ExperimentConfig.from_dict(apply_sets(base, sets), source="--set")
@@ -464,14 +464,14 @@ def _one_line(exc: BaseException) -> str:
 @lru_cache(maxsize=8)
 def _scene(name: str):
     """A worker loads each scene once."""
-    import scenes
+    import gradedge.scenes as scenes
 
     return scenes.load(name)
 
 
 def simulate_group(config: dict):
     """The scans (and truth visibility) of a trial's group, ``(scans, visible, seconds)``."""
-    from experiments.repeatability import simulate_scans
+    from gradedge.experiments.repeatability import simulate_scans
 
     t0 = time.perf_counter()
     cfg = ExperimentConfig.from_dict(config)
@@ -494,12 +494,12 @@ def evaluate_trial(config: dict, log: bool = False, shared=None) -> dict:
     group's scans (``shared`` from :func:`simulate_group`, simulated here if None),
     or the log run."""
     if log:
-        from experiments.real import run_log_repeatability
-        from experiments.real.config import LogRunConfig
+        from gradedge.experiments.real import run_log_repeatability
+        from gradedge.experiments.real.config import LogRunConfig
 
         run = LogRunConfig.from_dict(config)
         return run_log_repeatability(run.log, run).metrics()
-    from experiments.repeatability import run_repeatability
+    from gradedge.experiments.repeatability import run_repeatability
 
     cfg = ExperimentConfig.from_dict(config)
     scans, visible = (shared[0], shared[1]) if shared is not None else (None, None)
@@ -738,7 +738,7 @@ def _plot(out_dir: Path, spec: SweepSpec, summary: list) -> list:
     """``<metric>.png``: each headline metric against each swept key, mean ± std over seeds."""
     import numpy as np
 
-    from experiments.plots import new_figure
+    from gradedge.experiments.plots import new_figure
 
     paths = []
     n = len(spec.params)
@@ -873,7 +873,7 @@ def run_sweep(spec: SweepSpec, out_dir, client=None, progress=None, on_start=Non
     n_errors = sum(r["status"] == "error" for r in spec_rows.values())
     timings = {"run_s": t_run, "trials_s": sum(float(r["seconds"]) for r in spec_rows.values()),
                "simulate_s": runner.simulate_s, "total_s": time.perf_counter() - t_start}
-    from experiments.results import write_run_json
+    from gradedge.experiments.results import write_run_json
 
     write_run_json(out, timings, sweep={
         "mode": spec.mode, "keys": list(spec.keys), "seeds": list(spec.seeds), "trials": len(trials),

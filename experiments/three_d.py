@@ -47,11 +47,11 @@ from pathlib import Path
 import numpy as np
 
 import gradedge as ge
-from experiments.association import DEFAULT_RADII, associate_radii, check_radii, repeat_counts
-from experiments.chance import ChanceBaseline
-from experiments.features import features_from_events, free_features
-from experiments.scoring import WindowScore, score_metrics
-from experiments.truth import DEFAULT_TOLERANCE, match_to_truth, prf
+from gradedge.experiments.association import DEFAULT_RADII, associate_radii, check_radii, repeat_counts
+from gradedge.experiments.chance import ChanceBaseline
+from gradedge.experiments.features import features_from_events, free_features
+from gradedge.experiments.scoring import WindowScore, score_metrics
+from gradedge.experiments.truth import DEFAULT_TOLERANCE, match_to_truth, prf
 from gradedge.errors import GradedgeError
 
 __all__ = ["ThreeDConfig", "Edges", "scene_edges", "silhouette_edges", "ring_crossings", "RingFeatures",
@@ -120,7 +120,7 @@ class ThreeDConfig:
         if self.detector not in ge.DETECTORS:
             raise ThreeDError(f"detector: unknown detector {self.detector!r}; known detectors: "
                               f"{', '.join(sorted(ge.DETECTORS))}")
-        from sim.sensors import SENSOR_PRESETS
+        from gradedge.sim.sensors import SENSOR_PRESETS
 
         if self.sensor not in SENSOR_PRESETS:
             raise ThreeDError(f"sensor: unknown sensor preset {self.sensor!r}; known presets: "
@@ -148,7 +148,7 @@ class ThreeDConfig:
         if self.gate is not None and (isinstance(self.gate, bool) or not isinstance(self.gate, (int, float))
                                       or not math.isfinite(self.gate) or self.gate <= 0):
             raise ThreeDError(f"gate must be a finite number > 0 or unset, got {self.gate!r}")
-        from sim.world import BACKENDS
+        from gradedge.sim.world import BACKENDS
 
         if self.backend not in BACKENDS:
             raise ThreeDError(f"backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
@@ -159,7 +159,7 @@ class ThreeDConfig:
         return {k: v for k, v in d.items() if v is not None}
 
     def sensor_config(self):
-        from sim.sensors import sensor_preset
+        from gradedge.sim.sensors import sensor_preset
 
         return sensor_preset(self.sensor, sensor_height=self.sensor_height)
 
@@ -536,8 +536,8 @@ class ThreeDResult:
 
 def run_repeatability3d(config: ThreeDConfig | None = None) -> ThreeDResult:
     """Simulate, detect per ring, associate in 3-D, score against chance and the truth."""
-    import scenes
-    import sim
+    import gradedge.scenes as scenes
+    import gradedge.sim as sim
 
     c = config or ThreeDConfig()
     timings = {}
@@ -607,7 +607,7 @@ def _counts(split: dict) -> dict:
 # --------------------------------------------------------------------------- output
 def summary(metrics: dict) -> str:
     """The run's table: gain and chance per radius, then truth by class, kind and ring."""
-    from experiments.scoring import format_ratio
+    from gradedge.experiments.scoring import format_ratio
 
     lines = [f"{metrics['sensor']['name']} ({metrics['sensor']['rings']} rings) on {metrics['config']['scene']}, "
              f"{metrics['n_poses']} poses, detector {metrics['config']['detector']}: "
@@ -676,8 +676,8 @@ def save_figure(result: ThreeDResult, path: Path) -> Path:
 
 
 def write_result(result: ThreeDResult, run_dir: Path, figures: bool = True) -> dict:
-    from experiments.config import dump_toml
-    from experiments.results import write_json, write_run_json
+    from gradedge.experiments.config import dump_toml
+    from gradedge.experiments.results import write_json, write_run_json
 
     (run_dir / "config.toml").write_text(dump_toml({"repeatability3d": result.config.to_dict()}), encoding="utf-8")
     metrics = result.metrics()
@@ -713,7 +713,7 @@ def add_parser(subparsers):
 
 
 def cmd_repeatability3d(args) -> int:
-    from experiments.results import RunDir
+    from gradedge.experiments.results import RunDir
 
     config = ThreeDConfig(scene=args.scene, sensor=args.sensor, sensor_height=args.sensor_height,
                           detector=args.detector, gate=args.gate, radius=args.radius, seed=args.seed,

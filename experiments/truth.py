@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from experiments.association import check_radius
+from gradedge.experiments.association import check_radius
 
 __all__ = ["DEFAULT_TOLERANCE", "TruthMatch", "GroupTruth", "match_to_truth", "real_groups", "prf"]
 

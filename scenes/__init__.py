@@ -12,9 +12,9 @@ Layering: ``scenes`` depends on numpy and trimesh only; ``sim`` builds on it and
 :mod:`scenes.builders`.
 """
 
-from scenes.builders import KINDS
-from scenes.loader import available, from_dict, load, loads, scene_path
-from scenes.model import Scene, SceneError, SceneObject, SceneTruth
+from gradedge.scenes.builders import KINDS
+from gradedge.scenes.loader import available, from_dict, load, loads, scene_path
+from gradedge.scenes.model import Scene, SceneError, SceneObject, SceneTruth
 
 __all__ = [
     "KINDS",

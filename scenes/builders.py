@@ -63,8 +63,8 @@ from typing import Any, Callable
 import numpy as np
 
 from gradedge.errors import GradedgeError
-from scenes import geometry as g
-from scenes import limits, meshes
+from gradedge.scenes import geometry as g
+from gradedge.scenes import limits, meshes
 
 __all__ = ["Param", "Kind", "KINDS", "Built", "BuildContext", "BuildError"]
 
@@ -419,7 +419,7 @@ def _build_post(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
 
 
 def _build_terrain(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
-    from scenes.terrain import terrain_heights, terrain_mesh
+    from gradedge.scenes.terrain import terrain_heights, terrain_mesh
 
     x = g.even_samples(-p["length"] / 2.0, p["length"] / 2.0, p["resolution"])
     y = g.even_samples(-p["width"] / 2.0, p["width"] / 2.0, p["resolution"])

@@ -49,9 +49,9 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from scenes import limits
-from scenes.builders import KINDS, REQUIRED, BuildContext, BuildError, Param
-from scenes.model import Scene, SceneError, SceneObject, SceneTruth
+from gradedge.scenes import limits
+from gradedge.scenes.builders import KINDS, REQUIRED, BuildContext, BuildError, Param
+from gradedge.scenes.model import Scene, SceneError, SceneObject, SceneTruth
 
 __all__ = ["load", "loads", "from_dict", "available", "scene_path"]
 
@@ -61,7 +61,7 @@ _POINT_INFO = ("centres", "polygons", "polygon", "left", "right", "path")
 
 
 def _package_dir() -> Path:
-    return Path(str(resources.files("scenes")))
+    return Path(str(resources.files("gradedge.scenes")))
 
 
 def available() -> list[str]:

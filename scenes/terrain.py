@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenes import geometry as g
+from gradedge.scenes import geometry as g
 
 __all__ = ["terrain_heights", "terrain_mesh"]
 

@@ -49,9 +49,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gradedge import Scan
-from sim.noise import IdealNoise, NoiseModel, make_noise
+from gradedge.sim.noise import IdealNoise, NoiseModel, make_noise
 from gradedge.errors import GradedgeError
-from sim.world import World
+from gradedge.sim.world import World
 
 __all__ = ["LadarConfig", "Ladar", "PoseError", "SPEED_OF_LIGHT"]
 

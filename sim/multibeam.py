@@ -32,8 +32,8 @@ import numpy as np
 
 from gradedge import Scan
 from gradedge.errors import GradedgeError
-from sim.ladar import Ladar, PoseError
-from sim.sensors import SensorConfig, SensorError, sensor_preset, _rz, _ry
+from gradedge.sim.ladar import Ladar, PoseError
+from gradedge.sim.sensors import SensorConfig, SensorError, sensor_preset, _rz, _ry
 
 __all__ = ["MultiBeamLadar", "Sweep", "POINT_FIELDS", "write_pointcloud_bag", "read_pointcloud_bag",
            "POINTCLOUD2"]

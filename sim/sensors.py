@@ -56,8 +56,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from gradedge.errors import GradedgeError
-from sim.ladar import LadarConfig
-from sim.noise import NoiseModel, make_noise
+from gradedge.sim.ladar import LadarConfig
+from gradedge.sim.noise import NoiseModel, make_noise
 
 __all__ = ["SensorConfig", "SensorError", "SENSOR_PRESETS", "sensor_preset", "MAX_RINGS"]
 

@@ -46,8 +46,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from gradedge import Scan
-from scenes import Scene
-from scenes.meshes import CREASE_DEG
+from gradedge.scenes import Scene
+from gradedge.scenes.meshes import CREASE_DEG
 
 __all__ = ["ScanTruth", "scan_truth", "scan_sensor_height"]
 

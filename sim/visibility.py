@@ -49,7 +49,7 @@ import math
 
 import numpy as np
 
-from sim.world import World
+from gradedge.sim.world import World
 
 __all__ = ["truth_visibility", "scene_truth_visibility", "MIN_TOLERANCE", "TOLERANCE_MARGIN"]
 
@@ -201,7 +201,7 @@ def scene_truth_visibility(scene, world: World | None = None, *, ladar=None, pos
     min_tolerance, margin : float
         As in :func:`truth_visibility`.
     """
-    from sim.ladar import Ladar, LadarConfig  # sim.ladar imports sim.world too; keep this module light
+    from gradedge.sim.ladar import Ladar, LadarConfig  # sim.ladar imports sim.world too; keep this module light
 
     if ladar is None:
         config = LadarConfig()

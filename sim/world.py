@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gradedge.errors import GradedgeError
-from scenes import Scene
+from gradedge.scenes import Scene
 
 
 def _quiet_import_pybullet():

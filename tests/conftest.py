@@ -33,9 +33,9 @@ def outdoor_sweeps():
 
     import numpy as np
 
-    import scenes
-    import sim
-    from sim.world import embree_available
+    import gradedge.scenes as scenes
+    import gradedge.sim as sim
+    from gradedge.sim.world import embree_available
 
     scene = scenes.load("outdoor_3d")
     ladar = sim.MultiBeamLadar(sim.sensor_preset("vlp16", sensor_height=1.8,

@@ -23,13 +23,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiments import association
-from experiments.association import DEFAULT_RADII, repeat_counts
+from gradedge.experiments import association
+from gradedge.experiments.association import DEFAULT_RADII, repeat_counts
 from tests import association_reference as reference
 from tests.test_association import KINDS, assert_same, random_case
 
 pytestmark = pytest.mark.skipif(association._assoc is None,
-                                reason="experiments._assoc is not built (no C compiler at install)")
+                                reason="gradedge.experiments._assoc is not built (no C compiler at install)")
 
 
 RADII = (1e-3, 0.05, 0.25, 0.5, 1.0, 2.5, 0.5)  # unsorted, with a repeat
@@ -216,7 +216,7 @@ def test_same_counts_on_fr079_chance_draws(fr079):
             assert outcome(pts, DEFAULT_RADII, "c") == outcome(pts, DEFAULT_RADII, "python")
 
 
-@pytest.mark.skipif(association._assoc is None, reason="experiments._assoc not built")
+@pytest.mark.skipif(association._assoc is None, reason="gradedge.experiments._assoc not built")
 def test_batch_equals_one_call_per_draw_on_both_paths(monkeypatch):
     # repeat_counts_batch == repeat_counts of each draw, compiled and Python; and a
     # draw past the compiled budget falls back to the Python path for that draw only.

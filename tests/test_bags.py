@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import gradedge.io as gio
-from experiments import cli
-from experiments.config import ExperimentConfig
-from experiments.real import run_log_repeatability
+from gradedge.experiments import cli
+from gradedge.experiments.config import ExperimentConfig
+from gradedge.experiments.real import run_log_repeatability
 from gradedge.io.poses import PoseTrack, compose, yaw_of_quaternion
 from tests import bags
 from tests.bags import MAP_OFFSET, MOUNT, BagPlan, laser_pose, truth, write_bag

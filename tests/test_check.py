@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from experiments import cli
-from experiments.check import check, format_table, update_golden
-from experiments.config import ConfigError, ExperimentConfig
+from gradedge.experiments import cli
+from gradedge.experiments.check import check, format_table, update_golden
+from gradedge.experiments.config import ConfigError, ExperimentConfig
 
 GOLDEN = Path(__file__).resolve().parents[1] / "experiments" / "golden"
 
@@ -24,7 +24,7 @@ def _run(capsys, argv):
 def test_shipped_scenes_hold_their_golden_metrics(golden):
     """A change that worsens a shipped scene's default run beyond its tolerance fails here;
     bless an intended change with ``gradedge check RUN --golden FILE --update``."""
-    from experiments.repeatability import run_repeatability
+    from gradedge.experiments.repeatability import run_repeatability
 
     metrics = json.loads(json.dumps(run_repeatability(ExperimentConfig(scene=golden.stem)).metrics()))
     rows = check(metrics, golden)
@@ -32,7 +32,7 @@ def test_shipped_scenes_hold_their_golden_metrics(golden):
 
 
 def test_goldens_exist_for_every_scene_with_poses():
-    import scenes
+    import gradedge.scenes as scenes
 
     with_poses = {name for name in scenes.available() if len(scenes.load(name).poses) >= 2}
     assert {p.stem for p in GOLDEN.glob("*.toml")} == with_poses

@@ -4,8 +4,8 @@ import csv
 
 import pytest
 
-from experiments.compare import COLUMNS, compare_scene, write_compare
-from experiments.config import ExperimentConfig
+from gradedge.experiments.compare import COLUMNS, compare_scene, write_compare
+from gradedge.experiments.config import ExperimentConfig
 
 
 def test_compare_table_columns_and_files(tmp_path):
@@ -33,7 +33,7 @@ def test_compare_unknown_detector():
 
 def test_compare_rows_equal_the_single_runs():
     """The compare row of a detector is the repeatability run of that detector."""
-    from experiments.repeatability import run_repeatability
+    from gradedge.experiments.repeatability import run_repeatability
 
     cfg = ExperimentConfig(scene="small", chance_draws=3)
     row = compare_scene(cfg, ["planar"]).rows[1]
@@ -44,7 +44,7 @@ def test_compare_rows_equal_the_single_runs():
 
 
 def test_cli_compare_on_a_scene(tmp_path, capsys):
-    from experiments import cli
+    from gradedge.experiments import cli
 
     code = cli.main(["compare", "--scene", "small", "--detectors", "gradient,breakpoint", "--quiet",
                      "--out", str(tmp_path / "a")])
@@ -60,7 +60,7 @@ def test_cli_compare_on_a_scene(tmp_path, capsys):
 
 
 def test_cli_compare_on_a_log(fr079, tmp_path, capsys):
-    from experiments import cli
+    from gradedge.experiments import cli
     from gradedge.io import read_scans, write_carmen
 
     # a small real log: the first 60 scans of fr079, written back as CARMEN
@@ -81,8 +81,8 @@ def test_compare_log_same_table_in_parallel(tmp_path):
     import math
 
     import gradedge.io as gio
-    from experiments.compare import compare_log
-    from experiments.real import LogRunConfig
+    from gradedge.experiments.compare import compare_log
+    from gradedge.experiments.real import LogRunConfig
     from tests.test_real import make_scans
 
     log = tmp_path / "room.log"

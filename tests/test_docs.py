@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from experiments.config import ExperimentConfig
+from gradedge.experiments.config import ExperimentConfig
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "results.md"
 
@@ -38,8 +38,8 @@ def _documented(title: str, run: str) -> set[str]:
 
 @pytest.fixture(scope="module")
 def sim_metrics(tmp_path_factory):
-    from experiments.repeatability import run_repeatability
-    from experiments.results import write_repeatability
+    from gradedge.experiments.repeatability import run_repeatability
+    from gradedge.experiments.results import write_repeatability
 
     out = tmp_path_factory.mktemp("run")
     result = run_repeatability(ExperimentConfig(scene="small", chance_draws=3))
@@ -54,7 +54,7 @@ def test_top_level_keys_of_a_simulated_run(sim_metrics):
 
 def test_top_level_keys_of_a_log_run(tmp_path):
     import gradedge.io as gio
-    from experiments.real import run_log_repeatability
+    from gradedge.experiments.real import run_log_repeatability
     from tests.test_real import make_scans
 
     log = tmp_path / "room.log"
@@ -119,14 +119,14 @@ def _scenes_section(title: str) -> list[list[str]]:
 
 
 def test_scene_doc_lists_every_kind_with_its_label():
-    from scenes import KINDS
+    from gradedge.scenes import KINDS
 
     rows = _scenes_section("Kinds")
     assert {r[0].strip("`"): r[1] for r in rows} == {k: kind.label for k, kind in KINDS.items()}
 
 
 def test_scene_doc_limits_are_the_code_limits():
-    from scenes import limits, meshes
+    from gradedge.scenes import limits, meshes
 
     rows = {r[0].strip("`"): float(r[1]) for r in _scenes_section("Limits")}
     code = {name: float(getattr(limits, name)) for name in limits.__all__}

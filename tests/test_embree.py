@@ -17,9 +17,9 @@ import math
 import numpy as np
 import pytest
 
-import scenes
-import sim
-from sim.world import BackendError, embree_available
+import gradedge.scenes as scenes
+import gradedge.sim as sim
+from gradedge.sim.world import BackendError, embree_available
 
 needs_embree = pytest.mark.skipif(not embree_available(), reason="embreex is not installed (pip install "
                                   "'gradedge[embree]')")

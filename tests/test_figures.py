@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiments import figures
+from gradedge.experiments import figures
 
 EXPECTED = [f"fig{f.number:02d}_{f.name}" for f in figures.FIGURES]
 
@@ -71,8 +71,8 @@ def few9(monkeypatch):
 
 
 def test_import_is_cheap():
-    code = ("import sys, experiments.figures; "
-            "print(any(m in sys.modules for m in ('matplotlib', 'pybullet', 'sim', 'trimesh')))")
+    code = ("import sys, gradedge.experiments.figures; "
+            "print(any(m in sys.modules for m in ('matplotlib', 'pybullet', 'gradedge.sim', 'trimesh')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
@@ -183,7 +183,7 @@ def test_cli(tmp_path, capsys, few):
 def test_cli_figures_set_reaches_the_detector(tmp_path, capsys, few9):
     import tomllib
 
-    from experiments import cli
+    from gradedge.experiments import cli
 
     code = cli.main(["figures", "--set", "detector.gate=16", "--quiet", "--out", str(tmp_path)])
     assert code == 0, capsys.readouterr().err
@@ -201,7 +201,7 @@ def _by_number(fds, *numbers):
 
 
 def test_formats_magic_and_dpi(tmp_path, data):
-    from experiments.figure_output import FigureOptions
+    from gradedge.experiments.figure_output import FigureOptions
 
     fds, _ = data
     one = _by_number(fds, 6)
@@ -230,7 +230,7 @@ def test_formats_magic_and_dpi(tmp_path, data):
 
 @pytest.mark.parametrize("fmt", ["png", "pdf", "svg"])
 def test_figure_bytes_deterministic(tmp_path, data, fmt):
-    from experiments.figure_output import FigureOptions
+    from gradedge.experiments.figure_output import FigureOptions
 
     fd = _by_number(data[0], 9)  # lettered, leader lines, a legend
     a = figures.make_figures(tmp_path / "a", data=fd, options=FigureOptions(format=fmt, dpi=100))[0]
@@ -248,7 +248,7 @@ def test_figure_bytes_deterministic(tmp_path, data, fmt):
     ({"caption_in_figure": "yes"}, "expected true or false"),
 ])
 def test_bad_figure_options(kwargs, needle):
-    from experiments.figure_output import FigureError, FigureOptions
+    from gradedge.experiments.figure_output import FigureError, FigureOptions
     from gradedge.errors import GradedgeError
 
     with pytest.raises(FigureError, match=re.escape(needle)) as info:
@@ -269,7 +269,7 @@ def _all_texts(fig):
 
 
 def test_no_caption_in_the_image_by_default(letters_drawn, data):
-    from experiments.figure_output import FigureOptions, paper_style
+    from gradedge.experiments.figure_output import FigureOptions, paper_style
 
     fds = {fd.spec.number: fd for fd in data[0]}
     for n, fd in fds.items():  # every figure as `gradedge figures` draws it
@@ -287,7 +287,7 @@ def test_no_caption_in_the_image_by_default(letters_drawn, data):
 def test_captions_md(made):
     import subprocess as sp
 
-    from experiments.results import provenance
+    from gradedge.experiments.results import provenance
 
     out, _, _ = made
     md = (out / "captions.md").read_text(encoding="utf-8")
@@ -315,7 +315,7 @@ def _labels_and_markers(fig):
     """Per axes: [(letter, text box, anchor display xy)], [(marker box, display xy)], axes box."""
     from matplotlib.text import Text
 
-    from experiments.labels import LETTER_GID
+    from gradedge.experiments.labels import LETTER_GID
 
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
@@ -369,7 +369,7 @@ def _check_labels(fig, number):
 def letters_drawn(data):
     """{figure number: {"letters": [...], "texts": every text drawn}}, after checking every figure's
     labels for collisions (one drawing of each figure serves all the tests that read it)."""
-    from experiments.figure_output import paper_style
+    from gradedge.experiments.figure_output import paper_style
 
     drawn = {}
     for fd in data[0]:
@@ -394,7 +394,7 @@ def test_labels_do_not_collide(letters_drawn, data):
 
 def test_labels_do_not_collide_at_the_saved_dpi(data):
     # placed at the canvas's 100 dpi, saved at 300: offsets are in points, so the placement holds
-    from experiments.figure_output import paper_style
+    from gradedge.experiments.figure_output import paper_style
 
     for fd in _by_number(data[0], 8, 10):
         with paper_style():
@@ -428,8 +428,8 @@ def test_point_letters_blocks():
 
 
 def test_label_placer_separates_crowded_points():
-    from experiments.labels import marker_boxes, overlap, place_labels, text_box
-    from experiments.plots import new_figure
+    from gradedge.experiments.labels import marker_boxes, overlap, place_labels, text_box
+    from gradedge.experiments.plots import new_figure
 
     fig, ax = new_figure(figsize=(3, 3))
     xy = np.array([[0.5, 0.5], [0.505, 0.5], [0.5, 0.505], [0.51, 0.51], [0.2, 0.8]])
@@ -478,7 +478,7 @@ def test_figs_11_12(made):
 def test_cli_config_round_trip_and_flags(tmp_path, capsys, few):
     import tomllib
 
-    from experiments import cli
+    from gradedge.experiments import cli
 
     a = tmp_path / "a"
     code = cli.main(["figures", "--set", "figures.dpi=120", "--set", "detector.gate=12", "--format", "svg",
@@ -514,7 +514,7 @@ def test_cli_config_round_trip_and_flags(tmp_path, capsys, few):
     (["--seed", "-1"], "[figures]: seed: expected an integer >= 0, got -1"),
 ])
 def test_cli_bad_figure_input(tmp_path, capsys, argv, needle):
-    from experiments import cli
+    from gradedge.experiments import cli
 
     code = cli.main(["figures", *argv, "--quiet", "--out", str(tmp_path)])
     err = capsys.readouterr().err
@@ -524,7 +524,7 @@ def test_cli_bad_figure_input(tmp_path, capsys, argv, needle):
 
 
 def test_cli_bad_config_file(tmp_path, capsys):
-    from experiments import cli
+    from gradedge.experiments import cli
 
     bad = tmp_path / "bad.toml"
     bad.write_text('[figures]\ndpi = "high"\n')
@@ -537,7 +537,7 @@ def test_cli_bad_config_file(tmp_path, capsys):
 
 
 def test_cli_repeatability_figure_format(tmp_path, capsys):
-    from experiments import cli
+    from gradedge.experiments import cli
 
     code = cli.main(["repeatability", "--scene", "small", "--set", "experiment.chance_draws=3", "--format", "pdf",
                      "--dpi", "100", "--quiet", "--out", str(tmp_path)])

@@ -26,11 +26,11 @@ import trimesh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import scenes
-from experiments.config import ExperimentConfig, load_config
-from experiments.real.config import LogRunConfig, load_log_config
+import gradedge.scenes as scenes
+from gradedge.experiments.config import ExperimentConfig, load_config
+from gradedge.experiments.real.config import LogRunConfig, load_log_config
 from gradedge.errors import GradedgeError
-from scenes import Scene
+from gradedge.scenes import Scene
 
 ROOT = Path(__file__).resolve().parents[1]
 # 60 examples each keep the module to a few seconds; GRADEDGE_FUZZ_EXAMPLES=2000 searches harder

@@ -186,8 +186,8 @@ def test_fr079(fr079_scans, cls, kw):
 
 @pytest.fixture(scope="module")
 def simulated_scans():
-    import scenes
-    import sim
+    import gradedge.scenes as scenes
+    import gradedge.sim as sim
 
     scene = scenes.load("paper_outdoor")
     ladar = sim.Ladar(noise="amcw")

@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 import trimesh
 
-import scenes
-import sim
-from experiments import cli
-from scenes import SceneError, limits, meshes
-from scenes.builders import KINDS, BuildContext
+import gradedge.scenes as scenes
+import gradedge.sim as sim
+from gradedge.experiments import cli
+from gradedge.scenes import SceneError, limits, meshes
+from gradedge.scenes.builders import KINDS, BuildContext
 from tests.helpers import ray_polygon
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -292,7 +292,7 @@ def test_shipped_example_and_its_package_data():
     assert sorted(t.kind[t.object_name == "fence"]) == ["corner", "corner", "end", "end"]
     # the mesh files are package data (pyproject), so an installed package has them
     data = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
-    globs = data["tool"]["setuptools"]["package-data"]["scenes"]
+    globs = data["tool"]["setuptools"]["package-data"]["gradedge.scenes"]
     for obj in scene.objects:
         if obj.kind == "mesh":
             rel = Path(obj.params["file"]).relative_to(ROOT / "scenes").as_posix()

@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-import scenes
-import sim
-from sim.multibeam import POINT_FIELDS, MultiBeamLadar, read_pointcloud_bag, write_pointcloud_bag
-from sim.sensors import SENSOR_PRESETS, SensorConfig, SensorError, sensor_preset
+import gradedge.scenes as scenes
+import gradedge.sim as sim
+from gradedge.sim.multibeam import POINT_FIELDS, MultiBeamLadar, read_pointcloud_bag, write_pointcloud_bag
+from gradedge.sim.sensors import SENSOR_PRESETS, SensorConfig, SensorError, sensor_preset
 
 H = 1.5  # sensor height above a flat ground at z = 0 (m)
 

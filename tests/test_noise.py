@@ -219,8 +219,8 @@ def test_constants():
 @pytest.fixture(scope="module")
 def sim_scans():
     """PyBullet scans of a room (10 m × 6 m) with a pillar: constant σ = 1 cm."""
-    sim = pytest.importorskip("sim")
-    import scenes
+    sim = pytest.importorskip("gradedge.sim")
+    import gradedge.scenes as scenes
 
     data = {"scene": {"name": "noise", "poses_deg": [[0.0, 0.0, 0.0]]},
             "objects": [{"name": "room", "kind": "brick_wall", "pose": {"x": 0.0, "y": 0.0},

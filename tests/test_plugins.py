@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 import gradedge as ge
-from experiments.cli import main
-from experiments.compare import COLUMNS, compare_scene
-from experiments.config import ConfigError, DetectorConfig, ExperimentConfig
+from gradedge.experiments.cli import main
+from gradedge.experiments.compare import COLUMNS, compare_scene
+from gradedge.experiments.config import ConfigError, DetectorConfig, ExperimentConfig
 from tests.helpers import plane_ranges
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "plugins.md"
@@ -349,7 +349,7 @@ def test_detect_and_sweep_take_module_plugins(plugin_path, tmp_path, capsys):
 
 def test_figures_take_a_plugin_detector(plugin_path, tmp_path, monkeypatch, capsys):
     """The flag reaches the figures' detector (the drawing itself, 30 s, is tests/test_figures.py's)."""
-    from experiments import figures
+    from gradedge.experiments import figures
 
     seen = []
 

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from experiments import cli, results
-from experiments.results import ResultsError, ResultsWarning, RunDir
+from gradedge.experiments import cli, results
+from gradedge.experiments.results import ResultsError, ResultsWarning, RunDir
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--scene", "small", "--set", "experiment.chance_draws=3", "--no-figures", "--quiet"]
@@ -49,12 +49,12 @@ def _not_a_folder(tmp_path) -> Path:
 
 
 @pytest.mark.parametrize("argv, target", [
-    (["repeatability", *SMALL], "experiments.repeatability.run_repeatability"),
-    (["repeatability", "--log", "no-such.log", "--quiet"], "experiments.real.run_log_repeatability"),
-    (["compare", "--scene", "small", "--detectors", "gradient", "--quiet"], "experiments.compare.compare_scene"),
-    (["compare", "--log", "no-such.log", "--quiet"], "experiments.compare.compare_log"),
-    (["detect", "no-such.log", "--quiet"], "experiments.real.detect_log"),
-    (["figures", "--quiet"], "experiments.figures.make_figures"),
+    (["repeatability", *SMALL], "gradedge.experiments.repeatability.run_repeatability"),
+    (["repeatability", "--log", "no-such.log", "--quiet"], "gradedge.experiments.real.run_log_repeatability"),
+    (["compare", "--scene", "small", "--detectors", "gradient", "--quiet"], "gradedge.experiments.compare.compare_scene"),
+    (["compare", "--log", "no-such.log", "--quiet"], "gradedge.experiments.compare.compare_log"),
+    (["detect", "no-such.log", "--quiet"], "gradedge.experiments.real.detect_log"),
+    (["figures", "--quiet"], "gradedge.experiments.figures.make_figures"),
 ])
 def test_unwritable_out_fails_before_computing(tmp_path, monkeypatch, capsys, argv, target):
     calls = []
@@ -118,7 +118,8 @@ def test_full_disk_mid_write_leaves_no_truncated_metrics(tmp_path, monkeypatch, 
 
 def test_keyboard_interrupt_mid_write_leaves_nothing(tmp_path, monkeypatch, capsys):
     old = _old_result(tmp_path)
-    import experiments.scoring
+    import gradedge.experiments.scoring
+    from gradedge import experiments
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
@@ -136,7 +137,7 @@ def test_interrupted_figures_process_leaves_nothing(tmp_path):
     import time
 
     old = _old_result(tmp_path)
-    proc = subprocess.Popen([sys.executable, "-m", "experiments.cli", "figures", "--quiet", "--out", str(tmp_path)],
+    proc = subprocess.Popen([sys.executable, "-m", "gradedge.experiments.cli", "figures", "--quiet", "--out", str(tmp_path)],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             # a background shell starts us with SIGINT ignored, which a child inherits
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
@@ -245,7 +246,7 @@ def test_concurrent_commits_same_second_distinct(tmp_path, monkeypatch):
 def test_parallel_processes_same_out(tmp_path):
     """4 runs at once into one --out: all succeed, 4 complete folders, latest on one of them."""
     out = tmp_path / "same"
-    cmd = [sys.executable, "-m", "experiments.cli", "repeatability", *SMALL, "--out", str(out)]
+    cmd = [sys.executable, "-m", "gradedge.experiments.cli", "repeatability", *SMALL, "--out", str(out)]
     procs = [subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(4)]
     outputs = [p.communicate(timeout=300) for p in procs]
@@ -269,7 +270,7 @@ def test_scan_refuses_existing_file_force_overwrites(tmp_path, capsys):
     assert err == f"gradedge: error: {path} exists; use --force to overwrite it\n"
     assert path.read_bytes() == b"precious"
     assert cli.main(["scan", "--scene", "small", "--out", str(path), "--force"]) == 0
-    from experiments.scanfile import load_scan
+    from gradedge.experiments.scanfile import load_scan
 
     assert len(load_scan(path)) == 1440
     assert _entries(tmp_path) == ["s.npz"]  # no temp file left

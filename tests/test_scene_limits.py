@@ -10,12 +10,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import scenes
-from experiments import cli
-from experiments.config import ConfigError, load_config
-from experiments.real.config import load_log_config
-from scenes import SceneError, limits
-from scenes.builders import KINDS, BuildContext
+import gradedge.scenes as scenes
+from gradedge.experiments import cli
+from gradedge.experiments.config import ConfigError, load_config
+from gradedge.experiments.real.config import load_log_config
+from gradedge.scenes import SceneError, limits
+from gradedge.scenes.builders import KINDS, BuildContext
 
 
 def _data(objects=None, **scene):

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import scenes
-from scenes import SceneError
+import gradedge.scenes as scenes
+from gradedge.scenes import SceneError
 
 SHIPPED = ("wall", "cliff", "trees", "built_up", "paper_outdoor", "small")
 

@@ -8,10 +8,10 @@ import numpy as np
 import pybullet as p
 import pytest
 
-import scenes
-import sim
+import gradedge.scenes as scenes
+import gradedge.sim as sim
 from gradedge import Scan
-from sim.world import _split_faces
+from gradedge.sim.world import _split_faces
 
 
 def _scene(objects, poses=((0.0, 0.0, 0.0),), **settings):
@@ -557,7 +557,7 @@ def test_absurd_ladar_settings_fail_at_once_naming_the_key(kwargs, match):
 
 
 def test_absurd_chance_draws_fail_naming_the_key():
-    from experiments.config import ConfigError, ExperimentConfig
+    from gradedge.experiments.config import ConfigError, ExperimentConfig
 
     with pytest.raises(ConfigError, match=r"\[experiment\]: chance_draws: expected at most 100000"):
         ExperimentConfig(chance_draws=10**8)
@@ -567,7 +567,7 @@ def test_patch_boxes_equal_a_per_cell_construction():
     # Brute force: group faces by the grid cell of their centroid in a dict, box each
     # group whole and pad it; the vectorised keys must give the same boxes in the
     # same (cx, cy) lexicographic order, negative cells included.
-    from sim import world as W
+    from gradedge.sim import world as W
 
     rng = np.random.default_rng(4)
     tris = [rng.uniform(-30, 30, size=(400, 3, 3)), np.zeros((0, 3, 3)),

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import scenes
-from scenes.loader import SceneError
+import gradedge.scenes as scenes
+from gradedge.scenes.loader import SceneError
 
 
 def _ground(**params):

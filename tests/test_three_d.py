@@ -9,12 +9,12 @@ import math
 import numpy as np
 import pytest
 
-import scenes
-import sim
-from experiments.association import repeat_counts
-from experiments.three_d import (Edges, PoseFeatures, RingFeatures, ThreeDConfig, ThreeDError, chance_per_ring,
+import gradedge.scenes as scenes
+import gradedge.sim as sim
+from gradedge.experiments.association import repeat_counts
+from gradedge.experiments.three_d import (Edges, PoseFeatures, RingFeatures, ThreeDConfig, ThreeDError, chance_per_ring,
                                  ring_crossings, run_repeatability3d, scene_edges, silhouette_edges)
-from sim.world import embree_available
+from gradedge.sim.world import embree_available
 
 BACKEND = "embree" if embree_available() else "pybullet"
 
@@ -123,8 +123,8 @@ def test_chance_per_ring_keeps_each_rings_density():
 
 
 def test_level_sensors_are_the_level_presets():
-    from experiments.three_d import LEVEL_SENSORS
-    from sim.sensors import SENSOR_PRESETS, sensor_preset
+    from gradedge.experiments.three_d import LEVEL_SENSORS
+    from gradedge.sim.sensors import SENSOR_PRESETS, sensor_preset
 
     assert set(LEVEL_SENSORS) == {n for n in SENSOR_PRESETS if sensor_preset(n).level}
 
@@ -169,13 +169,13 @@ def test_the_3d_run_controls_and_truth(gradient_run):
 
 
 def test_the_3d_cli_writes_a_complete_deterministic_run(gradient_run, tmp_path, capsys):
-    from experiments.cli import main
+    from gradedge.experiments.cli import main
 
     assert main(["repeatability3d", "--draws", "20", "--backend", BACKEND, "--out", str(tmp_path)]) == 0
     run = tmp_path / "latest"
     assert json.loads((run / "run.json").read_text())["complete"] is True
     assert (run / "repeatability3d.png").stat().st_size > 10_000
-    from experiments.results import write_json
+    from gradedge.experiments.results import write_json
 
     write_json(tmp_path / "direct.json", gradient_run.metrics())
     assert (run / "metrics.json").read_bytes() == (tmp_path / "direct.json").read_bytes()

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from experiments.truth import DEFAULT_TOLERANCE, NO_TRUTH, match_to_truth, real_groups
+from gradedge.experiments.truth import DEFAULT_TOLERANCE, NO_TRUTH, match_to_truth, real_groups
 
 
 def A(*xy):
@@ -220,10 +220,10 @@ def test_real_groups_bad_input():
 def test_coarser_truth_equals_recomputing_at_that_crease():
     """The truth curve takes each crease angle's truth from the finest one; it must be
     scan_truth at that angle, record for record."""
-    import scenes
-    import sim
-    from experiments.config import ExperimentConfig
-    from experiments.repeatability import CREASE_GRID_DEG, coarser_truth, simulate_scans
+    import gradedge.scenes as scenes
+    import gradedge.sim as sim
+    from gradedge.experiments.config import ExperimentConfig
+    from gradedge.experiments.repeatability import CREASE_GRID_DEG, coarser_truth, simulate_scans
 
     cfg = ExperimentConfig()
     scene = scenes.load("built_up")

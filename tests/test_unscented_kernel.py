@@ -104,8 +104,8 @@ def test_fr079(rule, fr079):
 
 @pytest.fixture(scope="module")
 def simulated_scans():
-    import scenes
-    import sim
+    import gradedge.scenes as scenes
+    import gradedge.sim as sim
 
     scene = scenes.load("paper_outdoor")
     ladar = sim.Ladar(noise="amcw")

@@ -6,8 +6,8 @@ import tomllib
 import numpy as np
 import pytest
 
-import scenes
-import sim
+import gradedge.scenes as scenes
+import gradedge.sim as sim
 
 # A wall along x from (0, 0) to (10, 0), 0.3 m thick, 2 m high, and a post of radius
 # 0.1 m at (5, 5): from (5, -5) the wall hides the post, from (5, 10) nothing does.
@@ -279,7 +279,7 @@ def test_sensor_height_defaults_to_the_scenes(wall_post):
 
 
 def test_experiment_config_toml_has_no_null_height():
-    from experiments.config import ExperimentConfig, dump_toml
+    from gradedge.experiments.config import ExperimentConfig, dump_toml
     text = dump_toml(ExperimentConfig().to_dict())
     back = tomllib.loads(text)
     assert "sensor_height" not in back["ladar"]

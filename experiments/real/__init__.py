@@ -11,12 +11,12 @@
 Everything streams a log or bag scan by scan through :func:`gradedge.io.open_scans`.
 """
 
-from experiments.real.config import AUTO, LogRunConfig, ReadOptions, WindowConfig, load_log_config
-from experiments.real.detection import EVENT_COLUMNS, LogDetection, detect_log, write_log_detection
-from experiments.real.output import summary, window_rows, write_log_repeatability
-from experiments.real.repeatability import LogRepeatabilityResult, run_log_repeatability
-from experiments.real.windows import choose_windows
-from experiments.scoring import COUNT_KEYS
+from gradedge.experiments.real.config import AUTO, LogRunConfig, ReadOptions, WindowConfig, load_log_config
+from gradedge.experiments.real.detection import EVENT_COLUMNS, LogDetection, detect_log, write_log_detection
+from gradedge.experiments.real.output import summary, window_rows, write_log_repeatability
+from gradedge.experiments.real.repeatability import LogRepeatabilityResult, run_log_repeatability
+from gradedge.experiments.real.windows import choose_windows
+from gradedge.experiments.scoring import COUNT_KEYS
 
 __all__ = [
     "AUTO", "ReadOptions", "WindowConfig", "LogRunConfig", "load_log_config", "choose_windows",

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import gradedge as ge
 import gradedge.io as gio
-from experiments.config import ConfigError, ExperimentConfig, _number, apply_sets, read_toml
+from gradedge.experiments.config import ConfigError, ExperimentConfig, _number, apply_sets, read_toml
 
 __all__ = ["AUTO", "ReadOptions", "WindowConfig", "LogRunConfig", "load_log_config"]
 

@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 
 import gradedge as ge
-from experiments.config import DetectorConfig, _number
-from experiments.real.config import ReadOptions
-from experiments.real.windows import scan_index
-from experiments.scoring import spread_stats, detector_kwargs
+from gradedge.experiments.config import DetectorConfig, _number
+from gradedge.experiments.real.config import ReadOptions
+from gradedge.experiments.real.windows import scan_index
+from gradedge.experiments.scoring import spread_stats, detector_kwargs
 
 __all__ = ["EVENT_COLUMNS", "LogDetection", "detect_log", "write_log_detection", "noise_metrics"]
 
@@ -172,7 +172,7 @@ def _f(value, digits):
 
 def write_log_detection(det: LogDetection, run_dir) -> dict:
     """``events.csv``, ``metrics.json`` (read stats and counts) and ``run.json`` into ``run_dir``."""
-    from experiments.results import write_json, write_run_json
+    from gradedge.experiments.results import write_json, write_run_json
 
     run_dir = Path(run_dir)
     ev = det.events

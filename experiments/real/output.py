@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 
 import gradedge as ge
-from experiments.config import dump_toml
-from experiments.real.repeatability import LogRepeatabilityResult
-from experiments.scoring import COUNT_KEYS, WindowScore, score_metrics, summary_table, write_features_csv
+from gradedge.experiments.config import dump_toml
+from gradedge.experiments.real.repeatability import LogRepeatabilityResult
+from gradedge.experiments.scoring import COUNT_KEYS, WindowScore, score_metrics, summary_table, write_features_csv
 
 __all__ = ["write_log_repeatability", "window_rows", "plot_trajectory", "plot_window_groups", "save_log_figures",
            "summary"]
@@ -34,7 +34,7 @@ def window_rows(result: LogRepeatabilityResult) -> list[dict]:
 def write_log_repeatability(result: LogRepeatabilityResult, run_dir, figures: bool = True, figure_options=None) -> dict:
     """``config.toml``, ``metrics.json``, ``run.json``, ``features.csv``, ``windows.csv``
     and (``figures``) ``windows.png`` into ``run_dir``; returns the metrics."""
-    from experiments.results import write_json, write_run_json
+    from gradedge.experiments.results import write_json, write_run_json
 
     run_dir = Path(run_dir)
     (run_dir / "config.toml").write_text(dump_toml(result.config.to_dict()), encoding="utf-8")
@@ -71,7 +71,7 @@ def plot_trajectory(ax, result: LogRepeatabilityResult):
 
 def plot_window_groups(ax, window: WindowScore, radius: float):
     """Fig. 12 style for one window: stars for groups from every scan, circles for ≥ 2."""
-    from experiments.plots import _vehicle
+    from gradedge.experiments.plots import _vehicle
 
     assoc = window.association(radius)
     n = len(window.scans)
@@ -95,8 +95,8 @@ def plot_window_groups(ax, window: WindowScore, radius: float):
 def save_log_figures(result: LogRepeatabilityResult, run_dir, options=None) -> list[Path]:
     """``windows.png`` (or .pdf/.svg: ``options``, :class:`experiments.figure_output.FigureOptions`):
     the trajectory with its windows, and the best window's groups."""
-    from experiments.figure_output import TEXT_WIDTH_IN, paper_style, save_figure
-    from experiments.plots import new_figure
+    from gradedge.experiments.figure_output import TEXT_WIDTH_IN, paper_style, save_figure
+    from gradedge.experiments.plots import new_figure
 
     with paper_style():
         fig, (a, b) = new_figure(1, 2, figsize=(TEXT_WIDTH_IN, 0.5 * TEXT_WIDTH_IN))

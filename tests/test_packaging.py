@@ -1,0 +1,92 @@
+"""Packaging: one namespace, a core that installs alone.
+
+* every folder with an ``__init__.py`` under ``gradedge/``, ``sim/``, ``scenes/`` and
+  ``experiments/`` is in pyproject's package list under its ``gradedge.`` name, and
+  nothing else is (a new subpackage cannot be forgotten, nor a generic top-level
+  name installed);
+* the core (``gradedge`` without ``gradedge.sim``/``scenes``/``experiments``) runs with
+  numpy alone: in a subprocess whose imports of scipy, pybullet, trimesh, matplotlib,
+  tqdm and rosbags fail, every built-in detector runs, ``gradedge --version`` and
+  ``gradedge list detectors`` work, and a command that needs the simulator fails
+  with one line naming the extra to install.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+FOLDERS = {"gradedge": "gradedge", "sim": "gradedge.sim", "scenes": "gradedge.scenes",
+           "experiments": "gradedge.experiments"}
+
+
+def test_package_list_matches_the_folders():
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert cfg["package-dir"] == {v: k for k, v in FOLDERS.items()}
+    want = set()
+    for folder, name in FOLDERS.items():
+        for init in (ROOT / folder).rglob("__init__.py"):
+            rel = init.parent.relative_to(ROOT / folder).parts
+            want.add(".".join((name, *rel)))
+    assert set(cfg["packages"]) == want
+    assert all(p == "gradedge" or p.startswith("gradedge.") for p in cfg["packages"])
+
+
+BLOCKER = textwrap.dedent("""
+    import importlib.abc, sys
+    HEAVY = {"scipy", "pybullet", "trimesh", "matplotlib", "tqdm", "rosbags"}
+    class Block(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name.split(".")[0] in HEAVY:
+                raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+    sys.meta_path.insert(0, Block())
+    for m in list(sys.modules):
+        if m.split(".")[0] in HEAVY:
+            del sys.modules[m]
+""")
+
+
+def _run(code: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", BLOCKER + textwrap.dedent(code)], capture_output=True, text=True,
+                          cwd=ROOT.parent, timeout=120)
+
+
+def test_core_runs_with_numpy_alone():
+    proc = _run("""
+        import numpy as np, gradedge as ge
+        r = 10.0 + np.r_[np.zeros(100), np.full(100, 3.0)]
+        v = np.full(r.size, 1e-4)
+        for name in sorted(ge.DETECTORS):
+            res = ge.detect(r, v, 0.01, detector=name)
+            assert res.indices.dtype.kind == "i", name
+        assert not any(m.split(".")[0] in {"scipy", "pybullet", "trimesh", "matplotlib"} for m in sys.modules)
+        assert not any(m.startswith(("gradedge.sim", "gradedge.scenes", "gradedge.experiments")) for m in sys.modules)
+        print("ok", len(ge.DETECTORS))
+    """)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("ok")
+
+
+def test_cli_without_the_harness_extras_says_what_to_install():
+    proc = _run("""
+        from gradedge.experiments import cli
+        import contextlib, io
+        assert cli.main(["list", "detectors"]) == 0
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err):
+            rc = cli.main(["repeatability", "--scene", "small", "--no-figures", "--quiet"])
+        print(rc)
+        print(err.getvalue())
+    """)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert "gradient" in proc.stdout
+    rc_line = [ln for ln in lines if ln.strip().isdigit()][-1]
+    assert rc_line == "2"
+    err = proc.stdout[proc.stdout.rindex(rc_line) + 1:].strip()
+    assert len(err.splitlines()) == 1
+    assert "pip install 'gradedge[" in err and "not installed" in err
