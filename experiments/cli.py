@@ -106,7 +106,7 @@ def _read_options(args, base=None):
 
 
 def cmd_repeatability_log(args) -> int:
-    from gradedge.experiments.figure_output import figure_options
+    from gradedge.experiments.figure_output import RUN_DPI, FigureOptions, figure_options
     from gradedge.experiments.real import load_log_config, run_log_repeatability, summary, write_log_repeatability
     from gradedge.experiments.results import RunDir
 
@@ -122,7 +122,7 @@ def cmd_repeatability_log(args) -> int:
     import dataclasses
 
     run = dataclasses.replace(run, read=_read_options(args, run.read))
-    options = figure_options(args)  # checked before any computation
+    options = figure_options(args, FigureOptions(dpi=RUN_DPI))  # checked before any computation
     with RunDir(args.out, f"{Path(args.log).stem}_{run.experiment.detector.name}") as run_dir:
         with _log_progress("repeatability", args.quiet) as step:
             result = run_log_repeatability(args.log, run, variants=args.variants, progress=step)
@@ -148,9 +148,9 @@ def cmd_repeatability(args) -> int:
     if args.detector is not None:
         overrides["detector"] = {"name": args.detector}
     config = load_config(args.config, args.set, **overrides)
-    from gradedge.experiments.figure_output import figure_options
+    from gradedge.experiments.figure_output import RUN_DPI, FigureOptions, figure_options
 
-    options = figure_options(args)  # checked before any computation
+    options = figure_options(args, FigureOptions(dpi=RUN_DPI))  # checked before any computation
     import gradedge.scenes as scenes
 
     scene = scenes.load(config.scene)
@@ -428,9 +428,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--out", default="results", help="results folder (default results/)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
-    from gradedge.experiments.figure_output import add_figure_arguments
+    from gradedge.experiments.figure_output import RUN_DPI, add_figure_arguments
 
-    add_figure_arguments(p)
+    add_figure_arguments(p, default_dpi=RUN_DPI)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     g = p.add_argument_group("real logs", "run on a CARMEN log or ROS bag instead of a scene")
     g.add_argument("--log", help="CARMEN log or ROS bag with poses")

@@ -23,6 +23,9 @@ __all__ = ["FORMATS", "DEFAULT_DPI", "DPI_RANGE", "FigureError", "FigureOptions"
 
 FORMATS = ("png", "pdf", "svg")
 DEFAULT_DPI = 300
+#: The repeatability runs' own figures: diagnostics looked at on a screen, and drawn in
+#: every default run (issue 11's 2 s), so 150 dpi unless ``--dpi`` asks for more.
+RUN_DPI = 150
 #: Accepted ``--dpi``: below 50 a figure's 7-pt text is unreadable, above 1200 a 6.5-inch PNG passes 60 MB.
 DPI_RANGE = (50, 1200)
 #: Width of a full-width figure (inches): a two-column paper's text width.
@@ -76,7 +79,7 @@ class FigureOptions:
         return {"format": self.format, "dpi": self.dpi, "caption_in_figure": self.caption_in_figure}
 
 
-def add_figure_arguments(parser, caption: bool = False) -> None:
+def add_figure_arguments(parser, caption: bool = False, default_dpi: int = DEFAULT_DPI) -> None:
     """Add ``--format`` and ``--dpi`` (and ``--caption-in-figure`` if ``caption``) to ``parser``.
 
     The values are checked by :class:`FigureOptions` (a :class:`FigureError`: one line
@@ -87,7 +90,7 @@ def add_figure_arguments(parser, caption: bool = False) -> None:
                         help="file format of the figures (default png)")
     parser.add_argument("--dpi", default=None, metavar="N",
                         help=f"resolution of PNG figures in dots per inch, {DPI_RANGE[0]}-{DPI_RANGE[1]} "
-                             f"(default {DEFAULT_DPI})")
+                             f"(default {default_dpi})")
     if caption:
         parser.add_argument("--caption-in-figure", action="store_true", default=None,
                             help="also draw each caption under its figure (default: captions.md only)")

@@ -549,3 +549,17 @@ def test_cli_repeatability_figure_format(tmp_path, capsys):
     code = cli.main(["repeatability", "--scene", "small", "--dpi", "9", "--quiet", "--out", str(tmp_path / "x")])
     assert code == 2 and "figure dpi: expected 50 to 1200, got 9" in capsys.readouterr().err
     assert not (tmp_path / "x").exists() or not any((tmp_path / "x").iterdir())
+
+
+def test_repeatability_figures_default_to_screen_resolution(tmp_path, capsys):
+    # The run's own figures are diagnostics drawn on every default run: 150 dpi PNG
+    # unless --dpi asks; the paper figures' default stays 300.
+    from gradedge.experiments import cli
+    from gradedge.experiments.figure_output import DEFAULT_DPI, RUN_DPI
+
+    assert (RUN_DPI, DEFAULT_DPI) == (150, 300)
+    code = cli.main(["repeatability", "--scene", "small", "--set", "experiment.chance_draws=3", "--quiet",
+                     "--out", str(tmp_path)])
+    assert code == 0, capsys.readouterr().err
+    ppm = _png_phys(tmp_path / "latest" / "fig11_plan_view.png")
+    assert ppm is not None and round(ppm[0] * 0.0254) == 150
