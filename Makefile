@@ -38,6 +38,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/multibeam.py
 	$(BIN)/python benchmarks/sweep.py
 	$(BIN)/python benchmarks/plugins.py
+	$(BIN)/python benchmarks/figures.py
+	$(BIN)/python benchmarks/bag_poses.py
 
 # Mutation testing of the filter (gradedge/detector.py, model.py, geometry.py, planar.py; see
 # [tool.mutmut] in pyproject.toml) on the Python kernel, with a fast test selection.  Not part
