@@ -241,6 +241,21 @@ class LadarConfig:
         return d
 
 
+def _measure(c: LadarConfig, r_comb: np.ndarray, amp: np.ndarray, rng: np.random.Generator):
+    """Measured ranges and variances ((n,) each) of combined returns: no return (zero
+    amplitude) or a dropped sample is +inf, beyond ``range_max`` +inf, below
+    ``range_min`` -inf (REP 117), and the variance NaN wherever the range is not
+    finite.  ``r_comb`` is set to inf where nothing returned (in place)."""
+    returned = amp > 0.0
+    r_comb[~returned] = math.inf
+    measured, var, drop = c.noise.apply(r_comb, amp, rng)
+    measured = np.where(returned & ~drop, measured, math.inf)
+    measured[measured > c.range_max] = math.inf
+    measured[np.isfinite(measured) & (measured < c.range_min)] = -math.inf
+    var = np.where(np.isfinite(measured), var, np.nan)
+    return measured, var
+
+
 class Ladar:
     """A simulated rotating ladar.
 
@@ -475,13 +490,7 @@ class Ladar:
             object_id = np.full(n, -1, dtype=np.int64)
             object_id[samples] = obj[ax]
         r_comb, amp, true_range, incidence = full[0], full[1], full[2], full[3]
-        returned = amp > 0.0
-        r_comb[~returned] = math.inf
-        measured, var, drop = c.noise.apply(r_comb, amp, rng)
-        measured = np.where(returned & ~drop, measured, math.inf)
-        measured[measured > c.range_max] = math.inf
-        measured[np.isfinite(measured) & (measured < c.range_min)] = -math.inf
-        var = np.where(np.isfinite(measured), var, np.nan)
+        measured, var = _measure(c, r_comb, amp, rng)
         n_ax = np.ascontiguousarray(full[4:].T)
         meta = {
             "simulator": "sim.Ladar",

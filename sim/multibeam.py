@@ -32,7 +32,7 @@ import numpy as np
 
 from gradedge import Scan
 from gradedge.errors import GradedgeError
-from gradedge.sim.ladar import Ladar, PoseError
+from gradedge.sim.ladar import Ladar, PoseError, _measure
 from gradedge.sim.sensors import SensorConfig, SensorError, sensor_preset, _rz, _ry
 
 __all__ = ["MultiBeamLadar", "Sweep", "POINT_FIELDS", "write_pointcloud_bag", "read_pointcloud_bag",
@@ -268,13 +268,7 @@ def _ring_scan(lad: Ladar, refl, r, obj, nrm, dx, dy, dz, rng):
     true_range = r[ax].copy()
     with np.errstate(invalid="ignore"):
         incidence = np.where(hit[ax], np.arccos(cos_inc[ax]), np.nan)
-    returned = amp > 0.0
-    r_comb[~returned] = math.inf
-    measured, var, drop = c.noise.apply(r_comb, amp, rng)
-    measured = np.where(returned & ~drop, measured, math.inf)
-    measured[measured > c.range_max] = math.inf
-    measured[np.isfinite(measured) & (measured < c.range_min)] = -math.inf
-    var = np.where(np.isfinite(measured), var, np.nan)
+    measured, var = _measure(c, r_comb, amp, rng)
     normal = np.where(hit[ax][:, None], nrm[ax], np.nan)
     return measured, var, amp, true_range, obj[ax].astype(np.int64), normal, incidence
 
