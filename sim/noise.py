@@ -80,6 +80,22 @@ class NoiseModel:
         return {"model": self.name, **asdict(self)}
 
 
+#: A range σ the simulator takes (m), the bounds of ``--range-sigma`` on real logs
+#: (gradedge.io.variance): below 1 µm σ² nears the float range (1e-200 made every
+#: variance 0, every sample invalid), above 10 m no gate of a 60 m scan means anything
+#: and 1e300 overflowed in the noise draw.
+SIGMA_MIN, SIGMA_MAX = 1e-6, 10.0
+#: Nonzero AMCW parameters: sigma0 and k (m at unit amplitude) as a σ; min_amplitude
+#: is a fraction of a unit return.
+_AMCW_RANGE = {"sigma0": (SIGMA_MIN, SIGMA_MAX), "k": (SIGMA_MIN * 1e-3, SIGMA_MAX), "min_amplitude": (1e-12, 1.0)}
+
+
+def _check_scale(name: str, v: float, lo: float, hi: float) -> None:
+    """0 is allowed where the caller allows it; a nonzero value must lie in [lo, hi]."""
+    if v != 0.0 and not lo <= v <= hi:
+        raise ValueError(f"{name} must be 0 or in [{lo:g}, {hi:g}], got {v!r}")
+
+
 @dataclass(frozen=True)
 class AmcwNoise(NoiseModel):
     """σ_r² = σ₀² + (k / A)²; dropout below ``min_amplitude``.  See module docstring."""
@@ -94,6 +110,7 @@ class AmcwNoise(NoiseModel):
             v = getattr(self, f)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"amcw noise: {f} must be a finite number >= 0, got {v!r}")
+            _check_scale(f"amcw noise: {f}", v, *_AMCW_RANGE[f])
         if self.sigma0 == 0.0 and self.k == 0.0:
             raise ValueError("amcw noise: sigma0 and k cannot both be 0 (zero variance)")
 
@@ -117,6 +134,7 @@ class IdealNoise(NoiseModel):
         v = self.variance_floor
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
             raise ValueError(f"ideal noise: variance_floor must be a finite number > 0, got {v!r}")
+        _check_scale("ideal noise: variance_floor", v, SIGMA_MIN**2, SIGMA_MAX**2)
 
     def variance(self, ranges, amplitude):
         return np.full(ranges.shape, self.variance_floor)
@@ -133,6 +151,7 @@ class GaussianNoise(NoiseModel):
         v = self.sigma
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
             raise ValueError(f"gaussian noise: sigma must be a finite number > 0, got {v!r}")
+        _check_scale("gaussian noise: sigma", v, SIGMA_MIN, SIGMA_MAX)
 
     def variance(self, ranges, amplitude):
         return np.full(ranges.shape, self.sigma**2)

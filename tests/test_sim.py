@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pybullet as p
@@ -587,3 +588,24 @@ def test_patch_boxes_equal_a_per_cell_construction():
     want = np.array(want).T
     for g, w in zip(got, want):
         np.testing.assert_allclose(g, w, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("noise, match", [
+    ({"model": "amcw", "sigma0": 1e300}, "sigma0 must be 0 or in [1e-06, 10], got 1e+300"),  # overflowed in the draw
+    ({"model": "amcw", "sigma0": 1e-200}, "sigma0 must be 0 or in [1e-06, 10]"),  # sigma0² is 0
+    ({"model": "amcw", "k": 1e3}, "k must be 0 or in"),
+    ({"model": "amcw", "min_amplitude": 2.0}, "min_amplitude must be 0 or in"),
+    ({"model": "gaussian", "sigma": 1e-200}, "sigma must be 0 or in [1e-06, 10]"),
+    ({"model": "ideal", "variance_floor": 1e300}, "variance_floor must be 0 or in"),
+])
+def test_noise_parameters_beyond_what_a_range_sigma_can_be_are_refused(noise, match):
+    with pytest.raises(ValueError, match=re.escape(match)):
+        sim.LadarConfig(noise=noise)
+
+
+def test_noise_parameters_at_their_bounds_still_simulate(room_world):
+    for sigma0 in (1e-6, 10.0):
+        scan = sim.Ladar(sim.LadarConfig(noise={"model": "amcw", "sigma0": sigma0})).scan(
+            room_world, (0.0, 0.0, 0.0), np.random.default_rng(0))
+        v = scan.variances[np.isfinite(scan.ranges)]
+        assert v.size and np.all(np.isfinite(v)) and np.all(v >= sigma0 ** 2)
