@@ -32,14 +32,15 @@ ROOT = Path(__file__).resolve().parents[1]
 _PROBE = r"""
 import resource, sys, time
 import numpy as np
-import scenes, sim
+import gradedge.scenes as scenes
+import gradedge.sim as sim
 what = sys.argv[1]
 t0 = time.perf_counter()
 if what == "mesh_example":
     s = scenes.load("mesh_example")
 else:
     e = float(what)
-    s = scenes.from_dict({"scene": {"name": "big", "poses": [[0, 0, 0]], "max_edge": e},
+    s = scenes.from_dict({"scene": {"name": "big", "poses_deg": [[0, 0, 0]], "max_edge": e},
                           "objects": [{"name": "b", "kind": "block", "pose": {"x": 20.0, "y": 0.0},
                                        "params": {"length": 15.0, "width": 15.0, "height": 10.0}}]})
 t1 = time.perf_counter()
@@ -62,7 +63,9 @@ def _probe(what: str) -> None:
 def _poses_run(n: int) -> None:
     text = (ROOT / "scenes" / "small.toml").read_text(encoding="utf-8")
     poses = ", ".join(f"[{(i % 10) * 0.3 - 1.5:.2f}, {(i // 10) * 0.3 - 1.5:.2f}, {i * 3.6:.1f}]" for i in range(n))
-    text = re.sub(r"poses = \[\[.*\]\]", f"poses = [{poses}]", text)
+    text, done = re.subn(r"poses_deg = \[\[.*\]\]", f"poses_deg = [{poses}]", text)
+    if done != 1:  # the scene file's format moved on: say so rather than time the wrong scene
+        raise SystemExit("benchmarks/scenes.py: no 'poses_deg = [[...]]' line in small.toml to replace")
     with tempfile.TemporaryDirectory() as d:
         scene = Path(d) / f"poses{n}.toml"
         scene.write_text(text, encoding="utf-8")

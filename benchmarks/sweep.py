@@ -29,7 +29,7 @@ from gradedge.experiments.sweep import open_client, run_sweep, spec_from_dict  #
 
 def _warm_up():
     """Import what a trial imports, so that the first trial of each worker is not timed with it."""
-    import experiments.repeatability  # noqa: F401
+    import gradedge.experiments.repeatability  # noqa: F401
     import gradedge.scenes as scenes
     import gradedge.sim as sim  # noqa: F401
 

@@ -333,6 +333,11 @@ def repeat_counts(points, radii: Sequence[float] = DEFAULT_RADII) -> tuple[np.nd
         got = _c_counts(pts, radii_t)
         if got is not None:
             return got
+    return _py_counts(pts, radii_t)
+
+
+def _py_counts(pts: list[np.ndarray], radii_t: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`repeat_counts` on this module's search (checked input)."""
     prep = _prepare(pts, max(radii_t))
     n_all = np.zeros(len(radii_t), dtype=np.int64)
     n_two = np.zeros(len(radii_t), dtype=np.int64)
@@ -392,12 +397,10 @@ def repeat_counts_batch(xy, counts: Sequence[int], radii: Sequence[float] = DEFA
         flat = np.ascontiguousarray(arr).reshape(-1)
         for t, rows in enumerate(_assoc.repeat_counts_batch(flat, arr.shape[2], ks, uniq, int(MAX_CANDIDATES),
                                                              draws)):
-            if rows is None:
-                n_all[t], n_two[t] = repeat_counts(split(t), radii_t)
+            if rows is None:  # past the compiled search budget: the Python search, as in repeat_counts
+                n_all[t], n_two[t] = _py_counts(split(t), radii_t)
                 continue
-            by_r = {r: (row[-1] if row else 0, sum(row)) for r, row in zip(uniq, rows)}
-            n_all[t] = [by_r[r][0] for r in radii_t]
-            n_two[t] = [by_r[r][1] for r in radii_t]
+            n_all[t], n_two[t] = _rows_to_counts(rows, uniq, radii_t)
         return n_all, n_two
     for t in range(draws):
         n_all[t], n_two[t] = repeat_counts(split(t), radii_t)
@@ -416,10 +419,15 @@ def _c_counts(pts: list[np.ndarray], radii_t: tuple[float, ...]):
     rows = _assoc.repeat_counts(xy.reshape(-1), xy.shape[1], [len(p) for p in pts], uniq, int(MAX_CANDIDATES))
     if rows is None:
         return None
+    return _rows_to_counts(rows, uniq, radii_t)
+
+
+def _rows_to_counts(rows, uniq: list[float], radii_t: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The compiled rows (per unique radius, group counts by size 2 .. n_poses) as the
+    (all poses, at least two) counts per requested radius."""
     by_r = {r: (row[-1] if row else 0, sum(row)) for r, row in zip(uniq, rows)}
-    n_all = np.array([by_r[r][0] for r in radii_t], dtype=np.int64)
-    n_two = np.array([by_r[r][1] for r in radii_t], dtype=np.int64)
-    return n_all, n_two
+    return (np.array([by_r[r][0] for r in radii_t], dtype=np.int64),
+            np.array([by_r[r][1] for r in radii_t], dtype=np.int64))
 
 
 def _c_associate(pts: list[np.ndarray], radii_t: tuple[float, ...]):

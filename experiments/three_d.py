@@ -117,9 +117,12 @@ class ThreeDConfig:
 
     def __post_init__(self):
         s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
-        if self.detector not in ge.DETECTORS:
-            raise ThreeDError(f"detector: unknown detector {self.detector!r}; known detectors: "
-                              f"{', '.join(sorted(ge.DETECTORS))}")
+        if not isinstance(self.detector, str):
+            raise ThreeDError(f"detector must be a detector name, got {self.detector!r}")
+        try:
+            ge.resolve_detector(self.detector)  # built-in, module:Class or an entry point
+        except ge.GradedgeError as exc:
+            raise ThreeDError(f"detector: {exc}") from None
         from gradedge.sim.sensors import SENSOR_PRESETS
 
         if self.sensor not in SENSOR_PRESETS:
@@ -559,10 +562,12 @@ def run_repeatability3d(config: ThreeDConfig | None = None) -> ThreeDResult:
         timings["simulate_s"] = time.perf_counter() - t
         t = time.perf_counter()
         poses = []
-        for sw in sweeps:
+        for i, sw in enumerate(sweeps):
             kw = c.detector_kwargs(sw.rings[0])
             if "seed" in _params(c.detector):
-                kw["seed"] = [c.seed, 2000]
+                # per pose, as in the 2-D run (RingStreams appends the ring): one seed for
+                # every pose would fire the random control at the same samples of each
+                kw["seed"] = [c.seed, 2000, i]
             poses.append(pose_features(sw, detect_sweep(sw, c.detector, c.block, **kw)))
         timings["detect_s"] = time.perf_counter() - t
         t = time.perf_counter()
@@ -597,7 +602,10 @@ def run_repeatability3d(config: ThreeDConfig | None = None) -> ThreeDResult:
 def _params(name: str) -> set:
     import inspect
 
-    return set(inspect.signature(ge.DETECTORS[name].__init__).parameters)
+    try:
+        return set(inspect.signature(ge.resolve_detector(name).factory).parameters)
+    except (TypeError, ValueError):  # a factory without an inspectable signature
+        return set()
 
 
 def _counts(split: dict) -> dict:

@@ -115,8 +115,9 @@ def _worker(conn, detector, incs, first, config):  # a worker process: its rings
         op, r, v = msg
         try:
             conn.send(("ok", streams.feed(r, v) if op == "feed" else streams.end_sweep()))
-        except Exception as exc:  # pragma: no cover - validated in the parent first
-            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        except Exception as exc:  # a plugin's step raising, say: the parent raises it again
+            user = isinstance(exc, GradedgeError)
+            conn.send(("error", (user, f"{type(exc).__name__}: {exc}" if not user else str(exc))))
     conn.close()
 
 
@@ -151,6 +152,7 @@ class ParallelRingStreams:
                 a, b = ctx.Pipe()
                 proc = ctx.Process(target=_worker, args=(b, detector, incs[s], s.start, config), daemon=True)
                 proc.start()
+                b.close()  # the child's end: a worker that dies is then an EOFError here, not a hang
                 self._procs.append(proc)
                 self._conns.append(a)
         else:
@@ -160,17 +162,28 @@ class ParallelRingStreams:
         if self.mode == "process":
             for conn, s in zip(self._conns, self._slices):
                 conn.send((op, None if r is None else r[s], None if v is None else v[s]))
-            out = []
-            for conn in self._conns:
-                status, value = conn.recv()
-                if status != "ok":  # pragma: no cover
-                    raise RuntimeError(value)
-                out.extend(value)
+            out, error = [], None
+            for conn in self._conns:  # every worker's answer, so none is left in a pipe
+                try:
+                    status, value = conn.recv()
+                except EOFError:
+                    raise RuntimeError("a ring worker process ended unexpectedly") from None
+                if status == "ok":
+                    out.extend(value)
+                elif error is None:
+                    error = value
+            if error is not None:
+                user, message = error
+                raise (GradedgeError if user else RuntimeError)(message)
             return out
         results: list = [None] * len(self._local)
+        errors: list = []
 
         def job(i, streams, s):
-            results[i] = streams.feed(r[s], v[s]) if op == "feed" else streams.end_sweep()
+            try:
+                results[i] = streams.feed(r[s], v[s]) if op == "feed" else streams.end_sweep()
+            except BaseException as exc:  # raised again in the caller's thread below
+                errors.append(exc)
 
         threads = [threading.Thread(target=job, args=(i, st, s)) for i, (st, s) in
                    enumerate(zip(self._local, self._slices))]
@@ -178,6 +191,8 @@ class ParallelRingStreams:
             t.start()
         for t in threads:
             t.join()
+        if errors:
+            raise errors[0]
         return [events for part in results for events in part]
 
     def feed(self, ranges, variances) -> list[list[Event]]:

@@ -1,6 +1,6 @@
 """Scenes: trimesh-built worlds described in TOML scene files.
 
->>> import scenes
+>>> import gradedge.scenes as scenes
 >>> scenes.available()                      # doctest: +SKIP
 ['built_up', 'cliff', 'paper_outdoor', 'small', 'trees', 'wall']
 >>> scene = scenes.load("paper_outdoor")    # or a path to a .toml file

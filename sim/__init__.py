@@ -1,6 +1,6 @@
 """A rotating ladar emulated by PyBullet ray casting over :mod:`scenes` worlds.
 
->>> import numpy as np, scenes, sim
+>>> import numpy as np, gradedge.scenes as scenes, gradedge.sim as sim
 >>> scene = scenes.load("paper_outdoor")
 >>> ladar = sim.Ladar(noise="amcw")                     # or sim.Ladar(sim.LadarConfig(...))
 >>> with sim.World(scene) as world:                     # doctest: +SKIP

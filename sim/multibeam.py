@@ -1,7 +1,7 @@
 """A multi-beam (or nodding) ladar: one sweep is a set of ring scans, each a :class:`gradedge.Scan`.
 
 >>> import numpy as np, scenes, sim
->>> from sim.multibeam import MultiBeamLadar
+>>> from gradedge.sim.multibeam import MultiBeamLadar
 >>> ladar = MultiBeamLadar("vlp16")                 # or a sim.sensors.SensorConfig
 >>> with sim.World(scenes.load("outdoor_3d")) as world:        # doctest: +SKIP
 ...     sweep = ladar.sweep(world, (20.0, 15.0, 0.0), np.random.default_rng(0))

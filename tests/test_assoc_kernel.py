@@ -241,12 +241,13 @@ def test_batch_equals_one_call_per_draw_on_both_paths(monkeypatch):
             rows[3] = None
             return rows
 
-        def repeat_counts(self, *args):  # past the budget again: the Python search answers
-            return None
+        def repeat_counts(self, *args):  # the same compiled search must not run twice
+            raise AssertionError("the compiled search ran again for a draw it gave up on")
 
     monkeypatch.setattr(association, "_assoc", GivesUpOnDraw3())
     calls = []
-    monkeypatch.setattr(association, "repeat_counts", lambda p, r: calls.append(len(p)) or repeat_counts(p, r))
+    real_py = association._py_counts
+    monkeypatch.setattr(association, "_py_counts", lambda p, r: calls.append(len(p)) or real_py(p, r))
     got = association.repeat_counts_batch(xy, counts, DEFAULT_RADII)
     assert calls == [4]
     assert np.array_equal(got[0], got_c[0]) and np.array_equal(got[1], got_c[1])

@@ -88,3 +88,31 @@ def test_bad_ring_stream_input():
         ParallelRingStreams("gradient", [0.01, 0.01], workers=3)
     with pytest.raises(ge.GradedgeError, match="mode must be one of process, thread"):
         ParallelRingStreams("gradient", [0.01], workers=1, mode="gpu")
+
+
+class _RaisesAtSample5(ge.Detector):
+    """A plugin whose step fails: the error must reach the caller as itself."""
+
+    name = "raises_at_5"
+    kinds = ("jump",)
+
+    def reset_track(self):
+        pass
+
+    def step(self, k, r, variance):
+        if k == 5:
+            raise ValueError("boom at sample 5")
+        return None
+
+
+@pytest.mark.parametrize("mode", ["process", "thread"])
+def test_a_failing_ring_stream_raises_in_the_caller(mode, monkeypatch):
+    # A plugin's step raising inside a worker: a PluginError (a GradedgeError, one line
+    # in the CLI) in the caller, from a thread or a process alike, not a TypeError or a
+    # bare RuntimeError; the pool still closes.
+    monkeypatch.setitem(ge.DETECTORS, "raises_at_5", _RaisesAtSample5)
+    r = np.full((4, 20), 5.0)
+    v = np.full((4, 20), 1e-4)
+    with ParallelRingStreams("raises_at_5", [0.01] * 4, workers=2, mode=mode) as par:
+        with pytest.raises(ge.GradedgeError, match="boom at sample 5"):
+            par.feed(r, v)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import gradedge.scenes as scenes
+from gradedge.errors import GradedgeError
 import gradedge.sim as sim
 from gradedge.experiments.association import repeat_counts
 from gradedge.experiments.three_d import (Edges, PoseFeatures, RingFeatures, ThreeDConfig, ThreeDError, chance_per_ring,
@@ -117,7 +118,7 @@ def test_chance_per_ring_keeps_each_rings_density():
            for pf in poses]
     ch2 = chance_per_ring(far, (1.0,), np.random.default_rng(2), 20, gain=False)
     assert np.all(ch2.all_counts[:, 0] >= repeat_counts([pf.rings[0].points for pf in far], (1.0,))[0][0])
-    with pytest.raises(Exception, match="ring 1 has 5 features but 2 samples"):
+    with pytest.raises(GradedgeError, match="ring 1 has 5 features but 2 samples"):
         chance_per_ring([PoseFeatures((0, 0, 0), np.zeros(3), [_ring(1, base[:5], cand=base[:2])])] * 2,
                         (1.0,), np.random.default_rng(0), 2, gain=False)
 
@@ -195,3 +196,10 @@ def test_docs_list_every_key_of_a_3d_run(gradient_run):
     for key in list(m["truth"]) + list(m["sensor"]):
         assert f"`{key}`" in (truth_row[1] if key in m["truth"] else next(
             c for k, c in rows if k[:1] == ["sensor"])[1]), key
+
+
+def test_three_d_takes_plugin_detectors_by_module_and_class():
+    # the one resolver of gradedge.plugin, as every other command
+    assert ThreeDConfig(detector="tests.test_multiring:_RaisesAtSample5").detector.endswith(":_RaisesAtSample5")
+    with pytest.raises(ThreeDError, match="detector: .*no_such_module"):
+        ThreeDConfig(detector="no_such_module:Thing")
