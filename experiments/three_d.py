@@ -47,8 +47,9 @@ from pathlib import Path
 import numpy as np
 
 import gradedge as ge
-from gradedge.experiments.association import DEFAULT_RADII, associate_radii, check_radii, repeat_counts
-from gradedge.experiments.chance import ChanceBaseline
+from gradedge.experiments.association import DEFAULT_RADII, associate_radii, check_radii, repeat_counts, \
+    repeat_counts_batch
+from gradedge.experiments.chance import ChanceBaseline, _block_draws, _subsets
 from gradedge.experiments.features import features_from_events, free_features
 from gradedge.experiments.scoring import WindowScore, score_metrics
 from gradedge.experiments.truth import DEFAULT_TOLERANCE, match_to_truth, prf
@@ -456,8 +457,10 @@ def chance_per_ring(poses: list[PoseFeatures], radii, rng: np.random.Generator, 
     ``gain`` True: each draw keeps every pose's free features and adds, per ring, as
     many random own candidates of that ring as the ring has own features; False:
     every feature of each ring is replaced by as many random valid samples of it.
-    Draws pick pose 0's rings in order, then pose 1's, ... (``rng.choice(m, k,
-    replace=False)``), so a seed fixes every draw.
+    Draws come in blocks, as in :func:`experiments.chance.chance_baseline`: per block,
+    pose 0's rings in order, then pose 1's, ..., each ring's ``k`` samples the ``k``
+    smallest of its ``m`` uniform keys (``experiments.chance._subsets``), and the block
+    associated in one call (``repeat_counts_batch``); a seed fixes every draw.
     """
     radii_t = tuple(radii)
     plan = []
@@ -472,10 +475,15 @@ def chance_per_ring(poses: list[PoseFeatures], radii, rng: np.random.Generator, 
         plan.append((pf.free_points if gain else np.zeros((0, 3)), per))
     all_c = np.zeros((draws, len(radii_t)), np.int64)
     two_c = np.zeros((draws, len(radii_t)), np.int64)
-    for d in range(draws):
-        pts = [np.concatenate([fixed] + [c[rng.choice(c.shape[0], size=k, replace=False)] for c, k in per])
-               for fixed, per in plan]
-        all_c[d], two_c[d] = repeat_counts(pts, radii_t)
+    sizes = [len(fixed) + sum(k for _, k in per) for fixed, per in plan]
+    block = _block_draws(max((c.shape[0] for _, per in plan for c, _ in per), default=1))
+    for d0 in range(0, draws, block):
+        b = min(block, draws - d0)
+        # (b, n, 3): every draw's points, pose by pose, each pose's fixed points then its rings'
+        xy = np.concatenate([np.concatenate([np.broadcast_to(fixed, (b,) + fixed.shape)]
+                                            + [c[_subsets(rng, b, c.shape[0], k)] for c, k in per], axis=1)
+                             for fixed, per in plan], axis=1)
+        all_c[d0:d0 + b], two_c[d0:d0 + b] = repeat_counts_batch(xy, sizes, radii_t)
     per_pose = [sum(k for _, k in per) for _, per in plan]
     return ChanceBaseline(radii=np.array(radii_t), draws=draws, features_per_pose=tuple(per_pose),
                           all_counts=all_c, two_counts=two_c)

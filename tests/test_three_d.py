@@ -203,3 +203,23 @@ def test_three_d_takes_plugin_detectors_by_module_and_class():
     assert ThreeDConfig(detector="tests.test_multiring:_RaisesAtSample5").detector.endswith(":_RaisesAtSample5")
     with pytest.raises(ThreeDError, match="detector: .*no_such_module"):
         ThreeDConfig(detector="no_such_module:Thing")
+
+
+def test_chance_per_ring_replays_its_documented_draw_order():
+    # One block: per pose, per ring in order, a (draws, m) array of uniform keys and the
+    # k smallest chosen (replayed with argsort, not the code's argpartition); fixed
+    # (free) points first in each pose.  Each draw's counts are repeat_counts of that.
+    rng = np.random.default_rng(3)
+    poses = []
+    for p in range(3):
+        rings = [_ring(k, rng.uniform(0, 10, (4, 3)), cand=rng.uniform(0, 10, (25, 3))) for k in range(2)]
+        poses.append(PoseFeatures((0, 0, 0), np.zeros(3), rings))
+    ch = chance_per_ring(poses, (1.0,), np.random.default_rng(8), 6, gain=False)
+    g = np.random.default_rng(8)
+    keys = [[g.random((6, rf.candidates.shape[0])) for rf in pf.rings] for pf in poses]
+    for d in range(6):
+        pts = [np.concatenate([np.zeros((0, 3))] + [rf.candidates[np.argsort(kk[d], kind="stable")[:rf.points.shape[0]]]
+                                                     for rf, kk in zip(pf.rings, key)])
+               for pf, key in zip(poses, keys)]
+        a, t = repeat_counts(pts, (1.0,))
+        assert ch.all_counts[d, 0] == a[0] and ch.two_counts[d, 0] == t[0]
