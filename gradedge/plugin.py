@@ -99,8 +99,9 @@ class Detector(StreamDetector):
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        bad = [k for k in cls.kinds if k not in FEATURE_KINDS]
-        if isinstance(cls.kinds, str) or bad:
+        kinds = cls.kinds
+        bad = [k for k in kinds if k not in FEATURE_KINDS] if isinstance(kinds, (tuple, list)) else [kinds]
+        if bad:
             raise PluginError(f"{cls.__module__}.{cls.__qualname__}.kinds must be a tuple of feature kinds from "
                               f"{', '.join(FEATURE_KINDS)}; got {cls.kinds!r}")
 

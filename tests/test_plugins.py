@@ -306,6 +306,8 @@ def test_kinds_must_be_feature_kinds():
         type("Bad", (ge.Detector,), {"kinds": ("edge",)})
     with pytest.raises(ge.PluginError, match="kinds must be a tuple"):
         type("Bad", (ge.Detector,), {"kinds": "jump"})
+    with pytest.raises(ge.PluginError, match="kinds must be a tuple.*got None"):  # not iterable: no TypeError
+        type("Bad", (ge.Detector,), {"kinds": None})
 
 
 #: What each built-in finds, by what its test measures.
