@@ -241,6 +241,29 @@ class LadarConfig:
         return d
 
 
+def _combine(r: np.ndarray, a: np.ndarray, hit: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
+    """Combined range and amplitude ((n,) each) of m sub-returns per sample ((m, n)
+    ranges ``r``, amplitudes ``a``, ``hit`` mask): the sum of phasors a_j exp(i k dr_j)
+    relative to the strongest sub-return (the first if tied; no wrap-around), its
+    modulus the amplitude and its phase, over ``k``, the range offset."""
+    m = r.shape[0]
+    if m == 1:
+        return r[0].copy(), a[0].copy()
+    ref, best = r[0], a[0]
+    for j in range(1, m):
+        better = a[j] > best
+        ref, best = np.where(better, r[j], ref), np.where(better, a[j], best)
+    with np.errstate(invalid="ignore"):
+        phase = np.where(hit, r - ref, 0.0)  # misses are inf: keep them out of the sum
+    phase *= k
+    ac, as_ = a * np.cos(phase), a * np.sin(phase)
+    re, im = ac[0].copy(), as_[0].copy()
+    for j in range(1, m):
+        re += ac[j]
+        im += as_[j]
+    return ref + np.arctan2(im, re) / k, np.hypot(re, im)
+
+
 def _measure(c: LadarConfig, r_comb: np.ndarray, amp: np.ndarray, rng: np.random.Generator):
     """Measured ranges and variances ((n,) each) of combined returns: no return (zero
     amplitude) or a dropped sample is +inf, beyond ``range_max`` +inf, below
@@ -458,25 +481,7 @@ class Ladar:
         a = (world.scene.reflectances / m)[obj] * cos_inc / (r * r)
         # per kept sample: combined range, amplitude, true range, incidence, axis normal (3)
         per = np.empty((7, kept))
-        if m == 1:
-            per[0], per[1] = r[0], a[0]
-        else:
-            # Sum of phasors a_j exp(i k dr_j) relative to the strongest sub-return (the
-            # first if tied; no wrap-around), as its real and imaginary parts.
-            ref, best = r[0], a[0]
-            for j in range(1, m):
-                better = a[j] > best
-                ref, best = np.where(better, r[j], ref), np.where(better, a[j], best)
-            with np.errstate(invalid="ignore"):
-                phase = np.where(hit, r - ref, 0.0)  # misses are inf: keep them out of the sum
-            phase *= self._k
-            ac, as_ = a * np.cos(phase), a * np.sin(phase)
-            re, im = ac[0].copy(), as_[0].copy()
-            for j in range(1, m):
-                re += ac[j]
-                im += as_[j]
-            np.hypot(re, im, out=per[1])
-            per[0] = ref + np.arctan2(im, re) / self._k
+        per[0], per[1] = _combine(r, a, hit, self._k)
         per[2] = r[ax]
         with np.errstate(invalid="ignore"):
             per[3] = np.where(hit[ax], np.arccos(cos_inc[ax]), np.nan)

@@ -32,7 +32,7 @@ import numpy as np
 
 from gradedge import Scan
 from gradedge.errors import GradedgeError
-from gradedge.sim.ladar import Ladar, PoseError, _measure
+from gradedge.sim.ladar import Ladar, PoseError, _combine, _measure
 from gradedge.sim.sensors import SensorConfig, SensorError, sensor_preset, _rz, _ry
 
 __all__ = ["MultiBeamLadar", "Sweep", "POINT_FIELDS", "write_pointcloud_bag", "read_pointcloud_bag",
@@ -248,23 +248,7 @@ def _ring_scan(lad: Ladar, refl, r, obj, nrm, dx, dy, dz, rng):
     cos = -(nrm[..., 0] * dx + nrm[..., 1] * dy + nrm[..., 2] * dz)
     cos_inc = np.where(hit, np.minimum(np.maximum(cos, 0.0), 1.0), 0.0)
     a = (refl / m)[obj] * cos_inc / (r * r)
-    if m == 1:
-        r_comb, amp = r[0].copy(), a[0].copy()
-    else:
-        ref, best = r[0], a[0]
-        for j in range(1, m):
-            better = a[j] > best
-            ref, best = np.where(better, r[j], ref), np.where(better, a[j], best)
-        with np.errstate(invalid="ignore"):
-            phase = np.where(hit, r - ref, 0.0)
-        phase *= lad._k
-        ac, as_ = a * np.cos(phase), a * np.sin(phase)
-        re, im = ac[0].copy(), as_[0].copy()
-        for j in range(1, m):
-            re += ac[j]
-            im += as_[j]
-        amp = np.hypot(re, im)
-        r_comb = ref + np.arctan2(im, re) / lad._k
+    r_comb, amp = _combine(r, a, hit, lad._k)
     true_range = r[ax].copy()
     with np.errstate(invalid="ignore"):
         incidence = np.where(hit[ax], np.arccos(cos_inc[ax]), np.nan)
