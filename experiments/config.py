@@ -226,13 +226,7 @@ class ExperimentConfig:
 
     @classmethod
     def from_dict(cls, data: dict, source: str | None = None) -> "ExperimentConfig":
-        tables = {"experiment", "detector", "features", "ladar"}
-        for table, body in data.items():
-            if table not in tables:
-                raise ConfigError(f"unknown table; expected one of {', '.join(sorted(tables))}", file=source,
-                                  table=table)
-            if not isinstance(body, dict):
-                raise ConfigError("expected a table", file=source, table=table)
+        check_tables(data, {"experiment", "detector", "features", "ladar"}, source)
         kwargs: dict[str, Any] = {}
         try:
             for table, target in (("detector", DetectorConfig), ("features", FeatureConfig)):
@@ -326,6 +320,16 @@ def apply_sets(data: dict, sets) -> dict:
                               f"({', '.join(sorted(node[parts[-1]])) or 'none'})")
         node[parts[-1]] = value
     return out
+
+
+def check_tables(data: dict, tables: set, source: str | None) -> None:
+    """Every top-level key of a config file is one of ``tables`` and holds a table."""
+    for table, body in data.items():
+        if table not in tables:
+            raise ConfigError(f"unknown table; expected one of {', '.join(sorted(tables))}", file=source,
+                              table=table)
+        if not isinstance(body, dict):
+            raise ConfigError("expected a table", file=source, table=table)
 
 
 def detector_with_sets(detector: DetectorConfig, sets, command: str) -> DetectorConfig:

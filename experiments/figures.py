@@ -728,16 +728,10 @@ class FiguresConfig:
     def from_dict(cls, data: dict, source: str | None = None) -> "FiguresConfig":
         import dataclasses
 
-        from gradedge.experiments.config import ConfigError, DetectorConfig
+        from gradedge.experiments.config import ConfigError, DetectorConfig, check_tables
         from gradedge.experiments.figure_output import FigureError, FigureOptions
 
-        tables = {"figures", "detector"}
-        for table, body in data.items():
-            if table not in tables:
-                raise ConfigError(f"unknown table; expected one of {', '.join(sorted(tables))}", file=source,
-                                  table=table)
-            if not isinstance(body, dict):
-                raise ConfigError("expected a table", file=source, table=table)
+        check_tables(data, {"figures", "detector"}, source)
         fig = dict(data.get("figures", {}))
         known = {"seed", "format", "dpi", "caption_in_figure"}
         for key in fig:
