@@ -7,13 +7,20 @@
  * first, by (diameter, sorted canonical members), each accepted unless it overlaps
  * one accepted before), returning only the number of groups of every size.
  *
- * Exactness.  The greedy is computed as in association._solve/_round: pairs are
- * added in (d, a, b) order; for each pair of the current distance the
- * lexicographically first (k-2)-clique of common unused neighbours is searched
- * depth first in increasing vertex order; the smallest candidate (as a sorted member
- * tuple) is accepted, the overlapping ones searched again, until none is left at that
- * distance.  Vertices are the canonical indices (order by x, y[, z], then pose, then
- * index in the pose: the Python lexsort), so ties break exactly as in Python.
+ * Exactness.  The greedy is computed as in association._groups/_solve/_round, step for
+ * step: the clusters of the graph of pairs within the radius (union-find; a cluster of
+ * two is its pair, a complete one is one group, a chain of three gives its tighter
+ * pair); in every other cluster, numbered in canonical order, the rounds k from the
+ * number of poses it spans down to 3, each bounded first by the largest clique left
+ * (a branch and bound on a greedy colouring, Tomita and Seki's MCQ) and run on the
+ * (k-1)-core; in a round, pairs are added in (d, a, b) order, and for each pair of the
+ * current distance the lexicographically first (k-2)-clique of common unused
+ * neighbours is found (greedily when greed reaches it, else member by member with a
+ * decision search that also refuses sets spanning too few poses); the smallest
+ * candidate (as a sorted member tuple) is accepted, the overlapping ones searched
+ * again, until none is left at that distance.  Vertices are the canonical indices
+ * (order by x, y[, z], then pose, then index in the pose: the Python lexsort), so
+ * ties break exactly as in Python.
  *
  * Floating point: a distance is sqrt(dx*dx + dy*dy [+ dz*dz]) with dx = x[a] - x[b]
  * (a < b canonical), summed in coordinate order — association._dist operation for
@@ -24,16 +31,11 @@
  * pair within r_max can have, and the square root only where the sum of squares
  * exceeds r_max² * (1 + 1e-9), where it could not come out <= r_max.
  *
- * The search budget.  Python's search raises ValueError past MAX_CANDIDATES partial
- * groups in one round of one cluster.  Here the count is per round over the whole
- * graph, at the same places (one per seeded search, one per call of the recursive
- * search), with fewer prunings (no colour bound, no core peeling; the pose bound only
- * where Python applies it), and the largest round, shared by all radii, is counted at
- * the largest radius: the search tree here contains Python's (same order, same first
- * clique, a superset of candidates at each node), so the count is never below
- * Python's.  Past the budget this returns None and the caller
- * runs the Python path, which raises or answers as before; when this answers, the
- * Python search could not have raised either.
+ * The search budget.  Search nodes (colourings) are counted exactly where
+ * association._Budget counts them — per cluster and round, the clique bound and the
+ * round's searches — so past `max_nodes` this returns the round k, and the module
+ * raises the ValueError the Python path raises at the same point.  A point set too
+ * large for the dense bitsets (MAX_POINTS) returns None: the Python path runs.
  *
  * Plain CPython C API, no numpy headers: the points come through the buffer protocol.
  */
@@ -183,11 +185,16 @@ static inline uint64_t order_key(double x)
 /* ---------------------------------------------------------------- the search */
 
 typedef struct {
-    int n, W, n_poses;
-    word *adj;     /* n * W: adjacency of the pairs added so far */
-    word *avail;   /* W: unused vertices */
-    word *scratch; /* (n_poses + 1) * W: one p per recursion level */
-    word *pose_mask; /* n_poses * W: the vertices of each pose, or NULL (no pose bound) */
+    int n, W, levels;
+    word *adj;          /* n * W: G_d in a round (the pairs added so far), else unused */
+    word *adj_r;        /* n * W: G_r, every cross-pose pair within the current radius */
+    word *avail;        /* W: the vertices a round may use (unused, and in its core) */
+    word *scratch;      /* levels * W: one vertex set per recursion level */
+    int *ord_v, *ord_c; /* levels * n: the colour order of each level's set */
+    word *tmp_u, *tmp_q; /* W each: work sets of colour_order */
+    int *vpose;         /* n: the pose of each vertex */
+    long long *pose_stamp; /* n_poses: when each pose was last seen by exists() */
+    long long stamp;
     long long nodes, limit;
     int overflow;
 } Search;
@@ -208,76 +215,215 @@ static inline int lowest(const word *p, int W)
 
 static inline int test_bit(const word *p, int v) { return (int)((p[v >> 6] >> (v & 63)) & 1u); }
 
-/* Lexicographically first need-clique inside p (destroyed), appended to out[*len];
- * 1 if found.  p lives in scratch level `level`; q goes to level + 1. */
-static int first(Search *s, word *p, int need, int level, int *out, int *len)
+/* One search node against the budget; 0 (and overflow set) past it. */
+static inline int node(Search *s)
 {
-    int W = s->W;
-    s->nodes++;
-    if (s->nodes > s->limit) {
+    if (++s->nodes > s->limit) {
         s->overflow = 1;
         return 0;
     }
-    if (need == 1) {
-        out[(*len)++] = lowest(p, W);
-        return 1;
-    }
-    /* A clique has one vertex per pose: fewer than `need` poses in p, none in it.
-     * (Python's bound, applied where Python applies it: see pose_mask.) */
-    if (s->pose_mask) {
-        int poses = 0;
-        for (int t = 0; t < s->n_poses && poses < need; t++) {
-            const word *m = s->pose_mask + (size_t)t * W;
-            word hit = 0;
-            for (int i = 0; i < W; i++) hit |= p[i] & m[i];
-            poses += hit != 0;
-        }
-        if (poses < need) return 0;
-    }
-    word *q = s->scratch + (size_t)(level + 1) * W;
-    int left = popcount_w(p, W); /* bits of p, kept up to date below */
-    int wi = 0;                  /* words of p below wi are empty */
+    return 1;
+}
+
+/* Greedy sequential colouring of p (association._colour_order): each class takes the
+ * lowest uncoloured vertex, then the lowest one adjacent to none in the class.  Writes
+ * the vertices in class order with their class numbers (1, 2, ...) to the level's
+ * ord_v / ord_c; returns how many. */
+static int colour_order(Search *s, const word *adj, const word *p, int level)
+{
+    int W = s->W, m = 0, c = 0, uw = 0;
+    int *ov = s->ord_v + (size_t)level * s->n, *oc = s->ord_c + (size_t)level * s->n;
+    word *u = s->tmp_u, *q = s->tmp_q;
+    memcpy(u, p, sizeof(word) * (size_t)W);
     for (;;) {
-        if (left < need) return 0;
-        while (!p[wi]) wi++;
-        int v = wi * 64 + ctz64(p[wi]);
-        p[wi] &= p[wi] - 1;
-        left--;
-        const word *av = s->adj + (size_t)v * W;
-        word any = 0;
-        for (int i = 0; i < wi; i++) q[i] = 0;
-        for (int i = wi; i < W; i++) {
-            q[i] = p[i] & av[i];
-            any |= q[i];
-        }
-        /* q must hold need - 1 >= 1 vertices: a popcount only when more than one. */
-        if (any && (need == 2 || popcount_w(q, W) >= need - 1)) {
-            if (first(s, q, need - 1, level + 1, out, len)) {
-                out[(*len)++] = v;
-                return 1;
-            }
-            if (s->overflow) return 0;
+        while (uw < W && !u[uw]) uw++;
+        if (uw == W) return m;
+        c++;
+        /* Words of u below uw are empty, so q below uw never matters. */
+        memcpy(q + uw, u + uw, sizeof(word) * (size_t)(W - uw));
+        int qw = uw;
+        for (;;) {
+            while (qw < W && !q[qw]) qw++;
+            if (qw == W) break;
+            int v = qw * 64 + ctz64(q[qw]);
+            word bit = (word)1 << (v & 63);
+            u[qw] &= ~bit;
+            q[qw] &= ~bit;
+            const word *av = adj + (size_t)v * W;
+            for (int i = qw; i < W; i++) q[i] &= ~av[i];
+            ov[m] = v;
+            oc[m] = c;
+            m++;
         }
     }
 }
 
-/* Smallest k-clique among unused vertices containing the pair a-b, sorted into out
- * (k ints); 1 if found. */
+/* Whether p (level `level`, destroyed) holds a need-clique of adj (association._exists):
+ * refused at once when p's features come from fewer than need poses; else branch on
+ * the vertices in reverse colour order, pruning when a vertex's class number (a bound
+ * on a clique among it and the vertices before it) is below need. */
+static int exists(Search *s, const word *adj, word *p, int need, int level)
+{
+    int W = s->W;
+    if (need <= 0) return 1;
+    int cnt = popcount_w(p, W);
+    if (need == 1) return cnt > 0;
+    if (cnt < need) return 0;
+    /* Features of one pose are never paired: a clique has one per pose at most. */
+    s->stamp++;
+    int poses = 0;
+    for (int wi = 0; wi < W && poses < need; wi++) {
+        word bits = p[wi];
+        while (bits && poses < need) {
+            int pv = s->vpose[wi * 64 + ctz64(bits)];
+            bits &= bits - 1;
+            if (s->pose_stamp[pv] != s->stamp) {
+                s->pose_stamp[pv] = s->stamp;
+                poses++;
+            }
+        }
+    }
+    if (poses < need) return 0;
+    if (!node(s)) return 0;
+    int m = colour_order(s, adj, p, level);
+    const int *ov = s->ord_v + (size_t)level * s->n, *oc = s->ord_c + (size_t)level * s->n;
+    word *q = s->scratch + (size_t)(level + 1) * W;
+    for (int i = m - 1; i >= 0; i--) {
+        if (oc[i] < need) return 0;
+        int v = ov[i];
+        const word *av = adj + (size_t)v * W;
+        for (int t = 0; t < W; t++) q[t] = p[t] & av[t];
+        if (exists(s, adj, q, need - 1, level + 1)) return 1;
+        if (s->overflow) return 0;
+        p[v >> 6] &= ~((word)1 << (v & 63));
+    }
+    return 0;
+}
+
+/* The largest clique of adj in p (level `level`, destroyed), counted up to `upper`
+ * (association._clique_number): the branch and bound of Tomita and Seki's MCQ on
+ * the colour order, stopping once a clique of `upper` vertices is found. */
+static void expand(Search *s, const word *adj, word *p, int size, int level, int *best, int upper)
+{
+    int W = s->W;
+    if (!node(s)) return;
+    int m = colour_order(s, adj, p, level);
+    const int *ov = s->ord_v + (size_t)level * s->n, *oc = s->ord_c + (size_t)level * s->n;
+    word *q = s->scratch + (size_t)(level + 1) * W;
+    for (int i = m - 1; i >= 0; i--) {
+        if (size + oc[i] <= *best) return;
+        int v = ov[i];
+        const word *av = adj + (size_t)v * W;
+        word any = 0;
+        for (int t = 0; t < W; t++) {
+            q[t] = p[t] & av[t];
+            any |= q[t];
+        }
+        if (any) {
+            expand(s, adj, q, size + 1, level + 1, best, upper);
+            if (s->overflow) return;
+        } else if (size + 1 > *best) {
+            *best = size + 1;
+        }
+        if (*best >= upper) return;
+        p[v >> 6] &= ~((word)1 << (v & 63));
+    }
+}
+
+static int clique_number(Search *s, const word *adj, const word *p, int upper)
+{
+    int best = 0;
+    word *t = s->scratch;
+    memcpy(t, p, sizeof(word) * (size_t)s->W);
+    if (lowest(t, s->W) >= 0 && upper > 0) expand(s, adj, t, 0, 0, &best, upper);
+    return best;
+}
+
+/* The lexicographically first need-clique of adj inside p, if greed finds it
+ * (association._greedy_first): the vertices of p in increasing order, each adjacent to
+ * all taken so far; if that reaches need members they are the lexicographically first
+ * need-clique.  Appends them to out and returns 1, else 0 (out untouched).  p is
+ * not modified; uses the set g (W words). */
+static int greedy_first(const Search *s, const word *adj, const word *p, int need, word *g, int *out, int *len)
+{
+    int W = s->W, got = 0, gw = 0;
+    memcpy(g, p, sizeof(word) * (size_t)W);
+    for (;;) {
+        while (gw < W && !g[gw]) gw++;
+        if (gw == W) return 0;
+        int v = gw * 64 + ctz64(g[gw]);
+        out[*len + got++] = v;
+        if (got == need) {
+            *len += got;
+            return 1;
+        }
+        const word *av = adj + (size_t)v * W;
+        g[gw] &= av[gw] & ~(((word)2 << (v & 63)) - 1);
+        for (int i = gw + 1; i < W; i++) g[i] &= av[i];
+    }
+}
+
+/* The lexicographically first need-clique (need >= 1) of adj inside p (level L,
+ * destroyed; association._lex_first), its members appended to out in increasing
+ * order; 1 if found, 0 if there is none or the budget ran out.  Each member is the
+ * lowest vertex that still has a completion among the higher common neighbours:
+ * found by greed where it can be, else decided by exists(). */
+static int lex_first(Search *s, const word *adj, word *p, int need, int L, int *out, int *len)
+{
+    int W = s->W;
+    word *q = s->scratch + (size_t)(L + 1) * W, *t = s->scratch + (size_t)(L + 2) * W;
+    if (greedy_first(s, adj, p, need, t, out, len)) return 1;
+    memcpy(t, p, sizeof(word) * (size_t)W);
+    if (!exists(s, adj, t, need, L + 2)) return 0;
+    while (need > 1) {
+        int found = 0;
+        for (int wi = 0; wi < W && !found; wi++) {
+            word bits = p[wi];
+            while (bits) {
+                int v = wi * 64 + ctz64(bits);
+                bits &= bits - 1;
+                const word *av = adj + (size_t)v * W;
+                /* q = the neighbours of v in p above v */
+                for (int i = 0; i < wi; i++) q[i] = 0;
+                q[wi] = p[wi] & av[wi] & ~(((word)2 << (v & 63)) - 1);
+                for (int i = wi + 1; i < W; i++) q[i] = p[i] & av[i];
+                out[*len] = v;
+                (*len)++;
+                if (greedy_first(s, adj, q, need - 1, t, out, len)) return 1;
+                (*len)--;
+                memcpy(t, q, sizeof(word) * (size_t)W);
+                if (exists(s, adj, t, need - 1, L + 2)) {
+                    out[(*len)++] = v;
+                    memcpy(p, q, sizeof(word) * (size_t)W);
+                    need--;
+                    found = 1;
+                    break;
+                }
+                if (s->overflow) return 0;
+            }
+        }
+        if (!found) return 0; /* not reached: exists() found one */
+    }
+    out[(*len)++] = lowest(p, W);
+    return 1;
+}
+
+/* Smallest k-clique of G_d among the round's vertices containing the pair a-b,
+ * sorted into out (k ints); 1 if found. */
 static inline int seed(Search *s, int a, int b, int k, int *out)
 {
     int W = s->W, need = k - 2;
     if (!(test_bit(s->avail, a) && test_bit(s->avail, b))) return 0;
     word *p = s->scratch;
     const word *aa = s->adj + (size_t)a * W, *ab = s->adj + (size_t)b * W;
-    word any = 0;
+    int cnt = 0;
     for (int i = 0; i < W; i++) {
         p[i] = aa[i] & ab[i] & s->avail[i];
-        any |= p[i];
+        cnt += popc64(p[i]);
     }
-    if (!any || (need > 1 && popcount_w(p, W) < need)) return 0; /* need >= 1 */
-    s->nodes++;
+    if (cnt < need) return 0;
     int len = 0;
-    if (!first(s, p, need, 0, out, &len)) return 0;
+    if (!lex_first(s, s->adj, p, need, 0, out, &len)) return 0;
     out[len++] = a;
     out[len++] = b;
     /* k is small: insertion sort */
@@ -290,6 +436,30 @@ static inline int seed(Search *s, int a, int b, int k, int *out)
         out[j + 1] = x;
     }
     return 1;
+}
+
+/* The largest subset of p (in place) in which every vertex has >= need neighbours of
+ * adj (association._peel). */
+static void peel(const Search *s, const word *adj, word *p, int need)
+{
+    int W = s->W, changed = 1;
+    while (changed) {
+        changed = 0;
+        for (int wi = 0; wi < W; wi++) {
+            word bits = p[wi];
+            while (bits) {
+                int v = wi * 64 + ctz64(bits);
+                bits &= bits - 1;
+                const word *av = adj + (size_t)v * W;
+                int deg = 0;
+                for (int i = 0; i < W && deg < need; i++) deg += popc64(av[i] & p[i]);
+                if (deg < need) {
+                    p[wi] &= ~((word)1 << (v & 63));
+                    changed = 1;
+                }
+            }
+        }
+    }
 }
 
 static int cmp_members(const int *x, const int *y, int k)
@@ -307,7 +477,6 @@ static long long round_k(Search *s, const Pair *pr, Py_ssize_t e, int k, int *fm
 {
     int W = s->W;
     memset(s->adj, 0, sizeof(word) * (size_t)s->n * W);
-    s->nodes = 0;
     long long acc = 0;
     Py_ssize_t i = 0;
     while (i < e) {
@@ -332,9 +501,9 @@ static long long round_k(Search *s, const Pair *pr, Py_ssize_t e, int k, int *fm
         }
         Py_ssize_t j = i;
         while (j < e && pr[j].d == d) {
-            /* A pair with a used vertex can be left out: the search never reads a used
-             * vertex's adjacency nor keeps one in a candidate set, and vertices only
-             * get used within a round. */
+            /* A pair with a vertex outside the round's set can be left out: the search
+             * never reads such a vertex's adjacency nor keeps one in a candidate set,
+             * and vertices only leave the set within a round. */
             int a = pr[j].a, b = pr[j].b;
             if (test_bit(s->avail, a) && test_bit(s->avail, b)) {
                 s->adj[(size_t)a * W + (b >> 6)] |= (word)1 << (b & 63);
@@ -411,20 +580,79 @@ static int append_group(PyObject *list, const int *m, int k, double d)
     return rc;
 }
 
+/* association._solve on one cluster of m >= 4 vertices numbered 0 .. m-1 in canonical
+ * order, with its ec pairs cp in (d, a, b) order; k0 = min(n_poses, poses in the
+ * cluster).  Counts the groups by size into cj and appends them (as the canonical
+ * indices verts[...]) to gl unless NULL.  Returns 0; or the round k whose search passed
+ * the budget (as association._Budget counts it: the clique bound and the round's
+ * searches); or -1 with an exception set. */
+static int solve_cluster(Search *s, int m, const Pair *cp, Py_ssize_t ec, int k0, word *saved, word *core,
+                         int *fmem, char *fvalid, double *gdiam, int *gmem, const int *verts, long long *cj,
+                         PyObject *gl)
+{
+    int W = (m + 63) / 64;
+    s->n = m;
+    s->W = W;
+    memset(s->adj_r, 0, sizeof(word) * (size_t)m * W);
+    for (Py_ssize_t t = 0; t < ec; t++) {
+        int a = cp[t].a, b = cp[t].b;
+        s->adj_r[(size_t)a * W + (b >> 6)] |= (word)1 << (b & 63);
+        s->adj_r[(size_t)b * W + (a >> 6)] |= (word)1 << (a & 63);
+    }
+    memset(s->avail, 0, sizeof(word) * (size_t)W);
+    for (int v = 0; v < m; v++) s->avail[v >> 6] |= (word)1 << (v & 63);
+    for (int k = k0; k >= 3; k--) {
+        int k_round = k;
+        s->nodes = 0;
+        s->overflow = 0;
+        /* The largest clique left bounds the round: rounds above it accept nothing. */
+        k = clique_number(s, s->adj_r, s->avail, k);
+        if (s->overflow) return k_round;
+        if (k < 3) break;
+        memcpy(saved, s->avail, sizeof(word) * (size_t)W);
+        peel(s, s->adj_r, s->avail, k - 1);
+        memcpy(core, s->avail, sizeof(word) * (size_t)W);
+        long long got = round_k(s, cp, ec, k, fmem, fvalid, gdiam, gmem);
+        if (got < 0) return k_round;
+        /* What the round used leaves the unused set; the rest of the core stays. */
+        for (int i = 0; i < W; i++) s->avail[i] = saved[i] & ~(core[i] & ~s->avail[i]);
+        cj[k] += got;
+        for (long long t = 0; gl && t < got; t++) {
+            for (int x = 0; x < k; x++) fmem[x] = verts[gmem[t * k + x]];
+            if (append_group(gl, fmem, k, gdiam[t]) < 0) return -1;
+        }
+    }
+    /* k = 2: the pairs in (d, a, b) order, each accepted if both are unused. */
+    for (Py_ssize_t t = 0; t < ec; t++) {
+        int a = cp[t].a, b = cp[t].b;
+        if (test_bit(s->avail, a) && test_bit(s->avail, b)) {
+            s->avail[a >> 6] &= ~((word)1 << (a & 63));
+            s->avail[b >> 6] &= ~((word)1 << (b & 63));
+            cj[2]++;
+            int g[2] = {verts[a], verts[b]};
+            if (gl && append_group(gl, g, 2, cp[t].d) < 0) return -1;
+        }
+    }
+    return 0;
+}
+
 /* The whole computation for one point set: xin holds the n_total = sum(counts)
  * points of dim coordinates, pose by pose; radii (n_r of them) are > 0.  Returns the
- * counts (or, want_groups, the order and groups), Py_None past the search budget or
- * the size limit, NULL with an exception set. */
+ * counts (or, want_groups, the order and groups); the round k (an int) past the search
+ * budget; Py_None past the size limit; NULL with an exception set. */
 static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const Py_ssize_t *counts, int n_poses,
                           const double *radii_in, Py_ssize_t n_r, long long limit, int want_groups)
 {
     PyObject *result = NULL;
     Rec *pts = NULL;
-    double *X = NULL, *radii = NULL, *top_diam = NULL;
-    int *P = NULL, *fmem = NULL, *top_mem = NULL;
+    double *X = NULL, *radii = NULL;
+    int *P = NULL, *fmem = NULL;
     Pair *pr = NULL;
     Rec *recs = NULL, *sweep = NULL;
     char *fvalid = NULL;
+    word *saved = NULL, *core = NULL;
+    int *comp = NULL;
+    Pair *cpairs = NULL;
     long long *cnt = NULL;
     Search s = {0};
     PyObject *glists = NULL; /* want_groups: one list of groups per radius */
@@ -573,7 +801,7 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
         pr[i].b = recs[i].b;
     }
 
-    /* Search state. */
+    /* Search state, sized for the largest possible cluster (all n features). */
     int W = (int)((n + 63) / 64);
     if (W < 1) W = 1;
     Py_ssize_t gmax = 1;
@@ -583,110 +811,144 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
         if (j - i > gmax) gmax = j - i;
         i = j;
     }
-    s.n = (int)n;
-    s.W = W;
-    s.n_poses = n_poses;
+    s.levels = n_poses + 4; /* the deepest search: lex_first's exists at level 2, need <= n_poses - 2 */
     s.limit = limit;
     s.adj = PyMem_Calloc((size_t)(n + 1) * W, sizeof(word));
+    s.adj_r = PyMem_Calloc((size_t)(n + 1) * W, sizeof(word));
     s.avail = PyMem_Calloc((size_t)W, sizeof(word));
-    s.scratch = PyMem_Calloc((size_t)(n_poses + 2) * W, sizeof(word));
-    /* The pose bound of Python's search, which it applies in clusters of at most 16
-     * poses: here only when the whole input has at most 16 poses, so that it never
-     * prunes where Python does not (the budget argument above). */
-    if (n_poses <= 16) {
-        s.pose_mask = PyMem_Calloc((size_t)n_poses * W + 1, sizeof(word));
-        if (!s.pose_mask) {
-            PyErr_NoMemory();
-            goto done;
-        }
-        for (Py_ssize_t v = 0; v < n; v++) s.pose_mask[(size_t)P[v] * W + (v >> 6)] |= (word)1 << (v & 63);
-    }
+    s.scratch = PyMem_Calloc((size_t)s.levels * W, sizeof(word));
+    s.ord_v = PyMem_Malloc(sizeof(int) * (size_t)s.levels * (size_t)(n + 1));
+    s.ord_c = PyMem_Malloc(sizeof(int) * (size_t)s.levels * (size_t)(n + 1));
+    s.tmp_u = PyMem_Calloc((size_t)W, sizeof(word));
+    s.tmp_q = PyMem_Calloc((size_t)W, sizeof(word));
+    s.vpose = PyMem_Calloc((size_t)n + 1, sizeof(int));
+    s.pose_stamp = PyMem_Calloc((size_t)n_poses + 1, sizeof(long long));
+    saved = PyMem_Calloc((size_t)W, sizeof(word));
+    core = PyMem_Calloc((size_t)W, sizeof(word));
     fmem = PyMem_Malloc(sizeof(int) * (size_t)gmax * (n_poses + 1));
     fvalid = PyMem_Malloc((size_t)gmax);
-    if (!s.adj || !s.avail || !s.scratch || !fmem || !fvalid) {
+    comp = PyMem_Malloc(sizeof(int) * (size_t)(5 * n + 2 + n_poses));
+    cpairs = PyMem_Malloc(sizeof(Pair) * (size_t)(e_max + 1));
+    gmem = PyMem_Malloc(sizeof(int) * (size_t)(n + 1));
+    gdiam = PyMem_Malloc(sizeof(double) * (size_t)(n / 2 + 1));
+    if (!s.adj || !s.adj_r || !s.avail || !s.scratch || !s.ord_v || !s.ord_c || !s.tmp_u || !s.tmp_q || !saved
+        || !s.vpose || !s.pose_stamp
+        || !core || !fmem || !fvalid || !comp || !cpairs || !gmem || !gdiam) {
         PyErr_NoMemory();
         goto done;
     }
-#define SET_ALL_AVAIL()                                                        \
-    do {                                                                       \
-        memset(s.avail, 0, sizeof(word) * (size_t)W);                          \
-        for (Py_ssize_t v = 0; v < n; v++) s.avail[v >> 6] |= (word)1 << (v & 63); \
-    } while (0)
-
-    /* The largest round (k = n_poses >= 3) once, at r_max: its groups at a radius r are
-     * those of diameter <= r (a prefix of the same greedy). */
-    long long n_top = 0;
-    if (n_poses >= 3 && e_max > 0) {
-        Py_ssize_t most = n / n_poses + 1;
-        top_diam = PyMem_Malloc(sizeof(double) * (size_t)most);
-        top_mem = PyMem_Malloc(sizeof(int) * (size_t)most * n_poses);
-        if (!top_diam || !top_mem) {
-            PyErr_NoMemory();
-            goto done;
-        }
-        SET_ALL_AVAIL();
-        n_top = round_k(&s, pr, e_max, n_poses, fmem, fvalid, top_diam, top_mem);
-        if (n_top < 0) {
-            result = Py_NewRef(Py_None);
-            goto done;
-        }
-    }
     if (want_groups) {
         glists = PyTuple_New(n_r);
-        gmem = PyMem_Malloc(sizeof(int) * (size_t)(n + 1));
-        gdiam = PyMem_Malloc(sizeof(double) * (size_t)(n / 2 + 1));
-        if (!glists || !gmem || !gdiam) {
-            if (!PyErr_Occurred()) PyErr_NoMemory();
-            goto done;
-        }
+        if (!glists) goto done;
         for (Py_ssize_t j = 0; j < n_r; j++) {
             PyObject *l = PyList_New(0);
             if (!l) goto done;
             PyTuple_SET_ITEM(glists, j, l);
         }
     }
+    /* comp holds: parent (n), the clusters' vertices in canonical order (n), the start
+     * of each cluster's vertices (n + 1), each vertex's index in its cluster (n), a
+     * fill count per cluster (n), poses seen (n_poses + 1). */
+    int *parent = comp, *cverts = comp + n, *cstart = comp + 2 * n, *local = comp + 3 * n + 1,
+        *fillc = comp + 4 * n + 1, *seen = comp + 5 * n + 1;
     for (Py_ssize_t j = 0; j < n_r; j++) {
         long long *cj = cnt + j * (n_poses + 1);
         PyObject *gl = want_groups ? PyTuple_GET_ITEM(glists, j) : NULL;
         Py_ssize_t e = upper_bound(pr, e_max, radii[j]);
-        SET_ALL_AVAIL();
-        int k_from = n_poses;
-        if (n_poses >= 3) {
-            long long t = 0;
-            for (; t < n_top && top_diam[t] <= radii[j]; t++) {
-                const int *m = top_mem + t * n_poses;
-                for (int x = 0; x < n_poses; x++) s.avail[m[x] >> 6] &= ~((word)1 << (m[x] & 63));
-                if (gl && append_group(gl, m, n_poses, top_diam[t]) < 0) goto done;
-            }
-            cj[n_poses] = t;
-            k_from = n_poses - 1;
+        /* Clusters of G_r (association._split): union-find, each root the smallest
+         * vertex of its cluster. */
+        for (Py_ssize_t v = 0; v < n; v++) parent[v] = (int)v;
+        for (Py_ssize_t t = 0; t < e; t++) {
+            int x = pr[t].a, y = pr[t].b;
+            while (parent[x] != x) x = parent[x] = parent[parent[x]];
+            while (parent[y] != y) y = parent[y] = parent[parent[y]];
+            if (x < y) parent[y] = x;
+            else if (y < x) parent[x] = y;
         }
-        for (int k = k_from; k >= 3; k--) {
-            long long got = round_k(&s, pr, e, k, fmem, fvalid, gdiam, gmem);
-            if (got < 0) {
-                result = Py_NewRef(Py_None);
+        /* Vertices by cluster (counting sort by root: canonical order within each),
+         * and each vertex's index within its cluster. */
+        for (Py_ssize_t v = 0; v <= n; v++) cstart[v] = 0;
+        for (Py_ssize_t v = 0; v < n; v++) {
+            int x = (int)v;
+            while (parent[x] != x) x = parent[x] = parent[parent[x]];
+            parent[v] = x;
+            cstart[x + 1]++;
+            fillc[v] = 0;
+        }
+        for (Py_ssize_t v = 0; v < n; v++) cstart[v + 1] += cstart[v];
+        for (Py_ssize_t v = 0; v < n; v++) {
+            int root = parent[v], at = cstart[root] + fillc[root]++;
+            cverts[at] = (int)v;
+            local[v] = at - cstart[root];
+        }
+        /* Pairs by cluster (a stable counting sort by root, so each cluster's stay in
+         * (d, a, b) order), in local indices; then the clusters in order of their
+         * smallest vertex. */
+        {
+            Py_ssize_t *ps = PyMem_Calloc((size_t)n + 1, sizeof(Py_ssize_t));
+            if (!ps) {
+                PyErr_NoMemory();
                 goto done;
             }
-            cj[k] = got;
-            for (long long t = 0; gl && t < got; t++)
-                if (append_group(gl, gmem + t * k, k, gdiam[t]) < 0) goto done;
-        }
-        if (n_poses >= 2) {
-            long long got = 0;
+            for (Py_ssize_t t = 0; t < e; t++) ps[parent[pr[t].a] + 1]++;
+            for (Py_ssize_t v = 0; v < n; v++) ps[v + 1] += ps[v];
             for (Py_ssize_t t = 0; t < e; t++) {
-                int a = pr[t].a, b = pr[t].b;
-                if (test_bit(s.avail, a) && test_bit(s.avail, b)) {
-                    s.avail[a >> 6] &= ~((word)1 << (a & 63));
-                    s.avail[b >> 6] &= ~((word)1 << (b & 63));
-                    got++;
-                    int m[2] = {a, b};
-                    if (gl && append_group(gl, m, 2, pr[t].d) < 0) goto done;
+                int root = parent[pr[t].a];
+                Pair q = {pr[t].d, local[pr[t].a], local[pr[t].b]};
+                cpairs[ps[root]++] = q;
+            }
+            /* ps[root] is now the end of the cluster's pairs; rebuild starts below. */
+            Py_ssize_t at = 0;
+            for (Py_ssize_t c = 0; c < n; c++) {
+                int m = cstart[c + 1] - cstart[c];
+                if (m < 2) continue;
+                Py_ssize_t end = ps[c], start = at;
+                at = end;
+                const int *verts = cverts + cstart[c];
+                const Pair *cp = cpairs + start;
+                Py_ssize_t ec = end - start;
+                if (m == 2) { /* one pair */
+                    cj[2]++;
+                    int g[2] = {verts[0], verts[1]};
+                    if (gl && append_group(gl, g, 2, cp[0].d) < 0) {
+                        PyMem_Free(ps);
+                        goto done;
+                    }
+                    continue;
+                }
+                if (ec == (Py_ssize_t)m * (m - 1) / 2) { /* every two paired: one group of all */
+                    cj[m]++;
+                    if (gl && append_group(gl, verts, m, cp[ec - 1].d) < 0) {
+                        PyMem_Free(ps);
+                        goto done;
+                    }
+                    continue;
+                }
+                if (m == 3) { /* a chain of three: the tighter pair */
+                    cj[2]++;
+                    int g[2] = {verts[cp[0].a], verts[cp[0].b]};
+                    if (gl && append_group(gl, g, 2, cp[0].d) < 0) {
+                        PyMem_Free(ps);
+                        goto done;
+                    }
+                    continue;
+                }
+                int n_seen = 0;
+                for (int p = 0; p < n_poses; p++) seen[p] = 0;
+                for (int x = 0; x < m; x++)
+                    if (!seen[P[verts[x]]]++) n_seen++;
+                for (int x = 0; x < m; x++) s.vpose[x] = P[verts[x]];
+                int over = solve_cluster(&s, m, cp, ec, n_seen < n_poses ? n_seen : n_poses, saved, core, fmem,
+                                         fvalid, gdiam, gmem, verts, cj, gl);
+                if (over) {
+                    PyMem_Free(ps);
+                    if (over > 0) result = PyLong_FromLong(over); /* past the budget in round `over` */
+                    goto done;
                 }
             }
-            cj[2] = got;
+            PyMem_Free(ps);
         }
     }
-#undef SET_ALL_AVAIL
     if (want_groups) {
         /* (canonical order as input indices, groups per radius) */
         PyObject *order = PyTuple_New(n);
@@ -734,12 +996,20 @@ done:
     PyMem_Free(sweep);
     PyMem_Free(fmem);
     PyMem_Free(fvalid);
-    PyMem_Free(top_diam);
-    PyMem_Free(top_mem);
     PyMem_Free(s.adj);
     PyMem_Free(s.avail);
     PyMem_Free(s.scratch);
-    PyMem_Free(s.pose_mask);
+    PyMem_Free(s.adj_r);
+    PyMem_Free(s.ord_v);
+    PyMem_Free(s.ord_c);
+    PyMem_Free(s.tmp_u);
+    PyMem_Free(s.tmp_q);
+    PyMem_Free(s.vpose);
+    PyMem_Free(s.pose_stamp);
+    PyMem_Free(saved);
+    PyMem_Free(core);
+    PyMem_Free(comp);
+    PyMem_Free(cpairs);
     PyMem_Free(gmem);
     PyMem_Free(gdiam);
     Py_XDECREF(glists);
@@ -869,16 +1139,17 @@ static PyObject *assoc_repeat_counts_batch(PyObject *self, PyObject *args)
 static PyMethodDef assoc_methods[] = {
     {"repeat_counts", assoc_repeat_counts, METH_VARARGS,
      "repeat_counts(xy, dim, counts, radii, max_nodes) -> tuple per radius of the group counts "
-     "of sizes 2 .. n_poses, or None past the search budget (run the Python path).\n\n"
+     "of sizes 2 .. n_poses; or the round k (int) whose search passed max_nodes; or None when "
+     "there are too many points (run the Python path).\n\n"
      "xy: contiguous float64 buffer of the concatenated (n_i, dim) points, pose by pose; "
      "counts: points per pose; radii: floats > 0."},
     {"repeat_counts_batch", assoc_repeat_counts_batch, METH_VARARGS,
      "repeat_counts_batch(xy, dim, counts, radii, max_nodes, draws) -> list of draws results of "
-     "repeat_counts (a tuple per radius, or None past the search budget for that draw).\n\n"
+     "repeat_counts (a tuple per radius, an int past the budget, or None, for each draw).\n\n"
      "xy: the draws point sets of the same counts, one after the other."},
     {"groups", assoc_groups, METH_VARARGS,
-     "groups(xy, dim, counts, radii, max_nodes) -> (order, groups), or None past the search "
-     "budget.\n\norder: the canonical order as input indices; groups: per radius, a list of "
+     "groups(xy, dim, counts, radii, max_nodes) -> (order, groups); an int or None as for "
+     "repeat_counts.\n\norder: the canonical order as input indices; groups: per radius, a list of "
      "(members, diameter), members the sorted canonical indices of an accepted group (in no "
      "particular order of groups)."},
     {NULL, NULL, 0, NULL},

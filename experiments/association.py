@@ -61,10 +61,12 @@ __all__ = [
 #: because at 1 m random points already "repeat" often (reading-the-paper.md).
 DEFAULT_RADII = (0.1, 0.2, 0.5, 1.0)
 
-#: Upper bound on the partial groups the search examines for one group size in one
-#: cluster (:func:`_solve`).  The search is exact and usually cheap, but its worst
-#: case is exponential (a radius far larger than the feature spacing, many poses);
-#: past this bound :func:`associate` refuses rather than running for hours.
+#: Most search nodes (colourings of a candidate set) the search of :func:`_solve` may
+#: visit in one round (one group size) of one cluster, the same count on both kernels.
+#: The search is exact and usually cheap (a 50-pose scene's busiest round takes a few
+#: thousand nodes), but its worst case is exponential; past this bound
+#: :func:`associate` refuses rather than running for hours (about 1 s of compiled
+#: search, a minute of Python).
 MAX_CANDIDATES = 2_000_000
 
 #: Most candidate groups (joins tried included) :func:`_enumerate` lists before it
@@ -76,9 +78,9 @@ ENUMERATION_LIMIT = 50_000
 #: What :func:`repeat_counts`, :func:`associate_radii` and :func:`associate` run on: ``"c"`` when the compiled greedy
 #: :mod:`experiments._assoc` is built (and ``GRADEDGE_KERNEL=python`` is not set), else
 #: ``"python"``.  Read at each call, so it can be switched (the tests force each path).
-#: The compiled path gives the same counts; past its search budget (never below this
-#: module's, see ``_assoc.c``) it hands the problem back to the Python path, which
-#: then answers or raises as it always did.
+#: The compiled path gives the same groups, counts its search nodes as this module
+#: does, and so raises past :data:`MAX_CANDIDATES` exactly where this module would;
+#: inputs too large for its bitsets (``MAX_POINTS`` in ``_assoc.c``) run here.
 KERNEL = "c" if _assoc is not None and os.environ.get("GRADEDGE_KERNEL", "auto") != "python" else "python"
 
 
@@ -254,8 +256,8 @@ def associate(points, radius: float = 1.0) -> Association:
     exhaustive code (``tests/association_reference.py``).
 
     ``ValueError`` for a bad radius or bad shapes (see :func:`check_point_sets`), and
-    when the search for groups of one size in one cluster would examine more than
-    :data:`MAX_CANDIDATES` partial groups (a radius far beyond the feature spacing).
+    when the search for groups of one size in one cluster would visit more than
+    :data:`MAX_CANDIDATES` search nodes (a radius far beyond the feature spacing).
     """
     r = check_radius(radius)
     pts = check_point_sets(points)
@@ -323,9 +325,8 @@ def repeat_counts(points, radii: Sequence[float] = DEFAULT_RADII) -> tuple[np.nd
     (canonical order, pairs, the greedy at every radius) runs in the compiled
     :mod:`experiments._assoc`, ~15–20× faster on the chance baseline's draws, with
     the same counts (the search of :func:`_solve` written out in C, distances by
-    :func:`_dist`'s formula and order); otherwise, or when the compiled search passes
-    :data:`MAX_CANDIDATES`, this module's listing or search.  Same ``ValueError``
-    cases as :func:`associate`.
+    :func:`_dist`'s formula and order); otherwise this module's listing or search.
+    Same ``ValueError`` cases as :func:`associate`.
     """
     radii_t = check_radii(radii)
     pts = check_point_sets(points)
@@ -370,8 +371,8 @@ def repeat_counts_batch(xy, counts: Sequence[int], radii: Sequence[float] = DEFA
         Row ``t`` is ``repeat_counts`` of point set ``t``.
 
     The chance baseline's draws: with :mod:`experiments._assoc` built, one compiled
-    call runs all of them (a draw past the compiled search budget is answered by the
-    Python path, as in :func:`repeat_counts`); otherwise a loop over
+    call runs all of them (a draw too large for its bitsets goes to the Python path,
+    as in :func:`repeat_counts`); otherwise a loop over
     :func:`repeat_counts`.
     """
     radii_t = check_radii(radii)
@@ -397,7 +398,9 @@ def repeat_counts_batch(xy, counts: Sequence[int], radii: Sequence[float] = DEFA
         flat = np.ascontiguousarray(arr).reshape(-1)
         for t, rows in enumerate(_assoc.repeat_counts_batch(flat, arr.shape[2], ks, uniq, int(MAX_CANDIDATES),
                                                              draws)):
-            if rows is None:  # past the compiled search budget: the Python search, as in repeat_counts
+            if isinstance(rows, int):  # past the search budget in round `rows`
+                raise ValueError(_budget_message(rows))
+            if rows is None:  # too many points for the compiled search: the Python path
                 n_all[t], n_two[t] = _py_counts(split(t), radii_t)
                 continue
             n_all[t], n_two[t] = _rows_to_counts(rows, uniq, radii_t)
@@ -410,13 +413,14 @@ def repeat_counts_batch(xy, counts: Sequence[int], radii: Sequence[float] = DEFA
 def _c_counts(pts: list[np.ndarray], radii_t: tuple[float, ...]):
     """:func:`repeat_counts` on :mod:`experiments._assoc`, or ``None`` to run the Python path.
 
-    ``None`` when the compiled search passes :data:`MAX_CANDIDATES` (or the input is too
-    large for it): the Python path then answers or raises exactly as without the
-    extension.
+    ``None`` when the input is too large for the compiled bitsets.  ``ValueError``
+    past :data:`MAX_CANDIDATES` search nodes, where the Python search raises too.
     """
     uniq = list(dict.fromkeys(radii_t))
     xy = np.concatenate(pts, axis=0)
     rows = _assoc.repeat_counts(xy.reshape(-1), xy.shape[1], [len(p) for p in pts], uniq, int(MAX_CANDIDATES))
+    if isinstance(rows, int):  # past the search budget in round `rows`, as the Python search counts it
+        raise ValueError(_budget_message(rows))
     if rows is None:
         return None
     return _rows_to_counts(rows, uniq, radii_t)
@@ -436,11 +440,13 @@ def _c_associate(pts: list[np.ndarray], radii_t: tuple[float, ...]):
     The compiled greedy returns the canonical order and, per radius, the accepted
     groups as (sorted canonical members, diameter) — what :func:`_groups` returns —
     and :func:`_assemble` builds the result from them exactly as from Python's.
-    ``None`` past the compiled search budget, as for :func:`_c_counts`.
+    ``None`` or ``ValueError`` as for :func:`_c_counts`.
     """
     uniq = list(dict.fromkeys(radii_t))
     xy = np.concatenate(pts, axis=0)
     got = _assoc.groups(xy.reshape(-1), xy.shape[1], [len(p) for p in pts], uniq, int(MAX_CANDIDATES))
+    if isinstance(got, int):
+        raise ValueError(_budget_message(got))
     if got is None:
         return None
     order, per_r = got
@@ -841,11 +847,13 @@ def _solve(m, vpose, ea, eb, ed, n_poses):
 
     Why this equals the rule
     ------------------------
-    For one ``k``, "sort every candidate by (diameter, members) and accept each that
-    is disjoint from those accepted" accepts exactly the smallest remaining candidate,
-    again and again: each accepted candidate is the smallest one disjoint from all
-    accepted before it.  So it is enough to find the smallest k-clique among the
-    unused vertices, repeatedly — never to list all of them.
+    A candidate is a clique of the graph ``G_r`` of the pairs (features of one pose
+    are never paired, so a clique has at most one feature per pose).  For one ``k``,
+    "sort every candidate by (diameter, members) and accept each that is disjoint
+    from those accepted" accepts exactly the smallest remaining candidate, again and
+    again: each accepted candidate is the smallest one disjoint from all accepted
+    before it.  So it is enough to find the smallest k-clique among the unused
+    vertices, repeatedly — never to list all of them.
 
     The diameter of a clique is its longest pair, so the tightest k-clique appears
     first when pairs are added in increasing distance: processing the pairs in sorted
@@ -853,20 +861,21 @@ def _solve(m, vpose, ea, eb, ed, n_poses):
     diameter ``d`` contains a pair ``(u, v)`` of length ``d`` and ``k - 2`` common
     neighbours of ``u`` and ``v`` in ``G_d`` forming a clique.  For each pair of the
     current distance, :func:`_round` finds the lexicographically first such clique
-    (depth-first in increasing vertex order, so the first found is the smallest); the
-    smallest over the pairs of equal distance is accepted, and the same distance is
-    searched again until nothing is left at it.  Accepting only removes vertices, so
-    a later candidate never has a smaller diameter, and one pass over the pairs in
-    increasing distance does a whole round ``k``.  Cliques keep members in
-    increasing vertex number = canonical index, so the tie-break is the reference's.
+    (:func:`_lex_first`); the smallest over the pairs of equal distance is accepted,
+    and the same distance is searched again until nothing is left at it.  Accepting
+    only removes vertices, so a later candidate never has a smaller diameter, and
+    one pass over the pairs in increasing distance does a whole round ``k``.  Cliques
+    keep members in increasing vertex number = canonical index, so the tie-break is
+    the reference's.
 
-    Before a round, vertices that cannot be in any k-clique are set aside: fewer than
-    ``k - 1`` unused neighbours (peeling to the ``(k-1)``-core), and a round is skipped
-    when those left span fewer than ``k`` poses or can be coloured with fewer than
-    ``k`` colours (a greedy colouring bounds the clique size).  Within the search the
-    same two bounds prune branches.  Exact for every cluster size; the search is still
-    exponential in the worst case, so each round counts the partial groups it examines
-    and raises ``ValueError`` past :data:`MAX_CANDIDATES`.
+    Rounds that would accept nothing are not run: before each, the largest clique
+    among the unused vertices (:func:`_clique_number`, an exact branch and bound) is
+    found, up to ``k``; rounds above it are empty, so ``k`` drops to it at once.  A
+    round then searches only the vertices with at least ``k - 1`` unused neighbours
+    (:func:`_peel`, the ``(k-1)``-core).  Every search is a branch and bound on a
+    greedy colouring (:func:`_exists`), exact for any cluster; its worst case is
+    still exponential, so each round (its clique bound and its searches) counts the
+    search nodes it visits and raises ``ValueError`` past :data:`MAX_CANDIDATES`.
 
     ``k = 2`` is the pairs in ``(d, a, b)`` order, each accepted if both are unused.
     """
@@ -878,22 +887,48 @@ def _solve(m, vpose, ea, eb, ed, n_poses):
     by_pose: dict[int, int] = {}
     for i, p in enumerate(vpose):
         by_pose[p] = by_pose.get(p, 0) | (1 << i)
-    pose_masks = list(by_pose.values())
-
+    pose_masks = [by_pose[p] for p in sorted(by_pose)]
     avail = (1 << m) - 1
     chosen: list = []
-    for k in range(min(n_poses, len(pose_masks)), 2, -1):
+    k = min(n_poses, len(pose_masks))
+    while k >= 3:
+        budget = _Budget(k, pose_masks)
+        k = _clique_number(avail, adj, k, budget)
+        if k < 3:
+            break
         core = _peel(avail, adj, k - 1)
-        if (not core or _n_poses_in(core, pose_masks) < k
-                or _colour_bound(core, adj, k) < k):
-            continue
-        avail = _round(k, core, avail, ea, eb, ed, pose_masks, chosen)
+        left = _round(k, core, ea, eb, ed, chosen, budget)
+        avail &= ~(core & ~left)  # what the round used; the rest of the core stays unused
+        k -= 1
     # k = 2: the pairs in (d, a, b) order, each accepted if both features are unused.
     for a, b, d in zip(ea_l, eb_l, ed_l):
         if avail >> a & 1 and avail >> b & 1:
             avail &= ~((1 << a) | (1 << b))
             chosen.append(((a, b), d))
     return chosen
+
+
+class _Budget:
+    """Search nodes of one round of :func:`_solve`, refused past :data:`MAX_CANDIDATES`.
+
+    Also carries the cluster's ``pose_masks`` (the vertices of each pose, in pose
+    order), which the pose bound of :func:`_exists` reads.
+    """
+
+    __slots__ = ("k", "nodes", "limit", "pose_masks")
+
+    def __init__(self, k: int, pose_masks: list):
+        self.k, self.nodes, self.limit, self.pose_masks = k, 0, MAX_CANDIDATES, pose_masks
+
+    def node(self) -> None:
+        self.nodes += 1
+        if self.nodes > self.limit:
+            raise ValueError(_budget_message(self.k, self.limit))
+
+
+def _budget_message(k: int, limit: int | None = None) -> str:
+    return (f"radius is too large for the feature density: the search for groups of up to {k} features in "
+            f"one cluster visited more than {MAX_CANDIDATES if limit is None else limit} search nodes")
 
 
 def _bits(s: int) -> list[int]:
@@ -921,37 +956,156 @@ def _peel(s: int, adj: list, need: int) -> int:
     return s
 
 
-def _n_poses_in(s: int, pose_masks: list) -> int:
-    """Number of poses with a vertex in ``s`` (an upper bound on a clique in ``s``)."""
-    return sum(1 for pm in pose_masks if s & pm)
+def _colour_order(p: int, adj) -> list[tuple[int, int]]:
+    """A greedy colouring of ``p``: ``(vertex, colour)`` pairs in colour order.
 
-
-def _colour_bound(s: int, adj: list, k: int) -> int:
-    """Colours of a greedy colouring of ``s``, counted up to ``k`` (then it stops).
-
-    A clique needs a colour per member, so a result ``< k`` proves there is no
-    k-clique in ``s``.  Each colour class takes the lowest uncoloured vertex and then
-    the lowest one not adjacent to any already in the class.
+    Each colour class takes the lowest uncoloured vertex, then the lowest one adjacent
+    to none in the class; colours are 1, 2, …  Vertices of one class are pairwise
+    non-adjacent, so a clique among the vertices up to one of colour ``c`` (in this
+    order) has at most ``c`` members: the bound of :func:`_exists` and
+    :func:`_clique_number`.
     """
-    colours = 0
-    while s:
-        colours += 1
-        if colours >= k:
-            return colours
-        q = s
+    order = []
+    c = 0
+    u = p
+    while u:
+        c += 1
+        q = u
         while q:
             low = q & -q
-            s ^= low
+            v = low.bit_length() - 1
+            u ^= low
             q ^= low
-            q &= ~adj[low.bit_length() - 1]
-    return colours
+            q &= ~adj[v]
+            order.append((v, c))
+    return order
 
 
-def _round(k, core, avail, ea, eb, ed, pose_masks, chosen):
-    """One round ``k`` of :func:`_solve`: accept k-cliques, tightest first.
+def _exists(p: int, need: int, adj, budget: _Budget) -> bool:
+    """Whether ``p`` holds a ``need``-clique of ``adj``.
 
-    ``core`` holds the vertices that may be in a k-clique; ``avail`` the unused ones.
-    Appends ``(members, diameter)`` to ``chosen``; returns the new ``avail``.
+    Branch and bound on the colour order (Tomita and Seki's MCQ, as a decision): the
+    vertices are tried from the last colour down, each with its neighbours among the
+    vertices before it, and the search stops at a vertex whose colour is below
+    ``need``; and a set whose features come from fewer than ``need`` poses is refused
+    before any colouring.
+    """
+    if need <= 0:
+        return True
+    if need == 1:
+        return p != 0
+    if p.bit_count() < need:
+        return False
+    # Features of one pose are never paired: a clique has one per pose at most.
+    # Cheaper than the colouring, and it refutes most failing searches.
+    seen = 0
+    for mask in budget.pose_masks:
+        if mask & p:
+            seen += 1
+            if seen >= need:
+                break
+    else:
+        return False
+    budget.node()
+    order = _colour_order(p, adj)
+    for i in range(len(order) - 1, -1, -1):
+        v, c = order[i]
+        if c < need:
+            return False
+        if _exists(p & adj[v], need - 1, adj, budget):
+            return True
+        p &= ~(1 << v)
+    return False
+
+
+def _clique_number(p: int, adj, upper: int, budget: _Budget) -> int:
+    """``min(upper, size of the largest clique of adj in p)``: MCQ's branch and bound."""
+    best = 0
+
+    def expand(p: int, size: int) -> bool:
+        """Search p with ``size`` members chosen; True once ``upper`` is reached."""
+        nonlocal best
+        budget.node()
+        order = _colour_order(p, adj)
+        for i in range(len(order) - 1, -1, -1):
+            v, c = order[i]
+            if size + c <= best:
+                return False
+            q = p & adj[v]
+            if q:
+                if expand(q, size + 1):
+                    return True
+            elif size + 1 > best:
+                best = size + 1
+            if best >= upper:
+                return True
+            p &= ~(1 << v)
+        return False
+
+    if p and upper > 0:
+        expand(p, 0)
+    return best
+
+
+def _greedy_first(p: int, need: int, adj) -> list[int] | None:
+    """The lexicographically first ``need``-clique of ``adj`` in ``p``, if greed finds it.
+
+    Takes the vertices of ``p`` in increasing order, each one adjacent to all taken so
+    far.  If that reaches ``need`` members they are the lexicographically first
+    ``need``-clique: the lowest vertex is its first member as soon as it has any
+    completion (greed found one), and so on for each next member among the common
+    neighbours above.  ``None`` when greed stops short (there may still be one).
+    """
+    out = []
+    while p:
+        low = p & -p
+        v = low.bit_length() - 1
+        out.append(v)
+        if len(out) == need:
+            return out
+        p &= adj[v] & ~((low << 1) - 1)
+    return None
+
+
+def _lex_first(p: int, need: int, adj, budget: _Budget) -> list[int] | None:
+    """The lexicographically first ``need``-clique (``need >= 1``) of ``adj`` in ``p``.
+
+    Members increasing, or ``None``.  Each member is the lowest vertex that still has
+    a completion among its common neighbours above it: found by greed
+    (:func:`_greedy_first`, no search) where it can be, else decided by
+    :func:`_exists`.
+    """
+    got = _greedy_first(p, need, adj)
+    if got is not None:
+        return got
+    if not _exists(p, need, adj, budget):
+        return None
+    out = []
+    while need > 1:
+        rest = p
+        while rest:
+            low = rest & -rest
+            rest ^= low
+            v = low.bit_length() - 1
+            q = p & adj[v] & ~((low << 1) - 1)
+            got = _greedy_first(q, need - 1, adj)
+            if got is not None:
+                return out + [v] + got
+            if _exists(q, need - 1, adj, budget):
+                out.append(v)
+                p, need = q, need - 1
+                break
+        else:  # not reached: _exists found one
+            raise AssertionError("no clique where _exists found one")
+    out.append((p & -p).bit_length() - 1)
+    return out
+
+
+def _round(k, core, ea, eb, ed, chosen, budget: _Budget) -> int:
+    """One round ``k`` of :func:`_solve`: accept k-cliques of ``core``, tightest first.
+
+    Appends ``(members, diameter)`` to ``chosen``; returns the vertices of ``core``
+    left unused.
     """
     in_core = np.zeros(int(core.bit_length()), dtype=bool)
     in_core[_bits(core)] = True
@@ -961,51 +1115,18 @@ def _round(k, core, avail, ea, eb, ed, pose_masks, chosen):
     sel = np.flatnonzero(inside)
     A, B, D = ea[sel].tolist(), eb[sel].tolist(), ed[sel].tolist()
 
-    adj_t: dict[int, int] = {}  # adjacency of G_d: the pairs added so far
+    adj_t = dict.fromkeys(_bits(core), 0)  # adjacency of G_d: the pairs added so far
     need = k - 2
-    few_poses = len(pose_masks) <= 16
-    limit = MAX_CANDIDATES
-    nodes = 0
-
-    def first(p, need):
-        """Lexicographically first ``need``-clique of ``G_d`` inside ``p``, or None."""
-        nonlocal nodes
-        nodes += 1
-        if nodes > limit:
-            raise ValueError(
-                f"radius is too large for the feature density: the search for groups "
-                f"of {k} in one cluster examined more than {limit} partial groups"
-            )
-        if need == 1:
-            return [(p & -p).bit_length() - 1]
-        if few_poses and sum(1 for pm in pose_masks if p & pm) < need:
-            return None
-        if need >= 3 and _colour_bound(p, adj_t, need) < need:
-            return None
-        while p:
-            if p.bit_count() < need:
-                return None
-            low = p & -p
-            p ^= low
-            v = low.bit_length() - 1
-            q = p & adj_t[v]
-            if q.bit_count() >= need - 1:
-                sub = first(q, need - 1)
-                if sub is not None:
-                    sub.append(v)
-                    return sub
-        return None
+    avail = core
 
     def seed(a, b):
         """Smallest k-clique of ``G_d`` among unused vertices containing pair a–b."""
-        nonlocal nodes
         if not (avail >> a & 1 and avail >> b & 1):
             return None
         p = adj_t[a] & adj_t[b] & avail
         if p.bit_count() < need:
             return None
-        nodes += 1
-        sub = first(p, need)
+        sub = _lex_first(p, need, adj_t, budget)
         if sub is None:
             return None
         sub.extend((a, b))
@@ -1018,8 +1139,8 @@ def _round(k, core, avail, ea, eb, ed, pose_masks, chosen):
         # diameter d may need several of them.
         while j < n_sel and D[j] == d:
             a, b = A[j], B[j]
-            adj_t[a] = adj_t.get(a, 0) | (1 << b)
-            adj_t[b] = adj_t.get(b, 0) | (1 << a)
+            adj_t[a] |= 1 << b
+            adj_t[b] |= 1 << a
             j += 1
         found = {}
         for t in range(i, j):

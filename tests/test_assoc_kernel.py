@@ -8,9 +8,10 @@ sizes, diameters, centres).
 The Python path is itself tested against the exhaustive reference
 (tests/test_association.py, which also runs its count tests on both paths); here the
 two paths are compared directly on many more and larger inputs — 2-D and 3-D, ties,
-coincident points, fr079-like chance draws — and on the search budget: with a small
-MAX_CANDIDATES the compiled path must answer exactly when the Python path answers
-and raise exactly when it raises.  Skipped when the extension is not built.
+coincident points, fr079-like chance draws, dense clusters of many poses — and on the
+search budget: with a small MAX_CANDIDATES the compiled path must answer exactly when
+the Python path answers and raise exactly when it raises.  Skipped when the extension
+is not built.
 """
 
 from __future__ import annotations
@@ -159,16 +160,15 @@ def test_signed_zeros_and_coincident_points():
 
 
 def test_budget_refuses_exactly_when_python_does(monkeypatch):
-    # Python's search raises past MAX_CANDIDATES partial groups in one round of one
-    # cluster.  The compiled search counts at least as many (fewer prunings, whole
-    # graph) and hands back to the Python path past the budget, so with any budget
-    # the two paths answer alike or both raise.
+    # Both paths run the same search on the same clusters and count its nodes at the
+    # same places (per cluster and round: the clique bound and the round's searches),
+    # so with any budget the two paths answer alike or raise alike.
     monkeypatch.setattr(association, "ENUMERATION_LIMIT", 0)
     rng = np.random.default_rng(5)
     raised = answered = 0
     for _ in range(40):
         pts = walls(rng, int(rng.integers(3, 7)), 5, 25, noise=0.3)
-        for budget in (1, 3, 10, 30, 100, 1000):
+        for budget in (0, 1, 2, 3, 5, 10, 30, 100):
             monkeypatch.setattr(association, "MAX_CANDIDATES", budget)
             got = outcome(pts, DEFAULT_RADII, "c")
             assert got == outcome(pts, DEFAULT_RADII, "python")
@@ -177,10 +177,12 @@ def test_budget_refuses_exactly_when_python_does(monkeypatch):
     assert raised and answered  # both outcomes were exercised
 
 
-def test_extension_hands_back_past_its_budget():
+def test_extension_reports_the_round_past_its_budget():
+    # Past the budget the extension returns the round (group size) whose search ran
+    # out, and the module raises with it; the Python path counts the same.
     pts = [np.zeros((3, 2)) + 0.01 * np.arange(3)[:, None] for _ in range(4)]
     xy = np.concatenate(pts)
-    assert association._assoc.repeat_counts(xy.reshape(-1), 2, [3] * 4, [1.0], 0) is None
+    assert association._assoc.repeat_counts(xy.reshape(-1), 2, [3] * 4, [1.0], 0) == 4
     rows = association._assoc.repeat_counts(xy.reshape(-1), 2, [3] * 4, [1.0], 10**6)
     assert rows == ((0, 0, 3),)  # three all-pose groups (sizes 2, 3, 4)
     assert outcome(pts, (1.0,), "c") == outcome(pts, (1.0,), "python") == ([3], [3])
@@ -251,6 +253,18 @@ def test_batch_equals_one_call_per_draw_on_both_paths(monkeypatch):
     got = association.repeat_counts_batch(xy, counts, DEFAULT_RADII)
     assert calls == [4]
     assert np.array_equal(got[0], got_c[0]) and np.array_equal(got[1], got_c[1])
+
+
+def test_batch_raises_past_the_budget_on_both_paths(monkeypatch):
+    # A draw whose search passes MAX_CANDIDATES raises in the batch as in one call.
+    monkeypatch.setattr(association, "ENUMERATION_LIMIT", 0)
+    monkeypatch.setattr(association, "MAX_CANDIDATES", 3)
+    one = np.concatenate([np.zeros((3, 2)) + 0.01 * np.arange(3)[:, None] for _ in range(4)])
+    xy = np.stack([one + 5.0, one])  # each draw needs 4 nodes
+    for kern in ("c", "python"):
+        monkeypatch.setattr(association, "KERNEL", kern)
+        with pytest.raises(ValueError, match="groups of up to 4 features"):
+            association.repeat_counts_batch(xy, [3] * 4, (1.0,))
 
 
 @pytest.mark.parametrize("bad, match", [

@@ -341,9 +341,12 @@ def test_bad_shapes(bad, where):
 
 
 def test_candidate_explosion_is_refused(monkeypatch):
+    # 12 poses of 8 features in a 2.5 m square: at 1 m one dense cluster whose search
+    # visits 100 nodes in its busiest round (counted on the Python path).
+    pts = list(np.random.default_rng(0).uniform(0, 2.5, (12, 8, 2)))
+    associate(pts, 1.0)  # within the default budget
     monkeypatch.setattr(association, "MAX_CANDIDATES", 50)
-    pts = [np.zeros((4, 2)) + 0.01 * np.arange(4)[:, None] for _ in range(4)]  # 4^4 cliques
-    with pytest.raises(ValueError, match="radius is too large"):
+    with pytest.raises(ValueError, match=r"radius is too large.*groups of up to \d+ features.*more than 50"):
         associate(pts, 1.0)
 
 
@@ -510,6 +513,19 @@ def test_same_as_reference_with_more_poses(n_poses, path, kernel):
             assert_same(associate(pts, r), reference.associate(pts, r))
 
 
+def test_dense_clusters_of_many_poses_same_as_reference(path, kernel):
+    # Up to 16 poses with 1-4 features each in a 1.6 m square: at 1 m one dense
+    # cluster with large cliques, the case the clique bound, the pose bound and the
+    # greedy first member of the search are for (rounds skipped, searches refused,
+    # cliques taken without a search).
+    rng = np.random.default_rng(16)
+    for _ in range(12):
+        n_poses = int(rng.integers(9, 17))
+        pts = [rng.uniform(0, 1.6, size=(int(rng.integers(1, 5)), 2)) for _ in range(n_poses)]
+        for r in (0.5, 1.0):
+            assert_same(associate(pts, r), reference.associate(pts, r))
+
+
 def test_fr079_like_windows_same_as_reference(path, kernel):
     # Five poses, ~50 features each along walls, at the default radii.
     rng = np.random.default_rng(79)
@@ -558,12 +574,17 @@ def test_repeat_counts_bad_input(kernel):
 
 
 def test_search_refuses_past_its_budget(monkeypatch, kernel):
-    # The search path keeps the explosion guard: a tiny budget on a dense cluster.
+    # The search keeps the explosion guard, counted exactly alike on both kernels: 4
+    # poses of 3 features within 3 cm need 4 search nodes (the clique bound of round 4
+    # and its searches), so a budget of 3 refuses and 4 answers.
     monkeypatch.setattr(association, "ENUMERATION_LIMIT", 0)
-    monkeypatch.setattr(association, "MAX_CANDIDATES", 5)
     pts = [np.zeros((3, 2)) + 0.01 * np.arange(3)[:, None] for _ in range(4)]
-    with pytest.raises(ValueError, match="radius is too large"):
+    monkeypatch.setattr(association, "MAX_CANDIDATES", 3)
+    with pytest.raises(ValueError, match="radius is too large.*groups of up to 4 features"):
         repeat_counts(pts, [1.0])
+    monkeypatch.setattr(association, "MAX_CANDIDATES", 4)
+    n_all, n_two = repeat_counts(pts, [1.0])
+    assert n_all.tolist() == [3] and n_two.tolist() == [3]
 
 
 def test_points_in_three_dimensions(kernel):
