@@ -76,7 +76,14 @@ static inline int popc64(word x)
 
 /* ---------------------------------------------------------------- canonical order */
 
-static int g_dim;
+/* The comparator of qsort below reads the coordinates through these; each thread
+ * (run_core and the batch release the GIL) has its own. */
+#if defined(_MSC_VER)
+#define THREAD_LOCAL __declspec(thread)
+#else
+#define THREAD_LOCAL _Thread_local
+#endif
+static THREAD_LOCAL int g_dim;
 
 /* A pair a < b (canonical) and its distance; arrays of pairs are in (d, a, b) order. */
 typedef struct {
@@ -96,11 +103,11 @@ typedef struct {
 static int radix_sort(Rec *r, Py_ssize_t e, int lo_byte)
 {
     if (e < 2) return 0;
-    Py_ssize_t (*hist)[256] = PyMem_Calloc(8, sizeof(*hist));
-    Rec *tmp = PyMem_Malloc(sizeof(Rec) * (size_t)e);
+    Py_ssize_t (*hist)[256] = PyMem_RawCalloc(8, sizeof(*hist));
+    Rec *tmp = PyMem_RawMalloc(sizeof(Rec) * (size_t)e);
     if (!hist || !tmp) {
-        PyMem_Free(hist);
-        PyMem_Free(tmp);
+        PyMem_RawFree(hist);
+        PyMem_RawFree(tmp);
         return -1;
     }
     for (Py_ssize_t i = 0; i < e; i++)
@@ -120,8 +127,8 @@ static int radix_sort(Rec *r, Py_ssize_t e, int lo_byte)
         dst = t;
     }
     if (src != r) memcpy(r, src, sizeof(Rec) * (size_t)e);
-    PyMem_Free(hist);
-    PyMem_Free(tmp);
+    PyMem_RawFree(hist);
+    PyMem_RawFree(tmp);
     return 0;
 }
 
@@ -159,7 +166,7 @@ static int cmp_pair_rec(const void *pa, const void *pb)
 }
 
 /* Canonical order of point records (a = input index): coordinates, then index. */
-static const double *g_xin;
+static THREAD_LOCAL const double *g_xin;
 
 static int cmp_pt_rec(const void *pa, const void *pb)
 {
@@ -636,14 +643,21 @@ static int solve_cluster(Search *s, int m, const Pair *cp, Py_ssize_t ec, int k0
     return 0;
 }
 
+enum { ST_NOMEM = -1, ST_TOOBIG = -2, ST_PYERR = -3 };
+
 /* The whole computation for one point set: xin holds the n_total = sum(counts)
- * points of dim coordinates, pose by pose; radii (n_r of them) are > 0.  Returns the
- * counts (or, want_groups, the order and groups); the round k (an int) past the search
- * budget; Py_None past the size limit; NULL with an exception set. */
-static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const Py_ssize_t *counts, int n_poses,
-                          const double *radii_in, Py_ssize_t n_r, long long limit, int want_groups)
+ * points of dim coordinates, pose by pose; radii (n_r of them) are > 0.  Adds the
+ * number of groups of size k at radius j to cnt[j * (n_poses + 1) + k] (zeroed by the
+ * caller).  With glists (a tuple of one list per radius) the groups are appended to
+ * them and order (n_total ints) receives the canonical order as input indices; the
+ * caller then holds the GIL.  Without, this touches no Python object and may run with
+ * the GIL released.  Returns 0; the round k (> 0) whose search passed the budget;
+ * ST_TOOBIG past MAX_POINTS (the Python path); ST_NOMEM; ST_PYERR (exception set). */
+static int core_run(const double *xin, Py_ssize_t n_total, int dim, const Py_ssize_t *counts, int n_poses,
+                    const double *radii_in, Py_ssize_t n_r, long long limit, long long *cnt, PyObject *glists,
+                    int *order)
 {
-    PyObject *result = NULL;
+    int status = 0;
     Rec *pts = NULL;
     double *X = NULL, *radii = NULL;
     int *P = NULL, *fmem = NULL;
@@ -653,18 +667,15 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
     word *saved = NULL, *core = NULL;
     int *comp = NULL;
     Pair *cpairs = NULL;
-    long long *cnt = NULL;
     Search s = {0};
-    PyObject *glists = NULL; /* want_groups: one list of groups per radius */
     int *gmem = NULL;
     double *gdiam = NULL;
 
     Py_ssize_t n = n_total;
-    P = PyMem_Malloc(sizeof(int) * (size_t)(n_total + 1));
-    radii = PyMem_Malloc(sizeof(double) * (size_t)(n_r + 1));
-    cnt = PyMem_Calloc((size_t)(n_r * (n_poses + 1) + 1), sizeof(long long));
-    if (!P || !radii || !cnt) {
-        PyErr_NoMemory();
+    P = PyMem_RawMalloc(sizeof(int) * (size_t)(n_total + 1));
+    radii = PyMem_RawMalloc(sizeof(double) * (size_t)(n_r + 1));
+    if (!P || !radii) {
+        status = ST_NOMEM;
         goto done;
     }
     for (int p = 0, i = 0; p < n_poses; p++)
@@ -675,17 +686,17 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
         if (radii[j] > r_max) r_max = radii[j];
     }
     if (n > MAX_POINTS) {
-        result = Py_NewRef(Py_None); /* too large for dense bitsets: the Python path */
+        status = ST_TOOBIG; /* too large for dense bitsets: the Python path */
         goto done;
     }
 
     /* Canonical order. */
-    pts = PyMem_Malloc(sizeof(Rec) * (size_t)(n + 1));
-    X = PyMem_Malloc(sizeof(double) * (size_t)(n * dim + 1));
-    int *P2 = PyMem_Malloc(sizeof(int) * (size_t)(n + 1));
+    pts = PyMem_RawMalloc(sizeof(Rec) * (size_t)(n + 1));
+    X = PyMem_RawMalloc(sizeof(double) * (size_t)(n * dim + 1));
+    int *P2 = PyMem_RawMalloc(sizeof(int) * (size_t)(n + 1));
     if (!pts || !X || !P2) {
-        PyMem_Free(P2);
-        PyErr_NoMemory();
+        PyMem_RawFree(P2);
+        status = ST_NOMEM;
         goto done;
     }
     /* By x (radix on the high 32 bits of an order-preserving key), then each run of
@@ -697,8 +708,8 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
     g_dim = dim;
     g_xin = xin;
     if (radix_sort(pts, n, 4) < 0) {
-        PyMem_Free(P2);
-        PyErr_NoMemory();
+        PyMem_RawFree(P2);
+        status = ST_NOMEM;
         goto done;
     }
     sort_runs(pts, n, cmp_pt_rec);
@@ -706,7 +717,7 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
         for (int c = 0; c < dim; c++) X[i * dim + c] = xin[(Py_ssize_t)pts[i].a * dim + c];
         P2[i] = P[pts[i].a];
     }
-    PyMem_Free(P);
+    PyMem_RawFree(P);
     P = P2;
 
     /* Cross-pose pairs within r_max, (d, a, b) order.  A sweep along the coordinate of
@@ -728,9 +739,9 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
             }
         }
     }
-    sweep = PyMem_Malloc(sizeof(Rec) * (size_t)(n + 1));
+    sweep = PyMem_RawMalloc(sizeof(Rec) * (size_t)(n + 1));
     if (!sweep) {
-        PyErr_NoMemory();
+        status = ST_NOMEM;
         goto done;
     }
     for (Py_ssize_t i = 0; i < n; i++) {
@@ -738,13 +749,13 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
         sweep[i].a = (int)i;
     }
     if (axis != 0 && radix_sort(sweep, n, 0) < 0) { /* canonical order is by x already */
-        PyErr_NoMemory();
+        status = ST_NOMEM;
         goto done;
     }
     Py_ssize_t cap = 1024, e_max = 0;
-    recs = PyMem_Malloc(sizeof(Rec) * (size_t)cap);
+    recs = PyMem_RawMalloc(sizeof(Rec) * (size_t)cap);
     if (!recs) {
-        PyErr_NoMemory();
+        status = ST_NOMEM;
         goto done;
     }
     double bound = r_max * (1.0 + 1e-9) + 1e-12;
@@ -772,9 +783,9 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
             if (!(d <= r_max)) continue;
             if (e_max == cap) {
                 cap *= 2;
-                Rec *nr = PyMem_Realloc(recs, sizeof(Rec) * (size_t)cap);
+                Rec *nr = PyMem_RawRealloc(recs, sizeof(Rec) * (size_t)cap);
                 if (!nr) {
-                    PyErr_NoMemory();
+                    status = ST_NOMEM;
                     goto done;
                 }
                 recs = nr;
@@ -786,13 +797,13 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
         }
     }
     if (radix_sort(recs, e_max, 4) < 0) {
-        PyErr_NoMemory();
+        status = ST_NOMEM;
         goto done;
     }
     sort_runs(recs, e_max, cmp_pair_rec); /* full (d, a, b) order */
-    pr = PyMem_Malloc(sizeof(Pair) * (size_t)(e_max + 1));
+    pr = PyMem_RawMalloc(sizeof(Pair) * (size_t)(e_max + 1));
     if (!pr) {
-        PyErr_NoMemory();
+        status = ST_NOMEM;
         goto done;
     }
     for (Py_ssize_t i = 0; i < e_max; i++) {
@@ -813,38 +824,29 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
     }
     s.levels = n_poses + 4; /* the deepest search: lex_first's exists at level 2, need <= n_poses - 2 */
     s.limit = limit;
-    s.adj = PyMem_Calloc((size_t)(n + 1) * W, sizeof(word));
-    s.adj_r = PyMem_Calloc((size_t)(n + 1) * W, sizeof(word));
-    s.avail = PyMem_Calloc((size_t)W, sizeof(word));
-    s.scratch = PyMem_Calloc((size_t)s.levels * W, sizeof(word));
-    s.ord_v = PyMem_Malloc(sizeof(int) * (size_t)s.levels * (size_t)(n + 1));
-    s.ord_c = PyMem_Malloc(sizeof(int) * (size_t)s.levels * (size_t)(n + 1));
-    s.tmp_u = PyMem_Calloc((size_t)W, sizeof(word));
-    s.tmp_q = PyMem_Calloc((size_t)W, sizeof(word));
-    s.vpose = PyMem_Calloc((size_t)n + 1, sizeof(int));
-    s.pose_stamp = PyMem_Calloc((size_t)n_poses + 1, sizeof(long long));
-    saved = PyMem_Calloc((size_t)W, sizeof(word));
-    core = PyMem_Calloc((size_t)W, sizeof(word));
-    fmem = PyMem_Malloc(sizeof(int) * (size_t)gmax * (n_poses + 1));
-    fvalid = PyMem_Malloc((size_t)gmax);
-    comp = PyMem_Malloc(sizeof(int) * (size_t)(5 * n + 2 + n_poses));
-    cpairs = PyMem_Malloc(sizeof(Pair) * (size_t)(e_max + 1));
-    gmem = PyMem_Malloc(sizeof(int) * (size_t)(n + 1));
-    gdiam = PyMem_Malloc(sizeof(double) * (size_t)(n / 2 + 1));
+    s.adj = PyMem_RawCalloc((size_t)(n + 1) * W, sizeof(word));
+    s.adj_r = PyMem_RawCalloc((size_t)(n + 1) * W, sizeof(word));
+    s.avail = PyMem_RawCalloc((size_t)W, sizeof(word));
+    s.scratch = PyMem_RawCalloc((size_t)s.levels * W, sizeof(word));
+    s.ord_v = PyMem_RawMalloc(sizeof(int) * (size_t)s.levels * (size_t)(n + 1));
+    s.ord_c = PyMem_RawMalloc(sizeof(int) * (size_t)s.levels * (size_t)(n + 1));
+    s.tmp_u = PyMem_RawCalloc((size_t)W, sizeof(word));
+    s.tmp_q = PyMem_RawCalloc((size_t)W, sizeof(word));
+    s.vpose = PyMem_RawCalloc((size_t)n + 1, sizeof(int));
+    s.pose_stamp = PyMem_RawCalloc((size_t)n_poses + 1, sizeof(long long));
+    saved = PyMem_RawCalloc((size_t)W, sizeof(word));
+    core = PyMem_RawCalloc((size_t)W, sizeof(word));
+    fmem = PyMem_RawMalloc(sizeof(int) * (size_t)gmax * (n_poses + 1));
+    fvalid = PyMem_RawMalloc((size_t)gmax);
+    comp = PyMem_RawMalloc(sizeof(int) * (size_t)(5 * n + 2 + n_poses));
+    cpairs = PyMem_RawMalloc(sizeof(Pair) * (size_t)(e_max + 1));
+    gmem = PyMem_RawMalloc(sizeof(int) * (size_t)(n + 1));
+    gdiam = PyMem_RawMalloc(sizeof(double) * (size_t)(n / 2 + 1));
     if (!s.adj || !s.adj_r || !s.avail || !s.scratch || !s.ord_v || !s.ord_c || !s.tmp_u || !s.tmp_q || !saved
         || !s.vpose || !s.pose_stamp
         || !core || !fmem || !fvalid || !comp || !cpairs || !gmem || !gdiam) {
-        PyErr_NoMemory();
+        status = ST_NOMEM;
         goto done;
-    }
-    if (want_groups) {
-        glists = PyTuple_New(n_r);
-        if (!glists) goto done;
-        for (Py_ssize_t j = 0; j < n_r; j++) {
-            PyObject *l = PyList_New(0);
-            if (!l) goto done;
-            PyTuple_SET_ITEM(glists, j, l);
-        }
     }
     /* comp holds: parent (n), the clusters' vertices in canonical order (n), the start
      * of each cluster's vertices (n + 1), each vertex's index in its cluster (n), a
@@ -853,7 +855,7 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
         *fillc = comp + 4 * n + 1, *seen = comp + 5 * n + 1;
     for (Py_ssize_t j = 0; j < n_r; j++) {
         long long *cj = cnt + j * (n_poses + 1);
-        PyObject *gl = want_groups ? PyTuple_GET_ITEM(glists, j) : NULL;
+        PyObject *gl = glists ? PyTuple_GET_ITEM(glists, j) : NULL;
         Py_ssize_t e = upper_bound(pr, e_max, radii[j]);
         /* Clusters of G_r (association._split): union-find, each root the smallest
          * vertex of its cluster. */
@@ -885,9 +887,9 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
          * (d, a, b) order), in local indices; then the clusters in order of their
          * smallest vertex. */
         {
-            Py_ssize_t *ps = PyMem_Calloc((size_t)n + 1, sizeof(Py_ssize_t));
+            Py_ssize_t *ps = PyMem_RawCalloc((size_t)n + 1, sizeof(Py_ssize_t));
             if (!ps) {
-                PyErr_NoMemory();
+                status = ST_NOMEM;
                 goto done;
             }
             for (Py_ssize_t t = 0; t < e; t++) ps[parent[pr[t].a] + 1]++;
@@ -911,7 +913,8 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
                     cj[2]++;
                     int g[2] = {verts[0], verts[1]};
                     if (gl && append_group(gl, g, 2, cp[0].d) < 0) {
-                        PyMem_Free(ps);
+                        PyMem_RawFree(ps);
+                        status = ST_PYERR;
                         goto done;
                     }
                     continue;
@@ -919,7 +922,8 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
                 if (ec == (Py_ssize_t)m * (m - 1) / 2) { /* every two paired: one group of all */
                     cj[m]++;
                     if (gl && append_group(gl, verts, m, cp[ec - 1].d) < 0) {
-                        PyMem_Free(ps);
+                        PyMem_RawFree(ps);
+                        status = ST_PYERR;
                         goto done;
                     }
                     continue;
@@ -928,7 +932,8 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
                     cj[2]++;
                     int g[2] = {verts[cp[0].a], verts[cp[0].b]};
                     if (gl && append_group(gl, g, 2, cp[0].d) < 0) {
-                        PyMem_Free(ps);
+                        PyMem_RawFree(ps);
+                        status = ST_PYERR;
                         goto done;
                     }
                     continue;
@@ -941,83 +946,129 @@ static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const 
                 int over = solve_cluster(&s, m, cp, ec, n_seen < n_poses ? n_seen : n_poses, saved, core, fmem,
                                          fvalid, gdiam, gmem, verts, cj, gl);
                 if (over) {
-                    PyMem_Free(ps);
-                    if (over > 0) result = PyLong_FromLong(over); /* past the budget in round `over` */
+                    PyMem_RawFree(ps);
+                    status = over > 0 ? over : ST_PYERR; /* past the budget in round `over` */
                     goto done;
                 }
             }
-            PyMem_Free(ps);
+            PyMem_RawFree(ps);
         }
     }
-    if (want_groups) {
-        /* (canonical order as input indices, groups per radius) */
-        PyObject *order = PyTuple_New(n);
-        if (!order) goto done;
-        for (Py_ssize_t i = 0; i < n; i++) {
-            PyObject *v = PyLong_FromLong(pts[i].a);
-            if (!v) {
-                Py_DECREF(order);
-                goto done;
-            }
-            PyTuple_SET_ITEM(order, i, v);
-        }
-        result = Py_BuildValue("(NO)", order, glists);
-        goto done;
-    }
-    /* Result: one tuple per radius of the group counts by size 2 .. n_poses. */
-    result = PyTuple_New(n_r);
-    if (!result) goto done;
+    if (order)
+        for (Py_ssize_t i = 0; i < n; i++) order[i] = pts[i].a;
+
+done:
+    PyMem_RawFree(pts);
+    PyMem_RawFree(X);
+    PyMem_RawFree(P);
+    PyMem_RawFree(radii);
+    PyMem_RawFree(pr);
+    PyMem_RawFree(recs);
+    PyMem_RawFree(sweep);
+    PyMem_RawFree(fmem);
+    PyMem_RawFree(fvalid);
+    PyMem_RawFree(s.adj);
+    PyMem_RawFree(s.avail);
+    PyMem_RawFree(s.scratch);
+    PyMem_RawFree(s.adj_r);
+    PyMem_RawFree(s.ord_v);
+    PyMem_RawFree(s.ord_c);
+    PyMem_RawFree(s.tmp_u);
+    PyMem_RawFree(s.tmp_q);
+    PyMem_RawFree(s.vpose);
+    PyMem_RawFree(s.pose_stamp);
+    PyMem_RawFree(saved);
+    PyMem_RawFree(core);
+    PyMem_RawFree(comp);
+    PyMem_RawFree(cpairs);
+    PyMem_RawFree(gmem);
+    PyMem_RawFree(gdiam);
+    return status;
+}
+
+/* The result of one point set from core_run's status and counts: a tuple per radius
+ * of the group counts of sizes 2 .. n_poses; the round (int) past the budget; None
+ * past MAX_POINTS; NULL with an exception set. */
+static PyObject *counts_result(int status, const long long *cnt, int n_poses, Py_ssize_t n_r)
+{
+    if (status == ST_NOMEM) return PyErr_NoMemory();
+    if (status == ST_PYERR) return NULL;
+    if (status == ST_TOOBIG) return Py_NewRef(Py_None);
+    if (status > 0) return PyLong_FromLong(status);
+    PyObject *result = PyTuple_New(n_r);
+    if (!result) return NULL;
     for (Py_ssize_t j = 0; j < n_r; j++) {
         PyObject *row = PyTuple_New(n_poses >= 2 ? n_poses - 1 : 0);
         if (!row) {
-            Py_CLEAR(result);
-            goto done;
+            Py_DECREF(result);
+            return NULL;
         }
         for (int k = 2; k <= n_poses; k++) {
             PyObject *v = PyLong_FromLongLong(cnt[j * (n_poses + 1) + k]);
             if (!v) {
                 Py_DECREF(row);
-                Py_CLEAR(result);
-                goto done;
+                Py_DECREF(result);
+                return NULL;
             }
             PyTuple_SET_ITEM(row, k - 2, v);
         }
         PyTuple_SET_ITEM(result, j, row);
     }
+    return result;
+}
 
-done:
-    PyMem_Free(pts);
-    PyMem_Free(X);
-    PyMem_Free(P);
-    PyMem_Free(radii);
-    PyMem_Free(cnt);
-    PyMem_Free(pr);
-    PyMem_Free(recs);
-    PyMem_Free(sweep);
-    PyMem_Free(fmem);
-    PyMem_Free(fvalid);
-    PyMem_Free(s.adj);
-    PyMem_Free(s.avail);
-    PyMem_Free(s.scratch);
-    PyMem_Free(s.adj_r);
-    PyMem_Free(s.ord_v);
-    PyMem_Free(s.ord_c);
-    PyMem_Free(s.tmp_u);
-    PyMem_Free(s.tmp_q);
-    PyMem_Free(s.vpose);
-    PyMem_Free(s.pose_stamp);
-    PyMem_Free(saved);
-    PyMem_Free(core);
-    PyMem_Free(comp);
-    PyMem_Free(cpairs);
-    PyMem_Free(gmem);
-    PyMem_Free(gdiam);
+/* One point set: the counts (computed with the GIL released), or with want_groups
+ * (canonical order as input indices, groups per radius) under the GIL. */
+static PyObject *run_core(const double *xin, Py_ssize_t n_total, int dim, const Py_ssize_t *counts, int n_poses,
+                          const double *radii, Py_ssize_t n_r, long long limit, int want_groups)
+{
+    long long *cnt = PyMem_RawCalloc((size_t)(n_r * (n_poses + 1) + 1), sizeof(long long));
+    if (!cnt) return PyErr_NoMemory();
+    if (!want_groups) {
+        int status;
+        Py_BEGIN_ALLOW_THREADS
+        status = core_run(xin, n_total, dim, counts, n_poses, radii, n_r, limit, cnt, NULL, NULL);
+        Py_END_ALLOW_THREADS
+        PyObject *r = counts_result(status, cnt, n_poses, n_r);
+        PyMem_RawFree(cnt);
+        return r;
+    }
+    PyObject *result = NULL, *glists = PyTuple_New(n_r);
+    int *order = PyMem_RawMalloc(sizeof(int) * (size_t)(n_total + 1));
+    if (!glists || !order) {
+        if (!PyErr_Occurred()) PyErr_NoMemory();
+        goto out;
+    }
+    for (Py_ssize_t j = 0; j < n_r; j++) {
+        PyObject *l = PyList_New(0);
+        if (!l) goto out;
+        PyTuple_SET_ITEM(glists, j, l);
+    }
+    int status = core_run(xin, n_total, dim, counts, n_poses, radii, n_r, limit, cnt, glists, order);
+    if (status != 0) {
+        result = counts_result(status, cnt, n_poses, n_r);
+        goto out;
+    }
+    PyObject *ord = PyTuple_New(n_total);
+    if (!ord) goto out;
+    for (Py_ssize_t i = 0; i < n_total; i++) {
+        PyObject *v = PyLong_FromLong(order[i]);
+        if (!v) {
+            Py_DECREF(ord);
+            goto out;
+        }
+        PyTuple_SET_ITEM(ord, i, v);
+    }
+    result = Py_BuildValue("(NO)", ord, glists);
+out:
     Py_XDECREF(glists);
+    PyMem_RawFree(order);
+    PyMem_RawFree(cnt);
     return result;
 }
 
 /* The arguments shared by the entry points: (xy, dim, counts, radii, max_nodes[, draws]).
- * Fills the C arrays (freed by the caller with PyMem_Free, the buffer released with
+ * Fills the C arrays (freed by the caller with PyMem_RawFree, the buffer released with
  * PyBuffer_Release) and checks that xy holds draws point sets of sum(counts) points. */
 typedef struct {
     Py_buffer xb;
@@ -1031,8 +1082,8 @@ typedef struct {
 static void free_args(Args *a)
 {
     if (a->xb.obj) PyBuffer_Release(&a->xb);
-    PyMem_Free(a->counts);
-    PyMem_Free(a->radii);
+    PyMem_RawFree(a->counts);
+    PyMem_RawFree(a->radii);
 }
 
 static int parse_args(PyObject *args, const char *fmt, int batched, Args *a)
@@ -1067,8 +1118,8 @@ static int parse_args(PyObject *args, const char *fmt, int batched, Args *a)
     if (!radii_f) goto fail;
     a->n_poses = (int)PySequence_Fast_GET_SIZE(counts_f);
     a->n_r = PySequence_Fast_GET_SIZE(radii_f);
-    a->counts = PyMem_Malloc(sizeof(Py_ssize_t) * (size_t)(a->n_poses + 1));
-    a->radii = PyMem_Malloc(sizeof(double) * (size_t)(a->n_r + 1));
+    a->counts = PyMem_RawMalloc(sizeof(Py_ssize_t) * (size_t)(a->n_poses + 1));
+    a->radii = PyMem_RawMalloc(sizeof(double) * (size_t)(a->n_r + 1));
     if (!a->counts || !a->radii) {
         PyErr_NoMemory();
         goto fail;
@@ -1125,13 +1176,32 @@ static PyObject *assoc_repeat_counts_batch(PyObject *self, PyObject *args)
 {
     Args a;
     if (parse_args(args, "OiOOLn:repeat_counts_batch", 1, &a) < 0) return NULL;
-    PyObject *out = PyList_New(a.draws);
-    for (Py_ssize_t d = 0; out && d < a.draws; d++) {
+    Py_ssize_t stride = a.n_r * (a.n_poses + 1);
+    long long *cnt = PyMem_RawCalloc((size_t)(a.draws * stride + 1), sizeof(long long));
+    int *status = PyMem_RawCalloc((size_t)a.draws + 1, sizeof(int));
+    PyObject *out = NULL;
+    if (!cnt || !status) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    /* Every draw with the GIL released: other threads may run batches meanwhile. */
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t d = 0; d < a.draws; d++) {
         const double *xin = (const double *)a.xb.buf + d * a.n * a.dim;
-        PyObject *r = run_core(xin, a.n, a.dim, a.counts, a.n_poses, a.radii, a.n_r, a.limit, 0);
+        status[d] = core_run(xin, a.n, a.dim, a.counts, a.n_poses, a.radii, a.n_r, a.limit, cnt + d * stride,
+                             NULL, NULL);
+        if (status[d] == ST_NOMEM) break;
+    }
+    Py_END_ALLOW_THREADS
+    out = PyList_New(a.draws);
+    for (Py_ssize_t d = 0; out && d < a.draws; d++) {
+        PyObject *r = counts_result(status[d], cnt + d * stride, a.n_poses, a.n_r);
         if (!r) Py_CLEAR(out);
         else PyList_SET_ITEM(out, d, r);
     }
+done:
+    PyMem_RawFree(cnt);
+    PyMem_RawFree(status);
     free_args(&a);
     return out;
 }

@@ -46,6 +46,7 @@ __all__ = [
     "DEFAULT_RADII",
     "MAX_CANDIDATES",
     "repeat_counts_batch",
+    "batch_threads",
     "KERNEL",
     "Association",
     "associate",
@@ -396,8 +397,7 @@ def repeat_counts_batch(xy, counts: Sequence[int], radii: Sequence[float] = DEFA
     if KERNEL == "c" and _assoc is not None and draws:
         uniq = list(dict.fromkeys(radii_t))
         flat = np.ascontiguousarray(arr).reshape(-1)
-        for t, rows in enumerate(_assoc.repeat_counts_batch(flat, arr.shape[2], ks, uniq, int(MAX_CANDIDATES),
-                                                             draws)):
+        for t, rows in enumerate(_batch_rows(flat, arr.shape[1] * arr.shape[2], arr.shape[2], ks, uniq, draws)):
             if isinstance(rows, int):  # past the search budget in round `rows`
                 raise ValueError(_budget_message(rows))
             if rows is None:  # too many points for the compiled search: the Python path
@@ -408,6 +408,51 @@ def repeat_counts_batch(xy, counts: Sequence[int], radii: Sequence[float] = DEFA
     for t in range(draws):
         n_all[t], n_two[t] = repeat_counts(split(t), radii_t)
     return n_all, n_two
+
+
+#: Draws per thread below which :func:`repeat_counts_batch` does not split a batch.
+_MIN_DRAWS_PER_THREAD = 8
+
+
+def batch_threads() -> int:
+    """Threads :func:`repeat_counts_batch` splits a compiled batch over.
+
+    ``GRADEDGE_THREADS`` if set (an integer >= 1), else the CPUs this process may run
+    on, at most 8.  The compiled search releases the GIL, so the threads run at once;
+    each draw's counts do not depend on how the draws are split.
+    """
+    raw = os.environ.get("GRADEDGE_THREADS", "").strip()
+    if raw:
+        try:
+            value = int(raw)
+        except ValueError:
+            value = 0
+        if value < 1:
+            raise ValueError(f"GRADEDGE_THREADS must be an integer >= 1, got {raw!r}")
+        return value
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cpus = os.cpu_count() or 1
+    return max(1, min(8, cpus))
+
+
+def _batch_rows(flat: np.ndarray, per_draw: int, dim: int, ks: list[int], uniq: list[float], draws: int) -> list:
+    """The compiled batch's per-draw results, the draws split over :func:`batch_threads`."""
+    workers = min(batch_threads(), draws // _MIN_DRAWS_PER_THREAD)
+    limit = int(MAX_CANDIDATES)
+    if workers <= 1:
+        return _assoc.repeat_counts_batch(flat, dim, ks, uniq, limit, draws)
+    from concurrent.futures import ThreadPoolExecutor
+
+    cuts = [draws * w // workers for w in range(workers + 1)]
+
+    def part(w: int) -> list:
+        lo, hi = cuts[w], cuts[w + 1]
+        return _assoc.repeat_counts_batch(flat[lo * per_draw:hi * per_draw], dim, ks, uniq, limit, hi - lo)
+
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="gradedge-assoc") as pool:
+        return [rows for rows_w in pool.map(part, range(workers)) for rows in rows_w]
 
 
 def _c_counts(pts: list[np.ndarray], radii_t: tuple[float, ...]):

@@ -247,12 +247,39 @@ def test_batch_equals_one_call_per_draw_on_both_paths(monkeypatch):
             raise AssertionError("the compiled search ran again for a draw it gave up on")
 
     monkeypatch.setattr(association, "_assoc", GivesUpOnDraw3())
+    monkeypatch.setenv("GRADEDGE_THREADS", "1")  # one compiled call, so one draw 3
     calls = []
     real_py = association._py_counts
     monkeypatch.setattr(association, "_py_counts", lambda p, r: calls.append(len(p)) or real_py(p, r))
     got = association.repeat_counts_batch(xy, counts, DEFAULT_RADII)
     assert calls == [4]
     assert np.array_equal(got[0], got_c[0]) and np.array_equal(got[1], got_c[1])
+
+
+def test_batch_split_over_threads_gives_the_same_counts(monkeypatch):
+    # The compiled search releases the GIL and a batch is cut into one slice of draws
+    # per thread; no split may change a draw's counts (the qsort comparator's
+    # coordinates are per thread).
+    rng = np.random.default_rng(8)
+    counts = [9, 12, 7, 10, 11]
+    xy = rng.uniform(0, 6, size=(61, sum(counts), 2))
+    monkeypatch.setenv("GRADEDGE_THREADS", "1")
+    one = association.repeat_counts_batch(xy, counts, DEFAULT_RADII)
+    for threads in ("2", "3", "7"):
+        monkeypatch.setenv("GRADEDGE_THREADS", threads)
+        assert association.batch_threads() == int(threads)
+        got = association.repeat_counts_batch(xy, counts, DEFAULT_RADII)
+        assert np.array_equal(got[0], one[0]) and np.array_equal(got[1], one[1])
+    starts = np.cumsum([0] + counts)
+    want = repeat_counts([xy[5, starts[i]:starts[i + 1]] for i in range(5)], DEFAULT_RADII)
+    assert np.array_equal(one[0][5], want[0]) and np.array_equal(one[1][5], want[1])
+
+
+@pytest.mark.parametrize("bad", ["0", "-2", "two", "1.5"])
+def test_bad_thread_count_is_named(monkeypatch, bad):
+    monkeypatch.setenv("GRADEDGE_THREADS", bad)
+    with pytest.raises(ValueError, match="GRADEDGE_THREADS must be an integer >= 1"):
+        association.batch_threads()
 
 
 def test_batch_raises_past_the_budget_on_both_paths(monkeypatch):
