@@ -9,10 +9,11 @@ Prints, each in a fresh process (so the resident memory is that one scene's):
 * one block tessellated to about 120,000 and 480,000 triangles (the latter near
   ``MAX_OBJECT_TRIANGLES``): load, world build, one default sweep, peak resident
   memory;
-* with ``--poses N``: a default ``gradedge repeatability`` on the ``small`` scene
+* with ``--poses N``: a default ``gradedge repeatability`` (no figures) on
+  ``paper_outdoor`` with N poses on a grid over its yard, and on the ``small`` scene
   with N poses all within 3 m of each other (every feature in reach of every pose,
-  the association's worst case), the figure ``MAX_POSES`` is set by.  Slow: 25
-  poses take about half a minute, 50 several minutes.
+  the association's worst case): the figures ``MAX_POSES`` is set by.  50 poses take
+  5-10 s each.
 
 Timings on a shared 2-core machine vary ±30 %.
 """
@@ -60,20 +61,30 @@ def _probe(what: str) -> None:
     print(out.stdout.strip() or out.stderr.strip().splitlines()[-1])
 
 
-def _poses_run(n: int) -> None:
-    text = (ROOT / "scenes" / "small.toml").read_text(encoding="utf-8")
-    poses = ", ".join(f"[{(i % 10) * 0.3 - 1.5:.2f}, {(i // 10) * 0.3 - 1.5:.2f}, {i * 3.6:.1f}]" for i in range(n))
-    text, done = re.subn(r"poses_deg = \[\[.*\]\]", f"poses_deg = [{poses}]", text)
+def _poses_run(n: int, scene_name: str) -> None:
+    """A default run on ``small`` with n poses within 3 m of each other, or on
+    ``paper_outdoor`` with n poses on a grid over its 12 x 11 m yard."""
+    text = (ROOT / "scenes" / f"{scene_name}.toml").read_text(encoding="utf-8")
+    if scene_name == "small":
+        poses = [((i % 10) * 0.3 - 1.5, (i // 10) * 0.3 - 1.5, i * 3.6) for i in range(n)]
+    else:
+        rows = max(1, -(-n // 10))
+        poses = [(17 + (i % 10) * 1.3, 10 + (i // 10) * 11.0 / rows, (i * 37) % 360 - 180) for i in range(n)]
+    listed = ", ".join(f"[{x:.2f}, {y:.2f}, {h:.1f}]" for x, y, h in poses)
+    text, done = re.subn(r"poses_deg = \[\s*(\[[^]]*\],?\s*)+\]", f"poses_deg = [{listed}]", text)
     if done != 1:  # the scene file's format moved on: say so rather than time the wrong scene
-        raise SystemExit("benchmarks/scenes.py: no 'poses_deg = [[...]]' line in small.toml to replace")
+        raise SystemExit(f"benchmarks/scenes.py: no 'poses_deg = [[...]]' list in {scene_name}.toml to replace")
     with tempfile.TemporaryDirectory() as d:
-        scene = Path(d) / f"poses{n}.toml"
+        scene = Path(d) / f"{scene_name}{n}.toml"
         scene.write_text(text, encoding="utf-8")
         t0 = time.perf_counter()
-        code = subprocess.run([sys.executable, "-m", "gradedge.experiments.cli", "repeatability", "--scene", str(scene),
-                               "--no-figures", "--quiet", "--out", str(Path(d) / "out")], cwd=ROOT,
-                              env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}, capture_output=True).returncode
-        print(f"small with {n} clustered poses: gradedge repeatability {time.perf_counter() - t0:.1f} s (exit {code})")
+        out = subprocess.run([sys.executable, "-m", "gradedge.experiments.cli", "repeatability", "--scene", str(scene),
+                              "--no-figures", "--quiet", "--out", str(Path(d) / "out")], cwd=ROOT,
+                             env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}, capture_output=True, text=True)
+        how = "clustered within 3 m" if scene_name == "small" else "over the yard"
+        tail = f" ({out.stderr.strip().splitlines()[-1]})" if out.returncode and out.stderr.strip() else ""
+        print(f"{scene_name} with {n} poses {how}: gradedge repeatability {time.perf_counter() - t0:.1f} s "
+              f"(exit {out.returncode}){tail}")
 
 
 def main() -> None:
@@ -84,7 +95,8 @@ def main() -> None:
     for e in ("0.1", "0.05"):
         _probe(e)
     for n in args.poses:
-        _poses_run(n)
+        for scene_name in ("paper_outdoor", "small"):
+            _poses_run(n, scene_name)
 
 
 if __name__ == "__main__":

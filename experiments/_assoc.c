@@ -80,6 +80,8 @@ static inline int popc64(word x)
  * (run_core and the batch release the GIL) has its own. */
 #if defined(_MSC_VER)
 #define THREAD_LOCAL __declspec(thread)
+#elif defined(__GNUC__) /* gcc and clang, also under -std=c99 (setup.py) */
+#define THREAD_LOCAL __thread
 #else
 #define THREAD_LOCAL _Thread_local
 #endif

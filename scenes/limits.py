@@ -25,12 +25,14 @@ MIN_MAX_EDGE = 1e-3
 
 #: Most vehicle poses.  Every pose is a full sweep, an inside check of the world
 #: and one more scan in the association across poses, which the chance baseline
-#: repeats 200 times: with all poses within 3 m of each other (every feature in
-#: reach of every pose, the worst case), the ``small`` scene's run took 5-10 s for
-#: 10 poses, 10 s for 20, 27-46 s for 25 and over 5 minutes for 50 (2 shared
-#: cores, ``benchmarks/scenes.py --poses``).  20 keeps the worst case within
-#: seconds; the paper's experiment has 5.
-MAX_POSES = 20
+#: repeats 200 times.  Measured (2 shared cores, load 1-2, ``benchmarks/scenes.py
+#: --poses``; no figures): ``paper_outdoor`` with 50 poses spread over its 12 x 11 m
+#: yard runs in 8.8 s; the ``small`` scene with 50 poses all within 3 m of each other
+#: (every feature in reach of every pose, the association's worst case) in 5.5 s, with
+#: 100 in 10 s.  ``paper_outdoor`` with 100 poses 1.2 m apart is refused after 45 s by
+#: the association's search budget (``MAX_CANDIDATES``).  50 keeps runs within seconds;
+#: the paper's experiment has 5.
+MAX_POSES = 50
 
 #: Most objects.  Each is a PyBullet body and a row of every per-object table.
 MAX_OBJECTS = 1_000
