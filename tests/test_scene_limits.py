@@ -40,7 +40,7 @@ def _refused(data, table, key, match):
 @pytest.mark.parametrize("data, table, key, match", [
     (_data(max_edge=1e-9), "[scene]", "max_edge", f"must be >= {limits.MIN_MAX_EDGE:g} m"),
     (_data(scan_height=1e300), "[scene]", "scan_height", "must be within ±10000"),
-    (_data(poses_deg=[[float(i), 0.0, 0.0] for i in range(1000)]), "[scene]", "poses_deg", "1000 poses, more than the limit 20"),
+    (_data(poses_deg=[[float(i), 0.0, 0.0] for i in range(1000)]), "[scene]", "poses_deg", "1000 poses, more than the limit 50"),
     (_data(poses_deg=[[1e300, 0.0, 0.0]]), "[scene]", "poses_deg[0]", "must be within ±10000"),
     (_data(poses_deg=[[0.0, math.inf, 0.0]]), "[scene]", "poses_deg[0]", "must be finite"),
     (_data([_obj("trunk", {"facets": 10_000_000})]), "objects[0] ('o')", "params.facets", "must be <= 4096"),
