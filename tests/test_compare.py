@@ -104,7 +104,8 @@ def test_workers_share_the_association_threads(monkeypatch):
     from gradedge.experiments import association
     from gradedge.experiments.compare import _share_threads
 
-    monkeypatch.delenv("GRADEDGE_THREADS", raising=False)
+    monkeypatch.setenv("GRADEDGE_THREADS", "")  # so that teardown restores the variable ...
+    monkeypatch.delenv("GRADEDGE_THREADS")  # ... after _share_threads sets it
     _share_threads(1)
     assert association.batch_threads() == 1
     monkeypatch.setenv("GRADEDGE_THREADS", "3")
