@@ -198,7 +198,11 @@ class World:
                 V = np.ascontiguousarray(obj.mesh.vertices, dtype=np.float64)
                 F = np.asarray(obj.mesh.faces, dtype=np.int64)
                 for Vk, Fk in _split_faces(V, F, max_vertices, max_indices):
-                    cs = p.createCollisionShape(p.GEOM_MESH, vertices=Vk, indices=Fk.ravel(), physicsClientId=self.client)
+                    # Lists, not arrays: PyBullet reads a numpy array element by element through
+                    # the sequence protocol, which took half of this world's build (0.44 s against
+                    # 0.22 s on paper_outdoor, benchmarks/sim.py); the floats are the same.
+                    cs = p.createCollisionShape(p.GEOM_MESH, vertices=Vk.tolist(), indices=Fk.ravel().tolist(),
+                                                physicsClientId=self.client)
                     uid = p.createMultiBody(baseMass=0, baseCollisionShapeIndex=cs, physicsClientId=self.client)
                     self.body_object[uid] = i
         except BaseException:
