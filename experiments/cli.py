@@ -147,17 +147,24 @@ def cmd_repeatability(args) -> int:
     overrides = {"scene": args.scene, "seed": args.seed, "radius": args.radius}
     if args.detector is not None:
         overrides["detector"] = {"name": args.detector}
-    config = load_config(args.config, args.set, **overrides)
+    from gradedge.experiments.figure_jobs import RepeatabilityFigures, figure_pool
     from gradedge.experiments.figure_output import RUN_DPI, FigureOptions, figure_options
 
     options = figure_options(args, FigureOptions(dpi=RUN_DPI))  # checked before any computation
-    import gradedge.scenes as scenes
+    # The figure workers start first: they import matplotlib while this process imports
+    # the simulator (load_config's ladar table) and simulates (experiments.figure_jobs).
+    with figure_pool(0 if args.no_figures else None) as pool:
+        config = load_config(args.config, args.set, **overrides)
+        import gradedge.scenes as scenes
 
-    scene = scenes.load(config.scene)
-    with RunDir(args.out, f"{scene.name}_{config.detector.name}") as run_dir:
-        with _progress(len(scene.poses) + 3, "repeatability", args.quiet) as step:
-            result = run_repeatability(config, scene=scene, progress=step)
-        metrics = write_repeatability(result, run_dir.path, figures=not args.no_figures, figure_options=options)
+        scene = scenes.load(config.scene)
+        with RunDir(args.out, f"{scene.name}_{config.detector.name}") as run_dir, \
+                RepeatabilityFigures(run_dir.path, options, pool) as figures:
+            with _progress(len(scene.poses) + 3, "repeatability", args.quiet) as step:
+                result = run_repeatability(config, scene=scene, progress=step,
+                                           listener=None if args.no_figures else figures)
+            metrics = write_repeatability(result, run_dir.path, figures=not args.no_figures, figure_options=options,
+                                          figure_jobs=figures)
     print(_summary(metrics))
     print(f"\nresults: {run_dir.final}")
     return 0

@@ -6,17 +6,82 @@
   every pose, circles for groups found from at least two.
 * :func:`range_bearing` — Figs. 7–10: range against bearing with the applied gate
   (dashed) and the features (stars).
+
+The repeatability run's own four figures are four functions, :func:`draw_plan_view`,
+:func:`draw_repeat_view`, :func:`draw_range_bearing` and :func:`draw_truth_curve`, each
+taking only what it draws (:class:`PoseFigureData`, :class:`RepeatFigureData`, the truth
+dict): light, picklable data from modules that do not import the simulator, so that a
+worker process can draw them (:mod:`experiments.figure_jobs`) with the same bytes as
+:func:`save_repeatability_figures` drawing them in the calling process.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 __all__ = ["plan_view", "repeat_view", "range_bearing", "truth_curve_view", "save_repeatability_figures",
-           "new_figure"]
+           "new_figure", "PoseFigureData", "RepeatFigureData", "draw_plan_view", "draw_repeat_view",
+           "draw_range_bearing", "draw_truth_curve", "REPEATABILITY_FIGURES", "repeatability_figure_jobs"]
+
+#: The stems of the repeatability run's figures, in the order
+#: :func:`save_repeatability_figures` returns their paths.
+REPEATABILITY_FIGURES = ("fig11_plan_view", "fig12_repeatability", "fig7_range_bearing", "truth_curve")
+
+
+@dataclass(frozen=True, eq=False)
+class PoseFigureData:
+    """What Figs. 11 and 7 draw of one pose (a :class:`~experiments.repeatability.PoseRun`
+    without its truth and scoring, which come from the simulator's modules).
+
+    pose : (x m, y m, heading rad).
+    scan : gradedge.Scan.
+    detection : gradedge.DetectionResult, its ``lower``/``upper`` (n,) float bounds (m).
+    features : experiments.features.Features, ``xy`` (m, 2) in m and ``event_index`` (m,) int.
+    """
+
+    pose: tuple
+    scan: object
+    detection: object
+    features: object
+
+    @classmethod
+    def of(cls, run) -> "PoseFigureData":
+        return cls(tuple(run.pose), run.scan, run.detection, run.features)
+
+
+@dataclass(frozen=True, eq=False)
+class RepeatFigureData:
+    """What Fig. 12 draws: every pose's scan and features, the groups at one radius and
+    the scene's view-independent edges.
+
+    scene_name : str.
+    radius : float, the association radius (m).
+    sizes : (g,) int, poses per group; centres : (g, 2) float, group centres (m).
+    runs : list of :class:`PoseFigureData`, one per pose.
+    truth_points : (P, 2) float, the scene's view-independent edges (m).
+    visible : (P, t) bool or None, which of them each of the t poses sees (None: all shown).
+    """
+
+    scene_name: str
+    radius: float
+    sizes: np.ndarray
+    centres: np.ndarray
+    runs: list
+    truth_points: np.ndarray
+    visible: np.ndarray | None
+
+    @classmethod
+    def of(cls, result, radius=None) -> "RepeatFigureData":
+        """From a :class:`~experiments.repeatability.RepeatabilityResult` (or anything with
+        its ``association(radius)``, ``runs``, ``scene`` and ``visible``)."""
+        assoc = result.association(radius)
+        return cls(result.scene.name, assoc.radius, np.asarray(assoc.sizes), np.asarray(assoc.centres),
+                   [PoseFigureData.of(r) for r in result.runs], np.asarray(result.scene.truth.points),
+                   getattr(result, "visible", None))
 
 
 #: Keywords of ``new_figure`` that belong to the figure, not to its subplots.
@@ -81,25 +146,26 @@ def plan_view(ax, run, limit=None, gate=None, limits=False):
 
 def repeat_view(ax, result, radius=None, title=True):
     """Fig. 12: all poses' features, stars (all poses) and circles (at least two);
-    ``title``: name the scene and radius above the axes."""
-    assoc = result.association(radius)
-    n = len(result.runs)
-    for p, run in enumerate(result.runs):
+    ``title``: name the scene and radius above the axes.  ``result`` is a
+    :class:`~experiments.repeatability.RepeatabilityResult` or a :class:`RepeatFigureData`."""
+    data = result if isinstance(result, RepeatFigureData) else RepeatFigureData.of(result, radius)
+    n = len(data.runs)
+    for p, run in enumerate(data.runs):
         ax.plot(*run.features.xy.T, ".", ms=2, color="0.6")
         ax.plot(*run.scan.points(np.where(run.scan.valid, run.scan.ranges, np.nan)).T, ",", color="0.85")
         _vehicle(ax, run.scan.pose, color="tab:green")
-    if len(assoc.sizes):
-        all_ = assoc.sizes == n
-        two = (assoc.sizes >= 2) & ~all_
+    if len(data.sizes):
+        all_ = data.sizes == n
+        two = (data.sizes >= 2) & ~all_
         # Circles are the groups of 2 … n−1 poses only; "≥ 2 poses" in the tables
         # counts the stars too, so the legend says both.
-        ax.plot(*assoc.centres[two].T, "o", ls="none", mfc="none", mec="tab:blue", ms=7,
-                label=f"found from 2–{n - 1} poses ({int(two.sum())}; ≥ 2 in all: {assoc.sizes.size})",
+        ax.plot(*data.centres[two].T, "o", ls="none", mfc="none", mec="tab:blue", ms=7,
+                label=f"found from 2–{n - 1} poses ({int(two.sum())}; ≥ 2 in all: {data.sizes.size})",
                 gid="markers:two")
-        ax.plot(*assoc.centres[all_].T, "*", ls="none", color="tab:red", ms=11,
+        ax.plot(*data.centres[all_].T, "*", ls="none", color="tab:red", ms=11,
                 label=f"found from all {n} poses ({int(all_.sum())})", gid="markers:all")
-    truth = np.asarray(result.scene.truth.points)
-    visible = getattr(result, "visible", None)
+    truth = data.truth_points
+    visible = data.visible
     if len(truth):
         seen = visible.any(axis=1) if visible is not None else np.ones(len(truth), bool)
         ax.plot(*truth[seen].T, "x", ls="none", color="k", ms=5, gid="markers:truth",
@@ -108,7 +174,7 @@ def repeat_view(ax, result, radius=None, title=True):
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     if title:
-        ax.set_title(f"{result.scene.name}: radius {assoc.radius:g} m")
+        ax.set_title(f"{data.scene_name}: radius {data.radius:g} m")
     ax.legend(loc="upper right", fontsize=7)
 
 
@@ -152,32 +218,82 @@ def truth_curve_view(axes, truth: dict):
     axes[1].set_title(f"dotted: the headline crease angle, {truth['crease_deg']:g}°", fontsize=8)
 
 
+def draw_plan_view(stem, options, run, scene_name: str, gate) -> Path:
+    """Fig. 11 style of one pose (``run``: :class:`PoseFigureData` or a PoseRun), written
+    as ``stem`` + suffix with ``options``; returns the path."""
+    from gradedge.experiments.figure_output import TEXT_WIDTH_IN as w, paper_style, save_figure
+
+    with paper_style():
+        fig, ax = new_figure(figsize=(w, 0.72 * w))
+        plan_view(ax, run, gate=gate, limits=True)
+        ax.set_title(f"Fig. 11 style: {scene_name}, pose {tuple(round(v, 2) for v in run.pose)}")
+        return save_figure(fig, stem, options)
+
+
+def draw_repeat_view(stem, options, data: RepeatFigureData) -> Path:
+    """Fig. 12 style, written as ``stem`` + suffix; returns the path."""
+    from gradedge.experiments.figure_output import TEXT_WIDTH_IN as w, paper_style, save_figure
+
+    with paper_style():
+        fig, ax = new_figure(figsize=(w, 0.72 * w))
+        repeat_view(ax, data)
+        return save_figure(fig, stem, options)
+
+
+def draw_range_bearing(stem, options, run, gate) -> Path:
+    """Figs. 7–8 style of pose 0 (``run``: :class:`PoseFigureData` or a PoseRun), written
+    as ``stem`` + suffix; returns the path."""
+    from gradedge.experiments.figure_output import TEXT_WIDTH_IN as w, paper_style, save_figure
+
+    with paper_style():
+        fig, ax = new_figure(figsize=(w, 0.4 * w))
+        range_bearing(ax, run.scan, run.detection, run.features.event_index, gate=gate)
+        ax.set_title("Figs. 7–8 style: range vs bearing, pose 0")
+        return save_figure(fig, stem, options)
+
+
+def draw_truth_curve(stem, options, truth: dict, scene_name: str) -> Path:
+    """Precision and recall against the truth's crease angle (``truth``: the metrics'
+    ``truth`` dict, with its ``curve``), written as ``stem`` + suffix; returns the path."""
+    from gradedge.experiments.figure_output import TEXT_WIDTH_IN as w, paper_style, save_figure
+
+    with paper_style():
+        fig, axes = new_figure(1, 2, figsize=(w, 0.4 * w))
+        truth_curve_view(axes, truth)
+        fig.suptitle(f"{scene_name}: precision and recall against the truth's crease angle")
+        return save_figure(fig, stem, options)
+
+
+def repeatability_figure_jobs(result, run_dir: Path, options=None, parts=REPEATABILITY_FIGURES) -> list[tuple]:
+    """The figures of ``parts`` (stems of :data:`REPEATABILITY_FIGURES`) as ``(stem,
+    function, args)`` jobs, in the order of ``parts``; ``function(*args)`` draws and
+    writes the figure and returns its path.  ``result`` needs ``config`` and ``scene``
+    and only what the figure draws: a pose-0 figure ``result.runs[0]``, the truth curve
+    ``result.truth`` (no job when it has no ``curve``), Fig. 12 all of it."""
+    run_dir = Path(run_dir)
+    jobs = []
+    gate = result.config.detector.gate
+    for part in parts:
+        stem = run_dir / part
+        if part == "fig11_plan_view":
+            jobs.append((part, draw_plan_view, (stem, options, PoseFigureData.of(result.runs[0]), result.scene.name,
+                                                gate)))
+        elif part == "fig12_repeatability":
+            jobs.append((part, draw_repeat_view, (stem, options, RepeatFigureData.of(result))))
+        elif part == "fig7_range_bearing":
+            jobs.append((part, draw_range_bearing, (stem, options, PoseFigureData.of(result.runs[0]), gate)))
+        elif part == "truth_curve":
+            if "curve" in result.truth:
+                jobs.append((part, draw_truth_curve, (stem, options, result.truth, result.scene.name)))
+        else:
+            raise ValueError(f"repeatability figure {part!r}: expected one of {', '.join(REPEATABILITY_FIGURES)}")
+    return jobs
+
+
 def save_repeatability_figures(result, run_dir: Path, options=None) -> list[Path]:
     """The repeatability run's own figures (Fig. 11 and 12 style, range against bearing,
     the truth curve) in ``run_dir``, written with ``options``
-    (:class:`experiments.figure_output.FigureOptions`: format and dpi)."""
-    from gradedge.experiments.figure_output import TEXT_WIDTH_IN, paper_style, save_figure
-
-    run_dir = Path(run_dir)
-    w = TEXT_WIDTH_IN
-    paths = []
-    gate = result.config.detector.gate
-    with paper_style():
-        fig, ax = new_figure(figsize=(w, 0.72 * w))
-        plan_view(ax, result.runs[0], gate=gate, limits=True)
-        ax.set_title(f"Fig. 11 style: {result.scene.name}, pose {tuple(round(v, 2) for v in result.runs[0].pose)}")
-        paths.append(save_figure(fig, run_dir / "fig11_plan_view", options))
-        fig, ax = new_figure(figsize=(w, 0.72 * w))
-        repeat_view(ax, result)
-        paths.append(save_figure(fig, run_dir / "fig12_repeatability", options))
-        fig, ax = new_figure(figsize=(w, 0.4 * w))
-        run = result.runs[0]
-        range_bearing(ax, run.scan, run.detection, run.features.event_index, gate=gate)
-        ax.set_title("Figs. 7–8 style: range vs bearing, pose 0")
-        paths.append(save_figure(fig, run_dir / "fig7_range_bearing", options))
-        if "curve" in result.truth:
-            fig, axes = new_figure(1, 2, figsize=(w, 0.4 * w))
-            truth_curve_view(axes, result.truth)
-            fig.suptitle(f"{result.scene.name}: precision and recall against the truth's crease angle")
-            paths.append(save_figure(fig, run_dir / "truth_curve", options))
-    return paths
+    (:class:`experiments.figure_output.FigureOptions`: format and dpi), one after the
+    other in this process; :class:`experiments.figure_jobs.RepeatabilityFigures` draws
+    the same jobs in worker processes."""
+    return [fn(*args) for _stem, fn, args in repeatability_figure_jobs(result, run_dir, options)]

@@ -31,7 +31,7 @@ from gradedge.experiments.scoring import COUNT_KEYS, ScanFeatures, WindowScore, 
     score_metrics, score_window
 from gradedge.experiments.truth import match_to_truth, prf, real_groups
 
-__all__ = ["Features", "PoseRun", "RepeatabilityResult", "features_from_events", "run_repeatability",
+__all__ = ["Features", "PoseRun", "RepeatabilityResult", "RunListener", "features_from_events", "run_repeatability",
            "simulate_scans", "COUNT_KEYS"]
 
 CHANCE_STREAM = 1000
@@ -56,6 +56,19 @@ class PoseRun:
         """(m,) str per feature: "<view>:<class>:<kind>" of the true discontinuity it
         matched within the tolerance, or "none"."""
         return self.scored.truth_labels
+
+
+class RunListener:
+    """Told of the parts of a :func:`run_repeatability` as they are computed, so that
+    work on them (the figures, :class:`experiments.figure_jobs.RepeatabilityFigures`)
+    can start while the rest is; the methods here do nothing.  They run in the run's
+    thread, so they should only hand the data on."""
+
+    def pose_done(self, config, scene, i: int, run: PoseRun) -> None:
+        """Pose ``i``'s scan, detection and features are known (its truth too)."""
+
+    def truth_done(self, config, scene, truth: dict) -> None:
+        """The run's truth scores are known: the ``truth`` of :meth:`RepeatabilityResult.metrics`."""
 
 
 @dataclass(eq=False)
@@ -238,14 +251,15 @@ def _scene_truth(scene, runs, visible, tolerance) -> dict:
 
 
 def run_repeatability(config: ExperimentConfig | None = None, scene=None, progress=None,
-                      scans=None, visible=None) -> RepeatabilityResult:
+                      scans=None, visible=None, listener: RunListener | None = None) -> RepeatabilityResult:
     """Run the experiment; ``progress`` (optional) is called with a step count.
 
     ``scene`` may be passed already loaded (it must be the one ``config.scene`` names),
     and ``scans`` already simulated by :func:`simulate_scans` with the config's ladar
     and seed (as ``gradedge compare`` does, to give every detector the same scans),
     with ``visible`` the visibility of the scene's truth it returned (computed in a
-    world of its own when not given).
+    world of its own when not given).  ``listener`` (a :class:`RunListener`) is told
+    of each pose and of the truth scores as soon as they are known.
     """
     import time
 
@@ -276,13 +290,12 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
         timings["detect_s"] += time.perf_counter() - t0
         scored = scan_features(scan, result, cfg.features.side, cfg.features.gaps, scan_id=i)
         runs.append(PoseRun(tuple(pose), scan, result, scored, coarser_truth(finest[i], crease)))
+        if listener is not None:
+            listener.pose_done(cfg, scene, i, runs[-1])
 
-    t0 = time.perf_counter()
-    window = score_window([r.scored for r in runs], cfg.radii, [cfg.seed, CHANCE_STREAM], cfg.chance_draws)
-    if progress is not None:
-        progress(3)
-    timings["associate_s"] = time.perf_counter() - t0
-
+    # The truth before the association: it needs only the features, and a listener
+    # can start on it (the truth curve's figure) while the chance draws run.  Neither
+    # draws from the other's random streams, so the order changes no number.
     t0 = time.perf_counter()
     truth, labels = _truth_prf(runs, [r.truth for r in runs], cfg.truth_tolerance, cfg.features.side)
     for run, lab in zip(runs, labels):
@@ -292,6 +305,14 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
              **_scene_truth(scene, runs, visible, cfg.truth_tolerance), "curve": truth_curve(runs, finest,
                                                                                               cfg.features.side)}
     timings["truth_s"] = time.perf_counter() - t0
+    if listener is not None:
+        listener.truth_done(cfg, scene, truth)
+
+    t0 = time.perf_counter()
+    window = score_window([r.scored for r in runs], cfg.radii, [cfg.seed, CHANCE_STREAM], cfg.chance_draws)
+    if progress is not None:
+        progress(3)
+    timings["associate_s"] = time.perf_counter() - t0
     assoc = window.associations[cfg.radius]
     # A group is "real" when its centre lies at one of the scene's view-independent
     # discontinuities (wall ends and corners, the enclosure's opening, ...) seen from

@@ -341,10 +341,14 @@ def make_run_dir(out: str | Path, name: str) -> Path:
     return run
 
 
-def write_repeatability(result, run_dir: Path, figures: bool = True, figure_options=None) -> dict:
+def write_repeatability(result, run_dir: Path, figures: bool = True, figure_options=None,
+                        figure_jobs=None) -> dict:
     """Write a :class:`~experiments.repeatability.RepeatabilityResult` into ``run_dir``;
     ``figure_options`` (:class:`experiments.figure_output.FigureOptions`) sets the
-    figures' format and dpi."""
+    figures' format and dpi.  ``figure_jobs`` (an
+    :class:`experiments.figure_jobs.RepeatabilityFigures` the run was told to, writing
+    into ``run_dir`` with those options) draws the figures instead of this process:
+    the other files are written while its workers draw, then it is waited for."""
     from gradedge.experiments.scoring import write_features_csv
 
     (run_dir / "config.toml").write_text(dump_toml(result.config.to_dict()), encoding="utf-8")
@@ -352,7 +356,9 @@ def write_repeatability(result, run_dir: Path, figures: bool = True, figure_opti
     write_json(run_dir / "metrics.json", metrics)
     write_run_json(run_dir, result.timings)
     write_features_csv(run_dir / "features.csv", [result.window], result.config.radius)
-    if figures:
+    if figures and figure_jobs is not None:
+        figure_jobs.finish(result)
+    elif figures:
         from gradedge.experiments import plots
 
         plots.save_repeatability_figures(result, run_dir, figure_options)

@@ -1,0 +1,210 @@
+"""The repeatability run's figures, drawn in worker processes while the run computes.
+
+Drawn one after the other in the main process, the default run's four figures cost
+about 1.4 s of its 3.5 s: importing matplotlib 0.5 s, drawing and writing 0.9 s
+(``benchmarks/repeatability.py``).  Neither needs the simulator, so here they go to a
+small pool of worker processes:
+
+* :func:`figure_pool` starts a ``forkserver`` at once, preloading matplotlib and
+  :mod:`experiments.plots`; the server imports them while the main process imports
+  trimesh and PyBullet and simulates, and each worker is a fork of the server, which
+  has never loaded PyBullet or started a thread.  No figure is drawn in a process
+  that forked a PyBullet client.
+* :class:`RepeatabilityFigures` listens to :func:`experiments.repeatability.run_repeatability`
+  (:class:`experiments.repeatability.RunListener`) and hands each figure to the pool as
+  soon as its data is known: Figs. 11 and 7 (pose 0) after the first pose, the truth
+  curve after the truth, Fig. 12 at the end.  The workers get only light, picklable
+  data (:class:`experiments.plots.PoseFigureData`, :class:`~experiments.plots.RepeatFigureData`,
+  the truth dict) and run the very functions :func:`experiments.plots.save_repeatability_figures`
+  runs, so the files are the same bytes either way (``tests/test_figure_jobs.py``).
+
+Serial fallback (the figures drawn in the main process at the end, as before): when
+asked (``GRADEDGE_FIGURE_WORKERS=0``, or ``workers=0``), on a machine with one usable
+core, where the ``forkserver`` start method does not exist (Windows), when the pool
+cannot start, and, figure by figure, when a worker dies (a figure whose function
+raises is an error, not a fallback).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
+from pathlib import Path
+from types import SimpleNamespace
+
+from gradedge.errors import GradedgeError
+
+__all__ = ["WORKERS_ENV", "MAX_WORKERS", "FigureWorkersError", "figure_workers", "figure_pool",
+           "RepeatabilityFigures"]
+
+log = logging.getLogger(__name__)
+
+#: Environment variable: how many worker processes draw the figures (0: none, draw them
+#: in the main process).  Unset: :data:`MAX_WORKERS`, at most one per usable core.
+WORKERS_ENV = "GRADEDGE_FIGURE_WORKERS"
+#: Two workers: the run's four figures become ready in three batches (pose 0's two,
+#: the truth curve, Fig. 12), and the machine the budget is set on has two cores.
+MAX_WORKERS = 2
+#: What the forkserver imports before it forks a worker.
+PRELOAD = ["matplotlib.figure", "matplotlib.backends.backend_agg", "gradedge.experiments.plots"]
+
+
+class FigureWorkersError(GradedgeError):
+    """A bad :data:`WORKERS_ENV` value."""
+
+
+def _usable_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not Linux
+        return os.cpu_count() or 1
+
+
+def figure_workers(workers: int | None = None) -> int:
+    """How many worker processes to draw figures in: ``workers`` if given, else
+    :data:`WORKERS_ENV`, else :data:`MAX_WORKERS`; capped at the usable cores, and 0
+    (draw in the main process) with one core or without the ``forkserver`` start method.
+
+    Raises :class:`FigureWorkersError` for a value that is not a whole number ≥ 0.
+    """
+    import multiprocessing
+
+    if workers is None:
+        raw = os.environ.get(WORKERS_ENV, "").strip()
+        if raw:
+            try:
+                workers = int(raw)
+            except ValueError:
+                workers = -1
+            if workers < 0:
+                raise FigureWorkersError(f"{WORKERS_ENV}={raw[:40]!r}: expected a whole number of worker "
+                                         f"processes >= 0 (0: draw the figures in the main process)")
+        else:
+            workers = MAX_WORKERS
+    elif isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+        raise FigureWorkersError(f"figure workers: expected a whole number >= 0, got {workers!r}")
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return 0
+    cores = _usable_cores()
+    return 0 if cores < 2 else min(workers, cores)
+
+
+@contextmanager
+def figure_pool(workers: int | None = None):
+    """A process pool for figures, or None (serial) — see :func:`figure_workers`.
+
+    The forkserver is started on entry without waiting for it (its imports take about
+    0.7 s), so that it works while the caller imports and computes; the workers are
+    forked from it when the first figure is submitted.  On exit the pool is shut down,
+    waiting for running figures and cancelling queued ones.
+    """
+    n = figure_workers(workers)
+    pool = None
+    if n:
+        try:
+            import multiprocessing
+            from multiprocessing import forkserver
+
+            ctx = multiprocessing.get_context("forkserver")
+            ctx.set_forkserver_preload(PRELOAD)
+            # Start the server now: otherwise the first submit starts it and waits for
+            # its imports in the main thread.
+            forkserver.ensure_running()
+            pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx)
+        except (OSError, ValueError, ImportError, AttributeError) as exc:
+            log.debug(f"figure workers unavailable, drawing in the main process: {exc}")
+            pool = None
+    if pool is not None:
+        log.debug(f"figures: {n} worker processes")
+    try:
+        yield pool
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+class RepeatabilityFigures:
+    """The repeatability run's four figures in ``run_dir``, drawn in ``pool`` as their
+    data is computed, or in this process by :meth:`finish` when ``pool`` is None.
+
+    Pass it as ``listener`` to :func:`experiments.repeatability.run_repeatability`, then
+    call :meth:`finish` with the result; use it as a context manager so that a failed
+    run cancels the figures and waits for the running ones before the results folder
+    is discarded.
+    """
+
+    def __init__(self, run_dir, options=None, pool: ProcessPoolExecutor | None = None):
+        self.run_dir = Path(run_dir)
+        self.options = options
+        self.pool = pool
+        self._jobs: dict = {}  # stem -> (function, args, future or None)
+        #: stem -> "worker" or "main": where each figure was drawn, once :meth:`finish` returned
+        self.drawn_in: dict[str, str] = {}
+
+    # ------------------------------------------------------- RunListener protocol
+    def pose_done(self, config, scene, i, run) -> None:
+        if i == 0:
+            self._submit(SimpleNamespace(config=config, scene=scene, runs=[run]),
+                         ("fig11_plan_view", "fig7_range_bearing"))
+
+    def truth_done(self, config, scene, truth: dict) -> None:
+        self._submit(SimpleNamespace(config=config, scene=scene, truth=truth), ("truth_curve",))
+
+    # ------------------------------------------------------------------- results
+    def finish(self, result) -> list[Path]:
+        """Submit what is not submitted yet, wait for every figure; their paths in the
+        order of :data:`experiments.plots.REPEATABILITY_FIGURES`."""
+        from gradedge.experiments.plots import REPEATABILITY_FIGURES
+
+        self._submit(result, [p for p in REPEATABILITY_FIGURES if p not in self._jobs])
+        paths = []
+        for part in REPEATABILITY_FIGURES:
+            if part not in self._jobs:
+                continue  # no truth curve
+            fn, args, future = self._jobs[part]
+            if future is not None:
+                try:
+                    paths.append(future.result())
+                    self.drawn_in[part] = "worker"
+                    continue
+                except BrokenProcessPool as exc:
+                    log.debug(f"figure worker died ({exc}); drawing {part} in the main process")
+            paths.append(fn(*args))
+            self.drawn_in[part] = "main"
+        return paths
+
+    def _submit(self, partial, parts) -> None:
+        from gradedge.experiments.plots import repeatability_figure_jobs
+
+        for part, fn, args in repeatability_figure_jobs(partial, self.run_dir, self.options, parts):
+            future = None
+            if self.pool is not None:
+                try:
+                    future = self.pool.submit(fn, *args)
+                except (BrokenProcessPool, RuntimeError, OSError) as exc:
+                    log.debug(f"figure pool unavailable ({exc}); drawing {part} in the main process")
+                    self.pool = None
+            self._jobs[part] = (fn, args, future)
+
+    def cancel(self) -> None:
+        """Cancel the figures not started and wait for the running ones."""
+        for _fn, _args, future in self._jobs.values():
+            if future is not None:
+                future.cancel()
+        for _fn, _args, future in self._jobs.values():
+            if future is not None and not future.cancelled():
+                try:
+                    future.exception()
+                except BaseException:  # noqa: BLE001 - only waiting for it to end
+                    pass
+
+    def __enter__(self) -> "RepeatabilityFigures":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is not None:
+            self.cancel()
+        return False
