@@ -122,6 +122,12 @@ def _split_faces(V: np.ndarray, F: np.ndarray, max_vertices: int, max_indices: i
     """Yield (V_k, F_k) pieces each with < max_vertices vertices and < max_indices indices."""
     max_faces = (max_indices - 1) // 3
     start, n = 0, F.shape[0]
+    if 0 < n <= max_faces and V.shape[0] < max_vertices:
+        used = np.zeros(V.shape[0], dtype=bool)
+        used[F.ravel()] = True
+        if used.all():  # one piece using every vertex: what np.unique below would give, without its sort
+            yield V, F.astype(np.int32)
+            return
     step = max(1, min(max_faces, n))
     while start < n:
         stop = min(n, start + step)
@@ -484,6 +490,17 @@ PATCH_PAD = 0.01
 PATCH_PAD_RATIO = 1e-3
 
 
+def _triangle_boxes(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(f, 3) lower and upper corners of each of the (f, 3, 3) triangles' boxes.
+
+    The same numbers as ``T.min(axis=1)``, ``T.max(axis=1)``, 4–5 times faster: numpy
+    reduces a short middle axis slowly, and this runs on every face of a scene when
+    its world is built (paper_outdoor: 116k faces).
+    """
+    a, b, c = T[:, 0], T[:, 1], T[:, 2]
+    return np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+
+
 def _patch_boxes(triangles: list[np.ndarray]) -> tuple[np.ndarray, ...]:
     """x-y boxes of patches, padded: x0, x1, y0, y1, (k,) float each.
 
@@ -494,14 +511,15 @@ def _patch_boxes(triangles: list[np.ndarray]) -> tuple[np.ndarray, ...]:
     for T in triangles:
         if T.shape[0] == 0:
             continue
-        cell = np.floor(T[:, :, :2].mean(axis=1) / PATCH_SIZE).astype(np.int64)
+        # the centroid as T[:, :, :2].mean(axis=1) computes it, (a + b) + c then / 3, without its slow reduction
+        cell = np.floor((T[:, 0, :2] + T[:, 1, :2] + T[:, 2, :2]) / 3.0 / PATCH_SIZE).astype(np.int64)
         # One int64 key per cell, ordered as the (cx, cy) rows lexicographically:
         # a 1-D stable sort instead of np.unique(axis=0)'s row sort (10x slower).
         cell -= cell.min(axis=0)
         key = cell[:, 0] * (int(cell[:, 1].max()) + 1) + cell[:, 1]
         order = np.argsort(key, kind="stable")
         starts = np.flatnonzero(np.r_[True, np.diff(key[order]) != 0])
-        lo, hi = T.min(axis=1)[order], T.max(axis=1)[order]  # (f, 3) each face's box
+        lo, hi = (corner[order] for corner in _triangle_boxes(T))  # (f, 3) each face's box
         boxes.append(np.concatenate([np.minimum.reduceat(lo[:, :2], starts, axis=0),
                                      np.maximum.reduceat(hi[:, :2], starts, axis=0)], axis=1))
         pads.append(np.maximum.reduceat((hi - lo).max(axis=1), starts))
@@ -523,7 +541,7 @@ def _parity_inside(q: np.ndarray, T: np.ndarray) -> bool:
     Triangles are pre-filtered by a slab test of their bounding boxes, then
     intersected with Möller–Trumbore.
     """
-    lo, hi = T.min(axis=1), T.max(axis=1)
+    lo, hi = _triangle_boxes(T)
     votes = 0
     for d in _PARITY_DIRECTIONS:
         with np.errstate(divide="ignore", invalid="ignore"):

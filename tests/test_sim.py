@@ -192,6 +192,17 @@ def test_large_meshes_are_split_and_give_the_same_ranges():
     assert np.array_equal(sa.ranges, sb.ranges) and np.array_equal(sa.object_id, sb.object_id)
 
 
+def test_a_mesh_within_the_limits_is_one_piece_as_the_remapping_gives_it():
+    # every vertex used: the piece is the mesh itself; an unused vertex: dropped, faces renumbered
+    scene = scenes.load("small")
+    V, F = np.asarray(scene.objects[0].mesh.vertices), np.asarray(scene.objects[0].mesh.faces, dtype=np.int64)
+    (Vk, Fk), = _split_faces(V, F, len(V) + 1, F.size + 1)
+    assert np.array_equal(Vk, V) and np.array_equal(Fk, F) and Fk.dtype == np.int32
+    V = np.array([[0.0, 0, 0], [9, 9, 9], [1, 0, 0], [0, 1, 0]])
+    (Vk, Fk), = _split_faces(V, np.array([[0, 2, 3]]), 10, 10)
+    assert np.array_equal(Vk, V[[0, 2, 3]]) and Fk.tolist() == [[0, 1, 2]]
+
+
 def test_paper_outdoor_is_split_below_the_per_call_limits(paper):
     scene, world = paper
     assert world.n_bodies >= len(scene.objects)
