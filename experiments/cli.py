@@ -158,6 +158,7 @@ def cmd_repeatability(args) -> int:
         import gradedge.scenes as scenes
 
         scene = scenes.load(config.scene)
+        logging.getLogger("gradedge").debug(f"config and scene {scene.name!r} loaded (the simulator imported)")
         with RunDir(args.out, f"{scene.name}_{config.detector.name}") as run_dir, \
                 RepeatabilityFigures(run_dir.path, options, pool) as figures:
             with _progress(len(scene.poses) + 3, "repeatability", args.quiet) as step:

@@ -154,12 +154,22 @@ class RepeatabilityFigures:
         self._submit(SimpleNamespace(config=config, scene=scene, truth=truth), ("truth_curve",))
 
     # ------------------------------------------------------------------- results
-    def finish(self, result) -> list[Path]:
-        """Submit what is not submitted yet, wait for every figure; their paths in the
-        order of :data:`experiments.plots.REPEATABILITY_FIGURES`."""
+    def submit_rest(self, result) -> None:
+        """Submit the figures not submitted yet (Fig. 12, which needs the whole run)."""
         from gradedge.experiments.plots import REPEATABILITY_FIGURES
 
         self._submit(result, [p for p in REPEATABILITY_FIGURES if p not in self._jobs])
+
+    def finish(self, result) -> list[Path]:
+        """:meth:`submit_rest`, then wait for every figure (drawing in this process those
+        without a worker); their paths in the order of
+        :data:`experiments.plots.REPEATABILITY_FIGURES`."""
+        from gradedge.experiments.plots import REPEATABILITY_FIGURES
+
+        import time
+
+        self.submit_rest(result)
+        t0 = time.perf_counter()
         paths = []
         for part in REPEATABILITY_FIGURES:
             if part not in self._jobs:
@@ -174,6 +184,9 @@ class RepeatabilityFigures:
                     log.debug(f"figure worker died ({exc}); drawing {part} in the main process")
             paths.append(fn(*args))
             self.drawn_in[part] = "main"
+        in_workers = sum(v == "worker" for v in self.drawn_in.values())
+        log.debug(f"figures: {in_workers} drawn in workers, {len(paths) - in_workers} in this process; "
+                  f"{time.perf_counter() - t0:.3f} s waiting and drawing here")
         return paths
 
     def _submit(self, partial, parts) -> None:

@@ -18,6 +18,7 @@ draws from ``default_rng([seed, i])``, the chance draws from
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 
@@ -35,6 +36,8 @@ __all__ = ["Features", "PoseRun", "RepeatabilityResult", "RunListener", "feature
            "simulate_scans", "COUNT_KEYS"]
 
 CHANCE_STREAM = 1000
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(eq=False)
@@ -279,6 +282,7 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
     if visible is None:
         visible = sim.scene_truth_visibility(scene, ladar=cfg.ladar_config())
     timings["simulate_s"] = time.perf_counter() - t0
+    log.debug(f"simulated {len(scans)} scans: {timings['simulate_s']:.3f} s")
 
     crease = resolvable_crease_deg(scans)  # >= CREASE_GRID_DEG[0]: every truth is a coarser one
     finest = [sim.scan_truth(scan, scene, crease_deg=CREASE_GRID_DEG[0]) for scan in scans]
@@ -305,6 +309,7 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
              **_scene_truth(scene, runs, visible, cfg.truth_tolerance), "curve": truth_curve(runs, finest,
                                                                                               cfg.features.side)}
     timings["truth_s"] = time.perf_counter() - t0
+    log.debug(f"detected and scored against the truth: detect {timings['detect_s']:.3f} s, truth {timings['truth_s']:.3f} s")
     if listener is not None:
         listener.truth_done(cfg, scene, truth)
 
@@ -313,6 +318,7 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
     if progress is not None:
         progress(3)
     timings["associate_s"] = time.perf_counter() - t0
+    log.debug(f"associated, with {cfg.chance_draws} chance draws: {timings['associate_s']:.3f} s")
     assoc = window.associations[cfg.radius]
     # A group is "real" when its centre lies at one of the scene's view-independent
     # discontinuities (wall ends and corners, the enclosure's opening, ...) seen from

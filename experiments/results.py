@@ -351,6 +351,8 @@ def write_repeatability(result, run_dir: Path, figures: bool = True, figure_opti
     the other files are written while its workers draw, then it is waited for."""
     from gradedge.experiments.scoring import write_features_csv
 
+    if figures and figure_jobs is not None:
+        figure_jobs.submit_rest(result)  # its workers draw while the files below are written
     (run_dir / "config.toml").write_text(dump_toml(result.config.to_dict()), encoding="utf-8")
     metrics = result.metrics()
     write_json(run_dir / "metrics.json", metrics)
