@@ -318,7 +318,7 @@ def test_missing_optional_dependency_names_its_extra(monkeypatch, capsys):
 
     monkeypatch.setattr(cli, "cmd_repeatability", needs_pybullet)
     parser = cli.build_parser
-    monkeypatch.setattr(cli, "build_parser", lambda: _with_func(parser(), needs_pybullet))
+    monkeypatch.setattr(cli, "build_parser", lambda command=None: _with_func(parser(command), needs_pybullet))
     assert cli.main(["repeatability"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
@@ -343,3 +343,31 @@ def test_scan_pose_deg_is_the_scene_pose_in_degrees(tmp_path, capsys):
     sa, sb = load_scan(a), load_scan(b)
     assert sa.pose == sb.pose and math.isclose(sa.pose[2], math.radians(20.0))
     assert np.array_equal(sa.ranges, sb.ranges, equal_nan=True)
+
+
+def _choices(parser):
+    return set(parser._subparsers._group_actions[0].choices)
+
+
+def test_a_command_of_the_cli_module_builds_its_parser_without_the_other_modules():
+    import subprocess
+    import sys
+
+    assert cli._command_of(["-v", "repeatability", "--scene", "wall"]) == "repeatability"
+    assert cli._command_of(["-q", "figures"]) == "figures"
+    assert cli._command_of(["--help"]) is None and cli._command_of([]) is None
+    every = set(cli._OWN_COMMANDS) | {name for name, _ in cli._COMMAND_MODULES}
+    assert _choices(cli.build_parser()) == every == _choices(cli.build_parser("figurs"))  # help, typos: all
+    assert _choices(cli.build_parser("repeatability")) == set(cli._OWN_COMMANDS)
+    argv = ["repeatability", "--scene", "small", "--set", "a.b=1", "--dpi", "80", "--no-figures"]
+    lazy, full = cli.build_parser("repeatability").parse_args(argv), cli.build_parser().parse_args(argv)
+    assert vars(lazy) == vars(full)
+    modules = [m for _, m in cli._COMMAND_MODULES]
+    code = ("import sys; from gradedge.experiments import cli; cli.build_parser(cli._command_of(sys.argv[1:]))"
+            ".parse_args(sys.argv[1:]); print(sorted(m for m in %r if m in sys.modules))" % (modules,))
+    out = subprocess.run([sys.executable, "-c", code, "repeatability", "--no-figures"], capture_output=True,
+                         text=True, check=True).stdout
+    assert out.strip() == "[]"
+    out = subprocess.run([sys.executable, "-c", code, "sweep", "spec.toml"], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == str(sorted(modules))
