@@ -12,7 +12,7 @@ small pool of worker processes:
   that forked a PyBullet client.
 * :class:`RepeatabilityFigures` listens to :func:`experiments.repeatability.run_repeatability`
   (:class:`experiments.repeatability.RunListener`) and hands each figure to the pool as
-  soon as its data is known: Figs. 11 and 7 (pose 0) after the first pose, the truth
+  soon as its data is known: Figs. 11 and 7 (pose 0) after the first scan, the truth
   curve after the truth, Fig. 12 at the end.  The workers get only light, picklable
   data (:class:`experiments.plots.PoseFigureData`, :class:`~experiments.plots.RepeatFigureData`,
   the truth dict) and run the very functions :func:`experiments.plots.save_repeatability_figures`
@@ -145,8 +145,11 @@ class RepeatabilityFigures:
         self.drawn_in: dict[str, str] = {}
 
     # ------------------------------------------------------- RunListener protocol
-    def pose_done(self, config, scene, i, run) -> None:
+    def scan_done(self, config, scene, i, scan, detection, features) -> None:
         if i == 0:
+            from gradedge.experiments.plots import PoseFigureData
+
+            run = PoseFigureData(tuple(scene.poses[0]), scan, detection, features)
             self._submit(SimpleNamespace(config=config, scene=scene, runs=[run]),
                          ("fig11_plan_view", "fig7_range_bearing"))
 

@@ -67,8 +67,10 @@ class RunListener:
     can start while the rest is; the methods here do nothing.  They run in the run's
     thread, so they should only hand the data on."""
 
-    def pose_done(self, config, scene, i: int, run: PoseRun) -> None:
-        """Pose ``i``'s scan, detection and features are known (its truth too)."""
+    def scan_done(self, config, scene, i: int, scan, detection, features) -> None:
+        """Pose ``i``'s scan (gradedge.Scan), detection (gradedge.DetectionResult) and
+        features (:class:`experiments.features.Features`) are known; the next pose is
+        simulated after this returns."""
 
     def truth_done(self, config, scene, truth: dict) -> None:
         """The run's truth scores are known: the ``truth`` of :meth:`RepeatabilityResult.metrics`."""
@@ -113,12 +115,12 @@ class RepeatabilityResult:
         }
 
 
-def simulate_scans(scene, ladar_config, seed: int, progress=None, visibility: bool = False):
+def simulate_scans(scene, ladar_config, seed: int, progress=None, visibility: bool = False, on_scan=None):
     """One sweep per pose of ``scene``; pose ``i`` draws from ``default_rng([seed, i])``.
 
     With ``visibility`` also returns which of ``scene.truth``'s points each pose sees
     (``(t, P)`` bool, :func:`sim.scene_truth_visibility`, in the same world), as
-    ``(scans, visible)``.
+    ``(scans, visible)``.  ``on_scan(i, scan)`` (optional) is called as each scan is made.
     """
     import gradedge.sim as sim
 
@@ -127,6 +129,8 @@ def simulate_scans(scene, ladar_config, seed: int, progress=None, visibility: bo
     with sim.World(scene) as world:
         for i, pose in enumerate(scene.poses):
             scans.append(ladar.scan(world, pose, np.random.default_rng([seed, i])))
+            if on_scan is not None:
+                on_scan(i, scans[-1])
             if progress is not None:
                 progress(1)
         visible = sim.scene_truth_visibility(scene, world, ladar=ladar) if visibility else None
@@ -262,7 +266,7 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
     and seed (as ``gradedge compare`` does, to give every detector the same scans),
     with ``visible`` the visibility of the scene's truth it returned (computed in a
     world of its own when not given).  ``listener`` (a :class:`RunListener`) is told
-    of each pose and of the truth scores as soon as they are known.
+    of each scan and its features, and of the truth scores, as soon as they are known.
     """
     import time
 
@@ -270,32 +274,42 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
     import gradedge.sim as sim
 
     cfg = config or ExperimentConfig()
-    timings = {}
+    timings = dict.fromkeys(("simulate_s", "detect_s", "associate_s", "truth_s"), 0.0)  # run.json's order
     t0 = time.perf_counter()
     scene = scene if scene is not None else scenes.load(cfg.scene)
     if len(scene.poses) < 2:
         raise ValueError(f"scene {scene.name!r} has {len(scene.poses)} vehicle pose(s); the experiment needs at least 2")
+    detected = {}
+
+    def detect(i, scan):
+        # As each scan is made, so that a listener can start on pose 0 while the others are simulated.
+        t1 = time.perf_counter()
+        result = ge.detect_scan(scan, detector=cfg.detector.name, **detector_kwargs(cfg.detector, cfg.seed, i))
+        timings["detect_s"] += time.perf_counter() - t1
+        scored = scan_features(scan, result, cfg.features.side, cfg.features.gaps, scan_id=i)
+        detected[i] = result, scored
+        if listener is not None:
+            listener.scan_done(cfg, scene, i, scan, result, scored.features)
+
     if scans is None:
-        scans, visible = simulate_scans(scene, cfg.ladar_config(), cfg.seed, progress, visibility=True)
+        scans, visible = simulate_scans(scene, cfg.ladar_config(), cfg.seed, progress, visibility=True,
+                                        on_scan=detect)
     elif len(scans) != len(scene.poses):
         raise ValueError(f"scans: expected one per pose of {scene.name!r} ({len(scene.poses)}), got {len(scans)}")
+    else:
+        for i, scan in enumerate(scans):
+            detect(i, scan)
     if visible is None:
         visible = sim.scene_truth_visibility(scene, ladar=cfg.ladar_config())
-    timings["simulate_s"] = time.perf_counter() - t0
+    timings["simulate_s"] = time.perf_counter() - t0 - timings["detect_s"]
     log.debug(f"simulated {len(scans)} scans: {timings['simulate_s']:.3f} s")
 
     crease = resolvable_crease_deg(scans)  # >= CREASE_GRID_DEG[0]: every truth is a coarser one
     finest = [sim.scan_truth(scan, scene, crease_deg=CREASE_GRID_DEG[0]) for scan in scans]
     runs = []
-    timings["detect_s"] = 0.0
     for i, (pose, scan) in enumerate(zip(scene.poses, scans)):
-        t0 = time.perf_counter()
-        result = ge.detect_scan(scan, detector=cfg.detector.name, **detector_kwargs(cfg.detector, cfg.seed, i))
-        timings["detect_s"] += time.perf_counter() - t0
-        scored = scan_features(scan, result, cfg.features.side, cfg.features.gaps, scan_id=i)
+        result, scored = detected[i]
         runs.append(PoseRun(tuple(pose), scan, result, scored, coarser_truth(finest[i], crease)))
-        if listener is not None:
-            listener.pose_done(cfg, scene, i, runs[-1])
 
     # The truth before the association: it needs only the features, and a listener
     # can start on it (the truth curve's figure) while the chance draws run.  Neither

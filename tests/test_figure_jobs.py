@@ -34,7 +34,7 @@ def _files(folder) -> dict:
 def _as_the_run_tells_it(figures, result):
     """The listener calls of run_repeatability, from a finished result."""
     for i, run in enumerate(result.runs):
-        figures.pose_done(result.config, result.scene, i, run)
+        figures.scan_done(result.config, result.scene, i, run.scan, run.detection, run.features)
     figures.truth_done(result.config, result.scene, result.truth)
 
 
@@ -80,15 +80,16 @@ def test_the_run_tells_its_listener_each_pose_then_the_truth(small_result):
     calls = []
 
     class Recorder(RunListener):
-        def pose_done(self, config, scene, i, run):
-            calls.append(("pose", i, run))
+        def scan_done(self, config, scene, i, scan, detection, features):
+            calls.append(("scan", i, scan, detection, features))
 
         def truth_done(self, config, scene, truth):
             calls.append(("truth", truth))
 
     result = run_repeatability(ExperimentConfig(scene="small", chance_draws=5), listener=Recorder())
-    assert [c[:2] for c in calls[:-1]] == [("pose", i) for i in range(len(result.runs))]
-    assert all(c[2] is run for c, run in zip(calls, result.runs))
+    assert [c[:2] for c in calls[:-1]] == [("scan", i) for i in range(len(result.runs))]
+    assert all(got is want for c, run in zip(calls, result.runs)
+               for got, want in zip(c[2:], (run.scan, run.detection, run.features)))
     assert calls[-1] == ("truth", result.truth) and calls[-1][1] is result.truth
     assert result.metrics() == small_result.metrics()  # listening changes no number
 
