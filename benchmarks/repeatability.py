@@ -1,10 +1,14 @@
 """End-to-end times of the harness's jobs.  Prints; asserts nothing.
 
-    python benchmarks/repeatability.py [--repeats 3] [--log ../shared/data/fr079/fr079.log] [--no-log]
+    python benchmarks/repeatability.py [--runs 7] [--repeats 3] [--log ../shared/data/fr079/fr079.log] [--no-log]
 
 1. The default run as a user starts it (``gradedge repeatability``, paper_outdoor,
-   200 chance draws, figures), in a fresh process: wall time including the imports,
-   best of ``--repeats``; and in process, per stage.
+   200 chance draws, four figures at 150 dpi), in ``--runs`` fresh processes: wall time
+   to the process's exit, imports included, min / median / max; the same with
+   ``--no-figures`` and with the figures drawn in the main process
+   (``GRADEDGE_FIGURE_WORKERS=0``); the load average before and after; the timeline of
+   the median default run (when each of its ``-v`` lines arrived); and in process, per
+   stage, best of ``--repeats``.
 2. ms per scan of every detector on the default run's five scans (``detect_scan``
    alone, best of ``--repeats``).
 3. The real log (fr079, skipped if absent): ``gradedge repeatability --log`` and
@@ -35,6 +39,40 @@ GRADEDGE = Path(sys.executable).with_name("gradedge")
 FR079 = HERE.parents[1] / "shared" / "data" / "fr079" / "fr079.log"
 
 
+def _timeline(argv, env=None) -> tuple[float, list]:
+    """(wall s to the exit of one fresh ``gradedge`` process, [(s since start, stderr line)]).
+
+    The lines are stamped as they arrive (stderr is line-buffered); the wall time is
+    the main process's, not that of its figure workers' forkserver, which holds stderr
+    open a little longer.
+    """
+    import threading
+
+    lines = []
+    t0 = time.perf_counter()
+    proc = subprocess.Popen([str(GRADEDGE), *argv], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env=None if env is None else {**os.environ, **env})
+
+    def read():
+        for line in proc.stderr:
+            lines.append((time.perf_counter() - t0, line.rstrip("\n")))
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    code = proc.wait()
+    wall = time.perf_counter() - t0
+    reader.join(timeout=5)
+    if code != 0:
+        raise RuntimeError(f"gradedge {' '.join(argv)} exited with {code}: {lines[-3:]}")
+    return wall, lines
+
+
+def _spread(walls) -> str:
+    walls = sorted(walls)
+    return (f"min {walls[0]:.2f} s, median {walls[len(walls) // 2]:.2f} s, max {walls[-1]:.2f} s "
+            f"({len(walls)} runs)")
+
+
 def _process(argv) -> tuple[float, float]:
     """(wall s, CPU s of the child) of one ``gradedge`` command."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -48,17 +86,33 @@ def _process(argv) -> tuple[float, float]:
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--runs", type=int, default=7, help="fresh processes per variant of the default run")
     ap.add_argument("--log", type=Path, default=FR079)
     ap.add_argument("--no-log", action="store_true", help="skip the real-log timings")
     args = ap.parse_args()
     print(f"kernel: {ge.KERNEL}; 2-core machine timings vary ±30 % with load (load average "
           f"{os.getloadavg()[0]:.1f})")
 
+    variants = (("gradedge repeatability (default: four figures at 150 dpi, drawn in worker processes)", [], None),
+                ("  --no-figures", ["--no-figures"], None),
+                ("  GRADEDGE_FIGURE_WORKERS=0 (figures drawn in the main process)", [], {"GRADEDGE_FIGURE_WORKERS": "0"}))
+    print(f"1. the default run, {args.runs} fresh processes each, wall time to exit "
+          f"(load average {' '.join(f'{v:.2f}' for v in os.getloadavg())} before):")
+    timelines = []
     with tempfile.TemporaryDirectory() as tmp:
-        runs = [_process(["repeatability", "--quiet", "--out", tmp]) for _ in range(args.repeats)]
-    wall, cpu = min(runs)
-    print(f"1. gradedge repeatability (default run, figures, fresh process): {wall:.2f} s wall, {cpu:.2f} s CPU "
-          f"(best of {args.repeats})")
+        for k, (label, extra, env) in enumerate(variants):
+            runs = [_timeline(["-v", "repeatability", "--quiet", "--out", tmp, *extra], env) for _ in range(args.runs)]
+            print(f"   {label}: {_spread([w for w, _ in runs])}")
+            if k == 0:
+                timelines = sorted(runs, key=lambda r: r[0])
+    print(f"   load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    wall, lines = timelines[len(timelines) // 2]
+    print(f"   timeline of the median default run ({wall:.2f} s), s since start as its -v lines arrived:")
+    for t, line in lines:
+        print(f"   {t:6.3f}  {line.removeprefix('gradedge: debug: ')}")
+    print(f"   {wall:6.3f}  (process exited)")
+    print("   in process, per stage (figures drawn in this process), best of "
+          f"{args.repeats}:")
     best = None
     for _ in range(args.repeats):
         t0 = time.perf_counter()

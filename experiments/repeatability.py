@@ -171,9 +171,11 @@ def resolvable_crease_deg(scans, lo: float = CREASE_GRID_DEG[0], hi: float = 89.
     return float(min(hi, max(lo, round(float(theta)))))
 
 
-def _truth_prf(runs, truths, tolerance, side) -> tuple[dict, list]:
+def _truth_prf(runs, truths, tolerance, side, splits: bool = True) -> tuple[dict, list]:
     """Precision/recall per pose summed over poses, with view and class splits; and
-    per run the (m,) labels of the true discontinuity each feature matched.
+    per run the (m,) labels of the true discontinuity each feature matched.  Without
+    ``splits`` only the totals (the same numbers: the matching ignores the labels), and
+    no labels: what :func:`truth_curve` needs, 30 times over.
 
     A jump appears in the per-scan truth on both sides; only the side features are
     placed on is kept, so that one jump is one true discontinuity.
@@ -187,6 +189,9 @@ def _truth_prf(runs, truths, tolerance, side) -> tuple[dict, list]:
 
     for run, t in zip(runs, truths):
         t = t.select(t.side != ("far" if side == "near" else "near"))
+        if not splits:
+            add(totals.setdefault("all", {}), match_to_truth(run.features.xy, t.point, tolerance).metrics)
+            continue
         labels = np.where(t.view_dependent, "view_dependent", "view_independent")
         match = match_to_truth(run.features.xy, t.point, tolerance, truth_labels=labels, truth_classes=t.label)
         m = match.metrics
@@ -224,7 +229,7 @@ def truth_curve(runs, finest: list, side: str) -> list[dict]:
     for crease in CREASE_GRID_DEG:
         truths = [coarser_truth(t, crease) for t in finest]
         for tol in TOLERANCE_GRID_M:
-            m, _ = _truth_prf(runs, truths, tol, side)
+            m, _ = _truth_prf(runs, truths, tol, side, splits=False)
             out.append({"crease_deg": crease, **{k: m[k] for k in ("tolerance_m", "n_features", "n_truth", "matched",
                                                                    "precision", "recall", "f1")}})
     return out
