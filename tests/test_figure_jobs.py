@@ -167,3 +167,25 @@ def test_a_figure_that_fails_in_a_worker_is_an_error(small_result, tmp_path):
     figures = RepeatabilityFigures(tmp_path, OPTIONS, _DeadPool(ValueError("bad figure")))
     with pytest.raises(ValueError, match="bad figure"):
         figures.finish(small_result)
+
+
+@needs_workers
+def test_a_run_that_fails_after_its_first_figures_leaves_nothing(tmp_path, capsys, monkeypatch):
+    import gradedge.experiments.repeatability as repeatability
+
+    submitted = []
+    scan_done = RepeatabilityFigures.scan_done
+
+    def recording_scan_done(self, *args):
+        scan_done(self, *args)
+        submitted.extend(part for part, (_f, _a, future) in self._jobs.items() if future is not None)
+
+    def fails(*args, **kwargs):
+        raise ValueError("association failed")
+
+    monkeypatch.setattr(RepeatabilityFigures, "scan_done", recording_scan_done)
+    monkeypatch.setattr(repeatability, "score_window", fails)
+    code = cli.main(["repeatability", "--scene", "small", "--quiet", "--dpi", "60", "--out", str(tmp_path)])
+    assert code == 2 and "association failed" in capsys.readouterr().err
+    assert set(submitted) == {"fig11_plan_view", "fig7_range_bearing"}  # in the workers when it failed
+    assert list(tmp_path.iterdir()) == []  # no results folder, no temporary one
