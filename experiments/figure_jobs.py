@@ -20,9 +20,12 @@ small pool of worker processes:
 
 Serial fallback (the figures drawn in the main process at the end, as before): when
 asked (``GRADEDGE_FIGURE_WORKERS=0``, or ``workers=0``), on a machine with one usable
-core, where the ``forkserver`` start method does not exist (Windows), when the pool
-cannot start, and, figure by figure, when a worker dies (a figure whose function
-raises is an error, not a fallback).
+core, where the ``forkserver`` start method does not exist (Windows), in a process that
+is itself a multiprocessing child, when the pool cannot start, and, figure by figure,
+when a worker dies (a figure whose function raises is an error, not a fallback).
+
+Each worker imports the main module, as multiprocessing's workers do: a script that
+calls :func:`experiments.cli.main` must do so under ``if __name__ == "__main__":``.
 """
 
 from __future__ import annotations
@@ -48,8 +51,10 @@ WORKERS_ENV = "GRADEDGE_FIGURE_WORKERS"
 #: Two workers: the run's four figures become ready in three batches (pose 0's two,
 #: the truth curve, Fig. 12), and the machine the budget is set on has two cores.
 MAX_WORKERS = 2
-#: What the forkserver imports before it forks a worker.
-PRELOAD = ["matplotlib.figure", "matplotlib.backends.backend_agg", "gradedge.experiments.plots"]
+#: What the forkserver imports before it forks a worker; the cli module because every
+#: worker imports the main module, for ``gradedge`` the console script that imports it.
+PRELOAD = ["matplotlib.figure", "matplotlib.backends.backend_agg", "gradedge.experiments.plots",
+           "gradedge.experiments.cli"]
 
 
 class FigureWorkersError(GradedgeError):
@@ -88,6 +93,8 @@ def figure_workers(workers: int | None = None) -> int:
         raise FigureWorkersError(f"figure workers: expected a whole number >= 0, got {workers!r}")
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return 0
+    if multiprocessing.parent_process() is not None:
+        return 0  # a worker itself (e.g. one importing an unguarded main module): no pool of its own
     cores = _usable_cores()
     return 0 if cores < 2 else min(workers, cores)
 

@@ -189,3 +189,10 @@ def test_a_run_that_fails_after_its_first_figures_leaves_nothing(tmp_path, capsy
     assert code == 2 and "association failed" in capsys.readouterr().err
     assert set(submitted) == {"fig11_plan_view", "fig7_range_bearing"}  # in the workers when it failed
     assert list(tmp_path.iterdir()) == []  # no results folder, no temporary one
+
+
+def test_no_pool_inside_a_multiprocessing_child(monkeypatch):
+    monkeypatch.setattr(figure_jobs, "_usable_cores", lambda: 2)
+    monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["forkserver"])
+    monkeypatch.setattr(multiprocessing, "parent_process", lambda: object())
+    assert figure_workers(2) == 0
