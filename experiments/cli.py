@@ -601,7 +601,27 @@ def _missing_dependency(args, exc: ImportError) -> str:
 
 
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
+    """Run one command; ``argv`` None: the program's own, ``sys.argv[1:]``, and the
+    process is about to exit (see :func:`_exiting`)."""
+    if argv is None:
+        try:
+            return _main(sys.argv[1:])
+        finally:
+            _exiting()
+    return _main(list(argv))
+
+
+def _exiting() -> None:
+    """Before the ``gradedge`` program exits: freeze the objects the gc tracks.  The
+    interpreter's last collection would walk every object that scipy, trimesh and
+    PyBullet made at import (0.1 s of the default run) to free memory that the exit
+    frees anyway; every file is closed and every worker joined by now."""
+    import gc
+
+    gc.freeze()
+
+
+def _main(argv: list) -> int:
     args = build_parser(_command_of(argv)).parse_args(argv)
     if getattr(args, "global_quiet", False) and hasattr(args, "quiet"):
         args.quiet = True  # -q before the command silences its progress bar too

@@ -371,3 +371,19 @@ def test_a_command_of_the_cli_module_builds_its_parser_without_the_other_modules
     out = subprocess.run([sys.executable, "-c", code, "sweep", "spec.toml"], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == str(sorted(modules))
+
+
+def test_only_the_program_freezes_the_gc_before_it_exits(monkeypatch, capsys):
+    import gc
+
+    frozen = []
+    monkeypatch.setattr(gc, "freeze", lambda: frozen.append(True))
+    assert cli.main(["config", "dump"]) == 0  # called from Python: the caller lives on
+    assert frozen == []
+    monkeypatch.setattr("sys.argv", ["gradedge", "config", "dump"])
+    assert cli.main() == 0
+    assert frozen == [True] and "[experiment]" in capsys.readouterr().out
+    monkeypatch.setattr("sys.argv", ["gradedge", "--no-such-flag"])
+    with pytest.raises(SystemExit):
+        cli.main()
+    assert frozen == [True, True]
