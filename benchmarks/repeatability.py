@@ -101,7 +101,8 @@ def main():
     timelines = []
     with tempfile.TemporaryDirectory() as tmp:
         for k, (label, extra, env) in enumerate(variants):
-            runs = [_timeline(["-v", "repeatability", "--quiet", "--out", tmp, *extra], env) for _ in range(args.runs)]
+            # no --quiet: the default run draws its progress bar (tqdm) too
+            runs = [_timeline(["-v", "repeatability", "--out", tmp, *extra], env) for _ in range(args.runs)]
             print(f"   {label}: {_spread([w for w, _ in runs])}")
             if k == 0:
                 timelines = sorted(runs, key=lambda r: r[0])
@@ -109,7 +110,8 @@ def main():
     wall, lines = timelines[len(timelines) // 2]
     print(f"   timeline of the median default run ({wall:.2f} s), s since start as its -v lines arrived:")
     for t, line in lines:
-        print(f"   {t:6.3f}  {line.removeprefix('gradedge: debug: ')}")
+        if "gradedge: " in line:  # after the progress bar's carriage returns, if any
+            print(f"   {t:6.3f}  {line[line.index('gradedge: '):].removeprefix('gradedge: debug: ')}")
     print(f"   {wall:6.3f}  (process exited)")
     print("   in process, per stage (figures drawn in this process), best of "
           f"{args.repeats}:")
