@@ -147,7 +147,7 @@ class RepeatabilityFigures:
         self.run_dir = Path(run_dir)
         self.options = options
         self.pool = pool
-        self._jobs: dict = {}  # stem -> (function, args, future of its batch or None, index in the batch)
+        self._jobs: dict = {}  # stem -> (function, args, future or None)
         #: stem -> "worker" or "main": where each figure was drawn, once :meth:`finish` returned
         self.drawn_in: dict[str, str] = {}
 
@@ -184,10 +184,10 @@ class RepeatabilityFigures:
         for part in REPEATABILITY_FIGURES:
             if part not in self._jobs:
                 continue  # no truth curve
-            fn, args, future, k = self._jobs[part]
+            fn, args, future = self._jobs[part]
             if future is not None:
                 try:
-                    paths.append(future.result()[k])
+                    paths.append(future.result())
                     self.drawn_in[part] = "worker"
                     continue
                 except BrokenProcessPool as exc:
@@ -200,28 +200,24 @@ class RepeatabilityFigures:
         return paths
 
     def _submit(self, partial, parts) -> None:
-        """The figures of ``parts`` (whose data became known together) as one batch: one
-        worker draws them one after the other, so that a batch keeps a single core busy
-        while this process computes on the other."""
-        from gradedge.experiments.plots import draw_jobs, repeatability_figure_jobs
+        from gradedge.experiments.plots import repeatability_figure_jobs
 
-        batch = repeatability_figure_jobs(partial, self.run_dir, self.options, parts)
-        future = None
-        if batch and self.pool is not None:
-            try:
-                future = self.pool.submit(draw_jobs, [(fn, args) for _part, fn, args in batch])
-            except (BrokenProcessPool, RuntimeError, OSError) as exc:
-                log.debug(f"figure pool unavailable ({exc}); drawing in the main process")
-                self.pool = None
-        for k, (part, fn, args) in enumerate(batch):
-            self._jobs[part] = (fn, args, future, k)
+        for part, fn, args in repeatability_figure_jobs(partial, self.run_dir, self.options, parts):
+            future = None
+            if self.pool is not None:
+                try:
+                    future = self.pool.submit(fn, *args)
+                except (BrokenProcessPool, RuntimeError, OSError) as exc:
+                    log.debug(f"figure pool unavailable ({exc}); drawing {part} in the main process")
+                    self.pool = None
+            self._jobs[part] = (fn, args, future)
 
     def cancel(self) -> None:
         """Cancel the figures not started and wait for the running ones."""
-        for _fn, _args, future, _k in self._jobs.values():
+        for _fn, _args, future in self._jobs.values():
             if future is not None:
                 future.cancel()
-        for _fn, _args, future, _k in self._jobs.values():
+        for _fn, _args, future in self._jobs.values():
             if future is not None and not future.cancelled():
                 try:
                     future.exception()

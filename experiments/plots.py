@@ -25,7 +25,7 @@ import numpy as np
 
 __all__ = ["plan_view", "repeat_view", "range_bearing", "truth_curve_view", "save_repeatability_figures",
            "new_figure", "PoseFigureData", "RepeatFigureData", "draw_plan_view", "draw_repeat_view",
-           "draw_range_bearing", "draw_truth_curve", "REPEATABILITY_FIGURES", "repeatability_figure_jobs", "draw_jobs"]
+           "draw_range_bearing", "draw_truth_curve", "REPEATABILITY_FIGURES", "repeatability_figure_jobs"]
 
 #: The stems of the repeatability run's figures, in the order
 #: :func:`save_repeatability_figures` returns their paths.
@@ -288,12 +288,6 @@ def repeatability_figure_jobs(result, run_dir: Path, options=None, parts=REPEATA
         else:
             raise ValueError(f"repeatability figure {part!r}: expected one of {', '.join(REPEATABILITY_FIGURES)}")
     return jobs
-
-
-def draw_jobs(jobs) -> list[Path]:
-    """Run ``(function, args)`` figure jobs of :func:`repeatability_figure_jobs` one after
-    the other (a worker's batch); their paths."""
-    return [fn(*args) for fn, args in jobs]
 
 
 def save_repeatability_figures(result, run_dir: Path, options=None) -> list[Path]:

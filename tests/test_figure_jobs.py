@@ -143,8 +143,8 @@ class _DeadPool:
         self.error = error
         self.submitted = []
 
-    def submit(self, fn, jobs):
-        self.submitted.extend(job.__name__ for job, _args in jobs)
+    def submit(self, fn, *args):
+        self.submitted.append(fn.__name__)
         future = Future()
         future.set_exception(self.error)
         return future
@@ -178,7 +178,7 @@ def test_a_run_that_fails_after_its_first_figures_leaves_nothing(tmp_path, capsy
 
     def recording_scan_done(self, *args):
         scan_done(self, *args)
-        submitted.extend(part for part, (_f, _a, future, _k) in self._jobs.items() if future is not None)
+        submitted.extend(part for part, (_f, _a, future) in self._jobs.items() if future is not None)
 
     def fails(*args, **kwargs):
         raise ValueError("association failed")
