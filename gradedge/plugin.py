@@ -52,7 +52,6 @@ its origin (the class, and the sample index for ``step``).  Both are
 from __future__ import annotations
 
 import importlib
-import importlib.metadata
 import inspect
 import math
 import sys
@@ -224,6 +223,8 @@ def _entry_points():
     key = tuple(sys.path)
     eps = _ENTRY_POINTS.get(key)
     if eps is None:
+        import importlib.metadata  # here: its import (email, zipfile: 25 ms) only when plugins are looked up
+
         eps = _ENTRY_POINTS[key] = list(importlib.metadata.entry_points(group=ENTRY_POINT_GROUP))
     return eps
 
