@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
@@ -54,7 +55,14 @@ MAX_WORKERS = 2
 #: What the forkserver imports before it forks a worker; the cli module because every
 #: worker imports the main module, for ``gradedge`` the console script that imports it.
 PRELOAD = ["matplotlib.figure", "matplotlib.backends.backend_agg", "gradedge.experiments.plots",
-           "gradedge.experiments.cli"]
+           "gradedge.experiments.figure_jobs", "gradedge.experiments.cli"]
+
+
+def _timed(fn, *args):
+    """``fn(*args)`` in a worker, with when it started and ended (``time.time()``, s):
+    what ``-v`` reports of each figure."""
+    start = time.time()
+    return fn(*args), start, time.time()
 
 
 class FigureWorkersError(GradedgeError):
@@ -150,6 +158,7 @@ class RepeatabilityFigures:
         self._jobs: dict = {}  # stem -> (function, args, future or None)
         #: stem -> "worker" or "main": where each figure was drawn, once :meth:`finish` returned
         self.drawn_in: dict[str, str] = {}
+        self._submitted: dict[str, float] = {}  # stem -> time.time() of its submission
 
     # ------------------------------------------------------- RunListener protocol
     def scan_done(self, config, scene, i, scan, detection, features) -> None:
@@ -176,8 +185,6 @@ class RepeatabilityFigures:
         :data:`experiments.plots.REPEATABILITY_FIGURES`."""
         from gradedge.experiments.plots import REPEATABILITY_FIGURES
 
-        import time
-
         self.submit_rest(result)
         t0 = time.perf_counter()
         paths = []
@@ -187,8 +194,11 @@ class RepeatabilityFigures:
             fn, args, future = self._jobs[part]
             if future is not None:
                 try:
-                    paths.append(future.result())
+                    path, start, end = future.result()
+                    paths.append(path)
                     self.drawn_in[part] = "worker"
+                    log.debug(f"figure {part}: queued {start - self._submitted[part]:.3f} s, drawn in a worker "
+                              f"in {end - start:.3f} s, {time.time() - end:.3f} s before this process had it")
                     continue
                 except BrokenProcessPool as exc:
                     log.debug(f"figure worker died ({exc}); drawing {part} in the main process")
@@ -206,7 +216,8 @@ class RepeatabilityFigures:
             future = None
             if self.pool is not None:
                 try:
-                    future = self.pool.submit(fn, *args)
+                    future = self.pool.submit(_timed, fn, *args)
+                    self._submitted[part] = time.time()
                 except (BrokenProcessPool, RuntimeError, OSError) as exc:
                     log.debug(f"figure pool unavailable ({exc}); drawing {part} in the main process")
                     self.pool = None
