@@ -604,11 +604,27 @@ def main(argv=None) -> int:
     """Run one command; ``argv`` None: the program's own, ``sys.argv[1:]``, and the
     process is about to exit (see :func:`_exiting`)."""
     if argv is None:
+        _starting()
         try:
             return _main(sys.argv[1:])
         finally:
             _exiting()
     return _main(list(argv))
+
+
+#: The gc thresholds of the ``gradedge`` program (Python's are 700, 10, 10).
+GC_THRESHOLDS = (50_000, 20, 100)
+
+
+def _starting() -> None:
+    """As the ``gradedge`` program starts: collect garbage less often.  Its start-up
+    makes a million long-lived objects importing scipy, trimesh and PyBullet, which
+    Python's default thresholds walk again and again (0.09 s of the default run's CPU,
+    measured with the collector off; 0.035 s left with these); cycles are still
+    collected."""
+    import gc
+
+    gc.set_threshold(*GC_THRESHOLDS)
 
 
 def _exiting() -> None:

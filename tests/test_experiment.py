@@ -373,16 +373,17 @@ def test_a_command_of_the_cli_module_builds_its_parser_without_the_other_modules
     assert out.strip() == str(sorted(modules))
 
 
-def test_only_the_program_freezes_the_gc_before_it_exits(monkeypatch, capsys):
+def test_only_the_program_tunes_and_freezes_the_gc(monkeypatch, capsys):
     import gc
 
-    frozen = []
+    frozen, thresholds = [], []
     monkeypatch.setattr(gc, "freeze", lambda: frozen.append(True))
+    monkeypatch.setattr(gc, "set_threshold", lambda *t: thresholds.append(t))
     assert cli.main(["config", "dump"]) == 0  # called from Python: the caller lives on
-    assert frozen == []
+    assert frozen == [] and thresholds == []
     monkeypatch.setattr("sys.argv", ["gradedge", "config", "dump"])
     assert cli.main() == 0
-    assert frozen == [True] and "[experiment]" in capsys.readouterr().out
+    assert frozen == [True] and thresholds == [cli.GC_THRESHOLDS] and "[experiment]" in capsys.readouterr().out
     monkeypatch.setattr("sys.argv", ["gradedge", "--no-such-flag"])
     with pytest.raises(SystemExit):
         cli.main()
