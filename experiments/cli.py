@@ -147,17 +147,25 @@ def cmd_repeatability(args) -> int:
     overrides = {"scene": args.scene, "seed": args.seed, "radius": args.radius}
     if args.detector is not None:
         overrides["detector"] = {"name": args.detector}
-    config = load_config(args.config, args.set, **overrides)
+    from gradedge.experiments.figure_jobs import RepeatabilityFigures, figure_pool
     from gradedge.experiments.figure_output import RUN_DPI, FigureOptions, figure_options
 
     options = figure_options(args, FigureOptions(dpi=RUN_DPI))  # checked before any computation
-    import gradedge.scenes as scenes
+    # The figure workers start first: they import matplotlib while this process imports
+    # the simulator (load_config's ladar table) and simulates (experiments.figure_jobs).
+    with figure_pool(0 if args.no_figures else None) as pool:
+        config = load_config(args.config, args.set, **overrides)
+        import gradedge.scenes as scenes
 
-    scene = scenes.load(config.scene)
-    with RunDir(args.out, f"{scene.name}_{config.detector.name}") as run_dir:
-        with _progress(len(scene.poses) + 3, "repeatability", args.quiet) as step:
-            result = run_repeatability(config, scene=scene, progress=step)
-        metrics = write_repeatability(result, run_dir.path, figures=not args.no_figures, figure_options=options)
+        scene = scenes.load(config.scene)
+        logging.getLogger("gradedge").debug(f"config and scene {scene.name!r} loaded (the simulator imported)")
+        with RunDir(args.out, f"{scene.name}_{config.detector.name}") as run_dir, \
+                RepeatabilityFigures(run_dir.path, options, pool) as figures:
+            with _progress(len(scene.poses) + 3, "repeatability", args.quiet) as step:
+                result = run_repeatability(config, scene=scene, progress=step,
+                                           listener=None if args.no_figures else figures)
+            metrics = write_repeatability(result, run_dir.path, figures=not args.no_figures, figure_options=options,
+                                          figure_jobs=figures)
     print(_summary(metrics))
     print(f"\nresults: {run_dir.final}")
     return 0
@@ -406,7 +414,30 @@ def _version() -> str:
     return f"gradedge {ge.__version__} ({kernel})"
 
 
-def build_parser() -> argparse.ArgumentParser:
+#: Subcommands defined in modules of their own, and those modules.
+_COMMAND_MODULES = (("figures", "gradedge.experiments.figures"), ("sweep", "gradedge.experiments.sweep"),
+                    ("repeatability3d", "gradedge.experiments.three_d"))
+#: The subcommands defined in this module.
+_OWN_COMMANDS = ("repeatability", "scan", "detect", "compare", "check", "list", "config")
+#: The global options (before the command) that take no value.
+_GLOBAL_FLAGS = ("-v", "--verbose", "-q", "--quiet")
+
+
+def _command_of(argv) -> str | None:
+    """The subcommand ``argv`` names after the global flags, or None (none, or ``--help``)."""
+    for arg in argv:
+        if arg in _GLOBAL_FLAGS:
+            continue
+        return None if arg.startswith("-") else arg
+    return None
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``gradedge`` parser.  ``command``: the subcommand about to be parsed; when it
+    is one defined here, the modules of :data:`_COMMAND_MODULES` are not imported (their
+    subcommands cannot be parsed then), which saves 0.04 s of the default run's start,
+    0.1 s without bytecode caches."""
+    own = command in _OWN_COMMANDS
     ap = argparse.ArgumentParser(prog="gradedge", description="On-line gradient-based surface discontinuity "
                                  "detection (Adams) and its simulated evaluation harness.")
     ap.add_argument("--version", action="version", version=_version())
@@ -487,11 +518,11 @@ def build_parser() -> argparse.ArgumentParser:
     _log_arguments(g)
     p.set_defaults(func=cmd_compare)
 
-    from gradedge.experiments import figures
+    if not own:
+        import importlib
 
-    figures.add_parser(sub)
-    from gradedge.experiments import sweep; sweep.add_parser(sub)  # noqa: E702
-    from gradedge.experiments import three_d; three_d.add_parser(sub)  # noqa: E702
+        for _name, module in _COMMAND_MODULES:
+            importlib.import_module(module).add_parser(sub)
 
     p = sub.add_parser("check", help="compare a run's metrics.json with a golden file; exit 1 on a regression")
     p.add_argument("run_dir", help="a results folder (or its metrics.json)")
@@ -570,7 +601,44 @@ def _missing_dependency(args, exc: ImportError) -> str:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run one command; ``argv`` None: the program's own, ``sys.argv[1:]``, and the
+    process is about to exit (see :func:`_exiting`)."""
+    if argv is None:
+        _starting()
+        try:
+            return _main(sys.argv[1:])
+        finally:
+            _exiting()
+    return _main(list(argv))
+
+
+#: The gc thresholds of the ``gradedge`` program (Python's are 700, 10, 10).
+GC_THRESHOLDS = (50_000, 20, 100)
+
+
+def _starting() -> None:
+    """As the ``gradedge`` program starts: collect garbage less often.  Its start-up
+    makes a million long-lived objects importing scipy, trimesh and PyBullet, which
+    Python's default thresholds walk again and again (0.09 s of the default run's CPU,
+    measured with the collector off; 0.035 s left with these); cycles are still
+    collected."""
+    import gc
+
+    gc.set_threshold(*GC_THRESHOLDS)
+
+
+def _exiting() -> None:
+    """Before the ``gradedge`` program exits: freeze the objects the gc tracks.  The
+    interpreter's last collection would walk every object that scipy, trimesh and
+    PyBullet made at import (0.1 s of the default run) to free memory that the exit
+    frees anyway; every file is closed and every worker joined by now."""
+    import gc
+
+    gc.freeze()
+
+
+def _main(argv: list) -> int:
+    args = build_parser(_command_of(argv)).parse_args(argv)
     if getattr(args, "global_quiet", False) and hasattr(args, "quiet"):
         args.quiet = True  # -q before the command silences its progress bar too
     _configure_logging(getattr(args, "verbose", False), getattr(args, "global_quiet", False))

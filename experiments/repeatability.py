@@ -18,6 +18,7 @@ draws from ``default_rng([seed, i])``, the chance draws from
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 
@@ -31,10 +32,12 @@ from gradedge.experiments.scoring import COUNT_KEYS, ScanFeatures, WindowScore, 
     score_metrics, score_window
 from gradedge.experiments.truth import match_to_truth, prf, real_groups
 
-__all__ = ["Features", "PoseRun", "RepeatabilityResult", "features_from_events", "run_repeatability",
+__all__ = ["Features", "PoseRun", "RepeatabilityResult", "RunListener", "features_from_events", "run_repeatability",
            "simulate_scans", "COUNT_KEYS"]
 
 CHANCE_STREAM = 1000
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(eq=False)
@@ -56,6 +59,21 @@ class PoseRun:
         """(m,) str per feature: "<view>:<class>:<kind>" of the true discontinuity it
         matched within the tolerance, or "none"."""
         return self.scored.truth_labels
+
+
+class RunListener:
+    """Told of the parts of a :func:`run_repeatability` as they are computed, so that
+    work on them (the figures, :class:`experiments.figure_jobs.RepeatabilityFigures`)
+    can start while the rest is; the methods here do nothing.  They run in the run's
+    thread, so they should only hand the data on."""
+
+    def scan_done(self, config, scene, i: int, scan, detection, features) -> None:
+        """Pose ``i``'s scan (gradedge.Scan), detection (gradedge.DetectionResult) and
+        features (:class:`experiments.features.Features`) are known; the next pose is
+        simulated after this returns."""
+
+    def truth_done(self, config, scene, truth: dict) -> None:
+        """The run's truth scores are known: the ``truth`` of :meth:`RepeatabilityResult.metrics`."""
 
 
 @dataclass(eq=False)
@@ -97,12 +115,12 @@ class RepeatabilityResult:
         }
 
 
-def simulate_scans(scene, ladar_config, seed: int, progress=None, visibility: bool = False):
+def simulate_scans(scene, ladar_config, seed: int, progress=None, visibility: bool = False, on_scan=None):
     """One sweep per pose of ``scene``; pose ``i`` draws from ``default_rng([seed, i])``.
 
     With ``visibility`` also returns which of ``scene.truth``'s points each pose sees
     (``(t, P)`` bool, :func:`sim.scene_truth_visibility`, in the same world), as
-    ``(scans, visible)``.
+    ``(scans, visible)``.  ``on_scan(i, scan)`` (optional) is called as each scan is made.
     """
     import gradedge.sim as sim
 
@@ -111,6 +129,8 @@ def simulate_scans(scene, ladar_config, seed: int, progress=None, visibility: bo
     with sim.World(scene) as world:
         for i, pose in enumerate(scene.poses):
             scans.append(ladar.scan(world, pose, np.random.default_rng([seed, i])))
+            if on_scan is not None:
+                on_scan(i, scans[-1])
             if progress is not None:
                 progress(1)
         visible = sim.scene_truth_visibility(scene, world, ladar=ladar) if visibility else None
@@ -151,9 +171,11 @@ def resolvable_crease_deg(scans, lo: float = CREASE_GRID_DEG[0], hi: float = 89.
     return float(min(hi, max(lo, round(float(theta)))))
 
 
-def _truth_prf(runs, truths, tolerance, side) -> tuple[dict, list]:
+def _truth_prf(runs, truths, tolerance, side, splits: bool = True) -> tuple[dict, list]:
     """Precision/recall per pose summed over poses, with view and class splits; and
-    per run the (m,) labels of the true discontinuity each feature matched.
+    per run the (m,) labels of the true discontinuity each feature matched.  Without
+    ``splits`` only the totals (the same numbers: the matching ignores the labels), and
+    no labels: what :func:`truth_curve` needs, 30 times over.
 
     A jump appears in the per-scan truth on both sides; only the side features are
     placed on is kept, so that one jump is one true discontinuity.
@@ -167,6 +189,9 @@ def _truth_prf(runs, truths, tolerance, side) -> tuple[dict, list]:
 
     for run, t in zip(runs, truths):
         t = t.select(t.side != ("far" if side == "near" else "near"))
+        if not splits:
+            add(totals.setdefault("all", {}), match_to_truth(run.features.xy, t.point, tolerance).metrics)
+            continue
         labels = np.where(t.view_dependent, "view_dependent", "view_independent")
         match = match_to_truth(run.features.xy, t.point, tolerance, truth_labels=labels, truth_classes=t.label)
         m = match.metrics
@@ -204,7 +229,7 @@ def truth_curve(runs, finest: list, side: str) -> list[dict]:
     for crease in CREASE_GRID_DEG:
         truths = [coarser_truth(t, crease) for t in finest]
         for tol in TOLERANCE_GRID_M:
-            m, _ = _truth_prf(runs, truths, tol, side)
+            m, _ = _truth_prf(runs, truths, tol, side, splits=False)
             out.append({"crease_deg": crease, **{k: m[k] for k in ("tolerance_m", "n_features", "n_truth", "matched",
                                                                    "precision", "recall", "f1")}})
     return out
@@ -238,14 +263,15 @@ def _scene_truth(scene, runs, visible, tolerance) -> dict:
 
 
 def run_repeatability(config: ExperimentConfig | None = None, scene=None, progress=None,
-                      scans=None, visible=None) -> RepeatabilityResult:
+                      scans=None, visible=None, listener: RunListener | None = None) -> RepeatabilityResult:
     """Run the experiment; ``progress`` (optional) is called with a step count.
 
     ``scene`` may be passed already loaded (it must be the one ``config.scene`` names),
     and ``scans`` already simulated by :func:`simulate_scans` with the config's ladar
     and seed (as ``gradedge compare`` does, to give every detector the same scans),
     with ``visible`` the visibility of the scene's truth it returned (computed in a
-    world of its own when not given).
+    world of its own when not given).  ``listener`` (a :class:`RunListener`) is told
+    of each scan and its features, and of the truth scores, as soon as they are known.
     """
     import time
 
@@ -253,36 +279,46 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
     import gradedge.sim as sim
 
     cfg = config or ExperimentConfig()
-    timings = {}
+    timings = dict.fromkeys(("simulate_s", "detect_s", "associate_s", "truth_s"), 0.0)  # run.json's order
     t0 = time.perf_counter()
     scene = scene if scene is not None else scenes.load(cfg.scene)
     if len(scene.poses) < 2:
         raise ValueError(f"scene {scene.name!r} has {len(scene.poses)} vehicle pose(s); the experiment needs at least 2")
+    detected = {}
+
+    def detect(i, scan):
+        # As each scan is made, so that a listener can start on pose 0 while the others are simulated.
+        t1 = time.perf_counter()
+        result = ge.detect_scan(scan, detector=cfg.detector.name, **detector_kwargs(cfg.detector, cfg.seed, i))
+        timings["detect_s"] += time.perf_counter() - t1
+        scored = scan_features(scan, result, cfg.features.side, cfg.features.gaps, scan_id=i)
+        detected[i] = result, scored
+        if listener is not None:
+            listener.scan_done(cfg, scene, i, scan, result, scored.features)
+
     if scans is None:
-        scans, visible = simulate_scans(scene, cfg.ladar_config(), cfg.seed, progress, visibility=True)
+        scans, visible = simulate_scans(scene, cfg.ladar_config(), cfg.seed, progress, visibility=True,
+                                        on_scan=detect)
     elif len(scans) != len(scene.poses):
         raise ValueError(f"scans: expected one per pose of {scene.name!r} ({len(scene.poses)}), got {len(scans)}")
+    else:
+        for i, scan in enumerate(scans):
+            detect(i, scan)
     if visible is None:
         visible = sim.scene_truth_visibility(scene, ladar=cfg.ladar_config())
-    timings["simulate_s"] = time.perf_counter() - t0
+    timings["simulate_s"] = time.perf_counter() - t0 - timings["detect_s"]
+    log.debug(f"simulated {len(scans)} scans: {timings['simulate_s']:.3f} s")
 
     crease = resolvable_crease_deg(scans)  # >= CREASE_GRID_DEG[0]: every truth is a coarser one
     finest = [sim.scan_truth(scan, scene, crease_deg=CREASE_GRID_DEG[0]) for scan in scans]
     runs = []
-    timings["detect_s"] = 0.0
     for i, (pose, scan) in enumerate(zip(scene.poses, scans)):
-        t0 = time.perf_counter()
-        result = ge.detect_scan(scan, detector=cfg.detector.name, **detector_kwargs(cfg.detector, cfg.seed, i))
-        timings["detect_s"] += time.perf_counter() - t0
-        scored = scan_features(scan, result, cfg.features.side, cfg.features.gaps, scan_id=i)
+        result, scored = detected[i]
         runs.append(PoseRun(tuple(pose), scan, result, scored, coarser_truth(finest[i], crease)))
 
-    t0 = time.perf_counter()
-    window = score_window([r.scored for r in runs], cfg.radii, [cfg.seed, CHANCE_STREAM], cfg.chance_draws)
-    if progress is not None:
-        progress(3)
-    timings["associate_s"] = time.perf_counter() - t0
-
+    # The truth before the association: it needs only the features, and a listener
+    # can start on it (the truth curve's figure) while the chance draws run.  Neither
+    # draws from the other's random streams, so the order changes no number.
     t0 = time.perf_counter()
     truth, labels = _truth_prf(runs, [r.truth for r in runs], cfg.truth_tolerance, cfg.features.side)
     for run, lab in zip(runs, labels):
@@ -292,6 +328,16 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
              **_scene_truth(scene, runs, visible, cfg.truth_tolerance), "curve": truth_curve(runs, finest,
                                                                                               cfg.features.side)}
     timings["truth_s"] = time.perf_counter() - t0
+    log.debug(f"detected and scored against the truth: detect {timings['detect_s']:.3f} s, truth {timings['truth_s']:.3f} s")
+    if listener is not None:
+        listener.truth_done(cfg, scene, truth)
+
+    t0 = time.perf_counter()
+    window = score_window([r.scored for r in runs], cfg.radii, [cfg.seed, CHANCE_STREAM], cfg.chance_draws)
+    if progress is not None:
+        progress(3)
+    timings["associate_s"] = time.perf_counter() - t0
+    log.debug(f"associated, with {cfg.chance_draws} chance draws: {timings['associate_s']:.3f} s")
     assoc = window.associations[cfg.radius]
     # A group is "real" when its centre lies at one of the scene's view-independent
     # discontinuities (wall ends and corners, the enclosure's opening, ...) seen from
