@@ -309,9 +309,10 @@ static int exists(Search *s, const word *adj, word *p, int need, int level)
     return 0;
 }
 
-/* The largest clique of adj in p (level `level`, destroyed), counted up to `upper`
- * (association._clique_number): the branch and bound of Tomita and Seki's MCQ on
- * the colour order, stopping once a clique of `upper` vertices is found. */
+/* The size of the largest clique of adj in p (level `level`, destroyed) when it is at
+ * most `upper` (association._clique_number): the branch and bound of Tomita and
+ * Seki's MCQ on the colour order, stopping once a clique of `upper` or more vertices is
+ * found (its size, then, is the result). */
 static void expand(Search *s, const word *adj, word *p, int size, int level, int *best, int upper)
 {
     int W = s->W;
@@ -589,17 +590,56 @@ static int append_group(PyObject *list, const int *m, int k, double d)
     return rc;
 }
 
+/* core_run's statuses besides 0 and a round k > 0 past the search budget. */
+enum { ST_NOMEM = -1, ST_TOOBIG = -2, ST_PYERR = -3 };
+
+/* A growable buffer of candidates: rows of `width` ints and a flag per row. */
+typedef struct {
+    int *mem;
+    char *valid;
+    size_t cap_mem, cap_rows;
+} Buf;
+
+static int buf_reserve(Buf *b, Py_ssize_t rows, int width)
+{
+    size_t need = (size_t)rows * (size_t)width;
+    if (need > b->cap_mem) {
+        int *m = PyMem_RawRealloc(b->mem, sizeof(int) * need);
+        if (!m) return -1;
+        b->mem = m;
+        b->cap_mem = need;
+    }
+    if ((size_t)rows > b->cap_rows) {
+        char *v = PyMem_RawRealloc(b->valid, (size_t)rows);
+        if (!v) return -1;
+        b->valid = v;
+        b->cap_rows = (size_t)rows;
+    }
+    return 0;
+}
+
 /* association._solve on one cluster of m >= 4 vertices numbered 0 .. m-1 in canonical
  * order, with its ec pairs cp in (d, a, b) order; k0 = min(n_poses, poses in the
  * cluster).  Counts the groups by size into cj and appends them (as the canonical
  * indices verts[...]) to gl unless NULL.  Returns 0; or the round k whose search passed
  * the budget (as association._Budget counts it: the clique bound and the round's
- * searches); or -1 with an exception set. */
+ * searches); or ST_NOMEM; or ST_PYERR with an exception set. */
 static int solve_cluster(Search *s, int m, const Pair *cp, Py_ssize_t ec, int k0, word *saved, word *core,
-                         int *fmem, char *fvalid, double *gdiam, int *gmem, const int *verts, long long *cj,
-                         PyObject *gl)
+                         Buf *cand, double *gdiam, int *gmem, const int *verts, long long *cj, PyObject *gl)
 {
     int W = (m + 63) / 64;
+    /* Room for a candidate per pair of the longest run of equal distances (round_k),
+     * sized for this cluster: all pairs of the input may share one distance. */
+    Py_ssize_t gmax = 1;
+    for (Py_ssize_t i = 0; i < ec;) {
+        Py_ssize_t j = i;
+        while (j < ec && cp[j].d == cp[i].d) j++;
+        if (j - i > gmax) gmax = j - i;
+        i = j;
+    }
+    if (buf_reserve(cand, gmax, k0 + 1) < 0) return ST_NOMEM;
+    int *fmem = cand->mem;
+    char *fvalid = cand->valid;
     s->n = m;
     s->W = W;
     memset(s->adj_r, 0, sizeof(word) * (size_t)m * W);
@@ -628,7 +668,7 @@ static int solve_cluster(Search *s, int m, const Pair *cp, Py_ssize_t ec, int k0
         cj[k] += got;
         for (long long t = 0; gl && t < got; t++) {
             for (int x = 0; x < k; x++) fmem[x] = verts[gmem[t * k + x]];
-            if (append_group(gl, fmem, k, gdiam[t]) < 0) return -1;
+            if (append_group(gl, fmem, k, gdiam[t]) < 0) return ST_PYERR;
         }
     }
     /* k = 2: the pairs in (d, a, b) order, each accepted if both are unused. */
@@ -639,13 +679,11 @@ static int solve_cluster(Search *s, int m, const Pair *cp, Py_ssize_t ec, int k0
             s->avail[b >> 6] &= ~((word)1 << (b & 63));
             cj[2]++;
             int g[2] = {verts[a], verts[b]};
-            if (gl && append_group(gl, g, 2, cp[t].d) < 0) return -1;
+            if (gl && append_group(gl, g, 2, cp[t].d) < 0) return ST_PYERR;
         }
     }
     return 0;
 }
-
-enum { ST_NOMEM = -1, ST_TOOBIG = -2, ST_PYERR = -3 };
 
 /* The whole computation for one point set: xin holds the n_total = sum(counts)
  * points of dim coordinates, pose by pose; radii (n_r of them) are > 0.  Adds the
@@ -662,10 +700,10 @@ static int core_run(const double *xin, Py_ssize_t n_total, int dim, const Py_ssi
     int status = 0;
     Rec *pts = NULL;
     double *X = NULL, *radii = NULL;
-    int *P = NULL, *fmem = NULL;
+    int *P = NULL;
+    Buf cand = {0};
     Pair *pr = NULL;
     Rec *recs = NULL, *sweep = NULL;
-    char *fvalid = NULL;
     word *saved = NULL, *core = NULL;
     int *comp = NULL;
     Pair *cpairs = NULL;
@@ -817,13 +855,6 @@ static int core_run(const double *xin, Py_ssize_t n_total, int dim, const Py_ssi
     /* Search state, sized for the largest possible cluster (all n features). */
     int W = (int)((n + 63) / 64);
     if (W < 1) W = 1;
-    Py_ssize_t gmax = 1;
-    for (Py_ssize_t i = 0; i < e_max;) {
-        Py_ssize_t j = i;
-        while (j < e_max && pr[j].d == pr[i].d) j++;
-        if (j - i > gmax) gmax = j - i;
-        i = j;
-    }
     s.levels = n_poses + 4; /* the deepest search: lex_first's exists at level 2, need <= n_poses - 2 */
     s.limit = limit;
     s.adj = PyMem_RawCalloc((size_t)(n + 1) * W, sizeof(word));
@@ -838,15 +869,13 @@ static int core_run(const double *xin, Py_ssize_t n_total, int dim, const Py_ssi
     s.pose_stamp = PyMem_RawCalloc((size_t)n_poses + 1, sizeof(long long));
     saved = PyMem_RawCalloc((size_t)W, sizeof(word));
     core = PyMem_RawCalloc((size_t)W, sizeof(word));
-    fmem = PyMem_RawMalloc(sizeof(int) * (size_t)gmax * (n_poses + 1));
-    fvalid = PyMem_RawMalloc((size_t)gmax);
     comp = PyMem_RawMalloc(sizeof(int) * (size_t)(5 * n + 2 + n_poses));
     cpairs = PyMem_RawMalloc(sizeof(Pair) * (size_t)(e_max + 1));
     gmem = PyMem_RawMalloc(sizeof(int) * (size_t)(n + 1));
     gdiam = PyMem_RawMalloc(sizeof(double) * (size_t)(n / 2 + 1));
     if (!s.adj || !s.adj_r || !s.avail || !s.scratch || !s.ord_v || !s.ord_c || !s.tmp_u || !s.tmp_q || !saved
         || !s.vpose || !s.pose_stamp
-        || !core || !fmem || !fvalid || !comp || !cpairs || !gmem || !gdiam) {
+        || !core || !comp || !cpairs || !gmem || !gdiam) {
         status = ST_NOMEM;
         goto done;
     }
@@ -945,11 +974,11 @@ static int core_run(const double *xin, Py_ssize_t n_total, int dim, const Py_ssi
                 for (int x = 0; x < m; x++)
                     if (!seen[P[verts[x]]]++) n_seen++;
                 for (int x = 0; x < m; x++) s.vpose[x] = P[verts[x]];
-                int over = solve_cluster(&s, m, cp, ec, n_seen < n_poses ? n_seen : n_poses, saved, core, fmem,
-                                         fvalid, gdiam, gmem, verts, cj, gl);
+                int over = solve_cluster(&s, m, cp, ec, n_seen < n_poses ? n_seen : n_poses, saved, core, &cand,
+                                         gdiam, gmem, verts, cj, gl);
                 if (over) {
                     PyMem_RawFree(ps);
-                    status = over > 0 ? over : ST_PYERR; /* past the budget in round `over` */
+                    status = over; /* > 0: past the budget in round `over` */
                     goto done;
                 }
             }
@@ -967,8 +996,8 @@ done:
     PyMem_RawFree(pr);
     PyMem_RawFree(recs);
     PyMem_RawFree(sweep);
-    PyMem_RawFree(fmem);
-    PyMem_RawFree(fvalid);
+    PyMem_RawFree(cand.mem);
+    PyMem_RawFree(cand.valid);
     PyMem_RawFree(s.adj);
     PyMem_RawFree(s.avail);
     PyMem_RawFree(s.scratch);
@@ -1230,7 +1259,7 @@ static PyMethodDef assoc_methods[] = {
 static struct PyModuleDef assoc_module = {
     PyModuleDef_HEAD_INIT,
     .m_name = "gradedge.experiments._assoc",
-    .m_doc = "Compiled counts-only greedy of experiments.association.repeat_counts (exact port).",
+    .m_doc = "Compiled search of experiments.association (exact port): group counts and groups.",
     .m_size = -1,
     .m_methods = assoc_methods,
 };

@@ -79,9 +79,13 @@ ENUMERATION_LIMIT = 50_000
 #: What :func:`repeat_counts`, :func:`associate_radii` and :func:`associate` run on: ``"c"`` when the compiled greedy
 #: :mod:`experiments._assoc` is built (and ``GRADEDGE_KERNEL=python`` is not set), else
 #: ``"python"``.  Read at each call, so it can be switched (the tests force each path).
-#: The compiled path gives the same groups, counts its search nodes as this module
-#: does, and so raises past :data:`MAX_CANDIDATES` exactly where this module would;
-#: inputs too large for its bitsets (``MAX_POINTS`` in ``_assoc.c``) run here.
+#: The compiled path gives the same groups and counts its search nodes as this
+#: module's search does, so it raises past :data:`MAX_CANDIDATES` exactly where that
+#: search would.  (This module lists the candidates instead of searching when they are
+#: few, :data:`ENUMERATION_LIMIT`, and listing never raises; the compiled path always
+#: searches.  No input is known where the two differ: the busiest round of 550 random
+#: cases took at most a fifth of the nodes listing would take rows.)  Inputs too large
+#: for its bitsets (``MAX_POINTS`` in ``_assoc.c``) run here.
 KERNEL = "c" if _assoc is not None and os.environ.get("GRADEDGE_KERNEL", "auto") != "python" else "python"
 
 
@@ -372,8 +376,8 @@ def repeat_counts_batch(xy, counts: Sequence[int], radii: Sequence[float] = DEFA
         Row ``t`` is ``repeat_counts`` of point set ``t``.
 
     The chance baseline's draws: with :mod:`experiments._assoc` built, one compiled
-    call runs all of them (a draw too large for its bitsets goes to the Python path,
-    as in :func:`repeat_counts`); otherwise a loop over
+    call per thread runs them (:func:`batch_threads`; a draw too large for its bitsets
+    goes to the Python path, as in :func:`repeat_counts`); otherwise a loop over
     :func:`repeat_counts`.
     """
     radii_t = check_radii(radii)
@@ -1064,7 +1068,13 @@ def _exists(p: int, need: int, adj, budget: _Budget) -> bool:
 
 
 def _clique_number(p: int, adj, upper: int, budget: _Budget) -> int:
-    """``min(upper, size of the largest clique of adj in p)``: MCQ's branch and bound."""
+    """The size of the largest clique of ``adj`` in ``p`` when it is at most ``upper``.
+
+    MCQ's branch and bound, stopped as soon as a clique of ``upper`` or more vertices is
+    found (the result is then that clique's size, which may exceed ``upper``).
+    :func:`_solve` passes an ``upper`` no clique can exceed: the poses of the cluster,
+    then one less than the round just finished, which left no clique of its size.
+    """
     best = 0
 
     def expand(p: int, size: int) -> bool:

@@ -8,10 +8,10 @@ sizes, diameters, centres).
 The Python path is itself tested against the exhaustive reference
 (tests/test_association.py, which also runs its count tests on both paths); here the
 two paths are compared directly on many more and larger inputs — 2-D and 3-D, ties,
-coincident points, fr079-like chance draws, dense clusters of many poses — and on the
-search budget: with a small MAX_CANDIDATES the compiled path must answer exactly when
-the Python path answers and raise exactly when it raises.  Skipped when the extension
-is not built.
+coincident points, fr079-like chance draws — and on the search budget: with a small
+MAX_CANDIDATES (and the Python listing off, which never raises) the compiled path
+must answer exactly when the Python path answers and raise exactly when it raises.
+Skipped when the extension is not built.
 """
 
 from __future__ import annotations
@@ -221,7 +221,8 @@ def test_same_counts_on_fr079_chance_draws(fr079):
 @pytest.mark.skipif(association._assoc is None, reason="gradedge.experiments._assoc not built")
 def test_batch_equals_one_call_per_draw_on_both_paths(monkeypatch):
     # repeat_counts_batch == repeat_counts of each draw, compiled and Python; and a
-    # draw past the compiled budget falls back to the Python path for that draw only.
+    # draw the compiled path declines (None: more points than its bitsets take) goes to
+    # the Python path for that draw only.
     rng = np.random.default_rng(3)
     counts = [12, 9, 14, 11]
     xy = rng.uniform(0, 8, size=(25, sum(counts), 2))
@@ -233,7 +234,7 @@ def test_batch_equals_one_call_per_draw_on_both_paths(monkeypatch):
     for got in (got_c, got_py):
         assert np.array_equal(got[0], np.array([w[0] for w in want]))
         assert np.array_equal(got[1], np.array([w[1] for w in want]))
-    # A draw the compiled search gives up on (None) is answered by the Python path.
+    # A draw the compiled path declines (None) is answered by the Python path.
     monkeypatch.setattr(association, "KERNEL", "c")
     real = association._assoc
 
@@ -262,7 +263,11 @@ def test_batch_split_over_threads_gives_the_same_counts(monkeypatch):
     # coordinates are per thread).
     rng = np.random.default_rng(8)
     counts = [9, 12, 7, 10, 11]
-    xy = rng.uniform(0, 6, size=(61, sum(counts), 2))
+    # x on a half-metre lattice: runs of equal x, so the canonical order's comparator
+    # (which reads the per-thread coordinates) runs in every draw.  With shared
+    # globals instead, 10 of 15 threaded runs of such draws came out wrong.
+    xy = np.stack([rng.integers(0, 7, size=(400, sum(counts))) / 2.0,
+                   rng.uniform(0, 6, size=(400, sum(counts)))], axis=2)
     monkeypatch.setenv("GRADEDGE_THREADS", "1")
     one = association.repeat_counts_batch(xy, counts, DEFAULT_RADII)
     for threads in ("2", "3", "7"):
@@ -307,3 +312,12 @@ def test_batch_rejects_bad_input(bad, match):
 def test_batch_rejects_counts_that_do_not_sum_to_n():
     with pytest.raises(ValueError, match="counts"):
         association.repeat_counts_batch(np.zeros((1, 5, 2)), [2, 2], DEFAULT_RADII)
+
+
+def test_one_distance_shared_by_millions_of_pairs():
+    # 3000 poses seeing one point: 4.5 million pairs at distance 0, one complete
+    # cluster (no search).  The candidate buffer was sized for the longest run of
+    # equal distances times the poses over the whole input (54 GB asked for); it is
+    # now sized per cluster that is searched.
+    pts = [np.zeros((1, 2)) for _ in range(3000)]
+    assert outcome(pts, (1.0,), "c") == ([1], [1])
