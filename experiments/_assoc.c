@@ -707,6 +707,7 @@ static int core_run(const double *xin, Py_ssize_t n_total, int dim, const Py_ssi
     word *saved = NULL, *core = NULL;
     int *comp = NULL;
     Pair *cpairs = NULL;
+    Py_ssize_t *ps = NULL; /* per cluster: where its pairs end in cpairs */
     Search s = {0};
     int *gmem = NULL;
     double *gdiam = NULL;
@@ -871,11 +872,12 @@ static int core_run(const double *xin, Py_ssize_t n_total, int dim, const Py_ssi
     core = PyMem_RawCalloc((size_t)W, sizeof(word));
     comp = PyMem_RawMalloc(sizeof(int) * (size_t)(5 * n + 2 + n_poses));
     cpairs = PyMem_RawMalloc(sizeof(Pair) * (size_t)(e_max + 1));
+    ps = PyMem_RawMalloc(sizeof(Py_ssize_t) * (size_t)(n + 1));
     gmem = PyMem_RawMalloc(sizeof(int) * (size_t)(n + 1));
     gdiam = PyMem_RawMalloc(sizeof(double) * (size_t)(n / 2 + 1));
     if (!s.adj || !s.adj_r || !s.avail || !s.scratch || !s.ord_v || !s.ord_c || !s.tmp_u || !s.tmp_q || !saved
         || !s.vpose || !s.pose_stamp
-        || !core || !comp || !cpairs || !gmem || !gdiam) {
+        || !core || !comp || !cpairs || !ps || !gmem || !gdiam) {
         status = ST_NOMEM;
         goto done;
     }
@@ -917,72 +919,56 @@ static int core_run(const double *xin, Py_ssize_t n_total, int dim, const Py_ssi
         /* Pairs by cluster (a stable counting sort by root, so each cluster's stay in
          * (d, a, b) order), in local indices; then the clusters in order of their
          * smallest vertex. */
-        {
-            Py_ssize_t *ps = PyMem_RawCalloc((size_t)n + 1, sizeof(Py_ssize_t));
-            if (!ps) {
-                status = ST_NOMEM;
-                goto done;
-            }
-            for (Py_ssize_t t = 0; t < e; t++) ps[parent[pr[t].a] + 1]++;
-            for (Py_ssize_t v = 0; v < n; v++) ps[v + 1] += ps[v];
-            for (Py_ssize_t t = 0; t < e; t++) {
-                int root = parent[pr[t].a];
-                Pair q = {pr[t].d, local[pr[t].a], local[pr[t].b]};
-                cpairs[ps[root]++] = q;
-            }
-            /* ps[root] is now the end of the cluster's pairs; rebuild starts below. */
-            Py_ssize_t at = 0;
-            for (Py_ssize_t c = 0; c < n; c++) {
-                int m = cstart[c + 1] - cstart[c];
-                if (m < 2) continue;
-                Py_ssize_t end = ps[c], start = at;
-                at = end;
-                const int *verts = cverts + cstart[c];
-                const Pair *cp = cpairs + start;
-                Py_ssize_t ec = end - start;
-                if (m == 2) { /* one pair */
-                    cj[2]++;
-                    int g[2] = {verts[0], verts[1]};
-                    if (gl && append_group(gl, g, 2, cp[0].d) < 0) {
-                        PyMem_RawFree(ps);
-                        status = ST_PYERR;
-                        goto done;
-                    }
-                    continue;
-                }
-                if (ec == (Py_ssize_t)m * (m - 1) / 2) { /* every two paired: one group of all */
-                    cj[m]++;
-                    if (gl && append_group(gl, verts, m, cp[ec - 1].d) < 0) {
-                        PyMem_RawFree(ps);
-                        status = ST_PYERR;
-                        goto done;
-                    }
-                    continue;
-                }
-                if (m == 3) { /* a chain of three: the tighter pair */
-                    cj[2]++;
-                    int g[2] = {verts[cp[0].a], verts[cp[0].b]};
-                    if (gl && append_group(gl, g, 2, cp[0].d) < 0) {
-                        PyMem_RawFree(ps);
-                        status = ST_PYERR;
-                        goto done;
-                    }
-                    continue;
-                }
-                int n_seen = 0;
-                for (int p = 0; p < n_poses; p++) seen[p] = 0;
-                for (int x = 0; x < m; x++)
-                    if (!seen[P[verts[x]]]++) n_seen++;
-                for (int x = 0; x < m; x++) s.vpose[x] = P[verts[x]];
-                int over = solve_cluster(&s, m, cp, ec, n_seen < n_poses ? n_seen : n_poses, saved, core, &cand,
-                                         gdiam, gmem, verts, cj, gl);
-                if (over) {
-                    PyMem_RawFree(ps);
-                    status = over; /* > 0: past the budget in round `over` */
+        for (Py_ssize_t v = 0; v <= n; v++) ps[v] = 0;
+        for (Py_ssize_t t = 0; t < e; t++) ps[parent[pr[t].a] + 1]++;
+        for (Py_ssize_t v = 0; v < n; v++) ps[v + 1] += ps[v];
+        for (Py_ssize_t t = 0; t < e; t++) {
+            int root = parent[pr[t].a];
+            Pair q = {pr[t].d, local[pr[t].a], local[pr[t].b]};
+            cpairs[ps[root]++] = q;
+        }
+        /* ps[root] is now the end of the cluster's pairs, and the next cluster's start. */
+        Py_ssize_t at = 0;
+        for (Py_ssize_t c = 0; c < n; c++) {
+            int m = cstart[c + 1] - cstart[c];
+            if (m < 2) continue;
+            Py_ssize_t end = ps[c], start = at;
+            at = end;
+            const int *verts = cverts + cstart[c];
+            const Pair *cp = cpairs + start;
+            Py_ssize_t ec = end - start;
+            int g[2];
+            if (m == 2 || (m == 3 && ec < 3)) {
+                /* One pair, or a chain of three: the tighter pair. */
+                cj[2]++;
+                g[0] = verts[cp[0].a];
+                g[1] = verts[cp[0].b];
+                if (gl && append_group(gl, g, 2, cp[0].d) < 0) {
+                    status = ST_PYERR;
                     goto done;
                 }
+                continue;
             }
-            PyMem_RawFree(ps);
+            if (ec == (Py_ssize_t)m * (m - 1) / 2) { /* every two paired: one group of all */
+                cj[m]++;
+                if (gl && append_group(gl, verts, m, cp[ec - 1].d) < 0) {
+                    status = ST_PYERR;
+                    goto done;
+                }
+                continue;
+            }
+            int n_seen = 0;
+            for (int p = 0; p < n_poses; p++) seen[p] = 0;
+            for (int x = 0; x < m; x++) {
+                if (!seen[P[verts[x]]]++) n_seen++;
+                s.vpose[x] = P[verts[x]];
+            }
+            int over = solve_cluster(&s, m, cp, ec, n_seen < n_poses ? n_seen : n_poses, saved, core, &cand, gdiam,
+                                     gmem, verts, cj, gl);
+            if (over) {
+                status = over; /* > 0: past the budget in round `over` */
+                goto done;
+            }
         }
     }
     if (order)
@@ -1012,6 +998,7 @@ done:
     PyMem_RawFree(core);
     PyMem_RawFree(comp);
     PyMem_RawFree(cpairs);
+    PyMem_RawFree(ps);
     PyMem_RawFree(gmem);
     PyMem_RawFree(gdiam);
     return status;
