@@ -201,19 +201,12 @@ typedef struct {
     word *scratch;      /* levels * W: one vertex set per recursion level */
     int *ord_v, *ord_c; /* levels * n: the colour order of each level's set */
     word *tmp_u, *tmp_q; /* W each: work sets of colour_order */
+    word *tmp_ex;       /* W: the work set of spans */
     int *vpose;         /* n: the pose of each vertex */
-    long long *pose_stamp; /* n_poses: when each pose was last seen by exists() */
-    long long stamp;
+    word *pmask;        /* n_poses * W: the vertices of each pose (of those in the cluster) */
     long long nodes, limit;
     int overflow;
 } Search;
-
-static inline int popcount_w(const word *p, int W)
-{
-    int c = 0;
-    for (int i = 0; i < W; i++) c += popc64(p[i]);
-    return c;
-}
 
 static inline int lowest(const word *p, int W)
 {
@@ -267,6 +260,29 @@ static int colour_order(Search *s, const word *adj, const word *p, int level)
     }
 }
 
+/* Whether the features of p come from at least need poses: the lowest vertex not of
+ * a pose found so far, pose after pose.  ex[i] (i >= wi) holds the vertices of the
+ * poses found, and wi only grows, so no word of ex is read before it is written. */
+static int spans(Search *s, const word *p, int need)
+{
+    int W = s->W, wi = 0;
+    word *ex = s->tmp_ex;
+    for (int got = 0; got < need; got++) {
+        if (got == 0) {
+            while (wi < W && !p[wi]) wi++;
+            if (wi == W) return 0;
+            const word *m = s->pmask + (size_t)s->vpose[wi * 64 + ctz64(p[wi])] * W;
+            for (int i = wi; i < W; i++) ex[i] = m[i];
+        } else {
+            while (wi < W && !(p[wi] & ~ex[wi])) wi++;
+            if (wi == W) return 0;
+            const word *m = s->pmask + (size_t)s->vpose[wi * 64 + ctz64(p[wi] & ~ex[wi])] * W;
+            for (int i = wi; i < W; i++) ex[i] |= m[i];
+        }
+    }
+    return 1;
+}
+
 /* Whether p (level `level`, destroyed) holds a need-clique of adj (association._exists):
  * refused at once when p's features come from fewer than need poses; else branch on
  * the vertices in reverse colour order, pruning when a vertex's class number (a bound
@@ -275,24 +291,9 @@ static int exists(Search *s, const word *adj, word *p, int need, int level)
 {
     int W = s->W;
     if (need <= 0) return 1;
-    int cnt = popcount_w(p, W);
-    if (need == 1) return cnt > 0;
-    if (cnt < need) return 0;
+    if (need == 1) return lowest(p, W) >= 0;
     /* Features of one pose are never paired: a clique has one per pose at most. */
-    s->stamp++;
-    int poses = 0;
-    for (int wi = 0; wi < W && poses < need; wi++) {
-        word bits = p[wi];
-        while (bits && poses < need) {
-            int pv = s->vpose[wi * 64 + ctz64(bits)];
-            bits &= bits - 1;
-            if (s->pose_stamp[pv] != s->stamp) {
-                s->pose_stamp[pv] = s->stamp;
-                poses++;
-            }
-        }
-    }
-    if (poses < need) return 0;
+    if (!spans(s, p, need)) return 0;
     if (!node(s)) return 0;
     int m = colour_order(s, adj, p, level);
     const int *ov = s->ord_v + (size_t)level * s->n, *oc = s->ord_c + (size_t)level * s->n;
@@ -382,6 +383,9 @@ static int lex_first(Search *s, const word *adj, word *p, int need, int L, int *
 {
     int W = s->W;
     word *q = s->scratch + (size_t)(L + 1) * W, *t = s->scratch + (size_t)(L + 2) * W;
+    /* exists() would refuse p at once, before counting a node (and greed cannot
+     * succeed): the usual failure, and the cheapest test, so first. */
+    if (!spans(s, p, need)) return 0;
     if (greedy_first(s, adj, p, need, t, out, len)) return 1;
     memcpy(t, p, sizeof(word) * (size_t)W);
     if (!exists(s, adj, t, need, L + 2)) return 0;
@@ -867,7 +871,8 @@ static int core_run(const double *xin, Py_ssize_t n_total, int dim, const Py_ssi
     s.tmp_u = PyMem_RawCalloc((size_t)W, sizeof(word));
     s.tmp_q = PyMem_RawCalloc((size_t)W, sizeof(word));
     s.vpose = PyMem_RawCalloc((size_t)n + 1, sizeof(int));
-    s.pose_stamp = PyMem_RawCalloc((size_t)n_poses + 1, sizeof(long long));
+    s.pmask = PyMem_RawCalloc((size_t)n_poses * W + 1, sizeof(word));
+    s.tmp_ex = PyMem_RawCalloc((size_t)W, sizeof(word));
     saved = PyMem_RawCalloc((size_t)W, sizeof(word));
     core = PyMem_RawCalloc((size_t)W, sizeof(word));
     comp = PyMem_RawMalloc(sizeof(int) * (size_t)(5 * n + 2 + n_poses));
@@ -876,7 +881,7 @@ static int core_run(const double *xin, Py_ssize_t n_total, int dim, const Py_ssi
     gmem = PyMem_RawMalloc(sizeof(int) * (size_t)(n + 1));
     gdiam = PyMem_RawMalloc(sizeof(double) * (size_t)(n / 2 + 1));
     if (!s.adj || !s.adj_r || !s.avail || !s.scratch || !s.ord_v || !s.ord_c || !s.tmp_u || !s.tmp_q || !saved
-        || !s.vpose || !s.pose_stamp
+        || !s.vpose || !s.pmask || !s.tmp_ex
         || !core || !comp || !cpairs || !ps || !gmem || !gdiam) {
         status = ST_NOMEM;
         goto done;
@@ -886,6 +891,7 @@ static int core_run(const double *xin, Py_ssize_t n_total, int dim, const Py_ssi
      * fill count per cluster (n), poses seen (n_poses + 1). */
     int *parent = comp, *cverts = comp + n, *cstart = comp + 2 * n, *local = comp + 3 * n + 1,
         *fillc = comp + 4 * n + 1, *seen = comp + 5 * n + 1;
+    for (int p = 0; p < n_poses; p++) seen[p] = 0;
     for (Py_ssize_t j = 0; j < n_r; j++) {
         long long *cj = cnt + j * (n_poses + 1);
         PyObject *gl = glists ? PyTuple_GET_ITEM(glists, j) : NULL;
@@ -957,12 +963,20 @@ static int core_run(const double *xin, Py_ssize_t n_total, int dim, const Py_ssi
                 }
                 continue;
             }
-            int n_seen = 0;
-            for (int p = 0; p < n_poses; p++) seen[p] = 0;
+            /* The cluster's poses, and each one's vertices in local bits (seen[] is
+             * zero between clusters). */
+            int n_seen = 0, Wc = (m + 63) / 64;
             for (int x = 0; x < m; x++) {
-                if (!seen[P[verts[x]]]++) n_seen++;
-                s.vpose[x] = P[verts[x]];
+                int pose = P[verts[x]];
+                word *pm = s.pmask + (size_t)pose * Wc;
+                if (!seen[pose]++) {
+                    n_seen++;
+                    memset(pm, 0, sizeof(word) * (size_t)Wc);
+                }
+                pm[x >> 6] |= (word)1 << (x & 63);
+                s.vpose[x] = pose;
             }
+            for (int x = 0; x < m; x++) seen[P[verts[x]]] = 0;
             int over = solve_cluster(&s, m, cp, ec, n_seen < n_poses ? n_seen : n_poses, saved, core, &cand, gdiam,
                                      gmem, verts, cj, gl);
             if (over) {
@@ -993,7 +1007,8 @@ done:
     PyMem_RawFree(s.tmp_u);
     PyMem_RawFree(s.tmp_q);
     PyMem_RawFree(s.vpose);
-    PyMem_RawFree(s.pose_stamp);
+    PyMem_RawFree(s.pmask);
+    PyMem_RawFree(s.tmp_ex);
     PyMem_RawFree(saved);
     PyMem_RawFree(core);
     PyMem_RawFree(comp);
