@@ -13,8 +13,16 @@ finite-only assumptions (also if the environment's CFLAGS ask for them; the sour
 refuses to compile under them), so the kernel's events and traces (and the
 association's distances) are bit-identical to the Python reference.
 ``-fno-math-errno`` changes no value.
+
+On x86-64 the association is built with ``-mpopcnt`` (its bitset searches count bits;
+about 10 % faster on fr079's chance draws than the portable count), unless
+``GRADEDGE_NO_POPCNT=1``.  It checks the CPU when imported: on one without the
+instruction the import fails and the Python path runs, until rebuilt with that
+variable set.
 """
 
+import os
+import platform
 import sys
 
 from setuptools import Extension, setup
@@ -29,9 +37,15 @@ else:
     # to zero in the whole process
     link = ["-fno-fast-math", "-fno-unsafe-math-optimizations"]
 
+assoc_flags = list(flags)
+if (sys.platform != "win32" and platform.machine().lower() in ("x86_64", "amd64")
+        and os.environ.get("GRADEDGE_NO_POPCNT", "") != "1"):
+    assoc_flags.append("-mpopcnt")
+
 setup(ext_modules=[
     Extension("gradedge._kernel", ["gradedge/_kernel.c"], extra_compile_args=flags, extra_link_args=link,
               optional=True),
-    Extension("gradedge.experiments._assoc", ["experiments/_assoc.c"], extra_compile_args=flags, extra_link_args=link,
+    Extension("gradedge.experiments._assoc", ["experiments/_assoc.c"], extra_compile_args=assoc_flags,
+              extra_link_args=link,
               optional=True),
 ])

@@ -64,6 +64,9 @@ static inline int ctz64(word x)
 #else
 /* Without -mpopcnt, __builtin_popcountll is a library call; the portable SWAR count is
  * inline and faster. */
+#ifdef __POPCNT__
+#define popc64(x) __builtin_popcountll(x)
+#else
 static inline int popc64(word x)
 {
     x = x - ((x >> 1) & 0x5555555555555555ULL);
@@ -71,6 +74,7 @@ static inline int popc64(word x)
     x = (x + (x >> 4)) & 0x0f0f0f0f0f0f0f0fULL;
     return (int)((x * 0x0101010101010101ULL) >> 56);
 }
+#endif
 #define ctz64(x) __builtin_ctzll(x)
 #endif
 
@@ -1266,4 +1270,17 @@ static struct PyModuleDef assoc_module = {
     .m_methods = assoc_methods,
 };
 
-PyMODINIT_FUNC PyInit__assoc(void) { return PyModule_Create(&assoc_module); }
+PyMODINIT_FUNC PyInit__assoc(void)
+{
+#if defined(__POPCNT__) && (defined(__GNUC__) || defined(__clang__))
+    /* Built with -mpopcnt (setup.py): refuse a CPU without the instruction rather
+     * than die of an illegal instruction; association.py then runs the Python path. */
+    __builtin_cpu_init();
+    if (!__builtin_cpu_supports("popcnt")) {
+        PyErr_SetString(PyExc_ImportError, "gradedge.experiments._assoc was built with -mpopcnt, and this CPU has no "
+                                           "POPCNT instruction: reinstall with GRADEDGE_NO_POPCNT=1 to build it without");
+        return NULL;
+    }
+#endif
+    return PyModule_Create(&assoc_module);
+}

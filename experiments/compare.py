@@ -160,23 +160,18 @@ def compare_log(path, run_config, detectors, progress=None, workers: int | None 
     else:
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        # The workers share the CPUs: each splits its chance draws over its share of
-        # them, not over all (unless GRADEDGE_THREADS says otherwise).
-        share = max(1, (os.cpu_count() or 1) // workers)
-        with ProcessPoolExecutor(max_workers=workers, initializer=_share_threads, initargs=(share,)) as pool:
+        # Each worker splits its chance draws over all the CPUs (association.batch_threads),
+        # not over its share of them: the detectors' costs differ up to twentyfold
+        # (fr079: null 1.5 s, planar 30 s on one thread), and the last worker left
+        # running should not leave the other cores idle.  While all run, the threads
+        # take turns.
+        with ProcessPoolExecutor(max_workers=workers) as pool:
             futures = {pool.submit(_log_row, path, run_config, name): name for name in detectors}
             for fut in as_completed(futures):
                 rows[futures[fut]] = fut.result()
                 if progress is not None:
                     progress(1)
     return CompareResult(Path(path).name, run_config.experiment.radius, n_poses, [rows[d] for d in detectors])
-
-
-def _share_threads(threads: int) -> None:
-    """Worker start-up: the association's threads per worker process, unless set."""
-    import os
-
-    os.environ.setdefault("GRADEDGE_THREADS", str(threads))
 
 
 #: Columns of ``compare.csv``: the metrics only, so that two runs can be diffed; the

@@ -96,18 +96,3 @@ def test_compare_log_same_table_in_parallel(tmp_path):
     assert all(math.isfinite(r["ms_per_scan"]) for r in parallel.rows)
     with pytest.raises(ValueError, match="workers"):
         compare_log(log, run, ["gradient"], workers=0)
-
-
-def test_workers_share_the_association_threads(monkeypatch):
-    # Each compare worker splits its chance draws over its share of the CPUs, and a
-    # GRADEDGE_THREADS the user set is left alone.
-    from gradedge.experiments import association
-    from gradedge.experiments.compare import _share_threads
-
-    monkeypatch.setenv("GRADEDGE_THREADS", "")  # so that teardown restores the variable ...
-    monkeypatch.delenv("GRADEDGE_THREADS")  # ... after _share_threads sets it
-    _share_threads(1)
-    assert association.batch_threads() == 1
-    monkeypatch.setenv("GRADEDGE_THREADS", "3")
-    _share_threads(1)
-    assert association.batch_threads() == 3
