@@ -712,6 +712,8 @@ static int core_run(const double *xin, Py_ssize_t n_total, int dim, const Py_ssi
     Buf cand = {0};
     Pair *pr = NULL;
     Rec *recs = NULL, *sweep = NULL;
+    double *SX = NULL;
+    int *SP = NULL;
     word *saved = NULL, *core = NULL;
     int *comp = NULL;
     Pair *cpairs = NULL;
@@ -811,25 +813,52 @@ static int core_run(const double *xin, Py_ssize_t n_total, int dim, const Py_ssi
     /* sqrt is correctly rounded and monotone: sqrt(total) <= r_max needs total <= r_max²
      * within a few ulps, so a larger total is skipped without the square root. */
     double total_max = (r_max * r_max) * (1.0 + 1e-9);
+    /* The points in sweep order, contiguous (the inner loop reads them in turn):
+     * coordinates with the swept one first, pose, canonical index. */
+    SX = PyMem_RawMalloc(sizeof(double) * (size_t)(n * dim + 1));
+    SP = PyMem_RawMalloc(sizeof(int) * (size_t)(2 * n + 1));
+    if (!SX || !SP) {
+        status = ST_NOMEM;
+        goto done;
+    }
+    int *SI = SP + n;
     for (Py_ssize_t ii = 0; ii < n; ii++) {
         int i0 = sweep[ii].a;
-        double v0 = X[(Py_ssize_t)i0 * dim + axis];
+        for (int c = 0; c < dim; c++) SX[ii * dim + c] = X[(Py_ssize_t)i0 * dim + (c == 0 ? axis : c == axis ? 0 : c)];
+        SP[ii] = P[i0];
+        SI[ii] = i0;
+    }
+    for (Py_ssize_t ii = 0; ii < n; ii++) {
+        const double *xi = SX + ii * dim;
+        double v0 = xi[0];
+        int pi = SP[ii];
         for (Py_ssize_t jj = ii + 1; jj < n; jj++) {
-            int j0 = sweep[jj].a;
-            if (X[(Py_ssize_t)j0 * dim + axis] - v0 > bound) break;
-            if (P[i0] == P[j0]) continue;
-            int a = i0 < j0 ? i0 : j0, b = i0 < j0 ? j0 : i0;
-            /* association._dist: dx = x[a] - x[b], squares summed in coordinate order. */
-            const double *xa = X + (Py_ssize_t)a * dim, *xb2 = X + (Py_ssize_t)b * dim;
-            double dx = xa[0] - xb2[0];
-            double total = dx * dx;
-            for (int c = 1; c < dim; c++) {
-                double dc = xa[c] - xb2[c];
-                total = total + dc * dc;
+            const double *xj = SX + jj * dim;
+            double d0 = xj[0] - v0;
+            if (d0 > bound) break;
+            if (SP[jj] == pi) continue;
+            /* association._dist sums the squares in coordinate order, x first: with
+             * the swept coordinate moved to the front, put it back in its place.
+             * (x[a] - x[b] and x[b] - x[a] have the same square, exactly.) */
+            double total;
+            if (dim == 2) {
+                double d1 = xj[1] - xi[1];
+                total = axis == 0 ? d0 * d0 + d1 * d1 : d1 * d1 + d0 * d0;
+            } else {
+                double sq[3];
+                sq[axis] = d0 * d0;
+                for (int c = 1; c < dim; c++) {
+                    double dc = xj[c] - xi[c];
+                    sq[c == axis ? 0 : c] = dc * dc;
+                }
+                total = sq[0];
+                for (int c = 1; c < dim; c++) total = total + sq[c];
             }
             if (total > total_max) continue;
             double d = sqrt(total);
             if (!(d <= r_max)) continue;
+            int i0 = SI[ii], j0 = SI[jj];
+            int a = i0 < j0 ? i0 : j0, b = i0 < j0 ? j0 : i0;
             if (e_max == cap) {
                 cap *= 2;
                 Rec *nr = PyMem_RawRealloc(recs, sizeof(Rec) * (size_t)cap);
@@ -896,20 +925,28 @@ static int core_run(const double *xin, Py_ssize_t n_total, int dim, const Py_ssi
     int *parent = comp, *cverts = comp + n, *cstart = comp + 2 * n, *local = comp + 3 * n + 1,
         *fillc = comp + 4 * n + 1, *seen = comp + 5 * n + 1;
     for (int p = 0; p < n_poses; p++) seen[p] = 0;
+    for (Py_ssize_t v = 0; v < n; v++) parent[v] = (int)v;
+    Py_ssize_t e_prev = 0;
     for (Py_ssize_t j = 0; j < n_r; j++) {
         long long *cj = cnt + j * (n_poses + 1);
         PyObject *gl = glists ? PyTuple_GET_ITEM(glists, j) : NULL;
         Py_ssize_t e = upper_bound(pr, e_max, radii[j]);
         /* Clusters of G_r (association._split): union-find, each root the smallest
-         * vertex of its cluster. */
-        for (Py_ssize_t v = 0; v < n; v++) parent[v] = (int)v;
-        for (Py_ssize_t t = 0; t < e; t++) {
+         * vertex of its cluster.  The radii's pairs are prefixes of one list, so a
+         * radius larger than the one before adds its new pairs to that one's
+         * clusters; after a smaller one they are built again. */
+        if (e < e_prev) {
+            for (Py_ssize_t v = 0; v < n; v++) parent[v] = (int)v;
+            e_prev = 0;
+        }
+        for (Py_ssize_t t = e_prev; t < e; t++) {
             int x = pr[t].a, y = pr[t].b;
             while (parent[x] != x) x = parent[x] = parent[parent[x]];
             while (parent[y] != y) y = parent[y] = parent[parent[y]];
             if (x < y) parent[y] = x;
             else if (y < x) parent[x] = y;
         }
+        e_prev = e;
         /* Vertices by cluster (counting sort by root: canonical order within each),
          * and each vertex's index within its cluster. */
         for (Py_ssize_t v = 0; v <= n; v++) cstart[v] = 0;
@@ -1000,6 +1037,8 @@ done:
     PyMem_RawFree(pr);
     PyMem_RawFree(recs);
     PyMem_RawFree(sweep);
+    PyMem_RawFree(SX);
+    PyMem_RawFree(SP);
     PyMem_RawFree(cand.mem);
     PyMem_RawFree(cand.valid);
     PyMem_RawFree(s.adj);

@@ -110,6 +110,24 @@ def test_same_counts_in_three_dimensions():
         assert outcome(pts, RADII, "c") == outcome(pts, RADII, "python")
 
 
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_same_groups_and_diameters_whichever_axis_is_swept(axis):
+    # The compiled pair search sweeps along the coordinate of widest spread, with that
+    # coordinate moved first; its distances must still be summed x, y, z as _dist
+    # does (in 3-D the order changes the last bit), so the diameters are compared
+    # bit for bit.
+    rng = np.random.default_rng(40 + axis)
+    for _ in range(15):
+        n_poses = int(rng.integers(3, 7))
+        scale = np.full(3, 1.5)
+        scale[axis] = 8.0
+        pts = [rng.uniform(0, 1, (int(rng.integers(5, 25)), 3)) * scale for _ in range(n_poses)]
+        c, p = groups_on(pts, RADII, "c"), groups_on(pts, RADII, "python")
+        for r in RADII:
+            assert_same(c[r], p[r])
+        assert sum(len(c[r].groups) for r in RADII) > 0
+
+
 def test_same_counts_on_dense_walls():
     # The chance baseline's case: 5 poses × 30–60 points, 4 radii, many candidates
     # (the Python path takes its search here, not the listing).
