@@ -39,8 +39,12 @@ import numpy as np
 
 try:  # the optional compiled counts of repeat_counts (setup.py; exact port, see _assoc.c)
     from gradedge.experiments import _assoc
-except ImportError:  # not built (no C compiler at install): the Python path
+
+    #: Why :mod:`experiments._assoc` is not used, or ``None`` when it is importable.
+    ASSOC_UNAVAILABLE: str | None = None
+except ImportError as exc:  # not built (no C compiler at install), or a CPU it refuses: the Python path
     _assoc = None
+    ASSOC_UNAVAILABLE = str(exc) or "not built"
 
 __all__ = [
     "DEFAULT_RADII",

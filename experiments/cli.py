@@ -410,8 +410,25 @@ def _log_arguments(group):
 def _version() -> str:
     import gradedge as ge
 
-    kernel = "compiled C kernel" if ge.KERNEL == "c" else "pure-Python kernel (the C extension is not built)"
-    return f"gradedge {ge.__version__} ({kernel})"
+    from gradedge import detector
+
+    if ge.KERNEL == "c":
+        kernel = "compiled C kernel"
+    elif detector._kernel is not None:
+        kernel = "pure-Python kernel (GRADEDGE_KERNEL=python)"
+    else:
+        kernel = "pure-Python kernel (the C extension is not built)"
+    try:  # the harness's association (numpy only, like the core): which path it runs
+        from gradedge.experiments import association
+    except ImportError:
+        return f"gradedge {ge.__version__} ({kernel})"
+    if association.KERNEL == "c":
+        assoc = "compiled association"
+    elif association.ASSOC_UNAVAILABLE is None:
+        assoc = "pure-Python association (GRADEDGE_KERNEL=python)"
+    else:
+        assoc = f"pure-Python association: {association.ASSOC_UNAVAILABLE}"
+    return f"gradedge {ge.__version__} ({kernel}; {assoc})"
 
 
 #: Subcommands defined in modules of their own, and those modules.

@@ -90,3 +90,51 @@ def test_cli_without_the_harness_extras_says_what_to_install():
     err = proc.stdout[proc.stdout.rindex(rc_line) + 1:].strip()
     assert len(err.splitlines()) == 1
     assert "pip install 'gradedge[" in err and "not installed" in err
+
+
+def test_version_names_both_kernels_and_why_one_is_not_used():
+    # The detectors' kernel and the association's: compiled, forced to Python by
+    # GRADEDGE_KERNEL, or not importable (with the import's reason, e.g. a CPU the
+    # -mpopcnt build refuses), each said as it is.
+    import gradedge as ge
+    from gradedge.experiments import association
+
+    def flat(proc):  # argparse wraps the version line
+        return " ".join(proc.stdout.split())
+
+    code = """
+        import contextlib, io, sys
+        from gradedge.experiments import cli
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            try:
+                cli.main(["--version"])
+            except SystemExit as e:
+                assert e.code in (0, None), e.code
+        print(out.getvalue().strip())
+    """
+    proc = _run(code)  # scipy, trimesh, matplotlib ... blocked: --version needs none of them
+    assert proc.returncode == 0, proc.stderr
+    want_kernel = "compiled C kernel" if ge.KERNEL == "c" else "pure-Python kernel"
+    want_assoc = "compiled association" if association.KERNEL == "c" else "pure-Python association"
+    assert flat(proc).startswith(f"gradedge {ge.__version__} ("), flat(proc)
+    assert want_kernel in flat(proc) and want_assoc in flat(proc), flat(proc)
+
+    block_assoc = """
+        import importlib.abc, sys
+        class NoAssoc(importlib.abc.MetaPathFinder):
+            def find_spec(self, name, path=None, target=None):
+                if name == "gradedge.experiments._assoc":
+                    raise ImportError("this CPU has no POPCNT instruction (test)")
+        sys.meta_path.insert(0, NoAssoc())
+        from gradedge.experiments import association
+        assert association.KERNEL == "python" and "POPCNT" in association.ASSOC_UNAVAILABLE
+    """
+    proc = _run(textwrap.dedent(block_assoc) + textwrap.dedent(code))
+    assert proc.returncode == 0, proc.stderr
+    assert "pure-Python association: this CPU has no POPCNT instruction (test)" in flat(proc), flat(proc)
+
+    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, cwd=ROOT.parent,
+                          timeout=120, env={**__import__("os").environ, "GRADEDGE_KERNEL": "python"})
+    assert proc.returncode == 0, proc.stderr
+    assert "(GRADEDGE_KERNEL=python)" in flat(proc) and "pure-Python association" in flat(proc), flat(proc)
