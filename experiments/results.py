@@ -116,8 +116,16 @@ def _stamp() -> str:
     return time.strftime("%Y%m%d-%H%M%S", time.gmtime())
 
 
+#: Characters a results folder's name keeps; any other becomes "_".  A plugin detector
+#: is named ``module:Class``, and ":" (like "\\", "*", "?", '"', "<", ">", "|") is not
+#: allowed in a Windows file name, nor welcome in a shell.
+_NAME_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._-+=,@")
+
+
 def _safe_name(name: str) -> str:
-    name = str(name).replace(os.sep, "_").replace("/", "_")
+    """``name`` as one portable path component: separators and other unsafe characters
+    as "_", never empty or hidden (a leading "." gets "run" before it)."""
+    name = "".join(c if c in _NAME_CHARS else "_" for c in str(name))
     if not name or name.startswith("."):
         name = "run" + name
     return name

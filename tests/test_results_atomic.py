@@ -293,3 +293,19 @@ def test_scan_write_failure_leaves_no_partial_file(tmp_path, monkeypatch, capsys
     assert cli.main(["scan", "--scene", "small", "--out", str(tmp_path / "s.npz")]) == 2
     assert "No space left on device" in capsys.readouterr().err
     assert _entries(tmp_path) == []
+
+
+def test_folder_names_are_portable(tmp_path):
+    # A plugin detector's name (module:Class) and other unsafe characters become "_";
+    # the names of built-in runs are unchanged.
+    from gradedge.experiments.results import RunDir
+
+    for name, want in (("paper_outdoor_gradient", "paper_outdoor_gradient"),
+                       ("small_myplugins:Never", "small_myplugins_Never"),
+                       ("compare_a/b\\c d*?<>|\"", "compare_a_b_c_d______"),
+                       (".hidden", "run.hidden"), ("", "run")):
+        with RunDir(tmp_path, name) as run:
+            assert ":" not in run.path.name
+            (run.path / "x.txt").write_text("x")
+        assert run.final.name.endswith("_" + want), run.final.name
+        assert run.final.parent == tmp_path
