@@ -305,7 +305,7 @@ def _object_anchor(obj):
     wall or a ring is not on it)."""
     import numpy as np
 
-    v = np.asarray(obj.mesh.vertices)[:, :2]
+    v = np.asarray(obj.vertices)[:, :2]
     centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
     return v[int(np.argmin(np.sum((v - centre) ** 2, axis=1)))]
 

@@ -47,10 +47,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import trimesh
 
 from gradedge.scenes import limits
 from gradedge.scenes.builders import KINDS, REQUIRED, BuildContext, BuildError, Param
+from gradedge.scenes.processing import process_mesh
 from gradedge.scenes.model import Scene, SceneError, SceneObject, SceneTruth
 
 __all__ = ["load", "loads", "from_dict", "available", "scene_path"]
@@ -348,20 +348,25 @@ def from_dict(data: dict, source: str = "<dict>", scan_height: float | None = No
             raise SceneError(str(exc), file=source, table=o["table"], key=f"params.{exc.key}") from None
         # A safety net: the built-in estimates are tested bounds, a mesh's (4 triangles
         # per halving) is not proven for trimesh's splitting of long edges only.
-        built_total = sum(ob.mesh.faces.shape[0] for ob in objects) + built.faces.shape[0]
+        built_total = sum(ob.faces.shape[0] for ob in objects) + built.faces.shape[0]
         if built.faces.shape[0] > limits.MAX_OBJECT_TRIANGLES or built_total > limits.MAX_SCENE_TRIANGLES:
             raise SceneError(f"has {built.faces.shape[0]:,} triangles ({built_total:,} with the objects before it), "
                              f"more than the limit {limits.MAX_OBJECT_TRIANGLES:,} per object or "
                              f"{limits.MAX_SCENE_TRIANGLES:,} per scene (scenes.limits)", file=source, table=o["table"])
         V = built.vertices.copy()
         V[:, :2] = _to_world(V[:, :2], o["pose"])
-        mesh = trimesh.Trimesh(vertices=V, faces=built.faces, process=True)
+        # what trimesh.Trimesh(V, faces, process=True) made, without importing trimesh
+        V, F = process_mesh(V, built.faces)
+        if np.may_share_memory(F, built.faces):  # read-only below: not the builder's own array
+            F = F.copy()
+        V.flags.writeable = False
+        F.flags.writeable = False
         info = dict(built.info)
         for k in _POINT_INFO:
             if k in info:
                 v = info[k]
                 info[k] = [_to_world(q, o["pose"]) for q in v] if isinstance(v, list) else _to_world(v, o["pose"])
-        objects.append(SceneObject(name=o["name"], kind=o["kind"], label=kind.label, mesh=mesh,
+        objects.append(SceneObject(name=o["name"], kind=o["kind"], label=kind.label, vertices=V, faces=F,
                                    reflectance=o["reflectance"], pose=o["pose"], seed=o["seed"],
                                    params=dict(o["params"]), info=info))
         for x, y, what, radius in built.truth:

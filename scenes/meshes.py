@@ -14,6 +14,9 @@ Applied to the meshes the built-in kinds build (blocks, cars, walls, the
 enclosure), it finds their listed truth points (``tests/test_mesh_scenes.py``).
 
 Conventions: vertices (n, 3) float in metres, z up; faces (m, 3) int.
+
+trimesh is imported inside the functions that use it, not with this module: the
+built-in kinds import this module and need none of them (nor trimesh's 0.7 s import).
 """
 
 from __future__ import annotations
@@ -23,7 +26,6 @@ import os
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
 from gradedge.errors import GradedgeError
 
@@ -77,6 +79,8 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise MeshError(f"{name}: not a file")
     if size > MAX_FILE_BYTES:
         raise MeshError(f"{name}: mesh file of {size} bytes is larger than the limit {MAX_FILE_BYTES}")
+    import trimesh
+
     try:
         # process=False: trimesh's processing would silently drop faces with NaN vertices
         loaded = trimesh.load(str(path), force="mesh", process=False)
@@ -164,6 +168,8 @@ def mesh_truth(V: np.ndarray, F: np.ndarray, height: float, crease_deg: float = 
         by more than two faces (non-manifold) are treated as creases between each
         adjacent pair.
     """
+    import trimesh
+
     mesh = trimesh.Trimesh(vertices=np.asarray(V, dtype=np.float64), faces=np.asarray(F, dtype=np.int64),
                            process=True)
     Vm, Fm = np.asarray(mesh.vertices), np.asarray(mesh.faces)
@@ -210,5 +216,7 @@ def tessellate(V: np.ndarray, F: np.ndarray, max_edge: float) -> tuple[np.ndarra
     k = _levels(V, F, max_edge)
     if not np.any(k > 0):
         return V, F
+    import trimesh.remesh
+
     V2, F2 = trimesh.remesh.subdivide_to_size(V, F, max_edge=max_edge, max_iter=2 * int(k.max()) + 8)
     return np.asarray(V2, dtype=np.float64), np.asarray(F2, dtype=np.int64)

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
-import trimesh
 
 from gradedge.errors import GradedgeError
 
@@ -37,8 +37,13 @@ class SceneObject:
         Builder kind (see :mod:`scenes.builders`).
     label : str
         Object class: "wall", "rock", "tree", "enclosure", "building", "car", "post".
-    mesh : trimesh.Trimesh
-        Closed triangle mesh in world coordinates (m), faces wound outward.
+    vertices : (n, 3) float64
+        The mesh's vertices in world coordinates (m), read-only, as
+        ``trimesh.Trimesh(..., process=True)`` leaves them
+        (:func:`scenes.processing.process_mesh`): finite, no two the same when
+        rounded to 1e-8 m, every one used by a face.
+    faces : (m, 3) int64
+        Its triangles, indices into ``vertices``, wound outward; read-only.
     reflectance : float
         Diffuse reflectance ρ in (0, 1] used by the ladar's amplitude model.
     pose : (3,) float
@@ -50,17 +55,54 @@ class SceneObject:
     info : dict
         Builder extras; arrays of plan points (``centres``, ``polygons``, ``polygon``,
         ``left``, ``right``, ``path``) are in world coordinates.
+
+    The closed triangle mesh is ``vertices`` and ``faces``; :attr:`mesh` gives it as a
+    ``trimesh.Trimesh`` for trimesh's functions (adjacency, export, ...).
     """
 
     name: str
     kind: str
     label: str
-    mesh: trimesh.Trimesh
+    vertices: np.ndarray
+    faces: np.ndarray
     reflectance: float
     pose: tuple[float, float, float]
     seed: int
     params: dict
     info: dict = field(default_factory=dict)
+
+    @cached_property
+    def mesh(self):
+        """trimesh.Trimesh: ``vertices`` and ``faces`` as a trimesh mesh, made on first use.
+
+        Equal to the mesh trimesh's ``process=True`` made from the builder's arrays
+        (the same vertices, faces and ``metadata``).  It holds copies: changing it
+        changes neither the arrays nor what the simulator casts against.  trimesh is
+        imported here, not with the package: loading and simulating a built-in scene
+        needs none of it.
+        """
+        import trimesh
+
+        # process=False: the arrays are processed already (process_mesh), and marked so
+        # as trimesh marks a mesh it processed itself
+        return trimesh.Trimesh(vertices=self.vertices.copy(), faces=self.faces.copy(), process=False,
+                               metadata={"processed": True})
+
+    @property
+    def triangles(self) -> np.ndarray:
+        """(m, 3, 3) float64: each face's three vertices (m), a new array."""
+        return self.vertices[self.faces]
+
+    @property
+    def bounds(self) -> np.ndarray | None:
+        """(2, 3) float64: ``[min, max]`` corners of the vertices some face uses (m),
+        as ``trimesh.Trimesh.bounds``; None when no face uses any."""
+        used = np.zeros(self.vertices.shape[0], dtype=bool)
+        used[self.faces] = True
+        if not used.any():
+            return None
+        V = self.vertices[used]
+        return np.array([V.min(axis=0), V.max(axis=0)])
 
 
 @dataclass(frozen=True, eq=False)
@@ -141,9 +183,9 @@ class Scene:
         raise KeyError(f"scene {self.name!r} has no object {name!r}")
 
     def triangle_count(self) -> int:
-        return int(sum(len(o.mesh.faces) for o in self.objects))
+        return int(sum(o.faces.shape[0] for o in self.objects))
 
     def bounds(self) -> np.ndarray:
         """(2, 3) float: axis-aligned bounds of all meshes (m)."""
-        b = np.array([o.mesh.bounds for o in self.objects])
+        b = np.array([o.bounds for o in self.objects])
         return np.array([b[:, 0].min(axis=0), b[:, 1].max(axis=0)])

@@ -159,7 +159,7 @@ def truth_visibility(world: World, points, poses, height: float, *, object_index
         n_obj = len(world.scene.objects)
         if obj.shape != (t,) or np.any((obj < -1) | (obj >= n_obj)):
             raise ValueError(f"object_index must be (t,) = ({t},) indices into the scene's {n_obj} objects or -1")
-        z = np.array([o.mesh.bounds[:, 2] for o in world.scene.objects]).reshape(-1, 2)
+        z = np.array([o.bounds[:, 2] for o in world.scene.objects]).reshape(-1, 2)
         reaches = np.append((z[:, 0] - _SLACK <= h) & (h <= z[:, 1] + _SLACK), True)  # index -1: no test
         ok &= reaches[obj][:, None]
     if not full:

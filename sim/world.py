@@ -185,13 +185,13 @@ class World:
         self.client = -1
         self._open = False
         self.body_object: dict[int, int] = {}
-        self._triangles = [np.asarray(o.mesh.triangles) for o in scene.objects]
+        self._triangles = [o.triangles for o in scene.objects]
         if backend == "embree":
             self._init_embree()
         else:
             self._init_pybullet(max_vertices, max_indices)
         self._open = True
-        self._bounds = [np.asarray(o.mesh.bounds) for o in scene.objects]
+        self._bounds = [np.asarray(o.bounds) for o in scene.objects]
         self._inside_cache: dict[tuple[float, float, float], int] = {}
         self._patch_boxes = _patch_boxes(self._triangles)  # x0, x1, y0, y1: (k,) each
 
@@ -201,8 +201,8 @@ class World:
             raise RuntimeError("pybullet could not open a DIRECT client")
         try:
             for i, obj in enumerate(self.scene.objects):
-                V = np.ascontiguousarray(obj.mesh.vertices, dtype=np.float64)
-                F = np.asarray(obj.mesh.faces, dtype=np.int64)
+                V = np.ascontiguousarray(obj.vertices, dtype=np.float64)
+                F = np.asarray(obj.faces, dtype=np.int64)
                 for Vk, Fk in _split_faces(V, F, max_vertices, max_indices):
                     # Lists, not arrays: PyBullet reads a numpy array element by element through
                     # the sequence protocol, which took half of this world's build (0.44 s against
@@ -237,12 +237,12 @@ class World:
         self._escene = rtcore_scene.EmbreeScene()
         geom_obj, offsets = [], [0]
         for i, obj in enumerate(self.scene.objects):
-            if len(obj.mesh.faces) == 0:
+            if len(obj.faces) == 0:
                 continue
-            V = (np.asarray(obj.mesh.vertices, dtype=np.float64) - self._centre).astype(np.float32)
-            TriangleMesh(scene=self._escene, vertices=V, indices=np.asarray(obj.mesh.faces, dtype=np.int32))
+            V = (np.asarray(obj.vertices, dtype=np.float64) - self._centre).astype(np.float32)
+            TriangleMesh(scene=self._escene, vertices=V, indices=np.asarray(obj.faces, dtype=np.int32))
             geom_obj.append(i)
-            offsets.append(offsets[-1] + len(obj.mesh.faces))
+            offsets.append(offsets[-1] + len(obj.faces))
         self._geom_obj = np.array(geom_obj + [-1], dtype=np.int64)  # geomID -1 (a miss) -> -1
         self._geom_offset = np.array(offsets[:-1] + [0], dtype=np.int64)
         T = np.concatenate([self._triangles[i] for i in geom_obj]) if geom_obj else np.zeros((0, 3, 3))
