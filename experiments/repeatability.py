@@ -30,7 +30,7 @@ from gradedge.experiments.config import ExperimentConfig
 from gradedge.experiments.features import Features, features_from_events
 from gradedge.experiments.scoring import COUNT_KEYS, ScanFeatures, WindowScore, detector_kwargs, scan_features, \
     score_metrics, score_window
-from gradedge.experiments.truth import match_to_truth, prf, real_groups
+from gradedge.experiments.truth import match_to_truth, nearest_distance, prf, real_groups
 
 __all__ = ["Features", "PoseRun", "RepeatabilityResult", "RunListener", "features_from_events", "run_repeatability",
            "simulate_scans", "COUNT_KEYS"]
@@ -238,15 +238,12 @@ def truth_curve(runs, finest: list, side: str) -> list[dict]:
 def _scene_truth(scene, runs, visible, tolerance) -> dict:
     """The scene's view-independent edges: the poses each is visible from, and how
     many of those visible from every pose a feature of every pose lies at."""
-    from scipy.spatial import cKDTree
-
     T = scene.truth
     n_poses = len(runs)
     found = np.zeros((len(T), n_poses), dtype=bool)
     for p, run in enumerate(runs):
         if len(T) and len(run.features):
-            d, _ = cKDTree(run.features.xy).query(T.points, k=1)
-            found[:, p] = d <= tolerance + T.radius
+            found[:, p] = nearest_distance(T.points, run.features.xy) <= tolerance + T.radius
     repeatable = visible.all(axis=1) if len(T) else np.zeros(0, dtype=bool)
     n_rep = int(repeatable.sum())
     hit = int((repeatable & found.all(axis=1)).sum())

@@ -13,7 +13,7 @@ with it.  Only the first kind can be found again from five positions.
   the tolerance of a view-independent true point: which repeated groups are real
   corners, and which are chance.
 
-Pure numpy/scipy; results are plain ints, floats, strings and ``None`` (never NaN)
+Pure numpy (scipy's k-d tree only for large sets: :data:`DENSE_MAX_PAIRS`); results are plain ints, floats, strings and ``None`` (never NaN)
 so they go straight into ``metrics.json``.
 """
 
@@ -25,7 +25,8 @@ import numpy as np
 
 from gradedge.experiments.association import check_radius
 
-__all__ = ["DEFAULT_TOLERANCE", "TruthMatch", "GroupTruth", "match_to_truth", "real_groups", "prf"]
+__all__ = ["DEFAULT_TOLERANCE", "DENSE_MAX_PAIRS", "TruthMatch", "GroupTruth", "match_to_truth", "nearest_distance",
+           "real_groups", "prf"]
 
 #: Matching tolerance (m).  Well under footnote 5's 1 m: a true point and a feature
 #: 1 m apart are not the same corner, and at the paper's ranges (> 10 m) and 0.25°
@@ -132,11 +133,7 @@ def match_to_truth(
     truth_feature = np.full(m, -1, dtype=np.int64)
     distances = np.full(n, np.nan)
     if n and m:
-        from scipy.spatial import cKDTree
-
-        pairs = cKDTree(f).query_ball_tree(cKDTree(t), tol * (1.0 + 1e-9) + 1e-12)
-        fi = np.fromiter((i for i, js in enumerate(pairs) for _ in js), dtype=np.int64)
-        ti = np.fromiter((j for js in pairs for j in js), dtype=np.int64)
+        fi, ti = _pairs_within(f, t, tol * (1.0 + 1e-9) + 1e-12)
         d = _dist(f[fi], t[ti])
         keep = d <= tol
         fi, ti, d = fi[keep], ti[keep], d[keep]
@@ -281,6 +278,76 @@ def _labels(name, value, t):
 
 def _dist(a, b):
     return np.sqrt(((a - b) ** 2).sum(axis=1))
+
+
+#: Largest ``n * m`` for which the pairs of points within a radius, and the nearest
+#: points, are found from the table of all ``n * m`` distances (in blocks of at most
+#: this many) rather than with scipy's k-d tree.  The table costs 6-13 ns a pair on
+#: 100-1000 points a side, the tree 1-3 ns on 300-1000 (load 1.3), but the tree needs
+#: scipy, a 0.35 s import that the default run, whose sets are tens of points, then
+#: need not make; at this limit a call costs at most about 3 ms.  Both give the same
+#: results (``tests/test_truth.py``).
+DENSE_MAX_PAIRS = 250_000
+
+
+def _squared_table(a, b):
+    """(n, m) float: squared distances between the rows of ``a`` (n, d) and ``b`` (m, d),
+    summed over the coordinates in order, as ``((a - b) ** 2).sum()`` sums a row."""
+    d2 = None
+    for c in range(a.shape[1]):
+        dc = a[:, c, None] - b[None, :, c]
+        d2 = dc * dc if d2 is None else d2 + dc * dc
+    return d2
+
+
+def _pairs_within(a, b, r, dense=None):
+    """``(i, j)``, (k,) int64 each: a superset of the pairs with ``|a[i] - b[j]| <= r``.
+
+    ``a`` (n, d) and ``b`` (m, d) float (m); ``r`` (m) > 0.  Callers recompute each
+    pair's distance and filter it themselves, so the pairs' order and a pair a hair
+    beyond ``r`` do not matter.  ``dense`` None chooses by size
+    (:data:`DENSE_MAX_PAIRS`); True or False forces the table or scipy's tree.
+    """
+    if dense is None:
+        dense = len(a) * len(b) <= DENSE_MAX_PAIRS
+    if not dense:
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(a).query_ball_tree(cKDTree(b), r)
+        i = np.fromiter((i for i, js in enumerate(pairs) for _ in js), dtype=np.int64)
+        j = np.fromiter((j for js in pairs for j in js), dtype=np.int64)
+        return i, j
+    # 1 + 1e-9: the rounding of the squares and of r**2 must not drop a pair the
+    # caller's own distance keeps
+    r2 = (r * (1.0 + 1e-9)) ** 2
+    out_i, out_j = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
+    block = max(1, DENSE_MAX_PAIRS // max(1, len(b)))
+    for s in range(0, len(a), block):
+        i, j = np.nonzero(_squared_table(a[s : s + block], b) <= r2)
+        out_i.append(i + s)
+        out_j.append(j)
+    return np.concatenate(out_i).astype(np.int64, copy=False), np.concatenate(out_j).astype(np.int64, copy=False)
+
+
+def nearest_distance(q, pts, dense=None) -> np.ndarray:
+    """(n,) float: distance (m) from each row of ``q`` (n, d) to the nearest row of
+    ``pts`` (m, d), m >= 1: the same floats as scipy's ``cKDTree(pts).query(q)[0]``.
+
+    ``dense`` None chooses by size (:data:`DENSE_MAX_PAIRS`); True or False forces
+    the table or scipy's tree.
+    """
+    if dense is None:
+        dense = len(q) * len(pts) <= DENSE_MAX_PAIRS
+    if not dense:
+        from scipy.spatial import cKDTree
+
+        return cKDTree(pts).query(q, k=1)[0]
+    out = np.empty(len(q))
+    block = max(1, DENSE_MAX_PAIRS // max(1, len(pts)))
+    for s in range(0, len(q), block):
+        # sqrt is monotonic: the root of the least square is the least distance
+        out[s : s + block] = np.sqrt(_squared_table(q[s : s + block], pts).min(axis=1))
+    return out
 
 
 def _nearest(q, pts):

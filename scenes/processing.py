@@ -29,11 +29,17 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["MERGE_DIGITS", "process_mesh"]
+from gradedge.errors import GradedgeError
+
+__all__ = ["MERGE_DIGITS", "MeshArrayError", "process_mesh"]
 
 #: Decimal digits trimesh merges vertex coordinates to: ``trimesh.tol.merge`` = 1e-8
 #: (metres here), as ``trimesh.util.decimal_to_digits`` turns it into digits.
 MERGE_DIGITS = 8
+
+
+class MeshArrayError(GradedgeError):
+    """Vertex or face arrays that are no triangle mesh; the message names the array."""
 
 
 def _update_vertices(V: np.ndarray, F: np.ndarray, keep: np.ndarray, inverse: np.ndarray):
@@ -66,17 +72,21 @@ def process_mesh(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
 
     Raises
     ------
-    ValueError
-        ``vertices`` not (n, 3), ``faces`` not (m, 3), or a face index out of range.
+    MeshArrayError
+        ``vertices`` not (n, 3) numbers, ``faces`` not (m, 3) integers, or a face
+        index out of range.
     """
-    V = np.asarray(vertices, dtype=np.float64, order="C")
-    F = np.asarray(faces, dtype=np.int64)
-    if V.ndim != 2 or V.shape[1] != 3:
-        raise ValueError(f"vertices must be an (n, 3) array, got shape {V.shape}")
-    if F.ndim != 2 or F.shape[1] != 3:
-        raise ValueError(f"faces must be an (m, 3) array of vertex indices, got shape {F.shape}")
+    V = np.asarray(vertices)
+    F = np.asarray(faces)
+    if V.ndim != 2 or V.shape[1] != 3 or not (V.dtype.kind in "fiu" or V.size == 0):
+        raise MeshArrayError(f"vertices must be an (n, 3) array of numbers (m), got {V.dtype} of shape {V.shape}")
+    if F.ndim != 2 or F.shape[1] != 3 or not (F.dtype.kind in "iu" or F.size == 0):
+        raise MeshArrayError(f"faces must be an (m, 3) array of integer vertex indices, got {F.dtype} of shape {F.shape}")
+    V = np.asarray(V, dtype=np.float64, order="C")
+    F = np.asarray(F, dtype=np.int64)
     if F.size and (F.min() < 0 or F.max() >= V.shape[0]):
-        raise ValueError(f"faces must index the {V.shape[0]} vertices, got indices in [{F.min()}, {F.max()}]")
+        raise MeshArrayError(f"faces must be indices into the {V.shape[0]} vertices (0 to {V.shape[0] - 1}), "
+                             f"got indices from {F.min()} to {F.max()}")
     if V.shape[0] == 0:  # trimesh's "empty mesh": left as it is
         return V, F
 

@@ -235,3 +235,66 @@ def test_coarser_truth_equals_recomputing_at_that_crease():
             for name in want.__dataclass_fields__:
                 np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
         assert (finest.kind == "crease").any()
+
+
+# ------------------------------------------------- dense table against scipy's k-d tree
+
+
+def _inputs():
+    """Random, and tie-heavy: integer grids, where many distances equal the radius exactly."""
+    rng = np.random.default_rng(11)
+    for n, m in ((1, 1), (7, 3), (40, 25), (120, 90)):
+        yield rng.uniform(-3, 3, (n, 2)), rng.uniform(-3, 3, (m, 2)), 0.3
+        yield rng.integers(-4, 5, (n, 2)).astype(float), rng.integers(-4, 5, (m, 2)).astype(float), 1.0
+        # 3-4-5 triangles: distance exactly 5 (== the radius) and 5 + 1e-15 away
+        f = rng.integers(-3, 4, (n, 2)) * 5.0
+        t = np.concatenate([f[: m // 2] + [3.0, 4.0], f[: m - m // 2] + [0.0, 5.0 + 1e-15]])[:m]
+        yield f, t, 5.0
+        yield rng.uniform(-1, 1, (n, 3)), rng.uniform(-1, 1, (m, 3)), 0.5
+
+
+def _filtered(pairs, a, b, r):
+    from gradedge.experiments.truth import _dist
+
+    i, j = pairs
+    keep = _dist(a[i], b[j]) <= r
+    return sorted(zip(i[keep].tolist(), j[keep].tolist()))
+
+
+def test_pairs_within_dense_and_tree_agree(monkeypatch):
+    import gradedge.experiments.truth as truth
+
+    for a, b, r in _inputs():
+        tree = _filtered(truth._pairs_within(a, b, r, dense=False), a, b, r)
+        assert tree == _filtered(truth._pairs_within(a, b, r, dense=True), a, b, r)
+        monkeypatch.setattr(truth, "DENSE_MAX_PAIRS", 7)  # several blocks of the table
+        assert tree == _filtered(truth._pairs_within(a, b, r, dense=True), a, b, r)
+        monkeypatch.undo()
+    # the exact-radius cases are there: pairs at distance exactly 5 kept, 5 + 1e-15 not
+    f, t = np.array([[0.0, 0.0]]), np.array([[3.0, 4.0], [0.0, 5.0 + 1e-15]])
+    assert _filtered(truth._pairs_within(f, t, 5.0, dense=True), f, t, 5.0) == [(0, 0)]
+
+
+def test_nearest_distance_dense_and_tree_agree():
+    from gradedge.experiments.truth import nearest_distance
+
+    for a, b, _ in _inputs():
+        assert np.array_equal(nearest_distance(a, b, dense=True), nearest_distance(a, b, dense=False))
+
+
+@pytest.mark.parametrize("labels", [False, True])
+def test_match_to_truth_same_by_table_or_tree(monkeypatch, labels):
+    import gradedge.experiments.truth as truth
+
+    at_radius = 0
+    for f, t, r in _inputs():
+        kw = {"truth_labels": np.arange(len(t)) % 2, "truth_classes": np.arange(len(t)) % 3} if labels else {}
+        results = []
+        for limit in (0, 10**12):  # every pair by the tree, then by the table
+            monkeypatch.setattr(truth, "DENSE_MAX_PAIRS", limit)
+            results.append(truth.match_to_truth(f, t, r, **kw))
+        a, b = results
+        assert np.array_equal(a.feature_truth, b.feature_truth) and np.array_equal(a.truth_feature, b.truth_feature)
+        assert np.array_equal(a.distances, b.distances, equal_nan=True) and a.metrics == b.metrics
+        at_radius += int(np.count_nonzero(a.distances == r))
+    assert at_radius > 0  # matches exactly at the tolerance were among them
