@@ -155,7 +155,9 @@ class RepeatabilityFigures:
         self.run_dir = Path(run_dir)
         self.options = options
         self.pool = pool
-        self._jobs: dict = {}  # stem -> (function, args, future or None)
+        # stem -> (function, args, None or the submission: a future of the pool's future)
+        self._jobs: dict = {}
+        self._submitter = None  # the thread that hands figures to the pool
         #: stem -> "worker" or "main": where each figure was drawn, once :meth:`finish` returned
         self.drawn_in: dict[str, str] = {}
         self._submitted: dict[str, float] = {}  # stem -> time.time() of its submission
@@ -191,7 +193,8 @@ class RepeatabilityFigures:
         for part in REPEATABILITY_FIGURES:
             if part not in self._jobs:
                 continue  # no truth curve
-            fn, args, future = self._jobs[part]
+            fn, args, submission = self._jobs[part]
+            future = None if submission is None else self._pool_future(part, submission)
             if future is not None:
                 try:
                     path, start, end = future.result()
@@ -204,6 +207,7 @@ class RepeatabilityFigures:
                     log.debug(f"figure worker died ({exc}); drawing {part} in the main process")
             paths.append(fn(*args))
             self.drawn_in[part] = "main"
+        self._close_submitter()
         in_workers = sum(v == "worker" for v in self.drawn_in.values())
         log.debug(f"figures: {in_workers} drawn in workers, {len(paths) - in_workers} in this process; "
                   f"{time.perf_counter() - t0:.3f} s waiting and drawing here")
@@ -215,25 +219,55 @@ class RepeatabilityFigures:
         for part, fn, args in repeatability_figure_jobs(partial, self.run_dir, self.options, parts):
             future = None
             if self.pool is not None:
-                try:
-                    future = self.pool.submit(_timed, fn, *args)
-                    self._submitted[part] = time.time()
-                except (BrokenProcessPool, RuntimeError, OSError) as exc:
-                    log.debug(f"figure pool unavailable ({exc}); drawing {part} in the main process")
-                    self.pool = None
+                if self._submitter is None:
+                    from concurrent.futures import ThreadPoolExecutor
+
+                    self._submitter = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gradedge-figures")
+                # Handed to the pool from a thread: the pool forks its workers from the
+                # forkserver at the first submits, which waits until the server has
+                # imported matplotlib (0.3 s of the default run after its first scan);
+                # this process goes on simulating meanwhile.  One thread: in order.
+                future = self._submitter.submit(self._to_pool, part, fn, args)
             self._jobs[part] = (fn, args, future)
+
+    def _to_pool(self, part, fn, args):
+        """In the submitting thread: the pool's future of one figure."""
+        future = self.pool.submit(_timed, fn, *args)
+        self._submitted[part] = time.time()
+        return future
+
+    def _pool_future(self, part, submission):
+        """The pool's future of ``part``, or None when it could not be handed to the pool."""
+        try:
+            return submission.result()
+        except (BrokenProcessPool, RuntimeError, OSError) as exc:
+            log.debug(f"figure pool unavailable ({exc}); drawing {part} in the main process")
+            return None
+
+    def _close_submitter(self) -> None:
+        if self._submitter is not None:
+            self._submitter.shutdown(wait=True)
+            self._submitter = None
 
     def cancel(self) -> None:
         """Cancel the figures not started and wait for the running ones."""
-        for _fn, _args, future in self._jobs.values():
-            if future is not None:
-                future.cancel()
-        for _fn, _args, future in self._jobs.values():
-            if future is not None and not future.cancelled():
+        for _fn, _args, submission in self._jobs.values():
+            if submission is not None:
+                submission.cancel()  # not handed to the pool yet: never will be
+        futures = []
+        for part, (_fn, _args, submission) in self._jobs.items():
+            if submission is not None and not submission.cancelled():
+                future = self._pool_future(part, submission)
+                if future is not None:
+                    future.cancel()
+                    futures.append(future)
+        for future in futures:
+            if not future.cancelled():
                 try:
                     future.exception()
                 except BaseException:  # noqa: BLE001 - only waiting for it to end
                     pass
+        self._close_submitter()
 
     def __enter__(self) -> "RepeatabilityFigures":
         return self
