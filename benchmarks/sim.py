@@ -2,7 +2,7 @@
 
 Usage: ``.venv/bin/python benchmarks/sim.py [--repeat N] [--scene NAME]``
 
-Prints the scene's load time (TOML → trimesh meshes) and world build time (meshes →
+Prints the scene's load time (TOML → mesh arrays) and world build time (meshes →
 PyBullet BVH), then, for the default AMCW config (1440 samples × 5 sub-rays) and the
 ideal line-of-sight config (1440 rays), the time of one sweep by
 

@@ -13,8 +13,8 @@ with it.  Only the first kind can be found again from five positions.
   the tolerance of a view-independent true point: which repeated groups are real
   corners, and which are chance.
 
-Pure numpy (scipy's k-d tree only for large sets: :data:`DENSE_MAX_PAIRS`); results are plain ints, floats, strings and ``None`` (never NaN)
-so they go straight into ``metrics.json``.
+Pure numpy (scipy's k-d tree only for large sets: :data:`DENSE_MAX_PAIRS`); results are
+plain ints, floats, strings and ``None`` (never NaN) so they go straight into ``metrics.json``.
 """
 
 from __future__ import annotations
