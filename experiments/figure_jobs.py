@@ -7,7 +7,7 @@ small pool of worker processes:
 
 * :func:`figure_pool` starts a ``forkserver`` at once, preloading matplotlib and
   :mod:`experiments.plots`; the server imports them while the main process imports
-  trimesh and PyBullet and simulates, and each worker is a fork of the server, which
+  PyBullet and simulates, and each worker is a fork of the server, which
   has never loaded PyBullet or started a thread.  No figure is drawn in a process
   that forked a PyBullet client.
 * :class:`RepeatabilityFigures` listens to :func:`experiments.repeatability.run_repeatability`
