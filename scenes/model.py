@@ -41,7 +41,7 @@ class SceneObject:
         The mesh's vertices in world coordinates (m), read-only, as
         ``trimesh.Trimesh(..., process=True)`` leaves them
         (:func:`scenes.processing.process_mesh`): finite, no two the same when
-        rounded to 1e-8 m, every one used by a face.
+        rounded to 1e-8 m, every one used by a face (when there are faces).
     faces : (m, 3) int64
         Its triangles, indices into ``vertices``, wound outward; read-only.
     reflectance : float
