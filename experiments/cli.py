@@ -634,9 +634,10 @@ GC_THRESHOLDS = (50_000, 20, 100)
 
 
 def _starting() -> None:
-    """As the ``gradedge`` program starts: collect garbage less often.  Its start-up
-    makes a million long-lived objects importing scipy, trimesh and PyBullet, which
-    Python's default thresholds walk again and again (0.09 s of the default run's CPU,
+    """As the ``gradedge`` program starts: collect garbage less often.  Its imports
+    make many long-lived objects (numpy and PyBullet; scipy, trimesh and matplotlib in
+    the commands that use them), which Python's default thresholds walk again and
+    again (0.09 s of the default run's CPU when it still imported scipy and trimesh,
     measured with the collector off; 0.035 s left with these); cycles are still
     collected."""
     import gc
@@ -646,9 +647,9 @@ def _starting() -> None:
 
 def _exiting() -> None:
     """Before the ``gradedge`` program exits: freeze the objects the gc tracks.  The
-    interpreter's last collection would walk every object that scipy, trimesh and
-    PyBullet made at import (0.1 s of the default run) to free memory that the exit
-    frees anyway; every file is closed and every worker joined by now."""
+    interpreter's last collection would walk every object the imports made (0.1 s of
+    the default run when it still imported scipy and trimesh) to free memory that the
+    exit frees anyway; every file is closed and every worker joined by now."""
     import gc
 
     gc.freeze()
