@@ -37,6 +37,8 @@ from typing import Sequence
 
 import numpy as np
 
+from gradedge.experiments.cpus import usable_cpus
+
 try:  # the optional compiled counts of repeat_counts (setup.py; exact port, see _assoc.c)
     from gradedge.experiments import _assoc
 
@@ -438,11 +440,7 @@ def batch_threads() -> int:
         if value < 1:
             raise ValueError(f"GRADEDGE_THREADS must be an integer >= 1, got {raw!r}")
         return value
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cpus = os.cpu_count() or 1
-    return max(1, min(8, cpus))
+    return max(1, min(8, usable_cpus()))
 
 
 def _batch_rows(flat: np.ndarray, per_draw: int, dim: int, ks: list[int], uniq: list[float], draws: int) -> list:

@@ -142,13 +142,14 @@ def compare_log(path, run_config, detectors, progress=None, workers: int | None 
     depend on how many.
     """
     import dataclasses
-    import os
 
     detectors = _with_control(detectors)
     read, _ = run_config.read.resolve(path)
     run_config = dataclasses.replace(run_config, read=read)
     n_poses = run_config.windows.window
-    workers = min(len(detectors), os.cpu_count() or 1) if workers is None else int(workers)
+    from gradedge.experiments.cpus import usable_cpus
+
+    workers = min(len(detectors), usable_cpus()) if workers is None else int(workers)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     rows = {}

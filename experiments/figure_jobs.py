@@ -40,6 +40,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 from gradedge.errors import GradedgeError
+from gradedge.experiments.cpus import usable_cpus
 
 __all__ = ["WORKERS_ENV", "MAX_WORKERS", "FigureWorkersError", "figure_workers", "figure_pool",
            "RepeatabilityFigures"]
@@ -69,13 +70,6 @@ class FigureWorkersError(GradedgeError):
     """A bad :data:`WORKERS_ENV` value."""
 
 
-def _usable_cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # not Linux
-        return os.cpu_count() or 1
-
-
 def figure_workers(workers: int | None = None) -> int:
     """How many worker processes to draw figures in: ``workers`` if given, else
     :data:`WORKERS_ENV`, else :data:`MAX_WORKERS`; capped at the usable cores, and 0
@@ -103,7 +97,7 @@ def figure_workers(workers: int | None = None) -> int:
         return 0
     if multiprocessing.parent_process() is not None:
         return 0  # a worker itself (e.g. one importing an unguarded main module): no pool of its own
-    cores = _usable_cores()
+    cores = usable_cpus()
     return 0 if cores < 2 else min(workers, cores)
 
 

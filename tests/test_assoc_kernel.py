@@ -339,3 +339,21 @@ def test_one_distance_shared_by_millions_of_pairs():
     # now sized per cluster that is searched.
     pts = [np.zeros((1, 2)) for _ in range(3000)]
     assert outcome(pts, (1.0,), "c") == ([1], [1])
+
+
+def test_usable_cpus_follows_the_affinity_mask_else_the_machine(monkeypatch):
+    # One count for the association's threads and the figure and compare workers.
+    from gradedge.experiments import cpus, figure_jobs
+
+    monkeypatch.delenv("GRADEDGE_THREADS", raising=False)
+    monkeypatch.setattr(cpus.os, "sched_getaffinity", lambda pid: {0, 3, 5}, raising=False)
+    assert cpus.usable_cpus() == 3 and association.batch_threads() == 3
+
+    def no_affinity(pid):
+        raise AttributeError("not on Linux")
+
+    monkeypatch.setattr(cpus.os, "sched_getaffinity", no_affinity, raising=False)
+    monkeypatch.setattr(cpus.os, "cpu_count", lambda: 12)
+    assert cpus.usable_cpus() == 12 and association.batch_threads() == 8  # at most 8 threads
+    monkeypatch.setattr(cpus.os, "cpu_count", lambda: None)
+    assert cpus.usable_cpus() == 1 and figure_jobs.usable_cpus is cpus.usable_cpus

@@ -104,12 +104,12 @@ def test_serial_when_asked(monkeypatch):
 
 
 def test_serial_without_forkserver_or_a_second_core(monkeypatch):
-    monkeypatch.setattr(figure_jobs, "_usable_cores", lambda: 2)
+    monkeypatch.setattr(figure_jobs, "usable_cpus", lambda: 2)
     monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["fork", "forkserver", "spawn"])
     assert figure_workers(2) == 2 and figure_workers(5) == 2
-    monkeypatch.setattr(figure_jobs, "_usable_cores", lambda: 1)
+    monkeypatch.setattr(figure_jobs, "usable_cpus", lambda: 1)
     assert figure_workers(2) == 0
-    monkeypatch.setattr(figure_jobs, "_usable_cores", lambda: 8)
+    monkeypatch.setattr(figure_jobs, "usable_cpus", lambda: 8)
     monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["spawn"])  # Windows
     assert figure_workers(2) == 0
 
@@ -192,7 +192,7 @@ def test_a_run_that_fails_after_its_first_figures_leaves_nothing(tmp_path, capsy
 
 
 def test_no_pool_inside_a_multiprocessing_child(monkeypatch):
-    monkeypatch.setattr(figure_jobs, "_usable_cores", lambda: 2)
+    monkeypatch.setattr(figure_jobs, "usable_cpus", lambda: 2)
     monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["forkserver"])
     monkeypatch.setattr(multiprocessing, "parent_process", lambda: object())
     assert figure_workers(2) == 0
