@@ -62,8 +62,8 @@ static inline int ctz64(word x)
     return (int)i;
 }
 #else
-/* Without -mpopcnt, __builtin_popcountll is a library call; the portable SWAR count is
- * inline and faster. */
+/* With -mpopcnt (setup.py, x86-64) the instruction.  Without it __builtin_popcountll
+ * is a library call, and the portable SWAR count, inline, is faster. */
 #ifdef __POPCNT__
 #define popc64(x) __builtin_popcountll(x)
 #else
