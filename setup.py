@@ -37,9 +37,22 @@ else:
     # to zero in the whole process
     link = ["-fno-fast-math", "-fno-unsafe-math-optimizations"]
 
+
+
+def _x86_64_target() -> bool:
+    """Whether the extension is compiled for x86-64 only: the build machine is one, and
+    no cross or multi-architecture build (macOS's ARCHFLAGS, a cross build's
+    _PYTHON_HOST_PLATFORM) asks for another, where -mpopcnt would fail the compile
+    and the optional extension would silently be missing."""
+    if sys.platform == "win32" or platform.machine().lower() not in ("x86_64", "amd64"):
+        return False
+    archs = os.environ.get("ARCHFLAGS", "").replace("-arch", " ").split()
+    host = os.environ.get("_PYTHON_HOST_PLATFORM", "")
+    return all(a == "x86_64" for a in archs) and (not host or host.endswith("x86_64"))
+
+
 assoc_flags = list(flags)
-if (sys.platform != "win32" and platform.machine().lower() in ("x86_64", "amd64")
-        and os.environ.get("GRADEDGE_NO_POPCNT", "") != "1"):
+if _x86_64_target() and os.environ.get("GRADEDGE_NO_POPCNT", "") != "1":
     assoc_flags.append("-mpopcnt")
 
 setup(ext_modules=[

@@ -1317,7 +1317,8 @@ PyMODINIT_FUNC PyInit__assoc(void)
     __builtin_cpu_init();
     if (!__builtin_cpu_supports("popcnt")) {
         PyErr_SetString(PyExc_ImportError, "gradedge.experiments._assoc was built with -mpopcnt, and this CPU has no "
-                                           "POPCNT instruction: reinstall with GRADEDGE_NO_POPCNT=1 to build it without");
+                                           "POPCNT instruction: reinstall with GRADEDGE_NO_POPCNT=1 (and pip's --no-cache-dir) "
+                                           "to build it without");
         return NULL;
     }
 #endif

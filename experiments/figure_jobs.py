@@ -234,8 +234,9 @@ class RepeatabilityFigures:
         """The pool's future of ``part``, or None when it could not be handed to the pool."""
         try:
             return submission.result()
-        except (BrokenProcessPool, RuntimeError, OSError) as exc:
-            log.debug(f"figure pool unavailable ({exc}); drawing {part} in the main process")
+        except Exception as exc:  # noqa: BLE001 - a broken pool, a forkserver gone (EOFError), ...:
+            # whatever stopped the hand-off, the figure is drawn here instead
+            log.debug(f"figure pool unavailable ({type(exc).__name__}: {exc}); drawing {part} in the main process")
             return None
 
     def _close_submitter(self) -> None:
@@ -244,24 +245,30 @@ class RepeatabilityFigures:
             self._submitter = None
 
     def cancel(self) -> None:
-        """Cancel the figures not started and wait for the running ones."""
-        for _fn, _args, submission in self._jobs.values():
-            if submission is not None:
-                submission.cancel()  # not handed to the pool yet: never will be
-        futures = []
-        for part, (_fn, _args, submission) in self._jobs.items():
-            if submission is not None and not submission.cancelled():
-                future = self._pool_future(part, submission)
-                if future is not None:
-                    future.cancel()
-                    futures.append(future)
-        for future in futures:
-            if not future.cancelled():
-                try:
-                    future.exception()
-                except BaseException:  # noqa: BLE001 - only waiting for it to end
-                    pass
-        self._close_submitter()
+        """Cancel the figures not started and wait for the running ones.  Raises
+        nothing: it runs while another error (or an interrupt) is on its way out."""
+        try:
+            for _fn, _args, submission in self._jobs.values():
+                if submission is not None:
+                    submission.cancel()  # not handed to the pool yet: never will be
+            futures = []
+            for part, (_fn, _args, submission) in self._jobs.items():
+                if submission is not None and not submission.cancelled():
+                    try:
+                        future = self._pool_future(part, submission)
+                    except BaseException:  # noqa: BLE001 - interrupted waiting for the hand-off
+                        continue
+                    if future is not None:
+                        future.cancel()
+                        futures.append(future)
+            for future in futures:
+                if not future.cancelled():
+                    try:
+                        future.exception()
+                    except BaseException:  # noqa: BLE001 - only waiting for it to end
+                        pass
+        finally:
+            self._close_submitter()
 
     def __enter__(self) -> "RepeatabilityFigures":
         return self

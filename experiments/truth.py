@@ -334,8 +334,15 @@ def nearest_distance(q, pts, dense=None) -> np.ndarray:
     ``pts`` (m, d), m >= 1: the same floats as scipy's ``cKDTree(pts).query(q)[0]``.
 
     ``dense`` None chooses by size (:data:`DENSE_MAX_PAIRS`); True or False forces
-    the table or scipy's tree.
+    the table or scipy's tree.  Both arrays must be finite, with 2 or 3 coordinates
+    (the same number), and ``pts`` not empty (ValueError naming the argument).
     """
+    q = _points("q", q)
+    pts = _points("pts", pts)
+    if len(pts) == 0:
+        raise ValueError("pts must hold at least one point: there is no nearest one in an empty set")
+    if len(q) and q.shape[1] != pts.shape[1]:
+        raise ValueError(f"q has {q.shape[1]} coordinates and pts {pts.shape[1]}: both must be x, y or x, y, z")
     if dense is None:
         dense = len(q) * len(pts) <= DENSE_MAX_PAIRS
     if not dense:

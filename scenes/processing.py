@@ -70,6 +70,10 @@ def process_mesh(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
         The kept faces in their order, renumbered into ``V``; ``j <= m``.  Faces that
         become degenerate by a merge are kept, as trimesh keeps them.
 
+    Coordinates beyond about ±9.2e10 m overflow the quantisation (``x * 1e8`` past
+    int64), as in trimesh, and such vertices merge wrongly; scenes are far smaller
+    (:data:`scenes.limits.MAX_EXTENT`).
+
     Raises
     ------
     MeshArrayError

@@ -163,6 +163,47 @@ def test_a_figure_whose_worker_died_is_drawn_in_the_main_process(small_result, t
     assert _files(tmp_path / "dead") == _files(tmp_path / "main")
 
 
+class _RefusingPool:
+    """A pool that cannot take a figure: ``submit`` itself raises (a broken pool, a
+    shut-down one, a forkserver that died while forking a worker)."""
+
+    def __init__(self, error):
+        self.error = error
+
+    def submit(self, fn, *args):
+        raise self.error
+
+
+def _figure_threads():
+    import threading
+
+    return [t for t in threading.enumerate() if t.name.startswith("gradedge-figures")]
+
+
+@pytest.mark.parametrize("error", [BrokenProcessPool("broken"), RuntimeError("shut down"), EOFError("server gone")])
+def test_figures_the_pool_refuses_are_drawn_in_the_main_process(error, small_result, tmp_path):
+    (tmp_path / "main").mkdir()
+    (tmp_path / "refused").mkdir()
+    save_repeatability_figures(small_result, tmp_path / "main", OPTIONS)
+    figures = RepeatabilityFigures(tmp_path / "refused", OPTIONS, _RefusingPool(error))
+    _as_the_run_tells_it(figures, small_result)
+    figures.finish(small_result)
+    assert figures.drawn_in == {stem: "main" for stem in REPEATABILITY_FIGURES}
+    assert _files(tmp_path / "refused") == _files(tmp_path / "main")
+    assert _figure_threads() == []
+
+
+def test_cancel_raises_nothing_and_leaves_no_thread(small_result, tmp_path):
+    # cancel() runs on the way out of a failed run: neither a pool that refuses nor one
+    # whose workers died may replace that error, and the submitting thread ends.
+    for pool in (_RefusingPool(EOFError("server gone")), _DeadPool()):
+        figures = RepeatabilityFigures(tmp_path, OPTIONS, pool)
+        _as_the_run_tells_it(figures, small_result)
+        assert any(sub is not None for _f, _a, sub in figures._jobs.values())
+        figures.cancel()
+        assert _figure_threads() == []
+
+
 def test_a_figure_that_fails_in_a_worker_is_an_error(small_result, tmp_path):
     figures = RepeatabilityFigures(tmp_path, OPTIONS, _DeadPool(ValueError("bad figure")))
     with pytest.raises(ValueError, match="bad figure"):

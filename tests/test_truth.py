@@ -298,3 +298,18 @@ def test_match_to_truth_same_by_table_or_tree(monkeypatch, labels):
         assert np.array_equal(a.distances, b.distances, equal_nan=True) and a.metrics == b.metrics
         at_radius += int(np.count_nonzero(a.distances == r))
     assert at_radius > 0  # matches exactly at the tolerance were among them
+
+
+@pytest.mark.parametrize("q, pts, match", [
+    ([[0.0, 0.1]], [[0.0, 0.0], [np.nan, 1.0]], "pts must hold finite"),
+    ([[np.inf, 0.1]], [[0.0, 0.0]], "q must hold finite"),
+    ([[0.0, 0.1]], np.empty((0, 2)), "at least one point"),
+    ([[0.0, 0.1, 0.0]], [[0.0, 0.0]], "3 coordinates and pts 2"),
+    ([0.0, 0.1], [[0.0, 0.0]], r"q must have shape \(n, 2\) or \(n, 3\)"),
+])
+def test_nearest_distance_refuses_bad_input_on_both_paths(q, pts, match):
+    from gradedge.experiments.truth import nearest_distance
+
+    for dense in (True, False):
+        with pytest.raises(ValueError, match=match):
+            nearest_distance(q, pts, dense=dense)
