@@ -145,6 +145,33 @@ def test_pose_messages_out_of_order_are_sorted(tmp_path):
         assert scan.meta["pose_frames"] == ["odom", "base_link"]
 
 
+@pytest.mark.parametrize("kind", ["odom", "tf"])
+def test_poses_at_a_repeated_stamp_keep_the_first_and_are_counted(tmp_path, kind):
+    from tests.bags import BagWriter, _transform, laserscan, odometry, tf_message
+
+    path = tmp_path / f"repeated_{kind}.bag"
+    stamps = [0.0, 0.1, 0.1, 0.2, 0.3, 0.3, 0.3, 0.4]
+    with BagWriter(path, 1) as w:
+        for k, t in enumerate(stamps):
+            x, y, yaw = truth(t)
+            if k in (2, 5, 6):  # the repeats carry a pose far off: they must not be used
+                x += 100.0
+            if kind == "odom":
+                w.add("/odom", gio.ODOMETRY, 0.01 * k, odometry(w.store, t, (x, y, yaw)))
+            else:
+                w.add("/tf", "tf2_msgs/msg/TFMessage", 0.01 * k,
+                      tf_message(w.store, [_transform(w.store, t, "odom", "base_link", x, y, yaw)]))
+        for k, t in enumerate([0.05, 0.15, 0.32]):
+            w.add("/scan", gio.LASERSCAN, 1.0 + k, laserscan(w.store, t, np.ones(5), frame="base_link"))
+    log = gio.read_scans(path)
+    topic = "/odom" if kind == "odom" else "/tf"
+    assert log.stats.ignored == {f"{topic} (base_link): pose at a repeated stamp": 3}
+    assert log.stats.to_dict()["ignored"] == log.stats.ignored
+    assert len(log) == 3
+    for scan in log:
+        assert _close(scan.pose, truth(scan.meta["stamp"]))
+
+
 def test_pose_topic_choice(tmp_path):
     path = _bag(tmp_path, 2, poses="both")
     with pytest.raises(gio.LogError, match=r"several pose topics.*/odom \(nav_msgs/msg/Odometry\), /tf \("):

@@ -107,7 +107,9 @@ class ReadStats:
         each cut to :data:`MAX_SKIPPED_CHARS` characters).
     ignored : dict of str to int
         Lines of known record types that are not the selected laser (``EDGE2``,
-        ``ODOM``, ``PARAM``, ``#`` comments, other lasers, ...), by type.
+        ``ODOM``, ``PARAM``, ``#`` comments, other lasers, ...), by type; for bags,
+        poses of a frame at a stamp it already had (the first in the bag is kept),
+        as ``"<pose topic> (<frame>): pose at a repeated stamp"``.
     poses : dict of str to int
         Scans by where their pose came from: ``VERTEX2`` (corrected), ``logged`` (the
         pose fields of the laser record) or ``none``.

@@ -386,7 +386,9 @@ def _load_placer(path: Path, reader, topic: str, stats: ReadStats, lenient: bool
                                    f"messages skipped)", record=topic)
     edges: dict = {child: (parent, pose, z) for child, (parent, pose, z) in static.items()}
     for child, (parent, stamps, poses) in samples.items():
-        track, _ = PoseTrack.from_samples(stamps, poses)
+        track, repeated = PoseTrack.from_samples(stamps, poses)
+        if repeated:  # the first pose of a stamp is kept: say how many others were not
+            stats.ignored[f"{topic} ({child}): pose at a repeated stamp"] = repeated
         edges[child] = (parent, track, 0.0)
     parents = {parent for parent, _, _ in samples.values()}
     leaves = [child for child in samples if child not in parents]
