@@ -440,7 +440,7 @@ def batch_threads() -> int:
         if value < 1:
             raise ValueError(f"GRADEDGE_THREADS must be an integer >= 1, got {raw!r}")
         return value
-    return max(1, min(8, usable_cpus()))
+    return min(8, usable_cpus())
 
 
 def _batch_rows(flat: np.ndarray, per_draw: int, dim: int, ks: list[int], uniq: list[float], draws: int) -> list:

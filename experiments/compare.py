@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gradedge.experiments.cpus import usable_cpus
+
 __all__ = ["CompareResult", "compare_scene", "compare_log", "write_compare"]
 
 COLUMNS = ("detector", "features_per_scan", "gain_all", "chance_gain_all", "chance_gain_all_lo", "chance_gain_all_hi",
@@ -147,8 +149,6 @@ def compare_log(path, run_config, detectors, progress=None, workers: int | None 
     read, _ = run_config.read.resolve(path)
     run_config = dataclasses.replace(run_config, read=read)
     n_poses = run_config.windows.window
-    from gradedge.experiments.cpus import usable_cpus
-
     workers = min(len(detectors), usable_cpus()) if workers is None else int(workers)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
@@ -162,8 +162,8 @@ def compare_log(path, run_config, detectors, progress=None, workers: int | None 
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         # Each worker splits its chance draws over all the CPUs (association.batch_threads),
-        # not over its share of them: the detectors' costs differ up to twentyfold
-        # (fr079: null 1.5 s, planar 30 s on one thread), and the last worker left
+        # not over its share of them: the detectors' costs differ up to fifteenfold
+        # (fr079: null 1.5 s, planar 23.5 s on one thread), and the last worker left
         # running should not leave the other cores idle.  While all run, the threads
         # take turns.
         with ProcessPoolExecutor(max_workers=workers) as pool:

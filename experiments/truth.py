@@ -365,7 +365,7 @@ def _nearest(q, pts):
     dmin = np.empty(len(q))
     block = max(1, 2_000_000 // max(1, len(pts)))
     for s in range(0, len(q), block):
-        d = np.sqrt(((q[s : s + block, None, :] - pts[None, :, :]) ** 2).sum(axis=2))
+        d = np.sqrt(_squared_table(q[s : s + block], pts))
         j[s : s + block] = np.argmin(d, axis=1)
         dmin[s : s + block] = d[np.arange(len(d)), j[s : s + block]]
     return j, dmin
