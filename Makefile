@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 
 .PHONY: test demo bench install clean mutate
 
-$(STAMP): pyproject.toml setup.py gradedge/_kernel.c experiments/_assoc.c
+$(STAMP): pyproject.toml setup.py gradedge/_kernel.c experiments/scoring/_assoc.c
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'

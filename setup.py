@@ -58,7 +58,7 @@ if _x86_64_target() and os.environ.get("GRADEDGE_NO_POPCNT", "") != "1":
 setup(ext_modules=[
     Extension("gradedge._kernel", ["gradedge/_kernel.c"], extra_compile_args=flags, extra_link_args=link,
               optional=True),
-    Extension("gradedge.experiments._assoc", ["experiments/_assoc.c"], extra_compile_args=assoc_flags,
+    Extension("gradedge.experiments.scoring._assoc", ["experiments/scoring/_assoc.c"], extra_compile_args=assoc_flags,
               extra_link_args=link,
               optional=True),
 ])

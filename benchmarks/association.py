@@ -33,8 +33,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import association_reference as reference  # noqa: E402
 
-from gradedge.experiments import association  # noqa: E402
-from gradedge.experiments.association import DEFAULT_RADII, associate, associate_radii, repeat_counts  # noqa: E402
+from gradedge.experiments.scoring import association  # noqa: E402
+from gradedge.experiments.scoring.association import DEFAULT_RADII, associate, associate_radii, repeat_counts  # noqa: E402
 
 FR079 = Path(__file__).resolve().parents[2] / "shared" / "data" / "fr079" / "fr079.log"
 
@@ -149,7 +149,7 @@ def fr079_rows(radii):
 
 def chance_rows(radii, draws=200):
     """One chance baseline: the old per-draw loop against the batched draws."""
-    from gradedge.experiments.chance import chance_baseline
+    from gradedge.experiments.scoring.chance import chance_baseline
 
     rng = np.random.default_rng(7)
     cand = wall_case(rng, n=700)

@@ -22,11 +22,11 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]
 
-from gradedge.experiments import figures  # noqa: E402
+from gradedge.experiments.viz import figures  # noqa: E402
 from gradedge.experiments.config import ExperimentConfig  # noqa: E402
-from gradedge.experiments.figure_output import FigureOptions  # noqa: E402
-from gradedge.experiments.plots import save_repeatability_figures  # noqa: E402
-from gradedge.experiments.repeatability import run_repeatability  # noqa: E402
+from gradedge.experiments.viz.figure_output import FigureOptions  # noqa: E402
+from gradedge.experiments.viz.plots import save_repeatability_figures  # noqa: E402
+from gradedge.experiments.pipeline.scene_run import run_repeatability  # noqa: E402
 
 CASES = (("png", 150), ("png", 300), ("pdf", 300), ("svg", 300))
 

@@ -24,12 +24,12 @@ from pathlib import Path
 # benchmarks/sim.py would shadow the sim package: drop this folder from the path.
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
-from gradedge.experiments.sweep import open_client, run_sweep, spec_from_dict  # noqa: E402
+from gradedge.experiments.tools.sweep import open_client, run_sweep, spec_from_dict  # noqa: E402
 
 
 def _warm_up():
     """Import what a trial imports, so that the first trial of each worker is not timed with it."""
-    import gradedge.experiments.repeatability  # noqa: F401
+    import gradedge.experiments.pipeline.scene_run  # noqa: F401
     import gradedge.scenes as scenes
     import gradedge.sim as sim  # noqa: F401
 

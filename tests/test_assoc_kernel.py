@@ -24,13 +24,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gradedge.experiments import association
-from gradedge.experiments.association import DEFAULT_RADII, repeat_counts
+from gradedge.experiments.scoring import association
+from gradedge.experiments.scoring.association import DEFAULT_RADII, repeat_counts
 from tests import association_reference as reference
 from tests.test_association import KINDS, assert_same, random_case
 
 pytestmark = pytest.mark.skipif(association._assoc is None,
-                                reason="gradedge.experiments._assoc is not built (no C compiler at install)")
+                                reason="gradedge.experiments.scoring._assoc is not built (no C compiler at install)")
 
 
 RADII = (1e-3, 0.05, 0.25, 0.5, 1.0, 2.5, 0.5)  # unsorted, with a repeat
@@ -209,7 +209,7 @@ def test_extension_reports_the_round_past_its_budget():
 def test_kernel_switch():
     assert association.KERNEL in ("c", "python")
     env = {**os.environ, "GRADEDGE_KERNEL": "python"}
-    out = subprocess.run([sys.executable, "-c", "from experiments import association as a; print(a.KERNEL)"],
+    out = subprocess.run([sys.executable, "-c", "from gradedge.experiments.scoring import association as a; print(a.KERNEL)"],
                          env=env, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "python"
 
@@ -236,7 +236,7 @@ def test_same_counts_on_fr079_chance_draws(fr079):
             assert outcome(pts, DEFAULT_RADII, "c") == outcome(pts, DEFAULT_RADII, "python")
 
 
-@pytest.mark.skipif(association._assoc is None, reason="gradedge.experiments._assoc not built")
+@pytest.mark.skipif(association._assoc is None, reason="gradedge.experiments.scoring._assoc not built")
 def test_batch_equals_one_call_per_draw_on_both_paths(monkeypatch):
     # repeat_counts_batch == repeat_counts of each draw, compiled and Python; and a
     # draw the compiled path declines (None: more points than its bitsets take) goes to
@@ -343,7 +343,8 @@ def test_one_distance_shared_by_millions_of_pairs():
 
 def test_usable_cpus_follows_the_affinity_mask_else_the_machine(monkeypatch):
     # One count for the association's threads and the figure and compare workers.
-    from gradedge.experiments import cpus, figure_jobs
+    from gradedge.experiments import cpus
+    from gradedge.experiments.viz import figure_jobs
 
     monkeypatch.delenv("GRADEDGE_THREADS", raising=False)
     monkeypatch.setattr(cpus.os, "sched_getaffinity", lambda pid: {0, 3, 5}, raising=False)

@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gradedge.experiments import association
-from gradedge.experiments.association import DEFAULT_RADII, associate, counts_by_radius
+from gradedge.experiments.scoring import association
+from gradedge.experiments.scoring.association import DEFAULT_RADII, associate, counts_by_radius
 
 
 def P(*xy):
@@ -358,7 +358,7 @@ def test_candidate_explosion_is_refused(monkeypatch):
 # the array listing (few candidates) and the search (forced by ENUMERATION_LIMIT=0).
 
 from tests import association_reference as reference  # noqa: E402
-from gradedge.experiments.association import associate_radii, repeat_counts  # noqa: E402
+from gradedge.experiments.scoring.association import associate_radii, repeat_counts  # noqa: E402
 
 PATHS = ["listing", "search"]
 
@@ -372,7 +372,7 @@ def path(request, monkeypatch):
 
 KERNELS = ["python", "c"]
 needs_c = pytest.mark.skipif(association._assoc is None,
-                             reason="gradedge.experiments._assoc is not built (no C compiler at install)")
+                             reason="gradedge.experiments.scoring._assoc is not built (no C compiler at install)")
 
 
 @pytest.fixture(params=KERNELS)
@@ -380,7 +380,7 @@ def kernel(request, monkeypatch):
     """Run repeat_counts, associate_radii and associate on the Python path or on the
     compiled one (experiments._assoc)."""
     if request.param == "c" and association._assoc is None:
-        pytest.skip("gradedge.experiments._assoc is not built (no C compiler at install)")
+        pytest.skip("gradedge.experiments.scoring._assoc is not built (no C compiler at install)")
     monkeypatch.setattr(association, "KERNEL", request.param)
     return request.param
 
@@ -590,7 +590,7 @@ def test_search_refuses_past_its_budget(monkeypatch, kernel):
 def test_points_in_three_dimensions(kernel):
     """(n, 3) points associate by their 3-D distance: the same x, y at another height is
     another feature (a roof edge above a wall's foot), and 2-D results are unchanged."""
-    from gradedge.experiments.association import associate, repeat_counts
+    from gradedge.experiments.scoring.association import associate, repeat_counts
 
     rng = np.random.default_rng(4)
     base = rng.uniform(0, 30, (25, 3))

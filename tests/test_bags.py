@@ -13,7 +13,7 @@ import pytest
 import gradedge.io as gio
 from gradedge.experiments import cli
 from gradedge.experiments.config import ExperimentConfig
-from gradedge.experiments.real import run_log_repeatability
+from gradedge.experiments.pipeline.log_run import run_log_repeatability
 from gradedge.io.poses import PoseTrack, compose, yaw_of_quaternion
 from tests import bags
 from tests.bags import MAP_OFFSET, MOUNT, BagPlan, laser_pose, truth, write_bag

@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from gradedge.experiments.association import associate
-import gradedge.experiments.chance as chance_mod
-from gradedge.experiments.chance import DEFAULT_DRAWS, chance_baseline, ratio_to_chance
+from gradedge.experiments.scoring.association import associate
+import gradedge.experiments.scoring.chance as chance_mod
+from gradedge.experiments.scoring.chance import DEFAULT_DRAWS, chance_baseline, ratio_to_chance
 
 
 def wall_scans(n_poses=5, n=400, seed=0):

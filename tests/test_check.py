@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from gradedge.experiments import cli
-from gradedge.experiments.check import check, format_table, update_golden
+from gradedge.experiments.tools.check import check, format_table, update_golden
 from gradedge.experiments.config import ConfigError, ExperimentConfig
 
 GOLDEN = Path(__file__).resolve().parents[1] / "experiments" / "golden"
@@ -24,7 +24,7 @@ def _run(capsys, argv):
 def test_shipped_scenes_hold_their_golden_metrics(golden):
     """A change that worsens a shipped scene's default run beyond its tolerance fails here;
     bless an intended change with ``gradedge check RUN --golden FILE --update``."""
-    from gradedge.experiments.repeatability import run_repeatability
+    from gradedge.experiments.pipeline.scene_run import run_repeatability
 
     metrics = json.loads(json.dumps(run_repeatability(ExperimentConfig(scene=golden.stem)).metrics()))
     rows = check(metrics, golden)

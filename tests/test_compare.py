@@ -4,7 +4,7 @@ import csv
 
 import pytest
 
-from gradedge.experiments.compare import COLUMNS, compare_scene, write_compare
+from gradedge.experiments.tools.compare import COLUMNS, compare_scene, write_compare
 from gradedge.experiments.config import ExperimentConfig
 
 
@@ -33,7 +33,7 @@ def test_compare_unknown_detector():
 
 def test_compare_rows_equal_the_single_runs():
     """The compare row of a detector is the repeatability run of that detector."""
-    from gradedge.experiments.repeatability import run_repeatability
+    from gradedge.experiments.pipeline.scene_run import run_repeatability
 
     cfg = ExperimentConfig(scene="small", chance_draws=3)
     row = compare_scene(cfg, ["planar"]).rows[1]
@@ -81,8 +81,8 @@ def test_compare_log_same_table_in_parallel(tmp_path):
     import math
 
     import gradedge.io as gio
-    from gradedge.experiments.compare import compare_log
-    from gradedge.experiments.real import LogRunConfig
+    from gradedge.experiments.tools.compare import compare_log
+    from gradedge.experiments.sources.log_config import LogRunConfig
     from tests.test_real import make_scans
 
     log = tmp_path / "room.log"

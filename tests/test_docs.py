@@ -38,7 +38,7 @@ def _documented(title: str, run: str) -> set[str]:
 
 @pytest.fixture(scope="module")
 def sim_metrics(tmp_path_factory):
-    from gradedge.experiments.repeatability import run_repeatability
+    from gradedge.experiments.pipeline.scene_run import run_repeatability
     from gradedge.experiments.results import write_repeatability
 
     out = tmp_path_factory.mktemp("run")
@@ -54,7 +54,7 @@ def test_top_level_keys_of_a_simulated_run(sim_metrics):
 
 def test_top_level_keys_of_a_log_run(tmp_path):
     import gradedge.io as gio
-    from gradedge.experiments.real import run_log_repeatability
+    from gradedge.experiments.pipeline.log_run import run_log_repeatability
     from tests.test_real import make_scans
 
     log = tmp_path / "room.log"

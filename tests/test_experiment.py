@@ -9,7 +9,7 @@ import pytest
 import gradedge as ge
 from gradedge.experiments import cli
 from gradedge.experiments.config import ConfigError, ExperimentConfig, dump_toml, load_config
-from gradedge.experiments.repeatability import features_from_events, run_repeatability
+from gradedge.experiments.pipeline.scene_run import features_from_events, run_repeatability
 
 METRIC_KEYS = {"scene", "detector", "poses", "radius_m", "features_per_pose", "repeated_all",
                "repeated_at_least_two", "chance_repeated_all", "chance_repeated_at_least_two", "by_radius",
@@ -157,7 +157,7 @@ def test_scan_and_detect_round_trip(tmp_path, capsys):
     path = tmp_path / "s.npz"
     code, _, err = _run_cli(["scan", "--scene", "small", "--out", str(path), "--seed", "3"], capsys)
     assert code == 0, err
-    from gradedge.experiments.scanfile import load_scan
+    from gradedge.experiments.sources.scanfile import load_scan
 
     scan = load_scan(path)
     assert len(scan) == 1440 and scan.pose == (0.0, 0.0, 0.0) and scan.true_range is not None
@@ -218,7 +218,7 @@ def test_results_json_cleans_arrays_and_nan(tmp_path):
 
 def test_set_overrides_dotted_keys_typed_and_checked_like_the_toml():
     from gradedge.experiments.config import apply_sets, parse_set
-    from gradedge.experiments.real import load_log_config
+    from gradedge.experiments.sources.log_config import load_log_config
 
     cfg = load_config(None, ["detector.gate=12", "ladar.noise.sigma0=0.01", "experiment.radii=[0.5, 1.0]",
                              "features.gaps=false"])
@@ -335,7 +335,7 @@ def _with_func(parser, func):
 def test_scan_pose_deg_is_the_scene_pose_in_degrees(tmp_path, capsys):
     # small's pose 1 is [1.0, -0.5, 20.0] in its file (heading in degrees): the same
     # pose given as --pose-deg gives the same scan, sample for sample.
-    from gradedge.experiments.scanfile import load_scan
+    from gradedge.experiments.sources.scanfile import load_scan
 
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
     assert cli.main(["scan", "--scene", "small", "--pose", "1", "--out", str(a)]) == 0

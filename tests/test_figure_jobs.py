@@ -10,12 +10,13 @@ from pathlib import Path
 
 import pytest
 
-from gradedge.experiments import cli, figure_jobs
+from gradedge.experiments import cli
+from gradedge.experiments.viz import figure_jobs
 from gradedge.experiments.config import ExperimentConfig
-from gradedge.experiments.figure_jobs import FigureWorkersError, RepeatabilityFigures, figure_pool, figure_workers
-from gradedge.experiments.figure_output import FigureOptions
-from gradedge.experiments.plots import REPEATABILITY_FIGURES, save_repeatability_figures
-from gradedge.experiments.repeatability import RunListener, run_repeatability
+from gradedge.experiments.viz.figure_jobs import FigureWorkersError, RepeatabilityFigures, figure_pool, figure_workers
+from gradedge.experiments.viz.figure_output import FigureOptions
+from gradedge.experiments.viz.plots import REPEATABILITY_FIGURES, save_repeatability_figures
+from gradedge.experiments.pipeline.scene_run import RunListener, run_repeatability
 
 OPTIONS = FigureOptions(dpi=60)  # small files: the bytes are compared, not looked at
 needs_workers = pytest.mark.skipif(figure_workers(2) == 0,
@@ -212,7 +213,7 @@ def test_a_figure_that_fails_in_a_worker_is_an_error(small_result, tmp_path):
 
 @needs_workers
 def test_a_run_that_fails_after_its_first_figures_leaves_nothing(tmp_path, capsys, monkeypatch):
-    import gradedge.experiments.repeatability as repeatability
+    import gradedge.experiments.pipeline.scene_run as repeatability
 
     submitted = []
     scan_done = RepeatabilityFigures.scan_done

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gradedge.experiments import figures
+from gradedge.experiments.viz import figures
 
 EXPECTED = [f"fig{f.number:02d}_{f.name}" for f in figures.FIGURES]
 
@@ -71,7 +71,7 @@ def few9(monkeypatch):
 
 
 def test_import_is_cheap():
-    code = ("import sys, gradedge.experiments.figures; "
+    code = ("import sys, gradedge.experiments.viz.figures; "
             "print(any(m in sys.modules for m in ('matplotlib', 'pybullet', 'gradedge.sim', 'trimesh')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
@@ -201,7 +201,7 @@ def _by_number(fds, *numbers):
 
 
 def test_formats_magic_and_dpi(tmp_path, data):
-    from gradedge.experiments.figure_output import FigureOptions
+    from gradedge.experiments.viz.figure_output import FigureOptions
 
     fds, _ = data
     one = _by_number(fds, 6)
@@ -230,7 +230,7 @@ def test_formats_magic_and_dpi(tmp_path, data):
 
 @pytest.mark.parametrize("fmt", ["png", "pdf", "svg"])
 def test_figure_bytes_deterministic(tmp_path, data, fmt):
-    from gradedge.experiments.figure_output import FigureOptions
+    from gradedge.experiments.viz.figure_output import FigureOptions
 
     fd = _by_number(data[0], 9)  # lettered, leader lines, a legend
     a = figures.make_figures(tmp_path / "a", data=fd, options=FigureOptions(format=fmt, dpi=100))[0]
@@ -248,7 +248,7 @@ def test_figure_bytes_deterministic(tmp_path, data, fmt):
     ({"caption_in_figure": "yes"}, "expected true or false"),
 ])
 def test_bad_figure_options(kwargs, needle):
-    from gradedge.experiments.figure_output import FigureError, FigureOptions
+    from gradedge.experiments.viz.figure_output import FigureError, FigureOptions
     from gradedge.errors import GradedgeError
 
     with pytest.raises(FigureError, match=re.escape(needle)) as info:
@@ -269,7 +269,7 @@ def _all_texts(fig):
 
 
 def test_no_caption_in_the_image_by_default(letters_drawn, data):
-    from gradedge.experiments.figure_output import FigureOptions, paper_style
+    from gradedge.experiments.viz.figure_output import FigureOptions, paper_style
 
     fds = {fd.spec.number: fd for fd in data[0]}
     for n, fd in fds.items():  # every figure as `gradedge figures` draws it
@@ -315,7 +315,7 @@ def _labels_and_markers(fig):
     """Per axes: [(letter, text box, anchor display xy)], [(marker box, display xy)], axes box."""
     from matplotlib.text import Text
 
-    from gradedge.experiments.labels import LETTER_GID
+    from gradedge.experiments.viz.labels import LETTER_GID
 
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
@@ -369,7 +369,7 @@ def _check_labels(fig, number):
 def letters_drawn(data):
     """{figure number: {"letters": [...], "texts": every text drawn}}, after checking every figure's
     labels for collisions (one drawing of each figure serves all the tests that read it)."""
-    from gradedge.experiments.figure_output import paper_style
+    from gradedge.experiments.viz.figure_output import paper_style
 
     drawn = {}
     for fd in data[0]:
@@ -394,7 +394,7 @@ def test_labels_do_not_collide(letters_drawn, data):
 
 def test_labels_do_not_collide_at_the_saved_dpi(data):
     # placed at the canvas's 100 dpi, saved at 300: offsets are in points, so the placement holds
-    from gradedge.experiments.figure_output import paper_style
+    from gradedge.experiments.viz.figure_output import paper_style
 
     for fd in _by_number(data[0], 8, 10):
         with paper_style():
@@ -428,8 +428,8 @@ def test_point_letters_blocks():
 
 
 def test_label_placer_separates_crowded_points():
-    from gradedge.experiments.labels import marker_boxes, overlap, place_labels, text_box
-    from gradedge.experiments.plots import new_figure
+    from gradedge.experiments.viz.labels import marker_boxes, overlap, place_labels, text_box
+    from gradedge.experiments.viz.plots import new_figure
 
     fig, ax = new_figure(figsize=(3, 3))
     xy = np.array([[0.5, 0.5], [0.505, 0.5], [0.5, 0.505], [0.51, 0.51], [0.2, 0.8]])
@@ -555,7 +555,7 @@ def test_repeatability_figures_default_to_screen_resolution(tmp_path, capsys):
     # The run's own figures are diagnostics drawn on every default run: 150 dpi PNG
     # unless --dpi asks; the paper figures' default stays 300.
     from gradedge.experiments import cli
-    from gradedge.experiments.figure_output import DEFAULT_DPI, RUN_DPI
+    from gradedge.experiments.viz.figure_output import DEFAULT_DPI, RUN_DPI
 
     assert (RUN_DPI, DEFAULT_DPI) == (150, 300)
     code = cli.main(["repeatability", "--scene", "small", "--set", "experiment.chance_draws=3", "--quiet",

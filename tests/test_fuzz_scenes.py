@@ -28,7 +28,7 @@ from hypothesis import strategies as st
 
 import gradedge.scenes as scenes
 from gradedge.experiments.config import ExperimentConfig, load_config
-from gradedge.experiments.real.config import LogRunConfig, load_log_config
+from gradedge.experiments.sources.log_config import LogRunConfig, load_log_config
 from gradedge.errors import GradedgeError
 from gradedge.scenes import Scene
 

@@ -97,7 +97,7 @@ def test_version_names_both_kernels_and_why_one_is_not_used():
     # GRADEDGE_KERNEL, or not importable (with the import's reason, e.g. a CPU the
     # -mpopcnt build refuses), each said as it is.
     import gradedge as ge
-    from gradedge.experiments import association
+    from gradedge.experiments.scoring import association
 
     def flat(proc):  # argparse wraps the version line
         return " ".join(proc.stdout.split())
@@ -124,10 +124,10 @@ def test_version_names_both_kernels_and_why_one_is_not_used():
         import importlib.abc, sys
         class NoAssoc(importlib.abc.MetaPathFinder):
             def find_spec(self, name, path=None, target=None):
-                if name == "gradedge.experiments._assoc":
+                if name == "gradedge.experiments.scoring._assoc":
                     raise ImportError("this CPU has no POPCNT instruction (test)")
         sys.meta_path.insert(0, NoAssoc())
-        from gradedge.experiments import association
+        from gradedge.experiments.scoring import association
         assert association.KERNEL == "python" and "POPCNT" in association.ASSOC_UNAVAILABLE
     """
     proc = _run(textwrap.dedent(block_assoc) + textwrap.dedent(code))

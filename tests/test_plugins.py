@@ -17,7 +17,7 @@ import pytest
 
 import gradedge as ge
 from gradedge.experiments.cli import main
-from gradedge.experiments.compare import COLUMNS, compare_scene
+from gradedge.experiments.tools.compare import COLUMNS, compare_scene
 from gradedge.experiments.config import ConfigError, DetectorConfig, ExperimentConfig
 from tests.helpers import plane_ranges
 
@@ -351,7 +351,7 @@ def test_detect_and_sweep_take_module_plugins(plugin_path, tmp_path, capsys):
 
 def test_figures_take_a_plugin_detector(plugin_path, tmp_path, monkeypatch, capsys):
     """The flag reaches the figures' detector (the drawing itself, 30 s, is tests/test_figures.py's)."""
-    from gradedge.experiments import figures
+    from gradedge.experiments.viz import figures
 
     seen = []
 

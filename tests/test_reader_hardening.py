@@ -14,7 +14,7 @@ import gradedge as ge
 import gradedge.io as gio
 from gradedge.experiments import cli
 from gradedge.experiments.config import ConfigError
-from gradedge.experiments.real import ReadOptions
+from gradedge.experiments.sources.log_config import ReadOptions
 from tests.test_real import make_scans
 
 
@@ -169,7 +169,7 @@ def test_not_a_gzip_file_is_a_located_error(tmp_path):
 
 
 def test_truncated_npz_scan_is_one_clear_error(tmp_path, capsys):
-    from gradedge.experiments.scanfile import ScanFileError, load_scan, save_scan
+    from gradedge.experiments.sources.scanfile import ScanFileError, load_scan, save_scan
 
     scan = make_scans(1)[0]
     path = save_scan(scan, tmp_path / "s.npz")

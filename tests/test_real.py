@@ -16,9 +16,13 @@ import gradedge as ge
 import gradedge.io as gio
 from gradedge.experiments import cli
 from gradedge.experiments.config import DetectorConfig, ExperimentConfig
-from gradedge.experiments.real import (COUNT_KEYS, EVENT_COLUMNS, LogRunConfig, ReadOptions, choose_windows, detect_log,
-                              load_log_config, run_log_repeatability, summary, write_log_repeatability)
-from gradedge.experiments.scoring import score_metrics
+from gradedge.experiments.pipeline.log_detection import EVENT_COLUMNS, detect_log
+from gradedge.experiments.pipeline.log_output import summary, write_log_repeatability
+from gradedge.experiments.pipeline.log_run import run_log_repeatability
+from gradedge.experiments.scoring.window import COUNT_KEYS
+from gradedge.experiments.sources.log_config import LogRunConfig, ReadOptions, load_log_config
+from gradedge.experiments.sources.log_windows import choose_windows
+from gradedge.experiments.scoring.window import score_metrics
 from tests.helpers import ray_polygon
 
 
@@ -109,7 +113,7 @@ def test_run_uses_the_windows_of_the_trajectory(small_run):
 # -- metrics ----------------------------------------------------------------------------
 
 def test_metrics_keys_are_the_simulated_ones_plus_spread(small_run):
-    from gradedge.experiments.repeatability import run_repeatability
+    from gradedge.experiments.pipeline.scene_run import run_repeatability
 
     sim = run_repeatability(ExperimentConfig(scene="small", chance_draws=2)).metrics()
     real = small_run.metrics()

@@ -49,12 +49,12 @@ def _not_a_folder(tmp_path) -> Path:
 
 
 @pytest.mark.parametrize("argv, target", [
-    (["repeatability", *SMALL], "gradedge.experiments.repeatability.run_repeatability"),
-    (["repeatability", "--log", "no-such.log", "--quiet"], "gradedge.experiments.real.run_log_repeatability"),
-    (["compare", "--scene", "small", "--detectors", "gradient", "--quiet"], "gradedge.experiments.compare.compare_scene"),
-    (["compare", "--log", "no-such.log", "--quiet"], "gradedge.experiments.compare.compare_log"),
-    (["detect", "no-such.log", "--quiet"], "gradedge.experiments.real.detect_log"),
-    (["figures", "--quiet"], "gradedge.experiments.figures.make_figures"),
+    (["repeatability", *SMALL], "gradedge.experiments.pipeline.scene_run.run_repeatability"),
+    (["repeatability", "--log", "no-such.log", "--quiet"], "gradedge.experiments.pipeline.log_run.run_log_repeatability"),
+    (["compare", "--scene", "small", "--detectors", "gradient", "--quiet"], "gradedge.experiments.tools.compare.compare_scene"),
+    (["compare", "--log", "no-such.log", "--quiet"], "gradedge.experiments.tools.compare.compare_log"),
+    (["detect", "no-such.log", "--quiet"], "gradedge.experiments.pipeline.log_detection.detect_log"),
+    (["figures", "--quiet"], "gradedge.experiments.viz.figures.make_figures"),
 ])
 def test_unwritable_out_fails_before_computing(tmp_path, monkeypatch, capsys, argv, target):
     calls = []
@@ -118,13 +118,13 @@ def test_full_disk_mid_write_leaves_no_truncated_metrics(tmp_path, monkeypatch, 
 
 def test_keyboard_interrupt_mid_write_leaves_nothing(tmp_path, monkeypatch, capsys):
     old = _old_result(tmp_path)
-    import gradedge.experiments.scoring
+    import gradedge.experiments.scoring.window
     from gradedge import experiments
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(experiments.scoring, "write_features_csv", interrupted)
+    monkeypatch.setattr(experiments.scoring.window, "write_features_csv", interrupted)
     assert cli.main(["repeatability", *SMALL, "--out", str(tmp_path)]) == 130
     assert "interrupted" in capsys.readouterr().err
     assert _entries(tmp_path) == [old.name, "latest"]
@@ -270,7 +270,7 @@ def test_scan_refuses_existing_file_force_overwrites(tmp_path, capsys):
     assert err == f"gradedge: error: {path} exists; use --force to overwrite it\n"
     assert path.read_bytes() == b"precious"
     assert cli.main(["scan", "--scene", "small", "--out", str(path), "--force"]) == 0
-    from gradedge.experiments.scanfile import load_scan
+    from gradedge.experiments.sources.scanfile import load_scan
 
     assert len(load_scan(path)) == 1440
     assert _entries(tmp_path) == ["s.npz"]  # no temp file left

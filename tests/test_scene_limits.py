@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 import gradedge.scenes as scenes
 from gradedge.experiments import cli
 from gradedge.experiments.config import ConfigError, load_config
-from gradedge.experiments.real.config import load_log_config
+from gradedge.experiments.sources.log_config import load_log_config
 from gradedge.scenes import SceneError, limits
 from gradedge.scenes.builders import KINDS, BuildContext
 

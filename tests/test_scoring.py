@@ -13,8 +13,8 @@ import pytest
 
 import gradedge as ge
 from gradedge.experiments.config import ExperimentConfig
-from gradedge.experiments.features import features_from_events, free_features
-from gradedge.experiments.scoring import _ratio, format_ratio, scan_features, score_metrics, score_window
+from gradedge.experiments.scoring.features import features_from_events, free_features
+from gradedge.experiments.scoring.window import _ratio, format_ratio, scan_features, score_metrics, score_window
 
 RADII = (0.1, 0.2, 0.5, 1.0)
 
@@ -23,7 +23,7 @@ RADII = (0.1, 0.2, 0.5, 1.0)
 def outdoor():
     """paper_outdoor's five default scans and the scene's truth visibility."""
     import gradedge.scenes as scenes
-    from gradedge.experiments.repeatability import simulate_scans
+    from gradedge.experiments.pipeline.scene_run import simulate_scans
 
     cfg = ExperimentConfig()
     scene = scenes.load(cfg.scene)
@@ -93,7 +93,7 @@ def test_one_feature_per_sample():
 
 def test_null_gains_nothing_at_every_radius(outdoor):
     cfg, scene, scans, visible = outdoor
-    from gradedge.experiments.repeatability import run_repeatability
+    from gradedge.experiments.pipeline.scene_run import run_repeatability
 
     m = run_repeatability(cfg.replace(detector={"name": "null"}), scene=scene, scans=scans, visible=visible).metrics()
     assert sum(m["free_features_per_pose"]) == sum(m["features_per_pose"]) > 0

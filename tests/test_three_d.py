@@ -12,9 +12,10 @@ import pytest
 import gradedge.scenes as scenes
 from gradedge.errors import GradedgeError
 import gradedge.sim as sim
-from gradedge.experiments.association import repeat_counts
-from gradedge.experiments.three_d import (Edges, PoseFeatures, RingFeatures, ThreeDConfig, ThreeDError, chance_per_ring,
-                                 ring_crossings, run_repeatability3d, scene_edges, silhouette_edges)
+from gradedge.experiments.scoring.association import repeat_counts
+from gradedge.experiments.pipeline.three_d_run import (Edges, PoseFeatures, RingFeatures, ThreeDConfig, ThreeDError,
+                                                        chance_per_ring, ring_crossings, run_repeatability3d,
+                                                        scene_edges, silhouette_edges)
 from gradedge.sim.world import embree_available
 
 BACKEND = "embree" if embree_available() else "pybullet"
@@ -124,7 +125,7 @@ def test_chance_per_ring_keeps_each_rings_density():
 
 
 def test_level_sensors_are_the_level_presets():
-    from gradedge.experiments.three_d import LEVEL_SENSORS
+    from gradedge.experiments.pipeline.three_d_run import LEVEL_SENSORS
     from gradedge.sim.sensors import SENSOR_PRESETS, sensor_preset
 
     assert set(LEVEL_SENSORS) == {n for n in SENSOR_PRESETS if sensor_preset(n).level}

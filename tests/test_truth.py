@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from gradedge.experiments.truth import DEFAULT_TOLERANCE, NO_TRUTH, match_to_truth, real_groups
+from gradedge.experiments.scoring.truth_match import DEFAULT_TOLERANCE, NO_TRUTH, match_to_truth, real_groups
 
 
 def A(*xy):
@@ -223,7 +223,7 @@ def test_coarser_truth_equals_recomputing_at_that_crease():
     import gradedge.scenes as scenes
     import gradedge.sim as sim
     from gradedge.experiments.config import ExperimentConfig
-    from gradedge.experiments.repeatability import CREASE_GRID_DEG, coarser_truth, simulate_scans
+    from gradedge.experiments.pipeline.scene_run import CREASE_GRID_DEG, coarser_truth, simulate_scans
 
     cfg = ExperimentConfig()
     scene = scenes.load("built_up")
@@ -254,7 +254,7 @@ def _inputs():
 
 
 def _filtered(pairs, a, b, r):
-    from gradedge.experiments.truth import _dist
+    from gradedge.experiments.scoring.truth_match import _dist
 
     i, j = pairs
     keep = _dist(a[i], b[j]) <= r
@@ -262,7 +262,7 @@ def _filtered(pairs, a, b, r):
 
 
 def test_pairs_within_dense_and_tree_agree(monkeypatch):
-    import gradedge.experiments.truth as truth
+    import gradedge.experiments.scoring.truth_match as truth
 
     for a, b, r in _inputs():
         tree = _filtered(truth._pairs_within(a, b, r, dense=False), a, b, r)
@@ -276,7 +276,7 @@ def test_pairs_within_dense_and_tree_agree(monkeypatch):
 
 
 def test_nearest_distance_dense_and_tree_agree():
-    from gradedge.experiments.truth import nearest_distance
+    from gradedge.experiments.scoring.truth_match import nearest_distance
 
     for a, b, _ in _inputs():
         assert np.array_equal(nearest_distance(a, b, dense=True), nearest_distance(a, b, dense=False))
@@ -284,7 +284,7 @@ def test_nearest_distance_dense_and_tree_agree():
 
 @pytest.mark.parametrize("labels", [False, True])
 def test_match_to_truth_same_by_table_or_tree(monkeypatch, labels):
-    import gradedge.experiments.truth as truth
+    import gradedge.experiments.scoring.truth_match as truth
 
     at_radius = 0
     for f, t, r in _inputs():
@@ -308,7 +308,7 @@ def test_match_to_truth_same_by_table_or_tree(monkeypatch, labels):
     ([0.0, 0.1], [[0.0, 0.0]], r"q must have shape \(n, 2\) or \(n, 3\)"),
 ])
 def test_nearest_distance_refuses_bad_input_on_both_paths(q, pts, match):
-    from gradedge.experiments.truth import nearest_distance
+    from gradedge.experiments.scoring.truth_match import nearest_distance
 
     for dense in (True, False):
         with pytest.raises(ValueError, match=match):

@@ -43,7 +43,7 @@ def _fmt(v, digits=2):
 
 
 def _summary(metrics) -> str:
-    from gradedge.experiments.scoring import summary_table
+    from gradedge.experiments.scoring.window import summary_table
 
     lines = [
         f"scene {metrics['scene']}, detector {metrics['detector']} {metrics['detector_config']}, "
@@ -87,7 +87,7 @@ def _log_progress(desc, quiet):
 
 
 def _read_options(args, base=None):
-    from gradedge.experiments.real import ReadOptions
+    from gradedge.experiments.sources.log_config import ReadOptions
 
     from gradedge.experiments.config import ConfigError
 
@@ -106,8 +106,10 @@ def _read_options(args, base=None):
 
 
 def cmd_repeatability_log(args) -> int:
-    from gradedge.experiments.figure_output import RUN_DPI, FigureOptions, figure_options
-    from gradedge.experiments.real import load_log_config, run_log_repeatability, summary, write_log_repeatability
+    from gradedge.experiments.viz.figure_output import RUN_DPI, FigureOptions, figure_options
+    from gradedge.experiments.pipeline.log_output import summary, write_log_repeatability
+    from gradedge.experiments.pipeline.log_run import run_log_repeatability
+    from gradedge.experiments.sources.log_config import load_log_config
     from gradedge.experiments.results import RunDir
 
     if args.scene is not None:
@@ -141,14 +143,14 @@ def cmd_repeatability(args) -> int:
     if used:
         raise ValueError(f"{', '.join(used)} only apply to real logs (--log LOG)")
     from gradedge.experiments.config import load_config
-    from gradedge.experiments.repeatability import run_repeatability
+    from gradedge.experiments.pipeline.scene_run import run_repeatability
     from gradedge.experiments.results import RunDir, write_repeatability
 
     overrides = {"scene": args.scene, "seed": args.seed, "radius": args.radius}
     if args.detector is not None:
         overrides["detector"] = {"name": args.detector}
-    from gradedge.experiments.figure_jobs import RepeatabilityFigures, figure_pool
-    from gradedge.experiments.figure_output import RUN_DPI, FigureOptions, figure_options
+    from gradedge.experiments.viz.figure_jobs import RepeatabilityFigures, figure_pool
+    from gradedge.experiments.viz.figure_output import RUN_DPI, FigureOptions, figure_options
 
     options = figure_options(args, FigureOptions(dpi=RUN_DPI))  # checked before any computation
     # The figure workers start first: they import matplotlib while this process imports
@@ -172,7 +174,7 @@ def cmd_repeatability(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from gradedge.experiments.check import check, format_table, load_metrics, update_golden
+    from gradedge.experiments.tools.check import check, format_table, load_metrics, update_golden
 
     metrics = load_metrics(args.run_dir)
     if args.update:
@@ -255,7 +257,7 @@ def cmd_scan(args) -> int:
     import gradedge.scenes as scenes
     import gradedge.sim as sim
     from gradedge.experiments.config import load_config
-    from gradedge.experiments.scanfile import check_scan_path, save_scan
+    from gradedge.experiments.sources.scanfile import check_scan_path, save_scan
 
     config = load_config(args.config, args.set, scene=args.scene, seed=args.seed)
     scene = scenes.load(config.scene)
@@ -282,7 +284,7 @@ def _detector_config(args):
 
 
 def cmd_detect_log(args) -> int:
-    from gradedge.experiments.real import detect_log, write_log_detection
+    from gradedge.experiments.pipeline.log_detection import detect_log, write_log_detection
     from gradedge.experiments.results import RunDir
 
     detector = _detector_config(args)
@@ -331,7 +333,7 @@ def cmd_detect(args) -> int:
                          f"not to a .npz scan")
     import gradedge as ge
     from gradedge.experiments.results import RunDir
-    from gradedge.experiments.scanfile import load_scan, write_events
+    from gradedge.experiments.sources.scanfile import load_scan, write_events
 
     scan = load_scan(args.file)
     detector = _detector_config(args)
@@ -347,7 +349,7 @@ def cmd_detect(args) -> int:
 
 def cmd_compare(args) -> int:
     import gradedge as ge
-    from gradedge.experiments.compare import compare_log, compare_scene, write_compare
+    from gradedge.experiments.tools.compare import compare_log, compare_scene, write_compare
     from gradedge.experiments.results import RunDir
 
     names = (sorted({name for name, _ in ge.available_detectors()}) if args.detectors == "all"
@@ -363,7 +365,7 @@ def cmd_compare(args) -> int:
             raise ValueError("--scene and --log exclude each other: a log brings its own scans")
         import dataclasses
 
-        from gradedge.experiments.real import load_log_config
+        from gradedge.experiments.sources.log_config import load_log_config
 
         run = load_log_config(args.config, args.set).replace(
             log=args.log, experiment={"seed": args.seed},
@@ -419,7 +421,7 @@ def _version() -> str:
     else:
         kernel = "pure-Python kernel (the C extension is not built)"
     try:  # the harness's association (numpy only, like the core): which path it runs
-        from gradedge.experiments import association
+        from gradedge.experiments.scoring import association
     except ImportError:
         return f"gradedge {ge.__version__} ({kernel})"
     if association.KERNEL == "c":
@@ -432,8 +434,8 @@ def _version() -> str:
 
 
 #: Subcommands defined in modules of their own, and those modules.
-_COMMAND_MODULES = (("figures", "gradedge.experiments.figures"), ("sweep", "gradedge.experiments.sweep"),
-                    ("repeatability3d", "gradedge.experiments.three_d"))
+_COMMAND_MODULES = (("figures", "gradedge.experiments.viz.figures"), ("sweep", "gradedge.experiments.tools.sweep"),
+                    ("repeatability3d", "gradedge.experiments.pipeline.three_d_run"))
 #: The subcommands defined in this module.
 _OWN_COMMANDS = ("repeatability", "scan", "detect", "compare", "check", "list", "config")
 #: The global options (before the command) that take no value.
@@ -476,7 +478,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--out", default="results", help="results folder (default results/)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
-    from gradedge.experiments.figure_output import RUN_DPI, add_figure_arguments
+    from gradedge.experiments.viz.figure_output import RUN_DPI, add_figure_arguments
 
     add_figure_arguments(p, default_dpi=RUN_DPI)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -687,6 +689,3 @@ def _main(argv: list) -> int:
               + ("" if getattr(args, "verbose", False) else "; run with -v for the traceback"), file=sys.stderr)
         return 3
 
-
-if __name__ == "__main__":
-    sys.exit(main())

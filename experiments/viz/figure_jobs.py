@@ -55,8 +55,8 @@ WORKERS_ENV = "GRADEDGE_FIGURE_WORKERS"
 MAX_WORKERS = 2
 #: What the forkserver imports before it forks a worker; the cli module because every
 #: worker imports the main module, for ``gradedge`` the console script that imports it.
-PRELOAD = ["matplotlib.figure", "matplotlib.backends.backend_agg", "gradedge.experiments.plots",
-           "gradedge.experiments.figure_jobs", "gradedge.experiments.cli"]
+PRELOAD = ["matplotlib.figure", "matplotlib.backends.backend_agg", "gradedge.experiments.viz.plots",
+           "gradedge.experiments.viz.figure_jobs", "gradedge.experiments.cli"]
 
 
 def _timed(fn, *args):
@@ -159,7 +159,7 @@ class RepeatabilityFigures:
     # ------------------------------------------------------- RunListener protocol
     def scan_done(self, config, scene, i, scan, detection, features) -> None:
         if i == 0:
-            from gradedge.experiments.plots import PoseFigureData
+            from gradedge.experiments.viz.plots import PoseFigureData
 
             run = PoseFigureData(tuple(scene.poses[0]), scan, detection, features)
             self._submit(SimpleNamespace(config=config, scene=scene, runs=[run]),
@@ -171,7 +171,7 @@ class RepeatabilityFigures:
     # ------------------------------------------------------------------- results
     def submit_rest(self, result) -> None:
         """Submit the figures not submitted yet (Fig. 12, which needs the whole run)."""
-        from gradedge.experiments.plots import REPEATABILITY_FIGURES
+        from gradedge.experiments.viz.plots import REPEATABILITY_FIGURES
 
         self._submit(result, [p for p in REPEATABILITY_FIGURES if p not in self._jobs])
 
@@ -179,7 +179,7 @@ class RepeatabilityFigures:
         """:meth:`submit_rest`, then wait for every figure (drawing in this process those
         without a worker); their paths in the order of
         :data:`experiments.plots.REPEATABILITY_FIGURES`."""
-        from gradedge.experiments.plots import REPEATABILITY_FIGURES
+        from gradedge.experiments.viz.plots import REPEATABILITY_FIGURES
 
         self.submit_rest(result)
         t0 = time.perf_counter()
@@ -208,7 +208,7 @@ class RepeatabilityFigures:
         return paths
 
     def _submit(self, partial, parts) -> None:
-        from gradedge.experiments.plots import repeatability_figure_jobs
+        from gradedge.experiments.viz.plots import repeatability_figure_jobs
 
         for part, fn, args in repeatability_figure_jobs(partial, self.run_dir, self.options, parts):
             future = None

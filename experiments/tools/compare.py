@@ -80,7 +80,7 @@ class CompareResult:
     rows: list  # dicts keyed by COLUMNS
 
     def markdown(self) -> str:
-        from gradedge.experiments.scoring import format_ratio
+        from gradedge.experiments.scoring.window import format_ratio
 
         head = (f"| detector | features/scan | gain, all {self.n_poses} (chance [95 %], ratio) "
                 f"| ≥ 2: gain (chance, ratio) | all {self.n_poses}: count (null, chance, ratio) "
@@ -108,7 +108,7 @@ def compare_scene(config, detectors, progress=None) -> CompareResult:
     """Run the repeatability experiment of ``config`` once per detector name, on one
     set of simulated scans; the ``null`` control is always the first row."""
     import gradedge.scenes as scenes
-    from gradedge.experiments.repeatability import run_repeatability, simulate_scans
+    from gradedge.experiments.pipeline.scene_run import run_repeatability, simulate_scans
 
     detectors = _with_control(detectors)
     scene = scenes.load(config.scene)
@@ -125,7 +125,7 @@ def compare_scene(config, detectors, progress=None) -> CompareResult:
 
 def _log_row(path, run_config, name):
     """One detector's row on a log (a top-level function: it runs in a worker process)."""
-    from gradedge.experiments.real import run_log_repeatability
+    from gradedge.experiments.pipeline.log_run import run_log_repeatability
 
     run = run_config.replace(experiment={"detector": {"name": name}})
     result = run_log_repeatability(path, run, variants=False)
@@ -185,7 +185,7 @@ def write_compare(result: CompareResult, run_dir: Path, config: dict | None = No
     ``compare.png``, ``run.json`` (provenance and ms/scan per detector) and, given the
     resolved ``config`` tables, ``config.toml`` in ``run_dir``."""
     from gradedge.experiments.config import dump_toml
-    from gradedge.experiments.plots import new_figure
+    from gradedge.experiments.viz.plots import new_figure
     from gradedge.experiments.results import write_run_json
 
     run_dir = Path(run_dir)

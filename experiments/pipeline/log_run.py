@@ -32,10 +32,11 @@ import numpy as np
 import gradedge as ge
 import gradedge.io as gio
 from gradedge.experiments.config import ExperimentConfig
-from gradedge.experiments.real.config import LogRunConfig, ReadOptions
-from gradedge.experiments.real.detection import noise_metrics
-from gradedge.experiments.real.windows import Chain, scan_index
-from gradedge.experiments.scoring import WindowScore, detector_kwargs, scan_features, score_metrics, score_window, spread_stats
+from gradedge.experiments.sources.log_config import LogRunConfig, ReadOptions
+from gradedge.experiments.pipeline.log_detection import noise_metrics
+from gradedge.experiments.sources.log_windows import Chain, scan_index
+from gradedge.experiments.scoring.window import (WindowScore, detector_kwargs, scan_features, score_metrics,
+                                                  score_window, spread_stats)
 
 __all__ = ["LogRepeatabilityResult", "run_log_repeatability", "CHANCE_STREAM"]
 

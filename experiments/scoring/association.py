@@ -40,7 +40,7 @@ import numpy as np
 from gradedge.experiments.cpus import usable_cpus
 
 try:  # the optional compiled counts of repeat_counts (setup.py; exact port, see _assoc.c)
-    from gradedge.experiments import _assoc
+    from gradedge.experiments.scoring import _assoc
 
     #: Why :mod:`experiments._assoc` is not used, or ``None`` when it is importable.
     ASSOC_UNAVAILABLE: str | None = None

@@ -9,8 +9,9 @@ import numpy as np
 
 import gradedge as ge
 from gradedge.experiments.config import dump_toml
-from gradedge.experiments.real.repeatability import LogRepeatabilityResult
-from gradedge.experiments.scoring import COUNT_KEYS, WindowScore, score_metrics, summary_table, write_features_csv
+from gradedge.experiments.pipeline.log_run import LogRepeatabilityResult
+from gradedge.experiments.scoring.window import (COUNT_KEYS, WindowScore, score_metrics, summary_table,
+                                                  write_features_csv)
 
 __all__ = ["write_log_repeatability", "window_rows", "plot_trajectory", "plot_window_groups", "save_log_figures",
            "summary"]
@@ -71,7 +72,7 @@ def plot_trajectory(ax, result: LogRepeatabilityResult):
 
 def plot_window_groups(ax, window: WindowScore, radius: float):
     """Fig. 12 style for one window: stars for groups from every scan, circles for ≥ 2."""
-    from gradedge.experiments.plots import _vehicle
+    from gradedge.experiments.viz.plots import _vehicle
 
     assoc = window.association(radius)
     n = len(window.scans)
@@ -95,8 +96,8 @@ def plot_window_groups(ax, window: WindowScore, radius: float):
 def save_log_figures(result: LogRepeatabilityResult, run_dir, options=None) -> list[Path]:
     """``windows.png`` (or .pdf/.svg: ``options``, :class:`experiments.figure_output.FigureOptions`):
     the trajectory with its windows, and the best window's groups."""
-    from gradedge.experiments.figure_output import TEXT_WIDTH_IN, paper_style, save_figure
-    from gradedge.experiments.plots import new_figure
+    from gradedge.experiments.viz.figure_output import TEXT_WIDTH_IN, paper_style, save_figure
+    from gradedge.experiments.viz.plots import new_figure
 
     with paper_style():
         fig, (a, b) = new_figure(1, 2, figsize=(TEXT_WIDTH_IN, 0.5 * TEXT_WIDTH_IN))

@@ -313,7 +313,7 @@ def _object_anchor(obj):
 def _repeat_data(seed, detector):
     """The repeatability experiment behind Figs. 11-12, on :data:`REPEAT_SCENE`."""
     from gradedge.experiments.config import ExperimentConfig
-    from gradedge.experiments.repeatability import run_repeatability
+    from gradedge.experiments.pipeline.scene_run import run_repeatability
 
     return run_repeatability(ExperimentConfig(scene=REPEAT_SCENE, seed=seed, detector=detector or paper_detector()))
 
@@ -373,7 +373,7 @@ def figure_data(seed: int = 0, progress=None, detector=None) -> list[FigureData]
     """
     import numpy as np
 
-    from gradedge.experiments.paper_figures_plots import construction
+    from gradedge.experiments.viz.paper_figures_plots import construction
 
     needed = sorted({k for f in FIGURES for k in (f.scan, f.reference) if k})
     scans = _simulate(needed, seed)
@@ -492,7 +492,7 @@ def caption_text(fd: FigureData) -> str:
 
 
 def _label_objects(ax, fd):
-    from gradedge.experiments.labels import place_labels
+    from gradedge.experiments.viz.labels import place_labels
 
     objs = fd.caption.get("objects") or {}
     if not objs:
@@ -521,9 +521,9 @@ def render(fd: FigureData, options=None):
     :func:`experiments.figure_output.paper_style` to draw and save in the paper style."""
     import numpy as np
 
-    from gradedge.experiments import paper_figures_plots as pp
-    from gradedge.experiments.figure_output import TEXT_WIDTH_IN, FigureOptions
-    from gradedge.experiments.plots import new_figure, plan_view, range_bearing, repeat_view
+    from gradedge.experiments.viz import paper_figures_plots as pp
+    from gradedge.experiments.viz.figure_output import TEXT_WIDTH_IN, FigureOptions
+    from gradedge.experiments.viz.plots import new_figure, plan_view, range_bearing, repeat_view
 
     options = options or FigureOptions()
     spec = fd.spec
@@ -651,7 +651,7 @@ def make_figures(out_dir: Path, seed: int | None = None, progress=None, detector
 
     import numpy as np
 
-    from gradedge.experiments.figure_output import paper_style, save_figure
+    from gradedge.experiments.viz.figure_output import paper_style, save_figure
     from gradedge.experiments.results import provenance, write_json
 
     config = config or FiguresConfig()
@@ -685,7 +685,7 @@ def make_figures(out_dir: Path, seed: int | None = None, progress=None, detector
 
 # --------------------------------------------------------------------------- config
 def _figure_options_default():
-    from gradedge.experiments.figure_output import FigureOptions
+    from gradedge.experiments.viz.figure_output import FigureOptions
 
     return FigureOptions()
 
@@ -729,7 +729,7 @@ class FiguresConfig:
         import dataclasses
 
         from gradedge.experiments.config import ConfigError, DetectorConfig, check_tables
-        from gradedge.experiments.figure_output import FigureError, FigureOptions
+        from gradedge.experiments.viz.figure_output import FigureError, FigureOptions
 
         check_tables(data, {"figures", "detector"}, source)
         fig = dict(data.get("figures", {}))
@@ -776,7 +776,7 @@ def cmd_figures(args) -> int:
     import time
 
     from gradedge.experiments.config import DetectorConfig, detector_with_sets, dump_toml
-    from gradedge.experiments.figure_output import figure_options
+    from gradedge.experiments.viz.figure_output import figure_options
     from gradedge.experiments.results import RunDir, write_run_json
 
     config = load_figures_config(args.config, args.set)
@@ -817,7 +817,7 @@ def cmd_figures(args) -> int:
 def add_parser(subparsers):
     """Register ``gradedge figures [--config FILE] [--set KEY=VALUE] [--out results/] [--seed N]
     [--format png|pdf|svg] [--dpi N] [--caption-in-figure] [--quiet]``."""
-    from gradedge.experiments.figure_output import add_figure_arguments
+    from gradedge.experiments.viz.figure_output import add_figure_arguments
 
     p = subparsers.add_parser("figures", help="reproduce the paper's Figs. 3-12 from the simulator")
     p.add_argument("--config", help="figures config TOML: [figures] seed, format, dpi, caption_in_figure and "

@@ -29,7 +29,7 @@ import math
 import numpy as np
 
 import gradedge as ge
-from gradedge.experiments.real.config import WindowConfig
+from gradedge.experiments.sources.log_config import WindowConfig
 
 __all__ = ["TRAVEL_TOLERANCE", "Chain", "choose_windows", "scan_index"]
 

@@ -217,7 +217,7 @@ def _base(sweep: dict, sets: tuple, source) -> tuple[dict, bool]:
         raise SweepError("scene and log exclude each other: a log brings its own scans", file=source, table="sweep")
     data = read_toml(config) if config is not None else {}
     if log is not None or "log" in data or "windows" in data:
-        from gradedge.experiments.real import load_log_config
+        from gradedge.experiments.sources.log_config import load_log_config
 
         run = load_log_config(config, sets)
         if log is not None:
@@ -233,7 +233,7 @@ def _base(sweep: dict, sets: tuple, source) -> tuple[dict, bool]:
 def _resolve(base: dict, log: bool, sets) -> dict:
     """The resolved config tables of ``base`` with ``sets`` applied (validated)."""
     if log:
-        from gradedge.experiments.real.config import LogRunConfig
+        from gradedge.experiments.sources.log_config import LogRunConfig
 
         return LogRunConfig.from_dict(apply_sets(base, sets), source="--set").to_dict()
     cfg = ExperimentConfig.from_dict(apply_sets(base, sets), source="--set")
@@ -471,7 +471,7 @@ def _scene(name: str):
 
 def simulate_group(config: dict):
     """The scans (and truth visibility) of a trial's group, ``(scans, visible, seconds)``."""
-    from gradedge.experiments.repeatability import simulate_scans
+    from gradedge.experiments.pipeline.scene_run import simulate_scans
 
     t0 = time.perf_counter()
     cfg = ExperimentConfig.from_dict(config)
@@ -494,12 +494,12 @@ def evaluate_trial(config: dict, log: bool = False, shared=None) -> dict:
     group's scans (``shared`` from :func:`simulate_group`, simulated here if None),
     or the log run."""
     if log:
-        from gradedge.experiments.real import run_log_repeatability
-        from gradedge.experiments.real.config import LogRunConfig
+        from gradedge.experiments.pipeline.log_run import run_log_repeatability
+        from gradedge.experiments.sources.log_config import LogRunConfig
 
         run = LogRunConfig.from_dict(config)
         return run_log_repeatability(run.log, run).metrics()
-    from gradedge.experiments.repeatability import run_repeatability
+    from gradedge.experiments.pipeline.scene_run import run_repeatability
 
     cfg = ExperimentConfig.from_dict(config)
     scans, visible = (shared[0], shared[1]) if shared is not None else (None, None)
@@ -738,7 +738,7 @@ def _plot(out_dir: Path, spec: SweepSpec, summary: list) -> list:
     """``<metric>.png``: each headline metric against each swept key, mean ± std over seeds."""
     import numpy as np
 
-    from gradedge.experiments.plots import new_figure
+    from gradedge.experiments.viz.plots import new_figure
 
     paths = []
     n = len(spec.params)

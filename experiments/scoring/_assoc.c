@@ -47,7 +47,7 @@
 #include <string.h>
 
 #if defined(__FAST_MATH__)
-#error "gradedge.experiments._assoc must not be compiled with -ffast-math: it mirrors numpy's float arithmetic"
+#error "gradedge.experiments.scoring._assoc must not be compiled with -ffast-math: it mirrors numpy's float arithmetic"
 #endif
 
 typedef uint64_t word;
@@ -1303,7 +1303,7 @@ static PyMethodDef assoc_methods[] = {
 
 static struct PyModuleDef assoc_module = {
     PyModuleDef_HEAD_INIT,
-    .m_name = "gradedge.experiments._assoc",
+    .m_name = "gradedge.experiments.scoring._assoc",
     .m_doc = "Compiled search of experiments.association (exact port): group counts and groups.",
     .m_size = -1,
     .m_methods = assoc_methods,
@@ -1316,7 +1316,7 @@ PyMODINIT_FUNC PyInit__assoc(void)
      * than die of an illegal instruction; association.py then runs the Python path. */
     __builtin_cpu_init();
     if (!__builtin_cpu_supports("popcnt")) {
-        PyErr_SetString(PyExc_ImportError, "gradedge.experiments._assoc was built with -mpopcnt, and this CPU has no "
+        PyErr_SetString(PyExc_ImportError, "gradedge.experiments.scoring._assoc was built with -mpopcnt, and this CPU has no "
                                            "POPCNT instruction: reinstall with GRADEDGE_NO_POPCNT=1 (and pip's --no-cache-dir) "
                                            "to build it without");
         return NULL;

@@ -212,7 +212,7 @@ def bounds_construction(ax, c: Construction, letters="ABEFG"):
     ax.set_ylabel("y (m)")
     ax.grid(alpha=0.25)
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=6.5, frameon=False)
-    from gradedge.experiments.labels import place_labels
+    from gradedge.experiments.viz.labels import place_labels
 
     # right of the surface first: the rays and the predicted lines run to its left
     return place_labels(ax, pts, list(letters), marker_size=4.0, fontsize=9,
@@ -226,7 +226,7 @@ def letter_features(ax, bearings, ranges, indices, selected, letters):
     bearings, ranges : (n,) float; indices : (m,) int feature samples; selected : (n,) bool;
     letters : sequence of str, one per selected feature.  Returns the placed labels.
     """
-    from gradedge.experiments.labels import place_labels
+    from gradedge.experiments.viz.labels import place_labels
 
     idx = [int(i) for i in indices if selected[int(i)]]
     if len(letters) != len(idx):

@@ -221,7 +221,7 @@ def truth_curve_view(axes, truth: dict):
 def draw_plan_view(stem, options, run, scene_name: str, gate) -> Path:
     """Fig. 11 style of one pose (``run``: :class:`PoseFigureData` or a PoseRun), written
     as ``stem`` + suffix with ``options``; returns the path."""
-    from gradedge.experiments.figure_output import TEXT_WIDTH_IN as w, paper_style, save_figure
+    from gradedge.experiments.viz.figure_output import TEXT_WIDTH_IN as w, paper_style, save_figure
 
     with paper_style():
         fig, ax = new_figure(figsize=(w, 0.72 * w))
@@ -232,7 +232,7 @@ def draw_plan_view(stem, options, run, scene_name: str, gate) -> Path:
 
 def draw_repeat_view(stem, options, data: RepeatFigureData) -> Path:
     """Fig. 12 style, written as ``stem`` + suffix; returns the path."""
-    from gradedge.experiments.figure_output import TEXT_WIDTH_IN as w, paper_style, save_figure
+    from gradedge.experiments.viz.figure_output import TEXT_WIDTH_IN as w, paper_style, save_figure
 
     with paper_style():
         fig, ax = new_figure(figsize=(w, 0.72 * w))
@@ -243,7 +243,7 @@ def draw_repeat_view(stem, options, data: RepeatFigureData) -> Path:
 def draw_range_bearing(stem, options, run, gate) -> Path:
     """Figs. 7–8 style of pose 0 (``run``: :class:`PoseFigureData` or a PoseRun), written
     as ``stem`` + suffix; returns the path."""
-    from gradedge.experiments.figure_output import TEXT_WIDTH_IN as w, paper_style, save_figure
+    from gradedge.experiments.viz.figure_output import TEXT_WIDTH_IN as w, paper_style, save_figure
 
     with paper_style():
         fig, ax = new_figure(figsize=(w, 0.4 * w))
@@ -255,7 +255,7 @@ def draw_range_bearing(stem, options, run, gate) -> Path:
 def draw_truth_curve(stem, options, truth: dict, scene_name: str) -> Path:
     """Precision and recall against the truth's crease angle (``truth``: the metrics'
     ``truth`` dict, with its ``curve``), written as ``stem`` + suffix; returns the path."""
-    from gradedge.experiments.figure_output import TEXT_WIDTH_IN as w, paper_style, save_figure
+    from gradedge.experiments.viz.figure_output import TEXT_WIDTH_IN as w, paper_style, save_figure
 
     with paper_style():
         fig, axes = new_figure(1, 2, figsize=(w, 0.4 * w))

@@ -61,9 +61,9 @@ from pathlib import Path
 import numpy as np
 
 import gradedge as ge
-from gradedge.experiments.association import Association, associate_radii, repeat_counts
-from gradedge.experiments.chance import ChanceBaseline, chance_baseline
-from gradedge.experiments.features import Features, features_from_events, free_features, free_mask
+from gradedge.experiments.scoring.association import Association, associate_radii, repeat_counts
+from gradedge.experiments.scoring.chance import ChanceBaseline, chance_baseline
+from gradedge.experiments.scoring.features import Features, features_from_events, free_features, free_mask
 
 __all__ = ["ScanFeatures", "WindowScore", "scan_features", "score_window", "score_metrics", "summary_table",
            "write_features_csv", "HEADLINE_KEYS", "COUNT_KEYS", "format_ratio", "detector_kwargs", "spread_stats"]

@@ -26,7 +26,7 @@ from typing import Sequence
 
 import numpy as np
 
-from gradedge.experiments.association import DEFAULT_RADII, check_point_sets, check_radii, repeat_counts_batch
+from gradedge.experiments.scoring.association import DEFAULT_RADII, check_point_sets, check_radii, repeat_counts_batch
 
 __all__ = ["ChanceBaseline", "chance_baseline", "ratio_to_chance", "DEFAULT_DRAWS"]
 

@@ -25,12 +25,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import gradedge as ge
-from gradedge.experiments.association import Association
+from gradedge.experiments.scoring.association import Association
 from gradedge.experiments.config import ExperimentConfig
-from gradedge.experiments.features import Features, features_from_events
-from gradedge.experiments.scoring import COUNT_KEYS, ScanFeatures, WindowScore, detector_kwargs, scan_features, \
-    score_metrics, score_window
-from gradedge.experiments.truth import match_to_truth, nearest_distance, prf, real_groups
+from gradedge.experiments.scoring.features import Features, features_from_events
+from gradedge.experiments.scoring.window import (COUNT_KEYS, ScanFeatures, WindowScore, detector_kwargs,
+                                                  scan_features, score_metrics, score_window)
+from gradedge.experiments.scoring.truth_match import match_to_truth, nearest_distance, prf, real_groups
 
 __all__ = ["Features", "PoseRun", "RepeatabilityResult", "RunListener", "features_from_events", "run_repeatability",
            "simulate_scans", "COUNT_KEYS"]

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gradedge.experiments.association import check_radius
+from gradedge.experiments.scoring.association import check_radius
 
 __all__ = ["DEFAULT_TOLERANCE", "DENSE_MAX_PAIRS", "TruthMatch", "GroupTruth", "match_to_truth", "nearest_distance",
            "real_groups", "prf"]
