@@ -33,7 +33,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import association_reference as reference  # noqa: E402
 
-from gradedge.experiments.scoring import association  # noqa: E402
+from gradedge.experiments.scoring import assoc_dispatch, association  # noqa: E402
 from gradedge.experiments.scoring.association import DEFAULT_RADII, associate, associate_radii, repeat_counts  # noqa: E402
 
 FR079 = Path(__file__).resolve().parents[2] / "shared" / "data" / "fr079" / "fr079.log"
@@ -141,7 +141,7 @@ def fr079_rows(radii):
     old = per_call(lambda: old_all_radii(pick(), radii), budget=2.0)
     name = f"fr079 chance draws (5×30–60, {len(cases)} draws), 4 radii"
     row(f"{name}: Python repeat_counts", old, on("python"))
-    if association._assoc is None:
+    if assoc_dispatch._assoc is None:
         print(f"{name}: compiled: skipped, experiments._assoc is not built")
     else:
         row(f"{name}: C repeat_counts", old, on("c"))

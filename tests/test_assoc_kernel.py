@@ -24,12 +24,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gradedge.experiments.scoring import association
+from gradedge.experiments.scoring import assoc_dispatch, association
 from gradedge.experiments.scoring.association import DEFAULT_RADII, repeat_counts
 from tests import association_reference as reference
 from tests.test_association import KINDS, assert_same, random_case
 
-pytestmark = pytest.mark.skipif(association._assoc is None,
+pytestmark = pytest.mark.skipif(assoc_dispatch._assoc is None,
                                 reason="gradedge.experiments.scoring._assoc is not built (no C compiler at install)")
 
 
@@ -200,8 +200,8 @@ def test_extension_reports_the_round_past_its_budget():
     # out, and the module raises with it; the Python path counts the same.
     pts = [np.zeros((3, 2)) + 0.01 * np.arange(3)[:, None] for _ in range(4)]
     xy = np.concatenate(pts)
-    assert association._assoc.repeat_counts(xy.reshape(-1), 2, [3] * 4, [1.0], 0) == 4
-    rows = association._assoc.repeat_counts(xy.reshape(-1), 2, [3] * 4, [1.0], 10**6)
+    assert assoc_dispatch._assoc.repeat_counts(xy.reshape(-1), 2, [3] * 4, [1.0], 0) == 4
+    rows = assoc_dispatch._assoc.repeat_counts(xy.reshape(-1), 2, [3] * 4, [1.0], 10**6)
     assert rows == ((0, 0, 3),)  # three all-pose groups (sizes 2, 3, 4)
     assert outcome(pts, (1.0,), "c") == outcome(pts, (1.0,), "python") == ([3], [3])
 
@@ -236,7 +236,7 @@ def test_same_counts_on_fr079_chance_draws(fr079):
             assert outcome(pts, DEFAULT_RADII, "c") == outcome(pts, DEFAULT_RADII, "python")
 
 
-@pytest.mark.skipif(association._assoc is None, reason="gradedge.experiments.scoring._assoc not built")
+@pytest.mark.skipif(assoc_dispatch._assoc is None, reason="gradedge.experiments.scoring._assoc not built")
 def test_batch_equals_one_call_per_draw_on_both_paths(monkeypatch):
     # repeat_counts_batch == repeat_counts of each draw, compiled and Python; and a
     # draw the compiled path declines (None: more points than its bitsets take) goes to
@@ -254,7 +254,7 @@ def test_batch_equals_one_call_per_draw_on_both_paths(monkeypatch):
         assert np.array_equal(got[1], np.array([w[1] for w in want]))
     # A draw the compiled path declines (None) is answered by the Python path.
     monkeypatch.setattr(association, "KERNEL", "c")
-    real = association._assoc
+    real = assoc_dispatch._assoc
 
     class GivesUpOnDraw3:
         def repeat_counts_batch(self, *args):
@@ -265,7 +265,7 @@ def test_batch_equals_one_call_per_draw_on_both_paths(monkeypatch):
         def repeat_counts(self, *args):  # the same compiled search must not run twice
             raise AssertionError("the compiled search ran again for a draw it gave up on")
 
-    monkeypatch.setattr(association, "_assoc", GivesUpOnDraw3())
+    monkeypatch.setattr(assoc_dispatch, "_assoc", GivesUpOnDraw3())
     monkeypatch.setenv("GRADEDGE_THREADS", "1")  # one compiled call, so one draw 3
     calls = []
     real_py = association._py_counts

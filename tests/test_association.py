@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gradedge.experiments.scoring import association
+from gradedge.experiments.scoring import assoc_dispatch, association
 from gradedge.experiments.scoring.association import DEFAULT_RADII, associate, counts_by_radius
 
 
@@ -371,7 +371,7 @@ def path(request, monkeypatch):
 
 
 KERNELS = ["python", "c"]
-needs_c = pytest.mark.skipif(association._assoc is None,
+needs_c = pytest.mark.skipif(assoc_dispatch._assoc is None,
                              reason="gradedge.experiments.scoring._assoc is not built (no C compiler at install)")
 
 
@@ -379,7 +379,7 @@ needs_c = pytest.mark.skipif(association._assoc is None,
 def kernel(request, monkeypatch):
     """Run repeat_counts, associate_radii and associate on the Python path or on the
     compiled one (experiments._assoc)."""
-    if request.param == "c" and association._assoc is None:
+    if request.param == "c" and assoc_dispatch._assoc is None:
         pytest.skip("gradedge.experiments.scoring._assoc is not built (no C compiler at install)")
     monkeypatch.setattr(association, "KERNEL", request.param)
     return request.param
@@ -480,7 +480,7 @@ def test_same_as_reference_on_grid_points(raw, radius, search, kern):
     pts = [np.array(p, dtype=float).reshape(-1, 2) for p in raw]
     old = reference.associate(pts, radius)
     limit, before = association.ENUMERATION_LIMIT, association.KERNEL
-    if kern == "c" and association._assoc is None:
+    if kern == "c" and assoc_dispatch._assoc is None:
         kern = "python"
     try:
         if search:

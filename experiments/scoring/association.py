@@ -37,16 +37,9 @@ from typing import Sequence
 
 import numpy as np
 
-from gradedge.experiments.cpus import usable_cpus
-
-try:  # the optional compiled counts of repeat_counts (setup.py; exact port, see _assoc.c)
-    from gradedge.experiments.scoring import _assoc
-
-    #: Why :mod:`experiments._assoc` is not used, or ``None`` when it is importable.
-    ASSOC_UNAVAILABLE: str | None = None
-except ImportError as exc:  # not built (no C compiler at install), or a CPU it refuses: the Python path
-    _assoc = None
-    ASSOC_UNAVAILABLE = str(exc) or "not built"
+from gradedge.experiments.scoring import assoc_dispatch, clusters
+from gradedge.experiments.scoring.assoc_dispatch import ASSOC_UNAVAILABLE, batch_threads
+from gradedge.experiments.scoring.cliques import budget_message
 
 __all__ = [
     "DEFAULT_RADII",
@@ -64,22 +57,25 @@ __all__ = [
     "check_radii",
 ]
 
+
 #: Radii (m) at which issue 4 asks for the counts: footnote 5's 1 m and tighter ones,
 #: because at 1 m random points already "repeat" often (reading-the-paper.md).
 DEFAULT_RADII = (0.1, 0.2, 0.5, 1.0)
 
-#: Most search nodes (colourings of a candidate set) the search of :func:`_solve` may
-#: visit in one round (one group size) of one cluster, the same count on both kernels.
+#: Most search nodes (colourings of a candidate set) the search of
+#: :func:`gradedge.experiments.scoring.cliques.solve` may visit in one round (one group size) of
+#: one cluster, the same count on both kernels.
 #: The search is exact and usually cheap (a 50-pose scene's busiest round takes a few
 #: thousand nodes), but its worst case is exponential; past this bound
 #: :func:`associate` refuses rather than running for hours (about 1 s of compiled
 #: search, a minute of Python).
 MAX_CANDIDATES = 2_000_000
 
-#: Most candidate groups (joins tried included) :func:`_enumerate` lists before it
-#: gives up and leaves the radius to the search of :func:`_solve`.  Listing is the
-#: fastest way when there are few candidates (a handful of poses, as in the
-#: chance baseline); past this it is the search that scales.
+#: Most candidate groups (joins tried included) :func:`gradedge.experiments.scoring.clusters._enumerate`
+#: lists before it gives up and leaves the radius to the search of
+#: :func:`gradedge.experiments.scoring.cliques.solve`.  Listing is the fastest way when there are
+#: few candidates (a handful of poses, as in the chance baseline); past this it is the
+#: search that scales.
 ENUMERATION_LIMIT = 50_000
 
 #: What :func:`repeat_counts`, :func:`associate_radii` and :func:`associate` run on: ``"c"`` when the compiled greedy
@@ -92,7 +88,7 @@ ENUMERATION_LIMIT = 50_000
 #: searches.  No input is known where the two differ: the busiest round of 550 random
 #: cases took at most a fifth of the nodes listing would take rows.)  Inputs too large
 #: for its bitsets (``MAX_POINTS`` in ``_assoc.c``) run here.
-KERNEL = "c" if _assoc is not None and os.environ.get("GRADEDGE_KERNEL", "auto") != "python" else "python"
+KERNEL = "c" if assoc_dispatch.built() and os.environ.get("GRADEDGE_KERNEL", "auto") != "python" else "python"
 
 
 def check_radius(radius, name: str = "radius") -> float:
@@ -258,11 +254,11 @@ def associate(points, radius: float = 1.0) -> Association:
 
     How it is computed: the same groups by one of two exact paths.  When the inputs
     have few candidates in all (at most :data:`ENUMERATION_LIMIT`, typical of a
-    handful of poses), they are listed with array operations (:func:`_enumerate`)
-    and the rule is applied to the list (:func:`_greedy_listed`).  Otherwise steps
+    handful of poses), they are listed with array operations (:func:`gradedge.experiments.scoring.clusters._enumerate`)
+    and the rule is applied to the list (:func:`gradedge.experiments.scoring.clusters._greedy_listed`).  Otherwise steps
     1–2 are not carried out literally (listing is exponential in the number of
     poses): a search finds, for each ``k``, the candidates in the order step 2 would
-    accept them, tightest first, without listing the others (:func:`_solve`, which
+    accept them, tightest first, without listing the others (:func:`gradedge.experiments.scoring.cliques.solve`, which
     also says why it gives the same groups).  Both are tested against the original
     exhaustive code (``tests/association_reference.py``).
 
@@ -272,7 +268,7 @@ def associate(points, radius: float = 1.0) -> Association:
     """
     r = check_radius(radius)
     pts = check_point_sets(points)
-    if KERNEL == "c" and _assoc is not None:
+    if KERNEL == "c" and assoc_dispatch.built():
         got = _c_associate(pts, (r,))
         if got is not None:
             return got[r]
@@ -301,7 +297,7 @@ def associate_radii(points, radii: Sequence[float] = DEFAULT_RADII) -> dict[floa
     """
     radii_t = check_radii(radii)
     pts = check_point_sets(points)
-    if KERNEL == "c" and _assoc is not None:
+    if KERNEL == "c" and assoc_dispatch.built():
         got = _c_associate(pts, radii_t)
         if got is not None:
             return got
@@ -335,17 +331,33 @@ def repeat_counts(points, radii: Sequence[float] = DEFAULT_RADII) -> tuple[np.nd
     :func:`associate_radii`.  When :data:`KERNEL` is ``"c"`` the whole computation
     (canonical order, pairs, the greedy at every radius) runs in the compiled
     :mod:`experiments._assoc`, ~15–20× faster on the chance baseline's draws, with
-    the same counts (the search of :func:`_solve` written out in C, distances by
-    :func:`_dist`'s formula and order); otherwise this module's listing or search.
+    the same counts (the search of :func:`gradedge.experiments.scoring.cliques.solve` written out in C, distances by
+    :func:`gradedge.experiments.scoring.clusters.dist`'s formula and order); otherwise this module's listing or search.
     Same ``ValueError`` cases as :func:`associate`.
     """
     radii_t = check_radii(radii)
     pts = check_point_sets(points)
-    if KERNEL == "c" and _assoc is not None:
-        got = _c_counts(pts, radii_t)
+    if KERNEL == "c" and assoc_dispatch.built():
+        got = assoc_dispatch.compiled_counts(pts, radii_t, MAX_CANDIDATES)
         if got is not None:
             return got
     return _py_counts(pts, radii_t)
+
+
+def _prepare(pts: list[np.ndarray], r_max: float) -> clusters.Prepared:
+    """:func:`~gradedge.experiments.scoring.clusters.prepare` with this module's limits as they are now."""
+    return clusters.prepare(pts, r_max, ENUMERATION_LIMIT, MAX_CANDIDATES)
+
+
+def _c_associate(pts: list[np.ndarray], radii_t: tuple[float, ...]) -> dict[float, Association] | None:
+    """:func:`associate_radii` with the groups of the compiled search, or ``None`` (too
+    large for its bitsets: run the Python path); built by :func:`_assemble` exactly as
+    from Python's groups."""
+    got = assoc_dispatch.compiled_groups(pts, radii_t, MAX_CANDIDATES)
+    if got is None:
+        return None
+    prep, per_r = got
+    return {r: _assemble(prep, r, chosen) for r, chosen in per_r.items()}
 
 
 def _py_counts(pts: list[np.ndarray], radii_t: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -356,7 +368,7 @@ def _py_counts(pts: list[np.ndarray], radii_t: tuple[float, ...]) -> tuple[np.nd
     done: dict[float, tuple[int, int]] = {}
     for j, r in enumerate(radii_t):
         if r not in done:
-            sizes = _group_sizes(prep, r)
+            sizes = clusters.group_sizes(prep, r)
             done[r] = (int(np.count_nonzero(sizes == prep.n_poses)), int(sizes.size))
         n_all[j], n_two[j] = done[r]
     return n_all, n_two
@@ -404,111 +416,21 @@ def repeat_counts_batch(xy, counts: Sequence[int], radii: Sequence[float] = DEFA
     def split(t):
         return [arr[t, starts[i]:starts[i + 1]] for i in range(len(ks))]
 
-    if KERNEL == "c" and _assoc is not None and draws:
+    if KERNEL == "c" and assoc_dispatch.built() and draws:
         uniq = list(dict.fromkeys(radii_t))
         flat = np.ascontiguousarray(arr).reshape(-1)
-        for t, rows in enumerate(_batch_rows(flat, arr.shape[1] * arr.shape[2], arr.shape[2], ks, uniq, draws)):
+        for t, rows in enumerate(assoc_dispatch.batch_rows(flat, arr.shape[1] * arr.shape[2], arr.shape[2], ks, uniq,
+                                                                 draws, MAX_CANDIDATES)):
             if isinstance(rows, int):  # past the search budget in round `rows`
-                raise ValueError(_budget_message(rows))
+                raise ValueError(budget_message(rows, MAX_CANDIDATES))
             if rows is None:  # too many points for the compiled search: the Python path
                 n_all[t], n_two[t] = _py_counts(split(t), radii_t)
                 continue
-            n_all[t], n_two[t] = _rows_to_counts(rows, uniq, radii_t)
+            n_all[t], n_two[t] = assoc_dispatch.rows_to_counts(rows, uniq, radii_t)
         return n_all, n_two
     for t in range(draws):
         n_all[t], n_two[t] = repeat_counts(split(t), radii_t)
     return n_all, n_two
-
-
-#: Draws per thread below which :func:`repeat_counts_batch` does not split a batch.
-_MIN_DRAWS_PER_THREAD = 8
-
-
-def batch_threads() -> int:
-    """Threads :func:`repeat_counts_batch` splits a compiled batch over.
-
-    ``GRADEDGE_THREADS`` if set (an integer >= 1), else the CPUs this process may run
-    on, at most 8.  The compiled search releases the GIL, so the threads run at once;
-    each draw's counts do not depend on how the draws are split.
-    """
-    raw = os.environ.get("GRADEDGE_THREADS", "").strip()
-    if raw:
-        try:
-            value = int(raw)
-        except ValueError:
-            value = 0
-        if value < 1:
-            raise ValueError(f"GRADEDGE_THREADS must be an integer >= 1, got {raw!r}")
-        return value
-    return min(8, usable_cpus())
-
-
-def _batch_rows(flat: np.ndarray, per_draw: int, dim: int, ks: list[int], uniq: list[float], draws: int) -> list:
-    """The compiled batch's per-draw results, the draws split over :func:`batch_threads`."""
-    workers = min(batch_threads(), draws // _MIN_DRAWS_PER_THREAD)
-    limit = int(MAX_CANDIDATES)
-    if workers <= 1:
-        return _assoc.repeat_counts_batch(flat, dim, ks, uniq, limit, draws)
-    from concurrent.futures import ThreadPoolExecutor
-
-    cuts = [draws * w // workers for w in range(workers + 1)]
-
-    def part(w: int) -> list:
-        lo, hi = cuts[w], cuts[w + 1]
-        return _assoc.repeat_counts_batch(flat[lo * per_draw:hi * per_draw], dim, ks, uniq, limit, hi - lo)
-
-    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="gradedge-assoc") as pool:
-        return [rows for rows_w in pool.map(part, range(workers)) for rows in rows_w]
-
-
-def _c_counts(pts: list[np.ndarray], radii_t: tuple[float, ...]):
-    """:func:`repeat_counts` on :mod:`experiments._assoc`, or ``None`` to run the Python path.
-
-    ``None`` when the input is too large for the compiled bitsets.  ``ValueError``
-    past :data:`MAX_CANDIDATES` search nodes, where the Python search raises too.
-    """
-    uniq = list(dict.fromkeys(radii_t))
-    xy = np.concatenate(pts, axis=0)
-    rows = _assoc.repeat_counts(xy.reshape(-1), xy.shape[1], [len(p) for p in pts], uniq, int(MAX_CANDIDATES))
-    if isinstance(rows, int):  # past the search budget in round `rows`, as the Python search counts it
-        raise ValueError(_budget_message(rows))
-    if rows is None:
-        return None
-    return _rows_to_counts(rows, uniq, radii_t)
-
-
-def _rows_to_counts(rows, uniq: list[float], radii_t: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """The compiled rows (per unique radius, group counts by size 2 .. n_poses) as the
-    (all poses, at least two) counts per requested radius."""
-    by_r = {r: (row[-1] if row else 0, sum(row)) for r, row in zip(uniq, rows)}
-    return (np.array([by_r[r][0] for r in radii_t], dtype=np.int64),
-            np.array([by_r[r][1] for r in radii_t], dtype=np.int64))
-
-
-def _c_associate(pts: list[np.ndarray], radii_t: tuple[float, ...]):
-    """:func:`associate_radii` with the groups from :mod:`experiments._assoc`, or ``None``.
-
-    The compiled greedy returns the canonical order and, per radius, the accepted
-    groups as (sorted canonical members, diameter) — what :func:`_groups` returns —
-    and :func:`_assemble` builds the result from them exactly as from Python's.
-    ``None`` or ``ValueError`` as for :func:`_c_counts`.
-    """
-    uniq = list(dict.fromkeys(radii_t))
-    xy = np.concatenate(pts, axis=0)
-    got = _assoc.groups(xy.reshape(-1), xy.shape[1], [len(p) for p in pts], uniq, int(MAX_CANDIDATES))
-    if isinstance(got, int):
-        raise ValueError(_budget_message(got))
-    if got is None:
-        return None
-    order, per_r = got
-    order = np.array(order, dtype=np.int64)
-    prep = _Prepared()
-    counts = np.array([len(p) for p in pts], dtype=np.int64)
-    prep.n_poses, prep.counts = len(pts), counts
-    pose = np.repeat(np.arange(len(pts)), counts)
-    local = np.arange(len(pose)) - np.repeat(np.cumsum(counts) - counts, counts)
-    prep.xy, prep.pose, prep.local = xy[order], pose[order], local[order]
-    return {r: _assemble(prep, r, chosen) for r, chosen in zip(uniq, per_r)}
 
 
 def counts_by_radius(points, radii: Sequence[float] = DEFAULT_RADII) -> list[dict]:
@@ -526,100 +448,12 @@ def counts_by_radius(points, radii: Sequence[float] = DEFAULT_RADII) -> list[dic
     ]
 
 
-# --------------------------------------------------------------------------- helpers
-
-
-def _dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    # sqrt(dx² + dy² [+ dz²]), summed coordinate by coordinate in a fixed order, so
-    # that d(a, b) == d(b, a) exactly ((−x)² == x² in floating point).
-    dx = a[..., 0] - b[..., 0]
-    total = dx * dx
-    for c in range(1, a.shape[-1]):
-        dc = a[..., c] - b[..., c]
-        total = total + dc * dc
-    return np.sqrt(total)
-
-
-class _Prepared:
-    """Validated points in canonical order and their cross-pose pairs up to a radius.
-
-    Attributes: ``n_poses``; ``counts`` (n_poses,) features per pose; ``xy`` (n, 2)
-    positions (m), ``pose`` (n,) and ``local`` (n,) input indices, all in canonical
-    order; ``a``, ``b`` (E,) canonical indices of each pair (``a < b``) and ``d`` (E,)
-    its distance (m), sorted by ``(d, a, b)``, every cross-pose pair with
-    ``d <= r_max``; ``lex`` the same pairs as ``(a, b, d, by_d)`` in ``(a, b)`` order,
-    with ``by_d`` the permutation from that order to ``(d, a, b)``.
-    """
-
-    __slots__ = ("n_poses", "counts", "xy", "pose", "local", "a", "b", "d", "lex", "r_max", "_levels")
-
-    def levels(self):
-        """The listed candidates (:func:`_enumerate`), or ``None`` if too many; cached."""
-        if self._levels is None:
-            self._levels = _enumerate(self, min(ENUMERATION_LIMIT, MAX_CANDIDATES)) or False
-        return self._levels or None
-
-    def n_pairs(self, r: float) -> int:
-        # Pairs are sorted by distance: those within r are a prefix.
-        return int(np.searchsorted(self.d, r, side="right"))
-
-
-def _prepare(pts: list[np.ndarray], r_max: float) -> _Prepared:
-    """Canonical order and the sorted cross-pose pairs within ``r_max`` (m)."""
-    prep = _Prepared()
-    n_poses = len(pts)
-    counts = np.array([len(p) for p in pts], dtype=np.int64)
-    prep.n_poses, prep.counts = n_poses, counts
-    prep.r_max, prep._levels = r_max, None
-    n = int(counts.sum())
-    empty_i = np.zeros(0, dtype=np.int64)
-    if n == 0:
-        prep.xy, prep.pose, prep.local = np.zeros((0, pts[0].shape[1])), empty_i, empty_i
-        prep.a, prep.b, prep.d = empty_i, empty_i, np.zeros(0)
-        prep.lex = (empty_i, empty_i, np.zeros(0), empty_i)
-        return prep
-    xy = np.concatenate(pts, axis=0)
-    pose = np.repeat(np.arange(n_poses), counts)
-    local = np.concatenate([np.arange(c) for c in counts])
-
-    # Canonical order of the features: by (x, y); input order only between exact
-    # duplicates.  From here on a feature is its index in this order, and every
-    # ordering below compares these indices, never input positions.
-    order = np.lexsort((local, pose) + tuple(xy[:, c] for c in range(xy.shape[1] - 1, -1, -1)))
-    xy, pose, local = xy[order], pose[order], local[order]
-    prep.xy, prep.pose, prep.local = xy, pose, local
-
-    # Cross-pose pairs within the radius.  The tree finds them with a little slack;
-    # the exact test uses the same distance formula as the diameters.
-    from scipy.spatial import cKDTree  # here, not at import: the compiled path and the CLI's start-up need no scipy
-
-    pairs = cKDTree(xy).query_pairs(r_max * (1.0 + 1e-9) + 1e-12, output_type="ndarray")
-    if pairs.size:
-        pairs = np.sort(pairs, axis=1)
-        d = _dist(xy[pairs[:, 0]], xy[pairs[:, 1]])
-        keep = (d <= r_max) & (pose[pairs[:, 0]] != pose[pairs[:, 1]])
-        a, b, d = pairs[keep, 0].astype(np.int64), pairs[keep, 1].astype(np.int64), d[keep]
-        # Two orders of the pairs: lexicographic (a, b), which :func:`_enumerate`
-        # extends from, and (d, a, b), the greedy's order for pairs and the order in
-        # which the search of :func:`_solve` adds edges.  Integer sorts, then a
-        # stable one by distance: much cheaper than a lexsort with a float key.
-        lex = np.argsort(a * n + b)
-        a, b, d = a[lex], b[lex], d[lex]
-        by_d = np.argsort(d, kind="stable")
-        prep.lex = (a, b, d, by_d)
-        prep.a, prep.b, prep.d = a[by_d], b[by_d], d[by_d]
-    else:
-        prep.a, prep.b, prep.d = empty_i, empty_i, np.zeros(0)
-        prep.lex = (empty_i, empty_i, np.zeros(0), empty_i)
-    return prep
-
-
-def _associate_at(prep: _Prepared, r: float) -> Association:
+def _associate_at(prep: clusters.Prepared, r: float) -> Association:
     """:func:`associate` at radius ``r`` (m) <= the radius ``prep`` was built for."""
-    return _assemble(prep, r, _groups(prep, r))
+    return _assemble(prep, r, clusters.groups(prep, r))
 
 
-def _assemble(prep: _Prepared, r: float, chosen: list) -> Association:
+def _assemble(prep: clusters.Prepared, r: float, chosen: list) -> Association:
     """The :class:`Association` of the groups ``chosen`` at radius ``r`` (m).
 
     ``chosen``: (members as sorted canonical indices, diameter) per group, in any
@@ -641,587 +475,6 @@ def _assemble(prep: _Prepared, r: float, chosen: list) -> Association:
         centres.append(xy[list(members)].sum(axis=0) / len(members))
         diams.append(diam)
     return _result(r, n_poses, groups, labels, centres, diams, dim=xy.shape[1])
-
-
-#: Below this many live candidates :func:`_greedy_listed` walks them one by one.
-_SEQUENTIAL_BELOW = 48
-
-
-class _Levels:
-    """Every candidate of every size within ``r_max``, for reuse at smaller radii.
-
-    ``by_size[k]`` is ``(members, diam)``: ``members`` (q, k) int canonical indices,
-    increasing along each row; ``diam`` (q,) float diameters (m); rows sorted by
-    ``(diam, members)`` — the order of step 2 of the rule.  The candidates at a
-    radius ``r <= r_max`` are those with ``diam <= r``: a prefix of each size.
-    """
-
-    __slots__ = ("by_size",)
-
-
-def _enumerate(prep: _Prepared, limit: int) -> _Levels | None:
-    """List the candidates of ``prep`` size by size; ``None`` past ``limit`` rows.
-
-    Apriori-style join, in array operations: two k-candidates that differ only in
-    their last member, ``(P, u)`` and ``(P, w)`` with ``u < w``, make the
-    (k+1)-candidate ``(P, u, w)`` exactly when ``u``–``w`` is a pair; every
-    (k+1)-candidate arises once this way.  Its diameter is the largest of the two
-    diameters and ``d(u, w)`` — the pair's own distance, so candidates and diameters
-    are exactly the reference's.  Rows are kept in lexicographic order (siblings
-    are then contiguous, and joining them in order keeps the next size
-    lexicographic), so a stable sort by diameter gives step 2's order.
-    """
-    la, lb, ld, _ = prep.lex
-    n = len(prep.pose)
-    levels = _Levels()
-    levels.by_size = {}
-    if la.size == 0:
-        return levels
-    levels.by_size[2] = (np.stack([prep.a, prep.b], axis=1), prep.d)
-    keys = la * n + lb  # increasing: the pairs are in (a, b) order
-    members, diam = np.stack([la, lb], axis=1), ld
-    total, k = members.shape[0], 2
-    while k < prep.n_poses and members.shape[0] > 1:
-        # Sibling groups: runs of rows with the same first k-1 members.
-        q = members.shape[0]
-        new_group = np.ones(q, dtype=bool)
-        new_group[1:] = (members[1:, :-1] != members[:-1, :-1]).any(axis=1)
-        starts = np.flatnonzero(new_group)
-        ends = np.append(starts[1:], q)
-        end_of_row = np.repeat(ends, ends - starts)
-        cnt = end_of_row - np.arange(q) - 1  # later siblings of each row
-        n_join = int(cnt.sum())
-        if n_join == 0:
-            break
-        if total + n_join > limit:
-            return None
-        i = np.repeat(np.arange(q), cnt)
-        j = np.arange(n_join) + np.repeat(np.arange(q) + 1 - (np.cumsum(cnt) - cnt), cnt)
-        u, w = members[i, -1], members[j, -1]
-        pos = np.searchsorted(keys, u * n + w)
-        pos[pos == keys.size] = 0
-        ok = keys[pos] == u * n + w
-        i, j, pos = i[ok], j[ok], pos[ok]
-        if i.size == 0:
-            break
-        members = np.concatenate([members[i], members[j, -1:]], axis=1)
-        diam = np.maximum(np.maximum(diam[i], diam[j]), ld[pos])
-        total += i.size
-        k += 1
-        s = np.argsort(diam, kind="stable")
-        levels.by_size[k] = (members[s], diam[s])
-    return levels
-
-
-def _greedy_listed(levels: _Levels, r: float, n: int, want_members: bool):
-    """The rule at radius ``r`` (m) on listed candidates of ``n`` features.
-
-    Returns the accepted groups as ``(members, diameter)`` (sorted canonical indices)
-    if ``want_members``, else ``(k, number of groups of size k)`` pairs.  Sizes from
-    the largest down; within a size the candidates in step 2's order, each accepted
-    if it shares no feature with one accepted before — the rule, literally.
-    """
-    used_b = bytearray(n)
-    used = np.frombuffer(used_b, dtype=np.uint8)  # a view: both see every write
-    counts, chosen = [], []
-    for k in sorted(levels.by_size, reverse=True):
-        members, diam = levels.by_size[k]
-        q = int(np.searchsorted(diam, r, side="right"))
-        if not q:
-            continue
-        # Candidates that meet a larger group can never be accepted: drop them in
-        # one array operation.
-        live = np.flatnonzero(~used[members[:q]].any(axis=1))
-        acc = []
-        # While many are left, rounds of the parallel form of the same greedy: a
-        # live candidate that comes first (in step 2's order) among the live ones
-        # at each of its features is accepted by the sequential rule too — all that
-        # precede it and overlap it are already rejected — and accepting it rejects
-        # those that overlap it.  Each round settles most of the candidates at once.
-        while live.size > _SEQUENTIAL_BELOW:
-            rows = members[live]
-            first = np.full(n, q, dtype=np.int64)
-            np.minimum.at(first, rows.ravel(), np.repeat(live, k))
-            win = (first[rows] == live[:, None]).all(axis=1)
-            used[rows[win].ravel()] = 1
-            acc.extend(live[win].tolist())
-            live = live[~used[rows].any(axis=1)]
-        # The few left: the rule literally, in order.
-        for t, row in zip(live.tolist(), members[live].tolist()):
-            for v in row:
-                if used_b[v]:
-                    break
-            else:
-                for v in row:
-                    used_b[v] = 1
-                acc.append(t)
-        if want_members:
-            chosen.extend(zip(map(tuple, members[acc].tolist()), diam[acc].tolist()))
-        else:
-            counts.append((k, len(acc)))
-    return chosen if want_members else counts
-
-
-def _split(prep: _Prepared, r: float):
-    """Cluster structure of the graph at radius ``r`` (m), cheapest cases first.
-
-    Returns ``(iso, comps)``.  ``iso`` (p,) int: indices, into the sorted pairs, of
-    the pairs whose two features have no other pair (a cluster of two).  ``comps``:
-    the other clusters as ``(verts, e_idx)`` — ``verts`` (m,) canonical indices,
-    increasing; ``e_idx`` (e,) indices of their pairs in the sorted order — with
-    ``m >= 3``, in increasing order of their smallest vertex.
-    """
-    e = prep.n_pairs(r)
-    a, b = prep.a[:e], prep.b[:e]
-    n = len(prep.pose)
-    deg = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
-    lone = (deg[a] == 1) & (deg[b] == 1)
-    iso = np.flatnonzero(lone)
-    rest = np.flatnonzero(~lone)
-    if rest.size == 0:
-        return iso, []
-    ra, rb = a[rest], b[rest]
-    verts = np.unique(np.concatenate((ra, rb)))
-    ia = np.searchsorted(verts, ra)
-    ib = np.searchsorted(verts, rb)
-    lab = _components(len(verts), ia, ib)
-    # Group vertices and pairs by cluster; stable sorts keep the canonical order of
-    # the vertices and the (d, a, b) order of the pairs within each cluster.
-    v_order = np.argsort(lab, kind="stable")
-    v_lab = lab[v_order]
-    v_cut = np.flatnonzero(np.diff(v_lab)) + 1
-    e_lab = lab[ia]
-    e_order = np.argsort(e_lab, kind="stable")
-    e_cut = np.flatnonzero(np.diff(e_lab[e_order])) + 1
-    comps = list(zip(np.split(verts[v_order], v_cut), np.split(rest[e_order], e_cut)))
-    return iso, comps
-
-
-def _components(n: int, ia: np.ndarray, ib: np.ndarray) -> np.ndarray:
-    """(n,) cluster label of each vertex of the graph with edges ``ia``–``ib``.
-
-    The label is the smallest vertex index of the cluster.  Min-label propagation
-    with pointer jumping, in array operations: a handful of passes for the short,
-    chain-like clusters of a scan, and no per-call overhead of a sparse matrix.
-    """
-    lab = np.arange(n)
-    while True:
-        lo = np.minimum(lab[ia], lab[ib])
-        new = lab.copy()
-        np.minimum.at(new, ia, lo)
-        np.minimum.at(new, ib, lo)
-        # Pointer jumping: a label is a vertex of the same cluster with a smaller
-        # index, so following it can only help.
-        while True:
-            nxt = new[new]
-            if np.array_equal(nxt, new):
-                break
-            new = nxt
-        if np.array_equal(new, lab):
-            return lab
-        lab = new
-
-
-def _groups(prep: _Prepared, r: float) -> list[tuple[tuple[int, ...], float]]:
-    """Every group at radius ``r`` as (sorted canonical members, diameter (m))."""
-    levels = prep.levels()
-    if levels is not None:
-        return _greedy_listed(levels, r, len(prep.pose), True)
-    iso, comps = _split(prep, r)
-    a, b, d = prep.a, prep.b, prep.d
-    out = [((x, y), dd) for x, y, dd in zip(a[iso].tolist(), b[iso].tolist(), d[iso].tolist())]
-    for verts, e_idx in comps:
-        m, e = len(verts), len(e_idx)
-        if e == m * (m - 1) // 2:
-            # Every two features paired: one group of all (the largest edge comes last).
-            out.append((tuple(verts.tolist()), float(d[e_idx[-1]])))
-        elif m == 3:
-            # A chain of three: the tighter pair wins (first in (d, a, b) order).
-            t = e_idx[0]
-            out.append(((int(a[t]), int(b[t])), float(d[t])))
-        else:
-            ea = np.searchsorted(verts, a[e_idx])
-            eb = np.searchsorted(verts, b[e_idx])
-            for members, diam in _solve(m, prep.pose[verts].tolist(), ea, eb, d[e_idx], prep.n_poses):
-                out.append((tuple(verts[list(members)].tolist()), diam))
-    return out
-
-
-def _group_sizes(prep: _Prepared, r: float) -> np.ndarray:
-    """(g,) int sizes of the groups at radius ``r`` (m), in no particular order."""
-    levels = prep.levels()
-    if levels is not None:
-        per_size = _greedy_listed(levels, r, len(prep.pose), False)
-        ks = np.array([k for k, _ in per_size], dtype=np.int64)
-        return np.repeat(ks, np.array([c for _, c in per_size], dtype=np.int64))
-    iso, comps = _split(prep, r)
-    sizes = [np.full(len(iso), 2, dtype=np.int64)]
-    other = []
-    for verts, e_idx in comps:
-        m, e = len(verts), len(e_idx)
-        if e == m * (m - 1) // 2:
-            other.append(m)
-        elif m == 3:
-            other.append(2)
-        else:
-            ea = np.searchsorted(verts, prep.a[e_idx])
-            eb = np.searchsorted(verts, prep.b[e_idx])
-            other.extend(len(g) for g, _ in _solve(m, prep.pose[verts].tolist(), ea, eb,
-                                                    prep.d[e_idx], prep.n_poses))
-    sizes.append(np.array(other, dtype=np.int64))
-    return np.concatenate(sizes)
-
-
-# --------------------------------------------------------------------------- the search
-
-
-def _solve(m, vpose, ea, eb, ed, n_poses):
-    """The greedy of :func:`associate` on one cluster, without listing candidates.
-
-    Parameters
-    ----------
-    m : int
-        Vertices (features) of the cluster, numbered ``0 … m-1`` in canonical order.
-    vpose : list of int
-        Pose of each vertex.
-    ea, eb : (e,) int arrays
-        The cluster's pairs within the radius (``ea < eb``), sorted by ``(ed, ea, eb)``.
-    ed : (e,) float array
-        Their distances (m).
-    n_poses : int
-        Number of poses of the whole input.
-
-    Returns
-    -------
-    list of (tuple of int, float)
-        Each accepted group as increasing vertex numbers and its diameter (m).
-
-    Why this equals the rule
-    ------------------------
-    A candidate is a clique of the graph ``G_r`` of the pairs (features of one pose
-    are never paired, so a clique has at most one feature per pose).  For one ``k``,
-    "sort every candidate by (diameter, members) and accept each that is disjoint
-    from those accepted" accepts exactly the smallest remaining candidate, again and
-    again: each accepted candidate is the smallest one disjoint from all accepted
-    before it.  So it is enough to find the smallest k-clique among the unused
-    vertices, repeatedly — never to list all of them.
-
-    The diameter of a clique is its longest pair, so the tightest k-clique appears
-    first when pairs are added in increasing distance: processing the pairs in sorted
-    order, with the graph ``G_d`` of the pairs up to distance ``d``, a k-clique with
-    diameter ``d`` contains a pair ``(u, v)`` of length ``d`` and ``k - 2`` common
-    neighbours of ``u`` and ``v`` in ``G_d`` forming a clique.  For each pair of the
-    current distance, :func:`_round` finds the lexicographically first such clique
-    (:func:`_lex_first`); the smallest over the pairs of equal distance is accepted,
-    and the same distance is searched again until nothing is left at it.  Accepting
-    only removes vertices, so a later candidate never has a smaller diameter, and
-    one pass over the pairs in increasing distance does a whole round ``k``.  Cliques
-    keep members in increasing vertex number = canonical index, so the tie-break is
-    the reference's.
-
-    Rounds that would accept nothing are not run: before each, the largest clique
-    among the unused vertices (:func:`_clique_number`, an exact branch and bound) is
-    found, up to ``k``; rounds above it are empty, so ``k`` drops to it at once.  A
-    round then searches only the vertices with at least ``k - 1`` unused neighbours
-    (:func:`_peel`, the ``(k-1)``-core).  Every search is a branch and bound on a
-    greedy colouring (:func:`_exists`), exact for any cluster; its worst case is
-    still exponential, so each round (its clique bound and its searches) counts the
-    search nodes it visits and raises ``ValueError`` past :data:`MAX_CANDIDATES`.
-
-    ``k = 2`` is the pairs in ``(d, a, b)`` order, each accepted if both are unused.
-    """
-    ea_l, eb_l, ed_l = ea.tolist(), eb.tolist(), ed.tolist()
-    adj = [0] * m
-    for a, b in zip(ea_l, eb_l):
-        adj[a] |= 1 << b
-        adj[b] |= 1 << a
-    by_pose: dict[int, int] = {}
-    for i, p in enumerate(vpose):
-        by_pose[p] = by_pose.get(p, 0) | (1 << i)
-    pose_masks = [by_pose[p] for p in sorted(by_pose)]
-    avail = (1 << m) - 1
-    chosen: list = []
-    k = min(n_poses, len(pose_masks))
-    while k >= 3:
-        budget = _Budget(k, pose_masks)
-        k = _clique_number(avail, adj, k, budget)
-        if k < 3:
-            break
-        core = _peel(avail, adj, k - 1)
-        left = _round(k, core, ea, eb, ed, chosen, budget)
-        avail &= ~(core & ~left)  # what the round used; the rest of the core stays unused
-        k -= 1
-    # k = 2: the pairs in (d, a, b) order, each accepted if both features are unused.
-    for a, b, d in zip(ea_l, eb_l, ed_l):
-        if avail >> a & 1 and avail >> b & 1:
-            avail &= ~((1 << a) | (1 << b))
-            chosen.append(((a, b), d))
-    return chosen
-
-
-class _Budget:
-    """Search nodes of one round of :func:`_solve`, refused past :data:`MAX_CANDIDATES`.
-
-    Also carries the cluster's ``pose_masks`` (the vertices of each pose, in pose
-    order), which the pose bound of :func:`_exists` reads.
-    """
-
-    __slots__ = ("k", "nodes", "limit", "pose_masks")
-
-    def __init__(self, k: int, pose_masks: list):
-        self.k, self.nodes, self.limit, self.pose_masks = k, 0, MAX_CANDIDATES, pose_masks
-
-    def node(self) -> None:
-        self.nodes += 1
-        if self.nodes > self.limit:
-            raise ValueError(_budget_message(self.k, self.limit))
-
-
-def _budget_message(k: int, limit: int | None = None) -> str:
-    return (f"radius is too large for the feature density: the search for groups of up to {k} features in "
-            f"one cluster visited more than {MAX_CANDIDATES if limit is None else limit} search nodes")
-
-
-def _bits(s: int) -> list[int]:
-    """The set bits of ``s``, increasing."""
-    out = []
-    while s:
-        low = s & -s
-        out.append(low.bit_length() - 1)
-        s ^= low
-    return out
-
-
-def _peel(s: int, adj: list, need: int) -> int:
-    """The largest subset of ``s`` in which every vertex has ``>= need`` neighbours."""
-    changed = True
-    while changed:
-        changed = False
-        rest = s
-        while rest:
-            low = rest & -rest
-            rest ^= low
-            if (adj[low.bit_length() - 1] & s).bit_count() < need:
-                s ^= low
-                changed = True
-    return s
-
-
-def _colour_order(p: int, adj) -> list[tuple[int, int]]:
-    """A greedy colouring of ``p``: ``(vertex, colour)`` pairs in colour order.
-
-    Each colour class takes the lowest uncoloured vertex, then the lowest one adjacent
-    to none in the class; colours are 1, 2, …  Vertices of one class are pairwise
-    non-adjacent, so a clique among the vertices up to one of colour ``c`` (in this
-    order) has at most ``c`` members: the bound of :func:`_exists` and
-    :func:`_clique_number`.
-    """
-    order = []
-    c = 0
-    u = p
-    while u:
-        c += 1
-        q = u
-        while q:
-            low = q & -q
-            v = low.bit_length() - 1
-            u ^= low
-            q ^= low
-            q &= ~adj[v]
-            order.append((v, c))
-    return order
-
-
-def _exists(p: int, need: int, adj, budget: _Budget) -> bool:
-    """Whether ``p`` holds a ``need``-clique of ``adj``.
-
-    Branch and bound on the colour order (Tomita and Seki's MCQ, as a decision): the
-    vertices are tried from the last colour down, each with its neighbours among the
-    vertices before it, and the search stops at a vertex whose colour is below
-    ``need``; and a set whose features come from fewer than ``need`` poses is refused
-    before any colouring.
-    """
-    if need <= 0:
-        return True
-    if need == 1:
-        return p != 0
-    if p.bit_count() < need:
-        return False
-    # Features of one pose are never paired: a clique has one per pose at most.
-    # Cheaper than the colouring, and it refutes most failing searches.
-    seen = 0
-    for mask in budget.pose_masks:
-        if mask & p:
-            seen += 1
-            if seen >= need:
-                break
-    else:
-        return False
-    budget.node()
-    order = _colour_order(p, adj)
-    for i in range(len(order) - 1, -1, -1):
-        v, c = order[i]
-        if c < need:
-            return False
-        if _exists(p & adj[v], need - 1, adj, budget):
-            return True
-        p &= ~(1 << v)
-    return False
-
-
-def _clique_number(p: int, adj, upper: int, budget: _Budget) -> int:
-    """The size of the largest clique of ``adj`` in ``p`` when it is at most ``upper``.
-
-    MCQ's branch and bound, stopped as soon as a clique of ``upper`` or more vertices is
-    found (the result is then that clique's size, which may exceed ``upper``).
-    :func:`_solve` passes an ``upper`` no clique can exceed: the poses of the cluster,
-    then one less than the round just finished, which left no clique of its size.
-    """
-    best = 0
-
-    def expand(p: int, size: int) -> bool:
-        """Search p with ``size`` members chosen; True once ``upper`` is reached."""
-        nonlocal best
-        budget.node()
-        order = _colour_order(p, adj)
-        for i in range(len(order) - 1, -1, -1):
-            v, c = order[i]
-            if size + c <= best:
-                return False
-            q = p & adj[v]
-            if q:
-                if expand(q, size + 1):
-                    return True
-            elif size + 1 > best:
-                best = size + 1
-            if best >= upper:
-                return True
-            p &= ~(1 << v)
-        return False
-
-    if p and upper > 0:
-        expand(p, 0)
-    return best
-
-
-def _greedy_first(p: int, need: int, adj) -> list[int] | None:
-    """The lexicographically first ``need``-clique of ``adj`` in ``p``, if greed finds it.
-
-    Takes the vertices of ``p`` in increasing order, each one adjacent to all taken so
-    far.  If that reaches ``need`` members they are the lexicographically first
-    ``need``-clique: the lowest vertex is its first member as soon as it has any
-    completion (greed found one), and so on for each next member among the common
-    neighbours above.  ``None`` when greed stops short (there may still be one).
-    """
-    out = []
-    while p:
-        low = p & -p
-        v = low.bit_length() - 1
-        out.append(v)
-        if len(out) == need:
-            return out
-        p &= adj[v] & ~((low << 1) - 1)
-    return None
-
-
-def _lex_first(p: int, need: int, adj, budget: _Budget) -> list[int] | None:
-    """The lexicographically first ``need``-clique (``need >= 1``) of ``adj`` in ``p``.
-
-    Members increasing, or ``None``.  Each member is the lowest vertex that still has
-    a completion among its common neighbours above it: found by greed
-    (:func:`_greedy_first`, no search) where it can be, else decided by
-    :func:`_exists`.
-    """
-    got = _greedy_first(p, need, adj)
-    if got is not None:
-        return got
-    if not _exists(p, need, adj, budget):
-        return None
-    out = []
-    while need > 1:
-        rest = p
-        while rest:
-            low = rest & -rest
-            rest ^= low
-            v = low.bit_length() - 1
-            q = p & adj[v] & ~((low << 1) - 1)
-            got = _greedy_first(q, need - 1, adj)
-            if got is not None:
-                return out + [v] + got
-            if _exists(q, need - 1, adj, budget):
-                out.append(v)
-                p, need = q, need - 1
-                break
-        else:  # not reached: _exists found one
-            raise AssertionError("no clique where _exists found one")
-    out.append((p & -p).bit_length() - 1)
-    return out
-
-
-def _round(k, core, ea, eb, ed, chosen, budget: _Budget) -> int:
-    """One round ``k`` of :func:`_solve`: accept k-cliques of ``core``, tightest first.
-
-    Appends ``(members, diameter)`` to ``chosen``; returns the vertices of ``core``
-    left unused.
-    """
-    in_core = np.zeros(int(core.bit_length()), dtype=bool)
-    in_core[_bits(core)] = True
-    inside = np.zeros(len(ea), dtype=bool)
-    ok = (ea < in_core.size) & (eb < in_core.size)
-    inside[ok] = in_core[ea[ok]] & in_core[eb[ok]]
-    sel = np.flatnonzero(inside)
-    A, B, D = ea[sel].tolist(), eb[sel].tolist(), ed[sel].tolist()
-
-    adj_t = dict.fromkeys(_bits(core), 0)  # adjacency of G_d: the pairs added so far
-    need = k - 2
-    avail = core
-
-    def seed(a, b):
-        """Smallest k-clique of ``G_d`` among unused vertices containing pair a–b."""
-        if not (avail >> a & 1 and avail >> b & 1):
-            return None
-        p = adj_t[a] & adj_t[b] & avail
-        if p.bit_count() < need:
-            return None
-        sub = _lex_first(p, need, adj_t, budget)
-        if sub is None:
-            return None
-        sub.extend((a, b))
-        return tuple(sorted(sub))
-
-    n_sel, i = len(D), 0
-    while i < n_sel:
-        d, j = D[i], i
-        # All pairs of this distance join G_d before any is searched: a clique of
-        # diameter d may need several of them.
-        while j < n_sel and D[j] == d:
-            a, b = A[j], B[j]
-            adj_t[a] |= 1 << b
-            adj_t[b] |= 1 << a
-            j += 1
-        found = {}
-        for t in range(i, j):
-            c = seed(A[t], B[t])
-            if c is not None:
-                found[t] = c
-        while found:
-            t = min(found, key=found.__getitem__)
-            members = found.pop(t)
-            bits = 0
-            for v in members:
-                bits |= 1 << v
-            avail &= ~bits
-            chosen.append((members, d))
-            # Candidates that shared a vertex are gone; their pairs may still have
-            # another clique at this distance.  Disjoint ones are still the smallest
-            # for their pair (removing vertices creates no clique).
-            for t2 in [t2 for t2, c in found.items() if any(bits >> v & 1 for v in c)]:
-                del found[t2]
-                c = seed(A[t2], B[t2])
-                if c is not None:
-                    found[t2] = c
-        i = j
-    return avail
 
 
 def _result(r, n_poses, groups, labels, centres=(), diams=(), dim=2):
