@@ -357,7 +357,7 @@ def write_repeatability(result, run_dir: Path, figures: bool = True, figure_opti
     :class:`experiments.figure_jobs.RepeatabilityFigures` the run was told to, writing
     into ``run_dir`` with those options) draws the figures instead of this process:
     the other files are written while its workers draw, then it is waited for."""
-    from gradedge.experiments.scoring.window import write_features_csv
+    from gradedge.experiments.scoring.metrics import write_features_csv
 
     if figures and figure_jobs is not None:
         figure_jobs.submit_rest(result)  # its workers draw while the files below are written

@@ -19,10 +19,10 @@ from gradedge.experiments.config import DetectorConfig, ExperimentConfig
 from gradedge.experiments.pipeline.log_detection import EVENT_COLUMNS, detect_log
 from gradedge.experiments.pipeline.log_output import summary, write_log_repeatability
 from gradedge.experiments.pipeline.log_run import run_log_repeatability
-from gradedge.experiments.scoring.window import COUNT_KEYS
+from gradedge.experiments.scoring.metrics import COUNT_KEYS
 from gradedge.experiments.sources.log_config import LogRunConfig, ReadOptions, load_log_config
 from gradedge.experiments.sources.log_windows import choose_windows
-from gradedge.experiments.scoring.window import score_metrics
+from gradedge.experiments.scoring.metrics import score_metrics
 from tests.helpers import ray_polygon
 
 

@@ -118,13 +118,13 @@ def test_full_disk_mid_write_leaves_no_truncated_metrics(tmp_path, monkeypatch, 
 
 def test_keyboard_interrupt_mid_write_leaves_nothing(tmp_path, monkeypatch, capsys):
     old = _old_result(tmp_path)
-    import gradedge.experiments.scoring.window
+    import gradedge.experiments.scoring.metrics
     from gradedge import experiments
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(experiments.scoring.window, "write_features_csv", interrupted)
+    monkeypatch.setattr(experiments.scoring.metrics, "write_features_csv", interrupted)
     assert cli.main(["repeatability", *SMALL, "--out", str(tmp_path)]) == 130
     assert "interrupted" in capsys.readouterr().err
     assert _entries(tmp_path) == [old.name, "latest"]

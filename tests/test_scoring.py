@@ -14,7 +14,8 @@ import pytest
 import gradedge as ge
 from gradedge.experiments.config import ExperimentConfig
 from gradedge.experiments.scoring.features import features_from_events, free_features
-from gradedge.experiments.scoring.window import _ratio, format_ratio, scan_features, score_metrics, score_window
+from gradedge.experiments.scoring.metrics import _ratio, format_ratio, score_metrics
+from gradedge.experiments.scoring.window import scan_features, score_window
 
 RADII = (0.1, 0.2, 0.5, 1.0)
 

@@ -43,7 +43,7 @@ def _fmt(v, digits=2):
 
 
 def _summary(metrics) -> str:
-    from gradedge.experiments.scoring.window import summary_table
+    from gradedge.experiments.scoring.metrics import summary_table
 
     lines = [
         f"scene {metrics['scene']}, detector {metrics['detector']} {metrics['detector_config']}, "

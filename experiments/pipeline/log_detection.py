@@ -19,7 +19,8 @@ import gradedge as ge
 from gradedge.experiments.config import DetectorConfig, _number
 from gradedge.experiments.sources.log_config import ReadOptions
 from gradedge.experiments.sources.log_windows import scan_index
-from gradedge.experiments.scoring.window import spread_stats, detector_kwargs
+from gradedge.experiments.scoring.metrics import spread_stats
+from gradedge.experiments.scoring.window import detector_kwargs
 
 __all__ = ["EVENT_COLUMNS", "LogDetection", "detect_log", "write_log_detection", "noise_metrics"]
 

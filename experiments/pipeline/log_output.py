@@ -10,8 +10,8 @@ import numpy as np
 import gradedge as ge
 from gradedge.experiments.config import dump_toml
 from gradedge.experiments.pipeline.log_run import LogRepeatabilityResult
-from gradedge.experiments.scoring.window import (COUNT_KEYS, WindowScore, score_metrics, summary_table,
-                                                  write_features_csv)
+from gradedge.experiments.scoring.metrics import COUNT_KEYS, score_metrics, summary_table, write_features_csv
+from gradedge.experiments.scoring.window import WindowScore
 
 __all__ = ["write_log_repeatability", "window_rows", "plot_trajectory", "plot_window_groups", "save_log_figures",
            "summary"]

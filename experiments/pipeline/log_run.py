@@ -35,8 +35,8 @@ from gradedge.experiments.config import ExperimentConfig
 from gradedge.experiments.sources.log_config import LogRunConfig, ReadOptions
 from gradedge.experiments.pipeline.log_detection import noise_metrics
 from gradedge.experiments.sources.log_windows import Chain, scan_index
-from gradedge.experiments.scoring.window import (WindowScore, detector_kwargs, scan_features, score_metrics,
-                                                  score_window, spread_stats)
+from gradedge.experiments.scoring.metrics import score_metrics, spread_stats
+from gradedge.experiments.scoring.window import WindowScore, detector_kwargs, scan_features, score_window
 
 __all__ = ["LogRepeatabilityResult", "run_log_repeatability", "CHANCE_STREAM"]
 

@@ -28,8 +28,8 @@ import gradedge as ge
 from gradedge.experiments.scoring.association import Association
 from gradedge.experiments.config import ExperimentConfig
 from gradedge.experiments.scoring.features import Features, features_from_events
-from gradedge.experiments.scoring.window import (COUNT_KEYS, ScanFeatures, WindowScore, detector_kwargs,
-                                                  scan_features, score_metrics, score_window)
+from gradedge.experiments.scoring.metrics import COUNT_KEYS, score_metrics
+from gradedge.experiments.scoring.window import ScanFeatures, WindowScore, detector_kwargs, scan_features, score_window
 from gradedge.experiments.scoring.truth_match import match_to_truth, nearest_distance, prf, real_groups
 
 __all__ = ["Features", "PoseRun", "RepeatabilityResult", "RunListener", "features_from_events", "run_repeatability",

@@ -51,7 +51,8 @@ from gradedge.experiments.scoring.association import (DEFAULT_RADII, associate_r
                                                        repeat_counts_batch)
 from gradedge.experiments.scoring.chance import ChanceBaseline, _block_draws, _subsets
 from gradedge.experiments.scoring.features import features_from_events, free_features
-from gradedge.experiments.scoring.window import WindowScore, score_metrics
+from gradedge.experiments.scoring.metrics import score_metrics
+from gradedge.experiments.scoring.window import WindowScore
 from gradedge.experiments.scoring.truth_match import DEFAULT_TOLERANCE, match_to_truth, prf
 from gradedge.errors import GradedgeError
 
@@ -623,7 +624,7 @@ def _counts(split: dict) -> dict:
 # --------------------------------------------------------------------------- output
 def summary(metrics: dict) -> str:
     """The run's table: gain and chance per radius, then truth by class, kind and ring."""
-    from gradedge.experiments.scoring.window import format_ratio
+    from gradedge.experiments.scoring.metrics import format_ratio
 
     lines = [f"{metrics['sensor']['name']} ({metrics['sensor']['rings']} rings) on {metrics['config']['scene']}, "
              f"{metrics['n_poses']} poses, detector {metrics['config']['detector']}: "

@@ -47,6 +47,7 @@ __all__ = [
     "repeat_counts_batch",
     "batch_threads",
     "KERNEL",
+    "ASSOC_UNAVAILABLE",
     "Association",
     "associate",
     "associate_radii",

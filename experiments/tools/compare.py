@@ -80,7 +80,7 @@ class CompareResult:
     rows: list  # dicts keyed by COLUMNS
 
     def markdown(self) -> str:
-        from gradedge.experiments.scoring.window import format_ratio
+        from gradedge.experiments.scoring.metrics import format_ratio
 
         head = (f"| detector | features/scan | gain, all {self.n_poses} (chance [95 %], ratio) "
                 f"| ≥ 2: gain (chance, ratio) | all {self.n_poses}: count (null, chance, ratio) "
