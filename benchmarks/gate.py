@@ -44,7 +44,8 @@ sys.path.insert(0, str(_HERE.parent))
 import gradedge.scenes as scenes  # noqa: E402
 from benchmarks.detector import corners_found  # noqa: E402
 from gradedge.experiments.config import ExperimentConfig  # noqa: E402
-from gradedge.experiments.pipeline.scene_run import run_repeatability, simulate_scans  # noqa: E402
+from gradedge.experiments.pipeline.scene_run import run_repeatability  # noqa: E402
+from gradedge.experiments.sources.simulated import simulate_scans  # noqa: E402
 
 GATES = (4.0, 6.0, 9.0, 12.0, 16.0, 20.0, 25.0)
 SIGMAS = (0.002, 0.01, 0.03)

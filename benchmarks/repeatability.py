@@ -32,7 +32,8 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]
 
 import gradedge as ge  # noqa: E402
 from gradedge.experiments.config import ExperimentConfig  # noqa: E402
-from gradedge.experiments.pipeline.scene_run import run_repeatability, simulate_scans  # noqa: E402
+from gradedge.experiments.pipeline.scene_run import run_repeatability  # noqa: E402
+from gradedge.experiments.sources.simulated import simulate_scans  # noqa: E402
 from gradedge.experiments.results import RunDir, write_repeatability  # noqa: E402
 
 GRADEDGE = Path(sys.executable).with_name("gradedge")

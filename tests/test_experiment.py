@@ -9,7 +9,8 @@ import pytest
 import gradedge as ge
 from gradedge.experiments import cli
 from gradedge.experiments.config import ConfigError, ExperimentConfig, dump_toml, load_config
-from gradedge.experiments.pipeline.scene_run import features_from_events, run_repeatability
+from gradedge.experiments.pipeline.scene_run import run_repeatability
+from gradedge.experiments.scoring.features import features_from_events
 
 METRIC_KEYS = {"scene", "detector", "poses", "radius_m", "features_per_pose", "repeated_all",
                "repeated_at_least_two", "chance_repeated_all", "chance_repeated_at_least_two", "by_radius",

@@ -182,7 +182,7 @@ def test_default_scene_loads_and_simulates_without_trimesh_or_scipy():
         import sys
         import gradedge.scenes as scenes, gradedge.sim as sim
         from gradedge.experiments.config import ExperimentConfig
-        from gradedge.experiments.pipeline.scene_run import simulate_scans
+        from gradedge.experiments.sources.simulated import simulate_scans
         cfg = ExperimentConfig()
         scene = scenes.load(cfg.scene)
         scans = simulate_scans(scene, cfg.ladar_config(), cfg.seed)

@@ -24,7 +24,7 @@ RADII = (0.1, 0.2, 0.5, 1.0)
 def outdoor():
     """paper_outdoor's five default scans and the scene's truth visibility."""
     import gradedge.scenes as scenes
-    from gradedge.experiments.pipeline.scene_run import simulate_scans
+    from gradedge.experiments.sources.simulated import simulate_scans
 
     cfg = ExperimentConfig()
     scene = scenes.load(cfg.scene)

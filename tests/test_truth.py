@@ -223,7 +223,8 @@ def test_coarser_truth_equals_recomputing_at_that_crease():
     import gradedge.scenes as scenes
     import gradedge.sim as sim
     from gradedge.experiments.config import ExperimentConfig
-    from gradedge.experiments.pipeline.scene_run import CREASE_GRID_DEG, coarser_truth, simulate_scans
+    from gradedge.experiments.scoring.truth_curve import CREASE_GRID_DEG, coarser_truth
+    from gradedge.experiments.sources.simulated import simulate_scans
 
     cfg = ExperimentConfig()
     scene = scenes.load("built_up")

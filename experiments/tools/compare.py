@@ -108,7 +108,8 @@ def compare_scene(config, detectors, progress=None) -> CompareResult:
     """Run the repeatability experiment of ``config`` once per detector name, on one
     set of simulated scans; the ``null`` control is always the first row."""
     import gradedge.scenes as scenes
-    from gradedge.experiments.pipeline.scene_run import run_repeatability, simulate_scans
+    from gradedge.experiments.pipeline.scene_run import run_repeatability
+    from gradedge.experiments.sources.simulated import simulate_scans
 
     detectors = _with_control(detectors)
     scene = scenes.load(config.scene)

@@ -471,7 +471,7 @@ def _scene(name: str):
 
 def simulate_group(config: dict):
     """The scans (and truth visibility) of a trial's group, ``(scans, visible, seconds)``."""
-    from gradedge.experiments.pipeline.scene_run import simulate_scans
+    from gradedge.experiments.sources.simulated import simulate_scans
 
     t0 = time.perf_counter()
     cfg = ExperimentConfig.from_dict(config)
