@@ -13,9 +13,9 @@ import gradedge.scenes as scenes
 from gradedge.errors import GradedgeError
 import gradedge.sim as sim
 from gradedge.experiments.scoring.association import repeat_counts
-from gradedge.experiments.pipeline.three_d_run import (Edges, PoseFeatures, RingFeatures, ThreeDConfig, ThreeDError,
-                                                        chance_per_ring, ring_crossings, run_repeatability3d,
-                                                        scene_edges, silhouette_edges)
+from gradedge.experiments.pipeline.three_d_run import (PoseFeatures, RingFeatures, ThreeDConfig, ThreeDError,
+                                                        chance_per_ring, run_repeatability3d)
+from gradedge.sim.edge_truth import Edges, ring_crossings, scene_edges, silhouette_edges
 from gradedge.sim.world import embree_available
 
 BACKEND = "embree" if embree_available() else "pybullet"

@@ -435,7 +435,7 @@ def _version() -> str:
 
 #: Subcommands defined in modules of their own, and those modules.
 _COMMAND_MODULES = (("figures", "gradedge.experiments.viz.figures"), ("sweep", "gradedge.experiments.tools.sweep"),
-                    ("repeatability3d", "gradedge.experiments.pipeline.three_d_run"))
+                    ("repeatability3d", "gradedge.experiments.cli.cmd_repeatability3d"))
 #: The subcommands defined in this module.
 _OWN_COMMANDS = ("repeatability", "scan", "detect", "compare", "check", "list", "config")
 #: The global options (before the command) that take no value.

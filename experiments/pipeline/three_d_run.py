@@ -1,6 +1,7 @@
 """The repeatability experiment in 3-D: a multi-beam ladar, every ring its own stream.
 
 ``gradedge repeatability3d [--scene outdoor_3d] [--sensor vlp16] [--detector gradient]``
+(:mod:`gradedge.experiments.cli.cmd_repeatability3d`).
 
 1. **Scans.**  One sweep of the sensor (:mod:`sim.sensors`, :class:`sim.MultiBeamLadar`)
    from each of the scene's poses; every ring is a :class:`gradedge.Scan`.
@@ -37,7 +38,6 @@ a nodding head is refused for it with an error.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import time
@@ -47,26 +47,23 @@ from pathlib import Path
 import numpy as np
 
 import gradedge as ge
+from gradedge.errors import GradedgeError
 from gradedge.experiments.scoring.association import (DEFAULT_RADII, associate_radii, check_radii, repeat_counts,
                                                        repeat_counts_batch)
 from gradedge.experiments.scoring.chance import ChanceBaseline, _block_draws, _subsets
 from gradedge.experiments.scoring.features import features_from_events, free_features
 from gradedge.experiments.scoring.metrics import score_metrics
-from gradedge.experiments.scoring.window import WindowScore
 from gradedge.experiments.scoring.truth_match import DEFAULT_TOLERANCE, match_to_truth, prf
-from gradedge.errors import GradedgeError
+from gradedge.experiments.scoring.window import WindowScore
 
-__all__ = ["ThreeDConfig", "Edges", "scene_edges", "silhouette_edges", "ring_crossings", "RingFeatures",
-           "PoseFeatures", "pose_features", "chance_per_ring", "run_repeatability3d", "ThreeDResult",
-           "add_parser", "EDGE_KINDS"]
+__all__ = ["ThreeDConfig", "RingFeatures", "PoseFeatures", "pose_features", "chance_per_ring", "run_repeatability3d",
+           "ThreeDResult", "write_result", "summary", "LEVEL_SENSORS"]
+
 
 #: The presets of :data:`sim.sensors.SENSOR_PRESETS` the experiment takes: the level ones
 #: (the truth needs every ring to be a cone about the vertical; ``nodding`` is not).
 #: Named here so that building the CLI's parser does not import the simulator.
 LEVEL_SENSORS = ("vlp16", "hdl32e", "os1_64", "os1_128", "paper", "sick")
-
-#: Kinds of true 3-D edges.
-EDGE_KINDS = ("vertical", "top", "crease", "foot", "silhouette")
 
 
 class ThreeDError(GradedgeError):
@@ -173,199 +170,6 @@ class ThreeDConfig:
         if self.gate is not None:
             kw["gate"] = float(self.gate)
         return kw
-
-
-# --------------------------------------------------------------------------- truth
-@dataclass(frozen=True, eq=False)
-class Edges:
-    """Line segments of true discontinuities.
-
-    ``a``, ``b`` (e, 3) float: ends (m, world); ``object_index`` (e,) int; ``label``
-    (e,) str: the object's class; ``kind`` (e,) str, one of :data:`EDGE_KINDS`.
-    """
-
-    a: np.ndarray
-    b: np.ndarray
-    object_index: np.ndarray
-    label: np.ndarray
-    kind: np.ndarray
-
-    def __len__(self):
-        return int(self.a.shape[0])
-
-    @staticmethod
-    def concat(parts: list["Edges"]) -> "Edges":
-        parts = [p for p in parts if len(p)]
-        if not parts:
-            return Edges(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(0, "<U10"),
-                         np.zeros(0, "<U10"))
-        return Edges(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("a", "b", "object_index", "label",
-                                                                                  "kind")))
-
-
-def _ground_height(scene):
-    """A function (x, y) -> ground height (m) from the scene's terrain objects (max over
-    them; 0 where there is none), by bilinear interpolation of their height grids."""
-    grounds = [o for o in scene.objects if o.kind == "terrain"]
-
-    def height(x, y):
-        h = np.zeros_like(np.asarray(x, dtype=np.float64))
-        for o in grounds:
-            gx, gy, z = o.info["grid_x"], o.info["grid_y"], o.info["heights"]
-            ox, oy, yaw = o.pose
-            c, s = math.cos(yaw), math.sin(yaw)
-            u = c * (x - ox) + s * (y - oy)  # world -> local
-            v = -s * (x - ox) + c * (y - oy)
-            inside = (u >= gx[0]) & (u <= gx[-1]) & (v >= gy[0]) & (v <= gy[-1])
-            i = np.clip(np.searchsorted(gx, u) - 1, 0, len(gx) - 2)
-            j = np.clip(np.searchsorted(gy, v) - 1, 0, len(gy) - 2)
-            fu = np.clip((u - gx[i]) / (gx[i + 1] - gx[i]), 0, 1)
-            fv = np.clip((v - gy[j]) / (gy[j + 1] - gy[j]), 0, 1)
-            hz = (z[i, j] * (1 - fu) * (1 - fv) + z[i + 1, j] * fu * (1 - fv) + z[i, j + 1] * (1 - fu) * fv
-                  + z[i + 1, j + 1] * fu * fv)
-            h = np.where(inside, np.maximum(h, hz), h)
-        return h
-
-    return height
-
-
-def scene_edges(scene, crease_deg: float = 60.0, foot_step: float = 0.5) -> Edges:
-    """The view-independent true edges of ``scene``: creases and feet (module docstring).
-
-    Ground objects (kind ``terrain``) have no edges of their own.  Crease edges whose
-    two ends lie at or below z = 0.01 m are an object's bottom outline: they become
-    ``foot`` edges, cut to at most ``foot_step`` (m) and lifted onto the ground.
-    """
-    limit = math.radians(crease_deg)
-    height = _ground_height(scene)
-    parts = []
-    for idx, o in enumerate(scene.objects):
-        if o.kind == "terrain":
-            continue
-        m = o.mesh
-        ang = m.face_adjacency_angles
-        sel = ang > limit
-        e = m.face_adjacency_edges[sel]
-        V = np.asarray(m.vertices)
-        a, b = V[e[:, 0]], V[e[:, 1]]
-        bottom = (a[:, 2] <= 0.01) & (b[:, 2] <= 0.01)
-        d = b - a
-        length = np.linalg.norm(d, axis=1)
-        vertical = np.abs(d[:, 2]) >= 0.9 * length
-        top = ~vertical & (np.minimum(a[:, 2], b[:, 2]) >= float(V[:, 2].max()) - 0.05)
-        kind = np.where(vertical, "vertical", np.where(top, "top", "crease"))
-        keep = ~bottom
-        parts.append(Edges(a[keep], b[keep], np.full(int(keep.sum()), idx), np.full(int(keep.sum()), o.label),
-                           kind[keep].astype("<U10")))
-        # feet: the bottom outline, cut and lifted onto the ground
-        fa, fb = a[bottom], b[bottom]
-        if fa.shape[0]:
-            n_cut = np.maximum(1, np.ceil(np.linalg.norm(fb - fa, axis=1) / foot_step)).astype(np.int64)
-            rep = np.repeat(np.arange(fa.shape[0]), n_cut)
-            k = np.concatenate([np.arange(c) for c in n_cut])
-            t0, t1 = (k / n_cut[rep])[:, None], ((k + 1) / n_cut[rep])[:, None]
-            p0 = fa[rep] + t0 * (fb[rep] - fa[rep])
-            p1 = fa[rep] + t1 * (fb[rep] - fa[rep])
-            p0[:, 2] = height(p0[:, 0], p0[:, 1])
-            p1[:, 2] = height(p1[:, 0], p1[:, 1])
-            parts.append(Edges(p0, p1, np.full(rep.shape[0], idx), np.full(rep.shape[0], o.label),
-                               np.full(rep.shape[0], "foot", dtype="<U10")))
-    return Edges.concat(parts)
-
-
-def silhouette_edges(scene, origin, crease_deg: float = 60.0) -> Edges:
-    """Edges between a face turned to ``origin`` ((3,) m) and one turned away, that are
-    no crease (those are in :func:`scene_edges`) and not at an object's bottom."""
-    origin = np.asarray(origin, dtype=np.float64)
-    limit = math.radians(crease_deg)
-    parts = []
-    for idx, o in enumerate(scene.objects):
-        if o.kind == "terrain":
-            continue
-        m = o.mesh
-        adj = m.face_adjacency
-        N = m.face_normals
-        C = m.triangles_center
-        facing = np.einsum("ij,ij->i", N, C - origin) < 0.0
-        sel = (facing[adj[:, 0]] != facing[adj[:, 1]]) & (m.face_adjacency_angles <= limit)
-        e = m.face_adjacency_edges[sel]
-        V = np.asarray(m.vertices)
-        a, b = V[e[:, 0]], V[e[:, 1]]
-        keep = ~((a[:, 2] <= 0.01) & (b[:, 2] <= 0.01))
-        n = int(keep.sum())
-        parts.append(Edges(a[keep], b[keep], np.full(n, idx), np.full(n, o.label),
-                           np.full(n, "silhouette", dtype="<U10")))
-    return Edges.concat(parts)
-
-
-def ring_crossings(edges: Edges, origin, elevations) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Where each ring's cone crosses the edges.
-
-    Ring ``k`` of a level sensor at ``origin`` ((3,) m) sweeps the cone of points at
-    elevation ``elevations[k]`` (rad) seen from there.  On the segment
-    ``p(t) = a + t (b - a)``, t in [0, 1], the cone is
-    ``(z(t) - z_o)² = tan² e · |p_xy(t) - o_xy|²`` with ``z(t) - z_o`` of the sign of e:
-    a quadratic in t, solved per edge and ring.
-
-    Returns
-    -------
-    points : (c, 3) float
-        Crossing points (m).
-    edge : (c,) int
-        Index of the edge crossed.
-    ring : (c,) int
-        Ring index.
-    """
-    o = np.asarray(origin, dtype=np.float64)
-    A = edges.a - o
-    D = edges.b - edges.a
-    pts, eidx, ridx = [], [], []
-    Dxy2 = D[:, 0] ** 2 + D[:, 1] ** 2
-    AD = A[:, 0] * D[:, 0] + A[:, 1] * D[:, 1]
-    Axy2 = A[:, 0] ** 2 + A[:, 1] ** 2
-    for k, e in enumerate(elevations):
-        T2 = math.tan(e) ** 2
-        c2 = D[:, 2] ** 2 - T2 * Dxy2
-        c1 = 2.0 * (A[:, 2] * D[:, 2] - T2 * AD)
-        c0 = A[:, 2] ** 2 - T2 * Axy2
-        with np.errstate(invalid="ignore", divide="ignore"):
-            disc = c1 * c1 - 4.0 * c2 * c0
-            quad = np.abs(c2) > 1e-12 * (np.abs(c1) + np.abs(c0) + 1e-300)
-            sq = np.sqrt(np.maximum(disc, 0.0))
-            r1 = np.where(quad, (-c1 - sq) / (2.0 * c2), -c0 / c1)
-            r2 = np.where(quad, (-c1 + sq) / (2.0 * c2), np.nan)
-            r2 = np.where(r2 == r1, np.nan, r2)  # a double root (the horizontal ring, a tangent) counts once
-        ok_disc = ~quad | (disc >= 0.0)
-        for r in (r1, r2):
-            good = ok_disc & np.isfinite(r) & (r >= 0.0) & (r <= 1.0)
-            i = np.flatnonzero(good)
-            if i.size == 0:
-                continue
-            p = edges.a[i] + r[i, None] * D[i]
-            dz = p[:, 2] - o[2]
-            good2 = (np.sign(dz) == np.sign(e)) | (np.abs(dz) < 1e-9)  # the cone's own nappe
-            pts.append(p[good2])
-            eidx.append(i[good2])
-            ridx.append(np.full(int(good2.sum()), k))
-    if not pts:
-        return np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(0, np.int64)
-    return np.concatenate(pts), np.concatenate(eidx), np.concatenate(ridx)
-
-
-def visible_points(world, origin, points, range_min: float, range_max: float, margin: float = 0.05) -> np.ndarray:
-    """(c,) bool: ``points`` ((c, 3) m) in range from ``origin`` with nothing in the way
-    (a segment to ``margin`` m short of the point meets no surface)."""
-    o = np.asarray(origin, dtype=np.float64)
-    d = points - o
-    dist = np.linalg.norm(d, axis=1)
-    ok = (dist >= range_min) & (dist <= range_max) & (dist > 2 * margin)
-    out = np.zeros(points.shape[0], bool)
-    i = np.flatnonzero(ok)
-    if i.size:
-        ends = o + d[i] * ((dist[i] - margin) / dist[i])[:, None]
-        hits = world.cast_segments(np.broadcast_to(o, (i.size, 3)).copy(), ends)
-        out[i] = ~np.isfinite(hits.distance)
-    return out
 
 
 # --------------------------------------------------------------------------- features
@@ -550,6 +354,7 @@ def run_repeatability3d(config: ThreeDConfig | None = None) -> ThreeDResult:
     """Simulate, detect per ring, associate in 3-D, score against chance and the truth."""
     import gradedge.scenes as scenes
     import gradedge.sim as sim
+    from gradedge.sim.edge_truth import Edges, ring_crossings, scene_edges, silhouette_edges, visible_points
 
     c = config or ThreeDConfig()
     timings = {}
@@ -652,46 +457,6 @@ def summary(metrics: dict) -> str:
     return "\n".join(lines)
 
 
-def save_figure(result: ThreeDResult, path: Path) -> Path:
-    """Plan (x-y) and side (x-z) views: pose 0's returns, every pose's features, the
-    groups found from all poses at the headline radius, and the true edges."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.collections import LineCollection
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(13, 9), dpi=100)
-    FigureCanvasAgg(fig)
-    ax_plan = fig.add_subplot(2, 1, 1)
-    ax_side = fig.add_subplot(2, 1, 2)
-    sw = result.sweeps[0]
-    cloud = np.concatenate([sw.points(k)[s.valid] for k, s in enumerate(sw.rings)])
-    edges = scene_edges(result.scene, result.config.crease_deg)
-    for ax, (i, j), name in ((ax_plan, (0, 1), "plan (x-y)"), (ax_side, (0, 2), "side (x-z)")):
-        ax.scatter(cloud[:, i], cloud[:, j], s=0.2, c="0.75", label="pose 0 returns", rasterized=True)
-        segs = np.stack([edges.a[:, [i, j]], edges.b[:, [i, j]]], axis=1)
-        ax.add_collection(LineCollection(segs, colors="k", linewidths=0.4, alpha=0.5, label="true edges"))
-        for p, pf in enumerate(result.poses):
-            pts = pf.points
-            ax.scatter(pts[:, i], pts[:, j], s=3, label=f"features, pose {p}")
-        assoc = result.window.associations[result.config.radius]
-        centres = np.asarray(assoc.centres)[np.asarray(assoc.sizes) == len(result.poses)] \
-            if len(assoc.sizes) else np.zeros((0, 3))
-        if centres.shape[0]:
-            ax.scatter(centres[:, i], centres[:, j], s=60, facecolors="none", edgecolors="r",
-                       label=f"found from all poses ({result.config.radius:g} m)")
-        for pf in result.poses:
-            ax.plot(pf.origin[i], pf.origin[j], "k^", ms=6)
-        ax.set_title(f"{result.scene.name}, {result.config.sensor}, {result.config.detector}: {name}")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)" if j == 1 else "z (m)")
-        if j == 1:
-            ax.set_aspect("equal")
-    ax_plan.legend(fontsize=6, loc="upper right", ncol=2, markerscale=3)
-    fig.tight_layout()
-    fig.savefig(path)
-    return path
-
-
 def write_result(result: ThreeDResult, run_dir: Path, figures: bool = True) -> dict:
     from gradedge.experiments.config import dump_toml
     from gradedge.experiments.results import write_json, write_run_json
@@ -701,43 +466,10 @@ def write_result(result: ThreeDResult, run_dir: Path, figures: bool = True) -> d
     write_json(run_dir / "metrics.json", metrics)
     t = time.perf_counter()
     if figures:
+        from gradedge.experiments.viz.three_d_plots import save_figure
+
         save_figure(result, run_dir / "repeatability3d.png")
     result.timings["files_s"] = time.perf_counter() - t
     write_run_json(run_dir, result.timings)
     (run_dir / "summary.txt").write_text(summary(metrics) + "\n", encoding="utf-8")
     return metrics
-
-
-def add_parser(subparsers):
-    """Register ``gradedge repeatability3d``."""
-    p = subparsers.add_parser("repeatability3d", help="the repeatability experiment with a multi-beam 3-D ladar")
-    # the fields' defaults, without ThreeDConfig()'s check (it imports the simulator)
-    d = argparse.Namespace(**{f.name: f.default for f in dataclasses.fields(ThreeDConfig)})
-    p.add_argument("--scene", default=d.scene, help=f"scene name or file (default {d.scene})")
-    p.add_argument("--sensor", default=d.sensor, help=f"sensor preset, one of {', '.join(LEVEL_SENSORS)} "
-                   f"(default {d.sensor})")
-    p.add_argument("--sensor-height", type=float, default=d.sensor_height, help="m above z = 0 (default 1.8)")
-    p.add_argument("--detector", default=d.detector, help="a name in gradedge list detectors (default gradient)")
-    p.add_argument("--gate", type=float, help="the detector's gate (default: its own)")
-    p.add_argument("--radius", type=float, default=d.radius, help="headline radius in m (default 1.0)")
-    p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--draws", type=int, default=d.draws, help="chance draws (default 200)")
-    p.add_argument("--backend", default=d.backend, help="ray casting: pybullet (default) or embree")
-    p.add_argument("--out", default="results", help="results folder (default results/)")
-    p.add_argument("--no-figures", action="store_true")
-    p.set_defaults(func=cmd_repeatability3d)
-    return p
-
-
-def cmd_repeatability3d(args) -> int:
-    from gradedge.experiments.results import RunDir
-
-    config = ThreeDConfig(scene=args.scene, sensor=args.sensor, sensor_height=args.sensor_height,
-                          detector=args.detector, gate=args.gate, radius=args.radius, seed=args.seed,
-                          draws=args.draws, backend=args.backend)
-    with RunDir(args.out, f"{Path(config.scene).stem}_{config.sensor}_{config.detector}_3d") as run:
-        result = run_repeatability3d(config)
-        metrics = write_result(result, run.path, figures=not args.no_figures)
-    print(summary(metrics))
-    print(f"\nresults: {run.final}")
-    return 0
