@@ -24,7 +24,8 @@ from pathlib import Path
 # benchmarks/sim.py would shadow the sim package: drop this folder from the path.
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
-from gradedge.experiments.tools.sweep import open_client, run_sweep, spec_from_dict  # noqa: E402
+from gradedge.experiments.tools.sweep.runner import open_client, run_sweep  # noqa: E402
+from gradedge.experiments.tools.sweep.spec import spec_from_dict  # noqa: E402
 
 
 def _warm_up():

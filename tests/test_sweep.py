@@ -12,7 +12,9 @@ import pytest
 
 from gradedge.experiments import cli
 from gradedge.experiments.config import dump_toml, load_config
-from gradedge.experiments.tools.sweep import SweepError, expand_trials, load_spec, open_client, run_sweep
+from gradedge.experiments.tools.sweep.points import expand_trials
+from gradedge.experiments.tools.sweep.runner import open_client, run_sweep
+from gradedge.experiments.tools.sweep.spec import SweepError, load_spec
 
 GRID = """
 [sweep]
@@ -177,7 +179,7 @@ def test_rerun_resumes_from_trials_csv(grid_run, tmp_path, capsys):
 
 
 def test_failing_trials_are_recorded_and_the_others_complete(tmp_path, monkeypatch):
-    import gradedge.experiments.tools.sweep as sweep
+    import gradedge.experiments.tools.sweep.runner as sweep
 
     # a scene that cannot be loaded fails its simulation, so both its trials
     text = GRID.replace('"detector.gate" = [6.0, 16.0]', '"detector.gate" = [6.0, 16.0]\n'

@@ -1,0 +1,93 @@
+"""The points of a sweep and its trials: one resolved config per point and seed.
+
+A *trial* is one parameter point at one seed; its id is the first 12 hex digits of
+the SHA-1 of its resolved config's TOML text (:func:`trial_id`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+
+from gradedge.experiments.config import ConfigError, dump_toml
+from gradedge.experiments.tools.sweep.spec import Param, SweepError, SweepSpec, resolve_config, set_text
+
+__all__ = ["Trial", "trial_id", "resolve_trial", "expand_trials"]
+
+
+# --------------------------------------------------------------------------- trials
+@dataclass(frozen=True)
+class Trial:
+    """One parameter point at one seed, resolved to a full config."""
+
+    trial_id: str
+    point: tuple                    # ((key, value), ...) in the spec's key order
+    seed: int
+    config: dict                    # resolved config tables (TOML-ready)
+    log: bool = False
+
+    @property
+    def group(self) -> str | None:
+        """What the scans depend on (scene, seed, ladar): trials with one group share
+        one simulation.  None for a log run."""
+        if self.log:
+            return None
+        e = self.config["experiment"]
+        return dump_toml({"experiment": {"scene": e["scene"], "seed": e["seed"]}, "ladar": self.config["ladar"]})
+
+
+def trial_id(config: dict) -> str:
+    """12 hex digits of the SHA-1 of the resolved config's TOML text."""
+    return hashlib.sha1(dump_toml(config).encode("utf-8")).hexdigest()[:12]
+
+
+def resolve_trial(spec: SweepSpec, point, seed: int) -> Trial:
+    """The trial of ``point`` (``((key, value), ...)``) at ``seed``."""
+    point = tuple(point)
+    sets = [set_text(k, v) for k, v in point] + [f"experiment.seed={int(seed)}"]
+    try:
+        config = resolve_config(spec.base, spec.log, sets)
+    except ConfigError as exc:
+        raise SweepError(f"trial {', '.join(sets)}: {exc}", file=spec.source) from None
+    return Trial(trial_id(config), point, int(seed), config, spec.log)
+
+
+def _draw(param: Param, rng):
+    if param.choices is not None:
+        return param.choices[int(rng.integers(len(param.choices)))]
+    if param.integer:
+        if param.log:
+            return int(min(param.high, max(param.low, round(math.exp(rng.uniform(math.log(param.low),
+                                                                                 math.log(param.high)))))))
+        return int(rng.integers(param.low, param.high + 1))
+    if param.log:
+        return float(math.exp(rng.uniform(math.log(param.low), math.log(param.high))))
+    return float(rng.uniform(param.low, param.high))
+
+
+def _points(spec: SweepSpec) -> list:
+    import itertools
+
+    import numpy as np
+
+    if spec.mode == "grid":
+        return [tuple(zip(spec.keys, values)) for values in itertools.product(*(p.choices for p in spec.params))]
+    if spec.mode == "random":
+        rng = np.random.default_rng(spec.sampler_seed)
+        return [tuple((p.key, _draw(p, rng)) for p in spec.params) for _ in range(spec.n)]
+    raise SweepError("optuna points are asked one batch at a time while the sweep runs (run_sweep)",
+                     file=spec.source, table="sweep.optuna")
+
+
+def expand_trials(spec: SweepSpec) -> list[Trial]:
+    """Every trial of a grid or random sweep, point by point and seed by seed within a
+    point; a trial drawn twice (random) is listed once."""
+    out, seen = [], set()
+    for point in _points(spec):
+        for seed in spec.seeds:
+            t = resolve_trial(spec, point, seed)
+            if t.trial_id not in seen:
+                seen.add(t.trial_id)
+                out.append(t)
+    return out

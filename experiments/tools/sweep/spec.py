@@ -1,0 +1,295 @@
+"""The sweep spec: the ``[sweep]`` table of a TOML file, checked (:func:`load_spec`).
+
+The format is described in :mod:`gradedge.experiments.tools.sweep`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from gradedge.experiments.config import ConfigError, ExperimentConfig, _toml_value, apply_sets, load_config, read_toml
+
+__all__ = ["SweepError", "Param", "SweepSpec", "HEADLINE_METRICS", "MODES", "DEFAULT_OBJECTIVE", "EXTRA", "load_spec",
+           "spec_from_dict", "resolve_config", "set_text"]
+
+
+#: The metrics of trials.csv and summary.csv (dotted keys of metrics.json).
+HEADLINE_METRICS = ("gain_all", "ratio_gain_all", "chance_gain_all", "gain_at_least_two", "repeated_all",
+                    "null_repeated_all", "truth.precision", "truth.recall")
+
+
+MODES = ("grid", "random", "optuna")
+
+
+DEFAULT_OBJECTIVE = "ratio_gain_all"
+
+
+EXTRA = "pip install 'gradedge[sweep]'"
+
+
+class SweepError(ConfigError):
+    """A sweep spec that cannot be run, or a results folder of another sweep."""
+
+
+# --------------------------------------------------------------------------- spec
+@dataclass(frozen=True)
+class Param:
+    """One swept key: a list of ``choices`` (grid values or random choices) or a
+    range ``[low, high]`` (uniform, or log-uniform with ``log``; integers when both
+    ends are)."""
+
+    key: str
+    choices: tuple | None = None
+    low: float | int | None = None
+    high: float | int | None = None
+    log: bool = False
+
+    @property
+    def integer(self) -> bool:
+        return isinstance(self.low, int) and isinstance(self.high, int)
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep spec (module docstring)."""
+
+    mode: str
+    params: tuple
+    seeds: tuple
+    base: dict                      # the base config's resolved tables (--set applied)
+    log: bool = False               # a log sweep (LogRunConfig) rather than a simulated one
+    sets: tuple = ()
+    n: int = 0                      # random: points; optuna: trials
+    sampler_seed: int = 0
+    objective: str = DEFAULT_OBJECTIVE
+    direction: str = "maximize"
+    batch: int = 4
+    source: str | None = None
+    text: str | None = None         # the spec file's text, copied into the results folder
+
+    @property
+    def keys(self) -> tuple:
+        return tuple(p.key for p in self.params)
+
+    @property
+    def n_trials(self) -> int:
+        """Trials (points × seeds) the sweep runs, duplicates of random draws counted."""
+        if self.mode == "grid":
+            return math.prod(len(p.choices) for p in self.params) * len(self.seeds)
+        return self.n * len(self.seeds)
+
+
+_SWEEP_KEYS = {"scene", "log", "config", "seeds", "set", "best", "direction", *MODES}
+
+
+_MODE_OPTIONS = {"grid": {}, "random": {"n", "seed"}, "optuna": {"n_trials", "objective", "direction", "seed", "batch"}}
+
+
+_RANGE_KEYS = {"low", "high", "log"}
+
+
+def _err(source, where, message):
+    return SweepError(message, file=source, table=where)
+
+
+def _is_range(value) -> bool:
+    return isinstance(value, dict) and bool(value) and set(value) <= _RANGE_KEYS and ("low" in value or "high" in value)
+
+
+def _flatten(body: dict, prefix: str = "", ranges: bool = False) -> list:
+    """(dotted key, value) of a table whose keys may be quoted dotted keys or nested tables."""
+    out = []
+    for key, value in body.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict) and not (ranges and _is_range(value)):
+            out.extend(_flatten(value, f"{name}.", ranges))
+        else:
+            out.append((name, value))
+    return out
+
+
+def _int(value, source, where, key, lo):
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        raise SweepError(f"expected an integer >= {lo}, got {value!r}", file=source, table=where, key=key)
+    return value
+
+
+def _parse_param(key, value, mode, source, where) -> Param:
+    if mode == "grid":
+        if not isinstance(value, list):
+            raise SweepError(f"expected a list of values, got {value!r}", file=source, table=where, key=key)
+        if not value:
+            raise SweepError("empty list of values", file=source, table=where, key=key)
+        if len({_toml_value(v) for v in value}) != len(value):
+            raise SweepError(f"a value is repeated in {value!r}", file=source, table=where, key=key)
+        return Param(key, choices=tuple(value))
+    if isinstance(value, list):
+        if not value:
+            raise SweepError("empty list of choices", file=source, table=where, key=key)
+        return Param(key, choices=tuple(value))
+    if not _is_range(value):
+        raise SweepError(f"expected a range {{low = ..., high = ..., log = false}} or a list of choices, got "
+                         f"{value!r}", file=source, table=where, key=key)
+    low, high, log = value.get("low"), value.get("high"), value.get("log", False)
+    for name, v in (("low", low), ("high", high)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise SweepError(f"range {name}: expected a finite number, got {v!r}", file=source, table=where, key=key)
+    if not isinstance(log, bool):
+        raise SweepError(f"range log: expected true or false, got {log!r}", file=source, table=where, key=key)
+    if not low < high:
+        raise SweepError(f"range: expected low < high, got {low!r} and {high!r}", file=source, table=where, key=key)
+    if log and low <= 0:
+        raise SweepError(f"a log range needs low > 0, got {low!r}", file=source, table=where, key=key)
+    if not (isinstance(low, int) and isinstance(high, int)):
+        low, high = float(low), float(high)
+    return Param(key, low=low, high=high, log=log)
+
+
+def _base(sweep: dict, sets: tuple, source) -> tuple[dict, bool]:
+    """The base config tables and whether it is a log run."""
+    config, scene, log = sweep.get("config"), sweep.get("scene"), sweep.get("log")
+    for key, value in (("config", config), ("scene", scene), ("log", log)):
+        if value is not None and (not isinstance(value, str) or not value):
+            raise SweepError(f"expected a name or path, got {value!r}", file=source, table="sweep", key=key)
+    if scene is not None and log is not None:
+        raise SweepError("scene and log exclude each other: a log brings its own scans", file=source, table="sweep")
+    data = read_toml(config) if config is not None else {}
+    if log is not None or "log" in data or "windows" in data:
+        from gradedge.experiments.sources.log_config import load_log_config
+
+        run = load_log_config(config, sets)
+        if log is not None:
+            run = run.replace(log=log)
+        if run.log is None:
+            raise SweepError("a log sweep needs [sweep] log or a [log] path in its config", file=source,
+                             table="sweep")
+        return run.to_dict(), True
+    cfg = load_config(config, list(sets) + ([f"experiment.scene={_toml_value(scene)}"] if scene else []))
+    return cfg.to_dict(), False
+
+
+def resolve_config(base: dict, log: bool, sets) -> dict:
+    """The resolved config tables of ``base`` with ``sets`` applied (validated)."""
+    if log:
+        from gradedge.experiments.sources.log_config import LogRunConfig
+
+        return LogRunConfig.from_dict(apply_sets(base, sets), source="--set").to_dict()
+    cfg = ExperimentConfig.from_dict(apply_sets(base, sets), source="--set")
+    cfg.ladar_config()
+    return cfg.to_dict()
+
+
+def set_text(key, value) -> str:
+    return f"{key}={_toml_value(value)}"
+
+
+def spec_from_dict(data: dict, source: str | None = None, text: str | None = None) -> SweepSpec:
+    """A :class:`SweepSpec` from the tables of a spec file; :class:`SweepError` (a
+    ConfigError) naming the file, table and key for anything wrong."""
+    for table in data:
+        if table != "sweep":
+            raise _err(source, table, "unknown table; a sweep spec has one table, [sweep]")
+    sweep = data.get("sweep")
+    if not isinstance(sweep, dict):
+        raise _err(source, None, "expected a [sweep] table")
+    for key in sweep:
+        if key not in _SWEEP_KEYS:
+            raise SweepError(f"unknown key; expected one of {', '.join(sorted(_SWEEP_KEYS))}", file=source,
+                             table="sweep", key=key)
+    modes = [m for m in MODES if m in sweep]
+    if len(modes) != 1:
+        raise _err(source, "sweep", f"expected exactly one of [sweep.grid], [sweep.random], [sweep.optuna], got "
+                                    f"{', '.join(modes) or 'none'}")
+    mode = modes[0]
+    where = f"sweep.{mode}"
+    body = sweep[mode]
+    if not isinstance(body, dict):
+        raise _err(source, where, "expected a table")
+    sets = sweep.get("set", [])
+    if isinstance(sets, str):
+        sets = [sets]
+    if not isinstance(sets, list) or not all(isinstance(s, str) for s in sets):
+        raise SweepError(f"expected a list of KEY=VALUE strings, got {sets!r}", file=source, table="sweep", key="set")
+    sets = tuple(sets)
+    try:
+        base, log = _base(sweep, sets, source)
+    except SweepError:
+        raise
+    except ConfigError as exc:
+        raise SweepError(f"base config: {exc}", file=source, table="sweep") from None
+
+    options = {k: v for k, v in body.items() if k in _MODE_OPTIONS[mode]}
+    items = _flatten({k: v for k, v in body.items() if k not in _MODE_OPTIONS[mode]}, ranges=mode != "grid")
+    if not items:
+        raise _err(source, where, f"empty {mode}: no key to sweep")
+    params = []
+    for key, value in items:
+        parts = key.split(".")
+        if len(parts) < 2 or any(not p for p in parts):
+            raise SweepError("not a dotted config key (TABLE.KEY, such as detector.gate)" if mode == "grid" else
+                             f"unknown option or not a dotted config key; options: "
+                             f"{', '.join(sorted(_MODE_OPTIONS[mode]))}; keys: TABLE.KEY such as detector.gate",
+                             file=source, table=where, key=key)
+        if key == "experiment.seed":
+            raise SweepError("seeds are swept by [sweep] seeds, not as a key", file=source, table=where, key=key)
+        if log and parts[0] == "log" and parts[1] == "path":
+            raise SweepError("the log of a sweep is [sweep] log", file=source, table=where, key=key)
+        param = _parse_param(key, value, mode, source, where)
+        # a bad key or value fails here, before any work (every grid value; a range's two ends)
+        samples = param.choices if param.choices is not None else (param.low, param.high)
+        for sample in samples:
+            try:
+                resolve_config(base, log, [set_text(key, sample)])
+            except ConfigError as exc:
+                raise SweepError(f"{key} = {_toml_value(sample)}: {exc}", file=source, table=where) from None
+        params.append(param)
+
+    seeds = sweep.get("seeds")
+    if seeds is None:
+        seeds = [base["experiment"]["seed"]]
+    if not isinstance(seeds, list) or not seeds:
+        raise SweepError(f"expected a non-empty list of seeds, got {seeds!r}", file=source, table="sweep",
+                         key="seeds")
+    for s in seeds:
+        _int(s, source, "sweep", "seeds", 0)
+    if len(set(seeds)) != len(seeds):
+        raise SweepError(f"a seed is repeated in {seeds!r}", file=source, table="sweep", key="seeds")
+
+    objective = sweep.get("best", DEFAULT_OBJECTIVE)
+    direction = sweep.get("direction", "maximize")
+    kwargs = {}
+    if mode == "random":
+        kwargs["n"] = _int(options.get("n", 10), source, where, "n", 1)
+        kwargs["sampler_seed"] = _int(options.get("seed", 0), source, where, "seed", 0)
+    elif mode == "optuna":
+        kwargs["n"] = _int(options.get("n_trials", 20), source, where, "n_trials", 1)
+        kwargs["sampler_seed"] = _int(options.get("seed", 0), source, where, "seed", 0)
+        kwargs["batch"] = _int(options.get("batch", 4), source, where, "batch", 1)
+        if "best" in sweep and "objective" in options and options["objective"] != sweep["best"]:
+            raise _err(source, "sweep", "best and [sweep.optuna] objective differ: set one")
+        objective = options.get("objective", objective)
+        direction = options.get("direction", direction)
+        for p in params:
+            bad = [c for c in (p.choices or ()) if c is not None and not isinstance(c, (bool, int, float, str))]
+            if bad:
+                raise SweepError(f"optuna choices must be numbers, strings or booleans, got {bad[0]!r}",
+                                 file=source, table=where, key=p.key)
+    parts = objective.split(".") if isinstance(objective, str) else []
+    if not parts or not all(p.replace("_", "").isalnum() for p in parts):
+        raise SweepError(f"expected a dotted metric of metrics.json such as ratio_gain_all, got {objective!r}",
+                         file=source, table=where if mode == "optuna" else "sweep",
+                         key="objective" if mode == "optuna" else "best")
+    if direction not in ("maximize", "minimize"):
+        raise SweepError(f"expected 'maximize' or 'minimize', got {direction!r}", file=source,
+                         table=where if mode == "optuna" and "direction" in options else "sweep", key="direction")
+    return SweepSpec(mode=mode, params=tuple(params), seeds=tuple(seeds), base=base, log=log, sets=sets,
+                     objective=objective, direction=direction, source=source, text=text, **kwargs)
+
+
+def load_spec(path) -> SweepSpec:
+    """Read and validate a sweep spec file (module docstring)."""
+    path = Path(path)
+    data = read_toml(path)
+    return spec_from_dict(data, source=str(path), text=path.read_text(encoding="utf-8"))

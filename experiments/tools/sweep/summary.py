@@ -1,0 +1,171 @@
+"""A sweep's files: ``trials.csv`` (appended as trials finish), ``summary.csv``, the best point and the plots."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+from gradedge.experiments.tools.sweep.points import Trial
+from gradedge.experiments.tools.sweep.spec import HEADLINE_METRICS, SweepError, SweepSpec
+
+__all__ = ["TrialsFile", "trial_columns", "format_cell", "parse_number", "read_trials", "summarise", "write_summary",
+           "best_point", "plot_summary"]
+
+
+# --------------------------------------------------------------------------- results files
+def trial_columns(spec: SweepSpec) -> list:
+    return ["trial_id", *spec.keys, "seed", *HEADLINE_METRICS, "objective", "status", "error", "seconds"]
+
+
+def format_cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ""
+    return str(value)
+
+
+def parse_number(text):
+    if text in (None, ""):
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        return None
+    return int(v) if v.is_integer() and "." not in text and "e" not in text.lower() else v
+
+
+def read_trials(path: Path, columns: list) -> dict:
+    """trial_id -> row (last row of an id wins); :class:`SweepError` for another sweep's file."""
+    if not path.exists() or path.stat().st_size == 0:
+        return {}
+    with path.open(newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        if reader.fieldnames != columns:
+            raise SweepError(f"{path} holds the trials of another sweep (columns {', '.join(reader.fieldnames or [])}"
+                             f"; this spec writes {', '.join(columns)}); use another --out")
+        rows = {}
+        for row in reader:
+            if row.get("status") in ("ok", "error") and row.get("trial_id"):
+                rows[row["trial_id"]] = row
+    return rows
+
+
+class TrialsFile:
+    """trials.csv, one row appended and flushed per finished trial."""
+
+    def __init__(self, path: Path, columns: list):
+        self.path, self.columns = path, columns
+        new = not path.exists() or path.stat().st_size == 0
+        if not new:
+            with path.open("rb") as f:  # a row cut by a crash: start the next one on a new line
+                f.seek(-1, 2)
+                partial = f.read(1) not in (b"\n", b"\r")
+        self._f = path.open("a", newline="", encoding="utf-8")
+        if not new and partial:
+            self._f.write("\n")
+        self._w = csv.DictWriter(self._f, fieldnames=columns)
+        if new:
+            self._w.writeheader()
+            self._f.flush()
+
+    def append(self, trial: Trial, outcome: dict) -> dict:
+        ok = "error" not in outcome
+        row = {"trial_id": trial.trial_id, **{k: format_cell(v) for k, v in trial.point}, "seed": str(trial.seed)}
+        values = outcome.get("values", {})
+        row.update({k: format_cell(values.get(k)) for k in HEADLINE_METRICS})
+        obj = outcome.get("objective")
+        row["objective"] = format_cell(obj if isinstance(obj, (int, float)) and not isinstance(obj, bool) else None)
+        row.update(status="ok" if ok else "error", error=outcome.get("error", ""),
+                   seconds=f"{outcome.get('seconds', 0.0):.3f}")
+        self._w.writerow(row)
+        self._f.flush()
+        return row
+
+    def close(self):
+        self._f.close()
+
+
+def summarise(spec: SweepSpec, trials: list, rows: dict) -> list:
+    """Per point (in spec order): mean, std (ddof 1) and count over the seeds' ok trials."""
+    import numpy as np
+
+    points: dict = {}
+    for t in trials:
+        points.setdefault(t.point, []).append(t)
+    out = []
+    for point, ts in points.items():
+        rs = [rows[t.trial_id] for t in ts if t.trial_id in rows]
+        ok = [r for r in rs if r["status"] == "ok"]
+        entry = {"point": point, "trials": [t.trial_id for t in ts], "n_seeds": len(ts), "n_ok": len(ok),
+                 "n_error": len(rs) - len(ok), "metrics": {}}
+        for key in (*HEADLINE_METRICS, "objective"):
+            vals = np.array([v for v in (parse_number(r[key]) for r in ok) if v is not None], dtype=float)
+            entry["metrics"][key] = {"mean": float(vals.mean()) if vals.size else None,
+                                     "std": float(vals.std(ddof=1)) if vals.size > 1 else None,
+                                     "count": int(vals.size)}
+        out.append(entry)
+    return out
+
+
+def write_summary(path: Path, spec: SweepSpec, summary: list) -> None:
+    stats = ("mean", "std", "count")
+    cols = [*spec.keys, "n_seeds", "n_ok", "n_error",
+            *(f"{k}_{s}" for k in (*HEADLINE_METRICS, "objective") for s in stats)]
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for e in summary:
+            w.writerow([*(format_cell(v) for _, v in e["point"]), e["n_seeds"], e["n_ok"], e["n_error"],
+                        *(format_cell(e["metrics"][k][s]) for k in (*HEADLINE_METRICS, "objective") for s in stats)])
+
+
+def best_point(spec: SweepSpec, summary: list):
+    scored = [e for e in summary if e["metrics"]["objective"]["mean"] is not None]
+    if not scored:
+        return None
+    sign = 1.0 if spec.direction == "maximize" else -1.0
+    # the first point of the spec wins a tie
+    return max(scored, key=lambda e: (sign * e["metrics"]["objective"]["mean"], -summary.index(e)))
+
+
+def plot_summary(out_dir: Path, spec: SweepSpec, summary: list) -> list:
+    """``<metric>.png``: each headline metric against each swept key, mean ± std over seeds."""
+    import numpy as np
+
+    from gradedge.experiments.viz.plots import new_figure
+
+    paths = []
+    n = len(spec.params)
+    for metric in HEADLINE_METRICS:
+        fig, axes = new_figure(1, n, figsize=(4.0 * n, 3.2), squeeze=False)
+        for ax, param in zip(axes[0], spec.params):
+            xs = [dict(e["point"])[param.key] for e in summary]
+            ys = [e["metrics"][metric]["mean"] for e in summary]
+            es = [e["metrics"][metric]["std"] or 0.0 for e in summary]
+            numeric = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in xs)
+            if numeric:
+                xv = np.array(xs, dtype=float)
+            else:
+                labels = list(dict.fromkeys(format_cell(x) for x in xs))
+                xv = np.array([labels.index(format_cell(x)) for x in xs], dtype=float)
+                ax.set_xticks(range(len(labels)), labels)
+                ax.set_xlim(-0.5, len(labels) - 0.5)
+            keep = np.array([y is not None for y in ys])
+            if keep.any():
+                y = np.array([v for v in ys if v is not None], dtype=float)
+                ax.errorbar(xv[keep], y, yerr=np.array(es, dtype=float)[keep], fmt="o", capsize=3, ms=4)
+            if numeric and param.log:
+                ax.set_xscale("log")
+            ax.set_xlabel(param.key)
+            ax.set_ylabel(metric)
+            ax.grid(alpha=0.3)
+        fig.suptitle(f"{metric}: mean ± std over {len(spec.seeds)} seed(s)", fontsize=10)
+        fig.tight_layout()
+        path = out_dir / f"{metric}.png"
+        fig.savefig(path, dpi=90)
+        paths.append(path)
+    return paths
