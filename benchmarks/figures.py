@@ -22,7 +22,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]
 
-from gradedge.experiments.viz import figures  # noqa: E402
+from gradedge.experiments.viz import figures, figures_run  # noqa: E402
 from gradedge.experiments.config import ExperimentConfig  # noqa: E402
 from gradedge.experiments.viz.figure_output import FigureOptions  # noqa: E402
 from gradedge.experiments.viz.plots import save_repeatability_figures  # noqa: E402
@@ -55,7 +55,7 @@ def main(argv=None) -> None:
         for fmt, dpi in CASES:
             out = Path(tmp) / f"{fmt}{dpi}"
             opts = FigureOptions(format=fmt, dpi=dpi)
-            t, paths = _best(lambda: figures.make_figures(out, data=data, options=opts), args.repeats)
+            t, paths = _best(lambda: figures_run.make_figures(out, data=data, options=opts), args.repeats)
             size = sum(p.stat().st_size for p in paths if p.suffix == opts.suffix)
             print(f"{fmt:>8} {dpi:>5} {t:>11.2f} s {t / len(data):>9.2f} s {size / 1e6:>6.2f} MB")
 

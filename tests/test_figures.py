@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gradedge.experiments.viz import figures
+from gradedge.experiments.cli import cmd_figures
+from gradedge.experiments.viz import figure_render, figures, figures_run
 
 EXPECTED = [f"fig{f.number:02d}_{f.name}" for f in figures.FIGURES]
 
@@ -50,7 +51,7 @@ def made(tmp_path_factory, data):
     out = tmp_path_factory.mktemp("figs")
     fds, steps = data
     steps = list(steps)
-    paths = figures.make_figures(out, progress=steps.append, data=fds)
+    paths = figures_run.make_figures(out, progress=steps.append, data=fds)
     return out, paths, steps
 
 
@@ -168,9 +169,9 @@ def test_data_deterministic(data):
 def test_cli(tmp_path, capsys, few):
     ap = argparse.ArgumentParser()
     sub = ap.add_subparsers()
-    figures.add_parser(sub)
+    cmd_figures.add_parser(sub)
     args = ap.parse_args(["figures", "--out", str(tmp_path), "--seed", "1", "--quiet"])
-    assert args.func is figures.cmd_figures
+    assert args.func is cmd_figures.cmd_figures
     assert args.func(args) == 0
     runs = [p for p in tmp_path.iterdir() if p.name.endswith("_figures")]
     assert len(runs) == 1
@@ -208,7 +209,7 @@ def test_formats_magic_and_dpi(tmp_path, data):
     sizes = {}
     for fmt, dpi in (("png", 300), ("png", 150), ("pdf", 300), ("svg", 300)):
         out = tmp_path / f"{fmt}{dpi}"
-        paths = figures.make_figures(out, data=one, options=FigureOptions(format=fmt, dpi=dpi))
+        paths = figures_run.make_figures(out, data=one, options=FigureOptions(format=fmt, dpi=dpi))
         assert paths[0].name == f"{one[0].stem}.{fmt}"
         head = paths[0].read_bytes()[:200]
         if fmt == "png":
@@ -233,8 +234,8 @@ def test_figure_bytes_deterministic(tmp_path, data, fmt):
     from gradedge.experiments.viz.figure_output import FigureOptions
 
     fd = _by_number(data[0], 9)  # lettered, leader lines, a legend
-    a = figures.make_figures(tmp_path / "a", data=fd, options=FigureOptions(format=fmt, dpi=100))[0]
-    b = figures.make_figures(tmp_path / "b", data=fd, options=FigureOptions(format=fmt, dpi=100))[0]
+    a = figures_run.make_figures(tmp_path / "a", data=fd, options=FigureOptions(format=fmt, dpi=100))[0]
+    b = figures_run.make_figures(tmp_path / "b", data=fd, options=FigureOptions(format=fmt, dpi=100))[0]
     assert a.read_bytes() == b.read_bytes()
 
 
@@ -279,7 +280,7 @@ def test_no_caption_in_the_image_by_default(letters_drawn, data):
         assert not any(cap[:40] in t or "Fig." in t or "Simulated:" in t for t in plain), (n, plain)
     for n in (6, 9, 12):  # the positive control: the option does put it there
         with paper_style():
-            captioned = _all_texts(figures.render(fds[n], FigureOptions(caption_in_figure=True)))
+            captioned = _all_texts(figure_render.render(fds[n], FigureOptions(caption_in_figure=True)))
         cap = fds[n].spec.paper_caption
         assert any(f"Fig. {n} (paper)" in t and cap[:40] in t.replace("\n", " ") for t in captioned)
 
@@ -374,7 +375,7 @@ def letters_drawn(data):
     drawn = {}
     for fd in data[0]:
         with paper_style():
-            fig = figures.render(fd)
+            fig = figure_render.render(fd)
             texts = _all_texts(fig)
             got = _check_labels(fig, fd.spec.number)
         drawn[fd.spec.number] = {"letters": [s for s, _ in got], "texts": texts}
@@ -398,7 +399,7 @@ def test_labels_do_not_collide_at_the_saved_dpi(data):
 
     for fd in _by_number(data[0], 8, 10):
         with paper_style():
-            fig = figures.render(fd)
+            fig = figure_render.render(fd)
             fig.set_dpi(300)
             assert len(_check_labels(fig, fd.spec.number)) == fd.caption["features_shown"]
 

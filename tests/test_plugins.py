@@ -351,7 +351,7 @@ def test_detect_and_sweep_take_module_plugins(plugin_path, tmp_path, capsys):
 
 def test_figures_take_a_plugin_detector(plugin_path, tmp_path, monkeypatch, capsys):
     """The flag reaches the figures' detector (the drawing itself, 30 s, is tests/test_figures.py's)."""
-    from gradedge.experiments.viz import figures
+    from gradedge.experiments.viz import figures_run
 
     seen = []
 
@@ -359,7 +359,7 @@ def test_figures_take_a_plugin_detector(plugin_path, tmp_path, monkeypatch, caps
         seen.append(config.detector)
         return []
 
-    monkeypatch.setattr(figures, "make_figures", fake_make_figures)
+    monkeypatch.setattr(figures_run, "make_figures", fake_make_figures)
     for argv in (["--detector", "range_step:RangeStep"], ["--detector", "unscented"], []):
         assert main(["figures", *argv, "--quiet", "--out", str(tmp_path / "f")]) == 0, capsys.readouterr().err
     assert [(d.name, d.gate) for d in seen] == [("range_step:RangeStep", 0.5), ("unscented", 9.0), ("gradient", 9.0)]

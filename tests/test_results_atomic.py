@@ -54,7 +54,7 @@ def _not_a_folder(tmp_path) -> Path:
     (["compare", "--scene", "small", "--detectors", "gradient", "--quiet"], "gradedge.experiments.tools.compare.compare_scene"),
     (["compare", "--log", "no-such.log", "--quiet"], "gradedge.experiments.tools.compare.compare_log"),
     (["detect", "no-such.log", "--quiet"], "gradedge.experiments.pipeline.log_detection.detect_log"),
-    (["figures", "--quiet"], "gradedge.experiments.viz.figures.make_figures"),
+    (["figures", "--quiet"], "gradedge.experiments.viz.figures_run.make_figures"),
 ])
 def test_unwritable_out_fails_before_computing(tmp_path, monkeypatch, capsys, argv, target):
     calls = []

@@ -434,7 +434,7 @@ def _version() -> str:
 
 
 #: Subcommands defined in modules of their own, and those modules.
-_COMMAND_MODULES = (("figures", "gradedge.experiments.viz.figures"), ("sweep", "gradedge.experiments.cli.cmd_sweep"),
+_COMMAND_MODULES = (("figures", "gradedge.experiments.cli.cmd_figures"), ("sweep", "gradedge.experiments.cli.cmd_sweep"),
                     ("repeatability3d", "gradedge.experiments.cli.cmd_repeatability3d"))
 #: The subcommands defined in this module.
 _OWN_COMMANDS = ("repeatability", "scan", "detect", "compare", "check", "list", "config")

@@ -54,13 +54,11 @@ imported inside the functions that need them.
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field
-from pathlib import Path
 
-__all__ = ["SCANS", "FIGURES", "ScanSpec", "FigureSpec", "FigureData", "FiguresConfig", "gradient_trace",
-           "figure_data", "render", "caption_text", "load_figures_config", "point_letters", "object_letters",
-           "make_figures", "add_parser", "cmd_figures"]
+__all__ = ["SCANS", "FIGURES", "ScanSpec", "FigureSpec", "FigureData", "PAPER_GATE", "gradient_trace", "figure_data",
+           "point_letters", "object_letters", "paper_detector", "in_window", "pose_text", "ladar_text"]
+
 
 #: The gate of the paper's figures: D > 9, its 3σ bounds (the detector's default is 16).
 PAPER_GATE = 9.0
@@ -77,17 +75,6 @@ class ScanSpec:
 
     def ladar_dict(self) -> dict:
         return dict(self.ladar)
-
-
-#: The scans behind the figures, by key.
-SCANS: dict[str, ScanSpec] = {
-    "wall_los": ScanSpec("wall", ladar=(("noise", "ideal"), ("beam_divergence", 0.0))),
-    "wall": ScanSpec("wall", stream=4),
-    "cliff_los": ScanSpec("cliff", ladar=(("noise", "ideal"), ("beam_divergence", 0.0))),
-    "cliff": ScanSpec("cliff", stream=5),
-    "built_up": ScanSpec("built_up", ladar=(("angle_min", 0.0),), stream=7),
-    "trees": ScanSpec("trees", stream=10),
-}
 
 
 @dataclass(frozen=True)
@@ -111,6 +98,17 @@ class FigureSpec:
     full: bool = False
     lettered: bool = False
     note: str = ""
+
+
+#: The scans behind the figures, by key.
+SCANS: dict[str, ScanSpec] = {
+    "wall_los": ScanSpec("wall", ladar=(("noise", "ideal"), ("beam_divergence", 0.0))),
+    "wall": ScanSpec("wall", stream=4),
+    "cliff_los": ScanSpec("cliff", ladar=(("noise", "ideal"), ("beam_divergence", 0.0))),
+    "cliff": ScanSpec("cliff", stream=5),
+    "built_up": ScanSpec("built_up", ladar=(("angle_min", 0.0),), stream=7),
+    "trees": ScanSpec("trees", stream=10),
+}
 
 
 FIGURES: tuple[FigureSpec, ...] = (
@@ -157,13 +155,16 @@ FIGURES: tuple[FigureSpec, ...] = (
                     "some pose. The paper's figure title says 'figure 12'; it means Fig. 11."),
 )
 
+
 #: The scene of Figs. 11-12.
 REPEAT_SCENE = "paper_outdoor"
+
 
 #: The paper's objects of Figs. 11-12 (Section 5): letter, the scene object kind it is, the paper's words.
 #: An object of the scene gets the letter of its kind; the kinds are unique in paper_outdoor.
 PAPER_OBJECTS = (("A", "tree_cluster", "tree cluster"), ("B", "rock_face", "jagged rock face"),
                  ("C", "enclosure", "large circular enclosure"), ("D", "brick_wall", "brick wall"))
+
 
 #: Each figure's own block of point letters: Fig. 6's construction points and the features of Figs. 8-10,
 #: the paper's (it skips I and O).  The blocks are disjoint, so no letter names two things.
@@ -194,6 +195,7 @@ def object_letters(scene) -> dict:
 
 #: Fig. 6's three ranges (m) and increment (rad): large enough γ to see the construction.
 CONSTRUCTION = {"d_i": 5.0, "d_i1": 5.3, "d_i2": 5.5, "gamma_deg": 12.0}
+
 
 _MARGIN = 0.08  # rad either side of the valid samples in Figs. 3-5, 9, 10
 
@@ -247,12 +249,12 @@ def _valid_window(scan, margin=_MARGIN):
     return (float(np.min(b)) - margin, float(np.max(b)) + margin)
 
 
-def _pose_text(pose):
+def pose_text(pose):
     x, y, h = pose
     return f"({x:g} m, {y:g} m, {math.degrees(h):g}°)"
 
 
-def _ladar_text(cfg) -> str:
+def ladar_text(cfg) -> str:
     noise = cfg.noise.to_dict()
     sweep = "full 2π sweep" if cfg.full_sweep else f"fov {math.degrees(cfg.fov):g}°"
     return (f"noise {noise.get('model', noise)}, beam divergence {cfg.beam_divergence * 1e3:g} mrad "
@@ -427,7 +429,7 @@ def figure_data(seed: int = 0, progress=None, detector=None) -> list[FigureData]
                 arrays.update(lower=fd.detection.lower, upper=fd.detection.upper, D=fd.detection.D,
                               features=fd.detection.indices)
                 fd.window = spec.window or (None if spec.full else _valid_window(scan))
-                sel = _in_window(scan.bearings, fd.window)
+                sel = in_window(scan.bearings, fd.window)
                 idx = fd.detection.indices
                 cap["features_shown"] = int(np.sum(sel[idx])) if idx.size else 0
                 cap["features_in_scan"] = int(idx.size)
@@ -443,395 +445,9 @@ def figure_data(seed: int = 0, progress=None, detector=None) -> list[FigureData]
     return out
 
 
-def _in_window(b, window):
+def in_window(b, window):
     import numpy as np
 
     if window is None:
         return np.ones(b.shape, bool)
     return (b >= window[0]) & (b <= window[1])
-
-
-def caption_text(fd: FigureData) -> str:
-    """The caption of a figure: the paper's, then how this one was made (two paragraphs)."""
-    cap, spec = fd.caption, fd.spec
-    head = f"Fig. {spec.number} (paper): {spec.paper_caption}"
-    if spec.kind == "construction":
-        c = CONSTRUCTION
-        con = fd.construction
-        body = (f"Reproduced with d_i = {c['d_i']:g} m, d_i+1 = {c['d_i1']:g} m, d_i+2 = {c['d_i2']:g} m, "
-                f"γ = {c['gamma_deg']:g}°: Δ = {con.delta:.4f}; Eq. 2 d⁻ = {con.d_minus:.4f} m (F), Eq. 3 "
-                f"d⁺ = {con.d_plus:.4f} m (G); by line intersection {con.t_minus:.4f} m and {con.t_plus:.4f} m. "
-                "y_s points away from the sensor (the sign convention of gradient_change).")
-        return head + "\n" + body
-    from gradedge.sim import LadarConfig
-
-    lcfg = LadarConfig.from_dict(cap["ladar"])
-    if spec.kind == "repeat":
-        where = f"scene '{cap['scene']}', {len(cap['poses'])} poses " + ", ".join(_pose_text(p) for p in cap["poses"])
-    else:
-        where = f"scene '{cap['scene']}', pose {cap['pose_index']} {_pose_text(cap['pose'])}"
-    body = (f"Simulated: {where}; ladar {_ladar_text(lcfg)}; "
-            + (f"random stream {cap['rng']}" if cap["rng"] else "no randomness") + ".")
-    if cap.get("detector"):
-        d = cap["detector"]
-        body += f" Detector {d['detector']} (gate D > {d['gate']:g}, update {d.get('update', '-')})"
-        if spec.kind == "repeat":
-            body += (f"; {cap['groups_all_poses']} groups found from all {len(cap['poses'])} poses within "
-                     f"{cap['radius_m']:g} m (the paper: {cap['paper_all_poses']}), {cap['groups_two_to_n_minus_one']} "
-                     f"from 2-{len(cap['poses']) - 1}.")
-        else:
-            body += f", {cap['features_shown']} of {cap['features_in_scan']} features shown."
-    if cap.get("letters") and spec.kind == "bounds":
-        body += f" Features lettered {cap['letters'][0]}-{cap['letters'][-1]} in order of scan angle."
-    if cap.get("objects"):
-        body += (" Objects: " + ", ".join(f"{k} {v['paper']} (object '{v['object']}', {v['kind']})"
-                                          for k, v in cap["objects"].items()) + ".")
-    if spec.note:
-        body += " " + spec.note
-    return head + "\n" + body
-
-
-def _label_objects(ax, fd):
-    from gradedge.experiments.viz.labels import place_labels
-
-    objs = fd.caption.get("objects") or {}
-    if not objs:
-        return []
-    return place_labels(ax, [v["label_at_m"] for v in objs.values()], list(objs), marker_size=0.0, fontsize=10,
-                        directions=(135, 45, -135, -45, 90, -90, 180, 0))
-
-
-def _legend_above(top, *others):
-    """One legend above the ``top`` axes for the lines of all the panels (a label once),
-    instead of one inside each panel, where it hides data."""
-    handles, labels = [], []
-    for ax in (top, *others):
-        for h, lab in zip(*ax.get_legend_handles_labels()):
-            if lab not in labels:
-                handles.append(h)
-                labels.append(lab)
-        if ax.get_legend() is not None:
-            ax.get_legend().remove()
-    top.legend(handles, labels, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=3, frameon=False, fontsize=6.5)
-
-
-def render(fd: FigureData, options=None):
-    """Draw one figure (a matplotlib Figure on an Agg canvas), letters placed, caption
-    under it only if ``options.caption_in_figure``.  Call inside
-    :func:`experiments.figure_output.paper_style` to draw and save in the paper style."""
-    import numpy as np
-
-    from gradedge.experiments.viz import paper_figures_plots as pp
-    from gradedge.experiments.viz.figure_output import TEXT_WIDTH_IN, FigureOptions
-    from gradedge.experiments.viz.plots import new_figure, plan_view, range_bearing, repeat_view
-
-    options = options or FigureOptions()
-    spec = fd.spec
-    w = TEXT_WIDTH_IN
-    if spec.kind == "gradient":
-        fig, (ax_r, ax_d) = new_figure(2, 1, figsize=(w, 0.62 * w), sharex=True,
-                                       gridspec_kw={"height_ratios": [1.2, 1.0], "hspace": 0.08})
-        scan = fd.scan
-        sel = _in_window(scan.bearings, fd.window)
-        b = np.where(sel, scan.bearings, np.nan)
-        r = np.where(sel & scan.valid, scan.ranges, np.nan)
-        ref = None if fd.reference is None else tuple(np.where(sel, a, np.nan) for a in fd.reference)
-        v = np.flatnonzero(scan.valid & sel)
-        marks = [(float(scan.bearings[v[0]]), "first / last return"), (float(scan.bearings[v[-1]]),
-                                                                     "first / last return")] if v.size else []
-        lim = None
-        if spec.reference is None:  # noise-free: a fixed scale, the rounding-level values named in the legend
-            lim = max(pp.clip_limit(fd.delta, quantile=1.0, factor=1.3), 0.1)
-        label = "range (line of sight, noise-free)" if spec.reference is None else "range (AMCW noise)"
-        pp.range_and_gradient(ax_r, ax_d, b, r, np.where(sel, fd.delta, np.nan), reference=ref, marks=marks,
-                              label=label, ylim_delta=lim)
-        ax_d.set_xlim(*fd.window)
-        _legend_above(ax_r, ax_d)
-    elif spec.kind == "construction":
-        fig, ax = new_figure(figsize=(w, 0.55 * w))
-        fig.subplots_adjust(left=0.08, right=0.62)  # the legend right of the axes
-        pp.bounds_construction(ax, fd.construction, letters=POINT_LETTERS[6])
-    elif spec.kind == "plan":
-        fig, ax = new_figure(figsize=(w, 0.72 * w))
-        plan_view(ax, fd.repeat.runs[0], gate=fd.caption["detector"]["gate"], limits=True)
-        _label_objects(ax, fd)
-    elif spec.kind == "repeat":
-        fig, ax = new_figure(figsize=(w, 0.72 * w))
-        repeat_view(ax, fd.repeat, title=False)
-        # below the axes: inside, any corner hides groups of this scene
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=6.5, frameon=False)
-        _label_objects(ax, fd)
-    else:
-        fig, (ax, ax_g) = new_figure(2, 1, figsize=(w, 0.66 * w), sharex=True,
-                                     gridspec_kw={"height_ratios": [2.0, 1.0], "hspace": 0.08})
-        scan, det = fd.scan, fd.detection
-        sel = _in_window(scan.bearings, fd.window)
-        range_bearing(ax, scan, det, window=fd.window, gate=fd.caption["detector"]["gate"])
-        ax.set_xlabel("")
-        if fd.window is not None:
-            ax.set_xlim(*fd.window)
-            r = scan.ranges[sel & scan.valid]
-            if r.size:
-                pad = 0.15 * (r.max() - r.min()) + 0.5
-                ax.set_ylim(max(0.0, r.min() - pad), r.max() + pad)
-        else:
-            ax.set_xlim(scan.bearings[0], scan.bearings[-1])
-        ax.grid(alpha=0.25)
-        pp.gate_margins(ax_g, scan.bearings, np.where(scan.valid, scan.ranges, np.nan), det.lower, det.upper,
-                        det.indices, sel)
-        _legend_above(ax, ax_g)
-        if spec.lettered:
-            pp.letter_features(ax, scan.bearings, scan.ranges, det.indices, sel, fd.caption["letters"])
-    if options.caption_in_figure:
-        pp.caption_below(fig, caption_text(fd), width=115, fontsize=6.5)
-    return fig
-
-
-def _file_name(fd, options) -> str:
-    return f"{fd.stem}{options.suffix}"
-
-
-def _captions_md(data: list[FigureData], records: list[dict], config, prov: dict) -> str:
-    """captions.md from the figures and their JSON-clean caption records (as in captions.json)."""
-    import json
-
-    from gradedge.experiments.config import dump_toml
-
-    git = prov.get("git") or {}
-    commit = (git.get("commit") or "unknown") + (" (with local changes)" if git.get("dirty") else "")
-    lines = ["# Figures of Adams, reproduced in simulation", "",
-             f"Made by `gradedge figures` (`experiments.figures.make_figures`), seed {config.seed}, "
-             f"gradedge {prov.get('gradedge_version')} ({prov.get('kernel')} kernel), git commit {commit}. "
-             "Each entry gives the figure's caption — the paper's, then how this one was made — and the scene, "
-             "pose, resolved ladar settings (`sim.LadarConfig.to_dict()`), detector settings and random stream "
-             "that made it; the data drawn is in the `.npz` beside each figure. The images carry no caption "
-             + ("(here they do: `--caption-in-figure`)." if config.output.caption_in_figure else
-                "(`--caption-in-figure` draws it under each)."), "",
-             "The config of this run (`config.toml`; `gradedge figures --config` takes it back):", "",
-             "```toml", dump_toml(config.to_dict()).rstrip(), "```", ""]
-    for fd, cap in zip(data, records):
-        head, body = caption_text(fd).split("\n", 1)
-        lines += [f"## Fig. {fd.spec.number} — `{cap['file']}`", "", head, "", body, ""]
-        if cap.get("object_mapping"):
-            lines += ["Object letters: " + cap["object_mapping"], ""]
-        rest = {k: v for k, v in cap.items() if k not in ("figure", "file", "paper_caption", "note",
-                                                           "object_mapping")}
-        lines += ["```json", json.dumps(rest, indent=2, ensure_ascii=False), "```", ""]
-    return "\n".join(lines)
-
-
-def make_figures(out_dir: Path, seed: int | None = None, progress=None, detector=None, options=None,
-                 config: "FiguresConfig | None" = None, data: list | None = None) -> list[Path]:
-    """Write Figs. 3–12 (image + npz), ``captions.md`` and ``captions.json`` into ``out_dir``.
-
-    Parameters
-    ----------
-    out_dir : Path
-        Existing or new folder.
-    seed, detector, options
-        Seed of the noisy scans (see the module docstring), detector
-        (:class:`experiments.config.DetectorConfig`, default :func:`paper_detector`) and
-        :class:`experiments.figure_output.FigureOptions`; each overrides ``config``'s.
-    config : FiguresConfig or None
-        All three at once (default :class:`FiguresConfig()`).
-    progress : callable or None
-        Called with a step count: once per figure simulated and once per figure drawn
-        (``2 * len(FIGURES)`` in all).
-    data : list of FigureData or None
-        Already made by :func:`figure_data` with the same seed and detector (then
-        ``progress`` sees only the drawing); a subset writes only those figures.
-
-    Returns
-    -------
-    list of Path
-        The files written, figures in order (image then npz), then the captions.
-    """
-    import dataclasses
-    import json
-
-    import numpy as np
-
-    from gradedge.experiments.viz.figure_output import paper_style, save_figure
-    from gradedge.experiments.results import provenance, write_json
-
-    config = config or FiguresConfig()
-    changes = {k: v for k, v in (("seed", seed), ("detector", detector), ("output", options)) if v is not None}
-    config = dataclasses.replace(config, **changes) if changes else config
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if data is None:
-        data = figure_data(config.seed, progress, config.detector)
-    paths = []
-    for fd in data:
-        with paper_style():
-            fig = render(fd, config.output)
-            image = save_figure(fig, out_dir / fd.stem, config.output)
-        npz = out_dir / f"{fd.stem}.npz"
-        np.savez_compressed(npz, **{k: np.asarray(v) for k, v in fd.arrays.items()})
-        paths += [image, npz]
-        if progress is not None:
-            progress(1)
-    js = out_dir / "captions.json"
-    prov = provenance()
-    write_json(js, {"seed": config.seed, "config": config.to_dict(),
-                    "provenance": {k: prov[k] for k in ("gradedge_version", "kernel", "git")},
-                    "figures": [{**fd.caption, "file": _file_name(fd, config.output)} for fd in data]})
-    # (write_json: NaN/inf -> null, numpy -> Python)
-    records = json.loads(js.read_text(encoding="utf-8"))["figures"]
-    md = out_dir / "captions.md"
-    md.write_text(_captions_md(data, records, config, prov), encoding="utf-8")
-    return paths + [md, js]
-
-
-# --------------------------------------------------------------------------- config
-def _figure_options_default():
-    from gradedge.experiments.viz.figure_output import FigureOptions
-
-    return FigureOptions()
-
-
-@dataclass(frozen=True)
-class FiguresConfig:
-    """What ``gradedge figures`` makes: seed, detector and how the figures are written.
-
-    As TOML (every key optional; ``config.toml`` of a figures run is one)::
-
-        [figures]
-        seed = 0                   # the noisy scans' seed (module docstring)
-        format = "png"             # png | pdf | svg
-        dpi = 300                  # PNG resolution, 50-1200
-        caption_in_figure = false  # captions in captions.md only
-        [detector]                 # as in the experiment config; default the gradient filter at gate 9
-        gate = 9.0
-
-    A ``[detector]`` table that names a detector without a gate takes that detector's own
-    default gate, as ``--set detector.name=...`` does.
-    """
-
-    seed: int = 0
-    detector: object = field(default_factory=paper_detector)
-    output: object = field(default_factory=_figure_options_default)
-
-    def __post_init__(self):
-        from gradedge.experiments.config import ConfigError
-
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ConfigError(f"expected an integer >= 0, got {self.seed!r}", table="figures", key="seed")
-
-    def to_dict(self) -> dict:
-        import dataclasses
-
-        return {"figures": {"seed": self.seed, **self.output.to_dict()},
-                "detector": {k: v for k, v in dataclasses.asdict(self.detector).items() if v is not None}}
-
-    @classmethod
-    def from_dict(cls, data: dict, source: str | None = None) -> "FiguresConfig":
-        import dataclasses
-
-        from gradedge.experiments.config import ConfigError, DetectorConfig, check_tables
-        from gradedge.experiments.viz.figure_output import FigureError, FigureOptions
-
-        check_tables(data, {"figures", "detector"}, source)
-        fig = dict(data.get("figures", {}))
-        known = {"seed", "format", "dpi", "caption_in_figure"}
-        for key in fig:
-            if key not in known:
-                raise ConfigError(f"unknown key; expected one of {', '.join(sorted(known))}", file=source,
-                                  table="figures", key=key)
-        det = dict(data.get("detector", {}))
-        dknown = {f.name for f in dataclasses.fields(DetectorConfig)}
-        for key in det:
-            if key not in dknown:
-                raise ConfigError(f"unknown key; expected one of {', '.join(sorted(dknown))}", file=source,
-                                  table="detector", key=key)
-        base = {} if "name" in det else {k: v for k, v in dataclasses.asdict(paper_detector()).items()
-                                         if v is not None}
-        try:
-            detector = DetectorConfig(**{**base, **det})
-            output = FigureOptions(**{k: fig[k] for k in ("format", "dpi", "caption_in_figure") if k in fig})
-            return cls(seed=fig.get("seed", 0), detector=detector, output=output)
-        except FigureError as exc:
-            raise ConfigError(str(exc), file=source, table="figures") from None
-        except ConfigError as exc:
-            if source is not None and exc.file is None:
-                raise ConfigError(str(exc), file=source) from None
-            raise
-
-
-def load_figures_config(path=None, sets=()) -> FiguresConfig:
-    """Read a figures config TOML (defaults when ``path`` is None), then apply ``--set``
-    strings (:func:`experiments.config.apply_sets`: ``figures.dpi=600``, ``detector.gate=16``)."""
-    from gradedge.experiments.config import apply_sets, read_toml
-
-    config = FiguresConfig() if path is None else FiguresConfig.from_dict(read_toml(path), source=str(path))
-    if sets:
-        config = FiguresConfig.from_dict(apply_sets(config.to_dict(), sets), source="--set")
-    return config
-
-
-# --------------------------------------------------------------------------- CLI
-def cmd_figures(args) -> int:
-    """``gradedge figures``: write the figures into a results folder, complete or absent."""
-    import dataclasses
-    import time
-
-    from gradedge.experiments.config import DetectorConfig, detector_with_sets, dump_toml
-    from gradedge.experiments.viz.figure_output import figure_options
-    from gradedge.experiments.results import RunDir, write_run_json
-
-    config = load_figures_config(args.config, args.set)
-    if args.detector is not None:
-        # the paper's gate 9 is a χ² gate: it stays for the gradient family, any other
-        # detector brings its own default; --set detector.* still applies on top
-        detector = DetectorConfig(name=args.detector)
-        if detector.takes_update:
-            detector = DetectorConfig(name=args.detector, gate=PAPER_GATE)
-        detector = detector_with_sets(detector, [s for s in args.set if s.split("=", 1)[0].startswith("detector.")],
-                                      "figures")
-        config = dataclasses.replace(config, detector=detector)
-    config = dataclasses.replace(config, seed=config.seed if args.seed is None else args.seed,
-                                 output=figure_options(args, config.output))
-    config = FiguresConfig(seed=config.seed, detector=config.detector, output=config.output)  # checks --seed
-    with RunDir(args.out, "figures") as run:
-        bar = None
-        step = None
-        if not args.quiet:
-            from tqdm import tqdm
-
-            bar = tqdm(total=2 * len(FIGURES), desc="figures", unit="step", file=sys.stderr, leave=False)
-            step = bar.update
-        t0 = time.perf_counter()
-        try:
-            paths = make_figures(run.path, config=config, progress=step)
-        finally:
-            if bar is not None:
-                bar.close()
-        write_run_json(run.path, {"total_s": time.perf_counter() - t0}, seed=config.seed)
-        (run.path / "config.toml").write_text(dump_toml(config.to_dict()), encoding="utf-8")
-    n = sum(p.suffix == config.output.suffix for p in paths)
-    print(f"{n} figures (Figs. {FIGURES[0].number}-{FIGURES[-1].number}, {config.output.format}) with captions.md "
-          f"-> {run.final}")
-    return 0
-
-
-def add_parser(subparsers):
-    """Register ``gradedge figures [--config FILE] [--set KEY=VALUE] [--out results/] [--seed N]
-    [--format png|pdf|svg] [--dpi N] [--caption-in-figure] [--quiet]``."""
-    from gradedge.experiments.viz.figure_output import add_figure_arguments
-
-    p = subparsers.add_parser("figures", help="reproduce the paper's Figs. 3-12 from the simulator")
-    p.add_argument("--config", help="figures config TOML: [figures] seed, format, dpi, caption_in_figure and "
-                   "[detector] (a figures run's config.toml is one)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="set one key of the figures config (repeatable), after --config, before the other flags: "
-                        "--set detector.gate=16 --set figures.dpi=600 (default detector: the gradient filter at "
-                        "the paper's gate 9)")
-    p.add_argument("--out", default="results", help="results folder (default results/)")
-    p.add_argument("--seed", type=int, default=None, help="random seed of the noisy scans (default 0)")
-    add_figure_arguments(p, caption=True)
-    p.add_argument("--detector", help="the detector whose features and traces are drawn (default gradient at the "
-                   "paper's gate 9; another detector at its own default gate), or module:Class (docs/plugins.md); "
-                   "replaces the config's [detector], then --set detector.* applies")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_figures)
-    return p
