@@ -8,6 +8,7 @@ import pytest
 
 import gradedge as ge
 from gradedge.experiments import cli
+from gradedge.experiments.cli import cmd_list, cmd_repeatability
 from gradedge.experiments.config import ConfigError, ExperimentConfig, dump_toml, load_config
 from gradedge.experiments.pipeline.scene_run import run_repeatability
 from gradedge.experiments.scoring.features import features_from_events
@@ -268,7 +269,7 @@ def test_cli_reports_a_bug_in_one_line_and_the_traceback_under_v(monkeypatch, ca
     def broken(args):
         raise ZeroDivisionError("boom")
 
-    monkeypatch.setattr(cli, "cmd_list", broken)
+    monkeypatch.setattr(cmd_list, "cmd_list", broken)
     assert cli.main(["list", "scenes"]) == 3
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "internal error" in err and "ZeroDivisionError: boom" in err and "-v" in err
@@ -317,7 +318,7 @@ def test_missing_optional_dependency_names_its_extra(monkeypatch, capsys):
     def needs_pybullet(args):
         raise ModuleNotFoundError("No module named 'pybullet'", name="pybullet")
 
-    monkeypatch.setattr(cli, "cmd_repeatability", needs_pybullet)
+    monkeypatch.setattr(cmd_repeatability, "cmd_repeatability", needs_pybullet)
     parser = cli.build_parser
     monkeypatch.setattr(cli, "build_parser", lambda command=None: _with_func(parser(command), needs_pybullet))
     assert cli.main(["repeatability"]) == 2

@@ -1,0 +1,79 @@
+"""``gradedge compare``: every detector on the same scans, one table.
+
+Runs :func:`gradedge.experiments.tools.compare.compare_scene` or
+:func:`~gradedge.experiments.tools.compare.compare_log` and prints its table.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from gradedge.experiments.cli.common import log_arguments, progress_bar, read_options, set_argument
+
+__all__ = ["add_parser", "cmd_compare"]
+
+
+def cmd_compare(args) -> int:
+    import gradedge as ge
+    from gradedge.experiments.tools.compare import compare_log, compare_scene, write_compare
+    from gradedge.experiments.results import RunDir
+
+    names = (sorted({name for name, _ in ge.available_detectors()}) if args.detectors == "all"
+             else [d.strip() for d in args.detectors.split(",") if d.strip()])
+    if not names:
+        from gradedge.experiments.config import ConfigError
+
+        known = ", ".join(sorted({name for name, _ in ge.available_detectors()}))
+        raise ConfigError(f"--detectors {args.detectors[:80]!r} names no detectors: expected all or comma-separated "
+                          f"names of {known}")
+    if args.log is not None:
+        if args.scene is not None:
+            raise ValueError("--scene and --log exclude each other: a log brings its own scans")
+        import dataclasses
+
+        from gradedge.experiments.sources.log_config import load_log_config
+
+        run = load_log_config(args.config, args.set).replace(
+            log=args.log, experiment={"seed": args.seed},
+            windows={"spacing": args.spacing, "max_windows": args.max_windows})
+        run = dataclasses.replace(run, read=read_options(args, run.read))
+        tables, name = run.to_dict(), Path(args.log).stem
+    else:
+        if args.spacing is not None or args.max_windows is not None or args.workers is not None:
+            raise ValueError("--spacing, --max-windows and --workers only apply to real logs (--log LOG)")
+        from gradedge.experiments.config import load_config
+
+        config = load_config(args.config, args.set, scene=args.scene, seed=args.seed)
+        tables, name = config.to_dict(), None  # the scene's name, known once it is loaded
+    with RunDir(args.out, f"compare_{name or 'scene'}") as run_dir:
+        with progress_bar(len(names), "compare", args.quiet) as step:
+            if args.log is not None:
+                result = compare_log(args.log, run, names, progress=step, workers=args.workers)
+            else:
+                result = compare_scene(config, names, progress=step)
+                run_dir.name = f"compare_{result.source}"
+        write_compare(result, run_dir.path, config=tables)
+    print(result.markdown())
+    print(f"\nresults: {run_dir.final}")
+    return 0
+
+
+def add_parser(subparsers):
+    """Register ``gradedge compare``."""
+    p = subparsers.add_parser("compare", help="every detector on the same scans, one table")
+    p.add_argument("--scene", help="scene name or file (default from config: paper_outdoor)")
+    p.add_argument("--config", help="experiment config TOML")
+    set_argument(p)
+    p.add_argument("--detectors", default="all", help="comma-separated detector names or module:Class, or all "
+                   "(default: the built-ins and installed plugins)")
+    p.add_argument("--seed", type=int, help="random seed (default 0)")
+    p.add_argument("--out", default="results", help="results folder (default results/)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    g = p.add_argument_group("real logs")
+    g.add_argument("--log", help="CARMEN log or ROS bag with poses")
+    g.add_argument("--spacing", type=float, help="least travel between the scans of a window in m (default 1.0)")
+    g.add_argument("--max-windows", type=int, help="stop after this many windows")
+    g.add_argument("--workers", type=int, help="processes running the detectors (default: one per core)")
+    log_arguments(g)
+    p.set_defaults(func=cmd_compare)
+    return p

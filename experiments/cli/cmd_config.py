@@ -1,0 +1,24 @@
+"""``gradedge config``: configuration utilities: ``config dump`` prints the full default config as TOML."""
+
+from __future__ import annotations
+
+import sys
+
+__all__ = ["add_parser", "cmd_config_dump"]
+
+
+def cmd_config_dump(args) -> int:
+    from gradedge.experiments.config import ExperimentConfig, dump_toml
+
+    sys.stdout.write(dump_toml(ExperimentConfig().to_dict()))
+    return 0
+
+
+def add_parser(subparsers):
+    """Register ``gradedge config dump``."""
+    p = subparsers.add_parser("config", help="configuration utilities")
+    csub = p.add_subparsers(dest="config_command", metavar="ACTION")
+    csub.required = True
+    d = csub.add_parser("dump", help="print the full default config as TOML")
+    d.set_defaults(func=cmd_config_dump)
+    return p

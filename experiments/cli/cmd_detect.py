@@ -1,0 +1,109 @@
+"""``gradedge detect``: a detector on a saved scan, a CARMEN log or a ROS bag; its events.
+
+A ``.npz`` file is a scan saved by ``gradedge scan`` (:func:`gradedge.detect_scan`),
+anything else a log or bag read by :mod:`gradedge.io`
+(:func:`gradedge.experiments.pipeline.log_detection.detect_log`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from gradedge.experiments.cli.common import log_arguments, log_progress, read_options, set_argument
+
+__all__ = ["add_parser", "cmd_detect_log", "cmd_detect"]
+
+
+def _detector_config(args):
+    """The detector of ``detect``: name, gate (None: the detector's own) and update rule,
+    then ``--set detector.KEY=VALUE`` (only the ``[detector]`` table applies here)."""
+    from gradedge.experiments.config import DetectorConfig, detector_with_sets
+
+    detector = DetectorConfig(name=args.detector, gate=args.gate)
+    if args.update is not None:
+        if not detector.takes_update:
+            raise ValueError(f"--update applies to the gradient detectors, not to {args.detector!r}")
+        detector = DetectorConfig(name=args.detector, gate=args.gate, update=args.update)
+    return detector_with_sets(detector, args.set, "detect")
+
+
+def cmd_detect_log(args) -> int:
+    from gradedge.experiments.pipeline.log_detection import detect_log, write_log_detection
+    from gradedge.experiments.results import RunDir
+
+    detector = _detector_config(args)
+    read = read_options(args)
+    with RunDir(args.out, f"detect_{Path(args.file).stem}_{args.detector}") as run:
+        with log_progress("detect", args.quiet) as step:
+            det = detect_log(args.file, detector, read, max_scans=args.max_scans, progress=step)
+        m = write_log_detection(det, run.path)
+        _write_detect_config(run.path, detector, {"log": {"path": str(args.file), **det.read.to_dict()}})
+    run_dir = run.final
+    rd = m["read"]
+    print(f"{m['scans']} scans ({m['posed_scans']} with poses) from {m['source']} ({rd['format']}), "
+          f"{rd['no_return']} no-returns -> +inf, {rd['skipped']} bad lines skipped"
+          + (" (lenient)" if rd["skipped"] else "")
+          + (f", poses from {rd['pose_topic']}" if rd.get("pose_topic") else "")
+          + (f", {rd['dropped']} scans dropped (stamped outside the poses' time range)" if rd.get("dropped") else "")
+          + (", file truncated: only the scans before the break are kept (lenient)" if rd.get("truncated") else ""))
+    print(f"range noise: {m['noise']['model']['description']} ({m['noise']['source']})")
+    print(f"{m['events']} events {m['events_by_kind']}, per scan mean {m['events_per_scan']['mean']:.1f} "
+          f"-> {run_dir / 'events.csv'}")
+    return 0
+
+
+def _write_detect_config(run_dir, detector, source: dict) -> None:
+    """``config.toml`` of a detect run: the detector table and what it ran on."""
+    import dataclasses
+
+    from gradedge.experiments.config import dump_toml
+    from gradedge.experiments.results import write_run_json
+
+    tables = {**{k: (v if isinstance(v, dict) else {"path": v}) for k, v in source.items()},
+              "detector": {k: v for k, v in dataclasses.asdict(detector).items() if v is not None}}
+    (run_dir / "config.toml").write_text(dump_toml(tables), encoding="utf-8")
+    if not (run_dir / "run.json").exists():
+        write_run_json(run_dir, {})
+
+
+def cmd_detect(args) -> int:
+    # A .npz is a scan saved by `gradedge scan`; anything else is a log or bag for gradedge.io.
+    if Path(args.file).suffix != ".npz":
+        return cmd_detect_log(args)
+    used = [f"--{k.replace('_', '-')}" for k in ("range_sigma", "topic", "pose_topic", "max_scans")
+            if getattr(args, k) is not None]
+    if used or args.lenient:
+        raise ValueError(f"{', '.join(used + (['--lenient'] if args.lenient else []))} only apply to logs and bags, "
+                         f"not to a .npz scan")
+    import gradedge as ge
+    from gradedge.experiments.results import RunDir
+    from gradedge.experiments.sources.scanfile import load_scan, write_events
+
+    scan = load_scan(args.file)
+    detector = _detector_config(args)
+    with RunDir(args.out, f"detect_{Path(args.file).stem}_{args.detector}") as run:
+        result = ge.detect_scan(scan, detector=args.detector, **detector.kwargs())
+        write_events(scan, result, run.path / "events.csv")
+        _write_detect_config(run.path, detector, {"scan": str(args.file)})
+    path = run.final / "events.csv"
+    kinds = {k: len(result.of_kind(k)) for k in ge.EVENT_KINDS if result.of_kind(k) or k in ge.STREAM_KINDS}
+    print(f"{len(scan)} samples, {result.indices.size} features, events {kinds} -> {path}")
+    return 0
+
+
+def add_parser(subparsers):
+    """Register ``gradedge detect FILE``."""
+    p = subparsers.add_parser("detect", help="run a detector on a saved scan, a CARMEN log or a ROS bag; write its events")
+    p.add_argument("file", help="a scan saved by `gradedge scan` (.npz), or a CARMEN log or ROS bag")
+    p.add_argument("--detector", default="gradient", help="detector name (default gradient), or module:Class "
+                   "(docs/plugins.md)")
+    p.add_argument("--gate", type=float, help="gate on D = v²/s (default the detector's own: 16 for gradient and unscented, 9 for planar)")
+    p.add_argument("--update", choices=["nearer", "both"], help="update rule of the gradient detectors")
+    set_argument(p)
+    p.add_argument("--out", default="results", help="results folder (default results/)")
+    g = p.add_argument_group("logs and bags")
+    g.add_argument("--max-scans", type=int, help="stop after this many scans")
+    g.add_argument("--quiet", action="store_true", help="no progress bar")
+    log_arguments(g)
+    p.set_defaults(func=cmd_detect)
+    return p

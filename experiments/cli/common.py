@@ -1,0 +1,83 @@
+"""What several commands share: progress bars, the log-reading options and their flags."""
+
+from __future__ import annotations
+
+import sys
+from contextlib import contextmanager
+
+__all__ = ["progress_bar", "log_progress", "read_options", "fmt", "set_argument", "log_arguments"]
+
+
+@contextmanager
+def progress_bar(total, desc, quiet):
+    """A tqdm bar on stderr for the duration of a run; yields its step callable (None if quiet)."""
+    if quiet:
+        yield None
+        return
+    from tqdm import tqdm
+
+    with tqdm(total=total, desc=desc, unit="step", file=sys.stderr, leave=False) as bar:
+        yield bar.update
+
+
+@contextmanager
+def log_progress(desc, quiet):
+    """A tqdm bar over scans read (total unknown while streaming), windows as postfix."""
+    if quiet:
+        yield None
+        return
+    from tqdm import tqdm
+
+    with tqdm(desc=desc, unit="scan", file=sys.stderr, leave=False) as bar:
+        done = [0]
+
+        def step(scans=0, windows=0):
+            if windows:
+                done[0] += windows
+                bar.set_postfix_str(f"{done[0]} windows", refresh=False)
+            bar.update(scans)
+
+        yield step
+
+
+def read_options(args, base=None):
+    from gradedge.experiments.sources.log_config import ReadOptions
+
+    from gradedge.experiments.config import ConfigError
+
+    base = base if base is not None else ReadOptions()
+    changes = {"range_sigma": args.range_sigma, "topic": args.topic, "pose_topic": args.pose_topic,
+               "lenient": True if args.lenient else None}
+    import dataclasses
+
+    if args.range_sigma is not None:
+        try:
+            ReadOptions(range_sigma=args.range_sigma)
+        except ConfigError as exc:
+            reason = str(exc).split("range_sigma: ", 1)[-1]
+            raise ConfigError(f"--range-sigma {args.range_sigma[:80]!r}: {reason}") from None
+    return dataclasses.replace(base, **{k: v for k, v in changes.items() if v is not None})
+
+
+def fmt(v, digits=2):
+    if v is None:
+        return "—"
+    if isinstance(v, float):
+        return f"{v:.{digits}f}"
+    return str(v)
+
+
+def set_argument(parser):
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="set one config key, a dotted path of the TOML tables (repeatable): "
+                             "--set detector.gate=16 --set ladar.noise.sigma0=0.01; applied after --config, "
+                             "before the other flags")
+
+
+def log_arguments(group):
+    group.add_argument("--range-sigma", help="range noise of the sensor: auto (default: estimated from the log), "
+                       "SIGMA or SIGMA0+SLOPEr in m (e.g. 0.01: sigma = 1 cm)")
+    group.add_argument("--lenient", action="store_true", help="skip bad lines (counted in the results)")
+    group.add_argument("--topic", help="LaserScan topic of a ROS bag")
+    group.add_argument("--pose-topic", help="pose topic of a ROS bag: nav_msgs/Odometry (e.g. /odom) or "
+                       "tf2_msgs/TFMessage (/tf); default the only one; none: no poses")
