@@ -101,7 +101,9 @@ def new_figure(nrows=1, ncols=1, **kwargs):
     return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
-def _vehicle(ax, pose, color="k", size=0.8):
+def draw_vehicle(ax, pose, color="k", size=0.8):
+    """The vehicle at ``pose`` (x m, y m, heading rad) on ``ax``: a filled triangle
+    pointing along the heading, 1.8 ``size`` m long."""
     x, y, h = pose
     tri = np.array([[1.2, 0.0], [-0.6, 0.5], [-0.6, -0.5]]) * size
     rot = np.array([[np.cos(h), -np.sin(h)], [np.sin(h), np.cos(h)]])
@@ -131,7 +133,7 @@ def plan_view(ax, run, limit=None, gate=None, limits=False):
         ax.plot(*e.T, "--", lw=0.5, color="tab:blue", label=lab)
     f = run.features
     ax.plot(*f.xy.T, "o", ls="none", mfc="none", mec="tab:red", ms=6, label="features", gid="markers:features")
-    _vehicle(ax, scan.pose)
+    draw_vehicle(ax, scan.pose)
     if limits:
         ok = np.all(np.isfinite(pts), axis=1)
         box = np.vstack([pts[ok], np.asarray(scan.pose[:2], float)[None, :]])
@@ -153,7 +155,7 @@ def repeat_view(ax, result, radius=None, title=True):
     for p, run in enumerate(data.runs):
         ax.plot(*run.features.xy.T, ".", ms=2, color="0.6")
         ax.plot(*run.scan.points(np.where(run.scan.valid, run.scan.ranges, np.nan)).T, ",", color="0.85")
-        _vehicle(ax, run.scan.pose, color="tab:green")
+        draw_vehicle(ax, run.scan.pose, color="tab:green")
     if len(data.sizes):
         all_ = data.sizes == n
         two = (data.sizes >= 2) & ~all_

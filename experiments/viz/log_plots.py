@@ -1,0 +1,63 @@
+"""The figure of a log run: the trajectory with its windows, and the best window's groups."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from gradedge.experiments.scoring.window import WindowScore
+
+__all__ = ["plot_trajectory", "plot_window_groups", "save_log_figures"]
+
+
+def plot_trajectory(ax, result):
+    """The robot's path, each window's scans, and the best window (see :meth:`best_window`)."""
+    ax.plot(result.trajectory[:, 0], result.trajectory[:, 1], "-", color="0.75", lw=0.8, label="path")
+    best = result.best_window()
+    for w in result.windows:
+        xy = np.array([s.pose[:2] for s in w.scans])
+        ax.plot(*xy.T, ".-", ms=3, lw=1.2, color="tab:red" if w is best else "tab:blue", alpha=1 if w is best else 0.5)
+    ax.plot([], [], ".-", color="tab:blue", label=f"{len(result.windows)} windows")
+    ax.plot([], [], ".-", color="tab:red", label=f"window {best.index} (right)")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(result.config.windows.describe(), fontsize=8)
+    ax.legend(loc="best", fontsize=7)
+
+
+def plot_window_groups(ax, window: WindowScore, radius: float):
+    """Fig. 12 style for one window: stars for groups from every scan, circles for ≥ 2."""
+    from gradedge.experiments.viz.plots import draw_vehicle
+
+    assoc = window.association(radius)
+    n = len(window.scans)
+    for s in window.scans:
+        ax.plot(*s.candidates.T, ",", color="0.7")
+        ax.plot(*s.features.xy.T, ".", ms=2.5, color="0.4")
+        draw_vehicle(ax, s.pose, color="tab:green", size=0.25)
+    if len(assoc.sizes):
+        all_ = assoc.sizes == n
+        two = (assoc.sizes >= 2) & ~all_
+        ax.plot(*assoc.centres[two].T, "o", mfc="none", mec="tab:blue", ms=7,
+                label=f"found from 2–{n - 1} scans ({int(two.sum())})")
+        ax.plot(*assoc.centres[all_].T, "*", color="tab:red", ms=11, label=f"found from all {n} ({int(all_.sum())})")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"window {window.index}: scans {[sc.scan_id for sc in window.scans]}, radius {radius:g} m", fontsize=8)
+    ax.legend(loc="upper right", fontsize=7)
+
+
+def save_log_figures(result, run_dir, options=None) -> list[Path]:
+    """``windows.png`` (or .pdf/.svg: ``options``, :class:`experiments.figure_output.FigureOptions`):
+    the trajectory with its windows, and the best window's groups."""
+    from gradedge.experiments.viz.figure_output import TEXT_WIDTH_IN, paper_style, save_figure
+    from gradedge.experiments.viz.plots import new_figure
+
+    with paper_style():
+        fig, (a, b) = new_figure(1, 2, figsize=(TEXT_WIDTH_IN, 0.5 * TEXT_WIDTH_IN))
+        plot_trajectory(a, result)
+        plot_window_groups(b, result.best_window(), result.experiment.radius)
+        return [save_figure(fig, Path(run_dir) / "windows", options)]
