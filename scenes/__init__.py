@@ -16,7 +16,7 @@ with the package: the built-in kinds need numpy alone); ``sim`` builds on it and
 
 from gradedge.scenes.builders import KINDS
 from gradedge.scenes.loader import available, from_dict, load, loads, scene_path
-from gradedge.scenes.model import Scene, SceneError, SceneObject, SceneTruth
+from gradedge.scenes.scene import Scene, SceneError, SceneObject, SceneTruth
 
 __all__ = [
     "KINDS",

@@ -63,7 +63,7 @@ from typing import Any, Callable
 import numpy as np
 
 from gradedge.errors import GradedgeError
-from gradedge.scenes import geometry as g
+from gradedge.scenes import mesh_blocks as g
 from gradedge.scenes import limits, meshes
 
 __all__ = ["Param", "Kind", "KINDS", "Built", "BuildContext", "BuildError"]

@@ -18,7 +18,7 @@ __all__ = ["MAX_EXTENT", "MIN_MAX_EDGE", "MAX_POSES", "MAX_OBJECTS", "MAX_OBJECT
 MAX_EXTENT = 10_000.0
 
 #: Smallest ``[scene] max_edge`` (m).  At 1 mm the edge overshoot Bullet allows
-#: (~1e-4 of a triangle's size, ``scenes.geometry``) is 0.1 µm, far below any range
+#: (~1e-4 of a triangle's size, ``gradedge.scenes.mesh_blocks``) is 0.1 µm, far below any range
 #: noise; smaller steps only multiply triangles (``max_edge = 1e-9`` asked for
 #: ~1e19 of them).  The triangle limits below still apply.
 MIN_MAX_EDGE = 1e-3

@@ -51,7 +51,7 @@ import numpy as np
 from gradedge.scenes import limits
 from gradedge.scenes.builders import KINDS, REQUIRED, BuildContext, BuildError, Param
 from gradedge.scenes.processing import process_mesh
-from gradedge.scenes.model import Scene, SceneError, SceneObject, SceneTruth
+from gradedge.scenes.scene import Scene, SceneError, SceneObject, SceneTruth
 
 __all__ = ["load", "loads", "from_dict", "available", "scene_path"]
 

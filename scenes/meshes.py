@@ -208,7 +208,7 @@ def tessellate(V: np.ndarray, F: np.ndarray, max_edge: float) -> tuple[np.ndarra
     """Split triangles (midpoint subdivision) until no edge is longer than ``max_edge`` (m).
 
     Why: PyBullet accepts hits up to ~1e-4 of a triangle's size beyond its edge
-    (``scenes.geometry``), so a file's two-triangle 10 m wall face would return hits
+    (``gradedge.scenes.mesh_blocks``), so a file's two-triangle 10 m wall face would return hits
     1 mm past the wall's end.  Subdivision adds only coplanar edges: creases and
     boundaries, hence :func:`mesh_truth`, are unchanged.  Check
     :func:`tessellated_count` against a limit first.  Returns (V (n, 3), F (m, 3)).

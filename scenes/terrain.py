@@ -2,7 +2,7 @@
 
 The top surface is ``z = offset + amplitude · f(x, y)`` over a ``length`` × ``width``
 rectangle centred on the object's pose, with ``f`` the fractal value noise of
-:func:`scenes.geometry.fractal_field` (values in [0, 1]), sampled on a grid no
+:func:`gradedge.scenes.mesh_blocks.fractal_field` (values in [0, 1]), sampled on a grid no
 coarser than ``resolution`` (and ``max_edge`` is not applied: the field is smooth at
 the grid's scale and a 2-D ladar's overshoot at a face's edge, the reason for
 ``max_edge``, is ~1e-4 of a 1 m face).  The solid is closed by four sides and a
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gradedge.scenes import geometry as g
+from gradedge.scenes import mesh_blocks as g
 
 __all__ = ["terrain_heights", "terrain_mesh"]
 

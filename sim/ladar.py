@@ -12,7 +12,7 @@ One sweep (:meth:`Ladar.scan`)
    full divergence angle *in the scan plane* (offsets ``δ_j`` in
    ``[-div/2, div/2]``, the middle one on the beam axis; a top-hat beam).
 3. Each sub-ray that hits returns amplitude ``a_j = ρ cos ψ_j (1 m / r_j)² / m``
-   (:mod:`sim.noise`).
+   (:mod:`gradedge.sim.noise_models`).
 4. An AMCW ladar measures the phase of the *sum* of what it receives.  Each
    sub-return is a phasor ``a_j exp(i 4π r_j / λ)`` (λ = modulation wavelength,
    default c / 5 MHz ≈ 59.96 m, unambiguous range λ/2 ≈ 30 m); the sample's range
@@ -26,7 +26,7 @@ One sweep (:meth:`Ladar.scan`)
    amplitude-weighted mean; when the footprint straddles a jump edge r lies in
    between (a *mixed pixel*), or outside when the phases nearly cancel.
 5. The noise model turns (r, A) into a measured range and its variance
-   (:mod:`sim.noise`); too weak a return is a dropout.
+   (:mod:`gradedge.sim.noise_models`); too weak a return is a dropout.
 6. REP 117: +inf no return (miss, dropout, beyond ``range_max``), -inf closer
    than ``range_min``.  Variances are NaN where the range is not finite.
 
@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gradedge import Scan
-from gradedge.sim.noise import IdealNoise, NoiseModel, make_noise
+from gradedge.sim.noise_models import IdealNoise, NoiseModel, make_noise
 from gradedge.errors import GradedgeError
 from gradedge.sim.world import World
 
@@ -476,7 +476,7 @@ class Ladar:
         # incidence ψ: angle between the surface normal (facing the sensor) and the reversed ray
         cos_inc, n_ax = self._incidence(hits, r, obj, hit, dx, dy, dz)
         del hits  # everything is parsed: free PyBullet's per-ray tuples now
-        # Amplitude per sub-ray: A = ρ cos ψ (1 m / r)² / m (sim.noise); 0 for a miss
+        # Amplitude per sub-ray: A = ρ cos ψ (1 m / r)² / m (gradedge.sim.noise_models); 0 for a miss
         # (cos ψ is 0 there, r is inf; object -1 picks a finite ρ).
         a = (world.scene.reflectances / m)[obj] * cos_inc / (r * r)
         # per kept sample: combined range, amplitude, true range, incidence, axis normal (3)

@@ -44,7 +44,7 @@ the ROS drivers number rings):
 
 Noise: the multi-beam presets are time-of-flight sensors; they use the constant-σ
 ``gaussian`` model with σ = 1.5 cm (the VLP-16 manual's ±3 cm is read as 2σ).  The
-2-D presets use the AMCW model of :mod:`sim.noise`.
+2-D presets use the AMCW model of :mod:`gradedge.sim.noise_models`.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ import numpy as np
 
 from gradedge.errors import GradedgeError
 from gradedge.sim.ladar import LadarConfig
-from gradedge.sim.noise import NoiseModel, make_noise
+from gradedge.sim.noise_models import NoiseModel, make_noise
 
 __all__ = ["SensorConfig", "SensorError", "SENSOR_PRESETS", "sensor_preset", "MAX_RINGS"]
 
