@@ -56,82 +56,14 @@ anything is built (``scenes.loader``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, Callable
 
 import numpy as np
 
-from gradedge.errors import GradedgeError
-from gradedge.scenes import mesh_blocks as g
 from gradedge.scenes import limits, meshes
+from gradedge.scenes import mesh_blocks as g
+from gradedge.scenes.kind_spec import REQUIRED, BuildContext, BuildError, Built, Kind, Param
 
-__all__ = ["Param", "Kind", "KINDS", "Built", "BuildContext", "BuildError"]
-
-REQUIRED = object()
-
-
-class BuildError(GradedgeError):
-    """A parameter combination a builder cannot honour; ``key`` names the parameter."""
-
-    def __init__(self, key: str, message: str):
-        super().__init__(message)
-        self.key = key
-
-
-@dataclass(frozen=True)
-class Param:
-    """One builder parameter.
-
-    ``type`` is one of "float", "int", "bool", "points" (a list of [x, y] pairs),
-    "file" (a path, relative to the scene file), "scale" (a number or three, each
-    > 0); ``lo`` is a lower bound (inclusive unless ``lo_open``); ``hi`` an upper bound.
-    """
-
-    type: str
-    default: Any = REQUIRED
-    lo: float | None = None
-    lo_open: bool = False
-    hi: float | None = None
-    hi_open: bool = False
-    doc: str = ""
-
-
-@dataclass(frozen=True)
-class BuildContext:
-    """Scene-wide settings a builder needs: ``max_edge`` (m), ``scan_height`` (m).
-
-    ``cache`` holds what an ``estimate`` read so that ``build`` need not read it
-    again (a mesh file: ``{path: (V, F)}``); one context serves one scene load.
-    """
-
-    max_edge: float
-    scan_height: float
-    cache: dict = field(default_factory=dict, compare=False, repr=False)
-
-
-@dataclass
-class Built:
-    """A builder's output in the local frame.
-
-    vertices (n, 3) float, faces (m, 3) int, truth: list of (x, y, kind, radius),
-    info: free-form dict.
-    """
-
-    vertices: np.ndarray
-    faces: np.ndarray
-    truth: list = field(default_factory=list)
-    info: dict = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class Kind:
-    name: str
-    label: str
-    params: dict
-    build: Callable[[dict, np.random.Generator, BuildContext], Built]
-    estimate: Callable[[dict, BuildContext], int]
-    doc: str = ""
+__all__ = ["KINDS"]
 
 
 def _pos(default, doc=""):
@@ -140,9 +72,6 @@ def _pos(default, doc=""):
 
 def _nonneg(default, doc=""):
     return Param("float", default, lo=0.0, doc=doc)
-
-
-# --------------------------------------------------------------------------- walls
 
 
 def _groove_samples(length: float, period: float, joint: float, offsets: list[float]) -> np.ndarray:
@@ -253,9 +182,6 @@ def _build_wall(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
     return Built(V, F, truth, {"left": left, "right": right, "path": path, "closed": closed})
 
 
-# --------------------------------------------------------------------------- rock
-
-
 def _build_rock(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
     Lx, H, T, e = p["length"], p["height"], p["thickness"], ctx.max_edge
     res = min(p["resolution"], e)
@@ -283,9 +209,6 @@ def _build_rock(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
             truth.append((x, yf, "end", 0.0))
             truth.append((x, -T, "end", 0.0))
     return Built(V, F, truth, {"u": u, "z": z, "displacement": d})
-
-
-# --------------------------------------------------------------------------- trees
 
 
 def _trunk_polygon(rng: np.random.Generator, r0: float, irregularity: float, facets: int) -> np.ndarray:
@@ -353,9 +276,6 @@ def _build_trees(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
     return Built(V, F, [], {"centres": np.array(centres), "radii": np.array(radii), "polygons": polys})
 
 
-# --------------------------------------------------------------------------- enclosure
-
-
 def _build_enclosure(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
     R, T, H, e = p["radius"], p["thickness"], p["height"], ctx.max_edge
     if T >= R:
@@ -388,9 +308,6 @@ def _build_enclosure(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Bu
             truth.append((Ri * math.cos(a), Ri * math.sin(a), "opening", 0.0))
             truth.append((Ro * math.cos(a), Ro * math.sin(a), "opening", 0.0))
     return Built(V, F, truth, {"inner_radius": Ri, "outer_radius": Ro, "facets": n})
-
-
-# --------------------------------------------------------------------------- built-up pieces
 
 
 def _build_block(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
@@ -428,9 +345,6 @@ def _build_terrain(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Buil
     return Built(V, F, [], {"heights": z, "grid_x": x, "grid_y": y})
 
 
-# --------------------------------------------------------------------------- meshes from files
-
-
 def _mesh_data(p: dict, ctx: BuildContext) -> tuple[np.ndarray, np.ndarray]:
     """The file's (V, F) with ``scale`` applied, read once per scene load."""
     scale = tuple(np.broadcast_to(np.asarray(p["scale"], dtype=np.float64), (3,)).tolist())
@@ -458,12 +372,6 @@ def _build_mesh(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
     except ValueError as exc:  # trimesh gave up splitting (max_iter): a degenerate sliver
         raise BuildError("file", f"{p['file']}: cannot tessellate to max_edge {ctx.max_edge:g} m: {exc}") from None
     return Built(Vt, Ft, truth, {"file": p["file"], "file_triangles": int(F.shape[0])})
-
-
-# --------------------------------------------------------------------------- triangle estimates
-# Upper bounds of what each builder makes, from the same sample counts
-# (``even_samples`` gives ceil(length / step) intervals), so that a scene asking for
-# billions of triangles is refused before any is built.
 
 
 def _n(length: float, step: float) -> int:

@@ -49,7 +49,8 @@ from typing import Any
 import numpy as np
 
 from gradedge.scenes import limits
-from gradedge.scenes.builders import KINDS, REQUIRED, BuildContext, BuildError, Param
+from gradedge.scenes.builders import KINDS
+from gradedge.scenes.kind_spec import REQUIRED, BuildContext, BuildError, Param
 from gradedge.scenes.processing import process_mesh
 from gradedge.scenes.scene import Scene, SceneError, SceneObject, SceneTruth
 

@@ -17,7 +17,8 @@ import gradedge.scenes as scenes
 import gradedge.sim as sim
 from gradedge.experiments import cli
 from gradedge.scenes import SceneError, limits, meshes
-from gradedge.scenes.builders import KINDS, BuildContext
+from gradedge.scenes.builders import KINDS
+from gradedge.scenes.kind_spec import BuildContext
 from tests.helpers import ray_polygon
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -15,7 +15,8 @@ from gradedge.experiments import cli
 from gradedge.experiments.config import ConfigError, load_config
 from gradedge.experiments.sources.log_config import load_log_config
 from gradedge.scenes import SceneError, limits
-from gradedge.scenes.builders import KINDS, BuildContext
+from gradedge.scenes.builders import KINDS
+from gradedge.scenes.kind_spec import BuildContext
 
 
 def _data(objects=None, **scene):
