@@ -6,7 +6,7 @@ result as from Python's groups, so they must agree bit for bit (groups, labels,
 sizes, diameters, centres).
 
 The Python path is itself tested against the exhaustive reference
-(tests/test_association.py, which also runs its count tests on both paths); here the
+(tests/test_association_paths.py, which also runs its count tests on both paths); here the
 two paths are compared directly on many more and larger inputs — 2-D and 3-D, ties,
 coincident points, fr079-like chance draws — and on the search budget: with a small
 MAX_CANDIDATES (and the Python listing off, which never raises) the compiled path
@@ -27,7 +27,7 @@ import pytest
 from gradedge.experiments.scoring import assoc_dispatch, association
 from gradedge.experiments.scoring.association import DEFAULT_RADII, repeat_counts
 from tests import association_reference as reference
-from tests.test_association import KINDS, assert_same, random_case
+from tests.test_association_paths import KINDS, assert_same, random_case
 
 pytestmark = pytest.mark.skipif(assoc_dispatch._assoc is None,
                                 reason="gradedge.experiments.scoring._assoc is not built (no C compiler at install)")
