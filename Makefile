@@ -6,7 +6,9 @@ STAMP := $(VENV)/.installed
 
 .PHONY: test demo bench install clean mutate
 
-$(STAMP): pyproject.toml setup.py gradedge/_kernel.c experiments/scoring/_assoc.c
+$(STAMP): pyproject.toml setup.py gradedge/_kernel.c \
+        experiments/scoring/_assoc.h experiments/scoring/_assoc_order.c experiments/scoring/_assoc_search.c \
+        experiments/scoring/_assoc_core.c experiments/scoring/_assoc_module.c
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'

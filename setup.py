@@ -1,12 +1,13 @@
 """Build of the optional compiled extensions; everything else is in pyproject.toml.
 
 * ``gradedge._kernel``: the on-line kernel of the gradient, unscented and planar detectors;
-* ``experiments._assoc``: the counts-only association greedy of
-  ``experiments.association.repeat_counts`` (the chance baseline's inner loop).
+* ``gradedge.experiments.scoring._assoc``: the association's search, counts and groups, of
+  ``gradedge.experiments.scoring.association`` (the chance baseline's inner loop), built
+  from :data:`ASSOC_SOURCES`.
 
 Both are optional: without a working C compiler the install still succeeds and the
 pure-Python code runs (``gradedge.KERNEL == "python"``,
-``experiments.association.KERNEL == "python"``).
+``gradedge.experiments.scoring.association.KERNEL == "python"``).
 The flags keep the C arithmetic that of Python floats: no fused multiply-add
 (``-ffp-contract=off``), none of ``-ffast-math``'s reassociation, reciprocals or
 finite-only assumptions (also if the environment's CFLAGS ask for them; the source
@@ -55,10 +56,13 @@ assoc_flags = list(flags)
 if _x86_64_target() and os.environ.get("GRADEDGE_NO_POPCNT", "") != "1":
     assoc_flags.append("-mpopcnt")
 
+#: The association's C sources, one extension (their shared declarations: _assoc.h).
+ASSOC_SOURCES = ["experiments/scoring/_assoc_order.c", "experiments/scoring/_assoc_search.c",
+                 "experiments/scoring/_assoc_core.c", "experiments/scoring/_assoc_module.c"]
+
 setup(ext_modules=[
     Extension("gradedge._kernel", ["gradedge/_kernel.c"], extra_compile_args=flags, extra_link_args=link,
               optional=True),
-    Extension("gradedge.experiments.scoring._assoc", ["experiments/scoring/_assoc.c"], extra_compile_args=assoc_flags,
-              extra_link_args=link,
-              optional=True),
+    Extension("gradedge.experiments.scoring._assoc", ASSOC_SOURCES, depends=["experiments/scoring/_assoc.h"],
+              extra_compile_args=assoc_flags, extra_link_args=link, optional=True),
 ])
