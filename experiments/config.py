@@ -40,7 +40,7 @@ from typing import Any
 from gradedge.errors import GradedgeError
 
 __all__ = ["ConfigError", "ExperimentConfig", "DetectorConfig", "FeatureConfig", "load_config", "read_toml",
-           "dump_toml", "apply_sets", "parse_set", "detector_with_sets"]
+           "dump_toml", "apply_sets", "parse_set", "detector_with_sets", "check_number", "toml_value"]
 
 
 class ConfigError(GradedgeError):
@@ -52,7 +52,10 @@ class ConfigError(GradedgeError):
         self.file, self.table, self.key = file, table, key
 
 
-def _number(value, table, key, lo=None, lo_open=False, integer=False):
+def check_number(value, table, key, lo=None, lo_open=False, integer=False):
+    """``value`` of key ``key`` of table ``table`` as a float (an int if ``integer``), or
+    :class:`ConfigError` naming both: not a number (a bool is not one), not finite, or
+    below ``lo`` (``<= lo`` refused too when ``lo_open``)."""
     ok_type = isinstance(value, int) if integer else isinstance(value, (int, float))
     if isinstance(value, bool) or not ok_type:
         raise ConfigError(f"expected {'an integer' if integer else 'a number'}, got {value!r}", table=table, key=key)
@@ -95,7 +98,7 @@ class DetectorConfig:
             object.__setattr__(self, "gate", None if gate is None or gate.default is inspect.Parameter.empty
                                else gate.default)
         if self.gate is not None:
-            object.__setattr__(self, "gate", _number(self.gate, "detector", "gate", lo=0.0, lo_open=True))
+            object.__setattr__(self, "gate", check_number(self.gate, "detector", "gate", lo=0.0, lo_open=True))
         if self.update not in ("nearer", "both"):
             raise ConfigError(f"expected 'nearer' or 'both', got {self.update!r}", table="detector", key="update")
         if not isinstance(self.params, dict):
@@ -170,19 +173,20 @@ class ExperimentConfig:
     def __post_init__(self):
         if not isinstance(self.scene, str) or not self.scene:
             raise ConfigError(f"expected a scene name or path, got {self.scene!r}", table="experiment", key="scene")
-        object.__setattr__(self, "seed", _number(self.seed, "experiment", "seed", lo=0, integer=True))
-        object.__setattr__(self, "radius", _number(self.radius, "experiment", "radius", lo=0.0, lo_open=True))
+        object.__setattr__(self, "seed", check_number(self.seed, "experiment", "seed", lo=0, integer=True))
+        object.__setattr__(self, "radius", check_number(self.radius, "experiment", "radius", lo=0.0, lo_open=True))
         if not isinstance(self.radii, (list, tuple)) or not self.radii:
             raise ConfigError(f"expected a non-empty list of radii (m), got {self.radii!r}", table="experiment",
                               key="radii")
-        radii = sorted({_number(r, "experiment", "radii", lo=0.0, lo_open=True) for r in self.radii} | {self.radius})
+        radii = sorted({check_number(r, "experiment", "radii", lo=0.0, lo_open=True) for r in self.radii}
+                       | {self.radius})
         object.__setattr__(self, "radii", tuple(radii))
-        object.__setattr__(self, "chance_draws", _number(self.chance_draws, "experiment", "chance_draws", lo=2,
+        object.__setattr__(self, "chance_draws", check_number(self.chance_draws, "experiment", "chance_draws", lo=2,
                                                          integer=True))
         if self.chance_draws > MAX_CHANCE_DRAWS:
             raise ConfigError(f"expected at most {MAX_CHANCE_DRAWS} draws (each is an association of every "
                               f"window), got {self.chance_draws}", table="experiment", key="chance_draws")
-        object.__setattr__(self, "truth_tolerance", _number(self.truth_tolerance, "experiment", "truth_tolerance",
+        object.__setattr__(self, "truth_tolerance", check_number(self.truth_tolerance, "experiment", "truth_tolerance",
                                                             lo=0.0, lo_open=True))
         if not isinstance(self.ladar, dict):
             raise ConfigError(f"expected a table, got {self.ladar!r}", table="ladar")
@@ -372,7 +376,9 @@ def load_config(path: str | Path | None = None, sets=(), **overrides) -> Experim
     return config.replace(**overrides) if overrides else config
 
 
-def _toml_value(value) -> str:
+def toml_value(value) -> str:
+    """``value`` (bool, int, float, str or a list of them) as a TOML value; floats as
+    ``repr`` (they read back the same), infinities and NaN as TOML spells them."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):
@@ -386,7 +392,7 @@ def _toml_value(value) -> str:
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {value!r} to TOML")
 
 
@@ -397,7 +403,7 @@ def dump_toml(data: dict) -> str:
     def table(name, body):
         scalars = {k: v for k, v in body.items() if not isinstance(v, dict)}
         lines.append(f"[{name}]")
-        lines.extend(f"{k} = {_toml_value(v)}" for k, v in scalars.items())
+        lines.extend(f"{k} = {toml_value(v)}" for k, v in scalars.items())
         lines.append("")
         for k, v in body.items():
             if isinstance(v, dict):

@@ -53,7 +53,7 @@ from gradedge.sim.noise_models import IdealNoise, NoiseModel, make_noise
 from gradedge.errors import GradedgeError
 from gradedge.sim.world import World
 
-__all__ = ["LadarConfig", "Ladar", "PoseError", "SPEED_OF_LIGHT"]
+__all__ = ["LadarConfig", "Ladar", "PoseError", "SPEED_OF_LIGHT", "combine_returns", "measure_returns"]
 
 SPEED_OF_LIGHT = 299_792_458.0
 _DEG_KEYS = ("angle_increment", "fov", "angle_min", "elevation", "beam_divergence")
@@ -241,7 +241,7 @@ class LadarConfig:
         return d
 
 
-def _combine(r: np.ndarray, a: np.ndarray, hit: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
+def combine_returns(r: np.ndarray, a: np.ndarray, hit: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
     """Combined range and amplitude ((n,) each) of m sub-returns per sample ((m, n)
     ranges ``r``, amplitudes ``a``, ``hit`` mask): the sum of phasors a_j exp(i k dr_j)
     relative to the strongest sub-return (the first if tied; no wrap-around), its
@@ -264,7 +264,7 @@ def _combine(r: np.ndarray, a: np.ndarray, hit: np.ndarray, k: float) -> tuple[n
     return ref + np.arctan2(im, re) / k, np.hypot(re, im)
 
 
-def _measure(c: LadarConfig, r_comb: np.ndarray, amp: np.ndarray, rng: np.random.Generator):
+def measure_returns(c: LadarConfig, r_comb: np.ndarray, amp: np.ndarray, rng: np.random.Generator):
     """Measured ranges and variances ((n,) each) of combined returns: no return (zero
     amplitude) or a dropped sample is +inf, beyond ``range_max`` +inf, below
     ``range_min`` -inf (REP 117), and the variance NaN wherever the range is not
@@ -481,7 +481,7 @@ class Ladar:
         a = (world.scene.reflectances / m)[obj] * cos_inc / (r * r)
         # per kept sample: combined range, amplitude, true range, incidence, axis normal (3)
         per = np.empty((7, kept))
-        per[0], per[1] = _combine(r, a, hit, self._k)
+        per[0], per[1] = combine_returns(r, a, hit, self._k)
         per[2] = r[ax]
         with np.errstate(invalid="ignore"):
             per[3] = np.where(hit[ax], np.arccos(cos_inc[ax]), np.nan)
@@ -495,7 +495,7 @@ class Ladar:
             object_id = np.full(n, -1, dtype=np.int64)
             object_id[samples] = obj[ax]
         r_comb, amp, true_range, incidence = full[0], full[1], full[2], full[3]
-        measured, var = _measure(c, r_comb, amp, rng)
+        measured, var = measure_returns(c, r_comb, amp, rng)
         n_ax = np.ascontiguousarray(full[4:].T)
         meta = {
             "simulator": "sim.Ladar",

@@ -32,8 +32,8 @@ import numpy as np
 
 from gradedge import Scan
 from gradedge.errors import GradedgeError
-from gradedge.sim.ladar import Ladar, PoseError, _combine, _measure
-from gradedge.sim.sensors import SensorConfig, SensorError, sensor_preset, _rz, _ry
+from gradedge.sim.ladar import Ladar, PoseError, combine_returns, measure_returns
+from gradedge.sim.sensors import SensorConfig, SensorError, rot_y, rot_z, sensor_preset
 
 __all__ = ["MultiBeamLadar", "Sweep", "POINT_FIELDS", "write_pointcloud_bag", "read_pointcloud_bag",
            "POINTCLOUD2"]
@@ -163,9 +163,9 @@ class MultiBeamLadar:
         e = c.elevations[k]
         ce, se = math.cos(e), math.sin(e)
         d = np.stack([ce * lad._cos0, ce * lad._sin0, np.full_like(lad._cos0, se)], axis=-1)  # (m, n, 3) sensor
-        R = _rz(heading) @ c.mount_rotation()
+        R = rot_z(heading) @ c.mount_rotation()
         if c.tilts is not None:
-            R = R @ _ry(c.tilts[k])
+            R = R @ rot_y(c.tilts[k])
         w = d @ R.T
         return w[..., 0], w[..., 1], w[..., 2]
 
@@ -209,7 +209,7 @@ class MultiBeamLadar:
         hits = world.cast(origin, dirs, c.range_max, normals=True)
         rings, axes = [], []
         start = 0
-        rotation = _rz(heading) @ c.mount_rotation()
+        rotation = rot_z(heading) @ c.mount_rotation()
         meta_sensor = c.to_dict()
         refl = world.scene.reflectances
         for k, (dx, dy, dz) in enumerate(planned):
@@ -248,11 +248,11 @@ def _ring_scan(lad: Ladar, refl, r, obj, nrm, dx, dy, dz, rng):
     cos = -(nrm[..., 0] * dx + nrm[..., 1] * dy + nrm[..., 2] * dz)
     cos_inc = np.where(hit, np.minimum(np.maximum(cos, 0.0), 1.0), 0.0)
     a = (refl / m)[obj] * cos_inc / (r * r)
-    r_comb, amp = _combine(r, a, hit, lad._k)
+    r_comb, amp = combine_returns(r, a, hit, lad._k)
     true_range = r[ax].copy()
     with np.errstate(invalid="ignore"):
         incidence = np.where(hit[ax], np.arccos(cos_inc[ax]), np.nan)
-    measured, var = _measure(c, r_comb, amp, rng)
+    measured, var = measure_returns(c, r_comb, amp, rng)
     normal = np.where(hit[ax][:, None], nrm[ax], np.nan)
     return measured, var, amp, true_range, obj[ax].astype(np.int64), normal, incidence
 

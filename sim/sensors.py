@@ -59,7 +59,7 @@ from gradedge.errors import GradedgeError
 from gradedge.sim.ladar import LadarConfig
 from gradedge.sim.noise_models import NoiseModel, make_noise
 
-__all__ = ["SensorConfig", "SensorError", "SENSOR_PRESETS", "sensor_preset", "MAX_RINGS"]
+__all__ = ["SensorConfig", "SensorError", "SENSOR_PRESETS", "sensor_preset", "MAX_RINGS", "rot_y", "rot_z"]
 
 #: Most rings a sensor may have: checked up front (an OS1-128 has 128).
 MAX_RINGS = 512
@@ -218,7 +218,7 @@ class SensorConfig:
 
     def mount_rotation(self) -> np.ndarray:
         """(3, 3) float: sensor-to-vehicle rotation Rz(yaw) Ry(pitch) Rx(roll)."""
-        return _rz(self.mount_yaw) @ _ry(self.mount_pitch) @ _rx(self.mount_roll)
+        return rot_z(self.mount_yaw) @ rot_y(self.mount_pitch) @ _rx(self.mount_roll)
 
     def height_for(self, scene) -> float:
         return self._rings[0].height_for(scene)
@@ -267,12 +267,14 @@ def _rx(a):
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
-def _ry(a):
+def rot_y(a):
+    """(3, 3) rotation by ``a`` (rad) about the y axis."""
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
-def _rz(a):
+def rot_z(a):
+    """(3, 3) rotation by ``a`` (rad) about the z axis."""
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 

@@ -83,7 +83,7 @@ def test_draws_past_one_block_replay_block_by_block(monkeypatch):
     cand = wall_scans(n_poses=3, n=120)
     fixed = [np.array([[1.0, 0.0]]), np.array([[1.05, 0.0]]), np.zeros((0, 2))]
     ks = [8, 6, 7]
-    assert chance_mod._block_draws(120) == 3
+    assert chance_mod.block_draws(120) == 3
     c = chance_baseline(cand, ks, [1.0], rng=np.random.default_rng(9), draws=7, fixed=fixed)
     rng = np.random.default_rng(9)
     for d0, b in [(0, 3), (3, 3), (6, 1)]:
@@ -99,7 +99,7 @@ def test_draws_past_one_block_replay_block_by_block(monkeypatch):
 def test_subsets_are_distinct_and_uniform():
     rng = np.random.default_rng(1)
     m, k, b = 20, 5, 4000
-    idx = chance_mod._subsets(rng, b, m, k)
+    idx = chance_mod.random_subsets(rng, b, m, k)
     assert idx.shape == (b, k)
     assert all(len(set(row)) == k for row in idx.tolist())
     assert idx.min() >= 0 and idx.max() < m
@@ -114,14 +114,14 @@ def test_subsets_are_distinct_and_uniform():
     p2 = k * (k - 1) / (m * (m - 1))
     off = both[~np.eye(m, dtype=bool)]
     assert np.all(np.abs(off - b * p2) < 5 * np.sqrt(b * p2 * (1 - p2)))
-    assert chance_mod._subsets(rng, 3, 6, 0).shape == (3, 0)
-    assert sorted(chance_mod._subsets(rng, 2, 6, 6)[1].tolist()) == list(range(6))
+    assert chance_mod.random_subsets(rng, 3, 6, 0).shape == (3, 0)
+    assert sorted(chance_mod.random_subsets(rng, 2, 6, 6)[1].tolist()) == list(range(6))
 
 
 def test_block_keys_are_bounded_for_long_scans():
-    assert chance_mod._block_draws(1440) == 256
-    assert chance_mod._block_draws(10**6) == 4  # 4 M keys: 32 MiB
-    assert chance_mod._block_draws(10**8) == 1
+    assert chance_mod.block_draws(1440) == 256
+    assert chance_mod.block_draws(10**6) == 4  # 4 M keys: 32 MiB
+    assert chance_mod.block_draws(10**8) == 1
 
 
 def test_all_samples_drawn_gives_the_association_of_the_whole_scan():

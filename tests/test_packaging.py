@@ -8,7 +8,12 @@
   numpy alone: in a subprocess whose imports of scipy, pybullet, trimesh, matplotlib,
   tqdm and rosbags fail, every built-in detector runs, ``gradedge --version`` and
   ``gradedge list detectors`` work, and a command that needs the simulator fails
-  with one line naming the extra to install.
+  with one line naming the extra to install;
+* the layout's rules: no module name repeats across the four folders (a CLI command's
+  module is ``cmd_<command>``), no private name is imported from another module (the
+  compiled extensions only by their wrappers), no tracked ``.py``/``.c``/``.h`` file is
+  over 600 lines (but the few listed in :data:`LONG_FOR_NOW`), and the layers point
+  one way (``gradedge`` imports none of sim/scenes/experiments, ``scenes`` no ``sim``).
 """
 
 from __future__ import annotations
@@ -138,3 +143,117 @@ def test_version_names_both_kernels_and_why_one_is_not_used():
                           timeout=120, env={**__import__("os").environ, "GRADEDGE_KERNEL": "python"})
     assert proc.returncode == 0, proc.stderr
     assert "(GRADEDGE_KERNEL=python)" in flat(proc) and "pure-Python association" in flat(proc), flat(proc)
+
+
+# --------------------------------------------------------------------------- layout rules
+#: Over the 600-line limit until their own split lands (another branch): the detectors
+#: of gradedge/baselines.py and the kernel gradedge/_kernel.c, and the two log readers
+#: of gradedge/io, which this layout leaves as they are (gradedge/ is not moved here).
+LONG_FOR_NOW = {"gradedge/baselines.py", "gradedge/_kernel.c", "gradedge/io/rosbag.py", "gradedge/io/carmen.py"}
+MAX_LINES = 600
+#: Compiled extensions and the one module that imports each (its wrapper).
+EXTENSIONS = {"gradedge._kernel": "gradedge.detector", "gradedge.experiments.scoring._assoc":
+              "gradedge.experiments.scoring.assoc_dispatch"}
+
+
+def _modules():
+    """(installed dotted name, path) of every module of the four package folders."""
+    for folder, name in FOLDERS.items():
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            rel = path.relative_to(ROOT / folder).with_suffix("").parts
+            if rel[-1] == "__init__":
+                rel = rel[:-1]
+            yield ".".join((name, *rel)), path
+
+
+def _imports(path: Path, dotted: str):
+    """(imported module, imported name or None, line) of every import in ``path``, at any
+    depth (lazy imports included), relative ones resolved against ``dotted``."""
+    import ast
+
+    package = dotted if path.name == "__init__.py" else dotted.rpartition(".")[0]
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield alias.name, None, node.lineno
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")[:len(package.split(".")) - node.level + 1]
+                base = ".".join(parts + ([node.module] if node.module else []))
+            for alias in node.names:
+                yield base, alias.name, node.lineno
+
+
+def test_no_module_name_means_two_things():
+    # One basename, one module: across gradedge/, sim/, scenes/ and experiments/ no two
+    # modules (nor a module and a package) share a name, so "features", "config" or
+    # "compare" each name one thing; a CLI command's module is cmd_<command>, never the
+    # name of the module that implements the command.
+    seen: dict[str, list[str]] = {}
+    for dotted, path in _modules():
+        if path.name != "__init__.py":
+            seen.setdefault(path.stem, []).append(dotted)
+        elif "." in dotted:
+            seen.setdefault(dotted.rpartition(".")[2], []).append(dotted)
+    twice = {name: where for name, where in seen.items() if len(where) > 1}
+    assert not twice, twice
+
+
+def test_no_private_name_is_imported_from_another_module():
+    # A name another module needs is public in the module that owns it; the compiled
+    # extensions (_kernel, _assoc) are imported by their own wrapper only.
+    bad = []
+    for dotted, path in _modules():
+        for module, name, line in _imports(path, dotted):
+            target = module if name is None else f"{module}.{name}"
+            private = [p for p in target.split(".") if p.startswith("_") and not p.startswith("__")]
+            if not private:
+                continue
+            if EXTENSIONS.get(target) == dotted:
+                continue
+            bad.append(f"{path.relative_to(ROOT)}:{line}: {target}")
+    assert not bad, "\n".join(bad)
+
+
+def _tracked_sources() -> list[str]:
+    """The .py, .c and .h files git tracks (every folder: tests and benchmarks too)."""
+    out = subprocess.run(["git", "ls-files", "*.py", "*.c", "*.h"], cwd=ROOT, capture_output=True, text=True)
+    if out.returncode != 0:  # not a git checkout (an unpacked sdist): the files on disk
+        skip = {".venv", "build", ".git"}
+        return sorted(str(p.relative_to(ROOT)) for ext in ("py", "c", "h") for p in ROOT.rglob(f"*.{ext}")
+                      if not skip & set(p.relative_to(ROOT).parts))
+    return out.stdout.split()
+
+
+def test_no_source_file_is_longer_than_600_lines():
+    files = _tracked_sources()
+    assert "experiments/scoring/association.py" in files and "tests/test_packaging.py" in files
+    long = {}
+    for rel in files:
+        path = ROOT / rel
+        if not path.is_file():  # deleted in the work tree, not yet in the index
+            continue
+        with open(path, "rb") as fh:
+            n = sum(1 for _ in fh)
+        if n > MAX_LINES and rel not in LONG_FOR_NOW:
+            long[rel] = n
+    assert not long, long
+
+
+def test_layers_point_one_way():
+    # scenes -> sim -> gradedge <- experiments: the detector library imports none of the
+    # others (not even lazily, inside a function), scenes neither sim nor experiments,
+    # sim not experiments.
+    forbidden = {"gradedge": ("gradedge.sim", "gradedge.scenes", "gradedge.experiments"),
+                 "gradedge.scenes": ("gradedge.sim", "gradedge.experiments"),
+                 "gradedge.sim": ("gradedge.experiments",)}
+    bad = []
+    for dotted, path in _modules():
+        layer = next((p for p in ("gradedge.scenes", "gradedge.sim", "gradedge.experiments") if
+                      dotted == p or dotted.startswith(p + ".")), "gradedge")
+        for module, name, line in _imports(path, dotted):
+            target = module if name is None else f"{module}.{name}"
+            if any(target == f or target.startswith(f + ".") for f in forbidden.get(layer, ())):
+                bad.append(f"{path.relative_to(ROOT)}:{line}: {target}")
+    assert not bad, "\n".join(bad)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 import gradedge as ge
-from gradedge.experiments.config import DetectorConfig, _number
+from gradedge.experiments.config import DetectorConfig, check_number
 from gradedge.experiments.sources.log_config import ReadOptions
 from gradedge.experiments.sources.log_windows import scan_index
 from gradedge.experiments.scoring.metrics import spread_stats
@@ -126,7 +126,7 @@ def detect_log(path, detector: DetectorConfig | None = None, read: ReadOptions |
     asked = read or ReadOptions()
     read, estimate = asked.resolve(path)
     if max_scans is not None:
-        max_scans = _number(max_scans, None, "max_scans", lo=1, integer=True)
+        max_scans = check_number(max_scans, None, "max_scans", lo=1, integer=True)
     cols = {k: [] for k in EVENT_COLUMNS}
     per_scan = []
     posed = 0

@@ -50,7 +50,7 @@ import gradedge as ge
 from gradedge.errors import GradedgeError
 from gradedge.experiments.scoring.association import (DEFAULT_RADII, associate_radii, check_radii, repeat_counts,
                                                        repeat_counts_batch)
-from gradedge.experiments.scoring.chance import ChanceBaseline, _block_draws, _subsets
+from gradedge.experiments.scoring.chance import ChanceBaseline, block_draws, random_subsets
 from gradedge.experiments.scoring.features import features_from_events, free_features
 from gradedge.experiments.scoring.metrics import score_metrics
 from gradedge.experiments.scoring.truth_match import DEFAULT_TOLERANCE, match_to_truth, prf
@@ -264,7 +264,7 @@ def chance_per_ring(poses: list[PoseFeatures], radii, rng: np.random.Generator, 
     every feature of each ring is replaced by as many random valid samples of it.
     Draws come in blocks, as in :func:`experiments.chance.chance_baseline`: per block,
     pose 0's rings in order, then pose 1's, ..., each ring's ``k`` samples the ``k``
-    smallest of its ``m`` uniform keys (``experiments.chance._subsets``), and the block
+    smallest of its ``m`` uniform keys (``experiments.chance.random_subsets``), and the block
     associated in one call (``repeat_counts_batch``); a seed fixes every draw.
     """
     radii_t = tuple(radii)
@@ -281,12 +281,12 @@ def chance_per_ring(poses: list[PoseFeatures], radii, rng: np.random.Generator, 
     all_c = np.zeros((draws, len(radii_t)), np.int64)
     two_c = np.zeros((draws, len(radii_t)), np.int64)
     sizes = [len(fixed) + sum(k for _, k in per) for fixed, per in plan]
-    block = _block_draws(max((c.shape[0] for _, per in plan for c, _ in per), default=1))
+    block = block_draws(max((c.shape[0] for _, per in plan for c, _ in per), default=1))
     for d0 in range(0, draws, block):
         b = min(block, draws - d0)
         # (b, n, 3): every draw's points, pose by pose, each pose's fixed points then its rings'
         xy = np.concatenate([np.concatenate([np.broadcast_to(fixed, (b,) + fixed.shape)]
-                                            + [c[_subsets(rng, b, c.shape[0], k)] for c, k in per], axis=1)
+                                            + [c[random_subsets(rng, b, c.shape[0], k)] for c, k in per], axis=1)
                              for fixed, per in plan], axis=1)
         all_c[d0:d0 + b], two_c[d0:d0 + b] = repeat_counts_batch(xy, sizes, radii_t)
     per_pose = [sum(k for _, k in per) for _, per in plan]

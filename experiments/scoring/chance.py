@@ -28,7 +28,7 @@ import numpy as np
 
 from gradedge.experiments.scoring.association import DEFAULT_RADII, check_point_sets, check_radii, repeat_counts_batch
 
-__all__ = ["ChanceBaseline", "chance_baseline", "ratio_to_chance", "DEFAULT_DRAWS"]
+__all__ = ["ChanceBaseline", "chance_baseline", "ratio_to_chance", "DEFAULT_DRAWS", "block_draws", "random_subsets"]
 
 #: At least 200 draws (issue 10): blocks of 20 draws put the 0.5 m chance level of
 #: ``paper_outdoor`` anywhere from 0.00 to 0.50, which no ratio can rest on.
@@ -149,11 +149,11 @@ def chance_baseline(
     Each draw picks, for every pose ``i``, ``k_i`` distinct samples uniformly without
     replacement — the ``k_i`` smallest of ``m_i`` uniform keys, so a whole block of
     draws is one ``rng.random((b, m_i))`` and one ``argpartition`` per pose
-    (:func:`_subsets`) — then associates the same points at every radius (common
+    (:func:`random_subsets`) — then associates the same points at every radius (common
     random numbers: the counts at different radii are compared on the same draw).
     The draws of a block go to the association in one call
     (:func:`experiments.association.repeat_counts_batch`).  The block size depends
-    only on the largest ``m_i`` (:func:`_block_draws`), so the same seed gives the
+    only on the largest ``m_i`` (:func:`block_draws`), so the same seed gives the
     same counts.
     """
     if not isinstance(rng, np.random.Generator):
@@ -178,12 +178,13 @@ def chance_baseline(
     two_counts = np.zeros((draws, len(radii_t)), dtype=np.int64)
     sizes = [len(f) + k for f, k in zip(fixed, ks)]
     dim = cand[0].shape[1]
-    block = _block_draws(max(len(c) for c in cand))
+    block = block_draws(max(len(c) for c in cand))
     for d0 in range(0, draws, block):
         b = min(block, draws - d0)
         # (b, n, d): every draw's points, pose by pose, fixed points first
-        xy = np.concatenate([np.concatenate([np.broadcast_to(f, (b,) + f.shape), c[_subsets(rng, b, len(c), k)]],
-                                            axis=1) for f, c, k in zip(fixed, cand, ks)], axis=1)
+        xy = np.concatenate([np.concatenate([np.broadcast_to(f, (b,) + f.shape),
+                                             c[random_subsets(rng, b, len(c), k)]], axis=1)
+                             for f, c, k in zip(fixed, cand, ks)], axis=1)
         all_counts[d0:d0 + b], two_counts[d0:d0 + b] = repeat_counts_batch(xy.reshape(b, sum(sizes), dim), sizes,
                                                                           radii_t)
     return ChanceBaseline(
@@ -216,13 +217,13 @@ def ratio_to_chance(count: float, chance: float) -> float | None:
 _BLOCK_KEYS = 1 << 22
 
 
-def _block_draws(m_max: int) -> int:
+def block_draws(m_max: int) -> int:
     """Draws per block: up to 256, fewer when the scans are so long that the keys
     would pass :data:`_BLOCK_KEYS`."""
     return max(1, min(256, _BLOCK_KEYS // max(m_max, 1)))
 
 
-def _subsets(rng: np.random.Generator, b: int, m: int, k: int) -> np.ndarray:
+def random_subsets(rng: np.random.Generator, b: int, m: int, k: int) -> np.ndarray:
     """(b, k) int: in each row, ``k`` distinct indices of ``range(m)``, uniformly.
 
     The indices of the ``k`` smallest of ``m`` iid uniform keys form a uniformly

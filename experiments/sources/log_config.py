@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import gradedge as ge
 import gradedge.io as gio
-from gradedge.experiments.config import ConfigError, ExperimentConfig, _number, apply_sets, read_toml
+from gradedge.experiments.config import ConfigError, ExperimentConfig, check_number, apply_sets, read_toml
 
 __all__ = ["AUTO", "ReadOptions", "WindowConfig", "LogRunConfig", "load_log_config"]
 
@@ -74,7 +74,8 @@ class ReadOptions:
             if value is not None and not isinstance(value, str):
                 raise ConfigError(f"expected a string, got {value!r}", table="log", key=key)
         if self.range_max is not None:
-            object.__setattr__(self, "range_max", _number(self.range_max, "log", "range_max", lo=0.0, lo_open=True))
+            object.__setattr__(self, "range_max",
+                               check_number(self.range_max, "log", "range_max", lo=0.0, lo_open=True))
 
     @property
     def auto(self) -> bool:
@@ -129,13 +130,13 @@ class WindowConfig:
     max_windows: int | None = None
 
     def __post_init__(self):
-        object.__setattr__(self, "spacing", _number(self.spacing, "windows", "spacing", lo=0.0))
-        object.__setattr__(self, "window", _number(self.window, "windows", "window", lo=2, integer=True))
-        stride = self.window if self.stride is None else _number(self.stride, "windows", "stride", lo=1,
+        object.__setattr__(self, "spacing", check_number(self.spacing, "windows", "spacing", lo=0.0))
+        object.__setattr__(self, "window", check_number(self.window, "windows", "window", lo=2, integer=True))
+        stride = self.window if self.stride is None else check_number(self.stride, "windows", "stride", lo=1,
                                                                    integer=True)
         object.__setattr__(self, "stride", stride)
         if self.max_windows is not None:
-            object.__setattr__(self, "max_windows", _number(self.max_windows, "windows", "max_windows", lo=1,
+            object.__setattr__(self, "max_windows", check_number(self.max_windows, "windows", "max_windows", lo=1,
                                                             integer=True))
 
     def to_dict(self) -> dict:

@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from gradedge.experiments.config import ConfigError, ExperimentConfig, _toml_value, apply_sets, load_config, read_toml
+from gradedge.experiments.config import ConfigError, ExperimentConfig, toml_value, apply_sets, load_config, read_toml
 
 __all__ = ["SweepError", "Param", "SweepSpec", "HEADLINE_METRICS", "MODES", "DEFAULT_OBJECTIVE", "EXTRA", "load_spec",
            "spec_from_dict", "resolve_config", "set_text"]
@@ -122,7 +122,7 @@ def _parse_param(key, value, mode, source, where) -> Param:
             raise SweepError(f"expected a list of values, got {value!r}", file=source, table=where, key=key)
         if not value:
             raise SweepError("empty list of values", file=source, table=where, key=key)
-        if len({_toml_value(v) for v in value}) != len(value):
+        if len({toml_value(v) for v in value}) != len(value):
             raise SweepError(f"a value is repeated in {value!r}", file=source, table=where, key=key)
         return Param(key, choices=tuple(value))
     if isinstance(value, list):
@@ -166,7 +166,7 @@ def _base(sweep: dict, sets: tuple, source) -> tuple[dict, bool]:
             raise SweepError("a log sweep needs [sweep] log or a [log] path in its config", file=source,
                              table="sweep")
         return run.to_dict(), True
-    cfg = load_config(config, list(sets) + ([f"experiment.scene={_toml_value(scene)}"] if scene else []))
+    cfg = load_config(config, list(sets) + ([f"experiment.scene={toml_value(scene)}"] if scene else []))
     return cfg.to_dict(), False
 
 
@@ -182,7 +182,7 @@ def resolve_config(base: dict, log: bool, sets) -> dict:
 
 
 def set_text(key, value) -> str:
-    return f"{key}={_toml_value(value)}"
+    return f"{key}={toml_value(value)}"
 
 
 def spec_from_dict(data: dict, source: str | None = None, text: str | None = None) -> SweepSpec:
@@ -243,7 +243,7 @@ def spec_from_dict(data: dict, source: str | None = None, text: str | None = Non
             try:
                 resolve_config(base, log, [set_text(key, sample)])
             except ConfigError as exc:
-                raise SweepError(f"{key} = {_toml_value(sample)}: {exc}", file=source, table=where) from None
+                raise SweepError(f"{key} = {toml_value(sample)}: {exc}", file=source, table=where) from None
         params.append(param)
 
     seeds = sweep.get("seeds")
