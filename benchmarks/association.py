@@ -1,4 +1,4 @@
-"""Association speed: the exhaustive reference vs the search of experiments.association.
+"""Association speed: the exhaustive reference vs the search of gradedge.experiments.scoring.association.
 
 Prints milliseconds per call and the speed-up; no asserts.  The old code is the
 test-only copy in ``tests/association_reference.py``.  Cases:
@@ -10,11 +10,11 @@ test-only copy in ``tests/association_reference.py``.  Cases:
   noise, plus 10 random clutter points, at 0.1, 0.2, 0.5 and 1.0 m;
 * one chance baseline (200 draws, 5 scans of 700 wall samples, 9–21 features each):
   the old loop, one ``rng.choice`` per pose and one ``repeat_counts`` call per draw,
-  against :func:`experiments.chance.chance_baseline`'s batched draws;
+  against :func:`gradedge.experiments.scoring.chance.chance_baseline`'s batched draws;
 * fr079-like chance draws (the chance baseline's inner loop on the real log): five
   scans ~1 m of travel apart, 30–60 random valid samples of each as world points, the
   4 default radii; ``repeat_counts`` old (reference ×4), Python new and compiled
-  (``experiments._assoc``).  Skipped with a message when the log is absent.
+  (``gradedge.experiments.scoring._assoc``).  Skipped with a message when the log is absent.
 
 The old code is skipped where it would take too long (it refuses at 20 poses and
 more); those rows print "—".
@@ -142,7 +142,7 @@ def fr079_rows(radii):
     name = f"fr079 chance draws (5×30–60, {len(cases)} draws), 4 radii"
     row(f"{name}: Python repeat_counts", old, on("python"))
     if assoc_dispatch._assoc is None:
-        print(f"{name}: compiled: skipped, experiments._assoc is not built")
+        print(f"{name}: compiled: skipped, gradedge.experiments.scoring._assoc is not built")
     else:
         row(f"{name}: C repeat_counts", old, on("c"))
 

@@ -5,7 +5,7 @@
 1. ``gradedge figures``' Figs. 3-12: the data (simulation, detection, the five-pose
    experiment) once, then drawing and writing all ten figures in each format (PNG at
    150 and 300 dpi, PDF, SVG), best of ``--repeats``, with the files' total size.
-2. The repeatability run's own four figures (``experiments.plots.save_repeatability_figures``,
+2. The repeatability run's own four figures (``gradedge.experiments.viz.plots.save_repeatability_figures``,
    paper_outdoor, default config) in the same formats.
 """
 

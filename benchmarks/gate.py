@@ -7,7 +7,7 @@ For each scene the scans are simulated once per seed (seeds 0..n-1) and every ga
 and update rule is run on the same scans (``run_repeatability(..., scans=,
 visible=)``, default ``chance_draws``).  Per gate, the mean over seeds of:
 
-repeatability (association radius 1 m; :mod:`experiments.scoring`)
+repeatability (association radius 1 m; :mod:`gradedge.experiments.scoring`)
     ``feat/pose``  features per pose;
     ``gain``  all-pose groups beyond those of the free sky edges (``gain_all``),
     with its range over seeds; ``chance``  ``chance_gain_all``; ``ratio``  mean over

@@ -1,4 +1,4 @@
-"""Rays per second of the two ray casting backends of ``sim.World``: PyBullet and Embree.
+"""Rays per second of the two ray casting backends of ``gradedge.sim.World``: PyBullet and Embree.
 
 Usage: ``.venv/bin/python benchmarks/raycast.py [--repeat N]``
 

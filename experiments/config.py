@@ -21,7 +21,7 @@ A config file has up to four tables, every key optional (defaults below)::
     side = "near"              # near | far: which side of a jump a feature is placed on
     gaps = true                # count edges against open sky (gap/resume events)
 
-    [ladar]                    # any field of sim.LadarConfig; angles also as <name>_deg
+    [ladar]                    # any field of gradedge.sim.LadarConfig; angles also as <name>_deg
     angle_increment_deg = 0.25
 
 Validation lives here, in one place: an unknown table or key, a wrong type or an
@@ -192,7 +192,7 @@ class ExperimentConfig:
             raise ConfigError(f"expected a table, got {self.ladar!r}", table="ladar")
 
     def ladar_config(self):
-        """The ``[ladar]`` table as a validated :class:`sim.LadarConfig`.
+        """The ``[ladar]`` table as a validated :class:`gradedge.sim.LadarConfig`.
 
         Checked here rather than at construction so that runs on real logs, which
         carry an ExperimentConfig but simulate nothing, never import the simulator;

@@ -351,10 +351,10 @@ def make_run_dir(out: str | Path, name: str) -> Path:
 
 def write_repeatability(result, run_dir: Path, figures: bool = True, figure_options=None,
                         figure_jobs=None) -> dict:
-    """Write a :class:`~experiments.repeatability.RepeatabilityResult` into ``run_dir``;
-    ``figure_options`` (:class:`experiments.figure_output.FigureOptions`) sets the
+    """Write a :class:`~gradedge.experiments.pipeline.scene_run.RepeatabilityResult` into ``run_dir``;
+    ``figure_options`` (:class:`gradedge.experiments.viz.figure_output.FigureOptions`) sets the
     figures' format and dpi.  ``figure_jobs`` (an
-    :class:`experiments.figure_jobs.RepeatabilityFigures` the run was told to, writing
+    :class:`gradedge.experiments.viz.figure_jobs.RepeatabilityFigures` the run was told to, writing
     into ``run_dir`` with those options) draws the figures instead of this process:
     the other files are written while its workers draw, then it is waited for."""
     from gradedge.experiments.scoring.metrics import write_features_csv

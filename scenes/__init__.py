@@ -10,8 +10,8 @@ Layering: ``scenes`` depends on numpy, and on trimesh only to read and tessellat
 mesh files, derive their truth and give ``SceneObject.mesh`` (imported there, not
 with the package: the built-in kinds need numpy alone); ``sim`` builds on it and
 ``gradedge`` never imports it.  The file format is documented in
-:mod:`scenes.loader`, the object kinds and their parameters in
-:mod:`scenes.builders`.
+:mod:`gradedge.scenes.loader`, the object kinds and their parameters in
+:mod:`gradedge.scenes.builders`.
 """
 
 from gradedge.scenes.builders import KINDS

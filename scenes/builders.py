@@ -45,12 +45,12 @@ Kinds and their class labels
     relative to the scene file), multiplied by ``scale`` (a number or [sx, sy, sz])
     in its own frame, z up, then placed by the object's pose like every kind.  It is
     tessellated to ``max_edge`` like the built-in kinds.  Truth: derived from its
-    triangles (:func:`scenes.meshes.mesh_truth`): "corner" where a crease crosses
+    triangles (:func:`gradedge.scenes.meshes.mesh_truth`): "corner" where a crease crosses
     the scan plane, "end" where the cross-section of an open surface ends.
 
 Every kind also has an ``estimate(params, ctx)``: an upper bound (within about 2x)
 of the triangles its builder makes, checked against the scene's limits before
-anything is built (``scenes.loader``).
+anything is built (``gradedge.scenes.loader``).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""What a scene may ask for, checked by :mod:`scenes.loader` before anything is built.
+"""What a scene may ask for, checked by :mod:`gradedge.scenes.loader` before anything is built.
 
 Each limit is far beyond any scene the harness is meant for and well short of
 what makes a load run for minutes, exhaust memory, or hand geometry numbers it
@@ -12,7 +12,7 @@ __all__ = ["MAX_EXTENT", "MIN_MAX_EDGE", "MAX_POSES", "MAX_OBJECTS", "MAX_OBJECT
 
 #: Largest coordinate or size (m): poses, object positions, path points, every
 #: length parameter, the scan height, a scaled mesh's vertices.  The ladar's
-#: ``range_max`` is at most 10 km (``sim.ladar``), so nothing farther is ever seen;
+#: ``range_max`` is at most 10 km (``gradedge.sim.ladar``), so nothing farther is ever seen;
 #: at 10 km float64 still resolves 2e-12 m, while 1e300 m overflows the first
 #: squared distance (``inf - inf`` = NaN in the ray casts and the truth).
 MAX_EXTENT = 10_000.0

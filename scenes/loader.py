@@ -13,11 +13,11 @@ File format
 
     [[objects]]
     name = "D"                      # required, unique
-    kind = "brick_wall"             # required, one of scenes.builders.KINDS
+    kind = "brick_wall"             # required, one of gradedge.scenes.builders.KINDS
     pose = { x = 0.0, y = 0.0, yaw_deg = 0.0 }   # required x, y; yaw_deg optional (0)
     seed = 4                        # optional int >= 0 (0)
     reflectance = 0.5               # optional, in (0, 1] (0.5)
-    [objects.params]                # optional; per-kind keys, see scenes.builders
+    [objects.params]                # optional; per-kind keys, see gradedge.scenes.builders
     path = [[0, 14], [0, 0], [22, 0]]
 
     [[objects]]                     # a triangle mesh from a file
@@ -32,7 +32,7 @@ Angles in files carry a ``_deg`` suffix (``poses_deg``, ``yaw_deg``, ``opening_d
 and are radians in :class:`Scene`.  A mesh file's path is
 relative to the scene file (to the current directory for a scene given as text or a
 dict).  All validation is done here, before any mesh is built: every key and type,
-the limits of :mod:`scenes.limits` (coordinates and sizes, poses, objects, facets,
+the limits of :mod:`gradedge.scenes.limits` (coordinates and sizes, poses, objects, facets,
 trunks, and the triangles each object and the scene would have, estimated from the
 parameters and the mesh files); a bad file raises :class:`SceneError` naming the
 file, the table and the key, and nothing is returned half-built.
@@ -85,7 +85,7 @@ def scene_path(name_or_path: str | Path) -> Path:
 
 
 def load(name_or_path: str | Path, scan_height: float | None = None) -> Scene:
-    """Load a shipped scene by name (``scenes.available()``) or a TOML file by path.
+    """Load a shipped scene by name (``gradedge.scenes.available()``) or a TOML file by path.
 
     ``scan_height`` (m, > 0) replaces the file's ``[scene] scan_height`` (see
     :func:`from_dict`).

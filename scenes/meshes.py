@@ -33,7 +33,7 @@ __all__ = ["CREASE_DEG", "MESH_FORMATS", "MAX_FILE_BYTES", "MAX_FILE_TRIANGLES",
            "mesh_truth", "tessellated_count", "tessellate"]
 
 #: Crease threshold (deg) between two faces' normals: the default of
-#: :func:`sim.scan_truth` too.  It separates the built-in kinds' listed corners
+#: :func:`gradedge.sim.scan_truth` too.  It separates the built-in kinds' listed corners
 #: (90° blocks and wall ends, 45° car chamfers) from facets approximating a smooth
 #: surface, which are not truth: a 16-facet post turns by 22.5°, a 64-facet trunk
 #: by 5.6°, a mortar groove's shoulder by 26.6° (its V bottom, 53°, is a crease).
@@ -49,7 +49,7 @@ MAX_FILE_BYTES = 64 * 1024 * 1024
 
 #: Most triangles a mesh file may hold, before tessellation: the whole
 #: ``paper_outdoor`` scene has 116,000; truth and tessellation are linear in it,
-#: but the tessellated object must still fit ``scenes.loader.MAX_OBJECT_TRIANGLES``.
+#: but the tessellated object must still fit ``gradedge.scenes.loader.MAX_OBJECT_TRIANGLES``.
 MAX_FILE_TRIANGLES = 200_000
 
 
@@ -161,7 +161,7 @@ def mesh_truth(V: np.ndarray, F: np.ndarray, height: float, crease_deg: float = 
     Returns
     -------
     list of (x, y, kind, radius)
-        The format of ``scenes.builders.Built.truth``: "corner" where a crease
+        The format of ``gradedge.scenes.kind_spec.Built.truth``: "corner" where a crease
         crosses the plane, "end" where a boundary edge does; radius 0.  Points are
         distinct (an "end" wins over a "corner" at the same point) and sorted by
         (x, y), so the result does not depend on the order of faces.  Edges shared

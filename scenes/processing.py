@@ -72,7 +72,7 @@ def process_mesh(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
 
     Coordinates beyond about ±9.2e10 m overflow the quantisation (``x * 1e8`` past
     int64), as in trimesh, and such vertices merge wrongly; scenes are far smaller
-    (:data:`scenes.limits.MAX_EXTENT`).
+    (:data:`gradedge.scenes.limits.MAX_EXTENT`).
 
     Raises
     ------

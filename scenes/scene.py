@@ -34,13 +34,13 @@ class SceneObject:
     name : str
         Unique within the scene.
     kind : str
-        Builder kind (see :mod:`scenes.builders`).
+        Builder kind (see :mod:`gradedge.scenes.builders`).
     label : str
         Object class: "wall", "rock", "tree", "enclosure", "building", "car", "post".
     vertices : (n, 3) float64
         The mesh's vertices in world coordinates (m), read-only, as
         ``trimesh.Trimesh(..., process=True)`` leaves them
-        (:func:`scenes.processing.process_mesh`): finite, no two the same when
+        (:func:`gradedge.scenes.processing.process_mesh`): finite, no two the same when
         rounded to 1e-8 m, every one used by a face (when there are faces).
     faces : (m, 3) int64
         Its triangles, indices into ``vertices``, wound outward; read-only.
@@ -146,7 +146,7 @@ class Scene:
     scan_height : float
         Height (m) of the horizontal plane ``truth`` is given in.  It is also the
         height a simulated ladar scans at unless its ``sensor_height`` is set
-        (``sim.LadarConfig.sensor_height=None``, the default): the scan, its
+        (``gradedge.sim.LadarConfig.sensor_height=None``, the default): the scan, its
         truth and truth visibility then all use this one value.
     max_edge : float
         Tessellation size (m): no triangle edge is longer.

@@ -112,7 +112,7 @@ class LadarConfig:
         ``scan.meta["sensor_height"]``.  Kept None rather than resolved so that one
         config serves scenes of different heights; a number fixes the height (a
         raised sensor), and then truth at that height needs the scene loaded with
-        ``scan_height`` equal to it (``scenes.load(name, scan_height=h)``).
+        ``scan_height`` equal to it (``gradedge.scenes.load(name, scan_height=h)``).
     range_min, range_max : float
         Limits (m), default 0.5 and 60.
     noise : NoiseModel or str or dict

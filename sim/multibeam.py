@@ -8,9 +8,9 @@
 ...     cloud = sweep.point_cloud()                 # sensor_msgs/PointCloud2-shaped
 ...     write_pointcloud_bag("run.bag", [sweep])
 
-Each ring is simulated exactly as :class:`sim.Ladar` simulates its one scan plane
-(:mod:`sim.ladar`: sub-rays across the footprint in the ring's azimuth, phasor sum,
-the noise model), so a level ring is byte for byte the scan a :class:`sim.Ladar`
+Each ring is simulated exactly as :class:`gradedge.sim.Ladar` simulates its one scan plane
+(:mod:`gradedge.sim.ladar`: sub-rays across the footprint in the ring's azimuth, phasor sum,
+the noise model), so a level ring is byte for byte the scan a :class:`gradedge.sim.Ladar`
 of the same elevation and step gives from the same pose and generator state
 (``tests/test_multibeam.py``).  All rings are cast in one batch; the noise is drawn
 ring by ring, ring 0 first, one standard normal per sample.
@@ -136,7 +136,7 @@ class Sweep:
 
 
 class MultiBeamLadar:
-    """A simulated ladar of several rings (:mod:`sim.sensors`).
+    """A simulated ladar of several rings (:mod:`gradedge.sim.sensors`).
 
     ``MultiBeamLadar("vlp16")``, ``MultiBeamLadar(sensor_config)``, or a dict for
     :meth:`SensorConfig.from_dict`.
@@ -157,7 +157,7 @@ class MultiBeamLadar:
         """x, y, z ((m, n) float each, sub-ray-major) of ring ``k``'s unit directions, world frame."""
         c, lad = self.config, self._rings[k]
         if c.level:
-            # a cone about +z: exactly sim.Ladar's rotation, the mounting yaw added to the heading
+            # a cone about +z: exactly gradedge.sim.Ladar's rotation, the mounting yaw added to the heading
             dx, dy, dz = lad._rotated(heading + c.mount_yaw)
             return dx, dy, np.full_like(dx, dz)
         e = c.elevations[k]
@@ -195,7 +195,7 @@ class MultiBeamLadar:
 
     def sweep(self, world, pose, rng: np.random.Generator | None = None) -> Sweep:
         """One turn from vehicle pose ``(x, y, heading)`` (m, m, rad); ``rng`` the only
-        randomness (None for ideal noise).  :class:`sim.PoseError` if the sensor is
+        randomness (None for ideal noise).  :class:`gradedge.sim.PoseError` if the sensor is
         inside an object."""
         c = self.config
         x, y, heading = Ladar._pose(pose)
@@ -240,7 +240,7 @@ class MultiBeamLadar:
 
 def _ring_scan(lad: Ladar, refl, r, obj, nrm, dx, dy, dz, rng):
     """Range, variance, amplitude and truth of one ring from its cast sub-rays ((m, n) each,
-    ``nrm`` (m, n, 3)): :meth:`sim.Ladar.scan`'s model (phasor sum, noise) step for step."""
+    ``nrm`` (m, n, 3)): :meth:`gradedge.sim.Ladar.scan`'s model (phasor sum, noise) step for step."""
     c = lad.config
     m, n = r.shape
     hit = obj >= 0

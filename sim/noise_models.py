@@ -1,13 +1,13 @@
 """Range noise models: the variance of each sample from its received amplitude.
 
-Amplitude (all models share it, computed by :class:`sim.Ladar`)::
+Amplitude (all models share it, computed by :class:`gradedge.sim.Ladar`)::
 
     A = ρ · cos(ψ) · (r₀ / r)²,   r₀ = 1 m
 
 with ρ the reflectance, ψ the incidence angle and r the range (m): a diffuse
 (Lambertian) target filling the beam.  A is dimensionless; a white target (ρ = 1)
 at 1 m, normal incidence, gives A = 1.  With sub-rays, each sub-ray carries
-``A / sub_rays`` and the phasors are summed (:mod:`sim.ladar`).
+``A / sub_rays`` and the phasors are summed (:mod:`gradedge.sim.ladar`).
 
 AMCW model (``"amcw"``, the default)
     A phase-measuring ladar's range noise grows as the received amplitude falls

@@ -16,7 +16,7 @@ sky
     one record ``side="sky"`` at the sample that returned.
 crease
     Same object, no jump, surface normals turning by more than ``crease_deg``
-    (default ``scenes.meshes.CREASE_DEG``, 30°, the angle a mesh object's truth
+    (default ``gradedge.scenes.meshes.CREASE_DEG``, 30°, the angle a mesh object's truth
     creases are taken at): one record ``side="crease"`` at sample i (``other`` = i+1).
 
 View dependence: the far side of a jump (shadow start) always moves with the
@@ -32,8 +32,8 @@ approximate a smooth surface.
 ladar scans at by default (``LadarConfig.sensor_height=None``).  A scan taken at
 another height (``scan.meta["sensor_height"]``, else ``scan.origin[2]``) is
 refused: its truth needs the scene built at that height
-(``scenes.load(name, scan_height=h)``), so that the scan, its truth and
-:func:`sim.truth_visibility` use one height.  For a tilted scan (elevation ≠ 0)
+(``gradedge.scenes.load(name, scan_height=h)``), so that the scan, its truth and
+:func:`gradedge.sim.truth_visibility` use one height.  For a tilted scan (elevation ≠ 0)
 the matching is only as good as the objects are vertical (walls, enclosure,
 blocks, trunks are; the rock face is not).
 """
@@ -57,7 +57,7 @@ _HEIGHT_TOL = 1e-9
 
 def scan_sensor_height(scan: Scan) -> float | None:
     """The sensor height (m) a scan was taken at: ``meta["sensor_height"]`` (recorded
-    by :meth:`sim.Ladar.scan`), else ``origin[2]``; None if neither is known."""
+    by :meth:`gradedge.sim.Ladar.scan`), else ``origin[2]``; None if neither is known."""
     h = scan.meta.get("sensor_height") if scan.meta else None
     if h is None and scan.origin is not None and len(scan.origin) == 3:
         h = scan.origin[2]

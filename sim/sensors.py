@@ -5,7 +5,7 @@ A sensor is a set of *rings*.  Ring ``k`` sweeps azimuth at a fixed elevation
 ``azimuth_increments[k]`` and the field of view ``fov``; a nodding ladar's rings all
 have elevation 0 and are tilted about the sensor's y axis by ``tilts[k]`` instead
 (one nod position per ring).  Every ring is one :class:`gradedge.Scan`
-(:mod:`sim.multibeam`), so every ring is its own on-line stream for a detector: the
+(:mod:`gradedge.sim.multibeam`), so every ring is its own on-line stream for a detector: the
 change in gradient of Section 2 does not depend on the elevation α.
 
 Frames.  Sensor frame: x forward, y left, z up; azimuth counter-clockwise about
@@ -34,7 +34,7 @@ the ROS drivers number rings):
     gives 128 × 2048 × 10 = 2.62 M samples/s, the rate ``benchmarks/multibeam.py``
     is held to.  "-like": real units carry per-unit calibrated tables.
 ``paper``
-    The paper's scanner as the 2-D experiment simulates it (:class:`sim.LadarConfig`
+    The paper's scanner as the 2-D experiment simulates it (:class:`gradedge.sim.LadarConfig`
     defaults): one horizontal ring, 0.25°, 360°, AMCW noise, 3 mrad beam.
 ``sick``
     SICK LMS1xx-like 2-D: one ring, 0.5°, 270° (-135° to +135°).
@@ -116,9 +116,9 @@ class SensorConfig:
     range_min, range_max : float
         Limits (m).
     noise : NoiseModel or str or dict
-        As :class:`sim.LadarConfig`.
+        As :class:`gradedge.sim.LadarConfig`.
     beam_divergence : float or None, sub_rays : int or None
-        As :class:`sim.LadarConfig` (footprint spread in azimuth, within the ring).
+        As :class:`gradedge.sim.LadarConfig` (footprint spread in azimuth, within the ring).
     rate_hz : float
         Turns per second (> 0): the ``time`` field of a point cloud.
     """

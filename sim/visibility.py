@@ -10,7 +10,7 @@ the point is in the sensor's line of sight; scoring should count only points see
 The rule
 --------
 Sensor S = (x, y, h) of a pose, truth point Q = (qx, qy, h), both at the one
-height h the scan is taken at (:meth:`sim.LadarConfig.height_for`; the truth
+height h the scan is taken at (:meth:`gradedge.sim.LadarConfig.height_for`; the truth
 points are plan positions, given at ``scene.scan_height``).  Let d = |Q - S| and
 the point's tolerance ``tol = max(min_tolerance, radius + margin)`` (defaults
 5 cm and 3 cm).  Q is visible from S when all hold:
@@ -38,7 +38,7 @@ slab's whole thickness, far more than ``tol``).  The price: an occluder within
 ``tol`` of Q is ignored (two objects that touch at Q).
 
 A sensor inside an object sees nothing (its rays hit the object's back faces at
-once); :meth:`sim.Ladar.scan` refuses such a pose, this function just answers
+once); :meth:`gradedge.sim.Ladar.scan` refuses such a pose, this function just answers
 False.  Tilted scans (elevation != 0) are treated as horizontal at the sensor
 height: the answer is the line of sight in that plane.
 """
@@ -101,7 +101,7 @@ def truth_visibility(world: World, points, poses, height: float, *, object_index
         Vehicle poses (m, m, rad); (P, 2) without headings is allowed for a full sweep.
     height : float
         Sensor height (m), the one the scans are taken at
-        (:meth:`sim.LadarConfig.height_for`, ``scan.meta["sensor_height"]``).
+        (:meth:`gradedge.sim.LadarConfig.height_for`, ``scan.meta["sensor_height"]``).
     object_index : (t,) int or None
         Object of each point (``scene.truth.object_index``), for the height test;
         None or -1 skips it.
@@ -189,19 +189,20 @@ def scene_truth_visibility(scene, world: World | None = None, *, ladar=None, pos
 
     Parameters
     ----------
-    scene : scenes.Scene
+    scene : gradedge.scenes.Scene
     world : World or None
         A world of ``scene``; None opens one and closes it after.
-    ladar : sim.Ladar, sim.LadarConfig, dict or None
+    ladar : gradedge.sim.Ladar, gradedge.sim.LadarConfig, dict or None
         The ladar the scans are taken with (None: ``LadarConfig()``): its height
-        (:meth:`~sim.LadarConfig.height_for` the scene — the same height the scans
+        (:meth:`~gradedge.sim.LadarConfig.height_for` the scene — the same height the scans
         use), range limits and field of view.
     poses : (P, 3) float or None
         Vehicle poses (x, y, heading) (m, m, rad); None: ``scene.poses``.
     min_tolerance, margin : float
         As in :func:`truth_visibility`.
     """
-    from gradedge.sim.ladar import Ladar, LadarConfig  # sim.ladar imports sim.world too; keep this module light
+    # gradedge.sim.ladar imports gradedge.sim.world too; keep this module light
+    from gradedge.sim.ladar import Ladar, LadarConfig
 
     if ladar is None:
         config = LadarConfig()

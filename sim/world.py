@@ -154,11 +154,11 @@ def cast_raw(client: int, origins: np.ndarray, ends: np.ndarray) -> list:
 
 
 class World:
-    """A :class:`scenes.Scene` in its own PyBullet DIRECT client.
+    """A :class:`gradedge.scenes.Scene` in its own PyBullet DIRECT client.
 
     Use as a context manager (or call :meth:`close`)::
 
-        with sim.World(scene) as world:
+        with gradedge.sim.World(scene) as world:
             scan = ladar.scan(world, scene.poses[0], rng)
 
     ``backend="embree"`` casts through Embree (the optional ``embreex`` package,

@@ -1,4 +1,4 @@
-"""The compiled greedy (experiments._assoc) against the Python path.
+"""The compiled greedy (gradedge.experiments.scoring._assoc) against the Python path.
 
 repeat_counts takes only the counts from it; associate_radii and associate take the
 groups (canonical order and accepted members with their diameters) and build the

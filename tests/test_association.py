@@ -355,7 +355,7 @@ KERNELS = ["python", "c"]
 @pytest.fixture(params=KERNELS)
 def kernel(request, monkeypatch):
     """Run repeat_counts, associate_radii and associate on the Python path or on the
-    compiled one (experiments._assoc)."""
+    compiled one (gradedge.experiments.scoring._assoc)."""
     if request.param == "c" and assoc_dispatch._assoc is None:
         pytest.skip("gradedge.experiments.scoring._assoc is not built (no C compiler at install)")
     monkeypatch.setattr(association, "KERNEL", request.param)

@@ -1,4 +1,4 @@
-"""The embree backend (sim.World(..., backend="embree")) against PyBullet, hit for hit.
+"""The embree backend (gradedge.sim.World(..., backend="embree")) against PyBullet, hit for hit.
 
 Every shipped scene, every pose, the default ladar's rays (every sub-ray, unculled)
 and a VLP-16's (28,800 rays a pose): the same hit or miss, the same object and ranges

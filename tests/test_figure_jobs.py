@@ -1,4 +1,4 @@
-"""The repeatability run's figures in worker processes (experiments.figure_jobs): the
+"""The repeatability run's figures in worker processes (gradedge.experiments.viz.figure_jobs): the
 same bytes as drawn in the main process, and the serial fallbacks."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
-"""Multi-beam sensors (sim.sensors, sim.multibeam): preset tables, ring geometry against
-closed forms, a level ring against sim.Ladar byte for byte, point clouds and bags."""
+"""Multi-beam sensors (gradedge.sim.sensors, gradedge.sim.multibeam): preset tables, ring geometry against
+closed forms, a level ring against gradedge.sim.Ladar byte for byte, point clouds and bags."""
 
 from __future__ import annotations
 

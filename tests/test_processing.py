@@ -1,4 +1,4 @@
-"""scenes.processing.process_mesh against trimesh's own processing, and the scene
+"""gradedge.scenes.processing.process_mesh against trimesh's own processing, and the scene
 model without trimesh: the default run must neither import trimesh nor scipy, and
 give the arrays trimesh gave."""
 

@@ -1,4 +1,4 @@
-"""The uneven ground (scenes.terrain, kind "terrain") and the shipped 3-D scene."""
+"""The uneven ground (gradedge.scenes.terrain, kind "terrain") and the shipped 3-D scene."""
 
 from __future__ import annotations
 

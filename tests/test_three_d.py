@@ -1,4 +1,4 @@
-"""The 3-D experiment (experiments.three_d): truth edges and ring crossings against
+"""The 3-D experiment (gradedge.experiments.pipeline.three_d_run): truth edges and ring crossings against
 closed forms, chance per ring, and the run end to end (controls, determinism, CLI)."""
 
 from __future__ import annotations

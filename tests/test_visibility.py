@@ -1,4 +1,4 @@
-"""Truth visibility (sim.truth_visibility) and the one scan height shared by scenes and sim."""
+"""Truth visibility (gradedge.sim.truth_visibility) and the one scan height shared by scenes and sim."""
 
 import math
 import tomllib

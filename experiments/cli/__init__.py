@@ -6,7 +6,7 @@ project's own errors (bad config, unknown scene or detector, a pose inside an
 object, an unwritable folder, a bad log line) become one line on stderr and exit
 status 2, as does a missing optional dependency (``rosbags`` for ROS bags).
 
-``detect`` and ``repeatability --log`` run on real scans (:mod:`experiments.real`):
+``detect`` and ``repeatability --log`` run on real scans (:mod:`gradedge.experiments.pipeline.log_run`):
 a ``.npz`` file is a scan saved by ``gradedge scan``, anything else a CARMEN log or
 ROS bag read by :mod:`gradedge.io`.
 """
@@ -99,7 +99,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 
 def _one_line_results_warnings() -> None:
-    """Show a :class:`~experiments.results.ResultsWarning` (``latest`` left alone) as one line on stderr."""
+    """Show a :class:`~gradedge.experiments.results.ResultsWarning` (``latest`` left alone) as one line on stderr."""
     import warnings
 
     from gradedge.experiments.results import ResultsWarning

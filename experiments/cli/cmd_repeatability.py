@@ -87,7 +87,7 @@ def cmd_repeatability(args) -> int:
 
     options = figure_options(args, FigureOptions(dpi=RUN_DPI))  # checked before any computation
     # The figure workers start first: they import matplotlib while this process imports
-    # the simulator (load_config's ladar table) and simulates (experiments.figure_jobs).
+    # the simulator (load_config's ladar table) and simulates (gradedge.experiments.viz.figure_jobs).
     with figure_pool(0 if args.no_figures else None) as pool:
         config = load_config(args.config, args.set, **overrides)
         import gradedge.scenes as scenes

@@ -59,7 +59,7 @@ def _fmt(v, digits=2):
 
 
 def summary(metrics: dict) -> str:
-    """The terminal table: header lines, then :func:`experiments.scoring.summary_table`."""
+    """The terminal table: header lines, then :func:`gradedge.experiments.scoring.metrics.summary_table`."""
     rd = metrics["read"]
     sp = metrics["features_per_scan"]
     noise = metrics["noise"]

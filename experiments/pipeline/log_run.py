@@ -1,16 +1,16 @@
 """Section 5's repeatability experiment on a real trajectory.
 
 Windows of ``window`` (default 5) scans are chosen along the path
-(:mod:`experiments.real.windows`); in each, the same feature placement, free edges,
+(:mod:`gradedge.experiments.sources.log_windows`); in each, the same feature placement, free edges,
 association, chance draws and gain as a simulated run — one window each, through
-:func:`experiments.scoring.score_window` — and the counts aggregated over windows
-by :func:`experiments.scoring.score_metrics` (means, chance levels with intervals,
+:func:`gradedge.experiments.scoring.window.score_window` — and the counts aggregated over windows
+by :func:`gradedge.experiments.scoring.metrics.score_metrics` (means, chance levels with intervals,
 ``spread``).  The log is streamed scan by scan, never loaded whole.
 
 Randomness and determinism
 --------------------------
 The chance draws of window ``w`` come from ``numpy.random.default_rng([seed, 1000,
-w, k])`` (``k`` as in :mod:`experiments.scoring`), the ``random`` control of log
+w, k])`` (``k`` as in :mod:`gradedge.experiments.scoring`), the ``random`` control of log
 scan ``s`` from ``[seed, 2000, s]``.  ``metrics.json`` holds no timings, so the same
 log, options and seed give the same bytes.
 
@@ -47,7 +47,7 @@ CHANCE_STREAM = 1000
 class LogRepeatabilityResult:
     """Everything a real-data repeatability run produced; :meth:`metrics` is saved.
 
-    ``windows`` are :class:`~experiments.scoring.WindowScore`; ``travel`` maps a
+    ``windows`` are :class:`~gradedge.experiments.scoring.window.WindowScore`; ``travel`` maps a
     chain scan's log index to its travel from the first posed scan (m);
     ``read_used`` the read options with the range noise resolved (``config`` keeps
     what was asked, e.g. ``auto``).
@@ -76,7 +76,7 @@ class LogRepeatabilityResult:
 
     def metrics(self) -> dict:
         """The JSON-ready summary: the simulated run's scoring keys as means over
-        windows (:func:`experiments.scoring.score_metrics`), the windows, the read
+        windows (:func:`gradedge.experiments.scoring.metrics.score_metrics`), the windows, the read
         stats and the noise model."""
         cfg = self.experiment
         n_feat = np.array([[len(s.features) for s in w.scans] for w in self.windows], dtype=np.float64)
@@ -122,7 +122,7 @@ def run_log_repeatability(path, config: ExperimentConfig | LogRunConfig | None =
         window settings too; the keyword arguments override them.
     read : ReadOptions, optional
     spacing, window, stride, max_windows
-        :class:`~experiments.real.config.WindowConfig` fields (defaults 1 m, 5 scans,
+        :class:`~gradedge.experiments.sources.log_config.WindowConfig` fields (defaults 1 m, 5 scans,
         non-overlapping, all).
     variants : bool
         Also score the other side and the detector's own features only (as the simulated run

@@ -1,18 +1,18 @@
 """The multi-position repeatability experiment of Section 5 (Figs. 11–12), simulated.
 
 For each vehicle pose of a scene: one full sweep, the detector run on-line over it,
-each break placed in the world (:mod:`experiments.features`).  The poses form one
-window of :mod:`experiments.scoring`, the pipeline a real log's windows go through
+each break placed in the world (:mod:`gradedge.experiments.scoring.features`).  The poses form one
+window of :mod:`gradedge.experiments.scoring`, the pipeline a real log's windows go through
 too: association within each radius (footnote 5: 1 m), the free edges of the
 ``null`` detector, the gain over them, the chance levels with their intervals.  On
 top, the simulator's truth: features scored against the true discontinuities each
-scan sees (:func:`experiments.truth.match_to_truth`), and the repeated groups
+scan sees (:func:`gradedge.experiments.scoring.truth_match.match_to_truth`), and the repeated groups
 against the scene's view-independent edges.
 
 Three placements are always scored: the configured one, the other side, and
 the detector's own features only (no gap/resume).  The experiment is deterministic: the scan of pose ``i``
 draws from ``default_rng([seed, i])``, the chance draws from
-``default_rng([seed, 1000, k])`` (:func:`experiments.scoring.score_window`) and the
+``default_rng([seed, 1000, k])`` (:func:`gradedge.experiments.scoring.window.score_window`) and the
 ``random`` control of pose ``i`` from ``[seed, 2000, i]``.
 """
 
@@ -50,7 +50,7 @@ class PoseRun:
     scan: ge.Scan
     detection: ge.DetectionResult
     scored: ScanFeatures
-    truth: object  # sim.ScanTruth
+    truth: object  # gradedge.sim.ScanTruth
 
     @property
     def features(self) -> Features:
@@ -65,13 +65,13 @@ class PoseRun:
 
 class RunListener:
     """Told of the parts of a :func:`run_repeatability` as they are computed, so that
-    work on them (the figures, :class:`experiments.figure_jobs.RepeatabilityFigures`)
+    work on them (the figures, :class:`gradedge.experiments.viz.figure_jobs.RepeatabilityFigures`)
     can start while the rest is; the methods here do nothing.  They run in the run's
     thread, so they should only hand the data on."""
 
     def scan_done(self, config, scene, i: int, scan, detection, features) -> None:
         """Pose ``i``'s scan (gradedge.Scan), detection (gradedge.DetectionResult) and
-        features (:class:`experiments.features.Features`) are known; the next pose is
+        features (:class:`gradedge.experiments.scoring.features.Features`) are known; the next pose is
         simulated after this returns."""
 
     def truth_done(self, config, scene, truth: dict) -> None:
@@ -83,7 +83,7 @@ class RepeatabilityResult:
     """Everything a repeatability run produced; :meth:`metrics` is what gets saved."""
 
     config: ExperimentConfig
-    scene: object  # scenes.Scene
+    scene: object  # gradedge.scenes.Scene
     runs: list
     window: WindowScore
     truth: dict

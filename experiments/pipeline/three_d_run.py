@@ -3,15 +3,15 @@
 ``gradedge repeatability3d [--scene outdoor_3d] [--sensor vlp16] [--detector gradient]``
 (:mod:`gradedge.experiments.cli.cmd_repeatability3d`).
 
-1. **Scans.**  One sweep of the sensor (:mod:`sim.sensors`, :class:`sim.MultiBeamLadar`)
+1. **Scans.**  One sweep of the sensor (:mod:`gradedge.sim.sensors`, :class:`gradedge.sim.MultiBeamLadar`)
    from each of the scene's poses; every ring is a :class:`gradedge.Scan`.
 2. **Detection.**  Each ring through the detector on its own
    (:class:`gradedge.RingStreams`, fed the sweep column block by column block as a
    sensor delivers it); features are placed as in 2-D
-   (:func:`experiments.features.features_from_events`, the occluding side) and become
+   (:func:`gradedge.experiments.scoring.features.features_from_events`, the occluding side) and become
    3-D points: sample ``i`` of ring ``k`` at ``origin + r_i d_ki``.
 3. **Repeatability.**  The features of all rings of a pose form that pose's point set;
-   the sets are associated across poses in 3-D (:func:`experiments.association.associate`,
+   the sets are associated across poses in 3-D (:func:`gradedge.experiments.scoring.association.associate`,
    the same rule with ``d = 3``).  The ``null`` detector's features (each ring's edges
    against open sky) are the free features; the gain is what the detector adds.
    **Chance at equal density per ring**: each draw keeps the free features and replaces
@@ -19,7 +19,7 @@
    that ring* (not on free samples), so a draw has the detector's features per ring,
    not only per pose; plain chance replaces every feature of each ring by random valid
    samples of that ring.  Counts, gains, ratios and intervals are
-   :func:`experiments.scoring.score_metrics`'s, on those draws.
+   :func:`gradedge.experiments.scoring.metrics.score_metrics`'s, on those draws.
 4. **Truth.**  The edges of the meshes (:func:`scene_edges`): creases (adjacent faces
    at more than ``crease_deg``; classed ``vertical`` — building and wall corners and
    ends, ``top`` — roof lines and wall tops, else ``crease``), the feet of the objects
@@ -29,7 +29,7 @@
    A ring sees an edge where its cone crosses it (:func:`ring_crossings`: the
    intersections of the ring's elevation cone with each edge segment) and the point is
    in range with a clear line of sight.  Each ring's features are matched one to one
-   with that ring's crossings (:func:`experiments.truth.match_to_truth`, 0.3 m):
+   with that ring's crossings (:func:`gradedge.experiments.scoring.truth_match.match_to_truth`, 0.3 m):
    precision and recall overall, by object class, by edge kind and by ring.
 
 Truth needs a level sensor (each ring a cone about the vertical); a tilted mount or
@@ -60,7 +60,7 @@ __all__ = ["ThreeDConfig", "RingFeatures", "PoseFeatures", "pose_features", "cha
            "ThreeDResult", "write_result", "summary", "LEVEL_SENSORS"]
 
 
-#: The presets of :data:`sim.sensors.SENSOR_PRESETS` the experiment takes: the level ones
+#: The presets of :data:`gradedge.sim.sensors.SENSOR_PRESETS` the experiment takes: the level ones
 #: (the truth needs every ring to be a cone about the vertical; ``nodding`` is not).
 #: Named here so that building the CLI's parser does not import the simulator.
 LEVEL_SENSORS = ("vlp16", "hdl32e", "os1_64", "os1_128", "paper", "sick")
@@ -79,7 +79,7 @@ class ThreeDConfig:
     scene : str
         Scene name or file.
     sensor : str
-        A preset of :data:`sim.sensors.SENSOR_PRESETS`.
+        A preset of :data:`gradedge.sim.sensors.SENSOR_PRESETS`.
     sensor_height : float
         Height of the sensor above z = 0 (m), > 0.
     detector : str
@@ -95,7 +95,7 @@ class ThreeDConfig:
     tolerance : float
         Feature-truth matching distance (m).
     backend : str
-        Ray casting backend of :class:`sim.World`.
+        Ray casting backend of :class:`gradedge.sim.World`.
     block : int
         Columns a ring stream is fed at a time (the on-line delivery).
     """
@@ -262,9 +262,9 @@ def chance_per_ring(poses: list[PoseFeatures], radii, rng: np.random.Generator, 
     ``gain`` True: each draw keeps every pose's free features and adds, per ring, as
     many random own candidates of that ring as the ring has own features; False:
     every feature of each ring is replaced by as many random valid samples of it.
-    Draws come in blocks, as in :func:`experiments.chance.chance_baseline`: per block,
+    Draws come in blocks, as in :func:`gradedge.experiments.scoring.chance.chance_baseline`: per block,
     pose 0's rings in order, then pose 1's, ..., each ring's ``k`` samples the ``k``
-    smallest of its ``m`` uniform keys (``experiments.chance.random_subsets``), and the block
+    smallest of its ``m`` uniform keys (``gradedge.experiments.scoring.chance.random_subsets``), and the block
     associated in one call (``repeat_counts_batch``); a seed fixes every draw.
     """
     radii_t = tuple(radii)
@@ -306,7 +306,7 @@ class ThreeDResult:
     timings: dict
 
     def metrics(self) -> dict:
-        """``metrics.json``: the scoring of :func:`experiments.scoring.score_metrics` (3-D,
+        """``metrics.json``: the scoring of :func:`gradedge.experiments.scoring.metrics.score_metrics` (3-D,
         chance per ring), the sensor, features per ring and the truth."""
         c = self.config
         m = score_metrics([self.window], c.radius)

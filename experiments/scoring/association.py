@@ -12,7 +12,7 @@ there, with the properties the experiment needs (issue 4):
   pose, and is deterministic.
 
 Pure numpy/scipy: no simulator, no files, no printing.  :func:`repeat_counts` runs
-on the optional compiled greedy :mod:`experiments._assoc` when it is built
+on the optional compiled greedy :mod:`gradedge.experiments.scoring._assoc` when it is built
 (:data:`KERNEL` ``== "c"``), with the same counts; this module stays the reference
 and the fallback.
 
@@ -80,7 +80,7 @@ MAX_CANDIDATES = 2_000_000
 ENUMERATION_LIMIT = 50_000
 
 #: What :func:`repeat_counts`, :func:`associate_radii` and :func:`associate` run on: ``"c"`` when the compiled greedy
-#: :mod:`experiments._assoc` is built (and ``GRADEDGE_KERNEL=python`` is not set), else
+#: :mod:`gradedge.experiments.scoring._assoc` is built (and ``GRADEDGE_KERNEL=python`` is not set), else
 #: ``"python"``.  Read at each call, so it can be switched (the tests force each path).
 #: The compiled path gives the same groups and counts its search nodes as this
 #: module's search does, so it raises past :data:`MAX_CANDIDATES` exactly where that
@@ -331,7 +331,7 @@ def repeat_counts(points, radii: Sequence[float] = DEFAULT_RADII) -> tuple[np.nd
     labels, centres and group tuples and shares the pair search between radii like
     :func:`associate_radii`.  When :data:`KERNEL` is ``"c"`` the whole computation
     (canonical order, pairs, the greedy at every radius) runs in the compiled
-    :mod:`experiments._assoc`, ~15–20× faster on the chance baseline's draws, with
+    :mod:`gradedge.experiments.scoring._assoc`, ~15–20× faster on the chance baseline's draws, with
     the same counts (the search of :func:`gradedge.experiments.scoring.cliques.solve` written out in C, distances by
     :func:`gradedge.experiments.scoring.clusters.dist`'s formula and order); otherwise this module's listing or search.
     Same ``ValueError`` cases as :func:`associate`.
@@ -394,7 +394,7 @@ def repeat_counts_batch(xy, counts: Sequence[int], radii: Sequence[float] = DEFA
     repeated_all, repeated_at_least_two : (draws, r) int64
         Row ``t`` is ``repeat_counts`` of point set ``t``.
 
-    The chance baseline's draws: with :mod:`experiments._assoc` built, one compiled
+    The chance baseline's draws: with :mod:`gradedge.experiments.scoring._assoc` built, one compiled
     call per thread runs them (:func:`batch_threads`; a draw too large for its bitsets
     goes to the Python path, as in :func:`repeat_counts`); otherwise a loop over
     :func:`repeat_counts`.

@@ -5,10 +5,10 @@ scans (reading-the-paper.md, "Chance level"), so a repeatability count means
 something only beside the count that random points of the same density score.
 The baseline here places, for every pose, as many points as that pose has features
 on randomly chosen *valid* samples of the same scan, associates them with the same
-rule (:func:`experiments.association.associate`), and averages over seeded draws.
-With ``fixed`` points (the free edges of :mod:`experiments.features`) each draw adds
+rule (:func:`gradedge.experiments.scoring.association.associate`), and averages over seeded draws.
+With ``fixed`` points (the free edges of :mod:`gradedge.experiments.scoring.features`) each draw adds
 the random points to them: the chance level of a detector's *gain* over the free
-features (:mod:`experiments.scoring`).
+features (:mod:`gradedge.experiments.scoring`).
 
 Every chance count comes with its 95 % interval: the 2.5 and 97.5 percentiles of
 the per-draw counts (``numpy.percentile``, linear interpolation), i.e. the band a
@@ -152,7 +152,7 @@ def chance_baseline(
     (:func:`random_subsets`) — then associates the same points at every radius (common
     random numbers: the counts at different radii are compared on the same draw).
     The draws of a block go to the association in one call
-    (:func:`experiments.association.repeat_counts_batch`).  The block size depends
+    (:func:`gradedge.experiments.scoring.association.repeat_counts_batch`).  The block size depends
     only on the largest ``m_i`` (:func:`block_draws`), so the same seed gives the
     same counts.
     """

@@ -96,7 +96,7 @@ def truth_prf(runs, truths, tolerance, side, splits: bool = True) -> tuple[dict,
 
 
 def coarser_truth(truth, crease_deg: float):
-    """``sim.scan_truth(scan, scene, crease_deg)`` from the same scan's truth at a smaller
+    """``gradedge.sim.scan_truth(scan, scene, crease_deg)`` from the same scan's truth at a smaller
     crease angle, without recomputing it: jump and sky records do not depend on the
     angle, and a crease record (its view dependence and scene point included) depends
     on it only through ``turn > crease_deg``, so dropping the crease records with

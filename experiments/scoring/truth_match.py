@@ -214,7 +214,7 @@ def real_groups(centres, truth, view_independent, tolerance: float = DEFAULT_TOL
     Parameters
     ----------
     centres : (g, 2) float
-        Group centres (m), e.g. :attr:`experiments.association.Association.centres`.
+        Group centres (m), e.g. :attr:`gradedge.experiments.scoring.association.Association.centres`.
     truth : (t, 2) float
         True discontinuity points (m).
     view_independent : (t,) bool

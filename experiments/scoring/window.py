@@ -13,10 +13,10 @@ For each radius (footnote 5's 1 m and tighter ones):
 
 ``repeated_all`` / ``repeated_at_least_two``
     Groups of the detector's features found from every pose / from at least two
-    (:func:`experiments.association.associate`).
+    (:func:`gradedge.experiments.scoring.association.associate`).
 ``null_repeated_*``
     The same counts of the *free* features alone: those the ``null`` detector
-    places on the same scans (edges against open sky; :mod:`experiments.features`).
+    places on the same scans (edges against open sky; :mod:`gradedge.experiments.scoring.features`).
     A detector that never fires scores exactly these.
 ``gain_* = repeated_* − null_repeated_*``
     What the detector adds to what the scans give away.
@@ -62,7 +62,7 @@ RANDOM_STREAM = 2000
 
 
 def detector_kwargs(detector, seed: int, scan_id: int) -> dict:
-    """Keyword arguments of ``detector`` (a :class:`~experiments.config.DetectorConfig`)
+    """Keyword arguments of ``detector`` (a :class:`~gradedge.experiments.config.DetectorConfig`)
     for one scan: a detector that takes a ``seed`` (the ``random`` control) and was
     given none gets ``[seed, RANDOM_STREAM, scan_id]``, so each scan of a run draws
     its own numbers and the run is reproducible."""
@@ -120,7 +120,7 @@ class ScanFeatures:
 
 def scan_features(scan: ge.Scan, detection: ge.DetectionResult, side: str = "near", gaps: bool = True,
                   variants: bool = True, scan_id: int = 0) -> ScanFeatures:
-    """Place a detector's events (:func:`~experiments.features.features_from_events`),
+    """Place a detector's events (:func:`~gradedge.experiments.scoring.features.features_from_events`),
     find the free features of the same scan and the candidates of its chance draws."""
     feats = features_from_events(scan, detection, side, gaps)
     free = free_features(scan, side, gaps)

@@ -1,9 +1,9 @@
 """How a real-data run is configured: read options, windows, the run's TOML.
 
 A log run's ``config.toml`` has the simulated run's ``[experiment]``,
-``[detector]`` and ``[features]`` tables (:mod:`experiments.config`) plus ``[log]``
+``[detector]`` and ``[features]`` tables (:mod:`gradedge.experiments.config`) plus ``[log]``
 (path and :class:`ReadOptions`) and ``[windows]`` (:class:`WindowConfig`, the rule
-of :mod:`experiments.real.windows`).
+of :mod:`gradedge.experiments.sources.log_windows`).
 """
 
 from __future__ import annotations
@@ -122,7 +122,7 @@ ESTIMATE_SCANS = 200
 
 @dataclass(frozen=True)
 class WindowConfig:
-    """How windows of scans are chosen along the trajectory (:mod:`experiments.real.windows`)."""
+    """How windows of scans are chosen along the trajectory (:mod:`gradedge.experiments.sources.log_windows`)."""
 
     spacing: float = 1.0
     window: int = 5
@@ -156,7 +156,7 @@ class LogRunConfig:
     """Everything that determines a real-data repeatability run; saved as ``config.toml``.
 
     TOML tables: ``[experiment]`` (seed, radius, radii, chance_draws), ``[detector]``,
-    ``[features]`` (as :mod:`experiments.config`), ``[log]`` (path and
+    ``[features]`` (as :mod:`gradedge.experiments.config`), ``[log]`` (path and
     :class:`ReadOptions`), ``[windows]`` (:class:`WindowConfig`).
     """
 
@@ -221,7 +221,7 @@ class LogRunConfig:
 def load_log_config(path=None, sets=()) -> LogRunConfig:
     """Read a :class:`LogRunConfig` from TOML (a simulated run's config is accepted too:
     its scene and ladar tables are validated and unused); defaults when ``path`` is None;
-    then ``--set`` strings (:func:`experiments.config.apply_sets`)."""
+    then ``--set`` strings (:func:`gradedge.experiments.config.apply_sets`)."""
     config = LogRunConfig() if path is None else LogRunConfig.from_dict(read_toml(path), source=str(path))
     if sets:
         config = LogRunConfig.from_dict(apply_sets(config.to_dict(), sets), source="--set")

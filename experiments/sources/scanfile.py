@@ -32,7 +32,7 @@ def _scan_path(path) -> Path:
 
 
 def check_scan_path(path, force: bool = False) -> Path:
-    """The file :func:`save_scan` would write; a :class:`~experiments.results.ResultsError` if it
+    """The file :func:`save_scan` would write; a :class:`~gradedge.experiments.results.ResultsError` if it
     exists and not ``force`` (call it before simulating)."""
     from gradedge.experiments.results import ResultsError
 
@@ -49,7 +49,7 @@ def save_scan(scan: ge.Scan, path, force: bool = False) -> Path:
 
     Atomic: written to a temporary file beside it, then moved into place, so ``path`` is
     the whole scan or untouched.  An existing ``path`` is a
-    :class:`~experiments.results.ResultsError` unless ``force``.
+    :class:`~gradedge.experiments.results.ResultsError` unless ``force``.
     """
     path = check_scan_path(path, force)
     data = {k: getattr(scan, k) for k in _ARRAYS if getattr(scan, k) is not None}

@@ -11,7 +11,7 @@ def simulate_scans(scene, ladar_config, seed: int, progress=None, visibility: bo
     """One sweep per pose of ``scene``; pose ``i`` draws from ``default_rng([seed, i])``.
 
     With ``visibility`` also returns which of ``scene.truth``'s points each pose sees
-    (``(t, P)`` bool, :func:`sim.scene_truth_visibility`, in the same world), as
+    (``(t, P)`` bool, :func:`gradedge.sim.scene_truth_visibility`, in the same world), as
     ``(scans, visible)``.  ``on_scan(i, scan)`` (optional) is called as each scan is made.
     """
     import gradedge.sim as sim

@@ -3,7 +3,7 @@
 One row per detector, the ``null`` control first: features per scan; the gain over
 the free edges (groups found from all poses and from at least two, at the config's
 radius, beyond those of the ``null`` detector) with its chance level, interval and
-ratio (:mod:`experiments.scoring`); the plain counts beside; precision and recall
+ratio (:mod:`gradedge.experiments.scoring`); the plain counts beside; precision and recall
 against the simulator's true discontinuities; and the detection time per scan
 (``detect_scan`` alone, in the run that produced the row).  Written as Markdown,
 CSV and a bar chart.
@@ -135,10 +135,10 @@ def _log_row(path, run_config, name):
 
 
 def compare_log(path, run_config, detectors, progress=None, workers: int | None = None) -> CompareResult:
-    """The same table on a real log: the windows of :func:`experiments.real.run_log_repeatability`
+    """The same table on a real log: the windows of :func:`gradedge.experiments.pipeline.log_run.run_log_repeatability`
     per detector (counts are means over windows); no truth, so precision and recall are None.
 
-    ``run_config`` is an :class:`experiments.real.LogRunConfig` (read options, windows);
+    ``run_config`` is an :class:`gradedge.experiments.sources.log_config.LogRunConfig` (read options, windows);
     an ``auto`` range noise is estimated once for all detectors.  The detectors run in
     ``workers`` processes (default: one per core, at most one per detector; 1 runs
     them here, one after another); each run is deterministic, so the table does not

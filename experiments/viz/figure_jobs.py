@@ -6,16 +6,17 @@ about 1.4 s of its 3.5 s: importing matplotlib 0.5 s, drawing and writing 0.9 s
 small pool of worker processes:
 
 * :func:`figure_pool` starts a ``forkserver`` at once, preloading matplotlib and
-  :mod:`experiments.plots`; the server imports them while the main process imports
+  :mod:`gradedge.experiments.viz.plots`; the server imports them while the main process imports
   PyBullet and simulates, and each worker is a fork of the server, which
   has never loaded PyBullet or started a thread.  No figure is drawn in a process
   that forked a PyBullet client.
-* :class:`RepeatabilityFigures` listens to :func:`experiments.repeatability.run_repeatability`
-  (:class:`experiments.repeatability.RunListener`) and hands each figure to the pool as
+* :class:`RepeatabilityFigures` listens to :func:`gradedge.experiments.pipeline.scene_run.run_repeatability`
+  (:class:`gradedge.experiments.pipeline.scene_run.RunListener`) and hands each figure to the pool as
   soon as its data is known: Figs. 11 and 7 (pose 0) after the first scan, the truth
   curve after the truth, Fig. 12 at the end.  The workers get only light, picklable
-  data (:class:`experiments.plots.PoseFigureData`, :class:`~experiments.plots.RepeatFigureData`,
-  the truth dict) and run the very functions :func:`experiments.plots.save_repeatability_figures`
+  data (:class:`gradedge.experiments.viz.plots.PoseFigureData`,
+  :class:`~gradedge.experiments.viz.plots.RepeatFigureData`,
+  the truth dict) and run the very functions :func:`gradedge.experiments.viz.plots.save_repeatability_figures`
   runs, so the files are the same bytes either way (``tests/test_figure_jobs.py``).
 
 Serial fallback (the figures drawn in the main process at the end, as before): when
@@ -25,7 +26,7 @@ is itself a multiprocessing child, when the pool cannot start, and, figure by fi
 when a worker dies (a figure whose function raises is an error, not a fallback).
 
 Each worker imports the main module, as multiprocessing's workers do: a script that
-calls :func:`experiments.cli.main` must do so under ``if __name__ == "__main__":``.
+calls :func:`gradedge.experiments.cli.main` must do so under ``if __name__ == "__main__":``.
 """
 
 from __future__ import annotations
@@ -139,7 +140,7 @@ class RepeatabilityFigures:
     """The repeatability run's four figures in ``run_dir``, drawn in ``pool`` as their
     data is computed, or in this process by :meth:`finish` when ``pool`` is None.
 
-    Pass it as ``listener`` to :func:`experiments.repeatability.run_repeatability`, then
+    Pass it as ``listener`` to :func:`gradedge.experiments.pipeline.scene_run.run_repeatability`, then
     call :meth:`finish` with the result; use it as a context manager so that a failed
     run cancels the figures and waits for the running ones before the results folder
     is discarded.
@@ -178,7 +179,7 @@ class RepeatabilityFigures:
     def finish(self, result) -> list[Path]:
         """:meth:`submit_rest`, then wait for every figure (drawing in this process those
         without a worker); their paths in the order of
-        :data:`experiments.plots.REPEATABILITY_FIGURES`."""
+        :data:`gradedge.experiments.viz.plots.REPEATABILITY_FIGURES`."""
         from gradedge.experiments.viz.plots import REPEATABILITY_FIGURES
 
         self.submit_rest(result)

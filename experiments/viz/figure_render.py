@@ -77,7 +77,7 @@ def _legend_above(top, *others):
 def render(fd: FigureData, options=None):
     """Draw one figure (a matplotlib Figure on an Agg canvas), letters placed, caption
     under it only if ``options.caption_in_figure``.  Call inside
-    :func:`experiments.figure_output.paper_style` to draw and save in the paper style."""
+    :func:`gradedge.experiments.viz.figure_output.paper_style` to draw and save in the paper style."""
     import numpy as np
 
     from gradedge.experiments.viz import paper_figures_plots as pp

@@ -24,22 +24,22 @@ Fig.   scene      what it shows
 =====  =========  ===================================================================
 
 Figs. 3–11 use the scene's first pose; Figs. 11–12 come from the repeatability
-experiment (:func:`experiments.repeatability.run_repeatability`) on ``paper_outdoor``
+experiment (:func:`gradedge.experiments.pipeline.scene_run.run_repeatability`) on ``paper_outdoor``
 with the figures' detector and seed (scan of pose ``i``: ``default_rng([seed, i])``).
 Randomness: the noisy scan of Fig. N's
 scene draws from ``numpy.random.default_rng([seed, stream])`` with the stream listed
 in :data:`SCANS`; the noise-free scans draw nothing.  The detector is the
-experiment's default (:class:`experiments.config.DetectorConfig()`, ``gradient``) at
+experiment's default (:class:`gradedge.experiments.config.DetectorConfig()`, ``gradient``) at
 the paper's 3σ gate, :data:`PAPER_GATE` (the bounds the paper draws), with the
 scan's range limits; the captions record its resolved settings.
 
-Each figure is written as ``figNN_<name>.png`` (or ``.pdf``/``.svg``: :mod:`experiments.figure_output`),
+Each figure is written as ``figNN_<name>.png`` (or ``.pdf``/``.svg``: :mod:`gradedge.experiments.viz.figure_output`),
 its data as ``figNN_<name>.npz``, and the captions — number, caption text, the resolved
-ladar (:meth:`sim.LadarConfig.to_dict`) and detector settings, seed, config and git
+ladar (:meth:`gradedge.sim.LadarConfig.to_dict`) and detector settings, seed, config and git
 commit — in ``captions.md`` and ``captions.json``, not in the image (unless
 ``caption_in_figure``).
 
-Letters: every lettered point is placed by :func:`experiments.labels.place_labels`,
+Letters: every lettered point is placed by :func:`gradedge.experiments.viz.labels.place_labels`,
 clear of the other labels and markers.  One letter names one thing across Figs. 6–10:
 :data:`POINT_LETTERS` gives each figure a block of its own (the paper's: Fig. 6 A, B,
 E, F, G; Fig. 8 H–N; Fig. 9 P–R; Fig. 10 S–Y), primed past the block's end (H′ … N′,
@@ -70,7 +70,7 @@ class ScanSpec:
 
     scene: str
     pose_index: int = 0
-    ladar: tuple = ()  # (key, value) pairs for sim.LadarConfig
+    ladar: tuple = ()  # (key, value) pairs for gradedge.sim.LadarConfig
     stream: int | None = None
 
     def ladar_dict(self) -> dict:

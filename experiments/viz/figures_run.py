@@ -1,4 +1,5 @@
-"""``gradedge figures``' run: every figure of :mod:`gradedge.experiments.viz.figures` drawn and written with its captions.
+"""The run of ``gradedge figures``: every figure of :mod:`gradedge.experiments.viz.figures`
+drawn and written with its captions.
 
 :func:`make_figures` computes the figures' data (:func:`~gradedge.experiments.viz.figures.figure_data`),
 draws them (:func:`~gradedge.experiments.viz.figure_render.render`) and writes the images, their data and
@@ -30,10 +31,11 @@ def _captions_md(data: list[FigureData], records: list[dict], config, prov: dict
     git = prov.get("git") or {}
     commit = (git.get("commit") or "unknown") + (" (with local changes)" if git.get("dirty") else "")
     lines = ["# Figures of Adams, reproduced in simulation", "",
-             f"Made by `gradedge figures` (`experiments.figures.make_figures`), seed {config.seed}, "
+             f"Made by `gradedge figures` (`gradedge.experiments.viz.figures_run.make_figures`), seed {config.seed}, "
              f"gradedge {prov.get('gradedge_version')} ({prov.get('kernel')} kernel), git commit {commit}. "
              "Each entry gives the figure's caption — the paper's, then how this one was made — and the scene, "
-             "pose, resolved ladar settings (`sim.LadarConfig.to_dict()`), detector settings and random stream "
+             "pose, resolved ladar settings (`gradedge.sim.LadarConfig.to_dict()`), "
+             "detector settings and random stream "
              "that made it; the data drawn is in the `.npz` beside each figure. The images carry no caption "
              + ("(here they do: `--caption-in-figure`)." if config.output.caption_in_figure else
                 "(`--caption-in-figure` draws it under each)."), "",
@@ -60,8 +62,8 @@ def make_figures(out_dir: Path, seed: int | None = None, progress=None, detector
         Existing or new folder.
     seed, detector, options
         Seed of the noisy scans (see the module docstring), detector
-        (:class:`experiments.config.DetectorConfig`, default :func:`paper_detector`) and
-        :class:`experiments.figure_output.FigureOptions`; each overrides ``config``'s.
+        (:class:`gradedge.experiments.config.DetectorConfig`, default :func:`paper_detector`) and
+        :class:`gradedge.experiments.viz.figure_output.FigureOptions`; each overrides ``config``'s.
     config : FiguresConfig or None
         All three at once (default :class:`FiguresConfig()`).
     progress : callable or None
@@ -190,7 +192,7 @@ class FiguresConfig:
 
 def load_figures_config(path=None, sets=()) -> FiguresConfig:
     """Read a figures config TOML (defaults when ``path`` is None), then apply ``--set``
-    strings (:func:`experiments.config.apply_sets`: ``figures.dpi=600``, ``detector.gate=16``)."""
+    strings (:func:`gradedge.experiments.config.apply_sets`: ``figures.dpi=600``, ``detector.gate=16``)."""
     from gradedge.experiments.config import apply_sets, read_toml
 
     config = FiguresConfig() if path is None else FiguresConfig.from_dict(read_toml(path), source=str(path))

@@ -51,7 +51,7 @@ def plot_window_groups(ax, window: WindowScore, radius: float):
 
 
 def save_log_figures(result, run_dir, options=None) -> list[Path]:
-    """``windows.png`` (or .pdf/.svg: ``options``, :class:`experiments.figure_output.FigureOptions`):
+    """``windows.png`` (or .pdf/.svg: ``options``, :class:`gradedge.experiments.viz.figure_output.FigureOptions`):
     the trajectory with its windows, and the best window's groups."""
     from gradedge.experiments.viz.figure_output import TEXT_WIDTH_IN, paper_style, save_figure
     from gradedge.experiments.viz.plots import new_figure

@@ -8,8 +8,8 @@
   against an independent line intersection.
 * :func:`caption_below` — the caption as text under a figure.
 
-Figs. 7–10 use :func:`experiments.plots.range_bearing`.  matplotlib is imported by
-:func:`experiments.plots.new_figure` (Agg backend) before any of these run.
+Figs. 7–10 use :func:`gradedge.experiments.viz.plots.range_bearing`.  matplotlib is imported by
+:func:`gradedge.experiments.viz.plots.new_figure` (Agg backend) before any of these run.
 """
 
 from __future__ import annotations
@@ -221,7 +221,7 @@ def bounds_construction(ax, c: Construction, letters="ABEFG"):
 
 def letter_features(ax, bearings, ranges, indices, selected, letters):
     """Letter the features inside ``selected`` with ``letters`` in order of scan angle,
-    each placed clear of the others and of every marker (:func:`experiments.labels.place_labels`).
+    each placed clear of the others and of every marker (:func:`gradedge.experiments.viz.labels.place_labels`).
 
     bearings, ranges : (n,) float; indices : (m,) int feature samples; selected : (n,) bool;
     letters : sequence of str, one per selected feature.  Returns the placed labels.

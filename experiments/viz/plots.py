@@ -11,7 +11,7 @@ The repeatability run's own four figures are four functions, :func:`draw_plan_vi
 :func:`draw_repeat_view`, :func:`draw_range_bearing` and :func:`draw_truth_curve`, each
 taking only what it draws (:class:`PoseFigureData`, :class:`RepeatFigureData`, the truth
 dict): light, picklable data from modules that do not import the simulator, so that a
-worker process can draw them (:mod:`experiments.figure_jobs`) with the same bytes as
+worker process can draw them (:mod:`gradedge.experiments.viz.figure_jobs`) with the same bytes as
 :func:`save_repeatability_figures` drawing them in the calling process.
 """
 
@@ -34,13 +34,13 @@ REPEATABILITY_FIGURES = ("fig11_plan_view", "fig12_repeatability", "fig7_range_b
 
 @dataclass(frozen=True, eq=False)
 class PoseFigureData:
-    """What Figs. 11 and 7 draw of one pose (a :class:`~experiments.repeatability.PoseRun`
+    """What Figs. 11 and 7 draw of one pose (a :class:`~gradedge.experiments.pipeline.scene_run.PoseRun`
     without its truth and scoring, which come from the simulator's modules).
 
     pose : (x m, y m, heading rad).
     scan : gradedge.Scan.
     detection : gradedge.DetectionResult, its ``lower``/``upper`` (n,) float bounds (m).
-    features : experiments.features.Features, ``xy`` (m, 2) in m and ``event_index`` (m,) int.
+    features : gradedge.experiments.scoring.features.Features, ``xy`` (m, 2) in m and ``event_index`` (m,) int.
     """
 
     pose: tuple
@@ -76,7 +76,7 @@ class RepeatFigureData:
 
     @classmethod
     def of(cls, result, radius=None) -> "RepeatFigureData":
-        """From a :class:`~experiments.repeatability.RepeatabilityResult` (or anything with
+        """From a :class:`~gradedge.experiments.pipeline.scene_run.RepeatabilityResult` (or anything with
         its ``association(radius)``, ``runs``, ``scene`` and ``visible``)."""
         assoc = result.association(radius)
         return cls(result.scene.name, assoc.radius, np.asarray(assoc.sizes), np.asarray(assoc.centres),
@@ -120,7 +120,7 @@ def _gate_label(gate) -> str:
 
 
 def plan_view(ax, run, limit=None, gate=None, limits=False):
-    """Fig. 11 for one :class:`~experiments.repeatability.PoseRun`; ``gate`` (the
+    """Fig. 11 for one :class:`~gradedge.experiments.pipeline.scene_run.PoseRun`; ``gate`` (the
     detector's D threshold) names the bounds in the legend.  With ``limits`` the axes
     hold the range data and the vehicle with a 3 m margin, so that a bound far off
     (a singular one, footnote 4) does not shrink the scene."""
@@ -149,7 +149,7 @@ def plan_view(ax, run, limit=None, gate=None, limits=False):
 def repeat_view(ax, result, radius=None, title=True):
     """Fig. 12: all poses' features, stars (all poses) and circles (at least two);
     ``title``: name the scene and radius above the axes.  ``result`` is a
-    :class:`~experiments.repeatability.RepeatabilityResult` or a :class:`RepeatFigureData`."""
+    :class:`~gradedge.experiments.pipeline.scene_run.RepeatabilityResult` or a :class:`RepeatFigureData`."""
     data = result if isinstance(result, RepeatFigureData) else RepeatFigureData.of(result, radius)
     n = len(data.runs)
     for p, run in enumerate(data.runs):
@@ -295,7 +295,7 @@ def repeatability_figure_jobs(result, run_dir: Path, options=None, parts=REPEATA
 def save_repeatability_figures(result, run_dir: Path, options=None) -> list[Path]:
     """The repeatability run's own figures (Fig. 11 and 12 style, range against bearing,
     the truth curve) in ``run_dir``, written with ``options``
-    (:class:`experiments.figure_output.FigureOptions`: format and dpi), one after the
-    other in this process; :class:`experiments.figure_jobs.RepeatabilityFigures` draws
+    (:class:`gradedge.experiments.viz.figure_output.FigureOptions`: format and dpi), one after the
+    other in this process; :class:`gradedge.experiments.viz.figure_jobs.RepeatabilityFigures` draws
     the same jobs in worker processes."""
     return [fn(*args) for _stem, fn, args in repeatability_figure_jobs(result, run_dir, options)]

@@ -32,7 +32,7 @@ Swept keys are dotted config keys (``detector.gate``, ``ladar.noise.sigma0``,
 ``experiment.chance_draws``, ``detector.params.X``), quoted or written as nested
 tables.  A *trial* is one parameter point at one seed: the base config with
 ``--set KEY=VALUE`` of each swept value and ``experiment.seed`` applied
-(:func:`experiments.config.apply_sets`, so values are typed and validated like the
+(:func:`gradedge.experiments.config.apply_sets`, so values are typed and validated like the
 TOML and a bad key fails before any work).  Its id is the first 12 hex digits of
 the SHA-1 of its resolved config's TOML text.
 
