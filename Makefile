@@ -4,19 +4,28 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test demo bench install clean mutate
+.PHONY: test test-quick fuzz demo bench install clean mutate
 
 $(STAMP): pyproject.toml setup.py gradedge/_kernel.c experiments/_assoc.c
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev]'
 	touch $(STAMP)
 
 install: $(STAMP)
 
-# The whole test suite.
+# The whole test suite, on every core (pytest-xdist), with the derandomized Hypothesis
+# profile of tests/conftest.py: the same examples here as in CI.
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto
+
+# The edit loop: everything not marked slow (the end-to-end runs are), ~15 s.
+test-quick: $(STAMP)
+	$(BIN)/python -m pytest -n auto -m "not slow"
+
+# A longer hunt by hand: random Hypothesis examples, FUZZ_SCALE times as many (not CI).
+FUZZ_SCALE ?= 10
+fuzz: $(STAMP)
+	GRADEDGE_HYPOTHESIS_PROFILE=fuzz GRADEDGE_FUZZ_SCALE=$(FUZZ_SCALE) $(BIN)/python -m pytest -n auto
 
 # The main job: the repeatability experiment on its default scene (paper_outdoor).
 demo: $(STAMP)

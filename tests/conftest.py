@@ -1,15 +1,36 @@
-"""Shared test fixtures: the one way tests find the data in ``../shared``.
+"""Shared test fixtures, and the one Hypothesis profile every run of the suite uses.
 
 ``../shared`` is resolved from the repository root (the folder above ``tests/``),
 never from an absolute path; tests that need its data take the fixture and skip,
 with the reason, when a checkout has no ``../shared`` beside it.
+
+Hypothesis profiles
+-------------------
+``gradedge`` (the default, whatever the environment): derandomized and without an
+example database, so ``make test`` draws exactly the examples CI draws (Hypothesis
+itself would derandomize only where ``CI`` is set, and replay a local database
+elsewhere: two different suites).  ``fuzz`` (``GRADEDGE_HYPOTHESIS_PROFILE=fuzz``,
+what ``make fuzz`` sets): random examples, for a longer hunt by hand, with
+``GRADEDGE_FUZZ_SCALE`` times as many (:func:`tests.helpers.examples`).  A failure
+found there prints its ``@reproduce_failure`` blob; pin it as an ``@example``.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
+
+settings.register_profile("gradedge", derandomize=True, database=None, deadline=None, print_blob=True,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("fuzz", derandomize=False, database=None, deadline=None, print_blob=True,
+                          suppress_health_check=[HealthCheck.too_slow])
+PROFILE = os.environ.get("GRADEDGE_HYPOTHESIS_PROFILE", "gradedge")
+if PROFILE not in ("gradedge", "fuzz"):
+    raise pytest.UsageError(f"GRADEDGE_HYPOTHESIS_PROFILE={PROFILE!r}: expected 'gradedge' or 'fuzz'")
+settings.load_profile(PROFILE)
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
@@ -22,6 +43,10 @@ def fr079() -> Path:
     if not FR079.is_file():
         pytest.skip(f"the fr079 log is not beside this checkout (looked for {FR079})")
     return FR079
+
+
+def pytest_report_header(config):
+    return f"hypothesis profile: {PROFILE} (tests/conftest.py)"
 
 
 @pytest.fixture(scope="session")

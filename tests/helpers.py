@@ -1,6 +1,20 @@
-"""Exact geometry used by several tests: rays against line segments and polygons."""
+"""Exact geometry used by several tests (rays against line segments and polygons), and
+the number of examples a property test draws."""
+
+import os
 
 import numpy as np
+
+#: ``GRADEDGE_FUZZ_SCALE``: how many times its usual number of examples each property test
+#: draws (1 in the suite; ``make fuzz`` sets more, with random examples).
+FUZZ_SCALE = int(os.environ.get("GRADEDGE_FUZZ_SCALE", "1"))
+if FUZZ_SCALE < 1:
+    raise ValueError(f"GRADEDGE_FUZZ_SCALE={FUZZ_SCALE}: expected a whole number >= 1")
+
+
+def examples(n: int) -> int:
+    """``max_examples`` for a property test that draws ``n`` in the suite."""
+    return n * FUZZ_SCALE
 
 
 def ray_polygon(vertices, origin, bearings, closed=True):

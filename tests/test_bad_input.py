@@ -8,6 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import gradedge as ge
+from tests.helpers import examples
 
 GAMMA = np.radians(0.25)
 NAMES = sorted(ge.DETECTORS)
@@ -29,7 +30,7 @@ def _smooth_with_bad(draw_idx, bad):
 
 
 @pytest.mark.parametrize("name", NAMES)
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_random_streams_never_raise_nor_leak_nan(name, data):
     n_bad = data.draw(st.integers(0, 30))
@@ -55,7 +56,7 @@ def test_random_streams_never_raise_nor_leak_nan(name, data):
 
 
 @pytest.mark.parametrize("name", NAMES)
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(stream=st.lists(st.tuples(ranges, variances), min_size=0, max_size=60))
 def test_fully_random_streams_never_raise(name, stream):
     det = ge.make_detector(name, GAMMA)

@@ -26,13 +26,14 @@ from hypothesis import strategies as st
 
 import gradedge as ge
 import gradedge.io as gio
+from tests.helpers import FUZZ_SCALE, examples
 
-SCALE = int(os.environ.get("GRADEDGE_FUZZ_SCALE", "1"))
-# the suite's run is derandomized (the same examples every time); a longer hunt is random
-FUZZ = settings(max_examples=120 * SCALE, deadline=None, database=None, derandomize=SCALE == 1,
+SCALE = FUZZ_SCALE
+# derandomized in the suite, random under `make fuzz` (the profiles of tests/conftest.py)
+FUZZ = settings(max_examples=examples(120), deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 # no shrinking for bags: at ~0.3 s an example it takes minutes; the example found is printed as is
-FUZZ_BAGS = settings(FUZZ, max_examples=12 * SCALE, phases=[Phase.explicit, Phase.reuse, Phase.generate])
+FUZZ_BAGS = settings(FUZZ, max_examples=examples(12), phases=[Phase.explicit, Phase.reuse, Phase.generate])
 
 
 def _check_outcome(make_reader):

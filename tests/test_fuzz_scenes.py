@@ -6,8 +6,8 @@ Inputs: the shipped ``small`` scene (with a mesh object added), the default
 experiment config and the default real-log config, each mutated (values replaced by
 random or hostile ones — NaN, ±inf, 1e300, huge integers, strings, lists, tables —,
 keys deleted, random keys added), serialised back to TOML; the same texts cut and
-shuffled line by line; random text; random bytes.  ``GRADEDGE_FUZZ_EXAMPLES=N`` runs
-N examples per test instead of 60.
+shuffled line by line; random text; random bytes.  ``make fuzz`` (``GRADEDGE_FUZZ_SCALE=N``) runs
+N times 60 random examples per test.
 """
 
 from __future__ import annotations
@@ -31,10 +31,11 @@ from gradedge.experiments.config import ExperimentConfig, load_config
 from gradedge.experiments.real.config import LogRunConfig, load_log_config
 from gradedge.errors import GradedgeError
 from gradedge.scenes import Scene
+from tests.helpers import examples
 
 ROOT = Path(__file__).resolve().parents[1]
-# 60 examples each keep the module to a few seconds; GRADEDGE_FUZZ_EXAMPLES=2000 searches harder
-FUZZ = settings(max_examples=int(os.environ.get("GRADEDGE_FUZZ_EXAMPLES", "60")), deadline=None,
+# 60 examples each keep the module to a few seconds; `make fuzz` searches harder
+FUZZ = settings(max_examples=examples(60), deadline=None,
                 suppress_health_check=[HealthCheck.too_slow])
 
 

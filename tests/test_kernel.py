@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 import gradedge as ge
 import gradedge.detector as gdet
 import gradedge.io as gio
-from tests.helpers import plane_ranges, ray_polygon
+from tests.helpers import plane_ranges, ray_polygon, examples
 
 ROOT = Path(__file__).resolve().parents[1]
 GAMMA = np.radians(0.25)
@@ -163,7 +163,9 @@ def test_noisy_rooms_with_limits(cls, kw):
 
 @pytest.fixture(scope="module")
 def fr079_scans(fr079):
-    return list(gio.open_scans(fr079))
+    # every third scan: scans 0.1 s apart see nearly the same room, and the Python
+    # reference runs at ~0.2 M samples/s; 488 scans of 361 samples still give > 10,000 events
+    return list(gio.open_scans(fr079))[::3]
 
 
 @needs_c
@@ -179,7 +181,7 @@ def test_fr079(fr079_scans, cls, kw):
     assert features > 1000
     # and the whole log as one stream, in chunks of a scan
     py.reset(), c.reset()
-    for scan in fr079_scans[::7]:
+    for scan in fr079_scans[::3]:
         assert_same_events(py.feed(scan.ranges, scan.variances), c.feed(scan.ranges, scan.variances))
     assert py.samples_seen == c.samples_seen
 
@@ -252,7 +254,7 @@ def _spliced(data, n=240):
 
 @needs_c
 @pytest.mark.parametrize("cls,kw", KINDS, ids=KIND_IDS)
-@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(80), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_fuzzed_runs_are_identical(cls, kw, data):
     r, v = _spliced(data)
@@ -263,7 +265,7 @@ def test_fuzzed_runs_are_identical(cls, kw, data):
 
 @needs_c
 @pytest.mark.parametrize("cls,kw", KINDS, ids=KIND_IDS)
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=examples(80), deadline=None)
 @given(stream=st.lists(st.tuples(ranges, variances), max_size=80), lim=limits)
 def test_fuzzed_updates_are_identical(cls, kw, stream, lim):
     py, c = pair(cls, kw, range_min=lim[0], range_max=lim[1])
@@ -276,7 +278,7 @@ def test_fuzzed_updates_are_identical(cls, kw, stream, lim):
 
 @needs_c
 @pytest.mark.parametrize("cls,kw", KINDS, ids=KIND_IDS)
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(40), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_chunks_give_the_events_of_one_run(cls, kw, data):
     r, v = _spliced(data)

@@ -18,6 +18,7 @@ import gradedge.scenes as scenes
 import gradedge.scenes.loader as loader
 from gradedge.errors import GradedgeError
 from gradedge.scenes.processing import MERGE_DIGITS, MeshArrayError, process_mesh
+from tests.helpers import examples
 
 
 def _trimesh_processed(V, F):
@@ -135,7 +136,7 @@ def meshes(draw):
     return V, F
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(300), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(meshes())
 def test_random_meshes_with_near_and_non_finite_duplicates_as_trimesh(mesh):
     V, F = mesh

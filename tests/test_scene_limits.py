@@ -16,6 +16,7 @@ from gradedge.experiments.config import ConfigError, load_config
 from gradedge.experiments.real.config import load_log_config
 from gradedge.scenes import SceneError, limits
 from gradedge.scenes.builders import KINDS, BuildContext
+from tests.helpers import examples
 
 
 def _data(objects=None, **scene):
@@ -140,7 +141,7 @@ _CASES = st.one_of(
 )
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(case=_CASES, max_edge=st.sampled_from([0.1, 0.25, 0.6]))
 def test_triangle_estimates_bound_what_is_built(case, max_edge):
     kind, params = case

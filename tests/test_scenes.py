@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 import gradedge.scenes as scenes
 from gradedge.scenes import SceneError
+from tests.helpers import examples
 
 SHIPPED = ("wall", "cliff", "trees", "built_up", "paper_outdoor", "small")
 
@@ -195,7 +196,7 @@ _SIZES = [(k, name) for k, kind in scenes.KINDS.items() for name, p in kind.para
           if p.type == "float" and p.lo == 0.0 and p.lo_open]
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=examples(30), deadline=None)
 @given(which=st.sampled_from(_SIZES), value=st.floats(max_value=0.0, allow_nan=False))
 def test_any_non_positive_size_is_rejected(which, value):
     kind, param = which

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 import gradedge as ge
 import gradedge.detector as gdet
 import gradedge.unscented as gun
-from tests.helpers import ray_polygon
+from tests.helpers import ray_polygon, examples
 from tests.test_kernel import (GAMMA, _spliced, assert_same_events, assert_same_result, limits,
                                noisy_wall, ranges, variances)
 
@@ -124,7 +124,7 @@ def test_simulated_scans(simulated_scans, rule):
 
 @needs_c
 @pytest.mark.parametrize("rule", RULES)
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(40), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_fuzzed_runs_are_identical(rule, data):
     r, v = _spliced(data)
@@ -135,7 +135,7 @@ def test_fuzzed_runs_are_identical(rule, data):
 
 @needs_c
 @pytest.mark.parametrize("rule", RULES)
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(stream=st.lists(st.tuples(ranges, variances), max_size=80), lim=limits)
 def test_fuzzed_updates_are_identical(rule, stream, lim):
     py = U(GAMMA, update=rule, kernel="python", range_min=lim[0], range_max=lim[1])
