@@ -34,14 +34,16 @@ settings.load_profile(PROFILE)
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
-FR079 = SHARED / "data" / "fr079" / "fr079.log"
+#: The real log: ``GRADEDGE_FR079`` when set (a clone that is not beside ``shared/``), else
+#: ``../shared/data/fr079/fr079.log`` seen from the repository root.
+FR079 = Path(os.environ.get("GRADEDGE_FR079") or SHARED / "data" / "fr079" / "fr079.log")
 
 
 @pytest.fixture(scope="session")
 def fr079() -> Path:
-    """Path of the fr079 CARMEN log in ``../shared/data/fr079``; skips when absent."""
+    """Path of the fr079 CARMEN log (:data:`FR079`); skips, naming where it looked, when absent."""
     if not FR079.is_file():
-        pytest.skip(f"the fr079 log is not beside this checkout (looked for {FR079})")
+        pytest.skip(f"the fr079 log is not at {FR079} (set GRADEDGE_FR079 to its path)")
     return FR079
 
 
