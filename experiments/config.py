@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from gradedge.errors import GradedgeError
+from gradedge.io.base import read_small_file
 
 __all__ = ["ConfigError", "ExperimentConfig", "DetectorConfig", "FeatureConfig", "load_config", "read_toml",
            "dump_toml", "apply_sets", "parse_set", "detector_with_sets"]
@@ -254,7 +255,7 @@ def read_toml(path: str | Path) -> dict:
     """The tables of a TOML file; :class:`ConfigError` naming the file if unreadable."""
     path = Path(path)
     try:
-        raw = path.read_bytes()
+        raw = read_small_file(path)
     except OSError as exc:
         raise ConfigError(f"cannot read config: {exc.strerror}", file=str(path)) from None
     try:

@@ -30,8 +30,8 @@ File format
 
 Angles in files carry a ``_deg`` suffix (``poses_deg``, ``yaw_deg``, ``opening_deg``)
 and are radians in :class:`Scene`.  A mesh file's path is
-relative to the scene file (to the current directory for a scene given as text or a
-dict).  All validation is done here, before any mesh is built: every key and type,
+relative to the folder the scene file really is in (a symlink to a scene file is
+followed first), or to the current directory for a scene given as text or a dict.  All validation is done here, before any mesh is built: every key and type,
 the limits of :mod:`scenes.limits` (coordinates and sizes, poses, objects, facets,
 trunks, and the triangles each object and the scene would have, estimated from the
 parameters and the mesh files); a bad file raises :class:`SceneError` naming the
@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from gradedge.io.base import read_small_file, regular_file
 from gradedge.scenes import limits
 from gradedge.scenes.builders import KINDS, REQUIRED, BuildContext, BuildError, Param
 from gradedge.scenes.processing import process_mesh
@@ -74,6 +75,9 @@ def scene_path(name_or_path: str | Path) -> Path:
     s = str(name_or_path)
     if isinstance(name_or_path, Path) or s.endswith(".toml") or "/" in s or "\\" in s:
         p = Path(s)
+        why = regular_file(p)
+        if why is not None:
+            raise SceneError(f"cannot read scene file: {why}", file=s)
         if not p.is_file():
             raise SceneError("no such scene file", file=s)
         return p
@@ -91,7 +95,7 @@ def load(name_or_path: str | Path, scan_height: float | None = None) -> Scene:
     """
     p = scene_path(name_or_path)
     try:
-        raw = p.read_bytes()
+        raw = read_small_file(p)
     except OSError as exc:
         raise SceneError(f"cannot read scene file: {exc.strerror}", file=str(p)) from None
     try:
@@ -317,7 +321,8 @@ def from_dict(data: dict, source: str = "<dict>", scan_height: float | None = No
             raise ValueError(f"scan_height must be a finite number > 0 (m) or None, got {scan_height!r}")
         data = {**data, "scene": {**data["scene"], "scan_height": float(scan_height)}}
     src = Path(source)
-    base = src.parent if source not in ("<dict>", "<string>") and src.is_file() else Path.cwd()
+    # the real file's folder: a scene reached through a symlink finds the meshes beside it
+    base = src.resolve().parent if source not in ("<dict>", "<string>") and src.is_file() else Path.cwd()
     spec = _validate(data, source, base)
     ctx = BuildContext(max_edge=spec["max_edge"], scan_height=spec["scan_height"])
     # Triangle limits before any mesh is built: the estimates are upper bounds

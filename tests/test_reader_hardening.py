@@ -225,3 +225,67 @@ def test_auto_noise_on_a_tiny_log_names_the_file_and_the_way_out(tmp_path, capsy
     assert code == 2 and "tiny.log: cannot estimate" in err
     code, _, _ = _cli(["detect", str(path), "--quiet", "--range-sigma", "0.01", "--out", str(tmp_path / "r")], capsys)
     assert code == 0
+
+
+# --------------------------------------------------------------------------- files that are not files
+
+
+def test_a_device_or_folder_is_refused_before_a_byte_is_read(tmp_path):
+    import gradedge.scenes as scenes
+    from gradedge.experiments.config import ConfigError, read_toml
+    from gradedge.io.base import read_small_file
+
+    for path, what in (("/dev/zero", "character device"), (tmp_path, "folder")):
+        with pytest.raises(gio.LogError, match=what) as err:
+            list(gio.open_scans(str(path)))
+        assert str(path) in str(err.value)
+        with pytest.raises(ConfigError, match=what):
+            read_toml(path)
+        with pytest.raises(OSError, match=what):
+            read_small_file(path)
+    with pytest.raises(scenes.SceneError, match="character device"):
+        scenes.load("/dev/zero")
+
+
+def test_a_file_without_line_breaks_is_one_error_at_line_1_not_a_full_read(tmp_path):
+    from gradedge.io.base import MAX_LINE_CHARS
+
+    path = tmp_path / "zeros.log"
+    path.write_bytes(b"\0" * (MAX_LINE_CHARS + 10))
+    with pytest.raises(gio.LogError, match="longer than") as err:
+        list(gio.open_scans(path))
+    assert err.value.line == 1
+    # a long line that does end is read as a line (a junk record, skipped when lenient)
+    path.write_text("X" * 1000 + "\n" + "Y" * (MAX_LINE_CHARS - 1) + "\n")
+    reader = gio.open_scans(path, lenient=True)
+    with pytest.raises(gio.LogError, match="no scans|no laser|scan"):
+        list(reader)
+
+
+def test_an_oversized_config_is_refused_unread(tmp_path):
+    from gradedge.experiments.config import ConfigError, read_toml
+    from gradedge.io.base import MAX_TEXT_FILE_BYTES
+
+    path = tmp_path / "big.toml"
+    with open(path, "wb") as fh:
+        fh.truncate(MAX_TEXT_FILE_BYTES + 1)  # sparse: no disk used
+    with pytest.raises(ConfigError, match="larger than"):
+        read_toml(path)
+
+
+def test_a_scene_through_a_symlink_finds_its_meshes_beside_the_real_file(tmp_path):
+    import shutil
+
+    import gradedge.scenes as scenes
+
+    real = tmp_path / "real"
+    real.mkdir()
+    src = scenes.scene_path("mesh_example")
+    shutil.copy(src, real / "scene.toml")
+    shutil.copytree(src.parent / "assets", real / "assets")
+    elsewhere = tmp_path / "links"
+    elsewhere.mkdir()
+    (elsewhere / "scene.toml").symlink_to(real / "scene.toml")
+    scene = scenes.load(elsewhere / "scene.toml")
+    assert scene.name == scenes.load(real / "scene.toml").name
+    assert len(scene.objects) == len(scenes.load("mesh_example").objects)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import os
+import stat
 from dataclasses import dataclass, field
 from typing import Any, Iterator
 
@@ -12,7 +14,7 @@ from gradedge.errors import GradedgeError
 from gradedge.scan import Scan
 
 __all__ = ["LogError", "ReadStats", "ScanLog", "MAX_SKIPPED_KEPT", "MAX_SKIPPED_CHARS", "MAX_ANGLE_INCREMENT",
-           "shorten"]
+           "shorten", "regular_file", "read_small_file", "MAX_LINE_CHARS", "MAX_TEXT_FILE_BYTES"]
 
 #: How many skipped-line messages :class:`ReadStats` keeps (the count is always exact).
 MAX_SKIPPED_KEPT = 100
@@ -23,6 +25,49 @@ MAX_SKIPPED_CHARS = 300
 #: every detector needs γ in (0, π/6) (Eq. 1's geometry), so such a scan is that
 #: record's fault, which lenient mode skips, not a failure of the whole run.
 MAX_ANGLE_INCREMENT = math.pi / 6
+
+
+#: Longest line a CARMEN log may hold (characters).  A scan line of 10,000 readings is
+#: about 100 KB; a file with no newline (``/dev/zero``, a binary file) would otherwise
+#: be read into memory whole before anything could say it is not a log.
+MAX_LINE_CHARS = 4_000_000
+#: Largest config or scene file read (bytes): these are hand-written TOML.
+MAX_TEXT_FILE_BYTES = 16 * 1024 * 1024
+
+
+def regular_file(path) -> str | None:
+    """Why ``path`` is not a file to read (``None`` when it is a regular file, or does not
+    exist: opening it then says so).  A device (``/dev/zero``), a FIFO or a socket never
+    ends or blocks, so a reader refuses it before reading a byte."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return None
+    if stat.S_ISDIR(mode):
+        return "is a folder, not a file"
+    if not stat.S_ISREG(mode):
+        kind = ("a character device" if stat.S_ISCHR(mode) else "a block device" if stat.S_ISBLK(mode) else
+                "a FIFO (named pipe)" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else
+                "not a regular file")
+        return f"is {kind}, not a regular file"
+    return None
+
+
+def read_small_file(path, limit: int = MAX_TEXT_FILE_BYTES) -> bytes:
+    """The bytes of a regular file of at most ``limit`` bytes.
+
+    Raises ``OSError`` (with ``strerror`` saying why) for a file that cannot be opened,
+    is not a regular file, or is larger than ``limit``; nothing more than ``limit + 1``
+    bytes is ever read, whatever the file claims."""
+    why = regular_file(path)
+    if why is not None:
+        raise OSError(0, why, os.fspath(path))
+    with open(path, "rb") as fh:
+        data = fh.read(limit + 1)
+    if len(data) > limit:
+        raise OSError(0, f"larger than {limit // (1024 * 1024)} MiB: not a hand-written TOML file",
+                      os.fspath(path))
+    return data
 
 
 def shorten(text, limit: int = 60) -> str:

@@ -96,7 +96,8 @@ from typing import IO, Any, Iterable, Iterator
 
 import numpy as np
 
-from gradedge.io.base import MAX_ANGLE_INCREMENT, LogError, ReadStats, ScanLog, mark_no_return, shorten
+from gradedge.io.base import MAX_ANGLE_INCREMENT, MAX_LINE_CHARS, LogError, ReadStats, ScanLog, mark_no_return, \
+    regular_file, shorten
 from gradedge.io.variance import DEFAULT_VARIANCE, VarianceModel
 from gradedge.scan import Scan
 
@@ -368,6 +369,9 @@ class CarmenReader:
     @contextmanager
     def _lines(self) -> Iterator[Iterable[str]]:
         if isinstance(self.source, (str, os.PathLike)):
+            why = regular_file(self.path)
+            if why is not None:
+                raise LogError(self.path, None, f"cannot read as a log: {why}")
             try:
                 # utf-8-sig: a byte order mark before the first record is not part of its type
                 if self.path.endswith(".gz"):
@@ -386,7 +390,20 @@ class CarmenReader:
         """The lines of ``handle``; a read that fails part-way (a ``.gz`` cut short or
         corrupt, an I/O error) ends them and leaves the reason in ``self._broken``."""
         try:
-            yield from handle
+            if not hasattr(handle, "readline"):  # lines given as an iterable of str
+                yield from handle
+                return
+            k = 0
+            while True:
+                # a bounded read: a file with no newline must not be read whole into one line
+                line = handle.readline(MAX_LINE_CHARS + 1)
+                if not line:
+                    return
+                k += 1
+                if len(line) > MAX_LINE_CHARS and not line.endswith("\n"):
+                    raise LogError(self.path, k, f"line longer than {MAX_LINE_CHARS:,} characters: not a CARMEN "
+                                   "log (a binary file, or a file with no line breaks)")
+                yield line
         except (EOFError, OSError, zlib.error) as exc:
             what = "truncated or corrupt compressed file" if self.path.endswith(".gz") else "read error"
             self._broken = f"{what}: {type(exc).__name__}: {exc}"
