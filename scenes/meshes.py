@@ -57,6 +57,49 @@ class MeshError(GradedgeError):
     """A mesh file that cannot be used; the message names the file."""
 
 
+def _check_text(path: Path, name: str, what: str) -> None:
+    """Refuse a text mesh format (OBJ, OFF, glTF, ASCII STL) that is not UTF-8 text:
+    trimesh would guess its encoding with a module that is not installed and fail
+    with an unrelated message."""
+    data = path.read_bytes()
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MeshError(f"{name}: not a valid {what} file: not UTF-8 text (undecodable byte at offset {exc.start})") \
+            from None
+
+
+def _check_stl(path: Path, name: str, size: int) -> None:
+    """Refuse, naming what is wrong, an STL that is neither a whole binary STL nor ASCII.
+
+    A binary STL is an 80-byte header, a uint32 triangle count and 50 bytes a
+    triangle, so its size is known from its count.  trimesh reads a file whose size
+    does not match as ASCII STL, and on binary bytes that fails with an unrelated
+    error (a missing text-encoding module), so the check is made here first.
+    """
+    with open(path, "rb") as fh:
+        head = fh.read(max(84, min(size, 4096)))
+    if head.lstrip()[:5].lower() == b"solid":
+        try:  # ASCII STL starts with "solid"; some binary headers do too, so check the text
+            head.decode("ascii")
+        except UnicodeDecodeError:
+            pass
+        else:
+            _check_text(path, name, "ASCII STL")
+            return
+    if size < 84:
+        raise MeshError(f"{name}: not an STL mesh: {size} bytes, shorter than a binary STL's 84-byte header, "
+                        "and not ASCII STL")
+    count = int.from_bytes(head[80:84], "little")
+    if count > MAX_FILE_TRIANGLES:
+        raise MeshError(f"{name}: binary STL header claims {count} triangles, more than the limit "
+                        f"{MAX_FILE_TRIANGLES}")
+    expected = 84 + 50 * count
+    if size != expected:
+        raise MeshError(f"{name}: truncated or malformed binary STL: its header claims {count} triangles "
+                        f"({expected} bytes), the file has {size} bytes")
+
+
 def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Read a mesh file: ``(V (n, 3) float64, F (m, 3) int64)``, duplicate vertices merged.
 
@@ -79,6 +122,10 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise MeshError(f"{name}: not a file")
     if size > MAX_FILE_BYTES:
         raise MeshError(f"{name}: mesh file of {size} bytes is larger than the limit {MAX_FILE_BYTES}")
+    if ext == "stl":
+        _check_stl(path, name, size)
+    elif ext in ("obj", "off", "gltf"):
+        _check_text(path, name, ext.upper())
     import trimesh
 
     try:

@@ -318,3 +318,52 @@ def test_cli_repeatability_on_the_mesh_example(tmp_path, capsys):
     truth = metrics["truth"]
     assert truth["precision"] is not None and truth["recall"] is not None
     assert 0.0 < truth["precision"] <= 1.0 and 0.0 < truth["recall"] <= 1.0
+
+
+# --------------------------------------------------------------------------- malformed files, named
+
+
+def _box_stl():
+    return trimesh.exchange.stl.export_stl(trimesh.creation.box())
+
+
+def test_a_truncated_binary_stl_names_its_count_and_size(tmp_path):
+    data = _box_stl()
+    path = tmp_path / "cut.stl"
+    path.write_bytes(data[:-30])
+    with pytest.raises(meshes.MeshError, match=r"cut\.stl: truncated or malformed binary STL: its header claims 12 "
+                                        r"triangles \(684 bytes\), the file has 654 bytes"):
+        meshes.read_mesh(path)
+    path.write_bytes(data[:40])
+    with pytest.raises(meshes.MeshError, match="shorter than a binary STL's 84-byte header"):
+        meshes.read_mesh(path)
+
+
+def test_a_binary_stl_claiming_too_many_triangles_is_refused_unread(tmp_path):
+    import struct
+
+    data = _box_stl()
+    path = tmp_path / "huge.stl"
+    path.write_bytes(data[:80] + struct.pack("<I", 2**32 - 1) + data[84:])
+    with pytest.raises(meshes.MeshError, match="claims 4294967295 triangles, more than the limit"):
+        meshes.read_mesh(path)
+
+
+def test_binary_bytes_in_a_text_mesh_format_are_named_not_an_encoding_module(tmp_path):
+    rng = np.random.default_rng(0)
+    junk = bytes(rng.integers(128, 256, 400, dtype=np.uint8))
+    for name, data in (("junk.obj", junk), ("junk.off", junk), ("solid.stl", b"solid x\n" + b"v 1 2 3\n" + junk)):
+        path = tmp_path / name
+        path.write_bytes(data)
+        with pytest.raises(meshes.MeshError) as err:
+            meshes.read_mesh(path)
+        assert name in str(err.value) and "Module" not in str(err.value), str(err.value)
+
+
+def test_whole_binary_and_ascii_stls_still_read(tmp_path):
+    box = trimesh.creation.box()
+    (tmp_path / "b.stl").write_bytes(_box_stl())
+    (tmp_path / "a.stl").write_text(trimesh.exchange.stl.export_stl_ascii(box))
+    for name in ("a.stl", "b.stl"):
+        V, F = meshes.read_mesh(tmp_path / name)
+        assert F.shape == (12, 3) and V.shape == (8, 3)
