@@ -302,3 +302,15 @@ def test_a_bag_that_breaks_off_while_reading(tmp_path):
         assert len(log) == 5 and log.stats.truncated and "breaks off" in log.stats.skipped_lines[0]
     finally:
         rosbag._open = real
+
+
+def test_a_bag_folder_with_a_broken_metadata_yaml_is_one_line_naming_it(tmp_path):
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  version: 5\n  relative_file_paths: [x.db3\n"
+                                       "  : - oops\n")
+    with pytest.raises(gio.LogError) as err:
+        list(gio.open_scans(bag))
+    message = str(err.value)
+    assert "\n" not in message and len(message) < 400
+    assert str(bag / "metadata.yaml") in message and "YAML" in message

@@ -74,7 +74,7 @@ from typing import Any, Iterable, Iterator
 
 import numpy as np
 
-from gradedge.io.base import MAX_ANGLE_INCREMENT, LogError, ReadStats, ScanLog, mark_no_return
+from gradedge.io.base import MAX_ANGLE_INCREMENT, LogError, ReadStats, ScanLog, mark_no_return, shorten
 from gradedge.io.poses import PoseTrack, compose, yaw_of_quaternion
 from gradedge.io.variance import DEFAULT_VARIANCE, VarianceModel
 from gradedge.scan import Scan
@@ -124,7 +124,8 @@ def _open(path: Path):
         reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
         reader.open()
     except Exception as exc:  # noqa: BLE001 - see _failure
-        raise LogError(path, None, f"not a readable ROS bag: {_failure(exc)}") from None
+        where = path / "metadata.yaml" if path.is_dir() and "yaml" in str(exc).lower() else path
+        raise LogError(where, None, f"not a readable ROS bag: {_failure(exc)}") from None
     return reader, AnyReaderError
 
 
@@ -133,7 +134,9 @@ def _open(path: Path):
 # on bags with a few bytes changed) — so every Exception raised while rosbags opens,
 # reads or decodes the bag's bytes is taken as the file's fault, never ours.
 def _failure(exc: Exception) -> str:
-    return f"{type(exc).__name__}: {str(exc)[:200]}"
+    """One line of at most about 200 characters: a parser's message (YAML's, for a broken
+    ``metadata.yaml``) spans lines, and the error is printed as one."""
+    return f"{type(exc).__name__}: {shorten(' '.join(str(exc).split()), 200)}"
 
 
 def _messages(path: Path, reader, connections, stats: ReadStats, lenient: bool, record: str, count):
