@@ -31,17 +31,32 @@ __all__ = ["Scan"]
 
 
 def _vector(name: str, value: Any, n: int | None, dtype=np.float64) -> np.ndarray:
+    """``value`` as a read-only 1-D array: a view of it when it is one already (the
+    caller's array stays writable), else a new array."""
     arr = np.asarray(value, dtype=dtype)
     if arr.ndim != 1:
         raise ValueError(f"{name} must be a 1-D array, got shape {arr.shape}")
     if n is not None and arr.shape[0] != n:
         raise ValueError(f"{name} must have {n} samples like ranges, got {arr.shape[0]}")
-    return arr
+    return _read_only(arr)
+
+
+def _read_only(arr: np.ndarray) -> np.ndarray:
+    # A scan is shared: by every detector of a comparison, the chance draws and the
+    # truth.  A detector (a plugin) that wrote into it in place would change what the
+    # others see, silently; with a read-only view such a write raises instead.
+    view = arr.view()
+    view.flags.writeable = False
+    return view
 
 
 @dataclass(frozen=True, eq=False)
 class Scan:
     """A single sweep: ranges with per-sample variances and optional truth.
+
+    The arrays are read-only views (the arrays given stay writable): a scan is shared by
+    every detector, chance draw and truth computed from it, and none may change it for
+    the others.  ``dataclasses.replace(scan, ranges=...)`` makes a changed copy.
 
     Attributes
     ----------
@@ -100,7 +115,7 @@ class Scan:
             normals = np.asarray(self.hit_normal, dtype=np.float64)
             if normals.shape != (n, 3):
                 raise ValueError(f"hit_normal must have shape ({n}, 3), got {normals.shape}")
-            object.__setattr__(self, "hit_normal", normals)
+            object.__setattr__(self, "hit_normal", _read_only(normals))
         gamma = float(self.angle_increment)
         if not (math.isfinite(gamma) and gamma > 0.0):
             raise ValueError(f"angle_increment must be a finite angle > 0 rad, got {self.angle_increment!r}")

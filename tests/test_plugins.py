@@ -365,3 +365,49 @@ def test_figures_take_a_plugin_detector(plugin_path, tmp_path, monkeypatch, caps
     assert [(d.name, d.gate) for d in seen] == [("range_step:RangeStep", 0.5), ("unscented", 9.0), ("gradient", 9.0)]
     assert main(["figures", "--detector", "myplugins:Missing", "--quiet", "--out", str(tmp_path / "f")]) == 2
     assert "has no attribute 'Missing'" in capsys.readouterr().err
+
+
+VANDAL = '''
+import math
+
+import gradedge as ge
+
+
+class Vandal(ge.Detector):
+    """Writes into the scan it is given."""
+
+    name = "vandal"
+    kinds = ()
+
+    def __init__(self, angle_increment, gate=1.0, range_min=0.0, range_max=math.inf):
+        super().__init__(angle_increment, gate, range_min, range_max)
+
+    def reset_track(self):
+        pass
+
+    def step(self, k, r, variance):
+        return None
+
+    def run(self, ranges, variances):
+        ranges[:] = 1.0
+        return super().run(ranges, variances)
+'''
+
+
+def test_a_plugin_cannot_change_the_scans_other_detectors_see(tmp_path, monkeypatch, capsys):
+    (tmp_path / "vandal.py").write_text(VANDAL, encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    code = main(["compare", "--scene", "small", "--detectors", "vandal:Vandal,gradient",
+                 "--set", "experiment.chance_draws=5", "--out", str(tmp_path / "out"), "--quiet"])
+    assert code != 0 and "read-only" in capsys.readouterr().err
+    assert not (tmp_path / "out" / "latest").exists()  # no result with gradient scored on vandalised scans
+
+
+def test_scan_arrays_are_read_only_views_and_the_callers_stay_writable():
+    ranges, variances = np.full(5, 3.0), np.full(5, 1e-4)
+    scan = ge.Scan(ranges, variances, 0.0, GAMMA)
+    for name in ("ranges", "variances"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(scan, name)[0] = 1.0
+    ranges[0] = 4.0  # the caller's array is the scan's base: still writable, and seen through the view
+    assert scan.ranges[0] == 4.0
