@@ -1,0 +1,484 @@
+"""Per-feature repeatability: one-to-one, over what both poses see, at matched density,
+chance-corrected, with intervals.
+
+The protocol of the keypoint literature (Mikolajczyk et al. 2005; for 3-D keypoints
+Salti, Tombari & Di Stefano 2011, with Rey-Otero et al.'s care for redundant
+detections), on a window of scans of one place from ``P`` poses:
+
+1. **Suppression.**  Each scan's features are thinned to one per place: in order of
+   strength (strongest first, ties by sample index), a feature is kept when no kept
+   one lies within the matching radius ε.  Free features (an edge against no return)
+   are left out: they are reported apart, never in the headline.
+2. **Matched density.**  Of the kept features the ``N`` strongest, for ``N`` in
+   :data:`COUNTS` (``None``: all); a scan with fewer uses all of them and says so.
+3. **Pairs, one-to-one, visible.**  For every pair of poses ``(i, j)``: ``A`` = the
+   selected features of scan i whose place is visible from pose j, ``B`` = those of
+   scan j visible from pose i; ``A`` and ``B`` are matched one to one within ε,
+   greedily by distance (the closest pair first, ties by index);
+   **rate** = matches / min(|A|, |B|) — the same both ways.  A pair where either set
+   is empty has no rate.  A window's rate is the mean over its pairs with one.
+4. **Chance, two ways** (each over ``draws`` seeded draws of the whole window):
+   *uniform*: in every scan as many features as the detector's selection holds, drawn
+   uniformly over the scan's candidate samples and thinned as in 1 (random order,
+   kept when no kept one lies within ε, until the count is reached): the same
+   density after suppression; *rotated*: the detector's own selection shifted by a
+   random number of samples along the scan (its structure — spacing, clusters — kept,
+   its places not), samples landing on no return dropped.  The headline's chance is the
+   stricter (higher) of the two.
+5. **κ = (rate − chance) / (1 − chance)**: 0 for a detector that is as good as random
+   placement, 1 for one whose every visible feature is found again.
+
+Intervals
+---------
+Pairs of one window share their scans, so a bootstrap over pairs is too narrow (a
+random detector's interval then excludes 0).  What varies between repetitions of
+the experiment is the window: a log's windows, a simulated scene's noise
+realisations.  κ's 95 % interval is the percentile interval of κ recomputed on
+windows resampled with replacement (rate and both chance levels from the same
+resample), :data:`BOOTSTRAP` times; with a single window it falls back to pairs and
+says so (``interval_unit``).  ``chance_ci95`` is the 2.5–97.5 percentile band of the
+chance rate over the draws (mean over windows per draw): where a random detector's
+rate lands.  The p-value is the Monte-Carlo one of the rate against the stricter
+chance: ``(1 + #{draws scoring ≥ rate}) / (1 + draws)``.  Between two detectors on
+the same windows, :func:`paired_difference` resamples the windows once for both.
+
+Inputs are plain arrays (:class:`ScanView`), so the protocol knows nothing of where
+the scans came from: a simulated scene's visibility is computed from its meshes, a
+real log's from the scans themselves (:func:`visible_in_scan`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["ScanView", "EPS_M", "COUNTS", "HEADLINE_EPS_M", "HEADLINE_COUNT", "BOOTSTRAP", "DRAWS",
+           "suppress", "select", "match_count", "window_pairs", "score", "ProtocolScore", "paired_difference",
+           "visible_in_scan", "kappa"]
+
+#: Matching radii ε (m).
+EPS_M = (0.05, 0.1, 0.2, 0.5, 1.0)
+#: Features per scan compared (the N strongest after suppression; None: all).
+COUNTS = (5, 10, 20, 50, None)
+#: The headline cell: ε 0.2 m is about twice the sample spacing at the shipped scenes'
+#: median ranges (0.09–0.10 m at 20–23 m, 0.25°), so a feature found again on the
+#: neighbouring sample still matches, while 1 m (the paper's footnote 5) lets a
+#: random sample along a wall match; 20 a scan is the density of the built-in
+#: detectors after suppression on the shipped scenes (6–16) and on fr079 (~20).
+HEADLINE_EPS_M = 0.2
+HEADLINE_COUNT = 20
+#: Bootstrap resamples of the windows, and chance draws per window.
+BOOTSTRAP = 1000
+DRAWS = 200
+
+
+@dataclass(frozen=True, eq=False)
+class ScanView:
+    """One scan as the protocol sees it.
+
+    Attributes
+    ----------
+    points : (n, d) float
+        World point of every sample (m); anything where ``candidate`` is False.
+    candidate : (n,) bool
+        Samples a chance feature may fall on: a return with a return on both sides.
+    visible : (P, n) bool
+        ``visible[j, s]``: sample s's place is visible from pose j of the window.
+    feature_index : (m,) int
+        The detector's features, as sample indices.
+    strength : (m,) float
+        Their strengths (larger is stronger; NaN is weakest).
+    free : (m,) bool
+        Features against no return: left out of the headline.
+    pose : (3,) float
+        The vehicle pose (x m, y m, heading rad), for the separation of pairs.
+    """
+
+    points: np.ndarray
+    candidate: np.ndarray
+    visible: np.ndarray
+    feature_index: np.ndarray
+    strength: np.ndarray
+    free: np.ndarray
+    pose: tuple = (0.0, 0.0, 0.0)
+    feature_points: np.ndarray | None = None
+    _neighbours: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self):
+        n = len(self.candidate)
+        if self.points.shape[0] != n or self.visible.shape[1] != n:
+            raise ValueError(f"points {self.points.shape}, candidate ({n},) and visible {self.visible.shape} "
+                             "must describe the same samples")
+        m = len(self.feature_index)
+        if len(self.strength) != m or len(self.free) != m:
+            raise ValueError(f"feature_index ({m},), strength ({len(self.strength)},) and free ({len(self.free)},) "
+                             "must have one entry per feature")
+        if m and (int(np.min(self.feature_index)) < 0 or int(np.max(self.feature_index)) >= n):
+            raise ValueError(f"feature_index must lie in [0, {n})")
+        if len(np.unique(self.feature_index)) != m:
+            raise ValueError("feature_index must name each sample once (one feature per sample)")
+        if self.feature_points is not None and np.shape(self.feature_points) != (m, self.points.shape[1]):
+            raise ValueError(f"feature_points must have shape ({m}, {self.points.shape[1]}), "
+                             f"got {np.shape(self.feature_points)}")
+
+    def place(self, samples: np.ndarray) -> np.ndarray:
+        """(k, d) float: where the features on ``samples`` (sample indices of features) lie."""
+        if self.feature_points is None:
+            return self.points[samples]
+        row = {int(s): r for r, s in enumerate(np.asarray(self.feature_index).tolist())}
+        return np.asarray(self.feature_points, dtype=np.float64)[[row[int(s)] for s in samples.tolist()]] \
+            if len(samples) else np.zeros((0, self.points.shape[1]))
+
+    def blocked_by(self, eps: float):
+        """``(starts, members)``: the samples within ``eps`` of sample s (itself included)
+        are ``members[starts[s]:starts[s + 1]]``; computed once per ε.  Only samples with
+        a finite point have neighbours."""
+        if eps not in self._neighbours:
+            self._neighbours[eps] = _neighbour_lists(np.asarray(self.points, dtype=np.float64), eps)
+        return self._neighbours[eps]
+
+    @property
+    def own(self) -> np.ndarray:
+        """(k,) int: the sample indices of the features with a return on both sides."""
+        return np.asarray(self.feature_index)[~np.asarray(self.free, dtype=bool)]
+
+
+def kappa(rate: float, chance: float) -> float | None:
+    """(rate − chance) / (1 − chance); None where undefined (a chance of 1, or no rate)."""
+    if rate is None or chance is None or not (math.isfinite(rate) and math.isfinite(chance)) or chance >= 1.0:
+        return None
+    return (rate - chance) / (1.0 - chance)
+
+
+def _neighbour_lists(points: np.ndarray, eps: float):
+    """CSR neighbour lists within ``eps`` (inclusive) of each point, itself included:
+    ``(starts (n + 1,), members)``.  Points are binned on a grid of cell ``eps``, so only
+    points in adjacent cells are compared (linear in the points for a scan's spacing)."""
+    n, d = points.shape
+    finite = np.flatnonzero(np.all(np.isfinite(points), axis=1))
+    P = points[finite]
+    cells = np.floor(P / eps).astype(np.int64)
+    lo = cells.min(axis=0) - 1 if len(P) else np.zeros(d, np.int64)
+    span = (cells.max(axis=0) - lo + 2) if len(P) else np.ones(d, np.int64)
+    mult = np.cumprod(np.concatenate([[1], span[:-1]]))
+    key = (cells - lo) @ mult
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    uniq, first, count = np.unique(skey, return_index=True, return_counts=True)
+    rows, cols = [], []
+    offsets = np.stack(np.meshgrid(*[[-1, 0, 1]] * d, indexing="ij"), axis=-1).reshape(-1, d)
+    for off in offsets:
+        target = uniq + off @ mult
+        pos = np.searchsorted(uniq, target)
+        pos_ok = np.minimum(pos, len(uniq) - 1)
+        hit = (pos < len(uniq)) & (uniq[pos_ok] == target)
+        ca, cb = np.flatnonzero(hit), pos[hit]
+        if ca.size == 0:
+            continue
+        # every point of cell ca against every point of cell cb
+        na, nb = count[ca], count[cb]
+        reps = na * nb
+        ia_cell = np.repeat(np.arange(ca.size), reps)
+        within = np.arange(reps.sum()) - np.repeat(np.cumsum(reps) - reps, reps)
+        ia = first[ca][ia_cell] + within // nb[ia_cell]
+        ib = first[cb][ia_cell] + within % nb[ia_cell]
+        i, j = order[ia], order[ib]
+        close = np.sum((P[i] - P[j]) ** 2, axis=1) <= eps * eps
+        rows.append(i[close])
+        cols.append(j[close])
+    i = np.concatenate(rows) if rows else np.zeros(0, np.int64)
+    j = np.concatenate(cols) if cols else np.zeros(0, np.int64)
+    src, dst = finite[i], finite[j]
+    srt = np.lexsort((dst, src))
+    src, dst = src[srt], dst[srt]
+    starts = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(starts, src + 1, 1)
+    return np.cumsum(starts), dst
+
+
+def suppress(view: "ScanView", order: np.ndarray, radius: float, limit: int | None = None) -> np.ndarray:
+    """Greedy non-maximum suppression: of ``order`` (sample indices, strongest first)
+    keep each one farther than ``radius`` from every one kept before it, until ``limit``
+    are kept (None: all).  Returns the kept indices, in ``order``'s order."""
+    starts, members = view.blocked_by(radius)
+    blocked = np.zeros(len(view.candidate), dtype=bool)
+    kept: list[int] = []
+    for idx in order.tolist():
+        if blocked[idx]:
+            continue
+        kept.append(idx)
+        if limit is not None and len(kept) >= limit:
+            break
+        blocked[members[starts[idx]:starts[idx + 1]]] = True
+    return np.array(kept, dtype=np.int64)
+
+
+def _strength_order(view: ScanView) -> np.ndarray:
+    """The own features' sample indices, strongest first (NaN weakest, ties by index)."""
+    own = ~np.asarray(view.free, dtype=bool)
+    idx = np.asarray(view.feature_index, dtype=np.int64)[own]
+    s = np.asarray(view.strength, dtype=np.float64)[own]
+    s = np.where(np.isnan(s), -np.inf, s)
+    # lexsort: last key first — strength descending, then sample index ascending
+    return idx[np.lexsort((idx, -s))]
+
+
+def select(view: ScanView, eps: float, count: int | None) -> np.ndarray:
+    """The sample indices of the ``count`` strongest own features after suppression at
+    ``eps`` (all of them for None or fewer than ``count``)."""
+    return suppress(view, _strength_order(view), eps, count)
+
+
+def match_count(a: np.ndarray, b: np.ndarray, eps: float) -> int:
+    """Greedy one-to-one matches within ``eps`` between point sets ``a`` (k, d) and
+    ``b`` (l, d): the closest pair first (ties by a's then b's index)."""
+    if len(a) == 0 or len(b) == 0:
+        return 0
+    d2 = np.sum((a[:, None, :] - b[None, :, :]) ** 2, axis=2)
+    ia, ib = np.nonzero(d2 <= eps * eps)
+    if ia.size == 0:
+        return 0
+    order = np.lexsort((ib, ia, d2[ia, ib]))
+    used_a = np.zeros(len(a), dtype=bool)
+    used_b = np.zeros(len(b), dtype=bool)
+    n = 0
+    for x, y in zip(ia[order].tolist(), ib[order].tolist()):
+        if not used_a[x] and not used_b[y]:
+            used_a[x] = used_b[y] = True
+            n += 1
+    return n
+
+
+def window_pairs(views: list[ScanView], selected: list[np.ndarray], eps: float, placed=None) -> np.ndarray:
+    """(pairs, 3) float: for each pair (i < j), the matches, |A| and |B| (module docstring).
+
+    ``selected[i]``: sample indices of scan i's features; ``placed[i]`` (k_i, d) where
+    they lie (default: their samples' points)."""
+    if placed is None:
+        placed = [v.points[s] for v, s in zip(views, selected)]
+    out = []
+    for i in range(len(views)):
+        for j in range(i + 1, len(views)):
+            ka = views[i].visible[j, selected[i]]
+            kb = views[j].visible[i, selected[j]]
+            out.append((match_count(placed[i][ka], placed[j][kb], eps), int(ka.sum()), int(kb.sum())))
+    return np.array(out, dtype=np.float64).reshape(-1, 3)
+
+
+def _rates(pairs: np.ndarray) -> np.ndarray:
+    """(pairs,) float: matches / min(|A|, |B|), NaN where either is empty."""
+    denom = np.minimum(pairs[:, 1], pairs[:, 2])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(denom > 0, pairs[:, 0] / np.where(denom > 0, denom, 1.0), np.nan)
+
+
+def _mean(values: np.ndarray) -> float:
+    v = values[np.isfinite(values)]
+    return float(v.mean()) if v.size else math.nan
+
+
+def _uniform_draw(view: ScanView, counts: int, eps: float, rng: np.random.Generator) -> np.ndarray:
+    cand = np.flatnonzero(view.candidate)
+    if counts == 0 or cand.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    return suppress(view, rng.permutation(cand), eps, counts)
+
+
+def _rotated_draw(view: ScanView, chosen: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    n = len(view.candidate)
+    if chosen.size == 0 or n < 2:
+        return chosen
+    shifted = (chosen + int(rng.integers(1, n))) % n
+    return shifted[view.candidate[shifted]]
+
+
+@dataclass(eq=False)
+class WindowCell:
+    """One window at one (ε, count): the detector's pairs and the chance rates per draw."""
+
+    pairs: np.ndarray            # (pairs, 3) matches, |A|, |B|
+    selected: list               # per scan, the selected sample indices
+    uniform: np.ndarray          # (draws,) the window's rate under each uniform draw
+    rotated: np.ndarray          # (draws,) under each rotated draw
+
+    @property
+    def rate(self) -> float:
+        return _mean(_rates(self.pairs))
+
+
+def score_cell(views: list[ScanView], eps: float, count: int | None, draws: int, rng: np.random.Generator,
+               chance: bool = True) -> WindowCell:
+    """A window at one (ε, count): the selection, its pairs, and ``draws`` of each chance."""
+    selected = [select(v, eps, count) for v in views]
+    pairs = window_pairs(views, selected, eps, [v.place(s) for v, s in zip(views, selected)])
+    uniform = np.full(draws if chance else 0, math.nan)
+    rotated = np.full(draws if chance else 0, math.nan)
+    for d in range(uniform.size):
+        u = [_uniform_draw(v, len(s), eps, rng) for v, s in zip(views, selected)]
+        uniform[d] = _mean(_rates(window_pairs(views, u, eps)))
+        r = [_rotated_draw(v, s, rng) for v, s in zip(views, selected)]
+        rotated[d] = _mean(_rates(window_pairs(views, r, eps)))
+    return WindowCell(pairs, selected, uniform, rotated)
+
+
+def _summary(cells: list[WindowCell], rng: np.random.Generator, bootstrap: int) -> dict:
+    """Rate, chance, κ, intervals and p-value over the windows of one (ε, count)."""
+    w = len(cells)
+    rates = np.array([c.rate for c in cells])
+    uni = np.array([c.uniform for c in cells])  # (windows, draws)
+    rot = np.array([c.rotated for c in cells])
+    has = np.isfinite(rates)
+    n_pairs = int(sum(np.isfinite(_rates(c.pairs)).sum() for c in cells))
+    out = {"pairs": n_pairs, "windows": w, "features_per_scan": float(np.mean([len(s) for c in cells
+                                                                             for s in c.selected]))}
+    if not has.any():
+        return {**out, "rate": None, "chance": None, "chance_uniform": None, "chance_rotated": None,
+                "chance_ci95": None, "kappa": None, "kappa_ci95": None, "p_value": None,
+                "interval_unit": None, "note": "no features"}
+    rate = float(rates[has].mean())
+
+    def chance_of(m):  # per-draw means over the windows with a rate
+        with np.errstate(invalid="ignore"):
+            per_draw = np.nanmean(np.where(np.isfinite(m[has]), m[has], np.nan), axis=0)
+        return per_draw
+
+    cu, cr = chance_of(uni), chance_of(rot)
+    mu, mr = _mean(cu), _mean(cr)
+    stricter = cu if (not math.isfinite(mr) or (math.isfinite(mu) and mu >= mr)) else cr
+    chance = _mean(stricter)
+    k = kappa(rate, chance)
+    finite = stricter[np.isfinite(stricter)]
+    p = float((1 + np.sum(finite >= rate)) / (1 + finite.size)) if finite.size else None
+    # bootstrap: windows when there are several, else the pairs of the one window
+    boots = []
+    if w >= 2:
+        unit = "windows"
+        idx = np.flatnonzero(has)
+        wu, wr = np.nanmean(uni, axis=1), np.nanmean(rot, axis=1)
+        for _ in range(bootstrap):
+            s = rng.choice(idx, size=idx.size, replace=True)
+            c = max(_mean(wu[s]), _mean(wr[s]))
+            kb = kappa(float(np.mean(rates[s])), c)
+            if kb is not None:
+                boots.append(kb)
+    else:
+        unit = "pairs"
+        pr = _rates(cells[0].pairs)
+        ok = np.flatnonzero(np.isfinite(pr))
+        for _ in range(bootstrap):
+            s = rng.choice(ok, size=ok.size, replace=True)
+            kb = kappa(float(pr[s].mean()), chance)
+            if kb is not None:
+                boots.append(kb)
+    ci = [float(v) for v in np.percentile(boots, [2.5, 97.5])] if boots else None
+    return {**out, "rate": rate, "chance": chance, "chance_uniform": mu, "chance_rotated": mr,
+            "chance_ci95": [float(v) for v in np.percentile(finite, [2.5, 97.5])] if finite.size else None,
+            "kappa": k, "kappa_ci95": ci, "p_value": p, "interval_unit": unit}
+
+
+@dataclass(eq=False)
+class ProtocolScore:
+    """The protocol over a run's windows: ``cells[(eps, count)]`` per window, and the rows."""
+
+    eps: tuple
+    counts: tuple
+    cells: dict = field(default_factory=dict)   # (eps, count) -> list of WindowCell (one per window)
+    rows: list = field(default_factory=list)
+    poses: list = field(default_factory=list)   # per window, the poses
+
+    def row(self, eps: float, count: int | None) -> dict:
+        return next(r for r in self.rows if r["eps_m"] == eps and r["count"] == count)
+
+    def headline(self) -> dict:
+        r = self.row(HEADLINE_EPS_M, HEADLINE_COUNT)
+        return {"eps_m": r["eps_m"], "count": r["count"], **{k: r[k] for k in (
+            "rate", "chance", "chance_ci95", "kappa", "kappa_ci95", "p_value", "pairs", "interval_unit")}}
+
+
+def score(windows: list[list[ScanView]], seed, eps=EPS_M, counts=COUNTS, draws: int = DRAWS,
+          bootstrap: int = BOOTSTRAP) -> ProtocolScore:
+    """The protocol on ``windows`` (each a list of :class:`ScanView` of one place).
+
+    ``seed``: a list of ints; cell ``(e, c)`` of window ``w`` draws from
+    ``default_rng(seed + [w, e_index, c_index])`` and its summary's bootstrap from
+    ``default_rng(seed + [-1, e_index, c_index])``, so every number is reproducible and
+    no cell's draws depend on another's.
+    """
+    if not windows:
+        raise ValueError("no windows to score")
+    out = ProtocolScore(tuple(eps), tuple(counts), poses=[[v.pose for v in win] for win in windows])
+    for ei, e in enumerate(out.eps):
+        for ci, c in enumerate(out.counts):
+            cells = [score_cell(win, e, c, draws, np.random.default_rng(list(seed) + [w, ei, ci]))
+                     for w, win in enumerate(windows)]
+            out.cells[(e, c)] = cells
+            summary = _summary(cells, np.random.default_rng(list(seed) + [10**6, ei, ci]), bootstrap)
+            short = [len(s) for cell in cells for s in cell.selected if c is not None and len(s) < c]
+            out.rows.append({"eps_m": e, "count": c, **summary, "scans_below_count": len(short)})
+    return out
+
+
+def paired_difference(a: ProtocolScore, b: ProtocolScore, eps: float = HEADLINE_EPS_M,
+                      count: int | None = HEADLINE_COUNT, seed=(0,), bootstrap: int = BOOTSTRAP) -> dict:
+    """κ(a) − κ(b) on the same windows, with a 95 % interval and a two-sided p-value from
+    one bootstrap of the windows shared by both (each with its own stricter chance)."""
+    ca, cb = a.cells[(eps, count)], b.cells[(eps, count)]
+    if len(ca) != len(cb):
+        raise ValueError(f"the two scores have {len(ca)} and {len(cb)} windows: not the same scans")
+
+    def parts(cells):
+        return (np.array([c.rate for c in cells]), np.array([_mean(c.uniform) for c in cells]),
+                np.array([_mean(c.rotated) for c in cells]))
+
+    ra, ua, oa = parts(ca)
+    rb, ub, ob = parts(cb)
+    ok = np.flatnonzero(np.isfinite(ra) & np.isfinite(rb))
+    if ok.size == 0:
+        return {"kappa_diff": None, "ci95_low": None, "ci95_high": None, "p_value": None}
+
+    def diff(s):
+        ka = kappa(float(ra[s].mean()), max(_mean(ua[s]), _mean(oa[s])))
+        kb = kappa(float(rb[s].mean()), max(_mean(ub[s]), _mean(ob[s])))
+        return None if ka is None or kb is None else ka - kb
+
+    rng = np.random.default_rng(list(seed))
+    d0 = diff(ok)
+    boots = [d for d in (diff(rng.choice(ok, size=ok.size, replace=True)) for _ in range(bootstrap)) if d is not None]
+    if d0 is None or not boots:
+        return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None}
+    boots = np.array(boots)
+    lo, hi = np.percentile(boots, [2.5, 97.5])
+    # two-sided: how often the resampled difference falls on the other side of 0
+    p = min(1.0, 2.0 * min((1 + np.sum(boots <= 0)) / (1 + boots.size), (1 + np.sum(boots >= 0)) / (1 + boots.size)))
+    return {"kappa_diff": float(d0), "ci95_low": float(lo), "ci95_high": float(hi), "p_value": float(p),
+            "windows": int(ok.size)}
+
+
+def visible_in_scan(points: np.ndarray, scan_xy, heading: float, angle_min: float, angle_increment: float,
+                    ranges: np.ndarray, tolerance: float = 0.1) -> np.ndarray:
+    """(k,) bool: which world ``points`` (k, 2) a real scan would see — inside its field
+    of view, and not behind its return along their bearing by more than ``tolerance``
+    (m).  The return is the nearest sample's; a no-return (+inf, REP 117) sees through
+    to the sensor's range, a NaN or −inf sample sees nothing.  For real logs, where no
+    mesh says what is visible from where: scan j itself says it."""
+    points = np.asarray(points, dtype=np.float64)
+    d = points - np.asarray(scan_xy, dtype=np.float64)[None, :2]
+    dist = np.hypot(d[:, 0], d[:, 1])
+    bearing = np.arctan2(d[:, 1], d[:, 0]) - heading - angle_min
+    bearing = np.mod(bearing + math.pi, 2.0 * math.pi) - math.pi
+    n = len(ranges)
+    k = np.rint(np.mod(bearing, 2.0 * math.pi) / angle_increment).astype(np.int64)
+    full = n * angle_increment >= 2.0 * math.pi - 1e-9
+    if full:
+        k %= n
+        inside = np.ones(len(points), dtype=bool)
+    else:
+        k = np.rint(bearing / angle_increment).astype(np.int64)
+        inside = (k >= 0) & (k < n)
+        k = np.clip(k, 0, n - 1)
+    r = np.asarray(ranges, dtype=np.float64)[k]
+    with np.errstate(invalid="ignore"):
+        seen = np.where(np.isposinf(r), True, dist <= r + tolerance)
+    return inside & seen & ~np.isnan(r) & ~np.isneginf(r)
