@@ -262,7 +262,7 @@ def main():
         for rule, (rate, features) in plain.items():
             print(f"  plain C loop ({rule:6s})                      {rate / 1e6:7.2f} M samples/s   "
                   f"({features} features)")
-    kernels = ["python"] + (["c"] if ge.detector._kernel is not None else [])
+    kernels = ["python"] + (["c"] if ge.stream.KERNEL_BUILT else [])
     print(f"  {'detector':18s} {'kernel':6s} {'detect':>16s} {'run':>16s} {'update()':>16s}   "
           "ratio to plain C: detect, run, update")
     for name, kw, rule in (("gradient", {"update": "both"}, "both"), ("gradient", {"update": "nearer"}, "nearer"),

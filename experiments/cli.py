@@ -410,11 +410,11 @@ def _log_arguments(group):
 def _version() -> str:
     import gradedge as ge
 
-    from gradedge import detector
+    from gradedge.stream import KERNEL_BUILT
 
     if ge.KERNEL == "c":
         kernel = "compiled C kernel"
-    elif detector._kernel is not None:
+    elif KERNEL_BUILT:
         kernel = "pure-Python kernel (GRADEDGE_KERNEL=python)"
     else:
         kernel = "pure-Python kernel (the C extension is not built)"

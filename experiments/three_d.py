@@ -443,7 +443,7 @@ def detect_sweep(sweep, detector: str, block: int, **config) -> list[list]:
                 events[k].extend(streams.feed_ring(k, s.ranges[a:a + block], s.variances[a:a + block]))
     for k, ev in enumerate(streams.end_sweep()):
         events[k].extend(ev)
-    if not hasattr(streams.detectors[0], "end_scan"):
+    if not streams.detectors[0].whole_scan:
         return events  # on-line: already in stream order
     # whole-scan detectors add their features at the end: back into stream order
     return [sorted(ev, key=lambda e: (e.index, e.kind not in ge.STREAM_KINDS)) for ev in events]

@@ -8,14 +8,15 @@ no printing.  :data:`KERNEL` is ``"c"`` when the optional compiled kernel
 
 from gradedge.api import DETECTORS, detect, detect_scan, make_detector
 from gradedge.controls import NullDetector, RandomDetector
-from gradedge.detector import KERNEL, KERNELS, GradientEdgeDetector
-from gradedge.errors import GradedgeError
+from gradedge.detector import GradientEdgeDetector
+from gradedge.errors import GradedgeError, PluginError, UnknownDetectorError
 from gradedge.events import EVENT_KINDS, FEATURE_KINDS, STREAM_KINDS, DetectionResult, Event, Trace
 from gradedge.multiring import ParallelRingStreams, RingStreams
 from gradedge.noise import NoiseEstimate, estimate_range_sigma
 from gradedge.planar import PlanarEdgeDetector
-from gradedge.plugin import Detector, PluginError, UnknownDetectorError, available_detectors, resolve_detector
+from gradedge.plugin import available_detectors, resolve_detector
 from gradedge.scan import Scan
+from gradedge.stream import KERNEL, KERNELS, Detector
 from gradedge.unscented import UnscentedGradientDetector
 
 __all__ = [

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from gradedge.baselines import BASELINES
 from gradedge.controls import NullDetector, RandomDetector
-from gradedge.detector import GradientEdgeDetector, StreamDetector
+from gradedge.detector import GradientEdgeDetector
 from gradedge.events import DetectionResult
 from gradedge.planar import PlanarEdgeDetector
 from gradedge.scan import Scan
+from gradedge.stream import Detector
 from gradedge.unscented import UnscentedGradientDetector
 
 __all__ = ["DETECTORS", "make_detector", "detect", "detect_scan"]
@@ -20,7 +21,7 @@ __all__ = ["DETECTORS", "make_detector", "detect", "detect_scan"]
 #: default for ``gate``.  Detectors of one's own are not added here: they are found by
 #: ``module:Class`` or entry point (:func:`gradedge.plugin.resolve_detector`, which
 #: every name goes through; docs/plugins.md).
-DETECTORS: dict[str, type[StreamDetector]] = {
+DETECTORS: dict[str, type[Detector]] = {
     "gradient": GradientEdgeDetector,
     "unscented": UnscentedGradientDetector,
     "planar": PlanarEdgeDetector,
@@ -30,7 +31,7 @@ DETECTORS: dict[str, type[StreamDetector]] = {
 }
 
 
-def make_detector(name: str, angle_increment: float, **config) -> StreamDetector:
+def make_detector(name: str, angle_increment: float, **config) -> Detector:
     """A fresh detector of the named kind: a built-in name, ``module:Class`` or an
     installed plugin's name (:func:`gradedge.plugin.resolve_detector`); unknown names
     list the known ones."""

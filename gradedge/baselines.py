@@ -1,6 +1,6 @@
 """The detectors users would pick instead of the gradient detector (issue 6).
 
-Four baselines behind the interface of :class:`~gradedge.detector.StreamDetector`
+Four baselines, each a :class:`gradedge.Detector`
 (``(angle_increment, gate=..., range_min=..., range_max=..., **params)``; ``update``,
 ``feed``, ``run``), with the same bad-input behaviour as the core detector: REP 117
 values, out-of-range samples and bad variances never raise and give ``gap`` /
@@ -37,7 +37,8 @@ Common conventions
   variance).  The whole-scan baselines have no per-sample gate: ``phase`` is 0
   everywhere, ``D`` holds the per-sample statistic where one exists (curvature) or
   the feature's ``D`` (split-and-merge corners), everything else is NaN.
-* Whole-scan baselines (:class:`ScanDetector`) buffer the stream: ``update`` and
+* Whole-scan baselines (:class:`ScanDetector`; ``whole_scan = True``, the attribute
+  the harness asks) buffer the stream: ``update`` and
   ``feed`` return the ``gap``/``resume`` events at once, as the core does, and
   :meth:`ScanDetector.end_scan` runs the detector over the buffered scan, returns its
   :class:`DetectionResult` and starts the next scan.  ``run`` is ``reset`` + ``feed``
@@ -67,7 +68,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gradedge.detector import NO_GATE, TRACK, StreamDetector, validate_config
+from gradedge.stream import NO_GATE, TRACK, Detector, validate_config
 from gradedge.events import FEATURE_KINDS, DetectionResult, Event
 
 __all__ = [
@@ -112,7 +113,7 @@ def _finite_or_big(D):
 # On-line baselines
 # ---------------------------------------------------------------------------------------
 
-class RangeJumpDetector(StreamDetector):
+class RangeJumpDetector(Detector):
     """Range jump: a feature at sample k+1 when ``|r(k+1) − r(k)|`` exceeds ``gate``.
 
     The simplest detector of all, and on-line: each valid sample is compared with the
@@ -173,7 +174,7 @@ class RangeJumpDetector(StreamDetector):
         return None, trace
 
 
-class BreakpointDetector(StreamDetector):
+class BreakpointDetector(Detector):
     """Adaptive breakpoint detector of Borges & Aldon (2004), Sect. 3.1, on-line.
 
     Consecutive valid samples k, k+1 are separated (a feature at k+1) when the
@@ -263,7 +264,7 @@ class BreakpointDetector(StreamDetector):
 # Whole-scan baselines
 # ---------------------------------------------------------------------------------------
 
-class ScanDetector(StreamDetector):
+class ScanDetector(Detector):
     """A whole-scan detector behind the stream interface.
 
     ``update``/``feed`` buffer the samples and return the ``gap``/``resume`` events
@@ -275,7 +276,7 @@ class ScanDetector(StreamDetector):
     """
 
     name = "scan"
-    online = False
+    whole_scan = True
 
     def reset(self) -> None:
         self._samples = []  # (k, r, σ_r²) of the valid samples of this scan
@@ -976,6 +977,6 @@ def _corner(a: Line, b: Line):
 
 
 #: Baseline classes by registry name, to merge into :data:`gradedge.DETECTORS`.
-BASELINES: dict[str, type[StreamDetector]] = {
+BASELINES: dict[str, type[Detector]] = {
     cls.name: cls for cls in (RangeJumpDetector, BreakpointDetector, CurvatureDetector, SplitMergeDetector)
 }

@@ -2,7 +2,7 @@
 
 A score measures a detector only if a detector that detects nothing gets no credit
 from it and one that fires at random gets what chance gives.  Two detectors behind
-the common interface of :class:`~gradedge.detector.StreamDetector` make those
+the common interface of :class:`gradedge.Detector` make those
 controls runnable wherever a detector is (``gradedge.DETECTORS``, configs, the CLI):
 
 ``null`` (:class:`NullDetector`)
@@ -24,12 +24,12 @@ import math
 
 import numpy as np
 
-from gradedge.detector import NO_GATE, StreamDetector
+from gradedge.stream import NO_GATE, Detector
 
 __all__ = ["NullDetector", "RandomDetector"]
 
 
-class NullDetector(StreamDetector):
+class NullDetector(Detector):
     """A detector that never fires: only the stream's own ``gap``/``resume`` events.
 
     Parameters
@@ -56,7 +56,7 @@ class NullDetector(StreamDetector):
         return None, NO_GATE
 
 
-class RandomDetector(StreamDetector):
+class RandomDetector(Detector):
     """Fires at uniformly random valid samples, at ``rate`` per valid sample.
 
     Parameters

@@ -42,8 +42,9 @@ Compiled kernel: when the optional C extension :mod:`gradedge._kernel` is built,
 public detector classes run their ``update``/``feed``/``run`` in it (``kernel="auto"``,
 the default); it is an exact port of the Python methods here, with bit-identical
 events and traces, which stay the reference (``kernel="python"``) and the fallback.
-:data:`KERNEL` says which one ``"auto"`` picks: ``"c"`` or ``"python"`` (also
-``"python"`` when the environment sets ``GRADEDGE_KERNEL=python``).  A subclass that
+:data:`gradedge.KERNEL` says which one ``"auto"`` picks: ``"c"`` or ``"python"`` (also
+``"python"`` when the environment sets ``GRADEDGE_KERNEL=python``; see
+:mod:`gradedge.stream`, the stream plumbing every detector shares).  A subclass that
 overrides a step method runs in Python; the unscented detector, which overrides
 ``_predict``, has its own kind in the kernel (see :mod:`gradedge.unscented`).
 """
@@ -51,227 +52,16 @@ overrides a step method runs in Python; the unscented detector, which overrides
 from __future__ import annotations
 
 import math
-import os
 
-import numpy as np
-
-from gradedge.events import STREAM_KINDS, DetectionResult, Event, Trace
 from gradedge.model import bound_parts, plane_and_gradient
+from gradedge.stream import NO_GATE, START, TRACK, Detector
 
-__all__ = ["StreamDetector", "GradientEdgeDetector", "validate_config", "KERNEL", "KERNELS"]
-
-try:
-    from gradedge import _kernel
-except ImportError:  # built without a C compiler: the Python path is used
-    _kernel = None
-
-#: The kernels a detector can be asked for: ``kernel="auto"`` picks :data:`KERNEL`.
-KERNELS = ("auto", "python", "c")
-#: The kernel ``kernel="auto"`` uses: ``"c"`` when :mod:`gradedge._kernel` is built
-#: (and ``GRADEDGE_KERNEL=python`` is not set), else ``"python"``.
-KERNEL = "c" if _kernel is not None and os.environ.get("GRADEDGE_KERNEL", "auto") != "python" else "python"
+__all__ = ["GradientEdgeDetector"]
 
 _NAN = math.nan
-#: The trace of a sample that met no test (:class:`~gradedge.events.Trace`: phase 1 is
-#: the Eq. 1 check of a track's third sample, 2 the gradient gate).
-NO_GATE = Trace()
-START, TRACK = 1.0, 2.0
 
 
-def validate_config(angle_increment, gate, range_min, range_max) -> tuple[float, float, float, float]:
-    """Check the common detector parameters; return them as floats.
-
-    Raises ``ValueError`` naming the parameter and what was expected.
-    """
-    values = {}
-    for name, value in (("angle_increment", angle_increment), ("gate", gate),
-                        ("range_min", range_min), ("range_max", range_max)):
-        try:
-            values[name] = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name} must be a number, got {value!r}") from None
-    gamma = values["angle_increment"]
-    if not (0.0 < gamma < math.pi / 6):
-        raise ValueError(f"angle_increment must be in (0, π/6) rad, got {angle_increment!r}")
-    if not (math.isfinite(values["gate"]) and values["gate"] > 0.0):
-        raise ValueError(f"gate must be a finite number > 0, got {gate!r}")
-    if math.isnan(values["range_min"]) or values["range_min"] < 0.0 or math.isinf(values["range_min"]):
-        raise ValueError(f"range_min must be a finite number >= 0, got {range_min!r}")
-    if math.isnan(values["range_max"]) or not values["range_min"] < values["range_max"]:
-        raise ValueError(f"range_max must be > range_min ({range_min!r}), got {range_max!r}")
-    return gamma, values["gate"], values["range_min"], values["range_max"]
-
-
-def _as_float(x) -> float:
-    """``float(x)``; an integer beyond the float range (``10**400``) is ±inf by its sign
-    — an out-of-range, invalid sample — rather than an ``OverflowError``."""
-    try:
-        return float(x)
-    except OverflowError:
-        return math.inf if x > 0 else -math.inf
-
-
-def _vector(name, value):
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.ndim != 1:
-        raise ValueError(f"{name} must be a 1-D array, got shape {arr.shape}")
-    return arr
-
-
-class StreamDetector:
-    """Stream plumbing shared by the detectors: sample index, validity, gaps, chunks.
-
-    The built-in detectors implement ``_reset_track()`` and ``_track(k, z, var) ->
-    (event, trace)`` for valid samples only: event made by :meth:`_feature`, trace
-    :data:`NO_GATE` or a plain tuple of the eight fields of
-    :class:`~gradedge.events.Trace` in its order (building the named tuple and
-    storing it as a row took a third to a half of the Python speed of ``range_jump``
-    and ``breakpoint``, a tenth of the gradient reference's).  A detector of one's own subclasses the public
-    :class:`gradedge.Detector` instead, whose ``reset_track``/``step`` say the same
-    with checked return values.
-    """
-
-    name = "stream"
-    #: The feature kinds (:data:`~gradedge.events.FEATURE_KINDS`) this detector reports.
-    kinds: tuple = ("gradient",)
-    #: The compiled state when this detector runs on :mod:`gradedge._kernel`, else None.
-    _c = None
-    #: The kernel this detector runs on: ``"python"`` or ``"c"``.
-    kernel = "python"
-    #: Methods a subclass must not override for the compiled kernel to stand in for it.
-    _KERNEL_METHODS = ("reset", "update", "feed", "run", "_step", "_feature", "_reset_track", "_track")
-
-    def __init__(self, angle_increment, gate=9.0, range_min=0.0, range_max=math.inf):
-        self.angle_increment, self.gate, self.range_min, self.range_max = validate_config(
-            angle_increment, gate, range_min, range_max
-        )
-        self._sqrt_gate = math.sqrt(self.gate)
-        self.reset()
-
-    def config(self) -> dict:
-        """The parameters that define this detector, for saving with results."""
-        return {"detector": self.name, "angle_increment": self.angle_increment, "gate": self.gate,
-                "range_min": self.range_min, "range_max": self.range_max}
-
-    def _select_kernel(self, kernel, base) -> bool:
-        """Whether to run on the compiled kernel: ``kernel`` is one of :data:`KERNELS`;
-        ``base`` is the class whose methods the kernel ports."""
-        if kernel not in KERNELS:
-            raise ValueError(f"kernel must be one of {KERNELS}, got {kernel!r}")
-        if kernel == "python" or (kernel == "auto" and KERNEL == "python"):
-            return False
-        overridden = [m for m in base._KERNEL_METHODS if getattr(type(self), m) is not getattr(base, m)]
-        if kernel == "auto":
-            return not overridden
-        if _kernel is None:
-            raise ValueError("kernel='c' needs the compiled gradedge._kernel, which is not built")
-        if overridden:
-            raise ValueError(f"kernel='c' cannot run {type(self).__name__}: it overrides {', '.join(overridden)}")
-        return True
-
-    def _attach_kernel(self, state) -> None:
-        """Run this detector's stream on a compiled ``_kernel.Kernel``."""
-        self._c = state
-        self.kernel = "c"
-        self.update = state.update  # the C method itself: no Python frame per sample
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget the stream: the next sample is index 0."""
-        self._k = 0
-        self._prev_valid = False
-        self._last = (None, None)
-        self._reset_track()
-        if self._c is not None:
-            self._c.reset()
-
-    @property
-    def samples_seen(self) -> int:
-        return self._k if self._c is None else self._c.samples_seen
-
-    def update(self, range, variance) -> Event | None:
-        """Take one sample (m, m²); return the event it caused, or None."""
-        return self._step(range, variance)[0]
-
-    def feed(self, ranges, variances) -> list[Event]:
-        """Take a chunk of samples, (n,) each; return the events they caused, in order."""
-        ranges, variances = _vector("ranges", ranges), _vector("variances", variances)
-        if ranges.shape != variances.shape:
-            raise ValueError(f"ranges and variances must have the same length, got {ranges.size} and {variances.size}")
-        if self._c is not None:
-            return self._c.feed(np.ascontiguousarray(ranges), np.ascontiguousarray(variances))
-        events = []
-        step = self._step
-        for z, var in zip(ranges.tolist(), variances.tolist()):
-            event = step(z, var)[0]
-            if event is not None:
-                events.append(event)
-        return events
-
-    def _step(self, z, var):
-        try:
-            z, var = _as_float(z), _as_float(var)
-        except (TypeError, ValueError):
-            raise ValueError(f"range and variance must be numbers, got {z!r} and {var!r}") from None
-        k = self._k
-        self._k += 1
-        if not (self.range_min <= z <= self.range_max and z < math.inf and 0.0 < var < math.inf):
-            # NaN fails every comparison, so this rejects it as well as ±inf.
-            event = None
-            if self._prev_valid:
-                last_k, last_z = self._last
-                event = Event(k, "gap", None, self.gate, z, last_k, last_z, None, None)
-            self._prev_valid = False
-            self._reset_track()
-            return event, NO_GATE
-        resume = None
-        if not self._prev_valid and k > 0:
-            resume = Event(k, "resume", None, self.gate, z, None, None, k, z)
-        event, trace = self._track(k, z, var)
-        self._prev_valid = True
-        self._last = (k, z)
-        return (event if event is not None else resume), trace
-
-    def _feature(self, k, z, D, kind="gradient"):
-        """The event of a feature at sample k: a break from the last valid sample to k."""
-        last_k, last_z = self._last
-        return Event(k, kind, D, self.gate, z, last_k, last_z, k, z)
-
-    def _reset_track(self) -> None:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-    def _track(self, k, z, var):  # pragma: no cover - abstract
-        raise NotImplementedError
-
-    def run(self, ranges, variances) -> DetectionResult:
-        """Feed a whole scan from a fresh stream and keep the per-sample traces."""
-        ranges, variances = _vector("ranges", ranges), _vector("variances", variances)
-        if ranges.shape != variances.shape:
-            raise ValueError(f"ranges and variances must have the same length, got {ranges.size} and {variances.size}")
-        self.reset()
-        n = ranges.size
-        if self._c is not None:
-            cols = [np.empty(n) for _ in range(7)]
-            phase = np.empty(n, dtype=np.int8)
-            events = self._c.run(np.ascontiguousarray(ranges), np.ascontiguousarray(variances), *cols, phase)
-            indices = np.array([e.index for e in events if e.kind not in STREAM_KINDS], dtype=np.int64)
-            return DetectionResult(indices, events, *cols, phase=phase)
-        trace = np.full((n, 8), np.nan)
-        trace[:, 7] = 0.0
-        events = []
-        step = self._step
-        for i, (z, var) in enumerate(zip(ranges.tolist(), variances.tolist())):
-            event, row = step(z, var)
-            if event is not None:
-                events.append(event)
-            if row is not NO_GATE:
-                trace[i] = row
-        indices = np.array([e.index for e in events if e.kind not in STREAM_KINDS], dtype=np.int64)
-        return DetectionResult(indices, events, *(trace[:, j].copy() for j in range(7)),
-                               phase=trace[:, 7].astype(np.int8))
-
-
-class GradientEdgeDetector(StreamDetector):
+class GradientEdgeDetector(Detector):
     """On-line surface discontinuity detector of Adams (Sections 2–4), EKF form.
 
     Parameters
@@ -322,7 +112,7 @@ class GradientEdgeDetector(StreamDetector):
 
     name = "gradient"
     UPDATES = ("nearer", "both")
-    _KERNEL_METHODS = StreamDetector._KERNEL_METHODS + ("_predict", "_update", "_carry", "_start_track")
+    _KERNEL_METHODS = Detector._KERNEL_METHODS + ("_predict", "_update", "_carry", "_start_track")
 
     def __init__(self, angle_increment, gate=16.0, range_min=0.0, range_max=math.inf, update="both",
                  kernel="auto"):
@@ -334,8 +124,8 @@ class GradientEdgeDetector(StreamDetector):
         self._c1 = math.cos(self.angle_increment)
         self._c2 = math.cos(2.0 * self.angle_increment)
         if use_c:
-            self._attach_kernel(_kernel.Kernel("gradient", self._c1, self._c2, self.gate, self._sqrt_gate,
-                                               self.range_min, self.range_max, update))
+            self._attach_kernel("gradient", self._c1, self._c2, self.gate, self._sqrt_gate,
+                                self.range_min, self.range_max, update)
 
     def config(self) -> dict:
         return {**super().config(), "update": self.update_rule}

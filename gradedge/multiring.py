@@ -65,7 +65,6 @@ class RingStreams:
         self.detector = detector
         self.detectors = [make_detector(detector, g, **_ring_config(config, first_ring + k))
                           for k, g in enumerate(incs)]
-        self._whole_scan = hasattr(self.detectors[0], "end_scan")
 
     @property
     def n_rings(self) -> int:
@@ -89,7 +88,7 @@ class RingStreams:
         none for an on-line one; every stream starts afresh (sample index 0)."""
         out = []
         for d in self.detectors:
-            if self._whole_scan:
+            if d.whole_scan:
                 res = d.end_scan()
                 out.append([e for e in res.events if e.kind not in STREAM_KINDS])
             else:

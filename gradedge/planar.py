@@ -9,21 +9,20 @@ plane parallel to the next ray or behind the sensor) opens the gate to the senso
 range, as footnote 4 says.
 
 Like the gradient detector it runs on the compiled kernel when that is built
-(``kernel="auto"``, see :mod:`gradedge.detector`); this class is the reference.
+(``kernel="auto"``, see :mod:`gradedge.stream`); this class is the reference.
 """
 
 from __future__ import annotations
 
 import math
 
-from gradedge import detector as _detector
-from gradedge.detector import NO_GATE, TRACK, StreamDetector
+from gradedge.stream import NO_GATE, TRACK, Detector
 from gradedge.model import plane_and_gradient
 
 __all__ = ["PlanarEdgeDetector"]
 
 
-class PlanarEdgeDetector(StreamDetector):
+class PlanarEdgeDetector(Detector):
     """Planar-surface edge detector (Eq. 1 as a two-state EKF), same interface as
     :class:`~gradedge.detector.GradientEdgeDetector`."""
 
@@ -34,8 +33,8 @@ class PlanarEdgeDetector(StreamDetector):
         super().__init__(angle_increment, gate, range_min, range_max)
         self._c1 = math.cos(self.angle_increment)
         if use_c:
-            self._attach_kernel(_detector._kernel.Kernel("planar", self._c1, self._c1, self.gate, self._sqrt_gate,
-                                                         self.range_min, self.range_max))
+            self._attach_kernel("planar", self._c1, self._c1, self.gate, self._sqrt_gate, self.range_min,
+                                self.range_max)
 
     def _reset_track(self):
         self._x = None  # (d_i, d_{i+1}) (m)

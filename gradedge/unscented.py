@@ -37,7 +37,6 @@ import math
 
 import numpy as np
 
-from gradedge import detector as _detector
 from gradedge.detector import GradientEdgeDetector
 from gradedge.model import bound_parts
 
@@ -194,9 +193,8 @@ class UnscentedGradientDetector(GradientEdgeDetector):
             # so that the kernel does not hold (a cycle through) this detector.
             helper = object.__new__(UnscentedGradientDetector)
             helper._c1, helper._c2 = self._c1, self._c2
-            self._attach_kernel(_detector._kernel.Kernel("unscented", self._c1, self._c2, self.gate,
-                                                         self._sqrt_gate, self.range_min, self.range_max,
-                                                         update, helper._predict))
+            self._attach_kernel("unscented", self._c1, self._c2, self.gate, self._sqrt_gate, self.range_min,
+                                self.range_max, update, helper._predict)
 
     def _predict(self, which, x, P):
         if P is self._axes_of:  # the "nearer" rule predicts both bounds from one P

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 import gradedge as ge
 from gradedge.baselines import (BASELINES, BreakpointDetector, CurvatureDetector, RangeJumpDetector,
                                 ScanDetector, SplitMergeDetector, curvature, fit_line, split_and_merge)
-from gradedge.detector import StreamDetector
+from gradedge import Detector
 from tests.helpers import plane_ranges, ray_polygon
 
 GAMMA = np.radians(0.25)
@@ -42,7 +42,7 @@ def _near(indices, targets, tol=1.0):
 def test_registry_names_and_types():
     assert NAMES == ["breakpoint", "curvature", "range_jump", "split_merge"]
     for name, cls in BASELINES.items():
-        assert cls.name == name and issubclass(cls, StreamDetector)
+        assert cls.name == name and issubclass(cls, Detector)
         assert not set(BASELINES) & {"gradient", "planar", "unscented"}
     assert all(issubclass(BASELINES[n], ScanDetector) for n in WHOLE)
     assert not any(issubclass(BASELINES[n], ScanDetector) for n in ONLINE)

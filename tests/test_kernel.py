@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import gradedge as ge
-import gradedge.detector as gdet
+import gradedge.stream as gdet
 import gradedge.io as gio
 from tests.helpers import plane_ranges, ray_polygon
 

@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import gradedge as ge
-import gradedge.detector as gdet
+import gradedge.stream as gdet
 import gradedge.unscented as gun
 from tests.helpers import ray_polygon
 from tests.test_kernel import (GAMMA, _spliced, assert_same_events, assert_same_result, limits,
