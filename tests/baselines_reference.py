@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from gradedge.baselines import Line, _chi2, _project, _wrap, fit_line
+from gradedge.baselines.split_merge import Line, _chi2, _project, _wrap, fit_line
 
 __all__ = ["reference_split_and_merge"]
 

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import gradedge.baselines as gb
+import gradedge.baselines.split_merge as gb
 from gradedge.baselines import SplitMergeDetector, split_and_merge
 from tests.baselines_reference import reference_split_and_merge
 from tests.helpers import ray_polygon
