@@ -6,7 +6,11 @@ STAMP := $(VENV)/.installed
 
 .PHONY: test demo bench install clean mutate
 
-$(STAMP): pyproject.toml setup.py gradedge/_kernel.c experiments/_assoc.c
+# The C sources are setup.py's KERNEL_SOURCES and KERNEL_HEADERS, and the association's.
+KERNEL_C := gradedge/_kernel.c gradedge/_kernel_gradient.c gradedge/_kernel_unscented.c gradedge/_kernel_planar.c \
+	gradedge/_kernel.h
+
+$(STAMP): pyproject.toml setup.py $(KERNEL_C) experiments/_assoc.c
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'

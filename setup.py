@@ -1,6 +1,8 @@
 """Build of the optional compiled extensions; everything else is in pyproject.toml.
 
-* ``gradedge._kernel``: the on-line kernel of the gradient, unscented and planar detectors;
+* ``gradedge._kernel``: the on-line kernel of the gradient, unscented and planar detectors,
+  one extension from :data:`KERNEL_SOURCES` (split by idea; ``gradedge/_kernel.h`` says
+  which file holds what);
 * ``experiments._assoc``: the counts-only association greedy of
   ``experiments.association.repeat_counts`` (the chance baseline's inner loop).
 
@@ -51,13 +53,19 @@ def _x86_64_target() -> bool:
     return all(a == "x86_64" for a in archs) and (not host or host.endswith("x86_64"))
 
 
+#: The sources of gradedge._kernel (the Makefile's install stamp lists them too) and the
+#: header they share (a change to it rebuilds them all).
+KERNEL_SOURCES = ["gradedge/_kernel.c", "gradedge/_kernel_gradient.c", "gradedge/_kernel_unscented.c",
+                  "gradedge/_kernel_planar.c"]
+KERNEL_HEADERS = ["gradedge/_kernel.h"]
+
 assoc_flags = list(flags)
 if _x86_64_target() and os.environ.get("GRADEDGE_NO_POPCNT", "") != "1":
     assoc_flags.append("-mpopcnt")
 
 setup(ext_modules=[
-    Extension("gradedge._kernel", ["gradedge/_kernel.c"], extra_compile_args=flags, extra_link_args=link,
-              optional=True),
+    Extension("gradedge._kernel", KERNEL_SOURCES, depends=KERNEL_HEADERS, extra_compile_args=flags,
+              extra_link_args=link, optional=True),
     Extension("gradedge.experiments._assoc", ["experiments/_assoc.c"], extra_compile_args=assoc_flags,
               extra_link_args=link,
               optional=True),

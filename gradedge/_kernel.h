@@ -1,0 +1,164 @@
+/* gradedge._kernel: what its source files share.
+ *
+ * The extension is one module built from four files (setup.py's KERNEL_SOURCES):
+ *   _kernel.c            the module, the Kernel type and the stream (gradedge.stream.
+ *                        Detector's sample index, validity, gap/resume), events, traces;
+ *   _kernel_gradient.c   GradientEdgeDetector: prediction (Eqs. 2-7), the gate
+ *                        (Eqs. 8-11, footnote 4), the EKF update and the track start;
+ *   _kernel_unscented.c  UnscentedGradientDetector._predict: the closed-form 3x3
+ *                        eigen-decomposition and the sigma-point moments;
+ *   _kernel_planar.c     PlanarEdgeDetector: Eq. 1 as a two-state EKF.
+ * This header holds the state (Kernel), the plain-number event and trace row, the
+ * helpers more than one file needs (gradedge.model.plane_and_gradient among them),
+ * and the functions one file calls in another.
+ *
+ * Every floating-point expression is the Python one with the same operands in the
+ * same order (C and Python both evaluate a * b * c as (a * b) * c), so that the
+ * events and the per-sample traces are bit-identical to the Python path.  That needs
+ * IEEE double arithmetic without reassociation or fused multiply-add: build with
+ * -ffp-contract=off and never with -ffast-math (setup.py does; each file includes the
+ * check below).  Python's max(x, 0.0) is (0.0 > x ? 0.0 : x) — it keeps a NaN x,
+ * unlike fmax.
+ */
+#ifndef GRADEDGE_KERNEL_H
+#define GRADEDGE_KERNEL_H
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <float.h>
+#include <math.h>
+#include <string.h>
+
+/* Refuse the compiler settings that change float results (setup.py turns them off). */
+#if defined(__FAST_MATH__) || defined(__ASSOCIATIVE_MATH__) || defined(__RECIPROCAL_MATH__) \
+    || defined(__NO_SIGNED_ZEROS__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
+#error "gradedge._kernel must not be compiled with -ffast-math or its parts: it mirrors Python's float arithmetic"
+#endif
+#if FLT_EVAL_METHOD != 0
+#error "gradedge._kernel needs double arithmetic evaluated in double (FLT_EVAL_METHOD 0, e.g. SSE2, not x87)"
+#endif
+
+enum { EV_ERROR = -1, EV_NONE = 0, EV_GRADIENT = 1, EV_GAP = 2, EV_RESUME = 3 };
+enum { PHASE_NONE = 0, PHASE_START = 1, PHASE_TRACK = 2 };
+
+/* An event as plain numbers; has_* = 0 where the Python field is None. */
+typedef struct {
+    int kind;
+    long long index;
+    double D;                /* gradient only */
+    double range;
+    int has_last;
+    long long last_index;
+    double last_range;
+    int has_next;
+    long long next_index;
+    double next_range;
+} Ev;
+
+/* One sample's trace row: D, lower, upper, d_minus, d_plus, s_minus, s_plus; phase. */
+typedef struct {
+    double v[7];
+    int phase;
+} Row;
+
+/* x̂ (m) and P (m²) of one hypothesis. */
+typedef struct {
+    double x[3];
+    double P[3][3];
+} Est;
+
+typedef struct {
+    PyObject_HEAD
+    int planar;              /* 0: GradientEdgeDetector, 1: PlanarEdgeDetector */
+    int unscented;           /* GradientEdgeDetector with UnscentedGradientDetector._predict */
+    PyObject *py_predict;    /* unscented: a Python _predict(which, x, P) for the cases left to it */
+    int nearer;              /* update rule "nearer" (else "both") */
+    double c1, c2, gate, sqrt_gate, range_min, range_max;
+    PyObject *gate_obj;      /* the float the events carry */
+    /* gradedge.stream.Detector */
+    long long k;
+    int prev_valid;
+    int has_last;
+    long long last_k;
+    double last_z;
+    /* GradientEdgeDetector: _minus/_plus (None when !have_track), _start */
+    int have_track;
+    Est minus, plus;
+    int nstart;
+    double start_z[2], start_v[2];
+    /* PlanarEdgeDetector: _x, _P (None when !p_have), _start */
+    int p_have;
+    double px[2], pP[2][2];
+    int p_has_start;
+    double p_start_z, p_start_v;
+} Kernel;
+
+static inline double max0(double x) { return 0.0 > x ? 0.0 : x; }  /* Python max(x, 0.0) */
+
+static inline void no_gate(Row *row)
+{
+    for (int j = 0; j < 7; j++) row->v[j] = NAN;
+    row->phase = PHASE_NONE;
+}
+
+static inline void set_row(Row *row, double a, double b, double c, double d, double e, double f, double g, int phase)
+{
+    row->v[0] = a; row->v[1] = b; row->v[2] = c; row->v[3] = d;
+    row->v[4] = e; row->v[5] = f; row->v[6] = g; row->phase = phase;
+}
+
+/* ---- gradedge.model ------------------------------------------------------------ */
+
+/* plane_and_gradient(d0, d1, c1): 0 where Python returns None. */
+static inline int plane_and_gradient(double d0, double d1, double c1, double *f, double *g0, double *g1)
+{
+    double den = 2.0 * d0 * c1 - d1;
+    double den2 = den * den;
+    if (!(0.0 < den2 && den2 < INFINITY))
+        return 0;
+    double ff = d0 * d1 / den;
+    if (!(0.0 < ff && ff < INFINITY))
+        return 0;
+    *f = ff;
+    *g0 = -d1 * d1 / den2;
+    *g1 = 2.0 * c1 * d0 * d0 / den2;
+    return 1;
+}
+
+static inline void feature(const Kernel *s, long long k, double z, double D, Ev *ev)
+{
+    ev->kind = EV_GRADIENT;
+    ev->index = k;
+    ev->D = D;
+    ev->range = z;
+    ev->has_last = s->has_last;
+    ev->last_index = s->last_k;
+    ev->last_range = s->last_z;
+    ev->has_next = 1;
+    ev->next_index = k;
+    ev->next_range = z;
+}
+
+/* ---- across the files ------------------------------------------------------------ */
+
+/* Not exported from the shared object: the module's one public symbol stays
+ * PyInit__kernel, as when the kernel was one file. */
+#if defined(__GNUC__) && !defined(_WIN32)
+#define KERNEL_INTERNAL __attribute__((visibility("hidden")))
+#else
+#define KERNEL_INTERNAL
+#endif
+
+/* _kernel_gradient.c: GradientEdgeDetector._reset_track and _track (the unscented kind
+ * too); the track returns EV_NONE, EV_GRADIENT or EV_ERROR (a Python error set). */
+KERNEL_INTERNAL void reset_gradient_track(Kernel *s);
+KERNEL_INTERNAL int gradient_track(Kernel *s, long long k, double z, double var, Ev *ev, Row *row);
+
+/* _kernel_unscented.c: UnscentedGradientDetector._predict of one bound (see there). */
+KERNEL_INTERNAL int unscented_predict(const Kernel *s, int plus, const Est *e, Est *out, double ax[3][3], int *have);
+
+/* _kernel_planar.c: PlanarEdgeDetector._reset_track and _track. */
+KERNEL_INTERNAL void reset_planar_track(Kernel *s);
+KERNEL_INTERNAL int planar_track(Kernel *s, long long k, double z, double var, Ev *ev, Row *row);
+
+#endif
