@@ -8,11 +8,15 @@
   numpy alone: in a subprocess whose imports of scipy, pybullet, trimesh, matplotlib,
   tqdm and rosbags fail, every built-in detector runs, ``gradedge --version`` and
   ``gradedge list detectors`` work, and a command that needs the simulator fails
-  with one line naming the extra to install.
+  with one line naming the extra to install;
+* the compiled kernel is built from every ``gradedge/_kernel*.c`` (setup.py's
+  ``KERNEL_SOURCES``), and the Makefile's install stamp depends on each of them and
+  the header.
 """
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
 import textwrap
@@ -138,3 +142,21 @@ def test_version_names_both_kernels_and_why_one_is_not_used():
                           timeout=120, env={**__import__("os").environ, "GRADEDGE_KERNEL": "python"})
     assert proc.returncode == 0, proc.stderr
     assert "(GRADEDGE_KERNEL=python)" in flat(proc) and "pure-Python association" in flat(proc), flat(proc)
+
+
+def test_the_kernel_is_built_from_every_kernel_source_and_the_stamp_lists_them():
+    # gradedge._kernel is one extension from several C files: setup.py's list holds
+    # each of them (a file left out would fail the link, and the optional extension
+    # would silently be missing), and the Makefile's install stamp depends on each
+    # source and the header (an edit to one must rebuild the venv's extension).
+    tree = ast.parse((ROOT / "setup.py").read_text(encoding="utf-8"))
+    lists = {t.id: ast.literal_eval(node.value) for node in tree.body if isinstance(node, ast.Assign)
+             for t in node.targets if isinstance(t, ast.Name) and t.id in ("KERNEL_SOURCES", "KERNEL_HEADERS")}
+    sources = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "gradedge").glob("_kernel*.c"))
+    headers = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "gradedge").glob("_kernel*.h"))
+    assert len(sources) > 1 and sorted(lists["KERNEL_SOURCES"]) == sources
+    assert sorted(lists["KERNEL_HEADERS"]) == headers
+    make = (ROOT / "Makefile").read_text(encoding="utf-8").replace("\\\n", " ")
+    stamp = next(line for line in make.splitlines() if line.startswith("KERNEL_C :="))
+    assert sorted(stamp.split(":=", 1)[1].split()) == sorted(sources + headers)
+    assert any(line.startswith("$(STAMP):") and "$(KERNEL_C)" in line for line in make.splitlines())
