@@ -5,8 +5,9 @@ groups (canonical order and accepted members with their diameters) and build the
 result as from Python's groups, so they must agree bit for bit (groups, labels,
 sizes, diameters, centres).
 
-The Python path is itself tested against the exhaustive reference
-(tests/test_association.py, which also runs its count tests on both paths); here the
+The Python path is itself tested against the pinned results of the exhaustive code it
+replaced (tests/test_association.py, which also runs its count tests on both paths,
+and tests/fixtures/association.json.gz); here the
 two paths are compared directly on many more and larger inputs — 2-D and 3-D, ties,
 coincident points, fr079-like chance draws — and on the search budget: with a small
 MAX_CANDIDATES (and the Python listing off, which never raises) the compiled path
@@ -26,8 +27,7 @@ import pytest
 
 from gradedge.experiments import association
 from gradedge.experiments.association import DEFAULT_RADII, repeat_counts
-from tests import association_reference as reference
-from tests.test_association import KINDS, assert_same, random_case
+from tests.test_association import KINDS, assert_same, pinned_cases, random_case
 
 pytestmark = pytest.mark.skipif(association._assoc is None,
                                 reason="gradedge.experiments._assoc is not built (no C compiler at install)")
@@ -144,6 +144,14 @@ def test_same_counts_with_many_poses_and_large_inputs():
         assert outcome(pts, (0.1, 0.3, 0.6), "c") == outcome(pts, (0.1, 0.3, 0.6), "python")
 
 
+def pinned_old(pts, name):
+    """{radius: result} of the exhaustive code for the one case of pinned set ``name``,
+    whose points must be ``pts`` bit for bit (signs of zeros included)."""
+    (stored, old), = pinned_cases(name)
+    assert [p.tobytes() for p in stored] == [np.asarray(p, dtype=np.float64).tobytes() for p in pts]
+    return old
+
+
 def test_points_exactly_at_the_radius_and_beyond_the_sweep():
     # Distances equal to the radius count; pairs just beyond it do not; the sweep
     # along the widest axis (here y) must not lose pairs at its window's edge.
@@ -151,7 +159,7 @@ def test_points_exactly_at_the_radius_and_beyond_the_sweep():
            np.array([[0.3, 0.4], [0.0, 10.0]])]
     for radii in ((0.5,), (0.5, 0.25), (np.nextafter(0.5, 0),)):
         assert outcome(pts, radii, "c") == outcome(pts, radii, "python")
-    old = reference.associate(pts, 0.5)
+    old = pinned_old(pts, "at_radius")[0.5]  # the exhaustive code's answer
     assert outcome(pts, (0.5,), "c") == ([old.repeated_all], [old.repeated_at_least_two])
 
 
@@ -173,7 +181,7 @@ def test_signed_zeros_and_coincident_points():
     for radii in ((0.1,), (1e-300, 1.0)):
         pts = [z, z[::-1].copy(), z[:2].copy(), np.array([[-0.0, -0.0], [0.0, 1e-300]])]
         assert outcome(pts, radii, "c") == outcome(pts, radii, "python")
-        old = reference.associate(pts, radii[0])
+        old = pinned_old(pts, "signed_zeros")[radii[0]]  # the exhaustive code's answer
         assert outcome(pts, radii[:1], "c") == ([old.repeated_all], [old.repeated_at_least_two])
 
 

@@ -352,13 +352,18 @@ def test_candidate_explosion_is_refused(monkeypatch):
 
 # ------------------------------------------- the fast paths against the old enumeration
 #
-# tests/association_reference.py is the exhaustive implementation this module had
-# before the search (it lists every candidate).  The new code must give the same
-# groups, labels, sizes, diameters and centres, bit for bit, on both of its paths:
-# the array listing (few candidates) and the search (forced by ENUMERATION_LIMIT=0).
+# The exhaustive implementation this module had before the search (it listed every
+# candidate) is pinned in tests/fixtures/association.json.gz: its results on seeded
+# random cases (see tests/fixtures/README.md).  The new code must give the same groups,
+# labels, sizes, diameters and centres, bit for bit, on both of its paths (the array
+# listing, few candidates, and the search, forced by ENUMERATION_LIMIT=0) and on both
+# kernels.
 
-from tests import association_reference as reference  # noqa: E402
+from functools import lru_cache  # noqa: E402
+from types import SimpleNamespace  # noqa: E402
+
 from gradedge.experiments.association import associate_radii, repeat_counts  # noqa: E402
+from tests import pinned  # noqa: E402
 
 PATHS = ["listing", "search"]
 
@@ -396,6 +401,33 @@ def assert_same(new, old):
     np.testing.assert_array_equal(new.centres, old.centres)
 
 
+@lru_cache(maxsize=None)
+def _pinned_sets():
+    return pinned.load("association")["sets"]
+
+
+def pinned_cases(name):
+    """The cases of one pinned set as (points, {radius: old result}); an old result is
+    None where the old code refused (its candidate limit), else an object with the
+    attributes of an Association."""
+    out = []
+    for case in _pinned_sets()[name]:
+        pts = [np.array(p, dtype=np.float64).reshape(-1, 2) for p in case["points"]]
+        old = {}
+        for run in case["runs"]:
+            old[run["radius"]] = None if "refused" in run else SimpleNamespace(
+                radius=run["radius"], n_poses=run["n_poses"],
+                groups=tuple(tuple(tuple(pf) for pf in g) for g in run["groups"]),
+                labels=tuple(np.array(lab, dtype=np.int64) for lab in run["labels"]),
+                sizes=np.array(run["sizes"], dtype=np.int64),
+                diameters=np.array(run["diameters"], dtype=np.float64).reshape(len(run["groups"])),
+                centres=np.array(run["centres"], dtype=np.float64).reshape(len(run["groups"]), 2),
+                repeated_all=sum(size == run["n_poses"] for size in run["sizes"]),
+                repeated_at_least_two=len(run["groups"]))
+        out.append((pts, old))
+    return out
+
+
 def random_case(rng, kind, n_poses):
     """Point sets of several shapes: uniform, clustered, grid (ties, duplicates), walls."""
     if kind == "uniform":
@@ -427,29 +459,26 @@ def random_case(rng, kind, n_poses):
 
 
 KINDS = ["uniform", "clustered", "grid", "duplicates", "walls"]
-RADII_SWEEP = (1e-3, 0.05, 0.25, 0.5, 1.0, 2.5)
 
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_same_as_reference_on_random_cases(kind, path, kernel):
-    rng = np.random.default_rng(sum(map(ord, kind)))
-    for _ in range(40):
-        pts = random_case(rng, kind, int(rng.integers(2, 9)))
-        for r in RADII_SWEEP:
-            try:
-                old = reference.associate(pts, r)
-            except ValueError:  # the reference's own candidate limit
-                continue
-            assert_same(associate(pts, r), old)
+    # 40 cases of 2-8 poses, each at 1 mm … 2.5 m.
+    cases = pinned_cases(f"random/{kind}")
+    assert len(cases) == 40
+    for pts, old in cases:
+        assert list(old) == [1e-3, 0.05, 0.25, 0.5, 1.0, 2.5]
+        for r, want in old.items():
+            if want is not None:  # None: the old code's own candidate limit
+                assert_same(associate(pts, r), want)
 
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_radii_and_counts_same_as_reference(kind, path, kernel):
-    rng = np.random.default_rng(7 + sum(map(ord, kind)))
     radii = (0.5, 0.05, 1.0, 0.25, 0.5)  # unsorted, with a repeat
-    for _ in range(25):
-        pts = random_case(rng, kind, int(rng.integers(2, 8)))
-        old = {r: reference.associate(pts, r) for r in radii}
+    cases = pinned_cases(f"radii/{kind}")
+    assert len(cases) == 25
+    for pts, old in cases:
         by_r = associate_radii(pts, radii)
         assert list(by_r) == [0.5, 0.05, 1.0, 0.25]
         for r in by_r:
@@ -461,56 +490,27 @@ def test_radii_and_counts_same_as_reference(kind, path, kernel):
         assert n_two.tolist() == [old[r].repeated_at_least_two for r in radii]
 
 
-@settings(max_examples=60, deadline=None)
-@given(
-    st.lists(
-        st.lists(
-            st.tuples(st.integers(0, 6), st.integers(0, 6)).map(lambda t: (t[0] / 4, t[1] / 4)),
-            max_size=5,
-        ),
-        min_size=2,
-        max_size=6,
-    ),
-    st.sampled_from([0.1, 0.25, 0.3, 0.5, 0.75, 1.0, 2.0]),
-    st.booleans(),
-    st.sampled_from(KERNELS),
-)
-def test_same_as_reference_on_grid_points(raw, radius, search, kern):
-    # Grid points: ties in diameter everywhere and coincident points.
-    pts = [np.array(p, dtype=float).reshape(-1, 2) for p in raw]
-    old = reference.associate(pts, radius)
-    limit, before = association.ENUMERATION_LIMIT, association.KERNEL
-    if kern == "c" and association._assoc is None:
-        kern = "python"
-    try:
-        if search:
-            association.ENUMERATION_LIMIT = 0
-        association.KERNEL = kern
-        assert_same(associate(pts, radius), old)
-        n_all, n_two = repeat_counts(pts, [radius])
-    finally:
-        association.ENUMERATION_LIMIT, association.KERNEL = limit, before
-    assert (n_all[0], n_two[0]) == (old.repeated_all, old.repeated_at_least_two)
-
-
-def noisy_scene(rng, n_poses, n_world=12, noise=0.05, clutter=3, side=6.0):
-    """The same world points from every pose with noise, plus clutter."""
-    world = rng.uniform(0, side, size=(n_world, 2))
-    out = []
-    for _ in range(n_poses):
-        seen = world[rng.random(n_world) < 0.9]
-        out.append(np.concatenate([seen + rng.normal(0, noise, seen.shape),
-                                   rng.uniform(0, side, size=(clutter, 2))]))
-    return out
+def test_same_as_reference_on_grid_points(path, kernel):
+    # Grid points: ties in diameter everywhere and coincident points (2-6 poses of up
+    # to 5 points on the quarter-metre grid 0 … 1.5 m, and the edge cases made on
+    # purpose: empty poses, one point from every pose, repeats, a dense block, a line),
+    # each at seven radii.
+    cases = pinned_cases("grid")
+    assert len(cases) > 100
+    for pts, old in cases:
+        for radius, want in old.items():
+            assert_same(associate(pts, radius), want)
+            n_all, n_two = repeat_counts(pts, [radius])
+            assert (n_all[0], n_two[0]) == (want.repeated_all, want.repeated_at_least_two)
 
 
 @pytest.mark.parametrize("n_poses", [6, 9])
 def test_same_as_reference_with_more_poses(n_poses, path, kernel):
-    rng = np.random.default_rng(n_poses)
-    for _ in range(2):
-        pts = noisy_scene(rng, n_poses)
+    # The same world points from every pose with noise, plus clutter.
+    for pts, old in pinned_cases(f"more_poses/{n_poses}"):
+        assert len(pts) == n_poses
         for r in (0.05, 0.1, 0.2, 0.5):
-            assert_same(associate(pts, r), reference.associate(pts, r))
+            assert_same(associate(pts, r), old[r])
 
 
 def test_dense_clusters_of_many_poses_same_as_reference(path, kernel):
@@ -518,25 +518,17 @@ def test_dense_clusters_of_many_poses_same_as_reference(path, kernel):
     # cluster with large cliques, the case the clique bound, the pose bound and the
     # greedy first member of the search are for (rounds skipped, searches refused,
     # cliques taken without a search).
-    rng = np.random.default_rng(16)
-    for _ in range(12):
-        n_poses = int(rng.integers(9, 17))
-        pts = [rng.uniform(0, 1.6, size=(int(rng.integers(1, 5)), 2)) for _ in range(n_poses)]
+    cases = pinned_cases("dense")
+    assert len(cases) == 12
+    for pts, old in cases:
         for r in (0.5, 1.0):
-            assert_same(associate(pts, r), reference.associate(pts, r))
+            assert_same(associate(pts, r), old[r])
 
 
 def test_fr079_like_windows_same_as_reference(path, kernel):
     # Five poses, ~50 features each along walls, at the default radii.
-    rng = np.random.default_rng(79)
-    for _ in range(3):
-        pts = []
-        for _ in range(5):
-            t = rng.uniform(0, 40, int(rng.integers(30, 60)))
-            pts.append(np.where(t[:, None] < 20, np.c_[t, 0 * t], np.c_[20 + 0 * t, t - 20])
-                       + rng.normal(0, 0.02, (len(t), 2)))
+    for pts, old in pinned_cases("fr079_like"):
         by_r = associate_radii(pts, DEFAULT_RADII)
-        old = {r: reference.associate(pts, r) for r in DEFAULT_RADII}
         for r in DEFAULT_RADII:
             assert_same(by_r[r], old[r])
         n_all, n_two = repeat_counts(pts, DEFAULT_RADII)
