@@ -264,7 +264,7 @@ def associate(points, radius: float = 1.0) -> Association:
     poses): a search finds, for each ``k``, the candidates in the order step 2 would
     accept them, tightest first, without listing the others (:func:`_solve`, which
     also says why it gives the same groups).  Both are tested against the original
-    exhaustive code (``tests/association_reference.py``).
+    exhaustive code (pinned by its results: ``tests/fixtures/association.json.gz``).
 
     ``ValueError`` for a bad radius or bad shapes (see :func:`check_point_sets`), and
     when the search for groups of one size in one cluster would visit more than

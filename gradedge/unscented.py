@@ -20,7 +20,7 @@ axes are arbitrary and the transform of a nonlinear f depends on the choice
 slightly; there (the first samples of a track, whose P is still diagonal-like), for
 overflowing P and for κ ≠ 0 the step uses the array version with
 ``numpy.linalg.eigh``.  Each prediction agrees with the array version
-(tests/unscented_reference.py) to rounding: mostly 1e-16–1e-13 relative, at worst
+(pinned by its results: tests/fixtures/unscented*.) to rounding: mostly 1e-16–1e-13 relative, at worst
 ~1e-10 of P's largest entry, where both are ~3e-11 from a 50-digit evaluation.
 
 Compiled kernel: when :mod:`gradedge._kernel` is built, ``kernel="auto"`` runs this

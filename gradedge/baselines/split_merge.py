@@ -221,7 +221,7 @@ def _split_runs(pts, min_split_dist, max_line_gap):
     the points ``pts`` (m, 2), in scan order.
 
     The decisions are those of splitting each run with its interior distances to its
-    endpoint chord and its gaps computed afresh (tests/baselines_reference.py); the
+    endpoint chord and its gaps computed afresh (pinned by its results: tests/fixtures/baselines.json.gz); the
     search is faster in two exact ways:
 
     * the gaps between consecutive points are computed once, and the widest gap of a
