@@ -277,7 +277,7 @@ def test_a_bag_that_breaks_off_while_reading(tmp_path):
     from gradedge.io import rosbag
 
     path = _bag(tmp_path, 1, poses="none", static=False)
-    real = rosbag._open
+    real = rosbag.open_bag
 
     def breaking_open(p):
         reader, error = real(p)
@@ -292,7 +292,7 @@ def test_a_bag_that_breaks_off_while_reading(tmp_path):
         reader.messages = broken
         return reader, error
 
-    rosbag._open = breaking_open
+    rosbag.open_bag = breaking_open
     try:
         with pytest.raises(gio.LogError) as err:
             gio.read_scans(path)
@@ -301,7 +301,7 @@ def test_a_bag_that_breaks_off_while_reading(tmp_path):
         log = gio.read_scans(path, lenient=True)
         assert len(log) == 5 and log.stats.truncated and "breaks off" in log.stats.skipped_lines[0]
     finally:
-        rosbag._open = real
+        rosbag.open_bag = real
 
 
 def test_a_bag_folder_with_a_broken_metadata_yaml_is_one_line_naming_it(tmp_path):

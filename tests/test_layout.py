@@ -5,9 +5,7 @@ through public names, and source files a reader can hold in mind.
   nor reaches one through an imported module (``module._name``); the compiled
   extension ``gradedge._kernel``, imported by its one wrapper
   (:mod:`gradedge.stream`), is the exception;
-* no source file of ``gradedge/`` (Python, C, header) is over 600 lines, but for the
-  two log readers of ``gradedge.io`` listed in :data:`LONG`, which are not split yet
-  (the readers are being hardened on their own branch).
+* no source file of ``gradedge/`` (Python, C, header) is over 600 lines.
 """
 
 from __future__ import annotations
@@ -21,8 +19,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 LIBRARY = ROOT / "gradedge"
 MAX_LINES = 600
-#: Files over MAX_LINES that are yet to be split.
-LONG = {"gradedge/io/carmen.py", "gradedge/io/rosbag.py"}
 #: (importing module, imported private name): allowed, with the reason.
 ALLOWED = {("gradedge/stream.py", "gradedge._kernel"): "the compiled extension, imported by its wrapper"}
 
@@ -95,4 +91,4 @@ def test_no_source_file_of_gradedge_is_over_600_lines(pattern):
         assert len(files) > 20
     long = {p.relative_to(ROOT).as_posix(): n for p in files
             if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_LINES}
-    assert {name: n for name, n in long.items() if name not in LONG} == {}
+    assert long == {}

@@ -258,12 +258,12 @@ def test_cli_log_option_errors(log_path, tmp_path, capsys, monkeypatch):
     code, _, err = _run_cli(["detect", str(log_path), "--range-sigma", "abc", "--out", str(tmp_path)], capsys)
     assert code == 2 and "bad variance model" in err
 
-    import gradedge.io.rosbag as rb
+    import gradedge.io.bag_access as access
 
     def missing():
         raise ImportError("reading ROS bags needs the optional 'rosbags' package: pip install 'gradedge[ros]'")
 
-    monkeypatch.setattr(rb, "_rosbags", missing)
+    monkeypatch.setattr(access, "rosbags_api", missing)
     code, _, err = _run_cli(["detect", str(tmp_path / "x.bag"), "--quiet", "--out", str(tmp_path)], capsys)
     assert code == 2 and err.count("\n") == 1 and "rosbags" in err
 

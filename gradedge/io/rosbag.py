@@ -68,98 +68,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 from pathlib import Path
 from typing import Any, Iterable, Iterator
 
 import numpy as np
 
-from gradedge.io.base import MAX_ANGLE_INCREMENT, LogError, ReadStats, ScanLog, mark_no_return, shorten
-from gradedge.io.poses import PoseTrack, compose, yaw_of_quaternion
+from gradedge.io.bag_access import LASERSCAN, NO_POSES, ODOMETRY, TFMESSAGE, bag_path, failure, is_rosbag, \
+    bag_messages, open_bag, rosbags_api
+from gradedge.io.bag_poses import Placer, choose_pose_topic, load_placer, pose_topics, time_range
+from gradedge.io.base import MAX_ANGLE_INCREMENT, LogError, ReadStats, ScanLog, mark_no_return
 from gradedge.io.variance import DEFAULT_VARIANCE, VarianceModel
 from gradedge.scan import Scan
 
 __all__ = ["RosbagReader", "read_rosbag", "write_rosbag", "laser_topics", "pose_topics", "is_rosbag", "LASERSCAN",
            "ODOMETRY", "TFMESSAGE", "NO_POSES"]
-
-#: The message type name rosbags gives LaserScan in ROS 1 and ROS 2 bags alike.
-LASERSCAN = "sensor_msgs/msg/LaserScan"
-#: Pose message types: odometry, and transforms (``/tf``, ``/tf_static``).
-ODOMETRY = "nav_msgs/msg/Odometry"
-TFMESSAGE = "tf2_msgs/msg/TFMessage"
-#: ``pose_topic`` value that reads no poses.
-NO_POSES = "none"
-
-
-def _rosbags():
-    """Import rosbags lazily, with an error that says how to get it."""
-    try:
-        from rosbags.highlevel import AnyReader, AnyReaderError
-        from rosbags.typesys import Stores, get_typestore
-    except ImportError as exc:  # pragma: no cover - rosbags is installed in dev
-        raise ImportError(
-            "reading ROS bags needs the optional 'rosbags' package: pip install 'gradedge[ros]'"
-        ) from exc
-    return AnyReader, AnyReaderError, Stores, get_typestore
-
-
-def is_rosbag(path) -> bool:
-    """True for a ROS 1 bag (``*.bag``) or a ROS 2 bag directory (or its ``.db3``/``.mcap``)."""
-    p = Path(os.fspath(path))
-    return p.suffix in (".bag", ".db3", ".mcap") or (p.is_dir() and (p / "metadata.yaml").exists())
-
-
-def _bag_path(path) -> Path:
-    p = Path(os.fspath(path))
-    if p.suffix in (".db3", ".mcap") and (p.parent / "metadata.yaml").exists():
-        return p.parent
-    return p
-
-
-def _open(path: Path):
-    AnyReader, AnyReaderError, Stores, get_typestore = _rosbags()
-    if not path.exists():
-        raise LogError(path, None, "cannot open: no such file or directory")
-    try:
-        reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
-        reader.open()
-    except Exception as exc:  # noqa: BLE001 - see _failure
-        where = path / "metadata.yaml" if path.is_dir() and "yaml" in str(exc).lower() else path
-        raise LogError(where, None, f"not a readable ROS bag: {_failure(exc)}") from None
-    return reader, AnyReaderError
-
-
-# rosbags raises what its decoders meet in a damaged file — its own errors, but also
-# AssertionError, KeyError, UnicodeDecodeError, struct.error, sqlite3 errors (all seen
-# on bags with a few bytes changed) — so every Exception raised while rosbags opens,
-# reads or decodes the bag's bytes is taken as the file's fault, never ours.
-def _failure(exc: Exception) -> str:
-    """One line of at most about 200 characters: a parser's message (YAML's, for a broken
-    ``metadata.yaml``) spans lines, and the error is printed as one."""
-    return f"{type(exc).__name__}: {shorten(' '.join(str(exc).split()), 200)}"
-
-
-def _messages(path: Path, reader, connections, stats: ReadStats, lenient: bool, record: str, count):
-    """``reader.messages(connections)``, ended by a break in the bag: a LogError at the
-    message ``count() + 1`` on ``record`` (strict), or, lenient, ``stats.truncated``
-    and the error among the skipped lines (the messages before it are kept)."""
-    it = iter(reader.messages(connections=connections))
-    while True:
-        try:
-            item = next(it)
-        except StopIteration:
-            return
-        except Exception as exc:  # noqa: BLE001 - see _failure
-            error = LogError(path, count() + 1, f"the bag breaks off (damaged or truncated): {_failure(exc)}; "
-                                                f"{count()} messages read on {record} before"
-                                                + (" (kept: lenient)" if lenient else ""), record=record)
-            if not lenient:
-                raise error from None
-            stats.truncated = True
-            stats.skip(error)
-            return
-        yield item
-
 
 def _laser_topics(reader) -> dict[str, int]:
     return {name: info.msgcount for name, info in sorted(reader.topics.items()) if info.msgtype == LASERSCAN}
@@ -167,7 +89,7 @@ def _laser_topics(reader) -> dict[str, int]:
 
 def laser_topics(path) -> dict[str, int]:
     """The bag's ``sensor_msgs/LaserScan`` topics and their message counts."""
-    reader, _ = _open(_bag_path(path))
+    reader, _ = open_bag(bag_path(path))
     try:
         return _laser_topics(reader)
     finally:
@@ -189,213 +111,6 @@ def _choose_topic(path: Path, reader, topic: str | None) -> str:
     if len(topics) > 1:
         raise LogError(path, None, f"several LaserScan topics, choose one with topic=: {listing}")
     return next(iter(topics))
-
-
-def _is_static(name: str) -> bool:
-    return name.rstrip("/").endswith("tf_static")
-
-
-def _pose_topics(reader) -> dict[str, str]:
-    return {name: info.msgtype for name, info in sorted(reader.topics.items())
-            if info.msgtype == ODOMETRY or (info.msgtype == TFMESSAGE and not _is_static(name))}
-
-
-def pose_topics(path) -> dict[str, str]:
-    """The bag's pose topics (``nav_msgs/Odometry``, and ``tf2_msgs/TFMessage`` other
-    than ``*tf_static``), each with its message type."""
-    reader, _ = _open(_bag_path(path))
-    try:
-        return _pose_topics(reader)
-    finally:
-        reader.close()
-
-
-def _choose_pose_topic(path: Path, reader, pose_topic: str | None) -> tuple[str | None, str | None]:
-    """``(topic, note)``: the pose topic to read, or None with the reason why not."""
-    candidates = _pose_topics(reader)
-    listing = ", ".join(f"{n} ({t})" for n, t in candidates.items()) or "none"
-    if pose_topic == NO_POSES:
-        return None, "pose topic 'none' asked: poses not read"
-    if pose_topic is not None:
-        if pose_topic not in candidates:
-            other = reader.topics.get(pose_topic)
-            why = ("not in the bag" if other is None else
-                   f"has type {other.msgtype}, not {ODOMETRY} or {TFMESSAGE} (other than *tf_static)")
-            raise LogError(path, None, f"pose topic {pose_topic!r} {why}; pose topics: {listing}", record=pose_topic)
-        return pose_topic, None
-    if len(candidates) > 1:
-        raise LogError(path, None, f"several pose topics, choose one with pose_topic= (--pose-topic; 'none' for no "
-                                   f"poses): {listing}")
-    if not candidates:
-        found = ", ".join(f"{n} ({i.msgtype})" for n, i in sorted(reader.topics.items())) or "none"
-        return None, f"no pose topic in the bag ({ODOMETRY}, or {TFMESSAGE} on /tf); topics: {found}"
-    return next(iter(candidates)), None
-
-
-def _finite(values, bad, names) -> tuple[float, ...]:
-    out = []
-    for value, name in zip(values, names):
-        v = float(value)
-        if not math.isfinite(v):
-            raise bad(name, f"must be finite, got {v}")
-        out.append(v)
-    return tuple(out)
-
-
-def _stamp(header, bad) -> float:
-    sec, nanosec = _finite((header.stamp.sec, header.stamp.nanosec), bad, ("header.stamp.sec", "header.stamp.nanosec"))
-    return sec + 1e-9 * nanosec
-
-
-def _planar(translation, rotation, bad, prefix: str) -> tuple[tuple[float, float, float], float]:
-    """``((x, y, yaw), z)`` of a 3-D pose (a Point/Vector3 and a Quaternion)."""
-    x, y, z = _finite((translation.x, translation.y, translation.z), bad,
-                      (f"{prefix}.x", f"{prefix}.y", f"{prefix}.z"))
-    q = _finite((rotation.x, rotation.y, rotation.z, rotation.w), bad,
-                tuple(f"orientation.{c}" for c in "xyzw"))
-    if not sum(v * v for v in q) > 1e-12:
-        raise bad("orientation", f"not a rotation: quaternion {q}")
-    return (x, y, yaw_of_quaternion(*q)), z
-
-
-class _Placer:
-    """Puts a scan (frame, stamp) into the world: robot pose, laser origin, yaw offset.
-
-    ``edges`` maps a child frame to ``(parent, track or static pose, static z)``;
-    dynamic edges have a :class:`PoseTrack`.
-    """
-
-    def __init__(self, source: str, topic: str, edges: dict, robot_default: str | None):
-        self.source, self.topic, self.edges, self.robot_default = source, topic, edges, robot_default
-        self._chains: dict[str, tuple] = {}
-
-    def chain(self, frame: str):
-        """``(dynamic, static, frames, note)`` for a scan frame: the dynamic edges root ->
-        robot (top first), the static edges robot -> laser (top first), the frames
-        walked, a note; raises KeyError with a reason when the frame cannot be placed."""
-        if frame in self._chains:
-            return self._chains[frame]
-        walk, seen, f = [], set(), frame
-        while f in self.edges and f not in seen:
-            seen.add(f)
-            walk.append(f)
-            f = self.edges[f][0]
-        if f in seen:
-            raise KeyError(f"the transforms form a loop through {f!r}")
-        note = None
-        dynamic_at = [i for i, child in enumerate(walk) if isinstance(self.edges[child][1], PoseTrack)]
-        if not dynamic_at:
-            if self.robot_default is None:
-                frames = ", ".join(sorted(self.edges)) or "none"
-                raise KeyError(f"frame {frame!r} is not moved by any transform of {self.topic} (child frames: "
-                               f"{frames}), and they do not end in one robot frame")
-            note = (f"frame {frame!r} is not linked to {self.robot_default!r} by the transforms: "
-                    f"placed at {self.robot_default!r}")
-            result = self.chain(self.robot_default)
-            result = (result[0], (), result[2], note)
-            self._chains[frame] = result
-            return result
-        first = dynamic_at[0]
-        static = tuple(reversed(walk[:first]))  # robot -> laser, top first
-        dynamic = tuple(reversed(walk[first:]))  # root -> robot, top first
-        frames = (f, *dynamic, *static)
-        result = (dynamic, static, frames, note)
-        self._chains[frame] = result
-        return result
-
-    def place(self, frame: str, stamp: float):
-        """``(pose, origin, yaw_offset, frames, note)`` at ``stamp``, or None when a
-        dynamic edge has no pose there; KeyError when the frame cannot be placed."""
-        dynamic, static, frames, note = self.chain(frame)
-        robot = (0.0, 0.0, 0.0)
-        for child in dynamic:
-            edge = self.edges[child][1].at(stamp)
-            if edge is None:
-                return None
-            robot = compose(robot, edge)
-        laser, z = (0.0, 0.0, 0.0), 0.0
-        for child in static:
-            laser = compose(laser, self.edges[child][1])
-            z += self.edges[child][2]
-        x, y, _ = compose(robot, laser)
-        return robot, (x, y, z), laser[2], frames, note
-
-
-def _load_placer(path: Path, reader, topic: str, stats: ReadStats, lenient: bool, AnyReaderError) -> _Placer:
-    """Read the pose topic and every ``*tf_static`` topic into a :class:`_Placer`."""
-    msgtype = reader.topics[topic].msgtype
-    statics = [name for name, info in sorted(reader.topics.items()) if info.msgtype == TFMESSAGE and _is_static(name)]
-    wanted = {topic, *statics}
-    connections = [c for c in reader.connections if c.topic in wanted]
-    samples: dict[str, tuple[str, list, list]] = {}  # child -> (parent, stamps, poses) of dynamic edges
-    static: dict[str, tuple[str, tuple, float]] = {}
-    numbers = dict.fromkeys(wanted, 0)
-    frames: dict[str, str] = {}  # odometry: frame_id and child_frame_id of the first message
-    for connection, _, raw in _messages(path, reader, connections, stats, lenient, topic, lambda: numbers[topic]):
-        name = connection.topic
-        numbers[name] += 1
-        number = numbers[name]
-
-        def bad(field: str, reason: str, name=name, number=number) -> LogError:
-            return LogError(path, number, reason, record=name, field=field)
-
-        try:
-            try:
-                msg = reader.deserialize(raw, connection.msgtype)
-            except Exception as exc:  # noqa: BLE001 - see _failure
-                raise bad("message", f"cannot deserialise: {_failure(exc)}") from None
-            if name == topic and msgtype == ODOMETRY:
-                parent, child = str(msg.header.frame_id).lstrip("/"), str(msg.child_frame_id).lstrip("/")
-                if not frames:
-                    frames.update(parent=parent, child=child)
-                elif (parent, child) != (frames["parent"], frames["child"]):
-                    raise bad("child_frame_id", f"pose of {child!r} in {parent!r}, but the first message gave "
-                                                f"{frames['child']!r} in {frames['parent']!r}")
-                pose, _ = _planar(msg.pose.pose.position, msg.pose.pose.orientation, bad, "position")
-                entry = samples.setdefault(child, (parent, [], []))
-                entry[1].append(_stamp(msg.header, bad))
-                entry[2].append(pose)
-                continue
-            parsed = []
-            for j, tf in enumerate(msg.transforms):
-                def bad_j(field: str, reason: str, j=j) -> LogError:
-                    return bad(f"transforms[{j}].{field}", reason)
-
-                parent, child = str(tf.header.frame_id).lstrip("/"), str(tf.child_frame_id).lstrip("/")
-                if not parent or not child or parent == child:
-                    raise bad_j("child_frame_id", f"need two different frames, got {parent!r} -> {child!r}")
-                pose, z = _planar(tf.transform.translation, tf.transform.rotation, bad_j, "translation")
-                parsed.append((parent, child, _stamp(tf.header, bad_j), pose, z))
-            for parent, child, stamp, pose, z in parsed:
-                known = static.get(child, samples.get(child))
-                if known is not None and known[0] != parent:
-                    raise bad("transforms", f"frame {child!r} has two parents: {known[0]!r} and {parent!r}")
-                if name == topic:
-                    if child in static:
-                        raise bad("transforms", f"frame {child!r} is moved by {topic} and static on a tf_static topic")
-                    entry = samples.setdefault(child, (parent, [], []))
-                    entry[1].append(stamp)
-                    entry[2].append(pose)
-                else:
-                    if child in samples:
-                        raise bad("transforms", f"frame {child!r} is static here and moved by {topic}")
-                    static.setdefault(child, (parent, pose, z))
-        except LogError as error:
-            if not lenient:
-                raise
-            stats.skip(error)
-    if not samples:
-        raise LogError(path, None, f"no usable pose on {topic} ({numbers[topic]} messages, {stats.skipped} bad "
-                                   f"messages skipped)", record=topic)
-    edges: dict = {child: (parent, pose, z) for child, (parent, pose, z) in static.items()}
-    for child, (parent, stamps, poses) in samples.items():
-        track, repeated = PoseTrack.from_samples(stamps, poses)
-        if repeated:  # the first pose of a stamp is kept: say how many others were not
-            stats.ignored[f"{topic} ({child}): pose at a repeated stamp"] = repeated
-        edges[child] = (parent, track, 0.0)
-    parents = {parent for parent, _, _ in samples.values()}
-    leaves = [child for child in samples if child not in parents]
-    return _Placer(str(path), topic, edges, leaves[0] if len(leaves) == 1 else None)
 
 
 class RosbagReader:
@@ -427,7 +142,7 @@ class RosbagReader:
             raise TypeError(f"variance must be a VarianceModel, got {type(variance).__name__}")
         if pose_topic is not None and not isinstance(pose_topic, str):
             raise TypeError(f"pose_topic must be a topic name or 'none', got {type(pose_topic).__name__}")
-        self.path = _bag_path(path)
+        self.path = bag_path(path)
         self.topic = topic
         self.pose_topic = pose_topic
         self.variance = variance
@@ -441,25 +156,25 @@ class RosbagReader:
 
     def __iter__(self) -> Iterator[Scan]:
         self.stats = stats = self._fresh_stats()
-        reader, AnyReaderError = _open(self.path)
+        reader, AnyReaderError = open_bag(self.path)
         try:
             topic = _choose_topic(self.path, reader, self.topic)
             stats.laser = topic
-            pose_topic, pose_note = _choose_pose_topic(self.path, reader, self.pose_topic)
+            pose_topic, pose_note = choose_pose_topic(self.path, reader, self.pose_topic)
             stats.pose_topic = pose_topic
             placer = None
             if pose_topic is not None:
-                placer = _load_placer(self.path, reader, pose_topic, stats, self.lenient, AnyReaderError)
+                placer = load_placer(self.path, reader, pose_topic, stats, self.lenient, AnyReaderError)
                 source = "odometry" if reader.topics[pose_topic].msgtype == ODOMETRY else "tf"
             connections = [c for c in reader.connections if c.topic == topic]
-            messages = _messages(self.path, reader, connections, stats, self.lenient, topic, lambda: stats.lines)
+            messages = bag_messages(self.path, reader, connections, stats, self.lenient, topic, lambda: stats.lines)
             for number, (connection, timestamp, raw) in enumerate(messages, 1):
                 stats.lines += 1
                 try:
                     try:
                         msg = reader.deserialize(raw, connection.msgtype)
-                    except Exception as exc:  # noqa: BLE001 - see _failure
-                        raise LogError(self.path, number, f"cannot deserialise: {_failure(exc)}",
+                    except Exception as exc:  # noqa: BLE001 - see failure
+                        raise LogError(self.path, number, f"cannot deserialise: {failure(exc)}",
                                        record=topic) from None
                     try:
                         scan = self._scan(msg, topic, number, timestamp)
@@ -490,11 +205,11 @@ class RosbagReader:
             if stats.dropped:
                 raise LogError(self.path, None, (
                     f"all {stats.dropped} scans on {topic} are stamped outside the time range of the poses on "
-                    f"{pose_topic} ({_time_range(placer)}); {stats.skipped} bad messages skipped"), record=topic)
+                    f"{pose_topic} ({time_range(placer)}); {stats.skipped} bad messages skipped"), record=topic)
             raise LogError(self.path, None, f"no scans on topic {topic!r} ({stats.skipped} bad messages skipped)",
                            record=topic)
 
-    def _place(self, scan: Scan, placer: _Placer, source: str, pose_topic: str, number: int) -> Scan | None:
+    def _place(self, scan: Scan, placer: Placer, source: str, pose_topic: str, number: int) -> Scan | None:
         """The scan with its pose at its stamp; None when it is outside the pose range."""
         frame = str(scan.meta["frame_id"]).lstrip("/")
         try:
@@ -563,13 +278,6 @@ class RosbagReader:
         )
 
 
-def _time_range(placer: _Placer | None) -> str:
-    if placer is None:
-        return "no poses"
-    return "; ".join(f"{child}: {edge[1].start:.9f} to {edge[1].end:.9f} s" for child, edge in placer.edges.items()
-                     if isinstance(edge[1], PoseTrack)) or "none"
-
-
 def read_rosbag(path, **options) -> ScanLog:
     """Read one LaserScan topic of a bag into memory; ``options`` as :class:`RosbagReader`."""
     reader = RosbagReader(path, **options)
@@ -586,7 +294,7 @@ def write_rosbag(path, scans: Iterable[Scan], *, topic: str = "/scan", version: 
     ``meta["stamp"]`` (s) when present, else ``k · period``.  Poses and variances are
     not written (LaserScan has no field for them).
     """
-    _, _, Stores, get_typestore = _rosbags()
+    _, _, Stores, get_typestore = rosbags_api()
     if version == 1:
         from rosbags.rosbag1 import Writer
 
