@@ -215,14 +215,26 @@ def suppress(view: "ScanView", order: np.ndarray, radius: float, limit: int | No
     return np.array(kept, dtype=np.int64)
 
 
+def _scrambled(idx: np.ndarray) -> np.ndarray:
+    """A fixed pseudo-random key per sample index (Fibonacci hashing, 64 bits)."""
+    with np.errstate(over="ignore"):
+        return idx.astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15)
+
+
 def _strength_order(view: ScanView) -> np.ndarray:
-    """The own features' sample indices, strongest first (NaN weakest, ties by index)."""
+    """The own features' sample indices, strongest first, ties by sample index.
+
+    Features without a strength (NaN: a plugin that reports no D, a line end) come
+    after every feature with one, in a fixed pseudo-random order of their sample
+    index: so the N "strongest" of a detector without strengths are spread along the
+    scan, not its first N samples, and the same scan gives the same order."""
     own = ~np.asarray(view.free, dtype=bool)
     idx = np.asarray(view.feature_index, dtype=np.int64)[own]
     s = np.asarray(view.strength, dtype=np.float64)[own]
-    s = np.where(np.isnan(s), -np.inf, s)
-    # lexsort: last key first — strength descending, then sample index ascending
-    return idx[np.lexsort((idx, -s))]
+    none = np.isnan(s)
+    strong = idx[~none][np.lexsort((idx[~none], -s[~none]))]  # lexsort: the last key first
+    weak = idx[none][np.argsort(_scrambled(idx[none]), kind="stable")]
+    return np.concatenate([strong, weak])
 
 
 def select(view: ScanView, eps: float, count: int | None) -> np.ndarray:

@@ -79,8 +79,10 @@ class RandomDetector(Detector):
     One uniform draw is taken per *valid* sample, in stream order, so any chunking
     of a stream gives the same events.  The first sample after an invalid one (or
     of the stream) never fires: it carries the ``resume`` event.  A feature is an event of kind
-    ``"random"`` with ``D = None`` (it has no test statistic); both of its sides
-    are the sample itself.
+    ``"random"`` whose ``D`` is a uniform number in [0, 1), its strength for ranking
+    (it has no test statistic), drawn from a stream of its own (spawned from ``seed``)
+    so that the strengths never change which samples fire; both of its sides are the
+    sample itself.
     """
 
     name = "random"
@@ -106,7 +108,9 @@ class RandomDetector(Detector):
         return {**super().config(), "rate": self.rate, "seed": self.seed}
 
     def reset(self) -> None:
-        self._rng = np.random.default_rng(self.seed)
+        seeds = np.random.SeedSequence(self.seed)
+        self._rng = np.random.default_rng(seeds)
+        self._strengths = np.random.default_rng(seeds.spawn(1)[0])
         super().reset()
 
     def _reset_track(self):
@@ -118,7 +122,7 @@ class RandomDetector(Detector):
         # no detector here can judge a sample without the one before it.
         fire = self._rng.random() < self.rate
         if fire and self._prev_valid:
-            return self._feature(k, z, None), NO_GATE
+            return self._feature(k, z, float(self._strengths.random())), NO_GATE
         return None, NO_GATE
 
     def _feature(self, k, z, D, kind="random"):

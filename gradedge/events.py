@@ -112,6 +112,17 @@ class Event:
     next_index: int | None
     next_range: float | None
 
+    @property
+    def strength(self) -> float:
+        """How strong a feature this is, for ranking features (larger is stronger): ``D``,
+        where the detector has a statistic — the gradient filters' v²/s (how far outside
+        the gate), the planar filter's, ``range_jump``'s and ``breakpoint``'s jump,
+        ``curvature``'s c, ``split_merge``'s corner angle, ``random``'s uniform draw —
+        else NaN: a feature without a strength (a plugin whose ``Trace`` gives no D, a
+        ``split_merge`` line end) ranks below every feature with one
+        (:mod:`gradedge.experiments.protocol` says how such features are ordered)."""
+        return math.nan if self.D is None else float(self.D)
+
     def near_index(self) -> int | None:
         """The sample on the nearer (occluding) side of the break, if both sides are known.
 

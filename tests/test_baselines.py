@@ -458,3 +458,26 @@ def test_breakpoint_default_incidence_limit_fits_a_coarse_scanner():
     assert ge.make_detector("breakpoint", 0.004).incidence_limit == math.radians(10.0)
     with pytest.raises(ValueError, match="incidence_limit"):
         ge.make_detector("breakpoint", 0.5, incidence_limit=math.radians(10.0))
+
+
+def test_random_control_strengths_are_uniform_and_do_not_move_its_features():
+    n, rate = 2000, 0.05
+    ranges, variances = np.full(n, 5.0), np.full(n, 1e-4)
+    res = ge.detect(ranges, variances, 0.01, detector="random", rate=rate, seed=[3, 1])
+    # one draw of the main stream per valid sample decides the firing, as documented;
+    # the strengths come from a stream of their own
+    fire = np.random.default_rng([3, 1]).random(n) < rate
+    fire[0] = False  # the first sample carries the resume, never a feature
+    assert res.indices.tolist() == np.flatnonzero(fire).tolist()
+    strengths = np.array([e.strength for e in res.events if e.kind == "random"])
+    assert strengths.size == fire.sum() > 50
+    assert np.all((strengths >= 0.0) & (strengths < 1.0)) and len(set(strengths.tolist())) == strengths.size
+    assert [e.strength for e in ge.detect(ranges, variances, 0.01, detector="random", rate=rate,
+                                          seed=[3, 1]).events] == [e.strength for e in res.events]
+
+
+def test_event_strength_is_D_or_nan():
+    from gradedge.events import Event
+
+    assert Event(3, "jump", 2.5, 1.0, 4.0, 2, 4.0, 3, 4.0).strength == 2.5
+    assert math.isnan(Event(3, "line_end", None, 1.0, 4.0, 2, 4.0, 3, 4.0).strength)

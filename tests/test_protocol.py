@@ -69,6 +69,15 @@ def test_suppression_keeps_the_strongest_one_per_place_in_strength_order():
     assert P.select(tie, 0.1, None).tolist() == [0, 3]  # equal strengths: by sample index
 
 
+def test_features_without_a_strength_are_spread_along_the_scan_not_taken_in_index_order():
+    n = 400
+    view = P.ScanView(np.arange(n, dtype=float)[:, None] * [1.0, 0.0], np.ones(n, bool), np.ones((1, n), bool),
+                      np.arange(n), np.full(n, np.nan), np.zeros(n, bool))
+    first = P.select(view, 0.5, 20)
+    assert len(first) == 20 and np.ptp(first) > n / 2 and first.tolist() != list(range(20))
+    assert P.select(view, 0.5, 20).tolist() == first.tolist()  # a fixed order
+
+
 def test_free_features_never_enter_the_selection():
     view = P.ScanView(np.arange(10.0)[:, None] * [1.0, 0.0], np.ones(10, bool), np.ones((1, 10), bool),
                       np.array([2, 5, 7]), np.array([9.0, 1.0, 2.0]), np.array([True, False, False]))
