@@ -17,7 +17,7 @@ from gradedge.sim.multibeam import MultiBeamLadar, Sweep, read_pointcloud_bag, w
 from gradedge.sim.noise import NOISE_PRESETS, AmcwNoise, GaussianNoise, IdealNoise, NoiseModel, make_noise
 from gradedge.sim.sensors import SENSOR_PRESETS, SensorConfig, SensorError, sensor_preset
 from gradedge.sim.truth import ScanTruth, scan_sensor_height, scan_truth
-from gradedge.sim.visibility import scene_truth_visibility, truth_visibility
+from gradedge.sim.visibility import scan_visibility, scene_truth_visibility, truth_visibility
 from gradedge.sim.world import MAX_BATCH, MAX_MESH_INDICES, MAX_MESH_VERTICES, RayHits, World, cast_raw
 
 __all__ = [
@@ -46,6 +46,7 @@ __all__ = [
     "read_pointcloud_bag",
     "scan_sensor_height",
     "scan_truth",
+    "scan_visibility",
     "scene_truth_visibility",
     "sensor_preset",
     "truth_visibility",

@@ -51,7 +51,7 @@ import numpy as np
 
 from gradedge.sim.world import World
 
-__all__ = ["truth_visibility", "scene_truth_visibility", "MIN_TOLERANCE", "TOLERANCE_MARGIN"]
+__all__ = ["truth_visibility", "scene_truth_visibility", "scan_visibility", "MIN_TOLERANCE", "TOLERANCE_MARGIN"]
 
 #: Least distance (m) before a truth point at which the line-of-sight ray stops.
 MIN_TOLERANCE = 0.05
@@ -226,3 +226,39 @@ def scene_truth_visibility(scene, world: World | None = None, *, ladar=None, pos
         return truth_visibility(world, T.points, poses, height, **kw)
     with World(scene) as w:
         return truth_visibility(w, T.points, poses, height, **kw)
+
+
+def scan_visibility(world: World, scans, poses, config=None, *, min_tolerance: float = MIN_TOLERANCE,
+                    margin: float = TOLERANCE_MARGIN) -> list:
+    """Per scan, ``(P, n)`` bool: which of its samples' places each pose of ``poses`` sees.
+
+    The per-feature repeatability protocol counts a feature of scan i against pose j
+    only where pose j could see its place (:mod:`gradedge.experiments.protocol`).  Each
+    valid sample's world point is tested from every pose by :func:`truth_visibility`
+    (line of sight stopping ``min_tolerance`` short, range limits and field of view of
+    ``config``, a :class:`sim.LadarConfig` or None for the default); a scan's own pose
+    sees its valid samples by definition (it measured them), and an invalid sample
+    is visible from nowhere.
+
+    ``scans[i]`` is a :class:`gradedge.Scan` of ``world``'s scene taken from ``poses[i]``, at the height
+    ``scan.meta["sensor_height"]`` (or ``config.height_for(scene)``).
+    """
+    from gradedge.sim.ladar import LadarConfig
+
+    config = LadarConfig() if config is None else config
+    q = np.asarray(poses, dtype=np.float64)
+    out = []
+    for i, scan in enumerate(scans):
+        vis = np.zeros((len(q), len(scan)), dtype=bool)
+        pts = scan.points()
+        ok = scan.valid & np.all(np.isfinite(pts), axis=1)
+        if ok.any():
+            height = float(scan.meta.get("sensor_height", config.height_for(world.scene)))
+            seen = truth_visibility(world, pts[ok], q, height, range_min=config.range_min, range_max=config.range_max,
+                                    fov=config.fov, angle_min=config.angle_min, min_tolerance=min_tolerance,
+                                    margin=margin)
+            vis[:, ok] = seen.T
+        if i < len(q):
+            vis[i] = scan.valid
+        out.append(vis)
+    return out

@@ -304,3 +304,22 @@ def test_truth_uses_the_height_the_scan_used():
                               sim.scene_truth_visibility(scene, ladar=sim.LadarConfig(sensor_height=0.8)))
     with pytest.raises(ValueError, match="scan_height"):
         scenes.loads(WALL_POST, scan_height=-1.0)
+
+
+def test_scan_visibility_sees_a_wall_from_its_side_only(wall_post):
+    scene, world = wall_post
+    ladar = sim.Ladar()
+    scans = [ladar.scan(world, pose, np.random.default_rng([0, i])) for i, pose in enumerate(scene.poses)]
+    vis = sim.scan_visibility(world, scans, scene.poses, ladar.config)
+    assert [v.shape for v in vis] == [(3, len(s)) for s in scans]
+    south = scans[0]
+    on_wall = south.valid & (south.object_id == 0)
+    assert on_wall.sum() > 50
+    np.testing.assert_array_equal(vis[0][0], south.valid)  # a scan sees what it measured
+    assert not vis[0][1][on_wall].any()  # the north pose is behind the wall
+    assert vis[0][2][on_wall].mean() > 0.5  # the west pose sees the south face at a slant
+    assert not vis[0][:, ~south.valid].any()  # an invalid sample is visible from nowhere
+    # the same answer as truth_visibility point by point
+    pts = south.points()[on_wall]
+    ref = sim.truth_visibility(world, pts, scene.poses, south.meta["sensor_height"])
+    np.testing.assert_array_equal(vis[0][1:, on_wall], ref.T[1:])
