@@ -116,6 +116,12 @@ def validate_config(angle_increment, gate, range_min, range_max) -> tuple[float,
     return gamma, values["gate"], values["range_min"], values["range_max"]
 
 
+def _failure(exc: BaseException) -> str:
+    if isinstance(exc, SystemExit):
+        return f"it called sys.exit({exc.code!r})"
+    return f"{type(exc).__name__}: {exc}"
+
+
 def _as_float(x) -> float:
     """``float(x)``; an integer beyond the float range (``10**400``) is ±inf by its sign
     — an out-of-range, invalid sample — rather than an ``OverflowError``."""
@@ -316,6 +322,34 @@ class Detector:
         """Test one valid sample; return ``(kind or None, Trace or None)``."""
         raise NotImplementedError(f"{type(self).__qualname__} must implement step(k, r, variance)")
 
+    def _checked_trace(self, k: int, trace: Trace) -> Trace:
+        """A plugin's trace as floats, or a PluginError naming the field and the sample.
+
+        Every field is a number (NaN where the quantity does not exist); ``D`` and the
+        variances are NaN or >= 0, ``lower <= upper`` where both exist, neither of them
+        nor ``d_minus``/``d_plus`` is -inf or NaN-free garbage, and ``phase`` is 0, 1 or 2
+        (no test, start-up, running)."""
+        def bad(field, value, expected):
+            return PluginError(f"{self._where()}: step() at sample {k} returned trace.{field} = {value!r}; "
+                               f"expected {expected}")
+
+        values = []
+        for field, value in zip(Trace._fields[:7], trace[:7]):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise bad(field, value, "a number (NaN where it does not exist)")
+            v = float(value)
+            if v == -math.inf or (field in ("D", "s_minus", "s_plus") and v < 0.0) or \
+                    (field == "lower" and v == math.inf):
+                raise bad(field, value, "NaN or a number >= 0" if field in ("D", "s_minus", "s_plus") else
+                          "NaN or a range (m) below +inf" if field == "lower" else "NaN or a range (m) above -inf")
+            values.append(v)
+        if values[1] > values[2]:
+            raise bad("lower", trace.lower, f"at most trace.upper = {trace.upper!r}")
+        phase = trace.phase
+        if isinstance(phase, bool) or not isinstance(phase, (int, np.integer)) or int(phase) not in (0, 1, 2):
+            raise bad("phase", phase, "0 (no test), 1 (start-up) or 2 (running)")
+        return Trace(*values, int(phase))
+
     def _where(self) -> str:
         return f"detector {self.name!r} ({type(self).__module__}.{type(self).__qualname__})"
 
@@ -325,8 +359,8 @@ class Detector:
             self.reset_track()
         except GradedgeError:
             raise
-        except Exception as exc:
-            raise PluginError(f"{self._where()} failed in reset_track(): {type(exc).__name__}: {exc}") from exc
+        except (Exception, SystemExit) as exc:  # a plugin's sys.exit() is its failure, not the program's exit
+            raise PluginError(f"{self._where()} failed in reset_track(): {_failure(exc)}") from exc
 
     def _track(self, k, z, var):
         # step() with its return value checked (a built-in overrides this method)
@@ -334,8 +368,8 @@ class Detector:
             out = self.step(k, z, var)
         except GradedgeError:
             raise
-        except Exception as exc:
-            raise PluginError(f"{self._where()} failed in step() at sample {k}: {type(exc).__name__}: {exc}") from exc
+        except (Exception, SystemExit) as exc:
+            raise PluginError(f"{self._where()} failed in step() at sample {k}: {_failure(exc)}") from exc
         if out is None:
             return None, NO_GATE
         if not (isinstance(out, tuple) and len(out) == 2 and not isinstance(out, Trace)):
@@ -347,6 +381,8 @@ class Detector:
         elif not isinstance(trace, Trace):
             raise PluginError(f"{self._where()}: step() at sample {k} returned the trace {trace!r}; expected a "
                               f"gradedge.Trace or None")
+        else:
+            trace = self._checked_trace(k, trace)
         if kind is None:
             return None, trace
         if kind not in self.kinds:
@@ -357,12 +393,7 @@ class Detector:
             # and there is no earlier sample of the run to tell a break from
             raise PluginError(f"{self._where()}: step() reported a {kind!r} feature at sample {k}, the first "
                               f"sample of a run; a feature needs an earlier valid sample of the same run")
-        try:
-            D = float(trace.D)
-        except (TypeError, ValueError):
-            raise PluginError(f"{self._where()}: step() at sample {k} returned trace.D = {trace.D!r}; expected a "
-                              f"number") from None
-        D = None if math.isnan(D) else D
+        D = None if math.isnan(trace.D) else trace.D
         if kind in BREAK_KINDS:
             return self._feature(k, z, D, kind), trace
         return Event(k, kind, D, self.gate, z, k, z, k, z), trace

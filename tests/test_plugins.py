@@ -411,3 +411,92 @@ def test_scan_arrays_are_read_only_views_and_the_callers_stay_writable():
             getattr(scan, name)[0] = 1.0
     ranges[0] = 4.0  # the caller's array is the scan's base: still writable, and seen through the view
     assert scan.ranges[0] == 4.0
+
+
+TRACES = '''
+import math
+import sys
+
+import gradedge as ge
+
+
+class Tracer(ge.Detector):
+    """Returns the trace its class attribute names at sample 5, a plain one elsewhere."""
+
+    name = "tracer"
+    kinds = ("jump",)
+    bad = None
+
+    def __init__(self, angle_increment, gate=1.0, range_min=0.0, range_max=math.inf):
+        super().__init__(angle_increment, gate, range_min, range_max)
+
+    def reset_track(self):
+        pass
+
+    def step(self, k, r, variance):
+        return None, (self.bad() if k == 5 else ge.Trace(D=0.5, lower=r - 1, upper=r + 1, phase=2))
+
+
+class Sequence(Tracer):
+    bad = staticmethod(lambda: ge.Trace(D="abc", lower=[1, 2]))
+
+
+class Absurd(Tracer):
+    bad = staticmethod(lambda: ge.Trace(D=math.nan, lower=math.inf, upper=-1.0, phase=7))
+
+
+class Inverted(Tracer):
+    bad = staticmethod(lambda: ge.Trace(D=1.0, lower=5.0, upper=4.0, phase=2))
+
+
+class Phase(Tracer):
+    bad = staticmethod(lambda: ge.Trace(D=1.0, lower=4.0, upper=5.0, phase=7))
+
+
+class NegativeVariance(Tracer):
+    bad = staticmethod(lambda: ge.Trace(D=1.0, s_minus=-1e-4, phase=2))
+
+
+class Exits(Tracer):
+    def step(self, k, r, variance):
+        if k >= 4:
+            sys.exit(3)
+        return None
+
+
+class Fine(Tracer):
+    bad = staticmethod(lambda: ge.Trace(D=math.nan, lower=-0.5, upper=math.inf, d_minus=math.inf, phase=1))
+'''
+
+
+@pytest.mark.parametrize("name,field", [("Sequence", "D"), ("Absurd", "lower"), ("Inverted", "lower"),
+                                        ("Phase", "phase"), ("NegativeVariance", "s_minus")])
+def test_a_plugins_bad_trace_is_named_with_its_field_and_sample(tmp_path, monkeypatch, name, field):
+    (tmp_path / "tracers.py").write_text(TRACES, encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    r, v = _room()
+    with pytest.raises(ge.PluginError, match=rf"detector 'tracer' \(tracers.{name}\): step\(\) at sample 5 "
+                                             rf"returned trace.{field} = .*; expected"):
+        ge.detect(r, v, GAMMA, detector=f"tracers:{name}")
+
+
+def test_a_valid_unusual_trace_is_kept_as_given(tmp_path, monkeypatch):
+    (tmp_path / "tracers.py").write_text(TRACES, encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    r, v = _room()
+    res = ge.detect(r, v, GAMMA, detector="tracers:Fine")
+    assert math.isnan(res.D[5]) and res.lower[5] == -0.5 and res.upper[5] == math.inf and res.phase[5] == 1
+    assert res.D[6] == 0.5 and res.phase[6] == 2
+
+
+def test_a_plugin_calling_sys_exit_is_an_error_of_the_plugin(tmp_path, monkeypatch, capsys):
+    (tmp_path / "tracers.py").write_text(TRACES, encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    r, v = _room()
+    with pytest.raises(ge.PluginError, match=r"failed in step\(\) at sample \d+: it called sys.exit\(3\)"):
+        ge.detect(r, v, GAMMA, detector="tracers:Exits")
+    out = tmp_path / "res"
+    assert main(["repeatability", "--scene", "small", "--detector", "tracers:Exits", "--no-figures", "--quiet",
+                 "--set", "experiment.chance_draws=3", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "sys.exit(3)" in err and "tracers.Exits" in err
