@@ -1,9 +1,12 @@
 """Build of the optional compiled extensions; everything else is in pyproject.toml.
 
-* ``gradedge._kernel``: the on-line kernel of the gradient, unscented and planar detectors;
+* ``gradedge._kernel``: the on-line kernel of the gradient, unscented and planar detectors,
+  one extension from :data:`KERNEL_SOURCES` (split by idea; ``gradedge/_kernel.h`` says
+  which file holds what);
 * ``gradedge.experiments.scoring._assoc``: the association's search, counts and groups, of
-  ``gradedge.experiments.scoring.association`` (the chance baseline's inner loop), built
-  from :data:`ASSOC_SOURCES`.
+  ``gradedge.experiments.scoring.association`` (the chance baseline's inner loop), one
+  extension from :data:`ASSOC_SOURCES` (``experiments/scoring/_assoc.h`` says which file
+  holds what).
 
 Both are optional: without a working C compiler the install still succeeds and the
 pure-Python code runs (``gradedge.KERNEL == "python"``,
@@ -52,17 +55,24 @@ def _x86_64_target() -> bool:
     return all(a == "x86_64" for a in archs) and (not host or host.endswith("x86_64"))
 
 
+#: The sources of gradedge._kernel (the Makefile's install stamp lists them too) and the
+#: header they share (a change to it rebuilds them all).
+KERNEL_SOURCES = ["gradedge/_kernel.c", "gradedge/_kernel_gradient.c", "gradedge/_kernel_unscented.c",
+                  "gradedge/_kernel_planar.c"]
+KERNEL_HEADERS = ["gradedge/_kernel.h"]
+
 assoc_flags = list(flags)
 if _x86_64_target() and os.environ.get("GRADEDGE_NO_POPCNT", "") != "1":
     assoc_flags.append("-mpopcnt")
 
-#: The association's C sources, one extension (their shared declarations: _assoc.h).
+#: The association's C sources, one extension, and their shared declarations.
 ASSOC_SOURCES = ["experiments/scoring/_assoc_order.c", "experiments/scoring/_assoc_search.c",
                  "experiments/scoring/_assoc_core.c", "experiments/scoring/_assoc_module.c"]
+ASSOC_HEADERS = ["experiments/scoring/_assoc.h"]
 
 setup(ext_modules=[
-    Extension("gradedge._kernel", ["gradedge/_kernel.c"], extra_compile_args=flags, extra_link_args=link,
-              optional=True),
-    Extension("gradedge.experiments.scoring._assoc", ASSOC_SOURCES, depends=["experiments/scoring/_assoc.h"],
+    Extension("gradedge._kernel", KERNEL_SOURCES, depends=KERNEL_HEADERS, extra_compile_args=flags,
+              extra_link_args=link, optional=True),
+    Extension("gradedge.experiments.scoring._assoc", ASSOC_SOURCES, depends=ASSOC_HEADERS,
               extra_compile_args=assoc_flags, extra_link_args=link, optional=True),
 ])

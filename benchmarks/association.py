@@ -1,7 +1,8 @@
-"""Association speed: the exhaustive reference vs the search of gradedge.experiments.scoring.association.
+"""Association speed: the Python path of gradedge.experiments.scoring.association against its compiled twin.
 
-Prints milliseconds per call and the speed-up; no asserts.  The old code is the
-test-only copy in ``tests/association_reference.py``.  Cases:
+Prints milliseconds per call of each and the ratio; no asserts.  (The exhaustive
+search it replaced is pinned by its results in ``tests/fixtures/``, not kept as code.)
+Cases:
 
 * the chance-draw case: 5 poses × 50 random features at the 4 default radii, both
   uniform in a 20 m square and along the walls of a 20 m × 20 m room (random valid
@@ -9,15 +10,14 @@ test-only copy in ``tests/association_reference.py``.  Cases:
 * n poses (12, 16, 20, 50) each seeing ~40 of the same 40 world points with 0.05 m
   noise, plus 10 random clutter points, at 0.1, 0.2, 0.5 and 1.0 m;
 * one chance baseline (200 draws, 5 scans of 700 wall samples, 9–21 features each):
-  the old loop, one ``rng.choice`` per pose and one ``repeat_counts`` call per draw,
+  a loop of one ``rng.choice`` per pose and one ``repeat_counts`` call per draw,
   against :func:`gradedge.experiments.scoring.chance.chance_baseline`'s batched draws;
 * fr079-like chance draws (the chance baseline's inner loop on the real log): five
   scans ~1 m of travel apart, 30–60 random valid samples of each as world points, the
-  4 default radii; ``repeat_counts`` old (reference ×4), Python new and compiled
+  4 default radii; ``repeat_counts`` on the Python path and compiled
   (``gradedge.experiments.scoring._assoc``).  Skipped with a message when the log is absent.
 
-The old code is skipped where it would take too long (it refuses at 20 poses and
-more); those rows print "—".
+Where the extension is not built the compiled column prints "—".
 
 Run: ``.venv/bin/python benchmarks/association.py``
 """
@@ -30,11 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-import association_reference as reference  # noqa: E402
-
-from gradedge.experiments.scoring import assoc_dispatch, association  # noqa: E402
-from gradedge.experiments.scoring.association import DEFAULT_RADII, associate, associate_radii, repeat_counts  # noqa: E402
+from gradedge.experiments.scoring import assoc_dispatch, association
+from gradedge.experiments.scoring.association import DEFAULT_RADII, associate, associate_radii, repeat_counts
 
 FR079 = Path(__file__).resolve().parents[2] / "shared" / "data" / "fr079" / "fr079.log"
 
@@ -79,15 +76,24 @@ def per_call(fn, budget=1.0, min_calls=3):
             return el / calls
 
 
-def old_all_radii(pts, radii):
-    return [reference.associate(pts, r) for r in radii]
+def on(kernel, fn, **kw):
+    """Seconds per call of ``fn`` with the association's path forced to ``kernel``; None
+    for ``"c"`` where the extension is not built."""
+    if kernel == "c" and assoc_dispatch._assoc is None:
+        return None
+    before = association.KERNEL
+    association.KERNEL = kernel
+    try:
+        return per_call(fn, **kw)
+    finally:
+        association.KERNEL = before
 
 
-def row(name, old, new):
-    if old is None:
-        print(f"{name:58s} {'—':>10s} {new * 1e3:10.3f}     —")
+def row(name, python, compiled):
+    if compiled is None:
+        print(f"{name:58s} {python * 1e3:10.3f} {'—':>10s}     —")
     else:
-        print(f"{name:58s} {old * 1e3:10.3f} {new * 1e3:10.3f} {old / new:8.1f}×")
+        print(f"{name:58s} {python * 1e3:10.3f} {compiled * 1e3:10.3f} {python / compiled:8.1f}×")
 
 
 def fr079_draws(path=FR079, n_windows=13, draws=8, seed=79):
@@ -130,25 +136,15 @@ def fr079_rows(radii):
     def pick():
         return cases[next(it) % len(cases)]
 
-    def on(kernel):
-        before = association.KERNEL
-        association.KERNEL = kernel
-        try:
-            return per_call(lambda: repeat_counts(pick(), radii), budget=2.0)
-        finally:
-            association.KERNEL = before
+    def fn():
+        return repeat_counts(pick(), radii)
 
-    old = per_call(lambda: old_all_radii(pick(), radii), budget=2.0)
-    name = f"fr079 chance draws (5×30–60, {len(cases)} draws), 4 radii"
-    row(f"{name}: Python repeat_counts", old, on("python"))
-    if assoc_dispatch._assoc is None:
-        print(f"{name}: compiled: skipped, gradedge.experiments.scoring._assoc is not built")
-    else:
-        row(f"{name}: C repeat_counts", old, on("c"))
+    row(f"fr079 chance draws (5×30–60, {len(cases)} draws), 4 radii: repeat_counts",
+        on("python", fn, budget=2.0), on("c", fn, budget=2.0))
 
 
 def chance_rows(radii, draws=200):
-    """One chance baseline: the old per-draw loop against the batched draws."""
+    """One chance baseline: a loop of one call per draw against the batched draws."""
     from gradedge.experiments.scoring.chance import chance_baseline
 
     rng = np.random.default_rng(7)
@@ -163,14 +159,14 @@ def chance_rows(radii, draws=200):
     def batched():
         chance_baseline(cand, ks, radii, rng=np.random.default_rng(0), draws=draws)
 
-    row(f"chance baseline, {draws} draws of 5×(9–21 of 700): per-draw loop vs batched", per_call(loop),
-        per_call(batched))
+    print(f"chance baseline, {draws} draws of 5×(9–21 of 700), compiled path: per-draw loop "
+          f"{per_call(loop) * 1e3:.3f} ms, batched {per_call(batched) * 1e3:.3f} ms")
 
 
 def main():
     radii = DEFAULT_RADII
     print(f"repeat_counts runs on: {association.KERNEL} (rows below force each path where named)")
-    print(f"{'case':58s} {'old ms':>10s} {'new ms':>10s}  speed-up")
+    print(f"{'case':58s} {'Python ms':>10s} {'C ms':>10s}  ratio")
     for label, make in (("uniform 20 m", uniform_case), ("walls 20 m room", wall_case)):
         rng = np.random.default_rng(1)
         cases = [make(rng) for _ in range(20)]
@@ -178,21 +174,28 @@ def main():
 
         def pick():
             return cases[next(it) % len(cases)]
-        old = per_call(lambda: old_all_radii(pick(), radii))
-        row(f"5×50 {label}, 4 radii: associate ×4 vs repeat_counts", old,
-            per_call(lambda: repeat_counts(pick(), radii)))
-        row(f"5×50 {label}, 4 radii: associate ×4 vs associate_radii", old,
-            per_call(lambda: associate_radii(pick(), radii)))
+
+        def counts():
+            return repeat_counts(pick(), radii)
+
+        def groups():
+            return associate_radii(pick(), radii)
+
+        row(f"5×50 {label}, 4 radii: repeat_counts", on("python", counts), on("c", counts))
+        row(f"5×50 {label}, 4 radii: associate_radii", on("python", groups), on("c", groups))
     for n_poses in (12, 16, 20, 50):
-        rng = np.random.default_rng(n_poses)
-        pts = scene_case(rng, n_poses)
-        old = None
-        if n_poses <= 16:
-            old = per_call(lambda: old_all_radii(pts, radii), budget=0.5, min_calls=1)
+        pts = scene_case(np.random.default_rng(n_poses), n_poses)
+
+        def groups():
+            return associate_radii(pts, radii)
+
+        def counts():
+            return repeat_counts(pts, radii)
+
         row(f"{n_poses} poses × ~48 (40 world + 10 clutter), 4 radii: associate",
-            old, per_call(lambda: associate_radii(pts, radii), budget=0.5, min_calls=1))
+            on("python", groups, budget=0.5, min_calls=1), on("c", groups, budget=0.5, min_calls=1))
         row(f"{n_poses} poses, 4 radii: repeat_counts",
-            old, per_call(lambda: repeat_counts(pts, radii), budget=0.5, min_calls=1))
+            on("python", counts, budget=0.5, min_calls=1), on("c", counts, budget=0.5, min_calls=1))
     chance_rows(radii)
     fr079_rows(radii)
     pts = scene_case(np.random.default_rng(50), 50)

@@ -20,7 +20,7 @@ axes are arbitrary and the transform of a nonlinear f depends on the choice
 slightly; there (the first samples of a track, whose P is still diagonal-like), for
 overflowing P and for κ ≠ 0 the step uses the array version with
 ``numpy.linalg.eigh``.  Each prediction agrees with the array version
-(tests/unscented_reference.py) to rounding: mostly 1e-16–1e-13 relative, at worst
+(pinned by its results: tests/fixtures/unscented*.) to rounding: mostly 1e-16–1e-13 relative, at worst
 ~1e-10 of P's largest entry, where both are ~3e-11 from a 50-digit evaluation.
 
 Compiled kernel: when :mod:`gradedge._kernel` is built, ``kernel="auto"`` runs this
@@ -37,7 +37,6 @@ import math
 
 import numpy as np
 
-from gradedge import detector as _detector
 from gradedge.detector import GradientEdgeDetector
 from gradedge.model import bound_parts
 
@@ -194,9 +193,8 @@ class UnscentedGradientDetector(GradientEdgeDetector):
             # so that the kernel does not hold (a cycle through) this detector.
             helper = object.__new__(UnscentedGradientDetector)
             helper._c1, helper._c2 = self._c1, self._c2
-            self._attach_kernel(_detector._kernel.Kernel("unscented", self._c1, self._c2, self.gate,
-                                                         self._sqrt_gate, self.range_min, self.range_max,
-                                                         update, helper._predict))
+            self._attach_kernel("unscented", self._c1, self._c2, self.gate, self._sqrt_gate, self.range_min,
+                                self.range_max, update, helper._predict)
 
     def _predict(self, which, x, P):
         if P is self._axes_of:  # the "nearer" rule predicts both bounds from one P

@@ -9,15 +9,20 @@
   tqdm and rosbags fail, every built-in detector runs, ``gradedge --version`` and
   ``gradedge list detectors`` work, and a command that needs the simulator fails
   with one line naming the extra to install;
+* the compiled kernel is built from every ``gradedge/_kernel*.c`` (setup.py's
+  ``KERNEL_SOURCES``), and the Makefile's install stamp depends on each of them and
+  the header;
+* the association's extension likewise from every ``experiments/scoring/_assoc*.c``;
 * the layout's rules: no module name repeats across the four folders (a CLI command's
   module is ``cmd_<command>``), no private name is imported from another module (the
   compiled extensions only by their wrappers), no tracked ``.py``/``.c``/``.h`` file is
-  over 600 lines (but the few listed in :data:`LONG_FOR_NOW`), and the layers point
-  one way (``gradedge`` imports none of sim/scenes/experiments, ``scenes`` no ``sim``).
+  over 600 lines, and the layers point one way (``gradedge`` imports none of
+  sim/scenes/experiments, ``scenes`` no ``sim``).
 """
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
 import textwrap
@@ -145,14 +150,45 @@ def test_version_names_both_kernels_and_why_one_is_not_used():
     assert "(GRADEDGE_KERNEL=python)" in flat(proc) and "pure-Python association" in flat(proc), flat(proc)
 
 
+def test_the_kernel_is_built_from_every_kernel_source_and_the_stamp_lists_them():
+    # gradedge._kernel is one extension from several C files: setup.py's list holds
+    # each of them (a file left out would fail the link, and the optional extension
+    # would silently be missing), and the Makefile's install stamp depends on each
+    # source and the header (an edit to one must rebuild the venv's extension).
+    tree = ast.parse((ROOT / "setup.py").read_text(encoding="utf-8"))
+    lists = {t.id: ast.literal_eval(node.value) for node in tree.body if isinstance(node, ast.Assign)
+             for t in node.targets if isinstance(t, ast.Name) and t.id in ("KERNEL_SOURCES", "KERNEL_HEADERS")}
+    sources = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "gradedge").glob("_kernel*.c"))
+    headers = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "gradedge").glob("_kernel*.h"))
+    assert len(sources) > 1 and sorted(lists["KERNEL_SOURCES"]) == sources
+    assert sorted(lists["KERNEL_HEADERS"]) == headers
+    make = (ROOT / "Makefile").read_text(encoding="utf-8").replace("\\\n", " ")
+    stamp = next(line for line in make.splitlines() if line.startswith("KERNEL_C :="))
+    assert sorted(stamp.split(":=", 1)[1].split()) == sorted(sources + headers)
+    assert any(line.startswith("$(STAMP):") and "$(KERNEL_C)" in line for line in make.splitlines())
+
+
+def test_the_association_is_built_from_every_assoc_source_and_the_stamp_lists_them():
+    # The same for gradedge.experiments.scoring._assoc: setup.py's ASSOC_SOURCES and
+    # ASSOC_HEADERS, the Makefile's ASSOC_C.
+    tree = ast.parse((ROOT / "setup.py").read_text(encoding="utf-8"))
+    lists = {t.id: ast.literal_eval(node.value) for node in tree.body if isinstance(node, ast.Assign)
+             for t in node.targets if isinstance(t, ast.Name) and t.id in ("ASSOC_SOURCES", "ASSOC_HEADERS")}
+    folder = ROOT / "experiments" / "scoring"
+    sources = sorted(p.relative_to(ROOT).as_posix() for p in folder.glob("_assoc*.c"))
+    headers = sorted(p.relative_to(ROOT).as_posix() for p in folder.glob("_assoc*.h"))
+    assert len(sources) > 1 and sorted(lists["ASSOC_SOURCES"]) == sources
+    assert sorted(lists["ASSOC_HEADERS"]) == headers
+    make = (ROOT / "Makefile").read_text(encoding="utf-8").replace("\\\n", " ")
+    stamp = next(line for line in make.splitlines() if line.startswith("ASSOC_C :="))
+    assert sorted(stamp.split(":=", 1)[1].split()) == sorted(sources + headers)
+    assert any(line.startswith("$(STAMP):") and "$(ASSOC_C)" in line for line in make.splitlines())
+
+
 # --------------------------------------------------------------------------- layout rules
-#: Over the 600-line limit until their own split lands (another branch): the detectors
-#: of gradedge/baselines.py and the kernel gradedge/_kernel.c, and the two log readers
-#: of gradedge/io, which this layout leaves as they are (gradedge/ is not moved here).
-LONG_FOR_NOW = {"gradedge/baselines.py", "gradedge/_kernel.c", "gradedge/io/rosbag.py", "gradedge/io/carmen.py"}
 MAX_LINES = 600
 #: Compiled extensions and the one module that imports each (its wrapper).
-EXTENSIONS = {"gradedge._kernel": "gradedge.detector", "gradedge.experiments.scoring._assoc":
+EXTENSIONS = {"gradedge._kernel": "gradedge.stream", "gradedge.experiments.scoring._assoc":
               "gradedge.experiments.scoring.assoc_dispatch"}
 
 
@@ -236,7 +272,7 @@ def test_no_source_file_is_longer_than_600_lines():
             continue
         with open(path, "rb") as fh:
             n = sum(1 for _ in fh)
-        if n > MAX_LINES and rel not in LONG_FOR_NOW:
+        if n > MAX_LINES:
             long[rel] = n
     assert not long, long
 

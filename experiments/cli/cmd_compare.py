@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gradedge.experiments.cli.common import log_arguments, progress_bar, read_options, set_argument
+from gradedge.experiments.cli.cli_helpers import log_arguments, progress_bar, read_options, set_argument
 
 __all__ = ["add_parser", "cmd_compare"]
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gradedge.experiments.cli.common import log_arguments, log_progress, read_options, set_argument
+from gradedge.experiments.cli.cli_helpers import log_arguments, log_progress, read_options, set_argument
 
 __all__ = ["add_parser", "cmd_detect_log", "cmd_detect"]
 

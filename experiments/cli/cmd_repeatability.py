@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from gradedge.experiments.cli.common import fmt, log_arguments, log_progress, progress_bar, read_options, set_argument
+from gradedge.experiments.cli.cli_helpers import fmt, log_arguments, log_progress, progress_bar, read_options, set_argument
 
 __all__ = ["add_parser", "cmd_repeatability_log", "cmd_repeatability"]
 

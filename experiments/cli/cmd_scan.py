@@ -6,7 +6,7 @@ Simulates one sweep of the scene's ladar (:class:`gradedge.sim.Ladar`) and saves
 
 from __future__ import annotations
 
-from gradedge.experiments.cli.common import set_argument
+from gradedge.experiments.cli.cli_helpers import set_argument
 
 __all__ = ["add_parser", "cmd_scan"]
 
