@@ -35,8 +35,9 @@ random detector's interval then excludes 0).  What varies between repetitions of
 the experiment is the window: a log's windows, a simulated scene's noise
 realisations.  κ's 95 % interval is the percentile interval of κ recomputed on
 windows resampled with replacement (rate and both chance levels from the same
-resample), :data:`BOOTSTRAP` times; with a single window it falls back to pairs and
-says so (``interval_unit``).  ``chance_ci95`` is the 2.5–97.5 percentile band of the
+resample), :data:`BOOTSTRAP` times, as κ ± t · SE (:func:`_interval`: a percentile
+interval is too narrow with few windows); with a single window it falls back to
+pairs and says so (``interval_unit``).  ``chance_ci95`` is the 2.5–97.5 percentile band of the
 chance rate over the draws (mean over windows per draw): where a random detector's
 rate lands.  The p-value is the Monte-Carlo one of the rate against the stricter
 chance: ``(1 + #{draws scoring ≥ rate}) / (1 + draws)``.  Between two detectors on
@@ -384,10 +385,32 @@ def _summary(cells: list[WindowCell], rng: np.random.Generator, bootstrap: int) 
             kb = kappa(float(pr[s].mean()), chance)
             if kb is not None:
                 boots.append(kb)
-    ci = [float(v) for v in np.percentile(boots, [2.5, 97.5])] if boots else None
+    ci = _interval(k, boots, w if unit == "windows" else len(cells[0].pairs))
     return {**out, "rate": rate, "chance": chance, "chance_uniform": mu, "chance_rotated": mr,
             "chance_ci95": [float(v) for v in np.percentile(finite, [2.5, 97.5])] if finite.size else None,
             "kappa": k, "kappa_ci95": ci, "p_value": p, "interval_unit": unit}
+
+
+#: Two-sided 97.5 % quantiles of Student's t for 1–30 degrees of freedom (standard
+#: tables); the normal's 1.960 beyond.
+T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
+        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
+
+
+def _interval(k, boots, units: int):
+    """95 % interval of κ from its bootstrap replicates over ``units`` resampled units.
+
+    With few windows a percentile interval of a bootstrapped mean is too narrow (the
+    bootstrap's variance is (n − 1)/n of the mean's, and its tails are the sample's):
+    over seeds, a random detector's interval held 0 far less than 95 % of the time at
+    four windows.  So the interval is κ ± t(0.975, n − 1) · SE, with SE the replicates'
+    standard deviation scaled by √(n / (n − 1)); ``tests/test_protocol.py`` checks its
+    coverage on a random detector."""
+    if k is None or len(boots) < 2 or units < 2:
+        return None
+    se = float(np.std(boots, ddof=1)) * math.sqrt(units / (units - 1))
+    t = T975[units - 2] if units - 1 <= len(T975) else 1.960
+    return [k - t * se, k + t * se]
 
 
 @dataclass(eq=False)
@@ -415,16 +438,24 @@ def score(windows: list[list[ScanView]], seed, eps=EPS_M, counts=COUNTS, draws: 
 
     ``seed``: a list of ints; cell ``(e, c)`` of window ``w`` draws from
     ``default_rng(seed + [w, e_index, c_index])`` and its summary's bootstrap from
-    ``default_rng(seed + [-1, e_index, c_index])``, so every number is reproducible and
-    no cell's draws depend on another's.
+    ``default_rng(seed + [10**6, e_index, c_index])``, so every number is reproducible
+    and no cell's draws depend on another's.  A count that selects exactly what a
+    smaller one did (every scan has fewer features) reuses that cell: the same
+    selection is the same experiment.
     """
     if not windows:
         raise ValueError("no windows to score")
     out = ProtocolScore(tuple(eps), tuple(counts), poses=[[v.pose for v in win] for win in windows])
     for ei, e in enumerate(out.eps):
+        done: dict = {}  # selections already scored at this ε: a count every scan falls short of repeats one
         for ci, c in enumerate(out.counts):
-            cells = [score_cell(win, e, c, draws, np.random.default_rng(list(seed) + [w, ei, ci]))
-                     for w, win in enumerate(windows)]
+            key = tuple(tuple(select(v, e, c).tolist()) for win in windows for v in win)
+            if key in done:
+                cells = done[key]
+            else:
+                cells = [score_cell(win, e, c, draws, np.random.default_rng(list(seed) + [w, ei, ci]))
+                         for w, win in enumerate(windows)]
+                done[key] = cells
             out.cells[(e, c)] = cells
             summary = _summary(cells, np.random.default_rng(list(seed) + [10**6, ei, ci]), bootstrap)
             short = [len(s) for cell in cells for s in cell.selected if c is not None and len(s) < c]
@@ -434,8 +465,9 @@ def score(windows: list[list[ScanView]], seed, eps=EPS_M, counts=COUNTS, draws: 
 
 def paired_difference(a: ProtocolScore, b: ProtocolScore, eps: float = HEADLINE_EPS_M,
                       count: int | None = HEADLINE_COUNT, seed=(0,), bootstrap: int = BOOTSTRAP) -> dict:
-    """κ(a) − κ(b) on the same windows, with a 95 % interval and a two-sided p-value from
-    one bootstrap of the windows shared by both (each with its own stricter chance)."""
+    """κ(a) − κ(b) on the same windows, with a 95 % interval (:func:`_interval`) and a
+    two-sided p-value from one bootstrap of the windows shared by both (each with its
+    own stricter chance)."""
     ca, cb = a.cells[(eps, count)], b.cells[(eps, count)]
     if len(ca) != len(cb):
         raise ValueError(f"the two scores have {len(ca)} and {len(cb)} windows: not the same scans")
@@ -461,7 +493,7 @@ def paired_difference(a: ProtocolScore, b: ProtocolScore, eps: float = HEADLINE_
     if d0 is None or not boots:
         return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None}
     boots = np.array(boots)
-    lo, hi = np.percentile(boots, [2.5, 97.5])
+    lo, hi = _interval(d0, boots, ok.size) or (d0, d0)
     # two-sided: how often the resampled difference falls on the other side of 0
     p = min(1.0, 2.0 * min((1 + np.sum(boots <= 0)) / (1 + boots.size), (1 + np.sum(boots >= 0)) / (1 + boots.size)))
     return {"kappa_diff": float(d0), "ci95_low": float(lo), "ci95_high": float(hi), "p_value": float(p),
