@@ -287,6 +287,15 @@ def _rates(pairs: np.ndarray) -> np.ndarray:
         return np.where(denom > 0, pairs[:, 0] / np.where(denom > 0, denom, 1.0), np.nan)
 
 
+def _nanmean(m: np.ndarray, axis: int) -> np.ndarray:
+    """Mean over ``axis`` of the finite entries; NaN where there is none (no warning)."""
+    ok = np.isfinite(m)
+    n = ok.sum(axis=axis)
+    total = np.where(ok, m, 0.0).sum(axis=axis)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, total / np.maximum(n, 1), np.nan)
+
+
 def _mean(values: np.ndarray) -> float:
     v = values[np.isfinite(values)]
     return float(v.mean()) if v.size else math.nan
@@ -353,9 +362,7 @@ def _summary(cells: list[WindowCell], rng: np.random.Generator, bootstrap: int) 
     rate = float(rates[has].mean())
 
     def chance_of(m):  # per-draw means over the windows with a rate
-        with np.errstate(invalid="ignore"):
-            per_draw = np.nanmean(np.where(np.isfinite(m[has]), m[has], np.nan), axis=0)
-        return per_draw
+        return _nanmean(m[has], axis=0)
 
     cu, cr = chance_of(uni), chance_of(rot)
     mu, mr = _mean(cu), _mean(cr)
@@ -369,7 +376,7 @@ def _summary(cells: list[WindowCell], rng: np.random.Generator, bootstrap: int) 
     if w >= 2:
         unit = "windows"
         idx = np.flatnonzero(has)
-        wu, wr = np.nanmean(uni, axis=1), np.nanmean(rot, axis=1)
+        wu, wr = _nanmean(uni, axis=1), _nanmean(rot, axis=1)
         for _ in range(bootstrap):
             s = rng.choice(idx, size=idx.size, replace=True)
             c = max(_mean(wu[s]), _mean(wr[s]))
