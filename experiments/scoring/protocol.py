@@ -36,8 +36,11 @@ the experiment is the window: a log's windows, a simulated scene's noise
 realisations.  κ's 95 % interval is the percentile interval of κ recomputed on
 windows resampled with replacement (rate and both chance levels from the same
 resample), :data:`BOOTSTRAP` times, as κ ± t · SE (:func:`_interval`: a percentile
-interval is too narrow with few windows); with a single window it falls back to
-pairs and says so (``interval_unit``).  ``chance_ci95`` is the 2.5–97.5 percentile band of the
+interval is too narrow with few windows), and never narrower than ±1.96 times the
+spread of the chance draws' rates over the same windows divided by (1 − chance) — the
+sampling noise of a random placement at this density, which a bootstrap of a few
+windows whose rates happen to agree cannot see; with a single window it falls back
+to pairs and says so (``interval_unit``).  ``chance_ci95`` is the 2.5–97.5 percentile band of the
 chance rate over the draws (mean over windows per draw): where a random detector's
 rate lands.  The p-value is the Monte-Carlo one of the rate against the stricter
 chance: ``(1 + #{draws scoring ≥ rate}) / (1 + draws)``.  Between two detectors on
@@ -373,7 +376,7 @@ def _summary(cells: list[WindowCell], rng: np.random.Generator, bootstrap: int) 
     p = float((1 + np.sum(finite >= rate)) / (1 + finite.size)) if finite.size else None
     # bootstrap: windows when there are several, else the pairs of the one window
     boots = []
-    if w >= 2:
+    if has.sum() >= 2:
         unit = "windows"
         idx = np.flatnonzero(has)
         wu, wr = _nanmean(uni, axis=1), _nanmean(rot, axis=1)
@@ -392,7 +395,14 @@ def _summary(cells: list[WindowCell], rng: np.random.Generator, bootstrap: int) 
             kb = kappa(float(pr[s].mean()), chance)
             if kb is not None:
                 boots.append(kb)
-    ci = _interval(k, boots, w if unit == "windows" else len(cells[0].pairs))
+    ci = _interval(k, boots, int(has.sum()) if unit == "windows" else int(np.isfinite(_rates(cells[0].pairs)).sum()))
+    if ci is not None and finite.size > 1 and chance < 1.0:
+        # never narrower than chance's own spread: the rate of random placement at this
+        # density over these windows (each draw is one such detector) varies this much
+        # too, which a bootstrap of few windows whose rates happen to agree (all 0 on
+        # a sparse scene) cannot see
+        half = max((ci[1] - ci[0]) / 2.0, 1.960 * float(np.std(finite, ddof=1)) / (1.0 - chance))
+        ci = [k - half, k + half]
     return {**out, "rate": rate, "chance": chance, "chance_uniform": mu, "chance_rotated": mr,
             "chance_ci95": [float(v) for v in np.percentile(finite, [2.5, 97.5])] if finite.size else None,
             "kappa": k, "kappa_ci95": ci, "p_value": p, "interval_unit": unit}

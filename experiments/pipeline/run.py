@@ -1,0 +1,267 @@
+"""One run for every source: frames → features → windows → the protocol's scores.
+
+``run(source, detector, settings)`` takes any source of windows
+(:mod:`gradedge.experiments.sources.frames`: a simulated scene with a 2-D or multi-beam
+sensor, a CARMEN log, a ROS bag) and a detector, and returns a :class:`RunResult`:
+
+1. **Features.**  Every ring of every frame through the detector on its own (the
+   events a ring gives alone, :func:`gradedge.detect_scan`), each break placed on its
+   occluding side (:func:`gradedge.experiments.scoring.features.features_from_events`),
+   with its strength (:attr:`gradedge.Event.strength`).  Features on a sample where
+   the ``null`` detector places one — an edge against no return — are *free*: reported
+   apart, never scored as the detector's own.
+2. **Repeatability** (:mod:`gradedge.experiments.scoring.protocol`): per window, the pairs of
+   poses, one-to-one within ε over what both poses see, at matched density, against
+   chance; κ with its interval over windows.
+3. **The paper's count**, as a reproduction line: features of window 0 found from all
+   its poses within 1 m (footnote 5), free ones included, as Section 5 counts them.
+4. **Truth** (simulated 2-D scenes): the detector's own features against each ring's
+   true discontinuities (:func:`own_truth`).
+
+The run computes; it draws nothing and writes nothing.  Randomness: the ``random``
+control of frame ``i`` draws from ``[seed, 2000, i]`` (as every run has), the
+protocol from ``[seed, 3000]`` (:func:`gradedge.experiments.scoring.protocol.score`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import gradedge as ge
+from gradedge.experiments.scoring import protocol
+from gradedge.experiments.scoring.features import features_from_events, free_features
+from gradedge.experiments.scoring.window import detector_kwargs
+
+__all__ = ["ProtocolSettings", "FrameFeatures", "RunResult", "run", "frame_features", "own_truth",
+           "PROTOCOL_STREAM", "TRUTH_CREASE_DEG", "TRUTH_CURVE_DEG"]
+
+#: The protocol's random stream: ``default_rng([seed, PROTOCOL_STREAM, ...])``.
+PROTOCOL_STREAM = 3000
+#: The crease angle of the headline truth (deg), fixed for every run: the angle a mesh
+#: object's truth creases are taken at (``scenes.meshes.CREASE_DEG``).
+TRUTH_CREASE_DEG = 30.0
+#: The crease angles of the truth curve (deg).
+TRUTH_CURVE_DEG = (10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0)
+
+
+@dataclass(frozen=True)
+class ProtocolSettings:
+    """What a run is scored with; lengths in m.
+
+    Attributes
+    ----------
+    eps_m : tuple of float
+        Matching radii of the table (:data:`protocol.EPS_M`).
+    counts : tuple of int or None
+        Features per scan of the table (:data:`protocol.COUNTS`; None: all).
+    draws : int
+        Chance draws per window and cell.
+    bootstrap : int
+        Bootstrap resamples of the windows.
+    paper_radius_m : float
+        The paper's association radius (footnote 5) for the reproduction line.
+    truth_tolerance_m : float
+        How far a feature may lie from a true discontinuity and match it.
+    """
+
+    eps_m: tuple = protocol.EPS_M
+    counts: tuple = protocol.COUNTS
+    draws: int = protocol.DRAWS
+    bootstrap: int = protocol.BOOTSTRAP
+    paper_radius_m: float = 1.0
+    truth_tolerance_m: float = 0.3
+
+
+@dataclass(frozen=True, eq=False)
+class FrameFeatures:
+    """A frame's features, all rings together (sample indices into ``frame.points``)."""
+
+    frame: object
+    index: np.ndarray       # (m,) int
+    event_index: np.ndarray  # (m,) int: the sample where each was noted (its ring's index, offset)
+    kind: np.ndarray        # (m,) str
+    strength: np.ndarray    # (m,) float
+    free: np.ndarray        # (m,) bool
+    places: np.ndarray | None = None  # (m, d) where each lies, when not on its sample (a degraded oracle)
+
+    @property
+    def points(self) -> np.ndarray:
+        return self.frame.points[self.index] if self.places is None else self.places
+
+    @property
+    def own(self) -> np.ndarray:
+        return ~self.free
+
+
+def frame_features(frame, detector, seed: int) -> FrameFeatures:
+    """Detect every ring of ``frame`` and place its features (module docstring, 1)."""
+    idx, ev_idx, kinds, strength, free = [], [], [], [], []
+    for k, scan in enumerate(frame.rings):
+        det = ge.detect_scan(scan, detector=detector.name, **detector_kwargs(detector, seed, frame.index))
+        f = features_from_events(scan, det, "near", True)
+        by_sample = {}
+        for e in det.events:  # strength of the event placed on each sample (the first, as placement keeps)
+            if e.kind in ge.FEATURE_KINDS:
+                by_sample.setdefault(e.near_index(), e.strength)
+        null = set(free_features(scan, "near", True).index.tolist())
+        off = int(frame.ring_starts[k])
+        idx.append(f.index + off)
+        ev_idx.append(f.event_index + off)
+        kinds.append(f.kind)
+        strength.append(np.array([by_sample.get(int(i), math.nan) for i in f.index], dtype=np.float64))
+        free.append(np.array([int(i) in null for i in f.index], dtype=bool))
+    return FrameFeatures(frame, np.concatenate(idx).astype(np.int64), np.concatenate(ev_idx).astype(np.int64),
+                         np.concatenate(kinds), np.concatenate(strength), np.concatenate(free))
+
+
+def _view(features: FrameFeatures, visible: np.ndarray) -> protocol.ScanView:
+    from gradedge.experiments.sources.frames import sample_candidates
+
+    f = features.frame
+    return protocol.ScanView(f.points, sample_candidates(f), visible, features.index, features.strength,
+                             features.free, f.pose, features.places)
+
+
+def own_truth(features: list, tolerance: float, crease_deg: float = TRUTH_CREASE_DEG) -> dict:
+    """The detector's own features against the true discontinuities of their scans.
+
+    Per frame of a 2-D simulated scene: the truth at ``crease_deg``, jumps on their
+    near side (the side features are placed on), split into the *own* classes
+    (``jump``, ``crease``) and ``free_edge`` (a return against no return: the sky, the
+    sensor's range).  Own features are matched one to one within ``tolerance`` with the
+    own truth (:func:`gradedge.experiments.scoring.truth_match.match_to_truth`); free
+    features with the free edges, reported apart.  Returns precision, recall and F1 of
+    each, by truth class and by object class, and of the matched own features the
+    localisation error (m: mean and median distance to their true point) and the
+    on-line delay (samples from the true edge to the sample where the event was
+    noted: mean, median, max).
+    """
+    from gradedge.experiments.scoring.truth_curve import coarser_truth
+    from gradedge.experiments.scoring.truth_match import match_to_truth, prf
+
+    tallies = {"own": {"n_features": 0, "n_truth": 0, "matched": 0},
+               "free_edge": {"n_features": 0, "n_truth": 0, "matched": 0}}
+    by_kind: dict = {}
+    by_class: dict = {}
+    dist, delay = [], []
+    for ff in features:
+        t = coarser_truth(ff.frame.truth[0], crease_deg)
+        t = t.select(t.side != "far")
+        sky = t.kind == "sky"
+        own_t, free_t = t.select(~sky), t.select(sky)
+        pts = ff.points
+        m = match_to_truth(pts[ff.own], own_t.point, tolerance, truth_labels=own_t.kind, truth_classes=own_t.label)
+        mf = match_to_truth(pts[ff.free], free_t.point, tolerance)
+        for name, match, n_f, n_t in (("own", m, int(ff.own.sum()), len(own_t)),
+                                       ("free_edge", mf, int(ff.free.sum()), len(free_t))):
+            tallies[name]["n_features"] += n_f
+            tallies[name]["n_truth"] += n_t
+            tallies[name]["matched"] += match.matched
+        for split, into in (("by_label", by_kind), ("by_class", by_class)):
+            for key, sub in m.metrics.get(split, {}).items():
+                acc = into.setdefault(key, {"n_truth": 0, "matched": 0})
+                acc["n_truth"] += int(sub["n_truth"])
+                acc["matched"] += int(sub["matched"])
+        ok = np.flatnonzero(m.feature_truth >= 0)
+        dist.extend(m.distances[ok].tolist())
+        ev = ff.event_index[ff.own][ok]
+        delay.extend((ev - own_t.index[m.feature_truth[ok]]).tolist())
+
+    def ratios(c):
+        return {**c, **prf(c["matched"], c["n_features"], c["n_truth"])}
+
+    def stats(values):
+        v = np.asarray(values, dtype=np.float64)
+        return None if v.size == 0 else {"mean": float(v.mean()), "median": float(np.median(v)), "max": float(v.max())}
+
+    return {"crease_deg": crease_deg, "tolerance_m": tolerance, **ratios(tallies["own"]),
+            "localisation_m": stats(dist), "delay_samples": stats(delay),
+            "by_truth_class": {k: {**v, "recall": v["matched"] / v["n_truth"] if v["n_truth"] else None}
+                               for k, v in sorted(by_kind.items())},
+            "by_object_class": {k: {**v, "recall": v["matched"] / v["n_truth"] if v["n_truth"] else None}
+                                for k, v in sorted(by_class.items())},
+            "free_edge": ratios(tallies["free_edge"])}
+
+
+@dataclass(eq=False)
+class RunResult:
+    """Everything a run computed; :meth:`metrics` is what gets saved."""
+
+    source: object
+    detector: object
+    settings: ProtocolSettings
+    seed: int
+    features: list          # per window, a list of FrameFeatures
+    score: protocol.ProtocolScore
+    paper_count: dict
+    truth: dict | None
+    timings: dict = field(default_factory=dict)
+
+    def metrics(self) -> dict:
+        """The JSON-ready summary (no timings: the same config gives the same bytes)."""
+        per_scan = [len(ff.index) for w in self.features for ff in w]
+        own = [int(ff.own.sum()) for w in self.features for ff in w]
+        table = []
+        for r in self.score.rows:
+            table.append({k: r[k] for k in ("eps_m", "count", "rate", "chance", "chance_uniform", "chance_rotated",
+                                            "chance_ci95", "kappa", "kappa_ci95", "p_value", "pairs",
+                                            "features_per_scan", "scans_below_count", "interval_unit")}
+                         | ({"note": r["note"]} if "note" in r else {}))
+        return {
+            "source": {"kind": self.source.kind, "name": self.source.name, "dimension": self.source.dimension},
+            "detector": self.detector.name,
+            "detector_config": self.detector.kwargs(),
+            "seed": self.seed,
+            "n_windows": len(self.features),
+            "features_per_scan": float(np.mean(per_scan)) if per_scan else 0.0,
+            "own_features_per_scan": float(np.mean(own)) if own else 0.0,
+            "repeatability": {"headline": self.score.headline(), "table": table},
+            "paper_count": self.paper_count,
+            "truth": {"own": self.truth} if self.truth is not None else None,
+        }
+
+
+def _paper_count(window_features: list, radius: float) -> dict:
+    from gradedge.experiments.scoring.association import associate
+
+    a = associate([ff.points for ff in window_features], radius)
+    return {"radius_m": radius, "poses": len(window_features), "found_from_all_poses": int(a.repeated_all),
+            "label": "reproduction of Section 5: features of window 0 found from all its poses within the paper's "
+                     "1 m (free edges included, as the paper counts them); not a score"}
+
+
+def run(source, detector, settings: ProtocolSettings | None = None, seed: int = 0, progress=None) -> RunResult:
+    """Run ``detector`` (a :class:`~gradedge.experiments.config.DetectorConfig`) over every
+    window of ``source`` and score it (module docstring).  ``progress(n)`` (optional) is
+    called once per window."""
+    settings = ProtocolSettings() if settings is None else settings
+    timings = {"frames_s": 0.0, "detect_s": 0.0, "score_s": 0.0}
+    t0 = time.perf_counter()
+    features, views = [], []
+    for window in source.windows():
+        t1 = time.perf_counter()
+        timings["frames_s"] += t1 - t0
+        ffs = [detector.features(f, seed) if hasattr(detector, "features") else frame_features(f, detector, seed)
+               for f in window.frames]
+        features.append(ffs)
+        views.append([_view(ff, vis) for ff, vis in zip(ffs, window.visible)])
+        t0 = time.perf_counter()
+        timings["detect_s"] += t0 - t1
+        if progress is not None:
+            progress(1)
+    t1 = time.perf_counter()
+    score = protocol.score(views, [seed, PROTOCOL_STREAM], settings.eps_m, settings.counts, settings.draws,
+                           settings.bootstrap)
+    truth = None
+    if source.kind == "scene" and source.dimension == 2:
+        truth = own_truth([ff for w in features for ff in w], settings.truth_tolerance_m)
+        truth["curve"] = [{"crease_deg": c, **{k: own_truth([ff for w in features for ff in w],
+                                                            settings.truth_tolerance_m, c)[k]
+                                                 for k in ("precision", "recall", "f1")}} for c in TRUTH_CURVE_DEG]
+    timings["score_s"] = time.perf_counter() - t1
+    return RunResult(source, detector, settings, seed, features, score,
+                     _paper_count(features[0], settings.paper_radius_m), truth, timings)

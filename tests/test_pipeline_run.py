@@ -1,0 +1,135 @@
+"""The one run over every source (experiments/pipeline/run.py, sources/frames.py), and
+the proof of its score on an oracle ladder.
+
+Small settings keep each run well under a second: one cell of the protocol's table
+(ε 0.2 m, 20 features a scan), few chance draws and bootstrap resamples, the scenes
+with few poses.  The full grid is the same code at other settings."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import gradedge.scenes as scenes
+import gradedge.sim as sim
+from gradedge.experiments.config import DetectorConfig
+from gradedge.experiments.pipeline.oracle import Oracle
+from gradedge.experiments.pipeline.run import ProtocolSettings, run
+from gradedge.experiments.sources.frames import LogSource, SceneSource, sample_candidates
+from gradedge.experiments.sources.log_config import WindowConfig
+
+QUICK = ProtocolSettings(eps_m=(0.2,), counts=(20,), draws=20, bootstrap=200)
+
+
+def _kappa(source_factory, detector, settings=QUICK, seed=0):
+    return run(source_factory(), detector, settings, seed=seed).metrics()["repeatability"]["headline"]
+
+
+@pytest.fixture(scope="module")
+def built_up():
+    return scenes.load("built_up")
+
+
+def test_window_0_is_the_papers_experiment_and_later_ones_new_noise(built_up):
+    from gradedge.experiments.sources.simulated import simulate_scans
+
+    windows = list(SceneSource(built_up, repeats=2).windows())
+    legacy = simulate_scans(built_up, sim.LadarConfig(), 0)
+    assert [w.index for w in windows] == [0, 1] and len(windows[0].frames) == len(built_up.poses)
+    for frame, scan in zip(windows[0].frames, legacy):
+        np.testing.assert_array_equal(frame.rings[0].ranges, scan.ranges)
+    assert not np.array_equal(windows[1].frames[0].rings[0].ranges, legacy[0].ranges)
+    assert [f.index for f in windows[1].frames] == [3, 4, 5]  # numbered through the run
+    for w in windows:
+        for i, (f, vis) in enumerate(zip(w.frames, w.visible)):
+            assert vis.shape == (len(w.frames), len(f.points))
+            np.testing.assert_array_equal(vis[i], f.valid)  # a scan sees what it measured
+            assert not vis[:, ~f.valid].any()
+
+
+def test_the_oracle_scores_near_the_top_and_falls_steadily_as_it_is_degraded(built_up):
+    def k(**kw):
+        return _kappa(lambda: SceneSource(built_up, repeats=4), Oracle(**kw))["kappa"]
+
+    top = k()
+    assert top >= 0.8
+    for key, values in (("jitter_m", (0.05, 0.1, 0.3)), ("drop", (0.25, 0.5)), ("false_rate", (0.5, 1.0))):
+        ladder = [top] + [k(**{key: v}) for v in values]
+        assert all(a > b for a, b in zip(ladder, ladder[1:])), (key, ladder)
+
+
+def test_the_oracle_fires_only_where_the_truth_is(built_up):
+    r = run(SceneSource(built_up, repeats=1), Oracle(), QUICK)
+    own = r.metrics()["truth"]["own"]
+    assert own["precision"] == 1.0 and own["localisation_m"]["max"] == 0.0
+    with pytest.raises(ValueError, match="drop must be below 1"):
+        Oracle(drop=1.0)
+    with pytest.raises(ValueError, match="jitter_m must be a finite number >= 0"):
+        Oracle(jitter_m=-0.1)
+
+
+def test_a_detector_that_never_fires_is_reported_as_no_features(built_up):
+    m = run(SceneSource(built_up, repeats=2), DetectorConfig("null"), QUICK).metrics()
+    head = m["repeatability"]["headline"]
+    assert head["kappa"] is None and head["rate"] is None and head["pairs"] == 0
+    assert m["repeatability"]["table"][0]["note"] == "no features"
+    assert m["own_features_per_scan"] == 0.0 and m["truth"]["own"]["precision"] is None
+    assert m["truth"]["own"]["free_edge"]["n_features"] > 0  # its free edges, reported apart
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", scenes.available())
+def test_a_random_detectors_interval_holds_zero_on_every_shipped_scene(name):
+    scene = scenes.load(name)
+    if scene.name == "outdoor_3d" or len(scene.poses) < 2:
+        pytest.skip("the 2-D scenes; outdoor_3d's 3-D run is below")
+    head = _kappa(lambda: SceneSource(scene, repeats=6), DetectorConfig("random"))
+    lo, hi = head["kappa_ci95"]
+    assert lo <= 0.0 <= hi, head
+
+
+def test_the_same_config_and_seed_give_the_same_numbers(built_up):
+    a = run(SceneSource(built_up, repeats=2, seed=3), DetectorConfig("gradient"), QUICK, seed=3).metrics()
+    b = run(SceneSource(built_up, repeats=2, seed=3), DetectorConfig("gradient"), QUICK, seed=3).metrics()
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+    c = run(SceneSource(built_up, repeats=2, seed=4), DetectorConfig("gradient"), QUICK, seed=4).metrics()
+    assert c["repeatability"]["headline"] != a["repeatability"]["headline"]
+
+
+def test_a_real_log_runs_through_the_same_pipeline(fr079):
+    src = LogSource(fr079, windows=WindowConfig(max_windows=4))
+    m = run(src, DetectorConfig("gradient"), QUICK).metrics()
+    assert m["source"] == {"kind": "log", "name": str(fr079), "dimension": 2} and m["n_windows"] == 4
+    assert m["truth"] is None and m["own_features_per_scan"] > 10
+    head = m["repeatability"]["headline"]
+    assert 0.0 < head["chance"] < 1.0 and head["kappa"] is not None and head["interval_unit"] == "windows"
+    assert src.stats is not None and src.stats.scans > 0
+    windows = list(LogSource(fr079, windows=WindowConfig(max_windows=2)).windows())
+    for w in windows:
+        assert len(w.frames) == 5
+        for i, vis in enumerate(w.visible):
+            assert vis[i].sum() == w.frames[i].valid.sum()
+            assert (vis.sum(axis=1) > 0).sum() >= 3  # most of the other scans see some of it
+
+
+def test_a_multi_beam_scene_runs_through_the_same_pipeline():
+    scene = scenes.load("outdoor_3d")
+    sensor = sim.sensor_preset("vlp16", sensor_height=1.8, azimuth_increments=(math.radians(0.8),) * 16)
+    src = SceneSource(scene, sensor, repeats=2)
+    assert src.dimension == 3
+    m = run(src, DetectorConfig("gradient"), QUICK).metrics()
+    assert m["source"]["dimension"] == 3 and m["truth"] is None
+    head = m["repeatability"]["headline"]
+    assert head["kappa"] is not None and head["kappa"] > 0.05 and head["kappa_ci95"][0] > 0.0
+
+
+def test_chance_candidates_are_surface_samples():
+    scan_r = np.array([np.inf, 5.0, 5.0, 5.0, np.inf, 5.0, 5.0, np.nan, 5.0, 5.0])
+    import gradedge as ge
+    from gradedge.experiments.sources.frames import Frame
+
+    scan = ge.Scan(scan_r, np.full(10, 1e-4), 0.0, 0.01, pose=(0.0, 0.0, 0.0))
+    f = Frame(0, (0.0, 0.0, 0.0), (scan,), scan.points(), np.array([0, 10]), np.zeros(2))
+    # every valid sample but a free edge (a return beside +inf, REP 117: no return)
+    assert np.flatnonzero(sample_candidates(f)).tolist() == [2, 6, 8, 9]
