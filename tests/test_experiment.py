@@ -295,7 +295,11 @@ def test_verbosity_flags_go_through_logging(tmp_path, capsys):
     assert "debug" not in capsys.readouterr().err
     assert cli.main(["-q", *args]) == 0
     out = capsys.readouterr()
-    assert out.err == "" and "results:" in out.out
+    assert out.err == "" and out.out == ""  # errors only: no table, no summary
+    assert (tmp_path / "latest" / "metrics.json").is_file()  # the results are written all the same
+    assert cli.main(["-q", "repeatability", "--scene", "nosuch", "--out", str(tmp_path)]) == 2
+    out = capsys.readouterr()
+    assert out.out == "" and out.err.startswith("gradedge: error:")  # errors still reach stderr
     with pytest.raises(SystemExit):
         cli.main(["-q", "-v", *args])
 
@@ -390,3 +394,22 @@ def test_only_the_program_tunes_and_freezes_the_gc(monkeypatch, capsys):
     with pytest.raises(SystemExit):
         cli.main()
     assert frozen == [True, True]
+
+
+def test_a_named_detector_takes_the_gate_set_for_it(tmp_path, fr079):
+    """``--detector X --set detector.gate=Y`` runs X at gate Y (the flag used to replace
+    the whole detector table after the sets, so a sweep of the gate was flat)."""
+    import tomllib
+
+    for source in (["--scene", "small", "--no-figures"], ["--log", str(fr079), "--max-windows", "1", "--no-figures"]):
+        out = tmp_path / source[0].strip("-")
+        assert cli.main(["-q", "repeatability", *source, "--detector", "planar", "--set", "detector.gate=3",
+                         "--set", "experiment.chance_draws=5", "--out", str(out)]) == 0
+        cfg = tomllib.loads((out / "latest" / "config.toml").read_text())
+        table = cfg["detector"] if "detector" in cfg else cfg["experiment"]["detector"]
+        assert table["name"] == "planar" and table["gate"] == 3.0, table
+        assert json.loads((out / "latest" / "metrics.json").read_text())["detector_config"]["gate"] == 3.0
+    out = tmp_path / "default"
+    assert cli.main(["-q", "repeatability", "--scene", "small", "--no-figures", "--detector", "planar",
+                     "--set", "experiment.chance_draws=5", "--out", str(out)]) == 0
+    assert json.loads((out / "latest" / "metrics.json").read_text())["detector_config"]["gate"] == 9.0  # planar's own

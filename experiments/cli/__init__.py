@@ -85,7 +85,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     talk.add_argument("-v", "--verbose", action="store_true",
                       help="debug messages (timings of each stage) and the traceback of an internal error")
     talk.add_argument("-q", "--quiet", dest="global_quiet", action="store_true",
-                      help="errors only: no progress bars, no warnings")
+                      help="errors only: no progress bars, no warnings, no tables or summaries (the results are "
+                           "in the run's folder)")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for _name, module in _OWN_MODULES[:4]:
@@ -201,6 +202,14 @@ def _main(argv: list) -> int:
     _configure_logging(getattr(args, "verbose", False), getattr(args, "global_quiet", False))
     _one_line_results_warnings()
     try:
+        if getattr(args, "global_quiet", False):
+            # errors only, as documented: what a command prints (tables, summaries, the
+            # results folder) goes nowhere; its errors still reach stderr below
+            import contextlib
+            import os
+
+            with open(os.devnull, "w", encoding="utf-8") as sink, contextlib.redirect_stdout(sink):
+                return args.func(args)
         return args.func(args)
     except (ValueError, OSError) as exc:
         # Our error types (gradedge.GradedgeError: ConfigError, SceneError, PoseError,

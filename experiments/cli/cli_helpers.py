@@ -81,3 +81,14 @@ def log_arguments(group):
     group.add_argument("--topic", help="LaserScan topic of a ROS bag")
     group.add_argument("--pose-topic", help="pose topic of a ROS bag: nav_msgs/Odometry (e.g. /odom) or "
                        "tf2_msgs/TFMessage (/tf); default the only one; none: no poses")
+
+
+def detector_sets(args) -> list:
+    """The ``--set`` strings of a run command, ``--detector NAME`` first as
+    ``detector.name=NAME``: the named detector starts from its own defaults and the
+    ``--set detector.*`` keys then apply to it (``--detector planar --set
+    detector.gate=3`` runs planar at gate 3).  Applied after the sets, as it once was,
+    the flag replaced the whole detector table and dropped the gate silently."""
+    sets = list(getattr(args, "set", None) or [])
+    name = getattr(args, "detector", None)
+    return ([f"detector.name={name}"] if name is not None else []) + sets

@@ -10,7 +10,8 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from gradedge.experiments.cli.cli_helpers import fmt, log_arguments, log_progress, progress_bar, read_options, set_argument
+from gradedge.experiments.cli.cli_helpers import detector_sets, fmt, log_arguments, log_progress, progress_bar, \
+    read_options, set_argument
 
 __all__ = ["add_parser", "cmd_repeatability_log", "cmd_repeatability"]
 
@@ -47,10 +48,8 @@ def cmd_repeatability_log(args) -> int:
 
     if args.scene is not None:
         raise ValueError("--scene and --log exclude each other: a log brings its own scans")
-    base = load_log_config(args.config, args.set)
+    base = load_log_config(args.config, detector_sets(args))
     overrides = {"seed": args.seed, "radius": args.radius}
-    if args.detector is not None:
-        overrides["detector"] = {"name": args.detector}
     run = base.replace(log=args.log, experiment=overrides,
                        windows={"spacing": args.spacing, "window": args.window, "stride": args.stride,
                                 "max_windows": args.max_windows})
@@ -80,8 +79,6 @@ def cmd_repeatability(args) -> int:
     from gradedge.experiments.results import RunDir, write_repeatability
 
     overrides = {"scene": args.scene, "seed": args.seed, "radius": args.radius}
-    if args.detector is not None:
-        overrides["detector"] = {"name": args.detector}
     from gradedge.experiments.viz.figure_jobs import RepeatabilityFigures, figure_pool
     from gradedge.experiments.viz.figure_output import RUN_DPI, FigureOptions, figure_options
 
@@ -89,7 +86,7 @@ def cmd_repeatability(args) -> int:
     # The figure workers start first: they import matplotlib while this process imports
     # the simulator (load_config's ladar table) and simulates (gradedge.experiments.viz.figure_jobs).
     with figure_pool(0 if args.no_figures else None) as pool:
-        config = load_config(args.config, args.set, **overrides)
+        config = load_config(args.config, detector_sets(args), **overrides)
         import gradedge.scenes as scenes
 
         scene = scenes.load(config.scene)
