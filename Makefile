@@ -25,9 +25,9 @@ install: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -n auto
 
-# The edit loop: everything not marked slow (the end-to-end runs are), ~15 s.
+# The edit loop: the unit tests (tests/unit/) not marked slow; tests/integration/ is slow.
 test-quick: $(STAMP)
-	$(BIN)/python -m pytest -n auto -m "not slow"
+	$(BIN)/python -m pytest -n auto -m "not slow" tests/unit
 
 # A longer hunt by hand: random Hypothesis examples, FUZZ_SCALE times as many (not CI).
 FUZZ_SCALE ?= 10

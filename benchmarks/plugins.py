@@ -5,7 +5,7 @@
 The example detector of docs/plugins.md (``RangeStep``, taken from the document as
 printed) against the built-in ``range_jump``, which runs the same test through the
 internal ``_track`` protocol and gives the same events and traces
-(tests/test_plugins.py).  The difference is the plugin path's checks of each
+(tests/integration/test_plugins.py).  The difference is the plugin path's checks of each
 ``step`` result (kind, Trace) and its one extra call per sample.  For scale, the
 gradient detector's Python reference and its compiled kernel on the same stream.
 One noisy room-like stream: a plane with a 3 m jump every 500 samples, 1 % invalid.

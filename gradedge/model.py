@@ -27,7 +27,7 @@ The filter cycle as pure functions on arrays: :func:`predict` (Eqs. 6–7),
 :func:`innovation_variance` (Eq. 10), :func:`innovation` (Eqs. 8–11),
 :func:`ekf_update` (the EKF update the paper leaves implicit) and :func:`carry`
 (footnote 4).  They are the independent reference the detector classes are tested
-against (``tests/test_filter_pinned.py``); the classes write the same algebra out on
+against (``tests/unit/gradedge/test_filter_pinned.py``); the classes write the same algebra out on
 Python floats for speed, and the compiled kernel is bit-identical to the classes, not
 to these.
 """

@@ -13,7 +13,7 @@ A sweep ends each ring's scan (:meth:`RingStreams.end_sweep`): an on-line detect
 is reset there (a ring's turn is one scan, as a 2-D sweep is), a whole-scan
 baseline (``curvature``, ``split_merge``) detects its buffered scan then.  So the
 events of a sweep are exactly those of :func:`gradedge.detect` on each ring alone
-(``tests/test_multiring.py``), whatever the blocks.
+(``tests/unit/gradedge/test_multiring.py``), whatever the blocks.
 """
 
 from __future__ import annotations

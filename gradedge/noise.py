@@ -86,7 +86,7 @@ that, where the true ranges do not sit on the grid, is uniform on ±q/2: std q/�
 MAD is not that of a normal distribution: noise-free readings rounded to 1 cm give
 ``sigma_raw`` ≈ 3.3 mm (a normal-consistent 1.4826 · MAD of the near-uniform centre
 residual, not q/√12 = 2.9 mm) and a corrected σ of ≈ 1.6 mm instead of 0 (tested in
-``tests/test_noise.py``).  Treat a corrected σ below q/2 as "at most about q/2".
+``tests/unit/gradedge/test_noise.py``).  Treat a corrected σ below q/2 as "at most about q/2".
 
 Invalid values: a sample is used when its range is finite, > 0 and inside the
 scan's ``[range_min, range_max]`` (REP 117 ``±inf`` and ``NaN`` are not); a window

@@ -25,7 +25,7 @@ overflowing P and for κ ≠ 0 the step uses the array version with
 
 Compiled kernel: when :mod:`gradedge._kernel` is built, ``kernel="auto"`` runs this
 detector on its kind "unscented", a port of ``_predict`` operation for operation
-(bit-identical events and traces, tests/test_unscented_kernel.py).  The cases this
+(bit-identical events and traces, tests/unit/gradedge/test_unscented_kernel.py).  The cases this
 class hands to ``numpy.linalg.eigh``, and the repeated-eigenvalue test when it is
 within 1e-12 of its threshold (Python's ``math.hypot`` is not libm's), call back into
 this ``_predict`` for that bound.

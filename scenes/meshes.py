@@ -11,7 +11,7 @@ any mesh gets the same kind of truth the built-in kinds list by construction
   cross-section ends there (a sheet wall without thickness, an open box's rim).
 
 Applied to the meshes the built-in kinds build (blocks, cars, walls, the
-enclosure), it finds their listed truth points (``tests/test_mesh_scenes.py``).
+enclosure), it finds their listed truth points (``tests/unit/scenes/test_mesh_scenes.py``).
 
 Conventions: vertices (n, 3) float in metres, z up; faces (m, 3) int.
 

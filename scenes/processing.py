@@ -20,7 +20,7 @@ neither vertex normals nor texture coordinates, as the builders make):
    order of first occurrence; vertices no face uses are dropped (kept, and merged,
    when there are no faces at all).
 
-``tests/test_processing.py`` checks the result against the installed trimesh with
+``tests/unit/scenes/test_processing.py`` checks the result against the installed trimesh with
 ``np.array_equal`` on every shipped scene's objects and on random meshes with exact,
 near (within and just outside the quantum) and non-finite duplicates.
 """

@@ -12,7 +12,7 @@ Each ring is simulated exactly as :class:`gradedge.sim.Ladar` simulates its one 
 (:mod:`gradedge.sim.ladar`: sub-rays across the footprint in the ring's azimuth, phasor sum,
 the noise model), so a level ring is byte for byte the scan a :class:`gradedge.sim.Ladar`
 of the same elevation and step gives from the same pose and generator state
-(``tests/test_multibeam.py``).  All rings are cast in one batch; the noise is drawn
+(``tests/unit/sim/test_multibeam.py``).  All rings are cast in one batch; the noise is drawn
 ring by ring, ring 0 first, one standard normal per sample.
 
 The ring scans carry their elevation (``Scan.elevation``) and bearings relative to

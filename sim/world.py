@@ -162,7 +162,7 @@ class World:
             scan = ladar.scan(world, scene.poses[0], rng)
 
     ``backend="embree"`` casts through Embree (the optional ``embreex`` package,
-    the ``embree`` extra) instead of PyBullet: the same hits (``tests/test_embree.py``),
+    the ``embree`` extra) instead of PyBullet: the same hits (``tests/unit/sim/test_embree.py``),
     several times faster per ray (``benchmarks/raycast.py``).
 
     Attributes

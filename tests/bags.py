@@ -17,7 +17,7 @@ import numpy as np
 
 from tests.helpers import ray_polygon
 
-#: The room (open along its top edge: no returns there) and a pillar, as in tests/test_real.py,
+#: The room (open along its top edge: no returns there) and a pillar, as in tests/integration/test_real.py,
 #: turned so that a robot heading near ±π sees it.
 ROOM = -np.array([[-3.0, 8.0], [-3.0, -4.0], [14.0, -4.0], [14.0, 8.0]])
 PILLAR = -np.array([[4.0, 2.0], [5.0, 2.0], [5.0, 3.0], [4.0, 3.0]])

@@ -1,5 +1,10 @@
 """Shared test fixtures, and the one Hypothesis profile every run of the suite uses.
 
+Layout: ``tests/unit/<package>/`` holds the tests of one module each (``gradedge``,
+``sim``, ``scenes``, ``experiments``), ``tests/integration/`` the workflows (a command
+run end to end, the docs and the packaging); both share the helpers here
+(``helpers.py``, ``bags.py``, ``pinned.py`` and the pinned results in ``fixtures/``).
+
 ``../shared`` is resolved from the repository root (the folder above ``tests/``),
 never from an absolute path; tests that need its data take the fixture and skip,
 with the reason, when a checkout has no ``../shared`` beside it.
@@ -55,7 +60,7 @@ def pytest_report_header(config):
 def outdoor_sweeps():
     """(scene, sweeps): a VLP-16 (0.4° azimuth steps, to keep tests fast) at 1.8 m from
     each pose of the shipped 3-D scene, seed 0; cast with Embree when it is installed
-    (the same hits as PyBullet, tests/test_embree.py), else PyBullet."""
+    (the same hits as PyBullet, tests/unit/sim/test_embree.py), else PyBullet."""
     import math
 
     import numpy as np
@@ -70,3 +75,11 @@ def outdoor_sweeps():
     with sim.World(scene, backend="embree" if embree_available() else "pybullet") as world:
         sweeps = [ladar.sweep(world, pose, np.random.default_rng([0, i])) for i, pose in enumerate(scene.poses)]
     return scene, sweeps
+
+
+def pytest_collection_modifyitems(config, items):
+    """Every test of ``tests/integration/`` (a whole command, a workflow) is ``slow``:
+    ``make test-quick`` runs the unit tests of ``tests/unit/`` that are not."""
+    for item in items:
+        if "integration" in Path(str(item.fspath)).relative_to(ROOT).parts[:2]:
+            item.add_marker(pytest.mark.slow)

@@ -421,7 +421,7 @@ def _interval(k, boots, units: int):
     bootstrap's variance is (n − 1)/n of the mean's, and its tails are the sample's):
     over seeds, a random detector's interval held 0 far less than 95 % of the time at
     four windows.  So the interval is κ ± t(0.975, n − 1) · SE, with SE the replicates'
-    standard deviation scaled by √(n / (n − 1)); ``tests/test_protocol.py`` checks its
+    standard deviation scaled by √(n / (n − 1)); ``tests/unit/experiments/test_protocol.py`` checks its
     coverage on a random detector."""
     if k is None or len(boots) < 2 or units < 2:
         return None

@@ -286,7 +286,7 @@ def _dist(a, b):
 #: 100-1000 points a side, the tree 1-3 ns on 300-1000 (load 1.3), but the tree needs
 #: scipy, a 0.35 s import that the default run, whose sets are tens of points, then
 #: need not make; at this limit a call costs at most about 3 ms.  Both give the same
-#: results (``tests/test_truth.py``).
+#: results (``tests/unit/experiments/test_truth.py``).
 DENSE_MAX_PAIRS = 250_000
 
 

@@ -17,7 +17,7 @@ small pool of worker processes:
   data (:class:`gradedge.experiments.viz.plots.PoseFigureData`,
   :class:`~gradedge.experiments.viz.plots.RepeatFigureData`,
   the truth dict) and run the very functions :func:`gradedge.experiments.viz.plots.save_repeatability_figures`
-  runs, so the files are the same bytes either way (``tests/test_figure_jobs.py``).
+  runs, so the files are the same bytes either way (``tests/integration/test_figure_jobs.py``).
 
 Serial fallback (the figures drawn in the main process at the end, as before): when
 asked (``GRADEDGE_FIGURE_WORKERS=0``, or ``workers=0``), on a machine with one usable

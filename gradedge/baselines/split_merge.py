@@ -84,7 +84,7 @@ def fit_line(r, phi, var_r, var_phi, angle_tol=1e-4, radius_tol=1e-4, max_iter=1
       perpendicular lies outside it (the usual case) they are several times too
       small, and the merge χ² keeps pieces of one noisy wall apart (a 1 cm-noise
       wall cut by noise into five pieces gave χ² of 19 to 2460; with "fisher", 0.8
-      to 1.5).  ``tests/test_baselines.py`` checks "fisher" against the spread of
+      to 1.5).  ``tests/unit/gradedge/test_baselines.py`` checks "fisher" against the spread of
       repeated fits.
 
     r, phi, var_r : (m,) float (m, rad, m²); var_phi : float (rad²).

@@ -83,7 +83,7 @@ def test_compare_log_same_table_in_parallel(tmp_path):
     import gradedge.io as gio
     from gradedge.experiments.tools.compare import compare_log
     from gradedge.experiments.sources.log_config import LogRunConfig
-    from tests.test_real import make_scans
+    from tests.integration.test_real import make_scans
 
     log = tmp_path / "room.log"
     gio.write_carmen(log, make_scans(), no_return_code=81.91)

@@ -18,7 +18,7 @@ NAMES = sorted(BASELINES)
 ONLINE = ["breakpoint", "range_jump"]
 WHOLE = ["curvature", "split_merge"]
 
-# The room of tests/test_detector.py: five corners seen from inside, a full turn.
+# The room of tests/unit/gradedge/test_detector.py: five corners seen from inside, a full turn.
 ROOM = np.array([[-8.0, -6.0], [12.0, -5.0], [10.0, 9.0], [-7.0, 7.0], [-9.0, 1.0]])
 ORIGIN = np.array([1.0, 0.5])
 ROOM_BEARINGS = np.arange(1440) * GAMMA
@@ -330,7 +330,7 @@ def test_whole_scan_baselines_buffer_the_stream(name):
     assert repr(again.events) == repr(res.events) and np.array_equal(again.D, res.D, equal_nan=True)
 
 
-# -- bad input (as tests/test_bad_input.py for the core) ----------------------------------
+# -- bad input (as tests/unit/gradedge/test_bad_input.py for the core) ----------------------------------
 
 special = st.sampled_from([math.nan, math.inf, -math.inf, -1.0, 0.0, 1e-300, 1e300, 1.7e308, 200.0])
 ranges = st.one_of(st.floats(0.5, 60.0), special, st.floats(allow_nan=True, allow_infinity=True))

@@ -227,6 +227,7 @@ def _write_fuzz_bag(path, version, lasers, poses, kind, static, junk):
             w.add("/scan", gio.LASERSCAN, 2.0 + 0.001 * k, raw=data)
 
 
+@pytest.mark.slow
 @FUZZ_BAGS
 @given(plan=bag_plan())
 def test_bag_messages_give_scans_or_one_error(tmp_path_factory, plan):

@@ -10,7 +10,7 @@ import pytest
 
 import gradedge.scenes as scenes
 import gradedge.sim as sim
-from tests.test_sim import _scene, paper, room_world  # noqa: F401 (paper, room_world: fixtures)
+from tests.unit.sim.test_sim import _scene, paper, room_world  # noqa: F401 (paper, room_world: fixtures)
 
 
 def _far_wall(distance, rho=0.5):

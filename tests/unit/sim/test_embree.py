@@ -47,6 +47,7 @@ def _exact_first_hit(T: np.ndarray, o: np.ndarray, d: np.ndarray) -> tuple[float
     return float(t[k]), float(max(margin[k], 0.0) * min(np.linalg.norm(e1[k]), np.linalg.norm(e2[k])))
 
 
+@pytest.mark.slow
 @needs_embree
 @pytest.mark.parametrize("name", scenes.available())
 def test_embree_hits_equal_pybullet_on_every_shipped_scene(name):

@@ -23,7 +23,7 @@ import gradedge.stream as gdet
 import gradedge.io as gio
 from tests.helpers import plane_ranges, ray_polygon, examples
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 GAMMA = np.radians(0.25)
 TRACES = ("D", "lower", "upper", "d_minus", "d_plus", "s_minus", "s_plus")
 FIELDS = ("index", "kind", "D", "gate", "range", "last_index", "last_range", "next_index", "next_range")
@@ -139,6 +139,7 @@ def test_subclasses_that_override_a_step_stay_on_python():
 
 # ---- C against Python --------------------------------------------------------------
 
+@pytest.mark.slow
 @needs_c
 @pytest.mark.parametrize("cls,kw", KINDS, ids=KIND_IDS)
 @pytest.mark.parametrize("sigma", [0.002, 0.01, 0.03])
@@ -168,6 +169,7 @@ def fr079_scans(fr079):
     return list(gio.open_scans(fr079))[::3]
 
 
+@pytest.mark.slow
 @needs_c
 @pytest.mark.parametrize("cls,kw", KINDS, ids=KIND_IDS)
 def test_fr079(fr079_scans, cls, kw):

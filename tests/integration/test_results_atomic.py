@@ -14,7 +14,7 @@ import pytest
 from gradedge.experiments import cli, results
 from gradedge.experiments.results import ResultsError, ResultsWarning, RunDir
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SMALL = ["--scene", "small", "--set", "experiment.chance_draws=3", "--no-figures", "--quiet"]
 
 

@@ -12,7 +12,7 @@ import pytest
 from gradedge.experiments.scoring import assoc_dispatch, association
 from gradedge.experiments.scoring.association import DEFAULT_RADII, associate, associate_radii, repeat_counts
 from tests import pinned
-from tests.test_association import P, check_invariants, kernel  # noqa: F401 (kernel: a fixture)
+from tests.unit.experiments.test_association import P, check_invariants, kernel  # noqa: F401 (kernel: a fixture)
 
 needs_c = pytest.mark.skipif(assoc_dispatch._assoc is None,
                              reason="gradedge.experiments.scoring._assoc is not built (no C compiler at install)")

@@ -1,6 +1,6 @@
 """The compiled unscented kernel (kind "unscented" of gradedge._kernel) against the
 Python UnscentedGradientDetector, bit for bit: events field by field and every trace
-float by its bits, as tests/test_kernel.py does for the gradient and planar kinds.
+float by its bits, as tests/unit/gradedge/test_kernel.py does for the gradient and planar kinds.
 The C-side tests skip when the extension is not built."""
 
 import math
@@ -14,7 +14,7 @@ import gradedge as ge
 import gradedge.stream as gdet
 import gradedge.unscented as gun
 from tests.helpers import ray_polygon, examples
-from tests.test_kernel import (GAMMA, _spliced, assert_same_events, assert_same_result, limits,
+from tests.unit.gradedge.test_kernel import (GAMMA, _spliced, assert_same_events, assert_same_result, limits,
                                noisy_wall, ranges, variances)
 
 U = ge.UnscentedGradientDetector

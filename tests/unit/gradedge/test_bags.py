@@ -254,6 +254,7 @@ def test_cli_repeatability_on_a_bag(tmp_path, capsys, version, poses):
     assert code == 2 and "pose topic '/nope' not in the bag" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_cli_compare_and_detect_on_a_bag_choose_the_pose_topic(tmp_path, capsys):
     path = _bag(tmp_path, 2, poses="both")
     out = tmp_path / "res"

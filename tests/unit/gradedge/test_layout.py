@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 LIBRARY = ROOT / "gradedge"
 MAX_LINES = 600
 #: (importing module, imported private name): allowed, with the reason.

@@ -6,7 +6,7 @@ result as from Python's groups, so they must agree bit for bit (groups, labels,
 sizes, diameters, centres).
 
 The Python path is itself tested against the pinned results of the exhaustive code it
-replaced (tests/test_association_paths.py, which also runs its count tests on both paths,
+replaced (tests/unit/experiments/test_association_paths.py, which also runs its count tests on both paths,
 and tests/fixtures/association.json.gz); here the
 two paths are compared directly on many more and larger inputs — 2-D and 3-D, ties,
 coincident points, fr079-like chance draws — and on the search budget: with a small
@@ -27,7 +27,7 @@ import pytest
 
 from gradedge.experiments.scoring import assoc_dispatch, association
 from gradedge.experiments.scoring.association import DEFAULT_RADII, repeat_counts
-from tests.test_association_paths import KINDS, assert_same, pinned_cases, random_case
+from tests.unit.experiments.test_association_paths import KINDS, assert_same, pinned_cases, random_case
 
 pytestmark = pytest.mark.skipif(assoc_dispatch._assoc is None,
                                 reason="gradedge.experiments.scoring._assoc is not built (no C compiler at install)")
@@ -60,6 +60,7 @@ def walls(rng, n_poses, n_lo=30, n_hi=60, noise=0.02):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", KINDS)
 def test_same_counts_as_python_on_random_cases(kind):
     rng = np.random.default_rng(1000 + sum(map(ord, kind)))

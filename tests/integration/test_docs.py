@@ -11,7 +11,7 @@ import pytest
 
 from gradedge.experiments.config import ExperimentConfig
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "results.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "results.md"
 
 
 def _section(title: str) -> str:
@@ -55,7 +55,7 @@ def test_top_level_keys_of_a_simulated_run(sim_metrics):
 def test_top_level_keys_of_a_log_run(tmp_path):
     import gradedge.io as gio
     from gradedge.experiments.pipeline.log_run import run_log_repeatability
-    from tests.test_real import make_scans
+    from tests.integration.test_real import make_scans
 
     log = tmp_path / "room.log"
     gio.write_carmen(log, make_scans(), no_return_code=81.91)
@@ -106,7 +106,7 @@ def test_features_csv_columns(sim_metrics):
     assert header == documented
 
 
-SCENES_DOC = Path(__file__).resolve().parents[1] / "docs" / "scenes.md"
+SCENES_DOC = Path(__file__).resolve().parents[2] / "docs" / "scenes.md"
 
 
 def _scenes_section(title: str) -> list[list[str]]:

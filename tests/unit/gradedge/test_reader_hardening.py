@@ -15,7 +15,7 @@ import gradedge.io as gio
 from gradedge.experiments import cli
 from gradedge.experiments.config import ConfigError
 from gradedge.experiments.sources.log_config import ReadOptions
-from tests.test_real import make_scans
+from tests.integration.test_real import make_scans
 
 
 def _log(tmp_path, name="room.log", count=12):
@@ -82,7 +82,7 @@ def test_bag_coarse_increment_is_located(tmp_path):
 
 
 def test_an_origin_that_overflows_is_the_records_fault(tmp_path):
-    from tests.test_io import robotlaser
+    from tests.unit.gradedge.test_io import robotlaser
 
     good = robotlaser(3, ["1.0", "2.0", "3.0"]).replace(" 3.141720 0.008727 ", " 0.02 0.01 ")
     huge = robotlaser(3, ["1.0", "2.0", "3.0"], pose=(-1e308, 0.0, 0.0), laser=(1e308, 0.0, 0.0))

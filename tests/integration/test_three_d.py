@@ -187,7 +187,7 @@ def test_the_3d_cli_writes_a_complete_deterministic_run(gradient_run, tmp_path, 
 
 
 def test_docs_list_every_key_of_a_3d_run(gradient_run):
-    from tests.test_docs import _table
+    from tests.integration.test_docs import _table
 
     rows = _table("`gradedge repeatability3d`: `metrics.json`")
     documented = {k for keys, cells in rows for k in keys if cells[0] == "3-D"}
@@ -201,7 +201,7 @@ def test_docs_list_every_key_of_a_3d_run(gradient_run):
 
 def test_three_d_takes_plugin_detectors_by_module_and_class():
     # the one resolver of gradedge.plugin, as every other command
-    assert ThreeDConfig(detector="tests.test_multiring:_RaisesAtSample5").detector.endswith(":_RaisesAtSample5")
+    assert ThreeDConfig(detector="tests.unit.gradedge.test_multiring:_RaisesAtSample5").detector.endswith(":_RaisesAtSample5")
     with pytest.raises(ThreeDError, match="detector: .*no_such_module"):
         ThreeDConfig(detector="no_such_module:Thing")
 

@@ -11,7 +11,7 @@ from gradedge.experiments import cli
 from gradedge.experiments.tools.check import check, format_table, update_golden
 from gradedge.experiments.config import ConfigError, ExperimentConfig
 
-GOLDEN = Path(__file__).resolve().parents[1] / "experiments" / "golden"
+GOLDEN = Path(__file__).resolve().parents[2] / "experiments" / "golden"
 
 
 def _run(capsys, argv):

@@ -136,6 +136,7 @@ def meshes(draw):
     return V, F
 
 
+@pytest.mark.slow
 @settings(max_examples=examples(300), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(meshes())
 def test_random_meshes_with_near_and_non_finite_duplicates_as_trimesh(mesh):
@@ -178,6 +179,7 @@ def test_bad_arrays_are_named(V, F, what):
     assert isinstance(info.value, GradedgeError) and what in str(info.value)
 
 
+@pytest.mark.slow
 def test_default_scene_loads_and_simulates_without_trimesh_or_scipy():
     code = textwrap.dedent("""
         import sys
@@ -194,6 +196,7 @@ def test_default_scene_loads_and_simulates_without_trimesh_or_scipy():
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
 
 
+@pytest.mark.slow
 def test_default_run_imports_neither_trimesh_nor_scipy_in_its_main_process(tmp_path):
     # the whole default run (figures in their worker processes, which may import what
     # they like): the main process's modules at its end

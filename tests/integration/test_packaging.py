@@ -29,7 +29,7 @@ import textwrap
 import tomllib
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FOLDERS = {"gradedge": "gradedge", "sim": "gradedge.sim", "scenes": "gradedge.scenes",
            "experiments": "gradedge.experiments"}
 
@@ -264,7 +264,7 @@ def _tracked_sources() -> list[str]:
 
 def test_no_source_file_is_longer_than_600_lines():
     files = _tracked_sources()
-    assert "experiments/scoring/association.py" in files and "tests/test_packaging.py" in files
+    assert "experiments/scoring/association.py" in files and "tests/integration/test_packaging.py" in files
     long = {}
     for rel in files:
         path = ROOT / rel

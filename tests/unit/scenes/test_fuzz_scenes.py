@@ -33,7 +33,7 @@ from gradedge.errors import GradedgeError
 from gradedge.scenes import Scene
 from tests.helpers import examples
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 # 60 examples each keep the module to a few seconds; `make fuzz` searches harder
 FUZZ = settings(max_examples=examples(60), deadline=None,
                 suppress_health_check=[HealthCheck.too_slow])

@@ -245,6 +245,7 @@ def _fields(scan):
             ("ranges", "variances", "intensities", "true_range", "object_id", "hit_normal", "incidence")]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper_outdoor", "built_up", "trees", "cliff", "wall", "small"])
 def test_culled_scans_equal_full_casts_byte_for_byte(name):
     """Skipping the samples that meet no patch changes nothing: every hit of a full cast

@@ -21,7 +21,7 @@ from gradedge.experiments.tools.compare import COLUMNS, compare_scene
 from gradedge.experiments.config import ConfigError, DetectorConfig, ExperimentConfig
 from tests.helpers import plane_ranges
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "plugins.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "plugins.md"
 GAMMA = 0.01
 
 PLUGINS = '''
@@ -149,7 +149,7 @@ def installed(plugin_path):
 
 
 def _room():
-    # a wall with a corner and a jump (as in tests/test_baselines.py), and three invalid samples
+    # a wall with a corner and a jump (as in tests/unit/gradedge/test_baselines.py), and three invalid samples
     b = np.arange(290) * GAMMA
     r = np.where(b < 0.4, plane_ranges(10.0, 0.3, b), plane_ranges(6.0, 1.4, b))
     r[200:] += 3.0
@@ -350,7 +350,7 @@ def test_detect_and_sweep_take_module_plugins(plugin_path, tmp_path, capsys):
 
 
 def test_figures_take_a_plugin_detector(plugin_path, tmp_path, monkeypatch, capsys):
-    """The flag reaches the figures' detector (the drawing itself, 30 s, is tests/test_figures.py's)."""
+    """The flag reaches the figures' detector (the drawing itself, 30 s, is tests/integration/test_figures.py's)."""
     from gradedge.experiments.viz import figures_run
 
     seen = []

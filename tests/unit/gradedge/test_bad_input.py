@@ -29,6 +29,7 @@ def _smooth_with_bad(draw_idx, bad):
     return r, v
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 @settings(max_examples=examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())

@@ -21,7 +21,7 @@ from gradedge.scenes.builders import KINDS
 from gradedge.scenes.kind_spec import BuildContext
 from tests.helpers import ray_polygon
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 FORMATS = ("obj", "stl", "ply", "off", "glb", "gltf")  # gltf: JSON beside its .bin buffers
 BOX = (4.0, 2.0, 3.0)  # length (x), width (y), height (m)
 
