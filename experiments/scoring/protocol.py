@@ -403,6 +403,8 @@ def _summary(cells: list[WindowCell], rng: np.random.Generator, bootstrap: int) 
         # a sparse scene) cannot see
         half = max((ci[1] - ci[0]) / 2.0, 1.960 * float(np.std(finite, ddof=1)) / (1.0 - chance))
         ci = [k - half, k + half]
+    if ci is not None:  # κ lies in [−chance / (1 − chance), 1]: a rate is in [0, 1]
+        ci = [max(ci[0], -chance / (1.0 - chance)), min(ci[1], 1.0)]
     return {**out, "rate": rate, "chance": chance, "chance_uniform": mu, "chance_rotated": mr,
             "chance_ci95": [float(v) for v in np.percentile(finite, [2.5, 97.5])] if finite.size else None,
             "kappa": k, "kappa_ci95": ci, "p_value": p, "interval_unit": unit}
