@@ -7,7 +7,8 @@ STAMP := $(VENV)/.installed
 .PHONY: test test-quick fuzz demo bench install clean mutate
 
 # The C sources are setup.py's KERNEL_SOURCES and KERNEL_HEADERS, and the association's.
-KERNEL_C := gradedge/_kernel.c gradedge/_kernel_gradient.c gradedge/_kernel_unscented.c gradedge/_kernel_planar.c \
+KERNEL_C := gradedge/_kernel.c gradedge/_kernel_gradient.c gradedge/_kernel_unscented.c gradedge/_kernel_eigen3.c \
+	gradedge/_kernel_planar.c \
 	gradedge/_kernel.h
 
 $(STAMP): pyproject.toml setup.py $(KERNEL_C) experiments/_assoc.c

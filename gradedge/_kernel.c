@@ -5,16 +5,16 @@
  * the Eq. 1 check of a new track's third sample, both update rules) and
  * gradedge.planar.PlanarEdgeDetector, with gradedge.model.bound_parts and
  * plane_and_gradient written out operation for operation; and
- * gradedge.unscented.UnscentedGradientDetector._predict (the closed-form 3x3
- * eigen-decomposition and the sigma-point moments), whose rare cases that the Python
- * class hands to numpy.linalg.eigh (and the few comparisons C cannot decide exactly
- * as Python's own math.hypot would) call back the Python _predict for that bound.
+ * gradedge.unscented.UnscentedGradientDetector._predict (the sigma-point moments) with
+ * gradedge.eigen3 (the 3x3 eigen-decomposition: a closed form, and LAPACK dsyevd's
+ * path where eigenvalues coincide), with no call back into Python.
  *
  * Events and per-sample traces are bit-identical to the Python path: see _kernel.h
  * for the arithmetic this needs.
  *
  * This file: the module, the Kernel type and the stream; the detectors' steps are in
- * _kernel_gradient.c, _kernel_unscented.c and _kernel_planar.c (see _kernel.h).
+ * _kernel_gradient.c, _kernel_unscented.c (with _kernel_eigen3.c) and _kernel_planar.c
+ * (see _kernel.h).
  *
  * Plain CPython C API; arrays through the buffer protocol (float64 in, float64 and
  * int8 traces out), so there is no build dependency on numpy.
@@ -134,13 +134,11 @@ done:
 
 static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds)
 {
-    static char *kwlist[] = {"kind", "c1", "c2", "gate", "sqrt_gate", "range_min", "range_max", "update",
-                             "predict", NULL};
+    static char *kwlist[] = {"kind", "c1", "c2", "gate", "sqrt_gate", "range_min", "range_max", "update", NULL};
     const char *kind, *update = "both";
     double c1, c2, gate, sqrt_gate, range_min, range_max;
-    PyObject *predict = NULL;
-    if (!PyArg_ParseTupleAndKeywords(args, kwds, "sdddddd|sO", kwlist, &kind, &c1, &c2, &gate, &sqrt_gate,
-                                     &range_min, &range_max, &update, &predict))
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "sdddddd|s", kwlist, &kind, &c1, &c2, &gate, &sqrt_gate,
+                                     &range_min, &range_max, &update))
         return -1;
     self->unscented = 0;
     if (strcmp(kind, "gradient") == 0) self->planar = 0;
@@ -148,12 +146,6 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds)
     else if (strcmp(kind, "unscented") == 0) {
         self->planar = 0;
         self->unscented = 1;
-        if (predict == NULL || !PyCallable_Check(predict)) {
-            PyErr_SetString(PyExc_ValueError, "kind 'unscented' needs predict, the Python _predict(which, x, P)");
-            return -1;
-        }
-        Py_INCREF(predict);
-        Py_XSETREF(self->py_predict, predict);
     }
     else {
         PyErr_Format(PyExc_ValueError, "kind must be 'gradient', 'planar' or 'unscented', got '%s'", kind);
@@ -177,7 +169,6 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds)
 static void Kernel_dealloc(Kernel *self)
 {
     Py_XDECREF(self->gate_obj);
-    Py_XDECREF(self->py_predict);
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
@@ -426,9 +417,8 @@ static PyTypeObject KernelType = {
     .tp_name = "gradedge._kernel.Kernel",
     .tp_basicsize = sizeof(Kernel),
     .tp_flags = Py_TPFLAGS_DEFAULT,
-    .tp_doc = "Kernel(kind, c1, c2, gate, sqrt_gate, range_min, range_max, update='both', predict=None):\n"
-              "the state of one gradient ('gradient'), unscented ('unscented', with predict the Python\n"
-              "_predict(which, x, P) for the cases it leaves to Python) or planar ('planar') detector stream.",
+    .tp_doc = "Kernel(kind, c1, c2, gate, sqrt_gate, range_min, range_max, update='both'):\n"
+              "the state of one gradient ('gradient'), unscented ('unscented') or planar ('planar') detector stream.",
     .tp_new = PyType_GenericNew,
     .tp_init = (initproc)Kernel_init,
     .tp_dealloc = (destructor)Kernel_dealloc,
@@ -436,11 +426,22 @@ static PyTypeObject KernelType = {
     .tp_getset = Kernel_getset,
 };
 
+static PyMethodDef kernel_functions[] = {
+    {"eigh3", kernel_eigh3, METH_VARARGS,
+     "eigh3(solver, a00, a01, a02, a11, a12, a22): gradedge.eigen3.closed_form (solver 0) or\n"
+     "tridiagonal_ql (1) as compiled (for the tests)."},
+    {"unscented_predict", kernel_unscented_predict, METH_VARARGS,
+     "unscented_predict(which, x, P, c1, c2): UnscentedGradientDetector._predict as compiled (for the tests)."},
+    {NULL, NULL, 0, NULL},
+};
+
 static struct PyModuleDef kernel_module = {
     PyModuleDef_HEAD_INIT,
     .m_name = "gradedge._kernel",
-    .m_doc = "Compiled on-line kernel of GradientEdgeDetector and PlanarEdgeDetector (exact port).",
+    .m_doc = "Compiled on-line kernel of GradientEdgeDetector, UnscentedGradientDetector and PlanarEdgeDetector\n"
+             "(exact port).",
     .m_size = -1,
+    .m_methods = kernel_functions,
 };
 
 PyMODINIT_FUNC PyInit__kernel(void)

@@ -1,9 +1,12 @@
 """The compiled unscented kernel (kind "unscented" of gradedge._kernel) against the
 Python UnscentedGradientDetector, bit for bit: events field by field and every trace
-float by its bits, as tests/test_kernel.py does for the gradient and planar kinds.
-The C-side tests skip when the extension is not built."""
+float by its bits, as tests/test_kernel.py does for the gradient and planar kinds; and
+its two steps on one input (the eigensolvers of gradedge.eigen3 and _predict) on
+fuzzed near-degenerate covariances.  The kernel never calls back into Python.  The
+C-side tests skip when the extension is not built."""
 
 import math
+import struct
 
 import numpy as np
 import pytest
@@ -11,6 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import gradedge as ge
+import gradedge.eigen3 as eigen3
 import gradedge.stream as gdet
 import gradedge.unscented as gun
 from tests.helpers import ray_polygon, examples
@@ -65,8 +69,49 @@ def test_noisy_wall_stream(rule, sigma, monkeypatch):
     assert len(res.of_kind("gap")) > 20
     b = c.run(z, v)
     assert_same_result(res, b)
-    # the C side hands a few bounds (the first of a track) back to Python, not most
-    assert 0 < len(calls) < z.size // 4
+    assert not calls  # the C side never calls the Python step (it once did for repeated eigenvalues)
+
+
+def wall_ring(n, sigma, seed=0):
+    """A wall ring seen from its centre: n beams over the full turn at 10 m (σ m noise),
+    whose P keep (nearly) repeated eigenvalues all along the track."""
+    rng = np.random.default_rng(seed)
+    r = np.full(n, 10.0) + (rng.normal(0.0, sigma, n) if sigma else 0.0)
+    return r, np.full(n, 1e-4), 2.0 * math.pi / n
+
+
+@needs_c
+@pytest.mark.parametrize("rule", RULES)
+@pytest.mark.parametrize("n", [1440, 3600, 14_400])
+@pytest.mark.parametrize("sigma", [0.0, 0.005])
+def test_wall_rings(n, sigma, rule):
+    r, v, gamma = wall_ring(n, sigma)
+    res = compare_run(rule, r, v, gamma)
+    assert np.count_nonzero(res.phase == 2) > n // 2  # tracked, not restarted sample by sample
+    # and ge.detect (its own detector) gives the same on both kernels
+    assert_same_result(ge.detect(r, v, gamma, detector="unscented", update=rule, kernel="python"),
+                       ge.detect(r, v, gamma, detector="unscented", update=rule, kernel="c"))
+
+
+@needs_c
+def test_wall_rings_take_the_repeated_eigenvalue_path():
+    # The streams above exercise tridiagonal_ql, not just the closed form: on a third of
+    # the samples of the noiseless 3600-beam ring the closed form declines.
+    r, v, gamma = wall_ring(3600, 0.0)
+    det = U(gamma, kernel="python")
+    declined = []
+    original = eigen3.tridiagonal_ql
+
+    def counting(*a):
+        declined.append(1)
+        return original(*a)
+
+    gun._eigh3_ql, saved = counting, gun._eigh3_ql
+    try:
+        det.run(r, v)
+    finally:
+        gun._eigh3_ql = saved
+    assert len(declined) > r.size // 4
 
 
 @needs_c
@@ -147,21 +192,111 @@ def test_fuzzed_updates_are_identical(rule, stream, lim):
 
 
 @needs_c
-def test_an_error_in_the_python_step_propagates(monkeypatch):
-    def broken(self, which, x, P):
-        raise RuntimeError("boom")
+def test_the_kernel_makes_no_python_step(monkeypatch):
+    # Every Python step the kernel could reach raises; the C runs still equal the
+    # Python class's (computed before), on a track-heavy wall, a wall ring and fr079-like
+    # streams with restarts.
+    streams = [noisy_wall(2000, 0.01, 4)[:2] + (GAMMA,), wall_ring(3600, 0.005)]
+    want = [(U(g, kernel="python").run(z, v), U(g, kernel="python", update="nearer").run(z, v))
+            for z, v, g in streams]
 
-    monkeypatch.setattr(U, "_predict", broken)
-    det = U(GAMMA, kernel="c")
-    z, v = noisy_wall(400, 0.01, 4)
-    with pytest.raises(RuntimeError, match="boom"):
-        det.run(z, v)
-    with pytest.raises(RuntimeError, match="boom"):
-        det.feed(z, v)
+    def broken(*a, **k):
+        raise RuntimeError("a Python step ran")
+
+    for name in ("_predict", "_principal_axes", "_predict_numpy", "_sigma_point_prediction"):
+        monkeypatch.setattr(U, name, broken)
+    monkeypatch.setattr(gun, "_eigh3", broken)
+    monkeypatch.setattr(gun, "_eigh3_ql", broken)
+    monkeypatch.setattr(np.linalg, "eigh", broken)
+    for (z, v, g), (both, nearer) in zip(streams, want):
+        assert_same_result(U(g, kernel="c").run(z, v), both)
+        assert_same_result(U(g, kernel="c", update="nearer").run(z, v), nearer)
+        det = U(g, kernel="c")
+        assert_same_events(det.feed(z[:700], v[:700]) + det.feed(z[700:], v[700:]), both.events)
 
 
-def test_eigh_fallback_is_reached_from_c():
-    """The closed form declines (returns None) for a diagonal-like P with repeated
-    eigenvalues: the case the kernel hands back to Python."""
+def _bits(x):
+    """The bytes of a (nested) tuple of floats, or None: signed zeros and NaNs count."""
+    if x is None:
+        return None
+    flat = []
+
+    def walk(t):
+        for y in t:
+            walk(y) if isinstance(y, tuple) else flat.append(y)
+
+    walk(x)
+    return struct.pack(f"{len(flat)}d", *flat)
+
+
+unit = st.floats(-1.0, 1.0, allow_nan=False)
+scale = st.sampled_from([1e-300, 1e-160, 1e-9, 1e-4, 1.0, 1e4, 1e150, 1e300])
+
+
+@st.composite
+def near_degenerate(draw):
+    """The six entries of a symmetric P with (nearly) repeated eigenvalues: v I − c u uᵀ
+    (a young track's P after one update: v twice, exactly in exact arithmetic), a
+    rotated diag with close eigenvalues, or v I; then a few ulps of noise on some
+    entries, and the scale."""
+    kind = draw(st.sampled_from(["downdate", "rotated", "multiple"]))
+    u = np.array([draw(unit), draw(unit), draw(unit)])
+    if not np.linalg.norm(u) > 1e-3:
+        u = np.array([0.6, -0.48, 0.64])
+    u = u / np.linalg.norm(u)
+    if kind == "downdate":
+        A = np.eye(3) - draw(st.floats(0.0, 1.0)) * np.outer(u, u)
+    elif kind == "rotated":
+        gap = draw(st.sampled_from([0.0, 1e-16, 1e-13, 1e-10, 1e-7, 1e-6, 1e-5]))
+        t = np.array([u, np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0]), [0, 0, 0]])
+        t[1] /= np.linalg.norm(t[1])
+        t[2] = np.cross(t[0], t[1])
+        A = t.T @ np.diag([1.0, 1.0 + gap, draw(st.floats(0.0, 2.0))]) @ t
+    else:
+        A = np.eye(3)
+    a = [A[0, 0], A[0, 1], A[0, 2], A[1, 1], A[1, 2], A[2, 2]]
+    for i in draw(st.lists(st.integers(0, 5), max_size=3)):
+        a[i] = a[i] * (1.0 + draw(st.integers(-3, 3)) * 2.0**-52)
+    s = draw(scale)
+    return tuple(float(x) * s for x in a)
+
+
+@needs_c
+@settings(max_examples=examples(300), deadline=None)
+@given(a=near_degenerate())
+def test_fuzzed_near_degenerate_eigensolvers_are_identical(a):
+    from gradedge import _kernel
+
+    assert _bits(_kernel.eigh3(0, *a)) == _bits(eigen3.closed_form(*a))
+    assert _bits(_kernel.eigh3(1, *a)) == _bits(eigen3.tridiagonal_ql(*a))
+
+
+@needs_c
+@pytest.mark.parametrize("which", ["minus", "plus"])
+@settings(max_examples=examples(200), deadline=None)
+@given(a=near_degenerate(), x=st.tuples(st.floats(0.5, 40.0), st.floats(0.5, 40.0), st.floats(0.5, 40.0)),
+       var=st.sampled_from([1e-8, 1e-6, 1e-4, 1e-2]))
+def test_fuzzed_near_degenerate_predictions_are_identical(which, a, x, var):
+    # P as a track holds it: the entries scaled to a variance, then the full 3×3
+    from gradedge import _kernel
+
+    a00, a01, a02, a11, a12, a22 = (y / max(map(abs, a)) * var if max(map(abs, a)) else 0.0 for y in a)
+    P = ((a00, a01, a02), (a01, a11, a12), (a02, a12, a22))
+    det = U(GAMMA, kernel="python")
+    assert _bits(_kernel.unscented_predict(which, x, P, det._c1, det._c2)) == _bits(det._predict(which, x, P))
+
+
+def test_repeated_eigenvalues_go_to_the_ql_solver():
+    """The closed form declines (returns None) for a P with repeated eigenvalues; the
+    QL solver answers it, with orthonormal axes that reproduce P."""
     assert gun._eigh3(1.0, 1e-20, 0.0, 1.0, 0.0, 2.0) is None
     assert not math.isnan(gun._eigh3(3.0, 1.0, 0.5, 2.0, 0.2, 1.0)[0][0])
+    a = (0.75, -0.25, 0.25, 0.75, 0.25, 0.75)  # I − ¾ u uᵀ, |u| = 1, u ∝ (1, −1, 1): ¼, 1, 1
+    assert gun._eigh3(*a) is None
+    eig = gun._eigh3_ql(*a)
+    w = [p[0] for p in eig]
+    V = np.array([p[1] for p in eig]).T
+    np.testing.assert_allclose(w, [0.25, 1.0, 1.0], rtol=1e-15)
+    np.testing.assert_allclose(V.T @ V, np.eye(3), atol=1e-15)
+    np.testing.assert_allclose(V @ np.diag(w) @ V.T, [[0.75, -0.25, 0.25], [-0.25, 0.75, 0.25], [0.25, 0.25, 0.75]],
+                               atol=1e-15)
