@@ -41,6 +41,7 @@ demo: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/detector.py
 	$(BIN)/python benchmarks/kernel.py
+	$(BIN)/python benchmarks/unscented.py
 	$(BIN)/python benchmarks/baselines.py
 	$(BIN)/python benchmarks/sim.py
 	$(BIN)/python benchmarks/scenes.py

@@ -21,8 +21,8 @@ and ``update()`` called per sample from a Python ``for`` loop; samples/s and the
 ratio to the plain C loop.  Times are CPU time of the process (``time.process_time``,
 ``CLOCK_PROCESS_CPUTIME_ID`` in the C loop; page faults of the trace arrays count),
 best of ``--repeat`` runs: on a shared machine wall-clock rates swing by 2x.  Last, ``detect`` of the
-unscented detector on the Python and the C kernel (kind "unscented", which hands the
-bounds whose P has (nearly) repeated eigenvalues back to the Python step).
+unscented detector on the Python and the C kernel (kind "unscented", fully compiled;
+benchmarks/unscented.py sets it against the plain C loop on more streams).
 """
 
 from __future__ import annotations
@@ -129,9 +129,9 @@ static void carry(S *e, double z, double var)
     *e = o;
 }
 
-static long loop(const double *r, const double *v, long n, int nearer, double gamma, double gate)
+static long loop(const double *r, const double *v, long n, int nearer, double gamma, double gate, double rmax)
 {
-    double c1 = cos(gamma), c2 = cos(2.0 * gamma), rmax = INFINITY, sg = sqrt(gate);
+    double c1 = cos(gamma), c2 = cos(2.0 * gamma), sg = sqrt(gate);
     S mi, pl, m, p;
     int have = 0, nstart = 0;
     double sz[2], sv[2];
@@ -178,7 +178,12 @@ static long loop(const double *r, const double *v, long n, int nearer, double ga
 
 int main(int argc, char **argv)
 {
-    if (argc != 5) { fprintf(stderr, "usage: plain FILE N both|nearer REPEAT\n"); return 2; }
+    if (argc != 5 && argc != 8) {
+        fprintf(stderr, "usage: plain FILE N both|nearer REPEAT [GAMMA GATE RANGE_MAX]\n");
+        return 2;
+    }
+    double gamma = argc == 8 ? atof(argv[5]) : 0.25 * M_PI / 180.0, gate = argc == 8 ? atof(argv[6]) : 9.0;
+    double rmax = argc == 8 ? atof(argv[7]) : INFINITY;
     long n = atol(argv[2]);
     int nearer = strcmp(argv[3], "nearer") == 0, repeat = atoi(argv[4]);
     double *buf = malloc(2 * n * sizeof(double));
@@ -190,7 +195,7 @@ int main(int argc, char **argv)
     for (int k = 0; k < repeat; k++) {
         struct timespec t0, t1;
         clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t0);
-        features = loop(buf, buf + n, n, nearer, 0.25 * M_PI / 180.0, 9.0);
+        features = loop(buf, buf + n, n, nearer, gamma, gate, rmax);
         clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t1);
         double t = (t1.tv_sec - t0.tv_sec) + 1e-9 * (t1.tv_nsec - t0.tv_nsec);
         if (t < best) best = t;
@@ -208,8 +213,9 @@ def stream(n, sigma=0.01, seed=0):
     return np.resize(one, n) + rng.normal(0.0, sigma, n), np.full(n, sigma**2)
 
 
-def plain_c_loop(z, v, repeat):
-    """samples/s and features of the plain C loop, per rule; None without a compiler."""
+def plain_c_loop(z, v, repeat, gamma=None, gate=9.0, range_max=float("inf")):
+    """samples/s and features of the plain C loop, per rule; None without a compiler.
+    ``gamma`` (rad; default 0.25°), ``gate`` and ``range_max`` (m) as the detector's."""
     cc = os.environ.get("CC", "cc")
     if shutil.which(cc) is None:
         return None
@@ -224,7 +230,8 @@ def plain_c_loop(z, v, repeat):
         np.concatenate([z, v]).tofile(data)
         out = {}
         for rule in ("both", "nearer"):
-            res = subprocess.run([str(exe), str(data), str(z.size), rule, str(repeat)],
+            extra = [] if gamma is None else [repr(float(gamma)), repr(float(gate)), repr(float(range_max))]
+            res = subprocess.run([str(exe), str(data), str(z.size), rule, str(repeat)] + extra,
                                  capture_output=True, text=True, check=True)
             rate, features = res.stdout.split()
             out[rule] = (float(rate), int(features))

@@ -134,8 +134,8 @@ def test_fuzzed_streams(name):
 
 def test_the_pinned_rows_include_singular_and_young_track_predictions():
     # The rows the float version handles differently: singular answers (None) and the
-    # first samples of tracks, where P has nearly repeated eigenvalues and the float
-    # version hands over to eigh (at least one row where _eigh3 declines).
+    # first samples of tracks, where P has nearly repeated eigenvalues and the closed
+    # form hands over to the QL solver, eigh's own algorithm (rows where _eigh3 declines).
     table = fixture()[1]
     assert (~table["answered"]).sum() >= 10
     declined = sum(_eigh3(*row) is None for row in table["P"].tolist())

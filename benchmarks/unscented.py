@@ -1,0 +1,122 @@
+"""The compiled unscented detector against the plain C loop of the EKF, and its cost per
+sample on wall rings.  Prints; asserts nothing.
+
+    python benchmarks/unscented.py [--samples 1000000] [--repeat 5] [--log PATH]
+
+Three streams, each timed as ``ge.detect(..., detector="unscented")`` (per scan where the
+stream is made of scans, as ``gradedge detect`` runs it: a fresh detector, traces and
+events) and as the plain C loop of benchmarks/kernel.py (the textbook EKF cycle with no
+Python, compiled here with ``cc -O2 -ffp-contract=off``; the same γ, gate and range
+limit, the scans joined with one NaN between them), both rules; the ratio is the
+detector's samples/s over the loop's:
+
+* planes: benchmarks/kernel.py's stream (a plane at 10 m swept over ±50°, 0.25°, 1 cm);
+* the shared log: every scan of fr079 (``--log``, default ``$GRADEDGE_FR079`` or
+  /work/shared/data/fr079/fr079.log; skipped if absent);
+* simulated scans: ``paper_outdoor`` from each of its poses, AMCW noise, seeded.
+
+Then µs per sample of ``ge.detect`` on a wall ring seen from its centre
+(``np.full(n, 10.0)``, variance 1e-4, γ = 2π/n) at 1,440 / 3,600 / 14,400 beams,
+noiseless and with 5 mm noise: the bounds whose P has (nearly) repeated eigenvalues,
+which once went back to numpy, now cost what the others do.  Times are CPU time of
+the process, best of ``--repeat``; the load average is printed with them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import gradedge as ge  # noqa: E402
+from kernel import GAMMA, best_time, plain_c_loop, stream  # noqa: E402
+
+GATE = 16.0  # the detector's default
+
+
+def joined(scans):
+    """The scans as one stream for the plain loop, a NaN between scans (a new track)."""
+    z = np.concatenate([np.append(s.ranges, np.nan) for s in scans])
+    v = np.concatenate([np.append(s.variances, s.variances[-1]) for s in scans])
+    return z, v
+
+
+def detect_all(scans, rule):
+    for s in scans:
+        ge.detect(s.ranges, s.variances, s.angle_increment, detector="unscented", update=rule,
+                  range_min=s.range_min, range_max=s.range_max)
+
+
+def simulated_scans():
+    import gradedge.scenes as scenes
+    import gradedge.sim as sim
+
+    scene = scenes.load("paper_outdoor")
+    ladar = sim.Ladar(noise="amcw")
+    rng = np.random.default_rng(11)
+    with sim.World(scene) as world:
+        return [ladar.scan(world, pose, rng=rng) for pose in scene.poses]
+
+
+def ratios(label, scans, gamma, range_max, repeat):
+    """Print the detector's rate and its ratio to the plain loop, per rule."""
+    z, v = joined(scans)
+    n = sum(s.ranges.size for s in scans)
+    plain = plain_c_loop(z, v, 2 * repeat, gamma=gamma, gate=GATE, range_max=range_max)
+    for rule in ("both", "nearer"):
+        t = best_time(lambda: detect_all(scans, rule), repeat)
+        line = f"  {label:28s} {rule:6s} unscented detect {n / t / 1e6:7.3f} M/s"
+        if plain is not None:
+            line += f"   plain C loop {plain[rule][0] / 1e6:7.3f} M/s   ratio {n / t / plain[rule][0]:6.3f}x"
+        print(line)
+
+
+class _Scan:
+    """The fields of a Scan that the timing needs, for a synthetic stream."""
+
+    def __init__(self, ranges, variances, angle_increment, range_min=0.0, range_max=math.inf):
+        self.ranges, self.variances, self.angle_increment = ranges, variances, angle_increment
+        self.range_min, self.range_max = range_min, range_max
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=1_000_000, help="samples of the plane stream")
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--log", default=os.environ.get("GRADEDGE_FR079", "/work/shared/data/fr079/fr079.log"))
+    args = ap.parse_args()
+    print(f"unscented: gradedge.KERNEL = {ge.KERNEL!r}; load average {os.getloadavg()[0]:.2f} "
+          f"{os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
+    z, v = stream(args.samples)
+    ratios(f"planes ({args.samples} samples)", [_Scan(z, v, GAMMA)], GAMMA, math.inf, args.repeat)
+    if Path(args.log).is_file():
+        import gradedge.io as gio
+
+        scans = list(gio.open_scans(args.log))
+        ratios(f"shared log ({len(scans)} scans)", scans, scans[0].angle_increment, scans[0].range_max,
+               args.repeat)
+    else:
+        print(f"  shared log: {args.log} not found, skipped")
+    scans = simulated_scans()
+    ratios(f"simulated ({len(scans)} scans)", scans, scans[0].angle_increment, scans[0].range_max, args.repeat)
+    print("  wall ring at 10 m from its centre, ge.detect, µs per sample:")
+    for sigma in (0.0, 0.005):
+        cells = []
+        for n in (1440, 3600, 14_400):
+            r = np.full(n, 10.0) + (np.random.default_rng(0).normal(0.0, sigma, n) if sigma else 0.0)
+            var = np.full(n, 1e-4)
+            t = best_time(lambda: ge.detect(r, var, 2.0 * math.pi / n, detector="unscented"), args.repeat)
+            cells.append(f"{n:6d} beams {t / n * 1e6:6.3f}")
+        print(f"    noise {sigma * 1e3:3.0f} mm:  " + "   ".join(cells))
+    print(f"  load average after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
