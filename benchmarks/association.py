@@ -1,4 +1,4 @@
-"""Association speed: the Python path of experiments.association against its compiled twin.
+"""Association speed: the Python path of gradedge.experiments.scoring.association against its compiled twin.
 
 Prints milliseconds per call of each and the ratio; no asserts.  (The exhaustive
 search it replaced is pinned by its results in ``tests/fixtures/``, not kept as code.)
@@ -11,11 +11,11 @@ Cases:
   noise, plus 10 random clutter points, at 0.1, 0.2, 0.5 and 1.0 m;
 * one chance baseline (200 draws, 5 scans of 700 wall samples, 9–21 features each):
   a loop of one ``rng.choice`` per pose and one ``repeat_counts`` call per draw,
-  against :func:`experiments.chance.chance_baseline`'s batched draws;
+  against :func:`gradedge.experiments.scoring.chance.chance_baseline`'s batched draws;
 * fr079-like chance draws (the chance baseline's inner loop on the real log): five
   scans ~1 m of travel apart, 30–60 random valid samples of each as world points, the
   4 default radii; ``repeat_counts`` on the Python path and compiled
-  (``experiments._assoc``).  Skipped with a message when the log is absent.
+  (``gradedge.experiments.scoring._assoc``).  Skipped with a message when the log is absent.
 
 Where the extension is not built the compiled column prints "—".
 
@@ -30,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gradedge.experiments import association
-from gradedge.experiments.association import DEFAULT_RADII, associate, associate_radii, repeat_counts
+from gradedge.experiments.scoring import assoc_dispatch, association
+from gradedge.experiments.scoring.association import DEFAULT_RADII, associate, associate_radii, repeat_counts
 
 FR079 = Path(__file__).resolve().parents[2] / "shared" / "data" / "fr079" / "fr079.log"
 
@@ -79,7 +79,7 @@ def per_call(fn, budget=1.0, min_calls=3):
 def on(kernel, fn, **kw):
     """Seconds per call of ``fn`` with the association's path forced to ``kernel``; None
     for ``"c"`` where the extension is not built."""
-    if kernel == "c" and association._assoc is None:
+    if kernel == "c" and assoc_dispatch._assoc is None:
         return None
     before = association.KERNEL
     association.KERNEL = kernel
@@ -145,7 +145,7 @@ def fr079_rows(radii):
 
 def chance_rows(radii, draws=200):
     """One chance baseline: a loop of one call per draw against the batched draws."""
-    from gradedge.experiments.chance import chance_baseline
+    from gradedge.experiments.scoring.chance import chance_baseline
 
     rng = np.random.default_rng(7)
     cand = wall_case(rng, n=700)

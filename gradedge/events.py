@@ -120,7 +120,7 @@ class Event:
         ``curvature``'s c, ``split_merge``'s corner angle, ``random``'s uniform draw —
         else NaN: a feature without a strength (a plugin whose ``Trace`` gives no D, a
         ``split_merge`` line end) ranks below every feature with one
-        (:mod:`gradedge.experiments.protocol` says how such features are ordered)."""
+        (:mod:`gradedge.experiments.scoring.protocol` says how such features are ordered)."""
         return math.nan if self.D is None else float(self.D)
 
     def near_index(self) -> int | None:

@@ -10,13 +10,13 @@ Layering: ``scenes`` depends on numpy, and on trimesh only to read and tessellat
 mesh files, derive their truth and give ``SceneObject.mesh`` (imported there, not
 with the package: the built-in kinds need numpy alone); ``sim`` builds on it and
 ``gradedge`` never imports it.  The file format is documented in
-:mod:`scenes.loader`, the object kinds and their parameters in
-:mod:`scenes.builders`.
+:mod:`gradedge.scenes.loader`, the object kinds and their parameters in
+:mod:`gradedge.scenes.builders`.
 """
 
 from gradedge.scenes.builders import KINDS
 from gradedge.scenes.loader import available, from_dict, load, loads, scene_path
-from gradedge.scenes.model import Scene, SceneError, SceneObject, SceneTruth
+from gradedge.scenes.scene import Scene, SceneError, SceneObject, SceneTruth
 
 __all__ = [
     "KINDS",

@@ -1,4 +1,4 @@
-"""What a scene may ask for, checked by :mod:`scenes.loader` before anything is built.
+"""What a scene may ask for, checked by :mod:`gradedge.scenes.loader` before anything is built.
 
 Each limit is far beyond any scene the harness is meant for and well short of
 what makes a load run for minutes, exhaust memory, or hand geometry numbers it
@@ -12,13 +12,13 @@ __all__ = ["MAX_EXTENT", "MIN_MAX_EDGE", "MAX_POSES", "MAX_OBJECTS", "MAX_OBJECT
 
 #: Largest coordinate or size (m): poses, object positions, path points, every
 #: length parameter, the scan height, a scaled mesh's vertices.  The ladar's
-#: ``range_max`` is at most 10 km (``sim.ladar``), so nothing farther is ever seen;
+#: ``range_max`` is at most 10 km (``gradedge.sim.ladar``), so nothing farther is ever seen;
 #: at 10 km float64 still resolves 2e-12 m, while 1e300 m overflows the first
 #: squared distance (``inf - inf`` = NaN in the ray casts and the truth).
 MAX_EXTENT = 10_000.0
 
 #: Smallest ``[scene] max_edge`` (m).  At 1 mm the edge overshoot Bullet allows
-#: (~1e-4 of a triangle's size, ``scenes.geometry``) is 0.1 µm, far below any range
+#: (~1e-4 of a triangle's size, ``gradedge.scenes.mesh_blocks``) is 0.1 µm, far below any range
 #: noise; smaller steps only multiply triangles (``max_edge = 1e-9`` asked for
 #: ~1e19 of them).  The triangle limits below still apply.
 MIN_MAX_EDGE = 1e-3

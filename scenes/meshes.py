@@ -33,7 +33,7 @@ __all__ = ["CREASE_DEG", "MESH_FORMATS", "MAX_FILE_BYTES", "MAX_FILE_TRIANGLES",
            "mesh_truth", "tessellated_count", "tessellate"]
 
 #: Crease threshold (deg) between two faces' normals: the default of
-#: :func:`sim.scan_truth` too.  It separates the built-in kinds' listed corners
+#: :func:`gradedge.sim.scan_truth` too.  It separates the built-in kinds' listed corners
 #: (90° blocks and wall ends, 45° car chamfers) from facets approximating a smooth
 #: surface, which are not truth: a 16-facet post turns by 22.5°, a 64-facet trunk
 #: by 5.6°, a mortar groove's shoulder by 26.6° (its V bottom, 53°, is a crease).
@@ -49,7 +49,7 @@ MAX_FILE_BYTES = 64 * 1024 * 1024
 
 #: Most triangles a mesh file may hold, before tessellation: the whole
 #: ``paper_outdoor`` scene has 116,000; truth and tessellation are linear in it,
-#: but the tessellated object must still fit ``scenes.loader.MAX_OBJECT_TRIANGLES``.
+#: but the tessellated object must still fit ``gradedge.scenes.loader.MAX_OBJECT_TRIANGLES``.
 MAX_FILE_TRIANGLES = 200_000
 
 
@@ -208,7 +208,7 @@ def mesh_truth(V: np.ndarray, F: np.ndarray, height: float, crease_deg: float = 
     Returns
     -------
     list of (x, y, kind, radius)
-        The format of ``scenes.builders.Built.truth``: "corner" where a crease
+        The format of ``gradedge.scenes.kind_spec.Built.truth``: "corner" where a crease
         crosses the plane, "end" where a boundary edge does; radius 0.  Points are
         distinct (an "end" wins over a "corner" at the same point) and sorted by
         (x, y), so the result does not depend on the order of faces.  Edges shared
@@ -255,7 +255,7 @@ def tessellate(V: np.ndarray, F: np.ndarray, max_edge: float) -> tuple[np.ndarra
     """Split triangles (midpoint subdivision) until no edge is longer than ``max_edge`` (m).
 
     Why: PyBullet accepts hits up to ~1e-4 of a triangle's size beyond its edge
-    (``scenes.geometry``), so a file's two-triangle 10 m wall face would return hits
+    (``gradedge.scenes.mesh_blocks``), so a file's two-triangle 10 m wall face would return hits
     1 mm past the wall's end.  Subdivision adds only coplanar edges: creases and
     boundaries, hence :func:`mesh_truth`, are unchanged.  Check
     :func:`tessellated_count` against a limit first.  Returns (V (n, 3), F (m, 3)).

@@ -12,7 +12,7 @@ One sweep (:meth:`Ladar.scan`)
    full divergence angle *in the scan plane* (offsets ``δ_j`` in
    ``[-div/2, div/2]``, the middle one on the beam axis; a top-hat beam).
 3. Each sub-ray that hits returns amplitude ``a_j = ρ cos ψ_j (1 m / r_j)² / m``
-   (:mod:`sim.noise`).
+   (:mod:`gradedge.sim.noise_models`).
 4. An AMCW ladar measures the phase of the *sum* of what it receives.  Each
    sub-return is a phasor ``a_j exp(i 4π r_j / λ)`` (λ = modulation wavelength,
    default c / 5 MHz ≈ 59.96 m, unambiguous range λ/2 ≈ 30 m); the sample's range
@@ -26,7 +26,7 @@ One sweep (:meth:`Ladar.scan`)
    amplitude-weighted mean; when the footprint straddles a jump edge r lies in
    between (a *mixed pixel*), or outside when the phases nearly cancel.
 5. The noise model turns (r, A) into a measured range and its variance
-   (:mod:`sim.noise`); too weak a return is a dropout.
+   (:mod:`gradedge.sim.noise_models`); too weak a return is a dropout.
 6. REP 117: +inf no return (miss, dropout, beyond ``range_max``), -inf closer
    than ``range_min``.  Variances are NaN where the range is not finite.
 
@@ -49,11 +49,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gradedge import Scan
-from gradedge.sim.noise import IdealNoise, NoiseModel, make_noise
+from gradedge.sim.noise_models import IdealNoise, NoiseModel, make_noise
 from gradedge.errors import GradedgeError
 from gradedge.sim.world import World
 
-__all__ = ["LadarConfig", "Ladar", "PoseError", "SPEED_OF_LIGHT"]
+__all__ = ["LadarConfig", "Ladar", "PoseError", "SPEED_OF_LIGHT", "combine_returns", "measure_returns"]
 
 SPEED_OF_LIGHT = 299_792_458.0
 _DEG_KEYS = ("angle_increment", "fov", "angle_min", "elevation", "beam_divergence")
@@ -112,7 +112,7 @@ class LadarConfig:
         ``scan.meta["sensor_height"]``.  Kept None rather than resolved so that one
         config serves scenes of different heights; a number fixes the height (a
         raised sensor), and then truth at that height needs the scene loaded with
-        ``scan_height`` equal to it (``scenes.load(name, scan_height=h)``).
+        ``scan_height`` equal to it (``gradedge.scenes.load(name, scan_height=h)``).
     range_min, range_max : float
         Limits (m), default 0.5 and 60.
     noise : NoiseModel or str or dict
@@ -241,7 +241,7 @@ class LadarConfig:
         return d
 
 
-def _combine(r: np.ndarray, a: np.ndarray, hit: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
+def combine_returns(r: np.ndarray, a: np.ndarray, hit: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
     """Combined range and amplitude ((n,) each) of m sub-returns per sample ((m, n)
     ranges ``r``, amplitudes ``a``, ``hit`` mask): the sum of phasors a_j exp(i k dr_j)
     relative to the strongest sub-return (the first if tied; no wrap-around), its
@@ -264,7 +264,7 @@ def _combine(r: np.ndarray, a: np.ndarray, hit: np.ndarray, k: float) -> tuple[n
     return ref + np.arctan2(im, re) / k, np.hypot(re, im)
 
 
-def _measure(c: LadarConfig, r_comb: np.ndarray, amp: np.ndarray, rng: np.random.Generator):
+def measure_returns(c: LadarConfig, r_comb: np.ndarray, amp: np.ndarray, rng: np.random.Generator):
     """Measured ranges and variances ((n,) each) of combined returns: no return (zero
     amplitude) or a dropped sample is +inf, beyond ``range_max`` +inf, below
     ``range_min`` -inf (REP 117), and the variance NaN wherever the range is not
@@ -476,12 +476,12 @@ class Ladar:
         # incidence ψ: angle between the surface normal (facing the sensor) and the reversed ray
         cos_inc, n_ax = self._incidence(hits, r, obj, hit, dx, dy, dz)
         del hits  # everything is parsed: free PyBullet's per-ray tuples now
-        # Amplitude per sub-ray: A = ρ cos ψ (1 m / r)² / m (sim.noise); 0 for a miss
+        # Amplitude per sub-ray: A = ρ cos ψ (1 m / r)² / m (gradedge.sim.noise_models); 0 for a miss
         # (cos ψ is 0 there, r is inf; object -1 picks a finite ρ).
         a = (world.scene.reflectances / m)[obj] * cos_inc / (r * r)
         # per kept sample: combined range, amplitude, true range, incidence, axis normal (3)
         per = np.empty((7, kept))
-        per[0], per[1] = _combine(r, a, hit, self._k)
+        per[0], per[1] = combine_returns(r, a, hit, self._k)
         per[2] = r[ax]
         with np.errstate(invalid="ignore"):
             per[3] = np.where(hit[ax], np.arccos(cos_inc[ax]), np.nan)
@@ -495,7 +495,7 @@ class Ladar:
             object_id = np.full(n, -1, dtype=np.int64)
             object_id[samples] = obj[ax]
         r_comb, amp, true_range, incidence = full[0], full[1], full[2], full[3]
-        measured, var = _measure(c, r_comb, amp, rng)
+        measured, var = measure_returns(c, r_comb, amp, rng)
         n_ax = np.ascontiguousarray(full[4:].T)
         meta = {
             "simulator": "sim.Ladar",

@@ -8,9 +8,9 @@
 ...     cloud = sweep.point_cloud()                 # sensor_msgs/PointCloud2-shaped
 ...     write_pointcloud_bag("run.bag", [sweep])
 
-Each ring is simulated exactly as :class:`sim.Ladar` simulates its one scan plane
-(:mod:`sim.ladar`: sub-rays across the footprint in the ring's azimuth, phasor sum,
-the noise model), so a level ring is byte for byte the scan a :class:`sim.Ladar`
+Each ring is simulated exactly as :class:`gradedge.sim.Ladar` simulates its one scan plane
+(:mod:`gradedge.sim.ladar`: sub-rays across the footprint in the ring's azimuth, phasor sum,
+the noise model), so a level ring is byte for byte the scan a :class:`gradedge.sim.Ladar`
 of the same elevation and step gives from the same pose and generator state
 (``tests/test_multibeam.py``).  All rings are cast in one batch; the noise is drawn
 ring by ring, ring 0 first, one standard normal per sample.
@@ -32,8 +32,8 @@ import numpy as np
 
 from gradedge import Scan
 from gradedge.errors import GradedgeError
-from gradedge.sim.ladar import Ladar, PoseError, _combine, _measure
-from gradedge.sim.sensors import SensorConfig, SensorError, sensor_preset, _rz, _ry
+from gradedge.sim.ladar import Ladar, PoseError, combine_returns, measure_returns
+from gradedge.sim.sensors import SensorConfig, SensorError, rot_y, rot_z, sensor_preset
 
 __all__ = ["MultiBeamLadar", "Sweep", "POINT_FIELDS", "write_pointcloud_bag", "read_pointcloud_bag",
            "POINTCLOUD2"]
@@ -136,7 +136,7 @@ class Sweep:
 
 
 class MultiBeamLadar:
-    """A simulated ladar of several rings (:mod:`sim.sensors`).
+    """A simulated ladar of several rings (:mod:`gradedge.sim.sensors`).
 
     ``MultiBeamLadar("vlp16")``, ``MultiBeamLadar(sensor_config)``, or a dict for
     :meth:`SensorConfig.from_dict`.
@@ -157,15 +157,15 @@ class MultiBeamLadar:
         """x, y, z ((m, n) float each, sub-ray-major) of ring ``k``'s unit directions, world frame."""
         c, lad = self.config, self._rings[k]
         if c.level:
-            # a cone about +z: exactly sim.Ladar's rotation, the mounting yaw added to the heading
+            # a cone about +z: exactly gradedge.sim.Ladar's rotation, the mounting yaw added to the heading
             dx, dy, dz = lad._rotated(heading + c.mount_yaw)
             return dx, dy, np.full_like(dx, dz)
         e = c.elevations[k]
         ce, se = math.cos(e), math.sin(e)
         d = np.stack([ce * lad._cos0, ce * lad._sin0, np.full_like(lad._cos0, se)], axis=-1)  # (m, n, 3) sensor
-        R = _rz(heading) @ c.mount_rotation()
+        R = rot_z(heading) @ c.mount_rotation()
         if c.tilts is not None:
-            R = R @ _ry(c.tilts[k])
+            R = R @ rot_y(c.tilts[k])
         w = d @ R.T
         return w[..., 0], w[..., 1], w[..., 2]
 
@@ -195,7 +195,7 @@ class MultiBeamLadar:
 
     def sweep(self, world, pose, rng: np.random.Generator | None = None) -> Sweep:
         """One turn from vehicle pose ``(x, y, heading)`` (m, m, rad); ``rng`` the only
-        randomness (None for ideal noise).  :class:`sim.PoseError` if the sensor is
+        randomness (None for ideal noise).  :class:`gradedge.sim.PoseError` if the sensor is
         inside an object."""
         c = self.config
         x, y, heading = Ladar._pose(pose)
@@ -209,7 +209,7 @@ class MultiBeamLadar:
         hits = world.cast(origin, dirs, c.range_max, normals=True)
         rings, axes = [], []
         start = 0
-        rotation = _rz(heading) @ c.mount_rotation()
+        rotation = rot_z(heading) @ c.mount_rotation()
         meta_sensor = c.to_dict()
         refl = world.scene.reflectances
         for k, (dx, dy, dz) in enumerate(planned):
@@ -240,7 +240,7 @@ class MultiBeamLadar:
 
 def _ring_scan(lad: Ladar, refl, r, obj, nrm, dx, dy, dz, rng):
     """Range, variance, amplitude and truth of one ring from its cast sub-rays ((m, n) each,
-    ``nrm`` (m, n, 3)): :meth:`sim.Ladar.scan`'s model (phasor sum, noise) step for step."""
+    ``nrm`` (m, n, 3)): :meth:`gradedge.sim.Ladar.scan`'s model (phasor sum, noise) step for step."""
     c = lad.config
     m, n = r.shape
     hit = obj >= 0
@@ -248,11 +248,11 @@ def _ring_scan(lad: Ladar, refl, r, obj, nrm, dx, dy, dz, rng):
     cos = -(nrm[..., 0] * dx + nrm[..., 1] * dy + nrm[..., 2] * dz)
     cos_inc = np.where(hit, np.minimum(np.maximum(cos, 0.0), 1.0), 0.0)
     a = (refl / m)[obj] * cos_inc / (r * r)
-    r_comb, amp = _combine(r, a, hit, lad._k)
+    r_comb, amp = combine_returns(r, a, hit, lad._k)
     true_range = r[ax].copy()
     with np.errstate(invalid="ignore"):
         incidence = np.where(hit[ax], np.arccos(cos_inc[ax]), np.nan)
-    measured, var = _measure(c, r_comb, amp, rng)
+    measured, var = measure_returns(c, r_comb, amp, rng)
     normal = np.where(hit[ax][:, None], nrm[ax], np.nan)
     return measured, var, amp, true_range, obj[ax].astype(np.int64), normal, incidence
 

@@ -5,7 +5,7 @@ A sensor is a set of *rings*.  Ring ``k`` sweeps azimuth at a fixed elevation
 ``azimuth_increments[k]`` and the field of view ``fov``; a nodding ladar's rings all
 have elevation 0 and are tilted about the sensor's y axis by ``tilts[k]`` instead
 (one nod position per ring).  Every ring is one :class:`gradedge.Scan`
-(:mod:`sim.multibeam`), so every ring is its own on-line stream for a detector: the
+(:mod:`gradedge.sim.multibeam`), so every ring is its own on-line stream for a detector: the
 change in gradient of Section 2 does not depend on the elevation α.
 
 Frames.  Sensor frame: x forward, y left, z up; azimuth counter-clockwise about
@@ -34,7 +34,7 @@ the ROS drivers number rings):
     gives 128 × 2048 × 10 = 2.62 M samples/s, the rate ``benchmarks/multibeam.py``
     is held to.  "-like": real units carry per-unit calibrated tables.
 ``paper``
-    The paper's scanner as the 2-D experiment simulates it (:class:`sim.LadarConfig`
+    The paper's scanner as the 2-D experiment simulates it (:class:`gradedge.sim.LadarConfig`
     defaults): one horizontal ring, 0.25°, 360°, AMCW noise, 3 mrad beam.
 ``sick``
     SICK LMS1xx-like 2-D: one ring, 0.5°, 270° (-135° to +135°).
@@ -44,7 +44,7 @@ the ROS drivers number rings):
 
 Noise: the multi-beam presets are time-of-flight sensors; they use the constant-σ
 ``gaussian`` model with σ = 1.5 cm (the VLP-16 manual's ±3 cm is read as 2σ).  The
-2-D presets use the AMCW model of :mod:`sim.noise`.
+2-D presets use the AMCW model of :mod:`gradedge.sim.noise_models`.
 """
 
 from __future__ import annotations
@@ -57,9 +57,9 @@ import numpy as np
 
 from gradedge.errors import GradedgeError
 from gradedge.sim.ladar import LadarConfig
-from gradedge.sim.noise import NoiseModel, make_noise
+from gradedge.sim.noise_models import NoiseModel, make_noise
 
-__all__ = ["SensorConfig", "SensorError", "SENSOR_PRESETS", "sensor_preset", "MAX_RINGS"]
+__all__ = ["SensorConfig", "SensorError", "SENSOR_PRESETS", "sensor_preset", "MAX_RINGS", "rot_y", "rot_z"]
 
 #: Most rings a sensor may have: checked up front (an OS1-128 has 128).
 MAX_RINGS = 512
@@ -116,9 +116,9 @@ class SensorConfig:
     range_min, range_max : float
         Limits (m).
     noise : NoiseModel or str or dict
-        As :class:`sim.LadarConfig`.
+        As :class:`gradedge.sim.LadarConfig`.
     beam_divergence : float or None, sub_rays : int or None
-        As :class:`sim.LadarConfig` (footprint spread in azimuth, within the ring).
+        As :class:`gradedge.sim.LadarConfig` (footprint spread in azimuth, within the ring).
     rate_hz : float
         Turns per second (> 0): the ``time`` field of a point cloud.
     """
@@ -218,7 +218,7 @@ class SensorConfig:
 
     def mount_rotation(self) -> np.ndarray:
         """(3, 3) float: sensor-to-vehicle rotation Rz(yaw) Ry(pitch) Rx(roll)."""
-        return _rz(self.mount_yaw) @ _ry(self.mount_pitch) @ _rx(self.mount_roll)
+        return rot_z(self.mount_yaw) @ rot_y(self.mount_pitch) @ _rx(self.mount_roll)
 
     def height_for(self, scene) -> float:
         return self._rings[0].height_for(scene)
@@ -267,12 +267,14 @@ def _rx(a):
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
-def _ry(a):
+def rot_y(a):
+    """(3, 3) rotation by ``a`` (rad) about the y axis."""
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
-def _rz(a):
+def rot_z(a):
+    """(3, 3) rotation by ``a`` (rad) about the z axis."""
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 

@@ -1,4 +1,4 @@
-"""The compiled greedy (experiments._assoc) against the Python path.
+"""The compiled greedy (gradedge.experiments.scoring._assoc) against the Python path.
 
 repeat_counts takes only the counts from it; associate_radii and associate take the
 groups (canonical order and accepted members with their diameters) and build the
@@ -6,7 +6,7 @@ result as from Python's groups, so they must agree bit for bit (groups, labels,
 sizes, diameters, centres).
 
 The Python path is itself tested against the pinned results of the exhaustive code it
-replaced (tests/test_association.py, which also runs its count tests on both paths,
+replaced (tests/test_association_paths.py, which also runs its count tests on both paths,
 and tests/fixtures/association.json.gz); here the
 two paths are compared directly on many more and larger inputs — 2-D and 3-D, ties,
 coincident points, fr079-like chance draws — and on the search budget: with a small
@@ -25,12 +25,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gradedge.experiments import association
-from gradedge.experiments.association import DEFAULT_RADII, repeat_counts
-from tests.test_association import KINDS, assert_same, pinned_cases, random_case
+from gradedge.experiments.scoring import assoc_dispatch, association
+from gradedge.experiments.scoring.association import DEFAULT_RADII, repeat_counts
+from tests.test_association_paths import KINDS, assert_same, pinned_cases, random_case
 
-pytestmark = pytest.mark.skipif(association._assoc is None,
-                                reason="gradedge.experiments._assoc is not built (no C compiler at install)")
+pytestmark = pytest.mark.skipif(assoc_dispatch._assoc is None,
+                                reason="gradedge.experiments.scoring._assoc is not built (no C compiler at install)")
 
 
 RADII = (1e-3, 0.05, 0.25, 0.5, 1.0, 2.5, 0.5)  # unsorted, with a repeat
@@ -208,8 +208,8 @@ def test_extension_reports_the_round_past_its_budget():
     # out, and the module raises with it; the Python path counts the same.
     pts = [np.zeros((3, 2)) + 0.01 * np.arange(3)[:, None] for _ in range(4)]
     xy = np.concatenate(pts)
-    assert association._assoc.repeat_counts(xy.reshape(-1), 2, [3] * 4, [1.0], 0) == 4
-    rows = association._assoc.repeat_counts(xy.reshape(-1), 2, [3] * 4, [1.0], 10**6)
+    assert assoc_dispatch._assoc.repeat_counts(xy.reshape(-1), 2, [3] * 4, [1.0], 0) == 4
+    rows = assoc_dispatch._assoc.repeat_counts(xy.reshape(-1), 2, [3] * 4, [1.0], 10**6)
     assert rows == ((0, 0, 3),)  # three all-pose groups (sizes 2, 3, 4)
     assert outcome(pts, (1.0,), "c") == outcome(pts, (1.0,), "python") == ([3], [3])
 
@@ -217,7 +217,7 @@ def test_extension_reports_the_round_past_its_budget():
 def test_kernel_switch():
     assert association.KERNEL in ("c", "python")
     env = {**os.environ, "GRADEDGE_KERNEL": "python"}
-    out = subprocess.run([sys.executable, "-c", "from experiments import association as a; print(a.KERNEL)"],
+    out = subprocess.run([sys.executable, "-c", "from gradedge.experiments.scoring import association as a; print(a.KERNEL)"],
                          env=env, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "python"
 
@@ -244,7 +244,7 @@ def test_same_counts_on_fr079_chance_draws(fr079):
             assert outcome(pts, DEFAULT_RADII, "c") == outcome(pts, DEFAULT_RADII, "python")
 
 
-@pytest.mark.skipif(association._assoc is None, reason="gradedge.experiments._assoc not built")
+@pytest.mark.skipif(assoc_dispatch._assoc is None, reason="gradedge.experiments.scoring._assoc not built")
 def test_batch_equals_one_call_per_draw_on_both_paths(monkeypatch):
     # repeat_counts_batch == repeat_counts of each draw, compiled and Python; and a
     # draw the compiled path declines (None: more points than its bitsets take) goes to
@@ -262,7 +262,7 @@ def test_batch_equals_one_call_per_draw_on_both_paths(monkeypatch):
         assert np.array_equal(got[1], np.array([w[1] for w in want]))
     # A draw the compiled path declines (None) is answered by the Python path.
     monkeypatch.setattr(association, "KERNEL", "c")
-    real = association._assoc
+    real = assoc_dispatch._assoc
 
     class GivesUpOnDraw3:
         def repeat_counts_batch(self, *args):
@@ -273,7 +273,7 @@ def test_batch_equals_one_call_per_draw_on_both_paths(monkeypatch):
         def repeat_counts(self, *args):  # the same compiled search must not run twice
             raise AssertionError("the compiled search ran again for a draw it gave up on")
 
-    monkeypatch.setattr(association, "_assoc", GivesUpOnDraw3())
+    monkeypatch.setattr(assoc_dispatch, "_assoc", GivesUpOnDraw3())
     monkeypatch.setenv("GRADEDGE_THREADS", "1")  # one compiled call, so one draw 3
     calls = []
     real_py = association._py_counts
@@ -351,7 +351,8 @@ def test_one_distance_shared_by_millions_of_pairs():
 
 def test_usable_cpus_follows_the_affinity_mask_else_the_machine(monkeypatch):
     # One count for the association's threads and the figure and compare workers.
-    from gradedge.experiments import cpus, figure_jobs
+    from gradedge.experiments import cpus
+    from gradedge.experiments.viz import figure_jobs
 
     monkeypatch.delenv("GRADEDGE_THREADS", raising=False)
     monkeypatch.setattr(cpus.os, "sched_getaffinity", lambda pid: {0, 3, 5}, raising=False)

@@ -8,8 +8,10 @@ import pytest
 
 import gradedge as ge
 from gradedge.experiments import cli
+from gradedge.experiments.cli import cmd_list, cmd_repeatability
 from gradedge.experiments.config import ConfigError, ExperimentConfig, dump_toml, load_config
-from gradedge.experiments.repeatability import features_from_events, run_repeatability
+from gradedge.experiments.pipeline.scene_run import run_repeatability
+from gradedge.experiments.scoring.features import features_from_events
 
 METRIC_KEYS = {"scene", "detector", "poses", "radius_m", "features_per_pose", "repeated_all",
                "repeated_at_least_two", "chance_repeated_all", "chance_repeated_at_least_two", "by_radius",
@@ -157,7 +159,7 @@ def test_scan_and_detect_round_trip(tmp_path, capsys):
     path = tmp_path / "s.npz"
     code, _, err = _run_cli(["scan", "--scene", "small", "--out", str(path), "--seed", "3"], capsys)
     assert code == 0, err
-    from gradedge.experiments.scanfile import load_scan
+    from gradedge.experiments.sources.scanfile import load_scan
 
     scan = load_scan(path)
     assert len(scan) == 1440 and scan.pose == (0.0, 0.0, 0.0) and scan.true_range is not None
@@ -218,7 +220,7 @@ def test_results_json_cleans_arrays_and_nan(tmp_path):
 
 def test_set_overrides_dotted_keys_typed_and_checked_like_the_toml():
     from gradedge.experiments.config import apply_sets, parse_set
-    from gradedge.experiments.real import load_log_config
+    from gradedge.experiments.sources.log_config import load_log_config
 
     cfg = load_config(None, ["detector.gate=12", "ladar.noise.sigma0=0.01", "experiment.radii=[0.5, 1.0]",
                              "features.gaps=false"])
@@ -267,7 +269,7 @@ def test_cli_reports_a_bug_in_one_line_and_the_traceback_under_v(monkeypatch, ca
     def broken(args):
         raise ZeroDivisionError("boom")
 
-    monkeypatch.setattr(cli, "cmd_list", broken)
+    monkeypatch.setattr(cmd_list, "cmd_list", broken)
     assert cli.main(["list", "scenes"]) == 3
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "internal error" in err and "ZeroDivisionError: boom" in err and "-v" in err
@@ -316,7 +318,7 @@ def test_missing_optional_dependency_names_its_extra(monkeypatch, capsys):
     def needs_pybullet(args):
         raise ModuleNotFoundError("No module named 'pybullet'", name="pybullet")
 
-    monkeypatch.setattr(cli, "cmd_repeatability", needs_pybullet)
+    monkeypatch.setattr(cmd_repeatability, "cmd_repeatability", needs_pybullet)
     parser = cli.build_parser
     monkeypatch.setattr(cli, "build_parser", lambda command=None: _with_func(parser(command), needs_pybullet))
     assert cli.main(["repeatability"]) == 2
@@ -335,7 +337,7 @@ def _with_func(parser, func):
 def test_scan_pose_deg_is_the_scene_pose_in_degrees(tmp_path, capsys):
     # small's pose 1 is [1.0, -0.5, 20.0] in its file (heading in degrees): the same
     # pose given as --pose-deg gives the same scan, sample for sample.
-    from gradedge.experiments.scanfile import load_scan
+    from gradedge.experiments.sources.scanfile import load_scan
 
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
     assert cli.main(["scan", "--scene", "small", "--pose", "1", "--out", str(a)]) == 0

@@ -11,7 +11,13 @@
   with one line naming the extra to install;
 * the compiled kernel is built from every ``gradedge/_kernel*.c`` (setup.py's
   ``KERNEL_SOURCES``), and the Makefile's install stamp depends on each of them and
-  the header.
+  the header;
+* the association's extension likewise from every ``experiments/scoring/_assoc*.c``;
+* the layout's rules: no module name repeats across the four folders (a CLI command's
+  module is ``cmd_<command>``), no private name is imported from another module (the
+  compiled extensions only by their wrappers), no tracked ``.py``/``.c``/``.h`` file is
+  over 600 lines, and the layers point one way (``gradedge`` imports none of
+  sim/scenes/experiments, ``scenes`` no ``sim``).
 """
 
 from __future__ import annotations
@@ -101,7 +107,7 @@ def test_version_names_both_kernels_and_why_one_is_not_used():
     # GRADEDGE_KERNEL, or not importable (with the import's reason, e.g. a CPU the
     # -mpopcnt build refuses), each said as it is.
     import gradedge as ge
-    from gradedge.experiments import association
+    from gradedge.experiments.scoring import association
 
     def flat(proc):  # argparse wraps the version line
         return " ".join(proc.stdout.split())
@@ -128,10 +134,10 @@ def test_version_names_both_kernels_and_why_one_is_not_used():
         import importlib.abc, sys
         class NoAssoc(importlib.abc.MetaPathFinder):
             def find_spec(self, name, path=None, target=None):
-                if name == "gradedge.experiments._assoc":
+                if name == "gradedge.experiments.scoring._assoc":
                     raise ImportError("this CPU has no POPCNT instruction (test)")
         sys.meta_path.insert(0, NoAssoc())
-        from gradedge.experiments import association
+        from gradedge.experiments.scoring import association
         assert association.KERNEL == "python" and "POPCNT" in association.ASSOC_UNAVAILABLE
     """
     proc = _run(textwrap.dedent(block_assoc) + textwrap.dedent(code))
@@ -160,3 +166,130 @@ def test_the_kernel_is_built_from_every_kernel_source_and_the_stamp_lists_them()
     stamp = next(line for line in make.splitlines() if line.startswith("KERNEL_C :="))
     assert sorted(stamp.split(":=", 1)[1].split()) == sorted(sources + headers)
     assert any(line.startswith("$(STAMP):") and "$(KERNEL_C)" in line for line in make.splitlines())
+
+
+def test_the_association_is_built_from_every_assoc_source_and_the_stamp_lists_them():
+    # The same for gradedge.experiments.scoring._assoc: setup.py's ASSOC_SOURCES and
+    # ASSOC_HEADERS, the Makefile's ASSOC_C.
+    tree = ast.parse((ROOT / "setup.py").read_text(encoding="utf-8"))
+    lists = {t.id: ast.literal_eval(node.value) for node in tree.body if isinstance(node, ast.Assign)
+             for t in node.targets if isinstance(t, ast.Name) and t.id in ("ASSOC_SOURCES", "ASSOC_HEADERS")}
+    folder = ROOT / "experiments" / "scoring"
+    sources = sorted(p.relative_to(ROOT).as_posix() for p in folder.glob("_assoc*.c"))
+    headers = sorted(p.relative_to(ROOT).as_posix() for p in folder.glob("_assoc*.h"))
+    assert len(sources) > 1 and sorted(lists["ASSOC_SOURCES"]) == sources
+    assert sorted(lists["ASSOC_HEADERS"]) == headers
+    make = (ROOT / "Makefile").read_text(encoding="utf-8").replace("\\\n", " ")
+    stamp = next(line for line in make.splitlines() if line.startswith("ASSOC_C :="))
+    assert sorted(stamp.split(":=", 1)[1].split()) == sorted(sources + headers)
+    assert any(line.startswith("$(STAMP):") and "$(ASSOC_C)" in line for line in make.splitlines())
+
+
+# --------------------------------------------------------------------------- layout rules
+MAX_LINES = 600
+#: Compiled extensions and the one module that imports each (its wrapper).
+EXTENSIONS = {"gradedge._kernel": "gradedge.stream", "gradedge.experiments.scoring._assoc":
+              "gradedge.experiments.scoring.assoc_dispatch"}
+
+
+def _modules():
+    """(installed dotted name, path) of every module of the four package folders."""
+    for folder, name in FOLDERS.items():
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            rel = path.relative_to(ROOT / folder).with_suffix("").parts
+            if rel[-1] == "__init__":
+                rel = rel[:-1]
+            yield ".".join((name, *rel)), path
+
+
+def _imports(path: Path, dotted: str):
+    """(imported module, imported name or None, line) of every import in ``path``, at any
+    depth (lazy imports included), relative ones resolved against ``dotted``."""
+    import ast
+
+    package = dotted if path.name == "__init__.py" else dotted.rpartition(".")[0]
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield alias.name, None, node.lineno
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")[:len(package.split(".")) - node.level + 1]
+                base = ".".join(parts + ([node.module] if node.module else []))
+            for alias in node.names:
+                yield base, alias.name, node.lineno
+
+
+def test_no_module_name_means_two_things():
+    # One basename, one module: across gradedge/, sim/, scenes/ and experiments/ no two
+    # modules (nor a module and a package) share a name, so "features", "config" or
+    # "compare" each name one thing; a CLI command's module is cmd_<command>, never the
+    # name of the module that implements the command.
+    seen: dict[str, list[str]] = {}
+    for dotted, path in _modules():
+        if path.name != "__init__.py":
+            seen.setdefault(path.stem, []).append(dotted)
+        elif "." in dotted:
+            seen.setdefault(dotted.rpartition(".")[2], []).append(dotted)
+    twice = {name: where for name, where in seen.items() if len(where) > 1}
+    assert not twice, twice
+
+
+def test_no_private_name_is_imported_from_another_module():
+    # A name another module needs is public in the module that owns it; the compiled
+    # extensions (_kernel, _assoc) are imported by their own wrapper only.
+    bad = []
+    for dotted, path in _modules():
+        for module, name, line in _imports(path, dotted):
+            target = module if name is None else f"{module}.{name}"
+            private = [p for p in target.split(".") if p.startswith("_") and not p.startswith("__")]
+            if not private:
+                continue
+            if EXTENSIONS.get(target) == dotted:
+                continue
+            bad.append(f"{path.relative_to(ROOT)}:{line}: {target}")
+    assert not bad, "\n".join(bad)
+
+
+def _tracked_sources() -> list[str]:
+    """The .py, .c and .h files git tracks (every folder: tests and benchmarks too)."""
+    out = subprocess.run(["git", "ls-files", "*.py", "*.c", "*.h"], cwd=ROOT, capture_output=True, text=True)
+    if out.returncode != 0:  # not a git checkout (an unpacked sdist): the files on disk
+        skip = {".venv", "build", ".git"}
+        return sorted(str(p.relative_to(ROOT)) for ext in ("py", "c", "h") for p in ROOT.rglob(f"*.{ext}")
+                      if not skip & set(p.relative_to(ROOT).parts))
+    return out.stdout.split()
+
+
+def test_no_source_file_is_longer_than_600_lines():
+    files = _tracked_sources()
+    assert "experiments/scoring/association.py" in files and "tests/test_packaging.py" in files
+    long = {}
+    for rel in files:
+        path = ROOT / rel
+        if not path.is_file():  # deleted in the work tree, not yet in the index
+            continue
+        with open(path, "rb") as fh:
+            n = sum(1 for _ in fh)
+        if n > MAX_LINES:
+            long[rel] = n
+    assert not long, long
+
+
+def test_layers_point_one_way():
+    # scenes -> sim -> gradedge <- experiments: the detector library imports none of the
+    # others (not even lazily, inside a function), scenes neither sim nor experiments,
+    # sim not experiments.
+    forbidden = {"gradedge": ("gradedge.sim", "gradedge.scenes", "gradedge.experiments"),
+                 "gradedge.scenes": ("gradedge.sim", "gradedge.experiments"),
+                 "gradedge.sim": ("gradedge.experiments",)}
+    bad = []
+    for dotted, path in _modules():
+        layer = next((p for p in ("gradedge.scenes", "gradedge.sim", "gradedge.experiments") if
+                      dotted == p or dotted.startswith(p + ".")), "gradedge")
+        for module, name, line in _imports(path, dotted):
+            target = module if name is None else f"{module}.{name}"
+            if any(target == f or target.startswith(f + ".") for f in forbidden.get(layer, ())):
+                bad.append(f"{path.relative_to(ROOT)}:{line}: {target}")
+    assert not bad, "\n".join(bad)

@@ -1,4 +1,4 @@
-"""scenes.processing.process_mesh against trimesh's own processing, and the scene
+"""gradedge.scenes.processing.process_mesh against trimesh's own processing, and the scene
 model without trimesh: the default run must neither import trimesh nor scipy, and
 give the arrays trimesh gave."""
 
@@ -183,7 +183,7 @@ def test_default_scene_loads_and_simulates_without_trimesh_or_scipy():
         import sys
         import gradedge.scenes as scenes, gradedge.sim as sim
         from gradedge.experiments.config import ExperimentConfig
-        from gradedge.experiments.repeatability import simulate_scans
+        from gradedge.experiments.sources.simulated import simulate_scans
         cfg = ExperimentConfig()
         scene = scenes.load(cfg.scene)
         scans = simulate_scans(scene, cfg.ladar_config(), cfg.seed)

@@ -1,4 +1,4 @@
-"""The per-feature repeatability protocol (experiments/protocol.py) on constructed scans.
+"""The per-feature repeatability protocol (experiments/scoring/protocol.py) on constructed scans.
 
 A convex room seen from a few poses: every sample of every scan is visible from every
 pose, its corners are known, so an oracle's features, a random detector's and a
@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from gradedge.experiments import protocol as P
+from gradedge.experiments.scoring import protocol as P
 from tests.helpers import ray_polygon
 
 GAMMA = math.radians(0.5)

@@ -1,0 +1,219 @@
+"""``gradedge compare``: every detector on the same scans, scored the same way.
+
+One row per detector, the ``null`` control first: features per scan; the gain over
+the free edges (groups found from all poses and from at least two, at the config's
+radius, beyond those of the ``null`` detector) with its chance level, interval and
+ratio (:mod:`gradedge.experiments.scoring`); the plain counts beside; precision and recall
+against the simulator's true discontinuities; and the detection time per scan
+(``detect_scan`` alone, in the run that produced the row).  Written as Markdown,
+CSV and a bar chart.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gradedge.experiments.cpus import usable_cpus
+
+__all__ = ["CompareResult", "compare_scene", "compare_log", "write_compare"]
+
+COLUMNS = ("detector", "features_per_scan", "gain_all", "chance_gain_all", "chance_gain_all_lo", "chance_gain_all_hi",
+           "ratio_gain_all", "ratio_gain_all_gt", "gain_at_least_two", "chance_gain_at_least_two",
+           "ratio_gain_at_least_two", "ratio_gain_at_least_two_gt", "repeated_all", "null_repeated_all", "chance_all", "ratio_all",
+           "repeated_at_least_two", "chance_at_least_two", "ratio_at_least_two", "precision", "recall",
+           "ms_per_scan")
+
+#: The control every comparison shows (:class:`gradedge.NullDetector`): what the scans give away.
+CONTROL = "null"
+
+
+def _row(name: str, m: dict, ms_per_scan: float) -> dict:
+    """One table row from a run's ``metrics.json`` (simulated or real: the same keys)."""
+    truth = m.get("truth") or {}
+    lo, hi = m["chance_gain_all_ci95"]
+    return {
+        "detector": name,
+        "features_per_scan": float(np.mean(m["features_per_pose"])),
+        "gain_all": m["gain_all"], "chance_gain_all": m["chance_gain_all"], "chance_gain_all_lo": lo,
+        "chance_gain_all_hi": hi, "ratio_gain_all": m["ratio_gain_all"], "ratio_gain_all_gt": m["ratio_gain_all_gt"],
+        "gain_at_least_two": m["gain_at_least_two"], "chance_gain_at_least_two": m["chance_gain_at_least_two"],
+        "ratio_gain_at_least_two": m["ratio_gain_at_least_two"],
+        "ratio_gain_at_least_two_gt": m["ratio_gain_at_least_two_gt"],
+        "repeated_all": m["repeated_all"], "null_repeated_all": m["null_repeated_all"],
+        "chance_all": m["chance_repeated_all"], "ratio_all": m["ratio_all"],
+        "repeated_at_least_two": m["repeated_at_least_two"], "chance_at_least_two": m["chance_repeated_at_least_two"],
+        "ratio_at_least_two": m["ratio_at_least_two"],
+        "precision": truth.get("precision"), "recall": truth.get("recall"),
+        "ms_per_scan": ms_per_scan,
+    }
+
+
+def _with_control(detectors) -> list[str]:
+    from gradedge import GradedgeError, UnknownDetectorError, available_detectors, resolve_detector
+
+    detectors = list(detectors)
+    known = ", ".join(sorted({name for name, _ in available_detectors()}))
+    if not detectors:
+        raise GradedgeError(f"no detectors to compare; known detectors: {known}")
+    unknown = []
+    for d in detectors:
+        try:
+            resolve_detector(d)  # a plugin that fails to load fails here, before any scan is simulated
+        except UnknownDetectorError:
+            unknown.append(d)
+    if unknown:
+        raise GradedgeError(f"unknown detector(s) {', '.join(unknown)}; known detectors: {known} "
+                            f"(or module:Class for a detector of one's own)")
+    return [CONTROL] + [d for d in detectors if d != CONTROL]
+
+
+
+@dataclass
+class CompareResult:
+    source: str
+    radius: float
+    n_poses: int
+    rows: list  # dicts keyed by COLUMNS
+
+    def markdown(self) -> str:
+        from gradedge.experiments.scoring.metrics import format_ratio
+
+        head = (f"| detector | features/scan | gain, all {self.n_poses} (chance [95 %], ratio) "
+                f"| ≥ 2: gain (chance, ratio) | all {self.n_poses}: count (null, chance, ratio) "
+                f"| precision | recall | ms/scan |")
+        lines = [head, "|---|---:|---:|---:|---:|---:|---:|---:|"]
+
+        def f(v, d=2):
+            return "—" if v is None else f"{v:.{d}f}"
+
+        def count(v):  # an int for one run, a mean over windows for a log
+            return str(v) if isinstance(v, int) else f"{v:.2f}"
+
+        for r in self.rows:
+            lines.append(
+                f"| {r['detector']} | {r['features_per_scan']:.1f} | {count(r['gain_all'])} "
+                f"({f(r['chance_gain_all'])} [{r['chance_gain_all_lo']:.3g}, {r['chance_gain_all_hi']:.3g}], "
+                f"{format_ratio(r, 'ratio_gain_all')}) | {count(r['gain_at_least_two'])} "
+                f"({f(r['chance_gain_at_least_two'], 1)}, {format_ratio(r, 'ratio_gain_at_least_two', 2)}) "
+                f"| {count(r['repeated_all'])} ({count(r['null_repeated_all'])}, {f(r['chance_all'])}, "
+                f"{f(r['ratio_all'], 1)}) | {f(r['precision'])} | {f(r['recall'])} | {f(r['ms_per_scan'], 1)} |")
+        return "\n".join(lines)
+
+
+def compare_scene(config, detectors, progress=None) -> CompareResult:
+    """Run the repeatability experiment of ``config`` once per detector name, on one
+    set of simulated scans; the ``null`` control is always the first row."""
+    import gradedge.scenes as scenes
+    from gradedge.experiments.pipeline.scene_run import run_repeatability
+    from gradedge.experiments.sources.simulated import simulate_scans
+
+    detectors = _with_control(detectors)
+    scene = scenes.load(config.scene)
+    scans, visible = simulate_scans(scene, config.ladar_config(), config.seed, visibility=True)
+    rows = []
+    for name in detectors:
+        cfg = config.replace(detector={"name": name})
+        result = run_repeatability(cfg, scene=scene, scans=scans, visible=visible)
+        rows.append(_row(name, result.metrics(), 1000.0 * result.timings["detect_s"] / len(scans)))
+        if progress is not None:
+            progress(1)
+    return CompareResult(scene.name, config.radius, len(scene.poses), rows)
+
+
+def _log_row(path, run_config, name):
+    """One detector's row on a log (a top-level function: it runs in a worker process)."""
+    from gradedge.experiments.pipeline.log_run import run_log_repeatability
+
+    run = run_config.replace(experiment={"detector": {"name": name}})
+    result = run_log_repeatability(path, run, variants=False)
+    n_scans = sum(len(w.scans) for w in result.windows) or 1
+    return _row(name, result.metrics(), 1000.0 * result.timings.get("detect_s", float("nan")) / n_scans)
+
+
+def compare_log(path, run_config, detectors, progress=None, workers: int | None = None) -> CompareResult:
+    """The same table on a real log: the windows of :func:`gradedge.experiments.pipeline.log_run.run_log_repeatability`
+    per detector (counts are means over windows); no truth, so precision and recall are None.
+
+    ``run_config`` is an :class:`gradedge.experiments.sources.log_config.LogRunConfig` (read options, windows);
+    an ``auto`` range noise is estimated once for all detectors.  The detectors run in
+    ``workers`` processes (default: one per core, at most one per detector; 1 runs
+    them here, one after another); each run is deterministic, so the table does not
+    depend on how many.
+    """
+    import dataclasses
+
+    detectors = _with_control(detectors)
+    read, _ = run_config.read.resolve(path)
+    run_config = dataclasses.replace(run_config, read=read)
+    n_poses = run_config.windows.window
+    workers = min(len(detectors), usable_cpus()) if workers is None else int(workers)
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    rows = {}
+    if workers == 1:
+        for name in detectors:
+            rows[name] = _log_row(path, run_config, name)
+            if progress is not None:
+                progress(1)
+    else:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        # Each worker splits its chance draws over all the CPUs (association.batch_threads),
+        # not over its share of them: the detectors' costs differ up to fifteenfold
+        # (fr079: null 1.5 s, planar 23.5 s on one thread), and the last worker left
+        # running should not leave the other cores idle.  While all run, the threads
+        # take turns.
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(_log_row, path, run_config, name): name for name in detectors}
+            for fut in as_completed(futures):
+                rows[futures[fut]] = fut.result()
+                if progress is not None:
+                    progress(1)
+    return CompareResult(Path(path).name, run_config.experiment.radius, n_poses, [rows[d] for d in detectors])
+
+
+#: Columns of ``compare.csv``: the metrics only, so that two runs can be diffed; the
+#: detection times go to ``run.json`` (they vary from run to run).
+CSV_COLUMNS = tuple(c for c in COLUMNS if c != "ms_per_scan")
+
+
+def write_compare(result: CompareResult, run_dir: Path, config: dict | None = None) -> list[Path]:
+    """``compare.md`` (with ms/scan), ``compare.csv`` (:data:`CSV_COLUMNS`),
+    ``compare.png``, ``run.json`` (provenance and ms/scan per detector) and, given the
+    resolved ``config`` tables, ``config.toml`` in ``run_dir``."""
+    from gradedge.experiments.config import dump_toml
+    from gradedge.experiments.viz.plots import new_figure
+    from gradedge.experiments.results import write_run_json
+
+    run_dir = Path(run_dir)
+    if config is not None:
+        (run_dir / "config.toml").write_text(dump_toml(config), encoding="utf-8")
+    write_run_json(run_dir, {}, ms_per_scan={r["detector"]: r["ms_per_scan"] for r in result.rows})
+    md = run_dir / "compare.md"
+    md.write_text(f"# {result.source}: detectors compared (radius {result.radius:g} m)\n\n{result.markdown()}\n",
+                  encoding="utf-8")
+    path_csv = run_dir / "compare.csv"
+    with open(path_csv, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
+        w.writeheader()
+        for r in result.rows:
+            w.writerow({k: ("" if r[k] is None else r[k]) for k in CSV_COLUMNS})
+    fig, ax = new_figure(figsize=(9, 4))
+    x = np.arange(len(result.rows))
+    ax.bar(x - 0.2, [r["gain_all"] for r in result.rows], 0.4,
+           label=f"gain: groups from all {result.n_poses} poses beyond the free edges")
+    chance = np.array([r["chance_gain_all"] for r in result.rows])
+    err = np.array([[c - r["chance_gain_all_lo"], r["chance_gain_all_hi"] - c] for c, r in zip(chance, result.rows)]).T
+    ax.bar(x + 0.2, chance, 0.4, yerr=err, capsize=3, label="chance gain, same density (95 % interval)")
+    ax.axhline(0.0, color="0.3", lw=0.6)
+    ax.set_xticks(x, [r["detector"] for r in result.rows], rotation=20)
+    ax.set_ylabel(f"groups within {result.radius:g} m")
+    ax.set_title(f"{result.source}: what each detector adds to the free edges, against chance")
+    ax.legend(fontsize=8)
+    png = run_dir / "compare.png"
+    fig.savefig(png, dpi=130, bbox_inches="tight")
+    return [md, path_csv, png]
