@@ -127,22 +127,16 @@ int eigen3_closed_form(double a00, double a01, double a02, double a11, double a1
 static const double SAFMIN = 2.2250738585072014e-308;   /* dlamch('S') */
 static const double EPS = 1.1102230246251565e-16;       /* dlamch('E') = 2**-53 */
 #define MAXSWEEPS 90                                     /* dsteqr's n * MAXIT */
-/* dsteqr's and dsyevd's scaling windows, dlartg's safe range (set once, see below) */
-static double SAFMAX, SSFMAX, SSFMIN, RMIN, RMAX, RTMIN, RTMAX;
-static int constants_set = 0;
-
-static void set_constants(void)
-{
-    double eps2 = EPS * EPS, smlnum = SAFMIN / (2.0 * EPS);
-    SAFMAX = 1.0 / SAFMIN;
-    SSFMAX = sqrt(SAFMAX) / 3.0;
-    SSFMIN = sqrt(SAFMIN) / eps2;
-    RMIN = sqrt(smlnum);
-    RMAX = sqrt(1.0 / smlnum);
-    RTMIN = sqrt(SAFMIN);
-    RTMAX = sqrt(SAFMAX / 2.0);
-    constants_set = 1;
-}
+/* gradedge.eigen3's _SAFMAX, _SSFMAX, _SSFMIN (dsteqr's scaling window), _RMIN, _RMAX
+ * (dsyevd's), _RTMIN, _RTMAX (dlartg's safe range), as Python computes them: 1/SAFMIN,
+ * sqrt(SAFMAX)/3, sqrt(SAFMIN)/EPS**2, sqrt(SAFMIN/(2 EPS)), its inverse, sqrt(SAFMIN),
+ * sqrt(SAFMAX/2); written as their shortest round-trip decimals (0x1p+1022,
+ * 0x1.5555555555555p+509, 0x1p-405, 0x1p-485, 0x1p+485, 0x1p-511,
+ * 0x1.6a09e667f3bcdp+510). */
+static const double SAFMAX = 4.49423283715579e+307, SSFMAX = 2.2346346549904327e+153,
+                    SSFMIN = 1.210184973390412e-122, RMIN = 1.0010415475915505e-146,
+                    RMAX = 9.989595361011175e+145, RTMIN = 1.4916681462400413e-154,
+                    RTMAX = 4.740375954054589e+153;
 
 static double lapy2(double x, double y)
 {
@@ -393,8 +387,6 @@ static int steqr(double d[3], double e[2], double Z[3][3])
 int eigen3_tridiagonal_ql(double a00, double a01, double a02, double a11, double a12, double a22, double w[3],
                           double v[3][3])
 {
-    if (!constants_set)
-        set_constants();
     double anrm = fabs(a00);
     if (fabs(a01) > anrm) anrm = fabs(a01);   /* max() of finite values */
     if (fabs(a02) > anrm) anrm = fabs(a02);

@@ -217,7 +217,7 @@ class Detector:
 
     def _attach_kernel(self, *params) -> None:
         """Run this detector's stream on a compiled ``_kernel.Kernel(*params)`` (kind,
-        c1, c2, gate, sqrt_gate, range_min, range_max[, update[, predict]]); only after
+        c1, c2, gate, sqrt_gate, range_min, range_max[, update]); only after
         :meth:`_select_kernel` said so."""
         self._c = state = _kernel.Kernel(*params)
         self.kernel = "c"
