@@ -8,7 +8,8 @@ STAMP := $(VENV)/.installed
 
 # The C sources are setup.py's KERNEL_SOURCES and KERNEL_HEADERS, and the association's
 # (ASSOC_SOURCES and ASSOC_HEADERS).
-KERNEL_C := gradedge/_kernel.c gradedge/_kernel_gradient.c gradedge/_kernel_unscented.c gradedge/_kernel_planar.c \
+KERNEL_C := gradedge/_kernel.c gradedge/_kernel_gradient.c gradedge/_kernel_unscented.c gradedge/_kernel_eigen3.c \
+	gradedge/_kernel_planar.c \
 	gradedge/_kernel.h
 ASSOC_C := experiments/scoring/_assoc_order.c experiments/scoring/_assoc_search.c experiments/scoring/_assoc_core.c \
 	experiments/scoring/_assoc_module.c experiments/scoring/_assoc.h
@@ -43,6 +44,7 @@ demo: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/detector.py
 	$(BIN)/python benchmarks/kernel.py
+	$(BIN)/python benchmarks/unscented.py
 	$(BIN)/python benchmarks/baselines.py
 	$(BIN)/python benchmarks/sim.py
 	$(BIN)/python benchmarks/scenes.py
