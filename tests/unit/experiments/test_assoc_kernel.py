@@ -78,6 +78,7 @@ def groups_on(pts, radii, kernel):
         association.KERNEL = before
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", KINDS)
 def test_same_groups_as_python_on_random_cases(kind):
     rng = np.random.default_rng(2000 + sum(map(ord, kind)))
@@ -223,6 +224,7 @@ def test_kernel_switch():
     assert out.stdout.strip() == "python"
 
 
+@pytest.mark.slow
 def test_same_counts_on_fr079_chance_draws(fr079):
     # Random valid samples of five real scans ~1 m of travel apart, as the chance
     # baseline draws them.
@@ -341,6 +343,7 @@ def test_batch_rejects_counts_that_do_not_sum_to_n():
         association.repeat_counts_batch(np.zeros((1, 5, 2)), [2, 2], DEFAULT_RADII)
 
 
+@pytest.mark.slow
 def test_one_distance_shared_by_millions_of_pairs():
     # 3000 poses seeing one point: 4.5 million pairs at distance 0, one complete
     # cluster (no search).  The candidate buffer was sized for the longest run of

@@ -108,6 +108,7 @@ def random_case(rng, kind, n_poses):
 KINDS = ["uniform", "clustered", "grid", "duplicates", "walls"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", KINDS)
 def test_same_as_reference_on_random_cases(kind, path, kernel):
     # 40 cases of 2-8 poses, each at 1 mm … 2.5 m.
@@ -120,6 +121,7 @@ def test_same_as_reference_on_random_cases(kind, path, kernel):
                 assert_same(associate(pts, r), want)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", KINDS)
 def test_radii_and_counts_same_as_reference(kind, path, kernel):
     radii = (0.5, 0.05, 1.0, 0.25, 0.5)  # unsorted, with a repeat
@@ -137,6 +139,7 @@ def test_radii_and_counts_same_as_reference(kind, path, kernel):
         assert n_two.tolist() == [old[r].repeated_at_least_two for r in radii]
 
 
+@pytest.mark.slow
 def test_same_as_reference_on_grid_points(path, kernel):
     # Grid points: ties in diameter everywhere and coincident points (2-6 poses of up
     # to 5 points on the quarter-metre grid 0 … 1.5 m, and the edge cases made on

@@ -104,6 +104,7 @@ def test_features_another_pose_cannot_see_are_not_counted_against_it():
     assert pairs.tolist() == [[1.0, 1.0, 1.0]]
 
 
+@pytest.mark.slow
 def test_an_oracle_scores_near_one_and_random_placement_near_zero():
     rng = np.random.default_rng(1)
     windows = [_oracle(rng) for _ in range(4)]

@@ -92,6 +92,7 @@ def test_one_feature_per_sample():
     assert f.index.tolist() == [2, 4] and len(set(f.index.tolist())) == len(f)
 
 
+@pytest.mark.slow
 def test_null_gains_nothing_at_every_radius(outdoor):
     cfg, scene, scans, visible = outdoor
     from gradedge.experiments.pipeline.scene_run import run_repeatability
@@ -118,6 +119,7 @@ def test_free_features_are_the_detectors_gap_edges(outdoor):
         assert len(s.own_candidates) == int(scan.valid.sum()) - len(free)
 
 
+@pytest.mark.slow
 def test_random_detector_scores_chance(outdoor):
     """Over 20 seeds the random control's gain stays within chance's band.
 

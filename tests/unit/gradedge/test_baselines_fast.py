@@ -74,6 +74,7 @@ def compare(name):
     return lines, r, v
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", names("random/"))
 def test_random_scans_give_identical_lines_and_events(name):
     compare(name)

@@ -325,8 +325,18 @@ def _assert_state_equal(got, ref, where):
         assert (g is None) == (r is None), where
         if g is None:
             continue
-        np.testing.assert_allclose(g[0], r[0], rtol=1e-12, atol=0, err_msg=f"x at {where}")
-        np.testing.assert_allclose(g[1], r[1], rtol=1e-7, atol=1e-9 * np.abs(r[1]).max(), err_msg=f"P at {where}")
+        _assert_close(g[0], r[0], 1e-12, 0.0, f"x at {where}")
+        _assert_close(g[1], r[1], 1e-7, 1e-9 * np.abs(r[1]).max(), f"P at {where}")
+
+
+def _assert_close(got, ref, rtol, atol, msg):
+    """``np.testing.assert_allclose``'s test (|got − ref| <= atol + rtol |ref|, NaNs
+    equal), its message only when it fails: it runs on every sample of every stream."""
+    got, ref = np.asarray(got, dtype=float), np.asarray(ref, dtype=float)
+    if got.shape == ref.shape and np.all((np.abs(got - ref) <= atol + rtol * np.abs(ref)) |
+                                         (np.isnan(got) & np.isnan(ref))):
+        return
+    np.testing.assert_allclose(got, ref, rtol=rtol, atol=atol, err_msg=msg)
 
 
 def _assert_row_equal(got, ref, where, drift=False):
@@ -417,7 +427,9 @@ def test_python_class_holds_the_reference_state_after_every_sample(cls, kw, step
         assert counts["singular"] > 20  # the carry is exercised
 
 
-@pytest.mark.parametrize("kernel", KERNELS)
+# the compiled kernel's run is slow-marked here: the Python class is what mutation
+# testing mutates, and the kernel is held to it bit for bit in test_kernel.py
+@pytest.mark.parametrize("kernel", ["python", pytest.param("auto", marks=pytest.mark.slow)])
 @pytest.mark.parametrize("cls,kw,step", VARIANTS, ids=VARIANT_IDS)
 @pytest.mark.parametrize("name,z,var,config", STREAMS, ids=STREAM_IDS)
 def test_class_runs_match_a_free_running_reference(kernel, cls, kw, step, name, z, var, config):

@@ -28,6 +28,9 @@ import gradedge as ge
 import gradedge.io as gio
 from tests.helpers import FUZZ_SCALE, examples
 
+# random inputs by the hundred: the full suite and `make fuzz` run them, the edit loop not
+pytestmark = pytest.mark.slow
+
 SCALE = FUZZ_SCALE
 # derandomized in the suite, random under `make fuzz` (the profiles of tests/conftest.py)
 FUZZ = settings(max_examples=examples(120), deadline=None,

@@ -160,6 +160,7 @@ def _is_zero_trig(sp, expr, g):
     return sp.rem(sp.expand(num), s**2 + c**2 - 1, s) == 0
 
 
+@pytest.mark.slow
 def test_closed_forms_symbolically():
     sp = pytest.importorskip("sympy")
     d0, d1, d2, g = sp.symbols("d0 d1 d2 gamma", positive=True)

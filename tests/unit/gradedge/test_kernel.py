@@ -254,6 +254,7 @@ def _spliced(data, n=240):
     return r, v
 
 
+@pytest.mark.slow
 @needs_c
 @pytest.mark.parametrize("cls,kw", KINDS, ids=KIND_IDS)
 @settings(max_examples=examples(80), deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -278,6 +279,7 @@ def test_fuzzed_updates_are_identical(cls, kw, stream, lim):
     assert py.samples_seen == c.samples_seen == len(stream)
 
 
+@pytest.mark.slow
 @needs_c
 @pytest.mark.parametrize("cls,kw", KINDS, ids=KIND_IDS)
 @settings(max_examples=examples(40), deadline=None, suppress_health_check=[HealthCheck.too_slow])

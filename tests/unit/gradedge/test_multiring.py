@@ -30,6 +30,7 @@ def _stream(streams, sweep, cuts):
     return [_key(g) for g in got]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(ge.DETECTORS))
 def test_ring_streams_equal_each_ring_alone(outdoor_sweeps, name):
     _, sweeps = outdoor_sweeps

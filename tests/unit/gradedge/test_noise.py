@@ -48,6 +48,7 @@ def to_scans(ranges, gamma, range_max=60.0):
     return [ge.Scan(r, np.full(r.size, 1e-4), 0.0, gamma, 0.0, range_max, pose=(0.0, 0.0, 0.0)) for r in ranges]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sigma", [0.005, 0.01, 0.03])
 @pytest.mark.parametrize("gamma_deg", [0.25, 0.5, 1.0])
 def test_recovers_sigma_on_simulated_rooms(sigma, gamma_deg):
@@ -258,6 +259,7 @@ def test_a_carmen_log_written_and_read_back(sim_scans, tmp_path):
     assert abs(est.sigma / 0.01 - 1.0) < 0.20
 
 
+@pytest.mark.slow
 def test_fr079(fr079):
     log = gio.read_scans(fr079)
     t0 = time.perf_counter()

@@ -55,6 +55,7 @@ def test_kernel_choice():
             Tweaked(GAMMA, kernel="c")
 
 
+@pytest.mark.slow
 @needs_c
 @pytest.mark.parametrize("rule", RULES)
 @pytest.mark.parametrize("sigma", [0.002, 0.01, 0.03])
@@ -128,6 +129,7 @@ def test_noisy_rooms_with_limits(rule):
         compare_run(rule, r, np.full(r.size, sigma**2), range_min=0.5, range_max=9.0 + seed)
 
 
+@pytest.mark.slow
 @needs_c
 @pytest.mark.parametrize("rule", RULES)
 def test_fr079(rule, fr079):
@@ -168,6 +170,7 @@ def test_simulated_scans(simulated_scans, rule):
                     range_max=scan.range_max)
 
 
+@pytest.mark.slow
 @needs_c
 @pytest.mark.parametrize("rule", RULES)
 @settings(max_examples=examples(40), deadline=None, suppress_health_check=[HealthCheck.too_slow])

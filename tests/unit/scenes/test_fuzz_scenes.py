@@ -33,6 +33,9 @@ from gradedge.errors import GradedgeError
 from gradedge.scenes import Scene
 from tests.helpers import examples
 
+# random inputs by the hundred: the full suite and `make fuzz` run them, the edit loop not
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[3]
 # 60 examples each keep the module to a few seconds; `make fuzz` searches harder
 FUZZ = settings(max_examples=examples(60), deadline=None,
