@@ -299,13 +299,18 @@ def apply_sets(data: dict, sets) -> dict:
     Keys are dotted paths of the TOML tables (``detector.gate``,
     ``ladar.noise.sigma0``, ``experiment.seed``); the result is validated by the
     config class like a file, which names an unknown table or key.  Setting
-    ``detector.name`` without ``detector.gate`` drops the old detector's gate and
-    parameters, as choosing another detector anywhere does.
+    ``detector.name`` to another detector without ``detector.gate`` drops the old
+    detector's gate and parameters, as choosing another detector anywhere does; the
+    same name keeps them.
     """
     out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
     parsed = [parse_set(t) for t in (sets or ())]
     keys = {".".join(p) for p, _ in parsed}
-    if "detector.name" in keys and isinstance(out.get("detector"), dict):
+    names = [v for p, v in parsed if ".".join(p) == "detector.name"]
+    if names and isinstance(out.get("detector"), dict) and \
+            names[-1] != out["detector"].get("name", DetectorConfig().name):
+        # another detector: its own defaults, not the old one's gate and parameters
+        # (the same name keeps them: --config tuned.toml --detector gradient)
         for drop in ("gate", "params"):
             if f"detector.{drop}" not in keys:
                 out["detector"].pop(drop, None)

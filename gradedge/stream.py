@@ -337,7 +337,10 @@ class Detector:
         for field, value in zip(Trace._fields[:7], trace[:7]):
             if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
                 raise bad(field, value, "a number (NaN where it does not exist)")
-            v = float(value)
+            try:
+                v = float(value)
+            except OverflowError:  # an int beyond any float
+                raise bad(field, value, "a number a float can hold") from None
             if v == -math.inf or (field in ("D", "s_minus", "s_plus") and v < 0.0) or \
                     (field == "lower" and v == math.inf):
                 raise bad(field, value, "NaN or a number >= 0" if field in ("D", "s_minus", "s_plus") else
@@ -346,7 +349,9 @@ class Detector:
         if values[1] > values[2]:
             raise bad("lower", trace.lower, f"at most trace.upper = {trace.upper!r}")
         phase = trace.phase
-        if isinstance(phase, bool) or not isinstance(phase, (int, np.integer)) or int(phase) not in (0, 1, 2):
+        # an integer, or an integral float such as this module's START and TRACK
+        if isinstance(phase, bool) or not isinstance(phase, (int, float, np.integer, np.floating)) or \
+                phase not in (0, 1, 2):
             raise bad("phase", phase, "0 (no test), 1 (start-up) or 2 (running)")
         return Trace(*values, int(phase))
 

@@ -69,6 +69,16 @@ def _check_text(path: Path, name: str, what: str) -> None:
             from None
 
 
+def _reads_as_text(head: bytes) -> bool:
+    """Whether the first bytes of a file are UTF-8 text (a name after ``solid`` may be any
+    text, "solid Würfel"); a character cut by the end of ``head`` still counts."""
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        return exc.reason == "unexpected end of data"
+    return True
+
+
 def _check_stl(path: Path, name: str, size: int) -> None:
     """Refuse, naming what is wrong, an STL that is neither a whole binary STL nor ASCII.
 
@@ -79,14 +89,10 @@ def _check_stl(path: Path, name: str, size: int) -> None:
     """
     with open(path, "rb") as fh:
         head = fh.read(max(84, min(size, 4096)))
-    if head.lstrip()[:5].lower() == b"solid":
-        try:  # ASCII STL starts with "solid"; some binary headers do too, so check the text
-            head.decode("ascii")
-        except UnicodeDecodeError:
-            pass
-        else:
-            _check_text(path, name, "ASCII STL")
-            return
+    if head.lstrip()[:5].lower() == b"solid" and _reads_as_text(head):
+        # ASCII STL starts with "solid"; some binary headers do too, so the text decides
+        _check_text(path, name, "ASCII STL")
+        return
     if size < 84:
         raise MeshError(f"{name}: not an STL mesh: {size} bytes, shorter than a binary STL's 84-byte header, "
                         "and not ASCII STL")

@@ -101,7 +101,10 @@ def frame_features(frame, detector, seed: int) -> FrameFeatures:
     """Detect every ring of ``frame`` and place its features (module docstring, 1)."""
     idx, ev_idx, kinds, strength, free = [], [], [], [], []
     for k, scan in enumerate(frame.rings):
-        det = ge.detect_scan(scan, detector=detector.name, **detector_kwargs(detector, seed, frame.index))
+        kw = detector_kwargs(detector, seed, frame.index)
+        if k and "seed" in kw and "seed" not in detector.params:
+            kw["seed"] = list(kw["seed"]) + [k]  # each ring a stream of its own (ring 0 as a 2-D scan's)
+        det = ge.detect_scan(scan, detector=detector.name, **kw)
         f = features_from_events(scan, det, "near", True)
         by_sample = {}
         for e in det.events:  # strength of the event placed on each sample (the first, as placement keeps)
@@ -219,7 +222,7 @@ class RunResult:
             "n_windows": len(self.features),
             "features_per_scan": float(np.mean(per_scan)) if per_scan else 0.0,
             "own_features_per_scan": float(np.mean(own)) if own else 0.0,
-            "repeatability": {"headline": self.score.headline(), "table": table},
+            "repeatability": {"headline": self.score.headline(), "table": table},  # headline None: not computed
             "paper_count": self.paper_count,
             "truth": {"own": self.truth} if self.truth is not None else None,
         }

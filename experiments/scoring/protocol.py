@@ -33,14 +33,15 @@ Intervals
 Pairs of one window share their scans, so a bootstrap over pairs is too narrow (a
 random detector's interval then excludes 0).  What varies between repetitions of
 the experiment is the window: a log's windows, a simulated scene's noise
-realisations.  κ's 95 % interval is the percentile interval of κ recomputed on
-windows resampled with replacement (rate and both chance levels from the same
-resample), :data:`BOOTSTRAP` times, as κ ± t · SE (:func:`_interval`: a percentile
-interval is too narrow with few windows), and never narrower than ±1.96 times the
-spread of the chance draws' rates over the same windows divided by (1 − chance) — the
-sampling noise of a random placement at this density, which a bootstrap of a few
-windows whose rates happen to agree cannot see; with a single window it falls back
-to pairs and says so (``interval_unit``).  ``chance_ci95`` is the 2.5–97.5 percentile band of the
+realisations (so a scene's interval speaks for its poses and its sensor noise, not
+for other poses).  κ is recomputed on windows resampled with replacement (rate and both
+chance levels from the same resample), :data:`BOOTSTRAP` times, and its 95 % interval is
+κ ± t · SE from those replicates (:func:`_interval`: their percentiles would be too
+narrow with few windows), never narrower than ±1.96 times the spread of the chance
+draws' rates over the same windows divided by (1 − chance) — the sampling noise of a
+random placement at this density, which a bootstrap of a few windows whose rates
+happen to agree cannot see — and clipped to κ's range.  With a single window it falls
+back to that window's pairs and says so (``interval_unit``).  ``chance_ci95`` is the 2.5–97.5 percentile band of the
 chance rate over the draws (mean over windows per draw): where a random detector's
 rate lands.  The p-value is the Monte-Carlo one of the rate against the stricter
 chance: ``(1 + #{draws scoring ≥ rate}) / (1 + draws)``.  Between two detectors on
@@ -69,8 +70,8 @@ COUNTS = (5, 10, 20, 50, None)
 #: The headline cell: ε 0.2 m is about twice the sample spacing at the shipped scenes'
 #: median ranges (0.09–0.10 m at 20–23 m, 0.25°), so a feature found again on the
 #: neighbouring sample still matches, while 1 m (the paper's footnote 5) lets a
-#: random sample along a wall match; 20 a scan is the density of the built-in
-#: detectors after suppression on the shipped scenes (6–16) and on fr079 (~20).
+#: random sample along a wall match; 20 a scan is about the density of the built-in
+#: detectors' own features (8–31 a scan on paper_outdoor and built_up before suppression).
 HEADLINE_EPS_M = 0.2
 HEADLINE_COUNT = 20
 #: Bootstrap resamples of the windows, and chance draws per window.
@@ -87,7 +88,9 @@ class ScanView:
     points : (n, d) float
         World point of every sample (m); anything where ``candidate`` is False.
     candidate : (n,) bool
-        Samples a chance feature may fall on: a return with a return on both sides.
+        Samples a chance feature may fall on: where the detector's own features may lie
+        (:func:`gradedge.experiments.sources.frames.sample_candidates`: every valid
+        sample but the free edges).
     visible : (P, n) bool
         ``visible[j, s]``: sample s's place is visible from pose j of the window.
     feature_index : (m,) int
@@ -388,14 +391,14 @@ def _summary(cells: list[WindowCell], rng: np.random.Generator, bootstrap: int) 
                 boots.append(kb)
     else:
         unit = "pairs"
-        pr = _rates(cells[0].pairs)
+        pr = _rates(cells[int(np.flatnonzero(has)[0])].pairs)  # the one window with a rate
         ok = np.flatnonzero(np.isfinite(pr))
         for _ in range(bootstrap):
             s = rng.choice(ok, size=ok.size, replace=True)
             kb = kappa(float(pr[s].mean()), chance)
             if kb is not None:
                 boots.append(kb)
-    ci = _interval(k, boots, int(has.sum()) if unit == "windows" else int(np.isfinite(_rates(cells[0].pairs)).sum()))
+    ci = _interval(k, boots, int(has.sum()) if unit == "windows" else int(ok.size))
     if ci is not None and finite.size > 1 and chance < 1.0:
         # never narrower than chance's own spread: the rate of random placement at this
         # density over these windows (each draw is one such detector) varies this much
@@ -443,9 +446,16 @@ class ProtocolScore:
     poses: list = field(default_factory=list)   # per window, the poses
 
     def row(self, eps: float, count: int | None) -> dict:
-        return next(r for r in self.rows if r["eps_m"] == eps and r["count"] == count)
+        for r in self.rows:
+            if r["eps_m"] == eps and r["count"] == count:
+                return r
+        raise KeyError(f"no row at eps {eps} m, count {count}: the table has eps {self.eps} and counts {self.counts}")
 
-    def headline(self) -> dict:
+    def headline(self) -> dict | None:
+        """The headline cell (:data:`HEADLINE_EPS_M`, :data:`HEADLINE_COUNT`); None when
+        the table was computed without it."""
+        if HEADLINE_EPS_M not in self.eps or HEADLINE_COUNT not in self.counts:
+            return None
         r = self.row(HEADLINE_EPS_M, HEADLINE_COUNT)
         return {"eps_m": r["eps_m"], "count": r["count"], **{k: r[k] for k in (
             "rate", "chance", "chance_ci95", "kappa", "kappa_ci95", "p_value", "pairs", "interval_unit")}}
@@ -508,11 +518,14 @@ def paired_difference(a: ProtocolScore, b: ProtocolScore, eps: float = HEADLINE_
 
     rng = np.random.default_rng(list(seed))
     d0 = diff(ok)
+    if ok.size < 2:
+        # one window: nothing varies between repetitions to say how sure the difference is
+        return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None, "windows": int(ok.size)}
     boots = [d for d in (diff(rng.choice(ok, size=ok.size, replace=True)) for _ in range(bootstrap)) if d is not None]
     if d0 is None or not boots:
         return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None}
     boots = np.array(boots)
-    lo, hi = _interval(d0, boots, ok.size) or (d0, d0)
+    lo, hi = _interval(d0, boots, ok.size)
     # two-sided: how often the resampled difference falls on the other side of 0
     p = min(1.0, 2.0 * min((1 + np.sum(boots <= 0)) / (1 + boots.size), (1 + np.sum(boots >= 0)) / (1 + boots.size)))
     return {"kappa_diff": float(d0), "ci95_low": float(lo), "ci95_high": float(hi), "p_value": float(p),
@@ -529,16 +542,18 @@ def visible_in_scan(points: np.ndarray, scan_xy, heading: float, angle_min: floa
     points = np.asarray(points, dtype=np.float64)
     d = points - np.asarray(scan_xy, dtype=np.float64)[None, :2]
     dist = np.hypot(d[:, 0], d[:, 1])
+    # the bearing from the first beam, in [-γ/2, 2π - γ/2): a field of view of any
+    # width (a 270° scanner's too) is one interval from 0 there
     bearing = np.arctan2(d[:, 1], d[:, 0]) - heading - angle_min
-    bearing = np.mod(bearing + math.pi, 2.0 * math.pi) - math.pi
+    half = 0.5 * angle_increment
+    bearing = np.mod(bearing + half, 2.0 * math.pi) - half
     n = len(ranges)
-    k = np.rint(np.mod(bearing, 2.0 * math.pi) / angle_increment).astype(np.int64)
+    k = np.rint(bearing / angle_increment).astype(np.int64)
     full = n * angle_increment >= 2.0 * math.pi - 1e-9
     if full:
         k %= n
         inside = np.ones(len(points), dtype=bool)
     else:
-        k = np.rint(bearing / angle_increment).astype(np.int64)
         inside = (k >= 0) & (k < n)
         k = np.clip(k, 0, n - 1)
     r = np.asarray(ranges, dtype=np.float64)[k]

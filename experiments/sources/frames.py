@@ -23,7 +23,6 @@ whatever the source is; nothing downstream asks which kind it is.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Iterator
 
@@ -219,8 +218,10 @@ class SceneSource:
                 if j == i:
                     vis[j] = ok
                 elif ok.any():
-                    vis[j, ok] = visible_points(world, g.origin, f.points[ok], 0.0, math.inf,
-                                                margin=VISIBILITY_TOLERANCE)
+                    # in the other sensor's range (its limits; its rings' elevations are not
+                    # checked: a place between two rings counts as seen)
+                    vis[j, ok] = visible_points(world, g.origin, f.points[ok], self.ladar.range_min,
+                                                self.ladar.range_max, margin=VISIBILITY_TOLERANCE)
             out.append(vis)
         return out
 

@@ -65,8 +65,7 @@ def read_small_file(path, limit: int = MAX_TEXT_FILE_BYTES) -> bytes:
     with open(path, "rb") as fh:
         data = fh.read(limit + 1)
     if len(data) > limit:
-        raise OSError(0, f"larger than {limit // (1024 * 1024)} MiB: not a hand-written TOML file",
-                      os.fspath(path))
+        raise OSError(0, f"larger than {limit:,} bytes: not a hand-written TOML file", os.fspath(path))
     return data
 
 

@@ -133,3 +133,24 @@ def test_chance_candidates_are_surface_samples():
     f = Frame(0, (0.0, 0.0, 0.0), (scan,), scan.points(), np.array([0, 10]), np.zeros(2))
     # every valid sample but a free edge (a return beside +inf, REP 117: no return)
     assert np.flatnonzero(sample_candidates(f)).tolist() == [2, 6, 8, 9]
+
+
+def test_each_ring_of_a_random_control_draws_its_own_numbers():
+    from gradedge.experiments.pipeline.run import frame_features
+
+    scene = scenes.load("outdoor_3d")
+    sensor = sim.sensor_preset("vlp16", sensor_height=1.8, azimuth_increments=(math.radians(0.8),) * 16)
+    frame = next(SceneSource(scene, sensor).windows()).frames[0]
+    ff = frame_features(frame, DetectorConfig("random", params={"rate": 0.05}), 0)
+    per_ring = [set((ff.index[(ff.index >= a) & (ff.index < b)] - a).tolist())
+                for a, b in zip(frame.ring_starts[:-1], frame.ring_starts[1:])]
+    # the ground rings return on the same columns: one stream for all would fire on the same ones
+    valid = [frame.rings[k].valid for k in range(2)]
+    assert np.array_equal(valid[0], valid[1]) and min(len(per_ring[0]), len(per_ring[1])) > 10
+    assert len(per_ring[0] & per_ring[1]) < 0.5 * min(len(per_ring[0]), len(per_ring[1]))
+
+
+def test_a_table_without_the_headline_cell_has_no_headline(built_up):
+    m = run(SceneSource(built_up, repeats=2), DetectorConfig("gradient"),
+            ProtocolSettings(eps_m=(0.5,), counts=(10,), draws=5, bootstrap=20)).metrics()
+    assert m["repeatability"]["headline"] is None and m["repeatability"]["table"][0]["eps_m"] == 0.5

@@ -466,11 +466,19 @@ class Exits(Tracer):
 
 class Fine(Tracer):
     bad = staticmethod(lambda: ge.Trace(D=math.nan, lower=-0.5, upper=math.inf, d_minus=math.inf, phase=1))
+
+
+class FloatPhase(Tracer):
+    bad = staticmethod(lambda: ge.Trace(D=1.0, lower=4.0, upper=5.0, phase=2.0))
+
+
+class Huge(Tracer):
+    bad = staticmethod(lambda: ge.Trace(D=10**400, phase=2))
 '''
 
 
 @pytest.mark.parametrize("name,field", [("Sequence", "D"), ("Absurd", "lower"), ("Inverted", "lower"),
-                                        ("Phase", "phase"), ("NegativeVariance", "s_minus")])
+                                        ("Phase", "phase"), ("NegativeVariance", "s_minus"), ("Huge", "D")])
 def test_a_plugins_bad_trace_is_named_with_its_field_and_sample(tmp_path, monkeypatch, name, field):
     (tmp_path / "tracers.py").write_text(TRACES, encoding="utf-8")
     monkeypatch.syspath_prepend(str(tmp_path))
@@ -487,6 +495,7 @@ def test_a_valid_unusual_trace_is_kept_as_given(tmp_path, monkeypatch):
     res = ge.detect(r, v, GAMMA, detector="tracers:Fine")
     assert math.isnan(res.D[5]) and res.lower[5] == -0.5 and res.upper[5] == math.inf and res.phase[5] == 1
     assert res.D[6] == 0.5 and res.phase[6] == 2
+    assert ge.detect(r, v, GAMMA, detector="tracers:FloatPhase").phase[5] == 2  # the module's TRACK is 2.0
 
 
 def test_a_plugin_calling_sys_exit_is_an_error_of_the_plugin(tmp_path, monkeypatch, capsys):

@@ -210,3 +210,36 @@ def test_bad_views_are_refused_naming_the_field():
         P.ScanView(pts, np.ones(3, bool), np.ones((1, 3), bool), np.array([0, 0]), np.ones(2), np.zeros(2, bool))
     with pytest.raises(ValueError, match=r"lie in \[0, 3\)"):
         P.ScanView(pts, np.ones(3, bool), np.ones((1, 3), bool), np.array([3]), np.ones(1), np.zeros(1, bool))
+
+
+def test_visibility_across_a_field_of_view_wider_than_a_half_turn():
+    inc = math.radians(0.25)
+    n = 1081  # 270 degrees, from -135
+    r = np.full(n, 30.0)
+    bearings = np.radians([-134.0, -90.0, 0.0, 44.0, 46.0, 100.0, 130.0, 134.9, 140.0, 180.0])
+    pts = 10.0 * np.column_stack([np.cos(bearings), np.sin(bearings)])
+    seen = P.visible_in_scan(pts, (0.0, 0.0), 0.0, math.radians(-135.0), inc, r)
+    assert seen.tolist() == [True] * 8 + [False, False]  # outside the 270 degrees: the last two
+    # the same with the sensor turned: bearings are relative to its heading
+    turn = 1.0
+    rot = np.array([[math.cos(turn), -math.sin(turn)], [math.sin(turn), math.cos(turn)]])
+    assert P.visible_in_scan(pts @ rot.T, (0.0, 0.0), turn, math.radians(-135.0), inc, r).tolist() == seen.tolist()
+
+
+def test_one_window_gives_no_interval_for_a_paired_difference():
+    rng = np.random.default_rng(4)
+    a = P.score([_oracle(rng)], [0], eps=(0.2,), counts=(20,), draws=10, bootstrap=50)
+    b = P.score([_oracle(rng, jitter=0.2)], [0], eps=(0.2,), counts=(20,), draws=10, bootstrap=50)
+    d = P.paired_difference(a, b, bootstrap=50)
+    assert d["kappa_diff"] > 0 and d["ci95_low"] is None and d["p_value"] is None and d["windows"] == 1
+
+
+def test_a_run_whose_only_scored_window_is_not_the_first_falls_back_to_its_pairs():
+    import warnings
+
+    empty = [_view(pose, []) for pose in POSES]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        h = _headline([empty, _oracle(np.random.default_rng(6), jitter=0.05)])
+    assert h["interval_unit"] == "pairs" and h["kappa_ci95"] is not None
+    assert h["kappa_ci95"][0] <= h["kappa"] <= h["kappa_ci95"][1]

@@ -84,14 +84,14 @@ def test_a_sample_at_either_sensor_limit_is_valid_and_one_float_beyond_is_not(cl
         res = det.run(z[5:10], var[5:10])
         assert [e.kind for e in res.events] == [], (range_min, range_max)
         assert np.all(res.phase[2:] > 0)  # samples 2-4 gated: none was invalid
-    outside = z[5:10].copy()
-    outside[np.argmax(outside)] = math.nextafter(hi, math.inf)
-    res = cls(GAMMA, range_min=0.5, range_max=hi, kernel=kernel, **kw).run(outside, var[5:10])
-    assert "gap" in [e.kind for e in res.events] or np.argmax(outside) == 0
-    outside = z[5:10].copy()
-    outside[np.argmin(outside)] = math.nextafter(lo, 0.0)
-    res = cls(GAMMA, range_min=lo, range_max=60.0, kernel=kernel, **kw).run(outside, var[5:10])
-    assert "gap" in [e.kind for e in res.events] or np.argmin(outside) == 0
+    # one float beyond a limit, in the middle of the stream: invalid, so a gap after sample 1
+    for range_min, range_max, beyond in ((0.5, hi, math.nextafter(hi, math.inf)),
+                                         (lo, 60.0, math.nextafter(lo, 0.0))):
+        outside = z[5:10].copy()
+        outside[2] = beyond
+        res = cls(GAMMA, range_min=range_min, range_max=range_max, kernel=kernel, **kw).run(outside, var[5:10])
+        assert [(e.kind, e.index) for e in res.events][:1] == [("gap", 2)], (range_min, range_max)
+        assert res.phase[2] == 0
 
 
 def _tie_stream():

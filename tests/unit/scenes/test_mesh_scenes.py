@@ -368,3 +368,10 @@ def test_whole_binary_and_ascii_stls_still_read(tmp_path):
     for name in ("a.stl", "b.stl"):
         V, F = meshes.read_mesh(tmp_path / name)
         assert F.shape == (12, 3) and V.shape == (8, 3)
+
+
+def test_an_ascii_stl_named_in_utf8_reads(tmp_path):
+    text = trimesh.exchange.stl.export_stl_ascii(trimesh.creation.box()).replace("solid", "solid Würfel", 1)
+    (tmp_path / "w.stl").write_text(text, encoding="utf-8")
+    V, F = meshes.read_mesh(tmp_path / "w.stl")
+    assert F.shape == (12, 3)
