@@ -24,6 +24,11 @@ def cmd_sweep(args) -> int:
     from gradedge.experiments.tools.sweep.spec import load_spec
 
     spec = load_spec(args.spec)
+    security = None
+    if args.security is not None:
+        from gradedge.experiments.tools.sweep.cluster import load_security
+
+        security = load_security(args.security)
     out = Path(args.out) if args.out else Path("results") / f"sweep_{Path(args.spec).stem}"
     bar = None
 
@@ -40,9 +45,9 @@ def cmd_sweep(args) -> int:
             bar.update(n)
 
     try:
-        with open_client(args.workers, args.scheduler) as client:
+        with open_client(args.workers, args.scheduler, security=security, dashboard=args.dashboard) as client:
             result = run_sweep(spec, out, client=client, progress=step, on_start=on_start,
-                               retry_errors=args.retry_errors)
+                               retry_errors=args.retry_errors, fresh=args.fresh, notify=print)
     finally:
         if bar is not None:
             bar.close()
@@ -59,16 +64,24 @@ def cmd_sweep(args) -> int:
 
 
 def add_parser(subparsers):
-    """Register ``gradedge sweep SPEC [--out DIR] [--workers N | --scheduler ADDRESS] [--quiet]``."""
+    """Register ``gradedge sweep SPEC [--out DIR] [--fresh] [--workers N | --scheduler ADDRESS] [--security FILE]
+    [--dashboard ADDRESS] [--retry-errors] [--quiet]``."""
     p = subparsers.add_parser("sweep", help="grid, random or Optuna search over config keys, on Dask "
                                             "(see docs/sweep.md)")
     p.add_argument("spec", help="sweep spec TOML ([sweep] with [sweep.grid], [sweep.random] or [sweep.optuna])")
     p.add_argument("--out", help="the sweep's folder; rerunning into it runs only the missing trials "
                                  "(default results/sweep_<spec name>)")
+    p.add_argument("--fresh", action="store_true", help="start over: remove what an earlier sweep wrote into --out")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", type=int, default=2,
                    help="local Dask worker processes (default 2); 0 runs in this process without Dask")
-    g.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, tcp://host:port")
+    g.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, tcp://host:port (tls://host:port "
+                                                          "with --security)")
+    p.add_argument("--security", metavar="FILE", help="TOML file with a [security] table of distributed.Security fields "
+                                                      "(TLS certificates): without it Dask's traffic is unencrypted, "
+                                                      "unauthenticated pickle (see docs/sweep.md)")
+    p.add_argument("--dashboard", metavar="ADDRESS", help="serve the local cluster's Dask dashboard on ADDRESS, such as "
+                                                          "127.0.0.1:8787 (default: no HTTP port at all)")
     p.add_argument("--retry-errors", action="store_true", help="also rerun the trials recorded as errors")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)

@@ -181,26 +181,33 @@ def test_rerun_resumes_from_trials_csv(grid_run, tmp_path, capsys):
 def test_failing_trials_are_recorded_and_the_others_complete(tmp_path, monkeypatch):
     import gradedge.experiments.tools.sweep.runner as sweep
 
-    # a scene that cannot be loaded fails its simulation, so both its trials
+    # a group whose simulation fails fails both its trials (an unknown scene is refused
+    # before any work: test_a_bad_point_fails_before_any_trial)
     text = GRID.replace('"detector.gate" = [6.0, 16.0]', '"detector.gate" = [6.0, 16.0]\n'
-                        '"experiment.scene" = ["small", "no_such_scene"]')
+                        '"experiment.scene" = ["small", "wall"]')
     text = text.replace("seeds = [0, 1]", "seeds = [0]")
-    real = sweep.evaluate_trial
+    real, real_sim = sweep.evaluate_trial, sweep.simulate_group
 
     def flaky(config, log=False, shared=None):  # and one trial's evaluation raises
         if config["detector"]["gate"] == 6.0 and config["experiment"]["scene"] == "small":
             raise RuntimeError("injected\nfailure")
         return real(config, log, shared)
 
+    def flaky_sim(config):
+        if config["experiment"]["scene"] == "wall":
+            raise RuntimeError("cannot simulate wall")
+        return real_sim(config)
+
     monkeypatch.setattr(sweep, "evaluate_trial", flaky)
+    monkeypatch.setattr(sweep, "simulate_group", flaky_sim)
     result = run_sweep(load_spec(_spec(tmp_path, text)), tmp_path / "out")
     rows = {(r["detector.gate"], r["experiment.scene"]): r for r in _rows(tmp_path / "out" / "trials.csv")}
     assert len(rows) == 4 and result.n_errors == 3
     assert rows[("16.0", "small")]["status"] == "ok"
     assert rows[("6.0", "small")]["error"] == "RuntimeError: injected failure"
     for gate in ("6.0", "16.0"):
-        assert rows[(gate, "no_such_scene")]["status"] == "error"
-        assert "no_such_scene" in rows[(gate, "no_such_scene")]["error"]
+        assert rows[(gate, "wall")]["status"] == "error"
+        assert rows[(gate, "wall")]["error"] == "RuntimeError: cannot simulate wall"
     assert load_config(tmp_path / "out" / "best.toml").detector.gate == 16.0
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from gradedge.experiments.config import ConfigError, dump_toml
 from gradedge.experiments.tools.sweep.spec import Param, SweepError, SweepSpec, resolve_config, set_text
 
-__all__ = ["Trial", "trial_id", "resolve_trial", "expand_trials"]
+__all__ = ["Trial", "trial_id", "resolve_trial", "expand_trials", "check_sources"]
 
 
 # --------------------------------------------------------------------------- trials
@@ -91,3 +91,39 @@ def expand_trials(spec: SweepSpec) -> list[Trial]:
                 seen.add(t.trial_id)
                 out.append(t)
     return out
+
+
+def check_sources(spec: SweepSpec, trials=(), load_scene=None) -> None:
+    """Refuse, before the first trial, a scene or log that no trial could read.
+
+    The scenes are the base config's, those listed for ``experiment.scene`` (grid
+    values, random or optuna choices) and those of ``trials``; each is loaded with
+    ``load_scene`` (default :func:`gradedge.scenes.load`).  A log sweep's log must be a
+    file.  :class:`SweepError` naming the spec file and key.
+    """
+    from pathlib import Path
+
+    if spec.log:
+        path = spec.base["log"].get("path")
+        if path is not None and not Path(path).is_file():
+            raise SweepError(f"log {path!r}: no such file" if not Path(path).exists() else
+                             f"log {path!r}: not a regular file", file=spec.source, table="sweep", key="log")
+        return
+    if load_scene is None:
+        import gradedge.scenes as scenes
+
+        load_scene = scenes.load
+    names = {}
+    for p in spec.params:
+        if p.key == "experiment.scene":
+            names.update({c: (f"sweep.{spec.mode}", p.key) for c in p.choices or ()})
+    if not names:  # the base config's scene is every trial's
+        names[spec.base["experiment"]["scene"]] = ("sweep", "scene")
+    for t in trials:
+        names.setdefault(t.config["experiment"]["scene"], (f"sweep.{spec.mode}", "experiment.scene"))
+    for name, (table, key) in names.items():
+        try:
+            load_scene(name)
+        except (ValueError, OSError) as exc:  # SceneError, a missing mesh file
+            raise SweepError(f"scene {name!r}: {' '.join(str(exc).split())}", file=spec.source, table=table,
+                             key=key) from None

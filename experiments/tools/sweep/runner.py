@@ -12,10 +12,11 @@ from functools import lru_cache
 from pathlib import Path
 
 from gradedge.experiments.config import ExperimentConfig, dump_toml
-from gradedge.experiments.tools.sweep.points import expand_trials, resolve_trial
+from gradedge.experiments.tools.sweep.folder import clear_folder, lock_folder, reconcile, write_record
+from gradedge.experiments.tools.sweep.points import check_sources, expand_trials, resolve_trial
 from gradedge.experiments.tools.sweep.spec import EXTRA, HEADLINE_METRICS, SweepError, SweepSpec
-from gradedge.experiments.tools.sweep.summary import TrialsFile, best_point, parse_number, plot_summary, read_trials, summarise, trial_columns, \
-    write_summary
+from gradedge.experiments.tools.sweep.summary import TrialsFile, best_point, parse_number, plot_summary, read_trials, \
+    summarise, trial_columns, write_summary, writing
 
 __all__ = ["SweepResult", "run_sweep", "open_client", "simulate_group", "simulate_task", "evaluate_trial", "trial_task"]
 
@@ -95,7 +96,7 @@ def evaluate_trial(config: dict, log: bool = False, shared=None) -> dict:
 
 
 def trial_task(config: dict, log: bool, objective: str, shared=None) -> dict:
-    """Task: a trial's outcome, ``{"values", "objective", "seconds"}`` or ``{"error", "seconds"}``;
+    """Task: a trial's outcome, ``{"values", "objective", "metrics", "seconds"}`` or ``{"error", "seconds"}``;
     never raises (a trial's error is a row of the results, not the end of the sweep)."""
     t0 = time.perf_counter()
     if isinstance(shared, dict):  # the group's simulation failed
@@ -111,7 +112,8 @@ def trial_task(config: dict, log: bool, objective: str, shared=None) -> dict:
     obj = _objective_value(metrics, objective)
     missing = obj is _MISSING
     return {"values": values, "objective": None if missing else obj, "objective_missing": missing,
-            "seconds": time.perf_counter() - t0, "simulate_seconds": shared[2] if shared is not None else None}
+            "metrics": metrics, "seconds": time.perf_counter() - t0,
+            "simulate_seconds": shared[2] if shared is not None else None}
 
 
 # --------------------------------------------------------------------------- runners
@@ -178,29 +180,22 @@ class _DaskRunner:
 
 
 @contextmanager
-def open_client(workers: int = 2, scheduler: str | None = None):
-    """A Dask client: to ``scheduler`` (``tcp://host:port``) when given, else to a
-    :class:`~distributed.LocalCluster` of ``workers`` processes of one thread each on
-    localhost; yields None for ``workers == 0`` (run in this process)."""
+def open_client(workers: int = 2, scheduler: str | None = None, security=None, dashboard: str | None = None):
+    """A Dask client (:func:`gradedge.experiments.tools.sweep.cluster.open_client`): to
+    ``scheduler`` when given, else to a local cluster of ``workers`` processes of one
+    thread each on 127.0.0.1 that opens no HTTP port unless ``dashboard`` is given;
+    yields None for ``workers == 0`` (run in this process, Dask not needed)."""
     if scheduler is None and workers == 0:
         yield None
         return
     try:
-        import distributed
-    except ImportError:
+        from gradedge.experiments.tools.sweep import cluster
+    except ImportError as exc:
+        if (exc.name or "").split(".")[0] not in ("distributed", "dask"):
+            raise
         raise ImportError(f"gradedge sweep on Dask needs dask[distributed]: {EXTRA} (or --workers 0)") from None
-    if scheduler is not None:
-        with distributed.Client(scheduler, timeout="20s") as client:
-            yield client
-        return
-    if workers < 0:
-        raise ValueError(f"--workers must be >= 0, got {workers}")
-    import logging
-
-    with distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  scheduler_port=0, dashboard_address=None, silence_logs=logging.ERROR) as cluster:
-        with distributed.Client(cluster) as client:
-            yield client
+    with cluster.open_client(workers, scheduler, security, dashboard) as client:
+        yield client
 
 
 # --------------------------------------------------------------------------- the sweep
@@ -222,14 +217,19 @@ class SweepResult:
 
 
 def run_sweep(spec: SweepSpec, out_dir, client=None, progress=None, on_start=None,
-              retry_errors: bool = False) -> SweepResult:
+              retry_errors: bool = False, fresh: bool = False, notify=None) -> SweepResult:
     """Run the trials of ``spec`` not yet in ``out_dir/trials.csv`` and write the results.
+
+    Every trial of a grid or random sweep is resolved, and every scene (or log) of the
+    spec read, before the folder is created; a bad one is a :class:`SweepError`.
 
     Parameters
     ----------
     spec : SweepSpec
     out_dir : path
-        The sweep's folder (created); rerunning into it resumes.
+        The sweep's folder (created); rerunning into it resumes
+        (:mod:`gradedge.experiments.tools.sweep.folder`: locked while the sweep runs;
+        another objective is recomputed from the stored metrics).
     client : distributed.Client, optional
         Run the tasks on its cluster; None runs them in this process.
     progress : callable, optional
@@ -240,16 +240,35 @@ def run_sweep(spec: SweepSpec, out_dir, client=None, progress=None, on_start=Non
         the study is replayed).
     retry_errors : bool
         Also rerun the trials recorded as errors.
+    fresh : bool
+        Remove what an earlier sweep wrote into the folder first (start over).
+    notify : callable, optional
+        Called with one line for each thing a resume changed (an objective recomputed).
     """
     t_start = time.perf_counter()
     out = Path(out_dir)
+    trials = expand_trials(spec) if spec.mode != "optuna" else None
+    check_sources(spec, trials or (), load_scene=_scene)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise SweepError(f"cannot create {out}: {exc.strerror or exc}") from None
+    with lock_folder(out):
+        return _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fresh, notify, t_start)
+
+
+def _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fresh, notify, t_start):
+    """:func:`run_sweep` once the folder is locked."""
+    if fresh:
+        clear_folder(out)
     columns = trial_columns(spec)
     trials_path = out / "trials.csv"
     existing = read_trials(trials_path, columns)
+    key = spec.objective
+    for note in reconcile(spec, out, existing, columns, lambda m: _objective_value(m, key), _MISSING):
+        if notify is not None:
+            notify(note)
+    write_record(out, spec)
     done = {k for k, r in existing.items() if r["status"] == "ok" or not retry_errors}
     runner = _DaskRunner(client, spec.objective) if client is not None else _LocalRunner(spec.objective)
     rows = dict(existing)
@@ -274,7 +293,6 @@ def run_sweep(spec: SweepSpec, out_dir, client=None, progress=None, on_start=Non
                 on_start(n_done, spec.n_trials - n_done)
             trials, n_done = _run_optuna(spec, execute, rows, done)
         else:
-            trials = expand_trials(spec)
             todo = [t for t in trials if t.trial_id not in done]
             n_done = len(trials) - len(todo)
             if on_start is not None:
@@ -291,12 +309,14 @@ def run_sweep(spec: SweepSpec, out_dir, client=None, progress=None, on_start=Non
     best = best_point(spec, summary)
     files = {"trials": trials_path, "summary": out / "summary.csv", "spec": out / "spec.toml"}
     write_summary(files["summary"], spec, summary)
-    files["spec"].write_text(spec.text if spec.text is not None else dump_toml({"sweep": {"mode": spec.mode}}),
-                             encoding="utf-8")
+    with writing(files["spec"]):
+        files["spec"].write_text(spec.text if spec.text is not None else dump_toml({"sweep": {"mode": spec.mode}}),
+                                 encoding="utf-8")
     if best is not None:
         first = next(t for t in trials if t.point == best["point"])
         files["best"] = out / "best.toml"
-        files["best"].write_text(dump_toml(first.config), encoding="utf-8")
+        with writing(files["best"]):
+            files["best"].write_text(dump_toml(first.config), encoding="utf-8")
     elif (out / "best.toml").exists():
         (out / "best.toml").unlink()
     files["plots"] = plot_summary(out, spec, summary)
@@ -305,12 +325,13 @@ def run_sweep(spec: SweepSpec, out_dir, client=None, progress=None, on_start=Non
                "simulate_s": runner.simulate_s, "total_s": time.perf_counter() - t_start}
     from gradedge.experiments.results import write_run_json
 
-    write_run_json(out, timings, sweep={
-        "mode": spec.mode, "keys": list(spec.keys), "seeds": list(spec.seeds), "trials": len(trials),
-        "done_before": n_done, "ran": n_run, "errors": n_errors, "objective": spec.objective,
-        "direction": spec.direction, "sampler_seed": spec.sampler_seed if spec.mode != "grid" else None,
-        "batch": spec.batch if spec.mode == "optuna" else None, "executor": _describe(client),
-        "best": None if best is None else {"point": dict(best["point"]), **best["metrics"]["objective"]}})
+    with writing(out / "run.json"):
+        write_run_json(out, timings, sweep={
+            "mode": spec.mode, "keys": list(spec.keys), "seeds": list(spec.seeds), "trials": len(trials),
+            "done_before": n_done, "ran": n_run, "errors": n_errors, "objective": spec.objective,
+            "direction": spec.direction, "sampler_seed": spec.sampler_seed if spec.mode != "grid" else None,
+            "batch": spec.batch if spec.mode == "optuna" else None, "executor": _describe(client),
+            "best": None if best is None else {"point": dict(best["point"]), **best["metrics"]["objective"]}})
     return SweepResult(spec, out, trials, spec_rows, summary, best, n_done, n_run, n_errors, timings, files)
 
 

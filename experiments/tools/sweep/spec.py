@@ -11,7 +11,8 @@ from pathlib import Path
 
 from gradedge.experiments.config import ConfigError, ExperimentConfig, toml_value, apply_sets, load_config, read_toml
 
-__all__ = ["SweepError", "Param", "SweepSpec", "HEADLINE_METRICS", "MODES", "DEFAULT_OBJECTIVE", "EXTRA", "load_spec",
+__all__ = ["SweepError", "Param", "SweepSpec", "HEADLINE_METRICS", "MODES", "DEFAULT_OBJECTIVE", "EXTRA", "MAX_TRIALS",
+           "load_spec",
            "spec_from_dict", "resolve_config", "set_text"]
 
 
@@ -27,6 +28,13 @@ DEFAULT_OBJECTIVE = "ratio_gain_all"
 
 
 EXTRA = "pip install 'gradedge[sweep]'"
+
+
+#: The most trials (points × seeds) one sweep may have.  Every trial of a grid or
+#: random sweep is resolved and checked before the first runs (0.15 ms and a few KB
+#: each), and a trial costs 0.1-1 s of a worker: 10,000 are hours of work and a
+#: bigger spec is more likely a typo (``n = 100000000``) than a plan.
+MAX_TRIALS = 10_000
 
 
 class SweepError(ConfigError):
@@ -224,6 +232,11 @@ def spec_from_dict(data: dict, source: str | None = None, text: str | None = Non
     items = _flatten({k: v for k, v in body.items() if k not in _MODE_OPTIONS[mode]}, ranges=mode != "grid")
     if not items:
         raise _err(source, where, f"empty {mode}: no key to sweep")
+    if mode == "grid":  # before each value is checked: a huge grid is refused at once
+        raw_seeds = sweep.get("seeds")
+        n_seeds = len(raw_seeds) if isinstance(raw_seeds, list) and raw_seeds else 1
+        _check_size(math.prod(len(v) if isinstance(v, list) else 1 for _, v in items) * n_seeds, mode, n_seeds,
+                    source, where)
     params = []
     for key, value in items:
         parts = key.split(".")
@@ -284,8 +297,19 @@ def spec_from_dict(data: dict, source: str | None = None, text: str | None = Non
     if direction not in ("maximize", "minimize"):
         raise SweepError(f"expected 'maximize' or 'minimize', got {direction!r}", file=source,
                          table=where if mode == "optuna" and "direction" in options else "sweep", key="direction")
-    return SweepSpec(mode=mode, params=tuple(params), seeds=tuple(seeds), base=base, log=log, sets=sets,
+    spec = SweepSpec(mode=mode, params=tuple(params), seeds=tuple(seeds), base=base, log=log, sets=sets,
                      objective=objective, direction=direction, source=source, text=text, **kwargs)
+    _check_size(spec.n_trials, mode, len(seeds), source, where)
+    return spec
+
+
+def _check_size(n_trials: int, mode: str, n_seeds: int, source, where) -> None:
+    """:class:`SweepError` for a sweep of more than :data:`MAX_TRIALS` trials."""
+    if n_trials > MAX_TRIALS:
+        key = {"grid": None, "random": "n", "optuna": "n_trials"}[mode]
+        raise SweepError(f"{n_trials:,} trials ({key or 'grid points'} × {n_seeds} seed(s)); a sweep has at most "
+                         f"{MAX_TRIALS:,}: narrow it or split it into several sweeps", file=source, table=where,
+                         key=key)
 
 
 def load_spec(path) -> SweepSpec:

@@ -3,14 +3,37 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
+import os
+from contextlib import contextmanager
 from pathlib import Path
 
 from gradedge.experiments.tools.sweep.points import Trial
 from gradedge.experiments.tools.sweep.spec import HEADLINE_METRICS, SweepError, SweepSpec
 
-__all__ = ["TrialsFile", "trial_columns", "format_cell", "parse_number", "read_trials", "summarise", "write_summary",
-           "best_point", "plot_summary"]
+__all__ = ["TrialsFile", "trial_columns", "format_cell", "parse_number", "read_trials", "rewrite_trials",
+           "stored_values", "writing", "summarise", "write_summary", "best_point", "plot_summary", "FRESH"]
+
+
+#: What to say when a results folder cannot be resumed.
+FRESH = "rerun with --fresh to start over, or use another --out"
+
+
+@contextmanager
+def writing(path):
+    """An OSError while writing ``path`` (a full disk, ``ulimit -f``, a folder made
+    read-only) as one :class:`SweepError` line naming the file."""
+    try:
+        yield
+    except OSError as exc:
+        raise SweepError(f"cannot write: {exc.strerror or exc}" + (f" [Errno {exc.errno}]" if exc.errno else ""),
+                         file=str(path)) from None
+
+
+def _undecodable(path, exc: UnicodeDecodeError) -> SweepError:
+    return SweepError(f"not a UTF-8 text file (undecodable byte at offset {exc.start}), not one this sweep wrote; "
+                      f"{FRESH}", file=str(path))
 
 
 # --------------------------------------------------------------------------- results files
@@ -39,38 +62,94 @@ def parse_number(text):
 
 
 def read_trials(path: Path, columns: list) -> dict:
-    """trial_id -> row (last row of an id wins); :class:`SweepError` for another sweep's file."""
+    """trial_id -> row (last row of an id wins); :class:`SweepError` naming the file for
+    another sweep's file or one that is not a CSV of text."""
     if not path.exists() or path.stat().st_size == 0:
         return {}
-    with path.open(newline="", encoding="utf-8") as f:
-        reader = csv.DictReader(f)
-        if reader.fieldnames != columns:
-            raise SweepError(f"{path} holds the trials of another sweep (columns {', '.join(reader.fieldnames or [])}"
-                             f"; this spec writes {', '.join(columns)}); use another --out")
-        rows = {}
-        for row in reader:
-            if row.get("status") in ("ok", "error") and row.get("trial_id"):
-                rows[row["trial_id"]] = row
+    try:
+        with path.open(newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            if reader.fieldnames != columns:
+                raise SweepError(f"holds the trials of another sweep (columns {', '.join(reader.fieldnames or [])}; "
+                                 f"this spec writes {', '.join(columns)}): the swept keys changed; {FRESH}",
+                                 file=str(path))
+            rows = {}
+            for row in reader:
+                if row.get("status") in ("ok", "error") and row.get("trial_id"):
+                    rows[row["trial_id"]] = row
+    except UnicodeDecodeError as exc:
+        raise _undecodable(path, exc) from None
+    except csv.Error as exc:
+        raise SweepError(f"not a CSV file this sweep wrote ({exc}); {FRESH}", file=str(path)) from None
+    except OSError as exc:
+        raise SweepError(f"cannot read: {exc.strerror or exc}", file=str(path)) from None
     return rows
 
 
+def rewrite_trials(path: Path, columns: list, rows) -> None:
+    """Replace ``path`` by ``rows`` (dicts of ``columns``), atomically."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with writing(path):
+        try:
+            with tmp.open("w", newline="", encoding="utf-8") as f:
+                w = csv.DictWriter(f, fieldnames=columns)
+                w.writeheader()
+                w.writerows(rows)
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+
+
+def stored_values(path: Path, lookup) -> dict:
+    """trial_id -> ``lookup(metrics)`` of each trial in ``metrics.jsonl`` (one JSON
+    object ``{"trial_id", "metrics"}`` a line), read line by line so that only the
+    looked-up values are held; a line cut by a crash is skipped."""
+    out = {}
+    if not path.exists():
+        return out
+    try:
+        with path.open(encoding="utf-8") as f:
+            for line in f:
+                try:
+                    record = json.loads(line)
+                    out[record["trial_id"]] = lookup(record["metrics"])
+                except (ValueError, KeyError, TypeError):
+                    continue
+    except UnicodeDecodeError as exc:
+        raise _undecodable(path, exc) from None
+    except OSError as exc:
+        raise SweepError(f"cannot read: {exc.strerror or exc}", file=str(path)) from None
+    return out
+
+
 class TrialsFile:
-    """trials.csv, one row appended and flushed per finished trial."""
+    """trials.csv, one row appended and flushed per finished trial; and each ok trial's
+    full metrics as one line of ``metrics.jsonl`` beside it (what a resume with
+    another objective recomputes it from)."""
 
     def __init__(self, path: Path, columns: list):
         self.path, self.columns = path, columns
-        new = not path.exists() or path.stat().st_size == 0
-        if not new:
-            with path.open("rb") as f:  # a row cut by a crash: start the next one on a new line
-                f.seek(-1, 2)
-                partial = f.read(1) not in (b"\n", b"\r")
-        self._f = path.open("a", newline="", encoding="utf-8")
-        if not new and partial:
-            self._f.write("\n")
-        self._w = csv.DictWriter(self._f, fieldnames=columns)
-        if new:
-            self._w.writeheader()
-            self._f.flush()
+        self.metrics_path = path.with_name("metrics.jsonl")
+        with writing(path):
+            new = not path.exists() or path.stat().st_size == 0
+            if not new:
+                with path.open("rb") as f:  # a row cut by a crash: start the next one on a new line
+                    f.seek(-1, 2)
+                    partial = f.read(1) not in (b"\n", b"\r")
+            self._f = path.open("a", newline="", encoding="utf-8")
+            if not new and partial:
+                self._f.write("\n")
+            self._w = csv.DictWriter(self._f, fieldnames=columns)
+            if new:
+                self._w.writeheader()
+                self._f.flush()
+        with writing(self.metrics_path):
+            self._m = self.metrics_path.open("a", encoding="utf-8")
+            if self._m.tell() > 0:
+                with self.metrics_path.open("rb") as f:
+                    f.seek(-1, 2)
+                    if f.read(1) != b"\n":
+                        self._m.write("\n")
 
     def append(self, trial: Trial, outcome: dict) -> dict:
         ok = "error" not in outcome
@@ -81,12 +160,19 @@ class TrialsFile:
         row["objective"] = format_cell(obj if isinstance(obj, (int, float)) and not isinstance(obj, bool) else None)
         row.update(status="ok" if ok else "error", error=outcome.get("error", ""),
                    seconds=f"{outcome.get('seconds', 0.0):.3f}")
-        self._w.writerow(row)
-        self._f.flush()
+        if ok and outcome.get("metrics") is not None:  # first: a row is never without its metrics
+            with writing(self.metrics_path):
+                self._m.write(json.dumps({"trial_id": trial.trial_id, "metrics": outcome["metrics"]}) + "\n")
+                self._m.flush()
+        with writing(self.path):
+            self._w.writerow(row)
+            self._f.flush()
         return row
 
     def close(self):
-        self._f.close()
+        for f, path in ((self._f, self.path), (self._m, self.metrics_path)):
+            with writing(path):
+                f.close()
 
 
 def summarise(spec: SweepSpec, trials: list, rows: dict) -> list:
@@ -115,7 +201,7 @@ def write_summary(path: Path, spec: SweepSpec, summary: list) -> None:
     stats = ("mean", "std", "count")
     cols = [*spec.keys, "n_seeds", "n_ok", "n_error",
             *(f"{k}_{s}" for k in (*HEADLINE_METRICS, "objective") for s in stats)]
-    with path.open("w", newline="", encoding="utf-8") as f:
+    with writing(path), path.open("w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
         w.writerow(cols)
         for e in summary:
@@ -166,6 +252,7 @@ def plot_summary(out_dir: Path, spec: SweepSpec, summary: list) -> list:
         fig.suptitle(f"{metric}: mean ± std over {len(spec.seeds)} seed(s)", fontsize=10)
         fig.tight_layout()
         path = out_dir / f"{metric}.png"
-        fig.savefig(path, dpi=90)
+        with writing(path):
+            fig.savefig(path, dpi=90)
         paths.append(path)
     return paths

@@ -1,0 +1,138 @@
+"""The Dask side of a sweep: the client (:func:`open_client`), the local cluster, TLS settings.
+
+A local cluster opens only the ports it needs to talk to its workers, on 127.0.0.1:
+the scheduler's and each worker's (and nanny's) comm port, all chosen by the system.
+Dask's schedulers and workers also start an HTTP server whatever their
+``dashboard_address`` says (``distributed.node.ServerNode.start_http_server``: with
+``dashboard_address=None`` the scheduler falls back to port 8787, each worker to a
+free port), which serves metrics and health routes; here none is started unless a
+dashboard is asked for (``dashboard``).
+
+Dask's messages are pickles, and a scheduler accepts any client that reaches it: on
+anything but a trusted network, give TLS settings (:func:`load_security`).
+"""
+
+from __future__ import annotations
+
+import logging
+import ssl
+from contextlib import contextmanager
+from pathlib import Path
+
+import distributed
+
+from gradedge.experiments.config import read_toml
+from gradedge.experiments.tools.sweep.spec import SweepError
+
+__all__ = ["open_client", "load_security", "local_cluster", "SECURITY_FIELDS"]
+
+
+#: The keys of a ``--security`` file's ``[security]`` table: the fields of
+#: :class:`distributed.Security` (paths to PEM files, a cipher string, the minimum TLS
+#: version as "1.2" or "1.3", and whether encryption is required).
+SECURITY_FIELDS = ("require_encryption", "tls_ca_file", "tls_ciphers", "tls_min_version", "tls_client_cert",
+                   "tls_client_key", "tls_scheduler_cert", "tls_scheduler_key", "tls_worker_cert", "tls_worker_key")
+
+
+_TLS_VERSIONS = {"1.2": ssl.TLSVersion.TLSv1_2, "1.3": ssl.TLSVersion.TLSv1_3}
+
+
+def load_security(path) -> distributed.Security:
+    """A :class:`distributed.Security` from the ``[security]`` table of a TOML file.
+
+    File paths are taken relative to the file's folder and must exist; unknown keys
+    and wrong types are a :class:`SweepError` naming the file and key.  Encryption is
+    required unless ``require_encryption = false`` is written.
+    """
+    path = Path(path)
+    data = read_toml(path)
+    if set(data) != {"security"} or not isinstance(data["security"], dict):
+        raise SweepError("expected one table, [security], with the fields of distributed.Security", file=str(path))
+    kwargs = {}
+    for key, value in data["security"].items():
+        if key not in SECURITY_FIELDS:
+            raise SweepError(f"unknown key; expected one of {', '.join(SECURITY_FIELDS)}", file=str(path),
+                             table="security", key=key)
+        if key == "require_encryption":
+            if not isinstance(value, bool):
+                raise SweepError(f"expected true or false, got {value!r}", file=str(path), table="security", key=key)
+        elif key == "tls_min_version":
+            if value not in _TLS_VERSIONS:
+                raise SweepError(f"expected \"1.2\" or \"1.3\", got {value!r}", file=str(path), table="security",
+                                 key=key)
+            value = _TLS_VERSIONS[value]
+        elif not isinstance(value, str) or not value:
+            raise SweepError(f"expected a string, got {value!r}", file=str(path), table="security", key=key)
+        elif key != "tls_ciphers":
+            file = (path.parent / value).resolve()
+            if not file.is_file():
+                raise SweepError(f"no such file: {file}", file=str(path), table="security", key=key)
+            value = str(file)
+        kwargs[key] = value
+    kwargs.setdefault("require_encryption", True)
+    return distributed.Security(**kwargs)
+
+
+# --------------------------------------------------------------------------- no HTTP servers
+class _NoHTTP:
+    """A Dask server that starts no HTTP server (the module docstring says why)."""
+
+    def start_http_server(self, routes, dashboard_address, default_port=0, ssl_options=None):
+        self.http_server = None
+
+
+class _Scheduler(_NoHTTP, distributed.Scheduler):
+    pass
+
+
+class _Worker(_NoHTTP, distributed.Worker):
+    pass
+
+
+class _Nanny(distributed.Nanny):
+    """A nanny whose worker process runs :class:`_Worker` (LocalCluster cannot say so:
+    its own ``worker_class`` argument is the nanny's class)."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("worker_class", _Worker)
+        super().__init__(*args, **kwargs)
+
+
+def local_cluster(workers: int, security: distributed.Security | None = None, dashboard: str | None = None):
+    """A cluster of ``workers`` processes of one thread each on 127.0.0.1, as
+    :class:`distributed.LocalCluster` would start it, but with no HTTP server unless
+    ``dashboard`` (``host:port``) is given; TLS when ``security`` requires it."""
+    from distributed.worker_memory import parse_memory_limit
+
+    security = security if security is not None else distributed.Security()
+    common = {"host": "127.0.0.1", "security": security,
+              "protocol": "tls://" if security.require_encryption else "tcp://"}
+    scheduler = {"cls": _Scheduler if dashboard is None else distributed.Scheduler,
+                 "options": {**common, "port": 0, "dashboard": dashboard is not None,
+                             "dashboard_address": dashboard}}
+    worker = {"cls": _Nanny, "options": {**common, "nthreads": 1, "dashboard": False, "dashboard_address": None,
+                                         "silence_logs": logging.ERROR,
+                                         "memory_limit": parse_memory_limit("auto", 1, workers,
+                                                                         logger=logging.getLogger(__name__))}}
+    return distributed.SpecCluster(scheduler=scheduler, workers={i: worker for i in range(workers)},
+                                   security=security, silence_logs=logging.ERROR)
+
+
+@contextmanager
+def open_client(workers: int = 2, scheduler: str | None = None, security: distributed.Security | None = None,
+                dashboard: str | None = None):
+    """A Dask client: to ``scheduler`` (``tcp://host:port`` or ``tls://host:port``)
+    when given, else to :func:`local_cluster` of ``workers`` processes; yields None
+    for ``workers == 0`` (run in this process)."""
+    if scheduler is None and workers == 0:
+        yield None
+        return
+    if scheduler is not None:
+        with distributed.Client(scheduler, timeout="20s", security=security) as client:
+            yield client
+        return
+    if workers < 0:
+        raise ValueError(f"--workers must be >= 0, got {workers}")
+    with local_cluster(workers, security, dashboard) as cluster:
+        with distributed.Client(cluster, security=security) as client:
+            yield client

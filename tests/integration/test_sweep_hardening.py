@@ -1,0 +1,314 @@
+"""gradedge sweep against bad folders and specs: a changed spec on resume, a bad point,
+a huge spec, two sweeps into one folder, ports, unreadable and unwritable files, TLS."""
+
+import csv
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import pytest
+
+from gradedge.experiments import cli
+from gradedge.experiments.tools.sweep.spec import MAX_TRIALS, SweepError, load_spec
+
+GRID = """
+[sweep]
+scene = "small"
+seeds = [0, 1]
+set = ["experiment.chance_draws=4"]
+[sweep.grid]
+"detector.gate" = [6.0, 16.0]
+"""
+
+
+def _spec(tmp_path, text, name="spec.toml"):
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _rows(path):
+    with open(path, newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+def _sweep(spec, out, *extra):
+    return cli.main(["sweep", str(spec), "--workers", "0", "--out", str(out), "--quiet", *extra])
+
+
+def _one_line(err):
+    assert err.count("\n") == 1 and err.startswith("gradedge: error: "), err
+    return err
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    """A finished grid sweep of GRID (its default objective, ratio_gain_all)."""
+    tmp = tmp_path_factory.mktemp("finished")
+    spec = _spec(tmp, GRID)
+    assert _sweep(spec, tmp / "out") == 0
+    return tmp / "out"
+
+
+# --------------------------------------------------------------------------- 1: a changed spec on resume
+MINIMIZE_PRECISION = GRID.replace('set = [', 'best = "truth.precision"\ndirection = "minimize"\nset = [')
+
+
+def test_resume_with_another_objective_recomputes_it_from_the_stored_metrics(finished, tmp_path, capsys):
+    out = tmp_path / "resumed"
+    shutil.copytree(finished, out)
+    spec = _spec(tmp_path, MINIMIZE_PRECISION)
+    assert _sweep(spec, out) == 0
+    text = capsys.readouterr().out
+    assert "4 done, 0 to run" in text
+    assert "the objective changed ('ratio_gain_all' -> 'truth.precision'): recomputed" in text
+    assert "direction changed (maximize -> minimize)" in text
+    rows = _rows(out / "trials.csv")
+    assert len(rows) == 4 and all(r["objective"] == r["truth.precision"] for r in rows)
+    # what a fresh run of the new spec gives
+    assert _sweep(spec, tmp_path / "fresh") == 0
+    capsys.readouterr()
+    for name in ("summary.csv", "best.toml"):
+        assert (out / name).read_text() == (tmp_path / "fresh" / name).read_text(), name
+
+
+def test_resume_with_another_objective_and_no_stored_metrics_refuses(finished, tmp_path, capsys):
+    out = tmp_path / "old"
+    out.mkdir()
+    shutil.copy(finished / "trials.csv", out / "trials.csv")  # a folder of before metrics.jsonl
+    spec = _spec(tmp_path, MINIMIZE_PRECISION)
+    before = (out / "trials.csv").read_bytes()
+    assert _sweep(spec, out) == 2
+    err = _one_line(capsys.readouterr().err)
+    assert "trials.csv" in err and "objective changed" in err and "'truth.precision'" in err and "--fresh" in err
+    assert (out / "trials.csv").read_bytes() == before
+    # the same objective resumes such a folder as before
+    assert _sweep(_spec(tmp_path, GRID, "same.toml"), out) == 0
+    assert "4 done, 0 to run" in capsys.readouterr().out
+    # --fresh starts over
+    assert _sweep(spec, out, "--fresh") == 0
+    assert "0 done, 4 to run" in capsys.readouterr().out
+    assert all(r["objective"] == r["truth.precision"] for r in _rows(out / "trials.csv"))
+
+
+def test_resume_with_other_keys_refuses_naming_fresh(finished, tmp_path, capsys):
+    out = tmp_path / "keys"
+    shutil.copytree(finished, out)
+    spec = _spec(tmp_path, GRID.replace('"detector.gate"', '"features.side"').replace("[6.0, 16.0]",
+                                                                                          '["near", "far"]'))
+    assert _sweep(spec, out) == 2
+    err = _one_line(capsys.readouterr().err)
+    assert "trials.csv" in err and "another sweep" in err and "--fresh" in err
+
+
+# --------------------------------------------------------------------------- 4: a bad point
+@pytest.mark.parametrize("change, words", [
+    (('scene = "small"', 'scene = "nosuch"'), ["[sweep]: scene", "'nosuch'", "unknown scene"]),
+    (('"detector.gate" = [6.0, 16.0]', '"detector.gate" = [6.0]\n"experiment.scene" = ["small", "nosuch"]'),
+     ["[sweep.grid]: experiment.scene", "'nosuch'", "unknown scene"]),
+    (('scene = "small"', 'log = "no_such.log"'), ["[sweep]: log", "no_such.log"]),
+])
+def test_a_bad_point_fails_before_any_trial(tmp_path, capsys, change, words):
+    spec = _spec(tmp_path, GRID.replace(*change))
+    assert _sweep(spec, tmp_path / "out") == 2
+    err = _one_line(capsys.readouterr().err)
+    for w in ["spec.toml", *words]:
+        assert w in err, err
+    assert not (tmp_path / "out").exists()  # no trial ran, no folder made
+
+
+# --------------------------------------------------------------------------- 11: a huge spec
+@pytest.mark.parametrize("body, words", [
+    ("[sweep.random]\nn = 100000000\n'detector.gate' = {low = 4.0, high = 25.0}\n", ["[sweep.random]: n",
+                                                                                    "200,000,000 trials"]),
+    ("[sweep.optuna]\nn_trials = 6000\n'detector.gate' = {low = 4.0, high = 25.0}\n", ["n_trials", "12,000"]),
+    ("[sweep.grid]\n'detector.gate' = [" + ", ".join(f"{4 + i / 1000:.3f}" for i in range(500)) + "]\n"
+     "'experiment.chance_draws' = [" + ", ".join(str(i) for i in range(2, 402)) + "]\n",
+     ["[sweep.grid]", "400,000 trials"]),
+    ("[sweep.grid]\n'detector.gate' = [" + ", ".join(f"{4 + i / 10000:.4f}" for i in range(200_000)) + "]\n",
+     ["[sweep.grid]", "400,000 trials"]),
+])
+def test_a_sweep_above_the_limit_is_refused_at_once(tmp_path, body, words):
+    text = GRID[:GRID.index("[sweep.grid]")] + body
+    t0 = time.perf_counter()
+    with pytest.raises(SweepError) as exc:
+        load_spec(_spec(tmp_path, text))
+    assert time.perf_counter() - t0 < 5.0  # not after checking 200,000 values (30 s)
+    msg = str(exc.value)
+    assert "\n" not in msg and "spec.toml" in msg and f"at most {MAX_TRIALS:,}" in msg
+    for w in words:
+        assert w in msg, msg
+
+
+def test_a_sweep_at_the_limit_is_accepted(tmp_path):
+    text = GRID.replace("seeds = [0, 1]", "seeds = [0]")
+    spec = load_spec(_spec(tmp_path, text[:text.index("[sweep.grid]")] + f"[sweep.random]\nn = {MAX_TRIALS}\n"
+                                           "'detector.gate' = {low = 4.0, high = 25.0}\n"))
+    assert spec.n_trials == MAX_TRIALS
+
+
+# --------------------------------------------------------------------------- 14: two sweeps into one folder
+_HOLD = """
+import sys, time
+from pathlib import Path
+from gradedge.experiments.tools.sweep.folder import lock_folder
+with lock_folder(Path(sys.argv[1])):
+    print("locked", flush=True)
+    time.sleep(120)
+"""
+
+
+def test_a_second_sweep_into_a_locked_folder_refuses_and_a_dead_holders_lock_is_taken_over(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", _HOLD, str(out)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        spec = _spec(tmp_path, GRID.replace("seeds = [0, 1]", "seeds = [0]"))
+        assert _sweep(spec, out) == 2
+        err = _one_line(capsys.readouterr().err)
+        assert str(out) in err and f"pid {holder.pid} on " in err and "another --out" in err
+        assert not (out / "trials.csv").exists()
+    finally:
+        holder.kill()  # SIGKILL: no clean-up of its own
+        holder.wait(timeout=10)
+    assert f"pid {holder.pid}" in (out / ".sweep.lock").read_text()  # the dead holder's lock is left behind
+    assert _sweep(spec, out) == 0
+    assert "0 done, 2 to run" in capsys.readouterr().out
+    ids = [r["trial_id"] for r in _rows(out / "trials.csv")]
+    assert len(ids) == len(set(ids)) == 2
+
+
+def test_two_sweeps_into_one_folder_at_once_run_each_trial_once(tmp_path):
+    spec = _spec(tmp_path, GRID)
+    out = tmp_path / "out"
+    argv = [sys.executable, "-m", "gradedge.experiments.cli", "sweep", str(spec), "--workers", "0", "--out", str(out),
+            "--quiet"]
+    procs = [subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    results = [(p.wait(timeout=300), *p.communicate()) for p in procs]
+    codes = sorted(r[0] for r in results)
+    ids = [r["trial_id"] for r in _rows(out / "trials.csv")]
+    assert len(ids) == len(set(ids)) == 4
+    if codes == [0, 2]:  # the second started while the first ran
+        err = next(r[2] for r in results if r[0] == 2)
+        assert err.count("\n") == 1 and "another sweep is writing into this folder" in err
+    else:  # the second started after the first had finished: it found everything done
+        assert codes == [0, 0] and any("4 done, 0 to run" in r[1] for r in results)
+
+
+# --------------------------------------------------------------------------- 15: no port unless asked
+def _listening(pids):
+    import psutil
+
+    ports = []
+    for pid in pids:
+        for c in psutil.Process(pid).net_connections(kind="inet"):
+            if c.status == psutil.CONN_LISTEN:
+                ports.append((c.laddr.ip, c.laddr.port))
+    return ports
+
+
+def test_a_local_cluster_opens_no_http_port():
+    pytest.importorskip("distributed")
+    import psutil
+
+    from gradedge.experiments.tools.sweep.runner import open_client
+
+    me = psutil.Process()
+    before = set(_listening([me.pid]))
+    with open_client(2) as client:
+        client.wait_for_workers(2, timeout=60)
+        info = client.scheduler_info()
+        assert info["services"] == {}  # no dashboard, no metrics or health routes
+        workers = client.run(lambda dask_worker: sorted(dask_worker.services))
+        assert workers and all(v == [] for v in workers.values())
+        pids = [me.pid, *(p.pid for p in me.children(recursive=True))]
+        ports = [p for p in _listening(pids) if p not in before]
+    # the scheduler's comm port, and each worker's and its nanny's: nothing else
+    assert len(ports) == 1 + 2 * 2, ports
+    assert all(ip == "127.0.0.1" for ip, _ in ports) and 8787 not in {p for _, p in ports}
+
+
+# --------------------------------------------------------------------------- 20: unreadable and unwritable files
+def test_a_binary_trials_csv_is_one_line_naming_it(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "trials.csv").write_bytes(b"trial_id,\x9e\xff\x00garbage\n" * 20)
+    assert _sweep(_spec(tmp_path, GRID), out) == 2
+    err = _one_line(capsys.readouterr().err)
+    assert str(out / "trials.csv") in err and "not a UTF-8 text file" in err and "--fresh" in err
+
+
+def test_a_full_disk_is_one_line_naming_the_file(tmp_path):
+    import resource
+
+    spec = _spec(tmp_path, GRID)
+    out = tmp_path / "out"
+    limit = 1500  # bytes: trials.csv's header fits, the trials' metrics do not
+
+    def small_files():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    proc = subprocess.run([sys.executable, "-m", "gradedge.experiments.cli", "sweep", str(spec), "--workers", "0",
+                           "--out", str(out), "--quiet"], capture_output=True, text=True, preexec_fn=small_files,
+                          timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    err = proc.stderr
+    assert err.count("\n") == 1 and "File too large" in err and "[Errno 27]" in err, err
+    assert f"{out}{os.sep}" in err  # names the file
+
+
+# --------------------------------------------------------------------------- Dask's TLS settings
+@pytest.fixture(scope="module")
+def certificate(tmp_path_factory):
+    """A self-signed certificate and its key for every role (openssl's command line)."""
+    if shutil.which("openssl") is None:
+        pytest.skip("no openssl command")
+    tmp = tmp_path_factory.mktemp("tls")
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(tmp / "key.pem"),
+                    "-out", str(tmp / "cert.pem"), "-days", "2", "-subj", "/CN=gradedge-test"],
+                   check=True, capture_output=True)
+    return tmp
+
+
+def _security_file(folder, **extra):
+    body = {"tls_ca_file": "cert.pem", **{f"tls_{r}_{k}": f"{k}.pem" for r in ("client", "scheduler", "worker")
+                                          for k in ("cert", "key")}}
+    body.update(extra)
+    lines = [f"{k} = {v!r}".replace("'", '"') if isinstance(v, str) else f"{k} = {str(v).lower()}"
+             for k, v in body.items()]
+    path = folder / "security.toml"
+    path.write_text("[security]\n" + "\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def test_a_local_cluster_with_tls_settings_talks_tls(certificate):
+    pytest.importorskip("distributed")
+    from gradedge.experiments.tools.sweep.cluster import load_security
+    from gradedge.experiments.tools.sweep.runner import open_client
+
+    security = load_security(_security_file(certificate, tls_min_version="1.2"))
+    assert security.require_encryption and security.tls_ca_file == str(certificate / "cert.pem")
+    with open_client(1, security=security) as client:
+        assert client.scheduler.address.startswith("tls://127.0.0.1:")
+        assert client.submit(sum, [1, 2], pure=False).result(timeout=60) == 3
+
+
+@pytest.mark.parametrize("extra, words", [
+    ({"tls_certificate": "cert.pem"}, ["[security]: tls_certificate", "unknown key"]),
+    ({"tls_ca_file": "missing.pem"}, ["[security]: tls_ca_file", "no such file"]),
+    ({"require_encryption": "yes"}, ["require_encryption", "true or false"]),
+    ({"tls_min_version": "1.0"}, ["tls_min_version", '"1.2" or "1.3"']),
+])
+def test_a_bad_security_file_is_one_line_naming_the_key(certificate, tmp_path, capsys, extra, words):
+    pytest.importorskip("distributed")
+    for name in ("cert.pem", "key.pem"):
+        shutil.copy(certificate / name, tmp_path / name)
+    sec = _security_file(tmp_path, **extra)
+    assert _sweep(_spec(tmp_path, GRID), tmp_path / "out", "--security", str(sec)) == 2
+    err = _one_line(capsys.readouterr().err)
+    for w in ["security.toml", *words]:
+        assert w in err, err
+    assert not (tmp_path / "out").exists()
