@@ -23,6 +23,8 @@ def cmd_sweep(args) -> int:
     from gradedge.experiments.tools.sweep.runner import open_client, run_sweep
     from gradedge.experiments.tools.sweep.spec import load_spec
 
+    if args.dashboard is not None and args.scheduler is not None:
+        raise ValueError("--dashboard is for the local cluster of --workers; a --scheduler serves its own")
     spec = load_spec(args.spec)
     security = None
     if args.security is not None:

@@ -104,11 +104,14 @@ def test_resume_with_other_keys_refuses_naming_fresh(finished, tmp_path, capsys)
 
 
 # --------------------------------------------------------------------------- 4: a bad point
-@pytest.mark.parametrize("change, words", [
+@pytest.mark.parametrize("change, words", ids=["scene", "grid-scene", "log", "pair"], argvalues=[
     (('scene = "small"', 'scene = "nosuch"'), ["[sweep]: scene", "'nosuch'", "unknown scene"]),
     (('"detector.gate" = [6.0, 16.0]', '"detector.gate" = [6.0]\n"experiment.scene" = ["small", "nosuch"]'),
      ["[sweep.grid]: experiment.scene", "'nosuch'", "unknown scene"]),
     (('scene = "small"', 'log = "no_such.log"'), ["[sweep]: log", "no_such.log"]),
+    # two values that are each valid, but not together
+    (('"detector.gate" = [6.0, 16.0]', '"ladar.range_min" = [0.5, 20.0]\n"ladar.range_max" = [10.0, 60.0]'),
+     ["trial ladar.range_min=20.0, ladar.range_max=10.0", "range_max must be > 20.0"]),
 ])
 def test_a_bad_point_fails_before_any_trial(tmp_path, capsys, change, words):
     spec = _spec(tmp_path, GRID.replace(*change))
@@ -120,7 +123,7 @@ def test_a_bad_point_fails_before_any_trial(tmp_path, capsys, change, words):
 
 
 # --------------------------------------------------------------------------- 11: a huge spec
-@pytest.mark.parametrize("body, words", [
+@pytest.mark.parametrize("body, words", ids=["random", "optuna", "grid-2-keys", "grid-1-key"], argvalues=[
     ("[sweep.random]\nn = 100000000\n'detector.gate' = {low = 4.0, high = 25.0}\n", ["[sweep.random]: n",
                                                                                     "200,000,000 trials"]),
     ("[sweep.optuna]\nn_trials = 6000\n'detector.gate' = {low = 4.0, high = 25.0}\n", ["n_trials", "12,000"]),
@@ -131,6 +134,7 @@ def test_a_bad_point_fails_before_any_trial(tmp_path, capsys, change, words):
      ["[sweep.grid]", "400,000 trials"]),
 ])
 def test_a_sweep_above_the_limit_is_refused_at_once(tmp_path, body, words):
+    """(a 200,000-point grid held 608 MB and printed nothing for many seconds)"""
     text = GRID[:GRID.index("[sweep.grid]")] + body
     t0 = time.perf_counter()
     with pytest.raises(SweepError) as exc:
@@ -229,6 +233,16 @@ def test_a_local_cluster_opens_no_http_port():
     # the scheduler's comm port, and each worker's and its nanny's: nothing else
     assert len(ports) == 1 + 2 * 2, ports
     assert all(ip == "127.0.0.1" for ip, _ in ports) and 8787 not in {p for _, p in ports}
+
+
+def test_a_dashboard_is_opened_when_asked(capsys):
+    pytest.importorskip("distributed")
+    from gradedge.experiments.tools.sweep.runner import open_client
+
+    with open_client(1, dashboard="127.0.0.1:0") as client:
+        assert set(client.scheduler_info()["services"]) == {"dashboard"}
+    assert cli.main(["sweep", "x.toml", "--scheduler", "tcp://127.0.0.1:1", "--dashboard", "127.0.0.1:0"]) == 2
+    assert "--dashboard is for the local cluster" in _one_line(capsys.readouterr().err)
 
 
 # --------------------------------------------------------------------------- 20: unreadable and unwritable files

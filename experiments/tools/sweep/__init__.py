@@ -48,8 +48,12 @@ group that would leave workers idle whenever there are fewer groups than workers
 the log in each trial (nothing is simulated).  With no client (``--workers 0``)
 the same tasks run in this process, each group simulated once.
 
-Each finished trial is appended to ``trials.csv`` at once (as futures complete);
-a rerun into the same folder runs only the trials whose id is not there.  At the
+Each finished trial is appended to ``trials.csv`` at once (as futures complete),
+its full metrics to ``metrics.jsonl``; a rerun into the same folder runs only the
+trials whose id is not there, and recomputes a changed objective from the stored
+metrics (:mod:`.folder`: the folder is locked while a sweep runs; ``--fresh``).  A
+sweep has at most :data:`spec.MAX_TRIALS` trials, and every trial of a grid or random
+sweep, and every scene, is checked before the first runs.  At the
 end: ``summary.csv`` (mean, std and count over seeds per point), one plot per
 headline metric, ``best.toml`` (a full config for ``gradedge repeatability
 --config``), ``spec.toml`` and ``run.json``.
