@@ -208,7 +208,8 @@ def _listening(pids):
 
     ports = []
     for pid in pids:
-        for c in psutil.Process(pid).net_connections(kind="inet"):
+        proc = psutil.Process(pid)
+        for c in getattr(proc, "net_connections", getattr(proc, "connections", None))(kind="inet"):
             if c.status == psutil.CONN_LISTEN:
                 ports.append((c.laddr.ip, c.laddr.port))
     return ports
@@ -221,7 +222,7 @@ def test_a_local_cluster_opens_no_http_port():
     from gradedge.experiments.tools.sweep.runner import open_client
 
     me = psutil.Process()
-    before = set(_listening([me.pid]))
+    before = set(_listening([me.pid, *(p.pid for p in me.children(recursive=True))]))
     with open_client(2) as client:
         client.wait_for_workers(2, timeout=60)
         info = client.scheduler_info()
