@@ -17,3 +17,31 @@ def test_protocol_preview_runs_and_prints_every_detector(monkeypatch, capsys):
     assert set(rows) == {"gradient", "range_jump", "null", "oracle"}
     assert "no features" in rows["null"] and "no features" not in rows["gradient"]
     assert "[" in rows["range_jump"].split("(")[0].split("]")[1]  # its paired difference against gradient
+
+
+def test_one_scan_runs_and_writes_its_plot(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "scan.png"
+    monkeypatch.setattr(sys, "argv", ["one_scan.py", "--scene", "built_up", "--out", str(out)])
+    runpy.run_path(str(EXAMPLES / "one_scan.py"), run_name="__main__")
+    printed = capsys.readouterr().out
+    assert "1440 samples" in printed and "features" in printed
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
+
+
+def test_plot_scan_draws_each_layer_it_is_given():
+    import numpy as np
+
+    import gradedge as ge
+    import gradedge.scenes as scenes
+    import gradedge.sim as sim
+    from gradedge.experiments.viz.scan_plot import plot_scan
+
+    scene = scenes.load("built_up")
+    with sim.World(scene) as world:
+        scan = sim.Ladar().scan(world, scene.poses[0], np.random.default_rng(0))
+    ax = plot_scan(scan)
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["returns"]
+    ax = plot_scan(scan, ge.detect_scan(scan), sim.scan_truth(scan, scene))
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels[0] == "returns" and "truth" in labels and "features (gradient)" in labels
+    assert "free edges (gap/resume)" in labels
