@@ -38,7 +38,7 @@ from gradedge.experiments.sources.log_windows import Chain, scan_index
 from gradedge.experiments.scoring.metrics import score_metrics, spread_stats
 from gradedge.experiments.scoring.window import WindowScore, detector_kwargs, scan_features, score_window
 
-__all__ = ["LogRepeatabilityResult", "run_log_repeatability", "CHANCE_STREAM"]
+__all__ = ["no_window_reason", "LogRepeatabilityResult", "run_log_repeatability", "CHANCE_STREAM"]
 
 CHANCE_STREAM = 1000
 
@@ -104,6 +104,25 @@ class LogRepeatabilityResult:
             "noise": noise_metrics(self.read_used, self.noise_estimate),
             "read": self.stats.to_dict(),
         }
+
+
+def no_window_reason(path, n_scans: int, travel: float, wcfg, stats) -> str:
+    """Why a log gives no window, naming the cause and the fix that fits it: poses that
+    never move because their stamps repeat (a writer's bug: the poses at a stamp already
+    seen are ignored, ``read.ignored``), poses that never move, scans outside the poses'
+    time range (``read.dropped``), or too little travel for the spacing."""
+    repeated = sum(n for key, n in (stats.ignored or {}).items() if "repeated stamp" in key)
+    head = f"{path}: {n_scans} scans over {travel:.2f} m of travel give no window of {wcfg.window} scans"
+    if travel < 1e-9 and repeated:
+        return (f"{head}: the poses never move because their stamps repeat — {repeated} poses at a stamp already "
+                f"seen were ignored (read.ignored); the log's pose stamps are broken: fix them where it was written")
+    if travel < 1e-9:
+        return f"{head}: the poses never move (a robot standing still); repeatability needs scans from other places"
+    if stats.dropped and n_scans < wcfg.window:
+        return (f"{head}: {stats.dropped} scans fell outside the poses' time range and were left out "
+                f"(read.dropped); check the pose topic (--pose-topic) and the stamps")
+    return (f"{head} >= {wcfg.spacing:g} m apart (needs >= {(wcfg.window - 1) * wcfg.spacing:g} m of travel); "
+            f"lower --spacing or --window")
 
 
 def run_log_repeatability(path, config: ExperimentConfig | LogRunConfig | None = None,
@@ -195,9 +214,7 @@ def run_log_repeatability(path, config: ExperimentConfig | LogRunConfig | None =
             stopped = True
             break
     if not windows:
-        raise ValueError(f"{path}: {len(traj)} scans over {chain_rule.travel:.2f} m of travel give no window of "
-                         f"{wcfg.window} scans >= {wcfg.spacing:g} m apart (needs >= "
-                         f"{(wcfg.window - 1) * wcfg.spacing:g} m); lower --spacing")
+        raise ValueError(no_window_reason(path, len(traj), chain_rule.travel, wcfg, reader.stats))
     timings["total_s"] = time.perf_counter() - t0
     return LogRepeatabilityResult(run, reader.stats, windows, np.array(traj, dtype=np.float64),
                                   np.array(traj_index, dtype=np.int64), chain_index, travel, read_used, stopped,

@@ -296,3 +296,25 @@ def test_cli_detect_bag_and_repeatability_needs_poses(tmp_path, capsys):
     assert rows and all(r.endswith(",,") for r in rows)  # no pose: no world x, y
     code, _, err = _run_cli(["repeatability", "--log", str(bag), "--quiet", "--out", str(tmp_path / "r")], capsys)
     assert code == 2 and "no pose" in err
+
+
+def test_a_log_without_a_window_names_its_cause_and_the_fix_that_fits(tmp_path):
+    import dataclasses
+
+    from gradedge.experiments.pipeline.log_run import no_window_reason
+    from gradedge.experiments.sources.log_config import WindowConfig
+    from gradedge.io.base import ReadStats
+
+    still = tmp_path / "still.log"
+    gio.write_carmen(still, make_scans(12, step=0.0))
+    with pytest.raises(ValueError, match="the poses never move") as err:
+        run_log_repeatability(still)
+    assert "--spacing" not in str(err.value)  # lowering the spacing would not help
+    cfg = WindowConfig()
+    stats = ReadStats(source="b.bag", format="rosbag2")
+    stats.ignored["/odom (base_link): pose at a repeated stamp"] = 299
+    msg = no_window_reason("b.bag", 300, 0.0, cfg, stats)
+    assert "stamps repeat" in msg and "299 poses" in msg and "--spacing" not in msg
+    stats = dataclasses.replace(ReadStats(source="b.bag", format="rosbag2"), dropped=40)
+    assert "40 scans fell outside the poses' time range" in no_window_reason("b.bag", 2, 0.5, cfg, stats)
+    assert "lower --spacing" in no_window_reason("x.log", 6, 1.2, cfg, ReadStats(source="x.log", format="carmen"))
