@@ -35,7 +35,8 @@ def _summary(metrics) -> str:
         lines.append(f"  {key:17s} precision {fmt(sub['precision'])} recall {fmt(sub['recall'])}")
     g = metrics["repeated_groups_at_true_discontinuities"]["all_poses"]
     lines.append(f"all-pose groups at a true view-independent edge: {g['real']} of {g['groups']}")
-    lines.append(f"(the paper reports 18 features found from all five positions within 1 m)")
+    if metrics["scene"] == "paper_outdoor":  # the paper's Section 5 scene, and only it
+        lines.append("(the paper reports 18 features found from all five positions within 1 m)")
     return "\n".join(lines)
 
 

@@ -6,6 +6,8 @@ Simulates one sweep of the scene's ladar (:class:`gradedge.sim.Ladar`) and saves
 
 from __future__ import annotations
 
+import math
+
 from gradedge.experiments.cli.cli_helpers import set_argument
 
 __all__ = ["add_parser", "cmd_scan"]
@@ -53,7 +55,8 @@ def cmd_scan(args) -> int:
     with sim.World(scene) as world:
         scan = sim.Ladar(config.ladar_config()).scan(world, pose, np.random.default_rng(config.seed))
     path = save_scan(scan, args.out, force=args.force)
-    print(f"{len(scan)} samples from pose {tuple(round(float(v), 3) for v in pose)} of {scene.name} -> {path}")
+    where = f"({pose[0]:g} m, {pose[1]:g} m, {math.degrees(pose[2]):g} deg)"  # degrees, as --pose-deg takes them
+    print(f"{len(scan)} samples from pose {where} of {scene.name} -> {path}")
     return 0
 
 

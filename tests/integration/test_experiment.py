@@ -413,3 +413,30 @@ def test_a_named_detector_takes_the_gate_set_for_it(tmp_path, fr079):
     assert cli.main(["-q", "repeatability", "--scene", "small", "--no-figures", "--detector", "planar",
                      "--set", "experiment.chance_draws=5", "--out", str(out)]) == 0
     assert json.loads((out / "latest" / "metrics.json").read_text())["detector_config"]["gate"] == 9.0  # planar's own
+
+
+def test_the_papers_18_is_quoted_only_for_the_papers_scene(tmp_path, capsys):
+    common = ["--no-figures", "--set", "experiment.chance_draws=5", "--out", str(tmp_path)]
+    assert cli.main(["repeatability", "--scene", "small", *common]) == 0
+    assert "the paper reports 18" not in capsys.readouterr().out
+    assert cli.main(["repeatability", "--scene", "paper_outdoor", *common]) == 0
+    assert "the paper reports 18 features found from all five positions" in capsys.readouterr().out
+
+
+def test_scan_echoes_the_pose_in_the_units_it_was_given(tmp_path, capsys):
+    out = tmp_path / "s.npz"
+    assert cli.main(["scan", "--scene", "small", "--pose-deg", "3,4,90", "--out", str(out)]) == 0
+    assert "from pose (3 m, 4 m, 90 deg) of small" in capsys.readouterr().out
+
+
+def test_scene_descriptions_say_how_many_poses_they_have():
+    import re
+
+    import gradedge.scenes as scenes
+
+    words = {"one": 1, "two": 2, "three": 3, "four": 4, "five": 5, "six": 6}
+    for name in scenes.available():
+        scene = scenes.load(name)
+        said = re.findall(r"\b(one|two|three|four|five|six|\d+) (?:vehicle )?poses?\b", scene.description)
+        for n in said:
+            assert words.get(n, n if not n.isdigit() else int(n)) == len(scene.poses), (name, scene.description)
