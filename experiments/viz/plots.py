@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plan_view", "repeat_view", "range_bearing", "truth_curve_view", "save_repeatability_figures",
+__all__ = ["plan_view", "repeat_view", "range_bearing", "truth_curve_view", "save_repeatability_figures", "outside_legend",
            "new_figure", "PoseFigureData", "RepeatFigureData", "draw_plan_view", "draw_repeat_view",
            "draw_range_bearing", "draw_truth_curve", "REPEATABILITY_FIGURES", "repeatability_figure_jobs"]
 
@@ -101,6 +101,12 @@ def new_figure(nrows=1, ncols=1, **kwargs):
     return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
+def outside_legend(ax, fontsize=7):
+    """The axes' legend right of them, never over the data (a saved figure is cropped
+    to its content, legend included); every run figure's legend goes there."""
+    return ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, fontsize=fontsize)
+
+
 def draw_vehicle(ax, pose, color="k", size=0.8):
     """The vehicle at ``pose`` (x m, y m, heading rad) on ``ax``: a filled triangle
     pointing along the heading, 1.8 ``size`` m long."""
@@ -143,7 +149,7 @@ def plan_view(ax, run, limit=None, gate=None, limits=False):
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.legend(loc="upper right", fontsize=7)
+    outside_legend(ax)
 
 
 def repeat_view(ax, result, radius=None, title=True):
@@ -177,7 +183,7 @@ def repeat_view(ax, result, radius=None, title=True):
     ax.set_ylabel("y (m)")
     if title:
         ax.set_title(f"{data.scene_name}: radius {data.radius:g} m")
-    ax.legend(loc="upper right", fontsize=7)
+    outside_legend(ax)
 
 
 def range_bearing(ax, scan, detection, features_index=None, window=None, limit=None, gate=None):
@@ -197,7 +203,7 @@ def range_bearing(ax, scan, detection, features_index=None, window=None, limit=N
     ax.set_xlabel("bearing (rad)")
     ax.set_ylabel("range (m)")
     ax.set_ylim(0, limit)
-    ax.legend(loc="upper right", fontsize=7)
+    outside_legend(ax)
 
 
 def truth_curve_view(axes, truth: dict):
@@ -216,8 +222,10 @@ def truth_curve_view(axes, truth: dict):
         ax.set_ylabel(key)
         ax.set_ylim(0, 1.02)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, loc="lower right")
-    axes[1].set_title(f"dotted: the headline crease angle, {truth['crease_deg']:g}°", fontsize=8)
+    # the legend right of the right panel, the note of the dotted line in it: neither
+    # over a curve nor against the figure's title
+    leg = outside_legend(axes[1])
+    leg.set_title(f"dotted: the headline\ncrease angle, {truth['crease_deg']:g}°", prop={"size": 7})
 
 
 def draw_plan_view(stem, options, run, scene_name: str, gate) -> Path:

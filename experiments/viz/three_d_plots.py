@@ -46,7 +46,7 @@ def save_figure(result, path: Path) -> Path:
         ax.set_ylabel("y (m)" if j == 1 else "z (m)")
         if j == 1:
             ax.set_aspect("equal")
-    ax_plan.legend(fontsize=6, loc="upper right", ncol=2, markerscale=3)
+    ax_plan.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, markerscale=3)
     fig.tight_layout()
     fig.savefig(path)
     return path
