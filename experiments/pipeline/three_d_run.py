@@ -428,18 +428,25 @@ def _counts(split: dict) -> dict:
 
 # --------------------------------------------------------------------------- output
 def summary(metrics: dict) -> str:
-    """The run's table: gain and chance per radius, then truth by class, kind and ring."""
+    """The run's table: gain and chance per radius, then truth by class, kind and ring.
+
+    Counts are whole numbers, so their chance intervals (percentiles interpolated
+    between draws) are printed rounded to whole numbers; columns line up; classes
+    without truth (the features that matched none) are left out of the class lines;
+    the per-ring line is wrapped at about 100 characters, between rings."""
+    import textwrap
+
     from gradedge.experiments.scoring.metrics import format_ratio
 
+    head = (f"{'radius':>7} | {'all poses: gain':>15} {'chance gain [95 %]':>20} {'ratio':>7} | {'count':>6} "
+            f"{'null':>5} | {'>= 2: gain':>10} {'chance':>8}")
     lines = [f"{metrics['sensor']['name']} ({metrics['sensor']['rings']} rings) on {metrics['config']['scene']}, "
              f"{metrics['n_poses']} poses, detector {metrics['config']['detector']}: "
-             f"{np.mean(metrics['features_per_pose']):.0f} features a sweep",
-             f"{'radius':>7} | {'all poses: gain':>15} {'chance gain [95 %]':>20} {'ratio':>7} | {'count':>6} "
-             f"{'null':>5} | {'>= 2: gain':>10} {'chance':>8}"]
+             f"{np.mean(metrics['features_per_pose']):.0f} features a sweep", head]
     for row in metrics["by_radius"]:
         lo, hi = row["chance_gain_all_ci95"]
-        lines.append(f"{row['radius_m']:>6g}m | {row['gain_all']:>15} {row['chance_gain_all']:>9.2f} "
-                     f"[{lo:g}, {hi:g}]{'':>3} {format_ratio(row, 'ratio_gain_all'):>7} | "
+        band = f"{row['chance_gain_all']:.2f} [{round(lo):d}, {round(hi):d}]"
+        lines.append(f"{row['radius_m']:>6g}m | {row['gain_all']:>15} {band:>20} {format_ratio(row, 'ratio_gain_all'):>7} | "
                      f"{row['repeated_all']:>6} {row['null_repeated_all']:>5} | {row['gain_at_least_two']:>10} "
                      f"{row['chance_gain_at_least_two']:>8.2f}")
     tr = metrics["truth"]
@@ -450,10 +457,14 @@ def summary(metrics: dict) -> str:
     lines.append(f"truth (ring crossings of creases, feet and silhouettes, within {tr['tolerance_m']} m): "
                  f"precision {f(tr['precision'])}, recall {f(tr['recall'])} ({tr['matched']} of {tr['n_truth']})")
     for split in ("by_class", "by_kind"):
-        lines.append("  " + ", ".join(f"{k} {f(v['precision'])}/{f(v['recall'])} ({v['n_truth']})"
-                                      for k, v in tr[split].items()))
-    lines.append("  by ring (elevation: precision/recall): " + ", ".join(
-        f"{r['elevation_deg']:+.1f}: {f(r['precision'])}/{f(r['recall'])}" for r in tr["by_ring"]))
+        parts = [f"{k} {f(v['precision'])}/{f(v['recall'])} ({v['n_truth']})" for k, v in tr[split].items()
+                 if v.get("n_truth")]
+        lines.append("  " + ", ".join(parts))
+    rings = [f"{r['elevation_deg']:+.1f}: {f(r['precision'])}/{f(r['recall'])}" for r in tr["by_ring"]]
+    lines.extend(textwrap.wrap(", ".join(s.replace(" ", "\u00a0") for s in rings), width=100,
+                               initial_indent="  by ring (elevation: precision/recall): ", subsequent_indent="    ",
+                               break_on_hyphens=False))
+    lines = [line.replace("\u00a0", " ") for line in lines]
     return "\n".join(lines)
 
 

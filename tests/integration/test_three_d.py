@@ -224,3 +224,19 @@ def test_chance_per_ring_replays_its_documented_draw_order():
                for pf, key in zip(poses, keys)]
         a, t = repeat_counts(pts, (1.0,))
         assert ch.all_counts[d, 0] == a[0] and ch.two_counts[d, 0] == t[0]
+
+
+def test_the_3d_console_table_is_aligned_whole_and_wrapped(gradient_run):
+    from gradedge.experiments.pipeline.three_d_run import summary
+
+    text = summary(gradient_run.metrics())
+    lines = text.splitlines()
+    assert max(len(line) for line in lines) <= 120  # the per-ring line was 1,000 characters
+    rows = [line for line in lines if line.lstrip().split(" ", 1)[0].endswith("m") and "|" in line]
+    assert len(rows) == len(gradient_run.metrics()["by_radius"]) >= 2
+    assert len({line.index("|") for line in rows + [lines[1]]}) == 1  # the columns line up with the header
+    for line in rows:  # a chance interval of counts is printed in whole numbers
+        band = line.split("[", 1)[1].split("]", 1)[0]
+        assert all(part.strip().lstrip("-").isdigit() for part in band.split(",")), line
+    assert "(0)" not in text and "none " not in text  # no class row without truth
+    assert any(line.startswith("  by ring") for line in lines) and any(line.startswith("    ") for line in lines)
