@@ -77,13 +77,14 @@ def add_parser(subparsers):
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", type=int, default=2,
                    help="local Dask worker processes (default 2); 0 runs in this process without Dask")
-    g.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, tcp://host:port (tls://host:port "
-                                                          "with --security)")
-    p.add_argument("--security", metavar="FILE", help="TOML file with a [security] table of distributed.Security fields "
-                                                      "(TLS certificates): without it Dask's traffic is unencrypted, "
-                                                      "unauthenticated pickle (see docs/sweep.md)")
-    p.add_argument("--dashboard", metavar="ADDRESS", help="serve the local cluster's Dask dashboard on ADDRESS, such as "
-                                                          "127.0.0.1:8787 (default: no HTTP port at all)")
+    g.add_argument("--scheduler", metavar="ADDRESS",
+                   help="an existing Dask scheduler, tcp://host:port (tls://host:port with --security)")
+    p.add_argument("--security", metavar="FILE",
+                   help="TOML file with a [security] table of distributed.Security fields (TLS certificates): "
+                        "without it Dask's traffic is unencrypted, unauthenticated pickle (see docs/sweep.md)")
+    p.add_argument("--dashboard", metavar="ADDRESS",
+                   help="serve the local cluster's Dask dashboard on ADDRESS, such as 127.0.0.1:8787 "
+                        "(default: no HTTP port at all)")
     p.add_argument("--retry-errors", action="store_true", help="also rerun the trials recorded as errors")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)

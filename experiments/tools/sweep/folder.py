@@ -107,15 +107,16 @@ def reconcile(spec: SweepSpec, out: Path, rows: dict, columns: list, objective_o
     place) say what ``spec`` asks; the notes to tell the user, one line each.
 
     Another objective than the one recorded in ``sweep.json`` (or none recorded, unless
-    the rows' objective column is the spec's headline metric column): each
-    ok row's ``objective`` is recomputed with ``objective_of(metrics)`` from its full
-    metrics in ``metrics.jsonl`` (``missing`` when the metrics lack it) and trials.csv rewritten; :class:`SweepError` when a
-    row's metrics are not stored there or lack the objective.  Another direction:
+    the rows' objective column is the spec's headline metric column): each ok row's
+    ``objective`` is recomputed with ``objective_of(metrics)`` from its full metrics in
+    ``metrics.jsonl`` (``missing`` when the metrics lack it) and trials.csv rewritten;
+    :class:`SweepError` when a row's metrics are not stored there or every row's lack
+    the objective.  Another direction:
     nothing stored depends on it (the best point is picked again at the end).
     """
-    ok = {k: r for k, r in rows.items() if r["status"] == "ok"}
     if not rows:
         return []
+    ok = {k: r for k, r in rows.items() if r["status"] == "ok"}
     record = _read_record(out) or {}
     notes = []
     before = record.get("objective")
