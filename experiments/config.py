@@ -301,11 +301,17 @@ def apply_sets(data: dict, sets) -> dict:
     config class like a file, which names an unknown table or key.  Setting
     ``detector.name`` to another detector without ``detector.gate`` drops the old
     detector's gate and parameters, as choosing another detector anywhere does; the
-    same name keeps them.
+    same name keeps them.  A ``[ladar]`` angle set in one unit replaces the table's
+    value in the other (``ladar.fov_deg=180`` replaces the resolved ``fov``), as a
+    file that gives only one of them does.
     """
     out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
     parsed = [parse_set(t) for t in (sets or ())]
     keys = {".".join(p) for p, _ in parsed}
+    for base in LADAR_DEG_KEYS:
+        if f"ladar.{base}" in keys and f"ladar.{base}_deg" in keys:
+            raise ConfigError(f"--set ladar.{base} and ladar.{base}_deg: expected one of them (the same angle in "
+                              f"radians and in degrees)")
     names = [v for p, v in parsed if ".".join(p) == "detector.name"]
     if names and isinstance(out.get("detector"), dict) and \
             names[-1] != out["detector"].get("name", DetectorConfig().name):
@@ -325,11 +331,28 @@ def apply_sets(data: dict, sets) -> dict:
             else:
                 child = node[part] = dict(child)
             node = child
+        if parts[0] == "ladar" and len(parts) == 2:
+            _drop_angle_twin(node, parts[-1])
         if isinstance(node.get(parts[-1]), dict) and not isinstance(value, dict):
             raise ConfigError(f"--set {'.'.join(parts)}: that is a table; set one of its keys "
                               f"({', '.join(sorted(node[parts[-1]])) or 'none'})")
         node[parts[-1]] = value
     return out
+
+
+#: The ``[ladar]`` angles that may be given in degrees as ``<name>_deg``
+#: (``gradedge.sim.ladar``'s list, repeated here: a run on a real log never imports the
+#: simulator; a test checks that the two agree).
+LADAR_DEG_KEYS = ("angle_increment", "fov", "angle_min", "elevation", "beam_divergence")
+
+
+def _drop_angle_twin(ladar: dict, key: str) -> None:
+    """Before ``--set ladar.<key>``: remove the same angle in the other unit from the
+    ``ladar`` table, which a resolved config always holds in radians."""
+    if key.endswith("_deg") and key[:-4] in LADAR_DEG_KEYS:
+        ladar.pop(key[:-4], None)
+    elif key in LADAR_DEG_KEYS:
+        ladar.pop(f"{key}_deg", None)
 
 
 def check_tables(data: dict, tables: set, source: str | None) -> None:
@@ -372,7 +395,12 @@ def load_config(path: str | Path | None = None, sets=(), **overrides) -> Experim
     else:
         config = ExperimentConfig.from_dict(read_toml(path), source=str(path))
     if sets:
-        config = ExperimentConfig.from_dict(apply_sets(config.to_dict(), sets), source="--set")
+        # the [ladar] table as given, not resolved, so that a set angle derives what
+        # depends on it (fov -> angle_min) as in a file; its noise table resolved, so
+        # that one noise key can be set alone (ladar.noise.sigma0=0.01)
+        tables = config.to_dict()
+        tables["ladar"] = {**config.ladar, "noise": tables["ladar"]["noise"]}
+        config = ExperimentConfig.from_dict(apply_sets(tables, sets), source="--set")
     try:
         config.ladar_config()
     except ConfigError as exc:

@@ -1,0 +1,47 @@
+"""``--set`` against a config file: the same keys, the same result."""
+
+import math
+
+import pytest
+
+from gradedge.experiments.config import LADAR_DEG_KEYS, ConfigError, apply_sets, load_config
+
+
+def test_ladar_deg_keys_of_config_are_the_simulators():
+    from gradedge.sim import ladar
+
+    assert LADAR_DEG_KEYS == ladar._DEG_KEYS
+
+
+@pytest.mark.parametrize("key, value, field", [("angle_increment_deg", 0.5, "angle_increment"),
+                                               ("fov_deg", 180, "fov"), ("angle_min_deg", -90, "angle_min")])
+def test_set_ladar_angle_in_degrees_as_in_a_file(tmp_path, key, value, field):
+    # the resolved table holds every angle in radians: the _deg key replaces it
+    by_set = load_config(None, [f"ladar.{key}={value}"]).ladar_config()
+    path = tmp_path / "c.toml"
+    path.write_text(f"[ladar]\n{key} = {value}\n", encoding="utf-8")
+    by_file = load_config(path).ladar_config()
+    assert getattr(by_set, field) == getattr(by_file, field) == math.radians(value)
+    assert by_set == by_file
+    # on top of a file that gives the angle in the other unit, too
+    path.write_text(f"[ladar]\n{field} = 0.1\n", encoding="utf-8")
+    assert getattr(load_config(path, [f"ladar.{key}={value}"]).ladar_config(), field) == math.radians(value)
+    path.write_text(f"[ladar]\n{key} = 1.0\n", encoding="utf-8")
+    assert getattr(load_config(path, [f"ladar.{field}=0.1"]).ladar_config(), field) == 0.1
+
+
+def test_set_ladar_angle_in_both_units_is_refused():
+    with pytest.raises(ConfigError, match=r"--set ladar.fov and ladar.fov_deg: expected one of them"):
+        apply_sets({}, ["ladar.fov=3.0", "ladar.fov_deg=180"])
+
+
+def test_sweep_grid_of_a_ladar_deg_key(tmp_path):
+    from gradedge.experiments.tools.sweep.points import expand_trials
+    from gradedge.experiments.tools.sweep.spec import load_spec
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text('[sweep]\nscene = "small"\n[sweep.grid]\n"ladar.fov_deg" = [90.0, 180.0]\n'
+                    '"ladar.angle_increment_deg" = [0.5]\n', encoding="utf-8")
+    trials = expand_trials(load_spec(spec))
+    assert sorted(t.config["ladar"]["fov"] for t in trials) == [math.radians(90.0), math.radians(180.0)]
+    assert {t.config["ladar"]["angle_increment"] for t in trials} == {math.radians(0.5)}
