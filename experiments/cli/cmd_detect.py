@@ -35,7 +35,9 @@ def cmd_detect_log(args) -> int:
     read = read_options(args)
     with RunDir(args.out, f"detect_{Path(args.file).stem}_{args.detector}") as run:
         with log_progress("detect", args.quiet) as step:
-            det = detect_log(args.file, detector, read, max_scans=args.max_scans, progress=step)
+            # the rows go to events.csv as the scans are detected: memory does not grow with the log
+            det = detect_log(args.file, detector, read, max_scans=args.max_scans, progress=step,
+                             events_csv=run.path / "events.csv")
         m = write_log_detection(det, run.path)
         _write_detect_config(run.path, detector, {"log": {"path": str(args.file), **det.read.to_dict()}})
     run_dir = run.final

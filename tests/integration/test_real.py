@@ -296,3 +296,41 @@ def test_cli_detect_bag_and_repeatability_needs_poses(tmp_path, capsys):
     assert rows and all(r.endswith(",,") for r in rows)  # no pose: no world x, y
     code, _, err = _run_cli(["repeatability", "--log", str(bag), "--quiet", "--out", str(tmp_path / "r")], capsys)
     assert code == 2 and "no pose" in err
+
+
+def test_cli_detect_memory_does_not_grow_with_the_log(fr079, tmp_path, capsys):
+    # events.csv is written as the scans are detected: the peak of 1,000 scans is that
+    # of 100 (kept, the table took ~22 kB a scan of this log: 20 MB more)
+    import tracemalloc
+
+    peaks = {}
+    for n in (100, 1000):
+        argv = ["detect", str(fr079), "--quiet", "--range-sigma", "0.01", "--max-scans", str(n),
+                "--out", str(tmp_path / f"out{n}")]
+        tracemalloc.start()
+        try:
+            assert cli.main(argv) == 0, capsys.readouterr().err
+            peaks[n] = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+    m = json.loads((tmp_path / "out1000" / "latest" / "metrics.json").read_text())
+    assert m["scans"] == 1000 and m["events"] > 1000 * 20
+    rows = (tmp_path / "out1000" / "latest" / "events.csv").read_text().splitlines()
+    assert len(rows) == m["events"] + 1
+    assert peaks[1000] - peaks[100] < 1_000_000, peaks
+
+
+def test_detect_log_streamed_and_kept_write_the_same_events(log_path, tmp_path):
+    from gradedge.experiments.pipeline.log_detection import write_log_detection
+
+    read = ReadOptions(range_sigma="0.02")
+    (tmp_path / "kept").mkdir()
+    (tmp_path / "streamed").mkdir()
+    kept = detect_log(log_path, DetectorConfig(), read)
+    streamed = detect_log(log_path, DetectorConfig(), read, events_csv=tmp_path / "streamed" / "events.csv")
+    assert streamed.events is None and len(streamed) == len(kept) > 0
+    assert write_log_detection(kept, tmp_path / "kept") == write_log_detection(streamed, tmp_path / "streamed")
+    for name in ("events.csv", "metrics.json"):
+        assert (tmp_path / "kept" / name).read_bytes() == (tmp_path / "streamed" / name).read_bytes()
+    with pytest.raises(ValueError, match="streamed to"):
+        write_log_detection(streamed, tmp_path / "kept")
