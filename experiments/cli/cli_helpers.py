@@ -67,11 +67,11 @@ def fmt(v, digits=2):
     return str(v)
 
 
-def set_argument(parser):
+def set_argument(parser, extra: str = ""):
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="set one config key, a dotted path of the TOML tables (repeatable): "
                              "--set detector.gate=16 --set ladar.noise.sigma0=0.01; applied after --config, "
-                             "before the other flags")
+                             "before the other flags." + extra)
 
 
 def log_arguments(group):

@@ -15,17 +15,22 @@ __all__ = ["add_parser", "cmd_compare"]
 
 def cmd_compare(args) -> int:
     import gradedge as ge
-    from gradedge.experiments.tools.compare import compare_log, compare_scene, write_compare
+    from gradedge.experiments.config import ConfigError
+    from gradedge.experiments.tools.compare import compare_log, compare_scene, split_detector_sets, write_compare
     from gradedge.experiments.results import RunDir
 
     names = (sorted({name for name, _ in ge.available_detectors()}) if args.detectors == "all"
              else [d.strip() for d in args.detectors.split(",") if d.strip()])
     if not names:
-        from gradedge.experiments.config import ConfigError
-
         known = ", ".join(sorted({name for name, _ in ge.available_detectors()}))
         raise ConfigError(f"--detectors {args.detectors[:80]!r} names no detectors: expected all or comma-separated "
                           f"names of {known}")
+    twice = sorted({d for d in names if names.count(d) > 1})
+    if twice:
+        raise ConfigError(f"--detectors {args.detectors[:80]!r}: {', '.join(twice)} named more than once; expected "
+                          f"each detector once")
+    # --set <name>.KEY=VALUE sets one detector's table; the rest is the shared config
+    shared_sets, detector_sets = split_detector_sets(names, args.set)
     if args.log is not None:
         if args.scene is not None:
             raise ValueError("--scene and --log exclude each other: a log brings its own scans")
@@ -33,7 +38,7 @@ def cmd_compare(args) -> int:
 
         from gradedge.experiments.sources.log_config import load_log_config
 
-        run = load_log_config(args.config, args.set).replace(
+        run = load_log_config(args.config, shared_sets).replace(
             log=args.log, experiment={"seed": args.seed},
             windows={"spacing": args.spacing, "max_windows": args.max_windows})
         run = dataclasses.replace(run, read=read_options(args, run.read))
@@ -43,14 +48,15 @@ def cmd_compare(args) -> int:
             raise ValueError("--spacing, --max-windows and --workers only apply to real logs (--log LOG)")
         from gradedge.experiments.config import load_config
 
-        config = load_config(args.config, args.set, scene=args.scene, seed=args.seed)
+        config = load_config(args.config, shared_sets, scene=args.scene, seed=args.seed)
         tables, name = config.to_dict(), None  # the scene's name, known once it is loaded
     with RunDir(args.out, f"compare_{name or 'scene'}") as run_dir:
         with progress_bar(len(names), "compare", args.quiet) as step:
             if args.log is not None:
-                result = compare_log(args.log, run, names, progress=step, workers=args.workers)
+                result = compare_log(args.log, run, names, progress=step, workers=args.workers,
+                                     detector_sets=detector_sets)
             else:
-                result = compare_scene(config, names, progress=step)
+                result = compare_scene(config, names, progress=step, detector_sets=detector_sets)
                 run_dir.name = f"compare_{result.source}"
         write_compare(result, run_dir.path, config=tables)
     print(result.markdown())
@@ -63,7 +69,8 @@ def add_parser(subparsers):
     p = subparsers.add_parser("compare", help="every detector on the same scans, one table")
     p.add_argument("--scene", help="scene name or file (default from config: paper_outdoor)")
     p.add_argument("--config", help="experiment config TOML")
-    set_argument(p)
+    set_argument(p, extra=" On compare, --set NAME.KEY=VALUE sets one compared detector's key "
+                 "(--set planar.gate=3, --set gradient.params.X=1); a bare detector.KEY only when one is compared.")
     p.add_argument("--detectors", default="all", help="comma-separated detector names or module:Class, or all "
                    "(default: the built-ins and installed plugins)")
     p.add_argument("--seed", type=int, help="random seed (default 0)")

@@ -19,7 +19,7 @@ import numpy as np
 
 from gradedge.experiments.cpus import usable_cpus
 
-__all__ = ["CompareResult", "compare_scene", "compare_log", "write_compare"]
+__all__ = ["CompareResult", "compare_scene", "compare_log", "write_compare", "split_detector_sets", "detector_configs"]
 
 COLUMNS = ("detector", "features_per_scan", "gain_all", "chance_gain_all", "chance_gain_all_lo", "chance_gain_all_hi",
            "ratio_gain_all", "ratio_gain_all_gt", "gain_at_least_two", "chance_gain_at_least_two",
@@ -59,6 +59,10 @@ def _with_control(detectors) -> list[str]:
     known = ", ".join(sorted({name for name, _ in available_detectors()}))
     if not detectors:
         raise GradedgeError(f"no detectors to compare; known detectors: {known}")
+    twice = sorted({d for d in detectors if detectors.count(d) > 1})
+    if twice:
+        raise GradedgeError(f"detector(s) {', '.join(twice)} named more than once; expected each detector once "
+                            f"(one row each)")
     unknown = []
     for d in detectors:
         try:
@@ -72,12 +76,70 @@ def _with_control(detectors) -> list[str]:
 
 
 
+def split_detector_sets(detectors, sets) -> tuple[list[str], dict]:
+    """The ``--set KEY=VALUE`` strings of ``compare`` as (the sets of the shared run
+    config, {detector name: its ``detector.KEY=VALUE`` sets}).
+
+    The rule: a key that starts with a compared detector's name sets that detector's
+    table (``gradient.gate=3``, ``planar.params.X=1``, ``mymod:Cls.gate=2``, and
+    ``null.*`` for the control); a bare ``detector.KEY`` applies to the one detector
+    when ``detectors`` names one, and is refused when it names several (which one
+    would it be?); ``detector.name`` is refused (the names come from ``--detectors``).
+    Every other key (``experiment.*``, ``ladar.*``, ``log.*``, ...) is shared.
+    """
+    from gradedge.experiments.config import ConfigError
+
+    named = [d for d in detectors if d != CONTROL] or list(detectors)
+    prefixes = sorted(set(detectors) | {CONTROL}, key=len, reverse=True)  # "a.b:C" before "a"
+    shared, own = [], {}
+    for text in sets or ():
+        key, sep, value = str(text).partition("=")
+        key = key.strip()
+        name = next((d for d in prefixes if key.startswith(f"{d}.")), None)
+        rest = key[len(name) + 1:] if name is not None else key.removeprefix("detector.")
+        if name is None and key.startswith("detector."):
+            if len(named) > 1:
+                raise ConfigError(f"--set {key}: compare runs {len(named)} detectors ({', '.join(named)}); set a key "
+                                  f"of one of them by its name, e.g. --set {named[0]}.{rest}=VALUE")
+            name = named[0]
+        if name is None:
+            shared.append(text)
+            continue
+        if rest == "name" or not sep:
+            raise ConfigError(f"--set {key}: expected {name}.KEY=VALUE with a key of the [detector] table (gate, "
+                              f"update, params.<name>); the detectors come from --detectors")
+        own.setdefault(name, []).append(f"detector.{rest}={value}")
+    return shared, own
+
+
+def detector_configs(base, detectors, detector_sets=None) -> dict:
+    """{name: :class:`~gradedge.experiments.config.DetectorConfig`} of each compared
+    detector: ``base``'s detector table when it is the same detector (a tuned gate from
+    ``--config`` is kept), that detector's defaults otherwise, then its own sets of
+    :func:`split_detector_sets`.  Built (and so checked) before any scan is made.
+    ``base`` is an :class:`~gradedge.experiments.config.ExperimentConfig`."""
+    from gradedge.experiments.config import ConfigError, detector_with_sets
+
+    out = {}
+    for name in detectors:
+        detector = base.replace(detector={"name": name}).detector
+        sets = (detector_sets or {}).get(name)
+        if sets:
+            try:
+                detector = detector_with_sets(detector, sets, "compare")
+            except ConfigError as exc:
+                raise ConfigError(f"--set {name}.*: {str(exc).removeprefix('--set: ')}") from None
+        out[name] = detector
+    return out
+
+
 @dataclass
 class CompareResult:
     source: str
     radius: float
     n_poses: int
     rows: list  # dicts keyed by COLUMNS
+    detectors: dict | None = None  # {name: the keyword arguments its detector ran with}
 
     def markdown(self) -> str:
         from gradedge.experiments.scoring.metrics import format_ratio
@@ -104,37 +166,43 @@ class CompareResult:
         return "\n".join(lines)
 
 
-def compare_scene(config, detectors, progress=None) -> CompareResult:
+def compare_scene(config, detectors, progress=None, detector_sets=None) -> CompareResult:
     """Run the repeatability experiment of ``config`` once per detector name, on one
-    set of simulated scans; the ``null`` control is always the first row."""
+    set of simulated scans; the ``null`` control is always the first row.
+    ``detector_sets``: {name: ``detector.KEY=VALUE`` strings} of that detector alone
+    (:func:`split_detector_sets`, :func:`detector_configs`)."""
     import gradedge.scenes as scenes
     from gradedge.experiments.pipeline.scene_run import run_repeatability
     from gradedge.experiments.sources.simulated import simulate_scans
 
     detectors = _with_control(detectors)
+    configs = detector_configs(config, detectors, detector_sets)
     scene = scenes.load(config.scene)
     scans, visible = simulate_scans(scene, config.ladar_config(), config.seed, visibility=True)
     rows = []
     for name in detectors:
-        cfg = config.replace(detector={"name": name})
+        cfg = config.replace(detector=configs[name])
         result = run_repeatability(cfg, scene=scene, scans=scans, visible=visible)
         rows.append(_row(name, result.metrics(), 1000.0 * result.timings["detect_s"] / len(scans)))
         if progress is not None:
             progress(1)
-    return CompareResult(scene.name, config.radius, len(scene.poses), rows)
+    return CompareResult(scene.name, config.radius, len(scene.poses), rows,
+                         {name: configs[name].kwargs() for name in detectors})
 
 
-def _log_row(path, run_config, name):
-    """One detector's row on a log (a top-level function: it runs in a worker process)."""
+def _log_row(path, run_config, name, detector):
+    """One detector's row on a log (a top-level function: it runs in a worker process);
+    ``detector`` its :class:`~gradedge.experiments.config.DetectorConfig`."""
     from gradedge.experiments.pipeline.log_run import run_log_repeatability
 
-    run = run_config.replace(experiment={"detector": {"name": name}})
+    run = run_config.replace(experiment={"detector": detector})
     result = run_log_repeatability(path, run, variants=False)
     n_scans = sum(len(w.scans) for w in result.windows) or 1
     return _row(name, result.metrics(), 1000.0 * result.timings.get("detect_s", float("nan")) / n_scans)
 
 
-def compare_log(path, run_config, detectors, progress=None, workers: int | None = None) -> CompareResult:
+def compare_log(path, run_config, detectors, progress=None, workers: int | None = None,
+                detector_sets=None) -> CompareResult:
     """The same table on a real log: the windows of :func:`gradedge.experiments.pipeline.log_run.run_log_repeatability`
     per detector (counts are means over windows); no truth, so precision and recall are None.
 
@@ -142,11 +210,12 @@ def compare_log(path, run_config, detectors, progress=None, workers: int | None 
     an ``auto`` range noise is estimated once for all detectors.  The detectors run in
     ``workers`` processes (default: one per core, at most one per detector; 1 runs
     them here, one after another); each run is deterministic, so the table does not
-    depend on how many.
+    depend on how many.  ``detector_sets`` as for :func:`compare_scene`.
     """
     import dataclasses
 
     detectors = _with_control(detectors)
+    configs = detector_configs(run_config.experiment, detectors, detector_sets)
     read, _ = run_config.read.resolve(path)
     run_config = dataclasses.replace(run_config, read=read)
     n_poses = run_config.windows.window
@@ -156,7 +225,7 @@ def compare_log(path, run_config, detectors, progress=None, workers: int | None 
     rows = {}
     if workers == 1:
         for name in detectors:
-            rows[name] = _log_row(path, run_config, name)
+            rows[name] = _log_row(path, run_config, name, configs[name])
             if progress is not None:
                 progress(1)
     else:
@@ -168,12 +237,13 @@ def compare_log(path, run_config, detectors, progress=None, workers: int | None 
         # running should not leave the other cores idle.  While all run, the threads
         # take turns.
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(_log_row, path, run_config, name): name for name in detectors}
+            futures = {pool.submit(_log_row, path, run_config, name, configs[name]): name for name in detectors}
             for fut in as_completed(futures):
                 rows[futures[fut]] = fut.result()
                 if progress is not None:
                     progress(1)
-    return CompareResult(Path(path).name, run_config.experiment.radius, n_poses, [rows[d] for d in detectors])
+    return CompareResult(Path(path).name, run_config.experiment.radius, n_poses, [rows[d] for d in detectors],
+                         {name: configs[name].kwargs() for name in detectors})
 
 
 #: Columns of ``compare.csv``: the metrics only, so that two runs can be diffed; the
@@ -183,7 +253,8 @@ CSV_COLUMNS = tuple(c for c in COLUMNS if c != "ms_per_scan")
 
 def write_compare(result: CompareResult, run_dir: Path, config: dict | None = None) -> list[Path]:
     """``compare.md`` (with ms/scan), ``compare.csv`` (:data:`CSV_COLUMNS`),
-    ``compare.png``, ``run.json`` (provenance and ms/scan per detector) and, given the
+    ``compare.png``, ``run.json`` (provenance, ms/scan and the parameters of each
+    detector: ``--set <name>.KEY`` is not in the shared config) and, given the
     resolved ``config`` tables, ``config.toml`` in ``run_dir``."""
     from gradedge.experiments.config import dump_toml
     from gradedge.experiments.viz.plots import new_figure
@@ -192,7 +263,8 @@ def write_compare(result: CompareResult, run_dir: Path, config: dict | None = No
     run_dir = Path(run_dir)
     if config is not None:
         (run_dir / "config.toml").write_text(dump_toml(config), encoding="utf-8")
-    write_run_json(run_dir, {}, ms_per_scan={r["detector"]: r["ms_per_scan"] for r in result.rows})
+    extra = {} if result.detectors is None else {"detector_config": result.detectors}
+    write_run_json(run_dir, {}, ms_per_scan={r["detector"]: r["ms_per_scan"] for r in result.rows}, **extra)
     md = run_dir / "compare.md"
     md.write_text(f"# {result.source}: detectors compared (radius {result.radius:g} m)\n\n{result.markdown()}\n",
                   encoding="utf-8")

@@ -96,3 +96,55 @@ def test_compare_log_same_table_in_parallel(tmp_path):
     assert all(math.isfinite(r["ms_per_scan"]) for r in parallel.rows)
     with pytest.raises(ValueError, match="workers"):
         compare_log(log, run, ["gradient"], workers=0)
+
+
+def test_cli_compare_sets_one_detector_by_its_name(tmp_path, capsys, monkeypatch):
+    """--set NAME.KEY sets that detector alone; a bare detector.KEY for several is refused."""
+    import json
+
+    from gradedge.experiments import cli
+    from gradedge.experiments.pipeline import scene_run
+
+    ran = {}
+
+    original = scene_run.run_repeatability
+
+    def spy(cfg, **kw):
+        ran[cfg.detector.name] = cfg.detector
+        return original(cfg, **kw)
+
+    monkeypatch.setattr(scene_run, "run_repeatability", spy)
+    base = ["compare", "--scene", "small", "--quiet", "--set", "experiment.chance_draws=3"]
+    code = cli.main([*base, "--detectors", "gradient,planar,range_jump", "--set", "planar.gate=3",
+                     "--set", "gradient.gate=12", "--set", "range_jump.params.relative=true", "--out", str(tmp_path / "a")])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert ran["planar"].gate == 3.0 and ran["gradient"].gate == 12.0 and ran["range_jump"].params == {"relative": True}
+    saved = json.loads((tmp_path / "a" / "latest" / "run.json").read_text())["detector_config"]
+    assert saved["planar"]["gate"] == 3.0 and saved["gradient"]["gate"] == 12.0
+    # one compared detector: detector.KEY is that detector's (it once went to gradient and was dropped)
+    ran.clear()
+    code = cli.main([*base, "--detectors", "planar", "--set", "detector.gate=3", "--out", str(tmp_path / "b")])
+    assert code == 0, capsys.readouterr().err
+    assert ran["planar"].gate == 3.0
+    # several: which one? refused before any scan, in one line that says how
+    ran.clear()
+    code = cli.main([*base, "--detectors", "gradient,planar,range_jump", "--set", "detector.gate=3",
+                     "--out", str(tmp_path / "c")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and ran == {}
+    assert "--set detector.gate: compare runs 3 detectors (gradient, planar, range_jump)" in err
+    assert "--set gradient.gate=VALUE" in err
+    for argv, words in ((["--detectors", "gradient,gradient"], "gradient named more than once"),
+                        (["--detectors", "gradient,planar", "--set", "planar.name=x"], "--set planar.name"),
+                        (["--detectors", "gradient,planar", "--set", "planar.gaet=3"], "gaet"),
+                        (["--detectors", "gradient", "--set", "detector.name=planar"], "--set detector.name")):
+        code = cli.main([*base, *argv, "--out", str(tmp_path / "d")])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and words in err, err
+    assert ran == {}
+
+
+def test_compare_refuses_a_detector_named_twice():
+    with pytest.raises(ValueError, match="gradient named more than once"):
+        compare_scene(ExperimentConfig(scene="small"), ["gradient", "planar", "gradient"])
