@@ -123,7 +123,9 @@ class _OneLine(logging.Formatter):
     """``gradedge: warning: message`` -- the style of the error lines."""
 
     def format(self, record):
-        return f"gradedge: {record.levelname.lower()}: {record.getMessage()}"
+        from gradedge.experiments.cli.cli_helpers import printable
+
+        return f"gradedge: {record.levelname.lower()}: {printable(record.getMessage())}"
 
 
 def _configure_logging(verbose: bool, quiet: bool) -> None:
@@ -196,6 +198,8 @@ def _exiting() -> None:
 
 
 def _main(argv: list) -> int:
+    from gradedge.experiments.cli.cli_helpers import printable  # what is echoed from input: no raw control bytes
+
     args = build_parser(_command_of(argv)).parse_args(argv)
     if getattr(args, "global_quiet", False) and hasattr(args, "quiet"):
         args.quiet = True  # -q before the command silences its progress bar too
@@ -215,11 +219,11 @@ def _main(argv: list) -> int:
         # Our error types (gradedge.GradedgeError: ConfigError, SceneError, PoseError,
         # ResultsError, LogError, ...) are ValueErrors with a message naming the file,
         # table, key or parameter; so are the argument checks raised here as ValueError.
-        print(f"gradedge: error: {exc}", file=sys.stderr)
+        print(f"gradedge: error: {printable(exc)}", file=sys.stderr)
         return 2
     except ImportError as exc:
         # an optional dependency that is missing: one line, and the extra that brings it
-        print(f"gradedge: error: {_missing_dependency(args, exc)}", file=sys.stderr)
+        print(f"gradedge: error: {printable(_missing_dependency(args, exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("gradedge: interrupted", file=sys.stderr)
@@ -231,6 +235,6 @@ def _main(argv: list) -> int:
             import traceback
 
             traceback.print_exc()
-        print(f"gradedge: internal error (a bug, please report it): {type(exc).__name__}: {exc}"
+        print(f"gradedge: internal error (a bug, please report it): {type(exc).__name__}: {printable(exc)}"
               + ("" if getattr(args, "verbose", False) else "; run with -v for the traceback"), file=sys.stderr)
         return 3

@@ -5,7 +5,23 @@ from __future__ import annotations
 import sys
 from contextlib import contextmanager
 
-__all__ = ["progress_bar", "log_progress", "read_options", "fmt", "set_argument", "log_arguments"]
+__all__ = ["progress_bar", "log_progress", "read_options", "fmt", "set_argument", "log_arguments", "printable", "echo"]
+
+#: Control characters (C0 but newline and tab, DEL, C1) and their escapes: a terminal
+#: acts on them (ESC starts a title change or a colour), so text from a log, a scene or
+#: any other input is shown with ``\x1b`` in their place.
+_CONTROLS = {c: f"\\x{c:02x}" for c in (*range(0x00, 0x20), *range(0x7f, 0xa0)) if chr(c) not in "\n\t"}
+
+
+def printable(text) -> str:
+    """``str(text)`` with every control character but newline and tab (C0, DEL, C1)
+    escaped as ``\\xNN``: what the CLI prints of anything read from input."""
+    return str(text).translate(_CONTROLS)
+
+
+def echo(*parts, **kwargs) -> None:
+    """``print`` of :func:`printable` text: every table, summary and message of a command."""
+    print(*(printable(p) for p in parts), **kwargs)
 
 
 @contextmanager

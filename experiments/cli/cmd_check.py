@@ -6,6 +6,8 @@ Calls :func:`gradedge.experiments.tools.check.check` (or ``--update``:
 
 from __future__ import annotations
 
+from gradedge.experiments.cli.cli_helpers import echo
+
 __all__ = ["add_parser", "cmd_check"]
 
 
@@ -15,17 +17,17 @@ def cmd_check(args) -> int:
     metrics = load_metrics(args.run_dir)
     if args.update:
         path, left_out = update_golden(metrics, args.golden)
-        print(f"golden {path} blessed from {args.run_dir}"
+        echo(f"golden {path} blessed from {args.run_dir}"
               + (f" (left out, no number in this run: {', '.join(left_out)})" if left_out else ""))
         return 0
     rows = check(metrics, args.golden)
-    print(format_table(rows))
+    echo(format_table(rows))
     bad = [r.metric for r in rows if not r.holds]
     better = [r.metric for r in rows if r.verdict == "improved"]
     if bad:
-        print(f"\n{len(bad)} regression(s): {', '.join(bad)}")
+        echo(f"\n{len(bad)} regression(s): {', '.join(bad)}")
         return 1
-    print(f"\nall {len(rows)} metrics hold" + (f"; improved: {', '.join(better)} (bless with --update)"
+    echo(f"\nall {len(rows)} metrics hold" + (f"; improved: {', '.join(better)} (bless with --update)"
                                               if better else ""))
     return 0
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gradedge.experiments.cli.cli_helpers import log_arguments, progress_bar, read_options, set_argument
+from gradedge.experiments.cli.cli_helpers import echo, log_arguments, progress_bar, read_options, set_argument
 
 __all__ = ["add_parser", "cmd_compare"]
 
@@ -59,8 +59,8 @@ def cmd_compare(args) -> int:
                 result = compare_scene(config, names, progress=step, detector_sets=detector_sets)
                 run_dir.name = f"compare_{result.source}"
         write_compare(result, run_dir.path, config=tables)
-    print(result.markdown())
-    print(f"\nresults: {run_dir.final}")
+    echo(result.markdown())
+    echo(f"\nresults: {run_dir.final}")
     return 0
 
 

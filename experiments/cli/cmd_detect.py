@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gradedge.experiments.cli.cli_helpers import log_arguments, log_progress, read_options, set_argument
+from gradedge.experiments.cli.cli_helpers import echo, log_arguments, log_progress, read_options, set_argument
 
 __all__ = ["add_parser", "cmd_detect_log", "cmd_detect"]
 
@@ -42,14 +42,14 @@ def cmd_detect_log(args) -> int:
         _write_detect_config(run.path, detector, {"log": {"path": str(args.file), **det.read.to_dict()}})
     run_dir = run.final
     rd = m["read"]
-    print(f"{m['scans']} scans ({m['posed_scans']} with poses) from {m['source']} ({rd['format']}), "
+    echo(f"{m['scans']} scans ({m['posed_scans']} with poses) from {m['source']} ({rd['format']}), "
           f"{rd['no_return']} no-returns -> +inf, {rd['skipped']} bad lines skipped"
           + (" (lenient)" if rd["skipped"] else "")
           + (f", poses from {rd['pose_topic']}" if rd.get("pose_topic") else "")
           + (f", {rd['dropped']} scans dropped (stamped outside the poses' time range)" if rd.get("dropped") else "")
           + (", file truncated: only the scans before the break are kept (lenient)" if rd.get("truncated") else ""))
-    print(f"range noise: {m['noise']['model']['description']} ({m['noise']['source']})")
-    print(f"{m['events']} events {m['events_by_kind']}, per scan mean {m['events_per_scan']['mean']:.1f} "
+    echo(f"range noise: {m['noise']['model']['description']} ({m['noise']['source']})")
+    echo(f"{m['events']} events {m['events_by_kind']}, per scan mean {m['events_per_scan']['mean']:.1f} "
           f"-> {run_dir / 'events.csv'}")
     return 0
 
@@ -89,7 +89,7 @@ def cmd_detect(args) -> int:
         _write_detect_config(run.path, detector, {"scan": str(args.file)})
     path = run.final / "events.csv"
     kinds = {k: len(result.of_kind(k)) for k in ge.EVENT_KINDS if result.of_kind(k) or k in ge.STREAM_KINDS}
-    print(f"{len(scan)} samples, {result.indices.size} features, events {kinds} -> {path}")
+    echo(f"{len(scan)} samples, {result.indices.size} features, events {kinds} -> {path}")
     return 0
 
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import sys
 
+from gradedge.experiments.cli.cli_helpers import echo
+
 __all__ = ["add_parser", "cmd_figures"]
 
 
@@ -53,7 +55,7 @@ def cmd_figures(args) -> int:
         write_run_json(run.path, {"total_s": time.perf_counter() - t0}, seed=config.seed)
         (run.path / "config.toml").write_text(dump_toml(config.to_dict()), encoding="utf-8")
     n = sum(p.suffix == config.output.suffix for p in paths)
-    print(f"{n} figures (Figs. {FIGURES[0].number}-{FIGURES[-1].number}, {config.output.format}) with captions.md "
+    echo(f"{n} figures (Figs. {FIGURES[0].number}-{FIGURES[-1].number}, {config.output.format}) with captions.md "
           f"-> {run.final}")
     return 0
 

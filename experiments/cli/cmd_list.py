@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from gradedge.experiments.cli.cli_helpers import echo
+
 __all__ = ["add_parser", "cmd_list"]
 
 
@@ -16,15 +18,15 @@ def cmd_list(args) -> int:
             if origin == "built-in":
                 spec = ge.resolve_detector(name)
                 kinds = ",".join(spec.kinds) or "-"
-                print(f"{name:12s} {kinds:18s} built-in  {spec.summary()}")
+                echo(f"{name:12s} {kinds:18s} built-in  {spec.summary()}")
             else:
-                print(f"{name:12s} {'?':18s} {origin}")
+                echo(f"{name:12s} {'?':18s} {origin}")
     else:
         import gradedge.scenes as scenes
 
         for name in scenes.available():
             scene = scenes.load(name)
-            print(f"{name:14s} {len(scene.poses)} poses, {len(scene.objects)} objects  {scene.description}")
+            echo(f"{name:14s} {len(scene.poses)} poses, {len(scene.objects)} objects  {scene.description}")
     return 0
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from gradedge.experiments.cli.cli_helpers import detector_sets, fmt, log_arguments, log_progress, progress_bar, \
+from gradedge.experiments.cli.cli_helpers import detector_sets, echo, fmt, log_arguments, log_progress, progress_bar, \
     read_options, set_argument
 
 __all__ = ["add_parser", "cmd_repeatability_log", "cmd_repeatability"]
@@ -61,8 +61,8 @@ def cmd_repeatability_log(args) -> int:
         with log_progress("repeatability", args.quiet) as step:
             result = run_log_repeatability(args.log, run, variants=args.variants, progress=step)
         metrics = write_log_repeatability(result, run_dir.path, figures=not args.no_figures, figure_options=options)
-    print(summary(metrics))
-    print(f"\nresults: {run_dir.final}")
+    echo(summary(metrics))
+    echo(f"\nresults: {run_dir.final}")
     return 0
 
 
@@ -98,8 +98,8 @@ def cmd_repeatability(args) -> int:
                                            listener=None if args.no_figures else figures)
             metrics = write_repeatability(result, run_dir.path, figures=not args.no_figures, figure_options=options,
                                           figure_jobs=figures)
-    print(_summary(metrics))
-    print(f"\nresults: {run_dir.final}")
+    echo(_summary(metrics))
+    echo(f"\nresults: {run_dir.final}")
     return 0
 
 

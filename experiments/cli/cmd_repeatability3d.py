@@ -11,6 +11,7 @@ import dataclasses
 from pathlib import Path
 
 from gradedge.experiments.pipeline.three_d_run import LEVEL_SENSORS, ThreeDConfig
+from gradedge.experiments.cli.cli_helpers import echo
 
 __all__ = ["add_parser", "cmd_repeatability3d"]
 
@@ -46,6 +47,6 @@ def cmd_repeatability3d(args) -> int:
     with RunDir(args.out, f"{Path(config.scene).stem}_{config.sensor}_{config.detector}_3d") as run:
         result = run_repeatability3d(config)
         metrics = write_result(result, run.path, figures=not args.no_figures)
-    print(summary(metrics))
-    print(f"\nresults: {run.final}")
+    echo(summary(metrics))
+    echo(f"\nresults: {run.final}")
     return 0

@@ -6,7 +6,7 @@ Simulates one sweep of the scene's ladar (:class:`gradedge.sim.Ladar`) and saves
 
 from __future__ import annotations
 
-from gradedge.experiments.cli.cli_helpers import set_argument
+from gradedge.experiments.cli.cli_helpers import echo, set_argument
 
 __all__ = ["add_parser", "cmd_scan"]
 
@@ -53,7 +53,7 @@ def cmd_scan(args) -> int:
     with sim.World(scene) as world:
         scan = sim.Ladar(config.ladar_config()).scan(world, pose, np.random.default_rng(config.seed))
     path = save_scan(scan, args.out, force=args.force)
-    print(f"{len(scan)} samples from pose {tuple(round(float(v), 3) for v in pose)} of {scene.name} -> {path}")
+    echo(f"{len(scan)} samples from pose {tuple(round(float(v), 3) for v in pose)} of {scene.name} -> {path}")
     return 0
 
 

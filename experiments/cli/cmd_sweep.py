@@ -9,6 +9,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from gradedge.experiments.cli.cli_helpers import echo
+
 __all__ = ["add_parser", "cmd_sweep"]
 
 
@@ -29,7 +31,7 @@ def cmd_sweep(args) -> int:
 
     def on_start(n_done, n_to_run):
         nonlocal bar
-        print(f"{n_done} done, {n_to_run} to run -> {out}", flush=True)
+        echo(f"{n_done} done, {n_to_run} to run -> {out}", flush=True)
         if not args.quiet and n_to_run:
             from tqdm import tqdm
 
@@ -46,14 +48,14 @@ def cmd_sweep(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    print(f"{len(result.trials)} trials ({result.n_run} run now, {result.n_errors} errors) in "
+    echo(f"{len(result.trials)} trials ({result.n_run} run now, {result.n_errors} errors) in "
           f"{result.timings['run_s']:.1f} s: {out / 'trials.csv'}, {out / 'summary.csv'}")
     if result.best is None:
-        print(f"no point has a value of {spec.objective}: no best.toml")
+        echo(f"no point has a value of {spec.objective}: no best.toml")
     else:
         m = result.best["metrics"]["objective"]
         std = f" ± {m['std']:.3g}" if m["std"] is not None else ""
-        print(f"best by {spec.objective} ({spec.direction}): {_format_point(result.best['point'])}: "
+        echo(f"best by {spec.objective} ({spec.direction}): {_format_point(result.best['point'])}: "
               f"{m['mean']:.4g}{std} over {m['count']} seed(s) -> {result.files['best']}")
     return 0
 

@@ -1,0 +1,58 @@
+"""What the CLI prints of its input: no raw terminal control bytes."""
+
+from pathlib import Path
+
+import pytest
+
+from gradedge.experiments import cli
+from gradedge.experiments.cli.cli_helpers import printable
+
+SMALL = Path(__file__).resolve().parents[2] / "scenes" / "small.toml"
+#: A title change, a bell and a C1 CSI (colour): what a terminal would act on.
+EVIL = "evil\x1b]0;pwned\x07\x9b31m"
+
+
+def test_printable_escapes_c0_del_c1_but_newline_and_tab():
+    assert printable("a\x1b[31mb") == "a\\x1b[31mb"
+    assert printable("x\ny\tz") == "x\ny\tz"
+    assert printable("\x00\r\x7f\x9b\x9f\xa0é") == "\\x00\\x0d\\x7f\\x9b\\x9f\xa0é"
+    assert all(printable(chr(c)) == f"\\x{c:02x}" for c in range(0x20) if chr(c) not in "\n\t")
+
+
+def _no_controls(text):
+    return not any(ord(c) < 0x20 and c not in "\n\t" or 0x7f <= ord(c) < 0xa0 for c in text)
+
+
+@pytest.fixture
+def evil_scene(tmp_path):
+    text = SMALL.read_text(encoding="utf-8").replace('name = "small"', 'name = "evil\\u001b]0;pwned\\u0007\\u009b31m"')
+    assert text != SMALL.read_text(encoding="utf-8")
+    path = tmp_path / "evil.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_a_scene_name_with_escapes_is_printed_escaped(evil_scene, tmp_path, capsys):
+    code = cli.main(["repeatability", "--scene", str(evil_scene), "--quiet", "--no-figures",
+                     "--set", "experiment.chance_draws=3", "--out", str(tmp_path / "r")])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert "scene evil\\x1b]0;pwned\\x07\\x9b31m," in out and _no_controls(out + err)
+
+
+def test_a_log_line_with_escapes_is_printed_escaped(tmp_path, capsys):
+    log = tmp_path / "bad.log"
+    log.write_bytes(b"BAD\x1b[31mRED 1 2 3\n")
+    code = cli.main(["detect", str(log), "--quiet", "--range-sigma", "0.01", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert "BAD\\x1b[31mRED" in err and _no_controls(err)
+
+
+def test_a_warning_with_escapes_is_printed_escaped():
+    import logging
+
+    from gradedge.experiments.cli import _OneLine
+
+    record = logging.LogRecord("gradedge", logging.WARNING, __file__, 1, "skipped %s", ("a\x1b[2Jb",), None)
+    assert _OneLine().format(record) == "gradedge: warning: skipped a\\x1b[2Jb"
