@@ -509,3 +509,32 @@ def test_a_plugin_calling_sys_exit_is_an_error_of_the_plugin(tmp_path, monkeypat
                  "--set", "experiment.chance_draws=3", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "sys.exit(3)" in err and "tracers.Exits" in err
+
+
+def test_check_of_a_saved_run_does_not_import_its_plugin(tmp_path, monkeypatch, capsys):
+    """A saved run's config.toml may name module:Class; check reads metrics only and
+    never runs that module (the trust model of docs/plugins.md)."""
+    import sys
+
+    from gradedge.experiments import cli
+
+    marker = tmp_path / "imported"
+    (tmp_path / "trapmod.py").write_text(f"open({str(marker)!r}, 'w').close()\n", encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    code = cli.main(["repeatability", "--scene", "small", "--quiet", "--no-figures", "--set",
+                     "experiment.chance_draws=3", "--out", str(tmp_path / "r")])
+    assert code == 0, capsys.readouterr().err
+    run = tmp_path / "r" / "latest"
+    config = run / "config.toml"
+    config.write_text(config.read_text(encoding="utf-8").replace('name = "gradient"', 'name = "trapmod:Det"'),
+                      encoding="utf-8")
+    assert "trapmod:Det" in config.read_text(encoding="utf-8")
+    golden = tmp_path / "golden.toml"
+    assert cli.main(["check", str(run), "--golden", str(golden), "--update"]) == 0
+    assert cli.main(["check", str(run), "--golden", str(golden)]) == 0, capsys.readouterr().err
+    assert not marker.exists() and "trapmod" not in sys.modules
+    # the same module named where a config is checked does run: it is code
+    assert cli.main(["repeatability", "--config", str(config), "--quiet", "--no-figures", "--out",
+                     str(tmp_path / "x")]) == 2
+    assert marker.exists()
+    sys.modules.pop("trapmod", None)
