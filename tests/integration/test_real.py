@@ -334,3 +334,25 @@ def test_detect_log_streamed_and_kept_write_the_same_events(log_path, tmp_path):
         assert (tmp_path / "kept" / name).read_bytes() == (tmp_path / "streamed" / name).read_bytes()
     with pytest.raises(ValueError, match="streamed to"):
         write_log_detection(streamed, tmp_path / "kept")
+
+
+def test_a_log_without_a_window_names_its_cause_and_the_fix_that_fits(tmp_path):
+    import dataclasses
+
+    from gradedge.experiments.pipeline.log_run import no_window_reason
+    from gradedge.experiments.sources.log_config import WindowConfig
+    from gradedge.io.base import ReadStats
+
+    still = tmp_path / "still.log"
+    gio.write_carmen(still, make_scans(12, step=0.0))
+    with pytest.raises(ValueError, match="the poses never move") as err:
+        run_log_repeatability(still)
+    assert "--spacing" not in str(err.value)  # lowering the spacing would not help
+    cfg = WindowConfig()
+    stats = ReadStats(source="b.bag", format="rosbag2")
+    stats.ignored["/odom (base_link): pose at a repeated stamp"] = 299
+    msg = no_window_reason("b.bag", 300, 0.0, cfg, stats)
+    assert "stamps repeat" in msg and "299 poses" in msg and "--spacing" not in msg
+    stats = dataclasses.replace(ReadStats(source="b.bag", format="rosbag2"), dropped=40)
+    assert "40 scans fell outside the poses' time range" in no_window_reason("b.bag", 2, 0.5, cfg, stats)
+    assert "lower --spacing" in no_window_reason("x.log", 6, 1.2, cfg, ReadStats(source="x.log", format="carmen"))
