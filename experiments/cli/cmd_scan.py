@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from gradedge.experiments.cli.cli_helpers import set_argument
+from gradedge.experiments.cli.cli_helpers import echo, set_argument
 
 __all__ = ["add_parser", "cmd_scan"]
 
@@ -56,7 +56,7 @@ def cmd_scan(args) -> int:
         scan = sim.Ladar(config.ladar_config()).scan(world, pose, np.random.default_rng(config.seed))
     path = save_scan(scan, args.out, force=args.force)
     where = f"({pose[0]:g} m, {pose[1]:g} m, {math.degrees(pose[2]):g} deg)"  # degrees, as --pose-deg takes them
-    print(f"{len(scan)} samples from pose {where} of {scene.name} -> {path}")
+    echo(f"{len(scan)} samples from pose {where} of {scene.name} -> {path}")
     return 0
 
 
