@@ -7,7 +7,7 @@ cannot represent; the loader names the key and the limit when one is passed.
 
 from __future__ import annotations
 
-__all__ = ["MAX_EXTENT", "MIN_MAX_EDGE", "MAX_POSES", "MAX_OBJECTS", "MAX_OBJECT_TRIANGLES",
+__all__ = ["MAX_EXTENT", "MIN_MAX_EDGE", "MAX_POSES", "MIN_POSE_SPACING", "MAX_OBJECTS", "MAX_OBJECT_TRIANGLES",
            "MAX_SCENE_TRIANGLES", "MAX_FACETS", "MAX_TREES", "MAX_PATH_POINTS"]
 
 #: Largest coordinate or size (m): poses, object positions, path points, every
@@ -33,6 +33,17 @@ MIN_MAX_EDGE = 1e-3
 #: the association's search budget (``MAX_CANDIDATES``).  50 keeps runs within seconds;
 #: the paper's experiment has 5.
 MAX_POSES = 50
+
+#: Least distance between the positions (x, y) of any two poses of a scene (m).  The
+#: repeatability experiment asks whether a feature is found again *from another
+#: viewpoint*; two poses at one position (whatever their headings) see every occluding
+#: edge in the same place and differ only by the range noise, so their features repeat
+#: trivially and the scene would score as highly repeatable whatever the detector.  1 cm
+#: is below any spacing meant as a viewpoint change (the shipped scenes' poses are 1.1 m
+#: or more apart) and above a pose typed twice or rounded onto another.  Refused, not
+#: warned about: a warning scrolls past (and ``-q`` and sweeps hide it) while the
+#: score it warns about stays in ``metrics.json``.
+MIN_POSE_SPACING = 0.01
 
 #: Most objects.  Each is a PyBullet body and a row of every per-object table.
 MAX_OBJECTS = 1_000

@@ -32,7 +32,7 @@ Angles in files carry a ``_deg`` suffix (``poses_deg``, ``yaw_deg``, ``opening_d
 and are radians in :class:`Scene`.  A mesh file's path is
 relative to the folder the scene file really is in (a symlink to a scene file is
 followed first), or to the current directory for a scene given as text or a dict.  All validation is done here, before any mesh is built: every key and type,
-the limits of :mod:`gradedge.scenes.limits` (coordinates and sizes, poses, objects, facets,
+the limits of :mod:`gradedge.scenes.limits` (coordinates and sizes, poses and their spacing, objects, facets,
 trunks, and the triangles each object and the scene would have, estimated from the
 parameters and the mesh files); a bad file raises :class:`SceneError` naming the
 file, the table and the key, and nothing is returned half-built.
@@ -232,6 +232,13 @@ def _validate(data: dict, file: str, base: Path) -> dict:
         if not (isinstance(q, list) and len(q) == 3):
             raise err(f"must be [x, y, heading_deg], got {q!r}")
         x, y, h = (_check_extent(_check_float(c, err), err) for c in q)
+        for j, (xj, yj, _) in enumerate(poses):
+            # hypot cannot overflow: both positions are within MAX_EXTENT
+            gap = math.hypot(x - xj, y - yj)
+            if gap < limits.MIN_POSE_SPACING:
+                raise err(f"{gap:.3g} m from poses_deg[{j}], closer than {limits.MIN_POSE_SPACING:g} m "
+                          f"(scenes.limits.MIN_POSE_SPACING): poses at one position repeat their features "
+                          f"trivially; remove the duplicate or move it")
         poses.append((x, y, math.radians(h)))
 
     objs_raw = data.get("objects")

@@ -74,6 +74,31 @@ def test_limits_name_the_key_and_the_limit(data, table, key, match):
     _refused(data, table, key, match)
 
 
+@pytest.mark.parametrize("second", [[0.0, 0.0, 0.0], [0.0, 0.0, 90.0], [0.006, -0.007, 0.0]],
+                         ids=["identical", "turned on the spot", "9 mm away"])
+def test_poses_closer_than_the_minimum_are_refused(second):
+    """Issue 25 case 8: poses at one position score a repeatability experiment on the
+    noise alone; the later pose is named with the one it is too close to."""
+    _refused(_data(poses_deg=[[5.0, 5.0, 0.0], [0.0, 0.0, 0.0], second]), "[scene]", "poses_deg[2]",
+             f"m from poses_deg[1], closer than {limits.MIN_POSE_SPACING:g} m (scenes.limits.MIN_POSE_SPACING)")
+
+
+def test_poses_at_the_minimum_spacing_load():
+    scene = scenes.from_dict(_data(poses_deg=[[0.0, 0.0, 0.0], [limits.MIN_POSE_SPACING, 0.0, 0.0],
+                                              [0.0, -limits.MIN_POSE_SPACING, 45.0]]))
+    assert len(scene.poses) == 3
+
+
+def test_a_run_on_a_scene_with_repeated_poses_is_one_line_error(tmp_path, capsys):
+    path = tmp_path / "twice.toml"
+    path.write_text('[scene]\nname = "twice"\nposes_deg = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]\n'
+                    '[[objects]]\nname = "p"\nkind = "post"\npose = { x = 3.0, y = 0.0 }\n', encoding="utf-8")
+    code = cli.main(["repeatability", "--scene", str(path), "--no-figures", "--quiet", "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and str(path) in err and "poses_deg[1]" in err, err
+    assert not (tmp_path / "r").exists() or not any((tmp_path / "r").iterdir())
+
+
 def test_tree_count_that_cannot_fit_is_refused():
     # within the count limit but far too many for the disc: refused by area before any placement
     _refused(_data([_obj("tree_cluster", {"count": 200, "spread": 1.0, "facets": 8, "height": 0.5})]),
