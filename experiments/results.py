@@ -26,14 +26,55 @@ from pathlib import Path
 from gradedge.errors import GradedgeError
 from gradedge.experiments.config import dump_toml
 
-__all__ = ["RunDir", "make_run_dir", "ResultsWarning", "write_json", "write_run_json", "provenance", "write_repeatability", "ResultsError"]
+__all__ = ["RunDir", "make_run_dir", "ResultsWarning", "write_json", "write_run_json", "provenance", "write_repeatability",
+           "ResultsError", "TMP_PREFIX", "incomplete", "require_complete"]
 
 #: The packages whose versions every run.json records.
 DEPENDENCIES = ("numpy", "scipy", "pybullet", "trimesh", "matplotlib", "tqdm", "rosbags")
 
 
 class ResultsError(GradedgeError):
-    """The output folder cannot be created or written."""
+    """The output folder cannot be created or written, or a folder read back is not a complete result."""
+
+
+#: How the hidden folder a run writes into starts (``.tmp-<name>-<pid>-<hex>``); a folder
+#: of that name is a run in progress or one that was killed, never a result.
+TMP_PREFIX = ".tmp-"
+
+
+def incomplete(run_dir: str | os.PathLike) -> str | None:
+    """Why ``run_dir`` is not a complete result folder (one line), or None when it is.
+
+    Complete: not a :data:`TMP_PREFIX` folder (one is renamed only after it was
+    marked), and its ``run.json`` is a JSON object holding ``"complete": true``, which
+    :meth:`RunDir.commit` writes last.  A folder holding only ``metrics.json``, or one a
+    killed run left, is not complete.
+    """
+    run_dir = Path(run_dir)
+    if run_dir.name.startswith(TMP_PREFIX) or run_dir.resolve().name.startswith(TMP_PREFIX):  # or a link to one
+        return (f"{run_dir}: a run's temporary folder (in progress, or left by a killed run), "
+                f"not a complete result")
+    run_json = run_dir / "run.json"
+    try:
+        data = json.loads(run_json.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return f"{run_json}: missing; only a complete result (run.json with \"complete\": true) may be read"
+    except OSError as exc:
+        return f"{run_json}: cannot read it: {exc.strerror or exc}"
+    except (ValueError, UnicodeDecodeError) as exc:
+        return f"{run_json}: not valid JSON ({str(exc).splitlines()[0]}); not a complete result"
+    if not isinstance(data, dict) or data.get("complete") is not True:
+        return (f"{run_json}: expected \"complete\": true (written last by a finished run); "
+                f"this result is incomplete")
+    return None
+
+
+def require_complete(run_dir: str | os.PathLike) -> Path:
+    """``run_dir`` as a Path if it is a complete result (:func:`incomplete`), else a :class:`ResultsError`."""
+    why = incomplete(run_dir)
+    if why is not None:
+        raise ResultsError(why)
+    return Path(run_dir)
 
 
 class ResultsWarning(UserWarning):

@@ -1,4 +1,4 @@
-"""``gradedge check``: a run's metrics.json against a golden file; exit 1 on a regression.
+"""``gradedge check``: a complete run's metrics.json against a golden file; exit 1 on a regression.
 
 Calls :func:`gradedge.experiments.tools.check.check` (or ``--update``:
 :func:`~gradedge.experiments.tools.check.update_golden`) and prints the table.
@@ -33,7 +33,8 @@ def cmd_check(args) -> int:
 def add_parser(subparsers):
     """Register ``gradedge check RUN_DIR --golden FILE``."""
     p = subparsers.add_parser("check", help="compare a run's metrics.json with a golden file; exit 1 on a regression")
-    p.add_argument("run_dir", help="a results folder (or its metrics.json)")
+    p.add_argument("run_dir", help="a complete results folder (or its metrics.json): its run.json has "
+                   "\"complete\": true")
     p.add_argument("--golden", required=True, help="golden TOML file (see experiments/golden/)")
     p.add_argument("--update", action="store_true", help="write or refresh the golden file from this run")
     p.set_defaults(func=cmd_check)

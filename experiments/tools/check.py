@@ -62,9 +62,19 @@ class CheckRow:
 
 
 def load_metrics(run_dir) -> dict:
-    """``metrics.json`` of a results folder (or the file itself); errors name the path."""
+    """``metrics.json`` of a complete results folder (or the file itself, in one); errors name the path.
+
+    Only a complete result is read: a folder a killed run left (``.tmp-…``, its
+    ``run.json`` without the completion mark) or one holding only ``metrics.json``
+    is a :class:`~gradedge.experiments.results.ResultsError`
+    (:func:`gradedge.experiments.results.incomplete`).
+    """
+    from gradedge.experiments.results import require_complete
+
     path = Path(run_dir)
     path = path / "metrics.json" if path.is_dir() else path
+    if path.parent.is_dir():  # else: the read below names what is missing
+        require_complete(path.parent)
     try:
         return json.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:

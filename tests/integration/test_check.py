@@ -85,9 +85,16 @@ tolerance = 0
     assert rows["ratio_gain_all"].now is None and "missing" in format_table(list(rows.values()))
 
 
-def test_cli_exit_codes_and_update(tmp_path, capsys):
-    run = tmp_path / "run"
+def _complete_run(tmp_path, name="run"):
+    """A folder with the completion mark a finished run writes last."""
+    run = tmp_path / name
     run.mkdir()
+    (run / "run.json").write_text('{"complete": true}\n', encoding="utf-8")
+    return run
+
+
+def test_cli_exit_codes_and_update(tmp_path, capsys):
+    run = _complete_run(tmp_path)
     (run / "metrics.json").write_text(json.dumps(_metrics()), encoding="utf-8")
     golden = tmp_path / "new.toml"
     code, out, _ = _run(capsys, ["check", str(run), "--golden", str(golden), "--update"])
@@ -107,8 +114,7 @@ def test_cli_exit_codes_and_update(tmp_path, capsys):
 
 
 def test_bad_golden_and_metrics_are_one_line_errors(tmp_path, capsys):
-    run = tmp_path / "run"
-    run.mkdir()
+    run = _complete_run(tmp_path)
     (run / "metrics.json").write_text("{not json", encoding="utf-8")
     good = _golden(tmp_path, '[metrics."gain_all"]\nvalue = 1\n')
     code, _, err = _run(capsys, ["check", str(run), "--golden", str(good)])
@@ -121,3 +127,50 @@ def test_bad_golden_and_metrics_are_one_line_errors(tmp_path, capsys):
                         ("[golden]\n", "needs a")):
         with pytest.raises(ConfigError, match=match):
             check(_metrics(), _golden(tmp_path, text))
+
+
+def test_only_a_complete_result_is_checked(tmp_path, capsys):
+    """Issue 25 case 2: a folder a SIGTERM left (``.tmp-…``, run.json without the mark), one
+    holding only metrics.json, or whose run.json says incomplete: one line naming the
+    folder's run.json or the folder, exit 2, for the check, --update and the metrics file itself."""
+    golden = _golden(tmp_path, '[metrics."gain_all"]\nvalue = 8\n')
+    only = tmp_path / "only"
+    only.mkdir()
+    tmp = tmp_path / ".tmp-paper_outdoor_gradient-4242-0a1b2c3d"
+    tmp.mkdir()
+    (tmp / "run.json").write_text('{"command": ["gradedge"], "timings_s": {}}\n', encoding="utf-8")
+    marked_tmp = tmp_path / ".tmp-x-1-00000000"  # marked, killed before the rename
+    marked_tmp.mkdir()
+    (marked_tmp / "run.json").write_text('{"complete": true}\n', encoding="utf-8")
+    unmarked = tmp_path / "unmarked"
+    unmarked.mkdir()
+    (unmarked / "run.json").write_text('{"complete": false}\n', encoding="utf-8")
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "run.json").write_text('{"compl', encoding="utf-8")
+    cases = ((only, "only/run.json: missing"), (tmp, "temporary folder"), (marked_tmp, "temporary folder"),
+             (unmarked, 'expected "complete": true'), (broken, "not valid JSON"))
+    for folder, match in cases:
+        (folder / "metrics.json").write_text(json.dumps(_metrics()), encoding="utf-8")
+        for argv in (["check", str(folder), "--golden", str(golden)],
+                     ["check", str(folder / "metrics.json"), "--golden", str(golden)],
+                     ["check", str(folder), "--golden", str(tmp_path / "new.toml"), "--update"]):
+            code, out, err = _run(capsys, argv)
+            assert code == 2 and not out and err.count("\n") == 1 and match in err, (argv, err)
+    assert not (tmp_path / "new.toml").exists()
+    run = _complete_run(tmp_path, "done")
+    (run / "metrics.json").write_text(json.dumps(_metrics()), encoding="utf-8")
+    code, out, _ = _run(capsys, ["check", str(run / "metrics.json"), "--golden", str(golden)])
+    assert code == 0 and "all 1 metrics hold" in out
+
+
+def test_a_real_run_folder_is_complete_and_its_temporary_folder_is_not(tmp_path, capsys):
+    from gradedge.experiments.results import RunDir, incomplete
+
+    with RunDir(tmp_path, "x") as run:
+        (run.path / "metrics.json").write_text(json.dumps(_metrics()), encoding="utf-8")
+        assert "temporary folder" in incomplete(run.path)
+    assert incomplete(run.final) is None
+    code, out, _ = _run(capsys, ["check", str(tmp_path / "latest"),
+                                 "--golden", str(_golden(tmp_path, '[metrics."gain_all"]\nvalue = 8\n'))])
+    assert code == 0 and "hold" in out
