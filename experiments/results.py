@@ -7,7 +7,9 @@ same config gives the same bytes), ``run.json`` (timings and versions, which var
 A folder is complete or absent (:class:`RunDir`): it is written under a hidden
 temporary name, marked ``"complete": true`` in ``run.json``, renamed into place and
 only then is ``latest`` re-pointed; a failed or interrupted run leaves neither a
-folder nor a changed ``latest``.
+folder nor a changed ``latest``.  A killed one (SIGKILL, a power cut) leaves its
+hidden ``.tmp-<name>-<pid>-<hex>`` folder, which the next run into the same ``out``
+removes once that process is gone (:func:`remove_stale`).
 """
 
 from __future__ import annotations
@@ -16,7 +18,9 @@ import json
 import logging
 import math
 import os
+import re
 import secrets
+import socket
 import shutil
 import tempfile
 import time
@@ -27,7 +31,7 @@ from gradedge.errors import GradedgeError
 from gradedge.experiments.config import dump_toml
 
 __all__ = ["RunDir", "make_run_dir", "ResultsWarning", "write_json", "write_run_json", "provenance", "write_repeatability",
-           "ResultsError", "TMP_PREFIX", "incomplete", "require_complete"]
+           "ResultsError", "TMP_PREFIX", "incomplete", "require_complete", "remove_stale"]
 
 #: The packages whose versions every run.json records.
 DEPENDENCIES = ("numpy", "scipy", "pybullet", "trimesh", "matplotlib", "tqdm", "rosbags")
@@ -67,6 +71,62 @@ def incomplete(run_dir: str | os.PathLike) -> str | None:
         return (f"{run_json}: expected \"complete\": true (written last by a finished run); "
                 f"this result is incomplete")
     return None
+
+
+#: A run's temporary folder: ``.tmp-<name>-<pid>-<8 hex digits>`` (:meth:`RunDir.__enter__`).
+_TMP_NAME = re.compile(re.escape(TMP_PREFIX) + r".+-([0-9]+)-[0-9a-f]{8}")
+#: In a temporary folder while it is written: the host and pid of the run writing it.
+_OWNER = ".owner"
+
+
+def _process_gone(pid: int) -> bool:
+    """Whether no process ``pid`` runs on this host (one that exited and awaits its parent counts as gone)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except (PermissionError, OverflowError, ValueError):
+        return False  # another user's process, or a pid no process can have: not ours to judge
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat[stat.rindex(")") + 2:][:1] in ("Z", "X")
+
+
+def remove_stale(out: str | os.PathLike) -> list[Path]:
+    """Remove the temporary folders in ``out`` that killed runs left; returns them.
+
+    A folder is stale when its name is a run's temporary name, the process its name
+    gives is gone, and it was made on this host (its owner file says so; one
+    without the file, from a run killed as it began or from an older gradedge, is
+    taken to be from this host).  A folder of a run that is still writing, here or
+    on another host sharing ``out``, is left alone.
+    """
+    out = Path(out)
+    removed = []
+    try:
+        entries = list(os.scandir(out))
+    except OSError:
+        return removed
+    host = socket.gethostname()
+    for entry in entries:
+        match = _TMP_NAME.fullmatch(entry.name)
+        if match is None or not entry.is_dir(follow_symlinks=False) or not _process_gone(int(match[1])):
+            continue
+        try:
+            owner = json.loads((Path(entry.path) / _OWNER).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            owner = {}
+        if isinstance(owner, dict) and owner.get("host", host) != host:
+            continue
+        shutil.rmtree(entry.path, ignore_errors=True)
+        if not os.path.lexists(entry.path):
+            removed.append(Path(entry.path))
+    if removed:
+        logging.getLogger(__name__).debug(f"removed {len(removed)} temporary folder(s) of killed runs in {out}: "
+                                          + ", ".join(p.name for p in removed))
+    return removed
 
 
 def require_complete(run_dir: str | os.PathLike) -> Path:
@@ -269,7 +329,8 @@ class RunDir:
     >>> run.final                                          # out/20250101-120000_small_gradient
 
     Opening (the constructor) creates ``out`` and probes it with a temporary file, so an unwritable folder
-    fails before any computation.  ``__enter__`` makes the hidden temporary folder :attr:`path`, a sibling
+    fails before any computation, and removes the temporary folders killed runs left there
+    (:func:`remove_stale`).  ``__enter__`` makes the hidden temporary folder :attr:`path`, a sibling
     of the final one (same file system).  A clean exit calls :meth:`commit`: ``run.json`` gets
     ``"complete": true`` (written last, atomically), every file is flushed, the folder is renamed to a
     unique name (``os.mkdir`` claims it; ``-2``, ``-3`` … if taken) and only then ``latest`` is re-pointed
@@ -286,6 +347,7 @@ class RunDir:
         self.final: Path | None = None
         self._tmp: Path | None = None
         _check_writable(self.out)
+        remove_stale(self.out)
 
     @property
     def path(self) -> Path:
@@ -313,6 +375,11 @@ class RunDir:
         else:
             raise ResultsError(f"cannot create a temporary folder in {self.out}")
         self._tmp = tmp
+        try:  # who writes it: another host sharing out must not take it for stale (remove_stale)
+            write_json(tmp / _OWNER, {"host": socket.gethostname(), "pid": os.getpid()})
+        except OSError as exc:
+            self.discard()
+            raise ResultsError(f"cannot write results to {tmp}: {exc.strerror or exc}") from None
         return self
 
     def __exit__(self, exc_type, exc, tb) -> bool:
@@ -354,6 +421,7 @@ class RunDir:
         if self._tmp is None:
             raise ResultsError("the results folder is not open (use it in a with statement)")
         try:
+            (self._tmp / _OWNER).unlink(missing_ok=True)  # only a folder in progress has an owner
             self._mark_complete()
             _fsync_tree(self._tmp)
         except OSError as exc:

@@ -4,7 +4,9 @@ Each subcommand parses its arguments, calls a public function that returns a res
 object, and writes files.  Heavy imports happen inside the subcommands.  The
 project's own errors (bad config, unknown scene or detector, a pose inside an
 object, an unwritable folder, a bad log line) become one line on stderr and exit
-status 2, as does a missing optional dependency (``rosbags`` for ROS bags).
+status 2, as does a missing optional dependency (``rosbags`` for ROS bags).  SIGINT
+and SIGTERM interrupt a run alike (:class:`Terminated`): its temporary folder is
+removed and its workers stopped, then one line and exit status 130 or 143.
 
 ``detect`` and ``repeatability --log`` run on real scans (:mod:`gradedge.experiments.pipeline.log_run`):
 a ``.npz`` file is a scan saved by ``gradedge scan``, anything else a CARMEN log or
@@ -157,6 +159,19 @@ def _missing_dependency(args, exc: ImportError) -> str:
             f"pip install 'gradedge[{extra}]' (or 'gradedge[all]')")
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread as SIGINT raises KeyboardInterrupt, so that the
+    same clean-up runs (a results folder's temporary folder removed, the figure
+    workers stopped); the program then exits 143 (128 + SIGTERM)."""
+
+
+def _on_sigterm(signum, frame):
+    import signal
+
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM ends the process at once
+    raise Terminated
+
+
 def main(argv=None) -> int:
     """Run one command; ``argv`` None: the program's own, ``sys.argv[1:]``, and the
     process is about to exit (see :func:`_exiting`)."""
@@ -164,6 +179,9 @@ def main(argv=None) -> int:
         _starting()
         try:
             return _main(sys.argv[1:])
+        except Terminated:  # before or after _main's own handler (while parsing, say)
+            print("gradedge: terminated (SIGTERM)", file=sys.stderr)
+            return 143
         finally:
             _exiting()
     return _main(list(argv))
@@ -174,14 +192,20 @@ GC_THRESHOLDS = (50_000, 20, 100)
 
 
 def _starting() -> None:
-    """As the ``gradedge`` program starts: collect garbage less often.  Its imports
+    """As the ``gradedge`` program starts: SIGTERM handled like SIGINT (:class:`Terminated`;
+    the program's, not a library caller's), and garbage collected less often.  Its imports
     make many long-lived objects (numpy and PyBullet; scipy, trimesh and matplotlib in
     the commands that use them), which Python's default thresholds walk again and
     again (0.09 s of the default run's CPU when it still imported scipy and trimesh,
     measured with the collector off; 0.035 s left with these); cycles are still
     collected."""
     import gc
+    import signal
 
+    try:
+        signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # main() called from a thread other than the main one: Python's default
+        pass
     gc.set_threshold(*GC_THRESHOLDS)
 
 
@@ -221,6 +245,9 @@ def _main(argv: list) -> int:
         # an optional dependency that is missing: one line, and the extra that brings it
         print(f"gradedge: error: {_missing_dependency(args, exc)}", file=sys.stderr)
         return 2
+    except Terminated:
+        print("gradedge: terminated (SIGTERM)", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("gradedge: interrupted", file=sys.stderr)
         return 130

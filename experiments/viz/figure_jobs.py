@@ -27,6 +27,14 @@ when a worker dies (a figure whose function raises is an error, not a fallback).
 
 Each worker imports the main module, as multiprocessing's workers do: a script that
 calls :func:`gradedge.experiments.cli.main` must do so under ``if __name__ == "__main__":``.
+
+The workers end with the process that started the pool, whatever ends it (a
+SIGKILL included): each watches a pipe whose only writer is that process
+(:func:`_exit_with_parent`) and exits at its end of file.  Neither the workers'
+parent nor a parent-death signal would do: a worker's parent is the forkserver, and
+the forkserver (like multiprocessing's resource tracker) lives as long as any worker
+holds its fds, so after a SIGKILL of the run all of them waited for each other
+(four processes of ~70 MB each, with parent PID 1, for good).
 """
 
 from __future__ import annotations
@@ -58,6 +66,28 @@ MAX_WORKERS = 2
 #: worker imports the main module, for ``gradedge`` the console script that imports it.
 PRELOAD = ["matplotlib.figure", "matplotlib.backends.backend_agg", "gradedge.experiments.viz.plots",
            "gradedge.experiments.viz.figure_jobs", "gradedge.experiments.cli"]
+
+
+def _exit_with_parent(alive) -> None:
+    """A pool worker's initializer: exit when the process that started the pool is gone.
+
+    ``alive`` is the read end (a :class:`multiprocessing.connection.Connection`) of a
+    pipe whose write end only that process holds, and never writes to: the read
+    returns (end of file) exactly when the last copy of the write end is closed, i.e.
+    when that process has ended, however it was ended.  A daemon thread waits for it,
+    so the worker's drawing is not disturbed; no polling, and no pid that could be
+    reused.
+    """
+    import threading
+
+    def watch():
+        try:
+            alive.recv_bytes()
+        except (EOFError, OSError):
+            pass
+        os._exit(1)  # the run is gone: nobody waits for this figure, and its folder is stale
+
+    threading.Thread(target=watch, name="gradedge-parent-watch", daemon=True).start()
 
 
 def _timed(fn, *args):
@@ -109,10 +139,13 @@ def figure_pool(workers: int | None = None):
     The forkserver is started on entry without waiting for it (its imports take about
     0.7 s), so that it works while the caller imports and computes; the workers are
     forked from it when the first figure is submitted.  On exit the pool is shut down,
-    waiting for running figures and cancelling queued ones.
+    waiting for running figures and cancelling queued ones.  Should this process end
+    without that (a SIGKILL), the workers exit by themselves (:func:`_exit_with_parent`),
+    and with them the forkserver and the resource tracker.
     """
     n = figure_workers(workers)
     pool = None
+    pipe = ()
     if n:
         try:
             import multiprocessing
@@ -123,7 +156,10 @@ def figure_pool(workers: int | None = None):
             # Start the server now: otherwise the first submit starts it and waits for
             # its imports in the main thread.
             forkserver.ensure_running()
-            pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx)
+            # Made after the server started, so that only this process holds the write end.
+            pipe = ctx.Pipe(duplex=False)
+            pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_exit_with_parent,
+                                       initargs=(pipe[0],))
         except (OSError, ValueError, ImportError, AttributeError) as exc:
             log.debug(f"figure workers unavailable, drawing in the main process: {exc}")
             pool = None
@@ -132,8 +168,12 @@ def figure_pool(workers: int | None = None):
     try:
         yield pool
     finally:
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
+        try:
+            if pool is not None:
+                pool.shutdown(wait=True, cancel_futures=True)
+        finally:
+            for end in pipe:
+                end.close()  # a worker still alive now sees the end of file and exits
 
 
 class RepeatabilityFigures:
