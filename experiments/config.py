@@ -4,6 +4,7 @@ A config file has up to four tables, every key optional (defaults below)::
 
     [experiment]
     scene = "paper_outdoor"    # a shipped scene name or a path to a scene file
+    scene_sha256 = "..."       # optional: the scene file's content; a run refuses another (saved by every run)
     seed = 0                   # seeds the scans (one stream per pose) and the chance draws
     radius = 1.0               # association radius of footnote 5 (m)
     radii = [0.1, 0.2, 0.5, 1.0]
@@ -24,6 +25,11 @@ A config file has up to four tables, every key optional (defaults below)::
     [ladar]                    # any field of gradedge.sim.LadarConfig; angles also as <name>_deg
     angle_increment_deg = 0.25
 
+A run saves its config with the scene pinned (:meth:`ExperimentConfig.pinned`): a
+scene file as its resolved absolute path, so that the saved config runs the same from
+any folder, and every scene with the SHA-256 of its file, so that running the saved
+config again on a scene whose content changed is refused instead of answered.
+
 Validation lives here, in one place: an unknown table or key, a wrong type or an
 out-of-range value raises :class:`ConfigError` naming the file, the table and the key.
 """
@@ -41,7 +47,7 @@ from gradedge.errors import GradedgeError
 from gradedge.io.base import read_small_file
 
 __all__ = ["ConfigError", "ExperimentConfig", "DetectorConfig", "FeatureConfig", "load_config", "read_toml",
-           "dump_toml", "apply_sets", "parse_set", "detector_with_sets", "check_number", "toml_value"]
+           "dump_toml", "apply_sets", "parse_set", "detector_with_sets", "check_number", "toml_value", "pin_scene"]
 
 
 class ConfigError(GradedgeError):
@@ -152,6 +158,34 @@ class FeatureConfig:
             raise ConfigError(f"expected true or false, got {self.gaps!r}", table="features", key="gaps")
 
 
+def pin_scene(scene: str, sha256: str | None = None) -> tuple[str, str]:
+    """The scene a config names, pinned: (``scene`` as a shipped name, or a file's resolved
+    absolute path; the SHA-256 of the file's bytes, 64 hex digits).
+
+    A relative path is resolved against the current folder (as the loader reads it),
+    a symlink to its real file.  With ``sha256`` given, the file's content must still be
+    that: else a :class:`ConfigError` naming ``[experiment] scene_sha256`` and the file.
+    An unknown name or a missing file is the loader's :class:`~gradedge.scenes.SceneError`.
+    """
+    import hashlib
+
+    from gradedge.scenes import SceneError, scene_path
+
+    path = scene_path(scene)
+    try:
+        data = read_small_file(path)
+    except OSError as exc:
+        raise SceneError(f"cannot read scene file: {exc.strerror}", file=str(path)) from None
+    digest = hashlib.sha256(data).hexdigest()
+    named = not (scene.endswith(".toml") or "/" in scene or "\\" in scene)  # as scene_path tells them apart
+    resolved = scene if named else str(path.resolve())
+    if sha256 is not None and sha256 != digest:
+        raise ConfigError(f"the scene file {path.resolve()} has changed since this config was saved (its sha256 is "
+                          f"{digest[:12]}..., the config's {sha256[:12]}...); restore it, or remove scene_sha256 to "
+                          f"run the scene as it is now", table="experiment", key="scene_sha256")
+    return resolved, digest
+
+
 #: Most chance draws a config may ask for: 1e5 draws of the default run already take
 #: minutes; 1e8 would take days.
 MAX_CHANCE_DRAWS = 100_000
@@ -163,6 +197,8 @@ class ExperimentConfig:
 
     scene: str = "paper_outdoor"
     seed: int = 0
+    #: The SHA-256 (hex) the scene file must have; None: not checked (see :meth:`pinned`).
+    scene_sha256: str | None = None
     radius: float = 1.0
     radii: tuple = (0.1, 0.2, 0.5, 1.0)
     chance_draws: int = 200
@@ -174,6 +210,10 @@ class ExperimentConfig:
     def __post_init__(self):
         if not isinstance(self.scene, str) or not self.scene:
             raise ConfigError(f"expected a scene name or path, got {self.scene!r}", table="experiment", key="scene")
+        if self.scene_sha256 is not None and not (isinstance(self.scene_sha256, str) and len(self.scene_sha256) == 64
+                                                  and set(self.scene_sha256) <= set("0123456789abcdef")):
+            raise ConfigError(f"expected the scene file's SHA-256 as 64 lowercase hex digits, got "
+                              f"{str(self.scene_sha256)[:80]!r}", table="experiment", key="scene_sha256")
         object.__setattr__(self, "seed", check_number(self.seed, "experiment", "seed", lo=0, integer=True))
         object.__setattr__(self, "radius", check_number(self.radius, "experiment", "radius", lo=0.0, lo_open=True))
         if not isinstance(self.radii, (list, tuple)) or not self.radii:
@@ -206,8 +246,17 @@ class ExperimentConfig:
         except (ValueError, TypeError) as exc:
             raise ConfigError(str(exc), table="ladar") from None
 
+    def pinned(self) -> "ExperimentConfig":
+        """This config with its scene pinned (:func:`pin_scene`): what a run saves.  A
+        :class:`ConfigError` when :attr:`scene_sha256` is set and the file no longer has it."""
+        scene, digest = pin_scene(self.scene, self.scene_sha256)
+        return dataclasses.replace(self, scene=scene, scene_sha256=digest)
+
     def replace(self, **changes) -> "ExperimentConfig":
-        """A copy with top-level fields changed (``detector=``/``features=`` take dicts too)."""
+        """A copy with top-level fields changed (``detector=``/``features=`` take dicts too);
+        another scene drops :attr:`scene_sha256` (it was the old scene's) unless given."""
+        if changes.get("scene", self.scene) != self.scene:
+            changes.setdefault("scene_sha256", None)
         for key in ("detector", "features"):
             if isinstance(changes.get(key), dict):
                 cls = DetectorConfig if key == "detector" else FeatureConfig
@@ -222,7 +271,9 @@ class ExperimentConfig:
         """The resolved config as TOML tables (the ladar table fully resolved)."""
         ladar = self.ladar_config().to_dict()
         return {
-            "experiment": {"scene": self.scene, "seed": self.seed, "radius": self.radius, "radii": list(self.radii),
+            "experiment": {"scene": self.scene,
+                           **({} if self.scene_sha256 is None else {"scene_sha256": self.scene_sha256}),
+                           "seed": self.seed, "radius": self.radius, "radii": list(self.radii),
                            "chance_draws": self.chance_draws, "truth_tolerance": self.truth_tolerance},
             "detector": {k: v for k, v in dataclasses.asdict(self.detector).items() if v is not None},
             "features": dataclasses.asdict(self.features),
@@ -243,7 +294,7 @@ class ExperimentConfig:
                                           key=key)
                 kwargs[table] = target(**body)
             body = data.get("experiment", {})
-            known = {"scene", "seed", "radius", "radii", "chance_draws", "truth_tolerance"}
+            known = {"scene", "scene_sha256", "seed", "radius", "radii", "chance_draws", "truth_tolerance"}
             for key in body:
                 if key not in known:
                     raise ConfigError(f"unknown key; expected one of {', '.join(sorted(known))}", table="experiment",
@@ -372,7 +423,10 @@ def load_config(path: str | Path | None = None, sets=(), **overrides) -> Experim
     else:
         config = ExperimentConfig.from_dict(read_toml(path), source=str(path))
     if sets:
+        before = config
         config = ExperimentConfig.from_dict(apply_sets(config.to_dict(), sets), source="--set")
+        if config.scene != before.scene and config.scene_sha256 == before.scene_sha256:
+            config = dataclasses.replace(config, scene_sha256=None)  # the old scene's
     try:
         config.ladar_config()
     except ConfigError as exc:

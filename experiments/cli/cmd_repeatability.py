@@ -74,7 +74,7 @@ def cmd_repeatability(args) -> int:
             if getattr(args, k) is not None] + (["--lenient"] if args.lenient else [])
     if used:
         raise ValueError(f"{', '.join(used)} only apply to real logs (--log LOG)")
-    from gradedge.experiments.config import load_config
+    from gradedge.experiments.config import ConfigError, load_config
     from gradedge.experiments.pipeline.scene_run import run_repeatability
     from gradedge.experiments.results import RunDir, write_repeatability
 
@@ -87,6 +87,10 @@ def cmd_repeatability(args) -> int:
     # the simulator (load_config's ladar table) and simulates (gradedge.experiments.viz.figure_jobs).
     with figure_pool(0 if args.no_figures else None) as pool:
         config = load_config(args.config, detector_sets(args), **overrides)
+        try:  # the scene's resolved path and content, as saved; refused when no longer what a saved config ran
+            config = config.pinned()
+        except ConfigError as exc:
+            raise (ConfigError(str(exc), file=args.config) if exc.file is None and args.config else exc) from None
         import gradedge.scenes as scenes
 
         scene = scenes.load(config.scene)

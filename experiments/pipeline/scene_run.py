@@ -133,7 +133,8 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
     import gradedge.scenes as scenes
     import gradedge.sim as sim
 
-    cfg = config or ExperimentConfig()
+    # the scene's resolved path and content hash, as the result's config saves them
+    cfg = (config or ExperimentConfig()).pinned()
     timings = dict.fromkeys(("simulate_s", "detect_s", "associate_s", "truth_s"), 0.0)  # run.json's order
     t0 = time.perf_counter()
     scene = scene if scene is not None else scenes.load(cfg.scene)

@@ -78,9 +78,9 @@ def test_cli_repeatability_writes_results_and_is_deterministic(tmp_path, capsys)
         assert (run_a / name).is_file()
     assert (run_a / "metrics.json").read_bytes() == (run_b / "metrics.json").read_bytes()
     assert (run_a / "features.csv").read_bytes() == (run_b / "features.csv").read_bytes()
-    # the saved config reproduces the run
+    # the saved config reproduces the run (its scene pinned: the file's hash saved)
     again = load_config(run_a / "config.toml")
-    assert again.to_dict() == load_config(None, scene="small").to_dict()
+    assert again.to_dict() == load_config(None, scene="small").pinned().to_dict()
     header = (run_a / "features.csv").read_text().splitlines()[0].split(",")
     assert {"pose", "sample_index", "bearing_rad", "range_m", "x_m", "y_m", "D", "group", "truth"} <= set(header)
 

@@ -1,0 +1,104 @@
+"""A saved config pins its scene (issue 25, case 7): the scene file's resolved path, so
+that ``--config <run>/config.toml`` runs the same scene from any folder, and its SHA-256,
+so that a scene whose content changed since is refused with one line."""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+import tomllib
+from pathlib import Path
+
+import pytest
+
+import gradedge.scenes as scenes
+from gradedge.experiments import cli
+from gradedge.experiments.config import ConfigError, ExperimentConfig, load_config
+
+SMALL = scenes.scene_path("small")
+RUN = ["repeatability", "--no-figures", "--quiet", "--set", "experiment.chance_draws=5"]
+
+
+def _scene_in(folder: Path, extra_post_x: float | None = None) -> Path:
+    """``folder/sc/ok.toml``: the ``small`` scene, with a second post at ``extra_post_x`` (m) if given."""
+    (folder / "sc").mkdir(parents=True)
+    path = folder / "sc" / "ok.toml"
+    text = SMALL.read_text(encoding="utf-8")
+    path.write_text(text if extra_post_x is None else _moved_post(text, extra_post_x), encoding="utf-8")
+    return path
+
+
+def _moved_post(text: str, x: float) -> str:
+    """``text`` with another post at ``x`` (m): another scene of the same name."""
+    return text + f'\n[[objects]]\nname = "extra"\nkind = "post"\npose = {{ x = {x!r}, y = 4.0 }}\n'
+
+
+def _run(capsys, *argv) -> tuple[int, str]:
+    code = cli.main([*RUN, *argv])
+    return code, capsys.readouterr().err
+
+
+def test_a_saved_config_runs_its_own_scene_from_another_folder(tmp_path, monkeypatch, capsys):
+    a, b = tmp_path / "a", tmp_path / "b"
+    scene_a = _scene_in(a)
+    _scene_in(b, extra_post_x=-2.0)  # a same-named ../sc/ok.toml that is another scene
+    (a / "work").mkdir()
+    (b / "work").mkdir()
+    monkeypatch.chdir(a / "work")
+    code, err = _run(capsys, "--scene", "../sc/ok.toml", "--out", str(tmp_path / "first"))
+    assert code == 0, err
+    saved = tmp_path / "first" / "latest"
+    experiment = tomllib.loads((saved / "config.toml").read_text())["experiment"]
+    assert experiment["scene"] == str(scene_a.resolve())  # not as typed
+    assert experiment["scene_sha256"] == hashlib.sha256(scene_a.read_bytes()).hexdigest()
+
+    # From another folder, with its own ../sc/ok.toml: the saved run's scene, the same numbers.
+    monkeypatch.chdir(b / "work")
+    code, err = _run(capsys, "--config", str(saved / "config.toml"), "--out", str(tmp_path / "again"))
+    assert code == 0, err
+    again = tmp_path / "again" / "latest"
+    assert (again / "metrics.json").read_bytes() == (saved / "metrics.json").read_bytes()
+    assert (again / "config.toml").read_bytes() == (saved / "config.toml").read_bytes()
+
+    # The scene file changed since: refused, one line naming the config file, the key and the scene.
+    scene_a.write_text(_moved_post(scene_a.read_text(), 3.0), encoding="utf-8")
+    code, err = _run(capsys, "--config", str(saved / "config.toml"), "--out", str(tmp_path / "stale"))
+    assert code == 2 and err.count("\n") == 1, err
+    assert f"{saved / 'config.toml'}: [experiment]: scene_sha256: the scene file {scene_a.resolve()} has changed" \
+        in err, err
+    assert not (tmp_path / "stale").exists() or not any((tmp_path / "stale").iterdir())
+
+    # Another scene for the saved config (--scene or --set) is that scene's run: the old hash is dropped.
+    for other in (["--scene", "../sc/ok.toml"], ["--set", "experiment.scene=../sc/ok.toml"]):
+        code, err = _run(capsys, "--config", str(saved / "config.toml"), *other, "--out", str(tmp_path / "other"))
+        assert code == 0, (other, err)
+
+
+def test_shipped_scenes_keep_their_name_and_gain_their_hash(tmp_path):
+    config = ExperimentConfig(scene="small").pinned()
+    assert config.scene == "small" and config.scene_sha256 == hashlib.sha256(SMALL.read_bytes()).hexdigest()
+    assert config.pinned() == config
+    assert "scene_sha256" not in ExperimentConfig().to_dict()["experiment"]  # unpinned: what `config dump` prints
+    text = tmp_path / "c.toml"
+    text.write_text(f'[experiment]\nscene = "small"\nscene_sha256 = "{"0" * 64}"\n')
+    with pytest.raises(ConfigError, match=r"\[experiment\]: scene_sha256: the scene file .*small.toml has changed"):
+        load_config(text).pinned()
+    assert load_config(text, scene="wall").pinned().scene == "wall"  # another scene: the old hash dropped
+
+
+@pytest.mark.parametrize("value", ["abc", "G" * 64, "0" * 63, 12])
+def test_a_bad_scene_hash_names_the_key(tmp_path, value):
+    path = tmp_path / "c.toml"
+    path.write_text(f'[experiment]\nscene = "small"\nscene_sha256 = {value!r}\n'.replace("'", '"'))
+    with pytest.raises(ConfigError, match=r"c.toml: \[experiment\]: scene_sha256: expected the scene file's SHA-256"):
+        load_config(path)
+
+
+def test_a_symlinked_scene_is_saved_as_its_real_file(tmp_path):
+    real = _scene_in(tmp_path)
+    link = tmp_path / "link.toml"
+    link.symlink_to(real)
+    assert ExperimentConfig(scene=str(link)).pinned().scene == str(real.resolve())
+    shutil.copy(real, tmp_path / "copy.toml")
+    assert ExperimentConfig(scene=str(tmp_path / "copy.toml")).pinned().scene_sha256 == \
+        ExperimentConfig(scene=str(link)).pinned().scene_sha256
