@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from gradedge.experiments.cli.cli_helpers import detector_sets, fmt, log_arguments, log_progress, progress_bar, \
+from gradedge.experiments.cli.cli_helpers import detector_sets, echo, fmt, log_arguments, log_progress, progress_bar, \
     read_options, set_argument
 
 __all__ = ["add_parser", "cmd_repeatability_log", "cmd_repeatability"]
@@ -35,7 +35,8 @@ def _summary(metrics) -> str:
         lines.append(f"  {key:17s} precision {fmt(sub['precision'])} recall {fmt(sub['recall'])}")
     g = metrics["repeated_groups_at_true_discontinuities"]["all_poses"]
     lines.append(f"all-pose groups at a true view-independent edge: {g['real']} of {g['groups']}")
-    lines.append(f"(the paper reports 18 features found from all five positions within 1 m)")
+    if metrics["scene"] == "paper_outdoor":  # the paper's Section 5 scene, and only it
+        lines.append("(the paper reports 18 features found from all five positions within 1 m)")
     return "\n".join(lines)
 
 
@@ -61,8 +62,8 @@ def cmd_repeatability_log(args) -> int:
         with log_progress("repeatability", args.quiet) as step:
             result = run_log_repeatability(args.log, run, variants=args.variants, progress=step)
         metrics = write_log_repeatability(result, run_dir.path, figures=not args.no_figures, figure_options=options)
-    print(summary(metrics))
-    print(f"\nresults: {run_dir.final}")
+    echo(summary(metrics))
+    echo(f"\nresults: {run_dir.final}")
     return 0
 
 
@@ -102,8 +103,8 @@ def cmd_repeatability(args) -> int:
                                            listener=None if args.no_figures else figures)
             metrics = write_repeatability(result, run_dir.path, figures=not args.no_figures, figure_options=options,
                                           figure_jobs=figures)
-    print(_summary(metrics))
-    print(f"\nresults: {run_dir.final}")
+    echo(_summary(metrics))
+    echo(f"\nresults: {run_dir.final}")
     return 0
 
 
