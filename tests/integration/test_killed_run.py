@@ -1,6 +1,7 @@
 """A ``gradedge repeatability`` killed while its figure workers draw (issue 25, case 13):
 no process of it outlives it, SIGTERM is handled like SIGINT (exit 143, one line, no
-folder), and a later run removes the temporary folder a SIGKILL left.
+folder), and a later run removes the temporary folder a SIGKILL left (the rule that
+picks stale folders: ``tests/unit/experiments/test_results_folders.py``).
 
 Processes are read from ``/proc`` (Linux): psutil is not a dependency.
 """
@@ -16,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from gradedge.experiments.results import TMP_PREFIX, RunDir
+from gradedge.experiments.results import TMP_PREFIX
 from gradedge.experiments.viz.figure_jobs import WORKERS_ENV, figure_workers
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -139,28 +140,3 @@ def test_a_killed_run_leaves_no_process_and_its_folder_goes(tmp_path, sig):
                           text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert sorted(p.name for p in out.iterdir() if p.name != "latest") == [os.readlink(out / "latest")]
-
-
-def _dead_pid() -> int:
-    """The pid of a process that has ended (reused only after the kernel wraps around)."""
-    child = subprocess.Popen([sys.executable, "-c", "pass"])
-    child.wait()
-    return child.pid
-
-
-def test_stale_temporary_folders_of_ended_processes_are_removed(tmp_path):
-    dead = tmp_path / f"{TMP_PREFIX}paper_outdoor_gradient-{_dead_pid()}-0123abcd"
-    dead.mkdir()
-    (dead / "metrics.json").write_text("{}")
-    running = tmp_path / f"{TMP_PREFIX}x-{os.getpid()}-89abcdef"  # a process that is alive: in progress
-    running.mkdir()
-    other = tmp_path / f"{TMP_PREFIX}mine"  # not a run's name: not ours to remove
-    other.mkdir()
-    elsewhere = tmp_path / f"{TMP_PREFIX}y-{_dead_pid()}-fedcba98"  # another host sharing the folder writes it
-    elsewhere.mkdir()
-    (elsewhere / ".owner").write_text('{"host": "not-this-host.invalid", "pid": 1}')
-    with RunDir(tmp_path, "new") as run:
-        assert not dead.exists() and running.is_dir() and other.is_dir() and elsewhere.is_dir()
-        assert run.path.is_dir() and (run.path / ".owner").is_file()
-    assert running.is_dir() and other.is_dir() and run.final.is_dir()
-    assert not (run.final / ".owner").exists()  # only a folder being written has an owner

@@ -1,0 +1,52 @@
+"""Results folders read back and cleaned up (issue 25, cases 2 and 13): which folder is a
+complete result, and which temporary folders a run removes as stale."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+from gradedge.experiments.results import TMP_PREFIX, RunDir, incomplete
+
+
+def _dead_pid() -> int:
+    """The pid of a process that has ended (reused only after the kernel wraps around)."""
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    return child.pid
+
+
+def test_stale_temporary_folders_of_ended_processes_are_removed(tmp_path):
+    dead = tmp_path / f"{TMP_PREFIX}paper_outdoor_gradient-{_dead_pid()}-0123abcd"
+    dead.mkdir()
+    (dead / "metrics.json").write_text("{}")
+    running = tmp_path / f"{TMP_PREFIX}x-{os.getpid()}-89abcdef"  # a process that is alive: in progress
+    running.mkdir()
+    other = tmp_path / f"{TMP_PREFIX}mine"  # not a run's name: not ours to remove
+    other.mkdir()
+    elsewhere = tmp_path / f"{TMP_PREFIX}y-{_dead_pid()}-fedcba98"  # another host sharing the folder writes it
+    elsewhere.mkdir()
+    (elsewhere / ".owner").write_text('{"host": "not-this-host.invalid", "pid": 1}')
+    with RunDir(tmp_path, "new") as run:
+        assert not dead.exists() and running.is_dir() and other.is_dir() and elsewhere.is_dir()
+        assert run.path.is_dir() and (run.path / ".owner").is_file()
+    assert running.is_dir() and other.is_dir() and run.final.is_dir()
+    assert not (run.final / ".owner").exists()  # only a folder being written has an owner
+
+
+def test_only_a_marked_folder_is_complete(tmp_path):
+    assert "missing" in incomplete(tmp_path)
+    (tmp_path / "run.json").write_text('{"complete": false}')
+    assert 'expected "complete": true' in incomplete(tmp_path)
+    (tmp_path / "run.json").write_text('[true]')
+    assert 'expected "complete": true' in incomplete(tmp_path)
+    (tmp_path / "run.json").write_text('{"complete": true}')
+    assert incomplete(tmp_path) is None
+    hidden = tmp_path / f"{TMP_PREFIX}x-1-00000000"
+    hidden.mkdir()
+    (hidden / "run.json").write_text('{"complete": true}')
+    assert "temporary folder" in incomplete(hidden)
+    link = tmp_path / "latest"
+    link.symlink_to(hidden.name)
+    assert "temporary folder" in incomplete(link)
