@@ -16,7 +16,10 @@ ASSOC_C := experiments/scoring/_assoc_order.c experiments/scoring/_assoc_search.
 
 $(STAMP): pyproject.toml setup.py $(KERNEL_C) $(ASSOC_C)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev]'
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile -e '.[dev]'
+	@# byte-compile what was installed on every core (pip compiles file by file: 12 s against 7);
+	@# a file that does not compile (a package's Python 2 test data) is skipped, as pip skips it
+	-$(BIN)/python -m compileall -q -j 0 $(VENV)/lib > /dev/null
 	touch $(STAMP)
 
 install: $(STAMP)
