@@ -26,13 +26,13 @@ set = ["experiment.chance_draws=4"]
 """
 
 
-def _spec(tmp_path, text, name="spec.toml"):
+def write_spec(tmp_path, text, name="spec.toml"):
     path = tmp_path / name
     path.write_text(text, encoding="utf-8")
     return path
 
 
-def _rows(path):
+def read_rows(path):
     with open(path, newline="", encoding="utf-8") as f:
         return list(csv.DictReader(f))
 
@@ -62,14 +62,14 @@ def _metrics_only(rows):
 ])
 def test_bad_specs_name_the_table_and_key(tmp_path, text, words):
     with pytest.raises(SweepError) as exc:
-        load_spec(_spec(tmp_path, text))
+        load_spec(write_spec(tmp_path, text))
     for w in words:
         assert w in str(exc.value), str(exc.value)
     assert "spec.toml" in str(exc.value)
 
 
 def test_bad_spec_is_one_line_from_the_cli(tmp_path, capsys):
-    path = _spec(tmp_path, "[sweep]\nscene = 'small'\n[sweep.grid]\n'detector.gatee' = [6.0]\n")
+    path = write_spec(tmp_path, "[sweep]\nscene = 'small'\n[sweep.grid]\n'detector.gatee' = [6.0]\n")
     assert cli.main(["sweep", str(path), "--workers", "0", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "detector.gatee" in err
@@ -78,10 +78,10 @@ def test_bad_spec_is_one_line_from_the_cli(tmp_path, capsys):
 
 # --------------------------------------------------------------------------- expansion
 def test_grid_expansion_and_ids_are_stable(tmp_path):
-    spec = load_spec(_spec(tmp_path, GRID))
+    spec = load_spec(write_spec(tmp_path, GRID))
     trials = expand_trials(spec)
     assert [(dict(t.point)["detector.gate"], t.seed) for t in trials] == [(6.0, 0), (6.0, 1), (16.0, 0), (16.0, 1)]
-    assert [t.trial_id for t in trials] == [t.trial_id for t in expand_trials(load_spec(_spec(tmp_path, GRID, "b.toml")))]
+    assert [t.trial_id for t in trials] == [t.trial_id for t in expand_trials(load_spec(write_spec(tmp_path, GRID, "b.toml")))]
     assert len({t.trial_id for t in trials}) == 4
     for t in trials:
         assert t.trial_id == hashlib.sha1(dump_toml(t.config).encode()).hexdigest()[:12]
@@ -91,7 +91,7 @@ def test_grid_expansion_and_ids_are_stable(tmp_path):
     assert len({t.group for t in trials}) == 2
     # nested-table keys are the same keys as quoted dotted ones
     nested = GRID.replace('"detector.gate" = [6.0, 16.0]', "detector.gate = [6.0, 16.0]")
-    assert [t.trial_id for t in expand_trials(load_spec(_spec(tmp_path, nested, "c.toml")))] == \
+    assert [t.trial_id for t in expand_trials(load_spec(write_spec(tmp_path, nested, "c.toml")))] == \
         [t.trial_id for t in trials]
 
 
@@ -109,9 +109,9 @@ seed = {seed}
 
 
 def test_random_search_is_reproducible_for_a_seed(tmp_path):
-    a = expand_trials(load_spec(_spec(tmp_path, RANDOM.format(seed=7), "a.toml")))
-    b = expand_trials(load_spec(_spec(tmp_path, RANDOM.format(seed=7), "b.toml")))
-    c = expand_trials(load_spec(_spec(tmp_path, RANDOM.format(seed=8), "c.toml")))
+    a = expand_trials(load_spec(write_spec(tmp_path, RANDOM.format(seed=7), "a.toml")))
+    b = expand_trials(load_spec(write_spec(tmp_path, RANDOM.format(seed=7), "b.toml")))
+    c = expand_trials(load_spec(write_spec(tmp_path, RANDOM.format(seed=8), "c.toml")))
     assert [t.trial_id for t in a] == [t.trial_id for t in b]
     assert [t.trial_id for t in a] != [t.trial_id for t in c]
     for t in a:
@@ -125,7 +125,7 @@ def test_random_search_is_reproducible_for_a_seed(tmp_path):
 @pytest.fixture(scope="module")
 def grid_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("grid")
-    spec_path = _spec(tmp, GRID)
+    spec_path = write_spec(tmp, GRID)
     out = tmp / "out"
     assert cli.main(["sweep", str(spec_path), "--workers", "0", "--out", str(out), "--quiet"]) == 0
     return spec_path, out
@@ -133,13 +133,13 @@ def grid_run(tmp_path_factory):
 
 def test_in_process_sweep_writes_trials_summary_plots_and_best(grid_run):
     spec_path, out = grid_run
-    rows = _rows(out / "trials.csv")
+    rows = read_rows(out / "trials.csv")
     assert len(rows) == 4 and all(r["status"] == "ok" and r["error"] == "" for r in rows)
     assert list(rows[0]) == ["trial_id", "detector.gate", "seed", "gain_all", "ratio_gain_all", "chance_gain_all",
                              "gain_at_least_two", "repeated_all", "null_repeated_all", "truth.precision",
                              "truth.recall", "objective", "status", "error", "seconds"]
     assert {(r["detector.gate"], r["seed"]) for r in rows} == {("6.0", "0"), ("6.0", "1"), ("16.0", "0"), ("16.0", "1")}
-    summary = _rows(out / "summary.csv")
+    summary = read_rows(out / "summary.csv")
     assert [s["detector.gate"] for s in summary] == ["6.0", "16.0"]
     for s in summary:
         assert s["n_seeds"] == "2" and s["n_ok"] == "2" and s["gain_all_count"] == "2"
@@ -175,7 +175,7 @@ def test_rerun_resumes_from_trials_csv(grid_run, tmp_path, capsys):
     (out / "trials.csv").write_text("\n".join(lines[:2] + lines[3:]) + "\n")
     assert cli.main(argv) == 0
     assert "3 done, 1 to run" in capsys.readouterr().out
-    assert _metrics_only(_rows(out / "trials.csv")) == _metrics_only(_rows(first / "trials.csv"))
+    assert _metrics_only(read_rows(out / "trials.csv")) == _metrics_only(read_rows(first / "trials.csv"))
 
 
 def test_failing_trials_are_recorded_and_the_others_complete(tmp_path, monkeypatch):
@@ -200,8 +200,8 @@ def test_failing_trials_are_recorded_and_the_others_complete(tmp_path, monkeypat
 
     monkeypatch.setattr(sweep, "evaluate_trial", flaky)
     monkeypatch.setattr(sweep, "simulate_group", flaky_sim)
-    result = run_sweep(load_spec(_spec(tmp_path, text)), tmp_path / "out")
-    rows = {(r["detector.gate"], r["experiment.scene"]): r for r in _rows(tmp_path / "out" / "trials.csv")}
+    result = run_sweep(load_spec(write_spec(tmp_path, text)), tmp_path / "out")
+    rows = {(r["detector.gate"], r["experiment.scene"]): r for r in read_rows(tmp_path / "out" / "trials.csv")}
     assert len(rows) == 4 and result.n_errors == 3
     assert rows[("16.0", "small")]["status"] == "ok"
     assert rows[("6.0", "small")]["error"] == "RuntimeError: injected failure"
@@ -226,12 +226,12 @@ objective = "truth.precision"
 
 
 def test_optuna_in_process_is_reproducible_and_resumes(tmp_path):
-    spec = load_spec(_spec(tmp_path, OPTUNA))
+    spec = load_spec(write_spec(tmp_path, OPTUNA))
     a = run_sweep(spec, tmp_path / "a")
     b = run_sweep(spec, tmp_path / "b")
     assert len(a.trials) == 3 and a.n_run == 3 and a.n_errors == 0
     assert [t.trial_id for t in a.trials] == [t.trial_id for t in b.trials]
-    rows = _rows(tmp_path / "a" / "trials.csv")
+    rows = read_rows(tmp_path / "a" / "trials.csv")
     assert all(r["objective"] == r["truth.precision"] for r in rows)
     again = run_sweep(spec, tmp_path / "a")
     assert again.n_done == 3 and again.n_run == 0
@@ -286,6 +286,6 @@ def test_sweep_on_a_dask_cluster_in_other_processes_matches_in_process(grid_run,
         for p in reversed(procs):
             _stop(p)
     # deterministic: the same trial ids give the same metrics whatever ran them
-    assert _metrics_only(_rows(out / "trials.csv")) == _metrics_only(_rows(first / "trials.csv"))
+    assert _metrics_only(read_rows(out / "trials.csv")) == _metrics_only(read_rows(first / "trials.csv"))
     assert (out / "summary.csv").read_text() == (first / "summary.csv").read_text()
     assert (out / "best.toml").read_text() == (first / "best.toml").read_text()

@@ -1,7 +1,6 @@
 """gradedge sweep against bad folders and specs: a changed spec on resume, a bad point,
 a huge spec, two sweeps into one folder, ports, unreadable and unwritable files, TLS."""
 
-import csv
 import os
 import shutil
 import subprocess
@@ -12,26 +11,7 @@ import pytest
 
 from gradedge.experiments import cli
 from gradedge.experiments.tools.sweep.spec import MAX_TRIALS, SweepError, load_spec
-
-GRID = """
-[sweep]
-scene = "small"
-seeds = [0, 1]
-set = ["experiment.chance_draws=4"]
-[sweep.grid]
-"detector.gate" = [6.0, 16.0]
-"""
-
-
-def _spec(tmp_path, text, name="spec.toml"):
-    path = tmp_path / name
-    path.write_text(text, encoding="utf-8")
-    return path
-
-
-def _rows(path):
-    with open(path, newline="", encoding="utf-8") as f:
-        return list(csv.DictReader(f))
+from tests.integration.test_sweep import GRID, read_rows as _rows, write_spec as _spec  # the spec both files run
 
 
 def _sweep(spec, out, *extra):
