@@ -71,7 +71,10 @@ def test_a_third_sample_whose_D_equals_the_gate_starts_no_feature(cls, kw, kerne
     D = float(probe.D[2])
     assert D > 1.0
     assert cls(GAMMA, gate=D, kernel=kernel, **kw).run(z, var).indices.tolist() == []
-    assert cls(GAMMA, gate=math.nextafter(D, 0.0), kernel=kernel, **kw).run(z, var).indices.tolist() == [2]
+    fired = cls(GAMMA, gate=math.nextafter(D, 0.0), kernel=kernel, **kw).run(z, var)
+    assert fired.indices.tolist() == [2]
+    event = fired.events[0]  # the feature carries the sample's range and its D
+    assert (event.kind, event.range, event.D, event.last_index) == ("gradient", float(z[2]), D, 1)
 
 
 @pytest.mark.parametrize("kernel", KERNELS)
