@@ -25,7 +25,6 @@ protocol from ``[seed, 3000]`` (:func:`gradedge.experiments.scoring.protocol.sco
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -87,6 +86,7 @@ class FrameFeatures:
     strength: np.ndarray    # (m,) float
     free: np.ndarray        # (m,) bool
     places: np.ndarray | None = None  # (m, d) where each lies, when not on its sample (a degraded oracle)
+    candidates: np.ndarray | None = None  # (n,) bool, sources.frames.sample_candidates of the frame, if known
 
     @property
     def points(self) -> np.ndarray:
@@ -99,33 +99,34 @@ class FrameFeatures:
 
 def frame_features(frame, detector, seed: int) -> FrameFeatures:
     """Detect every ring of ``frame`` and place its features (module docstring, 1)."""
-    idx, ev_idx, kinds, strength, free = [], [], [], [], []
+    idx, ev_idx, kinds, strength, free, candidates = [], [], [], [], [], []
     for k, scan in enumerate(frame.rings):
         kw = detector_kwargs(detector, seed, frame.index)
         if k and "seed" in kw and "seed" not in detector.params:
             kw["seed"] = list(kw["seed"]) + [k]  # each ring a stream of its own (ring 0 as a 2-D scan's)
         det = ge.detect_scan(scan, detector=detector.name, **kw)
-        f = features_from_events(scan, det, "near", True)
-        by_sample = {}
-        for e in det.events:  # strength of the event placed on each sample (the first, as placement keeps)
-            if e.kind in ge.FEATURE_KINDS:
-                by_sample.setdefault(e.near_index(), e.strength)
-        null = set(free_features(scan, "near", True).index.tolist())
+        f = features_from_events(scan, det, "near", True)  # its D is the event's strength (NaN for gaps)
+        null = free_features(scan, "near", True).index
         off = int(frame.ring_starts[k])
         idx.append(f.index + off)
         ev_idx.append(f.event_index + off)
         kinds.append(f.kind)
-        strength.append(np.array([by_sample.get(int(i), math.nan) for i in f.index], dtype=np.float64))
-        free.append(np.array([int(i) in null for i in f.index], dtype=bool))
+        strength.append(np.asarray(f.D, dtype=np.float64))
+        free.append(np.isin(f.index, null))
+        ring = scan.valid.copy()
+        ring[null] = False  # sample_candidates, from the null detector's run made here already
+        candidates.append(ring)
     return FrameFeatures(frame, np.concatenate(idx).astype(np.int64), np.concatenate(ev_idx).astype(np.int64),
-                         np.concatenate(kinds), np.concatenate(strength), np.concatenate(free))
+                         np.concatenate(kinds), np.concatenate(strength), np.concatenate(free),
+                         candidates=np.concatenate(candidates))
 
 
 def _view(features: FrameFeatures, visible: np.ndarray) -> protocol.ScanView:
     from gradedge.experiments.sources.frames import sample_candidates
 
     f = features.frame
-    return protocol.ScanView(f.points, sample_candidates(f), visible, features.index, features.strength,
+    candidates = sample_candidates(f) if features.candidates is None else features.candidates
+    return protocol.ScanView(f.points, candidates, visible, features.index, features.strength,
                              features.free, f.pose, features.places)
 
 
