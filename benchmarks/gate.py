@@ -4,8 +4,8 @@
                               [--gates 4 6 9 12 16 20 25]
 
 For each scene the scans are simulated once per seed (seeds 0..n-1) and every gate
-and update rule is run on the same scans (``run_repeatability(..., scans=,
-visible=)``, default ``chance_draws``).  Per gate, the mean over seeds of:
+and update rule is run on the same scans (``run_experiment(..., shared=)``,
+default ``chance_draws``).  Per gate, the mean over seeds of:
 
 repeatability (association radius 1 m; :mod:`gradedge.experiments.scoring`)
     ``feat/pose``  features per pose;
@@ -44,8 +44,8 @@ sys.path.insert(0, str(_HERE.parent))
 import gradedge.scenes as scenes  # noqa: E402
 from benchmarks.detector import corners_found  # noqa: E402
 from gradedge.experiments.config import ExperimentConfig  # noqa: E402
-from gradedge.experiments.pipeline.scene_run import run_repeatability  # noqa: E402
-from gradedge.experiments.sources.simulated import simulate_scans  # noqa: E402
+from gradedge.experiments.pipeline.experiment import run_experiment, shared_windows  # noqa: E402
+from gradedge.experiments.run_config import RunConfig  # noqa: E402
 
 GATES = (4.0, 6.0, 9.0, 12.0, 16.0, 20.0, 25.0)
 SIGMAS = (0.002, 0.01, 0.03)
@@ -90,11 +90,11 @@ def sweep_scene(name, rules, seeds, gates=GATES):
     rows = {}  # (rule, gate) -> list of per-seed dicts
     creases = set()
     for seed in seeds:
-        scans, visible = simulate_scans(scene, base.ladar_config(), seed, visibility=True)
+        shared = shared_windows(RunConfig(base.replace(seed=seed)), scene=scene)
         for rule in rules:
             for g in gates:
-                res = run_repeatability(base.replace(detector={"gate": g, "update": rule}, seed=seed), scene=scene,
-                                        scans=scans, visible=visible)
+                res = run_experiment(RunConfig(base.replace(detector={"gate": g, "update": rule}, seed=seed)),
+                                     shared=shared, scene=scene).paper
                 m = res.metrics()
                 t = m["truth"]
                 creases.add(t["crease_deg"])

@@ -31,10 +31,10 @@ HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]
 
 import gradedge as ge  # noqa: E402
-from gradedge.experiments.config import ExperimentConfig  # noqa: E402
-from gradedge.experiments.pipeline.scene_run import run_repeatability  # noqa: E402
-from gradedge.experiments.sources.simulated import simulate_scans  # noqa: E402
-from gradedge.experiments.results import RunDir, write_repeatability  # noqa: E402
+from gradedge.experiments.pipeline.experiment import run_experiment, shared_windows  # noqa: E402
+from gradedge.experiments.pipeline.output import write_result  # noqa: E402
+from gradedge.experiments.results import RunDir  # noqa: E402
+from gradedge.experiments.run_config import RunConfig  # noqa: E402
 
 GRADEDGE = Path(sys.executable).with_name("gradedge")
 FR079 = HERE.parents[1] / "shared" / "data" / "fr079" / "fr079.log"
@@ -119,14 +119,14 @@ def main():
     best = None
     for _ in range(args.repeats):
         t0 = time.perf_counter()
-        result = run_repeatability(ExperimentConfig())
+        result = run_experiment(RunConfig())
         t_run = time.perf_counter() - t0
         with tempfile.TemporaryDirectory() as tmp:
             t1 = time.perf_counter()
             with RunDir(tmp, "bench") as run:  # as the CLI writes: temp folder, fsync, rename
-                write_repeatability(result, run.path, figures=True)
+                write_result(result, run.path, figures=True)
             t_write = time.perf_counter() - t1
-        row = dict(result.timings, write_and_figures_s=t_write, total_in_process_s=time.perf_counter() - t0)
+        row = dict(result.paper.timings, write_and_figures_s=t_write, total_in_process_s=time.perf_counter() - t0)
         if best is None or row["total_in_process_s"] < best["total_in_process_s"]:
             best = row
     for k, v in best.items():
@@ -134,10 +134,8 @@ def main():
     m = result.metrics()
     print(f"   gain at 1 m {m['gain_all']} (chance {m['chance_gain_all']:.2f}), all-pose groups {m['repeated_all']}")
 
-    cfg = ExperimentConfig()
-    import gradedge.scenes as scenes
-
-    scans = simulate_scans(scenes.load(cfg.scene), cfg.ladar_config(), cfg.seed)
+    windows, _ = shared_windows(RunConfig())
+    scans = [f.rings[0] for f in windows[0].frames]
     n = sum(len(s) for s in scans)
     print(f"2. ms per scan ({len(scans)} scans of {n // len(scans)} samples, detect_scan, best of {args.repeats}):")
     for name in sorted(ge.DETECTORS):

@@ -28,9 +28,8 @@ import warnings
 from pathlib import Path
 
 from gradedge.errors import GradedgeError
-from gradedge.experiments.config import dump_toml
 
-__all__ = ["RunDir", "make_run_dir", "ResultsWarning", "write_json", "write_run_json", "provenance", "write_repeatability",
+__all__ = ["RunDir", "make_run_dir", "ResultsWarning", "write_json", "write_run_json", "provenance",
            "ResultsError", "TMP_PREFIX", "incomplete", "require_complete", "remove_stale"]
 
 #: The packages whose versions every run.json records.
@@ -456,29 +455,3 @@ def make_run_dir(out: str | Path, name: str) -> Path:
     if problem:
         warnings.warn(problem, ResultsWarning, stacklevel=2)
     return run
-
-
-def write_repeatability(result, run_dir: Path, figures: bool = True, figure_options=None,
-                        figure_jobs=None) -> dict:
-    """Write a :class:`~gradedge.experiments.pipeline.scene_run.RepeatabilityResult` into ``run_dir``;
-    ``figure_options`` (:class:`gradedge.experiments.viz.figure_output.FigureOptions`) sets the
-    figures' format and dpi.  ``figure_jobs`` (an
-    :class:`gradedge.experiments.viz.figure_jobs.RepeatabilityFigures` the run was told to, writing
-    into ``run_dir`` with those options) draws the figures instead of this process:
-    the other files are written while its workers draw, then it is waited for."""
-    from gradedge.experiments.scoring.metrics import write_features_csv
-
-    if figures and figure_jobs is not None:
-        figure_jobs.submit_rest(result)  # its workers draw while the files below are written
-    (run_dir / "config.toml").write_text(dump_toml(result.config.to_dict()), encoding="utf-8")
-    metrics = result.metrics()
-    write_json(run_dir / "metrics.json", metrics)
-    write_run_json(run_dir, result.timings)
-    write_features_csv(run_dir / "features.csv", [result.window], result.config.radius)
-    if figures and figure_jobs is not None:
-        figure_jobs.finish(result)
-    elif figures:
-        from gradedge.experiments.viz import plots
-
-        plots.save_repeatability_figures(result, run_dir, figure_options)
-    return metrics

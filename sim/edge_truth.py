@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["EDGE_KINDS", "Edges", "scene_edges", "silhouette_edges", "ring_crossings", "visible_points"]
+__all__ = ["EDGE_KINDS", "Edges", "SweepTruth", "scene_edges", "silhouette_edges", "ring_crossings", "visible_points",
+           "sweep_truth"]
 
 
 #: Kinds of true 3-D edges.
@@ -219,3 +220,28 @@ def visible_points(world, origin, points, range_min: float, range_max: float, ma
         hits = world.cast_segments(np.broadcast_to(o, (i.size, 3)).copy(), ends)
         out[i] = ~np.isfinite(hits.distance)
     return out
+
+
+@dataclass(frozen=True, eq=False)
+class SweepTruth:
+    """What one sweep sees of the true edges: ``points`` (c, 3) m, the crossings of the
+    rings with the edges in range and in sight; ``ring`` (c,) int; ``kind`` (c,) str
+    (:data:`EDGE_KINDS`); ``label`` (c,) str, the object's class."""
+
+    points: np.ndarray
+    ring: np.ndarray
+    kind: np.ndarray
+    label: np.ndarray
+
+
+def sweep_truth(world, scene, origin, elevations, range_min: float, range_max: float, crease_deg: float = 60.0,
+                edges: Edges | None = None) -> SweepTruth:
+    """The true edges a level sensor at ``origin`` ((3,) m) sees with rings at
+    ``elevations`` (rad): the scene's edges (``edges``, :func:`scene_edges` at
+    ``crease_deg`` when None) and this origin's silhouettes, crossed by each ring's cone
+    (:func:`ring_crossings`), in range and in sight (:func:`visible_points`)."""
+    edges = scene_edges(scene, crease_deg) if edges is None else edges
+    allowed = Edges.concat([edges, silhouette_edges(scene, origin, crease_deg)])
+    pts, eidx, ring = ring_crossings(allowed, origin, elevations)
+    seen = visible_points(world, origin, pts, range_min, range_max)
+    return SweepTruth(pts[seen], ring[seen], allowed.kind[eidx[seen]], allowed.label[eidx[seen]])

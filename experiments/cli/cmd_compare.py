@@ -1,14 +1,19 @@
 """``gradedge compare``: every detector on the same scans, one table.
 
-Runs :func:`gradedge.experiments.tools.compare.compare_scene` or
-:func:`~gradedge.experiments.tools.compare.compare_log` and prints its table.
+Runs :func:`gradedge.experiments.tools.compare.compare_scene` (a scene, 2-D or with
+``--sensor`` 3-D) or :func:`~gradedge.experiments.tools.compare.compare_log` and prints its
+table; the config is read as ``gradedge repeatability`` reads it.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from gradedge.experiments.cli.cli_helpers import echo, log_arguments, progress_bar, read_options, set_argument
+import argparse
+
+from gradedge.experiments.cli.cli_helpers import echo, log_arguments, progress_bar, set_argument
+from gradedge.experiments.cli.cmd_repeatability import run_config_of
+from gradedge.experiments.run_config import LEVEL_SENSORS
 
 __all__ = ["add_parser", "cmd_compare"]
 
@@ -31,34 +36,22 @@ def cmd_compare(args) -> int:
                           f"each detector once")
     # --set <name>.KEY=VALUE sets one detector's table; the rest is the shared config
     shared_sets, detector_sets = split_detector_sets(names, args.set)
-    if args.log is not None:
-        if args.scene is not None:
-            raise ValueError("--scene and --log exclude each other: a log brings its own scans")
-        import dataclasses
+    if args.log is None and (args.spacing is not None or args.max_windows is not None or args.workers is not None):
+        raise ValueError("--spacing, --max-windows and --workers only apply to real logs (--log LOG)")
+    config = run_config_of(argparse.Namespace(**{**vars(args), "set": shared_sets, "detector": None, "radius": None,
+                                                 "window": None, "stride": None}))
+    from gradedge.experiments.viz.figure_output import RUN_DPI, FigureOptions, figure_options
 
-        from gradedge.experiments.sources.log_config import load_log_config
-
-        run = load_log_config(args.config, shared_sets).replace(
-            log=args.log, experiment={"seed": args.seed},
-            windows={"spacing": args.spacing, "max_windows": args.max_windows})
-        run = dataclasses.replace(run, read=read_options(args, run.read))
-        tables, name = run.to_dict(), Path(args.log).stem
-    else:
-        if args.spacing is not None or args.max_windows is not None or args.workers is not None:
-            raise ValueError("--spacing, --max-windows and --workers only apply to real logs (--log LOG)")
-        from gradedge.experiments.config import load_config
-
-        config = load_config(args.config, shared_sets, scene=args.scene, seed=args.seed)
-        tables, name = config.to_dict(), None  # the scene's name, known once it is loaded
+    options = figure_options(args, FigureOptions(dpi=RUN_DPI))
+    name = Path(config.log).stem if config.kind == "log" else None  # a scene's name, known once it is loaded
     with RunDir(args.out, f"compare_{name or 'scene'}") as run_dir:
         with progress_bar(len(names), "compare", args.quiet) as step:
-            if args.log is not None:
-                result = compare_log(args.log, run, names, progress=step, workers=args.workers,
-                                     detector_sets=detector_sets)
+            if config.kind == "log":
+                result = compare_log(config, names, progress=step, workers=args.workers, detector_sets=detector_sets)
             else:
                 result = compare_scene(config, names, progress=step, detector_sets=detector_sets)
-                run_dir.name = f"compare_{result.source}"
-        write_compare(result, run_dir.path, config=tables)
+                run_dir.name = f"compare_{result.source}" + ("_3d" if config.kind == "scene3d" else "")
+        write_compare(result, run_dir.path, config=config.to_dict(), figure_options=options)
     echo(result.markdown())
     echo(f"\nresults: {run_dir.final}")
     return 0
@@ -66,15 +59,21 @@ def cmd_compare(args) -> int:
 
 def add_parser(subparsers):
     """Register ``gradedge compare``."""
-    p = subparsers.add_parser("compare", help="every detector on the same scans, one table")
+    p = subparsers.add_parser("compare", help="every detector on the same scans, one table (a scene, 2-D or 3-D, "
+                              "or a log)")
     p.add_argument("--scene", help="scene name or file (default from config: paper_outdoor)")
-    p.add_argument("--config", help="experiment config TOML")
+    p.add_argument("--sensor", metavar="PRESET",
+                   help=f"a multi-beam sensor preset ({', '.join(LEVEL_SENSORS)}): compare in 3-D")
+    p.add_argument("--config", help="run config TOML (a saved config.toml too)")
     set_argument(p, extra=" On compare, --set NAME.KEY=VALUE sets one compared detector's key "
                  "(--set planar.gate=3, --set gradient.params.X=1); a bare detector.KEY only when one is compared.")
     p.add_argument("--detectors", default="all", help="comma-separated detector names or module:Class, or all "
                    "(default: the built-ins and installed plugins)")
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--out", default="results", help="results folder (default results/)")
+    from gradedge.experiments.viz.figure_output import RUN_DPI, add_figure_arguments
+
+    add_figure_arguments(p, default_dpi=RUN_DPI)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     g = p.add_argument_group("real logs")
     g.add_argument("--log", help="CARMEN log or ROS bag with poses")

@@ -1,8 +1,12 @@
-"""``gradedge repeatability``: the multi-position repeatability experiment (Section 5) on a scene or a log.
+"""``gradedge repeatability``: the multi-position repeatability experiment (Section 5) on any source.
 
-Runs :func:`gradedge.experiments.pipeline.scene_run.run_repeatability` on a scene, or
-:func:`gradedge.experiments.pipeline.log_run.run_log_repeatability` on a log (``--log``),
-writes the results folder and prints the summary.
+``--scene S`` runs it on a simulated scene with the 2-D ladar of the config, ``--scene S
+--sensor PRESET`` with a multi-beam sensor (a 3-D run), ``--log LOG`` on a CARMEN log or
+a ROS bag.  Every source goes through
+:func:`gradedge.experiments.pipeline.experiment.run_experiment`, and its results folder is
+written by :func:`gradedge.experiments.pipeline.output.write_result`; the table printed is
+:func:`gradedge.experiments.pipeline.summaries.summary`'s.  ``gradedge repeatability3d`` is
+the same command with a sensor (default ``vlp16``) and scene ``outdoor_3d`` by default.
 """
 
 from __future__ import annotations
@@ -10,109 +14,109 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from gradedge.experiments.cli.cli_helpers import detector_sets, echo, fmt, log_arguments, log_progress, progress_bar, \
+from gradedge.experiments.cli.cli_helpers import detector_sets, echo, log_arguments, log_progress, progress_bar, \
     read_options, set_argument
+from gradedge.experiments.run_config import LEVEL_SENSORS
 
-__all__ = ["add_parser", "cmd_repeatability_log", "cmd_repeatability"]
+__all__ = ["add_parser", "add_run_arguments", "run_config_of", "cmd_repeatability"]
 
-
-def _summary(metrics) -> str:
-    from gradedge.experiments.scoring.metrics import summary_table
-
-    lines = [
-        f"scene {metrics['scene']}, detector {metrics['detector']} {metrics['detector_config']}, "
-        f"features on the {metrics['features_config']['side']} side, gaps {'counted' if metrics['features_config']['gaps'] else 'ignored'}",
-        f"features per pose: {metrics['features_per_pose']} "
-        f"(free edges {metrics['free_features_per_pose']}, detected {metrics['gradient_features_per_pose']})",
-        "",
-        summary_table(metrics),
-        "",
-    ]
-    t = metrics["truth"]
-    lines.append(f"truth (within {t['tolerance_m']} m): precision {fmt(t['precision'])}, recall {fmt(t['recall'])}, "
-                 f"f1 {fmt(t['f1'])}")
-    for key, sub in t["by_label"].items():
-        lines.append(f"  {key:17s} precision {fmt(sub['precision'])} recall {fmt(sub['recall'])}")
-    g = metrics["repeated_groups_at_true_discontinuities"]["all_poses"]
-    lines.append(f"all-pose groups at a true view-independent edge: {g['real']} of {g['groups']}")
-    if metrics["scene"] == "paper_outdoor":  # the paper's Section 5 scene, and only it
-        lines.append("(the paper reports 18 features found from all five positions within 1 m)")
-    return "\n".join(lines)
+#: Flags only a log run takes.
+LOG_ONLY = ("spacing", "window", "stride", "max_windows", "range_sigma", "topic", "pose_topic")
+#: Flags only a multi-beam (3-D) run takes, and the [sensor] key each sets.
+SENSOR_FLAGS = {"sensor_height": "height", "backend": "backend"}
 
 
-def cmd_repeatability_log(args) -> int:
-    from gradedge.experiments.viz.figure_output import RUN_DPI, FigureOptions, figure_options
-    from gradedge.experiments.pipeline.log_output import summary, write_log_repeatability
-    from gradedge.experiments.pipeline.log_run import run_log_repeatability
-    from gradedge.experiments.sources.log_config import load_log_config
-    from gradedge.experiments.results import RunDir
-
-    if args.scene is not None:
-        raise ValueError("--scene and --log exclude each other: a log brings its own scans")
-    base = load_log_config(args.config, detector_sets(args))
-    overrides = {"seed": args.seed, "radius": args.radius}
-    run = base.replace(log=args.log, experiment=overrides,
-                       windows={"spacing": args.spacing, "window": args.window, "stride": args.stride,
-                                "max_windows": args.max_windows})
+def run_config_of(args, *, default_scene: str | None = None, default_sensor: str | None = None):
+    """The :class:`~gradedge.experiments.run_config.RunConfig` of a run command's flags: the
+    ``--config`` file, then ``--detector`` and ``--set``, then the other flags."""
     import dataclasses
 
-    run = dataclasses.replace(run, read=read_options(args, run.read))
-    options = figure_options(args, FigureOptions(dpi=RUN_DPI))  # checked before any computation
-    with RunDir(args.out, f"{Path(args.log).stem}_{run.experiment.detector.name}") as run_dir:
-        with log_progress("repeatability", args.quiet) as step:
-            result = run_log_repeatability(args.log, run, variants=args.variants, progress=step)
-        metrics = write_log_repeatability(result, run_dir.path, figures=not args.no_figures, figure_options=options)
-    echo(summary(metrics))
-    echo(f"\nresults: {run_dir.final}")
-    return 0
+    from gradedge.experiments.config import ConfigError
+    from gradedge.experiments.run_config import load_run_config
 
-
-def cmd_repeatability(args) -> int:
-    if args.log is not None:
-        return cmd_repeatability_log(args)
-    used = [f"--{k.replace('_', '-')}" for k in ("spacing", "window", "stride", "max_windows", "range_sigma", "topic",
-                                                   "pose_topic")
-            if getattr(args, k) is not None] + (["--lenient"] if args.lenient else [])
-    if used:
+    log = getattr(args, "log", None)
+    used = [f"--{k.replace('_', '-')}" for k in LOG_ONLY if getattr(args, k, None) is not None] \
+        + (["--lenient"] if getattr(args, "lenient", False) else [])
+    if used and log is None:
         raise ValueError(f"{', '.join(used)} only apply to real logs (--log LOG)")
-    from gradedge.experiments.config import ConfigError, load_config
-    from gradedge.experiments.pipeline.scene_run import run_repeatability
-    from gradedge.experiments.results import RunDir, write_repeatability
+    sets = detector_sets(args)
+    for flag, key in SENSOR_FLAGS.items():
+        if getattr(args, flag, None) is not None:
+            sets.append(f"sensor.{key}={getattr(args, flag)!r}".replace("'", '"'))
+    if getattr(args, "gate", None) is not None:
+        sets.append(f"detector.gate={args.gate!r}")
+    if getattr(args, "draws", None) is not None:
+        sets.append(f"experiment.chance_draws={args.draws}")
+    scene, sensor = args.scene, getattr(args, "sensor", None)
+    if log is None and args.config is None:
+        scene = scene if scene is not None else default_scene
+        sensor = sensor if sensor is not None else default_sensor
+    if any(s.startswith("sensor.") for s in sets) and sensor is None and log is None and args.config is None:
+        sensor = default_sensor or "vlp16"
+    config = load_run_config(args.config, sets, scene=scene, log=log, sensor=sensor, seed=args.seed,
+                             radius=args.radius)
+    if config.kind == "log":
+        config = config.replace(windows={"spacing": args.spacing, "window": getattr(args, "window", None),
+                                         "stride": getattr(args, "stride", None), "max_windows": args.max_windows})
+        config = dataclasses.replace(config, read=read_options(args, config.read))
+    elif config.kind == "scene" and any(getattr(args, f, None) is not None for f in SENSOR_FLAGS):
+        raise ValueError("--sensor-height and --backend are for a multi-beam sensor (--sensor PRESET)")
+    try:  # the scene's resolved path and content, as saved; refused when no longer what a saved config ran
+        return config.pinned()
+    except ConfigError as exc:
+        raise (ConfigError(str(exc), file=args.config) if exc.file is None and args.config else exc) from None
 
-    overrides = {"scene": args.scene, "seed": args.seed, "radius": args.radius}
+
+def _run_name(config, scene) -> str:
+    d = config.experiment.detector.name
+    if config.kind == "log":
+        return f"{Path(config.log).stem}_{d}"
+    if config.kind == "scene3d":
+        return f"{scene.name}_{config.sensor.preset}_{d}_3d"
+    return f"{scene.name}_{d}"
+
+
+def cmd_repeatability(args, *, default_scene: str | None = None, default_sensor: str | None = None) -> int:
+    from gradedge.experiments.pipeline.experiment import run_experiment
+    from gradedge.experiments.pipeline.output import write_result
+    from gradedge.experiments.pipeline.summaries import summary
+    from gradedge.experiments.results import RunDir
     from gradedge.experiments.viz.figure_jobs import RepeatabilityFigures, figure_pool
     from gradedge.experiments.viz.figure_output import RUN_DPI, FigureOptions, figure_options
 
     options = figure_options(args, FigureOptions(dpi=RUN_DPI))  # checked before any computation
+    scene_figures = args.log is None and getattr(args, "sensor", None) is None and default_sensor is None
     # The figure workers start first: they import matplotlib while this process imports
-    # the simulator (load_config's ladar table) and simulates (gradedge.experiments.viz.figure_jobs).
-    with figure_pool(0 if args.no_figures else None) as pool:
-        config = load_config(args.config, detector_sets(args), **overrides)
-        try:  # the scene's resolved path and content, as saved; refused when no longer what a saved config ran
-            config = config.pinned()
-        except ConfigError as exc:
-            raise (ConfigError(str(exc), file=args.config) if exc.file is None and args.config else exc) from None
-        import gradedge.scenes as scenes
+    # the simulator and simulates; they are given the figures once the run is computed.
+    with figure_pool(0 if args.no_figures or not scene_figures else None) as pool:
+        config = run_config_of(args, default_scene=default_scene, default_sensor=default_sensor)
+        scene = None
+        if config.kind != "log":
+            import gradedge.scenes as scenes
 
-        scene = scenes.load(config.scene)
-        logging.getLogger("gradedge").debug(f"config and scene {scene.name!r} loaded (the simulator imported)")
-        with RunDir(args.out, f"{scene.name}_{config.detector.name}") as run_dir, \
+            scene = scenes.load(config.experiment.scene)
+            logging.getLogger("gradedge").debug(f"config and scene {scene.name!r} loaded (the simulator imported)")
+        with RunDir(args.out, _run_name(config, scene)) as run_dir, \
                 RepeatabilityFigures(run_dir.path, options, pool) as figures:
-            with progress_bar(len(scene.poses) + 3, "repeatability", args.quiet) as step:
-                result = run_repeatability(config, scene=scene, progress=step,
-                                           listener=None if args.no_figures else figures)
-            metrics = write_repeatability(result, run_dir.path, figures=not args.no_figures, figure_options=options,
-                                          figure_jobs=figures)
-    echo(_summary(metrics))
+            if config.kind == "log":
+                with log_progress("repeatability", args.quiet) as step:
+                    result = run_experiment(config, progress=step, variants=args.variants)
+            else:
+                steps = len(scene.poses) + (3 if config.kind == "scene" else 0)
+                with progress_bar(steps, "repeatability", args.quiet) as step:
+                    result = run_experiment(config, progress=step, scene=scene)
+            metrics = write_result(result, run_dir.path, figures=not args.no_figures, figure_options=options,
+                                   figure_jobs=figures if config.kind == "scene" and not args.no_figures else None)
+    echo(summary(metrics, result.kind))
     echo(f"\nresults: {run_dir.final}")
     return 0
 
 
-def add_parser(subparsers):
-    """Register ``gradedge repeatability [--scene S | --log LOG] ...``."""
-    p = subparsers.add_parser("repeatability", help="the multi-position repeatability experiment (Section 5)")
-    p.add_argument("--scene", help="scene name or file (default from config: paper_outdoor)")
-    p.add_argument("--config", help="experiment config TOML (see `gradedge config dump`)")
+def add_run_arguments(p, *, scene_help: str, sensor_help: str) -> None:
+    """The flags of a run on any source (``repeatability``, ``repeatability3d``)."""
+    p.add_argument("--scene", help=scene_help)
+    p.add_argument("--sensor", metavar="PRESET", help=sensor_help)
+    p.add_argument("--config", help="run config TOML (see `gradedge config dump`; a saved config.toml reruns its run)")
     set_argument(p)
     p.add_argument("--detector", help="detector name: gradient, unscented, planar, ... (gradedge list detectors), "
                    "or module:Class for one's own (docs/plugins.md)")
@@ -124,6 +128,9 @@ def add_parser(subparsers):
 
     add_figure_arguments(p, default_dpi=RUN_DPI)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    g = p.add_argument_group("multi-beam sensors", "with --sensor (or a [sensor] table): a 3-D run")
+    g.add_argument("--sensor-height", type=float, help="m above z = 0 (default 1.8; sets sensor.height)")
+    g.add_argument("--backend", choices=("pybullet", "embree"), help="ray casting (default pybullet)")
     g = p.add_argument_group("real logs", "run on a CARMEN log or ROS bag instead of a scene")
     g.add_argument("--log", help="CARMEN log or ROS bag with poses")
     g.add_argument("--spacing", type=float, help="least travel between the scans of a window in m (default 1.0)")
@@ -133,5 +140,14 @@ def add_parser(subparsers):
     g.add_argument("--variants", action="store_true", help="also score the far-side and gradient-only placements "
                    "(as simulated runs always do; doubles the run time)")
     log_arguments(g)
+
+
+def add_parser(subparsers):
+    """Register ``gradedge repeatability [--scene S [--sensor PRESET] | --log LOG] ...``."""
+    p = subparsers.add_parser("repeatability", help="the multi-position repeatability experiment (Section 5) on a "
+                              "scene (2-D or, with --sensor, 3-D) or a log")
+    add_run_arguments(p, scene_help="scene name or file (default from config: paper_outdoor)",
+                      sensor_help=f"a multi-beam sensor preset ({', '.join(LEVEL_SENSORS)}): a 3-D run "
+                                  "(default: the config's 2-D ladar)")
     p.set_defaults(func=cmd_repeatability)
     return p

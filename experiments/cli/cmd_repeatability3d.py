@@ -1,52 +1,33 @@
-"""``gradedge repeatability3d``: the repeatability experiment with a multi-beam 3-D ladar.
+"""``gradedge repeatability3d``: ``gradedge repeatability`` with a multi-beam sensor.
 
-Runs :func:`gradedge.experiments.pipeline.three_d_run.run_repeatability3d` and writes
-its results (:func:`~gradedge.experiments.pipeline.three_d_run.write_result`).
+The same command, flags and results as :mod:`gradedge.experiments.cli.cmd_repeatability`,
+with a sensor (``--sensor``, default ``vlp16``) and the scene ``outdoor_3d`` by default.
 """
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
-from pathlib import Path
+from gradedge.experiments.cli.cmd_repeatability import add_run_arguments, cmd_repeatability
+from gradedge.experiments.run_config import LEVEL_SENSORS
 
-from gradedge.experiments.pipeline.three_d_run import LEVEL_SENSORS, ThreeDConfig
-from gradedge.experiments.cli.cli_helpers import echo
+__all__ = ["add_parser", "cmd_repeatability3d", "DEFAULT_SCENE", "DEFAULT_SENSOR"]
 
-__all__ = ["add_parser", "cmd_repeatability3d"]
+DEFAULT_SCENE = "outdoor_3d"
+DEFAULT_SENSOR = "vlp16"
+
+
+def cmd_repeatability3d(args) -> int:
+    if args.log is not None:
+        raise ValueError("repeatability3d simulates a multi-beam sensor; a log is run by gradedge repeatability --log")
+    return cmd_repeatability(args, default_scene=DEFAULT_SCENE, default_sensor=DEFAULT_SENSOR)
 
 
 def add_parser(subparsers):
     """Register ``gradedge repeatability3d``."""
-    p = subparsers.add_parser("repeatability3d", help="the repeatability experiment with a multi-beam 3-D ladar")
-    # the fields' defaults, without ThreeDConfig()'s check (it imports the simulator)
-    d = argparse.Namespace(**{f.name: f.default for f in dataclasses.fields(ThreeDConfig)})
-    p.add_argument("--scene", default=d.scene, help=f"scene name or file (default {d.scene})")
-    p.add_argument("--sensor", default=d.sensor, help=f"sensor preset, one of {', '.join(LEVEL_SENSORS)} "
-                   f"(default {d.sensor})")
-    p.add_argument("--sensor-height", type=float, default=d.sensor_height, help="m above z = 0 (default 1.8)")
-    p.add_argument("--detector", default=d.detector, help="a name in gradedge list detectors (default gradient)")
-    p.add_argument("--gate", type=float, help="the detector's gate (default: its own)")
-    p.add_argument("--radius", type=float, default=d.radius, help="headline radius in m (default 1.0)")
-    p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--draws", type=int, default=d.draws, help="chance draws (default 200)")
-    p.add_argument("--backend", default=d.backend, help="ray casting: pybullet (default) or embree")
-    p.add_argument("--out", default="results", help="results folder (default results/)")
-    p.add_argument("--no-figures", action="store_true")
+    p = subparsers.add_parser("repeatability3d", help="the repeatability experiment with a multi-beam 3-D ladar "
+                              "(repeatability --sensor vlp16 --scene outdoor_3d)")
+    add_run_arguments(p, scene_help=f"scene name or file (default {DEFAULT_SCENE})",
+                      sensor_help=f"sensor preset, one of {', '.join(LEVEL_SENSORS)} (default {DEFAULT_SENSOR})")
+    p.add_argument("--gate", type=float, help="the detector's gate (default: its own; same as --set detector.gate=G)")
+    p.add_argument("--draws", type=int, help="chance draws (default 200; sets experiment.chance_draws)")
     p.set_defaults(func=cmd_repeatability3d)
     return p
-
-
-def cmd_repeatability3d(args) -> int:
-    from gradedge.experiments.pipeline.three_d_run import run_repeatability3d, summary, write_result
-    from gradedge.experiments.results import RunDir
-
-    config = ThreeDConfig(scene=args.scene, sensor=args.sensor, sensor_height=args.sensor_height,
-                          detector=args.detector, gate=args.gate, radius=args.radius, seed=args.seed,
-                          draws=args.draws, backend=args.backend)
-    with RunDir(args.out, f"{Path(config.scene).stem}_{config.sensor}_{config.detector}_3d") as run:
-        result = run_repeatability3d(config)
-        metrics = write_result(result, run.path, figures=not args.no_figures)
-    echo(summary(metrics))
-    echo(f"\nresults: {run.final}")
-    return 0

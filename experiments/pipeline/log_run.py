@@ -30,15 +30,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import gradedge as ge
-import gradedge.io as gio
 from gradedge.experiments.config import ExperimentConfig
-from gradedge.experiments.sources.log_config import LogRunConfig, ReadOptions
 from gradedge.experiments.pipeline.log_detection import noise_metrics
-from gradedge.experiments.sources.log_windows import Chain, scan_index
+from gradedge.experiments.run_config import RunConfig
 from gradedge.experiments.scoring.metrics import score_metrics, spread_stats
+from gradedge.experiments.sources.log_config import ReadOptions
 from gradedge.experiments.scoring.window import WindowScore, detector_kwargs, scan_features, score_window
 
-__all__ = ["no_window_reason", "LogRepeatabilityResult", "run_log_repeatability", "CHANCE_STREAM"]
+__all__ = ["LogRepeatabilityResult", "LogScorer", "run_log_repeatability", "CHANCE_STREAM"]
 
 CHANCE_STREAM = 1000
 
@@ -53,7 +52,7 @@ class LogRepeatabilityResult:
     what was asked, e.g. ``auto``).
     """
 
-    config: LogRunConfig
+    config: RunConfig
     stats: object  # gradedge.io.ReadStats
     windows: list
     trajectory: np.ndarray  # (n, 3) robot poses of every posed scan read
@@ -106,38 +105,20 @@ class LogRepeatabilityResult:
         }
 
 
-def no_window_reason(path, n_scans: int, travel: float, wcfg, stats) -> str:
-    """Why a log gives no window, naming the cause and the fix that fits it: poses that
-    never move because their stamps repeat (a writer's bug: the poses at a stamp already
-    seen are ignored, ``read.ignored``), poses that never move, scans outside the poses'
-    time range (``read.dropped``), or too little travel for the spacing."""
-    repeated = sum(n for key, n in (stats.ignored or {}).items() if "repeated stamp" in key)
-    head = f"{path}: {n_scans} scans over {travel:.2f} m of travel give no window of {wcfg.window} scans"
-    if travel < 1e-9 and repeated:
-        return (f"{head}: the poses never move because their stamps repeat — {repeated} poses at a stamp already "
-                f"seen were ignored (read.ignored); the log's pose stamps are broken: fix them where it was written")
-    if travel < 1e-9:
-        return f"{head}: the poses never move (a robot standing still); repeatability needs scans from other places"
-    if stats.dropped and n_scans < wcfg.window:
-        return (f"{head}: {stats.dropped} scans fell outside the poses' time range and were left out "
-                f"(read.dropped); check the pose topic (--pose-topic) and the stamps")
-    return (f"{head} >= {wcfg.spacing:g} m apart (needs >= {(wcfg.window - 1) * wcfg.spacing:g} m of travel); "
-            f"lower --spacing or --window")
-
-
-def run_log_repeatability(path, config: ExperimentConfig | LogRunConfig | None = None,
+def run_log_repeatability(path, config: ExperimentConfig | RunConfig | None = None,
                           read: ReadOptions | None = None, *, spacing: float | None = None,
                           window: int | None = None, stride: int | None = None, max_windows: int | None = None,
                           variants: bool = False, progress=None) -> LogRepeatabilityResult:
-    """Section 5's repeatability experiment over windows of a real log (module docstring).
+    """Section 5's repeatability experiment over windows of a real log (module docstring):
+    the log kind of :func:`gradedge.experiments.pipeline.experiment.run_experiment`.
 
     Parameters
     ----------
     path : path
         CARMEN log or ROS bag whose scans have poses.
-    config : ExperimentConfig or LogRunConfig, optional
+    config : ExperimentConfig or RunConfig, optional
         Seed, radii, chance draws, detector and feature placement (the scene and ladar
-        of an ExperimentConfig are unused).  A LogRunConfig brings read options and
+        of an ExperimentConfig are unused).  A RunConfig brings read options and
         window settings too; the keyword arguments override them.
     read : ReadOptions, optional
     spacing, window, stride, max_windows
@@ -156,66 +137,49 @@ def run_log_repeatability(path, config: ExperimentConfig | LogRunConfig | None =
         A scan without a pose, a log too short for one window, or a
         :class:`~gradedge.io.LogError` of the reader.
     """
-    run = config if isinstance(config, LogRunConfig) else LogRunConfig(experiment=config or ExperimentConfig())
+    from gradedge.experiments.pipeline.experiment import run_experiment
+
+    run = config if isinstance(config, RunConfig) else RunConfig(experiment=config or ExperimentConfig())
     run = run.replace(log=str(path),
                       windows={"spacing": spacing, "window": window, "stride": stride, "max_windows": max_windows})
     if read is not None:
         run = dataclasses.replace(run, read=read)
-    t0 = time.perf_counter()
-    # config.toml keeps "auto" (the estimate is deterministic); the reader gets the model
-    read_used, estimate = run.read.resolve(path)
-    cfg, wcfg = run.experiment, run.windows
+    return run_experiment(run, progress=progress, variants=variants).paper
 
-    timings = {"estimate_noise_s": time.perf_counter() - t0, "detect_s": 0.0, "score_s": 0.0}
-    reader = read_used.open(path)
-    chain_rule = Chain(wcfg.spacing)
-    pending = []  # ScanFeatures of chain scans not yet consumed by every window they belong to
-    chain_index: list[int] = []
-    travel: dict[int, float] = {}
-    windows: list[WindowScore] = []
-    traj, traj_index = [], []
-    stopped = False
-    to_skip = 0  # chain scans between windows when stride > window
-    for k, scan in enumerate(reader):
-        s_index = scan_index(scan, k)
-        if progress is not None:
-            progress(scans=1)
-        if scan.pose is None:
-            note = scan.meta.get("pose_note")
-            raise gio.LogError(path, None, (
-                f"scan {s_index} has no pose; the repeatability experiment needs poses (CARMEN: VERTEX2 or logged "
-                f"ones; bags: nav_msgs/Odometry or /tf, --pose-topic)" + (f": {note}" if note else "")))
-        traj.append(scan.pose)
-        traj_index.append(s_index)
-        if not chain_rule.offer(scan.pose[:2]):
-            continue
-        chain_index.append(s_index)
-        if to_skip:
-            to_skip -= 1
-            continue
+
+class LogScorer:
+    """Scores a :class:`~gradedge.experiments.sources.frames.LogSource`'s windows as they
+    come (:meth:`add`), then the run (:meth:`finish`); each chain scan is detected once,
+    however many windows it is in."""
+
+    def __init__(self, run: RunConfig, source, variants: bool = False):
+        self.run, self.source, self.variants = run, source, variants
+        self.windows: list[WindowScore] = []
+        self.timings = {"estimate_noise_s": 0.0, "detect_s": 0.0, "score_s": 0.0}
+        self._scored: dict = {}  # frame index -> ScanFeatures, for the windows still to come
+
+    def add(self, window) -> None:
+        cfg = self.run.experiment
         t1 = time.perf_counter()
-        detection = ge.detect_scan(scan, detector=cfg.detector.name, **detector_kwargs(cfg.detector, cfg.seed, s_index))
-        timings["detect_s"] += time.perf_counter() - t1
-        travel[s_index] = chain_rule.travel
-        pending.append(scan_features(scan, detection, cfg.features.side, cfg.features.gaps, variants, s_index))
-        if len(pending) < wcfg.window:
-            continue
-        # a full window: score it, then drop the chain scans no later window uses
-        t1 = time.perf_counter()
-        w = len(windows)
-        windows.append(score_window(pending[:wcfg.window], cfg.radii, [cfg.seed, CHANCE_STREAM, w], cfg.chance_draws,
-                                    index=w))
-        timings["score_s"] += time.perf_counter() - t1
-        pending = pending[wcfg.stride:]
-        to_skip = max(0, wcfg.stride - wcfg.window)
-        if progress is not None:
-            progress(windows=1)
-        if wcfg.max_windows is not None and len(windows) >= wcfg.max_windows:
-            stopped = True
-            break
-    if not windows:
-        raise ValueError(no_window_reason(path, len(traj), chain_rule.travel, wcfg, reader.stats))
-    timings["total_s"] = time.perf_counter() - t0
-    return LogRepeatabilityResult(run, reader.stats, windows, np.array(traj, dtype=np.float64),
-                                  np.array(traj_index, dtype=np.int64), chain_index, travel, read_used, stopped,
-                                  estimate, timings)
+        scored = []
+        for f in window.frames:
+            if f.index not in self._scored:
+                scan = f.rings[0]
+                detection = ge.detect_scan(scan, detector=cfg.detector.name,
+                                           **detector_kwargs(cfg.detector, cfg.seed, f.index))
+                self._scored[f.index] = scan_features(scan, detection, cfg.features.side, cfg.features.gaps,
+                                                      self.variants, f.index)
+            scored.append(self._scored[f.index])
+        t2 = time.perf_counter()
+        self.timings["detect_s"] += t2 - t1
+        w = len(self.windows)
+        self.windows.append(score_window(scored, cfg.radii, [cfg.seed, CHANCE_STREAM, w], cfg.chance_draws, index=w))
+        self.timings["score_s"] += time.perf_counter() - t2
+        keep = {f.index for f in window.frames[self.run.windows.stride:]}
+        self._scored = {k: v for k, v in self._scored.items() if k in keep}
+
+    def finish(self) -> LogRepeatabilityResult:
+        src = self.source
+        return LogRepeatabilityResult(self.run, src.stats, self.windows, src.trajectory, src.trajectory_index,
+                                      src.chain, src.travel, src.read_used, src.stopped_early, src.noise_estimate,
+                                      self.timings)

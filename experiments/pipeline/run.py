@@ -35,7 +35,7 @@ from gradedge.experiments.scoring import protocol
 from gradedge.experiments.scoring.features import features_from_events, free_features
 from gradedge.experiments.scoring.window import detector_kwargs
 
-__all__ = ["ProtocolSettings", "FrameFeatures", "RunResult", "run", "frame_features", "own_truth",
+__all__ = ["ProtocolSettings", "FrameFeatures", "RunResult", "ProtocolRun", "run", "frame_features", "own_truth",
            "PROTOCOL_STREAM", "TRUTH_CREASE_DEG", "TRUTH_CURVE_DEG"]
 
 #: The protocol's random stream: ``default_rng([seed, PROTOCOL_STREAM, ...])``.
@@ -238,34 +238,51 @@ def _paper_count(window_features: list, radius: float) -> dict:
                      "1 m (free edges included, as the paper counts them); not a score"}
 
 
+class ProtocolRun:
+    """:func:`run` window by window: :meth:`add` each window of a source as it comes,
+    then :meth:`finish` (what :func:`gradedge.experiments.pipeline.experiment.run_experiment`
+    does, beside the paper's scorer, on the same windows)."""
+
+    def __init__(self, source, detector, settings: ProtocolSettings | None = None, seed: int = 0):
+        self.source, self.detector, self.seed = source, detector, seed
+        self.settings = ProtocolSettings() if settings is None else settings
+        self.features, self.views = [], []
+        self.timings = {"detect_s": 0.0, "score_s": 0.0}
+
+    def add(self, window) -> None:
+        t1 = time.perf_counter()
+        d = self.detector
+        ffs = [d.features(f, self.seed) if hasattr(d, "features") else frame_features(f, d, self.seed)
+               for f in window.frames]
+        self.features.append(ffs)
+        self.views.append([_view(ff, vis) for ff, vis in zip(ffs, window.visible)])
+        self.timings["detect_s"] += time.perf_counter() - t1
+
+    def finish(self) -> RunResult:
+        settings, seed, features = self.settings, self.seed, self.features
+        t1 = time.perf_counter()
+        score = protocol.score(self.views, [seed, PROTOCOL_STREAM], settings.eps_m, settings.counts, settings.draws,
+                               settings.bootstrap)
+        truth = None
+        if self.source.kind == "scene" and self.source.dimension == 2:
+            every = [ff for w in features for ff in w]
+            truth = own_truth(every, settings.truth_tolerance_m)
+            truth["curve"] = [{"crease_deg": c, **{k: own_truth(every, settings.truth_tolerance_m, c)[k]
+                                                     for k in ("precision", "recall", "f1")}} for c in TRUTH_CURVE_DEG]
+        self.timings["score_s"] = time.perf_counter() - t1
+        return RunResult(self.source, self.detector, settings, seed, features, score,
+                         _paper_count(features[0], settings.paper_radius_m), truth, self.timings)
+
+
 def run(source, detector, settings: ProtocolSettings | None = None, seed: int = 0, progress=None) -> RunResult:
     """Run ``detector`` (a :class:`~gradedge.experiments.config.DetectorConfig`) over every
     window of ``source`` and score it (module docstring).  ``progress(n)`` (optional) is
     called once per window."""
-    settings = ProtocolSettings() if settings is None else settings
-    timings = {"frames_s": 0.0, "detect_s": 0.0, "score_s": 0.0}
     t0 = time.perf_counter()
-    features, views = [], []
+    pr = ProtocolRun(source, detector, settings, seed)
     for window in source.windows():
-        t1 = time.perf_counter()
-        timings["frames_s"] += t1 - t0
-        ffs = [detector.features(f, seed) if hasattr(detector, "features") else frame_features(f, detector, seed)
-               for f in window.frames]
-        features.append(ffs)
-        views.append([_view(ff, vis) for ff, vis in zip(ffs, window.visible)])
-        t0 = time.perf_counter()
-        timings["detect_s"] += t0 - t1
+        pr.add(window)
         if progress is not None:
             progress(1)
-    t1 = time.perf_counter()
-    score = protocol.score(views, [seed, PROTOCOL_STREAM], settings.eps_m, settings.counts, settings.draws,
-                           settings.bootstrap)
-    truth = None
-    if source.kind == "scene" and source.dimension == 2:
-        truth = own_truth([ff for w in features for ff in w], settings.truth_tolerance_m)
-        truth["curve"] = [{"crease_deg": c, **{k: own_truth([ff for w in features for ff in w],
-                                                            settings.truth_tolerance_m, c)[k]
-                                                 for k in ("precision", "recall", "f1")}} for c in TRUTH_CURVE_DEG]
-    timings["score_s"] = time.perf_counter() - t1
-    return RunResult(source, detector, settings, seed, features, score,
-                     _paper_count(features[0], settings.paper_radius_m), truth, timings)
+    pr.timings["frames_s"] = time.perf_counter() - t0 - pr.timings["detect_s"]
+    return pr.finish()

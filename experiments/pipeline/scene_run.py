@@ -32,9 +32,8 @@ from gradedge.experiments.scoring.truth_curve import CREASE_GRID_DEG, coarser_tr
     scene_truth_summary, truth_curve, truth_prf
 from gradedge.experiments.scoring.truth_match import real_groups
 from gradedge.experiments.scoring.window import ScanFeatures, WindowScore, detector_kwargs, scan_features, score_window
-from gradedge.experiments.sources.simulated import simulate_scans
 
-__all__ = ["PoseRun", "RepeatabilityResult", "RunListener", "run_repeatability", "CHANCE_STREAM"]
+__all__ = ["PoseRun", "RepeatabilityResult", "run_repeatability", "score_scene", "CHANCE_STREAM"]
 
 
 CHANCE_STREAM = 1000
@@ -61,21 +60,6 @@ class PoseRun:
         """(m,) str per feature: "<view>:<class>:<kind>" of the true discontinuity it
         matched within the tolerance, or "none"."""
         return self.scored.truth_labels
-
-
-class RunListener:
-    """Told of the parts of a :func:`run_repeatability` as they are computed, so that
-    work on them (the figures, :class:`gradedge.experiments.viz.figure_jobs.RepeatabilityFigures`)
-    can start while the rest is; the methods here do nothing.  They run in the run's
-    thread, so they should only hand the data on."""
-
-    def scan_done(self, config, scene, i: int, scan, detection, features) -> None:
-        """Pose ``i``'s scan (gradedge.Scan), detection (gradedge.DetectionResult) and
-        features (:class:`gradedge.experiments.scoring.features.Features`) are known; the next pose is
-        simulated after this returns."""
-
-    def truth_done(self, config, scene, truth: dict) -> None:
-        """The run's truth scores are known: the ``truth`` of :meth:`RepeatabilityResult.metrics`."""
 
 
 @dataclass(eq=False)
@@ -117,64 +101,48 @@ class RepeatabilityResult:
         }
 
 
-def run_repeatability(config: ExperimentConfig | None = None, scene=None, progress=None,
-                      scans=None, visible=None, listener: RunListener | None = None) -> RepeatabilityResult:
-    """Run the experiment; ``progress`` (optional) is called with a step count.
+def run_repeatability(config: ExperimentConfig | None = None, progress=None) -> RepeatabilityResult:
+    """The experiment on ``config``'s scene with its 2-D ladar: the scene kind of
+    :func:`gradedge.experiments.pipeline.experiment.run_experiment`; ``progress``
+    (optional) is called with a step count (one per pose, then 3)."""
+    from gradedge.experiments.pipeline.experiment import run_experiment
+    from gradedge.experiments.run_config import RunConfig
 
-    ``scene`` may be passed already loaded (it must be the one ``config.scene`` names),
-    and ``scans`` already simulated by :func:`simulate_scans` with the config's ladar
-    and seed (as ``gradedge compare`` does, to give every detector the same scans),
-    with ``visible`` the visibility of the scene's truth it returned (computed in a
-    world of its own when not given).  ``listener`` (a :class:`RunListener`) is told
-    of each scan and its features, and of the truth scores, as soon as they are known.
-    """
+    return run_experiment(RunConfig(experiment=config or ExperimentConfig()), progress=progress).paper
+
+
+def score_scene(config: ExperimentConfig, scene, frames, visible, detect_s: float = 0.0,
+                progress=None) -> RepeatabilityResult:
+    """Score one window of a 2-D scene (module docstring): ``frames`` one per pose
+    (:class:`gradedge.experiments.sources.frames.Frame`, realisation 0 of a
+    :class:`~gradedge.experiments.sources.frames.SceneSource` with the config's ladar and
+    seed), ``visible`` the (t, P) visibility of the scene's truth points
+    (:attr:`SceneSource.truth_visible`).  ``config`` is pinned already."""
     import time
 
-    import gradedge.scenes as scenes
     import gradedge.sim as sim
 
-    # the scene's resolved path and content hash, as the result's config saves them
-    cfg = (config or ExperimentConfig()).pinned()
+    cfg = config
+    if len(frames) != len(scene.poses):
+        raise ValueError(f"frames: expected one per pose of {scene.name!r} ({len(scene.poses)}), got {len(frames)}")
     timings = dict.fromkeys(("simulate_s", "detect_s", "associate_s", "truth_s"), 0.0)  # run.json's order
-    t0 = time.perf_counter()
-    scene = scene if scene is not None else scenes.load(cfg.scene)
-    if len(scene.poses) < 2:
-        raise ValueError(f"scene {scene.name!r} has {len(scene.poses)} vehicle pose(s); the experiment needs at least 2")
+    scans = [f.rings[0] for f in frames]
     detected = {}
-
-    def detect(i, scan):
-        # As each scan is made, so that a listener can start on pose 0 while the others are simulated.
+    for i, scan in enumerate(scans):
         t1 = time.perf_counter()
         result = ge.detect_scan(scan, detector=cfg.detector.name, **detector_kwargs(cfg.detector, cfg.seed, i))
         timings["detect_s"] += time.perf_counter() - t1
-        scored = scan_features(scan, result, cfg.features.side, cfg.features.gaps, scan_id=i)
-        detected[i] = result, scored
-        if listener is not None:
-            listener.scan_done(cfg, scene, i, scan, result, scored.features)
-
-    if scans is None:
-        scans, visible = simulate_scans(scene, cfg.ladar_config(), cfg.seed, progress, visibility=True,
-                                        on_scan=detect)
-    elif len(scans) != len(scene.poses):
-        raise ValueError(f"scans: expected one per pose of {scene.name!r} ({len(scene.poses)}), got {len(scans)}")
-    else:
-        for i, scan in enumerate(scans):
-            detect(i, scan)
-    if visible is None:
-        visible = sim.scene_truth_visibility(scene, ladar=cfg.ladar_config())
-    timings["simulate_s"] = time.perf_counter() - t0 - timings["detect_s"]
-    log.debug(f"simulated {len(scans)} scans: {timings['simulate_s']:.3f} s")
+        detected[i] = result, scan_features(scan, result, cfg.features.side, cfg.features.gaps, scan_id=i)
 
     crease = resolvable_crease_deg(scans)  # >= CREASE_GRID_DEG[0]: every truth is a coarser one
-    finest = [sim.scan_truth(scan, scene, crease_deg=CREASE_GRID_DEG[0]) for scan in scans]
+    # the source's truth is at its finest crease angle (CREASE_GRID_DEG[0])
+    finest = [f.truth[0] if f.truth is not None else sim.scan_truth(scan, scene, crease_deg=CREASE_GRID_DEG[0])
+              for f, scan in zip(frames, scans)]
     runs = []
     for i, (pose, scan) in enumerate(zip(scene.poses, scans)):
         result, scored = detected[i]
         runs.append(PoseRun(tuple(pose), scan, result, scored, coarser_truth(finest[i], crease)))
 
-    # The truth before the association: it needs only the features, and a listener
-    # can start on it (the truth curve's figure) while the chance draws run.  Neither
-    # draws from the other's random streams, so the order changes no number.
     t0 = time.perf_counter()
     truth, labels = truth_prf(runs, [r.truth for r in runs], cfg.truth_tolerance, cfg.features.side)
     for run, lab in zip(runs, labels):
@@ -185,8 +153,6 @@ def run_repeatability(config: ExperimentConfig | None = None, scene=None, progre
                                                                                               cfg.features.side)}
     timings["truth_s"] = time.perf_counter() - t0
     log.debug(f"detected and scored against the truth: detect {timings['detect_s']:.3f} s, truth {timings['truth_s']:.3f} s")
-    if listener is not None:
-        listener.truth_done(cfg, scene, truth)
 
     t0 = time.perf_counter()
     window = score_window([r.scored for r in runs], cfg.radii, [cfg.seed, CHANCE_STREAM], cfg.chance_draws)

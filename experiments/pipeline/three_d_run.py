@@ -42,12 +42,12 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 import gradedge as ge
 from gradedge.errors import GradedgeError
+from gradedge.experiments.run_config import LEVEL_SENSORS
 from gradedge.experiments.scoring.association import (DEFAULT_RADII, associate_radii, check_radii, repeat_counts,
                                                        repeat_counts_batch)
 from gradedge.experiments.scoring.chance import ChanceBaseline, block_draws, random_subsets
@@ -56,14 +56,8 @@ from gradedge.experiments.scoring.metrics import score_metrics
 from gradedge.experiments.scoring.truth_match import DEFAULT_TOLERANCE, match_to_truth, prf
 from gradedge.experiments.scoring.window import WindowScore
 
-__all__ = ["ThreeDConfig", "RingFeatures", "PoseFeatures", "pose_features", "chance_per_ring", "run_repeatability3d",
-           "ThreeDResult", "write_result", "summary", "LEVEL_SENSORS"]
-
-
-#: The presets of :data:`gradedge.sim.sensors.SENSOR_PRESETS` the experiment takes: the level ones
-#: (the truth needs every ring to be a cone about the vertical; ``nodding`` is not).
-#: Named here so that building the CLI's parser does not import the simulator.
-LEVEL_SENSORS = ("vlp16", "hdl32e", "os1_64", "os1_128", "paper", "sick")
+__all__ = ["ThreeDConfig", "ThreeDError", "RingFeatures", "PoseFeatures", "pose_features", "chance_per_ring",
+           "run_repeatability3d", "run_config", "three_d_config", "ThreeDScorer", "ThreeDResult", "LEVEL_SENSORS"]
 
 
 class ThreeDError(GradedgeError):
@@ -113,6 +107,8 @@ class ThreeDConfig:
     tolerance: float = DEFAULT_TOLERANCE
     backend: str = "pybullet"
     block: int = 64
+    #: The detector's other keywords (``update``, its own parameters); None: none.
+    params: dict | None = None
 
     def __post_init__(self):
         s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
@@ -158,7 +154,7 @@ class ThreeDConfig:
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["radii"] = list(self.radii)
-        return {k: v for k, v in d.items() if v is not None}
+        return {k: v for k, v in d.items() if v is not None and v != {}}
 
     def sensor_config(self):
         from gradedge.sim.sensors import sensor_preset
@@ -166,7 +162,7 @@ class ThreeDConfig:
         return sensor_preset(self.sensor, sensor_height=self.sensor_height)
 
     def detector_kwargs(self, scan: ge.Scan) -> dict:
-        kw = {"range_min": scan.range_min, "range_max": scan.range_max}
+        kw = {"range_min": scan.range_min, "range_max": scan.range_max, **(self.params or {})}
         if self.gate is not None:
             kw["gate"] = float(self.gate)
         return kw
@@ -351,66 +347,94 @@ class ThreeDResult:
 
 
 def run_repeatability3d(config: ThreeDConfig | None = None) -> ThreeDResult:
-    """Simulate, detect per ring, associate in 3-D, score against chance and the truth."""
-    import gradedge.scenes as scenes
-    import gradedge.sim as sim
-    from gradedge.sim.edge_truth import Edges, ring_crossings, scene_edges, silhouette_edges, visible_points
+    """Simulate, detect per ring, associate in 3-D, score against chance and the truth:
+    the 3-D kind of :func:`gradedge.experiments.pipeline.experiment.run_experiment`."""
+    from gradedge.experiments.pipeline.experiment import run_experiment
 
-    c = config or ThreeDConfig()
-    timings = {}
-    t = time.perf_counter()
-    scene = scenes.load(c.scene)
-    sensor = c.sensor_config()
-    if not sensor.level:
-        raise ThreeDError(f"sensor {sensor.name!r} is not level (a tilted mount or a nodding head): the 3-D truth "
-                          f"needs each ring to be a cone about the vertical")
-    if len(scene.poses) < 2:
-        raise ThreeDError(f"scene {scene.name!r} has {len(scene.poses)} pose(s); the experiment needs at least 2")
-    ladar = sim.MultiBeamLadar(sensor)
-    sweeps = []
-    with sim.World(scene, backend=c.backend) as world:
-        timings["world_s"] = time.perf_counter() - t
-        t = time.perf_counter()
-        for i, pose in enumerate(scene.poses):
-            sweeps.append(ladar.sweep(world, pose, np.random.default_rng([c.seed, i])))
-        timings["simulate_s"] = time.perf_counter() - t
-        t = time.perf_counter()
-        poses = []
-        for i, sw in enumerate(sweeps):
+    return run_experiment(run_config(config or ThreeDConfig())).paper
+
+
+def run_config(c: ThreeDConfig):
+    """The :class:`~gradedge.experiments.run_config.RunConfig` of a 3-D config."""
+    from gradedge.experiments.config import DetectorConfig, ExperimentConfig
+    from gradedge.experiments.run_config import RunConfig, SensorTable
+
+    params = dict(c.params or {})
+    update = params.pop("update", None)
+    detector = DetectorConfig(c.detector, gate=c.gate, params=params, **({"update": update} if update else {}))
+    return RunConfig(ExperimentConfig(scene=c.scene, seed=c.seed, radius=c.radius, radii=c.radii,
+                                      chance_draws=c.draws, truth_tolerance=c.tolerance, detector=detector),
+                     sensor=SensorTable(c.sensor, c.sensor_height, c.crease_deg, c.backend, c.block))
+
+
+def three_d_config(run) -> ThreeDConfig:
+    """The :class:`ThreeDConfig` of a 3-D :class:`~gradedge.experiments.run_config.RunConfig`: its
+    detector's gate only when not the detector's default, its other keywords (``update``
+    only when not ``both``) as ``params``."""
+    import inspect
+
+    e, s = run.experiment, run.sensor
+    d = e.detector
+    default = inspect.signature(ge.resolve_detector(d.name).factory).parameters.get("gate")
+    gate = None if default is not None and d.gate == default.default else d.gate
+    params = {k: v for k, v in d.kwargs().items() if k != "gate" and not (k == "update" and v == "both")}
+    try:
+        return ThreeDConfig(scene=e.scene, sensor=s.preset, sensor_height=s.height, detector=d.name, gate=gate,
+                            params=params or None, seed=e.seed, radius=e.radius, radii=e.radii, draws=e.chance_draws,
+                            crease_deg=s.crease_deg, tolerance=e.truth_tolerance, backend=s.backend, block=s.block)
+    except ThreeDError as exc:
+        from gradedge.experiments.config import ConfigError
+
+        raise ConfigError(str(exc), table="sensor") from None
+
+
+class ThreeDScorer:
+    """Scores a multi-beam :class:`~gradedge.experiments.sources.frames.SceneSource`'s
+    window (:meth:`add`, one: realisation 0), then the run (:meth:`finish`)."""
+
+    def __init__(self, config: ThreeDConfig, scene, side: str = "near"):
+        self.c, self.scene, self.side = config, scene, side
+        self.sweeps, self.poses, self.truth_rows = [], [], []
+        self.timings = {"detect_s": 0.0, "truth_s": 0.0}
+
+    def add(self, window) -> None:
+        c = self.c
+        if self.poses:
+            raise ValueError("a 3-D run scores one window (the scene's poses)")
+        for i, frame in enumerate(window.frames):
+            t = time.perf_counter()
+            sw = frame.sweep
             kw = c.detector_kwargs(sw.rings[0])
             if "seed" in _params(c.detector):
                 # per pose, as in the 2-D run (RingStreams appends the ring): one seed for
                 # every pose would fire the random control at the same samples of each
                 kw["seed"] = [c.seed, 2000, i]
-            poses.append(pose_features(sw, detect_sweep(sw, c.detector, c.block, **kw)))
-        timings["detect_s"] = time.perf_counter() - t
-        t = time.perf_counter()
-        edges = scene_edges(scene, c.crease_deg)
-        truth_rows = []
-        for pf, sw in zip(poses, sweeps):
-            sil = silhouette_edges(scene, sw.origin, c.crease_deg)
-            allowed = Edges.concat([edges, sil])
-            pts, eidx, ring = ring_crossings(allowed, sw.origin, sensor.elevations)
-            seen = visible_points(world, sw.origin, pts, sensor.range_min, sensor.range_max)
-            pts, eidx, ring = pts[seen], eidx[seen], ring[seen]
+            pf = pose_features(sw, detect_sweep(sw, c.detector, c.block, **kw), self.side)
+            t1 = time.perf_counter()
+            self.timings["detect_s"] += t1 - t
+            self.sweeps.append(sw)
+            self.poses.append(pf)
+            truth = frame.truth[0]
             for rf in pf.rings:
-                sel = ring == rf.ring
-                tm = match_to_truth(rf.points, pts[sel], c.tolerance, truth_labels=allowed.kind[eidx[sel]],
-                                    truth_classes=allowed.label[eidx[sel]])
-                mm = tm.metrics
-                truth_rows.append({"ring": rf.ring, "n_features": mm["n_features"], "n_truth": mm["n_truth"],
-                                   "matched": mm["matched"], "by_class": _counts(mm.get("by_class", {})),
-                                   "by_kind": _counts(mm.get("by_label", {}))})
-        timings["truth_s"] = time.perf_counter() - t
-    t = time.perf_counter()
-    radii = c.radii
-    assocs = associate_radii([pf.points for pf in poses], radii)
-    null = np.array(repeat_counts([pf.free_points for pf in poses], radii))
-    chance = chance_per_ring(poses, radii, np.random.default_rng([c.seed, 0]), c.draws, gain=False)
-    chance_gain = chance_per_ring(poses, radii, np.random.default_rng([c.seed, 1]), c.draws, gain=True)
-    window = WindowScore(0, tuple(radii), poses, assocs, null, chance, chance_gain, {})
-    timings["score_s"] = time.perf_counter() - t
-    return ThreeDResult(c, scene, sweeps, poses, window, truth_rows, timings)
+                sel = truth.ring == rf.ring
+                mm = match_to_truth(rf.points, truth.points[sel], c.tolerance, truth_labels=truth.kind[sel],
+                                    truth_classes=truth.label[sel]).metrics
+                self.truth_rows.append({"ring": rf.ring, "n_features": mm["n_features"], "n_truth": mm["n_truth"],
+                                        "matched": mm["matched"], "by_class": _counts(mm.get("by_class", {})),
+                                        "by_kind": _counts(mm.get("by_label", {}))})
+            self.timings["truth_s"] += time.perf_counter() - t1
+
+    def finish(self) -> ThreeDResult:
+        c, poses = self.c, self.poses
+        t = time.perf_counter()
+        radii = c.radii
+        assocs = associate_radii([pf.points for pf in poses], radii)
+        null = np.array(repeat_counts([pf.free_points for pf in poses], radii))
+        chance = chance_per_ring(poses, radii, np.random.default_rng([c.seed, 0]), c.draws, gain=False)
+        chance_gain = chance_per_ring(poses, radii, np.random.default_rng([c.seed, 1]), c.draws, gain=True)
+        window = WindowScore(0, tuple(radii), poses, assocs, null, chance, chance_gain, {})
+        self.timings["score_s"] = time.perf_counter() - t
+        return ThreeDResult(c, self.scene, self.sweeps, poses, window, self.truth_rows, self.timings)
 
 
 def _params(name: str) -> set:
@@ -424,63 +448,3 @@ def _params(name: str) -> set:
 
 def _counts(split: dict) -> dict:
     return {k: {f: int(v[f]) for f in ("n_truth", "n_features", "matched")} for k, v in split.items()}
-
-
-# --------------------------------------------------------------------------- output
-def summary(metrics: dict) -> str:
-    """The run's table: gain and chance per radius, then truth by class, kind and ring.
-
-    Counts are whole numbers, so their chance intervals (percentiles interpolated
-    between draws) are printed rounded to whole numbers; columns line up; classes
-    without truth (the features that matched none) are left out of the class lines;
-    the per-ring line is wrapped at about 100 characters, between rings."""
-    import textwrap
-
-    from gradedge.experiments.scoring.metrics import format_ratio
-
-    head = (f"{'radius':>7} | {'all poses: gain':>15} {'chance gain [95 %]':>20} {'ratio':>7} | {'count':>6} "
-            f"{'null':>5} | {'>= 2: gain':>10} {'chance':>8}")
-    lines = [f"{metrics['sensor']['name']} ({metrics['sensor']['rings']} rings) on {metrics['config']['scene']}, "
-             f"{metrics['n_poses']} poses, detector {metrics['config']['detector']}: "
-             f"{np.mean(metrics['features_per_pose']):.0f} features a sweep", head]
-    for row in metrics["by_radius"]:
-        lo, hi = row["chance_gain_all_ci95"]
-        band = f"{row['chance_gain_all']:.2f} [{round(lo):d}, {round(hi):d}]"
-        lines.append(f"{row['radius_m']:>6g}m | {row['gain_all']:>15} {band:>20} {format_ratio(row, 'ratio_gain_all'):>7} | "
-                     f"{row['repeated_all']:>6} {row['null_repeated_all']:>5} | {row['gain_at_least_two']:>10} "
-                     f"{row['chance_gain_at_least_two']:>8.2f}")
-    tr = metrics["truth"]
-
-    def f(v):
-        return "n/a" if v is None else f"{v:.2f}"
-
-    lines.append(f"truth (ring crossings of creases, feet and silhouettes, within {tr['tolerance_m']} m): "
-                 f"precision {f(tr['precision'])}, recall {f(tr['recall'])} ({tr['matched']} of {tr['n_truth']})")
-    for split in ("by_class", "by_kind"):
-        parts = [f"{k} {f(v['precision'])}/{f(v['recall'])} ({v['n_truth']})" for k, v in tr[split].items()
-                 if v.get("n_truth")]
-        lines.append("  " + ", ".join(parts))
-    rings = [f"{r['elevation_deg']:+.1f}: {f(r['precision'])}/{f(r['recall'])}" for r in tr["by_ring"]]
-    lines.extend(textwrap.wrap(", ".join(s.replace(" ", "\u00a0") for s in rings), width=100,
-                               initial_indent="  by ring (elevation: precision/recall): ", subsequent_indent="    ",
-                               break_on_hyphens=False))
-    lines = [line.replace("\u00a0", " ") for line in lines]
-    return "\n".join(lines)
-
-
-def write_result(result: ThreeDResult, run_dir: Path, figures: bool = True) -> dict:
-    from gradedge.experiments.config import dump_toml
-    from gradedge.experiments.results import write_json, write_run_json
-
-    (run_dir / "config.toml").write_text(dump_toml({"repeatability3d": result.config.to_dict()}), encoding="utf-8")
-    metrics = result.metrics()
-    write_json(run_dir / "metrics.json", metrics)
-    t = time.perf_counter()
-    if figures:
-        from gradedge.experiments.viz.three_d_plots import save_figure
-
-        save_figure(result, run_dir / "repeatability3d.png")
-    result.timings["files_s"] = time.perf_counter() - t
-    write_run_json(run_dir, result.timings)
-    (run_dir / "summary.txt").write_text(summary(metrics) + "\n", encoding="utf-8")
-    return metrics

@@ -23,6 +23,7 @@ whatever the source is; nothing downstream asks which kind it is.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Iterator
 
@@ -64,6 +65,8 @@ class Frame:
         2-D scanner); None for real data.
     scene : gradedge.scenes.Scene or None
         The simulated scene (its view-independent truth points), None for real data.
+    sweep : gradedge.sim.Sweep or None
+        A multi-beam sensor's sweep the rings came from (None for a 2-D scanner).
     """
 
     index: int
@@ -74,6 +77,7 @@ class Frame:
     origin: np.ndarray
     truth: tuple | None = None
     scene: object = None
+    sweep: object = None
 
     @property
     def valid(self) -> np.ndarray:
@@ -118,11 +122,11 @@ def _frame_2d(index: int, scan: ge.Scan, truth=None, scene=None) -> Frame:
                  np.array([x, y]), None if truth is None else (truth,), scene)
 
 
-def _frame_3d(index: int, sweep, pose) -> Frame:
+def _frame_3d(index: int, sweep, pose, truth=None, scene=None) -> Frame:
     pts = np.concatenate([sweep.points(k) for k in range(sweep.n_rings)])
     starts = np.concatenate([[0], np.cumsum([len(s) for s in sweep.rings])])
     return Frame(index, tuple(float(v) for v in pose), tuple(sweep.rings), pts, starts,
-                 np.asarray(sweep.origin, dtype=np.float64))
+                 np.asarray(sweep.origin, dtype=np.float64), None if truth is None else (truth,), scene, sweep)
 
 
 class SceneSource:
@@ -142,12 +146,25 @@ class SceneSource:
         The smallest crease angle a 2-D scan's truth records (deg); a run's truth at a
         larger angle keeps the creases that turn more.  Fixed, never derived from the
         scans, so that every run is scored against the same truth whatever its noise.
+    visibility : bool
+        Cast each window's per-sample visibility (:attr:`Window.visible`, what the
+        per-feature protocol needs); False leaves it empty.
+    truth_visibility : bool
+        2-D: also cast which of the scene's view-independent truth points each pose sees,
+        in the same world (:func:`gradedge.sim.scene_truth_visibility`), into
+        :attr:`truth_visible` ((t, P) bool) as realisation 0 is made.
+    edge_truth_deg : float or None
+        Multi-beam: each frame's truth is the mesh edges its rings see
+        (:func:`gradedge.sim.edge_truth.sweep_truth`, creases beyond this angle); None: none.
+    progress : callable or None
+        Called as ``progress(1)`` after each frame is made.
     """
 
     kind = "scene"
 
     def __init__(self, scene, ladar=None, seed: int = 0, repeats: int = 1, backend: str = "pybullet",
-                 crease_deg: float = 10.0):
+                 crease_deg: float = 10.0, visibility: bool = True, truth_visibility: bool = False,
+                 edge_truth_deg: float | None = None, progress=None):
         import gradedge.sim as sim
 
         if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
@@ -160,6 +177,9 @@ class SceneSource:
         self.ladar = sim.LadarConfig() if ladar is None else ladar
         self.multibeam = isinstance(self.ladar, sim.SensorConfig)
         self.name = scene.name
+        self.visibility, self.truth_visibility = bool(visibility), bool(truth_visibility)
+        self.edge_truth_deg, self.progress = edge_truth_deg, progress
+        self.truth_visible = None
 
     @property
     def dimension(self) -> int:
@@ -174,6 +194,11 @@ class SceneSource:
         with sim.World(self.scene, backend=self.backend) as world:
             if self.multibeam:
                 device = sim.MultiBeamLadar(self.ladar)
+                edges = None
+                if self.edge_truth_deg is not None:
+                    from gradedge.sim.edge_truth import scene_edges
+
+                    edges = scene_edges(self.scene, self.edge_truth_deg)
             else:
                 device = sim.Ladar(self.ladar)
             for r in range(self.repeats):
@@ -184,11 +209,20 @@ class SceneSource:
                     # random control seeded by the frame differs between realisations
                     k = r * len(self.scene.poses) + i
                     if self.multibeam:
-                        frames.append(_frame_3d(k, device.sweep(world, pose, self._rng(i, r)), pose))
+                        sweep = device.sweep(world, pose, self._rng(i, r))
+                        frames.append(_frame_3d(k, sweep, pose, None if edges is None else self._edge_truth(
+                            world, sweep, edges), self.scene))
                     else:
                         scan = device.scan(world, pose, self._rng(i, r))
                         frames.append(_frame_2d(k, scan, sim.scan_truth(scan, self.scene, crease_deg=self.crease_deg),
                                                 self.scene))
+                    if self.progress is not None:
+                        self.progress(1)
+                if r == 0 and self.truth_visibility and not self.multibeam:
+                    self.truth_visible = sim.scene_truth_visibility(self.scene, world, ladar=device)
+                if not self.visibility:
+                    yield Window(r, frames, [])
+                    continue
                 # Visibility is geometry: the same bearings from the same poses meet the same
                 # surfaces in every realisation (the noise moves a point by millimetres), so
                 # it is cast once, from realisation 0, and masked by each one's valid samples.
@@ -200,6 +234,13 @@ class SceneSource:
                     v[i] = f.valid
                     vis.append(v)
                 yield Window(r, frames, vis)
+
+    def _edge_truth(self, world, sweep, edges):
+        from gradedge.sim.edge_truth import sweep_truth
+
+        c = self.ladar
+        return sweep_truth(world, self.scene, sweep.origin, c.elevations, c.range_min, c.range_max,
+                           self.edge_truth_deg, edges)
 
     def _visibility(self, world, frames) -> list:
         import gradedge.sim as sim
@@ -238,66 +279,108 @@ class LogSource:
     tolerance : float
         How far behind scan j's return a place may lie and still count as visible
         from pose j (m): the range noise and the sample spacing.
+    visibility : bool
+        Compute each window's per-sample visibility (:attr:`Window.visible`); False
+        leaves it empty.
+    progress : callable or None
+        Called as ``progress(scans=1)`` for each scan read, ``progress(windows=1)`` for
+        each window made.
 
-    After :meth:`windows` is exhausted, ``stats`` holds the reader's statistics and
-    ``noise_estimate`` the σ estimate when the read options asked for one.
+    The log is streamed scan by scan, never loaded whole.  As :meth:`windows` runs it
+    records ``trajectory`` ((n, 3) poses of every posed scan read), ``trajectory_index``
+    (their log indices), ``chain`` (log indices of the scans ``spacing`` apart),
+    ``travel`` (chain scan's log index -> travel from the first posed scan, m) and
+    ``stopped_early`` (``max_windows`` reached); once exhausted, ``stats`` holds the
+    reader's statistics, ``read_used`` the read options with σ resolved and
+    ``noise_estimate`` the σ estimate when they asked for one.
+
+    Raises
+    ------
+    gradedge.io.LogError
+        A scan without a pose, or the reader's error.
+    ValueError
+        A log that gives no window (:func:`~gradedge.experiments.sources.log_windows.no_window_reason`).
     """
 
     kind = "log"
     dimension = 2
 
-    def __init__(self, path, read=None, windows=None, tolerance: float = VISIBILITY_TOLERANCE):
+    def __init__(self, path, read=None, windows=None, tolerance: float = VISIBILITY_TOLERANCE,
+                 visibility: bool = True, progress=None):
         from gradedge.experiments.sources.log_config import ReadOptions, WindowConfig
 
         self.path = path
         self.read = ReadOptions() if read is None else read
         self.window_config = WindowConfig() if windows is None else windows
         self.tolerance = float(tolerance)
-        self.stats = None
-        self.noise_estimate = None
+        self.visibility, self.progress = bool(visibility), progress
+        self.stats = self.read_used = self.noise_estimate = None
+        self.trajectory, self.trajectory_index, self.chain, self.travel = [], [], [], {}
+        self.stopped_early = False
+        self.estimate_s = 0.0  # seconds the noise estimate took
         self.name = str(path)
 
     def windows(self) -> Iterator[Window]:
-        from gradedge.experiments.scoring.protocol import visible_in_scan
-        from gradedge.experiments.sources.log_windows import Chain, scan_index
+        import gradedge.io as gio
+        from gradedge.experiments.sources.log_windows import Chain, no_window_reason, scan_index
 
-        used, self.noise_estimate = self.read.resolve(self.path)
-        reader = used.open(self.path)
+        t0 = time.perf_counter()
+        self.read_used, self.noise_estimate = self.read.resolve(self.path)
+        self.estimate_s = time.perf_counter() - t0
+        reader = self.read_used.open(self.path)
         cfg = self.window_config
         chain = Chain(cfg.spacing)
-        pending: list[Frame] = []
-        to_skip = 0
+        pending: list[Frame] = []  # chain frames not yet consumed by every window they belong to
+        to_skip = 0  # chain scans between windows when stride > window
         count = 0
+        traj, traj_index = [], []
         for k, scan in enumerate(reader):
+            s_index = scan_index(scan, k)
+            if self.progress is not None:
+                self.progress(scans=1)
             if scan.pose is None:
-                raise ge.GradedgeError(f"{self.path}: scan {scan_index(scan, k)} has no pose; repeatability needs "
-                                       "poses (CARMEN: VERTEX2 or logged ones; bags: odometry or /tf)")
+                note = scan.meta.get("pose_note")
+                raise gio.LogError(self.path, None, (
+                    f"scan {s_index} has no pose; the repeatability experiment needs poses (CARMEN: VERTEX2 or "
+                    f"logged ones; bags: nav_msgs/Odometry or /tf, --pose-topic)" + (f": {note}" if note else "")))
+            traj.append(scan.pose)
+            traj_index.append(s_index)
             if not chain.offer(scan.pose[:2]):
                 continue
+            self.chain.append(s_index)
             if to_skip:
                 to_skip -= 1
                 continue
-            pending.append(_frame_2d(scan_index(scan, k), scan))
+            self.travel[s_index] = chain.travel
+            pending.append(_frame_2d(s_index, scan))
             if len(pending) < cfg.window:
                 continue
             frames = pending[:cfg.window]
-            vis = []
-            for i, f in enumerate(frames):
-                v = np.zeros((len(frames), len(f.points)), dtype=bool)
-                ok = f.valid & np.all(np.isfinite(f.points), axis=1)
-                for j, g in enumerate(frames):
-                    s = g.rings[0]
-                    v[j, ok] = ok[ok] if j == i else visible_in_scan(
-                        f.points[ok], g.origin, s.heading(), s.angle_min, s.angle_increment, s.ranges,
-                        self.tolerance)
-                vis.append(v)
-            yield Window(count, frames, vis)
+            yield Window(count, frames, self._visibility(frames) if self.visibility else [])
             count += 1
+            if self.progress is not None:
+                self.progress(windows=1)
             pending = pending[cfg.stride:]
             to_skip = max(0, cfg.stride - cfg.window)
             if cfg.max_windows is not None and count >= cfg.max_windows:
+                self.stopped_early = True
                 break
         self.stats = reader.stats
+        self.trajectory = np.array(traj, dtype=np.float64).reshape(-1, 3)
+        self.trajectory_index = np.array(traj_index, dtype=np.int64)
         if count == 0:
-            raise ge.GradedgeError(f"{self.path}: {chain.travel:.2f} m of travel give no window of {cfg.window} "
-                                   f"scans >= {cfg.spacing:g} m apart")
+            raise ValueError(no_window_reason(self.path, len(traj), chain.travel, cfg, reader.stats))
+
+    def _visibility(self, frames) -> list:
+        from gradedge.experiments.scoring.protocol import visible_in_scan
+
+        vis = []
+        for i, f in enumerate(frames):
+            v = np.zeros((len(frames), len(f.points)), dtype=bool)
+            ok = f.valid & np.all(np.isfinite(f.points), axis=1)
+            for j, g in enumerate(frames):
+                s = g.rings[0]
+                v[j, ok] = ok[ok] if j == i else visible_in_scan(
+                    f.points[ok], g.origin, s.heading(), s.angle_min, s.angle_increment, s.ranges, self.tolerance)
+            vis.append(v)
+        return vis

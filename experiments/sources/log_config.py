@@ -1,21 +1,21 @@
-"""How a real-data run is configured: read options, windows, the run's TOML.
+"""How a real log is read and cut into windows: the ``[log]`` and ``[windows]`` tables.
 
-A log run's ``config.toml`` has the simulated run's ``[experiment]``,
-``[detector]`` and ``[features]`` tables (:mod:`gradedge.experiments.config`) plus ``[log]``
-(path and :class:`ReadOptions`) and ``[windows]`` (:class:`WindowConfig`, the rule
-of :mod:`gradedge.experiments.sources.log_windows`).
+A log run's ``config.toml`` (:class:`gradedge.experiments.run_config.RunConfig`) has the
+``[experiment]``, ``[detector]`` and ``[features]`` tables plus ``[log]`` (the path and
+:class:`ReadOptions`) and ``[windows]`` (:class:`WindowConfig`, the rule of
+:mod:`gradedge.experiments.sources.log_windows`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import gradedge as ge
 import gradedge.io as gio
-from gradedge.experiments.config import ConfigError, ExperimentConfig, check_number, apply_sets, read_toml
+from gradedge.experiments.config import ConfigError, check_number
 
-__all__ = ["AUTO", "ReadOptions", "WindowConfig", "LogRunConfig", "load_log_config"]
+__all__ = ["AUTO", "ReadOptions", "WindowConfig"]
 
 def _sigma_text(model: gio.VarianceModel) -> str:
     """The ``--range-sigma`` form of a model, which :meth:`VarianceModel.parse` reads back."""
@@ -149,82 +149,3 @@ class WindowConfig:
         overlap = "non-overlapping" if self.stride >= self.window else f"overlapping (stride {self.stride})"
         return (f"windows of {self.window} scans, >= {self.spacing:g} m of travel between consecutive scans, "
                 f"{overlap}" + (f", at most {self.max_windows}" if self.max_windows else ""))
-
-
-@dataclass(frozen=True)
-class LogRunConfig:
-    """Everything that determines a real-data repeatability run; saved as ``config.toml``.
-
-    TOML tables: ``[experiment]`` (seed, radius, radii, chance_draws), ``[detector]``,
-    ``[features]`` (as :mod:`gradedge.experiments.config`), ``[log]`` (path and
-    :class:`ReadOptions`), ``[windows]`` (:class:`WindowConfig`).
-    """
-
-    log: str | None = None
-    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
-    read: ReadOptions = field(default_factory=ReadOptions)
-    windows: WindowConfig = field(default_factory=WindowConfig)
-
-    def to_dict(self) -> dict:
-        e = self.experiment
-        log = ({"path": self.log} if self.log is not None else {}) | self.read.to_dict()
-        return {
-            "experiment": {"seed": e.seed, "radius": e.radius, "radii": list(e.radii), "chance_draws": e.chance_draws},
-            "detector": {k: v for k, v in dataclasses.asdict(e.detector).items() if v is not None},
-            "features": dataclasses.asdict(e.features),
-            "log": log,
-            "windows": self.windows.to_dict(),
-        }
-
-    @classmethod
-    def from_dict(cls, data: dict, source: str | None = None) -> "LogRunConfig":
-        data = dict(data)
-        log = data.pop("log", {})
-        windows = data.pop("windows", {})
-        try:
-            for table, body, known in (("log", log, {f.name for f in dataclasses.fields(ReadOptions)} | {"path"}),
-                                       ("windows", windows, {f.name for f in dataclasses.fields(WindowConfig)})):
-                if not isinstance(body, dict):
-                    raise ConfigError("expected a table", table=table)
-                for key in body:
-                    if key not in known:
-                        raise ConfigError(f"unknown key; expected one of {', '.join(sorted(known))}", table=table,
-                                          key=key)
-            log = dict(log)
-            path = log.pop("path", None)
-            if path is not None and not isinstance(path, str):
-                raise ConfigError(f"expected a path, got {path!r}", table="log", key="path")
-            return cls(log=path, experiment=ExperimentConfig.from_dict(data, source=source),
-                       read=ReadOptions(**log), windows=WindowConfig(**windows))
-        except ConfigError as exc:
-            if source is not None and exc.file is None:
-                raise ConfigError(str(exc), file=source) from None
-            raise
-
-    def replace(self, *, log=None, experiment=None, read=None, windows=None) -> "LogRunConfig":
-        """A copy; ``experiment`` takes :meth:`ExperimentConfig.replace` keywords, ``read``
-        and ``windows`` dicts of fields (``None`` values ignored everywhere)."""
-        def clean(d):
-            return {k: v for k, v in (d or {}).items() if v is not None}
-
-        exp = self.experiment.replace(**clean(experiment)) if clean(experiment) else self.experiment
-        rd = dataclasses.replace(self.read, **clean(read)) if clean(read) else self.read
-        win = self.windows
-        if clean(windows):
-            changes = clean(windows)
-            if "window" in changes and "stride" not in changes and self.windows.stride == self.windows.window:
-                changes["stride"] = None  # keep "non-overlapping" when only the size changes
-            win = WindowConfig(**{**dataclasses.asdict(self.windows), **changes})
-        return LogRunConfig(log=self.log if log is None else str(log), experiment=exp, read=rd, windows=win)
-
-
-def load_log_config(path=None, sets=()) -> LogRunConfig:
-    """Read a :class:`LogRunConfig` from TOML (a simulated run's config is accepted too:
-    its scene and ladar tables are validated and unused); defaults when ``path`` is None;
-    then ``--set`` strings (:func:`gradedge.experiments.config.apply_sets`)."""
-    config = LogRunConfig() if path is None else LogRunConfig.from_dict(read_toml(path), source=str(path))
-    if sets:
-        config = LogRunConfig.from_dict(apply_sets(config.to_dict(), sets), source="--set")
-    return config
-
-

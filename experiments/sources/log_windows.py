@@ -31,7 +31,7 @@ import numpy as np
 import gradedge as ge
 from gradedge.experiments.sources.log_config import WindowConfig
 
-__all__ = ["TRAVEL_TOLERANCE", "Chain", "choose_windows", "scan_index"]
+__all__ = ["TRAVEL_TOLERANCE", "Chain", "choose_windows", "scan_index", "no_window_reason"]
 
 #: Travel shortfall tolerated when comparing with ``spacing`` (m): sums of steps round.
 TRAVEL_TOLERANCE = 1e-9
@@ -100,3 +100,20 @@ def scan_index(scan: ge.Scan, fallback: int) -> int:
     return int(scan.meta.get("index", fallback))
 
 
+def no_window_reason(path, n_scans: int, travel: float, wcfg, stats) -> str:
+    """Why a log gives no window, naming the cause and the fix that fits it: poses that
+    never move because their stamps repeat (a writer's bug: the poses at a stamp already
+    seen are ignored, ``read.ignored``), poses that never move, scans outside the poses'
+    time range (``read.dropped``), or too little travel for the spacing."""
+    repeated = sum(n for key, n in (stats.ignored or {}).items() if "repeated stamp" in key)
+    head = f"{path}: {n_scans} scans over {travel:.2f} m of travel give no window of {wcfg.window} scans"
+    if travel < 1e-9 and repeated:
+        return (f"{head}: the poses never move because their stamps repeat — {repeated} poses at a stamp already "
+                f"seen were ignored (read.ignored); the log's pose stamps are broken: fix them where it was written")
+    if travel < 1e-9:
+        return f"{head}: the poses never move (a robot standing still); repeatability needs scans from other places"
+    if stats.dropped and n_scans < wcfg.window:
+        return (f"{head}: {stats.dropped} scans fell outside the poses' time range and were left out "
+                f"(read.dropped); check the pose topic (--pose-topic) and the stamps")
+    return (f"{head} >= {wcfg.spacing:g} m apart (needs >= {(wcfg.window - 1) * wcfg.spacing:g} m of travel); "
+            f"lower --spacing or --window")

@@ -167,47 +167,48 @@ class CompareResult:
 
 
 def compare_scene(config, detectors, progress=None, detector_sets=None) -> CompareResult:
-    """Run the repeatability experiment of ``config`` once per detector name, on one
-    set of simulated scans; the ``null`` control is always the first row.
+    """Run the repeatability experiment of ``config`` (a
+    :class:`~gradedge.experiments.run_config.RunConfig` of a scene, 2-D or 3-D) once per
+    detector name, on one set of simulated scans; the ``null`` control is always the first row.
     ``detector_sets``: {name: ``detector.KEY=VALUE`` strings} of that detector alone
     (:func:`split_detector_sets`, :func:`detector_configs`)."""
     import gradedge.scenes as scenes
-    from gradedge.experiments.pipeline.scene_run import run_repeatability
-    from gradedge.experiments.sources.simulated import simulate_scans
+    from gradedge.experiments.pipeline.experiment import run_experiment, shared_windows
+
+    from gradedge.experiments.run_config import RunConfig
 
     detectors = _with_control(detectors)
-    configs = detector_configs(config, detectors, detector_sets)
-    scene = scenes.load(config.scene)
-    scans, visible = simulate_scans(scene, config.ladar_config(), config.seed, visibility=True)
+    config = (config if isinstance(config, RunConfig) else RunConfig(config)).pinned()
+    configs = detector_configs(config.experiment, detectors, detector_sets)
+    scene = scenes.load(config.experiment.scene)
+    shared = shared_windows(config, scene=scene)
     rows = []
     for name in detectors:
-        cfg = config.replace(detector=configs[name])
-        result = run_repeatability(cfg, scene=scene, scans=scans, visible=visible)
-        rows.append(_row(name, result.metrics(), 1000.0 * result.timings["detect_s"] / len(scans)))
+        result = run_experiment(config.replace(experiment={"detector": configs[name]}), shared=shared, scene=scene)
+        rows.append(_row(name, result.metrics(), 1000.0 * result.paper.timings["detect_s"] / len(scene.poses)))
         if progress is not None:
             progress(1)
-    return CompareResult(scene.name, config.radius, len(scene.poses), rows,
+    return CompareResult(scene.name, config.experiment.radius, len(scene.poses), rows,
                          {name: configs[name].kwargs() for name in detectors})
 
 
-def _log_row(path, run_config, name, detector):
+def _log_row(run_config, name, detector):
     """One detector's row on a log (a top-level function: it runs in a worker process);
     ``detector`` its :class:`~gradedge.experiments.config.DetectorConfig`."""
-    from gradedge.experiments.pipeline.log_run import run_log_repeatability
+    from gradedge.experiments.pipeline.experiment import run_experiment
 
-    run = run_config.replace(experiment={"detector": detector})
-    result = run_log_repeatability(path, run, variants=False)
+    result = run_experiment(run_config.replace(experiment={"detector": detector})).paper
     n_scans = sum(len(w.scans) for w in result.windows) or 1
     return _row(name, result.metrics(), 1000.0 * result.timings.get("detect_s", float("nan")) / n_scans)
 
 
-def compare_log(path, run_config, detectors, progress=None, workers: int | None = None,
+def compare_log(run_config, detectors, progress=None, workers: int | None = None,
                 detector_sets=None) -> CompareResult:
-    """The same table on a real log: the windows of :func:`gradedge.experiments.pipeline.log_run.run_log_repeatability`
-    per detector (counts are means over windows); no truth, so precision and recall are None.
+    """The same table on a real log (``run_config`` a log's
+    :class:`~gradedge.experiments.run_config.RunConfig`: path, read options, windows), per
+    detector (counts are means over windows); no truth, so precision and recall are None.
 
-    ``run_config`` is an :class:`gradedge.experiments.sources.log_config.LogRunConfig` (read options, windows);
-    an ``auto`` range noise is estimated once for all detectors.  The detectors run in
+    An ``auto`` range noise is estimated once for all detectors.  The detectors run in
     ``workers`` processes (default: one per core, at most one per detector; 1 runs
     them here, one after another); each run is deterministic, so the table does not
     depend on how many.  ``detector_sets`` as for :func:`compare_scene`.
@@ -216,7 +217,7 @@ def compare_log(path, run_config, detectors, progress=None, workers: int | None 
 
     detectors = _with_control(detectors)
     configs = detector_configs(run_config.experiment, detectors, detector_sets)
-    read, _ = run_config.read.resolve(path)
+    read, _ = run_config.read.resolve(run_config.log)
     run_config = dataclasses.replace(run_config, read=read)
     n_poses = run_config.windows.window
     workers = min(len(detectors), usable_cpus()) if workers is None else int(workers)
@@ -225,7 +226,7 @@ def compare_log(path, run_config, detectors, progress=None, workers: int | None 
     rows = {}
     if workers == 1:
         for name in detectors:
-            rows[name] = _log_row(path, run_config, name, configs[name])
+            rows[name] = _log_row(run_config, name, configs[name])
             if progress is not None:
                 progress(1)
     else:
@@ -237,13 +238,13 @@ def compare_log(path, run_config, detectors, progress=None, workers: int | None 
         # running should not leave the other cores idle.  While all run, the threads
         # take turns.
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(_log_row, path, run_config, name, configs[name]): name for name in detectors}
+            futures = {pool.submit(_log_row, run_config, name, configs[name]): name for name in detectors}
             for fut in as_completed(futures):
                 rows[futures[fut]] = fut.result()
                 if progress is not None:
                     progress(1)
-    return CompareResult(Path(path).name, run_config.experiment.radius, n_poses, [rows[d] for d in detectors],
-                         {name: configs[name].kwargs() for name in detectors})
+    return CompareResult(Path(run_config.log).name, run_config.experiment.radius, n_poses,
+                         [rows[d] for d in detectors], {name: configs[name].kwargs() for name in detectors})
 
 
 #: Columns of ``compare.csv``: the metrics only, so that two runs can be diffed; the
@@ -251,11 +252,13 @@ def compare_log(path, run_config, detectors, progress=None, workers: int | None 
 CSV_COLUMNS = tuple(c for c in COLUMNS if c != "ms_per_scan")
 
 
-def write_compare(result: CompareResult, run_dir: Path, config: dict | None = None) -> list[Path]:
+def write_compare(result: CompareResult, run_dir: Path, config: dict | None = None, figure_options=None) -> list[Path]:
     """``compare.md`` (with ms/scan), ``compare.csv`` (:data:`CSV_COLUMNS`),
-    ``compare.png``, ``run.json`` (provenance, ms/scan and the parameters of each
-    detector: ``--set <name>.KEY`` is not in the shared config) and, given the
-    resolved ``config`` tables, ``config.toml`` in ``run_dir``."""
+    ``compare.png`` (or the format and dpi of ``figure_options``, a
+    :class:`gradedge.experiments.viz.figure_output.FigureOptions`), ``run.json``
+    (provenance, ms/scan and the parameters of each detector: ``--set <name>.KEY`` is
+    not in the shared config) and, given the resolved ``config`` tables,
+    ``config.toml`` in ``run_dir``."""
     from gradedge.experiments.config import dump_toml
     from gradedge.experiments.viz.plots import new_figure
     from gradedge.experiments.results import write_run_json
@@ -286,6 +289,11 @@ def write_compare(result: CompareResult, run_dir: Path, config: dict | None = No
     ax.set_ylabel(f"groups within {result.radius:g} m")
     ax.set_title(f"{result.source}: what each detector adds to the free edges, against chance")
     ax.legend(fontsize=8)
-    png = run_dir / "compare.png"
-    fig.savefig(png, dpi=130, bbox_inches="tight")
+    if figure_options is None:
+        png = run_dir / "compare.png"
+        fig.savefig(png, dpi=130, bbox_inches="tight")
+    else:
+        from gradedge.experiments.viz.figure_output import save_figure
+
+        png = save_figure(fig, run_dir / "compare", figure_options)
     return [md, path_csv, png]

@@ -10,14 +10,14 @@ small pool of worker processes:
   PyBullet and simulates, and each worker is a fork of the server, which
   has never loaded PyBullet or started a thread.  No figure is drawn in a process
   that forked a PyBullet client.
-* :class:`RepeatabilityFigures` listens to :func:`gradedge.experiments.pipeline.scene_run.run_repeatability`
-  (:class:`gradedge.experiments.pipeline.scene_run.RunListener`) and hands each figure to the pool as
-  soon as its data is known: Figs. 11 and 7 (pose 0) after the first scan, the truth
-  curve after the truth, Fig. 12 at the end.  The workers get only light, picklable
-  data (:class:`gradedge.experiments.viz.plots.PoseFigureData`,
-  :class:`~gradedge.experiments.viz.plots.RepeatFigureData`,
-  the truth dict) and run the very functions :func:`gradedge.experiments.viz.plots.save_repeatability_figures`
-  runs, so the files are the same bytes either way (``tests/integration/test_figure_jobs.py``).
+* :class:`RepeatabilityFigures` hands the finished run's figures to the pool
+  (:meth:`~RepeatabilityFigures.submit_rest`, once the result is computed: the
+  computation knows nothing of figures) and waits for them while the other files are
+  written.  The workers get only light, picklable data
+  (:class:`gradedge.experiments.viz.plots.PoseFigureData`,
+  :class:`~gradedge.experiments.viz.plots.RepeatFigureData`, the truth dict) and run the
+  very functions :func:`gradedge.experiments.viz.plots.save_repeatability_figures` runs,
+  so the files are the same bytes either way (``tests/integration/test_figure_jobs.py``).
 
 Serial fallback (the figures drawn in the main process at the end, as before): when
 asked (``GRADEDGE_FIGURE_WORKERS=0``, or ``workers=0``), on a machine with one usable
@@ -46,7 +46,6 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from pathlib import Path
-from types import SimpleNamespace
 
 from gradedge.errors import GradedgeError
 from gradedge.experiments.cpus import usable_cpus
@@ -177,13 +176,14 @@ def figure_pool(workers: int | None = None):
 
 
 class RepeatabilityFigures:
-    """The repeatability run's four figures in ``run_dir``, drawn in ``pool`` as their
-    data is computed, or in this process by :meth:`finish` when ``pool`` is None.
+    """The repeatability run's four figures in ``run_dir``, drawn in ``pool``, or in this
+    process by :meth:`finish` when ``pool`` is None.
 
-    Pass it as ``listener`` to :func:`gradedge.experiments.pipeline.scene_run.run_repeatability`, then
-    call :meth:`finish` with the result; use it as a context manager so that a failed
-    run cancels the figures and waits for the running ones before the results folder
-    is discarded.
+    Give it a finished :class:`~gradedge.experiments.pipeline.scene_run.RepeatabilityResult`
+    (:meth:`submit_rest`, then :meth:`finish`, as
+    :func:`gradedge.experiments.pipeline.output.write_result` does); use it as a context
+    manager so that a failed run cancels the figures and waits for the running ones
+    before the results folder is discarded.
     """
 
     def __init__(self, run_dir, options=None, pool: ProcessPoolExecutor | None = None):
@@ -197,21 +197,9 @@ class RepeatabilityFigures:
         self.drawn_in: dict[str, str] = {}
         self._submitted: dict[str, float] = {}  # stem -> time.time() of its submission
 
-    # ------------------------------------------------------- RunListener protocol
-    def scan_done(self, config, scene, i, scan, detection, features) -> None:
-        if i == 0:
-            from gradedge.experiments.viz.plots import PoseFigureData
-
-            run = PoseFigureData(tuple(scene.poses[0]), scan, detection, features)
-            self._submit(SimpleNamespace(config=config, scene=scene, runs=[run]),
-                         ("fig11_plan_view", "fig7_range_bearing"))
-
-    def truth_done(self, config, scene, truth: dict) -> None:
-        self._submit(SimpleNamespace(config=config, scene=scene, truth=truth), ("truth_curve",))
-
     # ------------------------------------------------------------------- results
     def submit_rest(self, result) -> None:
-        """Submit the figures not submitted yet (Fig. 12, which needs the whole run)."""
+        """Submit the figures not submitted yet (all of them, the first time)."""
         from gradedge.experiments.viz.plots import REPEATABILITY_FIGURES
 
         self._submit(result, [p for p in REPEATABILITY_FIGURES if p not in self._jobs])

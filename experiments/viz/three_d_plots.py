@@ -11,7 +11,7 @@ from gradedge.sim.edge_truth import scene_edges
 __all__ = ["save_figure"]
 
 
-def save_figure(result, path: Path) -> Path:
+def save_figure(result, path: Path, options=None) -> Path:
     """``result``'s figure (a :class:`~gradedge.experiments.pipeline.three_d_run.ThreeDResult`)
     to ``path``: plan (x-y) and side (x-z) views: pose 0's returns, every pose's features, the
     groups found from all poses at the headline radius, and the true edges."""
@@ -48,5 +48,9 @@ def save_figure(result, path: Path) -> Path:
             ax.set_aspect("equal")
     ax_plan.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, markerscale=3)
     fig.tight_layout()
-    fig.savefig(path)
-    return path
+    if options is None:
+        fig.savefig(path)
+        return path
+    from gradedge.experiments.viz.figure_output import save_figure as save
+
+    return save(fig, Path(path).with_suffix(""), options)  # its format and dpi

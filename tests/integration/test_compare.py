@@ -82,20 +82,20 @@ def test_compare_log_same_table_in_parallel(tmp_path):
 
     import gradedge.io as gio
     from gradedge.experiments.tools.compare import compare_log
-    from gradedge.experiments.sources.log_config import LogRunConfig
+    from gradedge.experiments.run_config import RunConfig
     from tests.integration.test_real import make_scans
 
     log = tmp_path / "room.log"
     gio.write_carmen(log, make_scans(), no_return_code=81.91)
-    run = LogRunConfig(experiment=ExperimentConfig(chance_draws=5))
-    serial = compare_log(log, run, ["gradient", "range_jump"], workers=1)
-    parallel = compare_log(log, run, ["gradient", "range_jump"], workers=2)
+    run = RunConfig(experiment=ExperimentConfig(chance_draws=5), log=str(log))
+    serial = compare_log(run, ["gradient", "range_jump"], workers=1)
+    parallel = compare_log(run, ["gradient", "range_jump"], workers=2)
     strip = lambda rows: [{k: v for k, v in r.items() if k != "ms_per_scan"} for r in rows]
     assert strip(serial.rows) == strip(parallel.rows)
     assert [r["detector"] for r in parallel.rows] == ["null", "gradient", "range_jump"]
     assert all(math.isfinite(r["ms_per_scan"]) for r in parallel.rows)
     with pytest.raises(ValueError, match="workers"):
-        compare_log(log, run, ["gradient"], workers=0)
+        compare_log(run, ["gradient"], workers=0)
 
 
 def test_cli_compare_sets_one_detector_by_its_name(tmp_path, capsys, monkeypatch):
@@ -103,17 +103,17 @@ def test_cli_compare_sets_one_detector_by_its_name(tmp_path, capsys, monkeypatch
     import json
 
     from gradedge.experiments import cli
-    from gradedge.experiments.pipeline import scene_run
+    from gradedge.experiments.pipeline import experiment
 
     ran = {}
 
-    original = scene_run.run_repeatability
+    original = experiment.run_experiment
 
     def spy(cfg, **kw):
-        ran[cfg.detector.name] = cfg.detector
+        ran[cfg.experiment.detector.name] = cfg.experiment.detector
         return original(cfg, **kw)
 
-    monkeypatch.setattr(scene_run, "run_repeatability", spy)
+    monkeypatch.setattr(experiment, "run_experiment", spy)
     base = ["compare", "--scene", "small", "--quiet", "--set", "experiment.chance_draws=3"]
     code = cli.main([*base, "--detectors", "gradient,planar,range_jump", "--set", "planar.gate=3",
                      "--set", "gradient.gate=12", "--set", "range_jump.params.relative=true", "--out", str(tmp_path / "a")])

@@ -38,12 +38,13 @@ def _documented(title: str, run: str) -> set[str]:
 
 @pytest.fixture(scope="module")
 def sim_metrics(tmp_path_factory):
-    from gradedge.experiments.pipeline.scene_run import run_repeatability
-    from gradedge.experiments.results import write_repeatability
+    from gradedge.experiments.pipeline.experiment import run_experiment
+    from gradedge.experiments.pipeline.output import write_result
+    from gradedge.experiments.run_config import RunConfig
 
     out = tmp_path_factory.mktemp("run")
-    result = run_repeatability(ExperimentConfig(scene="small", chance_draws=3))
-    write_repeatability(result, out, figures=False)
+    result = run_experiment(RunConfig(ExperimentConfig(scene="small", chance_draws=3)))
+    write_result(result, out, figures=False)
     return result.metrics(), out
 
 

@@ -220,7 +220,7 @@ def test_results_json_cleans_arrays_and_nan(tmp_path):
 
 def test_set_overrides_dotted_keys_typed_and_checked_like_the_toml():
     from gradedge.experiments.config import apply_sets, parse_set
-    from gradedge.experiments.sources.log_config import load_log_config
+    from gradedge.experiments.run_config import load_run_config
 
     cfg = load_config(None, ["detector.gate=12", "ladar.noise.sigma0=0.01", "experiment.radii=[0.5, 1.0]",
                              "features.gaps=false"])
@@ -239,8 +239,8 @@ def test_set_overrides_dotted_keys_typed_and_checked_like_the_toml():
         with pytest.raises(ConfigError, match=match):
             load_config(None, [bad])
     assert apply_sets({"a": {"b": 1}}, []) == {"a": {"b": 1}}
-    log = load_log_config(None, ["windows.spacing=2.5", "log.range_sigma=0.02", "detector.gate=20"])
-    assert log.windows.spacing == 2.5 and log.read.range_sigma.sigma0 == 0.02 and log.experiment.detector.gate == 20
+    log = load_run_config(None, ["windows.spacing=2.5", "log.range_sigma=0.02", "detector.gate=20"], log="x.log")
+    assert log.kind == "log" and log.windows.spacing == 2.5 and log.read.range_sigma.sigma0 == 0.02 and log.experiment.detector.gate == 20
 
 
 def test_cli_set_is_saved_in_the_resolved_config(tmp_path, capsys):

@@ -16,7 +16,7 @@ from gradedge.experiments.config import ExperimentConfig
 from gradedge.experiments.viz.figure_jobs import FigureWorkersError, RepeatabilityFigures, figure_pool, figure_workers
 from gradedge.experiments.viz.figure_output import FigureOptions
 from gradedge.experiments.viz.plots import REPEATABILITY_FIGURES, save_repeatability_figures
-from gradedge.experiments.pipeline.scene_run import RunListener, run_repeatability
+from gradedge.experiments.pipeline.scene_run import run_repeatability
 
 OPTIONS = FigureOptions(dpi=60)  # small files: the bytes are compared, not looked at
 needs_workers = pytest.mark.skipif(figure_workers(2) == 0,
@@ -32,13 +32,6 @@ def _files(folder) -> dict:
     return {p.name: p.read_bytes() for p in sorted(Path(folder).iterdir())}
 
 
-def _as_the_run_tells_it(figures, result):
-    """The listener calls of run_repeatability, from a finished result."""
-    for i, run in enumerate(result.runs):
-        figures.scan_done(result.config, result.scene, i, run.scan, run.detection, run.features)
-    figures.truth_done(result.config, result.scene, result.truth)
-
-
 @needs_workers
 def test_workers_write_the_same_bytes_as_the_main_process(small_result, tmp_path):
     (tmp_path / "main").mkdir()
@@ -47,7 +40,7 @@ def test_workers_write_the_same_bytes_as_the_main_process(small_result, tmp_path
     with figure_pool(2) as pool:
         assert pool is not None
         figures = RepeatabilityFigures(tmp_path / "pool", OPTIONS, pool)
-        _as_the_run_tells_it(figures, small_result)
+        figures.submit_rest(small_result)
         paths = figures.finish(small_result)
     assert figures.drawn_in == {stem: "worker" for stem in REPEATABILITY_FIGURES}
     assert [p.name for p in paths] == [p.name for p in serial] == [s + ".png" for s in REPEATABILITY_FIGURES]
@@ -77,22 +70,20 @@ def test_cli_figures_from_workers_equal_the_serial_run(tmp_path, capsys, monkeyp
     assert serial == workers
 
 
-def test_the_run_tells_its_listener_each_pose_then_the_truth(small_result):
-    calls = []
+def test_the_computation_knows_nothing_of_figures():
+    """A run is computed whole before anything is drawn: computing it imports no plotting
+    code (matplotlib, gradedge.experiments.viz), so no figure can be started inside it."""
+    import subprocess
+    import sys
 
-    class Recorder(RunListener):
-        def scan_done(self, config, scene, i, scan, detection, features):
-            calls.append(("scan", i, scan, detection, features))
-
-        def truth_done(self, config, scene, truth):
-            calls.append(("truth", truth))
-
-    result = run_repeatability(ExperimentConfig(scene="small", chance_draws=5), listener=Recorder())
-    assert [c[:2] for c in calls[:-1]] == [("scan", i) for i in range(len(result.runs))]
-    assert all(got is want for c, run in zip(calls, result.runs)
-               for got, want in zip(c[2:], (run.scan, run.detection, run.features)))
-    assert calls[-1] == ("truth", result.truth) and calls[-1][1] is result.truth
-    assert result.metrics() == small_result.metrics()  # listening changes no number
+    code = ("import sys\n"
+            "from gradedge.experiments.pipeline.experiment import run_experiment\n"
+            "from gradedge.experiments.run_config import load_run_config\n"
+            "run_experiment(load_run_config(None, ['experiment.chance_draws=3'], scene='small'))\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib'"
+            " or m.startswith('gradedge.experiments.viz')))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
 
 
 def test_serial_when_asked(monkeypatch):
@@ -157,7 +148,7 @@ def test_a_figure_whose_worker_died_is_drawn_in_the_main_process(small_result, t
     save_repeatability_figures(small_result, tmp_path / "main", OPTIONS)
     pool = _DeadPool()
     figures = RepeatabilityFigures(tmp_path / "dead", OPTIONS, pool)
-    _as_the_run_tells_it(figures, small_result)
+    figures.submit_rest(small_result)
     figures.finish(small_result)
     assert len(pool.submitted) == len(REPEATABILITY_FIGURES)
     assert figures.drawn_in == {stem: "main" for stem in REPEATABILITY_FIGURES}
@@ -187,7 +178,7 @@ def test_figures_the_pool_refuses_are_drawn_in_the_main_process(error, small_res
     (tmp_path / "refused").mkdir()
     save_repeatability_figures(small_result, tmp_path / "main", OPTIONS)
     figures = RepeatabilityFigures(tmp_path / "refused", OPTIONS, _RefusingPool(error))
-    _as_the_run_tells_it(figures, small_result)
+    figures.submit_rest(small_result)
     figures.finish(small_result)
     assert figures.drawn_in == {stem: "main" for stem in REPEATABILITY_FIGURES}
     assert _files(tmp_path / "refused") == _files(tmp_path / "main")
@@ -199,7 +190,7 @@ def test_cancel_raises_nothing_and_leaves_no_thread(small_result, tmp_path):
     # whose workers died may replace that error, and the submitting thread ends.
     for pool in (_RefusingPool(EOFError("server gone")), _DeadPool()):
         figures = RepeatabilityFigures(tmp_path, OPTIONS, pool)
-        _as_the_run_tells_it(figures, small_result)
+        figures.submit_rest(small_result)
         assert any(sub is not None for _f, _a, sub in figures._jobs.values())
         figures.cancel()
         assert _figure_threads() == []
@@ -212,24 +203,24 @@ def test_a_figure_that_fails_in_a_worker_is_an_error(small_result, tmp_path):
 
 
 @needs_workers
-def test_a_run_that_fails_after_its_first_figures_leaves_nothing(tmp_path, capsys, monkeypatch):
-    import gradedge.experiments.pipeline.scene_run as repeatability
+def test_a_run_that_fails_after_its_figures_started_leaves_nothing(tmp_path, capsys, monkeypatch):
+    import gradedge.experiments.scoring.metrics as scoring
 
     submitted = []
-    scan_done = RepeatabilityFigures.scan_done
+    submit_rest = RepeatabilityFigures.submit_rest
 
-    def recording_scan_done(self, *args):
-        scan_done(self, *args)
+    def recording_submit_rest(self, result):
+        submit_rest(self, result)
         submitted.extend(part for part, (_f, _a, future) in self._jobs.items() if future is not None)
 
     def fails(*args, **kwargs):
-        raise ValueError("association failed")
+        raise ValueError("features.csv failed")
 
-    monkeypatch.setattr(RepeatabilityFigures, "scan_done", recording_scan_done)
-    monkeypatch.setattr(repeatability, "score_window", fails)
+    monkeypatch.setattr(RepeatabilityFigures, "submit_rest", recording_submit_rest)
+    monkeypatch.setattr(scoring, "write_features_csv", fails)
     code = cli.main(["repeatability", "--scene", "small", "--quiet", "--dpi", "60", "--out", str(tmp_path)])
-    assert code == 2 and "association failed" in capsys.readouterr().err
-    assert set(submitted) == {"fig11_plan_view", "fig7_range_bearing"}  # in the workers when it failed
+    assert code == 2 and "features.csv failed" in capsys.readouterr().err
+    assert set(submitted) == set(REPEATABILITY_FIGURES)  # in the workers when it failed
     assert list(tmp_path.iterdir()) == []  # no results folder, no temporary one
 
 

@@ -32,10 +32,10 @@ def built_up():
 
 
 def test_window_0_is_the_papers_experiment_and_later_ones_new_noise(built_up):
-    from gradedge.experiments.sources.simulated import simulate_scans
-
     windows = list(SceneSource(built_up, repeats=2).windows())
-    legacy = simulate_scans(built_up, sim.LadarConfig(), 0)
+    ladar = sim.Ladar(sim.LadarConfig())
+    with sim.World(built_up) as world:  # the paper's experiment: pose i draws from default_rng([seed, i])
+        legacy = [ladar.scan(world, pose, np.random.default_rng([0, i])) for i, pose in enumerate(built_up.poses)]
     assert [w.index for w in windows] == [0, 1] and len(windows[0].frames) == len(built_up.poses)
     for frame, scan in zip(windows[0].frames, legacy):
         np.testing.assert_array_equal(frame.rings[0].ranges, scan.ranges)

@@ -17,10 +17,11 @@ import gradedge.io as gio
 from gradedge.experiments import cli
 from gradedge.experiments.config import DetectorConfig, ExperimentConfig
 from gradedge.experiments.pipeline.log_detection import EVENT_COLUMNS, detect_log
-from gradedge.experiments.pipeline.log_output import summary, write_log_repeatability
+from gradedge.experiments.pipeline.summaries import log_summary as summary
 from gradedge.experiments.pipeline.log_run import run_log_repeatability
 from gradedge.experiments.scoring.metrics import COUNT_KEYS
-from gradedge.experiments.sources.log_config import LogRunConfig, ReadOptions, load_log_config
+from gradedge.experiments.run_config import RunConfig, load_run_config
+from gradedge.experiments.sources.log_config import ReadOptions
 from gradedge.experiments.sources.log_windows import choose_windows
 from gradedge.experiments.scoring.metrics import score_metrics
 from tests.helpers import ray_polygon
@@ -231,8 +232,8 @@ def test_cli_repeatability_log_is_deterministic(log_path, tmp_path, capsys):
     assert (a / "metrics.json").read_bytes() == (b / "metrics.json").read_bytes()
     assert (a / "features.csv").read_bytes() == (b / "features.csv").read_bytes()
     # the saved config holds the log options and reproduces the run
-    again = load_log_config(a / "config.toml")
-    assert isinstance(again, LogRunConfig) and again.log == str(log_path) and again.experiment.seed == 3
+    again = load_run_config(a / "config.toml")
+    assert isinstance(again, RunConfig) and again.kind == "log" and again.log == str(log_path) and again.experiment.seed == 3
     assert again.read == ReadOptions() and again.windows.spacing == 1.0 and again.windows.stride == 5
     code, _, err = _run_cli(["repeatability", "--log", str(log_path), "--config", str(a / "config.toml"), "--quiet",
                              "--no-figures", "--out", str(tmp_path / "c")], capsys)
@@ -339,7 +340,7 @@ def test_detect_log_streamed_and_kept_write_the_same_events(log_path, tmp_path):
 def test_a_log_without_a_window_names_its_cause_and_the_fix_that_fits(tmp_path):
     import dataclasses
 
-    from gradedge.experiments.pipeline.log_run import no_window_reason
+    from gradedge.experiments.sources.log_windows import no_window_reason
     from gradedge.experiments.sources.log_config import WindowConfig
     from gradedge.io.base import ReadStats
 

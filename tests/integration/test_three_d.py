@@ -140,7 +140,7 @@ def test_bad_3d_configs_name_the_key():
         ThreeDConfig(crease_deg=0)
     with pytest.raises(ThreeDError, match="backend must be one of"):
         ThreeDConfig(backend="optix")
-    with pytest.raises(ThreeDError, match="not level"):
+    with pytest.raises(GradedgeError, match="not level"):  # refused by the run's config, before any scan
         run_repeatability3d(ThreeDConfig(sensor="nodding"))
 
 
@@ -227,9 +227,9 @@ def test_chance_per_ring_replays_its_documented_draw_order():
 
 
 def test_the_3d_console_table_is_aligned_whole_and_wrapped(gradient_run):
-    from gradedge.experiments.pipeline.three_d_run import summary
+    from gradedge.experiments.pipeline.summaries import three_d_summary
 
-    text = summary(gradient_run.metrics())
+    text = three_d_summary(gradient_run.metrics())
     lines = text.splitlines()
     assert max(len(line) for line in lines) <= 120  # the per-ring line was 1,000 characters
     rows = [line for line in lines if line.lstrip().split(" ", 1)[0].endswith("m") and "|" in line]

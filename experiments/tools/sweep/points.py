@@ -34,7 +34,8 @@ class Trial:
         if self.log:
             return None
         e = self.config["experiment"]
-        return dump_toml({"experiment": {"scene": e["scene"], "seed": e["seed"]}, "ladar": self.config["ladar"]})
+        sensor = {"sensor": self.config["sensor"]} if "sensor" in self.config else {"ladar": self.config["ladar"]}
+        return dump_toml({"experiment": {"scene": e["scene"], "seed": e["seed"]}, **sensor})
 
 
 def trial_id(config: dict) -> str:

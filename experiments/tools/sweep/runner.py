@@ -11,7 +11,8 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
-from gradedge.experiments.config import ExperimentConfig, dump_toml
+from gradedge.experiments.config import dump_toml
+from gradedge.experiments.run_config import RunConfig
 from gradedge.experiments.tools.sweep.folder import clear_folder, lock_folder, reconcile, write_record
 from gradedge.experiments.tools.sweep.points import check_sources, expand_trials, resolve_trial
 from gradedge.experiments.tools.sweep.spec import EXTRA, HEADLINE_METRICS, SweepError, SweepSpec
@@ -59,13 +60,14 @@ def _scene(name: str):
 
 
 def simulate_group(config: dict):
-    """The scans (and truth visibility) of a trial's group, ``(scans, visible, seconds)``."""
-    from gradedge.experiments.sources.simulated import simulate_scans
+    """The windows (and truth visibility) of a trial's group, ``(windows, visible, seconds)``
+    (:func:`gradedge.experiments.pipeline.experiment.shared_windows`)."""
+    from gradedge.experiments.pipeline.experiment import shared_windows
 
     t0 = time.perf_counter()
-    cfg = ExperimentConfig.from_dict(config)
-    scans, visible = simulate_scans(_scene(cfg.scene), cfg.ladar_config(), cfg.seed, visibility=True)
-    return scans, visible, time.perf_counter() - t0
+    cfg = RunConfig.from_dict(config)
+    windows, visible = shared_windows(cfg, scene=_scene(cfg.experiment.scene))
+    return windows, visible, time.perf_counter() - t0
 
 
 def simulate_task(config: dict):
@@ -79,20 +81,16 @@ def simulate_task(config: dict):
 
 
 def evaluate_trial(config: dict, log: bool = False, shared=None) -> dict:
-    """A trial's ``metrics.json`` dict: the repeatability run of its config on the
-    group's scans (``shared`` from :func:`simulate_group`, simulated here if None),
-    or the log run."""
-    if log:
-        from gradedge.experiments.pipeline.log_run import run_log_repeatability
-        from gradedge.experiments.sources.log_config import LogRunConfig
+    """A trial's ``metrics.json`` dict: the run of its config
+    (:func:`gradedge.experiments.pipeline.experiment.run_experiment`), on the group's
+    windows (``shared`` from :func:`simulate_group`, simulated here if None) for a scene."""
+    from gradedge.experiments.pipeline.experiment import run_experiment
 
-        run = LogRunConfig.from_dict(config)
-        return run_log_repeatability(run.log, run).metrics()
-    from gradedge.experiments.pipeline.scene_run import run_repeatability
-
-    cfg = ExperimentConfig.from_dict(config)
-    scans, visible = (shared[0], shared[1]) if shared is not None else (None, None)
-    return run_repeatability(cfg, scene=_scene(cfg.scene), scans=scans, visible=visible).metrics()
+    cfg = RunConfig.from_dict(config)
+    if log or cfg.kind == "log":
+        return run_experiment(cfg).metrics()
+    return run_experiment(cfg, shared=None if shared is None else shared[:2],
+                          scene=_scene(cfg.experiment.scene)).metrics()
 
 
 def trial_task(config: dict, log: bool, objective: str, shared=None) -> dict:

@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from gradedge.experiments.config import ConfigError, ExperimentConfig, toml_value, apply_sets, load_config, read_toml
+from gradedge.experiments.config import ConfigError, toml_value, apply_sets, read_toml
 
 __all__ = ["SweepError", "Param", "SweepSpec", "HEADLINE_METRICS", "MODES", "DEFAULT_OBJECTIVE", "EXTRA", "MAX_TRIALS",
            "load_spec",
@@ -67,7 +67,7 @@ class SweepSpec:
     params: tuple
     seeds: tuple
     base: dict                      # the base config's resolved tables (--set applied)
-    log: bool = False               # a log sweep (LogRunConfig) rather than a simulated one
+    log: bool = False               # a log sweep rather than a simulated one
     sets: tuple = ()
     n: int = 0                      # random: points; optuna: trials
     sampler_seed: int = 0
@@ -89,7 +89,7 @@ class SweepSpec:
         return self.n * len(self.seeds)
 
 
-_SWEEP_KEYS = {"scene", "log", "config", "seeds", "set", "best", "direction", *MODES}
+_SWEEP_KEYS = {"scene", "sensor", "log", "config", "seeds", "set", "best", "direction", *MODES}
 
 
 _MODE_OPTIONS = {"grid": {}, "random": {"n", "seed"}, "optuna": {"n_trials", "objective", "direction", "seed", "batch"}}
@@ -156,37 +156,27 @@ def _parse_param(key, value, mode, source, where) -> Param:
 
 
 def _base(sweep: dict, sets: tuple, source) -> tuple[dict, bool]:
-    """The base config tables and whether it is a log run."""
-    config, scene, log = sweep.get("config"), sweep.get("scene"), sweep.get("log")
-    for key, value in (("config", config), ("scene", scene), ("log", log)):
+    """The base config tables (:class:`gradedge.experiments.run_config.RunConfig`'s) and
+    whether it is a log run."""
+    from gradedge.experiments.run_config import load_run_config
+
+    config, scene, log, sensor = sweep.get("config"), sweep.get("scene"), sweep.get("log"), sweep.get("sensor")
+    for key, value in (("config", config), ("scene", scene), ("log", log), ("sensor", sensor)):
         if value is not None and (not isinstance(value, str) or not value):
             raise SweepError(f"expected a name or path, got {value!r}", file=source, table="sweep", key=key)
     if scene is not None and log is not None:
         raise SweepError("scene and log exclude each other: a log brings its own scans", file=source, table="sweep")
-    data = read_toml(config) if config is not None else {}
-    if log is not None or "log" in data or "windows" in data:
-        from gradedge.experiments.sources.log_config import load_log_config
-
-        run = load_log_config(config, sets)
-        if log is not None:
-            run = run.replace(log=log)
-        if run.log is None:
-            raise SweepError("a log sweep needs [sweep] log or a [log] path in its config", file=source,
-                             table="sweep")
-        return run.to_dict(), True
-    cfg = load_config(config, list(sets) + ([f"experiment.scene={toml_value(scene)}"] if scene else []))
-    return cfg.to_dict(), False
+    run = load_run_config(config, sets, scene=scene, log=log, sensor=sensor)
+    if run.kind == "log" and run.log is None:
+        raise SweepError("a log sweep needs [sweep] log or a [log] path in its config", file=source, table="sweep")
+    return run.to_dict(), run.kind == "log"
 
 
 def resolve_config(base: dict, log: bool, sets) -> dict:
     """The resolved config tables of ``base`` with ``sets`` applied (validated)."""
-    if log:
-        from gradedge.experiments.sources.log_config import LogRunConfig
+    from gradedge.experiments.run_config import RunConfig
 
-        return LogRunConfig.from_dict(apply_sets(base, sets), source="--set").to_dict()
-    cfg = ExperimentConfig.from_dict(apply_sets(base, sets), source="--set")
-    cfg.ladar_config()
-    return cfg.to_dict()
+    return RunConfig.from_dict(apply_sets(base, sets), source="--set").check().to_dict()
 
 
 def set_text(key, value) -> str:

@@ -24,12 +24,13 @@ RADII = (0.1, 0.2, 0.5, 1.0)
 def outdoor():
     """paper_outdoor's five default scans and the scene's truth visibility."""
     import gradedge.scenes as scenes
-    from gradedge.experiments.sources.simulated import simulate_scans
+    from gradedge.experiments.pipeline.experiment import shared_windows
+    from gradedge.experiments.run_config import RunConfig
 
     cfg = ExperimentConfig()
     scene = scenes.load(cfg.scene)
-    scans, visible = simulate_scans(scene, cfg.ladar_config(), 0, visibility=True)
-    return cfg, scene, scans, visible
+    windows, visible = shared_windows(RunConfig(cfg), scene=scene)
+    return cfg, scene, [f.rings[0] for f in windows[0].frames], (windows, visible)
 
 
 def _window(scans, detector, draws=200, seed=0, **params):
@@ -94,10 +95,11 @@ def test_one_feature_per_sample():
 
 @pytest.mark.slow
 def test_null_gains_nothing_at_every_radius(outdoor):
-    cfg, scene, scans, visible = outdoor
-    from gradedge.experiments.pipeline.scene_run import run_repeatability
+    cfg, scene, scans, shared = outdoor
+    from gradedge.experiments.pipeline.experiment import run_experiment
+    from gradedge.experiments.run_config import RunConfig
 
-    m = run_repeatability(cfg.replace(detector={"name": "null"}), scene=scene, scans=scans, visible=visible).metrics()
+    m = run_experiment(RunConfig(cfg.replace(detector={"name": "null"})), shared=shared, scene=scene).metrics()
     assert sum(m["free_features_per_pose"]) == sum(m["features_per_pose"]) > 0
     for row in m["by_radius"]:
         assert row["gain_all"] == 0 and row["gain_at_least_two"] == 0

@@ -224,11 +224,12 @@ def test_coarser_truth_equals_recomputing_at_that_crease():
     import gradedge.sim as sim
     from gradedge.experiments.config import ExperimentConfig
     from gradedge.experiments.scoring.truth_curve import CREASE_GRID_DEG, coarser_truth
-    from gradedge.experiments.sources.simulated import simulate_scans
+    from gradedge.experiments.sources.frames import SceneSource
 
     cfg = ExperimentConfig()
     scene = scenes.load("built_up")
-    for scan in simulate_scans(scene, cfg.ladar_config(), 2):
+    window = next(SceneSource(scene, cfg.ladar_config(), 2, visibility=False).windows())
+    for scan in (f.rings[0] for f in window.frames):
         finest = sim.scan_truth(scan, scene, crease_deg=CREASE_GRID_DEG[0])
         for crease in CREASE_GRID_DEG + (43.0, 61.0, 89.0):
             want = sim.scan_truth(scan, scene, crease_deg=crease)

@@ -28,7 +28,7 @@ from hypothesis import strategies as st
 
 import gradedge.scenes as scenes
 from gradedge.experiments.config import ExperimentConfig, load_config
-from gradedge.experiments.sources.log_config import LogRunConfig, load_log_config
+from gradedge.experiments.run_config import RunConfig, SensorTable, load_run_config
 from gradedge.errors import GradedgeError
 from gradedge.scenes import Scene
 from tests.helpers import examples
@@ -158,7 +158,8 @@ def _scene_template() -> dict:
 
 SCENE = _scene_template()
 CONFIG = ExperimentConfig().to_dict()
-LOG_CONFIG = LogRunConfig().to_dict()
+LOG_CONFIG = RunConfig(log="x.log").to_dict()
+SENSOR_CONFIG = RunConfig(sensor=SensorTable()).to_dict()
 
 
 def _write(workdir: Path, content) -> Path:
@@ -181,7 +182,7 @@ def _scene_ends_well(path: Path):
 
 
 def _configs_end_well(path: Path):
-    for loader, kind in ((load_config, ExperimentConfig), (load_log_config, LogRunConfig)):
+    for loader, kind in ((load_config, ExperimentConfig), (load_run_config, RunConfig)):
         try:
             result = loader(path)
         except GradedgeError:
@@ -195,7 +196,8 @@ def _configs_end_well(path: Path):
 def test_the_templates_load_unmutated(workdir):
     assert len(_scene_ends_well(_write(workdir, toml_text(SCENE))).objects) == 4
     assert load_config(_write(workdir, toml_text(CONFIG))).to_dict() == CONFIG
-    assert load_log_config(_write(workdir, toml_text(LOG_CONFIG))).to_dict() == LOG_CONFIG
+    for tables in (CONFIG, LOG_CONFIG, SENSOR_CONFIG):  # every source's config reads back as itself
+        assert load_run_config(_write(workdir, toml_text(tables))).to_dict() == tables
 
 
 @FUZZ

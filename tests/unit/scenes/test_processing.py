@@ -185,10 +185,11 @@ def test_default_scene_loads_and_simulates_without_trimesh_or_scipy():
         import sys
         import gradedge.scenes as scenes, gradedge.sim as sim
         from gradedge.experiments.config import ExperimentConfig
-        from gradedge.experiments.sources.simulated import simulate_scans
+        from gradedge.experiments.sources.frames import SceneSource
         cfg = ExperimentConfig()
         scene = scenes.load(cfg.scene)
-        scans = simulate_scans(scene, cfg.ladar_config(), cfg.seed)
+        window = next(SceneSource(scene, cfg.ladar_config(), cfg.seed, visibility=False).windows())
+        scans = [f.rings[0] for f in window.frames]
         assert len(scans) == len(scene.poses) and all(len(s) for s in scans)
         print(sorted({m.split(".")[0] for m in sys.modules} & {"trimesh", "scipy"}))
     """)

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 import gradedge.scenes as scenes
 from gradedge.experiments import cli
 from gradedge.experiments.config import ConfigError, load_config
-from gradedge.experiments.sources.log_config import load_log_config
+from gradedge.experiments.run_config import load_run_config
 from gradedge.scenes import SceneError, limits
 from gradedge.scenes.builders import KINDS
 from gradedge.scenes.kind_spec import BuildContext
@@ -122,7 +122,7 @@ def test_binary_scene_and_config_files_give_one_error_naming_the_file(tmp_path, 
     with pytest.raises(SceneError, match="not a UTF-8 text") as info:
         scenes.load(path)
     assert info.value.file == str(path)
-    for loader in (load_config, load_log_config):
+    for loader in (load_config, load_run_config):
         with pytest.raises(ConfigError, match="not a UTF-8 text") as info:
             loader(path)
         assert str(path) in str(info.value)

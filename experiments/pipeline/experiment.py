@@ -1,0 +1,196 @@
+"""One run for every source: a config in, frames from its source, scores out.
+
+``run_experiment(config)`` is what every command runs (``repeatability`` on a scene,
+a multi-beam scene or a log; ``compare`` once per detector; ``sweep`` once per
+trial).  It builds the source the config names
+(:class:`gradedge.experiments.sources.frames.SceneSource` with a 2-D ladar or a
+multi-beam sensor, :class:`~gradedge.experiments.sources.frames.LogSource` for a
+CARMEN log or a ROS bag), iterates its windows once, and hands each window to the
+scorers:
+
+* the **paper's scorer** of the source's kind — the counts of Section 5 with their
+  chance levels and the simulator's truth
+  (:func:`gradedge.experiments.pipeline.scene_run.score_scene`,
+  :class:`gradedge.experiments.pipeline.log_run.LogScorer`,
+  :class:`gradedge.experiments.pipeline.three_d_run.ThreeDScorer`), what
+  ``metrics.json`` has always held;
+* when asked (``protocol=``), the **per-feature protocol**
+  (:mod:`gradedge.experiments.pipeline.run`), on the same windows.
+
+The result (:class:`ExperimentResult`) is computed whole before anything is drawn
+or written: :func:`gradedge.experiments.pipeline.output.write_result` writes it and
+draws its figures.  The computation knows nothing of figures or files.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+__all__ = ["ExperimentResult", "run_experiment", "make_source", "shared_windows"]
+
+
+@dataclass(eq=False)
+class ExperimentResult:
+    """A run: its config, the paper's scores of its kind and, when asked, the protocol's.
+
+    ``paper`` is a :class:`~gradedge.experiments.pipeline.scene_run.RepeatabilityResult`
+    (2-D scene), :class:`~gradedge.experiments.pipeline.log_run.LogRepeatabilityResult`
+    (log) or :class:`~gradedge.experiments.pipeline.three_d_run.ThreeDResult` (3-D scene);
+    ``protocol`` a :class:`gradedge.experiments.pipeline.run.RunResult` or None.
+    """
+
+    config: object  # gradedge.experiments.run_config.RunConfig
+    paper: object
+    protocol: object = None
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def kind(self) -> str:
+        return self.config.kind
+
+    def metrics(self) -> dict:
+        """``metrics.json``: the paper's scorer's keys, then ``protocol`` when computed
+        (no timings: the same config gives the same bytes)."""
+        m = self.paper.metrics()
+        if self.protocol is not None:
+            m["protocol"] = self.protocol.metrics()
+        return m
+
+
+def make_source(config, progress=None, visibility: bool = False, scene=None):
+    """The source ``config`` (a :class:`~gradedge.experiments.run_config.RunConfig`) names,
+    and its scene (None for a log): ``(source, scene)``.  ``visibility``: cast the
+    per-sample visibility the protocol needs; ``scene``: the config's scene, loaded
+    already."""
+    from gradedge.experiments.sources.frames import LogSource, SceneSource
+
+    if config.kind == "log":
+        return LogSource(config.log, config.read, config.windows, visibility=visibility, progress=progress), None
+    import gradedge.scenes as scenes
+    from gradedge.experiments.scoring.truth_curve import CREASE_GRID_DEG
+
+    e = config.experiment
+    scene = scenes.load(e.scene) if scene is None else scene
+    if len(scene.poses) < 2:
+        raise ValueError(f"scene {scene.name!r} has {len(scene.poses)} vehicle pose(s); the experiment needs at least 2")
+    if config.kind == "scene3d":
+        from gradedge.experiments.pipeline.three_d_run import ThreeDError, three_d_config
+
+        c = three_d_config(config)
+        sensor = c.sensor_config()
+        if not sensor.level:
+            raise ThreeDError(f"sensor {sensor.name!r} is not level (a tilted mount or a nodding head): the 3-D "
+                              f"truth needs each ring to be a cone about the vertical")
+        return SceneSource(scene, sensor, e.seed, backend=c.backend, visibility=visibility,
+                           edge_truth_deg=c.crease_deg, progress=progress), scene
+    # the finest truth the run's truth curve takes; every coarser one is derived from it
+    return SceneSource(scene, e.ladar_config(), e.seed, crease_deg=CREASE_GRID_DEG[0], visibility=visibility,
+                       truth_visibility=True, progress=progress), scene
+
+
+def shared_windows(config, progress=None, visibility: bool = False, scene=None) -> tuple:
+    """``(windows, truth_visible)``: a scene's windows made once, to be passed to
+    :func:`run_experiment` (``shared=``) for several detectors (``compare``, a sweep's
+    group), so that every detector sees the same scans; plain data, picklable (a sweep
+    sends it to its workers).  Not for logs: they are streamed."""
+    if config.kind == "log":
+        raise ValueError("a log's windows are streamed, not shared")
+    source, _ = make_source(config.pinned(), progress, visibility, scene)
+    windows = list(source.windows())
+    return windows, source.truth_visible
+
+
+class _Shared:
+    """What a run on shared windows knows of their source (its kind and dimension)."""
+
+    kind = "scene"
+
+    def __init__(self, windows, truth_visible, dimension):
+        self.truth_visible, self.dimension = truth_visible, dimension
+        self._windows = windows
+
+    def windows(self):
+        return iter(self._windows)
+
+
+def run_experiment(config, *, progress=None, shared=None, variants: bool = False, protocol=None,
+                   scene=None) -> ExperimentResult:
+    """Run ``config`` (a :class:`~gradedge.experiments.run_config.RunConfig`, or an
+    :class:`~gradedge.experiments.config.ExperimentConfig` for a 2-D scene; module docstring).
+
+    Parameters
+    ----------
+    progress : callable, optional
+        A scene run calls ``progress(n)`` with step counts (one per pose, then 3 when
+        scored); a log run ``progress(scans=1)`` per scan read and ``progress(windows=1)``
+        per window.
+    shared : tuple, optional
+        :func:`shared_windows` of the same scene, sensor and seed (its detector and
+        scoring may differ): the scans are not made again.
+    variants : bool
+        A log run also scores the far side and the detector's own features only (a
+        scene run always does).
+    protocol : gradedge.experiments.pipeline.run.ProtocolSettings, optional
+        Also score the per-feature protocol, into ``metrics.json``'s ``protocol``.
+    scene : gradedge.scenes.Scene, optional
+        The config's scene, loaded already (it must be the one the config names).
+    """
+    from gradedge.experiments.config import ExperimentConfig
+    from gradedge.experiments.run_config import RunConfig
+
+    if isinstance(config, ExperimentConfig):  # a 2-D scene run's config alone
+        config = RunConfig(config)
+    config = config.pinned().check()
+    timings: dict = {}
+    t0 = time.perf_counter()
+    if shared is not None:
+        import gradedge.scenes as scenes
+
+        scene = scenes.load(config.experiment.scene) if scene is None else scene
+        windows = list(shared[0])
+        source = _Shared(windows, shared[1], config.dimension)
+    else:
+        source, scene = make_source(config, progress, visibility=protocol is not None, scene=scene)
+        windows = None if config.kind == "log" else list(source.windows())
+    proto = None
+    if protocol is not None:
+        from gradedge.experiments.pipeline.run import ProtocolRun
+
+        proto = ProtocolRun(source, config.experiment.detector, protocol, config.experiment.seed)
+    if config.kind == "log":
+        from gradedge.experiments.pipeline.log_run import LogScorer
+
+        scorer = LogScorer(config, source, variants)
+        t1 = time.perf_counter()
+        for window in source.windows():
+            scorer.add(window)
+            if proto is not None:
+                proto.add(window)
+        paper = scorer.finish()
+        paper.timings["estimate_noise_s"] = source.estimate_s
+        paper.timings["total_s"] = time.perf_counter() - t0
+    elif config.kind == "scene3d":
+        from gradedge.experiments.pipeline.three_d_run import ThreeDScorer, three_d_config
+
+        t1 = time.perf_counter()
+        scorer = ThreeDScorer(three_d_config(config), scene, config.experiment.features.side)
+        scorer.add(windows[0])
+        paper = scorer.finish()
+        paper.timings = {"simulate_s": t1 - t0, **paper.timings}
+        if proto is not None:
+            proto.add(windows[0])
+    else:
+        from gradedge.experiments.pipeline.scene_run import score_scene
+
+        t1 = time.perf_counter()
+        paper = score_scene(config.experiment, scene, windows[0].frames, source.truth_visible, progress=progress)
+        paper.timings["simulate_s"] = t1 - t0
+        if proto is not None:
+            proto.add(windows[0])
+    protocol_result = None
+    if proto is not None:
+        t2 = time.perf_counter()
+        protocol_result = proto.finish()
+        timings["protocol_s"] = time.perf_counter() - t2
+    return ExperimentResult(config, paper, protocol_result, timings)
