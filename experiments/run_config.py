@@ -129,6 +129,9 @@ class RunConfig:
         windows = data.pop("windows", {})
         sensor = data.pop("sensor", None)
         try:
+            if sensor is not None and "preset" not in sensor:
+                raise ConfigError("a [sensor] table makes the run 3-D and needs its preset (--sensor PRESET or "
+                                  f"sensor.preset; one of {', '.join(LEVEL_SENSORS)})", table="sensor", key="preset")
             for table, body, known in (("log", log, {f.name for f in dataclasses.fields(ReadOptions)} | {"path"}),
                                        ("windows", windows, {f.name for f in dataclasses.fields(WindowConfig)}),
                                        ("sensor", sensor or {}, {f.name for f in dataclasses.fields(SensorTable)})):

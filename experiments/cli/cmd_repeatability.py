@@ -40,9 +40,8 @@ def run_config_of(args, *, default_scene: str | None = None, default_sensor: str
     if used and log is None:
         raise ValueError(f"{', '.join(used)} only apply to real logs (--log LOG)")
     sets = detector_sets(args)
-    for flag, key in SENSOR_FLAGS.items():
-        if getattr(args, flag, None) is not None:
-            sets.append(f"sensor.{key}={getattr(args, flag)!r}".replace("'", '"'))
+    sensor_sets = [f"sensor.{key}={getattr(args, flag)!r}".replace("'", '"') for flag, key in SENSOR_FLAGS.items()
+                   if getattr(args, flag, None) is not None]
     if getattr(args, "gate", None) is not None:
         sets.append(f"detector.gate={args.gate!r}")
     if getattr(args, "draws", None) is not None:
@@ -51,9 +50,10 @@ def run_config_of(args, *, default_scene: str | None = None, default_sensor: str
     if log is None and args.config is None:
         scene = scene if scene is not None else default_scene
         sensor = sensor if sensor is not None else default_sensor
-    if any(s.startswith("sensor.") for s in sets) and sensor is None and log is None and args.config is None:
-        sensor = default_sensor or "vlp16"
-    config = load_run_config(args.config, sets, scene=scene, log=log, sensor=sensor, seed=args.seed,
+    if sensor is not None and log is None:  # the preset first: the sensor's other keys apply to it
+        sets = [f"sensor.preset={sensor!r}".replace("'", '"')] + sets
+        sensor = None
+    config = load_run_config(args.config, sets + sensor_sets, scene=scene, log=log, sensor=sensor, seed=args.seed,
                              radius=args.radius)
     if config.kind == "log":
         config = config.replace(windows={"spacing": args.spacing, "window": getattr(args, "window", None),
