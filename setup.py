@@ -6,16 +6,21 @@
 * ``gradedge.experiments.scoring._assoc``: the association's search, counts and groups, of
   ``gradedge.experiments.scoring.association`` (the chance baseline's inner loop), one
   extension from :data:`ASSOC_SOURCES` (``experiments/scoring/_assoc.h`` says which file
-  holds what).
+  holds what);
+* ``gradedge.experiments.scoring._protocol``: the per-feature protocol's neighbour lists,
+  suppression and matching of ``gradedge.experiments.scoring.protocol`` (its chance
+  draws' inner loop), one extension from :data:`PROTOCOL_SOURCES`
+  (``experiments/scoring/_protocol.h`` says which file holds what).
 
-Both are optional: without a working C compiler the install still succeeds and the
+All are optional: without a working C compiler the install still succeeds and the
 pure-Python code runs (``gradedge.KERNEL == "python"``,
-``gradedge.experiments.scoring.association.KERNEL == "python"``).
+``gradedge.experiments.scoring.association.KERNEL == "python"``,
+``gradedge.experiments.scoring.protocol.KERNEL == "python"``).
 The flags keep the C arithmetic that of Python floats: no fused multiply-add
 (``-ffp-contract=off``), none of ``-ffast-math``'s reassociation, reciprocals or
 finite-only assumptions (also if the environment's CFLAGS ask for them; the source
 refuses to compile under them), so the kernel's events and traces (and the
-association's distances) are bit-identical to the Python reference.
+association's and the protocol's distances) are bit-identical to the Python reference.
 ``-fno-math-errno`` changes no value.
 
 On x86-64 the association is built with ``-mpopcnt`` (its bitset searches count bits;
@@ -70,9 +75,15 @@ ASSOC_SOURCES = ["experiments/scoring/_assoc_order.c", "experiments/scoring/_ass
                  "experiments/scoring/_assoc_core.c", "experiments/scoring/_assoc_module.c"]
 ASSOC_HEADERS = ["experiments/scoring/_assoc.h"]
 
+#: The protocol's C sources, one extension, and their shared declarations.
+PROTOCOL_SOURCES = ["experiments/scoring/_protocol_core.c", "experiments/scoring/_protocol_module.c"]
+PROTOCOL_HEADERS = ["experiments/scoring/_protocol.h"]
+
 setup(ext_modules=[
     Extension("gradedge._kernel", KERNEL_SOURCES, depends=KERNEL_HEADERS, extra_compile_args=flags,
               extra_link_args=link, optional=True),
     Extension("gradedge.experiments.scoring._assoc", ASSOC_SOURCES, depends=ASSOC_HEADERS,
               extra_compile_args=assoc_flags, extra_link_args=link, optional=True),
+    Extension("gradedge.experiments.scoring._protocol", PROTOCOL_SOURCES, depends=PROTOCOL_HEADERS,
+              extra_compile_args=flags, extra_link_args=link, optional=True),
 ])

@@ -36,7 +36,7 @@ the experiment is the window: a log's windows, a simulated scene's noise
 realisations (so a scene's interval speaks for its poses and its sensor noise, not
 for other poses).  κ is recomputed on windows resampled with replacement (rate and both
 chance levels from the same resample), :data:`BOOTSTRAP` times, and its 95 % interval is
-κ ± t · SE from those replicates (:func:`_interval`: their percentiles would be too
+κ ± t · SE from those replicates (:func:`~gradedge.experiments.scoring.protocol_stats.interval`: their percentiles would be too
 narrow with few windows), never narrower than ±1.96 times the spread of the chance
 draws' rates over the same windows divided by (1 − chance) — the sampling noise of a
 random placement at this density, which a bootstrap of a few windows whose rates
@@ -55,13 +55,28 @@ real log's from the scans themselves (:func:`visible_in_scan`).
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from gradedge.experiments.scoring import protocol_fast
+from gradedge.experiments.scoring.protocol_stats import T975, kappa
+from gradedge.experiments.scoring.protocol_stats import finite_mean as _mean
+from gradedge.experiments.scoring.protocol_stats import interval as _interval
+from gradedge.experiments.scoring.protocol_stats import pair_rates as _rates
+from gradedge.experiments.scoring.protocol_stats import summary as _summary
+
 __all__ = ["ScanView", "EPS_M", "COUNTS", "HEADLINE_EPS_M", "HEADLINE_COUNT", "BOOTSTRAP", "DRAWS",
            "suppress", "select", "match_count", "window_pairs", "score", "ProtocolScore", "paired_difference",
-           "visible_in_scan", "kappa"]
+           "visible_in_scan", "kappa", "KERNEL", "T975"]
+
+#: ``"c"`` when the compiled inner loops (:mod:`gradedge.experiments.scoring.protocol_fast`,
+#: ``_protocol.c``) are built and ``GRADEDGE_KERNEL=python`` is not set, else
+#: ``"python"``: the functions of this module, the reference, run everything.  Both
+#: give the same numbers bit for bit (``tests/unit/experiments/test_protocol_paths.py``);
+#: the tests set it to run either path.
+KERNEL = "c" if protocol_fast.built() and os.environ.get("GRADEDGE_KERNEL", "auto") != "python" else "python"
 
 #: Matching radii ε (m).
 EPS_M = (0.05, 0.1, 0.2, 0.5, 1.0)
@@ -143,7 +158,9 @@ class ScanView:
         are ``members[starts[s]:starts[s + 1]]``; computed once per ε.  Only samples with
         a finite point have neighbours."""
         if eps not in self._neighbours:
-            self._neighbours[eps] = _neighbour_lists(np.asarray(self.points, dtype=np.float64), eps)
+            points = np.asarray(self.points, dtype=np.float64)
+            got = protocol_fast.neighbour_lists(points, eps) if _compiled() else None
+            self._neighbours[eps] = _neighbour_lists(points, eps) if got is None else got
         return self._neighbours[eps]
 
     @property
@@ -152,11 +169,9 @@ class ScanView:
         return np.asarray(self.feature_index)[~np.asarray(self.free, dtype=bool)]
 
 
-def kappa(rate: float, chance: float) -> float | None:
-    """(rate − chance) / (1 − chance); None where undefined (a chance of 1, or no rate)."""
-    if rate is None or chance is None or not (math.isfinite(rate) and math.isfinite(chance)) or chance >= 1.0:
-        return None
-    return (rate - chance) / (1.0 - chance)
+def _compiled() -> bool:
+    """Whether the compiled path runs (read at each call: the tests switch :data:`KERNEL`)."""
+    return KERNEL == "c" and protocol_fast.built()
 
 
 def _neighbour_lists(points: np.ndarray, eps: float):
@@ -210,6 +225,10 @@ def suppress(view: "ScanView", order: np.ndarray, radius: float, limit: int | No
     keep each one farther than ``radius`` from every one kept before it, until ``limit``
     are kept (None: all).  Returns the kept indices, in ``order``'s order."""
     starts, members = view.blocked_by(radius)
+    if _compiled():
+        got = protocol_fast.suppress(order, starts, members, len(view.candidate), limit)
+        if got is not None:
+            return got
     blocked = np.zeros(len(view.candidate), dtype=bool)
     kept: list[int] = []
     for idx in order.tolist():
@@ -286,27 +305,6 @@ def window_pairs(views: list[ScanView], selected: list[np.ndarray], eps: float, 
     return np.array(out, dtype=np.float64).reshape(-1, 3)
 
 
-def _rates(pairs: np.ndarray) -> np.ndarray:
-    """(pairs,) float: matches / min(|A|, |B|), NaN where either is empty."""
-    denom = np.minimum(pairs[:, 1], pairs[:, 2])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(denom > 0, pairs[:, 0] / np.where(denom > 0, denom, 1.0), np.nan)
-
-
-def _nanmean(m: np.ndarray, axis: int) -> np.ndarray:
-    """Mean over ``axis`` of the finite entries; NaN where there is none (no warning)."""
-    ok = np.isfinite(m)
-    n = ok.sum(axis=axis)
-    total = np.where(ok, m, 0.0).sum(axis=axis)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(n > 0, total / np.maximum(n, 1), np.nan)
-
-
-def _mean(values: np.ndarray) -> float:
-    v = values[np.isfinite(values)]
-    return float(v.mean()) if v.size else math.nan
-
-
 def _uniform_draw(view: ScanView, counts: int, eps: float, rng: np.random.Generator) -> np.ndarray:
     cand = np.flatnonzero(view.candidate)
     if counts == 0 or cand.size == 0:
@@ -337,9 +335,20 @@ class WindowCell:
 
 
 def score_cell(views: list[ScanView], eps: float, count: int | None, draws: int, rng: np.random.Generator,
-               chance: bool = True) -> WindowCell:
-    """A window at one (ε, count): the selection, its pairs, and ``draws`` of each chance."""
-    selected = [select(v, eps, count) for v in views]
+               chance: bool = True, selected: list | None = None) -> WindowCell:
+    """A window at one (ε, count): the selection, its pairs, and ``draws`` of each chance.
+
+    ``selected``: the selection (:func:`select` of each view), when already known.
+    On the compiled path (:data:`KERNEL`) the draws are made here as below, the same
+    ``rng`` calls in the same order, and the suppression and matching of all of them
+    run in :func:`gradedge.experiments.scoring.protocol_fast.cell_pairs`."""
+    if selected is None:
+        selected = [select(v, eps, count) for v in views]
+    if _compiled():
+        got = protocol_fast.cell_pairs(views, selected, [v.place(s) for v, s in zip(views, selected)], eps,
+                                       draws if chance else 0, rng)
+        if got is not None:
+            return WindowCell(*got)
     pairs = window_pairs(views, selected, eps, [v.place(s) for v, s in zip(views, selected)])
     uniform = np.full(draws if chance else 0, math.nan)
     rotated = np.full(draws if chance else 0, math.nan)
@@ -349,90 +358,6 @@ def score_cell(views: list[ScanView], eps: float, count: int | None, draws: int,
         r = [_rotated_draw(v, s, rng) for v, s in zip(views, selected)]
         rotated[d] = _mean(_rates(window_pairs(views, r, eps)))
     return WindowCell(pairs, selected, uniform, rotated)
-
-
-def _summary(cells: list[WindowCell], rng: np.random.Generator, bootstrap: int) -> dict:
-    """Rate, chance, κ, intervals and p-value over the windows of one (ε, count)."""
-    w = len(cells)
-    rates = np.array([c.rate for c in cells])
-    uni = np.array([c.uniform for c in cells])  # (windows, draws)
-    rot = np.array([c.rotated for c in cells])
-    has = np.isfinite(rates)
-    n_pairs = int(sum(np.isfinite(_rates(c.pairs)).sum() for c in cells))
-    out = {"pairs": n_pairs, "windows": w, "features_per_scan": float(np.mean([len(s) for c in cells
-                                                                             for s in c.selected]))}
-    if not has.any():
-        return {**out, "rate": None, "chance": None, "chance_uniform": None, "chance_rotated": None,
-                "chance_ci95": None, "kappa": None, "kappa_ci95": None, "p_value": None,
-                "interval_unit": None, "note": "no features"}
-    rate = float(rates[has].mean())
-
-    def chance_of(m):  # per-draw means over the windows with a rate
-        return _nanmean(m[has], axis=0)
-
-    cu, cr = chance_of(uni), chance_of(rot)
-    mu, mr = _mean(cu), _mean(cr)
-    stricter = cu if (not math.isfinite(mr) or (math.isfinite(mu) and mu >= mr)) else cr
-    chance = _mean(stricter)
-    k = kappa(rate, chance)
-    finite = stricter[np.isfinite(stricter)]
-    p = float((1 + np.sum(finite >= rate)) / (1 + finite.size)) if finite.size else None
-    # bootstrap: windows when there are several, else the pairs of the one window
-    boots = []
-    if has.sum() >= 2:
-        unit = "windows"
-        idx = np.flatnonzero(has)
-        wu, wr = _nanmean(uni, axis=1), _nanmean(rot, axis=1)
-        for _ in range(bootstrap):
-            s = rng.choice(idx, size=idx.size, replace=True)
-            c = max(_mean(wu[s]), _mean(wr[s]))
-            kb = kappa(float(np.mean(rates[s])), c)
-            if kb is not None:
-                boots.append(kb)
-    else:
-        unit = "pairs"
-        pr = _rates(cells[int(np.flatnonzero(has)[0])].pairs)  # the one window with a rate
-        ok = np.flatnonzero(np.isfinite(pr))
-        for _ in range(bootstrap):
-            s = rng.choice(ok, size=ok.size, replace=True)
-            kb = kappa(float(pr[s].mean()), chance)
-            if kb is not None:
-                boots.append(kb)
-    ci = _interval(k, boots, int(has.sum()) if unit == "windows" else int(ok.size))
-    if ci is not None and finite.size > 1 and chance < 1.0:
-        # never narrower than chance's own spread: the rate of random placement at this
-        # density over these windows (each draw is one such detector) varies this much
-        # too, which a bootstrap of few windows whose rates happen to agree (all 0 on
-        # a sparse scene) cannot see
-        half = max((ci[1] - ci[0]) / 2.0, 1.960 * float(np.std(finite, ddof=1)) / (1.0 - chance))
-        ci = [k - half, k + half]
-    if ci is not None:  # κ lies in [−chance / (1 − chance), 1]: a rate is in [0, 1]
-        ci = [max(ci[0], -chance / (1.0 - chance)), min(ci[1], 1.0)]
-    return {**out, "rate": rate, "chance": chance, "chance_uniform": mu, "chance_rotated": mr,
-            "chance_ci95": [float(v) for v in np.percentile(finite, [2.5, 97.5])] if finite.size else None,
-            "kappa": k, "kappa_ci95": ci, "p_value": p, "interval_unit": unit}
-
-
-#: Two-sided 97.5 % quantiles of Student's t for 1–30 degrees of freedom (standard
-#: tables); the normal's 1.960 beyond.
-T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
-        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
-
-
-def _interval(k, boots, units: int):
-    """95 % interval of κ from its bootstrap replicates over ``units`` resampled units.
-
-    With few windows a percentile interval of a bootstrapped mean is too narrow (the
-    bootstrap's variance is (n − 1)/n of the mean's, and its tails are the sample's):
-    over seeds, a random detector's interval held 0 far less than 95 % of the time at
-    four windows.  So the interval is κ ± t(0.975, n − 1) · SE, with SE the replicates'
-    standard deviation scaled by √(n / (n − 1)); ``tests/unit/experiments/test_protocol.py`` checks its
-    coverage on a random detector."""
-    if k is None or len(boots) < 2 or units < 2:
-        return None
-    se = float(np.std(boots, ddof=1)) * math.sqrt(units / (units - 1))
-    t = T975[units - 2] if units - 1 <= len(T975) else 1.960
-    return [k - t * se, k + t * se]
 
 
 @dataclass(eq=False)
@@ -475,18 +400,26 @@ def score(windows: list[list[ScanView]], seed, eps=EPS_M, counts=COUNTS, draws: 
     if not windows:
         raise ValueError("no windows to score")
     out = ProtocolScore(tuple(eps), tuple(counts), poses=[[v.pose for v in win] for win in windows])
+    fast = _compiled()
+    # the compiled path selects once per cell, from each view's strength order computed once
+    orders = [[_strength_order(v) for v in win] for win in windows] if fast else None
     for ei, e in enumerate(out.eps):
         done: dict = {}  # selections already scored at this ε: a count every scan falls short of repeats one
         for ci, c in enumerate(out.counts):
-            key = tuple(tuple(select(v, e, c).tolist()) for win in windows for v in win)
+            if fast:
+                chosen = [[suppress(v, o, e, c) for v, o in zip(win, win_o)] for win, win_o in zip(windows, orders)]
+                key = tuple(tuple(s.tolist()) for sel in chosen for s in sel)
+            else:
+                key = tuple(tuple(select(v, e, c).tolist()) for win in windows for v in win)
             if key in done:
                 cells = done[key]
             else:
-                cells = [score_cell(win, e, c, draws, np.random.default_rng(list(seed) + [w, ei, ci]))
+                cells = [score_cell(win, e, c, draws, np.random.default_rng(list(seed) + [w, ei, ci]),
+                                    selected=chosen[w] if fast else None)
                          for w, win in enumerate(windows)]
                 done[key] = cells
             out.cells[(e, c)] = cells
-            summary = _summary(cells, np.random.default_rng(list(seed) + [10**6, ei, ci]), bootstrap)
+            summary = _summary(cells, np.random.default_rng(list(seed) + [10**6, ei, ci]), bootstrap, batched=fast)
             short = [len(s) for cell in cells for s in cell.selected if c is not None and len(s) < c]
             out.rows.append({"eps_m": e, "count": c, **summary, "scans_below_count": len(short)})
     return out
@@ -494,7 +427,7 @@ def score(windows: list[list[ScanView]], seed, eps=EPS_M, counts=COUNTS, draws: 
 
 def paired_difference(a: ProtocolScore, b: ProtocolScore, eps: float = HEADLINE_EPS_M,
                       count: int | None = HEADLINE_COUNT, seed=(0,), bootstrap: int = BOOTSTRAP) -> dict:
-    """κ(a) − κ(b) on the same windows, with a 95 % interval (:func:`_interval`) and a
+    """κ(a) − κ(b) on the same windows, with a 95 % interval (:func:`~gradedge.experiments.scoring.protocol_stats.interval`) and a
     two-sided p-value from one bootstrap of the windows shared by both (each with its
     own stricter chance)."""
     ca, cb = a.cells[(eps, count)], b.cells[(eps, count)]

@@ -185,11 +185,29 @@ def test_the_association_is_built_from_every_assoc_source_and_the_stamp_lists_th
     assert any(line.startswith("$(STAMP):") and "$(ASSOC_C)" in line for line in make.splitlines())
 
 
+
+def test_the_protocol_is_built_from_every_protocol_source_and_the_stamp_lists_them():
+    # The same for gradedge.experiments.scoring._protocol: PROTOCOL_SOURCES and
+    # PROTOCOL_HEADERS, the Makefile's PROTOCOL_C.
+    tree = ast.parse((ROOT / "setup.py").read_text(encoding="utf-8"))
+    lists = {t.id: ast.literal_eval(node.value) for node in tree.body if isinstance(node, ast.Assign)
+             for t in node.targets if isinstance(t, ast.Name) and t.id in ("PROTOCOL_SOURCES", "PROTOCOL_HEADERS")}
+    folder = ROOT / "experiments" / "scoring"
+    sources = sorted(p.relative_to(ROOT).as_posix() for p in folder.glob("_protocol*.c"))
+    headers = sorted(p.relative_to(ROOT).as_posix() for p in folder.glob("_protocol*.h"))
+    assert len(sources) > 1 and sorted(lists["PROTOCOL_SOURCES"]) == sources
+    assert sorted(lists["PROTOCOL_HEADERS"]) == headers
+    make = (ROOT / "Makefile").read_text(encoding="utf-8").replace("\\\n", " ")
+    stamp = next(line for line in make.splitlines() if line.startswith("PROTOCOL_C :="))
+    assert sorted(stamp.split(":=", 1)[1].split()) == sorted(sources + headers)
+    assert any(line.startswith("$(STAMP):") and "$(PROTOCOL_C)" in line for line in make.splitlines())
+
 # --------------------------------------------------------------------------- layout rules
 MAX_LINES = 600
 #: Compiled extensions and the one module that imports each (its wrapper).
 EXTENSIONS = {"gradedge._kernel": "gradedge.stream", "gradedge.experiments.scoring._assoc":
-              "gradedge.experiments.scoring.assoc_dispatch"}
+              "gradedge.experiments.scoring.assoc_dispatch",
+              "gradedge.experiments.scoring._protocol": "gradedge.experiments.scoring.protocol_fast"}
 
 
 def _modules():
@@ -238,7 +256,7 @@ def test_no_module_name_means_two_things():
 
 def test_no_private_name_is_imported_from_another_module():
     # A name another module needs is public in the module that owns it; the compiled
-    # extensions (_kernel, _assoc) are imported by their own wrapper only.
+    # extensions (_kernel, _assoc, _protocol) are imported by their own wrapper only.
     bad = []
     for dotted, path in _modules():
         for module, name, line in _imports(path, dotted):

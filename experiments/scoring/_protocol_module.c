@@ -1,0 +1,362 @@
+/* The module: buffers, the entry points' checks and results, the method table (see _protocol.h). */
+
+#include "_protocol.h"
+
+/* ---------------------------------------------------------------- buffers */
+
+/* A C-contiguous buffer of float64 ('d'), int64 ('q') or bytes ('B': uint8 or bool). */
+static int get_buf(PyObject *o, Py_buffer *b, char kind, int writable, const char *name)
+{
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(o, b, flags) < 0) {
+        b->obj = NULL;
+        return -1;
+    }
+    const char *f = b->format ? b->format : "B";
+    if (f[0] == '<' || f[0] == '=' || f[0] == '@') f++;
+    int ok;
+    if (kind == 'd') ok = b->itemsize == 8 && f[0] == 'd' && f[1] == '\0';
+    else if (kind == 'q') ok = b->itemsize == 8 && (f[0] == 'q' || f[0] == 'l') && f[1] == '\0';
+    else ok = b->itemsize == 1 && (f[0] == 'B' || f[0] == '?') && f[1] == '\0';
+    if (!ok) {
+        PyErr_Format(PyExc_ValueError, "%s must be a contiguous %s buffer", name,
+                     kind == 'd' ? "float64" : kind == 'q' ? "int64" : "uint8");
+        PyBuffer_Release(b);
+        b->obj = NULL;
+        return -1;
+    }
+    return 0;
+}
+
+static void release(Py_buffer *bufs, int n)
+{
+    for (int i = 0; i < n; i++)
+        if (bufs[i].obj) PyBuffer_Release(&bufs[i]);
+}
+
+static Py_ssize_t n_items(const Py_buffer *b) { return b->len / b->itemsize; }
+
+static int cmp_i64(const void *x, const void *y)
+{
+    i64 a = *(const i64 *)x, b = *(const i64 *)y;
+    return (a > b) - (a < b);
+}
+
+
+/* ------------------------------------------------------- neighbour lists */
+
+typedef struct {
+    const i64 *cells; /* n * dim */
+    int dim;
+} CellOrder;
+
+static CellOrder g_order; /* qsort has no context argument: set under the GIL, sorted under it */
+
+static int cmp_cells(const i64 *a, const i64 *b, int dim)
+{
+    for (int c = 0; c < dim; c++)
+        if (a[c] != b[c]) return a[c] < b[c] ? -1 : 1;
+    return 0;
+}
+
+static int cmp_by_cell(const void *x, const void *y)
+{
+    i64 i = *(const i64 *)x, j = *(const i64 *)y;
+    int c = cmp_cells(g_order.cells + i * g_order.dim, g_order.cells + j * g_order.dim, g_order.dim);
+    return c ? c : (i > j) - (i < j);
+}
+
+/* neighbours(points, dim, eps) -> (starts bytes, members bytes), int64; or None where the
+ * grid's cells would not fit an int64 (the Python path then runs). */
+static PyObject *py_neighbours(PyObject *self, PyObject *args)
+{
+    PyObject *po, *result = NULL;
+    int dim;
+    double eps;
+    if (!PyArg_ParseTuple(args, "Oid:neighbours", &po, &dim, &eps)) return NULL;
+    if (dim < 1 || dim > MAX_GRID_DIM || !(eps > 0.0) || !isfinite(eps)) {
+        PyErr_SetString(PyExc_ValueError, "dim must be 1..3 and eps finite and > 0");
+        return NULL;
+    }
+    Py_buffer pb;
+    if (get_buf(po, &pb, 'd', 0, "points") < 0) return NULL;
+    const double *pts = pb.buf;
+    Py_ssize_t n = n_items(&pb) / dim;
+    i64 *cells = PyMem_Malloc(sizeof(i64) * (size_t)(n * dim + 1));
+    i64 *ord = PyMem_Malloc(sizeof(i64) * (size_t)(n + 1));
+    i64 *starts = PyMem_Calloc((size_t)n + 1, sizeof(i64));
+    i64 *row = PyMem_Malloc(sizeof(i64) * (size_t)(n + 1));
+    i64 *members = NULL;
+    Py_ssize_t n_mem = 0, cap = 0, n_fin = 0;
+    if (!cells || !ord || !starts || !row) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    if (n_items(&pb) != n * dim) {
+        PyErr_SetString(PyExc_ValueError, "points must hold a whole number of points");
+        goto done;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        if (!finite_point(pts + i * dim, dim)) continue;
+        for (int c = 0; c < dim; c++) {
+            double q = floor(pts[i * dim + c] / eps); /* np.floor(P / eps).astype(np.int64) */
+            if (!(fabs(q) < 4.0e18)) {
+                result = Py_NewRef(Py_None);
+                goto done;
+            }
+            cells[i * dim + c] = (i64)q;
+        }
+        ord[n_fin++] = i;
+    }
+    g_order.cells = cells;
+    g_order.dim = dim;
+    qsort(ord, (size_t)n_fin, sizeof(i64), cmp_by_cell);
+    double eps2 = eps * eps;
+    int n_off = 1;
+    for (int c = 0; c < dim; c++) n_off *= 3;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        Py_ssize_t k = 0;
+        if (finite_point(pts + i * dim, dim)) {
+            for (int o = 0; o < n_off; o++) {
+                i64 target[MAX_GRID_DIM];
+                for (int c = 0, r = o; c < dim; c++, r /= 3) target[c] = cells[i * dim + c] + (r % 3) - 1;
+                Py_ssize_t lo = 0, hi = n_fin; /* the first point of a cell >= target */
+                while (lo < hi) {
+                    Py_ssize_t mid = lo + (hi - lo) / 2;
+                    if (cmp_cells(cells + ord[mid] * dim, target, dim) < 0) lo = mid + 1;
+                    else hi = mid;
+                }
+                for (; lo < n_fin && cmp_cells(cells + ord[lo] * dim, target, dim) == 0; lo++) {
+                    i64 j = ord[lo];
+                    if (dist2(pts + i * dim, pts + j * dim, dim) <= eps2) row[k++] = j;
+                }
+            }
+            qsort(row, (size_t)k, sizeof(i64), cmp_i64);
+        }
+        if (n_mem + k > cap) {
+            Py_ssize_t want = 2 * (n_mem + k) + 16;
+            i64 *grown = PyMem_Realloc(members, sizeof(i64) * (size_t)want);
+            if (!grown) {
+                PyErr_NoMemory();
+                goto done;
+            }
+            members = grown;
+            cap = want;
+        }
+        memcpy(members + n_mem, row, sizeof(i64) * (size_t)k);
+        n_mem += k;
+        starts[i + 1] = n_mem;
+    }
+    result = Py_BuildValue("(y#y#)", (const char *)starts, (Py_ssize_t)(sizeof(i64) * (size_t)(n + 1)),
+                           (const char *)(members ? members : row), (Py_ssize_t)(sizeof(i64) * (size_t)n_mem));
+done:
+    PyMem_Free(cells);
+    PyMem_Free(ord);
+    PyMem_Free(starts);
+    PyMem_Free(row);
+    PyMem_Free(members);
+    PyBuffer_Release(&pb);
+    return result;
+}
+
+/* suppress(order, starts, members, n, limit, out) -> the number kept, written to out. */
+static PyObject *py_suppress(PyObject *self, PyObject *args)
+{
+    PyObject *oo, *so, *mo, *outo;
+    Py_ssize_t n, limit;
+    if (!PyArg_ParseTuple(args, "OOOnnO:suppress", &oo, &so, &mo, &n, &limit, &outo)) return NULL;
+    Py_buffer b[4] = {{0}};
+    PyObject *result = NULL;
+    unsigned char *blocked = NULL;
+    if (get_buf(oo, &b[0], 'q', 0, "order") < 0 || get_buf(so, &b[1], 'q', 0, "starts") < 0 ||
+        get_buf(mo, &b[2], 'q', 0, "members") < 0 || get_buf(outo, &b[3], 'q', 1, "out") < 0)
+        goto done;
+    const i64 *order = b[0].buf;
+    Py_ssize_t m = n_items(&b[0]);
+    if (n < 0 || n_items(&b[1]) != n + 1 || n_items(&b[3]) < m ||
+        !csr_ok(b[1].buf, n, b[2].buf, n_items(&b[2]))) {
+        PyErr_SetString(PyExc_ValueError, "starts, members and out do not describe n samples");
+        goto done;
+    }
+    for (Py_ssize_t t = 0; t < m; t++)
+        if (order[t] < 0 || order[t] >= n) {
+            PyErr_SetString(PyExc_ValueError, "order must hold sample indices in [0, n)");
+            goto done;
+        }
+    blocked = PyMem_Calloc((size_t)n + 1, 1);
+    if (!blocked) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    result = PyLong_FromSsize_t(suppress_core(order, m, b[1].buf, b[2].buf, blocked, limit, b[3].buf));
+done:
+    PyMem_Free(blocked);
+    release(b, 4);
+    return result;
+}
+
+enum { B_PTS, B_OFF, B_VIS, B_CAND, B_STARTS, B_MEMBERS, B_SEL, B_SELOFF, B_PLACED, B_PERMS, B_SHIFTS, B_OWN, B_UNI,
+       B_ROT, N_BUFS };
+
+/* Whether the buffers describe one window of P views (module docstring of protocol_fast). */
+static int cell_ok(Py_buffer *b, int P, int dim, Py_ssize_t draws, Py_ssize_t *L, int *kmax, i64 *nmax)
+{
+    const i64 *off = b[B_OFF].buf, *sel_off = b[B_SELOFF].buf, *starts = b[B_STARTS].buf;
+    const i64 *sel = b[B_SEL].buf, *perms = b[B_PERMS].buf, *shifts = b[B_SHIFTS].buf;
+    const unsigned char *cand = b[B_CAND].buf;
+    Py_ssize_t npairs = (Py_ssize_t)P * (P - 1) / 2;
+    if (off[0] != 0 || sel_off[0] != 0) return 0;
+    for (int v = 0; v < P; v++)
+        if (off[v + 1] < off[v] || sel_off[v + 1] < sel_off[v] || sel_off[v + 1] - sel_off[v] > INT32_MAX / 2)
+            return 0;
+    i64 N = off[P];
+    if (n_items(&b[B_PTS]) != N * dim || n_items(&b[B_CAND]) != N || n_items(&b[B_VIS]) != P * N ||
+        n_items(&b[B_STARTS]) != N + P || n_items(&b[B_SEL]) != sel_off[P] ||
+        n_items(&b[B_PLACED]) != sel_off[P] * dim || n_items(&b[B_SHIFTS]) != draws * P ||
+        n_items(&b[B_OWN]) != npairs * 3 || n_items(&b[B_UNI]) != draws * npairs * 3 ||
+        n_items(&b[B_ROT]) != draws * npairs * 3)
+        return 0;
+    *L = 0, *kmax = 0, *nmax = 0;
+    for (int v = 0; v < P; v++) {
+        i64 n = off[v + 1] - off[v], k = sel_off[v + 1] - sel_off[v], c = 0;
+        if (!csr_ok(starts + off[v] + v, n, b[B_MEMBERS].buf, n_items(&b[B_MEMBERS]))) return 0;
+        for (i64 t = sel_off[v]; t < sel_off[v + 1]; t++)
+            if (sel[t] < 0 || sel[t] >= n) return 0;
+        for (i64 s = off[v]; s < off[v + 1]; s++) c += cand[s] != 0;
+        if (k > 0 && c > 0) *L += c;
+        if (k > *kmax) *kmax = (int)k;
+        if (n > *nmax) *nmax = n;
+    }
+    if (n_items(&b[B_PERMS]) != draws * *L) return 0;
+    for (Py_ssize_t d = 0, q = 0; d < draws; d++) {
+        for (int v = 0; v < P; v++) {
+            i64 n = off[v + 1] - off[v], k = sel_off[v + 1] - sel_off[v], c = 0;
+            i64 sh = shifts[d * P + v];
+            if (sh < 0 || (sh > 0 && sh >= n)) return 0;
+            for (i64 s = off[v]; s < off[v + 1]; s++) c += cand[s] != 0;
+            if (k == 0 || c == 0) continue;
+            for (i64 t = 0; t < c; t++, q++)
+                if (perms[q] < 0 || perms[q] >= n) return 0;
+        }
+    }
+    return 1;
+}
+
+/* cell(dim, eps, pts, off, vis, cand, starts, members, sel, sel_off, placed, draws, perms,
+ *      shifts, own, uni, rot) -> None; the pairs written to own, uni and rot. */
+static PyObject *py_cell(PyObject *self, PyObject *args)
+{
+    PyObject *o[N_BUFS];
+    int dim;
+    double eps;
+    Py_ssize_t draws;
+    if (!PyArg_ParseTuple(args, "idOOOOOOOOOnOOOOO:cell", &dim, &eps, &o[B_PTS], &o[B_OFF], &o[B_VIS], &o[B_CAND],
+                          &o[B_STARTS], &o[B_MEMBERS], &o[B_SEL], &o[B_SELOFF], &o[B_PLACED], &draws, &o[B_PERMS],
+                          &o[B_SHIFTS], &o[B_OWN], &o[B_UNI], &o[B_ROT]))
+        return NULL;
+    static const char kinds[N_BUFS] = {'d', 'q', 'B', 'B', 'q', 'q', 'q', 'q', 'd', 'q', 'q', 'd', 'd', 'd'};
+    static const char *names[N_BUFS] = {"pts", "off", "vis", "cand", "starts", "members", "sel", "sel_off",
+                                        "placed", "perms", "shifts", "own", "uni", "rot"};
+    Py_buffer b[N_BUFS];
+    memset(b, 0, sizeof b);
+    PyObject *result = NULL;
+    void *mem = NULL;
+    Win w = {0};
+    for (int i = 0; i < N_BUFS; i++)
+        if (get_buf(o[i], &b[i], kinds[i], i >= B_OWN, names[i]) < 0) goto done;
+    int P = (int)n_items(&b[B_OFF]) - 1;
+    Py_ssize_t L;
+    int kmax;
+    i64 nmax;
+    if (dim < 1 || dim > MAX_DIM || !(eps > 0.0) || !isfinite(eps) || draws < 0 || P < 0 ||
+        n_items(&b[B_SELOFF]) != P + 1 || !cell_ok(b, P, dim, draws, &L, &kmax, &nmax)) {
+        PyErr_SetString(PyExc_ValueError, "cell: the buffers do not describe one window (protocol_fast.cell_pairs)");
+        goto done;
+    }
+    /* scratch, one block: per view two selections, their points and sorted items; the matching's */
+    size_t K = (size_t)kmax + 1, nv = (size_t)P + 1;
+    size_t sz_sel = nv * K * sizeof(i64), sz_xy = nv * K * (size_t)dim * sizeof(double),
+           sz_sorted = nv * K * sizeof(Item), sz_ab = K * sizeof(Item), sz_rank = K * sizeof(int);
+    size_t total = 2 * sz_sel + sz_xy + sz_sorted + 2 * sz_ab + 2 * sz_rank + 2 * K + (size_t)nmax + 1 +
+                   nv * (sizeof(i64 *) + sizeof(Item *) + 2 * sizeof(int) + sizeof(i64)) + 128;
+    mem = PyMem_RawCalloc(1, total);
+    if (!mem) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    char *cur = mem;
+#define TAKE(ptr, type, size) (ptr = (type)(void *)cur, cur += ((size) + 7) / 8 * 8)
+    Cell c = {.sel = b[B_SEL].buf, .sel_off = b[B_SELOFF].buf, .placed = b[B_PLACED].buf, .perms = b[B_PERMS].buf,
+              .shifts = b[B_SHIFTS].buf, .draws = draws, .own = b[B_OWN].buf, .uni = b[B_UNI].buf,
+              .rot = b[B_ROT].buf, .K = (int)K};
+    i64 *n_cand;
+    TAKE(c.sel_u, i64 *, sz_sel);
+    TAKE(c.sel_r, i64 *, sz_sel);
+    TAKE(c.xy, double *, sz_xy);
+    TAKE(c.sorted, Item *, sz_sorted);
+    TAKE(w.a, Item *, sz_ab);
+    TAKE(w.b, Item *, sz_ab);
+    TAKE(w.rank_a, int *, sz_rank);
+    TAKE(w.rank_b, int *, sz_rank);
+    TAKE(w.used_a, unsigned char *, K);
+    TAKE(w.used_b, unsigned char *, K);
+    TAKE(c.blocked, unsigned char *, (size_t)nmax + 1);
+    TAKE(c.selp, i64 **, nv * sizeof(i64 *));
+    TAKE(c.sortp, Item **, nv * sizeof(Item *));
+    TAKE(c.kk, int *, nv * sizeof(int));
+    TAKE(c.ff, int *, nv * sizeof(int));
+    TAKE(n_cand, i64 *, nv * sizeof(i64));
+#undef TAKE
+    w.P = P, w.dim = dim, w.eps2 = eps * eps, w.lim = eps * (1.0 + 1e-9);
+    w.pts = b[B_PTS].buf, w.off = b[B_OFF].buf, w.vis = b[B_VIS].buf, w.cand = b[B_CAND].buf;
+    w.starts = b[B_STARTS].buf, w.members = b[B_MEMBERS].buf;
+    for (int v = 0; v < P; v++)
+        for (i64 s = w.off[v]; s < w.off[v + 1]; s++) n_cand[v] += w.cand[s] != 0;
+    c.n_cand = n_cand;
+    /* the sweep along the axis the points spread widest over: any axis is exact, this one skips most */
+    double lo[MAX_DIM], hi[MAX_DIM], widest = -1.0;
+    for (int a = 0; a < dim; a++) lo[a] = INFINITY, hi[a] = -INFINITY;
+    for (i64 s = 0; s < w.off[P]; s++)
+        if (finite_point(w.pts + s * dim, dim))
+            for (int a = 0; a < dim; a++) {
+                double x = w.pts[s * dim + a];
+                lo[a] = x < lo[a] ? x : lo[a], hi[a] = x > hi[a] ? x : hi[a];
+            }
+    for (int a = 0; a < dim; a++)
+        if (hi[a] - lo[a] > widest) widest = hi[a] - lo[a], w.axis = a;
+    Py_BEGIN_ALLOW_THREADS
+    cell_run(&w, &c);
+    Py_END_ALLOW_THREADS
+    result = w.oom ? PyErr_NoMemory() : Py_NewRef(Py_None);
+done:
+    PyMem_RawFree(w.edges);
+    PyMem_RawFree(mem);
+    release(b, N_BUFS);
+    return result;
+}
+
+static PyMethodDef protocol_methods[] = {
+    {"neighbours", py_neighbours, METH_VARARGS,
+     "neighbours(points, dim, eps) -> (starts, members) as bytes of int64, or None (cells past int64).\n\n"
+     "points: contiguous float64 buffer of (n, dim) points, dim 1..3; the samples within eps of each "
+     "(itself included, finite points only), members ascending: protocol._neighbour_lists."},
+    {"suppress", py_suppress, METH_VARARGS,
+     "suppress(order, starts, members, n, limit, out) -> the number kept, written to out (int64, len(order)).\n\n"
+     "protocol.suppress of order (int64 sample indices) with the neighbour lists (starts, members) of n "
+     "samples; limit < 0: no limit."},
+    {"cell", py_cell, METH_VARARGS,
+     "cell(dim, eps, pts, off, vis, cand, starts, members, sel, sel_off, placed, draws, perms, shifts, "
+     "own, uni, rot) -> None.\n\nThe pairs of protocol.score_cell: see protocol_fast.cell_pairs."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef protocol_module = {
+    PyModuleDef_HEAD_INIT,
+    .m_name = "gradedge.experiments.scoring._protocol",
+    .m_doc = "Compiled inner loops of gradedge.experiments.scoring.protocol (exact port): neighbour lists, "
+             "suppression, the pairs of a cell's selection and chance draws.",
+    .m_size = -1,
+    .m_methods = protocol_methods,
+};
+
+PyMODINIT_FUNC PyInit__protocol(void) { return PyModule_Create(&protocol_module); }

@@ -1,0 +1,203 @@
+"""The protocol's statistics: κ, the summary of a table's cell over its windows, the
+bootstrap and its interval (:mod:`gradedge.experiments.scoring.protocol`'s module
+docstring, "Intervals").
+
+Rates are matches / min(|A|, |B|) per pair of poses (``pairs`` rows: matches, |A|,
+|B|); a window's rate is the mean of its pairs' finite rates.  The bootstrap comes in
+two forms that give the same numbers from the same random calls: the reference loops
+(:func:`_boot_windows`, :func:`_boot_pairs`) and their batched twins, which draw the
+same resamples one by one and do the arithmetic on all of them at once.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["kappa", "pair_rates", "finite_mean", "finite_nanmean", "finite_row_means", "summary", "interval", "T975"]
+
+
+def kappa(rate: float, chance: float) -> float | None:
+    """(rate − chance) / (1 − chance); None where undefined (a chance of 1, or no rate)."""
+    if rate is None or chance is None or not (math.isfinite(rate) and math.isfinite(chance)) or chance >= 1.0:
+        return None
+    return (rate - chance) / (1.0 - chance)
+
+
+def pair_rates(pairs: np.ndarray) -> np.ndarray:
+    """(pairs,) float: matches / min(|A|, |B|), NaN where either is empty."""
+    denom = np.minimum(pairs[:, 1], pairs[:, 2])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(denom > 0, pairs[:, 0] / np.where(denom > 0, denom, 1.0), np.nan)
+
+
+def finite_nanmean(m: np.ndarray, axis: int) -> np.ndarray:
+    """Mean over ``axis`` of the finite entries; NaN where there is none (no warning)."""
+    ok = np.isfinite(m)
+    n = ok.sum(axis=axis)
+    total = np.where(ok, m, 0.0).sum(axis=axis)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, total / np.maximum(n, 1), np.nan)
+
+
+def finite_mean(values: np.ndarray) -> float:
+    v = values[np.isfinite(values)]
+    return float(v.mean()) if v.size else math.nan
+
+
+def summary(cells: list, rng: np.random.Generator, bootstrap: int, batched: bool = False) -> dict:
+    """Rate, chance, κ, intervals and p-value over the windows of one (ε, count).
+
+    ``cells``: the :class:`gradedge.experiments.scoring.protocol.WindowCell` of every
+    window.  ``batched``: the bootstrap's arithmetic on all resamples at once
+    (:func:`_boot_windows_batched`, :func:`_boot_pairs_batched`: the same numbers as
+    the loops, from the same ``rng`` calls)."""
+    w = len(cells)
+    rates = np.array([c.rate for c in cells])
+    uni = np.array([c.uniform for c in cells])  # (windows, draws)
+    rot = np.array([c.rotated for c in cells])
+    has = np.isfinite(rates)
+    n_pairs = int(sum(np.isfinite(pair_rates(c.pairs)).sum() for c in cells))
+    out = {"pairs": n_pairs, "windows": w, "features_per_scan": float(np.mean([len(s) for c in cells
+                                                                             for s in c.selected]))}
+    if not has.any():
+        return {**out, "rate": None, "chance": None, "chance_uniform": None, "chance_rotated": None,
+                "chance_ci95": None, "kappa": None, "kappa_ci95": None, "p_value": None,
+                "interval_unit": None, "note": "no features"}
+    rate = float(rates[has].mean())
+
+    def chance_of(m):  # per-draw means over the windows with a rate
+        return finite_nanmean(m[has], axis=0)
+
+    cu, cr = chance_of(uni), chance_of(rot)
+    mu, mr = finite_mean(cu), finite_mean(cr)
+    stricter = cu if (not math.isfinite(mr) or (math.isfinite(mu) and mu >= mr)) else cr
+    chance = finite_mean(stricter)
+    k = kappa(rate, chance)
+    finite = stricter[np.isfinite(stricter)]
+    p = float((1 + np.sum(finite >= rate)) / (1 + finite.size)) if finite.size else None
+    # bootstrap: windows when there are several, else the pairs of the one window
+    if has.sum() >= 2:
+        unit = "windows"
+        idx = np.flatnonzero(has)
+        wu, wr = finite_nanmean(uni, axis=1), finite_nanmean(rot, axis=1)
+        boots = (_boot_windows_batched if batched else _boot_windows)(rng, bootstrap, idx, rates, wu, wr)
+    else:
+        unit = "pairs"
+        pr = pair_rates(cells[int(np.flatnonzero(has)[0])].pairs)  # the one window with a rate
+        ok = np.flatnonzero(np.isfinite(pr))
+        boots = (_boot_pairs_batched if batched else _boot_pairs)(rng, bootstrap, ok, pr, chance)
+    ci = interval(k, boots, int(has.sum()) if unit == "windows" else int(ok.size))
+    if ci is not None and finite.size > 1 and chance < 1.0:
+        # never narrower than chance's own spread: the rate of random placement at this
+        # density over these windows (each draw is one such detector) varies this much
+        # too, which a bootstrap of few windows whose rates happen to agree (all 0 on
+        # a sparse scene) cannot see
+        half = max((ci[1] - ci[0]) / 2.0, 1.960 * float(np.std(finite, ddof=1)) / (1.0 - chance))
+        ci = [k - half, k + half]
+    if ci is not None:  # κ lies in [−chance / (1 − chance), 1]: a rate is in [0, 1]
+        ci = [max(ci[0], -chance / (1.0 - chance)), min(ci[1], 1.0)]
+    return {**out, "rate": rate, "chance": chance, "chance_uniform": mu, "chance_rotated": mr,
+            "chance_ci95": [float(v) for v in np.percentile(finite, [2.5, 97.5])] if finite.size else None,
+            "kappa": k, "kappa_ci95": ci, "p_value": p, "interval_unit": unit}
+
+
+def _boot_windows(rng: np.random.Generator, bootstrap: int, idx: np.ndarray, rates: np.ndarray, wu: np.ndarray,
+                  wr: np.ndarray) -> list:
+    """κ of ``bootstrap`` resamples of the windows ``idx`` (the reference loop): each
+    resample's rate is the mean of its windows' ``rates``, its chance the stricter of
+    the means of their uniform (``wu``) and rotated (``wr``) chance rates (windows, floats)."""
+    boots = []
+    for _ in range(bootstrap):
+        s = rng.choice(idx, size=idx.size, replace=True)
+        c = max(finite_mean(wu[s]), finite_mean(wr[s]))
+        kb = kappa(float(np.mean(rates[s])), c)
+        if kb is not None:
+            boots.append(kb)
+    return boots
+
+
+def _boot_pairs(rng: np.random.Generator, bootstrap: int, ok: np.ndarray, pr: np.ndarray, chance: float) -> list:
+    """κ of ``bootstrap`` resamples of the one window's pairs ``ok`` (their rates ``pr``)
+    against its ``chance`` (the reference loop)."""
+    boots = []
+    for _ in range(bootstrap):
+        s = rng.choice(ok, size=ok.size, replace=True)
+        kb = kappa(float(pr[s].mean()), chance)
+        if kb is not None:
+            boots.append(kb)
+    return boots
+
+
+def finite_row_means(m: np.ndarray) -> np.ndarray:
+    """(r,) float: per row of ``m`` (r, c) what :func:`finite_mean` gives for it, NaN for a row
+    with no finite entry.
+
+    Bit for bit :func:`finite_mean`'s value: the rows with the same number k of finite
+    entries are gathered, those entries in row order, into one (rows, k) array whose
+    mean along its contiguous last axis numpy sums row by row exactly as it sums one
+    row alone (the same pairwise summation over the same k numbers, then the same
+    division); ``tests/unit/experiments/test_protocol_paths.py`` checks it on lengths
+    past numpy's unrolled blocks."""
+    ok = np.isfinite(m)
+    k = ok.sum(axis=1)
+    out = np.full(len(m), math.nan)
+    for kv in np.unique(k).tolist():
+        if kv == 0:
+            continue
+        rows = np.flatnonzero(k == kv)
+        out[rows] = m[rows][ok[rows]].reshape(rows.size, kv).mean(axis=1)
+    return out
+
+
+def _resamples(rng: np.random.Generator, bootstrap: int, units: np.ndarray) -> np.ndarray:
+    """(bootstrap, units.size) int: the resamples of ``units`` the reference loops draw,
+    by the same ``rng.choice`` calls in the same order."""
+    if bootstrap <= 0:
+        return np.zeros((0, units.size), dtype=np.int64)
+    return np.array([rng.choice(units, size=units.size, replace=True) for _ in range(bootstrap)])
+
+
+def _boot_windows_batched(rng: np.random.Generator, bootstrap: int, idx: np.ndarray, rates: np.ndarray,
+                          wu: np.ndarray, wr: np.ndarray) -> np.ndarray:
+    """:func:`_boot_windows`, its arithmetic on all resamples at once (the same values)."""
+    s = _resamples(rng, bootstrap, idx)
+    mu, mr = finite_row_means(wu[s]), finite_row_means(wr[s])
+    c = np.where(mr > mu, mr, mu)  # Python's max(mu, mr): mu unless mr is larger, NaN too
+    rate = rates[s].mean(axis=1)
+    ok = np.isfinite(rate) & np.isfinite(c) & (c < 1.0)  # where kappa() is not None
+    return (rate[ok] - c[ok]) / (1.0 - c[ok])
+
+
+def _boot_pairs_batched(rng: np.random.Generator, bootstrap: int, ok: np.ndarray, pr: np.ndarray,
+                        chance: float) -> np.ndarray:
+    """:func:`_boot_pairs`, its arithmetic on all resamples at once (the same values)."""
+    s = _resamples(rng, bootstrap, ok)
+    rate = pr[s].mean(axis=1)
+    if chance is None or not math.isfinite(chance) or chance >= 1.0:
+        return rate[:0]
+    rate = rate[np.isfinite(rate)]
+    return (rate - chance) / (1.0 - chance)
+
+
+#: Two-sided 97.5 % quantiles of Student's t for 1–30 degrees of freedom (standard
+#: tables); the normal's 1.960 beyond.
+T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
+        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
+
+
+def interval(k, boots, units: int):
+    """95 % interval of κ from its bootstrap replicates over ``units`` resampled units.
+
+    With few windows a percentile interval of a bootstrapped mean is too narrow (the
+    bootstrap's variance is (n − 1)/n of the mean's, and its tails are the sample's):
+    over seeds, a random detector's interval held 0 far less than 95 % of the time at
+    four windows.  So the interval is κ ± t(0.975, n − 1) · SE, with SE the replicates'
+    standard deviation scaled by √(n / (n − 1)); ``tests/unit/experiments/test_protocol.py`` checks its
+    coverage on a random detector."""
+    if k is None or len(boots) < 2 or units < 2:
+        return None
+    se = float(np.std(boots, ddof=1)) * math.sqrt(units / (units - 1))
+    t = T975[units - 2] if units - 1 <= len(T975) else 1.960
+    return [k - t * se, k + t * se]

@@ -1,0 +1,224 @@
+"""The protocol's two paths give the same numbers: the compiled one (``_protocol.c`` through
+experiments/scoring/protocol_fast.py, the batched bootstrap of protocol_stats.py) and the
+pure-Python reference (experiments/scoring/protocol.py with ``KERNEL = "python"``).
+
+Exact equality, float for float: the rows of :func:`protocol.score` and every cell's
+pairs, selections and chance rates, on windows of a simulated scene and on random
+synthetic views with ties (strengths, distances), empty scans, single-sample scans and
+NaN points; and the pieces one by one (neighbour lists, suppression, the row means the
+batched bootstrap and the chance rates use)."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from gradedge.experiments.scoring import protocol as P
+from gradedge.experiments.scoring import protocol_fast, protocol_stats
+
+compiled = pytest.mark.skipif(not protocol_fast.built(), reason=f"_protocol not built: {protocol_fast.PROTOCOL_UNAVAILABLE}")
+
+
+def _canon(x):
+    """A value with every float as its exact hex (NaN as "nan"), to compare bit for bit."""
+    if isinstance(x, dict):
+        return {k: _canon(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_canon(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return "nan" if math.isnan(x) else float(x).hex()
+    if isinstance(x, np.ndarray):
+        return _canon(x.tolist())
+    return x
+
+
+def _fresh(windows):
+    """The same views with empty neighbour caches (each path computes its own)."""
+    return [[dataclasses.replace(v, _neighbours={}) for v in win] for win in windows]
+
+
+def _score_both(monkeypatch, windows, **kw):
+    out = {}
+    for kernel in ("python", "c"):
+        monkeypatch.setattr(P, "KERNEL", kernel)
+        out[kernel] = P.score(_fresh(windows), [7], **kw)
+    return out["python"], out["c"]
+
+
+def _assert_same(ref, fast):
+    assert _canon(ref.rows) == _canon(fast.rows)
+    assert ref.cells.keys() == fast.cells.keys()
+    for key in ref.cells:
+        for a, b in zip(ref.cells[key], fast.cells[key], strict=True):
+            assert _canon(a.pairs) == _canon(b.pairs), key
+            assert _canon([s.tolist() for s in a.selected]) == _canon([s.tolist() for s in b.selected]), key
+            assert _canon(a.uniform) == _canon(b.uniform) and _canon(a.rotated) == _canon(b.rotated), key
+
+
+def _synthetic_view(rng, n_poses, dim, n):
+    """A random view of ``n`` samples on a 0.1 m grid (many equal distances), a tenth of
+    them NaN, random candidates (some on NaN points) and visibility, features with tied
+    and missing strengths, some free, their places sometimes off their samples (NaN too)."""
+    pts = np.round(rng.uniform(0.0, 3.0, (n, dim)) * 10.0) / 10.0
+    pts[rng.random(n) < 0.1] = np.nan
+    m = int(rng.integers(0, min(n, 40) + 1))
+    idx = rng.choice(n, size=m, replace=False).astype(np.int64) if m else np.zeros(0, np.int64)
+    strength = np.round(rng.random(m) * 3.0)
+    strength[rng.random(m) < 0.15] = np.nan
+    places = None
+    if m and rng.random() < 0.4:
+        places = pts[idx] + np.round(rng.normal(0.0, 0.1, (m, dim)), 1)
+        places[rng.random(m) < 0.1] = np.nan
+    return P.ScanView(pts, rng.random(n) < 0.8, rng.random((n_poses, n)) < 0.7, idx, strength, rng.random(m) < 0.2,
+                      (0.0, 0.0, 0.0), places)
+
+
+def _synthetic_windows(seed, dim=2):
+    rng = np.random.default_rng(seed)
+    windows = []
+    for _ in range(int(rng.integers(1, 4))):
+        n_poses = int(rng.choice([1, 2, 3, 5]))
+        windows.append([_synthetic_view(rng, n_poses, dim, int(rng.choice([0, 1, 2, 7, 60, 200])))
+                        for _ in range(n_poses)])
+    return windows
+
+
+@compiled
+@pytest.mark.parametrize("seed", range(12))
+def test_random_synthetic_windows_score_the_same_on_both_paths(monkeypatch, seed):
+    windows = _synthetic_windows(seed, dim=2 if seed % 4 else 3)
+    ref, fast = _score_both(monkeypatch, windows, eps=(0.05, 0.2, 1.0), counts=(0, 3, 20, None), draws=15,
+                            bootstrap=40)
+    _assert_same(ref, fast)
+
+
+@compiled
+def test_scans_without_features_candidates_or_samples_score_the_same(monkeypatch):
+    rng = np.random.default_rng(3)
+    full = _synthetic_view(rng, 4, 2, 60)
+    one = P.ScanView(np.zeros((1, 2)), np.ones(1, bool), np.ones((4, 1), bool), np.array([0]), np.ones(1),
+                     np.zeros(1, bool))  # one sample: its rotated draw keeps it, unshifted
+    empty = P.ScanView(np.zeros((0, 2)), np.zeros(0, bool), np.zeros((4, 0), bool), np.zeros(0, np.int64),
+                       np.zeros(0), np.zeros(0, bool))
+    blind = dataclasses.replace(full, candidate=np.zeros(60, bool))  # features but no candidate sample
+    windows = [[full, one, empty, blind], [blind, full, full, one]]
+    _assert_same(*_score_both(monkeypatch, windows, eps=(0.2, 1.0), counts=(1, None), draws=10, bootstrap=30))
+
+
+@compiled
+def test_windows_of_a_simulated_scene_score_the_same_on_both_paths(monkeypatch):
+    import gradedge.scenes as scenes
+    from gradedge.experiments.config import DetectorConfig
+    from gradedge.experiments.pipeline import run as pipeline_run
+    from gradedge.experiments.sources.frames import SceneSource
+
+    source = SceneSource(scenes.load("small"), repeats=2)
+    for name in ("gradient", "random"):
+        det = DetectorConfig(name)
+        windows = []
+        for window in source.windows():
+            ffs = [pipeline_run.frame_features(f, det, 0) for f in window.frames]
+            windows.append([pipeline_run._view(ff, vis) for ff, vis in zip(ffs, window.visible)])  # noqa: SLF001
+        _assert_same(*_score_both(monkeypatch, windows, draws=20, bootstrap=100))
+        _assert_same(*_score_both(monkeypatch, windows[1:], eps=(0.2,), counts=(20,), draws=20, bootstrap=100))
+
+
+@compiled
+def test_points_the_extension_does_not_take_fall_back_to_the_same_numbers(monkeypatch):
+    # float32 points (the reference computes their distances in float32), 4-D points
+    # (neighbour lists on the Python path, matching compiled) and 8-D ones (numpy sums 8
+    # coordinates pairwise: all on the Python path): the numbers agree
+    windows = _synthetic_windows(5)
+    as32 = [[dataclasses.replace(v, points=v.points.astype(np.float32)) for v in win] for win in windows]
+    _assert_same(*_score_both(monkeypatch, as32, eps=(0.2,), counts=(5, None), draws=5, bootstrap=10))
+    _assert_same(*_score_both(monkeypatch, _synthetic_windows(6, dim=4), eps=(0.5,), counts=(None,), draws=5,
+                              bootstrap=10))
+    rng = np.random.default_rng(8)
+    tiny = [[_synthetic_view(rng, 2, 8, 6) for _ in range(2)] for _ in range(2)]
+    _assert_same(*_score_both(monkeypatch, tiny, eps=(2.0,), counts=(None,), draws=5, bootstrap=10))
+
+
+@compiled
+def test_equal_distances_are_matched_in_index_order_not_in_the_order_of_the_points(monkeypatch):
+    # A's features lie right to left, B's left to right, every neighbour 0.25 m apart:
+    # edges (a0, b0), (a0, b1), (a1, b0) tie; by index (a0, b0) comes first and blocks both
+    # others (1 match), by place (a1, b0) would, leaving (a0, b1) (2 matches)
+    def view(points):
+        return P.ScanView(np.array(points), np.ones(2, bool), np.ones((2, 2), bool), np.array([0, 1]),
+                          np.array([2.0, 1.0]), np.zeros(2, bool))
+
+    windows = [[view([[0.5, 0.0], [0.0, 0.0]]), view([[0.25, 0.0], [0.75, 0.0]])]]
+    ref, fast = _score_both(monkeypatch, windows, eps=(0.25,), counts=(None,), draws=3, bootstrap=5)
+    assert ref.cells[(0.25, None)][0].pairs.tolist() == [[1.0, 2.0, 2.0]]
+    _assert_same(ref, fast)
+
+def test_without_the_extension_the_python_path_runs(monkeypatch):
+    windows = _synthetic_windows(2)
+    monkeypatch.setattr(P, "KERNEL", "python")
+    ref = P.score(_fresh(windows), [1], eps=(0.2,), counts=(5,), draws=5, bootstrap=10)
+    monkeypatch.setattr(P, "KERNEL", "c")
+    monkeypatch.setattr(protocol_fast, "_protocol", None)
+    assert not P._compiled()  # noqa: SLF001 - the dispatch under test
+    _assert_same(ref, P.score(_fresh(windows), [1], eps=(0.2,), counts=(5,), draws=5, bootstrap=10))
+
+
+@compiled
+def test_compiled_neighbour_lists_are_the_reference_arrays():
+    rng = np.random.default_rng(0)
+    for dim in (1, 2, 3):
+        pts = np.round(rng.normal(0.0, 2.0, (400, dim)) * 20.0) / 20.0  # on a grid: distances exactly eps
+        pts[::13] = np.nan
+        pts[5, 0] = np.inf
+        for eps in (0.05, 0.3, 1.0):
+            ref = P._neighbour_lists(pts, eps)  # noqa: SLF001 - the reference
+            got = protocol_fast.neighbour_lists(pts, eps)
+            assert got[0].tolist() == ref[0].tolist() and got[1].tolist() == ref[1].tolist(), (dim, eps)
+    assert protocol_fast.neighbour_lists(np.zeros((0, 2)), 0.2)[0].tolist() == [0]
+
+
+@compiled
+def test_compiled_suppression_keeps_what_the_reference_keeps(monkeypatch):
+    rng = np.random.default_rng(1)
+    for trial in range(30):
+        view = _synthetic_view(rng, 1, 2, int(rng.integers(1, 300)))
+        n = len(view.candidate)
+        order = rng.permutation(n) if trial % 3 else rng.integers(0, n, size=2 * n)  # repeats too
+        for eps in (0.1, 0.5):
+            for limit in (None, 0, 1, 7, n):
+                monkeypatch.setattr(P, "KERNEL", "python")
+                ref = P.suppress(view, order, eps, limit)
+                monkeypatch.setattr(P, "KERNEL", "c")
+                got = P.suppress(view, order, eps, limit)
+                assert got.dtype == np.int64 and got.tolist() == ref.tolist(), (trial, eps, limit)
+
+
+def test_row_means_are_the_mean_of_each_rows_finite_entries_bit_for_bit():
+    rng = np.random.default_rng(2)
+    for cols in (0, 1, 5, 7, 8, 9, 16, 17, 45, 130, 300):
+        m = rng.random((60, cols)) * 10.0 ** rng.integers(-3, 4, (60, 1))
+        m = np.where(rng.random((60, cols)) < 0.3, np.nan, np.round(m * 7.0) / 3.0)
+        got = protocol_stats.finite_row_means(m)
+        want = [protocol_stats.finite_mean(row) for row in m]
+        assert _canon(got.tolist()) == _canon(want), cols
+
+
+def test_batched_bootstrap_is_the_reference_loop():
+    rng = np.random.default_rng(4)
+    for trial in range(20):
+        w = int(rng.integers(2, 9))
+        rates = rng.random(w)
+        wu, wr = rng.random(w) * 0.5, rng.random(w) * 0.5
+        wu[rng.random(w) < 0.3] = np.nan
+        wr[rng.random(w) < 0.2] = np.nan
+        if trial % 5 == 0:
+            wr[:] = 1.0  # chance 1: no κ
+        idx = np.arange(w)
+        ref = protocol_stats._boot_windows(np.random.default_rng(trial), 200, idx, rates, wu, wr)  # noqa: SLF001
+        got = protocol_stats._boot_windows_batched(np.random.default_rng(trial), 200, idx, rates, wu, wr)  # noqa: SLF001
+        assert _canon(list(got)) == _canon(ref)
+        pr = rng.random(w)
+        for chance in (0.3, math.nan, 1.0):
+            ref = protocol_stats._boot_pairs(np.random.default_rng(trial), 50, idx, pr, chance)  # noqa: SLF001
+            got = protocol_stats._boot_pairs_batched(np.random.default_rng(trial), 50, idx, pr, chance)  # noqa: SLF001
+            assert _canon(list(got)) == _canon(ref)
