@@ -54,6 +54,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/scenes.py
 	$(BIN)/python benchmarks/io.py
 	$(BIN)/python benchmarks/association.py
+	$(BIN)/python benchmarks/protocol.py
 	$(BIN)/python benchmarks/repeatability.py
 	$(BIN)/python benchmarks/gate.py
 	$(BIN)/python benchmarks/raycast.py

@@ -44,7 +44,15 @@ def _version() -> str:
         assoc = "pure-Python association (GRADEDGE_KERNEL=python)"
     else:
         assoc = f"pure-Python association: {association.ASSOC_UNAVAILABLE}"
-    return f"gradedge {ge.__version__} ({kernel}; {assoc})"
+    from gradedge.experiments.scoring import protocol, protocol_fast
+
+    if protocol.KERNEL == "c":
+        proto = "compiled protocol"
+    elif protocol_fast.PROTOCOL_UNAVAILABLE is None:
+        proto = "pure-Python protocol (GRADEDGE_KERNEL=python)"
+    else:
+        proto = f"pure-Python protocol: {protocol_fast.PROTOCOL_UNAVAILABLE}"
+    return f"gradedge {ge.__version__} ({kernel}; {assoc}; {proto})"
 
 
 #: Subcommands whose modules are imported only when the parser must know them (another

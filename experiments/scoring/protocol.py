@@ -50,6 +50,17 @@ the same windows, :func:`paired_difference` resamples the windows once for both.
 Inputs are plain arrays (:class:`ScanView`), so the protocol knows nothing of where
 the scans came from: a simulated scene's visibility is computed from its meshes, a
 real log's from the scans themselves (:func:`visible_in_scan`).
+
+Two paths
+---------
+The functions here are the reference.  When the optional extension is built
+(:data:`KERNEL` ``== "c"``) the neighbour lists, the suppression and a cell's matching
+— the detector's pairs and every chance draw's — run compiled
+(:mod:`gradedge.experiments.scoring.protocol_fast`, ``_protocol*.c``), and the bootstrap's
+arithmetic runs on all resamples at once
+(:mod:`gradedge.experiments.scoring.protocol_stats`).  The random numbers are drawn in
+numpy on both paths, by the same :class:`numpy.random.Generator` calls in the same
+order, so both give the same numbers bit for bit.
 """
 
 from __future__ import annotations

@@ -150,6 +150,45 @@ def test_version_names_both_kernels_and_why_one_is_not_used():
     assert "(GRADEDGE_KERNEL=python)" in flat(proc) and "pure-Python association" in flat(proc), flat(proc)
 
 
+def test_version_names_the_protocols_path_and_why_it_is_not_compiled():
+    # The per-feature protocol's inner loops the same way: compiled, forced to Python by
+    # GRADEDGE_KERNEL, or not importable (with the import's reason).
+    from gradedge.experiments.scoring import protocol
+
+    code = """
+        import contextlib, io
+        from gradedge.experiments import cli
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            try:
+                cli.main(["--version"])
+            except SystemExit as e:
+                assert e.code in (0, None), e.code
+        print(" ".join(out.getvalue().split()))
+    """
+    proc = _run(code)
+    assert proc.returncode == 0, proc.stderr
+    want = "compiled protocol)" if protocol.KERNEL == "c" else "pure-Python protocol"
+    assert want in proc.stdout, proc.stdout
+    block = """
+        import importlib.abc, sys
+        class NoProtocol(importlib.abc.MetaPathFinder):
+            def find_spec(self, name, path=None, target=None):
+                if name == "gradedge.experiments.scoring._protocol":
+                    raise ImportError("no C compiler at install (test)")
+        sys.meta_path.insert(0, NoProtocol())
+        from gradedge.experiments.scoring import protocol
+        assert protocol.KERNEL == "python"
+    """
+    proc = _run(textwrap.dedent(block) + textwrap.dedent(code))
+    assert proc.returncode == 0, proc.stderr
+    assert "pure-Python protocol: no C compiler at install (test))" in proc.stdout, proc.stdout
+    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, cwd=ROOT.parent,
+                          timeout=120, env={**__import__("os").environ, "GRADEDGE_KERNEL": "python"})
+    assert proc.returncode == 0, proc.stderr
+    assert "pure-Python protocol (GRADEDGE_KERNEL=python))" in proc.stdout, proc.stdout
+
+
 def test_the_kernel_is_built_from_every_kernel_source_and_the_stamp_lists_them():
     # gradedge._kernel is one extension from several C files: setup.py's list holds
     # each of them (a file left out would fail the link, and the optional extension
