@@ -46,7 +46,7 @@
 #include <string.h>
 
 #if defined(__FAST_MATH__)
-#error "gradedge.experiments.scoring._protocol must not be compiled with -ffast-math: it mirrors numpy's float arithmetic"
+#error "gradedge.experiments.scoring._protocol must not be compiled with -ffast-math: it mirrors numpy's arithmetic"
 #endif
 
 typedef int64_t i64;

@@ -36,7 +36,8 @@ the experiment is the window: a log's windows, a simulated scene's noise
 realisations (so a scene's interval speaks for its poses and its sensor noise, not
 for other poses).  κ is recomputed on windows resampled with replacement (rate and both
 chance levels from the same resample), :data:`BOOTSTRAP` times, and its 95 % interval is
-κ ± t · SE from those replicates (:func:`~gradedge.experiments.scoring.protocol_stats.interval`: their percentiles would be too
+κ ± t · SE from those replicates
+(:func:`~gradedge.experiments.scoring.protocol_stats.interval`: their percentiles would be too
 narrow with few windows), never narrower than ±1.96 times the spread of the chance
 draws' rates over the same windows divided by (1 − chance) — the sampling noise of a
 random placement at this density, which a bootstrap of a few windows whose rates
@@ -80,10 +81,10 @@ from gradedge.experiments.scoring.protocol_stats import summary as _summary
 
 __all__ = ["ScanView", "EPS_M", "COUNTS", "HEADLINE_EPS_M", "HEADLINE_COUNT", "BOOTSTRAP", "DRAWS",
            "suppress", "select", "match_count", "window_pairs", "score", "ProtocolScore", "paired_difference",
-           "visible_in_scan", "kappa", "KERNEL", "T975"]
+           "visible_in_scan", "kappa", "KERNEL"]
 
 #: ``"c"`` when the compiled inner loops (:mod:`gradedge.experiments.scoring.protocol_fast`,
-#: ``_protocol.c``) are built and ``GRADEDGE_KERNEL=python`` is not set, else
+#: ``_protocol*.c``) are built and ``GRADEDGE_KERNEL=python`` is not set, else
 #: ``"python"``: the functions of this module, the reference, run everything.  Both
 #: give the same numbers bit for bit (``tests/unit/experiments/test_protocol_paths.py``);
 #: the tests set it to run either path.
@@ -438,7 +439,8 @@ def score(windows: list[list[ScanView]], seed, eps=EPS_M, counts=COUNTS, draws: 
 
 def paired_difference(a: ProtocolScore, b: ProtocolScore, eps: float = HEADLINE_EPS_M,
                       count: int | None = HEADLINE_COUNT, seed=(0,), bootstrap: int = BOOTSTRAP) -> dict:
-    """κ(a) − κ(b) on the same windows, with a 95 % interval (:func:`~gradedge.experiments.scoring.protocol_stats.interval`) and a
+    """κ(a) − κ(b) on the same windows, with a 95 % interval
+    (:func:`~gradedge.experiments.scoring.protocol_stats.interval`) and a
     two-sided p-value from one bootstrap of the windows shared by both (each with its
     own stricter chance)."""
     ca, cb = a.cells[(eps, count)], b.cells[(eps, count)]

@@ -17,7 +17,8 @@ import pytest
 from gradedge.experiments.scoring import protocol as P
 from gradedge.experiments.scoring import protocol_fast, protocol_stats
 
-compiled = pytest.mark.skipif(not protocol_fast.built(), reason=f"_protocol not built: {protocol_fast.PROTOCOL_UNAVAILABLE}")
+compiled = pytest.mark.skipif(not protocol_fast.built(),
+                              reason=f"_protocol not built: {protocol_fast.PROTOCOL_UNAVAILABLE}")
 
 
 def _canon(x):
@@ -204,6 +205,7 @@ def test_row_means_are_the_mean_of_each_rows_finite_entries_bit_for_bit():
 
 
 def test_batched_bootstrap_is_the_reference_loop():
+    S = protocol_stats
     rng = np.random.default_rng(4)
     for trial in range(20):
         w = int(rng.integers(2, 9))
@@ -214,11 +216,11 @@ def test_batched_bootstrap_is_the_reference_loop():
         if trial % 5 == 0:
             wr[:] = 1.0  # chance 1: no κ
         idx = np.arange(w)
-        ref = protocol_stats._boot_windows(np.random.default_rng(trial), 200, idx, rates, wu, wr)  # noqa: SLF001
-        got = protocol_stats._boot_windows_batched(np.random.default_rng(trial), 200, idx, rates, wu, wr)  # noqa: SLF001
+        ref = S._boot_windows(np.random.default_rng(trial), 200, idx, rates, wu, wr)  # noqa: SLF001
+        got = S._boot_windows_batched(np.random.default_rng(trial), 200, idx, rates, wu, wr)  # noqa: SLF001
         assert _canon(list(got)) == _canon(ref)
         pr = rng.random(w)
         for chance in (0.3, math.nan, 1.0):
-            ref = protocol_stats._boot_pairs(np.random.default_rng(trial), 50, idx, pr, chance)  # noqa: SLF001
-            got = protocol_stats._boot_pairs_batched(np.random.default_rng(trial), 50, idx, pr, chance)  # noqa: SLF001
+            ref = S._boot_pairs(np.random.default_rng(trial), 50, idx, pr, chance)  # noqa: SLF001
+            got = S._boot_pairs_batched(np.random.default_rng(trial), 50, idx, pr, chance)  # noqa: SLF001
             assert _canon(list(got)) == _canon(ref)
