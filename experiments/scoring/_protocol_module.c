@@ -202,7 +202,7 @@ enum { B_PTS, B_OFF, B_VIS, B_CAND, B_STARTS, B_MEMBERS, B_SEL, B_SELOFF, B_PLAC
 static int cell_ok(Py_buffer *b, int P, int dim, Py_ssize_t draws, Py_ssize_t *L, int *kmax, i64 *nmax)
 {
     const i64 *off = b[B_OFF].buf, *sel_off = b[B_SELOFF].buf, *starts = b[B_STARTS].buf;
-    const i64 *sel = b[B_SEL].buf, *perms = b[B_PERMS].buf, *shifts = b[B_SHIFTS].buf;
+    const i64 *sel = b[B_SEL].buf;
     const unsigned char *cand = b[B_CAND].buf;
     Py_ssize_t npairs = (Py_ssize_t)P * (P - 1) / 2;
     if (off[0] != 0 || sel_off[0] != 0) return 0;
@@ -227,16 +227,20 @@ static int cell_ok(Py_buffer *b, int P, int dim, Py_ssize_t draws, Py_ssize_t *L
         if (k > *kmax) *kmax = (int)k;
         if (n > *nmax) *nmax = n;
     }
-    if (n_items(&b[B_PERMS]) != draws * *L) return 0;
-    for (Py_ssize_t d = 0, q = 0; d < draws; d++) {
-        for (int v = 0; v < P; v++) {
-            i64 n = off[v + 1] - off[v], k = sel_off[v + 1] - sel_off[v], c = 0;
-            i64 sh = shifts[d * P + v];
+    return n_items(&b[B_PERMS]) == draws * *L;
+}
+
+/* Whether every draw's shifts and orders name samples of their views (read without the GIL). */
+static int draws_ok(const Win *w, const Cell *c)
+{
+    const i64 *perms = c->perms;
+    for (Py_ssize_t d = 0; d < c->draws; d++) {
+        for (int v = 0; v < w->P; v++) {
+            i64 n = w->off[v + 1] - w->off[v], sh = c->shifts[d * w->P + v];
             if (sh < 0 || (sh > 0 && sh >= n)) return 0;
-            for (i64 s = off[v]; s < off[v + 1]; s++) c += cand[s] != 0;
-            if (k == 0 || c == 0) continue;
-            for (i64 t = 0; t < c; t++, q++)
-                if (perms[q] < 0 || perms[q] >= n) return 0;
+            if (c->sel_off[v + 1] == c->sel_off[v]) continue;
+            for (i64 t = 0; t < c->n_cand[v]; t++, perms++)
+                if (*perms < 0 || *perms >= n) return 0;
         }
     }
     return 1;
@@ -324,10 +328,13 @@ static PyObject *py_cell(PyObject *self, PyObject *args)
             }
     for (int a = 0; a < dim; a++)
         if (hi[a] - lo[a] > widest) widest = hi[a] - lo[a], w.axis = a;
+    int ok;
     Py_BEGIN_ALLOW_THREADS
-    cell_run(&w, &c);
+    ok = draws_ok(&w, &c);
+    if (ok) cell_run(&w, &c);
     Py_END_ALLOW_THREADS
-    result = w.oom ? PyErr_NoMemory() : Py_NewRef(Py_None);
+    if (!ok) PyErr_SetString(PyExc_ValueError, "cell: a draw's order or shift names no sample of its view");
+    else result = w.oom ? PyErr_NoMemory() : Py_NewRef(Py_None);
 done:
     PyMem_RawFree(w.edges);
     PyMem_RawFree(mem);

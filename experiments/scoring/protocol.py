@@ -415,6 +415,18 @@ def score(windows: list[list[ScanView]], seed, eps=EPS_M, counts=COUNTS, draws: 
     fast = _compiled()
     # the compiled path selects once per cell, from each view's strength order computed once
     orders = [[_strength_order(v) for v in win] for win in windows] if fast else None
+    pool = protocol_fast.overlap_pool() if fast and len(windows) > 1 else None
+    try:
+        _score_table(out, windows, seed, draws, bootstrap, fast, orders, pool)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    return out
+
+
+def _score_table(out: "ProtocolScore", windows: list, seed, draws: int, bootstrap: int, fast: bool, orders, pool):
+    """The rows of :func:`score` into ``out`` (its loop; ``fast``: the compiled path, with
+    each view's strength ``orders`` and the ``pool`` of :func:`_compiled_cells`)."""
     for ei, e in enumerate(out.eps):
         done: dict = {}  # selections already scored at this ε: a count every scan falls short of repeats one
         for ci, c in enumerate(out.counts):
@@ -425,16 +437,49 @@ def score(windows: list[list[ScanView]], seed, eps=EPS_M, counts=COUNTS, draws: 
                 key = tuple(tuple(select(v, e, c).tolist()) for win in windows for v in win)
             if key in done:
                 cells = done[key]
+            elif fast:
+                cells = done[key] = _compiled_cells(windows, e, c, draws, seed, ei, ci, chosen, pool)
             else:
-                cells = [score_cell(win, e, c, draws, np.random.default_rng(list(seed) + [w, ei, ci]),
-                                    selected=chosen[w] if fast else None)
+                cells = [score_cell(win, e, c, draws, np.random.default_rng(list(seed) + [w, ei, ci]))
                          for w, win in enumerate(windows)]
                 done[key] = cells
             out.cells[(e, c)] = cells
             summary = _summary(cells, np.random.default_rng(list(seed) + [10**6, ei, ci]), bootstrap, batched=fast)
             short = [len(s) for cell in cells for s in cell.selected if c is not None and len(s) < c]
             out.rows.append({"eps_m": e, "count": c, **summary, "scans_below_count": len(short)})
-    return out
+
+
+def _compiled_cells(windows: list, eps: float, count, draws: int, seed, ei: int, ci: int, chosen: list,
+                    pool) -> list:
+    """:func:`score_cell` of every window on the compiled path, each from its generator
+    ``seed + [w, ei, ci]`` and its selection ``chosen[w]``.  With a ``pool`` (a thread,
+    :func:`~gradedge.experiments.scoring.protocol_fast.overlap_pool`) one window's compiled
+    matching runs while the next window's draws are made here, at most two windows' draws
+    held at once; the draws themselves stay in this thread, in order."""
+    cells: list = [None] * len(windows)
+    running: list = []  # (window, pending cell, its future or None)
+
+    def finish():
+        w, pending, future = running.pop(0)
+        if future is not None:
+            future.result()  # the matching's exception, if any, raised here
+        cells[w] = WindowCell(*pending.result())
+
+    for w, win in enumerate(windows):
+        rng = np.random.default_rng(list(seed) + [w, ei, ci])
+        pending = protocol_fast.prepare_cell(win, chosen[w], [v.place(s) for v, s in zip(win, chosen[w])], eps,
+                                             draws, rng)
+        if pending is None:  # a window the extension does not take: nothing drawn yet, the reference runs
+            cells[w] = score_cell(win, eps, count, draws, rng, selected=chosen[w])
+            continue
+        if pool is None:
+            pending.run()
+        running.append((w, pending, None if pool is None else pool.submit(pending.run)))
+        while len(running) > (1 if pool is not None else 0):
+            finish()
+    while running:
+        finish()
+    return cells
 
 
 def paired_difference(a: ProtocolScore, b: ProtocolScore, eps: float = HEADLINE_EPS_M,

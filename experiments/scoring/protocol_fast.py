@@ -9,7 +9,9 @@ draw's.  The random numbers are drawn here, in Python, by the reference's
 :class:`numpy.random.Generator` calls in the reference's order; the extension only
 consumes them.  Each returns ``None`` where its input is one the extension does not
 take (a dtype or a dimension the reference would treat otherwise), so that the
-protocol runs its Python path instead.
+protocol runs its Python path instead.  :func:`prepare_cell` and :class:`PendingCell`
+split :func:`cell_pairs` in two, so that a window's matching (which releases the GIL)
+may run in the thread of :func:`overlap_pool` while the next window's draws are made.
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ except ImportError as exc:  # not built (no C compiler at install): the Python p
     _protocol = None
     PROTOCOL_UNAVAILABLE = str(exc) or "not built"
 
-__all__ = ["PROTOCOL_UNAVAILABLE", "built", "neighbour_lists", "suppress", "cell_pairs"]
+__all__ = ["PROTOCOL_UNAVAILABLE", "built", "neighbour_lists", "suppress", "cell_pairs", "prepare_cell",
+           "PendingCell", "overlap_pool"]
 
 #: Coordinates the compiled squared distance sums one after the other, as numpy sums
 #: fewer than 8 (pairwise beyond); the neighbour lists' grid takes at most 3.
@@ -87,30 +90,34 @@ def _window_ok(views, placed) -> bool:
     return True
 
 
-def cell_pairs(views: list, selected: list, placed: list, eps: float, draws: int, rng: np.random.Generator):
-    """The pairs and chance rates of :func:`gradedge.experiments.scoring.protocol.score_cell`.
+class PendingCell:
+    """One window's cell with its draws made: :meth:`run` the compiled matching (the GIL
+    released: another thread may make the next window's draws meanwhile), then
+    :meth:`result`."""
 
-    ``selected[i]``: view i's selection (int64 sample indices, strongest first);
-    ``placed[i]`` (k_i, d) where its features lie; ``draws`` chance draws of each kind
-    from ``rng``.  Returns ``(pairs, selected, uniform, rotated)``, the fields of a
-    :class:`~gradedge.experiments.scoring.protocol.WindowCell` and its values, or
-    ``None`` to run the Python path.
+    def __init__(self, args: tuple, selected: list, draws: int, n_pairs: int, own, uni, rot):
+        self._args, self._selected, self._draws, self._n_pairs = args, selected, draws, n_pairs
+        self._own, self._uni, self._rot = own, uni, rot
 
-    The draws are the reference's: per draw, for each view (in order) with a selection
-    and candidates, ``rng.permutation`` of its candidates (the uniform draw's order),
-    then for each with a selection and at least 2 samples ``rng.integers(1, n)`` (the
-    rotated draw's shift).  The extension gets, for the P views concatenated: the
-    points ``pts`` (N, d), ``off`` (P + 1) where each view's samples begin, ``vis``
-    each view's (P, n_v) visibility, ``cand`` the candidates, the neighbour lists at
-    ``eps`` (``starts``: each view's n_v + 1 positions into the concatenated
-    ``members``, which hold sample indices of their view), the selections ``sel`` with
-    ``sel_off`` and their places ``placed``, and the draws: ``perms`` (per draw the
-    permutations in that order) and ``shifts`` (draws, P; 0 where none was drawn: the
-    selection is kept as it is).  It writes the (pairs, 3) matches, |A|, |B| of the
-    selection to ``own`` and of each draw to ``uni`` and ``rot`` (draws, pairs, 3).
-    """
-    from gradedge.experiments.scoring.protocol_stats import finite_row_means, pair_rates
+    def run(self) -> None:
+        """The extension's pass over the selection and every draw (fills the pairs)."""
+        _protocol.cell(*self._args)
+        self._args = None  # the draws' orders: free them as soon as they are matched
 
+    def result(self) -> tuple:
+        """``(pairs, selected, uniform, rotated)``, after :meth:`run`."""
+        from gradedge.experiments.scoring.protocol_stats import finite_row_means, pair_rates
+
+        def chance(pairs):  # per draw, finite_mean(pair_rates(pairs of the draw))
+            return finite_row_means(pair_rates(pairs.reshape(-1, 3)).reshape(self._draws, self._n_pairs))
+
+        return self._own, list(self._selected), chance(self._uni), chance(self._rot)
+
+
+def prepare_cell(views: list, selected: list, placed: list, eps: float, draws: int,
+                 rng: np.random.Generator) -> PendingCell | None:
+    """The draws of :func:`cell_pairs`, made, and its input packed; ``None`` (nothing drawn)
+    to run the Python path."""
     eps = float(eps)
     if not (0.0 < eps < np.inf) or not _window_ok(views, placed):
         return None
@@ -137,22 +144,59 @@ def cell_pairs(views: list, selected: list, placed: list, eps: float, draws: int
     uni = np.empty((draws, n_pairs, 3))
     rot = np.empty((draws, n_pairs, 3))
     sel = [np.asarray(s, dtype=np.int64) for s in selected]
-    _protocol.cell(
-        dim, eps,
-        np.ascontiguousarray(np.concatenate([v.points for v in views]).reshape(-1)),
-        np.cumsum([0] + ns).astype(np.int64),
-        np.concatenate([np.ascontiguousarray(v.visible[:P]).reshape(-1) for v in views]).view(np.uint8),
-        np.concatenate([np.asarray(v.candidate) for v in views]).view(np.uint8),
-        np.concatenate([np.asarray(st, dtype=np.int64) + off for (st, _), off in zip(lists, member_off)]),
-        np.concatenate([np.asarray(m, dtype=np.int64) for _, m in lists]),
-        np.concatenate(sel), np.cumsum([0] + [len(s) for s in sel]).astype(np.int64),
-        np.ascontiguousarray(np.concatenate([np.asarray(p, dtype=np.float64).reshape(-1, dim) for p in placed])
-                             .reshape(-1)),
-        draws,
-        np.concatenate(perms) if perms else np.zeros(0, dtype=np.int64),
-        shifts.reshape(-1), own.reshape(-1), uni.reshape(-1), rot.reshape(-1))
+    args = (dim, eps,
+            np.ascontiguousarray(np.concatenate([v.points for v in views]).reshape(-1)),
+            np.cumsum([0] + ns).astype(np.int64),
+            np.concatenate([np.ascontiguousarray(v.visible[:P]).reshape(-1) for v in views]).view(np.uint8),
+            np.concatenate([np.asarray(v.candidate) for v in views]).view(np.uint8),
+            np.concatenate([np.asarray(st, dtype=np.int64) + off for (st, _), off in zip(lists, member_off)]),
+            np.concatenate([np.asarray(m, dtype=np.int64) for _, m in lists]),
+            np.concatenate(sel), np.cumsum([0] + [len(s) for s in sel]).astype(np.int64),
+            np.ascontiguousarray(np.concatenate([np.asarray(p, dtype=np.float64).reshape(-1, dim) for p in placed])
+                                 .reshape(-1)),
+            draws,
+            np.concatenate(perms) if perms else np.zeros(0, dtype=np.int64),
+            shifts.reshape(-1), own.reshape(-1), uni.reshape(-1), rot.reshape(-1))
+    return PendingCell(args, selected, draws, n_pairs, own, uni, rot)
 
-    def chance(pairs):  # per draw, finite_mean(pair_rates(pairs of the draw))
-        return finite_row_means(pair_rates(pairs.reshape(-1, 3)).reshape(draws, n_pairs))
 
-    return own, list(selected), chance(uni), chance(rot)
+def cell_pairs(views: list, selected: list, placed: list, eps: float, draws: int, rng: np.random.Generator):
+    """The pairs and chance rates of :func:`gradedge.experiments.scoring.protocol.score_cell`.
+
+    ``selected[i]``: view i's selection (int64 sample indices, strongest first);
+    ``placed[i]`` (k_i, d) where its features lie; ``draws`` chance draws of each kind
+    from ``rng``.  Returns ``(pairs, selected, uniform, rotated)``, the fields of a
+    :class:`~gradedge.experiments.scoring.protocol.WindowCell` and its values, or
+    ``None`` to run the Python path (:func:`prepare_cell`, :class:`PendingCell`).
+
+    The draws are the reference's: per draw, for each view (in order) with a selection
+    and candidates, ``rng.permutation`` of its candidates (the uniform draw's order),
+    then for each with a selection and at least 2 samples ``rng.integers(1, n)`` (the
+    rotated draw's shift).  The extension gets, for the P views concatenated: the
+    points ``pts`` (N, d), ``off`` (P + 1) where each view's samples begin, ``vis``
+    each view's (P, n_v) visibility, ``cand`` the candidates, the neighbour lists at
+    ``eps`` (``starts``: each view's n_v + 1 positions into the concatenated
+    ``members``, which hold sample indices of their view), the selections ``sel`` with
+    ``sel_off`` and their places ``placed``, and the draws: ``perms`` (per draw the
+    permutations in that order) and ``shifts`` (draws, P; 0 where none was drawn: the
+    selection is kept as it is).  It writes the (pairs, 3) matches, |A|, |B| of the
+    selection to ``own`` and of each draw to ``uni`` and ``rot`` (draws, pairs, 3).
+    """
+    pending = prepare_cell(views, selected, placed, eps, draws, rng)
+    if pending is None:
+        return None
+    pending.run()
+    return pending.result()
+
+
+def overlap_pool():
+    """A thread to run one window's compiled matching in while the next window's draws are
+    made (:func:`gradedge.experiments.scoring.protocol.score`), or ``None`` for one thread
+    only: ``GRADEDGE_THREADS=1`` or a single usable CPU (the association's
+    :func:`~gradedge.experiments.scoring.assoc_dispatch.batch_threads` decides).  The
+    numbers do not depend on it: each window draws from its own generator, in order."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from gradedge.experiments.scoring.assoc_dispatch import batch_threads
+
+    return ThreadPoolExecutor(max_workers=1, thread_name_prefix="gradedge-protocol") if batch_threads() >= 2 else None

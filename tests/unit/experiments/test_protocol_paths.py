@@ -154,6 +154,17 @@ def test_equal_distances_are_matched_in_index_order_not_in_the_order_of_the_poin
     assert ref.cells[(0.25, None)][0].pairs.tolist() == [[1.0, 2.0, 2.0]]
     _assert_same(ref, fast)
 
+@compiled
+@pytest.mark.parametrize("threads", ["1", "2"])
+def test_the_matching_thread_changes_no_number(monkeypatch, threads):
+    # GRADEDGE_THREADS=1: every window matched in turn; 2: one window matched in a thread
+    # while the next one's draws are made (several windows, so the pool is used)
+    monkeypatch.setenv("GRADEDGE_THREADS", threads)
+    assert (protocol_fast.overlap_pool() is None) == (threads == "1")
+    rng = np.random.default_rng(11)
+    windows = [[_synthetic_view(rng, 3, 2, 80) for _ in range(3)] for _ in range(5)]
+    _assert_same(*_score_both(monkeypatch, windows, eps=(0.2, 1.0), counts=(5, None), draws=12, bootstrap=30))
+
 def test_without_the_extension_the_python_path_runs(monkeypatch):
     windows = _synthetic_windows(2)
     monkeypatch.setattr(P, "KERNEL", "python")
