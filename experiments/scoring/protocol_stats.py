@@ -42,6 +42,7 @@ def finite_nanmean(m: np.ndarray, axis: int) -> np.ndarray:
 
 
 def finite_mean(values: np.ndarray) -> float:
+    """The mean of the finite entries of ``values`` (1-D float), NaN where there is none."""
     v = values[np.isfinite(values)]
     return float(v.mean()) if v.size else math.nan
 
