@@ -282,6 +282,8 @@ class ExperimentConfig:
 
     @classmethod
     def from_dict(cls, data: dict, source: str | None = None) -> "ExperimentConfig":
+        # a saved run's [protocol] table is the run's (gradedge.experiments.run_config), not this config's
+        data = {k: v for k, v in data.items() if k != "protocol"}
         check_tables(data, {"experiment", "detector", "features", "ladar"}, source)
         kwargs: dict[str, Any] = {}
         try:

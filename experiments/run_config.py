@@ -10,6 +10,7 @@ tables of :mod:`gradedge.experiments.config` and, by source::
     [sensor]       a 3-D scene run: a multi-beam sensor preset (SensorTable below)
     [log]          a log run: the path and the read options (ReadOptions)
     [windows]      a log run: how windows are cut along the path (WindowConfig)
+    [protocol]     the per-feature repeatability protocol (ProtocolTable)
 
 The source is the one the tables name: ``[log] path`` makes a log run (the scene and
 the ladar are then unused and not saved), else ``[sensor]`` a 3-D scene run, else a
@@ -27,7 +28,8 @@ from gradedge.experiments.config import (ConfigError, ExperimentConfig, apply_se
                                          read_toml)
 from gradedge.experiments.sources.log_config import ReadOptions, WindowConfig
 
-__all__ = ["RunConfig", "SensorTable", "load_run_config", "LEVEL_SENSORS"]
+__all__ = ["RunConfig", "SensorTable", "ProtocolTable", "load_run_config", "LEVEL_SENSORS", "PROTOCOL_DEFAULTS",
+           "default_protocol"]
 
 #: The sensor presets a 3-D run takes (:data:`gradedge.sim.sensors.SENSOR_PRESETS`): the level
 #: ones, whose rings are cones about the vertical (what the 3-D truth needs; ``nodding`` is not).
@@ -84,6 +86,87 @@ class SensorTable:
         return dataclasses.asdict(self)
 
 
+#: The ``[protocol]`` table's defaults (:class:`ProtocolTable`'s fields), read when a run's
+#: config is made: what a run without a ``[protocol]`` table (or with some of its keys)
+#: gets.  ``repeats`` 8 windows give κ's interval t(7 df); 200 draws per window and
+#: cell, 1,600 a cell over the run; the table is :data:`gradedge.experiments.scoring.protocol.EPS_M`
+#: × :data:`~gradedge.experiments.scoring.protocol.COUNTS`.
+PROTOCOL_DEFAULTS = {"enabled": True, "repeats": 8, "eps_m": (0.05, 0.1, 0.2, 0.5, 1.0),
+                     "counts": (5, 10, 20, 50, "all"), "draws": 200, "bootstrap": 1000}
+
+
+def default_protocol() -> "ProtocolTable":
+    """A :class:`ProtocolTable` of :data:`PROTOCOL_DEFAULTS`."""
+    return ProtocolTable(**PROTOCOL_DEFAULTS)
+
+
+@dataclass(frozen=True)
+class ProtocolTable:
+    """The ``[protocol]`` table: the per-feature repeatability protocol
+    (:mod:`gradedge.experiments.scoring.protocol`), the run's headline.
+
+    Attributes
+    ----------
+    enabled : bool
+        Score it (False: only the paper's counts, as before the protocol).
+    repeats : int
+        A scene's noise realisations, one window each (>= 1): realisation 0 is the
+        paper's experiment, the others what the interval resamples.  A log's windows
+        are its own.
+    eps_m : tuple of float
+        Matching radii of the table (m, > 0); the headline's 0.2 m among them.
+    counts : tuple
+        Features per scan compared: whole numbers >= 1, and ``"all"``.
+    draws : int
+        Chance draws per window and cell (>= 2).
+    bootstrap : int
+        Bootstrap resamples of the windows (>= 2).
+    """
+
+    enabled: bool = True
+    repeats: int = 8
+    eps_m: tuple = (0.05, 0.1, 0.2, 0.5, 1.0)
+    counts: tuple = (5, 10, 20, 50, "all")
+    draws: int = 200
+    bootstrap: int = 1000
+
+    def __post_init__(self):
+        if not isinstance(self.enabled, bool):
+            raise ConfigError(f"expected true or false, got {self.enabled!r}", table="protocol", key="enabled")
+        object.__setattr__(self, "repeats", check_number(self.repeats, "protocol", "repeats", lo=1, integer=True))
+        for key in ("eps_m", "counts"):
+            if not isinstance(getattr(self, key), (list, tuple)) or not getattr(self, key):
+                raise ConfigError(f"expected a non-empty list, got {getattr(self, key)!r}", table="protocol", key=key)
+        eps = tuple(sorted({check_number(e, "protocol", "eps_m", lo=0.0, lo_open=True) for e in self.eps_m}))
+        object.__setattr__(self, "eps_m", eps)
+        counts = []
+        for c in self.counts:
+            if c != "all":
+                c = check_number(c, "protocol", "counts", lo=1, integer=True)
+            if c not in counts:
+                counts.append(c)
+        object.__setattr__(self, "counts", tuple(sorted(counts, key=lambda c: (c == "all", 0 if c == "all" else c))))
+        object.__setattr__(self, "draws", check_number(self.draws, "protocol", "draws", lo=2, integer=True))
+        object.__setattr__(self, "bootstrap", check_number(self.bootstrap, "protocol", "bootstrap", lo=2,
+                                                          integer=True))
+        for key, top in (("draws", 100_000), ("bootstrap", 100_000)):
+            if getattr(self, key) > top:
+                raise ConfigError(f"expected at most {top}, got {getattr(self, key)}", table="protocol", key=key)
+
+    def to_dict(self) -> dict:
+        return {"enabled": self.enabled, "repeats": self.repeats, "eps_m": list(self.eps_m),
+                "counts": list(self.counts), "draws": self.draws, "bootstrap": self.bootstrap}
+
+    def settings(self, experiment: ExperimentConfig):
+        """The :class:`gradedge.experiments.pipeline.run.ProtocolSettings` of this table; the
+        paper's radius and the truth tolerance are the experiment's."""
+        from gradedge.experiments.pipeline.run import ProtocolSettings
+
+        return ProtocolSettings(eps_m=self.eps_m, counts=tuple(None if c == "all" else c for c in self.counts),
+                                draws=self.draws, bootstrap=self.bootstrap, paper_radius_m=experiment.radius,
+                                truth_tolerance_m=experiment.truth_tolerance)
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """Everything that determines a run, whatever its source (module docstring)."""
@@ -93,6 +176,7 @@ class RunConfig:
     log: str | None = None
     read: ReadOptions = field(default_factory=ReadOptions)
     windows: WindowConfig = field(default_factory=WindowConfig)
+    protocol: ProtocolTable = field(default_factory=lambda: default_protocol())
 
     @property
     def kind(self) -> str:
@@ -107,34 +191,39 @@ class RunConfig:
         """The TOML tables of this run (module docstring: only the source's tables)."""
         e = self.experiment
         if self.kind == "scene":
-            return e.to_dict()
+            return {**e.to_dict(), "protocol": self.protocol.to_dict()}
         head = {"seed": e.seed, "radius": e.radius, "radii": list(e.radii), "chance_draws": e.chance_draws,
                 "truth_tolerance": e.truth_tolerance}
         tables = {"detector": {k: v for k, v in dataclasses.asdict(e.detector).items() if v is not None},
                   "features": dataclasses.asdict(e.features)}
         if self.kind == "scene3d":
             scene = {"scene": e.scene, **({} if e.scene_sha256 is None else {"scene_sha256": e.scene_sha256})}
-            return {"experiment": {**scene, **head}, **tables, "sensor": self.sensor.to_dict()}
+            return {"experiment": {**scene, **head}, **tables, "sensor": self.sensor.to_dict(),
+                    "protocol": self.protocol.to_dict()}
         head.pop("truth_tolerance")  # a log has no truth
         log = {"path": self.log} | self.read.to_dict()
-        return {"experiment": head, **tables, "log": log, "windows": self.windows.to_dict()}
+        return {"experiment": head, **tables, "log": log, "windows": self.windows.to_dict(),
+                "protocol": self.protocol.to_dict()}
 
     @classmethod
     def from_dict(cls, data: dict, source: str | None = None) -> "RunConfig":
         data = dict(data)
         if "repeatability3d" in data:
             data = _from_old_3d(data, source)
-        check_tables(data, {"experiment", "detector", "features", "ladar", "sensor", "log", "windows"}, source)
+        check_tables(data, {"experiment", "detector", "features", "ladar", "sensor", "log", "windows", "protocol"},
+                     source)
         log = data.pop("log", {})
         windows = data.pop("windows", {})
         sensor = data.pop("sensor", None)
+        protocol = data.pop("protocol", {})
         try:
             if sensor is not None and "preset" not in sensor:
                 raise ConfigError("a [sensor] table makes the run 3-D and needs its preset (--sensor PRESET or "
                                   f"sensor.preset; one of {', '.join(LEVEL_SENSORS)})", table="sensor", key="preset")
             for table, body, known in (("log", log, {f.name for f in dataclasses.fields(ReadOptions)} | {"path"}),
                                        ("windows", windows, {f.name for f in dataclasses.fields(WindowConfig)}),
-                                       ("sensor", sensor or {}, {f.name for f in dataclasses.fields(SensorTable)})):
+                                       ("sensor", sensor or {}, {f.name for f in dataclasses.fields(SensorTable)}),
+                                       ("protocol", protocol, {f.name for f in dataclasses.fields(ProtocolTable)})):
                 for key in body:
                     if key not in known:
                         raise ConfigError(f"unknown key; expected one of {', '.join(sorted(known))}", table=table,
@@ -145,16 +234,18 @@ class RunConfig:
                 raise ConfigError(f"expected a path, got {path!r}", table="log", key="path")
             return cls(experiment=ExperimentConfig.from_dict(data, source=source),
                        sensor=None if sensor is None else SensorTable(**sensor), log=path,
-                       read=ReadOptions(**log), windows=WindowConfig(**windows))
+                       read=ReadOptions(**log), windows=WindowConfig(**windows),
+                       protocol=ProtocolTable(**{**PROTOCOL_DEFAULTS, **protocol}))
         except ConfigError as exc:
             if source is not None and exc.file is None:
                 raise ConfigError(str(exc), file=source) from None
             raise
 
-    def replace(self, *, log=None, experiment=None, read=None, windows=None, sensor=None) -> "RunConfig":
+    def replace(self, *, log=None, experiment=None, read=None, windows=None, sensor=None,
+                protocol=None) -> "RunConfig":
         """A copy; ``experiment`` takes :meth:`ExperimentConfig.replace` keywords, ``read``,
-        ``windows`` and ``sensor`` dicts of fields (``None`` values ignored everywhere;
-        ``sensor={"preset": P}`` on a 2-D run makes it 3-D)."""
+        ``windows``, ``sensor`` and ``protocol`` dicts of fields (``None`` values ignored
+        everywhere; ``sensor={"preset": P}`` on a 2-D run makes it 3-D)."""
         def clean(d):
             return {k: v for k, v in (d or {}).items() if v is not None}
 
@@ -169,8 +260,9 @@ class RunConfig:
         sen = self.sensor
         if clean(sensor):
             sen = SensorTable(**{**(dataclasses.asdict(sen) if sen is not None else {}), **clean(sensor)})
+        pro = dataclasses.replace(self.protocol, **clean(protocol)) if clean(protocol) else self.protocol
         return RunConfig(experiment=exp, sensor=sen, log=self.log if log is None else str(log), read=rd,
-                         windows=win)
+                         windows=win, protocol=pro)
 
     def pinned(self) -> "RunConfig":
         """The scene pinned (:meth:`ExperimentConfig.pinned`) for a scene run; a log run as is."""

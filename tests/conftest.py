@@ -18,6 +18,16 @@ elsewhere: two different suites).  ``fuzz`` (``GRADEDGE_HYPOTHESIS_PROFILE=fuzz`
 what ``make fuzz`` sets): random examples, for a longer hunt by hand, with
 ``GRADEDGE_FUZZ_SCALE`` times as many (:func:`tests.helpers.examples`).  A failure
 found there prints its ``@reproduce_failure`` blob; pin it as an ``@example``.
+
+The protocol's table in tests
+-----------------------------
+Every run scores the per-feature protocol; its default table (8 windows, 25 cells, 200
+draws, 1,000 resamples: ``run_config.PROTOCOL_DEFAULTS``) is what a user runs.  Tests
+that run a command for what it writes or how it fails get a smaller table of the same
+machinery (:data:`QUICK_PROTOCOL`: 3 windows, 2 × 2 cells around the headline, 30
+draws) — the protocol's own tests give theirs explicitly, and
+``tests/integration/test_one_pipeline.py`` runs the real default once.  A subprocess
+runs the defaults.
 """
 
 from __future__ import annotations
@@ -36,6 +46,32 @@ PROFILE = os.environ.get("GRADEDGE_HYPOTHESIS_PROFILE", "gradedge")
 if PROFILE not in ("gradedge", "fuzz"):
     raise pytest.UsageError(f"GRADEDGE_HYPOTHESIS_PROFILE={PROFILE!r}: expected 'gradedge' or 'fuzz'")
 settings.load_profile(PROFILE)
+
+#: The [protocol] defaults in-process tests run with (module docstring).
+QUICK_PROTOCOL = {"enabled": True, "repeats": 3, "eps_m": (0.1, 0.2), "counts": (10, 20), "draws": 30,
+                  "bootstrap": 200}
+
+
+@pytest.fixture(autouse=True, scope="session")
+def quick_protocol():
+    """The quick protocol table for the whole session, module and session fixtures
+    included (module docstring)."""
+    from gradedge.experiments import run_config
+
+    real = run_config.PROTOCOL_DEFAULTS
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(run_config, "PROTOCOL_DEFAULTS", QUICK_PROTOCOL)
+        yield real
+
+
+@pytest.fixture(autouse=True)
+def real_protocol_when_marked(request, quick_protocol, monkeypatch):
+    """``@pytest.mark.default_protocol``: this test runs the real defaults."""
+    if request.node.get_closest_marker("default_protocol") is not None:
+        from gradedge.experiments import run_config
+
+        monkeypatch.setattr(run_config, "PROTOCOL_DEFAULTS", quick_protocol)
+
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"

@@ -102,7 +102,8 @@ def cmd_repeatability(args, *, default_scene: str | None = None, default_sensor:
                 with log_progress("repeatability", args.quiet) as step:
                     result = run_experiment(config, progress=step, variants=args.variants)
             else:
-                steps = len(scene.poses) + (3 if config.kind == "scene" else 0)
+                repeats = config.protocol.repeats if config.protocol.enabled else 1
+                steps = len(scene.poses) * repeats + (3 if config.kind == "scene" else 0)
                 with progress_bar(steps, "repeatability", args.quiet) as step:
                     result = run_experiment(config, progress=step, scene=scene)
             metrics = write_result(result, run_dir.path, figures=not args.no_figures, figure_options=options,

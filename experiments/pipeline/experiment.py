@@ -37,32 +37,54 @@ class ExperimentResult:
     ``paper`` is a :class:`~gradedge.experiments.pipeline.scene_run.RepeatabilityResult`
     (2-D scene), :class:`~gradedge.experiments.pipeline.log_run.LogRepeatabilityResult`
     (log) or :class:`~gradedge.experiments.pipeline.three_d_run.ThreeDResult` (3-D scene);
-    ``protocol`` a :class:`gradedge.experiments.pipeline.run.RunResult` or None.
+    ``protocol`` a :class:`gradedge.experiments.pipeline.run.RunResult` or None.  Other
+    attributes are the paper result's (``result.runs``, ``result.windows``, ...), so the
+    result of a run is used as the result of its kind is — ``config`` among them, the
+    kind's own config (an ``ExperimentConfig`` of a 2-D scene, a ``ThreeDConfig``, a log's
+    ``RunConfig``); the run's :class:`~gradedge.experiments.run_config.RunConfig` is
+    ``run_config``.
     """
 
-    config: object  # gradedge.experiments.run_config.RunConfig
+    run_config: object  # gradedge.experiments.run_config.RunConfig
     paper: object
     protocol: object = None
     timings: dict = field(default_factory=dict)
 
     @property
     def kind(self) -> str:
-        return self.config.kind
+        return self.run_config.kind
+
+    def __getattr__(self, name):
+        # only for attributes this class does not have: the paper result's
+        if name.startswith("__") or name in ("run_config", "paper", "protocol", "timings"):
+            raise AttributeError(name)
+        return getattr(self.paper, name)
 
     def metrics(self) -> dict:
-        """``metrics.json``: the paper's scorer's keys, then ``protocol`` when computed
-        (no timings: the same config gives the same bytes)."""
+        """``metrics.json`` (no timings: the same config gives the same bytes).
+
+        With the protocol, it leads: ``repeatability`` (``headline``, ``table``, the
+        windows and densities it was scored on), then ``paper_count`` (the reproduction
+        of Section 5's count, labelled as such), then the paper scorer's keys, with the
+        own-feature truth of a 2-D scene as ``truth.own``.  Without, the paper
+        scorer's keys alone."""
         m = self.paper.metrics()
-        if self.protocol is not None:
-            m["protocol"] = self.protocol.metrics()
-        return m
+        if self.protocol is None:
+            return m
+        p = self.protocol.metrics()
+        rep = {**p["repeatability"], "windows": p["n_windows"], "features_per_scan": p["features_per_scan"],
+               "own_features_per_scan": p["own_features_per_scan"]}
+        out = {"repeatability": rep, "paper_count": p["paper_count"], **m}
+        if p["truth"] is not None and isinstance(m.get("truth"), dict):
+            out["truth"] = {"own": p["truth"]["own"], **m["truth"]}
+        return out
 
 
-def make_source(config, progress=None, visibility: bool = False, scene=None):
+def make_source(config, progress=None, visibility: bool = False, scene=None, repeats: int = 1):
     """The source ``config`` (a :class:`~gradedge.experiments.run_config.RunConfig`) names,
     and its scene (None for a log): ``(source, scene)``.  ``visibility``: cast the
     per-sample visibility the protocol needs; ``scene``: the config's scene, loaded
-    already."""
+    already; ``repeats``: a scene's noise realisations (windows)."""
     from gradedge.experiments.sources.frames import LogSource, SceneSource
 
     if config.kind == "log":
@@ -82,32 +104,43 @@ def make_source(config, progress=None, visibility: bool = False, scene=None):
         if not sensor.level:
             raise ThreeDError(f"sensor {sensor.name!r} is not level (a tilted mount or a nodding head): the 3-D "
                               f"truth needs each ring to be a cone about the vertical")
-        return SceneSource(scene, sensor, e.seed, backend=c.backend, visibility=visibility,
+        return SceneSource(scene, sensor, e.seed, repeats, backend=c.backend, visibility=visibility,
                            edge_truth_deg=c.crease_deg, progress=progress), scene
     # the finest truth the run's truth curve takes; every coarser one is derived from it
-    return SceneSource(scene, e.ladar_config(), e.seed, crease_deg=CREASE_GRID_DEG[0], visibility=visibility,
-                       truth_visibility=True, progress=progress), scene
+    return SceneSource(scene, e.ladar_config(), e.seed, repeats, crease_deg=CREASE_GRID_DEG[0],
+                       visibility=visibility, truth_visibility=True, progress=progress), scene
 
 
-def shared_windows(config, progress=None, visibility: bool = False, scene=None) -> tuple:
+def _protocol_settings(config, protocol):
+    """The protocol settings a run uses: ``protocol`` None takes the config's ``[protocol]``
+    (None when disabled), False none, else ``protocol`` itself."""
+    if protocol is None:
+        return config.protocol.settings(config.experiment) if config.protocol.enabled else None
+    return None if protocol is False else protocol
+
+
+def shared_windows(config, progress=None, scene=None, protocol=None) -> tuple:
     """``(windows, truth_visible)``: a scene's windows made once, to be passed to
     :func:`run_experiment` (``shared=``) for several detectors (``compare``, a sweep's
     group), so that every detector sees the same scans; plain data, picklable (a sweep
-    sends it to its workers).  Not for logs: they are streamed."""
+    sends it to its workers).  With the protocol (``protocol`` as for
+    :func:`run_experiment`) its realisations and visibility are made too.  Not for logs:
+    they are streamed."""
     if config.kind == "log":
         raise ValueError("a log's windows are streamed, not shared")
-    source, _ = make_source(config.pinned(), progress, visibility, scene)
+    on = _protocol_settings(config, protocol) is not None
+    source, _ = make_source(config.pinned(), progress, on, scene, config.protocol.repeats if on else 1)
     windows = list(source.windows())
     return windows, source.truth_visible
 
 
 class _Shared:
-    """What a run on shared windows knows of their source (its kind and dimension)."""
+    """What a run on shared windows knows of their source (its kind, dimension and name)."""
 
     kind = "scene"
 
-    def __init__(self, windows, truth_visible, dimension):
-        self.truth_visible, self.dimension = truth_visible, dimension
+    def __init__(self, windows, truth_visible, dimension, name):
+        self.truth_visible, self.dimension, self.name = truth_visible, dimension, name
         self._windows = windows
 
     def windows(self):
@@ -131,8 +164,9 @@ def run_experiment(config, *, progress=None, shared=None, variants: bool = False
     variants : bool
         A log run also scores the far side and the detector's own features only (a
         scene run always does).
-    protocol : gradedge.experiments.pipeline.run.ProtocolSettings, optional
-        Also score the per-feature protocol, into ``metrics.json``'s ``protocol``.
+    protocol : gradedge.experiments.pipeline.run.ProtocolSettings or False, optional
+        The per-feature protocol's settings; None (the default): the config's
+        ``[protocol]`` table (off when it is disabled); False: not scored.
     scene : gradedge.scenes.Scene, optional
         The config's scene, loaded already (it must be the one the config names).
     """
@@ -142,6 +176,7 @@ def run_experiment(config, *, progress=None, shared=None, variants: bool = False
     if isinstance(config, ExperimentConfig):  # a 2-D scene run's config alone
         config = RunConfig(config)
     config = config.pinned().check()
+    protocol = _protocol_settings(config, protocol)
     timings: dict = {}
     t0 = time.perf_counter()
     if shared is not None:
@@ -149,9 +184,10 @@ def run_experiment(config, *, progress=None, shared=None, variants: bool = False
 
         scene = scenes.load(config.experiment.scene) if scene is None else scene
         windows = list(shared[0])
-        source = _Shared(windows, shared[1], config.dimension)
+        source = _Shared(windows, shared[1], config.dimension, scene.name)
     else:
-        source, scene = make_source(config, progress, visibility=protocol is not None, scene=scene)
+        source, scene = make_source(config, progress, visibility=protocol is not None, scene=scene,
+                                    repeats=config.protocol.repeats if protocol is not None else 1)
         windows = None if config.kind == "log" else list(source.windows())
     proto = None
     if protocol is not None:
@@ -179,7 +215,8 @@ def run_experiment(config, *, progress=None, shared=None, variants: bool = False
         paper = scorer.finish()
         paper.timings = {"simulate_s": t1 - t0, **paper.timings}
         if proto is not None:
-            proto.add(windows[0])
+            for window in windows:
+                proto.add(window)
     else:
         from gradedge.experiments.pipeline.scene_run import score_scene
 
@@ -187,7 +224,8 @@ def run_experiment(config, *, progress=None, shared=None, variants: bool = False
         paper = score_scene(config.experiment, scene, windows[0].frames, source.truth_visible, progress=progress)
         paper.timings["simulate_s"] = t1 - t0
         if proto is not None:
-            proto.add(windows[0])
+            for window in windows:
+                proto.add(window)
     protocol_result = None
     if proto is not None:
         t2 = time.perf_counter()

@@ -108,9 +108,11 @@ class LogRepeatabilityResult:
 def run_log_repeatability(path, config: ExperimentConfig | RunConfig | None = None,
                           read: ReadOptions | None = None, *, spacing: float | None = None,
                           window: int | None = None, stride: int | None = None, max_windows: int | None = None,
-                          variants: bool = False, progress=None) -> LogRepeatabilityResult:
+                          variants: bool = False, progress=None):
     """Section 5's repeatability experiment over windows of a real log (module docstring):
-    the log kind of :func:`gradedge.experiments.pipeline.experiment.run_experiment`.
+    the log kind of :func:`gradedge.experiments.pipeline.experiment.run_experiment`, whose
+    :class:`~gradedge.experiments.pipeline.experiment.ExperimentResult` it returns (a
+    :class:`LogRepeatabilityResult`'s attributes, and the protocol's metrics).
 
     Parameters
     ----------
@@ -144,7 +146,7 @@ def run_log_repeatability(path, config: ExperimentConfig | RunConfig | None = No
                       windows={"spacing": spacing, "window": window, "stride": stride, "max_windows": max_windows})
     if read is not None:
         run = dataclasses.replace(run, read=read)
-    return run_experiment(run, progress=progress, variants=variants).paper
+    return run_experiment(run, progress=progress, variants=variants)
 
 
 class LogScorer:

@@ -40,7 +40,7 @@ def write_result(result, run_dir, figures: bool = True, figure_options=None, fig
     paper, kind = result.paper, result.kind
     if figures and figure_jobs is not None and kind == "scene":
         figure_jobs.submit_rest(paper)  # its workers draw while the files below are written
-    (run_dir / "config.toml").write_text(dump_toml(result.config.to_dict()), encoding="utf-8")
+    (run_dir / "config.toml").write_text(dump_toml(result.run_config.to_dict()), encoding="utf-8")
     metrics = result.metrics()
     results.write_json(run_dir / "metrics.json", metrics)
     if kind == "scene":

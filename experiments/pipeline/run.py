@@ -215,6 +215,11 @@ class RunResult:
                                             "chance_ci95", "kappa", "kappa_ci95", "p_value", "pairs",
                                             "features_per_scan", "scans_below_count", "interval_unit")}
                          | ({"note": r["note"]} if "note" in r else {}))
+        from gradedge.experiments.scoring.separation import by_separation
+
+        headline = self.score.headline()  # None: its cell not in the table
+        separation = None if headline is None else by_separation(self.score, headline["eps_m"], headline["count"],
+                                                                 headline["chance"])
         return {
             "source": {"kind": self.source.kind, "name": self.source.name, "dimension": self.source.dimension},
             "detector": self.detector.name,
@@ -223,7 +228,7 @@ class RunResult:
             "n_windows": len(self.features),
             "features_per_scan": float(np.mean(per_scan)) if per_scan else 0.0,
             "own_features_per_scan": float(np.mean(own)) if own else 0.0,
-            "repeatability": {"headline": self.score.headline(), "table": table},  # headline None: not computed
+            "repeatability": {"headline": headline, "table": table, "by_separation": separation},
             "paper_count": self.paper_count,
             "truth": {"own": self.truth} if self.truth is not None else None,
         }

@@ -101,14 +101,16 @@ class RepeatabilityResult:
         }
 
 
-def run_repeatability(config: ExperimentConfig | None = None, progress=None) -> RepeatabilityResult:
+def run_repeatability(config: ExperimentConfig | None = None, progress=None):
     """The experiment on ``config``'s scene with its 2-D ladar: the scene kind of
-    :func:`gradedge.experiments.pipeline.experiment.run_experiment`; ``progress``
-    (optional) is called with a step count (one per pose, then 3)."""
+    :func:`gradedge.experiments.pipeline.experiment.run_experiment`, whose
+    :class:`~gradedge.experiments.pipeline.experiment.ExperimentResult` it returns (the
+    attributes of a :class:`RepeatabilityResult`, and the protocol's metrics); ``progress``
+    (optional) is called with a step count (one per pose and realisation, then 3)."""
     from gradedge.experiments.pipeline.experiment import run_experiment
     from gradedge.experiments.run_config import RunConfig
 
-    return run_experiment(RunConfig(experiment=config or ExperimentConfig()), progress=progress).paper
+    return run_experiment(RunConfig(experiment=config or ExperimentConfig()), progress=progress)
 
 
 def score_scene(config: ExperimentConfig, scene, frames, visible, detect_s: float = 0.0,
@@ -163,14 +165,9 @@ def score_scene(config: ExperimentConfig, scene, frames, visible, detect_s: floa
     assoc = window.associations[cfg.radius]
     # A group is "real" when its centre lies at one of the scene's view-independent
     # discontinuities (wall ends and corners, the enclosure's opening, ...) seen from
-    # the poses it would need: every pose for an all-pose group, two for the others.
+    # every pose, as an all-pose group needs.
     n_poses = len(scene.poses)
     n_seen = visible.sum(axis=1) if len(scene.truth) else np.zeros(0, dtype=int)
     all_groups = real_groups(assoc.centres, scene.truth.points, n_seen == n_poses, cfg.truth_tolerance)
-    two_groups = real_groups(assoc.centres, scene.truth.points, n_seen >= 2, cfg.truth_tolerance)
-    groups_real = {
-        "tolerance_m": cfg.truth_tolerance,
-        "all_poses": all_groups.summary(assoc.sizes == n_poses),
-        "at_least_two": two_groups.summary(assoc.sizes >= 2),
-    }
+    groups_real = {"tolerance_m": cfg.truth_tolerance, "all_poses": all_groups.summary(assoc.sizes == n_poses)}
     return RepeatabilityResult(cfg, scene, runs, window, truth, groups_real, timings, visible)

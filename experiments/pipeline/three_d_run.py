@@ -322,8 +322,19 @@ class ThreeDResult:
         return m
 
     def truth_metrics(self) -> dict:
-        rows = self.truth_rows
-        out = {"tolerance_m": self.config.tolerance, "crease_deg": self.config.crease_deg}
+        """Precision and recall of every feature against the rings' crossings of the true
+        edges, overall, by object class, by edge kind and by ring.  A ring that crosses no
+        true edge from any pose (the downward rings over the faceted terrain, whose facet
+        creases are below the crease angle) has nothing its features could match: its
+        features are reported apart (``rings_without_truth``), not counted as false."""
+        with_truth = {r["ring"] for r in self.truth_rows if r["n_truth"] > 0}
+        rows = [r for r in self.truth_rows if r["ring"] in with_truth]
+        apart = sorted({r["ring"] for r in self.truth_rows} - with_truth)
+        elev = self.config.sensor_config().elevations
+        out = {"tolerance_m": self.config.tolerance, "crease_deg": self.config.crease_deg,
+               "rings_without_truth": {"rings": apart, "elevations_deg": [math.degrees(elev[k]) for k in apart],
+                                       "n_features": sum(r["n_features"] for r in self.truth_rows
+                                                         if r["ring"] not in with_truth)}}
         n_f = sum(r["n_features"] for r in rows)
         n_t = sum(r["n_truth"] for r in rows)
         matched = sum(r["matched"] for r in rows)
@@ -337,7 +348,7 @@ class ThreeDResult:
                         a[f] += v[f]
             out[split] = {k: {**v, **prf(v["matched"], v["n_features"], v["n_truth"])} for k, v in sorted(agg.items())}
         by_ring: dict = {}
-        for r in rows:
+        for r in self.truth_rows:
             a = by_ring.setdefault(r["ring"], {"n_truth": 0, "n_features": 0, "matched": 0})
             for f in a:
                 a[f] += r[f]
@@ -346,12 +357,14 @@ class ThreeDResult:
         return out
 
 
-def run_repeatability3d(config: ThreeDConfig | None = None) -> ThreeDResult:
+def run_repeatability3d(config: ThreeDConfig | None = None):
     """Simulate, detect per ring, associate in 3-D, score against chance and the truth:
-    the 3-D kind of :func:`gradedge.experiments.pipeline.experiment.run_experiment`."""
+    the 3-D kind of :func:`gradedge.experiments.pipeline.experiment.run_experiment`, whose
+    :class:`~gradedge.experiments.pipeline.experiment.ExperimentResult` it returns (a
+    :class:`ThreeDResult`'s attributes, and the protocol's metrics)."""
     from gradedge.experiments.pipeline.experiment import run_experiment
 
-    return run_experiment(run_config(config or ThreeDConfig())).paper
+    return run_experiment(run_config(config or ThreeDConfig()))
 
 
 def run_config(c: ThreeDConfig):

@@ -30,16 +30,11 @@ __all__ = ["score_metrics", "summary_table", "write_features_csv", "HEADLINE_KEY
 
 #: The per-window counts whose means, spread and rows every run reports, gain first.
 COUNT_KEYS = ("gain_all", "chance_gain_all", "ratio_gain_all",
-              "gain_at_least_two", "chance_gain_at_least_two", "ratio_gain_at_least_two",
-              "repeated_all", "null_repeated_all", "chance_repeated_all", "ratio_all",
-              "repeated_at_least_two", "null_repeated_at_least_two", "chance_repeated_at_least_two",
-              "ratio_at_least_two")
+              "repeated_all", "null_repeated_all", "chance_repeated_all", "ratio_all")
 
 
 #: What ``metrics.json`` lists at its top level (at the configured radius).
-HEADLINE_KEYS = COUNT_KEYS + ("ratio_gain_all_gt", "ratio_gain_at_least_two_gt", "ratio_all_gt",
-                              "ratio_at_least_two_gt", "chance_gain_all_ci95", "chance_gain_at_least_two_ci95",
-                              "chance_repeated_all_ci95", "chance_repeated_at_least_two_ci95")
+HEADLINE_KEYS = COUNT_KEYS + ("ratio_gain_all_gt", "ratio_all_gt", "chance_gain_all_ci95", "chance_repeated_all_ci95")
 
 
 # --------------------------------------------------------------------------- summaries
@@ -71,13 +66,16 @@ def _row(windows: list, j: int, variant: str | None) -> dict:
     out = {"radius_m": r}
     if variant is None:
         assoc = [w.associations[r] for w in windows]
-        chance = (lambda w: w.chance.all_counts, lambda w: w.chance.two_counts)
+        chance = lambda w: w.chance.all_counts  # noqa: E731
     else:
         assoc = [w.variants[variant][0][r] for w in windows]
-        chance = (lambda w: w.variants[variant][1].all_counts, lambda w: w.variants[variant][1].two_counts)
+        chance = lambda w: w.variants[variant][1].all_counts  # noqa: E731
     trials = sum(w.chance.draws for w in windows)
     per_window = {}
-    for which, attr, ch in (("all", "repeated_all", chance[0]), ("at_least_two", "repeated_at_least_two", chance[1])):
+    # Only the groups found from every pose: a "found from at least two" count measures
+    # fragmentation (features repeating from many poses make fewer groups than scattered
+    # pairs), so it is not reported; the per-feature protocol is the score.
+    for which, attr, ch in (("all", "repeated_all", chance),):
         counts = [getattr(a, attr) for a in assoc]
         per_window[attr] = counts
         out[attr] = mean(counts)
@@ -91,13 +89,12 @@ def _row(windows: list, j: int, variant: str | None) -> dict:
                                         for c, w in zip(counts, windows)]
         if variant is not None:
             continue
-        row = 0 if which == "all" else 1
+        row = 0
         null = [int(w.null_counts[row, j]) for w in windows]
         gain = [c - n for c, n in zip(counts, null)]
         out[f"null_{attr}"] = mean(null)
         out[f"gain_{which}"] = mean(gain)
-        gain_chance = (lambda w, row=row: (w.chance_gain.all_counts if row == 0 else w.chance_gain.two_counts)
-                       - w.null_counts[row][None, :])
+        gain_chance = (lambda w, row=row: w.chance_gain.all_counts - w.null_counts[row][None, :])
         dg = draws(gain_chance)
         out[f"chance_gain_{which}"] = float(dg.mean())
         out[f"chance_gain_{which}_std"] = float(dg.std(ddof=1)) if dg.size > 1 else None
@@ -172,21 +169,17 @@ def summary_table(metrics: dict, unit: str = "poses") -> str:
              f"chance = {metrics['chance_draws']} draws, [95 % interval]"
              + ("; means over windows" if many else "")]
     head = (f"{'radius':>7} | {'all ' + str(n) + ' ' + unit + ': gain':>18} {'chance gain':>20} {'ratio':>7} "
-            f"| {'count':>6} {'null':>6} {'chance':>20} {'ratio':>7} | {'≥ 2: gain':>9} {'chance gain':>20} "
-            f"{'ratio':>6}")
+            f"| {'count':>6} {'null':>6} {'chance':>20} {'ratio':>7}")
     lines.append(head)
     for row in metrics["by_radius"]:
         lines.append(f"{row['radius_m']:>6g}m | {_num(row['gain_all']):>18} {_band(row, 'chance_gain_all'):>20} "
                      f"{format_ratio(row, 'ratio_gain_all'):>7} | {_num(row['repeated_all']):>6} "
                      f"{_num(row['null_repeated_all']):>6} {_band(row, 'chance_repeated_all'):>20} "
-                     f"{format_ratio(row, 'ratio_all'):>7} | {_num(row['gain_at_least_two']):>9} "
-                     f"{_band(row, 'chance_gain_at_least_two'):>20} {format_ratio(row, 'ratio_gain_at_least_two', 2):>6}")
+                     f"{format_ratio(row, 'ratio_all'):>7}")
     for name, v in metrics["variants"].items():
         top = next(r for r in v["by_radius"] if r["radius_m"] == metrics["radius_m"])
         lines.append(f"variant {name:14s}: all {unit} {_num(top['repeated_all'])} "
-                     f"(chance {top['chance_repeated_all']:.2f}, ratio {format_ratio(top, 'ratio_all')}), "
-                     f"≥ 2 {unit} {_num(top['repeated_at_least_two'])} "
-                     f"(chance {top['chance_repeated_at_least_two']:.2f})")
+                     f"(chance {top['chance_repeated_all']:.2f}, ratio {format_ratio(top, 'ratio_all')})")
     return "\n".join(lines)
 
 

@@ -6,10 +6,13 @@ A golden file is TOML, one table per metric, keyed by its dotted path in
     [golden]
     about = "paper_outdoor, default config, seed 0"
 
-    [metrics."gain_all"]
-    value = 8            # the blessed value
+    [metrics."repeatability.headline.kappa"]
+    value = 0.42         # the blessed value
     better = "higher"    # higher | lower | equal
-    tolerance = 1        # absolute; or rel_tolerance = 0.1 (a fraction of value)
+    tolerance = 0.08     # absolute; or rel_tolerance = 0.1 (a fraction of value)
+
+A new golden file's κ gets its run's own interval as tolerance (κ minus the interval's
+low end): a regression is a κ drop beyond its 95 % interval.
 
 A metric *holds* when it is within the tolerance of the golden value, or beyond it
 on the better side (reported as ``improved``, with a hint to bless it); it is a
@@ -28,19 +31,25 @@ from pathlib import Path
 
 from gradedge.experiments.config import ConfigError, dump_toml, read_toml
 
-__all__ = ["DEFAULT_METRICS", "CheckRow", "check", "load_metrics", "update_golden", "format_table"]
+__all__ = ["DEFAULT_METRICS", "FROM_INTERVAL", "CheckRow", "check", "load_metrics", "update_golden", "format_table"]
 
-#: Metrics a new golden file holds: (path, better, tolerance, rel_tolerance).
+#: Metrics a new golden file holds: (path, better, tolerance, rel_tolerance).  A
+#: tolerance :data:`FROM_INTERVAL` is the blessed run's own: κ minus the low end of its 95 %
+#: interval, so that a regression is a κ drop beyond its interval.
+FROM_INTERVAL = "interval"
 DEFAULT_METRICS = (
+    ("repeatability.headline.kappa", "higher", FROM_INTERVAL, None),
+    ("repeatability.headline.rate", "higher", None, 0.25),
+    ("truth.own.precision", "higher", 0.05, None),
+    ("truth.own.recall", "higher", 0.05, None),
+    ("paper_count.found_from_all_poses", "higher", 2.0, None),
     ("gain_all", "higher", 1.0, None),
-    ("ratio_gain_all", "higher", None, 0.5),
-    ("gain_at_least_two", "higher", 2.0, None),
-    ("repeated_all", "higher", 1.0, None),
     ("null_repeated_all", "equal", 0.0, None),
     ("truth.precision", "higher", 0.03, None),
     ("truth.recall", "higher", 0.03, None),
-    ("truth.repeatable_recall", "higher", 0.15, None),
 )
+#: The tolerance of a κ blessed without an interval (a single window's pairs gave none).
+KAPPA_TOLERANCE = 0.1
 BETTER = ("higher", "lower", "equal")
 
 
@@ -175,6 +184,8 @@ def update_golden(metrics: dict, golden_path, about: str | None = None) -> tuple
             specs[name] = {k: v for k, v in body.items() if k != "value"}
     else:
         for name, better, tol, rel in DEFAULT_METRICS:
+            if tol == FROM_INTERVAL:
+                tol = _interval_tolerance(metrics, name)
             specs[name] = {"better": better, **({"tolerance": tol} if tol is not None else {"rel_tolerance": rel})}
     out = {"golden": {"about": about or "blessed with gradedge check --update"}, "metrics": {}}
     missing = []
@@ -190,6 +201,15 @@ def update_golden(metrics: dict, golden_path, about: str | None = None) -> tuple
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(_dump_golden(out), encoding="utf-8")
     return path, missing
+
+
+def _interval_tolerance(metrics: dict, path: str) -> float:
+    """κ − the low end of its 95 % interval in ``metrics`` (``<path>_ci95`` beside
+    ``path``), or :data:`KAPPA_TOLERANCE` when the run has none."""
+    value = _number(_lookup(metrics, path))
+    ci = _lookup(metrics, path + "_ci95")
+    low = _number(ci[0]) if isinstance(ci, list) and ci else None
+    return KAPPA_TOLERANCE if value is None or low is None else max(value - low, 0.0)
 
 
 def _dump_golden(data: dict) -> str:

@@ -1,55 +1,85 @@
 """``gradedge compare``: every detector on the same scans, scored the same way.
 
-One row per detector, the ``null`` control first: features per scan; the gain over
-the free edges (groups found from all poses and from at least two, at the config's
-radius, beyond those of the ``null`` detector) with its chance level, interval and
-ratio (:mod:`gradedge.experiments.scoring`); the plain counts beside; precision and recall
-against the simulator's true discontinuities; and the detection time per scan
-(``detect_scan`` alone, in the run that produced the row).  Written as Markdown,
-CSV and a bar chart.
+One row per detector, the ``null`` control first: the per-feature protocol's headline
+(κ at ε 0.2 m and 20 features a scan, with its 95 % interval, the rate and its chance;
+:mod:`gradedge.experiments.scoring.protocol`), the own features per scan and their truth
+(precision, recall, recall of jumps and of creases); then the paper's count — the gain
+over the free edges of the groups found from all poses at the config's radius, with
+its chance level and ratio — the plain counts, precision and recall of every feature
+against the simulator's truth, and the detection time per scan.  Between every two
+detectors, κ's paired difference on the same windows with its interval
+(``paired.csv``).  Written as Markdown, CSV and a bar chart.
 """
 
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from gradedge.experiments.cpus import usable_cpus
 
-__all__ = ["CompareResult", "compare_scene", "compare_log", "write_compare", "split_detector_sets", "detector_configs"]
+__all__ = ["CompareResult", "compare_scene", "compare_log", "write_compare", "split_detector_sets", "detector_configs",
+           "paired_rows", "COLUMNS", "PAIRED_COLUMNS"]
 
-COLUMNS = ("detector", "features_per_scan", "gain_all", "chance_gain_all", "chance_gain_all_lo", "chance_gain_all_hi",
-           "ratio_gain_all", "ratio_gain_all_gt", "gain_at_least_two", "chance_gain_at_least_two",
-           "ratio_gain_at_least_two", "ratio_gain_at_least_two_gt", "repeated_all", "null_repeated_all", "chance_all", "ratio_all",
-           "repeated_at_least_two", "chance_at_least_two", "ratio_at_least_two", "precision", "recall",
-           "ms_per_scan")
+COLUMNS = ("detector", "kappa", "kappa_ci95_low", "kappa_ci95_high", "rate", "chance", "p_value",
+           "own_features_per_scan", "own_precision", "own_recall", "own_recall_jump", "own_recall_crease",
+           "features_per_scan", "gain_all", "chance_gain_all", "chance_gain_all_lo", "chance_gain_all_hi",
+           "ratio_gain_all", "ratio_gain_all_gt", "repeated_all", "null_repeated_all", "chance_all", "ratio_all",
+           "precision", "recall", "ms_per_scan")
+#: Columns of ``paired.csv``: κ(a) − κ(b) on the same windows (a paired bootstrap).
+PAIRED_COLUMNS = ("detector_a", "detector_b", "kappa_diff", "ci95_low", "ci95_high", "p_value", "windows")
+#: The seed stream of the paired bootstraps: ``[seed, PAIRED_STREAM]``.
+PAIRED_STREAM = 5000
 
 #: The control every comparison shows (:class:`gradedge.NullDetector`): what the scans give away.
 CONTROL = "null"
 
 
 def _row(name: str, m: dict, ms_per_scan: float) -> dict:
-    """One table row from a run's ``metrics.json`` (simulated or real: the same keys)."""
+    """One table row from a run's ``metrics.json`` (any source: the same keys); the
+    protocol's columns empty (None) when it was not scored."""
     truth = m.get("truth") or {}
+    own = truth.get("own") or {}
+    by = own.get("by_truth_class") or {}
+    h = (m.get("repeatability") or {}).get("headline") or {}
+    ci = h.get("kappa_ci95") or (None, None)
     lo, hi = m["chance_gain_all_ci95"]
     return {
         "detector": name,
+        "kappa": h.get("kappa"), "kappa_ci95_low": ci[0], "kappa_ci95_high": ci[1], "rate": h.get("rate"),
+        "chance": h.get("chance"), "p_value": h.get("p_value"),
+        "own_features_per_scan": (m.get("repeatability") or {}).get("own_features_per_scan"),
+        "own_precision": own.get("precision"), "own_recall": own.get("recall"),
+        "own_recall_jump": (by.get("jump") or {}).get("recall"), "own_recall_crease": (by.get("crease") or {}).get("recall"),
         "features_per_scan": float(np.mean(m["features_per_pose"])),
         "gain_all": m["gain_all"], "chance_gain_all": m["chance_gain_all"], "chance_gain_all_lo": lo,
         "chance_gain_all_hi": hi, "ratio_gain_all": m["ratio_gain_all"], "ratio_gain_all_gt": m["ratio_gain_all_gt"],
-        "gain_at_least_two": m["gain_at_least_two"], "chance_gain_at_least_two": m["chance_gain_at_least_two"],
-        "ratio_gain_at_least_two": m["ratio_gain_at_least_two"],
-        "ratio_gain_at_least_two_gt": m["ratio_gain_at_least_two_gt"],
         "repeated_all": m["repeated_all"], "null_repeated_all": m["null_repeated_all"],
         "chance_all": m["chance_repeated_all"], "ratio_all": m["ratio_all"],
-        "repeated_at_least_two": m["repeated_at_least_two"], "chance_at_least_two": m["chance_repeated_at_least_two"],
-        "ratio_at_least_two": m["ratio_at_least_two"],
         "precision": truth.get("precision"), "recall": truth.get("recall"),
         "ms_per_scan": ms_per_scan,
     }
+
+
+def paired_rows(names: list, scores: dict, seed: int, bootstrap: int | None = None) -> list[dict]:
+    """κ(a) − κ(b) at the headline cell for every pair of compared detectors with a
+    protocol score (``scores``: name -> :class:`gradedge.experiments.scoring.protocol.ProtocolScore`),
+    in the table's order, ``null`` left out (it has no score), each pair's bootstrap
+    from ``[seed, PAIRED_STREAM, i, j]`` (:func:`gradedge.experiments.scoring.protocol.paired_difference`)."""
+    from gradedge.experiments.scoring.protocol import BOOTSTRAP, paired_difference
+
+    have = [n for n in names if scores.get(n) is not None and n != CONTROL]
+    out = []
+    for i, a in enumerate(have):
+        for j in range(i + 1, len(have)):
+            b = have[j]
+            d = paired_difference(scores[a], scores[b], seed=(seed, PAIRED_STREAM, i, j),
+                                  bootstrap=BOOTSTRAP if bootstrap is None else bootstrap)
+            out.append({"detector_a": a, "detector_b": b, **{k: d.get(k) for k in PAIRED_COLUMNS[2:]}})
+    return out
 
 
 def _with_control(detectors) -> list[str]:
@@ -140,14 +170,15 @@ class CompareResult:
     n_poses: int
     rows: list  # dicts keyed by COLUMNS
     detectors: dict | None = None  # {name: the keyword arguments its detector ran with}
+    paired: list = field(default_factory=list)  # dicts keyed by PAIRED_COLUMNS
 
     def markdown(self) -> str:
         from gradedge.experiments.scoring.metrics import format_ratio
 
-        head = (f"| detector | features/scan | gain, all {self.n_poses} (chance [95 %], ratio) "
-                f"| ≥ 2: gain (chance, ratio) | all {self.n_poses}: count (null, chance, ratio) "
-                f"| precision | recall | ms/scan |")
-        lines = [head, "|---|---:|---:|---:|---:|---:|---:|---:|"]
+        head = (f"| detector | κ [95 %] (ε 0.2 m, 20 a scan) | rate (chance) | own/scan | own truth P / R "
+                f"(jump, crease) | gain, all {self.n_poses} at {self.radius:g} m (chance, ratio) | precision | recall "
+                f"| ms/scan |")
+        lines = [head, "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
 
         def f(v, d=2):
             return "—" if v is None else f"{v:.{d}f}"
@@ -156,13 +187,22 @@ class CompareResult:
             return str(v) if isinstance(v, int) else f"{v:.2f}"
 
         for r in self.rows:
+            if r["kappa"] is None:
+                k = "no features" if r["rate"] is None and r["own_features_per_scan"] is not None else "—"
+            else:
+                k = f"{r['kappa']:.3f} [{f(r['kappa_ci95_low'], 3)}, {f(r['kappa_ci95_high'], 3)}]"
             lines.append(
-                f"| {r['detector']} | {r['features_per_scan']:.1f} | {count(r['gain_all'])} "
-                f"({f(r['chance_gain_all'])} [{r['chance_gain_all_lo']:.3g}, {r['chance_gain_all_hi']:.3g}], "
-                f"{format_ratio(r, 'ratio_gain_all')}) | {count(r['gain_at_least_two'])} "
-                f"({f(r['chance_gain_at_least_two'], 1)}, {format_ratio(r, 'ratio_gain_at_least_two', 2)}) "
-                f"| {count(r['repeated_all'])} ({count(r['null_repeated_all'])}, {f(r['chance_all'])}, "
-                f"{f(r['ratio_all'], 1)}) | {f(r['precision'])} | {f(r['recall'])} | {f(r['ms_per_scan'], 1)} |")
+                f"| {r['detector']} | {k} | {f(r['rate'])} ({f(r['chance'])}) | {f(r['own_features_per_scan'], 1)} "
+                f"| {f(r['own_precision'])} / {f(r['own_recall'])} ({f(r['own_recall_jump'])}, "
+                f"{f(r['own_recall_crease'])}) | {count(r['gain_all'])} ({f(r['chance_gain_all'])}, "
+                f"{format_ratio(r, 'ratio_gain_all')}) | {f(r['precision'])} | {f(r['recall'])} "
+                f"| {f(r['ms_per_scan'], 1)} |")
+        if self.paired:
+            lines += ["", "| κ(a) − κ(b) | difference [95 %] | p |", "|---|---:|---:|"]
+            for p in self.paired:
+                d = "—" if p["kappa_diff"] is None else \
+                    f"{p['kappa_diff']:+.3f} [{f(p['ci95_low'], 3)}, {f(p['ci95_high'], 3)}]"
+                lines.append(f"| {p['detector_a']} − {p['detector_b']} | {d} | {f(p['p_value'], 3)} |")
         return "\n".join(lines)
 
 
@@ -182,14 +222,16 @@ def compare_scene(config, detectors, progress=None, detector_sets=None) -> Compa
     configs = detector_configs(config.experiment, detectors, detector_sets)
     scene = scenes.load(config.experiment.scene)
     shared = shared_windows(config, scene=scene)
-    rows = []
+    rows, scores = [], {}
     for name in detectors:
         result = run_experiment(config.replace(experiment={"detector": configs[name]}), shared=shared, scene=scene)
         rows.append(_row(name, result.metrics(), 1000.0 * result.paper.timings["detect_s"] / len(scene.poses)))
+        scores[name] = None if result.protocol is None else result.protocol.score
         if progress is not None:
             progress(1)
     return CompareResult(scene.name, config.experiment.radius, len(scene.poses), rows,
-                         {name: configs[name].kwargs() for name in detectors})
+                         {name: configs[name].kwargs() for name in detectors},
+                         paired_rows(detectors, scores, config.experiment.seed, config.protocol.bootstrap))
 
 
 def _log_row(run_config, name, detector):
@@ -197,9 +239,10 @@ def _log_row(run_config, name, detector):
     ``detector`` its :class:`~gradedge.experiments.config.DetectorConfig`."""
     from gradedge.experiments.pipeline.experiment import run_experiment
 
-    result = run_experiment(run_config.replace(experiment={"detector": detector})).paper
-    n_scans = sum(len(w.scans) for w in result.windows) or 1
-    return _row(name, result.metrics(), 1000.0 * result.timings.get("detect_s", float("nan")) / n_scans)
+    result = run_experiment(run_config.replace(experiment={"detector": detector}))
+    n_scans = sum(len(w.scans) for w in result.paper.windows) or 1
+    score = None if result.protocol is None else result.protocol.score
+    return _row(name, result.metrics(), 1000.0 * result.paper.timings.get("detect_s", float("nan")) / n_scans), score
 
 
 def compare_log(run_config, detectors, progress=None, workers: int | None = None,
@@ -244,7 +287,9 @@ def compare_log(run_config, detectors, progress=None, workers: int | None = None
                 if progress is not None:
                     progress(1)
     return CompareResult(Path(run_config.log).name, run_config.experiment.radius, n_poses,
-                         [rows[d] for d in detectors], {name: configs[name].kwargs() for name in detectors})
+                         [rows[d][0] for d in detectors], {name: configs[name].kwargs() for name in detectors},
+                         paired_rows(detectors, {d: rows[d][1] for d in detectors}, run_config.experiment.seed,
+                                     run_config.protocol.bootstrap))
 
 
 #: Columns of ``compare.csv``: the metrics only, so that two runs can be diffed; the
@@ -277,17 +322,38 @@ def write_compare(result: CompareResult, run_dir: Path, config: dict | None = No
         w.writeheader()
         for r in result.rows:
             w.writerow({k: ("" if r[k] is None else r[k]) for k in CSV_COLUMNS})
+    paired_csv = run_dir / "paired.csv"
+    with open(paired_csv, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=PAIRED_COLUMNS)
+        w.writeheader()
+        for r in result.paired:
+            w.writerow({k: ("" if r[k] is None else r[k]) for k in PAIRED_COLUMNS})
     fig, ax = new_figure(figsize=(9, 4))
     x = np.arange(len(result.rows))
-    ax.bar(x - 0.2, [r["gain_all"] for r in result.rows], 0.4,
-           label=f"gain: groups from all {result.n_poses} poses beyond the free edges")
-    chance = np.array([r["chance_gain_all"] for r in result.rows])
-    err = np.array([[c - r["chance_gain_all_lo"], r["chance_gain_all_hi"] - c] for c, r in zip(chance, result.rows)]).T
-    ax.bar(x + 0.2, chance, 0.4, yerr=err, capsize=3, label="chance gain, same density (95 % interval)")
+    names = [r["detector"] for r in result.rows]
+    if any(r["kappa"] is not None for r in result.rows):
+        # the headline: κ with its 95 % interval; a detector with no features has no bar
+        k = np.array([np.nan if r["kappa"] is None else r["kappa"] for r in result.rows])
+        lo = np.array([np.nan if r["kappa_ci95_low"] is None else r["kappa_ci95_low"] for r in result.rows])
+        hi = np.array([np.nan if r["kappa_ci95_high"] is None else r["kappa_ci95_high"] for r in result.rows])
+        ax.bar(x, np.nan_to_num(k), 0.6, yerr=np.nan_to_num(np.array([k - lo, hi - k])), capsize=3,
+               label="κ, ε 0.2 m, 20 strongest a scan (95 % interval)")
+        for i, r in enumerate(result.rows):
+            if r["kappa"] is None:
+                ax.text(i, 0.0, "no features", ha="center", va="bottom", fontsize=7, rotation=90)
+        ax.set_ylabel("κ = (rate − chance) / (1 − chance)")
+        ax.set_title(f"{result.source}: per-feature repeatability beyond chance")
+    else:
+        ax.bar(x - 0.2, [r["gain_all"] for r in result.rows], 0.4,
+               label=f"gain: groups from all {result.n_poses} poses beyond the free edges")
+        chance = np.array([r["chance_gain_all"] for r in result.rows])
+        err = np.array([[c - r["chance_gain_all_lo"], r["chance_gain_all_hi"] - c]
+                        for c, r in zip(chance, result.rows)]).T
+        ax.bar(x + 0.2, chance, 0.4, yerr=err, capsize=3, label="chance gain, same density (95 % interval)")
+        ax.set_ylabel(f"groups within {result.radius:g} m")
+        ax.set_title(f"{result.source}: what each detector adds to the free edges, against chance")
     ax.axhline(0.0, color="0.3", lw=0.6)
-    ax.set_xticks(x, [r["detector"] for r in result.rows], rotation=20)
-    ax.set_ylabel(f"groups within {result.radius:g} m")
-    ax.set_title(f"{result.source}: what each detector adds to the free edges, against chance")
+    ax.set_xticks(x, names, rotation=20)
     ax.legend(fontsize=8)
     if figure_options is None:
         png = run_dir / "compare.png"
@@ -296,4 +362,4 @@ def write_compare(result: CompareResult, run_dir: Path, config: dict | None = No
         from gradedge.experiments.viz.figure_output import save_figure
 
         png = save_figure(fig, run_dir / "compare", figure_options)
-    return [md, path_csv, png]
+    return [md, path_csv, paired_csv, png]

@@ -20,6 +20,7 @@ def _run(capsys, argv):
     return code, out, err
 
 
+@pytest.mark.default_protocol  # the default run, as a user runs it
 @pytest.mark.parametrize("golden", sorted(GOLDEN.glob("*.toml")), ids=lambda p: p.stem)
 def test_shipped_scenes_hold_their_golden_metrics(golden):
     """A change that worsens a shipped scene's default run beyond its tolerance fails here;

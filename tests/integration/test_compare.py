@@ -13,12 +13,17 @@ def test_compare_table_columns_and_files(tmp_path):
     result = compare_scene(cfg, ["gradient", "range_jump"])
     # the null control always comes first: what the scans give away without detection
     assert [r["detector"] for r in result.rows] == ["null", "gradient", "range_jump"]
-    assert result.rows[0]["gain_all"] == 0 and result.rows[0]["gain_at_least_two"] == 0
+    assert result.rows[0]["gain_all"] == 0
+    assert result.rows[0]["kappa"] is None and result.rows[0]["own_features_per_scan"] == 0  # no features: no score
     for row in result.rows:
         assert set(row) == set(COLUMNS)
         assert row["features_per_scan"] > 0 and row["ms_per_scan"] > 0
         assert 0 <= row["precision"] <= 1 and 0 <= row["recall"] <= 1
-    md, path_csv, png = write_compare(result, tmp_path)
+    assert -1 <= result.rows[1]["kappa_ci95_low"] <= result.rows[1]["kappa"] <= result.rows[1]["kappa_ci95_high"] <= 1
+    assert [(p["detector_a"], p["detector_b"]) for p in result.paired] == [("gradient", "range_jump")]
+    md, path_csv, paired_csv, png = write_compare(result, tmp_path)
+    paired = list(csv.DictReader(paired_csv.open()))
+    assert list(paired[0]) == ["detector_a", "detector_b", "kappa_diff", "ci95_low", "ci95_high", "p_value", "windows"]
     text = md.read_text()
     assert "| gradient |" in text and "| range_jump |" in text
     rows = list(csv.DictReader(path_csv.open()))

@@ -67,15 +67,9 @@ def test_top_level_keys_of_a_log_run(tmp_path):
 
 
 def _row_keys(plain_only=False) -> set[str]:
-    text = _section("`by_radius` rows")
-    keys = set()
-    for pattern in re.findall(r"`([^`]+)`", text):
-        if pattern == "radius_m":
-            keys.add(pattern)
-        elif "*" in pattern:
-            if plain_only and ("gain" in pattern or pattern.startswith("null")):
-                continue
-            keys |= {pattern.replace("*", w) for w in ("all", "at_least_two")}
+    keys = set(re.findall(r"`([^`]+)`", _section("`by_radius` rows"))) - {"spread", "by_radius"}
+    if plain_only:
+        keys = {k for k in keys if "gain" not in k and not k.startswith("null")}
     return keys
 
 

@@ -13,9 +13,8 @@ from gradedge.experiments.config import ConfigError, ExperimentConfig, dump_toml
 from gradedge.experiments.pipeline.scene_run import run_repeatability
 from gradedge.experiments.scoring.features import features_from_events
 
-METRIC_KEYS = {"scene", "detector", "poses", "radius_m", "features_per_pose", "repeated_all",
-               "repeated_at_least_two", "chance_repeated_all", "chance_repeated_at_least_two", "by_radius",
-               "truth", "variants"}
+METRIC_KEYS = {"repeatability", "paper_count", "scene", "detector", "poses", "radius_m", "features_per_pose",
+               "repeated_all", "chance_repeated_all", "by_radius", "truth", "variants"}
 
 
 def _run_cli(argv, capsys):
@@ -418,9 +417,9 @@ def test_a_named_detector_takes_the_gate_set_for_it(tmp_path, fr079):
 def test_the_papers_18_is_quoted_only_for_the_papers_scene(tmp_path, capsys):
     common = ["--no-figures", "--set", "experiment.chance_draws=5", "--out", str(tmp_path)]
     assert cli.main(["repeatability", "--scene", "small", *common]) == 0
-    assert "the paper reports 18" not in capsys.readouterr().out
+    assert "the paper" not in capsys.readouterr().out
     assert cli.main(["repeatability", "--scene", "paper_outdoor", *common]) == 0
-    assert "the paper reports 18 features found from all five positions" in capsys.readouterr().out
+    assert "found from all 5 poses within 1 m, free edges included (the paper: 18)" in capsys.readouterr().out
 
 
 def test_scan_echoes_the_pose_in_the_units_it_was_given(tmp_path, capsys):

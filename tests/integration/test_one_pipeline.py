@@ -69,11 +69,18 @@ def test_compare_runs_3d_and_its_rows_are_the_single_runs(tmp_path, capsys):
     assert "| range_jump |" in out
     run = tmp_path / "latest"
     assert (run / "compare.svg").exists() and load_run_config(run / "config.toml").kind == "scene3d"
-    rows = {r.split(",")[0]: r for r in (run / "compare.csv").read_text().splitlines()[1:]}
+    import csv
+
+    with open(run / "compare.csv", newline="", encoding="utf-8") as fh:
+        rows = {r["detector"]: r for r in csv.DictReader(fh)}
     assert set(rows) == {"null", "gradient", "range_jump"}
     config = load_run_config(None, ["experiment.chance_draws=10", 'sensor.preset="vlp16"'], scene="small")
-    single = run_experiment(config.replace(experiment={"detector": {"name": "range_jump"}})).metrics()
-    assert rows["range_jump"].split(",")[2] == str(single["gain_all"])
+    for name in ("gradient", "range_jump"):  # range_jump's features here are all free edges: no score
+        single = run_experiment(config.replace(experiment={"detector": {"name": name}})).metrics()
+        assert rows[name]["gain_all"] == str(single["gain_all"])
+        kappa = single["repeatability"]["headline"]["kappa"]
+        assert rows[name]["kappa"] == ("" if kappa is None else repr(kappa))
+    assert rows["gradient"]["kappa"] != "" and rows["range_jump"]["kappa"] == ""
 
 
 def test_a_sweep_spec_with_a_sensor_runs_3d(tmp_path):
@@ -99,7 +106,8 @@ def test_a_sweep_spec_with_a_sensor_runs_3d(tmp_path):
 
 def test_one_schema_reads_back_as_each_run_and_refuses_what_a_source_would_not_use(tmp_path):
     scene2d, scene3d, log = RunConfig(), RunConfig(sensor=SensorTable()), RunConfig(log="x.log")
-    assert scene2d.to_dict() == ExperimentConfig().to_dict()  # a 2-D run's file as it always was
+    # a 2-D run's file as it always was, and the protocol's table
+    assert scene2d.to_dict() == {**ExperimentConfig().to_dict(), "protocol": scene2d.protocol.to_dict()}
     assert "ladar" not in scene3d.to_dict() and scene3d.to_dict()["sensor"]["preset"] == "vlp16"
     assert {"scene", "scene_sha256"}.isdisjoint(log.to_dict()["experiment"]) and "ladar" not in log.to_dict()
     for config in (scene2d, scene3d, log):

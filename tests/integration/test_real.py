@@ -223,7 +223,8 @@ def test_cli_repeatability_log_is_deterministic(log_path, tmp_path, capsys):
     argv = ["repeatability", "--log", str(log_path), "--quiet", "--seed", "3"]
     code, out, err = _run_cli(argv + ["--out", str(tmp_path / "a")], capsys)
     assert code == 0, err
-    assert out.index("all 5 scans: gain") < out.index("≥ 2: gain") and "2 windows of 5 scans" in out
+    assert out.index("repeatability per feature (2 windows") < out.index("all 5 scans: gain")
+    assert "2 windows of 5 scans" in out and "≥ 2" not in out
     code, _, err = _run_cli(argv + ["--out", str(tmp_path / "b"), "--no-figures"], capsys)
     assert code == 0, err
     a, b = tmp_path / "a" / "latest", tmp_path / "b" / "latest"

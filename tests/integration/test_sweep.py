@@ -135,9 +135,10 @@ def test_in_process_sweep_writes_trials_summary_plots_and_best(grid_run):
     spec_path, out = grid_run
     rows = read_rows(out / "trials.csv")
     assert len(rows) == 4 and all(r["status"] == "ok" and r["error"] == "" for r in rows)
-    assert list(rows[0]) == ["trial_id", "detector.gate", "seed", "gain_all", "ratio_gain_all", "chance_gain_all",
-                             "gain_at_least_two", "repeated_all", "null_repeated_all", "truth.precision",
-                             "truth.recall", "objective", "status", "error", "seconds"]
+    assert list(rows[0]) == ["trial_id", "detector.gate", "seed", "repeatability.headline.kappa",
+                             "repeatability.headline.rate", "repeatability.headline.chance", "truth.own.precision",
+                             "truth.own.recall", "gain_all", "ratio_gain_all", "repeated_all", "null_repeated_all",
+                             "truth.precision", "truth.recall", "objective", "status", "error", "seconds"]
     assert {(r["detector.gate"], r["seed"]) for r in rows} == {("6.0", "0"), ("6.0", "1"), ("16.0", "0"), ("16.0", "1")}
     summary = read_rows(out / "summary.csv")
     assert [s["detector.gate"] for s in summary] == ["6.0", "16.0"]

@@ -25,7 +25,7 @@ def _one_line(err):
 
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
-    """A finished grid sweep of GRID (its default objective, ratio_gain_all)."""
+    """A finished grid sweep of GRID (its default objective, repeatability.headline.kappa)."""
     tmp = tmp_path_factory.mktemp("finished")
     spec = _spec(tmp, GRID)
     assert _sweep(spec, tmp / "out") == 0
@@ -43,7 +43,7 @@ def test_resume_with_another_objective_recomputes_it_from_the_stored_metrics(fin
     assert _sweep(spec, out) == 0
     text = capsys.readouterr().out
     assert "4 done, 0 to run" in text
-    assert "the objective changed ('ratio_gain_all' -> 'truth.precision'): recomputed" in text
+    assert "the objective changed ('repeatability.headline.kappa' -> 'truth.precision'): recomputed" in text
     assert "direction changed (maximize -> minimize)" in text
     rows = _rows(out / "trials.csv")
     assert len(rows) == 4 and all(r["objective"] == r["truth.precision"] for r in rows)

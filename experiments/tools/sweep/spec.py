@@ -17,14 +17,15 @@ __all__ = ["SweepError", "Param", "SweepSpec", "HEADLINE_METRICS", "MODES", "DEF
 
 
 #: The metrics of trials.csv and summary.csv (dotted keys of metrics.json).
-HEADLINE_METRICS = ("gain_all", "ratio_gain_all", "chance_gain_all", "gain_at_least_two", "repeated_all",
+HEADLINE_METRICS = ("repeatability.headline.kappa", "repeatability.headline.rate", "repeatability.headline.chance",
+                    "truth.own.precision", "truth.own.recall", "gain_all", "ratio_gain_all", "repeated_all",
                     "null_repeated_all", "truth.precision", "truth.recall")
 
 
 MODES = ("grid", "random", "optuna")
 
 
-DEFAULT_OBJECTIVE = "ratio_gain_all"
+DEFAULT_OBJECTIVE = "repeatability.headline.kappa"
 
 
 EXTRA = "pip install 'gradedge[sweep]'"

@@ -102,9 +102,9 @@ def test_null_gains_nothing_at_every_radius(outdoor):
     m = run_experiment(RunConfig(cfg.replace(detector={"name": "null"})), shared=shared, scene=scene).metrics()
     assert sum(m["free_features_per_pose"]) == sum(m["features_per_pose"]) > 0
     for row in m["by_radius"]:
-        assert row["gain_all"] == 0 and row["gain_at_least_two"] == 0
+        assert row["gain_all"] == 0
         assert row["chance_gain_all"] == 0.0 and row["chance_gain_all_ci95"] == [0.0, 0.0]
-        assert row["chance_gain_at_least_two"] == 0.0
+        assert not any("at_least_two" in k for k in row)  # a fragmentation count: not reported
         assert row["ratio_gain_all"] is None and row["ratio_gain_all_gt"] is None
         # the free edges alone are what the plain count credits today
         assert row["repeated_all"] == row["null_repeated_all"]
@@ -125,22 +125,23 @@ def test_free_features_are_the_detectors_gap_edges(outdoor):
 def test_random_detector_scores_chance(outdoor):
     """Over 20 seeds the random control's gain stays within chance's band.
 
-    (10 seeds put the mean z of the at-least-two gain at 0.98 against a 0.95 bound
-    once the chance draws were batched, with chance means that agree with the old
-    sampler's to 0.01 over 10,000 draws: 10 seeds were too few for a 3-sigma bound.)
+    (10 seeds were too few for a 3-sigma bound on the mean z once the chance draws
+    were batched, with chance means that agree with the old sampler's to 0.01 over
+    10,000 draws.)  Scored at 1 m and at 0.5 m, where the all-pose gain is not 0.
     """
     _, _, scans, _ = outdoor
-    z_all, z_two, outside = [], [], 0
+    z_by, outside = {1.0: [], 0.5: []}, 0
     for seed in range(20):
-        m = score_metrics([_window(scans, "random", seed=seed, rate=0.015)], 1.0)
-        for key, z in (("all", z_all), ("at_least_two", z_two)):
-            lo, hi = m[f"chance_gain_{key}_ci95"]
-            outside += not (lo <= m[f"gain_{key}"] <= hi)
-            row = m["by_radius"][-1]
-            z.append((m[f"gain_{key}"] - m[f"chance_gain_{key}"]) / max(row[f"chance_gain_{key}_std"], 0.5))
+        window = _window(scans, "random", seed=seed, rate=0.015)
+        for radius, z in z_by.items():
+            m = score_metrics([window], radius)
+            lo, hi = m["chance_gain_all_ci95"]
+            outside += not (lo <= m["gain_all"] <= hi)
+            row = next(r for r in m["by_radius"] if r["radius_m"] == radius)
+            z.append((m["gain_all"] - m["chance_gain_all"]) / max(row["chance_gain_all_std"], 0.5))
     # 40 comparisons with 95 % bands: 2 expected outside; 7 or more is p < 0.004
     assert outside <= 6
-    for z in (z_all, z_two):
+    for z in z_by.values():
         assert abs(np.mean(z)) < 3.0 / math.sqrt(len(z))
 
 
@@ -188,5 +189,6 @@ def test_many_windows_mean_and_per_draw_chance(outdoor):
     assert both["chance_gain_all"] == pytest.approx(np.mean([m["chance_gain_all"] for m in one]))
     assert both["spread"]["gain_all"]["n"] == 2 and both["n_windows"] == 2
     # the interval of a mean over windows is narrower than that of one window
-    width = lambda m: m["chance_repeated_at_least_two_ci95"][1] - m["chance_repeated_at_least_two_ci95"][0]
+    width = lambda m: m["chance_repeated_all_ci95"][1] - m["chance_repeated_all_ci95"][0]
+    assert max(width(m) for m in one) > 0  # chance varies from draw to draw here: the check can fail
     assert width(both) <= max(width(m) for m in one)

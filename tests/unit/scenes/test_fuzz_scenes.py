@@ -160,6 +160,7 @@ SCENE = _scene_template()
 CONFIG = ExperimentConfig().to_dict()
 LOG_CONFIG = RunConfig(log="x.log").to_dict()
 SENSOR_CONFIG = RunConfig(sensor=SensorTable()).to_dict()
+SCENE_RUN_CONFIG = RunConfig().to_dict()
 
 
 def _write(workdir: Path, content) -> Path:
@@ -196,7 +197,7 @@ def _configs_end_well(path: Path):
 def test_the_templates_load_unmutated(workdir):
     assert len(_scene_ends_well(_write(workdir, toml_text(SCENE))).objects) == 4
     assert load_config(_write(workdir, toml_text(CONFIG))).to_dict() == CONFIG
-    for tables in (CONFIG, LOG_CONFIG, SENSOR_CONFIG):  # every source's config reads back as itself
+    for tables in (SCENE_RUN_CONFIG, LOG_CONFIG, SENSOR_CONFIG):  # every source's config reads back as itself
         assert load_run_config(_write(workdir, toml_text(tables))).to_dict() == tables
 
 
