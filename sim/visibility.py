@@ -235,7 +235,8 @@ def scan_visibility(world: World, scans, poses, config=None, *, min_tolerance: f
 
     The per-feature repeatability protocol counts a feature of scan i against pose j
     only where pose j could see its place (:mod:`gradedge.experiments.scoring.protocol`).  Each
-    valid sample's world point is tested from every pose by :func:`truth_visibility`
+    valid sample's place — where its beam hit (``scan.true_range``) when the scan has the
+    simulator's truth, else its measured point — is tested from every pose by :func:`truth_visibility`
     (line of sight stopping ``min_tolerance`` short, range limits and field of view of
     ``config``, a :class:`gradedge.sim.LadarConfig` or None for the default); a scan's own pose
     sees its valid samples by definition (it measured them), and an invalid sample
@@ -252,6 +253,13 @@ def scan_visibility(world: World, scans, poses, config=None, *, min_tolerance: f
     for i, scan in enumerate(scans):
         vis = np.zeros((len(q), len(scan)), dtype=bool)
         pts = scan.points()
+        if scan.true_range is not None:
+            # the place the beam hit, not the measured point: a mixed pixel's or a noisy
+            # sample's point can float off the surface (in free space beside a jump, 1 m
+            # from the edge it belongs to), and seen from there the other pose's view of
+            # that surface would be judged wrongly
+            true = scan.points(np.where(np.isfinite(scan.true_range), scan.true_range, np.nan))
+            pts = np.where(np.all(np.isfinite(true), axis=1)[:, None], true, pts)
         ok = scan.valid & np.all(np.isfinite(pts), axis=1)
         if ok.any():
             height = float(scan.meta.get("sensor_height", config.height_for(world.scene)))

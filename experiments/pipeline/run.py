@@ -121,13 +121,42 @@ def frame_features(frame, detector, seed: int) -> FrameFeatures:
                          candidates=np.concatenate(candidates))
 
 
-def _view(features: FrameFeatures, visible: np.ndarray) -> protocol.ScanView:
+#: How near one of scan j's free edges (a return beside no return) a place of scan i may
+#: lie and still count as seen by pose j (m): nearer, pose j sees the place only as an
+#: edge against the sky or the range limit, which the protocol never scores, so no own
+#: feature of j could match it there.  The headline's ε.
+FREE_EDGE_RADIUS_M = 0.2
+
+
+def _views(features: list, visible: list) -> list:
+    """The window's :class:`protocol.ScanView`, one per frame; a place that pose j sees
+    only as a free edge (within :data:`FREE_EDGE_RADIUS_M` of one of scan j's free-edge
+    samples) counts as not visible from j.  Without this an oracle lost every place one
+    pose sees against a farther surface and another against the sky (a wall end, a rock
+    top): 0.73 on paper_outdoor against 0.89 on built_up."""
     from gradedge.experiments.sources.frames import sample_candidates
 
-    f = features.frame
-    candidates = sample_candidates(f) if features.candidates is None else features.candidates
-    return protocol.ScanView(f.points, candidates, visible, features.index, features.strength,
-                             features.free, f.pose, features.places)
+    cands = [sample_candidates(ff.frame) if ff.candidates is None else ff.candidates for ff in features]
+    free_pts = []
+    for ff, c in zip(features, cands):
+        f = ff.frame
+        free = f.valid & ~c & np.all(np.isfinite(f.points), axis=1)
+        free_pts.append(f.points[free])
+    out = []
+    r2 = FREE_EDGE_RADIUS_M ** 2
+    for i, (ff, vis, c) in enumerate(zip(features, visible, cands)):
+        f = ff.frame
+        vis = vis.copy()
+        for j, pts in enumerate(free_pts):
+            if j == i or not len(pts):
+                continue
+            seen = np.flatnonzero(vis[j])
+            for a in range(0, seen.size, 4096):  # bounded memory: (4096, free) distances at a time
+                s = seen[a:a + 4096]
+                d2 = np.sum((f.points[s, None, :] - pts[None, :, :]) ** 2, axis=2)
+                vis[j, s[np.any(d2 <= r2, axis=1)]] = False
+        out.append(protocol.ScanView(f.points, c, vis, ff.index, ff.strength, ff.free, f.pose, ff.places))
+    return out
 
 
 def own_truth(features: list, tolerance: float, crease_deg: float = TRUTH_CREASE_DEG) -> dict:
@@ -260,7 +289,7 @@ class ProtocolRun:
         ffs = [d.features(f, self.seed) if hasattr(d, "features") else frame_features(f, d, self.seed)
                for f in window.frames]
         self.features.append(ffs)
-        self.views.append([_view(ff, vis) for ff, vis in zip(ffs, window.visible)])
+        self.views.append(_views(ffs, window.visible))
         self.timings["detect_s"] += time.perf_counter() - t1
 
     def finish(self) -> RunResult:

@@ -59,6 +59,36 @@ def test_the_oracle_scores_near_the_top_and_falls_steadily_as_it_is_degraded(bui
         assert all(a > b for a, b in zip(ladder, ladder[1:])), (key, ladder)
 
 
+def test_the_oracle_scores_near_the_top_on_the_papers_scene_too():
+    """paper_outdoor's wall ends and rock tops are seen against a farther surface from one
+    pose and against the sky from another: without counting a place a pose sees only as a
+    free edge as not visible from it, the oracle scored 0.73 there."""
+    assert _kappa(lambda: SceneSource(scenes.load("paper_outdoor"), repeats=4), Oracle())["kappa"] >= 0.8
+
+
+def test_a_place_another_pose_sees_only_as_a_free_edge_is_not_visible_from_it():
+    from gradedge.experiments.pipeline.run import FREE_EDGE_RADIUS_M, ProtocolRun
+    from gradedge.experiments.sources.frames import sample_candidates
+
+    window = next(SceneSource(scenes.load("paper_outdoor"), repeats=1).windows())
+    pr = ProtocolRun(None, Oracle())
+    pr.add(window)
+    views = pr.views[0]
+    hidden = 0
+    for i, (view, raw) in enumerate(zip(views, window.visible)):
+        assert not (view.visible & ~raw).any()  # only ever fewer places
+        for j, other in enumerate(window.frames):
+            if j == i:
+                assert np.array_equal(view.visible[j], raw[j])
+                continue
+            free = other.points[other.valid & ~sample_candidates(other)]
+            gone = np.flatnonzero(raw[j] & ~view.visible[j])
+            hidden += gone.size
+            for s in gone:  # each within the radius of one of scan j's free edges
+                assert np.min(np.linalg.norm(free - window.frames[i].points[s], axis=1)) <= FREE_EDGE_RADIUS_M
+    assert hidden > 0
+
+
 def test_the_oracle_fires_only_where_the_truth_is(built_up):
     r = run(SceneSource(built_up, repeats=1), Oracle(), QUICK)
     own = r.metrics()["truth"]["own"]

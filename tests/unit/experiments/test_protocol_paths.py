@@ -116,11 +116,10 @@ def test_windows_of_a_simulated_scene_score_the_same_on_both_paths(monkeypatch):
 
     source = SceneSource(scenes.load("small"), repeats=2)
     for name in ("gradient", "random"):
-        det = DetectorConfig(name)
-        windows = []
+        pr = pipeline_run.ProtocolRun(source, DetectorConfig(name))
         for window in source.windows():
-            ffs = [pipeline_run.frame_features(f, det, 0) for f in window.frames]
-            windows.append([pipeline_run._view(ff, vis) for ff, vis in zip(ffs, window.visible)])  # noqa: SLF001
+            pr.add(window)  # the views a run scores
+        windows = pr.views
         _assert_same(*_score_both(monkeypatch, windows, draws=20, bootstrap=100))
         _assert_same(*_score_both(monkeypatch, windows[1:], eps=(0.2,), counts=(20,), draws=20, bootstrap=100))
 

@@ -319,7 +319,29 @@ def test_scan_visibility_sees_a_wall_from_its_side_only(wall_post):
     assert not vis[0][1][on_wall].any()  # the north pose is behind the wall
     assert vis[0][2][on_wall].mean() > 0.5  # the west pose sees the south face at a slant
     assert not vis[0][:, ~south.valid].any()  # an invalid sample is visible from nowhere
-    # the same answer as truth_visibility point by point
-    pts = south.points()[on_wall]
+    # the same answer as truth_visibility point by point, at the places the beams hit
+    pts = south.points(south.true_range)[on_wall]
     ref = sim.truth_visibility(world, pts, scene.poses, south.meta["sensor_height"])
     np.testing.assert_array_equal(vis[0][1:, on_wall], ref.T[1:])
+
+
+def test_scan_visibility_judges_a_sample_by_where_its_beam_hit_not_its_measured_point(wall_post):
+    """A mixed pixel's measured point can float off its surface; its place is the hit."""
+    import dataclasses
+
+    scene, world = wall_post
+    ladar = sim.Ladar()
+    scans = [ladar.scan(world, pose, np.random.default_rng([0, i])) for i, pose in enumerate(scene.poses)]
+    south = scans[0]
+    on_wall = np.flatnonzero(south.valid & (south.object_id == 0))
+    # the wall's samples measured 3 m long: in the free space behind the wall, where the
+    # north pose would "see" them although it cannot see the south face they hit
+    ranges = np.array(south.ranges)
+    ranges[on_wall] += 3.0
+    moved = dataclasses.replace(south, ranges=ranges)
+    vis = sim.scan_visibility(world, [moved] + scans[1:], scene.poses, ladar.config)
+    ref = sim.scan_visibility(world, scans, scene.poses, ladar.config)
+    np.testing.assert_array_equal(vis[0], ref[0])  # the same places: the beams hit the same wall
+    no_truth = dataclasses.replace(moved, true_range=None)  # a real scan: only its measured points
+    vis_measured = sim.scan_visibility(world, [no_truth] + scans[1:], scene.poses, ladar.config)
+    assert vis_measured[0][1, on_wall].mean() > 0.5 and not ref[0][1, on_wall].any()
