@@ -4,9 +4,10 @@ docstring, "Intervals").
 
 Rates are matches / min(|A|, |B|) per pair of poses (``pairs`` rows: matches, |A|,
 |B|); a window's rate is the mean of its pairs' finite rates.  The bootstrap comes in
-two forms that give the same numbers from the same random calls: the reference loops
-(:func:`_boot_windows`, :func:`_boot_pairs`) and their batched twins, which draw the
-same resamples one by one and do the arithmetic on all of them at once.
+two forms that give the same numbers from the same resamples (:func:`resamples`, one
+generator call for all of them): the reference loops (:func:`_boot_windows`,
+:func:`_boot_pairs`) and their batched twins, which do the arithmetic on all of them
+at once.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ import math
 
 import numpy as np
 
-__all__ = ["kappa", "pair_rates", "finite_mean", "finite_nanmean", "finite_row_means", "summary", "interval", "T975"]
+__all__ = ["kappa", "pair_rates", "finite_mean", "finite_nanmean", "finite_row_means", "summary", "resamples",
+           "interval", "T975"]
 
 
 def kappa(rate: float, chance: float) -> float | None:
@@ -110,8 +112,7 @@ def _boot_windows(rng: np.random.Generator, bootstrap: int, idx: np.ndarray, rat
     resample's rate is the mean of its windows' ``rates``, its chance the stricter of
     the means of their uniform (``wu``) and rotated (``wr``) chance rates (windows, floats)."""
     boots = []
-    for _ in range(bootstrap):
-        s = rng.choice(idx, size=idx.size, replace=True)
+    for s in resamples(rng, bootstrap, idx):
         c = max(finite_mean(wu[s]), finite_mean(wr[s]))
         kb = kappa(float(np.mean(rates[s])), c)
         if kb is not None:
@@ -123,8 +124,7 @@ def _boot_pairs(rng: np.random.Generator, bootstrap: int, ok: np.ndarray, pr: np
     """κ of ``bootstrap`` resamples of the one window's pairs ``ok`` (their rates ``pr``)
     against its ``chance`` (the reference loop)."""
     boots = []
-    for _ in range(bootstrap):
-        s = rng.choice(ok, size=ok.size, replace=True)
+    for s in resamples(rng, bootstrap, ok):
         kb = kappa(float(pr[s].mean()), chance)
         if kb is not None:
             boots.append(kb)
@@ -152,18 +152,20 @@ def finite_row_means(m: np.ndarray) -> np.ndarray:
     return out
 
 
-def _resamples(rng: np.random.Generator, bootstrap: int, units: np.ndarray) -> np.ndarray:
-    """(bootstrap, units.size) int: the resamples of ``units`` the reference loops draw,
-    by the same ``rng.choice`` calls in the same order."""
-    if bootstrap <= 0:
-        return np.zeros((0, units.size), dtype=np.int64)
-    return np.array([rng.choice(units, size=units.size, replace=True) for _ in range(bootstrap)])
+def resamples(rng: np.random.Generator, bootstrap: int, units: np.ndarray) -> np.ndarray:
+    """(bootstrap, units.size): ``bootstrap`` resamples of ``units`` with replacement, from
+    one ``rng.integers(0, units.size, size=(bootstrap, units.size))`` read as positions
+    into ``units`` (each pick independent and uniform: a resample per row).  No call for
+    no resample or no unit."""
+    if bootstrap <= 0 or units.size == 0:
+        return units[np.zeros((max(bootstrap, 0), units.size), dtype=np.int64)]
+    return units[rng.integers(0, units.size, size=(bootstrap, units.size))]
 
 
 def _boot_windows_batched(rng: np.random.Generator, bootstrap: int, idx: np.ndarray, rates: np.ndarray,
                           wu: np.ndarray, wr: np.ndarray) -> np.ndarray:
     """:func:`_boot_windows`, its arithmetic on all resamples at once (the same values)."""
-    s = _resamples(rng, bootstrap, idx)
+    s = resamples(rng, bootstrap, idx)
     mu, mr = finite_row_means(wu[s]), finite_row_means(wr[s])
     c = np.where(mr > mu, mr, mu)  # Python's max(mu, mr): mu unless mr is larger, NaN too
     rate = rates[s].mean(axis=1)
@@ -174,7 +176,7 @@ def _boot_windows_batched(rng: np.random.Generator, bootstrap: int, idx: np.ndar
 def _boot_pairs_batched(rng: np.random.Generator, bootstrap: int, ok: np.ndarray, pr: np.ndarray,
                         chance: float) -> np.ndarray:
     """:func:`_boot_pairs`, its arithmetic on all resamples at once (the same values)."""
-    s = _resamples(rng, bootstrap, ok)
+    s = resamples(rng, bootstrap, ok)
     rate = pr[s].mean(axis=1)
     if chance is None or not math.isfinite(chance) or chance >= 1.0:
         return rate[:0]
