@@ -2,24 +2,31 @@
  * (optional; setup.py builds it from PROTOCOL_SOURCES, protocol_fast.py calls it).
  *
  * The shared declarations of its sources:
- *   _protocol_core.c    suppression, the x-sorted selections, the greedy one-to-one
- *                       matching, a window's pairs, and a cell's draws (without the GIL);
+ *   _protocol_core.c    suppression, the uniform draws' rows, the x-sorted selections, the
+ *                       greedy one-to-one matching, a window's pairs, and a cell's draws
+ *                       (without the GIL);
  *   _protocol_module.c  the Python entry points (buffers, checks, results) and the module.
  *
- * Each entry point is an exact port of a function of gradedge.experiments.scoring.protocol,
- * which stays the reference:
+ * Each entry point is an exact port of a function of gradedge.experiments.scoring.protocol
+ * (or protocol_draws), which stays the reference:
  *   neighbours(points, dim, eps)                    _neighbour_lists: per sample, the samples
  *                                                   within eps (CSR, members ascending);
  *   suppress(order, starts, members, n, limit, out) suppress: greedy non-maximum suppression;
+ *   uniform(cand, batch, starts, members, n, k,     protocol_draws.uniform_draws, its rows: each
+ *           kept, count, opened)                    row of the batch read with repeats skipped and
+ *                                                   suppressed; how many candidates the rows that
+ *                                                   ran out leave open;
+ *   uniform_more(..., opened, picks)                its continuations: those rows' open candidates
+ *                                                   shuffled by Fisher-Yates with the picks;
  *   cell(...)                                       score_cell's pairs: the detector's selection
  *                                                   and, per chance draw, the uniform draw (its
- *                                                   permutation suppressed) and the rotated draw
+ *                                                   features, from uniform) and the rotated draw
  *                                                   (its shift), each window matched pair by pair
  *                                                   as window_pairs and match_count do.
  *
  * No random number is drawn here: protocol_fast draws them with the numpy Generator, the
- * reference's calls in the reference's order (per draw each uniform draw's permutation of
- * the candidates, then each rotated draw's shift), and passes them in.
+ * reference's calls in the reference's order (view by view: the uniform draws' batch, the
+ * continuations of the rows that ran out, the rotated draws' shifts), and passes them in.
  *
  * Exactness.  A squared distance is (a - b)^2 summed over the coordinates in order, as
  * numpy's sum over a last axis of fewer than 8 entries does it (one after the other), and
@@ -95,8 +102,6 @@ typedef struct {
     const i64 *off;           /* P + 1: view v's samples are off[v] .. off[v + 1] */
     const unsigned char *vis; /* view v: its (P, n_v) visibility from P * off[v] */
     const unsigned char *cand;
-    const i64 *starts;        /* view v: n_v + 1 positions into members from off[v] + v */
-    const i64 *members;       /* sample indices of their view */
     /* scratch */
     Item *a, *b;
     Edge *edges; /* grown as needed (PyMem_Raw: without the GIL); oom set if that failed */
@@ -110,24 +115,38 @@ typedef struct {
 typedef struct {
     const i64 *sel, *sel_off; /* the detector's selections, sel_off (P + 1) */
     const double *placed;     /* their places, (sel_off[P], dim) */
-    const i64 *perms;         /* per draw, the uniform draws' orders */
+    const i64 *uni_sel;       /* (draws, sel_off[P]): draw d's uniform features of view v from sel_off[v] */
+    const i64 *uni_count;     /* (draws, P): how many */
     const i64 *shifts;        /* (draws, P): the rotated draws' shifts, 0 where none was drawn */
-    const i64 *n_cand;        /* (P,) candidates per view */
     Py_ssize_t draws;
     double *own, *uni, *rot;  /* (pairs, 3), (draws, pairs, 3), (draws, pairs, 3) */
-    /* scratch: per view (K entries each) two selections, their points and sorted items */
+    /* scratch: per view (K entries each) a rotated selection, the points and sorted items */
     int K;
-    i64 *sel_u, *sel_r;
+    i64 *sel_r;
     double *xy;
     Item *sorted;
     i64 **selp;
     Item **sortp;
     int *kk, *ff;
-    unsigned char *blocked;
 } Cell;
+
+/* One view's uniform draws (protocol_draws.uniform_draws): the batch's rows (draws, m) of positions
+ * into cand, the neighbour lists, and what the rows keep. */
+typedef struct {
+    const i64 *cand;          /* the candidates' sample indices, ascending */
+    i64 n_cand, k;            /* k >= 1 features a draw */
+    const i64 *batch;         /* (draws, m), entries in [0, n_cand) */
+    Py_ssize_t draws, m;
+    const i64 *starts, *members;
+    unsigned char *seen;      /* n_cand, zero between rows */
+    unsigned char *blocked;   /* the view's samples, zero between rows */
+    i64 *kept, *count;        /* (draws, k), (draws,) */
+} Rows;
 
 Py_ssize_t suppress_core(const i64 *order, Py_ssize_t m, const i64 *starts, const i64 *members,
                          unsigned char *blocked, Py_ssize_t limit, i64 *kept);
+void uniform_rows(const Rows *r, i64 *opened, i64 *open_);
+int uniform_more(const Rows *r, const i64 *opened, const i64 *picks, Py_ssize_t n_picks, i64 *open_);
 int csr_ok(const i64 *starts, Py_ssize_t n, const i64 *members, Py_ssize_t n_members);
 void cell_run(Win *w, Cell *c);
 

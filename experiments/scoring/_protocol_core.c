@@ -1,4 +1,4 @@
-/* Suppression, matching, a window's pairs and a cell's draws (see _protocol.h). */
+/* Suppression, the uniform draws' rows, matching, a window's pairs and a cell's draws (see _protocol.h). */
 
 #include "_protocol.h"
 
@@ -17,6 +17,96 @@ Py_ssize_t suppress_core(const i64 *order, Py_ssize_t m, const i64 *starts, cons
         for (i64 q = starts[idx]; q < starts[idx + 1]; q++) blocked[members[q]] = 1;
     }
     return k;
+}
+
+/* ------------------------------------------------------ the uniform draws */
+
+/* Keeps sample idx of draw `out` (nk kept so far) unless it is blocked, as suppress_core
+ * does (it blocks its neighbours only below the limit); returns the new count. */
+static inline i64 keep(const Rows *r, i64 *out, i64 nk, i64 idx)
+{
+    if (r->blocked[idx]) return nk;
+    out[nk++] = idx;
+    if (nk < r->k)
+        for (i64 q = r->starts[idx]; q < r->starts[idx + 1]; q++) r->blocked[r->members[q]] = 1;
+    return nk;
+}
+
+/* Row d of the batch read in order, repeats skipped, until k are kept: sets *nk, returns
+ * how many entries it read (seen and blocked set for them). */
+static Py_ssize_t read_row(const Rows *r, Py_ssize_t d, i64 *nk)
+{
+    const i64 *row = r->batch + d * r->m;
+    i64 *out = r->kept + d * r->k, n = 0;
+    Py_ssize_t t = 0;
+    while (t < r->m && n < r->k) {
+        i64 q = row[t++];
+        if (r->seen[q]) continue; /* a repeat: the order has it already */
+        r->seen[q] = 1;
+        n = keep(r, out, n, r->cand[q]);
+    }
+    *nk = n;
+    return t;
+}
+
+/* seen and blocked back to zero after row d (t entries read, nk kept). */
+static void clear_row(const Rows *r, Py_ssize_t d, Py_ssize_t t, i64 nk)
+{
+    const i64 *row = r->batch + d * r->m, *out = r->kept + d * r->k;
+    for (Py_ssize_t u = 0; u < t; u++) r->seen[row[u]] = 0;
+    for (i64 j = 0; j < nk; j++)
+        for (i64 q = r->starts[out[j]]; q < r->starts[out[j] + 1]; q++) r->blocked[r->members[q]] = 0;
+}
+
+/* The candidates row d leaves open (never named, not blocked), ascending, into open_;
+ * returns their number. */
+static i64 open_after_row(const Rows *r, i64 *open_)
+{
+    i64 f = 0;
+    for (i64 q = 0; q < r->n_cand; q++)
+        if (!r->seen[q] && !r->blocked[r->cand[q]]) open_[f++] = r->cand[q];
+    return f;
+}
+
+/* protocol_draws.uniform_draws' rows: each row's kept features and count; opened[d] the number
+ * of candidates a row that ran out short of k leaves open (0 for the others); open_ is
+ * scratch of n_cand. */
+void uniform_rows(const Rows *r, i64 *opened, i64 *open_)
+{
+    for (Py_ssize_t d = 0; d < r->draws; d++) {
+        i64 nk;
+        Py_ssize_t t = read_row(r, d, &nk);
+        r->count[d] = nk;
+        opened[d] = nk < r->k ? open_after_row(r, open_) : 0;
+        clear_row(r, d, t, nk);
+    }
+}
+
+/* protocol_draws.uniform_draws' continuations: each row with opened[d] > 0, in draw order, read
+ * again, its open candidates shuffled by Durstenfeld's Fisher-Yates with the next
+ * opened[d] - 1 picks (pick for position i: a swap partner in [0, i], i from the last
+ * down), and suppression going on through them.  Returns 0, or -1 if the picks do not fit
+ * (a count or a pick out of range). */
+int uniform_more(const Rows *r, const i64 *opened, const i64 *picks, Py_ssize_t n_picks, i64 *open_)
+{
+    Py_ssize_t p = 0;
+    for (Py_ssize_t d = 0; d < r->draws; d++) {
+        if (opened[d] <= 0) continue;
+        i64 nk, *out = r->kept + d * r->k;
+        Py_ssize_t t = read_row(r, d, &nk);
+        i64 f = open_after_row(r, open_);
+        int ok = f == opened[d] && p + f - 1 <= n_picks;
+        for (i64 i = f - 1; ok && i > 0; i--) {
+            i64 j = picks[p++], x = open_[i];
+            if (j < 0 || j > i) ok = 0;
+            else open_[i] = open_[j], open_[j] = x;
+        }
+        for (i64 i = 0; ok && i < f && nk < r->k; i++) nk = keep(r, out, nk, open_[i]);
+        r->count[d] = nk;
+        clear_row(r, d, t, nk);
+        if (!ok) return -1;
+    }
+    return p == n_picks ? 0 : -1;
 }
 
 /* Whether starts (n + 1, from starts[0]) and the members they name lie in range. */
@@ -184,12 +274,12 @@ static void place_on_samples(const Win *w, Cell *c, int v)
 }
 
 /* score_cell's pairs: the detector's selection (at its places) into own, then per draw
- * the uniform draw's into uni and the rotated draw's into rot.  No Python object is
- * touched: runs without the GIL. */
+ * the uniform draw's (already drawn: uniform_rows, uniform_more) into uni and the rotated draw's
+ * into rot.  No Python object is touched: runs without the GIL. */
 void cell_run(Win *w, Cell *c)
 {
     int P = w->P;
-    Py_ssize_t stride = (Py_ssize_t)P * (P - 1) / 2 * 3;
+    Py_ssize_t stride = (Py_ssize_t)P * (P - 1) / 2 * 3, width = c->sel_off[P];
     for (int v = 0; v < P; v++) {
         c->selp[v] = (i64 *)c->sel + c->sel_off[v];
         c->kk[v] = (int)(c->sel_off[v + 1] - c->sel_off[v]);
@@ -197,18 +287,11 @@ void cell_run(Win *w, Cell *c)
         c->ff[v] = sort_selection(w, c->placed + c->sel_off[v] * w->dim, c->kk[v], c->sortp[v]);
     }
     window_pairs(w, c->selp, c->kk, c->sortp, c->ff, c->own);
-    const i64 *pp = c->perms;
     for (Py_ssize_t d = 0; d < c->draws && !w->oom; d++) {
-        /* uniform: the candidates in the draw's random order, suppressed to the selection's count */
+        /* uniform: the draw's features, view by view */
         for (int v = 0; v < P; v++) {
-            i64 n = w->off[v + 1] - w->off[v], k = c->sel_off[v + 1] - c->sel_off[v], m = c->n_cand[v];
-            c->selp[v] = c->sel_u + (size_t)v * c->K;
-            c->kk[v] = 0;
-            if (k > 0 && m > 0) {
-                memset(c->blocked, 0, (size_t)n);
-                c->kk[v] = (int)suppress_core(pp, m, w->starts + w->off[v] + v, w->members, c->blocked, k, c->selp[v]);
-                pp += m;
-            }
+            c->selp[v] = (i64 *)c->uni_sel + d * width + c->sel_off[v];
+            c->kk[v] = (int)c->uni_count[d * P + v];
             place_on_samples(w, c, v);
         }
         window_pairs(w, c->selp, c->kk, c->sortp, c->ff, c->uni + d * stride);

@@ -195,15 +195,101 @@ done:
     return result;
 }
 
-enum { B_PTS, B_OFF, B_VIS, B_CAND, B_STARTS, B_MEMBERS, B_SEL, B_SELOFF, B_PLACED, B_PERMS, B_SHIFTS, B_OWN, B_UNI,
-       B_ROT, N_BUFS };
+/* The buffers of uniform and uniform_more: cand, batch, starts, members, kept, count,
+ * opened, and (uniform_more) picks; checked, and the Rows over them with its scratch. */
+enum { U_CAND, U_BATCH, U_STARTS, U_MEMBERS, U_KEPT, U_COUNT, U_OPENED, U_PICKS, N_UBUFS };
+
+static int rows_from(PyObject **o, int nb, Py_buffer *b, Py_ssize_t n, Py_ssize_t k, Rows *r, void **mem)
+{
+    static const char *names[N_UBUFS] = {"cand", "batch", "starts", "members", "kept", "count", "opened", "picks"};
+    for (int i = 0; i < nb; i++) /* uniform writes kept, count and opened; uniform_more kept and count */
+        if (get_buf(o[i], &b[i], 'q', i == U_KEPT || i == U_COUNT || (i == U_OPENED && nb == U_PICKS), names[i]) < 0)
+            return -1;
+    const i64 *cand = b[U_CAND].buf, *batch = b[U_BATCH].buf;
+    Py_ssize_t n_cand = n_items(&b[U_CAND]), draws = n_items(&b[U_COUNT]), m = draws ? n_items(&b[U_BATCH]) / draws : 0;
+    if (n < 0 || k < 1 || n_cand < 1 || n_items(&b[U_STARTS]) != n + 1 || m * draws != n_items(&b[U_BATCH]) ||
+        n_items(&b[U_KEPT]) != draws * k || n_items(&b[U_OPENED]) != draws ||
+        !csr_ok(b[U_STARTS].buf, n, b[U_MEMBERS].buf, n_items(&b[U_MEMBERS]))) {
+        PyErr_SetString(PyExc_ValueError, "uniform: the buffers do not describe one view's draws");
+        return -1;
+    }
+    for (Py_ssize_t t = 0; t < n_cand; t++)
+        if (cand[t] < 0 || cand[t] >= n || (t && cand[t] <= cand[t - 1])) {
+            PyErr_SetString(PyExc_ValueError, "uniform: cand must hold sample indices in [0, n), ascending");
+            return -1;
+        }
+    for (Py_ssize_t t = 0; t < m * draws; t++)
+        if (batch[t] < 0 || batch[t] >= n_cand) {
+            PyErr_SetString(PyExc_ValueError, "uniform: batch must hold positions in [0, len(cand))");
+            return -1;
+        }
+    /* scratch: the open candidates (n_cand), seen (n_cand), blocked (n) */
+    unsigned char *cur = *mem = PyMem_Calloc((size_t)n_cand * (sizeof(i64) + 1) + (size_t)n + 1, 1);
+    if (!cur) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    *r = (Rows){.cand = cand, .n_cand = n_cand, .k = k, .batch = batch, .draws = draws, .m = m,
+                .starts = b[U_STARTS].buf, .members = b[U_MEMBERS].buf, .seen = cur + n_cand * sizeof(i64),
+                .blocked = cur + n_cand * (sizeof(i64) + 1), .kept = b[U_KEPT].buf, .count = b[U_COUNT].buf};
+    return 0;
+}
+
+/* uniform(cand, batch, starts, members, n, k, kept, count, opened) -> None: uniform_rows of
+ * one view; draws = len(count), the batch's rows len(batch) / draws long. */
+static PyObject *py_uniform(PyObject *self, PyObject *args)
+{
+    PyObject *o[N_UBUFS];
+    Py_ssize_t n, k;
+    if (!PyArg_ParseTuple(args, "OOOOnnOOO:uniform", &o[U_CAND], &o[U_BATCH], &o[U_STARTS], &o[U_MEMBERS], &n, &k,
+                          &o[U_KEPT], &o[U_COUNT], &o[U_OPENED]))
+        return NULL;
+    Py_buffer b[N_UBUFS];
+    memset(b, 0, sizeof b);
+    void *mem = NULL;
+    Rows r;
+    PyObject *result = NULL;
+    if (rows_from(o, U_PICKS, b, n, k, &r, &mem) == 0) {
+        uniform_rows(&r, b[U_OPENED].buf, mem);
+        result = Py_NewRef(Py_None);
+    }
+    PyMem_Free(mem);
+    release(b, N_UBUFS);
+    return result;
+}
+
+/* uniform_more(cand, batch, starts, members, n, k, kept, count, opened, picks) -> None:
+ * uniform_more of one view, after uniform (its kept, count and opened). */
+static PyObject *py_uniform_more(PyObject *self, PyObject *args)
+{
+    PyObject *o[N_UBUFS];
+    Py_ssize_t n, k;
+    if (!PyArg_ParseTuple(args, "OOOOnnOOOO:uniform_more", &o[U_CAND], &o[U_BATCH], &o[U_STARTS], &o[U_MEMBERS],
+                          &n, &k, &o[U_KEPT], &o[U_COUNT], &o[U_OPENED], &o[U_PICKS]))
+        return NULL;
+    Py_buffer b[N_UBUFS];
+    memset(b, 0, sizeof b);
+    void *mem = NULL;
+    Rows r;
+    PyObject *result = NULL;
+    if (rows_from(o, N_UBUFS, b, n, k, &r, &mem) == 0) {
+        if (uniform_more(&r, b[U_OPENED].buf, b[U_PICKS].buf, n_items(&b[U_PICKS]), mem) == 0)
+            result = Py_NewRef(Py_None);
+        else
+            PyErr_SetString(PyExc_ValueError, "uniform_more: opened and picks do not fit the rows");
+    }
+    PyMem_Free(mem);
+    release(b, N_UBUFS);
+    return result;
+}
+
+enum { B_PTS, B_OFF, B_VIS, B_CAND, B_SEL, B_SELOFF, B_PLACED, B_UNISEL, B_UNICOUNT, B_SHIFTS, B_OWN, B_UNI, B_ROT,
+       N_BUFS };
 
 /* Whether the buffers describe one window of P views (module docstring of protocol_fast). */
-static int cell_ok(Py_buffer *b, int P, int dim, Py_ssize_t draws, Py_ssize_t *L, int *kmax, i64 *nmax)
+static int cell_ok(Py_buffer *b, int P, int dim, Py_ssize_t draws, int *kmax)
 {
-    const i64 *off = b[B_OFF].buf, *sel_off = b[B_SELOFF].buf, *starts = b[B_STARTS].buf;
-    const i64 *sel = b[B_SEL].buf;
-    const unsigned char *cand = b[B_CAND].buf;
+    const i64 *off = b[B_OFF].buf, *sel_off = b[B_SELOFF].buf, *sel = b[B_SEL].buf;
     Py_ssize_t npairs = (Py_ssize_t)P * (P - 1) / 2;
     if (off[0] != 0 || sel_off[0] != 0) return 0;
     for (int v = 0; v < P; v++)
@@ -211,56 +297,54 @@ static int cell_ok(Py_buffer *b, int P, int dim, Py_ssize_t draws, Py_ssize_t *L
             return 0;
     i64 N = off[P];
     if (n_items(&b[B_PTS]) != N * dim || n_items(&b[B_CAND]) != N || n_items(&b[B_VIS]) != P * N ||
-        n_items(&b[B_STARTS]) != N + P || n_items(&b[B_SEL]) != sel_off[P] ||
-        n_items(&b[B_PLACED]) != sel_off[P] * dim || n_items(&b[B_SHIFTS]) != draws * P ||
-        n_items(&b[B_OWN]) != npairs * 3 || n_items(&b[B_UNI]) != draws * npairs * 3 ||
-        n_items(&b[B_ROT]) != draws * npairs * 3)
+        n_items(&b[B_SEL]) != sel_off[P] || n_items(&b[B_PLACED]) != sel_off[P] * dim ||
+        n_items(&b[B_UNISEL]) != draws * sel_off[P] || n_items(&b[B_UNICOUNT]) != draws * P ||
+        n_items(&b[B_SHIFTS]) != draws * P || n_items(&b[B_OWN]) != npairs * 3 ||
+        n_items(&b[B_UNI]) != draws * npairs * 3 || n_items(&b[B_ROT]) != draws * npairs * 3)
         return 0;
-    *L = 0, *kmax = 0, *nmax = 0;
+    *kmax = 0;
     for (int v = 0; v < P; v++) {
-        i64 n = off[v + 1] - off[v], k = sel_off[v + 1] - sel_off[v], c = 0;
-        if (!csr_ok(starts + off[v] + v, n, b[B_MEMBERS].buf, n_items(&b[B_MEMBERS]))) return 0;
+        i64 n = off[v + 1] - off[v], k = sel_off[v + 1] - sel_off[v];
         for (i64 t = sel_off[v]; t < sel_off[v + 1]; t++)
             if (sel[t] < 0 || sel[t] >= n) return 0;
-        for (i64 s = off[v]; s < off[v + 1]; s++) c += cand[s] != 0;
-        if (k > 0 && c > 0) *L += c;
         if (k > *kmax) *kmax = (int)k;
-        if (n > *nmax) *nmax = n;
     }
-    return n_items(&b[B_PERMS]) == draws * *L;
+    return 1;
 }
 
-/* Whether every draw's shifts and orders name samples of their views (read without the GIL). */
+/* Whether every draw's shifts and uniform features name samples of their views, at most a
+ * selection's count of them (read without the GIL). */
 static int draws_ok(const Win *w, const Cell *c)
 {
-    const i64 *perms = c->perms;
+    Py_ssize_t width = c->sel_off[w->P];
     for (Py_ssize_t d = 0; d < c->draws; d++) {
         for (int v = 0; v < w->P; v++) {
-            i64 n = w->off[v + 1] - w->off[v], sh = c->shifts[d * w->P + v];
+            i64 n = w->off[v + 1] - w->off[v], sh = c->shifts[d * w->P + v], u = c->uni_count[d * w->P + v];
+            const i64 *us = c->uni_sel + d * width + c->sel_off[v];
             if (sh < 0 || (sh > 0 && sh >= n)) return 0;
-            if (c->sel_off[v + 1] == c->sel_off[v]) continue;
-            for (i64 t = 0; t < c->n_cand[v]; t++, perms++)
-                if (*perms < 0 || *perms >= n) return 0;
+            if (u < 0 || u > c->sel_off[v + 1] - c->sel_off[v]) return 0;
+            for (i64 t = 0; t < u; t++)
+                if (us[t] < 0 || us[t] >= n) return 0;
         }
     }
     return 1;
 }
 
-/* cell(dim, eps, pts, off, vis, cand, starts, members, sel, sel_off, placed, draws, perms,
- *      shifts, own, uni, rot) -> None; the pairs written to own, uni and rot. */
+/* cell(dim, eps, pts, off, vis, cand, sel, sel_off, placed, draws, uni_sel, uni_count, shifts,
+ *      own, uni, rot) -> None; the pairs written to own, uni and rot. */
 static PyObject *py_cell(PyObject *self, PyObject *args)
 {
     PyObject *o[N_BUFS];
     int dim;
     double eps;
     Py_ssize_t draws;
-    if (!PyArg_ParseTuple(args, "idOOOOOOOOOnOOOOO:cell", &dim, &eps, &o[B_PTS], &o[B_OFF], &o[B_VIS], &o[B_CAND],
-                          &o[B_STARTS], &o[B_MEMBERS], &o[B_SEL], &o[B_SELOFF], &o[B_PLACED], &draws, &o[B_PERMS],
-                          &o[B_SHIFTS], &o[B_OWN], &o[B_UNI], &o[B_ROT]))
+    if (!PyArg_ParseTuple(args, "idOOOOOOOnOOOOOO:cell", &dim, &eps, &o[B_PTS], &o[B_OFF], &o[B_VIS], &o[B_CAND],
+                          &o[B_SEL], &o[B_SELOFF], &o[B_PLACED], &draws, &o[B_UNISEL], &o[B_UNICOUNT], &o[B_SHIFTS],
+                          &o[B_OWN], &o[B_UNI], &o[B_ROT]))
         return NULL;
-    static const char kinds[N_BUFS] = {'d', 'q', 'B', 'B', 'q', 'q', 'q', 'q', 'd', 'q', 'q', 'd', 'd', 'd'};
-    static const char *names[N_BUFS] = {"pts", "off", "vis", "cand", "starts", "members", "sel", "sel_off",
-                                        "placed", "perms", "shifts", "own", "uni", "rot"};
+    static const char kinds[N_BUFS] = {'d', 'q', 'B', 'B', 'q', 'q', 'd', 'q', 'q', 'q', 'd', 'd', 'd'};
+    static const char *names[N_BUFS] = {"pts", "off", "vis", "cand", "sel", "sel_off", "placed", "uni_sel",
+                                        "uni_count", "shifts", "own", "uni", "rot"};
     Py_buffer b[N_BUFS];
     memset(b, 0, sizeof b);
     PyObject *result = NULL;
@@ -269,20 +353,18 @@ static PyObject *py_cell(PyObject *self, PyObject *args)
     for (int i = 0; i < N_BUFS; i++)
         if (get_buf(o[i], &b[i], kinds[i], i >= B_OWN, names[i]) < 0) goto done;
     int P = (int)n_items(&b[B_OFF]) - 1;
-    Py_ssize_t L;
     int kmax;
-    i64 nmax;
     if (dim < 1 || dim > MAX_DIM || !(eps > 0.0) || !isfinite(eps) || draws < 0 || P < 0 ||
-        n_items(&b[B_SELOFF]) != P + 1 || !cell_ok(b, P, dim, draws, &L, &kmax, &nmax)) {
+        n_items(&b[B_SELOFF]) != P + 1 || !cell_ok(b, P, dim, draws, &kmax)) {
         PyErr_SetString(PyExc_ValueError, "cell: the buffers do not describe one window (protocol_fast.cell_pairs)");
         goto done;
     }
-    /* scratch, one block: per view two selections, their points and sorted items; the matching's */
+    /* scratch, one block: per view a rotated selection, the points and sorted items; the matching's */
     size_t K = (size_t)kmax + 1, nv = (size_t)P + 1;
     size_t sz_sel = nv * K * sizeof(i64), sz_xy = nv * K * (size_t)dim * sizeof(double),
            sz_sorted = nv * K * sizeof(Item), sz_ab = K * sizeof(Item), sz_rank = K * sizeof(int);
-    size_t total = 2 * sz_sel + sz_xy + sz_sorted + 2 * sz_ab + 2 * sz_rank + 2 * K + (size_t)nmax + 1 +
-                   nv * (sizeof(i64 *) + sizeof(Item *) + 2 * sizeof(int) + sizeof(i64)) + 128;
+    size_t total = sz_sel + sz_xy + sz_sorted + 2 * sz_ab + 2 * sz_rank + 2 * K +
+                   nv * (sizeof(i64 *) + sizeof(Item *) + 2 * sizeof(int)) + 128;
     mem = PyMem_RawCalloc(1, total);
     if (!mem) {
         PyErr_NoMemory();
@@ -290,11 +372,9 @@ static PyObject *py_cell(PyObject *self, PyObject *args)
     }
     char *cur = mem;
 #define TAKE(ptr, type, size) (ptr = (type)(void *)cur, cur += ((size) + 7) / 8 * 8)
-    Cell c = {.sel = b[B_SEL].buf, .sel_off = b[B_SELOFF].buf, .placed = b[B_PLACED].buf, .perms = b[B_PERMS].buf,
-              .shifts = b[B_SHIFTS].buf, .draws = draws, .own = b[B_OWN].buf, .uni = b[B_UNI].buf,
-              .rot = b[B_ROT].buf, .K = (int)K};
-    i64 *n_cand;
-    TAKE(c.sel_u, i64 *, sz_sel);
+    Cell c = {.sel = b[B_SEL].buf, .sel_off = b[B_SELOFF].buf, .placed = b[B_PLACED].buf, .uni_sel = b[B_UNISEL].buf,
+              .uni_count = b[B_UNICOUNT].buf, .shifts = b[B_SHIFTS].buf, .draws = draws, .own = b[B_OWN].buf,
+              .uni = b[B_UNI].buf, .rot = b[B_ROT].buf, .K = (int)K};
     TAKE(c.sel_r, i64 *, sz_sel);
     TAKE(c.xy, double *, sz_xy);
     TAKE(c.sorted, Item *, sz_sorted);
@@ -304,19 +384,13 @@ static PyObject *py_cell(PyObject *self, PyObject *args)
     TAKE(w.rank_b, int *, sz_rank);
     TAKE(w.used_a, unsigned char *, K);
     TAKE(w.used_b, unsigned char *, K);
-    TAKE(c.blocked, unsigned char *, (size_t)nmax + 1);
     TAKE(c.selp, i64 **, nv * sizeof(i64 *));
     TAKE(c.sortp, Item **, nv * sizeof(Item *));
     TAKE(c.kk, int *, nv * sizeof(int));
     TAKE(c.ff, int *, nv * sizeof(int));
-    TAKE(n_cand, i64 *, nv * sizeof(i64));
 #undef TAKE
     w.P = P, w.dim = dim, w.eps2 = eps * eps, w.lim = eps * (1.0 + 1e-9);
     w.pts = b[B_PTS].buf, w.off = b[B_OFF].buf, w.vis = b[B_VIS].buf, w.cand = b[B_CAND].buf;
-    w.starts = b[B_STARTS].buf, w.members = b[B_MEMBERS].buf;
-    for (int v = 0; v < P; v++)
-        for (i64 s = w.off[v]; s < w.off[v + 1]; s++) n_cand[v] += w.cand[s] != 0;
-    c.n_cand = n_cand;
     /* the sweep along the axis the points spread widest over: any axis is exact, this one skips most */
     double lo[MAX_DIM], hi[MAX_DIM], widest = -1.0;
     for (int a = 0; a < dim; a++) lo[a] = INFINITY, hi[a] = -INFINITY;
@@ -333,7 +407,7 @@ static PyObject *py_cell(PyObject *self, PyObject *args)
     ok = draws_ok(&w, &c);
     if (ok) cell_run(&w, &c);
     Py_END_ALLOW_THREADS
-    if (!ok) PyErr_SetString(PyExc_ValueError, "cell: a draw's order or shift names no sample of its view");
+    if (!ok) PyErr_SetString(PyExc_ValueError, "cell: a draw's features or shift name no sample of its view");
     else result = w.oom ? PyErr_NoMemory() : Py_NewRef(Py_None);
 done:
     PyMem_RawFree(w.edges);
@@ -351,8 +425,18 @@ static PyMethodDef protocol_methods[] = {
      "suppress(order, starts, members, n, limit, out) -> the number kept, written to out (int64, len(order)).\n\n"
      "protocol.suppress of order (int64 sample indices) with the neighbour lists (starts, members) of n "
      "samples; limit < 0: no limit."},
+    {"uniform", py_uniform, METH_VARARGS,
+     "uniform(cand, batch, starts, members, n, k, kept, count, opened) -> None.\n\n"
+     "One view's uniform draws of protocol_draws.uniform_draws: each row of batch (positions into cand, the "
+     "candidates' sample indices, ascending) read with repeats skipped and suppressed with the neighbour "
+     "lists (starts, members) of n samples until k are kept, into kept (draws, k) and count (draws,); "
+     "opened (draws,) the candidates a row that ran out leaves open (0: none, or it did not run out)."},
+    {"uniform_more", py_uniform_more, METH_VARARGS,
+     "uniform_more(cand, batch, starts, members, n, k, kept, count, opened, picks) -> None.\n\n"
+     "After uniform: each row with opened[d] > 0 goes on through its open candidates shuffled by "
+     "Fisher-Yates with the next opened[d] - 1 of picks: see protocol_fast.uniform_draws."},
     {"cell", py_cell, METH_VARARGS,
-     "cell(dim, eps, pts, off, vis, cand, starts, members, sel, sel_off, placed, draws, perms, shifts, "
+     "cell(dim, eps, pts, off, vis, cand, sel, sel_off, placed, draws, uni_sel, uni_count, shifts, "
      "own, uni, rot) -> None.\n\nThe pairs of protocol.score_cell: see protocol_fast.cell_pairs."},
     {NULL, NULL, 0, NULL},
 };
@@ -361,7 +445,7 @@ static struct PyModuleDef protocol_module = {
     PyModuleDef_HEAD_INIT,
     .m_name = "gradedge.experiments.scoring._protocol",
     .m_doc = "Compiled inner loops of gradedge.experiments.scoring.protocol (exact port): neighbour lists, "
-             "suppression, the pairs of a cell's selection and chance draws.",
+             "suppression, the uniform draws' rows, the pairs of a cell's selection and chance draws.",
     .m_size = -1,
     .m_methods = protocol_methods,
 };

@@ -61,11 +61,14 @@ The functions here are the reference.  When the optional extension is built
 arithmetic runs on all resamples at once
 (:mod:`gradedge.experiments.scoring.protocol_stats`).  The random numbers are drawn in
 numpy on both paths, by the same :class:`numpy.random.Generator` calls in the same
-order, so both give the same numbers bit for bit.
+order (:mod:`gradedge.experiments.scoring.protocol_draws` says which: a few calls per
+scan and cell, each drawing all of its draws at once; the bootstrap one per row), so
+both give the same numbers bit for bit.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 from dataclasses import dataclass, field
@@ -73,10 +76,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gradedge.experiments.scoring import protocol_fast
+from gradedge.experiments.scoring.protocol_draws import rotated_draws, uniform_draws
 from gradedge.experiments.scoring.protocol_stats import T975, kappa
 from gradedge.experiments.scoring.protocol_stats import finite_mean as _mean
 from gradedge.experiments.scoring.protocol_stats import interval as _interval
 from gradedge.experiments.scoring.protocol_stats import pair_rates as _rates
+from gradedge.experiments.scoring.protocol_stats import resamples as _resamples
 from gradedge.experiments.scoring.protocol_stats import summary as _summary
 
 __all__ = ["ScanView", "EPS_M", "COUNTS", "HEADLINE_EPS_M", "HEADLINE_COUNT", "BOOTSTRAP", "DRAWS",
@@ -317,19 +322,11 @@ def window_pairs(views: list[ScanView], selected: list[np.ndarray], eps: float, 
     return np.array(out, dtype=np.float64).reshape(-1, 3)
 
 
-def _uniform_draw(view: ScanView, counts: int, eps: float, rng: np.random.Generator) -> np.ndarray:
-    cand = np.flatnonzero(view.candidate)
-    if counts == 0 or cand.size == 0:
-        return np.zeros(0, dtype=np.int64)
-    return suppress(view, rng.permutation(cand), eps, counts)
-
-
-def _rotated_draw(view: ScanView, chosen: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    n = len(view.candidate)
-    if chosen.size == 0 or n < 2:
-        return chosen
-    shifted = (chosen + int(rng.integers(1, n))) % n
-    return shifted[view.candidate[shifted]]
+def _uniform_draws(view: ScanView, k: int, eps: float, draws: int, rng: np.random.Generator) -> list:
+    """:func:`~gradedge.experiments.scoring.protocol_draws.uniform_draws` on ``view``: its
+    candidates in random order, thinned by :func:`suppress` at ``eps`` to ``k``."""
+    return uniform_draws(np.flatnonzero(view.candidate), k, draws, rng, lambda order: suppress(view, order, eps, k),
+                         view.blocked_by(eps) if k and draws else None)
 
 
 @dataclass(eq=False)
@@ -351,9 +348,13 @@ def score_cell(views: list[ScanView], eps: float, count: int | None, draws: int,
     """A window at one (ε, count): the selection, its pairs, and ``draws`` of each chance.
 
     ``selected``: the selection (:func:`select` of each view), when already known.
-    On the compiled path (:data:`KERNEL`) the draws are made here as below, the same
-    ``rng`` calls in the same order, and the suppression and matching of all of them
-    run in :func:`gradedge.experiments.scoring.protocol_fast.cell_pairs`."""
+    The generator calls, in order: view by view, its uniform draws'
+    (:func:`~gradedge.experiments.scoring.protocol_draws.uniform_draws`: the batch,
+    then the continuations of its rows that ran out), then its rotated draws' shifts
+    (:func:`~gradedge.experiments.scoring.protocol_draws.rotated_draws`).  On the
+    compiled path (:data:`KERNEL`) the same calls are made in the same order and the
+    rows' suppression and all the matching run compiled
+    (:func:`gradedge.experiments.scoring.protocol_fast.cell_pairs`)."""
     if selected is None:
         selected = [select(v, eps, count) for v in views]
     if _compiled():
@@ -362,14 +363,14 @@ def score_cell(views: list[ScanView], eps: float, count: int | None, draws: int,
         if got is not None:
             return WindowCell(*got)
     pairs = window_pairs(views, selected, eps, [v.place(s) for v, s in zip(views, selected)])
-    uniform = np.full(draws if chance else 0, math.nan)
-    rotated = np.full(draws if chance else 0, math.nan)
-    for d in range(uniform.size):
-        u = [_uniform_draw(v, len(s), eps, rng) for v, s in zip(views, selected)]
-        uniform[d] = _mean(_rates(window_pairs(views, u, eps)))
-        r = [_rotated_draw(v, s, rng) for v, s in zip(views, selected)]
-        rotated[d] = _mean(_rates(window_pairs(views, r, eps)))
-    return WindowCell(pairs, selected, uniform, rotated)
+    n = draws if chance else 0
+    uni, rot = [], []  # per view, its draws
+    for v, s in zip(views, selected):
+        uni.append(_uniform_draws(v, len(s), eps, n, rng))
+        rot.append(rotated_draws(v.candidate, s, n, rng))
+    uniform = np.array([_mean(_rates(window_pairs(views, [u[d] for u in uni], eps))) for d in range(n)])
+    rotated = np.array([_mean(_rates(window_pairs(views, [r[d] for r in rot], eps))) for d in range(n)])
+    return WindowCell(pairs, selected, uniform.reshape(n), rotated.reshape(n))
 
 
 @dataclass(eq=False)
@@ -403,10 +404,11 @@ def score(windows: list[list[ScanView]], seed, eps=EPS_M, counts=COUNTS, draws: 
     """The protocol on ``windows`` (each a list of :class:`ScanView` of one place).
 
     ``seed``: a list of ints; cell ``(e, c)`` of window ``w`` draws from
-    ``default_rng(seed + [w, e_index, c_index])`` and its summary's bootstrap from
-    ``default_rng(seed + [10**6, e_index, c_index])``, so every number is reproducible
-    and no cell's draws depend on another's.  A count that selects exactly what a
-    smaller one did (every scan has fewer features) reuses that cell: the same
+    ``default_rng(seed + [w, *cell_key(e, c)])`` and its summary's bootstrap from
+    ``default_rng(seed + [10**6, *cell_key(e, c)])``: by the cell's values, not its
+    place in the table, so every number is reproducible and a cell's numbers do not
+    depend on which other cells the table has.  A count that selects what ``None``
+    does (no scan has more features) is that cell, ``None``'s numbers: the same
     selection is the same experiment.
     """
     if not windows:
@@ -424,36 +426,50 @@ def score(windows: list[list[ScanView]], seed, eps=EPS_M, counts=COUNTS, draws: 
     return out
 
 
+def cell_key(eps: float, count: int | None) -> list:
+    """``[round(eps · 10⁶), count or 0]``: the cell's part of its generators' seeds (ε in µm)."""
+    return [int(round(float(eps) * 1e6)), int(count or 0)]
+
+
 def _score_table(out: "ProtocolScore", windows: list, seed, draws: int, bootstrap: int, fast: bool, orders, pool):
     """The rows of :func:`score` into ``out`` (its loop; ``fast``: the compiled path, with
     each view's strength ``orders`` and the ``pool`` of :func:`_compiled_cells`)."""
-    for ei, e in enumerate(out.eps):
-        done: dict = {}  # selections already scored at this ε: a count every scan falls short of repeats one
-        for ci, c in enumerate(out.counts):
-            if fast:
-                chosen = [[suppress(v, o, e, c) for v, o in zip(win, win_o)] for win, win_o in zip(windows, orders)]
-                key = tuple(tuple(s.tolist()) for sel in chosen for s in sel)
-            else:
-                key = tuple(tuple(select(v, e, c).tolist()) for win in windows for v in win)
-            if key in done:
-                cells = done[key]
-            elif fast:
-                cells = done[key] = _compiled_cells(windows, e, c, draws, seed, ei, ci, chosen, pool)
-            else:
-                cells = [score_cell(win, e, c, draws, np.random.default_rng(list(seed) + [w, ei, ci]))
-                         for w, win in enumerate(windows)]
-                done[key] = cells
+    seed = list(seed)
+
+    def chose(e, c):  # every window's selection
+        if fast:
+            return [[suppress(v, o, e, c) for v, o in zip(win, win_o)] for win, win_o in zip(windows, orders)]
+        return [[select(v, e, c) for v in win] for win in windows]
+
+    for e in out.eps:
+        every = None  # the selection of count None at this ε, once needed
+        done: dict = {}  # count (None: all) -> its cells and summary, already scored at this ε
+        for c in out.counts:
+            chosen = chose(e, c)
+            if c is None or every is None:
+                every = chosen if c is None else chose(e, None)
+            alls = c is None or all(np.array_equal(s, a) for ss, aa in zip(chosen, every) for s, a in zip(ss, aa))
+            key = None if alls else c
+            ck = cell_key(e, key)
+            if key not in done:
+                if fast:
+                    cells = _compiled_cells(windows, e, c, draws, seed, ck, chosen, pool)
+                else:
+                    cells = [score_cell(win, e, c, draws, np.random.default_rng(seed + [w] + ck),
+                                        selected=sel) for w, (win, sel) in enumerate(zip(windows, chosen))]
+                rng = np.random.default_rng(seed + [10**6] + ck)
+                done[key] = cells, _summary(cells, rng, bootstrap, batched=fast)
+            cells, summary = done[key]
             out.cells[(e, c)] = cells
-            summary = _summary(cells, np.random.default_rng(list(seed) + [10**6, ei, ci]), bootstrap, batched=fast)
             short = [len(s) for cell in cells for s in cell.selected if c is not None and len(s) < c]
-            out.rows.append({"eps_m": e, "count": c, **summary, "scans_below_count": len(short)})
+            out.rows.append({"eps_m": e, "count": c, **copy.deepcopy(summary), "scans_below_count": len(short)})
 
 
-def _compiled_cells(windows: list, eps: float, count, draws: int, seed, ei: int, ci: int, chosen: list,
+def _compiled_cells(windows: list, eps: float, count, draws: int, seed: list, ck: list, chosen: list,
                     pool) -> list:
     """:func:`score_cell` of every window on the compiled path, each from its generator
-    ``seed + [w, ei, ci]`` and its selection ``chosen[w]``.  With a ``pool`` (a thread,
-    :func:`~gradedge.experiments.scoring.protocol_fast.overlap_pool`) one window's compiled
+    ``seed + [w] + ck`` (``ck``: :func:`cell_key`) and its selection ``chosen[w]``.  With a
+    ``pool`` (a thread, :func:`~gradedge.experiments.scoring.protocol_fast.overlap_pool`) one window's compiled
     matching runs while the next window's draws are made here, at most two windows' draws
     held at once; the draws themselves stay in this thread, in order."""
     cells: list = [None] * len(windows)
@@ -466,7 +482,7 @@ def _compiled_cells(windows: list, eps: float, count, draws: int, seed, ei: int,
         cells[w] = WindowCell(*pending.result())
 
     for w, win in enumerate(windows):
-        rng = np.random.default_rng(list(seed) + [w, ei, ci])
+        rng = np.random.default_rng(seed + [w] + ck)
         pending = protocol_fast.prepare_cell(win, chosen[w], [v.place(s) for v, s in zip(win, chosen[w])], eps,
                                              draws, rng)
         if pending is None:  # a window the extension does not take: nothing drawn yet, the reference runs
@@ -487,7 +503,8 @@ def paired_difference(a: ProtocolScore, b: ProtocolScore, eps: float = HEADLINE_
     """κ(a) − κ(b) on the same windows, with a 95 % interval
     (:func:`~gradedge.experiments.scoring.protocol_stats.interval`) and a
     two-sided p-value from one bootstrap of the windows shared by both (each with its
-    own stricter chance)."""
+    own stricter chance): ``bootstrap`` resamples from ``default_rng(seed)``, drawn at
+    once (:func:`~gradedge.experiments.scoring.protocol_stats.resamples`)."""
     ca, cb = a.cells[(eps, count)], b.cells[(eps, count)]
     if len(ca) != len(cb):
         raise ValueError(f"the two scores have {len(ca)} and {len(cb)} windows: not the same scans")
@@ -512,7 +529,7 @@ def paired_difference(a: ProtocolScore, b: ProtocolScore, eps: float = HEADLINE_
     if ok.size < 2:
         # one window: nothing varies between repetitions to say how sure the difference is
         return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None, "windows": int(ok.size)}
-    boots = [d for d in (diff(rng.choice(ok, size=ok.size, replace=True)) for _ in range(bootstrap)) if d is not None]
+    boots = [d for d in (diff(s) for s in _resamples(rng, bootstrap, ok)) if d is not None]
     if d0 is None or not boots:
         return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None}
     boots = np.array(boots)

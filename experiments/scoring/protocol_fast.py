@@ -2,12 +2,14 @@
 
 :mod:`gradedge.experiments.scoring._protocol` (``setup.py``; an exact port of the
 reference functions of :mod:`gradedge.experiments.scoring.protocol`, see
-``_protocol.c``) is imported here if it was built.  :func:`neighbour_lists` and
+``_protocol.h``) is imported here if it was built.  :func:`neighbour_lists` and
 :func:`suppress` run one scan's neighbour lists and suppression on it;
-:func:`cell_pairs` one window at one (ε, count): the detector's pairs and every chance
-draw's.  The random numbers are drawn here, in Python, by the reference's
+:func:`uniform_draws` the suppression of one scan's uniform draws; :func:`cell_pairs`
+one window at one (ε, count): the detector's pairs and every chance draw's.  The
+random numbers are drawn here, in Python, by the reference's
 :class:`numpy.random.Generator` calls in the reference's order; the extension only
-consumes them.  Each returns ``None`` where its input is one the extension does not
+consumes them (and says which uniform rows ran out, which the reference continues
+with a further call).  Each returns ``None`` where its input is one the extension does not
 take (a dtype or a dimension the reference would treat otherwise), so that the
 protocol runs its Python path instead.  :func:`prepare_cell` and :class:`PendingCell`
 split :func:`cell_pairs` in two, so that a window's matching (which releases the GIL)
@@ -18,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from gradedge.experiments.scoring.protocol_draws import batch_width, shuffle_bounds
+
 try:  # the optional compiled loops (setup.py; exact port of the Python ones)
     from gradedge.experiments.scoring import _protocol
 
@@ -27,8 +31,8 @@ except ImportError as exc:  # not built (no C compiler at install): the Python p
     _protocol = None
     PROTOCOL_UNAVAILABLE = str(exc) or "not built"
 
-__all__ = ["PROTOCOL_UNAVAILABLE", "built", "neighbour_lists", "suppress", "cell_pairs", "prepare_cell",
-           "PendingCell", "overlap_pool"]
+__all__ = ["PROTOCOL_UNAVAILABLE", "built", "neighbour_lists", "suppress", "uniform_draws", "cell_pairs",
+           "prepare_cell", "PendingCell", "overlap_pool"]
 
 #: Coordinates the compiled squared distance sums one after the other, as numpy sums
 #: fewer than 8 (pairwise beyond); the neighbour lists' grid takes at most 3.
@@ -102,7 +106,7 @@ class PendingCell:
     def run(self) -> None:
         """The extension's pass over the selection and every draw (fills the pairs)."""
         _protocol.cell(*self._args)
-        self._args = None  # the draws' orders: free them as soon as they are matched
+        self._args = None  # the draws: free them as soon as they are matched
 
     def result(self) -> tuple:
         """``(pairs, selected, uniform, rotated)``, after :meth:`run`."""
@@ -114,49 +118,73 @@ class PendingCell:
         return self._own, list(self._selected), chance(self._uni), chance(self._rot)
 
 
+def uniform_draws(cand: np.ndarray, k: int, lists: tuple, n: int, draws: int, rng: np.random.Generator):
+    """:func:`gradedge.experiments.scoring.protocol_draws.uniform_draws` of one view, compiled:
+    ``(kept (draws, k) int64, count (draws,) int64)``, draw d's features
+    ``kept[d, :count[d]]``.
+
+    ``cand``: the view's candidates (c int64 sample indices, ascending, c >= 1);
+    ``lists``: its neighbour lists ``(starts, members)`` at ε, of ``n`` samples;
+    ``k`` >= 1, ``draws`` >= 1.  The reference's generator calls in its order: the
+    batch ``rng.integers(0, c, size=(draws, batch_width(k)))``, whose rows the
+    extension reads and suppresses, saying how many candidates each row that ran out
+    leaves open (``opened``); then, if any, the continuations' one
+    ``rng.integers(0, shuffle_bounds(opened))``, with which the extension shuffles
+    those rows' open candidates and goes on through them."""
+    starts, members = (np.ascontiguousarray(a, dtype=np.int64) for a in lists)
+    cand = np.ascontiguousarray(cand, dtype=np.int64)
+    batch = rng.integers(0, cand.size, size=(draws, batch_width(k)))
+    kept = np.empty((draws, k), dtype=np.int64)
+    count = np.empty(draws, dtype=np.int64)
+    opened = np.empty(draws, dtype=np.int64)
+    _protocol.uniform(cand, batch, starts, members, int(n), int(k), kept, count, opened)
+    if opened.any():
+        bounds = shuffle_bounds(opened[opened > 0])
+        picks = rng.integers(0, bounds) if bounds.size else np.zeros(0, dtype=np.int64)
+        _protocol.uniform_more(cand, batch, starts, members, int(n), int(k), kept, count, opened, picks)
+    return kept, count
+
+
 def prepare_cell(views: list, selected: list, placed: list, eps: float, draws: int,
                  rng: np.random.Generator) -> PendingCell | None:
-    """The draws of :func:`cell_pairs`, made, and its input packed; ``None`` (nothing drawn)
-    to run the Python path."""
+    """The draws of :func:`cell_pairs`, made (the uniform ones' rows suppressed), and its
+    input packed; ``None`` (nothing drawn) to run the Python path."""
     eps = float(eps)
     if not (0.0 < eps < np.inf) or not _window_ok(views, placed):
         return None
     P, dim = len(views), views[0].points.shape[1]
     ns = [len(v.candidate) for v in views]
-    cands = [np.flatnonzero(v.candidate) for v in views]
-    lists = [v.blocked_by(eps) for v in views]
-    # the reference's random calls, in its order (score_cell, _uniform_draw, _rotated_draw)
-    uni_views = [cands[i] for i in range(P) if len(selected[i]) and cands[i].size]
-    rot_views = [i for i in range(P) if len(selected[i]) and ns[i] >= 2]
-    rot_n = [ns[i] for i in rot_views]
-    permutation, integers = rng.permutation, rng.integers
-    perms, shifts_drawn = [], []
-    for _ in range(draws):
-        for cand in uni_views:
-            perms.append(permutation(cand))
-        shifts_drawn.append([integers(1, n) for n in rot_n])
-    shifts = np.zeros((draws, P), dtype=np.int64)
-    if rot_views and draws:
-        shifts[:, rot_views] = np.array(shifts_drawn, dtype=np.int64)
-    member_off = np.cumsum([0] + [len(m) for _, m in lists])
+    sel = [np.asarray(s, dtype=np.int64) for s in selected]
+    sel_off = np.cumsum([0] + [len(s) for s in sel]).astype(np.int64)
+    # the reference's random calls, in its order (score_cell): view by view, the uniform
+    # draws (batch, continuations), then the rotated draws' shifts
+    uni_sel = np.zeros((draws, int(sel_off[-1])), dtype=np.int64)  # draw d, view v: from sel_off[v]
+    uni_count = np.zeros((draws, P), dtype=np.int64)
+    shifts = np.zeros((draws, P), dtype=np.int64)  # 0: none drawn, the selection kept as it is
+    for v, view in enumerate(views):
+        k = len(sel[v])
+        if k == 0 or draws == 0:
+            continue
+        cand = np.flatnonzero(view.candidate)
+        if cand.size:
+            kept, count = uniform_draws(cand, k, view.blocked_by(eps), ns[v], draws, rng)
+            uni_sel[:, sel_off[v]:sel_off[v + 1]], uni_count[:, v] = kept, count
+        if ns[v] >= 2:
+            shifts[:, v] = rng.integers(1, ns[v], size=draws)
     n_pairs = P * (P - 1) // 2
     own = np.empty((n_pairs, 3))
     uni = np.empty((draws, n_pairs, 3))
     rot = np.empty((draws, n_pairs, 3))
-    sel = [np.asarray(s, dtype=np.int64) for s in selected]
     args = (dim, eps,
             np.ascontiguousarray(np.concatenate([v.points for v in views]).reshape(-1)),
             np.cumsum([0] + ns).astype(np.int64),
             np.concatenate([np.ascontiguousarray(v.visible[:P]).reshape(-1) for v in views]).view(np.uint8),
             np.concatenate([np.asarray(v.candidate) for v in views]).view(np.uint8),
-            np.concatenate([np.asarray(st, dtype=np.int64) + off for (st, _), off in zip(lists, member_off)]),
-            np.concatenate([np.asarray(m, dtype=np.int64) for _, m in lists]),
-            np.concatenate(sel), np.cumsum([0] + [len(s) for s in sel]).astype(np.int64),
+            np.concatenate(sel), sel_off,
             np.ascontiguousarray(np.concatenate([np.asarray(p, dtype=np.float64).reshape(-1, dim) for p in placed])
                                  .reshape(-1)),
-            draws,
-            np.concatenate(perms) if perms else np.zeros(0, dtype=np.int64),
-            shifts.reshape(-1), own.reshape(-1), uni.reshape(-1), rot.reshape(-1))
+            draws, uni_sel.reshape(-1), uni_count.reshape(-1), shifts.reshape(-1),
+            own.reshape(-1), uni.reshape(-1), rot.reshape(-1))
     return PendingCell(args, selected, draws, n_pairs, own, uni, rot)
 
 
@@ -169,18 +197,18 @@ def cell_pairs(views: list, selected: list, placed: list, eps: float, draws: int
     :class:`~gradedge.experiments.scoring.protocol.WindowCell` and its values, or
     ``None`` to run the Python path (:func:`prepare_cell`, :class:`PendingCell`).
 
-    The draws are the reference's: per draw, for each view (in order) with a selection
-    and candidates, ``rng.permutation`` of its candidates (the uniform draw's order),
-    then for each with a selection and at least 2 samples ``rng.integers(1, n)`` (the
-    rotated draw's shift).  The extension gets, for the P views concatenated: the
-    points ``pts`` (N, d), ``off`` (P + 1) where each view's samples begin, ``vis``
-    each view's (P, n_v) visibility, ``cand`` the candidates, the neighbour lists at
-    ``eps`` (``starts``: each view's n_v + 1 positions into the concatenated
-    ``members``, which hold sample indices of their view), the selections ``sel`` with
-    ``sel_off`` and their places ``placed``, and the draws: ``perms`` (per draw the
-    permutations in that order) and ``shifts`` (draws, P; 0 where none was drawn: the
-    selection is kept as it is).  It writes the (pairs, 3) matches, |A|, |B| of the
-    selection to ``own`` and of each draw to ``uni`` and ``rot`` (draws, pairs, 3).
+    The draws are the reference's (``score_cell``): view by view, for one with a
+    selection (k features) and candidates, :func:`uniform_draws` (its batch, then its
+    continuations), then for one with a selection and n >= 2 samples one
+    ``rng.integers(1, n, size=draws)`` (the rotated draws' shifts).  The extension
+    gets, for the P views concatenated: the points ``pts`` (N, d), ``off`` (P + 1)
+    where each view's samples begin, ``vis`` each view's (P, n_v) visibility, ``cand``
+    the candidates, the selections ``sel`` with ``sel_off`` and their places
+    ``placed``, and the draws: ``uni_sel`` (draws, sel_off[P]), draw d's uniform
+    features of view v at ``sel_off[v]``, ``uni_count`` (draws, P) how many, and
+    ``shifts`` (draws, P; 0 where none was drawn: the selection is kept as it is).  It
+    writes the (pairs, 3) matches, |A|, |B| of the selection to ``own`` and of each
+    draw to ``uni`` and ``rot`` (draws, pairs, 3).
     """
     pending = prepare_cell(views, selected, placed, eps, draws, rng)
     if pending is None:

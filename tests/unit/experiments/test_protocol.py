@@ -243,3 +243,29 @@ def test_a_run_whose_only_scored_window_is_not_the_first_falls_back_to_its_pairs
         h = _headline([empty, _oracle(np.random.default_rng(6), jitter=0.05)])
     assert h["interval_unit"] == "pairs" and h["kappa_ci95"] is not None
     assert h["kappa_ci95"][0] <= h["kappa"] <= h["kappa_ci95"][1]
+
+
+@pytest.mark.parametrize("kernel", ["python", "c"])
+def test_a_cell_computed_alone_has_the_numbers_it_has_inside_the_full_table(monkeypatch, kernel):
+    # the generators are seeded by the cell's values (eps, count), not its place in the
+    # table: the headline alone is the headline of the full table, draw for draw
+    monkeypatch.setattr(P, "KERNEL", kernel)
+    rng = np.random.default_rng(12)
+    wins = [[_view(pose, rng.choice(720, 30, replace=False), strength=rng.random(30)) for pose in POSES]
+            for _ in range(3)]
+    full = P.score(wins, [2], draws=6, bootstrap=40)
+    alone = P.score(wins, [2], eps=(0.2,), counts=(20,), draws=6, bootstrap=40)
+    assert alone.rows == [full.row(0.2, 20)] and alone.headline() == full.headline()
+    for a, b in zip(alone.cells[(0.2, 20)], full.cells[(0.2, 20)], strict=True):
+        assert a.uniform.tolist() == b.uniform.tolist() and a.rotated.tolist() == b.rotated.tolist()
+    # a count no scan reaches selects what None does: the same cell, whichever the table holds
+    few = [[_view(pose, rng.choice(720, 8, replace=False), strength=rng.random(8)) for pose in POSES]
+           for _ in range(3)]
+    table = P.score(few, [2], eps=(0.2,), counts=(20, None), draws=6, bootstrap=40)
+    for counts in ((20,), (None,)):
+        one = P.score(few, [2], eps=(0.2,), counts=counts, draws=6, bootstrap=40)
+        for row in (table.row(0.2, 20), table.row(0.2, None)):
+            got = {k: v for k, v in one.rows[0].items() if k not in ("count", "scans_below_count")}
+            assert got == {k: v for k, v in row.items() if k not in ("count", "scans_below_count")}
+    moved = P.score(wins, [2], eps=(1.0, 0.2), counts=(None, 20, 5), draws=6, bootstrap=40)  # another order
+    assert moved.row(0.2, 20) == full.row(0.2, 20)

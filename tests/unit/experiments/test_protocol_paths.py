@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from gradedge.experiments.scoring import protocol as P
-from gradedge.experiments.scoring import protocol_fast, protocol_stats
+from gradedge.experiments.scoring import protocol_draws, protocol_fast, protocol_stats
 
 compiled = pytest.mark.skipif(not protocol_fast.built(),
                               reason=f"_protocol not built: {protocol_fast.PROTOCOL_UNAVAILABLE}")
@@ -235,3 +235,74 @@ def test_batched_bootstrap_is_the_reference_loop():
             ref = S._boot_pairs(np.random.default_rng(trial), 50, idx, pr, chance)  # noqa: SLF001
             got = S._boot_pairs_batched(np.random.default_rng(trial), 50, idx, pr, chance)  # noqa: SLF001
             assert _canon(list(got)) == _canon(ref)
+
+
+def _uniform_both(view, k, eps, draws, seed):
+    """One view's uniform draws on each path, and each generator's state after them."""
+    g_ref, g_fast = np.random.default_rng(seed), np.random.default_rng(seed)
+    ref = P._uniform_draws(view, k, eps, draws, g_ref)  # noqa: SLF001 - the reference
+    cand = np.flatnonzero(view.candidate)
+    kept, count = protocol_fast.uniform_draws(cand, k, view.blocked_by(eps), len(view.candidate), draws, g_fast)
+    return ref, [kept[d, :count[d]] for d in range(draws)], g_ref.bit_generator.state, g_fast.bit_generator.state
+
+
+@compiled
+@pytest.mark.parametrize("width", [None, 1, 4])
+def test_uniform_draws_and_their_continuations_are_the_same_on_both_paths(monkeypatch, width):
+    # rows of 1 or 4 entries run out nearly always (and at eps 1 m with k near what fits, the
+    # default ones too): the continuations' one call and shuffle must agree, and leave
+    # both generators in the same state
+    if width is not None:
+        monkeypatch.setattr(protocol_draws, "batch_width", lambda k: width)
+        monkeypatch.setattr(protocol_fast, "batch_width", lambda k: width)
+    monkeypatch.setattr(P, "KERNEL", "python")
+    rng = np.random.default_rng(21)
+    continued = 0
+    for trial in range(25):
+        view = _synthetic_view(rng, 1, 2, int(rng.choice([1, 2, 7, 60, 200])))
+        cand = np.flatnonzero(view.candidate)
+        for eps in (0.05, 0.3, 1.0):
+            for k in (1, 3, 12, 40):
+                if cand.size == 0:
+                    continue
+                ref, fast, s_ref, s_fast = _uniform_both(view, k, eps, 30, trial)
+                assert _canon([s.tolist() for s in ref]) == _canon([s.tolist() for s in fast]), (trial, eps, k)
+                assert s_ref == s_fast, (trial, eps, k)
+                starts, members = view.blocked_by(eps)
+                batch = np.random.default_rng(trial).integers(0, cand.size, size=(30, protocol_fast.batch_width(k)))
+                opened = np.empty(30, dtype=np.int64)
+                protocol_fast._protocol.uniform(cand, batch, starts, members, len(view.candidate), k,  # noqa: SLF001
+                                                np.empty((30, k), np.int64), np.empty(30, np.int64), opened)
+                continued += int((opened > 0).sum())
+    assert continued > 100  # the continuation path ran, and agreed
+
+
+@compiled
+def test_windows_whose_rows_run_out_score_the_same_on_both_paths(monkeypatch):
+    monkeypatch.setattr(protocol_draws, "batch_width", lambda k: 2)
+    monkeypatch.setattr(protocol_fast, "batch_width", lambda k: 2)
+    for seed in (1, 3):
+        _assert_same(*_score_both(monkeypatch, _synthetic_windows(seed), eps=(0.2, 1.0), counts=(3, None), draws=12,
+                                  bootstrap=30))
+
+
+@compiled
+def test_the_uniform_entry_points_refuse_draws_that_name_no_candidate():
+    view = _synthetic_view(np.random.default_rng(0), 1, 2, 30)
+    cand = np.flatnonzero(view.candidate)
+    starts, members = (np.asarray(a, dtype=np.int64) for a in view.blocked_by(0.2))
+    out = (np.empty((2, 3), np.int64), np.empty(2, np.int64), np.empty(2, np.int64))
+    ext = protocol_fast._protocol  # noqa: SLF001 - the entry points' own checks
+    with pytest.raises(ValueError, match="positions"):
+        ext.uniform(cand, np.full(8, cand.size, np.int64), starts, members, 30, 3, *out)
+    with pytest.raises(ValueError, match="ascending"):
+        ext.uniform(cand[::-1].copy(), np.zeros(8, np.int64), starts, members, 30, 3, *out)
+    batch = np.zeros(2, np.int64)  # rows of one entry: the first candidate twice, so both run out
+    ext.uniform(cand, batch, starts, members, 30, 3, *out)
+    opened = out[2]
+    assert (opened > 0).all()
+    bounds = protocol_draws.shuffle_bounds(opened)
+    with pytest.raises(ValueError, match="do not fit"):
+        ext.uniform_more(cand, batch, starts, members, 30, 3, out[0], out[1], opened, bounds)  # pick i + 1: too far
+    with pytest.raises(ValueError, match="do not fit"):
+        ext.uniform_more(cand, batch, starts, members, 30, 3, out[0], out[1], opened, np.zeros(1, np.int64))
