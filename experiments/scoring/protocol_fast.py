@@ -7,13 +7,15 @@ reference functions of :mod:`gradedge.experiments.scoring.protocol`, see
 :func:`uniform_draws` the suppression of one scan's uniform draws; :func:`cell_pairs`
 one window at one (ε, count): the detector's pairs and every chance draw's.  The
 random numbers are drawn here, in Python, by the reference's
-:class:`numpy.random.Generator` calls in the reference's order; the extension only
-consumes them (and says which uniform rows ran out, which the reference continues
-with a further call).  Each returns ``None`` where its input is one the extension does not
-take (a dtype or a dimension the reference would treat otherwise), so that the
-protocol runs its Python path instead.  :func:`prepare_cell` and :class:`PendingCell`
-split :func:`cell_pairs` in two, so that a window's matching (which releases the GIL)
-may run in the thread of :func:`overlap_pool` while the next window's draws are made.
+:class:`numpy.random.Generator` calls in the reference's order
+(:mod:`gradedge.experiments.scoring.protocol_draws`); the extension only consumes them
+(of the uniform draws' rows it says how many candidates each that ran out leaves open:
+the size of the one further call that continues them).  Each returns ``None`` where
+its input is one the extension does not take (a dtype or a dimension the reference
+would treat otherwise), so that the protocol runs its Python path instead.
+:func:`prepare_cell` and :class:`PendingCell` split :func:`cell_pairs` in two, so that
+a window's matching (which releases the GIL) may run in the thread of
+:func:`overlap_pool` while the next window's draws are made.
 """
 
 from __future__ import annotations
