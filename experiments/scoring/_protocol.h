@@ -138,8 +138,8 @@ typedef struct {
     const i64 *batch;         /* (draws, m), entries in [0, n_cand) */
     Py_ssize_t draws, m;
     const i64 *starts, *members;
-    unsigned char *seen;      /* n_cand, zero between rows */
-    unsigned char *blocked;   /* the view's samples, zero between rows */
+    uint32_t *seen;           /* n_cand: row d's marks are d + 1; zero at the start */
+    uint32_t *blocked;        /* the view's samples, likewise */
     i64 *kept, *count;        /* (draws, k), (draws,) */
 } Rows;
 

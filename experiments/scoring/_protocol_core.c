@@ -21,50 +21,43 @@ Py_ssize_t suppress_core(const i64 *order, Py_ssize_t m, const i64 *starts, cons
 
 /* ------------------------------------------------------ the uniform draws */
 
-/* Keeps sample idx of draw `out` (nk kept so far) unless it is blocked, as suppress_core
- * does (it blocks its neighbours only below the limit); returns the new count. */
-static inline i64 keep(const Rows *r, i64 *out, i64 nk, i64 idx)
+/* seen and blocked hold the number of the row that set them (d + 1): a row sees only its
+ * own marks, and none needs clearing (a row's kept features block tens of samples each). */
+#define MARK(d) ((uint32_t)(d) + 1u)
+
+/* Keeps sample idx of draw d (nk kept so far in out) unless it is blocked, as
+ * suppress_core does (it blocks its neighbours only below the limit); returns the new count. */
+static inline i64 keep(const Rows *r, Py_ssize_t d, i64 *out, i64 nk, i64 idx)
 {
-    if (r->blocked[idx]) return nk;
+    if (r->blocked[idx] == MARK(d)) return nk;
     out[nk++] = idx;
     if (nk < r->k)
-        for (i64 q = r->starts[idx]; q < r->starts[idx + 1]; q++) r->blocked[r->members[q]] = 1;
+        for (i64 q = r->starts[idx]; q < r->starts[idx + 1]; q++) r->blocked[r->members[q]] = MARK(d);
     return nk;
 }
 
-/* Row d of the batch read in order, repeats skipped, until k are kept: sets *nk, returns
- * how many entries it read (seen and blocked set for them). */
-static Py_ssize_t read_row(const Rows *r, Py_ssize_t d, i64 *nk)
+/* Row d of the batch read in order, repeats skipped, until k are kept: returns how many
+ * it kept (seen and blocked marked for it). */
+static i64 read_row(const Rows *r, Py_ssize_t d)
 {
     const i64 *row = r->batch + d * r->m;
     i64 *out = r->kept + d * r->k, n = 0;
-    Py_ssize_t t = 0;
-    while (t < r->m && n < r->k) {
-        i64 q = row[t++];
-        if (r->seen[q]) continue; /* a repeat: the order has it already */
-        r->seen[q] = 1;
-        n = keep(r, out, n, r->cand[q]);
+    for (Py_ssize_t t = 0; t < r->m && n < r->k; t++) {
+        i64 q = row[t];
+        if (r->seen[q] == MARK(d)) continue; /* a repeat: the order has it already */
+        r->seen[q] = MARK(d);
+        n = keep(r, d, out, n, r->cand[q]);
     }
-    *nk = n;
-    return t;
-}
-
-/* seen and blocked back to zero after row d (t entries read, nk kept). */
-static void clear_row(const Rows *r, Py_ssize_t d, Py_ssize_t t, i64 nk)
-{
-    const i64 *row = r->batch + d * r->m, *out = r->kept + d * r->k;
-    for (Py_ssize_t u = 0; u < t; u++) r->seen[row[u]] = 0;
-    for (i64 j = 0; j < nk; j++)
-        for (i64 q = r->starts[out[j]]; q < r->starts[out[j] + 1]; q++) r->blocked[r->members[q]] = 0;
+    return n;
 }
 
 /* The candidates row d leaves open (never named, not blocked), ascending, into open_;
  * returns their number. */
-static i64 open_after_row(const Rows *r, i64 *open_)
+static i64 open_after_row(const Rows *r, Py_ssize_t d, i64 *open_)
 {
     i64 f = 0;
     for (i64 q = 0; q < r->n_cand; q++)
-        if (!r->seen[q] && !r->blocked[r->cand[q]]) open_[f++] = r->cand[q];
+        if (r->seen[q] != MARK(d) && r->blocked[r->cand[q]] != MARK(d)) open_[f++] = r->cand[q];
     return f;
 }
 
@@ -74,11 +67,9 @@ static i64 open_after_row(const Rows *r, i64 *open_)
 void uniform_rows(const Rows *r, i64 *opened, i64 *open_)
 {
     for (Py_ssize_t d = 0; d < r->draws; d++) {
-        i64 nk;
-        Py_ssize_t t = read_row(r, d, &nk);
+        i64 nk = read_row(r, d);
         r->count[d] = nk;
-        opened[d] = nk < r->k ? open_after_row(r, open_) : 0;
-        clear_row(r, d, t, nk);
+        opened[d] = nk < r->k ? open_after_row(r, d, open_) : 0;
     }
 }
 
@@ -86,25 +77,22 @@ void uniform_rows(const Rows *r, i64 *opened, i64 *open_)
  * again, its open candidates shuffled by Durstenfeld's Fisher-Yates with the next
  * opened[d] - 1 picks (pick for position i: a swap partner in [0, i], i from the last
  * down), and suppression going on through them.  Returns 0, or -1 if the picks do not fit
- * (a count or a pick out of range). */
+ * (a count or a pick out of range).  seen and blocked must be zero (a fresh call's). */
 int uniform_more(const Rows *r, const i64 *opened, const i64 *picks, Py_ssize_t n_picks, i64 *open_)
 {
     Py_ssize_t p = 0;
     for (Py_ssize_t d = 0; d < r->draws; d++) {
         if (opened[d] <= 0) continue;
-        i64 nk, *out = r->kept + d * r->k;
-        Py_ssize_t t = read_row(r, d, &nk);
-        i64 f = open_after_row(r, open_);
-        int ok = f == opened[d] && p + f - 1 <= n_picks;
-        for (i64 i = f - 1; ok && i > 0; i--) {
+        i64 nk = read_row(r, d), *out = r->kept + d * r->k;
+        i64 f = open_after_row(r, d, open_);
+        if (f != opened[d] || p + f - 1 > n_picks) return -1;
+        for (i64 i = f - 1; i > 0; i--) {
             i64 j = picks[p++], x = open_[i];
-            if (j < 0 || j > i) ok = 0;
-            else open_[i] = open_[j], open_[j] = x;
+            if (j < 0 || j > i) return -1;
+            open_[i] = open_[j], open_[j] = x;
         }
-        for (i64 i = 0; ok && i < f && nk < r->k; i++) nk = keep(r, out, nk, open_[i]);
+        for (i64 i = 0; i < f && nk < r->k; i++) nk = keep(r, d, out, nk, open_[i]);
         r->count[d] = nk;
-        clear_row(r, d, t, nk);
-        if (!ok) return -1;
     }
     return p == n_picks ? 0 : -1;
 }

@@ -223,15 +223,21 @@ static int rows_from(PyObject **o, int nb, Py_buffer *b, Py_ssize_t n, Py_ssize_
             PyErr_SetString(PyExc_ValueError, "uniform: batch must hold positions in [0, len(cand))");
             return -1;
         }
+    if (draws >= (Py_ssize_t)UINT32_MAX) { /* a row's mark, d + 1, must fit */
+        PyErr_SetString(PyExc_ValueError, "uniform: too many draws");
+        return -1;
+    }
     /* scratch: the open candidates (n_cand), seen (n_cand), blocked (n) */
-    unsigned char *cur = *mem = PyMem_Calloc((size_t)n_cand * (sizeof(i64) + 1) + (size_t)n + 1, 1);
+    char *cur = *mem = PyMem_Calloc((size_t)n_cand * (sizeof(i64) + sizeof(uint32_t)) + ((size_t)n + 1) *
+                                    sizeof(uint32_t), 1);
     if (!cur) {
         PyErr_NoMemory();
         return -1;
     }
+    uint32_t *seen = (uint32_t *)(void *)(cur + n_cand * sizeof(i64));
     *r = (Rows){.cand = cand, .n_cand = n_cand, .k = k, .batch = batch, .draws = draws, .m = m,
-                .starts = b[U_STARTS].buf, .members = b[U_MEMBERS].buf, .seen = cur + n_cand * sizeof(i64),
-                .blocked = cur + n_cand * (sizeof(i64) + 1), .kept = b[U_KEPT].buf, .count = b[U_COUNT].buf};
+                .starts = b[U_STARTS].buf, .members = b[U_MEMBERS].buf, .seen = seen, .blocked = seen + n_cand,
+                .kept = b[U_KEPT].buf, .count = b[U_COUNT].buf};
     return 0;
 }
 
