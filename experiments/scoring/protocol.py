@@ -407,9 +407,10 @@ def score(windows: list[list[ScanView]], seed, eps=EPS_M, counts=COUNTS, draws: 
     ``default_rng(seed + [w, *cell_key(e, c)])`` and its summary's bootstrap from
     ``default_rng(seed + [10**6, *cell_key(e, c)])``: by the cell's values, not its
     place in the table, so every number is reproducible and a cell's numbers do not
-    depend on which other cells the table has.  A count that selects what ``None``
-    does (no scan has more features) is that cell, ``None``'s numbers: the same
-    selection is the same experiment.
+    depend on which other cells the table has (``count or 0``: count 0, which keeps
+    one feature a scan, shares ``None``'s seeds).  A count that selects what ``None``
+    does (no scan has more features after suppression) is ``None``'s cell, its draws
+    and its bootstrap: the same selection is the same experiment.
     """
     if not windows:
         raise ValueError("no windows to score")

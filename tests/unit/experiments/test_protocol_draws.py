@@ -90,9 +90,9 @@ def _exact_law(view, eps, k):
 @pytest.mark.parametrize("width", [None, 1, 3])
 def test_thinned_uniform_draws_have_the_law_of_a_full_permutation_whatever_the_row_length(monkeypatch, kernel,
                                                                                            width):
-    # two clusters and a loner: at eps 0.15 a draw keeps one of 0/0.1, one of 0.2 (blocked
-    # by 0.1 only), one of 1.0/1.1 and 5.0, in an order; rows of 1 or 3 entries run out
-    # nearly always, so the continuation over the open candidates decides most of the law
+    # two clusters and a loner: at eps 0.15, of 0, 0.1, 0.2 a draw keeps 0.1 alone or 0 and
+    # 0.2, of 1.0, 1.1 one, and 5.0, its first 3 in an order; rows of 1 or 3 entries run
+    # out nearly always, so the continuation over the open candidates decides most of the law
     monkeypatch.setattr(P, "KERNEL", "python")
     view = _line_view([0.0, 0.1, 0.2, 1.0, 1.1, 5.0])
     eps, k, draws = 0.15, 3, 6000
@@ -105,8 +105,9 @@ def test_thinned_uniform_draws_have_the_law_of_a_full_permutation_whatever_the_r
     assert set(seen) <= set(law)
     bad = [(key, seen[key], p) for key, p in law.items() if not _within(seen[key], draws, p)]
     assert not bad, bad[:5]
-    # the batch, then (rows of 1 or 3 nearly always run out) the continuations' one call
-    assert rng.calls == ["integers", "integers"] if width is not None else rng.calls[0] == "integers"
+    assert rng.calls[0] == "integers" and len(rng.calls) <= 2  # the batch, then any continuations' one call
+    if width is not None:  # rows of 1 or 3 entries: some run out
+        assert len(rng.calls) == 2
 
 
 @pytest.mark.parametrize("kernel", _paths())
