@@ -30,7 +30,7 @@ from pathlib import Path
 from gradedge.errors import GradedgeError
 
 __all__ = ["RunDir", "make_run_dir", "ResultsWarning", "write_json", "write_run_json", "provenance",
-           "ResultsError", "TMP_PREFIX", "incomplete", "require_complete", "remove_stale"]
+           "ResultsError", "TMP_PREFIX", "incomplete", "require_complete", "remove_stale", "json_ready"]
 
 #: The packages whose versions every run.json records.
 DEPENDENCIES = ("numpy", "scipy", "pybullet", "trimesh", "matplotlib", "tqdm", "rosbags")
@@ -140,14 +140,14 @@ class ResultsWarning(UserWarning):
     """The results were written, but ``latest`` could not be pointed at them."""
 
 
-def _clean(value):
+def json_ready(value):
     """JSON cannot hold NaN or inf: they become null; numpy scalars become Python."""
     if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
+        return {str(k): json_ready(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
+        return [json_ready(v) for v in value]
     if hasattr(value, "tolist") and getattr(value, "ndim", 0) > 0:
-        return _clean(value.tolist())
+        return json_ready(value.tolist())
     if hasattr(value, "item") and not isinstance(value, (str, bytes)):
         value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
@@ -156,7 +156,7 @@ def _clean(value):
 
 
 def write_json(path: Path, data) -> None:
-    path.write_text(json.dumps(_clean(data), indent=2) + "\n", encoding="utf-8")
+    path.write_text(json.dumps(json_ready(data), indent=2) + "\n", encoding="utf-8")
 
 
 def _git_commit() -> dict | None:

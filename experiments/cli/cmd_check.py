@@ -1,25 +1,64 @@
-"""``gradedge check``: a complete run's metrics.json against a golden file; exit 1 on a regression.
+"""``gradedge check``: a run against a golden file, the regression test of a CI step; exit 1 on a regression.
 
-Calls :func:`gradedge.experiments.tools.check.check` (or ``--update``:
-:func:`~gradedge.experiments.tools.check.update_golden`) and prints the table.
+``gradedge check --golden FILE`` runs the experiment the golden records and checks it;
+``gradedge check RUN --golden FILE`` checks a saved run, refused in one line when it is
+not the golden's experiment (:func:`gradedge.experiments.tools.check.same_experiment`).
+``--update`` blesses the golden from the run (:func:`~gradedge.experiments.tools.check.update_golden`).
 """
 
 from __future__ import annotations
 
-from gradedge.experiments.cli.cli_helpers import echo
+from gradedge.experiments.cli.cli_helpers import echo, progress_bar
 
 __all__ = ["add_parser", "cmd_check"]
 
 
-def cmd_check(args) -> int:
-    from gradedge.experiments.tools.check import check, format_table, load_metrics, update_golden
+def _run_golden(args):
+    """The metrics and config tables of the golden's experiment, run now."""
+    from gradedge.experiments.pipeline.experiment import run_experiment
+    from gradedge.experiments.tools.check import golden_run_config
 
-    metrics = load_metrics(args.run_dir)
+    config = golden_run_config(args.golden, log=args.log)
+    if config.kind == "log":
+        from gradedge.experiments.cli.cli_helpers import log_progress
+
+        with log_progress("check", args.quiet) as step:
+            result = run_experiment(config, progress=step)
+    else:
+        import gradedge.scenes as scenes
+
+        scene = scenes.load(config.experiment.scene)
+        repeats = config.protocol.repeats if config.protocol.enabled else 1
+        with progress_bar(len(scene.poses) * repeats + (3 if config.kind == "scene" else 0), "check",
+                          args.quiet) as step:
+            result = run_experiment(config, progress=step, scene=scene)
+    import json
+
+    from gradedge.experiments.results import json_ready
+
+    # as a saved run's metrics.json reads back (numpy numbers, NaN as null)
+    return json.loads(json.dumps(json_ready(result.metrics()))), result.run_config.to_dict()
+
+
+def cmd_check(args) -> int:
+    from gradedge.experiments.tools.check import check, format_table, load_metrics, load_run_tables, \
+        same_experiment, update_golden
+
+    if args.run_dir is None:
+        metrics, tables = _run_golden(args)
+        where = "the golden's experiment, run now"
+    else:
+        if args.log is not None:
+            raise ValueError("--log is for running the golden's experiment (without RUN_DIR)")
+        metrics, tables = load_metrics(args.run_dir), load_run_tables(args.run_dir)
+        where = str(args.run_dir)
     if args.update:
-        path, left_out = update_golden(metrics, args.golden)
-        echo(f"golden {path} blessed from {args.run_dir}"
-              + (f" (left out, no number in this run: {', '.join(left_out)})" if left_out else ""))
+        path, left_out = update_golden(metrics, args.golden, run_tables=tables)
+        echo(f"golden {path} blessed from {where}"
+             + (f" (left out, no number in this run: {', '.join(left_out)})" if left_out else ""))
         return 0
+    if tables is not None:
+        same_experiment(tables, metrics, args.golden)
     rows = check(metrics, args.golden)
     echo(format_table(rows))
     bad = [r.metric for r in rows if not r.holds]
@@ -33,11 +72,14 @@ def cmd_check(args) -> int:
 
 
 def add_parser(subparsers):
-    """Register ``gradedge check RUN_DIR --golden FILE``."""
-    p = subparsers.add_parser("check", help="compare a run's metrics.json with a golden file; exit 1 on a regression")
-    p.add_argument("run_dir", help="a complete results folder (or its metrics.json): its run.json has "
-                   "\"complete\": true")
+    """Register ``gradedge check [RUN_DIR] --golden FILE``."""
+    p = subparsers.add_parser("check", help="run the experiment a golden file records (or take a saved run) and "
+                              "compare its metrics; exit 1 on a regression")
+    p.add_argument("run_dir", nargs="?", help="a complete results folder (or its metrics.json): its run.json has "
+                   "\"complete\": true; omitted: run the golden's experiment now")
     p.add_argument("--golden", required=True, help="golden TOML file (see experiments/golden/)")
     p.add_argument("--update", action="store_true", help="write or refresh the golden file from this run")
+    p.add_argument("--log", help="the log of a golden blessed on a log, where it is not at its recorded path")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_check)
     return p

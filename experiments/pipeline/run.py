@@ -35,9 +35,14 @@ from gradedge.experiments.scoring import protocol
 from gradedge.experiments.scoring.features import features_from_events, free_features
 from gradedge.experiments.scoring.window import detector_kwargs
 
-__all__ = ["ProtocolSettings", "FrameFeatures", "RunResult", "ProtocolRun", "run", "frame_features", "own_truth",
+__all__ = ["ProtocolSettings", "FrameFeatures", "RunResult", "ProtocolRun", "run", "PROTOCOL_VERSION", "frame_features", "own_truth",
            "PROTOCOL_STREAM", "TRUTH_CREASE_DEG", "TRUTH_CURVE_DEG"]
 
+#: The protocol's rules, as ``metrics.json``'s ``repeatability.protocol_version`` says and a
+#: golden file records (a golden of other rules is another experiment): 1 the first; 2
+#: visibility at a simulated sample's hit and a place another pose sees only as a free
+#: edge not visible from it.
+PROTOCOL_VERSION = 2
 #: The protocol's random stream: ``default_rng([seed, PROTOCOL_STREAM, ...])``.
 PROTOCOL_STREAM = 3000
 #: The crease angle of the headline truth (deg), fixed for every run: the angle a mesh
@@ -257,7 +262,8 @@ class RunResult:
             "n_windows": len(self.features),
             "features_per_scan": float(np.mean(per_scan)) if per_scan else 0.0,
             "own_features_per_scan": float(np.mean(own)) if own else 0.0,
-            "repeatability": {"headline": headline, "table": table, "by_separation": separation},
+            "repeatability": {"protocol_version": PROTOCOL_VERSION, "headline": headline, "table": table,
+                              "by_separation": separation},
             "paper_count": self.paper_count,
             "truth": {"own": self.truth} if self.truth is not None else None,
         }

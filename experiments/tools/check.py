@@ -31,7 +31,8 @@ from pathlib import Path
 
 from gradedge.experiments.config import ConfigError, dump_toml, read_toml
 
-__all__ = ["DEFAULT_METRICS", "FROM_INTERVAL", "CheckRow", "check", "load_metrics", "update_golden", "format_table"]
+__all__ = ["DEFAULT_METRICS", "FROM_INTERVAL", "CheckRow", "check", "load_metrics", "update_golden", "format_table",
+           "experiment_identity", "same_experiment", "golden_run_config", "load_run_tables"]
 
 #: Metrics a new golden file holds: (path, better, tolerance, rel_tolerance).  A
 #: tolerance :data:`FROM_INTERVAL` is the blessed run's own: κ minus the low end of its 95 %
@@ -92,6 +93,14 @@ def load_metrics(run_dir) -> dict:
         raise ConfigError(f"not a metrics.json (invalid JSON: {exc})", file=str(path)) from None
 
 
+def load_run_tables(run_dir) -> dict | None:
+    """The config tables of a saved run (its ``config.toml``), or None when ``run_dir`` is a
+    bare ``metrics.json`` without one beside it."""
+    path = Path(run_dir)
+    path = (path if path.is_dir() else path.parent) / "config.toml"
+    return read_toml(path) if path.is_file() else None
+
+
 def _lookup(metrics: dict, path: str):
     node = metrics
     for part in path.split("."):
@@ -140,10 +149,122 @@ def _golden(path) -> dict:
     metrics = data.get("metrics")
     if not isinstance(metrics, dict) or not metrics:
         raise ConfigError("a golden file needs a [metrics.<name>] table per metric", file=str(path))
-    unknown = set(data) - {"golden", "metrics"}
+    unknown = set(data) - {"golden", "metrics", "run"}
     if unknown:
-        raise ConfigError(f"unknown table(s) {', '.join(sorted(unknown))}; expected golden and metrics", file=str(path))
+        raise ConfigError(f"unknown table(s) {', '.join(sorted(unknown))}; expected golden, metrics and run",
+                          file=str(path))
     return data
+
+
+# --------------------------------------------------------------------------- the golden's experiment
+def _sha256(path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def experiment_identity(tables: dict, metrics: dict | None = None, log_sha256: str | None = None) -> dict:
+    """What makes two runs the same experiment, from a run's config tables (a
+    :class:`~gradedge.experiments.run_config.RunConfig`'s ``to_dict()``): the source (a
+    scene's name and content hash, or a log's content hash — not its path), the 2-D
+    ladar or multi-beam sensor, the detector, the feature placement, the seeds and
+    scoring settings, the protocol table, and (from ``metrics``) the protocol's version."""
+    ident = {k: tables.get(k) for k in ("experiment", "detector", "features", "ladar", "sensor", "protocol",
+                                        "windows")}
+    e = dict(ident.get("experiment") or {})
+    for key in ("scene", "scene_sha256"):  # the source, named first
+        if key in e:
+            ident[key] = e.pop(key)
+    ident["experiment"] = e
+    log = dict(tables.get("log") or {})
+    if log:
+        path = log.pop("path", None)
+        ident["log"] = {**log, "sha256": log_sha256 or (_sha256(path) if path and Path(path).is_file() else None)}
+    if metrics is not None:
+        ident["protocol_version"] = (metrics.get("repeatability") or {}).get("protocol_version")
+    return {k: v for k, v in ident.items() if v is not None}
+
+
+#: The order differences are named in: the source first, the scoring last.
+_IDENTITY_ORDER = ("scene", "scene_sha256", "log", "sensor", "ladar", "detector", "features", "experiment", "windows",
+                   "protocol", "protocol_version")
+
+
+def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
+    out = []
+    keys = set(a) | set(b)
+    rank = {k: i for i, k in enumerate(_IDENTITY_ORDER)}
+    for k in sorted(keys, key=lambda k: (rank.get(k, len(rank)), k)):
+        va, vb = a.get(k), b.get(k)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out += _differences(va, vb, f"{prefix}{k}.")
+        elif va != vb:
+            out.append(f"{prefix}{k} {_short(va)} (golden {_short(vb)})")
+    return out
+
+
+def _short(v) -> str:
+    text = "none" if v is None else json.dumps(v) if not isinstance(v, str) else v
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def same_experiment(run_tables: dict, metrics: dict, golden_path) -> None:
+    """Refuse, in one line (a :class:`ConfigError`), a run that is not the experiment the
+    golden file records (:func:`experiment_identity`); goldens blessed before they recorded
+    their experiment are taken at their word."""
+    data = _golden(golden_path)
+    if "run" not in data:
+        return
+    g = data["golden"]
+    want = experiment_identity(_resolve_paths(data["run"], golden_path), {"repeatability": {
+        "protocol_version": g.get("protocol_version")}}, g.get("log_sha256"))
+    have = experiment_identity(run_tables, metrics)
+    diff = _differences(have, want)
+    if diff:
+        raise ConfigError(f"the run is not the experiment this golden records: {'; '.join(diff[:4])}"
+                          + (f"; and {len(diff) - 4} more" if len(diff) > 4 else "")
+                          + " (check a run of that experiment, or run it: gradedge check --golden FILE)",
+                          file=str(golden_path))
+
+
+def _resolve_paths(tables: dict, golden_path) -> dict:
+    """A golden's run tables with a relative log path resolved against the golden's folder."""
+    log = tables.get("log") or {}
+    path = log.get("path")
+    if path and not Path(path).is_absolute():
+        tables = {**tables, "log": {**log, "path": str((Path(golden_path).resolve().parent / path).resolve())}}
+    return tables
+
+
+def golden_run_config(golden_path, log: str | None = None):
+    """The :class:`~gradedge.experiments.run_config.RunConfig` of the experiment a golden
+    records (its ``[run]`` tables; a log's path resolved against the golden's folder, or
+    ``log`` instead); a log whose content is not the golden's is refused."""
+    from gradedge.experiments.run_config import RunConfig
+
+    data = _golden(golden_path)
+    if "run" not in data:
+        raise ConfigError("this golden records no experiment ([run] tables): bless it again from a run "
+                          "(gradedge check RUN --golden FILE --update)", file=str(golden_path))
+    tables = _resolve_paths(data["run"], golden_path)
+    if log is not None:
+        if "log" not in tables:
+            raise ConfigError("--log: this golden's experiment is a scene, not a log", file=str(golden_path))
+        tables = {**tables, "log": {**tables["log"], "path": str(log)}}
+    config = RunConfig.from_dict(tables, source=str(golden_path))
+    want = data["golden"].get("log_sha256")
+    if config.kind == "log":
+        if not Path(config.log).is_file():
+            raise ConfigError(f"the golden's log {config.log} is not there; give it with --log PATH",
+                              file=str(golden_path))
+        if want and _sha256(config.log) != want:
+            raise ConfigError(f"{config.log} is not the log this golden was blessed on (its SHA-256 differs)",
+                              file=str(golden_path))
+    return config
 
 
 def check(metrics: dict, golden_path) -> list[CheckRow]:
@@ -167,9 +288,14 @@ def check(metrics: dict, golden_path) -> list[CheckRow]:
     return rows
 
 
-def update_golden(metrics: dict, golden_path, about: str | None = None) -> tuple[Path, list[str]]:
+def update_golden(metrics: dict, golden_path, about: str | None = None,
+                  run_tables: dict | None = None) -> tuple[Path, list[str]]:
     """Write ``golden_path`` with the values of ``metrics``: the metrics, tolerances and
-    directions of the existing file, or :data:`DEFAULT_METRICS` for a new one.
+    directions of the existing file, or :data:`DEFAULT_METRICS` for a new one; with the
+    run's config tables (``run_tables``), the experiment it records (``[run]``, a log's
+    path relative to the golden's folder, with the log's SHA-256 and the protocol's
+    version in ``[golden]``), which ``check`` holds a run to and ``check --golden``
+    runs.
 
     Returns the path and the metrics left out because this run has no number for
     them (a ratio whose chance level no draw reached is ``null``); none may be left
@@ -188,6 +314,21 @@ def update_golden(metrics: dict, golden_path, about: str | None = None) -> tuple
                 tol = _interval_tolerance(metrics, name)
             specs[name] = {"better": better, **({"tolerance": tol} if tol is not None else {"rel_tolerance": rel})}
     out = {"golden": {"about": about or "blessed with gradedge check --update"}, "metrics": {}}
+    if run_tables is None and path.exists():
+        run_tables = _golden(path).get("run")
+    if run_tables is not None:
+        run_tables = dict(run_tables)
+        version = (metrics.get("repeatability") or {}).get("protocol_version")
+        if version is not None:
+            out["golden"]["protocol_version"] = version
+        log = dict(run_tables.get("log") or {})
+        if log.get("path") and Path(log["path"]).is_absolute():
+            import os
+
+            out["golden"]["log_sha256"] = _sha256(log["path"])
+            log["path"] = os.path.relpath(log["path"], path.resolve().parent)
+            run_tables["log"] = log
+        out["run"] = run_tables
     missing = []
     for name, spec in specs.items():
         now = _number(_lookup(metrics, name))
@@ -214,11 +355,14 @@ def _interval_tolerance(metrics: dict, path: str) -> float:
 
 def _dump_golden(data: dict) -> str:
     # Metric names hold dots, so each is a quoted key of [metrics."<name>"].
-    lines = ["[golden]", f"about = {json.dumps(data['golden']['about'])}", ""]
+    lines = dump_toml({"golden": data["golden"]}).splitlines() + [""]
     for name, body in data["metrics"].items():
         lines.append(f"[metrics.{json.dumps(name)}]")
         lines.extend(dump_toml({"x": body}).splitlines()[1:])
         lines.append("")
+    if "run" in data:
+        lines.append("# the experiment this golden records: what check holds a run to, and check --golden runs")
+        lines.extend(dump_toml({"run": data["run"]}).splitlines()[2:])
     return "\n".join(lines)
 
 

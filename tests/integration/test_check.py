@@ -22,21 +22,54 @@ def _run(capsys, argv):
 
 @pytest.mark.default_protocol  # the default run, as a user runs it
 @pytest.mark.parametrize("golden", sorted(GOLDEN.glob("*.toml")), ids=lambda p: p.stem)
-def test_shipped_scenes_hold_their_golden_metrics(golden):
-    """A change that worsens a shipped scene's default run beyond its tolerance fails here;
-    bless an intended change with ``gradedge check RUN --golden FILE --update``."""
-    from gradedge.experiments.pipeline.scene_run import run_repeatability
+def test_every_golden_is_current_and_holds(golden, request):
+    """Each golden's experiment, run now, gives the golden's values (to 1e-9: a change that
+    moves a number must bless it, so a golden is never stale) and so holds; bless an
+    intended change with ``gradedge check --golden FILE --update``."""
+    import math
 
-    metrics = json.loads(json.dumps(run_repeatability(ExperimentConfig(scene=golden.stem)).metrics()))
+    from gradedge.experiments.pipeline.experiment import run_experiment
+    from gradedge.experiments.results import json_ready
+    from gradedge.experiments.config import read_toml
+    from gradedge.experiments.tools.check import golden_run_config
+
+    log = str(request.getfixturevalue("fr079")) if golden.stem == "fr079" else None  # skips without the log
+    config = golden_run_config(golden, log=log)
+    metrics = json.loads(json.dumps(json_ready(run_experiment(config).metrics())))
     rows = check(metrics, golden)
     assert rows and all(r.holds for r in rows), "\n" + format_table(rows)
+    stale = [r.metric for r in rows if not math.isclose(r.now, r.golden, rel_tol=1e-9, abs_tol=1e-12)]
+    assert not stale, f"{golden.name} is stale in {stale}: bless it again\n" + format_table(rows)
+    assert read_toml(golden)["golden"]["protocol_version"] == metrics["repeatability"]["protocol_version"]
 
 
-def test_goldens_exist_for_every_scene_with_poses():
+def test_goldens_exist_for_every_scene_with_poses_the_3d_default_and_the_shared_log():
     import gradedge.scenes as scenes
 
     with_poses = {name for name in scenes.available() if len(scenes.load(name).poses) >= 2}
-    assert {p.stem for p in GOLDEN.glob("*.toml")} == with_poses
+    assert {p.stem for p in GOLDEN.glob("*.toml")} == with_poses | {"outdoor_3d_vlp16", "fr079"}
+
+
+def test_check_refuses_a_run_of_another_experiment_in_one_line(tmp_path, capsys):
+    code, _, err = _run(capsys, ["-q", "repeatability", "--scene", "small", "--no-figures", "--out", str(tmp_path)])
+    assert code == 0, err
+    for golden, why in (("paper_outdoor", "scene small (golden paper_outdoor)"),
+                        ("outdoor_3d_vlp16", "sensor none (golden"), ("fr079", "log none (golden")):
+        code, out, err = _run(capsys, ["check", str(tmp_path / "latest"), "--golden", str(GOLDEN / f"{golden}.toml")])
+        assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err
+        assert "is not the experiment this golden records" in err and why in err, err
+    # the same experiment, another detector: refused too, naming the detector
+    code, _, err = _run(capsys, ["-q", "repeatability", "--scene", "small", "--detector", "planar", "--no-figures",
+                                 "--out", str(tmp_path / "planar")])
+    code, _, err = _run(capsys, ["check", str(tmp_path / "planar" / "latest"), "--golden", str(GOLDEN / "small.toml")])
+    assert code == 2 and "detector.name planar (golden gradient)" in err, err
+
+
+@pytest.mark.default_protocol
+def test_check_with_only_a_golden_runs_its_experiment(capsys):
+    code, out, err = _run(capsys, ["check", "--golden", str(GOLDEN / "small.toml"), "--quiet"])
+    assert code == 0, err
+    assert "repeatability.headline.kappa" in out and "all 9 metrics hold" in out
 
 
 def _metrics(**over):
