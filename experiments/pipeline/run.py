@@ -254,6 +254,11 @@ class RunResult:
         headline = self.score.headline()  # None: its cell not in the table
         separation = None if headline is None else by_separation(self.score, headline["eps_m"], headline["count"],
                                                                  headline["chance"])
+        windows = None
+        if headline is not None:  # what a paired difference of two saved runs needs (gradedge report)
+            parts = protocol.window_parts(self.score.cells[(headline["eps_m"], headline["count"])])
+            windows = {k: [None if not np.isfinite(v) else float(v) for v in part]
+                       for k, part in zip(("rate", "chance_uniform", "chance_rotated"), parts)}
         return {
             "source": {"kind": self.source.kind, "name": self.source.name, "dimension": self.source.dimension},
             "detector": self.detector.name,
@@ -263,7 +268,7 @@ class RunResult:
             "features_per_scan": float(np.mean(per_scan)) if per_scan else 0.0,
             "own_features_per_scan": float(np.mean(own)) if own else 0.0,
             "repeatability": {"protocol_version": PROTOCOL_VERSION, "headline": headline, "table": table,
-                              "by_separation": separation},
+                              "by_separation": separation, "headline_windows": windows},
             "paper_count": self.paper_count,
             "truth": {"own": self.truth} if self.truth is not None else None,
         }

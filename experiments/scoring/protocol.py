@@ -86,6 +86,7 @@ from gradedge.experiments.scoring.protocol_stats import summary as _summary
 
 __all__ = ["ScanView", "EPS_M", "COUNTS", "HEADLINE_EPS_M", "HEADLINE_COUNT", "BOOTSTRAP", "DRAWS",
            "suppress", "select", "match_count", "window_pairs", "score", "ProtocolScore", "paired_difference",
+           "paired_difference_windows", "window_parts",
            "visible_in_scan", "kappa", "KERNEL"]
 
 #: ``"c"`` when the compiled inner loops (:mod:`gradedge.experiments.scoring.protocol_fast`,
@@ -509,13 +510,25 @@ def paired_difference(a: ProtocolScore, b: ProtocolScore, eps: float = HEADLINE_
     ca, cb = a.cells[(eps, count)], b.cells[(eps, count)]
     if len(ca) != len(cb):
         raise ValueError(f"the two scores have {len(ca)} and {len(cb)} windows: not the same scans")
+    return paired_difference_windows(window_parts(ca), window_parts(cb), seed, bootstrap)
 
-    def parts(cells):
-        return (np.array([c.rate for c in cells]), np.array([_mean(c.uniform) for c in cells]),
-                np.array([_mean(c.rotated) for c in cells]))
 
-    ra, ua, oa = parts(ca)
-    rb, ub, ob = parts(cb)
+def window_parts(cells: list) -> tuple:
+    """``(rate, chance_uniform, chance_rotated)``, each (windows,) float: per window of one
+    cell, its rate and its two chance levels (means over the draws) — what a paired
+    difference needs, and what ``metrics.json`` keeps of the headline cell."""
+    return (np.array([c.rate for c in cells], dtype=np.float64),
+            np.array([_mean(c.uniform) for c in cells], dtype=np.float64),
+            np.array([_mean(c.rotated) for c in cells], dtype=np.float64))
+
+
+def paired_difference_windows(a: tuple, b: tuple, seed=(0,), bootstrap: int = BOOTSTRAP) -> dict:
+    """:func:`paired_difference` from the two detectors' :func:`window_parts` (the same
+    windows, in the same order)."""
+    ra, ua, oa = (np.asarray(v, dtype=np.float64) for v in a)
+    rb, ub, ob = (np.asarray(v, dtype=np.float64) for v in b)
+    if not len(ra) == len(ua) == len(oa) == len(rb) == len(ub) == len(ob):
+        raise ValueError(f"the two detectors' parts cover {len(ra)} and {len(rb)} windows: not the same scans")
     ok = np.flatnonzero(np.isfinite(ra) & np.isfinite(rb))
     if ok.size == 0:
         return {"kappa_diff": None, "ci95_low": None, "ci95_high": None, "p_value": None}

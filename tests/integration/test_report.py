@@ -1,0 +1,58 @@
+"""gradedge report: saved runs side by side, their paired differences, one self-contained page."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import pytest
+
+from gradedge.experiments import cli
+from gradedge.experiments.tools.report import comparison, load_run
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs")
+    argv = {"gradient": ["--scene", "built_up"], "planar": ["--scene", "built_up", "--detector", "planar"],
+            "small": ["--scene", "small"]}
+    for name, extra in argv.items():
+        assert cli.main(["-q", "repeatability", *extra, "--out", str(out / name)]) == 0
+    return {name: out / name / "latest" for name in argv}
+
+
+def test_runs_of_the_same_windows_get_a_paired_difference(runs):
+    a, b, c = (load_run(runs[k]) for k in ("gradient", "planar", "small"))
+    pairs = {(p["a"], p["b"]): p for p in comparison([a, b, c])}
+    same = pairs[(a.name, b.name)]
+    assert same["same_windows"] and same["p_value"] is not None and same["significant"] is not None
+    ka = a.metrics["repeatability"]["headline"]["kappa"]
+    kb = b.metrics["repeatability"]["headline"]["kappa"]
+    assert same["kappa_diff"] == pytest.approx(ka - kb, abs=1e-12)  # the point estimate: the headlines' difference
+    assert same["ci95_low"] <= same["kappa_diff"] <= same["ci95_high"]
+    other = pairs[(a.name, c.name)]  # another scene: other windows, intervals only
+    assert not other["same_windows"] and other["p_value"] is None
+
+
+def test_the_cli_writes_a_self_contained_page_and_prints_the_tables(runs, tmp_path, capsys):
+    code = cli.main(["report", str(runs["gradient"]), str(runs["planar"]), "--out", str(tmp_path)])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert "| built_up | gradient |" in out and "| built_up | planar |" in out
+    assert "paired over the same windows" in out
+    page = (tmp_path / "latest" / "report.html").read_text(encoding="utf-8")
+    srcs = re.findall(r'src="([^"]+)"', page)
+    assert srcs and all(s.startswith("data:image/") for s in srcs)  # every figure embedded
+    assert not re.search(r"(href|src)=\"(https?:|/|\.\.)", page) and "<script" not in page  # no server, no fetch
+    assert page.count("<figure>") >= 4  # the runs' own figures (the default run draws four)
+    assert "[detector]" in page and "provenance" in page
+    assert (tmp_path / "latest" / "report.md").read_text(encoding="utf-8").startswith("# gradedge report")
+    assert json.loads((tmp_path / "latest" / "run.json").read_text())["complete"] is True
+
+
+def test_an_incomplete_run_is_one_error_line(tmp_path, capsys):
+    (tmp_path / "half").mkdir()
+    (tmp_path / "half" / "metrics.json").write_text("{}", encoding="utf-8")
+    code = cli.main(["report", str(tmp_path / "half"), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "half" in err
