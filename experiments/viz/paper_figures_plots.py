@@ -99,13 +99,17 @@ def gate_margins(ax, bearings, ranges, lower, upper, indices, selected, linthres
     with np.errstate(invalid="ignore"):
         lo = np.where(np.isfinite(lower) & np.isfinite(ranges), lower - ranges, np.nan)
         hi = np.where(np.isfinite(upper) & np.isfinite(ranges), upper - ranges, np.nan)
-    ax.plot(b, hi, "--", lw=0.7, color="tab:blue", label="upper + 3√s − range")
-    ax.plot(b, lo, "--", lw=0.7, color="tab:cyan", label="lower − 3√s − range")
-    ax.axhline(0.0, color="k", lw=0.8, label="range (0)")
+    # dotted, in their own colours: the range panel's dashed blue is the gate itself, and
+    # one look for two lines would leave the shared legend ambiguous
+    ax.plot(b, hi, ":", lw=0.9, color="tab:purple", label="upper + 3√s − range")
+    ax.plot(b, lo, ":", lw=0.9, color="tab:cyan", label="lower − 3√s − range")
+    # the zero line is the measured range itself: the range panel's black line already
+    # names it in the shared legend (a second black entry, "range (0)", said it twice)
+    ax.axhline(0.0, color="k", lw=0.8)
     idx = np.asarray([int(i) for i in indices if selected[int(i)]], dtype=int)
     ax.plot(bearings[idx], np.zeros(idx.size), "*", color="tab:red", ms=7, label="features")
     ax.set_yscale("symlog", linthresh=linthresh)
-    ax.set_ylabel("gate − range (m)")
+    ax.set_ylabel("gate − range (m)\n(0: the range)")
     ax.set_xlabel("scan angle (rad)")
     ax.grid(alpha=0.25)
     ax.legend(loc="upper right", fontsize=7, ncol=4)

@@ -592,3 +592,27 @@ def test_no_run_figure_puts_its_legend_over_the_data(tmp_path):
     r = fig.canvas.get_renderer()
     assert axes[1].get_legend().get_window_extent(r).x0 >= axes[1].get_window_extent(r).x1
     assert axes[0].get_legend() is None and axes[1].get_title() == ""
+
+
+def test_the_bounds_figures_name_each_line_once(data):
+    """Figs. 7–10: one legend for both panels, every entry a different line (the zero line
+    of the gate panel is the measured range, named once as the range panel's line)."""
+    from matplotlib.colors import to_rgba
+
+    from gradedge.experiments.viz.figure_output import FigureOptions, paper_style
+
+    for fd in data[0]:
+        if fd.spec.kind != "bounds":
+            continue
+        with paper_style():
+            fig = figure_render.render(fd, FigureOptions())
+        legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+        assert len(legends) == 1, fd.spec.number
+        labels = [t.get_text() for t in legends[0].get_texts()]
+        assert len(labels) == len(set(labels)) and not any("(0)" in lab for lab in labels), labels
+        looks = []
+        for h in legends[0].legend_handles:
+            get = getattr(h, "get_color", None) or getattr(h, "get_facecolor", None)
+            looks.append((str(to_rgba(get())) if get else "", getattr(h, "get_linestyle", lambda: "")(),
+                          getattr(h, "get_marker", lambda: "")()))
+        assert len(looks) == len(set(looks)), (fd.spec.number, labels, looks)
