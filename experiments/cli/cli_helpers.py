@@ -83,11 +83,13 @@ def fmt(v, digits=2):
     return str(v)
 
 
-def set_argument(parser, extra: str = ""):
+def set_argument(parser, extra: str = "", config: bool = True):
+    """``--set KEY=VALUE``; ``config`` False for a command without ``--config`` (its help
+    then says nothing of one)."""
+    order = "applied after --config, before the other flags." if config else "applied before the other flags."
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="set one config key, a dotted path of the TOML tables (repeatable): "
-                             "--set detector.gate=16 --set ladar.noise.sigma0=0.01; applied after --config, "
-                             "before the other flags." + extra)
+                             f"--set detector.gate=16 --set ladar.noise.sigma0=0.01; {order}" + extra)
 
 
 def log_arguments(group):

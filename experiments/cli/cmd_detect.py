@@ -101,7 +101,7 @@ def add_parser(subparsers):
                    "(docs/plugins.md)")
     p.add_argument("--gate", type=float, help="gate on D = v²/s (default the detector's own: 16 for gradient and unscented, 9 for planar)")
     p.add_argument("--update", choices=["nearer", "both"], help="update rule of the gradient detectors")
-    set_argument(p)
+    set_argument(p, config=False)
     p.add_argument("--out", default="results", help="results folder (default results/)")
     g = p.add_argument_group("logs and bags")
     g.add_argument("--max-scans", type=int, help="stop after this many scans")

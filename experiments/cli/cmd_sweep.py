@@ -27,13 +27,28 @@ def cmd_sweep(args) -> int:
 
     if args.dashboard is not None and args.scheduler is not None:
         raise ValueError("--dashboard is for the local cluster of --workers; a --scheduler serves its own")
-    spec = load_spec(args.spec)
+    if args.spec is not None and args.grid:
+        raise ValueError("a spec file and --grid exclude each other: put the grid in the file, or give no file")
+    if args.spec is None and not args.grid:
+        raise ValueError("give a sweep spec file, or a grid: --grid KEY=V1,V2,... (with --scene S or --log LOG)")
+    if args.spec is None:
+        from gradedge.experiments.tools.sweep.spec import grid_spec
+
+        spec = grid_spec(args.grid, scene=args.scene, sensor=args.sensor, log=args.log, seeds=args.seeds,
+                         sets=args.set)
+    else:
+        if any(getattr(args, k) for k in ("scene", "sensor", "log", "seeds")) or args.set:
+            raise ValueError("--scene, --sensor, --log, --seeds and --set go with --grid; a spec file names them in "
+                             "[sweep]")
+        spec = load_spec(args.spec)
     security = None
     if args.security is not None:
         from gradedge.experiments.tools.sweep.cluster import load_security
 
         security = load_security(args.security)
-    out = Path(args.out) if args.out else Path("results") / f"sweep_{Path(args.spec).stem}"
+    stem = Path(args.spec).stem if args.spec else "grid_" + "_".join(g.partition("=")[0].split(".")[-1]
+                                                                    for g in args.grid)
+    out = Path(args.out) if args.out else Path("results") / f"sweep_{stem}"
     bar = None
 
     def on_start(n_done, n_to_run):
@@ -64,6 +79,13 @@ def cmd_sweep(args) -> int:
         std = f" ± {m['std']:.3g}" if m["std"] is not None else ""
         echo(f"best by {spec.objective} ({spec.direction}): {_format_point(result.best['point'])}: "
               f"{m['mean']:.4g}{std} over {m['count']} seed(s) -> {result.files['best']}")
+        from gradedge.experiments.tools.sweep.summary import ties
+
+        tied = ties(result.summary, result.best)
+        if tied:
+            echo(f"tied with {len(tied)} other point(s) at {m['mean']:.4g} (the first in the spec's order is "
+                 f"best.toml): " + "; ".join(_format_point(e["point"]) for e in tied[:5])
+                 + (" ..." if len(tied) > 5 else ""))
     return 0
 
 
@@ -72,7 +94,17 @@ def add_parser(subparsers):
     [--dashboard ADDRESS] [--retry-errors] [--quiet]``."""
     p = subparsers.add_parser("sweep", help="grid, random or Optuna search over config keys, on Dask "
                                             "(see docs/sweep.md)")
-    p.add_argument("spec", help="sweep spec TOML ([sweep] with [sweep.grid], [sweep.random] or [sweep.optuna])")
+    p.add_argument("spec", nargs="?", help="sweep spec TOML ([sweep] with [sweep.grid], [sweep.random] or "
+                   "[sweep.optuna]); or none, and a grid from the flags below")
+    g = p.add_argument_group("a grid from the command line", "instead of a spec file: gradedge sweep --scene "
+                             "built_up --grid detector.gate=9,16,25")
+    g.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="a swept key and its values (repeatable: the product of every --grid)")
+    g.add_argument("--scene", help="the scene every trial runs on")
+    g.add_argument("--sensor", help="a multi-beam sensor preset: every trial 3-D")
+    g.add_argument("--log", help="a log every trial runs on")
+    g.add_argument("--seeds", help="comma-separated seeds every point runs at (default 0)")
+    g.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a config key of every trial")
     p.add_argument("--out", help="the sweep's folder; rerunning into it runs only the missing trials "
                                  "(default results/sweep_<spec name>)")
     p.add_argument("--fresh", action="store_true", help="start over: remove what an earlier sweep wrote into --out")

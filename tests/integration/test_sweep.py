@@ -290,3 +290,29 @@ def test_sweep_on_a_dask_cluster_in_other_processes_matches_in_process(grid_run,
     assert _metrics_only(read_rows(out / "trials.csv")) == _metrics_only(read_rows(first / "trials.csv"))
     assert (out / "summary.csv").read_text() == (first / "summary.csv").read_text()
     assert (out / "best.toml").read_text() == (first / "best.toml").read_text()
+
+
+def test_a_one_line_grid_from_the_command_line_is_the_same_sweep_as_its_spec_file(tmp_path, capsys):
+    # the paper count's chance draws: a key the protocol's kappa does not depend on, so a tie
+    argv = ["sweep", "--scene", "small", "--grid", "experiment.chance_draws=4,5", "--workers", "0", "--quiet"]
+    assert cli.main(argv + ["--out", str(tmp_path / "line")]) == 0
+    out = capsys.readouterr().out
+    spec_copy = tmp_path / "line" / "spec.toml"
+    assert cli.main(["sweep", str(spec_copy), "--workers", "0", "--quiet", "--out", str(tmp_path / "file")]) == 0
+    capsys.readouterr()
+    line, file = read_rows(tmp_path / "line" / "trials.csv"), read_rows(tmp_path / "file" / "trials.csv")
+    assert _metrics_only(line) == _metrics_only(file) and len(line) == 2
+    # a tie is said, not picked silently
+    assert "tied with 1 other point(s)" in out and "experiment.chance_draws=5" in out.split("tied with", 1)[1]
+    for bad, words in ((["--grid", "detector.gate"], "expected KEY=V1,V2"),
+                       ([str(spec_copy), "--grid", "detector.gate=9"], "exclude each other"),
+                       ([], "give a sweep spec file, or a grid")):
+        assert cli.main(["sweep", *bad, "--workers", "0", "--out", str(tmp_path / "bad")]) == 2
+        assert words in capsys.readouterr().err
+
+
+def test_detect_help_offers_no_config_it_lacks(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["detect", "--help"])
+    text = capsys.readouterr().out
+    assert "--config" not in text and "--set" in text

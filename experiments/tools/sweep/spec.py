@@ -5,11 +5,12 @@ The format is described in :mod:`gradedge.experiments.tools.sweep`.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from gradedge.experiments.config import ConfigError, toml_value, apply_sets, read_toml
+from gradedge.experiments.config import ConfigError, apply_sets, dump_toml, read_toml, toml_value
 
 __all__ = ["SweepError", "Param", "SweepSpec", "HEADLINE_METRICS", "MODES", "DEFAULT_OBJECTIVE", "EXTRA", "MAX_TRIALS",
            "load_spec",
@@ -301,6 +302,34 @@ def _check_size(n_trials: int, mode: str, n_seeds: int, source, where) -> None:
         raise SweepError(f"{n_trials:,} trials ({key or 'grid points'} × {n_seeds} seed(s)); a sweep has at most "
                          f"{MAX_TRIALS:,}: narrow it or split it into several sweeps", file=source, table=where,
                          key=key)
+
+
+def grid_spec(grid: list[str], scene: str | None = None, sensor: str | None = None, log: str | None = None,
+              seeds: str | None = None, sets=()) -> SweepSpec:
+    """A grid sweep from the command line: ``grid`` strings ``KEY=V1,V2,...`` (each value
+    read as TOML, as ``--set`` reads it), with the spec's ``scene``/``sensor``/``log``,
+    ``seeds`` (``"0,1,2"``) and ``set`` strings; validated as a spec file is."""
+    from gradedge.experiments.config import parse_set
+
+    table: dict = {}
+    for text in grid:
+        key, _, values = text.partition("=")
+        if not key or not values:
+            raise SweepError(f"--grid {text[:80]!r}: expected KEY=V1,V2,... (e.g. detector.gate=9,16,25)")
+        table[key.strip()] = [parse_set(f"x={v.strip()}")[1] for v in values.split(",") if v.strip()]
+    sweep: dict = {k: v for k, v in (("scene", scene), ("sensor", sensor), ("log", log)) if v is not None}
+    if seeds is not None:
+        try:
+            sweep["seeds"] = [int(s) for s in seeds.split(",") if s.strip()]
+        except ValueError:
+            raise SweepError(f"--seeds {seeds[:80]!r}: expected whole numbers, e.g. 0,1,2") from None
+    if sets:
+        sweep["set"] = list(sets)
+    # the grid's keys hold dots: quoted, so that the copy reads back as this spec
+    text = "# from the command line\n" + dump_toml({"sweep": sweep}) + "\n[sweep.grid]\n" + "".join(
+        f"{json.dumps(k)} = {toml_value(v)}\n" for k, v in table.items())
+    sweep["grid"] = table
+    return spec_from_dict({"sweep": sweep}, source="--grid", text=text)
 
 
 def load_spec(path) -> SweepSpec:

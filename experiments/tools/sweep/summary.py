@@ -218,6 +218,15 @@ def best_point(spec: SweepSpec, summary: list):
     return max(scored, key=lambda e: (sign * e["metrics"]["objective"]["mean"], -summary.index(e)))
 
 
+def ties(summary: list, best: dict | None) -> list:
+    """The other points whose objective equals the best one's (the first of them in the
+    spec's order is the best: a tie is said, not picked silently)."""
+    if best is None:
+        return []
+    v = best["metrics"]["objective"]["mean"]
+    return [e for e in summary if e is not best and e["metrics"]["objective"]["mean"] == v]
+
+
 def plot_summary(out_dir: Path, spec: SweepSpec, summary: list) -> list:
     """``<metric>.png``: each headline metric against each swept key, mean ± std over seeds."""
     import numpy as np
