@@ -45,3 +45,16 @@ def test_plot_scan_draws_each_layer_it_is_given():
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert labels[0] == "returns" and "truth" in labels and "features (gradient)" in labels
     assert "free edges (gap/resume)" in labels
+
+
+def test_real_log_runs_on_a_log(tmp_path, monkeypatch, capsys):
+    import gradedge.io as gio
+    from tests.integration.test_real import make_scans
+
+    log = tmp_path / "room.log"
+    gio.write_carmen(log, make_scans(), no_return_code=81.91)
+    monkeypatch.setattr(sys, "argv", ["real_log.py", "--log", str(log), "--max-windows", "2"])
+    runpy.run_path(str(EXAMPLES / "real_log.py"), run_name="__main__")
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("sigma ") and "181 samples" in out[0]
+    assert out[1].startswith("2 windows: kappa ") and "paper's count" in out[1]
