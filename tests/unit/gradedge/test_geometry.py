@@ -186,3 +186,54 @@ def test_closed_forms_symbolically():
     printed_delta = ((d0 * d1 + d1 * d2 - 2 * d0 * d2 * c1) * sp.sin(g)
                      / (d1**2 - d0 * d1 * c1 - d1 * d2 * c1 + d0 * d2 * sp.cos(2 * g)))
     assert _is_zero_trig(sp, printed_delta - cross(a, b) / (-a.dot(b)), g)
+
+
+def test_a_wall_nearer_than_a_metre_is_predicted_like_any_other():
+    # every range below 1 m: a prediction in (0, 1] m is a range like any other
+    gamma = np.radians(0.5)
+    d = plane_ranges(0.4, 0.3, np.arange(3) * gamma)
+    assert np.all(d < 1.0)
+    assert geometry.plane_prediction(d[0], d[1], gamma) == pytest.approx(d[2], rel=1e-12)
+
+
+def test_a_prediction_at_the_sensor_or_of_a_unit_denominator():
+    gamma = np.radians(0.25)
+    c1 = np.cos(gamma)
+    # a zero first range: the "plane" runs through the sensor and meets the next ray at
+    # t = 0, which is no range (footnote 4: +inf); so do two zero ranges (0/0)
+    assert geometry.plane_prediction(0.0, 5.0, gamma) == np.inf
+    assert geometry.plane_prediction(0.0, 0.0, gamma) == np.inf
+    # d⁻ = d2 (2 d0 c1 − d1) / D⁻ is 0 at d2 = 0: again no range
+    assert geometry.range_bounds(10.0, 10.0, 0.0, gamma)[0] == np.inf
+    # 2 d0 c1 − d1 is exactly 1 for d0 = 1, d1 = 2 c1 − 1 (Sterbenz: no rounding), so
+    # Eq. 1 is d0 d1 / 1 = d1 exactly
+    d1 = 2.0 * c1 - 1.0
+    assert 2.0 * 1.0 * c1 - d1 == 1.0
+    assert geometry.plane_prediction(1.0, d1, gamma) == d1
+
+
+def test_the_gradient_change_of_a_right_angle_and_of_coincident_points():
+    # Δ's denominator is −a·b: zero where AB ⊥ BE.  A = 0, B = cos γ at γ, E = 1 at 2γ
+    # is a right angle at B (Thales), and the products cancel exactly: Δ = +inf
+    gamma = np.radians(1.0)
+    c1 = float(np.cos(gamma))
+    assert geometry.gradient_change(0.0, c1, 1.0, gamma) == np.inf
+    assert np.isnan(geometry.gradient_change(0.0, 0.0, 0.0, gamma))  # coincident: 0/0
+
+
+def test_ranges_and_gamma_of_any_float_dtype_are_computed_in_float64():
+    # float32 input (a sensor driver's dtype) gives exactly the float64 result of the
+    # same values: products of two float32 arrays would round in float32
+    rng = np.random.default_rng(8)
+    d = (10.0 + rng.normal(0.0, 0.3, (3, 50))).astype(np.float32)
+    gamma = np.float32(np.radians(0.25))
+    d64, gamma64 = d.astype(np.float64), np.float64(gamma)
+    np.testing.assert_array_equal(geometry.plane_prediction(d[0], d[1], gamma64),
+                                  geometry.plane_prediction(d64[0], d64[1], gamma64))
+    np.testing.assert_array_equal(geometry.plane_prediction(d64[0], d64[1], gamma),
+                                  geometry.plane_prediction(d64[0], d64[1], gamma64))
+    for f in (geometry.gradient_change, geometry.range_bounds, geometry.eq3_terms):
+        for args in ((*d, gamma64), (*d64, gamma)):
+            got, want = f(*args), f(*d64, gamma64)
+            np.testing.assert_array_equal(np.asarray(got), np.asarray(want), err_msg=f.__name__)
+            assert np.asarray(got).dtype == np.float64
