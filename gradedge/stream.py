@@ -344,7 +344,7 @@ class Detector:
             if v == -math.inf or (field in ("D", "s_minus", "s_plus") and v < 0.0) or \
                     (field == "lower" and v == math.inf):
                 raise bad(field, value, "NaN or a number >= 0" if field in ("D", "s_minus", "s_plus") else
-                          "NaN or a range (m) below +inf" if field == "lower" else "NaN or a range (m) above -inf")
+                          "NaN or a finite range (m)" if field == "lower" else "NaN or a range (m) above -inf")
             values.append(v)
         if values[1] > values[2]:
             raise bad("lower", trace.lower, f"at most trace.upper = {trace.upper!r}")
