@@ -62,10 +62,12 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/figures.py
 	$(BIN)/python benchmarks/bag_poses.py
 
-# Mutation testing of the filter (gradedge/detector.py, model.py, geometry.py, planar.py; see
-# [tool.mutmut] in pyproject.toml) on the Python kernel, with a fast test selection.  Not part
-# of `make test` or CI.  MUTANTS narrows the run, e.g. MUTANTS='gradedge.model.*'; the scores
-# (killed / survived / timeout) are printed at the end and kept in mutants/.
+# Mutation testing of the filter (gradedge/detector.py, stream.py, model.py, geometry.py,
+# planar.py; see [tool.mutmut] in pyproject.toml) on the Python kernel, with a fast test
+# selection (these modules' unit tests).  Not part of `make test` or CI; the whole run takes
+# about 40 minutes on two cores.  MUTANTS narrows the run, e.g.
+# MUTANTS='gradedge.model.*'; the scores (killed / survived / timeout) are printed at the end
+# and kept in mutants/ (a later run reuses them: `rm -rf mutants` for a fresh one).
 MUTANTS ?=
 $(VENV)/.mutate: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[dev,mutate]'

@@ -217,3 +217,26 @@ def test_gate_trace_is_the_applied_gate():
     # a sample outside the drawn envelope is exactly a sample whose D broke the gate
     np.testing.assert_array_equal(np.flatnonzero(outside & (res.phase > 0)), res.indices)
     assert math.isnan(res.D[0]) and res.phase[0] == 0
+
+
+def test_the_gradient_detectors_defaults_are_a_4_sigma_gate_over_the_whole_range():
+    assert ge.GradientEdgeDetector(GAMMA).config() == {"detector": "gradient", "angle_increment": GAMMA, "gate": 16.0,
+                                                      "range_min": 0.0, "range_max": math.inf, "update": "both"}
+
+
+@pytest.mark.skipif(not ge.stream.KERNEL_BUILT, reason="the compiled kernel is not built")
+def test_the_compiled_kernel_gets_the_update_rule():
+    # kernel="c" explicitly (make mutate forces GRADEDGE_KERNEL=python): a noisy room,
+    # where the two rules' traces differ
+    rng = np.random.default_rng(3)
+    b = np.arange(720) * GAMMA
+    r = ray_polygon([(-6.0, -4.0), (7.0, -5.0), (6.0, 6.0), (-5.0, 5.0)], (0.0, 0.0), b) + rng.normal(0, 0.01, b.size)
+    v = _var(r, 0.01)
+    runs = {(u, k): ge.GradientEdgeDetector(GAMMA, update=u, kernel=k).run(r, v)
+            for u in ("both", "nearer") for k in ("c", "python")}
+    assert not np.array_equal(runs["both", "python"].s_plus, runs["nearer", "python"].s_plus, equal_nan=True)
+    for u in ("both", "nearer"):
+        c, py = runs[u, "c"], runs[u, "python"]
+        assert [repr(e) for e in c.events] == [repr(e) for e in py.events]
+        np.testing.assert_array_equal(c.s_plus, py.s_plus)
+        np.testing.assert_array_equal(c.D, py.D)

@@ -242,10 +242,19 @@ def test_the_compiled_kernel_runs_feed_and_run_of_plain_lists_as_the_python_one(
         assert getattr(c, field).dtype == getattr(py, field).dtype
     empty = ge.GradientEdgeDetector(GAMMA, kernel="c").run(np.full(5, 5.0), np.full(5, 1e-4))
     assert empty.indices.dtype == np.int64 and empty.indices.size == 0
+    # a list of Python ints only (numpy would make it an int64 array, which the kernel refuses)
+    ints = [repr(e) for e in ge.GradientEdgeDetector(GAMMA, kernel="c").run([5] * 10 + [9] * 10, [1] * 20).events]
+    assert ints == [repr(e) for e in ge.GradientEdgeDetector(GAMMA, kernel="python").run([5] * 10 + [9] * 10,
+                                                                                          [1] * 20).events]
+    det = ge.GradientEdgeDetector(GAMMA, kernel="c")
+    assert [repr(e) for e in det.feed([5] * 10 + [9] * 10, [1] * 20)] == ints
 
 
 class _Overrides(ge.GradientEdgeDetector):
     """A subclass that changes the Python step: the kernel cannot stand in for it."""
+
+    def _reset_track(self):
+        super()._reset_track()
 
     def _track(self, k, z, var):
         return super()._track(k, z, var)
@@ -264,7 +273,7 @@ def test_kernel_auto_follows_KERNEL_and_c_refuses_what_it_cannot_run(default, mo
     assert ge.GradientEdgeDetector(GAMMA).kernel == default
     assert _Renamed(GAMMA).kernel == default and _Renamed(GAMMA, kernel="c").kernel == "c"
     assert _Overrides(GAMMA).kernel == "python" and _Overrides(GAMMA, kernel="python").kernel == "python"
-    for kernel, message in [("c", "kernel='c' cannot run _Overrides: it overrides _track"),
+    for kernel, message in [("c", "kernel='c' cannot run _Overrides: it overrides _reset_track, _track"),
                             ("C", "kernel must be one of ('auto', 'python', 'c'), got 'C'")]:
         with pytest.raises(ValueError) as info:
             _Overrides(GAMMA, kernel=kernel)
