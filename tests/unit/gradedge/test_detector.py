@@ -240,3 +240,34 @@ def test_the_compiled_kernel_gets_the_update_rule():
         assert [repr(e) for e in c.events] == [repr(e) for e in py.events]
         np.testing.assert_array_equal(c.s_plus, py.s_plus)
         np.testing.assert_array_equal(c.D, py.D)
+
+
+@pytest.mark.parametrize("update", ["both", "nearer"])
+@pytest.mark.parametrize("kernel", ["python", "auto"])
+def test_a_sample_whose_D_overflows_is_no_feature_and_starts_the_next_track(update, kernel):
+    # v² overflows at z = 1e200 m (valid: range_max is inf): no feature and no trace
+    # there, and the track starts afresh from that sample, as a stream starting there does
+    r = np.r_[np.full(8, 10.0), 1e200, np.full(6, 10.0)]
+    v = _var(r)
+    res = ge.GradientEdgeDetector(GAMMA, update=update, kernel=kernel).run(r, v)
+    fresh = ge.GradientEdgeDetector(GAMMA, update=update, kernel=kernel).run(r[8:], v[8:])
+    assert res.indices.size == 0 and res.events == [] and res.phase[7] == 2 and res.phase[8] == 0
+    assert res.phase[8:].tolist() == fresh.phase.tolist() and 2 in fresh.phase.tolist()
+    np.testing.assert_array_equal(res.D[8:], fresh.D)
+
+
+def test_a_bound_at_exact_and_extreme_denominators():
+    # the one-bound prediction of the Python class (footnote 4: None where singular) on
+    # constructed states: D⁻ = x1 (1 + 2 c2) − 2 x2 c1 exactly 1, f⁻ exactly 0, and D⁻²
+    # under- and overflowing while f⁻ is an ordinary range
+    det = ge.GradientEdgeDetector(GAMMA, kernel="python")
+    c1, k = det._c1, 1.0 + 2.0 * det._c2
+    P = ((1e-4, 0.0, 0.0), (0.0, 1e-4, 0.0), (0.0, 0.0, 1e-4))
+    x0 = 1.0 / k
+    assert x0 * k == 1.0  # so D⁻ = x0 k − 0 is exactly 1 and f⁻ = x3 N⁻' exactly
+    (_, _, f), _ = det._predict("minus", (x0, 0.0, 10.0), P)
+    assert f == 10.0 * (2.0 * x0 * c1)
+    assert det._predict("minus", (10.0, 10.0, 0.0), P) is None  # f⁻ = 0: at the sensor
+    assert det._predict("minus", (1e-165, 1e-165, 1.0), P) is None  # D⁻² underflows to 0
+    x1 = math.nextafter(2.0 * 1e160 * c1, math.inf)  # N⁻' one ulp below 0, D⁻ ≈ −1e160
+    assert det._predict("minus", (1e160, x1, 1e16), P) is None  # D⁻² overflows, f⁻ ≈ 3 m
