@@ -64,8 +64,8 @@ bench: $(STAMP)
 
 # Mutation testing of the filter (gradedge/detector.py, stream.py, model.py, geometry.py,
 # planar.py; see [tool.mutmut] in pyproject.toml) on the Python kernel, with a fast test
-# selection (these modules' unit tests).  Not part of `make test` or CI; the whole run takes
-# about 40 minutes on two cores.  MUTANTS narrows the run, e.g.
+# selection (these modules' unit tests not marked slow).  Not part of `make test` or CI; the
+# whole run takes 10-15 minutes on two cores.  MUTANTS narrows the run, e.g.
 # MUTANTS='gradedge.model.*'; the scores (killed / survived / timeout) are printed at the end
 # and kept in mutants/ (a later run reuses them: `rm -rf mutants` for a fresh one).
 MUTANTS ?=
