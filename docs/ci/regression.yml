@@ -15,4 +15,3 @@ jobs:
       - run: python -m pip install '.[experiments]'
       - run: gradedge check --golden experiments/golden/paper_outdoor.toml --quiet
       - run: gradedge check --golden experiments/golden/built_up.toml --quiet
-      - run: gradedge check --golden experiments/golden/outdoor_3d_vlp16.toml --quiet

@@ -148,7 +148,6 @@ def _views(features: list, visible: list) -> list:
         free = f.valid & ~c & np.all(np.isfinite(f.points), axis=1)
         free_pts.append(f.points[free])
     out = []
-    r2 = FREE_EDGE_RADIUS_M ** 2
     for i, (ff, vis, c) in enumerate(zip(features, visible, cands)):
         f = ff.frame
         vis = vis.copy()
@@ -156,11 +155,46 @@ def _views(features: list, visible: list) -> list:
             if j == i or not len(pts):
                 continue
             seen = np.flatnonzero(vis[j])
-            for a in range(0, seen.size, 4096):  # bounded memory: (4096, free) distances at a time
-                s = seen[a:a + 4096]
-                d2 = np.sum((f.points[s, None, :] - pts[None, :, :]) ** 2, axis=2)
-                vis[j, s[np.any(d2 <= r2, axis=1)]] = False
+            vis[j, seen[_near_any(f.points[seen], pts, FREE_EDGE_RADIUS_M)]] = False
         out.append(protocol.ScanView(f.points, c, vis, ff.index, ff.strength, ff.free, f.pose, ff.places))
+    return out
+
+
+def _near_any(points: np.ndarray, others: np.ndarray, radius: float) -> np.ndarray:
+    """(n,) bool: which of ``points`` (n, d) lie within ``radius`` of one of ``others``
+    (k, d).  A grid of ``radius`` cells picks the few points with another in a
+    neighbouring cell, and only those get their distances computed: a 3-D sweep has
+    ~30,000 samples, and its free edges hundreds."""
+    n, d = points.shape
+    out = np.zeros(n, dtype=bool)
+    if n == 0 or len(others) == 0:
+        return out
+    cell = np.floor(points / radius).astype(np.int64)
+    mine = np.floor(others / radius).astype(np.int64)
+    # cells as one int64 key each (coordinates offset to be non-negative, 2**20 cells a side)
+    lo = np.minimum(cell.min(axis=0), mine.min(axis=0)) - 1
+    span = np.int64(1 << 20)
+
+    def key(c):
+        c = c - lo
+        k = np.zeros(len(c), dtype=np.int64)
+        for a in range(d):
+            k = k * span + c[:, a]
+        return k
+
+    if np.any(np.maximum(cell.max(axis=0), mine.max(axis=0)) - lo + 1 >= span):  # a huge scene: exact, in chunks
+        candidate = np.ones(n, dtype=bool)
+    else:
+        # the others' cells and their neighbours (k · 3^d keys), then one lookup per point
+        offsets = np.array(np.meshgrid(*[[-1, 0, 1]] * d, indexing="ij")).reshape(d, -1).T
+        near = np.unique(key((mine[:, None, :] + offsets[None, :, :]).reshape(-1, d)))
+        candidate = np.isin(key(cell), near)
+    idx = np.flatnonzero(candidate)
+    r2 = radius * radius
+    for a in range(0, idx.size, 4096):  # bounded memory: (4096, k) distances at a time
+        s = idx[a:a + 4096]
+        d2 = np.sum((points[s, None, :] - others[None, :, :]) ** 2, axis=2)
+        out[s] = np.any(d2 <= r2, axis=1)
     return out
 
 

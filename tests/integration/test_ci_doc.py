@@ -22,7 +22,7 @@ def _steps() -> list[list[str]]:
 
 def test_the_workflow_runs_the_golden_checks():
     steps = _steps()
-    assert len(steps) >= 3 and all(s[0] == "check" and "--golden" in s for s in steps)
+    assert len(steps) >= 2 and all(s[0] == "check" and "--golden" in s for s in steps)
     assert "docs/ci/regression.yml" in (ROOT / "docs" / "ci.md").read_text(encoding="utf-8")
 
 

@@ -184,3 +184,17 @@ def test_a_table_without_the_headline_cell_has_no_headline(built_up):
     m = run(SceneSource(built_up, repeats=2), DetectorConfig("gradient"),
             ProtocolSettings(eps_m=(0.5,), counts=(10,), draws=5, bootstrap=20)).metrics()
     assert m["repeatability"]["headline"] is None and m["repeatability"]["table"][0]["eps_m"] == 0.5
+
+
+def test_the_free_edge_neighbour_test_equals_all_pairs_distances():
+    from gradedge.experiments.pipeline.run import _near_any  # noqa: PLC2701 - the function under test
+
+    rng = np.random.default_rng(5)
+    for d in (2, 3):
+        pts = rng.uniform(-20, 20, size=(3000, d))
+        others = rng.uniform(-20, 20, size=(40, d))
+        others[0] = pts[7] + 0.2 / np.sqrt(d) * (1 - 1e-9)  # just within the radius
+        want = (np.linalg.norm(pts[:, None] - others[None], axis=2) <= 0.2).any(axis=1)
+        got = _near_any(pts, others, 0.2)
+        assert got[7] and np.array_equal(got, want)
+    assert not _near_any(pts, np.zeros((0, 3)), 0.2).any()
