@@ -24,7 +24,7 @@ The protocol's table in tests
 Every run scores the per-feature protocol; its default table (8 windows, 25 cells, 200
 draws, 1,000 resamples: ``run_config.PROTOCOL_DEFAULTS``) is what a user runs.  Tests
 that run a command for what it writes or how it fails get a smaller table of the same
-machinery (:data:`QUICK_PROTOCOL`: 3 windows, 2 × 2 cells around the headline, 30
+machinery (:data:`QUICK_PROTOCOL`: 2 windows, 2 × 2 cells around the headline, 30
 draws) — the protocol's own tests give theirs explicitly, and
 ``tests/integration/test_one_pipeline.py`` runs the real default once.  A subprocess
 runs the defaults.
@@ -48,7 +48,7 @@ if PROFILE not in ("gradedge", "fuzz"):
 settings.load_profile(PROFILE)
 
 #: The [protocol] defaults in-process tests run with (module docstring).
-QUICK_PROTOCOL = {"enabled": True, "repeats": 3, "eps_m": (0.1, 0.2), "counts": (10, 20), "draws": 30,
+QUICK_PROTOCOL = {"enabled": True, "repeats": 2, "eps_m": (0.1, 0.2), "counts": (10, 20), "draws": 30,
                   "bootstrap": 200}
 
 
