@@ -1,0 +1,103 @@
+"""The twin of a log, end to end: map and models from the even scans, the gap on the odd ones.
+
+:func:`build_twin` computes; it writes only the scene (mesh and TOML) into the folder it
+is given, since the gap is measured by casting that very scene file as the loader reads it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gradedge.experiments.twin import fit, gap
+from gradedge.experiments.twin.logscans import read_log, range_quantum
+from gradedge.experiments.twin.map import SCAN_HEIGHT, build_map, ladar_preset, write_scene
+
+__all__ = ["Twin", "build_twin"]
+
+
+@dataclass(eq=False)
+class Twin:
+    """What :func:`build_twin` computed: the halves, the map, the models, the twin's ranges and the gap."""
+
+    build: object            # LogScans, even scans
+    test: object             # LogScans, odd scans
+    walls: object            # WallMap
+    scene_path: Path
+    preset: dict
+    noise: fit.NoiseFit
+    dropout: fit.DropoutModel
+    test_cast: fit.Cast
+    test_sim: np.ndarray     # (N, n) the twin's ranges at the test poses
+    p_drop: np.ndarray       # (N, n) dropout probability of the test beams
+    report: dict = field(default_factory=dict)
+
+
+def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: int = 0, backend: str = "pybullet",
+               max_scans: int | None = None) -> Twin:
+    """Map, fit and measure the twin of the log at ``path``; the scene files go into ``folder``."""
+    import gradedge.sim as sim
+    from gradedge.scenes import load
+
+    scans = read_log(path, read, max_scans=max_scans)
+    build, test = scans.halves()
+    walls = build_map(build, resolution)
+    if len(walls) == 0:
+        raise ValueError(f"{path}: the even scans map no wall (no cell is hit at least twice)")
+    scene_path = write_scene(walls, test.poses, Path(folder), Path(str(path)).stem)
+    scene = load(scene_path)
+    with sim.World(scene, backend=backend) as world:
+        build_cast = fit.cast(world, build, SCAN_HEIGHT)
+        test_cast = fit.cast(world, test, SCAN_HEIGHT)
+    quantum = range_quantum(scans.ranges)
+    # the models: the build half only
+    bctx = fit.beam_context(build.ranges, build_cast)
+    noise = fit.fit_noise(build.ranges, build_cast, bctx, quantum)
+    dropout = fit.fit_dropout(build.ranges, build_cast, bctx["edge_map"])
+    # the gap: the test half
+    tctx = fit.beam_context(test.ranges, test_cast)
+    p_drop = dropout.probability(test_cast, tctx["edge_map"])
+    test_sim = fit.simulate(test_cast, noise, p_drop, test.range_max, seed)
+    build_p = dropout.probability(build_cast, bctx["edge_map"])
+    build_sim = fit.simulate(build_cast, noise, build_p, build.range_max, seed + 1)
+    dyn = gap.dynamic_beams(test.ranges, test_cast.ranges)
+    real_drop = np.isposinf(test.ranges)
+    ret = gap.return_gap(test.ranges, test_sim)
+    report = {
+        "log": {"path": str(path), "scans": len(scans), "beams": scans.n_beams, "build_scans": len(build),
+                "test_scans": len(test), "split": "even scans build the twin, odd scans are held out",
+                "range_quantum_m": quantum, "detector_sigma": scans.variance.to_dict()
+                if hasattr(scans.variance, "to_dict") else str(scans.variance)},
+        "map": walls.summary(), "sensor": preset_summary(scans),
+        **{k: ret[k] for k in ("hit_agreement", "balanced_hit_accuracy")},
+        "returns": ret,
+        "never_drop_baseline": gap.return_gap(test.ranges, np.where(np.isfinite(test_cast.ranges), 1.0, np.inf)),
+        "dropout_auc": gap.auc(p_drop, real_drop),
+        "dropout_auc_build_half": gap.auc(build_p, np.isposinf(build.ranges)),
+        "gaps_per_scan_sim": gap.gaps_per_scan(test_sim), "gaps_per_scan_real": gap.gaps_per_scan(test.ranges),
+        **_range_headline(gap.range_gap(test.ranges, test_sim, test_cast.ranges, test_cast.incidence,
+                                        tctx["edge_real"], dyn)),
+        "dynamic_beams": gap.dynamic_report(test.ranges, test_sim, dyn),
+        "floor": gap.floor_gap(gap.floor_pairs(test.poses, build.poses), test.ranges, build.ranges, test_sim),
+        "sigma_fit": noise.to_dict(),
+        "plane_residuals": gap.plane_ks(test.ranges, test_sim, test_cast.ranges, tctx["plane"]),
+        "dropout_model": dropout.to_dict(),
+    }
+    del build_sim
+    return Twin(build, test, walls, scene_path, ladar_preset(scans), noise, dropout, test_cast, test_sim, p_drop,
+                report)
+
+
+def _range_headline(g: dict) -> dict:
+    """The range gap with its two headline numbers first."""
+    return {"range_residual_median_m": g.pop("range_residual_median_m"),
+            "range_residual_p90_m": g.pop("range_residual_p90_m"), "range_gap": g}
+
+
+def preset_summary(scans) -> dict:
+    p = ladar_preset(scans)
+    return {"beams": scans.n_beams, "fov_deg": float(np.degrees(p["fov"])), "angle_min_deg": float(np.degrees(p["angle_min"])),
+            "angle_increment_deg": float(np.degrees(p["angle_increment"])), "range_min_m": p["range_min"],
+            "range_max_m": p["range_max"], "logged_field_of_view": scans.meta.get("field_of_view")}

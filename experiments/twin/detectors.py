@@ -1,0 +1,155 @@
+"""Do the detectors behave on the twin as on the real scans?  Features, matches, κ, the ranking.
+
+Per detector, on the held-out scans and the twin's scans at the same poses:
+
+* ``features_per_scan_real`` / ``_sim`` — every feature the detector places
+  (:func:`gradedge.experiments.scoring.features.features_from_events`, breaks on their
+  occluding side), free edges included, as the issue counts them; ``own_...`` without the
+  free edges;
+* ``match_rate_real_in_sim`` — the share of real features with a twin feature within
+  :data:`MATCH_BEAMS` beams of the same scan, and ``match_rate_sim_in_real`` the reverse;
+* ``kappa_real`` / ``kappa_sim`` with their intervals — the protocol's headline
+  (:func:`gradedge.experiments.pipeline.run.run`) on the real half read as a log
+  (:class:`~gradedge.experiments.sources.frames.LogSource`) and on the twin's scans
+  written as the same log with the same poses, so that both are cut into the same
+  windows and seen the same way;
+* ``kendall_tau`` of the detectors' κ ranking sim against real, its interval from
+  :data:`TAU_DRAWS` draws of each κ within its own interval (normal, independent).
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+import gradedge as ge
+
+__all__ = ["DETECTORS", "MATCH_BEAMS", "TAU_DRAWS", "scan_features", "feature_gap", "protocol_gap", "kendall"]
+
+DETECTORS = ("gradient", "range_jump", "breakpoint", "planar")
+MATCH_BEAMS = 2
+TAU_DRAWS = 2000
+#: The random stream of the tau interval: ``default_rng([seed, TAU_STREAM])``.
+TAU_STREAM = 4000
+
+
+def scan_features(scans, ranges: np.ndarray, detector, seed: int = 0) -> list:
+    """Per scan of ``scans`` (a LogScans) with ``ranges`` ((N, n)) in its place: (index, free) of its features."""
+    from gradedge.experiments.scoring.features import features_from_events, free_features
+    from gradedge.experiments.scoring.window import detector_kwargs
+
+    out = []
+    for k in range(len(scans)):
+        scan = scans.scan(k, ranges[k])
+        det = ge.detect_scan(scan, detector=detector.name, **detector_kwargs(detector, seed, k))
+        f = features_from_events(scan, det, "near", True)
+        free = np.isin(f.index, free_features(scan, "near", True).index)
+        out.append((np.asarray(f.index, dtype=np.int64), free))
+    return out
+
+
+def _match_share(a: list, b: list) -> float | None:
+    """Share of the features of ``a`` with one of ``b`` (same scan) within MATCH_BEAMS beams."""
+    hit = total = 0
+    for (ia, _), (ib, _) in zip(a, b):
+        total += ia.size
+        if ia.size and ib.size:
+            sb = np.sort(ib)
+            pos = np.searchsorted(sb, ia)
+            left = sb[np.clip(pos - 1, 0, sb.size - 1)]
+            right = sb[np.clip(pos, 0, sb.size - 1)]
+            hit += int(np.sum(np.minimum(np.abs(ia - left), np.abs(ia - right)) <= MATCH_BEAMS))
+    return hit / total if total else None
+
+
+def feature_gap(scans, real: np.ndarray, sim: np.ndarray, names=DETECTORS, seed: int = 0) -> dict:
+    """Features per scan and match rates of each detector, real against the twin (module docstring)."""
+    from gradedge.experiments.config import DetectorConfig
+
+    out = {}
+    for name in names:
+        d = DetectorConfig(name=name)
+        fr, fs = scan_features(scans, real, d, seed), scan_features(scans, sim, d, seed)
+        per_r = float(np.mean([i.size for i, _ in fr]))
+        per_s = float(np.mean([i.size for i, _ in fs]))
+        out[name] = {"features_per_scan_real": per_r, "features_per_scan_sim": per_s,
+                     "features_ratio_sim_to_real": per_s / per_r if per_r else None,
+                     "own_features_per_scan_real": float(np.mean([int((~f).sum()) for _, f in fr])),
+                     "own_features_per_scan_sim": float(np.mean([int((~f).sum()) for _, f in fs])),
+                     "match_rate_real_in_sim": _match_share(fr, fs), "match_rate_sim_in_real": _match_share(fs, fr)}
+    return out
+
+
+def protocol_gap(scans, real: np.ndarray, sim: np.ndarray, names=DETECTORS, settings=None, windows=None,
+                 seed: int = 0) -> dict:
+    """κ of each detector on the real half and on the twin (module docstring), and the ranking's τ."""
+    import gradedge.io as gio
+    from gradedge.experiments.config import DetectorConfig
+    from gradedge.experiments.pipeline.run import ProtocolSettings, run
+    from gradedge.experiments.sources.frames import LogSource
+    from gradedge.experiments.sources.log_config import ReadOptions
+
+    settings = ProtocolSettings() if settings is None else settings
+    read = ReadOptions(range_sigma=scans.variance)
+    out = {"protocol": {"eps_m": list(settings.eps_m), "counts": [c for c in settings.counts],
+                        "draws": settings.draws, "bootstrap": settings.bootstrap,
+                        "source": "the held-out scans as a CARMEN log, and the twin's scans at the same poses"},
+           "detectors": {}}
+    with tempfile.TemporaryDirectory(prefix="gradedge-twin-") as tmp:
+        paths = {}
+        for half, ranges in (("real", real), ("sim", sim)):
+            paths[half] = Path(tmp) / f"{half}.log"
+            gio.write_carmen(paths[half], [scans.scan(k, ranges[k]) for k in range(len(scans))],
+                             no_return_code=scans.range_max)
+        for name in names:
+            row = {}
+            for half in ("real", "sim"):
+                res = run(LogSource(paths[half], read, windows), DetectorConfig(name=name), settings, seed)
+                h = res.score.headline()
+                if h is None:  # the headline cell not in the table: the first one
+                    h = res.score.rows[0]
+                row[f"kappa_{half}"] = _num(h["kappa"])
+                row[f"kappa_{half}_ci95"] = [_num(v) for v in h["kappa_ci95"]]
+                row[f"windows_{half}"] = len(res.features)
+            row["eps_m"], row["count"] = h["eps_m"], h["count"]
+            out["detectors"][name] = row
+    out.update(kendall(out["detectors"], seed))
+    return out
+
+
+def _num(v):
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def kendall(rows: dict, seed: int = 0) -> dict:
+    """τ between the detectors' κ sim and real, and its interval (module docstring)."""
+    from scipy.stats import kendalltau
+
+    names = [n for n, r in rows.items() if r["kappa_real"] is not None and r["kappa_sim"] is not None]
+    if len(names) < 2:
+        return {"kendall_tau": None, "kendall_tau_ci95": None}
+    ks = np.array([rows[n]["kappa_sim"] for n in names])
+    kr = np.array([rows[n]["kappa_real"] for n in names])
+    tau = kendalltau(ks, kr).statistic
+
+    def spread(n, half):
+        lo, hi = rows[n][f"kappa_{half}_ci95"]
+        return 0.0 if lo is None or hi is None else (hi - lo) / (2 * 1.959964)
+
+    ss = np.array([spread(n, "sim") for n in names])
+    sr = np.array([spread(n, "real") for n in names])
+    rng = np.random.default_rng([seed, TAU_STREAM])
+    taus = []
+    for _ in range(TAU_DRAWS):
+        t = kendalltau(ks + ss * rng.standard_normal(ks.size), kr + sr * rng.standard_normal(kr.size)).statistic
+        taus.append(0.0 if not math.isfinite(t) else t)
+    return {"kendall_tau": _num(tau) if math.isfinite(tau) else None,
+            "kendall_tau_ci95": [float(np.percentile(taus, 2.5)), float(np.percentile(taus, 97.5))],
+            "kendall_tau_interval": f"{TAU_DRAWS} draws of each kappa, normal within its own 95 % interval, "
+                                    f"independent",
+            "ranking_real": sorted(names, key=lambda n: -rows[n]["kappa_real"]),
+            "ranking_sim": sorted(names, key=lambda n: -rows[n]["kappa_sim"])}

@@ -1,0 +1,186 @@
+"""The sim-to-real gap on the held-out half, and the real-vs-real floor it reads against.
+
+All arrays are (N, n): scan k, beam i of the test half; ranges in m, +inf no return.
+
+* **Returns.**  ``hit_agreement`` = P(sim and real agree on return / no return);
+  ``balanced_hit_accuracy`` = the mean of the recall on real returns and the recall on
+  real no-returns (a twin that never drops a beam scores 0.5, however often the sensor
+  returns); ``dropout_auc`` = the area under the ROC curve of the dropout model's
+  probability against the real no-returns (Mann–Whitney, ties counted half).
+* **Ranges** on beams that return in both: |r_sim − r_real|, median and 90th
+  percentile, broken down by range, incidence and distance to the nearest jump of the
+  real scan.  *Dynamic* beams — real shorter than the map by more than
+  :data:`DYNAMIC_M` in a run of at least :data:`DYNAMIC_RUN` beams (a person, a moved
+  chair, a door) — are counted and reported apart; the headline includes them, and
+  ``static`` repeats it without them.
+* **Floor.**  Each test scan with a build scan within :data:`FLOOR_POSITION_M` and
+  :data:`FLOOR_HEADING_DEG` of its pose (the robot standing still, or passing again):
+  the same numbers between the two real scans, beam by beam, and the twin's on those
+  same test scans.
+* **Planes.**  The residuals r − r_map on plane beams, sim against real: their
+  two-sample Kolmogorov–Smirnov statistic.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gradedge.experiments.twin.fit import EDGE_BINS, INCIDENCE_BINS_DEG, RANGE_BINS
+
+__all__ = ["auc", "return_gap", "range_gap", "dynamic_beams", "floor_pairs", "floor_gap", "plane_ks",
+           "DYNAMIC_M", "DYNAMIC_RUN", "FLOOR_POSITION_M", "FLOOR_HEADING_DEG"]
+
+DYNAMIC_M = 0.3
+DYNAMIC_RUN = 3
+FLOOR_POSITION_M = 0.02
+FLOOR_HEADING_DEG = 0.5
+
+
+def auc(score: np.ndarray, positive: np.ndarray) -> float | None:
+    """Area under the ROC curve of ``score`` for ``positive`` ((m,) each); None without both classes."""
+    from scipy.stats import rankdata
+
+    score, positive = np.asarray(score, dtype=np.float64).ravel(), np.asarray(positive, dtype=bool).ravel()
+    n1, n0 = int(positive.sum()), int((~positive).sum())
+    if n1 == 0 or n0 == 0:
+        return None
+    ranks = rankdata(score)
+    return float((ranks[positive].sum() - n1 * (n1 + 1) / 2.0) / (n1 * n0))
+
+
+def _stats(d: np.ndarray) -> dict:
+    d = np.abs(d[np.isfinite(d)])
+    if d.size == 0:
+        return {"beams": 0, "median_m": None, "p90_m": None}
+    return {"beams": int(d.size), "median_m": float(np.median(d)), "p90_m": float(np.percentile(d, 90))}
+
+
+def return_gap(real: np.ndarray, sim: np.ndarray, valid: np.ndarray | None = None) -> dict:
+    """Return / no-return agreement of ``sim`` with ``real`` on the ``valid`` beams (default all)."""
+    v = np.ones(real.shape, dtype=bool) if valid is None else valid
+    hr, hs = np.isfinite(real)[v], np.isfinite(sim)[v]
+    rec_ret = float(np.mean(hs[hr])) if hr.any() else None
+    rec_none = float(np.mean(~hs[~hr])) if (~hr).any() else None
+    parts = [x for x in (rec_ret, rec_none) if x is not None]
+    return {"beams": int(hr.size), "hit_agreement": float(np.mean(hr == hs)),
+            "balanced_hit_accuracy": float(np.mean(parts)) if parts else None,
+            "recall_returns": rec_ret, "recall_no_returns": rec_none,
+            "no_return_rate_real": float(np.mean(~hr)), "no_return_rate_sim": float(np.mean(~hs))}
+
+
+def gaps_per_scan(ranges: np.ndarray) -> float:
+    """Mean number of runs of no-return beams per scan."""
+    miss = ~np.isfinite(ranges)
+    starts = miss & ~np.concatenate([np.zeros((miss.shape[0], 1), dtype=bool), miss[:, :-1]], axis=1)
+    return float(starts.sum(axis=1).mean())
+
+
+def dynamic_beams(real: np.ndarray, map_ranges: np.ndarray) -> np.ndarray:
+    """(N, n) bool: beams in a run of >= DYNAMIC_RUN where the real return is DYNAMIC_M
+    or more in front of the map's (module docstring)."""
+    with np.errstate(invalid="ignore"):
+        short = np.isfinite(real) & (real < map_ranges - DYNAMIC_M)
+    out = np.zeros_like(short)
+    for k in range(short.shape[0]):
+        s = np.concatenate([[False], short[k], [False]]).astype(np.int8)
+        d = np.diff(s)
+        for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+            if b - a >= DYNAMIC_RUN:
+                out[k, a:b] = True
+    return out
+
+
+def _breakdown(d: np.ndarray, key: np.ndarray, edges, unit: str) -> list:
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        m = (key >= lo) & (key < hi)
+        out.append({f"{unit}": [lo, hi if hi < 10**6 else None], **_stats(d[m])})
+    return out
+
+
+def range_gap(real: np.ndarray, sim: np.ndarray, map_ranges: np.ndarray, incidence: np.ndarray,
+              edge_real: np.ndarray, dynamic: np.ndarray) -> dict:
+    """|r_sim − r_real| on the beams that return in both, with its breakdowns (module docstring)."""
+    both = np.isfinite(real) & np.isfinite(sim)
+    d = np.where(both, sim - np.where(both, real, 0.0), np.nan)
+    big = both & (np.abs(np.nan_to_num(d)) > DYNAMIC_M)
+    near = big & (edge_real <= 2)
+    static = both & ~dynamic
+    return {"range_residual_median_m": _stats(d[both])["median_m"], "range_residual_p90_m": _stats(d[both])["p90_m"],
+            "beams_both": int(both.sum()),
+            "static": _stats(d[static]),
+            "misses_over_0.3m": {"beams": int(big.sum()), "within_2_beams_of_a_jump": int(near.sum()),
+                                 "dynamic": int((big & dynamic).sum())},
+            "by_range": _breakdown(d[both], real[both], RANGE_BINS, "range_m"),
+            "by_incidence": _breakdown(d[both], np.degrees(np.nan_to_num(incidence[both], nan=89.9)),
+                                       INCIDENCE_BINS_DEG, "incidence_deg"),
+            "by_edge": _breakdown(d[both], edge_real[both], EDGE_BINS, "beams_to_jump")}
+
+
+def dynamic_report(real: np.ndarray, sim: np.ndarray, dynamic: np.ndarray) -> dict:
+    both = np.isfinite(real) & np.isfinite(sim)
+    runs = int(sum(np.sum(np.diff(np.concatenate([[0], row.astype(np.int8), [0]])) == 1) for row in dynamic))
+    d = np.where(both & dynamic, sim - np.where(both, real, 0.0), np.nan)
+    return {"rule": f"real return >= {DYNAMIC_M} m in front of the map in a run of >= {DYNAMIC_RUN} beams",
+            "beams": int(dynamic.sum()), "share_of_returns": float(dynamic.sum() / max(1, np.isfinite(real).sum())),
+            "bursts": runs, "scans_with_any": int(dynamic.any(axis=1).sum()),
+            "residual": _stats(d[np.isfinite(d)])}
+
+
+def floor_pairs(test_poses: np.ndarray, build_poses: np.ndarray) -> list:
+    """[(test row, build row, distance m, heading difference deg)]: each test scan's nearest
+    build scan within FLOOR_POSITION_M and FLOOR_HEADING_DEG (module docstring)."""
+    from scipy.spatial import cKDTree
+
+    if not len(build_poses):
+        return []
+    tree = cKDTree(build_poses[:, :2])
+    out = []
+    for i, cand in enumerate(tree.query_ball_point(test_poses[:, :2], FLOOR_POSITION_M)):
+        best = None
+        for j in cand:
+            dh = abs((test_poses[i, 2] - build_poses[j, 2] + np.pi) % (2 * np.pi) - np.pi)
+            dist = float(np.hypot(*(test_poses[i, :2] - build_poses[j, :2])))
+            if np.degrees(dh) <= FLOOR_HEADING_DEG and (best is None or dist < best[2]):
+                best = (i, int(j), dist, float(np.degrees(dh)))
+        if best is not None:
+            out.append(best)
+    return out
+
+
+def floor_gap(pairs: list, test_real: np.ndarray, build_real: np.ndarray, test_sim: np.ndarray) -> dict:
+    """The real-vs-real floor on ``pairs`` (:func:`floor_pairs`) beside the twin's gap on the same test scans."""
+    rule = (f"test scans with a build scan within {FLOOR_POSITION_M} m and {FLOOR_HEADING_DEG} deg of their pose; "
+            "beam by beam")
+    if not pairs:
+        return {"pairs": 0, "rule": rule, "note": "the log has no such pair: no floor"}
+    ti = np.array([p[0] for p in pairs])
+    bj = np.array([p[1] for p in pairs])
+    a, b, s = test_real[ti], build_real[bj], test_sim[ti]
+
+    def summary(x, y):
+        both = np.isfinite(x) & np.isfinite(y)
+        d = np.where(both, x - np.where(both, y, 0.0), np.nan)
+        st = _stats(d[both])
+        ret = return_gap(x, y)
+        return {"range_residual_median_m": st["median_m"], "range_residual_p90_m": st["p90_m"], "beams_both": st["beams"],
+                "hit_agreement": ret["hit_agreement"], "balanced_hit_accuracy": ret["balanced_hit_accuracy"]}
+
+    return {"pairs": len(pairs), "rule": rule,
+            "pose_distance_m_median": float(np.median([p[2] for p in pairs])),
+            "heading_difference_deg_median": float(np.median([p[3] for p in pairs])),
+            "real_vs_real": summary(a, b), "twin_on_same_scans": summary(a, s)}
+
+
+def plane_ks(real: np.ndarray, sim: np.ndarray, map_ranges: np.ndarray, plane: np.ndarray) -> dict:
+    """Two-sample KS statistic of r − r_map on plane beams, real against sim."""
+    from scipy.stats import ks_2samp
+
+    er = (real - map_ranges)[plane & np.isfinite(real)]
+    es = (sim - map_ranges)[plane & np.isfinite(sim)]
+    if er.size < 2 or es.size < 2:
+        return {"ks_statistic": None, "beams_real": int(er.size), "beams_sim": int(es.size)}
+    ks = ks_2samp(er, es)
+    return {"ks_statistic": float(ks.statistic), "beams_real": int(er.size), "beams_sim": int(es.size),
+            "real_sigma_mad_m": float(1.4826 * np.median(np.abs(er - np.median(er)))),
+            "sim_sigma_mad_m": float(1.4826 * np.median(np.abs(es - np.median(es))))}

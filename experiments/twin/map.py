@@ -1,0 +1,244 @@
+"""The twin's map: an occupancy grid of one half of a posed log, its walls as quads, a mesh scene file.
+
+1. **Grid.**  Every return of the build half counts a *hit* in its cell (``resolution``
+   m squares); every beam counts a *pass* in the cells it crosses on its way, up to
+   :data:`CARVE_MARGIN` cells short of its return (pass-through carving).  A cell is
+   occupied when it has at least :data:`MIN_HITS` hits and hits make at least
+   :data:`MIN_HIT_RATIO` of its hits and passes: a person walking by is hit a few times
+   and passed through many more, a wall is hit every time it is seen.
+2. **Walls.**  Each occupied cell's surface is the local line of the returns in it and
+   its occupied neighbours (3 x 3 cells; principal axis of their scatter); its wall is a
+   segment of that line through the cell's own mean, :data:`SEGMENT_OVERLAP` cells long
+   so that neighbouring segments overlap and no beam slips between them.
+3. **Scene.**  Each segment becomes a vertical quad (two triangles) ``wall_height`` m
+   tall centred on the scan height; the quads are one ``kind = "mesh"`` object of a
+   scene file (:mod:`gradedge.scenes.loader`), a PLY beside it, within the limits of
+   :mod:`gradedge.scenes.limits` (at most :data:`~gradedge.scenes.limits.MAX_POSES` of
+   the held-out poses as the scene's poses, evenly spread; the full list in ``poses.csv``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gradedge.scenes import limits
+
+__all__ = ["WallMap", "build_map", "write_scene", "ladar_preset", "MIN_HITS", "MIN_HIT_RATIO", "CARVE_MARGIN",
+           "SEGMENT_OVERLAP", "SCAN_HEIGHT", "WALL_HEIGHT"]
+
+#: Least hits of an occupied cell.
+MIN_HITS = 2
+#: Least share of hits among a cell's hits and passes for it to be occupied.
+MIN_HIT_RATIO = 0.3
+#: Cells short of a return where its beam stops carving: the range noise and the
+#: cell's own extent must not carve the wall the beam hit.
+CARVE_MARGIN = 2.0
+#: A wall segment's length in cells: the diagonal of a cell (a wall at 45° crosses a
+#: cell over sqrt(2) of its side) with 10 % overlap.
+SEGMENT_OVERLAP = math.sqrt(2.0) * 1.1
+#: The scene's scan height (m) and its quads' height (m): a 2-D log has no third
+#: dimension, so the walls are short vertical strips around the scan plane.
+SCAN_HEIGHT = 0.5
+WALL_HEIGHT = 0.4
+
+
+@dataclass(frozen=True, eq=False)
+class WallMap:
+    """The walls of the map.
+
+    Attributes
+    ----------
+    segments : (m, 2, 2) float
+        Each wall's two end points in the world plane (m).
+    normals : (m, 2) float
+        Unit normal of each (sign arbitrary).
+    cells : (m, 2) int
+        The grid cell each wall came from (column, row).
+    hits, passes : (m,) int
+        That cell's returns and beams through it.
+    line_rms : (m,) float
+        RMS distance of the neighbourhood's returns from the wall's line (m): the
+        map's own thickness where it is flat, larger at corners and clutter.
+    resolution : float
+        Cell size (m).
+    origin : (2,) float
+        World position of cell (0, 0)'s lower-left corner (m).
+    occupied_cells, free_cells : int
+        Cells occupied, and cells hit at least once but carved away.
+    """
+
+    segments: np.ndarray
+    normals: np.ndarray
+    cells: np.ndarray
+    hits: np.ndarray
+    passes: np.ndarray
+    line_rms: np.ndarray
+    resolution: float
+    origin: np.ndarray
+    occupied_cells: int
+    free_cells: int
+
+    def __len__(self) -> int:
+        return int(self.segments.shape[0])
+
+    def summary(self) -> dict:
+        return {"walls": len(self), "resolution_m": self.resolution, "occupied_cells": self.occupied_cells,
+                "carved_cells": self.free_cells, "min_hits": MIN_HITS, "min_hit_ratio": MIN_HIT_RATIO,
+                "carve_margin_cells": CARVE_MARGIN, "segment_length_m": SEGMENT_OVERLAP * self.resolution,
+                "line_rms_median_m": float(np.median(self.line_rms)) if len(self) else None}
+
+
+def _cell_counts(scans, resolution: float, origin: np.ndarray, shape: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """(hits, passes): (shape) int counts of returns in each cell and beams through it."""
+    nx, ny = shape
+    hits = np.zeros(nx * ny, dtype=np.int64)
+    passes = np.zeros(nx * ny, dtype=np.int64)
+    step = 0.7 * resolution  # below the cell size: a beam skips no cell it crosses (bar corners)
+    angles = scans.world_angles()
+    pts = scans.points()
+    for k in range(len(scans)):
+        r = scans.ranges[k]
+        ok = np.isfinite(r) & (r > 0)
+        if not ok.any():
+            continue
+        p = pts[k, ok]
+        ij = np.floor((p - origin) / resolution).astype(np.int64)
+        hits += np.bincount(ij[:, 0] * ny + ij[:, 1], minlength=nx * ny)
+        # free space: samples along each beam up to CARVE_MARGIN cells short of its return
+        rr, a = r[ok], angles[k, ok]
+        reach = rr - CARVE_MARGIN * resolution
+        n = np.maximum(0, np.floor(reach / step).astype(np.int64))
+        if n.sum() == 0:
+            continue
+        beam = np.repeat(np.arange(rr.size), n)
+        t = (np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)) * step
+        x = scans.origins[k, 0] + t * np.cos(a[beam])
+        y = scans.origins[k, 1] + t * np.sin(a[beam])
+        ci = np.floor((x - origin[0]) / resolution).astype(np.int64)
+        cj = np.floor((y - origin[1]) / resolution).astype(np.int64)
+        inside = (ci >= 0) & (ci < nx) & (cj >= 0) & (cj < ny)
+        flat = np.unique(ci[inside] * ny + cj[inside] + beam[inside].astype(np.int64) * (nx * ny))
+        passes += np.bincount(flat % (nx * ny), minlength=nx * ny)  # once per beam and cell
+    return hits.reshape(nx, ny), passes.reshape(nx, ny)
+
+
+def _box_sum(a: np.ndarray) -> np.ndarray:
+    """(nx, ny): the sum of ``a`` over each cell's 3 x 3 neighbourhood (zero outside)."""
+    p = np.pad(a, 1)
+    return sum(p[1 + di:p.shape[0] - 1 + di, 1 + dj:p.shape[1] - 1 + dj] for di in (-1, 0, 1) for dj in (-1, 0, 1))
+
+
+def build_map(scans, resolution: float = 0.03) -> WallMap:
+    """The walls of ``scans`` (a :class:`~gradedge.experiments.twin.logscans.LogScans`, the build half); module docstring."""
+    if not (isinstance(resolution, (int, float)) and 0.005 <= resolution <= 1.0):
+        raise ValueError(f"map resolution must be between 0.005 and 1 m, got {resolution!r}")
+    pts = scans.points()
+    ok = np.isfinite(scans.ranges) & (scans.ranges > 0)
+    p = pts[ok]
+    if p.shape[0] < 10:
+        raise ValueError(f"{scans.path}: {p.shape[0]} returns in the build half, too few to map")
+    lo = np.minimum(p.min(axis=0), scans.origins.min(axis=0)) - 2 * resolution
+    hi = np.maximum(p.max(axis=0), scans.origins.max(axis=0)) + 2 * resolution
+    shape = tuple(int(v) for v in np.ceil((hi - lo) / resolution).astype(np.int64) + 1)
+    if shape[0] * shape[1] > 50_000_000:
+        raise ValueError(f"{scans.path}: the map would have {shape[0]} x {shape[1]} cells of {resolution:g} m; "
+                         f"raise the resolution")
+    hits, passes = _cell_counts(scans, resolution, lo, shape)
+    occ = (hits >= MIN_HITS) & (hits >= MIN_HIT_RATIO * (hits + passes))
+    # the returns of occupied cells: per-cell sums of 1, x, y, xx, xy, yy (x, y relative to the cell's corner)
+    ij = np.floor((p - lo) / resolution).astype(np.int64)
+    keep = occ[ij[:, 0], ij[:, 1]]
+    ij, q = ij[keep], p[keep] - lo
+    flat = ij[:, 0] * shape[1] + ij[:, 1]
+    size = shape[0] * shape[1]
+    m = [np.bincount(flat, weights=w, minlength=size).reshape(shape)
+         for w in (np.ones(len(q)), q[:, 0], q[:, 1], q[:, 0] ** 2, q[:, 0] * q[:, 1], q[:, 1] ** 2)]
+    nb = [_box_sum(a) for a in m]
+    ci, cj = np.nonzero(occ)
+    n0 = m[0][ci, cj]
+    mean_own = np.column_stack([m[1][ci, cj], m[2][ci, cj]]) / n0[:, None]
+    N = nb[0][ci, cj]
+    mx, my = nb[1][ci, cj] / N, nb[2][ci, cj] / N
+    sxx = nb[3][ci, cj] / N - mx * mx
+    sxy = nb[4][ci, cj] / N - mx * my
+    syy = nb[5][ci, cj] / N - my * my
+    # principal axis of the 2 x 2 scatter: the line's direction; the smaller eigenvalue its thickness²
+    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    d = np.column_stack([np.cos(theta), np.sin(theta)])
+    normal = np.column_stack([-d[:, 1], d[:, 0]])
+    tr, det = sxx + syy, sxx * syy - sxy * sxy
+    lam_min = np.maximum(0.0, 0.5 * tr - np.sqrt(np.maximum(0.0, 0.25 * tr * tr - det)))
+    # the cell's own mean moved onto the neighbourhood's line, along the normal (the line's
+    # offset averages 9 cells' returns: 2 mm less spread of the map against the scans on fr079)
+    centre = np.column_stack([mx, my])
+    c = mean_own - normal * np.sum((mean_own - centre) * normal, axis=1)[:, None]
+    half = 0.5 * SEGMENT_OVERLAP * resolution
+    seg = np.stack([c - half * d, c + half * d], axis=1) + lo
+    order = np.lexsort((cj, ci))
+    return WallMap(seg[order], normal[order], np.column_stack([ci, cj])[order], hits[ci, cj][order],
+                   passes[ci, cj][order], np.sqrt(lam_min)[order], float(resolution), lo,
+                   int(occ.sum()), int(((hits > 0) & ~occ).sum()))
+
+
+def wall_mesh(walls: WallMap, scan_height: float = SCAN_HEIGHT, height: float = WALL_HEIGHT):
+    """(V, F): the walls as vertical quads, (4 m, 3) float vertices (m) and (2 m, 3) int faces."""
+    a, b = walls.segments[:, 0], walls.segments[:, 1]
+    z0, z1 = scan_height - height / 2, scan_height + height / 2
+    m = len(walls)
+    V = np.empty((m, 4, 3))
+    V[:, 0, :2], V[:, 1, :2], V[:, 2, :2], V[:, 3, :2] = a, b, b, a
+    V[:, :2, 2], V[:, 2:, 2] = z0, z1
+    base = 4 * np.arange(m)[:, None]
+    F = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]], axis=1).reshape(-1, 3)
+    return V.reshape(-1, 3), F.astype(np.int64)
+
+
+def ladar_preset(scans) -> dict:
+    """The log's scanner as a :class:`gradedge.sim.LadarConfig` table: its beams (fov
+    spans the first to the last beam, so the preset has the log's beam count), limits,
+    line of sight (no footprint: the fitted noise and dropouts are applied after the cast)."""
+    n = scans.n_beams
+    return {"angle_increment": scans.angle_increment, "fov": (n - 1) * scans.angle_increment,
+            "angle_min": scans.angle_min, "range_min": scans.range_min, "range_max": scans.range_max,
+            "noise": {"model": "ideal"}, "beam_divergence": 0.0, "sub_rays": 1}
+
+
+def _scene_poses(poses: np.ndarray) -> list:
+    """At most MAX_POSES of ``poses`` ((N, 3)), evenly spread, none within MIN_POSE_SPACING of another."""
+    take = np.unique(np.linspace(0, len(poses) - 1, min(len(poses), limits.MAX_POSES)).round().astype(int))
+    out = []
+    for k in take:
+        x, y, h = poses[k]
+        if all(math.hypot(x - u, y - v) >= 2 * limits.MIN_POSE_SPACING for u, v, _ in out):
+            out.append((float(x), float(y), float(h)))
+    return out
+
+
+def write_scene(walls: WallMap, test_poses: np.ndarray, folder: Path, name: str) -> Path:
+    """Write ``folder/twin_scene.toml`` and ``folder/twin_walls.ply`` (the walls' mesh);
+    returns the scene file's path.  ``test_poses``: (N, 3) the held-out scans' vehicle poses."""
+    import trimesh
+
+    from gradedge.experiments.config import dump_toml
+
+    V, F = wall_mesh(walls)
+    if F.shape[0] > min(limits.MAX_OBJECT_TRIANGLES, 200_000):
+        raise ValueError(f"the map has {F.shape[0]} wall triangles, more than a mesh file may hold (200000): "
+                         f"raise the map resolution")
+    ply = folder / "twin_walls.ply"
+    ply.write_bytes(trimesh.Trimesh(vertices=V, faces=F, process=False).export(file_type="ply"))
+    poses = _scene_poses(test_poses)
+    scene = {"scene": {"name": name, "description": f"twin of {name}: walls mapped from the log's even scans",
+                       "scan_height": SCAN_HEIGHT, "max_edge": 1.0,
+                       "poses_deg": [[x, y, math.degrees(h)] for x, y, h in poses]}}
+    # dump_toml writes tables, not arrays of tables: the one [[objects]] entry by hand
+    text = dump_toml(scene) + ('\n[[objects]]\nname = "walls"\nkind = "mesh"\n'
+                               'pose = { x = 0.0, y = 0.0, yaw_deg = 0.0 }\nreflectance = 0.5\n'
+                               f'[objects.params]\nfile = "{ply.name}"\n')
+    path = folder / "twin_scene.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
