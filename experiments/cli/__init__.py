@@ -58,7 +58,8 @@ def _version() -> str:
 #: Subcommands whose modules are imported only when the parser must know them (another
 #: command, ``--help``, a typo), and those modules.
 _COMMAND_MODULES = (("figures", "gradedge.experiments.cli.cmd_figures"), ("sweep", "gradedge.experiments.cli.cmd_sweep"),
-                    ("repeatability3d", "gradedge.experiments.cli.cmd_repeatability3d"))
+                    ("repeatability3d", "gradedge.experiments.cli.cmd_repeatability3d"),
+                    ("twin", "gradedge.experiments.cli.cmd_twin"))
 
 
 #: The subcommands whose modules build the parser on every start, in the order of

@@ -200,7 +200,8 @@ def fit_noise(real: np.ndarray, twin: Cast, ctx: dict, quantum: float) -> NoiseF
     # second differences r[i-1] - 2 r[i] + r[i+1] of three plane beams: variance 6 σ² (the
     # wall's own curvature in range, r·γ² at most, is far below σ at the log's increments)
     p3 = plane[:, :-2] & plane[:, 1:-1] & plane[:, 2:]
-    d2 = (real[:, :-2] - 2.0 * real[:, 1:-1] + real[:, 2:])[p3]
+    with np.errstate(invalid="ignore"):  # inf - inf off the plane beams, dropped by p3
+        d2 = (real[:, :-2] - 2.0 * real[:, 1:-1] + real[:, 2:])[p3]
     sensor = fit_sigma_line(twin.ranges[:, 1:-1][p3], d2, scale=1.0 / math.sqrt(6.0), floor=quantum / 2)
     z = np.abs(e) / residual(r)
     beyond = z > 3.0

@@ -176,8 +176,9 @@ def plane_ks(real: np.ndarray, sim: np.ndarray, map_ranges: np.ndarray, plane: n
     """Two-sample KS statistic of r − r_map on plane beams, real against sim."""
     from scipy.stats import ks_2samp
 
-    er = (real - map_ranges)[plane & np.isfinite(real)]
-    es = (sim - map_ranges)[plane & np.isfinite(sim)]
+    with np.errstate(invalid="ignore"):  # inf - inf off the plane beams
+        er = (real - map_ranges)[plane & np.isfinite(real)]
+        es = (sim - map_ranges)[plane & np.isfinite(sim)]
     if er.size < 2 or es.size < 2:
         return {"ks_statistic": None, "beams_real": int(er.size), "beams_sim": int(es.size)}
     ks = ks_2samp(er, es)
