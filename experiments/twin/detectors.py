@@ -112,7 +112,8 @@ def protocol_gap(scans, real: np.ndarray, sim: np.ndarray, names=DETECTORS, sett
                 if h is None:  # the headline cell not in the table: the first one
                     h = res.score.rows[0]
                 row[f"kappa_{half}"] = _num(h["kappa"])
-                row[f"kappa_{half}_ci95"] = [_num(v) for v in h["kappa_ci95"]]
+                ci = h["kappa_ci95"]  # None: too few windows for an interval
+                row[f"kappa_{half}_ci95"] = None if ci is None else [_num(v) for v in ci]
                 row[f"windows_{half}"] = len(res.features)
             row["eps_m"], row["count"] = h["eps_m"], h["count"]
             out["detectors"][name] = row
@@ -121,6 +122,8 @@ def protocol_gap(scans, real: np.ndarray, sim: np.ndarray, names=DETECTORS, sett
 
 
 def _num(v):
+    if v is None:
+        return None
     v = float(v)
     return v if math.isfinite(v) else None
 
@@ -137,7 +140,7 @@ def kendall(rows: dict, seed: int = 0) -> dict:
     tau = kendalltau(ks, kr).statistic
 
     def spread(n, half):
-        lo, hi = rows[n][f"kappa_{half}_ci95"]
+        lo, hi = rows[n][f"kappa_{half}_ci95"] or (None, None)
         return 0.0 if lo is None or hi is None else (hi - lo) / (2 * 1.959964)
 
     ss = np.array([spread(n, "sim") for n in names])

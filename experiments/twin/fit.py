@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Cast", "cast", "jump_distance", "beam_context", "SigmaLine", "fit_sigma_line", "NoiseFit", "fit_noise", "DropoutModel", "fit_dropout",
+__all__ = ["Cast", "cast", "jump_distance", "beam_context", "SigmaLine", "robust_sigma", "fit_sigma_line", "NoiseFit", "fit_noise", "DropoutModel", "fit_dropout",
            "RANGE_BINS", "INCIDENCE_BINS_DEG", "EDGE_BINS", "JUMP_M", "simulate"]
 
 #: Range bins (m), incidence bins (deg) and distance-to-jump bins (beams) of the fits and breakdowns.
@@ -115,20 +115,41 @@ class SigmaLine:
                 "by_range": [{"range_m": [lo, hi], "n": n, "sigma_m": s, "bias_m": b} for lo, hi, n, s, b in self.bins]}
 
 
-def fit_sigma_line(r: np.ndarray, e: np.ndarray, scale: float = 1.0, floor: float = 0.0) -> SigmaLine:
+#: σ of a Gaussian clipped at ±3σ relative to its σ: sqrt(1 - 6 φ(3) / (2 Φ(3) - 1)).
+_CLIP3 = 0.98657
+
+
+def robust_sigma(e: np.ndarray, iterations: int = 5) -> tuple[float, float]:
+    """(σ, centre) of ``e`` ((m,) m) without its outliers: from 1.4826 MAD (the RMS when
+    MAD is 0), the RMS of the values within 3σ of their mean, corrected for the clip,
+    iterated.  Unlike MAD alone it varies smoothly on quantised values (fr079 and the
+    tests write ranges to the cm: MAD of cm steps is a whole number of cm)."""
+    c = float(np.median(e))
+    s = float(1.4826 * np.median(np.abs(e - c)))
+    if s == 0.0:
+        s = float(np.sqrt(np.mean((e - c) ** 2)))
+    for _ in range(iterations):
+        if s == 0.0:
+            break
+        kept = e[np.abs(e - c) < 3.0 * s]
+        if kept.size < 10:
+            break
+        c = float(kept.mean())
+        s = float(kept.std()) / _CLIP3
+    return s, c
+
+
+def fit_sigma_line(r: np.ndarray, e: np.ndarray, scale: float = 1.0) -> SigmaLine:
     """Fit σ(r) to values ``e`` ((m,) m) at ranges ``r``: per range bin of at least 30 values
-    the robust spread ``scale`` · 1.4826 · MAD (its RMS when MAD is below ``floor``, a
-    quantised spread), then weighted least squares of a line (weights √count), or a
-    constant when the line would not keep σ positive or the bins span under 0.5 m."""
+    ``scale`` times their :func:`robust_sigma`, then weighted least squares of a line
+    (weights √count), or a constant when the line would not keep σ positive or the bins
+    span under 0.5 m."""
     bins, x, y, w = [], [], [], []
     for lo, hi in zip(RANGE_BINS[:-1], RANGE_BINS[1:]):
         m = (r >= lo) & (r < hi)
         if m.sum() < 30:
             continue
-        med = float(np.median(e[m]))
-        s = float(1.4826 * np.median(np.abs(e[m] - med)))
-        if s < floor:
-            s = float(np.sqrt(np.mean((e[m] - med) ** 2)))
+        s, med = robust_sigma(e[m])
         s *= scale
         bins.append((lo, hi, int(m.sum()), s, med))
         x.append(float(np.median(r[m])))
@@ -178,14 +199,14 @@ class NoiseFit:
         return np.sqrt(np.maximum(s * s - self.quantum ** 2 / 12.0, (0.25 * s) ** 2))
 
     def to_dict(self) -> dict:
-        return {"model": "sigma(r) = sigma0 + slope * r of the sensor (map-free: 1.4826 MAD of the scans' second "
+        return {"model": "sigma(r) = sigma0 + slope * r of the sensor (map-free: robust sigma of the scans' second "
                          "differences / sqrt 6 on plane beams, by range bin); the twin draws it with the range "
                          "quantum removed in quadrature, plus a Gaussian tail",
                 "sigma0_m": self.sensor.sigma0, "slope_m_per_m": self.sensor.slope,
                 "fit_residual_rel_rms": self.sensor.fit_residual, "range_quantum_m": self.quantum,
                 "tail_fraction": self.tail_fraction, "tail_sigma_m": self.tail_sigma,
                 "sensor": self.sensor.to_dict(),
-                "against_map": {"model": "1.4826 MAD of r_real - r_map on plane beams by range bin (sensor, pose "
+                "against_map": {"model": "robust sigma of r_real - r_map on plane beams by range bin (sensor, pose "
                                          "and map errors together)", **self.residual.to_dict()}}
 
 
@@ -196,13 +217,13 @@ def fit_noise(real: np.ndarray, twin: Cast, ctx: dict, quantum: float) -> NoiseF
     r = twin.ranges[plane]
     if e.size < 50:
         raise ValueError(f"{e.size} plane beams where the scans and the map agree: too few to fit the range noise")
-    residual = fit_sigma_line(r, e, floor=quantum / 4)
+    residual = fit_sigma_line(r, e)
     # second differences r[i-1] - 2 r[i] + r[i+1] of three plane beams: variance 6 σ² (the
     # wall's own curvature in range, r·γ² at most, is far below σ at the log's increments)
     p3 = plane[:, :-2] & plane[:, 1:-1] & plane[:, 2:]
     with np.errstate(invalid="ignore"):  # inf - inf off the plane beams, dropped by p3
         d2 = (real[:, :-2] - 2.0 * real[:, 1:-1] + real[:, 2:])[p3]
-    sensor = fit_sigma_line(twin.ranges[:, 1:-1][p3], d2, scale=1.0 / math.sqrt(6.0), floor=quantum / 2)
+    sensor = fit_sigma_line(twin.ranges[:, 1:-1][p3], d2, scale=1.0 / math.sqrt(6.0))
     z = np.abs(e) / residual(r)
     beyond = z > 3.0
     tail_fraction = max(0.0, float(beyond.mean()) - 0.0027)  # above what a Gaussian puts there

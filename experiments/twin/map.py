@@ -31,9 +31,15 @@ __all__ = ["WallMap", "build_map", "write_scene", "ladar_preset", "MIN_HITS", "M
            "SEGMENT_OVERLAP", "SCAN_HEIGHT", "WALL_HEIGHT"]
 
 #: Least hits of an occupied cell.
-MIN_HITS = 2
+MIN_HITS = 1
+#: Least returns in an occupied cell's 3 x 3 neighbourhood for it to become a wall.
+MIN_SUPPORT = 3
 #: Least share of hits among a cell's hits and passes for it to be occupied.
 MIN_HIT_RATIO = 0.3
+#: Longest run of free cells bridged between two occupied ones (:func:`_bridged`), and
+#: the most beams that may have passed through a bridged cell (a doorway is carved).
+FILL_GAP = 2
+FILL_MAX_PASSES = 3
 #: Cells short of a return where its beam stops carving: the range noise and the
 #: cell's own extent must not carve the wall the beam hit.
 CARVE_MARGIN = 2.0
@@ -67,8 +73,9 @@ class WallMap:
         Cell size (m).
     origin : (2,) float
         World position of cell (0, 0)'s lower-left corner (m).
-    occupied_cells, free_cells : int
-        Cells occupied, and cells hit at least once but carved away.
+    occupied_cells, free_cells, bridged_cells : int
+        Cells occupied, cells hit at least once but carved away, and cells bridged
+        between two occupied ones (:func:`_bridged`).
     """
 
     segments: np.ndarray
@@ -81,13 +88,14 @@ class WallMap:
     origin: np.ndarray
     occupied_cells: int
     free_cells: int
+    bridged_cells: int = 0
 
     def __len__(self) -> int:
         return int(self.segments.shape[0])
 
     def summary(self) -> dict:
         return {"walls": len(self), "resolution_m": self.resolution, "occupied_cells": self.occupied_cells,
-                "carved_cells": self.free_cells, "min_hits": MIN_HITS, "min_hit_ratio": MIN_HIT_RATIO,
+                "carved_cells": self.free_cells, "bridged_cells": self.bridged_cells, "min_hits": MIN_HITS, "min_support": MIN_SUPPORT, "min_hit_ratio": MIN_HIT_RATIO,
                 "carve_margin_cells": CARVE_MARGIN, "segment_length_m": SEGMENT_OVERLAP * self.resolution,
                 "line_rms_median_m": float(np.median(self.line_rms)) if len(self) else None}
 
@@ -126,6 +134,25 @@ def _cell_counts(scans, resolution: float, origin: np.ndarray, shape: tuple) -> 
     return hits.reshape(nx, ny), passes.reshape(nx, ny)
 
 
+def _bridged(occ: np.ndarray) -> np.ndarray:
+    """(nx, ny) bool: free cells between two occupied ones on a line through them, at most
+    :data:`FILL_GAP` cells apart along a row, column or diagonal.  A sparse log (1° beams,
+    scans 0.5 m apart) hits a wall every few cells; without the bridge the held-out beams
+    pass through the holes between its segments."""
+    nx, ny = occ.shape
+    p = np.pad(occ, FILL_GAP)
+    out = np.zeros_like(occ)
+
+    def at(di, dj):
+        return p[FILL_GAP + di:FILL_GAP + di + nx, FILL_GAP + dj:FILL_GAP + dj + ny]
+
+    for vi, vj in ((1, 0), (0, 1), (1, 1), (1, -1)):
+        for a in range(1, FILL_GAP + 1):
+            for b in range(1, FILL_GAP + 2 - a):
+                out |= at(-a * vi, -a * vj) & at(b * vi, b * vj)
+    return out & ~occ
+
+
 def _box_sum(a: np.ndarray) -> np.ndarray:
     """(nx, ny): the sum of ``a`` over each cell's 3 x 3 neighbourhood (zero outside)."""
     p = np.pad(a, 1)
@@ -149,6 +176,7 @@ def build_map(scans, resolution: float = 0.03) -> WallMap:
                          f"raise the resolution")
     hits, passes = _cell_counts(scans, resolution, lo, shape)
     occ = (hits >= MIN_HITS) & (hits >= MIN_HIT_RATIO * (hits + passes))
+    filled = _bridged(occ) & (passes < FILL_MAX_PASSES)
     # the returns of occupied cells: per-cell sums of 1, x, y, xx, xy, yy (x, y relative to the cell's corner)
     ij = np.floor((p - lo) / resolution).astype(np.int64)
     keep = occ[ij[:, 0], ij[:, 1]]
@@ -158,9 +186,15 @@ def build_map(scans, resolution: float = 0.03) -> WallMap:
     m = [np.bincount(flat, weights=w, minlength=size).reshape(shape)
          for w in (np.ones(len(q)), q[:, 0], q[:, 1], q[:, 0] ** 2, q[:, 0] * q[:, 1], q[:, 1] ** 2)]
     nb = [_box_sum(a) for a in m]
-    ci, cj = np.nonzero(occ)
+    # a wall needs a line: MIN_SUPPORT returns in its 3 x 3 cells (one grazing return alone
+    # has no direction and sits wherever its noise put it)
+    ci, cj = np.nonzero((occ | filled) & (nb[0] >= MIN_SUPPORT))
     n0 = m[0][ci, cj]
-    mean_own = np.column_stack([m[1][ci, cj], m[2][ci, cj]]) / n0[:, None]
+    # a bridged cell has no return of its own: its centre stands for it
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_own = np.column_stack([m[1][ci, cj], m[2][ci, cj]]) / n0[:, None]
+    empty = n0 == 0
+    mean_own[empty] = (np.column_stack([ci[empty], cj[empty]]) + 0.5) * resolution
     N = nb[0][ci, cj]
     mx, my = nb[1][ci, cj] / N, nb[2][ci, cj] / N
     sxx = nb[3][ci, cj] / N - mx * mx
@@ -181,7 +215,7 @@ def build_map(scans, resolution: float = 0.03) -> WallMap:
     order = np.lexsort((cj, ci))
     return WallMap(seg[order], normal[order], np.column_stack([ci, cj])[order], hits[ci, cj][order],
                    passes[ci, cj][order], np.sqrt(lam_min)[order], float(resolution), lo,
-                   int(occ.sum()), int(((hits > 0) & ~occ).sum()))
+                   int(occ.sum()), int(((hits > 0) & ~occ).sum()), int(filled.sum()))
 
 
 def wall_mesh(walls: WallMap, scan_height: float = SCAN_HEIGHT, height: float = WALL_HEIGHT):

@@ -1,0 +1,207 @@
+"""The twin of a log (``gradedge twin``): a synthetic log of a known room, where the walls
+and the range noise are known, the command end to end, bad input, and the shared log.
+
+The room is tests/integration/test_real.py's (``make_scans``): a 17 x 12 m room open
+along its top edge, a 1 m pillar, 44 scans driving along +x, ranges with σ = 1 cm
+written to the cm.
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import gradedge.io as gio
+from gradedge.experiments import cli
+from gradedge.experiments.pipeline.run import ProtocolSettings
+from gradedge.experiments.twin import fit, gap
+from gradedge.experiments.twin.build import build_twin
+from gradedge.experiments.twin.logscans import read_log
+from gradedge.experiments.twin.map import build_map
+from tests.integration.test_real import PILLAR, ROOM, make_scans
+
+SIGMA = 0.01  # make_scans' range noise (m)
+
+
+def _segments():
+    room = [(ROOM[i], ROOM[i + 1]) for i in range(len(ROOM) - 1)]  # open along the top edge
+    pillar = [(PILLAR[i], PILLAR[(i + 1) % len(PILLAR)]) for i in range(len(PILLAR))]
+    return room + pillar
+
+
+def _distance_to_walls(p):
+    """(m,) distance of points ``p`` ((m, 2)) to the nearest true wall segment (m)."""
+    best = np.full(len(p), np.inf)
+    for a, b in _segments():
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        t = np.clip(((p - a) @ (b - a)) / np.dot(b - a, b - a), 0.0, 1.0)
+        best = np.minimum(best, np.linalg.norm(p - (a + t[:, None] * (b - a)), axis=1))
+    return best
+
+
+@pytest.fixture(scope="module")
+def room_log(tmp_path_factory):
+    path = tmp_path_factory.mktemp("twin") / "room.log"
+    gio.write_carmen(path, make_scans(), no_return_code=81.91)
+    return path
+
+
+@pytest.fixture(scope="module")
+def room_twin(room_log, tmp_path_factory):
+    return build_twin(room_log, tmp_path_factory.mktemp("scene"))
+
+
+def test_the_twin_recovers_the_rooms_walls_within_2_cm(room_twin):
+    w = room_twin.walls
+    centres = w.segments.mean(axis=1)
+    d = _distance_to_walls(centres)
+    assert len(w) > 500
+    # each quad within 2 cm of a true wall, bar a few grazing ones seen by three returns (σ 1 cm)
+    assert np.percentile(d, 99) <= 0.02 and d.max() <= 0.03, np.sort(d)[-5:]
+    assert np.median(d) <= 0.005
+    # each true wall: the quads on it lie on its line, on average within 5 mm
+    for a, b in _segments():
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        u = (b - a) / np.linalg.norm(b - a)
+        along = (centres - a) @ u
+        off = (centres - a) @ np.array([-u[1], u[0]])
+        on = (np.abs(off) < 0.05) & (along > 0) & (along < np.linalg.norm(b - a))
+        if on.sum() >= 20:
+            assert abs(off[on].mean()) <= 0.005 and np.percentile(np.abs(off[on]), 95) <= 0.02
+    # every wall is mapped: samples along each true wall the scans see have a quad centre near them
+    for a, b in _segments()[2:3]:  # the room's far (right) wall, in front of every pose
+        s = np.asarray(a) + np.linspace(0.05, 0.95, 40)[:, None] * (np.asarray(b) - np.asarray(a))
+        near = np.min(np.linalg.norm(s[:, None, :] - centres[None, :, :], axis=2), axis=1)
+        assert near.max() <= 0.05
+
+
+def test_the_twin_recovers_sigma_within_10_percent(room_twin):
+    noise = room_twin.noise
+    assert noise.quantum == 0.01
+    for r in (3.0, 6.0, 10.0):
+        assert abs(float(noise.sensor_sigma(r)) - SIGMA) <= 0.1 * SIGMA, (r, noise.to_dict())
+    # against the map the residuals spread as the readings do (σ and the cm quantum), plus the map's own
+    s = float(noise.residual(5.0))
+    assert math.hypot(SIGMA, 0.01 / math.sqrt(12)) * 0.9 <= s <= 0.02
+
+
+def test_the_twins_ranges_match_the_held_out_scans(room_twin):
+    r = room_twin.report
+    # a static room: the twin's residual is the noise of two scans (sim and real) and the cm quantum
+    assert r["range_residual_median_m"] <= 0.015
+    assert r["hit_agreement"] >= 0.98
+    assert r["dynamic_beams"]["share_of_returns"] <= 0.005  # a static room: a pillar corner at most
+    assert r["plane_residuals"]["ks_statistic"] <= 0.1
+    assert 0.0 <= r["dropout_auc"] <= 1.0
+
+
+def test_the_twin_sees_a_wall_the_map_has_not_as_dynamic(room_log, tmp_path):
+    # a person in front of the right wall in the held-out scans only: reported apart, not in the map
+    scans = make_scans()
+    for k in range(1, len(scans), 2):
+        r = scans[k].ranges.copy()
+        r[100:106] = np.minimum(r[100:106], 1.5)
+        scans[k] = type(scans[k])(ranges=r, variances=scans[k].variances, angle_min=scans[k].angle_min,
+                                  angle_increment=scans[k].angle_increment, range_min=0.0, range_max=50.0,
+                                  pose=scans[k].pose, meta=scans[k].meta)
+    path = tmp_path / "person.log"
+    gio.write_carmen(path, scans, no_return_code=81.91)
+    t = build_twin(path, tmp_path)
+    d = t.report["dynamic_beams"]
+    assert d["beams"] >= 6 * 20 and d["scans_with_any"] >= 20
+
+
+def test_auc_and_jump_distance_by_hand():
+    assert gap.auc(np.array([0.1, 0.2, 0.8, 0.9]), np.array([0, 0, 1, 1])) == 1.0
+    assert gap.auc(np.array([0.5, 0.5]), np.array([0, 1])) == 0.5
+    assert gap.auc(np.array([0.5]), np.array([1])) is None
+    r = np.array([[1.0, 1.0, 3.0, 3.0, 3.0, 3.0, np.inf, 3.0]])
+    assert fit.jump_distance(r).tolist() == [[1, 0, 0, 1, 1, 0, 0, 0]]
+
+
+def test_map_of_a_half_recovers_a_wall_seen_once_per_scan(room_log):
+    even, _ = read_log(room_log).halves()
+    w = build_map(even, 0.05)
+    assert np.percentile(_distance_to_walls(w.segments.mean(axis=1)), 99) <= 0.02
+
+
+def _run(argv, capsys):
+    code = cli.main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_cli_end_to_end_and_deterministic(room_log, tmp_path, capsys):
+    outs = []
+    for k in range(2):
+        code, out, err = _run(["twin", str(room_log), "--quick", "--out", str(tmp_path / f"r{k}")], capsys)
+        assert code == 0, err
+        run = tmp_path / f"r{k}" / "latest"
+        for name in ("twin.json", "twin_fit.json", "twin_scene.toml", "twin_walls.ply", "twin_sensor.toml",
+                     "poses.csv", "config.toml", "twin_scan.png", "run.json"):
+            assert (run / name).is_file(), name
+        outs.append((run / "twin.json").read_bytes())
+    assert outs[0] == outs[1]
+    r = json.loads(outs[0])
+    for key in ("hit_agreement", "balanced_hit_accuracy", "dropout_auc", "gaps_per_scan_sim", "gaps_per_scan_real",
+                "range_residual_median_m", "range_residual_p90_m", "range_gap", "dynamic_beams", "floor",
+                "sigma_fit", "plane_residuals", "detectors", "kendall_tau", "kendall_tau_ci95", "targets"):
+        assert key in r, key
+    for key in ("by_range", "by_incidence", "by_edge"):
+        assert r["range_gap"][key]
+    assert set(r["detectors"]) == {"gradient", "range_jump", "breakpoint", "planar"}
+    for row in r["detectors"].values():
+        for key in ("features_per_scan_sim", "features_per_scan_real", "match_rate_real_in_sim",
+                    "match_rate_sim_in_real", "kappa_sim", "kappa_real", "kappa_sim_ci95", "kappa_real_ci95"):
+            assert key in row, key
+    # the scene file the twin writes is a scene the loader reads, with the held-out poses
+    from gradedge.scenes import load
+
+    scene = load(tmp_path / "r0" / "latest" / "twin_scene.toml")
+    assert scene.objects[0].kind == "mesh" and len(scene.poses) == 22
+    # another seed: other noise, other bytes
+    code, _, err = _run(["twin", str(room_log), "--quick", "--no-protocol", "--no-figure", "--seed", "5",
+                         "--out", str(tmp_path / "s5")], capsys)
+    assert code == 0, err
+    assert (tmp_path / "s5" / "latest" / "twin.json").read_bytes() != outs[0]
+
+
+def test_bad_input_errors_name_the_file(tmp_path, capsys):
+    code, _, err = _run(["twin", str(tmp_path / "nope.log"), "--out", str(tmp_path)], capsys)
+    assert code == 2 and "nope.log" in err and "no such file" in err
+    # a log without poses
+    scans = make_scans(6)
+    unposed = [type(s)(ranges=s.ranges, variances=s.variances, angle_min=s.angle_min,
+                       angle_increment=s.angle_increment, range_min=0.0, range_max=50.0, meta=s.meta) for s in scans]
+    path = tmp_path / "unposed.log"
+    gio.write_carmen(path, unposed, record="RAWLASER1", no_return_code=81.91)
+    code, _, err = _run(["twin", str(path), "--range-sigma", "0.01", "--out", str(tmp_path)], capsys)
+    assert code == 2 and "unposed.log" in err and "has no pose" in err and "VERTEX2" in err, err
+    # too few scans
+    path = tmp_path / "short.log"
+    gio.write_carmen(path, make_scans(3), no_return_code=81.91)
+    code, _, err = _run(["twin", str(path), "--range-sigma", "0.01", "--out", str(tmp_path)], capsys)
+    assert code == 2 and "short.log" in err and "at least 4" in err, err
+    # a bad map resolution
+    path = tmp_path / "ok.log"
+    gio.write_carmen(path, make_scans(8), no_return_code=81.91)
+    code, _, err = _run(["twin", str(path), "--resolution", "0", "--out", str(tmp_path)], capsys)
+    assert code == 2 and "resolution" in err, err
+
+
+def test_protocol_settings_of_quick_keep_the_headline():
+    from gradedge.experiments.scoring import protocol
+
+    s = ProtocolSettings(eps_m=(0.2,), counts=(20,))
+    assert protocol.HEADLINE_EPS_M in s.eps_m and protocol.HEADLINE_COUNT in s.counts
+
+
+def test_fr079_twin_of_its_first_scans(fr079, tmp_path):
+    t = build_twin(fr079, tmp_path, max_scans=160)
+    r = t.report
+    assert r["sensor"]["beams"] == 360 and abs(r["sensor"]["angle_increment_deg"] - 0.5) < 1e-3
+    assert r["sensor"]["range_max_m"] == 50.0 and r["log"]["range_quantum_m"] == 0.01
+    assert 0.002 <= t.noise.sigma0 <= 0.01  # a SICK LMS at cm resolution: mm, not cm
+    assert r["hit_agreement"] >= 0.9 and r["range_residual_median_m"] <= 0.05
+    assert r["dropout_auc"] >= 0.7
