@@ -42,12 +42,12 @@ def _targets(report: dict) -> dict:
 
 
 def twin_run(path, folder: Path, read, resolution: float = 0.03, seed: int = 0, backend: str = "pybullet",
-             settings=None, protocol: bool = True, max_scans: int | None = None):
+             settings=None, protocol: bool = True, max_scans: int | None = None, registered: bool = True):
     """Build the twin of ``path`` into ``folder`` and measure the gap; returns (twin, report)."""
     from gradedge.experiments.twin import detectors
     from gradedge.experiments.twin.build import build_twin
 
-    twin = build_twin(path, folder, read, resolution, seed, backend, max_scans)
+    twin = build_twin(path, folder, read, resolution, seed, backend, max_scans, registered)
     report = twin.report
     report["seed"] = seed
     report["detectors"] = detectors.feature_gap(twin.test, twin.test.ranges, twin.test_sim, seed=seed)
@@ -87,7 +87,8 @@ def _write(twin, report: dict, folder: Path, args) -> None:
                         repr(float(twin.test.headings[k]))])
     (folder / "config.toml").write_text(dump_toml({"twin": {
         "log": str(args.log), "resolution": args.resolution, "seed": args.seed, "backend": args.backend,
-        "protocol": not args.no_protocol, "quick": bool(args.quick)}}), encoding="utf-8")
+        "protocol": not args.no_protocol, "quick": bool(args.quick), "register": not args.no_register}}),
+        encoding="utf-8")
     if not args.no_figure:
         from gradedge.experiments.twin.figure import twin_scan_view
         from gradedge.experiments.viz.twin_plot import plot_twin_scan
@@ -108,7 +109,7 @@ def cmd_twin(args) -> int:
     read = read_options(args)
     with RunDir(args.out, f"twin_{Path(args.log).stem}") as run:
         twin, report = twin_run(args.log, run.path, read, args.resolution, args.seed, args.backend, settings,
-                                not args.no_protocol, args.max_scans)
+                                not args.no_protocol, args.max_scans, not args.no_register)
         _write(twin, report, run.path, args)
     r = report
     echo(f"twin of {args.log}: {r['log']['build_scans']} scans build, {r['log']['test_scans']} held out; "
@@ -140,6 +141,8 @@ def add_parser(subparsers):
     p.add_argument("--quick", action="store_true", help="the protocol's headline cell only, 30 draws, 200 "
                                                         "bootstrap resamples (the default: its full table)")
     p.add_argument("--no-protocol", action="store_true", help="no kappa and no ranking (the protocol runs)")
+    p.add_argument("--no-register", action="store_true", help="map the build scans at the log's poses as they are "
+                                                              "(default: registered to a first map, then mapped again)")
     p.add_argument("--no-figure", action="store_true", help="no twin_scan.png")
     g = p.add_argument_group("logs and bags")
     log_arguments(g)

@@ -13,7 +13,7 @@ import numpy as np
 
 from gradedge.experiments.twin import fit, gap
 from gradedge.experiments.twin.logscans import read_log, range_quantum
-from gradedge.experiments.twin.map import SCAN_HEIGHT, build_map, ladar_preset, write_scene
+from gradedge.experiments.twin.map import SCAN_HEIGHT, build_map, ladar_preset, register, write_scene
 
 __all__ = ["Twin", "build_twin"]
 
@@ -36,8 +36,13 @@ class Twin:
 
 
 def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: int = 0, backend: str = "pybullet",
-               max_scans: int | None = None) -> Twin:
-    """Map, fit and measure the twin of the log at ``path``; the scene files go into ``folder``."""
+               max_scans: int | None = None, registered: bool = True) -> Twin:
+    """Map, fit and measure the twin of the log at ``path``; the scene files go into ``folder``.
+
+    ``registered``: the build scans are registered to a first map and mapped again
+    (:func:`~gradedge.experiments.twin.map.register`); the held-out scans keep the log's
+    poses for every headline number, and are registered only for the diagnostic
+    ``range_gap.at_registered_poses`` (how much of the gap their poses' error is)."""
     import gradedge.sim as sim
     from gradedge.scenes import load
 
@@ -45,12 +50,22 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
     build, test = scans.halves()
     walls = build_map(build, resolution)
     if len(walls) == 0:
-        raise ValueError(f"{path}: the even scans map no wall (no cell is hit at least twice)")
+        raise ValueError(f"{path}: the even scans map no wall (no cell has three returns about it)")
+    registration = None
+    if registered:
+        build, corr = register(build, walls)
+        walls = build_map(build, resolution)
+        registration = _corrections(corr)
     scene_path = write_scene(walls, test.poses, Path(folder), Path(str(path)).stem)
     scene = load(scene_path)
     with sim.World(scene, backend=backend) as world:
         build_cast = fit.cast(world, build, SCAN_HEIGHT)
         test_cast = fit.cast(world, test, SCAN_HEIGHT)
+        at_registered = None
+        if registered:
+            test_reg, corr_t = register(test, walls)
+            reg_cast = fit.cast(world, test_reg, SCAN_HEIGHT)
+            at_registered = (reg_cast, _corrections(corr_t))
     quantum = range_quantum(scans.ranges)
     # the models: the build half only
     bctx = fit.beam_context(build.ranges, build_cast)
@@ -80,14 +95,36 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
         **_range_headline(gap.range_gap(test.ranges, test_sim, test_cast.ranges, test_cast.incidence,
                                         tctx["edge_real"], dyn)),
         "dynamic_beams": gap.dynamic_report(test.ranges, test_sim, dyn),
-        "floor": gap.floor_gap(gap.floor_pairs(test.poses, build.poses), test.ranges, build.ranges, test_sim),
+        "floor": {**gap.floor_gap(gap.floor_pairs(test.poses, build.poses), test.ranges, build.ranges, test_sim),
+                  "rendered": gap.rendered_floor(test, build, test_sim)},
         "sigma_fit": noise.to_dict(),
         "plane_residuals": gap.plane_ks(test.ranges, test_sim, test_cast.ranges, tctx["plane"]),
         "dropout_model": dropout.to_dict(),
     }
     del build_sim
+    report["map"]["registration"] = registration
+    if at_registered is not None:
+        reg_cast, corr_t = at_registered
+        reg_sim = fit.simulate(reg_cast, noise, dropout.probability(reg_cast, fit.jump_distance(reg_cast.ranges)),
+                               test.range_max, seed)
+        both = np.isfinite(test.ranges) & np.isfinite(reg_sim)
+        d = np.abs(np.where(both, reg_sim - np.where(both, test.ranges, 0.0), np.nan))[both]
+        report["range_gap"]["at_registered_poses"] = {
+            "note": "diagnostic, not a headline: the held-out scans registered to the map with their own returns; "
+                    "the difference from the headline is what their poses' error costs",
+            "range_residual_median_m": float(np.median(d)), "range_residual_p90_m": float(np.percentile(d, 90)),
+            "corrections": corr_t}
     return Twin(build, test, walls, scene_path, ladar_preset(scans), noise, dropout, test_cast, test_sim, p_drop,
                 report)
+
+
+def _corrections(corr: np.ndarray) -> dict:
+    """Median and 90th percentile of (N, 3) pose corrections |dx|, |dy| (m), |dθ| (deg)."""
+    a = np.abs(corr)
+    return {"scans": int(len(corr)), "median_dx_m": float(np.median(a[:, 0])), "median_dy_m": float(np.median(a[:, 1])),
+            "median_dheading_deg": float(np.degrees(np.median(a[:, 2]))),
+            "p90_shift_m": float(np.percentile(np.hypot(a[:, 0], a[:, 1]), 90)),
+            "p90_dheading_deg": float(np.degrees(np.percentile(a[:, 2], 90)))}
 
 
 def _range_headline(g: dict) -> dict:

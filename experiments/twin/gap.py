@@ -16,7 +16,12 @@ All arrays are (N, n): scan k, beam i of the test half; ranges in m, +inf no ret
 * **Floor.**  Each test scan with a build scan within :data:`FLOOR_POSITION_M` and
   :data:`FLOOR_HEADING_DEG` of its pose (the robot standing still, or passing again):
   the same numbers between the two real scans, beam by beam, and the twin's on those
-  same test scans.
+  same test scans.  Few logs stand still often, so the floor is also taken against the
+  nearest build scan within :data:`RENDER_POSITION_M` and :data:`RENDER_HEADING_DEG`
+  *re-rendered* from the test scan's pose (its returns moved into the test laser's
+  frame, the nearest per beam kept; a beam none lands on within half an increment is
+  left out): what the sensor repeats across a small move, poses' errors included, as
+  the twin's are.
 * **Planes.**  The residuals r − r_map on plane beams, sim against real: their
   two-sample Kolmogorov–Smirnov statistic.
 """
@@ -27,13 +32,17 @@ import numpy as np
 
 from gradedge.experiments.twin.fit import EDGE_BINS, INCIDENCE_BINS_DEG, RANGE_BINS
 
-__all__ = ["auc", "return_gap", "range_gap", "dynamic_beams", "floor_pairs", "floor_gap", "plane_ks",
+__all__ = ["auc", "return_gap", "range_gap", "dynamic_beams", "floor_pairs", "floor_gap", "render", "rendered_floor",
+           "plane_ks",
            "DYNAMIC_M", "DYNAMIC_RUN", "FLOOR_POSITION_M", "FLOOR_HEADING_DEG"]
 
 DYNAMIC_M = 0.3
 DYNAMIC_RUN = 3
 FLOOR_POSITION_M = 0.02
 FLOOR_HEADING_DEG = 0.5
+#: The re-rendered floor: a build scan within this distance (m) and heading (deg) of a test scan.
+RENDER_POSITION_M = 0.3
+RENDER_HEADING_DEG = 10.0
 
 
 def auc(score: np.ndarray, positive: np.ndarray) -> float | None:
@@ -170,6 +179,61 @@ def floor_gap(pairs: list, test_real: np.ndarray, build_real: np.ndarray, test_s
             "pose_distance_m_median": float(np.median([p[2] for p in pairs])),
             "heading_difference_deg_median": float(np.median([p[3] for p in pairs])),
             "real_vs_real": summary(a, b), "twin_on_same_scans": summary(a, s)}
+
+
+def render(points: np.ndarray, origin: np.ndarray, heading: float, angle_min: float, increment: float,
+           n: int) -> np.ndarray:
+    """(n,) ranges of world ``points`` ((m, 2), finite) seen from a laser at ``origin`` with
+    ``heading``: per beam the nearest point within half an increment of its bearing; NaN
+    where none lands."""
+    d = points - origin
+    b = np.arctan2(d[:, 1], d[:, 0]) - heading - angle_min
+    b = (b + np.pi) % (2 * np.pi) - np.pi if angle_min > -np.pi else b
+    idx = np.round(b / increment).astype(np.int64)
+    ok = (idx >= 0) & (idx < n) & (np.abs(b - idx * increment) <= 0.5 * increment)
+    out = np.full(n, np.inf)
+    np.minimum.at(out, idx[ok], np.hypot(d[ok, 0], d[ok, 1]))
+    out[~np.isfinite(out)] = np.nan
+    return out
+
+
+def rendered_floor(test, build, test_sim: np.ndarray) -> dict:
+    """The re-rendered floor (module docstring): |r_build→test − r_real| against |r_sim − r_real| on the same beams."""
+    from scipy.spatial import cKDTree
+
+    rule = (f"each test scan against the nearest build scan within {RENDER_POSITION_M} m and {RENDER_HEADING_DEG} "
+            f"deg, its returns re-rendered from the test laser's pose")
+    tree = cKDTree(build.origins)
+    pts = build.points()
+    n = test.n_beams
+    d_floor, d_twin, dist, used = [], [], [], 0
+    for i in range(len(test)):
+        cand = tree.query_ball_point(test.origins[i], RENDER_POSITION_M)
+        best = None
+        for j in cand:
+            dh = abs((test.headings[i] - build.headings[j] + np.pi) % (2 * np.pi) - np.pi)
+            dd = float(np.hypot(*(test.origins[i] - build.origins[j])))
+            if np.degrees(dh) <= RENDER_HEADING_DEG and (best is None or dd < best[1]):
+                best = (j, dd)
+        if best is None:
+            continue
+        j = best[0]
+        ok = np.isfinite(build.ranges[j]) & (build.ranges[j] > 0)
+        rr = render(pts[j, ok], test.origins[i], test.headings[i], test.angle_min, test.angle_increment, n)
+        real, sim = test.ranges[i], test_sim[i]
+        m = np.isfinite(rr) & np.isfinite(real) & np.isfinite(sim)
+        d_floor.append(rr[m] - real[m])
+        d_twin.append(sim[m] - real[m])
+        dist.append(best[1])
+        used += 1
+    if not used:
+        return {"scans": 0, "rule": rule, "note": "no test scan has a build scan near enough"}
+    f, t = np.concatenate(d_floor), np.concatenate(d_twin)
+    return {"scans": used, "rule": rule, "pose_distance_m_median": float(np.median(dist)),
+            "real_vs_real": {"range_residual_median_m": _stats(f)["median_m"],
+                             "range_residual_p90_m": _stats(f)["p90_m"], "beams": int(f.size)},
+            "twin_on_same_beams": {"range_residual_median_m": _stats(t)["median_m"],
+                                   "range_residual_p90_m": _stats(t)["p90_m"], "beams": int(t.size)}}
 
 
 def plane_ks(real: np.ndarray, sim: np.ndarray, map_ranges: np.ndarray, plane: np.ndarray) -> dict:

@@ -27,7 +27,7 @@ import numpy as np
 
 from gradedge.scenes import limits
 
-__all__ = ["WallMap", "build_map", "write_scene", "ladar_preset", "MIN_HITS", "MIN_HIT_RATIO", "CARVE_MARGIN",
+__all__ = ["WallMap", "build_map", "register", "write_scene", "ladar_preset", "MIN_HITS", "MIN_HIT_RATIO", "CARVE_MARGIN",
            "SEGMENT_OVERLAP", "SCAN_HEIGHT", "WALL_HEIGHT"]
 
 #: Least hits of an occupied cell.
@@ -216,6 +216,53 @@ def build_map(scans, resolution: float = 0.03) -> WallMap:
     return WallMap(seg[order], normal[order], np.column_stack([ci, cj])[order], hits[ci, cj][order],
                    passes[ci, cj][order], np.sqrt(lam_min)[order], float(resolution), lo,
                    int(occ.sum()), int(((hits > 0) & ~occ).sum()), int(filled.sum()))
+
+
+def register(scans, walls: WallMap, iterations: int = 6, reach: tuple = (0.15, 0.1, 0.05)):
+    """``scans`` with each laser pose moved onto the map: point-to-line ICP of every scan's
+    returns against the walls (the nearest wall centre's line), a 3-dof Gauss-Newton step
+    per iteration, returns farther than ``reach`` m (shrinking over the iterations) left
+    out.  Returns (the scans with registered ``origins``/``headings``, (N, 3) corrections
+    dx, dy (m), dθ (rad)).  A log's corrected poses are good to a few cm and tenths of a
+    degree; the map made from them is as blurred, and one made from registered poses is sharper."""
+    import dataclasses
+
+    from scipy.spatial import cKDTree
+
+    centres = walls.segments.mean(axis=1)
+    tree = cKDTree(centres)
+    origins, headings = scans.origins.copy(), scans.headings.copy()
+    corr = np.zeros((len(scans), 3))
+    b = scans.bearings
+    for k in range(len(scans)):
+        r = scans.ranges[k]
+        ok = np.isfinite(r) & (r > 0)
+        if ok.sum() < 10:
+            continue
+        o, h = origins[k].copy(), float(headings[k])
+        for it in range(iterations):
+            a = h + b[ok]
+            x = o + np.column_stack([r[ok] * np.cos(a), r[ok] * np.sin(a)])
+            dist, j = tree.query(x, distance_upper_bound=reach[min(it, len(reach) - 1)] + walls.resolution)
+            keep = np.isfinite(dist)
+            if keep.sum() < 10:
+                break
+            n = walls.normals[j[keep]]
+            xk = x[keep]
+            e = np.sum(n * (xk - centres[j[keep]]), axis=1)
+            lim = reach[min(it, len(reach) - 1)]
+            inl = np.abs(e) < lim
+            if inl.sum() < 10:
+                break
+            # e + n·(t + dθ perp(x - o)) = 0, perp(v) = (-v_y, v_x)
+            v = xk[inl] - o
+            A = np.column_stack([n[inl, 0], n[inl, 1], n[inl, 0] * -v[:, 1] + n[inl, 1] * v[:, 0]])
+            step, *_ = np.linalg.lstsq(A, -e[inl], rcond=None)
+            o = o + step[:2]
+            h = h + step[2]
+        corr[k] = [o[0] - scans.origins[k, 0], o[1] - scans.origins[k, 1], h - scans.headings[k]]
+        origins[k], headings[k] = o, h
+    return dataclasses.replace(scans, origins=origins, headings=headings), corr
 
 
 def wall_mesh(walls: WallMap, scan_height: float = SCAN_HEIGHT, height: float = WALL_HEIGHT):
