@@ -69,7 +69,7 @@ def _write(twin, report: dict, folder: Path, args) -> None:
 
     write_json(folder / "twin.json", report)
     write_json(folder / "twin_fit.json", {"map": twin.walls.summary(), "sigma_fit": twin.noise.to_dict(),
-                                          "dropout": twin.dropout.to_dict(),
+                                          "dropout": twin.dropout.to_dict(), "mixed_returns": twin.mixed,
                                           "plane_residuals": report["plane_residuals"]})
     noise = twin.noise
     (folder / "twin_sensor.toml").write_text(dump_toml({
@@ -77,7 +77,8 @@ def _write(twin, report: dict, folder: Path, args) -> None:
         "range_noise": {"sigma0": noise.sigma0, "slope": noise.slope, "quantum": noise.quantum,
                         "tail_fraction": noise.tail_fraction, "tail_sigma": noise.tail_sigma},
         "dropout": {"patch": twin.dropout.patch, "miss_rate": twin.dropout.miss_rate,
-                    "overall_rate": twin.dropout.overall}}), encoding="utf-8")
+                    "overall_rate": twin.dropout.overall},
+        "mixed_returns": {"rate": twin.mixed["rate"]}}), encoding="utf-8")
     with open(folder / "poses.csv", "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(["log_index", "x_m", "y_m", "heading_rad", "laser_x_m", "laser_y_m", "laser_heading_rad"])

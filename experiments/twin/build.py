@@ -33,6 +33,7 @@ class Twin:
     test_sim: np.ndarray     # (N, n) the twin's ranges at the test poses
     p_drop: np.ndarray       # (N, n) dropout probability of the test beams
     report: dict = field(default_factory=dict)
+    mixed: dict = field(default_factory=dict)
 
 
 def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: int = 0, backend: str = "pybullet",
@@ -71,12 +72,13 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
     bctx = fit.beam_context(build.ranges, build_cast)
     noise = fit.fit_noise(build.ranges, build_cast, bctx, quantum)
     dropout = fit.fit_dropout(build.ranges, build_cast, bctx["edge_map"])
+    mixed = fit.fit_mixed(build.ranges, build_cast)
+    rate = mixed["rate"]
     # the gap: the test half
     tctx = fit.beam_context(test.ranges, test_cast)
     p_drop = dropout.probability(test_cast, tctx["edge_map"])
-    test_sim = fit.simulate(test_cast, noise, p_drop, test.range_max, seed)
+    test_sim = fit.simulate(test_cast, noise, p_drop, test.range_max, seed, mixed_rate=rate)
     build_p = dropout.probability(build_cast, bctx["edge_map"])
-    build_sim = fit.simulate(build_cast, noise, build_p, build.range_max, seed + 1)
     dyn = gap.dynamic_beams(test.ranges, test_cast.ranges)
     real_drop = np.isposinf(test.ranges)
     ret = gap.return_gap(test.ranges, test_sim)
@@ -101,12 +103,14 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
         "plane_residuals": gap.plane_ks(test.ranges, test_sim, test_cast.ranges, tctx["plane"]),
         "dropout_model": dropout.to_dict(),
     }
-    del build_sim
+    test_mixed = fit.fit_mixed(test.ranges, test_cast)
+    report["mixed_returns"] = {**mixed, "rate_test_real": test_mixed["rate"],
+                               "rate_test_sim": fit.fit_mixed(test_sim, test_cast)["rate"]}
     report["map"]["registration"] = registration
     if at_registered is not None:
         reg_cast, corr_t = at_registered
         reg_sim = fit.simulate(reg_cast, noise, dropout.probability(reg_cast, fit.jump_distance(reg_cast.ranges)),
-                               test.range_max, seed)
+                               test.range_max, seed, mixed_rate=rate)
         both = np.isfinite(test.ranges) & np.isfinite(reg_sim)
         d = np.abs(np.where(both, reg_sim - np.where(both, test.ranges, 0.0), np.nan))[both]
         report["range_gap"]["at_registered_poses"] = {
@@ -115,7 +119,7 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
             "range_residual_median_m": float(np.median(d)), "range_residual_p90_m": float(np.percentile(d, 90)),
             "corrections": corr_t}
     return Twin(build, test, walls, scene_path, ladar_preset(scans), noise, dropout, test_cast, test_sim, p_drop,
-                report)
+                report, mixed)
 
 
 def _corrections(corr: np.ndarray) -> dict:

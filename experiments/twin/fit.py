@@ -8,6 +8,8 @@
   residuals r_real − r_map on plane beams, per range bin (weighted least squares); the
   tail as a second Gaussian carrying the excess beyond 3σ; the log's range quantum
   removed in quadrature (the twin rounds its ranges to the same quantum, which adds it back).
+* :func:`fit_mixed` — how often a beam beside a jump of the map returns a range between
+  the jump's sides (a mixed return); the twin draws them at that rate.
 * :class:`DropoutModel` — the probability of no return of a beam the map says hits:
   the no-return rate of its surface patch (``patch`` m squares of the hit point),
   shrunk toward the rate of its (range, incidence, near-a-jump) bin; of a beam the map
@@ -22,7 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["Cast", "cast", "jump_distance", "beam_context", "SigmaLine", "robust_sigma", "fit_sigma_line", "NoiseFit", "fit_noise", "DropoutModel", "fit_dropout",
-           "RANGE_BINS", "INCIDENCE_BINS_DEG", "EDGE_BINS", "JUMP_M", "simulate"]
+           "RANGE_BINS", "INCIDENCE_BINS_DEG", "EDGE_BINS", "JUMP_M", "simulate", "jump_sides", "fit_mixed",
+           "MIXED_MARGIN_M"]
 
 #: Range bins (m), incidence bins (deg) and distance-to-jump bins (beams) of the fits and breakdowns.
 RANGE_BINS = (0.0, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 25.0, 50.0)
@@ -300,16 +303,50 @@ def fit_dropout(real: np.ndarray, twin: Cast, edge_map: np.ndarray, patch: float
     return DropoutModel(patch, rates, table, n, miss_rate, overall)
 
 
+#: A mixed return: a beam beside a jump of the map whose real range lies between the
+#: jump's two sides, at least this far (m) from each.
+MIXED_MARGIN_M = 0.1
+
+
+def jump_sides(ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For the beams on either side of a jump between two returns of ``ranges`` ((N, n)):
+    (beam mask (N, n) bool, near (N, n) m, far (N, n) m; NaN elsewhere)."""
+    r = ranges
+    with np.errstate(invalid="ignore"):
+        j = np.isfinite(r[:, 1:]) & np.isfinite(r[:, :-1]) & (np.abs(np.diff(r, axis=1)) > JUMP_M)
+    near = np.full(r.shape, np.nan)
+    far = np.full(r.shape, np.nan)
+    lo, hi = np.fmin(r[:, 1:], r[:, :-1]), np.fmax(r[:, 1:], r[:, :-1])
+    for sl in (np.s_[:, :-1], np.s_[:, 1:]):
+        near[sl] = np.where(j, lo, near[sl])
+        far[sl] = np.where(j, hi, far[sl])
+    return np.isfinite(near), near, far
+
+
+def fit_mixed(real: np.ndarray, twin: Cast) -> dict:
+    """The share of the beams beside a jump of the map whose real return lies between its
+    sides (a footprint on both surfaces), fitted on a half."""
+    mask, near, far = jump_sides(twin.ranges)
+    r = real[mask]
+    with np.errstate(invalid="ignore"):
+        mixed = np.isfinite(r) & (r > near[mask] + MIXED_MARGIN_M) & (r < far[mask] - MIXED_MARGIN_M)
+    return {"model": f"a beam beside a jump of the map returns a range uniform between its sides (>= "
+                     f"{MIXED_MARGIN_M} m from each) with probability rate", "beams": int(mask.sum()),
+            "rate": float(mixed.mean()) if mask.any() else 0.0}
+
+
 def simulate(twin: Cast, noise: NoiseFit, p_drop: np.ndarray, range_max: float, seed: int,
-             patch: float = 0.25) -> np.ndarray:
+             patch: float = 0.25, mixed_rate: float = 0.0) -> np.ndarray:
     """(N, n) float: the twin's ranges — the map's, plus σ(r) noise with its tail, rounded to
     the log's quantum; +inf no return.  A beam drops when a uniform draw falls below its
     ``p_drop``, one draw per surface patch (``patch`` m squares of the hit point) and scan,
     one per run of beams the map has nothing for: the real sensor's no-returns come in
     bursts on the same surfaces (fr079: 1.6 runs of no-returns a scan, where independent
-    draws gave 7).  Scan k draws from ``default_rng([seed, k])``."""
+    draws gave 7).  A beam beside a jump of the map returns a range between its sides with
+    probability ``mixed_rate`` (:func:`fit_mixed`).  Scan k draws from ``default_rng([seed, k])``."""
     N, n = twin.ranges.shape
     out = np.empty((N, n))
+    jmask, jnear, jfar = jump_sides(twin.ranges)
     for k in range(N):
         rng = np.random.default_rng([seed, k])
         r = twin.ranges[k]
@@ -321,7 +358,11 @@ def simulate(twin: Cast, noise: NoiseFit, p_drop: np.ndarray, range_max: float, 
         _, group = np.unique(key, axis=0, return_inverse=True)
         u = rng.random(int(group.max()) + 1)[group.reshape(-1)]
         g, t = rng.standard_normal(n), rng.random(n)
+        mix, w = rng.random(n) < mixed_rate, rng.random(n)
         rr = np.where(hit, r, 0.0)
+        mix &= jmask[k]
+        lo, hi = jnear[k] + MIXED_MARGIN_M, jfar[k] - MIXED_MARGIN_M
+        rr = np.where(mix & (hi > lo), lo + w * (hi - lo), rr)
         s = np.where(t < noise.tail_fraction, noise.tail_sigma, noise.sensor_sigma(rr))
         m = rr + s * g
         if noise.quantum:
