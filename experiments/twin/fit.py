@@ -227,10 +227,16 @@ def fit_noise(real: np.ndarray, twin: Cast, ctx: dict, quantum: float) -> NoiseF
     with np.errstate(invalid="ignore"):  # inf - inf off the plane beams, dropped by p3
         d2 = (real[:, :-2] - 2.0 * real[:, 1:-1] + real[:, 2:])[p3]
     sensor = fit_sigma_line(twin.ranges[:, 1:-1][p3], d2, scale=1.0 / math.sqrt(6.0))
-    z = np.abs(e) / residual(r)
-    beyond = z > 3.0
-    tail_fraction = max(0.0, float(beyond.mean()) - 0.0027)  # above what a Gaussian puts there
-    tail_sigma = float(np.sqrt(np.mean(e[beyond] ** 2))) if beyond.any() else 0.0
+    # the tail, map-free too: second differences beyond 3σ (√6 σ each) above what a
+    # Gaussian puts there.  Against the map the tail is 2.5 times heavier on fr079, but
+    # that is the poses' error, smooth along a scan, which the twin's geometry carries
+    # already; drawn beam by beam it made the twin's scans rougher than the real ones.
+    # One outlying beam e puts three second differences out (2e at it, e beside it: RMS
+    # e·√2), so a third of the excess share of them is the share of outlying beams.
+    sd = math.sqrt(6.0) * sensor(twin.ranges[:, 1:-1][p3])
+    beyond = np.abs(d2) > 3.0 * sd
+    tail_fraction = max(0.0, float(beyond.mean()) - 0.0027) / 3.0
+    tail_sigma = float(np.sqrt(np.mean(d2[beyond] ** 2) / 2.0)) if beyond.any() else 0.0
     return NoiseFit(residual, sensor, float(quantum), tail_fraction, tail_sigma)
 
 
