@@ -59,7 +59,7 @@ def _version() -> str:
 #: command, ``--help``, a typo), and those modules.
 _COMMAND_MODULES = (("figures", "gradedge.experiments.cli.cmd_figures"), ("sweep", "gradedge.experiments.cli.cmd_sweep"),
                     ("repeatability3d", "gradedge.experiments.cli.cmd_repeatability3d"),
-                    ("report", "gradedge.experiments.cli.cmd_report"))
+                    ("report", "gradedge.experiments.cli.cmd_report"), ("twin", "gradedge.experiments.cli.cmd_twin"))
 
 
 #: The subcommands whose modules build the parser on every start, in the order of
