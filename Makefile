@@ -28,7 +28,7 @@ install: $(STAMP)
 # The whole test suite, on every core (pytest-xdist), with the derandomized Hypothesis
 # profile of tests/conftest.py: the same examples here as in CI.
 test: $(STAMP)
-	$(BIN)/python -m pytest -n auto
+	$(BIN)/python -m pytest -n auto --dist worksteal
 
 # The edit loop: the unit tests (tests/unit/) not marked slow; tests/integration/ is slow.
 test-quick: $(STAMP)
