@@ -198,6 +198,22 @@ def _near_any(points: np.ndarray, others: np.ndarray, radius: float) -> np.ndarr
     return out
 
 
+def own_prf(features: list, tolerance: float, crease_deg: float) -> dict:
+    """``{"precision", "recall", "f1"}`` of the own features against the own truth at
+    ``crease_deg``: :func:`own_truth`'s headline numbers alone (the truth curve's points),
+    without its splits, distances and free edges."""
+    from gradedge.experiments.scoring.truth_curve import coarser_truth
+    from gradedge.experiments.scoring.truth_match import match_to_truth, prf
+
+    n_f = n_t = matched = 0
+    for ff in features:
+        t = coarser_truth(ff.frame.truth[0], crease_deg)
+        t = t.select((t.side != "far") & (t.kind != "sky"))
+        m = match_to_truth(ff.points[ff.own], t.point, tolerance)
+        n_f, n_t, matched = n_f + int(ff.own.sum()), n_t + len(t), matched + m.matched
+    return prf(matched, n_f, n_t)
+
+
 def own_truth(features: list, tolerance: float, crease_deg: float = TRUTH_CREASE_DEG) -> dict:
     """The detector's own features against the true discontinuities of their scans.
 
@@ -346,8 +362,8 @@ class ProtocolRun:
         if self.source.kind == "scene" and self.source.dimension == 2:
             every = [ff for w in features for ff in w]
             truth = own_truth(every, settings.truth_tolerance_m)
-            truth["curve"] = [{"crease_deg": c, **{k: own_truth(every, settings.truth_tolerance_m, c)[k]
-                                                     for k in ("precision", "recall", "f1")}} for c in TRUTH_CURVE_DEG]
+            truth["curve"] = [{"crease_deg": c, **own_prf(every, settings.truth_tolerance_m, c)}
+                              for c in TRUTH_CURVE_DEG]
         self.timings["score_s"] = time.perf_counter() - t1
         return RunResult(self.source, self.detector, settings, seed, features, score,
                          _paper_count(features[0], settings.paper_radius_m), truth, self.timings)

@@ -198,3 +198,14 @@ def test_the_free_edge_neighbour_test_equals_all_pairs_distances():
         got = _near_any(pts, others, 0.2)
         assert got[7] and np.array_equal(got, want)
     assert not _near_any(pts, np.zeros((0, 3)), 0.2).any()
+
+
+def test_the_own_truth_curve_points_are_own_truths_headlines(built_up):
+    from gradedge.experiments.config import DetectorConfig
+    from gradedge.experiments.pipeline.run import TRUTH_CURVE_DEG, own_prf, own_truth
+
+    r = run(SceneSource(built_up, repeats=1), DetectorConfig("gradient"), QUICK)
+    every = [ff for w in r.features for ff in w]
+    for c in (TRUTH_CURVE_DEG[0], 45.0, TRUTH_CURVE_DEG[-1]):
+        full = own_truth(every, 0.3, c)
+        assert own_prf(every, 0.3, c) == {k: full[k] for k in ("precision", "recall", "f1")}
