@@ -134,6 +134,8 @@ class ProtocolTable:
         if not isinstance(self.enabled, bool):
             raise ConfigError(f"expected true or false, got {self.enabled!r}", table="protocol", key="enabled")
         object.__setattr__(self, "repeats", check_number(self.repeats, "protocol", "repeats", lo=1, integer=True))
+        if self.repeats > 1000:  # each is a full simulation of the scene's poses
+            raise ConfigError(f"expected at most 1000, got {self.repeats}", table="protocol", key="repeats")
         for key in ("eps_m", "counts"):
             if not isinstance(getattr(self, key), (list, tuple)) or not getattr(self, key):
                 raise ConfigError(f"expected a non-empty list, got {getattr(self, key)!r}", table="protocol", key=key)
@@ -265,8 +267,14 @@ class RunConfig:
                          windows=win, protocol=pro)
 
     def pinned(self) -> "RunConfig":
-        """The scene pinned (:meth:`ExperimentConfig.pinned`) for a scene run; a log run as is."""
-        return self if self.kind == "log" else dataclasses.replace(self, experiment=self.experiment.pinned())
+        """What a run saves: the scene pinned (:meth:`ExperimentConfig.pinned`) for a scene run,
+        the log's path made absolute for a log run (a saved config, or a golden blessed from
+        it, then names the same file from any folder)."""
+        if self.kind == "log":
+            from pathlib import Path
+
+            return dataclasses.replace(self, log=str(Path(self.log).resolve()))
+        return dataclasses.replace(self, experiment=self.experiment.pinned())
 
     def check(self) -> "RunConfig":
         """Validate what construction leaves to the run: the 2-D ladar table (it imports
@@ -278,6 +286,17 @@ class RunConfig:
                 if value != default:
                     raise ConfigError(f"[{table}] options apply to a log run only; this is a scene run (give the "
                                       f"log: --log LOG or [log] path)", table=table)
+        if self.kind == "log" and self.sensor is not None:
+            raise ConfigError("a [sensor] is for simulated scenes: a log brings its own scans (drop the table, "
+                              "or the log)", table="sensor")
+        if self.kind != "scene" and self.experiment.ladar:
+            # a 2-D ladar's table on a run that has no 2-D ladar: refused unless it is the default's
+            from gradedge.sim import LadarConfig
+
+            if self.experiment.ladar_config() != LadarConfig():
+                what = "a log brings its own scans" if self.kind == "log" else "a [sensor] run uses its preset"
+                raise ConfigError(f"[ladar] is the 2-D ladar of a scene run; {what} (drop the [ladar] keys)",
+                                  table="ladar")
         if self.kind == "scene":
             self.experiment.ladar_config()
         return self

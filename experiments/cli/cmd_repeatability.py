@@ -50,6 +50,9 @@ def run_config_of(args, *, default_scene: str | None = None, default_sensor: str
     if log is None and args.config is None:
         scene = scene if scene is not None else default_scene
         sensor = sensor if sensor is not None else default_sensor
+    if sensor_sets and (log is not None or (sensor is None and not _file_has_sensor(args.config))):
+        raise ValueError("--sensor-height and --backend are for a multi-beam sensor (--sensor PRESET); "
+                         + ("a log brings its own scans" if log is not None else "this run has the 2-D ladar"))
     if sensor is not None and log is None:  # the preset first: the sensor's other keys apply to it
         sets = [f"sensor.preset={sensor!r}".replace("'", '"')] + sets
         sensor = None
@@ -59,12 +62,19 @@ def run_config_of(args, *, default_scene: str | None = None, default_sensor: str
         config = config.replace(windows={"spacing": args.spacing, "window": getattr(args, "window", None),
                                          "stride": getattr(args, "stride", None), "max_windows": args.max_windows})
         config = dataclasses.replace(config, read=read_options(args, config.read))
-    elif config.kind == "scene" and any(getattr(args, f, None) is not None for f in SENSOR_FLAGS):
-        raise ValueError("--sensor-height and --backend are for a multi-beam sensor (--sensor PRESET)")
     try:  # the scene's resolved path and content, as saved; refused when no longer what a saved config ran
         return config.pinned()
     except ConfigError as exc:
         raise (ConfigError(str(exc), file=args.config) if exc.file is None and args.config else exc) from None
+
+
+def _file_has_sensor(path) -> bool:
+    """Whether a config file names a multi-beam sensor (its ``[sensor]``, or an older 3-D run's table)."""
+    if path is None:
+        return False
+    from gradedge.experiments.config import read_toml
+
+    return bool({"sensor", "repeatability3d"} & set(read_toml(path)))
 
 
 def _run_name(config, scene) -> str:

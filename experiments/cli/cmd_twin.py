@@ -105,6 +105,8 @@ def cmd_twin(args) -> int:
 
     if not Path(args.log).exists():
         raise ValueError(f"{args.log}: no such file (expected a CARMEN log or a ROS bag with poses)")
+    if args.max_scans is not None and args.max_scans < 4:
+        raise ValueError(f"--max-scans {args.max_scans}: expected at least 4 (two halves of at least two posed scans)")
     settings = (ProtocolSettings(eps_m=(0.2,), counts=(20,), draws=30, bootstrap=200) if args.quick
                 else ProtocolSettings())
     read = read_options(args)

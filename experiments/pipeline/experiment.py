@@ -193,7 +193,8 @@ def run_experiment(config, *, progress=None, shared=None, variants: bool = False
     if protocol is not None:
         from gradedge.experiments.pipeline.run import ProtocolRun
 
-        proto = ProtocolRun(source, config.experiment.detector, protocol, config.experiment.seed)
+        e = config.experiment
+        proto = ProtocolRun(source, e.detector, protocol, e.seed, e.features.side, e.features.gaps)
     if config.kind == "log":
         from gradedge.experiments.pipeline.log_run import LogScorer
 
@@ -210,7 +211,8 @@ def run_experiment(config, *, progress=None, shared=None, variants: bool = False
         from gradedge.experiments.pipeline.three_d_run import ThreeDScorer, three_d_config
 
         t1 = time.perf_counter()
-        scorer = ThreeDScorer(three_d_config(config), scene, config.experiment.features.side)
+        scorer = ThreeDScorer(three_d_config(config), scene, config.experiment.features.side,
+                              config.experiment.features.gaps)
         scorer.add(windows[0])
         paper = scorer.finish()
         paper.timings = {"simulate_s": t1 - t0, **paper.timings}

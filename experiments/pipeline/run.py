@@ -102,16 +102,18 @@ class FrameFeatures:
         return ~self.free
 
 
-def frame_features(frame, detector, seed: int) -> FrameFeatures:
-    """Detect every ring of ``frame`` and place its features (module docstring, 1)."""
+def frame_features(frame, detector, seed: int, side: str = "near", gaps: bool = True) -> FrameFeatures:
+    """Detect every ring of ``frame`` and place its features (module docstring, 1), on
+    ``side`` of each jump, edges against no return counted or not (``gaps``: the run's
+    ``[features]``)."""
     idx, ev_idx, kinds, strength, free, candidates = [], [], [], [], [], []
     for k, scan in enumerate(frame.rings):
         kw = detector_kwargs(detector, seed, frame.index)
         if k and "seed" in kw and "seed" not in detector.params:
             kw["seed"] = list(kw["seed"]) + [k]  # each ring a stream of its own (ring 0 as a 2-D scan's)
         det = ge.detect_scan(scan, detector=detector.name, **kw)
-        f = features_from_events(scan, det, "near", True)  # its D is the event's strength (NaN for gaps)
-        null = free_features(scan, "near", True).index
+        f = features_from_events(scan, det, side, gaps)  # its D is the event's strength (NaN for gaps)
+        null = free_features(scan, side, gaps).index
         off = int(frame.ring_starts[k])
         idx.append(f.index + off)
         ev_idx.append(f.event_index + off)
@@ -338,8 +340,9 @@ class ProtocolRun:
     then :meth:`finish` (what :func:`gradedge.experiments.pipeline.experiment.run_experiment`
     does, beside the paper's scorer, on the same windows)."""
 
-    def __init__(self, source, detector, settings: ProtocolSettings | None = None, seed: int = 0):
-        self.source, self.detector, self.seed = source, detector, seed
+    def __init__(self, source, detector, settings: ProtocolSettings | None = None, seed: int = 0,
+                 side: str = "near", gaps: bool = True):
+        self.source, self.detector, self.seed, self.side, self.gaps = source, detector, seed, side, gaps
         self.settings = ProtocolSettings() if settings is None else settings
         self.features, self.views = [], []
         self.timings = {"detect_s": 0.0, "score_s": 0.0}
@@ -347,8 +350,8 @@ class ProtocolRun:
     def add(self, window) -> None:
         t1 = time.perf_counter()
         d = self.detector
-        ffs = [d.features(f, self.seed) if hasattr(d, "features") else frame_features(f, d, self.seed)
-               for f in window.frames]
+        ffs = [d.features(f, self.seed) if hasattr(d, "features") else
+               frame_features(f, d, self.seed, self.side, self.gaps) for f in window.frames]
         self.features.append(ffs)
         self.views.append(_views(ffs, window.visible))
         self.timings["detect_s"] += time.perf_counter() - t1

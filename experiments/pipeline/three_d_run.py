@@ -210,14 +210,14 @@ class _Events:  # what features_from_events reads of a DetectionResult
         self.events = events
 
 
-def pose_features(sweep, events_per_ring, side: str = "near") -> PoseFeatures:
+def pose_features(sweep, events_per_ring, side: str = "near", gaps: bool = True) -> PoseFeatures:
     """Place each ring's events (``events_per_ring[k]``: a list of :class:`gradedge.Event`
     in stream order) as 3-D points, with the ring's free features and candidates."""
     rings = []
     for k, (scan, events) in enumerate(zip(sweep.rings, events_per_ring)):
         pts3 = sweep.points(k)
-        f = features_from_events(scan, _Events(events), side)
-        free = free_features(scan, side)
+        f = features_from_events(scan, _Events(events), side, gaps)
+        free = free_features(scan, side, gaps)
         valid = np.flatnonzero(scan.valid)
         own = valid[~np.isin(valid, free.index)]
         rings.append(RingFeatures(k, pts3[f.index], f.index, f.kind, np.isin(f.index, free.index),
@@ -405,8 +405,8 @@ class ThreeDScorer:
     """Scores a multi-beam :class:`~gradedge.experiments.sources.frames.SceneSource`'s
     window (:meth:`add`, one: realisation 0), then the run (:meth:`finish`)."""
 
-    def __init__(self, config: ThreeDConfig, scene, side: str = "near"):
-        self.c, self.scene, self.side = config, scene, side
+    def __init__(self, config: ThreeDConfig, scene, side: str = "near", gaps: bool = True):
+        self.c, self.scene, self.side, self.gaps = config, scene, side, gaps
         self.sweeps, self.poses, self.truth_rows = [], [], []
         self.timings = {"detect_s": 0.0, "truth_s": 0.0}
 
@@ -422,7 +422,7 @@ class ThreeDScorer:
                 # per pose, as in the 2-D run (RingStreams appends the ring): one seed for
                 # every pose would fire the random control at the same samples of each
                 kw["seed"] = [c.seed, 2000, i]
-            pf = pose_features(sw, detect_sweep(sw, c.detector, c.block, **kw), self.side)
+            pf = pose_features(sw, detect_sweep(sw, c.detector, c.block, **kw), self.side, self.gaps)
             t1 = time.perf_counter()
             self.timings["detect_s"] += t1 - t
             self.sweeps.append(sw)

@@ -53,7 +53,7 @@ def _bins(values: np.ndarray, edges) -> list[tuple[float, float | None, np.ndarr
 
 
 def by_separation(score, eps: float, count, chance: float | None) -> dict:
-    """``{"distance": [...], "heading": [...]}``: per bin ``{"low", "high", "pairs", "rate",
+    """``{"eps_m", "count", "chance", "note", "distance_m": [...], "heading_deg": [...]}``: per bin ``{"low", "high", "pairs", "rate",
     "kappa"}`` of the cell ``(eps, count)`` of ``score`` (a
     :class:`~gradedge.experiments.scoring.protocol.ProtocolScore`); ``chance`` the headline's
     (module docstring).  A bin without a pair has ``rate`` and ``kappa`` None."""

@@ -183,7 +183,9 @@ def experiment_identity(tables: dict, metrics: dict | None = None, log_sha256: s
     log = dict(tables.get("log") or {})
     if log:
         path = log.pop("path", None)
-        ident["log"] = {**log, "sha256": log_sha256 or (_sha256(path) if path and Path(path).is_file() else None)}
+        digest = log_sha256 or (_sha256(path) if path and Path(path).is_file() else None)
+        # a log not found is no log: never the same experiment as another unreadable one
+        ident["log"] = {**log, "sha256": digest or f"unreadable: {path}"}
     if metrics is not None:
         ident["protocol_version"] = (metrics.get("repeatability") or {}).get("protocol_version")
     return {k: v for k, v in ident.items() if v is not None}

@@ -68,7 +68,11 @@ def paired_rows(names: list, scores: dict, seed: int, bootstrap: int | None = No
     """κ(a) − κ(b) at the headline cell for every pair of compared detectors with a
     protocol score (``scores``: name -> :class:`gradedge.experiments.scoring.protocol.ProtocolScore`),
     in the table's order, ``null`` left out (it has no score), each pair's bootstrap
-    from ``[seed, PAIRED_STREAM, i, j]`` (:func:`gradedge.experiments.scoring.protocol.paired_difference`)."""
+    from ``[seed, PAIRED_STREAM, crc32(a), crc32(b)]`` — by the two detectors' names, so a
+    pair's interval does not depend on which others are compared
+    (:func:`gradedge.experiments.scoring.protocol.paired_difference`)."""
+    import zlib
+
     from gradedge.experiments.scoring.protocol import BOOTSTRAP, paired_difference
 
     have = [n for n in names if scores.get(n) is not None and n != CONTROL]
@@ -76,7 +80,8 @@ def paired_rows(names: list, scores: dict, seed: int, bootstrap: int | None = No
     for i, a in enumerate(have):
         for j in range(i + 1, len(have)):
             b = have[j]
-            d = paired_difference(scores[a], scores[b], seed=(seed, PAIRED_STREAM, i, j),
+            d = paired_difference(scores[a], scores[b], seed=(seed, PAIRED_STREAM, zlib.crc32(a.encode("utf-8")),
+                                                              zlib.crc32(b.encode("utf-8"))),
                                   bootstrap=BOOTSTRAP if bootstrap is None else bootstrap)
             out.append({"detector_a": a, "detector_b": b, **{k: d.get(k) for k in PAIRED_COLUMNS[2:]}})
     return out

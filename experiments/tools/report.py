@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import base64
 import html
+import zlib
 import io
 import json
 from dataclasses import dataclass, field
@@ -31,7 +32,8 @@ from pathlib import Path
 
 __all__ = ["SavedRun", "load_run", "comparison", "report_text", "write_report", "REPORT_STREAM"]
 
-#: The paired bootstraps of a report draw from ``default_rng([REPORT_STREAM, i, j])``.
+#: The paired bootstraps of a report draw from ``default_rng([REPORT_STREAM, crc32(a), crc32(b)])``
+#: (the two runs' folder names: a pair's interval whatever other runs are shown).
 REPORT_STREAM = 6000
 #: Figure files of a run folder that the report shows.
 FIGURE_SUFFIXES = (".png", ".svg")
@@ -79,16 +81,21 @@ def _headline(run: SavedRun) -> dict:
 
 
 def _same_windows(a: SavedRun, b: SavedRun) -> bool:
-    """Whether two runs scored the same windows: the same experiment but for the detector
-    (and where its features are placed), with the per-window parts saved."""
+    """Whether two runs scored the same windows: the same source, sensor, seed and
+    realisations (whatever the detector, its placement and the scoring settings), with
+    the per-window parts saved."""
     from gradedge.experiments.tools.check import experiment_identity
 
     if a.tables is None or b.tables is None:
         return False
-    ia, ib = (experiment_identity(r.tables, r.metrics) for r in (a, b))
-    for ident in (ia, ib):
-        ident.pop("detector", None)
-        ident.pop("features", None)
+    def windows_of(r):  # what the windows are made of: the source, its sensor, the seed, the realisations
+        ident = experiment_identity(r.tables, r.metrics)
+        e = ident.get("experiment") or {}
+        return {k: ident.get(k) for k in ("scene", "scene_sha256", "log", "sensor", "ladar", "windows")} | {
+            "seed": e.get("seed"), "truth_tolerance": e.get("truth_tolerance"),
+            "repeats": (ident.get("protocol") or {}).get("repeats")}
+
+    ia, ib = windows_of(a), windows_of(b)
     wa = (a.metrics.get("repeatability") or {}).get("headline_windows")
     wb = (b.metrics.get("repeatability") or {}).get("headline_windows")
     return ia == ib and wa is not None and wb is not None and len(wa["rate"]) == len(wb["rate"])
@@ -113,7 +120,9 @@ def comparison(runs: list[SavedRun], bootstrap: int = 1000) -> list[dict]:
             b = runs[j]
             row = {"a": a.name, "b": b.name, "same_windows": _same_windows(a, b)}
             if row["same_windows"]:
-                d = paired_difference_windows(parts(a), parts(b), seed=(REPORT_STREAM, i, j), bootstrap=bootstrap)
+                d = paired_difference_windows(parts(a), parts(b), seed=(REPORT_STREAM, zlib.crc32(a.name.encode()),
+                                                                         zlib.crc32(b.name.encode())),
+                                              bootstrap=bootstrap)
                 lo, hi = d.get("ci95_low"), d.get("ci95_high")
                 row.update({k: d.get(k) for k in ("kappa_diff", "ci95_low", "ci95_high", "p_value")},
                            significant=None if lo is None else bool(lo > 0 or hi < 0))
