@@ -76,11 +76,10 @@ def read_options(args, base=None):
 
 
 def fmt(v, digits=2):
-    if v is None:
-        return "—"
-    if isinstance(v, float):
-        return f"{v:.{digits}f}"
-    return str(v)
+    """A number as the console tables print it (:func:`gradedge.experiments.pipeline.summaries.fmt`)."""
+    from gradedge.experiments.pipeline.summaries import fmt as table_fmt
+
+    return table_fmt(v, digits)
 
 
 def set_argument(parser, extra: str = "", config: bool = True):

@@ -8,30 +8,17 @@ not the golden's experiment (:func:`gradedge.experiments.tools.check.same_experi
 
 from __future__ import annotations
 
-from gradedge.experiments.cli.cli_helpers import echo, progress_bar
+from gradedge.experiments.cli.cli_helpers import echo
 
 __all__ = ["add_parser", "cmd_check"]
 
 
 def _run_golden(args):
     """The metrics and config tables of the golden's experiment, run now."""
-    from gradedge.experiments.pipeline.experiment import run_experiment
+    from gradedge.experiments.cli.cmd_repeatability import run_with_progress
     from gradedge.experiments.tools.check import golden_run_config
 
-    config = golden_run_config(args.golden, log=args.log)
-    if config.kind == "log":
-        from gradedge.experiments.cli.cli_helpers import log_progress
-
-        with log_progress("check", args.quiet) as step:
-            result = run_experiment(config, progress=step)
-    else:
-        import gradedge.scenes as scenes
-
-        scene = scenes.load(config.experiment.scene)
-        repeats = config.protocol.repeats if config.protocol.enabled else 1
-        with progress_bar(len(scene.poses) * repeats + (3 if config.kind == "scene" else 0), "check",
-                          args.quiet) as step:
-            result = run_experiment(config, progress=step, scene=scene)
+    result = run_with_progress(golden_run_config(args.golden, log=args.log), "check", args.quiet)
     import json
 
     from gradedge.experiments.results import json_ready

@@ -18,7 +18,7 @@ from gradedge.experiments.cli.cli_helpers import detector_sets, echo, log_argume
     read_options, set_argument
 from gradedge.experiments.run_config import LEVEL_SENSORS
 
-__all__ = ["add_parser", "add_run_arguments", "run_config_of", "cmd_repeatability"]
+__all__ = ["add_parser", "add_run_arguments", "run_config_of", "run_with_progress", "cmd_repeatability"]
 
 #: Flags only a log run takes.
 LOG_ONLY = ("spacing", "window", "stride", "max_windows", "range_sigma", "topic", "pose_topic")
@@ -86,8 +86,25 @@ def _run_name(config, scene) -> str:
     return f"{scene.name}_{d}"
 
 
-def cmd_repeatability(args, *, default_scene: str | None = None, default_sensor: str | None = None) -> int:
+def run_with_progress(config, desc: str, quiet: bool, scene=None, variants: bool = False):
+    """:func:`~gradedge.experiments.pipeline.experiment.run_experiment` of ``config`` with a
+    progress bar: scans read (a log), or steps of the scene's poses × realisations (a
+    scene, ``scene`` loaded already or loaded here)."""
     from gradedge.experiments.pipeline.experiment import run_experiment
+
+    if config.kind == "log":
+        with log_progress(desc, quiet) as step:
+            return run_experiment(config, progress=step, variants=variants)
+    if scene is None:
+        import gradedge.scenes as scenes
+
+        scene = scenes.load(config.experiment.scene)
+    repeats = config.protocol.repeats if config.protocol.enabled else 1
+    with progress_bar(len(scene.poses) * repeats + (3 if config.kind == "scene" else 0), desc, quiet) as step:
+        return run_experiment(config, progress=step, scene=scene)
+
+
+def cmd_repeatability(args, *, default_scene: str | None = None, default_sensor: str | None = None) -> int:
     from gradedge.experiments.pipeline.output import write_result
     from gradedge.experiments.pipeline.summaries import summary
     from gradedge.experiments.results import RunDir
@@ -108,14 +125,7 @@ def cmd_repeatability(args, *, default_scene: str | None = None, default_sensor:
             logging.getLogger("gradedge").debug(f"config and scene {scene.name!r} loaded (the simulator imported)")
         with RunDir(args.out, _run_name(config, scene)) as run_dir, \
                 RepeatabilityFigures(run_dir.path, options, pool) as figures:
-            if config.kind == "log":
-                with log_progress("repeatability", args.quiet) as step:
-                    result = run_experiment(config, progress=step, variants=args.variants)
-            else:
-                repeats = config.protocol.repeats if config.protocol.enabled else 1
-                steps = len(scene.poses) * repeats + (3 if config.kind == "scene" else 0)
-                with progress_bar(steps, "repeatability", args.quiet) as step:
-                    result = run_experiment(config, progress=step, scene=scene)
+            result = run_with_progress(config, "repeatability", args.quiet, scene, variants=args.variants)
             metrics = write_result(result, run_dir.path, figures=not args.no_figures, figure_options=options,
                                    figure_jobs=figures if config.kind == "scene" and not args.no_figures else None)
     echo(summary(metrics, result.kind))

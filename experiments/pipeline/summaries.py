@@ -10,10 +10,11 @@ import numpy as np
 
 from gradedge.experiments.scoring.metrics import summary_table
 
-__all__ = ["summary", "protocol_summary", "scene_summary", "three_d_summary", "log_summary"]
+__all__ = ["fmt", "summary", "protocol_summary", "scene_summary", "three_d_summary", "log_summary"]
 
 
-def _fmt(v, digits=2):
+def fmt(v, digits=2):
+    """``—`` for None, a float at ``digits`` decimals, anything else as text."""
     if v is None:
         return "—"
     if isinstance(v, float):
@@ -69,15 +70,15 @@ def protocol_summary(metrics: dict) -> str:
             lines.append("  " + f"{e:>7g}m" + "".join(f"{'—' if v is None else f'{v:.3f}':>8}" for v in vals))
     own = (metrics.get("truth") or {}).get("own")
     if own:
-        cls = ", ".join(f"{k} {_fmt(v['recall'])} ({v['n_truth']})" for k, v in own["by_truth_class"].items())
+        cls = ", ".join(f"{k} {fmt(v['recall'])} ({v['n_truth']})" for k, v in own["by_truth_class"].items())
         loc, delay = own.get("localisation_m"), own.get("delay_samples")
         free = own["free_edge"]
         lines.append(f"own features against the truth at {own['crease_deg']:g} deg, within {own['tolerance_m']:g} m "
-                     f"(free edges apart): precision {_fmt(own['precision'])}, recall {_fmt(own['recall'])}; "
+                     f"(free edges apart): precision {fmt(own['precision'])}, recall {fmt(own['recall'])}; "
                      f"recall by class: {cls}")
-        lines.append(f"  matched: localisation {_fmt(loc and loc['mean'], 3)} m mean, on-line delay "
-                     f"{_fmt(delay and delay['mean'], 1)} samples mean (max {_fmt(delay and delay['max'], 0)}); "
-                     f"free edges: precision {_fmt(free['precision'])}, recall {_fmt(free['recall'])}")
+        lines.append(f"  matched: localisation {fmt(loc and loc['mean'], 3)} m mean, on-line delay "
+                     f"{fmt(delay and delay['mean'], 1)} samples mean (max {fmt(delay and delay['max'], 0)}); "
+                     f"free edges: precision {fmt(free['precision'])}, recall {fmt(free['recall'])}")
     pc = metrics.get("paper_count")
     if pc:
         lines.append(f"reproduction of Section 5 (not a score): {pc['found_from_all_poses']} features of window 0 "
@@ -98,10 +99,10 @@ def scene_summary(metrics: dict) -> str:
         "",
     ]
     t = metrics["truth"]
-    lines.append(f"truth (within {t['tolerance_m']} m): precision {_fmt(t['precision'])}, recall {_fmt(t['recall'])}, "
-                 f"f1 {_fmt(t['f1'])}")
+    lines.append(f"truth (within {t['tolerance_m']} m): precision {fmt(t['precision'])}, recall {fmt(t['recall'])}, "
+                 f"f1 {fmt(t['f1'])}")
     for key, sub in t["by_label"].items():
-        lines.append(f"  {key:17s} precision {_fmt(sub['precision'])} recall {_fmt(sub['recall'])}")
+        lines.append(f"  {key:17s} precision {fmt(sub['precision'])} recall {fmt(sub['recall'])}")
     g = metrics["repeated_groups_at_true_discontinuities"]["all_poses"]
     lines.append(f"all-pose groups at a true view-independent edge: {g['real']} of {g['groups']}")
     if metrics["scene"] == "paper_outdoor" and "paper_count" not in metrics:  # the paper's scene; else said above
@@ -169,8 +170,8 @@ def log_summary(metrics: dict) -> str:
         f"{metrics['features_config']['side']} side, gaps {'counted' if metrics['features_config']['gaps'] else 'ignored'}",
         f"{metrics['n_windows']} {metrics['windows_config']['rule']}"
         + (" (stopped early)" if metrics["stopped_early"] else ""),
-        f"features per scan: mean {_fmt(sp['mean'], 1)}, std {_fmt(sp['std'], 1)}, min {_fmt(sp['min'], 0)}, "
-        f"max {_fmt(sp['max'], 0)}; free edges per pose {[round(v, 1) for v in metrics['free_features_per_pose']]}",
+        f"features per scan: mean {fmt(sp['mean'], 1)}, std {fmt(sp['std'], 1)}, min {fmt(sp['min'], 0)}, "
+        f"max {fmt(sp['max'], 0)}; free edges per pose {[round(v, 1) for v in metrics['free_features_per_pose']]}",
         "",
         summary_table(metrics, unit="scans"),
     ]
