@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 
+from gradedge.events import DetectionResult, Event
 from gradedge.stream import NO_GATE, Detector
 
 __all__ = ["NullDetector", "RandomDetector"]
@@ -54,6 +55,42 @@ class NullDetector(Detector):
 
     def _track(self, k, z, var):
         return None, NO_GATE
+
+    def run(self, ranges, variances) -> DetectionResult:
+        """:meth:`Detector.run`, vectorised: the stream's events are where validity
+        changes, so no sample needs the per-sample step (a scan of a million samples
+        costs milliseconds).  The same result and end state as the step-by-step run,
+        which a subclass that changes a step still gets."""
+        cls = type(self)
+        if cls._step is not Detector._step or cls._track is not NullDetector._track \
+                or cls._reset_track is not NullDetector._reset_track:
+            return super().run(ranges, variances)
+        ranges, variances = np.asarray(ranges, dtype=np.float64), np.asarray(variances, dtype=np.float64)
+        if ranges.ndim != 1 or variances.ndim != 1 or ranges.shape != variances.shape:
+            return super().run(ranges, variances)  # its error names the argument
+        self.reset()
+        n = ranges.size
+        with np.errstate(invalid="ignore"):  # NaN fails every comparison: invalid, as _step has it
+            valid = (self.range_min <= ranges) & (ranges <= self.range_max) & (ranges < math.inf) \
+                & (0.0 < variances) & (variances < math.inf)
+        before = np.concatenate([[False], valid[:-1]])  # the stream starts with no valid sample
+        z = ranges.tolist()
+        events = []
+        for k in np.flatnonzero(valid != before).tolist():
+            if valid[k]:  # a resume (never at sample 0: no stream before it)
+                if k > 0:
+                    events.append(Event(k, "resume", None, self.gate, z[k], None, None, k, z[k]))
+            else:  # a gap, after the valid sample k - 1
+                events.append(Event(k, "gap", None, self.gate, z[k], k - 1, z[k - 1], None, None))
+        self._k = n
+        if n:
+            self._prev_valid = bool(valid[-1])
+            last = np.flatnonzero(valid)
+            if last.size:
+                self._last = (int(last[-1]), z[int(last[-1])])
+        nan = np.full(n, np.nan)
+        return DetectionResult(np.zeros(0, dtype=np.int64), events, *(nan.copy() for _ in range(7)),
+                               phase=np.zeros(n, dtype=np.int8))
 
 
 class RandomDetector(Detector):
@@ -126,6 +163,4 @@ class RandomDetector(Detector):
         return None, NO_GATE
 
     def _feature(self, k, z, D, kind="random"):
-        from gradedge.events import Event
-
         return Event(k, kind, D, self.gate, z, k, z, k, z)

@@ -53,7 +53,7 @@ from gradedge.sim.noise_models import IdealNoise, NoiseModel, make_noise
 from gradedge.errors import GradedgeError
 from gradedge.sim.world import World
 
-__all__ = ["LadarConfig", "Ladar", "PoseError", "SPEED_OF_LIGHT", "combine_returns", "measure_returns"]
+__all__ = ["LadarConfig", "Ladar", "ScanGeometry", "PoseError", "SPEED_OF_LIGHT", "combine_returns", "measure_returns"]
 
 SPEED_OF_LIGHT = 299_792_458.0
 _DEG_KEYS = ("angle_increment", "fov", "angle_min", "elevation", "beam_divergence")
@@ -279,6 +279,37 @@ def measure_returns(c: LadarConfig, r_comb: np.ndarray, amp: np.ndarray, rng: np
     return measured, var
 
 
+@dataclass(frozen=True, eq=False)
+class ScanGeometry:
+    """One sweep of a :class:`Ladar` from one pose before its noise (:meth:`Ladar.geometry`).
+
+    Attributes
+    ----------
+    pose : (x, y, heading)
+        The vehicle pose (m, m, rad).
+    origin : (3,) float
+        The sensor in the world (m), at its resolved height.
+    combined_range, amplitude : (n,) float
+        Each sample's phasor-sum range (m) and amplitude; amplitude 0 where nothing
+        returned (the range is then not used).
+    true_range, incidence, object_id, hit_normal
+        The beam axis's truth, as :class:`gradedge.Scan` keeps it ((n,), (n,), (n,)
+        int, (n, 3)).
+    scene : gradedge.scenes.Scene
+        The world's scene (its name, objects and labels go into the scan's meta).
+    """
+
+    pose: tuple
+    origin: np.ndarray
+    combined_range: np.ndarray
+    amplitude: np.ndarray
+    true_range: np.ndarray
+    incidence: np.ndarray
+    object_id: np.ndarray
+    hit_normal: np.ndarray
+    scene: object
+
+
 class Ladar:
     """A simulated rotating ladar.
 
@@ -452,8 +483,16 @@ class Ladar:
         ``rng`` is the only source of randomness (may be None for the ideal noise
         model).  Raises :class:`PoseError` if the sensor is inside an object.
         The sensor height is :meth:`LadarConfig.height_for` the world's scene; it is
-        the scan's ``origin[2]`` and ``meta["sensor_height"]``.
+        the scan's ``origin[2]`` and ``meta["sensor_height"]``.  The same as
+        ``measure(geometry(world, pose), rng)``.
         """
+        return self.measure(self.geometry(world, pose), rng)
+
+    def geometry(self, world: World, pose) -> "ScanGeometry":
+        """Steps 1-4 of a sweep from ``pose`` (module docstring): the cast and the phasor
+        sum, everything before the noise.  Deterministic: realisations of one pose differ
+        only in :meth:`measure`'s draws, so a caller making several casts it once.
+        Raises :class:`PoseError` if the sensor is inside an object."""
         c = self.config
         x, y, heading = self._pose(pose)
         height = c.height_for(world.scene)
@@ -494,19 +533,28 @@ class Ladar:
             full[:, samples] = per
             object_id = np.full(n, -1, dtype=np.int64)
             object_id[samples] = obj[ax]
-        r_comb, amp, true_range, incidence = full[0], full[1], full[2], full[3]
-        measured, var = measure_returns(c, r_comb, amp, rng)
-        n_ax = np.ascontiguousarray(full[4:].T)
+        return ScanGeometry(pose=(x, y, heading), origin=origin, combined_range=full[0], amplitude=full[1],
+                            true_range=full[2], incidence=full[3], object_id=object_id,
+                            hit_normal=np.ascontiguousarray(full[4:].T), scene=world.scene)
+
+    def measure(self, geometry: "ScanGeometry", rng: np.random.Generator | None = None) -> Scan:
+        """Steps 5-6 (module docstring) on a :meth:`geometry` of this ladar: the noise
+        from ``rng``, REP 117's limits, the scan.  ``geometry`` is not changed: the scan
+        owns copies of its arrays."""
+        c = self.config
+        g = geometry
+        measured, var = measure_returns(c, g.combined_range.copy(), g.amplitude, rng)
+        scene = g.scene
         meta = {
             "simulator": "sim.Ladar",
-            "scene": world.scene.name,
+            "scene": scene.name,
             "noise": dict(self._meta_noise),
             "ladar": dict(self._meta_config, noise=dict(self._meta_noise)),
             "amplitude_model": "A = rho cos(incidence) (1 m / r)^2, split over sub-rays; phasor sum",
-            "object_names": [o.name for o in world.scene.objects],
-            "object_labels": world.scene.labels,
+            "object_names": [o.name for o in scene.objects],
+            "object_labels": scene.labels,
             "full_sweep": c.full_sweep,
-            "sensor_height": height,  # resolved: the height truth and visibility must use
+            "sensor_height": c.height_for(scene),  # resolved: the height truth and visibility must use
         }
         return Scan(
             ranges=measured,
@@ -515,13 +563,13 @@ class Ladar:
             angle_increment=c.angle_increment,
             range_min=c.range_min,
             range_max=c.range_max,
-            intensities=amp,
-            pose=(x, y, heading),
-            origin=tuple(origin),
+            intensities=g.amplitude.copy(),
+            pose=g.pose,
+            origin=tuple(g.origin),
             elevation=c.elevation,
-            true_range=true_range,
-            object_id=object_id,
-            hit_normal=n_ax,
-            incidence=incidence,
+            true_range=g.true_range.copy(),
+            object_id=g.object_id.copy(),
+            hit_normal=g.hit_normal.copy(),
+            incidence=g.incidence.copy(),
             meta=meta,
         )

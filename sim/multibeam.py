@@ -32,10 +32,10 @@ import numpy as np
 
 from gradedge import Scan
 from gradedge.errors import GradedgeError
-from gradedge.sim.ladar import Ladar, PoseError, combine_returns, measure_returns
+from gradedge.sim.ladar import Ladar, PoseError, ScanGeometry, combine_returns, measure_returns
 from gradedge.sim.sensors import SensorConfig, SensorError, rot_y, rot_z, sensor_preset
 
-__all__ = ["MultiBeamLadar", "Sweep", "POINT_FIELDS", "write_pointcloud_bag", "read_pointcloud_bag",
+__all__ = ["MultiBeamLadar", "Sweep", "SweepGeometry", "POINT_FIELDS", "write_pointcloud_bag", "read_pointcloud_bag",
            "POINTCLOUD2"]
 
 #: The point layout of :meth:`Sweep.point_cloud`: the fields of a Velodyne/Ouster
@@ -196,7 +196,13 @@ class MultiBeamLadar:
     def sweep(self, world, pose, rng: np.random.Generator | None = None) -> Sweep:
         """One turn from vehicle pose ``(x, y, heading)`` (m, m, rad); ``rng`` the only
         randomness (None for ideal noise).  :class:`gradedge.sim.PoseError` if the sensor is
-        inside an object."""
+        inside an object.  The same as ``measure(geometry(world, pose), rng)``."""
+        return self.measure(self.geometry(world, pose), rng)
+
+    def geometry(self, world, pose) -> "SweepGeometry":
+        """The cast and each ring's phasor sum from ``pose``, everything before the noise
+        (:meth:`gradedge.sim.Ladar.geometry`, ring by ring).  Deterministic: realisations of
+        one pose differ only in :meth:`measure`'s draws."""
         c = self.config
         x, y, heading = Ladar._pose(pose)
         origin = self.origin(world, pose)
@@ -209,8 +215,6 @@ class MultiBeamLadar:
         hits = world.cast(origin, dirs, c.range_max, normals=True)
         rings, axes = [], []
         start = 0
-        rotation = rot_z(heading) @ c.mount_rotation()
-        meta_sensor = c.to_dict()
         refl = world.scene.reflectances
         for k, (dx, dy, dz) in enumerate(planned):
             m, n = dx.shape
@@ -219,29 +223,60 @@ class MultiBeamLadar:
             obj = np.ascontiguousarray(hits.object_id[start:stop].reshape(n, m).T)
             nrm = hits.normal[start:stop].reshape(n, m, 3).transpose(1, 0, 2)
             start = stop
-            scan = _ring_scan(self._rings[k], refl, r, obj, nrm, dx, dy, dz, rng)
-            meta = {
-                "simulator": "sim.MultiBeamLadar", "scene": world.scene.name, "sensor": meta_sensor,
-                "ring": k, "ring_elevation": c.elevations[k], "ring_tilt": 0.0 if c.tilts is None else c.tilts[k],
-                "sensor_height": float(origin[2]), "full_sweep": c.ring(k).full_sweep,
-                "object_names": [o.name for o in world.scene.objects], "object_labels": world.scene.labels,
-            }
-            # bearings relative to the vehicle's heading: the mounting yaw turns them
-            rings.append(Scan(ranges=scan[0], variances=scan[1], angle_min=c.angle_min + c.mount_yaw,
-                              angle_increment=c.azimuth_increments[k], range_min=c.range_min, range_max=c.range_max,
-                              intensities=scan[2], pose=(x, y, heading), origin=tuple(origin),
-                              elevation=c.elevations[k], true_range=scan[3], object_id=scan[4], hit_normal=scan[5],
-                              incidence=scan[6], scan_time=1.0 / c.rate_hz,
-                              time_increment=c.azimuth_increments[k] / (2.0 * math.pi * c.rate_hz), meta=meta))
+            rings.append(_ring_geometry(self._rings[k], refl, r, obj, nrm, dx, dy, dz))
             ax = self._rings[k]._axis
             axes.append(np.column_stack([dx[ax], dy[ax], dz[ax]]))
-        return Sweep(sensor=c, rings=tuple(rings), directions=tuple(axes), origin=origin, rotation=rotation)
+        return SweepGeometry(pose=(x, y, heading), origin=origin, rotation=rot_z(heading) @ c.mount_rotation(),
+                             rings=tuple(rings), directions=tuple(axes), scene=world.scene)
+
+    def measure(self, geometry: "SweepGeometry", rng: np.random.Generator | None = None) -> Sweep:
+        """Each ring's noise from ``rng`` (ring 0 first) on a :meth:`geometry` of this
+        sensor, and the sweep.  ``geometry`` is not changed: the sweep owns copies."""
+        c, g = self.config, geometry
+        x, y, heading = g.pose
+        meta_sensor = c.to_dict()
+        scene = g.scene
+        rings = []
+        for k, ring in enumerate(g.rings):
+            measured, var = measure_returns(self._rings[k].config, ring.combined_range.copy(),
+                                            ring.amplitude, rng)
+            meta = {
+                "simulator": "sim.MultiBeamLadar", "scene": scene.name, "sensor": meta_sensor,
+                "ring": k, "ring_elevation": c.elevations[k], "ring_tilt": 0.0 if c.tilts is None else c.tilts[k],
+                "sensor_height": float(g.origin[2]), "full_sweep": c.ring(k).full_sweep,
+                "object_names": [o.name for o in scene.objects], "object_labels": scene.labels,
+            }
+            # bearings relative to the vehicle's heading: the mounting yaw turns them
+            rings.append(Scan(ranges=measured, variances=var, angle_min=c.angle_min + c.mount_yaw,
+                              angle_increment=c.azimuth_increments[k], range_min=c.range_min, range_max=c.range_max,
+                              intensities=ring.amplitude.copy(), pose=(x, y, heading), origin=tuple(g.origin),
+                              elevation=c.elevations[k], true_range=ring.true_range.copy(),
+                              object_id=ring.object_id.copy(), hit_normal=ring.hit_normal.copy(),
+                              incidence=ring.incidence.copy(), scan_time=1.0 / c.rate_hz,
+                              time_increment=c.azimuth_increments[k] / (2.0 * math.pi * c.rate_hz), meta=meta))
+        return Sweep(sensor=c, rings=tuple(rings), directions=tuple(d.copy() for d in g.directions),
+                     origin=g.origin.copy(), rotation=g.rotation.copy())
 
 
-def _ring_scan(lad: Ladar, refl, r, obj, nrm, dx, dy, dz, rng):
-    """Range, variance, amplitude and truth of one ring from its cast sub-rays ((m, n) each,
-    ``nrm`` (m, n, 3)): :meth:`gradedge.sim.Ladar.scan`'s model (phasor sum, noise) step for step."""
-    c = lad.config
+@dataclass(frozen=True, eq=False)
+class SweepGeometry:
+    """One turn of a :class:`MultiBeamLadar` from one pose before its noise
+    (:meth:`MultiBeamLadar.geometry`): ``rings`` holds each ring's
+    :class:`gradedge.sim.ladar.ScanGeometry` (its ``pose``, ``origin`` and ``scene`` those
+    of the sweep); ``directions``, ``origin`` and ``rotation`` as :class:`Sweep` has them."""
+
+    pose: tuple
+    origin: np.ndarray
+    rotation: np.ndarray
+    rings: tuple
+    directions: tuple
+    scene: object
+
+
+def _ring_geometry(lad: Ladar, refl, r, obj, nrm, dx, dy, dz) -> ScanGeometry:
+    """One ring's phasor sum and truth from its cast sub-rays ((m, n) each, ``nrm``
+    (m, n, 3)): :meth:`gradedge.sim.Ladar.geometry`'s model step for step.  Its
+    ``pose``, ``origin`` and ``scene`` are left None (the sweep's)."""
     m, n = r.shape
     hit = obj >= 0
     ax = lad._axis
@@ -252,9 +287,9 @@ def _ring_scan(lad: Ladar, refl, r, obj, nrm, dx, dy, dz, rng):
     true_range = r[ax].copy()
     with np.errstate(invalid="ignore"):
         incidence = np.where(hit[ax], np.arccos(cos_inc[ax]), np.nan)
-    measured, var = measure_returns(c, r_comb, amp, rng)
     normal = np.where(hit[ax][:, None], nrm[ax], np.nan)
-    return measured, var, amp, true_range, obj[ax].astype(np.int64), normal, incidence
+    return ScanGeometry(pose=None, origin=None, combined_range=r_comb, amplitude=amp, true_range=true_range,
+                        incidence=incidence, object_id=obj[ax].astype(np.int64), hit_normal=normal, scene=None)
 
 
 # --------------------------------------------------------------------------- bags

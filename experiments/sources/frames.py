@@ -201,6 +201,10 @@ class SceneSource:
                     edges = scene_edges(self.scene, self.edge_truth_deg)
             else:
                 device = sim.Ladar(self.ladar)
+            # The cast and the truth are geometry: realisations of a pose differ only in
+            # their noise (Ladar.measure's draws), so each pose is cast, and its truth
+            # found, once, as realisation 0 is made; later ones reuse both.
+            geometry, truth = [None] * len(self.scene.poses), [None] * len(self.scene.poses)
             for r in range(self.repeats):
                 frames = []
                 for i, pose in enumerate(self.scene.poses):
@@ -208,14 +212,18 @@ class SceneSource:
                     # index (the paper's experiment), each later one its own numbers, so a
                     # random control seeded by the frame differs between realisations
                     k = r * len(self.scene.poses) + i
+                    if geometry[i] is None:
+                        geometry[i] = device.geometry(world, pose)
                     if self.multibeam:
-                        sweep = device.sweep(world, pose, self._rng(i, r))
-                        frames.append(_frame_3d(k, sweep, pose, None if edges is None else self._edge_truth(
-                            world, sweep, edges), self.scene))
+                        sweep = device.measure(geometry[i], self._rng(i, r))
+                        if r == 0 and edges is not None:
+                            truth[i] = self._edge_truth(world, sweep, edges)
+                        frames.append(_frame_3d(k, sweep, pose, truth[i], self.scene))
                     else:
-                        scan = device.scan(world, pose, self._rng(i, r))
-                        frames.append(_frame_2d(k, scan, sim.scan_truth(scan, self.scene, crease_deg=self.crease_deg),
-                                                self.scene))
+                        scan = device.measure(geometry[i], self._rng(i, r))
+                        if r == 0:
+                            truth[i] = sim.scan_truth(scan, self.scene, crease_deg=self.crease_deg)
+                        frames.append(_frame_2d(k, scan, truth[i], self.scene))
                     if self.progress is not None:
                         self.progress(1)
                 if r == 0 and self.truth_visibility and not self.multibeam:

@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 import gradedge as ge
 import gradedge.plugin
@@ -215,6 +217,36 @@ def test_bad_arrays_are_named(method):
 def test_a_run_without_features_has_int64_indices_and_int8_phases():
     res = ge.NullDetector(GAMMA).run(np.full(10, 5.0), np.full(10, 1e-4))
     assert res.indices.dtype == np.int64 and res.indices.size == 0 and res.phase.dtype == np.int8
+
+
+_NULL_SAMPLES = st.sampled_from([math.nan, math.inf, -math.inf, 0.05, 1.0, 2.0, 50.0, 100.0])
+_NULL_VARIANCES = st.sampled_from([math.nan, 0.0, 1e-4, math.inf, -1.0, 0.01])
+
+
+@given(st.lists(st.tuples(_NULL_SAMPLES, _NULL_VARIANCES), max_size=40))
+def test_the_vectorised_null_run_is_its_step_by_step_run(samples):
+    # NullDetector.run finds the stream's events from where validity changes; the base
+    # class's run steps sample by sample: events, traces and the stream's end state agree
+    # (every kind of invalid sample, at the start, in runs, at the end; range limits 0.1-60)
+    r = np.array([s[0] for s in samples], dtype=np.float64)
+    v = np.array([s[1] for s in samples], dtype=np.float64)
+    fast, slow = (ge.NullDetector(GAMMA, range_min=0.1, range_max=60.0) for _ in range(2))
+    a, b = fast.run(r, v), gradedge.stream.Detector.run(slow, r, v)
+    assert repr(a.events) == repr(b.events)  # repr: NaN ranges compare unequal
+    for f in ("indices", "D", "lower", "upper", "d_minus", "d_plus", "s_minus", "s_plus", "phase"):
+        x, y = getattr(a, f), getattr(b, f)
+        assert x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True), f
+    assert repr((fast._k, fast._prev_valid, fast._last)) == repr((slow._k, slow._prev_valid, slow._last))
+    assert repr(fast.feed(r, v)) == repr(slow.feed(r, v))  # the same state to go on from
+
+
+def test_a_null_subclass_that_changes_a_step_runs_step_by_step():
+    class Fires(ge.NullDetector):
+        def _track(self, k, z, var):
+            return self._feature(k, z, 1.0), gradedge.stream.NO_GATE
+
+    res = Fires(GAMMA).run(np.full(5, 5.0), np.full(5, 1e-4))
+    assert res.indices.tolist() == [0, 1, 2, 3, 4]  # its own _track ran on every sample
 
 
 @pytest.mark.skipif(not gradedge.stream.KERNEL_BUILT, reason="the compiled kernel is not built")

@@ -73,6 +73,27 @@ def test_same_seed_same_scan_bytes(paper):
         ladar.scan(world, scene.poses[1])
 
 
+_SCAN_FIELDS = ("ranges", "variances", "intensities", "true_range", "object_id", "hit_normal", "incidence")
+
+
+def test_one_geometry_measured_again_is_each_realisation_cast_afresh(paper):
+    # what SceneSource relies on: the cast is geometry, only measure() draws; a geometry
+    # measured twice is two fresh scans' bytes, and measuring it leaves it unchanged
+    scene, world = paper
+    ladar = sim.Ladar()
+    geo = ladar.geometry(world, scene.poses[2])
+    before = [getattr(geo, f).copy() for f in ("combined_range", "amplitude", "true_range", "hit_normal")]
+    for seed in (3, 4):
+        fresh = ladar.scan(world, scene.poses[2], np.random.default_rng(seed))
+        again = ladar.measure(geo, np.random.default_rng(seed))
+        for f in _SCAN_FIELDS:
+            assert getattr(again, f).tobytes() == getattr(fresh, f).tobytes(), f
+        assert again.meta == fresh.meta and again.pose == fresh.pose and again.origin == fresh.origin
+        assert not np.shares_memory(again.true_range, geo.true_range)  # the scan owns its arrays
+    for b, f in zip(before, ("combined_range", "amplitude", "true_range", "hit_normal")):
+        assert getattr(geo, f).tobytes() == b.tobytes(), f
+
+
 def test_reused_axis_normals_equal_parsed_normals(paper):
     scene, world = paper
     fast = sim.Ladar(noise="ideal", beam_divergence=0.003, sub_rays=5)

@@ -42,6 +42,25 @@ def wall_world():
         yield w
 
 
+def test_one_sweep_geometry_measured_again_is_each_realisation_cast_afresh(wall_world):
+    ladar = sim.MultiBeamLadar("vlp16")
+    pose = (0.0, 0.0, 0.3)
+    geo = ladar.geometry(wall_world, pose)
+    kept = [r.combined_range.copy() for r in geo.rings]
+    for seed in (5, 6):
+        fresh = ladar.sweep(wall_world, pose, np.random.default_rng(seed))
+        again = ladar.measure(geo, np.random.default_rng(seed))
+        assert len(again.rings) == len(fresh.rings) == 16
+        for a, b in zip(again.rings, fresh.rings):
+            for f in ("ranges", "variances", "intensities", "true_range", "object_id", "hit_normal", "incidence"):
+                assert getattr(a, f).tobytes() == getattr(b, f).tobytes(), f
+            assert a.meta == b.meta and a.angle_increment == b.angle_increment
+        for f in ("origin", "rotation"):
+            assert getattr(again, f).tobytes() == getattr(fresh, f).tobytes()
+        assert all(x.tobytes() == y.tobytes() for x, y in zip(again.directions, fresh.directions))
+    assert all(r.combined_range.tobytes() == k.tobytes() for r, k in zip(geo.rings, kept))
+
+
 def test_preset_elevation_tables():
     vlp = sensor_preset("vlp16")
     assert np.allclose(np.degrees(vlp.elevations), np.arange(-15, 16, 2), atol=1e-12)
