@@ -13,7 +13,7 @@ KERNEL_C := gradedge/_kernel.c gradedge/_kernel_gradient.c gradedge/_kernel_unsc
 	gradedge/_kernel.h
 ASSOC_C := experiments/scoring/_assoc_order.c experiments/scoring/_assoc_search.c experiments/scoring/_assoc_core.c \
 	experiments/scoring/_assoc_module.c experiments/scoring/_assoc.h
-PROTOCOL_C := experiments/scoring/_protocol_core.c experiments/scoring/_protocol_module.c experiments/scoring/_protocol.h
+PROTOCOL_C := experiments/scoring/_protocol_core.c experiments/scoring/_protocol_grid.c experiments/scoring/_protocol_module.c experiments/scoring/_protocol.h
 
 $(STAMP): pyproject.toml setup.py $(KERNEL_C) $(ASSOC_C) $(PROTOCOL_C)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)

@@ -76,7 +76,8 @@ ASSOC_SOURCES = ["experiments/scoring/_assoc_order.c", "experiments/scoring/_ass
 ASSOC_HEADERS = ["experiments/scoring/_assoc.h"]
 
 #: The protocol's C sources, one extension, and their shared declarations.
-PROTOCOL_SOURCES = ["experiments/scoring/_protocol_core.c", "experiments/scoring/_protocol_module.c"]
+PROTOCOL_SOURCES = ["experiments/scoring/_protocol_core.c", "experiments/scoring/_protocol_grid.c",
+                    "experiments/scoring/_protocol_module.c"]
 PROTOCOL_HEADERS = ["experiments/scoring/_protocol.h"]
 
 setup(ext_modules=[

@@ -149,5 +149,8 @@ void uniform_rows(const Rows *r, i64 *opened, i64 *open_);
 int uniform_more(const Rows *r, const i64 *opened, const i64 *picks, Py_ssize_t n_picks, i64 *open_);
 int csr_ok(const i64 *starts, Py_ssize_t n, const i64 *members, Py_ssize_t n_members);
 void cell_run(Win *w, Cell *c);
+/* _protocol_grid.c */
+int grid_neighbours(const double *pts, Py_ssize_t n, int dim, double eps, i64 **starts_out, i64 **members_out,
+                    Py_ssize_t *n_mem_out);
 
 #endif

@@ -96,6 +96,26 @@ static PyObject *py_neighbours(PyObject *self, PyObject *args)
         PyErr_SetString(PyExc_ValueError, "points must hold a whole number of points");
         goto done;
     }
+    {
+        i64 *g_starts = NULL, *g_members = NULL;
+        Py_ssize_t g_n = 0;
+        int status;
+        Py_BEGIN_ALLOW_THREADS
+        status = grid_neighbours(pts, n, dim, eps, &g_starts, &g_members, &g_n);
+        Py_END_ALLOW_THREADS
+        if (status == 0) {
+            result = Py_BuildValue("(y#y#)", (const char *)g_starts, (Py_ssize_t)(sizeof(i64) * (size_t)(n + 1)),
+                                   (const char *)g_members, (Py_ssize_t)(sizeof(i64) * (size_t)g_n));
+            free(g_starts);
+            free(g_members);
+            goto done;
+        }
+        if (status < 0) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        /* status 1: a grid whose key does not fit 62 bits; the cells compared one by one */
+    }
     for (Py_ssize_t i = 0; i < n; i++) {
         if (!finite_point(pts + i * dim, dim)) continue;
         for (int c = 0; c < dim; c++) {

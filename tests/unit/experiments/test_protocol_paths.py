@@ -186,6 +186,39 @@ def test_compiled_neighbour_lists_are_the_reference_arrays():
             got = protocol_fast.neighbour_lists(pts, eps)
             assert got[0].tolist() == ref[0].tolist() and got[1].tolist() == ref[1].tolist(), (dim, eps)
     assert protocol_fast.neighbour_lists(np.zeros((0, 2)), 0.2)[0].tolist() == [0]
+    # dense clusters (hundreds of samples a cell, long rows), negative coordinates
+    pts = np.concatenate([rng.normal(-3.0, 0.3, (1500, 3)), rng.normal(4.0, 0.05, (500, 3))])
+    for eps in (0.05, 1.0):
+        ref = P._neighbour_lists(pts, eps)  # noqa: SLF001 - the reference
+        got = protocol_fast.neighbour_lists(pts, eps)
+        assert got[0].tolist() == ref[0].tolist() and got[1].tolist() == ref[1].tolist(), eps
+
+
+def _dense_neighbours(pts, eps):
+    """The lists by their definition: every pair whose cells floor(p / eps) differ by at
+    most one in every coordinate and whose squared distance is <= eps * eps."""
+    cells = np.floor(pts / eps)
+    ok = np.all(np.isfinite(pts), axis=1)
+    rows = []
+    for i in range(len(pts)):
+        adjacent = np.all(np.abs(cells - cells[i]) <= 1, axis=1)
+        near = ok & ok[i] & adjacent & (np.sum((pts - pts[i]) ** 2, axis=1) <= eps * eps)
+        rows.append(np.flatnonzero(near).tolist())
+    return rows
+
+
+@compiled
+def test_a_grid_too_large_for_one_key_compares_cells_one_by_one():
+    # cells 4e16 apart in each of 3 coordinates: no 62-bit key holds the grid, so the
+    # extension takes its other path; both give the lists of the definition
+    rng = np.random.default_rng(4)
+    pts = np.concatenate([rng.normal(0.0, 0.04, (60, 3)) + c for c in (-1e15, 0.0, 1e15)])
+    pts[7] = np.nan
+    for eps in (0.05, 0.1):
+        starts, members = protocol_fast.neighbour_lists(pts, eps)
+        got = [members[starts[i]:starts[i + 1]].tolist() for i in range(len(pts))]
+        assert got == _dense_neighbours(pts, eps), eps
+        assert sum(map(len, got)) > len(pts) - 1  # some rows hold more than the sample itself
 
 
 @compiled
