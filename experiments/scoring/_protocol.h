@@ -5,6 +5,7 @@
  *   _protocol_core.c    suppression, the uniform draws' rows, the x-sorted selections, the
  *                       greedy one-to-one matching, a window's pairs, and a cell's draws
  *                       (without the GIL);
+ *   _protocol_grid.c    the neighbour lists' grid in linear time (without the GIL);
  *   _protocol_module.c  the Python entry points (buffers, checks, results) and the module.
  *
  * Each entry point is an exact port of a function of gradedge.experiments.scoring.protocol
