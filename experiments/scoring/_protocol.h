@@ -150,8 +150,26 @@ void uniform_rows(const Rows *r, i64 *opened, i64 *open_);
 int uniform_more(const Rows *r, const i64 *opened, const i64 *picks, Py_ssize_t n_picks, i64 *open_);
 int csr_ok(const i64 *starts, Py_ssize_t n, const i64 *members, Py_ssize_t n_members);
 void cell_run(Win *w, Cell *c);
-/* _protocol_grid.c */
-int grid_neighbours(const double *pts, Py_ssize_t n, int dim, double eps, i64 **starts_out, i64 **members_out,
-                    Py_ssize_t *n_mem_out);
+/* _protocol_grid.c: the neighbour lists' grid */
+typedef struct {
+    uint64_t key; /* the sample's cell, one integer */
+    i64 idx;      /* the sample */
+} Keyed;
+
+typedef struct {
+    const double *pts;
+    Py_ssize_t n;
+    int dim, n_rows; /* n_rows: 3^(dim - 1) grid rows around a cell */
+    double eps2;
+    Keyed *kv;       /* the finite samples by cell */
+    i64 *cell_of;    /* (n) each sample's cell (its rank among the occupied cells), -1 if not finite */
+    i64 *ufirst;     /* (cells + 1) each occupied cell's first entry in kv */
+    i64 *span;       /* (cells * n_rows * 2) each cell's grid rows: ranges of kv */
+    i64 *starts;     /* (n + 1) the neighbour lists' starts */
+} Grid;
+
+int grid_build(const double *pts, Py_ssize_t n, int dim, double eps, Grid *g);
+int grid_fill(const Grid *g, i64 *members);
+void grid_free(Grid *g);
 
 #endif

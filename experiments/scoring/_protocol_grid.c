@@ -3,12 +3,6 @@
 
 #include "_protocol.h"
 
-/* (key, sample) of one finite sample, sorted by key then sample. */
-typedef struct {
-    uint64_t key;
-    i64 idx;
-} Keyed;
-
 /* LSD radix sort of v (n) by key, 11 bits a pass over the bits the keys use; stable, so
  * the samples of one cell stay ascending.  tmp: scratch of n. */
 static void radix_sort(Keyed *v, Keyed *tmp, Py_ssize_t n, uint64_t max_key)
@@ -29,28 +23,34 @@ static void radix_sort(Keyed *v, Keyed *tmp, Py_ssize_t n, uint64_t max_key)
     }
 }
 
-/* The reference's neighbour lists of the n points (dim 1..3) within eps, as CSR:
- * *starts_out (n + 1) and *members_out (*n_mem_out), malloc'ed, each row ascending.
+/* The reference's neighbour lists of the n points (dim 1..3) within eps, in two passes
+ * (grid_build, then grid_fill into the caller's buffer: no list is held twice).
  * Each point's cell floor(p / eps) is one key, x fastest, with a margin of one cell on
  * every side so that the cells x - 1 .. x + 1 of a row of the grid are three consecutive
  * keys.  Sorted, the cells are swept once for each of the 3^(dim - 1) rows (y, z offsets)
  * around them: the first cell of a row at or after a cell's key minus one only moves
  * forward as the cells do, so finding every cell's neighbours costs one pass each.
- * Returns 0; 1 when a cell index or the key does not fit 62 bits (the caller takes
- * another path); -1 out of memory.  Runs without the GIL. */
-int grid_neighbours(const double *pts, Py_ssize_t n, int dim, double eps, i64 **starts_out, i64 **members_out,
-                    Py_ssize_t *n_mem_out)
+ * grid_build counts each row (g->starts, n + 1); returns 0, 1 when a cell index or the
+ * key does not fit 62 bits (the caller takes another path), -1 out of memory.  Both run
+ * without the GIL; grid_free releases what grid_build holds (always call it). */
+int grid_build(const double *pts, Py_ssize_t n, int dim, double eps, Grid *g)
 {
-    int status = -1;
-    Keyed *kv = malloc(sizeof(Keyed) * (size_t)(n + 1)), *tmp = malloc(sizeof(Keyed) * (size_t)(n + 1));
+    memset(g, 0, sizeof *g);
+    g->pts = pts, g->n = n, g->dim = dim, g->eps2 = eps * eps;
+    g->n_rows = 1;
+    for (int c = 1; c < dim; c++) g->n_rows *= 3;
+    Keyed *tmp = malloc(sizeof(Keyed) * (size_t)(n + 1));
     i64 *cells = malloc(sizeof(i64) * (size_t)(n * dim + 1));
-    i64 *starts = calloc((size_t)n + 1, sizeof(i64)), *row_at = malloc(sizeof(i64) * (size_t)(n + 1));
-    i64 *ufirst = NULL, *members = NULL, *found = NULL;
-    Py_ssize_t m = 0, n_u = 0, cap = 0, n_found = 0;
-    if (!kv || !tmp || !cells || !starts || !row_at) goto done;
+    int status = -1;
+    g->kv = malloc(sizeof(Keyed) * (size_t)(n + 1));
+    g->cell_of = malloc(sizeof(i64) * (size_t)(n + 1));
+    g->starts = calloc((size_t)n + 1, sizeof(i64));
+    if (!tmp || !cells || !g->kv || !g->cell_of || !g->starts) goto done;
     i64 lo[MAX_GRID_DIM], hi[MAX_GRID_DIM];
     for (int c = 0; c < dim; c++) lo[c] = INT64_MAX, hi[c] = INT64_MIN;
+    Py_ssize_t m = 0;
     for (Py_ssize_t i = 0; i < n; i++) {
+        g->cell_of[i] = -1;
         if (!finite_point(pts + i * dim, dim)) continue;
         for (int c = 0; c < dim; c++) {
             double q = floor(pts[i * dim + c] / eps); /* np.floor(P / eps).astype(np.int64) */
@@ -63,7 +63,7 @@ int grid_neighbours(const double *pts, Py_ssize_t n, int dim, double eps, i64 **
             if (v < lo[c]) lo[c] = v;
             if (v > hi[c]) hi[c] = v;
         }
-        kv[m++].idx = i;
+        g->kv[m++].idx = i;
     }
     uint64_t mult[MAX_GRID_DIM], total = 1;
     for (int c = 0; c < dim; c++) {
@@ -77,79 +77,88 @@ int grid_neighbours(const double *pts, Py_ssize_t n, int dim, double eps, i64 **
     }
     for (Py_ssize_t t = 0; t < m; t++) {
         uint64_t key = 0;
-        for (int c = 0; c < dim; c++) key += (uint64_t)(cells[kv[t].idx * dim + c] - lo[c] + 1) * mult[c];
-        kv[t].key = key;
+        for (int c = 0; c < dim; c++) key += (uint64_t)(cells[g->kv[t].idx * dim + c] - lo[c] + 1) * mult[c];
+        g->kv[t].key = key;
     }
-    radix_sort(kv, tmp, m, total - 1);
-    ufirst = malloc(sizeof(i64) * (size_t)(m + 1));
-    if (!ufirst) goto done;
-    for (Py_ssize_t t = 0; t < m; t++)
-        if (t == 0 || kv[t].key != kv[t - 1].key) ufirst[n_u++] = t;
-    ufirst[n_u] = m;
-    int n_rows = 1;
-    for (int c = 1; c < dim; c++) n_rows *= 3;
+    radix_sort(g->kv, tmp, m, total - 1);
+    g->ufirst = malloc(sizeof(i64) * (size_t)(m + 1));
+    if (!g->ufirst) goto done;
+    Py_ssize_t n_u = 0;
+    for (Py_ssize_t t = 0; t < m; t++) {
+        if (t == 0 || g->kv[t].key != g->kv[t - 1].key) g->ufirst[n_u++] = t;
+        g->cell_of[g->kv[t].idx] = n_u - 1;
+    }
+    g->ufirst[n_u] = m;
+    /* each cell's grid rows: the samples kv[span[2 (u n_rows + r)] .. span[2 (u n_rows + r) + 1]) */
+    g->span = malloc(sizeof(i64) * (size_t)(2 * n_u * g->n_rows + 1));
+    if (!g->span) goto done;
     Py_ssize_t cursor[9] = {0};
-    double eps2 = eps * eps;
-    /* rows in cell order into found, each sample's at row_at[i], its length in starts[i + 1] */
     for (Py_ssize_t u = 0; u < n_u; u++) {
-        uint64_t key = kv[ufirst[u]].key;
-        Py_ssize_t from[9], to[9]; /* each grid row's samples: kv[from .. to) */
-        for (int r = 0; r < n_rows; r++) {
+        uint64_t key = g->kv[g->ufirst[u]].key;
+        for (int r = 0; r < g->n_rows; r++) {
             int64_t off = 0;
             for (int c = 1, q = r; c < dim; c++, q /= 3) off += (int64_t)((q % 3) - 1) * (int64_t)mult[c];
             uint64_t first = key + (uint64_t)off - 1u, last = first + 2u; /* no wrap: the margin */
             Py_ssize_t a = cursor[r];
-            while (a < n_u && kv[ufirst[a]].key < first) a++;
+            while (a < n_u && g->kv[g->ufirst[a]].key < first) a++;
             cursor[r] = a;
             Py_ssize_t b = a;
-            while (b < n_u && kv[ufirst[b]].key <= last) b++;
-            from[r] = ufirst[a], to[r] = ufirst[b];
+            while (b < n_u && g->kv[g->ufirst[b]].key <= last) b++;
+            g->span[2 * (u * g->n_rows + r)] = g->ufirst[a];
+            g->span[2 * (u * g->n_rows + r) + 1] = g->ufirst[b];
         }
-        for (Py_ssize_t t = ufirst[u]; t < ufirst[u + 1]; t++) {
-            i64 i = kv[t].idx;
+    }
+    /* the rows' lengths, then their starts */
+    for (Py_ssize_t i = 0; i < n; i++) {
+        i64 u = g->cell_of[i], k = 0;
+        if (u >= 0) {
             const double *p = pts + i * dim;
-            Py_ssize_t need = 0;
-            for (int r = 0; r < n_rows; r++) need += to[r] - from[r];
-            if (n_found + need > cap) {
-                Py_ssize_t want = 2 * (n_found + need) + 1024;
-                i64 *grown = realloc(found, sizeof(i64) * (size_t)want);
-                if (!grown) goto done;
-                found = grown, cap = want;
-            }
-            row_at[i] = n_found;
-            for (int r = 0; r < n_rows; r++)
-                for (Py_ssize_t s = from[r]; s < to[r]; s++) {
-                    i64 j = kv[s].idx;
-                    if (dist2(p, pts + j * dim, dim) <= eps2) found[n_found++] = j;
-                }
-            starts[i + 1] = n_found - row_at[i];
+            const i64 *sp = g->span + 2 * u * g->n_rows;
+            for (int r = 0; r < g->n_rows; r++)
+                for (i64 s = sp[2 * r]; s < sp[2 * r + 1]; s++)
+                    k += dist2(p, pts + g->kv[s].idx * dim, dim) <= g->eps2;
         }
+        g->starts[i + 1] = g->starts[i] + k;
     }
-    /* Each row ascending without sorting: being within eps is symmetric ((a - b)^2 and
-     * (b - a)^2 are the same double, and so are the cells' offsets), so row i holds j
-     * exactly when row j holds i; writing j into the rows of all its neighbours, for j
-     * ascending, fills every row in ascending order. */
-    members = malloc(sizeof(i64) * (size_t)(n_found + 1));
-    if (!members) goto done;
-    for (Py_ssize_t i = 0; i < n; i++) starts[i + 1] += starts[i];
-    i64 *fill = (i64 *)tmp; /* scratch of n: tmp (Keyed, 16 bytes each) is free again */
-    memcpy(fill, starts, sizeof(i64) * (size_t)n);
-    for (Py_ssize_t j = 0; j < n; j++) {
-        i64 k = starts[j + 1] - starts[j];
-        const i64 *row = found + (k ? row_at[j] : 0);
-        for (i64 q = 0; q < k; q++) members[fill[row[q]]++] = j;
-    }
-    *starts_out = starts, *members_out = members, *n_mem_out = n_found;
-    starts = NULL, members = NULL;
     status = 0;
 done:
-    free(kv);
     free(tmp);
     free(cells);
-    free(starts);
-    free(row_at);
-    free(ufirst);
-    free(members);
-    free(found);
     return status;
+}
+
+/* The members of grid_build's rows into members (g->starts[n] of them), each row
+ * ascending without sorting: being within eps is symmetric ((a - b)^2 and (b - a)^2 are
+ * the same double, and so are the cells' offsets), so row i holds j exactly when row j
+ * holds i; writing j into the rows of all its neighbours, for j ascending, fills every
+ * row in ascending order.  Returns 0, -1 out of memory. */
+int grid_fill(const Grid *g, i64 *members)
+{
+    i64 *fill = malloc(sizeof(i64) * (size_t)(g->n + 1));
+    if (!fill) return -1;
+    memcpy(fill, g->starts, sizeof(i64) * (size_t)(g->n + 1));
+    const int dim = g->dim;
+    for (Py_ssize_t j = 0; j < g->n; j++) {
+        i64 u = g->cell_of[j];
+        if (u < 0) continue;
+        const double *p = g->pts + j * dim;
+        const i64 *sp = g->span + 2 * u * g->n_rows;
+        for (int r = 0; r < g->n_rows; r++)
+            for (i64 s = sp[2 * r]; s < sp[2 * r + 1]; s++) {
+                i64 i = g->kv[s].idx;
+                if (dist2(p, g->pts + i * dim, dim) <= g->eps2) members[fill[i]++] = j;
+            }
+    }
+    free(fill);
+    return 0;
+}
+
+void grid_free(Grid *g)
+{
+    free(g->kv);
+    free(g->cell_of);
+    free(g->starts);
+    free(g->ufirst);
+    free(g->span);
+    memset(g, 0, sizeof *g);
 }

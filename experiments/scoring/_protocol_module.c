@@ -97,19 +97,29 @@ static PyObject *py_neighbours(PyObject *self, PyObject *args)
         goto done;
     }
     {
-        i64 *g_starts = NULL, *g_members = NULL;
-        Py_ssize_t g_n = 0;
+        Grid g;
         int status;
         Py_BEGIN_ALLOW_THREADS
-        status = grid_neighbours(pts, n, dim, eps, &g_starts, &g_members, &g_n);
+        status = grid_build(pts, n, dim, eps, &g);
         Py_END_ALLOW_THREADS
         if (status == 0) {
-            result = Py_BuildValue("(y#y#)", (const char *)g_starts, (Py_ssize_t)(sizeof(i64) * (size_t)(n + 1)),
-                                   (const char *)g_members, (Py_ssize_t)(sizeof(i64) * (size_t)g_n));
-            free(g_starts);
-            free(g_members);
+            /* the lists straight into the bytes returned: no copy of millions of members */
+            PyObject *sb = PyBytes_FromStringAndSize((const char *)g.starts, (Py_ssize_t)(sizeof(i64) * (size_t)(n + 1)));
+            PyObject *mb = sb ? PyBytes_FromStringAndSize(NULL, (Py_ssize_t)(sizeof(i64) * (size_t)g.starts[n])) : NULL;
+            if (mb) {
+                i64 *members = (i64 *)PyBytes_AS_STRING(mb);
+                Py_BEGIN_ALLOW_THREADS
+                status = grid_fill(&g, members);
+                Py_END_ALLOW_THREADS
+            }
+            grid_free(&g);
+            if (mb && status == 0) result = PyTuple_Pack(2, sb, mb);
+            else if (mb) PyErr_NoMemory();
+            Py_XDECREF(sb);
+            Py_XDECREF(mb);
             goto done;
         }
+        grid_free(&g);
         if (status < 0) {
             PyErr_NoMemory();
             goto done;
