@@ -17,7 +17,9 @@ PROTOCOL_C := experiments/scoring/_protocol_core.c experiments/scoring/_protocol
 
 $(STAMP): pyproject.toml setup.py $(KERNEL_C) $(ASSOC_C) $(PROTOCOL_C)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile -e '.[dev]'
+	@# -qq: setuptools' notes on an editable install (a block of text on every install) are
+	@# not news to a user; errors still print
+	$(BIN)/python -m pip install -qq --disable-pip-version-check --no-compile -e '.[dev]'
 	@# byte-compile what was installed on every core (pip compiles file by file: 12 s against 7);
 	@# a file that does not compile (a package's Python 2 test data) is skipped, as pip skips it
 	-$(BIN)/python -m compileall -q -j 0 $(VENV)/lib > /dev/null
@@ -72,7 +74,7 @@ bench: $(STAMP)
 # and kept in mutants/ (a later run reuses them: `rm -rf mutants` for a fresh one).
 MUTANTS ?=
 $(VENV)/.mutate: $(STAMP)
-	$(BIN)/python -m pip install --quiet -e '.[dev,mutate]'
+	$(BIN)/python -m pip install -qq -e '.[dev,mutate]'
 	touch $@
 
 mutate: $(VENV)/.mutate

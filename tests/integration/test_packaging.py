@@ -32,6 +32,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 FOLDERS = {"gradedge": "gradedge", "sim": "gradedge.sim", "scenes": "gradedge.scenes",
            "experiments": "gradedge.experiments"}
+#: Folders of data the install ships, listed as packages (no __init__.py).
+DATA_PACKAGES = {"gradedge.experiments.golden": "experiments/golden", "gradedge.scenes.assets": "scenes/assets"}
 
 
 def test_package_list_matches_the_folders():
@@ -42,8 +44,20 @@ def test_package_list_matches_the_folders():
         for init in (ROOT / folder).rglob("__init__.py"):
             rel = init.parent.relative_to(ROOT / folder).parts
             want.add(".".join((name, *rel)))
-    assert set(cfg["packages"]) == want
+    assert all((ROOT / folder).is_dir() and not (ROOT / folder / "__init__.py").exists()
+               for folder in DATA_PACKAGES.values())
+    assert set(cfg["packages"]) == want | set(DATA_PACKAGES)
     assert all(p == "gradedge" or p.startswith("gradedge.") for p in cfg["packages"])
+
+
+def test_the_install_has_nothing_to_warn_about():
+    # setuptools warns on every build about a license table (deprecated: an SPDX string)
+    # and about data folders that are not listed as packages; the Makefile's -qq keeps its
+    # notes on editable installs (no fault of ours) off the console, errors still shown
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert isinstance(project["license"], str)
+    install = [line for line in (ROOT / "Makefile").read_text().splitlines() if "pip install" in line]
+    assert install and all(" -qq " in line for line in install)
 
 
 BLOCKER = textwrap.dedent("""
