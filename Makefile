@@ -7,15 +7,17 @@ STAMP := $(VENV)/.installed
 .PHONY: test test-quick fuzz demo bench install clean mutate
 
 # The C sources are setup.py's KERNEL_SOURCES and KERNEL_HEADERS, the association's
-# (ASSOC_SOURCES and ASSOC_HEADERS) and the protocol's (PROTOCOL_SOURCES and PROTOCOL_HEADERS).
+# (ASSOC_SOURCES and ASSOC_HEADERS), the protocol's (PROTOCOL_SOURCES and PROTOCOL_HEADERS) and the
+# embree backend's (EMBREE_SOURCES).
 KERNEL_C := gradedge/_kernel.c gradedge/_kernel_gradient.c gradedge/_kernel_unscented.c gradedge/_kernel_eigen3.c \
 	gradedge/_kernel_planar.c \
 	gradedge/_kernel.h
 ASSOC_C := experiments/scoring/_assoc_order.c experiments/scoring/_assoc_search.c experiments/scoring/_assoc_core.c \
 	experiments/scoring/_assoc_module.c experiments/scoring/_assoc.h
 PROTOCOL_C := experiments/scoring/_protocol_core.c experiments/scoring/_protocol_module.c experiments/scoring/_protocol.h
+EMBREE_C := sim/_embree_hits.c
 
-$(STAMP): pyproject.toml setup.py $(KERNEL_C) $(ASSOC_C) $(PROTOCOL_C)
+$(STAMP): pyproject.toml setup.py $(KERNEL_C) $(ASSOC_C) $(PROTOCOL_C) $(EMBREE_C)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile -e '.[dev]'
 	@# byte-compile what was installed on every core (pip compiles file by file: 12 s against 7);

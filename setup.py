@@ -10,17 +10,22 @@
 * ``gradedge.experiments.scoring._protocol``: the per-feature protocol's neighbour lists,
   suppression and matching of ``gradedge.experiments.scoring.protocol`` (its chance
   draws' inner loop), one extension from :data:`PROTOCOL_SOURCES`
-  (``experiments/scoring/_protocol.h`` says which file holds what).
+  (``experiments/scoring/_protocol.h`` says which file holds what);
+* ``gradedge.sim._embree_hits``: the embree ray casting backend's float64 re-intersection
+  of the triangles Embree picked, of ``gradedge.sim.embree_backend``, from
+  :data:`EMBREE_SOURCES`.
 
 All are optional: without a working C compiler the install still succeeds and the
 pure-Python code runs (``gradedge.KERNEL == "python"``,
 ``gradedge.experiments.scoring.association.KERNEL == "python"``,
-``gradedge.experiments.scoring.protocol.KERNEL == "python"``).
+``gradedge.experiments.scoring.protocol.KERNEL == "python"``,
+``gradedge.sim.embree_backend.KERNEL == "python"``).
 The flags keep the C arithmetic that of Python floats: no fused multiply-add
 (``-ffp-contract=off``), none of ``-ffast-math``'s reassociation, reciprocals or
 finite-only assumptions (also if the environment's CFLAGS ask for them; the source
 refuses to compile under them), so the kernel's events and traces (and the
-association's and the protocol's distances) are bit-identical to the Python reference.
+association's and the protocol's distances, the embree backend's hits) are bit-identical
+to the Python reference.
 ``-fno-math-errno`` changes no value.
 
 On x86-64 the association is built with ``-mpopcnt`` (its bitset searches count bits;
@@ -79,6 +84,9 @@ ASSOC_HEADERS = ["experiments/scoring/_assoc.h"]
 PROTOCOL_SOURCES = ["experiments/scoring/_protocol_core.c", "experiments/scoring/_protocol_module.c"]
 PROTOCOL_HEADERS = ["experiments/scoring/_protocol.h"]
 
+#: The embree backend's float64 re-intersection (gradedge.sim.embree_backend), one file.
+EMBREE_SOURCES = ["sim/_embree_hits.c"]
+
 setup(ext_modules=[
     Extension("gradedge._kernel", KERNEL_SOURCES, depends=KERNEL_HEADERS, extra_compile_args=flags,
               extra_link_args=link, optional=True),
@@ -86,4 +94,6 @@ setup(ext_modules=[
               extra_compile_args=assoc_flags, extra_link_args=link, optional=True),
     Extension("gradedge.experiments.scoring._protocol", PROTOCOL_SOURCES, depends=PROTOCOL_HEADERS,
               extra_compile_args=flags, extra_link_args=link, optional=True),
+    Extension("gradedge.sim._embree_hits", EMBREE_SOURCES, extra_compile_args=flags, extra_link_args=link,
+              optional=True),
 ])

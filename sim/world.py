@@ -221,36 +221,16 @@ class World:
         self._lut = lut
 
     def _init_embree(self) -> None:
-        """One embreex triangle mesh per object, in float32 about the scene's centre
-        (Embree works in single precision: centring keeps its rounding ~1e-6 of the
-        scene's half-size).  Embree only picks the triangle; the distance is then
-        recomputed in float64 on that triangle's plane (:meth:`_cast_embree`)."""
+        """The scene in Embree (:class:`gradedge.sim.embree_backend.EmbreeCaster`): Embree
+        only picks the triangle; the distance is then recomputed in float64 on that
+        triangle's plane (:meth:`_cast_embree`)."""
+        from gradedge.sim.embree_backend import EmbreeCaster
+
         try:
-            from embreex import rtcore_scene
-            from embreex.mesh_construction import TriangleMesh
+            self._embree = EmbreeCaster(self.scene.objects, self._triangles)
         except ImportError:
             raise BackendError("the 'embree' ray casting backend needs the optional embreex package: "
                                "pip install 'gradedge[embree]'") from None
-        tris = [T for T in self._triangles]
-        allv = np.concatenate([T.reshape(-1, 3) for T in tris if T.shape[0]]) if tris else np.zeros((1, 3))
-        self._centre = 0.5 * (allv.min(axis=0) + allv.max(axis=0))
-        self._escene = rtcore_scene.EmbreeScene()
-        geom_obj, offsets = [], [0]
-        for i, obj in enumerate(self.scene.objects):
-            if len(obj.faces) == 0:
-                continue
-            V = (np.asarray(obj.vertices, dtype=np.float64) - self._centre).astype(np.float32)
-            TriangleMesh(scene=self._escene, vertices=V, indices=np.asarray(obj.faces, dtype=np.int32))
-            geom_obj.append(i)
-            offsets.append(offsets[-1] + len(obj.faces))
-        self._geom_obj = np.array(geom_obj + [-1], dtype=np.int64)  # geomID -1 (a miss) -> -1
-        self._geom_offset = np.array(offsets[:-1] + [0], dtype=np.int64)
-        T = np.concatenate([self._triangles[i] for i in geom_obj]) if geom_obj else np.zeros((0, 3, 3))
-        self._tri_v0 = np.ascontiguousarray(T[:, 0]) if len(T) else np.zeros((0, 3))
-        n = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]) if len(T) else np.zeros((0, 3))
-        self._tri_n = n
-        with np.errstate(invalid="ignore", divide="ignore"):
-            self._tri_unit = n / np.linalg.norm(n, axis=1)[:, None]
 
     # ----------------------------------------------------------------- culling
     def bearing_intervals(self, point) -> tuple[np.ndarray, np.ndarray] | None:
@@ -295,7 +275,8 @@ class World:
     def close(self) -> None:
         """Disconnect the client, or free the Embree scene (idempotent)."""
         self._open = False
-        self._escene = None
+        if getattr(self, "_embree", None) is not None:
+            self._embree.close()
         if getattr(self, "client", -1) >= 0:
             try:
                 p.disconnect(physicsClientId=self.client)
@@ -318,44 +299,17 @@ class World:
     def n_bodies(self) -> int:
         return len(self.body_object)
 
-    def _cast_embree(self, origins: np.ndarray, directions: np.ndarray, lengths: np.ndarray):
+    def _cast_embree(self, origins: np.ndarray, directions: np.ndarray, lengths):
         """Object index ((n,) int, -1 miss), distance ((n,) float, inf miss) and unit normal
-        facing the ray's start ((n, 3), NaN miss) of rays ``origins + t directions``,
-        0 < t <= ``lengths``, through Embree.
+        facing the ray's start ((n, 3), NaN miss) of rays ``origins + t directions``
+        (``origins`` (n, 3) or (3,)), 0 < t <= ``lengths`` (a float or (n,)), through Embree.
 
         Embree (float32) picks the triangle; ``t`` is then ``n·(v0 - o) / n·d`` on that
         triangle's plane in float64, which is what an exact intersection gives, so
         a hit agrees with PyBullet's to ~1e-12 m wherever both pick the same
         triangle.  A hit whose exact ``t`` lies beyond ``lengths`` is a miss.
         """
-        n = directions.shape[0]
-        o32 = np.empty((n, 3), dtype=np.float32)
-        o32[:] = origins - self._centre  # one origin for all rays, or one each
-        d32 = directions.astype(np.float32)
-        # a little beyond the end: float32 rounding must not lose a hit that lies within it
-        far = (lengths * (1.0 + 1e-5) + 1e-3).astype(np.float32)
-        res = self._escene.run(o32, d32, dists=far, output=1)
-        geom = res["geomID"].astype(np.int64)
-        geom[geom < 0] = -1
-        hit = geom >= 0
-        idx = np.flatnonzero(hit)
-        tri = self._geom_offset[geom[idx]] + res["primID"][idx].astype(np.int64)
-        nv = self._tri_n[tri]
-        o_h = origins[idx] if origins.shape[0] == n else np.broadcast_to(origins, (idx.shape[0], 3))
-        d_h = directions[idx]
-        den = np.einsum("ij,ij->i", nv, d_h)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            t = np.einsum("ij,ij->i", nv, self._tri_v0[tri] - o_h) / den
-        ok = np.isfinite(t) & (t > 0.0) & (t <= lengths[idx])
-        dist = np.full(n, math.inf)
-        dist[idx[ok]] = t[ok]
-        obj = np.full(n, -1, dtype=np.int64)
-        obj[idx[ok]] = self._geom_obj[geom[idx[ok]]]
-        normal = np.full((n, 3), np.nan)
-        un = self._tri_unit[tri[ok]]
-        flip = np.where(den[ok] > 0.0, -1.0, 1.0)  # face the ray's start, as PyBullet does
-        normal[idx[ok]] = un * flip[:, None]
-        return obj, dist, normal
+        return self._embree.cast(origins, directions, lengths)
 
     # ----------------------------------------------------------------- rays
     def cast(self, origins: np.ndarray, directions: np.ndarray, max_distance: float, normals: bool = True) -> RayHits:
@@ -381,7 +335,7 @@ class World:
                              f"{origins.shape}")
         n = directions.shape[0]
         if self.backend == "embree":
-            obj, dist, normal = self._cast_embree(origins.reshape(-1, 3), directions, np.full(n, float(max_distance)))
+            obj, dist, normal = self._cast_embree(origins, directions, float(max_distance))
             return RayHits(distance=dist, object_id=obj, normal=normal)
         if origins.ndim == 1:
             # column by column: numpy broadcasts a 3-vector over rows ~5x slower

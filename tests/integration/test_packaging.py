@@ -241,12 +241,27 @@ def test_the_protocol_is_built_from_every_protocol_source_and_the_stamp_lists_th
     assert sorted(stamp.split(":=", 1)[1].split()) == sorted(sources + headers)
     assert any(line.startswith("$(STAMP):") and "$(PROTOCOL_C)" in line for line in make.splitlines())
 
+
+def test_the_embree_pass_is_built_from_its_source_and_the_stamp_lists_it():
+    # The same for gradedge.sim._embree_hits: setup.py's EMBREE_SOURCES (one file, no
+    # header), the Makefile's EMBREE_C.
+    tree = ast.parse((ROOT / "setup.py").read_text(encoding="utf-8"))
+    lists = {t.id: ast.literal_eval(node.value) for node in tree.body if isinstance(node, ast.Assign)
+             for t in node.targets if isinstance(t, ast.Name) and t.id == "EMBREE_SOURCES"}
+    sources = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "sim").glob("_embree*.[ch]"))
+    assert sources == ["sim/_embree_hits.c"] and sorted(lists["EMBREE_SOURCES"]) == sources
+    make = (ROOT / "Makefile").read_text(encoding="utf-8").replace("\\\n", " ")
+    stamp = next(line for line in make.splitlines() if line.startswith("EMBREE_C :="))
+    assert sorted(stamp.split(":=", 1)[1].split()) == sources
+    assert any(line.startswith("$(STAMP):") and "$(EMBREE_C)" in line for line in make.splitlines())
+
 # --------------------------------------------------------------------------- layout rules
 MAX_LINES = 600
 #: Compiled extensions and the one module that imports each (its wrapper).
 EXTENSIONS = {"gradedge._kernel": "gradedge.stream", "gradedge.experiments.scoring._assoc":
               "gradedge.experiments.scoring.assoc_dispatch",
-              "gradedge.experiments.scoring._protocol": "gradedge.experiments.scoring.protocol_fast"}
+              "gradedge.experiments.scoring._protocol": "gradedge.experiments.scoring.protocol_fast",
+              "gradedge.sim._embree_hits": "gradedge.sim.embree_backend"}
 
 
 def _modules():
