@@ -64,7 +64,8 @@ def cmd_sweep(args) -> int:
             bar.update(n)
 
     try:
-        with open_client(args.workers, args.scheduler, security=security, dashboard=args.dashboard) as client:
+        with open_client(args.workers, args.scheduler, security=security, dashboard=args.dashboard,
+                         worker_log=out / "workers.log") as client:
             result = run_sweep(spec, out, client=client, progress=step, on_start=on_start,
                                retry_errors=args.retry_errors, fresh=args.fresh, notify=print)
     finally:

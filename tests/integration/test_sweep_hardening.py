@@ -6,6 +6,7 @@ import shutil
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -307,3 +308,41 @@ def test_a_bad_security_file_is_one_line_naming_the_key(certificate, tmp_path, c
     for w in ["security.toml", *words]:
         assert w in err, err
     assert not (tmp_path / "out").exists()
+
+
+def _gradedge_sweep(out, *extra):
+    exe = Path(sys.executable).with_name("gradedge")
+    return subprocess.Popen([str(exe), "sweep", "--scene", "paper_outdoor", "--grid", "detector.gate=4,9,16,25,36,49",
+                             "--workers", "2", "--out", str(out), *extra], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+@pytest.mark.parametrize("sig,delay", [("SIGINT", 0.4), ("SIGINT", 1.5), ("SIGTERM", 0.4)],
+                         ids=["ctrl-c-as-the-cluster-starts", "ctrl-c-while-it-runs", "sigterm-as-it-starts"])
+def test_a_sweep_on_workers_stops_with_one_line_and_resumes(tmp_path, sig, delay):
+    # Ctrl-C at a terminal reaches the whole process group (here: killpg), the Dask worker
+    # processes included; whenever it comes — while the cluster starts, or while trials
+    # run — the console gets one line, no worker traceback, and the folder resumes to the
+    # full sweep.  SIGTERM goes to the sweep's own process, as `kill` sends it.
+    pytest.importorskip("distributed")
+    import signal as _signal
+
+    out = tmp_path / "sw"
+    proc = _gradedge_sweep(out, "--quiet")
+    time.sleep(delay)
+    if sig == "SIGINT":
+        os.killpg(proc.pid, _signal.SIGINT)
+    else:
+        proc.send_signal(_signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    lines = [line for line in err.splitlines() if line.strip()]
+    if proc.returncode == 0:  # the whole sweep finished first (a fast machine): nothing to stop
+        assert lines == []
+    else:
+        assert proc.returncode == (130 if sig == "SIGINT" else 143)
+        assert lines == ["gradedge: interrupted" if sig == "SIGINT" else "gradedge: terminated (SIGTERM)"], err
+    again = _gradedge_sweep(out, "--quiet")
+    _, err = again.communicate(timeout=120)
+    assert again.returncode == 0 and err.strip() == "", err
+    rows = _rows(out / "trials.csv")
+    assert sorted(float(r["detector.gate"]) for r in rows) == [4.0, 9.0, 16.0, 25.0, 36.0, 49.0]

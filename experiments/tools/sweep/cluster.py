@@ -15,8 +15,13 @@ anything but a trusted network, give TLS settings (:func:`load_security`).
 from __future__ import annotations
 
 import logging
+import multiprocessing
+import os
+import signal
 import ssl
-from contextlib import contextmanager
+import sys
+import threading
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import distributed
@@ -73,6 +78,21 @@ def load_security(path) -> distributed.Security:
     return distributed.Security(**kwargs)
 
 
+def _ignore_ctrl_c_in_a_worker() -> None:
+    """In a worker process (a multiprocessing child, its main thread): SIGINT ignored.
+
+    A Ctrl-C at the terminal reaches the whole process group; the workers need not act
+    on it (the sweep's own process stops them as it stops) and would each print a
+    KeyboardInterrupt traceback.  Run when a worker unpickles its worker class, which
+    imports this module before the worker's event loop starts (asyncio then installs no
+    SIGINT handler of its own, as it finds SIGINT not at its default)."""
+    if multiprocessing.parent_process() is not None and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+_ignore_ctrl_c_in_a_worker()
+
+
 # --------------------------------------------------------------------------- no HTTP servers
 class _NoHTTP:
     """A Dask server that starts no HTTP server (the module docstring says why)."""
@@ -86,7 +106,9 @@ class _Scheduler(_NoHTTP, distributed.Scheduler):
 
 
 class _Worker(_NoHTTP, distributed.Worker):
-    pass
+    def __init__(self, *args, **kwargs):
+        _ignore_ctrl_c_in_a_worker()  # already so, unless the module came in another way
+        super().__init__(*args, **kwargs)
 
 
 class _Nanny(distributed.Nanny):
@@ -120,10 +142,14 @@ def local_cluster(workers: int, security: distributed.Security | None = None, da
 
 @contextmanager
 def open_client(workers: int = 2, scheduler: str | None = None, security: distributed.Security | None = None,
-                dashboard: str | None = None):
+                dashboard: str | None = None, worker_log=None):
     """A Dask client: to ``scheduler`` (``tcp://host:port`` or ``tls://host:port``)
     when given, else to :func:`local_cluster` of ``workers`` processes; yields None
-    for ``workers == 0`` (run in this process)."""
+    for ``workers == 0`` (run in this process).
+
+    ``worker_log`` (a path): where a local cluster's worker processes write what they
+    print (appended; None: this process's stderr).  An interrupt while the cluster
+    starts (:func:`_starting_quietly`) is raised once it has started."""
     if scheduler is None and workers == 0:
         yield None
         return
@@ -133,6 +159,57 @@ def open_client(workers: int = 2, scheduler: str | None = None, security: distri
         return
     if workers < 0:
         raise ValueError(f"--workers must be >= 0, got {workers}")
-    with local_cluster(workers, security, dashboard) as cluster:
-        with distributed.Client(cluster, security=security) as client:
-            yield client
+    with ExitStack() as stack:
+        with _starting_quietly(worker_log):
+            cluster = stack.enter_context(local_cluster(workers, security, dashboard))
+            client = stack.enter_context(distributed.Client(cluster, security=security))
+        yield client
+
+
+@contextmanager
+def _starting_quietly(worker_log):
+    """While a local cluster starts: SIGINT and SIGTERM noted, not acted on, and raised
+    (as this process's own handlers raise them) once the start is done, so that the
+    cluster is then closed as on any interrupt — a half-started one cannot be, and
+    Dask's own exit hook would then fail on it with a traceback; and this process's
+    stderr sent to ``worker_log`` (when given), so that the worker processes spawned
+    meanwhile inherit it: a Ctrl-C at the terminal reaches every process of the group,
+    and a worker still importing its modules would print a KeyboardInterrupt traceback
+    (later it ignores SIGINT: :func:`_ignore_ctrl_c_in_a_worker`).  Main thread only."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    noted = []
+    old = {sig: signal.signal(sig, lambda signum, frame: noted.append(signum))
+           for sig in (signal.SIGINT, signal.SIGTERM)}
+    saved, failed = None, None
+    try:
+        if worker_log is not None:
+            Path(worker_log).parent.mkdir(parents=True, exist_ok=True)
+            sys.stderr.flush()
+            saved = os.dup(2)
+            fd = os.open(worker_log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+            os.dup2(fd, 2)
+            os.close(fd)
+        try:
+            yield
+        except Exception as exc:  # raised below unless an interrupt came first
+            failed = exc
+    finally:
+        if saved is not None:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+    for sig in noted:
+        # the first interrupt acted on, as this process's own handler would have: a worker
+        # that took the same Ctrl-C while it started fails the start, and the interrupt,
+        # not that failure, is what happened
+        handler = old[sig]
+        if callable(handler):
+            handler(sig, None)
+        elif handler == signal.SIG_DFL:
+            signal.raise_signal(sig)
+    if failed is not None:
+        raise failed

@@ -35,7 +35,8 @@ RECORD_NAME = "sweep.json"
 
 #: The files a sweep writes into its folder (and ``--fresh`` removes), besides one
 #: ``<metric>.png`` per headline metric.
-_FILES = ("trials.csv", "metrics.jsonl", RECORD_NAME, "summary.csv", "best.toml", "spec.toml", "run.json")
+_FILES = ("trials.csv", "metrics.jsonl", RECORD_NAME, "summary.csv", "best.toml", "spec.toml", "run.json",
+          "workers.log")
 
 
 @contextmanager

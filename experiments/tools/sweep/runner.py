@@ -178,11 +178,13 @@ class _DaskRunner:
 
 
 @contextmanager
-def open_client(workers: int = 2, scheduler: str | None = None, security=None, dashboard: str | None = None):
+def open_client(workers: int = 2, scheduler: str | None = None, security=None, dashboard: str | None = None,
+                worker_log=None):
     """A Dask client (:func:`gradedge.experiments.tools.sweep.cluster.open_client`): to
     ``scheduler`` when given, else to a local cluster of ``workers`` processes of one
     thread each on 127.0.0.1 that opens no HTTP port unless ``dashboard`` is given;
-    yields None for ``workers == 0`` (run in this process, Dask not needed)."""
+    yields None for ``workers == 0`` (run in this process, Dask not needed); the local
+    workers print into ``worker_log`` when given."""
     if scheduler is None and workers == 0:
         yield None
         return
@@ -192,7 +194,7 @@ def open_client(workers: int = 2, scheduler: str | None = None, security=None, d
         if (exc.name or "").split(".")[0] not in ("distributed", "dask"):
             raise
         raise ImportError(f"gradedge sweep on Dask needs dask[distributed]: {EXTRA} (or --workers 0)") from None
-    with cluster.open_client(workers, scheduler, security, dashboard) as client:
+    with cluster.open_client(workers, scheduler, security, dashboard, worker_log) as client:
         yield client
 
 
