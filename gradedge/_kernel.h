@@ -1,14 +1,16 @@
 /* gradedge._kernel: what its source files share.
  *
- * The extension is one module built from five files (setup.py's KERNEL_SOURCES):
+ * The extension is one module built from six files (setup.py's KERNEL_SOURCES):
  *   _kernel.c            the module, the Kernel type and the stream (gradedge.stream.
  *                        Detector's sample index, validity, gap/resume), events, traces;
  *   _kernel_gradient.c   GradientEdgeDetector: prediction (Eqs. 2-7), the gate
  *                        (Eqs. 8-11, footnote 4), the EKF update and the track start;
  *   _kernel_unscented.c  UnscentedGradientDetector._predict: the principal axes and
  *                        the sigma-point moments;
- *   _kernel_eigen3.c     gradedge.eigen3: the symmetric 3x3 eigen-decomposition (a
- *                        closed form, and LAPACK dsyevd's path where it declines);
+ *   _kernel_eigen3.c     gradedge.eigen3.closed_form: the symmetric 3x3 eigen-
+ *                        decomposition in closed form (of two matrices interleaved);
+ *   _kernel_eigen3_ql.c  gradedge.eigen3.tridiagonal_ql: LAPACK dsyevd's path, where
+ *                        the closed form declines;
  *   _kernel_planar.c     PlanarEdgeDetector: Eq. 1 as a two-state EKF.
  * This header holds the state (Kernel), the plain-number event and trace row, the
  * helpers more than one file needs (gradedge.model.plane_and_gradient among them),
@@ -155,16 +157,19 @@ static inline void feature(const Kernel *s, long long k, double z, double D, Ev 
 KERNEL_INTERNAL void reset_gradient_track(Kernel *s);
 KERNEL_INTERNAL int gradient_track(Kernel *s, long long k, double z, double var, Ev *ev, Row *row);
 
-/* _kernel_unscented.c: UnscentedGradientDetector._predict of one bound (see there), and
- * the module functions eigh3 and unscented_predict (for the tests). */
+/* _kernel_unscented.c: UnscentedGradientDetector._predict of one bound and of both
+ * (see there), and the module functions eigh3 and unscented_predict (for the tests). */
 KERNEL_INTERNAL int unscented_predict(const Kernel *s, int plus, const Est *e, Est *out, double ax[3][3], int *have);
+KERNEL_INTERNAL void unscented_predict_both(const Kernel *s, const Est *em, const Est *ep, Est *m, Est *p, int h[2]);
 KERNEL_INTERNAL PyObject *kernel_eigh3(PyObject *self, PyObject *args);
 KERNEL_INTERNAL PyObject *kernel_unscented_predict(PyObject *self, PyObject *args);
 
-/* _kernel_eigen3.c: gradedge.eigen3.closed_form and tridiagonal_ql: 1 with w[i] and the
- * unit eigenvector v[i], ascending in w; 0 where Python returns None. */
+/* _kernel_eigen3.c: gradedge.eigen3.closed_form, of one matrix and of two (interleaved:
+ * ok[l] as the one's result for a[l]); _kernel_eigen3_ql.c: tridiagonal_ql.  1 with
+ * w[i] and the unit eigenvector v[i], ascending in w; 0 where Python returns None. */
 KERNEL_INTERNAL int eigen3_closed_form(double a00, double a01, double a02, double a11, double a12, double a22,
                                        double w[3], double v[3][3]);
+KERNEL_INTERNAL void eigen3_closed_form2(const double a[2][6], double w[2][3], double v[2][3][3], int ok[2]);
 KERNEL_INTERNAL int eigen3_tridiagonal_ql(double a00, double a01, double a02, double a11, double a12, double a22,
                                           double w[3], double v[3][3]);
 

@@ -165,18 +165,10 @@ int gradient_track(Kernel *s, long long k, double z, double var, Ev *ev, Row *ro
     Est m, p;
     int hm, hp;
     if (s->unscented) {
-        double ax[3][3];
-        int have = 0;
-        hm = unscented_predict(s, 0, &s->minus, &m, ax, &have);
-        if (hm < 0)
-            return EV_ERROR;
-        /* the axes are a function of P alone: the same P (the "nearer" rule, a new
-         * track) needs them once, as the Python class caches them */
-        if (memcmp(s->minus.P, s->plus.P, sizeof s->plus.P) != 0)
-            have = 0;
-        hp = unscented_predict(s, 1, &s->plus, &p, ax, &have);
-        if (hp < 0)
-            return EV_ERROR;
+        int h[2];
+        unscented_predict_both(s, &s->minus, &s->plus, &m, &p, h);
+        hm = h[0];
+        hp = h[1];
     } else {
         hm = predict(s, 0, &s->minus, &m);
         hp = predict(s, 1, &s->plus, &p);

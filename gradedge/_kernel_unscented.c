@@ -1,33 +1,71 @@
 /* gradedge._kernel: UnscentedGradientDetector._predict (gradedge/unscented.py), an
  * exact port: the principal axes (through _kernel_eigen3.c: the closed form, and
  * LAPACK's dsyevd path where eigenvalues (nearly) coincide) and the sigma-point
- * moments.  No case is left to Python: a sample costs the same whatever the scan.
+ * moments; both bounds of a sample at once, their independent chains interleaved.  No case is left to Python: a sample costs the same whatever the scan.
  * Arithmetic: see _kernel.h.
  */
 #include "_kernel.h"
 
 /* ---- UnscentedGradientDetector._predict (gradedge/unscented.py) ------------------ */
 
-/* _principal_axes: 1 with the three axes in ax, 0 for False (P not finite, or no
- * convergence). */
-static int principal_axes(const double P[3][3], double ax[3][3])
+/* The symmetric part 0.5 (P + Pᵀ) as a[6] = a00, a01, a02, a11, a12, a22; 0 where P is
+ * not finite (_principal_axes returns False). */
+static inline int symmetric_part(const double P[3][3], double a[6])
 {
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++)
             if (!isfinite(P[i][j])) return 0;
-    double a00 = 0.5 * (P[0][0] + P[0][0]), a11 = 0.5 * (P[1][1] + P[1][1]), a22 = 0.5 * (P[2][2] + P[2][2]);
-    double a01 = 0.5 * (P[0][1] + P[1][0]), a02 = 0.5 * (P[0][2] + P[2][0]), a12 = 0.5 * (P[1][2] + P[2][1]);
-    double w[3], v[3][3];
-    int ok = 0;
-    if (fabs(a00) + fabs(a11) + fabs(a22) + fabs(a01) + fabs(a02) + fabs(a12) < INFINITY)
-        ok = eigen3_closed_form(a00, a01, a02, a11, a12, a22, w, v);
-    if (!ok && !eigen3_tridiagonal_ql(a00, a01, a02, a11, a12, a22, w, v))
+    a[0] = 0.5 * (P[0][0] + P[0][0]); a[3] = 0.5 * (P[1][1] + P[1][1]); a[5] = 0.5 * (P[2][2] + P[2][2]);
+    a[1] = 0.5 * (P[0][1] + P[1][0]); a[2] = 0.5 * (P[0][2] + P[2][0]); a[4] = 0.5 * (P[1][2] + P[2][1]);
+    return 1;
+}
+
+/* Whether the closed form may run: else its sums overflow. */
+static inline int closed_form_applies(const double a[6])
+{
+    return fabs(a[0]) + fabs(a[3]) + fabs(a[5]) + fabs(a[1]) + fabs(a[2]) + fabs(a[4]) < INFINITY;
+}
+
+/* The columns of sqrt(3 P) along the axes: 1, or 0 where the QL solver did not
+ * converge (False).  ok: the closed form's result, else the QL solver runs. */
+static inline int axes_from(const double a[6], int ok, double w[3], double v[3][3], double ax[3][3])
+{
+    if (!ok && !eigen3_tridiagonal_ql(a[0], a[1], a[2], a[3], a[4], a[5], w, v))
         return 0;
     for (int i = 0; i < 3; i++) {
-        double sc = sqrt((w[i] > 0.0 ? w[i] : 0.0) * 3.0);
+        double sc = sqrt((w[i] > 0.0 ? w[i] : 0.0) * 3.0);  /* negative w clipped, as np.clip does */
         ax[i][0] = v[i][0] * sc; ax[i][1] = v[i][1] * sc; ax[i][2] = v[i][2] * sc;
     }
     return 1;
+}
+
+/* _principal_axes: 1 with the three axes in ax, 0 for False (P not finite, or no
+ * convergence). */
+static int principal_axes(const double P[3][3], double ax[3][3])
+{
+    double a[6], w[3], v[3][3];
+    if (!symmetric_part(P, a))
+        return 0;
+    int ok = closed_form_applies(a) && eigen3_closed_form(a[0], a[1], a[2], a[3], a[4], a[5], w, v);
+    return axes_from(a, ok, w, v, ax);
+}
+
+/* _principal_axes of two matrices (the "both" rule's bounds): have[l] 1 or -1 as
+ * principal_axes(P[l]) is 1 or 0.  Where both take the closed form, its two chains
+ * run interleaved (_kernel_eigen3.c says why). */
+static void principal_axes2(const double P0[3][3], const double P1[3][3], double ax[2][3][3], int have[2])
+{
+    double a[2][6], w[2][3], v[2][3][3];
+    int fin[2] = {symmetric_part(P0, a[0]), symmetric_part(P1, a[1])}, cf[2], ok[2] = {0, 0};
+    for (int l = 0; l < 2; l++)
+        cf[l] = fin[l] && closed_form_applies(a[l]);
+    if (cf[0] && cf[1])
+        eigen3_closed_form2((const double (*)[6])a, w, v, ok);
+    else
+        for (int l = 0; l < 2; l++)
+            ok[l] = cf[l] && eigen3_closed_form(a[l][0], a[l][1], a[l][2], a[l][3], a[l][4], a[l][5], w[l], v[l]);
+    for (int l = 0; l < 2; l++)
+        have[l] = fin[l] && axes_from(a[l], ok[l], w[l], v[l], ax[l]) ? 1 : -1;
 }
 
 /* num and den of f-/f+, as _f_minus/_f_plus. */
@@ -49,16 +87,10 @@ static inline void f_parts(int plus, double d0, double d1, double d2, double c1,
     *den = 2.0 * L * e - Q * D_m;
 }
 
-/* UnscentedGradientDetector._predict: 1 with *out, 0 for None (a singular bound); never
- * the -1 (a Python error) that the caller also handles.  axes/have: the principal axes
- * of e->P, computed here when *have is 0 (1: axes, 0: not yet, -1: no finite bound). */
-int unscented_predict(const Kernel *s, int plus, const Est *e, Est *out, double ax[3][3], int *have)
+/* The first half of _predict: (x1, x2, f) of the six sigma points x̂ ± r_i into Y, 1;
+ * 0 where the centre point or any of them is singular (None). */
+static inline int sigma_points(const Kernel *s, int plus, const Est *e, const double ax[3][3], double Y[6][3])
 {
-    if (*have == 0) {
-        *have = principal_axes(e->P, ax) ? 1 : -1;
-    }
-    if (*have == -1)
-        return 0;
     double x0 = e->x[0], x1 = e->x[1], x2 = e->x[2], c1 = s->c1, c2 = s->c2;
     double num, den, f;
     f_parts(plus, x0, x1, x2, c1, c2, &num, &den);
@@ -67,7 +99,6 @@ int unscented_predict(const Kernel *s, int plus, const Est *e, Est *out, double 
     f = num / den;
     if (!(0.0 < f && f < INFINITY))
         return 0;
-    double Y[6][3];
     int n = 0;
     for (int sg = 0; sg < 2; sg++) {
         double sign = sg == 0 ? 1.0 : -1.0;
@@ -83,6 +114,12 @@ int unscented_predict(const Kernel *s, int plus, const Est *e, Est *out, double 
             n++;
         }
     }
+    return 1;
+}
+
+/* The second half: their weighted moments into *out, 1; 0 where they overflow (None). */
+static inline int moments(const double Y[6][3], Est *out)
+{
     const double wt = 0.5 / 3.0;
     double m0 = 0.0, m1 = 0.0, m2 = 0.0;
     for (int i = 0; i < 6; i++) {
@@ -109,6 +146,38 @@ int unscented_predict(const Kernel *s, int plus, const Est *e, Est *out, double 
     out->P[1][0] = s01; out->P[1][1] = s11; out->P[1][2] = s12;
     out->P[2][0] = s02; out->P[2][1] = s12; out->P[2][2] = s22;
     return 1;
+}
+
+/* UnscentedGradientDetector._predict of one bound: 1 with *out, 0 for None (a singular
+ * bound).  axes/have: the principal axes of e->P, computed here when *have is 0 (1:
+ * axes, 0: not yet, -1: no finite bound). */
+int unscented_predict(const Kernel *s, int plus, const Est *e, Est *out, double ax[3][3], int *have)
+{
+    double Y[6][3];
+    if (*have == 0)
+        *have = principal_axes(e->P, ax) ? 1 : -1;
+    return *have == 1 && sigma_points(s, plus, e, ax, Y) && moments(Y, out);
+}
+
+/* _predict of both bounds of one sample (minus, then plus), into *m and *p: h[0], h[1]
+ * 1 or 0 as unscented_predict's.  The axes are a function of P alone: the same P (the
+ * "nearer" rule, a new track) needs them once, as the Python class caches them; two
+ * run interleaved, and so do the two bounds' sigma points and moments, each bound's
+ * operations those of unscented_predict. */
+void unscented_predict_both(const Kernel *s, const Est *em, const Est *ep, Est *m, Est *p, int h[2])
+{
+    double ax[2][3][3], Y[2][6][3];
+    int have[2];
+    if (memcmp(em->P, ep->P, sizeof em->P) == 0) {
+        have[0] = have[1] = principal_axes(em->P, ax[0]) ? 1 : -1;
+        memcpy(ax[1], ax[0], sizeof ax[0]);
+    } else {
+        principal_axes2(em->P, ep->P, ax, have);
+    }
+    h[0] = have[0] == 1 && sigma_points(s, 0, em, (const double (*)[3])ax[0], Y[0]);
+    h[1] = have[1] == 1 && sigma_points(s, 1, ep, (const double (*)[3])ax[1], Y[1]);
+    h[0] = h[0] && moments((const double (*)[3])Y[0], m);
+    h[1] = h[1] && moments((const double (*)[3])Y[1], p);
 }
 
 /* ---- for the tests: the compiled steps on one input ------------------------------ */
