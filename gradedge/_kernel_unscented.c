@@ -159,17 +159,91 @@ int unscented_predict(const Kernel *s, int plus, const Est *e, Est *out, double 
     return *have == 1 && sigma_points(s, plus, e, ax, Y) && moments(Y, out);
 }
 
+/* Both bounds from one x̂ and P (the "nearer" rule; the start of a track): the sigma
+ * points are the same and only f differs, so the moments of (x1, x2) are shared too.
+ * Each bound's values are those of sigma_points and moments, computed once; h[l] 0
+ * where that bound is singular. */
+static inline void predict_shared(const Kernel *s, const Est *e, const double ax[3][3], Est *m, Est *p, int h[2])
+{
+    double x0 = e->x[0], x1 = e->x[1], x2 = e->x[2], c1 = s->c1, c2 = s->c2;
+    double Y[6][2], F[2][6], num, den, f;
+    for (int l = 0; l < 2; l++) {  /* the centre point */
+        f_parts(l, x0, x1, x2, c1, c2, &num, &den);
+        f = num / den;  /* (a division by 0 only marks the bound singular) */
+        h[l] = den != 0.0 && 0.0 < f && f < INFINITY;
+    }
+    int n = 0;
+    for (int sg = 0; sg < 2; sg++) {
+        double sign = sg == 0 ? 1.0 : -1.0;
+        for (int i = 0; i < 3; i++) {
+            double y0 = x0 + sign * ax[i][0], y1 = x1 + sign * ax[i][1], y2 = x2 + sign * ax[i][2];
+            for (int l = 0; l < 2; l++) {
+                f_parts(l, y0, y1, y2, c1, c2, &num, &den);
+                f = num / den;
+                h[l] = h[l] && den != 0.0 && 0.0 < f && f < INFINITY;
+                F[l][n] = f;
+            }
+            Y[n][0] = y1; Y[n][1] = y2;
+            n++;
+        }
+    }
+    if (!h[0] && !h[1])
+        return;
+    const double wt = 0.5 / 3.0;
+    double m0 = 0.0, m1 = 0.0, m2[2] = {0.0, 0.0};
+    for (int i = 0; i < 6; i++) {
+        m0 += wt * Y[i][0];
+        m1 += wt * Y[i][1];
+        m2[0] += wt * F[0][i];
+        m2[1] += wt * F[1][i];
+    }
+    double s00 = 0.0, s01 = 0.0, s11 = 0.0, s02[2] = {0.0, 0.0}, s12[2] = {0.0, 0.0}, s22[2] = {0.0, 0.0};
+    for (int i = 0; i < 6; i++) {
+        double e0 = Y[i][0] - m0, e1 = Y[i][1] - m1;
+        double w0 = e0 * wt, w1 = e1 * wt;
+        s00 += w0 * e0;
+        s01 += w0 * e1;
+        s11 += w1 * e1;
+        for (int l = 0; l < 2; l++) {
+            double e2 = F[l][i] - m2[l], w2 = e2 * wt;
+            s02[l] += w0 * e2;
+            s12[l] += w1 * e2;
+            s22[l] += w2 * e2;
+        }
+    }
+    int shared = isfinite(m0) && isfinite(m1) && isfinite(s00) && isfinite(s01) && isfinite(s11);
+    for (int l = 0; l < 2; l++) {
+        Est *out = l ? p : m;
+        h[l] = h[l] && shared && isfinite(m2[l]) && isfinite(s02[l]) && isfinite(s12[l]) && isfinite(s22[l]);
+        if (!h[l])
+            continue;
+        out->x[0] = m0; out->x[1] = m1; out->x[2] = m2[l];
+        out->P[0][0] = s00;    out->P[0][1] = s01;    out->P[0][2] = s02[l];
+        out->P[1][0] = s01;    out->P[1][1] = s11;    out->P[1][2] = s12[l];
+        out->P[2][0] = s02[l]; out->P[2][1] = s12[l]; out->P[2][2] = s22[l];
+    }
+}
+
 /* _predict of both bounds of one sample (minus, then plus), into *m and *p: h[0], h[1]
  * 1 or 0 as unscented_predict's.  The axes are a function of P alone: the same P (the
- * "nearer" rule, a new track) needs them once, as the Python class caches them; two
- * run interleaved, and so do the two bounds' sigma points and moments, each bound's
- * operations those of unscented_predict. */
+ * "nearer" rule, a new track) needs them once, as the Python class caches them, and
+ * with the same x̂ the sigma points are shared (predict_shared); two different P
+ * are decomposed interleaved, and the two bounds' sigma points and moments follow
+ * interleaved too, each bound's operations those of unscented_predict. */
 void unscented_predict_both(const Kernel *s, const Est *em, const Est *ep, Est *m, Est *p, int h[2])
 {
     double ax[2][3][3], Y[2][6][3];
     int have[2];
     if (memcmp(em->P, ep->P, sizeof em->P) == 0) {
-        have[0] = have[1] = principal_axes(em->P, ax[0]) ? 1 : -1;
+        if (!principal_axes(em->P, ax[0])) {
+            h[0] = h[1] = 0;
+            return;
+        }
+        if (memcmp(em->x, ep->x, sizeof em->x) == 0) {
+            predict_shared(s, em, (const double (*)[3])ax[0], m, p, h);
+            return;
+        }
+        have[0] = have[1] = 1;
         memcpy(ax[1], ax[0], sizeof ax[0]);
     } else {
         principal_axes2(em->P, ep->P, ax, have);
