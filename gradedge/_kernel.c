@@ -432,6 +432,11 @@ static PyMethodDef kernel_functions[] = {
      "tridiagonal_ql (1) as compiled (for the tests)."},
     {"unscented_predict", kernel_unscented_predict, METH_VARARGS,
      "unscented_predict(which, x, P, c1, c2): UnscentedGradientDetector._predict as compiled (for the tests)."},
+    {"eigh3_pair", kernel_eigh3_pair, METH_VARARGS,
+     "eigh3_pair(a, b): closed_form(*a), closed_form(*b) as compiled for two matrices at once (for the tests)."},
+    {"unscented_predict_both", kernel_unscented_predict_both, METH_VARARGS,
+     "unscented_predict_both(x_minus, P_minus, x_plus, P_plus, c1, c2): both bounds' _predict as compiled for\n"
+     "one sample (for the tests)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -158,11 +158,14 @@ KERNEL_INTERNAL void reset_gradient_track(Kernel *s);
 KERNEL_INTERNAL int gradient_track(Kernel *s, long long k, double z, double var, Ev *ev, Row *row);
 
 /* _kernel_unscented.c: UnscentedGradientDetector._predict of one bound and of both
- * (see there), and the module functions eigh3 and unscented_predict (for the tests). */
+ * (see there), and the module functions eigh3, eigh3_pair, unscented_predict and
+ * unscented_predict_both (for the tests). */
 KERNEL_INTERNAL int unscented_predict(const Kernel *s, int plus, const Est *e, Est *out, double ax[3][3], int *have);
 KERNEL_INTERNAL void unscented_predict_both(const Kernel *s, const Est *em, const Est *ep, Est *m, Est *p, int h[2]);
 KERNEL_INTERNAL PyObject *kernel_eigh3(PyObject *self, PyObject *args);
 KERNEL_INTERNAL PyObject *kernel_unscented_predict(PyObject *self, PyObject *args);
+KERNEL_INTERNAL PyObject *kernel_eigh3_pair(PyObject *self, PyObject *args);
+KERNEL_INTERNAL PyObject *kernel_unscented_predict_both(PyObject *self, PyObject *args);
 
 /* _kernel_eigen3.c: gradedge.eigen3.closed_form, of one matrix and of two (interleaved:
  * ok[l] as the one's result for a[l]); _kernel_eigen3_ql.c: tridiagonal_ql.  1 with

@@ -256,6 +256,24 @@ void unscented_predict_both(const Kernel *s, const Est *em, const Est *ep, Est *
 
 /* ---- for the tests: the compiled steps on one input ------------------------------ */
 
+/* What gradedge.eigen3's solvers return: None, or ((w0, v0), (w1, v1), (w2, v2)). */
+static PyObject *eig_value(int ok, const double w[3], const double v[3][3])
+{
+    if (!ok)
+        Py_RETURN_NONE;
+    return Py_BuildValue("((d(ddd))(d(ddd))(d(ddd)))", w[0], v[0][0], v[0][1], v[0][2], w[1], v[1][0], v[1][1],
+                         v[1][2], w[2], v[2][0], v[2][1], v[2][2]);
+}
+
+/* What _predict returns: None, or (x̂, P) as tuples. */
+static PyObject *est_value(int ok, const Est *e)
+{
+    if (!ok)
+        Py_RETURN_NONE;
+    return Py_BuildValue("((ddd)((ddd)(ddd)(ddd)))", e->x[0], e->x[1], e->x[2], e->P[0][0], e->P[0][1],
+                         e->P[0][2], e->P[1][0], e->P[1][1], e->P[1][2], e->P[2][0], e->P[2][1], e->P[2][2]);
+}
+
 /* _kernel.eigh3(solver, a00, a01, a02, a11, a12, a22): what gradedge.eigen3's
  * closed_form (solver 0) or tridiagonal_ql (1) returns. */
 PyObject *kernel_eigh3(PyObject *self, PyObject *args)
@@ -267,10 +285,25 @@ PyObject *kernel_eigh3(PyObject *self, PyObject *args)
         return NULL;
     int ok = solver ? eigen3_tridiagonal_ql(a00, a01, a02, a11, a12, a22, w, v)
                     : eigen3_closed_form(a00, a01, a02, a11, a12, a22, w, v);
-    if (!ok)
-        Py_RETURN_NONE;
-    return Py_BuildValue("((d(ddd))(d(ddd))(d(ddd)))", w[0], v[0][0], v[0][1], v[0][2], w[1], v[1][0], v[1][1],
-                         v[1][2], w[2], v[2][0], v[2][1], v[2][2]);
+    return eig_value(ok, w, v);
+}
+
+/* _kernel.eigh3_pair(a, b): (closed_form(*a), closed_form(*b)) as eigen3_closed_form2
+ * computes them, interleaved (a, b: the six entries each). */
+PyObject *kernel_eigh3_pair(PyObject *self, PyObject *args)
+{
+    double a[2][6], w[2][3], v[2][3][3];
+    int ok[2];
+    (void)self;
+    if (!PyArg_ParseTuple(args, "(dddddd)(dddddd)", &a[0][0], &a[0][1], &a[0][2], &a[0][3], &a[0][4], &a[0][5],
+                          &a[1][0], &a[1][1], &a[1][2], &a[1][3], &a[1][4], &a[1][5]))
+        return NULL;
+    eigen3_closed_form2((const double (*)[6])a, w, v, ok);
+    PyObject *r0 = eig_value(ok[0], w[0], v[0]), *r1 = r0 ? eig_value(ok[1], w[1], v[1]) : NULL;
+    PyObject *out = r1 ? PyTuple_Pack(2, r0, r1) : NULL;
+    Py_XDECREF(r0);
+    Py_XDECREF(r1);
+    return out;
 }
 
 /* _kernel.unscented_predict(which, x, P, c1, c2): what UnscentedGradientDetector's
@@ -292,8 +325,28 @@ PyObject *kernel_unscented_predict(PyObject *self, PyObject *args)
         PyErr_Format(PyExc_ValueError, "which must be 'minus' or 'plus', got '%s'", which);
         return NULL;
     }
-    if (!unscented_predict(&k, plus, &e, &out, ax, &have))
-        Py_RETURN_NONE;
-    return Py_BuildValue("((ddd)((ddd)(ddd)(ddd)))", out.x[0], out.x[1], out.x[2], out.P[0][0], out.P[0][1],
-                         out.P[0][2], out.P[1][0], out.P[1][1], out.P[1][2], out.P[2][0], out.P[2][1], out.P[2][2]);
+    return est_value(unscented_predict(&k, plus, &e, &out, ax, &have), &out);
+}
+
+/* _kernel.unscented_predict_both(x_minus, P_minus, x_plus, P_plus, c1, c2): what
+ * _predict("minus", x_minus, P_minus) and _predict("plus", x_plus, P_plus) return, as
+ * the kernel computes them for one sample (unscented_predict_both). */
+PyObject *kernel_unscented_predict_both(PyObject *self, PyObject *args)
+{
+    Est e[2], out[2];
+    Kernel k;
+    int h[2];
+    (void)self;
+    if (!PyArg_ParseTuple(args, "(ddd)((ddd)(ddd)(ddd))(ddd)((ddd)(ddd)(ddd))dd", &e[0].x[0], &e[0].x[1],
+                          &e[0].x[2], &e[0].P[0][0], &e[0].P[0][1], &e[0].P[0][2], &e[0].P[1][0], &e[0].P[1][1],
+                          &e[0].P[1][2], &e[0].P[2][0], &e[0].P[2][1], &e[0].P[2][2], &e[1].x[0], &e[1].x[1],
+                          &e[1].x[2], &e[1].P[0][0], &e[1].P[0][1], &e[1].P[0][2], &e[1].P[1][0], &e[1].P[1][1],
+                          &e[1].P[1][2], &e[1].P[2][0], &e[1].P[2][1], &e[1].P[2][2], &k.c1, &k.c2))
+        return NULL;
+    unscented_predict_both(&k, &e[0], &e[1], &out[0], &out[1], h);
+    PyObject *r0 = est_value(h[0], &out[0]), *r1 = r0 ? est_value(h[1], &out[1]) : NULL;
+    PyObject *res = r1 ? PyTuple_Pack(2, r0, r1) : NULL;
+    Py_XDECREF(r0);
+    Py_XDECREF(r1);
+    return res;
 }

@@ -304,3 +304,148 @@ def test_repeated_eigenvalues_go_to_the_ql_solver():
     np.testing.assert_allclose(V.T @ V, np.eye(3), atol=1e-15)
     np.testing.assert_allclose(V @ np.diag(w) @ V.T, [[0.75, -0.25, 0.25], [-0.25, 0.75, 0.25], [0.25, 0.25, 0.75]],
                                atol=1e-15)
+
+
+# ---- the kernel's two-at-once paths: both bounds of a sample in one call ---------------
+# The "both" rule decomposes the two bounds' P interleaved (eigen3_closed_form2) and
+# predicts them together; one P (the "nearer" rule, a new track) shares its sigma
+# points.  Each bound must come out as the one-bound steps give it, whatever the other
+# does: declines to the QL solver, is not finite, overflows the closed form.
+
+@st.composite
+def covariance(draw):
+    """Six entries of a P: a near-degenerate one, a well-separated random one, or one
+    the closed form cannot take (an entry of 1e300: its sums overflow; inf; NaN)."""
+    kind = draw(st.sampled_from(["degenerate", "random", "huge", "inf", "nan"]))
+    if kind == "degenerate":
+        return draw(near_degenerate())
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    A = rng.normal(size=(3, 3))
+    A = A @ A.T * 10.0 ** draw(st.integers(-8, 0))
+    a = [A[0, 0], A[0, 1], A[0, 2], A[1, 1], A[1, 2], A[2, 2]]
+    if kind != "random":
+        a[draw(st.integers(0, 5))] = {"huge": 1e300, "inf": math.inf, "nan": math.nan}[kind]
+    return tuple(float(x) for x in a)
+
+
+def _pair_bits(pair):
+    return tuple(_bits(x) for x in pair)
+
+
+def full(a):
+    a00, a01, a02, a11, a12, a22 = a
+    return ((a00, a01, a02), (a01, a11, a12), (a02, a12, a22))
+
+
+position = st.tuples(st.floats(0.5, 40.0), st.floats(0.5, 40.0), st.floats(0.5, 40.0))
+
+
+@needs_c
+@settings(max_examples=examples(300), deadline=None)
+@given(a=covariance(), b=covariance())
+def test_fuzzed_eigensolver_pairs_are_identical(a, b):
+    from gradedge import _kernel
+
+    assert _pair_bits(_kernel.eigh3_pair(a, b)) == (_bits(eigen3.closed_form(*a)), _bits(eigen3.closed_form(*b)))
+
+
+@needs_c
+def test_an_eigensolver_pair_with_one_declining_lane():
+    from gradedge import _kernel
+
+    apart = (3.0, 1.0, 0.5, 2.0, 0.2, 1.0)
+    repeated = (0.75, -0.25, 0.25, 0.75, 0.25, 0.75)  # eigenvalues ¼, 1, 1: declined
+    diagonal = (1.0, 0.0, 0.0, 2.0, 0.0, 3.0)  # done at the first stage
+    assert eigen3.closed_form(*repeated) is None and eigen3.closed_form(*apart) is not None
+    for a, b in [(apart, repeated), (repeated, apart), (diagonal, apart), (apart, diagonal), (repeated, repeated)]:
+        assert _pair_bits(_kernel.eigh3_pair(a, b)) == (_bits(eigen3.closed_form(*a)), _bits(eigen3.closed_form(*b)))
+
+
+@needs_c
+@settings(max_examples=examples(300), deadline=None)
+@given(pm=covariance(), pp=covariance(), xm=position, xp=position,
+       share=st.sampled_from(["none", "P", "x and P"]), var=st.sampled_from([1e-8, 1e-4, 1e-2, None]))
+def test_fuzzed_predictions_of_both_bounds_are_identical(pm, pp, xm, xp, share, var):
+    from gradedge import _kernel
+
+    if var is not None:  # P as a track holds it: scaled to a variance (where finite)
+        pm, pp = ([y / max(map(abs, a)) * var if 0.0 < max(map(abs, a)) < math.inf else y for y in a]
+                  for a in (pm, pp))
+    Pm, Pp = full(pm), full(pp)
+    if share != "none":
+        Pp = Pm
+    if share == "x and P":
+        xp = xm
+    det = U(GAMMA, kernel="python")
+    want = (_bits(det._predict("minus", xm, Pm)), _bits(det._predict("plus", xp, Pp)))
+    assert _pair_bits(_kernel.unscented_predict_both(xm, Pm, xp, Pp, det._c1, det._c2)) == want
+    # and each alone, as the one-bound step computes it
+    assert want == (_bits(_kernel.unscented_predict("minus", xm, Pm, det._c1, det._c2)),
+                    _bits(_kernel.unscented_predict("plus", xp, Pp, det._c1, det._c2)))
+
+
+def _declines_per_sample(r, v, gamma, rule):
+    """(minus declined, plus declined) → samples, of the Python reference's closed form,
+    per sample whose two bounds it decomposed apart."""
+    seen = []
+    det = U(gamma, update=rule, kernel="python")
+    original = gun._eigh3
+
+    def recording(*a):
+        res = original(*a)
+        seen.append(res is None)
+        return res
+
+    gun._eigh3, saved = recording, gun._eigh3
+    try:
+        calls = []
+        predict = det._predict
+
+        def tagged(which, x, P):
+            calls.append((which, len(seen)))
+            return predict(which, x, P)
+
+        det._predict = tagged
+        det.run(r, v)
+    finally:
+        gun._eigh3 = saved
+    # calls[i] = (bound, closed-form calls before it): the closed-form calls of one
+    # sample are its minus's, then its plus's (none where the plus reuses minus's axes)
+    counts = {}
+    marks = [n for _, n in calls] + [len(seen)]
+    for i in range(len(calls) - 1):
+        if calls[i][0] == "minus" and calls[i + 1][0] == "plus":
+            m = seen[marks[i]:marks[i + 1]]
+            p = seen[marks[i + 1]:marks[i + 2]]
+            if len(m) == 1 and len(p) == 1:
+                counts[(m[0], p[0])] = counts.get((m[0], p[0]), 0) + 1
+    return counts
+
+
+@needs_c
+def test_the_both_rule_with_one_bound_declining_equals_the_reference():
+    # The noiseless wall ring in "both": on many samples one bound's P has (nearly)
+    # repeated eigenvalues (QL) and the other's not (the interleaved closed form runs
+    # for both, then QL for one), on most both take the closed form.
+    r, v, gamma = wall_ring(3600, 0.0)
+    counts = _declines_per_sample(r, v, gamma, "both")
+    assert counts.get((False, False), 0) > 1000
+    assert counts.get((False, True), 0) + counts.get((True, False), 0) > 500
+    compare_run("both", r, v, gamma)
+
+
+@needs_c
+@pytest.mark.parametrize("rule", RULES)
+@pytest.mark.parametrize("seed", range(4))
+def test_seeded_streams_with_absurd_values_are_identical(rule, seed):
+    # A noisy wall with spikes of absurd ranges and variances (the bounds' P overflow,
+    # one bound singular, the other not), NaN and inf, restarts: all in C, equal to Python.
+    rng = np.random.default_rng(100 + seed)
+    z, v = noisy_wall(3000, 0.01, seed)
+    z, v = z.copy(), v.copy()
+    idx = rng.choice(z.size, 60, replace=False)
+    z[idx[:20]] = rng.choice([1e150, 1e300, 1e-300, math.inf, math.nan], 20)
+    v[idx[20:40]] = rng.choice([1e150, 1e300, 1e-300, math.inf, 0.0], 20)
+    z[idx[40:]] = z[idx[40:]] * rng.uniform(1.5, 3.0, 20)
+    res = compare_run(rule, z, v)
+    assert res.indices.size > 10
