@@ -449,3 +449,68 @@ def test_seeded_streams_with_absurd_values_are_identical(rule, seed):
     z[idx[40:]] = z[idx[40:]] * rng.uniform(1.5, 3.0, 20)
     res = compare_run(rule, z, v)
     assert res.indices.size > 10
+
+
+def _absurd_stream(n, seed):
+    """A noisy wall with NaN gaps, and samples the stream rejects (inf, NaN, out of
+    [range_min, range_max], variance 0 or inf) or that overflow a track (1e300 m)."""
+    rng = np.random.default_rng(seed)
+    z, v = noisy_wall(n, 0.01, seed)
+    z, v = z.copy(), v.copy()
+    idx = rng.choice(n, n // 25, replace=False)
+    k = idx.size // 3
+    z[idx[:k]] = rng.choice([1e150, 1e300, 1e-300, 0.01, 99.0, math.inf, -math.inf, math.nan], k)
+    v[idx[k:2 * k]] = rng.choice([1e150, 1e300, 1e-300, math.inf, 0.0, math.nan], k)
+    z[idx[2 * k:]] = z[idx[2 * k:]] * rng.uniform(1.5, 3.0, idx.size - 2 * k)
+    return z, v
+
+
+@needs_c
+@pytest.mark.parametrize("rule", RULES)
+def test_no_python_step_on_any_stream(rule, monkeypatch):
+    # Every way a stream reaches the built-in detector (run, feed in chunks, update()
+    # per sample, ring streams serial and in threads, with rejected samples, gaps,
+    # overflowing tracks and sweep ends) runs in C: with every Python step broken the
+    # events and traces are still the reference's (computed before).
+    from gradedge.detector import GradientEdgeDetector
+    from gradedge.multiring import ParallelRingStreams, RingStreams
+    from gradedge.stream import Detector
+
+    cfg = dict(update=rule, range_min=0.05, range_max=60.0)
+    streams = [_absurd_stream(2400, s) for s in range(3)]
+    want = [U(GAMMA, kernel="python", **cfg).run(z, v) for z, v in streams]
+    rings_z, rings_v = np.array([z for z, _ in streams]), np.array([v for _, v in streams])
+    incs = [GAMMA] * len(streams)
+
+    def broken(*a, **k):
+        raise RuntimeError("a Python step ran")
+
+    for cls, names in ((U, ("_predict", "_principal_axes", "_predict_numpy", "_sigma_point_prediction")),
+                       (GradientEdgeDetector, ("_predict", "_track", "_start_track")),
+                       (Detector, ("_step", "_feature"))):
+        for name in names:
+            monkeypatch.setattr(cls, name, broken)
+    monkeypatch.setattr(GradientEdgeDetector, "_carry", staticmethod(broken))
+    monkeypatch.setattr(GradientEdgeDetector, "_update", staticmethod(broken))
+    monkeypatch.setattr(gun, "_eigh3", broken)
+    monkeypatch.setattr(gun, "_eigh3_ql", broken)
+    monkeypatch.setattr(np.linalg, "eigh", broken)
+    for (z, v), res in zip(streams, want):
+        assert len(res.of_kind("gap")) > 20 and res.indices.size > 10
+        assert_same_result(U(GAMMA, kernel="c", **cfg).run(z, v), res)
+        det = U(GAMMA, kernel="c", **cfg)
+        assert det.kernel == "c"
+        assert_same_events(det.feed(z[:700], v[:700]) + det.feed(z[700:], v[700:]), res.events)
+        det.reset()
+        one = [det.update(a, b) for a, b in zip(z.tolist(), v.tolist())]
+        assert_same_events([e for e in one if e is not None], res.events)
+    serial = RingStreams("unscented", incs, **cfg)
+    for _ in range(2):  # a second sweep starts afresh after end_sweep
+        got = [a + b for a, b in zip(serial.feed(rings_z[:, :1000], rings_v[:, :1000]),
+                                     serial.feed(rings_z[:, 1000:], rings_v[:, 1000:]))]
+        assert serial.end_sweep() == [[] for _ in streams]
+        for g, res in zip(got, want):
+            assert_same_events(g, res.events)
+    with ParallelRingStreams("unscented", incs, workers=2, mode="thread", **cfg) as par:
+        for g, res in zip(par.feed(rings_z, rings_v), want):
+            assert_same_events(g, res.events)
