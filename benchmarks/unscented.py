@@ -15,6 +15,16 @@ detector's samples/s over the loop's:
   /work/shared/data/fr079/fr079.log; skipped if absent);
 * simulated scans: ``paper_outdoor`` from each of its poses, AMCW noise, seeded.
 
+Then the floor of the eigen-decomposition: the C library calls of one closed form
+(acos, cos twice, atan2, cos and sin: the functions Python's :mod:`math` calls, so
+none can be replaced without changing bits), in their chain, timed by a C loop built
+here as the plain loop is; and the kernel's whole closed form of one P and of two
+interleaved (``_kernel.eigh3`` and ``eigh3_pair`` on such P less on diagonal ones,
+which return at once: the calls' own cost cancels); each in ns and as a share of the
+time a sample may take at 0.3x the plain loop on planes.  The "nearer" rule
+decomposes one P a sample, each from the last sample's update, so its decompositions
+cannot overlap; the "both" rule decomposes two independent P a sample, interleaved.
+
 Then µs per sample of ``ge.detect`` on a wall ring seen from its centre
 (``np.full(n, 10.0)``, variance 1e-4, γ = 2π/n) at 1,440 / 3,600 / 14,400 beams,
 noiseless and with 5 mm noise: the bounds whose P has (nearly) repeated eigenvalues,
@@ -27,7 +37,10 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -66,7 +79,8 @@ def simulated_scans():
 
 
 def ratios(label, scans, gamma, range_max, repeat):
-    """Print the detector's rate and its ratio to the plain loop, per rule."""
+    """Print the detector's rate and its ratio to the plain loop, per rule; return the
+    plain loop's (benchmarks/kernel.py's plain_c_loop) or None."""
     z, v = joined(scans)
     n = sum(s.ranges.size for s in scans)
     plain = plain_c_loop(z, v, 2 * repeat, gamma=gamma, gate=GATE, range_max=range_max)
@@ -76,6 +90,81 @@ def ratios(label, scans, gamma, range_max, repeat):
         if plain is not None:
             line += f"   plain C loop {plain[rule][0] / 1e6:7.3f} M/s   ratio {n / t / plain[rule][0]:6.3f}x"
         print(line)
+    return plain
+
+
+LIBM_CHAIN = r"""
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+
+/* The C library calls of gradedge/_kernel_eigen3.c's closed form, each feeding the
+ * next as there (acos -> cos, cos -> ... -> atan2 -> cos, sin -> the next P). */
+int main(int argc, char **argv)
+{
+    long n = atol(argv[1]);
+    int repeat = atoi(argv[2]);
+    double best = INFINITY, x = 0.3;
+    for (int k = 0; k < repeat; k++) {
+        struct timespec t0, t1;
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t0);
+        for (long i = 0; i < n; i++) {
+            double phi = acos(x) / 3.0;
+            double hi = cos(phi), lo = cos(phi + 2.0943951023931953);
+            double theta = 0.5 * atan2(hi, lo);
+            x = 0.25 * (cos(theta) + sin(theta)) + 1e-3 * hi;
+        }
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t1);
+        double t = (t1.tv_sec - t0.tv_sec) + 1e-9 * (t1.tv_nsec - t0.tv_nsec);
+        if (t < best) best = t;
+    }
+    printf("%.6e %.17g\n", best / n, x);
+    return 0;
+}
+"""
+
+
+def libm_chain(repeat, n=1_000_000):
+    """Seconds per chain of the closed form's C library calls; None without a compiler."""
+    cc = os.environ.get("CC", "cc")
+    if shutil.which(cc) is None:
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        src, exe = Path(tmp, "chain.c"), Path(tmp, "chain")
+        src.write_text(LIBM_CHAIN)
+        built = subprocess.run([cc, "-O2", "-ffp-contract=off", "-std=gnu99", "-o", str(exe), str(src), "-lm"],
+                               capture_output=True, text=True)
+        if built.returncode != 0:
+            return None
+        res = subprocess.run([str(exe), str(n), str(repeat)], capture_output=True, text=True, check=True)
+        return float(res.stdout.split()[0])
+
+
+def closed_form_cost(repeat, n=200_000):
+    """Seconds of the kernel's closed form on one P and on two P interleaved (the "both"
+    rule's): ``_kernel.eigh3`` / ``eigh3_pair`` on P with their eigenvalues apart, less
+    on diagonal P (which return at their first test; the same call and result tuples).
+    None without the kernel."""
+    if not ge.stream.KERNEL_BUILT:
+        return None
+    from gradedge import _kernel
+
+    eigh3, pair = _kernel.eigh3, _kernel.eigh3_pair
+    apart, apart2 = (1e-4, 2e-5, 3e-6, 2e-4, 1e-5, 5e-4), (3e-4, -1e-5, 2e-6, 1e-4, 4e-5, 2e-4)
+    diagonal = (1e-4, 0.0, 0.0, 2e-4, 0.0, 5e-4)
+
+    def one(a):
+        for _ in range(n):
+            eigh3(0, *a)
+
+    def two(a, b):
+        for _ in range(n):
+            pair(a, b)
+
+    t1 = best_time(lambda: one(apart), repeat) - best_time(lambda: one(diagonal), repeat)
+    t2 = best_time(lambda: two(apart, apart2), repeat) - best_time(lambda: two(diagonal, diagonal), repeat)
+    return t1 / n, t2 / n
 
 
 class _Scan:
@@ -95,7 +184,7 @@ def main():
     print(f"unscented: gradedge.KERNEL = {ge.KERNEL!r}; load average {os.getloadavg()[0]:.2f} "
           f"{os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
     z, v = stream(args.samples)
-    ratios(f"planes ({args.samples} samples)", [_Scan(z, v, GAMMA)], GAMMA, math.inf, args.repeat)
+    planes = ratios(f"planes ({args.samples} samples)", [_Scan(z, v, GAMMA)], GAMMA, math.inf, args.repeat)
     if Path(args.log).is_file():
         import gradedge.io as gio
 
@@ -106,6 +195,15 @@ def main():
         print(f"  shared log: {args.log} not found, skipped")
     scans = simulated_scans()
     ratios(f"simulated ({len(scans)} scans)", scans, scans[0].angle_increment, scans[0].range_max, args.repeat)
+    chain, closed = libm_chain(args.repeat), closed_form_cost(args.repeat)
+    if chain is not None and closed is not None and planes is not None:
+        budget = {rule: 1.0 / (0.3 * planes[rule][0]) for rule in ("both", "nearer")}
+        print(f"  a sample at 0.3x the plain loop (planes): nearer {budget['nearer'] * 1e9:5.1f} ns (one P), "
+              f"both {budget['both'] * 1e9:5.1f} ns (two P)")
+        for what, t, rule in (("the kernel's closed form of one P", closed[0], "nearer"),
+                              ("its C library calls alone, in their chain", chain, "nearer"),
+                              ("the kernel's closed form of two P, interleaved", closed[1], "both")):
+            print(f"    {what:48s} {t * 1e9:6.1f} ns = {t / budget[rule]:4.0%} of {rule}'s")
     print("  wall ring at 10 m from its centre, ge.detect, µs per sample:")
     for sigma in (0.0, 0.005):
         cells = []

@@ -13,8 +13,8 @@
  * for the arithmetic this needs.
  *
  * This file: the module, the Kernel type and the stream; the detectors' steps are in
- * _kernel_gradient.c, _kernel_unscented.c (with _kernel_eigen3.c) and _kernel_planar.c
- * (see _kernel.h).
+ * _kernel_gradient.c, _kernel_unscented.c (with _kernel_eigen3.c and _kernel_eigen3_ql.c)
+ * and _kernel_planar.c (see _kernel.h).
  *
  * Plain CPython C API; arrays through the buffer protocol (float64 in, float64 and
  * int8 traces out), so there is no build dependency on numpy.

@@ -31,8 +31,10 @@ reference BLAS (``dsyr2`` adds its two rank-one terms in the other order), this 
 OpenBLAS, the LAPACK of numpy's wheels; with another LAPACK under numpy, eigh may pick
 another pair, and the pinned results stay this one's.
 
-The compiled kernel (``gradedge/_kernel_eigen3.c``) performs the same floating-point
-operations in the same order, so that the detector's traces are bit-identical on both.
+The compiled kernel (``gradedge/_kernel_eigen3.c``: the closed form, also two matrices
+at once, interleaved; ``gradedge/_kernel_eigen3_ql.c``: the QL solver) performs the same
+floating-point operations in the same order, so that the detector's traces are
+bit-identical on both.
 """
 
 from __future__ import annotations

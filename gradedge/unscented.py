@@ -30,9 +30,18 @@ both are ~3e-11 from a 50-digit evaluation.
 Compiled kernel: when :mod:`gradedge._kernel` is built, ``kernel="auto"`` runs this
 detector on its kind "unscented", a port of ``_predict`` and of both eigensolvers
 operation for operation (bit-identical events and traces,
-tests/unit/gradedge/test_unscented_kernel.py), with no call back into Python: the cost of a sample
-does not depend on the scan.  A weighted centre point (κ ≠ 0, a subclass) runs the
-array version with ``numpy.linalg.eigh``, in Python.
+tests/unit/gradedge/test_unscented_kernel.py), with no call back into Python on any stream
+(``run``, ``feed``, ``update``, ring streams; rejected samples, gaps, overflowing
+tracks): the cost of a sample does not depend on the scan.  It predicts both bounds
+of a sample in one step: two different P (the "both" rule) are decomposed with their
+two closed forms interleaved stage by stage, and one x̂ and P (the "nearer" rule, a
+new track) gives both bounds from the same sigma points; each bound's floating-point
+operations stay those of ``_predict``.  The closed form is one chain of dependent
+operations (a division or square root every few steps, then acos, cos, atan2, sin and
+cos from the C library that Python's :mod:`math` calls), about 0.15 µs per P on its
+own, which bounds the "nearer" rule (one P per sample, each from the last) to about a
+quarter of the EKF's rate (benchmarks/unscented.py).  A weighted centre point (κ ≠ 0, a
+subclass) runs the array version with ``numpy.linalg.eigh``, in Python.
 """
 
 from __future__ import annotations
