@@ -26,10 +26,11 @@ enum { CF_GO = 0, CF_DECLINE = 1, CF_DONE = 2 };
 /* One decomposition in progress: the matrix and what the later stages need. */
 typedef struct {
     double a00, a01, a02, a11, a12, a22;
-    double q, p, r;              /* stage 1 */
+    double q, p, r, phi;         /* stage 1: the cubic; acos */
     double hi, lo, ww;           /* stage 2: the well-separated eigenvalue */
     double vv[3];                /* stages 3-4: its axis */
     double u[3], t[3], d00, d01, d11, scale;  /* stage 5: the plane normal to it */
+    double theta, cs, sn;        /* atan2; cos, sin: the rotation in that plane */
 } Cf;
 
 static inline double rayleigh(double a00, double a01, double a02, double a11, double a12, double a22,
@@ -81,11 +82,19 @@ static inline int cf_cubic(Cf *c, double w[3], double v[3][3])
     return CF_GO;
 }
 
+/* The C library calls are steps of their own, so that two lanes' calls come one after
+ * the other and overlap (the calls clobber every register: a lane's work between two
+ * of the other's calls would wait for them). */
+static inline void cf_acos(Cf *c)
+{
+    c->phi = acos(c->r) / 3.0;
+}
+
 /* Stage 2: the trigonometric roots; the one farther from the other two. */
 static inline int cf_roots(Cf *c)
 {
     double q = c->q, p = c->p;
-    double phi = acos(c->r) / 3.0;
+    double phi = c->phi;
     double hi = q + 2.0 * p * cos(phi);
     double lo = q + 2.0 * p * cos(phi + TURN3);
     double mid = 3.0 * q - hi - lo;
@@ -141,14 +150,25 @@ static inline int cf_plane(Cf *c)
     return CF_GO;
 }
 
+/* The Jacobi rotation's angle, then its cosine and sine. */
+static inline void cf_atan2(Cf *c)
+{
+    c->theta = 0.5 * atan2(2.0 * c->d01, c->d00 - c->d11);
+}
+
+static inline void cf_sincos(Cf *c)
+{
+    c->cs = cos(c->theta);
+    c->sn = sin(c->theta);
+}
+
 /* Stage 6: the Jacobi rotation of the pair, the checks, the three sorted by w. */
 static inline int cf_pair(const Cf *c, double w[3], double v[3][3])
 {
     double a00 = c->a00, a01 = c->a01, a02 = c->a02, a11 = c->a11, a12 = c->a12, a22 = c->a22;
     double u0 = c->u[0], u1 = c->u[1], u2 = c->u[2], t0 = c->t[0], t1 = c->t[1], t2 = c->t[2];
     double ww = c->ww, scale = c->scale;
-    double theta = 0.5 * atan2(2.0 * c->d01, c->d00 - c->d11);
-    double cs = cos(theta), sn = sin(theta);
+    double cs = c->cs, sn = c->sn;
     double e[3] = {cs * u0 + sn * t0, cs * u1 + sn * t1, cs * u2 + sn * t2};
     double f[3] = {cs * t0 - sn * u0, cs * t1 - sn * u1, cs * t2 - sn * u2};
     double we = rayleigh(a00, a01, a02, a11, a12, a22, e[0], e[1], e[2]);
@@ -184,11 +204,18 @@ int eigen3_closed_form(double a00, double a01, double a02, double a11, double a1
     const double a[6] = {a00, a01, a02, a11, a12, a22};
     cf_init(&c, a);
     int st = cf_cubic(&c, w, v);
-    if (st == CF_GO) st = cf_roots(&c);
+    if (st == CF_GO) {
+        cf_acos(&c);
+        st = cf_roots(&c);
+    }
     if (st == CF_GO) st = cf_axis(&c, 0);
     if (st == CF_GO) st = cf_axis(&c, 1);
     if (st == CF_GO) st = cf_plane(&c);
-    if (st == CF_GO) st = cf_pair(&c, w, v);
+    if (st == CF_GO) {
+        cf_atan2(&c);
+        cf_sincos(&c);
+        st = cf_pair(&c, w, v);
+    }
     return st == CF_DONE;
 }
 
@@ -202,6 +229,8 @@ void eigen3_closed_form2(const double a[2][6], double w[2][3], double v[2][3][3]
     cf_init(&c[1], a[1]);
     st[0] = cf_cubic(&c[0], w[0], v[0]);
     st[1] = cf_cubic(&c[1], w[1], v[1]);
+    if (st[0] == CF_GO) cf_acos(&c[0]);
+    if (st[1] == CF_GO) cf_acos(&c[1]);
     if (st[0] == CF_GO) st[0] = cf_roots(&c[0]);
     if (st[1] == CF_GO) st[1] = cf_roots(&c[1]);
     if (st[0] == CF_GO) st[0] = cf_axis(&c[0], 0);
@@ -210,6 +239,10 @@ void eigen3_closed_form2(const double a[2][6], double w[2][3], double v[2][3][3]
     if (st[1] == CF_GO) st[1] = cf_axis(&c[1], 1);
     if (st[0] == CF_GO) st[0] = cf_plane(&c[0]);
     if (st[1] == CF_GO) st[1] = cf_plane(&c[1]);
+    if (st[0] == CF_GO) cf_atan2(&c[0]);
+    if (st[1] == CF_GO) cf_atan2(&c[1]);
+    if (st[0] == CF_GO) cf_sincos(&c[0]);
+    if (st[1] == CF_GO) cf_sincos(&c[1]);
     if (st[0] == CF_GO) st[0] = cf_pair(&c[0], w[0], v[0]);
     if (st[1] == CF_GO) st[1] = cf_pair(&c[1], w[1], v[1]);
     ok[0] = st[0] == CF_DONE;
