@@ -1,8 +1,10 @@
 /* gradedge._kernel: UnscentedGradientDetector._predict (gradedge/unscented.py), an
- * exact port: the principal axes (through _kernel_eigen3.c: the closed form, and
- * LAPACK's dsyevd path where eigenvalues (nearly) coincide) and the sigma-point
- * moments; both bounds of a sample at once, their independent chains interleaved.  No case is left to Python: a sample costs the same whatever the scan.
- * Arithmetic: see _kernel.h.
+ * exact port: the principal axes (the closed form of _kernel_eigen3.c, and LAPACK's
+ * dsyevd path of _kernel_eigen3_ql.c where eigenvalues (nearly) coincide) and the
+ * sigma-point moments.  The kernel predicts both bounds of a sample in one call
+ * (unscented_predict_both): two P decomposed with their chains interleaved, or one
+ * x̂ and P with the sigma points shared.  No case is left to Python: a sample costs
+ * the same whatever the scan.  Arithmetic: see _kernel.h.
  */
 #include "_kernel.h"
 
