@@ -291,13 +291,13 @@ def _claim(out: Path, name: str) -> Path:
     raise ResultsError(f"cannot create a results folder in {out}: {base}-2 ... {base}-9999 all exist")
 
 
-def _point_latest(out: Path, run: Path) -> str | None:
-    """Point ``out/latest`` at ``run`` atomically (a new symlink renamed over the old one).
+def _point_latest(out: Path, run: Path, link: str = "latest") -> str | None:
+    """Point ``out/<link>`` (``latest``) at ``run`` atomically (a new symlink renamed over the old one).
 
-    Returns None, or why ``latest`` was left as it is: a file or folder named ``latest`` that is not a
+    Returns None, or why the link was left as it is: a file or folder of that name that is not a
     symlink is never replaced; a file system without symlinks gets the results without it.
     """
-    latest = out / "latest"
+    latest = out / link
     if os.path.lexists(latest) and not latest.is_symlink():
         return (f"{latest} is not a symlink; left it as it is (the results are in {run}; "
                 f"move it away to have latest updated)")
@@ -338,11 +338,17 @@ class RunDir:
     ``latest`` untouched.
 
     :attr:`name` may be changed before the commit (when the name is known only from the result).
+    ``kind`` (a command's name, e.g. ``"repeatability"``) also points ``out/latest-<kind>`` at the
+    folder: ``latest`` is the last run of any command, ``latest-repeatability`` the last
+    repeatability run even after a ``compare`` or a ``report`` wrote into the same ``out``.
     """
 
-    def __init__(self, out: str | os.PathLike, name: str):
+    def __init__(self, out: str | os.PathLike, name: str, kind: str | None = None):
+        if kind is not None and not re.fullmatch(r"[a-z0-9][a-z0-9_-]*", kind):
+            raise ValueError(f"kind must be a command's name (lower-case letters, digits, - and _), got {kind!r}")
         self.out = Path(out)
         self.name = name
+        self.kind = kind
         self.final: Path | None = None
         self._tmp: Path | None = None
         _check_writable(self.out)
@@ -436,9 +442,10 @@ class RunDir:
             raise ResultsError(f"cannot move the results into {run}: {exc.strerror or exc}") from None
         self.final, self._tmp = run, None
         _fsync_dir(self.out)
-        problem = _point_latest(self.out, run)
-        if problem:
-            warnings.warn(problem, ResultsWarning, stacklevel=2)
+        for link in ("latest",) + ((f"latest-{self.kind}",) if self.kind else ()):
+            problem = _point_latest(self.out, run, link)
+            if problem:
+                warnings.warn(problem, ResultsWarning, stacklevel=2)
         return run
 
 

@@ -44,7 +44,7 @@ def cmd_compare(args) -> int:
 
     options = figure_options(args, FigureOptions(dpi=RUN_DPI))
     name = Path(config.log).stem if config.kind == "log" else None  # a scene's name, known once it is loaded
-    with RunDir(args.out, f"compare_{name or 'scene'}") as run_dir:
+    with RunDir(args.out, f"compare_{name or 'scene'}", kind="compare") as run_dir:
         with progress_bar(len(names), "compare", args.quiet) as step:
             if config.kind == "log":
                 result = compare_log(config, names, progress=step, workers=args.workers, detector_sets=detector_sets)

@@ -38,7 +38,7 @@ def cmd_figures(args) -> int:
     config = dataclasses.replace(config, seed=config.seed if args.seed is None else args.seed,
                                  output=figure_options(args, config.output))
     config = FiguresConfig(seed=config.seed, detector=config.detector, output=config.output)  # checks --seed
-    with RunDir(args.out, "figures") as run:
+    with RunDir(args.out, "figures", kind="figures") as run:
         bar = None
         step = None
         if not args.quiet:

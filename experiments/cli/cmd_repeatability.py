@@ -123,7 +123,7 @@ def cmd_repeatability(args, *, default_scene: str | None = None, default_sensor:
 
             scene = scenes.load(config.experiment.scene)
             logging.getLogger("gradedge").debug(f"config and scene {scene.name!r} loaded (the simulator imported)")
-        with RunDir(args.out, _run_name(config, scene)) as run_dir, \
+        with RunDir(args.out, _run_name(config, scene), kind="repeatability") as run_dir, \
                 RepeatabilityFigures(run_dir.path, options, pool) as figures:
             result = run_with_progress(config, "repeatability", args.quiet, scene, variants=args.variants)
             metrics = write_result(result, run_dir.path, figures=not args.no_figures, figure_options=options,

@@ -17,7 +17,7 @@ def cmd_report(args) -> int:
 
     runs = [load_run(p) for p in args.runs]
     pairs = comparison(runs)
-    with RunDir(args.out, "report" if len(runs) > 1 else f"report_{runs[0].name}") as run_dir:
+    with RunDir(args.out, "report" if len(runs) > 1 else f"report_{runs[0].name}", kind="report") as run_dir:
         write_report(runs, pairs, run_dir.path)
     echo(report_text(runs, pairs))
     echo(f"\nreport: {run_dir.final / 'report.html'}")

@@ -110,7 +110,7 @@ def cmd_twin(args) -> int:
     settings = (ProtocolSettings(eps_m=(0.2,), counts=(20,), draws=30, bootstrap=200) if args.quick
                 else ProtocolSettings())
     read = read_options(args)
-    with RunDir(args.out, f"twin_{Path(args.log).stem}") as run:
+    with RunDir(args.out, f"twin_{Path(args.log).stem}", kind="twin") as run:
         twin, report = twin_run(args.log, run.path, read, args.resolution, args.seed, args.backend, settings,
                                 not args.no_protocol, args.max_scans, not args.no_register)
         _write(twin, report, run.path, args)

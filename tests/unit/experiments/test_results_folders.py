@@ -7,6 +7,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from gradedge.experiments.results import TMP_PREFIX, RunDir, incomplete
 
 
@@ -50,3 +52,21 @@ def test_only_a_marked_folder_is_complete(tmp_path):
     link = tmp_path / "latest"
     link.symlink_to(hidden.name)
     assert "temporary folder" in incomplete(link)
+
+
+def test_each_command_keeps_a_latest_of_its_own(tmp_path):
+    # latest follows whatever ran last; latest-<kind> the last run of that command
+    with RunDir(tmp_path, "paper_outdoor_gradient", kind="repeatability") as run:
+        (run.path / "metrics.json").write_text("{}")
+    first = run.final
+    with RunDir(tmp_path, "compare_paper_outdoor", kind="compare") as other:
+        (other.path / "compare.csv").write_text("")
+    assert (tmp_path / "latest").resolve() == other.final.resolve()
+    assert (tmp_path / "latest-compare").resolve() == other.final.resolve()
+    assert (tmp_path / "latest-repeatability").resolve() == first.resolve()
+    with RunDir(tmp_path, "no_kind") as plain:
+        pass
+    assert (tmp_path / "latest").resolve() == plain.final.resolve()
+    assert (tmp_path / "latest-repeatability").resolve() == first.resolve()
+    with pytest.raises(ValueError, match="kind must be a command's name"):
+        RunDir(tmp_path, "x", kind="../up")
