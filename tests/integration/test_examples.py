@@ -58,3 +58,16 @@ def test_real_log_runs_on_a_log(tmp_path, monkeypatch, capsys):
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith("sigma ") and "181 samples" in out[0]
     assert out[1].startswith("2 windows: kappa ") and "paper's count" in out[1]
+
+
+def test_the_plugin_example_is_a_plugin_and_runs_the_experiment(tmp_path, monkeypatch, capsys):
+    # run as a script: its folder is first on sys.path, so `range_step:RangeStep` imports
+    monkeypatch.syspath_prepend(str(EXAMPLES))
+    monkeypatch.setattr(sys, "argv", ["range_step.py", "--out", str(tmp_path)])
+    runpy.run_path(str(EXAMPLES / "range_step.py"), run_name="__main__")
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("one scan of built_up: range_step ") and out[0].endswith("the same samples")
+    assert int(out[0].split("range_step ")[1].split()[0]) > 0
+    assert out[1].startswith("repeatability of range_step:RangeStep on built_up: kappa ")
+    saved = (tmp_path / "latest-repeatability" / "config.toml").read_text()
+    assert 'name = "range_step:RangeStep"' in saved and "gate = 0.3" in saved
