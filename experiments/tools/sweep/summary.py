@@ -12,7 +12,7 @@ from pathlib import Path
 from gradedge.experiments.tools.sweep.points import Trial
 from gradedge.experiments.tools.sweep.spec import HEADLINE_METRICS, SweepError, SweepSpec
 
-__all__ = ["TrialsFile", "trial_columns", "format_cell", "parse_number", "read_trials", "rewrite_trials",
+__all__ = ["summary_figure", "TrialsFile", "trial_columns", "format_cell", "parse_number", "read_trials", "rewrite_trials",
            "stored_values", "writing", "summarise", "write_summary", "best_point", "plot_summary", "FRESH"]
 
 
@@ -228,40 +228,68 @@ def ties(summary: list, best: dict | None) -> list:
 
 
 def plot_summary(out_dir: Path, spec: SweepSpec, summary: list) -> list:
-    """``<metric>.png``: each headline metric against each swept key, mean ± std over seeds."""
+    """``<metric>.png``: each headline metric against each swept key, mean ± std over
+    seeds (:func:`summary_figure`)."""
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for metric in HEADLINE_METRICS:
+        fig = summary_figure(spec, summary, metric)
+        path = out_dir / f"{metric}.png"
+        with writing(path):
+            fig.savefig(path, dpi=90, bbox_inches="tight")
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def summary_figure(spec: SweepSpec, summary: list, metric: str):
+    """One panel per swept key: ``metric``'s mean ± std over seeds at each point.  With
+    more than one swept key, the points of a panel are coloured by the next key's value
+    (a legend outside the axes says which), each colour joined along x: the points of
+    the other keys are told apart rather than stacked in one column."""
+    import matplotlib
     import numpy as np
 
     from gradedge.experiments.viz.plots import new_figure
 
-    paths = []
     n = len(spec.params)
-    for metric in HEADLINE_METRICS:
-        fig, axes = new_figure(1, n, figsize=(4.0 * n, 3.2), squeeze=False)
-        for ax, param in zip(axes[0], spec.params):
-            xs = [dict(e["point"])[param.key] for e in summary]
-            ys = [e["metrics"][metric]["mean"] for e in summary]
-            es = [e["metrics"][metric]["std"] or 0.0 for e in summary]
-            numeric = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in xs)
-            if numeric:
-                xv = np.array(xs, dtype=float)
-            else:
-                labels = list(dict.fromkeys(format_cell(x) for x in xs))
-                xv = np.array([labels.index(format_cell(x)) for x in xs], dtype=float)
-                ax.set_xticks(range(len(labels)), labels)
-                ax.set_xlim(-0.5, len(labels) - 0.5)
-            keep = np.array([y is not None for y in ys])
-            if keep.any():
-                y = np.array([v for v in ys if v is not None], dtype=float)
-                ax.errorbar(xv[keep], y, yerr=np.array(es, dtype=float)[keep], fmt="o", capsize=3, ms=4)
-            if numeric and param.log:
-                ax.set_xscale("log")
-            ax.set_xlabel(param.key)
-            ax.set_ylabel(metric)
-            ax.grid(alpha=0.3)
-        fig.suptitle(f"{metric}: mean ± std over {len(spec.seeds)} seed(s)", fontsize=10)
-        fig.tight_layout()
-        path = out_dir / f"{metric}.png"
-        with writing(path):
-            fig.savefig(path, dpi=90)
-        paths.append(path)
-    return paths
+    fig, axes = new_figure(1, n, figsize=(4.0 * n + (1.6 if n > 1 else 0.0), 3.2), squeeze=False)
+    for i, (ax, param) in enumerate(zip(axes[0], spec.params)):
+        xs = [dict(e["point"])[param.key] for e in summary]
+        ys = [e["metrics"][metric]["mean"] for e in summary]
+        es = [e["metrics"][metric]["std"] or 0.0 for e in summary]
+        numeric = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in xs)
+        if numeric:
+            xv = np.array(xs, dtype=float)
+        else:
+            labels = list(dict.fromkeys(format_cell(x) for x in xs))
+            xv = np.array([labels.index(format_cell(x)) for x in xs], dtype=float)
+            ax.set_xticks(range(len(labels)), labels)
+            ax.set_xlim(-0.5, len(labels) - 0.5)
+        by = spec.params[(i + 1) % n].key if n > 1 else None
+        groups: dict = {}
+        for j, e in enumerate(summary):
+            groups.setdefault(format_cell(dict(e["point"])[by]) if by else "", []).append(j)
+        colours = [f"C{g}" for g in range(len(groups))] if len(groups) <= 10 else \
+            [tuple(c) for c in matplotlib.colormaps["viridis"](np.linspace(0, 1, len(groups)))]
+        plotted = False
+        for colour, (label, idx) in zip(colours, groups.items()):
+            idx = [j for j in idx if ys[j] is not None]
+            if not idx:
+                continue
+            plotted = True
+            idx.sort(key=lambda j: xv[j])
+            ax.errorbar(xv[idx], np.array([ys[j] for j in idx], dtype=float), yerr=np.array([es[j] for j in idx]),
+                        fmt="o-" if by and numeric else "o", capsize=3, ms=4, lw=0.8, color=colour,
+                        label=f"{by} = {label}" if by else None)
+        if by and plotted:
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, frameon=False)
+        if numeric and param.log:
+            ax.set_xscale("log")
+        ax.set_xlabel(param.key)
+        ax.set_ylabel(metric)
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{metric}: mean ± std over {len(spec.seeds)} seed(s)", fontsize=10)
+    fig.tight_layout()
+    return fig
