@@ -123,6 +123,7 @@ class Event:
         (:mod:`gradedge.experiments.scoring.protocol` says how such features are ordered)."""
         return math.nan if self.D is None else float(self.D)
 
+    @property
     def near_index(self) -> int | None:
         """The sample on the nearer (occluding) side of the break, if both sides are known.
 
@@ -180,6 +181,7 @@ class DetectionResult:
         """The events whose kind is one of ``kinds``."""
         return [e for e in self.events if e.kind in kinds]
 
+    @property
     def features(self) -> list:
         """The feature events (every kind but ``gap`` and ``resume``), in stream order."""
         return [e for e in self.events if e.kind not in STREAM_KINDS]

@@ -118,7 +118,7 @@ def _scan_rows(scan, s: int, events) -> list[tuple]:
     bearings = scan.bearings
     rows = []
     for e in events:
-        near = e.near_index()
+        near = e.near_index
         xy = pts[near] if (pts is not None and near is not None) else (math.nan, math.nan)
         rows.append((s, e.index, e.kind, bearings[e.index], e.range, math.nan if e.D is None else e.D,
                      -1 if e.last_index is None else e.last_index, -1 if e.next_index is None else e.next_index,

@@ -76,7 +76,7 @@ def features_from_events(scan: ge.Scan, result: ge.DetectionResult, side: str = 
 
     for e in result.events:
         if e.kind in ge.FEATURE_KINDS:
-            add(e.near_index() if side == "near" else e.next_index, e, math.nan if e.D is None else e.D)
+            add(e.near_index if side == "near" else e.next_index, e, math.nan if e.D is None else e.D)
         elif gaps and e.kind == "gap" and e.last_index is not None and e.range == math.inf:
             add(e.last_index, e, math.nan)
         elif gaps and e.kind == "resume" and ranges[e.index - 1] == math.inf:

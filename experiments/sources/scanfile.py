@@ -144,7 +144,7 @@ def write_events(scan: ge.Scan, result: ge.DetectionResult, path) -> Path:
         w.writerow(["index", "kind", "bearing_rad", "range_m", "D", "last_index", "next_index", "near_index",
                     "x_m", "y_m"])
         for e in result.events:
-            near = e.near_index()
+            near = e.near_index
             xy = pts[near] if (pts is not None and near is not None) else (math.nan, math.nan)
             w.writerow([e.index, e.kind, f"{scan.bearings[e.index]:.6f}", e.range,
                         "" if e.D is None else f"{e.D:.3f}", "" if e.last_index is None else e.last_index,

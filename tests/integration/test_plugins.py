@@ -164,7 +164,7 @@ def test_docs_example_runs_as_printed_and_matches_range_jump(plugin_path):
     r, v = _room()
     mine = ge.detect(r, v, GAMMA, detector="range_step:RangeStep", gate=0.3)
     ref = ge.DETECTORS["range_jump"](GAMMA, gate=0.3).run(r, v)
-    assert mine.indices.size >= 2 and [e.kind for e in mine.features()] == ["jump"] * mine.indices.size
+    assert mine.indices.size >= 2 and [e.kind for e in mine.features] == ["jump"] * mine.indices.size
     assert repr(mine.events) == repr(ref.events)
     for field in ("D", "lower", "upper", "d_minus", "d_plus", "s_minus", "s_plus", "phase"):
         assert np.array_equal(getattr(mine, field), getattr(ref, field), equal_nan=True), field
@@ -291,7 +291,7 @@ def test_step_errors_are_named(plugin_path, tmp_path, capsys):
 def test_point_kinds_are_the_sample_itself_and_traces_are_kept(plugin_path):
     r, v = _room()
     res = ge.detect(r, v, GAMMA, detector="myplugins:Corners")
-    feats = res.features()
+    feats = res.features
     assert feats and all(e.kind == "corner" and e.last_index == e.next_index == e.index and e.D == 1.0
                          for e in feats)
     assert all(e.index % 10 == 5 for e in feats) and res.indices.tolist() == [e.index for e in feats]
@@ -322,9 +322,9 @@ def test_builtins_report_their_own_kinds(name):
     cls = ge.DETECTORS[name]
     assert set(cls.kinds) == BUILTIN_KINDS[name]
     res = ge.detect(r, v, GAMMA, detector=name, **({"rate": 0.05} if name == "random" else {}))
-    assert {e.kind for e in res.features()} == BUILTIN_KINDS[name]  # the room has a corner and a jump
-    assert res.indices.tolist() == [e.index for e in res.features()]
-    for e in res.features():  # the sides of a break span two samples, a point kind is one
+    assert {e.kind for e in res.features} == BUILTIN_KINDS[name]  # the room has a corner and a jump
+    assert res.indices.tolist() == [e.index for e in res.features]
+    for e in res.features:  # the sides of a break span two samples, a point kind is one
         assert (e.last_index == e.next_index == e.index) == (e.kind in ge.events.POINT_KINDS)
 
 

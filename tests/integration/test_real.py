@@ -194,7 +194,7 @@ def test_detect_log_events_table(log_path):
         rows = det.events["scan"] == k
         assert det.events["index"][rows].tolist() == [e.index for e in events]
         assert det.events["kind"][rows].tolist() == [e.kind for e in events]
-        near = [e.near_index() for e in events]
+        near = [e.near_index for e in events]
         np.testing.assert_allclose(np.column_stack([det.events["x_m"][rows], det.events["y_m"][rows]]),
                                    scan.points()[near])
     assert {"gap", "gradient"} <= set(det.events["kind"].tolist())  # the open side: sky to the left

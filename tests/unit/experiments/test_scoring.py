@@ -88,7 +88,7 @@ def test_one_feature_per_sample():
                    range_min=0.0, range_max=50.0, pose=(0.0, 0.0, 0.0))
     res = ge.detect_scan(scan, detector="null")
     placed = [e for e in res.events if e.kind in ("gap", "resume")]
-    assert [(e.kind, e.near_index()) for e in placed][:2] == [("resume", 2), ("gap", 2)]
+    assert [(e.kind, e.near_index) for e in placed][:2] == [("resume", 2), ("gap", 2)]
     f = features_from_events(scan, res)
     assert f.index.tolist() == [2, 4] and len(set(f.index.tolist())) == len(f)
 

@@ -60,7 +60,7 @@ def test_range_jump_notes_the_sample_after_the_jump(near, far):
     (event,) = res.events
     assert event.last_index == jump - 1 and event.next_index == jump
     assert event.D == pytest.approx(abs(r[jump] - r[jump - 1])) and event.gate == 0.5
-    assert event.near_index() == (jump - 1 if near < far else jump)
+    assert event.near_index == (jump - 1 if near < far else jump)
     # the trace is the test: a feature exactly where z leaves [lower, upper]
     gated = res.phase == 2
     outside = (r < res.lower) | (r > res.upper)
@@ -324,7 +324,7 @@ def test_whole_scan_baselines_buffer_the_stream(name):
     res = det.end_scan()
     assert det.samples_seen == 0  # the next scan starts at 0
     assert [repr(e) for e in res.of_kind("gap", "resume")] == [repr(e) for e in online]  # NaN ranges
-    assert res.indices.tolist() == [e.index for e in res.features()]
+    assert res.indices.tolist() == [e.index for e in res.features]
     assert res.indices.size > 0 and [e.index for e in res.events] == sorted(e.index for e in res.events)
     again = BASELINES[name](GAMMA, range_min=0.1).run(r, v)
     assert repr(again.events) == repr(res.events) and np.array_equal(again.D, res.D, equal_nan=True)
@@ -365,7 +365,7 @@ def test_random_scans_never_raise_nor_leak_nan(name, data):
     assert {e.index for e in res.of_kind("resume")} == {i for i in range(1, n) if valid[i] and not valid[i - 1]}
     assert all(valid[i] for i in res.indices)
     assert np.all(np.diff(res.indices) > 0)
-    for e in res.features():
+    for e in res.features:
         assert e.D is None or (math.isfinite(e.D) and e.D >= 0.0)
         assert math.isfinite(e.range)
 

@@ -57,7 +57,7 @@ def test_jump_between_surfaces_is_noted_at_the_first_sample_after_it(name, near,
     (event,) = res.events
     assert event.last_index == jump - 1 and event.next_index == jump
     assert event.last_range == r[jump - 1] and event.next_range == r[jump]
-    assert event.near_index() == (jump - 1 if near < far else jump)
+    assert event.near_index == (jump - 1 if near < far else jump)
     assert event.D > event.gate == ge.make_detector(name, GAMMA).gate
 
 
@@ -120,7 +120,7 @@ def test_gaps_and_resumes_carry_both_sides():
     gap, resume = res.of_kind("gap"), res.of_kind("resume")
     assert [(e.index, e.last_index, e.next_index) for e in gap] == [(8, 7, None)]
     assert [(e.index, e.last_index, e.next_index) for e in resume] == [(11, None, 11)]
-    assert gap[0].near_index() == 7 and resume[0].near_index() == 11
+    assert gap[0].near_index == 7 and resume[0].near_index == 11
     assert res.indices.size == 0
 
 

@@ -472,3 +472,14 @@ def test_kinds_and_whole_scan_are_checked_when_a_class_is_made_at_run_time():
     made = type("Whole", (ge.Detector,), {"__module__": "m", "whole_scan": True, "end_scan": lambda self: None,
                                           "kinds": ["corner", "line_end"]})
     assert made.whole_scan is True
+
+
+def test_what_a_result_holds_is_an_attribute():
+    # the README's rule: data without arguments is an attribute (a property), what takes
+    # an argument a method — the three that were methods once among them
+    r, v = _walls()
+    res = ge.GradientEdgeDetector(GAMMA).run(r, v)
+    assert isinstance(res.features, list) and [e.index for e in res.features] == res.indices.tolist()
+    assert all(isinstance(e.near_index, int) for e in res.events)
+    assert all(isinstance(type(e).near_index, property) for e in res.events[:1])
+    assert isinstance(type(res).features, property) and callable(res.of_kind)
