@@ -90,9 +90,9 @@ def test_wall_rings(n, sigma, rule):
     r, v, gamma = wall_ring(n, sigma)
     res = compare_run(rule, r, v, gamma)
     assert np.count_nonzero(res.phase == 2) > n // 2  # tracked, not restarted sample by sample
-    # and ge.detect (its own detector) gives the same on both kernels
-    assert_same_result(ge.detect(r, v, gamma, detector="unscented", update=rule, kernel="python"),
-                       ge.detect(r, v, gamma, detector="unscented", update=rule, kernel="c"))
+    # and ge.detect (its own detector) on the compiled kernel gives the reference's run
+    # (the Python run once: it costs 30-70 µs a sample here)
+    assert_same_result(res, ge.detect(r, v, gamma, detector="unscented", update=rule, kernel="c"))
 
 
 @needs_c
