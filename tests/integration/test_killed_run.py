@@ -139,4 +139,6 @@ def test_a_killed_run_leaves_no_process_and_its_folder_goes(tmp_path, sig):
     done = subprocess.run(_gradedge(out, "--no-figures"), cwd=tmp_path, env=_env(tmp_path), capture_output=True,
                           text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert sorted(p.name for p in out.iterdir() if p.name != "latest") == [os.readlink(out / "latest")]
+    links = ("latest", "latest-repeatability")
+    assert sorted(p.name for p in out.iterdir() if p.name not in links) == [os.readlink(out / "latest")]
+    assert os.readlink(out / "latest-repeatability") == os.readlink(out / "latest")

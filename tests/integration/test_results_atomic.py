@@ -258,7 +258,7 @@ def test_parallel_processes_same_out(tmp_path):
         assert (r / "metrics.json").is_file() and (r / "features.csv").is_file()
     assert (out / "latest").is_symlink() and (out / "latest").resolve() in {r.resolve() for r in runs}
     assert sorted(o.rsplit("results: ", 1)[1].strip() for o, _ in outputs) == sorted(str(r) for r in runs)
-    assert _entries(out) == sorted([r.name for r in runs] + ["latest"])  # no temp folders or links left
+    assert _entries(out) == sorted([r.name for r in runs] + ["latest", "latest-repeatability"])  # no temp folders
 
 
 # --------------------------------------------------------------------------- scan --out

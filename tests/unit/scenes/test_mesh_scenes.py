@@ -293,11 +293,14 @@ def test_shipped_example_and_its_package_data():
     assert sorted(t.kind[t.object_name == "fence"]) == ["corner", "corner", "end", "end"]
     # the mesh files are package data (pyproject), so an installed package has them
     data = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
-    globs = data["tool"]["setuptools"]["package-data"]["gradedge.scenes"]
+    package_data = data["tool"]["setuptools"]["package-data"]
     for obj in scene.objects:
         if obj.kind == "mesh":
-            rel = Path(obj.params["file"]).relative_to(ROOT / "scenes").as_posix()
-            assert any(fnmatch(rel, g) for g in globs), (rel, globs)
+            # the file's package: gradedge.scenes, or a data folder listed as its own package
+            rel = Path(obj.params["file"]).relative_to(ROOT / "scenes")
+            package = ".".join(("gradedge.scenes", *rel.parent.parts))
+            globs = package_data[package]
+            assert any(fnmatch(rel.name, g) for g in globs), (package, rel.name, globs)
 
 
 def test_shipped_mesh_files_are_what_the_script_writes(tmp_path):
