@@ -310,11 +310,15 @@ def test_a_bad_security_file_is_one_line_naming_the_key(certificate, tmp_path, c
     assert not (tmp_path / "out").exists()
 
 
+#: Enough trials that a stop 1.5 s in comes while they run (the cluster takes ~1 s to start).
+GATES = (4, 6, 9, 12, 16, 20, 25, 30, 36, 42, 49, 56, 64, 72, 81, 90)
+
+
 def _gradedge_sweep(out, *extra):
     exe = Path(sys.executable).with_name("gradedge")
-    return subprocess.Popen([str(exe), "sweep", "--scene", "paper_outdoor", "--grid", "detector.gate=4,9,16,25,36,49",
-                             "--workers", "2", "--out", str(out), *extra], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    return subprocess.Popen([str(exe), "sweep", "--scene", "small", "--grid", f"detector.gate={','.join(map(str, GATES))}",
+                             "--set", "protocol.repeats=2", "--out", str(out), "--quiet", *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
 
 
 @pytest.mark.parametrize("sig,delay", [("SIGINT", 0.4), ("SIGINT", 1.5), ("SIGTERM", 0.4)],
@@ -328,7 +332,7 @@ def test_a_sweep_on_workers_stops_with_one_line_and_resumes(tmp_path, sig, delay
     import signal as _signal
 
     out = tmp_path / "sw"
-    proc = _gradedge_sweep(out, "--quiet")
+    proc = _gradedge_sweep(out, "--workers", "2")
     time.sleep(delay)
     if sig == "SIGINT":
         os.killpg(proc.pid, _signal.SIGINT)
@@ -341,8 +345,10 @@ def test_a_sweep_on_workers_stops_with_one_line_and_resumes(tmp_path, sig, delay
     else:
         assert proc.returncode == (130 if sig == "SIGINT" else 143)
         assert lines == ["gradedge: interrupted" if sig == "SIGINT" else "gradedge: terminated (SIGTERM)"], err
-    again = _gradedge_sweep(out, "--quiet")
+    if delay < 1.0:
+        return  # stopped before any trial: nothing to resume from (the next case resumes)
+    again = _gradedge_sweep(out, "--workers", "0")  # in this process: the same trials, no cluster to start
     _, err = again.communicate(timeout=120)
     assert again.returncode == 0 and err.strip() == "", err
     rows = _rows(out / "trials.csv")
-    assert sorted(float(r["detector.gate"]) for r in rows) == [4.0, 9.0, 16.0, 25.0, 36.0, 49.0]
+    assert sorted(float(r["detector.gate"]) for r in rows) == [float(g) for g in GATES]
