@@ -25,6 +25,10 @@ $(STAMP): pyproject.toml setup.py $(KERNEL_C) $(ASSOC_C) $(PROTOCOL_C) $(EMBREE_
 	@# byte-compile what was installed on every core (pip compiles file by file: 12 s against 7);
 	@# a file that does not compile (a package's Python 2 test data) is skipped, as pip skips it
 	-$(BIN)/python -m compileall -q -j 0 $(VENV)/lib > /dev/null
+	@# and the project's own sources (an editable install runs them from here): where
+	@# PYTHONDONTWRITEBYTECODE is set, as on CI machines, nothing else caches them and every
+	@# process (each CLI run, each of the suite's subprocesses) would compile ~100 modules again
+	-$(BIN)/python -m compileall -q -j 0 gradedge sim scenes experiments > /dev/null
 	touch $(STAMP)
 
 install: $(STAMP)
