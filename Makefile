@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 # The C sources are setup.py's KERNEL_SOURCES and KERNEL_HEADERS, the association's
 # (ASSOC_SOURCES and ASSOC_HEADERS) and the protocol's (PROTOCOL_SOURCES and PROTOCOL_HEADERS).
 KERNEL_C := gradedge/_kernel.c gradedge/_kernel_gradient.c gradedge/_kernel_unscented.c gradedge/_kernel_eigen3.c \
-	gradedge/_kernel_planar.c \
+	gradedge/_kernel_planar.c gradedge/_kernel_block.c \
 	gradedge/_kernel.h
 ASSOC_C := experiments/scoring/_assoc_order.c experiments/scoring/_assoc_search.c experiments/scoring/_assoc_core.c \
 	experiments/scoring/_assoc_module.c experiments/scoring/_assoc.h

@@ -63,7 +63,7 @@ def _x86_64_target() -> bool:
 #: The sources of gradedge._kernel (the Makefile's install stamp lists them too) and the
 #: header they share (a change to it rebuilds them all).
 KERNEL_SOURCES = ["gradedge/_kernel.c", "gradedge/_kernel_gradient.c", "gradedge/_kernel_unscented.c",
-                  "gradedge/_kernel_eigen3.c", "gradedge/_kernel_planar.c"]
+                  "gradedge/_kernel_eigen3.c", "gradedge/_kernel_planar.c", "gradedge/_kernel_block.c"]
 KERNEL_HEADERS = ["gradedge/_kernel.h"]
 
 assoc_flags = list(flags)

@@ -1,6 +1,6 @@
-"""Sustained per-ring detection rate on an OS1-128's stream: serial, 2 threads, 2 processes.
+"""Sustained per-ring detection rate on an OS1-128's stream: serial, 2 threads, 2 processes, as ratios.
 
-Usage: ``.venv/bin/python benchmarks/multibeam.py [--detector gradient] [--sweeps 20] [--block 128]``
+Usage: ``.venv/bin/python benchmarks/multibeam.py [--detector gradient] [--sweeps 10] [--block 128] [--repeats 3]``
 
 One OS1-128-like sweep (128 rings × 2048 columns, 10 Hz: 2.62 M samples/s) of the
 shipped 3-D scene ``outdoor_3d`` from its first pose is simulated once (Embree if
@@ -8,14 +8,20 @@ installed), then streamed ``--sweeps`` times, ``--block`` columns at a time, as 
 sensor delivers it, through :class:`gradedge.RingStreams` (one detector per ring, in
 this process) and :class:`gradedge.ParallelRingStreams` (the rings split between 2
 threads, or 2 worker processes that keep their rings' streams).  Each sweep ends
-every ring's scan (``end_sweep``).  It prints samples/s over the whole stream
-(blocks sent, events back) against the OS1-128's rate, and the kernel in use
-(``gradedge.KERNEL``).  Timings on a shared 2-core machine vary ±30 %.
+every ring's scan (``end_sweep``).  A fourth row, "ring by ring", is
+:class:`~gradedge.RingStreams` fed one ring at a time (a Python call per ring and
+block, as before ``_kernel.feed_block``): the serial path's own limit.
+
+The machine is shared, so absolute rates move 2-5x with its load: the modes run
+interleaved, ``--repeats`` rounds, each mode's best round kept, and every row
+prints its ratio to the serial row of the same run, with the load average (1 min)
+before and after.  The events of every mode are checked equal to the serial ones.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -34,9 +40,11 @@ from gradedge.sim.world import embree_available  # noqa: E402
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--detector", default="gradient")
-    ap.add_argument("--sweeps", type=int, default=20)
+    ap.add_argument("--sweeps", type=int, default=10)
     ap.add_argument("--block", type=int, default=128)
+    ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
+    load0 = os.getloadavg()
     cfg = sim.sensor_preset("os1_128", sensor_height=1.8)
     scene = scenes.load("outdoor_3d")
     backend = "embree" if embree_available() else "pybullet"
@@ -50,40 +58,66 @@ def main() -> None:
     valid = np.mean([s.valid.mean() for s in sweep.rings])
     print(f"OS1-128-like sweep of outdoor_3d: {n_rings} x {n} samples ({valid:.0%} valid), simulated in "
           f"{t_sim:.2f} s ({backend}); sensor rate {cfg.samples_per_second / 1e6:.2f} M samples/s; "
-          f"detector {args.detector}, kernel {ge.KERNEL}, blocks of {args.block} columns")
+          f"detector {args.detector}, kernel {ge.KERNEL}, blocks of {args.block} columns, "
+          f"{os.cpu_count()} cores")
     incs = [s.angle_increment for s in sweep.rings]
     kw = dict(range_min=cfg.range_min, range_max=cfg.range_max)
     total = n_rings * n * args.sweeps
 
     def stream(st):
-        events = 0
+        events = []
         t0 = time.perf_counter()
         for _ in range(args.sweeps):
             for a in range(0, n, args.block):
-                events += sum(map(len, st.feed(r[:, a:a + args.block], v[:, a:a + args.block])))
-            events += sum(map(len, st.end_sweep()))
+                events.append(st.feed(r[:, a:a + args.block], v[:, a:a + args.block]))
+            events.append(st.end_sweep())
         return time.perf_counter() - t0, events
 
-    rows = [("serial (1 process)", lambda: RingStreamsCtx(args.detector, incs, kw))]
-    for mode in ("thread", "process"):
-        rows.append((f"2 {mode} workers", lambda mode=mode: ge.ParallelRingStreams(args.detector, incs, workers=2,
-                                                                            mode=mode, **kw)))
-    print(f"{'':<20} {'samples/s':>12} {'x OS1-128':>10} {'events/sweep':>13}")
-    for label, make in rows:
-        with make() as st:
+    makers = {
+        "serial": lambda: RingStreamsCtx(args.detector, incs, kw),
+        "ring by ring": lambda: RingStreamsCtx(args.detector, incs, kw, blockwise=False),
+        "2 threads": lambda: ge.ParallelRingStreams(args.detector, incs, workers=2, mode="thread", **kw),
+        "2 processes": lambda: ge.ParallelRingStreams(args.detector, incs, workers=2, mode="process", **kw),
+    }
+    pools = {label: make() for label, make in makers.items()}
+    best = dict.fromkeys(pools, float("inf"))
+    want = None
+    try:
+        for st in pools.values():
             st.feed(r[:, :8], v[:, :8])  # start-up (process fork, first calls) out of the timing
             st.end_sweep()
-            dt, events = stream(st)
-        rate = total / dt
-        print(f"{label:<20} {rate / 1e6:>10.2f} M {rate / cfg.samples_per_second:>9.2f}x "
-              f"{events / args.sweeps:>13.0f}")
+        for _ in range(args.repeats):
+            for label, st in pools.items():
+                dt, events = stream(st)
+                best[label] = min(best[label], dt)
+                if want is None:
+                    want = events
+                elif events != want:
+                    raise SystemExit(f"{label}: events differ from the serial ones")
+    finally:
+        for st in pools.values():
+            st.__exit__(None, None, None)
+    load1 = os.getloadavg()
+    blockwise = pools["serial"].blockwise
+    print(f"one block call per block without the GIL: {'yes' if blockwise else 'no (ring by ring)'}; "
+          f"best of {args.repeats} interleaved rounds of {total / 1e6:.1f} M samples; "
+          f"{sum(len(e) for block in want for e in block) / args.sweeps:.0f} events/sweep")
+    print(f"{'':<14} {'samples/s':>12} {'x OS1-128':>10} {'x serial':>9}")
+    for label in pools:
+        rate = total / best[label]
+        print(f"{label:<14} {rate / 1e6:>10.2f} M {rate / cfg.samples_per_second:>9.2f}x "
+              f"{best['serial'] / best[label]:>8.2f}x")
+    print(f"load average (1 min) {load0[0]:.2f} before, {load1[0]:.2f} after, on {os.cpu_count()} cores")
 
 
 class RingStreamsCtx(ge.RingStreams):
-    """RingStreams as a context manager, like ParallelRingStreams."""
+    """RingStreams as a context manager, like ParallelRingStreams; ``blockwise=False``
+    feeds it ring by ring (each ring's own ``feed``)."""
 
-    def __init__(self, detector, incs, kw):
+    def __init__(self, detector, incs, kw, blockwise=True):
         super().__init__(detector, incs, **kw)
+        if not blockwise:
+            self._states = None
 
     def __enter__(self):
         return self

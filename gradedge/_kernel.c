@@ -13,8 +13,8 @@
  * for the arithmetic this needs.
  *
  * This file: the module, the Kernel type and the stream; the detectors' steps are in
- * _kernel_gradient.c, _kernel_unscented.c (with _kernel_eigen3.c) and _kernel_planar.c
- * (see _kernel.h).
+ * _kernel_gradient.c, _kernel_unscented.c (with _kernel_eigen3.c) and _kernel_planar.c,
+ * the multi-ring block call in _kernel_block.c (see _kernel.h).
  *
  * Plain CPython C API; arrays through the buffer protocol (float64 in, float64 and
  * int8 traces out), so there is no build dependency on numpy.
@@ -33,6 +33,17 @@ static const char *FIELD_NAMES[9] = {"index", "kind", "D", "gate", "range", "las
 static PyObject *FIELDS[9];
 static PyObject *EMPTY_TUPLE = NULL;
 static int event_direct = 0;
+static PyTypeObject KernelType;  /* defined below, with its methods */
+
+/* A Kernel in a feed_block call is being changed without the GIL: nothing else may touch it. */
+static inline int check_idle(Kernel *self)
+{
+    if (self->busy) {
+        PyErr_SetString(PyExc_RuntimeError, "this Kernel is in a feed_block call (another thread's)");
+        return -1;
+    }
+    return 0;
+}
 
 /* ---- gradedge.stream.Detector: the stream ------------------------------------- */
 
@@ -138,7 +149,7 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds)
     const char *kind, *update = "both";
     double c1, c2, gate, sqrt_gate, range_min, range_max;
     if (!PyArg_ParseTupleAndKeywords(args, kwds, "sdddddd|s", kwlist, &kind, &c1, &c2, &gate, &sqrt_gate,
-                                     &range_min, &range_max, &update))
+                                     &range_min, &range_max, &update) || check_idle(self) < 0)
         return -1;
     self->unscented = 0;
     if (strcmp(kind, "gradient") == 0) self->planar = 0;
@@ -179,7 +190,38 @@ static inline int check_ready(Kernel *self)
         PyErr_SetString(PyExc_RuntimeError, "Kernel.__init__ was not called");
         return -1;
     }
-    return 0;
+    return check_idle(self);
+}
+
+int kernel_usable(PyObject *o)
+{
+    if (!Py_IS_TYPE(o, &KernelType)) {
+        PyErr_Format(PyExc_TypeError, "feed_block takes a sequence of Kernel, got %R", (PyObject *)Py_TYPE(o));
+        return -1;
+    }
+    return check_ready((Kernel *)o);
+}
+
+Py_ssize_t kernel_stream(Kernel *s, const char *r, Py_ssize_t rs, const char *v, Py_ssize_t vs, Py_ssize_t n,
+                         Ev *out)
+{
+    Py_ssize_t count = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        Row row;
+        int kind = step(s, *(const double *)(r + i * rs), *(const double *)(v + i * vs), &out[count], &row);
+        if (kind == EV_ERROR)
+            return -1;
+        if (kind != EV_NONE) {
+            out[count].kind = kind;
+            count++;
+        }
+    }
+    return count;
+}
+
+PyObject *kernel_event(Kernel *s, const Ev *ev)
+{
+    return make_event(s, ev->kind, ev);
 }
 
 /* float(obj) as Detector._step does it: 0 on success, -1 with the exception set. */
@@ -386,6 +428,8 @@ done:
 
 static PyObject *Kernel_reset(Kernel *self, PyObject *Py_UNUSED(ignored))
 {
+    if (check_idle(self) < 0)
+        return NULL;
     reset_stream(self);
     Py_RETURN_NONE;
 }
@@ -432,6 +476,9 @@ static PyMethodDef kernel_functions[] = {
      "tridiagonal_ql (1) as compiled (for the tests)."},
     {"unscented_predict", kernel_unscented_predict, METH_VARARGS,
      "unscented_predict(which, x, P, c1, c2): UnscentedGradientDetector._predict as compiled (for the tests)."},
+    {"feed_block", kernel_feed_block, METH_VARARGS,
+     "feed_block(kernels, ranges, variances) -> list of lists of Event: feed row k of the (rings, n) float64\n"
+     "blocks to kernels[k], every row without the GIL; each row's events, as kernels[k].feed(row) returns them."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -1,6 +1,6 @@
 /* gradedge._kernel: what its source files share.
  *
- * The extension is one module built from five files (setup.py's KERNEL_SOURCES):
+ * The extension is one module built from six files (setup.py's KERNEL_SOURCES):
  *   _kernel.c            the module, the Kernel type and the stream (gradedge.stream.
  *                        Detector's sample index, validity, gap/resume), events, traces;
  *   _kernel_gradient.c   GradientEdgeDetector: prediction (Eqs. 2-7), the gate
@@ -9,7 +9,9 @@
  *                        the sigma-point moments;
  *   _kernel_eigen3.c     gradedge.eigen3: the symmetric 3x3 eigen-decomposition (a
  *                        closed form, and LAPACK dsyevd's path where it declines);
- *   _kernel_planar.c     PlanarEdgeDetector: Eq. 1 as a two-state EKF.
+ *   _kernel_planar.c     PlanarEdgeDetector: Eq. 1 as a two-state EKF;
+ *   _kernel_block.c      feed_block: every ring of a multi-beam block (gradedge.
+ *                        multiring) in one call, without the GIL.
  * This header holds the state (Kernel), the plain-number event and trace row, the
  * helpers more than one file needs (gradedge.model.plane_and_gradient among them),
  * and the functions one file calls in another.
@@ -76,6 +78,8 @@ typedef struct {
     int nearer;              /* update rule "nearer" (else "both") */
     double c1, c2, gate, sqrt_gate, range_min, range_max;
     PyObject *gate_obj;      /* the float the events carry */
+    int busy;                /* in a feed_block call that released the GIL: every other call
+                                on this state is refused until it ends (a data race else) */
     /* gradedge.stream.Detector */
     long long k;
     int prev_valid;
@@ -171,5 +175,18 @@ KERNEL_INTERNAL int eigen3_tridiagonal_ql(double a00, double a01, double a02, do
 /* _kernel_planar.c: PlanarEdgeDetector._reset_track and _track. */
 KERNEL_INTERNAL void reset_planar_track(Kernel *s);
 KERNEL_INTERNAL int planar_track(Kernel *s, long long k, double z, double var, Ev *ev, Row *row);
+
+/* _kernel.c, for _kernel_block.c: kernel_usable, 0 if o is a Kernel that can take samples
+ * now, else -1 with an exception set (not a Kernel, not initialised, or busy);
+ * kernel_stream, the stream over n samples at byte strides rs, vs with no Python call (it
+ * runs without the GIL), its events written to out (room for n) and their number returned
+ * (-1 on EV_ERROR, which no kind returns today); kernel_event, the Event of one of them. */
+KERNEL_INTERNAL int kernel_usable(PyObject *o);
+KERNEL_INTERNAL Py_ssize_t kernel_stream(Kernel *s, const char *r, Py_ssize_t rs, const char *v, Py_ssize_t vs,
+                                         Py_ssize_t n, Ev *out);
+KERNEL_INTERNAL PyObject *kernel_event(Kernel *s, const Ev *ev);
+
+/* _kernel_block.c: the module function feed_block(kernels, ranges, variances). */
+KERNEL_INTERNAL PyObject *kernel_feed_block(PyObject *self, PyObject *args);
 
 #endif

@@ -9,6 +9,16 @@ its own γ).  :class:`RingStreams` does that in the calling thread;
 that each own their rings' detectors, so the streams keep their state across
 blocks.  ``benchmarks/multibeam.py`` measures the three on an OS1-128's stream.
 
+The compiled kernel's kinds (``gradient``, ``unscented``, ``planar`` on
+:data:`gradedge.KERNEL` ``"c"``) take a block in one call, ``_kernel.feed_block``:
+every ring's samples run in C with the GIL released, and the events become Python
+objects once it is back — the same events, in the same order, as each ring's own
+``feed``.  That saves a Python call per ring and block (a few µs, a hundred samples'
+worth), and lets :class:`ParallelRingStreams`' threads run on both cores.  Every other
+detector — the Python reference (``kernel="python"``, ``GRADEDGE_KERNEL=python``, an
+install without a compiler), a subclass that overrides the stream, the baselines, the
+controls and plugins — is fed ring by ring as before, holding the GIL.
+
 A sweep ends each ring's scan (:meth:`RingStreams.end_sweep`): an on-line detector
 is reset there (a ring's turn is one scan, as a 2-D sweep is), a whole-scan
 baseline (``curvature``, ``split_merge``) detects its buffered scan then.  So the
@@ -18,6 +28,7 @@ events of a sweep are exactly those of :func:`gradedge.detect` on each ring alon
 
 from __future__ import annotations
 
+import queue
 import threading
 from collections.abc import Sequence
 
@@ -26,6 +37,11 @@ import numpy as np
 from gradedge.api import make_detector
 from gradedge.errors import GradedgeError
 from gradedge.events import STREAM_KINDS, Event
+
+try:
+    from gradedge._kernel import feed_block as _feed_block
+except ImportError:  # built without a C compiler: ring by ring, through each detector
+    _feed_block = None
 
 __all__ = ["RingStreams", "ParallelRingStreams", "MODES"]
 
@@ -52,19 +68,30 @@ class RingStreams:
     **config
         Detector parameters (``gate``, ``range_min``, ``range_max``, ...), the same
         for every ring but ``seed`` (the ``random`` control's): ring ``k`` is given
-        ``[*seed, first_ring + k]``, so that the rings draw independent numbers rather
-        than fire at the same samples.
-    first_ring : int
-        The sensor's ring number of the first entry (a worker's slice of the rings).
+        ``[*seed, first_ring + k * ring_step]``, so that the rings draw independent
+        numbers rather than fire at the same samples.
+    first_ring, ring_step : int
+        The sensor's ring number of the first entry, and the step between entries (a
+        worker's share of the rings: every ``ring_step``-th from ``first_ring``).
     """
 
-    def __init__(self, detector: str, angle_increments: Sequence[float], *, first_ring: int = 0, **config):
+    def __init__(self, detector: str, angle_increments: Sequence[float], *, first_ring: int = 0,
+                 ring_step: int = 1, **config):
         incs = [float(g) for g in angle_increments]
         if not incs:
             raise GradedgeError("angle_increments must list at least one ring")
         self.detector = detector
-        self.detectors = [make_detector(detector, g, **_ring_config(config, first_ring + k))
+        self.detectors = [make_detector(detector, g, **_ring_config(config, first_ring + k * ring_step))
                           for k, g in enumerate(incs)]
+        # The compiled states, when every ring runs on one (a detector has ``_c`` only
+        # where the kernel stands in for all of its stream methods): one call per block.
+        states = tuple(d._c for d in self.detectors)
+        self._states = states if _feed_block is not None and all(c is not None for c in states) else None
+
+    @property
+    def blockwise(self) -> bool:
+        """Whether a block runs in one compiled call without the GIL (else ring by ring)."""
+        return self._states is not None
 
     @property
     def n_rings(self) -> int:
@@ -77,6 +104,8 @@ class RingStreams:
         v = _block("variances", variances, self.n_rings)
         if r.shape != v.shape:
             raise GradedgeError(f"ranges and variances must have the same shape, got {r.shape} and {v.shape}")
+        if self._states is not None:
+            return _feed_block(self._states, r, v)
         return [d.feed(r[k], v[k]) for k, d in enumerate(self.detectors)]
 
     def feed_ring(self, ring: int, ranges, variances) -> list[Event]:
@@ -105,8 +134,39 @@ def _ring_config(config: dict, k: int) -> dict:
     return {**config, "seed": seed + [k]}
 
 
-def _worker(conn, detector, incs, first, config):  # a worker process: its rings' streams
-    streams = RingStreams(detector, incs, first_ring=first, **config)
+def _run_slice(streams: RingStreams, op: str, r, v) -> tuple:
+    """``(True, events)`` of one slice's feed or end_sweep, or ``(False, the exception)``;
+    ``r``, ``v`` already checked by :meth:`ParallelRingStreams.feed`."""
+    try:
+        if op != "feed":
+            return True, streams.end_sweep()
+        if streams._states is not None:
+            # straight into C: Python run by both threads at once is the GIL passed to
+            # and fro, which costs as much as the rest of a block's hand-off
+            return True, _feed_block(streams._states, r, v)
+        return True, streams.feed(r, v)
+    except BaseException as exc:  # raised again in the caller's thread
+        return False, exc
+
+
+class _RingThread:
+    """A thread that owns one slice's :class:`RingStreams` for the pool's life: a block
+    costs two queue hand-offs, not a thread start (~100 µs, a fifth of a 128-column
+    block of an OS1-128)."""
+
+    def __init__(self, streams: RingStreams):
+        self.jobs: queue.SimpleQueue = queue.SimpleQueue()
+        self.results: queue.SimpleQueue = queue.SimpleQueue()
+        self.thread = threading.Thread(target=self._loop, args=(streams,), daemon=True)
+        self.thread.start()
+
+    def _loop(self, streams: RingStreams) -> None:
+        while (job := self.jobs.get()) is not None:
+            self.results.put(_run_slice(streams, *job))
+
+
+def _worker(conn, detector, incs, first, step, config):  # a worker process: its rings' streams
+    streams = RingStreams(detector, incs, first_ring=first, ring_step=step, **config)
     while True:
         msg = conn.recv()
         if msg is None:
@@ -123,9 +183,15 @@ def _worker(conn, detector, incs, first, config):  # a worker process: its rings
 class ParallelRingStreams:
     """:class:`RingStreams` split among ``workers`` processes or threads.
 
-    Ring ``k`` goes to worker ``k * workers // n_rings`` (contiguous slices).  The
-    compiled kernel holds the GIL, so threads share one core; processes each get
-    one (``benchmarks/multibeam.py``).  Use as a context manager, or :meth:`close`.
+    Ring ``k`` goes to worker ``k % workers``: neighbouring rings see alike (an OS1-128's
+    upper half is mostly sky, invalid samples that cost little; its lower half the
+    ground), so every worker gets an even share of the work.  Threads
+    run on every core where :attr:`RingStreams.blockwise` (the compiled kinds: each
+    thread's block is one call without the GIL); any other detector holds the GIL, so
+    its threads share one core.  Processes each get a core whatever the detector, but
+    pay for the blocks and events through pipes (``benchmarks/multibeam.py``).  In
+    thread mode the calling thread runs the first slice itself and ``workers - 1``
+    threads, started once, the others.  Use as a context manager, or :meth:`close`.
     Same arguments as :class:`RingStreams`, plus ``workers`` (>= 1) and ``mode``
     (:data:`MODES`).
     """
@@ -140,64 +206,75 @@ class ParallelRingStreams:
                                 f"got {workers!r}")
         RingStreams(detector, incs[:1], **config)  # bad names and parameters fail here, in the caller
         self.mode, self.n_rings = mode, len(incs)
-        cuts = [k * len(incs) // workers for k in range(workers + 1)]
-        self._slices = [slice(a, b) for a, b in zip(cuts[:-1], cuts[1:])]
-        self._procs, self._conns, self._local = [], [], []
+        self._slices = [slice(w, None, workers) for w in range(workers)]
+        self._procs, self._conns, self._local, self._threads = [], [], [], []
         if mode == "process":
             import multiprocessing as mp
 
             ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
             for s in self._slices:
                 a, b = ctx.Pipe()
-                proc = ctx.Process(target=_worker, args=(b, detector, incs[s], s.start, config), daemon=True)
+                proc = ctx.Process(target=_worker, args=(b, detector, incs[s], s.start, s.step, config),
+                                   daemon=True)
                 proc.start()
                 b.close()  # the child's end: a worker that dies is then an EOFError here, not a hang
                 self._procs.append(proc)
                 self._conns.append(a)
         else:
-            self._local = [RingStreams(detector, incs[s], first_ring=s.start, **config) for s in self._slices]
+            self._local = [RingStreams(detector, incs[s], first_ring=s.start, ring_step=s.step, **config)
+                           for s in self._slices]
+            self._threads = [_RingThread(st) for st in self._local[1:]]
 
     def _run(self, op: str, r=None, v=None) -> list[list[Event]]:
         if self.mode == "process":
             for conn, s in zip(self._conns, self._slices):
                 conn.send((op, None if r is None else r[s], None if v is None else v[s]))
-            out, error = [], None
+            parts, error = [], None
             for conn in self._conns:  # every worker's answer, so none is left in a pipe
                 try:
                     status, value = conn.recv()
                 except EOFError:
                     raise RuntimeError("a ring worker process ended unexpectedly") from None
                 if status == "ok":
-                    out.extend(value)
+                    parts.append(value)
                 elif error is None:
                     error = value
             if error is not None:
                 user, message = error
                 raise (GradedgeError if user else RuntimeError)(message)
-            return out
-        results: list = [None] * len(self._local)
-        errors: list = []
+            return self._merge(parts)
 
-        def job(i, streams, s):
-            try:
-                results[i] = streams.feed(r[s], v[s]) if op == "feed" else streams.end_sweep()
-            except BaseException as exc:  # raised again in the caller's thread below
-                errors.append(exc)
+        def part(s):
+            return (op, None if r is None else r[s], None if v is None else v[s])
 
-        threads = [threading.Thread(target=job, args=(i, st, s)) for i, (st, s) in
-                   enumerate(zip(self._local, self._slices))]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-        if errors:
-            raise errors[0]
-        return [events for part in results for events in part]
+        workers = self._threads
+        for worker, s in zip(workers, self._slices[1:]):
+            worker.jobs.put(part(s))
+        outcomes = [_run_slice(self._local[0], *part(self._slices[0]))]
+        if workers:
+            outcomes += [worker.results.get() for worker in workers]  # every answer, so none is left behind
+        else:  # one worker, or closed: the caller's thread runs every slice
+            outcomes += [_run_slice(st, *part(s)) for st, s in zip(self._local[1:], self._slices[1:])]
+        for ok, value in outcomes:
+            if not ok:
+                raise value  # the first slice's error, as the caller's own would be
+        return self._merge([value for _, value in outcomes])
+
+    def _merge(self, parts: list) -> list[list[Event]]:
+        """Each worker's list of its rings' events, back in the sensor's ring order."""
+        if not parts:  # a closed process pool
+            return []
+        out: list = [None] * self.n_rings
+        for s, part in zip(self._slices, parts):
+            out[s] = part
+        return out
 
     def feed(self, ranges, variances) -> list[list[Event]]:
         """As :meth:`RingStreams.feed`."""
-        r = np.ascontiguousarray(_block("ranges", ranges, self.n_rings))
-        v = np.ascontiguousarray(_block("variances", variances, self.n_rings))
+        # no copy: a thread's rows go to the block call as they are, a process's are
+        # pickled (which copies them) anyway
+        r = _block("ranges", ranges, self.n_rings)
+        v = _block("variances", variances, self.n_rings)
         if r.shape != v.shape:
             raise GradedgeError(f"ranges and variances must have the same shape, got {r.shape} and {v.shape}")
         return self._run("feed", r, v)
@@ -207,7 +284,12 @@ class ParallelRingStreams:
         return self._run("end")
 
     def close(self) -> None:
-        """Stop the worker processes (idempotent)."""
+        """Stop the worker processes or threads (idempotent)."""
+        for worker in self._threads:
+            worker.jobs.put(None)
+        for worker in self._threads:
+            worker.thread.join(timeout=5)
+        self._threads = []
         for conn in self._conns:
             try:
                 conn.send(None)

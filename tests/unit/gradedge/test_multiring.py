@@ -117,3 +117,231 @@ def test_a_failing_ring_stream_raises_in_the_caller(mode, monkeypatch):
     with ParallelRingStreams("raises_at_5", [0.01] * 4, workers=2, mode=mode) as par:
         with pytest.raises(ge.GradedgeError, match="boom at sample 5"):
             par.feed(r, v)
+
+
+# -- the compiled block call (_kernel.feed_block) ---------------------------------------
+
+from gradedge.stream import KERNEL  # noqa: E402
+
+#: The kinds the compiled kernel runs: each goes through the block call.
+COMPILED = ("gradient", "planar", "unscented")
+needs_c = pytest.mark.skipif(KERNEL != "c", reason="the compiled kernel is not built or GRADEDGE_KERNEL=python")
+
+
+def _order(events):
+    return [repr(e) for e in events]  # repr: a NaN range is equal to itself, the order counts
+
+
+def _hard_block(rings=6, n=400, seed=1):
+    """(ranges, variances, range_min, range_max): planes with breaks, and every kind of
+    sample the stream must reject (NaN, ±inf, 0, negative, out of [range_min, range_max],
+    variances NaN, inf, 0, negative), at places that differ between the rings."""
+    rng = np.random.default_rng(seed)
+    i = np.arange(n)
+    r = np.empty((rings, n))
+    for k in range(rings):
+        # segments of a slowly bending range, with jumps between them
+        cuts = np.sort(rng.choice(np.arange(20, n - 20), 5, replace=False))
+        base = 4.0 + k + np.cumsum(np.isin(i, cuts) * rng.choice([-1.5, 1.5], n))
+        r[k] = base + 0.004 * i + rng.normal(0.0, 0.01, n)
+    v = np.full((rings, n), 1e-4)
+    bad_r = [np.nan, np.inf, -np.inf, 0.0, -1.0, 0.05, 90.0]  # 0.05 < range_min, 90 > range_max
+    bad_v = [np.nan, np.inf, 0.0, -1e-4]
+    for k in range(rings):
+        at = rng.choice(n, 40, replace=False)
+        r[k, at[:28]] = rng.choice(bad_r, 28)
+        v[k, at[28:]] = rng.choice(bad_v, 12)
+        r[k, 100 + k: 110 + k] = np.nan  # a longer gap, then a resume
+    return r, v, 0.1, 80.0
+
+
+def _feed_in_blocks(streams, r, v, cuts):
+    got = [[] for _ in range(r.shape[0])]
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        for k, ev in enumerate(streams.feed(r[:, a:b], v[:, a:b])):
+            got[k].extend(ev)
+    return got
+
+
+@needs_c
+@pytest.mark.parametrize("name", COMPILED)
+def test_block_call_equals_each_ring_alone_whatever_the_blocks(name):
+    r, v, lo, hi = _hard_block()
+    rings, n = r.shape
+    incs = [0.004 + 0.001 * k for k in range(rings)]
+    want = [_order(ge.detect(r[k], v[k], incs[k], detector=name, range_min=lo, range_max=hi).events)
+            for k in range(rings)]
+    assert sum(len(w) for w in want) > 100 and any(e.startswith("Event(index=") for w in want for e in w)
+    kinds = {e.kind for k in range(rings) for e in ge.detect(r[k], v[k], incs[k], detector=name,
+                                                             range_min=lo, range_max=hi).events}
+    assert kinds == {"gradient", "gap", "resume"}
+    rng = np.random.default_rng(2)
+    for cuts in ([0, n], list(range(0, n, 1)) + [n], list(range(0, n, 7)) + [n], list(range(0, n, 128)) + [n],
+                 [0] + sorted(rng.choice(np.arange(1, n), 30, replace=False).tolist()) + [n]):
+        streams = RingStreams(name, incs, range_min=lo, range_max=hi)
+        assert streams.blockwise
+        got = _feed_in_blocks(streams, r, v, cuts)
+        assert [_order(g) for g in got] == want
+        assert streams.end_sweep() == [[] for _ in range(rings)]
+        # the next sweep starts afresh: sample 0 again, the same events
+        again = _feed_in_blocks(streams, r, v, [0, n // 3, n])
+        assert [_order(g) for g in again] == want
+
+
+@needs_c
+@pytest.mark.parametrize("name", COMPILED)
+def test_block_call_equals_ring_by_ring_on_the_same_states(name):
+    # Today's path (each ring's own feed) and the block call, interleaved on one set of
+    # states: the same events and the same states after every block.
+    r, v, lo, hi = _hard_block(rings=5, n=300, seed=3)
+    incs = [0.006] * 5
+    block, ring = (RingStreams(name, incs, range_min=lo, range_max=hi) for _ in range(2))
+    ring._states = None
+    assert not ring.blockwise
+    for a, b in ((0, 50), (50, 51), (51, 51), (51, 200), (200, 290)):
+        want = ring.feed(r[:, a:b], v[:, a:b])
+        got = block.feed(r[:, a:b], v[:, a:b])
+        assert [_order(g) for g in got] == [_order(w) for w in want]
+        assert [d.samples_seen for d in block.detectors] == [b] * 5
+    # the same states: sample by sample from here, each detector's own update agrees
+    for j in range(290, 300):
+        for x, y, z, var in zip(block.detectors, ring.detectors, r[:, j], v[:, j]):
+            assert repr(x.update(z, var)) == repr(y.update(z, var))
+
+
+@needs_c
+def test_block_call_takes_any_layout_and_dtype():
+    # a column slice of a sweep, a Fortran-ordered block, reversed columns, float32 and
+    # integer samples: the events of each ring's own feed on the same values
+    r, v, lo, hi = _hard_block(rings=4, n=200, seed=5)
+    incs = [0.005] * 4
+    layouts = {"column slice": (np.hstack([r, r])[:, 200:], np.hstack([v, v])[:, 200:]),
+               "fortran": (np.asfortranarray(r), np.asfortranarray(v)),
+               "reversed": (r[:, ::-1], v[:, ::-1]),
+               "every other": (np.repeat(r, 2, axis=1)[:, ::2], np.repeat(v, 2, axis=1)[:, ::2]),
+               "mixed": (np.asfortranarray(r), np.repeat(v, 3, axis=1)[:, ::3]),
+               "mixed too": (r[::-1][::-1], np.asfortranarray(v)),
+               "float32": (r.astype(np.float32), v.astype(np.float32)),
+               "int": (np.nan_to_num(r * 10, posinf=900, neginf=-9).astype(int), np.ones((4, 200), int))}
+    for label, (rr, vv) in layouts.items():
+        want = [_order(ge.make_detector("gradient", g, range_min=lo, range_max=hi).feed(
+            np.asarray(rr[k], dtype=np.float64), np.asarray(vv[k], dtype=np.float64))) for k, g in enumerate(incs)]
+        streams = RingStreams("gradient", incs, range_min=lo, range_max=hi)
+        assert [_order(g) for g in streams.feed(rr, vv)] == want, label
+
+
+@pytest.mark.parametrize("name", COMPILED)
+def test_python_reference_and_overriding_subclasses_go_ring_by_ring(name, monkeypatch):
+    r, v, lo, hi = _hard_block(rings=3, n=250, seed=7)
+    incs = [0.005] * 3
+    ref = RingStreams(name, incs, range_min=lo, range_max=hi, kernel="python")
+    assert not ref.blockwise and all(d.kernel == "python" for d in ref.detectors)
+    want = [_order(ge.detect(r[k], v[k], g, detector=name, range_min=lo, range_max=hi).events)
+            for k, g in enumerate(incs)]
+    assert [_order(g) for g in _feed_in_blocks(ref, r, v, [0, 100, 250])] == want
+
+    base = ge.DETECTORS[name]
+
+    class Louder(base):  # a subclass that changes the stream: the kernel cannot stand in for it
+        def _track(self, k, z, var):
+            event, trace = super()._track(k, z, var)
+            return event, trace
+
+    monkeypatch.setitem(ge.DETECTORS, "louder", Louder)
+    sub = RingStreams("louder", incs, range_min=lo, range_max=hi)
+    assert not sub.blockwise
+    assert [_order(g) for g in _feed_in_blocks(sub, r, v, [0, 100, 250])] == want
+
+
+def test_other_detectors_go_ring_by_ring():
+    for name in sorted(set(ge.DETECTORS) - set(COMPILED)):
+        assert not RingStreams(name, [0.01, 0.01]).blockwise, name
+
+
+@needs_c
+@pytest.mark.parametrize("mode", ["thread", "process"])
+@pytest.mark.parametrize("name", COMPILED)
+def test_threads_and_processes_equal_serial_on_hard_samples(name, mode):
+    r, v, lo, hi = _hard_block(rings=7, n=300, seed=9)
+    incs = [0.004 + 0.0005 * k for k in range(7)]
+    serial = RingStreams(name, incs, range_min=lo, range_max=hi)
+    cuts = [0, 1, 64, 65, 192, 300]
+    want = _feed_in_blocks(serial, r, v, cuts) + [serial.end_sweep()] + _feed_in_blocks(serial, r, v, [0, 300])
+    for workers in (2, 3, 7):
+        with ParallelRingStreams(name, incs, workers=workers, mode=mode, range_min=lo, range_max=hi) as par:
+            got = _feed_in_blocks(par, r, v, cuts) + [par.end_sweep()] + _feed_in_blocks(par, r, v, [0, 300])
+        assert [_order(g) for g in got] == [_order(w) for w in want], workers
+
+
+def test_thread_pool_after_close_runs_in_the_caller():
+    r, v, lo, hi = _hard_block(rings=4, n=120, seed=11)
+    want = RingStreams("gradient", [0.005] * 4, range_min=lo, range_max=hi).feed(r, v)
+    par = ParallelRingStreams("gradient", [0.005] * 4, workers=2, mode="thread", range_min=lo, range_max=hi)
+    threads = [w.thread for w in par._threads]
+    assert len(threads) == 1 and threads[0].is_alive()
+    par.close()
+    assert not threads[0].is_alive()
+    assert [_order(g) for g in par.feed(r, v)] == [_order(w) for w in want]
+    par.close()  # idempotent
+
+
+@needs_c
+def test_feed_block_refuses_bad_calls_and_leaves_the_states_alone():
+    from gradedge._kernel import feed_block
+
+    d = [ge.make_detector("gradient", 0.005) for _ in range(2)]
+    k = tuple(x._c for x in d)
+    r, v = np.full((2, 10), 5.0), np.full((2, 10), 1e-4)
+    with pytest.raises(TypeError, match="sequence of Kernel"):
+        feed_block((k[0], "nope"), r, v)
+    with pytest.raises(TypeError, match="sequence of Kernel"):
+        feed_block(5, r, v)
+    with pytest.raises(ValueError, match="2-D array of format 'd' with 2 rows"):
+        feed_block(k, r[0], v[0])
+    with pytest.raises(ValueError, match="2-D array of format 'd' with 2 rows"):
+        feed_block(k, r.astype(np.float32), v)
+    with pytest.raises(ValueError, match="with 2 rows"):
+        feed_block(k, r[:1], v[:1])
+    with pytest.raises(ValueError, match="same shape"):
+        feed_block(k, r, v[:, :5])
+    # a state listed twice would be stepped twice at once: refused, not run
+    with pytest.raises(RuntimeError, match="in a feed_block call"):
+        feed_block((k[0], k[0]), r, v)
+    assert [x.samples_seen for x in d] == [0, 0]
+    fresh = [ge.make_detector("gradient", 0.005) for _ in range(2)]
+    assert feed_block(k, r, v) == [f.feed(r[j], v[j]) for j, f in enumerate(fresh)]  # usable again, as new
+    assert [x.samples_seen for x in d] == [10, 10]
+    assert feed_block((), np.empty((0, 3)), np.empty((0, 3))) == []
+    assert feed_block(k, r[:, :0], v[:, :0]) == [[], []]
+
+
+@needs_c
+def test_feed_block_releases_the_gil():
+    # While one thread is inside a long block call, this thread keeps running Python:
+    # with the GIL held it would stall for the whole call.
+    import threading
+    import time
+
+    from gradedge._kernel import feed_block
+
+    n = 4_000_000
+    r = 5.0 + 1e-3 * np.sin(np.arange(n) / 50.0)
+    v = np.full(n, 1e-4)
+    k = (ge.make_detector("gradient", 0.005)._c,)
+    took = []
+
+    def job():
+        t0 = time.perf_counter()
+        feed_block(k, r[None, :], v[None, :])
+        took.append(time.perf_counter() - t0)
+
+    t = threading.Thread(target=job)
+    last = time.perf_counter()
+    gap = 0.0
+    t.start()
+    while t.is_alive():
+        now = time.perf_counter()
+        gap, last = max(gap, now - last), now
+    t.join()
+    assert took and took[0] > 0.02
+    assert gap < took[0] / 2, (gap, took)
