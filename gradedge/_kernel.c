@@ -39,7 +39,7 @@ static PyTypeObject KernelType;  /* defined below, with its methods */
 static inline int check_idle(Kernel *self)
 {
     if (self->busy) {
-        PyErr_SetString(PyExc_RuntimeError, "this Kernel is in a feed_block call (another thread's)");
+        PyErr_SetString(PyExc_RuntimeError, "this Kernel is in a running block (feed_block or Block)");
         return -1;
     }
     return 0;
@@ -542,7 +542,18 @@ PyMODINIT_FUNC PyInit__kernel(void)
         Py_DECREF(m);
         return NULL;
     }
-    if (PyModule_AddIntConstant(m, "EVENT_DIRECT", event_direct) < 0) {
+    if (PyType_Ready(&BlockType) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    Py_INCREF(&BlockType);
+    if (PyModule_AddObject(m, "Block", (PyObject *)&BlockType) < 0) {
+        Py_DECREF(&BlockType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    if (PyModule_AddIntConstant(m, "EVENT_DIRECT", event_direct) < 0
+        || PyModule_AddIntConstant(m, "BLOCK_SHARED", kernel_block_shared) < 0) {
         Py_DECREF(m);
         return NULL;
     }

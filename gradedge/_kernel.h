@@ -10,8 +10,9 @@
  *   _kernel_eigen3.c     gradedge.eigen3: the symmetric 3x3 eigen-decomposition (a
  *                        closed form, and LAPACK dsyevd's path where it declines);
  *   _kernel_planar.c     PlanarEdgeDetector: Eq. 1 as a two-state EKF;
- *   _kernel_block.c      feed_block: every ring of a multi-beam block (gradedge.
- *                        multiring) in one call, without the GIL.
+ *   _kernel_block.c      feed_block and Block: every ring of a multi-beam block
+ *                        (gradedge.multiring) in one call without the GIL, on one
+ *                        thread or shared among several.
  * This header holds the state (Kernel), the plain-number event and trace row, the
  * helpers more than one file needs (gradedge.model.plane_and_gradient among them),
  * and the functions one file calls in another.
@@ -186,7 +187,10 @@ KERNEL_INTERNAL Py_ssize_t kernel_stream(Kernel *s, const char *r, Py_ssize_t rs
                                          Py_ssize_t n, Ev *out);
 KERNEL_INTERNAL PyObject *kernel_event(Kernel *s, const Ev *ev);
 
-/* _kernel_block.c: the module function feed_block(kernels, ranges, variances). */
+/* _kernel_block.c: the module function feed_block(kernels, ranges, variances) and the
+ * type Block (the same work shared among threads). */
 KERNEL_INTERNAL PyObject *kernel_feed_block(PyObject *self, PyObject *args);
+KERNEL_INTERNAL extern PyTypeObject BlockType;
+KERNEL_INTERNAL extern const int kernel_block_shared;  /* 0: share() does nothing (no atomics) */
 
 #endif

@@ -39,9 +39,10 @@ from gradedge.errors import GradedgeError
 from gradedge.events import STREAM_KINDS, Event
 
 try:
+    from gradedge._kernel import Block as _Block
     from gradedge._kernel import feed_block as _feed_block
 except ImportError:  # built without a C compiler: ring by ring, through each detector
-    _feed_block = None
+    _Block = _feed_block = None
 
 __all__ = ["RingStreams", "ParallelRingStreams", "MODES"]
 
@@ -151,8 +152,9 @@ def _run_slice(streams: RingStreams, op: str, r, v) -> tuple:
 
 class _RingThread:
     """A thread that owns one slice's :class:`RingStreams` for the pool's life: a block
-    costs two queue hand-offs, not a thread start (~100 µs, a fifth of a 128-column
-    block of an OS1-128)."""
+    costs a queue hand-off, not a thread start (~100 µs, a fifth of a 128-column block
+    of an OS1-128).  Its jobs: ``(op, r, v)`` of its slice, answered on ``results``, or
+    a ``_kernel.Block`` to share, answered by the block's ``run`` in the caller."""
 
     def __init__(self, streams: RingStreams):
         self.jobs: queue.SimpleQueue = queue.SimpleQueue()
@@ -162,7 +164,10 @@ class _RingThread:
 
     def _loop(self, streams: RingStreams) -> None:
         while (job := self.jobs.get()) is not None:
-            self.results.put(_run_slice(streams, *job))
+            if isinstance(job, tuple):
+                self.results.put(_run_slice(streams, *job))
+            else:  # a _kernel.Block: take rings while any is left; the caller has the events
+                job.share()
 
 
 def _worker(conn, detector, incs, first, step, config):  # a worker process: its rings' streams
@@ -183,17 +188,21 @@ def _worker(conn, detector, incs, first, step, config):  # a worker process: its
 class ParallelRingStreams:
     """:class:`RingStreams` split among ``workers`` processes or threads.
 
-    Ring ``k`` goes to worker ``k % workers``: neighbouring rings see alike (an OS1-128's
-    upper half is mostly sky, invalid samples that cost little; its lower half the
-    ground), so every worker gets an even share of the work.  Threads
-    run on every core where :attr:`RingStreams.blockwise` (the compiled kinds: each
-    thread's block is one call without the GIL); any other detector holds the GIL, so
-    its threads share one core.  Processes each get a core whatever the detector, but
-    pay for the blocks and events through pipes (``benchmarks/multibeam.py``).  In
-    thread mode the calling thread runs the first slice itself and ``workers - 1``
-    threads, started once, the others.  Use as a context manager, or :meth:`close`.
-    Same arguments as :class:`RingStreams`, plus ``workers`` (>= 1) and ``mode``
-    (:data:`MODES`).
+    Ring ``k``'s detector lives in worker ``k % workers``: neighbouring rings see
+    alike (an OS1-128's upper half is mostly sky, invalid samples that cost little, its
+    lower half the ground), so every worker gets an even share.  Processes each get a
+    core whatever the detector, but pay for the blocks and events through pipes
+    (``benchmarks/multibeam.py``).
+
+    Threads: the calling thread and ``workers - 1`` threads started once.  Where
+    :attr:`RingStreams.blockwise` (the compiled kinds), a block is one
+    ``_kernel.Block`` that every thread runs without the GIL, each taking the next ring
+    not yet taken, and the calling thread returns the events of all (so the work
+    balances itself whatever the rings cost, and no thread waits on a queue for a
+    result: ``gradedge/_kernel_block.c``); ``end_sweep`` runs in the calling thread.
+    Any other detector holds the GIL, so its threads (each its own rings) share one
+    core.  Use as a context manager, or :meth:`close`.  Same arguments as
+    :class:`RingStreams`, plus ``workers`` (>= 1) and ``mode`` (:data:`MODES`).
     """
 
     def __init__(self, detector: str, angle_increments: Sequence[float], *, workers: int = 2,
@@ -208,6 +217,7 @@ class ParallelRingStreams:
         self.mode, self.n_rings = mode, len(incs)
         self._slices = [slice(w, None, workers) for w in range(workers)]
         self._procs, self._conns, self._local, self._threads = [], [], [], []
+        self._shared = None  # every ring's compiled state, in ring order (threads, blockwise)
         if mode == "process":
             import multiprocessing as mp
 
@@ -224,6 +234,11 @@ class ParallelRingStreams:
             self._local = [RingStreams(detector, incs[s], first_ring=s.start, ring_step=s.step, **config)
                            for s in self._slices]
             self._threads = [_RingThread(st) for st in self._local[1:]]
+            if _Block is not None and all(st.blockwise for st in self._local):
+                states: list = [None] * self.n_rings
+                for st, s in zip(self._local, self._slices):
+                    states[s] = st._states
+                self._shared = tuple(states)
 
     def _run(self, op: str, r=None, v=None) -> list[list[Event]]:
         if self.mode == "process":
@@ -247,6 +262,14 @@ class ParallelRingStreams:
         def part(s):
             return (op, None if r is None else r[s], None if v is None else v[s])
 
+        if self._shared is not None:
+            if op == "feed":
+                block = _Block(self._shared, r, v)
+                for worker in self._threads:
+                    worker.jobs.put(block)
+                return block.run()
+            # resets: Python, each a µs; a hand-off to a thread would cost more
+            return self._merge([st.end_sweep() for st in self._local])
         workers = self._threads
         for worker, s in zip(workers, self._slices[1:]):
             worker.jobs.put(part(s))

@@ -305,7 +305,7 @@ def test_feed_block_refuses_bad_calls_and_leaves_the_states_alone():
     with pytest.raises(ValueError, match="same shape"):
         feed_block(k, r, v[:, :5])
     # a state listed twice would be stepped twice at once: refused, not run
-    with pytest.raises(RuntimeError, match="in a feed_block call"):
+    with pytest.raises(RuntimeError, match="in a running block"):
         feed_block((k[0], k[0]), r, v)
     assert [x.samples_seen for x in d] == [0, 0]
     fresh = [ge.make_detector("gradient", 0.005) for _ in range(2)]
@@ -345,3 +345,67 @@ def test_feed_block_releases_the_gil():
     t.join()
     assert took and took[0] > 0.02
     assert gap < took[0] / 2, (gap, took)
+
+
+@needs_c
+def test_a_block_shared_among_threads_gives_feed_blocks_events():
+    import threading
+
+    from gradedge._kernel import BLOCK_SHARED, Block, feed_block
+
+    r, v, lo, hi = _hard_block(rings=9, n=500, seed=13)
+
+    def states():
+        return tuple(ge.make_detector("gradient", 0.004 + 0.0003 * k, range_min=lo, range_max=hi)._c
+                     for k in range(9))
+
+    want = feed_block(states(), r, v)
+    # another thread does all the work (share), the caller only collects it (run)
+    ks = states()
+    block = Block(ks, r, v)
+    t = threading.Thread(target=block.share)
+    t.start()
+    t.join()
+    # the helper ran every ring (where built without atomics, run() does it all)
+    assert [k.samples_seen for k in ks] == [500 if BLOCK_SHARED else 0] * 9
+    assert [_order(e) for e in block.run()] == [_order(e) for e in want]
+    assert block.share() is None and [k.samples_seen for k in ks] == [500] * 9  # nothing left to take
+    with pytest.raises(RuntimeError, match="has run already"):
+        block.run()
+    # four threads at once, over blocks of a few columns: every ring's events in order
+    ks = states()
+    got = [[] for _ in range(9)]
+    for a in range(0, 500, 25):
+        block = Block(ks, r[:, a:a + 25], v[:, a:a + 25])
+        helpers = [threading.Thread(target=block.share) for _ in range(3)]
+        for h in helpers:
+            h.start()
+        for k, ev in enumerate(block.run()):
+            got[k].extend(ev)
+        for h in helpers:
+            h.join()
+    assert [_order(g) for g in got] == [_order(e) for e in want]
+
+
+@needs_c
+def test_the_states_of_an_open_block_are_refused_to_everything_else():
+    from gradedge._kernel import Block, feed_block
+
+    d = [ge.make_detector("gradient", 0.005) for _ in range(2)]
+    ks = tuple(x._c for x in d)
+    r, v = np.full((2, 10), 5.0), np.full((2, 10), 1e-4)
+    block = Block(ks, r, v)
+    for call in (lambda: ks[0].update(5.0, 1e-4), lambda: ks[0].feed(r[0], v[0]), lambda: ks[1].reset(),
+                 lambda: d[1].feed(r[1], v[1]), lambda: feed_block(ks[1:], r[1:], v[1:]),
+                 lambda: Block(ks[:1], r[:1], v[:1]), lambda: ks[0].__init__("planar", 1.0, 1.0, 9.0, 3.0, 0.0, 99.0),
+                 lambda: ks[0].run(*(np.empty(10) for _ in range(9)), np.empty(10, np.int8))):
+        with pytest.raises(RuntimeError, match="in a running block"):
+            call()
+    assert [k.samples_seen for k in ks] == [0, 0]
+    block.run()
+    assert [k.samples_seen for k in ks] == [10, 10]
+    ks[0].update(5.0, 1e-4)  # idle again
+    block = Block(ks, r, v)
+    del block  # never run: the states are given back, unchanged
+    assert [k.samples_seen for k in ks] == [11, 10]
+    ks[1].reset()
