@@ -115,9 +115,7 @@ class RingStreamsCtx(ge.RingStreams):
     feeds it ring by ring (each ring's own ``feed``)."""
 
     def __init__(self, detector, incs, kw, blockwise=True):
-        super().__init__(detector, incs, **kw)
-        if not blockwise:
-            self._states = None
+        super().__init__(detector, incs, blockwise=blockwise, **kw)
 
     def __enter__(self):
         return self

@@ -10,7 +10,8 @@ that each own their rings' detectors, so the streams keep their state across
 blocks.  ``benchmarks/multibeam.py`` measures the three on an OS1-128's stream.
 
 The compiled kernel's kinds (``gradient``, ``unscented``, ``planar`` on
-:data:`gradedge.KERNEL` ``"c"``) take a block in one call, ``_kernel.feed_block``:
+:data:`gradedge.KERNEL` ``"c"``) take a block in one call,
+:data:`gradedge.stream.feed_block` (``gradedge/_kernel_block.c``):
 every ring's samples run in C with the GIL released, and the events become Python
 objects once it is back — the same events, in the same order, as each ring's own
 ``feed``.  That saves a Python call per ring and block (a few µs, a hundred samples'
@@ -28,6 +29,7 @@ events of a sweep are exactly those of :func:`gradedge.detect` on each ring alon
 
 from __future__ import annotations
 
+import mmap
 import queue
 import threading
 from collections.abc import Sequence
@@ -38,13 +40,10 @@ from gradedge.api import make_detector
 from gradedge.errors import GradedgeError
 from gradedge.events import STREAM_KINDS, Event
 
-try:
-    from gradedge._kernel import Block as _Block
-    from gradedge._kernel import feed_block as _feed_block
-except ImportError:  # built without a C compiler: ring by ring, through each detector
-    _Block = _feed_block = None
+from gradedge.stream import KernelBlock as _Block
+from gradedge.stream import feed_block as _feed_block
 
-__all__ = ["RingStreams", "ParallelRingStreams", "MODES"]
+__all__ = ["RingStreams", "ParallelRingStreams", "MODES", "SHARED_BLOCK_BYTES"]
 
 #: How :class:`ParallelRingStreams` runs its workers.
 MODES = ("process", "thread")
@@ -74,20 +73,24 @@ class RingStreams:
     first_ring, ring_step : int
         The sensor's ring number of the first entry, and the step between entries (a
         worker's share of the rings: every ``ring_step``-th from ``first_ring``).
+    blockwise : bool
+        False: feed ring by ring even where the block call could (the reference it is
+        tested and measured against).  :attr:`blockwise` says which path runs.
     """
 
     def __init__(self, detector: str, angle_increments: Sequence[float], *, first_ring: int = 0,
-                 ring_step: int = 1, **config):
+                 ring_step: int = 1, blockwise: bool = True, **config):
         incs = [float(g) for g in angle_increments]
         if not incs:
             raise GradedgeError("angle_increments must list at least one ring")
         self.detector = detector
         self.detectors = [make_detector(detector, g, **_ring_config(config, first_ring + k * ring_step))
                           for k, g in enumerate(incs)]
-        # The compiled states, when every ring runs on one (a detector has ``_c`` only
-        # where the kernel stands in for all of its stream methods): one call per block.
-        states = tuple(d._c for d in self.detectors)
-        self._states = states if _feed_block is not None and all(c is not None for c in states) else None
+        # The compiled states, when every ring runs on one (a detector has one only where
+        # the kernel stands in for all of its stream methods): one call per block.
+        states = tuple(d.compiled_state for d in self.detectors)
+        ok = blockwise and _feed_block is not None and all(c is not None for c in states)
+        self._states = states if ok else None
 
     @property
     def blockwise(self) -> bool:
@@ -170,13 +173,27 @@ class _RingThread:
                 job.share()
 
 
-def _worker(conn, detector, incs, first, step, config):  # a worker process: its rings' streams
+#: Bytes of the memory a process pool shares with its workers for the blocks (ranges and
+#: variances of every ring): 4 MiB, an OS1-128's whole sweep; a wider block goes by pipe.
+SHARED_BLOCK_BYTES = 4 << 20
+
+
+def _shared_block(shm, shape):
+    """The ranges and variances of a block of ``shape`` (rings, k) in ``shm``: views."""
+    r = np.ndarray(shape, np.float64, shm)
+    return r, np.ndarray(shape, np.float64, shm, offset=r.nbytes)
+
+
+def _worker(conn, detector, incs, first, step, config, shm=None):  # a worker process: its rings' streams
     streams = RingStreams(detector, incs, first_ring=first, ring_step=step, **config)
     while True:
         msg = conn.recv()
         if msg is None:
             break
         op, r, v = msg
+        if op == "shared":  # the whole block in shm, r its shape: this worker's rows, no copy
+            r, v = (a[first::step] for a in _shared_block(shm, r))
+            op = "feed"
         try:
             conn.send(("ok", streams.feed(r, v) if op == "feed" else streams.end_sweep()))
         except Exception as exc:  # a plugin's step raising, say: the parent raises it again
@@ -191,7 +208,9 @@ class ParallelRingStreams:
     Ring ``k``'s detector lives in worker ``k % workers``: neighbouring rings see
     alike (an OS1-128's upper half is mostly sky, invalid samples that cost little, its
     lower half the ground), so every worker gets an even share.  Processes each get a
-    core whatever the detector, but pay for the blocks and events through pipes
+    core whatever the detector, but pay for the hand-off: a block goes through memory
+    shared at the fork (:data:`SHARED_BLOCK_BYTES`; by pipe where wider, or where
+    workers are spawned), the events come back pickled through a pipe
     (``benchmarks/multibeam.py``).
 
     Threads: the calling thread and ``workers - 1`` threads started once.  Where
@@ -218,13 +237,20 @@ class ParallelRingStreams:
         self._slices = [slice(w, None, workers) for w in range(workers)]
         self._procs, self._conns, self._local, self._threads = [], [], [], []
         self._shared = None  # every ring's compiled state, in ring order (threads, blockwise)
+        self._shm, self._shm_cols = None, 0
         if mode == "process":
             import multiprocessing as mp
 
-            ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+            fork = "fork" in mp.get_all_start_methods()
+            ctx = mp.get_context("fork" if fork else "spawn")
+            # Blocks reach forked workers through memory mapped before the fork (by pipe, a
+            # block is pickled, and read back 64 KiB at a time); wider ones, or spawned
+            # workers, by pipe.
+            self._shm_cols = SHARED_BLOCK_BYTES // (16 * len(incs)) if fork else 0
+            self._shm = mmap.mmap(-1, 16 * len(incs) * self._shm_cols) if self._shm_cols else None
             for s in self._slices:
                 a, b = ctx.Pipe()
-                proc = ctx.Process(target=_worker, args=(b, detector, incs[s], s.start, s.step, config),
+                proc = ctx.Process(target=_worker, args=(b, detector, incs[s], s.start, s.step, config, self._shm),
                                    daemon=True)
                 proc.start()
                 b.close()  # the child's end: a worker that dies is then an EOFError here, not a hang
@@ -242,8 +268,15 @@ class ParallelRingStreams:
 
     def _run(self, op: str, r=None, v=None) -> list[list[Event]]:
         if self.mode == "process":
-            for conn, s in zip(self._conns, self._slices):
-                conn.send((op, None if r is None else r[s], None if v is None else v[s]))
+            if op == "feed" and r.shape[1] <= self._shm_cols and self._conns:
+                shared_r, shared_v = _shared_block(self._shm, r.shape)
+                shared_r[...], shared_v[...] = r, v
+                del shared_r, shared_v  # no view left on the map (close() unmaps it)
+                for conn in self._conns:
+                    conn.send(("shared", r.shape, None))
+            else:
+                for conn, s in zip(self._conns, self._slices):
+                    conn.send((op, None if r is None else r[s], None if v is None else v[s]))
             parts, error = [], None
             for conn in self._conns:  # every worker's answer, so none is left in a pipe
                 try:
@@ -324,6 +357,9 @@ class ParallelRingStreams:
             if proc.is_alive():  # pragma: no cover
                 proc.terminate()
         self._conns, self._procs = [], []
+        if self._shm is not None:
+            self._shm.close()
+            self._shm, self._shm_cols = None, 0
 
     def __enter__(self) -> "ParallelRingStreams":
         return self

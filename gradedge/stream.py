@@ -70,7 +70,8 @@ import numpy as np
 from gradedge.errors import GradedgeError, PluginError
 from gradedge.events import BREAK_KINDS, FEATURE_KINDS, STREAM_KINDS, DetectionResult, Event, Trace
 
-__all__ = ["Detector", "validate_config", "NO_GATE", "START", "TRACK", "KERNEL", "KERNELS", "KERNEL_BUILT"]
+__all__ = ["Detector", "validate_config", "NO_GATE", "START", "TRACK", "KERNEL", "KERNELS", "KERNEL_BUILT",
+           "feed_block", "KernelBlock"]
 
 try:
     from gradedge import _kernel
@@ -84,6 +85,13 @@ KERNELS = ("auto", "python", "c")
 #: The kernel ``kernel="auto"`` uses: ``"c"`` when :mod:`gradedge._kernel` is built
 #: (and ``GRADEDGE_KERNEL=python`` is not set), else ``"python"``.
 KERNEL = "c" if _kernel is not None and os.environ.get("GRADEDGE_KERNEL", "auto") != "python" else "python"
+#: Many compiled streams at once, without the GIL (``gradedge/_kernel_block.c``; None when
+#: the kernel is not built): ``feed_block(states, ranges, variances)`` feeds row ``k`` of
+#: the (rings, n) float64 blocks to ``states[k]`` (:attr:`Detector.compiled_state`) and
+#: returns each row's events; ``KernelBlock(states, ranges, variances)`` is the same work
+#: shared among the threads that call its ``share()``, the events from its ``run()``.
+feed_block = _kernel.feed_block if _kernel is not None else None
+KernelBlock = _kernel.Block if _kernel is not None else None
 
 #: The trace of a sample that met no test (:class:`~gradedge.events.Trace`: phase 1 is
 #: the Eq. 1 check of a track's third sample, 2 the gradient gate).
@@ -233,6 +241,12 @@ class Detector:
         self._reset_track()
         if self._c is not None:
             self._c.reset()
+
+    @property
+    def compiled_state(self):
+        """The compiled stream (``_kernel.Kernel``) this detector runs on, or None (the
+        Python path): what :data:`feed_block` takes."""
+        return self._c
 
     @property
     def samples_seen(self) -> int:

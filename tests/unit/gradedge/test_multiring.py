@@ -195,9 +195,9 @@ def test_block_call_equals_ring_by_ring_on_the_same_states(name):
     # states: the same events and the same states after every block.
     r, v, lo, hi = _hard_block(rings=5, n=300, seed=3)
     incs = [0.006] * 5
-    block, ring = (RingStreams(name, incs, range_min=lo, range_max=hi) for _ in range(2))
-    ring._states = None
-    assert not ring.blockwise
+    block = RingStreams(name, incs, range_min=lo, range_max=hi)
+    ring = RingStreams(name, incs, range_min=lo, range_max=hi, blockwise=False)
+    assert block.blockwise and not ring.blockwise
     for a, b in ((0, 50), (50, 51), (51, 51), (51, 200), (200, 290)):
         want = ring.feed(r[:, a:b], v[:, a:b])
         got = block.feed(r[:, a:b], v[:, a:b])
@@ -287,10 +287,10 @@ def test_thread_pool_after_close_runs_in_the_caller():
 
 @needs_c
 def test_feed_block_refuses_bad_calls_and_leaves_the_states_alone():
-    from gradedge._kernel import feed_block
+    from gradedge.stream import feed_block
 
     d = [ge.make_detector("gradient", 0.005) for _ in range(2)]
-    k = tuple(x._c for x in d)
+    k = tuple(x.compiled_state for x in d)
     r, v = np.full((2, 10), 5.0), np.full((2, 10), 1e-4)
     with pytest.raises(TypeError, match="sequence of Kernel"):
         feed_block((k[0], "nope"), r, v)
@@ -322,12 +322,12 @@ def test_feed_block_releases_the_gil():
     import threading
     import time
 
-    from gradedge._kernel import feed_block
+    from gradedge.stream import feed_block
 
     n = 4_000_000
     r = 5.0 + 1e-3 * np.sin(np.arange(n) / 50.0)
     v = np.full(n, 1e-4)
-    k = (ge.make_detector("gradient", 0.005)._c,)
+    k = (ge.make_detector("gradient", 0.005).compiled_state,)
     took = []
 
     def job():
@@ -351,12 +351,13 @@ def test_feed_block_releases_the_gil():
 def test_a_block_shared_among_threads_gives_feed_blocks_events():
     import threading
 
-    from gradedge._kernel import BLOCK_SHARED, Block, feed_block
+    from gradedge._kernel import BLOCK_SHARED
+    from gradedge.stream import KernelBlock as Block, feed_block
 
     r, v, lo, hi = _hard_block(rings=9, n=500, seed=13)
 
     def states():
-        return tuple(ge.make_detector("gradient", 0.004 + 0.0003 * k, range_min=lo, range_max=hi)._c
+        return tuple(ge.make_detector("gradient", 0.004 + 0.0003 * k, range_min=lo, range_max=hi).compiled_state
                      for k in range(9))
 
     want = feed_block(states(), r, v)
@@ -389,10 +390,10 @@ def test_a_block_shared_among_threads_gives_feed_blocks_events():
 
 @needs_c
 def test_the_states_of_an_open_block_are_refused_to_everything_else():
-    from gradedge._kernel import Block, feed_block
+    from gradedge.stream import KernelBlock as Block, feed_block
 
     d = [ge.make_detector("gradient", 0.005) for _ in range(2)]
-    ks = tuple(x._c for x in d)
+    ks = tuple(x.compiled_state for x in d)
     r, v = np.full((2, 10), 5.0), np.full((2, 10), 1e-4)
     block = Block(ks, r, v)
     for call in (lambda: ks[0].update(5.0, 1e-4), lambda: ks[0].feed(r[0], v[0]), lambda: ks[1].reset(),
@@ -409,3 +410,58 @@ def test_the_states_of_an_open_block_are_refused_to_everything_else():
     del block  # never run: the states are given back, unchanged
     assert [k.samples_seen for k in ks] == [11, 10]
     ks[1].reset()
+
+
+def test_without_the_extension_every_path_goes_ring_by_ring():
+    # An install without a C compiler: no gradedge._kernel at all; the same events,
+    # ring by ring, serial and in threads.
+    import subprocess
+    import sys
+    import textwrap
+
+    code = textwrap.dedent("""
+        import importlib.abc, sys
+        class NoKernel(importlib.abc.MetaPathFinder):
+            def find_spec(self, name, path=None, target=None):
+                if name == "gradedge._kernel":
+                    raise ImportError("no C compiler at install (test)")
+        sys.meta_path.insert(0, NoKernel())
+        import numpy as np
+        import gradedge as ge
+        from gradedge.stream import feed_block, KernelBlock
+        assert ge.KERNEL == "python" and feed_block is None and KernelBlock is None
+        rng = np.random.default_rng(0)
+        r = 5.0 + np.cumsum(rng.normal(0, 0.01, (4, 300)), axis=1)
+        r[:, 50:60] = np.nan
+        v = np.full((4, 300), 1e-4)
+        want = [ge.detect(r[k], v[k], 0.005).events for k in range(4)]
+        st = ge.RingStreams("gradient", [0.005] * 4)
+        assert not st.blockwise
+        got = [a + b for a, b in zip(st.feed(r[:, :100], v[:, :100]), st.feed(r[:, 100:], v[:, 100:]))]
+        with ge.ParallelRingStreams("gradient", [0.005] * 4, workers=2, mode="thread") as par:
+            assert par._shared is None
+            thr = par.feed(r, v)
+        assert repr(got) == repr(want) == repr(thr) and sum(map(len, want)) > 4
+        print("ok")
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
+
+
+@pytest.mark.parametrize("shared_bytes", [0, 16 * 7 * 50])
+def test_process_blocks_by_pipe_or_shared_memory_alike(shared_bytes, monkeypatch):
+    # Blocks up to the shared memory's width go through it, wider ones (all, with none)
+    # by pipe: the same events either way, mixed within one stream.
+    import gradedge.multiring as multiring
+
+    monkeypatch.setattr(multiring, "SHARED_BLOCK_BYTES", shared_bytes)
+    r, v, lo, hi = _hard_block(rings=7, n=300, seed=15)
+    incs = [0.005] * 7
+    serial = RingStreams("gradient", incs, range_min=lo, range_max=hi)
+    cuts = [0, 50, 51, 151, 200, 300]  # widths 50 (shared, when there is room), 1, 100 (pipe), 49, 100
+    want = _feed_in_blocks(serial, r, v, cuts)
+    with ParallelRingStreams("gradient", incs, workers=2, mode="process", range_min=lo, range_max=hi) as par:
+        assert par._shm_cols == (50 if shared_bytes else 0)
+        got = _feed_in_blocks(par, r, v, cuts)
+    assert [_order(g) for g in got] == [_order(w) for w in want]
+    assert par._shm is None  # unmapped at close
