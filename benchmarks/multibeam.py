@@ -1,16 +1,17 @@
 """Sustained per-ring detection rate on an OS1-128's stream: serial, 2 threads, 2 processes, as ratios.
 
-Usage: ``.venv/bin/python benchmarks/multibeam.py [--detector gradient] [--sweeps 10] [--block 128] [--repeats 3]``
+Usage: ``.venv/bin/python benchmarks/multibeam.py [--detector gradient] [--sweeps 10] [--block 128] [--repeats 5]``
 
 One OS1-128-like sweep (128 rings × 2048 columns, 10 Hz: 2.62 M samples/s) of the
 shipped 3-D scene ``outdoor_3d`` from its first pose is simulated once (Embree if
 installed), then streamed ``--sweeps`` times, ``--block`` columns at a time, as the
 sensor delivers it, through :class:`gradedge.RingStreams` (one detector per ring, in
-this process) and :class:`gradedge.ParallelRingStreams` (the rings split between 2
-threads, or 2 worker processes that keep their rings' streams).  Each sweep ends
-every ring's scan (``end_sweep``).  A fourth row, "ring by ring", is
-:class:`~gradedge.RingStreams` fed one ring at a time (a Python call per ring and
-block, as before ``_kernel.feed_block``): the serial path's own limit.
+this process, one compiled call per block where the detector is compiled) and
+:class:`gradedge.ParallelRingStreams` (the rings shared between the calling thread and
+a helper thread, or split between 2 worker processes that keep their rings' streams).
+Each sweep ends every ring's scan (``end_sweep``).  A fourth row, "ring by ring", is
+``RingStreams(..., blockwise=False)``: a Python call per ring and block, the serial
+path before the block call, which serial must not fall behind.
 
 The machine is shared, so absolute rates move 2-5x with its load: the modes run
 interleaved, ``--repeats`` rounds, each mode's best round kept, and every row
@@ -42,7 +43,7 @@ def main() -> None:
     ap.add_argument("--detector", default="gradient")
     ap.add_argument("--sweeps", type=int, default=10)
     ap.add_argument("--block", type=int, default=128)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     load0 = os.getloadavg()
     cfg = sim.sensor_preset("os1_128", sensor_height=1.8)

@@ -39,7 +39,6 @@ import numpy as np
 from gradedge.api import make_detector
 from gradedge.errors import GradedgeError
 from gradedge.events import STREAM_KINDS, Event
-
 from gradedge.stream import KernelBlock as _Block
 from gradedge.stream import feed_block as _feed_block
 
@@ -139,16 +138,9 @@ def _ring_config(config: dict, k: int) -> dict:
 
 
 def _run_slice(streams: RingStreams, op: str, r, v) -> tuple:
-    """``(True, events)`` of one slice's feed or end_sweep, or ``(False, the exception)``;
-    ``r``, ``v`` already checked by :meth:`ParallelRingStreams.feed`."""
+    """``(True, events)`` of one slice's feed or end_sweep, or ``(False, the exception)``."""
     try:
-        if op != "feed":
-            return True, streams.end_sweep()
-        if streams._states is not None:
-            # straight into C: Python run by both threads at once is the GIL passed to
-            # and fro, which costs as much as the rest of a block's hand-off
-            return True, _feed_block(streams._states, r, v)
-        return True, streams.feed(r, v)
+        return True, streams.feed(r, v) if op == "feed" else streams.end_sweep()
     except BaseException as exc:  # raised again in the caller's thread
         return False, exc
 
