@@ -35,7 +35,7 @@ static PyObject *EMPTY_TUPLE = NULL;
 static int event_direct = 0;
 static PyTypeObject KernelType;  /* defined below, with its methods */
 
-/* A Kernel in a feed_block call is being changed without the GIL: nothing else may touch it. */
+/* A Kernel in a running block (_kernel_block.c) is changed without the GIL: nothing else may touch it. */
 static inline int check_idle(Kernel *self)
 {
     if (self->busy) {
