@@ -51,12 +51,22 @@ typedef struct {
     Kernel **ks;
     Py_buffer rb, vb;
     int got_r, got_v;
-    Ev *evs;                    /* ring k's events at evs[k * n], counts[k] of them */
+    Ev *evs;                    /* ring k's events at evs[k * n], counts[k * COUNT_STRIDE] of them */
     Py_ssize_t *counts;
-    Py_ssize_t next, done;      /* rings claimed, rings finished (atomic across threads) */
     int failed;                 /* a step returned EV_ERROR (no kind does today) */
     int open;                   /* set up and not yet run */
+    /* Rings claimed, rings finished (atomic across threads), each on a cache line of its
+     * own: the fields above are read by every thread, and a line that another core keeps
+     * writing would be a miss at every read. */
+    char pad0[64];
+    Py_ssize_t next;
+    char pad1[64 - sizeof(Py_ssize_t)];
+    Py_ssize_t done;
+    char pad2[64 - sizeof(Py_ssize_t)];
 } Block;
+
+/* One count per cache line, for the same reason: neighbouring rings run on different cores. */
+#define COUNT_STRIDE (64 / (Py_ssize_t)sizeof(Py_ssize_t))
 
 /* A 2-D float64 buffer of shape (rings, n), any strides (a column slice of a sweep is not
  * contiguous and needs no copy). */
@@ -109,7 +119,7 @@ static int block_setup(Block *b, PyObject *seq, PyObject *ro, PyObject *vo)
     Py_ssize_t rings = PySequence_Fast_GET_SIZE(fast);
     b->rings = rings;
     b->ks = PyMem_Malloc((rings > 0 ? rings : 1) * sizeof *b->ks);
-    b->counts = PyMem_Calloc(rings > 0 ? rings : 1, sizeof *b->counts);
+    b->counts = PyMem_Calloc((rings > 0 ? rings : 1) * COUNT_STRIDE, sizeof *b->counts);
     if (b->ks == NULL || b->counts == NULL) {
         PyErr_NoMemory();
         goto fail;
@@ -158,19 +168,23 @@ fail:
 /* Without the GIL: take rings until none is left. */
 static void block_work(Block *b)
 {
+    /* locals: the atomics below are barriers that would have b's fields read again */
     const char *r = b->rb.buf, *v = b->vb.buf;
     Py_ssize_t rs0 = b->rb.strides[0], rs1 = b->rb.strides[1], vs0 = b->vb.strides[0], vs1 = b->vb.strides[1];
+    Py_ssize_t rings = b->rings, n = b->n;
+    Kernel **ks = b->ks;
+    Ev *evs = b->evs;
+    Py_ssize_t *counts = b->counts;
     for (;;) {
         Py_ssize_t k = CLAIM(&b->next);
-        if (k >= b->rings)
+        if (k >= rings)
             break;
-        Py_ssize_t c = b->n > 0 ? kernel_stream(b->ks[k], r + k * rs0, rs1, v + k * vs0, vs1, b->n, b->evs + k * b->n)
-                                : 0;
+        Py_ssize_t c = n > 0 ? kernel_stream(ks[k], r + k * rs0, rs1, v + k * vs0, vs1, n, evs + k * n) : 0;
         if (c < 0) {
             b->failed = 1;  /* read by run() after the done count below */
             c = 0;
         }
-        b->counts[k] = c;
+        counts[k * COUNT_STRIDE] = c;
         MARK_DONE(&b->done);
     }
 }
@@ -188,11 +202,12 @@ static PyObject *block_finish(Block *b)
     if (out == NULL)
         return NULL;
     for (Py_ssize_t k = 0; k < b->rings; k++) {
-        PyObject *row = PyList_New(b->counts[k]);
+        Py_ssize_t count = b->counts[k * COUNT_STRIDE];
+        PyObject *row = PyList_New(count);
         if (row == NULL)
             goto fail;
         PyList_SET_ITEM(out, k, row);
-        for (Py_ssize_t j = 0; j < b->counts[k]; j++) {
+        for (Py_ssize_t j = 0; j < count; j++) {
             PyObject *e = kernel_event(b->ks[k], &b->evs[k * b->n + j]);
             if (e == NULL)
                 goto fail;
