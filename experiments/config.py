@@ -356,7 +356,9 @@ def apply_sets(data: dict, sets) -> dict:
     detector's gate and parameters, as choosing another detector anywhere does; the
     same name keeps them.  A ``[ladar]`` angle set in one unit replaces the table's
     value in the other (``ladar.fov_deg=180`` replaces the resolved ``fov``), as a
-    file that gives only one of them does.
+    file that gives only one of them does.  ``ladar.noise=NAME`` takes a noise preset
+    whole, and ``ladar.noise.model`` set to another model drops the old model's
+    parameters (those set with it stay).
     """
     out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
     parsed = [parse_set(t) for t in (sets or ())]
@@ -373,7 +375,16 @@ def apply_sets(data: dict, sets) -> dict:
         for drop in ("gate", "params"):
             if f"detector.{drop}" not in keys:
                 out["detector"].pop(drop, None)
+    models = [v for p, v in parsed if ".".join(p) == "ladar.noise.model"]
+    noise = out.get("ladar", {}).get("noise") if isinstance(out.get("ladar"), dict) else None
+    if models and isinstance(noise, dict) and models[-1] != noise.get("model"):
+        # another noise model: its own defaults, not the old model's parameters (as for a detector)
+        out["ladar"] = dict(out["ladar"], noise={k: v for k, v in noise.items() if k == "model"})
     for parts, value in parsed:
+        if ".".join(parts) == "ladar.noise" and isinstance(value, str):
+            # a preset's name in place of the table, as a file may give it (noise = "tof")
+            out["ladar"] = dict(out.get("ladar") or {}, noise=value)
+            continue
         node = out
         for i, part in enumerate(parts[:-1]):
             child = node.get(part)

@@ -14,7 +14,7 @@ Layering: ``sim`` imports ``gradedge`` (for :class:`gradedge.Scan`) and
 
 from gradedge.sim.ladar import SPEED_OF_LIGHT, Ladar, LadarConfig, PoseError
 from gradedge.sim.multibeam import MultiBeamLadar, Sweep, read_pointcloud_bag, write_pointcloud_bag
-from gradedge.sim.noise_models import NOISE_PRESETS, AmcwNoise, GaussianNoise, IdealNoise, NoiseModel, make_noise
+from gradedge.sim.noise_models import NOISE_PRESETS, AmcwNoise, GaussianNoise, IdealNoise, NoiseModel, TofNoise, make_noise
 from gradedge.sim.scan_truth import ScanTruth, scan_sensor_height, scan_truth
 from gradedge.sim.sensors import SENSOR_PRESETS, SensorConfig, SensorError, sensor_preset
 from gradedge.sim.visibility import scan_visibility, scene_truth_visibility, truth_visibility
@@ -23,6 +23,7 @@ from gradedge.sim.world import MAX_BATCH, MAX_MESH_INDICES, MAX_MESH_VERTICES, R
 __all__ = [
     "AmcwNoise",
     "GaussianNoise",
+    "TofNoise",
     "IdealNoise",
     "Ladar",
     "LadarConfig",

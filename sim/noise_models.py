@@ -32,8 +32,17 @@ Ideal model (``"ideal"``)
 Gaussian model (``"gaussian"``)
     Constant σ (Gazebo / CARLA style), for comparison; no dropouts.
 
-Every model draws exactly one standard normal per sample from the generator
-passed in, whatever the geometry, so a seed fixes the noise sequence.
+Time-of-flight model (``"tof"``, :class:`TofNoise`)
+    A pulsed scanner as ``gradedge twin`` measured the shared real log's (fr079, an
+    indoor SICK LMS): σ(r) = 5.9 mm + 1.83 mm/m · r with a heavy tail (1.9 % of samples
+    drawn with σ = 8.7 cm), ranges rounded to the log's 1 cm, and no-returns where the
+    real sensor has them — mostly close in (6 % below 1 m, 0.3 % beyond 3 m) and beside
+    range jumps (×1.7 + 1 %), in runs of a few beams rather than one by one.  It does not
+    depend on the amplitude; the beam footprint's mixed pixels are the ladar's.
+
+Every model draws a fixed number of values per sample from the generator passed in,
+whatever the geometry (one standard normal; ``"tof"`` also two uniforms), so a seed
+fixes the noise sequence.
 """
 
 from __future__ import annotations
@@ -43,7 +52,7 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-__all__ = ["NoiseModel", "AmcwNoise", "IdealNoise", "GaussianNoise", "NOISE_PRESETS", "make_noise"]
+__all__ = ["NoiseModel", "AmcwNoise", "IdealNoise", "GaussianNoise", "TofNoise", "NOISE_PRESETS", "make_noise"]
 
 
 class NoiseModel:
@@ -157,7 +166,103 @@ class GaussianNoise(NoiseModel):
         return np.full(ranges.shape, self.sigma**2)
 
 
-NOISE_PRESETS = {"amcw": AmcwNoise, "ideal": IdealNoise, "gaussian": GaussianNoise}
+@dataclass(frozen=True)
+class TofNoise(NoiseModel):
+    """A time-of-flight scanner's range noise and no-returns, as measured on a real log.
+
+    Range: σ(r) = ``sigma0`` + ``slope`` · r (m); a share ``tail_fraction`` of the samples
+    is drawn with σ = ``tail_sigma`` instead (the real residuals' heavy tail); the range is
+    then rounded to ``quantum`` (m; 0: not rounded).  The reported variance is σ(r)², what a
+    data sheet gives: the tail is not in it, as a real sensor does not report it either.
+
+    No return: a returned sample is dropped with probability
+    P = ``drop_floor`` + ``drop_close`` · exp(−r / ``drop_close_range``), and
+    ``edge_factor`` · P + ``edge_extra`` within ``edge_beams`` samples of a range jump (two
+    neighbours more than ``jump`` m apart, or a return beside none).  Samples are dropped
+    in runs: one uniform decides a block of ``burst`` consecutive samples, each dropped when
+    it falls below its own P (the real no-returns come 4-5 beams at a time, on the same
+    surfaces).
+
+    The defaults are ``gradedge twin``'s fit on the shared log fr079 (its even scans;
+    ``twin_fit.json``: ``sigma_fit`` and the ``dropout`` table's range and near-jump
+    marginals, rounded).  Draws per sample, always: a standard normal, then a uniform
+    (the tail), then a uniform (the no-returns).
+    """
+
+    sigma0: float = 0.0059
+    slope: float = 0.00183
+    tail_fraction: float = 0.019
+    tail_sigma: float = 0.087
+    quantum: float = 0.01
+    drop_floor: float = 0.003
+    drop_close: float = 0.118
+    drop_close_range: float = 0.64
+    edge_factor: float = 1.7
+    edge_extra: float = 0.0105
+    edge_beams: float = 2.0
+    jump: float = 0.3
+    burst: float = 4.0
+    name = "tof"
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"tof noise: {f.name} must be a finite number >= 0, got {v!r}")
+        for f in ("sigma0", "tail_sigma", "quantum"):
+            _check_scale(f"tof noise: {f}", getattr(self, f), SIGMA_MIN, SIGMA_MAX)
+        if self.sigma0 == 0.0:
+            raise ValueError("tof noise: sigma0 must be > 0 (zero variance at zero range)")
+        for f in ("tail_fraction", "drop_floor", "drop_close"):
+            if getattr(self, f) > 1.0:
+                raise ValueError(f"tof noise: {f} is a probability: at most 1, got {getattr(self, f)!r}")
+        if self.drop_close_range == 0.0 and self.drop_close > 0.0:
+            raise ValueError("tof noise: drop_close_range must be > 0 where drop_close is")
+        if self.burst < 1.0 or self.burst != int(self.burst) or self.edge_beams != int(self.edge_beams):
+            raise ValueError(f"tof noise: burst (>= 1) and edge_beams must be whole numbers, got {self.burst!r}, "
+                             f"{self.edge_beams!r}")
+
+    def variance(self, ranges, amplitude):
+        with np.errstate(invalid="ignore"):
+            s = self.sigma0 + self.slope * ranges
+        return s * s
+
+    def drop_probability(self, ranges: np.ndarray) -> np.ndarray:
+        """(n,) float: P(no return) of each returned sample of a scan's ``ranges`` (m,
+        +inf where nothing returned; 0 there)."""
+        r = np.asarray(ranges, dtype=np.float64)
+        ret = np.isfinite(r)
+        with np.errstate(over="ignore", invalid="ignore"):
+            close = self.drop_close * np.exp(-r / self.drop_close_range) if self.drop_close else 0.0
+        p = np.where(ret, self.drop_floor + close, 0.0)
+        n = r.size
+        if n > 1:
+            with np.errstate(invalid="ignore"):
+                jump = (np.abs(np.diff(r)) > self.jump) | (ret[1:] != ret[:-1])  # between i and i + 1
+            near = np.zeros(n, dtype=bool)
+            w = int(self.edge_beams)
+            for e in np.flatnonzero(jump):
+                near[max(e - w, 0):e + 2 + w] = True  # both sides of the jump are at 0 beams
+            p = np.where(near & ret, self.edge_factor * p + self.edge_extra, p)
+        return np.minimum(p, 1.0)
+
+    def apply(self, ranges, amplitude, rng):
+        if rng is None:
+            raise ValueError(f"noise model {self.name!r} needs a numpy.random.Generator (rng)")
+        n = ranges.shape[0]
+        var = self.variance(ranges, amplitude)
+        z = rng.standard_normal(n)
+        tail = rng.random(n) < self.tail_fraction
+        u = rng.random(n)
+        block = (np.arange(n) // int(self.burst)) * int(self.burst)  # each sample's block's first sample
+        with np.errstate(invalid="ignore"):
+            measured = ranges + np.where(tail, self.tail_sigma, np.sqrt(var)) * z
+            if self.quantum:
+                measured = np.round(measured / self.quantum) * self.quantum
+        return measured, var, u[block] < self.drop_probability(ranges)
+
+
+NOISE_PRESETS = {"amcw": AmcwNoise, "ideal": IdealNoise, "gaussian": GaussianNoise, "tof": TofNoise}
 
 
 def make_noise(spec) -> NoiseModel:

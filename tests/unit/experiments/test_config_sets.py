@@ -45,3 +45,20 @@ def test_sweep_grid_of_a_ladar_deg_key(tmp_path):
     trials = expand_trials(load_spec(spec))
     assert sorted(t.config["ladar"]["fov"] for t in trials) == [math.radians(90.0), math.radians(180.0)]
     assert {t.config["ladar"]["angle_increment"] for t in trials} == {math.radians(0.5)}
+
+
+def test_set_a_noise_preset_or_another_model_as_in_a_file(tmp_path):
+    # ladar.noise=NAME takes the preset whole; ladar.noise.model=OTHER drops the old
+    # model's parameters (the amcw k of the default table would be unknown to tof)
+    from gradedge.sim.noise_models import TofNoise
+
+    path = tmp_path / "c.toml"
+    path.write_text('[ladar]\nnoise = "tof"\n', encoding="utf-8")
+    assert load_config(None, ["ladar.noise=tof"]).ladar_config().noise == load_config(path).ladar_config().noise \
+        == TofNoise()
+    by_model = load_config(None, ["ladar.noise.model=tof", "ladar.noise.sigma0=0.01"]).ladar_config().noise
+    assert by_model == TofNoise(sigma0=0.01)
+    kept = load_config(None, ["ladar.noise.model=amcw", "ladar.noise.sigma0=0.004"]).ladar_config().noise
+    assert kept.name == "amcw" and kept.sigma0 == 0.004  # the same model keeps its table
+    with pytest.raises(ConfigError, match="unknown preset 'nosuch'"):
+        load_config(None, ["ladar.noise=nosuch"]).ladar_config()
