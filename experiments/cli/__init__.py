@@ -218,6 +218,38 @@ def _starting() -> None:
     except ValueError:  # main() called from a thread other than the main one: Python's default
         pass
     gc.set_threshold(*GC_THRESHOLDS)
+    sys.unraisablehook = _interrupts_are_not_lost(sys.unraisablehook)
+
+
+def _interrupts_are_not_lost(previous):
+    """A ``sys.unraisablehook`` that sends a Ctrl-C or SIGTERM again when it was raised
+    where Python cannot raise it (a gc callback, a ``__del__``: a library's — Dask's gc
+    callback — runs after every collection).  There Python prints "Exception ignored" with
+    a traceback and goes on as if nothing happened.  Sent again from another thread 10 ms
+    later (a signal raised while the hook runs would be raised inside it, and lost again),
+    it interrupts the main thread where it is then, and ends the command with its one
+    line (were that another such place, the hook sends it again).  Anything else goes to
+    ``previous``."""
+    import _thread
+    import signal
+    import threading
+    import time
+
+    def _interrupt_soon(signum):
+        time.sleep(0.01)  # once the hook has returned: an interrupt inside it is lost again
+        _thread.interrupt_main(signum)
+
+    def hook(unraisable):
+        exc = unraisable.exc_type
+        if exc is not None and issubclass(exc, KeyboardInterrupt):
+            signum = signal.SIGTERM if issubclass(exc, Terminated) else signal.SIGINT
+            if signum == signal.SIGTERM:
+                signal.signal(signal.SIGTERM, _on_sigterm)  # its handler had put the default back
+            threading.Thread(target=_interrupt_soon, args=(signum,), daemon=True).start()
+            return
+        previous(unraisable)
+
+    return hook
 
 
 def _exiting() -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import textwrap
 import sys
 import time
 from pathlib import Path
@@ -142,3 +143,30 @@ def test_a_killed_run_leaves_no_process_and_its_folder_goes(tmp_path, sig):
     links = ("latest", "latest-repeatability")
     assert sorted(p.name for p in out.iterdir() if p.name not in links) == [os.readlink(out / "latest")]
     assert os.readlink(out / "latest-repeatability") == os.readlink(out / "latest")
+
+
+def test_a_ctrl_c_inside_a_gc_callback_still_interrupts_with_no_traceback():
+    # Python cannot raise a KeyboardInterrupt out of a gc callback (Dask's runs after each
+    # collection): it prints "Exception ignored" and goes on.  The program's unraisable
+    # hook sends the signal again, which then interrupts the code it returns to.
+    code = textwrap.dedent("""
+        import gc, os, signal, sys, time
+        from gradedge.experiments import cli
+        cli._starting()
+        fired = []
+        def callback(phase, info):
+            if phase == "start" and not fired:
+                fired.append(1)
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)  # the handler runs here, inside the callback
+        gc.callbacks.append(callback)
+        try:
+            gc.collect()
+            for _ in range(1000):
+                time.sleep(0.001)
+            print("not interrupted")
+        except KeyboardInterrupt:
+            print("interrupted")
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.stdout.strip() == "interrupted" and proc.stderr == "", proc.stderr
