@@ -230,14 +230,15 @@ def _interrupts_are_not_lost(previous):
     it interrupts the main thread where it is then, and ends the command with its one
     line (were that another such place, the hook sends it again).  Anything else goes to
     ``previous``."""
-    import _thread
     import signal
     import threading
     import time
 
+    main = threading.main_thread().ident
+
     def _interrupt_soon(signum):
         time.sleep(0.01)  # once the hook has returned: an interrupt inside it is lost again
-        _thread.interrupt_main(signum)
+        signal.pthread_kill(main, signum)
 
     def hook(unraisable):
         exc = unraisable.exc_type
