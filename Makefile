@@ -22,9 +22,12 @@ $(STAMP): pyproject.toml setup.py $(KERNEL_C) $(ASSOC_C) $(PROTOCOL_C) $(EMBREE_
 	@# -qq: setuptools' notes on an editable install (a block of text on every install) are
 	@# not news to a user; errors still print
 	$(BIN)/python -m pip install -qq --disable-pip-version-check --no-compile -e '.[dev]'
-	@# byte-compile what was installed on every core (pip compiles file by file: 12 s against 7);
+	@# byte-compile what was installed on every core (pip compiles file by file: 12 s against 7),
+	@# but for what no run imports (pip, setuptools, pybullet's gym examples; pygments and sympy
+	@# only a failing test and one test import: they compile as they are imported, below);
 	@# a file that does not compile (a package's Python 2 test data) is skipped, as pip skips it
-	-$(BIN)/python -m compileall -q -j 0 $(VENV)/lib > /dev/null
+	-$(BIN)/python -m compileall -q -j 0 -x '/site-packages/(pip|setuptools|pybullet_envs|pygments|sympy)/' \
+		$(VENV)/lib > /dev/null
 	@# and the project's own sources (an editable install runs them from here): where
 	@# PYTHONDONTWRITEBYTECODE is set, as on CI machines, nothing else caches them and every
 	@# process (each CLI run, each of the suite's subprocesses) would compile ~100 modules again
@@ -36,7 +39,9 @@ install: $(STAMP)
 # The whole test suite, on every core (pytest-xdist), with the derandomized Hypothesis
 # profile of tests/conftest.py: the same examples here as in CI.
 test: $(STAMP)
-	$(BIN)/python -m pytest -n auto --dist worksteal
+	@# PYTHONDONTWRITEBYTECODE unset for the suite (CI machines set it): a module compiled
+	@# once is then read by every later process, not compiled again by each
+	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n auto --dist worksteal
 
 # The edit loop: the unit tests (tests/unit/) not marked slow; tests/integration/ is slow.
 test-quick: $(STAMP)
