@@ -181,6 +181,10 @@ class ScanView:
             self._neighbours[eps] = _neighbour_lists(points, eps) if got is None else got
         return self._neighbours[eps]
 
+    def forget_neighbours(self, eps: float) -> None:
+        """Drop the lists :meth:`blocked_by` keeps for ``eps`` (computed again if asked)."""
+        self._neighbours.pop(eps, None)
+
     @property
     def own(self) -> np.ndarray:
         """(k,) int: the sample indices of the features with a return on both sides."""
@@ -465,6 +469,9 @@ def _score_table(out: "ProtocolScore", windows: list, seed, draws: int, bootstra
             out.cells[(e, c)] = cells
             short = [len(s) for cell in cells for s in cell.selected if c is not None and len(s) < c]
             out.rows.append({"eps_m": e, "count": c, **copy.deepcopy(summary), "scans_below_count": len(short)})
+        for win in windows:  # this ε's neighbour lists are done with: a dense 3-D sweep's hold millions
+            for v in win:
+                v.forget_neighbours(e)
 
 
 def _compiled_cells(windows: list, eps: float, count, draws: int, seed: list, ck: list, chosen: list,
