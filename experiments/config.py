@@ -375,16 +375,17 @@ def apply_sets(data: dict, sets) -> dict:
         for drop in ("gate", "params"):
             if f"detector.{drop}" not in keys:
                 out["detector"].pop(drop, None)
+    # a noise preset's name (noise = "tof", in the file or a --set) is its table {model = NAME}:
+    # its keys can then be set like any table's
+    if isinstance(out.get("ladar"), dict) and isinstance(out["ladar"].get("noise"), str):
+        out["ladar"]["noise"] = {"model": out["ladar"]["noise"]}
+    parsed = [(p, {"model": v}) if ".".join(p) == "ladar.noise" and isinstance(v, str) else (p, v) for p, v in parsed]
     models = [v for p, v in parsed if ".".join(p) == "ladar.noise.model"]
     noise = out.get("ladar", {}).get("noise") if isinstance(out.get("ladar"), dict) else None
     if models and isinstance(noise, dict) and models[-1] != noise.get("model"):
         # another noise model: its own defaults, not the old model's parameters (as for a detector)
         out["ladar"] = dict(out["ladar"], noise={k: v for k, v in noise.items() if k == "model"})
     for parts, value in parsed:
-        if ".".join(parts) == "ladar.noise" and isinstance(value, str):
-            # a preset's name in place of the table, as a file may give it (noise = "tof")
-            out["ladar"] = dict(out.get("ladar") or {}, noise=value)
-            continue
         node = out
         for i, part in enumerate(parts[:-1]):
             child = node.get(part)

@@ -163,6 +163,7 @@ class _RingThread:
                 self.results.put(_run_slice(streams, *job))
             else:  # a _kernel.Block: take rings while any is left; the caller has the events
                 job.share()
+            job = None  # not held until the next job comes
 
 
 #: Bytes of the memory a process pool shares with its workers for the blocks (ranges and
@@ -290,8 +291,12 @@ class ParallelRingStreams:
         if self._shared is not None:
             if op == "feed":
                 block = _Block(self._shared, r, v)
-                for worker in self._threads:
-                    worker.jobs.put(block)
+                try:
+                    for worker in self._threads:
+                        worker.jobs.put(block)
+                except BaseException:  # a Ctrl-C here: the helpers may share it already
+                    block.run()  # collect it, or its kernels stay busy and refuse every later call
+                    raise
                 return block.run()
             # resets: Python, each a µs; a hand-off to a thread would cost more
             return self._merge([st.end_sweep() for st in self._local])

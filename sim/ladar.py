@@ -297,6 +297,8 @@ class ScanGeometry:
         int, (n, 3)).
     scene : gradedge.scenes.Scene
         The world's scene (its name, objects and labels go into the scan's meta).
+    config : LadarConfig
+        The config of the ladar that cast it: only that ladar measures it.
     """
 
     pose: tuple
@@ -308,6 +310,7 @@ class ScanGeometry:
     object_id: np.ndarray
     hit_normal: np.ndarray
     scene: object
+    config: object
 
 
 class Ladar:
@@ -486,7 +489,7 @@ class Ladar:
         the scan's ``origin[2]`` and ``meta["sensor_height"]``.  The same as
         ``measure(geometry(world, pose), rng)``.
         """
-        return self.measure(self.geometry(world, pose), rng)
+        return self._measure(self.geometry(world, pose), rng, copy=False)  # the geometry is dropped: no copies
 
     def geometry(self, world: World, pose) -> "ScanGeometry":
         """Steps 1-4 of a sweep from ``pose`` (module docstring): the cast and the phasor
@@ -535,14 +538,21 @@ class Ladar:
             object_id[samples] = obj[ax]
         return ScanGeometry(pose=(x, y, heading), origin=origin, combined_range=full[0], amplitude=full[1],
                             true_range=full[2], incidence=full[3], object_id=object_id,
-                            hit_normal=np.ascontiguousarray(full[4:].T), scene=world.scene)
+                            hit_normal=np.ascontiguousarray(full[4:].T), scene=world.scene, config=c)
 
     def measure(self, geometry: "ScanGeometry", rng: np.random.Generator | None = None) -> Scan:
         """Steps 5-6 (module docstring) on a :meth:`geometry` of this ladar: the noise
         from ``rng``, REP 117's limits, the scan.  ``geometry`` is not changed: the scan
         owns copies of its arrays."""
+        return self._measure(geometry, rng, copy=True)
+
+    def _measure(self, geometry: "ScanGeometry", rng, copy: bool) -> Scan:
         c = self.config
         g = geometry
+        if g.config is not c and g.config != c:
+            raise ValueError("measure: this geometry was cast by a ladar of another config (Ladar.geometry of "
+                             "the same ladar measures it)")
+        keep = np.copy if copy else (lambda a: a)
         measured, var = measure_returns(c, g.combined_range.copy(), g.amplitude, rng)
         scene = g.scene
         meta = {
@@ -563,13 +573,13 @@ class Ladar:
             angle_increment=c.angle_increment,
             range_min=c.range_min,
             range_max=c.range_max,
-            intensities=g.amplitude.copy(),
+            intensities=keep(g.amplitude),
             pose=g.pose,
             origin=tuple(g.origin),
             elevation=c.elevation,
-            true_range=g.true_range.copy(),
-            object_id=g.object_id.copy(),
-            hit_normal=g.hit_normal.copy(),
-            incidence=g.incidence.copy(),
+            true_range=keep(g.true_range),
+            object_id=keep(g.object_id),
+            hit_normal=keep(g.hit_normal),
+            incidence=keep(g.incidence),
             meta=meta,
         )

@@ -197,7 +197,7 @@ class MultiBeamLadar:
         """One turn from vehicle pose ``(x, y, heading)`` (m, m, rad); ``rng`` the only
         randomness (None for ideal noise).  :class:`gradedge.sim.PoseError` if the sensor is
         inside an object.  The same as ``measure(geometry(world, pose), rng)``."""
-        return self.measure(self.geometry(world, pose), rng)
+        return self._measure(self.geometry(world, pose), rng, copy=False)  # the geometry is dropped: no copies
 
     def geometry(self, world, pose) -> "SweepGeometry":
         """The cast and each ring's phasor sum from ``pose``, everything before the noise
@@ -223,16 +223,24 @@ class MultiBeamLadar:
             obj = np.ascontiguousarray(hits.object_id[start:stop].reshape(n, m).T)
             nrm = hits.normal[start:stop].reshape(n, m, 3).transpose(1, 0, 2)
             start = stop
-            rings.append(_ring_geometry(self._rings[k], refl, r, obj, nrm, dx, dy, dz))
+            rings.append(_ring_geometry(self._rings[k], refl, r, obj, nrm, dx, dy, dz, (x, y, heading), origin,
+                                        world.scene))
             ax = self._rings[k]._axis
             axes.append(np.column_stack([dx[ax], dy[ax], dz[ax]]))
         return SweepGeometry(pose=(x, y, heading), origin=origin, rotation=rot_z(heading) @ c.mount_rotation(),
-                             rings=tuple(rings), directions=tuple(axes), scene=world.scene)
+                             rings=tuple(rings), directions=tuple(axes), scene=world.scene, config=c)
 
     def measure(self, geometry: "SweepGeometry", rng: np.random.Generator | None = None) -> Sweep:
         """Each ring's noise from ``rng`` (ring 0 first) on a :meth:`geometry` of this
         sensor, and the sweep.  ``geometry`` is not changed: the sweep owns copies."""
+        return self._measure(geometry, rng, copy=True)
+
+    def _measure(self, geometry: "SweepGeometry", rng, copy: bool) -> Sweep:
         c, g = self.config, geometry
+        if g.config is not c and g.config != c:
+            raise ValueError("measure: this geometry was cast by a sensor of another config (MultiBeamLadar.geometry "
+                             "of the same sensor measures it)")
+        keep = np.copy if copy else (lambda a: a)
         x, y, heading = g.pose
         meta_sensor = c.to_dict()
         scene = g.scene
@@ -249,13 +257,13 @@ class MultiBeamLadar:
             # bearings relative to the vehicle's heading: the mounting yaw turns them
             rings.append(Scan(ranges=measured, variances=var, angle_min=c.angle_min + c.mount_yaw,
                               angle_increment=c.azimuth_increments[k], range_min=c.range_min, range_max=c.range_max,
-                              intensities=ring.amplitude.copy(), pose=(x, y, heading), origin=tuple(g.origin),
-                              elevation=c.elevations[k], true_range=ring.true_range.copy(),
-                              object_id=ring.object_id.copy(), hit_normal=ring.hit_normal.copy(),
-                              incidence=ring.incidence.copy(), scan_time=1.0 / c.rate_hz,
+                              intensities=keep(ring.amplitude), pose=(x, y, heading), origin=tuple(g.origin),
+                              elevation=c.elevations[k], true_range=keep(ring.true_range),
+                              object_id=keep(ring.object_id), hit_normal=keep(ring.hit_normal),
+                              incidence=keep(ring.incidence), scan_time=1.0 / c.rate_hz,
                               time_increment=c.azimuth_increments[k] / (2.0 * math.pi * c.rate_hz), meta=meta))
-        return Sweep(sensor=c, rings=tuple(rings), directions=tuple(d.copy() for d in g.directions),
-                     origin=g.origin.copy(), rotation=g.rotation.copy())
+        return Sweep(sensor=c, rings=tuple(rings), directions=tuple(keep(d) for d in g.directions),
+                     origin=keep(g.origin), rotation=keep(g.rotation))
 
 
 @dataclass(frozen=True, eq=False)
@@ -263,7 +271,8 @@ class SweepGeometry:
     """One turn of a :class:`MultiBeamLadar` from one pose before its noise
     (:meth:`MultiBeamLadar.geometry`): ``rings`` holds each ring's
     :class:`gradedge.sim.ladar.ScanGeometry` (its ``pose``, ``origin`` and ``scene`` those
-    of the sweep); ``directions``, ``origin`` and ``rotation`` as :class:`Sweep` has them."""
+    of the sweep, its ``config`` the ring's); ``directions``, ``origin`` and ``rotation`` as
+    :class:`Sweep` has them; ``config`` the sensor's."""
 
     pose: tuple
     origin: np.ndarray
@@ -271,12 +280,12 @@ class SweepGeometry:
     rings: tuple
     directions: tuple
     scene: object
+    config: object
 
 
-def _ring_geometry(lad: Ladar, refl, r, obj, nrm, dx, dy, dz) -> ScanGeometry:
+def _ring_geometry(lad: Ladar, refl, r, obj, nrm, dx, dy, dz, pose, origin, scene) -> ScanGeometry:
     """One ring's phasor sum and truth from its cast sub-rays ((m, n) each, ``nrm``
-    (m, n, 3)): :meth:`gradedge.sim.Ladar.geometry`'s model step for step.  Its
-    ``pose``, ``origin`` and ``scene`` are left None (the sweep's)."""
+    (m, n, 3)): :meth:`gradedge.sim.Ladar.geometry`'s model step for step."""
     m, n = r.shape
     hit = obj >= 0
     ax = lad._axis
@@ -288,8 +297,9 @@ def _ring_geometry(lad: Ladar, refl, r, obj, nrm, dx, dy, dz) -> ScanGeometry:
     with np.errstate(invalid="ignore"):
         incidence = np.where(hit[ax], np.arccos(cos_inc[ax]), np.nan)
     normal = np.where(hit[ax][:, None], nrm[ax], np.nan)
-    return ScanGeometry(pose=None, origin=None, combined_range=r_comb, amplitude=amp, true_range=true_range,
-                        incidence=incidence, object_id=obj[ax].astype(np.int64), hit_normal=normal, scene=None)
+    return ScanGeometry(pose=pose, origin=origin, combined_range=r_comb, amplitude=amp, true_range=true_range,
+                        incidence=incidence, object_id=obj[ax].astype(np.int64), hit_normal=normal, scene=scene,
+                        config=lad.config)
 
 
 # --------------------------------------------------------------------------- bags

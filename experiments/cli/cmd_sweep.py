@@ -64,10 +64,11 @@ def cmd_sweep(args) -> int:
             bar.update(n)
 
     try:
-        with open_client(args.workers, args.scheduler, security=security, dashboard=args.dashboard,
-                         worker_log=out / "workers.log") as client:
-            result = run_sweep(spec, out, client=client, progress=step, on_start=on_start,
-                               retry_errors=args.retry_errors, fresh=args.fresh, notify=print)
+        # the cluster starts once the folder is locked and checked (run_sweep's connect)
+        result = run_sweep(spec, out, progress=step, on_start=on_start, retry_errors=args.retry_errors,
+                           fresh=args.fresh, notify=print,
+                           connect=lambda: open_client(args.workers, args.scheduler, security=security,
+                                                       dashboard=args.dashboard, worker_log=out / "workers.log"))
     finally:
         if bar is not None:
             bar.close()

@@ -61,8 +61,9 @@ typedef int64_t i64;
 
 /* Coordinates summed one after the other as numpy sums fewer than 8 (pairwise beyond). */
 #define MAX_DIM 7
-/* Neighbour lists look at the 3^dim cells around a sample. */
+/* Neighbour lists look at the 3^dim cells around a sample: 3^(dim - 1) rows of the grid. */
 #define MAX_GRID_DIM 3
+#define MAX_GRID_ROWS 9
 
 /* The squared distance of numpy's np.sum((a - b) ** 2, axis=-1), dim < 8. */
 static inline double dist2(const double *a, const double *b, int dim)

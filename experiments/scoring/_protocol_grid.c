@@ -3,6 +3,9 @@
 
 #include "_protocol.h"
 
+/* MAX_GRID_ROWS is 3^(MAX_GRID_DIM - 1): a C99 compile-time check (an array of size -1 otherwise). */
+typedef char grid_rows_check[MAX_GRID_ROWS == (MAX_GRID_DIM == 3 ? 9 : MAX_GRID_DIM == 2 ? 3 : 1) ? 1 : -1];
+
 /* LSD radix sort of v (n) by key, 11 bits a pass over the bits the keys use; stable, so
  * the samples of one cell stay ascending.  tmp: scratch of n. */
 static void radix_sort(Keyed *v, Keyed *tmp, Py_ssize_t n, uint64_t max_key)
@@ -92,7 +95,7 @@ int grid_build(const double *pts, Py_ssize_t n, int dim, double eps, Grid *g)
     /* each cell's grid rows: the samples kv[span[2 (u n_rows + r)] .. span[2 (u n_rows + r) + 1]) */
     g->span = malloc(sizeof(i64) * (size_t)(2 * n_u * g->n_rows + 1));
     if (!g->span) goto done;
-    Py_ssize_t cursor[9] = {0};
+    Py_ssize_t cursor[MAX_GRID_ROWS] = {0};
     for (Py_ssize_t u = 0; u < n_u; u++) {
         uint64_t key = g->kv[g->ufirst[u]].key;
         for (int r = 0; r < g->n_rows; r++) {

@@ -82,16 +82,9 @@ static PyObject *py_neighbours(PyObject *self, PyObject *args)
     if (get_buf(po, &pb, 'd', 0, "points") < 0) return NULL;
     const double *pts = pb.buf;
     Py_ssize_t n = n_items(&pb) / dim;
-    i64 *cells = PyMem_Malloc(sizeof(i64) * (size_t)(n * dim + 1));
-    i64 *ord = PyMem_Malloc(sizeof(i64) * (size_t)(n + 1));
-    i64 *starts = PyMem_Calloc((size_t)n + 1, sizeof(i64));
-    i64 *row = PyMem_Malloc(sizeof(i64) * (size_t)(n + 1));
+    i64 *cells = NULL, *ord = NULL, *starts = NULL, *row = NULL; /* the other path's, below */
     i64 *members = NULL;
     Py_ssize_t n_mem = 0, cap = 0, n_fin = 0;
-    if (!cells || !ord || !starts || !row) {
-        PyErr_NoMemory();
-        goto done;
-    }
     if (n_items(&pb) != n * dim) {
         PyErr_SetString(PyExc_ValueError, "points must hold a whole number of points");
         goto done;
@@ -125,6 +118,14 @@ static PyObject *py_neighbours(PyObject *self, PyObject *args)
             goto done;
         }
         /* status 1: a grid whose key does not fit 62 bits; the cells compared one by one */
+    }
+    cells = PyMem_Malloc(sizeof(i64) * (size_t)(n * dim + 1));
+    ord = PyMem_Malloc(sizeof(i64) * (size_t)(n + 1));
+    starts = PyMem_Calloc((size_t)n + 1, sizeof(i64));
+    row = PyMem_Malloc(sizeof(i64) * (size_t)(n + 1));
+    if (!cells || !ord || !starts || !row) {
+        PyErr_NoMemory();
+        goto done;
     }
     for (Py_ssize_t i = 0; i < n; i++) {
         if (!finite_point(pts + i * dim, dim)) continue;

@@ -214,13 +214,16 @@ class SceneSource:
                     k = r * len(self.scene.poses) + i
                     if geometry[i] is None:
                         geometry[i] = device.geometry(world, pose)
+                    g = geometry[i]
+                    if r == self.repeats - 1:
+                        geometry[i] = None  # the last realisation of this pose: not needed again
                     if self.multibeam:
-                        sweep = device.measure(geometry[i], self._rng(i, r))
+                        sweep = device.measure(g, self._rng(i, r))
                         if r == 0 and edges is not None:
                             truth[i] = self._edge_truth(world, sweep, edges)
                         frames.append(_frame_3d(k, sweep, pose, truth[i], self.scene))
                     else:
-                        scan = device.measure(geometry[i], self._rng(i, r))
+                        scan = device.measure(g, self._rng(i, r))
                         if r == 0:
                             truth[i] = sim.scan_truth(scan, self.scene, crease_deg=self.crease_deg)
                         frames.append(_frame_2d(k, scan, truth[i], self.scene))

@@ -71,3 +71,12 @@ def test_the_plugin_example_is_a_plugin_and_runs_the_experiment(tmp_path, monkey
     assert out[1].startswith("repeatability of range_step:RangeStep on built_up: kappa ")
     saved = (tmp_path / "latest-repeatability" / "config.toml").read_text()
     assert 'name = "range_step:RangeStep"' in saved and "gate = 0.3" in saved
+
+
+def test_the_plugin_example_is_the_docs_class_word_for_word():
+    # one class in two places (docs/plugins.md prints it, the example runs it): kept equal
+    from tests.integration.test_plugins import _doc_code
+
+    doc = _doc_code()
+    cls = doc[doc.index("class RangeStep"):].rstrip()
+    assert cls in (EXAMPLES / "range_step.py").read_text(encoding="utf-8")

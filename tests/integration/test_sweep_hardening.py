@@ -352,3 +352,16 @@ def test_a_sweep_on_workers_stops_with_one_line_and_resumes(tmp_path, sig, delay
     assert again.returncode == 0 and err.strip() == "", err
     rows = _rows(out / "trials.csv")
     assert sorted(float(r["detector.gate"]) for r in rows) == [float(g) for g in GATES]
+
+
+def test_a_refused_sweep_starts_no_cluster_and_leaves_no_folder(tmp_path, capsys, monkeypatch):
+    # the cluster (and its workers.log) starts only once the folder is locked and checked
+    from gradedge.experiments.tools.sweep import cluster
+
+    started = []
+    monkeypatch.setattr(cluster, "local_cluster", lambda *a, **k: started.append(1) or (_ for _ in ()).throw(
+        AssertionError("a cluster was started")))
+    out = tmp_path / "never"
+    code = cli.main(["sweep", "--scene", "nosuch", "--grid", "detector.gate=4,9", "--workers", "2", "--out", str(out)])
+    assert code == 2 and "nosuch" in capsys.readouterr().err
+    assert not out.exists() and started == []

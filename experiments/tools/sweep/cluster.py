@@ -201,7 +201,8 @@ def _starting_quietly(worker_log):
             os.dup2(saved, 2)
             os.close(saved)
         for sig, handler in old.items():
-            signal.signal(sig, handler)
+            # None: a handler not set from Python (an embedding's); the default is all we can put back
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
     for sig in noted:
         # the first interrupt acted on, as this process's own handler would have: a worker
         # that took the same Ctrl-C while it started fails the start, and the interrupt,
@@ -209,7 +210,7 @@ def _starting_quietly(worker_log):
         handler = old[sig]
         if callable(handler):
             handler(sig, None)
-        elif handler == signal.SIG_DFL:
+        elif handler in (signal.SIG_DFL, None):
             signal.raise_signal(sig)
     if failed is not None:
         raise failed

@@ -6,7 +6,7 @@ Execution is described in :mod:`gradedge.experiments.tools.sweep` ("Execution").
 from __future__ import annotations
 
 import time
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -217,7 +217,7 @@ class SweepResult:
 
 
 def run_sweep(spec: SweepSpec, out_dir, client=None, progress=None, on_start=None,
-              retry_errors: bool = False, fresh: bool = False, notify=None) -> SweepResult:
+              retry_errors: bool = False, fresh: bool = False, notify=None, connect=None) -> SweepResult:
     """Run the trials of ``spec`` not yet in ``out_dir/trials.csv`` and write the results.
 
     Every trial of a grid or random sweep is resolved, and every scene (or log) of the
@@ -244,6 +244,12 @@ def run_sweep(spec: SweepSpec, out_dir, client=None, progress=None, on_start=Non
         Remove what an earlier sweep wrote into the folder first (start over).
     notify : callable, optional
         Called with one line for each thing a resume changed (an objective recomputed).
+    connect : callable, optional
+        Instead of ``client``: called with no argument once the folder is locked, cleared
+        (``fresh``) and its resume checked, it returns a context manager that yields the
+        client (:func:`open_client`), closed when the trials are done — so a spec or a
+        folder that is refused starts no cluster, and what a local cluster writes into the
+        folder (``workers.log``) is this sweep's.
     """
     t_start = time.perf_counter()
     out = Path(out_dir)
@@ -254,10 +260,11 @@ def run_sweep(spec: SweepSpec, out_dir, client=None, progress=None, on_start=Non
     except OSError as exc:
         raise SweepError(f"cannot create {out}: {exc.strerror or exc}") from None
     with lock_folder(out):
-        return _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fresh, notify, t_start)
+        return _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fresh, notify, t_start,
+                           connect)
 
 
-def _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fresh, notify, t_start):
+def _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fresh, notify, t_start, connect):
     """:func:`run_sweep` once the folder is locked."""
     if fresh:
         clear_folder(out)
@@ -270,7 +277,11 @@ def _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fre
             notify(note)
     write_record(out, spec)
     done = {k for k, r in existing.items() if r["status"] == "ok" or not retry_errors}
+    stack = ExitStack()
+    if connect is not None:  # only now: the folder is locked, cleared if asked, and the resume checked
+        client = stack.enter_context(connect())
     runner = _DaskRunner(client, spec.objective) if client is not None else _LocalRunner(spec.objective)
+    executor = _describe(client)  # now: a client connect() opened is closed before run.json is written
     rows = dict(existing)
     n_run = 0
     file = TrialsFile(trials_path, columns)
@@ -302,6 +313,7 @@ def _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fre
         file.close()
         if hasattr(runner, "close"):
             runner.close()
+        stack.close()  # the cluster connect() opened, before the summary is written
 
     t_run = time.perf_counter() - t_start
     spec_rows = {t.trial_id: rows[t.trial_id] for t in trials if t.trial_id in rows}
@@ -330,7 +342,7 @@ def _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fre
             "mode": spec.mode, "keys": list(spec.keys), "seeds": list(spec.seeds), "trials": len(trials),
             "done_before": n_done, "ran": n_run, "errors": n_errors, "objective": spec.objective,
             "direction": spec.direction, "sampler_seed": spec.sampler_seed if spec.mode != "grid" else None,
-            "batch": spec.batch if spec.mode == "optuna" else None, "executor": _describe(client),
+            "batch": spec.batch if spec.mode == "optuna" else None, "executor": executor,
             "best": None if best is None else {"point": dict(best["point"]), **best["metrics"]["objective"]}})
     return SweepResult(spec, out, trials, spec_rows, summary, best, n_done, n_run, n_errors, timings, files)
 

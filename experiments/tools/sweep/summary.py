@@ -230,15 +230,12 @@ def ties(summary: list, best: dict | None) -> list:
 def plot_summary(out_dir: Path, spec: SweepSpec, summary: list) -> list:
     """``<metric>.png``: each headline metric against each swept key, mean ± std over
     seeds (:func:`summary_figure`)."""
-    import matplotlib.pyplot as plt
-
     paths = []
     for metric in HEADLINE_METRICS:
         fig = summary_figure(spec, summary, metric)
         path = out_dir / f"{metric}.png"
         with writing(path):
             fig.savefig(path, dpi=90, bbox_inches="tight")
-        plt.close(fig)
         paths.append(path)
     return paths
 
@@ -251,7 +248,7 @@ def summary_figure(spec: SweepSpec, summary: list, metric: str):
     import matplotlib
     import numpy as np
 
-    from gradedge.experiments.viz.plots import new_figure
+    from gradedge.experiments.viz.plots import new_figure, outside_legend
 
     n = len(spec.params)
     fig, axes = new_figure(1, n, figsize=(4.0 * n + (1.6 if n > 1 else 0.0), 3.2), squeeze=False)
@@ -284,7 +281,7 @@ def summary_figure(spec: SweepSpec, summary: list, metric: str):
                         fmt="o-" if by and numeric else "o", capsize=3, ms=4, lw=0.8, color=colour,
                         label=f"{by} = {label}" if by else None)
         if by and plotted:
-            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, frameon=False)
+            outside_legend(ax)
         if numeric and param.log:
             ax.set_xscale("log")
         ax.set_xlabel(param.key)

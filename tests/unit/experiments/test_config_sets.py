@@ -60,5 +60,9 @@ def test_set_a_noise_preset_or_another_model_as_in_a_file(tmp_path):
     assert by_model == TofNoise(sigma0=0.01)
     kept = load_config(None, ["ladar.noise.model=amcw", "ladar.noise.sigma0=0.004"]).ladar_config().noise
     assert kept.name == "amcw" and kept.sigma0 == 0.004  # the same model keeps its table
-    with pytest.raises(ConfigError, match="unknown preset 'nosuch'"):
+    # a preset named in a --set or a file is refined by the keys set after it
+    refined = load_config(None, ["ladar.noise=tof", "ladar.noise.sigma0=0.01"]).ladar_config().noise
+    assert refined == TofNoise(sigma0=0.01)
+    assert load_config(path, ["ladar.noise.sigma0=0.01"]).ladar_config().noise == TofNoise(sigma0=0.01)
+    with pytest.raises(ConfigError, match="unknown model 'nosuch'"):
         load_config(None, ["ladar.noise=nosuch"]).ladar_config()

@@ -338,3 +338,12 @@ def test_the_uniform_entry_points_refuse_draws_that_name_no_candidate():
         ext.uniform_more(cand, batch, starts, members, 30, 3, out[0], out[1], opened, bounds)  # pick i + 1: too far
     with pytest.raises(ValueError, match="do not fit"):
         ext.uniform_more(cand, batch, starts, members, 30, 3, out[0], out[1], opened, np.zeros(1, np.int64))
+
+
+def test_the_score_keeps_no_neighbour_list_once_done():
+    # each ε's lists are dropped once its cells are scored (a dense 3-D sweep's run to
+    # millions of members): after the table, no view holds any, on either path
+    rng = np.random.default_rng(9)
+    windows = [[_synthetic_view(rng, 3, 2, 120) for _ in range(3)] for _ in range(2)]
+    P.score(windows, [1], eps=(0.2, 0.5), counts=(5, None), draws=4, bootstrap=10)
+    assert all(v._neighbours == {} for win in windows for v in win)  # noqa: SLF001 - the cache under test

@@ -2,13 +2,8 @@
 
 import itertools
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from gradedge.experiments.tools.sweep.spec import HEADLINE_METRICS, load_spec  # noqa: E402
-from gradedge.experiments.tools.sweep.summary import summary_figure  # noqa: E402
+from gradedge.experiments.tools.sweep.spec import HEADLINE_METRICS, load_spec
+from gradedge.experiments.tools.sweep.summary import summary_figure
 
 TWO_KEYS = """
 [sweep]
@@ -46,4 +41,3 @@ def test_two_swept_keys_colour_each_panel_by_the_other(tmp_path):
     fig.canvas.draw()
     for ax in (gate_ax, side_ax):
         assert ax.get_legend().get_window_extent().x0 >= ax.get_window_extent().x1
-    plt.close(fig)

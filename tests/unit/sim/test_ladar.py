@@ -92,6 +92,8 @@ def test_one_geometry_measured_again_is_each_realisation_cast_afresh(paper):
         assert not np.shares_memory(again.true_range, geo.true_range)  # the scan owns its arrays
     for b, f in zip(before, ("combined_range", "amplitude", "true_range", "hit_normal")):
         assert getattr(geo, f).tobytes() == b.tobytes(), f
+    with pytest.raises(ValueError, match="another config"):  # a geometry knows its ladar
+        sim.Ladar(noise="ideal").measure(geo)
 
 
 def test_reused_axis_normals_equal_parsed_normals(paper):

@@ -59,6 +59,11 @@ def test_one_sweep_geometry_measured_again_is_each_realisation_cast_afresh(wall_
             assert getattr(again, f).tobytes() == getattr(fresh, f).tobytes()
         assert all(x.tobytes() == y.tobytes() for x, y in zip(again.directions, fresh.directions))
     assert all(r.combined_range.tobytes() == k.tobytes() for r, k in zip(geo.rings, kept))
+    with pytest.raises(ValueError, match="another config"):
+        sim.MultiBeamLadar("hdl32e").measure(geo, np.random.default_rng(0))
+    # a ring's geometry is a whole one: its ring's ladar measures it as the sweep's ring 0 has it
+    ring0 = sim.Ladar(ladar.config.ring(0)).measure(geo.rings[0], np.random.default_rng(5))
+    assert ring0.ranges.tobytes() == ladar.measure(geo, np.random.default_rng(5)).rings[0].ranges.tobytes()
 
 
 def test_preset_elevation_tables():
