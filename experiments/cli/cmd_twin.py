@@ -51,6 +51,12 @@ def twin_run(path, folder: Path, read, resolution: float = 0.03, seed: int = 0, 
     report = twin.report
     report["seed"] = seed
     report["detectors"] = detectors.feature_gap(twin.test, twin.test.ranges, twin.test_sim, seed=seed)
+    if twin.registered_sim is not None:
+        # how much of the match rates' gap the held-out poses' error is (a diagnostic, as the range's)
+        at_reg = detectors.feature_gap(twin.test, twin.test.ranges, twin.registered_sim, seed=seed)
+        report["range_gap"]["at_registered_poses"]["detectors"] = {
+            name: {k: row[k] for k in ("match_rate_real_in_sim", "match_rate_sim_in_real", "features_ratio_sim_to_real")}
+            for name, row in at_reg.items()}
     if protocol:
         pg = detectors.protocol_gap(twin.test, twin.test.ranges, twin.test_sim, settings=settings, seed=seed)
         for name, row in pg.pop("detectors").items():

@@ -34,6 +34,7 @@ class Twin:
     p_drop: np.ndarray       # (N, n) dropout probability of the test beams
     report: dict = field(default_factory=dict)
     mixed: dict = field(default_factory=dict)
+    registered_sim: np.ndarray | None = None  # (N, n) the twin at the test scans' registered poses (a diagnostic)
 
 
 def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: int = 0, backend: str = "pybullet",
@@ -119,7 +120,7 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
             "range_residual_median_m": float(np.median(d)), "range_residual_p90_m": float(np.percentile(d, 90)),
             "corrections": corr_t}
     return Twin(build, test, walls, scene_path, ladar_preset(scans), noise, dropout, test_cast, test_sim, p_drop,
-                report, mixed)
+                report, mixed, None if at_registered is None else reg_sim)
 
 
 def _corrections(corr: np.ndarray) -> dict:

@@ -151,6 +151,10 @@ def test_cli_end_to_end_and_deterministic(room_log, tmp_path, capsys):
     for key in ("by_range", "by_incidence", "by_edge"):
         assert r["range_gap"][key]
     assert set(r["detectors"]) == {"gradient", "range_jump", "breakpoint", "planar"}
+    # the diagnostic at the held-out scans' registered poses: the range residuals and match rates
+    reg = r["range_gap"]["at_registered_poses"]
+    assert set(reg["detectors"]) == set(r["detectors"])
+    assert all(0.0 <= row["match_rate_real_in_sim"] <= 1.0 for row in reg["detectors"].values())
     for row in r["detectors"].values():
         for key in ("features_per_scan_sim", "features_per_scan_real", "match_rate_real_in_sim",
                     "match_rate_sim_in_real", "kappa_sim", "kappa_real", "kappa_sim_ci95", "kappa_real_ci95"):
