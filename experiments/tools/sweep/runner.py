@@ -278,13 +278,17 @@ def _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fre
     write_record(out, spec)
     done = {k for k, r in existing.items() if r["status"] == "ok" or not retry_errors}
     stack = ExitStack()
-    if connect is not None:  # only now: the folder is locked, cleared if asked, and the resume checked
-        client = stack.enter_context(connect())
-    runner = _DaskRunner(client, spec.objective) if client is not None else _LocalRunner(spec.objective)
-    executor = _describe(client)  # now: a client connect() opened is closed before run.json is written
+    try:
+        if connect is not None:  # only now: the folder is locked, cleared if asked, and the resume checked
+            client = stack.enter_context(connect())
+        runner = _DaskRunner(client, spec.objective) if client is not None else _LocalRunner(spec.objective)
+        executor = _describe(client)  # now: a client connect() opened is closed before run.json is written
+        file = TrialsFile(trials_path, columns)
+    except BaseException:
+        stack.close()
+        raise
     rows = dict(existing)
     n_run = 0
-    file = TrialsFile(trials_path, columns)
 
     def execute(todo):
         nonlocal n_run
