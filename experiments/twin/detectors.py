@@ -8,6 +8,9 @@ Per detector, on the held-out scans and the twin's scans at the same poses:
   free edges;
 * ``match_rate_real_in_sim`` — the share of real features with a twin feature within
   :data:`MATCH_BEAMS` beams of the same scan, and ``match_rate_sim_in_real`` the reverse;
+  ``match_rate_own_...`` the same for the detector's own features alone (free edges apart,
+  as the protocol scores them: a free edge lies where the sensor happened to return
+  nothing, which the twin draws at random);
 * ``kappa_real`` / ``kappa_sim`` with their intervals — the protocol's headline
   (:func:`gradedge.experiments.pipeline.run.run`) on the real half read as a log
   (:class:`~gradedge.experiments.sources.frames.LogSource`) and on the twin's scans
@@ -79,8 +82,17 @@ def feature_gap(scans, real: np.ndarray, sim: np.ndarray, names=DETECTORS, seed:
                      "features_ratio_sim_to_real": per_s / per_r if per_r else None,
                      "own_features_per_scan_real": float(np.mean([int((~f).sum()) for _, f in fr])),
                      "own_features_per_scan_sim": float(np.mean([int((~f).sum()) for _, f in fs])),
-                     "match_rate_real_in_sim": _match_share(fr, fs), "match_rate_sim_in_real": _match_share(fs, fr)}
+                     "match_rate_real_in_sim": _match_share(fr, fs), "match_rate_sim_in_real": _match_share(fs, fr),
+                     # the detector's own features alone (free edges apart, as the protocol scores them): a
+                     # free edge sits where the sensor happened to return nothing, which the twin draws at random
+                     "match_rate_own_real_in_sim": _match_share(_own(fr), fs),
+                     "match_rate_own_sim_in_real": _match_share(_own(fs), fr)}
     return out
+
+
+def _own(features: list) -> list:
+    """The (index, free) of each scan with its free edges left out."""
+    return [(i[~f], f[~f]) for i, f in features]
 
 
 def protocol_gap(scans, real: np.ndarray, sim: np.ndarray, names=DETECTORS, settings=None, windows=None,

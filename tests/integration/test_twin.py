@@ -157,7 +157,8 @@ def test_cli_end_to_end_and_deterministic(room_log, tmp_path, capsys):
     assert all(0.0 <= row["match_rate_real_in_sim"] <= 1.0 for row in reg["detectors"].values())
     for row in r["detectors"].values():
         for key in ("features_per_scan_sim", "features_per_scan_real", "match_rate_real_in_sim",
-                    "match_rate_sim_in_real", "kappa_sim", "kappa_real", "kappa_sim_ci95", "kappa_real_ci95"):
+                    "match_rate_sim_in_real", "match_rate_own_real_in_sim", "match_rate_own_sim_in_real",
+                    "kappa_sim", "kappa_real", "kappa_sim_ci95", "kappa_real_ci95"):
             assert key in row, key
     # the scene file the twin writes is a scene the loader reads, with the held-out poses
     from gradedge.scenes import load
