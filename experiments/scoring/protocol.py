@@ -441,10 +441,11 @@ def _score_table(out: "ProtocolScore", windows: list, seed, draws: int, bootstra
     """The rows of :func:`score` into ``out`` (its loop; ``fast``: the compiled path, with
     each view's strength ``orders`` and the ``pool`` of :func:`_compiled_cells`)."""
     seed = list(seed)
+    if fast:
+        _score_table_compiled(out, windows, seed, draws, bootstrap, orders, pool)
+        return
 
     def chose(e, c):  # every window's selection
-        if fast:
-            return [[suppress(v, o, e, c) for v, o in zip(win, win_o)] for win, win_o in zip(windows, orders)]
         return [[select(v, e, c) for v in win] for win in windows]
 
     for e in out.eps:
@@ -458,50 +459,106 @@ def _score_table(out: "ProtocolScore", windows: list, seed, draws: int, bootstra
             key = None if alls else c
             ck = cell_key(e, key)
             if key not in done:
-                if fast:
-                    cells = _compiled_cells(windows, e, c, draws, seed, ck, chosen, pool)
-                else:
-                    cells = [score_cell(win, e, c, draws, np.random.default_rng(seed + [w] + ck),
-                                        selected=sel) for w, (win, sel) in enumerate(zip(windows, chosen))]
+                cells = [score_cell(win, e, c, draws, np.random.default_rng(seed + [w] + ck),
+                                    selected=sel) for w, (win, sel) in enumerate(zip(windows, chosen))]
                 rng = np.random.default_rng(seed + [10**6] + ck)
-                done[key] = cells, _summary(cells, rng, bootstrap, batched=fast)
+                done[key] = cells, _summary(cells, rng, bootstrap, batched=False)
             cells, summary = done[key]
-            out.cells[(e, c)] = cells
-            short = [len(s) for cell in cells for s in cell.selected if c is not None and len(s) < c]
-            out.rows.append({"eps_m": e, "count": c, **copy.deepcopy(summary), "scans_below_count": len(short)})
-        for win in windows:  # this ε's neighbour lists are done with: a dense 3-D sweep's hold millions
+            _add_row(out, e, c, cells, summary)
+        for win in windows:  # this ε's neighbour lists are done with
             for v in win:
                 v.forget_neighbours(e)
 
 
-def _compiled_cells(windows: list, eps: float, count, draws: int, seed: list, ck: list, chosen: list,
-                    pool) -> list:
-    """:func:`score_cell` of every window on the compiled path, each from its generator
-    ``seed + [w] + ck`` (``ck``: :func:`cell_key`) and its selection ``chosen[w]``.  With a
-    ``pool`` (a thread, :func:`~gradedge.experiments.scoring.protocol_fast.overlap_pool`) one window's compiled
-    matching runs while the next window's draws are made here, at most two windows' draws
-    held at once; the draws themselves stay in this thread, in order."""
-    cells: list = [None] * len(windows)
-    running: list = []  # (window, pending cell, its future or None)
+def _add_row(out: "ProtocolScore", e: float, c, cells: list, summary: dict) -> None:
+    out.cells[(e, c)] = cells
+    short = [len(s) for cell in cells for s in cell.selected if c is not None and len(s) < c]
+    out.rows.append({"eps_m": e, "count": c, **copy.deepcopy(summary), "scans_below_count": len(short)})
+
+
+def _score_table_compiled(out: "ProtocolScore", windows: list, seed: list, draws: int, bootstrap: int, orders,
+                          pool) -> None:
+    """:func:`_score_table` on the compiled path: the same numbers, window by window.
+
+    At each ε, every selection is made first, from the neighbour lists of each view's own
+    features alone (:func:`_suppress_among`), which decide which counts select what
+    ``None`` does; then each window's views get their full neighbour lists once, for the
+    uniform draws of every distinct count, and drop them before the next window's: a
+    dense 3-D sweep's lists at 1 m run to hundreds of MB a view, so only one window's are
+    held at a time.  Each cell still draws from ``seed + [w] + cell_key(e, key)`` and its
+    bootstrap from ``seed + [10**6] + cell_key(e, key)``: the order of the work moves no
+    number."""
+    for e in out.eps:
+        wanted = list(dict.fromkeys([*out.counts, None]))
+        chosen = {c: [[_suppress_among(v, o, e, c) for v, o in zip(win, win_o)] for win, win_o in zip(windows, orders)]
+                  for c in wanted}
+        keys, first = {}, {}  # count -> its cells' key (None: it selects what None does); key -> its first count
+        for c in out.counts:
+            alls = c is None or all(np.array_equal(s, a) for ss, aa in zip(chosen[c], chosen[None])
+                                    for s, a in zip(ss, aa))
+            keys[c] = None if alls else c
+            first.setdefault(keys[c], c)
+        tasks = [(w, key) for w in range(len(windows)) for key in first]
+        got = _compiled_cells(windows, e, draws, seed, tasks, {k: chosen[c] for k, c in first.items()}, first, pool)
+        done = {}
+        for key in first:
+            cells = [got[(w, key)] for w in range(len(windows))]
+            rng = np.random.default_rng(seed + [10**6] + cell_key(e, key))
+            done[key] = cells, _summary(cells, rng, bootstrap, batched=True)
+        for c in out.counts:
+            _add_row(out, e, c, *done[keys[c]])
+
+
+def _suppress_among(view: ScanView, order: np.ndarray, eps: float, limit) -> np.ndarray:
+    """:func:`suppress` of ``order`` from the neighbour lists of its own samples alone:
+    the same kept samples, as suppression reads whether a sample is blocked only at the
+    samples of ``order`` (a sample blocks its neighbours within ``eps`` by the grid's
+    rule; among ``order``'s points the lists hold exactly those pairs).  The full lists
+    of the view are then not needed to select; a case the extension does not take runs
+    :func:`suppress` itself."""
+    pts = np.asarray(view.points, dtype=np.float64)[order]
+    lists = protocol_fast.neighbour_lists(pts, eps) if len(order) else None
+    got = None if lists is None else protocol_fast.suppress(np.arange(len(order), dtype=np.int64), lists[0], lists[1],
+                                                            len(order), limit)
+    return suppress(view, order, eps, limit) if got is None else order[got]
+
+
+def _compiled_cells(windows: list, eps: float, draws: int, seed: list, tasks: list, chosen: dict, count: dict,
+                    pool) -> dict:
+    """:func:`score_cell` of each ``(window, key)`` of ``tasks`` on the compiled path, in
+    that order, each from its generator ``seed + [w] + cell_key(eps, key)`` and its
+    selection ``chosen[key][w]`` (``count[key]``: the count it stands for, which the
+    reference is given where the extension does not take a window).  With a ``pool`` (a
+    thread, :func:`~gradedge.experiments.scoring.protocol_fast.overlap_pool`) one cell's
+    compiled matching runs while the next one's draws are made here, at most two cells'
+    draws held at once; the draws themselves stay in this thread, in order.  A window's
+    neighbour lists are dropped once its last cell's draws are made.  Returns
+    ``(window, key) -> WindowCell``."""
+    cells: dict = {}
+    running: list = []  # (task, pending cell, its future or None)
+    last = {w: k for k, (w, _) in enumerate(tasks)}  # each window's last task
 
     def finish():
-        w, pending, future = running.pop(0)
+        task, pending, future = running.pop(0)
         if future is not None:
             future.result()  # the matching's exception, if any, raised here
-        cells[w] = WindowCell(*pending.result())
+        cells[task] = WindowCell(*pending.result())
 
-    for w, win in enumerate(windows):
-        rng = np.random.default_rng(seed + [w] + ck)
-        pending = protocol_fast.prepare_cell(win, chosen[w], [v.place(s) for v, s in zip(win, chosen[w])], eps,
-                                             draws, rng)
+    for k, (w, key) in enumerate(tasks):
+        win, sel = windows[w], chosen[key][w]
+        rng = np.random.default_rng(seed + [w] + cell_key(eps, key))
+        pending = protocol_fast.prepare_cell(win, sel, [v.place(s) for v, s in zip(win, sel)], eps, draws, rng)
         if pending is None:  # a window the extension does not take: nothing drawn yet, the reference runs
-            cells[w] = score_cell(win, eps, count, draws, rng, selected=chosen[w])
-            continue
-        if pool is None:
-            pending.run()
-        running.append((w, pending, None if pool is None else pool.submit(pending.run)))
-        while len(running) > (1 if pool is not None else 0):
-            finish()
+            cells[(w, key)] = score_cell(win, eps, count[key], draws, rng, selected=sel)
+        else:
+            if pool is None:
+                pending.run()
+            running.append(((w, key), pending, None if pool is None else pool.submit(pending.run)))
+            while len(running) > (1 if pool is not None else 0):
+                finish()
+        if last[w] == k:
+            for v in win:  # every draw of this window is made: its lists are done with
+                v.forget_neighbours(eps)
     while running:
         finish()
     return cells
