@@ -347,3 +347,18 @@ def test_the_score_keeps_no_neighbour_list_once_done():
     windows = [[_synthetic_view(rng, 3, 2, 120) for _ in range(3)] for _ in range(2)]
     P.score(windows, [1], eps=(0.2, 0.5), counts=(5, None), draws=4, bootstrap=10)
     assert all(v._neighbours == {} for win in windows for v in win)  # noqa: SLF001 - the cache under test
+
+
+@compiled
+def test_suppression_among_the_features_alone_keeps_what_the_full_lists_keep():
+    # the compiled table selects from the lists of the features' own samples: the same
+    # kept samples as suppression on every sample's lists, at every ε and count
+    rng = np.random.default_rng(11)
+    for trial in range(40):
+        view = _synthetic_view(rng, 1, int(rng.integers(1, 4)), int(rng.integers(1, 300)))
+        order = P._strength_order(view)  # noqa: SLF001 - the order both take
+        for eps in (0.05, 0.2, 1.0):
+            for limit in (None, 0, 1, 5, 50):
+                want = P.suppress(view, order, eps, limit)
+                got = P._suppress_among(view, order, eps, limit)  # noqa: SLF001 - the path under test
+                assert got.tolist() == want.tolist(), (trial, eps, limit)
