@@ -69,7 +69,6 @@ both give the same numbers bit for bit.
 from __future__ import annotations
 
 import copy
-import math
 import os
 from dataclasses import dataclass, field
 
@@ -77,17 +76,14 @@ import numpy as np
 
 from gradedge.experiments.scoring import protocol_fast
 from gradedge.experiments.scoring.protocol_draws import rotated_draws, uniform_draws
-from gradedge.experiments.scoring.protocol_stats import T975, kappa
+from gradedge.experiments.scoring.protocol_stats import kappa, paired_difference_windows, window_parts
 from gradedge.experiments.scoring.protocol_stats import finite_mean as _mean
-from gradedge.experiments.scoring.protocol_stats import interval as _interval
 from gradedge.experiments.scoring.protocol_stats import pair_rates as _rates
-from gradedge.experiments.scoring.protocol_stats import resamples as _resamples
 from gradedge.experiments.scoring.protocol_stats import summary as _summary
 
 __all__ = ["ScanView", "EPS_M", "COUNTS", "HEADLINE_EPS_M", "HEADLINE_COUNT", "BOOTSTRAP", "DRAWS",
            "suppress", "select", "match_count", "window_pairs", "score", "ProtocolScore", "paired_difference",
-           "paired_difference_windows", "window_parts",
-           "visible_in_scan", "kappa", "KERNEL"]
+           "paired_difference_windows", "window_parts", "kappa", "KERNEL"]
 
 #: ``"c"`` when the compiled inner loops (:mod:`gradedge.experiments.scoring.protocol_fast`,
 #: ``_protocol*.c``) are built and ``GRADEDGE_KERNEL=python`` is not set, else
@@ -575,74 +571,3 @@ def paired_difference(a: ProtocolScore, b: ProtocolScore, eps: float = HEADLINE_
     if len(ca) != len(cb):
         raise ValueError(f"the two scores have {len(ca)} and {len(cb)} windows: not the same scans")
     return paired_difference_windows(window_parts(ca), window_parts(cb), seed, bootstrap)
-
-
-def window_parts(cells: list) -> tuple:
-    """``(rate, chance_uniform, chance_rotated)``, each (windows,) float: per window of one
-    cell, its rate and its two chance levels (means over the draws) — what a paired
-    difference needs, and what ``metrics.json`` keeps of the headline cell."""
-    return (np.array([c.rate for c in cells], dtype=np.float64),
-            np.array([_mean(c.uniform) for c in cells], dtype=np.float64),
-            np.array([_mean(c.rotated) for c in cells], dtype=np.float64))
-
-
-def paired_difference_windows(a: tuple, b: tuple, seed=(0,), bootstrap: int = BOOTSTRAP) -> dict:
-    """:func:`paired_difference` from the two detectors' :func:`window_parts` (the same
-    windows, in the same order)."""
-    ra, ua, oa = (np.asarray(v, dtype=np.float64) for v in a)
-    rb, ub, ob = (np.asarray(v, dtype=np.float64) for v in b)
-    if not len(ra) == len(ua) == len(oa) == len(rb) == len(ub) == len(ob):
-        raise ValueError(f"the two detectors' parts cover {len(ra)} and {len(rb)} windows: not the same scans")
-    ok = np.flatnonzero(np.isfinite(ra) & np.isfinite(rb))
-    if ok.size == 0:
-        return {"kappa_diff": None, "ci95_low": None, "ci95_high": None, "p_value": None}
-
-    def diff(s):
-        ka = kappa(float(ra[s].mean()), max(_mean(ua[s]), _mean(oa[s])))
-        kb = kappa(float(rb[s].mean()), max(_mean(ub[s]), _mean(ob[s])))
-        return None if ka is None or kb is None else ka - kb
-
-    rng = np.random.default_rng(list(seed))
-    d0 = diff(ok)
-    if ok.size < 2:
-        # one window: nothing varies between repetitions to say how sure the difference is
-        return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None, "windows": int(ok.size)}
-    boots = [d for d in (diff(s) for s in _resamples(rng, bootstrap, ok)) if d is not None]
-    if d0 is None or not boots:
-        return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None}
-    boots = np.array(boots)
-    lo, hi = _interval(d0, boots, ok.size)
-    # two-sided: how often the resampled difference falls on the other side of 0
-    p = min(1.0, 2.0 * min((1 + np.sum(boots <= 0)) / (1 + boots.size), (1 + np.sum(boots >= 0)) / (1 + boots.size)))
-    return {"kappa_diff": float(d0), "ci95_low": float(lo), "ci95_high": float(hi), "p_value": float(p),
-            "windows": int(ok.size)}
-
-
-def visible_in_scan(points: np.ndarray, scan_xy, heading: float, angle_min: float, angle_increment: float,
-                    ranges: np.ndarray, tolerance: float = 0.1) -> np.ndarray:
-    """(k,) bool: which world ``points`` (k, 2) a real scan would see — inside its field
-    of view, and not behind its return along their bearing by more than ``tolerance``
-    (m).  The return is the nearest sample's; a no-return (+inf, REP 117) sees through
-    to the sensor's range, a NaN or −inf sample sees nothing.  For real logs, where no
-    mesh says what is visible from where: scan j itself says it."""
-    points = np.asarray(points, dtype=np.float64)
-    d = points - np.asarray(scan_xy, dtype=np.float64)[None, :2]
-    dist = np.hypot(d[:, 0], d[:, 1])
-    # the bearing from the first beam, in [-γ/2, 2π - γ/2): a field of view of any
-    # width (a 270° scanner's too) is one interval from 0 there
-    bearing = np.arctan2(d[:, 1], d[:, 0]) - heading - angle_min
-    half = 0.5 * angle_increment
-    bearing = np.mod(bearing + half, 2.0 * math.pi) - half
-    n = len(ranges)
-    k = np.rint(bearing / angle_increment).astype(np.int64)
-    full = n * angle_increment >= 2.0 * math.pi - 1e-9
-    if full:
-        k %= n
-        inside = np.ones(len(points), dtype=bool)
-    else:
-        inside = (k >= 0) & (k < n)
-        k = np.clip(k, 0, n - 1)
-    r = np.asarray(ranges, dtype=np.float64)[k]
-    with np.errstate(invalid="ignore"):
-        seen = np.where(np.isposinf(r), True, dist <= r + tolerance)
-    return inside & seen & ~np.isnan(r) & ~np.isneginf(r)

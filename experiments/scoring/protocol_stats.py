@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 __all__ = ["kappa", "pair_rates", "finite_mean", "finite_nanmean", "finite_row_means", "summary", "resamples",
-           "interval", "T975"]
+           "interval", "T975", "window_parts", "paired_difference_windows"]
 
 
 def kappa(rate: float, chance: float) -> float | None:
@@ -204,3 +204,45 @@ def interval(k, boots, units: int):
     se = float(np.std(boots, ddof=1)) * math.sqrt(units / (units - 1))
     t = T975[units - 2] if units - 1 <= len(T975) else 1.960
     return [k - t * se, k + t * se]
+
+
+def window_parts(cells: list) -> tuple:
+    """``(rate, chance_uniform, chance_rotated)``, each (windows,) float: per window of one
+    cell, its rate and its two chance levels (means over the draws) — what a paired
+    difference needs, and what ``metrics.json`` keeps of the headline cell."""
+    return (np.array([c.rate for c in cells], dtype=np.float64),
+            np.array([finite_mean(c.uniform) for c in cells], dtype=np.float64),
+            np.array([finite_mean(c.rotated) for c in cells], dtype=np.float64))
+
+
+def paired_difference_windows(a: tuple, b: tuple, seed=(0,), bootstrap: int = 1000) -> dict:
+    """:func:`gradedge.experiments.scoring.protocol.paired_difference` from the two
+    detectors' :func:`window_parts` (the same windows, in the same order); ``bootstrap``
+    resamples (the protocol's ``BOOTSTRAP``)."""
+    ra, ua, oa = (np.asarray(v, dtype=np.float64) for v in a)
+    rb, ub, ob = (np.asarray(v, dtype=np.float64) for v in b)
+    if not len(ra) == len(ua) == len(oa) == len(rb) == len(ub) == len(ob):
+        raise ValueError(f"the two detectors' parts cover {len(ra)} and {len(rb)} windows: not the same scans")
+    ok = np.flatnonzero(np.isfinite(ra) & np.isfinite(rb))
+    if ok.size == 0:
+        return {"kappa_diff": None, "ci95_low": None, "ci95_high": None, "p_value": None}
+
+    def diff(s):
+        ka = kappa(float(ra[s].mean()), max(finite_mean(ua[s]), finite_mean(oa[s])))
+        kb = kappa(float(rb[s].mean()), max(finite_mean(ub[s]), finite_mean(ob[s])))
+        return None if ka is None or kb is None else ka - kb
+
+    rng = np.random.default_rng(list(seed))
+    d0 = diff(ok)
+    if ok.size < 2:
+        # one window: nothing varies between repetitions to say how sure the difference is
+        return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None, "windows": int(ok.size)}
+    boots = [d for d in (diff(s) for s in resamples(rng, bootstrap, ok)) if d is not None]
+    if d0 is None or not boots:
+        return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None}
+    boots = np.array(boots)
+    lo, hi = interval(d0, boots, ok.size)
+    # two-sided: how often the resampled difference falls on the other side of 0
+    p = min(1.0, 2.0 * min((1 + np.sum(boots <= 0)) / (1 + boots.size), (1 + np.sum(boots >= 0)) / (1 + boots.size)))
+    return {"kappa_diff": float(d0), "ci95_low": float(lo), "ci95_high": float(hi), "p_value": float(p),
+            "windows": int(ok.size)}

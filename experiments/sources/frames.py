@@ -15,7 +15,7 @@ every frame, which of its samples each pose of the window can see.
   trajectory into windows of scans ``spacing`` of travel apart
   (:mod:`gradedge.experiments.sources.log_windows`).  Visibility comes from the scans
   themselves: a place is visible from pose j when scan j's return along its bearing
-  does not end in front of it (:func:`gradedge.experiments.scoring.protocol.visible_in_scan`).
+  does not end in front of it (:func:`gradedge.experiments.sources.log_windows.visible_in_scan`).
 
 A run (:func:`gradedge.experiments.pipeline.run.run`) iterates ``source.windows()``
 whatever the source is; nothing downstream asks which kind it is.
@@ -383,7 +383,7 @@ class LogSource:
             raise ValueError(no_window_reason(self.path, len(traj), chain.travel, cfg, reader.stats))
 
     def _visibility(self, frames) -> list:
-        from gradedge.experiments.scoring.protocol import visible_in_scan
+        from gradedge.experiments.sources.log_windows import visible_in_scan
 
         vis = []
         for i, f in enumerate(frames):

@@ -31,7 +31,7 @@ import numpy as np
 import gradedge as ge
 from gradedge.experiments.sources.log_config import WindowConfig
 
-__all__ = ["TRAVEL_TOLERANCE", "Chain", "choose_windows", "scan_index", "no_window_reason"]
+__all__ = ["TRAVEL_TOLERANCE", "Chain", "choose_windows", "scan_index", "no_window_reason", "visible_in_scan"]
 
 #: Travel shortfall tolerated when comparing with ``spacing`` (m): sums of steps round.
 TRAVEL_TOLERANCE = 1e-9
@@ -117,3 +117,33 @@ def no_window_reason(path, n_scans: int, travel: float, wcfg, stats) -> str:
                 f"(read.dropped); check the pose topic (--pose-topic) and the stamps")
     return (f"{head} >= {wcfg.spacing:g} m apart (needs >= {(wcfg.window - 1) * wcfg.spacing:g} m of travel); "
             f"lower --spacing or --window")
+
+
+def visible_in_scan(points: np.ndarray, scan_xy, heading: float, angle_min: float, angle_increment: float,
+                    ranges: np.ndarray, tolerance: float = 0.1) -> np.ndarray:
+    """(k,) bool: which world ``points`` (k, 2) a real scan would see — inside its field
+    of view, and not behind its return along their bearing by more than ``tolerance``
+    (m).  The return is the nearest sample's; a no-return (+inf, REP 117) sees through
+    to the sensor's range, a NaN or −inf sample sees nothing.  For real logs, where no
+    mesh says what is visible from where: scan j itself says it."""
+    points = np.asarray(points, dtype=np.float64)
+    d = points - np.asarray(scan_xy, dtype=np.float64)[None, :2]
+    dist = np.hypot(d[:, 0], d[:, 1])
+    # the bearing from the first beam, in [-γ/2, 2π - γ/2): a field of view of any
+    # width (a 270° scanner's too) is one interval from 0 there
+    bearing = np.arctan2(d[:, 1], d[:, 0]) - heading - angle_min
+    half = 0.5 * angle_increment
+    bearing = np.mod(bearing + half, 2.0 * math.pi) - half
+    n = len(ranges)
+    k = np.rint(bearing / angle_increment).astype(np.int64)
+    full = n * angle_increment >= 2.0 * math.pi - 1e-9
+    if full:
+        k %= n
+        inside = np.ones(len(points), dtype=bool)
+    else:
+        inside = (k >= 0) & (k < n)
+        k = np.clip(k, 0, n - 1)
+    r = np.asarray(ranges, dtype=np.float64)[k]
+    with np.errstate(invalid="ignore"):
+        seen = np.where(np.isposinf(r), True, dist <= r + tolerance)
+    return inside & seen & ~np.isnan(r) & ~np.isneginf(r)

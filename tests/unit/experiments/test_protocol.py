@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from gradedge.experiments.scoring import protocol as P
+from gradedge.experiments.sources.log_windows import visible_in_scan
 from tests.helpers import ray_polygon
 
 GAMMA = math.radians(0.5)
@@ -177,14 +178,14 @@ def test_visibility_from_a_real_scan():
     with np.errstate(divide="ignore"):
         r = np.where(np.cos(b) > 0.01, 5.0 / np.cos(b), np.inf)
     pts = np.array([[4.0, 0.0], [5.0, 0.0], [5.05, 0.0], [6.0, 0.0], [-3.0, 0.0], [4.0, 4.0]])
-    seen = P.visible_in_scan(pts, (0.0, 0.0), 0.0, -math.pi / 2, math.radians(1.0), r, tolerance=0.1)
+    seen = visible_in_scan(pts, (0.0, 0.0), 0.0, -math.pi / 2, math.radians(1.0), r, tolerance=0.1)
     # in front of the wall, on it, within the tolerance behind: seen; behind it, behind the sensor: not
     assert seen.tolist() == [True, True, True, False, False, True]
     r2 = r.copy()
     r2[90] = np.nan  # an erroneous sample sees nothing
-    assert not P.visible_in_scan(pts[:1], (0.0, 0.0), 0.0, -math.pi / 2, math.radians(1.0), r2)[0]
+    assert not visible_in_scan(pts[:1], (0.0, 0.0), 0.0, -math.pi / 2, math.radians(1.0), r2)[0]
     r2[90] = np.inf  # a no-return sees through
-    assert P.visible_in_scan(pts[3:4], (0.0, 0.0), 0.0, -math.pi / 2, math.radians(1.0), r2)[0]
+    assert visible_in_scan(pts[3:4], (0.0, 0.0), 0.0, -math.pi / 2, math.radians(1.0), r2)[0]
 
 
 def test_neighbour_lists_equal_a_dense_table():
@@ -218,12 +219,12 @@ def test_visibility_across_a_field_of_view_wider_than_a_half_turn():
     r = np.full(n, 30.0)
     bearings = np.radians([-134.0, -90.0, 0.0, 44.0, 46.0, 100.0, 130.0, 134.9, 140.0, 180.0])
     pts = 10.0 * np.column_stack([np.cos(bearings), np.sin(bearings)])
-    seen = P.visible_in_scan(pts, (0.0, 0.0), 0.0, math.radians(-135.0), inc, r)
+    seen = visible_in_scan(pts, (0.0, 0.0), 0.0, math.radians(-135.0), inc, r)
     assert seen.tolist() == [True] * 8 + [False, False]  # outside the 270 degrees: the last two
     # the same with the sensor turned: bearings are relative to its heading
     turn = 1.0
     rot = np.array([[math.cos(turn), -math.sin(turn)], [math.sin(turn), math.cos(turn)]])
-    assert P.visible_in_scan(pts @ rot.T, (0.0, 0.0), turn, math.radians(-135.0), inc, r).tolist() == seen.tolist()
+    assert visible_in_scan(pts @ rot.T, (0.0, 0.0), turn, math.radians(-135.0), inc, r).tolist() == seen.tolist()
 
 
 def test_one_window_gives_no_interval_for_a_paired_difference():
