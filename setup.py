@@ -89,7 +89,12 @@ PROTOCOL_HEADERS = ["experiments/scoring/_protocol.h"]
 #: The embree backend's float64 re-intersection (gradedge.sim.embree_backend), one file.
 EMBREE_SOURCES = ["sim/_embree_hits.c"]
 
-setup(ext_modules=[
+#: The extensions build side by side, one per core (distutils' parallel build_ext: an
+#: optional one that fails is still skipped on its own): the install is on the path of
+#: every fresh clone's ``make test``.
+BUILD_JOBS = max(1, min(4, os.cpu_count() or 1))
+
+setup(options={"build_ext": {"parallel": BUILD_JOBS}}, ext_modules=[
     Extension("gradedge._kernel", KERNEL_SOURCES, depends=KERNEL_HEADERS, extra_compile_args=flags,
               extra_link_args=link, optional=True),
     Extension("gradedge.experiments.scoring._assoc", ASSOC_SOURCES, depends=ASSOC_HEADERS,
