@@ -301,12 +301,13 @@ def test_cli_detect_bag_and_repeatability_needs_poses(tmp_path, capsys):
 
 
 def test_cli_detect_memory_does_not_grow_with_the_log(fr079, tmp_path, capsys):
-    # events.csv is written as the scans are detected: the peak of 1,000 scans is that
-    # of 100 (kept, the table took ~22 kB a scan of this log: 20 MB more)
+    # events.csv is written as the scans are detected: the peak of 500 scans is that
+    # of 50 (kept, the table took ~22 kB a scan of this log: 10 MB more, ten times the
+    # bound; tracemalloc slows the run several times over, so no longer a log than that)
     import tracemalloc
 
     peaks = {}
-    for n in (100, 1000):
+    for n in (50, 500):
         argv = ["detect", str(fr079), "--quiet", "--range-sigma", "0.01", "--max-scans", str(n),
                 "--out", str(tmp_path / f"out{n}")]
         tracemalloc.start()
@@ -315,11 +316,11 @@ def test_cli_detect_memory_does_not_grow_with_the_log(fr079, tmp_path, capsys):
             peaks[n] = tracemalloc.get_traced_memory()[1]
         finally:
             tracemalloc.stop()
-    m = json.loads((tmp_path / "out1000" / "latest" / "metrics.json").read_text())
-    assert m["scans"] == 1000 and m["events"] > 1000 * 20
-    rows = (tmp_path / "out1000" / "latest" / "events.csv").read_text().splitlines()
+    m = json.loads((tmp_path / "out500" / "latest" / "metrics.json").read_text())
+    assert m["scans"] == 500 and m["events"] > 500 * 20
+    rows = (tmp_path / "out500" / "latest" / "events.csv").read_text().splitlines()
     assert len(rows) == m["events"] + 1
-    assert peaks[1000] - peaks[100] < 1_000_000, peaks
+    assert peaks[500] - peaks[50] < 1_000_000, peaks
 
 
 def test_detect_log_streamed_and_kept_write_the_same_events(log_path, tmp_path):
