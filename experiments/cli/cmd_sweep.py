@@ -66,7 +66,7 @@ def cmd_sweep(args) -> int:
     try:
         # the cluster starts once the folder is locked and checked (run_sweep's connect)
         result = run_sweep(spec, out, progress=step, on_start=on_start, retry_errors=args.retry_errors,
-                           fresh=args.fresh, notify=print,
+                           fresh=args.fresh, notify=print, figures=not args.no_figures,
                            connect=lambda: open_client(args.workers, args.scheduler, security=security,
                                                        dashboard=args.dashboard, worker_log=out / "workers.log"))
     finally:
@@ -93,7 +93,7 @@ def cmd_sweep(args) -> int:
 
 def add_parser(subparsers):
     """Register ``gradedge sweep SPEC [--out DIR] [--fresh] [--workers N | --scheduler ADDRESS] [--security FILE]
-    [--dashboard ADDRESS] [--retry-errors] [--quiet]``."""
+    [--dashboard ADDRESS] [--retry-errors] [--no-figures] [--quiet]``."""
     p = subparsers.add_parser("sweep", help="grid, random or Optuna search over config keys, on Dask "
                                             "(see docs/sweep.md)")
     p.add_argument("spec", nargs="?", help="sweep spec TOML ([sweep] with [sweep.grid], [sweep.random] or "
@@ -122,6 +122,8 @@ def add_parser(subparsers):
                    help="serve the local cluster's Dask dashboard on ADDRESS, such as 127.0.0.1:8787 "
                         "(default: no HTTP port at all)")
     p.add_argument("--retry-errors", action="store_true", help="also rerun the trials recorded as errors")
+    p.add_argument("--no-figures", action="store_true",
+                   help="skip the summary plots (<metric>.png; an earlier sweep's are removed, as they would be stale)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
     return p

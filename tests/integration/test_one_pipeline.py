@@ -94,7 +94,7 @@ def test_a_sweep_spec_with_a_sensor_runs_3d(tmp_path):
                          encoding="utf-8")
     spec = load_spec(spec_path)
     assert spec.base["sensor"]["preset"] == "vlp16" and not spec.log
-    result = run_sweep(spec, tmp_path / "out")
+    result = run_sweep(spec, tmp_path / "out", figures=False)
     rows = list(result.rows.values())
     assert len(rows) == 2 and result.n_errors == 0
     gains = {float(r["detector.gate"]): float(r["gain_all"]) for r in rows}

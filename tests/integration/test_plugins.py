@@ -341,7 +341,7 @@ def test_detect_and_sweep_take_module_plugins(plugin_path, tmp_path, capsys):
                     'set = ["experiment.chance_draws=3", "detector.name=range_step:RangeStep"]\n'
                     '[sweep.grid]\n"detector.gate" = [0.3, 1.0]\n', encoding="utf-8")
     out = tmp_path / "sweep"
-    assert main(["sweep", str(spec), "--workers", "0", "--out", str(out), "--quiet"]) == 0
+    assert main(["sweep", str(spec), "--workers", "0", "--out", str(out), "--quiet", "--no-figures"]) == 0
     import csv
 
     rows = list(csv.DictReader((out / "trials.csv").open()))

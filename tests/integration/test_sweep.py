@@ -168,7 +168,7 @@ def test_rerun_resumes_from_trials_csv(grid_run, tmp_path, capsys):
     out = tmp_path / "out"
     out.mkdir()
     (out / "trials.csv").write_bytes((first / "trials.csv").read_bytes())
-    argv = ["sweep", str(spec_path), "--workers", "0", "--out", str(out), "--quiet"]
+    argv = ["sweep", str(spec_path), "--workers", "0", "--out", str(out), "--quiet", "--no-figures"]
     assert cli.main(argv) == 0
     assert "4 done, 0 to run" in capsys.readouterr().out
     assert (out / "trials.csv").read_bytes() == (first / "trials.csv").read_bytes()  # nothing recomputed
@@ -177,6 +177,21 @@ def test_rerun_resumes_from_trials_csv(grid_run, tmp_path, capsys):
     assert cli.main(argv) == 0
     assert "3 done, 1 to run" in capsys.readouterr().out
     assert _metrics_only(read_rows(out / "trials.csv")) == _metrics_only(read_rows(first / "trials.csv"))
+
+
+def test_no_figures_draws_no_plot_and_removes_an_earlier_sweeps(grid_run, tmp_path, capsys):
+    import shutil
+
+    from gradedge.experiments.tools.sweep.spec import HEADLINE_METRICS
+
+    spec_path, first = grid_run
+    out = tmp_path / "out"
+    shutil.copytree(first, out)
+    assert all((out / f"{m}.png").exists() for m in HEADLINE_METRICS)
+    argv = ["sweep", str(spec_path), "--workers", "0", "--out", str(out), "--quiet", "--no-figures"]
+    assert cli.main(argv) == 0 and "4 done, 0 to run" in capsys.readouterr().out
+    assert not list(out.glob("*.png"))  # the earlier plots would not show this summary
+    assert (out / "summary.csv").read_bytes() == (first / "summary.csv").read_bytes()
 
 
 def test_failing_trials_are_recorded_and_the_others_complete(tmp_path, monkeypatch):
@@ -201,7 +216,7 @@ def test_failing_trials_are_recorded_and_the_others_complete(tmp_path, monkeypat
 
     monkeypatch.setattr(sweep, "evaluate_trial", flaky)
     monkeypatch.setattr(sweep, "simulate_group", flaky_sim)
-    result = run_sweep(load_spec(write_spec(tmp_path, text)), tmp_path / "out")
+    result = run_sweep(load_spec(write_spec(tmp_path, text)), tmp_path / "out", figures=False)
     rows = {(r["detector.gate"], r["experiment.scene"]): r for r in read_rows(tmp_path / "out" / "trials.csv")}
     assert len(rows) == 4 and result.n_errors == 3
     assert rows[("16.0", "small")]["status"] == "ok"
@@ -228,13 +243,13 @@ objective = "truth.precision"
 
 def test_optuna_in_process_is_reproducible_and_resumes(tmp_path):
     spec = load_spec(write_spec(tmp_path, OPTUNA))
-    a = run_sweep(spec, tmp_path / "a")
-    b = run_sweep(spec, tmp_path / "b")
+    a = run_sweep(spec, tmp_path / "a", figures=False)
+    b = run_sweep(spec, tmp_path / "b", figures=False)
     assert len(a.trials) == 3 and a.n_run == 3 and a.n_errors == 0
     assert [t.trial_id for t in a.trials] == [t.trial_id for t in b.trials]
     rows = read_rows(tmp_path / "a" / "trials.csv")
     assert all(r["objective"] == r["truth.precision"] for r in rows)
-    again = run_sweep(spec, tmp_path / "a")
+    again = run_sweep(spec, tmp_path / "a", figures=False)
     assert again.n_done == 3 and again.n_run == 0
     assert [t.trial_id for t in again.trials] == [t.trial_id for t in a.trials]
     assert load_config(tmp_path / "a" / "best.toml").detector.gate == dict(a.best["point"])["detector.gate"]
@@ -281,7 +296,8 @@ def test_sweep_on_a_dask_cluster_in_other_processes_matches_in_process(grid_run,
         with open_client(scheduler=address) as client:
             client.wait_for_workers(2, timeout=60)
         out = tmp_path / "dask"
-        assert cli.main(["sweep", str(spec_path), "--scheduler", address, "--out", str(out), "--quiet"]) == 0
+        assert cli.main(["sweep", str(spec_path), "--scheduler", address, "--out", str(out), "--quiet",
+                         "--no-figures"]) == 0
         assert "0 done, 4 to run" in capsys.readouterr().out
     finally:
         for p in reversed(procs):
@@ -294,11 +310,12 @@ def test_sweep_on_a_dask_cluster_in_other_processes_matches_in_process(grid_run,
 
 def test_a_one_line_grid_from_the_command_line_is_the_same_sweep_as_its_spec_file(tmp_path, capsys):
     # the paper count's chance draws: a key the protocol's kappa does not depend on, so a tie
-    argv = ["sweep", "--scene", "small", "--grid", "experiment.chance_draws=4,5", "--workers", "0", "--quiet"]
+    argv = ["sweep", "--scene", "small", "--grid", "experiment.chance_draws=4,5", "--workers", "0", "--quiet",
+            "--no-figures"]
     assert cli.main(argv + ["--out", str(tmp_path / "line")]) == 0
     out = capsys.readouterr().out
     spec_copy = tmp_path / "line" / "spec.toml"
-    assert cli.main(["sweep", str(spec_copy), "--workers", "0", "--quiet", "--out", str(tmp_path / "file")]) == 0
+    assert cli.main(["sweep", str(spec_copy), "--workers", "0", "--quiet", "--no-figures", "--out", str(tmp_path / "file")]) == 0
     capsys.readouterr()
     line, file = read_rows(tmp_path / "line" / "trials.csv"), read_rows(tmp_path / "file" / "trials.csv")
     assert _metrics_only(line) == _metrics_only(file) and len(line) == 2

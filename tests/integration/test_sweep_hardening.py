@@ -16,7 +16,8 @@ from tests.integration.test_sweep import GRID, read_rows as _rows, write_spec as
 
 
 def _sweep(spec, out, *extra):
-    return cli.main(["sweep", str(spec), "--workers", "0", "--out", str(out), "--quiet", *extra])
+    # no summary plots: what these tests look at is the folder's trials and records
+    return cli.main(["sweep", str(spec), "--workers", "0", "--out", str(out), "--quiet", "--no-figures", *extra])
 
 
 def _one_line(err):
@@ -170,7 +171,7 @@ def test_two_sweeps_into_one_folder_at_once_run_each_trial_once(tmp_path):
     spec = _spec(tmp_path, GRID)
     out = tmp_path / "out"
     argv = [sys.executable, "-m", "gradedge.experiments.cli", "sweep", str(spec), "--workers", "0", "--out", str(out),
-            "--quiet"]
+            "--quiet", "--no-figures"]
     procs = [subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
     results = [(p.wait(timeout=300), *p.communicate()) for p in procs]
     codes = sorted(r[0] for r in results)
@@ -317,7 +318,7 @@ GATES = (4, 6, 9, 12, 16, 20, 25, 30, 36, 42, 49, 56, 64, 72, 81, 90)
 def _gradedge_sweep(out, *extra):
     exe = Path(sys.executable).with_name("gradedge")
     return subprocess.Popen([str(exe), "sweep", "--scene", "small", "--grid", f"detector.gate={','.join(map(str, GATES))}",
-                             "--set", "protocol.repeats=2", "--out", str(out), "--quiet", *extra],
+                             "--set", "protocol.repeats=2", "--out", str(out), "--quiet", "--no-figures", *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
 
 

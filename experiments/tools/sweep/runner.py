@@ -217,7 +217,8 @@ class SweepResult:
 
 
 def run_sweep(spec: SweepSpec, out_dir, client=None, progress=None, on_start=None,
-              retry_errors: bool = False, fresh: bool = False, notify=None, connect=None) -> SweepResult:
+              retry_errors: bool = False, fresh: bool = False, notify=None, connect=None,
+              figures: bool = True) -> SweepResult:
     """Run the trials of ``spec`` not yet in ``out_dir/trials.csv`` and write the results.
 
     Every trial of a grid or random sweep is resolved, and every scene (or log) of the
@@ -244,6 +245,9 @@ def run_sweep(spec: SweepSpec, out_dir, client=None, progress=None, on_start=Non
         Remove what an earlier sweep wrote into the folder first (start over).
     notify : callable, optional
         Called with one line for each thing a resume changed (an objective recomputed).
+    figures : bool
+        Draw the summary plots (``<metric>.png``, :func:`plot_summary`); False removes
+        an earlier run's from the folder instead (they would not show this summary).
     connect : callable, optional
         Instead of ``client``: called with no argument once the folder is locked, cleared
         (``fresh``) and its resume checked, it returns a context manager that yields the
@@ -261,10 +265,11 @@ def run_sweep(spec: SweepSpec, out_dir, client=None, progress=None, on_start=Non
         raise SweepError(f"cannot create {out}: {exc.strerror or exc}") from None
     with lock_folder(out):
         return _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fresh, notify, t_start,
-                           connect)
+                           connect, figures)
 
 
-def _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fresh, notify, t_start, connect):
+def _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fresh, notify, t_start, connect,
+                figures):
     """:func:`run_sweep` once the folder is locked."""
     if fresh:
         clear_folder(out)
@@ -335,7 +340,12 @@ def _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fre
             files["best"].write_text(dump_toml(first.config), encoding="utf-8")
     elif (out / "best.toml").exists():
         (out / "best.toml").unlink()
-    files["plots"] = plot_summary(out, spec, summary)
+    if figures:
+        files["plots"] = plot_summary(out, spec, summary)
+    else:
+        files["plots"] = []
+        for metric in HEADLINE_METRICS:
+            (out / f"{metric}.png").unlink(missing_ok=True)
     n_errors = sum(r["status"] == "error" for r in spec_rows.values())
     timings = {"run_s": t_run, "trials_s": sum(float(r["seconds"]) for r in spec_rows.values()),
                "simulate_s": runner.simulate_s, "total_s": time.perf_counter() - t_start}
