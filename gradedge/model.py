@@ -130,19 +130,29 @@ def f_and_gradient(which: str, x, gamma):
     return f, grad
 
 
-def _F(which, x, gamma):
-    x = np.asarray(x, dtype=np.float64)
-    f, _ = f_and_gradient(which, x, gamma)
+def _shifted(x, f):
+    """Eqs. 4–5: the state shifted by one sample, ``f`` its newest range."""
     return np.concatenate([x[..., 1:], f[..., None]], axis=-1)
 
 
-def _jacobian(which, x, gamma):
-    _, grad = f_and_gradient(which, x, gamma)
+def _jacobian_of(grad):
+    """Eq. 7: the Jacobian of the shift whose last row is ``grad``."""
     J = np.zeros(grad.shape[:-1] + (3, 3))
     J[..., 0, 1] = 1.0
     J[..., 1, 2] = 1.0
     J[..., 2, :] = grad
     return J
+
+
+def _F(which, x, gamma):
+    x = np.asarray(x, dtype=np.float64)
+    f, _ = f_and_gradient(which, x, gamma)
+    return _shifted(x, f)
+
+
+def _jacobian(which, x, gamma):
+    _, grad = f_and_gradient(which, x, gamma)
+    return _jacobian_of(grad)
 
 
 def F_minus(x, gamma):
@@ -188,8 +198,9 @@ def predict(which: str, x, P, gamma):
     x = np.asarray(x, dtype=np.float64)
     P = np.asarray(P, dtype=np.float64)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        J = _jacobian(which, x, gamma)  # ∇F± (Eq. 7)
-        return _F(which, x, gamma), J @ P @ np.swapaxes(J, -1, -2)  # Eq. 6, Eq. 7
+        f, grad = f_and_gradient(which, x, gamma)  # once for both (the detectors' reference: on every sample)
+        J = _jacobian_of(grad)  # ∇F± (Eq. 7)
+        return _shifted(x, f), J @ P @ np.swapaxes(J, -1, -2)  # Eq. 6, Eq. 7
 
 
 def innovation_variance(P, var, C_obs=None):

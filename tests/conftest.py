@@ -93,6 +93,38 @@ def pytest_report_header(config):
 
 
 @pytest.fixture(scope="session")
+def paper_world():
+    """``(scene, world)``: ``paper_outdoor`` and one PyBullet world of it for the whole
+    session (a cast only reads the world), shared by the tests of the simulator and the
+    kernels instead of a world built by each module."""
+    import gradedge.scenes as scenes
+    import gradedge.sim as sim
+
+    scene = scenes.load("paper_outdoor")
+    with sim.World(scene) as world:
+        yield scene, world
+
+
+@pytest.fixture(scope="session")
+def paper_scans(paper_world):
+    """A tuple of AMCW scans of ``paper_outdoor``, one a pose in pose order, drawn from
+    ``default_rng(11)`` (so the first k are those of a run over the first k poses); their
+    arrays are read-only, so a test that would change a shared scan fails instead."""
+    import numpy as np
+
+    import gradedge.sim as sim
+
+    scene, world = paper_world
+    ladar, rng = sim.Ladar(noise="amcw"), np.random.default_rng(11)
+    scans = tuple(ladar.scan(world, pose, rng=rng) for pose in scene.poses)
+    for scan in scans:
+        for value in vars(scan).values():
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+    return scans
+
+
+@pytest.fixture(scope="session")
 def outdoor_sweeps():
     """(scene, sweeps): a VLP-16 (0.4° azimuth steps, to keep tests fast) at 1.8 m from
     each pose of the shipped 3-D scene, seed 0; cast with Embree when it is installed

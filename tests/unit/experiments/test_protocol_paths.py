@@ -184,14 +184,14 @@ def test_compiled_neighbour_lists_are_the_reference_arrays():
         for eps in (0.05, 0.3, 1.0):
             ref = P._neighbour_lists(pts, eps)  # noqa: SLF001 - the reference
             got = protocol_fast.neighbour_lists(pts, eps)
-            assert got[0].tolist() == ref[0].tolist() and got[1].tolist() == ref[1].tolist(), (dim, eps)
+            assert np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1]), (dim, eps)
     assert protocol_fast.neighbour_lists(np.zeros((0, 2)), 0.2)[0].tolist() == [0]
     # dense clusters (hundreds of samples a cell, long rows), negative coordinates
     pts = np.concatenate([rng.normal(-3.0, 0.3, (1500, 3)), rng.normal(4.0, 0.05, (500, 3))])
     for eps in (0.05, 1.0):
         ref = P._neighbour_lists(pts, eps)  # noqa: SLF001 - the reference
         got = protocol_fast.neighbour_lists(pts, eps)
-        assert got[0].tolist() == ref[0].tolist() and got[1].tolist() == ref[1].tolist(), eps
+        assert np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1]), eps  # of every length
 
 
 def _dense_neighbours(pts, eps):

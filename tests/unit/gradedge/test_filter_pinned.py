@@ -345,7 +345,13 @@ def _assert_row_equal(got, ref, where, drift=False):
     less linear d⁺ filter along a track, measured up to ~2e-6 in D, ~4e-8 relative in
     the ranges and ~7e-8 in the variances on these streams."""
     got, ref = np.asarray(got, float), np.asarray(ref, float)
-    np.testing.assert_array_equal(np.isnan(got), np.isnan(ref), err_msg=f"trace NaNs at {where}")
+    # it runs on every sample of every stream: a row equal bit for bit (the usual case one
+    # step from the same state) needs no tolerance, and the NaN check is np.array_equal,
+    # not np.testing's (the same test, a fraction of its cost)
+    if np.array_equal(got, ref, equal_nan=True):
+        return
+    if not np.array_equal(np.isnan(got), np.isnan(ref)):
+        raise AssertionError(f"trace NaNs at {where}: {got!r} != {ref!r}")
     ok = ~np.isnan(ref)
     # columns: D, lower, upper, d_minus, d_plus, s_minus, s_plus, phase
     if drift:

@@ -189,15 +189,8 @@ def test_fr079(fr079_scans, cls, kw):
 
 
 @pytest.fixture(scope="module")
-def simulated_scans():
-    import gradedge.scenes as scenes
-    import gradedge.sim as sim
-
-    scene = scenes.load("paper_outdoor")
-    ladar = sim.Ladar(noise="amcw")
-    rng = np.random.default_rng(11)
-    with sim.World(scene) as world:
-        return [ladar.scan(world, pose, rng=rng) for pose in scene.poses]
+def simulated_scans(paper_scans):
+    return list(paper_scans)  # every pose of paper_outdoor (tests/conftest.py)
 
 
 @needs_c

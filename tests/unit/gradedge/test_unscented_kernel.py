@@ -151,15 +151,8 @@ def test_fr079(rule, fr079):
 
 
 @pytest.fixture(scope="module")
-def simulated_scans():
-    import gradedge.scenes as scenes
-    import gradedge.sim as sim
-
-    scene = scenes.load("paper_outdoor")
-    ladar = sim.Ladar(noise="amcw")
-    rng = np.random.default_rng(11)
-    with sim.World(scene) as world:
-        return [ladar.scan(world, pose, rng=rng) for pose in scene.poses[:4]]
+def simulated_scans(paper_scans):
+    return list(paper_scans[:4])  # the first four poses of paper_outdoor (tests/conftest.py)
 
 
 @needs_c

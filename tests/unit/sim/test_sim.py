@@ -30,10 +30,8 @@ def room_world():
 
 
 @pytest.fixture(scope="module")
-def paper():
-    scene = scenes.load("paper_outdoor")
-    with sim.World(scene) as w:
-        yield scene, w
+def paper(paper_world):
+    return paper_world  # the session's paper_outdoor world (tests/conftest.py)
 
 
 def _room_closed_form(x0, y0, az):

@@ -43,10 +43,8 @@ def wall_post():
 
 
 @pytest.fixture(scope="module")
-def paper():
-    scene = scenes.load("paper_outdoor")
-    with sim.World(scene) as world:
-        yield scene, world
+def paper(paper_world):
+    return paper_world  # the session's paper_outdoor world (tests/conftest.py)
 
 
 def _point(scene, xy, tol=1e-9):
