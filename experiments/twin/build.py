@@ -35,6 +35,7 @@ class Twin:
     report: dict = field(default_factory=dict)
     mixed: dict = field(default_factory=dict)
     registered_sim: np.ndarray | None = None  # (N, n) the twin at the test scans' registered poses (a diagnostic)
+    rendered: list = field(default_factory=list)  # gap.rendered_pairs(test, build): the real-vs-real floor's scans
 
 
 def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: int = 0, backend: str = "pybullet",
@@ -83,6 +84,7 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
     dyn = gap.dynamic_beams(test.ranges, test_cast.ranges)
     real_drop = np.isposinf(test.ranges)
     ret = gap.return_gap(test.ranges, test_sim)
+    rendered = gap.rendered_pairs(test, build)
     report = {
         "log": {"path": str(path), "scans": len(scans), "beams": scans.n_beams, "build_scans": len(build),
                 "test_scans": len(test), "split": "even scans build the twin, odd scans are held out",
@@ -99,7 +101,7 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
                                         tctx["edge_real"], dyn)),
         "dynamic_beams": gap.dynamic_report(test.ranges, test_sim, dyn),
         "floor": {**gap.floor_gap(gap.floor_pairs(test.poses, build.poses), test.ranges, build.ranges, test_sim),
-                  "rendered": gap.rendered_floor(test, build, test_sim)},
+                  "rendered": gap.rendered_floor(test, build, test_sim, rendered)},
         "sigma_fit": noise.to_dict(),
         "plane_residuals": gap.plane_ks(test.ranges, test_sim, test_cast.ranges, tctx["plane"]),
         "dropout_model": dropout.to_dict(),
@@ -120,7 +122,7 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
             "range_residual_median_m": float(np.median(d)), "range_residual_p90_m": float(np.percentile(d, 90)),
             "corrections": corr_t}
     return Twin(build, test, walls, scene_path, ladar_preset(scans), noise, dropout, test_cast, test_sim, p_drop,
-                report, mixed, None if at_registered is None else reg_sim)
+                report, mixed, None if at_registered is None else reg_sim, rendered)
 
 
 def _corrections(corr: np.ndarray) -> dict:

@@ -16,6 +16,12 @@ Per detector, on the held-out scans and the twin's scans at the same poses:
   (:class:`~gradedge.experiments.sources.frames.LogSource`) and on the twin's scans
   written as the same log with the same poses, so that both are cut into the same
   windows and seen the same way;
+* the match rates' **real-vs-real floor** (:func:`feature_floor`): each held-out scan
+  against the nearest build scan re-rendered from its pose
+  (:func:`gradedge.experiments.twin.gap.rendered_pairs`), the detector's own features
+  on the beams the render covers, beside the twin's on the same scans and beams: what
+  the real sensor itself reproduces across a small move, so the twin's rates read
+  against it;
 * ``kendall_tau`` of the detectors' κ ranking sim against real, its interval from
   :data:`TAU_DRAWS` draws of each κ within its own interval (normal, independent).
 """
@@ -30,7 +36,8 @@ import numpy as np
 
 import gradedge as ge
 
-__all__ = ["DETECTORS", "MATCH_BEAMS", "TAU_DRAWS", "scan_features", "feature_gap", "protocol_gap", "kendall"]
+__all__ = ["DETECTORS", "MATCH_BEAMS", "TAU_DRAWS", "scan_features", "feature_gap", "feature_floor", "protocol_gap",
+           "kendall"]
 
 DETECTORS = ("gradient", "range_jump", "breakpoint", "planar")
 MATCH_BEAMS = 2
@@ -87,6 +94,55 @@ def feature_gap(scans, real: np.ndarray, sim: np.ndarray, names=DETECTORS, seed:
                      # free edge sits where the sensor happened to return nothing, which the twin draws at random
                      "match_rate_own_real_in_sim": _match_share(_own(fr), fs),
                      "match_rate_own_sim_in_real": _match_share(_own(fs), fr)}
+    return out
+
+
+def _covered(features: list, covered: np.ndarray) -> list:
+    """The (index, free) of each scan k whose beams within MATCH_BEAMS all lie in ``covered[k]``."""
+    out = []
+    n = covered.shape[1]
+    for k, (i, f) in enumerate(features):
+        lo, hi = np.clip(i - MATCH_BEAMS, 0, n - 1), np.clip(i + MATCH_BEAMS, 0, n - 1)
+        c = np.concatenate([[0], np.cumsum(~covered[k])])  # uncovered beams before each beam
+        keep = (c[hi + 1] - c[lo]) == 0
+        out.append((i[keep], f[keep]))
+    return out
+
+
+def feature_floor(scans, pairs: list, sim: np.ndarray, names=("range_jump", "gradient"), seed: int = 0) -> dict:
+    """The match rates' real-vs-real floor on ``pairs``
+    (:func:`gradedge.experiments.twin.gap.rendered_pairs` of the held-out ``scans``
+    against the build half): per detector, the share of its own features on a held-out
+    real scan found within MATCH_BEAMS beams on the build scan re-rendered from that scan's
+    pose (``real_vs_real``, both ways), and the same shares against the twin's scan ``sim``
+    at that pose (``twin_on_same_scans``).
+
+    Own features only (free edges apart): a beam no build return lands on is a hole in
+    the render, whose edges would be free edges of nothing real.  And only features whose
+    beams within MATCH_BEAMS are all *covered* — the render has a return there, or the
+    real scan has none either — on both sides of each comparison, so the twin is read on
+    exactly the beams its floor is."""
+    from gradedge.experiments.config import DetectorConfig
+
+    if not pairs:
+        return {"scans": 0, "note": "no test scan has a build scan near enough"}
+    rows = np.array([p[0] for p in pairs], dtype=np.int64)
+    sub = scans.subset(rows)
+    rendered = np.stack([p[4] for p in pairs])  # the surface render: as smooth as the surface was
+    covered = np.isfinite(rendered) | ~np.isfinite(sub.ranges)
+    rendered = np.where(np.isfinite(rendered), rendered, np.inf)  # a beam nothing lands on: no return
+    out = {"scans": int(rows.size), "match_beams": MATCH_BEAMS,
+           "beams_covered": float(np.mean(covered)), "detectors": {}}
+    for name in names:
+        d = DetectorConfig(name=name)
+        real, floor, twin = (_covered(_own(scan_features(sub, r, d, seed)), covered)
+                             for r in (sub.ranges, rendered, sim[rows]))
+        out["detectors"][name] = {
+            "features_per_scan_real": float(np.mean([i.size for i, _ in real])),
+            "real_vs_real": {"match_rate_real_in_rendered": _match_share(real, floor),
+                             "match_rate_rendered_in_real": _match_share(floor, real)},
+            "twin_on_same_scans": {"match_rate_real_in_sim": _match_share(real, twin),
+                                   "match_rate_sim_in_real": _match_share(twin, real)}}
     return out
 
 

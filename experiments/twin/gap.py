@@ -21,7 +21,10 @@ All arrays are (N, n): scan k, beam i of the test half; ranges in m, +inf no ret
   *re-rendered* from the test scan's pose (its returns moved into the test laser's
   frame, the nearest per beam kept; a beam none lands on within half an increment is
   left out): what the sensor repeats across a small move, poses' errors included, as
-  the twin's are.
+  the twin's are.  For the detectors' match rates the same scans are rendered as the
+  surface they trace (:func:`render_surface`: a beam between two returns reads the
+  segment between them), so the render is as smooth as the scan was
+  (:func:`gradedge.experiments.twin.detectors.feature_floor`).
 * **Planes.**  The residuals r − r_map on plane beams, sim against real: their
   two-sample Kolmogorov–Smirnov statistic.
 """
@@ -32,8 +35,8 @@ import numpy as np
 
 from gradedge.experiments.twin.fit import EDGE_BINS, INCIDENCE_BINS_DEG, RANGE_BINS
 
-__all__ = ["auc", "return_gap", "range_gap", "dynamic_beams", "floor_pairs", "floor_gap", "render", "rendered_floor",
-           "plane_ks",
+__all__ = ["auc", "return_gap", "range_gap", "dynamic_beams", "floor_pairs", "floor_gap", "render", "render_surface", "rendered_pairs",
+           "rendered_rule", "rendered_floor", "plane_ks",
            "DYNAMIC_M", "DYNAMIC_RUN", "FLOOR_POSITION_M", "FLOOR_HEADING_DEG"]
 
 DYNAMIC_M = 0.3
@@ -197,20 +200,61 @@ def render(points: np.ndarray, origin: np.ndarray, heading: float, angle_min: fl
     return out
 
 
-def rendered_floor(test, build, test_sim: np.ndarray) -> dict:
-    """The re-rendered floor (module docstring): |r_build→test − r_real| against |r_sim − r_real| on the same beams."""
+#: The surface render (:func:`render_surface`): consecutive returns of a scan are one surface
+#: when they lie within this distance (m), or within SURFACE_BEAMS beam spacings at their range.
+SURFACE_GAP_M = 0.2
+SURFACE_BEAMS = 4.0
+
+
+def render_surface(ranges: np.ndarray, origin_b: np.ndarray, heading_b: float, origin: np.ndarray, heading: float,
+                   angle_min: float, increment: float) -> np.ndarray:
+    """(n,) ranges of a laser at ``origin`` / ``heading`` cast against the surface another
+    scan of the same beams saw: ``ranges`` ((n,), +inf none) of a laser at ``origin_b`` /
+    ``heading_b``, consecutive returns joined by a segment where they lie within
+    SURFACE_GAP_M of each other (or SURFACE_BEAMS spacings at their range: a wall seen
+    obliquely); each beam's nearest hit, NaN where it meets no segment.  Unlike
+    :func:`render`, a beam between two returns reads the surface between them, not the
+    nearest return's range: the render is as smooth as the surface was, which is what a
+    detector of range discontinuities reads."""
+    n = ranges.size
+    a = heading_b + angle_min + increment * np.arange(n)
+    ok = np.isfinite(ranges) & (ranges > 0)
+    r = np.where(ok, ranges, 0.0)  # a beam without a return joins no segment (masked by ok below)
+    p = np.stack([origin_b[0] + r * np.cos(a), origin_b[1] + r * np.sin(a)], axis=1)
+    gap_ok = np.hypot(*(p[1:] - p[:-1]).T) <= np.maximum(SURFACE_GAP_M, SURFACE_BEAMS * increment * np.minimum(r[1:], r[:-1]))
+    seg = np.flatnonzero(ok[1:] & ok[:-1] & gap_ok)
+    out = np.full(n, np.nan)
+    if not seg.size:
+        return out
+    A, E = p[seg] - origin, p[seg + 1] - p[seg]  # (m, 2): segment starts relative to the laser, and directions
+    b = heading + angle_min + increment * np.arange(n)
+    u = np.stack([np.cos(b), np.sin(b)], axis=1)  # (n, 2) beam directions
+    den = u[:, None, 0] * E[None, :, 1] - u[:, None, 1] * E[None, :, 0]  # cross(u, E): (n, m)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (A[None, :, 0] * E[None, :, 1] - A[None, :, 1] * E[None, :, 0]) / den  # along the beam
+        s = (A[None, :, 0] * u[:, None, 1] - A[None, :, 1] * u[:, None, 0]) / den  # along the segment
+    # a beam through a joint of two segments meets both at s = 1 and s = 0, to rounding: a
+    # little slack keeps it from slipping between them
+    hit = (den != 0) & (t > 0) & (s >= -1e-9) & (s <= 1 + 1e-9)
+    t = np.where(hit, t, np.inf).min(axis=1)
+    out[np.isfinite(t)] = t[np.isfinite(t)]
+    return out
+
+
+def rendered_pairs(test, build) -> list:
+    """[(test row, build row, distance m, points render (n,), surface render (n,))]: each test
+    scan with a build scan within RENDER_POSITION_M and RENDER_HEADING_DEG of its pose, and
+    the nearest such scan re-rendered from the test laser's pose — its returns (:func:`render`)
+    and the surface they trace (:func:`render_surface`), NaN on a beam none lands on: the
+    real scan the sensor gives across a small move, poses' errors included."""
     from scipy.spatial import cKDTree
 
-    rule = (f"each test scan against the nearest build scan within {RENDER_POSITION_M} m and {RENDER_HEADING_DEG} "
-            f"deg, its returns re-rendered from the test laser's pose")
     tree = cKDTree(build.origins)
     pts = build.points()
-    n = test.n_beams
-    d_floor, d_twin, dist, used = [], [], [], 0
+    out = []
     for i in range(len(test)):
-        cand = tree.query_ball_point(test.origins[i], RENDER_POSITION_M)
         best = None
-        for j in cand:
+        for j in tree.query_ball_point(test.origins[i], RENDER_POSITION_M):
             dh = abs((test.headings[i] - build.headings[j] + np.pi) % (2 * np.pi) - np.pi)
             dd = float(np.hypot(*(test.origins[i] - build.origins[j])))
             if np.degrees(dh) <= RENDER_HEADING_DEG and (best is None or dd < best[1]):
@@ -219,17 +263,33 @@ def rendered_floor(test, build, test_sim: np.ndarray) -> dict:
             continue
         j = best[0]
         ok = np.isfinite(build.ranges[j]) & (build.ranges[j] > 0)
-        rr = render(pts[j, ok], test.origins[i], test.headings[i], test.angle_min, test.angle_increment, n)
+        rr = render(pts[j, ok], test.origins[i], test.headings[i], test.angle_min, test.angle_increment, test.n_beams)
+        rs = render_surface(build.ranges[j], build.origins[j], build.headings[j], test.origins[i], test.headings[i],
+                            test.angle_min, test.angle_increment)
+        out.append((i, int(j), best[1], rr, rs))
+    return out
+
+
+def rendered_rule() -> str:
+    """How :func:`rendered_pairs` pairs the scans, in words (written beside its numbers)."""
+    return (f"each test scan against the nearest build scan within {RENDER_POSITION_M} m and {RENDER_HEADING_DEG} "
+            f"deg, its returns re-rendered from the test laser's pose")
+
+
+def rendered_floor(test, build, test_sim: np.ndarray, pairs: list | None = None) -> dict:
+    """The re-rendered floor (module docstring): |r_build→test − r_real| against |r_sim − r_real|
+    on the same beams; ``pairs``: :func:`rendered_pairs` of the two halves, made already."""
+    pairs = rendered_pairs(test, build) if pairs is None else pairs
+    if not pairs:
+        return {"scans": 0, "rule": rendered_rule(), "note": "no test scan has a build scan near enough"}
+    d_floor, d_twin = [], []
+    for i, _, _, rr, _ in pairs:
         real, sim = test.ranges[i], test_sim[i]
         m = np.isfinite(rr) & np.isfinite(real) & np.isfinite(sim)
         d_floor.append(rr[m] - real[m])
         d_twin.append(sim[m] - real[m])
-        dist.append(best[1])
-        used += 1
-    if not used:
-        return {"scans": 0, "rule": rule, "note": "no test scan has a build scan near enough"}
     f, t = np.concatenate(d_floor), np.concatenate(d_twin)
-    return {"scans": used, "rule": rule, "pose_distance_m_median": float(np.median(dist)),
+    return {"scans": len(pairs), "rule": rendered_rule(), "pose_distance_m_median": float(np.median([p[2] for p in pairs])),
             "real_vs_real": {"range_residual_median_m": _stats(f)["median_m"],
                              "range_residual_p90_m": _stats(f)["p90_m"], "beams": int(f.size)},
             "twin_on_same_beams": {"range_residual_median_m": _stats(t)["median_m"],

@@ -160,6 +160,11 @@ def test_cli_end_to_end_and_deterministic(room_log, tmp_path, capsys):
                     "match_rate_sim_in_real", "match_rate_own_real_in_sim", "match_rate_own_sim_in_real",
                     "kappa_sim", "kappa_real", "kappa_sim_ci95", "kappa_real_ci95"):
             assert key in row, key
+    # the match rates' real-vs-real floor, and the twin on the same scans and beams
+    mf = r["floor"]["rendered"]["detectors"]
+    assert mf["scans"] > 0 and set(mf["detectors"]) == {"range_jump", "gradient"}
+    for row in mf["detectors"].values():
+        assert all(0.0 <= v <= 1.0 for v in (*row["real_vs_real"].values(), *row["twin_on_same_scans"].values()))
     # the scene file the twin writes is a scene the loader reads, with the held-out poses
     from gradedge.scenes import load
 
@@ -170,6 +175,42 @@ def test_cli_end_to_end_and_deterministic(room_log, tmp_path, capsys):
                          "--out", str(tmp_path / "s5")], capsys)
     assert code == 0, err
     assert (tmp_path / "s5" / "latest" / "twin.json").read_bytes() != outs[0]
+
+
+def test_the_surface_render_of_a_scan_from_its_own_pose_is_the_scan(room_log):
+    # two ways: a beam cast against the segments joining a scan's own returns meets them at
+    # those returns (the range to rounding), and nothing where the scan returned nothing
+    test = read_log(room_log).halves()[1]
+    for i in range(len(test)):
+        r = test.ranges[i]
+        rs = gap.render_surface(r, test.origins[i], test.headings[i], test.origins[i], test.headings[i],
+                                test.angle_min, test.angle_increment)
+        hit = np.isfinite(rs)
+        assert not (hit & ~np.isfinite(r)).any()
+        np.testing.assert_allclose(rs[hit], r[hit], rtol=0, atol=1e-9)
+        assert hit.sum() >= 0.95 * np.isfinite(r).sum()  # a lone return joins no segment
+
+
+def test_the_match_floor_of_a_scan_against_itself_is_one_and_falls_with_a_shift(room_log):
+    from gradedge.experiments.twin.detectors import feature_floor
+
+    test = read_log(room_log).halves()[1]
+    own = [(i, i, 0.0, None, gap.render_surface(test.ranges[i], test.origins[i], test.headings[i], test.origins[i],
+                                                test.headings[i], test.angle_min, test.angle_increment))
+           for i in range(len(test))]
+    same = feature_floor(test, own, test.ranges)
+    shifted = feature_floor(test, own, np.roll(test.ranges, 6, axis=1))  # every feature 6 beams off
+    for name in ("range_jump", "gradient"):
+        row = same["detectors"][name]
+        assert row["features_per_scan_real"] > 0.5
+        assert set(row["real_vs_real"].values()) == {1.0} and set(row["twin_on_same_scans"].values()) == {1.0}
+        assert max(shifted["detectors"][name]["twin_on_same_scans"].values()) < 0.2
+        assert set(shifted["detectors"][name]["real_vs_real"].values()) == {1.0}  # the floor is the scans'
+    # the real halves of the static room: a render 0.25 m away finds nearly every feature
+    build, test = read_log(room_log).halves()
+    floor = feature_floor(test, gap.rendered_pairs(test, build), test.ranges)
+    assert floor["scans"] == len(test)
+    assert min(floor["detectors"]["range_jump"]["real_vs_real"].values()) >= 0.9
 
 
 def test_bad_input_errors_name_the_file(tmp_path, capsys):
