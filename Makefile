@@ -52,7 +52,7 @@ test: $(STAMP)
 
 # The edit loop: the unit tests (tests/unit/) not marked slow; tests/integration/ is slow.
 test-quick: $(STAMP)
-	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n auto -m "not slow" tests/unit
+	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n auto --dist worksteal -m "not slow" tests/unit
 
 # A longer hunt by hand: random Hypothesis examples, FUZZ_SCALE times as many (not CI).
 FUZZ_SCALE ?= 10

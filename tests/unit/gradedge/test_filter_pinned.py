@@ -233,31 +233,34 @@ def _assert_close(got, ref, rtol, atol, msg):
     np.testing.assert_allclose(got, ref, rtol=rtol, atol=atol, err_msg=msg)
 
 
-def _assert_row_equal(got, ref, where, drift=False):
-    """A trace row against the reference's.  One step from the same state they agree
-    to rounding; a free-running reference (``drift``) accumulates the rounding of the
-    less linear d⁺ filter along a track, measured up to ~2e-6 in D, ~4e-8 relative in
-    the ranges and ~7e-8 in the variances on these streams."""
+def _assert_rows_equal(got, ref, name, drift=False):
+    """Trace rows ((N, 8): D, lower, upper, d_minus, d_plus, s_minus, s_plus, phase) against
+    the reference's, row by row, at once.  One step from the same state they agree to
+    rounding; a free-running reference (``drift``) accumulates the rounding of the less
+    linear d⁺ filter along a track, measured up to ~2e-6 in D, ~4e-8 relative in the
+    ranges and ~7e-8 in the variances on these streams.  Names the first sample that
+    fails."""
     got, ref = np.asarray(got, float), np.asarray(ref, float)
-    # it runs on every sample of every stream: a row equal bit for bit (the usual case one
-    # step from the same state) needs no tolerance, and the NaN check is np.array_equal,
-    # not np.testing's (the same test, a fraction of its cost)
-    if np.array_equal(got, ref, equal_nan=True):
-        return
-    if not np.array_equal(np.isnan(got), np.isnan(ref)):
-        raise AssertionError(f"trace NaNs at {where}: {got!r} != {ref!r}")
+    nan_differs = np.isnan(got) != np.isnan(ref)
+    if nan_differs.any():
+        k = int(np.flatnonzero(nan_differs.any(axis=1))[0])
+        raise AssertionError(f"trace NaNs at {name} sample {k}: {got[k]!r} != {ref[k]!r}")
     ok = ~np.isnan(ref)
-    # columns: D, lower, upper, d_minus, d_plus, s_minus, s_plus, phase
     if drift:
         rtol, atol_D = np.array([1e-5, 1e-7, 1e-7, 1e-7, 1e-7, 1e-6, 1e-6, 0.0]), 1e-5
     else:
         rtol, atol_D = np.array([1e-9, 1e-12, 1e-12, 1e-12, 1e-12, 1e-10, 1e-10, 0.0]), 1e-9
-    atol = np.zeros(8)
-    atol[0] = atol_D
-    if ok[1:5].any():
-        atol[1:5] = rtol[1:5] * np.nanmax(np.abs(ref[1:5]))  # lower − √gate √s may cancel to near 0
+    atol = np.zeros(ref.shape)
+    atol[:, 0] = atol_D
+    # the bounds' scale in each row (lower − √gate √s may cancel to near 0); a row of NaN
+    # bounds has none and needs none
+    scale = np.where(ok[:, 1:5], np.abs(ref[:, 1:5]), -np.inf).max(axis=1, initial=-np.inf)
+    atol[:, 1:5] = rtol[1:5] * np.where(np.isfinite(scale), scale, 0.0)[:, None]
     bad = ok & ~(np.abs(got - ref) <= atol + rtol * np.abs(ref))
-    assert not bad.any(), f"trace at {where}: {got[bad]!r} != {ref[bad]!r} (columns {np.flatnonzero(bad)})"
+    if bad.any():
+        k = int(np.flatnonzero(bad.any(axis=1))[0])
+        raise AssertionError(f"trace at {name} sample {k}: {got[k][bad[k]]!r} != {ref[k][bad[k]]!r} "
+                             f"(columns {np.flatnonzero(bad[k])})")
 
 
 def _streams():
@@ -310,17 +313,20 @@ def test_python_class_holds_the_reference_state_after_every_sample(cls, kw, step
     next state it holds, the trace row it writes and the feature it notes."""
     det, cfg = _make(cls, kw, config, "python")
     counts = {"updates": 0, "features": 0, "singular": 0}
+    rows, ref_rows = [], []
     for k, (zk, vk) in enumerate(zip(z.tolist(), var.tolist())):
         before = _class_state(det)
         ref_state, ref_row, ref_feature = step(before, zk, vk, cfg)
         event, row = det._step(zk, vk)
         where = f"{name} sample {k}"
         assert (event is not None and event.kind == "gradient") == ref_feature, where
-        _assert_row_equal(row, ref_row, where)
+        rows.append(row)
+        ref_rows.append(ref_row)
         _assert_state_equal(_class_state(det), ref_state, where)
         counts["features"] += ref_feature
         counts["updates"] += ref_row[7] == 2.0 and not ref_feature
         counts["singular"] += ref_row[7] == 2.0 and (math.isnan(ref_row[5]) or math.isnan(ref_row[6]))
+    _assert_rows_equal(rows, ref_rows, name)  # each row from the state both held before it
     assert counts["updates"] > (0.3 if name == "singular" else 0.5) * z.size
     assert counts["features"] >= (3 if name == "room" else 1 if name in ("singular", "sawtooth") else 0)
     if name == "singular" and cls is ge.GradientEdgeDetector:
@@ -352,13 +358,13 @@ def _free_running(name, variant):
 def test_class_runs_match_a_free_running_reference(kernel, cls, kw, step, name, z, var, config):
     """The reference runs on its own state from the first sample; every trace row of
     ``run`` and every feature of the class (either kernel) matches it, to the drift
-    of rounding between two correct filters (see ``_assert_row_equal``)."""
+    of rounding between two correct filters (see ``_assert_rows_equal``)."""
     det, cfg = _make(cls, kw, config, kernel)
     res = det.run(z, var)
     rows, features = _free_running(name, VARIANTS.index((cls, kw, step)))
-    for k, ref_row in enumerate(rows):
-        got = [getattr(res, f)[k] for f in ("D", "lower", "upper", "d_minus", "d_plus", "s_minus", "s_plus")]
-        _assert_row_equal(got + [float(res.phase[k])], ref_row, f"{name} sample {k}", drift=True)
+    got = np.column_stack([getattr(res, f) for f in ("D", "lower", "upper", "d_minus", "d_plus", "s_minus",
+                                                      "s_plus")] + [res.phase.astype(float)])
+    _assert_rows_equal(got, rows, name, drift=True)
     assert tuple(res.indices.tolist()) == features
     assert np.sum(res.phase == 2) > (0.4 if name == "singular" else 0.6) * z.size
 
