@@ -18,20 +18,20 @@ def test_jacobian_matches_central_differences(which, gamma_deg):
     rng = np.random.default_rng(10)
     F = model.F_minus if which == "minus" else model.F_plus
     J = model.jacobian_minus if which == "minus" else model.jacobian_plus
-    worst = 0.0
-    for x in _states(rng, 200, gamma):
-        analytic = J(x, gamma)
-        # Central differences with one Richardson step: error O(h⁴), so the
-        # comparison is limited by the Jacobian, not by the difference quotient.
-        def central(step):
-            return np.column_stack([(F(x + step[j] * np.eye(3)[j], gamma) - F(x - step[j] * np.eye(3)[j], gamma))
-                                    / (2 * step[j]) for j in range(3)])
-        h = 1e-5 * np.abs(x)
-        numeric = (4.0 * central(h / 2) - central(h)) / 3.0
-        scale = np.abs(analytic).max()
-        if not np.isfinite(scale) or scale > 1e6:
-            continue  # next to a pole the difference quotient is meaningless
-        worst = max(worst, np.abs(analytic - numeric).max() / scale)
+    x = _states(rng, 200, gamma)  # (200, 3): F and J are vectorised, each state on its own
+    analytic = J(x, gamma)
+    # Central differences with one Richardson step: error O(h⁴), so the
+    # comparison is limited by the Jacobian, not by the difference quotient.
+    def central(step):  # step (200, 3): each state's step in each coordinate
+        e = np.eye(3)
+        return np.stack([(F(x + step[:, j:j + 1] * e[j], gamma) - F(x - step[:, j:j + 1] * e[j], gamma))
+                         / (2 * step[:, j:j + 1]) for j in range(3)], axis=-1)
+    h = 1e-5 * np.abs(x)
+    numeric = (4.0 * central(h / 2) - central(h)) / 3.0
+    scale = np.abs(analytic).max(axis=(1, 2))
+    use = np.isfinite(scale) & (scale <= 1e6)  # next to a pole the difference quotient is meaningless
+    assert use.sum() > 150
+    worst = (np.abs(analytic - numeric).max(axis=(1, 2))[use] / scale[use]).max()
     assert worst < 1e-6, worst
 
 
