@@ -13,7 +13,10 @@ its ``metrics.json``, ``config.toml`` and ``run.json``.  The report is
   excludes 0; runs of different windows are compared by their intervals only, and the
   report says so;
 * a plot of κ with its interval per run, and every figure the runs wrote;
-* each run's config and provenance.
+* each run's config and provenance;
+* for a twin run (``gradedge twin``: a folder with ``twin.json``), the sim-to-real gap
+  instead: the sensor's and the detectors' gaps beside their targets and real-vs-real
+  floors (:mod:`gradedge.experiments.tools.twin_report`) and the twin's figure.
 
 ``report.html`` embeds everything (figures as data URIs, no scripts, no server) and
 opens in any browser; ``report.md`` holds the tables.  Reading runs imports no
@@ -30,7 +33,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["SavedRun", "load_run", "comparison", "report_text", "write_report", "REPORT_STREAM"]
+__all__ = ["SavedRun", "load_run", "comparison", "report_text", "write_report", "markdown_table", "REPORT_STREAM"]
 
 #: The paired bootstraps of a report draw from ``default_rng([REPORT_STREAM, crc32(a), crc32(b)])``
 #: (the two runs' folder names: a pair's interval whatever other runs are shown).
@@ -47,6 +50,7 @@ class SavedRun:
     metrics: dict
     tables: dict | None
     provenance: dict = field(default_factory=dict)
+    twin: dict | None = None  # a twin run's twin.json (its metrics are then empty)
 
     @property
     def name(self) -> str:
@@ -69,11 +73,16 @@ def load_run(path) -> SavedRun:
     from gradedge.experiments.tools.check import load_metrics, load_run_tables
 
     p = Path(path)
-    metrics = load_metrics(p)
     folder = (p if p.is_dir() else p.parent).resolve()  # results/latest: the folder it points at, by its name
     run_json = folder / "run.json"
     prov = json.loads(run_json.read_text(encoding="utf-8")) if run_json.is_file() else {}
-    return SavedRun(folder, metrics, load_run_tables(folder), prov)
+    twin = folder / "twin.json"
+    if (p.is_dir() or p.name == "twin.json") and twin.is_file() and not (folder / "metrics.json").is_file():
+        try:
+            return SavedRun(folder, {}, None, prov, json.loads(twin.read_text(encoding="utf-8")))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{twin}: not a readable twin.json ({exc})") from None
+    return SavedRun(folder, load_metrics(p), load_run_tables(folder), prov)
 
 
 def _headline(run: SavedRun) -> dict:
@@ -104,10 +113,13 @@ def _same_windows(a: SavedRun, b: SavedRun) -> bool:
 def comparison(runs: list[SavedRun], bootstrap: int = 1000) -> list[dict]:
     """Every two runs: ``{"a", "b", "same_windows", "kappa_diff", "ci95_low", "ci95_high",
     "p_value", "significant"}`` (module docstring); without shared windows only
-    ``kappa_diff`` (from the two headlines) and whether the intervals overlap."""
+    ``kappa_diff`` (from the two headlines) and whether the intervals overlap.  Twin runs
+    have no κ of their own to compare: they are left out."""
     import numpy as np
 
     from gradedge.experiments.scoring.protocol import paired_difference_windows
+
+    runs = [r for r in runs if r.twin is None]
 
     def parts(r):
         w = r.metrics["repeatability"]["headline_windows"]
@@ -165,7 +177,8 @@ HEADER = ["run", "source", "detector", "κ [95 %] (ε 0.2 m, 20 a scan)", "rate 
           "own truth P / R", "paper's count", "windows"]
 
 
-def _markdown(header, rows) -> str:
+def markdown_table(header, rows) -> str:
+    """A Markdown table of ``rows`` (lists of cells) under ``header``."""
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     return "\n".join(lines)
@@ -191,10 +204,14 @@ PAIR_HEADER = ["κ(a) − κ(b)", "difference [95 %]", "significant", "how"]
 
 def report_text(runs: list[SavedRun], pairs: list[dict]) -> str:
     """The report's tables as Markdown (what the console prints)."""
-    text = _markdown(HEADER, _rows(runs))
+    from gradedge.experiments.tools.twin_report import twin_text
+
+    scored = [r for r in runs if r.twin is None]
+    parts = [markdown_table(HEADER, _rows(scored))] if scored else []
     if pairs:
-        text += "\n\n" + _markdown(PAIR_HEADER, _pair_rows(pairs))
-    return text
+        parts.append(markdown_table(PAIR_HEADER, _pair_rows(pairs)))
+    parts += [twin_text(r.name, r.twin) for r in runs if r.twin is not None]
+    return "\n\n".join(parts)
 
 
 def _kappa_plot(runs: list[SavedRun]) -> bytes:
@@ -242,19 +259,32 @@ def write_report(runs: list[SavedRun], pairs: list[dict], out_dir) -> list[Path]
     out_dir = Path(out_dir)
     md = out_dir / "report.md"
     md.write_text("# gradedge report\n\n" + report_text(runs, pairs) + "\n", encoding="utf-8")
+    from gradedge.experiments.tools import twin_report
+
+    scored = [r for r in runs if r.twin is None]
     parts = ["<!DOCTYPE html><html><head><meta charset='utf-8'><title>gradedge report</title>",
              f"<style>{STYLE}</style></head><body><h1>gradedge report</h1>",
              f"<p>{len(runs)} saved run(s).  κ = (rate − chance) / (1 − chance): 0 is random placement, "
-             "1 every visible feature found again.</p>", _table_html(HEADER, _rows(runs))]
+             "1 every visible feature found again.</p>"]
+    if scored:
+        parts.append(_table_html(HEADER, _rows(scored)))
     if pairs:
         parts += ["<h2>Differences</h2>", _table_html(PAIR_HEADER, _pair_rows(pairs)),
                   "<p>Paired over the same windows: a bootstrap of the windows both runs scored; significant "
                   "when its 95 % interval excludes 0.  Different windows: significant when the two intervals "
                   "do not overlap (a stricter test).</p>"]
-    parts.append(_img(_kappa_plot(runs), "image/png", "kappa per run"))
+    if scored:
+        parts.append(_img(_kappa_plot(scored), "image/png", "kappa per run"))
     for r in runs:
-        parts.append(f"<h2>{html.escape(r.name)}</h2><p>{html.escape(r.source)}, detector "
-                     f"{html.escape(r.detector)}</p>")
+        if r.twin is not None:
+            log = (r.twin.get("log") or {}).get("path", "?")
+            parts += [f"<h2>{html.escape(r.name)}</h2><p>the twin of {html.escape(str(log))}: the gap on the held-out "
+                      "scans, each beside its target and the real-vs-real floor it reads against</p>",
+                      _table_html(twin_report.GAP_HEADER, twin_report.gap_rows(r.twin)),
+                      _table_html(twin_report.DETECTOR_HEADER, twin_report.detector_rows(r.twin))]
+        else:
+            parts.append(f"<h2>{html.escape(r.name)}</h2><p>{html.escape(r.source)}, detector "
+                         f"{html.escape(r.detector)}</p>")
         for fig in sorted(p for p in r.path.iterdir() if p.suffix in FIGURE_SUFFIXES):
             mime = "image/svg+xml" if fig.suffix == ".svg" else "image/png"
             parts.append(f"<figure>{_img(fig.read_bytes(), mime, fig.name)}<figcaption>{html.escape(fig.name)}"

@@ -170,6 +170,18 @@ def test_cli_end_to_end_and_deterministic(room_log, tmp_path, capsys):
 
     scene = load(tmp_path / "r0" / "latest" / "twin_scene.toml")
     assert scene.objects[0].kind == "mesh" and len(scene.poses) == 22
+    # the report shows a twin run as its gap tables, beside an ordinary run's κ table
+    code, _, err = _run(["-q", "repeatability", "--scene", "small", "--no-figures", "--out", str(tmp_path / "rep")],
+                        capsys)
+    assert code == 0, err
+    code, out, err = _run(["report", str(tmp_path / "r0" / "latest"), str(tmp_path / "rep" / "latest"),
+                           "--out", str(tmp_path / "report")], capsys)
+    assert code == 0, err
+    assert "the twin of" in out and "| dropout AUC |" in out and "| range_jump |" in out
+    assert "twin on the same features" in out and "κ [95 %]" in out  # the floor, and the other run's table
+    assert "−" not in out.split("## ")[0]  # no κ difference between a twin and a run: nothing to pair
+    page = next((tmp_path / "report").glob("*/report.html")).read_text(encoding="utf-8")
+    assert "real vs real (floor)" in page and "twin_scan.png" in page
     # another seed: other noise, other bytes
     code, _, err = _run(["twin", str(room_log), "--quick", "--no-protocol", "--no-figure", "--seed", "5",
                          "--out", str(tmp_path / "s5")], capsys)

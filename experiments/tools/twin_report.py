@@ -1,0 +1,96 @@
+"""The sim-to-real gap of a twin run as the report's tables (:mod:`gradedge.experiments.tools.report`).
+
+A twin run (``gradedge twin LOG``) writes ``twin.json``
+(:func:`gradedge.experiments.cli.cmd_twin.twin_run`) where a repeatability run writes
+``metrics.json``; the report shows it as two tables, each gap beside its target and
+the real-vs-real floor it reads against:
+
+* the sensor's gaps: returns, dropouts, range residuals (median and 90th percentile),
+  the plane residuals' KS statistic, the mixed returns at jumps;
+* the detectors' gaps: features a scan, match rates both ways (and their floor on the
+  features a re-rendered real scan can check), κ real and twin with their intervals,
+  and the ranking's Kendall τ.
+
+Only the saved file is read; a key a run does not have is shown as "—".
+"""
+
+from __future__ import annotations
+
+__all__ = ["GAP_HEADER", "DETECTOR_HEADER", "gap_rows", "detector_rows", "twin_text"]
+
+GAP_HEADER = ["gap (held-out scans)", "twin", "target", "met", "real vs real (floor)"]
+DETECTOR_HEADER = ["detector", "features a scan real / sim", "match real→sim, sim→real",
+                   "floor: real→render, render→real", "κ real [95 %]", "κ twin [95 %]"]
+
+
+def _f(v, d=3) -> str:
+    return "—" if v is None else f"{v:.{d}f}"
+
+
+def _get(d: dict, *keys):
+    for k in keys:
+        if not isinstance(d, dict):
+            return None
+        d = d.get(k)
+    return d
+
+
+def _met(twin: dict, key: str) -> tuple[str, str]:
+    t = (twin.get("targets") or {}).get(key) or {}
+    return t.get("target", ""), {True: "yes", False: "no", None: "—"}[t.get("met")]
+
+
+def gap_rows(twin: dict) -> list[list[str]]:
+    """The sensor's gaps of ``twin`` (a ``twin.json``), one row each (:data:`GAP_HEADER`)."""
+    rendered = _get(twin, "floor", "rendered", "real_vs_real") or {}
+    rows = [["hit agreement, balanced accuracy", f"{_f(twin.get('hit_agreement'))}, "
+             f"{_f(twin.get('balanced_hit_accuracy'))}", "", "",
+             "a twin that never drops: " + ", ".join(_f(_get(twin, "never_drop_baseline", k))
+                                                     for k in ("hit_agreement", "balanced_hit_accuracy"))],
+            ["dropout AUC", _f(twin.get("dropout_auc")), *_met(twin, "dropout_auc"), ""],
+            ["gaps a scan sim / real", f"{_f(twin.get('gaps_per_scan_sim'), 2)} / {_f(twin.get('gaps_per_scan_real'), 2)}",
+             "", "", ""]]
+    for key, label in (("range_residual_median_m", "range residual median (m)"),
+                       ("range_residual_p90_m", "range residual p90 (m)")):
+        rows.append([label, _f(twin.get(key)), *_met(twin, key), _f(rendered.get(key))])
+    rows.append(["KS of plane residuals sim vs real", _f(_get(twin, "plane_residuals", "ks_statistic"), 2), "", "", ""])
+    mixed = twin.get("mixed_returns") or {}
+    rows.append(["mixed returns beside a jump", _f(mixed.get("rate_test_sim")), "", "",
+                 "real " + _f(mixed.get("rate_test_real"))])
+    return rows
+
+
+def detector_rows(twin: dict) -> list[list[str]]:
+    """The detectors' gaps of ``twin``, one row each (:data:`DETECTOR_HEADER`), then the ranking's τ."""
+    floor = _get(twin, "floor", "rendered", "detectors", "detectors") or {}
+    rows = []
+    for name, d in (twin.get("detectors") or {}).items():
+        fl = (floor.get(name) or {}).get("real_vs_real") or {}
+        same = (floor.get(name) or {}).get("twin_on_same_scans") or {}
+        # the floor is taken on the features a render can check: the twin's rates on those same
+        # features stand beside it, not the overall ones
+        fl_text = "—" if not fl else (f"{_f(fl.get('match_rate_real_in_rendered'), 2)}, "
+                                      f"{_f(fl.get('match_rate_rendered_in_real'), 2)} (twin on the same features: "
+                                      f"{_f(same.get('match_rate_real_in_sim'), 2)}, "
+                                      f"{_f(same.get('match_rate_sim_in_real'), 2)})")
+
+        def kappa(which):
+            k, ci = d.get(f"kappa_{which}"), d.get(f"kappa_{which}_ci95") or [None, None]
+            return "—" if k is None else f"{k:.3f} [{_f(ci[0])}, {_f(ci[1])}]"
+
+        rows.append([name, f"{_f(d.get('features_per_scan_real'), 1)} / {_f(d.get('features_per_scan_sim'), 1)}",
+                     f"{_f(d.get('match_rate_real_in_sim'), 2)}, {_f(d.get('match_rate_sim_in_real'), 2)}", fl_text,
+                     kappa("real"), kappa("sim")])
+    tau, ci = twin.get("kendall_tau"), twin.get("kendall_tau_ci95") or [None, None]
+    if tau is not None:
+        rows.append(["ranking (Kendall τ, twin vs real)", "", "", "", f"{tau:.2f} [{_f(ci[0], 2)}, {_f(ci[1], 2)}]", ""])
+    return rows
+
+
+def twin_text(name: str, twin: dict) -> str:
+    """The two tables of one twin run as Markdown, under its name."""
+    from gradedge.experiments.tools.report import markdown_table
+
+    log = _get(twin, "log", "path") or "?"
+    return (f"## {name}: the twin of {log}\n\n" + markdown_table(GAP_HEADER, gap_rows(twin)) + "\n\n"
+            + markdown_table(DETECTOR_HEADER, detector_rows(twin)))
