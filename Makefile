@@ -79,6 +79,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/gate.py
 	$(BIN)/python benchmarks/raycast.py
 	$(BIN)/python benchmarks/multibeam.py
+	$(BIN)/python benchmarks/three_d.py
 	$(BIN)/python benchmarks/sweep.py
 	$(BIN)/python benchmarks/plugins.py
 	$(BIN)/python benchmarks/figures.py
