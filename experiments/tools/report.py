@@ -72,17 +72,30 @@ def load_run(path) -> SavedRun:
     """A complete results folder (errors name the path: see :func:`check.load_metrics`)."""
     from gradedge.experiments.tools.check import load_metrics, load_run_tables
 
+    from gradedge.experiments.config import ConfigError
+    from gradedge.experiments.results import require_complete
+
     p = Path(path)
     folder = (p if p.is_dir() else p.parent).resolve()  # results/latest: the folder it points at, by its name
+    twin_path = folder / "twin.json"
+    twin = None
+    if (p.is_dir() or p.name == "twin.json") and twin_path.is_file() and not (folder / "metrics.json").is_file():
+        require_complete(folder)  # a twin run is read only complete, as any other
+        try:
+            twin = json.loads(twin_path.read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise ConfigError(f"cannot read the twin's gaps: {exc.strerror or exc}", file=str(twin_path)) from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"not a twin.json (invalid JSON: {exc})", file=str(twin_path)) from None
+        if not isinstance(twin, dict):
+            raise ConfigError(f"not a twin.json (a JSON object of gaps expected, got {type(twin).__name__})",
+                              file=str(twin_path))
+        metrics, tables = {}, None
+    else:
+        metrics, tables = load_metrics(p), load_run_tables(folder)  # these check the run is complete
     run_json = folder / "run.json"
     prov = json.loads(run_json.read_text(encoding="utf-8")) if run_json.is_file() else {}
-    twin = folder / "twin.json"
-    if (p.is_dir() or p.name == "twin.json") and twin.is_file() and not (folder / "metrics.json").is_file():
-        try:
-            return SavedRun(folder, {}, None, prov, json.loads(twin.read_text(encoding="utf-8")))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ValueError(f"{twin}: not a readable twin.json ({exc})") from None
-    return SavedRun(folder, load_metrics(p), load_run_tables(folder), prov)
+    return SavedRun(folder, metrics, tables, prov, twin)
 
 
 def _headline(run: SavedRun) -> dict:
@@ -277,7 +290,9 @@ def write_report(runs: list[SavedRun], pairs: list[dict], out_dir) -> list[Path]
         parts.append(_img(_kappa_plot(scored), "image/png", "kappa per run"))
     for r in runs:
         if r.twin is not None:
-            log = (r.twin.get("log") or {}).get("path", "?")
+            from gradedge.experiments.tools.twin_report import twin_log
+
+            log = twin_log(r.twin)
             parts += [f"<h2>{html.escape(r.name)}</h2><p>the twin of {html.escape(str(log))}: the gap on the held-out "
                       "scans, each beside its target and the real-vs-real floor it reads against</p>",
                       _table_html(twin_report.GAP_HEADER, twin_report.gap_rows(r.twin)),

@@ -16,7 +16,7 @@ Only the saved file is read; a key a run does not have is shown as "—".
 
 from __future__ import annotations
 
-__all__ = ["GAP_HEADER", "DETECTOR_HEADER", "gap_rows", "detector_rows", "twin_text"]
+__all__ = ["GAP_HEADER", "DETECTOR_HEADER", "gap_rows", "detector_rows", "twin_log", "twin_text"]
 
 GAP_HEADER = ["gap (held-out scans)", "twin", "target", "met", "real vs real (floor)"]
 DETECTOR_HEADER = ["detector", "features a scan real / sim", "match real→sim, sim→real",
@@ -24,6 +24,7 @@ DETECTOR_HEADER = ["detector", "features a scan real / sim", "match real→sim, 
 
 
 def _f(v, d=3) -> str:
+    v = _num(v)
     return "—" if v is None else f"{v:.{d}f}"
 
 
@@ -36,13 +37,21 @@ def _get(d: dict, *keys):
 
 
 def _met(twin: dict, key: str) -> tuple[str, str]:
-    t = (twin.get("targets") or {}).get(key) or {}
-    return t.get("target", ""), {True: "yes", False: "no", None: "—"}[t.get("met")]
+    t = _get(twin, "targets", key)
+    t = t if isinstance(t, dict) else {}
+    met = t.get("met")
+    return str(t.get("target", "")), "yes" if met is True else "no" if met is False else "—"
+
+
+def _num(v):
+    """``v`` if a number (not a bool), else None: a file written by hand shows "—", never crashes."""
+    return v if isinstance(v, (int, float)) and not isinstance(v, bool) else None
 
 
 def gap_rows(twin: dict) -> list[list[str]]:
     """The sensor's gaps of ``twin`` (a ``twin.json``), one row each (:data:`GAP_HEADER`)."""
-    rendered = _get(twin, "floor", "rendered", "real_vs_real") or {}
+    rendered = _get(twin, "floor", "rendered", "real_vs_real")
+    rendered = rendered if isinstance(rendered, dict) else {}
     rows = [["hit agreement, balanced accuracy", f"{_f(twin.get('hit_agreement'))}, "
              f"{_f(twin.get('balanced_hit_accuracy'))}", "", "",
              "a twin that never drops: " + ", ".join(_f(_get(twin, "never_drop_baseline", k))
@@ -54,7 +63,8 @@ def gap_rows(twin: dict) -> list[list[str]]:
                        ("range_residual_p90_m", "range residual p90 (m)")):
         rows.append([label, _f(twin.get(key)), *_met(twin, key), _f(rendered.get(key))])
     rows.append(["KS of plane residuals sim vs real", _f(_get(twin, "plane_residuals", "ks_statistic"), 2), "", "", ""])
-    mixed = twin.get("mixed_returns") or {}
+    mixed = twin.get("mixed_returns")
+    mixed = mixed if isinstance(mixed, dict) else {}
     rows.append(["mixed returns beside a jump", _f(mixed.get("rate_test_sim")), "", "",
                  "real " + _f(mixed.get("rate_test_real"))])
     return rows
@@ -62,11 +72,16 @@ def gap_rows(twin: dict) -> list[list[str]]:
 
 def detector_rows(twin: dict) -> list[list[str]]:
     """The detectors' gaps of ``twin``, one row each (:data:`DETECTOR_HEADER`), then the ranking's τ."""
-    floor = _get(twin, "floor", "rendered", "detectors", "detectors") or {}
+    floor = _get(twin, "floor", "rendered", "detectors", "detectors")
+    floor = floor if isinstance(floor, dict) else {}
     rows = []
-    for name, d in (twin.get("detectors") or {}).items():
-        fl = (floor.get(name) or {}).get("real_vs_real") or {}
-        same = (floor.get(name) or {}).get("twin_on_same_scans") or {}
+    detectors = twin.get("detectors")
+    for name, d in (detectors if isinstance(detectors, dict) else {}).items():
+        if not isinstance(d, dict):
+            continue
+        fl = _get(floor, name, "real_vs_real")
+        same = _get(floor, name, "twin_on_same_scans")
+        fl, same = (x if isinstance(x, dict) else {} for x in (fl, same))
         # the floor is taken on the features a render can check: the twin's rates on those same
         # features stand beside it, not the overall ones
         fl_text = "—" if not fl else (f"{_f(fl.get('match_rate_real_in_rendered'), 2)}, "
@@ -75,22 +90,30 @@ def detector_rows(twin: dict) -> list[list[str]]:
                                       f"{_f(same.get('match_rate_sim_in_real'), 2)})")
 
         def kappa(which):
-            k, ci = d.get(f"kappa_{which}"), d.get(f"kappa_{which}_ci95") or [None, None]
-            return "—" if k is None else f"{k:.3f} [{_f(ci[0])}, {_f(ci[1])}]"
+            k, ci = _num(d.get(f"kappa_{which}")), d.get(f"kappa_{which}_ci95")
+            lo, hi = ci if isinstance(ci, (list, tuple)) and len(ci) == 2 else (None, None)
+            return "—" if k is None else f"{k:.3f} [{_f(lo)}, {_f(hi)}]"
 
         rows.append([name, f"{_f(d.get('features_per_scan_real'), 1)} / {_f(d.get('features_per_scan_sim'), 1)}",
                      f"{_f(d.get('match_rate_real_in_sim'), 2)}, {_f(d.get('match_rate_sim_in_real'), 2)}", fl_text,
                      kappa("real"), kappa("sim")])
-    tau, ci = twin.get("kendall_tau"), twin.get("kendall_tau_ci95") or [None, None]
+    tau, ci = _num(twin.get("kendall_tau")), twin.get("kendall_tau_ci95")
+    lo, hi = ci if isinstance(ci, (list, tuple)) and len(ci) == 2 else (None, None)
     if tau is not None:
-        rows.append(["ranking (Kendall τ, twin vs real)", "", "", "", f"{tau:.2f} [{_f(ci[0], 2)}, {_f(ci[1], 2)}]", ""])
+        rows.append(["ranking (Kendall τ, twin vs real)", "", "", "", f"{tau:.2f} [{_f(lo, 2)}, {_f(hi, 2)}]", ""])
     return rows
+
+
+def twin_log(twin: dict) -> str:
+    """The path of the log ``twin`` was built from, as saved ("?" where it is not)."""
+    log = _get(twin, "log", "path")
+    return str(log) if log is not None else "?"
 
 
 def twin_text(name: str, twin: dict) -> str:
     """The two tables of one twin run as Markdown, under its name."""
     from gradedge.experiments.tools.report import markdown_table
 
-    log = _get(twin, "log", "path") or "?"
+    log = twin_log(twin)
     return (f"## {name}: the twin of {log}\n\n" + markdown_table(GAP_HEADER, gap_rows(twin)) + "\n\n"
             + markdown_table(DETECTOR_HEADER, detector_rows(twin)))

@@ -225,6 +225,32 @@ def test_the_match_floor_of_a_scan_against_itself_is_one_and_falls_with_a_shift(
     assert min(floor["detectors"]["range_jump"]["real_vs_real"].values()) >= 0.9
 
 
+def test_the_report_reads_a_twin_run_only_complete_and_never_crashes_on_its_values(tmp_path, capsys):
+    def folder(name, twin, complete=True):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "twin.json").write_text(json.dumps(twin), encoding="utf-8")
+        if complete is not None:
+            (d / "run.json").write_text(json.dumps({"complete": complete}), encoding="utf-8")
+        return d
+
+    odd = {"targets": {"dropout_auc": {"target": ">= 0.85", "met": "x"}, "range_residual_p90_m": []},
+           "kendall_tau": 0.5, "kendall_tau_ci95": [1.0], "log": "not a table", "mixed_returns": [1],
+           "detectors": {"a": {"kappa_real": 0.1, "kappa_real_ci95": [0.0], "features_per_scan_real": "many"},
+                         "b": 3},
+           "floor": {"rendered": {"detectors": {"detectors": {"a": []}}}}}
+    code, out, err = _run(["report", str(folder("odd", odd)), "--out", str(tmp_path / "rep")], capsys)
+    assert code == 0, err
+    assert "| a | — / — |" in out and "0.100 [—, —]" in out and "0.50 [—, —]" in out
+    for name, twin, complete, words in (("list", [1, 2], True, "twin.json: not a twin.json (a JSON object of gaps "
+                                                                 "expected, got list)"),
+                                        ("killed", {}, False, "run.json: expected \"complete\": true"),
+                                        ("bare", {}, None, "run.json: missing; only a complete result")):
+        code, out, err = _run(["report", str(folder(name, twin, complete)), "--out", str(tmp_path / "rep")], capsys)
+        assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err
+        assert f"{name}/{words}" in err, err
+
+
 def test_bad_input_errors_name_the_file(tmp_path, capsys):
     code, _, err = _run(["twin", str(tmp_path / "nope.log"), "--out", str(tmp_path)], capsys)
     assert code == 2 and "nope.log" in err and "no such file" in err
