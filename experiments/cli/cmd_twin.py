@@ -54,6 +54,7 @@ def twin_run(path, folder: Path, read, resolution: float = 0.03, seed: int = 0, 
     # what the real sensor itself reproduces of the detectors' features, for the match rates to read against
     report["floor"]["rendered"]["detectors"] = detectors.feature_floor(twin.test, twin.rendered, twin.test_sim,
                                                                        MATCH_DETECTORS, seed)
+    report["match_ablation"] = detectors.sensor_ablation(twin, MATCH_DETECTORS, seed)
     if twin.registered_sim is not None:
         # how much of the match rates' gap the held-out poses' error is (a diagnostic, as the range's)
         at_reg = detectors.feature_gap(twin.test, twin.test.ranges, twin.registered_sim, seed=seed)

@@ -22,6 +22,8 @@ Per detector, on the held-out scans and the twin's scans at the same poses:
   on the beams the render covers, beside the twin's on the same scans and beams: what
   the real sensor itself reproduces across a small move, so the twin's rates read
   against it;
+* which part of the twin's sensor model the match rates come from
+  (:func:`sensor_ablation`: the map alone, then noise, dropouts, mixed returns);
 * ``kendall_tau`` of the detectors' κ ranking sim against real, its interval from
   :data:`TAU_DRAWS` draws of each κ within its own interval (normal, independent).
 """
@@ -36,8 +38,8 @@ import numpy as np
 
 import gradedge as ge
 
-__all__ = ["DETECTORS", "MATCH_BEAMS", "TAU_DRAWS", "scan_features", "feature_gap", "feature_floor", "protocol_gap",
-           "kendall"]
+__all__ = ["DETECTORS", "MATCH_BEAMS", "TAU_DRAWS", "ABLATION", "scan_features", "feature_gap", "feature_floor",
+           "sensor_ablation", "protocol_gap", "kendall"]
 
 DETECTORS = ("gradient", "range_jump", "breakpoint", "planar")
 MATCH_BEAMS = 2
@@ -110,39 +112,87 @@ def _covered(features: list, covered: np.ndarray) -> list:
 
 
 def feature_floor(scans, pairs: list, sim: np.ndarray, names=("range_jump", "gradient"), seed: int = 0) -> dict:
-    """The match rates' real-vs-real floor on ``pairs``
+    """A real-vs-real floor of the match rates on ``pairs``
     (:func:`gradedge.experiments.twin.gap.rendered_pairs` of the held-out ``scans``
-    against the build half): per detector, the share of its own features on a held-out
-    real scan found within MATCH_BEAMS beams on the build scan re-rendered from that scan's
-    pose (``real_vs_real``, both ways), and the same shares against the twin's scan ``sim``
-    at that pose (``twin_on_same_scans``).
+    against the build half), for the features a render can check: per detector, the
+    share of its own features on a held-out real scan found within MATCH_BEAMS beams
+    among the own features of the build scan re-rendered from that scan's pose
+    (``real_vs_real``, both ways), and the same shares against the twin's scan ``sim`` at
+    that pose (``twin_on_same_scans``, on the same features).
 
-    Own features only (free edges apart): a beam no build return lands on is a hole in
-    the render, whose edges would be free edges of nothing real.  And only features whose
-    beams within MATCH_BEAMS are all *covered* — the render has a return there, or the
-    real scan has none either — on both sides of each comparison, so the twin is read on
-    exactly the beams its floor is."""
+    The render is the surface the build scan's returns trace, and where a beam meets
+    none of its segments (beside a jump, which no segment crosses) the nearest return
+    within half an increment (:func:`gradedge.experiments.twin.gap.render`).  Own
+    features only (free edges apart): a beam that still meets nothing is a hole in the
+    render, whose edges would be free edges of nothing real.  A feature is *counted*
+    only where its beams within MATCH_BEAMS are all covered — the render has a return
+    there, or the real scan has none either — and is matched against every own feature
+    of the other scan; ``features_checked_share`` says what share of the real scans'
+    own features that leaves, since the rest (beside an edge the other viewpoint does
+    not see, or a hole of the render) are not read here at all."""
     from gradedge.experiments.config import DetectorConfig
 
     if not pairs:
         return {"scans": 0, "note": "no test scan has a build scan near enough"}
     rows = np.array([p[0] for p in pairs], dtype=np.int64)
     sub = scans.subset(rows)
-    rendered = np.stack([p[4] for p in pairs])  # the surface render: as smooth as the surface was
+    surface, points = np.stack([p[4] for p in pairs]), np.stack([p[3] for p in pairs])
+    rendered = np.where(np.isfinite(surface), surface, points)  # the surface, else the nearest return
     covered = np.isfinite(rendered) | ~np.isfinite(sub.ranges)
     rendered = np.where(np.isfinite(rendered), rendered, np.inf)  # a beam nothing lands on: no return
     out = {"scans": int(rows.size), "match_beams": MATCH_BEAMS,
            "beams_covered": float(np.mean(covered)), "detectors": {}}
     for name in names:
         d = DetectorConfig(name=name)
-        real, floor, twin = (_covered(_own(scan_features(sub, r, d, seed)), covered)
-                             for r in (sub.ranges, rendered, sim[rows]))
+        real, floor, twin = (_own(scan_features(sub, r, d, seed)) for r in (sub.ranges, rendered, sim[rows]))
+        checked = {k: _covered(v, covered) for k, v in (("real", real), ("floor", floor), ("twin", twin))}
+        n_real = sum(i.size for i, _ in real)
         out["detectors"][name] = {
-            "features_per_scan_real": float(np.mean([i.size for i, _ in real])),
-            "real_vs_real": {"match_rate_real_in_rendered": _match_share(real, floor),
-                             "match_rate_rendered_in_real": _match_share(floor, real)},
-            "twin_on_same_scans": {"match_rate_real_in_sim": _match_share(real, twin),
-                                   "match_rate_sim_in_real": _match_share(twin, real)}}
+            "features_per_scan_real": float(np.mean([i.size for i, _ in checked["real"]])),
+            "features_checked_share": sum(i.size for i, _ in checked["real"]) / n_real if n_real else None,
+            "real_vs_real": {"match_rate_real_in_rendered": _match_share(checked["real"], floor),
+                             "match_rate_rendered_in_real": _match_share(checked["floor"], real)},
+            "twin_on_same_scans": {"match_rate_real_in_sim": _match_share(checked["real"], twin),
+                                   "match_rate_sim_in_real": _match_share(checked["twin"], real)}}
+    return out
+
+
+#: The twin's sensor model built up part by part (:func:`sensor_ablation`).
+ABLATION = ("map only", "map + noise", "map + noise + dropouts", "the twin")
+
+
+def sensor_ablation(twin, names=("range_jump", "gradient"), seed: int = 0) -> dict:
+    """Which part of the twin's sensor model its match rates come from: per detector and
+    step of :data:`ABLATION` — the map's noise-free ranges, then σ(r) noise with its tail,
+    then the dropouts, then the mixed returns (the twin itself) — the features a scan
+    and the match rates both ways (all features, and the own ones) against the held-out
+    real scans.  A rate that moves little from the map alone is the map's (the
+    geometry); one that falls as noise comes in is set by features the noise places,
+    which no twin reproduces sample for sample (nor does the real sensor from scan to
+    scan).  ``twin``: a :class:`gradedge.experiments.twin.build.Twin`; each step draws
+    from the seed the twin's own scans draw from."""
+    from gradedge.experiments.config import DetectorConfig
+    from gradedge.experiments.twin import fit
+
+    test, cast = twin.test, twin.test_cast
+    none = np.zeros_like(twin.p_drop)
+    variants = {"map only": np.where(np.isfinite(cast.ranges) & (cast.ranges <= test.range_max), cast.ranges, np.inf),
+                "map + noise": fit.simulate(cast, twin.noise, none, test.range_max, seed),
+                "map + noise + dropouts": fit.simulate(cast, twin.noise, twin.p_drop, test.range_max, seed),
+                "the twin": twin.test_sim}
+    out = {}
+    for name in names:
+        d = DetectorConfig(name=name)
+        real = scan_features(test, test.ranges, d, seed)
+        rows = {}
+        for step in ABLATION:
+            sim = scan_features(test, variants[step], d, seed)
+            rows[step] = {"features_per_scan_sim": float(np.mean([i.size for i, _ in sim])),
+                          "match_rate_real_in_sim": _match_share(real, sim),
+                          "match_rate_sim_in_real": _match_share(sim, real),
+                          "match_rate_own_real_in_sim": _match_share(_own(real), sim),
+                          "match_rate_own_sim_in_real": _match_share(_own(sim), real)}
+        out[name] = {"features_per_scan_real": float(np.mean([i.size for i, _ in real])), "steps": rows}
     return out
 
 

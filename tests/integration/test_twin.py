@@ -165,6 +165,14 @@ def test_cli_end_to_end_and_deterministic(room_log, tmp_path, capsys):
     assert mf["scans"] > 0 and set(mf["detectors"]) == {"range_jump", "gradient"}
     for row in mf["detectors"].values():
         assert all(0.0 <= v <= 1.0 for v in (*row["real_vs_real"].values(), *row["twin_on_same_scans"].values()))
+        assert 0.0 < row["features_checked_share"] <= 1.0
+    # the sensor model part by part, its last step the twin itself
+    ab = r["match_ablation"]
+    assert set(ab) == {"range_jump", "gradient"}
+    for name, row in ab.items():
+        assert list(row["steps"]) == ["map only", "map + noise", "map + noise + dropouts", "the twin"]
+        twin_step = row["steps"]["the twin"]
+        assert twin_step["match_rate_real_in_sim"] == r["detectors"][name]["match_rate_real_in_sim"]
     # the scene file the twin writes is a scene the loader reads, with the held-out poses
     from gradedge.scenes import load
 
@@ -207,8 +215,9 @@ def test_the_match_floor_of_a_scan_against_itself_is_one_and_falls_with_a_shift(
     from gradedge.experiments.twin.detectors import feature_floor
 
     test = read_log(room_log).halves()[1]
-    own = [(i, i, 0.0, None, gap.render_surface(test.ranges[i], test.origins[i], test.headings[i], test.origins[i],
-                                                test.headings[i], test.angle_min, test.angle_increment))
+    own = [(i, i, 0.0, np.full(test.n_beams, np.nan),
+            gap.render_surface(test.ranges[i], test.origins[i], test.headings[i], test.origins[i], test.headings[i],
+                               test.angle_min, test.angle_increment))
            for i in range(len(test))]
     same = feature_floor(test, own, test.ranges)
     shifted = feature_floor(test, own, np.roll(test.ranges, 6, axis=1))  # every feature 6 beams off
@@ -223,6 +232,27 @@ def test_the_match_floor_of_a_scan_against_itself_is_one_and_falls_with_a_shift(
     floor = feature_floor(test, gap.rendered_pairs(test, build), test.ranges)
     assert floor["scans"] == len(test)
     assert min(floor["detectors"]["range_jump"]["real_vs_real"].values()) >= 0.9
+    assert 0.5 <= floor["detectors"]["range_jump"]["features_checked_share"] <= 1.0
+
+
+def test_the_surface_render_from_another_pose_is_the_walls_closed_form():
+    # a straight wall y = 6 seen from the origin, rendered from 0.2 m away and turned 3
+    # degrees: each beam that meets the seen part of the wall reads its exact range there
+    from tests.helpers import ray_polygon
+
+    inc, n = math.radians(0.5), 361
+    angle_min = -math.pi / 2
+    wall = np.array([[-30.0, 6.0], [30.0, 6.0]])
+    bearings = angle_min + inc * np.arange(n)
+    seen = ray_polygon(wall, [0.0, 0.0], bearings, closed=False)
+    origin, heading = np.array([0.2, -0.1]), math.radians(3.0)
+    got = gap.render_surface(seen, np.zeros(2), 0.0, origin, heading, angle_min, inc)
+    exact = ray_polygon(wall, origin, heading + bearings, closed=False)
+    x_hit = origin[0] + exact * np.cos(heading + bearings)  # where the exact beam meets the wall
+    inside = np.isfinite(exact) & (np.abs(x_hit) < 27.0)  # away from the wall's ends
+    hit = np.isfinite(got)
+    assert hit.sum() > 150 and not (hit & ~np.isfinite(exact)).any()
+    np.testing.assert_allclose(got[hit & inside], exact[hit & inside], rtol=1e-12, atol=1e-9)
 
 
 def test_the_report_reads_a_twin_run_only_complete_and_never_crashes_on_its_values(tmp_path, capsys):
