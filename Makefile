@@ -25,7 +25,8 @@ $(STAMP): pyproject.toml setup.py $(KERNEL_C) $(ASSOC_C) $(PROTOCOL_C) $(EMBREE_
 	@# the install matching every wheel's tags of a large index; a current one, ~1 s to fetch,
 	@# resolves the same set in a third of that; and the build backend the project names
 	@# (pyproject's build-system), so pip builds in this venv, not in a fresh one each time
-	$(BIN)/python -m pip install -qq --disable-pip-version-check --upgrade 'pip>=24' 'setuptools>=77'
+	@# (no --upgrade: once they are there, a rebuild of the stamp asks no index for them)
+	$(BIN)/python -m pip install -qq --disable-pip-version-check 'pip>=24' 'setuptools>=77'
 	$(BIN)/python -m pip install -qq --disable-pip-version-check --no-compile --no-build-isolation -e '.[dev]'
 	@# byte-compile what was installed on every core (pip compiles file by file: 12 s against 7),
 	@# but for what no run imports: pip, setuptools, pybullet's gym examples, the packages'
@@ -33,7 +34,7 @@ $(STAMP): pyproject.toml setup.py $(KERNEL_C) $(ASSOC_C) $(PROTOCOL_C) $(EMBREE_
 	@# failing test and one test import (they compile as they are imported, below); a file that
 	@# does not compile (a package's Python 2 test data) is skipped, as pip skips it
 	-$(BIN)/python -m compileall -q -j 0 \
-		-x '/site-packages/((pip|setuptools|pkg_resources|_distutils_hack|pybullet_envs|pybullet_examples|pybullet_utils|pygments|sympy|sqlalchemy|alembic|mako|tzdata)/|.*/tests?/)' \
+		-x '/site-packages/((pip|setuptools|pkg_resources|pybullet_envs|pybullet_examples|pybullet_utils|pygments|sympy|sqlalchemy|alembic|mako|tzdata)/|.*/tests?/)' \
 		$(VENV)/lib > /dev/null
 	@# and the project's own sources (an editable install runs them from here): where
 	@# PYTHONDONTWRITEBYTECODE is set, as on CI machines, nothing else caches them and every
