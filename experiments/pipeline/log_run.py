@@ -37,7 +37,7 @@ from gradedge.experiments.scoring.metrics import score_metrics, spread_stats
 from gradedge.experiments.sources.log_config import ReadOptions
 from gradedge.experiments.scoring.window import WindowScore, detector_kwargs, scan_features, score_window
 
-__all__ = ["LogRepeatabilityResult", "LogScorer", "run_log_repeatability", "CHANCE_STREAM"]
+__all__ = ["LogRepeatabilityResult", "LogScorer", "log_window_score", "run_log_repeatability", "CHANCE_STREAM"]
 
 CHANCE_STREAM = 1000
 
@@ -149,6 +149,29 @@ def run_log_repeatability(path, config: ExperimentConfig | RunConfig | None = No
     return run_experiment(run, progress=progress, variants=variants)
 
 
+def log_window_score(run: RunConfig, window, w: int, variants: bool = False, scored: dict | None = None):
+    """``(score, timings)``: window ``w`` (a :class:`~gradedge.experiments.sources.frames.Window`
+    of a log) scored (:func:`~gradedge.experiments.scoring.window.score_window`, chance
+    draws from ``[seed, CHANCE_STREAM, w]``), each chain scan detected with its own seed
+    (:func:`~gradedge.experiments.scoring.window.detector_kwargs`) unless ``scored``
+    (frame index -> ScanFeatures, updated here) has it already; ``timings`` the
+    seconds of the detection (``detect_s``) and the scoring (``score_s``)."""
+    cfg = run.experiment
+    scored = {} if scored is None else scored
+    t1 = time.perf_counter()
+    scans = []
+    for f in window.frames:
+        if f.index not in scored:
+            scan = f.rings[0]
+            kw = detector_kwargs(cfg.detector, cfg.seed, f.index)
+            detection = ge.detect_scan(scan, detector=cfg.detector.name, **kw)
+            scored[f.index] = scan_features(scan, detection, cfg.features.side, cfg.features.gaps, variants, f.index)
+        scans.append(scored[f.index])
+    t2 = time.perf_counter()
+    ws = score_window(scans, cfg.radii, [cfg.seed, CHANCE_STREAM, w], cfg.chance_draws, index=w)
+    return ws, {"detect_s": t2 - t1, "score_s": time.perf_counter() - t2}
+
+
 class LogScorer:
     """Scores a :class:`~gradedge.experiments.sources.frames.LogSource`'s windows as they
     come (:meth:`add`), then the run (:meth:`finish`); each chain scan is detected once,
@@ -161,24 +184,20 @@ class LogScorer:
         self._scored: dict = {}  # frame index -> ScanFeatures, for the windows still to come
 
     def add(self, window) -> None:
-        cfg = self.run.experiment
-        t1 = time.perf_counter()
-        scored = []
-        for f in window.frames:
-            if f.index not in self._scored:
-                scan = f.rings[0]
-                detection = ge.detect_scan(scan, detector=cfg.detector.name,
-                                           **detector_kwargs(cfg.detector, cfg.seed, f.index))
-                self._scored[f.index] = scan_features(scan, detection, cfg.features.side, cfg.features.gaps,
-                                                      self.variants, f.index)
-            scored.append(self._scored[f.index])
-        t2 = time.perf_counter()
-        self.timings["detect_s"] += t2 - t1
-        w = len(self.windows)
-        self.windows.append(score_window(scored, cfg.radii, [cfg.seed, CHANCE_STREAM, w], cfg.chance_draws, index=w))
-        self.timings["score_s"] += time.perf_counter() - t2
+        ws, timings = log_window_score(self.run, window, len(self.windows), self.variants, self._scored)
+        self.add_scored(ws, timings)
         keep = {f.index for f in window.frames[self.run.windows.stride:]}
         self._scored = {k: v for k, v in self._scored.items() if k in keep}
+
+    def add_scored(self, window: WindowScore, timings: dict) -> None:
+        """Add a window scored elsewhere (:func:`log_window_score`, on a cluster's worker:
+        :mod:`gradedge.experiments.pipeline.window_tasks`), the next in the log's order, with
+        the seconds it took (``detect_s``, ``score_s``)."""
+        if window.index != len(self.windows):
+            raise ValueError(f"window {window.index} added as window {len(self.windows)}: windows come in order")
+        self.windows.append(window)
+        for k in ("detect_s", "score_s"):
+            self.timings[k] += timings[k]
 
     def finish(self) -> LogRepeatabilityResult:
         src = self.source

@@ -36,7 +36,7 @@ from gradedge.experiments.scoring.features import features_from_events, free_fea
 from gradedge.experiments.scoring.window import detector_kwargs
 
 __all__ = ["ProtocolSettings", "FrameFeatures", "RunResult", "ProtocolRun", "run", "PROTOCOL_VERSION", "frame_features", "own_truth",
-           "PROTOCOL_STREAM", "TRUTH_CREASE_DEG", "TRUTH_CURVE_DEG"]
+           "window_views", "PROTOCOL_STREAM", "TRUTH_CREASE_DEG", "TRUTH_CURVE_DEG"]
 
 #: The protocol's rules, as ``metrics.json``'s ``repeatability.protocol_version`` says and a
 #: golden file records (a golden of other rules is another experiment): 1 the first; 2
@@ -160,6 +160,16 @@ def _views(features: list, visible: list) -> list:
             vis[j, seen[_near_any(f.points[seen], pts, FREE_EDGE_RADIUS_M)]] = False
         out.append(protocol.ScanView(f.points, c, vis, ff.index, ff.strength, ff.free, f.pose, ff.places))
     return out
+
+
+def window_views(window, detector, seed: int, side: str = "near", gaps: bool = True) -> tuple[list, list]:
+    """``(features, views)`` of one window (a :class:`~gradedge.experiments.sources.frames.Window`):
+    each frame's :class:`FrameFeatures` (:func:`frame_features`, or ``detector.features``
+    of a detector that places its own, the oracle) and the protocol's
+    :class:`~gradedge.experiments.scoring.protocol.ScanView` of each (:func:`_views`)."""
+    ffs = [detector.features(f, seed) if hasattr(detector, "features") else
+           frame_features(f, detector, seed, side, gaps) for f in window.frames]
+    return ffs, _views(ffs, window.visible)
 
 
 def _near_any(points: np.ndarray, others: np.ndarray, radius: float) -> np.ndarray:
@@ -349,18 +359,20 @@ class ProtocolRun:
 
     def add(self, window) -> None:
         t1 = time.perf_counter()
-        d = self.detector
-        ffs = [d.features(f, self.seed) if hasattr(d, "features") else
-               frame_features(f, d, self.seed, self.side, self.gaps) for f in window.frames]
+        ffs, views = window_views(window, self.detector, self.seed, self.side, self.gaps)
         self.features.append(ffs)
-        self.views.append(_views(ffs, window.visible))
+        self.views.append(views)
         self.timings["detect_s"] += time.perf_counter() - t1
 
-    def finish(self) -> RunResult:
+    def finish(self, score: protocol.ProtocolScore | None = None) -> RunResult:
+        """The run's result; ``score``: its table computed elsewhere from the same windows'
+        views (:mod:`gradedge.experiments.pipeline.window_tasks`, on a cluster, with
+        :attr:`features` appended there), else scored here from :attr:`views`."""
         settings, seed, features = self.settings, self.seed, self.features
         t1 = time.perf_counter()
-        score = protocol.score(self.views, [seed, PROTOCOL_STREAM], settings.eps_m, settings.counts, settings.draws,
-                               settings.bootstrap)
+        if score is None:
+            score = protocol.score(self.views, [seed, PROTOCOL_STREAM], settings.eps_m, settings.counts,
+                                   settings.draws, settings.bootstrap)
         truth = None
         if self.source.kind == "scene" and self.source.dimension == 2:
             every = [ff for w in features for ff in w]

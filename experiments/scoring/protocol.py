@@ -50,7 +50,9 @@ the same windows, :func:`paired_difference` resamples the windows once for both.
 
 Inputs are plain arrays (:class:`ScanView`), so the protocol knows nothing of where
 the scans came from: a simulated scene's visibility is computed from its meshes, a
-real log's from the scans themselves (:func:`visible_in_scan`).
+real log's from the scans themselves (:func:`visible_in_scan`).  A table is scored in
+parts, each a window's (selections, cells) or the windows' together (which counts
+select what ``None`` does, the bootstrap): a cluster runs the former on its workers.
 
 Two paths
 ---------
@@ -83,7 +85,8 @@ from gradedge.experiments.scoring.protocol_stats import summary as _summary
 
 __all__ = ["ScanView", "EPS_M", "COUNTS", "HEADLINE_EPS_M", "HEADLINE_COUNT", "BOOTSTRAP", "DRAWS",
            "suppress", "select", "match_count", "window_pairs", "score", "ProtocolScore", "paired_difference",
-           "paired_difference_windows", "window_parts", "kappa", "KERNEL"]
+           "paired_difference_windows", "window_parts", "kappa", "KERNEL", "window_selections", "selects_all",
+           "table_keys", "window_cells", "table_rows"]
 
 #: ``"c"`` when the compiled inner loops (:mod:`gradedge.experiments.scoring.protocol_fast`,
 #: ``_protocol*.c``) are built and ``GRADEDGE_KERNEL=python`` is not set, else
@@ -434,75 +437,97 @@ def cell_key(eps: float, count: int | None) -> list:
 
 
 def _score_table(out: "ProtocolScore", windows: list, seed, draws: int, bootstrap: int, fast: bool, orders, pool):
-    """The rows of :func:`score` into ``out`` (its loop; ``fast``: the compiled path, with
-    each view's strength ``orders`` and the ``pool`` of :func:`_compiled_cells`)."""
+    """The rows of :func:`score` into ``out``, ε by ε, from the table's parts
+    (:func:`window_selections`, :func:`table_keys`, :func:`window_cells`,
+    :func:`table_rows`: what a cluster runs window by window).  ``fast``: the compiled
+    path, with each view's strength ``orders`` and the ``pool`` of :func:`_compiled_cells`.
+
+    At each ε, every selection is made first (on the compiled path from the neighbour
+    lists of each view's own features alone, :func:`_suppress_among`), which decides
+    which counts select what ``None`` does; then the cells: on the compiled path each
+    window's views get their full neighbour lists once, for the uniform draws of every
+    distinct count, and drop them before the next window's (a dense 3-D sweep's lists at
+    1 m run to hundreds of MB a view, so only one window's are held at a time).  Each
+    cell draws from ``seed + [w] + cell_key(e, key)`` and its bootstrap from
+    ``seed + [10**6] + cell_key(e, key)``: the order of the work moves no number."""
     seed = list(seed)
-    if fast:
-        _score_table_compiled(out, windows, seed, draws, bootstrap, orders, pool)
-        return
-
-    def chose(e, c):  # every window's selection
-        return [[select(v, e, c) for v in win] for win in windows]
-
+    n = len(windows)
     for e in out.eps:
-        every = None  # the selection of count None at this ε, once needed
-        done: dict = {}  # count (None: all) -> its cells and summary, already scored at this ε
-        for c in out.counts:
-            chosen = chose(e, c)
-            if c is None or every is None:
-                every = chosen if c is None else chose(e, None)
-            alls = c is None or all(np.array_equal(s, a) for ss, aa in zip(chosen, every) for s, a in zip(ss, aa))
-            key = None if alls else c
-            ck = cell_key(e, key)
-            if key not in done:
-                cells = [score_cell(win, e, c, draws, np.random.default_rng(seed + [w] + ck),
-                                    selected=sel) for w, (win, sel) in enumerate(zip(windows, chosen))]
-                rng = np.random.default_rng(seed + [10**6] + ck)
-                done[key] = cells, _summary(cells, rng, bootstrap, batched=False)
-            cells, summary = done[key]
-            _add_row(out, e, c, cells, summary)
-        for win in windows:  # this ε's neighbour lists are done with
-            for v in win:
-                v.forget_neighbours(e)
+        chosen = [window_selections(win, e, out.counts, None if orders is None else orders[w])
+                  for w, win in enumerate(windows)]
+        keys, first = table_keys([selects_all(ch) for ch in chosen], out.counts)
+        if fast:
+            tasks = [(w, key) for w in range(n) for key in first]
+            sel = {k: [ch[c] for ch in chosen] for k, c in first.items()}
+            got = _compiled_cells(windows, e, draws, seed, tasks, sel, first, pool)
+        else:
+            got = {(w, key): cell for w, (win, ch) in enumerate(zip(windows, chosen))
+                   for key, cell in window_cells(win, w, e, draws, seed, ch, first).items()}
+        table_rows(out, e, keys, first, {key: [got[(w, key)] for w in range(n)] for key in first}, seed, bootstrap)
+
+
+def window_selections(views: list[ScanView], eps: float, counts, orders: list | None = None) -> dict:
+    """``{count: [selection of each view]}``: one window's :func:`select` at ``eps`` for
+    every count of ``counts`` and for ``None`` (all), the sample indices each view keeps.
+    On the compiled path from each view's strength order (``orders``, computed here when
+    None) and the neighbour lists of its own features alone (:func:`_suppress_among`);
+    on the reference path by :func:`select`, whose full neighbour lists stay cached."""
+    wanted = list(dict.fromkeys([*counts, None]))
+    if not _compiled():
+        return {c: [select(v, eps, c) for v in views] for c in wanted}
+    orders = [_strength_order(v) for v in views] if orders is None else orders
+    return {c: [_suppress_among(v, o, eps, c) for v, o in zip(views, orders)] for c in wanted}
+
+
+def selects_all(chosen: dict) -> dict:
+    """``{count: bool}`` of one window's :func:`window_selections`: whether the count
+    selects in every view what ``None`` does (no view has more after suppression)."""
+    every = chosen[None]
+    return {c: c is None or all(np.array_equal(s, a) for s, a in zip(sel, every)) for c, sel in chosen.items()}
+
+
+def table_keys(same: list, counts) -> tuple[dict, dict]:
+    """The cross-window part of a table at one ε: ``(keys, first)`` from every window's
+    :func:`selects_all` (``same``, one dict per window).  ``keys[count]`` is the key of
+    the count's cells — ``None`` when it selects what ``None`` does in every window (the
+    same selection is the same experiment: ``None``'s cells, draws and bootstrap) —
+    ``first[key]`` the first count of ``counts`` with that key, the one its cells are
+    scored for."""
+    keys, first = {}, {}
+    for c in counts:
+        keys[c] = None if all(s[c] for s in same) else c
+        first.setdefault(keys[c], c)
+    return keys, first
+
+
+def window_cells(views: list[ScanView], w: int, eps: float, draws: int, seed: list, chosen: dict,
+                 first: dict) -> dict:
+    """``{key: WindowCell}``: window ``w``'s cells at ``eps`` (:func:`score_cell`), one per
+    key of :func:`table_keys`'s ``first``, each with the selection ``chosen[first[key]]``
+    (its :func:`window_selections`) and drawing from ``seed + [w] + cell_key(eps, key)``;
+    the views' neighbour lists at ``eps`` are dropped after."""
+    out = {key: score_cell(views, eps, c, draws, np.random.default_rng(list(seed) + [w] + cell_key(eps, key)),
+                           selected=chosen[c]) for key, c in first.items()}
+    for v in views:
+        v.forget_neighbours(eps)
+    return out
+
+
+def table_rows(out: "ProtocolScore", eps: float, keys: dict, first: dict, cells: dict, seed: list,
+               bootstrap: int) -> None:
+    """The rows of ``out`` at ``eps``, one per count in ``out.counts``' order, from every
+    window's cells of each key (``cells[key]``, in window order): each key's summary
+    over the windows (the bootstrap, from ``seed + [10**6] + cell_key(eps, key)``)."""
+    done = {key: _summary(cells[key], np.random.default_rng(list(seed) + [10**6] + cell_key(eps, key)), bootstrap,
+                          batched=_compiled()) for key in first}
+    for c in out.counts:
+        _add_row(out, eps, c, cells[keys[c]], done[keys[c]])
 
 
 def _add_row(out: "ProtocolScore", e: float, c, cells: list, summary: dict) -> None:
     out.cells[(e, c)] = cells
     short = [len(s) for cell in cells for s in cell.selected if c is not None and len(s) < c]
     out.rows.append({"eps_m": e, "count": c, **copy.deepcopy(summary), "scans_below_count": len(short)})
-
-
-def _score_table_compiled(out: "ProtocolScore", windows: list, seed: list, draws: int, bootstrap: int, orders,
-                          pool) -> None:
-    """:func:`_score_table` on the compiled path: the same numbers, window by window.
-
-    At each ε, every selection is made first, from the neighbour lists of each view's own
-    features alone (:func:`_suppress_among`), which decide which counts select what
-    ``None`` does; then each window's views get their full neighbour lists once, for the
-    uniform draws of every distinct count, and drop them before the next window's: a
-    dense 3-D sweep's lists at 1 m run to hundreds of MB a view, so only one window's are
-    held at a time.  Each cell still draws from ``seed + [w] + cell_key(e, key)`` and its
-    bootstrap from ``seed + [10**6] + cell_key(e, key)``: the order of the work moves no
-    number."""
-    for e in out.eps:
-        wanted = list(dict.fromkeys([*out.counts, None]))
-        chosen = {c: [[_suppress_among(v, o, e, c) for v, o in zip(win, win_o)] for win, win_o in zip(windows, orders)]
-                  for c in wanted}
-        keys, first = {}, {}  # count -> its cells' key (None: it selects what None does); key -> its first count
-        for c in out.counts:
-            alls = c is None or all(np.array_equal(s, a) for ss, aa in zip(chosen[c], chosen[None])
-                                    for s, a in zip(ss, aa))
-            keys[c] = None if alls else c
-            first.setdefault(keys[c], c)
-        tasks = [(w, key) for w in range(len(windows)) for key in first]
-        got = _compiled_cells(windows, e, draws, seed, tasks, {k: chosen[c] for k, c in first.items()}, first, pool)
-        done = {}
-        for key in first:
-            cells = [got[(w, key)] for w in range(len(windows))]
-            rng = np.random.default_rng(seed + [10**6] + cell_key(e, key))
-            done[key] = cells, _summary(cells, rng, bootstrap, batched=True)
-        for c in out.counts:
-            _add_row(out, e, c, *done[keys[c]])
 
 
 def _suppress_among(view: ScanView, order: np.ndarray, eps: float, limit) -> np.ndarray:
