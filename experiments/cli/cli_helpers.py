@@ -1,11 +1,12 @@
-"""What several commands share: progress bars, the log-reading options and their flags."""
+"""What several commands share: progress bars, the log-reading options, a Dask cluster and their flags."""
 
 from __future__ import annotations
 
 import sys
 from contextlib import contextmanager
 
-__all__ = ["progress_bar", "log_progress", "read_options", "fmt", "set_argument", "log_arguments", "printable", "echo"]
+__all__ = ["progress_bar", "log_progress", "read_options", "fmt", "set_argument", "log_arguments", "printable", "echo",
+           "cluster_arguments", "cluster_client"]
 
 #: Control characters (C0 but newline and tab, DEL, C1) and their escapes: a terminal
 #: acts on them (ESC starts a title change or a colour), so text from a log, a scene or
@@ -109,3 +110,42 @@ def detector_sets(args) -> list:
     sets = list(getattr(args, "set", None) or [])
     name = getattr(args, "detector", None)
     return ([f"detector.name={name}"] if name is not None else []) + sets
+
+
+def cluster_arguments(p, workers: bool = True) -> None:
+    """The flags of a run on a Dask cluster (``repeatability``, ``repeatability3d``,
+    ``compare``): ``--workers N`` (a local cluster; without ``workers`` the caller has
+    its own ``--workers``), ``--scheduler ADDRESS``, ``--security FILE`` (docs/sweep.md)."""
+    g = p.add_argument_group("a Dask cluster", "score the windows (or a compare's detectors) on worker processes: "
+                             "the same results as a run here (docs/sweep.md, 'Other commands on a cluster')")
+    if workers:
+        g.add_argument("--workers", type=int, help="a local Dask cluster of N worker processes (default: none, "
+                       "everything in this process; 0 the same)")
+    g.add_argument("--scheduler", metavar="ADDRESS",
+                   help="an existing Dask scheduler, tcp://host:port (tls://host:port with --security)")
+    g.add_argument("--security", metavar="FILE", help="TOML file with a [security] table of distributed.Security "
+                   "fields (TLS certificates) for the cluster")
+
+
+@contextmanager
+def cluster_client(args, workers=None):
+    """The Dask client of :func:`cluster_arguments`' flags
+    (:func:`gradedge.experiments.tools.sweep.cluster.open_client`, as ``gradedge sweep``
+    opens it): to ``--scheduler``, else a local cluster of ``workers`` processes
+    (default ``--workers``); yields None when neither asks for one (run in this process)."""
+    workers = getattr(args, "workers", None) if workers is None else workers
+    scheduler = getattr(args, "scheduler", None)
+    if scheduler is not None and workers:
+        raise ValueError("--workers starts a local cluster and --scheduler names an existing one: give one of them")
+    if workers is not None and workers < 0:
+        raise ValueError(f"--workers must be >= 0, got {workers}")
+    if scheduler is None and not workers:
+        if getattr(args, "security", None) is not None:
+            raise ValueError("--security is for a Dask cluster: --scheduler ADDRESS or --workers N")
+        yield None
+        return
+    from gradedge.experiments.tools.sweep.cluster import load_security, open_client
+
+    security = None if args.security is None else load_security(args.security)
+    with open_client(workers or 0, scheduler, security=security) as client:
+        yield client

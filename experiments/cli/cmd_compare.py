@@ -2,7 +2,9 @@
 
 Runs :func:`gradedge.experiments.tools.compare.compare_scene` (a scene, 2-D or with
 ``--sensor`` 3-D) or :func:`~gradedge.experiments.tools.compare.compare_log` and prints its
-table; the config is read as ``gradedge repeatability`` reads it.
+table; the config is read as ``gradedge repeatability`` reads it.  ``--scheduler ADDRESS``
+(or, on a scene, ``--workers N``: a local cluster) runs the detectors on a Dask cluster,
+one task each, with the same table.
 """
 
 from __future__ import annotations
@@ -11,7 +13,8 @@ from pathlib import Path
 
 import argparse
 
-from gradedge.experiments.cli.cli_helpers import echo, log_arguments, progress_bar, set_argument
+from gradedge.experiments.cli.cli_helpers import cluster_arguments, cluster_client, echo, log_arguments, progress_bar, \
+    set_argument
 from gradedge.experiments.cli.cmd_repeatability import run_config_of
 from gradedge.experiments.run_config import LEVEL_SENSORS
 
@@ -36,20 +39,24 @@ def cmd_compare(args) -> int:
                           f"each detector once")
     # --set <name>.KEY=VALUE sets one detector's table; the rest is the shared config
     shared_sets, detector_sets = split_detector_sets(names, args.set)
-    if args.log is None and (args.spacing is not None or args.max_windows is not None or args.workers is not None):
-        raise ValueError("--spacing, --max-windows and --workers only apply to real logs (--log LOG)")
+    if args.log is None and (args.spacing is not None or args.max_windows is not None):
+        raise ValueError("--spacing and --max-windows only apply to real logs (--log LOG)")
     config = run_config_of(argparse.Namespace(**{**vars(args), "set": shared_sets, "detector": None, "radius": None,
                                                  "window": None, "stride": None}))
     from gradedge.experiments.viz.figure_output import RUN_DPI, FigureOptions, figure_options
 
     options = figure_options(args, FigureOptions(dpi=RUN_DPI))
     name = Path(config.log).stem if config.kind == "log" else None  # a scene's name, known once it is loaded
-    with RunDir(args.out, f"compare_{name or 'scene'}", kind="compare") as run_dir:
+    # a log's --workers: processes of this machine (no Dask); a scene's: a local Dask cluster
+    local = config.kind == "log" and args.scheduler is None
+    with cluster_client(args, workers=0 if local else None) as client, \
+            RunDir(args.out, f"compare_{name or 'scene'}", kind="compare") as run_dir:
         with progress_bar(len(names), "compare", args.quiet) as step:
             if config.kind == "log":
-                result = compare_log(config, names, progress=step, workers=args.workers, detector_sets=detector_sets)
+                result = compare_log(config, names, progress=step, workers=args.workers, detector_sets=detector_sets,
+                                     client=client)
             else:
-                result = compare_scene(config, names, progress=step, detector_sets=detector_sets)
+                result = compare_scene(config, names, progress=step, detector_sets=detector_sets, client=client)
                 run_dir.name = f"compare_{result.source}" + ("_3d" if config.kind == "scene3d" else "")
         write_compare(result, run_dir.path, config=config.to_dict(), figure_options=options)
     echo(result.markdown())
@@ -79,7 +86,9 @@ def add_parser(subparsers):
     g.add_argument("--log", help="CARMEN log or ROS bag with poses")
     g.add_argument("--spacing", type=float, help="least travel between the scans of a window in m (default 1.0)")
     g.add_argument("--max-windows", type=int, help="stop after this many windows")
-    g.add_argument("--workers", type=int, help="processes running the detectors (default: one per core)")
     log_arguments(g)
+    p.add_argument("--workers", type=int, help="processes running the detectors: on a log N processes of this machine "
+                   "(default: one per core), on a scene a local Dask cluster of N (default: none, all here)")
+    cluster_arguments(p, workers=False)
     p.set_defaults(func=cmd_compare)
     return p

@@ -21,8 +21,8 @@ import numpy as np
 
 from gradedge.experiments.cpus import usable_cpus
 
-__all__ = ["CompareResult", "compare_scene", "compare_log", "write_compare", "split_detector_sets", "detector_configs",
-           "paired_rows", "COLUMNS", "PAIRED_COLUMNS"]
+__all__ = ["CompareResult", "compare_scene", "compare_log", "scene_row", "write_compare", "split_detector_sets",
+           "detector_configs", "paired_rows", "COLUMNS", "PAIRED_COLUMNS"]
 
 COLUMNS = ("detector", "kappa", "kappa_ci95_low", "kappa_ci95_high", "rate", "chance", "p_value",
            "own_features_per_scan", "own_precision", "own_recall", "own_recall_jump", "own_recall_crease",
@@ -211,14 +211,20 @@ class CompareResult:
         return "\n".join(lines)
 
 
-def compare_scene(config, detectors, progress=None, detector_sets=None) -> CompareResult:
+def compare_scene(config, detectors, progress=None, detector_sets=None, client=None) -> CompareResult:
     """Run the repeatability experiment of ``config`` (a
     :class:`~gradedge.experiments.run_config.RunConfig` of a scene, 2-D or 3-D) once per
     detector name, on one set of simulated scans; the ``null`` control is always the first row.
     ``detector_sets``: {name: ``detector.KEY=VALUE`` strings} of that detector alone
-    (:func:`split_detector_sets`, :func:`detector_configs`)."""
+    (:func:`split_detector_sets`, :func:`detector_configs`).
+
+    ``client``: a Dask client whose workers run the detectors (:func:`scene_row`, one
+    task each): the scans are simulated here once and scattered to the cluster once,
+    each worker fetching them once for all its tasks (a task per detector carrying
+    them would send them again with each).  Each run is deterministic, so the table
+    is the same however many workers run it."""
     import gradedge.scenes as scenes
-    from gradedge.experiments.pipeline.experiment import run_experiment, shared_windows
+    from gradedge.experiments.pipeline.experiment import shared_windows
 
     from gradedge.experiments.run_config import RunConfig
 
@@ -227,16 +233,54 @@ def compare_scene(config, detectors, progress=None, detector_sets=None) -> Compa
     configs = detector_configs(config.experiment, detectors, detector_sets)
     scene = scenes.load(config.experiment.scene)
     shared = shared_windows(config, scene=scene)
-    rows, scores = [], {}
-    for name in detectors:
-        result = run_experiment(config.replace(experiment={"detector": configs[name]}), shared=shared, scene=scene)
-        rows.append(_row(name, result.metrics(), 1000.0 * result.paper.timings["detect_s"] / len(scene.poses)))
-        scores[name] = None if result.protocol is None else result.protocol.score
-        if progress is not None:
-            progress(1)
-    return CompareResult(scene.name, config.experiment.radius, len(scene.poses), rows,
+    if client is None:
+        rows = {}
+        for name in detectors:
+            rows[name] = scene_row(config, name, configs[name], shared, scene)
+            if progress is not None:
+                progress(1)
+    else:
+        [data] = client.scatter([shared], hash=False)
+        try:
+            rows = _on_cluster(client, {name: (scene_row, config, name, configs[name], data) for name in detectors},
+                               progress)
+        finally:
+            data.release()
+    return CompareResult(scene.name, config.experiment.radius, len(scene.poses), [rows[d][0] for d in detectors],
                          {name: configs[name].kwargs() for name in detectors},
-                         paired_rows(detectors, scores, config.experiment.seed, config.protocol.bootstrap))
+                         paired_rows(detectors, {d: rows[d][1] for d in detectors}, config.experiment.seed,
+                                     config.protocol.bootstrap))
+
+
+def scene_row(config, name: str, detector, shared, scene=None) -> tuple:
+    """``(row, protocol score)`` of one detector (``detector`` its
+    :class:`~gradedge.experiments.config.DetectorConfig`) on a scene's shared windows
+    (:func:`~gradedge.experiments.pipeline.experiment.shared_windows`); ``scene`` None:
+    the one the windows' frames carry (a top-level function: it runs on a Dask worker)."""
+    from gradedge.experiments.pipeline.experiment import run_experiment
+
+    scene = shared[0][0].frames[0].scene if scene is None else scene
+    result = run_experiment(config.replace(experiment={"detector": detector}), shared=shared, scene=scene)
+    row = _row(name, result.metrics(), 1000.0 * result.paper.timings["detect_s"] / len(scene.poses))
+    return row, None if result.protocol is None else result.protocol.score
+
+
+def _on_cluster(client, tasks: dict, progress) -> dict:
+    """``{name: result}`` of ``tasks`` (``{name: (function, *args)}``) run on ``client``'s
+    cluster, ``progress(1)`` as each finishes."""
+    from distributed import as_completed
+
+    futures = {client.submit(*task, pure=False): name for name, task in tasks.items()}
+    out = {}
+    try:
+        for fut in as_completed(list(futures)):
+            out[futures[fut]] = fut.result()
+            if progress is not None:
+                progress(1)
+    finally:
+        for fut in futures:
+            fut.release()
+    return out
 
 
 def _log_row(run_config, name, detector):
@@ -251,7 +295,7 @@ def _log_row(run_config, name, detector):
 
 
 def compare_log(run_config, detectors, progress=None, workers: int | None = None,
-                detector_sets=None) -> CompareResult:
+                detector_sets=None, client=None) -> CompareResult:
     """The same table on a real log (``run_config`` a log's
     :class:`~gradedge.experiments.run_config.RunConfig`: path, read options, windows), per
     detector (counts are means over windows); no truth, so precision and recall are None.
@@ -259,7 +303,10 @@ def compare_log(run_config, detectors, progress=None, workers: int | None = None
     An ``auto`` range noise is estimated once for all detectors.  The detectors run in
     ``workers`` processes (default: one per core, at most one per detector; 1 runs
     them here, one after another); each run is deterministic, so the table does not
-    depend on how many.  ``detector_sets`` as for :func:`compare_scene`.
+    depend on how many.  ``detector_sets`` as for :func:`compare_scene`.  ``client``: a
+    Dask client whose workers run them instead (``workers`` unused), each reading the
+    log itself: at the same path on every worker (a shared folder on a cluster of
+    several machines).
     """
     import dataclasses
 
@@ -272,7 +319,9 @@ def compare_log(run_config, detectors, progress=None, workers: int | None = None
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     rows = {}
-    if workers == 1:
+    if client is not None:
+        rows = _on_cluster(client, {name: (_log_row, run_config, name, configs[name]) for name in detectors}, progress)
+    elif workers == 1:
         for name in detectors:
             rows[name] = _log_row(run_config, name, configs[name])
             if progress is not None:

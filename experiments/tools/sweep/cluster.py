@@ -29,7 +29,7 @@ import distributed
 from gradedge.experiments.config import read_toml
 from gradedge.experiments.tools.sweep.spec import SweepError
 
-__all__ = ["open_client", "load_security", "local_cluster", "SECURITY_FIELDS"]
+__all__ = ["open_client", "load_security", "local_cluster", "SECURITY_FIELDS", "CONNECT_TIMEOUT"]
 
 
 #: The keys of a ``--security`` file's ``[security]`` table: the fields of
@@ -38,6 +38,10 @@ __all__ = ["open_client", "load_security", "local_cluster", "SECURITY_FIELDS"]
 SECURITY_FIELDS = ("require_encryption", "tls_ca_file", "tls_ciphers", "tls_min_version", "tls_client_cert",
                    "tls_client_key", "tls_scheduler_cert", "tls_scheduler_key", "tls_worker_cert", "tls_worker_key")
 
+
+#: How long :func:`open_client` tries to reach a ``scheduler`` before it gives up with
+#: an :class:`OSError` (a Dask duration).
+CONNECT_TIMEOUT = "20s"
 
 _TLS_VERSIONS = {"1.2": ssl.TLSVersion.TLSv1_2, "1.3": ssl.TLSVersion.TLSv1_3}
 
@@ -154,7 +158,7 @@ def open_client(workers: int = 2, scheduler: str | None = None, security: distri
         yield None
         return
     if scheduler is not None:
-        with distributed.Client(scheduler, timeout="20s", security=security) as client:
+        with distributed.Client(scheduler, timeout=CONNECT_TIMEOUT, security=security) as client:
             yield client
         return
     if workers < 0:
