@@ -7,6 +7,8 @@ a ROS bag.  Every source goes through
 written by :func:`gradedge.experiments.pipeline.output.write_result`; the table printed is
 :func:`gradedge.experiments.pipeline.summaries.summary`'s.  ``gradedge repeatability3d`` is
 the same command with a sensor (default ``vlp16``) and scene ``outdoor_3d`` by default.
+``--scheduler ADDRESS`` or ``--workers N`` score the windows on a Dask cluster
+(:mod:`gradedge.experiments.pipeline.window_tasks`), with the same results.
 """
 
 from __future__ import annotations
@@ -14,8 +16,8 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from gradedge.experiments.cli.cli_helpers import detector_sets, echo, log_arguments, log_progress, progress_bar, \
-    read_options, set_argument
+from gradedge.experiments.cli.cli_helpers import cluster_arguments, cluster_client, detector_sets, echo, \
+    log_arguments, log_progress, progress_bar, read_options, set_argument
 from gradedge.experiments.run_config import LEVEL_SENSORS
 
 __all__ = ["add_parser", "add_run_arguments", "run_config_of", "run_with_progress", "cmd_repeatability"]
@@ -86,22 +88,22 @@ def _run_name(config, scene) -> str:
     return f"{scene.name}_{d}"
 
 
-def run_with_progress(config, desc: str, quiet: bool, scene=None, variants: bool = False):
+def run_with_progress(config, desc: str, quiet: bool, scene=None, variants: bool = False, client=None):
     """:func:`~gradedge.experiments.pipeline.experiment.run_experiment` of ``config`` with a
     progress bar: scans read (a log), or steps of the scene's poses × realisations (a
-    scene, ``scene`` loaded already or loaded here)."""
+    scene, ``scene`` loaded already or loaded here); on ``client``'s Dask cluster when given."""
     from gradedge.experiments.pipeline.experiment import run_experiment
 
     if config.kind == "log":
         with log_progress(desc, quiet) as step:
-            return run_experiment(config, progress=step, variants=variants)
+            return run_experiment(config, progress=step, variants=variants, client=client)
     if scene is None:
         import gradedge.scenes as scenes
 
         scene = scenes.load(config.experiment.scene)
     repeats = config.protocol.repeats if config.protocol.enabled else 1
     with progress_bar(len(scene.poses) * repeats + (3 if config.kind == "scene" else 0), desc, quiet) as step:
-        return run_experiment(config, progress=step, scene=scene)
+        return run_experiment(config, progress=step, scene=scene, client=client)
 
 
 def cmd_repeatability(args, *, default_scene: str | None = None, default_sensor: str | None = None) -> int:
@@ -123,9 +125,14 @@ def cmd_repeatability(args, *, default_scene: str | None = None, default_sensor:
 
             scene = scenes.load(config.experiment.scene)
             logging.getLogger("gradedge").debug(f"config and scene {scene.name!r} loaded (the simulator imported)")
-        with RunDir(args.out, _run_name(config, scene), kind="repeatability") as run_dir, \
+        if (args.scheduler is not None or args.workers) and config.kind == "scene" and not config.protocol.enabled:
+            raise ValueError("--scheduler and --workers distribute a run's windows; a 2-D scene without the protocol "
+                             "is one window, scored in this process: drop them or enable [protocol]")
+        with cluster_client(args) as client, \
+                RunDir(args.out, _run_name(config, scene), kind="repeatability") as run_dir, \
                 RepeatabilityFigures(run_dir.path, options, pool) as figures:
-            result = run_with_progress(config, "repeatability", args.quiet, scene, variants=args.variants)
+            result = run_with_progress(config, "repeatability", args.quiet, scene, variants=args.variants,
+                                       client=client)
             metrics = write_result(result, run_dir.path, figures=not args.no_figures, figure_options=options,
                                    figure_jobs=figures if config.kind == "scene" and not args.no_figures else None)
     echo(summary(metrics, result.kind))
@@ -161,6 +168,7 @@ def add_run_arguments(p, *, scene_help: str, sensor_help: str) -> None:
     g.add_argument("--variants", action="store_true", help="also score the far-side and gradient-only placements "
                    "(as simulated runs always do; doubles the run time)")
     log_arguments(g)
+    cluster_arguments(p)
 
 
 def add_parser(subparsers):

@@ -17,6 +17,10 @@ scorers:
 * when asked (``protocol=``), the **per-feature protocol**
   (:mod:`gradedge.experiments.pipeline.run`), on the same windows.
 
+Given a Dask ``client`` (``--scheduler``, ``--workers``), the windows are scored on its
+cluster, window by window, with the same numbers
+(:mod:`gradedge.experiments.pipeline.window_tasks`).
+
 The result (:class:`ExperimentResult`) is computed whole before anything is drawn
 or written: :func:`gradedge.experiments.pipeline.output.write_result` writes it and
 draws its figures.  The computation knows nothing of figures or files.
@@ -148,7 +152,7 @@ class _Shared:
 
 
 def run_experiment(config, *, progress=None, shared=None, variants: bool = False, protocol=None,
-                   scene=None) -> ExperimentResult:
+                   scene=None, client=None) -> ExperimentResult:
     """Run ``config`` (a :class:`~gradedge.experiments.run_config.RunConfig`, or an
     :class:`~gradedge.experiments.config.ExperimentConfig` for a 2-D scene; module docstring).
 
@@ -169,6 +173,10 @@ def run_experiment(config, *, progress=None, shared=None, variants: bool = False
         ``[protocol]`` table (off when it is disabled); False: not scored.
     scene : gradedge.scenes.Scene, optional
         The config's scene, loaded already (it must be the one the config names).
+    client : distributed.Client, optional
+        Score the windows on its Dask cluster
+        (:func:`gradedge.experiments.pipeline.window_tasks.run_windows`): the same
+        result, number for number, as in this process.
     """
     from gradedge.experiments.config import ExperimentConfig
     from gradedge.experiments.run_config import RunConfig
@@ -189,6 +197,18 @@ def run_experiment(config, *, progress=None, shared=None, variants: bool = False
         source, scene = make_source(config, progress, visibility=protocol is not None, scene=scene,
                                     repeats=config.protocol.repeats if protocol is not None else 1)
         windows = None if config.kind == "log" else list(source.windows())
+    if client is not None:
+        from gradedge.experiments.pipeline.window_tasks import run_windows
+
+        t1 = time.perf_counter()
+        paper, protocol_result, timings = run_windows(client, config, source, scene, windows, protocol, variants,
+                                                      progress)
+        if config.kind == "log":
+            paper.timings["estimate_noise_s"] = source.estimate_s
+            paper.timings["total_s"] = time.perf_counter() - t0
+        else:
+            paper.timings = {"simulate_s": t1 - t0, **paper.timings}
+        return ExperimentResult(config, paper, protocol_result, timings)
     proto = None
     if protocol is not None:
         from gradedge.experiments.pipeline.run import ProtocolRun
