@@ -27,16 +27,17 @@ here while the workers score the protocol).
 
 Why this cut
 ------------
-On the fr079 log (``repeatability --log``, ~8 s in one process) the time is the
-paper's chance draws (~3.3 s), the protocol's table (~3.9 s) and detection (~0.7 s);
-reading the log, the table's keys and its bootstrap over windows take a few tenths.
-Both large parts are per window: the chance draws of window ``w`` and its protocol
-cells need nothing of the other windows but the keys, so one task per window and
-phase carries all of it, with the views computed once and never moved (a 3-D
-window's views and neighbour lists run to tens of MB).  Finer tasks — one per
-(window, ε, key) cell — would balance a run of few windows better but move each
-window's views to every worker that takes one of its cells; coarser ones (a whole
-run per worker) are what a sweep already does.
+On the fr079 log (``repeatability --log``, its 65 windows and default table; CPU seconds
+on one thread) the paper's window scores take 6.2 s (their chance draws nearly all of
+it), the protocol's features, views and selections 0.5 s, its cells 5.3 s, and what
+spans windows — reading the log with its visibility, the keys, the bootstrap — 0.3 s.
+Distributing only the paper's windows would leave the cells here: 1.3× at best at 2
+workers; only the cells, as ``(window, key)`` tasks, the chance draws: 1.3× too.  Both, per window, leave 0.3 s here: 1.95× at best, 1.85× measured
+(``benchmarks/scaleout.py``).  One task per window and phase carries all of it, with
+the views computed once and never moved (a 3-D window's views and neighbour lists
+run to tens of MB); finer tasks (one per cell) would balance a run of few windows
+better but send a window's views to every worker that takes one of its cells, and
+coarser ones (a whole run per worker) are what a sweep already does.
 
 The same numbers
 ----------------
