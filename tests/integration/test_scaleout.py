@@ -87,6 +87,15 @@ def test_a_3d_run_on_a_cluster_is_the_same_bytes_as_here(scheduler, tmp_path, ca
     assert m["dimension"] == 3 and m["repeatability"]["windows"] == 2 and m["repeatability"]["headline"] is not None
 
 
+def test_a_2d_scene_run_on_a_cluster_is_the_same_bytes_as_here(scheduler, tmp_path, capsys):
+    # the protocol's windows on the workers, the paper's count (the scene's truth) here
+    here, there = _both(["repeatability", "--scene", "small", "--no-figures", *SETS], tmp_path, capsys, scheduler,
+                        ("metrics.json", "features.csv"))
+    assert here == there
+    m = json.loads(here["metrics.json"])
+    assert m["repeatability"]["windows"] == 2 and m["truth"]["own"]["recall"] is not None
+
+
 def test_compare_on_a_cluster_is_the_same_table_as_here(scheduler, tmp_path, capsys):
     here, there = _both(["compare", "--scene", "small", "--detectors", "gradient,breakpoint", *SETS], tmp_path,
                         capsys, scheduler, ("compare.csv", "paired.csv"))
