@@ -1,7 +1,13 @@
-"""Exact geometry used by several tests (rays against line segments and polygons), and
-the number of examples a property test draws."""
+"""Exact geometry used by several tests (rays against line segments and polygons), the
+number of examples a property test draws, and a Dask cluster in processes of its own."""
 
+import json
 import os
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -46,3 +52,51 @@ def plane_ranges(distance, normal_angle, bearings):
     with np.errstate(divide="ignore"):
         r = distance / c
     return np.where(c > 0, r, np.inf)
+
+
+def python_m(module, *args):
+    """``python -m module args`` in a session of its own (so that :func:`stop` ends its children too)."""
+    return subprocess.Popen([sys.executable, "-m", module, *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+
+
+def stop(proc):
+    """End ``proc`` (of :func:`python_m`) and its process group: SIGTERM, then SIGKILL."""
+    if proc.poll() is None:
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)  # the worker's nanny and its child too
+            proc.wait(timeout=10)
+        except (ProcessLookupError, subprocess.TimeoutExpired):
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.wait(timeout=5)
+
+
+@contextmanager
+def dask_processes(folder, workers: int = 2):
+    """The address (``tcp://127.0.0.1:port``) of a Dask scheduler with ``workers``
+    single-threaded workers, each in a process of its own, as a cluster is run (``dask
+    scheduler``, ``dask worker``); its scheduler file in ``folder``; stopped on exit."""
+    sched_file = folder / "scheduler.json"
+    procs = []
+    try:
+        procs.append(python_m("distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+                              "--no-dashboard", "--scheduler-file", str(sched_file)))
+        deadline = time.monotonic() + 30
+        while not sched_file.exists() or not sched_file.read_text().strip():
+            assert time.monotonic() < deadline, "dask scheduler did not start"
+            assert procs[0].poll() is None, "dask scheduler exited"
+            time.sleep(0.1)
+        address = json.loads(sched_file.read_text())["address"]
+        procs.append(python_m("distributed.cli.dask_worker", address, "--nthreads", "1", "--nworkers", str(workers),
+                              "--host", "127.0.0.1", "--no-dashboard"))
+        from gradedge.experiments.tools.sweep.cluster import open_client
+
+        with open_client(scheduler=address) as client:
+            client.wait_for_workers(workers, timeout=60)
+        yield address
+    finally:
+        for p in reversed(procs):
+            stop(p)

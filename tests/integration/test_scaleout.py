@@ -11,12 +11,11 @@ source with nothing to distribute).
 from __future__ import annotations
 
 import json
-import time
 
 import pytest
 
 from gradedge.experiments import cli
-from tests.integration.test_sweep import _python_m, _stop
+from tests.helpers import dask_processes
 
 pytest.importorskip("distributed")
 
@@ -27,27 +26,8 @@ SETS = ["--set", "protocol.draws=20", "--set", "protocol.bootstrap=100", "--set"
 @pytest.fixture(scope="module")
 def scheduler(tmp_path_factory):
     """The address of a Dask scheduler with two single-threaded workers, each process its own."""
-    sched_file = tmp_path_factory.mktemp("dask") / "scheduler.json"
-    procs = []
-    try:
-        procs.append(_python_m("distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
-                               "--no-dashboard", "--scheduler-file", str(sched_file)))
-        deadline = time.monotonic() + 30
-        while not sched_file.exists() or not sched_file.read_text().strip():
-            assert time.monotonic() < deadline, "dask scheduler did not start"
-            assert procs[0].poll() is None, "dask scheduler exited"
-            time.sleep(0.1)
-        address = json.loads(sched_file.read_text())["address"]
-        procs.append(_python_m("distributed.cli.dask_worker", address, "--nthreads", "1", "--nworkers", "2",
-                               "--host", "127.0.0.1", "--no-dashboard"))
-        from gradedge.experiments.tools.sweep.cluster import open_client
-
-        with open_client(scheduler=address) as client:
-            client.wait_for_workers(2, timeout=60)
+    with dask_processes(tmp_path_factory.mktemp("dask")) as address:
         yield address
-    finally:
-        for p in reversed(procs):
-            _stop(p)
 
 
 @pytest.fixture(scope="module")

@@ -2,19 +2,15 @@
 
 import csv
 import hashlib
-import os
-import signal
-import subprocess
-import sys
-import time
 
 import pytest
 
 from gradedge.experiments import cli
 from gradedge.experiments.config import dump_toml, load_config
 from gradedge.experiments.tools.sweep.points import expand_trials
-from gradedge.experiments.tools.sweep.runner import open_client, run_sweep
+from gradedge.experiments.tools.sweep.runner import run_sweep
 from gradedge.experiments.tools.sweep.spec import SweepError, load_spec
+from tests.helpers import dask_processes
 
 GRID = """
 [sweep]
@@ -256,52 +252,15 @@ def test_optuna_in_process_is_reproducible_and_resumes(tmp_path):
 
 
 # --------------------------------------------------------------------------- Dask
-def _python_m(module, *args):
-    return subprocess.Popen([sys.executable, "-m", module, *args], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-
-
-def _stop(proc):
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, signal.SIGTERM)  # the worker's nanny and its child too
-            proc.wait(timeout=10)
-        except (ProcessLookupError, subprocess.TimeoutExpired):
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            proc.wait(timeout=5)
-
-
 def test_sweep_on_a_dask_cluster_in_other_processes_matches_in_process(grid_run, tmp_path, capsys):
     pytest.importorskip("distributed")
     spec_path, first = grid_run
-    sched_file = tmp_path / "scheduler.json"
-    procs = []
-    try:
-        procs.append(_python_m("distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
-                               "--no-dashboard", "--scheduler-file", str(sched_file)))
-        deadline = time.monotonic() + 30
-        while not sched_file.exists() or not sched_file.read_text().strip():
-            assert time.monotonic() < deadline, "dask scheduler did not start"
-            assert procs[0].poll() is None, "dask scheduler exited"
-            time.sleep(0.2)
-        import json
-
-        address = json.loads(sched_file.read_text())["address"]
+    with dask_processes(tmp_path) as address:
         assert address.startswith("tcp://127.0.0.1:")
-        procs.append(_python_m("distributed.cli.dask_worker", address, "--nthreads", "1", "--nworkers", "2",
-                               "--host", "127.0.0.1", "--no-dashboard"))
-        with open_client(scheduler=address) as client:
-            client.wait_for_workers(2, timeout=60)
         out = tmp_path / "dask"
         assert cli.main(["sweep", str(spec_path), "--scheduler", address, "--out", str(out), "--quiet",
                          "--no-figures"]) == 0
         assert "0 done, 4 to run" in capsys.readouterr().out
-    finally:
-        for p in reversed(procs):
-            _stop(p)
     # deterministic: the same trial ids give the same metrics whatever ran them
     assert _metrics_only(read_rows(out / "trials.csv")) == _metrics_only(read_rows(first / "trials.csv"))
     assert (out / "summary.csv").read_text() == (first / "summary.csv").read_text()
