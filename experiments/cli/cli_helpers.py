@@ -119,8 +119,9 @@ def cluster_arguments(p, workers: bool = True) -> None:
     g = p.add_argument_group("a Dask cluster", "score the windows (or a compare's detectors) on worker processes: "
                              "the same results as a run here (docs/sweep.md, 'Other commands on a cluster')")
     if workers:
-        g.add_argument("--workers", type=int, help="a local Dask cluster of N worker processes (default: none, "
-                       "everything in this process; 0 the same)")
+        g.add_argument("--workers", type=int, metavar="N",
+                       help="a local Dask cluster of N worker processes (default: none, everything in this process; "
+                            "0 the same)")
     g.add_argument("--scheduler", metavar="ADDRESS",
                    help="an existing Dask scheduler, tcp://host:port (tls://host:port with --security)")
     g.add_argument("--security", metavar="FILE", help="TOML file with a [security] table of distributed.Security "

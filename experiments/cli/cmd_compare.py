@@ -87,8 +87,9 @@ def add_parser(subparsers):
     g.add_argument("--spacing", type=float, help="least travel between the scans of a window in m (default 1.0)")
     g.add_argument("--max-windows", type=int, help="stop after this many windows")
     log_arguments(g)
-    p.add_argument("--workers", type=int, help="processes running the detectors: on a log N processes of this machine "
-                   "(default: one per core), on a scene a local Dask cluster of N (default: none, all here)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="processes running the detectors: on a log N processes of this machine (default: one per "
+                        "core), on a scene a local Dask cluster of N (default: none, all here)")
     cluster_arguments(p, workers=False)
     p.set_defaults(func=cmd_compare)
     return p
