@@ -16,12 +16,12 @@ Per detector, on the held-out scans and the twin's scans at the same poses:
   (:class:`~gradedge.experiments.sources.frames.LogSource`) and on the twin's scans
   written as the same log with the same poses, so that both are cut into the same
   windows and seen the same way;
-* the match rates' **real-vs-real floor** (:func:`feature_floor`): each held-out scan
-  against the nearest build scan re-rendered from its pose
-  (:func:`gradedge.experiments.twin.gap.rendered_pairs`), the detector's own features
-  on the beams the render covers, beside the twin's on the same scans and beams: what
-  the real sensor itself reproduces across a small move, so the twin's rates read
-  against it;
+* a **real-vs-real floor** of the match rates (:func:`feature_floor`): each held-out
+  scan against the nearest build scan re-rendered from its pose
+  (:func:`gradedge.experiments.twin.gap.rendered_pairs`), on the own features such a
+  render can check, beside the twin's rates on the same features: what the real sensor
+  itself reproduces across a small move (not a bound on the twin, which has no such
+  move);
 * which part of the twin's sensor model the match rates come from
   (:func:`sensor_ablation`: the map alone, then noise, dropouts, mixed returns);
 * ``kendall_tau`` of the detectors' κ ranking sim against real, its interval from
