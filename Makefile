@@ -77,6 +77,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/association.py
 	$(BIN)/python benchmarks/protocol.py
 	$(BIN)/python benchmarks/repeatability.py
+	$(BIN)/python benchmarks/log_linear.py
 	$(BIN)/python benchmarks/gate.py
 	$(BIN)/python benchmarks/raycast.py
 	$(BIN)/python benchmarks/multibeam.py
