@@ -138,6 +138,22 @@ def shared_windows(config, progress=None, scene=None, protocol=None) -> tuple:
     return windows, source.truth_visible
 
 
+class _Made:
+    """A source's windows as they are made, with the seconds spent making them (``seconds``:
+    from ``t0`` to the first window, then inside the source between windows)."""
+
+    def __init__(self, source, t0: float):
+        self.source, self.seconds, self._t0 = source, 0.0, t0
+
+    def __iter__(self):
+        it, t = iter(self.source.windows()), self._t0
+        for window in it:
+            self.seconds += time.perf_counter() - t
+            yield window
+            t = time.perf_counter()
+        self.seconds += time.perf_counter() - t
+
+
 class _Shared:
     """What a run on shared windows knows of their source (its kind, dimension and name)."""
 
@@ -196,7 +212,9 @@ def run_experiment(config, *, progress=None, shared=None, variants: bool = False
     else:
         source, scene = make_source(config, progress, visibility=protocol is not None, scene=scene,
                                     repeats=config.protocol.repeats if protocol is not None else 1)
-        windows = None if config.kind == "log" else list(source.windows())
+        # a scene's windows are made as they are scored here (one window's scans held at a
+        # time); a cluster is sent them all
+        windows = list(source.windows()) if config.kind != "log" and client is not None else None
     if client is not None:
         from gradedge.experiments.pipeline.window_tasks import run_windows
 
@@ -230,24 +248,27 @@ def run_experiment(config, *, progress=None, shared=None, variants: bool = False
     elif config.kind == "scene3d":
         from gradedge.experiments.pipeline.three_d_run import ThreeDScorer, three_d_config
 
-        t1 = time.perf_counter()
         scorer = ThreeDScorer(three_d_config(config), scene, config.experiment.features.side,
                               config.experiment.features.gaps)
-        scorer.add(windows[0])
-        paper = scorer.finish()
-        paper.timings = {"simulate_s": t1 - t0, **paper.timings}
-        if proto is not None:
-            for window in windows:
+        made = _Made(source, t0)
+        for w, window in enumerate(made):
+            if w == 0:  # the paper's counts: realisation 0
+                scorer.add(window)
+                paper = scorer.finish()
+            if proto is not None:
                 proto.add(window)
+        paper.timings = {"simulate_s": made.seconds, **paper.timings}
     else:
         from gradedge.experiments.pipeline.scene_run import score_scene
 
-        t1 = time.perf_counter()
-        paper = score_scene(config.experiment, scene, windows[0].frames, source.truth_visible, progress=progress)
-        paper.timings["simulate_s"] = t1 - t0
-        if proto is not None:
-            for window in windows:
+        made = _Made(source, t0)
+        for w, window in enumerate(made):
+            if w == 0:  # the paper's counts: realisation 0, against the scene's truth
+                paper = score_scene(config.experiment, scene, window.frames, source.truth_visible,
+                                    progress=progress)
+            if proto is not None:
                 proto.add(window)
+        paper.timings["simulate_s"] = made.seconds
     protocol_result = None
     if proto is not None:
         t2 = time.perf_counter()

@@ -25,6 +25,7 @@ protocol from ``[seed, 3000]`` (:func:`gradedge.experiments.scoring.protocol.sco
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -354,15 +355,34 @@ class ProtocolRun:
                  side: str = "near", gaps: bool = True):
         self.source, self.detector, self.seed, self.side, self.gaps = source, detector, seed, side, gaps
         self.settings = ProtocolSettings() if settings is None else settings
-        self.features, self.views = [], []
+        self.features = []
         self.timings = {"detect_s": 0.0, "score_s": 0.0}
+        self._table = None  # the table, scored as the windows come (the first add starts it)
 
     def add(self, window) -> None:
+        """Detect and place ``window``'s features and score its cells of the table
+        (:class:`~gradedge.experiments.scoring.protocol_stream.TableStream`): its views are
+        not kept, nor, but for a 2-D scene's (their truth is scored at the end), its frames."""
+        from gradedge.experiments.scoring.protocol_stream import TableStream
+
         t1 = time.perf_counter()
         ffs, views = window_views(window, self.detector, self.seed, self.side, self.gaps)
+        t2 = time.perf_counter()
+        if self._table is None:
+            s = self.settings
+            self._table = TableStream([self.seed, PROTOCOL_STREAM], s.eps_m, s.counts, s.draws, s.bootstrap)
+        try:
+            self._table.add(views)
+        except BaseException:
+            self._table.close()
+            raise
+        del views
+        if not (self.source is not None and self.source.kind == "scene" and self.source.dimension == 2):
+            # what the result reads of a frame is its features' places: the scans can go
+            ffs = [dataclasses.replace(ff, frame=None, places=ff.points, candidates=None) for ff in ffs]
         self.features.append(ffs)
-        self.views.append(views)
-        self.timings["detect_s"] += time.perf_counter() - t1
+        self.timings["detect_s"] += t2 - t1
+        self.timings["score_s"] += time.perf_counter() - t2
 
     def finish(self, score: protocol.ProtocolScore | None = None) -> RunResult:
         """The run's result; ``score``: its table computed elsewhere from the same windows'
@@ -371,15 +391,16 @@ class ProtocolRun:
         settings, seed, features = self.settings, self.seed, self.features
         t1 = time.perf_counter()
         if score is None:
-            score = protocol.score(self.views, [seed, PROTOCOL_STREAM], settings.eps_m, settings.counts,
-                                   settings.draws, settings.bootstrap)
+            if self._table is None:
+                raise ValueError("no windows to score")
+            score = self._table.finish()
         truth = None
         if self.source.kind == "scene" and self.source.dimension == 2:
             every = [ff for w in features for ff in w]
             truth = own_truth(every, settings.truth_tolerance_m)
             truth["curve"] = [{"crease_deg": c, **own_prf(every, settings.truth_tolerance_m, c)}
                               for c in TRUTH_CURVE_DEG]
-        self.timings["score_s"] = time.perf_counter() - t1
+        self.timings["score_s"] += time.perf_counter() - t1
         return RunResult(self.source, self.detector, settings, seed, features, score,
                          _paper_count(features[0], settings.paper_radius_m), truth, self.timings)
 

@@ -86,7 +86,7 @@ from gradedge.experiments.scoring.protocol_stats import summary as _summary
 __all__ = ["ScanView", "EPS_M", "COUNTS", "HEADLINE_EPS_M", "HEADLINE_COUNT", "BOOTSTRAP", "DRAWS",
            "suppress", "select", "match_count", "window_pairs", "score", "ProtocolScore", "paired_difference",
            "paired_difference_windows", "window_parts", "kappa", "KERNEL", "window_selections", "selects_all",
-           "table_keys", "window_cells", "table_rows"]
+           "table_keys", "window_cells", "table_rows", "compiled_cells"]
 
 #: ``"c"`` when the compiled inner loops (:mod:`gradedge.experiments.scoring.protocol_fast`,
 #: ``_protocol*.c``) are built and ``GRADEDGE_KERNEL=python`` is not set, else
@@ -440,7 +440,7 @@ def _score_table(out: "ProtocolScore", windows: list, seed, draws: int, bootstra
     """The rows of :func:`score` into ``out``, ε by ε, from the table's parts
     (:func:`window_selections`, :func:`table_keys`, :func:`window_cells`,
     :func:`table_rows`: what a cluster runs window by window).  ``fast``: the compiled
-    path, with each view's strength ``orders`` and the ``pool`` of :func:`_compiled_cells`.
+    path, with each view's strength ``orders`` and the ``pool`` of :func:`compiled_cells`.
 
     At each ε, every selection is made first (on the compiled path from the neighbour
     lists of each view's own features alone, :func:`_suppress_among`), which decides
@@ -459,7 +459,7 @@ def _score_table(out: "ProtocolScore", windows: list, seed, draws: int, bootstra
         if fast:
             tasks = [(w, key) for w in range(n) for key in first]
             sel = {k: [ch[c] for ch in chosen] for k, c in first.items()}
-            got = _compiled_cells(windows, e, draws, seed, tasks, sel, first, pool)
+            got = compiled_cells(windows, e, draws, seed, tasks, sel, first, pool)
         else:
             got = {(w, key): cell for w, (win, ch) in enumerate(zip(windows, chosen))
                    for key, cell in window_cells(win, w, e, draws, seed, ch, first).items()}
@@ -544,45 +544,25 @@ def _suppress_among(view: ScanView, order: np.ndarray, eps: float, limit) -> np.
     return suppress(view, order, eps, limit) if got is None else order[got]
 
 
-def _compiled_cells(windows: list, eps: float, draws: int, seed: list, tasks: list, chosen: dict, count: dict,
-                    pool) -> dict:
-    """:func:`score_cell` of each ``(window, key)`` of ``tasks`` on the compiled path, in
-    that order, each from its generator ``seed + [w] + cell_key(eps, key)`` and its
-    selection ``chosen[key][w]`` (``count[key]``: the count it stands for, which the
-    reference is given where the extension does not take a window).  With a ``pool`` (a
-    thread, :func:`~gradedge.experiments.scoring.protocol_fast.overlap_pool`) one cell's
-    compiled matching runs while the next one's draws are made here, at most two cells'
-    draws held at once; the draws themselves stay in this thread, in order.  A window's
-    neighbour lists are dropped once its last cell's draws are made.  Returns
-    ``(window, key) -> WindowCell``."""
-    cells: dict = {}
-    running: list = []  # (task, pending cell, its future or None)
+def compiled_cells(windows, eps: float, draws: int, seed: list, tasks: list, chosen: dict, count: dict,
+                   pool) -> dict:
+    """:func:`score_cell` of each ``(window, key)`` of ``tasks`` on the compiled path
+    (``windows[w]``: window w's views), in that order, through one
+    :class:`~gradedge.experiments.scoring.protocol_queue.CellQueue` (``pool``: its
+    matching thread, or None): each from its generator ``seed + [w] + cell_key(eps,
+    key)`` and its selection ``chosen[key][w]`` (``count[key]``: the count it stands
+    for).  A window's neighbour lists are dropped once its last cell's draws are made.
+    Returns ``(window, key) -> WindowCell``."""
+    from gradedge.experiments.scoring.protocol_queue import CellQueue
+
+    queue = CellQueue(draws, seed, pool)
     last = {w: k for k, (w, _) in enumerate(tasks)}  # each window's last task
-
-    def finish():
-        task, pending, future = running.pop(0)
-        if future is not None:
-            future.result()  # the matching's exception, if any, raised here
-        cells[task] = WindowCell(*pending.result())
-
     for k, (w, key) in enumerate(tasks):
-        win, sel = windows[w], chosen[key][w]
-        rng = np.random.default_rng(seed + [w] + cell_key(eps, key))
-        pending = protocol_fast.prepare_cell(win, sel, [v.place(s) for v, s in zip(win, sel)], eps, draws, rng)
-        if pending is None:  # a window the extension does not take: nothing drawn yet, the reference runs
-            cells[(w, key)] = score_cell(win, eps, count[key], draws, rng, selected=sel)
-        else:
-            if pool is None:
-                pending.run()
-            running.append(((w, key), pending, None if pool is None else pool.submit(pending.run)))
-            while len(running) > (1 if pool is not None else 0):
-                finish()
+        queue.put((w, key), windows[w], w, eps, key, count[key], chosen[key][w])
         if last[w] == k:
-            for v in win:  # every draw of this window is made: its lists are done with
+            for v in windows[w]:  # every draw of this window is made: its lists are done with
                 v.forget_neighbours(eps)
-    while running:
-        finish()
-    return cells
+    return queue.drain()
 
 
 def paired_difference(a: ProtocolScore, b: ProtocolScore, eps: float = HEADLINE_EPS_M,

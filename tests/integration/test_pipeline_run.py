@@ -67,13 +67,11 @@ def test_the_oracle_scores_near_the_top_on_the_papers_scene_too():
 
 
 def test_a_place_another_pose_sees_only_as_a_free_edge_is_not_visible_from_it():
-    from gradedge.experiments.pipeline.run import FREE_EDGE_RADIUS_M, ProtocolRun
+    from gradedge.experiments.pipeline.run import FREE_EDGE_RADIUS_M, window_views
     from gradedge.experiments.sources.frames import sample_candidates
 
     window = next(SceneSource(scenes.load("paper_outdoor"), repeats=1).windows())
-    pr = ProtocolRun(None, Oracle())
-    pr.add(window)
-    views = pr.views[0]
+    _, views = window_views(window, Oracle(), 0)  # the views a run scores
     hidden = 0
     for i, (view, raw) in enumerate(zip(views, window.visible)):
         assert not (view.visible & ~raw).any()  # only ever fewer places

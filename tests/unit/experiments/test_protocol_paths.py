@@ -116,10 +116,8 @@ def test_windows_of_a_simulated_scene_score_the_same_on_both_paths(monkeypatch):
 
     source = SceneSource(scenes.load("small"), repeats=2)
     for name in ("gradient", "random"):
-        pr = pipeline_run.ProtocolRun(source, DetectorConfig(name))
-        for window in source.windows():
-            pr.add(window)  # the views a run scores
-        windows = pr.views
+        windows = [pipeline_run.window_views(window, DetectorConfig(name), 0)[1]  # the views a run scores
+                   for window in source.windows()]
         _assert_same(*_score_both(monkeypatch, windows, draws=20, bootstrap=100))
         _assert_same(*_score_both(monkeypatch, windows[1:], eps=(0.2,), counts=(20,), draws=20, bootstrap=100))
 
