@@ -82,6 +82,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/raycast.py
 	$(BIN)/python benchmarks/multibeam.py
 	$(BIN)/python benchmarks/three_d.py
+	$(BIN)/python benchmarks/three_d_poses.py
 	$(BIN)/python benchmarks/sweep.py
 	$(BIN)/python benchmarks/plugins.py
 	$(BIN)/python benchmarks/figures.py

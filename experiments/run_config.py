@@ -121,6 +121,11 @@ class ProtocolTable:
         Chance draws per window and cell (>= 2).
     bootstrap : int
         Bootstrap resamples of the windows (>= 2).
+    poses_per_window : int or None
+        A multi-beam scene's poses, in their order, in windows of this many (>= 2; the
+        paper's 3-D counts are the first window's): a long sequence compared pose to
+        nearby pose, its memory that of one window; unset (the default): every pose in
+        each window (:class:`gradedge.experiments.sources.frames.SceneSource`).
     """
 
     enabled: bool = True
@@ -129,6 +134,7 @@ class ProtocolTable:
     counts: tuple = (5, 10, 20, 50, "all")
     draws: int = 200
     bootstrap: int = 1000
+    poses_per_window: int | None = None
 
     def __post_init__(self):
         if not isinstance(self.enabled, bool):
@@ -154,10 +160,16 @@ class ProtocolTable:
         for key, top in (("draws", 100_000), ("bootstrap", 100_000)):
             if getattr(self, key) > top:
                 raise ConfigError(f"expected at most {top}, got {getattr(self, key)}", table="protocol", key=key)
+        if self.poses_per_window is not None:
+            object.__setattr__(self, "poses_per_window", check_number(self.poses_per_window, "protocol",
+                                                                      "poses_per_window", lo=2, integer=True))
 
     def to_dict(self) -> dict:
-        return {"enabled": self.enabled, "repeats": self.repeats, "eps_m": list(self.eps_m),
-                "counts": list(self.counts), "draws": self.draws, "bootstrap": self.bootstrap}
+        out = {"enabled": self.enabled, "repeats": self.repeats, "eps_m": list(self.eps_m),
+               "counts": list(self.counts), "draws": self.draws, "bootstrap": self.bootstrap}
+        if self.poses_per_window is not None:  # TOML has no null: unset is absent
+            out["poses_per_window"] = self.poses_per_window
+        return out
 
     def settings(self, experiment: ExperimentConfig):
         """The :class:`gradedge.experiments.pipeline.run.ProtocolSettings` of this table; the
@@ -286,6 +298,10 @@ class RunConfig:
                 if value != default:
                     raise ConfigError(f"[{table}] options apply to a log run only; this is a scene run (give the "
                                       f"log: --log LOG or [log] path)", table=table)
+        if self.kind != "scene3d" and self.protocol.poses_per_window is not None:
+            raise ConfigError("groups a multi-beam scene's poses into windows (a run with a [sensor]); a 2-D "
+                              "scene's paper counts score every pose against its truth, a log's windows are "
+                              "[windows]'", table="protocol", key="poses_per_window")
         if self.kind == "log" and self.sensor is not None:
             raise ConfigError("a [sensor] is for simulated scenes: a log brings its own scans (drop the table, "
                               "or the log)", table="sensor")

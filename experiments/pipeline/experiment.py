@@ -109,7 +109,8 @@ def make_source(config, progress=None, visibility: bool = False, scene=None, rep
             raise ThreeDError(f"sensor {sensor.name!r} is not level (a tilted mount or a nodding head): the 3-D "
                               f"truth needs each ring to be a cone about the vertical")
         return SceneSource(scene, sensor, e.seed, repeats, backend=c.backend, visibility=visibility,
-                           edge_truth_deg=c.crease_deg, progress=progress), scene
+                           edge_truth_deg=c.crease_deg, progress=progress,
+                           poses_per_window=config.protocol.poses_per_window), scene
     # the finest truth the run's truth curve takes; every coarser one is derived from it
     return SceneSource(scene, e.ladar_config(), e.seed, repeats, crease_deg=CREASE_GRID_DEG[0],
                        visibility=visibility, truth_visibility=True, progress=progress), scene

@@ -129,6 +129,21 @@ def _frame_3d(index: int, sweep, pose, truth=None, scene=None) -> Frame:
                  np.asarray(sweep.origin, dtype=np.float64), None if truth is None else (truth,), scene, sweep)
 
 
+def pose_groups(n: int, size: int | None) -> list[list[int]]:
+    """The pose indices of each window of :class:`SceneSource`: ``range(n)`` in runs of
+    ``size`` (>= 2), a last run of one pose joined to the one before; one run of all
+    ``n`` for None (or ``size >= n``)."""
+    if size is not None and (isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 2):
+        raise ValueError(f"poses_per_window must be a whole number >= 2, got {size!r}")
+    if size is None or size >= n:
+        return [list(range(n))]
+    groups = [list(range(a, min(a + size, n))) for a in range(0, n, size)]
+    if len(groups[-1]) == 1:
+        last = groups.pop()
+        groups[-1] += last
+    return groups
+
+
 class SceneSource:
     """A simulated scene as a source of windows (module docstring).
 
@@ -158,13 +173,19 @@ class SceneSource:
         (:func:`gradedge.sim.edge_truth.sweep_truth`, creases beyond this angle); None: none.
     progress : callable or None
         Called as ``progress(1)`` after each frame is made.
+    poses_per_window : int or None
+        Multi-beam: the scene's poses, in their order, in windows of this many (>= 2;
+        a remainder of one pose joins the window before it), each group's realisations
+        one after another, so that one group's casts are held at a time (a long
+        sequence of poses compared pose to nearby pose, not every pose to every other);
+        None: every pose in each window.
     """
 
     kind = "scene"
 
     def __init__(self, scene, ladar=None, seed: int = 0, repeats: int = 1, backend: str = "pybullet",
                  crease_deg: float = 10.0, visibility: bool = True, truth_visibility: bool = False,
-                 edge_truth_deg: float | None = None, progress=None):
+                 edge_truth_deg: float | None = None, progress=None, poses_per_window: int | None = None):
         import gradedge.sim as sim
 
         if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
@@ -180,6 +201,10 @@ class SceneSource:
         self.visibility, self.truth_visibility = bool(visibility), bool(truth_visibility)
         self.edge_truth_deg, self.progress = edge_truth_deg, progress
         self.truth_visible = None
+        self.groups = pose_groups(len(scene.poses), poses_per_window)
+        if len(self.groups) > 1 and not self.multibeam:
+            raise ValueError("poses_per_window groups a multi-beam scene's poses; a 2-D scene's paper counts score "
+                             "every pose against the scene's truth")
 
     @property
     def dimension(self) -> int:
@@ -205,9 +230,10 @@ class SceneSource:
             # their noise (Ladar.measure's draws), so each pose is cast, and its truth
             # found, once, as realisation 0 is made; later ones reuse both.
             geometry, truth = [None] * len(self.scene.poses), [None] * len(self.scene.poses)
-            for r in range(self.repeats):
+            for r, group in ((r, g) for g in self.groups for r in range(self.repeats)):
                 frames = []
-                for i, pose in enumerate(self.scene.poses):
+                for i in group:
+                    pose = self.scene.poses[i]
                     # frames are numbered through the run: realisation 0 keeps the pose
                     # index (the paper's experiment), each later one its own numbers, so a
                     # random control seeded by the frame differs between realisations
@@ -229,10 +255,11 @@ class SceneSource:
                         frames.append(_frame_2d(k, scan, truth[i], self.scene))
                     if self.progress is not None:
                         self.progress(1)
+                w = self.groups.index(group) * self.repeats + r
                 if r == 0 and self.truth_visibility and not self.multibeam:
                     self.truth_visible = sim.scene_truth_visibility(self.scene, world, ladar=device)
                 if not self.visibility:
-                    yield Window(r, frames, [])
+                    yield Window(w, frames, [])
                     continue
                 # Visibility is geometry: the same bearings from the same poses meet the same
                 # surfaces in every realisation (the noise moves a point by millimetres), so
@@ -244,7 +271,7 @@ class SceneSource:
                     v = v0 & f.valid[None, :]
                     v[i] = f.valid
                     vis.append(v)
-                yield Window(r, frames, vis)
+                yield Window(w, frames, vis)
 
     def _edge_truth(self, world, sweep, edges):
         from gradedge.sim.edge_truth import sweep_truth

@@ -144,3 +144,18 @@ def test_shared_windows_give_each_detector_the_run_it_gets_alone():
     for name in ("null", "gradient"):
         c = config.replace(experiment={"detector": {"name": name}})
         assert run_experiment(c, shared=shared).metrics() == run_experiment(c).metrics()
+
+
+def test_a_sequence_of_poses_runs_in_windows_of_nearby_poses(tmp_path, capsys):
+    """``protocol.poses_per_window``: outdoor_3d's six poses as two windows of three, each at
+    every realisation: pairs only within a window, the paper's counts the first window's
+    (``benchmarks/three_d_poses.py`` measures what it does for memory)."""
+    _run(["repeatability3d", "--scene", "outdoor_3d", "--set", "experiment.chance_draws=10", "--set",
+          "protocol.poses_per_window=3", "--no-figures", "--quiet", "--out", str(tmp_path)], capsys)
+    run = tmp_path / "latest"
+    saved = load_run_config(run / "config.toml")
+    m = json.loads((run / "metrics.json").read_text())
+    assert saved.protocol.poses_per_window == 3 and m["repeatability"]["windows"] == 2 * saved.protocol.repeats
+    assert m["n_poses"] == 3 and len(m["features_per_pose"]) == 3
+    assert 0 < m["repeatability"]["headline"]["pairs"] <= 3 * m["repeatability"]["windows"]  # 0-1, 0-2, 1-2
+    assert m["repeatability"]["by_separation"]["distance_m"]  # the separation of each pair within a window
