@@ -551,17 +551,19 @@ def compiled_cells(windows, eps: float, draws: int, seed: list, tasks: list, cho
     :class:`~gradedge.experiments.scoring.protocol_queue.CellQueue` (``pool``: its
     matching thread, or None): each from its generator ``seed + [w] + cell_key(eps,
     key)`` and its selection ``chosen[key][w]`` (``count[key]``: the count it stands
-    for).  A window's neighbour lists are dropped once its last cell's draws are made.
-    Returns ``(window, key) -> WindowCell``."""
+    for); a window's cells are drawn together, view by view, each view's neighbour lists
+    dropped once they have drawn from them.  Returns ``(window, key) -> WindowCell``."""
     from gradedge.experiments.scoring.protocol_queue import CellQueue
 
     queue = CellQueue(draws, seed, pool)
-    last = {w: k for k, (w, _) in enumerate(tasks)}  # each window's last task
-    for k, (w, key) in enumerate(tasks):
-        queue.put((w, key), windows[w], w, eps, key, count[key], chosen[key][w])
-        if last[w] == k:
-            for v in windows[w]:  # every draw of this window is made: its lists are done with
-                v.forget_neighbours(eps)
+    keys: dict = {}  # window -> its keys, windows in the order of their first task
+    for w, key in tasks:
+        keys.setdefault(w, []).append(key)
+    for w, ks in keys.items():  # a window's cells drawn together, view by view, each view's lists then dropped
+        queue.put_many([(w, k) for k in ks], windows[w], w, eps, ks, [count[k] for k in ks],
+                       [chosen[k][w] for k in ks])
+        for v in windows[w]:
+            v.forget_neighbours(eps)
     return queue.drain()
 
 

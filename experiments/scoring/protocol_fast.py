@@ -34,7 +34,7 @@ except ImportError as exc:  # not built (no C compiler at install): the Python p
     PROTOCOL_UNAVAILABLE = str(exc) or "not built"
 
 __all__ = ["PROTOCOL_UNAVAILABLE", "built", "neighbour_lists", "suppress", "uniform_draws", "cell_pairs",
-           "prepare_cell", "PendingCell", "overlap_pool"]
+           "prepare_cell", "prepare_cells", "PendingCell", "overlap_pool"]
 
 #: Coordinates the compiled squared distance sums one after the other, as numpy sums
 #: fewer than 8 (pairwise beyond); the neighbour lists' grid takes at most 3.
@@ -151,43 +151,64 @@ def prepare_cell(views: list, selected: list, placed: list, eps: float, draws: i
                  rng: np.random.Generator) -> PendingCell | None:
     """The draws of :func:`cell_pairs`, made (the uniform ones' rows suppressed), and its
     input packed; ``None`` (nothing drawn) to run the Python path."""
+    got = prepare_cells(views, [selected], [placed], eps, draws, [rng], forget=False)
+    return None if got is None else got[0]
+
+
+def prepare_cells(views: list, selections: list, placed: list, eps: float, draws: int, rngs: list,
+                  forget: bool = True) -> list | None:
+    """:func:`prepare_cell` of one window at one ε for several selections at once
+    (``selections[c]``, ``placed[c]``, each drawing from its own generator ``rngs[c]``),
+    view by view: each cell's calls on its own generator are those :func:`prepare_cell`
+    makes, in its order, so the numbers are the same; but only one view's neighbour
+    lists at ``eps`` are needed at a time, and with ``forget`` each is dropped once every
+    cell has drawn from it (a dense 3-D sweep's lists at 1 m run to a GB a view).
+    Returns one :class:`PendingCell` per selection, or ``None`` (nothing drawn, nothing
+    dropped) to run the Python path for all of them."""
     eps = float(eps)
-    if not (0.0 < eps < np.inf) or not _window_ok(views, placed):
+    if not (0.0 < eps < np.inf) or not all(_window_ok(views, p) for p in placed):
         return None
     P, dim = len(views), views[0].points.shape[1]
     ns = [len(v.candidate) for v in views]
-    sel = [np.asarray(s, dtype=np.int64) for s in selected]
-    sel_off = np.cumsum([0] + [len(s) for s in sel]).astype(np.int64)
-    # the reference's random calls, in its order (score_cell): view by view, the uniform
-    # draws (batch, continuations), then the rotated draws' shifts
-    uni_sel = np.zeros((draws, int(sel_off[-1])), dtype=np.int64)  # draw d, view v: from sel_off[v]
-    uni_count = np.zeros((draws, P), dtype=np.int64)
-    shifts = np.zeros((draws, P), dtype=np.int64)  # 0: none drawn, the selection kept as it is
+    cells = []  # per selection: (sel, sel_off, uni_sel, uni_count, shifts)
+    for selected in selections:
+        sel = [np.asarray(s, dtype=np.int64) for s in selected]
+        sel_off = np.cumsum([0] + [len(s) for s in sel]).astype(np.int64)
+        # uni_sel: draw d, view v from sel_off[v]; shifts 0: none drawn, the selection kept as it is
+        cells.append((sel, sel_off, np.zeros((draws, int(sel_off[-1])), dtype=np.int64),
+                      np.zeros((draws, P), dtype=np.int64), np.zeros((draws, P), dtype=np.int64)))
+    # the reference's random calls of each cell, in its order (score_cell): view by view, the
+    # uniform draws (batch, continuations), then the rotated draws' shifts
     for v, view in enumerate(views):
-        k = len(sel[v])
-        if k == 0 or draws == 0:
-            continue
         cand = np.flatnonzero(view.candidate)
-        if cand.size:
-            kept, count = uniform_draws(cand, k, view.blocked_by(eps), ns[v], draws, rng)
-            uni_sel[:, sel_off[v]:sel_off[v + 1]], uni_count[:, v] = kept, count
-        if ns[v] >= 2:
-            shifts[:, v] = rng.integers(1, ns[v], size=draws)
+        for (sel, sel_off, uni_sel, uni_count, shifts), rng in zip(cells, rngs):
+            k = len(sel[v])
+            if k == 0 or draws == 0:
+                continue
+            if cand.size:
+                kept, count = uniform_draws(cand, k, view.blocked_by(eps), ns[v], draws, rng)
+                uni_sel[:, sel_off[v]:sel_off[v + 1]], uni_count[:, v] = kept, count
+            if ns[v] >= 2:
+                shifts[:, v] = rng.integers(1, ns[v], size=draws)
+        if forget:
+            view.forget_neighbours(eps)
     n_pairs = P * (P - 1) // 2
-    own = np.empty((n_pairs, 3))
-    uni = np.empty((draws, n_pairs, 3))
-    rot = np.empty((draws, n_pairs, 3))
-    args = (dim, eps,
-            np.ascontiguousarray(np.concatenate([v.points for v in views]).reshape(-1)),
-            np.cumsum([0] + ns).astype(np.int64),
-            np.concatenate([np.ascontiguousarray(v.visible[:P]).reshape(-1) for v in views]).view(np.uint8),
-            np.concatenate([np.asarray(v.candidate) for v in views]).view(np.uint8),
-            np.concatenate(sel), sel_off,
-            np.ascontiguousarray(np.concatenate([np.asarray(p, dtype=np.float64).reshape(-1, dim) for p in placed])
-                                 .reshape(-1)),
-            draws, uni_sel.reshape(-1), uni_count.reshape(-1), shifts.reshape(-1),
-            own.reshape(-1), uni.reshape(-1), rot.reshape(-1))
-    return PendingCell(args, selected, draws, n_pairs, own, uni, rot)
+    window = (np.ascontiguousarray(np.concatenate([v.points for v in views]).reshape(-1)),
+              np.cumsum([0] + ns).astype(np.int64),
+              np.concatenate([np.ascontiguousarray(v.visible[:P]).reshape(-1) for v in views]).view(np.uint8),
+              np.concatenate([np.asarray(v.candidate) for v in views]).view(np.uint8))
+    out = []
+    for (sel, sel_off, uni_sel, uni_count, shifts), selected, where in zip(cells, selections, placed):
+        own = np.empty((n_pairs, 3))
+        uni = np.empty((draws, n_pairs, 3))
+        rot = np.empty((draws, n_pairs, 3))
+        args = (dim, eps, *window, np.concatenate(sel), sel_off,
+                np.ascontiguousarray(np.concatenate([np.asarray(p, dtype=np.float64).reshape(-1, dim) for p in where])
+                                     .reshape(-1)),
+                draws, uni_sel.reshape(-1), uni_count.reshape(-1), shifts.reshape(-1),
+                own.reshape(-1), uni.reshape(-1), rot.reshape(-1))
+        out.append(PendingCell(args, selected, draws, n_pairs, own, uni, rot))
+    return out
 
 
 def cell_pairs(views: list, selected: list, placed: list, eps: float, draws: int, rng: np.random.Generator):

@@ -21,7 +21,7 @@ __all__ = ["CellQueue"]
 
 
 class CellQueue:
-    """Cells scored in the order they are :meth:`put`, at most two cells' draws held at once.
+    """Cells scored in the order they are :meth:`put`, the draws of at most two puts held at once.
 
     ``draws``: chance draws of each kind per cell; ``seed``: the table's (cell ``(eps,
     key)`` of window ``w`` draws from ``seed + [w] + cell_key(eps, key)``); ``pool``: the
@@ -40,18 +40,29 @@ class CellQueue:
         (``count``: the count it stands for, which the reference is given where the
         extension does not take the window), into :attr:`done` as ``task``.  Its draws are
         made before this returns: the views' neighbour lists at ``eps`` may then go."""
+        self.put_many([task], views, w, eps, [key], [count], [selected], forget=False)
+
+    def put_many(self, tasks: list, views: list, w: int, eps: float, keys: list, counts: list, selections: list,
+                 forget: bool = True) -> None:
+        """:meth:`put` of window ``w``'s cells at ``eps`` for several keys at once
+        (``keys[c]``, ``counts[c]``, ``selections[c]``, as ``tasks[c]``), their draws made
+        view by view (:func:`~gradedge.experiments.scoring.protocol_fast.prepare_cells`),
+        each view's neighbour lists at ``eps`` dropped once drawn from (``forget``).
+        Their matchings run one after the other while the next cells' draws are made."""
         from gradedge.experiments.scoring import protocol, protocol_fast
 
-        rng = np.random.default_rng(self.seed + [w] + protocol.cell_key(eps, key))
-        placed = [v.place(s) for v, s in zip(views, selected)]
-        pending = protocol_fast.prepare_cell(views, selected, placed, eps, self.draws, rng)
+        rngs = [np.random.default_rng(self.seed + [w] + protocol.cell_key(eps, k)) for k in keys]
+        placed = [[v.place(s) for v, s in zip(views, sel)] for sel in selections]
+        pending = protocol_fast.prepare_cells(views, selections, placed, eps, self.draws, rngs, forget=forget)
         if pending is None:  # a window the extension does not take: nothing drawn yet, the reference runs
-            self.done[task] = protocol.score_cell(views, eps, count, self.draws, rng, selected=selected)
+            for task, count, sel, rng in zip(tasks, counts, selections, rngs):
+                self.done[task] = protocol.score_cell(views, eps, count, self.draws, rng, selected=sel)
             return
-        if self.pool is None:
-            pending.run()
-        self._running.append((task, pending, None if self.pool is None else self.pool.submit(pending.run)))
-        while len(self._running) > (1 if self.pool is not None else 0):
+        for task, cell in zip(tasks, pending):
+            if self.pool is None:
+                cell.run()
+            self._running.append((task, cell, None if self.pool is None else self.pool.submit(cell.run)))
+        while len(self._running) > (len(pending) if self.pool is not None else 0):
             self._finish()
 
     def drain(self) -> dict:

@@ -121,10 +121,9 @@ class TableStream:
 
     def _put(self, w: int, views: list, e: float, chosen: dict, keys: list) -> None:
         """Window ``w``'s cells at ``e`` for ``keys`` into the queue; its lists at ``e`` dropped after."""
-        if _compiled():
-            for k in keys:
-                self._queue.put((e, k, w), views, w, e, k, k, chosen[k])
-            for v in views:  # every draw at e is made
+        if _compiled():  # each view's lists at e dropped once every cell has drawn from them
+            self._queue.put_many([(e, k, w) for k in keys], views, w, e, keys, keys, [chosen[k] for k in keys])
+            for v in views:  # where the reference ran instead
                 v.forget_neighbours(e)
         else:
             got = protocol.window_cells(views, w, e, self.draws, self.seed, chosen, {k: k for k in keys})

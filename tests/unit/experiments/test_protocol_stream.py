@@ -119,3 +119,37 @@ def test_a_run_keeps_no_view_and_scores_the_table_of_its_views(monkeypatch):
     assert all(ff.frame is not None for w in result.features for ff in w)
     assert [[ff.index.tolist() for ff in w] for w in result.features] == [[v.feature_index.tolist() for v in w]
                                                                           for w in views]
+
+
+@pytest.mark.skipif(not protocol_fast.built(), reason="not built")
+def test_a_windows_cells_draw_view_by_view_holding_one_views_lists(monkeypatch):
+    """``prepare_cells``: every cell of a window at one ε drawn from one view's neighbour
+    lists at a time (a dense sweep's lists at 1 m are a GB a view), with the numbers of
+    one cell prepared alone."""
+    monkeypatch.setattr(P, "KERNEL", "c")
+    views = _fresh(_synthetic_windows(4))[0]
+    while len(views) < 3:
+        views = _fresh(_synthetic_windows(len(views) + 20))[0]
+    held = []
+    real = P.ScanView.blocked_by
+
+    def spy(self, eps):
+        held.append(sum(bool(v._neighbours) for v in views if v is not self))
+        return real(self, eps)
+
+    monkeypatch.setattr(P.ScanView, "blocked_by", spy)
+    sels = [[P.select(v, 0.2, c) for v in views] for c in (2, None)]
+    for v in views:
+        v.forget_neighbours(0.2)
+    held.clear()
+    placed = [[v.place(s) for v, s in zip(views, sel)] for sel in sels]
+    rngs = [np.random.default_rng([1, k]) for k in range(2)]
+    together = protocol_fast.prepare_cells(views, sels, placed, 0.2, 7, rngs)
+    assert held and max(held) == 0  # no other view's lists held while one's are drawn from
+    assert not any(v._neighbours for v in views)
+    for cell, sel, where, k in zip(together, sels, placed, range(2)):
+        alone = protocol_fast.prepare_cell(views, sel, where, 0.2, 7, np.random.default_rng([1, k]))
+        cell.run(), alone.run()
+        a, b = cell.result(), alone.result()
+        assert np.array_equal(a[0], b[0]) and np.array_equal(a[2], b[2], equal_nan=True)
+        assert np.array_equal(a[3], b[3], equal_nan=True)
