@@ -31,24 +31,34 @@ def test_pose_groups_refuse_what_is_no_window_size(size):
         pose_groups(6, size)
 
 
+#: Four poses round a block on a small uneven ground: cheap sweeps with something to see.
+ROUTE = {"scene": {"name": "route", "poses_deg": [[0.0, 0.0, 0.0], [1.0, 0.5, 10.0], [2.0, 0.0, -10.0],
+                                                  [3.0, 0.5, 5.0]]},
+         "objects": [{"name": "H", "kind": "block", "pose": {"x": 8.0, "y": 0.0},
+                      "params": {"length": 3.0, "width": 2.0, "height": 4.0}},
+                     {"name": "G", "kind": "terrain", "pose": {"x": 0.0, "y": 0.0}, "seed": 3,
+                      "params": {"length": 30.0, "width": 30.0, "amplitude": 0.2, "resolution": 2.0}}]}
+
+
 def test_grouped_windows_hold_the_same_scans_group_by_group():
     import gradedge.sim as sim
 
-    scene, sensor = scenes.load("outdoor_3d"), sim.sensor_preset("vlp16")
+    scene, sensor = scenes.from_dict(ROUTE), sim.sensor_preset("vlp16")
     whole = list(SceneSource(scene, sensor, seed=3, repeats=2, visibility=False).windows())
-    grouped = list(SceneSource(scene, sensor, seed=3, repeats=2, visibility=True, poses_per_window=3).windows())
-    # group by group, each at every realisation: poses 0-2 at r = 0, 1, then poses 3-5
+    grouped = list(SceneSource(scene, sensor, seed=3, repeats=2, visibility=True, poses_per_window=2).windows())
+    # group by group, each at every realisation: poses 0-1 at r = 0, 1, then poses 2-3
     assert [w.index for w in grouped] == [0, 1, 2, 3]
     assert [[f.pose for f in w.frames] for w in grouped] == [[tuple(whole[0].frames[i].pose) for i in g]
-                                                             for g in ([0, 1, 2],) * 2 + ([3, 4, 5],) * 2]
-    for w, (r, g) in zip(grouped, [(0, 0), (1, 0), (0, 3), (1, 3)]):
+                                                             for g in ([0, 1],) * 2 + ([2, 3],) * 2]
+    for w, (r, g) in zip(grouped, [(0, 0), (1, 0), (0, 2), (1, 2)]):
         for k, f in enumerate(w.frames):  # pose g + k at realisation r: the scan of the ungrouped run
             ref = whole[r].frames[g + k]
             assert f.index == ref.index
             assert all(np.array_equal(a.ranges, b.ranges, equal_nan=True) for a, b in zip(f.rings, ref.rings))
-        # visibility between the window's own poses only
-        assert [v.shape for v in w.visible] == [(3, len(f.points)) for f in w.frames]
+        # visibility between the window's own poses only, some of it seen from the other
+        assert [v.shape for v in w.visible] == [(2, len(f.points)) for f in w.frames]
         assert all(np.array_equal(v[k], f.valid) for k, (v, f) in enumerate(zip(w.visible, w.frames)))
+        assert all(v[1 - k].any() for k, v in enumerate(w.visible))
 
 
 def test_a_2d_scene_refuses_groups_of_poses():

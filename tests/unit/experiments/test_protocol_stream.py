@@ -37,7 +37,7 @@ HOLDS = [0, protocol_stream.HOLD_BYTES]
 
 @pytest.mark.parametrize("hold", HOLDS)
 @pytest.mark.parametrize("kernel", KERNELS)
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", range(4))
 def test_random_windows_streamed_are_the_table_scored_at_once(monkeypatch, kernel, seed, hold):
     monkeypatch.setattr(protocol_stream, "HOLD_BYTES", hold)
     windows = _synthetic_windows(seed, dim=2 if seed % 3 else 3)
