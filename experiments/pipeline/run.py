@@ -12,7 +12,9 @@ sensor, a CARMEN log, a ROS bag) and a detector, and returns a :class:`RunResult
    apart, never scored as the detector's own.
 2. **Repeatability** (:mod:`gradedge.experiments.scoring.protocol`): per window, the pairs of
    poses, one-to-one within ε over what both poses see, at matched density, against
-   chance; κ with its interval over windows.
+   chance; κ with its interval over windows.  Scored as each window comes
+   (:class:`~gradedge.experiments.scoring.protocol_stream.TableStream`): a run holds one
+   window's scans and views at a time, with the numbers of scoring them all at once.
 3. **The paper's count**, as a reproduction line: features of window 0 found from all
    its poses within 1 m (footnote 5), free ones included, as Section 5 counts them.
 4. **Truth** (simulated 2-D scenes): the detector's own features against each ring's
@@ -347,9 +349,12 @@ def _paper_count(window_features: list, radius: float) -> dict:
 
 
 class ProtocolRun:
-    """:func:`run` window by window: :meth:`add` each window of a source as it comes,
-    then :meth:`finish` (what :func:`gradedge.experiments.pipeline.experiment.run_experiment`
-    does, beside the paper's scorer, on the same windows)."""
+    """:func:`run` window by window: :meth:`add` each window of a source as it comes (its
+    cells of the table scored then, its views let go), then :meth:`finish` (what
+    :func:`gradedge.experiments.pipeline.experiment.run_experiment` does, beside the
+    paper's scorer, on the same windows).  :attr:`features` keeps each window's
+    :class:`FrameFeatures`; but for a 2-D scene's (whose truth :meth:`finish` scores), their
+    ``frame`` is None and ``places`` their points."""
 
     def __init__(self, source, detector, settings: ProtocolSettings | None = None, seed: int = 0,
                  side: str = "near", gaps: bool = True):

@@ -71,7 +71,7 @@ class TableStream:
 
         self.seed, self.eps, self.counts = list(seed), tuple(eps), tuple(counts)
         self.draws, self.bootstrap = draws, bootstrap
-        self.keys = list(dict.fromkeys([*self.counts, None]))  # every count, and None: all of them scored
+        self.keys = list(dict.fromkeys([*self.counts, None]))  # the keys a cell may have: every count, and None
         self.poses: list = []
         self.same = {e: [] for e in self.eps}
         self._pool = protocol_fast.overlap_pool() if _compiled() else None
@@ -84,10 +84,6 @@ class TableStream:
         self._needed = {e: set() for e in self.eps}
         self._held: dict = {}
         self._held_bytes = 0
-
-    @property
-    def n_windows(self) -> int:
-        return len(self.poses)
 
     def add(self, views: list) -> None:
         """Score the next window (its views: not kept once its cells are made, their
