@@ -159,6 +159,9 @@ def feature_floor(scans, pairs: list, sim: np.ndarray, names=("range_jump", "gra
 
 #: The twin's sensor model built up part by part (:func:`sensor_ablation`).
 ABLATION = ("map only", "map + noise", "map + noise + dropouts", "the twin")
+#: The random stream of the twin's second draw (:func:`sensor_ablation`'s ``twin_against_itself``):
+#: scan k of it from ``default_rng([seed, AGAIN_STREAM, k])``.
+AGAIN_STREAM = 4100
 
 
 def sensor_ablation(twin, names=("range_jump", "gradient"), seed: int = 0) -> dict:
@@ -170,7 +173,15 @@ def sensor_ablation(twin, names=("range_jump", "gradient"), seed: int = 0) -> di
     geometry); one that falls as noise comes in is set by features the noise places,
     which no twin reproduces sample for sample (nor does the real sensor from scan to
     scan).  ``twin``: a :class:`gradedge.experiments.twin.build.Twin`; each step draws
-    from the seed the twin's own scans draw from."""
+    from the seed the twin's own scans draw from.
+
+    ``twin_against_itself``: the twin's scans against a second draw of the same twin
+    (its noise, dropouts and mixed returns drawn again, :data:`AGAIN_STREAM`; the same
+    map, the same poses), the same rates both ways: how far the detector's features
+    repeat under the fitted sensor alone, with the geometry and the pose the same — what
+    a twin whose map and poses were exact could at best reach against real scans, if the
+    fitted sensor is the real one (a rate below a target there puts the target out of
+    reach of any twin of this sensor)."""
     from gradedge.experiments.config import DetectorConfig
     from gradedge.experiments.twin import fit
 
@@ -180,20 +191,27 @@ def sensor_ablation(twin, names=("range_jump", "gradient"), seed: int = 0) -> di
                 "map + noise": fit.simulate(cast, twin.noise, none, test.range_max, seed),
                 "map + noise + dropouts": fit.simulate(cast, twin.noise, twin.p_drop, test.range_max, seed),
                 "the twin": twin.test_sim}
+    again = fit.simulate(cast, twin.noise, twin.p_drop, test.range_max, seed, mixed_rate=twin.mixed.get("rate", 0.0),
+                         stream=(AGAIN_STREAM,))
     out = {}
     for name in names:
         d = DetectorConfig(name=name)
         real = scan_features(test, test.ranges, d, seed)
-        rows = {}
-        for step in ABLATION:
-            sim = scan_features(test, variants[step], d, seed)
-            rows[step] = {"features_per_scan_sim": float(np.mean([i.size for i, _ in sim])),
-                          "match_rate_real_in_sim": _match_share(real, sim),
-                          "match_rate_sim_in_real": _match_share(sim, real),
-                          "match_rate_own_real_in_sim": _match_share(_own(real), sim),
-                          "match_rate_own_sim_in_real": _match_share(_own(sim), real)}
-        out[name] = {"features_per_scan_real": float(np.mean([i.size for i, _ in real])), "steps": rows}
+        rows = {step: _rates(real, scan_features(test, variants[step], d, seed)) for step in ABLATION}
+        itself = _rates(scan_features(test, twin.test_sim, d, seed), scan_features(test, again, d, seed))
+        out[name] = {"features_per_scan_real": float(np.mean([i.size for i, _ in real])), "steps": rows,
+                     "twin_against_itself": {k.replace("real", "twin").replace("sim", "again"): v
+                                             for k, v in itself.items()}}
     return out
+
+
+def _rates(real: list, sim: list) -> dict:
+    """The features a scan of ``sim`` and the match rates both ways, all features and own ones."""
+    return {"features_per_scan_sim": float(np.mean([i.size for i, _ in sim])),
+            "match_rate_real_in_sim": _match_share(real, sim),
+            "match_rate_sim_in_real": _match_share(sim, real),
+            "match_rate_own_real_in_sim": _match_share(_own(real), sim),
+            "match_rate_own_sim_in_real": _match_share(_own(sim), real)}
 
 
 def _own(features: list) -> list:

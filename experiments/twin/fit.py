@@ -342,19 +342,20 @@ def fit_mixed(real: np.ndarray, twin: Cast) -> dict:
 
 
 def simulate(twin: Cast, noise: NoiseFit, p_drop: np.ndarray, range_max: float, seed: int,
-             patch: float = 0.25, mixed_rate: float = 0.0) -> np.ndarray:
+             patch: float = 0.25, mixed_rate: float = 0.0, stream: tuple = ()) -> np.ndarray:
     """(N, n) float: the twin's ranges — the map's, plus σ(r) noise with its tail, rounded to
     the log's quantum; +inf no return.  A beam drops when a uniform draw falls below its
     ``p_drop``, one draw per surface patch (``patch`` m squares of the hit point) and scan,
     one per run of beams the map has nothing for: the real sensor's no-returns come in
     bursts on the same surfaces (fr079: 1.6 runs of no-returns a scan, where independent
     draws gave 7).  A beam beside a jump of the map returns a range between its sides with
-    probability ``mixed_rate`` (:func:`fit_mixed`).  Scan k draws from ``default_rng([seed, k])``."""
+    probability ``mixed_rate`` (:func:`fit_mixed`).  Scan k draws from ``default_rng([seed, *stream, k])``
+    (``stream``: another draw of the same twin)."""
     N, n = twin.ranges.shape
     out = np.empty((N, n))
     jmask, jnear, jfar = jump_sides(twin.ranges)
     for k in range(N):
-        rng = np.random.default_rng([seed, k])
+        rng = np.random.default_rng([seed, *stream, k])
         r = twin.ranges[k]
         hit = np.isfinite(r)
         # group id of each beam: its patch where the map hits, its run of misses where not

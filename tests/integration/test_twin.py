@@ -173,6 +173,16 @@ def test_cli_end_to_end_and_deterministic(room_log, tmp_path, capsys):
         assert list(row["steps"]) == ["map only", "map + noise", "map + noise + dropouts", "the twin"]
         twin_step = row["steps"]["the twin"]
         assert twin_step["match_rate_real_in_sim"] == r["detectors"][name]["match_rate_real_in_sim"]
+        # the twin against a second draw of itself: what its features repeat with the map and poses the same
+        itself = row["twin_against_itself"]
+        assert set(itself) == {"features_per_scan_again", "match_rate_twin_in_again", "match_rate_again_in_twin",
+                               "match_rate_own_twin_in_again", "match_rate_own_again_in_twin"}
+        assert all(0.0 <= itself[k] <= 1.0 for k in itself if k.startswith("match_rate"))
+    # the second draw is another draw (the filter's features move with the noise), and the
+    # jump detector's features are the room's geometry: they come back under it
+    again = {name: row["twin_against_itself"] for name, row in ab.items()}
+    assert min(v for k, v in again["gradient"].items() if k.startswith("match_rate")) < 1.0
+    assert again["range_jump"]["match_rate_twin_in_again"] >= 0.9
     # the scene file the twin writes is a scene the loader reads, with the held-out poses
     from gradedge.scenes import load
 
