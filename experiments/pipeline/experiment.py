@@ -148,11 +148,16 @@ class _Made:
 
     def __iter__(self):
         it, t = iter(self.source.windows()), self._t0
-        for window in it:
+        try:
+            for window in it:
+                self.seconds += time.perf_counter() - t
+                yield window
+                t = time.perf_counter()
             self.seconds += time.perf_counter() - t
-            yield window
-            t = time.perf_counter()
-        self.seconds += time.perf_counter() - t
+        finally:  # a run that stops early (an error, no protocol) closes the source's world now
+            close = getattr(it, "close", None)
+            if close is not None:
+                close()
 
 
 class _Shared:
@@ -213,8 +218,8 @@ def run_experiment(config, *, progress=None, shared=None, variants: bool = False
     else:
         source, scene = make_source(config, progress, visibility=protocol is not None, scene=scene,
                                     repeats=config.protocol.repeats if protocol is not None else 1)
-        # a scene's windows are made as they are scored here (one window's scans held at a
-        # time); a cluster is sent them all
+        # a scene's windows are made as they are scored here (a window's scans go once its
+        # cells are made); a cluster is sent them all
         windows = list(source.windows()) if config.kind != "log" and client is not None else None
     if client is not None:
         from gradedge.experiments.pipeline.window_tasks import run_windows
@@ -234,45 +239,50 @@ def run_experiment(config, *, progress=None, shared=None, variants: bool = False
 
         e = config.experiment
         proto = ProtocolRun(source, e.detector, protocol, e.seed, e.features.side, e.features.gaps)
-    if config.kind == "log":
-        from gradedge.experiments.pipeline.log_run import LogScorer
+    try:
+        if config.kind == "log":
+            from gradedge.experiments.pipeline.log_run import LogScorer
 
-        scorer = LogScorer(config, source, variants)
-        t1 = time.perf_counter()
-        for window in source.windows():
-            scorer.add(window)
-            if proto is not None:
-                proto.add(window)
-        paper = scorer.finish()
-        paper.timings["estimate_noise_s"] = source.estimate_s
-        paper.timings["total_s"] = time.perf_counter() - t0
-    elif config.kind == "scene3d":
-        from gradedge.experiments.pipeline.three_d_run import ThreeDScorer, three_d_config
-
-        scorer = ThreeDScorer(three_d_config(config), scene, config.experiment.features.side,
-                              config.experiment.features.gaps)
-        made = _Made(source, t0)
-        for w, window in enumerate(made):
-            if w == 0:  # the paper's counts: realisation 0
+            scorer = LogScorer(config, source, variants)
+            t1 = time.perf_counter()
+            for window in source.windows():
                 scorer.add(window)
-                paper = scorer.finish()
-            if proto is not None:
-                proto.add(window)
-        paper.timings = {"simulate_s": made.seconds, **paper.timings}
-    else:
-        from gradedge.experiments.pipeline.scene_run import score_scene
+                if proto is not None:
+                    proto.add(window)
+            paper = scorer.finish()
+            paper.timings["estimate_noise_s"] = source.estimate_s
+            paper.timings["total_s"] = time.perf_counter() - t0
+        elif config.kind == "scene3d":
+            from gradedge.experiments.pipeline.three_d_run import ThreeDScorer, three_d_config
 
-        made = _Made(source, t0)
-        for w, window in enumerate(made):
-            if w == 0:  # the paper's counts: realisation 0, against the scene's truth
-                paper = score_scene(config.experiment, scene, window.frames, source.truth_visible,
-                                    progress=progress)
-            if proto is not None:
+            scorer = ThreeDScorer(three_d_config(config), scene, config.experiment.features.side,
+                                  config.experiment.features.gaps)
+            made = _Made(source, t0)
+            for w, window in enumerate(made):
+                if w == 0:  # the paper's counts: realisation 0
+                    scorer.add(window)
+                    paper = scorer.finish()
+                if proto is None:
+                    break  # no protocol: window 0 is the run (the source stops making windows)
                 proto.add(window)
-        paper.timings["simulate_s"] = made.seconds
-    protocol_result = None
-    if proto is not None:
-        t2 = time.perf_counter()
-        protocol_result = proto.finish()
-        timings["protocol_s"] = time.perf_counter() - t2
+            paper.timings = {"simulate_s": made.seconds, **paper.timings}
+        else:
+            from gradedge.experiments.pipeline.scene_run import score_scene
+
+            made = _Made(source, t0)
+            for w, window in enumerate(made):
+                if w == 0:  # the paper's counts: realisation 0, against the scene's truth
+                    paper = score_scene(config.experiment, scene, window.frames, source.truth_visible,
+                                        progress=progress)
+                if proto is None:
+                    break
+                proto.add(window)
+            paper.timings["simulate_s"] = made.seconds
+        protocol_result = None
+        if proto is not None:
+            protocol_result = proto.finish()
+            timings["protocol_s"] = proto.timings["score_s"]  # its cells as the windows came, then the summary
+    finally:
+        if proto is not None:
+            proto.close()  # the table's matching thread, however the run ended
     return ExperimentResult(config, paper, protocol_result, timings)

@@ -13,8 +13,11 @@ sensor, a CARMEN log, a ROS bag) and a detector, and returns a :class:`RunResult
 2. **Repeatability** (:mod:`gradedge.experiments.scoring.protocol`): per window, the pairs of
    poses, one-to-one within ε over what both poses see, at matched density, against
    chance; κ with its interval over windows.  Scored as each window comes
-   (:class:`~gradedge.experiments.scoring.protocol_stream.TableStream`): a run holds one
-   window's scans and views at a time, with the numbers of scoring them all at once.
+   (:class:`~gradedge.experiments.scoring.protocol_stream.TableStream`, the numbers of
+   scoring them all at once): a run holds a window's scans and views while its cells
+   are made (and those of windows whose cells at some count are still undecided, up to
+   :data:`~gradedge.experiments.scoring.protocol_stream.HOLD_BYTES`), then only its
+   features (a 2-D scene's with their frames: their truth is scored at the end).
 3. **The paper's count**, as a reproduction line: features of window 0 found from all
    its poses within 1 m (footnote 5), free ones included, as Section 5 counts them.
 4. **Truth** (simulated 2-D scenes): the detector's own features against each ring's
@@ -350,7 +353,8 @@ def _paper_count(window_features: list, radius: float) -> dict:
 
 class ProtocolRun:
     """:func:`run` window by window: :meth:`add` each window of a source as it comes (its
-    cells of the table scored then, its views let go), then :meth:`finish` (what
+    cells of the table scored then; its views then go, but while the stream holds them
+    for an undecided count), then :meth:`finish` (what
     :func:`gradedge.experiments.pipeline.experiment.run_experiment` does, beside the
     paper's scorer, on the same windows).  :attr:`features` keeps each window's
     :class:`FrameFeatures`; but for a 2-D scene's (whose truth :meth:`finish` scores), their
@@ -366,8 +370,9 @@ class ProtocolRun:
 
     def add(self, window) -> None:
         """Detect and place ``window``'s features and score its cells of the table
-        (:class:`~gradedge.experiments.scoring.protocol_stream.TableStream`): its views are
-        not kept, nor, but for a 2-D scene's (their truth is scored at the end), its frames."""
+        (:class:`~gradedge.experiments.scoring.protocol_stream.TableStream`, which holds its
+        views only while a count's cells there are undecided); its frames are not kept,
+        but for a 2-D scene's (their truth is scored at the end)."""
         from gradedge.experiments.scoring.protocol_stream import TableStream
 
         t1 = time.perf_counter()
@@ -379,15 +384,26 @@ class ProtocolRun:
         try:
             self._table.add(views)
         except BaseException:
-            self._table.close()
+            self.close()
             raise
         del views
-        if not (self.source is not None and self.source.kind == "scene" and self.source.dimension == 2):
+        if not self._scores_truth:
             # what the result reads of a frame is its features' places: the scans can go
             ffs = [dataclasses.replace(ff, frame=None, places=ff.points, candidates=None) for ff in ffs]
         self.features.append(ffs)
         self.timings["detect_s"] += t2 - t1
         self.timings["score_s"] += time.perf_counter() - t2
+
+    @property
+    def _scores_truth(self) -> bool:
+        """A 2-D scene's run: its features' truth is scored at the end, from their frames."""
+        return self.source is not None and self.source.kind == "scene" and self.source.dimension == 2
+
+    def close(self) -> None:
+        """End the table's matching thread (idempotent; :meth:`finish` ends it too): a run
+        that stops before :meth:`finish` (an error, an interrupt) calls this."""
+        if self._table is not None:
+            self._table.close()
 
     def finish(self, score: protocol.ProtocolScore | None = None) -> RunResult:
         """The run's result; ``score``: its table computed elsewhere from the same windows'
@@ -400,7 +416,7 @@ class ProtocolRun:
                 raise ValueError("no windows to score")
             score = self._table.finish()
         truth = None
-        if self.source.kind == "scene" and self.source.dimension == 2:
+        if self._scores_truth:
             every = [ff for w in features for ff in w]
             truth = own_truth(every, settings.truth_tolerance_m)
             truth["curve"] = [{"crease_deg": c, **own_prf(every, settings.truth_tolerance_m, c)}
@@ -416,9 +432,12 @@ def run(source, detector, settings: ProtocolSettings | None = None, seed: int = 
     called once per window."""
     t0 = time.perf_counter()
     pr = ProtocolRun(source, detector, settings, seed)
-    for window in source.windows():
-        pr.add(window)
-        if progress is not None:
-            progress(1)
-    pr.timings["frames_s"] = time.perf_counter() - t0 - pr.timings["detect_s"]
-    return pr.finish()
+    try:
+        for window in source.windows():
+            pr.add(window)
+            if progress is not None:
+                progress(1)
+        pr.timings["frames_s"] = time.perf_counter() - t0 - pr.timings["detect_s"] - pr.timings["score_s"]
+        return pr.finish()
+    finally:
+        pr.close()

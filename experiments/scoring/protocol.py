@@ -444,10 +444,10 @@ def _score_table(out: "ProtocolScore", windows: list, seed, draws: int, bootstra
 
     At each ε, every selection is made first (on the compiled path from the neighbour
     lists of each view's own features alone, :func:`_suppress_among`), which decides
-    which counts select what ``None`` does; then the cells: on the compiled path each
-    window's views get their full neighbour lists once, for the uniform draws of every
-    distinct count, and drop them before the next window's (a dense 3-D sweep's lists at
-    1 m run to hundreds of MB a view, so only one window's are held at a time).  Each
+    which counts select what ``None`` does; then the cells: on the compiled path a
+    window's cells at ε are drawn together, view by view, each view's full neighbour
+    lists (the uniform draws need them) built once and dropped when every cell has drawn
+    from them (a dense 3-D sweep's lists at 1 m run to a GB a view).  Each
     cell draws from ``seed + [w] + cell_key(e, key)`` and its bootstrap from
     ``seed + [10**6] + cell_key(e, key)``: the order of the work moves no number."""
     seed = list(seed)

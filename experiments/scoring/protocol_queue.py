@@ -2,7 +2,7 @@
 
 A cell (:func:`gradedge.experiments.scoring.protocol.score_cell`) is its chance draws,
 made in Python by the reference's generator calls
-(:func:`~gradedge.experiments.scoring.protocol_fast.prepare_cell`), then their matching,
+(:func:`~gradedge.experiments.scoring.protocol_fast.prepare_cells`), then their matching,
 compiled, without the GIL (:class:`~gradedge.experiments.scoring.protocol_fast.PendingCell`).
 :class:`CellQueue` runs each matching in one other thread (the pool of
 :func:`~gradedge.experiments.scoring.protocol_fast.overlap_pool`) while the next cell's
@@ -21,13 +21,14 @@ __all__ = ["CellQueue"]
 
 
 class CellQueue:
-    """Cells scored in the order they are :meth:`put`, the draws of at most two puts held at once.
+    """Cells scored in the order they are put (:meth:`put_many`), the draws of at most two
+    puts held at once.
 
     ``draws``: chance draws of each kind per cell; ``seed``: the table's (cell ``(eps,
     key)`` of window ``w`` draws from ``seed + [w] + cell_key(eps, key)``); ``pool``: the
     thread the matching runs in, or None to run it here.  A cell is in :attr:`done` (its
-    task -> :class:`~gradedge.experiments.scoring.protocol.WindowCell`) once a later one is
-    put, or after :meth:`drain`.
+    task -> :class:`~gradedge.experiments.scoring.protocol.WindowCell`) once a later put is
+    made (the cells of the last put may still be running), or after :meth:`drain`.
     """
 
     def __init__(self, draws: int, seed, pool=None):
@@ -35,17 +36,12 @@ class CellQueue:
         self.done: dict = {}
         self._running: list = []  # (task, pending cell, its future or None)
 
-    def put(self, task, views: list, w: int, eps: float, key, count, selected: list) -> None:
-        """Cell ``(eps, key)`` of window ``w`` (its ``views``), with the selection ``selected``
-        (``count``: the count it stands for, which the reference is given where the
-        extension does not take the window), into :attr:`done` as ``task``.  Its draws are
-        made before this returns: the views' neighbour lists at ``eps`` may then go."""
-        self.put_many([task], views, w, eps, [key], [count], [selected], forget=False)
-
     def put_many(self, tasks: list, views: list, w: int, eps: float, keys: list, counts: list, selections: list,
                  forget: bool = True) -> None:
-        """:meth:`put` of window ``w``'s cells at ``eps`` for several keys at once
-        (``keys[c]``, ``counts[c]``, ``selections[c]``, as ``tasks[c]``), their draws made
+        """Window ``w``'s cells (its ``views``) at ``eps`` for several keys at once: cell
+        ``(eps, keys[c])`` with the selection ``selections[c]`` (``counts[c]``: the count it
+        stands for, which the reference is given where the extension does not take the
+        window) into :attr:`done` as ``tasks[c]``, their draws made before this returns,
         view by view (:func:`~gradedge.experiments.scoring.protocol_fast.prepare_cells`),
         each view's neighbour lists at ``eps`` dropped once drawn from (``forget``).
         Their matchings run one after the other while the next cells' draws are made."""

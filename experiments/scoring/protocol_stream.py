@@ -75,8 +75,8 @@ class TableStream:
         self.poses: list = []
         self.same = {e: [] for e in self.eps}
         self._pool = protocol_fast.overlap_pool() if _compiled() else None
-        # (eps, key, window) -> WindowCell; on the compiled path one queue for the whole run,
-        # so that a window's first draws overlap the last window's last matching
+        # its done: (eps, key, window) -> WindowCell, on either path; on the compiled one the
+        # queue runs the whole run's matchings, so a window's first draws overlap the last's
         self._queue = CellQueue(draws, self.seed, self._pool)
         # the counts known to have cells of their own at each ε (they select other than None
         # does in some window), and the windows held for the others: w -> (views, chosen at
@@ -86,8 +86,9 @@ class TableStream:
         self._held_bytes = 0
 
     def add(self, views: list) -> None:
-        """Score the next window (its views: not kept once its cells are made, their
-        neighbour lists dropped; module docstring)."""
+        """Score the next window: its cells at ``None`` and at every count known to need its
+        own; its views held while a count's cells there are undecided (module docstring),
+        their neighbour lists dropped."""
         w = len(self.poses)
         self.poses.append([v.pose for v in views])
         pending, chosen_at = {}, {}
@@ -167,10 +168,10 @@ class TableStream:
         return out
 
     def close(self) -> None:
-        """End the matching thread (idempotent)."""
+        """End the matching thread (idempotent); a later :meth:`add` runs its matching here."""
         if self._pool is not None:
             self._pool.shutdown()
-            self._pool = None
+            self._pool = self._queue.pool = None
 
 
 def _nbytes(views: list) -> int:

@@ -230,7 +230,7 @@ class SceneSource:
             # their noise (Ladar.measure's draws), so each pose is cast, and its truth
             # found, once, as realisation 0 is made; later ones reuse both.
             geometry, truth = [None] * len(self.scene.poses), [None] * len(self.scene.poses)
-            for r, group in ((r, g) for g in self.groups for r in range(self.repeats)):
+            for gi, r, group in ((gi, r, g) for gi, g in enumerate(self.groups) for r in range(self.repeats)):
                 frames = []
                 for i in group:
                     pose = self.scene.poses[i]
@@ -240,22 +240,23 @@ class SceneSource:
                     k = r * len(self.scene.poses) + i
                     if geometry[i] is None:
                         geometry[i] = device.geometry(world, pose)
-                    g = geometry[i]
-                    if r == self.repeats - 1:
-                        geometry[i] = None  # the last realisation of this pose: not needed again
+                    g, t = geometry[i], truth[i]
                     if self.multibeam:
                         sweep = device.measure(g, self._rng(i, r))
                         if r == 0 and edges is not None:
-                            truth[i] = self._edge_truth(world, sweep, edges)
-                        frames.append(_frame_3d(k, sweep, pose, truth[i], self.scene))
+                            t = self._edge_truth(world, sweep, edges)
+                        frames.append(_frame_3d(k, sweep, pose, t, self.scene))
                     else:
                         scan = device.measure(g, self._rng(i, r))
                         if r == 0:
-                            truth[i] = sim.scan_truth(scan, self.scene, crease_deg=self.crease_deg)
-                        frames.append(_frame_2d(k, scan, truth[i], self.scene))
+                            t = sim.scan_truth(scan, self.scene, crease_deg=self.crease_deg)
+                        frames.append(_frame_2d(k, scan, t, self.scene))
+                    # the last realisation of this pose: its cast and truth are not needed again
+                    last = r == self.repeats - 1
+                    geometry[i], truth[i] = (None, None) if last else (g, t)
                     if self.progress is not None:
                         self.progress(1)
-                w = self.groups.index(group) * self.repeats + r
+                w = gi * self.repeats + r
                 if r == 0 and self.truth_visibility and not self.multibeam:
                     self.truth_visible = sim.scene_truth_visibility(self.scene, world, ladar=device)
                 if not self.visibility:

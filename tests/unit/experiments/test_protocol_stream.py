@@ -103,14 +103,28 @@ def test_a_run_keeps_no_view_and_scores_the_table_of_its_views(monkeypatch):
     from gradedge.experiments.pipeline import run as pipeline_run
     from gradedge.experiments.sources.frames import SceneSource
 
+    import gc
+    import weakref
+
     source = SceneSource(scenes.load("small"), repeats=3)
     settings = pipeline_run.ProtocolSettings(eps_m=(0.1, 0.5), counts=(5, 20, None), draws=15, bootstrap=50)
+    made = []  # a weak reference to every view the run makes
+    real = pipeline_run.window_views
+
+    def spy(*args, **kw):
+        ffs, views = real(*args, **kw)
+        made.extend(weakref.ref(v) for v in views)
+        return ffs, views
+
+    monkeypatch.setattr(pipeline_run, "window_views", spy)
+    monkeypatch.setattr(protocol_stream, "HOLD_BYTES", 0)  # nothing held for undecided counts
     pr = pipeline_run.ProtocolRun(source, DetectorConfig("gradient"), settings)
     views = []
     for window in source.windows():
         pr.add(window)
-        views.append(pipeline_run.window_views(window, DetectorConfig("gradient"), 0)[1])
-    assert not hasattr(pr, "views")
+        views.append(real(window, DetectorConfig("gradient"), 0)[1])
+    gc.collect()
+    assert len(made) == 6 and all(ref() is None for ref in made)  # no view of the run outlives its window
     result = pr.finish()
     ref = P.score(views, [0, pipeline_run.PROTOCOL_STREAM], settings.eps_m, settings.counts, settings.draws,
                   settings.bootstrap)
@@ -153,3 +167,28 @@ def test_a_windows_cells_draw_view_by_view_holding_one_views_lists(monkeypatch):
         a, b = cell.result(), alone.result()
         assert np.array_equal(a[0], b[0]) and np.array_equal(a[2], b[2], equal_nan=True)
         assert np.array_equal(a[3], b[3], equal_nan=True)
+
+
+def test_a_run_that_fails_midway_ends_its_matching_thread(monkeypatch):
+    import threading
+
+    from gradedge.experiments.pipeline.experiment import run_experiment
+    from gradedge.experiments.run_config import load_run_config
+    from gradedge.experiments.sources import frames
+
+    real = frames.SceneSource.windows
+
+    def one_then_fail(self):
+        it = real(self)
+        yield next(it)
+        raise RuntimeError("the scene broke")
+
+    monkeypatch.setattr(frames.SceneSource, "windows", one_then_fail)
+    before = {t.ident for t in threading.enumerate()}
+    with pytest.raises(RuntimeError, match="the scene broke") as failed:
+        run_experiment(load_run_config(None, ["experiment.scene=small", "experiment.chance_draws=5"]))
+    # the traceback (kept, as a caller that logs it keeps it) holds the run: its thread ends only if it was shut down
+    left = [t for t in threading.enumerate() if t.ident not in before and t.name.startswith("gradedge-protocol")]
+    for t in left:
+        t.join(timeout=5)
+    assert not [t for t in left if t.is_alive()] and failed.traceback
