@@ -357,8 +357,8 @@ class ProtocolRun:
     for an undecided count), then :meth:`finish` (what
     :func:`gradedge.experiments.pipeline.experiment.run_experiment` does, beside the
     paper's scorer, on the same windows).  :attr:`features` keeps each window's
-    :class:`FrameFeatures`; but for a 2-D scene's (whose truth :meth:`finish` scores), their
-    ``frame`` is None and ``places`` their points."""
+    :class:`FrameFeatures` with ``frame`` None and ``places`` their points, but for a 2-D
+    scene's, whose truth :meth:`finish` scores from their frames."""
 
     def __init__(self, source, detector, settings: ProtocolSettings | None = None, seed: int = 0,
                  side: str = "near", gaps: bool = True):
