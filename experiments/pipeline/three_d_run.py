@@ -64,6 +64,11 @@ class ThreeDError(GradedgeError):
     """A 3-D experiment setting that cannot be run; the message names the key."""
 
 
+#: Past this many poses in one window, a failed search for the paper's groups says how to
+#: cut the poses into windows of nearby ones (``[protocol] poses_per_window``).
+LONG_WINDOW_POSES = 8
+
+
 @dataclass(frozen=True)
 class ThreeDConfig:
     """The 3-D experiment.  Lengths in m, angles in degrees where the name says ``_deg``.
@@ -441,7 +446,16 @@ class ThreeDScorer:
         c, poses = self.c, self.poses
         t = time.perf_counter()
         radii = c.radii
-        assocs = associate_radii([pf.points for pf in poses], radii)
+        try:
+            assocs = associate_radii([pf.points for pf in poses], radii)
+        except ValueError as exc:
+            if "search nodes" not in str(exc) or len(poses) <= LONG_WINDOW_POSES:
+                raise
+            # every pose of a long sequence associated with every other: the groups' search
+            # grows with the poses, which a window of nearby poses bounds
+            raise ThreeDError(f"{exc} (a window of {len(poses)} poses, each associated with every other: for a "
+                              f"sequence of poses, windows of nearby ones: --set protocol.poses_per_window=6)") \
+                from None
         null = np.array(repeat_counts([pf.free_points for pf in poses], radii))
         chance = chance_per_ring(poses, radii, np.random.default_rng([c.seed, 0]), c.draws, gain=False)
         chance_gain = chance_per_ring(poses, radii, np.random.default_rng([c.seed, 1]), c.draws, gain=True)

@@ -77,3 +77,33 @@ def test_the_config_key_is_checked_saved_and_refused_where_it_does_not_apply(tmp
     for kw in ({}, {"log": str(tmp_path / "x.log")}):  # a 2-D scene, a log
         with pytest.raises(ConfigError, match="groups a multi-beam scene's poses into windows"):
             load_run_config(None, ["protocol.poses_per_window=4"], **kw).check()
+
+
+def test_a_long_window_whose_groups_cannot_be_searched_says_how_to_cut_it(monkeypatch, tmp_path, capsys):
+    from gradedge.experiments import cli
+    from gradedge.experiments.pipeline import three_d_run
+    from gradedge.experiments.scoring.cliques import budget_message
+
+    poses = ", ".join(f"[{0.5 * k}, {0.3 * (k % 2)}, {5.0 * k}]" for k in range(9))
+    path = tmp_path / "route.toml"  # ROUTE with nine poses
+    path.write_text(f"""[scene]
+name = "route9"
+poses_deg = [{poses}]
+
+[[objects]]
+name = "H"
+kind = "block"
+pose = {{ x = 8.0, y = 0.0 }}
+params = {{ length = 3.0, width = 2.0, height = 4.0 }}
+""", encoding="utf-8")
+
+    def too_dense(points, radii):
+        raise ValueError(budget_message(9, 2_000_000))
+
+    monkeypatch.setattr(three_d_run, "associate_radii", too_dense)
+    argv = ["-q", "repeatability3d", "--scene", str(path), "--sensor", "sick", "--set", "protocol.enabled=false",
+            "--no-figures", "--out", str(tmp_path / "out")]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert "search nodes" in err and "a window of 9 poses" in err and "protocol.poses_per_window=6" in err, err
+    assert err.count("\n") == 1
