@@ -86,7 +86,7 @@ from gradedge.experiments.scoring.protocol_stats import summary as _summary
 __all__ = ["ScanView", "EPS_M", "COUNTS", "HEADLINE_EPS_M", "HEADLINE_COUNT", "BOOTSTRAP", "DRAWS",
            "suppress", "select", "match_count", "window_pairs", "score", "ProtocolScore", "paired_difference",
            "paired_difference_windows", "window_parts", "kappa", "KERNEL", "window_selections", "selects_all",
-           "table_keys", "window_cells", "table_rows", "compiled_cells"]
+           "table_keys", "window_cells", "table_rows", "compiled_cells", "compiled"]
 
 #: ``"c"`` when the compiled inner loops (:mod:`gradedge.experiments.scoring.protocol_fast`,
 #: ``_protocol*.c``) are built and ``GRADEDGE_KERNEL=python`` is not set, else
@@ -176,7 +176,7 @@ class ScanView:
         a finite point have neighbours."""
         if eps not in self._neighbours:
             points = np.asarray(self.points, dtype=np.float64)
-            got = protocol_fast.neighbour_lists(points, eps) if _compiled() else None
+            got = protocol_fast.neighbour_lists(points, eps) if compiled() else None
             self._neighbours[eps] = _neighbour_lists(points, eps) if got is None else got
         return self._neighbours[eps]
 
@@ -190,7 +190,7 @@ class ScanView:
         return np.asarray(self.feature_index)[~np.asarray(self.free, dtype=bool)]
 
 
-def _compiled() -> bool:
+def compiled() -> bool:
     """Whether the compiled path runs (read at each call: the tests switch :data:`KERNEL`)."""
     return KERNEL == "c" and protocol_fast.built()
 
@@ -246,7 +246,7 @@ def suppress(view: "ScanView", order: np.ndarray, radius: float, limit: int | No
     keep each one farther than ``radius`` from every one kept before it, until ``limit``
     are kept (None: all).  Returns the kept indices, in ``order``'s order."""
     starts, members = view.blocked_by(radius)
-    if _compiled():
+    if compiled():
         got = protocol_fast.suppress(order, starts, members, len(view.candidate), limit)
         if got is not None:
             return got
@@ -361,7 +361,7 @@ def score_cell(views: list[ScanView], eps: float, count: int | None, draws: int,
     (:func:`gradedge.experiments.scoring.protocol_fast.cell_pairs`)."""
     if selected is None:
         selected = [select(v, eps, count) for v in views]
-    if _compiled():
+    if compiled():
         got = protocol_fast.cell_pairs(views, selected, [v.place(s) for v, s in zip(views, selected)], eps,
                                        draws if chance else 0, rng)
         if got is not None:
@@ -419,7 +419,7 @@ def score(windows: list[list[ScanView]], seed, eps=EPS_M, counts=COUNTS, draws: 
     if not windows:
         raise ValueError("no windows to score")
     out = ProtocolScore(tuple(eps), tuple(counts), poses=[[v.pose for v in win] for win in windows])
-    fast = _compiled()
+    fast = compiled()
     # the compiled path selects once per cell, from each view's strength order computed once
     orders = [[_strength_order(v) for v in win] for win in windows] if fast else None
     pool = protocol_fast.overlap_pool() if fast and len(windows) > 1 else None
@@ -473,7 +473,7 @@ def window_selections(views: list[ScanView], eps: float, counts, orders: list | 
     None) and the neighbour lists of its own features alone (:func:`_suppress_among`);
     on the reference path by :func:`select`, whose full neighbour lists stay cached."""
     wanted = list(dict.fromkeys([*counts, None]))
-    if not _compiled():
+    if not compiled():
         return {c: [select(v, eps, c) for v in views] for c in wanted}
     orders = [_strength_order(v) for v in views] if orders is None else orders
     return {c: [_suppress_among(v, o, eps, c) for v, o in zip(views, orders)] for c in wanted}
@@ -519,7 +519,7 @@ def table_rows(out: "ProtocolScore", eps: float, keys: dict, first: dict, cells:
     window's cells of each key (``cells[key]``, in window order): each key's summary
     over the windows (the bootstrap, from ``seed + [10**6] + cell_key(eps, key)``)."""
     done = {key: _summary(cells[key], np.random.default_rng(list(seed) + [10**6] + cell_key(eps, key)), bootstrap,
-                          batched=_compiled()) for key in first}
+                          batched=compiled()) for key in first}
     for c in out.counts:
         _add_row(out, eps, c, cells[keys[c]], done[keys[c]])
 

@@ -74,7 +74,7 @@ class TableStream:
         self.keys = list(dict.fromkeys([*self.counts, None]))  # the keys a cell may have: every count, and None
         self.poses: list = []
         self.same = {e: [] for e in self.eps}
-        self._pool = protocol_fast.overlap_pool() if _compiled() else None
+        self._pool = protocol_fast.overlap_pool() if protocol.compiled() else None
         # its done: (eps, key, window) -> WindowCell, on either path; on the compiled one the
         # queue runs the whole run's matchings, so a window's first draws overlap the last's
         self._queue = CellQueue(draws, self.seed, self._pool)
@@ -118,7 +118,7 @@ class TableStream:
 
     def _put(self, w: int, views: list, e: float, chosen: dict, keys: list) -> None:
         """Window ``w``'s cells at ``e`` for ``keys`` into the queue; its lists at ``e`` dropped after."""
-        if _compiled():  # each view's lists at e dropped once every cell has drawn from them
+        if protocol.compiled():  # each view's lists at e dropped once every cell has drawn from them
             self._queue.put_many([(e, k, w) for k in keys], views, w, e, keys, keys, [chosen[k] for k in keys])
             for v in views:  # where the reference ran instead
                 v.forget_neighbours(e)
@@ -179,10 +179,3 @@ def _nbytes(views: list) -> int:
     return sum(a.nbytes for v in views for a in (v.points, v.candidate, v.visible, v.feature_index, v.strength, v.free)
                if isinstance(a, np.ndarray))
 
-
-def _compiled() -> bool:
-    """Whether the compiled path runs, as :func:`~gradedge.experiments.scoring.protocol.score`
-    decides it (read at each call: the tests switch it)."""
-    from gradedge.experiments.scoring import protocol_fast
-
-    return protocol.KERNEL == "c" and protocol_fast.built()

@@ -168,7 +168,7 @@ def test_without_the_extension_the_python_path_runs(monkeypatch):
     ref = P.score(_fresh(windows), [1], eps=(0.2,), counts=(5,), draws=5, bootstrap=10)
     monkeypatch.setattr(P, "KERNEL", "c")
     monkeypatch.setattr(protocol_fast, "_protocol", None)
-    assert not P._compiled()  # noqa: SLF001 - the dispatch under test
+    assert not P.compiled()  # the dispatch under test
     _assert_same(ref, P.score(_fresh(windows), [1], eps=(0.2,), counts=(5,), draws=5, bootstrap=10))
 
 
