@@ -86,7 +86,7 @@ from gradedge.experiments.scoring.protocol_stats import summary as _summary
 __all__ = ["ScanView", "EPS_M", "COUNTS", "HEADLINE_EPS_M", "HEADLINE_COUNT", "BOOTSTRAP", "DRAWS",
            "suppress", "select", "match_count", "window_pairs", "score", "ProtocolScore", "paired_difference",
            "paired_difference_windows", "window_parts", "kappa", "KERNEL", "window_selections", "selects_all",
-           "table_keys", "window_cells", "table_rows", "compiled_cells", "compiled"]
+           "table_keys", "window_cells", "table_rows", "compiled_cells", "compiled", "strength_order"]
 
 #: ``"c"`` when the compiled inner loops (:mod:`gradedge.experiments.scoring.protocol_fast`,
 #: ``_protocol*.c``) are built and ``GRADEDGE_KERNEL=python`` is not set, else
@@ -268,7 +268,7 @@ def _scrambled(idx: np.ndarray) -> np.ndarray:
         return idx.astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15)
 
 
-def _strength_order(view: ScanView) -> np.ndarray:
+def strength_order(view: ScanView) -> np.ndarray:
     """The own features' sample indices, strongest first, ties by sample index.
 
     Features without a strength (NaN: a plugin that reports no D, a line end) come
@@ -287,7 +287,7 @@ def _strength_order(view: ScanView) -> np.ndarray:
 def select(view: ScanView, eps: float, count: int | None) -> np.ndarray:
     """The sample indices of the ``count`` strongest own features after suppression at
     ``eps`` (all of them for None or fewer than ``count``)."""
-    return suppress(view, _strength_order(view), eps, count)
+    return suppress(view, strength_order(view), eps, count)
 
 
 def match_count(a: np.ndarray, b: np.ndarray, eps: float) -> int:
@@ -421,7 +421,7 @@ def score(windows: list[list[ScanView]], seed, eps=EPS_M, counts=COUNTS, draws: 
     out = ProtocolScore(tuple(eps), tuple(counts), poses=[[v.pose for v in win] for win in windows])
     fast = compiled()
     # the compiled path selects once per cell, from each view's strength order computed once
-    orders = [[_strength_order(v) for v in win] for win in windows] if fast else None
+    orders = [[strength_order(v) for v in win] for win in windows] if fast else None
     pool = protocol_fast.overlap_pool() if fast and len(windows) > 1 else None
     try:
         _score_table(out, windows, seed, draws, bootstrap, fast, orders, pool)
@@ -475,7 +475,7 @@ def window_selections(views: list[ScanView], eps: float, counts, orders: list | 
     wanted = list(dict.fromkeys([*counts, None]))
     if not compiled():
         return {c: [select(v, eps, c) for v in views] for c in wanted}
-    orders = [_strength_order(v) for v in views] if orders is None else orders
+    orders = [strength_order(v) for v in views] if orders is None else orders
     return {c: [_suppress_among(v, o, eps, c) for v, o in zip(views, orders)] for c in wanted}
 
 

@@ -92,8 +92,10 @@ class TableStream:
         w = len(self.poses)
         self.poses.append([v.pose for v in views])
         pending, chosen_at = {}, {}
+        # each view's strength order, once for every ε (the compiled path's selections take it)
+        orders = [protocol.strength_order(v) for v in views] if protocol.compiled() else None
         for e in self.eps:
-            chosen = protocol.window_selections(views, e, self.counts)
+            chosen = protocol.window_selections(views, e, self.counts, orders)
             same = protocol.selects_all(chosen)
             self.same[e].append(same)
             todo = [None]

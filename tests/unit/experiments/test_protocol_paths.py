@@ -354,7 +354,7 @@ def test_suppression_among_the_features_alone_keeps_what_the_full_lists_keep():
     rng = np.random.default_rng(11)
     for trial in range(40):
         view = _synthetic_view(rng, 1, int(rng.integers(1, 4)), int(rng.integers(1, 300)))
-        order = P._strength_order(view)  # noqa: SLF001 - the order both take
+        order = P.strength_order(view)  # the order both take
         for eps in (0.05, 0.2, 1.0):
             for limit in (None, 0, 1, 5, 50):
                 want = P.suppress(view, order, eps, limit)
