@@ -139,6 +139,31 @@ def shared_windows(config, progress=None, scene=None, protocol=None) -> tuple:
     return windows, source.truth_visible
 
 
+def _score_log_windows(source, scorer, proto) -> None:
+    """Each window of a log to the paper's ``scorer`` and the protocol's ``proto`` (or None).
+    With both, the paper's window is scored in a second thread while the protocol scores
+    the same window here (the two share nothing but the window's frames, which neither
+    changes, and each draws from its own generators: the numbers do not depend on it),
+    so that one's Python parts run while the other's compiled search or matching does."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from gradedge.experiments.scoring.assoc_dispatch import batch_threads
+
+    if proto is None or batch_threads() < 2:
+        for window in source.windows():
+            scorer.add(window)
+            if proto is not None:
+                proto.add(window)
+        return
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="gradedge-paper") as pool:
+        for window in source.windows():
+            paper = pool.submit(scorer.add, window)
+            try:
+                proto.add(window)
+            finally:
+                paper.result()  # the paper's exception, if any, raised here; windows in order
+
+
 class _Made:
     """A source's windows as they are made, with the seconds spent making them (``seconds``:
     from ``t0`` to the first window, then inside the source between windows)."""
@@ -245,10 +270,7 @@ def run_experiment(config, *, progress=None, shared=None, variants: bool = False
 
             scorer = LogScorer(config, source, variants)
             t1 = time.perf_counter()
-            for window in source.windows():
-                scorer.add(window)
-                if proto is not None:
-                    proto.add(window)
+            _score_log_windows(source, scorer, proto)
             paper = scorer.finish()
             paper.timings["estimate_noise_s"] = source.estimate_s
             paper.timings["total_s"] = time.perf_counter() - t0

@@ -359,3 +359,32 @@ def test_a_log_without_a_window_names_its_cause_and_the_fix_that_fits(tmp_path):
     stats = dataclasses.replace(ReadStats(source="b.bag", format="rosbag2"), dropped=40)
     assert "40 scans fell outside the poses' time range" in no_window_reason("b.bag", 2, 0.5, cfg, stats)
     assert "lower --spacing" in no_window_reason("x.log", 6, 1.2, cfg, ReadStats(source="x.log", format="carmen"))
+
+
+def test_the_papers_windows_scored_beside_the_protocol_give_the_sequential_numbers(log_path, monkeypatch):
+    """A log run scores each window's paper counts in a second thread while the protocol
+    scores the same window (pipeline.experiment._score_log_windows); one thread
+    (GRADEDGE_THREADS=1) scores them one after the other: the same numbers."""
+    import json
+    import threading
+
+    from gradedge.experiments.pipeline.log_run import LogScorer
+    from gradedge.experiments.results import json_ready
+
+    def metrics():
+        return json.dumps(json_ready(run_log_repeatability(log_path, ExperimentConfig(chance_draws=5)).metrics()))
+
+    where = []  # the thread each paper window was scored in
+    real = LogScorer.add
+
+    def spy(self, window):
+        where.append(threading.current_thread().name)
+        return real(self, window)
+
+    monkeypatch.setattr(LogScorer, "add", spy)
+    monkeypatch.setenv("GRADEDGE_THREADS", "2")
+    side_by_side = metrics()
+    beside, where[:] = set(where), []
+    monkeypatch.setenv("GRADEDGE_THREADS", "1")
+    assert side_by_side == metrics()
+    assert beside and all(name.startswith("gradedge-paper") for name in beside) and set(where) == {"MainThread"}
