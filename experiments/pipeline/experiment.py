@@ -28,6 +28,7 @@ draws its figures.  The computation knows nothing of figures or files.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field
 
@@ -141,27 +142,37 @@ def shared_windows(config, progress=None, scene=None, protocol=None) -> tuple:
 
 def _score_log_windows(source, scorer, proto) -> None:
     """Each window of a log to the paper's ``scorer`` and the protocol's ``proto`` (or None).
-    With both, the paper's window is scored in a second thread while the protocol scores
-    the same window here (the two share nothing but the window's frames, which neither
+    With both, the paper's window is scored in a second thread (:func:`_beside`) while the
+    protocol scores the same window here (the two share nothing but the window's frames, which neither
     changes, and each draws from its own generators: the numbers do not depend on it),
     so that one's Python parts run while the other's compiled search or matching does."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    from gradedge.experiments.scoring.assoc_dispatch import batch_threads
-
-    if proto is None or batch_threads() < 2:
+    with _beside(proto) as pool:
         for window in source.windows():
-            scorer.add(window)
-            if proto is not None:
-                proto.add(window)
-        return
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="gradedge-paper") as pool:
-        for window in source.windows():
+            if pool is None:
+                scorer.add(window)
+                if proto is not None:
+                    proto.add(window)
+                continue
             paper = pool.submit(scorer.add, window)
             try:
                 proto.add(window)
             finally:
                 paper.result()  # the paper's exception, if any, raised here; windows in order
+
+
+@contextlib.contextmanager
+def _beside(proto):
+    """The thread the paper's scoring runs in beside the protocol's (``proto``), or None
+    (no protocol, or one usable CPU: :func:`~gradedge.experiments.scoring.assoc_dispatch.batch_threads`)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from gradedge.experiments.scoring.assoc_dispatch import batch_threads
+
+    if proto is None or batch_threads() < 2:
+        yield None
+        return
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="gradedge-paper") as pool:
+        yield pool
 
 
 class _Made:
@@ -279,14 +290,21 @@ def run_experiment(config, *, progress=None, shared=None, variants: bool = False
 
             scorer = ThreeDScorer(three_d_config(config), scene, config.experiment.features.side,
                                   config.experiment.features.gaps)
+            def paper_of(window):  # the paper's counts: realisation 0
+                scorer.add(window)
+                return scorer.finish()
+
             made = _Made(source, t0)
-            for w, window in enumerate(made):
-                if w == 0:  # the paper's counts: realisation 0
-                    scorer.add(window)
-                    paper = scorer.finish()
-                if proto is None:
-                    break  # no protocol: window 0 is the run (the source stops making windows)
-                proto.add(window)
+            with _beside(proto) as pool:
+                for w, window in enumerate(made):
+                    if w == 0:  # scored beside the protocol's windows where there is a second core
+                        paper = paper_of(window) if pool is None else pool.submit(paper_of, window)
+                    if proto is None:
+                        break  # no protocol: window 0 is the run (the source stops making windows)
+                    proto.add(window)
+                    if pool is not None and paper.done():
+                        paper.result()  # the paper's error, if any, now rather than after every window
+                paper = paper if pool is None else paper.result()
             paper.timings = {"simulate_s": made.seconds, **paper.timings}
         else:
             from gradedge.experiments.pipeline.scene_run import score_scene

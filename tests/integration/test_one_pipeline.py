@@ -159,3 +159,15 @@ def test_a_sequence_of_poses_runs_in_windows_of_nearby_poses(tmp_path, capsys):
     assert m["n_poses"] == 3 and len(m["features_per_pose"]) == 3
     assert 0 < m["repeatability"]["headline"]["pairs"] <= 3 * m["repeatability"]["windows"]  # 0-1, 0-2, 1-2
     assert m["repeatability"]["by_separation"]["distance_m"]  # the separation of each pair within a window
+
+
+def test_a_3d_runs_paper_counts_beside_its_protocol_give_the_sequential_numbers(tmp_path, capsys, monkeypatch):
+    """The paper's 3-D counts (window 0) run in a second thread beside the protocol's
+    windows (pipeline.experiment._beside); one thread runs them first, as before: the
+    same bytes."""
+    out = []
+    for threads in ("2", "1"):
+        monkeypatch.setenv("GRADEDGE_THREADS", threads)
+        _run(["repeatability3d", *FAST_3D, "--no-figures", "--quiet", "--out", str(tmp_path / threads)], capsys)
+        out.append((tmp_path / threads / "latest" / "metrics.json").read_bytes())
+    assert out[0] == out[1]
