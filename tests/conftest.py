@@ -32,6 +32,7 @@ runs the defaults.
 
 from __future__ import annotations
 
+import gc
 import os
 from pathlib import Path
 
@@ -86,6 +87,22 @@ def fr079() -> Path:
     if not FR079.is_file():
         pytest.skip(f"the fr079 log is not at {FR079} (set GRADEDGE_FR079 to its path)")
     return FR079
+
+
+#: The suite's own heap (its ~1,850 collected tests, Hypothesis' strategies, every imported
+#: library) is large and lives to the end, and with Python's default thresholds (700, 10, 10)
+#: a full collection scans all of it every few seconds: ~0.25 s each, 9 s of a whole run's CPU
+#: (counted with ``gc.callbacks``).  The test processes take the thresholds the ``gradedge``
+#: program sets for itself (``cli.GC_THRESHOLDS``: fewer, larger young collections, rare full
+#: ones), and freeze the heap as it stands once the tests are collected out of every later
+#: scan; the commands a test starts set theirs as the program does.
+GC_THRESHOLDS = (50_000, 20, 100)
+gc.set_threshold(*GC_THRESHOLDS)
+
+
+def pytest_collection_finish(session):
+    gc.collect()
+    gc.freeze()
 
 
 def pytest_report_header(config):

@@ -1,4 +1,5 @@
-"""The suite draws the same Hypothesis examples everywhere (tests/conftest.py)."""
+"""The suite draws the same Hypothesis examples everywhere, and its processes collect
+garbage as the program does (tests/conftest.py)."""
 
 import os
 
@@ -37,3 +38,13 @@ def test_two_runs_of_a_property_draw_the_same_examples():
     DRAWN.clear()
     _draw()
     assert DRAWN == first and len(first) == 5
+
+
+def test_the_test_processes_collect_garbage_as_the_program_does():
+    import gc
+
+    from gradedge.experiments import cli
+    from tests.conftest import GC_THRESHOLDS
+
+    assert GC_THRESHOLDS == cli.GC_THRESHOLDS and gc.get_threshold() == GC_THRESHOLDS
+    assert gc.get_freeze_count() > 0  # the collected suite, frozen (tests/conftest.py)
