@@ -140,6 +140,10 @@ def cluster_client(args, workers=None):
         raise ValueError("--workers starts a local cluster and --scheduler names an existing one: give one of them")
     if workers is not None and workers < 0:
         raise ValueError(f"--workers must be >= 0, got {workers}")
+    if workers:
+        from gradedge.experiments.cpus import check_local_processes
+
+        check_local_processes(workers)
     if scheduler is None and not workers:
         if getattr(args, "security", None) is not None:
             raise ValueError("--security is for a Dask cluster: --scheduler ADDRESS or --workers N")

@@ -49,6 +49,12 @@ def cmd_compare(args) -> int:
     name = Path(config.log).stem if config.kind == "log" else None  # a scene's name, known once it is loaded
     # a log's --workers: processes of this machine (no Dask); a scene's: a local Dask cluster
     local = config.kind == "log" and args.scheduler is None
+    if local and args.workers is not None:  # before the folder is made (compare_log checks again)
+        from gradedge.experiments.cpus import check_local_processes
+
+        if args.workers < 1:
+            raise ValueError(f"--workers must be >= 1 on a log, got {args.workers}")
+        check_local_processes(args.workers)
     with cluster_client(args, workers=0 if local else None) as client, \
             RunDir(args.out, f"compare_{name or 'scene'}", kind="compare") as run_dir:
         with progress_bar(len(names), "compare", args.quiet) as step:

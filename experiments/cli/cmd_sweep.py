@@ -27,6 +27,10 @@ def cmd_sweep(args) -> int:
 
     if args.dashboard is not None and args.scheduler is not None:
         raise ValueError("--dashboard is for the local cluster of --workers; a --scheduler serves its own")
+    if args.scheduler is None and args.workers > 0:  # before the folder is made (the cluster starts after)
+        from gradedge.experiments.cpus import check_local_processes
+
+        check_local_processes(args.workers)
     if args.spec is not None and args.grid:
         raise ValueError("a spec file and --grid exclude each other: put the grid in the file, or give no file")
     if args.spec is None and not args.grid:

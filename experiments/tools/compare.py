@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gradedge.experiments.cpus import usable_cpus
+from gradedge.experiments.cpus import check_local_processes, usable_cpus
 
 __all__ = ["CompareResult", "compare_scene", "compare_log", "scene_row", "write_compare", "split_detector_sets",
            "detector_configs", "paired_rows", "COLUMNS", "PAIRED_COLUMNS"]
@@ -318,6 +318,7 @@ def compare_log(run_config, detectors, progress=None, workers: int | None = None
     workers = min(len(detectors), usable_cpus()) if workers is None else int(workers)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    check_local_processes(workers)
     rows = {}
     if client is not None:
         rows = _on_cluster(client, {name: (_log_row, run_config, name, configs[name]) for name in detectors}, progress)

@@ -169,3 +169,27 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys, monkeypatch):
 def test_cluster_flags_that_cannot_apply_are_refused(argv, words, tmp_path, capsys):
     assert cli.main([*argv, "--quiet", "--out", str(tmp_path)]) == 2
     assert words in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [
+    ["repeatability", "--scene", "small", "--no-figures"],
+    ["compare", "--scene", "small", "--detectors", "gradient"],
+    ["compare", "--log", "LOG", "--detectors", "gradient"],
+    ["sweep", "--scene", "small", "--grid", "detector.gate=4,9"],
+], ids=["repeatability", "compare-scene", "compare-log", "sweep"])
+def test_more_local_workers_than_the_machine_runs_is_one_line_before_anything_starts(argv, tmp_path, capsys,
+                                                                                       monkeypatch, request):
+    # a typo's --workers 100000 once started a cluster that grew to gigabytes while it started,
+    # and a cluster that is starting holds SIGINT and SIGTERM back until it has started
+    from gradedge.experiments import cpus
+    from gradedge.experiments.tools.sweep import cluster
+
+    monkeypatch.setattr(cpus, "usable_cpus", lambda: 2)
+    monkeypatch.setattr(cluster, "local_cluster", lambda *a, **k: pytest.fail("a cluster was started"))
+    argv = [str(request.getfixturevalue("fr079")) if a == "LOG" else a for a in argv]
+    out = tmp_path / "out"
+    assert cli.main([*argv, "--workers", "9", "--quiet", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--workers 9: this machine runs at most 8 worker processes" in err, err
+    assert "--scheduler ADDRESS" in err and not out.exists()
+    assert cpus.check_local_processes(8) == 8  # the bound itself is allowed

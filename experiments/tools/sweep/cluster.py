@@ -27,6 +27,7 @@ from pathlib import Path
 import distributed
 
 from gradedge.experiments.config import read_toml
+from gradedge.experiments.cpus import check_local_processes
 from gradedge.experiments.tools.sweep.spec import SweepError
 
 __all__ = ["open_client", "load_security", "local_cluster", "SECURITY_FIELDS", "CONNECT_TIMEOUT"]
@@ -163,6 +164,7 @@ def open_client(workers: int = 2, scheduler: str | None = None, security: distri
         return
     if workers < 0:
         raise ValueError(f"--workers must be >= 0, got {workers}")
+    check_local_processes(workers)
     with ExitStack() as stack:
         with _starting_quietly(worker_log):
             cluster = stack.enter_context(local_cluster(workers, security, dashboard))
