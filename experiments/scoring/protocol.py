@@ -571,9 +571,11 @@ def paired_difference(a: ProtocolScore, b: ProtocolScore, eps: float = HEADLINE_
                       count: int | None = HEADLINE_COUNT, seed=(0,), bootstrap: int = BOOTSTRAP) -> dict:
     """κ(a) − κ(b) on the same windows, with a 95 % interval
     (:func:`~gradedge.experiments.scoring.protocol_stats.interval`) and a
-    two-sided p-value from one bootstrap of the windows shared by both (each with its
-    own stricter chance): ``bootstrap`` resamples from ``default_rng(seed)``, drawn at
-    once (:func:`~gradedge.experiments.scoring.protocol_stats.resamples`)."""
+    two-sided p-value, both from one bootstrap of the windows shared by both (each with
+    its own stricter chance): ``bootstrap`` resamples from ``default_rng(seed)``, drawn at
+    once (:func:`~gradedge.experiments.scoring.protocol_stats.resamples`); the p-value
+    is the interval's t test (:func:`~gradedge.experiments.scoring.protocol_stats.two_sided_p`),
+    so p < 0.05 exactly where the interval excludes 0."""
     ca, cb = a.cells[(eps, count)], b.cells[(eps, count)]
     if len(ca) != len(cb):
         raise ValueError(f"the two scores have {len(ca)} and {len(cb)} windows: not the same scans")

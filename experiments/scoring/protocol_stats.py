@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 __all__ = ["kappa", "pair_rates", "finite_mean", "finite_nanmean", "finite_row_means", "summary", "resamples",
-           "interval", "T975", "window_parts", "paired_difference_windows"]
+           "interval", "two_sided_p", "T975", "window_parts", "paired_difference_windows"]
 
 
 def kappa(rate: float, chance: float) -> float | None:
@@ -201,9 +201,32 @@ def interval(k, boots, units: int):
     coverage on a random detector."""
     if k is None or len(boots) < 2 or units < 2:
         return None
-    se = float(np.std(boots, ddof=1)) * math.sqrt(units / (units - 1))
+    se = _standard_error(boots, units)
     t = T975[units - 2] if units - 1 <= len(T975) else 1.960
     return [k - t * se, k + t * se]
+
+
+def _standard_error(boots, units: int) -> float:
+    """:func:`interval`'s SE: the replicates' spread, scaled by √(n / (n − 1))."""
+    return float(np.std(boots, ddof=1)) * math.sqrt(units / (units - 1))
+
+
+def two_sided_p(k: float, boots, units: int) -> float:
+    """The two-sided p-value of ``k`` against 0 that :func:`interval` implies: the
+    Student's t (n − 1 degrees of freedom, as the interval's; the normal beyond
+    :data:`T975`'s 30, as the interval) of k / SE, so that p < 0.05 exactly where the
+    95 % interval excludes 0 (up to the table's third decimal).  A bootstrap's own tail
+    count would be as narrow as its percentiles at few windows (:func:`interval`): it
+    once gave p 0.02 beside an interval holding 0.  SE 0: p 1 for k 0, else 0."""
+    se = _standard_error(boots, units)
+    if se == 0.0 or not math.isfinite(se):
+        return 1.0 if k == 0.0 else 0.0
+    z = abs(k) / se
+    if units - 1 > len(T975):
+        return math.erfc(z / math.sqrt(2.0))
+    from scipy.special import stdtr  # only compare and report take a p-value
+
+    return float(min(1.0, 2.0 * stdtr(units - 1, -z)))
 
 
 def window_parts(cells: list) -> tuple:
@@ -242,7 +265,6 @@ def paired_difference_windows(a: tuple, b: tuple, seed=(0,), bootstrap: int = 10
         return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None}
     boots = np.array(boots)
     lo, hi = interval(d0, boots, ok.size)
-    # two-sided: how often the resampled difference falls on the other side of 0
-    p = min(1.0, 2.0 * min((1 + np.sum(boots <= 0)) / (1 + boots.size), (1 + np.sum(boots >= 0)) / (1 + boots.size)))
+    p = two_sided_p(d0, boots, ok.size)
     return {"kappa_diff": float(d0), "ci95_low": float(lo), "ci95_high": float(hi), "p_value": float(p),
             "windows": int(ok.size)}

@@ -270,3 +270,43 @@ def test_a_cell_computed_alone_has_the_numbers_it_has_inside_the_full_table(monk
             assert got == {k: v for k, v in row.items() if k not in ("count", "scans_below_count")}
     moved = P.score(wins, [2], eps=(1.0, 0.2), counts=(None, 20, 5), draws=6, bootstrap=40)  # another order
     assert moved.row(0.2, 20) == full.row(0.2, 20)
+
+
+def test_the_paired_p_value_is_the_intervals_t_test():
+    from gradedge.experiments.scoring.protocol_stats import T975, interval, two_sided_p
+
+    rng = np.random.default_rng(12)
+    # closed forms of Student's t: 1 degree of freedom (Cauchy) and 2
+    boots = rng.normal(0.0, 0.1, 400)
+    se = float(np.std(boots, ddof=1)) * math.sqrt(2 / 1)
+    for k in (0.0, 0.01, 0.1, 0.5, -0.3, 3.0):
+        z = abs(k) / se
+        assert two_sided_p(k, boots, 2) == pytest.approx(1.0 - 2.0 / math.pi * math.atan(z), rel=1e-9, abs=1e-15)
+    se3 = float(np.std(boots, ddof=1)) * math.sqrt(3 / 2)
+    for k in (0.0, 0.02, 0.2, -0.7):
+        z = abs(k) / se3
+        assert two_sided_p(k, boots, 3) == pytest.approx(1.0 - z / math.sqrt(2.0 + z * z), rel=1e-9, abs=1e-15)
+    assert two_sided_p(0.0, np.zeros(5), 4) == 1.0 and two_sided_p(0.2, np.zeros(5), 4) == 0.0
+    # p < 0.05 where, and only where, the 95 % interval excludes 0, at every number of windows
+    # (the t of the interval, the normal past the table); a tie with the table's rounding is left out
+    for units in (2, 3, 5, 8, 20, 31, 32, 65):
+        t = T975[units - 2] if units - 1 <= len(T975) else 1.960
+        for _ in range(60):
+            boots, k = rng.normal(0.0, 0.1, 200), float(rng.normal(0.0, 0.4))
+            lo, hi = interval(k, boots, units)
+            p = two_sided_p(k, boots, units)
+            ratio = abs(k) / (float(np.std(boots, ddof=1)) * math.sqrt(units / (units - 1)))
+            if abs(ratio - t) > 1e-3 * t:
+                assert (p < 0.05) == (lo > 0 or hi < 0), (units, k, p, lo, hi)
+
+
+def test_a_paired_difference_is_significant_where_its_interval_excludes_0():
+    rng = np.random.default_rng(21)
+    for _ in range(40):
+        n = int(rng.integers(3, 12))
+        a = tuple(rng.uniform(0.2, 0.9, n) for _ in range(3))
+        b = tuple(np.clip(v + rng.normal(0, 0.1, n), 0.0, 0.95) for v in a)
+        d = P.paired_difference_windows((a[0], a[1] * 0.3, a[2] * 0.3), (b[0], b[1] * 0.3, b[2] * 0.3),
+                                        seed=[int(rng.integers(1 << 30))], bootstrap=300)
+        if d["p_value"] is not None and abs(d["p_value"] - 0.05) > 1e-3:
+            assert (d["p_value"] < 0.05) == (d["ci95_low"] > 0 or d["ci95_high"] < 0), d
