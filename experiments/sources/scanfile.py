@@ -36,6 +36,8 @@ def check_scan_path(path, force: bool = False) -> Path:
     exists and not ``force`` (call it before simulating)."""
     from gradedge.experiments.results import ResultsError
 
+    if Path(path).is_dir():  # a folder named as the file: its name plus .npz would land beside it
+        raise ResultsError(f"{path} is a folder: name the scan file to write, e.g. {Path(path) / 'scan.npz'}")
     path = _scan_path(path)
     if not force and os.path.lexists(path):
         raise ResultsError(f"{path} exists; use --force to overwrite it")

@@ -282,6 +282,16 @@ def test_scan_existing_without_suffix(tmp_path, capsys):
     assert (tmp_path / "s.npz").read_bytes() == b"precious"
 
 
+@pytest.mark.parametrize("force", [False, True])
+def test_scan_out_naming_a_folder_is_refused_in_one_line(tmp_path, capsys, force):
+    # it once wrote the folder's name plus .npz beside the folder, exit 0
+    (tmp_path / "d").mkdir()
+    assert cli.main(["scan", "--scene", "small", "--out", str(tmp_path / "d"), *(["--force"] if force else [])]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{tmp_path / 'd'} is a folder: name the scan file" in err, err
+    assert _entries(tmp_path) == ["d"] and not any((tmp_path / "d").iterdir())
+
+
 def test_scan_write_failure_leaves_no_partial_file(tmp_path, monkeypatch, capsys):
     import numpy as np
 
