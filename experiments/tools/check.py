@@ -79,12 +79,22 @@ def load_metrics(run_dir) -> dict:
     is a :class:`~gradedge.experiments.results.ResultsError`
     (:func:`gradedge.experiments.results.incomplete`).
     """
-    from gradedge.experiments.results import require_complete
+    from gradedge.experiments.results import ResultsError, incomplete
 
     path = Path(run_dir)
-    path = path / "metrics.json" if path.is_dir() else path
-    if path.parent.is_dir():  # else: the read below names what is missing
-        require_complete(path.parent)
+    if not path.exists():
+        raise ConfigError("no such results folder or metrics.json", file=str(path))
+    if path.is_dir() and (path / "sweep.json").is_file():
+        raise ResultsError(f"{path}: a sweep's folder, not one run's: its trials' metrics are in metrics.jsonl "
+                           f"and trials.csv (docs/sweep.md); best.toml runs the best one again")
+    why = incomplete(path if path.is_dir() else path.parent)
+    if why is not None:
+        raise ResultsError(why if path.is_dir() else f"{path}: not in a complete results folder: {why}")
+    if path.is_dir():
+        if not (path / "metrics.json").is_file():
+            raise ResultsError(f"{path}: a complete run that wrote no metrics.json (compare, figures and detect "
+                               f"write none): check and report read the results of repeatability (report, of twin too)")
+        path = path / "metrics.json"
     try:
         return json.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:

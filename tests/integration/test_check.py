@@ -208,3 +208,24 @@ def test_a_real_run_folder_is_complete_and_its_temporary_folder_is_not(tmp_path,
     code, out, _ = _run(capsys, ["check", str(tmp_path / "latest"),
                                  "--golden", str(_golden(tmp_path, '[metrics."gain_all"]\nvalue = 8\n'))])
     assert code == 0 and "hold" in out
+
+
+def test_check_and_report_name_the_path_given_and_what_it_is(tmp_path, capsys):
+    # they once named the parent folder's run.json for a path that did not exist, and called a
+    # finished sweep or compare run incomplete
+    golden = str(GOLDEN / "small.toml")
+    (tmp_path / "afile").write_text("hi", encoding="utf-8")
+    compare = _complete_run(tmp_path, "compare")  # a complete run with no metrics.json
+    sweep = tmp_path / "sweep"
+    sweep.mkdir()
+    (sweep / "sweep.json").write_text("{}", encoding="utf-8")
+    (sweep / "run.json").write_text("{}", encoding="utf-8")
+    cases = [(tmp_path / "nonexist", f"{tmp_path / 'nonexist'}: no such results folder or metrics.json"),
+             (tmp_path / "afile", f"{tmp_path / 'afile'}: not in a complete results folder: {tmp_path / 'run.json'}"),
+             (compare, f"{compare}: a complete run that wrote no metrics.json"),
+             (sweep, f"{sweep}: a sweep's folder, not one run's")]
+    for path, words in cases:
+        for argv in (["check", str(path), "--golden", golden], ["report", str(path), "--out", str(tmp_path / "rep")]):
+            code, out, err = _run(capsys, argv)
+            assert code == 2 and out == "" and err.count("\n") == 1 and words in err, (argv, err)
+    assert not (tmp_path / "rep").exists()
