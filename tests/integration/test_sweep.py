@@ -282,7 +282,10 @@ def test_a_one_line_grid_from_the_command_line_is_the_same_sweep_as_its_spec_fil
     assert "tied with 1 other point(s)" in out and "experiment.chance_draws=5" in out.split("tied with", 1)[1]
     for bad, words in ((["--grid", "detector.gate"], "expected KEY=V1,V2"),
                        ([str(spec_copy), "--grid", "detector.gate=9"], "exclude each other"),
-                       ([], "give a sweep spec file, or a grid")):
+                       ([], "give a sweep spec file, or a grid"),
+                       # a second --grid of one key once replaced the first's values without a word
+                       (["--scene", "small", "--grid", "detector.gate=9", "--grid", "detector.gate=16"],
+                        "--grid detector.gate is given twice")):
         assert cli.main(["sweep", *bad, "--workers", "0", "--out", str(tmp_path / "bad")]) == 2
         assert words in capsys.readouterr().err
 

@@ -316,6 +316,9 @@ def grid_spec(grid: list[str], scene: str | None = None, sensor: str | None = No
         key, _, values = text.partition("=")
         if not key or not values:
             raise SweepError(f"--grid {text[:80]!r}: expected KEY=V1,V2,... (e.g. detector.gate=9,16,25)")
+        if key.strip() in table:  # a second --grid of a key would replace the first's values, silently
+            raise SweepError(f"--grid {key.strip()} is given twice: give its values once, "
+                             f"--grid {key.strip()}=V1,V2,...")
         table[key.strip()] = [parse_set(f"x={v.strip()}")[1] for v in values.split(",") if v.strip()]
     sweep: dict = {k: v for k, v in (("scene", scene), ("sensor", sensor), ("log", log)) if v is not None}
     if seeds is not None:
