@@ -97,7 +97,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                       help="debug messages (timings of each stage) and the traceback of an internal error")
     talk.add_argument("-q", "--quiet", dest="global_quiet", action="store_true",
                       help="errors only: no progress bars, no warnings, no tables or summaries (the results are "
-                           "in the run's folder)")
+                           "in the run's folder); config dump and list still print what they are for")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for _name, module in _OWN_MODULES[:4]:
@@ -272,9 +272,10 @@ def _main(argv: list) -> int:
     _configure_logging(getattr(args, "verbose", False), getattr(args, "global_quiet", False))
     _one_line_results_warnings()
     try:
-        if getattr(args, "global_quiet", False):
+        if getattr(args, "global_quiet", False) and not getattr(args, "prints_data", False):
             # errors only, as documented: what a command prints (tables, summaries, the
-            # results folder) goes nowhere; its errors still reach stderr below
+            # results folder) goes nowhere; its errors still reach stderr below.  A command
+            # whose output is its data (config dump, list) still prints it
             import contextlib
             import os
 

@@ -34,5 +34,5 @@ def add_parser(subparsers):
     """Register ``gradedge list detectors|scenes``."""
     p = subparsers.add_parser("list", help="list the detectors or the shipped scenes")
     p.add_argument("what", choices=["detectors", "scenes"])
-    p.set_defaults(func=cmd_list)
+    p.set_defaults(func=cmd_list, prints_data=True)  # -q keeps it: the names are what it is for
     return p

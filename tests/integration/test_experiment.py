@@ -144,14 +144,20 @@ def test_malformed_config_names_file_table_and_key(tmp_path, text, needle, capsy
     assert code == 2 and needle in err
 
 
-def test_config_dump_round_trips(capsys):
+def test_config_dump_round_trips(capsys, tmp_path):
+    from gradedge.experiments.run_config import load_run_config
+
     code, out, _ = _run_cli(["config", "dump"], capsys)
     assert code == 0
-    import tomllib
-
-    data = tomllib.loads(out)
-    assert ExperimentConfig.from_dict(data).to_dict() == ExperimentConfig().to_dict()
-    assert out == dump_toml(ExperimentConfig().to_dict())
+    # every table of a run's config.toml, the protocol's too (it once printed the first six)
+    assert out == dump_toml(load_run_config().to_dict()) and "[protocol]" in out
+    path = tmp_path / "dumped.toml"
+    path.write_text(out, encoding="utf-8")
+    assert load_run_config(path).to_dict() == load_run_config().to_dict()
+    # -q is errors only, but the TOML is this command's output, not a message
+    assert _run_cli(["-q", "config", "dump"], capsys)[1] == out
+    code, names, _ = _run_cli(["-q", "list", "scenes"], capsys)
+    assert code == 0 and "paper_outdoor" in names.split()
 
 
 def test_scan_and_detect_round_trip(tmp_path, capsys):
