@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["score_metrics", "summary_table", "write_features_csv", "HEADLINE_KEYS", "COUNT_KEYS", "format_ratio",
+__all__ = ["score_metrics", "summary_table", "write_features_csv", "HEADLINE_KEYS", "COUNT_KEYS", "format_ratio", "format_p",
            "spread_stats", "FEATURE_COLUMNS"]
 
 
@@ -147,6 +147,14 @@ def format_ratio(row: dict, key: str, digits: int = 1) -> str:
     if bound is not None:
         return f"> {bound:.0f}" if bound >= 10 else f"> {bound:.{digits}f}"
     return "n/a"
+
+
+def format_p(p) -> str:
+    """A p-value as text: three decimals, ``< 0.001`` below them (the paired test's p is a
+    t tail and may be far smaller, which three decimals would print as 0), ``—`` for None."""
+    if p is None:
+        return "—"
+    return "< 0.001" if p < 0.001 else f"{p:.3f}"
 
 
 def _num(v, digits=2):

@@ -178,7 +178,7 @@ class CompareResult:
     paired: list = field(default_factory=list)  # dicts keyed by PAIRED_COLUMNS
 
     def markdown(self) -> str:
-        from gradedge.experiments.scoring.metrics import format_ratio
+        from gradedge.experiments.scoring.metrics import format_p, format_ratio
 
         head = (f"| detector | κ [95 %] (ε 0.2 m, 20 a scan) | rate (chance) | own/scan | own truth P / R "
                 f"(jump, crease) | gain, all {self.n_poses} at {self.radius:g} m (chance, ratio) | precision | recall "
@@ -207,7 +207,7 @@ class CompareResult:
             for p in self.paired:
                 d = "—" if p["kappa_diff"] is None else \
                     f"{p['kappa_diff']:+.3f} [{f(p['ci95_low'], 3)}, {f(p['ci95_high'], 3)}]"
-                lines.append(f"| {p['detector_a']} − {p['detector_b']} | {d} | {f(p['p_value'], 3)} |")
+                lines.append(f"| {p['detector_a']} − {p['detector_b']} | {d} | {format_p(p['p_value'])} |")
         return "\n".join(lines)
 
 

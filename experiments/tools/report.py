@@ -33,6 +33,8 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from gradedge.experiments.scoring.metrics import format_p
+
 __all__ = ["SavedRun", "load_run", "comparison", "report_text", "write_report", "markdown_table", "REPORT_STREAM"]
 
 #: The paired bootstraps of a report draw from ``default_rng([REPORT_STREAM, crc32(a), crc32(b)])``
@@ -203,7 +205,7 @@ def _pair_rows(pairs) -> list[list[str]]:
         if p["same_windows"]:
             d = "—" if p["kappa_diff"] is None else \
                 f"{p['kappa_diff']:+.3f} [{_f(p['ci95_low'])}, {_f(p['ci95_high'])}]"
-            how = f"paired over the same windows, p {_f(p['p_value'])}"
+            how = f"paired over the same windows, p {format_p(p['p_value'])}"
         else:
             d = "—" if p["kappa_diff"] is None else f"{p['kappa_diff']:+.3f}"
             how = "different windows: intervals only"

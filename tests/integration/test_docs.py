@@ -127,3 +127,23 @@ def test_scene_doc_limits_are_the_code_limits():
     code = {name: float(getattr(limits, name)) for name in limits.__all__}
     code.update({name: float(getattr(meshes, name)) for name in ("MAX_FILE_BYTES", "MAX_FILE_TRIANGLES")})
     assert rows == code
+
+
+def test_compare_csv_and_paired_csv_columns():
+    from gradedge.experiments.tools.compare import COLUMNS, PAIRED_COLUMNS
+
+    documented = [[k for keys, _ in rows for k in keys] for rows in _tables("`gradedge compare`")]
+    assert documented == [list(COLUMNS), list(PAIRED_COLUMNS)]
+
+
+def _tables(title: str) -> list[list[tuple[list[str], list[str]]]]:
+    """:func:`_table` of each table of a section, in order."""
+    tables, rows = [], None
+    for line in _section(title).splitlines():
+        if line.startswith("| column |"):
+            rows = []
+            tables.append(rows)
+        elif line.startswith("| `") and rows is not None:
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            rows.append((re.findall(r"`([^`]+)`", cells[0]), cells[1:]))
+    return tables
