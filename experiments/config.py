@@ -118,8 +118,10 @@ class DetectorConfig:
                                   table="detector.params", key=key)
         try:
             spec.make(0.01, **self.kwargs())
-        except ValueError as exc:
-            raise ConfigError(str(exc), table="detector") from None
+        except ValueError as exc:  # the detector's own constructor (a plugin's, say) refused them
+            origin = "" if spec.origin == self.name else f" ({spec.origin})"
+            raise ConfigError(f"detector {self.name!r}{origin} refused its parameters: {exc}",
+                              table="detector") from None
 
     def kwargs(self) -> dict:
         """Keyword arguments for :func:`gradedge.make_detector`."""

@@ -24,7 +24,8 @@ __all__ = ["add_parser", "cmd_compare"]
 def cmd_compare(args) -> int:
     import gradedge as ge
     from gradedge.experiments.config import ConfigError
-    from gradedge.experiments.tools.compare import compare_log, compare_scene, split_detector_sets, write_compare
+    from gradedge.experiments.tools.compare import (check_detectors, compare_log, compare_scene, split_detector_sets,
+                                                    write_compare)
     from gradedge.experiments.results import RunDir
 
     names = (sorted({name for name, _ in ge.available_detectors()}) if args.detectors == "all"
@@ -48,6 +49,7 @@ def cmd_compare(args) -> int:
     options = figure_options(args, FigureOptions(dpi=RUN_DPI))
     name = Path(config.log).stem if config.kind == "log" else None  # a scene's name, known once it is loaded
     # a log's --workers: processes of this machine (no Dask); a scene's: a local Dask cluster
+    check_detectors(config.experiment, names, detector_sets)  # before the folder is made
     local = config.kind == "log" and args.scheduler is None
     if local and args.workers is not None:  # before the folder is made (compare_log checks again)
         from gradedge.experiments.cpus import check_local_processes

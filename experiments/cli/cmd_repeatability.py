@@ -58,8 +58,11 @@ def run_config_of(args, *, default_scene: str | None = None, default_sensor: str
     if sensor is not None and log is None:  # the preset first: the sensor's other keys apply to it
         sets = [f"sensor.preset={sensor!r}".replace("'", '"')] + sets
         sensor = None
-    config = load_run_config(args.config, sets + sensor_sets, scene=scene, log=log, sensor=sensor, seed=args.seed,
-                             radius=args.radius)
+    try:
+        config = load_run_config(args.config, sets + sensor_sets, scene=scene, log=log, sensor=sensor,
+                                 seed=args.seed, radius=args.radius)
+    except ConfigError as exc:
+        raise _named_by_its_flag(exc, args) from None
     if config.kind == "log":
         config = config.replace(windows={"spacing": args.spacing, "window": getattr(args, "window", None),
                                          "stride": getattr(args, "stride", None), "max_windows": args.max_windows})
@@ -68,6 +71,32 @@ def run_config_of(args, *, default_scene: str | None = None, default_sensor: str
         return config.pinned()
     except ConfigError as exc:
         raise (ConfigError(str(exc), file=args.config) if exc.file is None and args.config else exc) from None
+
+
+#: The keys a run command's flags set through ``--set`` strings: a value they refuse is the
+#: flag's, and is named so (not ``--set``, which the user may not have given).
+FLAG_KEYS = {"--detector": ("detector", "name"), "--sensor": ("sensor", "preset"),
+             "--sensor-height": ("sensor", "height"), "--backend": ("sensor", "backend"),
+             "--gate": ("detector", "gate"), "--draws": ("experiment", "chance_draws")}
+
+
+def _named_by_its_flag(exc, args):
+    """``exc`` (a :class:`ConfigError` of the ``--set`` strings) naming the flag that set the
+    key it refuses, when a flag did and no ``--set`` of the user's sets that key too."""
+    from gradedge.experiments.config import ConfigError
+
+    text = str(exc)
+    given = [t.partition("=")[0].strip() for t in (getattr(args, "set", None) or [])]
+    for flag, (table, key) in FLAG_KEYS.items():
+        prefix = f"--set: [{table}]: {key}: "
+        if text.startswith(prefix) and getattr(args, flag[2:].replace("-", "_"), None) is not None \
+                and f"{table}.{key}" not in given:
+            return ConfigError(text[len(prefix):], file=flag)
+    # the detector table as a whole (its constructor refused): --detector's, when no --set touched it
+    if text.startswith("--set: [detector]: ") and getattr(args, "detector", None) is not None \
+            and not any(g.startswith("detector.") for g in given):
+        return ConfigError(text[len("--set: [detector]: "):], file="--detector")
+    return exc
 
 
 def _file_has_sensor(path) -> bool:

@@ -22,7 +22,7 @@ import numpy as np
 from gradedge.experiments.cpus import check_local_processes, usable_cpus
 
 __all__ = ["CompareResult", "compare_scene", "compare_log", "scene_row", "write_compare", "split_detector_sets",
-           "detector_configs", "paired_rows", "COLUMNS", "PAIRED_COLUMNS"]
+           "check_detectors", "detector_configs", "paired_rows", "COLUMNS", "PAIRED_COLUMNS"]
 
 COLUMNS = ("detector", "kappa", "kappa_ci95_low", "kappa_ci95_high", "rate", "chance", "p_value",
            "own_features_per_scan", "own_precision", "own_recall", "own_recall_jump", "own_recall_crease",
@@ -145,6 +145,13 @@ def split_detector_sets(detectors, sets) -> tuple[list[str], dict]:
                               f"update, params.<name>); the detectors come from --detectors")
         own.setdefault(name, []).append(f"detector.{rest}={value}")
     return shared, own
+
+
+def check_detectors(base, detectors, detector_sets=None) -> None:
+    """Refuse, before any folder or scan is made, what :func:`compare_scene` and
+    :func:`compare_log` would refuse of ``detectors`` and their sets: an unknown or doubled
+    name, a plugin that fails to load, a set a detector does not take."""
+    detector_configs(base, _with_control(detectors), detector_sets)
 
 
 def detector_configs(base, detectors, detector_sets=None) -> dict:

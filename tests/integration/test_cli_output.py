@@ -56,3 +56,37 @@ def test_a_warning_with_escapes_is_printed_escaped():
 
     record = logging.LogRecord("gradedge", logging.WARNING, __file__, 1, "skipped %s", ("a\x1b[2Jb",), None)
     assert _OneLine().format(record) == "gradedge: warning: skipped a\\x1b[2Jb"
+
+
+PLUGIN = """
+import gradedge as ge
+
+
+class BadInit(ge.GradientEdgeDetector):
+    def __init__(self, angle_increment, gate=16.0, range_min=0.0, range_max=60.0):
+        raise ValueError("init broken")
+"""
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["repeatability", "--detector", "nosuch"], "gradedge: error: --detector: unknown detector 'nosuch'"),
+    (["repeatability", "--sensor", "nosuch"], "gradedge: error: --sensor: unknown sensor preset 'nosuch'"),
+    (["repeatability", "--sensor", "vlp16", "--sensor-height", "-1"], "gradedge: error: --sensor-height: expected a value > 0"),
+    (["repeatability", "--detector", "badplug:BadInit"],
+     "gradedge: error: --detector: detector 'badplug:BadInit' refused its parameters: init broken"),
+    # a key the user did --set is the --set's
+    (["repeatability", "--detector", "planar", "--set", "detector.name=nosuch"],
+     "gradedge: error: --set: [detector]: name: unknown detector 'nosuch'"),
+    (["repeatability", "--set", "detector.gate=-1"], "gradedge: error: --set: [detector]: gate: expected a value > 0"),
+    (["compare", "--detectors", "gradient,nosuch"], "gradedge: error: unknown detector(s) nosuch"),
+])
+def test_a_refused_value_is_named_by_the_flag_that_gave_it_and_makes_no_folder(argv, words, tmp_path, capsys,
+                                                                               monkeypatch):
+    # flags reach the config as --set strings, and their errors once all said "--set"
+    (tmp_path / "badplug.py").write_text(PLUGIN, encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = tmp_path / "out"
+    assert cli.main([*argv, "--quiet", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(words) and err.count("\n") == 1, err
+    assert not out.exists()
