@@ -241,12 +241,17 @@ class ExperimentConfig:
         carry an ExperimentConfig but simulate nothing, never import the simulator;
         :func:`load_config` calls it, so a simulated run's file is still checked whole.
         """
+        from gradedge.io import MAX_ANGLE_INCREMENT
         from gradedge.sim import LadarConfig
 
         try:
-            return LadarConfig.from_dict(self.ladar)
+            ladar = LadarConfig.from_dict(self.ladar)
         except (ValueError, TypeError) as exc:
             raise ConfigError(str(exc), table="ladar") from None
+        if not ladar.angle_increment < MAX_ANGLE_INCREMENT:  # the ladar casts it; no detector takes its scans
+            raise ConfigError(f"expected below π/6 = {MAX_ANGLE_INCREMENT:.4f} rad between samples (the detectors' "
+                              f"bound), got {ladar.angle_increment!r}", table="ladar", key="angle_increment")
+        return ladar
 
     def pinned(self) -> "ExperimentConfig":
         """This config with its scene pinned (:func:`pin_scene`): what a run saves.  A

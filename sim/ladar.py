@@ -158,7 +158,10 @@ class LadarConfig:
                 raise ValueError(f"sensor_height must be a finite number (m) or None (the scene's scan_height), "
                                  f"got {self.sensor_height!r}") from None
         s("range_min", _num("range_min", self.range_min, lo=0.0))
-        s("range_max", _num("range_max", self.range_max, lo=self.range_min, lo_open=True))
+        s("range_max", _num("range_max", self.range_max, lo=0.0, lo_open=True))
+        if not self.range_max > self.range_min:  # either may be the one set wrong: name both
+            raise ValueError(f"range_min must be below range_max: got range_min {self.range_min!r} and range_max "
+                             f"{self.range_max!r}")
         if self.range_max > MAX_RANGE:
             raise ValueError(f"range_max must be at most {MAX_RANGE:g} m: Bullet's ray fractions are single "
                              f"precision, so longer rays lose the scene (got {self.range_max!r})")

@@ -93,7 +93,7 @@ def test_resume_with_other_keys_refuses_naming_fresh(finished, tmp_path, capsys)
     (('scene = "small"', 'log = "no_such.log"'), ["[sweep]: log", "no_such.log"]),
     # two values that are each valid, but not together
     (('"detector.gate" = [6.0, 16.0]', '"ladar.range_min" = [0.5, 20.0]\n"ladar.range_max" = [10.0, 60.0]'),
-     ["trial ladar.range_min=20.0, ladar.range_max=10.0", "range_max must be > 20.0"]),
+     ["trial ladar.range_min=20.0, ladar.range_max=10.0", "range_min must be below range_max: got range_min 20.0 and range_max 10.0"]),
 ])
 def test_a_bad_point_fails_before_any_trial(tmp_path, capsys, change, words):
     spec = _spec(tmp_path, GRID.replace(*change))

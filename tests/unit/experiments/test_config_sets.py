@@ -66,3 +66,18 @@ def test_set_a_noise_preset_or_another_model_as_in_a_file(tmp_path):
     assert load_config(path, ["ladar.noise.sigma0=0.01"]).ladar_config().noise == TofNoise(sigma0=0.01)
     with pytest.raises(ConfigError, match="unknown model 'nosuch'"):
         load_config(None, ["ladar.noise=nosuch"]).ladar_config()
+
+
+@pytest.mark.parametrize("sets, words", [
+    # the ladar cast such a scan, and the detector then refused it mid-run, naming no key
+    (["ladar.angle_increment=0.6"], "--set: [ladar]: angle_increment: expected below π/6 = 0.5236 rad"),
+    (["ladar.angle_increment_deg=30"], "--set: [ladar]: angle_increment: expected below π/6"),
+    # either limit may be the wrong one: both are named
+    (["ladar.range_min=100"], "range_min must be below range_max: got range_min 100.0 and range_max 60.0"),
+    (["ladar.range_max=0.2"], "range_min must be below range_max: got range_min 0.5 and range_max 0.2"),
+])
+def test_a_ladar_no_detector_can_take_is_refused_naming_its_keys(sets, words):
+    with pytest.raises(ConfigError) as info:
+        load_config(None, sets)
+    assert words in str(info.value)
+    assert load_config(None, ["ladar.angle_increment_deg=29.9"]).ladar_config().angle_increment < math.pi / 6
