@@ -258,8 +258,14 @@ def _fsync_tree(path: Path) -> None:
         _fsync_dir(Path(root))
 
 
-def _check_writable(out: Path) -> None:
-    """Create ``out`` and write, flush and delete a probe file in it; a :class:`ResultsError` if that fails."""
+def _check_writable(out: Path) -> list[Path]:
+    """Create ``out`` and write, flush and delete a probe file in it; a :class:`ResultsError` if that
+    fails.  Returns the folders it created (``out`` and missing parents, deepest first)."""
+    made = []
+    for folder in (out, *out.parents):
+        if folder.exists() or folder.is_symlink():
+            break
+        made.append(folder)
     try:
         out.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=out)
@@ -270,7 +276,19 @@ def _check_writable(out: Path) -> None:
             os.close(fd)
             os.unlink(probe)
     except OSError as exc:
+        _remove_empty(made)
         raise ResultsError(f"cannot write results to {out}: {exc.strerror or exc}") from None
+    return made
+
+
+def _remove_empty(folders) -> None:
+    """Remove each of ``folders`` (deepest first) that is empty: what a failed run made, and
+    nothing that another run has written into meanwhile."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            return
 
 
 def _claim(out: Path, name: str) -> Path:
@@ -351,7 +369,7 @@ class RunDir:
         self.kind = kind
         self.final: Path | None = None
         self._tmp: Path | None = None
-        _check_writable(self.out)
+        self._made = _check_writable(self.out)  # removed again, when empty, if the run fails
         remove_stale(self.out)
 
     @property
@@ -399,10 +417,14 @@ class RunDir:
         return False
 
     def discard(self) -> None:
-        """Remove the temporary folder (a run that failed or was interrupted leaves nothing)."""
+        """Remove the temporary folder, and ``out`` (with its parents) when this run made it and
+        it is empty: a run that failed or was interrupted leaves nothing."""
         if self._tmp is not None and self.final is None:
             shutil.rmtree(self._tmp, ignore_errors=True)
         self._tmp = None
+        if self.final is None:
+            _remove_empty(self._made)
+            self._made = []
 
     def _mark_complete(self) -> None:
         run_json = self._tmp / "run.json"

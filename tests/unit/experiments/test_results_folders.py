@@ -70,3 +70,36 @@ def test_each_command_keeps_a_latest_of_its_own(tmp_path):
     assert (tmp_path / "latest-repeatability").resolve() == first.resolve()
     with pytest.raises(ValueError, match="kind must be a command's name"):
         RunDir(tmp_path, "x", kind="../up")
+
+
+def test_a_failed_run_removes_the_out_folder_it_made_and_nothing_else(tmp_path):
+    # every log error (a missing, empty or garbled log) once left an empty --out behind
+    out = tmp_path / "new" / "results"
+    with pytest.raises(RuntimeError):
+        with RunDir(out, "x"):
+            raise RuntimeError("the run failed")
+    assert not (tmp_path / "new").exists()
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    with pytest.raises(RuntimeError):
+        with RunDir(kept / "sub", "x"):
+            raise RuntimeError("the run failed")
+    assert os.listdir(tmp_path) == ["kept"] and os.listdir(kept) == []
+    # one another run has written into meanwhile stays
+    with pytest.raises(RuntimeError):
+        with RunDir(out, "x"):
+            (out / "other").mkdir()
+            raise RuntimeError("the run failed")
+    assert os.listdir(out) == ["other"]
+    with RunDir(tmp_path / "ok", "x") as run:  # a finished run keeps its folders
+        pass
+    assert run.final.parent == tmp_path / "ok" and run.final.is_dir()
+
+
+def test_a_log_that_cannot_be_read_leaves_no_folder(tmp_path, capsys):
+    from gradedge.experiments import cli
+
+    (tmp_path / "empty.log").write_text("", encoding="utf-8")
+    out = tmp_path / "out"
+    assert cli.main(["repeatability", "--log", str(tmp_path / "empty.log"), "--quiet", "--out", str(out)]) == 2
+    assert "empty log" in capsys.readouterr().err and not out.exists()
