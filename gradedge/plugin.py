@@ -68,9 +68,9 @@ class DetectorSpec:
         return tuple(getattr(self.factory, "kinds", ()) or ())
 
     def summary(self) -> str:
-        """The first line of its docstring."""
-        doc = (inspect.getdoc(self.factory) or "").strip().splitlines()
-        return doc[0] if doc else ""
+        """Its docstring's first paragraph, on one line (a summary may wrap: cut at its first
+        line, it once ended mid-sentence)."""
+        return " ".join((inspect.getdoc(self.factory) or "").strip().split("\n\n")[0].split())
 
     def make(self, angle_increment, **config):
         """A fresh detector; a factory that returns something else is a :class:`PluginError`."""

@@ -90,3 +90,11 @@ def test_a_refused_value_is_named_by_the_flag_that_gave_it_and_makes_no_folder(a
     err = capsys.readouterr().err
     assert err.startswith(words) and err.count("\n") == 1, err
     assert not out.exists()
+
+
+def test_list_detectors_gives_each_summary_whole(capsys):
+    # a summary that wraps over lines was cut at its first ("... same interface as")
+    assert cli.main(["list", "detectors"]) == 0
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
+    assert lines["planar"].endswith("same interface as :class:`~gradedge.detector.GradientEdgeDetector`.")
+    assert all(line.rstrip().endswith((".", ")")) for name, line in lines.items()), lines
