@@ -183,6 +183,8 @@ class CarmenReader:
         if isinstance(self.source, (str, os.PathLike)):
             why = regular_file(self.path)
             if why is not None:
+                if os.path.isdir(self.path):  # a ROS 2 bag is a folder, one with its metadata.yaml
+                    why += " (nor a ROS 2 bag: it holds no metadata.yaml)"
                 raise LogError(self.path, None, f"cannot read as a log: {why}")
             try:
                 # utf-8-sig: a byte order mark before the first record is not part of its type

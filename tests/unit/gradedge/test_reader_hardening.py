@@ -289,3 +289,12 @@ def test_a_scene_through_a_symlink_finds_its_meshes_beside_the_real_file(tmp_pat
     scene = scenes.load(elsewhere / "scene.toml")
     assert scene.name == scenes.load(real / "scene.toml").name
     assert len(scene.objects) == len(scenes.load("mesh_example").objects)
+
+
+def test_a_folder_that_is_no_ros2_bag_says_so(tmp_path):
+    # the README takes a ROS 2 bag's folder as a log: a folder without its metadata.yaml
+    # once got only "is a folder, not a file"
+    import gradedge.io as gio
+
+    with pytest.raises(gio.LogError, match=r"is a folder, not a file \(nor a ROS 2 bag: it holds no metadata.yaml\)"):
+        list(gio.open_scans(tmp_path))
