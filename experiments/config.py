@@ -73,6 +73,10 @@ def check_number(value, table, key, lo=None, lo_open=False, integer=False):
     return value if integer else float(value)
 
 
+#: The largest seed: TOML's largest integer (a config.toml holds the seed).
+MAX_SEED = 2**63 - 1
+
+
 @dataclass(frozen=True)
 class DetectorConfig:
     """Which detector runs, and its parameters."""
@@ -217,6 +221,9 @@ class ExperimentConfig:
             raise ConfigError(f"expected the scene file's SHA-256 as 64 lowercase hex digits, got "
                               f"{str(self.scene_sha256)[:80]!r}", table="experiment", key="scene_sha256")
         object.__setattr__(self, "seed", check_number(self.seed, "experiment", "seed", lo=0, integer=True))
+        if self.seed > MAX_SEED:  # the saved config.toml must read back, in any TOML reader
+            raise ConfigError(f"expected at most 2**63 - 1 (TOML's largest integer), got {self.seed}",
+                              table="experiment", key="seed")
         object.__setattr__(self, "radius", check_number(self.radius, "experiment", "radius", lo=0.0, lo_open=True))
         if not isinstance(self.radii, (list, tuple)) or not self.radii:
             raise ConfigError(f"expected a non-empty list of radii (m), got {self.radii!r}", table="experiment",

@@ -81,3 +81,11 @@ def test_a_ladar_no_detector_can_take_is_refused_naming_its_keys(sets, words):
         load_config(None, sets)
     assert words in str(info.value)
     assert load_config(None, ["ladar.angle_increment_deg=29.9"]).ladar_config().angle_increment < math.pi / 6
+
+
+def test_a_seed_no_toml_can_hold_is_refused():
+    assert load_config(None, ["experiment.seed=9223372036854775807"]).seed == 2**63 - 1
+    from gradedge.experiments.config import ExperimentConfig
+
+    with pytest.raises(ConfigError, match=r"\[experiment\]: seed: expected at most 2\*\*63 - 1"):
+        ExperimentConfig(seed=2**63)
