@@ -283,8 +283,13 @@ def _check_writable(out: Path) -> list[Path]:
 
 def _remove_empty(folders) -> None:
     """Remove each of ``folders`` (deepest first) that is empty: what a failed run made, and
-    nothing that another run has written into meanwhile."""
+    nothing that another run has written into meanwhile (the first that is not empty, and
+    so its parents, stays; one that a failed ``mkdir`` never made is passed over).  Two runs
+    sharing a new ``--out`` may race here: the other's ``mkdir`` of its own folder in it
+    then fails, in one line, and nothing is lost."""
     for folder in folders:
+        if not os.path.lexists(folder):  # never made (or a name the system refused)
+            continue
         try:
             folder.rmdir()
         except OSError:

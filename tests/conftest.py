@@ -96,7 +96,8 @@ def fr079() -> Path:
 #: program sets for itself (``cli.GC_THRESHOLDS``: fewer, larger young collections, rare full
 #: ones), and freeze the heap as it stands once the tests are collected out of every later
 #: scan; the commands a test starts set theirs as the program does.
-GC_THRESHOLDS = (50_000, 20, 100)
+from gradedge.experiments.cli import GC_THRESHOLDS  # noqa: E402 - the program's, not a copy
+
 gc.set_threshold(*GC_THRESHOLDS)
 
 

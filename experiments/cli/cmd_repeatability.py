@@ -58,6 +58,10 @@ def run_config_of(args, *, default_scene: str | None = None, default_sensor: str
     if sensor is not None and log is None:  # the preset first: the sensor's other keys apply to it
         sets = [f"sensor.preset={sensor!r}".replace("'", '"')] + sets
         sensor = None
+    given = [t.partition("=")[0].strip() for t in (getattr(args, "set", None) or [])]
+    for flag, (table, key) in FLAG_KEYS.items():  # one value a key: then a refused one is the flag's or the --set's
+        if getattr(args, flag[2:].replace("-", "_"), None) is not None and f"{table}.{key}" in given:
+            raise ValueError(f"{flag} and --set {table}.{key} both set {table}.{key}: give one of them")
     try:
         config = load_run_config(args.config, sets + sensor_sets, scene=scene, log=log, sensor=sensor,
                                  seed=args.seed, radius=args.radius)
@@ -82,15 +86,14 @@ FLAG_KEYS = {"--detector": ("detector", "name"), "--sensor": ("sensor", "preset"
 
 def _named_by_its_flag(exc, args):
     """``exc`` (a :class:`ConfigError` of the ``--set`` strings) naming the flag that set the
-    key it refuses, when a flag did and no ``--set`` of the user's sets that key too."""
+    key it refuses, when a flag did (no ``--set`` then sets it too: :func:`run_config_of`)."""
     from gradedge.experiments.config import ConfigError
 
     text = str(exc)
     given = [t.partition("=")[0].strip() for t in (getattr(args, "set", None) or [])]
     for flag, (table, key) in FLAG_KEYS.items():
         prefix = f"--set: [{table}]: {key}: "
-        if text.startswith(prefix) and getattr(args, flag[2:].replace("-", "_"), None) is not None \
-                and f"{table}.{key}" not in given:
+        if text.startswith(prefix) and getattr(args, flag[2:].replace("-", "_"), None) is not None:
             return ConfigError(text[len(prefix):], file=flag)
     # the detector table as a whole (its constructor refused): --detector's, when no --set touched it
     if text.startswith("--set: [detector]: ") and getattr(args, "detector", None) is not None \

@@ -198,12 +198,19 @@ def interval(k, boots, units: int):
     over seeds, a random detector's interval held 0 far less than 95 % of the time at
     four windows.  So the interval is κ ± t(0.975, n − 1) · SE, with SE the replicates'
     standard deviation scaled by √(n / (n − 1)); ``tests/unit/experiments/test_protocol.py`` checks its
-    coverage on a random detector."""
+    coverage on a random detector.  Past :data:`T975`'s 30 degrees of freedom t is the
+    normal's 1.960 (at 64, the shared log's, t is 1.998: the interval 2 % narrower)."""
     if k is None or len(boots) < 2 or units < 2:
         return None
     se = _standard_error(boots, units)
-    t = T975[units - 2] if units - 1 <= len(T975) else 1.960
+    t = _t975(units)
     return [k - t * se, k + t * se]
+
+
+def _t975(units: int) -> float:
+    """The 97.5 % quantile :func:`interval` takes for ``units`` windows (n − 1 degrees of
+    freedom: :data:`T975`, the normal's past it)."""
+    return T975[units - 2] if units - 1 <= len(T975) else 1.960
 
 
 def _standard_error(boots, units: int) -> float:
@@ -213,13 +220,17 @@ def _standard_error(boots, units: int) -> float:
 
 def two_sided_p(k: float, boots, units: int) -> float:
     """The two-sided p-value of ``k`` against 0 that :func:`interval` implies: the
-    Student's t (n − 1 degrees of freedom, as the interval's; the normal beyond
-    :data:`T975`'s 30, as the interval) of k / SE, so that p < 0.05 exactly where the
-    95 % interval excludes 0 (up to the table's third decimal).  A bootstrap's own tail
-    count would be as narrow as its percentiles at few windows (:func:`interval`): it
-    once gave p 0.02 beside an interval holding 0.  SE 0: p 1 for k 0, else 0."""
+    Student's t (n − 1 degrees of freedom, as the interval's; the normal where the
+    interval takes the normal's quantile, :func:`_t975`) of k / SE, so that p < 0.05
+    where the 95 % interval excludes 0 — to the third decimal of :data:`T975`, whose
+    rounding moves the boundary by less than 1e-4 in p.  A bootstrap's own tail count would
+    be as narrow as its percentiles at few windows (:func:`interval`): it once gave p 0.02
+    beside an interval holding 0.  SE 0: p 1 for k 0, else 0; an SE that is no finite
+    number (the interval none either): None."""
     se = _standard_error(boots, units)
-    if se == 0.0 or not math.isfinite(se):
+    if not math.isfinite(se):
+        return None
+    if se == 0.0:
         return 1.0 if k == 0.0 else 0.0
     z = abs(k) / se
     if units - 1 > len(T975):
@@ -261,10 +272,11 @@ def paired_difference_windows(a: tuple, b: tuple, seed=(0,), bootstrap: int = 10
         # one window: nothing varies between repetitions to say how sure the difference is
         return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None, "windows": int(ok.size)}
     boots = [d for d in (diff(s) for s in resamples(rng, bootstrap, ok)) if d is not None]
-    if d0 is None or not boots:
+    if d0 is None or len(boots) < 2:  # no spread to take an interval from
         return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None}
     boots = np.array(boots)
     lo, hi = interval(d0, boots, ok.size)
     p = two_sided_p(d0, boots, ok.size)
-    return {"kappa_diff": float(d0), "ci95_low": float(lo), "ci95_high": float(hi), "p_value": float(p),
+    return {"kappa_diff": float(d0), "ci95_low": float(lo), "ci95_high": float(hi),
+            "p_value": None if p is None else float(p),
             "windows": int(ok.size)}

@@ -92,8 +92,8 @@ def load_metrics(run_dir) -> dict:
         raise ResultsError(why if path.is_dir() else f"{path}: not in a complete results folder: {why}")
     if path.is_dir():
         if not (path / "metrics.json").is_file():
-            raise ResultsError(f"{path}: a complete run that wrote no metrics.json (compare, figures and detect "
-                               f"write none): check and report read the results of repeatability (report, of twin too)")
+            raise ResultsError(f"{path}: a complete run that wrote no metrics.json (compare, figures "
+                               f"and detect of a scan file write none): check and report read the results of repeatability (report, of twin too)")
         path = path / "metrics.json"
     try:
         return json.loads(path.read_text(encoding="utf-8"))

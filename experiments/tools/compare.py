@@ -323,9 +323,10 @@ def compare_log(run_config, detectors, progress=None, workers: int | None = None
     run_config = dataclasses.replace(run_config, read=read)
     n_poses = run_config.windows.window
     workers = min(len(detectors), usable_cpus()) if workers is None else int(workers)
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
-    check_local_processes(workers)
+    if client is None:  # a client's workers run them instead
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        check_local_processes(workers)
     rows = {}
     if client is not None:
         rows = _on_cluster(client, {name: (_log_row, run_config, name, configs[name]) for name in detectors}, progress)
@@ -342,7 +343,7 @@ def compare_log(run_config, detectors, progress=None, workers: int | None = None
         # (fr079: null 1.5 s, planar 23.5 s on one thread), and the last worker left
         # running should not leave the other cores idle.  While all run, the threads
         # take turns.
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with ProcessPoolExecutor(max_workers=min(workers, len(detectors))) as pool:  # one detector a process
             futures = {pool.submit(_log_row, run_config, name, configs[name]): name for name in detectors}
             for fut in as_completed(futures):
                 rows[futures[fut]] = fut.result()

@@ -74,9 +74,11 @@ class BadInit(ge.GradientEdgeDetector):
     (["repeatability", "--sensor", "vlp16", "--sensor-height", "-1"], "gradedge: error: --sensor-height: expected a value > 0"),
     (["repeatability", "--detector", "badplug:BadInit"],
      "gradedge: error: --detector: detector 'badplug:BadInit' refused its parameters: init broken"),
-    # a key the user did --set is the --set's
-    (["repeatability", "--detector", "planar", "--set", "detector.name=nosuch"],
+    # a key the user did --set is the --set's; a flag and a --set of one key are refused
+    (["repeatability", "--set", "detector.name=nosuch"],
      "gradedge: error: --set: [detector]: name: unknown detector 'nosuch'"),
+    (["repeatability", "--detector", "planar", "--set", "detector.name=nosuch"],
+     "gradedge: error: --detector and --set detector.name both set detector.name: give one of them"),
     (["repeatability", "--set", "detector.gate=-1"], "gradedge: error: --set: [detector]: gate: expected a value > 0"),
     (["compare", "--detectors", "gradient,nosuch"], "gradedge: error: unknown detector(s) nosuch"),
 ])

@@ -44,7 +44,6 @@ def test_the_test_processes_collect_garbage_as_the_program_does():
     import gc
 
     from gradedge.experiments import cli
-    from tests.conftest import GC_THRESHOLDS
 
-    assert GC_THRESHOLDS == cli.GC_THRESHOLDS and gc.get_threshold() == GC_THRESHOLDS
+    assert gc.get_threshold() == cli.GC_THRESHOLDS
     assert gc.get_freeze_count() > 0  # the collected suite, frozen (tests/conftest.py)

@@ -287,6 +287,8 @@ def test_the_paired_p_value_is_the_intervals_t_test():
         z = abs(k) / se3
         assert two_sided_p(k, boots, 3) == pytest.approx(1.0 - z / math.sqrt(2.0 + z * z), rel=1e-9, abs=1e-15)
     assert two_sided_p(0.0, np.zeros(5), 4) == 1.0 and two_sided_p(0.2, np.zeros(5), 4) == 0.0
+    with np.errstate(invalid="ignore"):  # an SE that is no number says nothing
+        assert two_sided_p(0.1, np.array([0.1, np.inf]), 5) is None
     # p < 0.05 where, and only where, the 95 % interval excludes 0, at every number of windows
     # (the t of the interval, the normal past the table); a tie with the table's rounding is left out
     for units in (2, 3, 5, 8, 20, 31, 32, 65):
@@ -302,11 +304,15 @@ def test_the_paired_p_value_is_the_intervals_t_test():
 
 def test_a_paired_difference_is_significant_where_its_interval_excludes_0():
     rng = np.random.default_rng(21)
+    sides = {True: 0, False: 0}  # significant, not: both sides of the boundary are met
     for _ in range(40):
         n = int(rng.integers(3, 12))
-        a = tuple(rng.uniform(0.2, 0.9, n) for _ in range(3))
-        b = tuple(np.clip(v + rng.normal(0, 0.1, n), 0.0, 0.95) for v in a)
-        d = P.paired_difference_windows((a[0], a[1] * 0.3, a[2] * 0.3), (b[0], b[1] * 0.3, b[2] * 0.3),
+        a = tuple(rng.uniform(0.2, 0.7, n) for _ in range(3))
+        shift = float(rng.choice([0.0, 0.15]))  # half of the pairs differ
+        b = tuple(np.clip(v + shift + rng.normal(0, 0.1, n), 0.0, 0.95) for v in a)
+        d = P.paired_difference_windows((a[0], a[1] * 0.3, a[2] * 0.3), (b[0], a[1] * 0.3, a[2] * 0.3),
                                         seed=[int(rng.integers(1 << 30))], bootstrap=300)
         if d["p_value"] is not None and abs(d["p_value"] - 0.05) > 1e-3:
             assert (d["p_value"] < 0.05) == (d["ci95_low"] > 0 or d["ci95_high"] < 0), d
+            sides[d["p_value"] < 0.05] += 1
+    assert sides[True] >= 5 and sides[False] >= 5, sides

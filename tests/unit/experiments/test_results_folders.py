@@ -91,6 +91,12 @@ def test_a_failed_run_removes_the_out_folder_it_made_and_nothing_else(tmp_path):
             (out / "other").mkdir()
             raise RuntimeError("the run failed")
     assert os.listdir(out) == ["other"]
+    # an out whose mkdir fails part way leaves none of the parents it made
+    from gradedge.experiments.results import ResultsError
+
+    with pytest.raises(ResultsError, match="cannot write results to"):
+        RunDir(tmp_path / "deep" / "a" / ("x" * 300), "x")
+    assert not (tmp_path / "deep").exists()
     with RunDir(tmp_path / "ok", "x") as run:  # a finished run keeps its folders
         pass
     assert run.final.parent == tmp_path / "ok" and run.final.is_dir()
