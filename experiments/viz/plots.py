@@ -235,6 +235,7 @@ def draw_plan_view(stem, options, run, scene_name: str, gate) -> Path:
 
     with paper_style():
         fig, ax = new_figure(figsize=(w, 0.72 * w))
+        fig.subplots_adjust(right=0.8)  # room for the legend right of the axes, within the text width
         plan_view(ax, run, gate=gate, limits=True)
         ax.set_title(f"Fig. 11 style: {scene_name}, pose {tuple(round(v, 2) for v in run.pose)}")
         return save_figure(fig, stem, options)

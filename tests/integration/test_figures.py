@@ -16,6 +16,7 @@ import pytest
 
 from gradedge.experiments.cli import cmd_figures
 from gradedge.experiments.viz import figure_render, figures, figures_run
+from gradedge.experiments.viz.figure_output import TEXT_WIDTH_IN, FigureOptions
 
 EXPECTED = [f"fig{f.number:02d}_{f.name}" for f in figures.FIGURES]
 
@@ -87,6 +88,8 @@ def test_every_figure_written(made):
         assert png in paths and (out / f"{stem}.npz") in paths
         w, h = _png_size(png)
         assert w >= 600 and h >= 400
+        # drawn at the printed size: no wider than the text (fig. 11's legend once took it to 6.59 in)
+        assert w <= TEXT_WIDTH_IN * FigureOptions().dpi + 1, (stem, w)
         assert png.stat().st_size > 20_000  # a drawn figure, not a blank canvas
     assert paths[-2:] == [out / "captions.md", out / "captions.json"]
     assert all(p.exists() for p in paths)
