@@ -366,3 +366,21 @@ def test_a_refused_sweep_starts_no_cluster_and_leaves_no_folder(tmp_path, capsys
     code = cli.main(["sweep", "--scene", "nosuch", "--grid", "detector.gate=4,9", "--workers", "2", "--out", str(out)])
     assert code == 2 and "nosuch" in capsys.readouterr().err
     assert not out.exists() and started == []
+
+
+def test_an_objective_that_is_no_metric_stops_at_the_first_trial_and_leaves_no_new_folder(tmp_path, capsys):
+    # known only from a trial's metrics.json: the folder the sweep made (trials.csv with its
+    # header, sweep.json, the lock) once stayed behind
+    spec = tmp_path / "badbest.toml"
+    spec.write_text('[sweep]\nscene = "small"\nbest = "nosuch.metric"\nset = ["protocol.repeats=2"]\n'
+                    '[sweep.grid]\n"detector.gate" = [9.0, 16.0]\n', encoding="utf-8")
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(spec), "--workers", "0", "--quiet", "--no-figures", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "objective 'nosuch.metric' is not a metric of metrics.json" in err, err
+    assert not out.exists()
+    kept = tmp_path / "kept"  # a folder that was there before is the user's: it stays
+    kept.mkdir()
+    (kept / "notes.txt").write_text("mine", encoding="utf-8")
+    assert cli.main(["sweep", str(spec), "--workers", "0", "--quiet", "--no-figures", "--out", str(kept)]) == 2
+    assert (kept / "notes.txt").read_text(encoding="utf-8") == "mine"

@@ -5,6 +5,8 @@ Execution is described in :mod:`gradedge.experiments.tools.sweep` ("Execution").
 
 from __future__ import annotations
 
+import os
+import shutil
 import time
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
@@ -19,7 +21,7 @@ from gradedge.experiments.tools.sweep.spec import EXTRA, HEADLINE_METRICS, Sweep
 from gradedge.experiments.tools.sweep.summary import TrialsFile, best_point, parse_number, plot_summary, read_trials, \
     summarise, trial_columns, write_summary, writing
 
-__all__ = ["SweepResult", "run_sweep", "open_client", "simulate_group", "simulate_task", "evaluate_trial", "trial_task"]
+__all__ = ["SweepResult", "ObjectiveMissing", "run_sweep", "open_client", "simulate_group", "simulate_task", "evaluate_trial", "trial_task"]
 
 
 # --------------------------------------------------------------------------- tasks (run on the workers)
@@ -259,13 +261,23 @@ def run_sweep(spec: SweepSpec, out_dir, client=None, progress=None, on_start=Non
     out = Path(out_dir)
     trials = expand_trials(spec) if spec.mode != "optuna" else None
     check_sources(spec, trials or (), load_scene=_scene)
+    new = not os.path.lexists(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise SweepError(f"cannot create {out}: {exc.strerror or exc}") from None
-    with lock_folder(out):
-        return _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fresh, notify, t_start,
-                           connect, figures)
+    try:
+        with lock_folder(out):
+            return _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fresh, notify, t_start,
+                               connect, figures)
+    except ObjectiveMissing:
+        if new:  # the first trial's metrics lack it: a folder made for this sweep alone goes again
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+
+
+class ObjectiveMissing(SweepError):
+    """The sweep's objective is no metric of a trial's ``metrics.json`` (known only then)."""
 
 
 def _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fresh, notify, t_start, connect,
@@ -299,7 +311,8 @@ def _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fre
         nonlocal n_run
         for trial, outcome in runner.run(todo):
             if outcome.get("objective_missing"):
-                raise SweepError(f"objective {spec.objective!r} is not a metric of metrics.json", file=spec.source)
+                raise ObjectiveMissing(f"objective {spec.objective!r} is not a metric of metrics.json",
+                                       file=spec.source)
             rows[trial.trial_id] = file.append(trial, outcome)
             done.add(trial.trial_id)
             n_run += 1
