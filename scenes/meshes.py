@@ -63,10 +63,34 @@ def _check_text(path: Path, name: str, what: str) -> None:
     with an unrelated message."""
     data = path.read_bytes()
     try:
-        data.decode("utf-8")
+        text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise MeshError(f"{name}: not a valid {what} file: not UTF-8 text (undecodable byte at offset {exc.start})") \
             from None
+    if what == "OBJ":
+        _check_obj_faces(text, name)
+
+
+def _check_obj_faces(text: str, name: str) -> None:
+    """Refuse, naming the line, an OBJ face whose vertex index the file does not have
+    (1 to the file's number of vertices, or negative: counted back from the last vertex
+    defined before the face): trimesh's parser fails on one with numpy's IndexError,
+    naming no line."""
+    lines = [line.strip().partition(" ") for line in text.splitlines()]
+    total, before = sum(word == "v" for word, _, _ in lines), 0
+    for number, (word, _, rest) in enumerate(lines, 1):
+        if word == "v":
+            before += 1
+        elif word == "f":
+            for item in rest.split():
+                try:
+                    index = int(item.split("/")[0])
+                except ValueError:
+                    continue  # not a number: trimesh's parser says what it makes of it
+                if index == 0 or index > total or -index > before:
+                    raise MeshError(f"{name}: line {number}: face refers to vertex {index}; the file has {total} "
+                                    f"vertices, {before} of them before this line (OBJ counts from 1, or back "
+                                    f"from -1)")
 
 
 def _reads_as_text(head: bytes) -> bool:

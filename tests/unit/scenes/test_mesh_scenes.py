@@ -232,7 +232,10 @@ def test_missing_unreadable_broken_empty_and_non_finite_files(tmp_path):
     (tmp_path / "inf.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 inf 0\nf 1 2 3\n")
     _expect_file_error(tmp_path, "inf.obj", "non-finite")
     (tmp_path / "index.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n")  # no vertex 9
-    _expect_file_error(tmp_path, "index.obj", "cannot read as a .obj mesh")
+    # named by its line (trimesh's parser failed with numpy's IndexError, naming none)
+    _expect_file_error(tmp_path, "index.obj", "line 4: face refers to vertex 9; the file has 3 vertices")
+    (tmp_path / "back.obj").write_text("v 0 0 0\nv 1 0 0\nf -1 -2 -3\nv 0 1 0\n")  # -3 before the third vertex
+    _expect_file_error(tmp_path, "back.obj", "line 3: face refers to vertex -3; the file has 3 vertices, 2 of them")
     (tmp_path / "box.xyz").write_text("0 0 0\n1 0 0\n")
     _expect_file_error(tmp_path, "box.xyz", "not a mesh file format")
 
