@@ -354,7 +354,10 @@ def load_run_config(path=None, sets=(), *, scene: str | None = None, log: str | 
     data = {} if path is None else read_toml(path)
     config = RunConfig.from_dict(data, source=where)
     if sets:
-        tables = config.to_dict()
+        try:  # the file's [ladar] is resolved (so checked) here: a refusal names the file
+            tables = config.to_dict()
+        except ConfigError as exc:
+            raise ConfigError(str(exc), file=where) from None
         if config.kind == "scene":  # the [ladar] table as given (as load_config applies sets to it)
             tables["ladar"] = {**config.experiment.ladar, "noise": tables["ladar"]["noise"]}
         changed = RunConfig.from_dict(apply_sets(tables, sets), source="--set")

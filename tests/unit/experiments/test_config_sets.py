@@ -89,3 +89,15 @@ def test_a_seed_no_toml_can_hold_is_refused():
 
     with pytest.raises(ConfigError, match=r"\[experiment\]: seed: expected at most 2\*\*63 - 1"):
         ExperimentConfig(seed=2**63)
+
+
+def test_a_files_bad_ladar_is_named_by_the_file_with_or_without_sets(tmp_path):
+    # with a --set (or a flag made one) the file's name was lost
+    from gradedge.experiments.run_config import load_run_config
+
+    path = tmp_path / "c.toml"
+    path.write_text("[ladar]\nrange_min = 100.0\n", encoding="utf-8")
+    for sets in ([], ["detector.name=range_jump"]):
+        with pytest.raises(ConfigError) as info:
+            load_run_config(path, sets)
+        assert str(info.value).startswith(f"{path}: [ladar]: range_min must be below range_max"), info.value
