@@ -33,7 +33,7 @@ def cmd_detect_log(args) -> int:
 
     detector = _detector_config(args)
     read = read_options(args)
-    with RunDir(args.out, f"detect_{Path(args.file).stem}_{args.detector}", kind="detect") as run:
+    with RunDir(args.out, f"detect_{Path(args.file).stem}_{detector.name}", kind="detect") as run:
         with log_progress("detect", args.quiet) as step:
             # the rows go to events.csv as the scans are detected: memory does not grow with the log
             det = detect_log(args.file, detector, read, max_scans=args.max_scans, progress=step,
@@ -83,8 +83,8 @@ def cmd_detect(args) -> int:
 
     scan = load_scan(args.file)
     detector = _detector_config(args)
-    with RunDir(args.out, f"detect_{Path(args.file).stem}_{args.detector}", kind="detect") as run:
-        result = ge.detect_scan(scan, detector=args.detector, **detector.kwargs())
+    with RunDir(args.out, f"detect_{Path(args.file).stem}_{detector.name}", kind="detect") as run:
+        result = ge.detect_scan(scan, detector=detector.name, **detector.kwargs())  # after --set detector.name
         write_events(scan, result, run.path / "events.csv")
         _write_detect_config(run.path, detector, {"scan": str(args.file)})
     path = run.final / "events.csv"

@@ -445,3 +445,19 @@ def test_scene_descriptions_say_how_many_poses_they_have():
         said = re.findall(r"\b(one|two|three|four|five|six|\d+) (?:vehicle )?poses?\b", scene.description)
         for n in said:
             assert words.get(n, n if not n.isdigit() else int(n)) == len(scene.poses), (name, scene.description)
+
+
+def test_detect_runs_the_detector_a_set_names(tmp_path, capsys):
+    # `detect SCAN --set detector.name=X` once ran the gradient filter with X's settings, labelled X
+    path = tmp_path / "s.npz"
+    assert _run_cli(["scan", "--scene", "small", "--out", str(path)], capsys)[0] == 0
+    by_flag, by_set = tmp_path / "flag", tmp_path / "set"
+    assert _run_cli(["detect", str(path), "--detector", "planar", "--out", str(by_flag)], capsys)[0] == 0
+    assert _run_cli(["detect", str(path), "--set", "detector.name=planar", "--out", str(by_set)], capsys)[0] == 0
+    (a,), (b,) = by_flag.glob("*_detect_s_planar"), by_set.glob("*_detect_s_planar")
+    assert (a / "events.csv").read_bytes() == (b / "events.csv").read_bytes()
+    import gradedge as ge
+    from gradedge.experiments.sources.scanfile import load_scan
+
+    n = sum(1 for line in (a / "events.csv").read_text().splitlines()[1:] if ",gap," not in line and ",resume," not in line)
+    assert n == ge.detect_scan(load_scan(path), "planar").indices.size > 0
