@@ -91,7 +91,7 @@ import math
 import os
 import zlib
 from collections import deque
-from contextlib import contextmanager, nullcontext
+from contextlib import contextmanager, nullcontext, suppress
 from typing import IO, Iterable, Iterator
 
 import numpy as np
@@ -416,15 +416,17 @@ def write_carmen(dest, scans: Iterable[Scan], *, record: str = "ROBOTLASER1", ve
     Parameters
     ----------
     dest : path or text file
-        Where to write (a path is created or overwritten).
+        Where to write (a path is created or overwritten, whole: written beside it and
+        moved into place, so an error leaves it as it was).
     scans : iterable of Scan
     record : str
         ``ROBOTLASER1``/``ROBOTLASER2`` (config, robot and laser pose),
         ``RAWLASER1``…``4`` (config, no pose) or ``FLASER``/``RLASER`` (poses, no config:
         only scans whose angles match CARMEN's guesses read back the same).
     vertices : bool
-        Write ``VERTEX2 k x y theta`` before the k-th scan when it has a pose, so that
-        :class:`CarmenReader` reads the same poses back as corrected poses.
+        Write ``VERTEX2 k x y theta`` before the k-th scan, so that :class:`CarmenReader`
+        reads the same poses back as corrected poses: every scan must have a pose then, or
+        none (the reader pairs them in order; a mix is a ``ValueError``).
     no_return_code : float, optional
         Value written for ``+inf`` readings; default each scan's ``range_max`` (must be
         finite then).  ``-inf`` and ``NaN`` are written as ``-inf`` and ``nan``.
@@ -446,49 +448,72 @@ def write_carmen(dest, scans: Iterable[Scan], *, record: str = "ROBOTLASER1", ve
         raise ValueError(f"record must be one of {', '.join(LASER_RECORDS)}, got {record!r}")
     if any(ch.isspace() for ch in hostname) or not hostname:
         raise ValueError(f"hostname must be one word, got {hostname!r}")
-    target = dest if hasattr(dest, "write") else None
-    count = 0
-    with (nullcontext(target) if target is not None else open(os.fspath(dest), "w", encoding="utf-8")) as out:
-        for k, scan in enumerate(scans):
-            if not isinstance(scan, Scan):
-                raise TypeError(f"scans[{k}] is a {type(scan).__name__}, not a Scan")
-            n = len(scan)
-            if n == 0:
-                raise ValueError(f"scans[{k}] has no readings")
-            range_max = float(scan.range_max)
-            code = range_max if no_return_code is None else float(no_return_code)
-            ranges = np.array(scan.ranges, dtype=np.float64)
-            if np.isposinf(ranges).any():
-                if not (math.isfinite(code) and code >= range_max):
-                    raise ValueError(f"scans[{k}]: +inf readings need a finite no_return_code >= range_max "
-                                     f"({range_max}), got {code}")
-                ranges[np.isposinf(ranges)] = code
-            if layout != "flaser" and not math.isfinite(range_max):
-                raise ValueError(f"scans[{k}]: CARMEN records need a finite range_max, got {range_max}")
-            pose = scan.pose if scan.pose is not None else (0.0, 0.0, 0.0)
-            laser = (scan.origin[0], scan.origin[1], pose[2]) if scan.origin is not None else pose
-            meta = scan.meta or {}
-            stamp = float(meta.get("timestamp", k))
-            tail_stamp = f"{_number(stamp)} {hostname} {_number(float(meta.get('logger_timestamp', stamp)))}"
-            readings = " ".join(map(_number, ranges.tolist()))
-            if vertices and scan.pose is not None:
-                out.write(f"VERTEX2 {k} {' '.join(map(_number, scan.pose))}\n")
-            if layout == "flaser":
-                fields = [record, str(n), readings, *map(_number, laser), *map(_number, pose), tail_stamp]
+    if hasattr(dest, "write"):
+        return _write_carmen(dest, scans, layout, record, vertices, no_return_code, hostname)
+    # a path: written beside it and moved into place, so a refused scan leaves no half a log
+    path = os.fspath(dest)
+    tmp = f"{path}.tmp-{os.getpid()}"
+    try:
+        with open(tmp, "w", encoding="utf-8") as out:
+            count = _write_carmen(out, scans, layout, record, vertices, no_return_code, hostname)
+        os.replace(tmp, path)
+    except BaseException:
+        with suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return count
+
+
+def _write_carmen(out, scans, layout, record, vertices, no_return_code, hostname) -> int:
+    """:func:`write_carmen`'s records, into the open text file ``out``."""
+    count, posed = 0, None
+    for k, scan in enumerate(scans):
+        if not isinstance(scan, Scan):
+            raise TypeError(f"scans[{k}] is a {type(scan).__name__}, not a Scan")
+        if vertices:  # the reader pairs the k-th VERTEX2 with the k-th scan: all of them or none
+            if posed is None:
+                posed = scan.pose is not None
+            elif posed != (scan.pose is not None):
+                raise ValueError(f"scans[{k}] has {'no ' if posed else ''}pose but scans[0] "
+                                 f"{'has one' if posed else 'has none'}: a log's VERTEX2 poses are "
+                                 f"for every scan or for none (vertices=False writes none)")
+        n = len(scan)
+        if n == 0:
+            raise ValueError(f"scans[{k}] has no readings")
+        range_max = float(scan.range_max)
+        code = range_max if no_return_code is None else float(no_return_code)
+        ranges = np.array(scan.ranges, dtype=np.float64)
+        if np.isposinf(ranges).any():
+            if not (math.isfinite(code) and code >= range_max):
+                raise ValueError(f"scans[{k}]: +inf readings need a finite no_return_code >= range_max "
+                                 f"({range_max}), got {code}")
+            ranges[np.isposinf(ranges)] = code
+        if layout != "flaser" and not math.isfinite(range_max):
+            raise ValueError(f"scans[{k}]: CARMEN records need a finite range_max, got {range_max}")
+        pose = scan.pose if scan.pose is not None else (0.0, 0.0, 0.0)
+        laser = (scan.origin[0], scan.origin[1], pose[2]) if scan.origin is not None else pose
+        meta = scan.meta or {}
+        stamp = float(meta.get("timestamp", k))
+        tail_stamp = f"{_number(stamp)} {hostname} {_number(float(meta.get('logger_timestamp', stamp)))}"
+        readings = " ".join(map(_number, ranges.tolist()))
+        if vertices and scan.pose is not None:
+            out.write(f"VERTEX2 {k} {' '.join(map(_number, scan.pose))}\n")
+        if layout == "flaser":
+            fields = [record, str(n), readings, *map(_number, laser), *map(_number, pose), tail_stamp]
+        else:
+            header = [
+                record, str(int(meta.get("laser_type", 0))), _number(scan.angle_min),
+                _number(scan.angle_increment * n), _number(scan.angle_increment), _number(range_max),
+                _number(float(meta.get("accuracy", 0.01))), str(int(meta.get("remission_mode", 0))),
+                str(n), readings,
+            ]
+            if scan.intensities is not None:
+                header += [str(n), " ".join(map(_number, scan.intensities.tolist()))]
             else:
-                header = [
-                    record, str(int(meta.get("laser_type", 0))), _number(scan.angle_min),
-                    _number(scan.angle_increment * n), _number(scan.angle_increment), _number(range_max),
-                    _number(float(meta.get("accuracy", 0.01))), str(int(meta.get("remission_mode", 0))),
-                    str(n), readings,
-                ]
-                if scan.intensities is not None:
-                    header += [str(n), " ".join(map(_number, scan.intensities.tolist()))]
-                else:
-                    header += ["0"]
-                if layout == "robotlaser":
-                    header += [*map(_number, laser), *map(_number, pose), *(["0.0"] * 5)]
-                fields = [*header, tail_stamp]
-            out.write(" ".join(fields) + "\n")
-            count += 1
+                header += ["0"]
+            if layout == "robotlaser":
+                header += [*map(_number, laser), *map(_number, pose), *(["0.0"] * 5)]
+            fields = [*header, tail_stamp]
+        out.write(" ".join(fields) + "\n")
+        count += 1
     return count
