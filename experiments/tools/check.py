@@ -96,11 +96,15 @@ def load_metrics(run_dir) -> dict:
                                f"and detect of a scan file write none): check and report read the results of repeatability (report, of twin too)")
         path = path / "metrics.json"
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        metrics = json.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ConfigError(f"cannot read metrics: {exc.strerror or exc}", file=str(path)) from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"not a metrics.json (invalid JSON: {exc})", file=str(path)) from None
+    if not isinstance(metrics, dict):
+        raise ConfigError(f"not a metrics.json (a JSON object of metrics expected, got {type(metrics).__name__})",
+                          file=str(path))
+    return metrics
 
 
 def load_run_tables(run_dir) -> dict | None:

@@ -95,9 +95,46 @@ def load_run(path) -> SavedRun:
         metrics, tables = {}, None
     else:
         metrics, tables = load_metrics(p), load_run_tables(folder)  # these check the run is complete
+        check_metrics(metrics, str(p / "metrics.json" if p.is_dir() else p))
     run_json = folder / "run.json"
     prov = json.loads(run_json.read_text(encoding="utf-8")) if run_json.is_file() else {}
     return SavedRun(folder, metrics, tables, prov, twin)
+
+
+_NUMBER = (int, float, type(None))
+#: What the report reads of a metrics.json, by dotted path, and the types it may hold
+#: (absent is fine: the report says so); a run's own writer gives these.
+_READS = {"detector": (str,), "scene": (str,), "source": (str,), "dimension": (int,), "config": (dict,),
+          "config.detector": (str,), "config.scene": (str,), "sensor": (dict,), "sensor.name": (str,),
+          "repeatability": (dict,), "repeatability.headline": (dict,), "repeatability.headline.kappa": _NUMBER,
+          "repeatability.headline.kappa_ci95": (list, type(None)), "repeatability.headline.rate": _NUMBER,
+          "repeatability.headline.chance": _NUMBER, "repeatability.headline_windows": (dict, type(None)),
+          "repeatability.own_features_per_scan": _NUMBER, "repeatability.windows": (int,),
+          "truth": (dict, type(None)), "truth.own": (dict, type(None)), "truth.own.precision": _NUMBER,
+          "truth.own.recall": _NUMBER, "paper_count": (dict,), "paper_count.found_from_all_poses": (int,)}
+
+
+def check_metrics(metrics: dict, file: str) -> None:
+    """A :class:`~gradedge.experiments.config.ConfigError` naming ``file`` and the key when
+    a value the report reads has a type a run never writes (a hand-edited or foreign file)."""
+    from gradedge.experiments.config import ConfigError
+
+    for key, types in _READS.items():
+        node, parts = metrics, key.split(".")
+        for part in parts:
+            node = node.get(part, _ABSENT) if isinstance(node, dict) else _ABSENT
+        if node is _ABSENT:
+            continue
+        if isinstance(node, bool) or not isinstance(node, types):
+            raise ConfigError(f"not a metrics.json of a run: {key} is {type(node).__name__} "
+                              f"({', '.join(t.__name__ for t in types)} expected)", file=file)
+    ci = ((metrics.get("repeatability") or {}).get("headline") or {}).get("kappa_ci95")
+    if ci is not None and not (len(ci) == 2 and all(isinstance(v, _NUMBER) and not isinstance(v, bool) for v in ci)):
+        raise ConfigError("not a metrics.json of a run: repeatability.headline.kappa_ci95 is not two numbers",
+                          file=file)
+
+
+_ABSENT = object()
 
 
 def _headline(run: SavedRun) -> dict:

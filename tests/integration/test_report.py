@@ -56,3 +56,22 @@ def test_an_incomplete_run_is_one_error_line(tmp_path, capsys):
     code = cli.main(["report", str(tmp_path / "half"), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1 and "half" in err
+
+
+@pytest.mark.parametrize("metrics, words", [
+    ("[1, 2]", "not a metrics.json (a JSON object of metrics expected, got list)"),
+    ('{"source": 5, "detector": [1]}', "not a metrics.json of a run: detector is list"),
+    ('{"repeatability": {"headline": {"kappa": "x"}}}', "repeatability.headline.kappa is str"),
+    ('{"repeatability": {"headline": {"kappa": 0.5, "kappa_ci95": [0.1]}}}', "kappa_ci95 is not two numbers"),
+])
+def test_a_metrics_json_of_the_wrong_shape_is_one_line_naming_the_file(tmp_path, capsys, metrics, words):
+    # it was an internal error (AttributeError, TypeError) deep in the table
+    from gradedge.experiments import cli
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "run.json").write_text('{"complete": true}', encoding="utf-8")
+    (run / "metrics.json").write_text(metrics, encoding="utf-8")
+    assert cli.main(["report", str(run), "--out", str(tmp_path / "rep")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"gradedge: error: {run / 'metrics.json'}: ") and words in err and err.count("\n") == 1, err
