@@ -178,7 +178,12 @@ class DetectionResult:
     phase: np.ndarray
 
     def of_kind(self, *kinds: str) -> list:
-        """The events whose kind is one of ``kinds``."""
+        """The events whose kind is one of ``kinds`` (each one of :data:`EVENT_KINDS`: a
+        misspelt kind is a ``ValueError``, not an empty list that reads as "none found")."""
+        unknown = [k for k in kinds if k not in EVENT_KINDS]
+        if unknown:
+            raise ValueError(f"unknown event kind(s) {', '.join(map(repr, unknown))}; expected one of "
+                             f"{', '.join(EVENT_KINDS)}")
         return [e for e in self.events if e.kind in kinds]
 
     @property

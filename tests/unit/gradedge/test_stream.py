@@ -483,3 +483,11 @@ def test_what_a_result_holds_is_an_attribute():
     assert all(isinstance(e.near_index, int) for e in res.events)
     assert all(isinstance(type(e).near_index, property) for e in res.events[:1])
     assert isinstance(type(res).features, property) and callable(res.of_kind)
+
+
+def test_of_kind_refuses_a_kind_that_does_not_exist():
+    # a typo used to read as "no such events"
+    res = ge.detect(np.linspace(5.0, 6.0, 50), np.full(50, 1e-4), 0.01)
+    assert res.of_kind("gradient", "gap") == [e for e in res.events if e.kind in ("gradient", "gap")]
+    with pytest.raises(ValueError, match=r"unknown event kind\(s\) 'gradiant'; expected one of gradient, jump"):
+        res.of_kind("gradiant")
