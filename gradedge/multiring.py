@@ -112,8 +112,9 @@ class RingStreams:
         return [d.feed(r[k], v[k]) for k, d in enumerate(self.detectors)]
 
     def feed_ring(self, ring: int, ranges, variances) -> list[Event]:
-        """Feed ring ``ring`` alone ((k,) each): rings of different sample counts."""
-        return self.detectors[ring].feed(ranges, variances)
+        """Feed ring ``ring`` alone ((k,) each): rings of different sample counts.  ``ring``
+        is 0 to the number of rings − 1 (a negative one would silently feed another)."""
+        return self.detectors[_ring_index(ring, len(self.detectors))].feed(ranges, variances)
 
     def end_sweep(self) -> list[list[Event]]:
         """End every ring's scan: a whole-scan detector's feature events now (``end_scan``),
@@ -127,6 +128,13 @@ class RingStreams:
                 d.reset()
                 out.append([])
         return out
+
+
+def _ring_index(ring, n: int) -> int:
+    """``ring`` as an index of ``n`` rings, or a ``ValueError`` naming it and the range."""
+    if isinstance(ring, bool) or not isinstance(ring, (int, np.integer)) or not 0 <= ring < n:
+        raise ValueError(f"ring must be an integer from 0 to {n - 1} (the streams have {n} rings), got {ring!r}")
+    return int(ring)
 
 
 def _ring_config(config: dict, k: int) -> dict:

@@ -465,3 +465,13 @@ def test_process_blocks_by_pipe_or_shared_memory_alike(shared_bytes, monkeypatch
         got = _feed_in_blocks(par, r, v, cuts)
     assert [_order(g) for g in got] == [_order(w) for w in want]
     assert par._shm is None  # unmapped at close
+
+
+def test_feed_ring_refuses_a_ring_the_streams_do_not_have():
+    # -1 fed the last ring and 9 was a bare IndexError
+    rs = ge.RingStreams("gradient", [0.005] * 4)
+    r, v = np.full(50, 5.0), np.full(50, 1e-4)
+    for bad in (-1, 4, 9, 1.0, True):
+        with pytest.raises(ValueError, match=r"ring must be an integer from 0 to 3 \(the streams have 4 rings\)"):
+            rs.feed_ring(bad, r, v)
+    assert rs.feed_ring(np.int64(3), r, v) == ge.RingStreams("gradient", [0.005] * 4).feed_ring(3, r, v)
