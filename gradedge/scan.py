@@ -77,7 +77,7 @@ class Scan:
     origin : (3,) float or None
         Sensor position ``(x, y, z)`` in the world.
     elevation : float
-        Elevation angle α of the scan plane (rad).
+        Elevation angle α of the scan plane (rad), in (−π/2, π/2).
     meta : dict
         Free-form provenance (noise model, source file, ...).
     """
@@ -121,6 +121,8 @@ class Scan:
             raise ValueError(f"angle_increment must be a finite angle > 0 rad, got {self.angle_increment!r}")
         if not math.isfinite(float(self.angle_min)):
             raise ValueError(f"angle_min must be finite, got {self.angle_min!r}")
+        if not -math.pi / 2 < float(self.elevation) < math.pi / 2:  # NaN too: every point would be NaN
+            raise ValueError(f"elevation must be an angle in (-π/2, π/2) rad, got {self.elevation!r}")
         if not (float(self.range_min) >= 0.0 and float(self.range_min) < float(self.range_max)):
             raise ValueError(
                 f"range_min must satisfy 0 <= range_min < range_max, got {self.range_min!r}, {self.range_max!r}"

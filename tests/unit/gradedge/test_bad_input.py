@@ -169,3 +169,11 @@ def test_extreme_valid_variance_leaves_no_nan_in_the_trace(detector, var, kernel
     assert [e.kind for e in got.events if e.kind != "resume"] == []
     for name in ("upper", "lower", "s_minus", "s_plus", "d_minus", "d_plus", "D"):
         assert np.flatnonzero(np.isnan(getattr(got, name))).tolist() == [0, 1], name
+
+
+@pytest.mark.parametrize("elevation", [math.nan, math.inf, math.pi / 2, -2.0])
+def test_a_scan_refuses_an_elevation_no_plane_has(elevation):
+    # a NaN elevation made every point NaN, silently; every other field was checked
+    with pytest.raises(ValueError, match=r"elevation must be an angle in \(-π/2, π/2\) rad"):
+        ge.Scan(np.full(5, 3.0), np.full(5, 1e-4), 0.0, 0.01, elevation=elevation)
+    assert np.isfinite(ge.Scan(np.full(5, 3.0), np.full(5, 1e-4), 0.0, 0.01, elevation=1.5).points()).all()
