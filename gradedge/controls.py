@@ -48,7 +48,7 @@ class NullDetector(Detector):
 
     def __init__(self, angle_increment, gate=None, range_min=0.0, range_max=math.inf):
         super().__init__(angle_increment, 1.0 if gate is None else gate, range_min, range_max)
-        self.gate = gate
+        self.gate = None if gate is None else self.gate  # the base's checked float, not the argument
 
     def _reset_track(self):
         pass
@@ -139,7 +139,7 @@ class RandomDetector(Detector):
         self.rate = rate_f
         self.seed = seed
         super().__init__(angle_increment, 1.0 if gate is None else gate, range_min, range_max)
-        self.gate = gate
+        self.gate = None if gate is None else self.gate  # the base's checked float, not the argument
 
     def config(self) -> dict:
         return {**super().config(), "rate": self.rate, "seed": self.seed}

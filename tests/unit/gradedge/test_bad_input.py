@@ -177,3 +177,11 @@ def test_a_scan_refuses_an_elevation_no_plane_has(elevation):
     with pytest.raises(ValueError, match=r"elevation must be an angle in \(-π/2, π/2\) rad"):
         ge.Scan(np.full(5, 3.0), np.full(5, 1e-4), 0.0, 0.01, elevation=elevation)
     assert np.isfinite(ge.Scan(np.full(5, 3.0), np.full(5, 1e-4), 0.0, 0.01, elevation=1.5).points()).all()
+
+
+@pytest.mark.parametrize("name", ["null", "random"])
+def test_the_controls_keep_the_checked_gate_as_every_detector_does(name):
+    # they stored the argument itself ('9' stayed a string)
+    assert ge.make_detector(name, 0.01, gate="9").config()["gate"] == 9.0
+    assert ge.make_detector(name, 0.01).config()["gate"] is None
+    assert type(ge.make_detector(name, 0.01, gate=4).gate) is float
