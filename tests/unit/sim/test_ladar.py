@@ -240,3 +240,18 @@ def test_noise_parameters_at_their_bounds_still_simulate(room_world):
             room_world, (0.0, 0.0, 0.0), np.random.default_rng(0))
         v = scan.variances[np.isfinite(scan.ranges)]
         assert v.size and np.all(np.isfinite(v)) and np.all(v >= sigma0 ** 2)
+
+
+def test_a_bad_rng_or_pose_is_named():
+    # a seed as rng failed in the noise draw ('int' object has no attribute ...), a string pose
+    # in float()
+    scene = scenes.load("small")
+    lad = sim.Ladar()
+    with sim.World(scene) as world:
+        with pytest.raises(TypeError, match=r"rng must be a numpy.random.Generator .* got int"):
+            lad.scan(world, scene.poses[0], 5)
+        with pytest.raises(TypeError, match=r"rng must be a numpy.random.Generator"):
+            lad.measure(lad.geometry(world, scene.poses[0]), 5)
+        for pose in ("abc", None, (1.0, "x", 0.0)):
+            with pytest.raises(ValueError, match=r"pose must be 3 finite numbers \(x, y, heading\)"):
+                lad.scan(world, pose, np.random.default_rng(0))
