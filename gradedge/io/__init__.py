@@ -54,6 +54,8 @@ def open_scans(path, *, variance: VarianceModel | None = None, lenient: bool = F
     pass all of them.  Iterate the reader for the scans; ``reader.stats`` is the
     :class:`ReadStats` once the iteration ends.
     """
+    if not isinstance(path, (str, os.PathLike)) or isinstance(os.fspath(path), bytes):
+        raise TypeError(f"path must be a file path (str or os.PathLike of str), got {type(path).__name__}")
     if is_rosbag(path):
         wrong = [key for key in _CARMEN_ONLY if options.get(key) is not None]
         unknown = [key for key in options if key not in _BAG_ONLY + _CARMEN_ONLY]
@@ -61,8 +63,6 @@ def open_scans(path, *, variance: VarianceModel | None = None, lenient: bool = F
             raise ValueError(f"options not for ROS bags: {', '.join(wrong + unknown)}")
         return RosbagReader(path, topic=options.get("topic"), pose_topic=options.get("pose_topic"),
                             variance=variance, lenient=lenient)
-    if not isinstance(path, (str, os.PathLike)):
-        raise TypeError(f"path must be a file path, got {type(path).__name__}")
     for key in _BAG_ONLY:
         if options.get(key) is not None:
             raise ValueError(f"{key}= is for ROS bags; {os.fspath(path)!r} is read as a CARMEN log")

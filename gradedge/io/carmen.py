@@ -164,6 +164,11 @@ class CarmenReader:
             variance = DEFAULT_VARIANCE
         if not isinstance(variance, VarianceModel):
             raise TypeError(f"variance must be a VarianceModel, got {type(variance).__name__}")
+        if isinstance(source, (bytes, bytearray)) or (isinstance(source, os.PathLike)
+                                                      and isinstance(os.fspath(source), bytes)):
+            # iterated, bytes give ints as "lines"; a bytes path is no str path
+            raise TypeError(f"source must be a path (str or os.PathLike of str) or lines of str, got "
+                            f"{type(source).__name__}: decode it first")
         self.source = source
         self.path = os.fspath(source) if isinstance(source, (str, os.PathLike)) else getattr(source, "name", "<stream>")
         self.path = str(self.path)
@@ -205,7 +210,11 @@ class CarmenReader:
         corrupt, an I/O error) ends them and leaves the reason in ``self._broken``."""
         try:
             if not hasattr(handle, "readline"):  # lines given as an iterable of str
-                yield from handle
+                for k, line in enumerate(handle):
+                    if not isinstance(line, str):
+                        raise TypeError(f"line {k + 1} of the lines given is {type(line).__name__}, not str: "
+                                        f"decode the lines first")
+                    yield line
                 return
             k = 0
             while True:

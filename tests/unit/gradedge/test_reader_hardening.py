@@ -298,3 +298,16 @@ def test_a_folder_that_is_no_ros2_bag_says_so(tmp_path):
 
     with pytest.raises(gio.LogError, match=r"is a folder, not a file \(nor a ROS 2 bag: it holds no metadata.yaml\)"):
         list(gio.open_scans(tmp_path))
+
+
+def test_bytes_for_a_path_or_for_lines_are_refused_naming_what_to_do(tmp_path):
+    # a bytes path was iterated as "lines" of ints (AttributeError), bytes lines failed in startswith
+    path = tmp_path / "x.log"
+    path.write_text("x\n", encoding="utf-8")
+    with pytest.raises(TypeError, match=r"source must be a path \(str or os.PathLike of str\) or lines of str, got bytes"):
+        gio.read_carmen(bytes(path))
+    with pytest.raises(TypeError, match=r"line 1 of the lines given is bytes, not str: decode the lines first"):
+        gio.read_carmen([b"x\n"])
+    for bad in (bytes(path), [b"x\n"]):
+        with pytest.raises(TypeError, match=r"path must be a file path \(str or os.PathLike of str\)"):
+            gio.open_scans(bad)
