@@ -327,11 +327,9 @@ class CarmenReader:
                     + "; other CARMEN records are ignored (gradedge.io.IGNORED_RECORDS)"
                 ), record=name, field="type"))
 
-        if self._broken is not None:
-            # the line reached is the one the file breaks off in
+        if self._broken is not None and not lenient:  # strict: the cut is the error, before what it explains
             stats.truncated = True
-            fail(LogError(path, lineno + 1, f"{self._broken}; the file ends here, after {lineno} complete lines"
-                                            + (" (the scans before are kept: lenient)" if lenient else "")))
+            fail(LogError(path, lineno + 1, f"{self._broken}; the file ends here, after {lineno} complete lines"))
         if pending:
             fail(LogError(path, None, (
                 f"{len(pending)} of {n_laser} {laser} records have no VERTEX2 ({n_vertex} VERTEX2 records; "
@@ -342,10 +340,15 @@ class CarmenReader:
                 scan = make(record, k, None)
                 if scan is not None:
                     yield scan
-        if decided == "corrected" and n_vertex > n_laser:
+        if decided == "corrected" and n_vertex > n_laser and self._broken is None:  # a cut explains one more
             fail(LogError(path, None, (
                 f"{n_vertex} VERTEX2 records for {n_laser} {laser} records (the k-th VERTEX2 belongs to the k-th scan)"
             ), record="VERTEX2"))
+        if self._broken is not None:  # lenient: the last line skipped, the reason the log ends
+            # the line reached is the one the file breaks off in
+            stats.truncated = True
+            fail(LogError(path, lineno + 1, f"{self._broken}; the file ends here, after {lineno} complete lines"
+                                            " (the scans before are kept: lenient)"))
         if stats.scans == 0:
             if not any_content:
                 raise LogError(path, None, "empty log: no records")

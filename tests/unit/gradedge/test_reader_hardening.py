@@ -311,3 +311,17 @@ def test_bytes_for_a_path_or_for_lines_are_refused_naming_what_to_do(tmp_path):
     for bad in (bytes(path), [b"x\n"]):
         with pytest.raises(TypeError, match=r"path must be a file path \(str or os.PathLike of str\)"):
             gio.open_scans(bad)
+
+
+def test_a_cut_gz_of_a_posed_log_skips_only_the_cut(tmp_path, fr079):
+    # the VERTEX2 of the scan the cut took was counted as one VERTEX2 too many, after the cut
+    data = gzip.compress(fr079.read_bytes())
+    path = tmp_path / "cut.log.gz"
+    path.write_bytes(data[: len(data) // 3])
+    reader = gio.open_scans(path, lenient=True)
+    scans = list(reader)
+    stats = reader.stats
+    assert stats.truncated and stats.skipped == 1 and len(scans) > 100
+    assert "truncated or corrupt compressed file" in stats.skipped_lines[-1]
+    with pytest.raises(gio.LogError, match="truncated or corrupt compressed file"):
+        list(gio.open_scans(path))
