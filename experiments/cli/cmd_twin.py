@@ -47,7 +47,7 @@ def twin_run(path, folder: Path, read, resolution: float = 0.03, seed: int = 0, 
     from gradedge.experiments.twin import detectors
     from gradedge.experiments.twin.build import build_twin
 
-    twin = build_twin(path, folder, read, resolution, seed, backend, max_scans, registered)
+    twin = build_twin(path, folder, read, resolution, seed, backend, max_scans, registered, protocol=protocol)
     report = twin.report
     report["seed"] = seed
     report["detectors"] = detectors.feature_gap(twin.test, twin.test.ranges, twin.test_sim, seed=seed)

@@ -13,7 +13,7 @@ import numpy as np
 
 from gradedge.experiments.twin import fit, gap
 from gradedge.experiments.twin.logscans import read_log, range_quantum
-from gradedge.experiments.twin.map import SCAN_HEIGHT, build_map, ladar_preset, register, write_scene
+from gradedge.experiments.twin.map import SCAN_HEIGHT, build_map, check_resolution, ladar_preset, register, write_scene
 
 __all__ = ["Twin", "build_twin"]
 
@@ -38,19 +38,36 @@ class Twin:
     rendered: list = field(default_factory=list)  # gap.rendered_pairs(test, build): the real-vs-real floor's scans
 
 
+def _check_protocol_windows(path, test) -> None:
+    """A ``ValueError`` naming the log when its held-out scans give the protocol no window
+    (:func:`~gradedge.experiments.sources.log_windows.choose_windows`, the log defaults)."""
+    from gradedge.experiments.sources.log_windows import choose_windows
+
+    xy = np.asarray(test.poses, dtype=np.float64)[:, :2]
+    if not choose_windows(xy):
+        travel = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
+        raise ValueError(f"{path}: its held-out half ({len(xy)} scans over {travel:.2f} m of travel) gives the "
+                         f"protocol no window of 5 scans >= 1 m apart: give a longer log, or --no-protocol")
+
+
 def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: int = 0, backend: str = "pybullet",
-               max_scans: int | None = None, registered: bool = True) -> Twin:
+               max_scans: int | None = None, registered: bool = True, protocol: bool = False) -> Twin:
     """Map, fit and measure the twin of the log at ``path``; the scene files go into ``folder``.
 
     ``registered``: the build scans are registered to a first map and mapped again
     (:func:`~gradedge.experiments.twin.map.register`); the held-out scans keep the log's
     poses for every headline number, and are registered only for the diagnostic
-    ``range_gap.at_registered_poses`` (how much of the gap their poses' error is)."""
+    ``range_gap.at_registered_poses`` (how much of the gap their poses' error is).
+    ``protocol``: the held-out half is to be scored by the protocol: a half that gives it no
+    window is refused before the map is made."""
     import gradedge.sim as sim
     from gradedge.scenes import load
 
+    check_resolution(resolution)  # an argument: before the log is read
     scans = read_log(path, read, max_scans=max_scans)
     build, test = scans.halves()
+    if protocol:
+        _check_protocol_windows(path, test)
     walls = build_map(build, resolution)
     if len(walls) == 0:
         raise ValueError(f"{path}: the even scans map no wall (no cell has three returns about it)")

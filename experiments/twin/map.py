@@ -27,7 +27,7 @@ import numpy as np
 
 from gradedge.scenes import limits
 
-__all__ = ["WallMap", "build_map", "register", "write_scene", "ladar_preset", "MIN_HITS", "MIN_HIT_RATIO", "CARVE_MARGIN",
+__all__ = ["WallMap", "build_map", "check_resolution", "register", "write_scene", "ladar_preset", "MIN_HITS", "MIN_HIT_RATIO", "CARVE_MARGIN",
            "SEGMENT_OVERLAP", "SCAN_HEIGHT", "WALL_HEIGHT"]
 
 #: Least hits of an occupied cell.
@@ -159,10 +159,16 @@ def _box_sum(a: np.ndarray) -> np.ndarray:
     return sum(p[1 + di:p.shape[0] - 1 + di, 1 + dj:p.shape[1] - 1 + dj] for di in (-1, 0, 1) for dj in (-1, 0, 1))
 
 
-def build_map(scans, resolution: float = 0.03) -> WallMap:
-    """The walls of ``scans`` (a :class:`~gradedge.experiments.twin.logscans.LogScans`, the build half); module docstring."""
+def check_resolution(resolution) -> float:
+    """``resolution`` (m), or a ``ValueError``: a map cell of 0.005 to 1 m."""
     if not (isinstance(resolution, (int, float)) and 0.005 <= resolution <= 1.0):
         raise ValueError(f"map resolution must be between 0.005 and 1 m, got {resolution!r}")
+    return resolution
+
+
+def build_map(scans, resolution: float = 0.03) -> WallMap:
+    """The walls of ``scans`` (a :class:`~gradedge.experiments.twin.logscans.LogScans`, the build half); module docstring."""
+    check_resolution(resolution)
     pts = scans.points()
     ok = np.isfinite(scans.ranges) & (scans.ranges > 0)
     p = pts[ok]

@@ -329,3 +329,14 @@ def test_fr079_twin_of_its_first_scans(fr079, tmp_path):
     assert 0.002 <= t.noise.sigma0 <= 0.01  # a SICK LMS at cm resolution: mm, not cm
     assert r["hit_agreement"] >= 0.9 and r["range_residual_median_m"] <= 0.05
     assert r["dropout_auc"] >= 0.7
+
+
+def test_a_log_too_short_for_the_protocol_is_refused_before_the_map(tmp_path, capsys):
+    # it failed after the map was built, naming a temporary file and flags twin does not have
+    log = tmp_path / "short.log"
+    gio.write_carmen(log, make_scans(6), no_return_code=81.91)
+    out = tmp_path / "out"
+    code, _, err = _run(["twin", str(log), "--quick", "--no-figure", "--out", str(out)], capsys)
+    assert code == 2 and err.count("\n") == 1, err
+    assert f"{log}: its held-out half (3 scans" in err and "--no-protocol" in err and "gradedge-twin-" not in err
+    assert not out.exists()
