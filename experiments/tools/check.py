@@ -93,7 +93,8 @@ def load_metrics(run_dir) -> dict:
     if path.is_dir():
         if not (path / "metrics.json").is_file():
             raise ResultsError(f"{path}: a complete run that wrote no metrics.json (compare, figures "
-                               f"and detect of a scan file write none): check and report read the results of repeatability (report, of twin too)")
+                               f"and detect of a scan file write none): check and report read the results "
+                               f"of repeatability (report, of twin too)")
         path = path / "metrics.json"
     try:
         metrics = json.loads(path.read_text(encoding="utf-8"))
