@@ -460,6 +460,11 @@ def estimate_range_sigma(scans_or_ranges, angle_increment: float | None = None, 
         else:
             sigma0, slope = float(np.average(sb, weights=wb)), 0.0
 
-    return NoiseEstimate(sigma=_corrected(sigma, quantum), sigma_raw=sigma, residuals=int(z_kept.size),
+    corrected = _corrected(sigma, quantum)
+    if corrected == 0.0 and sigma > 0.0:  # 0 is no noise model: say why instead of returning it
+        raise ValueError(f"the ranges' spread ({sigma:.3g} m) is within the rounding of quantum={quantum:g} m "
+                         f"(q/√12 = {quantum / math.sqrt(12.0):.3g} m): Sheppard's correction needs σ ≳ q/2, so σ "
+                         f"cannot be told from the rounding; estimate without quantum, or give σ")
+    return NoiseEstimate(sigma=corrected, sigma_raw=sigma, residuals=int(z_kept.size),
                          windows=windows, scans=n_scans, method=method, window=window, quantum=quantum,
                          sigma0=sigma0, sigma_slope=slope, bins=bins, iterations=iterations)

@@ -271,3 +271,12 @@ def test_fr079(fr079):
     assert 0.003 < est.sigma < 0.012  # a SICK LMS at 1 cm resolution: millimetres, not centimetres
     assert elapsed < 2.0  # ~0.05 s on the reference machine
     assert est == ge.estimate_range_sigma(log, quantum=0.01)
+
+
+def test_a_quantum_larger_than_the_spread_is_refused_not_a_zero_sigma():
+    # sigma 0 came back, which no VarianceModel takes
+    rng = np.random.default_rng(0)
+    z = 5.0 + rng.normal(0.0, 0.01, (20, 300))
+    with pytest.raises(ValueError, match=r"within the rounding of quantum=1 m .* estimate without quantum"):
+        ge.estimate_range_sigma(z, 0.005, quantum=1.0)
+    assert ge.estimate_range_sigma(z, 0.005, quantum=0.001).sigma == pytest.approx(0.01, rel=0.05)
