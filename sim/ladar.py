@@ -267,14 +267,6 @@ def combine_returns(r: np.ndarray, a: np.ndarray, hit: np.ndarray, k: float) -> 
     return ref + np.arctan2(im, re) / k, np.hypot(re, im)
 
 
-def _check_rng(rng) -> None:
-    """A ``TypeError`` naming ``rng`` unless it is a Generator or None (a seed passed as
-    ``rng`` failed deep in the noise draw, naming neither)."""
-    if rng is not None and not isinstance(rng, np.random.Generator):
-        raise TypeError(f"rng must be a numpy.random.Generator (np.random.default_rng(seed)) or None, "
-                        f"got {type(rng).__name__}")
-
-
 def measure_returns(c: LadarConfig, r_comb: np.ndarray, amp: np.ndarray, rng: np.random.Generator):
     """Measured ranges and variances ((n,) each) of combined returns: no return (zero
     amplitude) or a dropped sample is +inf, beyond ``range_max`` +inf, below
@@ -504,7 +496,7 @@ class Ladar:
         the scan's ``origin[2]`` and ``meta["sensor_height"]``.  The same as
         ``measure(geometry(world, pose), rng)``.
         """
-        _check_rng(rng)  # before the cast
+        self.config.noise.check_rng(rng)  # before the cast
         return self._measure(self.geometry(world, pose), rng, copy=False)  # the geometry is dropped: no copies
 
     def geometry(self, world: World, pose) -> "ScanGeometry":
@@ -569,7 +561,6 @@ class Ladar:
             raise ValueError("measure: this geometry was cast by a ladar of another config (Ladar.geometry of "
                              "the same ladar measures it)")
         keep = np.copy if copy else (lambda a: a)
-        _check_rng(rng)
         measured, var = measure_returns(c, g.combined_range.copy(), g.amplitude, rng)
         scene = g.scene
         meta = {

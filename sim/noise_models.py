@@ -74,12 +74,21 @@ class NoiseModel:
     def dropout(self, amplitude: np.ndarray) -> np.ndarray:
         return np.zeros(amplitude.shape, dtype=bool)
 
+    def check_rng(self, rng) -> None:
+        """A ``TypeError`` unless ``rng`` is a Generator or None (a seed passed as ``rng``
+        failed deep in the draw, naming neither); a ``ValueError`` for None where this model
+        draws."""
+        if rng is not None and not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator (np.random.default_rng(seed)) or None, "
+                            f"got {type(rng).__name__}")
+        if rng is None and not self.deterministic:
+            raise ValueError(f"noise model {self.name!r} needs a numpy.random.Generator (rng)")
+
     def apply(self, ranges: np.ndarray, amplitude: np.ndarray, rng: np.random.Generator | None):
+        self.check_rng(rng)
         var = self.variance(ranges, amplitude)
         if self.deterministic:
             return ranges.copy(), var, self.dropout(amplitude)
-        if rng is None:
-            raise ValueError(f"noise model {self.name!r} needs a numpy.random.Generator (rng)")
         z = rng.standard_normal(ranges.shape[0])  # one draw per sample, always
         with np.errstate(invalid="ignore"):
             measured = ranges + np.sqrt(var) * z
@@ -247,8 +256,7 @@ class TofNoise(NoiseModel):
         return np.minimum(p, 1.0)
 
     def apply(self, ranges, amplitude, rng):
-        if rng is None:
-            raise ValueError(f"noise model {self.name!r} needs a numpy.random.Generator (rng)")
+        self.check_rng(rng)
         n = ranges.shape[0]
         var = self.variance(ranges, amplitude)
         z = rng.standard_normal(n)
