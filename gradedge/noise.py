@@ -462,9 +462,9 @@ def estimate_range_sigma(scans_or_ranges, angle_increment: float | None = None, 
 
     corrected = _corrected(sigma, quantum)
     if corrected == 0.0 and sigma > 0.0:  # 0 is no noise model: say why instead of returning it
-        raise ValueError(f"the ranges' spread ({sigma:.3g} m) is within the rounding of quantum={quantum:g} m "
-                         f"(q/√12 = {quantum / math.sqrt(12.0):.3g} m): Sheppard's correction needs σ ≳ q/2, so σ "
-                         f"cannot be told from the rounding; estimate without quantum, or give σ")
+        raise ValueError(f"the ranges vary less ({sigma:.3g} m) than rounding to quantum={quantum:g} m alone "
+                         f"would make them (q/√12 = {quantum / math.sqrt(12.0):.3g} m): are they rounded to "
+                         f"{quantum:g} m? Estimate without quantum, or with the step they are rounded to")
     return NoiseEstimate(sigma=corrected, sigma_raw=sigma, residuals=int(z_kept.size),
                          windows=windows, scans=n_scans, method=method, window=window, quantum=quantum,
                          sigma0=sigma0, sigma_slope=slope, bins=bins, iterations=iterations)

@@ -496,7 +496,8 @@ class Ladar:
         the scan's ``origin[2]`` and ``meta["sensor_height"]``.  The same as
         ``measure(geometry(world, pose), rng)``.
         """
-        self.config.noise.check_rng(rng)  # before the cast
+        if rng is not None:  # a wrong type before the cast (None: the draw says, after the pose's own checks)
+            self.config.noise.check_rng(rng)
         return self._measure(self.geometry(world, pose), rng, copy=False)  # the geometry is dropped: no copies
 
     def geometry(self, world: World, pose) -> "ScanGeometry":

@@ -197,6 +197,8 @@ class MultiBeamLadar:
         """One turn from vehicle pose ``(x, y, heading)`` (m, m, rad); ``rng`` the only
         randomness (None for ideal noise).  :class:`gradedge.sim.PoseError` if the sensor is
         inside an object.  The same as ``measure(geometry(world, pose), rng)``."""
+        if rng is not None:  # a wrong type before the cast (None: the draw says, after the pose's own checks)
+            self._rings[0].config.noise.check_rng(rng)
         return self._measure(self.geometry(world, pose), rng, copy=False)  # the geometry is dropped: no copies
 
     def geometry(self, world, pose) -> "SweepGeometry":

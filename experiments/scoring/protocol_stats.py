@@ -226,14 +226,14 @@ def two_sided_p(k: float, boots, units: int) -> float:
     rounding moves the boundary by less than 1e-4 in p.  A bootstrap's own tail count would
     be as narrow as its percentiles at few windows (:func:`interval`): it once gave p 0.02
     beside an interval holding 0.  SE 0: p 1 for k 0, else 0; an SE that is no finite
-    number (the interval none either): None."""
+    number (the interval's bounds are then NaN): None."""
     se = _standard_error(boots, units)
     if not math.isfinite(se):
         return None
     if se == 0.0:
         return 1.0 if k == 0.0 else 0.0
     z = abs(k) / se
-    if units - 1 > len(T975):
+    if _t975(units) == 1.960:  # the interval's normal quantile: the normal's tail
         return math.erfc(z / math.sqrt(2.0))
     from scipy.special import stdtr  # only compare and report take a p-value
 
@@ -273,7 +273,7 @@ def paired_difference_windows(a: tuple, b: tuple, seed=(0,), bootstrap: int = 10
         return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None, "windows": int(ok.size)}
     boots = [d for d in (diff(s) for s in resamples(rng, bootstrap, ok)) if d is not None]
     if d0 is None or len(boots) < 2:  # no spread to take an interval from
-        return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None}
+        return {"kappa_diff": d0, "ci95_low": None, "ci95_high": None, "p_value": None, "windows": int(ok.size)}
     boots = np.array(boots)
     lo, hi = interval(d0, boots, ok.size)
     p = two_sided_p(d0, boots, ok.size)

@@ -106,7 +106,8 @@ _NUMBER = (int, float, type(None))
 #: (absent is fine: the report says so); a run's own writer gives these.
 _READS = {"detector": (str,), "scene": (str,), "source": (str,), "dimension": (int,), "config": (dict,),
           "config.detector": (str,), "config.scene": (str,), "sensor": (dict,), "sensor.name": (str,),
-          "repeatability": (dict,), "repeatability.headline": (dict,), "repeatability.headline.kappa": _NUMBER,
+          "repeatability": (dict,), "repeatability.headline": (dict, type(None)),  # None: the cell not in the table
+          "repeatability.headline.kappa": _NUMBER,
           "repeatability.headline.kappa_ci95": (list, type(None)), "repeatability.headline.rate": _NUMBER,
           "repeatability.headline.chance": _NUMBER, "repeatability.headline_windows": (dict, type(None)),
           "repeatability.own_features_per_scan": _NUMBER, "repeatability.windows": (int,),

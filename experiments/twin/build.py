@@ -41,13 +41,16 @@ class Twin:
 def _check_protocol_windows(path, test) -> None:
     """A ``ValueError`` naming the log when its held-out scans give the protocol no window
     (:func:`~gradedge.experiments.sources.log_windows.choose_windows`, the log defaults)."""
+    from gradedge.experiments.sources.log_config import WindowConfig
     from gradedge.experiments.sources.log_windows import choose_windows
 
+    windows = WindowConfig()  # protocol_gap's, a log's defaults
     xy = np.asarray(test.poses, dtype=np.float64)[:, :2]
-    if not choose_windows(xy):
+    if not choose_windows(xy, windows.spacing, windows.window):
         travel = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
         raise ValueError(f"{path}: its held-out half ({len(xy)} scans over {travel:.2f} m of travel) gives the "
-                         f"protocol no window of 5 scans >= 1 m apart: give a longer log, or --no-protocol")
+                         f"protocol no window of {windows.window} scans >= {windows.spacing:g} m apart: give a "
+                         f"longer log, or --no-protocol")
 
 
 def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: int = 0, backend: str = "pybullet",

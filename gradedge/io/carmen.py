@@ -223,6 +223,9 @@ class CarmenReader:
                 if not line:
                     return
                 k += 1
+                if k == 1 and not isinstance(line, str):
+                    raise TypeError(f"the file given reads {type(line).__name__}, not str: open it in text mode "
+                                    f"('r', or 'rt' for gzip.open)")
                 if len(line) > MAX_LINE_CHARS and not line.endswith("\n"):
                     raise LogError(self.path, k, f"line longer than {MAX_LINE_CHARS:,} characters: not a CARMEN "
                                    "log (a binary file, or a file with no line breaks)")
@@ -330,6 +333,8 @@ class CarmenReader:
         if self._broken is not None and not lenient:  # strict: the cut is the error, before what it explains
             stats.truncated = True
             fail(LogError(path, lineno + 1, f"{self._broken}; the file ends here, after {lineno} complete lines"))
+        if pending and self._broken is not None:  # lenient: the cut took the last scan's VERTEX2
+            pending.pop()
         if pending:
             fail(LogError(path, None, (
                 f"{len(pending)} of {n_laser} {laser} records have no VERTEX2 ({n_vertex} VERTEX2 records; "
@@ -340,7 +345,7 @@ class CarmenReader:
                 scan = make(record, k, None)
                 if scan is not None:
                     yield scan
-        if decided == "corrected" and n_vertex > n_laser and self._broken is None:  # a cut explains one more
+        if decided == "corrected" and n_vertex > n_laser + (self._broken is not None):  # a cut explains one
             fail(LogError(path, None, (
                 f"{n_vertex} VERTEX2 records for {n_laser} {laser} records (the k-th VERTEX2 belongs to the k-th scan)"
             ), record="VERTEX2"))
@@ -428,8 +433,8 @@ def write_carmen(dest, scans: Iterable[Scan], *, record: str = "ROBOTLASER1", ve
     Parameters
     ----------
     dest : path or text file
-        Where to write (a path is created or overwritten, whole: written beside it and
-        moved into place, so an error leaves it as it was).
+        Where to write (a path is created or overwritten; one this call created is removed
+        again when a scan is refused).
     scans : iterable of Scan
     record : str
         ``ROBOTLASER1``/``ROBOTLASER2`` (config, robot and laser pose),
@@ -462,18 +467,16 @@ def write_carmen(dest, scans: Iterable[Scan], *, record: str = "ROBOTLASER1", ve
         raise ValueError(f"hostname must be one word, got {hostname!r}")
     if hasattr(dest, "write"):
         return _write_carmen(dest, scans, layout, record, vertices, no_return_code, hostname)
-    # a path: written beside it and moved into place, so a refused scan leaves no half a log
     path = os.fspath(dest)
-    tmp = f"{path}.tmp-{os.getpid()}"
+    made = not os.path.lexists(path)
     try:
-        with open(tmp, "w", encoding="utf-8") as out:
-            count = _write_carmen(out, scans, layout, record, vertices, no_return_code, hostname)
-        os.replace(tmp, path)
+        with open(path, "w", encoding="utf-8") as out:
+            return _write_carmen(out, scans, layout, record, vertices, no_return_code, hostname)
     except BaseException:
-        with suppress(OSError):
-            os.unlink(tmp)
+        if made:  # a refused scan leaves no half a log this call created
+            with suppress(OSError):
+                os.unlink(path)
         raise
-    return count
 
 
 def _write_carmen(out, scans, layout, record, vertices, no_return_code, hostname) -> int:

@@ -75,3 +75,10 @@ def test_a_metrics_json_of_the_wrong_shape_is_one_line_naming_the_file(tmp_path,
     assert cli.main(["report", str(run), "--out", str(tmp_path / "rep")]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"gradedge: error: {run / 'metrics.json'}: ") and words in err and err.count("\n") == 1, err
+
+
+def test_a_run_without_the_headline_cell_is_read():
+    # a table without the headline cell writes headline null, which the shape check once refused
+    from gradedge.experiments.tools.report import check_metrics
+
+    check_metrics({"repeatability": {"headline": None, "windows": 2}}, "m.json")

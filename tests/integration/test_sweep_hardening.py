@@ -384,3 +384,14 @@ def test_an_objective_that_is_no_metric_stops_at_the_first_trial_and_leaves_no_n
     (kept / "notes.txt").write_text("mine", encoding="utf-8")
     assert cli.main(["sweep", str(spec), "--workers", "0", "--quiet", "--no-figures", "--out", str(kept)]) == 2
     assert (kept / "notes.txt").read_text(encoding="utf-8") == "mine"
+
+
+def test_a_sweep_that_has_recorded_trials_keeps_them_when_a_later_one_lacks_the_objective(tmp_path, capsys):
+    # the folder made for the sweep went, with the trial it had recorded
+    spec = tmp_path / "late.toml"
+    spec.write_text('[sweep]\nscene = "small"\nbest = "repeatability.headline.kappa"\nset = ["protocol.repeats=2"]\n'
+                    '[sweep.grid]\n"protocol.eps_m" = [[0.2], [0.1]]\n', encoding="utf-8")  # 0.1: no headline cell
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(spec), "--workers", "0", "--quiet", "--no-figures", "--out", str(out)]) == 2
+    assert "objective 'repeatability.headline.kappa' is not a metric" in capsys.readouterr().err
+    assert len(_rows(out / "trials.csv")) == 1

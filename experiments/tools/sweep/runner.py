@@ -270,14 +270,17 @@ def run_sweep(spec: SweepSpec, out_dir, client=None, progress=None, on_start=Non
         with lock_folder(out):
             return _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fresh, notify, t_start,
                                connect, figures)
-    except ObjectiveMissing:
-        if new:  # the first trial's metrics lack it: a folder made for this sweep alone goes again
+    except ObjectiveMissing as exc:
+        if new and not exc.recorded:  # a folder made for this sweep, holding no trial: it goes again
             shutil.rmtree(out, ignore_errors=True)
         raise
 
 
 class ObjectiveMissing(SweepError):
-    """The sweep's objective is no metric of a trial's ``metrics.json`` (known only then)."""
+    """The sweep's objective is no metric of a trial's ``metrics.json`` (known only then);
+    ``recorded``: trials were already written to the folder (it is then kept)."""
+
+    recorded = False
 
 
 def _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fresh, notify, t_start, connect,
@@ -311,8 +314,10 @@ def _run_locked(spec, out, trials, client, progress, on_start, retry_errors, fre
         nonlocal n_run
         for trial, outcome in runner.run(todo):
             if outcome.get("objective_missing"):
-                raise ObjectiveMissing(f"objective {spec.objective!r} is not a metric of metrics.json",
-                                       file=spec.source)
+                missing = ObjectiveMissing(f"objective {spec.objective!r} is not a metric of metrics.json",
+                                           file=spec.source)
+                missing.recorded = bool(rows)
+                raise missing
             rows[trial.trial_id] = file.append(trial, outcome)
             done.add(trial.trial_id)
             n_run += 1

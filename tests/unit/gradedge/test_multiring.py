@@ -474,4 +474,5 @@ def test_feed_ring_refuses_a_ring_the_streams_do_not_have():
     for bad in (-1, 4, 9, 1.0, True):
         with pytest.raises(ValueError, match=r"ring must be an integer from 0 to 3 \(the streams have 4 rings\)"):
             rs.feed_ring(bad, r, v)
-    assert rs.feed_ring(np.int64(3), r, v) == ge.RingStreams("gradient", [0.005] * 4).feed_ring(3, r, v)
+    rs.feed_ring(np.int64(3), r, v)  # a numpy integer is a ring too: ring 3, and only it, has been fed
+    assert [d.samples_seen for d in rs.detectors] == [0, 0, 0, 50]

@@ -277,6 +277,6 @@ def test_a_quantum_larger_than_the_spread_is_refused_not_a_zero_sigma():
     # sigma 0 came back, which no VarianceModel takes
     rng = np.random.default_rng(0)
     z = 5.0 + rng.normal(0.0, 0.01, (20, 300))
-    with pytest.raises(ValueError, match=r"within the rounding of quantum=1 m .* estimate without quantum"):
+    with pytest.raises(ValueError, match=r"vary less .* than rounding to quantum=1 m alone would make them"):
         ge.estimate_range_sigma(z, 0.005, quantum=1.0)
     assert ge.estimate_range_sigma(z, 0.005, quantum=0.001).sigma == pytest.approx(0.01, rel=0.05)

@@ -311,6 +311,25 @@ def test_bytes_for_a_path_or_for_lines_are_refused_naming_what_to_do(tmp_path):
     for bad in (bytes(path), [b"x\n"]):
         with pytest.raises(TypeError, match=r"path must be a file path \(str or os.PathLike of str\)"):
             gio.open_scans(bad)
+    with open(path, "rb") as fh, pytest.raises(TypeError, match=r"reads bytes, not str: open it in text mode"):
+        gio.read_carmen(fh)
+
+
+def test_a_lenient_cut_takes_only_what_it_explains(tmp_path):
+    # the cut explains one VERTEX2 without its scan (or one scan without its VERTEX2), no more
+    lines = (tmp_path / "full.log")
+    import gradedge as ge
+
+    scans = [ge.Scan(np.full(10, 3.0), np.full(10, 1e-4), 0.0, 0.01, range_max=50.0, pose=(k, 0.0, 0.0))
+             for k in range(2)]
+    gio.write_carmen(lines, scans)
+    text = lines.read_text(encoding="utf-8")
+    extra = "".join(f"VERTEX2 {k} {k}.0 0.0 0.0\n" for k in range(2, 5))  # 5 VERTEX2 for 2 scans
+    cut = tmp_path / "cut.log.gz"
+    cut.write_bytes(gzip.compress((text + extra).encode())[:-12])
+    reader = gio.open_scans(cut, lenient=True)
+    list(reader)
+    assert reader.stats.truncated and any("VERTEX2 records for" in m for m in reader.stats.skipped_lines)
 
 
 def test_a_cut_gz_of_a_posed_log_skips_only_the_cut(tmp_path, fr079):
