@@ -95,6 +95,10 @@ def _named_by_its_flag(exc, args):
         prefix = f"--set: [{table}]: {key}: "
         if text.startswith(prefix) and getattr(args, flag[2:].replace("-", "_"), None) is not None:
             return ConfigError(text[len(prefix):], file=flag)
+    for key in ("seed", "radius"):  # flags given to the config as keywords, not as --set strings
+        prefix = f"[experiment]: {key}: "
+        if text.startswith(prefix) and getattr(args, key, None) is not None:
+            return ConfigError(text[len(prefix):], file=f"--{key}")
     # the detector table as a whole (its constructor refused): --detector's, when no --set touched it
     if text.startswith("--set: [detector]: ") and getattr(args, "detector", None) is not None \
             and not any(g.startswith("detector.") for g in given):

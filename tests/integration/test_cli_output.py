@@ -81,6 +81,8 @@ class BadInit(ge.GradientEdgeDetector):
      "gradedge: error: --detector and --set detector.name both set detector.name: give one of them"),
     (["repeatability", "--set", "detector.gate=-1"], "gradedge: error: --set: [detector]: gate: expected a value > 0"),
     (["compare", "--detectors", "gradient,nosuch"], "gradedge: error: unknown detector(s) nosuch"),
+    (["repeatability", "--seed", "-3"], "gradedge: error: --seed: expected a value >= 0, got -3"),
+    (["repeatability", "--radius", "-1"], "gradedge: error: --radius: expected a value > 0.0, got -1.0"),
 ])
 def test_a_refused_value_is_named_by_the_flag_that_gave_it_and_makes_no_folder(argv, words, tmp_path, capsys,
                                                                                monkeypatch):
