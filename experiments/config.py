@@ -256,6 +256,9 @@ class ExperimentConfig:
         except (ValueError, TypeError) as exc:
             raise ConfigError(str(exc), table="ladar") from None
         if not ladar.angle_increment < MAX_ANGLE_INCREMENT:  # the ladar casts it; no detector takes its scans
+            if "angle_increment_deg" in self.ladar:  # in the unit the user gave it
+                raise ConfigError(f"expected below 30° between samples (the detectors' bound), got "
+                                  f"{self.ladar['angle_increment_deg']!r}", table="ladar", key="angle_increment_deg")
             raise ConfigError(f"expected below π/6 = {MAX_ANGLE_INCREMENT:.4f} rad between samples (the detectors' "
                               f"bound), got {ladar.angle_increment!r}", table="ladar", key="angle_increment")
         return ladar

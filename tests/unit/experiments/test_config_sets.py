@@ -71,7 +71,8 @@ def test_set_a_noise_preset_or_another_model_as_in_a_file(tmp_path):
 @pytest.mark.parametrize("sets, words", [
     # the ladar cast such a scan, and the detector then refused it mid-run, naming no key
     (["ladar.angle_increment=0.6"], "--set: [ladar]: angle_increment: expected below π/6 = 0.5236 rad"),
-    (["ladar.angle_increment_deg=30"], "--set: [ladar]: angle_increment: expected below π/6"),
+    (["ladar.angle_increment_deg=30"], "--set: [ladar]: angle_increment_deg: expected below 30° between samples "
+                                       "(the detectors' bound), got 30"),
     # either limit may be the wrong one: both are named
     (["ladar.range_min=100"], "range_min must be below range_max: got range_min 100.0 and range_max 60.0"),
     (["ladar.range_max=0.2"], "range_min must be below range_max: got range_min 0.5 and range_max 0.2"),
