@@ -133,7 +133,7 @@ class RingStreams:
 def _ring_index(ring, n: int) -> int:
     """``ring`` as an index of ``n`` rings, or a ``ValueError`` naming it and the range."""
     if isinstance(ring, bool) or not isinstance(ring, (int, np.integer)) or not 0 <= ring < n:
-        raise ValueError(f"ring must be an integer from 0 to {n - 1} (the streams have {n} rings), got {ring!r}")
+        raise GradedgeError(f"ring must be an integer from 0 to {n - 1} (the streams have {n} rings), got {ring!r}")
     return int(ring)
 
 
