@@ -112,7 +112,6 @@ def render(fd: FigureData, options=None):
         pp.bounds_construction(ax, fd.construction, letters=POINT_LETTERS[6])
     elif spec.kind == "plan":
         fig, ax = new_figure(figsize=(w, 0.72 * w))
-        fig.subplots_adjust(right=0.8)  # room for the legend right of the axes, within the text width
         plan_view(ax, fd.repeat.runs[0], gate=fd.caption["detector"]["gate"], limits=True)
         _label_objects(ax, fd)
     elif spec.kind == "repeat":

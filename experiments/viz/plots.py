@@ -129,7 +129,10 @@ def plan_view(ax, run, limit=None, gate=None, limits=False):
     """Fig. 11 for one :class:`~gradedge.experiments.pipeline.scene_run.PoseRun`; ``gate`` (the
     detector's D threshold) names the bounds in the legend.  With ``limits`` the axes
     hold the range data and the vehicle with a 3 m margin, so that a bound far off
-    (a singular one, footnote 4) does not shrink the scene."""
+    (a singular one, footnote 4) does not shrink the scene.  The figure's right margin
+    makes room for the legend right of the axes, so that a figure of the text's width stays
+    that wide (it was 6.59 in for a 6.5-inch figure)."""
+    ax.figure.subplots_adjust(right=0.8)
     scan, det = run.scan, run.detection
     limit = limit or scan.range_max
     pts = scan.points(np.where(scan.valid, scan.ranges, np.nan))
@@ -235,7 +238,6 @@ def draw_plan_view(stem, options, run, scene_name: str, gate) -> Path:
 
     with paper_style():
         fig, ax = new_figure(figsize=(w, 0.72 * w))
-        fig.subplots_adjust(right=0.8)  # room for the legend right of the axes, within the text width
         plan_view(ax, run, gate=gate, limits=True)
         ax.set_title(f"Fig. 11 style: {scene_name}, pose {tuple(round(v, 2) for v in run.pose)}")
         return save_figure(fig, stem, options)
