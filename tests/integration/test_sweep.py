@@ -295,3 +295,25 @@ def test_detect_help_offers_no_config_it_lacks(capsys):
         cli.main(["detect", "--help"])
     text = capsys.readouterr().out
     assert "--config" not in text and "--set" in text
+
+
+def test_trials_that_differ_in_the_protocols_windows_are_simulated_apart(tmp_path, capsys):
+    # protocol.repeats (and enabled, poses_per_window) decide a scene's windows: trials that differ
+    # only there shared the first one's simulation, and so its windows and numbers
+    import json
+
+    out = tmp_path / "sw"
+    assert cli.main(["sweep", "--scene", "small", "--grid", "protocol.repeats=3,2", "--workers", "0", "--quiet",
+                     "--no-figures", "--out", str(out)]) == 0
+    got = {}
+    for line in (out / "metrics.jsonl").read_text(encoding="utf-8").splitlines():
+        rep = json.loads(line)["metrics"]["repeatability"]
+        got[rep["windows"]] = rep["headline"]["kappa"]
+    assert sorted(got) == [2, 3]
+    for repeats in (2, 3):
+        run = tmp_path / f"r{repeats}"
+        assert cli.main(["repeatability", "--scene", "small", "--set", f"protocol.repeats={repeats}", "--quiet",
+                         "--no-figures", "--out", str(run)]) == 0
+        direct = json.loads((run / "latest" / "metrics.json").read_text(encoding="utf-8"))["repeatability"]
+        assert got[repeats] == direct["headline"]["kappa"]
+    capsys.readouterr()

@@ -29,13 +29,17 @@ class Trial:
 
     @property
     def group(self) -> str | None:
-        """What the scans depend on (scene, seed, ladar): trials with one group share
-        one simulation.  None for a log run."""
+        """What the windows depend on (scene, seed, ladar or sensor, and the protocol's
+        ``enabled``, ``repeats`` and ``poses_per_window``, which decide how many noise
+        realisations and which poses a window holds): trials with one group share one
+        simulation.  None for a log run."""
         if self.log:
             return None
         e = self.config["experiment"]
         sensor = {"sensor": self.config["sensor"]} if "sensor" in self.config else {"ladar": self.config["ladar"]}
-        return dump_toml({"experiment": {"scene": e["scene"], "seed": e["seed"]}, **sensor})
+        protocol = {k: v for k, v in (self.config.get("protocol") or {}).items()
+                    if k in ("enabled", "repeats", "poses_per_window")}
+        return dump_toml({"experiment": {"scene": e["scene"], "seed": e["seed"]}, **sensor, "protocol": protocol})
 
 
 def trial_id(config: dict) -> str:
