@@ -67,6 +67,9 @@ def run_config_of(args, *, default_scene: str | None = None, default_sensor: str
                                  seed=args.seed, radius=args.radius)
     except ConfigError as exc:
         raise _named_by_its_flag(exc, args) from None
+    if default_sensor is not None and config.kind != "scene3d":  # repeatability3d, given a 2-D run's config
+        raise ValueError(f"--config {args.config}: a 2-D run ([ladar], no [sensor]); repeatability3d runs a "
+                         f"multi-beam sensor: add --sensor PRESET, or run it with gradedge repeatability")
     if config.kind == "log":
         config = config.replace(windows={"spacing": args.spacing, "window": getattr(args, "window", None),
                                          "stride": getattr(args, "stride", None), "max_windows": args.max_windows})

@@ -171,3 +171,15 @@ def test_a_3d_runs_paper_counts_beside_its_protocol_give_the_sequential_numbers(
         _run(["repeatability3d", *FAST_3D, "--no-figures", "--quiet", "--out", str(tmp_path / threads)], capsys)
         out.append((tmp_path / threads / "latest" / "metrics.json").read_bytes())
     assert out[0] == out[1]
+
+
+def test_repeatability3d_refuses_a_2d_runs_config(tmp_path, capsys):
+    # it ran the 2-D experiment the file holds, without a word
+    from gradedge.experiments import cli
+
+    assert cli.main(["repeatability", "--scene", "small", "--quiet", "--no-figures", "--out", str(tmp_path / "2d")]) == 0
+    saved = tmp_path / "2d" / "latest" / "config.toml"
+    out = tmp_path / "3d"
+    assert cli.main(["repeatability3d", "--config", str(saved), "--quiet", "--no-figures", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "a 2-D run ([ladar], no [sensor]); repeatability3d runs a multi-beam sensor" in err and not out.exists()
