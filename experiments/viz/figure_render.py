@@ -45,8 +45,8 @@ def caption_text(fd: FigureData) -> str:
     if cap.get("objects"):
         body += (" Objects: " + ", ".join(f"{k} {v['paper']} (object '{v['object']}', {v['kind']})"
                                           for k, v in cap["objects"].items()) + ".")
-    if spec.note:
-        body += " " + spec.note
+    if cap.get("note"):  # with the gate's σ filled in (figures.figure_data)
+        body += " " + cap["note"]
     return head + "\n" + body
 
 

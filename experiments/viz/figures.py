@@ -56,7 +56,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-__all__ = ["SCANS", "FIGURES", "ScanSpec", "FigureSpec", "FigureData", "PAPER_GATE", "gradient_trace", "figure_data",
+__all__ = ["SCANS", "FIGURES", "ScanSpec", "FigureSpec", "FigureData", "PAPER_GATE", "gradient_trace", "figure_data", "figure_note",
            "point_letters", "object_letters", "paper_detector", "in_window", "pose_text", "ladar_text"]
 
 
@@ -130,7 +130,7 @@ FIGURES: tuple[FigureSpec, ...] = (
     FigureSpec(7, "built_up_sweep", "3 sigma bounds and range readings when scanning a built-up area.", "bounds",
                "built_up", full=True,
                note="Scan angle 0..2π (angle_min = 0). Dashed: the gate actually applied (DetectionResult.lower, "
-                    ".upper: bound ∓ 3√s), clipped to the plot; stars: gradient features. At this scale the "
+                    ".upper: bound ∓ {k}√s), clipped to the plot; stars: gradient features. At this scale the "
                     "gate hugs the range; the lower panel shows it about the range (symmetric log scale): a "
                     "feature is where a dashed curve crosses zero."),
     FigureSpec(8, "built_up_zoom", "Zoomed view of a section of figure 7. The stars represent detected "
@@ -145,7 +145,7 @@ FIGURES: tuple[FigureSpec, ...] = (
                "cliff face (at B), a large circular enclosure (at C) and a wall (at D). The circles represent "
                "detected features.", "plan",
                note="Plan view of one full sweep from the first pose, the vehicle (triangle) at (23, 15) m as in "
-                    "the paper; dashed: the 3σ bounds (lower and upper) as points along each bearing."),
+                    "the paper; dashed: the {k}σ bounds (lower and upper) as points along each bearing."),
     FigureSpec(12, "outdoor_repeatability", "Detected features from several positions within the environment "
                "recorded in figure 11. The features marked as stars were successfully detected from all five "
                "positions, those marked as circles were detected from at least 2 positions.", "repeat",
@@ -285,6 +285,12 @@ def _simulate(keys, seed):
     return out
 
 
+def figure_note(spec: FigureSpec, gate) -> str:
+    """``spec.note`` with its ``{k}`` the gate's σ count (√gate), as the legends name the
+    bounds: the paper's gate 9 is 3σ, the detector's default 16 is 4σ."""
+    return spec.note.replace("{k}", f"{math.sqrt(gate):.3g}" if gate else "√gate")
+
+
 def paper_detector():
     """The detector the figures use by default: the gradient filter at :data:`PAPER_GATE`."""
     from gradedge.experiments.config import DetectorConfig
@@ -383,8 +389,9 @@ def figure_data(seed: int = 0, progress=None, detector=None) -> list[FigureData]
     repeat = None
     out = []
     for spec in FIGURES:
+        note = figure_note(spec, (detector or paper_detector()).gate)
         cap = {"figure": spec.number, "file": f"fig{spec.number:02d}_{spec.name}",
-               "paper_caption": spec.paper_caption, "note": spec.note, "seed": seed}
+               "paper_caption": spec.paper_caption, "note": note, "seed": seed}
         if spec.kind == "construction":
             c = CONSTRUCTION
             con = construction(c["d_i"], c["d_i1"], c["d_i2"], math.radians(c["gamma_deg"]))
