@@ -285,7 +285,10 @@ def test_a_one_line_grid_from_the_command_line_is_the_same_sweep_as_its_spec_fil
                        ([], "give a sweep spec file, or a grid"),
                        # a second --grid of one key once replaced the first's values without a word
                        (["--scene", "small", "--grid", "detector.gate=9", "--grid", "detector.gate=16"],
-                        "--grid detector.gate is given twice")):
+                        "--grid detector.gate is given twice"),
+                       # an empty item was dropped without a word
+                       (["--scene", "small", "--grid", "detector.gate=9,,16"], "an empty value"),
+                       (["--scene", "small", "--grid", "detector.gate=9", "--seeds", "0,,1"], "expected whole numbers")):
         assert cli.main(["sweep", *bad, "--workers", "0", "--out", str(tmp_path / "bad")]) == 2
         assert words in capsys.readouterr().err
 

@@ -319,11 +319,14 @@ def grid_spec(grid: list[str], scene: str | None = None, sensor: str | None = No
         if key.strip() in table:  # a second --grid of a key would replace the first's values, silently
             raise SweepError(f"--grid {key.strip()} is given twice: give its values once, "
                              f"--grid {key.strip()}=V1,V2,...")
-        table[key.strip()] = [parse_set(f"x={v.strip()}")[1] for v in values.split(",") if v.strip()]
+        if not all(v.strip() for v in values.split(",")):  # "9,,16": no value between two commas
+            raise SweepError(f"--grid {text[:80]!r}: an empty value; expected KEY=V1,V2,... "
+                             f"(e.g. detector.gate=9,16,25)")
+        table[key.strip()] = [parse_set(f"x={v.strip()}")[1] for v in values.split(",")]
     sweep: dict = {k: v for k, v in (("scene", scene), ("sensor", sensor), ("log", log)) if v is not None}
     if seeds is not None:
         try:
-            sweep["seeds"] = [int(s) for s in seeds.split(",") if s.strip()]
+            sweep["seeds"] = [int(s) for s in seeds.split(",")]  # an empty item ("0,,1") is no seed: refused
         except ValueError:
             raise SweepError(f"--seeds {seeds[:80]!r}: expected whole numbers, e.g. 0,1,2") from None
     if sets:
