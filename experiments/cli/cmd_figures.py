@@ -18,7 +18,7 @@ def cmd_figures(args) -> int:
     import dataclasses
     import time
 
-    from gradedge.experiments.config import DetectorConfig, detector_with_sets, dump_toml
+    from gradedge.experiments.config import ConfigError, DetectorConfig, detector_with_sets, dump_toml
     from gradedge.experiments.viz.figure_output import figure_options
     from gradedge.experiments.results import RunDir, write_run_json
 
@@ -29,15 +29,24 @@ def cmd_figures(args) -> int:
     if args.detector is not None:
         # the paper's gate 9 is a χ² gate: it stays for the gradient family, any other
         # detector brings its own default; --set detector.* still applies on top
-        detector = DetectorConfig(name=args.detector)
+        try:
+            detector = DetectorConfig(name=args.detector)
+        except ConfigError as exc:  # the flag's value, named by the flag
+            raise ConfigError(str(exc).removeprefix("[detector]: name: "), file="--detector") from None
         if detector.takes_update:
             detector = DetectorConfig(name=args.detector, gate=PAPER_GATE)
         detector = detector_with_sets(detector, [s for s in args.set if s.split("=", 1)[0].startswith("detector.")],
                                       "figures")
         config = dataclasses.replace(config, detector=detector)
-    config = dataclasses.replace(config, seed=config.seed if args.seed is None else args.seed,
-                                 output=figure_options(args, config.output))
-    config = FiguresConfig(seed=config.seed, detector=config.detector, output=config.output)  # checks --seed
+    try:
+        config = dataclasses.replace(config, seed=config.seed if args.seed is None else args.seed,
+                                     output=figure_options(args, config.output))
+        config = FiguresConfig(seed=config.seed, detector=config.detector, output=config.output)  # checks --seed
+    except ConfigError as exc:
+        text = str(exc)
+        if args.seed is not None and text.startswith("[figures]: seed: "):
+            raise ConfigError(text.removeprefix("[figures]: seed: "), file="--seed") from None
+        raise
     with RunDir(args.out, "figures", kind="figures") as run:
         bar = None
         step = None

@@ -83,6 +83,8 @@ class BadInit(ge.GradientEdgeDetector):
     (["compare", "--detectors", "gradient,nosuch"], "gradedge: error: unknown detector(s) nosuch"),
     (["repeatability", "--seed", "-3"], "gradedge: error: --seed: expected a value >= 0, got -3"),
     (["repeatability", "--radius", "-1"], "gradedge: error: --radius: expected a value > 0.0, got -1.0"),
+    (["figures", "--seed", "-1"], "gradedge: error: --seed: expected an integer >= 0, got -1"),
+    (["figures", "--detector", "nosuch"], "gradedge: error: --detector: unknown detector 'nosuch'"),
 ])
 def test_a_refused_value_is_named_by_the_flag_that_gave_it_and_makes_no_folder(argv, words, tmp_path, capsys,
                                                                                monkeypatch):
