@@ -515,7 +515,7 @@ def test_cli_config_round_trip_and_flags(tmp_path, capsys, few):
     (["--format", "jpg"], "figure format: expected one of png, pdf, svg, got 'jpg'"),
     (["--set", "figures.dpi=0"], "--set: [figures]: figure dpi: expected 50 to 1200, got 0"),
     (["--set", "figures.colour=1"], "--set: [figures]: colour: unknown key"),
-    (["--seed", "-1"], "[figures]: seed: expected an integer >= 0, got -1"),
+    (["--seed", "-1"], "--seed: expected an integer >= 0, got -1"),  # named by the flag
 ])
 def test_cli_bad_figure_input(tmp_path, capsys, argv, needle):
     from gradedge.experiments import cli
