@@ -309,7 +309,11 @@ class RunConfig:
             # a 2-D ladar's table on a run that has no 2-D ladar: refused unless it is the default's
             from gradedge.sim import LadarConfig
 
-            if self.experiment.ladar_config() != LadarConfig():
+            try:
+                default = self.experiment.ladar_config() == LadarConfig()
+            except ConfigError:  # a partial table (a noise key without its model): not this run's either
+                default = False
+            if not default:
                 what = "a log brings its own scans" if self.kind == "log" else "a [sensor] run uses its preset"
                 raise ConfigError(f"[ladar] is the 2-D ladar of a scene run; {what} (drop the [ladar] keys)",
                                   table="ladar")

@@ -102,3 +102,12 @@ def test_a_files_bad_ladar_is_named_by_the_file_with_or_without_sets(tmp_path):
         with pytest.raises(ConfigError) as info:
             load_run_config(path, sets)
         assert str(info.value).startswith(f"{path}: [ladar]: range_min must be below range_max"), info.value
+
+
+@pytest.mark.parametrize("key", ["ladar.range_max=30", "ladar.noise.sigma0=0.01"])
+def test_a_ladar_key_on_a_multi_beam_run_is_refused_as_such(key):
+    # a noise key without its model failed as an unknown noise model None
+    from gradedge.experiments.run_config import load_run_config
+
+    with pytest.raises(ConfigError, match=r"\[ladar\] is the 2-D ladar of a scene run; a \[sensor\] run uses its preset"):
+        load_run_config(None, [key], scene="outdoor_3d", sensor="vlp16")
