@@ -3,10 +3,13 @@
 ``gradedge check --golden FILE`` runs the experiment the golden records and checks it;
 ``gradedge check RUN --golden FILE`` checks a saved run, refused in one line when it is
 not the golden's experiment (:func:`gradedge.experiments.tools.check.same_experiment`).
-``--update`` blesses the golden from the run (:func:`~gradedge.experiments.tools.check.update_golden`).
+``--update`` blesses the golden from the run (:func:`~gradedge.experiments.tools.check.update_golden`); a saved
+run of another experiment than an existing golden's is refused (its tolerances are that experiment's).
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 from gradedge.experiments.cli.cli_helpers import echo
 
@@ -40,6 +43,8 @@ def cmd_check(args) -> int:
         metrics, tables = load_metrics(args.run_dir), load_run_tables(args.run_dir)
         where = str(args.run_dir)
     if args.update:
+        if args.run_dir is not None and tables is not None and Path(args.golden).is_file():
+            same_experiment(tables, metrics, args.golden, blessing=True)  # its tolerances are that experiment's
         path, left_out = update_golden(metrics, args.golden, run_tables=tables)
         echo(f"golden {path} blessed from {where}"
              + (f" (left out, no number in this run: {', '.join(left_out)})" if left_out else ""))

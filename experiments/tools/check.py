@@ -229,10 +229,12 @@ def _short(v) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
-def same_experiment(run_tables: dict, metrics: dict, golden_path) -> None:
+def same_experiment(run_tables: dict, metrics: dict, golden_path, blessing: bool = False) -> None:
     """Refuse, in one line (a :class:`ConfigError`), a run that is not the experiment the
     golden file records (:func:`experiment_identity`); goldens blessed before they recorded
-    their experiment are taken at their word."""
+    their experiment are taken at their word.  ``blessing`` (``--update``): a new protocol
+    version is what a blessing is for, and is not refused; another experiment is (its
+    tolerances are the golden's, made for that one)."""
     data = _golden(golden_path)
     if "run" not in data:
         return
@@ -240,11 +242,12 @@ def same_experiment(run_tables: dict, metrics: dict, golden_path) -> None:
     want = experiment_identity(_resolve_paths(data["run"], golden_path), {"repeatability": {
         "protocol_version": g.get("protocol_version")}}, g.get("log_sha256"))
     have = experiment_identity(run_tables, metrics)
-    diff = _differences(have, want)
+    diff = [d for d in _differences(have, want) if not (blessing and "protocol_version" in d)]
     if diff:
+        fix = ("bless it into a new golden file: --golden NEW.toml --update" if blessing
+               else "check a run of that experiment, or run it: gradedge check --golden FILE")
         raise ConfigError(f"the run is not the experiment this golden records: {'; '.join(diff[:4])}"
-                          + (f"; and {len(diff) - 4} more" if len(diff) > 4 else "")
-                          + " (check a run of that experiment, or run it: gradedge check --golden FILE)",
+                          + (f"; and {len(diff) - 4} more" if len(diff) > 4 else "") + f" ({fix})",
                           file=str(golden_path))
 
 

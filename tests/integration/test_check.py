@@ -229,3 +229,22 @@ def test_check_and_report_name_the_path_given_and_what_it_is(tmp_path, capsys):
             code, out, err = _run(capsys, argv)
             assert code == 2 and out == "" and err.count("\n") == 1 and words in err, (argv, err)
     assert not (tmp_path / "rep").exists()
+
+
+def test_update_refuses_to_bless_a_run_of_another_experiment_into_an_existing_golden(tmp_path, capsys):
+    # it blessed it, keeping the tolerances made for the golden's own experiment
+    import shutil
+
+    golden = tmp_path / "small.toml"
+    shutil.copy(GOLDEN / "small.toml", golden)
+    before = golden.read_text(encoding="utf-8")
+    code, _, err = _run(capsys, ["-q", "repeatability", "--scene", "wall", "--no-figures", "--out", str(tmp_path / "w")])
+    assert code == 0, err
+    code, out, err = _run(capsys, ["check", str(tmp_path / "w" / "latest"), "--golden", str(golden), "--update"])
+    assert code == 2 and out == "" and err.count("\n") == 1, err
+    assert "is not the experiment this golden records" in err and "--golden NEW.toml --update" in err, err
+    assert golden.read_text(encoding="utf-8") == before
+    # into a new file it is blessed
+    code, out, _ = _run(capsys, ["check", str(tmp_path / "w" / "latest"), "--golden", str(tmp_path / "new.toml"),
+                                 "--update"])
+    assert code == 0 and "blessed" in out
