@@ -35,6 +35,9 @@ def cmd_check(args) -> int:
         same_experiment, update_golden
 
     if args.run_dir is None:
+        if not Path(args.golden).exists():  # nothing to run: a new golden is blessed from a saved run
+            raise ValueError(f"--golden {args.golden}: no such golden file; a new one is blessed from a run: "
+                             f"gradedge check RUN_DIR --golden {args.golden} --update")
         metrics, tables = _run_golden(args)
         where = "the golden's experiment, run now"
     else:

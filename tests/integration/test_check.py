@@ -248,3 +248,11 @@ def test_update_refuses_to_bless_a_run_of_another_experiment_into_an_existing_go
     code, out, _ = _run(capsys, ["check", str(tmp_path / "w" / "latest"), "--golden", str(tmp_path / "new.toml"),
                                  "--update"])
     assert code == 0 and "blessed" in out
+
+
+def test_a_missing_golden_without_a_run_says_how_to_make_one(tmp_path, capsys):
+    # it said "cannot read config", calling the golden a config
+    for extra in ([], ["--update"]):
+        code, out, err = _run(capsys, ["check", "--golden", str(tmp_path / "none.toml"), *extra])
+        assert code == 2 and out == "" and err.count("\n") == 1, err
+        assert "no such golden file; a new one is blessed from a run: gradedge check RUN_DIR" in err, err
