@@ -29,3 +29,15 @@ def test_no_run_figure_puts_its_legend_over_the_data(tmp_path):
     r = fig.canvas.get_renderer()
     assert axes[1].get_legend().get_window_extent(r).x0 >= axes[1].get_window_extent(r).x1
     assert axes[0].get_legend() is None and axes[1].get_title() == ""
+
+
+def test_a_notes_sigma_follows_the_gate():
+    from gradedge.experiments.viz.figures import FIGURES, figure_note
+
+    # the notes said 3σ whatever the gate, while the legend said 4σ at gate 16
+    noted = [f for f in FIGURES if "{k}" in f.note]
+    assert {f.number for f in noted} == {7, 11}
+    for gate, k in ((9.0, "3"), (16.0, "4"), (12.25, "3.5")):
+        for f in noted:
+            text = figure_note(f, gate)
+            assert "{k}" not in text and (f"{k}σ" in text or f"∓ {k}√s" in text), text

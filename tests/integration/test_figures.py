@@ -592,12 +592,3 @@ def test_the_bounds_figures_name_each_line_once(data):
                           getattr(h, "get_marker", lambda: "")()))
         assert len(looks) == len(set(looks)), (fd.spec.number, labels, looks)
 
-
-def test_a_notes_sigma_follows_the_gate():
-    # the notes said 3σ whatever the gate, while the legend said 4σ at gate 16
-    noted = [f for f in figures.FIGURES if "{k}" in f.note]
-    assert {f.number for f in noted} == {7, 11}
-    for gate, k in ((9.0, "3"), (16.0, "4"), (12.25, "3.5")):
-        for f in noted:
-            text = figures.figure_note(f, gate)
-            assert "{k}" not in text and (f"{k}σ" in text or f"∓ {k}√s" in text), text
