@@ -56,7 +56,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-__all__ = ["SCANS", "FIGURES", "ScanSpec", "FigureSpec", "FigureData", "PAPER_GATE", "gradient_trace", "figure_data", "figure_note",
+__all__ = ["SCANS", "FIGURES", "ScanSpec", "FigureSpec", "FigureData", "PAPER_GATE", "gradient_trace", "figure_data",
+           "figure_note",
            "point_letters", "object_letters", "paper_detector", "in_window", "pose_text", "ladar_text"]
 
 
