@@ -57,8 +57,7 @@ import math
 from dataclasses import dataclass, field
 
 __all__ = ["SCANS", "FIGURES", "ScanSpec", "FigureSpec", "FigureData", "PAPER_GATE", "gradient_trace", "figure_data",
-           "figure_note",
-           "point_letters", "object_letters", "paper_detector", "in_window", "pose_text", "ladar_text"]
+           "figure_note", "point_letters", "object_letters", "paper_detector", "in_window", "pose_text", "ladar_text"]
 
 
 #: The gate of the paper's figures: D > 9, its 3σ bounds (the detector's default is 16).
