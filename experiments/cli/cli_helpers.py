@@ -6,7 +6,7 @@ import sys
 from contextlib import contextmanager
 
 __all__ = ["progress_bar", "log_progress", "read_options", "fmt", "set_argument", "log_arguments", "printable", "echo",
-           "cluster_arguments", "cluster_client"]
+           "named_by_flag", "cluster_arguments", "cluster_client"]
 
 #: Control characters (C0 but newline and tab, DEL, C1) and their escapes: a terminal
 #: acts on them (ESC starts a title change or a colour), so text from a log, a scene or
@@ -23,6 +23,19 @@ def printable(text) -> str:
 def echo(*parts, **kwargs) -> None:
     """``print`` of :func:`printable` text: every table, summary and message of a command."""
     print(*(printable(p) for p in parts), **kwargs)
+
+
+def named_by_flag(exc, candidates):
+    """``exc`` (a config error) as the error of the flag that gave the value it refuses: the
+    first ``(prefix, flag)`` of ``candidates`` whose prefix (the table and key the flag's
+    value went to) begins its message, that prefix replaced by the flag; else ``exc``."""
+    from gradedge.experiments.config import ConfigError
+
+    text = str(exc)
+    for prefix, flag in candidates:
+        if text.startswith(prefix):
+            return ConfigError(text[len(prefix):], file=flag)
+    return exc
 
 
 @contextmanager

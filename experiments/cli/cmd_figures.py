@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from gradedge.experiments.cli.cli_helpers import echo
+from gradedge.experiments.cli.cli_helpers import echo, named_by_flag
 
 __all__ = ["add_parser", "cmd_figures"]
 
@@ -32,7 +32,7 @@ def cmd_figures(args) -> int:
         try:
             detector = DetectorConfig(name=args.detector)
         except ConfigError as exc:  # the flag's value, named by the flag
-            raise ConfigError(str(exc).removeprefix("[detector]: name: "), file="--detector") from None
+            raise named_by_flag(exc, [("[detector]: name: ", "--detector")]) from None
         if detector.takes_update:
             detector = DetectorConfig(name=args.detector, gate=PAPER_GATE)
         detector = detector_with_sets(detector, [s for s in args.set if s.split("=", 1)[0].startswith("detector.")],
@@ -43,10 +43,7 @@ def cmd_figures(args) -> int:
                                      output=figure_options(args, config.output))
         config = FiguresConfig(seed=config.seed, detector=config.detector, output=config.output)  # checks --seed
     except ConfigError as exc:
-        text = str(exc)
-        if args.seed is not None and text.startswith("[figures]: seed: "):
-            raise ConfigError(text.removeprefix("[figures]: seed: "), file="--seed") from None
-        raise
+        raise named_by_flag(exc, [("[figures]: seed: ", "--seed")] if args.seed is not None else []) from None
     with RunDir(args.out, "figures", kind="figures") as run:
         bar = None
         step = None

@@ -90,23 +90,18 @@ FLAG_KEYS = {"--detector": ("detector", "name"), "--sensor": ("sensor", "preset"
 def _named_by_its_flag(exc, args):
     """``exc`` (a :class:`ConfigError` of the ``--set`` strings) naming the flag that set the
     key it refuses, when a flag did (no ``--set`` then sets it too: :func:`run_config_of`)."""
-    from gradedge.experiments.config import ConfigError
+    from gradedge.experiments.cli.cli_helpers import named_by_flag
 
-    text = str(exc)
     given = [t.partition("=")[0].strip() for t in (getattr(args, "set", None) or [])]
-    for flag, (table, key) in FLAG_KEYS.items():
-        prefix = f"--set: [{table}]: {key}: "
-        if text.startswith(prefix) and getattr(args, flag[2:].replace("-", "_"), None) is not None:
-            return ConfigError(text[len(prefix):], file=flag)
-    for key in ("seed", "radius"):  # flags given to the config as keywords, not as --set strings
-        prefix = f"[experiment]: {key}: "
-        if text.startswith(prefix) and getattr(args, key, None) is not None:
-            return ConfigError(text[len(prefix):], file=f"--{key}")
+    candidates = [(f"--set: [{table}]: {key}: ", flag) for flag, (table, key) in FLAG_KEYS.items()
+                  if getattr(args, flag[2:].replace("-", "_"), None) is not None]
+    # flags given to the config as keywords, not as --set strings
+    candidates += [(f"[experiment]: {key}: ", f"--{key}") for key in ("seed", "radius")
+                   if getattr(args, key, None) is not None]
     # the detector table as a whole (its constructor refused): --detector's, when no --set touched it
-    if text.startswith("--set: [detector]: ") and getattr(args, "detector", None) is not None \
-            and not any(g.startswith("detector.") for g in given):
-        return ConfigError(text[len("--set: [detector]: "):], file="--detector")
-    return exc
+    if getattr(args, "detector", None) is not None and not any(g.startswith("detector.") for g in given):
+        candidates.append(("--set: [detector]: ", "--detector"))
+    return named_by_flag(exc, candidates)
 
 
 def _file_has_sensor(path) -> bool:
