@@ -24,12 +24,56 @@ MATCH_TARGET = 0.85
 MATCH_DETECTORS = ("range_jump", "gradient")
 
 
+def _get(d: dict, *keys):
+    """``d[k0][k1]...``, or None where a level is missing (a run without the protocol, the registration...)."""
+    for k in keys:
+        if not isinstance(d, dict) or k not in d:
+            return None
+        d = d[k]
+    return d
+
+
+def _p90_breakdown(report: dict) -> dict:
+    """Where the 90th percentile of the range residual comes from: the static world, and
+    the dynamic beams no map of it can have (twin.json's own numbers, gathered)."""
+    rendered = _get(report, "floor", "rendered")
+    return {"static_beams_p90_m": _get(report, "range_gap", "static", "p90_m"),
+            "dynamic_share_of_returns": _get(report, "dynamic_beams", "share_of_returns"),
+            "dynamic_returns_seen_through": _get(report, "dynamic_beams", "seen_through_by_the_build_half",
+                                                 "dynamic_returns"),
+            "rendered_floor_p90_m": {"real_vs_real": _get(rendered, "real_vs_real", "range_residual_p90_m"),
+                                     "twin": _get(rendered, "twin_on_same_beams", "range_residual_p90_m")},
+            "rendered_floor_static_p90_m": {
+                "real_vs_real": _get(rendered, "static", "real_vs_real", "range_residual_p90_m"),
+                "twin": _get(rendered, "static", "twin_on_same_beams", "range_residual_p90_m")},
+            "at_registered_poses_p90_m": _get(report, "range_gap", "at_registered_poses", "range_residual_p90_m")}
+
+
+def _match_breakdown(report: dict, name: str) -> dict:
+    """What the match rates of ``name`` read against: away from the dynamic beams, the
+    twin against itself (its own noise), the real sensor across a small move, and the
+    held-out scans at their registered poses (both ways each)."""
+    def pair(row, a="match_rate_real_in_sim", b="match_rate_sim_in_real"):
+        return None if row is None else [row.get(a), row.get(b)]
+
+    return {"away_from_dynamic": pair(_get(report, "detectors", name, "away_from_dynamic")),
+            "real_features_near_dynamic": _get(report, "detectors", name, "away_from_dynamic",
+                                               "real_features_left_out"),
+            "twin_against_itself": pair(_get(report, "match_ablation", name, "twin_against_itself"),
+                                        "match_rate_twin_in_again", "match_rate_again_in_twin"),
+            "real_vs_real_across_a_small_move": pair(
+                _get(report, "floor", "rendered", "detectors", "detectors", name, "real_vs_real"),
+                "match_rate_real_in_rendered", "match_rate_rendered_in_real"),
+            "at_registered_poses": pair(_get(report, "range_gap", "at_registered_poses", "detectors", name))}
+
+
 def _targets(report: dict) -> dict:
     out = {}
     for key, (op, goal) in TARGETS.items():
         v = report.get(key)
         out[key] = {"target": f"{op} {goal}", "value": v,
                     "met": None if v is None else bool(v <= goal if op == "<=" else v >= goal)}
+    out["range_residual_p90_m"]["breakdown"] = _p90_breakdown(report)
     for name, row in report.get("detectors", {}).items():
         ratio = row.get("features_ratio_sim_to_real")
         out[f"{name}.features_per_scan"] = {"target": f"within {FEATURES_TOLERANCE:.0%} of real", "value": ratio,
@@ -37,7 +81,8 @@ def _targets(report: dict) -> dict:
         if name in MATCH_DETECTORS:
             a, b = row.get("match_rate_real_in_sim"), row.get("match_rate_sim_in_real")
             out[f"{name}.match_rate"] = {"target": f">= {MATCH_TARGET} both ways", "value": [a, b],
-                                         "met": None if a is None or b is None else bool(min(a, b) >= MATCH_TARGET)}
+                                         "met": None if a is None or b is None else bool(min(a, b) >= MATCH_TARGET),
+                                         "breakdown": _match_breakdown(report, name)}
     return out
 
 
@@ -50,7 +95,8 @@ def twin_run(path, folder: Path, read, resolution: float = 0.03, seed: int = 0, 
     twin = build_twin(path, folder, read, resolution, seed, backend, max_scans, registered, protocol=protocol)
     report = twin.report
     report["seed"] = seed
-    report["detectors"] = detectors.feature_gap(twin.test, twin.test.ranges, twin.test_sim, seed=seed)
+    report["detectors"] = detectors.feature_gap(twin.test, twin.test.ranges, twin.test_sim, seed=seed,
+                                                dynamic=twin.dynamic)
     # what the real sensor itself reproduces of the detectors' features, for the match rates to read against
     report["floor"]["rendered"]["detectors"] = detectors.feature_floor(twin.test, twin.rendered, twin.test_sim,
                                                                        MATCH_DETECTORS, seed)

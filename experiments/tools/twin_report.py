@@ -5,10 +5,11 @@ A twin run (``gradedge twin LOG``) writes ``twin.json``
 ``metrics.json``; the report shows it as two tables, each gap beside its target and
 the real-vs-real floor it reads against:
 
-* the sensor's gaps: returns, dropouts, range residuals (median and 90th percentile),
-  the plane residuals' KS statistic, the mixed returns at jumps;
-* the detectors' gaps: features a scan, match rates both ways (and their floor on the
-  features a re-rendered real scan can check), κ real and twin with their intervals,
+* the sensor's gaps: returns, dropouts, range residuals (median and 90th percentile,
+  and the 90th without the dynamic beams), the plane residuals' KS statistic, the mixed
+  returns at jumps;
+* the detectors' gaps: features a scan, match rates both ways (and away from the
+  dynamic beams; their floor on the features a re-rendered real scan can check), κ real and twin with their intervals,
   and the ranking's Kendall τ.
 
 Only the saved file is read; a key a run does not have is shown as "—".
@@ -62,6 +63,10 @@ def gap_rows(twin: dict) -> list[list[str]]:
     for key, label in (("range_residual_median_m", "range residual median (m)"),
                        ("range_residual_p90_m", "range residual p90 (m)")):
         rows.append([label, _f(twin.get(key)), *_met(twin, key), _f(rendered.get(key))])
+    # the same without the dynamic beams (people: a static map cannot have them, a real scan a
+    # moment apart does): where the p90's gap comes from
+    rows.append(["range residual p90, dynamic beams left out (m)", _f(_get(twin, "range_gap", "static", "p90_m")),
+                 "", "", _f(_get(twin, "floor", "rendered", "static", "real_vs_real", "range_residual_p90_m"))])
     rows.append(["KS of plane residuals sim vs real", _f(_get(twin, "plane_residuals", "ks_statistic"), 2), "", "", ""])
     mixed = twin.get("mixed_returns")
     mixed = mixed if isinstance(mixed, dict) else {}
@@ -94,9 +99,13 @@ def detector_rows(twin: dict) -> list[list[str]]:
             lo, hi = ci if isinstance(ci, (list, tuple)) and len(ci) == 2 else (None, None)
             return "—" if k is None else f"{k:.3f} [{_f(lo)}, {_f(hi)}]"
 
+        match = f"{_f(d.get('match_rate_real_in_sim'), 2)}, {_f(d.get('match_rate_sim_in_real'), 2)}"
+        away = d.get("away_from_dynamic")
+        if isinstance(away, dict):  # a person's edges are real features no static map has
+            match += (f" (away from dynamic beams: {_f(away.get('match_rate_real_in_sim'), 2)}, "
+                      f"{_f(away.get('match_rate_sim_in_real'), 2)})")
         rows.append([name, f"{_f(d.get('features_per_scan_real'), 1)} / {_f(d.get('features_per_scan_sim'), 1)}",
-                     f"{_f(d.get('match_rate_real_in_sim'), 2)}, {_f(d.get('match_rate_sim_in_real'), 2)}", fl_text,
-                     kappa("real"), kappa("sim")])
+                     match, fl_text, kappa("real"), kappa("sim")])
     tau, ci = _num(twin.get("kendall_tau")), twin.get("kendall_tau_ci95")
     lo, hi = ci if isinstance(ci, (list, tuple)) and len(ci) == 2 else (None, None)
     if tau is not None:

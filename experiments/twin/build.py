@@ -36,6 +36,7 @@ class Twin:
     mixed: dict = field(default_factory=dict)
     registered_sim: np.ndarray | None = None  # (N, n) the twin at the test scans' registered poses (a diagnostic)
     rendered: list = field(default_factory=list)  # gap.rendered_pairs(test, build): the real-vs-real floor's scans
+    dynamic: np.ndarray | None = None  # (N, n) bool, gap.dynamic_beams of the test half
 
 
 def _check_protocol_windows(path, test) -> None:
@@ -119,9 +120,9 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
         "gaps_per_scan_sim": gap.gaps_per_scan(test_sim), "gaps_per_scan_real": gap.gaps_per_scan(test.ranges),
         **_range_headline(gap.range_gap(test.ranges, test_sim, test_cast.ranges, test_cast.incidence,
                                         tctx["edge_real"], dyn)),
-        "dynamic_beams": gap.dynamic_report(test.ranges, test_sim, dyn),
+        "dynamic_beams": gap.dynamic_report(test.ranges, test_sim, dyn, _seen_through(walls, test)),
         "floor": {**gap.floor_gap(gap.floor_pairs(test.poses, build.poses), test.ranges, build.ranges, test_sim),
-                  "rendered": gap.rendered_floor(test, build, test_sim, rendered)},
+                  "rendered": gap.rendered_floor(test, build, test_sim, rendered, dyn)},
         "sigma_fit": noise.to_dict(),
         "plane_residuals": gap.plane_ks(test.ranges, test_sim, test_cast.ranges, tctx["plane"]),
         "dropout_model": dropout.to_dict(),
@@ -142,7 +143,16 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
             "range_residual_median_m": float(np.median(d)), "range_residual_p90_m": float(np.percentile(d, 90)),
             "corrections": corr_t}
     return Twin(build, test, walls, scene_path, ladar_preset(scans), noise, dropout, test_cast, test_sim, p_drop,
-                report, mixed, None if at_registered is None else reg_sim, rendered)
+                report, mixed, None if at_registered is None else reg_sim, rendered, dyn)
+
+
+def _seen_through(walls, scans) -> np.ndarray:
+    """(N, n) bool: each return of ``scans`` from a place the map's beams mostly passed
+    through (:meth:`~gradedge.experiments.twin.map.WallMap.seen_through`); False where no return."""
+    out = np.zeros(scans.ranges.shape, dtype=bool)
+    ok = np.isfinite(scans.ranges) & (scans.ranges > 0)
+    out[ok] = walls.seen_through(scans.points()[ok])
+    return out
 
 
 def _corrections(corr: np.ndarray) -> dict:

@@ -38,7 +38,7 @@ import numpy as np
 
 import gradedge as ge
 
-__all__ = ["DETECTORS", "MATCH_BEAMS", "TAU_DRAWS", "ABLATION", "scan_features", "feature_gap", "feature_floor",
+__all__ = ["DETECTORS", "MATCH_BEAMS", "TAU_DRAWS", "ABLATION", "scan_features", "away_from", "feature_gap", "feature_floor",
            "sensor_ablation", "protocol_gap", "kendall"]
 
 DETECTORS = ("gradient", "range_jump", "breakpoint", "planar")
@@ -77,8 +77,19 @@ def _match_share(a: list, b: list) -> float | None:
     return hit / total if total else None
 
 
-def feature_gap(scans, real: np.ndarray, sim: np.ndarray, names=DETECTORS, seed: int = 0) -> dict:
-    """Features per scan and match rates of each detector, real against the twin (module docstring)."""
+def away_from(features: list, beams: np.ndarray) -> list:
+    """The (index, free) of each scan k farther than MATCH_BEAMS beams from every beam of
+    ``beams[k]`` ((N, n) bool): e.g. the features a person's edges do not explain."""
+    return _covered(features, ~np.asarray(beams, dtype=bool))
+
+
+def feature_gap(scans, real: np.ndarray, sim: np.ndarray, names=DETECTORS, seed: int = 0,
+                dynamic: np.ndarray | None = None) -> dict:
+    """Features per scan and match rates of each detector, real against the twin (module
+    docstring); with ``dynamic`` ((N, n) bool: the test half's dynamic beams,
+    :func:`gradedge.experiments.twin.gap.dynamic_beams`), the match rates again under
+    ``away_from_dynamic`` on the features of either side farther than MATCH_BEAMS beams
+    from a dynamic beam (a person's edges are real features a static map cannot have)."""
     from gradedge.experiments.config import DetectorConfig
 
     out = {}
@@ -96,6 +107,12 @@ def feature_gap(scans, real: np.ndarray, sim: np.ndarray, names=DETECTORS, seed:
                      # free edge sits where the sensor happened to return nothing, which the twin draws at random
                      "match_rate_own_real_in_sim": _match_share(_own(fr), fs),
                      "match_rate_own_sim_in_real": _match_share(_own(fs), fr)}
+        if dynamic is not None:
+            ar, as_ = away_from(fr, dynamic), away_from(fs, dynamic)
+            kept = sum(i.size for i, _ in ar)
+            out[name]["away_from_dynamic"] = {
+                "match_rate_real_in_sim": _match_share(ar, fs), "match_rate_sim_in_real": _match_share(as_, fr),
+                "real_features_left_out": 1.0 - kept / max(1, sum(i.size for i, _ in fr))}
     return out
 
 

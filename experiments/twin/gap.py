@@ -11,8 +11,10 @@ All arrays are (N, n): scan k, beam i of the test half; ranges in m, +inf no ret
   percentile, broken down by range, incidence and distance to the nearest jump of the
   real scan.  *Dynamic* beams — real shorter than the map by more than
   :data:`DYNAMIC_M` in a run of at least :data:`DYNAMIC_RUN` beams (a person, a moved
-  chair, a door) — are counted and reported apart; the headline includes them, and
-  ``static`` repeats it without them.
+  chair, a door) — are counted and reported apart, with the share of them that come
+  from places the build half's beams mostly passed through (absent at other times, not
+  a wall the map missed); the headline includes them, and ``static`` repeats it
+  without them.
 * **Floor.**  Each test scan with a build scan within :data:`FLOOR_POSITION_M` and
   :data:`FLOOR_HEADING_DEG` of its pose (the robot standing still, or passing again):
   the same numbers between the two real scans, beam by beam, and the twin's on those
@@ -21,7 +23,8 @@ All arrays are (N, n): scan k, beam i of the test half; ranges in m, +inf no ret
   *re-rendered* from the test scan's pose (its returns moved into the test laser's
   frame, the nearest per beam kept; a beam none lands on within half an increment is
   left out): what the sensor repeats across a small move, poses' errors included, as
-  the twin's are.  For the detectors' match rates the same scans are rendered as the
+  the twin's are (and again without the dynamic beams, ``static``: a build scan a
+  moment apart sees the same person).  For the detectors' match rates the same scans are rendered as the
   surface they trace (:func:`render_surface`: a beam between two returns reads the
   segment between them), so the render is as smooth as the scan was
   (:func:`gradedge.experiments.twin.detectors.feature_floor`).
@@ -129,14 +132,28 @@ def range_gap(real: np.ndarray, sim: np.ndarray, map_ranges: np.ndarray, inciden
             "by_edge": _breakdown(d[both], edge_real[both], EDGE_BINS, "beams_to_jump")}
 
 
-def dynamic_report(real: np.ndarray, sim: np.ndarray, dynamic: np.ndarray) -> dict:
+def dynamic_report(real: np.ndarray, sim: np.ndarray, dynamic: np.ndarray, seen_through: np.ndarray | None = None) -> dict:
+    """The dynamic beams (:func:`dynamic_beams`): how many, in how many bursts, their residual;
+    with ``seen_through`` ((N, n) bool, :meth:`~gradedge.experiments.twin.map.WallMap.seen_through`
+    of each real return), the share of dynamic returns and of the other returns whose place
+    the build half's beams mostly passed through: whether what the rule calls dynamic is
+    really absent at other times, or a part of the world the map missed."""
     both = np.isfinite(real) & np.isfinite(sim)
     runs = int(sum(np.sum(np.diff(np.concatenate([[0], row.astype(np.int8), [0]])) == 1) for row in dynamic))
     d = np.where(both & dynamic, sim - np.where(both, real, 0.0), np.nan)
-    return {"rule": f"real return >= {DYNAMIC_M} m in front of the map in a run of >= {DYNAMIC_RUN} beams",
-            "beams": int(dynamic.sum()), "share_of_returns": float(dynamic.sum() / max(1, np.isfinite(real).sum())),
-            "bursts": runs, "scans_with_any": int(dynamic.any(axis=1).sum()),
-            "residual": _stats(d[np.isfinite(d)])}
+    out = {"rule": f"real return >= {DYNAMIC_M} m in front of the map in a run of >= {DYNAMIC_RUN} beams",
+           "beams": int(dynamic.sum()), "share_of_returns": float(dynamic.sum() / max(1, np.isfinite(real).sum())),
+           "bursts": runs, "scans_with_any": int(dynamic.any(axis=1).sum()),
+           "residual": _stats(d[np.isfinite(d)])}
+    if seen_through is not None:
+        ret = np.isfinite(real) & (real > 0)
+        dyn, other = ret & dynamic, ret & ~dynamic
+        out["seen_through_by_the_build_half"] = {
+            "rule": "a return whose 3 x 3 map cells the build half's beams passed through more often than they "
+                    "returned from (hits < 0.3 of hits and passes): a place empty at most other times",
+            "dynamic_returns": float(seen_through[dyn].mean()) if dyn.any() else None,
+            "other_returns": float(seen_through[other].mean()) if other.any() else None}
+    return out
 
 
 def floor_pairs(test_poses: np.ndarray, build_poses: np.ndarray) -> list:
@@ -276,24 +293,36 @@ def rendered_rule() -> str:
             f"deg, its returns re-rendered from the test laser's pose")
 
 
-def rendered_floor(test, build, test_sim: np.ndarray, pairs: list | None = None) -> dict:
+def rendered_floor(test, build, test_sim: np.ndarray, pairs: list | None = None,
+                   dynamic: np.ndarray | None = None) -> dict:
     """The re-rendered floor (module docstring): |r_build→test − r_real| against |r_sim − r_real|
-    on the same beams; ``pairs``: :func:`rendered_pairs` of the two halves, made already."""
+    on the same beams; ``pairs``: :func:`rendered_pairs` of the two halves, made already.
+    With ``dynamic`` ((N, n) bool, :func:`dynamic_beams` of the test half) the same again
+    under ``static``, those beams left out: a build scan a moment apart sees the same
+    person the test scan does, which no map of the static world can."""
     pairs = rendered_pairs(test, build) if pairs is None else pairs
     if not pairs:
         return {"scans": 0, "rule": rendered_rule(), "note": "no test scan has a build scan near enough"}
-    d_floor, d_twin = [], []
+    d_floor, d_twin, keep = [], [], []
     for i, _, _, rr, _ in pairs:
         real, sim = test.ranges[i], test_sim[i]
         m = np.isfinite(rr) & np.isfinite(real) & np.isfinite(sim)
         d_floor.append(rr[m] - real[m])
         d_twin.append(sim[m] - real[m])
-    f, t = np.concatenate(d_floor), np.concatenate(d_twin)
-    return {"scans": len(pairs), "rule": rendered_rule(), "pose_distance_m_median": float(np.median([p[2] for p in pairs])),
-            "real_vs_real": {"range_residual_median_m": _stats(f)["median_m"],
-                             "range_residual_p90_m": _stats(f)["p90_m"], "beams": int(f.size)},
-            "twin_on_same_beams": {"range_residual_median_m": _stats(t)["median_m"],
-                                   "range_residual_p90_m": _stats(t)["p90_m"], "beams": int(t.size)}}
+        keep.append(~dynamic[i][m] if dynamic is not None else np.ones(int(m.sum()), dtype=bool))
+    f, t, keep = np.concatenate(d_floor), np.concatenate(d_twin), np.concatenate(keep)
+
+    def both(f, t):
+        return {"real_vs_real": {"range_residual_median_m": _stats(f)["median_m"],
+                                 "range_residual_p90_m": _stats(f)["p90_m"], "beams": int(f.size)},
+                "twin_on_same_beams": {"range_residual_median_m": _stats(t)["median_m"],
+                                       "range_residual_p90_m": _stats(t)["p90_m"], "beams": int(t.size)}}
+
+    out = {"scans": len(pairs), "rule": rendered_rule(), "pose_distance_m_median": float(np.median([p[2] for p in pairs])),
+           **both(f, t)}
+    if dynamic is not None:
+        out["static"] = both(f[keep], t[keep])
+    return out
 
 
 def plane_ks(real: np.ndarray, sim: np.ndarray, map_ranges: np.ndarray, plane: np.ndarray) -> dict:

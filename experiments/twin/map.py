@@ -76,6 +76,9 @@ class WallMap:
     occupied_cells, free_cells, bridged_cells : int
         Cells occupied, cells hit at least once but carved away, and cells bridged
         between two occupied ones (:func:`_bridged`).
+    grid_hits, grid_passes : (nx, ny) int or None
+        Every cell's returns and beams through it (the grid of step 1; None for a map
+        made otherwise): what :meth:`seen_through` reads.
     """
 
     segments: np.ndarray
@@ -89,9 +92,34 @@ class WallMap:
     occupied_cells: int
     free_cells: int
     bridged_cells: int = 0
+    grid_hits: np.ndarray | None = None
+    grid_passes: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.segments.shape[0])
+
+    def seen_through(self, points: np.ndarray) -> np.ndarray:
+        """(k,) bool: for each of ``points`` ((k, 2) m, world plane), whether the mapped
+        half's beams passed through its place more often than they returned from it: in
+        the 3 x 3 cells about it, hits < :data:`MIN_HIT_RATIO` of hits and passes, with at
+        least one pass (a point outside the grid, or never seen, is False).  A return from
+        such a place came from something that is not there at most other times: a person,
+        a door, a moved chair.  Needs the grid (``grid_hits``)."""
+        if self.grid_hits is None or self.grid_passes is None:
+            raise ValueError("this map keeps no grid counts (grid_hits): build it with build_map")
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        nx, ny = self.grid_hits.shape
+        ij = np.floor((points - self.origin) / self.resolution).astype(np.int64)
+        inside = (ij[:, 0] >= 0) & (ij[:, 0] < nx) & (ij[:, 1] >= 0) & (ij[:, 1] < ny)
+        h = np.zeros(len(points), dtype=np.int64)
+        s = np.zeros(len(points), dtype=np.int64)
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                a = np.clip(ij[:, 0] + di, 0, nx - 1)
+                b = np.clip(ij[:, 1] + dj, 0, ny - 1)
+                h += self.grid_hits[a, b]
+                s += self.grid_passes[a, b]
+        return inside & (s > 0) & (h < MIN_HIT_RATIO * (h + s))
 
     def summary(self) -> dict:
         return {"walls": len(self), "resolution_m": self.resolution, "occupied_cells": self.occupied_cells,
@@ -221,7 +249,7 @@ def build_map(scans, resolution: float = 0.03) -> WallMap:
     order = np.lexsort((cj, ci))
     return WallMap(seg[order], normal[order], np.column_stack([ci, cj])[order], hits[ci, cj][order],
                    passes[ci, cj][order], np.sqrt(lam_min)[order], float(resolution), lo,
-                   int(occ.sum()), int(((hits > 0) & ~occ).sum()), int(filled.sum()))
+                   int(occ.sum()), int(((hits > 0) & ~occ).sum()), int(filled.sum()), hits, passes)
 
 
 def register(scans, walls: WallMap, iterations: int = 6, reach: tuple = (0.15, 0.1, 0.05)):

@@ -110,6 +110,55 @@ def test_the_twin_sees_a_wall_the_map_has_not_as_dynamic(room_log, tmp_path):
     t = build_twin(path, tmp_path)
     d = t.report["dynamic_beams"]
     assert d["beams"] >= 6 * 20 and d["scans_with_any"] >= 20
+    # the person stands where the even scans' beams pass: seen through, unlike the walls
+    seen = d["seen_through_by_the_build_half"]
+    assert seen["dynamic_returns"] > 0.9 and seen["other_returns"] < 0.2, seen
+    # the static floor leaves exactly the dynamic beams out of the rendered one
+    rendered = t.report["floor"]["rendered"]
+    assert rendered["static"]["real_vs_real"]["beams"] < rendered["real_vs_real"]["beams"]
+    assert rendered["static"]["twin_on_same_beams"]["beams"] == rendered["static"]["real_vs_real"]["beams"]
+    left_out = sum(int((t.dynamic[i] & np.isfinite(rr) & np.isfinite(t.test.ranges[i]) & np.isfinite(t.test_sim[i])).sum())
+                   for i, _, _, rr, _ in t.rendered)
+    assert rendered["real_vs_real"]["beams"] - rendered["static"]["real_vs_real"]["beams"] == left_out > 0
+    # the twin's residual without the person is the static world's: small, as on the room alone
+    assert t.report["range_gap"]["static"]["p90_m"] < 0.1 < d["residual"]["median_m"]
+    # the features at the person's edges are left out of the rates away from dynamic beams
+    from gradedge.experiments.twin import detectors
+
+    rows = detectors.feature_gap(t.test, t.test.ranges, t.test_sim, names=("range_jump",), dynamic=t.dynamic)
+    away = rows["range_jump"]["away_from_dynamic"]
+    assert away["real_features_left_out"] > 0
+    assert away["match_rate_real_in_sim"] > rows["range_jump"]["match_rate_real_in_sim"]
+
+
+def test_features_away_from_flagged_beams_by_hand():
+    from gradedge.experiments.twin.detectors import MATCH_BEAMS, away_from
+
+    assert MATCH_BEAMS == 2
+    beams = np.zeros((2, 12), dtype=bool)
+    beams[0, 7] = True
+    beams[1, 0] = True
+    features = [(np.array([0, 4, 5, 9, 10, 11]), np.zeros(6, dtype=bool)), (np.array([2, 3]), np.array([True, False]))]
+    got = away_from(features, beams)
+    assert got[0][0].tolist() == [0, 4, 10, 11]  # 5 and 9 are within 2 beams of 7
+    assert got[1][0].tolist() == [3] and got[1][1].tolist() == [False]
+
+
+def test_seen_through_needs_the_grid_and_reads_its_cells(room_log):
+    even, _ = read_log(room_log).halves()
+    w = build_map(even, 0.05)
+    # a wall point is hit, a point between the path and the bottom wall passed through (beams
+    # into the open top return nothing and carve nothing), a point outside the grid neither
+    inside = np.array([[2.0, -2.0]])
+    wall = w.segments[:1].mean(axis=1)
+    far = w.origin[None, :] - 10.0
+    assert w.seen_through(inside).tolist() == [True]
+    assert w.seen_through(wall).tolist() == [False]
+    assert w.seen_through(far).tolist() == [False]
+    import dataclasses
+
+    with pytest.raises(ValueError, match="grid_hits"):
+        dataclasses.replace(w, grid_hits=None).seen_through(inside)
 
 
 def test_auc_and_jump_distance_by_hand():
@@ -183,6 +232,24 @@ def test_cli_end_to_end_and_deterministic(room_log, tmp_path, capsys):
     again = {name: row["twin_against_itself"] for name, row in ab.items()}
     assert min(v for k, v in again["gradient"].items() if k.startswith("match_rate")) < 1.0
     assert again["range_jump"]["match_rate_twin_in_again"] >= 0.9
+    # each missed target's breakdown gathers twin.json's own numbers, the ones that say why
+    p90 = r["targets"]["range_residual_p90_m"]["breakdown"]
+    assert p90["static_beams_p90_m"] == r["range_gap"]["static"]["p90_m"]
+    assert p90["dynamic_share_of_returns"] == r["dynamic_beams"]["share_of_returns"]
+    assert p90["rendered_floor_static_p90_m"]["real_vs_real"] == \
+        r["floor"]["rendered"]["static"]["real_vs_real"]["range_residual_p90_m"]
+    assert p90["at_registered_poses_p90_m"] == reg["range_residual_p90_m"]
+    for name in ("range_jump", "gradient"):
+        b = r["targets"][f"{name}.match_rate"]["breakdown"]
+        assert b["twin_against_itself"] == [again[name]["match_rate_twin_in_again"],
+                                            again[name]["match_rate_again_in_twin"]]
+        floor_rates = mf["detectors"][name]["real_vs_real"]
+        assert b["real_vs_real_across_a_small_move"] == [floor_rates["match_rate_real_in_rendered"],
+                                                         floor_rates["match_rate_rendered_in_real"]]
+        assert b["at_registered_poses"] == [reg["detectors"][name]["match_rate_real_in_sim"],
+                                            reg["detectors"][name]["match_rate_sim_in_real"]]
+        away = r["detectors"][name]["away_from_dynamic"]
+        assert b["away_from_dynamic"] == [away["match_rate_real_in_sim"], away["match_rate_sim_in_real"]]
     # the scene file the twin writes is a scene the loader reads, with the held-out poses
     from gradedge.scenes import load
 
@@ -197,6 +264,7 @@ def test_cli_end_to_end_and_deterministic(room_log, tmp_path, capsys):
     assert code == 0, err
     assert "the twin of" in out and "| dropout AUC |" in out and "| range_jump |" in out
     assert "twin on the same features" in out and "κ [95 %]" in out  # the floor, and the other run's table
+    assert "| range residual p90, dynamic beams left out (m) |" in out and "away from dynamic beams:" in out
     assert "−" not in out.split("## ")[0]  # no κ difference between a twin and a run: nothing to pair
     page = next((tmp_path / "report").glob("*/report.html")).read_text(encoding="utf-8")
     assert "real vs real (floor)" in page and "twin_scan.png" in page
