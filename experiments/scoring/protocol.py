@@ -575,7 +575,7 @@ def paired_difference(a: ProtocolScore, b: ProtocolScore, eps: float = HEADLINE_
     its own stricter chance): ``bootstrap`` resamples from ``default_rng(seed)``, drawn at
     once (:func:`~gradedge.experiments.scoring.protocol_stats.resamples`); the p-value
     is the interval's t test (:func:`~gradedge.experiments.scoring.protocol_stats.two_sided_p`),
-    so p < 0.05 where the interval excludes 0 (to its t table's rounding)."""
+    so p < 0.05 exactly where the interval excludes 0."""
     ca, cb = a.cells[(eps, count)], b.cells[(eps, count)]
     if len(ca) != len(cb):
         raise ValueError(f"the two scores have {len(ca)} and {len(cb)} windows: not the same scans")

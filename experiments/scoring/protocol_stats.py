@@ -12,12 +12,13 @@ at once.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 
 __all__ = ["kappa", "pair_rates", "finite_mean", "finite_nanmean", "finite_row_means", "summary", "resamples",
-           "interval", "two_sided_p", "T975", "window_parts", "paired_difference_windows"]
+           "interval", "two_sided_p", "t_central", "t975", "window_parts", "paired_difference_windows"]
 
 
 def kappa(rate: float, chance: float) -> float | None:
@@ -184,10 +185,49 @@ def _boot_pairs_batched(rng: np.random.Generator, bootstrap: int, ok: np.ndarray
     return (rate - chance) / (1.0 - chance)
 
 
-#: Two-sided 97.5 % quantiles of Student's t for 1–30 degrees of freedom (standard
-#: tables); the normal's 1.960 beyond.
-T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
-        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
+def t_central(t: float, nu: int) -> float:
+    """P(|T| <= t) for Student's t with ``nu`` (>= 1, whole) degrees of freedom, t >= 0:
+    the closed forms of Abramowitz & Stegun 26.7.3–26.7.4 in θ = atan(t / √ν) — for odd
+    ν (2/π)(θ + sin θ Σ a_j), a_1 = cos θ, a_{j+1} = a_j · 2j/(2j + 1) · cos² θ up to the
+    power ν − 2 (ν = 1: 2θ/π); for even ν sin θ Σ b_j, b_0 = 1, b_j = b_{j−1} · (2j − 1)/(2j)
+    · cos² θ up to the power ν − 2.  ν terms at most, all positive: exact to rounding, with
+    no special function (the default run imports no scipy)."""
+    if nu < 1 or int(nu) != nu:
+        raise ValueError(f"degrees of freedom must be a whole number >= 1, got {nu!r}")
+    if t == math.inf:
+        return 1.0
+    theta = math.atan(t / math.sqrt(nu))
+    s, c2 = math.sin(theta), math.cos(theta) ** 2
+    if nu % 2:
+        if nu == 1:
+            return 2.0 * theta / math.pi
+        term = total = math.cos(theta)
+        for j in range(1, (nu - 3) // 2 + 1):
+            term *= 2.0 * j / (2.0 * j + 1.0) * c2
+            total += term
+        return min(1.0, 2.0 / math.pi * (theta + s * total))
+    term = total = 1.0
+    for j in range(1, (nu - 2) // 2 + 1):
+        term *= (2.0 * j - 1.0) / (2.0 * j) * c2
+        total += term
+    return min(1.0, s * total)
+
+
+@functools.lru_cache(maxsize=256)
+def t975(nu: int) -> float:
+    """The 97.5 % quantile of Student's t with ``nu`` degrees of freedom: :func:`t_central`
+    = 0.95 solved by bisection to the float's resolution (12.706 at 1, 2.042 at 30, 1.998
+    at 63, → 1.960)."""
+    lo, hi = 1.959963984540054, 12.7062047361747  # the normal's quantile, and ν = 1's: t975 lies between
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if t_central(mid, nu) < 0.95:
+            lo = mid
+        else:
+            hi = mid
+    return hi
 
 
 def interval(k, boots, units: int):
@@ -196,21 +236,14 @@ def interval(k, boots, units: int):
     With few windows a percentile interval of a bootstrapped mean is too narrow (the
     bootstrap's variance is (n − 1)/n of the mean's, and its tails are the sample's):
     over seeds, a random detector's interval held 0 far less than 95 % of the time at
-    four windows.  So the interval is κ ± t(0.975, n − 1) · SE, with SE the replicates'
-    standard deviation scaled by √(n / (n − 1)); ``tests/unit/experiments/test_protocol.py`` checks its
-    coverage on a random detector.  Past :data:`T975`'s 30 degrees of freedom t is the
-    normal's 1.960 (at 64, the shared log's, t is 1.998: the interval 2 % narrower)."""
+    four windows.  So the interval is κ ± t(0.975, n − 1) · SE (:func:`t975`, at every
+    n), with SE the replicates' standard deviation scaled by √(n / (n − 1));
+    ``tests/unit/experiments/test_protocol.py`` checks its coverage on a random detector."""
     if k is None or len(boots) < 2 or units < 2:
         return None
     se = _standard_error(boots, units)
-    t = _t975(units)
+    t = t975(units - 1)
     return [k - t * se, k + t * se]
-
-
-def _t975(units: int) -> float:
-    """The 97.5 % quantile :func:`interval` takes for ``units`` windows (n − 1 degrees of
-    freedom: :data:`T975`, the normal's past it)."""
-    return T975[units - 2] if units - 1 <= len(T975) else 1.960
 
 
 def _standard_error(boots, units: int) -> float:
@@ -219,25 +252,18 @@ def _standard_error(boots, units: int) -> float:
 
 
 def two_sided_p(k: float, boots, units: int) -> float:
-    """The two-sided p-value of ``k`` against 0 that :func:`interval` implies: the
-    Student's t (n − 1 degrees of freedom, as the interval's; the normal where the
-    interval takes the normal's quantile, :func:`_t975`) of k / SE, so that p < 0.05
-    where the 95 % interval excludes 0 — to the third decimal of :data:`T975`, whose
-    rounding moves the boundary by less than 1e-4 in p.  A bootstrap's own tail count would
-    be as narrow as its percentiles at few windows (:func:`interval`): it once gave p 0.02
-    beside an interval holding 0.  SE 0: p 1 for k 0, else 0; an SE that is no finite
-    number (the interval's bounds are then NaN): None."""
+    """The two-sided p-value of ``k`` against 0 that :func:`interval` implies: Student's t
+    with n − 1 degrees of freedom (as the interval's) of k / SE, 1 − :func:`t_central`,
+    so that p < 0.05 exactly where the 95 % interval excludes 0.  A bootstrap's own tail
+    count would be as narrow as its percentiles at few windows (:func:`interval`): it
+    once gave p 0.02 beside an interval holding 0.  SE 0: p 1 for k 0, else 0; an SE
+    that is no finite number (the interval's bounds are then NaN): None."""
     se = _standard_error(boots, units)
     if not math.isfinite(se):
         return None
     if se == 0.0:
         return 1.0 if k == 0.0 else 0.0
-    z = abs(k) / se
-    if _t975(units) == 1.960:  # the interval's normal quantile: the normal's tail
-        return math.erfc(z / math.sqrt(2.0))
-    from scipy.special import stdtr  # only compare and report take a p-value
-
-    return float(min(1.0, 2.0 * stdtr(units - 1, -z)))
+    return max(0.0, 1.0 - t_central(abs(k) / se, units - 1))
 
 
 def window_parts(cells: list) -> tuple:

@@ -272,8 +272,30 @@ def test_a_cell_computed_alone_has_the_numbers_it_has_inside_the_full_table(monk
     assert moved.row(0.2, 20) == full.row(0.2, 20)
 
 
+def test_the_t_quantile_and_tail_two_ways():
+    # the closed forms of t_central against scipy's special functions (another algorithm:
+    # the incomplete beta), and the quantile against scipy's inverse, at every ν up to 300
+    # and far beyond: a table's third decimal, or the normal past 30, once narrowed
+    # the shared log's intervals by 2 %
+    from scipy import special, stats
+
+    from gradedge.experiments.scoring.protocol_stats import t975, t_central
+
+    for nu in [*range(1, 301), 511, 1000, 4096]:
+        assert t975(nu) == pytest.approx(stats.t.ppf(0.975, nu), rel=1e-13)
+        for z in (0.0, 0.3, 1.0, 1.96, 2.5, 6.0, 40.0):
+            assert t_central(z, nu) == pytest.approx(1.0 - 2.0 * special.stdtr(nu, -z), rel=1e-12, abs=1e-14)
+    assert t975(1) == pytest.approx(math.tan(0.475 * math.pi), rel=1e-13)  # the Cauchy's, by hand
+    assert t975(2) == pytest.approx(math.sqrt(2.0 / (1.0 / 0.95**2 - 1.0)), rel=1e-13)  # sinθ = 0.95
+    assert t975(30) == pytest.approx(2.042, abs=5e-4) and 1.96 < t975(10**4) < t975(63) < 2.0
+    assert t_central(math.inf, 5) == 1.0
+    for bad in (0, -1, 2.5):
+        with pytest.raises(ValueError, match="degrees of freedom"):
+            t_central(1.0, bad)
+
+
 def test_the_paired_p_value_is_the_intervals_t_test():
-    from gradedge.experiments.scoring.protocol_stats import T975, interval, two_sided_p
+    from gradedge.experiments.scoring.protocol_stats import interval, t975, two_sided_p
 
     rng = np.random.default_rng(12)
     # closed forms of Student's t: 1 degree of freedom (Cauchy) and 2
@@ -290,16 +312,20 @@ def test_the_paired_p_value_is_the_intervals_t_test():
     with np.errstate(invalid="ignore"):  # an SE that is no number says nothing
         assert two_sided_p(0.1, np.array([0.1, np.inf]), 5) is None
     # p < 0.05 where, and only where, the 95 % interval excludes 0, at every number of windows
-    # (the t of the interval, the normal past the table); a tie with the table's rounding is left out
-    for units in (2, 3, 5, 8, 20, 31, 32, 65):
-        t = T975[units - 2] if units - 1 <= len(T975) else 1.960
+    # (one t for both; a tie within the float's rounding is left out)
+    for units in (2, 3, 5, 8, 20, 31, 32, 65, 400):
+        t = t975(units - 1)
         for _ in range(60):
             boots, k = rng.normal(0.0, 0.1, 200), float(rng.normal(0.0, 0.4))
             lo, hi = interval(k, boots, units)
             p = two_sided_p(k, boots, units)
             ratio = abs(k) / (float(np.std(boots, ddof=1)) * math.sqrt(units / (units - 1)))
-            if abs(ratio - t) > 1e-3 * t:
+            if abs(ratio - t) > 1e-9 * t:
                 assert (p < 0.05) == (lo > 0 or hi < 0), (units, k, p, lo, hi)
+        # and at the boundary itself: k at t·SE gives p 0.05
+        boots = rng.normal(0.0, 0.1, 200)
+        se = float(np.std(boots, ddof=1)) * math.sqrt(units / (units - 1))
+        assert two_sided_p(t * se, boots, units) == pytest.approx(0.05, abs=1e-12)
 
 
 def test_a_paired_difference_is_significant_where_its_interval_excludes_0():
