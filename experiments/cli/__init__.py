@@ -193,6 +193,9 @@ def main(argv=None) -> int:
         except Terminated:  # before or after _main's own handler (while parsing, say)
             print("gradedge: terminated (SIGTERM)", file=sys.stderr)
             return 143
+        except KeyboardInterrupt:  # the same for a Ctrl-C
+            print("gradedge: interrupted", file=sys.stderr)
+            return 130
         finally:
             _exiting()
     return _main(list(argv))

@@ -170,3 +170,22 @@ def test_a_ctrl_c_inside_a_gc_callback_still_interrupts_with_no_traceback():
     """)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.stdout.strip() == "interrupted" and proc.stderr == "", proc.stderr
+
+
+@pytest.mark.parametrize("raised,code,line", [("KeyboardInterrupt", 130, "gradedge: interrupted"),
+                                              ("Terminated", 143, "gradedge: terminated (SIGTERM)")])
+def test_a_ctrl_c_or_sigterm_while_the_arguments_are_parsed_is_one_line(raised, code, line, monkeypatch, capsys):
+    # a Ctrl-C 0.25 s into a sweep once landed in argparse, before the command's own handler:
+    # a traceback and exit -2 where every later moment gives one line and 130
+    from gradedge.experiments import cli
+
+    def parser(*a, **k):
+        raise KeyboardInterrupt if raised == "KeyboardInterrupt" else cli.Terminated
+
+    monkeypatch.setattr(cli, "build_parser", parser)
+    monkeypatch.setattr(cli, "_starting", lambda: None)  # the test process keeps its own handlers
+    monkeypatch.setattr(cli, "_exiting", lambda: None)
+    monkeypatch.setattr(sys, "argv", ["gradedge", "sweep", "--scene", "small"])
+    assert cli.main() == code
+    out, err = capsys.readouterr()
+    assert out == "" and err == line + "\n"

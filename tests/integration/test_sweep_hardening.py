@@ -344,7 +344,7 @@ def test_a_sweep_on_workers_stops_with_one_line_and_resumes(tmp_path, sig, delay
     if proc.returncode == 0:  # the whole sweep finished first (a fast machine): nothing to stop
         assert lines == []
     else:
-        assert proc.returncode == (130 if sig == "SIGINT" else 143)
+        assert proc.returncode == (130 if sig == "SIGINT" else 143), err  # what it said instead, if not
         assert lines == ["gradedge: interrupted" if sig == "SIGINT" else "gradedge: terminated (SIGTERM)"], err
     if delay < 1.0:
         return  # stopped before any trial: nothing to resume from (the next case resumes)
