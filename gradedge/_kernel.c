@@ -32,6 +32,7 @@ static const char *FIELD_NAMES[9] = {"index", "kind", "D", "gate", "range", "las
                                      "next_index", "next_range"};
 static PyObject *FIELDS[9];
 static PyObject *EMPTY_TUPLE = NULL;
+static PyObject *CHECK_REAL = NULL;  /* gradedge.arrays.check_real */
 static int event_direct = 0;
 static PyTypeObject KernelType;  /* defined below, with its methods */
 
@@ -224,12 +225,21 @@ PyObject *kernel_event(Kernel *s, const Ev *ev)
     return make_event(s, ev->kind, ev);
 }
 
-/* float(obj) as Detector._step does it: 0 on success, -1 with the exception set. */
+/* float(obj) as Detector._step does it (stream._as_float): 0 on success, -1 with the
+   exception set.  A float (numpy's float64 is one) or an int is read at once; anything
+   else must pass gradedge.arrays.check_real first, as on the Python path: float() would
+   read a bool as 1 m and a string "5" as 5 m. */
 static inline int as_double(PyObject *o, double *out)
 {
-    if (PyFloat_CheckExact(o)) {
-        *out = PyFloat_AS_DOUBLE(o);
+    if (PyFloat_Check(o)) {
+        *out = PyFloat_AsDouble(o);
         return 0;
+    }
+    if (!PyLong_Check(o) || PyBool_Check(o)) {
+        PyObject *ok = PyObject_CallFunction(CHECK_REAL, "sO", "a sample", o);
+        if (ok == NULL)
+            return -1;
+        Py_DECREF(ok);
     }
     PyObject *f = PyNumber_Float(o);
     if (f == NULL) {
@@ -504,6 +514,13 @@ PyMODINIT_FUNC PyInit__kernel(void)
     EventType = PyObject_GetAttrString(events, "Event");
     Py_DECREF(events);
     if (EventType == NULL)
+        return NULL;
+    PyObject *arrays = PyImport_ImportModule("gradedge.arrays");
+    if (arrays == NULL)
+        return NULL;
+    CHECK_REAL = PyObject_GetAttrString(arrays, "check_real");
+    Py_DECREF(arrays);
+    if (CHECK_REAL == NULL)
         return NULL;
     KIND_GRADIENT = PyUnicode_InternFromString("gradient");
     KIND_GAP = PyUnicode_InternFromString("gap");

@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 
+from gradedge.arrays import real_array
 from gradedge.events import DetectionResult, Event
 from gradedge.stream import NO_GATE, Detector
 
@@ -65,7 +66,7 @@ class NullDetector(Detector):
         if cls._step is not Detector._step or cls._track is not NullDetector._track \
                 or cls._reset_track is not NullDetector._reset_track:
             return super().run(ranges, variances)
-        ranges, variances = np.asarray(ranges, dtype=np.float64), np.asarray(variances, dtype=np.float64)
+        ranges, variances = real_array("ranges", ranges), real_array("variances", variances)
         if ranges.ndim != 1 or variances.ndim != 1 or ranges.shape != variances.shape:
             return super().run(ranges, variances)  # its error names the argument
         self.reset()

@@ -37,6 +37,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from gradedge.api import make_detector
+from gradedge.arrays import real_array
 from gradedge.errors import GradedgeError
 from gradedge.events import STREAM_KINDS, Event
 from gradedge.stream import KernelBlock as _Block
@@ -49,7 +50,7 @@ MODES = ("process", "thread")
 
 
 def _block(name: str, value, rings: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
+    arr = real_array(name, value)
     if arr.ndim != 2 or arr.shape[0] != rings:
         raise GradedgeError(f"{name} must be a (rings, k) block with {rings} rows, got shape {arr.shape}")
     return arr

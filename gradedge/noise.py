@@ -105,6 +105,7 @@ from typing import Any
 
 import numpy as np
 
+from gradedge.arrays import real_array
 from gradedge.scan import Scan
 
 __all__ = ["NoiseEstimate", "estimate_range_sigma", "NOISE_METHODS", "MAD_TO_SIGMA"]
@@ -394,7 +395,7 @@ def estimate_range_sigma(scans_or_ranges, angle_increment: float | None = None, 
     if isinstance(scans_or_ranges, Scan):
         rows = _rows_from_scans([scans_or_ranges], max_scans)
     elif isinstance(scans_or_ranges, np.ndarray):
-        rows = _rows_from_array(np.asarray(scans_or_ranges, dtype=np.float64), angle_increment,
+        rows = _rows_from_array(real_array("ranges", scans_or_ranges), angle_increment,
                                 range_min, range_max, max_scans)
     elif isinstance(scans_or_ranges, Iterable):
         rows = _rows_from_scans(scans_or_ranges, max_scans)

@@ -67,6 +67,7 @@ import os
 
 import numpy as np
 
+from gradedge.arrays import check_real, real_array
 from gradedge.errors import GradedgeError, PluginError
 from gradedge.events import BREAK_KINDS, FEATURE_KINDS, STREAM_KINDS, DetectionResult, Event, Trace
 
@@ -132,7 +133,13 @@ def _failure(exc: BaseException) -> str:
 
 def _as_float(x) -> float:
     """``float(x)``; an integer beyond the float range (``10**400``) is ±inf by its sign
-    — an out-of-range, invalid sample — rather than an ``OverflowError``."""
+    — an out-of-range, invalid sample — rather than an ``OverflowError``.  What is no
+    real number (a bool, a string, a complex value) is a ``TypeError``: ``float("5")``
+    would read a string as 5 m."""
+    if type(x) is float:  # the samples of feed and run (tolist): no check to pay
+        return x
+    if not isinstance(x, (float, int)) or isinstance(x, bool):  # numpy's float64 is a float
+        check_real("a sample", x)
     try:
         return float(x)
     except OverflowError:
@@ -140,7 +147,7 @@ def _as_float(x) -> float:
 
 
 def _vector(name, value):
-    arr = np.asarray(value, dtype=np.float64)
+    arr = real_array(name, value)
     if arr.ndim != 1:
         raise ValueError(f"{name} must be a 1-D array, got shape {arr.shape}")
     return arr

@@ -309,10 +309,12 @@ def test_update_per_sample_equals_feed_on_a_long_stream(cls, kw):
 @pytest.mark.parametrize("cls,kw", KINDS, ids=KIND_IDS)
 def test_inputs_are_taken_like_the_python_path(cls, kw):
     py, c = pair(cls, kw)
-    for z, var in [(np.float32(10.0), 1e-4), (10, np.float64(1e-4)), ("10.01", "1e-4"), (True, 1e-4),
-                   (np.int64(10), 1)]:
+    for z, var in [(np.float32(10.0), 1e-4), (10, np.float64(1e-4)), (np.int64(10), 1)]:
         assert (py.update(z, var) is None) == (c.update(z, var) is None)
-    for z, var in [("ten", 1e-4), (None, 1e-4), (10.0, [1e-4])]:
+    # what is no real number is refused alike (float() would read "10.01" as 10.01 m and
+    # True as 1 m: gradedge.arrays), and counts as no sample
+    for z, var in [("ten", 1e-4), (None, 1e-4), (10.0, [1e-4]), ("10.01", "1e-4"), (True, 1e-4),
+                   (10.0, np.True_), (10.0 + 0j, 1e-4)]:
         errors = []
         for det in (py, c):
             with pytest.raises(ValueError) as info:
@@ -321,7 +323,7 @@ def test_inputs_are_taken_like_the_python_path(cls, kw):
         assert errors[0] == errors[1]
     # an integer beyond the float range is an invalid sample (+inf) on both paths
     assert repr(py.update(10**400, 1e-4)) == repr(c.update(10**400, 1e-4))
-    assert py.samples_seen == c.samples_seen == 6
+    assert py.samples_seen == c.samples_seen == 4
     # strided and non-float64 arrays are taken as float64 copies
     z, v = noisy_wall(4000, 0.01, 4)
     assert_same_events(py.feed(z[::2], v[::2].astype(np.float32)), c.feed(z[::2], v[::2].astype(np.float32)))
