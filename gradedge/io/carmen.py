@@ -452,8 +452,10 @@ def write_carmen(dest, scans: Iterable[Scan], *, record: str = "ROBOTLASER1", ve
 
     Notes
     -----
-    Variances are not written (CARMEN has no field for them): a reader recomputes
-    them from its variance model.  The laser pose is ``origin`` (x, y; z is dropped)
+    A finite reading at exactly ``range_max`` is written as it is and reads back as no
+    return (``+inf``): CARMEN's readers take every reading at or above ``max_range`` as
+    none, so a log cannot tell the two apart.  Variances are not written (CARMEN has no
+    field for them): a reader recomputes them from its variance model.  The laser pose is ``origin`` (x, y; z is dropped)
     with the robot's heading plus ``angle_min`` minus the written start angle (the
     same, so 0 offset); a scan without ``origin`` gets the robot pose there.  A scan
     without ``pose`` written as ROBOTLASER/FLASER gets the pose (0, 0, 0): use

@@ -1,5 +1,6 @@
 """gradedge.io: CARMEN logs and ROS bags in, Scans out; writers round-trip; bad input located."""
 
+import dataclasses
 import io
 import math
 import pickle
@@ -108,6 +109,20 @@ def test_carmen_robotlaser_round_trip(tmp_path, intensities):
         assert b.meta["timestamp"] == 100.0 + k
         assert b.meta["variance_model"] == gio.DEFAULT_VARIANCE.to_dict()
     assert log.stats.scans == 4 and log.stats.no_return == 4 and log.stats.poses == {"VERTEX2": 4}
+
+
+def test_a_reading_at_range_max_reads_back_as_no_return_as_documented(tmp_path):
+    # CARMEN's readers take every reading at or above max_range as none: the writer's
+    # docstring says so, and this is what happens (one beam, the rest unchanged)
+    scan = make_scans()[0]
+    r = scan.ranges.copy()
+    r[3] = scan.range_max
+    path = tmp_path / "max.log"
+    gio.write_carmen(path, [dataclasses.replace(scan, ranges=r)], no_return_code=81.91)
+    back = gio.read_carmen(path)[0]
+    assert back.ranges[3] == np.inf and "reads back as no" in gio.write_carmen.__doc__
+    keep = np.arange(r.size) != 3
+    assert np.array_equal(back.ranges[keep], r[keep])
 
 
 def test_carmen_rawlaser_and_flaser_round_trip(tmp_path):
