@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from gradedge.experiments.config import (ConfigError, ExperimentConfig, apply_sets, check_number, check_tables,
                                          read_toml)
 from gradedge.experiments.sources.log_config import ReadOptions, WindowConfig
+from gradedge.scenes.limits import MAX_EXTENT
 
 __all__ = ["RunConfig", "SensorTable", "ProtocolTable", "load_run_config", "LEVEL_SENSORS", "PROTOCOL_DEFAULTS",
            "default_protocol"]
@@ -71,7 +72,11 @@ class SensorTable:
                                   f"{', '.join(LEVEL_SENSORS)}", table="sensor", key="preset")
             raise ConfigError(f"unknown sensor preset {str(self.preset)[:80]!r}; known level presets: "
                               f"{', '.join(LEVEL_SENSORS)}", table="sensor", key="preset")
-        object.__setattr__(self, "height", check_number(self.height, "sensor", "height", lo=0.0, lo_open=True))
+        height = check_number(self.height, "sensor", "height", lo=0.0, lo_open=True)
+        if height > MAX_EXTENT:  # the scenes' coordinate bound: a sensor above it sees no scene
+            raise ConfigError(f"expected a height (m) of at most {MAX_EXTENT:g}, the scenes' extent, got {height!r}",
+                              table="sensor", key="height")
+        object.__setattr__(self, "height", height)
         crease = check_number(self.crease_deg, "sensor", "crease_deg", lo=0.0, lo_open=True)
         if not crease < 180.0:
             raise ConfigError(f"expected an angle in (0, 180) degrees, got {crease!r}", table="sensor",

@@ -51,6 +51,7 @@ import numpy as np
 from gradedge import Scan
 from gradedge.sim.noise_models import IdealNoise, NoiseModel, make_noise
 from gradedge.errors import GradedgeError
+from gradedge.scenes.limits import MAX_EXTENT
 from gradedge.sim.world import World
 
 __all__ = ["LadarConfig", "Ladar", "ScanGeometry", "PoseError", "SPEED_OF_LIGHT", "combine_returns", "measure_returns"]
@@ -153,10 +154,12 @@ class LadarConfig:
         s("elevation", _num("elevation", self.elevation, lo=-math.pi / 2, lo_open=True, hi=math.pi / 2, hi_open=True))
         if self.sensor_height is not None:
             try:
-                s("sensor_height", _num("sensor_height", self.sensor_height))
+                # within the scenes' own coordinate bound, as a scene's scan_height is: a
+                # sensor farther up sees nothing any scene can hold
+                s("sensor_height", _num("sensor_height", self.sensor_height, lo=-MAX_EXTENT, hi=MAX_EXTENT))
             except ValueError:
-                raise ValueError(f"sensor_height must be a finite number (m) or None (the scene's scan_height), "
-                                 f"got {self.sensor_height!r}") from None
+                raise ValueError(f"sensor_height must be a finite number (m) within ±{MAX_EXTENT:g} (the scenes' "
+                                 f"extent) or None (the scene's scan_height), got {self.sensor_height!r}") from None
         s("range_min", _num("range_min", self.range_min, lo=0.0))
         s("range_max", _num("range_max", self.range_max, lo=0.0, lo_open=True))
         if not self.range_max > self.range_min:  # either may be the one set wrong: name both

@@ -72,6 +72,8 @@ class BadInit(ge.GradientEdgeDetector):
     (["repeatability", "--detector", "nosuch"], "gradedge: error: --detector: unknown detector 'nosuch'"),
     (["repeatability", "--sensor", "nosuch"], "gradedge: error: --sensor: unknown sensor preset 'nosuch'"),
     (["repeatability", "--sensor", "vlp16", "--sensor-height", "-1"], "gradedge: error: --sensor-height: expected a value > 0"),
+    (["repeatability", "--sensor", "vlp16", "--sensor-height", "1e9"],
+     "gradedge: error: --sensor-height: expected a height (m) of at most 10000, the scenes' extent, got 1000000000.0"),
     (["repeatability", "--detector", "badplug:BadInit"],
      "gradedge: error: --detector: detector 'badplug:BadInit' refused its parameters: init broken"),
     # a key the user did --set is the --set's; a flag and a --set of one key are refused

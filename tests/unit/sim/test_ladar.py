@@ -208,6 +208,8 @@ def test_scan_truth_view_dependence(paper):
     (dict(sub_rays=100001), "sub_rays must be at most 101"),
     (dict(angle_increment=1e-6), "rays per sweep"),
     (dict(range_max=1e300), "range_max must be at most 10000 m"),
+    (dict(sensor_height=1e9), r"sensor_height must be a finite number \(m\) within ±10000"),
+    (dict(sensor_height=-1e5), r"within ±10000 \(the scenes' extent\)"),
 ])
 def test_absurd_ladar_settings_fail_at_once_naming_the_key(kwargs, match):
     with pytest.raises(ValueError, match=match):
