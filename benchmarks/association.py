@@ -24,7 +24,6 @@ Run: ``.venv/bin/python benchmarks/association.py``
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 

@@ -7,7 +7,6 @@ driving along +x at 0.25 m per scan, so that the windows can be checked by hand.
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -26,7 +26,7 @@ import pytest
 import gradedge as ge
 from gradedge import model
 from tests.helpers import plane_ranges, ray_polygon
-from tests.unit.gradedge.filter_reference import NO_GATE, eq1, gradient_step, planar_step
+from tests.unit.gradedge.filter_reference import eq1, gradient_step, planar_step
 
 GAMMA = np.radians(0.25)
 KERNELS = ["python", "auto"]  # "auto" is the compiled kernel when it is built

@@ -4,7 +4,6 @@ import dataclasses
 import io
 import math
 import pickle
-from pathlib import Path
 
 import numpy as np
 import pytest

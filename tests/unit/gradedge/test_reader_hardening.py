@@ -5,7 +5,6 @@ flags are bounded.  Each case was reproduced on the code before the fix."""
 import gzip
 import io
 import json
-import math
 
 import numpy as np
 import pytest
