@@ -24,47 +24,42 @@ MATCH_TARGET = 0.85
 MATCH_DETECTORS = ("range_jump", "gradient")
 
 
-def _get(d: dict, *keys):
-    """``d[k0][k1]...``, or None where a level is missing (a run without the protocol, the registration...)."""
-    for k in keys:
-        if not isinstance(d, dict) or k not in d:
-            return None
-        d = d[k]
-    return d
-
-
 def _p90_breakdown(report: dict) -> dict:
     """Where the 90th percentile of the range residual comes from: the static world, and
     the dynamic beams no map of it can have (twin.json's own numbers, gathered)."""
-    rendered = _get(report, "floor", "rendered")
-    return {"static_beams_p90_m": _get(report, "range_gap", "static", "p90_m"),
-            "dynamic_share_of_returns": _get(report, "dynamic_beams", "share_of_returns"),
-            "dynamic_returns_seen_through": _get(report, "dynamic_beams", "seen_through_by_the_build_half",
+    from gradedge.experiments.tools.twin_report import lookup
+
+    rendered = lookup(report, "floor", "rendered")
+    return {"static_beams_p90_m": lookup(report, "range_gap", "static", "p90_m"),
+            "dynamic_share_of_returns": lookup(report, "dynamic_beams", "share_of_returns"),
+            "dynamic_returns_seen_through": lookup(report, "dynamic_beams", "seen_through_by_the_build_half",
                                                  "dynamic_returns"),
-            "rendered_floor_p90_m": {"real_vs_real": _get(rendered, "real_vs_real", "range_residual_p90_m"),
-                                     "twin": _get(rendered, "twin_on_same_beams", "range_residual_p90_m")},
+            "rendered_floor_p90_m": {"real_vs_real": lookup(rendered, "real_vs_real", "range_residual_p90_m"),
+                                     "twin": lookup(rendered, "twin_on_same_beams", "range_residual_p90_m")},
             "rendered_floor_static_p90_m": {
-                "real_vs_real": _get(rendered, "static", "real_vs_real", "range_residual_p90_m"),
-                "twin": _get(rendered, "static", "twin_on_same_beams", "range_residual_p90_m")},
-            "at_registered_poses_p90_m": _get(report, "range_gap", "at_registered_poses", "range_residual_p90_m")}
+                "real_vs_real": lookup(rendered, "static", "real_vs_real", "range_residual_p90_m"),
+                "twin": lookup(rendered, "static", "twin_on_same_beams", "range_residual_p90_m")},
+            "at_registered_poses_p90_m": lookup(report, "range_gap", "at_registered_poses", "range_residual_p90_m")}
 
 
 def _match_breakdown(report: dict, name: str) -> dict:
     """What the match rates of ``name`` read against: away from the dynamic beams, the
     twin against itself (its own noise), the real sensor across a small move, and the
     held-out scans at their registered poses (both ways each)."""
+    from gradedge.experiments.tools.twin_report import lookup
+
     def pair(row, a="match_rate_real_in_sim", b="match_rate_sim_in_real"):
         return None if row is None else [row.get(a), row.get(b)]
 
-    return {"away_from_dynamic": pair(_get(report, "detectors", name, "away_from_dynamic")),
-            "real_features_near_dynamic": _get(report, "detectors", name, "away_from_dynamic",
+    return {"away_from_dynamic": pair(lookup(report, "detectors", name, "away_from_dynamic")),
+            "real_features_near_dynamic": lookup(report, "detectors", name, "away_from_dynamic",
                                                "real_features_left_out"),
-            "twin_against_itself": pair(_get(report, "match_ablation", name, "twin_against_itself"),
+            "twin_against_itself": pair(lookup(report, "match_ablation", name, "twin_against_itself"),
                                         "match_rate_twin_in_again", "match_rate_again_in_twin"),
             "real_vs_real_across_a_small_move": pair(
-                _get(report, "floor", "rendered", "detectors", "detectors", name, "real_vs_real"),
+                lookup(report, "floor", "rendered", "detectors", "detectors", name, "real_vs_real"),
                 "match_rate_real_in_rendered", "match_rate_rendered_in_real"),
-            "at_registered_poses": pair(_get(report, "range_gap", "at_registered_poses", "detectors", name))}
+            "at_registered_poses": pair(lookup(report, "range_gap", "at_registered_poses", "detectors", name))}
 
 
 def _targets(report: dict) -> dict:

@@ -17,7 +17,7 @@ Only the saved file is read; a key a run does not have is shown as "—".
 
 from __future__ import annotations
 
-__all__ = ["GAP_HEADER", "DETECTOR_HEADER", "gap_rows", "detector_rows", "twin_log", "twin_text"]
+__all__ = ["GAP_HEADER", "DETECTOR_HEADER", "gap_rows", "detector_rows", "twin_log", "twin_text", "lookup"]
 
 GAP_HEADER = ["gap (held-out scans)", "twin", "target", "met", "real vs real (floor)"]
 DETECTOR_HEADER = ["detector", "features a scan real / sim", "match real→sim, sim→real",
@@ -29,7 +29,9 @@ def _f(v, d=3) -> str:
     return "—" if v is None else f"{v:.{d}f}"
 
 
-def _get(d: dict, *keys):
+def lookup(d: dict, *keys):
+    """``d[k0][k1]...`` of a saved ``twin.json``, or None where a level is missing or no
+    table (a run without the protocol or the registration, a file written by hand)."""
     for k in keys:
         if not isinstance(d, dict):
             return None
@@ -38,7 +40,7 @@ def _get(d: dict, *keys):
 
 
 def _met(twin: dict, key: str) -> tuple[str, str]:
-    t = _get(twin, "targets", key)
+    t = lookup(twin, "targets", key)
     t = t if isinstance(t, dict) else {}
     met = t.get("met")
     return str(t.get("target", "")), "yes" if met is True else "no" if met is False else "—"
@@ -51,11 +53,11 @@ def _num(v):
 
 def gap_rows(twin: dict) -> list[list[str]]:
     """The sensor's gaps of ``twin`` (a ``twin.json``), one row each (:data:`GAP_HEADER`)."""
-    rendered = _get(twin, "floor", "rendered", "real_vs_real")
+    rendered = lookup(twin, "floor", "rendered", "real_vs_real")
     rendered = rendered if isinstance(rendered, dict) else {}
     rows = [["hit agreement, balanced accuracy", f"{_f(twin.get('hit_agreement'))}, "
              f"{_f(twin.get('balanced_hit_accuracy'))}", "", "",
-             "a twin that never drops: " + ", ".join(_f(_get(twin, "never_drop_baseline", k))
+             "a twin that never drops: " + ", ".join(_f(lookup(twin, "never_drop_baseline", k))
                                                      for k in ("hit_agreement", "balanced_hit_accuracy"))],
             ["dropout AUC", _f(twin.get("dropout_auc")), *_met(twin, "dropout_auc"), ""],
             ["gaps a scan sim / real", f"{_f(twin.get('gaps_per_scan_sim'), 2)} / {_f(twin.get('gaps_per_scan_real'), 2)}",
@@ -65,9 +67,9 @@ def gap_rows(twin: dict) -> list[list[str]]:
         rows.append([label, _f(twin.get(key)), *_met(twin, key), _f(rendered.get(key))])
     # the same without the dynamic beams (people: a static map cannot have them, a real scan a
     # moment apart does): where the p90's gap comes from
-    rows.append(["range residual p90, dynamic beams left out (m)", _f(_get(twin, "range_gap", "static", "p90_m")),
-                 "", "", _f(_get(twin, "floor", "rendered", "static", "real_vs_real", "range_residual_p90_m"))])
-    rows.append(["KS of plane residuals sim vs real", _f(_get(twin, "plane_residuals", "ks_statistic"), 2), "", "", ""])
+    rows.append(["range residual p90, dynamic beams left out (m)", _f(lookup(twin, "range_gap", "static", "p90_m")),
+                 "", "", _f(lookup(twin, "floor", "rendered", "static", "real_vs_real", "range_residual_p90_m"))])
+    rows.append(["KS of plane residuals sim vs real", _f(lookup(twin, "plane_residuals", "ks_statistic"), 2), "", "", ""])
     mixed = twin.get("mixed_returns")
     mixed = mixed if isinstance(mixed, dict) else {}
     rows.append(["mixed returns beside a jump", _f(mixed.get("rate_test_sim")), "", "",
@@ -77,15 +79,15 @@ def gap_rows(twin: dict) -> list[list[str]]:
 
 def detector_rows(twin: dict) -> list[list[str]]:
     """The detectors' gaps of ``twin``, one row each (:data:`DETECTOR_HEADER`), then the ranking's τ."""
-    floor = _get(twin, "floor", "rendered", "detectors", "detectors")
+    floor = lookup(twin, "floor", "rendered", "detectors", "detectors")
     floor = floor if isinstance(floor, dict) else {}
     rows = []
     detectors = twin.get("detectors")
     for name, d in (detectors if isinstance(detectors, dict) else {}).items():
         if not isinstance(d, dict):
             continue
-        fl = _get(floor, name, "real_vs_real")
-        same = _get(floor, name, "twin_on_same_scans")
+        fl = lookup(floor, name, "real_vs_real")
+        same = lookup(floor, name, "twin_on_same_scans")
         fl, same = (x if isinstance(x, dict) else {} for x in (fl, same))
         # the floor is taken on the features a render can check: the twin's rates on those same
         # features stand beside it, not the overall ones
@@ -115,7 +117,7 @@ def detector_rows(twin: dict) -> list[list[str]]:
 
 def twin_log(twin: dict) -> str:
     """The path of the log ``twin`` was built from, as saved ("?" where it is not)."""
-    log = _get(twin, "log", "path")
+    log = lookup(twin, "log", "path")
     return str(log) if log is not None else "?"
 
 
