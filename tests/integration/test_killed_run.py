@@ -162,7 +162,10 @@ def test_a_ctrl_c_inside_a_gc_callback_still_interrupts_with_no_traceback():
         gc.callbacks.append(callback)
         try:
             gc.collect()
-            for _ in range(1000):
+            # the hook sends it again 10 ms later; on a loaded machine that may take longer,
+            # so wait up to 30 s rather than a fixed second (it once printed "not interrupted")
+            deadline = time.monotonic() + 30.0
+            while time.monotonic() < deadline:
                 time.sleep(0.001)
             print("not interrupted")
         except KeyboardInterrupt:

@@ -355,6 +355,50 @@ def test_a_sweep_on_workers_stops_with_one_line_and_resumes(tmp_path, sig, delay
     assert sorted(float(r["detector.gate"]) for r in rows) == [float(g) for g in GATES]
 
 
+class _FailingCluster:
+    """A cluster whose start fails as a nanny whose worker took a Ctrl-C does, with the
+    interrupt to this process ``signal_after`` s later (None: none comes)."""
+
+    def __init__(self, signal_after):
+        self.signal_after = signal_after
+
+    def __call__(self, *args, **kwargs):
+        import signal
+        import threading
+
+        if self.signal_after is not None:
+            main = threading.main_thread().ident
+            threading.Timer(self.signal_after, lambda: signal.pthread_kill(main, signal.SIGINT)).start()
+        raise RuntimeError("_Nanny failed to start.")
+
+
+def test_a_start_that_fails_before_its_own_interrupt_arrives_is_the_interrupt(monkeypatch):
+    # a worker takes the Ctrl-C first and fails the start; the same Ctrl-C reaches this
+    # process's handler a moment later: the interrupt is what happened (once: code 3, "bug")
+    from gradedge.experiments.tools.sweep import cluster
+
+    monkeypatch.setattr(cluster, "local_cluster", _FailingCluster(signal_after=0.1))
+    assert cluster.INTERRUPT_GRACE_S >= 0.3
+    with pytest.raises(KeyboardInterrupt):
+        with cluster.open_client(2):
+            pytest.fail("no client: the start failed")
+
+
+def test_a_cluster_that_cannot_start_is_one_line_naming_it(monkeypatch, tmp_path, capsys):
+    from gradedge.experiments.tools.sweep import cluster
+
+    monkeypatch.setattr(cluster, "local_cluster", _FailingCluster(signal_after=None))
+    with pytest.raises(cluster.ClusterStartError, match=r"the local Dask cluster did not start: RuntimeError: "
+                                                        r"_Nanny failed to start\."):
+        with cluster.open_client(2):
+            pass
+    # through the program: a user's error (exit 2, one line), not "a bug, please report it"
+    code = cli.main(["sweep", "--scene", "small", "--grid", "detector.gate=4,9", "--workers", "2", "--quiet",
+                     "--no-figures", "--out", str(tmp_path / "sw")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "gradedge: error: the local Dask cluster did not start" in err, err
+
+
 def test_a_refused_sweep_starts_no_cluster_and_leaves_no_folder(tmp_path, capsys, monkeypatch):
     # the cluster (and its workers.log) starts only once the folder is locked and checked
     from gradedge.experiments.tools.sweep import cluster

@@ -21,16 +21,19 @@ import signal
 import ssl
 import sys
 import threading
+import time
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import distributed
 
+from gradedge.errors import GradedgeError
 from gradedge.experiments.config import read_toml
 from gradedge.experiments.cpus import check_local_processes
 from gradedge.experiments.tools.sweep.spec import SweepError
 
-__all__ = ["open_client", "load_security", "local_cluster", "SECURITY_FIELDS", "CONNECT_TIMEOUT"]
+__all__ = ["open_client", "load_security", "local_cluster", "ClusterStartError", "SECURITY_FIELDS", "CONNECT_TIMEOUT",
+           "INTERRUPT_GRACE_S"]
 
 
 #: The keys of a ``--security`` file's ``[security]`` table: the fields of
@@ -81,6 +84,15 @@ def load_security(path) -> distributed.Security:
         kwargs[key] = value
     kwargs.setdefault("require_encryption", True)
     return distributed.Security(**kwargs)
+
+
+#: How long (s) a failed start of a local cluster waits for an interrupt that may have
+#: caused it (:func:`_starting_quietly`).
+INTERRUPT_GRACE_S = 0.5
+
+
+class ClusterStartError(GradedgeError):
+    """A local cluster that did not start (its workers failed, a port, the machine's limits)."""
 
 
 def _ignore_ctrl_c_in_a_worker() -> None:
@@ -201,6 +213,13 @@ def _starting_quietly(worker_log):
             yield
         except Exception as exc:  # raised below unless an interrupt came first
             failed = exc
+            # A worker that took a Ctrl-C as it started fails the start; the same Ctrl-C
+            # reaches this process too, but its handler runs only when the main thread next
+            # runs Python code (the kernel may hand the signal to another thread), which can
+            # be after the failure it caused: give it a moment before the failure counts.
+            deadline = time.monotonic() + INTERRUPT_GRACE_S
+            while not noted and time.monotonic() < deadline:
+                time.sleep(0.01)
     finally:
         if saved is not None:
             sys.stderr.flush()
@@ -219,4 +238,7 @@ def _starting_quietly(worker_log):
         elif handler in (signal.SIG_DFL, None):
             signal.raise_signal(sig)
     if failed is not None:
-        raise failed
+        # a cluster that cannot start is this machine's trouble, not a bug: one line, exit 2
+        raise ClusterStartError(f"the local Dask cluster did not start: {type(failed).__name__}: {failed}"
+                                + (f" (its workers' output: {worker_log})" if worker_log is not None else "")) \
+            from failed
