@@ -386,19 +386,29 @@ def test_a_command_of_the_cli_module_builds_its_parser_without_the_other_modules
 
 def test_only_the_program_tunes_and_freezes_the_gc(monkeypatch, capsys):
     import gc
+    import signal
+    import sys
 
     frozen, thresholds = [], []
     monkeypatch.setattr(gc, "freeze", lambda: frozen.append(True))
     monkeypatch.setattr(gc, "set_threshold", lambda *t: thresholds.append(t))
-    assert cli.main(["config", "dump"]) == 0  # called from Python: the caller lives on
-    assert frozen == [] and thresholds == []
-    monkeypatch.setattr("sys.argv", ["gradedge", "config", "dump"])
-    assert cli.main() == 0
-    assert frozen == [True] and thresholds == [cli.GC_THRESHOLDS] and "[experiment]" in capsys.readouterr().out
-    monkeypatch.setattr("sys.argv", ["gradedge", "--no-such-flag"])
-    with pytest.raises(SystemExit):
-        cli.main()
-    assert frozen == [True, True]
+    # what the program sets up for itself (an unraisable hook, a SIGTERM handler) is put
+    # back afterwards, for the tests this process runs next
+    monkeypatch.setattr(sys, "unraisablehook", sys.unraisablehook)
+    sigterm = signal.getsignal(signal.SIGTERM)
+    try:
+        assert cli.main(["config", "dump"]) == 0  # called from Python: the caller lives on
+        assert frozen == [] and thresholds == []
+        monkeypatch.setattr("sys.argv", ["gradedge", "config", "dump"])
+        assert cli.main() == 0
+        assert frozen == [True] and thresholds == [cli.GC_THRESHOLDS] and "[experiment]" in capsys.readouterr().out
+        assert signal.getsignal(signal.SIGTERM) is cli._on_sigterm
+        monkeypatch.setattr("sys.argv", ["gradedge", "--no-such-flag"])
+        with pytest.raises(SystemExit):
+            cli.main()
+        assert frozen == [True, True]
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL if sigterm is None else sigterm)
 
 
 def test_a_named_detector_takes_the_gate_set_for_it(tmp_path, fr079):
