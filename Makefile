@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 # (ASSOC_SOURCES and ASSOC_HEADERS), the protocol's (PROTOCOL_SOURCES and PROTOCOL_HEADERS) and the
 # embree backend's (EMBREE_SOURCES).
 KERNEL_C := gradedge/_kernel.c gradedge/_kernel_gradient.c gradedge/_kernel_unscented.c gradedge/_kernel_eigen3.c gradedge/_kernel_eigen3_ql.c \
-	gradedge/_kernel_planar.c gradedge/_kernel_block.c \
+	gradedge/_kernel_planar.c gradedge/_kernel_block.c gradedge/_kernel_sample.c \
 	gradedge/_kernel.h
 ASSOC_C := experiments/scoring/_assoc_order.c experiments/scoring/_assoc_search.c experiments/scoring/_assoc_core.c \
 	experiments/scoring/_assoc_module.c experiments/scoring/_assoc.h

@@ -69,7 +69,7 @@ def _x86_64_target() -> bool:
 #: header they share (a change to it rebuilds them all).
 KERNEL_SOURCES = ["gradedge/_kernel.c", "gradedge/_kernel_gradient.c", "gradedge/_kernel_unscented.c",
                   "gradedge/_kernel_eigen3.c", "gradedge/_kernel_eigen3_ql.c", "gradedge/_kernel_planar.c",
-                  "gradedge/_kernel_block.c"]
+                  "gradedge/_kernel_block.c", "gradedge/_kernel_sample.c"]
 KERNEL_HEADERS = ["gradedge/_kernel.h"]
 
 assoc_flags = list(flags)

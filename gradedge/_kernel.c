@@ -32,7 +32,6 @@ static const char *FIELD_NAMES[9] = {"index", "kind", "D", "gate", "range", "las
                                      "next_index", "next_range"};
 static PyObject *FIELDS[9];
 static PyObject *EMPTY_TUPLE = NULL;
-static PyObject *CHECK_REAL = NULL;  /* gradedge.arrays.check_real */
 static int event_direct = 0;
 static PyTypeObject KernelType;  /* defined below, with its methods */
 
@@ -225,44 +224,6 @@ PyObject *kernel_event(Kernel *s, const Ev *ev)
     return make_event(s, ev->kind, ev);
 }
 
-/* float(obj) as Detector._step does it (stream._as_float): 0 on success, -1 with the
-   exception set.  A float (numpy's float64 is one) or an int is read at once; anything
-   else must pass gradedge.arrays.check_real first, as on the Python path: float() would
-   read a bool as 1 m and a string "5" as 5 m. */
-static inline int as_double(PyObject *o, double *out)
-{
-    if (PyFloat_Check(o)) {
-        *out = PyFloat_AsDouble(o);
-        return 0;
-    }
-    if (!PyLong_Check(o) || PyBool_Check(o)) {
-        PyObject *ok = PyObject_CallFunction(CHECK_REAL, "sO", "a sample", o);
-        if (ok == NULL)
-            return -1;
-        Py_DECREF(ok);
-    }
-    PyObject *f = PyNumber_Float(o);
-    if (f == NULL) {
-        /* An integer beyond the float range is an out-of-range sample (invalid, as the
-           Python path reads it): ±inf by its sign, never an exception. */
-        if (!PyErr_ExceptionMatches(PyExc_OverflowError))
-            return -1;
-        PyErr_Clear();
-        PyObject *zero = PyLong_FromLong(0);
-        if (zero == NULL)
-            return -1;
-        int positive = PyObject_RichCompareBool(o, zero, Py_GT);
-        Py_DECREF(zero);
-        if (positive < 0)
-            return -1;
-        *out = positive ? INFINITY : -INFINITY;
-        return 0;
-    }
-    *out = PyFloat_AS_DOUBLE(f);
-    Py_DECREF(f);
-    return 0;
-}
-
 /* Build the event of a step and append it to ``events``; -1 with an exception set. */
 static int append_event(Kernel *self, int kind, Ev *ev, PyObject *events)
 {
@@ -306,7 +267,7 @@ static PyObject *Kernel_update(Kernel *self, PyObject *const *stack, Py_ssize_t 
     double z, var;
     if (check_ready(self) < 0)
         return NULL;
-    if (as_double(args[0], &z) < 0 || as_double(args[1], &var) < 0) {
+    if (kernel_as_double(args[0], &z) < 0 || kernel_as_double(args[1], &var) < 0) {
         if (PyErr_ExceptionMatches(PyExc_TypeError) || PyErr_ExceptionMatches(PyExc_ValueError)) {
             PyErr_Clear();
             PyErr_Format(PyExc_ValueError, "range and variance must be numbers, got %R and %R", args[0], args[1]);
@@ -515,12 +476,7 @@ PyMODINIT_FUNC PyInit__kernel(void)
     Py_DECREF(events);
     if (EventType == NULL)
         return NULL;
-    PyObject *arrays = PyImport_ImportModule("gradedge.arrays");
-    if (arrays == NULL)
-        return NULL;
-    CHECK_REAL = PyObject_GetAttrString(arrays, "check_real");
-    Py_DECREF(arrays);
-    if (CHECK_REAL == NULL)
+    if (kernel_sample_init() < 0)
         return NULL;
     KIND_GRADIENT = PyUnicode_InternFromString("gradient");
     KIND_GAP = PyUnicode_InternFromString("gap");

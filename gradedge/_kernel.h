@@ -1,6 +1,6 @@
 /* gradedge._kernel: what its source files share.
  *
- * The extension is one module built from six files (setup.py's KERNEL_SOURCES):
+ * The extension is one module built from eight files (setup.py's KERNEL_SOURCES):
  *   _kernel.c            the module, the Kernel type and the stream (gradedge.stream.
  *                        Detector's sample index, validity, gap/resume), events, traces;
  *   _kernel_gradient.c   GradientEdgeDetector: prediction (Eqs. 2-7), the gate
@@ -14,7 +14,8 @@
  *   _kernel_planar.c     PlanarEdgeDetector: Eq. 1 as a two-state EKF;
  *   _kernel_block.c      feed_block and Block: every ring of a multi-beam block
  *                        (gradedge.multiring) in one call without the GIL, on one
- *                        thread or shared among several.
+ *                        thread or shared among several;
+ *   _kernel_sample.c     a sample of Kernel.update read as the Python path reads it.
  * This header holds the state (Kernel), the plain-number event and trace row, the
  * helpers more than one file needs (gradedge.model.plane_and_gradient among them),
  * and the functions one file calls in another.
@@ -194,6 +195,12 @@ KERNEL_INTERNAL int kernel_usable(PyObject *o);
 KERNEL_INTERNAL Py_ssize_t kernel_stream(Kernel *s, const char *r, Py_ssize_t rs, const char *v, Py_ssize_t vs,
                                          Py_ssize_t n, Ev *out);
 KERNEL_INTERNAL PyObject *kernel_event(Kernel *s, const Ev *ev);
+
+/* _kernel_sample.c: kernel_sample_init, at the module's init (-1 with an exception set);
+ * kernel_as_double, one sample as Python's float() of it once gradedge.arrays.check_real
+ * has passed it: 0, or -1 with an exception set. */
+KERNEL_INTERNAL int kernel_sample_init(void);
+KERNEL_INTERNAL int kernel_as_double(PyObject *o, double *out);
 
 /* _kernel_block.c: the module function feed_block(kernels, ranges, variances) and the
  * type Block (the same work shared among threads). */

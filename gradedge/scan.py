@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from gradedge.arrays import real_array
+from gradedge.arrays import check_real, is_real, real_array
 
 __all__ = ["Scan"]
 
@@ -114,10 +114,13 @@ class Scan:
         if self.object_id is not None:
             object.__setattr__(self, "object_id", _vector("object_id", self.object_id, n, np.int64))
         if self.hit_normal is not None:
-            normals = np.asarray(self.hit_normal, dtype=np.float64)
+            normals = real_array("hit_normal", self.hit_normal)
             if normals.shape != (n, 3):
                 raise ValueError(f"hit_normal must have shape ({n}, 3), got {normals.shape}")
             object.__setattr__(self, "hit_normal", _read_only(normals))
+        for name in ("angle_increment", "angle_min", "elevation", "range_min", "range_max", "time_increment",
+                     "scan_time"):
+            check_real(name, getattr(self, name))  # float() would take "50" and True
         gamma = float(self.angle_increment)
         if not (math.isfinite(gamma) and gamma > 0.0):
             raise ValueError(f"angle_increment must be a finite angle > 0 rad, got {self.angle_increment!r}")
@@ -132,6 +135,8 @@ class Scan:
         for name in ("pose", "origin"):
             value = getattr(self, name)
             if value is not None:
+                if isinstance(value, (str, bytes)) or not all(is_real(v) for v in value):
+                    raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
                 vec = tuple(float(v) for v in value)
                 if len(vec) != 3 or not all(math.isfinite(v) for v in vec):
                     raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")

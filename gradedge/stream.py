@@ -67,7 +67,7 @@ import os
 
 import numpy as np
 
-from gradedge.arrays import check_real, real_array
+from gradedge.arrays import check_real, real_array, real_type
 from gradedge.errors import GradedgeError, PluginError
 from gradedge.events import BREAK_KINDS, FEATURE_KINDS, STREAM_KINDS, DetectionResult, Event, Trace
 
@@ -109,9 +109,11 @@ def validate_config(angle_increment, gate, range_min, range_max) -> tuple[float,
     values = {}
     for name, value in (("angle_increment", angle_increment), ("gate", gate),
                         ("range_min", range_min), ("range_max", range_max)):
+        if isinstance(value, (bool, np.bool_)):  # float() would take True as 1 (a number's text, "9", is 9)
+            raise ValueError(f"{name} must be a number, got {value!r}")
         try:
             values[name] = float(value)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise ValueError(f"{name} must be a number, got {value!r}") from None
     gamma = values["angle_increment"]
     if not (0.0 < gamma < math.pi / 6):
@@ -131,15 +133,23 @@ def _failure(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
+#: The types other than float and int whose samples :func:`_as_float` has checked once.
+_REAL_TYPES: set = set()
+
+
 def _as_float(x) -> float:
     """``float(x)``; an integer beyond the float range (``10**400``) is ±inf by its sign
     — an out-of-range, invalid sample — rather than an ``OverflowError``.  What is no
-    real number (a bool, a string, a complex value) is a ``TypeError``: ``float("5")``
-    would read a string as 5 m."""
+    real number (a bool, a string, a complex value: :func:`gradedge.arrays.is_real`)
+    is a ``GradedgeError``, which :meth:`Detector._step` reports: ``float("5")`` would
+    read a string as 5 m."""
     if type(x) is float:  # the samples of feed and run (tolist): no check to pay
         return x
-    if not isinstance(x, (float, int)) or isinstance(x, bool):  # numpy's float64 is a float
+    t = type(x)
+    if t not in _REAL_TYPES and (not isinstance(x, (float, int)) or isinstance(x, bool)):  # np.float64 is a float
         check_real("a sample", x)
+        if real_type(t):  # its verdict is its type's: asked once (as the compiled kernel does)
+            _REAL_TYPES.add(t)
     try:
         return float(x)
     except OverflowError:

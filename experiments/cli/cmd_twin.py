@@ -32,7 +32,7 @@ def _p90_breakdown(report: dict) -> dict:
     rendered = lookup(report, "floor", "rendered")
     return {"static_beams_p90_m": lookup(report, "range_gap", "static", "p90_m"),
             "dynamic_share_of_returns": lookup(report, "dynamic_beams", "share_of_returns"),
-            "dynamic_returns_seen_through": lookup(report, "dynamic_beams", "seen_through_by_the_build_half",
+            "dynamic_returns_seen_through_share": lookup(report, "dynamic_beams", "seen_through_by_the_build_half",
                                                  "dynamic_returns"),
             "rendered_floor_p90_m": {"real_vs_real": lookup(rendered, "real_vs_real", "range_residual_p90_m"),
                                      "twin": lookup(rendered, "twin_on_same_beams", "range_residual_p90_m")},
@@ -52,7 +52,7 @@ def _match_breakdown(report: dict, name: str) -> dict:
         return None if row is None else [row.get(a), row.get(b)]
 
     return {"away_from_dynamic": pair(lookup(report, "detectors", name, "away_from_dynamic")),
-            "real_features_near_dynamic": lookup(report, "detectors", name, "away_from_dynamic",
+            "real_features_near_dynamic_share": lookup(report, "detectors", name, "away_from_dynamic",
                                                "real_features_left_out"),
             "twin_against_itself": pair(lookup(report, "match_ablation", name, "twin_against_itself"),
                                         "match_rate_twin_in_again", "match_rate_again_in_twin"),

@@ -192,8 +192,12 @@ def t_central(t: float, nu: int) -> float:
     power ν − 2 (ν = 1: 2θ/π); for even ν sin θ Σ b_j, b_0 = 1, b_j = b_{j−1} · (2j − 1)/(2j)
     · cos² θ up to the power ν − 2.  ν terms at most, all positive: exact to rounding, with
     no special function (the default run imports no scipy)."""
-    if nu < 1 or int(nu) != nu:
+    if isinstance(nu, bool) or not isinstance(nu, (int, float, np.integer, np.floating)) or not nu >= 1 \
+            or nu != int(nu):
         raise ValueError(f"degrees of freedom must be a whole number >= 1, got {nu!r}")
+    nu = int(nu)
+    if math.isnan(t):
+        return math.nan
     if t == math.inf:
         return 1.0
     theta = math.atan(t / math.sqrt(nu))
@@ -256,10 +260,10 @@ def two_sided_p(k: float, boots, units: int) -> float:
     with n − 1 degrees of freedom (as the interval's) of k / SE, 1 − :func:`t_central`,
     so that p < 0.05 exactly where the 95 % interval excludes 0.  A bootstrap's own tail
     count would be as narrow as its percentiles at few windows (:func:`interval`): it
-    once gave p 0.02 beside an interval holding 0.  SE 0: p 1 for k 0, else 0; an SE
-    that is no finite number (the interval's bounds are then NaN): None."""
+    once gave p 0.02 beside an interval holding 0.  SE 0: p 1 for k 0, else 0; a k or
+    an SE that is no finite number (the interval's bounds are then NaN): None."""
     se = _standard_error(boots, units)
-    if not math.isfinite(se):
+    if not math.isfinite(se) or not math.isfinite(k):
         return None
     if se == 0.0:
         return 1.0 if k == 0.0 else 0.0

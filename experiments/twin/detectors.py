@@ -109,10 +109,10 @@ def feature_gap(scans, real: np.ndarray, sim: np.ndarray, names=DETECTORS, seed:
                      "match_rate_own_sim_in_real": _match_share(_own(fs), fr)}
         if dynamic is not None:
             ar, as_ = away_from(fr, dynamic), away_from(fs, dynamic)
-            kept = sum(i.size for i, _ in ar)
+            kept, total = sum(i.size for i, _ in ar), sum(i.size for i, _ in fr)
             out[name]["away_from_dynamic"] = {
                 "match_rate_real_in_sim": _match_share(ar, fs), "match_rate_sim_in_real": _match_share(as_, fr),
-                "real_features_left_out": 1.0 - kept / max(1, sum(i.size for i, _ in fr))}
+                "real_features_left_out": 1.0 - kept / total if total else None}
     return out
 
 

@@ -392,6 +392,15 @@ def test_a_cluster_that_cannot_start_is_one_line_naming_it(monkeypatch, tmp_path
                                                         r"_Nanny failed to start\."):
         with cluster.open_client(2):
             pass
+    # a bug while the cluster starts stays a bug (its own exception), not a "did not start"
+    def broken(*a, **k):
+        raise TypeError("a bug")
+
+    monkeypatch.setattr(cluster, "local_cluster", broken)
+    with pytest.raises(TypeError, match="a bug"):
+        with cluster.open_client(2):
+            pass
+    monkeypatch.setattr(cluster, "local_cluster", _FailingCluster(signal_after=None))
     # through the program: a user's error (exit 2, one line), not "a bug, please report it"
     code = cli.main(["sweep", "--scene", "small", "--grid", "detector.gate=4,9", "--workers", "2", "--quiet",
                      "--no-figures", "--out", str(tmp_path / "sw")])

@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+import gradedge as ge
 import gradedge.io as gio
 from gradedge.experiments import cli
 from gradedge.experiments.pipeline.run import ProtocolSettings
@@ -142,6 +143,23 @@ def test_features_away_from_flagged_beams_by_hand():
     got = away_from(features, beams)
     assert got[0][0].tolist() == [0, 4, 10, 11]  # 5 and 9 are within 2 beams of 7
     assert got[1][0].tolist() == [3] and got[1][1].tolist() == [False]
+
+
+def test_no_features_leave_no_share_left_out():
+    from gradedge.experiments.twin import detectors
+
+    class Scans:  # two scans of 8 beams where a detector finds nothing
+        def __len__(self):
+            return 2
+
+        def scan(self, k, ranges):
+            return ge.Scan(ranges=ranges, variances=np.full(8, 1e-4), angle_min=0.0, angle_increment=0.01,
+                           range_min=0.0, range_max=50.0)
+
+    flat = np.full((2, 8), 5.0)
+    rows = detectors.feature_gap(Scans(), flat, flat, names=("range_jump",), dynamic=np.ones((2, 8), dtype=bool))
+    away = rows["range_jump"]["away_from_dynamic"]
+    assert away["real_features_left_out"] is None and away["match_rate_real_in_sim"] is None
 
 
 def test_seen_through_needs_the_grid_and_reads_its_cells(room_log):

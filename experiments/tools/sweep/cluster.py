@@ -211,7 +211,7 @@ def _starting_quietly(worker_log):
             os.close(fd)
         try:
             yield
-        except Exception as exc:  # raised below unless an interrupt came first
+        except (OSError, RuntimeError, TimeoutError) as exc:  # a start that failed (anything else is a bug)
             failed = exc
             # A worker that took a Ctrl-C as it started fails the start; the same Ctrl-C
             # reaches this process too, but its handler runs only when the main thread next

@@ -288,8 +288,9 @@ def test_the_t_quantile_and_tail_two_ways():
     assert t975(1) == pytest.approx(math.tan(0.475 * math.pi), rel=1e-13)  # the Cauchy's, by hand
     assert t975(2) == pytest.approx(math.sqrt(2.0 / (1.0 / 0.95**2 - 1.0)), rel=1e-13)  # sinθ = 0.95
     assert t975(30) == pytest.approx(2.042, abs=5e-4) and 1.96 < t975(10**4) < t975(63) < 2.0
-    assert t_central(math.inf, 5) == 1.0
-    for bad in (0, -1, 2.5):
+    assert t_central(math.inf, 5) == 1.0 and math.isnan(t_central(math.nan, 5)) and math.isnan(t_central(math.nan, 1))
+    assert t_central(2.0, 5.0) == t_central(2.0, np.int64(5)) == t_central(2.0, np.float64(5)) == t_central(2.0, 5)
+    for bad in (0, -1, 2.5, math.nan, True, "5", None):
         with pytest.raises(ValueError, match="degrees of freedom"):
             t_central(1.0, bad)
 
@@ -309,6 +310,7 @@ def test_the_paired_p_value_is_the_intervals_t_test():
         z = abs(k) / se3
         assert two_sided_p(k, boots, 3) == pytest.approx(1.0 - z / math.sqrt(2.0 + z * z), rel=1e-9, abs=1e-15)
     assert two_sided_p(0.0, np.zeros(5), 4) == 1.0 and two_sided_p(0.2, np.zeros(5), 4) == 0.0
+    assert two_sided_p(math.nan, boots, 5) is None  # once 0.0: "significant"
     with np.errstate(invalid="ignore"):  # an SE that is no number says nothing
         assert two_sided_p(0.1, np.array([0.1, np.inf]), 5) is None
     # p < 0.05 where, and only where, the 95 % interval excludes 0, at every number of windows
