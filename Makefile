@@ -18,14 +18,20 @@ PROTOCOL_C := experiments/scoring/_protocol_core.c experiments/scoring/_protocol
 EMBREE_C := sim/_embree_hits.c
 
 $(STAMP): pyproject.toml setup.py $(KERNEL_C) $(ASSOC_C) $(PROTOCOL_C) $(EMBREE_C)
-	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	test -x $(BIN)/python || $(PYTHON) -m venv --without-pip $(VENV)
 	@# -qq: setuptools' notes on an editable install (a block of text on every install) are
 	@# not news to a user; errors still print
 	@# a current pip first: the pip a venv starts with (23.x on Python 3.11) spends ~5 s of
 	@# the install matching every wheel's tags of a large index; a current one, ~1 s to fetch,
 	@# resolves the same set in a third of that; and the build backend the project names
 	@# (pyproject's build-system), so pip builds in this venv, not in a fresh one each time
-	@# (no --upgrade: once they are there, a rebuild of the stamp asks no index for them)
+	@# (no --upgrade: once they are there, a rebuild of the stamp asks no index for them).
+	@# The machine's own pip puts them into the new venv (--python, pip >= 22.3: 2 s, where
+	@# the venv's bundled pip, installed and then replaced, took 4); where it cannot, the
+	@# bundled one (ensurepip) does
+	$(BIN)/python -m pip --version > /dev/null 2>&1 \
+		|| $(PYTHON) -m pip --python $(BIN)/python install -qq --disable-pip-version-check 'pip>=24' 'setuptools>=77' 2> /dev/null \
+		|| $(BIN)/python -m ensurepip > /dev/null
 	$(BIN)/python -m pip install -qq --disable-pip-version-check 'pip>=24' 'setuptools>=77'
 	$(BIN)/python -m pip install -qq --disable-pip-version-check --no-compile --no-build-isolation -e '.[dev]'
 	@# byte-compile what was installed on every core (pip compiles file by file: 12 s against 7),
