@@ -35,7 +35,7 @@ __all__ = ["Scan"]
 def _vector(name: str, value: Any, n: int | None, dtype=np.float64) -> np.ndarray:
     """``value`` as a read-only 1-D array: a view of it when it is one already (the
     caller's array stays writable), else a new array."""
-    arr = real_array(name, value, dtype) if np.dtype(dtype).kind in "iuf" else np.asarray(value, dtype=dtype)
+    arr = real_array(name, value, dtype)
     if arr.ndim != 1:
         raise ValueError(f"{name} must be a 1-D array, got shape {arr.shape}")
     if n is not None and arr.shape[0] != n:
