@@ -70,11 +70,23 @@ def log_progress(desc, quiet):
         yield step
 
 
-def read_options(args, base=None):
+def read_options(args, base=None, log=None):
+    """The log-reading flags (--range-sigma, --topic, --pose-topic, --lenient) over
+    ``base``; with ``log`` (its path), --topic and --pose-topic refused at once for a log
+    that is no ROS bag (read later, they fail where they are first used, named by what
+    used them)."""
     from gradedge.experiments.sources.log_config import ReadOptions
 
     from gradedge.experiments.config import ConfigError
 
+    if log is not None:
+        from pathlib import Path
+
+        import gradedge.io as gio
+
+        for flag, value in (("--topic", args.topic), ("--pose-topic", args.pose_topic)):
+            if value is not None and Path(str(log)).exists() and not gio.is_rosbag(log):
+                raise ValueError(f"{flag}: only for ROS bags; {log} is read as a CARMEN log")
     base = base if base is not None else ReadOptions()
     changes = {"range_sigma": args.range_sigma, "topic": args.topic, "pose_topic": args.pose_topic,
                "lenient": True if args.lenient else None}

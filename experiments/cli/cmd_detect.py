@@ -32,7 +32,7 @@ def cmd_detect_log(args) -> int:
     from gradedge.experiments.results import RunDir
 
     detector = _detector_config(args)
-    read = read_options(args)
+    read = read_options(args, log=args.file)
     with RunDir(args.out, f"detect_{Path(args.file).stem}_{detector.name}", kind="detect") as run:
         with log_progress("detect", args.quiet) as step:
             # the rows go to events.csv as the scans are detected: memory does not grow with the log

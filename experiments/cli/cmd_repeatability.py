@@ -73,7 +73,7 @@ def run_config_of(args, *, default_scene: str | None = None, default_sensor: str
     if config.kind == "log":
         config = config.replace(windows={"spacing": args.spacing, "window": getattr(args, "window", None),
                                          "stride": getattr(args, "stride", None), "max_windows": args.max_windows})
-        config = dataclasses.replace(config, read=read_options(args, config.read))
+        config = dataclasses.replace(config, read=read_options(args, config.read, log=log))
     try:  # the scene's resolved path and content, as saved; refused when no longer what a saved config ran
         return config.pinned()
     except ConfigError as exc:

@@ -6,6 +6,8 @@ self-contained ``report.html`` into ``--out``'s folder.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from gradedge.experiments.cli.cli_helpers import echo
 
 __all__ = ["add_parser", "cmd_report"]
@@ -16,6 +18,12 @@ def cmd_report(args) -> int:
     from gradedge.experiments.tools.report import comparison, load_run, report_text, write_report
 
     runs = [load_run(p) for p in args.runs]
+    seen = {}
+    for given, r in zip(args.runs, runs):  # the same folder twice would be compared with itself
+        folder = Path(r.path).resolve()
+        if folder in seen:
+            raise ValueError(f"{given}: the same run as {seen[folder]} ({folder}); give each run once")
+        seen[folder] = given
     pairs = comparison(runs)
     with RunDir(args.out, "report" if len(runs) > 1 else f"report_{runs[0].name}", kind="report") as run_dir:
         write_report(runs, pairs, run_dir.path)

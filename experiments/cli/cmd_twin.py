@@ -9,83 +9,19 @@ to ``twin.json`` in the run's folder, beside the scene (``twin_scene.toml``,
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from gradedge.experiments.cli.cli_helpers import echo, fmt, log_arguments, read_options
 
-__all__ = ["add_parser", "cmd_twin", "twin_run", "TARGETS"]
-
-#: The issue's targets on the shared log: key -> (comparison, value).
-TARGETS = {"range_residual_median_m": ("<=", 0.025), "range_residual_p90_m": ("<=", 0.20),
-           "dropout_auc": (">=", 0.85)}
-#: Features per scan within this share of the real ones; match rates at least this, both ways.
-FEATURES_TOLERANCE = 0.10
-MATCH_TARGET = 0.85
-MATCH_DETECTORS = ("range_jump", "gradient")
-
-
-def _p90_breakdown(report: dict) -> dict:
-    """Where the 90th percentile of the range residual comes from: the static world, and
-    the dynamic beams no map of it can have (twin.json's own numbers, gathered)."""
-    from gradedge.experiments.tools.twin_report import lookup
-
-    rendered = lookup(report, "floor", "rendered")
-    return {"static_beams_p90_m": lookup(report, "range_gap", "static", "p90_m"),
-            "dynamic_share_of_returns": lookup(report, "dynamic_beams", "share_of_returns"),
-            "dynamic_returns_seen_through_share": lookup(report, "dynamic_beams", "seen_through_by_the_build_half",
-                                                 "dynamic_returns"),
-            "rendered_floor_p90_m": {"real_vs_real": lookup(rendered, "real_vs_real", "range_residual_p90_m"),
-                                     "twin": lookup(rendered, "twin_on_same_beams", "range_residual_p90_m")},
-            "rendered_floor_static_p90_m": {
-                "real_vs_real": lookup(rendered, "static", "real_vs_real", "range_residual_p90_m"),
-                "twin": lookup(rendered, "static", "twin_on_same_beams", "range_residual_p90_m")},
-            "at_registered_poses_p90_m": lookup(report, "range_gap", "at_registered_poses", "range_residual_p90_m")}
-
-
-def _match_breakdown(report: dict, name: str) -> dict:
-    """What the match rates of ``name`` read against: away from the dynamic beams, the
-    twin against itself (its own noise), the real sensor across a small move, and the
-    held-out scans at their registered poses (both ways each)."""
-    from gradedge.experiments.tools.twin_report import lookup
-
-    def pair(row, a="match_rate_real_in_sim", b="match_rate_sim_in_real"):
-        return None if row is None else [row.get(a), row.get(b)]
-
-    return {"away_from_dynamic": pair(lookup(report, "detectors", name, "away_from_dynamic")),
-            "real_features_near_dynamic_share": lookup(report, "detectors", name, "away_from_dynamic",
-                                               "real_features_left_out"),
-            "twin_against_itself": pair(lookup(report, "match_ablation", name, "twin_against_itself"),
-                                        "match_rate_twin_in_again", "match_rate_again_in_twin"),
-            "real_vs_real_across_a_small_move": pair(
-                lookup(report, "floor", "rendered", "detectors", "detectors", name, "real_vs_real"),
-                "match_rate_real_in_rendered", "match_rate_rendered_in_real"),
-            "at_registered_poses": pair(lookup(report, "range_gap", "at_registered_poses", "detectors", name))}
-
-
-def _targets(report: dict) -> dict:
-    out = {}
-    for key, (op, goal) in TARGETS.items():
-        v = report.get(key)
-        out[key] = {"target": f"{op} {goal}", "value": v,
-                    "met": None if v is None else bool(v <= goal if op == "<=" else v >= goal)}
-    out["range_residual_p90_m"]["breakdown"] = _p90_breakdown(report)
-    for name, row in report.get("detectors", {}).items():
-        ratio = row.get("features_ratio_sim_to_real")
-        out[f"{name}.features_per_scan"] = {"target": f"within {FEATURES_TOLERANCE:.0%} of real", "value": ratio,
-                                            "met": None if ratio is None else bool(abs(ratio - 1) <= FEATURES_TOLERANCE)}
-        if name in MATCH_DETECTORS:
-            a, b = row.get("match_rate_real_in_sim"), row.get("match_rate_sim_in_real")
-            out[f"{name}.match_rate"] = {"target": f">= {MATCH_TARGET} both ways", "value": [a, b],
-                                         "met": None if a is None or b is None else bool(min(a, b) >= MATCH_TARGET),
-                                         "breakdown": _match_breakdown(report, name)}
-    return out
-
+__all__ = ["add_parser", "cmd_twin", "twin_run"]
 
 def twin_run(path, folder: Path, read, resolution: float = 0.03, seed: int = 0, backend: str = "pybullet",
              settings=None, protocol: bool = True, max_scans: int | None = None, registered: bool = True):
     """Build the twin of ``path`` into ``folder`` and measure the gap; returns (twin, report)."""
     from gradedge.experiments.twin import detectors
     from gradedge.experiments.twin.build import build_twin
+    from gradedge.experiments.twin.targets import MATCH_DETECTORS, targets
 
     twin = build_twin(path, folder, read, resolution, seed, backend, max_scans, registered, protocol=protocol)
     report = twin.report
@@ -108,7 +44,7 @@ def twin_run(path, folder: Path, read, resolution: float = 0.03, seed: int = 0, 
             report["detectors"][name].update(row)
         report["protocol"] = pg.pop("protocol")
         report.update(pg)
-    report["targets"] = _targets(report)
+    report["targets"] = targets(report)
     return twin, report
 
 
@@ -137,10 +73,14 @@ def _write(twin, report: dict, folder: Path, args) -> None:
             w.writerow([int(twin.test.index[k]), *(repr(float(v)) for v in twin.test.poses[k]),
                         repr(float(twin.test.origins[k, 0])), repr(float(twin.test.origins[k, 1])),
                         repr(float(twin.test.headings[k]))])
-    (folder / "config.toml").write_text(dump_toml({"twin": {
-        "log": str(args.log), "resolution": args.resolution, "seed": args.seed, "backend": args.backend,
-        "protocol": not args.no_protocol, "quick": bool(args.quick), "register": not args.no_register}}),
-        encoding="utf-8")
+    # every option of the run (a flag left at its default is written as that default)
+    twin_table = {"log": str(Path(args.log).resolve()), "resolution": args.resolution, "seed": args.seed,
+                  "backend": args.backend, "protocol": not args.no_protocol, "quick": bool(args.quick),
+                  "register": not args.no_register, "figure": not args.no_figure, "lenient": bool(args.lenient),
+                  "range_sigma": "auto" if args.range_sigma is None else args.range_sigma}
+    twin_table.update({k: v for k, v in (("max_scans", args.max_scans), ("topic", args.topic),
+                                          ("pose_topic", args.pose_topic)) if v is not None})
+    (folder / "config.toml").write_text(dump_toml({"twin": twin_table}), encoding="utf-8")
     if not args.no_figure:
         from gradedge.experiments.twin.figure import twin_scan_view
         from gradedge.experiments.viz.twin_plot import plot_twin_scan
@@ -154,18 +94,25 @@ def cmd_twin(args) -> int:
     from gradedge.experiments.pipeline.run import ProtocolSettings
     from gradedge.experiments.results import RunDir
 
+    from gradedge.experiments.config import MAX_SEED
+
+    if not 0 <= args.seed <= MAX_SEED:  # before the log is read, as the other commands check it
+        raise ValueError(f"--seed: expected a whole number from 0 to 2**63 - 1, got {args.seed}")
     if not Path(args.log).exists():
         raise ValueError(f"{args.log}: no such file (expected a CARMEN log or a ROS bag with poses)")
     if args.max_scans is not None and args.max_scans < 4:
         raise ValueError(f"--max-scans {args.max_scans}: expected at least 4 (two halves of at least two posed scans)")
     settings = (ProtocolSettings(eps_m=(0.2,), counts=(20,), draws=30, bootstrap=200) if args.quick
                 else ProtocolSettings())
-    read = read_options(args)
+    read = read_options(args, log=args.log)
     with RunDir(args.out, f"twin_{Path(args.log).stem}", kind="twin") as run:
         twin, report = twin_run(args.log, run.path, read, args.resolution, args.seed, args.backend, settings,
                                 not args.no_protocol, args.max_scans, not args.no_register)
         _write(twin, report, run.path, args)
     r = report
+    if r["log"].get("skipped"):
+        print(f"gradedge: warning: {args.log}: {r['log']['skipped']} bad line(s) skipped (--lenient), listed in "
+              f"twin.json (log.skipped_lines); every later scan moves between the halves", file=sys.stderr)
     echo(f"twin of {args.log}: {r['log']['build_scans']} scans build, {r['log']['test_scans']} held out; "
          f"{r['map']['walls']} walls")
     echo(f"returns: agreement {fmt(r['hit_agreement'], 3)}, balanced {fmt(r['balanced_hit_accuracy'], 3)}, "
@@ -177,7 +124,8 @@ def cmd_twin(args) -> int:
              f", match {fmt(row['match_rate_real_in_sim'])}/{fmt(row['match_rate_sim_in_real'])}"
              + (f", kappa real {fmt(row['kappa_real'])} sim {fmt(row['kappa_sim'])}" if "kappa_real" in row else ""))
     if "kendall_tau" in r:
-        echo(f"kendall tau {fmt(r['kendall_tau'])} {r['kendall_tau_ci95']}")
+        lo, hi = r["kendall_tau_ci95"]
+        echo(f"kendall tau {fmt(r['kendall_tau'])} [{fmt(lo)}, {fmt(hi)}]")
     echo(f"-> {run.final / 'twin.json'}")
     return 0
 
@@ -188,13 +136,14 @@ def add_parser(subparsers):
                                            "the sim-to-real gap on the held-out odd scans")
     p.add_argument("log", help="a CARMEN log or ROS bag whose scans have poses")
     p.add_argument("--out", default="results", help="results folder (default results/)")
-    p.add_argument("--resolution", type=float, default=0.03, help="map cell size (m, default 0.03)")
+    p.add_argument("--resolution", type=float, default=0.03, help="map cell size (m, 0.005-1, default 0.03)")
     p.add_argument("--seed", type=int, default=0, help="seed of the twin's noise and dropouts (default 0)")
     p.add_argument("--backend", default="pybullet", choices=["pybullet", "embree"], help="ray casting")
     p.add_argument("--max-scans", type=int, help="read at most this many scans")
     p.add_argument("--quick", action="store_true", help="the protocol's headline cell only, 30 draws, 200 "
                                                         "bootstrap resamples (the default: its full table)")
-    p.add_argument("--no-protocol", action="store_true", help="no kappa and no ranking (the protocol runs)")
+    p.add_argument("--no-protocol", action="store_true", help="no kappa and no ranking (default: the protocol "
+                                                              "scores both halves)")
     p.add_argument("--no-register", action="store_true", help="map the build scans at the log's poses as they are "
                                                               "(default: registered to a first map, then mapped again)")
     p.add_argument("--no-figure", action="store_true", help="no twin_scan.png")

@@ -92,6 +92,9 @@ def load_run(path) -> SavedRun:
         if not isinstance(twin, dict):
             raise ConfigError(f"not a twin.json (a JSON object of gaps expected, got {type(twin).__name__})",
                               file=str(twin_path))
+        from gradedge.experiments.twin.targets import check_twin
+
+        check_twin(twin, twin_path)  # numbers a run can give, or one line naming the key
         metrics, tables = {}, None
     else:
         metrics, tables = load_metrics(p), load_run_tables(folder)  # these check the run is complete

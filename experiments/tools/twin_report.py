@@ -17,7 +17,9 @@ Only the saved file is read; a key a run does not have is shown as "—".
 
 from __future__ import annotations
 
-__all__ = ["GAP_HEADER", "DETECTOR_HEADER", "gap_rows", "detector_rows", "twin_log", "twin_text", "lookup"]
+from gradedge.experiments.twin.targets import lookup, targets
+
+__all__ = ["GAP_HEADER", "DETECTOR_HEADER", "gap_rows", "detector_rows", "twin_log", "twin_text"]
 
 GAP_HEADER = ["gap (held-out scans)", "twin", "target", "met", "real vs real (floor)"]
 DETECTOR_HEADER = ["detector", "features a scan real / sim", "match real→sim, sim→real",
@@ -29,19 +31,12 @@ def _f(v, d=3) -> str:
     return "—" if v is None else f"{v:.{d}f}"
 
 
-def lookup(d: dict, *keys):
-    """``d[k0][k1]...`` of a saved ``twin.json``, or None where a level is missing or no
-    table (a run without the protocol or the registration, a file written by hand)."""
-    for k in keys:
-        if not isinstance(d, dict):
-            return None
-        d = d.get(k)
-    return d
 
 
 def _met(twin: dict, key: str) -> tuple[str, str]:
-    t = lookup(twin, "targets", key)
-    t = t if isinstance(t, dict) else {}
+    """(target, met) of ``key``, recomputed from the file's own numbers (never the saved
+    "met", which a hand-edited value would contradict)."""
+    t = targets(twin).get(key, {})
     met = t.get("met")
     return str(t.get("target", "")), "yes" if met is True else "no" if met is False else "—"
 
@@ -101,13 +96,23 @@ def detector_rows(twin: dict) -> list[list[str]]:
             lo, hi = ci if isinstance(ci, (list, tuple)) and len(ci) == 2 else (None, None)
             return "—" if k is None else f"{k:.3f} [{_f(lo)}, {_f(hi)}]"
 
+        # each detector's targets beside its numbers, as the sensor's gaps have theirs
+        features = f"{_f(d.get('features_per_scan_real'), 1)} / {_f(d.get('features_per_scan_sim'), 1)}"
+        target, met = _met(twin, f"{name}.features_per_scan")
+        if met != "—":
+            features += f" ({target}: {met})"
         match = f"{_f(d.get('match_rate_real_in_sim'), 2)}, {_f(d.get('match_rate_sim_in_real'), 2)}"
+        notes = []
+        target, met = _met(twin, f"{name}.match_rate")
+        if met != "—":
+            notes.append(f"{target}: {met}")
         away = d.get("away_from_dynamic")
         if isinstance(away, dict):  # a person's edges are real features no static map has
-            match += (f" (away from dynamic beams: {_f(away.get('match_rate_real_in_sim'), 2)}, "
-                      f"{_f(away.get('match_rate_sim_in_real'), 2)})")
-        rows.append([name, f"{_f(d.get('features_per_scan_real'), 1)} / {_f(d.get('features_per_scan_sim'), 1)}",
-                     match, fl_text, kappa("real"), kappa("sim")])
+            notes.append(f"away from dynamic beams: {_f(away.get('match_rate_real_in_sim'), 2)}, "
+                         f"{_f(away.get('match_rate_sim_in_real'), 2)}")
+        if notes:
+            match += f" ({'; '.join(notes)})"
+        rows.append([name, features, match, fl_text, kappa("real"), kappa("sim")])
     tau, ci = _num(twin.get("kendall_tau")), twin.get("kendall_tau_ci95")
     lo, hi = ci if isinstance(ci, (list, tuple)) and len(ci) == 2 else (None, None)
     if tau is not None:

@@ -110,7 +110,8 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
         "log": {"path": str(path), "scans": len(scans), "beams": scans.n_beams, "build_scans": len(build),
                 "test_scans": len(test), "split": "even scans build the twin, odd scans are held out",
                 "range_quantum_m": quantum, "detector_sigma": scans.variance.to_dict()
-                if hasattr(scans.variance, "to_dict") else str(scans.variance)},
+                if hasattr(scans.variance, "to_dict") else str(scans.variance),
+                "skipped": scans.meta.get("skipped", 0), "skipped_lines": scans.meta.get("skipped_lines", [])},
         "map": walls.summary(), "sensor": preset_summary(scans),
         **{k: ret[k] for k in ("hit_agreement", "balanced_hit_accuracy")},
         "returns": ret,

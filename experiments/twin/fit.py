@@ -174,8 +174,9 @@ def fit_sigma_line(r: np.ndarray, e: np.ndarray, scale: float = 1.0) -> SigmaLin
 @dataclass(frozen=True)
 class NoiseFit:
     """The range noise: ``residual`` the spread of r_real − r_map (sensor, poses and map
-    together), ``sensor`` the map-free spread of the scans' own second differences
-    (what the sensor repeats); the twin draws ``sensor`` (its geometry already carries
+    together), ``sensor`` the spread of the scans' own second differences, with no map
+    range in it (what the sensor repeats) — though on the beams the map finds planar, so
+    it moves a little with the map's resolution and backend; the twin draws ``sensor`` (its geometry already carries
     the map's error) with a Gaussian tail carrying the residuals' excess beyond 3σ."""
 
     residual: SigmaLine
@@ -202,8 +203,9 @@ class NoiseFit:
         return np.sqrt(np.maximum(s * s - self.quantum ** 2 / 12.0, (0.25 * s) ** 2))
 
     def to_dict(self) -> dict:
-        return {"model": "sigma(r) = sigma0 + slope * r of the sensor (map-free: robust sigma of the scans' second "
-                         "differences / sqrt 6 on plane beams, by range bin); the twin draws it with the range "
+        return {"model": "sigma(r) = sigma0 + slope * r of the sensor (no map range in it: robust sigma of the scans' "
+                         "second differences / sqrt 6 on the beams the map finds planar, by range bin); the twin "
+                         "draws it with the range "
                          "quantum removed in quadrature, plus a Gaussian tail",
                 "sigma0_m": self.sensor.sigma0, "slope_m_per_m": self.sensor.slope,
                 "fit_residual_rel_rms": self.sensor.fit_residual, "range_quantum_m": self.quantum,
@@ -227,7 +229,7 @@ def fit_noise(real: np.ndarray, twin: Cast, ctx: dict, quantum: float) -> NoiseF
     with np.errstate(invalid="ignore"):  # inf - inf off the plane beams, dropped by p3
         d2 = (real[:, :-2] - 2.0 * real[:, 1:-1] + real[:, 2:])[p3]
     sensor = fit_sigma_line(twin.ranges[:, 1:-1][p3], d2, scale=1.0 / math.sqrt(6.0))
-    # the tail, map-free too: second differences beyond 3σ (√6 σ each) above what a
+    # the tail, with no map range in it either: second differences beyond 3σ (√6 σ each) above what a
     # Gaussian puts there.  Against the map the tail is 2.5 times heavier on fr079, but
     # that is the poses' error, smooth along a scan, which the twin's geometry carries
     # already; drawn beam by beam it made the twin's scans rougher than the real ones.

@@ -139,10 +139,16 @@ def read_log(path, read=None, max_scans: int | None = None) -> LogScans:
             break
     if len(ranges) < 4:
         raise gio.LogError(path, None, f"{len(ranges)} scan(s); a twin needs at least 4 posed scans (two halves)")
+    meta = dict(first.meta)
+    stats = getattr(reader, "stats", None)
+    # what a lenient read passed over, said where the twin's numbers are (every later scan
+    # moves between the halves when one is skipped)
+    meta["skipped"] = int(getattr(stats, "skipped", 0))
+    meta["skipped_lines"] = list(getattr(stats, "skipped_lines", []))
     return LogScans(str(path), np.array(ranges), np.array(poses, dtype=np.float64),
                     np.array(origins, dtype=np.float64), np.array(headings, dtype=np.float64),
                     np.array(index, dtype=np.int64), float(first.angle_min), float(first.angle_increment),
-                    float(first.range_min), float(first.range_max), read.range_sigma, dict(first.meta))
+                    float(first.range_min), float(first.range_max), read.range_sigma, meta)
 
 
 def range_quantum(ranges: np.ndarray) -> float:

@@ -82,3 +82,14 @@ def test_a_run_without_the_headline_cell_is_read():
     from gradedge.experiments.tools.report import check_metrics
 
     check_metrics({"repeatability": {"headline": None, "windows": 2}}, "m.json")
+
+
+def test_the_same_run_twice_is_refused_not_compared_with_itself(tmp_path, capsys):
+    from gradedge.experiments import cli
+
+    assert cli.main(["-q", "repeatability", "--scene", "small", "--no-figures", "--out", str(tmp_path / "r")]) == 0
+    run = tmp_path / "r" / "latest"
+    code = cli.main(["report", str(run), str(run / "metrics.json"), "--out", str(tmp_path / "rep")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "the same run as" in err and "give each run once" in err, err
+    assert not (tmp_path / "rep").exists()

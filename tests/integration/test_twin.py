@@ -360,14 +360,25 @@ def test_the_report_reads_a_twin_run_only_complete_and_never_crashes_on_its_valu
             (d / "run.json").write_text(json.dumps({"complete": complete}), encoding="utf-8")
         return d
 
-    odd = {"targets": {"dropout_auc": {"target": ">= 0.85", "met": "x"}, "range_residual_p90_m": []},
-           "kendall_tau": 0.5, "kendall_tau_ci95": [1.0], "log": "not a table", "mixed_returns": [1],
-           "detectors": {"a": {"kappa_real": 0.1, "kappa_real_ci95": [0.0], "features_per_scan_real": "many"},
-                         "b": 3},
+    # tables where none is expected, a saved "met" of no use: shown as "—", and "met" recomputed
+    odd = {"targets": {"dropout_auc": {"target": ">= 0.85", "met": True}, "range_residual_p90_m": []},
+           "dropout_auc": 0.5, "kendall_tau": 0.5, "kendall_tau_ci95": [1.0], "log": "not a table",
+           "mixed_returns": [1], "detectors": {"a": {"kappa_real": 0.1, "kappa_real_ci95": [0.0]}},
            "floor": {"rendered": {"detectors": {"detectors": {"a": []}}}}}
     code, out, err = _run(["report", str(folder("odd", odd)), "--out", str(tmp_path / "rep")], capsys)
     assert code == 0, err
     assert "| a | — / — |" in out and "0.100 [—, —]" in out and "0.50 [—, —]" in out
+    assert "| dropout AUC | 0.500 | >= 0.85 | no |" in out  # the file's "met": true contradicted its value
+    # numbers no twin run writes are refused in one line naming the key (they once printed as given)
+    for name, bad, key in (("share", {"hit_agreement": 1.5}, "hit_agreement must be a finite number in [0, 1]"),
+                           ("nan", {"dropout_auc": float("nan")}, "dropout_auc must be a finite number in [0, 1]"),
+                           ("count", {"detectors": {"a": {"features_per_scan_real": -5}}},
+                            "detectors.a.features_per_scan_real must be a finite number >= 0"),
+                           ("text", {"detectors": {"a": {"features_per_scan_real": "many"}}},
+                            "detectors.a.features_per_scan_real must be a number, got 'many'"),
+                           ("row", {"detectors": {"b": 3}}, "detectors.b must be a table")):
+        code, out, err = _run(["report", str(folder(name, bad)), "--out", str(tmp_path / "rep")], capsys)
+        assert code == 2 and err.count("\n") == 1 and key in err and "twin.json" in err, err
     for name, twin, complete, words in (("list", [1, 2], True, "twin.json: not a twin.json (a JSON object of gaps "
                                                                  "expected, got list)"),
                                         ("killed", {}, False, "run.json: expected \"complete\": true"),
@@ -375,6 +386,39 @@ def test_the_report_reads_a_twin_run_only_complete_and_never_crashes_on_its_valu
         code, out, err = _run(["report", str(folder(name, twin, complete)), "--out", str(tmp_path / "rep")], capsys)
         assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err
         assert f"{name}/{words}" in err, err
+
+
+def test_flags_that_cannot_apply_are_refused_before_the_log_is_read(room_log, tmp_path, capsys):
+    # a bad seed failed after ~3 s with no flag named; a bag's topic on a CARMEN log was
+    # reported by the range-noise estimate that first used it
+    for argv, words in ((["twin", str(room_log), "--seed", "-1"], "--seed: expected a whole number from 0 to 2**63"),
+                        (["twin", str(room_log), "--seed", str(2**64)], "--seed: expected a whole number"),
+                        (["twin", str(room_log), "--topic", "/scan"], "--topic: only for ROS bags;"),
+                        (["repeatability", "--log", str(room_log), "--pose-topic", "/odom"],
+                         "--pose-topic: only for ROS bags;"),
+                        (["detect", str(room_log), "--topic", "/scan"], "--topic: only for ROS bags;")):
+        out = tmp_path / "out"
+        code, _, err = _run([*argv, "--out", str(out)], capsys)
+        assert code == 2 and err.count("\n") == 1 and words in err and not out.exists(), err
+
+
+def test_a_lenient_read_says_what_it_skipped_and_the_config_holds_every_option(room_log, tmp_path, capsys):
+    lines = room_log.read_text().splitlines(keepends=True)
+    k = next(i for i, line in enumerate(lines) if line.startswith("ROBOTLASER1"))
+    cut = tmp_path / "cut.log"
+    cut.write_text("".join(lines[:k] + [lines[k][:60] + "\n"] + lines[k + 1:]))
+    code, _, err = _run(["twin", str(cut), "--lenient", "--quick", "--no-protocol", "--no-figure",
+                         "--range-sigma", "0.01", "--out", str(tmp_path / "t")], capsys)
+    assert code == 0, err
+    assert "gradedge: warning:" in err and "1 bad line(s) skipped (--lenient)" in err
+    run = tmp_path / "t" / "latest"
+    log = json.loads((run / "twin.json").read_text())["log"]
+    assert log["skipped"] == 1 and f"{cut}:{k + 1}:" in log["skipped_lines"][0]
+    import tomllib
+
+    cfg = tomllib.loads((run / "config.toml").read_text())["twin"]
+    assert cfg == {"log": str(cut.resolve()), "resolution": 0.03, "seed": 0, "backend": "pybullet", "protocol": False,
+                   "quick": True, "register": True, "figure": False, "lenient": True, "range_sigma": "0.01"}
 
 
 def test_bad_input_errors_name_the_file(tmp_path, capsys):
