@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import base64
 import html
+import math
 import zlib
 import io
 import json
@@ -118,9 +119,17 @@ _READS = {"detector": (str,), "scene": (str,), "source": (str,), "dimension": (i
           "truth.own.recall": _NUMBER, "paper_count": (dict,), "paper_count.found_from_all_poses": (int,)}
 
 
+#: The ranges a run's numbers lie in (a share in [0, 1], a count >= 0, κ at most 1), finite.
+_RANGES = {"repeatability.headline.kappa": (-math.inf, 1.0), "repeatability.headline.rate": (0.0, 1.0),
+           "repeatability.headline.chance": (0.0, 1.0), "repeatability.own_features_per_scan": (0.0, math.inf),
+           "repeatability.windows": (0, math.inf), "truth.own.precision": (0.0, 1.0), "truth.own.recall": (0.0, 1.0),
+           "paper_count.found_from_all_poses": (0, math.inf)}
+
+
 def check_metrics(metrics: dict, file: str) -> None:
     """A :class:`~gradedge.experiments.config.ConfigError` naming ``file`` and the key when
-    a value the report reads has a type a run never writes (a hand-edited or foreign file)."""
+    a value the report reads has a type a run never writes, or a number outside its
+    range (:data:`_RANGES`; NaN or infinity too): a hand-edited or foreign file."""
     from gradedge.experiments.config import ConfigError
 
     for key, types in _READS.items():
@@ -132,6 +141,10 @@ def check_metrics(metrics: dict, file: str) -> None:
         if isinstance(node, bool) or not isinstance(node, types):
             raise ConfigError(f"not a metrics.json of a run: {key} is {type(node).__name__} "
                               f"({', '.join(t.__name__ for t in types)} expected)", file=file)
+        lo, hi = _RANGES.get(key, (None, None))
+        if lo is not None and isinstance(node, (int, float)) and not (math.isfinite(node) and lo <= node <= hi):
+            raise ConfigError(f"not a metrics.json of a run: {key} is {node!r} (a finite number from {lo:g} to "
+                              f"{hi:g} expected)", file=file)
     ci = ((metrics.get("repeatability") or {}).get("headline") or {}).get("kappa_ci95")
     if ci is not None and not (len(ci) == 2 and all(isinstance(v, _NUMBER) and not isinstance(v, bool) for v in ci)):
         raise ConfigError("not a metrics.json of a run: repeatability.headline.kappa_ci95 is not two numbers",

@@ -63,6 +63,12 @@ def test_an_incomplete_run_is_one_error_line(tmp_path, capsys):
     ('{"source": 5, "detector": [1]}', "not a metrics.json of a run: detector is list"),
     ('{"repeatability": {"headline": {"kappa": "x"}}}', "repeatability.headline.kappa is str"),
     ('{"repeatability": {"headline": {"kappa": 0.5, "kappa_ci95": [0.1]}}}', "kappa_ci95 is not two numbers"),
+    # numbers no run writes (they once printed as given: a rate of 1.70, -3 windows, nan)
+    ('{"repeatability": {"headline": {"rate": 1.7}}}', "repeatability.headline.rate is 1.7 (a finite number from 0"),
+    ('{"repeatability": {"windows": -3}}', "repeatability.windows is -3 (a finite number from 0 to inf"),
+    ('{"repeatability": {"headline": {"kappa": NaN}}}', "repeatability.headline.kappa is nan (a finite number"),
+    ('{"repeatability": {"headline": {"kappa": 1.5}}}', "repeatability.headline.kappa is 1.5"),
+    ('{"truth": {"own": {"precision": -0.1}}}', "truth.own.precision is -0.1"),
 ])
 def test_a_metrics_json_of_the_wrong_shape_is_one_line_naming_the_file(tmp_path, capsys, metrics, words):
     # it was an internal error (AttributeError, TypeError) deep in the table
