@@ -94,7 +94,9 @@ def detector_rows(twin: dict) -> list[list[str]]:
         def kappa(which):
             k, ci = _num(d.get(f"kappa_{which}")), d.get(f"kappa_{which}_ci95")
             lo, hi = ci if isinstance(ci, (list, tuple)) and len(ci) == 2 else (None, None)
-            return "—" if k is None else f"{k:.3f} [{_f(lo)}, {_f(hi)}]"
+            windows = _num(d.get(f"windows_{which}"))  # how many windows the interval rests on
+            return "—" if k is None else (f"{k:.3f} [{_f(lo)}, {_f(hi)}]"
+                                          + ("" if windows is None else f", {int(windows)} windows"))
 
         # each detector's targets beside its numbers, as the sensor's gaps have theirs
         features = f"{_f(d.get('features_per_scan_real'), 1)} / {_f(d.get('features_per_scan_sim'), 1)}"

@@ -76,9 +76,10 @@ def return_gap(real: np.ndarray, sim: np.ndarray, valid: np.ndarray | None = Non
     hr, hs = np.isfinite(real)[v], np.isfinite(sim)[v]
     rec_ret = float(np.mean(hs[hr])) if hr.any() else None
     rec_none = float(np.mean(~hs[~hr])) if (~hr).any() else None
-    parts = [x for x in (rec_ret, rec_none) if x is not None]
+    # the mean of both recalls, or none: with no real no-return (or no return) one recall
+    # is undefined, and the other alone is no balanced accuracy
     return {"beams": int(hr.size), "hit_agreement": float(np.mean(hr == hs)),
-            "balanced_hit_accuracy": float(np.mean(parts)) if parts else None,
+            "balanced_hit_accuracy": None if rec_ret is None or rec_none is None else 0.5 * (rec_ret + rec_none),
             "recall_returns": rec_ret, "recall_no_returns": rec_none,
             "no_return_rate_real": float(np.mean(~hr)), "no_return_rate_sim": float(np.mean(~hs))}
 

@@ -179,6 +179,16 @@ def test_seen_through_needs_the_grid_and_reads_its_cells(room_log):
         dataclasses.replace(w, grid_hits=None).seen_through(inside)
 
 
+def test_balanced_accuracy_is_the_mean_of_both_recalls_or_none():
+    real = np.array([[1.0, 2.0, np.inf, np.inf]])
+    sim = np.array([[1.0, np.inf, np.inf, 3.0]])
+    g = gap.return_gap(real, sim)
+    assert g["recall_returns"] == 0.5 and g["recall_no_returns"] == 0.5 and g["balanced_hit_accuracy"] == 0.5
+    # a log that always returns: no recall on no-returns, so no balanced accuracy (it was the other recall)
+    g = gap.return_gap(np.array([[1.0, 2.0]]), np.array([[1.0, np.inf]]))
+    assert g["recall_no_returns"] is None and g["balanced_hit_accuracy"] is None and g["hit_agreement"] == 0.5
+
+
 def test_auc_and_jump_distance_by_hand():
     assert gap.auc(np.array([0.1, 0.2, 0.8, 0.9]), np.array([0, 0, 1, 1])) == 1.0
     assert gap.auc(np.array([0.5, 0.5]), np.array([0, 1])) == 0.5
