@@ -66,7 +66,7 @@ def targets(report: dict) -> dict:
         out[key] = {"target": f"{op} {goal}", "value": v,
                     "met": None if v is None else bool(v <= goal if op == "<=" else v >= goal)}
     out["range_residual_p90_m"]["breakdown"] = _p90_breakdown(report)
-    for name, row in report.get("detectors", {}).items():
+    for name, row in (report.get("detectors") or {}).items():
         ratio = row.get("features_ratio_sim_to_real")
         out[f"{name}.features_per_scan"] = {"target": f"within {FEATURES_TOLERANCE:.0%} of real", "value": ratio,
                                             "met": None if ratio is None else bool(abs(ratio - 1) <= FEATURES_TOLERANCE)}
