@@ -93,7 +93,12 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
     quantum = range_quantum(scans.ranges)
     # the models: the build half only
     bctx = fit.beam_context(build.ranges, build_cast)
-    noise = fit.fit_noise(build.ranges, build_cast, bctx, quantum)
+    try:
+        noise = fit.fit_noise(build.ranges, build_cast, bctx, quantum)
+    except ValueError as exc:  # too few plane beams: say whose, and what may cause it
+        nan = int(np.isnan(build.ranges).sum())
+        raise ValueError(f"{path}: {exc}" + (f" ({nan} readings of the build half are NaN, erroneous: each breaks "
+                                              f"the 7-beam windows the noise is fitted on)" if nan else "")) from None
     dropout = fit.fit_dropout(build.ranges, build_cast, bctx["edge_map"])
     mixed = fit.fit_mixed(build.ranges, build_cast)
     rate = mixed["rate"]
@@ -104,7 +109,9 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
     build_p = dropout.probability(build_cast, bctx["edge_map"])
     dyn = gap.dynamic_beams(test.ranges, test_cast.ranges)
     real_drop = np.isposinf(test.ranges)
-    ret = gap.return_gap(test.ranges, test_sim)
+    # an erroneous reading (NaN) is neither a return nor a no-return: left out of their comparison
+    known = ~np.isnan(test.ranges)
+    ret = gap.return_gap(test.ranges, test_sim, known)
     rendered = gap.rendered_pairs(test, build)
     report = {
         "log": {"path": str(path), "scans": len(scans), "beams": scans.n_beams, "build_scans": len(build),
@@ -115,7 +122,8 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
         "map": walls.summary(), "sensor": preset_summary(scans),
         **{k: ret[k] for k in ("hit_agreement", "balanced_hit_accuracy")},
         "returns": ret,
-        "never_drop_baseline": gap.return_gap(test.ranges, np.where(np.isfinite(test_cast.ranges), 1.0, np.inf)),
+        "never_drop_baseline": gap.return_gap(test.ranges, np.where(np.isfinite(test_cast.ranges), 1.0, np.inf),
+                                              known),
         "dropout_auc": gap.auc(p_drop, real_drop),
         "dropout_auc_build_half": gap.auc(build_p, np.isposinf(build.ranges)),
         "gaps_per_scan_sim": gap.gaps_per_scan(test_sim), "gaps_per_scan_real": gap.gaps_per_scan(test.ranges),

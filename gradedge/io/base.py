@@ -141,8 +141,8 @@ class ReadStats:
         as fr079's 81.91, or a bag's ``range_max``), set to ``+inf`` (REP 117); a
         reading that already was ``+inf`` counts too.
     erroneous : int
-        Readings converted to ``NaN`` (REP 117 "erroneous"): finite readings ≤ 0 in
-        CARMEN logs, which record no minimum range.
+        Erroneous readings (REP 117), ``NaN`` in the scans: finite readings ≤ 0 in
+        CARMEN logs, which record no minimum range, and readings written as ``nan``.
     skipped : int
         Bad lines or messages skipped because ``lenient=True`` (plus one for a VERTEX2
         count that does not match the scans, which lenient mode tolerates).

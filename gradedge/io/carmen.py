@@ -43,7 +43,8 @@ Readings
 --------
 Readings at or above the record's ``max_range`` field (fr079: field 50.0, no-return
 code 81.91) mean "no return" and become ``+inf`` (REP 117); finite readings ≤ 0 (no
-physical range; CARMEN logs no minimum range) become ``NaN`` ("erroneous").  Both
+physical range; CARMEN logs no minimum range) become ``NaN`` ("erroneous"), and readings
+written as ``nan`` are counted erroneous too.  Both
 are counted per scan (``meta["no_return"]``, ``meta["erroneous"]``) and in the
 reader's :class:`~gradedge.io.ReadStats`.  ``range_min`` is 0.  Variances come from a
 :class:`~gradedge.io.VarianceModel` (CARMEN records none), stated in
@@ -374,7 +375,8 @@ class CarmenReader:
             meta["reversed"] = True
         with np.errstate(invalid="ignore"):
             bad = np.isfinite(ranges) & (ranges <= 0.0)
-        erroneous = int(np.count_nonzero(bad))
+        # a reading written as NaN is erroneous as well (counted; it stays NaN)
+        erroneous = int(np.count_nonzero(bad)) + int(np.count_nonzero(np.isnan(ranges)))
         if erroneous:
             ranges[bad] = np.nan
         range_max = record.max_range if self.range_max is None else self.range_max

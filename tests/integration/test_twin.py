@@ -132,6 +132,26 @@ def test_the_twin_sees_a_wall_the_map_has_not_as_dynamic(room_log, tmp_path):
     assert away["match_rate_real_in_sim"] > rows["range_jump"]["match_rate_real_in_sim"]
 
 
+def test_erroneous_readings_are_neither_returns_nor_no_returns(tmp_path):
+    # NaN readings (REP 117 "erroneous") were counted as no-returns, and by the reader as nothing
+    scans = make_scans()
+    nan = 0
+    for k in range(1, len(scans), 2):
+        r = scans[k].ranges.copy()
+        r[::20] = np.nan
+        nan += int(np.isnan(r).sum())
+        scans[k] = type(scans[k])(ranges=r, variances=scans[k].variances, angle_min=scans[k].angle_min,
+                                  angle_increment=scans[k].angle_increment, range_min=0.0, range_max=50.0,
+                                  pose=scans[k].pose, meta=scans[k].meta)
+    path = tmp_path / "nan.log"
+    gio.write_carmen(path, scans, no_return_code=81.91)
+    assert gio.read_carmen(path).stats.erroneous == nan
+    t = build_twin(path, tmp_path)
+    ret, real = t.report["returns"], t.test.ranges
+    assert ret["beams"] == real.size - nan
+    assert ret["no_return_rate_real"] == pytest.approx(np.isposinf(real).sum() / (real.size - nan), rel=1e-12)
+
+
 def test_features_away_from_flagged_beams_by_hand():
     from gradedge.experiments.twin.detectors import MATCH_BEAMS, away_from
 

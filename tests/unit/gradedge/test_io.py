@@ -163,7 +163,8 @@ def test_special_readings_inf_nan_zero(tmp_path):
     assert np.isnan(r[[4, 5, 6]]).all()               # finite <= 0 and nan → NaN (erroneous)
     assert np.isneginf(r[7])
     assert log[0].meta["no_return"] == 3 and log.stats.no_return == 3
-    assert log[0].meta["erroneous"] == 2 and log.stats.erroneous == 2
+    # the two finite readings <= 0 and the one written as nan (it went uncounted)
+    assert log[0].meta["erroneous"] == 3 and log.stats.erroneous == 3
     assert log[0].valid.tolist() == [True, False, False, True, False, False, False, False, False]
     # a lower range_max override turns more readings into no-returns
     assert gio.read_carmen(path, range_max=10.0).stats.no_return == 4
