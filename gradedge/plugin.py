@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from gradedge.errors import GradedgeError, PluginError, UnknownDetectorError
-from gradedge.stream import Detector
+from gradedge.stream import Detector, plugin_failure
 
 __all__ = ["Detector", "DetectorSpec", "PluginError", "UnknownDetectorError", "ENTRY_POINT_GROUP",
            "resolve_detector", "available_detectors"]
@@ -80,11 +80,11 @@ class DetectorSpec:
             raise GradedgeError(f"bad parameters for detector {self.name!r}: {exc}") from None
         except ValueError:
             raise  # the detector's own check of a parameter, which names it
-        except Exception as exc:
+        except (Exception, SystemExit) as exc:  # a plugin's sys.exit() is its failure, not the program's exit
             if self.origin == "built-in":
                 raise
             raise PluginError(f"detector {self.name!r} ({self.origin}) failed to construct: "
-                              f"{type(exc).__name__}: {exc}") from exc
+                              f"{plugin_failure(exc)}") from exc
         if not isinstance(det, Detector):
             raise PluginError(f"detector {self.name!r} ({self.origin}) made a {type(det).__name__}; expected a "
                               f"gradedge.Detector")
@@ -132,9 +132,9 @@ def _from_module(name: str) -> DetectorSpec:
         raise UnknownDetectorError(f"detector {name!r}: expected module:Class, e.g. mypackage.detectors:MyDetector")
     try:
         obj = importlib.import_module(module_name)
-    except Exception as exc:
+    except (Exception, SystemExit) as exc:  # a sys.exit(0) at import once ended the program with 0 and no output
         raise PluginError(f"detector {name!r}: module {module_name!r} failed to import: "
-                          f"{type(exc).__name__}: {exc}") from exc
+                          f"{plugin_failure(exc)}") from exc
     for part in attr.split("."):
         try:
             obj = getattr(obj, part)
@@ -147,9 +147,9 @@ def _from_entry_point(ep) -> DetectorSpec:
     origin = f"plugin {ep.name!r} from distribution {_dist_name(ep)!r} ({ep.value})"
     try:
         obj = ep.load()
-    except Exception as exc:
+    except (Exception, SystemExit) as exc:
         raise PluginError(f"plugin {ep.name!r} from distribution {_dist_name(ep)!r} failed to load: "
-                          f"{type(exc).__name__}: {exc}") from exc
+                          f"{plugin_failure(exc)}") from exc
     return _check_factory(ep.name, obj, origin)
 
 

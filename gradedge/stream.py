@@ -71,7 +71,7 @@ from gradedge.arrays import check_real, real_array, real_type
 from gradedge.errors import GradedgeError, PluginError
 from gradedge.events import BREAK_KINDS, FEATURE_KINDS, STREAM_KINDS, DetectionResult, Event, Trace
 
-__all__ = ["Detector", "validate_config", "NO_GATE", "START", "TRACK", "KERNEL", "KERNELS", "KERNEL_BUILT",
+__all__ = ["Detector", "validate_config", "plugin_failure", "NO_GATE", "START", "TRACK", "KERNEL", "KERNELS", "KERNEL_BUILT",
            "feed_block", "KernelBlock"]
 
 try:
@@ -127,7 +127,9 @@ def validate_config(angle_increment, gate, range_min, range_max) -> tuple[float,
     return gamma, values["gate"], values["range_min"], values["range_max"]
 
 
-def _failure(exc: BaseException) -> str:
+def plugin_failure(exc: BaseException) -> str:
+    """What a plugin's exception says, its ``sys.exit(code)`` named as such (a plugin's
+    exit is its failure, not the program's)."""
     if isinstance(exc, SystemExit):
         return f"it called sys.exit({exc.code!r})"
     return f"{type(exc).__name__}: {exc}"
@@ -396,7 +398,7 @@ class Detector:
         except GradedgeError:
             raise
         except (Exception, SystemExit) as exc:  # a plugin's sys.exit() is its failure, not the program's exit
-            raise PluginError(f"{self._where()} failed in reset_track(): {_failure(exc)}") from exc
+            raise PluginError(f"{self._where()} failed in reset_track(): {plugin_failure(exc)}") from exc
 
     def _track(self, k, z, var):
         # step() with its return value checked (a built-in overrides this method)
@@ -405,7 +407,7 @@ class Detector:
         except GradedgeError:
             raise
         except (Exception, SystemExit) as exc:
-            raise PluginError(f"{self._where()} failed in step() at sample {k}: {_failure(exc)}") from exc
+            raise PluginError(f"{self._where()} failed in step() at sample {k}: {plugin_failure(exc)}") from exc
         if out is None:
             return None, NO_GATE
         if not (isinstance(out, tuple) and len(out) == 2 and not isinstance(out, Trace)):

@@ -47,8 +47,9 @@ __all__ = ["ProtocolSettings", "FrameFeatures", "RunResult", "ProtocolRun", "run
 #: The protocol's rules, as ``metrics.json``'s ``repeatability.protocol_version`` says and a
 #: golden file records (a golden of other rules is another experiment): 1 the first; 2
 #: visibility at a simulated sample's hit and a place another pose sees only as a free
-#: edge not visible from it.
-PROTOCOL_VERSION = 2
+#: edge not visible from it; 3 ties in strength in a fixed pseudo-random order of sample
+#: index (:func:`~gradedge.experiments.scoring.protocol.strength_order`), not by index.
+PROTOCOL_VERSION = 3
 #: The protocol's random stream: ``default_rng([seed, PROTOCOL_STREAM, ...])``.
 PROTOCOL_STREAM = 3000
 #: The crease angle of the headline truth (deg), fixed for every run: the angle a mesh

@@ -6,9 +6,10 @@ Salti, Tombari & Di Stefano 2011, with Rey-Otero et al.'s care for redundant
 detections), on a window of scans of one place from ``P`` poses:
 
 1. **Suppression.**  Each scan's features are thinned to one per place: in order of
-   strength (strongest first, ties by sample index), a feature is kept when no kept
-   one lies within the matching radius ε.  Free features (an edge against no return)
-   are left out: they are reported apart, never in the headline.
+   strength (strongest first, ties in a fixed pseudo-random order of their sample
+   indices), a feature is kept when no kept one lies within the matching radius ε.
+   Free features (an edge against no return) are left out: they are reported apart,
+   never in the headline.
 2. **Matched density.**  Of the kept features the ``N`` strongest, for ``N`` in
    :data:`COUNTS` (``None``: all); a scan with fewer uses all of them and says so.
 3. **Pairs, one-to-one, visible.**  For every pair of poses ``(i, j)``: ``A`` = the
@@ -269,7 +270,9 @@ def _scrambled(idx: np.ndarray) -> np.ndarray:
 
 
 def strength_order(view: ScanView) -> np.ndarray:
-    """The own features' sample indices, strongest first, ties by sample index.
+    """The own features' sample indices, strongest first, ties in a fixed pseudo-random
+    order of their sample index (by index, a detector firing everywhere with one strength
+    kept each scan's first samples: the same bearings from every pose).
 
     Features without a strength (NaN: a plugin that reports no D, a line end) come
     after every feature with one, in a fixed pseudo-random order of their sample
@@ -279,7 +282,10 @@ def strength_order(view: ScanView) -> np.ndarray:
     idx = np.asarray(view.feature_index, dtype=np.int64)[own]
     s = np.asarray(view.strength, dtype=np.float64)[own]
     none = np.isnan(s)
-    strong = idx[~none][np.lexsort((idx[~none], -s[~none]))]  # lexsort: the last key first
+    # ties in strength in the same pseudo-random order: by sample index they were the scan's
+    # first samples, the same bearings from every pose (a detector firing everywhere with one
+    # D then matched its own placement and scored near the top)
+    strong = idx[~none][np.lexsort((_scrambled(idx[~none]), -s[~none]))]  # lexsort: the last key first
     weak = idx[none][np.argsort(_scrambled(idx[none]), kind="stable")]
     return np.concatenate([strong, weak])
 

@@ -95,6 +95,27 @@ class Corners(Never):
         return ("corner" if k % 10 == 5 else None), ge.Trace(D=float(k % 10 == 5), phase=2)
 
 
+class Everywhere(Never):
+    """A jump at every sample but each run's first, all of one strength."""
+
+    name = "everywhere"
+    kinds = ("jump",)
+
+    def reset_track(self):
+        self.started = False
+
+    def step(self, k, r, variance):
+        first, self.started = not self.started, True
+        return None if first else ("jump", ge.Trace(D=1.0, phase=2))
+
+
+class ExitsInInit(Never):
+    def __init__(self, angle_increment, gate=1.0, range_min=0.0, range_max=math.inf):
+        import sys
+
+        sys.exit(0)
+
+
 def make_never(angle_increment, gate=1.0, range_min=0.0, range_max=math.inf):
     return Never(angle_increment, gate, range_min, range_max)
 
@@ -127,6 +148,7 @@ def plugin_path(tmp_path, monkeypatch):
     (tmp_path / "range_step.py").write_text(_doc_code(), encoding="utf-8")
     (tmp_path / "myplugins.py").write_text(PLUGINS, encoding="utf-8")
     (tmp_path / "broken_plugin.py").write_text("import a_module_that_is_not_there\n", encoding="utf-8")
+    (tmp_path / "exiting_plugin.py").write_text("import sys\nsys.exit(0)\n", encoding="utf-8")
     monkeypatch.syspath_prepend(str(tmp_path))
     return tmp_path
 
@@ -538,3 +560,31 @@ def test_check_of_a_saved_run_does_not_import_its_plugin(tmp_path, monkeypatch, 
                      str(tmp_path / "x")]) == 2
     assert marker.exists()
     sys.modules.pop("trapmod", None)
+
+
+@pytest.mark.parametrize("detector,words", [("exiting_plugin:Thing", "module 'exiting_plugin' failed to import: it "
+                                                                     "called sys.exit(0)"),
+                                            ("myplugins:ExitsInInit", "failed to construct: it called sys.exit(0)")])
+def test_a_plugin_that_exits_while_loading_is_an_error_not_a_silent_pass(plugin_path, tmp_path, capsys, detector,
+                                                                         words):
+    # sys.exit(0) at import or in __init__ once ended gradedge with 0 and no table: a CI pass
+    for argv in (["repeatability", "--scene", "small", "--detector", detector, "--no-figures"],
+                 ["compare", "--scene", "small", "--detectors", f"gradient,{detector}"]):
+        code = main([*argv, "--quiet", "--out", str(tmp_path / "out")])
+        err = capsys.readouterr().err
+        assert code == 2 and words in err and err.count("\n") == 1, err
+    with pytest.raises(ge.PluginError, match=r"sys\.exit\(0\)"):
+        ge.make_detector(detector, 0.01)
+
+
+def test_a_plugin_firing_everywhere_with_one_strength_scores_near_chance(plugin_path, tmp_path, capsys):
+    # ties in strength were broken by sample index: its 20 "strongest" were each scan's first
+    # samples, the same bearings from every pose, and it scored 0.92 on built_up
+    out = tmp_path / "out"
+    code = main(["compare", "--scene", "built_up", "--detectors", "myplugins:Everywhere,range_jump",
+                 "--out", str(out), "--quiet"])
+    assert code == 0, capsys.readouterr().err
+    import csv
+
+    rows = {r["detector"]: r for r in csv.DictReader((out / "latest" / "compare.csv").open())}
+    assert abs(float(rows["myplugins:Everywhere"]["kappa"])) < 0.15 < float(rows["range_jump"]["kappa"])
