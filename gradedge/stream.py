@@ -213,6 +213,7 @@ class Detector:
             raise PluginError(f"{cls.__module__}.{cls.__qualname__} sets whole_scan = True but has no end_scan() "
                               f"to give its features")
 
+
     def __init__(self, angle_increment, gate=9.0, range_min=0.0, range_max=math.inf):
         self.angle_increment, self.gate, self.range_min, self.range_max = validate_config(
             angle_increment, gate, range_min, range_max
@@ -342,9 +343,29 @@ class Detector:
                 events.append(event)
             if row is not NO_GATE:
                 trace[i] = row
+        if self.whole_scan:  # its features come at the end of the scan (once a 2-D run had none)
+            events = self._with_end_scan(events, n)
         indices = np.array([e.index for e in events if e.kind not in STREAM_KINDS], dtype=np.int64)
         return DetectionResult(indices, events, *(trace[:, j].copy() for j in range(7)),
                                phase=trace[:, 7].astype(np.int8))
+
+    def _with_end_scan(self, events: list, n: int) -> list:
+        """``events`` of a whole scan of ``n`` samples with the features of ``end_scan()``
+        merged in by sample index; what is no scan's result, or a feature outside the
+        scan or of a kind the class does not declare, is a :class:`PluginError`."""
+        try:
+            result = self.end_scan()
+        except (Exception, SystemExit) as exc:
+            raise PluginError(f"{self._where()} failed in end_scan(): {plugin_failure(exc)}") from exc
+        if not isinstance(result, DetectionResult):
+            raise PluginError(f"{self._where()}: end_scan() must return a gradedge.DetectionResult, got "
+                              f"{type(result).__name__}")
+        features = [e for e in result.events if isinstance(e, Event) and e.kind not in STREAM_KINDS]
+        for e in features:
+            if not (isinstance(e.index, (int, np.integer)) and 0 <= e.index < n) or e.kind not in self.kinds:
+                raise PluginError(f"{self._where()}: end_scan() reported a {e.kind!r} feature at sample "
+                                  f"{e.index!r}; expected a kind of {self.kinds!r} at a sample in [0, {n})")
+        return sorted(events + features, key=lambda e: e.index)  # stable: a gap or resume first at one index
 
     # -- the public protocol: a detector of one's own ----------------------------------
     def reset_track(self) -> None:

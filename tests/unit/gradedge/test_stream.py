@@ -491,3 +491,33 @@ def test_of_kind_refuses_a_kind_that_does_not_exist():
     assert res.of_kind("gradient", "gap") == [e for e in res.events if e.kind in ("gradient", "gap")]
     with pytest.raises(ValueError, match=r"unknown event kind\(s\) 'gradiant'; expected one of gradient, jump"):
         res.of_kind("gradiant")
+
+
+def test_a_whole_scan_plugin_gives_its_end_scan_features_in_a_whole_scan_run():
+    # run() of the stream never called end_scan(): a 2-D run of such a plugin found nothing
+    r = np.full(30, 5.0)
+    r[10] = np.nan  # a gap and a resume, which stay in the stream's events
+    res = CountsSamplesWholeScan(GAMMA).run(r, np.full(30, 1e-4))
+    assert [(e.index, e.kind) for e in res.events] == [(10, "gap"), (11, "resume"), (29, "corner")]
+    assert res.indices.tolist() == [29]
+    assert ge.detect(r, np.full(30, 1e-4), GAMMA, detector=f"{__name__}:CountsSamplesWholeScan").indices.tolist() \
+        == [29]
+
+    class Returns(CountsSamplesWholeScan):
+        name = "returns_list"
+
+        def end_scan(self):
+            return []
+
+    class Outside(CountsSamplesWholeScan):
+        name = "outside"
+
+        def end_scan(self):
+            k, r = self.last
+            return ge.DetectionResult(np.array([99]), [ge.Event(99, "corner", None, self.gate, r, k, r, k, r)],
+                                      *(np.full(k + 1, np.nan) for _ in range(7)), phase=np.zeros(k + 1, np.int8))
+
+    with pytest.raises(ge.PluginError, match=r"end_scan\(\) must return a gradedge.DetectionResult, got list"):
+        Returns(GAMMA).run(np.full(5, 5.0), np.full(5, 1e-4))
+    with pytest.raises(ge.PluginError, match=r"end_scan\(\) reported a 'corner' feature at sample 99"):
+        Outside(GAMMA).run(np.full(30, 5.0), np.full(30, 1e-4))
