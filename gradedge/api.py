@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from gradedge.arrays import read_only, real_array
 from gradedge.baselines import BASELINES
 from gradedge.controls import NullDetector, RandomDetector
 from gradedge.detector import GradientEdgeDetector
+from gradedge.errors import GradedgeError, PluginError
 from gradedge.events import DetectionResult
 from gradedge.planar import PlanarEdgeDetector
 from gradedge.scan import Scan
-from gradedge.stream import Detector
+from gradedge.stream import Detector, plugin_failure
 from gradedge.unscented import UnscentedGradientDetector
 
 __all__ = ["DETECTORS", "make_detector", "detect", "detect_scan"]
@@ -61,7 +63,23 @@ def detect(ranges, variances, angle_increment, detector: str = "gradient", **con
         The same events an on-line run over the samples returns, plus per-sample
         traces of the gate.
     """
-    return make_detector(detector, angle_increment, **config).run(ranges, variances)
+    from gradedge.plugin import resolve_detector
+
+    spec = resolve_detector(detector)
+    det = spec.make(angle_increment, **config)
+    if spec.origin == "built-in":
+        return det.run(ranges, variances)
+    # a plugin gets read-only views (one that wrote into them changed the caller's arrays),
+    # and what it raises outside step() is named as its failure
+    ranges, variances = (read_only(real_array(name, v)) for name, v in (("ranges", ranges),
+                                                                         ("variances", variances)))
+    try:
+        return det.run(ranges, variances)
+    except GradedgeError:
+        raise  # named already (a step() that failed, a bad array)
+    except (Exception, SystemExit) as exc:
+        raise PluginError(f"detector {spec.name!r} ({spec.origin}) failed in run(): {plugin_failure(exc)}") from exc
+
 
 
 def detect_scan(scan: Scan, detector: str = "gradient", **config) -> DetectionResult:

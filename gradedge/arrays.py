@@ -19,7 +19,7 @@ import numpy as np
 
 from gradedge.errors import GradedgeError
 
-__all__ = ["real_array", "check_real", "is_real", "real_type", "REAL_KINDS"]
+__all__ = ["real_array", "read_only", "check_real", "is_real", "real_type", "REAL_KINDS"]
 
 #: numpy dtype kinds that are real numbers: signed and unsigned integers, floats.
 REAL_KINDS = "iuf"
@@ -49,6 +49,15 @@ def real_array(name: str, value, dtype=np.float64) -> np.ndarray:
             bad = arr[~whole].flat[0]
             raise GradedgeError(f"{name} must hold whole numbers from {info.min} to {info.max}, got {bad!r}")
     return arr.astype(target, copy=False)
+
+
+def read_only(arr: np.ndarray) -> np.ndarray:
+    """A read-only view of ``arr`` (``arr`` itself stays writable): what is shared — a
+    scan by every detector of a comparison, the chance draws and the truth; a caller's
+    arrays by a plugin — cannot be changed for the others in place; a write raises."""
+    view = arr.view()
+    view.flags.writeable = False
+    return view
 
 
 def _as_float(v) -> float:

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from gradedge.arrays import check_real, is_real, real_array
+from gradedge.arrays import check_real, is_real, read_only, real_array
 
 __all__ = ["Scan"]
 
@@ -40,16 +40,7 @@ def _vector(name: str, value: Any, n: int | None, dtype=np.float64) -> np.ndarra
         raise ValueError(f"{name} must be a 1-D array, got shape {arr.shape}")
     if n is not None and arr.shape[0] != n:
         raise ValueError(f"{name} must have {n} samples like ranges, got {arr.shape[0]}")
-    return _read_only(arr)
-
-
-def _read_only(arr: np.ndarray) -> np.ndarray:
-    # A scan is shared: by every detector of a comparison, the chance draws and the
-    # truth.  A detector (a plugin) that wrote into it in place would change what the
-    # others see, silently; with a read-only view such a write raises instead.
-    view = arr.view()
-    view.flags.writeable = False
-    return view
+    return read_only(arr)
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,7 +108,7 @@ class Scan:
             normals = real_array("hit_normal", self.hit_normal)
             if normals.shape != (n, 3):
                 raise ValueError(f"hit_normal must have shape ({n}, 3), got {normals.shape}")
-            object.__setattr__(self, "hit_normal", _read_only(normals))
+            object.__setattr__(self, "hit_normal", read_only(normals))
         for name in ("angle_increment", "angle_min", "elevation", "range_min", "range_max", "time_increment",
                      "scan_time"):
             check_real(name, getattr(self, name))  # float() would take "50" and True

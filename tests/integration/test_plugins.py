@@ -588,3 +588,21 @@ def test_a_plugin_firing_everywhere_with_one_strength_scores_near_chance(plugin_
 
     rows = {r["detector"]: r for r in csv.DictReader((out / "latest" / "compare.csv").open())}
     assert abs(float(rows["myplugins:Everywhere"]["kappa"])) < 0.15 < float(rows["range_jump"]["kappa"])
+
+
+def test_a_plugin_that_writes_into_the_callers_arrays_cannot_and_is_named(plugin_path):
+    (plugin_path / "writer_plugin.py").write_text(textwrap.dedent('''
+        import gradedge as ge
+        from myplugins import Never
+
+
+        class Writer(Never):
+            def run(self, ranges, variances):
+                ranges[:] = 1.0
+                return super().run(ranges, variances)
+        '''), encoding="utf-8")
+    r, v = np.full(20, 5.0), np.full(20, 1e-4)
+    with pytest.raises(ge.PluginError, match=r"detector 'writer_plugin:Writer' .* failed in run\(\): ValueError: "
+                                             r"assignment destination is read-only"):
+        ge.detect(r, v, 0.01, detector="writer_plugin:Writer")
+    assert (r == 5.0).all()  # once the caller's array was changed
