@@ -49,8 +49,9 @@ def cmd_detect_log(args) -> int:
           + (f", {rd['dropped']} scans dropped (stamped outside the poses' time range)" if rd.get("dropped") else "")
           + (", file truncated: only the scans before the break are kept (lenient)" if rd.get("truncated") else ""))
     echo(f"range noise: {m['noise']['model']['description']} ({m['noise']['source']})")
+    features = m["events"] - sum(n for kind, n in m["events_by_kind"].items() if kind in ("gap", "resume"))
     echo(f"{m['events']} events {m['events_by_kind']}, per scan mean {m['events_per_scan']['mean']:.1f} "
-          f"-> {run_dir / 'events.csv'}")
+         f"({features / max(1, m['scans']):.1f} features, gaps and resumes apart) -> {run_dir / 'events.csv'}")
     return 0
 
 
