@@ -309,8 +309,11 @@ class ExperimentConfig:
                 known = {f.name for f in dataclasses.fields(target)}
                 for key in body:
                     if key not in known:
-                        raise ConfigError(f"unknown key; expected one of {', '.join(sorted(known))}", table=table,
-                                          key=key)
+                        # a detector's own parameter goes under [detector.params]: say so where one is given
+                        hint = (f" (a detector's own parameter goes under [detector.params]: detector.params.{key})"
+                                if table == "detector" else "")
+                        raise ConfigError(f"unknown key; expected one of {', '.join(sorted(known))}{hint}",
+                                          table=table, key=key)
                 kwargs[table] = target(**body)
             body = data.get("experiment", {})
             known = {"scene", "scene_sha256", "seed", "radius", "radii", "chance_draws", "truth_tolerance"}
@@ -461,7 +464,9 @@ def detector_with_sets(detector: DetectorConfig, sets, command: str) -> Detector
     known = {f.name for f in dataclasses.fields(DetectorConfig)}
     unknown = set(body) - known
     if unknown:
-        raise ConfigError(f"unknown key(s) {', '.join(sorted(unknown))}; expected one of {', '.join(sorted(known))}",
+        first = sorted(unknown)[0]
+        raise ConfigError(f"unknown key(s) {', '.join(sorted(unknown))}; expected one of {', '.join(sorted(known))} "
+                          f"(a detector's own parameter goes under [detector.params]: detector.params.{first})",
                           file="--set", table="detector")
     try:
         return DetectorConfig(**body)

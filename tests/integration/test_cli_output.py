@@ -82,6 +82,9 @@ class BadInit(ge.GradientEdgeDetector):
     (["repeatability", "--detector", "planar", "--set", "detector.name=nosuch"],
      "gradedge: error: --detector and --set detector.name both set detector.name: give one of them"),
     (["repeatability", "--set", "detector.gate=-1"], "gradedge: error: --set: [detector]: gate: expected a value > 0"),
+    (["repeatability", "--set", "detector.scale=2"], "gradedge: error: --set: [detector]: scale: unknown key; expected "
+     "one of gate, name, params, update (a detector's own parameter goes under [detector.params]: "
+     "detector.params.scale)"),
     (["compare", "--detectors", "gradient,nosuch"], "gradedge: error: unknown detector(s) nosuch"),
     (["repeatability", "--seed", "-3"], "gradedge: error: --seed: expected a value >= 0, got -3"),
     (["repeatability", "--radius", "-1"], "gradedge: error: --radius: expected a value > 0.0, got -1.0"),
