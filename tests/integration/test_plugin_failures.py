@@ -1,0 +1,58 @@
+"""Detector plugins that fail or game the score: a sys.exit() while loading, a run() that
+writes into the caller's arrays, a detector that fires everywhere with one strength.
+The plugins come from tests/integration/test_plugins.py's module (its ``plugin_path``)."""
+
+import textwrap
+
+import numpy as np
+import pytest
+
+import gradedge as ge
+from gradedge.experiments.cli import main
+from tests.integration.test_plugins import plugin_path  # noqa: F401 - the fixture
+
+
+@pytest.mark.parametrize("detector,words", [("exiting_plugin:Thing", "module 'exiting_plugin' failed to import: it "
+                                                                     "called sys.exit(0)"),
+                                            ("myplugins:ExitsInInit", "failed to construct: it called sys.exit(0)")])
+def test_a_plugin_that_exits_while_loading_is_an_error_not_a_silent_pass(plugin_path, tmp_path, capsys, detector,
+                                                                         words):
+    # sys.exit(0) at import or in __init__ once ended gradedge with 0 and no table: a CI pass
+    for argv in (["repeatability", "--scene", "small", "--detector", detector, "--no-figures"],
+                 ["compare", "--scene", "small", "--detectors", f"gradient,{detector}"]):
+        code = main([*argv, "--quiet", "--out", str(tmp_path / "out")])
+        err = capsys.readouterr().err
+        assert code == 2 and words in err and err.count("\n") == 1, err
+    with pytest.raises(ge.PluginError, match=r"sys\.exit\(0\)"):
+        ge.make_detector(detector, 0.01)
+
+
+def test_a_plugin_firing_everywhere_with_one_strength_scores_near_chance(plugin_path, tmp_path, capsys):
+    # ties in strength were broken by sample index: its 20 "strongest" were each scan's first
+    # samples, the same bearings from every pose, and it scored 0.92 on built_up
+    out = tmp_path / "out"
+    code = main(["compare", "--scene", "built_up", "--detectors", "myplugins:Everywhere,range_jump",
+                 "--out", str(out), "--quiet"])
+    assert code == 0, capsys.readouterr().err
+    import csv
+
+    rows = {r["detector"]: r for r in csv.DictReader((out / "latest" / "compare.csv").open())}
+    assert abs(float(rows["myplugins:Everywhere"]["kappa"])) < 0.15 < float(rows["range_jump"]["kappa"])
+
+
+def test_a_plugin_that_writes_into_the_callers_arrays_cannot_and_is_named(plugin_path):
+    (plugin_path / "writer_plugin.py").write_text(textwrap.dedent('''
+        import gradedge as ge
+        from myplugins import Never
+
+
+        class Writer(Never):
+            def run(self, ranges, variances):
+                ranges[:] = 1.0
+                return super().run(ranges, variances)
+        '''), encoding="utf-8")
+    r, v = np.full(20, 5.0), np.full(20, 1e-4)
+    with pytest.raises(ge.PluginError, match=r"detector 'writer_plugin:Writer' .* failed in run\(\): ValueError: "
+                                             r"assignment destination is read-only"):
+        ge.detect(r, v, 0.01, detector="writer_plugin:Writer")
+    assert (r == 5.0).all()  # once the caller's array was changed
