@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gradedge.errors import GradedgeError
+from gradedge.errors import GradedgeError, PluginError
 from gradedge.io.base import read_small_file
 
 __all__ = ["ConfigError", "ExperimentConfig", "DetectorConfig", "FeatureConfig", "load_config", "read_toml",
@@ -122,7 +122,9 @@ class DetectorConfig:
                                   table="detector.params", key=key)
         try:
             spec.make(0.01, **self.kwargs())
-        except ValueError as exc:  # the detector's own constructor (a plugin's, say) refused them
+        except PluginError as exc:  # a plugin's constructor refused them: its message names it already
+            raise ConfigError(str(exc), table="detector") from None
+        except ValueError as exc:  # the detector's own constructor refused them
             origin = "" if spec.origin == self.name else f" ({spec.origin})"
             raise ConfigError(f"detector {self.name!r}{origin} refused its parameters: {exc}",
                               table="detector") from None

@@ -78,8 +78,11 @@ class DetectorSpec:
             det = self.factory(angle_increment, **config)
         except TypeError as exc:
             raise GradedgeError(f"bad parameters for detector {self.name!r}: {exc}") from None
-        except ValueError:
-            raise  # the detector's own check of a parameter, which names it
+        except ValueError as exc:  # the detector's own check of a parameter
+            if self.origin == "built-in":
+                raise  # which names it
+            where = "" if self.origin == self.name else f" ({self.origin})"
+            raise PluginError(f"detector {self.name!r}{where} refused its parameters: {exc}") from exc
         except (Exception, SystemExit) as exc:  # a plugin's sys.exit() is its failure, not the program's exit
             if self.origin == "built-in":
                 raise

@@ -56,3 +56,25 @@ def test_a_plugin_that_writes_into_the_callers_arrays_cannot_and_is_named(plugin
                                              r"assignment destination is read-only"):
         ge.detect(r, v, 0.01, detector="writer_plugin:Writer")
     assert (r == 5.0).all()  # once the caller's array was changed
+
+
+def test_a_plugin_constructor_that_refuses_its_parameters_is_named_through_the_api(plugin_path, tmp_path, capsys):
+    (plugin_path / "picky_plugin.py").write_text(textwrap.dedent('''
+        from myplugins import Never
+
+
+        class Picky(Never):
+            def __init__(self, angle_increment, gate=1.0, range_min=0.0, range_max=float("inf"), scale=1.0):
+                if scale <= 0:
+                    raise ValueError("scale must be > 0")
+                super().__init__(angle_increment, gate, range_min, range_max)
+        '''), encoding="utf-8")
+    # through Python it was a bare ValueError("scale must be > 0"), naming no detector
+    with pytest.raises(ge.PluginError, match=r"^detector 'picky_plugin:Picky' refused its parameters: scale must "):
+        ge.make_detector("picky_plugin:Picky", 0.01, scale=-1.0)
+    assert ge.make_detector("picky_plugin:Picky", 0.01, scale=2.0).gate == 1.0
+    # and through the program, once, not twice
+    code = main(["repeatability", "--scene", "small", "--detector", "picky_plugin:Picky", "--set",
+                 "detector.params.scale=-1", "--quiet", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("refused its parameters") == 1 and "scale must be > 0" in err, err
