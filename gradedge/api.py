@@ -73,12 +73,16 @@ def detect(ranges, variances, angle_increment, detector: str = "gradient", **con
     # and what it raises outside step() is named as its failure
     ranges, variances = (read_only(real_array(name, v)) for name, v in (("ranges", ranges),
                                                                          ("variances", variances)))
+    if ranges.ndim != 1 or ranges.shape != variances.shape:  # the caller's mistake, not the plugin's
+        raise GradedgeError(f"ranges and variances must be 1-D arrays of one length, got shapes {ranges.shape} "
+                            f"and {variances.shape}")
     try:
         return det.run(ranges, variances)
     except GradedgeError:
         raise  # named already (a step() that failed, a bad array)
     except (Exception, SystemExit) as exc:
-        raise PluginError(f"detector {spec.name!r} ({spec.origin}) failed in run(): {plugin_failure(exc)}") from exc
+        where = "" if spec.origin == spec.name else f" ({spec.origin})"
+        raise PluginError(f"detector {spec.name!r}{where} failed in run(): {plugin_failure(exc)}") from exc
 
 
 

@@ -39,7 +39,7 @@ import numpy as np
 from gradedge.api import make_detector
 from gradedge.arrays import real_array
 from gradedge.errors import GradedgeError
-from gradedge.events import STREAM_KINDS, Event
+from gradedge.events import Event
 from gradedge.stream import KernelBlock as _Block
 from gradedge.stream import feed_block as _feed_block
 
@@ -122,12 +122,10 @@ class RingStreams:
         none for an on-line one; every stream starts afresh (sample index 0)."""
         out = []
         for d in self.detectors:
-            if d.whole_scan:
-                res = d.end_scan()
-                out.append([e for e in res.events if e.kind not in STREAM_KINDS])
-            else:
-                d.reset()
-                out.append([])
+            # a whole-scan detector's features, checked as run() checks them; then afresh
+            # either way (a plugin's end_scan() need not reset its stream)
+            out.append(d.end_scan_features(d.samples_seen) if d.whole_scan else [])
+            d.reset()
         return out
 
 

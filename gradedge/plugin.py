@@ -78,6 +78,8 @@ class DetectorSpec:
             det = self.factory(angle_increment, **config)
         except TypeError as exc:
             raise GradedgeError(f"bad parameters for detector {self.name!r}: {exc}") from None
+        except GradedgeError:
+            raise  # names what it refused already (a plugin that makes another, a PluginError of its own)
         except ValueError as exc:  # the detector's own check of a parameter
             if self.origin == "built-in":
                 raise  # which names it

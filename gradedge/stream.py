@@ -344,15 +344,16 @@ class Detector:
             if row is not NO_GATE:
                 trace[i] = row
         if self.whole_scan:  # its features come at the end of the scan (once a 2-D run had none)
-            events = self._with_end_scan(events, n)
+            events = sorted(events + self.end_scan_features(n), key=lambda e: e.index)  # stable: gap/resume first
         indices = np.array([e.index for e in events if e.kind not in STREAM_KINDS], dtype=np.int64)
         return DetectionResult(indices, events, *(trace[:, j].copy() for j in range(7)),
                                phase=trace[:, 7].astype(np.int8))
 
-    def _with_end_scan(self, events: list, n: int) -> list:
-        """``events`` of a whole scan of ``n`` samples with the features of ``end_scan()``
-        merged in by sample index; what is no scan's result, or a feature outside the
-        scan or of a kind the class does not declare, is a :class:`PluginError`."""
+    def end_scan_features(self, n: int) -> list:
+        """The feature events of ``end_scan()`` at the end of a whole scan of ``n``
+        samples, checked: what is no scan's result, or a feature outside the scan or of a
+        kind the class does not declare, is a :class:`PluginError` naming the detector
+        (``run()`` and the ring streams' ``end_sweep`` both read them so)."""
         try:
             result = self.end_scan()
         except (Exception, SystemExit) as exc:
@@ -365,7 +366,7 @@ class Detector:
             if not (isinstance(e.index, (int, np.integer)) and 0 <= e.index < n) or e.kind not in self.kinds:
                 raise PluginError(f"{self._where()}: end_scan() reported a {e.kind!r} feature at sample "
                                   f"{e.index!r}; expected a kind of {self.kinds!r} at a sample in [0, {n})")
-        return sorted(events + features, key=lambda e: e.index)  # stable: a gap or resume first at one index
+        return features
 
     # -- the public protocol: a detector of one's own ----------------------------------
     def reset_track(self) -> None:

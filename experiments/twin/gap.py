@@ -85,10 +85,13 @@ def return_gap(real: np.ndarray, sim: np.ndarray, valid: np.ndarray | None = Non
 
 
 def gaps_per_scan(ranges: np.ndarray) -> float:
-    """Mean number of runs of no-return beams per scan."""
-    miss = ~np.isfinite(ranges)
-    starts = miss & ~np.concatenate([np.zeros((miss.shape[0], 1), dtype=bool), miss[:, :-1]], axis=1)
-    return float(starts.sum(axis=1).mean())
+    """Mean number of runs of no-return beams per scan.  An erroneous reading (NaN) is
+    neither: it is passed over, so it neither starts a run nor splits one."""
+    runs = []
+    for row in ranges:
+        miss = ~np.isfinite(row[~np.isnan(row)])
+        runs.append(int(np.count_nonzero(miss & ~np.concatenate([[False], miss[:-1]]))))
+    return float(np.mean(runs)) if runs else 0.0
 
 
 def dynamic_beams(real: np.ndarray, map_ranges: np.ndarray) -> np.ndarray:

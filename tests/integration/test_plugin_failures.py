@@ -52,7 +52,7 @@ def test_a_plugin_that_writes_into_the_callers_arrays_cannot_and_is_named(plugin
                 return super().run(ranges, variances)
         '''), encoding="utf-8")
     r, v = np.full(20, 5.0), np.full(20, 1e-4)
-    with pytest.raises(ge.PluginError, match=r"detector 'writer_plugin:Writer' .* failed in run\(\): ValueError: "
+    with pytest.raises(ge.PluginError, match=r"detector 'writer_plugin:Writer' failed in run\(\): ValueError: "
                                              r"assignment destination is read-only"):
         ge.detect(r, v, 0.01, detector="writer_plugin:Writer")
     assert (r == 5.0).all()  # once the caller's array was changed
@@ -78,3 +78,21 @@ def test_a_plugin_constructor_that_refuses_its_parameters_is_named_through_the_a
                  "detector.params.scale=-1", "--quiet", "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 2 and err.count("refused its parameters") == 1 and "scale must be > 0" in err, err
+
+
+def test_the_callers_bad_arrays_and_a_nested_plugins_refusal_are_not_blamed_twice(plugin_path):
+    (plugin_path / "nested_plugin.py").write_text(textwrap.dedent('''
+        import gradedge as ge
+
+
+        def nested(angle_increment, gate=1.0, range_min=0.0, range_max=float("inf")):
+            return ge.make_detector("myplugins:Never", angle_increment, gate=-1.0)
+        '''), encoding="utf-8")
+    # a (2, 3) array is the caller's mistake: not "the plugin failed in run()"
+    with pytest.raises(ge.GradedgeError, match="must be 1-D arrays of one length") as info:
+        ge.detect(np.ones((2, 3)), np.ones((2, 3)), 0.01, detector="myplugins:Never")
+    assert not isinstance(info.value, ge.PluginError)
+    # a plugin that makes another, which refuses: its message once, not wrapped again
+    with pytest.raises(ge.GradedgeError) as info:
+        ge.make_detector("nested_plugin:nested", 0.01)
+    assert str(info.value).count("refused its parameters") <= 1 and "gate" in str(info.value), str(info.value)

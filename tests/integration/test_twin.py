@@ -132,7 +132,7 @@ def test_the_twin_sees_a_wall_the_map_has_not_as_dynamic(room_log, tmp_path):
     assert away["match_rate_real_in_sim"] > rows["range_jump"]["match_rate_real_in_sim"]
 
 
-def test_erroneous_readings_are_neither_returns_nor_no_returns(tmp_path):
+def test_erroneous_readings_are_neither_returns_nor_no_returns(room_log, tmp_path):
     # NaN readings (REP 117 "erroneous") were counted as no-returns, and by the reader as nothing
     scans = make_scans()
     nan = 0
@@ -149,6 +149,11 @@ def test_erroneous_readings_are_neither_returns_nor_no_returns(tmp_path):
     t = build_twin(path, tmp_path)
     ret, real = t.report["returns"], t.test.ranges
     assert ret["beams"] == real.size - nan
+    # nor runs of no-returns (every NaN was one: 1.2 gaps a scan became 8.6)
+    (tmp_path / "plain").mkdir()
+    plain = build_twin(room_log, tmp_path / "plain").report
+    assert t.report["gaps_per_scan_real"] < 1.5 * plain["gaps_per_scan_real"]
+    assert abs(t.report["dropout_auc"] - plain["dropout_auc"]) < 0.005
     assert ret["no_return_rate_real"] == pytest.approx(np.isposinf(real).sum() / (real.size - nan), rel=1e-12)
 
 

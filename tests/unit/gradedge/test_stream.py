@@ -521,3 +521,18 @@ def test_a_whole_scan_plugin_gives_its_end_scan_features_in_a_whole_scan_run():
         Returns(GAMMA).run(np.full(5, 5.0), np.full(5, 1e-4))
     with pytest.raises(ge.PluginError, match=r"end_scan\(\) reported a 'corner' feature at sample 99"):
         Outside(GAMMA).run(np.full(30, 5.0), np.full(30, 1e-4))
+    # the ring streams check them the same way, and start every ring afresh after its end_scan
+    import unittest.mock as mock
+
+    with mock.patch.dict(ge.DETECTORS, {"outside": Outside, "returns_list": Returns,
+                                        "counts_samples_whole": CountsSamplesWholeScan}):
+        for name, words in (("outside", "reported a 'corner' feature at sample 99"),
+                            ("returns_list", "must return a gradedge.DetectionResult, got list")):
+            streams = ge.RingStreams(name, [GAMMA])
+            streams.feed(np.full((1, 30), 5.0), np.full((1, 30), 1e-4))
+            with pytest.raises(ge.PluginError, match=words):
+                streams.end_sweep()
+        streams = ge.RingStreams("counts_samples_whole", [GAMMA])
+        for _ in range(2):
+            streams.feed(np.full((1, 30), 5.0), np.full((1, 30), 1e-4))
+            assert [[(e.index, e.kind) for e in ring] for ring in streams.end_sweep()] == [[(29, "corner")]]
