@@ -33,10 +33,10 @@ def _f(v, d=3) -> str:
 
 
 
-def _met(twin: dict, key: str) -> tuple[str, str]:
-    """(target, met) of ``key``, recomputed from the file's own numbers (never the saved
-    "met", which a hand-edited value would contradict)."""
-    t = targets(twin).get(key, {})
+def _met(table: dict, key: str) -> tuple[str, str]:
+    """(target, met) of ``key`` in ``table``: :func:`targets` of the file, recomputed from
+    its own numbers (never the saved "met", which a hand-edited value would contradict)."""
+    t = table.get(key, {})
     met = t.get("met")
     return str(t.get("target", "")), "yes" if met is True else "no" if met is False else "—"
 
@@ -48,18 +48,19 @@ def _num(v):
 
 def gap_rows(twin: dict) -> list[list[str]]:
     """The sensor's gaps of ``twin`` (a ``twin.json``), one row each (:data:`GAP_HEADER`)."""
+    table = targets(twin)
     rendered = lookup(twin, "floor", "rendered", "real_vs_real")
     rendered = rendered if isinstance(rendered, dict) else {}
     rows = [["hit agreement, balanced accuracy", f"{_f(twin.get('hit_agreement'))}, "
              f"{_f(twin.get('balanced_hit_accuracy'))}", "", "",
              "a twin that never drops: " + ", ".join(_f(lookup(twin, "never_drop_baseline", k))
                                                      for k in ("hit_agreement", "balanced_hit_accuracy"))],
-            ["dropout AUC", _f(twin.get("dropout_auc")), *_met(twin, "dropout_auc"), ""],
+            ["dropout AUC", _f(twin.get("dropout_auc")), *_met(table, "dropout_auc"), ""],
             ["gaps a scan sim / real", f"{_f(twin.get('gaps_per_scan_sim'), 2)} / {_f(twin.get('gaps_per_scan_real'), 2)}",
              "", "", ""]]
     for key, label in (("range_residual_median_m", "range residual median (m)"),
                        ("range_residual_p90_m", "range residual p90 (m)")):
-        rows.append([label, _f(twin.get(key)), *_met(twin, key), _f(rendered.get(key))])
+        rows.append([label, _f(twin.get(key)), *_met(table, key), _f(rendered.get(key))])
     # the same without the dynamic beams (people: a static map cannot have them, a real scan a
     # moment apart does): where the p90's gap comes from
     rows.append(["range residual p90, dynamic beams left out (m)", _f(lookup(twin, "range_gap", "static", "p90_m")),
@@ -74,6 +75,7 @@ def gap_rows(twin: dict) -> list[list[str]]:
 
 def detector_rows(twin: dict) -> list[list[str]]:
     """The detectors' gaps of ``twin``, one row each (:data:`DETECTOR_HEADER`), then the ranking's τ."""
+    table = targets(twin)
     floor = lookup(twin, "floor", "rendered", "detectors", "detectors")
     floor = floor if isinstance(floor, dict) else {}
     rows = []
@@ -100,12 +102,12 @@ def detector_rows(twin: dict) -> list[list[str]]:
 
         # each detector's targets beside its numbers, as the sensor's gaps have theirs
         features = f"{_f(d.get('features_per_scan_real'), 1)} / {_f(d.get('features_per_scan_sim'), 1)}"
-        target, met = _met(twin, f"{name}.features_per_scan")
+        target, met = _met(table, f"{name}.features_per_scan")
         if met != "—":
             features += f" ({target}: {met})"
         match = f"{_f(d.get('match_rate_real_in_sim'), 2)}, {_f(d.get('match_rate_sim_in_real'), 2)}"
         notes = []
-        target, met = _met(twin, f"{name}.match_rate")
+        target, met = _met(table, f"{name}.match_rate")
         if met != "—":
             notes.append(f"{target}: {met}")
         away = d.get("away_from_dynamic")
