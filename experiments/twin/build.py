@@ -110,7 +110,7 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
     dyn = gap.dynamic_beams(test.ranges, test_cast.ranges)
     real_drop = np.isposinf(test.ranges)
     # an erroneous reading (NaN) is neither a return nor a no-return: left out of their comparison
-    known = ~np.isnan(test.ranges)
+    known, build_known = ~np.isnan(test.ranges), ~np.isnan(build.ranges)
     ret = gap.return_gap(test.ranges, test_sim, known)
     rendered = gap.rendered_pairs(test, build)
     report = {
@@ -126,8 +126,7 @@ def build_twin(path, folder: Path, read=None, resolution: float = 0.03, seed: in
                                               known),
         # erroneous (NaN) readings are neither drops nor returns here either
         "dropout_auc": gap.auc(p_drop[known], real_drop[known]),
-        "dropout_auc_build_half": gap.auc(build_p[~np.isnan(build.ranges)],
-                                          np.isposinf(build.ranges)[~np.isnan(build.ranges)]),
+        "dropout_auc_build_half": gap.auc(build_p[build_known], np.isposinf(build.ranges)[build_known]),
         "gaps_per_scan_sim": gap.gaps_per_scan(test_sim),
         "gaps_per_scan_real": gap.gaps_per_scan(test.ranges),
         **_range_headline(gap.range_gap(test.ranges, test_sim, test_cast.ranges, test_cast.incidence,
