@@ -157,8 +157,13 @@ def _cell_counts(scans, resolution: float, origin: np.ndarray, shape: tuple) -> 
         ci = np.floor((x - origin[0]) / resolution).astype(np.int64)
         cj = np.floor((y - origin[1]) / resolution).astype(np.int64)
         inside = (ci >= 0) & (ci < nx) & (cj >= 0) & (cj < ny)
-        flat = np.unique(ci[inside] * ny + cj[inside] + beam[inside].astype(np.int64) * (nx * ny))
-        passes += np.bincount(flat % (nx * ny), minlength=nx * ny)  # once per beam and cell
+        cell, beam = ci[inside] * ny + cj[inside], beam[inside]
+        # once per beam and cell: along a beam ci and cj are monotone in t (x = x0 + t cos a
+        # rounds monotonically), so a beam never comes back to a cell it left, and its
+        # repeats of a cell are neighbours in this order (no sort needed)
+        first = np.ones(cell.size, dtype=bool)
+        first[1:] = (cell[1:] != cell[:-1]) | (beam[1:] != beam[:-1])
+        passes += np.bincount(cell[first], minlength=nx * ny)
     return hits.reshape(nx, ny), passes.reshape(nx, ny)
 
 
