@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test test-quick fuzz demo bench install clean mutate
+.PHONY: test test-quick fuzz demo bench install pip-install clean mutate
 
 # The C sources are setup.py's KERNEL_SOURCES and KERNEL_HEADERS, the association's
 # (ASSOC_SOURCES and ASSOC_HEADERS), the protocol's (PROTOCOL_SOURCES and PROTOCOL_HEADERS) and the
@@ -17,23 +17,28 @@ ASSOC_C := experiments/scoring/_assoc_order.c experiments/scoring/_assoc_search.
 PROTOCOL_C := experiments/scoring/_protocol_core.c experiments/scoring/_protocol_grid.c experiments/scoring/_protocol_module.c experiments/scoring/_protocol.h
 EMBREE_C := sim/_embree_hits.c
 
+# uv's -q and pip's -qq: errors only (tests/integration/test_packaging.py checks every install line)
+UV_INSTALL := $(BIN)/uv pip install -q --python $(BIN)/python
+PIP_QUIET := install -qq --disable-pip-version-check
+
 $(STAMP): pyproject.toml setup.py $(KERNEL_C) $(ASSOC_C) $(PROTOCOL_C) $(EMBREE_C)
 	test -x $(BIN)/python || $(PYTHON) -m venv --without-pip $(VENV)
-	@# -qq: setuptools' notes on an editable install (a block of text on every install) are
-	@# not news to a user; errors still print
-	@# a current pip first: the pip a venv starts with (23.x on Python 3.11) spends ~5 s of
-	@# the install matching every wheel's tags of a large index; a current one, ~1 s to fetch,
-	@# resolves the same set in a third of that; and the build backend the project names
-	@# (pyproject's build-system), so pip builds in this venv, not in a fresh one each time
-	@# (no --upgrade: once they are there, a rebuild of the stamp asks no index for them).
-	@# The machine's own pip puts them into the new venv (--python, pip >= 22.3: 2 s, where
-	@# the venv's bundled pip, installed and then replaced, took 4); where it cannot, the
-	@# bundled one (ensurepip) does
-	$(BIN)/python -m pip --version > /dev/null 2>&1 \
-		|| $(PYTHON) -m pip --python $(BIN)/python install -qq --disable-pip-version-check 'pip>=24' 'setuptools>=77' 2> /dev/null \
-		|| $(BIN)/python -m ensurepip > /dev/null
-	$(BIN)/python -m pip install -qq --disable-pip-version-check 'pip>=24' 'setuptools>=77'
-	$(BIN)/python -m pip install -qq --disable-pip-version-check --no-compile --no-build-isolation -e '.[dev]'
+	@# The install is uv's (a Rust installer from the registry, one wheel of ~20 MB that the
+	@# machine's pip puts into the venv in ~1.5 s): it fetches and unpacks the ~140 wheels in
+	@# parallel, 3.7 s for the whole dev set against pip's 9.4 (pip matches every wheel's tags
+	@# of each index it is given, one after the other).  The project builds in this venv
+	@# (--no-build-isolation), after pip and setuptools (so the venv has a pip of its own).
+	@# -q: setuptools' notes on an editable install are not news to a user; errors still
+	@# print (uv's -qq would hide them too).  Where uv cannot be had or fails, pip does it all,
+	@# as before: the machine's pip puts a current pip and setuptools into the venv
+	@# (--python, pip >= 22.3), or the bundled one (ensurepip) does
+	@if $(BIN)/uv --version > /dev/null 2>&1 || $(PYTHON) -m pip --python $(BIN)/python $(PIP_QUIET) 'uv>=0.5' 2> /dev/null; then \
+		echo "$(UV_INSTALL) -e '.[dev]'"; \
+		$(UV_INSTALL) 'pip>=24' 'setuptools>=77' && $(UV_INSTALL) --no-build-isolation -e '.[dev]' \
+		|| { echo "uv could not install the project: pip instead"; $(MAKE) --no-print-directory pip-install; }; \
+	else \
+		$(MAKE) --no-print-directory pip-install; \
+	fi
 	@# byte-compile what was installed on every core (pip compiles file by file: 12 s against 7),
 	@# but for what no run imports: pip, setuptools, pybullet's gym examples, the packages'
 	@# own tests, optuna's database layers (sqlalchemy, alembic, mako); pygments and sympy only a
@@ -49,6 +54,14 @@ $(STAMP): pyproject.toml setup.py $(KERNEL_C) $(ASSOC_C) $(PROTOCOL_C) $(EMBREE_
 	touch $(STAMP)
 
 install: $(STAMP)
+
+# The install without uv (the stamp's fallback)
+pip-install:
+	$(BIN)/python -m pip --version > /dev/null 2>&1 \
+		|| $(PYTHON) -m pip --python $(BIN)/python $(PIP_QUIET) 'pip>=24' 'setuptools>=77' 2> /dev/null \
+		|| $(BIN)/python -m ensurepip > /dev/null
+	$(BIN)/python -m pip $(PIP_QUIET) 'pip>=24' 'setuptools>=77'
+	$(BIN)/python -m pip $(PIP_QUIET) --no-compile --no-build-isolation -e '.[dev]'
 
 # The whole test suite, on every core (pytest-xdist), with the derandomized Hypothesis
 # profile of tests/conftest.py: the same examples here as in CI.
@@ -102,7 +115,7 @@ bench: $(STAMP)
 # and kept in mutants/ (a later run reuses them: `rm -rf mutants` for a fresh one).
 MUTANTS ?=
 $(VENV)/.mutate: $(STAMP)
-	$(BIN)/python -m pip install -qq -e '.[dev,mutate]'
+	$(BIN)/python -m pip $(PIP_QUIET) -e '.[dev,mutate]'
 	touch $@
 
 mutate: $(VENV)/.mutate

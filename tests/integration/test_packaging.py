@@ -23,6 +23,7 @@
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 import textwrap
@@ -56,8 +57,15 @@ def test_the_install_has_nothing_to_warn_about():
     # notes on editable installs (no fault of ours) off the console, errors still shown
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     assert isinstance(project["license"], str)
-    install = [line for line in (ROOT / "Makefile").read_text().splitlines() if "pip install" in line]
-    assert install and all(" -qq " in line for line in install)
+    lines = (ROOT / "Makefile").read_text().splitlines()
+    # the two installers' quiet flags, each defined once: uv's -q (its -qq hides errors
+    # too), pip's -qq; every install goes through one of them
+    assert [line for line in lines if "pip install" in line] == [
+        "UV_INSTALL := $(BIN)/uv pip install -q --python $(BIN)/python"]
+    assert [line for line in lines if line.startswith("PIP_QUIET")] == [
+        "PIP_QUIET := install -qq --disable-pip-version-check"]
+    calls = [line for line in lines if re.search(r"-m pip (?!--version)|\$\(UV_INSTALL\)", line)]
+    assert len(calls) >= 5 and all("$(PIP_QUIET)" in line or "$(UV_INSTALL)" in line for line in calls), calls
 
 
 BLOCKER = textwrap.dedent("""
