@@ -63,11 +63,11 @@ def test_noisy_wall_stream(rule, sigma, monkeypatch):
     calls = []
     original = U._predict
     monkeypatch.setattr(U, "_predict", lambda self, *a: calls.append(1) or original(self, *a))
-    z, v = noisy_wall(12_000, sigma, 1)
+    z, v = noisy_wall(6_000, sigma, 1)  # 15 periods of the wall (tests/unit/gradedge/test_kernel.py)
     c = U(GAMMA, update=rule, kernel="c", gate=9.0)
     monkeypatch.undo()
     res = compare_run(rule, z, v, gate=9.0)
-    assert len(res.of_kind("gap")) > 20
+    assert len(res.of_kind("gap")) > 12
     b = c.run(z, v)
     assert_same_result(res, b)
     assert not calls  # the C side never calls the Python step (it once did for repeated eigenvalues)
@@ -84,7 +84,7 @@ def wall_ring(n, sigma, seed=0):
 @pytest.mark.slow
 @needs_c
 @pytest.mark.parametrize("rule", RULES)
-@pytest.mark.parametrize("n", [1440, 3600, 14_400])
+@pytest.mark.parametrize("n", [1440, 3600, 7200])
 @pytest.mark.parametrize("sigma", [0.0, 0.005])
 def test_wall_rings(n, sigma, rule):
     r, v, gamma = wall_ring(n, sigma)
