@@ -70,9 +70,11 @@ test: $(STAMP)
 	@# once is then read by every later process, not compiled again by each
 	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n auto --dist worksteal
 
-# The edit loop: the unit tests (tests/unit/) not marked slow; tests/integration/ is slow.
+# The edit loop: the unit tests (tests/unit/) not marked slow (tests/integration/ is slow)
+# nor twin (a compiled kernel against its Python reference: after an edit of a kernel or of
+# the reference it checks, run `make test`).
 test-quick: $(STAMP)
-	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n auto --dist worksteal -m "not slow" tests/unit
+	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n auto --dist worksteal -m "not slow and not twin" tests/unit
 
 # A longer hunt by hand: random Hypothesis examples, FUZZ_SCALE times as many (not CI).
 FUZZ_SCALE ?= 10

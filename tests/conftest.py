@@ -165,7 +165,8 @@ def outdoor_sweeps():
 
 def pytest_collection_modifyitems(config, items):
     """Every test of ``tests/integration/`` (a whole command, a workflow) is ``slow``:
-    ``make test-quick`` runs the unit tests of ``tests/unit/`` that are not."""
+    ``make test-quick`` runs the unit tests of ``tests/unit/`` that are not (nor ``twin``:
+    a compiled kernel against its Python reference, pyproject.toml)."""
     for item in items:
         if "integration" in Path(str(item.fspath)).relative_to(ROOT).parts[:2]:
             item.add_marker(pytest.mark.slow)

@@ -28,8 +28,10 @@ from gradedge.experiments.scoring import assoc_dispatch, association
 from gradedge.experiments.scoring.association import DEFAULT_RADII, repeat_counts
 from tests.unit.experiments.test_association_paths import KINDS, assert_same, pinned_cases, random_case
 
-pytestmark = pytest.mark.skipif(assoc_dispatch._assoc is None,
-                                reason="gradedge.experiments.scoring._assoc is not built (no C compiler at install)")
+# twin: make test runs these, make test-quick does not (pyproject.toml)
+pytestmark = [pytest.mark.twin,
+              pytest.mark.skipif(assoc_dispatch._assoc is None,
+                                 reason="gradedge.experiments.scoring._assoc is not built (no C compiler at install)")]
 
 
 RADII = (1e-3, 0.05, 0.25, 0.5, 1.0, 2.5, 0.5)  # unsorted, with a repeat

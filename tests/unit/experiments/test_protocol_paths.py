@@ -17,6 +17,7 @@ import pytest
 from gradedge.experiments.scoring import protocol as P
 from gradedge.experiments.scoring import protocol_draws, protocol_fast, protocol_stats
 
+pytestmark = pytest.mark.twin  # make test runs these, make test-quick does not (pyproject.toml)
 compiled = pytest.mark.skipif(not protocol_fast.built(),
                               reason=f"_protocol not built: {protocol_fast.PROTOCOL_UNAVAILABLE}")
 

@@ -149,6 +149,7 @@ def test_noisy_wall_stream(cls, kw, sigma):
     assert res.indices.size > 0 and len(res.of_kind("gap")) > 100
 
 
+@pytest.mark.twin
 @needs_c
 @pytest.mark.parametrize("cls,kw", KINDS, ids=KIND_IDS)
 def test_noisy_rooms_with_limits(cls, kw):
@@ -193,6 +194,7 @@ def simulated_scans(paper_scans):
     return list(paper_scans)  # every pose of paper_outdoor (tests/conftest.py)
 
 
+@pytest.mark.twin
 @needs_c
 @pytest.mark.parametrize("cls,kw", KINDS, ids=KIND_IDS)
 def test_simulated_scans(simulated_scans, cls, kw):
@@ -259,6 +261,7 @@ def test_fuzzed_runs_are_identical(cls, kw, data):
     compare_run(cls, kw, r, v, range_min=lo, range_max=hi, gate=gate)
 
 
+@pytest.mark.twin
 @needs_c
 @pytest.mark.parametrize("cls,kw", KINDS, ids=KIND_IDS)
 @settings(max_examples=examples(80), deadline=None)
@@ -292,6 +295,7 @@ def test_chunks_give_the_events_of_one_run(cls, kw, data):
     assert_same_events(one_by_one, whole.events)
 
 
+@pytest.mark.twin
 @needs_c
 @pytest.mark.parametrize("cls,kw", KINDS, ids=KIND_IDS)
 def test_update_per_sample_equals_feed_on_a_long_stream(cls, kw):

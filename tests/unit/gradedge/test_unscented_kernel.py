@@ -23,6 +23,7 @@ from tests.unit.gradedge.test_kernel import (GAMMA, _spliced, assert_same_events
 
 U = ge.UnscentedGradientDetector
 RULES = ["both", "nearer"]
+pytestmark = pytest.mark.twin  # make test runs these, make test-quick does not (pyproject.toml)
 needs_c = pytest.mark.skipif(gdet._kernel is None, reason="gradedge._kernel is not built (no C compiler at install)")
 
 
