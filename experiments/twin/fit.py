@@ -289,11 +289,16 @@ def _bins(r, inc, edge):
 
 
 def fit_dropout(real: np.ndarray, twin: Cast, edge_map: np.ndarray, patch: float = 0.25) -> DropoutModel:
-    """Fit :class:`DropoutModel` on a half: ``real`` (N, n) ranges, ``twin`` its cast, ``edge_map`` its jump distances."""
+    """Fit :class:`DropoutModel` on a half: ``real`` (N, n) ranges, ``twin`` its cast, ``edge_map`` its jump distances.
+
+    A real reading that is NaN (an erroneous one: :func:`gradedge.io.carmen`'s reader) is
+    neither a return nor a no-return: such beams are left out of every rate and count."""
+    known = ~np.isnan(real)
     drop = np.isposinf(real)
-    hit = np.isfinite(twin.ranges)
-    overall = float(drop.mean())
-    miss_rate = float((drop[~hit].sum() + 1.0) / ((~hit).sum() + 2.0))
+    hit = np.isfinite(twin.ranges) & known
+    miss = ~np.isfinite(twin.ranges) & known
+    overall = float(drop[known].mean()) if known.any() else 0.0
+    miss_rate = float((drop[miss].sum() + 1.0) / (miss.sum() + 2.0))
     ri, ii, near = _bins(twin.ranges[hit], twin.incidence[hit], edge_map[hit])
     shape = (len(RANGE_BINS) - 1, len(INCIDENCE_BINS_DEG) - 1, 2)
     flat = np.ravel_multi_index((ri, ii, near), shape)
@@ -333,8 +338,10 @@ def jump_sides(ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def fit_mixed(real: np.ndarray, twin: Cast) -> dict:
     """The share of the beams beside a jump of the map whose real return lies between its
-    sides (a footprint on both surfaces), fitted on a half."""
+    sides (a footprint on both surfaces), fitted on a half; of the beams with a reading
+    (an erroneous, NaN one is neither)."""
     mask, near, far = jump_sides(twin.ranges)
+    mask &= ~np.isnan(real)
     r = real[mask]
     with np.errstate(invalid="ignore"):
         mixed = np.isfinite(r) & (r > near[mask] + MIXED_MARGIN_M) & (r < far[mask] - MIXED_MARGIN_M)
