@@ -393,7 +393,12 @@ def apply_sets(data: dict, sets) -> dict:
     value in the other (``ladar.fov_deg=180`` replaces the resolved ``fov``), as a
     file that gives only one of them does.  ``ladar.noise=NAME`` takes a noise preset
     whole, and ``ladar.noise.model`` set to another model drops the old model's
-    parameters (those set with it stay).
+    parameters (those set with it stay).  A key that follows from another when not
+    given follows the new value of what it follows if it held the value it would follow
+    with (:data:`LADAR_FOLLOWERS`: ``ladar.fov`` moves ``angle_min``, the noise model
+    ``beam_divergence``, that ``sub_rays``; ``windows.window`` a non-overlapping
+    ``stride``), so ``--set`` on a saved, resolved config gives what it gives on the
+    defaults; set the follower too to keep it.
     """
     out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
     parsed = [parse_set(t) for t in (sets or ())]
@@ -417,6 +422,15 @@ def apply_sets(data: dict, sets) -> dict:
     parsed = [(p, {"model": v}) if ".".join(p) == "ladar.noise" and isinstance(v, str) else (p, v) for p, v in parsed]
     models = [v for p, v in parsed if ".".join(p) == "ladar.noise.model"]
     noise = out.get("ladar", {}).get("noise") if isinstance(out.get("ladar"), dict) else None
+    if isinstance(out.get("ladar"), dict) and any(p[0] == "ladar" for p, _ in parsed):
+        chosen = [v.get("model") if ".".join(p) == "ladar.noise" else v for p, v in parsed
+                  if ".".join(p) == "ladar.noise.model" or (".".join(p) == "ladar.noise" and isinstance(v, dict))]
+        model_changed = bool(chosen) and isinstance(noise, dict) and chosen[-1] != noise.get("model")
+        out["ladar"] = _follow_again(out["ladar"], keys, model_changed)
+    if isinstance(out.get("windows"), dict) and "windows.window" in keys and "windows.stride" not in keys:
+        w = out["windows"]
+        if "stride" in w and w.get("stride") == w.get("window"):  # non-overlapping: stays so at the new size
+            out["windows"] = {k: v for k, v in w.items() if k != "stride"}
     if models and isinstance(noise, dict) and models[-1] != noise.get("model"):
         # another noise model: its own defaults, not the old model's parameters (as for a detector)
         out["ladar"] = dict(out["ladar"], noise={k: v for k, v in noise.items() if k == "model"})
@@ -437,6 +451,47 @@ def apply_sets(data: dict, sets) -> dict:
             raise ConfigError(f"--set {'.'.join(parts)}: that is a table; set one of its keys "
                               f"({', '.join(sorted(node[parts[-1]])) or 'none'})")
         node[parts[-1]] = value
+    return out
+
+
+#: ``[ladar]`` keys that follow from others when not given (:class:`gradedge.sim.LadarConfig`),
+#: each with what it follows: the first sample's bearing the field of view (-fov/2), the beam
+#: divergence the noise model (0 for "ideal", else 3 mrad), the sub-rays the divergence.
+LADAR_FOLLOWERS = (("angle_min", ("fov",)), ("beam_divergence", ("noise",)), ("sub_rays", ("beam_divergence",)))
+
+
+def _follow_again(ladar: dict, keys: set, model_changed: bool) -> dict:
+    """``ladar`` without the keys of :data:`LADAR_FOLLOWERS` that hold the value they would
+    follow with and whose source ``--set`` changes (``keys``: the dotted keys set), unless
+    set themselves: a resolved table (a saved ``config.toml``, a sweep's base) holds
+    ``angle_min = -π`` for the default 360°, and ``--set ladar.fov_deg=180`` on it had kept
+    that bearing (the rear half of the turn) where the same ``--set`` on the defaults gives
+    -π/2.  A value of the table's own (one it would not follow with) stays."""
+    def given(key):
+        return f"ladar.{key}" in keys or f"ladar.{key}_deg" in keys
+
+    changed = {source for _, sources in LADAR_FOLLOWERS for source in sources
+               if (model_changed if source == "noise" else given(source))}
+    if not changed:
+        return ladar
+    from gradedge.sim import LadarConfig  # ladar keys are set for simulated runs only
+
+    def value(table, key):
+        try:
+            return getattr(LadarConfig.from_dict(table), key)
+        except (ValueError, TypeError):  # the table's own error is reported when it is read whole
+            return None
+
+    out = dict(ladar)
+    for follower, sources in LADAR_FOLLOWERS:
+        own = {follower, f"{follower}_deg"}
+        if given(follower) or not own & set(out) or not changed & set(sources):
+            continue
+        without = {k: v for k, v in out.items() if k not in own}
+        now = value(out, follower)
+        if now is not None and now == value(without, follower):
+            out = without
+            changed.add(follower)  # what follows from it follows again too
     return out
 
 

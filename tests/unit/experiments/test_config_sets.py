@@ -111,3 +111,56 @@ def test_a_ladar_key_on_a_multi_beam_run_is_refused_as_such(key):
 
     with pytest.raises(ConfigError, match=r"\[ladar\] is the 2-D ladar of a scene run; a \[sensor\] run uses its preset"):
         load_run_config(None, [key], scene="outdoor_3d", sensor="vlp16")
+
+
+def _saved(tmp_path, sets=()):
+    """A run config as a run saves it (resolved: every [ladar] and [windows] value written
+    out), then read back as ``--config`` would."""
+    from gradedge.experiments.config import dump_toml as toml_dumps
+    from gradedge.experiments.run_config import load_run_config
+
+    path = tmp_path / "saved.toml"
+    path.write_text(toml_dumps(load_run_config(None, list(sets), scene="small").to_dict()), encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize("sets", [["ladar.fov_deg=180"], ["ladar.fov=2.0"], ["ladar.noise=ideal"],
+                                  ["ladar.beam_divergence=0"], ["ladar.noise=ideal", "ladar.fov_deg=90"]])
+def test_a_set_on_a_saved_config_gives_what_it_gives_on_the_defaults(tmp_path, sets):
+    # the saved table holds angle_min = -π (the default 360°), beam_divergence 3 mrad and
+    # 5 sub-rays (AMCW): each follows what it follows again, as on the defaults
+    from gradedge.experiments.run_config import load_run_config
+
+    on_defaults = load_run_config(None, sets, scene="small").experiment.ladar_config()
+    on_saved = load_run_config(_saved(tmp_path), sets).experiment.ladar_config()
+    assert on_saved == on_defaults
+    if "ladar.fov_deg=180" in sets:
+        assert on_saved.angle_min == -math.pi / 2  # the front half, not the rear one (-π)
+    if "ladar.noise=ideal" in sets:
+        assert (on_saved.beam_divergence, on_saved.sub_rays) == (0.0, 1)
+
+
+def test_a_value_of_the_configs_own_stays_when_what_it_would_follow_changes(tmp_path):
+    from gradedge.experiments.run_config import load_run_config
+
+    saved = _saved(tmp_path, ["ladar.angle_min_deg=-30", "ladar.beam_divergence=0.005"])
+    got = load_run_config(saved, ["ladar.fov_deg=180", "ladar.noise=gaussian"]).experiment.ladar_config()
+    assert got.angle_min == math.radians(-30) and got.beam_divergence == 0.005 and got.sub_rays == 5
+    # and a follower set beside its source is the value set
+    got = load_run_config(_saved(tmp_path), ["ladar.fov_deg=180", "ladar.angle_min=0.0"]).experiment.ladar_config()
+    assert (got.fov, got.angle_min) == (math.pi, 0.0)
+
+
+def test_a_window_size_set_on_a_saved_log_config_keeps_its_windows_apart(tmp_path, fr079):
+    from gradedge.experiments.config import dump_toml as toml_dumps
+    from gradedge.experiments.run_config import load_run_config
+
+    path = tmp_path / "log.toml"
+    path.write_text(toml_dumps(load_run_config(None, log=str(fr079)).to_dict()), encoding="utf-8")
+    got = load_run_config(path, ["windows.window=10"]).windows
+    assert (got.window, got.stride) == (10, load_run_config(None, ["windows.window=10"], log=str(fr079)).windows.stride)
+    assert got.stride == 10
+    overlapping = tmp_path / "overlap.toml"
+    overlapping.write_text(toml_dumps(load_run_config(None, ["windows.stride=2"], log=str(fr079)).to_dict()),
+                           encoding="utf-8")
+    assert load_run_config(overlapping, ["windows.window=10"]).windows.stride == 2  # its own stride stays
