@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from gradedge.errors import GradedgeError, PluginError
+from gradedge.experiments.ladar_followers import follow_again
 from gradedge.io.base import read_small_file
 
 __all__ = ["ConfigError", "ExperimentConfig", "DetectorConfig", "FeatureConfig", "load_config", "read_toml",
@@ -113,6 +114,14 @@ class DetectorConfig:
             object.__setattr__(self, "gate", check_number(self.gate, "detector", "gate", lo=0.0, lo_open=True))
         if self.update not in ("nearer", "both"):
             raise ConfigError(f"expected 'nearer' or 'both', got {self.update!r}", table="detector", key="update")
+        if self.update != "both" and "update" not in signature.parameters:
+            # it would run as if never given ("both" is the default, and what a file without
+            # the key reads as)
+            import gradedge
+
+            family = [n for n in gradedge.DETECTORS if _takes_update(n)]
+            raise ConfigError(f"detector {self.name!r} has no update rule; update applies to "
+                              f"{', '.join(family)}", table="detector", key="update")
         if not isinstance(self.params, dict):
             raise ConfigError(f"expected a table, got {self.params!r}", table="detector", key="params")
         accepted = set(signature.parameters) - {"angle_increment", "gate", "range_min", "range_max"}
@@ -144,6 +153,12 @@ class DetectorConfig:
         """Whether the detector has the EKF update rule parameter (the gradient family)."""
         return self.takes("update")
 
+    def table(self) -> dict:
+        """The ``[detector]`` table a run saves: what ran, ``update`` only for a detector
+        that has the rule (it reads nothing else)."""
+        return {k: v for k, v in dataclasses.asdict(self).items()
+                if v is not None and (k != "update" or self.takes_update)}
+
     def takes(self, parameter: str) -> bool:
         """Whether the detector's class has a keyword ``parameter``."""
         from gradedge import resolve_detector
@@ -153,6 +168,17 @@ class DetectorConfig:
             return parameter in _parameters(factory)
         except TypeError:  # an unhashable factory (a callable instance): asked afresh
             return parameter in _parameters.__wrapped__(factory)
+
+
+def _takes_update(name) -> bool:
+    """Whether detector ``name`` has the EKF update rule; False for a name that is not one
+    (the config then names it as unknown)."""
+    from gradedge import resolve_detector
+
+    try:
+        return isinstance(name, str) and "update" in _parameters(resolve_detector(name).factory)
+    except (GradedgeError, TypeError, ValueError):
+        return False
 
 
 @functools.lru_cache(maxsize=256)
@@ -293,9 +319,11 @@ class ExperimentConfig:
             if isinstance(changes.get(key), dict):
                 cls = DetectorConfig if key == "detector" else FeatureConfig
                 base = dataclasses.asdict(getattr(self, key))
-                if key == "detector" and changes[key].get("name", self.detector.name) != self.detector.name:
-                    # another detector: its own gate and parameters, not the old one's
-                    base = {"update": base["update"]}
+                new = changes[key].get("name", self.detector.name)
+                if key == "detector" and new != self.detector.name:
+                    # another detector: its own gate and parameters, not the old one's; the
+                    # update rule carried to another of the gradient family only
+                    base = {"update": base["update"]} if _takes_update(new) else {}
                 changes[key] = cls(**{**base, **changes[key]})
         return dataclasses.replace(self, **changes)
 
@@ -307,7 +335,7 @@ class ExperimentConfig:
                            **({} if self.scene_sha256 is None else {"scene_sha256": self.scene_sha256}),
                            "seed": self.seed, "radius": self.radius, "radii": list(self.radii),
                            "chance_draws": self.chance_draws, "truth_tolerance": self.truth_tolerance},
-            "detector": {k: v for k, v in dataclasses.asdict(self.detector).items() if v is not None},
+            "detector": self.detector.table(),
             "features": dataclasses.asdict(self.features),
             "ladar": ladar,
         }
@@ -395,7 +423,7 @@ def apply_sets(data: dict, sets) -> dict:
     whole, and ``ladar.noise.model`` set to another model drops the old model's
     parameters (those set with it stay).  A key that follows from another when not
     given follows the new value of what it follows if it held the value it would follow
-    with (:data:`LADAR_FOLLOWERS`: ``ladar.fov`` moves ``angle_min``, the noise model
+    with (:data:`gradedge.experiments.ladar_followers.LADAR_FOLLOWERS`: ``ladar.fov`` moves ``angle_min``, the noise model
     ``beam_divergence``, that ``sub_rays``; ``windows.window`` a non-overlapping
     ``stride``), so ``--set`` on a saved, resolved config gives what it gives on the
     defaults; set the follower too to keep it.
@@ -415,6 +443,8 @@ def apply_sets(data: dict, sets) -> dict:
         for drop in ("gate", "params"):
             if f"detector.{drop}" not in keys:
                 out["detector"].pop(drop, None)
+        if "detector.update" not in keys and not _takes_update(names[-1]):
+            out["detector"].pop("update", None)
     # a noise preset's name (noise = "tof", in the file or a --set) is its table {model = NAME}:
     # its keys can then be set like any table's
     if isinstance(out.get("ladar"), dict) and isinstance(out["ladar"].get("noise"), str):
@@ -426,7 +456,7 @@ def apply_sets(data: dict, sets) -> dict:
         chosen = [v.get("model") if ".".join(p) == "ladar.noise" else v for p, v in parsed
                   if ".".join(p) == "ladar.noise.model" or (".".join(p) == "ladar.noise" and isinstance(v, dict))]
         model_changed = bool(chosen) and isinstance(noise, dict) and chosen[-1] != noise.get("model")
-        out["ladar"] = _follow_again(out["ladar"], keys, model_changed)
+        out["ladar"] = follow_again(out["ladar"], keys, model_changed)
     if isinstance(out.get("windows"), dict) and "windows.window" in keys and "windows.stride" not in keys:
         w = out["windows"]
         if "stride" in w and w.get("stride") == w.get("window"):  # non-overlapping: stays so at the new size
@@ -451,47 +481,6 @@ def apply_sets(data: dict, sets) -> dict:
             raise ConfigError(f"--set {'.'.join(parts)}: that is a table; set one of its keys "
                               f"({', '.join(sorted(node[parts[-1]])) or 'none'})")
         node[parts[-1]] = value
-    return out
-
-
-#: ``[ladar]`` keys that follow from others when not given (:class:`gradedge.sim.LadarConfig`),
-#: each with what it follows: the first sample's bearing the field of view (-fov/2), the beam
-#: divergence the noise model (0 for "ideal", else 3 mrad), the sub-rays the divergence.
-LADAR_FOLLOWERS = (("angle_min", ("fov",)), ("beam_divergence", ("noise",)), ("sub_rays", ("beam_divergence",)))
-
-
-def _follow_again(ladar: dict, keys: set, model_changed: bool) -> dict:
-    """``ladar`` without the keys of :data:`LADAR_FOLLOWERS` that hold the value they would
-    follow with and whose source ``--set`` changes (``keys``: the dotted keys set), unless
-    set themselves: a resolved table (a saved ``config.toml``, a sweep's base) holds
-    ``angle_min = -π`` for the default 360°, and ``--set ladar.fov_deg=180`` on it had kept
-    that bearing (the rear half of the turn) where the same ``--set`` on the defaults gives
-    -π/2.  A value of the table's own (one it would not follow with) stays."""
-    def given(key):
-        return f"ladar.{key}" in keys or f"ladar.{key}_deg" in keys
-
-    changed = {source for _, sources in LADAR_FOLLOWERS for source in sources
-               if (model_changed if source == "noise" else given(source))}
-    if not changed:
-        return ladar
-    from gradedge.sim import LadarConfig  # ladar keys are set for simulated runs only
-
-    def value(table, key):
-        try:
-            return getattr(LadarConfig.from_dict(table), key)
-        except (ValueError, TypeError):  # the table's own error is reported when it is read whole
-            return None
-
-    out = dict(ladar)
-    for follower, sources in LADAR_FOLLOWERS:
-        own = {follower, f"{follower}_deg"}
-        if given(follower) or not own & set(out) or not changed & set(sources):
-            continue
-        without = {k: v for k, v in out.items() if k not in own}
-        now = value(out, follower)
-        if now is not None and now == value(without, follower):
-            out = without
-            changed.add(follower)  # what follows from it follows again too
     return out
 
 
@@ -529,7 +518,7 @@ def detector_with_sets(detector: DetectorConfig, sets, command: str) -> Detector
         if parse_set(text)[0][0] != "detector":
             raise ConfigError(f"--set {text}: {command} takes only [detector] keys (detector.gate, "
                               f"detector.params.<name>, ...)")
-    base = {"detector": {k: v for k, v in dataclasses.asdict(detector).items() if v is not None}}
+    base = {"detector": detector.table()}
     body = apply_sets(base, sets)["detector"]
     known = {f.name for f in dataclasses.fields(DetectorConfig)}
     unknown = set(body) - known

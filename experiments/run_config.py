@@ -213,7 +213,7 @@ class RunConfig:
             return {**e.to_dict(), "protocol": self.protocol.to_dict()}
         head = {"seed": e.seed, "radius": e.radius, "radii": list(e.radii), "chance_draws": e.chance_draws,
                 "truth_tolerance": e.truth_tolerance}
-        tables = {"detector": {k: v for k, v in dataclasses.asdict(e.detector).items() if v is not None},
+        tables = {"detector": e.detector.table(),
                   "features": dataclasses.asdict(e.features)}
         if self.kind == "scene3d":
             scene = {"scene": e.scene, **({} if e.scene_sha256 is None else {"scene_sha256": e.scene_sha256})}

@@ -57,13 +57,11 @@ def cmd_detect_log(args) -> int:
 
 def _write_detect_config(run_dir, detector, source: dict) -> None:
     """``config.toml`` of a detect run: the detector table and what it ran on."""
-    import dataclasses
-
     from gradedge.experiments.config import dump_toml
     from gradedge.experiments.results import write_run_json
 
     tables = {**{k: (v if isinstance(v, dict) else {"path": v}) for k, v in source.items()},
-              "detector": {k: v for k, v in dataclasses.asdict(detector).items() if v is not None}}
+              "detector": detector.table()}
     (run_dir / "config.toml").write_text(dump_toml(tables), encoding="utf-8")
     if not (run_dir / "run.json").exists():
         write_run_json(run_dir, {})

@@ -151,10 +151,8 @@ class FiguresConfig:
             raise ConfigError(f"expected an integer >= 0, got {self.seed!r}", table="figures", key="seed")
 
     def to_dict(self) -> dict:
-        import dataclasses
-
         return {"figures": {"seed": self.seed, **self.output.to_dict()},
-                "detector": {k: v for k, v in dataclasses.asdict(self.detector).items() if v is not None}}
+                "detector": self.detector.table()}
 
     @classmethod
     def from_dict(cls, data: dict, source: str | None = None) -> "FiguresConfig":

@@ -164,3 +164,27 @@ def test_a_window_size_set_on_a_saved_log_config_keeps_its_windows_apart(tmp_pat
     overlapping.write_text(toml_dumps(load_run_config(None, ["windows.stride=2"], log=str(fr079)).to_dict()),
                            encoding="utf-8")
     assert load_run_config(overlapping, ["windows.window=10"]).windows.stride == 2  # its own stride stays
+
+
+def test_an_update_rule_for_a_detector_without_one_is_refused_by_name():
+    from gradedge.experiments.config import DetectorConfig
+
+    for name in ("planar", "range_jump"):
+        with pytest.raises(ConfigError, match=rf"detector '{name}' has no update rule; update applies to "
+                                              r"gradient, unscented"):
+            load_config(None, [f"detector.name={name}", "detector.update=nearer"])
+    # the default ("both", what a file without the key reads as) stays accepted, and is not saved
+    assert "update" not in load_config(None, ["detector.name=planar"]).to_dict()["detector"]
+    assert load_config(None, ["detector.update=nearer"]).to_dict()["detector"]["update"] == "nearer"
+    assert DetectorConfig("unscented", update="nearer").kwargs()["update"] == "nearer"
+
+
+def test_another_detector_keeps_the_update_rule_only_where_it_has_one():
+    base = load_config(None, ["detector.update=nearer"])
+    assert base.replace(detector={"name": "unscented"}).detector.update == "nearer"
+    planar = base.replace(detector={"name": "planar"}).detector
+    assert planar.update == "both" and "update" not in planar.table()
+    # and by --set, as a sweep over detector.name does on a saved config's tables
+    tables = apply_sets(base.to_dict(), ["detector.name=planar"])
+    assert "update" not in tables["detector"]
+    assert apply_sets(base.to_dict(), ["detector.name=unscented"])["detector"]["update"] == "nearer"
