@@ -25,7 +25,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from gradedge.experiments.config import (ConfigError, ExperimentConfig, apply_sets, check_number, check_tables,
-                                         read_toml)
+                                         parse_set, read_toml)
 from gradedge.experiments.sources.log_config import ReadOptions, WindowConfig
 from gradedge.scenes.limits import MAX_EXTENT
 
@@ -381,7 +381,27 @@ def load_run_config(path=None, sets=(), *, scene: str | None = None, log: str | 
     if sensor is not None:
         config = config.replace(sensor={"preset": sensor})
     config = config.replace(experiment=experiment)
+    refuse_unused_sets(config.kind, sets)
     try:  # the ladar table's own checks, naming the file or --set
         return config.check()
     except ConfigError as exc:
         raise ConfigError(str(exc), file=where if not sets else "--set") from None
+
+
+#: ``--set`` keys a log run does not read: the scene, its truth and its realisations (a
+#: log's scans are the log's).  Given in a file (a scene run's saved config reused on a
+#: log) they are left alone; given on the command line or in a sweep, they are refused.
+SCENE_ONLY_KEYS = ("experiment.scene", "experiment.scene_sha256", "experiment.truth_tolerance", "protocol.repeats")
+
+
+def refuse_unused_sets(kind: str, sets) -> None:
+    """A :class:`ConfigError` for a ``--set`` key that a run of ``kind`` ("scene",
+    "scene3d", "log") would not read (:data:`SCENE_ONLY_KEYS` on a log run): it would
+    run, and save, as if the key did something."""
+    if kind != "log":
+        return
+    for text in sets or ():
+        key = ".".join(parse_set(text)[0])
+        if key in SCENE_ONLY_KEYS:
+            raise ConfigError(f"--set {key}: a log run does not read it (its scans, poses and windows are the "
+                              f"log's); it applies to simulated scenes")

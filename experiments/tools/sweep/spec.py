@@ -176,8 +176,9 @@ def _base(sweep: dict, sets: tuple, source) -> tuple[dict, bool]:
 
 def resolve_config(base: dict, log: bool, sets) -> dict:
     """The resolved config tables of ``base`` with ``sets`` applied (validated)."""
-    from gradedge.experiments.run_config import RunConfig
+    from gradedge.experiments.run_config import RunConfig, refuse_unused_sets
 
+    refuse_unused_sets("log" if log else "scene", sets)
     return RunConfig.from_dict(apply_sets(base, sets), source="--set").check().to_dict()
 
 

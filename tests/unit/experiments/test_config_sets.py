@@ -188,3 +188,12 @@ def test_another_detector_keeps_the_update_rule_only_where_it_has_one():
     tables = apply_sets(base.to_dict(), ["detector.name=planar"])
     assert "update" not in tables["detector"]
     assert apply_sets(base.to_dict(), ["detector.name=unscented"])["detector"]["update"] == "nearer"
+
+
+@pytest.mark.parametrize("key", ["experiment.scene=wall", "experiment.truth_tolerance=5", "protocol.repeats=3"])
+def test_a_set_that_a_log_run_would_not_read_is_refused(key, fr079):
+    from gradedge.experiments.run_config import load_run_config
+
+    with pytest.raises(ConfigError, match=rf"--set {key.split('=')[0]}: a log run does not read it"):
+        load_run_config(None, [key], log=str(fr079))
+    load_run_config(None, [key], scene="small")  # a scene run reads it
