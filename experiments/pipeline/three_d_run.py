@@ -423,9 +423,10 @@ class ThreeDScorer:
             t = time.perf_counter()
             sw = frame.sweep
             kw = c.detector_kwargs(sw.rings[0])
-            if "seed" in _params(c.detector):
+            if "seed" in _params(c.detector) and "seed" not in (c.params or {}):
                 # per pose, as in the 2-D run (RingStreams appends the ring): one seed for
-                # every pose would fire the random control at the same samples of each
+                # every pose would fire the random control at the same samples of each; a
+                # seed the config gives is the detector's, as in the 2-D run
                 kw["seed"] = [c.seed, 2000, i]
             pf = pose_features(sw, detect_sweep(sw, c.detector, c.block, **kw), self.side, self.gaps)
             t1 = time.perf_counter()

@@ -183,3 +183,14 @@ def test_repeatability3d_refuses_a_2d_runs_config(tmp_path, capsys):
     assert cli.main(["repeatability3d", "--config", str(saved), "--quiet", "--no-figures", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "a 2-D run ([ladar], no [sensor]); repeatability3d runs a multi-beam sensor" in err and not out.exists()
+
+
+def test_a_3d_run_takes_the_seed_its_config_gives_the_detector(tmp_path, capsys):
+    # as a 2-D run does: the random control's paper counts move with detector.params.seed
+    counts = []
+    for k, seed in enumerate((1, 5, 5)):
+        _run(["repeatability", *FAST_3D, "--sensor", "vlp16", "--detector", "random", "--set",
+              f"detector.params.seed={seed}", "--no-figures", "--quiet", "--out", str(tmp_path / str(k))], capsys)
+        m = json.loads((tmp_path / str(k) / "latest" / "metrics.json").read_text())
+        counts.append((m["features_per_pose"], m["repeated_all"]))
+    assert counts[0] != counts[1] and counts[1] == counts[2]
