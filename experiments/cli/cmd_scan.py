@@ -52,8 +52,12 @@ def cmd_scan(args) -> int:
     scene = scenes.load(config.scene)
     pose = _parse_pose(args.pose, args.pose_deg, scene)
     check_scan_path(args.out, force=args.force)  # before simulating
+    # a pose of the scene draws the noise a run draws at it (one stream per pose, the
+    # run's ``[seed, pose]``: the same scan as that run's); any other pose the seed's own
+    index = 0 if args.pose is None and args.pose_deg is None else None if args.pose is None else int(args.pose)
+    rng = np.random.default_rng(config.seed if index is None else [config.seed, index])
     with sim.World(scene) as world:
-        scan = sim.Ladar(config.ladar_config()).scan(world, pose, np.random.default_rng(config.seed))
+        scan = sim.Ladar(config.ladar_config()).scan(world, pose, rng)
     path = save_scan(scan, args.out, force=args.force)
     where = f"({pose[0]:g} m, {pose[1]:g} m, {math.degrees(pose[2]):g} deg)"  # degrees, as --pose-deg takes them
     echo(f"{len(scan)} samples from pose {where} of {scene.name} -> {path}")
@@ -69,7 +73,8 @@ def add_parser(subparsers):
     where = p.add_mutually_exclusive_group()
     where.add_argument("--pose", help="pose index of the scene (default 0: the first pose)")
     where.add_argument("--pose-deg", metavar="X,Y,HEADING", help="any pose: x, y in m and heading in degrees")
-    p.add_argument("--seed", type=int, help="random seed")
+    p.add_argument("--seed", type=int, help="random seed (at a pose of the scene, the scan a run with this seed "
+                   "makes there)")
     p.add_argument("--out", default="scan.npz", help="output file (default scan.npz); an existing file is "
                    "refused unless --force")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")

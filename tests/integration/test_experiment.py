@@ -471,3 +471,20 @@ def test_detect_runs_the_detector_a_set_names(tmp_path, capsys):
 
     n = sum(1 for line in (a / "events.csv").read_text().splitlines()[1:] if ",gap," not in line and ",resume," not in line)
     assert n == ge.detect_scan(load_scan(path), "planar").indices.size > 0
+
+
+def test_scan_of_a_scene_pose_is_the_scan_a_run_makes_there(tmp_path, capsys):
+    # a run draws one noise stream per pose ([seed, pose]); scan --pose i draws the same
+    import numpy as np
+
+    import gradedge.scenes as scenes
+    from gradedge.experiments.sources.frames import SceneSource
+    from gradedge.experiments.sources.scanfile import load_scan
+
+    frames = [f for w in SceneSource(scenes.load("small"), seed=3).windows() for f in w.frames]
+    for i in (0, 1):
+        path = tmp_path / f"s{i}.npz"
+        code, _, err = _run_cli(["scan", "--scene", "small", "--pose", str(i), "--seed", "3", "--out", str(path)],
+                                capsys)
+        assert code == 0, err
+        np.testing.assert_array_equal(load_scan(path).ranges, frames[i].rings[0].ranges)
