@@ -52,9 +52,11 @@ def cmd_scan(args) -> int:
     scene = scenes.load(config.scene)
     pose = _parse_pose(args.pose, args.pose_deg, scene)
     check_scan_path(args.out, force=args.force)  # before simulating
-    # a pose of the scene draws the noise a run draws at it (one stream per pose, the
-    # run's ``[seed, pose]``: the same scan as that run's); any other pose the seed's own
-    index = 0 if args.pose is None and args.pose_deg is None else None if args.pose is None else int(args.pose)
+    # a pose of the scene (by its index or its coordinates) draws the noise a run draws at
+    # it (one stream per pose, the run's ``[seed, pose]``: the same scan as that run's);
+    # any other pose the seed's own
+    index = int(args.pose) if args.pose is not None else next(
+        (i for i, p in enumerate(scene.poses) if tuple(map(float, p)) == tuple(map(float, pose))), None)
     rng = np.random.default_rng(config.seed if index is None else [config.seed, index])
     with sim.World(scene) as world:
         scan = sim.Ladar(config.ladar_config()).scan(world, pose, rng)
