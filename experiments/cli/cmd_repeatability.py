@@ -159,6 +159,9 @@ def cmd_repeatability(args, *, default_scene: str | None = None, default_sensor:
 
             scene = scenes.load(config.experiment.scene)
             logging.getLogger("gradedge").debug(f"config and scene {scene.name!r} loaded (the simulator imported)")
+        if args.variants and config.kind != "log":
+            raise ValueError("--variants applies to a log run: a 2-D scene run always scores the far-side and "
+                             "gradient-only placements, a multi-beam run has none")
         if (args.scheduler is not None or args.workers) and config.kind == "scene" and not config.protocol.enabled:
             raise ValueError("--scheduler and --workers distribute a run's windows; a 2-D scene without the protocol "
                              "is one window, scored in this process: drop them or enable [protocol]")

@@ -97,8 +97,15 @@ def add_figure_arguments(parser, caption: bool = False, default_dpi: int = DEFAU
 
 
 def figure_options(args, base: FigureOptions | None = None) -> FigureOptions:
-    """The :class:`FigureOptions` of parsed arguments, over ``base`` (default the defaults)."""
+    """The :class:`FigureOptions` of parsed arguments, over ``base`` (default the defaults);
+    a ``ValueError`` for figure options beside ``--no-figures`` (they would set nothing)."""
     base = base or FigureOptions()
+    if getattr(args, "no_figures", False):
+        given = [f"--{flag.replace('_', '-')}" for flag in ("format", "dpi", "caption_in_figure")
+                 if getattr(args, flag, None) not in (None, False)]
+        if given:
+            raise ValueError(f"{' and '.join(given)} set{'s' if len(given) == 1 else ''} the figures, and "
+                             f"--no-figures draws none: drop one of them")
     return FigureOptions(format=base.format if getattr(args, "format", None) is None else args.format,
                          dpi=base.dpi if getattr(args, "dpi", None) is None else args.dpi,
                          caption_in_figure=base.caption_in_figure if not getattr(args, "caption_in_figure", None)

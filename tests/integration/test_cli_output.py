@@ -109,3 +109,17 @@ def test_list_detectors_gives_each_summary_whole(capsys):
     lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
     assert lines["planar"].endswith("same interface as :class:`~gradedge.detector.GradientEdgeDetector`.")
     assert all(line.rstrip().endswith((".", ")")) for name, line in lines.items()), lines
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["repeatability", "--scene", "small", "--no-figures", "--dpi", "50"], "--dpi sets the figures, and --no-figures"),
+    (["repeatability", "--scene", "small", "--no-figures", "--format", "svg", "--dpi", "50"],
+     "--format and --dpi set the figures"),
+    (["repeatability", "--scene", "small", "--variants"], "--variants applies to a log run"),
+    (["repeatability", "--scene", "small", "--sensor", "vlp16", "--variants"], "--variants applies to a log run"),
+])
+def test_a_flag_that_would_change_nothing_is_one_line_and_no_folder(argv, words, tmp_path, capsys):
+    code = cli.main(["-q", *argv, "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and words in err, err
+    assert not (tmp_path / "out").exists()
