@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test test-quick fuzz demo bench install pip-install clean mutate
+.PHONY: test test-quick fuzz demo bench install _uv-install _pip-install clean mutate
 
 # The C sources are setup.py's KERNEL_SOURCES and KERNEL_HEADERS, the association's
 # (ASSOC_SOURCES and ASSOC_HEADERS), the protocol's (PROTOCOL_SOURCES and PROTOCOL_HEADERS) and the
@@ -23,22 +23,9 @@ PIP_QUIET := install -qq --disable-pip-version-check
 
 $(STAMP): pyproject.toml setup.py $(KERNEL_C) $(ASSOC_C) $(PROTOCOL_C) $(EMBREE_C)
 	test -x $(BIN)/python || $(PYTHON) -m venv --without-pip $(VENV)
-	@# The install is uv's (a Rust installer from the registry, one wheel of ~20 MB that the
-	@# machine's pip puts into the venv in ~1.5 s): it fetches and unpacks the ~140 wheels in
-	@# parallel, 3.7 s for the whole dev set against pip's 9.4 (pip matches every wheel's tags
-	@# of each index it is given, one after the other).  The project builds in this venv
-	@# (--no-build-isolation), after pip and setuptools (so the venv has a pip of its own).
-	@# -q: setuptools' notes on an editable install are not news to a user; errors still
-	@# print (uv's -qq would hide them too).  Where uv cannot be had or fails, pip does it all,
-	@# as before: the machine's pip puts a current pip and setuptools into the venv
-	@# (--python, pip >= 22.3), or the bundled one (ensurepip) does
-	@if $(BIN)/uv --version > /dev/null 2>&1 || $(PYTHON) -m pip --python $(BIN)/python $(PIP_QUIET) 'uv>=0.5' 2> /dev/null; then \
-		echo "$(UV_INSTALL) -e '.[dev]'"; \
-		$(UV_INSTALL) 'pip>=24' 'setuptools>=77' && $(UV_INSTALL) --no-build-isolation -e '.[dev]' \
-		|| { echo "uv could not install the project: pip instead"; $(MAKE) --no-print-directory pip-install; }; \
-	else \
-		$(MAKE) --no-print-directory pip-install; \
-	fi
+	@# The install is uv's (_uv-install), pip's where uv cannot be had or fails (_pip-install);
+	@# each a make of its own, so that `make -n` only prints them
+	$(MAKE) --no-print-directory _uv-install || $(MAKE) --no-print-directory _pip-install
 	@# byte-compile what was installed on every core (pip compiles file by file: 12 s against 7),
 	@# but for what no run imports: pip, setuptools, pybullet's gym examples, the packages'
 	@# own tests, optuna's database layers (sqlalchemy, alembic, mako); pygments and sympy only a
@@ -55,8 +42,24 @@ $(STAMP): pyproject.toml setup.py $(KERNEL_C) $(ASSOC_C) $(PROTOCOL_C) $(EMBREE_
 
 install: $(STAMP)
 
-# The install without uv (the stamp's fallback)
-pip-install:
+# The stamp's two ways to install the dev set into the venv (internal: `make install` runs
+# them).  uv, a Rust installer from the registry (one wheel of ~20 MB that the machine's
+# pip puts into the venv in ~1.5 s), fetches and unpacks the ~140 wheels in parallel: 3.7 s
+# for the whole dev set on this machine, where pip, matching every wheel's tags of each index
+# it is given (here also two local file indexes), took 9.4.  The project builds in this venv
+# (--no-build-isolation), after pip and setuptools (so the venv has a pip of its own).  uv
+# reads neither pip.conf nor PIP_* (this machine's only cap torch, which the project does
+# not use); where uv cannot be installed or its install fails, pip runs with them.  -q
+# (uv) and -qq (pip): setuptools' notes on an editable install are not news to a user;
+# errors still print (uv's -qq would hide them too).
+_uv-install:
+	$(BIN)/uv --version > /dev/null 2>&1 || $(PYTHON) -m pip --python $(BIN)/python $(PIP_QUIET) 'uv>=0.5' 2> /dev/null
+	$(UV_INSTALL) 'pip>=24' 'setuptools>=77'
+	$(UV_INSTALL) --no-build-isolation -e '.[dev]'
+
+# pip: the machine's pip puts a current pip and setuptools into the venv (--python, pip >=
+# 22.3), or the venv's bundled one (ensurepip) does
+_pip-install:
 	$(BIN)/python -m pip --version > /dev/null 2>&1 \
 		|| $(PYTHON) -m pip --python $(BIN)/python $(PIP_QUIET) 'pip>=24' 'setuptools>=77' 2> /dev/null \
 		|| $(BIN)/python -m ensurepip > /dev/null

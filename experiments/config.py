@@ -37,7 +37,6 @@ out-of-range value raises :class:`ConfigError` naming the file, the table and th
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -45,6 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from gradedge.errors import GradedgeError, PluginError
+from gradedge.experiments.detector_keys import no_update_rule, parameters, takes_update
 from gradedge.experiments.ladar_followers import follow_again
 from gradedge.io.base import read_small_file
 
@@ -115,13 +115,14 @@ class DetectorConfig:
         if self.update not in ("nearer", "both"):
             raise ConfigError(f"expected 'nearer' or 'both', got {self.update!r}", table="detector", key="update")
         if self.update != "both" and "update" not in signature.parameters:
-            # it would run as if never given ("both" is the default, and what a file without
-            # the key reads as)
-            import gradedge
+            # a file's key that does nothing (an earlier version saved it for every detector):
+            # said, and dropped, so that what is saved is what ran; a --set of it is refused
+            # (apply_sets)
+            import logging
 
-            family = [n for n in gradedge.DETECTORS if _takes_update(n)]
-            raise ConfigError(f"detector {self.name!r} has no update rule; update applies to "
-                              f"{', '.join(family)}", table="detector", key="update")
+            logging.getLogger("gradedge").warning(f"[detector] update = {self.update!r} ignored: "
+                                                  f"{no_update_rule(self.name)}")
+            object.__setattr__(self, "update", "both")
         if not isinstance(self.params, dict):
             raise ConfigError(f"expected a table, got {self.params!r}", table="detector", key="params")
         accepted = set(signature.parameters) - {"angle_increment", "gate", "range_min", "range_max"}
@@ -163,32 +164,7 @@ class DetectorConfig:
         """Whether the detector's class has a keyword ``parameter``."""
         from gradedge import resolve_detector
 
-        factory = resolve_detector(self.name).factory
-        try:
-            return parameter in _parameters(factory)
-        except TypeError:  # an unhashable factory (a callable instance): asked afresh
-            return parameter in _parameters.__wrapped__(factory)
-
-
-def _takes_update(name) -> bool:
-    """Whether detector ``name`` has the EKF update rule; False for a name that is not one
-    (the config then names it as unknown)."""
-    from gradedge import resolve_detector
-
-    try:
-        return isinstance(name, str) and "update" in _parameters(resolve_detector(name).factory)
-    except (GradedgeError, TypeError, ValueError):
-        return False
-
-
-@functools.lru_cache(maxsize=256)
-def _parameters(factory) -> frozenset:
-    """The keyword names of ``factory``'s signature, read once per factory: every scan
-    of a run asks whether its detector takes a ``seed``, and ``inspect.signature`` costs
-    ~15 µs a call against ~1.5 µs for the whole question answered from here."""
-    import inspect
-
-    return frozenset(inspect.signature(factory).parameters)
+        return parameter in parameters(resolve_detector(self.name).factory)
 
 
 @dataclass(frozen=True)
@@ -323,7 +299,7 @@ class ExperimentConfig:
                 if key == "detector" and new != self.detector.name:
                     # another detector: its own gate and parameters, not the old one's; the
                     # update rule carried to another of the gradient family only
-                    base = {"update": base["update"]} if _takes_update(new) else {}
+                    base = {"update": base["update"]} if takes_update(new) else {}
                 changes[key] = cls(**{**base, **changes[key]})
         return dataclasses.replace(self, **changes)
 
@@ -443,8 +419,13 @@ def apply_sets(data: dict, sets) -> dict:
         for drop in ("gate", "params"):
             if f"detector.{drop}" not in keys:
                 out["detector"].pop(drop, None)
-        if "detector.update" not in keys and not _takes_update(names[-1]):
+        if "detector.update" not in keys and not takes_update(names[-1]):
             out["detector"].pop("update", None)
+    updates = [v for p, v in parsed if ".".join(p) == "detector.update"]
+    if updates and updates[-1] != "both":
+        name = names[-1] if names else (out.get("detector") or {}).get("name", DetectorConfig.name)
+        if takes_update(name) is False:  # a detector without the rule (an unknown name is named later)
+            raise ConfigError(f"--set detector.update={updates[-1]}: {no_update_rule(name)}")
     # a noise preset's name (noise = "tof", in the file or a --set) is its table {model = NAME}:
     # its keys can then be set like any table's
     if isinstance(out.get("ladar"), dict) and isinstance(out["ladar"].get("noise"), str):

@@ -400,8 +400,16 @@ def refuse_unused_sets(kind: str, sets) -> None:
     run, and save, as if the key did something."""
     if kind != "log":
         return
+
+    def keys(prefix, value):  # a table's value (protocol={repeats=3}) sets each of its keys
+        if isinstance(value, dict):
+            for k, v in value.items():
+                yield from keys(f"{prefix}.{k}", v)
+        yield prefix
+
     for text in sets or ():
-        key = ".".join(parse_set(text)[0])
-        if key in SCENE_ONLY_KEYS:
-            raise ConfigError(f"--set {key}: a log run does not read it (its scans, poses and windows are the "
-                              f"log's); it applies to simulated scenes")
+        parts, value = parse_set(text)
+        for key in keys(".".join(parts), value):
+            if key in SCENE_ONLY_KEYS:
+                raise ConfigError(f"--set {key}: a log run does not read it (its scans, poses and windows are "
+                                  f"the log's); it applies to simulated scenes")

@@ -182,6 +182,24 @@ def resolve_config(base: dict, log: bool, sets) -> dict:
     return RunConfig.from_dict(apply_sets(base, sets), source="--set").check().to_dict()
 
 
+def _check_update_rule(params, base: dict, log: bool, source, where) -> None:
+    """A sweep of ``detector.update`` beside ``detector.name`` is refused at once where a
+    name has no update rule: each value checked alone passes, the pair fails at its trial
+    (and in a grid it would be a trial that repeats another)."""
+    by_key = {p.key: p for p in params}
+    if "detector.update" not in by_key:
+        return
+    names = by_key["detector.name"].choices if "detector.name" in by_key else [base["detector"].get("name")]
+    for name in names or ():
+        for update in by_key["detector.update"].choices or ():
+            try:
+                resolve_config(base, log, [set_text("detector.name", name), set_text("detector.update", update)])
+            except ConfigError as exc:
+                raise SweepError(f"detector.name = {toml_value(name)} with detector.update = {toml_value(update)}: "
+                                 f"{exc}; sweep the update rule over the gradient family alone", file=source,
+                                 table=where) from None
+
+
 def set_text(key, value) -> str:
     return f"{key}={toml_value(value)}"
 
@@ -251,6 +269,7 @@ def spec_from_dict(data: dict, source: str | None = None, text: str | None = Non
             except ConfigError as exc:
                 raise SweepError(f"{key} = {toml_value(sample)}: {exc}", file=source, table=where) from None
         params.append(param)
+    _check_update_rule(params, base, log, source, where)
 
     seeds = sweep.get("seeds")
     if seeds is None:

@@ -190,10 +190,37 @@ def test_another_detector_keeps_the_update_rule_only_where_it_has_one():
     assert apply_sets(base.to_dict(), ["detector.name=unscented"])["detector"]["update"] == "nearer"
 
 
-@pytest.mark.parametrize("key", ["experiment.scene=wall", "experiment.truth_tolerance=5", "protocol.repeats=3"])
-def test_a_set_that_a_log_run_would_not_read_is_refused(key, fr079):
+@pytest.mark.parametrize("key, named", [("experiment.scene=wall", None), ("experiment.truth_tolerance=5", None),
+                                        ("protocol.repeats=3", None), ("protocol={repeats=3}", "protocol.repeats"),
+                                        ('experiment={scene="wall", seed=0}', "experiment.scene")])
+def test_a_set_that_a_log_run_would_not_read_is_refused(key, named, fr079):
     from gradedge.experiments.run_config import load_run_config
 
-    with pytest.raises(ConfigError, match=rf"--set {key.split('=')[0]}: a log run does not read it"):
+    with pytest.raises(ConfigError, match=rf"--set {named or key.split('=')[0]}: a log run does not read it"):
         load_run_config(None, [key], log=str(fr079))
     load_run_config(None, [key], scene="small")  # a scene run reads it
+
+
+def test_a_saved_config_with_an_update_rule_its_detector_lacks_still_runs(tmp_path, caplog):
+    # an earlier version saved update for every detector, "nearer" carried over from a base:
+    # such a file reruns (with a warning), and what it saves again has no update
+    path = tmp_path / "old.toml"
+    path.write_text('[detector]\nname = "planar"\nupdate = "nearer"\n', encoding="utf-8")
+    with caplog.at_level("WARNING", logger="gradedge"):
+        config = load_config(path)
+    assert config.detector.update == "both" and "update" not in config.to_dict()["detector"]
+    assert "[detector] update = 'nearer' ignored: detector 'planar' has no update rule" in caplog.text
+
+
+def test_a_sweep_of_the_update_rule_beside_a_detector_without_one_is_refused_at_once(tmp_path):
+    from gradedge.experiments.tools.sweep.spec import SweepError, load_spec
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text('[sweep]\nscene = "small"\n[sweep.grid]\n"detector.name" = ["gradient", "planar"]\n'
+                    '"detector.update" = ["both", "nearer"]\n', encoding="utf-8")
+    with pytest.raises(SweepError, match=r"detector.name = \"planar\" with detector.update = \"nearer\": .*"
+                                         r"has no update rule"):
+        load_spec(spec)
+    spec.write_text('[sweep]\nscene = "small"\n[sweep.grid]\n"detector.name" = ["gradient", "unscented"]\n'
+                    '"detector.update" = ["both", "nearer"]\n', encoding="utf-8")
+    assert len(load_spec(spec).params) == 2

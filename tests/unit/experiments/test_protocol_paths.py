@@ -17,9 +17,14 @@ import pytest
 from gradedge.experiments.scoring import protocol as P
 from gradedge.experiments.scoring import protocol_draws, protocol_fast, protocol_stats
 
-pytestmark = pytest.mark.twin  # make test runs these, make test-quick does not (pyproject.toml)
-compiled = pytest.mark.skipif(not protocol_fast.built(),
-                              reason=f"_protocol not built: {protocol_fast.PROTOCOL_UNAVAILABLE}")
+_compiled_built = pytest.mark.skipif(not protocol_fast.built(),
+                                     reason=f"_protocol not built: {protocol_fast.PROTOCOL_UNAVAILABLE}")
+
+
+def compiled(test):
+    """A check of the compiled path against the Python reference: twin (make test runs it,
+    make test-quick does not: pyproject.toml), skipped where the extension is not built."""
+    return pytest.mark.twin(_compiled_built(test))
 
 
 def _canon(x):

@@ -166,7 +166,7 @@ def test_noisy_rooms_with_limits(cls, kw):
 @pytest.fixture(scope="module")
 def fr079_scans(fr079):
     # every sixth scan: scans 0.1 s apart see nearly the same room, and the Python
-    # reference runs at ~0.2 M samples/s; 244 scans of 361 samples still give > 5,000 events
+    # reference runs at ~0.2 M samples/s; 244 scans of 360 samples still give > 10,000 events
     return list(gio.open_scans(fr079))[::6]
 
 

@@ -23,8 +23,14 @@ from tests.unit.gradedge.test_kernel import (GAMMA, _spliced, assert_same_events
 
 U = ge.UnscentedGradientDetector
 RULES = ["both", "nearer"]
-pytestmark = pytest.mark.twin  # make test runs these, make test-quick does not (pyproject.toml)
-needs_c = pytest.mark.skipif(gdet._kernel is None, reason="gradedge._kernel is not built (no C compiler at install)")
+_needs_c_built = pytest.mark.skipif(gdet._kernel is None,
+                                    reason="gradedge._kernel is not built (no C compiler at install)")
+
+
+def needs_c(test):
+    """A check of the compiled path against the Python reference: twin (make test runs it,
+    make test-quick does not: pyproject.toml), skipped where the extension is not built."""
+    return pytest.mark.twin(_needs_c_built(test))
 
 
 def compare_run(rule, r, v, gamma=GAMMA, **config):
