@@ -295,11 +295,10 @@ class ExperimentConfig:
             if isinstance(changes.get(key), dict):
                 cls = DetectorConfig if key == "detector" else FeatureConfig
                 base = dataclasses.asdict(getattr(self, key))
-                new = changes[key].get("name", self.detector.name)
-                if key == "detector" and new != self.detector.name:
+                if key == "detector" and changes[key].get("name", self.detector.name) != self.detector.name:
                     # another detector: its own gate and parameters, not the old one's; the
                     # update rule carried to another of the gradient family only
-                    base = {"update": base["update"]} if takes_update(new) else {}
+                    base = {"update": base["update"]} if takes_update(changes[key]["name"]) else {}
                 changes[key] = cls(**{**base, **changes[key]})
         return dataclasses.replace(self, **changes)
 
@@ -399,10 +398,10 @@ def apply_sets(data: dict, sets) -> dict:
     whole, and ``ladar.noise.model`` set to another model drops the old model's
     parameters (those set with it stay).  A key that follows from another when not
     given follows the new value of what it follows if it held the value it would follow
-    with (:data:`gradedge.experiments.ladar_followers.LADAR_FOLLOWERS`: ``ladar.fov`` moves ``angle_min``, the noise model
-    ``beam_divergence``, that ``sub_rays``; ``windows.window`` a non-overlapping
-    ``stride``), so ``--set`` on a saved, resolved config gives what it gives on the
-    defaults; set the follower too to keep it.
+    with (:data:`gradedge.experiments.ladar_followers.LADAR_FOLLOWERS`: ``ladar.fov``
+    moves ``angle_min``, the noise model ``beam_divergence``, that ``sub_rays``;
+    ``windows.window`` a non-overlapping ``stride``), so ``--set`` on a saved, resolved
+    config gives what it gives on the defaults; set the follower too to keep it.
     """
     out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
     parsed = [parse_set(t) for t in (sets or ())]
