@@ -229,8 +229,10 @@ class RunConfig:
         data = dict(data)
         if "repeatability3d" in data:
             data = _from_old_3d(data, source)
-        check_tables(data, {"experiment", "detector", "features", "ladar", "sensor", "log", "windows", "protocol"},
-                     source)
+        check_tables(data, {"experiment", "detector", "features", "ladar", "sensor", "log", "windows", "protocol",
+                            "compare"}, source)
+        compare_table(data, source)  # checked; read by gradedge compare alone (its detectors)
+        data.pop("compare", None)
         log = data.pop("log", {})
         windows = data.pop("windows", {})
         sensor = data.pop("sensor", None)
@@ -386,6 +388,20 @@ def load_run_config(path=None, sets=(), *, scene: str | None = None, log: str | 
         return config.check()
     except ConfigError as exc:
         raise ConfigError(str(exc), file=where if not sets else "--set") from None
+
+
+def compare_table(data: dict, source: str | None = None) -> dict:
+    """The ``[compare]`` table of config tables ``data`` (a compare's saved config: the
+    compared ``detectors`` and each one's own ``sets``, ``NAME.KEY=VALUE``), checked; {}
+    when there is none.  Only ``gradedge compare`` reads it; a single run's command runs
+    the config's ``[detector]``."""
+    table = data.get("compare", {})
+    for key, value in table.items():
+        if key not in ("detectors", "sets"):
+            raise ConfigError("unknown key; expected detectors or sets", file=source, table="compare", key=key)
+        if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):
+            raise ConfigError(f"expected a list of strings, got {value!r}", file=source, table="compare", key=key)
+    return table
 
 
 #: ``--set`` keys a log run does not read: the scene, its truth and its realisations (a

@@ -28,6 +28,9 @@ def cmd_compare(args) -> int:
                                                     write_compare)
     from gradedge.experiments.results import RunDir
 
+    saved = _saved_compare(args.config)
+    if args.detectors is None:  # a compare's saved config names its detectors; else all of them
+        args.detectors = ",".join(saved["detectors"]) if saved.get("detectors") else "all"
     names = (sorted({name for name, _ in ge.available_detectors()}) if args.detectors == "all"
              else [d.strip() for d in args.detectors.split(",") if d.strip()])
     if not names:
@@ -39,7 +42,8 @@ def cmd_compare(args) -> int:
         raise ConfigError(f"--detectors {args.detectors[:80]!r}: {', '.join(twice)} named more than once; expected "
                           f"each detector once")
     # --set <name>.KEY=VALUE sets one detector's table; the rest is the shared config
-    shared_sets, detector_sets = split_detector_sets(names, args.set)
+    own_saved = [t for t in saved.get("sets", ()) if t.split(".", 1)[0] in names]  # the set's own, then --set's
+    shared_sets, detector_sets = split_detector_sets(names, [*own_saved, *(args.set or ())])
     if args.log is None and (args.spacing is not None or args.max_windows is not None):
         raise ValueError("--spacing and --max-windows only apply to real logs (--log LOG)")
     config = run_config_of(argparse.Namespace(**{**vars(args), "set": shared_sets, "detector": None, "radius": None,
@@ -66,10 +70,24 @@ def cmd_compare(args) -> int:
             else:
                 result = compare_scene(config, names, progress=step, detector_sets=detector_sets, client=client)
                 run_dir.name = f"compare_{result.source}" + ("_3d" if config.kind == "scene3d" else "")
-        write_compare(result, run_dir.path, config=config.to_dict(), figure_options=options)
+        own = [f"{n}.{t.removeprefix('detector.')}" for n, texts in detector_sets.items() for t in texts]
+        write_compare(result, run_dir.path, config={**config.to_dict(), "compare": {"detectors": names, "sets": own}},
+                      figure_options=options)
     echo(result.markdown())
     echo(f"\nresults: {run_dir.final}")
     return 0
+
+
+def _saved_compare(path) -> dict:
+    """The ``[compare]`` table of a compare's saved ``config.toml`` (its detectors and each
+    one's own ``--set NAME.KEY=VALUE``), or {} (another config, or none)."""
+    if path is None:
+        return {}
+    from gradedge.experiments.config import read_toml
+
+    from gradedge.experiments.run_config import compare_table
+
+    return compare_table(read_toml(path), str(path))
 
 
 def add_parser(subparsers):
@@ -82,8 +100,8 @@ def add_parser(subparsers):
     p.add_argument("--config", help="run config TOML (a saved config.toml too)")
     set_argument(p, extra=" On compare, --set NAME.KEY=VALUE sets one compared detector's key "
                  "(--set planar.gate=3, --set gradient.params.X=1); a bare detector.KEY only when one is compared.")
-    p.add_argument("--detectors", default="all", help="comma-separated detector names or module:Class, or all "
-                   "(default: the built-ins and installed plugins)")
+    p.add_argument("--detectors", help="comma-separated detector names or module:Class, or all (default: those of "
+                   "a compare's --config, else the built-ins and installed plugins)")
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--out", default="results", help="results folder (default results/)")
     from gradedge.experiments.viz.figure_output import RUN_DPI, add_figure_arguments

@@ -153,3 +153,23 @@ def test_cli_compare_sets_one_detector_by_its_name(tmp_path, capsys, monkeypatch
 def test_compare_refuses_a_detector_named_twice():
     with pytest.raises(ValueError, match="gradient named more than once"):
         compare_scene(ExperimentConfig(scene="small"), ["gradient", "planar", "gradient"])
+
+
+def test_a_compares_saved_config_reruns_the_comparison(tmp_path, capsys):
+    # its [compare] table holds the detectors and each one's own --set: without it, the
+    # rerun compared every detector, and planar at its default gate
+    from gradedge.experiments import cli
+
+    argv = ["-q", "compare", "--scene", "small", "--detectors", "gradient,planar", "--set", "planar.gate=3",
+            "--set", "experiment.chance_draws=10"]
+    assert cli.main([*argv, "--out", str(tmp_path / "a")]) == 0
+    first = tmp_path / "a" / "latest"
+    assert cli.main(["-q", "compare", "--config", str(first / "config.toml"), "--out", str(tmp_path / "b")]) == 0
+    again = tmp_path / "b" / "latest"
+    assert (first / "compare.csv").read_bytes() == (again / "compare.csv").read_bytes()
+    assert (first / "config.toml").read_bytes() == (again / "config.toml").read_bytes()
+    assert 'sets = ["planar.gate=3"]' in (first / "config.toml").read_text()
+    # a single run reads the same file (its [detector] table), leaving [compare] to compare
+    assert cli.main(["-q", "repeatability", "--config", str(first / "config.toml"), "--no-figures",
+                     "--out", str(tmp_path / "c")]) == 0
+    capsys.readouterr()

@@ -224,3 +224,13 @@ def test_a_sweep_of_the_update_rule_beside_a_detector_without_one_is_refused_at_
     spec.write_text('[sweep]\nscene = "small"\n[sweep.grid]\n"detector.name" = ["gradient", "unscented"]\n'
                     '"detector.update" = ["both", "nearer"]\n', encoding="utf-8")
     assert len(load_spec(spec).params) == 2
+
+
+@pytest.mark.parametrize("table, words", [({"detectors": "gradient"}, "expected a list of strings"),
+                                          ({"sets": [3]}, "expected a list of strings"),
+                                          ({"names": []}, "unknown key; expected detectors or sets")])
+def test_a_bad_compare_table_is_named(table, words):
+    from gradedge.experiments.run_config import RunConfig
+
+    with pytest.raises(ConfigError, match=words):
+        RunConfig.from_dict({"compare": table}, source="c.toml")
