@@ -42,7 +42,8 @@ def cmd_compare(args) -> int:
         raise ConfigError(f"--detectors {args.detectors[:80]!r}: {', '.join(twice)} named more than once; expected "
                           f"each detector once")
     # --set <name>.KEY=VALUE sets one detector's table; the rest is the shared config
-    own_saved = [t for t in saved.get("sets", ()) if t.split(".", 1)[0] in names]  # the set's own, then --set's
+    # the saved sets of the detectors compared now (a name may hold dots: module:Class), then --set's
+    own_saved = [t for t in saved.get("sets", ()) if any(t.startswith(f"{n}.") for n in names)]
     shared_sets, detector_sets = split_detector_sets(names, [*own_saved, *(args.set or ())])
     if args.log is None and (args.spacing is not None or args.max_windows is not None):
         raise ValueError("--spacing and --max-windows only apply to real logs (--log LOG)")
