@@ -44,7 +44,8 @@ def cmd_check(args) -> int:
         if args.log is not None:
             raise ValueError("--log is for running the golden's experiment (without RUN_DIR)")
         metrics, tables = load_metrics(args.run_dir), load_run_tables(args.run_dir)
-        where = str(args.run_dir)
+        # the folder itself, not the link: after an interrupted run, results/latest is the run before
+        where = str(Path(args.run_dir).resolve())
     if args.update:
         if args.run_dir is not None and tables is not None and Path(args.golden).is_file():
             same_experiment(tables, metrics, args.golden, blessing=True)  # its tolerances are that experiment's
@@ -55,6 +56,7 @@ def cmd_check(args) -> int:
     if tables is not None:
         same_experiment(tables, metrics, args.golden)
     rows = check(metrics, args.golden)
+    echo(f"{where} against {args.golden}:\n")
     echo(format_table(rows))
     bad = [r.metric for r in rows if not r.holds]
     better = [r.metric for r in rows if r.verdict == "improved"]

@@ -231,13 +231,19 @@ def _short(v) -> str:
 
 def same_experiment(run_tables: dict, metrics: dict, golden_path, blessing: bool = False) -> None:
     """Refuse, in one line (a :class:`ConfigError`), a run that is not the experiment the
-    golden file records (:func:`experiment_identity`); goldens blessed before they recorded
-    their experiment are taken at their word.  ``blessing`` (``--update``): a new protocol
-    version is what a blessing is for, and is not refused; another experiment is (its
-    tolerances are the golden's, made for that one)."""
+    golden file records (:func:`experiment_identity`).  A golden that records none (no
+    ``[run]`` tables: blessed before goldens recorded their experiment) is refused for a
+    check, which could not tell another experiment from its own, and blessed again
+    (``--update``) takes the run's.  ``blessing``: a new protocol version is what a blessing
+    is for, and is not refused; another experiment is (its tolerances are the golden's,
+    made for that one)."""
     data = _golden(golden_path)
     if "run" not in data:
-        return
+        if blessing:
+            return
+        raise ConfigError(f"{golden_path}: this golden records no experiment ([run] tables), so a run of another "
+                          f"would pass it; bless it again from a run of its experiment: gradedge check RUN_DIR "
+                          f"--golden {golden_path} --update")
     g = data["golden"]
     want = experiment_identity(_resolve_paths(data["run"], golden_path), {"repeatability": {
         "protocol_version": g.get("protocol_version")}}, g.get("log_sha256"))

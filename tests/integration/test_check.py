@@ -256,3 +256,20 @@ def test_a_missing_golden_without_a_run_says_how_to_make_one(tmp_path, capsys):
         code, out, err = _run(capsys, ["check", "--golden", str(tmp_path / "none.toml"), *extra])
         assert code == 2 and out == "" and err.count("\n") == 1, err
         assert "no such golden file; a new one is blessed from a run: gradedge check RUN_DIR" in err, err
+
+
+def test_a_golden_that_records_no_experiment_is_refused_for_a_check_and_blessed_again(tmp_path, capsys):
+    # without [run] a run of another experiment (here other draws) passed it
+    code, _, err = _run(capsys, ["-q", "repeatability", "--scene", "small", "--no-figures", "--out", str(tmp_path)])
+    assert code == 0, err
+    text = (GOLDEN / "small.toml").read_text(encoding="utf-8")
+    bare = tmp_path / "bare.toml"
+    bare.write_text(text.split("\n[run")[0] + "\n", encoding="utf-8")
+    assert "[run" not in bare.read_text()
+    code, out, err = _run(capsys, ["check", str(tmp_path / "latest"), "--golden", str(bare)])
+    assert code == 2 and "records no experiment ([run] tables)" in err and out == "", err
+    code, out, err = _run(capsys, ["check", str(tmp_path / "latest"), "--golden", str(bare), "--update"])
+    assert code == 0 and "[run" in bare.read_text(), err
+    # and the check names the folder it read (latest is a link: after an interrupted run, the run before)
+    code, out, err = _run(capsys, ["check", str(tmp_path / "latest"), "--golden", str(bare)])
+    assert code == 0 and out.startswith(f"{(tmp_path / 'latest').resolve()} against {bare}:"), out

@@ -55,6 +55,11 @@ def _metrics_only(rows):
     ("[sweep]\nscene = 'small'\n[sweep.random]\nnn = 3\n'detector.gate' = {low = 4.0, high = 9.0}\n", ["nn"]),
     ("[sweep]\nscene = 'small'\n[sweep.optuna]\ndirection = 'up'\n'detector.gate' = {low = 4.0, high = 9.0}\n",
      ["direction"]),
+    # one key both quoted and as a nested table: half of the grid would have been lost
+    ("[sweep]\nscene = 'small'\n[sweep.grid]\n'detector.gate' = [3.0, 9.0]\n[sweep.grid.detector]\ngate = [16.0]\n",
+     ["detector.gate", "swept twice"]),
+    ("[sweep]\nscene = 'small'\ndirection = 'minimize'\n[sweep.optuna]\ndirection = 'maximize'\n"
+     "'detector.gate' = {low = 4.0, high = 9.0}\n", ["direction and [sweep.optuna] direction differ"]),
 ])
 def test_bad_specs_name_the_table_and_key(tmp_path, text, words):
     with pytest.raises(SweepError) as exc:

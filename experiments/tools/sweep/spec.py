@@ -243,6 +243,12 @@ def spec_from_dict(data: dict, source: str | None = None, text: str | None = Non
     items = _flatten({k: v for k, v in body.items() if k not in _MODE_OPTIONS[mode]}, ranges=mode != "grid")
     if not items:
         raise _err(source, where, f"empty {mode}: no key to sweep")
+    seen = set()
+    for key, _ in items:  # "detector.gate" = [...] beside [sweep.grid.detector] gate = [...]: one would be lost
+        if key in seen:
+            raise SweepError("swept twice (a quoted dotted key and a nested table name the same key): give it once",
+                             file=source, table=where, key=key)
+        seen.add(key)
     if mode == "grid":  # before each value is checked: a huge grid is refused at once
         raw_seeds = sweep.get("seeds")
         n_seeds = len(raw_seeds) if isinstance(raw_seeds, list) and raw_seeds else 1
@@ -294,6 +300,8 @@ def spec_from_dict(data: dict, source: str | None = None, text: str | None = Non
         kwargs["batch"] = _int(options.get("batch", 4), source, where, "batch", 1)
         if "best" in sweep and "objective" in options and options["objective"] != sweep["best"]:
             raise _err(source, "sweep", "best and [sweep.optuna] objective differ: set one")
+        if "direction" in sweep and "direction" in options and options["direction"] != sweep["direction"]:
+            raise _err(source, "sweep", "direction and [sweep.optuna] direction differ: set one")
         objective = options.get("objective", objective)
         direction = options.get("direction", direction)
         for p in params:
