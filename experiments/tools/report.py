@@ -181,7 +181,8 @@ def _same_windows(a: SavedRun, b: SavedRun) -> bool:
 
 def comparison(runs: list[SavedRun], bootstrap: int = 1000) -> list[dict]:
     """Every two runs: ``{"a", "b", "same_windows", "kappa_diff", "ci95_low", "ci95_high",
-    "p_value", "significant"}`` (module docstring); without shared windows only
+    "p_value", "significant"}`` (module docstring), with shared windows also ``windows``
+    and ``windows_paired`` (those where both runs have a rate); without them only
     ``kappa_diff`` (from the two headlines) and whether the intervals overlap.  Twin runs
     have no κ of their own to compare: they are left out."""
     import numpy as np
@@ -205,8 +206,10 @@ def comparison(runs: list[SavedRun], bootstrap: int = 1000) -> list[dict]:
                                                                          zlib.crc32(b.name.encode())),
                                               bootstrap=bootstrap)
                 lo, hi = d.get("ci95_low"), d.get("ci95_high")
+                # a window where either found nothing has no rate: the pair is over the others
                 row.update({k: d.get(k) for k in ("kappa_diff", "ci95_low", "ci95_high", "p_value")},
-                           significant=None if lo is None else bool(lo > 0 or hi < 0))
+                           significant=None if lo is None else bool(lo > 0 or hi < 0),
+                           windows=len(parts(a)[0]), windows_paired=int(d.get("windows", 0)))
             else:
                 ha, hb = _headline(a), _headline(b)
                 ka, kb = ha.get("kappa"), hb.get("kappa")
@@ -259,7 +262,9 @@ def _pair_rows(pairs) -> list[list[str]]:
         if p["same_windows"]:
             d = "—" if p["kappa_diff"] is None else \
                 f"{p['kappa_diff']:+.3f} [{_f(p['ci95_low'])}, {_f(p['ci95_high'])}]"
-            how = f"paired over the same windows, p {format_p(p['p_value'])}"
+            n, k = p.get("windows"), p.get("windows_paired")
+            over = "the same windows" if k is None or k == n else f"the {k} of {n} windows both scored"
+            how = f"paired over {over}, p {format_p(p['p_value'])}"
         else:
             d = "—" if p["kappa_diff"] is None else f"{p['kappa_diff']:+.3f}"
             how = "different windows: intervals only"

@@ -99,3 +99,18 @@ def test_the_same_run_twice_is_refused_not_compared_with_itself(tmp_path, capsys
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "the same run as" in err and "give each run once" in err, err
     assert not (tmp_path / "rep").exists()
+
+
+def test_a_pair_over_fewer_windows_than_the_runs_says_how_many(runs):
+    # a window where either run found nothing has no rate: the paired difference is over
+    # the others, and the table says so instead of "the same windows"
+    from gradedge.experiments.tools.report import report_text
+
+    a, b = (load_run(runs[k]) for k in ("gradient", "planar"))
+    pair = comparison([a, b])[0]
+    assert pair["windows"] == pair["windows_paired"] >= 2  # both scored every window here
+    assert "paired over the same windows" in report_text([a, b], [pair])
+    fewer = dict(pair, windows_paired=pair["windows"] - 1)
+    text = report_text([a, b], [fewer])
+    assert f"paired over the {pair['windows'] - 1} of {pair['windows']} windows both scored" in text
+    assert "paired over the same windows" not in text
