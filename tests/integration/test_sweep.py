@@ -7,7 +7,8 @@ import pytest
 
 from gradedge.experiments import cli
 from gradedge.experiments.config import dump_toml, load_config
-from gradedge.experiments.tools.sweep.points import expand_trials
+from gradedge.experiments.pipeline.run import PROTOCOL_VERSION
+from gradedge.experiments.tools.sweep.points import expand_trials, source_digest
 from gradedge.experiments.tools.sweep.runner import run_sweep
 from gradedge.experiments.tools.sweep.spec import SweepError, load_spec
 from tests.helpers import dask_processes
@@ -78,6 +79,23 @@ def test_bad_spec_is_one_line_from_the_cli(tmp_path, capsys):
 
 
 # --------------------------------------------------------------------------- expansion
+def test_a_trials_id_changes_with_its_scene_files_content(tmp_path):
+    # a folder resumed after the scene file changed ran none of its trials again and kept
+    # the old numbers: the id holds the file's digest (and the protocol's version)
+    import gradedge.scenes as scenes
+
+    scene = tmp_path / "mine.toml"
+    scene.write_bytes(scenes.scene_path("small").read_bytes())
+    text = GRID.replace('scene = "small"', f'scene = "{scene}"')
+    before = [t.trial_id for t in expand_trials(load_spec(write_spec(tmp_path, text)))]
+    assert before == [t.trial_id for t in expand_trials(load_spec(write_spec(tmp_path, text, "b.toml")))]
+    scene.write_bytes(scene.read_bytes() + b"\n# edited\n")
+    after = [t.trial_id for t in expand_trials(load_spec(write_spec(tmp_path, text, "c.toml")))]
+    assert not set(before) & set(after)
+    t = expand_trials(load_spec(write_spec(tmp_path, text, "d.toml")))[0]
+    assert source_digest(t.config, False).endswith(f"protocol {PROTOCOL_VERSION}")
+
+
 def test_grid_expansion_and_ids_are_stable(tmp_path):
     spec = load_spec(write_spec(tmp_path, GRID))
     trials = expand_trials(spec)
@@ -85,7 +103,8 @@ def test_grid_expansion_and_ids_are_stable(tmp_path):
     assert [t.trial_id for t in trials] == [t.trial_id for t in expand_trials(load_spec(write_spec(tmp_path, GRID, "b.toml")))]
     assert len({t.trial_id for t in trials}) == 4
     for t in trials:
-        assert t.trial_id == hashlib.sha1(dump_toml(t.config).encode()).hexdigest()[:12]
+        assert t.trial_id == hashlib.sha1((dump_toml(t.config) + "\n" + source_digest(t.config, False)).encode()
+                                          ).hexdigest()[:12]
         assert t.config["experiment"]["seed"] == t.seed and t.config["experiment"]["chance_draws"] == 4
         assert t.config["detector"]["gate"] == dict(t.point)["detector.gate"]
     # the simulation is shared by the trials of one seed
@@ -325,3 +344,19 @@ def test_trials_that_differ_in_the_protocols_windows_are_simulated_apart(tmp_pat
         direct = json.loads((run / "latest" / "metrics.json").read_text(encoding="utf-8"))["repeatability"]
         assert got[repeats] == direct["headline"]["kappa"]
     capsys.readouterr()
+
+
+def test_the_best_point_is_one_with_its_objective_at_every_seed(tmp_path):
+    # a point whose objective only one of its four seeds had (the others found nothing)
+    # beat the points measured at all four; Optuna already failed such a point
+    from gradedge.experiments.tools.sweep.summary import best_point
+
+    spec = load_spec(write_spec(tmp_path, GRID))
+
+    def entry(gate, mean, count):
+        return {"point": (("detector.gate", gate),), "n_seeds": 4,
+                "metrics": {"objective": {"mean": mean, "std": None, "count": count}}}
+
+    summary = [entry(6.0, 0.9, 1), entry(16.0, 0.2, 4), entry(25.0, 0.1, 4)]
+    assert best_point(spec, summary)["point"] == (("detector.gate", 16.0),)
+    assert best_point(spec, [entry(6.0, 0.9, 3)]) is None

@@ -448,3 +448,22 @@ def test_a_sweep_that_has_recorded_trials_keeps_them_when_a_later_one_lacks_the_
     assert cli.main(["sweep", str(spec), "--workers", "0", "--quiet", "--no-figures", "--out", str(out)]) == 2
     assert "objective 'repeatability.headline.kappa' is not a metric" in capsys.readouterr().err
     assert len(_rows(out / "trials.csv")) == 1
+
+
+def test_resume_with_an_objective_some_stored_trials_lack_refuses(tmp_path, capsys):
+    # it had blanked those trials' objective and picked the best among the others, where a
+    # fresh sweep stops at the first trial that lacks it
+    body = ('[sweep]\nscene = "small"\nbest = "{best}"\nset = ["protocol.repeats=2"]\n'
+            '[sweep.grid]\n"protocol.eps_m" = [[0.2], [0.1]]\n')  # 0.1: no headline cell
+    first = tmp_path / "first.toml"
+    first.write_text(body.format(best="gain_all"), encoding="utf-8")
+    out = tmp_path / "out"
+    assert _sweep(first, out) == 0
+    capsys.readouterr()
+    before = (out / "trials.csv").read_bytes()
+    second = tmp_path / "second.toml"
+    second.write_text(body.format(best="repeatability.headline.kappa"), encoding="utf-8")
+    assert _sweep(second, out) == 2
+    err = _one_line(capsys.readouterr().err)
+    assert "'repeatability.headline.kappa' is not a metric of 1 of the 2 stored trials' metrics" in err, err
+    assert (out / "trials.csv").read_bytes() == before

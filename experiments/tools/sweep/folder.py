@@ -132,8 +132,13 @@ def reconcile(spec: SweepSpec, out: Path, rows: dict, columns: list, objective_o
             raise SweepError(f"the objective changed ({was} -> {spec.objective!r}) and {len(lacking)} of the "
                              f"{len(ok)} stored trials have no full metrics in metrics.jsonl to recompute it from; "
                              f"{FRESH}", file=str(out / "trials.csv"))
-        if all(values[k] is missing for k in ok):
+        lack = [k for k in ok if values[k] is missing]
+        if len(lack) == len(ok):
             raise SweepError(f"objective {spec.objective!r} is not a metric of metrics.json", file=spec.source)
+        if lack:  # as a trial that lacks it stops a fresh sweep
+            raise SweepError(f"objective {spec.objective!r} is not a metric of {len(lack)} of the {len(ok)} stored "
+                             f"trials' metrics (trial {lack[0]}, among others); choose one every trial has",
+                             file=spec.source)
         for k, row in ok.items():
             v = values[k]
             row["objective"] = format_cell(v if isinstance(v, (int, float)) and not isinstance(v, bool) else None)

@@ -6,11 +6,13 @@ the SHA-1 of its resolved config's TOML text (:func:`trial_id`).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
+import os
 from dataclasses import dataclass
 
-from gradedge.experiments.config import ConfigError, dump_toml
+from gradedge.experiments.config import ConfigError, dump_toml, pin_scene
 from gradedge.experiments.tools.sweep.spec import Param, SweepError, SweepSpec, resolve_config, set_text
 
 __all__ = ["Trial", "trial_id", "resolve_trial", "expand_trials", "check_sources"]
@@ -42,9 +44,41 @@ class Trial:
         return dump_toml({"experiment": {"scene": e["scene"], "seed": e["seed"]}, **sensor, "protocol": protocol})
 
 
-def trial_id(config: dict) -> str:
-    """12 hex digits of the SHA-1 of the resolved config's TOML text."""
-    return hashlib.sha1(dump_toml(config).encode("utf-8")).hexdigest()[:12]
+def trial_id(config: dict, log: bool = False) -> str:
+    """12 hex digits of the SHA-1 of the resolved config's TOML text and of what its numbers
+    depend on besides (:func:`source_digest`): a folder resumed after the scene file, the
+    log or the protocol changed runs its trials again instead of keeping the old numbers."""
+    text = dump_toml(config) + "\n" + source_digest(config, log)
+    return hashlib.sha1(text.encode("utf-8")).hexdigest()[:12]
+
+
+def source_digest(config: dict, log: bool) -> str:
+    """The SHA-256 of the trial's scans' source (the scene file, or the log) and the
+    protocol's version, as text."""
+    from gradedge.experiments.pipeline.run import PROTOCOL_VERSION
+
+    from gradedge.scenes import SceneError
+
+    try:
+        if log:
+            path = str(config["log"]["path"])
+            st = os.stat(path)
+            digest = _file_digest(path, st.st_size, st.st_mtime_ns)
+        else:
+            digest = pin_scene(config["experiment"]["scene"])[1]  # a small file: read anew
+    except (OSError, SceneError, ConfigError):  # the trial's own run names what is missing
+        digest = "unreadable"
+    return f"{digest} protocol {PROTOCOL_VERSION}"
+
+
+@functools.lru_cache(maxsize=64)
+def _file_digest(path: str, size: int, mtime_ns: int) -> str:
+    # once per log file as it is (a log of tens of MB is read once, not per trial)
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def resolve_trial(spec: SweepSpec, point, seed: int) -> Trial:
@@ -55,7 +89,7 @@ def resolve_trial(spec: SweepSpec, point, seed: int) -> Trial:
         config = resolve_config(spec.base, spec.log, sets)
     except ConfigError as exc:
         raise SweepError(f"trial {', '.join(sets)}: {exc}", file=spec.source) from None
-    return Trial(trial_id(config), point, int(seed), config, spec.log)
+    return Trial(trial_id(config, spec.log), point, int(seed), config, spec.log)
 
 
 def _draw(param: Param, rng):

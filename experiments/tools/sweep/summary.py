@@ -179,11 +179,13 @@ def summarise(spec: SweepSpec, trials: list, rows: dict) -> list:
     """Per point (in spec order): mean, std (ddof 1) and count over the seeds' ok trials."""
     import numpy as np
 
+    from gradedge.experiments.config import toml_value
+
     points: dict = {}
-    for t in trials:
-        points.setdefault(t.point, []).append(t)
+    for t in trials:  # keyed by the values' TOML text: a swept value may be a list (protocol.eps_m)
+        points.setdefault(tuple((k, toml_value(v)) for k, v in t.point), (t.point, []))[1].append(t)
     out = []
-    for point, ts in points.items():
+    for point, ts in points.values():
         rs = [rows[t.trial_id] for t in ts if t.trial_id in rows]
         ok = [r for r in rs if r["status"] == "ok"]
         entry = {"point": point, "trials": [t.trial_id for t in ts], "n_seeds": len(ts), "n_ok": len(ok),
@@ -210,7 +212,11 @@ def write_summary(path: Path, spec: SweepSpec, summary: list) -> None:
 
 
 def best_point(spec: SweepSpec, summary: list):
-    scored = [e for e in summary if e["metrics"]["objective"]["mean"] is not None]
+    """The point whose objective's mean over its seeds is best; only a point with the
+    objective at every seed is scored (as Optuna fails a point that lacks one): a mean over
+    the one seed that found something would beat points measured at all of them."""
+    scored = [e for e in summary if e["metrics"]["objective"]["mean"] is not None
+              and e["metrics"]["objective"]["count"] == e["n_seeds"]]
     if not scored:
         return None
     sign = 1.0 if spec.direction == "maximize" else -1.0
