@@ -59,9 +59,10 @@ headline metric, ``best.toml`` (a full config for ``gradedge repeatability
 --config``), ``spec.toml`` and ``run.json``.
 
 The ``objective`` column is the trial's value of the sweep's objective (``[sweep]
-best`` or ``[sweep.optuna] objective``, default ``ratio_gain_all``); a ratio whose
-chance level no draw reached (``None`` in metrics.json) takes its 95 % lower bound
-``<metric>_gt`` there, as :mod:`benchmarks.gate` does.
+best`` or ``[sweep.optuna] objective``, default ``repeatability.headline.kappa``: the
+per-feature protocol's headline κ); a ratio whose chance level no draw reached (``None``
+in metrics.json) takes its 95 % lower bound ``<metric>_gt`` there, as
+:mod:`benchmarks.gate` does.  The best point is one whose objective every seed has.
 
 Optuna trials are asked and told by this process only, ``batch`` at a time: the
 batch's trials run in parallel and are told in the order asked, so the sequence of
