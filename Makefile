@@ -44,9 +44,10 @@ install: $(STAMP)
 
 # The stamp's two ways to install the dev set into the venv (internal: `make install` runs
 # them).  uv, a Rust installer from the registry (one wheel of ~20 MB that the machine's
-# pip puts into the venv in ~1.5 s), fetches and unpacks the ~140 wheels in parallel: 3.7 s
+# pip puts into the venv in ~1.3 s), fetches and unpacks the ~140 wheels in parallel: 3.7 s
 # for the whole dev set on this machine, where pip, matching every wheel's tags of each index
-# it is given (here also two local file indexes), took 9.4.  The project builds in this venv
+# it is given (here also two local file indexes), took 7.4 (and 2.0 before it, to put a
+# current pip into the venv): 5.2 s against 9.4 in all.  The project builds in this venv
 # (--no-build-isolation), after pip and setuptools (so the venv has a pip of its own).  uv
 # reads neither pip.conf nor PIP_* (this machine's only cap torch, which the project does
 # not use); where uv cannot be installed or its install fails, pip runs with them.  -q
