@@ -159,9 +159,10 @@ def _headline(run: SavedRun) -> dict:
 
 
 def _same_windows(a: SavedRun, b: SavedRun) -> bool:
-    """Whether two runs scored the same windows: the same source, sensor, seed and
-    realisations (whatever the detector, its placement and the scoring settings), with
-    the per-window parts saved."""
+    """Whether two runs scored the same windows: the same source, sensor, seed,
+    realisations and (a multi-beam scene's) poses per window, by the same protocol version
+    (whatever the detector, its placement and the scoring settings), with the per-window
+    parts saved."""
     from gradedge.experiments.tools.check import experiment_identity
 
     if a.tables is None or b.tables is None:
@@ -171,7 +172,9 @@ def _same_windows(a: SavedRun, b: SavedRun) -> bool:
         e = ident.get("experiment") or {}
         return {k: ident.get(k) for k in ("scene", "scene_sha256", "log", "sensor", "ladar", "windows")} | {
             "seed": e.get("seed"), "truth_tolerance": e.get("truth_tolerance"),
-            "repeats": (ident.get("protocol") or {}).get("repeats")}
+            "repeats": (ident.get("protocol") or {}).get("repeats"),
+            "poses_per_window": (ident.get("protocol") or {}).get("poses_per_window"),
+            "protocol_version": (r.metrics.get("repeatability") or {}).get("protocol_version")}
 
     ia, ib = windows_of(a), windows_of(b)
     wa = (a.metrics.get("repeatability") or {}).get("headline_windows")

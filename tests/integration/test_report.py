@@ -114,3 +114,17 @@ def test_a_pair_over_fewer_windows_than_the_runs_says_how_many(runs):
     text = report_text([a, b], [fewer])
     assert f"paired over the {pair['windows'] - 1} of {pair['windows']} windows both scored" in text
     assert "paired over the same windows" not in text
+
+
+def test_runs_scored_by_another_protocol_version_are_not_paired(runs, tmp_path):
+    import shutil
+
+    a = load_run(runs["gradient"])
+    older = tmp_path / "older"
+    shutil.copytree(runs["planar"].resolve(), older)
+    m = json.loads((older / "metrics.json").read_text())
+    m["repeatability"]["protocol_version"] -= 1  # as a run of before the last protocol change
+    (older / "metrics.json").write_text(json.dumps(m))
+    assert comparison([a, load_run(runs["planar"])])[0]["same_windows"]
+    pair = comparison([a, load_run(older)])[0]
+    assert not pair["same_windows"] and pair["p_value"] is None
