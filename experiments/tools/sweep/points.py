@@ -56,7 +56,6 @@ def source_digest(config: dict, log: bool) -> str:
     """The SHA-256 of the trial's scans' source (the scene file, or the log) and the
     protocol's version, as text."""
     from gradedge.experiments.pipeline.run import PROTOCOL_VERSION
-
     from gradedge.scenes import SceneError
 
     try:
