@@ -45,10 +45,13 @@ def cmd_compare(args) -> int:
     # the saved sets of the detectors compared now (a name may hold dots: module:Class), then --set's
     own_saved = [t for t in saved.get("sets", ()) if any(t.startswith(f"{n}.") for n in names)]
     shared_sets, detector_sets = split_detector_sets(names, [*own_saved, *(args.set or ())])
-    if args.log is None and (args.spacing is not None or args.max_windows is not None):
+    if args.log is None and args.config is None and (args.spacing is not None or args.max_windows is not None):
         raise ValueError("--spacing and --max-windows only apply to real logs (--log LOG)")
     config = run_config_of(argparse.Namespace(**{**vars(args), "set": shared_sets, "detector": None, "radius": None,
                                                  "window": None, "stride": None}))
+    if config.kind != "log" and (args.spacing is not None or args.max_windows is not None):
+        raise ValueError("--spacing and --max-windows only apply to real logs (--log LOG, or the --config of a log "
+                         "run)")
     from gradedge.experiments.viz.figure_output import RUN_DPI, FigureOptions, figure_options
 
     options = figure_options(args, FigureOptions(dpi=RUN_DPI))

@@ -39,7 +39,7 @@ def run_config_of(args, *, default_scene: str | None = None, default_sensor: str
     log = getattr(args, "log", None)
     used = [f"--{k.replace('_', '-')}" for k in LOG_ONLY if getattr(args, k, None) is not None] \
         + (["--lenient"] if getattr(args, "lenient", False) else [])
-    if used and log is None:
+    if used and log is None and args.config is None:
         raise ValueError(f"{', '.join(used)} only apply to real logs (--log LOG)")
     sets = detector_sets(args)
     sensor_sets = [f"sensor.{key}={getattr(args, flag)!r}".replace("'", '"') for flag, key in SENSOR_FLAGS.items()
@@ -70,10 +70,12 @@ def run_config_of(args, *, default_scene: str | None = None, default_sensor: str
     if default_sensor is not None and config.kind != "scene3d":  # repeatability3d, given a 2-D run's config
         raise ValueError(f"--config {args.config}: a 2-D run ([ladar], no [sensor]); repeatability3d runs a "
                          f"multi-beam sensor: add --sensor PRESET, or run it with gradedge repeatability")
+    if used and config.kind != "log":  # a --config of a log run takes them (its [log] names the log)
+        raise ValueError(f"{', '.join(used)} only apply to real logs (--log LOG, or the --config of a log run)")
     if config.kind == "log":
         config = config.replace(windows={"spacing": args.spacing, "window": getattr(args, "window", None),
                                          "stride": getattr(args, "stride", None), "max_windows": args.max_windows})
-        config = dataclasses.replace(config, read=read_options(args, config.read, log=log))
+        config = dataclasses.replace(config, read=read_options(args, config.read, log=log or config.log))
     try:  # the scene's resolved path and content, as saved; refused when no longer what a saved config ran
         return config.pinned()
     except ConfigError as exc:

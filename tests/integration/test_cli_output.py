@@ -123,3 +123,19 @@ def test_a_flag_that_would_change_nothing_is_one_line_and_no_folder(argv, words,
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and words in err, err
     assert not (tmp_path / "out").exists()
+
+
+def test_the_log_flags_apply_to_the_config_of_a_log_run(tmp_path, capsys, fr079):
+    # --max-windows beside --config of a saved log run was refused as if no log were given
+    import json
+
+    assert cli.main(["-q", "repeatability", "--log", str(fr079), "--max-windows", "2", "--no-figures",
+                     "--out", str(tmp_path / "a")]) == 0
+    saved = tmp_path / "a" / "latest" / "config.toml"
+    assert cli.main(["-q", "repeatability", "--config", str(saved), "--max-windows", "3", "--no-figures",
+                     "--out", str(tmp_path / "b")]) == 0
+    assert json.loads((tmp_path / "b" / "latest" / "metrics.json").read_text())["n_windows"] == 3
+    capsys.readouterr()
+    assert cli.main(["-q", "repeatability", "--scene", "small", "--max-windows", "3", "--no-figures",
+                     "--out", str(tmp_path / "c")]) == 2
+    assert "--max-windows only apply to real logs" in capsys.readouterr().err
