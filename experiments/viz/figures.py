@@ -304,7 +304,8 @@ def _detect(scan, cfg=None):
     cfg = cfg or paper_detector()
     det = ge.make_detector(cfg.name, scan.angle_increment, range_min=scan.range_min,
                            range_max=scan.range_max, **cfg.kwargs())
-    return det.run(scan.ranges, scan.variances), det.config()
+    # run through gradedge.detect: a plugin gets read-only arrays, and what it raises is named
+    return ge.detect_scan(scan, detector=cfg.name, **cfg.kwargs()), det.config()
 
 
 def _object_anchor(obj):

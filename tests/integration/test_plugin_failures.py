@@ -96,3 +96,24 @@ def test_the_callers_bad_arrays_and_a_nested_plugins_refusal_are_not_blamed_twic
     with pytest.raises(ge.GradedgeError) as info:
         ge.make_detector("nested_plugin:nested", 0.01)
     assert str(info.value).count("refused its parameters") <= 1 and "gate" in str(info.value), str(info.value)
+
+
+def test_a_plugin_failing_in_the_figures_is_named(plugin_path, tmp_path, capsys, monkeypatch):
+    # the figures ran a plugin's run() directly: its error was an internal error, its writes
+    # went into the scan's arrays
+    from gradedge.experiments.viz import figures
+
+    (plugin_path / "writer_fig.py").write_text(textwrap.dedent('''
+        from myplugins import Never
+
+
+        class Writer(Never):
+            def run(self, ranges, variances):
+                ranges[:] = 1.0
+                return super().run(ranges, variances)
+        '''), encoding="utf-8")
+    monkeypatch.setattr(figures, "FIGURES", tuple(f for f in figures.FIGURES if f.number == 9))  # one scan's
+    code = main(["figures", "--detector", "writer_fig:Writer", "--quiet", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert "detector 'writer_fig:Writer' failed in run(): ValueError: assignment destination is read-only" in err
