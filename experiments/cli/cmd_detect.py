@@ -17,8 +17,18 @@ __all__ = ["add_parser", "cmd_detect_log", "cmd_detect"]
 def _detector_config(args):
     """The detector of ``detect``: name, gate (None: the detector's own) and update rule,
     then ``--set detector.KEY=VALUE`` (only the ``[detector]`` table applies here)."""
-    from gradedge.experiments.config import DetectorConfig, detector_with_sets
+    from gradedge.experiments.config import DetectorConfig, detector_with_sets, parse_set
 
+    # a flag and a --set of the same key, or another detector by --set beside --gate or
+    # --update (whose values were the first detector's): one value would be dropped unsaid
+    given = {".".join(parse_set(t)[0]) for t in (args.set or ())}
+    flags = {"--gate": args.gate is not None, "--update": args.update is not None}
+    for flag, key in (("--gate", "detector.gate"), ("--update", "detector.update")):
+        if flags[flag] and key in given:
+            raise ValueError(f"{flag} and --set {key} both set {key}: give one of them")
+    if "detector.name" in given and any(flags.values()):
+        raise ValueError(f"--set detector.name with {' and '.join(f for f, on in flags.items() if on)}: those are "
+                         f"the flags' detector's (--detector); give the detector with --detector")
     detector = DetectorConfig(name=args.detector, gate=args.gate)
     if args.update is not None:
         if not detector.takes_update:

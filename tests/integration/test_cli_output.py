@@ -139,3 +139,19 @@ def test_the_log_flags_apply_to_the_config_of_a_log_run(tmp_path, capsys, fr079)
     assert cli.main(["-q", "repeatability", "--scene", "small", "--max-windows", "3", "--no-figures",
                      "--out", str(tmp_path / "c")]) == 2
     assert "--max-windows only apply to real logs" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--gate", "4", "--set", "detector.name=planar"], "--set detector.name with --gate"),
+    (["--update", "nearer", "--set", "detector.name=planar"], "--set detector.name with --update"),
+    (["--gate", "9", "--set", "detector.gate=25"], "--gate and --set detector.gate both set detector.gate"),
+])
+def test_detect_refuses_a_flag_that_a_set_would_drop(extra, words, tmp_path, capsys):
+    # --gate 4 --set detector.name=planar had run planar at its own gate 9, saying nothing
+    scan = tmp_path / "s.npz"
+    assert cli.main(["scan", "--scene", "small", "--out", str(scan)]) == 0
+    capsys.readouterr()
+    code = cli.main(["-q", "detect", str(scan), *extra, "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and words in err, err
+    assert not (tmp_path / "out").exists()
