@@ -49,7 +49,10 @@ def cmd_detect_log(args) -> int:
             det = detect_log(args.file, detector, read, max_scans=args.max_scans, progress=step,
                              events_csv=run.path / "events.csv")
         m = write_log_detection(det, run.path)
-        _write_detect_config(run.path, detector, {"log": {"path": str(args.file), **det.read.to_dict()}})
+        # the whole of what ran: the log by its absolute path, its read options, and the scan limit
+        log_table = {"path": str(Path(args.file).resolve()), **det.read.to_dict(),
+                     **({} if args.max_scans is None else {"max_scans": args.max_scans})}
+        _write_detect_config(run.path, detector, {"log": log_table})
     run_dir = run.final
     rd = m["read"]
     echo(f"{m['scans']} scans ({m['posed_scans']} with poses) from {m['source']} ({rd['format']}), "
@@ -95,7 +98,7 @@ def cmd_detect(args) -> int:
     with RunDir(args.out, f"detect_{Path(args.file).stem}_{detector.name}", kind="detect") as run:
         result = ge.detect_scan(scan, detector=detector.name, **detector.kwargs())  # after --set detector.name
         write_events(scan, result, run.path / "events.csv")
-        _write_detect_config(run.path, detector, {"scan": str(args.file)})
+        _write_detect_config(run.path, detector, {"scan": str(Path(args.file).resolve())})
     path = run.final / "events.csv"
     kinds = {k: len(result.of_kind(k)) for k in ge.EVENT_KINDS if result.of_kind(k) or k in ge.STREAM_KINDS}
     echo(f"{len(scan)} samples, {result.indices.size} features, events {kinds} -> {path}")

@@ -213,6 +213,14 @@ def test_cli_detect_log(log_path, tmp_path, capsys):
     m = json.loads((run / "metrics.json").read_text())
     assert m["scans"] == 44 and m["noise"]["model"]["kind"] == "linear" and m["read"]["skipped"] == 0
     assert "44 scans (44 with poses)" in out and "sigma = 0.01 m + 0.001 * r" in out
+    # its config.toml is the whole of what ran: the log by its absolute path, and a scan limit
+    import tomllib
+
+    code, out, err = _run_cli(["detect", str(log_path), "--max-scans", "3", "--out", str(tmp_path / "lim"),
+                               "--quiet"], capsys)
+    assert code == 0 and "3 scans" in out, err
+    log = tomllib.loads((tmp_path / "lim" / "latest" / "config.toml").read_text())["log"]
+    assert log["path"] == str(log_path.resolve()) and log["max_scans"] == 3
     # log-only options on a .npz scan are refused in one line
     code, _, err = _run_cli(["detect", str(tmp_path / "scan.npz"), "--lenient"], capsys)
     assert code == 2 and "only apply to logs" in err
