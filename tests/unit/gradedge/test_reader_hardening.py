@@ -333,7 +333,7 @@ def test_a_lenient_cut_takes_only_what_it_explains(tmp_path):
 
 def test_a_cut_gz_of_a_posed_log_skips_only_the_cut(tmp_path, fr079):
     # the VERTEX2 of the scan the cut took was counted as one VERTEX2 too many, after the cut
-    data = gzip.compress(fr079.read_bytes())
+    data = gzip.compress(fr079.read_bytes(), compresslevel=1)  # a gz like any other, in 0.02 s (level 9: 0.55 s)
     path = tmp_path / "cut.log.gz"
     path.write_bytes(data[: len(data) // 3])
     reader = gio.open_scans(path, lenient=True)
