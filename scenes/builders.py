@@ -13,7 +13,8 @@ Kinds and their class labels
     (left-of-path) face, in staggered ``courses`` or as continuous vertical grooves
     (``courses = false``).  A groove turns the surface normal by
     ``atan(2 relief / joint)`` (26.6° by default when ``relief`` > 0).  Truth: its
-    end corners ("end") and the plan corners at path vertices ("corner").
+    end corners ("end") and the plan corners at path vertices where the wall turns by
+    more than :data:`gradedge.scenes.meshes.CREASE_DEG` ("corner").
 ``rock_face`` ("rock")
     A strip ``length`` × ``height`` whose front (+y) is displaced by seeded fractal
     value noise of ``amplitude`` (m); back flat at y = -``thickness``.  Truth: the
@@ -176,9 +177,17 @@ def _build_wall(p: dict, rng: np.random.Generator, ctx: BuildContext) -> Built:
             truth.append((*left[i], "end", 0.0))
             truth.append((*right[i], "end", 0.0))
     inner = range(len(path)) if closed else range(1, len(path) - 1)
+    n = len(path)
     for i in inner:
-        truth.append((*left[i], "corner", 0.0))
-        truth.append((*right[i], "corner", 0.0))
+        # a corner where the wall turns as a crease does (meshes.CREASE_DEG, the truth of
+        # every mesh): a vertex on a straight run, or a gentle bend, is none (one had been
+        # listed as two corners no detector could find)
+        a, b, c = (np.asarray(path[j % n], dtype=np.float64) for j in (i - 1, i, i + 1))
+        u, v = b - a, c - b
+        turn = abs(math.atan2(u[0] * v[1] - u[1] * v[0], u[0] * v[0] + u[1] * v[1]))
+        if turn > math.radians(meshes.CREASE_DEG):
+            truth.append((*left[i], "corner", 0.0))
+            truth.append((*right[i], "corner", 0.0))
     return Built(V, F, truth, {"left": left, "right": right, "path": path, "closed": closed})
 
 

@@ -71,6 +71,19 @@ def test_built_up_walls_meet_at_a_corner(loaded):
     assert np.all(np.linalg.norm(corners - [6.0, -15.0], axis=1) < 0.3)
 
 
+@pytest.mark.parametrize("path, corners", [([[0, 0], [3, 0], [6, 0]], 0),   # a vertex on a straight run
+                                           ([[0, 0], [3, 0], [6, 0.5]], 0),  # a 9.5° bend: no crease
+                                           ([[0, 0], [3, 0], [3, 3]], 2)])   # 90°: a corner, both faces
+def test_a_wall_path_has_a_corner_only_where_it_turns_as_a_crease(path, corners):
+    # every interior vertex was a corner: a straight three-point path had two corners no
+    # detector could find (recall 0.667 where the same wall given by length had 1.0)
+    text = ('[scene]\nname = "p"\nposes_deg = [[1.0, -4.0, 90.0], [2.0, -4.0, 90.0]]\n'
+            '[[objects]]\nname = "w"\nkind = "brick_wall"\npose = { x = 0.0, y = 0.0 }\n'
+            f'[objects.params]\npath = {path}\nheight = 2.0\nthickness = 0.3\n')
+    t = scenes.loads(text).truth
+    assert sorted(t.kind) == ["corner"] * corners + ["end"] * 4
+
+
 def test_tree_radii_and_determinism():
     a = scenes.load("trees")
     b = scenes.load("trees")
