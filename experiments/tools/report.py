@@ -205,14 +205,15 @@ def comparison(runs: list[SavedRun], bootstrap: int = 1000) -> list[dict]:
             b = runs[j]
             row = {"a": a.name, "b": b.name, "same_windows": _same_windows(a, b)}
             if row["same_windows"]:
-                d = paired_difference_windows(parts(a), parts(b), seed=(REPORT_STREAM, zlib.crc32(a.name.encode()),
+                pa = parts(a)
+                d = paired_difference_windows(pa, parts(b), seed=(REPORT_STREAM, zlib.crc32(a.name.encode()),
                                                                          zlib.crc32(b.name.encode())),
                                               bootstrap=bootstrap)
                 lo, hi = d.get("ci95_low"), d.get("ci95_high")
                 # a window where either found nothing has no rate: the pair is over the others
                 row.update({k: d.get(k) for k in ("kappa_diff", "ci95_low", "ci95_high", "p_value")},
                            significant=None if lo is None else bool(lo > 0 or hi < 0),
-                           windows=len(parts(a)[0]), windows_paired=int(d.get("windows", 0)))
+                           windows=len(pa[0]), windows_paired=int(d.get("windows", 0)))
             else:
                 ha, hb = _headline(a), _headline(b)
                 ka, kb = ha.get("kappa"), hb.get("kappa")

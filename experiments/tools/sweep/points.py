@@ -12,7 +12,7 @@ import math
 import os
 from dataclasses import dataclass
 
-from gradedge.experiments.config import ConfigError, dump_toml, pin_scene
+from gradedge.experiments.config import ConfigError, dump_toml
 from gradedge.experiments.tools.sweep.spec import Param, SweepError, SweepSpec, resolve_config, set_text
 
 __all__ = ["Trial", "trial_id", "resolve_trial", "expand_trials", "check_sources"]
@@ -56,23 +56,21 @@ def source_digest(config: dict, log: bool) -> str:
     """The SHA-256 of the trial's scans' source (the scene file, or the log) and the
     protocol's version, as text."""
     from gradedge.experiments.pipeline.run import PROTOCOL_VERSION
-    from gradedge.scenes import SceneError
+    from gradedge.scenes import SceneError, scene_path
 
     try:
-        if log:
-            path = str(config["log"]["path"])
-            st = os.stat(path)
-            digest = _file_digest(path, st.st_size, st.st_mtime_ns)
-        else:
-            digest = pin_scene(config["experiment"]["scene"])[1]  # a small file: read anew
-    except (OSError, SceneError, ConfigError):  # the trial's own run names what is missing
+        path = str(config["log"]["path"]) if log else str(scene_path(config["experiment"]["scene"]))
+        st = os.stat(path)
+        digest = _file_digest(path, st.st_size, st.st_mtime_ns)
+    except (OSError, SceneError):  # the trial's own run names what is missing
         digest = "unreadable"
     return f"{digest} protocol {PROTOCOL_VERSION}"
 
 
 @functools.lru_cache(maxsize=64)
 def _file_digest(path: str, size: int, mtime_ns: int) -> str:
-    # once per log file as it is (a log of tens of MB is read once, not per trial)
+    # the file's SHA-256 (pin_scene's digest of a scene), once per file as it is: a log of
+    # tens of MB, or a grid's scene, is read once, not per trial
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
